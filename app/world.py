@@ -1,0 +1,274 @@
+"""World files: one TOML file describes a run, validated into typed models that reject unknown keys.
+
+Units are SI unless the field name says otherwise (``yaw_deg``, ``width_px``). Lengths in metres,
+masses in kilograms, times in seconds. Positions are in the robot base frame: x forward, y to the
+robot's left, z up, the origin on the floor below the torso.
+
+A bad file raises :class:`WorldFileError` whose message is one line naming the file, the field and
+the reason, e.g. ``worlds/x.toml: objects[2].size: expected 3 positive lengths in metres``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Callable, Literal, Union
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
+
+from skills.params import Params
+
+WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
+TASKS = ("look",)
+
+
+class WorldFileError(ValueError):
+    """A world file that cannot be used; ``str(error)`` is the one-line message for the user."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def _vector(n: int, what: str, check: Callable[[float], bool] = math.isfinite) -> Any:
+    """A tuple of exactly ``n`` floats passing ``check``, whose error message says ``what`` it must hold."""
+
+    def validate(values: tuple[float, ...]) -> tuple[float, ...]:
+        if len(values) != n or not all(check(v) for v in values):
+            raise ValueError(f"expected {what}")
+        return values
+
+    return Annotated[tuple[float, ...], AfterValidator(validate)]
+
+
+Vec2 = _vector(2, "2 finite coordinates in metres")
+Vec3 = _vector(3, "3 finite numbers")
+Lengths2 = _vector(2, "2 positive lengths in metres", lambda v: math.isfinite(v) and v > 0)
+Lengths3 = _vector(3, "3 positive lengths in metres", lambda v: math.isfinite(v) and v > 0)
+Colour = _vector(3, "3 components between 0 and 1 (RGB)", lambda v: 0.0 <= v <= 1.0)
+Posture = _vector(7, "7 joint angles in radians within [-pi, pi]", lambda v: math.isfinite(v) and abs(v) <= math.pi)
+
+
+class StereoRig(_Model):
+    """The rectified stereo pair on the head (the seed's Karlsruhe head has a 9 cm baseline)."""
+
+    baseline: float = Field(0.09, gt=0, le=0.5, description="Distance between the optical centres, m.")
+    width_px: int = Field(320, ge=32, le=1920, description="Image width, px.")
+    height_px: int = Field(240, ge=24, le=1440, description="Image height, px.")
+    fovy_deg: float = Field(50.0, gt=5, lt=150, description="Vertical field of view, degrees.")
+    pixel_noise_std: float = Field(2.0, ge=0, le=64, description="Gaussian pixel noise, grey levels (0-255).")
+    near: float = Field(0.05, gt=0, description="Near clipping distance, m.")
+    far: float = Field(5.0, gt=0, description="Far clipping distance, m.")
+    jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of the recorded images.")
+
+    @model_validator(mode="after")
+    def _near_far(self) -> "StereoRig":
+        if self.near >= self.far:
+            raise ValueError("near must be below far")
+        return self
+
+
+class Head(_Model):
+    pan_deg: float = Field(0.0, ge=-90, le=90, description="Initial pan, degrees (positive: to the left).")
+    tilt_deg: float = Field(35.0, ge=-30, le=75, description="Initial tilt, degrees (positive: down).")
+
+
+class WristSensor(_Model):
+    """Noise and bias of the wrist force/torque sensors (the simulator's readings are exact)."""
+
+    force_noise_std: float = Field(0.2, ge=0, description="Force noise, N (standard deviation).")
+    torque_noise_std: float = Field(0.01, ge=0, description="Moment noise, N m (standard deviation).")
+    force_bias: Vec3 = Field((0.0, 0.0, 0.0), description="Constant force bias, N.")
+    torque_bias: Vec3 = Field((0.0, 0.0, 0.0), description="Constant moment bias, N m.")
+
+
+class Robot(_Model):
+    urdf: str = Field("robots/xperience_upper_body.urdf", description="Robot model, relative to the world file.")
+    home_left: Posture = Field(
+        (0.6, 0.9, 0.0, -1.6, 0.0, 0.7, 0.0), description="Initial left-arm joint angles, rad."
+    )
+    home_right: Posture = Field(
+        (-0.6, 0.9, 0.0, -1.6, 0.0, 0.7, 0.0), description="Initial right-arm joint angles, rad."
+    )
+    head: Head = Head()
+    stereo: StereoRig = StereoRig()
+    wrist: WristSensor = WristSensor()
+
+
+class Table(_Model):
+    position: Vec2 = Field((0.62, 0.0), description="Centre of the table top in the base frame (x, y), m.")
+    size: Lengths2 = Field((0.6, 1.0), description="Table top extent along x and y, m.")
+    height: float = Field(0.72, gt=0.2, lt=1.5, description="Height of the table top above the floor, m.")
+    thickness: float = Field(0.04, gt=0, lt=0.3, description="Thickness of the table top, m.")
+    color: Colour = Field((0.55, 0.42, 0.3), description="Plain RGB colour of the top.")
+    friction: float = Field(0.6, ge=0, le=3, description="Coulomb friction coefficient.")
+
+
+class Texture(_Model):
+    seed: int | None = Field(None, ge=0, description="Texture seed; default derived from the world seed and the object's index.")
+    shapes: int = Field(60, ge=0, le=1000, description="Random ellipses, rectangles and lines drawn on the texture.")
+    text_lines: int = Field(4, ge=0, le=50, description="Lines of random text drawn on the texture.")
+
+
+class _Object(_Model):
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")
+    position: Vec2 = Field(description="Centre of the object's footprint on the table (x, y), m.")
+    yaw_deg: float = Field(0.0, ge=-360, le=360, description="Rotation about the vertical, degrees.")
+    mass: float = Field(0.3, gt=0, le=20, description="Mass, kg.")
+    friction: float = Field(0.5, ge=0, le=3, description="Coulomb friction coefficient.")
+    color: Colour = Field((0.8, 0.8, 0.8), description="Base RGB colour of the texture.")
+    texture: Texture = Texture()
+
+
+class BoxObject(_Object):
+    shape: Literal["box"]
+    size: Lengths3 = Field(description="Extent along the object's x, y and z axes, m.")
+
+    @property
+    def height(self) -> float:
+        return self.size[2]
+
+
+class CylinderObject(_Object):
+    shape: Literal["cylinder"]
+    radius: float = Field(gt=0, le=0.5, description="Radius, m.")
+    height: float = Field(gt=0, le=1.0, description="Height, m.")
+
+
+SceneObject = Annotated[Union[BoxObject, CylinderObject], Field(discriminator="shape")]
+
+
+class Task(_Model):
+    name: Literal["look"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
+
+
+class Run(_Model):
+    max_sim_s: float = Field(20.0, gt=0, le=3600, description="Simulated-time limit, s.")
+    tick_hz: float = Field(30.0, gt=0, le=1000, description="Behaviour-tree tick rate (the seed's camera rate), Hz.")
+
+
+class World(_Model):
+    """A whole world file."""
+
+    description: str = Field(min_length=1, max_length=200, description="One line shown by `xperience worlds`.")
+    seed: int = Field(0, ge=0, lt=2**32, description="Seeds textures, sensor noise and every random choice.")
+    run: Run = Run()
+    task: Task = Task()
+    robot: Robot = Robot()
+    table: Table = Table()
+    floor_color: Colour = Field((0.75, 0.75, 0.78), description="Plain RGB colour of the floor.")
+    objects: tuple[SceneObject, ...] = Field((), max_length=32)
+    params: Params = Params()
+
+    @model_validator(mode="after")
+    def _scene_consistent(self) -> "World":
+        names = [obj.name for obj in self.objects]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"objects: duplicate name {duplicates[0]!r}")
+        half = (self.table.size[0] / 2, self.table.size[1] / 2)
+        for index, obj in enumerate(self.objects):
+            dx = obj.position[0] - self.table.position[0]
+            dy = obj.position[1] - self.table.position[1]
+            if abs(dx) > half[0] or abs(dy) > half[1]:
+                raise ValueError(f"objects[{index}].position: ({obj.position[0]}, {obj.position[1]}) is off the table top")
+        if self.params.control.control_hz < self.run.tick_hz:
+            raise ValueError("params.control.control_hz: must not be below run.tick_hz")
+        return self
+
+
+def _format_location(location: tuple[Any, ...]) -> str:
+    text = ""
+    for part in location:
+        if isinstance(part, int):
+            text += f"[{part}]"
+        elif part in ("box", "cylinder") or str(part).startswith(("function-", "tagged-union")):
+            continue  # discriminator tags and validator wrappers are not fields
+        else:
+            text += ("." if text else "") + str(part)
+    return text or "(top level)"
+
+
+def _format_error(error: dict[str, Any]) -> str:
+    location = _format_location(tuple(error.get("loc", ())))
+    kind = error.get("type", "")
+    message = str(error.get("msg", "invalid"))
+    if kind == "extra_forbidden":
+        return f"{location}: unknown key"
+    if kind == "missing":
+        return f"{location}: required key is missing"
+    if kind == "union_tag_invalid":
+        tag = error.get("ctx", {}).get("tag", "?")
+        return f"{location}.shape: unknown shape {tag!r}, expected 'box' or 'cylinder'"
+    if kind == "union_tag_not_found":
+        return f"{location}.shape: required key is missing ('box' or 'cylinder')"
+    if kind == "literal_error" and location.endswith("task.name"):
+        return f"{location}: unknown task {error.get('input')!r}, expected one of {', '.join(TASKS)}"
+    if kind == "finite_number":
+        return f"{location}: expected a finite number, got {error.get('input')!r}"
+    for prefix in ("Value error, ", "Assertion failed, "):
+        if message.startswith(prefix):
+            message = message[len(prefix) :]
+    # A model validator's message already starts with the field it names.
+    if location == "(top level)" and ":" in message:
+        return message
+    return f"{location}: {message[:1].lower()}{message[1:]}"
+
+
+def parse_world(data: dict[str, Any], source: str = "<world>") -> World:
+    """Validate a parsed TOML document; raise :class:`WorldFileError` with a one-line message."""
+    try:
+        return World.model_validate(data)
+    except ValidationError as error:
+        errors = error.errors()
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise WorldFileError(f"{source}: {_format_error(errors[0])}{more}") from None
+
+
+def load_world(path: str | Path) -> World:
+    """Read and validate a world file.
+
+    Raises
+    ------
+    WorldFileError
+        If the file is missing, is not TOML or does not match the schema.
+    """
+    path = Path(path)
+    source = str(path)
+    if not path.is_file():
+        raise WorldFileError(f"{source}: no such world file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise WorldFileError(f"{source}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise WorldFileError(f"{source}: invalid TOML: {error}") from None
+    world = parse_world(data, source)
+    urdf = robot_urdf_path(world, path)
+    if not urdf.is_file():
+        raise WorldFileError(f"{source}: robot.urdf: no such file {urdf}")
+    return world
+
+
+def robot_urdf_path(world: World, world_path: str | Path) -> Path:
+    """The robot model's path, resolved against the world file's folder."""
+    return (Path(world_path).resolve().parent / world.robot.urdf).resolve()
+
+
+def shipped_worlds() -> list[tuple[Path, str]]:
+    """(path, description) of every world under ``worlds/``, sorted by name; unreadable files are listed with their error."""
+    listing = []
+    for path in sorted(WORLDS_DIR.glob("*.toml")):
+        try:
+            listing.append((path, load_world(path).description))
+        except WorldFileError as error:
+            listing.append((path, f"INVALID: {error}"))
+    return listing

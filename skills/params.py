@@ -1,0 +1,139 @@
+"""The one home of every tunable number: gains, thresholds, tolerances, iteration counts.
+
+Each group is a frozen pydantic model whose fields carry their unit in the description and whose
+defaults are the seed's values where the seed gives one (D4.1.1 and its attached papers); where it
+is silent the default is ours and the description says why. A world file overrides any field under
+``[params.<group>]``; unknown keys are rejected.
+
+Skills take the group they need as an argument; behaviours receive theirs from the tree factories.
+Nothing here imports pybullet, py_trees or rerun.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Params(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ControlParams(_Params):
+    """Joint-space computed-torque control (seed Eq. 2.2) of each arm.
+
+    The gains give a critically damped error dynamics ``e'' + kv e' + kp e = 0`` per joint. The
+    seed gives no numbers; ``kp = 400 s^-2`` (natural frequency 20 rad/s) tracks a reach within
+    about 1e-3 rad at 1 kHz on the iiwa model and is stiff enough for reaching.
+    """
+
+    control_hz: float = Field(1000.0, gt=0, description="Control and physics rate in Hz.")
+    kp: float = Field(400.0, gt=0, description="Stiffness gain in s^-2 (rad/s^2 per rad).")
+    kv: float = Field(40.0, gt=0, description="Damping gain in s^-1 (rad/s^2 per rad/s).")
+    torque_limit_nm: float = Field(
+        300.0, gt=0, description="Per-joint torque saturation in N m (iiwa URDF effort limit)."
+    )
+
+
+class HeadParams(_Params):
+    """Position-controlled pan/tilt head."""
+
+    max_velocity_rad_s: float = Field(
+        3.0, gt=0, description="Velocity limit of each head joint's position servo in rad/s."
+    )
+    max_force_nm: float = Field(20.0, gt=0, description="Torque limit of the head servos in N m.")
+
+
+class SegmentationParams(_Params):
+    """Figure-ground segmentation of textured objects in one image (no prior object model).
+
+    Objects in the seed carry visual features; the table and floor are plain. A pixel belongs to a
+    candidate object when the local standard deviation of the smoothed grey image is high.
+    """
+
+    blur_sigma_px: float = Field(1.0, ge=0, description="Gaussian pre-blur against pixel noise, px.")
+    window_px: int = Field(7, ge=3, description="Side of the local-variance window, px (odd).")
+    texture_std_threshold: float = Field(
+        14.0, gt=0, description="Local grey-level standard deviation above which a pixel is textured."
+    )
+    close_px: int = Field(5, ge=1, description="Side of the closing kernel that joins a blob, px.")
+    min_area_frac: float = Field(
+        0.0015, gt=0, lt=1, description="Smallest blob kept, as a fraction of the image area."
+    )
+    max_area_frac: float = Field(
+        0.5, gt=0, le=1, description="Largest blob kept, as a fraction of the image area."
+    )
+    min_fill: float = Field(
+        0.35, gt=0, le=1, description="Smallest ratio of blob area to its bounding-box area."
+    )
+
+    @model_validator(mode="after")
+    def _odd_window(self) -> "SegmentationParams":
+        if self.window_px % 2 == 0:
+            raise ValueError("window_px must be odd")
+        if self.min_area_frac >= self.max_area_frac:
+            raise ValueError("min_area_frac must be below max_area_frac")
+        return self
+
+
+class StereoMatchParams(_Params):
+    """Harris interest points with SIFT descriptors, matched along rectified epipolar lines."""
+
+    max_corners: int = Field(600, ge=1, description="Harris points kept per image.")
+    quality_level: float = Field(
+        0.005, gt=0, lt=1, description="Harris response kept, relative to the strongest."
+    )
+    min_distance_px: float = Field(4.0, ge=0, description="Minimum spacing of Harris points, px.")
+    block_size_px: int = Field(5, ge=3, description="Harris neighbourhood, px.")
+    harris_k: float = Field(0.04, gt=0, lt=0.25, description="Harris detector free parameter k.")
+    sift_size_px: float = Field(12.0, gt=0, description="Support diameter of the SIFT descriptor, px.")
+    row_tolerance_px: float = Field(
+        1.0, ge=0, description="Largest row difference of a match in a rectified pair, px."
+    )
+    ratio: float = Field(0.8, gt=0, le=1, description="Lowe's ratio test on descriptor distances.")
+    min_disparity_px: float = Field(1.0, ge=0, description="Smallest disparity accepted, px.")
+    max_disparity_px: float = Field(200.0, gt=0, description="Largest disparity accepted, px.")
+    min_depth_m: float = Field(0.2, gt=0, description="Nearest triangulated point kept, m.")
+    max_depth_m: float = Field(3.0, gt=0, description="Farthest triangulated point kept, m.")
+    outlier_mad: float = Field(
+        3.5, gt=0, description="Points farther than this many MADs from the median depth are dropped."
+    )
+
+
+class GazeParams(_Params):
+    """Closed-loop gaze: turn the head until the target's image centroid is on the optical axis."""
+
+    tolerance_deg: float = Field(
+        2.0, gt=0, description="Angle between target direction and optical axis that counts as centred."
+    )
+    gain: float = Field(
+        0.7, gt=0, le=1, description="Fraction of the measured angular error corrected per tick."
+    )
+    max_step_deg: float = Field(8.0, gt=0, description="Largest head command change per tick, degrees.")
+    settle_ticks: int = Field(3, ge=1, description="Consecutive centred ticks needed to succeed.")
+    lost_ticks: int = Field(10, ge=1, description="Consecutive ticks without the target before failing.")
+    timeout_s: float = Field(8.0, gt=0, description="Longest a gaze may take, s of simulated time.")
+    track_radius_m: float = Field(
+        0.08, gt=0, description="A detection within this distance of the last estimate is the target, m."
+    )
+
+
+class LookParams(_Params):
+    """The ``look`` task: find the object nearest the table centre, gaze at it, locate it."""
+
+    detect_attempts: int = Field(
+        15, ge=1, description="Ticks spent trying to see any object before the task fails."
+    )
+    estimate_frames: int = Field(
+        5, ge=1, description="Stereo frames averaged for the final 3-D position estimate."
+    )
+
+
+class Params(_Params):
+    """All tunables, grouped. World files override fields under ``[params.<group>]``."""
+
+    control: ControlParams = ControlParams()
+    head: HeadParams = HeadParams()
+    segmentation: SegmentationParams = SegmentationParams()
+    stereo: StereoMatchParams = StereoMatchParams()
+    gaze: GazeParams = GazeParams()
+    look: LookParams = LookParams()
