@@ -1,0 +1,49 @@
+"""Read a recording back (tests, summaries) and verify it with the ``rerun`` CLI."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+__all__ = ["read_entity_paths", "read_chunks_by_entity", "rerun_cli", "verify_recording"]
+
+
+def read_entity_paths(rrd_path: str | Path, *, include_static: bool = True) -> set[str]:
+    """Entity paths holding data in the recording(s) of ``rrd_path`` (blueprints excluded)."""
+    return set(read_chunks_by_entity(rrd_path, include_static=include_static))
+
+
+def read_chunks_by_entity(rrd_path: str | Path, *, include_static: bool = True) -> dict[str, list]:
+    """Chunks of the recording grouped by entity path, as ``rerun.chunk.Chunk`` objects."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = defaultdict(list)
+    for chunk in RrdReader(Path(rrd_path)).stream():
+        if chunk.is_empty or (chunk.is_static and not include_static):
+            continue
+        out[str(chunk.entity_path)].append(chunk)
+    return dict(out)
+
+
+def rerun_cli() -> list[str]:
+    """The command that runs the installed ``rerun`` CLI: the binary next to the interpreter,
+    else ``python -m rerun``."""
+    exe = Path(sys.executable).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
+
+
+def verify_recording(rrd_path: str | Path, *, check_footers: bool = True, timeout_s: float = 120.0) -> tuple[bool, str]:
+    """Run ``rerun rrd verify [--check-footers false] <rrd>``; returns (passed, CLI output)."""
+    path = Path(rrd_path)
+    if not path.is_file():
+        return False, f"no such file: {path}"
+    cmd = [*rerun_cli(), "rrd", "verify", "--check-footers", "true" if check_footers else "false", str(path)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return False, f"{' '.join(cmd)}: {exc}"
+    output = (proc.stdout + proc.stderr).strip()
+    return proc.returncode == 0, output
