@@ -94,8 +94,14 @@ class StereoMatchParams(_Params):
     max_disparity_px: float = Field(200.0, gt=0, description="Largest disparity accepted, px.")
     min_depth_m: float = Field(0.2, gt=0, description="Nearest triangulated point kept, m.")
     max_depth_m: float = Field(3.0, gt=0, description="Farthest triangulated point kept, m.")
-    outlier_mad: float = Field(
-        3.5, gt=0, description="Points farther than this many MADs from the median depth are dropped."
+    support_radius_px: float = Field(
+        30.0, gt=0, description="Image radius within which a match looks for supporting neighbours, px."
+    )
+    support_disparity_px: float = Field(
+        2.0, gt=0, description="Largest disparity difference of a supporting neighbour, px."
+    )
+    support_neighbours: int = Field(
+        1, ge=0, description="Supporting neighbours a match needs to be kept (0 keeps all)."
     )
 
 

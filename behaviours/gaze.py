@@ -1,0 +1,218 @@
+"""Looking: find objects, choose one, fixate it in closed loop, locate it. Reused by the exploration task.
+
+Blackboard keys (all absolute):
+
+* ``/perception/sightings``: list of :class:`~skills.vision.segmentation.Sighting` of the last detection.
+* ``/object/target``: the chosen :class:`Sighting`, kept up to date while tracking.
+* ``/object/gaze_error_deg``: angle between the target's image centroid and the optical axis, degrees.
+* ``/object/position``: the target's estimated 3-D position in the base frame, (3,), m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from behaviours.perception import nearest_sighting, observe
+from behaviours.ports import Recorder, Robot
+from skills.control.gaze import gaze_step
+from skills.params import GazeParams, LookParams, SegmentationParams, StereoMatchParams
+from skills.vision.segmentation import angle_to_axis_deg
+
+SIGHTINGS = "/perception/sightings"
+TARGET = "/object/target"
+GAZE_ERROR = "/object/gaze_error_deg"
+POSITION = "/object/position"
+
+
+class _Perceiving(py_trees.behaviour.Behaviour):
+    """A behaviour that sees through the robot's stereo camera; ports arrive in ``setup()``."""
+
+    def __init__(self, name: str, segmentation: SegmentationParams, stereo: StereoMatchParams) -> None:
+        super().__init__(name)
+        self.segmentation = segmentation
+        self.stereo = stereo
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+
+    def setup(self, **kwargs) -> None:
+        try:
+            self.robot = kwargs["robot"]
+            self.recorder = kwargs["recorder"]
+        except KeyError as missing:
+            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+
+    def observe(self):
+        return observe(self.robot, self.recorder, self.segmentation, self.stereo)
+
+
+class DetectObjects(_Perceiving):
+    """Look until any object is seen: SUCCESS with ``/perception/sightings``, FAILURE after ``attempts`` ticks."""
+
+    def __init__(self, name: str, segmentation: SegmentationParams, stereo: StereoMatchParams, attempts: int) -> None:
+        super().__init__(name, segmentation, stereo)
+        self.attempts = attempts
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(SIGHTINGS, access=Access.WRITE)
+        self._tries = 0
+
+    def initialise(self) -> None:
+        self._tries = 0
+
+    def update(self) -> Status:
+        self._tries += 1
+        sightings = self.observe().sightings
+        if sightings:
+            self.blackboard.set(SIGHTINGS, sightings)
+            self.feedback_message = f"{len(sightings)} objects"
+            return Status.SUCCESS
+        self.feedback_message = f"nothing seen ({self._tries}/{self.attempts})"
+        return Status.FAILURE if self._tries >= self.attempts else Status.RUNNING
+
+
+class SelectNearest(py_trees.behaviour.Behaviour):
+    """Choose the sighting nearest a reference point on the table (planar distance) as ``/object/target``."""
+
+    def __init__(self, name: str, reference_base: tuple[float, float, float]) -> None:
+        super().__init__(name)
+        self.reference_base = np.asarray(reference_base, dtype=float)
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(SIGHTINGS, access=Access.READ)
+        self.blackboard.register_key(TARGET, access=Access.WRITE)
+
+    def update(self) -> Status:
+        sightings = self.blackboard.get(SIGHTINGS) if self.blackboard.exists(SIGHTINGS) else []
+        target = nearest_sighting(sightings, self.reference_base, planar=True)
+        if target is None:
+            self.feedback_message = "no sightings"
+            return Status.FAILURE
+        self.blackboard.set(TARGET, target)
+        self.feedback_message = "target at " + np.array2string(target.position_base, precision=3)
+        return Status.SUCCESS
+
+
+class GazeAt(_Perceiving):
+    """Turn the head until ``/object/target`` is within ``tolerance_deg`` of the optical axis.
+
+    Each tick it captures, re-finds the target (the sighting nearest its last position, within
+    ``track_radius_m``), measures the angle of the target's image centroid from the cyclopean
+    optical axis and commands the head. SUCCESS after ``settle_ticks`` centred ticks in a row;
+    FAILURE after ``lost_ticks`` ticks without the target or after ``timeout_s``.
+    """
+
+    def __init__(
+        self, name: str, gaze: GazeParams, segmentation: SegmentationParams, stereo: StereoMatchParams
+    ) -> None:
+        super().__init__(name, segmentation, stereo)
+        self.gaze = gaze
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(TARGET, access=Access.WRITE)
+        self.blackboard.register_key(GAZE_ERROR, access=Access.WRITE)
+        self._start_s = 0.0
+        self._lost = 0
+        self._centred = 0
+
+    def initialise(self) -> None:
+        self._start_s = self.robot.clock.now_s()
+        self._lost = 0
+        self._centred = 0
+
+    def update(self) -> Status:
+        if not self.blackboard.exists(TARGET):
+            self.feedback_message = "no target chosen"
+            return Status.FAILURE
+        if self.robot.clock.now_s() - self._start_s > self.gaze.timeout_s:
+            self.feedback_message = f"not centred within {self.gaze.timeout_s} s"
+            return Status.FAILURE
+        observation = self.observe()
+        previous = self.blackboard.get(TARGET)
+        target = nearest_sighting(observation.sightings, previous.position_base, self.gaze.track_radius_m)
+        if target is None:
+            self._lost += 1
+            self._centred = 0
+            self.feedback_message = f"target lost ({self._lost}/{self.gaze.lost_ticks})"
+            return Status.FAILURE if self._lost >= self.gaze.lost_ticks else Status.RUNNING
+        self._lost = 0
+        self.blackboard.set(TARGET, target)
+        total, horizontal, vertical = angle_to_axis_deg(target.centroid_base, observation.frame.calibration.cyclops2base)
+        self.blackboard.set(GAZE_ERROR, total)
+        self.recorder.log_scalar("gaze/error_deg", total)
+        self.feedback_message = f"error {total:.2f} deg"
+        if total <= self.gaze.tolerance_deg:
+            self._centred += 1
+            if self._centred >= self.gaze.settle_ticks:
+                return Status.SUCCESS
+            return Status.RUNNING
+        self._centred = 0
+        pan, tilt = self.robot.head.joint_state().position
+        self.robot.head.set_target(*gaze_step(pan, tilt, horizontal, vertical, self.gaze, self.robot.head.limits()))
+        return Status.RUNNING
+
+
+class EstimatePosition(_Perceiving):
+    """The median over ``frames`` captures of the target's image centroid at its stereo depth, into ``/object/position``.
+
+    The image centroid of the segmented region marks the centre of the visible surface better than
+    the median of its feature points, which cluster wherever the texture is busiest.
+    """
+
+    def __init__(
+        self, name: str, frames: int, gaze: GazeParams, segmentation: SegmentationParams, stereo: StereoMatchParams
+    ) -> None:
+        super().__init__(name, segmentation, stereo)
+        self.frames = frames
+        self.gaze = gaze
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(TARGET, access=Access.WRITE)
+        self.blackboard.register_key(POSITION, access=Access.WRITE)
+        self._positions: list[np.ndarray] = []
+        self._misses = 0
+
+    def initialise(self) -> None:
+        self._positions = []
+        self._misses = 0
+
+    def update(self) -> Status:
+        if not self.blackboard.exists(TARGET):
+            self.feedback_message = "no target chosen"
+            return Status.FAILURE
+        observation = self.observe()
+        target = nearest_sighting(
+            observation.sightings, self.blackboard.get(TARGET).position_base, self.gaze.track_radius_m
+        )
+        if target is None:
+            self._misses += 1
+            self.feedback_message = f"target not seen ({self._misses}/{self.gaze.lost_ticks})"
+            return Status.FAILURE if self._misses >= self.gaze.lost_ticks else Status.RUNNING
+        self.blackboard.set(TARGET, target)
+        self._positions.append(target.centroid_base)
+        self.recorder.log_points("object/target", target.points_base)
+        if len(self._positions) < self.frames:
+            self.feedback_message = f"{len(self._positions)}/{self.frames} frames"
+            return Status.RUNNING
+        position = np.median(np.array(self._positions), axis=0)
+        self.blackboard.set(POSITION, position)
+        self.feedback_message = "at " + np.array2string(position, precision=3)
+        return Status.SUCCESS
+
+
+def create_look_subtree(
+    name: str,
+    reference_base: tuple[float, float, float],
+    look: LookParams,
+    gaze: GazeParams,
+    segmentation: SegmentationParams,
+    stereo: StereoMatchParams,
+) -> py_trees.behaviour.Behaviour:
+    """Detect → choose the object nearest ``reference_base`` → gaze at it → estimate its position."""
+    return py_trees.composites.Sequence(
+        name,
+        memory=True,
+        children=[
+            DetectObjects("Detect objects", segmentation, stereo, look.detect_attempts),
+            SelectNearest("Choose nearest to table centre", reference_base),
+            GazeAt("Gaze at target", gaze, segmentation, stereo),
+            EstimatePosition("Estimate position", look.estimate_frames, gaze, segmentation, stereo),
+        ],
+    )

@@ -1,0 +1,52 @@
+"""Tree factories: one plain ``create_<task>_tree`` function per task, built without a simulator.
+
+Each factory takes the task's :class:`TaskContext` (the world's tunables and the scene layout the
+robot is told about, never object ground truth) and returns the root. Ports are connected later by
+``root.setup(robot=..., recorder=...)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import py_trees
+
+from behaviours.gaze import create_look_subtree
+from skills.params import Params
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """What a task tree is built from.
+
+    Attributes
+    ----------
+    params : Params
+        All tunables of the world.
+    table_centre_base : tuple of float
+        Centre of the table top in the base frame (x, y, z), m: the scene layout the robot is told.
+    """
+
+    params: Params = field(default_factory=Params)
+    table_centre_base: tuple[float, float, float] = (0.62, 0.0, 0.72)
+
+
+def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``look``: find the object nearest the table centre, fixate it within the gaze tolerance, locate it."""
+    p = context.params
+    return create_look_subtree("Look", context.table_centre_base, p.look, p.gaze, p.segmentation, p.stereo)
+
+
+TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {
+    "look": create_look_tree,
+}
+
+
+def create_tree(task: str, context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """The root of ``task``'s tree; raises ``ValueError`` naming the known tasks otherwise."""
+    try:
+        factory = TREE_FACTORIES[task]
+    except KeyError:
+        raise ValueError(f"unknown task {task!r}, expected one of {', '.join(sorted(TREE_FACTORIES))}") from None
+    return factory(context)
