@@ -53,7 +53,8 @@ class Sighting:
     position_base : ndarray, shape (3,)
         Component-wise median of ``points_base``: the visible surface's centre, m.
     centroid_base : ndarray, shape (3,)
-        The blob's image centroid back-projected at the blob's median depth, base frame, m.
+        Where the viewing ray of the blob's image centroid meets the plane fitted to the blob's
+        points (the centre of the visible surface), base frame, m.
     """
 
     blob: Blob
@@ -134,12 +135,35 @@ def locate_blobs(blobs: list[Blob], matches: StereoMatches, calibration: StereoC
         if inside.sum() < _MIN_POINTS_PER_SIGHTING:
             continue
         points = matches.points_base[inside]
-        depth = float(np.median(matches.points_cam[inside, 2]))
-        ray = calibration.intrinsics.ray(blob.centroid_uv)[0]
-        centroid_cam = ray * depth / ray[2]
+        centroid_cam = _centroid_on_surface(blob.centroid_uv, matches.points_cam[inside], calibration)
         centroid_base = calibration.left2base[:3, :3] @ centroid_cam + calibration.left2base[:3, 3]
         sightings.append(Sighting(blob, points, np.median(points, axis=0), centroid_base))
     return sightings
+
+
+def _centroid_on_surface(
+    centroid_uv: NDArray[np.float64], points_cam: NDArray[np.float64], calibration: StereoCalibration
+) -> NDArray[np.float64]:
+    """Where the centroid's viewing ray meets the plane fitted to the blob's points (left camera frame).
+
+    A slanted surface has different depths across the blob, so the median depth would put the
+    centroid off the surface; when the fit is ill-conditioned (a line of points, a plane seen
+    edge-on) the median depth is used instead.
+    """
+    ray = calibration.intrinsics.ray(centroid_uv)[0]
+    median_depth = float(np.median(points_cam[:, 2]))
+    fallback = ray * median_depth / ray[2]
+    centre = points_cam.mean(axis=0)
+    _, singular, vt = np.linalg.svd(points_cam - centre, full_matrices=False)
+    if len(points_cam) < 3 or singular[1] < 1e-3 * max(singular[0], 1e-12):
+        return fallback
+    normal = vt[2]
+    facing = float(normal @ ray)
+    if abs(facing) < 0.2:  # within about 12 degrees of edge-on
+        return fallback
+    hit = ray * float(normal @ centre) / facing
+    spread = float(np.max(np.linalg.norm(points_cam - centre, axis=1)))
+    return hit if np.linalg.norm(hit - centre) <= 2.0 * spread else fallback
 
 
 def angle_to_axis_deg(point_base: NDArray[np.float64], cam2base: NDArray[np.float64]) -> tuple[float, float, float]:

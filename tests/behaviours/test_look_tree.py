@@ -76,10 +76,11 @@ def test_look_detects_fixates_and_locates_the_object_nearest_the_table_centre():
     assert finished - gaze_done == LookParams().estimate_frames - 1
     assert read(gaze.GAZE_ERROR) <= GazeParams().tolerance_deg
 
-    # Centred in truth, not just by the tree's own measure, and located within a centimetre.
+    # Centred in truth, not just by the tree's own measure, and located within 1.5 cm: the segmented
+    # region's centroid is good to about 2 px at 320x240, about 6 mm at this range, plus the texture.
     cyclops = robot.stereo.capture().calibration.cyclops2base
     assert angle_to_axis_deg(NEAR_CENTRE, cyclops)[0] < GazeParams().tolerance_deg + 0.5
-    assert np.linalg.norm(read(gaze.POSITION) - NEAR_CENTRE) < 0.01
+    assert np.linalg.norm(read(gaze.POSITION) - NEAR_CENTRE) < 0.015
     assert "log_stereo" in recorder.names() and "log_points" in recorder.names()
 
 
