@@ -1,0 +1,199 @@
+"""Write a short recording with every kind of telemetry, read it back, verify it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import py_trees
+import pytest
+import rerun as rr
+from py_trees.common import Status
+
+from app.telemetry import (
+    ObjectShape,
+    RerunRecorder,
+    read_chunks_by_entity,
+    read_entity_paths,
+    recording_id_for,
+    sanitize_path,
+    verify_recording,
+)
+from behaviours.ports import ImageFeatures, StereoFrame
+from skills.vision.camera import PinholeIntrinsics, StereoCalibration
+
+N_TICKS = 6
+
+
+def _tree() -> py_trees.behaviour.Behaviour:
+    return py_trees.composites.Sequence(
+        "Main Task",
+        memory=True,
+        children=[
+            py_trees.behaviours.StatusQueue("Gaze", queue=[Status.RUNNING, Status.SUCCESS], eventually=Status.SUCCESS),
+            py_trees.behaviours.StatusQueue(
+                "Push/left", queue=[Status.RUNNING, Status.FAILURE], eventually=Status.SUCCESS
+            ),
+            py_trees.behaviours.Success("Done"),
+        ],
+    )
+
+
+def _frame(rng: np.random.Generator, t: float) -> StereoFrame:
+    cal = StereoCalibration(PinholeIntrinsics.from_vertical_fov(320, 240, 50), 0.09, np.eye(4))
+    img = lambda: rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)  # noqa: E731
+    return StereoFrame(t, img(), img(), cal)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory, urdf_path: Path) -> dict:
+    out = tmp_path_factory.mktemp("rec") / "run.rrd"
+    rng = np.random.default_rng(0)
+    root = _tree()
+    shapes = {
+        "red box": ObjectShape.box((0.1, 0.08, 0.06), (1.0, 0.0, 0.0)),
+        "can": ObjectShape.cylinder(0.03, 0.12, (0, 0, 255)),
+    }
+    with RerunRecorder(out, world_name="tabletop", seed=3, jpeg_quality=70) as rec:
+        joints = rec.log_robot_model(urdf_path)
+        for tick in range(N_TICKS):
+            rec.set_time(tick, tick / 30.0)
+            rec.log_robot_state({name: 0.05 * tick for name in joints})
+            box = np.eye(4)
+            box[:3, 3] = (0.6, 0.01 * tick, 0.78)
+            rec.log_objects({"red box": box, "can": np.eye(4)}, shapes if tick == 0 else None)
+            root.tick_once()
+            rec.log_tree(root)
+            rec.log_stereo(_frame(rng, tick / 30.0))
+            rec.log_image_features("left", ImageFeatures(rng.uniform(0, 300, (8, 2)), ["confirmed"] * 4 + ["candidate"] * 4))
+            rec.log_points("points", rng.normal(size=(30, 3)), ["object"] * 30)
+            rec.log_scalar("tick_duration", 0.001 * tick)
+            rec.log_text("run", f"tick {tick}")
+    return {"path": out, "joints": joints, "recorder": rec}
+
+
+def test_close_is_idempotent_and_file_verifies(recording: dict) -> None:
+    rec: RerunRecorder = recording["recorder"]
+    assert rec.closed
+    rec.close()
+    rec.log_scalar("after_close", 1.0)  # a no-op, not an error
+    ok, output = verify_recording(recording["path"])
+    assert ok, output
+
+
+def test_entity_paths(recording: dict) -> None:
+    paths = read_entity_paths(recording["path"])
+    for expected in (
+        "/bt/graph",
+        "/bt/status/Main_Task",
+        "/bt/status/Gaze",
+        "/bt/status/Push_left",
+        "/bt/status/Done",
+        "/log/bt",
+        "/log/run",
+        "/camera/left/image",
+        "/camera/right/image",
+        "/camera/left/features",
+        "/world/camera/left",
+        "/world/camera/right",
+        "/world/objects/red_box",
+        "/world/objects/can",
+        "/world/points",
+        "/world/robot/joints",
+        "/metrics/joints/position",
+        "/metrics/tick_duration",
+    ):
+        assert expected in paths, f"{expected} missing from {sorted(paths)}"
+    assert any(p.startswith("/world/robot/") and "visual_geometries" in p for p in paths)
+
+
+def _column(chunks: list, suffix: str) -> list:
+    values: list = []
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n.endswith(suffix)]
+        assert names, f"no column ending in {suffix!r} in {batch.schema.names}"
+        values.extend(batch.column(names[0]).to_pylist())
+    return values
+
+
+def test_joint_transforms_change_over_ticks(recording: dict) -> None:
+    chunks = [c for c in read_chunks_by_entity(recording["path"])["/world/robot/joints"] if not c.is_static]
+    child = [v[0] for v in _column(chunks, "child_frame")]
+    quats = [tuple(v[0]) for v in _column(chunks, "quaternion")]
+    trans = [tuple(v[0]) for v in _column(chunks, "translation")]
+    assert len(child) == N_TICKS * len(recording["joints"])
+    per_frame: dict[str, set] = {}
+    for frame, q, t in zip(child, quats, trans):
+        per_frame.setdefault(frame, set()).add((q, t))
+    # every moving joint got a distinct transform at every tick
+    assert all(len(v) == N_TICKS for v in per_frame.values()), {k: len(v) for k, v in per_frame.items()}
+
+
+def test_robot_root_attached_to_world(recording: dict) -> None:
+    chunks = read_chunks_by_entity(recording["path"])["/world/robot/root"]
+    assert _column(chunks, "parent_frame") == [["tf#/world/robot"]]
+
+
+def test_status_lanes_and_transitions(recording: dict) -> None:
+    by_entity = read_chunks_by_entity(recording["path"])
+    gaze = _column([c for c in by_entity["/bt/status/Gaze"] if not c.is_static], "state")
+    assert [s for row in gaze for s in row] == ["RUNNING", "SUCCESS"]
+    lines = [s for row in _column(by_entity["/log/bt"], "text") for s in row]
+    assert "tick 0: Gaze INVALID -> RUNNING" in lines
+    assert "tick 1: Gaze RUNNING -> SUCCESS" in lines
+    assert any("Push/left RUNNING -> FAILURE" in line for line in lines)
+    config = [c for c in by_entity["/bt/status/Gaze"] if c.is_static]
+    assert _column(config, "values") == [["SUCCESS", "FAILURE", "RUNNING", "INVALID"]]
+    # the graph is re-logged only when a status changed, with explicit positions
+    graph = by_entity["/bt/graph"]
+    positions = _column(graph, "positions")
+    assert 1 <= len(positions) <= N_TICKS
+    assert all(len(p) == 4 for p in positions)
+
+
+def test_objects_static_geometry_and_moving_pose(recording: dict) -> None:
+    chunks = read_chunks_by_entity(recording["path"])["/world/objects/red_box"]
+    assert any(c.is_static for c in chunks)
+    temporal = [c for c in chunks if not c.is_static]
+    assert len(_column(temporal, "translation")) == N_TICKS
+    can = [c for c in read_chunks_by_entity(recording["path"])["/world/objects/can"] if not c.is_static]
+    assert len(_column(can, "translation")) == 1  # unchanged poses are not re-logged
+
+
+def test_images_are_jpeg(recording: dict) -> None:
+    chunks = read_chunks_by_entity(recording["path"])["/camera/left/image"]
+    media = _column(chunks, "media_type")
+    assert media and all(m == ["image/jpeg"] for m in media)
+
+
+def test_deterministic_recording_id() -> None:
+    assert recording_id_for("tabletop", 3) == recording_id_for("tabletop", 3)
+    assert recording_id_for("tabletop", 3) != recording_id_for("tabletop", 4)
+
+
+def test_sanitize_path() -> None:
+    assert sanitize_path("/hypotheses/0") == "hypotheses/0"
+    assert sanitize_path("Push left (arm)") == "Push_left_arm"
+    with pytest.raises(ValueError):
+        sanitize_path("//")
+
+
+def test_exception_in_with_block_leaves_valid_file(tmp_path: Path) -> None:
+    out = tmp_path / "boom.rrd"
+    with pytest.raises(RuntimeError):
+        with RerunRecorder(out) as rec:
+            for tick in range(3):
+                rec.set_time(tick, tick / 30.0)
+                rec.log_scalar("x", tick)
+            raise RuntimeError("boom")
+    ok, output = verify_recording(out)
+    assert ok, output
+    assert "/log/run" in read_entity_paths(out)  # the abort is logged
+
+
+def test_uses_no_global_recording(tmp_path: Path) -> None:
+    with RerunRecorder(tmp_path / "a.rrd") as rec:
+        rec.log_scalar("x", 1.0)
+        assert rr.get_global_data_recording() is None
+        assert rr.get_thread_local_data_recording() is None
