@@ -1,0 +1,53 @@
+"""``xperience bench STUDY``: run a study, print a table, write JSON (atomically).
+
+Speed and accuracy targets live here, not in unit tests: these machines are noisy, so a study
+compares its candidates side by side in one run and reports the machine it ran on.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from app.runner import write_json_atomic
+from app.world import WORLDS_DIR
+
+
+def _sim_study() -> dict[str, Any]:
+    from app.bench_sim import run_sim_benchmark
+
+    return run_sim_benchmark(WORLDS_DIR / "tabletop.toml")
+
+
+STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
+    "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),
+}
+
+
+def run_benchmark(study: str, json_path: Path | None = None) -> int:
+    """Run ``study``, print its figures as a table and write them to ``json_path``."""
+    from rich.console import Console
+    from rich.table import Table
+
+    description, function = STUDIES[study]
+    console = Console()
+    console.print(f"[bold]bench {study}[/bold]: {description}")
+    started = time.perf_counter()
+    figures = function()
+    result = {
+        "study": study,
+        "figures": figures,
+        "wall_s": round(time.perf_counter() - started, 2),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+    }
+    table = Table("figure", "value")
+    for key, value in figures.items():
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    path = json_path if json_path is not None else Path("recordings") / f"bench_{study}.json"
+    write_json_atomic(path, result)
+    console.print(f"wrote {path}")
+    return 0

@@ -1,0 +1,154 @@
+"""The ``xperience`` command line.
+
+    xperience run WORLD [--out PATH] [--seed N] [--max-sim-s S]
+    xperience validate WORLD
+    xperience tree TASK [--dot]
+    xperience worlds
+    xperience bench sim [--json PATH]
+
+Bad input (a malformed world file, an out-of-range option) prints one ``error: ...`` line on
+standard error and exits with status 2, having written nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, like every other bad input
+        self.exit(EXIT_USAGE, f"error: {message} (see '{self.prog} --help')\n")
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from app.runner import run_world
+
+    console = _stderr_console()
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
+    ) as bar:
+        task = bar.add_task(Path(args.world).stem, total=None)
+
+        def progress(sim_s: float, limit_s: float) -> None:
+            bar.update(task, completed=sim_s, total=limit_s)
+
+        result = run_world(args.world, args.out, args.seed, args.max_sim_s, progress)
+    summary = result.summary
+    figures = {k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording"}}
+    print(json.dumps(figures, sort_keys=True))
+    print(
+        f"{summary['status']}: task {summary['task']} on {summary['world']} in {summary['sim_s']:.2f} s simulated "
+        f"({summary['wall_s']:.1f} s wall); recording {result.recording} "
+        f"(open it with: .venv/bin/rerun {result.recording}); summary {result.summary_path}"
+    )
+    return EXIT_OK if summary["status"] == "SUCCESS" else EXIT_FAILED
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from app.world import load_world
+
+    world = load_world(args.world)
+    print(f"ok: {args.world}: task {world.task.name}, {len(world.objects)} objects, seed {world.seed}")
+    return EXIT_OK
+
+
+def cmd_tree(args: argparse.Namespace) -> int:
+    import py_trees
+
+    from behaviours.trees import TaskContext, create_tree
+
+    root = create_tree(args.task, TaskContext())
+    if args.dot:
+        print(py_trees.display.dot_tree(root).to_string())
+    else:
+        print(py_trees.display.unicode_tree(root))
+    return EXIT_OK
+
+
+def cmd_worlds(args: argparse.Namespace) -> int:
+    from app.world import shipped_worlds
+
+    for path, description in shipped_worlds():
+        print(f"{path.stem:<24} {description}")
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from app.bench import run_benchmark
+
+    return run_benchmark(args.study, args.json)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from behaviours.trees import TREE_FACTORIES
+
+    parser = _Parser(
+        prog="xperience",
+        description="Simulated Xperience robot (D4.1.1): run world files under a behaviour tree, recorded to Rerun.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    run = commands.add_parser("run", help="run a world file and write a Rerun recording", description=cmd_run.__doc__)
+    run.add_argument("world", metavar="WORLD", help="world file (worlds/*.toml)")
+    run.add_argument("--out", metavar="PATH", help="recording path (default: recordings/<world>.rrd)")
+    run.add_argument("--seed", type=int, metavar="N", help="override the world's seed")
+    run.add_argument("--max-sim-s", type=float, metavar="S", help="override the simulated-time limit, s")
+    run.set_defaults(handler=cmd_run)
+
+    validate = commands.add_parser("validate", help="check a world file and exit")
+    validate.add_argument("world", metavar="WORLD")
+    validate.set_defaults(handler=cmd_validate)
+
+    tree = commands.add_parser("tree", help="print a task's behaviour tree (no simulator)")
+    tree.add_argument("task", metavar="TASK", choices=sorted(TREE_FACTORIES), help=", ".join(sorted(TREE_FACTORIES)))
+    tree.add_argument("--dot", action="store_true", help="print Graphviz dot instead of text")
+    tree.set_defaults(handler=cmd_tree)
+
+    worlds = commands.add_parser("worlds", help="list the shipped worlds")
+    worlds.set_defaults(handler=cmd_worlds)
+
+    bench = commands.add_parser("bench", help="run a benchmark, print a table and write JSON")
+    bench.add_argument("study", metavar="STUDY", choices=["sim"], help="sim: physics, control and rendering speed")
+    bench.add_argument("--json", metavar="PATH", type=Path, help="where to write the results (default: recordings/bench_<study>.json)")
+    bench.set_defaults(handler=cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from app.world import WorldFileError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except (WorldFileError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted: the recording was closed and verifies", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
