@@ -1,0 +1,11 @@
+"""PyBullet adapter: the only package that imports pybullet.
+
+- :func:`build_simulation` / :class:`Simulation`: scene + robot ports + ground truth, stepped by ``advance``.
+- ``Simulation.robot`` implements :class:`behaviours.ports.Robot`.
+- ``Simulation.evaluation`` (:class:`GroundTruth`) is for summaries, the recorder and tests only.
+"""
+
+from app.sim.evaluation import CaptureGroundTruth, GroundTruth, ObjectPose, ObjectShape
+from app.sim.simulation import Simulation, build_simulation
+
+__all__ = ["Simulation", "build_simulation", "GroundTruth", "ObjectPose", "ObjectShape", "CaptureGroundTruth"]

@@ -1,0 +1,342 @@
+"""The robot adapter: :mod:`behaviours.ports` ``Robot``, ``Arm``, ``Head``, ``StereoCamera``, ``Clock`` on PyBullet.
+
+Ground truth (segmentation, depth, true poses) is kept out of these classes' public API; the
+stereo camera hands its extra render outputs to :class:`app.sim.evaluation.GroundTruth` through a
+private record.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import pybullet as pb
+from numpy.typing import NDArray
+
+from app.sim.kinematics import UrdfKinematics
+from app.sim.scene import RobotModel
+from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
+from app.world import StereoRig, WristSensor
+from behaviours.ports import ArmSide, JointState, StereoFrame
+from skills.control.dynamics import Controller
+from skills.params import HeadParams
+from skills.vision.camera import PinholeIntrinsics, StereoCalibration
+
+GRIPPER_FORCE_N = 20.0
+#: Camera axes (x right, y down, z forward) in the camera-mount frame (x forward, y left, z up).
+CV_IN_MOUNT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+#: Pixel offset of TinyRenderer relative to the ideal pinhole with the principal point at the
+#: image centre, measured by projecting sphere centres (tests/sim/test_stereo.py re-measures it).
+RENDER_OFFSET_U_PX = 0.0
+RENDER_OFFSET_V_PX = -1.0
+
+
+class BodyState:
+    """Joint positions and velocities of every movable joint, read once per physics step."""
+
+    def __init__(self, client: int, model: RobotModel) -> None:
+        self.client = client
+        self.model = model
+        self._indices = model.movable_indices
+        self._position: NDArray[np.float64] | None = None
+        self._velocity: NDArray[np.float64] | None = None
+        self.dof = {name: k for k, name in enumerate(model.movable)}
+
+    def invalidate(self) -> None:
+        self._position = None
+
+    def _read(self) -> None:
+        states = pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)
+        self._position = np.array([s[0] for s in states])
+        self._velocity = np.array([s[1] for s in states])
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        if self._position is None:
+            self._read()
+        return self._position  # type: ignore[return-value]
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        if self._position is None:
+            self._read()
+        return self._velocity  # type: ignore[return-value]
+
+    def positions_by_name(self) -> dict[str, float]:
+        return dict(zip(self.model.movable, self.position.tolist()))
+
+
+class SimArmDynamics:
+    """``ArmDynamics`` of one arm from PyBullet's inverse dynamics of the whole body.
+
+    The other joints stay at their current positions with zero velocity and acceleration.
+    Plain lists only (FACTS: numpy arrays segfault these calls).
+    """
+
+    def __init__(self, state: BodyState, dofs: list[int]) -> None:
+        self._state = state
+        self._dofs = np.asarray(dofs)
+        self._zeros = np.zeros(len(state.model.movable))
+
+    @property
+    def n_joints(self) -> int:
+        return len(self._dofs)
+
+    def inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], qdd: NDArray[np.float64]) -> NDArray[np.float64]:
+        position = self._state.position.copy()
+        velocity = self._zeros.copy()
+        acceleration = self._zeros.copy()
+        position[self._dofs] = q
+        velocity[self._dofs] = qd
+        acceleration[self._dofs] = qdd
+        torque = pb.calculateInverseDynamics(
+            self._state.model.body, position.tolist(), velocity.tolist(), acceleration.tolist(),
+            physicsClientId=self._state.client,
+        )
+        return np.asarray(torque)[self._dofs]
+
+    def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        position = self._state.position.copy()
+        position[self._dofs] = q
+        full = np.asarray(pb.calculateMassMatrix(self._state.model.body, position.tolist(), physicsClientId=self._state.client))
+        return full[np.ix_(self._dofs, self._dofs)]
+
+
+class SimArm:
+    """One torque-controlled iiwa arm with its wrist F/T sensor and two-finger gripper."""
+
+    def __init__(self, side: ArmSide, state: BodyState, kinematics: UrdfKinematics, wrist: WristSensor,
+                 rng: np.random.Generator) -> None:
+        self._side = side
+        self._state = state
+        self._kinematics = kinematics
+        self._client = state.client
+        self._body = state.model.body
+        self._names = arm_joint_names(side.value)
+        self._dofs = [state.dof[name] for name in self._names]
+        self._joint_indices = [state.model.joint_index[name] for name in self._names]
+        self._fingers = [state.model.joint_index[name] for name in finger_joint_names(side.value)]
+        self._wrist_joint = state.model.joint_index[f"{side.value}_wrist_ft"]
+        self._dynamics = SimArmDynamics(state, self._dofs)
+        self._controller: Controller | None = None
+        self._torque = np.zeros(len(self._names))
+        self._wrist = wrist
+        self._force_bias = np.asarray(wrist.force_bias, dtype=float)
+        self._torque_bias = np.asarray(wrist.torque_bias, dtype=float)
+        self._rng = rng
+        # Switch the default velocity motors off, or torque control does nothing (FACTS).
+        pb.setJointMotorControlArray(self._body, self._joint_indices, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * len(self._names), physicsClientId=self._client)
+        pb.enableJointForceTorqueSensor(self._body, self._wrist_joint, True, physicsClientId=self._client)
+        self.set_gripper(2 * FINGER_TRAVEL)
+
+    # --- ports.Arm ---------------------------------------------------------------------------
+    @property
+    def side(self) -> ArmSide:
+        return self._side
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def dynamics(self) -> SimArmDynamics:
+        return self._dynamics
+
+    @property
+    def controller(self) -> Controller | None:
+        return self._controller
+
+    def joint_state(self) -> JointState:
+        return JointState(self._state.position[self._dofs].copy(), self._state.velocity[self._dofs].copy(), self._torque.copy())
+
+    def set_controller(self, controller: Controller) -> None:
+        self._controller = controller
+
+    def hand2base(self) -> NDArray[np.float64]:
+        """Pose of the palm's outer face (link ``<side>_palm``, z along the approach direction)."""
+        return self._kinematics.link_pose(f"{self._side.value}_palm", self._state.positions_by_name())
+
+    def wrist2base(self) -> NDArray[np.float64]:
+        """Pose of the F/T sensor frame (link ``<side>_hand`` at the flange)."""
+        return self._kinematics.link_pose(f"{self._side.value}_hand", self._state.positions_by_name())
+
+    def true_wrist_wrench(self) -> NDArray[np.float64]:
+        """The exact wrench the arm exerts on the hand in the wrist frame (force N, moment N m about the flange)."""
+        reaction = pb.getJointState(self._body, self._wrist_joint, physicsClientId=self._client)[2]
+        # PyBullet reports the reaction on the parent; the arm's action on the hand is its negative.
+        return -np.asarray(reaction, dtype=float)
+
+    def wrist_wrench(self) -> NDArray[np.float64]:
+        wrench = self.true_wrist_wrench()
+        wrench[:3] += self._force_bias + self._rng.normal(0.0, 1.0, 3) * self._wrist.force_noise_std
+        wrench[3:] += self._torque_bias + self._rng.normal(0.0, 1.0, 3) * self._wrist.torque_noise_std
+        return wrench
+
+    def set_gripper(self, opening_m: float) -> None:
+        half = float(np.clip(opening_m, 0.0, 2 * FINGER_TRAVEL)) / 2.0
+        pb.setJointMotorControlArray(self._body, self._fingers, pb.POSITION_CONTROL, targetPositions=[half, half],
+                                     forces=[GRIPPER_FORCE_N] * 2, physicsClientId=self._client)
+
+    # --- stepping -------------------------------------------------------------------------------
+    def apply_controller(self, dt: float) -> None:
+        """Run the active controller on the current state and command its torques for one step."""
+        if self._controller is None:
+            return
+        torque = np.asarray(self._controller.step(self.joint_state(), dt), dtype=float)
+        self._torque = torque
+        pb.setJointMotorControlArray(self._body, self._joint_indices, pb.TORQUE_CONTROL, forces=torque.tolist(),
+                                     physicsClientId=self._client)
+
+
+class SimHead:
+    """The position-servoed pan/tilt head."""
+
+    def __init__(self, state: BodyState, params: HeadParams) -> None:
+        self._state = state
+        self._params = params
+        model = state.model
+        self._joints = [model.joint_index["head_pan"], model.joint_index["head_tilt"]]
+        self._dofs = [state.dof["head_pan"], state.dof["head_tilt"]]
+        limits = []
+        for j in self._joints:
+            info = pb.getJointInfo(model.body, j, physicsClientId=state.client)
+            limits.append((float(info[8]), float(info[9])))
+        self._limits = (limits[0], limits[1])
+        self._command = np.zeros(2)
+
+    def joint_state(self) -> JointState:
+        return JointState(self._state.position[self._dofs].copy(), self._state.velocity[self._dofs].copy(), np.zeros(2))
+
+    def limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        return self._limits
+
+    def target(self) -> NDArray[np.float64]:
+        return self._command.copy()
+
+    def set_target(self, pan_rad: float, tilt_rad: float) -> None:
+        pan = float(np.clip(pan_rad, *self._limits[0]))
+        tilt = float(np.clip(tilt_rad, *self._limits[1]))
+        self._command = np.array([pan, tilt])
+        for joint, value in zip(self._joints, (pan, tilt)):
+            pb.setJointMotorControl2(self._state.model.body, joint, pb.POSITION_CONTROL, targetPosition=value,
+                                     force=self._params.max_force_nm, maxVelocity=self._params.max_velocity_rad_s,
+                                     physicsClientId=self._state.client)
+
+
+class SimClock:
+    def __init__(self, control_hz: float) -> None:
+        self.dt = 1.0 / control_hz
+        self.steps = 0
+
+    def now_s(self) -> float:
+        return self.steps * self.dt
+
+
+@dataclass(frozen=True)
+class CaptureTruth:
+    """What the renderer knows about one stereo capture (for :class:`GroundTruth`, never for behaviours)."""
+
+    stamp_s: float
+    left2base: NDArray[np.float64]
+    right2base: NDArray[np.float64]
+    segmentation_left: NDArray[np.int32]  # body id per pixel, -1 where nothing was drawn
+    segmentation_right: NDArray[np.int32]
+    depth_left: NDArray[np.float64]  # metres along the optical axis
+    depth_right: NDArray[np.float64]
+
+
+def sim_intrinsics(rig: StereoRig) -> PinholeIntrinsics:
+    """Intrinsics matching TinyRenderer's output for the rig (principal point corrected by the render offset)."""
+    ideal = PinholeIntrinsics.from_vertical_fov(rig.width_px, rig.height_px, rig.fovy_deg)
+    return PinholeIntrinsics(ideal.width, ideal.height, ideal.fx, ideal.fy,
+                             ideal.cx + RENDER_OFFSET_U_PX, ideal.cy + RENDER_OFFSET_V_PX)
+
+
+class SimStereo:
+    """The head's rectified stereo pair rendered by TinyRenderer."""
+
+    def __init__(self, state: BodyState, kinematics: UrdfKinematics, rig: StereoRig, clock: SimClock,
+                 rng: np.random.Generator) -> None:
+        self._state = state
+        self._kinematics = kinematics
+        self._rig = rig
+        self._clock = clock
+        self._rng = rng
+        self.intrinsics = sim_intrinsics(rig)
+        self._projection = pb.computeProjectionMatrixFOV(rig.fovy_deg, rig.width_px / rig.height_px, rig.near, rig.far,
+                                                         physicsClientId=state.client)
+        self.last_truth: CaptureTruth | None = None
+
+    def camera_poses(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(left2base, right2base) in the OpenCV camera convention, from the head's joint state."""
+        positions = self._state.positions_by_name()
+        mount = self._kinematics.link_pose("head_camera_mount", {k: positions[k] for k in ("head_pan", "head_tilt")})
+        offset = np.eye(4)
+        offset[:3, :3] = CV_IN_MOUNT
+        offset[1, 3] = self._rig.baseline / 2.0
+        left = mount @ offset
+        right = left.copy()
+        right[:3, 3] += left[:3, 0] * self._rig.baseline
+        return left, right
+
+    def calibration(self) -> StereoCalibration:
+        return StereoCalibration(self.intrinsics, self._rig.baseline, self.camera_poses()[0])
+
+    def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        gl2base = cam2base @ np.diag([1.0, -1.0, -1.0, 1.0])
+        view = np.linalg.inv(gl2base)
+        rig = self._rig
+        _, _, rgba, zbuffer, segmentation = pb.getCameraImage(
+            rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection,
+            renderer=pb.ER_TINY_RENDERER, physicsClientId=self._state.client,
+        )
+        shape = (rig.height_px, rig.width_px)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(shape + (4,))[:, :, :3]
+        zbuffer = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
+        depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * zbuffer)
+        return rgb, depth, np.asarray(segmentation, dtype=np.int32).reshape(shape)
+
+    def _noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
+        std = self._rig.pixel_noise_std
+        if std <= 0:
+            return np.ascontiguousarray(rgb)
+        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
+        return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
+
+    def capture(self) -> StereoFrame:
+        left2base, right2base = self.camera_poses()
+        rgb_l, depth_l, seg_l = self._render(left2base)
+        rgb_r, depth_r, seg_r = self._render(right2base)
+        stamp = self._clock.now_s()
+        self.last_truth = CaptureTruth(stamp, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
+        calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
+        return StereoFrame(stamp, self._noisy(rgb_l), self._noisy(rgb_r), calibration)
+
+
+class SimRobot:
+    """``behaviours.ports.Robot`` on PyBullet."""
+
+    def __init__(self, arms: Mapping[ArmSide, SimArm], head: SimHead, stereo: SimStereo, clock: SimClock) -> None:
+        self._arms = dict(arms)
+        self._head = head
+        self._stereo = stereo
+        self._clock = clock
+
+    @property
+    def arms(self) -> Mapping[ArmSide, SimArm]:
+        return self._arms
+
+    @property
+    def head(self) -> SimHead:
+        return self._head
+
+    @property
+    def stereo(self) -> SimStereo:
+        return self._stereo
+
+    @property
+    def clock(self) -> SimClock:
+        return self._clock
+
