@@ -27,9 +27,10 @@ GRIPPER_FORCE_N = 20.0
 #: Camera axes (x right, y down, z forward) in the camera-mount frame (x forward, y left, z up).
 CV_IN_MOUNT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 #: Pixel offset of TinyRenderer relative to the ideal pinhole with the principal point at the
-#: image centre, measured by projecting sphere centres (tests/sim/test_stereo.py re-measures it).
-RENDER_OFFSET_U_PX = 0.0
-RENDER_OFFSET_V_PX = -1.0
+#: image centre ((w-1)/2, (h-1)/2), measured from the centroids of rendered spheres at 320x240 and
+#: 640x480 (tests/sim/test_stereo.py re-measures it): TinyRenderer samples pixels at their corners.
+RENDER_OFFSET_U_PX = 0.5
+RENDER_OFFSET_V_PX = -0.5
 
 
 class BodyState:
@@ -165,8 +166,10 @@ class SimArm:
     def true_wrist_wrench(self) -> NDArray[np.float64]:
         """The exact wrench the arm exerts on the hand in the wrist frame (force N, moment N m about the flange)."""
         reaction = pb.getJointState(self._body, self._wrist_joint, physicsClientId=self._client)[2]
-        # PyBullet reports the reaction on the parent; the arm's action on the hand is its negative.
-        return -np.asarray(reaction, dtype=float)
+        # With JOINT_FEEDBACK_IN_JOINT_FRAME PyBullet reports the wrench the parent (link 7) applies to
+        # the child (the hand) in the joint (= hand) frame, moments about the joint (checked against
+        # the hand's weight at several wrist orientations in tests/sim/test_wrist.py).
+        return np.asarray(reaction, dtype=float)
 
     def wrist_wrench(self) -> NDArray[np.float64]:
         wrench = self.true_wrist_wrench()

@@ -1,0 +1,75 @@
+import time
+
+import numpy as np
+import pytest
+
+from app.sim import build_simulation
+from behaviours.ports import ArmSide
+from skills.control.computed_torque import ComputedTorqueController, HoldPosture, JointSetpoint
+
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
+
+pytestmark = pytest.mark.sim
+
+
+class Sinusoid:
+    def __init__(self, centre, amplitude, period_s):
+        self.centre, self.amplitude, self.w = np.asarray(centre), np.asarray(amplitude), 2 * np.pi / period_s
+
+    def sample(self, t):
+        s, c = np.sin(self.w * t), np.cos(self.w * t)
+        # Starts at rest-velocity mismatch-free: position centre + A (1 - cos)
+        return JointSetpoint(self.centre + self.amplitude * (1 - c), self.amplitude * self.w * s,
+                             self.amplitude * self.w**2 * c)
+
+
+def test_computed_torque_tracks_a_sinusoid_on_both_arms():
+    world = make_world()
+    with build_simulation(world, TABLETOP) as sim:
+        refs = {}
+        for side, home in ((ArmSide.LEFT, HOME_LEFT), (ArmSide.RIGHT, HOME_RIGHT)):
+            arm = sim.robot.arms[side]
+            refs[side] = Sinusoid(home, np.full(7, 0.15), 1.0)
+            arm.set_controller(ComputedTorqueController(arm.dynamics, refs[side], world.params.control))
+        errors = {side: [] for side in refs}
+        for _ in range(1500):
+            sim.step()
+            for side, arm in sim.robot.arms.items():
+                errors[side].append(refs[side].sample(sim.time_s).position - arm.joint_state().position)
+        for side, e in errors.items():
+            rms = float(np.sqrt(np.mean(np.square(e))))
+            # Measured ~1e-4 rad (FACTS); the bound leaves a factor of ~10.
+            assert rms < 2e-3, (side, rms)
+        assert np.abs(sim.robot.arms[ArmSide.LEFT].joint_state().effort).max() > 0
+
+
+def test_hold_posture_under_gravity_barely_drifts():
+    world = make_world()
+    with build_simulation(world, TABLETOP) as sim:
+        for side, home in ((ArmSide.LEFT, HOME_LEFT), (ArmSide.RIGHT, HOME_RIGHT)):
+            arm = sim.robot.arms[side]
+            arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home), world.params.control))
+        hand0 = sim.robot.arms[ArmSide.LEFT].hand2base()
+        sim.advance(2.0)
+        assert sim.time_s == pytest.approx(2.0)
+        for side, home in ((ArmSide.LEFT, HOME_LEFT), (ArmSide.RIGHT, HOME_RIGHT)):
+            assert np.abs(sim.robot.arms[side].joint_state().position - home).max() < 1e-4
+        assert np.linalg.norm(sim.robot.arms[ArmSide.LEFT].hand2base()[:3, 3] - hand0[:3, 3]) < 1e-4
+
+
+def test_head_servo_reaches_and_clips_targets():
+    with build_simulation(make_world(), TABLETOP) as sim:
+        head = sim.robot.head
+        (pan_lo, pan_hi), (tilt_lo, tilt_hi) = head.limits()
+        head.set_target(0.3, 0.5)
+        sim.advance(1.0)
+        assert np.allclose(head.joint_state().position, [0.3, 0.5], atol=5e-3)
+        head.set_target(10.0, -10.0)
+        assert np.allclose(head.target(), [pan_hi, tilt_lo])
+
+
+def test_advance_rounds_to_whole_steps():
+    with build_simulation(make_world(), TABLETOP) as sim:
+        for _ in range(30):
+            sim.advance(1 / 30)
+        assert sim.clock.steps == 1000
