@@ -17,7 +17,7 @@ import pybullet as pb
 from app.sim.textures import make_texture, texture_seed
 from app.world import BoxObject, CylinderObject, World
 
-FLOOR_HALF_EXTENT_M = 5.0
+FLOOR_HALF_EXTENT_M = 2.5
 FLOOR_THICKNESS_M = 0.02
 TABLE_LEG_SIDE_M = 0.04
 

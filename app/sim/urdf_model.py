@@ -210,3 +210,8 @@ def write_robot_urdf(path: Path = ROBOT_URDF) -> Path:
 
 if __name__ == "__main__":
     print(write_robot_urdf())
+
+#: Home postures that suit these mounts (rad): palms down about 26 cm above a 0.72 m table at
+#: (0.42, +-0.34), elbows out and up, clear of the cameras' view of the table centre.
+RECOMMENDED_HOME_LEFT = (-0.94, 1.56, 0.76, -1.77, 0.92, 1.68, 0.0)
+RECOMMENDED_HOME_RIGHT = (0.94, 1.56, -0.76, -1.77, -0.92, 1.68, 0.0)

@@ -6,13 +6,14 @@ from pathlib import Path
 from typing import Any
 
 
+from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.world import World, parse_world
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLETOP = ROOT / "worlds" / "tabletop.toml"
 #: Home postures for the shipped mounts: palms down 26 cm above the table, elbows out and up.
-HOME_LEFT = [-0.94, 1.56, 0.76, -1.77, 0.92, 1.68, 0.0]
-HOME_RIGHT = [0.94, 1.56, -0.76, -1.77, -0.92, 1.68, 0.0]
+HOME_LEFT = list(RECOMMENDED_HOME_LEFT)
+HOME_RIGHT = list(RECOMMENDED_HOME_RIGHT)
 
 
 def make_world(objects: list[dict[str, Any]] | None = None, **sections: Any) -> World:

@@ -1,0 +1,96 @@
+"""Benchmark of the PyBullet adapter: control-loop rate and stereo capture time."""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.sim import build_simulation
+from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
+from app.world import parse_world
+from behaviours.ports import ArmSide
+from skills.control.computed_torque import ComputedTorqueController, HoldPosture
+
+#: Two objects added to the default world's three, so five rest on the table.
+_EXTRA_OBJECTS = (
+    {"name": "bench_box", "shape": "box", "size": [0.06, 0.06, 0.1], "position": [0.8, 0.1], "mass": 0.2},
+    {"name": "bench_can", "shape": "cylinder", "radius": 0.03, "height": 0.12, "position": [0.8, -0.15], "mass": 0.3},
+)
+
+
+def _world_with_five_objects(world_path: Path, width: int, height: int) -> Any:
+    data = tomllib.loads(Path(world_path).read_text(encoding="utf-8"))
+    objects = list(data.get("objects", []))
+    for extra in _EXTRA_OBJECTS:
+        if len(objects) >= 5:
+            break
+        objects.append(dict(extra))
+    data["objects"] = objects[:5]
+    stereo = dict(data.setdefault("robot", {}).get("stereo", {}))
+    stereo.update(width_px=width, height_px=height)
+    data["robot"]["stereo"] = stereo
+    # The mounts' home postures (hands above the table): arms resting in the table cost ~1 ms per step.
+    data["robot"].setdefault("home_left", list(RECOMMENDED_HOME_LEFT))
+    data["robot"].setdefault("home_right", list(RECOMMENDED_HOME_RIGHT))
+    return parse_world(data, str(world_path))
+
+
+def _stereo_ms(world_path: Path, width: int, height: int, captures: int) -> float:
+    world = _world_with_five_objects(world_path, width, height)
+    with build_simulation(world, world_path) as sim:
+        sim.robot.stereo.capture()  # warm-up (texture upload)
+        times = []
+        for _ in range(captures):
+            start = time.perf_counter()
+            sim.robot.stereo.capture()
+            times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e3)
+
+
+def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, float]:
+    """Measure the adapter on ``world_path`` made up to five objects.
+
+    Returns
+    -------
+    dict
+        ``steps_per_s`` (physics + both arms' computed-torque control, wall clock),
+        ``realtime_factor`` (simulated s per wall s at the world's control rate, 1 kHz by default),
+        ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
+        ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
+        cameras, at 320x240 and 640x480), ``objects``.
+    """
+    world_path = Path(world_path)
+    world = _world_with_five_objects(world_path, 320, 240)
+    with build_simulation(world, world_path) as sim:
+        for side, arm in sim.robot.arms.items():
+            home = world.robot.home_left if side is ArmSide.LEFT else world.robot.home_right
+            arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(np.array(home)), world.params.control))
+        sim.advance(0.1)  # settle the objects
+        steps = max(1, int(round(seconds * sim.control_hz)))
+        start = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        wall = time.perf_counter() - start
+        import pybullet as pb  # physics alone, for comparison
+
+        start = time.perf_counter()
+        for _ in range(steps):
+            pb.stepSimulation(physicsClientId=sim.client)
+        physics_wall = time.perf_counter() - start
+        control_hz = sim.control_hz
+        n_objects = len(world.objects)
+    steps_per_s = steps / wall
+    return {
+        "steps_per_s": steps_per_s,
+        "realtime_factor": steps_per_s / control_hz,
+        "control_hz": control_hz,
+        "step_us": wall / steps * 1e6,
+        "physics_only_steps_per_s": steps / physics_wall,
+        "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
+        "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
+        "objects": float(n_objects),
+    }
