@@ -17,9 +17,13 @@ from behaviours import gaze
 from skills.transforms import invert_transform, transform_points
 
 
+class ObjectPose(Protocol):
+    matrix: NDArray[np.float64]  # obj2base, (4, 4)
+
+
 class ObjectTruth(Protocol):
-    def object_poses(self) -> dict[str, NDArray[np.float64]]:
-        """True object poses ``obj2base`` (4, 4) by name."""
+    def object_poses(self) -> dict[str, ObjectPose]:
+        """True object poses by name."""
         ...
 
 
@@ -48,7 +52,7 @@ def look_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
     """``look``: which object was fixated, whether it is the one nearest the table centre, how well it was located."""
     position = _blackboard_value(gaze.POSITION)
     error_deg = _blackboard_value(gaze.GAZE_ERROR)
-    poses = truth.object_poses()
+    poses = {name: pose.matrix for name, pose in truth.object_poses().items()}
     objects = {obj.name: obj for obj in world.objects}
     centre = np.array(world.table.position)
     nearest_to_centre = min(poses, key=lambda n: np.linalg.norm(poses[n][:2, 3] - centre)) if poses else None

@@ -29,6 +29,7 @@ from app.world import World, load_world
 from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext, create_tree
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
+from skills.vision.segmentation import TableRegion
 
 SUMMARY_SUFFIX = ".summary.json"
 
@@ -92,7 +93,9 @@ def hold_home_posture(sim: Simulation, world: World) -> None:
 def task_context(world: World) -> TaskContext:
     """The scene layout the robot is told about: the tunables and where the table top is."""
     table = world.table
-    return TaskContext(params=world.params, table_centre_base=(table.position[0], table.position[1], table.height))
+    return TaskContext(
+        params=world.params, table=TableRegion((table.position[0], table.position[1], table.height), table.size)
+    )
 
 
 def run_world(
@@ -164,19 +167,26 @@ def run_world(
                 recorder.log_scalar("tick_ms", 1e3 * (time.perf_counter() - tick_started))
                 recorder.log_tree(root)
                 recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
-                recorder.log_objects(sim.evaluation.object_poses(), shapes)
+                recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
                 shapes = {}
                 ticks += 1
                 if progress is not None:
                     progress(sim_s, world.run.max_sim_s)
                 if root.status in (Status.SUCCESS, Status.FAILURE):
                     status = root.status.value
+                    tip = root.tip()
+                    if status == "FAILURE" and tip is not None:
+                        figures["failed_behaviour"] = tip.name
+                        figures["failure_reason"] = tip.feedback_message
                     break
                 if sim_s + tick_s > world.run.max_sim_s + 1e-9:
                     status = "TIMEOUT"
                     break
                 sim.advance(tick_s)
-            figures = task_figures(world, sim.evaluation)
+            figures.update(task_figures(world, sim.evaluation))
+            figures["final_object_poses"] = {
+                name: [float(v) for v in pose.matrix[:3, :].ravel()] for name, pose in sim.evaluation.object_poses().items()
+            }
         except KeyboardInterrupt:
             status, error = "INTERRUPTED", "interrupted by the user (SIGINT)"
             raise

@@ -93,10 +93,10 @@ class WristSensor(_Model):
 class Robot(_Model):
     urdf: str = Field("robots/xperience_upper_body.urdf", description="Robot model, relative to the world file.")
     home_left: Posture = Field(
-        (0.6, 0.9, 0.0, -1.6, 0.0, 0.7, 0.0), description="Initial left-arm joint angles, rad."
+        (-0.94, 1.56, 0.76, -1.77, 0.92, 1.68, 0.0), description="Initial left-arm joint angles, rad (palm down above the table, elbow out)."
     )
     home_right: Posture = Field(
-        (-0.6, 0.9, 0.0, -1.6, 0.0, 0.7, 0.0), description="Initial right-arm joint angles, rad."
+        (0.94, 1.56, -0.76, -1.77, -0.92, 1.68, 0.0), description="Initial right-arm joint angles, rad (mirror of the left)."
     )
     head: Head = Head()
     stereo: StereoRig = StereoRig()
@@ -114,7 +114,7 @@ class Table(_Model):
 
 class Texture(_Model):
     seed: int | None = Field(None, ge=0, description="Texture seed; default derived from the world seed and the object's index.")
-    shapes: int = Field(60, ge=0, le=1000, description="Random ellipses, rectangles and lines drawn on the texture.")
+    shapes: int = Field(220, ge=0, le=2000, description="Random ellipses, rectangles and lines drawn on the texture.")
     text_lines: int = Field(4, ge=0, le=50, description="Lines of random text drawn on the texture.")
 
 

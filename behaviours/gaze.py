@@ -14,11 +14,11 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviours.perception import nearest_sighting, observe
+from behaviours.perception import nearest_sighting, observe, reacquire
 from behaviours.ports import Recorder, Robot
 from skills.control.gaze import gaze_step
 from skills.params import GazeParams, LookParams, SegmentationParams, StereoMatchParams
-from skills.vision.segmentation import angle_to_axis_deg
+from skills.vision.segmentation import TableRegion, angle_to_axis_deg
 
 SIGHTINGS = "/perception/sightings"
 TARGET = "/object/target"
@@ -29,8 +29,9 @@ POSITION = "/object/position"
 class _Perceiving(py_trees.behaviour.Behaviour):
     """A behaviour that sees through the robot's stereo camera; ports arrive in ``setup()``."""
 
-    def __init__(self, name: str, segmentation: SegmentationParams, stereo: StereoMatchParams) -> None:
+    def __init__(self, name: str, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams) -> None:
         super().__init__(name)
+        self.table = table
         self.segmentation = segmentation
         self.stereo = stereo
         self.robot: Robot | None = None
@@ -44,14 +45,52 @@ class _Perceiving(py_trees.behaviour.Behaviour):
             raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
 
     def observe(self):
-        return observe(self.robot, self.recorder, self.segmentation, self.stereo)
+        return observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
+
+
+class GazeAtPoint(py_trees.behaviour.Behaviour):
+    """Turn the head until a known point (e.g. the table centre) is within ``tolerance_deg`` of the optical axis.
+
+    The point's direction comes from the head's encoders through the stereo calibration, so no
+    image is rendered. SUCCESS when centred, FAILURE if the head's limits or ``timeout_s`` stop it.
+    """
+
+    def __init__(self, name: str, point_base: tuple[float, float, float], gaze: GazeParams) -> None:
+        super().__init__(name)
+        self.point_base = np.asarray(point_base, dtype=float)
+        self.gaze = gaze
+        self.robot: Robot | None = None
+        self._start_s = 0.0
+
+    def setup(self, **kwargs) -> None:
+        if "robot" not in kwargs:
+            raise KeyError(f"{self.name}: setup() needs the 'robot' port")
+        self.robot = kwargs["robot"]
+
+    def initialise(self) -> None:
+        self._start_s = self.robot.clock.now_s()
+
+    def update(self) -> Status:
+        cyclops2base = self.robot.stereo.calibration().cyclops2base
+        total, horizontal, vertical = angle_to_axis_deg(self.point_base, cyclops2base)
+        self.feedback_message = f"error {total:.2f} deg"
+        if total <= self.gaze.tolerance_deg:
+            return Status.SUCCESS
+        if self.robot.clock.now_s() - self._start_s > self.gaze.timeout_s:
+            self.feedback_message = f"point not centred within {self.gaze.timeout_s} s"
+            return Status.FAILURE
+        pan, tilt = self.robot.head.joint_state().position
+        self.robot.head.set_target(*gaze_step(pan, tilt, horizontal, vertical, self.gaze, self.robot.head.limits()))
+        return Status.RUNNING
 
 
 class DetectObjects(_Perceiving):
     """Look until any object is seen: SUCCESS with ``/perception/sightings``, FAILURE after ``attempts`` ticks."""
 
-    def __init__(self, name: str, segmentation: SegmentationParams, stereo: StereoMatchParams, attempts: int) -> None:
-        super().__init__(name, segmentation, stereo)
+    def __init__(
+        self, name: str, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams, attempts: int
+    ) -> None:
+        super().__init__(name, table, segmentation, stereo)
         self.attempts = attempts
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(SIGHTINGS, access=Access.WRITE)
@@ -72,18 +111,23 @@ class DetectObjects(_Perceiving):
 
 
 class SelectNearest(py_trees.behaviour.Behaviour):
-    """Choose the sighting nearest a reference point on the table (planar distance) as ``/object/target``."""
+    """Choose the sighting nearest a reference point on the table (planar distance) as ``/object/target``.
 
-    def __init__(self, name: str, reference_base: tuple[float, float, float]) -> None:
+    Sightings of at least ``min_points`` points are preferred: a handful of points is often a
+    fragment of an object that the next frame does not show again.
+    """
+
+    def __init__(self, name: str, reference_base: tuple[float, float, float], min_points: int) -> None:
         super().__init__(name)
         self.reference_base = np.asarray(reference_base, dtype=float)
+        self.min_points = min_points
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(SIGHTINGS, access=Access.READ)
         self.blackboard.register_key(TARGET, access=Access.WRITE)
 
     def update(self) -> Status:
         sightings = self.blackboard.get(SIGHTINGS) if self.blackboard.exists(SIGHTINGS) else []
-        target = nearest_sighting(sightings, self.reference_base, planar=True)
+        target = nearest_sighting(sightings, self.reference_base, planar=True, min_points=self.min_points)
         if target is None:
             self.feedback_message = "no sightings"
             return Status.FAILURE
@@ -95,16 +139,16 @@ class SelectNearest(py_trees.behaviour.Behaviour):
 class GazeAt(_Perceiving):
     """Turn the head until ``/object/target`` is within ``tolerance_deg`` of the optical axis.
 
-    Each tick it captures, re-finds the target (the sighting nearest its last position, within
-    ``track_radius_m``), measures the angle of the target's image centroid from the cyclopean
+    Each tick it captures, re-finds the target (the sighting with a point nearest its last
+    position, within ``track_radius_m``), measures the angle of the target's image centroid from the cyclopean
     optical axis and commands the head. SUCCESS after ``settle_ticks`` centred ticks in a row;
     FAILURE after ``lost_ticks`` ticks without the target or after ``timeout_s``.
     """
 
     def __init__(
-        self, name: str, gaze: GazeParams, segmentation: SegmentationParams, stereo: StereoMatchParams
+        self, name: str, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams
     ) -> None:
-        super().__init__(name, segmentation, stereo)
+        super().__init__(name, table, segmentation, stereo)
         self.gaze = gaze
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(TARGET, access=Access.WRITE)
@@ -127,7 +171,7 @@ class GazeAt(_Perceiving):
             return Status.FAILURE
         observation = self.observe()
         previous = self.blackboard.get(TARGET)
-        target = nearest_sighting(observation.sightings, previous.position_base, self.gaze.track_radius_m)
+        target = reacquire(observation.sightings, previous, self.gaze.track_radius_m)
         if target is None:
             self._lost += 1
             self._centred = 0
@@ -151,16 +195,22 @@ class GazeAt(_Perceiving):
 
 
 class EstimatePosition(_Perceiving):
-    """The median over ``frames`` captures of the target's image centroid at its stereo depth, into ``/object/position``.
+    """The median over ``frames`` captures of the target's stereo points, into ``/object/position``.
 
-    The image centroid of the segmented region marks the centre of the visible surface better than
-    the median of its feature points, which cluster wherever the texture is busiest.
+    The median of the points is robust to the odd mismatch and to a blob that holds two faces of
+    one object; it marks the centre of the visible textured surface.
     """
 
     def __init__(
-        self, name: str, frames: int, gaze: GazeParams, segmentation: SegmentationParams, stereo: StereoMatchParams
+        self,
+        name: str,
+        frames: int,
+        gaze: GazeParams,
+        table: TableRegion,
+        segmentation: SegmentationParams,
+        stereo: StereoMatchParams,
     ) -> None:
-        super().__init__(name, segmentation, stereo)
+        super().__init__(name, table, segmentation, stereo)
         self.frames = frames
         self.gaze = gaze
         self.blackboard = self.attach_blackboard_client(name)
@@ -178,15 +228,13 @@ class EstimatePosition(_Perceiving):
             self.feedback_message = "no target chosen"
             return Status.FAILURE
         observation = self.observe()
-        target = nearest_sighting(
-            observation.sightings, self.blackboard.get(TARGET).position_base, self.gaze.track_radius_m
-        )
+        target = reacquire(observation.sightings, self.blackboard.get(TARGET), self.gaze.track_radius_m)
         if target is None:
             self._misses += 1
             self.feedback_message = f"target not seen ({self._misses}/{self.gaze.lost_ticks})"
             return Status.FAILURE if self._misses >= self.gaze.lost_ticks else Status.RUNNING
         self.blackboard.set(TARGET, target)
-        self._positions.append(target.centroid_base)
+        self._positions.append(target.position_base)
         self.recorder.log_points("object/target", target.points_base)
         if len(self._positions) < self.frames:
             self.feedback_message = f"{len(self._positions)}/{self.frames} frames"
@@ -199,20 +247,21 @@ class EstimatePosition(_Perceiving):
 
 def create_look_subtree(
     name: str,
-    reference_base: tuple[float, float, float],
+    table: TableRegion,
     look: LookParams,
     gaze: GazeParams,
     segmentation: SegmentationParams,
     stereo: StereoMatchParams,
 ) -> py_trees.behaviour.Behaviour:
-    """Detect → choose the object nearest ``reference_base`` → gaze at it → estimate its position."""
+    """Look at the table centre → detect → choose the object nearest it → gaze at that → estimate its position."""
     return py_trees.composites.Sequence(
         name,
         memory=True,
         children=[
-            DetectObjects("Detect objects", segmentation, stereo, look.detect_attempts),
-            SelectNearest("Choose nearest to table centre", reference_base),
-            GazeAt("Gaze at target", gaze, segmentation, stereo),
-            EstimatePosition("Estimate position", look.estimate_frames, gaze, segmentation, stereo),
+            GazeAtPoint("Look at table centre", table.centre_base, gaze),
+            DetectObjects("Detect objects", table, segmentation, stereo, look.detect_attempts),
+            SelectNearest("Choose nearest to table centre", table.centre_base, look.min_target_points),
+            GazeAt("Gaze at target", gaze, table, segmentation, stereo),
+            EstimatePosition("Estimate position", look.estimate_frames, gaze, table, segmentation, stereo),
         ],
     )

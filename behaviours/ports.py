@@ -130,6 +130,10 @@ class StereoCamera(Protocol):
         """Render both cameras now. Costly (milliseconds): capture once per tick at most."""
         ...
 
+    def calibration(self) -> StereoCalibration:
+        """The pair's calibration at the head's current pose, from its encoders; renders nothing."""
+        ...
+
 
 class Robot(Protocol):
     """Everything a behaviour may sense or command."""

@@ -14,6 +14,7 @@ import py_trees
 
 from behaviours.gaze import create_look_subtree
 from skills.params import Params
+from skills.vision.segmentation import TableRegion
 
 
 @dataclass(frozen=True)
@@ -24,18 +25,18 @@ class TaskContext:
     ----------
     params : Params
         All tunables of the world.
-    table_centre_base : tuple of float
-        Centre of the table top in the base frame (x, y, z), m: the scene layout the robot is told.
+    table : TableRegion
+        Where the table top is: the scene layout the robot is told (objects on it are unknown).
     """
 
     params: Params = field(default_factory=Params)
-    table_centre_base: tuple[float, float, float] = (0.62, 0.0, 0.72)
+    table: TableRegion = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
 
 
 def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     """Task ``look``: find the object nearest the table centre, fixate it within the gaze tolerance, locate it."""
     p = context.params
-    return create_look_subtree("Look", context.table_centre_base, p.look, p.gaze, p.segmentation, p.stereo)
+    return create_look_subtree("Look", context.table, p.look, p.gaze, p.segmentation, p.stereo)
 
 
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {

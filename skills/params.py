@@ -55,7 +55,10 @@ class SegmentationParams(_Params):
     texture_std_threshold: float = Field(
         14.0, gt=0, description="Local grey-level standard deviation above which a pixel is textured."
     )
-    close_px: int = Field(5, ge=1, description="Side of the closing kernel that joins a blob, px.")
+    close_px: int = Field(
+        11, ge=1, description="Side of the closing kernel that fills an object between its texture edges, px."
+    )
+    open_px: int = Field(9, ge=1, description="Side of the opening kernel that removes thin edges (table, arm), px.")
     min_area_frac: float = Field(
         0.0015, gt=0, lt=1, description="Smallest blob kept, as a fraction of the image area."
     )
@@ -64,6 +67,27 @@ class SegmentationParams(_Params):
     )
     min_fill: float = Field(
         0.35, gt=0, le=1, description="Smallest ratio of blob area to its bounding-box area."
+    )
+
+    depth_gap_m: float = Field(
+        0.01, gt=0, description="3-D gap between image neighbours that separates two objects in one blob, m."
+    )
+    slant: float = Field(
+        2.0, ge=0, description="Allowance for slanted surfaces: multiples of the neighbours' pixel offset at their depth."
+    )
+    link_radius_px: float = Field(
+        25.0, gt=0, description="Stereo points this close in the image may be linked into one object, px."
+    )
+    max_link_m: float = Field(
+        0.035, gt=0, description="Image neighbours farther apart than this in 3-D are never linked, m."
+    )
+    min_points: int = Field(4, ge=1, description="Stereo points an object sighting needs.")
+    table_margin_m: float = Field(
+        0.008, ge=0, description="Points closer than this to the table top are the table, m."
+    )
+    max_object_height_m: float = Field(0.4, gt=0, description="Points higher above the table top are not objects, m.")
+    hand_clearance_m: float = Field(
+        0.12, ge=0, description="Points this close to one of the robot's own hands are the hand, m."
     )
 
     @model_validator(mode="after")
@@ -119,7 +143,7 @@ class GazeParams(_Params):
     lost_ticks: int = Field(10, ge=1, description="Consecutive ticks without the target before failing.")
     timeout_s: float = Field(8.0, gt=0, description="Longest a gaze may take, s of simulated time.")
     track_radius_m: float = Field(
-        0.08, gt=0, description="A detection within this distance of the last estimate is the target, m."
+        0.02, gt=0, description="A sighting with a point this close to one of the target's last points is the target, m."
     )
 
 
@@ -128,6 +152,9 @@ class LookParams(_Params):
 
     detect_attempts: int = Field(
         15, ge=1, description="Ticks spent trying to see any object before the task fails."
+    )
+    min_target_points: int = Field(
+        8, ge=1, description="Stereo points a sighting needs to be preferred as the target."
     )
     estimate_frames: int = Field(
         5, ge=1, description="Stereo frames averaged for the final 3-D position estimate."

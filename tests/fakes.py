@@ -122,6 +122,9 @@ class FakeStereo:
         image += self.rng.normal(0.0, self.noise, image.shape)
         return np.clip(image, 0, 255).astype(np.uint8).reshape(k.height, k.width, 3)
 
+    def calibration(self) -> StereoCalibration:
+        return StereoCalibration(self.intrinsics, self.baseline, self.left2base())
+
     def capture(self) -> StereoFrame:
         self.captures += 1
         left2base = self.left2base()

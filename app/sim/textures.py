@@ -49,16 +49,16 @@ def make_texture(
     for _ in range(texture.shapes):
         kind = rng.integers(3)
         centre = (int(rng.integers(size_px)), int(rng.integers(size_px)))
-        thickness = int(rng.choice([-1, -1, 2, 3, 5]))
+        thickness = int(rng.choice([-1, -1, -1, 4, 8]))
         if kind == 0:
-            axes = (int(rng.integers(6, size_px // 8)), int(rng.integers(6, size_px // 8)))
+            axes = (int(rng.integers(12, size_px // 6)), int(rng.integers(12, size_px // 6)))
             cv2.ellipse(image, centre, axes, float(rng.uniform(0, 180)), 0, 360, colour(), thickness, cv2.LINE_AA)
         elif kind == 1:
-            corner = (centre[0] + int(rng.integers(8, size_px // 6)), centre[1] + int(rng.integers(8, size_px // 6)))
+            corner = (centre[0] + int(rng.integers(16, size_px // 4)), centre[1] + int(rng.integers(16, size_px // 4)))
             cv2.rectangle(image, centre, corner, colour(), thickness, cv2.LINE_AA)
         else:
             end = (int(rng.integers(size_px)), int(rng.integers(size_px)))
-            cv2.line(image, centre, end, colour(), int(rng.integers(2, 7)), cv2.LINE_AA)
+            cv2.line(image, centre, end, colour(), int(rng.integers(6, 16)), cv2.LINE_AA)
     for _ in range(texture.text_lines):
         text = "".join(rng.choice(list(_LETTERS), int(rng.integers(3, 8))))
         origin = (int(rng.integers(0, size_px // 2)), int(rng.integers(size_px // 8, size_px)))

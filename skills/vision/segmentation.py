@@ -1,10 +1,13 @@
-"""Figure-ground segmentation without object models, and 3-D sightings of the segments.
+"""Figure-ground segmentation without object models: textured regions and 3-D clusters of stereo points.
 
 Objects carry visual texture (the seed's first assumption: "the object has a (partly) smooth surface
-that contains some distinctive visual features"); the table and the floor are plain. A pixel is
-textured when the local standard deviation of the smoothed grey image exceeds a threshold; closed,
-filled connected components of textured pixels are the candidate objects ("blobs"). Stereo matches
-inside a blob locate it in 3-D.
+that contains some distinctive visual features"); the table and the floor are plain. Two tools:
+
+* :func:`textured_blobs`: closed, filled connected components of pixels whose local grey-level
+  standard deviation is high (candidate objects in one image).
+* :func:`cluster_sightings`: stereo points grouped into objects where they hang together in 3-D
+  through their image neighbours (an object boundary is a jump in depth); each group is a
+  :class:`Sighting` with its 3-D position and image centroid.
 """
 
 from __future__ import annotations
@@ -14,12 +17,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from skills.params import SegmentationParams
 from skills.vision.camera import StereoCalibration
 from skills.vision.stereo import StereoMatches, to_gray
 
-_MIN_POINTS_PER_SIGHTING = 3  # a median of fewer stereo points is one mismatch away from nonsense
 
 
 @dataclass(frozen=True)
@@ -43,24 +48,31 @@ class Blob:
 
 @dataclass(frozen=True)
 class Sighting:
-    """A blob of the left image located in 3-D by the stereo matches that fall inside it.
+    """One object candidate: stereo points that hang together in 3-D.
 
     Attributes
     ----------
-    blob : Blob
+    uv : ndarray, shape (n, 2)
+        The points in the left image, px.
     points_base : ndarray, shape (n, 3)
-        Triangulated points of the blob in the base frame, m.
+        The points in the base frame, m.
     position_base : ndarray, shape (3,)
-        Component-wise median of ``points_base``: the visible surface's centre, m.
+        Component-wise median of ``points_base``: the centre of the visible textured surface, m.
+    centroid_uv : ndarray, shape (2,)
+        Mean of ``uv``, px.
     centroid_base : ndarray, shape (3,)
-        Where the viewing ray of the blob's image centroid meets the plane fitted to the blob's
-        points (the centre of the visible surface), base frame, m.
+        ``centroid_uv`` on its viewing ray at the median depth of the points, base frame, m: what
+        a gaze centres.
     """
 
-    blob: Blob
+    uv: NDArray[np.float64]
     points_base: NDArray[np.float64]
     position_base: NDArray[np.float64]
+    centroid_uv: NDArray[np.float64]
     centroid_base: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.uv)
 
 
 def texture_mask(rgb: NDArray[np.uint8], params: SegmentationParams) -> NDArray[np.bool_]:
@@ -90,9 +102,10 @@ def textured_blobs(rgb: NDArray[np.uint8], params: SegmentationParams) -> list[B
         that fill at least ``min_fill`` of their bounding box, with interior holes filled.
     """
     mask = texture_mask(rgb, params).astype(np.uint8)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.close_px, params.close_px))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+    close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.close_px, params.close_px))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, close)
+    opening = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.open_px, params.open_px))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, opening)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     image_area = mask.shape[0] * mask.shape[1]
     blobs = []
@@ -113,57 +126,94 @@ def textured_blobs(rgb: NDArray[np.uint8], params: SegmentationParams) -> list[B
     return blobs
 
 
-def locate_blobs(blobs: list[Blob], matches: StereoMatches, calibration: StereoCalibration) -> list[Sighting]:
-    """Give each blob the stereo matches inside it; blobs with too few matches are dropped.
+def _clusters(
+    uv: NDArray[np.float64], points_cam: NDArray[np.float64], fx: float, params: SegmentationParams
+) -> list[NDArray[np.intp]]:
+    """Index sets of points connected through image neighbours without a jump in 3-D.
+
+    Points within ``link_radius_px`` of each other in the image are linked when their 3-D distance
+    is below ``depth_gap_m`` plus ``slant`` times the distance their pixel offset spans at their
+    depth, and never above ``max_link_m``: on one surface, even a slanted one, neighbours in the
+    image are neighbours in space; across an object boundary they are not.
+    """
+    n = len(uv)
+    pairs = cKDTree(uv).query_pairs(params.link_radius_px, output_type="ndarray")
+    rows, cols = pairs[:, 0], pairs[:, 1]
+    pixel_gap = np.linalg.norm(uv[rows] - uv[cols], axis=1)
+    spatial_gap = np.linalg.norm(points_cam[rows] - points_cam[cols], axis=1)
+    span = pixel_gap * 0.5 * (points_cam[rows, 2] + points_cam[cols, 2]) / fx
+    linked = spatial_gap < np.minimum(params.depth_gap_m + params.slant * span, params.max_link_m)
+    graph = coo_matrix((np.ones(int(linked.sum())), (rows[linked], cols[linked])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return [np.flatnonzero(labels == label) for label in np.unique(labels)]
+
+
+@dataclass(frozen=True)
+class TableRegion:
+    """The table top the robot is told about: centre (3,) in the base frame and extent (x, y), m."""
+
+    centre_base: tuple[float, float, float]
+    size_xy: tuple[float, float]
+
+
+def on_table(points_base: NDArray[np.float64], table: TableRegion, params: SegmentationParams) -> NDArray[np.bool_]:
+    """Points (n, 3) above the table top by ``table_margin_m`` to ``max_object_height_m`` and over its extent."""
+    points = np.asarray(points_base, dtype=float).reshape(-1, 3)
+    centre = np.asarray(table.centre_base, dtype=float)
+    half = np.asarray(table.size_xy, dtype=float) / 2.0
+    height = points[:, 2] - centre[2]
+    over = np.all(np.abs(points[:, :2] - centre[:2]) <= half, axis=1)
+    return over & (height >= params.table_margin_m) & (height <= params.max_object_height_m)
+
+
+def cluster_sightings(
+    matches: StereoMatches,
+    calibration: StereoCalibration,
+    params: SegmentationParams,
+    keep: NDArray[np.bool_] | None = None,
+) -> list[Sighting]:
+    """Group stereo points into object sightings, largest first.
 
     Parameters
     ----------
-    blobs : list of Blob
-        Blobs of the left image.
     matches : StereoMatches
-        Matches of the same stereo frame.
+        Matches of one stereo frame.
     calibration : StereoCalibration
         Calibration of that frame.
+    params : SegmentationParams
+        ``link_radius_px``, ``depth_gap_m``, ``slant``, ``max_link_m`` for the grouping (see :func:`_clusters`)
+        and ``min_points``, the smallest group kept.
+    keep : ndarray, shape (n,), bool, optional
+        Only these matches take part (e.g. those above the table top and away from the hands).
     """
-    if len(matches) == 0:
+    index = np.arange(len(matches)) if keep is None else np.flatnonzero(keep)
+    if len(index) < params.min_points:
         return []
-    height, width = blobs[0].mask.shape if blobs else (0, 0)
-    pixel = np.clip(np.round(matches.uv_left).astype(int), 0, [width - 1, height - 1]) if blobs else None
     sightings = []
-    for blob in blobs:
-        inside = blob.mask[pixel[:, 1], pixel[:, 0]]
-        if inside.sum() < _MIN_POINTS_PER_SIGHTING:
+    for cluster in _clusters(matches.uv_left[index], matches.points_cam[index], calibration.intrinsics.fx, params):
+        if len(cluster) < params.min_points:
             continue
-        points = matches.points_base[inside]
-        centroid_cam = _centroid_on_surface(blob.centroid_uv, matches.points_cam[inside], calibration)
+        members = index[cluster]
+        uv = matches.uv_left[members]
+        points = matches.points_base[members]
+        centroid_uv = uv.mean(axis=0)
+        centroid_cam = _centroid_at_depth(centroid_uv, matches.points_cam[members], calibration)
         centroid_base = calibration.left2base[:3, :3] @ centroid_cam + calibration.left2base[:3, 3]
-        sightings.append(Sighting(blob, points, np.median(points, axis=0), centroid_base))
+        sightings.append(Sighting(uv, points, np.median(points, axis=0), centroid_uv, centroid_base))
+    sightings.sort(key=lambda sighting: (-len(sighting), tuple(sighting.centroid_uv)))
     return sightings
 
 
-def _centroid_on_surface(
+def _centroid_at_depth(
     centroid_uv: NDArray[np.float64], points_cam: NDArray[np.float64], calibration: StereoCalibration
 ) -> NDArray[np.float64]:
-    """Where the centroid's viewing ray meets the plane fitted to the blob's points (left camera frame).
+    """The centroid's viewing ray at the median depth of the blob's points (left camera frame).
 
-    A slanted surface has different depths across the blob, so the median depth would put the
-    centroid off the surface; when the fit is ill-conditioned (a line of points, a plane seen
-    edge-on) the median depth is used instead.
+    A plane fit would follow slanted faces better but is thrown far off when a blob holds two
+    faces of a box; the median depth is never far off.
     """
     ray = calibration.intrinsics.ray(centroid_uv)[0]
-    median_depth = float(np.median(points_cam[:, 2]))
-    fallback = ray * median_depth / ray[2]
-    centre = points_cam.mean(axis=0)
-    _, singular, vt = np.linalg.svd(points_cam - centre, full_matrices=False)
-    if len(points_cam) < 3 or singular[1] < 1e-3 * max(singular[0], 1e-12):
-        return fallback
-    normal = vt[2]
-    facing = float(normal @ ray)
-    if abs(facing) < 0.2:  # within about 12 degrees of edge-on
-        return fallback
-    hit = ray * float(normal @ centre) / facing
-    spread = float(np.max(np.linalg.norm(points_cam - centre, axis=1)))
-    return hit if np.linalg.norm(hit - centre) <= 2.0 * spread else fallback
+    return ray * float(np.median(points_cam[:, 2])) / ray[2]
 
 
 def angle_to_axis_deg(point_base: NDArray[np.float64], cam2base: NDArray[np.float64]) -> tuple[float, float, float]:

@@ -63,12 +63,13 @@ MALFORMED = [
     ("run.tick_hz", 0, "run.tick_hz"),
     ("params.gaze.tolerance_deg", -2.0, "params.gaze.tolerance_deg"),
     ("params.gaze.tolerence_deg", 2.0, "params.gaze.tolerence_deg: unknown key"),
-    ("table.size", [0.6, float("inf")], "table.size: expected 2 positive lengths in metres"),
+    ("table.size", [0.6, float("inf")], "table.size[1]: expected a finite number"),
+    ("table.size", [0.6, -1.0], "table.size: expected 2 positive lengths in metres"),
     ("seed", -1, "seed"),
 ]
 
 
-@pytest.mark.parametrize("field,value,message", MALFORMED, ids=[m[0] for m in MALFORMED])
+@pytest.mark.parametrize("field,value,message", MALFORMED, ids=[f"{m[0]}={m[1]}" for m in MALFORMED])
 def test_malformed_world_exits_2_with_one_line_naming_the_field(tmp_path, capsys, field, value, message):
     path = tmp_path / "x.toml"
     path.write_text(tomli_w.dumps(_set(TABLETOP, field, value)))

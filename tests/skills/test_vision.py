@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from skills.params import SegmentationParams, StereoMatchParams
 from skills.transforms import check_points, check_transform, invert_transform, transform_from
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
-from skills.vision.segmentation import angle_to_axis_deg, locate_blobs, textured_blobs
+from skills.vision.segmentation import TableRegion, angle_to_axis_deg, cluster_sightings, on_table, textured_blobs
 from skills.vision.stereo import match_stereo
 
 K640 = PinholeIntrinsics.from_vertical_fov(640, 480, 50.0)
@@ -93,21 +93,39 @@ def test_textured_blobs_find_each_patch_and_ignore_the_plain_background():
     assert textured_blobs(np.full((240, 320, 3), 150, np.uint8), SegmentationParams()) == []
 
 
-def test_locate_blobs_puts_a_fronto_parallel_patch_at_its_depth():
+def two_patches_at_two_depths(rng, near_disparity=34.0, far_disparity=25.0):
+    """A left/right pair with a near patch (0.68 m) overlapping a farther one (0.93 m) in the image."""
+    left = np.clip(rng.normal(150, 2, (240, 320, 3)), 0, 255).astype(np.uint8)
+    right = left.copy()
+    far = np.kron(rng.integers(0, 256, (24, 24, 3)), np.ones((4, 4, 1))).astype(np.uint8)
+    near = np.kron(rng.integers(0, 256, (18, 18, 3)), np.ones((4, 4, 1))).astype(np.uint8)
+    for image, shift in ((left, 0.0), (right, 1.0)):
+        for patch, (u0, v0), disparity in ((far, (140, 60), far_disparity), (near, (100, 100), near_disparity)):
+            u = int(round(u0 - shift * disparity))
+            image[v0 : v0 + patch.shape[0], u : u + patch.shape[1]] = patch
+    return left, right
+
+
+def test_cluster_sightings_separate_touching_patches_by_depth_and_locate_them():
     rng = np.random.default_rng(6)
-    left = scene_with_two_patches(rng)
-    disparity = 20.0
-    right = cv2.warpAffine(left, np.float32([[1, 0, -disparity], [0, 1, 0]]), (320, 240))
+    left, right = two_patches_at_two_depths(rng)
     k = PinholeIntrinsics.from_vertical_fov(320, 240, 50)
     calibration = StereoCalibration(k, 0.09, np.eye(4))
     matches = match_stereo(left, right, calibration, StereoMatchParams())
-    sightings = locate_blobs(textured_blobs(left, SegmentationParams()), matches, calibration)
-    assert len(sightings) == 2
-    depth = k.fx * 0.09 / disparity
+    sightings = cluster_sightings(matches, calibration, SegmentationParams())
+    depths = sorted(float(np.median(s.points_base[:, 2])) for s in sightings if len(s) >= 10)
+    assert depths == pytest.approx([k.fx * 0.09 / 34.0, k.fx * 0.09 / 25.0], rel=0.02)
     for sighting in sightings:
-        assert sighting.centroid_base[2] == pytest.approx(depth, rel=0.02)
-        expected = k.ray(sighting.blob.centroid_uv)[0] * depth / k.ray(sighting.blob.centroid_uv)[0][2]
-        np.testing.assert_allclose(sighting.centroid_base, expected, atol=0.01)
+        spread = np.ptp(sighting.points_base[:, 2])
+        assert spread < 0.05, "a sighting never spans both depths"
+        expected = k.ray(sighting.centroid_uv)[0]
+        np.testing.assert_allclose(sighting.centroid_base, expected * np.median(sighting.points_base[:, 2]) / expected[2], atol=1e-9)
+
+
+def test_on_table_keeps_points_above_the_top_and_over_it():
+    table = TableRegion((0.6, 0.0, 0.7), (0.4, 0.8))
+    points = np.array([[0.6, 0.0, 0.75], [0.6, 0.0, 0.702], [0.9, 0.0, 0.75], [0.6, 0.3, 1.3], [0.45, -0.35, 0.8]])
+    np.testing.assert_array_equal(on_table(points, table, SegmentationParams()), [True, False, False, False, True])
 
 
 def test_angle_to_axis_signs_follow_the_image_axes():

@@ -1,0 +1,92 @@
+"""End to end: short runs of shipped worlds in PyBullet DIRECT, recordings read back and verified."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from app.runner import run_world
+from app.telemetry.readback import read_entity_paths, verify_recording
+from app.world import WORLDS_DIR
+
+pytestmark = pytest.mark.sim
+TABLETOP = WORLDS_DIR / "tabletop.toml"
+
+
+@pytest.fixture(scope="module")
+def tabletop_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "tabletop.rrd"
+    return run_world(TABLETOP, out)
+
+
+def test_tabletop_look_succeeds_and_fixates_the_object_nearest_the_table_centre(tabletop_run):
+    summary = tabletop_run.summary
+    assert summary["status"] == "SUCCESS"
+    for key in ("status", "task", "world", "seed", "sim_s", "wall_s", "ticks"):
+        assert key in summary
+    assert summary["task"] == "look" and summary["seed"] == 7
+    assert summary["fixated_nearest"] is True
+    assert summary["gaze_error_deg"] <= 2.0
+    assert summary["surface_error_mm"] < 15.0
+    assert json.loads(tabletop_run.summary_path.read_text()) == summary
+
+
+def test_recording_holds_tree_robot_and_camera_and_verifies(tabletop_run):
+    paths = read_entity_paths(tabletop_run.recording)
+    assert any(p.startswith("/bt/status/") for p in paths)
+    assert "/bt/graph" in paths
+    assert any(p.startswith("/world/robot") for p in paths)
+    assert "/camera/left/image" in paths and "/camera/right/image" in paths
+    assert any(p.startswith("/world/objects/") for p in paths)
+    ok, output = verify_recording(tabletop_run.recording)
+    assert ok, output
+
+
+def test_same_world_and_seed_give_the_same_summary_and_final_poses(tabletop_run, tmp_path):
+    again = run_world(TABLETOP, tmp_path / "again.rrd").summary
+    first = dict(tabletop_run.summary)
+    for volatile in ("wall_s", "recording"):
+        first.pop(volatile)
+        again.pop(volatile)
+    assert again == first
+
+
+def test_cli_run_prints_the_outcome_and_the_recording_path(tmp_path, capsys):
+    out = tmp_path / "short.rrd"
+    code = main(["run", str(TABLETOP), "--out", str(out), "--max-sim-s", "0.2"])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert code == 1  # 0.2 s is too short to finish: TIMEOUT, not SUCCESS
+    assert last.startswith("TIMEOUT") and str(out) in last
+    assert json.loads((tmp_path / "short.summary.json").read_text())["status"] == "TIMEOUT"
+    assert verify_recording(out)[0]
+
+
+def test_a_run_killed_with_sigterm_still_verifies(tmp_path):
+    out = tmp_path / "killed.rrd"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    child = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "run", str(TABLETOP), "--out", str(out), "--max-sim-s", "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    deadline = time.monotonic() + 60
+    while not out.exists() or out.stat().st_size < 200_000:  # the robot model and a few ticks are in
+        assert child.poll() is None, child.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    child.send_signal(signal.SIGTERM)
+    child.wait(timeout=60)
+    assert child.returncode == 128 + signal.SIGTERM
+    ok, output = verify_recording(out)
+    assert ok, output
+    summary = json.loads((tmp_path / "killed.summary.json").read_text())
+    assert summary["status"] == "TERMINATED"
