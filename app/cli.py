@@ -99,6 +99,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_benchmark(args.study, args.json)
 
 
+def bench_studies() -> dict[str, str]:
+    """Study name -> one-line description, without importing any study's heavy dependencies."""
+    from app.bench import STUDIES
+
+    return {name: description for name, (description, _) in STUDIES.items()}
+
+
 def build_parser() -> argparse.ArgumentParser:
     from behaviours.trees import TREE_FACTORIES
 
@@ -128,7 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
     worlds.set_defaults(handler=cmd_worlds)
 
     bench = commands.add_parser("bench", help="run a benchmark, print a table and write JSON")
-    bench.add_argument("study", metavar="STUDY", choices=["sim"], help="sim: physics, control and rendering speed")
+    studies = bench_studies()
+    bench.add_argument(
+        "study", metavar="STUDY", choices=sorted(studies), help="; ".join(f"{k}: {v}" for k, v in sorted(studies.items()))
+    )
     bench.add_argument("--json", metavar="PATH", type=Path, help="where to write the results (default: recordings/bench_<study>.json)")
     bench.set_defaults(handler=cmd_bench)
     return parser
