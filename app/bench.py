@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from app.runner import write_json_atomic
+from app.storage import write_json_atomic
 from app.world import WORLDS_DIR
 
 

@@ -8,9 +8,6 @@ run stops when the root returns SUCCESS or FAILURE, or at the time limit, and wr
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -22,6 +19,7 @@ import py_trees
 from py_trees.common import Status
 
 from app.figures import task_figures
+from app.storage import write_json_atomic
 from app.sim import Simulation, build_simulation
 from app.telemetry import ObjectShape, RerunRecorder
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
@@ -46,30 +44,6 @@ class RunResult:
 def summary_path_for(recording: Path) -> Path:
     """``recordings/x.rrd`` → ``recordings/x.summary.json``."""
     return recording.with_suffix("").with_name(recording.with_suffix("").name + SUMMARY_SUFFIX)
-
-
-def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    """Write ``data`` as JSON to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=2, sort_keys=True, default=_json_default)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def object_shapes(world: World) -> dict[str, ObjectShape]:
