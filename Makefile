@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 WORLD ?= worlds/tabletop.toml
 
-.PHONY: run test bench venv clean
+.PHONY: run test bench docs venv clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/xperience bench sim
+
+docs: $(STAMP)
+	$(BIN)/python -m app.docs
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

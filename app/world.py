@@ -119,7 +119,9 @@ class Texture(_Model):
 
 
 class _Object(_Model):
-    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")
+    name: str = Field(
+        min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$", description="Unique name (letters, digits, _ and -)."
+    )
     position: Vec2 = Field(description="Centre of the object's footprint on the table (x, y), m.")
     yaw_deg: float = Field(0.0, ge=-360, le=360, description="Rotation about the vertical, degrees.")
     mass: float = Field(0.3, gt=0, le=20, description="Mass, kg.")
@@ -129,7 +131,7 @@ class _Object(_Model):
 
 
 class BoxObject(_Object):
-    shape: Literal["box"]
+    shape: Literal["box"] = Field(description="`box` or `cylinder`; picks the fields below.")
     size: Lengths3 = Field(description="Extent along the object's x, y and z axes, m.")
 
     @property
@@ -138,7 +140,7 @@ class BoxObject(_Object):
 
 
 class CylinderObject(_Object):
-    shape: Literal["cylinder"]
+    shape: Literal["cylinder"] = Field(description="`box` or `cylinder`; picks the fields below.")
     radius: float = Field(gt=0, le=0.5, description="Radius, m.")
     height: float = Field(gt=0, le=1.0, description="Height, m.")
 
@@ -165,8 +167,8 @@ class World(_Model):
     robot: Robot = Robot()
     table: Table = Table()
     floor_color: Colour = Field((0.75, 0.75, 0.78), description="Plain RGB colour of the floor.")
-    objects: tuple[SceneObject, ...] = Field((), max_length=32)
-    params: Params = Params()
+    objects: tuple[SceneObject, ...] = Field((), max_length=32, description="`[[objects]]` tables: the unknown objects on the table.")
+    params: Params = Params()  # every tunable, see skills/params.py
 
     @model_validator(mode="after")
     def _scene_consistent(self) -> "World":
