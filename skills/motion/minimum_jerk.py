@@ -1,0 +1,59 @@
+"""Minimum-jerk point-to-point motion (Flash & Hogan 1985): zero velocity and acceleration at both ends."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+def minimum_jerk(
+    start: ArrayLike, goal: ArrayLike, times: ArrayLike, duration: float | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Positions, velocities and accelerations of the minimum-jerk path from ``start`` to ``goal``.
+
+    ``y(t) = y0 + (g - y0) (10 s^3 - 15 s^4 + 6 s^5)`` with ``s = t / duration`` clipped to [0, 1].
+
+    Parameters
+    ----------
+    start, goal : array_like, shape (d,)
+        End points (any unit).
+    times : array_like, shape (T,)
+        Sample times, s.
+    duration : float, optional
+        Movement time, s (default ``times[-1]``).
+
+    Returns
+    -------
+    y, yd, ydd : ndarray, shape (T, d)
+        Position, velocity (per s) and acceleration (per s^2).
+
+    Raises
+    ------
+    ValueError
+        If ``start`` and ``goal`` differ in shape, a value is not finite, or the duration is not positive.
+    """
+    y0 = np.atleast_1d(np.asarray(start, dtype=float))
+    g = np.atleast_1d(np.asarray(goal, dtype=float))
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if y0.ndim != 1 or y0.shape != g.shape:
+        raise ValueError(f"start and goal: expected equal shapes (d,), got {y0.shape} and {g.shape}")
+    if not (np.all(np.isfinite(y0)) and np.all(np.isfinite(g)) and np.all(np.isfinite(t))):
+        raise ValueError("minimum_jerk: start, goal and times must be finite")
+    T = float(t[-1]) if duration is None else float(duration)
+    if not T > 0:
+        raise ValueError(f"duration: expected > 0 s, got {T}")
+    s = np.clip(t / T, 0.0, 1.0)[:, None]
+    inside = ((t >= 0) & (t <= T))[:, None]
+    delta = (g - y0)[None, :]
+    y = y0 + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    yd = np.where(inside, delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T, 0.0)
+    ydd = np.where(inside, delta * (60 * s - 180 * s**2 + 120 * s**3) / T**2, 0.0)
+    return y, yd, ydd
+
+
+def sample_times(duration: float, rate_hz: float) -> NDArray[np.float64]:
+    """Times (T,) from 0 to ``duration`` inclusive at ``rate_hz`` (``T = round(duration * rate) + 1``)."""
+    if not (duration > 0 and rate_hz > 0):
+        raise ValueError(f"duration and rate_hz: expected > 0, got {duration} and {rate_hz}")
+    n = int(round(duration * rate_hz))
+    return np.arange(n + 1) / float(rate_hz)
