@@ -6,14 +6,16 @@ Deliberately separate from the robot ports: nothing here may reach a behaviour's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from app.sim.robot import CaptureTruth, SimStereo
+from app.sim.robot import CaptureTruth, SimArm, SimStereo
 from app.sim.scene import Scene
 from app.world import BoxObject, World
+from behaviours.ports import ArmSide
 from skills.transforms import matrix_from_quaternion_xyzw
 
 
@@ -65,9 +67,10 @@ class CaptureGroundTruth:
 class GroundTruth:
     """True object poses and shapes, the last capture's segmentation/depth and true camera poses."""
 
-    def __init__(self, world: World, scene: Scene, stereo: SimStereo) -> None:
+    def __init__(self, world: World, scene: Scene, stereo: SimStereo, arms: Mapping[ArmSide, SimArm]) -> None:
         self._scene = scene
         self._stereo = stereo
+        self._arms = arms
         self._shapes: dict[str, ObjectShape] = {}
         for obj in world.objects:
             if isinstance(obj, BoxObject):
@@ -100,6 +103,10 @@ class GroundTruth:
     def object_texture(self, name: str) -> NDArray[np.uint8]:
         """The RGB texture image applied to the object."""
         return self._scene.textures[name]
+
+    def wrist_wrench(self, side: ArmSide) -> NDArray[np.float64]:
+        """The noise- and bias-free wrench (6,) the arm exerts on its hand, wrist frame, N and N m."""
+        return self._arms[side]._exact_wrist_wrench()
 
     def camera_poses(self) -> dict[str, NDArray[np.float64]]:
         """True poses (OpenCV convention) of 'left' and 'right' cameras now."""

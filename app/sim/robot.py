@@ -163,8 +163,11 @@ class SimArm:
         """Pose of the F/T sensor frame (link ``<side>_hand`` at the flange)."""
         return self._kinematics.link_pose(f"{self._side.value}_hand", self._state.positions_by_name())
 
-    def true_wrist_wrench(self) -> NDArray[np.float64]:
-        """The exact wrench the arm exerts on the hand in the wrist frame (force N, moment N m about the flange)."""
+    def _exact_wrist_wrench(self) -> NDArray[np.float64]:
+        """The exact wrench the arm exerts on the hand in the wrist frame (force N, moment N m about the flange).
+
+        Ground truth: read by :meth:`app.sim.evaluation.GroundTruth.wrist_wrench`, never by the robot's ports.
+        """
         reaction = pb.getJointState(self._body, self._wrist_joint, physicsClientId=self._client)[2]
         # With JOINT_FEEDBACK_IN_JOINT_FRAME PyBullet reports the wrench the parent (link 7) applies to
         # the child (the hand) in the joint (= hand) frame, moments about the joint (checked against
@@ -172,7 +175,7 @@ class SimArm:
         return np.asarray(reaction, dtype=float)
 
     def wrist_wrench(self) -> NDArray[np.float64]:
-        wrench = self.true_wrist_wrench()
+        wrench = self._exact_wrist_wrench()
         wrench[:3] += self._force_bias + self._rng.normal(0.0, 1.0, 3) * self._wrist.force_noise_std
         wrench[3:] += self._torque_bias + self._rng.normal(0.0, 1.0, 3) * self._wrist.torque_noise_std
         return wrench

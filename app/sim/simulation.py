@@ -82,7 +82,7 @@ class Simulation:
         head.set_target(math.radians(world.robot.head.pan_deg), math.radians(world.robot.head.tilt_deg))
         stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA))
         self.robot = SimRobot(arms, head, stereo, self.clock)
-        self.evaluation = GroundTruth(world, self.scene, stereo)
+        self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)
         # Hold the home posture until someone installs another controller.
         for side, arm in arms.items():
             arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home_posture(world, side)), world.params.control))

@@ -37,7 +37,7 @@ def test_wrist_noise_and_bias_follow_the_world_file():
     with build_simulation(make_world(robot={"wrist": wrist}), TABLETOP) as sim:
         sim.advance(0.2)
         arm = sim.robot.arms[ArmSide.LEFT]
-        samples = np.array([arm.wrist_wrench() - arm.true_wrist_wrench() for _ in range(400)])
+        samples = np.array([arm.wrist_wrench() - sim.evaluation.wrist_wrench(ArmSide.LEFT) for _ in range(400)])
         assert samples[:, 0].mean() == pytest.approx(1.0, abs=0.1)
         assert samples[:, 1].std() == pytest.approx(0.5, rel=0.15)
         assert np.all(samples[:, 3:] == 0.0)
