@@ -161,6 +161,105 @@ class LookParams(_Params):
     )
 
 
+class DMPParams(_Params):
+    """Discrete dynamic movement primitives (Forte et al. Eqs. 1-4, notation in :mod:`skills.motion`).
+
+    ``alpha_z = 48``, ``beta_z = alpha_z / 4 = 12`` make the transformation system critically damped;
+    ``alpha_x = 2`` leaves the phase at ``exp(-2) = 0.14`` at ``t = tau``, so the kernel centres
+    ``c_k = exp(-alpha_x (k-1)/(N-1))`` span the demonstration; 27 kernels are the paper's choice
+    for the robot reaches (its Fig. 8).
+    """
+
+    alpha_z: float = Field(48.0, gt=0, description="Spring-damper gain alpha_z of Eq. (1), dimensionless.")
+    beta_z: float = Field(12.0, gt=0, description="Spring gain beta_z of Eq. (1), dimensionless (alpha_z/4: critical damping).")
+    alpha_x: float = Field(2.0, gt=0, description="Phase decay alpha_x of Eq. (3), dimensionless.")
+    n_kernels: int = Field(27, ge=2, description="Radial basis functions N per degree of freedom.")
+    width_scale: float = Field(
+        1.0, gt=0, description="Kernel widths h_k = width_scale / (c_{k+1} - c_k)^2 (1: neighbours cross at exp(-1))."
+    )
+    alpha_g: float = Field(
+        24.0, gt=0, description="Goal and weight filter of the on-line runner, tau g' = alpha_g (g_new - g), dimensionless."
+    )
+
+
+class GPParams(_Params):
+    """Gaussian process regression from task queries to DMP parameters (MPG, Eqs. 11-16).
+
+    One ARD squared-exponential kernel shared by all outputs (every output standardised), its
+    hyperparameters found by maximising the summed log marginal likelihood with restarts.
+    """
+
+    n_restarts: int = Field(4, ge=0, description="Random restarts of the hyperparameter search beyond the first.")
+    seed: int = Field(0, ge=0, description="Seeds the restarts' starting points.")
+    length_scale_bounds: tuple[float, float] = Field(
+        (0.05, 50.0), description="Bounds on each length scale, as multiples of the queries' spread along it."
+    )
+    signal_variance_bounds: tuple[float, float] = Field(
+        (1e-2, 1e3), description="Bounds on sigma_f^2 of the standardised outputs."
+    )
+    noise_variance_bounds: tuple[float, float] = Field(
+        (1e-12, 1e-1), description="Bounds on sigma_n^2 of the standardised outputs."
+    )
+    jitter: float = Field(1e-12, ge=0, description="Added to the kernel diagonal for the Cholesky factor (standardised units).")
+    far_std_ratio: float = Field(
+        0.5, gt=0, le=1, description="A query whose predictive std exceeds this fraction of sigma_f is flagged as far from the data."
+    )
+    max_iterations: int = Field(200, ge=1, description="L-BFGS-B iterations per start.")
+
+
+class LWRParams(_Params):
+    """RTG, the baseline of Ude et al. (2010): locally weighted regression over raw trajectories."""
+
+    radius: float = Field(
+        0.06, gt=0, description="Influence radius of the tricube weights, in query units (m for reach targets)."
+    )
+    n_phase_samples: int = Field(
+        2000, ge=10, description="Samples of each time-normalised trajectory kept in memory (the paper's 4 s at 500 Hz)."
+    )
+
+
+class IKParams(_Params):
+    """Damped-least-squares inverse kinematics of a hand position (3 of the arm's 7 DOF)."""
+
+    damping: float = Field(1e-3, ge=0, description="Damping lambda of (J J^T + lambda^2 I), m.")
+    tolerance_m: float = Field(1e-11, gt=0, description="Position error at which the iteration stops, m.")
+    max_iterations: int = Field(50, ge=1, description="Iterations per target point.")
+    posture_gain: float = Field(
+        0.05, ge=0, description="Null-space pull towards the rest posture per iteration (fraction of the difference)."
+    )
+
+
+class GuidingParams(_Params):
+    """Kinesthetic guiding, seed Eq. (2.1): ``tau = h + J^T f`` (plus viscous joint damping)."""
+
+    joint_damping_nms: float = Field(
+        1.5, ge=0, description="Viscous damping -D qd added to the law so the arm's null space does not coast, N m s/rad."
+    )
+
+
+class CoachParams(_Params):
+    """The simulated coach: a PD pull of the hand along a minimum-jerk path to each target."""
+
+    stiffness_n_m: float = Field(800.0, gt=0, description="Coach's pull per metre of hand error, N/m.")
+    damping_ns_m: float = Field(80.0, ge=0, description="Coach's damping of hand velocity error, N s/m.")
+    rot_stiffness_nm_rad: float = Field(30.0, ge=0, description="Coach's torque holding the hand's start orientation, N m/rad.")
+    rot_damping_nms_rad: float = Field(3.0, ge=0, description="Coach's damping of hand angular velocity, N m s/rad.")
+    reach_s: float = Field(3.0, gt=0, description="Duration of each guided minimum-jerk reach, s.")
+    hold_s: float = Field(0.5, ge=0, description="Time the coach holds the hand at the target before letting go, s.")
+    return_s: float = Field(1.5, gt=0, description="Time the robot takes to return to the start posture between demonstrations, s.")
+    record_hz: float = Field(500.0, gt=0, description="Joint trajectory recording rate (the paper's 500 Hz), Hz.")
+    target_offset_m: tuple[float, float, float] = Field(
+        (0.06, 0.10, -0.10), description="Centre of the target cuboid relative to the start hand position (base frame), m."
+    )
+    target_extent_m: tuple[float, float, float] = Field(
+        (0.10, 0.10, 0.10), description="Extent of the target cuboid along x, y, z, m."
+    )
+    target_spacing_m: float = Field(0.05, gt=0, description="Spacing of the target grid in the cuboid, m.")
+    marker_radius_m: float = Field(0.012, gt=0, description="Radius of the coloured hand marker the cameras triangulate, m.")
+    marker_min_pixels: int = Field(6, ge=1, description="Marker pixels each image needs for a measurement.")
+    measure_frames: int = Field(3, ge=1, description="Stereo frames averaged for a demonstration's measured end point.")
+
+
 class Params(_Params):
     """All tunables, grouped. World files override fields under ``[params.<group>]``."""
 
@@ -170,3 +269,9 @@ class Params(_Params):
     stereo: StereoMatchParams = StereoMatchParams()
     gaze: GazeParams = GazeParams()
     look: LookParams = LookParams()
+    dmp: DMPParams = DMPParams()
+    gp: GPParams = GPParams()
+    lwr: LWRParams = LWRParams()
+    ik: IKParams = IKParams()
+    guiding: GuidingParams = GuidingParams()
+    coach: CoachParams = CoachParams()
