@@ -33,6 +33,7 @@ def _stderr_console():
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    """Run a world file under its task's behaviour tree; write a Rerun recording and a summary."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from app.runner import run_world
@@ -54,7 +55,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         result = run_world(args.world, args.out, args.seed, args.max_sim_s, progress)
     summary = result.summary
-    figures = {k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording"}}
+    figures = {
+        k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording", "final_object_poses"}
+    }
     print(json.dumps(figures, sort_keys=True))
     print(
         f"{summary['status']}: task {summary['task']} on {summary['world']} in {summary['sim_s']:.2f} s simulated "
@@ -65,6 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    """Check a world file against the schema and exit (0 valid, 2 invalid)."""
     from app.world import load_world
 
     world = load_world(args.world)
@@ -73,6 +77,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_tree(args: argparse.Namespace) -> int:
+    """Print a task's behaviour tree as built by its factory, without a simulator."""
     import py_trees
 
     from behaviours.trees import TaskContext, create_tree
@@ -122,11 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-sim-s", type=float, metavar="S", help="override the simulated-time limit, s")
     run.set_defaults(handler=cmd_run)
 
-    validate = commands.add_parser("validate", help="check a world file and exit")
+    validate = commands.add_parser("validate", help="check a world file and exit", description=cmd_validate.__doc__)
     validate.add_argument("world", metavar="WORLD")
     validate.set_defaults(handler=cmd_validate)
 
-    tree = commands.add_parser("tree", help="print a task's behaviour tree (no simulator)")
+    tree = commands.add_parser("tree", help="print a task's behaviour tree (no simulator)", description=cmd_tree.__doc__)
     tree.add_argument("task", metavar="TASK", choices=sorted(TREE_FACTORIES), help=", ".join(sorted(TREE_FACTORIES)))
     tree.add_argument("--dot", action="store_true", help="print Graphviz dot instead of text")
     tree.set_defaults(handler=cmd_tree)
