@@ -1,0 +1,398 @@
+"""Discrete dynamic movement primitives: Forte et al. Eqs. (1)-(4), fitted by Eqs. (7)-(9).
+
+Notation in :mod:`skills.motion`. Every degree of freedom has its own transformation system
+(1)-(2); all share the phase (3).
+
+Integration. Between two samples the forcing term ``f`` is taken as linear in time (first-order
+hold) and the linear transformation system is integrated exactly (matrix exponential of its
+augmented 4x4 system, cached per ``dt / tau``). The phase is integrated exactly. A rollout is
+therefore a linear recursion ``s_{j+1} = Phi s_j + G0 f_j + G1 f_{j+1}`` per degree of freedom,
+with no step-size error beyond the hold; a 2000-sample minimum-jerk demonstration is reproduced to
+about 1e-6 of its amplitude (tests).
+
+On-line use. :class:`DMPRunner` holds the state ``(y, z, x)`` and advances it by ``step(dt)``. Its
+goal and weights can be replaced at any time: they move to the new values through the first-order
+filter ``tau p' = alpha_g (p_new - p)`` so acceleration stays continuous; position and velocity are
+states and never jump. A new ``tau`` rescales ``z`` so that ``y' = z / tau`` is unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import expm
+
+from skills.params import DMPParams
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def check_trajectory(y: ArrayLike, name: str = "y", dof: int | None = None) -> NDArray[np.float64]:
+    """Return ``y`` as a finite float array of shape (T, dof); a 1-D array is one degree of freedom.
+
+    Raises
+    ------
+    ValueError
+        Naming the array, the expected shape, and the first non-finite sample.
+    """
+    array = np.asarray(y, dtype=float)
+    if array.ndim == 1:
+        array = array[:, None]
+    if array.ndim != 2 or array.shape[0] < 2:
+        raise ValueError(f"{name}: expected shape (T, dof) with T >= 2, got {np.shape(y)}")
+    if dof is not None and array.shape[1] != dof:
+        raise ValueError(f"{name}: expected shape (T, {dof}), got {array.shape}")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        sample, column = np.argwhere(bad)[0]
+        raise ValueError(f"{name}: sample {sample} (dof {column}) is {array[sample, column]} (NaN or infinite)")
+    return array
+
+
+def check_vector(v: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
+    """Return ``v`` as a finite float array of shape (n,)."""
+    array = np.atleast_1d(np.asarray(v, dtype=float))
+    if array.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {np.shape(v)}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: contains NaN or infinity")
+    return array
+
+
+def check_times(t: ArrayLike, n: int | None = None, name: str = "t") -> NDArray[np.float64]:
+    """Return ``t`` as a finite, strictly increasing float array of shape (T,) starting at 0."""
+    array = np.asarray(t, dtype=float)
+    if array.ndim != 1 or array.size < 2 or (n is not None and array.size != n):
+        expected = f"({n},)" if n is not None else "(T,) with T >= 2"
+        raise ValueError(f"{name}: expected shape {expected}, got {np.shape(t)}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: contains NaN or infinity")
+    if np.any(np.diff(array) <= 0):
+        raise ValueError(f"{name}: sample times must increase strictly")
+    return array - array[0]
+
+
+# ----------------------------------------------------------------------------- kernels
+
+
+def kernel_centres(n_kernels: int, alpha_x: float, width_scale: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centres ``c`` (N,) = ``exp(-alpha_x (k-1)/(N-1))`` and widths ``h`` (N,) from their spacing.
+
+    ``h_k = width_scale / (c_{k+1} - c_k)^2`` for ``k < N`` and ``h_N = h_{N-1}``.
+    """
+    if n_kernels < 2:
+        raise ValueError(f"n_kernels: expected >= 2, got {n_kernels}")
+    centres = np.exp(-alpha_x * np.arange(n_kernels) / (n_kernels - 1))
+    spacing = np.diff(centres)
+    widths = np.empty(n_kernels)
+    widths[:-1] = width_scale / spacing**2
+    widths[-1] = widths[-2]
+    return centres, widths
+
+
+def basis(x: ArrayLike, centres: NDArray[np.float64], widths: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rows of the regression matrix of Eq. (9): ``psi_k(x) / sum_k psi_k(x) * x``, shape (T, N)."""
+    x = np.asarray(x, dtype=float).reshape(-1, 1)
+    # Subtract each row's largest exponent: identical ratios, no underflow far from every centre.
+    exponent = -widths * (x - centres) ** 2
+    exponent -= exponent.max(axis=1, keepdims=True)
+    psi = np.exp(exponent)
+    return psi / psi.sum(axis=1, keepdims=True) * x
+
+
+def phase(t: ArrayLike, tau: float, alpha_x: float) -> NDArray[np.float64]:
+    """Phase ``x(t) = exp(-alpha_x t / tau)`` of Eq. (3) with ``x(0) = 1``."""
+    return np.exp(-alpha_x * np.asarray(t, dtype=float) / tau)
+
+
+@lru_cache(maxsize=256)
+def _transition(dt_over_tau: float, alpha_z: float, beta_z: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Exact one-step matrices ``(Phi, G0, G1)`` in units where tau = 1: state (y - g, z), input f.
+
+    With ``s = (y - g, z)``: ``s' = A s + b f`` (per unit of t / tau), ``A = [[0, 1], [-az bz, -az]]``,
+    ``b = (0, 1)``; with f linear over the step, ``s1 = Phi s0 + G0 f0 + G1 f1``. The matrices for
+    a general tau are the same with ``dt / tau`` and ``f`` unchanged, because (1)-(2) only depend on
+    ``t / tau``.
+    """
+    h = dt_over_tau
+    augmented = np.zeros((4, 4))
+    augmented[0, 1] = 1.0
+    augmented[1, 0] = -alpha_z * beta_z
+    augmented[1, 1] = -alpha_z
+    augmented[1, 2] = 1.0
+    augmented[2, 3] = 1.0
+    e = expm(augmented * h)
+    phi = e[:2, :2].copy()
+    g_hold = e[:2, 2].copy()  # response to a constant f over the step
+    g_ramp = e[:2, 3].copy() / h  # response to df/d(t/tau) = (f1 - f0) / h
+    return phi, g_hold - g_ramp, g_ramp
+
+
+# ----------------------------------------------------------------------------- the primitive
+
+
+@dataclass(frozen=True)
+class DMP:
+    """One discrete DMP for ``dof`` degrees of freedom sharing a phase.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (N, dof)
+        Kernel weights ``w`` of Eq. (4); N must equal ``params.n_kernels``.
+    goal : ndarray, shape (dof,)
+        Attractor ``g``.
+    y0 : ndarray, shape (dof,)
+        Start position of the demonstration (the default start of a rollout).
+    tau : float
+        Duration, s.
+    params : DMPParams
+        ``alpha_z``, ``beta_z``, ``alpha_x``, ``n_kernels``, ``width_scale``, ``alpha_g``.
+    """
+
+    weights: NDArray[np.float64]
+    goal: NDArray[np.float64]
+    y0: NDArray[np.float64]
+    tau: float
+    params: DMPParams = field(default_factory=DMPParams)
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weights, dtype=float)
+        if w.ndim != 2:
+            raise ValueError(f"weights: expected shape (N, dof), got {w.shape}")
+        if w.shape[0] != self.params.n_kernels:
+            raise ValueError(
+                f"weights: mismatched kernel count: expected {self.params.n_kernels} rows (params.n_kernels), got {w.shape[0]}"
+            )
+        if not np.all(np.isfinite(w)):
+            raise ValueError("weights: contains NaN or infinity")
+        dof = w.shape[1]
+        object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "goal", check_vector(self.goal, dof, "goal"))
+        object.__setattr__(self, "y0", check_vector(self.y0, dof, "y0"))
+        if not (np.isfinite(self.tau) and self.tau > 0):
+            raise ValueError(f"tau: expected a positive duration in s, got {self.tau}")
+        object.__setattr__(self, "tau", float(self.tau))
+
+    @property
+    def dof(self) -> int:
+        return self.weights.shape[1]
+
+    @property
+    def n_kernels(self) -> int:
+        return self.weights.shape[0]
+
+    def kernels(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Centres (N,) and widths (N,)."""
+        p = self.params
+        return kernel_centres(p.n_kernels, p.alpha_x, p.width_scale)
+
+    def forcing(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``f(x)`` of Eq. (4) for phases (T,): shape (T, dof)."""
+        return basis(x, *self.kernels()) @ self.weights
+
+    def rollout(
+        self,
+        dt: float,
+        duration: float | None = None,
+        *,
+        tau: float | None = None,
+        y0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        yd0: ArrayLike | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Integrate the DMP from rest (or ``yd0``) over ``duration`` (default its ``tau``).
+
+        Parameters
+        ----------
+        dt : float
+            Sample period, s.
+        duration : float, optional
+            Length of the rollout, s (``round(duration / dt) + 1`` samples).
+        tau : float, optional
+            Temporal scaling: run with this duration instead of the DMP's (same path, other speed).
+        y0, goal : array_like, shape (dof,), optional
+            Start and attractor (defaults: the DMP's).
+        yd0 : array_like, shape (dof,), optional
+            Start velocity (default 0).
+
+        Returns
+        -------
+        t : ndarray, shape (T,)
+        y, yd, ydd : ndarray, shape (T, dof)
+        """
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: expected a positive period in s, got {dt}")
+        tau_run = self.tau if tau is None else float(tau)
+        if not (np.isfinite(tau_run) and tau_run > 0):
+            raise ValueError(f"tau: expected a positive duration in s, got {tau}")
+        length = tau_run if duration is None else float(duration)
+        if not (np.isfinite(length) and length >= 0):
+            raise ValueError(f"duration: expected >= 0 s, got {duration}")
+        start = self.y0 if y0 is None else check_vector(y0, self.dof, "y0")
+        g = self.goal if goal is None else check_vector(goal, self.dof, "goal")
+        v0 = np.zeros(self.dof) if yd0 is None else check_vector(yd0, self.dof, "yd0")
+        n = int(round(length / dt)) + 1
+        t = np.arange(n) * dt
+        p = self.params
+        f = self.forcing(phase(t, tau_run, p.alpha_x))  # (T, dof)
+        phi, g0, g1 = _transition(dt / tau_run, p.alpha_z, p.beta_z)
+        drive = g0[None, :, None] * f[:-1, None, :] + g1[None, :, None] * f[1:, None, :]  # (T-1, 2, dof)
+        states = np.empty((n, 2, self.dof))
+        s = np.stack([start - g, tau_run * v0])
+        states[0] = s
+        for j in range(n - 1):
+            s = phi @ s + drive[j]
+            states[j + 1] = s
+        y = states[:, 0] + g
+        z = states[:, 1]
+        yd = z / tau_run
+        ydd = (p.alpha_z * (p.beta_z * (g - y) - z) + f) / tau_run**2
+        return t, y, yd, ydd
+
+
+def fit_dmp(
+    t: ArrayLike,
+    y: ArrayLike,
+    yd: ArrayLike | None = None,
+    ydd: ArrayLike | None = None,
+    params: DMPParams | None = None,
+) -> DMP:
+    """Fit a DMP to one demonstration by the linear regressions of Eqs. (7)-(9).
+
+    ``tau`` is the demonstration's duration ``t[-1] - t[0]``, ``g`` its last sample, ``y0`` its first.
+
+    Parameters
+    ----------
+    t : array_like, shape (T,)
+        Sample times, s, strictly increasing.
+    y : array_like, shape (T, dof)
+        Positions.
+    yd, ydd : array_like, shape (T, dof), optional
+        Velocities and accelerations; by second-order finite differences of ``y`` when omitted.
+    params : DMPParams, optional
+
+    Raises
+    ------
+    ValueError
+        A NaN sample, mismatched shapes, too few samples for the kernels, non-increasing times.
+    """
+    params = params if params is not None else DMPParams()
+    y = check_trajectory(y, "y")
+    t = check_times(t, y.shape[0])
+    if y.shape[0] < params.n_kernels:
+        raise ValueError(f"y: {y.shape[0]} samples cannot determine {params.n_kernels} kernels")
+    dof = y.shape[1]
+    yd = np.gradient(y, t, axis=0, edge_order=2) if yd is None else check_trajectory(yd, "yd", dof)
+    ydd = np.gradient(yd, t, axis=0, edge_order=2) if ydd is None else check_trajectory(ydd, "ydd", dof)
+    if yd.shape[0] != y.shape[0] or ydd.shape[0] != y.shape[0]:
+        raise ValueError(f"yd, ydd: expected shape {y.shape}, got {yd.shape} and {ydd.shape}")
+    tau = float(t[-1])
+    g = y[-1]
+    target = tau**2 * ydd - params.alpha_z * (params.beta_z * (g - y) - tau * yd)  # Eq. (7), (T, dof)
+    design = basis(phase(t, tau, params.alpha_x), *kernel_centres(params.n_kernels, params.alpha_x, params.width_scale))
+    weights, *_ = np.linalg.lstsq(design, target, rcond=None)  # Eq. (8) for every dof at once
+    return DMP(weights, g.copy(), y[0].copy(), tau, params)
+
+
+# ----------------------------------------------------------------------------- on-line runner
+
+
+class DMPRunner:
+    """The DMP as a stateful system for the control loop: ``step(dt)`` advances it by ``dt`` seconds.
+
+    Parameters
+    ----------
+    dmp : DMP
+        Initial parameters.
+    y0, yd0 : array_like, shape (dof,), optional
+        Start state (default the DMP's ``y0`` at rest).
+
+    Notes
+    -----
+    :meth:`set_goal` and :meth:`set_parameters` may be called between any two steps; the goal and
+    weights then follow the filter ``tau p' = alpha_g (p_new - p)`` (exact per step), so the
+    acceleration stays continuous; position and velocity are continuous by construction.
+    """
+
+    def __init__(self, dmp: DMP, y0: ArrayLike | None = None, yd0: ArrayLike | None = None) -> None:
+        self._params = dmp.params
+        self._centres, self._widths = dmp.kernels()
+        self.dof = dmp.dof
+        self.tau = dmp.tau
+        self._goal = dmp.goal.copy()
+        self._goal_target = dmp.goal.copy()
+        self._weights = dmp.weights.copy()
+        self._weights_target = dmp.weights.copy()
+        self.y = (dmp.y0 if y0 is None else check_vector(y0, self.dof, "y0")).copy()
+        self.z = self.tau * (np.zeros(self.dof) if yd0 is None else check_vector(yd0, self.dof, "yd0"))
+        self.x = 1.0
+        self.t = 0.0
+
+    @property
+    def goal(self) -> NDArray[np.float64]:
+        """The filtered attractor (dof,) in use now."""
+        return self._goal.copy()
+
+    @property
+    def yd(self) -> NDArray[np.float64]:
+        return self.z / self.tau
+
+    @property
+    def ydd(self) -> NDArray[np.float64]:
+        return self._acceleration(self.y, self.z, self.x, self._goal, self._weights)
+
+    def _forcing(self, x: float, weights: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (basis(np.array([x]), self._centres, self._widths) @ weights)[0]
+
+    def _acceleration(self, y, z, x, goal, weights) -> NDArray[np.float64]:
+        p = self._params
+        return (p.alpha_z * (p.beta_z * (goal - y) - z) + self._forcing(x, weights)) / self.tau**2
+
+    def set_goal(self, goal: ArrayLike) -> None:
+        """New attractor (dof,); the one in use moves to it through the goal filter."""
+        self._goal_target = check_vector(goal, self.dof, "goal")
+
+    def set_parameters(self, dmp: DMP) -> None:
+        """New weights, goal and tau (e.g. a fresh MPG query); same kernel count and dof required."""
+        if dmp.dof != self.dof:
+            raise ValueError(f"dmp: expected {self.dof} degrees of freedom, got {dmp.dof}")
+        if dmp.n_kernels != self._weights.shape[0]:
+            raise ValueError(f"dmp: mismatched kernel count: expected {self._weights.shape[0]}, got {dmp.n_kernels}")
+        if dmp.params != self._params:
+            raise ValueError("dmp: alpha_z, beta_z, alpha_x and widths must match the running DMP's params")
+        self.set_goal(dmp.goal)
+        self._weights_target = dmp.weights.copy()
+        self.set_tau(dmp.tau)
+
+    def set_tau(self, tau: float) -> None:
+        """New duration, s; ``z`` is rescaled so the velocity ``z / tau`` does not jump."""
+        if not (np.isfinite(tau) and tau > 0):
+            raise ValueError(f"tau: expected a positive duration in s, got {tau}")
+        self.z = self.z * (float(tau) / self.tau)
+        self.tau = float(tau)
+
+    def step(self, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Advance by ``dt`` s; returns the new ``(y, yd, ydd)``, each (dof,)."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: expected a positive period in s, got {dt}")
+        p = self._params
+        h = dt / self.tau
+        keep = np.exp(-p.alpha_g * h)
+        goal_new = self._goal_target + (self._goal - self._goal_target) * keep
+        weights_new = self._weights_target + (self._weights - self._weights_target) * keep
+        goal_mid = 0.5 * (self._goal + goal_new)
+        x_new = self.x * np.exp(-p.alpha_x * h)
+        f0 = self._forcing(self.x, self._weights)
+        f1 = self._forcing(x_new, weights_new)
+        phi, g0, g1 = _transition(h, p.alpha_z, p.beta_z)
+        s = phi @ np.stack([self.y - goal_mid, self.z]) + np.outer(g0, f0) + np.outer(g1, f1)
+        self.y = s[0] + goal_mid
+        self.z = s[1]
+        self.x = float(x_new)
+        self._goal, self._weights = goal_new, weights_new
+        self.t += dt
+        return self.y.copy(), self.yd, self.ydd

@@ -1,0 +1,468 @@
+"""MPG: movement-primitive generalisation by Gaussian process regression (Forte et al. Sec. 2.2).
+
+A :class:`TrajectoryDatabase` holds ``M`` examples ``(q_i; w_i, g_i, tau_i)`` (Eq. 10). A
+:class:`GaussianProcess` with one ARD squared-exponential kernel shared by every output (the
+matrix ``K(Q, Q) + sigma_n^2 I`` depends on the queries only, Sec. 2.2) maps a query to all DMP
+parameters at once. Its hyperparameters maximise the log marginal likelihood summed over the
+standardised outputs, with restarts; the Cholesky factor, ``Z = (K + sigma_n^2 I)^-1 Y`` (Eq. 15)
+and ``(K + sigma_n^2 I)^-1`` are precomputed, so a query (Eq. 16) is one kernel vector times one
+precomputed (M, P + M) matrix: the means of all P outputs and the predictive variance together.
+
+:func:`l1ocv` is the leave-one-out cross-validation of Sec. 3.1 with closed-form GP leave-one-out
+means (Rasmussen & Williams Eq. 5.12) at the full-data hyperparameters.
+
+Files: :meth:`MPG.save` / :meth:`MPG.load` write one ``.npz`` atomically (temporary file and
+rename) with ``format_version`` and the parameters that made it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.optimize import minimize
+
+from skills.motion.dmp import DMP, check_vector
+from skills.params import DMPParams, GPParams
+
+FORMAT_VERSION = 1
+_LOG_2PI = float(np.log(2 * np.pi))
+
+
+def check_queries(q: ArrayLike, m: int | None = None, name: str = "queries") -> NDArray[np.float64]:
+    """Return queries as a finite float array (n, m)."""
+    array = np.asarray(q, dtype=float)
+    if array.ndim != 2 or (m is not None and array.shape[1] != m):
+        expected = f"(n, {m})" if m is not None else "(n, m)"
+        raise ValueError(f"{name}: expected shape {expected}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        row = int(np.argwhere(~np.isfinite(array))[0, 0])
+        raise ValueError(f"{name}: row {row} contains NaN or infinity")
+    return array
+
+
+# ----------------------------------------------------------------------------- the database
+
+
+@dataclass(frozen=True)
+class TrajectoryDatabase:
+    """Examples ``(q_i; w_i, g_i, tau_i)`` of one skill, all DMPs with the same kernels.
+
+    Attributes
+    ----------
+    queries : ndarray, shape (M, m)
+    weights : ndarray, shape (M, N, dof)
+    goals : ndarray, shape (M, dof)
+    taus : ndarray, shape (M,)
+    starts : ndarray, shape (M, dof)
+        Start of each example (a generalised DMP starts where the robot is; their mean is the default).
+    dmp_params : DMPParams
+    """
+
+    queries: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    goals: NDArray[np.float64]
+    taus: NDArray[np.float64]
+    starts: NDArray[np.float64]
+    dmp_params: DMPParams = field(default_factory=DMPParams)
+
+    def __post_init__(self) -> None:
+        q = check_queries(self.queries)
+        w = np.asarray(self.weights, dtype=float)
+        n = q.shape[0]
+        if w.ndim != 3 or w.shape[0] != n:
+            raise ValueError(f"weights: expected shape ({n}, N, dof), got {w.shape}")
+        if w.shape[1] != self.dmp_params.n_kernels:
+            raise ValueError(f"weights: mismatched kernel count: expected {self.dmp_params.n_kernels}, got {w.shape[1]}")
+        dof = w.shape[2]
+        arrays = {"weights": w, "goals": np.asarray(self.goals, dtype=float), "taus": np.asarray(self.taus, dtype=float),
+                  "starts": np.asarray(self.starts, dtype=float)}
+        shapes = {"weights": w.shape, "goals": (n, dof), "taus": (n,), "starts": (n, dof)}
+        for name, array in arrays.items():
+            if array.shape != shapes[name]:
+                raise ValueError(f"{name}: expected shape {shapes[name]}, got {array.shape}")
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{name}: contains NaN or infinity")
+        if np.any(arrays["taus"] <= 0):
+            raise ValueError("taus: durations must be positive")
+        object.__setattr__(self, "queries", q)
+        for name, array in arrays.items():
+            object.__setattr__(self, name, array)
+
+    @classmethod
+    def from_dmps(cls, queries: ArrayLike, dmps: list[DMP]) -> "TrajectoryDatabase":
+        """Build from fitted DMPs (same params, kernel count and dof) and their queries (M, m)."""
+        if not dmps:
+            raise ValueError("dmps: expected at least one DMP")
+        first = dmps[0]
+        for i, dmp in enumerate(dmps):
+            if dmp.n_kernels != first.n_kernels:
+                raise ValueError(f"dmps[{i}]: mismatched kernel count: {dmp.n_kernels} against {first.n_kernels}")
+            if dmp.dof != first.dof:
+                raise ValueError(f"dmps[{i}]: {dmp.dof} degrees of freedom against {first.dof}")
+            if dmp.params != first.params:
+                raise ValueError(f"dmps[{i}]: DMP params differ from dmps[0]'s")
+        return cls(np.asarray(queries, dtype=float), np.stack([d.weights for d in dmps]), np.stack([d.goal for d in dmps]),
+                   np.array([d.tau for d in dmps]), np.stack([d.y0 for d in dmps]), first.params)
+
+    @property
+    def size(self) -> int:
+        return self.queries.shape[0]
+
+    @property
+    def dof(self) -> int:
+        return self.weights.shape[2]
+
+    def outputs(self) -> NDArray[np.float64]:
+        """GP targets (M, P): the weights (row-major N x dof), then the goal (dof), then tau."""
+        return np.hstack([self.weights.reshape(self.size, -1), self.goals, self.taus[:, None]])
+
+    def dmp_from_outputs(self, outputs: NDArray[np.float64], y0: ArrayLike | None = None) -> DMP:
+        n, dof = self.dmp_params.n_kernels, self.dof
+        weights = outputs[: n * dof].reshape(n, dof)
+        goal = outputs[n * dof : n * dof + dof]
+        tau = max(float(outputs[-1]), 1e-6)
+        start = self.starts.mean(axis=0) if y0 is None else y0
+        return DMP(weights, goal, start, tau, self.dmp_params)
+
+    def subset(self, keep: NDArray[np.intp] | NDArray[np.bool_]) -> "TrajectoryDatabase":
+        return TrajectoryDatabase(self.queries[keep], self.weights[keep], self.goals[keep], self.taus[keep], self.starts[keep],
+                                  self.dmp_params)
+
+
+# ----------------------------------------------------------------------------- GP regression
+
+
+@dataclass(frozen=True)
+class GPHyperparameters:
+    """ARD squared-exponential kernel: length scales (m,) in query units, sigma_f^2 and sigma_n^2 (standardised outputs)."""
+
+    length_scales: NDArray[np.float64]
+    signal_variance: float
+    noise_variance: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"length_scales": [float(v) for v in self.length_scales], "signal_variance": float(self.signal_variance),
+                "noise_variance": float(self.noise_variance)}
+
+
+def ard_kernel(a: NDArray[np.float64], b: NDArray[np.float64], hyper: GPHyperparameters) -> NDArray[np.float64]:
+    """``sigma_f^2 exp(-1/2 sum_d (a_d - b_d)^2 / l_d^2)`` for rows of a (n, m) and b (k, m): (n, k)."""
+    sa, sb = a / hyper.length_scales, b / hyper.length_scales
+    sq = (sa**2).sum(1)[:, None] + (sb**2).sum(1)[None, :] - 2 * sa @ sb.T
+    return hyper.signal_variance * np.exp(-0.5 * np.maximum(sq, 0.0))
+
+
+def _negative_lml(theta: NDArray[np.float64], q: NDArray[np.float64], y: NDArray[np.float64],
+                  sqdist: NDArray[np.float64], jitter: float) -> tuple[float, NDArray[np.float64]]:
+    """Negative summed log marginal likelihood of standardised outputs y (M, P) and its gradient.
+
+    ``theta = (log l_1..l_m, log sigma_f^2, log sigma_n^2)``; ``sqdist`` (m, M, M) the per-axis squared distances.
+    """
+    n, p = y.shape
+    m = q.shape[1]
+    ls2 = np.exp(2 * theta[:m])
+    sf2, sn2 = np.exp(theta[m]), np.exp(theta[m + 1])
+    kf = sf2 * np.exp(-0.5 * np.tensordot(1.0 / ls2, sqdist, axes=1))
+    k = kf + (sn2 + jitter) * np.eye(n)
+    try:
+        factor = cho_factor(k, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return 1e25, np.zeros_like(theta)
+    alpha = cho_solve(factor, y, check_finite=False)
+    log_det = 2.0 * np.log(np.diag(factor[0])).sum()
+    nlml = 0.5 * float(np.sum(y * alpha)) + 0.5 * p * log_det + 0.5 * n * p * _LOG_2PI
+    k_inv = cho_solve(factor, np.eye(n), check_finite=False)
+    inner = alpha @ alpha.T - p * k_inv  # dLML/dK = inner / 2
+    grad = np.empty_like(theta)
+    for d in range(m):
+        grad[d] = -0.5 * np.sum(inner * kf * sqdist[d] / ls2[d])
+    grad[m] = -0.5 * np.sum(inner * kf)
+    grad[m + 1] = -0.5 * np.trace(inner) * sn2
+    return nlml, grad
+
+
+class GaussianProcess:
+    """GP regression of P outputs on m-dimensional queries with one shared ARD kernel.
+
+    Outputs are standardised (mean and population std per output, as scikit-learn's
+    ``normalize_y=True``); the predictive standard deviation returned is that of the latent
+    function in output units.
+
+    Parameters
+    ----------
+    queries : array_like, shape (M, m)
+    outputs : array_like, shape (M, P)
+    params : GPParams
+    hyper : GPHyperparameters, optional
+        Fixed hyperparameters; when omitted they maximise the log marginal likelihood.
+    """
+
+    def __init__(self, queries: ArrayLike, outputs: ArrayLike, params: GPParams | None = None,
+                 hyper: GPHyperparameters | None = None) -> None:
+        self.params = params if params is not None else GPParams()
+        q = check_queries(queries)
+        y = np.asarray(outputs, dtype=float)
+        if y.ndim != 2 or y.shape[0] != q.shape[0]:
+            raise ValueError(f"outputs: expected shape ({q.shape[0]}, P), got {y.shape}")
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"outputs: row {int(np.argwhere(~np.isfinite(y))[0, 0])} contains NaN or infinity")
+        if q.shape[0] < 2:
+            raise ValueError(f"queries: expected at least 2 examples, got {q.shape[0]}")
+        self.queries = q
+        self.m = q.shape[1]
+        self.y_mean = y.mean(axis=0)
+        std = y.std(axis=0)
+        self.y_std = np.where(std > 0, std, 1.0)
+        self._y = (y - self.y_mean) / self.y_std
+        self.log_marginal_likelihood: float | None = None
+        self.hyper = hyper if hyper is not None else self._optimise()
+        self._precompute()
+
+    # --- fitting -------------------------------------------------------------------------------
+    def _optimise(self) -> GPHyperparameters:
+        q, p = self.queries, self.params
+        spread = np.ptp(q, axis=0)
+        spread = np.where(spread > 0, spread, 1.0)
+        sqdist = (q[None, :, :] - q[:, None, :]).transpose(2, 0, 1) ** 2  # (m, M, M)
+        lo = np.concatenate([np.log(spread * p.length_scale_bounds[0]),
+                             [np.log(p.signal_variance_bounds[0]), np.log(p.noise_variance_bounds[0])]])
+        hi = np.concatenate([np.log(spread * p.length_scale_bounds[1]),
+                             [np.log(p.signal_variance_bounds[1]), np.log(p.noise_variance_bounds[1])]])
+        rng = np.random.default_rng(p.seed)
+        starts = [np.concatenate([np.log(spread * 0.5), [0.0, np.log(max(p.noise_variance_bounds[0], 1e-6))]])]
+        starts += [rng.uniform(lo, hi) for _ in range(p.n_restarts)]
+        best: tuple[float, NDArray[np.float64]] | None = None
+        for start in starts:
+            result = minimize(_negative_lml, np.clip(start, lo, hi), args=(q, self._y, sqdist, p.jitter), jac=True,
+                              method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": p.max_iterations})
+            if np.isfinite(result.fun) and (best is None or result.fun < best[0]):
+                best = (float(result.fun), result.x)
+        assert best is not None
+        self.log_marginal_likelihood = -best[0]
+        theta = best[1]
+        return GPHyperparameters(np.exp(theta[: self.m]), float(np.exp(theta[self.m])), float(np.exp(theta[self.m + 1])))
+
+    def _precompute(self) -> None:
+        h = self.hyper
+        if h.length_scales.shape != (self.m,):
+            raise ValueError(f"hyper.length_scales: expected shape ({self.m},), got {h.length_scales.shape}")
+        k = ard_kernel(self.queries, self.queries, h) + (h.noise_variance + self.params.jitter) * np.eye(len(self.queries))
+        self._chol = np.linalg.cholesky(k)
+        eye = np.eye(len(k))
+        k_inv = cho_solve((self._chol, True), eye)
+        self.z = cho_solve((self._chol, True), self._y)  # Eq. (15), standardised (M, P)
+        # One product gives everything: k* @ [Z * std | K^-1] -> means (P) and k*^T K^-1 (M).
+        self._combined = np.hstack([self.z * self.y_std, k_inv])
+        self._p = self._y.shape[1]
+        self._scaled_queries = self.queries / h.length_scales
+        # log k(q*, q_i) = Qs_i . qs - (|Qs_i|^2 / 2 - log sigma_f^2) - |qs|^2 / 2, with Qs = Q / l, qs = q* / l.
+        self._half_sq = 0.5 * (self._scaled_queries**2).sum(axis=1) - np.log(h.signal_variance)
+        self._inv_ls = 1.0 / h.length_scales
+        self._far_var = (self.params.far_std_ratio**2) * h.signal_variance
+
+    # --- queries -------------------------------------------------------------------------------
+    def kernel_vector(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``k(q*, q_i)`` (M,) for one query (m,)."""
+        scaled = q * self._inv_ls
+        return np.exp(self._scaled_queries @ scaled - self._half_sq - 0.5 * float(scaled @ scaled))
+
+    def predict_one(self, q: ArrayLike) -> tuple[NDArray[np.float64], float, bool]:
+        """Mean (P,), latent std in standardised units (the same factor for every output), far flag.
+
+        Raises
+        ------
+        ValueError
+            If ``q`` is not a finite vector of the queries' dimension m.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.m,):
+            raise ValueError(f"query: expected shape ({self.m},), got {q.shape}")
+        scaled = q * self._inv_ls
+        norm = float(scaled @ scaled)
+        if not math.isfinite(norm):
+            raise ValueError("query: contains NaN or infinity")
+        k = np.exp(self._scaled_queries @ scaled - self._half_sq - 0.5 * norm)
+        both = k @ self._combined
+        mean = self.y_mean + both[: self._p]
+        var = self.hyper.signal_variance - float(both[self._p :] @ k)
+        return mean, math.sqrt(var) if var > 0 else 0.0, var > self._far_var
+
+    def predict(self, queries: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Means (n, P) and latent standard deviations (n, P) in output units for queries (n, m)."""
+        q = check_queries(queries, self.m, "queries")
+        k = ard_kernel(q, self.queries, self.hyper)
+        mean = self.y_mean + (k @ self.z) * self.y_std
+        v = solve_triangular(self._chol, k.T, lower=True)
+        var = np.maximum(self.hyper.signal_variance - (v**2).sum(axis=0), 0.0)
+        return mean, np.sqrt(var)[:, None] * self.y_std[None, :]
+
+    def loo_means(self) -> NDArray[np.float64]:
+        """Leave-one-out predictive means (M, P) at these hyperparameters (R&W Eq. 5.12)."""
+        eye = np.eye(len(self.queries))
+        k_inv = cho_solve((self._chol, True), eye)
+        loo = self._y - self.z / np.diag(k_inv)[:, None]
+        return self.y_mean + loo * self.y_std
+
+
+# ----------------------------------------------------------------------------- MPG
+
+
+@dataclass(frozen=True)
+class Generalized:
+    """Answer to one MPG query: the DMP, the predictive std (factor of each output's spread) and a far flag."""
+
+    dmp: DMP
+    std: float
+    far: bool
+
+
+class MPG:
+    """Movement-primitive generalisation: ``q -> (w, g, tau)`` by GP regression over a database.
+
+    Parameters
+    ----------
+    database : TrajectoryDatabase
+    params : GPParams
+    hyper : GPHyperparameters, optional
+        Reuse these instead of maximising the marginal likelihood.
+    """
+
+    def __init__(self, database: TrajectoryDatabase, params: GPParams | None = None,
+                 hyper: GPHyperparameters | None = None) -> None:
+        self.database = database
+        self.params = params if params is not None else GPParams()
+        self.gp = GaussianProcess(database.queries, database.outputs(), self.params, hyper)
+        self._default_start = database.starts.mean(axis=0)
+
+    @property
+    def query_dim(self) -> int:
+        return self.database.queries.shape[1]
+
+    def query_outputs(self, q: ArrayLike) -> tuple[NDArray[np.float64], float, bool]:
+        """Raw outputs (P,) of Eq. (16) for a query (m,), the predictive std (standardised) and the far flag."""
+        return self.gp.predict_one(q)
+
+    def query(self, q: ArrayLike, y0: ArrayLike | None = None) -> Generalized:
+        """The generalised DMP for query ``q`` (m,), starting at ``y0`` (dof,) (default: mean example start)."""
+        outputs, std, far = self.gp.predict_one(q)
+        start = self._default_start if y0 is None else check_vector(y0, self.database.dof, "y0")
+        return Generalized(self.database.dmp_from_outputs(outputs, start), std, far)
+
+    def goal(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Only the generalised goal g (dof,)."""
+        n, dof = self.database.dmp_params.n_kernels, self.database.dof
+        return self.gp.predict_one(q)[0][n * dof : n * dof + dof]
+
+    # --- files ---------------------------------------------------------------------------------
+    def save(self, path: str | Path, config: dict[str, Any] | None = None) -> Path:
+        """Write database, hyperparameters and ``config`` (JSON-able) to ``path`` (.npz) atomically."""
+        db = self.database
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "kind": "mpg",
+            "dmp_params": db.dmp_params.model_dump(),
+            "gp_params": self.params.model_dump(),
+            "hyper": self.gp.hyper.as_dict(),
+            "config": config or {},
+        }
+        return save_npz_atomic(path, meta, queries=db.queries, weights=db.weights, goals=db.goals, taus=db.taus,
+                               starts=db.starts)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "MPG":
+        """Read a file written by :meth:`save`; the factorisation is recomputed (bit-identical queries)."""
+        meta, arrays = load_npz(path, "mpg")
+        dmp_params = DMPParams(**meta["dmp_params"])
+        database = TrajectoryDatabase(arrays["queries"], arrays["weights"], arrays["goals"], arrays["taus"], arrays["starts"],
+                                      dmp_params)
+        h = meta["hyper"]
+        hyper = GPHyperparameters(np.asarray(h["length_scales"], dtype=float), h["signal_variance"], h["noise_variance"])
+        model = cls(database, GPParams(**meta["gp_params"]), hyper)
+        model.config = meta.get("config", {})
+        return model
+
+
+def save_npz_atomic(path: str | Path, meta: dict[str, Any], **arrays: NDArray[Any]) -> Path:
+    """``np.savez`` of ``arrays`` plus ``meta`` (JSON, with its ``format_version``) through a temporary file and a rename."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            np.savez(handle, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_npz(path: str | Path, kind: str) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+    """Read a file of :func:`save_npz_atomic`; ValueError if it is of another kind or format version."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+    if meta.get("kind") != kind:
+        raise ValueError(f"{path}: expected a {kind!r} file, got {meta.get('kind')!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"{path}: format_version {meta.get('format_version')} is not the supported {FORMAT_VERSION}")
+    return meta, arrays
+
+
+# ----------------------------------------------------------------------------- L1OCV
+
+
+def l1ocv(
+    model: MPG,
+    demonstrations: list[NDArray[np.float64]],
+    dt: float,
+    to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+) -> dict[str, float]:
+    """Leave-one-out cross-validation score of MPG (Sec. 3.1): mean over examples of the Eq. (17) error.
+
+    Each example is re-estimated from the others (closed-form GP leave-one-out means at the model's
+    hyperparameters), rolled out from its own start at ``dt`` for the demonstration's length and
+    compared with it sample by sample.
+
+    Parameters
+    ----------
+    model : MPG
+    demonstrations : list of ndarray, each (T_i, dof)
+        The raw example trajectories, sampled at ``dt``, in the database's order.
+    dt : float
+        Sample period, s.
+    to_task : callable, optional
+        Maps (T, dof) joint positions to (T, 3) task positions (forward kinematics), for the
+        Cartesian score.
+
+    Returns
+    -------
+    dict
+        ``joint`` (mean error, the units of y) and, with ``to_task``, ``task`` (task-space units).
+    """
+    db = model.database
+    if len(demonstrations) != db.size:
+        raise ValueError(f"demonstrations: expected {db.size} trajectories (one per example), got {len(demonstrations)}")
+    loo = model.gp.loo_means()
+    joint, task = [], []
+    for i, demo in enumerate(demonstrations):
+        dmp = db.dmp_from_outputs(loo[i], db.starts[i])
+        _, y, _, _ = dmp.rollout(dt, (len(demo) - 1) * dt)
+        joint.append(np.linalg.norm(y - demo, axis=1).mean())
+        if to_task is not None:
+            task.append(np.linalg.norm(to_task(y) - to_task(demo), axis=1).mean())
+    scores = {"joint": float(np.mean(joint))}
+    if to_task is not None:
+        scores["task"] = float(np.mean(task))
+    return scores
