@@ -1,0 +1,92 @@
+"""Damped-least-squares inverse kinematics of a hand position, batched, along whole paths.
+
+For a 7-DOF arm and a 3-D position target the solution is redundant (four null-space DOF). Along a
+path each sample starts from the previous sample's solution, takes one null-space step towards the
+rest posture ``q_rest`` (``(I - J^+ J) k (q_rest - q)``), then Newton steps
+``dq = J^T (J J^T + lambda^2 I)^-1 e`` until the position error is below the tolerance. The result
+is a smooth, deterministic function of the path ("consistent" IK): nearby targets get nearby
+joint solutions, which is what the GP of MPG interpolates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skills.motion.kinematics import SerialChain
+from skills.params import IKParams
+
+
+def _dls_step(jac: NDArray[np.float64], error: NDArray[np.float64], damping: float) -> NDArray[np.float64]:
+    """Batched ``J^T (J J^T + lambda^2 I)^-1 e``: jac (B, 3, n), error (B, 3) -> (B, n)."""
+    a = jac @ jac.transpose(0, 2, 1) + damping**2 * np.eye(3)
+    return np.einsum("bji,bj->bi", jac, np.linalg.solve(a, error[..., None])[..., 0])
+
+
+def solve_positions(
+    chain: SerialChain,
+    targets: ArrayLike,
+    q_init: ArrayLike,
+    params: IKParams | None = None,
+    q_rest: ArrayLike | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Joint vectors (B, n) putting the tool point at ``targets`` (B, 3), m, starting from ``q_init`` (B, n).
+
+    Returns the solutions and their remaining position errors (B,), m.
+    """
+    params = params if params is not None else IKParams()
+    p = np.asarray(targets, dtype=float).reshape(-1, 3)
+    q = np.array(np.broadcast_to(np.asarray(q_init, dtype=float), (len(p), chain.n_joints)))
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        raise ValueError("targets and q_init: must be finite")
+    if q_rest is not None and params.posture_gain > 0:
+        pose, jac = chain.jacobian(q)
+        jp = jac[:, :3]
+        pinv = jp.transpose(0, 2, 1) @ np.linalg.inv(jp @ jp.transpose(0, 2, 1) + params.damping**2 * np.eye(3))
+        null = np.eye(chain.n_joints) - pinv @ jp
+        q = q + np.einsum("bij,bj->bi", null, params.posture_gain * (np.asarray(q_rest, dtype=float) - q))
+    error = np.full(len(p), np.inf)
+    for _ in range(params.max_iterations):
+        pose, jac = chain.jacobian(q)
+        residual = p - pose[:, :3, 3]
+        error = np.linalg.norm(residual, axis=1)
+        if error.max() < params.tolerance_m:
+            break
+        q = q + _dls_step(jac[:, :3], residual, params.damping)
+    else:
+        error = np.linalg.norm(p - chain.position(q), axis=1)
+    return q, error
+
+
+def solve_paths(
+    chain: SerialChain,
+    paths: ArrayLike,
+    q_start: ArrayLike,
+    params: IKParams | None = None,
+    q_rest: ArrayLike | None = None,
+) -> tuple[NDArray[np.float64], float]:
+    """Joint trajectories (B, T, n) following Cartesian paths (B, T, 3) sample by sample.
+
+    All paths start from ``q_start`` (n,) (its tool point should be the paths' first sample);
+    ``q_rest`` (default ``q_start``) is the posture the null space is pulled towards. Returns the
+    trajectories and the largest position error over all samples, m.
+    """
+    params = params if params is not None else IKParams()
+    xyz = np.asarray(paths, dtype=float)
+    if xyz.ndim == 2:
+        xyz = xyz[None]
+    if xyz.ndim != 3 or xyz.shape[2] != 3:
+        raise ValueError(f"paths: expected shape (B, T, 3), got {np.shape(paths)}")
+    start = np.asarray(q_start, dtype=float)
+    if start.shape != (chain.n_joints,):
+        raise ValueError(f"q_start: expected shape ({chain.n_joints},), got {start.shape}")
+    rest = start if q_rest is None else np.asarray(q_rest, dtype=float)
+    batch, samples, _ = xyz.shape
+    out = np.empty((batch, samples, chain.n_joints))
+    q = np.broadcast_to(start, (batch, chain.n_joints)).copy()
+    worst = 0.0
+    for j in range(samples):
+        q, error = solve_positions(chain, xyz[:, j], q, params, rest)
+        out[:, j] = q
+        worst = max(worst, float(error.max()))
+    return out, worst
