@@ -6,8 +6,8 @@ Notation in :mod:`skills.motion`. Every degree of freedom has its own transforma
 Integration. Between two samples the forcing term ``f`` is taken as linear in time (first-order
 hold) and the linear transformation system is integrated exactly (matrix exponential of its
 augmented 4x4 system, cached per ``dt / tau``). The phase is integrated exactly. A rollout is
-therefore a linear recursion ``s_{j+1} = Phi s_j + G0 f_j + G1 f_{j+1}`` per degree of freedom,
-with no step-size error beyond the hold; a 2000-sample minimum-jerk demonstration is reproduced to
+therefore a linear recursion ``s_{j+1} = Phi s_j + G0 f_j + G1 f_{j+1}`` per degree of freedom
+(run as an IIR filter), with no step-size error beyond the hold; a 2000-sample minimum-jerk demonstration is reproduced to
 about 1e-6 of its amplitude (tests).
 
 On-line use. :class:`DMPRunner` holds the state ``(y, z, x)`` and advances it by ``step(dt)``. Its
@@ -24,6 +24,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
+from scipy.signal import lfilter
 
 from skills.params import DMPParams
 
@@ -240,15 +241,15 @@ class DMP:
         p = self.params
         f = self.forcing(phase(t, tau_run, p.alpha_x))  # (T, dof)
         phi, g0, g1 = _transition(dt / tau_run, p.alpha_z, p.beta_z)
-        drive = g0[None, :, None] * f[:-1, None, :] + g1[None, :, None] * f[1:, None, :]  # (T-1, 2, dof)
-        states = np.empty((n, 2, self.dof))
-        s = np.stack([start - g, tau_run * v0])
-        states[0] = s
-        for j in range(n - 1):
-            s = phi @ s + drive[j]
-            states[j + 1] = s
-        y = states[:, 0] + g
-        z = states[:, 1]
+        # s_j = Phi s_{j-1} + v_j from a zero state, v_0 = s_0 and v_j = G0 f_{j-1} + G1 f_j: a
+        # second-order IIR filter per state component (lfilter runs it in C).
+        v = np.empty((2, n, self.dof))
+        v[:, 0] = np.stack([start - g, tau_run * v0])
+        v[:, 1:] = g0[:, None, None] * f[None, :-1] + g1[:, None, None] * f[None, 1:]
+        a = np.array([1.0, -np.trace(phi), np.linalg.det(phi)])
+        e = lfilter([1.0, -phi[1, 1]], a, v[0], axis=0) + lfilter([0.0, phi[0, 1]], a, v[1], axis=0)
+        z = lfilter([0.0, phi[1, 0]], a, v[0], axis=0) + lfilter([1.0, -phi[0, 0]], a, v[1], axis=0)
+        y = e + g
         yd = z / tau_run
         ydd = (p.alpha_z * (p.beta_z * (g - y) - z) + f) / tau_run**2
         return t, y, yd, ydd

@@ -57,8 +57,11 @@ class RTG:
         self._data = np.stack(data).reshape(len(data), -1)  # (M, S * dof)
         self._taus = np.array(taus)
 
-    def synthesise(self, q: ArrayLike) -> tuple[NDArray[np.float64], float]:
-        """The locally weighted trajectory (S, dof) over normalised time and its duration, s."""
+    def synthesise(self, q: ArrayLike, exclude: int | None = None) -> tuple[NDArray[np.float64], float]:
+        """The locally weighted trajectory (S, dof) over normalised time and its duration, s.
+
+        ``exclude`` leaves one example out (leave-one-out cross-validation).
+        """
         q = np.asarray(q, dtype=float)
         m = self.queries.shape[1]
         if q.shape != (m,):
@@ -67,6 +70,8 @@ class RTG:
             raise ValueError("query: contains NaN or infinity")
         offsets = self.queries - q
         distance = np.linalg.norm(offsets, axis=1) / self.params.radius
+        if exclude is not None:
+            distance[exclude] = np.inf
         near = np.flatnonzero(distance < 1.0)
         if len(near) < m + 1:
             raise ValueError(
@@ -81,9 +86,9 @@ class RTG:
         beta0 = np.linalg.solve(gram, rhs)[0]
         return beta0[:-1].reshape(len(self._s), self.dof), float(beta0[-1])
 
-    def query(self, q: ArrayLike, y0: ArrayLike | None = None) -> DMP:
+    def query(self, q: ArrayLike, y0: ArrayLike | None = None, exclude: int | None = None) -> DMP:
         """The generalised DMP for query ``q`` (m,): synthesise the trajectory, then fit Eqs. (7)-(9)."""
-        y, tau = self.synthesise(q)
+        y, tau = self.synthesise(q, exclude)
         dmp = fit_dmp(self._s * tau, y, params=self.dmp_params)
         if y0 is not None:
             dmp = DMP(dmp.weights, dmp.goal, y0, dmp.tau, dmp.params)
