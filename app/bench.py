@@ -22,8 +22,18 @@ def _sim_study() -> dict[str, Any]:
     return run_sim_benchmark(WORLDS_DIR / "tabletop.toml")
 
 
+def _hypotheses_study() -> dict[str, Any]:
+    from app.bench_hypotheses import run_hypotheses_benchmark
+
+    return run_hypotheses_benchmark(record=Path("recordings") / "bench_hypotheses.rrd")
+
+
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
     "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),
+    "hypotheses": (
+        "object hypotheses (RANSAC planes + X-means, Gaussian-image cylinders) in 20 cluttered scenes: Table I and timings",
+        _hypotheses_study,
+    ),
 }
 
 

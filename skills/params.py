@@ -11,6 +11,8 @@ Nothing here imports pybullet, py_trees or rerun.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
@@ -127,6 +129,20 @@ class StereoMatchParams(_Params):
     support_neighbours: int = Field(
         1, ge=0, description="Supporting neighbours a match needs to be kept (0 keeps all)."
     )
+    refine_half_window_px: int = Field(
+        4, ge=1, description="Half side of the square patch that refines a disparity by correlation, px (4: 9x9)."
+    )
+    refine_search_px: int = Field(
+        2, ge=1, description="Whole-pixel shifts either side of the descriptor match searched by correlation, px."
+    )
+    refine_iterations: int = Field(
+        0, ge=0, description="Gauss-Newton (1-D Lucas-Kanade) steps after the correlation peak fit (0: peak fit only)."
+    )
+    min_ncc: float = Field(
+        -1.0, ge=-1, le=1,
+        description="Smallest normalised cross-correlation of a refined match; windows across an occluding edge "
+        "correlate poorly (-1 keeps all).",
+    )
 
 
 class GazeParams(_Params):
@@ -159,6 +175,102 @@ class LookParams(_Params):
     estimate_frames: int = Field(
         5, ge=1, description="Stereo frames averaged for the final 3-D position estimate."
     )
+
+
+class PlaneRansacParams(_Params):
+    """RANSAC for planes among stereo points (second attached paper, §III-A and §VI)."""
+
+    iterations: int = Field(1000, ge=1, description="Random three-point samples N_p scored per plane search.")
+    tolerance_m: float = Field(0.002, gt=0, description="Largest point-to-plane distance t_p of an inlier, m.")
+    refine: bool = Field(
+        True,
+        description="Refit the best plane to its inliers by least squares and take the inliers again (ours; the "
+        "paper keeps the three-point plane, which noisy stereo points tilt).",
+    )
+
+
+class CylinderRansacParams(_Params):
+    """Two-stage RANSAC for cylinders through the Gaussian image (paper §III-B and §VI, after Chaperon & Goulette).
+
+    Stage one finds axes as great circles of the points' surface normals; stage two finds, per axis, the
+    circle through three projected points (the paper's formula) with the most points on it.
+    """
+
+    normal_neighbours: int = Field(
+        4, ge=2, description="Nearest neighbours that, with the point itself, fit the plane giving its normal."
+    )
+    axis_iterations: int = Field(500, ge=1, description="Random normal pairs scored as great circles (axis candidates).")
+    axis_tolerance_deg: float = Field(
+        10.0, gt=0, lt=90,
+        description="Largest angle between a normal and a great circle's plane for the normal to lie on it, degrees "
+        "(the paper gives none; normals from 5 stereo points scatter by several degrees).",
+    )
+    max_axes: int = Field(30, ge=1, description="Most distinct axes whose circles are searched.")
+    axis_separation_deg: float = Field(
+        5.0, ge=0, lt=90, description="Axes closer than this count as the same axis, degrees (ours)."
+    )
+    circle_iterations: int = Field(
+        10000, ge=1, description="Most random three-point circles tried per axis (fewer with few candidate points)."
+    )
+    circle_confidence: float = Field(
+        0.99, gt=0, le=1,
+        description="Stop trying circles once a better one would have been drawn with this probability "
+        "(the standard adaptive RANSAC bound; 1 always runs circle_iterations).",
+    )
+    circle_batch: int = Field(256, ge=1, description="Circles scored at once between two checks of the stopping bound.")
+    tolerance_m: float = Field(0.004, gt=0, description="Largest point-to-cylinder distance of an inlier, m.")
+    min_radius_m: float = Field(0.01, gt=0, description="Smallest radius accepted, m (ours: below it the circle fits noise).")
+    max_radius_m: float = Field(
+        0.06, gt=0, description="Largest radius accepted, m: only small cylinders (cups, cans, bottles), so that several objects do not fuse."
+    )
+    camera_facing: bool = Field(
+        True, description="Count only points on the half of the cylinder that faces the camera."
+    )
+    reuse: bool = Field(
+        True,
+        description="In the hypothesis loop, re-count the last round's cylinder on the remaining points instead of "
+        "searching anew until a cylinder has been taken (ours: the search is ten times dearer than a plane's).",
+    )
+
+    @model_validator(mode="after")
+    def _radii(self) -> "CylinderRansacParams":
+        if self.min_radius_m >= self.max_radius_m:
+            raise ValueError("min_radius_m must be below max_radius_m")
+        return self
+
+
+class XMeansParams(_Params):
+    """X-means (Pelleg & Moore 2000): k-means that splits a cluster while the split raises the BIC."""
+
+    max_clusters: int = Field(8, ge=1, description="Most clusters one plane is split into (ours).")
+    kmeans_iterations: int = Field(20, ge=1, description="Lloyd iterations of each k-means run.")
+    covariance: Literal["spherical", "full"] = Field(
+        "spherical",
+        description="Cluster model of the BIC: 'spherical' (Pelleg & Moore: one shared variance, the paper's) or "
+        "'full' (each cluster its own covariance: a uniformly textured rectangle is no longer split in two).",
+    )
+    min_std_m: float = Field(
+        0.001, gt=0, description="Floor of every standard deviation in the BIC, m (the stereo noise), so few points never fit perfectly."
+    )
+    min_cluster_points: int = Field(
+        3, ge=1,
+        description="A split is kept only if both halves have this many points; halves below the hypothesis' "
+        "min_points are then dropped as outliers (ours: lets a few stray points of a neighbour split off).",
+    )
+    outlier_factor: float = Field(
+        2.5, gt=0,
+        description="Points farther from their cluster centre than this many times the cluster's RMS radius "
+        "are dropped as outliers (ours: a uniform rectangle's corners lie within 1.8 RMS radii).",
+    )
+
+
+class HypothesisParams(_Params):
+    """The hypothesis loop: find the largest plane or cylinder, remove its points, repeat (paper §III, §VI)."""
+
+    min_points: int = Field(10, ge=3, description="Fewest points of a hypothesis; the loop ends when no surface has as many.")
+    max_hypotheses: int = Field(0, ge=0, description="Most hypotheses per scene (0: unlimited, as the paper).")
+    cylinders: bool = Field(True, description="Look for cylinders as well as planes.")
+    split_planes: bool = Field(True, description="Split each plane's points into objects with X-means.")
 
 
 class DMPParams(_Params):
@@ -260,6 +372,44 @@ class CoachParams(_Params):
     measure_frames: int = Field(3, ge=1, description="Stereo frames averaged for a demonstration's measured end point.")
 
 
+class RigidMotionParams(_Params):
+    """Verifying a push: RANSAC over Horn's absolute orientation from three feature pairs (second paper, §IV).
+
+    The paper gives no numbers; the tolerance is a few times the stereo error at arm's length and
+    the threshold a motion no stereo noise produces.
+    """
+
+    iterations: int = Field(300, ge=1, description="RANSAC samples of three pairs.")
+    inlier_tolerance_m: float = Field(0.01, gt=0, description="Largest distance of a moved feature from its prediction, m.")
+    min_inliers: int = Field(4, ge=3, description="Pairs that must agree on a motion.")
+    translation_weight: float = Field(1.0, ge=0, description="Weight of |t| in the motion measure (dimensionless).")
+    rotation_weight_m_per_rad: float = Field(
+        0.05, ge=0, description="Weight of the rotation angle in the motion measure, m per rad."
+    )
+    motion_threshold_m: float = Field(
+        0.012, gt=0, description="The hypothesis moved when w_t |t| + w_r phi exceeds this, m."
+    )
+
+
+class AccumulationParams(_Params):
+    """Accumulating an object's features over pushes (second paper, §V-A)."""
+
+    inside_radius_frac: float = Field(
+        0.8, gt=0, description="A new point lies inside the object within this fraction of the object's extent from its centre."
+    )
+    exclude_after_fails: int = Field(
+        2, ge=1, description="Confirmed features that failed to follow the motion this often stop estimating it."
+    )
+    discard_after_fails_in_row: int = Field(
+        4, ge=1, description="Confirmed features that failed this many times in a row are discarded."
+    )
+    new_descriptor_distance: float = Field(
+        250.0, gt=0, description="A descriptor farther than this (SIFT L2) from all a feature has is added to it."
+    )
+    match_ratio: float = Field(0.8, gt=0, le=1, description="Lowe's ratio for matching features across a push.")
+    match_max_distance: float = Field(350.0, gt=0, description="Largest SIFT L2 distance of a match across a push.")
+
+
 class Params(_Params):
     """All tunables, grouped. World files override fields under ``[params.<group>]``."""
 
@@ -275,3 +425,9 @@ class Params(_Params):
     ik: IKParams = IKParams()
     guiding: GuidingParams = GuidingParams()
     coach: CoachParams = CoachParams()
+    plane_ransac: PlaneRansacParams = PlaneRansacParams()
+    cylinder_ransac: CylinderRansacParams = CylinderRansacParams()
+    xmeans: XMeansParams = XMeansParams()
+    hypotheses: HypothesisParams = HypothesisParams()
+    rigid_motion: RigidMotionParams = RigidMotionParams()
+    accumulation: AccumulationParams = AccumulationParams()

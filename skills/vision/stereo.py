@@ -20,8 +20,6 @@ from skills.params import StereoMatchParams
 from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
 
-_REFINE_HALF_WINDOW_PX = 4  # 9x9 correlation patch: large enough to be distinctive, small enough to stay on one surface
-_REFINE_SEARCH_PX = 2  # the descriptor match is within a couple of pixels; search that far each side
 
 
 @dataclass(frozen=True)
@@ -145,16 +143,26 @@ def _sample(image: NDArray[np.float32], u: NDArray[np.float64], v: NDArray[np.fl
 
 
 def _refine_disparity(
-    left: NDArray[np.float32], right: NDArray[np.float32], uv_left: NDArray[np.float64], u_right: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Right-image columns refined by NCC along the left point's row with a parabolic peak fit."""
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    uv_left: NDArray[np.float64],
+    u_right: NDArray[np.float64],
+    params: StereoMatchParams,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Right-image columns (n,) refined along the left point's row, and the final NCC score (n,).
+
+    First a normalised cross-correlation over integer shifts within ``refine_search_px`` with a
+    parabolic peak fit, then ``refine_iterations`` Gauss-Newton (1-D Lucas-Kanade) steps on the
+    zero-mean patches, which removes the parabola's pull towards whole pixels.
+    """
     n = len(uv_left)
     if n == 0:
-        return u_right.astype(float)
-    half = _REFINE_HALF_WINDOW_PX
+        return u_right.astype(float), np.zeros(0)
+    half = params.refine_half_window_px
+    search = params.refine_search_px
     dv, du = np.mgrid[-half : half + 1, -half : half + 1]
     du, dv = du.ravel().astype(float), dv.ravel().astype(float)
-    offsets = np.arange(-_REFINE_SEARCH_PX, _REFINE_SEARCH_PX + 1, dtype=float)
+    offsets = np.arange(-search, search + 1, dtype=float)
     template = _sample(left, uv_left[:, :1] + du, uv_left[:, 1:] + dv)  # (n, window)
     shifted_u = (u_right[:, None, None] + offsets[None, :, None] + du[None, None, :]).reshape(n * len(offsets), -1)
     shifted_v = np.repeat(uv_left[:, 1:] + dv, len(offsets), axis=0)
@@ -172,7 +180,22 @@ def _refine_disparity(
     denom = s_minus - 2 * s_zero + s_plus
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(interior & (denom < 0), 0.5 * (s_minus - s_plus) / denom, 0.0)
-    return u_right + offsets[k] + np.clip(shift, -0.5, 0.5)
+    u = u_right + offsets[k] + np.clip(shift, -0.5, 0.5)
+    v_rows = uv_left[:, 1:] + dv
+    score = scores[rows, k]
+    for _ in range(params.refine_iterations):
+        at = u[:, None] + du
+        patch = _sample(right, at, v_rows)
+        gradient = 0.5 * (_sample(right, at + 1.0, v_rows) - _sample(right, at - 1.0, v_rows))
+        patch = patch - patch.mean(axis=1, keepdims=True)
+        gradient = gradient - gradient.mean(axis=1, keepdims=True)
+        step = ((template - patch) * gradient).sum(1) / ((gradient**2).sum(1) + 1e-9)
+        u = u + np.clip(step, -0.5, 0.5)
+    if params.refine_iterations:
+        patch = _sample(right, u[:, None] + du, v_rows)
+        patch = patch - patch.mean(axis=1, keepdims=True)
+        score = (template * patch).sum(1) / (np.linalg.norm(template, axis=1) * np.linalg.norm(patch, axis=1) + 1e-9)
+    return u, score
 
 
 def _supported(
@@ -223,11 +246,14 @@ def match_stereo(
     uv_r, desc_r = sift_descriptors(gray_right, harris_points(gray_right, params), params.sift_size_px)
     il, ir = _epipolar_matches(uv_l, desc_l, uv_r, desc_r, params)
     uv_left = uv_l[il]
-    u_right = _refine_disparity(gray_left.astype(np.float32), gray_right.astype(np.float32), uv_left, uv_r[ir, 0])
+    u_right, score = _refine_disparity(
+        gray_left.astype(np.float32), gray_right.astype(np.float32), uv_left, uv_r[ir, 0], params
+    )
     uv_right = np.column_stack((u_right, uv_left[:, 1]))
     points_cam = calibration.triangulate(uv_left, uv_right)
     depth = points_cam[:, 2]
     keep = np.isfinite(depth) & (depth >= params.min_depth_m) & (depth <= params.max_depth_m)
+    keep &= score >= params.min_ncc
     keep &= _supported(uv_left, uv_left[:, 0] - uv_right[:, 0], params)
     points_cam = points_cam[keep]
     return StereoMatches(

@@ -1,0 +1,282 @@
+"""The ``hypotheses`` study: object hypotheses in generated cluttered scenes (second attached paper, Table I).
+
+Scenes
+    ``SCENES`` scenes, seeds ``0 .. SCENES-1``: 5-8 textured boxes and upright cylinders packed close
+    together around ``CLUSTER_CENTRE`` on the table (footprints at least ``GAP_M`` apart, each new
+    object placed as near the cluster as it fits), so that they partly occlude one another as in the
+    paper's "complex scenes". Built with :func:`app.world.parse_world` and
+    :func:`app.sim.build_simulation`; one stereo capture each at 640x480 (at 320x240 a scene yields
+    under 100 stereo points; 640x480 gives a few hundred, closest to the paper's ~500), head tilted
+    ``TILT_DEG`` down so that the cluster fills the view.
+
+Points
+    :func:`skills.vision.stereo.match_stereo` with ``STEREO`` (the defaults plus a lower Harris
+    quality level and spacing for density, and three Gauss-Newton refinement steps), in the base
+    frame; the camera-facing test uses the left camera's position.
+
+Labels (ground truth: the simulator's segmentation and depth of the left image)
+    Each stereo point takes the body seen at the pixel of the 3x3 neighbourhood of its rounded
+    image position whose true depth is closest to the point's depth (so a corner on an occluding
+    edge goes to the surface it was triangulated on). Bodies other than the scene's objects
+    (table, floor, robot) count as "no object". For a hypothesis H, let o be the object most of its
+    points carry, ``purity = |H on o| / |H|`` and ``coverage = |H on o| / |all stereo points on o|``.
+
+    * **wrong**: ``purity < 0.8`` - more than a fifth of its points lie on other objects or on no
+      object (it spans two or more objects, or is mostly not an object at all);
+    * **good**: not wrong and ``coverage >= 0.5`` - it holds at least half of the stereo points
+      of one object's visible featured surface, i.e. it approximately coincides with that object;
+    * **part**: not wrong and ``coverage < 0.5`` - it is (mostly) a part of one object.
+
+Timings (wall clock, medians over scenes; the paper: ~15 ms for a plane, 150-200 ms for a cylinder,
+~350 ms for all, 500 points, 2.67 GHz i7)
+    ``plane_ms_median``: one plane RANSAC (1000 samples, 2 mm) on all the scene's points;
+    ``peer_plane_ms_median``: pyransac3d's ``Plane.fit`` on the same points with the same iteration
+    count and tolerance (None when pyransac3d is not installed: ``pip install -e '.[bench]'``);
+    ``planes_ms_median``: all plane searches (with X-means) of a scene's hypothesis loop;
+    ``cylinder_ms_median``: one cylinder search (normals included) on all the scene's points;
+    ``all_ms_median``: the whole hypothesis loop of a scene.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.world import WORLDS_DIR, World, parse_world
+from skills.params import Params, StereoMatchParams, XMeansParams
+from skills.vision.stereo import StereoMatches, match_stereo
+from skills.vision.surfaces import HypothesisSet, find_hypotheses, fit_cylinder, fit_plane
+
+SCENES = 20
+WIDTH_PX, HEIGHT_PX = 640, 480
+TILT_DEG = 55.0
+CLUSTER_CENTRE = (0.52, 0.02)  # m, where the head at TILT_DEG looks
+CLUSTER_RADIUS_M = 0.2  # candidate positions are drawn within this distance of the centre
+GAP_M = 0.008  # smallest gap between two footprints' bounding circles
+OBJECTS = (5, 8)  # fewest and most objects per scene
+BOX_SIDE_M = (0.05, 0.12)
+BOX_HEIGHT_M = (0.06, 0.2)
+CYLINDER_RADIUS_M = (0.025, 0.05)
+CYLINDER_HEIGHT_M = (0.08, 0.2)
+TEXTURE = {"shapes": 700, "text_lines": 8}
+STEREO = StereoMatchParams(max_corners=1500, quality_level=0.001, min_distance_px=3.0, refine_iterations=3)
+WRONG_PURITY = 0.8
+GOOD_COVERAGE = 0.5
+_PLACEMENT_TRIES = 400
+
+
+def scene_world(seed: int) -> World:
+    """The world of scene ``seed``: 5-8 objects packed around ``CLUSTER_CENTRE``, deterministic per seed."""
+    from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x4859]))
+    count = int(rng.integers(OBJECTS[0], OBJECTS[1] + 1))
+    placed: list[tuple[float, float, float]] = []  # x, y, bounding radius
+    objects: list[dict[str, Any]] = []
+    centre = np.array(CLUSTER_CENTRE)
+    for index in range(count):
+        colour = [float(c) for c in rng.uniform(0.25, 0.95, 3)]
+        if rng.random() < 0.5:
+            size = [float(rng.uniform(*BOX_SIDE_M)), float(rng.uniform(*BOX_SIDE_M)), float(rng.uniform(*BOX_HEIGHT_M))]
+            spec: dict[str, Any] = {"shape": "box", "size": size, "yaw_deg": float(rng.uniform(-90, 90))}
+            bound = 0.5 * float(np.hypot(size[0], size[1]))
+        else:
+            radius = float(rng.uniform(*CYLINDER_RADIUS_M))
+            spec = {"shape": "cylinder", "radius": radius, "height": float(rng.uniform(*CYLINDER_HEIGHT_M))}
+            bound = radius
+        angle = rng.uniform(0, 2 * np.pi, _PLACEMENT_TRIES)
+        distance = CLUSTER_RADIUS_M * np.sqrt(rng.uniform(0, 1, _PLACEMENT_TRIES))
+        candidates = centre + np.column_stack((np.cos(angle), np.sin(angle))) * distance[:, None]
+        if placed:
+            others = np.array(placed)
+            gaps = np.linalg.norm(candidates[:, None, :] - others[None, :, :2], axis=2) - others[None, :, 2] - bound
+            fits = gaps.min(axis=1) >= GAP_M
+            if not fits.any():
+                continue
+            mean = others[:, :2].mean(axis=0)
+            score = np.where(fits, np.linalg.norm(candidates - mean, axis=1), np.inf)
+            xy = candidates[int(np.argmin(score))]
+        else:
+            xy = centre
+        placed.append((float(xy[0]), float(xy[1]), bound))
+        spec.update(name=f"obj{index}", position=[float(xy[0]), float(xy[1])], color=colour, texture=dict(TEXTURE), mass=0.3)
+        objects.append(spec)
+    data = {
+        "description": f"hypotheses bench scene {seed}",
+        "seed": int(seed),
+        "robot": {
+            "home_left": list(RECOMMENDED_HOME_LEFT),
+            "home_right": list(RECOMMENDED_HOME_RIGHT),
+            "head": {"pan_deg": 0.0, "tilt_deg": TILT_DEG},
+            "stereo": {"width_px": WIDTH_PX, "height_px": HEIGHT_PX},
+        },
+        "objects": objects,
+        "params": {"stereo": STEREO.model_dump()},
+    }
+    return parse_world(data, f"<hypotheses scene {seed}>")
+
+
+def point_labels(matches: StereoMatches, truth: Any, objects: tuple[str, ...]) -> NDArray[np.object_]:
+    """Object name (or ``""`` for no object) of each stereo point, from the capture's ground truth (see module docstring)."""
+    h, w = truth.depth_left.shape
+    u = np.rint(matches.uv_left[:, 0]).astype(int)
+    v = np.rint(matches.uv_left[:, 1]).astype(int)
+    du, dv = np.meshgrid([-1, 0, 1], [-1, 0, 1])
+    uu = np.clip(u[:, None] + du.ravel(), 0, w - 1)
+    vv = np.clip(v[:, None] + dv.ravel(), 0, h - 1)
+    gap = np.abs(truth.depth_left[vv, uu] - matches.points_cam[:, 2:3])
+    pick = np.argmin(gap, axis=1)
+    rows = np.arange(len(u))
+    body = truth.segmentation_left[vv[rows, pick], uu[rows, pick]]
+    names = {b: (n if n in objects else "") for b, n in truth.names.items()}
+    return np.array([names.get(int(b), "") for b in body], dtype=object)
+
+
+def label_hypotheses(hypotheses: HypothesisSet, labels: NDArray[np.object_]) -> list[str]:
+    """'good', 'part' or 'wrong' for each hypothesis (definitions in the module docstring)."""
+    totals = {name: int(np.count_nonzero(labels == name)) for name in set(labels.tolist()) if name}
+    verdicts = []
+    for hypothesis in hypotheses:
+        own = labels[hypothesis.indices]
+        names, counts = np.unique([o for o in own if o], return_counts=True)
+        if len(names) == 0:
+            verdicts.append("wrong")
+            continue
+        top = int(np.argmax(counts))
+        purity = counts[top] / len(own)
+        coverage = counts[top] / totals[str(names[top])]
+        if purity < WRONG_PURITY:
+            verdicts.append("wrong")
+        elif coverage >= GOOD_COVERAGE:
+            verdicts.append("good")
+        else:
+            verdicts.append("part")
+    return verdicts
+
+
+def capture_scene(seed: int) -> tuple[World, Any, StereoMatches, NDArray[np.object_]]:
+    """Build scene ``seed``, capture once; returns (world, frame, matches, point labels)."""
+    from app.sim import build_simulation
+
+    world = scene_world(seed)
+    with build_simulation(world, WORLDS_DIR / "tabletop.toml") as sim:
+        frame = sim.robot.stereo.capture()
+        truth = sim.evaluation.last_capture()
+    matches = match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)
+    labels = point_labels(matches, truth, tuple(obj.name for obj in world.objects))
+    return world, frame, matches, labels
+
+
+def hypotheses_of(matches: StereoMatches, frame: Any, params: Params, seed: int) -> HypothesisSet:
+    """The hypothesis loop on a capture's points (base frame, left camera as the viewpoint)."""
+    return find_hypotheses(
+        matches.points_base,
+        frame.calibration.left2base[:3, 3],
+        np.random.default_rng(seed),
+        params.plane_ransac,
+        params.cylinder_ransac,
+        params.xmeans,
+        params.hypotheses,
+    )
+
+
+def _peer_plane():
+    try:
+        import pyransac3d  # noqa: F401
+    except ImportError:
+        return None
+    import pyransac3d
+
+    return pyransac3d.Plane
+
+
+def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -> dict[str, Any]:
+    """Run the study (see the module docstring); optionally record scene 0 to ``record`` (.rrd).
+
+    Returns
+    -------
+    dict
+        ``scenes``, ``hypotheses``, ``good_frac``, ``part_frac``, ``wrong_frac``, ``points_median``,
+        ``planes_ms_median``, ``cylinder_ms_median``, ``all_ms_median``, ``plane_ms_median``,
+        ``peer_plane_ms_median``, plus ``plane_inliers_median`` / ``peer_plane_inliers_median``
+        (inliers found on the same points), ``hypotheses_per_scene``, the paper's ``X_paper``
+        figures, and the same fractions with the paper's spherical X-means model (``spherical_*``).
+    """
+    params = Params()
+    variants = {"": params, "spherical_": params.model_copy(update={"xmeans": XMeansParams(covariance="spherical")})}
+    if params.xmeans.covariance == "spherical":
+        variants["full_"] = params.model_copy(update={"xmeans": XMeansParams(covariance="full")})
+        del variants["spherical_"]
+    peer = _peer_plane()
+    verdicts: dict[str, list[str]] = {k: [] for k in variants}
+    points, all_ms, planes_ms, cylinder_ms, plane_ms, peer_ms = [], [], [], [], [], []
+    plane_inliers, peer_inliers, per_scene = [], [], []
+    warm = np.random.default_rng(0).normal(size=(200, 3))  # first calls pay for imports and BLAS set-up
+    fit_plane(warm, params.plane_ransac, np.random.default_rng(0))
+    fit_cylinder(warm, np.zeros(3) + 5.0, params.cylinder_ransac, np.random.default_rng(0))
+    for seed in range(scenes):
+        world, frame, matches, labels = capture_scene(seed)
+        pts = matches.points_base
+        points.append(len(pts))
+        for prefix, variant in variants.items():
+            found = hypotheses_of(matches, frame, variant, seed)
+            verdicts[prefix].extend(label_hypotheses(found, labels))
+            if prefix == "":
+                all_ms.append(found.timings.total_s * 1e3)
+                planes_ms.append(found.timings.planes_s * 1e3)
+                per_scene.append(len(found))
+                if record is not None and seed == 0:
+                    from app.hypotheses_view import record_hypotheses
+
+                    record_hypotheses(record, frame, matches, found, params.stereo, labels=label_hypotheses(found, labels))
+        rng = np.random.default_rng(seed)
+        start = time.perf_counter()
+        _, inliers = fit_plane(pts, params.plane_ransac, rng)
+        plane_ms.append((time.perf_counter() - start) * 1e3)
+        plane_inliers.append(int(inliers.sum()))
+        start = time.perf_counter()
+        fit_cylinder(pts, frame.calibration.left2base[:3, 3], params.cylinder_ransac, rng)
+        cylinder_ms.append((time.perf_counter() - start) * 1e3)
+        if peer is not None:
+            np.random.seed(seed)  # pyransac3d draws from numpy's global generator
+            start = time.perf_counter()
+            _, peer_in = peer().fit(pts, thresh=params.plane_ransac.tolerance_m, maxIteration=params.plane_ransac.iterations)
+            peer_ms.append((time.perf_counter() - start) * 1e3)
+            peer_inliers.append(len(peer_in))
+
+    def fractions(prefix: str) -> dict[str, Any]:
+        v = verdicts[prefix]
+        n = max(len(v), 1)
+        return {
+            f"{prefix}hypotheses": len(v),
+            f"{prefix}good_frac": round(v.count("good") / n, 3),
+            f"{prefix}part_frac": round(v.count("part") / n, 3),
+            f"{prefix}wrong_frac": round(v.count("wrong") / n, 3),
+        }
+
+    def median(values: list[float]) -> float | None:
+        return round(float(np.median(values)), 2) if values else None
+
+    figures: dict[str, Any] = {"scenes": scenes, **fractions("")}
+    figures.update(
+        points_median=median(points),
+        hypotheses_per_scene=median(per_scene),
+        planes_ms_median=median(planes_ms),
+        cylinder_ms_median=median(cylinder_ms),
+        all_ms_median=median(all_ms),
+        plane_ms_median=median(plane_ms),
+        peer_plane_ms_median=median(peer_ms),
+        plane_inliers_median=median(plane_inliers),
+        peer_plane_inliers_median=median(peer_inliers),
+        peer="pyransac3d.Plane" if peer is not None else None,
+        xmeans_covariance=params.xmeans.covariance,
+    )
+    for prefix in variants:
+        if prefix:
+            figures.update(fractions(prefix))
+    figures.update(good_paper=0.5, part_paper=0.39, wrong_paper=0.11, plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0)
+    return figures

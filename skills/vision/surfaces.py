@@ -1,0 +1,589 @@
+"""Object hypotheses from stereo points: RANSAC planes (split by X-means) and Gaussian-image cylinders.
+
+The second attached paper (Schiebener et al. 2011, §III) forms hypotheses about unknown objects from
+3-D interest points alone: repeat — find the plane (RANSAC, ``N_p`` three-point samples, tolerance
+``t_p``) and the cylinder (two-stage RANSAC through the Gaussian image) with the most inliers, keep
+the better, remove its points — until no surface has ``min_points`` points. A plane's points are
+split into objects by X-means and points far from their cluster centre are dropped.
+
+Everything is scored in batches: one (points x hypotheses) distance matrix per RANSAC stage.
+
+Cylinder search (Chaperon & Goulette 2001, as the paper)
+    1. Each point's normal is the normal of the plane through it and its ``normal_neighbours``
+       nearest neighbours (smallest principal axis). The normals form the Gaussian image.
+    2. A cylinder's normals lie on a great circle whose plane normal is the axis: an axis candidate
+       is the cross product of two sampled normals (a plane through the origin and two points of
+       the sphere); its support is the number of normals within ``axis_tolerance_deg`` of that
+       plane. ``axis_iterations`` candidates are scored at once and up to ``max_axes`` distinct ones
+       (``axis_separation_deg`` apart), best first, go to stage 3.
+    3. The axis' supporting points are projected onto the plane orthogonal to it; circles through
+       three of them (the paper's formula, :func:`circle_through`) are scored by the points within
+       ``tolerance_m`` of the circle that lie on the camera-facing half (:func:`facing_camera`);
+       radii outside ``[min_radius_m, max_radius_m]`` are rejected. At most ``circle_iterations``
+       circles, fewer when there are few candidates (``C(m, 3)``) or when the adaptive RANSAC bound
+       at ``circle_confidence`` is reached.
+
+Exact shortcuts (same result as scoring everything): an axis whose support cannot beat the best
+cylinder so far, or the plane found in the same round, is not searched, because a circle's inliers
+are a subset of its axis' support.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from math import comb
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
+from skills.vision.xmeans import xmeans
+
+
+def check_points(points: ArrayLike, what: str = "points") -> NDArray[np.float64]:
+    """``points`` as a float array (n, 3) of finite values; ValueError naming the expected shape otherwise."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{what}: expected shape (n, 3), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what}: contains NaN or infinite values")
+    return p
+
+
+def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
+    v = np.asarray(v, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{what}: expected a finite vector of shape (3,), got shape {v.shape}")
+    return v
+
+
+# ----------------------------------------------------------------------------------------------- shapes
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plane ``normal . x + offset = 0`` with a unit ``normal`` (3,)."""
+
+    normal: NDArray[np.float64]
+    offset: float
+
+    def distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Unsigned distances (n,) of points (n, 3), m."""
+        return np.abs(check_points(points) @ self.normal + self.offset)
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """An infinite circular cylinder: unit ``axis`` (3,), a point ``centre`` (3,) on it, ``radius`` in m."""
+
+    axis: NDArray[np.float64]
+    centre: NDArray[np.float64]
+    radius: float
+
+    def radial(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Components (n, 3) of ``points - centre`` orthogonal to the axis."""
+        r = check_points(points) - self.centre
+        return r - np.outer(r @ self.axis, self.axis)
+
+    def distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Unsigned distances (n,) of points (n, 3) to the cylinder's surface, m."""
+        return np.abs(np.linalg.norm(self.radial(points), axis=1) - self.radius)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One object hypothesis: points of the input lying on one plane patch or one cylinder.
+
+    Attributes
+    ----------
+    kind : str
+        ``"plane"`` or ``"cylinder"``.
+    surface : Plane or Cylinder
+        The fitted surface.
+    indices : ndarray, shape (n,), int
+        Rows of the input points that make up the hypothesis.
+    points : ndarray, shape (n, 3)
+        Those points, m.
+    """
+
+    kind: str
+    surface: Plane | Cylinder
+    indices: NDArray[np.intp]
+    points: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def patch(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The hypothesis' extent for drawing: ``(centre (3,), rotation (3, 3), half_sizes (3,))``.
+
+        Plane: the points' bounding rectangle in the plane (principal axes), zero thickness along the
+        normal (the rotation's third column). Cylinder: centred on the axis at the points' mid-height,
+        the rotation's third column the axis, half sizes ``(radius, radius, half length)``.
+        """
+        if isinstance(self.surface, Plane):
+            n = self.surface.normal
+            centre = self.points.mean(axis=0)
+            flat = self.points - centre
+            flat = flat - np.outer(flat @ n, n)
+            _, _, vt = np.linalg.svd(flat, full_matrices=False)
+            e1 = vt[0] - (vt[0] @ n) * n
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(n, e1)
+            rotation = np.column_stack((e1, e2, n))
+            local = flat @ rotation
+            lo, hi = local.min(axis=0), local.max(axis=0)
+            mid = 0.5 * (lo + hi)
+            return centre + rotation @ mid, rotation, np.array([0.5 * (hi - lo)[0], 0.5 * (hi - lo)[1], 0.0])
+        c = self.surface
+        t = (self.points - c.centre) @ c.axis
+        centre = c.centre + c.axis * 0.5 * (t.min() + t.max())
+        helper = np.eye(3)[np.argmin(np.abs(c.axis))]
+        e1 = np.cross(c.axis, helper)
+        e1 /= np.linalg.norm(e1)
+        rotation = np.column_stack((e1, np.cross(c.axis, e1), c.axis))
+        return centre, rotation, np.array([c.radius, c.radius, 0.5 * (t.max() - t.min())])
+
+
+# ------------------------------------------------------------------------------------------------ planes
+
+
+def planes_through(triples: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Planes through point triples (m, 3, 3): unit normals (m, 3), offsets (m,), and validity (m,) (not collinear)."""
+    a, b, c = triples[:, 0], triples[:, 1], triples[:, 2]
+    normal = np.cross(b - a, c - a)
+    length = np.linalg.norm(normal, axis=1)
+    valid = length > 1e-12
+    normal = normal / np.where(valid, length, 1.0)[:, None]
+    return normal, -(normal * a).sum(axis=1), valid
+
+
+def _sample_triples(rng: np.random.Generator, n: int, count: int) -> NDArray[np.intp]:
+    """``count`` triples (count, 3) of distinct indices below ``n`` (n >= 3)."""
+    i = rng.integers(0, n, count)
+    j = rng.integers(0, n - 1, count)
+    j = j + (j >= i)
+    k = rng.integers(0, n - 2, count)
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    k = k + (k >= lo)
+    k = k + (k >= hi)
+    return np.column_stack((i, j, k))
+
+
+def fit_plane(
+    points: ArrayLike, params: PlaneRansacParams, rng: np.random.Generator
+) -> tuple[Plane | None, NDArray[np.bool_]]:
+    """RANSAC plane: ``params.iterations`` random three-point planes scored at once.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+    params : PlaneRansacParams
+        ``iterations`` (N_p) and ``tolerance_m`` (t_p).
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    plane : Plane or None
+        The plane with most points within ``tolerance_m`` (None for fewer than 3 points).
+    inliers : ndarray, shape (n,), bool
+    """
+    p = check_points(points)
+    n = len(p)
+    if n < 3:
+        return None, np.zeros(n, bool)
+    idx = _sample_triples(rng, n, params.iterations)
+    normal, offset, valid = planes_through(p[idx])
+    p32 = p.astype(np.float32)
+    distance = np.abs(p32 @ normal.T.astype(np.float32) + offset.astype(np.float32))  # (n, iterations)
+    counts = np.count_nonzero(distance <= np.float32(params.tolerance_m), axis=0)
+    counts[~valid] = -1
+    best = int(np.argmax(counts))
+    plane = Plane(normal[best], float(offset[best]))
+    inliers = distance[:, best] <= np.float32(params.tolerance_m)
+    if params.refine and inliers.sum() >= 3:
+        refined = _least_squares_plane(p[inliers])
+        refined_inliers = refined.distance(p) <= params.tolerance_m
+        if refined_inliers.sum() >= inliers.sum():
+            plane, inliers = refined, refined_inliers
+    return plane, inliers
+
+
+def _least_squares_plane(points: NDArray[np.float64]) -> Plane:
+    """The plane (total least squares) through points (n, 3), n >= 3."""
+    centre = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+    normal = vt[2]
+    return Plane(normal, float(-normal @ centre))
+
+
+# --------------------------------------------------------------------------------------------- cylinders
+
+
+def surface_normals(points: ArrayLike, neighbours: int) -> NDArray[np.float64]:
+    """Unit normals (n, 3): each point's plane through it and its ``neighbours`` nearest neighbours.
+
+    The normal is the principal axis of least variance of the ``neighbours + 1`` points; its sign is
+    arbitrary (the Gaussian image is symmetric for this use).
+    """
+    p = check_points(points)
+    n = len(p)
+    if n == 0:
+        return np.zeros((0, 3))
+    k = min(neighbours + 1, n)
+    _, idx = cKDTree(p).query(p, k=k)
+    idx = np.asarray(idx).reshape(n, k)
+    local = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (n, k, 3)
+    cov = np.einsum("nki,nkj->nij", local, local)
+    _, vectors = np.linalg.eigh(cov)
+    return vectors[:, :, 0]
+
+
+def circle_through(
+    x1: ArrayLike, y1: ArrayLike, x2: ArrayLike, y2: ArrayLike, x3: ArrayLike, y3: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Circles through three 2-D points, elementwise over arrays, by the paper's formula.
+
+    ``x_c = [(y3-y2)(x1²+y1²) + (y1-y3)(x2²+y2²) + (y2-y1)(x3²+y3²)] / 2δ``,
+    ``y_c = [(x3-x2)(x1²+y1²) + (x1-x3)(x2²+y2²) + (x2-x1)(x3²+y3²)] / 2δ`` (up to the sign of δ, see
+    below), ``δ = x1(y3-y2) + x2(y1-y3) + x3(y2-y1)``; the radius is the distance from the centre to
+    the first point.
+
+    The paper prints ``y_c`` with the sign that belongs to ``-δ``; the centre returned here is the
+    one equidistant from the three points (its ``y_c`` numerator over ``-2δ``).
+
+    Returns
+    -------
+    xc, yc, radius, delta : ndarray
+        Centres, radii and δ; collinear triples (δ = 0) give infinite centres and radii.
+    """
+    x1, y1, x2, y2, x3, y3 = (np.asarray(v, dtype=float) for v in (x1, y1, x2, y2, x3, y3))
+    s1, s2, s3 = x1**2 + y1**2, x2**2 + y2**2, x3**2 + y3**2
+    delta = x1 * (y3 - y2) + x2 * (y1 - y3) + x3 * (y2 - y1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xc = ((y3 - y2) * s1 + (y1 - y3) * s2 + (y2 - y1) * s3) / (2.0 * delta)
+        yc = -((x3 - x2) * s1 + (x1 - x3) * s2 + (x2 - x1) * s3) / (2.0 * delta)
+    xc = np.where(delta == 0, np.inf, xc)
+    yc = np.where(delta == 0, np.inf, yc)
+    radius = np.hypot(x1 - xc, y1 - yc)
+    return xc, yc, radius, delta
+
+
+def facing_camera(
+    points: ArrayLike, axis: ArrayLike, centre: ArrayLike, camera_position: ArrayLike
+) -> NDArray[np.bool_]:
+    """True for points (n, 3) on the half of a cylinder that is turned towards the camera.
+
+    The paper's test: the point must lie on the camera's side of the plane spanned by the axis and
+    the vector orthogonal to both the axis and the viewing direction (from the camera to the axis
+    point ``centre``). That plane's normal is the viewing direction's component orthogonal to the axis.
+    """
+    p = check_points(points)
+    a = _check_vector(axis, "axis")
+    a = a / np.linalg.norm(a)
+    c = _check_vector(centre, "centre")
+    to_camera = _check_vector(camera_position, "camera_position") - c
+    side = np.cross(a, to_camera)  # orthogonal to the axis and to the viewing direction
+    normal = np.cross(side, a)  # in the plane of axis and viewing direction, orthogonal to the axis, towards the camera
+    return (p - c) @ normal > 0
+
+
+def _axis_candidates(
+    normals: NDArray[np.float64], params: CylinderRansacParams, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Distinct axes (a, 3), best supported first, and their Gaussian-image supports (a, n), bool."""
+    n = len(normals)
+    if n < 2:
+        return np.zeros((0, 3)), np.zeros((0, n), bool)
+    i = rng.integers(0, n, params.axis_iterations)
+    j = rng.integers(0, n - 1, params.axis_iterations)
+    j = j + (j >= i)
+    axes = np.cross(normals[i], normals[j])
+    length = np.linalg.norm(axes, axis=1)
+    sin_tol = np.sin(np.radians(params.axis_tolerance_deg))
+    valid = length > sin_tol  # two nearly parallel normals (one plane) define no great circle
+    axes = axes[valid] / length[valid, None]
+    if len(axes) == 0:
+        return np.zeros((0, 3)), np.zeros((0, n), bool)
+    support = np.abs(normals.astype(np.float32) @ axes.T.astype(np.float32)) <= np.float32(sin_tol)  # (n, a)
+    counts = support.sum(axis=0)
+    order = np.argsort(-counts, kind="stable")
+    cos_sep = np.cos(np.radians(params.axis_separation_deg))
+    chosen: list[int] = []
+    for candidate in order:
+        if len(chosen) >= params.max_axes:
+            break
+        if chosen and np.max(np.abs(axes[chosen] @ axes[candidate])) > cos_sep:
+            continue
+        chosen.append(int(candidate))
+    return axes[chosen], support[:, chosen].T
+
+
+def _best_circle(
+    q: NDArray[np.float64],
+    camera_2d: NDArray[np.float64],
+    params: CylinderRansacParams,
+    rng: np.random.Generator,
+) -> tuple[int, NDArray[np.float64], float, NDArray[np.bool_]]:
+    """Circle RANSAC on projected points (m, 2): (inlier count, centre (2,), radius, inliers (m,))."""
+    m = len(q)
+    best_count, best_centre, best_radius, best_inliers = 0, np.zeros(2), 0.0, np.zeros(m, bool)
+    if m < 3:
+        return best_count, best_centre, best_radius, best_inliers
+    budget = min(params.circle_iterations, comb(m, 3))
+    q32 = q.astype(np.float32)
+    tried = 0
+    log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
+    while tried < budget:
+        count = min(params.circle_batch, budget - tried)
+        idx = _sample_triples(rng, m, count)
+        a, b, c = q[idx[:, 0]], q[idx[:, 1]], q[idx[:, 2]]
+        xc, yc, radius, _ = circle_through(a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1])
+        ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)
+        tried += count
+        if np.any(ok):
+            centres = np.column_stack((xc[ok], yc[ok])).astype(np.float32)
+            radii = radius[ok].astype(np.float32)
+            rel = q32[:, None, :] - centres[None, :, :]  # (m, c, 2)
+            dist = np.sqrt((rel**2).sum(-1))
+            inliers = np.abs(dist - radii) <= np.float32(params.tolerance_m)
+            if params.camera_facing:
+                towards = camera_2d.astype(np.float32)[None, :] - centres  # (c, 2)
+                inliers &= (rel * towards[None, :, :]).sum(-1) > 0
+            counts = inliers.sum(axis=0)
+            k = int(np.argmax(counts))
+            if counts[k] > best_count:
+                best_count = int(counts[k])
+                best_centre = centres[k].astype(float)
+                best_radius = float(radii[k])
+                best_inliers = inliers[:, k]
+        if params.circle_confidence < 1.0 and best_count >= 3:
+            w = best_count / m
+            miss = 1.0 - w**3
+            needed = budget if miss <= 0 else (0 if miss >= 1 else log_fail / np.log(miss))
+            if miss <= 0 or tried >= needed:
+                break
+    return best_count, best_centre, best_radius, best_inliers
+
+
+def fit_cylinder(
+    points: ArrayLike,
+    camera_position: ArrayLike,
+    params: CylinderRansacParams,
+    rng: np.random.Generator,
+    normals: ArrayLike | None = None,
+    must_beat: int = 0,
+) -> tuple[Cylinder | None, NDArray[np.bool_]]:
+    """Two-stage RANSAC cylinder through the Gaussian image (see the module docstring).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+    camera_position : ndarray, shape (3,)
+        The viewpoint in the points' frame, for the camera-facing test.
+    params : CylinderRansacParams
+    rng : numpy.random.Generator
+    normals : ndarray, shape (n, 3), optional
+        Surface normals of ``points``; computed by :func:`surface_normals` when omitted.
+    must_beat : int
+        Only a cylinder with more inliers than this is of interest: axes with no more support are
+        skipped (exact, since a circle's inliers are among its axis' support).
+
+    Returns
+    -------
+    cylinder : Cylinder or None
+        The cylinder with most inliers (None if none beats ``must_beat`` or has a radius in range).
+    inliers : ndarray, shape (n,), bool
+        Points within ``tolerance_m`` of it, on its camera-facing half, whose normals support its axis.
+    """
+    p = check_points(points)
+    n = len(p)
+    camera = _check_vector(camera_position, "camera_position")
+    none = (None, np.zeros(n, bool))
+    if n < 3:
+        return none
+    normals = surface_normals(p, params.normal_neighbours) if normals is None else np.asarray(normals, dtype=float)
+    if normals.shape != p.shape:
+        raise ValueError(f"normals: expected shape {p.shape}, got {normals.shape}")
+    axes, supports = _axis_candidates(normals, params, rng)
+    best: tuple[int, Cylinder | None, NDArray[np.bool_]] = (must_beat, None, np.zeros(n, bool))
+    for axis, support in zip(axes, supports):
+        members = np.flatnonzero(support)
+        if len(members) <= best[0]:
+            break  # sorted by support: no later axis can win either
+        helper = np.eye(3)[np.argmin(np.abs(axis))]
+        e1 = np.cross(axis, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        basis = np.column_stack((e1, e2))  # (3, 2)
+        q = p[members] @ basis
+        count, centre_2d, radius, inliers = _best_circle(q, camera @ basis, params, rng)
+        if count > best[0]:
+            centre = basis @ centre_2d
+            mask = np.zeros(n, bool)
+            mask[members[inliers]] = True
+            best = (count, Cylinder(axis.copy(), centre, radius), mask)
+    return best[1], best[2]
+
+
+# ------------------------------------------------------------------------------------------------- loop
+
+
+@dataclass
+class HypothesisTimings:
+    """Wall time spent, s: in plane RANSAC (with X-means), in cylinder RANSAC (with normals), in total."""
+
+    planes_s: float = 0.0
+    cylinders_s: float = 0.0
+    total_s: float = 0.0
+    rounds: int = 0
+
+
+@dataclass(frozen=True)
+class HypothesisSet:
+    """Hypotheses ordered by decreasing size, and the time their search took."""
+
+    hypotheses: tuple[Hypothesis, ...]
+    timings: HypothesisTimings = field(default_factory=HypothesisTimings)
+
+    def __len__(self) -> int:
+        return len(self.hypotheses)
+
+    def __iter__(self):
+        return iter(self.hypotheses)
+
+    def __getitem__(self, k: int) -> Hypothesis:
+        return self.hypotheses[k]
+
+    def labels(self, n: int) -> NDArray[np.intp]:
+        """Hypothesis index (n,) of each of the ``n`` input points, -1 for points in none."""
+        out = np.full(n, -1, np.intp)
+        for k, h in enumerate(self.hypotheses):
+            out[h.indices] = k
+        return out
+
+
+def _plane_coordinates(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """In-plane coordinates (n, 2) of points on a plane with unit ``normal``."""
+    helper = np.eye(3)[np.argmin(np.abs(normal))]
+    e1 = np.cross(normal, helper)
+    e1 /= np.linalg.norm(e1)
+    return points @ np.column_stack((e1, np.cross(normal, e1)))
+
+
+def find_hypotheses(
+    points: ArrayLike,
+    camera_position: ArrayLike,
+    rng: np.random.Generator,
+    plane: PlaneRansacParams = PlaneRansacParams(),
+    cylinder: CylinderRansacParams = CylinderRansacParams(),
+    xmeans_params: XMeansParams = XMeansParams(),
+    params: HypothesisParams = HypothesisParams(),
+) -> HypothesisSet:
+    """Object hypotheses among 3-D points: the paper's loop of plane and cylinder RANSAC.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Stereo points, m (any frame; the camera-facing test needs ``camera_position`` in the same).
+    camera_position : ndarray, shape (3,)
+        Where the camera is, in the frame of ``points``.
+    rng : numpy.random.Generator
+        The only source of randomness: same seed, same hypotheses.
+    plane, cylinder, xmeans_params, params
+        The tunables (paper values by default).
+
+    Returns
+    -------
+    HypothesisSet
+        Hypotheses ordered by decreasing number of points, each with at least ``params.min_points``
+        points; no point belongs to two. Each round keeps the surface (plane or cylinder) with most
+        inliers and removes all of them from the pool; a plane's inliers become one hypothesis per
+        X-means cluster with at least ``min_points`` points (outliers and small clusters are dropped).
+        Normals are computed once, on all points.
+    """
+    p = check_points(points)
+    camera = _check_vector(camera_position, "camera_position")
+    started = time.perf_counter()
+    timings = HypothesisTimings()
+    normals = None
+    if params.cylinders and len(p) >= 3:
+        t0 = time.perf_counter()
+        normals = surface_normals(p, cylinder.normal_neighbours)
+        timings.cylinders_s += time.perf_counter() - t0
+    remaining = np.arange(len(p))
+    found: list[Hypothesis] = []
+    cached: Cylinder | None = None
+    while len(remaining) >= params.min_points:
+        if params.max_hypotheses and len(found) >= params.max_hypotheses:
+            break
+        timings.rounds += 1
+        pool = p[remaining]
+        t0 = time.perf_counter()
+        best_plane, plane_inliers = fit_plane(pool, plane, rng)
+        timings.planes_s += time.perf_counter() - t0
+        plane_count = int(plane_inliers.sum())
+        cyl, cyl_inliers = None, np.zeros(len(pool), bool)
+        if params.cylinders:
+            t0 = time.perf_counter()
+            if cached is not None and cylinder.reuse:
+                cyl = cached
+                cyl_inliers = _cylinder_inliers(cached, pool, normals[remaining], camera, cylinder)
+            else:
+                cyl, cyl_inliers = fit_cylinder(
+                    pool, camera, cylinder, rng, normals=normals[remaining], must_beat=params.min_points - 1
+                )
+                cached = cyl
+            timings.cylinders_s += time.perf_counter() - t0
+        if cyl is not None and cyl_inliers.sum() > plane_count:
+            members = remaining[cyl_inliers]
+            keep = _drop_far(p[members], xmeans_params)
+            if keep.sum() >= params.min_points:
+                found.append(Hypothesis("cylinder", cyl, members[keep], p[members[keep]]))
+            remaining = remaining[~cyl_inliers]
+            cached = None
+            continue
+        if best_plane is None or plane_count < params.min_points:
+            break
+        members = remaining[plane_inliers]
+        t0 = time.perf_counter()
+        if params.split_planes:
+            clusters = xmeans(_plane_coordinates(p[members], best_plane.normal), xmeans_params, xmeans_params.min_cluster_points)
+            for k in range(len(clusters)):
+                chosen = members[clusters.labels == k]
+                if len(chosen) >= params.min_points:
+                    found.append(Hypothesis("plane", best_plane, chosen, p[chosen]))
+        else:
+            keep = _drop_far(p[members], xmeans_params)
+            found.append(Hypothesis("plane", best_plane, members[keep], p[members[keep]]))
+        timings.planes_s += time.perf_counter() - t0
+        remaining = remaining[~plane_inliers]
+    found.sort(key=len, reverse=True)
+    timings.total_s = time.perf_counter() - started
+    return HypothesisSet(tuple(found), timings)
+
+
+def _cylinder_inliers(
+    cyl: Cylinder,
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    camera: NDArray[np.float64],
+    params: CylinderRansacParams,
+) -> NDArray[np.bool_]:
+    """Points (n,) within tolerance of ``cyl``, on its camera-facing half, whose normals lie on its axis' great circle."""
+    inliers = cyl.distance(points) <= params.tolerance_m
+    inliers &= np.abs(normals @ cyl.axis) <= np.sin(np.radians(params.axis_tolerance_deg))
+    if params.camera_facing:
+        inliers &= facing_camera(points, cyl.axis, cyl.centre, camera)
+    return inliers
+
+
+def _drop_far(points: NDArray[np.float64], params: XMeansParams) -> NDArray[np.bool_]:
+    """True for points within ``outlier_factor`` RMS radii of their centroid (the paper drops far points)."""
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    distance = np.linalg.norm(points - points.mean(axis=0), axis=1)
+    rms = np.sqrt(np.mean(distance**2))
+    return distance <= params.outlier_factor * rms + 1e-12

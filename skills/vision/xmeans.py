@@ -1,0 +1,173 @@
+"""X-means: k-means that also estimates the number of clusters (Pelleg & Moore, ICML 2000).
+
+Starting from one cluster, every cluster is tentatively split in two by a local 2-means and the split is
+kept when it raises the Bayesian information criterion of that cluster's points under identical
+spherical Gaussians; then all centres are refined by a global k-means, and the loop repeats until no
+split is kept or ``max_clusters`` is reached. Deterministic: a split starts from the centre moved by
+plus and minus one standard deviation along the cluster's principal axis.
+
+The object-hypothesis generator (:mod:`skills.vision.surfaces`) uses it to split a plane's points into
+objects and to drop points far from their cluster centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skills.params import XMeansParams
+
+
+def _check_samples(x: NDArray[np.float64], what: str = "points") -> NDArray[np.float64]:
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] < 1:
+        raise ValueError(f"{what}: expected shape (n, d), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{what}: contains NaN or infinite values")
+    return x
+
+
+def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """Lloyd's k-means from the given ``centres`` (k, d) on ``x`` (n, d); returns centres and labels (n,).
+
+    A centre that loses all its points keeps its position.
+    """
+    centres = np.array(centres, dtype=float)
+    labels = np.zeros(len(x), np.intp)
+    for _ in range(iterations):
+        d2 = ((x[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+        new_labels = np.argmin(d2, axis=1)
+        counts = np.bincount(new_labels, minlength=len(centres))
+        sums = np.zeros_like(centres)
+        np.add.at(sums, new_labels, x)
+        filled = counts > 0
+        centres[filled] = sums[filled] / counts[filled, None]
+        if np.array_equal(new_labels, labels) and _ > 0:
+            break
+        labels = new_labels
+    return centres, labels
+
+
+def bic(
+    x: NDArray[np.float64],
+    centres: NDArray[np.float64],
+    labels: NDArray[np.intp],
+    covariance: str = "spherical",
+    min_std: float = 0.0,
+) -> float:
+    """BIC of ``x`` (n, d) under k Gaussians at ``centres`` (k, d) with the hard assignment ``labels`` (n,).
+
+    ``l - p/2 log n`` with the maximum-likelihood log-likelihood ``l``. ``covariance='spherical'``
+    (Pelleg & Moore): one variance shared by all clusters and dimensions, ``p = k (d + 1)``;
+    ``'full'``: each cluster its own covariance, ``p = k - 1 + k d + k d (d + 1) / 2``. Variances are
+    floored at ``min_std**2``. Larger is better.
+    """
+    n, d = x.shape
+    k = len(centres)
+    if n <= k:
+        return -np.inf
+    counts_all = np.bincount(labels, minlength=k).astype(float)
+    counts = counts_all[counts_all > 0]
+    mixing = float((counts * np.log(counts / n)).sum())
+    floor = min_std**2
+    if covariance == "spherical":
+        sse = float(((x - centres[labels]) ** 2).sum())
+        variance = max(sse / (d * (n - k)), floor, 1e-300)
+        log_likelihood = mixing - 0.5 * n * d * np.log(2 * np.pi * variance) - 0.5 * d * (n - k)
+        p = k * (d + 1)
+    elif covariance == "full":
+        log_likelihood = mixing
+        for j in np.flatnonzero(counts_all > 0):
+            r = x[labels == j] - centres[j]
+            cov = r.T @ r / counts_all[j] + floor * np.eye(d)
+            _, logdet = np.linalg.slogdet(cov)
+            log_likelihood -= 0.5 * counts_all[j] * (d * np.log(2 * np.pi) + logdet + d)
+        p = k - 1 + k * d + k * d * (d + 1) // 2
+    else:
+        raise ValueError(f"covariance: expected 'spherical' or 'full', got {covariance!r}")
+    return log_likelihood - 0.5 * p * np.log(n)
+
+
+@dataclass(frozen=True)
+class Clusters:
+    """Result of :func:`xmeans`.
+
+    Attributes
+    ----------
+    centres : ndarray, shape (k, d)
+    labels : ndarray, shape (n,), int
+        Cluster of each point; -1 for points dropped as outliers.
+    """
+
+    centres: NDArray[np.float64]
+    labels: NDArray[np.intp]
+
+    def __len__(self) -> int:
+        return len(self.centres)
+
+
+def _split_start(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    centre = x.mean(axis=0)
+    if len(x) < 2:
+        return np.array([centre, centre])
+    _, s, vt = np.linalg.svd(x - centre, full_matrices=False)
+    offset = vt[0] * s[0] / np.sqrt(len(x))
+    return np.array([centre + offset, centre - offset])
+
+
+def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -> Clusters:
+    """Cluster ``x`` (n, d) with X-means, then drop points far from their centre.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, d)
+        The samples (for a plane, its inliers in 3-D).
+    params : XMeansParams
+        ``max_clusters``, ``kmeans_iterations`` and ``outlier_factor``.
+    min_cluster : int
+        A split is only kept when both children have at least this many points.
+
+    Returns
+    -------
+    Clusters
+        Centres ordered by decreasing size and labels (n,), -1 for outliers: points farther from
+        their centre than ``outlier_factor`` times the cluster's RMS distance to it.
+    """
+    x = _check_samples(x)
+    if len(x) == 0:
+        return Clusters(np.zeros((0, x.shape[1])), np.zeros(0, np.intp))
+    centres = x.mean(axis=0, keepdims=True)
+    labels = np.zeros(len(x), np.intp)
+    while len(centres) < params.max_clusters:
+        new_centres = []
+        split_any = False
+        for j in range(len(centres)):
+            members = x[labels == j]
+            if len(new_centres) + (len(centres) - j) + 1 > params.max_clusters or len(members) < 2 * min_cluster:
+                new_centres.append(centres[j])
+                continue
+            children, child_labels = kmeans(members, _split_start(members), params.kmeans_iterations)
+            sizes = np.bincount(child_labels, minlength=2)
+            parent_bic = bic(members, centres[j : j + 1], np.zeros(len(members), np.intp), params.covariance, params.min_std_m)
+            if sizes.min() >= min_cluster and bic(members, children, child_labels, params.covariance, params.min_std_m) > parent_bic:
+                new_centres.extend(children)
+                split_any = True
+            else:
+                new_centres.append(centres[j])
+        if not split_any:
+            break
+        centres, labels = kmeans(x, np.array(new_centres[: params.max_clusters]), params.kmeans_iterations)
+    # outliers: far from their centre relative to the cluster's RMS radius
+    distance = np.linalg.norm(x - centres[labels], axis=1)
+    counts = np.bincount(labels, minlength=len(centres))
+    rms = np.sqrt(np.bincount(labels, weights=distance**2, minlength=len(centres)) / np.maximum(counts, 1))
+    labels = np.where(distance <= params.outlier_factor * rms[labels] + 1e-12, labels, -1)
+    # order by size, renumber
+    sizes = np.bincount(labels[labels >= 0], minlength=len(centres))
+    order = np.argsort(-sizes, kind="stable")
+    order = order[sizes[order] > 0]
+    remap = np.full(len(centres), -1, np.intp)
+    remap[order] = np.arange(len(order))
+    return Clusters(centres[order], np.where(labels >= 0, remap[np.maximum(labels, 0)], -1))
