@@ -287,7 +287,8 @@ class DMPParams(_Params):
     alpha_x: float = Field(2.0, gt=0, description="Phase decay alpha_x of Eq. (3), dimensionless.")
     n_kernels: int = Field(27, ge=2, description="Radial basis functions N per degree of freedom.")
     width_scale: float = Field(
-        1.0, gt=0, description="Kernel widths h_k = width_scale / (c_{k+1} - c_k)^2 (1: neighbours cross at exp(-1))."
+        0.3, gt=0, description="Kernel widths h_k = width_scale / (c_{k+1} - c_k)^2; 0.3 (wider than 1, where neighbours "
+        "cross at exp(-1/4)) halves to quarters the fit error of a 27-kernel minimum-jerk reach (bench mpg)."
     )
     alpha_g: float = Field(
         24.0, gt=0, description="Goal and weight filter of the on-line runner, tau g' = alpha_g (g_new - g), dimensionless."
@@ -336,8 +337,9 @@ class IKParams(_Params):
     damping: float = Field(1e-3, ge=0, description="Damping lambda of (J J^T + lambda^2 I), m.")
     tolerance_m: float = Field(1e-11, gt=0, description="Position error at which the iteration stops, m.")
     max_iterations: int = Field(50, ge=1, description="Iterations per target point.")
-    posture_gain: float = Field(
-        0.05, ge=0, description="Null-space pull towards the rest posture per iteration (fraction of the difference)."
+    posture_gain_per_m: float = Field(
+        2.0, ge=0, description="Null-space pull towards the rest posture per metre of hand travel along a path, 1/m "
+        "(per distance, not per sample, so the solution does not depend on the sampling)."
     )
 
 
@@ -410,6 +412,79 @@ class AccumulationParams(_Params):
     match_max_distance: float = Field(350.0, gt=0, description="Largest SIFT L2 distance of a match across a push.")
 
 
+class AdmittanceParams(_Params):
+    """Planar admittance of the carrying robot: ``M v' + D (v - v_ff) = w`` per axis (x, y, yaw), robot frame.
+
+    ``w`` is the interaction wrench from both wrists; ``v_ff`` the predicted partner motion when the robot
+    leads (0 when it follows). The seed gives no numbers; ours make a follower need about 40 N to walk
+    at 0.8 m/s, a common feel for admittance-controlled carrying.
+    """
+
+    mass_kg: float = Field(15.0, gt=0, description="Virtual mass of the planar translation, kg.")
+    damping_ns_m: float = Field(50.0, gt=0, description="Virtual damping of the planar translation, N s/m.")
+    inertia_kgm2: float = Field(6.0, gt=0, description="Virtual inertia about the vertical axis, kg m^2.")
+    yaw_damping_nms: float = Field(25.0, gt=0, description="Virtual damping about the vertical axis, N m s/rad.")
+    max_speed_m_s: float = Field(1.2, gt=0, description="Largest commanded planar speed, m/s.")
+    max_accel_m_s2: float = Field(2.0, gt=0, description="Largest commanded planar acceleration, m/s^2.")
+    max_yaw_rate_rad_s: float = Field(1.0, gt=0, description="Largest commanded yaw rate, rad/s.")
+    deadband_n: float = Field(2.0, ge=0, description="Planar forces below this are ignored (sensor noise and bias), N.")
+    deadband_nm: float = Field(1.0, ge=0, description="Yaw moments below this are ignored, N m.")
+    filter_hz: float = Field(10.0, gt=0, description="Cut-off of the first-order low-pass on the measured wrench, Hz.")
+    arm_stiffness_n_m: float = Field(
+        3000.0, gt=0, description="The arms yield to the planar interaction force with this stiffness (series compliance), N/m."
+    )
+    max_arm_offset_m: float = Field(0.04, ge=0, description="Largest planar hand offset from the carrying posture, m.")
+
+
+class PredictionParams(_Params):
+    """Online model of the partner's motion: a quadratic least-squares fit of its recent path, extrapolated."""
+
+    window_s: float = Field(0.8, gt=0, description="History the fit uses, s.")
+    horizon_s: float = Field(0.25, ge=0, description="How far ahead the robot moves: the predicted velocity is taken at now + horizon, s.")
+    min_samples: int = Field(10, ge=3, description="Samples the fit needs before it predicts.")
+    min_speed_m_s: float = Field(0.15, ge=0, description="Below this predicted speed the partner is taken to stand: no lead, m/s.")
+    max_residual_m: float = Field(0.01, gt=0, description="RMS fit residual above which the prediction is not trusted, m.")
+    max_accel_m_s2: float = Field(1.5, gt=0, description="Fitted accelerations are clipped to this, m/s^2.")
+
+
+class CarryParams(_Params):
+    """Cooperative carrying: taring, leader/follower switching, safety and the end of the task."""
+
+    tare_s: float = Field(1.0, gt=0, description="Standing time at the start over which the wrist sensors are tared, s.")
+    oppose_force_n: float = Field(
+        12.0, gt=0, description="A planar force against the predicted direction beyond this means the prediction failed, N."
+    )
+    oppose_s: float = Field(0.06, ge=0, description="How long the force must oppose before the robot falls back to following, s.")
+    follow_hold_s: float = Field(1.0, ge=0, description="After a fallback the robot follows at least this long, s.")
+    confident_s: float = Field(0.4, ge=0, description="The prediction must be trusted this long before the robot leads, s.")
+    safety_force_n: float = Field(
+        180.0, gt=0, description="Planar interaction force beyond which the robot stops its base and the task fails, N."
+    )
+    rest_s: float = Field(3.0, gt=0, description="Standing still this long after carrying ends the task, s.")
+    rest_speed_m_s: float = Field(0.03, gt=0, description="Below this base speed the robot stands, m/s.")
+    rest_force_n: float = Field(6.0, gt=0, description="Below this planar force the partner pulls no more, N.")
+    min_travel_m: float = Field(0.5, ge=0, description="Distance the base must have moved before standing can end the task, m.")
+
+
+class WholeBodyParams(_Params):
+    """Whole-body kinesthetic guiding: hand forces -> hand velocities -> weighted pseudo-inverse over base, waist and arms."""
+
+    hand_damping_ns_m: float = Field(60.0, gt=0, description="Hand admittance: velocity = force / damping, N s/m.")
+    deadband_n: float = Field(3.0, ge=0, description="Hand forces below this are ignored, N.")
+    base_weight: float = Field(4.0, gt=0, description="Cost weight of the base's x and y velocities (higher: moves less).")
+    yaw_weight: float = Field(4.0, gt=0, description="Cost weight of the base's yaw rate.")
+    waist_weight: float = Field(2.0, gt=0, description="Cost weight of the waist (torso_yaw) velocity.")
+    arm_weight: float = Field(1.0, gt=0, description="Cost weight of each arm joint velocity.")
+    damping: float = Field(0.02, ge=0, description="Damping lambda of the pseudo-inverse (J W^-1 J^T + lambda^2 I), m/s.")
+    posture_gain_s: float = Field(
+        1.5, ge=0, description="Null-space pull of arms and waist back to the start posture, 1/s: the base takes over large motions."
+    )
+    max_joint_speed_rad_s: float = Field(1.0, gt=0, description="Largest arm or waist joint speed commanded, rad/s.")
+    max_speed_m_s: float = Field(0.8, gt=0, description="Largest base speed commanded, m/s.")
+    max_yaw_rate_rad_s: float = Field(0.8, gt=0, description="Largest base yaw rate commanded, rad/s.")
+    rest_s: float = Field(2.0, gt=0, description="Without guiding forces this long after being guided, the task ends, s.")
+
+
 class Params(_Params):
     """All tunables, grouped. World files override fields under ``[params.<group>]``."""
 
@@ -431,3 +506,7 @@ class Params(_Params):
     hypotheses: HypothesisParams = HypothesisParams()
     rigid_motion: RigidMotionParams = RigidMotionParams()
     accumulation: AccumulationParams = AccumulationParams()
+    admittance: AdmittanceParams = AdmittanceParams()
+    prediction: PredictionParams = PredictionParams()
+    carry: CarryParams = CarryParams()
+    whole_body: WholeBodyParams = WholeBodyParams()
