@@ -201,9 +201,9 @@ class CylinderRansacParams(_Params):
     )
     axis_iterations: int = Field(500, ge=1, description="Random normal pairs scored as great circles (axis candidates).")
     axis_tolerance_deg: float = Field(
-        10.0, gt=0, lt=90,
+        20.0, gt=0, lt=90,
         description="Largest angle between a normal and a great circle's plane for the normal to lie on it, degrees "
-        "(the paper gives none; normals from 5 stereo points scatter by several degrees).",
+        "(the paper gives none; normals from 5 stereo points 1 cm apart with 1-2 mm noise scatter by 10-15 degrees).",
     )
     max_axes: int = Field(30, ge=1, description="Most distinct axes whose circles are searched.")
     axis_separation_deg: float = Field(
@@ -228,8 +228,9 @@ class CylinderRansacParams(_Params):
     )
     reuse: bool = Field(
         True,
-        description="In the hypothesis loop, re-count the last round's cylinder on the remaining points instead of "
-        "searching anew until a cylinder has been taken (ours: the search is ten times dearer than a plane's).",
+        description="In the hypothesis loop, take a cylinder found in an earlier round without a new search when, "
+        "re-counted on the remaining points, it still has more inliers than the round's plane (ours: a cylinder "
+        "search costs about ten plane searches).",
     )
 
     @model_validator(mode="after")
@@ -271,6 +272,11 @@ class HypothesisParams(_Params):
     max_hypotheses: int = Field(0, ge=0, description="Most hypotheses per scene (0: unlimited, as the paper).")
     cylinders: bool = Field(True, description="Look for cylinders as well as planes.")
     split_planes: bool = Field(True, description="Split each plane's points into objects with X-means.")
+    link_m: float = Field(
+        0.03, ge=0,
+        description="A hypothesis' points are split where no chain of points closer than this joins them, and pieces "
+        "under min_points are dropped: the paper discards points that lie far from the others (ours: 0 disables).",
+    )
 
 
 class DMPParams(_Params):
@@ -485,6 +491,22 @@ class WholeBodyParams(_Params):
     rest_s: float = Field(2.0, gt=0, description="Without guiding forces this long after being guided, the task ends, s.")
 
 
+class BagOfFeaturesParams(_Params):
+    """Bag-of-features recognition (second paper, §V-B and §VI): vocabulary, histograms, kNN."""
+
+    n_words: int = Field(1000, ge=2, description="Visual words in the vocabulary (the paper's 1000).")
+    vocabulary_features: int = Field(50000, ge=2, description="SIFT descriptors the vocabulary is learned from (the paper's 50000).")
+    vocabulary_images: int = Field(25, ge=1, description="Scene images those descriptors come from (the paper's 25).")
+    kmeans_iterations: int = Field(100, ge=1, description="Mini-batch k-means passes when learning the vocabulary.")
+    k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
+    hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
+    saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
+    color_weight: float = Field(0.5, ge=0, description="Weight of the colour chi-squared distance against the word one.")
+    reject_distance: float = Field(
+        0.9, gt=0, description="A query farther than this from every stored view is an unknown object."
+    )
+
+
 class Params(_Params):
     """All tunables, grouped. World files override fields under ``[params.<group>]``."""
 
@@ -506,6 +528,7 @@ class Params(_Params):
     hypotheses: HypothesisParams = HypothesisParams()
     rigid_motion: RigidMotionParams = RigidMotionParams()
     accumulation: AccumulationParams = AccumulationParams()
+    bag_of_features: BagOfFeaturesParams = BagOfFeaturesParams()
     admittance: AdmittanceParams = AdmittanceParams()
     prediction: PredictionParams = PredictionParams()
     carry: CarryParams = CarryParams()

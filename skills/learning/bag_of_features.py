@@ -1,0 +1,170 @@
+"""Bag-of-features object recognition (second attached paper, §V): visual words, histograms, chi-squared kNN.
+
+* A *vocabulary* of ``n_words`` visual words is learned by k-means over many SIFT descriptors.
+* An object view is a normalised histogram of its descriptors' nearest words, plus a normalised
+  hue-saturation histogram of its image region (the paper's second cue).
+* Two views differ by ``d = chi2(bof_a, bof_b) + color_weight * chi2(color_a, color_b)`` with
+  ``chi2(a, b) = 1/2 sum (a - b)^2 / (a + b)`` (0 for equal histograms, 1 for disjoint ones). The
+  combination is a weighted sum because both distances share the same [0, 1] scale; colour
+  resolves objects whose few features leave the word histogram ambiguous.
+* A query is labelled by its ``k`` nearest stored views (majority, ties to the nearest); it is
+  rejected as unknown when even the nearest view is farther than ``reject_distance``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.cluster import MiniBatchKMeans
+
+from skills.params import BagOfFeaturesParams
+
+UNKNOWN = "unknown"
+
+
+def _check_descriptors(descriptors: NDArray, name: str = "descriptors") -> NDArray[np.float32]:
+    array = np.asarray(descriptors, dtype=np.float32)
+    if array.ndim != 2 or array.shape[1] != 128:
+        raise ValueError(f"{name}: expected shape (n, 128), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: contains NaN or infinity")
+    return array
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """Visual words: k-means centres (n_words, 128) of SIFT descriptors."""
+
+    words: NDArray[np.float32]
+
+    @classmethod
+    def learn(cls, descriptors: NDArray, params: BagOfFeaturesParams, seed: int) -> "Vocabulary":
+        """k-means (mini-batch, seeded) of ``descriptors`` (n, 128) into ``params.n_words`` words."""
+        descriptors = _check_descriptors(descriptors)
+        if len(descriptors) < params.n_words:
+            raise ValueError(f"descriptors: need at least n_words = {params.n_words} of them, got {len(descriptors)}")
+        kmeans = MiniBatchKMeans(
+            n_clusters=params.n_words, random_state=seed, batch_size=4096, n_init=1, max_iter=params.kmeans_iterations
+        )
+        kmeans.fit(descriptors)
+        return cls(kmeans.cluster_centers_.astype(np.float32))
+
+    @property
+    def n_words(self) -> int:
+        return len(self.words)
+
+    def assign(self, descriptors: NDArray) -> NDArray[np.intp]:
+        """Index (n,) of each descriptor's nearest word."""
+        descriptors = _check_descriptors(descriptors)
+        if len(descriptors) == 0:
+            return np.zeros(0, np.intp)
+        d2 = (self.words.astype(np.float64) ** 2).sum(1)[None, :] - 2.0 * descriptors.astype(np.float64) @ self.words.T.astype(np.float64)
+        return np.argmin(d2, axis=1)
+
+    def histogram(self, descriptors: NDArray) -> NDArray[np.float64]:
+        """L1-normalised word histogram (n_words,); all zeros for no descriptors."""
+        counts = np.bincount(self.assign(descriptors), minlength=self.n_words).astype(float)
+        total = counts.sum()
+        return counts / total if total > 0 else counts
+
+
+def color_histogram(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], params: BagOfFeaturesParams) -> NDArray[np.float64]:
+    """L1-normalised hue-saturation histogram (hue_bins * saturation_bins,) of the masked pixels."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or mask.shape != rgb.shape[:2]:
+        raise ValueError(f"rgb (h, w, 3) and mask (h, w) expected, got {rgb.shape} and {mask.shape}")
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist(
+        [hsv], [0, 1], mask.astype(np.uint8), [params.hue_bins, params.saturation_bins], [0, 180, 0, 256]
+    ).ravel().astype(float)
+    total = hist.sum()
+    return hist / total if total > 0 else hist
+
+
+def chi2_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Chi-squared distance between histograms, broadcasting over leading axes: ``1/2 sum (a-b)^2/(a+b)``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    total = a + b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(total > 0, (a - b) ** 2 / total, 0.0)
+    return 0.5 * terms.sum(axis=-1)
+
+
+@dataclass(frozen=True)
+class View:
+    """One stored view of an object: word histogram (n_words,) and colour histogram (bins,)."""
+
+    label: str
+    bof: NDArray[np.float64]
+    color: NDArray[np.float64]
+    source: str = "pushing"  # or "presegmented"
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """A decision: the label (or ``UNKNOWN``), the share of the k votes it got, and the nearest distance."""
+
+    label: str
+    confidence: float
+    distance: float
+    neighbours: tuple[str, ...]
+
+
+@dataclass
+class ObjectDatabase:
+    """Stored views of known objects and the kNN decision over them."""
+
+    params: BagOfFeaturesParams
+    views: list[View] = field(default_factory=list)
+
+    def add(self, view: View) -> None:
+        if self.views and (view.bof.shape != self.views[0].bof.shape or view.color.shape != self.views[0].color.shape):
+            raise ValueError(
+                f"view {view.label!r}: histogram sizes {view.bof.shape}, {view.color.shape} differ from the database's "
+                f"{self.views[0].bof.shape}, {self.views[0].color.shape}"
+            )
+        self.views.append(view)
+
+    @property
+    def labels(self) -> list[str]:
+        return sorted({view.label for view in self.views})
+
+    def distances(self, bof: NDArray[np.float64], color: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Combined distance (n_views,) from a query to every stored view."""
+        bofs = np.stack([v.bof for v in self.views])
+        colors = np.stack([v.color for v in self.views])
+        return chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
+
+    def recognise(self, bof: NDArray[np.float64], color: NDArray[np.float64]) -> Recognition:
+        """k-nearest-neighbour decision with rejection of unknown objects."""
+        if not self.views:
+            return Recognition(UNKNOWN, 0.0, float("inf"), ())
+        distance = self.distances(bof, color)
+        order = np.argsort(distance, kind="stable")[: self.params.k_neighbours]
+        neighbours = tuple(self.views[i].label for i in order)
+        nearest = float(distance[order[0]])
+        if nearest > self.params.reject_distance:
+            return Recognition(UNKNOWN, 0.0, nearest, neighbours)
+        votes = Counter(neighbours)
+        best = max(votes.values())
+        label = next(n for n in neighbours if votes[n] == best)  # ties go to the nearest
+        return Recognition(label, best / len(neighbours), nearest, neighbours)
+
+    def to_arrays(self) -> dict[str, NDArray]:
+        """Plain arrays for storage (the app writes them atomically)."""
+        return {
+            "labels": np.array([v.label for v in self.views]),
+            "sources": np.array([v.source for v in self.views]),
+            "bof": np.stack([v.bof for v in self.views]) if self.views else np.zeros((0, 0)),
+            "color": np.stack([v.color for v in self.views]) if self.views else np.zeros((0, 0)),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, NDArray], params: BagOfFeaturesParams) -> "ObjectDatabase":
+        database = cls(params)
+        for label, source, bof, color in zip(arrays["labels"], arrays["sources"], arrays["bof"], arrays["color"]):
+            database.add(View(str(label), np.asarray(bof, float), np.asarray(color, float), str(source)))
+        return database

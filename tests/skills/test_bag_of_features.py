@@ -1,0 +1,101 @@
+"""Vocabulary, histograms, chi-squared distance and the kNN decision on seeded synthetic descriptors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skills.learning.bag_of_features import (
+    UNKNOWN,
+    ObjectDatabase,
+    View,
+    Vocabulary,
+    chi2_distance,
+    color_histogram,
+)
+from skills.params import BagOfFeaturesParams
+
+PARAMS = BagOfFeaturesParams(n_words=40, kmeans_iterations=50, reject_distance=0.8)
+
+
+def word_centres(rng, n=40):
+    return rng.uniform(0, 255, (n, 128)).astype(np.float32)
+
+
+def descriptors_of(rng, centres, words, noise=5.0):
+    return (centres[words] + rng.normal(0, noise, (len(words), 128))).astype(np.float32)
+
+
+def test_vocabulary_recovers_well_separated_words_and_builds_normalised_histograms():
+    rng = np.random.default_rng(0)
+    centres = word_centres(rng)
+    training = descriptors_of(rng, centres, rng.integers(0, 40, 4000))
+    vocabulary = Vocabulary.learn(training, PARAMS, seed=0)
+    assert vocabulary.n_words == 40
+    # Every true centre has a learned word within the noise.
+    nearest = np.linalg.norm(centres[:, None] - vocabulary.words[None], axis=2).min(axis=1)
+    assert np.all(nearest < 10.0)
+    hist = vocabulary.histogram(descriptors_of(rng, centres, np.array([1, 1, 2, 3])))
+    assert hist.sum() == pytest.approx(1.0) and np.count_nonzero(hist) == 3 and hist.max() == pytest.approx(0.5)
+    assert np.all(vocabulary.histogram(np.zeros((0, 128), np.float32)) == 0)
+
+
+def test_chi2_distance_properties():
+    a = np.array([0.5, 0.5, 0.0])
+    b = np.array([0.0, 0.0, 1.0])
+    assert chi2_distance(a, a) == 0.0
+    assert chi2_distance(a, b) == pytest.approx(1.0)
+    assert chi2_distance(a, b) == chi2_distance(b, a)
+    np.testing.assert_allclose(chi2_distance(np.stack([a, b]), a[None]), [0.0, 1.0])
+
+
+def test_color_histogram_of_a_masked_region():
+    image = np.zeros((20, 20, 3), np.uint8)
+    image[:, :10] = (255, 0, 0)
+    image[:, 10:] = (0, 0, 255)
+    mask = np.zeros((20, 20), bool)
+    mask[:, :10] = True
+    hist = color_histogram(image, mask, PARAMS)
+    assert hist.sum() == pytest.approx(1.0) and hist.max() == pytest.approx(1.0)
+    assert np.argmax(hist) != np.argmax(color_histogram(image, ~mask, PARAMS))
+    with pytest.raises(ValueError, match=r"mask \(h, w\)"):
+        color_histogram(image, mask[:10], PARAMS)
+
+
+def test_knn_recognises_views_of_known_objects_and_rejects_unknown_ones():
+    rng = np.random.default_rng(1)
+    centres = word_centres(rng)
+    vocabulary = Vocabulary(centres)
+    objects = {name: rng.choice(40, 8, replace=False) for name in ("book", "tea", "bottle")}
+    colours = {"book": 3, "tea": 20, "bottle": 40}
+    database = ObjectDatabase(PARAMS)
+
+    def view(words):
+        return vocabulary.histogram(descriptors_of(rng, centres, rng.choice(words, 30)))
+
+    def colour(k):
+        c = np.zeros(64)
+        c[k] = 1.0
+        return c
+
+    for name, words in objects.items():
+        for _ in range(5):
+            database.add(View(name, view(words), colour(colours[name])))
+    for name, words in objects.items():
+        result = database.recognise(view(words), colour(colours[name]))
+        assert result.label == name and result.confidence == 1.0 and len(result.neighbours) == 3
+    stranger = database.recognise(view(rng.choice(40, 8, replace=False) + 0), colour(60))
+    assert stranger.label == UNKNOWN
+
+
+def test_database_round_trips_through_arrays_and_rejects_mismatched_views():
+    database = ObjectDatabase(PARAMS)
+    database.add(View("a", np.array([1.0, 0.0]), np.array([0.5, 0.5]), "presegmented"))
+    database.add(View("b", np.array([0.0, 1.0]), np.array([1.0, 0.0])))
+    again = ObjectDatabase.from_arrays(database.to_arrays(), PARAMS)
+    assert [v.label for v in again.views] == ["a", "b"] and again.views[0].source == "presegmented"
+    np.testing.assert_array_equal(again.views[1].bof, [0.0, 1.0])
+    with pytest.raises(ValueError, match="histogram sizes"):
+        database.add(View("c", np.zeros(3), np.zeros(2)))
+    with pytest.raises(ValueError, match=r"expected shape \(n, 128\)"):
+        Vocabulary(np.zeros((4, 128), np.float32)).assign(np.zeros((2, 64)))
