@@ -324,6 +324,11 @@ class GPParams(_Params):
         0.5, gt=0, le=1, description="A query whose predictive std exceeds this fraction of sigma_f is flagged as far from the data."
     )
     max_iterations: int = Field(200, ge=1, description="L-BFGS-B iterations per start.")
+    min_output_std: float = Field(
+        1e-9, ge=0, description="Floor on the spread an output is divided by when standardised (its units): a joint "
+        "that does not move the hand (the iiwa's last, for a position query) is constant up to rounding, and scaling "
+        "that rounding to unit variance would make the GP explain it as noise."
+    )
 
 
 class LWRParams(_Params):
@@ -507,6 +512,29 @@ class BagOfFeaturesParams(_Params):
     )
 
 
+class ObserverParams(_Params):
+    """Generalised-momentum observer of external joint torques."""
+
+    gain_per_s: float = Field(
+        50.0, gt=0, description="Observer gain K_O, the estimate's bandwidth, 1/s (FACTS: ~50 reads within 0.3 N m of J^T f)."
+    )
+
+
+class StiffnessParams(_Params):
+    """Stiffness switching of the reaching arm on external torque (Forte et al. §3.3: threshold 'determined empirically').
+
+    The threshold default sits well above the observer's no-contact reading (below 0.03 N m on this
+    simulator, FACTS) and well below a person's push.
+    """
+
+    threshold_nm: float = Field(0.8, gt=0, description="External torque on any joint that turns the arm compliant, N m.")
+    release_nm: float = Field(0.4, gt=0, description="Every joint below this for quiet_s ends the perturbation, N m.")
+    quiet_s: float = Field(0.2, ge=0, description="How long the torque must stay below release_nm, s.")
+    min_low_s: float = Field(0.3, ge=0, description="Shortest compliant spell, s.")
+    low_kp: float = Field(2.0, ge=0, description="Compliant-mode stiffness gain, s^-2.")
+    low_kv: float = Field(6.0, ge=0, description="Compliant-mode damping gain, s^-1.")
+
+
 class Params(_Params):
     """All tunables, grouped. World files override fields under ``[params.<group>]``."""
 
@@ -529,6 +557,8 @@ class Params(_Params):
     rigid_motion: RigidMotionParams = RigidMotionParams()
     accumulation: AccumulationParams = AccumulationParams()
     bag_of_features: BagOfFeaturesParams = BagOfFeaturesParams()
+    observer: ObserverParams = ObserverParams()
+    stiffness: StiffnessParams = StiffnessParams()
     admittance: AdmittanceParams = AdmittanceParams()
     prediction: PredictionParams = PredictionParams()
     carry: CarryParams = CarryParams()

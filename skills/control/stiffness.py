@@ -1,0 +1,60 @@
+"""Switching between stiff reaching and compliant yielding on the external torque (Forte et al. §3.3).
+
+High stiffness tracks the generalised reach; when any joint's external torque estimate exceeds
+``threshold_nm`` a person is pushing, and the arm turns compliant. It returns to high stiffness once
+every joint has stayed below ``release_nm`` (hysteresis) for ``quiet_s`` and at least ``min_low_s``
+after the switch, so a brief dip in a long push does not stiffen the arm against the person.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skills.params import ControlParams, StiffnessParams
+
+
+class StiffnessMode(str, Enum):
+    HIGH = "high"
+    LOW = "low"
+
+
+class StiffnessSwitch:
+    """The stiffness mode as a function of the external-torque history."""
+
+    def __init__(self, params: StiffnessParams) -> None:
+        if params.release_nm >= params.threshold_nm:
+            raise ValueError(f"release_nm ({params.release_nm}) must be below threshold_nm ({params.threshold_nm})")
+        self._params = params
+        self.mode = StiffnessMode.HIGH
+        self._since_s = 0.0
+        self._quiet_since_s: float | None = None
+        self.switches = 0
+
+    def update(self, external_torque: NDArray[np.float64], now_s: float) -> StiffnessMode:
+        """The mode after seeing the estimate (n,) N m at time ``now_s`` s."""
+        peak = float(np.max(np.abs(external_torque))) if len(external_torque) else 0.0
+        p = self._params
+        if self.mode is StiffnessMode.HIGH:
+            if peak > p.threshold_nm:
+                self.mode, self._since_s, self._quiet_since_s = StiffnessMode.LOW, now_s, None
+                self.switches += 1
+            return self.mode
+        if peak >= p.release_nm:
+            self._quiet_since_s = None
+        elif self._quiet_since_s is None:
+            self._quiet_since_s = now_s
+        quiet_long_enough = self._quiet_since_s is not None and now_s - self._quiet_since_s >= p.quiet_s
+        if quiet_long_enough and now_s - self._since_s >= p.min_low_s:
+            self.mode, self._since_s = StiffnessMode.HIGH, now_s
+            self.switches += 1
+        return self.mode
+
+
+def gains_for(mode: StiffnessMode, control: ControlParams, stiffness: StiffnessParams) -> ControlParams:
+    """The computed-torque gains of a mode: the reaching gains, or the compliant ones."""
+    if mode is StiffnessMode.HIGH:
+        return control
+    return control.model_copy(update={"kp": stiffness.low_kp, "kv": stiffness.low_kv})
