@@ -178,6 +178,15 @@ class DMP:
             raise ValueError(f"tau: expected a positive duration in s, got {self.tau}")
         object.__setattr__(self, "tau", float(self.tau))
 
+    @classmethod
+    def trusted(cls, weights: NDArray[np.float64], goal: NDArray[np.float64], y0: NDArray[np.float64], tau: float,
+                params: DMPParams) -> "DMP":
+        """Build without validation, for arrays a model just computed (the real-time query path)."""
+        dmp = object.__new__(cls)
+        for name, value in (("weights", weights), ("goal", goal), ("y0", y0), ("tau", float(tau)), ("params", params)):
+            object.__setattr__(dmp, name, value)
+        return dmp
+
     @property
     def dof(self) -> int:
         return self.weights.shape[1]

@@ -131,7 +131,7 @@ class TrajectoryDatabase:
         goal = outputs[n * dof : n * dof + dof]
         tau = max(float(outputs[-1]), 1e-6)
         start = self.starts.mean(axis=0) if y0 is None else y0
-        return DMP(weights, goal, start, tau, self.dmp_params)
+        return DMP.trusted(weights, goal, np.asarray(start, dtype=float), tau, self.dmp_params)
 
     def subset(self, keep: NDArray[np.intp] | NDArray[np.bool_]) -> "TrajectoryDatabase":
         return TrajectoryDatabase(self.queries[keep], self.weights[keep], self.goals[keep], self.taus[keep], self.starts[keep],
@@ -194,7 +194,7 @@ class GaussianProcess:
     """GP regression of P outputs on m-dimensional queries with one shared ARD kernel.
 
     Outputs are standardised (mean and population std per output, as scikit-learn's
-    ``normalize_y=True``); the predictive standard deviation returned is that of the latent
+    ``normalize_y=True``, with the std floored at ``params.min_output_std``); the predictive standard deviation returned is that of the latent
     function in output units.
 
     Parameters
@@ -221,7 +221,8 @@ class GaussianProcess:
         self.m = q.shape[1]
         self.y_mean = y.mean(axis=0)
         std = y.std(axis=0)
-        self.y_std = np.where(std > 0, std, 1.0)
+        floor = max(self.params.min_output_std, np.finfo(float).tiny)
+        self.y_std = np.where(std > floor, std, floor)
         self._y = (y - self.y_mean) / self.y_std
         self.log_marginal_likelihood: float | None = None
         self.hyper = hyper if hyper is not None else self._optimise()

@@ -2,7 +2,8 @@
 
 For a 7-DOF arm and a 3-D position target the solution is redundant (four null-space DOF). Along a
 path each sample starts from the previous sample's solution, takes one null-space step towards the
-rest posture ``q_rest`` (``(I - J^+ J) k (q_rest - q)``), then Newton steps
+rest posture ``q_rest`` (``(I - J^+ J) k d (q_rest - q)``, ``d`` the hand's travel since the last
+sample), then Newton steps
 ``dq = J^T (J J^T + lambda^2 I)^-1 e`` until the position error is below the tolerance. The result
 is a smooth, deterministic function of the path ("consistent" IK): nearby targets get nearby
 joint solutions, which is what the GP of MPG interpolates.
@@ -29,22 +30,27 @@ def solve_positions(
     q_init: ArrayLike,
     params: IKParams | None = None,
     q_rest: ArrayLike | None = None,
+    travel: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Joint vectors (B, n) putting the tool point at ``targets`` (B, 3), m, starting from ``q_init`` (B, n).
 
-    Returns the solutions and their remaining position errors (B,), m.
+    ``travel`` (B,), m, is how far the hand moved since the previous solution: the null-space pull
+    towards ``q_rest`` is ``posture_gain_per_m * travel`` of the difference. Returns the solutions
+    and their remaining position errors (B,), m.
     """
     params = params if params is not None else IKParams()
     p = np.asarray(targets, dtype=float).reshape(-1, 3)
     q = np.array(np.broadcast_to(np.asarray(q_init, dtype=float), (len(p), chain.n_joints)))
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
         raise ValueError("targets and q_init: must be finite")
-    if q_rest is not None and params.posture_gain > 0:
+    travel = np.zeros(len(p)) if travel is None else np.broadcast_to(np.asarray(travel, dtype=float), (len(p),))
+    if q_rest is not None and params.posture_gain_per_m > 0 and np.any(travel > 0):
         pose, jac = chain.jacobian(q)
         jp = jac[:, :3]
         pinv = jp.transpose(0, 2, 1) @ np.linalg.inv(jp @ jp.transpose(0, 2, 1) + params.damping**2 * np.eye(3))
         null = np.eye(chain.n_joints) - pinv @ jp
-        q = q + np.einsum("bij,bj->bi", null, params.posture_gain * (np.asarray(q_rest, dtype=float) - q))
+        gain = params.posture_gain_per_m * travel[:, None]
+        q = q + np.einsum("bij,bj->bi", null, gain * (np.asarray(q_rest, dtype=float) - q))
     error = np.full(len(p), np.inf)
     for _ in range(params.max_iterations):
         pose, jac = chain.jacobian(q)
@@ -86,7 +92,8 @@ def solve_paths(
     q = np.broadcast_to(start, (batch, chain.n_joints)).copy()
     worst = 0.0
     for j in range(samples):
-        q, error = solve_positions(chain, xyz[:, j], q, params, rest)
+        travel = np.linalg.norm(xyz[:, j] - xyz[:, j - 1], axis=1) if j > 0 else np.zeros(batch)
+        q, error = solve_positions(chain, xyz[:, j], q, params, rest, travel)
         out[:, j] = q
         worst = max(worst, float(error.max()))
     return out, worst
