@@ -28,11 +28,26 @@ def _hypotheses_study() -> dict[str, Any]:
     return run_hypotheses_benchmark(record=Path("recordings") / "bench_hypotheses.rrd")
 
 
+def _mpg_study() -> dict[str, Any]:
+    from app.bench_mpg import format_report, run_mpg_benchmark
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    figures = run_mpg_benchmark(progress=lambda message: console.log(message))
+    print(format_report(figures), flush=True)
+    return figures
+
+
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
     "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),
     "hypotheses": (
         "object hypotheses (RANSAC planes + X-means, Gaussian-image cylinders) in 20 cluttered scenes: Table I and timings",
         _hypotheses_study,
+    ),
+    "mpg": (
+        "Forte et al. Sec. 3.1 on the iiwa: 75 minimum-jerk reaches; MPG vs RTG goal/trajectory/L1OCV errors against N; "
+        "query times vs RTG and scikit-learn; DMP vs movement_primitives",
+        _mpg_study,
     ),
 }
 
@@ -55,6 +70,8 @@ def run_benchmark(study: str, json_path: Path | None = None) -> int:
     }
     table = Table("figure", "value")
     for key, value in figures.items():
+        if isinstance(value, (list, dict)) and len(str(value)) > 120:
+            continue  # long nested results (e.g. per-N rows) are in the JSON
         table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
     path = json_path if json_path is not None else Path("recordings") / f"bench_{study}.json"
