@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from skills.control.dynamics import ArmDynamics, JointState
+from skills.control.dynamics import ArmDynamics, Controller, JointState
 from skills.params import ObserverParams
 
 
@@ -58,3 +58,25 @@ class MomentumObserver:
         self.residual = self._gain * (momentum - self._p0 - self._integral)
         self._previous_mass = mass
         return self.residual
+
+
+class ObservedController:
+    """Runs a controller and keeps a :class:`MomentumObserver` up to date at the control rate.
+
+    ``external_torque`` is the latest estimate (n,) N m; behaviours poll it between ticks.
+    """
+
+    def __init__(self, inner: Controller, observer: MomentumObserver) -> None:
+        self.inner = inner
+        self.observer = observer
+        self._last_torque: NDArray[np.float64] | None = None
+
+    @property
+    def external_torque(self) -> NDArray[np.float64]:
+        return self.observer.residual
+
+    def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
+        self.observer.update(state, self._last_torque if self._last_torque is not None else np.zeros(len(state.position)), dt)
+        torque = self.inner.step(state, dt)
+        self._last_torque = torque
+        return torque
