@@ -29,7 +29,7 @@ def test_observer_reads_no_contact_as_quiet_and_a_palm_force_as_its_joint_torque
         for _ in range(500):
             sim.step()
             quiet.append(np.abs(controller.external_torque).max())
-        assert max(quiet[100:]) < 0.05
+        assert max(quiet[100:]) < 0.01
         model = sim.scene.robot
         palm = model.link_index["right_palm"]
         for _ in range(300):
@@ -40,5 +40,5 @@ def test_observer_reads_no_contact_as_quiet_and_a_palm_force_as_its_joint_torque
         q = np.array([sim.joint_positions()[name] for name in chain.joint_names])
         _, jacobian = chain.jacobian(q)
         expected = jacobian[:3].T @ FORCE_N
-        assert np.abs(controller.external_torque - expected).max() < 0.3
+        assert np.abs(controller.external_torque - expected).max() < 0.05  # measured ~1e-3 N m
         assert np.linalg.norm(expected) > 3.0
