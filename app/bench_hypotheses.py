@@ -40,6 +40,7 @@ Timings (wall clock, medians over scenes; the paper: ~15 ms for a plane, 150-200
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,12 +48,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.world import WORLDS_DIR, World, parse_world
-from skills.params import Params, StereoMatchParams, XMeansParams
+from skills.params import Params, StereoMatchParams
 from skills.vision.stereo import StereoMatches, match_stereo
 from skills.vision.surfaces import HypothesisSet, find_hypotheses, fit_cylinder, fit_plane
 
 SCENES = 20
-WIDTH_PX, HEIGHT_PX = 640, 480
+WIDTH_PX, HEIGHT_PX = 960, 720
 TILT_DEG = 55.0
 CLUSTER_CENTRE = (0.52, 0.02)  # m, where the head at TILT_DEG looks
 CLUSTER_RADIUS_M = 0.2  # candidate positions are drawn within this distance of the centre
@@ -62,8 +63,8 @@ BOX_SIDE_M = (0.05, 0.12)
 BOX_HEIGHT_M = (0.06, 0.2)
 CYLINDER_RADIUS_M = (0.025, 0.05)
 CYLINDER_HEIGHT_M = (0.08, 0.2)
-TEXTURE = {"shapes": 700, "text_lines": 8}
-STEREO = StereoMatchParams(max_corners=1500, quality_level=0.001, min_distance_px=3.0, refine_iterations=3)
+TEXTURE = {"shapes": 300, "text_lines": 30}
+STEREO = StereoMatchParams(max_corners=2000, quality_level=0.001, min_distance_px=3.0, ratio=0.9, refine_iterations=3)
 WRONG_PURITY = 0.8
 GOOD_COVERAGE = 0.5
 _PLACEMENT_TRIES = 400
@@ -136,39 +137,80 @@ def point_labels(matches: StereoMatches, truth: Any, objects: tuple[str, ...]) -
     return np.array([names.get(int(b), "") for b in body], dtype=object)
 
 
-def label_hypotheses(hypotheses: HypothesisSet, labels: NDArray[np.object_]) -> list[str]:
-    """'good', 'part' or 'wrong' for each hypothesis (definitions in the module docstring)."""
-    totals = {name: int(np.count_nonzero(labels == name)) for name in set(labels.tolist()) if name}
+def point_surfaces(points_base: NDArray[np.float64], labels: NDArray[np.object_], truth: Any) -> NDArray[np.object_]:
+    """``"<object>/<surface>"`` of each point (``""`` for no object): box faces ``+x .. -z``, cylinder ``side``/``top``/``bottom``.
+
+    The surface is the one the point is nearest to relative to the object's size, in its true pose.
+    """
+    out = np.full(len(labels), "", dtype=object)
+    poses, shapes = truth.object_poses(), truth.object_shapes()
+    for name in set(labels.tolist()) - {""}:
+        rows = np.flatnonzero(labels == name)
+        pose = poses[name].matrix
+        local = (points_base[rows] - pose[:3, 3]) @ pose[:3, :3]
+        shape = shapes[name]
+        if shape.kind == "box":
+            scaled = local / (shape.size / 2.0)
+            axis = np.argmax(np.abs(scaled), axis=1)
+            sign = np.where(scaled[np.arange(len(rows)), axis] >= 0, "+", "-")
+            faces = [f"{sg}{'xyz'[a]}" for sg, a in zip(sign, axis)]
+        else:
+            radial = np.hypot(local[:, 0], local[:, 1]) / shape.radius
+            axial = local[:, 2] / (shape.height / 2.0)
+            faces = np.where(np.abs(axial) > radial, np.where(axial > 0, "top", "bottom"), "side").tolist()
+        out[rows] = [f"{name}/{face}" for face in faces]
+    return out
+
+
+def label_hypotheses(
+    hypotheses: HypothesisSet, labels: NDArray[np.object_], surfaces: NDArray[np.object_] | None = None
+) -> list[str]:
+    """'good', 'part' or 'wrong' for each hypothesis (definitions in the module docstring).
+
+    With ``surfaces`` (from :func:`point_surfaces`), coverage is measured against the one visible
+    surface of the object that most of the hypothesis' points lie on, instead of the whole object.
+    """
+    reference = labels if surfaces is None else surfaces
+    totals = {name: int(np.count_nonzero(reference == name)) for name in set(reference.tolist()) if name}
     verdicts = []
     for hypothesis in hypotheses:
         own = labels[hypothesis.indices]
         names, counts = np.unique([o for o in own if o], return_counts=True)
-        if len(names) == 0:
+        if len(names) == 0 or counts.max() / len(own) < WRONG_PURITY:
             verdicts.append("wrong")
             continue
+        mine = reference[hypothesis.indices]
+        names, counts = np.unique([o for o in mine if o], return_counts=True)
         top = int(np.argmax(counts))
-        purity = counts[top] / len(own)
         coverage = counts[top] / totals[str(names[top])]
-        if purity < WRONG_PURITY:
-            verdicts.append("wrong")
-        elif coverage >= GOOD_COVERAGE:
-            verdicts.append("good")
-        else:
-            verdicts.append("part")
+        verdicts.append("good" if coverage >= GOOD_COVERAGE else "part")
     return verdicts
 
 
-def capture_scene(seed: int) -> tuple[World, Any, StereoMatches, NDArray[np.object_]]:
-    """Build scene ``seed``, capture once; returns (world, frame, matches, point labels)."""
+@dataclass(frozen=True)
+class Scene:
+    """One captured scene: its world, the stereo frame, the matches and each match's ground-truth labels."""
+
+    seed: int
+    world: World
+    frame: Any
+    matches: StereoMatches
+    labels: NDArray[np.object_]  # object name per match, "" for none
+    surfaces: NDArray[np.object_]  # "<object>/<surface>" per match, "" for none
+
+
+def capture_scene(seed: int) -> Scene:
+    """Build scene ``seed``, capture once, match, and label every match from ground truth."""
     from app.sim import build_simulation
 
     world = scene_world(seed)
     with build_simulation(world, WORLDS_DIR / "tabletop.toml") as sim:
         frame = sim.robot.stereo.capture()
         truth = sim.evaluation.last_capture()
-    matches = match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)
-    labels = point_labels(matches, truth, tuple(obj.name for obj in world.objects))
-    return world, frame, matches, labels
+        matches = match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)
+        labels = point_labels(matches, truth, tuple(obj.name for obj in world.objects))
+        surfaces = point_surfaces(matches.points_base, labels, sim.evaluation)
+    return Scene(seed, world, frame, matches, labels, surfaces)
 
 
 def hypotheses_of(matches: StereoMatches, frame: Any, params: Params, seed: int) -> HypothesisSet:
@@ -194,89 +236,119 @@ def _peer_plane():
     return pyransac3d.Plane
 
 
+def paper_params(params: Params) -> Params:
+    """``params`` with every addition beyond the paper switched off (spherical X-means, no plane refit,
+    no cylinder reuse, no link split, X-means halves of at least ``min_points``)."""
+    return params.model_copy(
+        update={
+            "plane_ransac": params.plane_ransac.model_copy(update={"refine": False}),
+            "cylinder_ransac": params.cylinder_ransac.model_copy(update={"reuse": False}),
+            "xmeans": params.xmeans.model_copy(
+                update={"covariance": "spherical", "min_cluster_points": params.hypotheses.min_points}
+            ),
+            "hypotheses": params.hypotheses.model_copy(update={"link_m": 0.0}),
+        }
+    )
+
+
 def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -> dict[str, Any]:
     """Run the study (see the module docstring); optionally record scene 0 to ``record`` (.rrd).
+
+    Two configurations run on the same points: the defaults of :mod:`skills.params` and
+    :func:`paper_params` (keys prefixed ``paper_``). Timings run with one BLAS thread.
 
     Returns
     -------
     dict
         ``scenes``, ``hypotheses``, ``good_frac``, ``part_frac``, ``wrong_frac``, ``points_median``,
         ``planes_ms_median``, ``cylinder_ms_median``, ``all_ms_median``, ``plane_ms_median``,
-        ``peer_plane_ms_median``, plus ``plane_inliers_median`` / ``peer_plane_inliers_median``
-        (inliers found on the same points), ``hypotheses_per_scene``, the paper's ``X_paper``
-        figures, and the same fractions with the paper's spherical X-means model (``spherical_*``).
+        ``peer_plane_ms_median``, ``plane_inliers_median`` / ``peer_plane_inliers_median`` (inliers
+        found on the same points), ``hypotheses_per_scene``; ``surface_*_frac`` (coverage against one
+        visible surface instead of the whole object); the same with the ``paper_`` prefix; the
+        paper's figures as ``*_paper``.
     """
+    from threadpoolctl import threadpool_limits
+
     params = Params()
-    variants = {"": params, "spherical_": params.model_copy(update={"xmeans": XMeansParams(covariance="spherical")})}
-    if params.xmeans.covariance == "spherical":
-        variants["full_"] = params.model_copy(update={"xmeans": XMeansParams(covariance="full")})
-        del variants["spherical_"]
+    variants = {"": params, "paper_": paper_params(params)}
     peer = _peer_plane()
-    verdicts: dict[str, list[str]] = {k: [] for k in variants}
-    points, all_ms, planes_ms, cylinder_ms, plane_ms, peer_ms = [], [], [], [], [], []
-    plane_inliers, peer_inliers, per_scene = [], [], []
-    warm = np.random.default_rng(0).normal(size=(200, 3))  # first calls pay for imports and BLAS set-up
-    fit_plane(warm, params.plane_ransac, np.random.default_rng(0))
-    fit_cylinder(warm, np.zeros(3) + 5.0, params.cylinder_ransac, np.random.default_rng(0))
-    for seed in range(scenes):
-        world, frame, matches, labels = capture_scene(seed)
-        pts = matches.points_base
-        points.append(len(pts))
-        for prefix, variant in variants.items():
-            found = hypotheses_of(matches, frame, variant, seed)
-            verdicts[prefix].extend(label_hypotheses(found, labels))
-            if prefix == "":
-                all_ms.append(found.timings.total_s * 1e3)
-                planes_ms.append(found.timings.planes_s * 1e3)
-                per_scene.append(len(found))
-                if record is not None and seed == 0:
+    verdicts: dict[str, list[str]] = {}
+    timing: dict[str, list[float]] = {}
+    points, plane_inliers, peer_inliers = [], [], []
+
+    def add(key: str, value: Any) -> None:
+        timing.setdefault(key, []).append(value)
+
+    with threadpool_limits(1):
+        warm = np.random.default_rng(0).normal(size=(200, 3))  # first calls pay for imports and set-up
+        fit_plane(warm, params.plane_ransac, np.random.default_rng(0))
+        fit_cylinder(warm, np.zeros(3) + 5.0, params.cylinder_ransac, np.random.default_rng(0))
+        for seed in range(scenes):
+            scene = capture_scene(seed)
+            matches, frame = scene.matches, scene.frame
+            pts = matches.points_base
+            points.append(len(pts))
+            for prefix, variant in variants.items():
+                found = hypotheses_of(matches, frame, variant, seed)
+                objects = label_hypotheses(found, scene.labels)
+                verdicts.setdefault(prefix, []).extend(objects)
+                verdicts.setdefault(prefix + "surface_", []).extend(label_hypotheses(found, scene.labels, scene.surfaces))
+                add(prefix + "all_ms", found.timings.total_s * 1e3)
+                add(prefix + "planes_ms", found.timings.planes_s * 1e3)
+                add(prefix + "cylinders_ms", found.timings.cylinders_s * 1e3)
+                add(prefix + "hypotheses_per_scene", len(found))
+                if record is not None and seed == 0 and prefix == "":
                     from app.hypotheses_view import record_hypotheses
 
-                    record_hypotheses(record, frame, matches, found, params.stereo, labels=label_hypotheses(found, labels))
-        rng = np.random.default_rng(seed)
-        start = time.perf_counter()
-        _, inliers = fit_plane(pts, params.plane_ransac, rng)
-        plane_ms.append((time.perf_counter() - start) * 1e3)
-        plane_inliers.append(int(inliers.sum()))
-        start = time.perf_counter()
-        fit_cylinder(pts, frame.calibration.left2base[:3, 3], params.cylinder_ransac, rng)
-        cylinder_ms.append((time.perf_counter() - start) * 1e3)
-        if peer is not None:
-            np.random.seed(seed)  # pyransac3d draws from numpy's global generator
+                    record_hypotheses(record, frame, matches, found, scene.world.params.stereo, labels=objects)
+            rng = np.random.default_rng(seed)
             start = time.perf_counter()
-            _, peer_in = peer().fit(pts, thresh=params.plane_ransac.tolerance_m, maxIteration=params.plane_ransac.iterations)
-            peer_ms.append((time.perf_counter() - start) * 1e3)
-            peer_inliers.append(len(peer_in))
+            _, inliers = fit_plane(pts, params.plane_ransac, rng)
+            add("plane_ms", (time.perf_counter() - start) * 1e3)
+            plane_inliers.append(int(inliers.sum()))
+            start = time.perf_counter()
+            fit_cylinder(pts, frame.calibration.left2base[:3, 3], params.cylinder_ransac, rng)
+            add("cylinder_ms", (time.perf_counter() - start) * 1e3)
+            if peer is not None:
+                np.random.seed(seed)  # pyransac3d draws from numpy's global generator
+                start = time.perf_counter()
+                _, peer_in = peer().fit(pts, thresh=params.plane_ransac.tolerance_m, maxIteration=params.plane_ransac.iterations)
+                add("peer_plane_ms", (time.perf_counter() - start) * 1e3)
+                peer_inliers.append(len(peer_in))
 
     def fractions(prefix: str) -> dict[str, Any]:
         v = verdicts[prefix]
         n = max(len(v), 1)
         return {
-            f"{prefix}hypotheses": len(v),
             f"{prefix}good_frac": round(v.count("good") / n, 3),
             f"{prefix}part_frac": round(v.count("part") / n, 3),
             f"{prefix}wrong_frac": round(v.count("wrong") / n, 3),
         }
 
-    def median(values: list[float]) -> float | None:
+    def median(values: list[float] | None) -> float | None:
         return round(float(np.median(values)), 2) if values else None
 
-    figures: dict[str, Any] = {"scenes": scenes, **fractions("")}
+    figures: dict[str, Any] = {"scenes": scenes, "hypotheses": len(verdicts[""]), **fractions(""), **fractions("surface_")}
     figures.update(
         points_median=median(points),
-        hypotheses_per_scene=median(per_scene),
-        planes_ms_median=median(planes_ms),
-        cylinder_ms_median=median(cylinder_ms),
-        all_ms_median=median(all_ms),
-        plane_ms_median=median(plane_ms),
-        peer_plane_ms_median=median(peer_ms),
+        hypotheses_per_scene=median(timing["hypotheses_per_scene"]),
+        planes_ms_median=median(timing["planes_ms"]),
+        cylinders_ms_median=median(timing["cylinders_ms"]),
+        all_ms_median=median(timing["all_ms"]),
+        cylinder_ms_median=median(timing["cylinder_ms"]),
+        plane_ms_median=median(timing["plane_ms"]),
+        peer_plane_ms_median=median(timing.get("peer_plane_ms")),
         plane_inliers_median=median(plane_inliers),
         peer_plane_inliers_median=median(peer_inliers),
         peer="pyransac3d.Plane" if peer is not None else None,
-        xmeans_covariance=params.xmeans.covariance,
+        paper_hypotheses=len(verdicts["paper_"]),
+        **fractions("paper_"),
+        **fractions("paper_surface_"),
+        paper_hypotheses_per_scene=median(timing["paper_hypotheses_per_scene"]),
+        paper_planes_ms_median=median(timing["paper_planes_ms"]),
+        paper_cylinders_ms_median=median(timing["paper_cylinders_ms"]),
+        paper_all_ms_median=median(timing["paper_all_ms"]),
+        good_paper=0.5, part_paper=0.39, wrong_paper=0.11,
+        plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0,
     )
-    for prefix in variants:
-        if prefix:
-            figures.update(fractions(prefix))
-    figures.update(good_paper=0.5, part_paper=0.39, wrong_paper=0.11, plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0)
     return figures

@@ -218,6 +218,11 @@ class CylinderRansacParams(_Params):
         "(the standard adaptive RANSAC bound; 1 always runs circle_iterations).",
     )
     circle_batch: int = Field(256, ge=1, description="Circles scored at once between two checks of the stopping bound.")
+    circle_sample_points: int = Field(
+        128, ge=0,
+        description="Circles are drawn and scored on at most this many of an axis' candidate points, picked at random; "
+        "the winner's inliers are then counted on all of them (ours, for speed; 0: all, as the paper).",
+    )
     tolerance_m: float = Field(0.004, gt=0, description="Largest point-to-cylinder distance of an inlier, m.")
     min_radius_m: float = Field(0.01, gt=0, description="Smallest radius accepted, m (ours: below it the circle fits noise).")
     max_radius_m: float = Field(
@@ -456,6 +461,9 @@ class PredictionParams(_Params):
     min_speed_m_s: float = Field(0.15, ge=0, description="Below this predicted speed the partner is taken to stand: no lead, m/s.")
     max_residual_m: float = Field(0.01, gt=0, description="RMS fit residual above which the prediction is not trusted, m.")
     max_accel_m_s2: float = Field(1.5, gt=0, description="Fitted accelerations are clipped to this, m/s^2.")
+    tangential_gain: float = Field(
+        0.0, ge=0, le=1, description="Share of the fitted speed change extrapolated over the horizon (0: constant speed)."
+    )
 
 
 class CarryParams(_Params):
@@ -470,6 +478,11 @@ class CarryParams(_Params):
     confident_s: float = Field(0.4, ge=0, description="The prediction must be trusted this long before the robot leads, s.")
     safety_force_n: float = Field(
         180.0, gt=0, description="Planar interaction force beyond which the robot stops its base and the task fails, N."
+    )
+    partner_stiffness_n_m: float = Field(
+        350.0, gt=0,
+        description="The robot's model of the partner's arm: its hand lags its intent by force / stiffness, so the "
+        "intended position is the object's far end plus the pull over this, N/m (ours; the simulated partner's is 400).",
     )
     rest_s: float = Field(3.0, gt=0, description="Standing still this long after carrying ends the task, s.")
     rest_speed_m_s: float = Field(0.03, gt=0, description="Below this base speed the robot stands, m/s.")

@@ -36,6 +36,8 @@ from math import comb
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
@@ -57,6 +59,20 @@ def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{what}: expected a finite vector of shape (3,), got shape {v.shape}")
     return v
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cross products along the last axis of (..., 3) arrays (``np.cross`` without its per-call overhead)."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    return np.stack(
+        (
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ),
+        axis=-1,
+    )
 
 
 # ----------------------------------------------------------------------------------------------- shapes
@@ -131,7 +147,7 @@ class Hypothesis:
             _, _, vt = np.linalg.svd(flat, full_matrices=False)
             e1 = vt[0] - (vt[0] @ n) * n
             e1 /= np.linalg.norm(e1)
-            e2 = np.cross(n, e1)
+            e2 = _cross(n, e1)
             rotation = np.column_stack((e1, e2, n))
             local = flat @ rotation
             lo, hi = local.min(axis=0), local.max(axis=0)
@@ -141,9 +157,9 @@ class Hypothesis:
         t = (self.points - c.centre) @ c.axis
         centre = c.centre + c.axis * 0.5 * (t.min() + t.max())
         helper = np.eye(3)[np.argmin(np.abs(c.axis))]
-        e1 = np.cross(c.axis, helper)
+        e1 = _cross(c.axis, helper)
         e1 /= np.linalg.norm(e1)
-        rotation = np.column_stack((e1, np.cross(c.axis, e1), c.axis))
+        rotation = np.column_stack((e1, _cross(c.axis, e1), c.axis))
         return centre, rotation, np.array([c.radius, c.radius, 0.5 * (t.max() - t.min())])
 
 
@@ -153,7 +169,7 @@ class Hypothesis:
 def planes_through(triples: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """Planes through point triples (m, 3, 3): unit normals (m, 3), offsets (m,), and validity (m,) (not collinear)."""
     a, b, c = triples[:, 0], triples[:, 1], triples[:, 2]
-    normal = np.cross(b - a, c - a)
+    normal = _cross(b - a, c - a)
     length = np.linalg.norm(normal, axis=1)
     valid = length > 1e-12
     normal = normal / np.where(valid, length, 1.0)[:, None]
@@ -285,8 +301,8 @@ def facing_camera(
     a = a / np.linalg.norm(a)
     c = _check_vector(centre, "centre")
     to_camera = _check_vector(camera_position, "camera_position") - c
-    side = np.cross(a, to_camera)  # orthogonal to the axis and to the viewing direction
-    normal = np.cross(side, a)  # in the plane of axis and viewing direction, orthogonal to the axis, towards the camera
+    side = _cross(a, to_camera)  # orthogonal to the axis and to the viewing direction
+    normal = _cross(side, a)  # in the plane of axis and viewing direction, orthogonal to the axis, towards the camera
     return (p - c) @ normal > 0
 
 
@@ -300,7 +316,7 @@ def _axis_candidates(
     i = rng.integers(0, n, params.axis_iterations)
     j = rng.integers(0, n - 1, params.axis_iterations)
     j = j + (j >= i)
-    axes = np.cross(normals[i], normals[j])
+    axes = _cross(normals[i], normals[j])
     length = np.linalg.norm(axes, axis=1)
     sin_tol = np.sin(np.radians(params.axis_tolerance_deg))
     valid = length > sin_tol  # two nearly parallel normals (one plane) define no great circle
@@ -327,45 +343,146 @@ def _best_circle(
     params: CylinderRansacParams,
     rng: np.random.Generator,
 ) -> tuple[int, NDArray[np.float64], float, NDArray[np.bool_]]:
-    """Circle RANSAC on projected points (m, 2): (inlier count, centre (2,), radius, inliers (m,))."""
+    """Circle RANSAC on projected points (m, 2): (inlier count, centre (2,), radius, inliers (m,)).
+
+    Only triples that can lie on a circle of radius at most ``max_radius_m`` are drawn: the first
+    point at random, the other two among the points within ``2 max_radius_m`` of it (any other
+    triple has a larger circle and would be rejected). The stopping bound uses the probability of
+    drawing three inliers under this scheme.
+    """
     m = len(q)
     best_count, best_centre, best_radius, best_inliers = 0, np.zeros(2), 0.0, np.zeros(m, bool)
     if m < 3:
         return best_count, best_centre, best_radius, best_inliers
+    near = ((q[:, None, :] - q[None, :, :]) ** 2).sum(-1) <= (2.0 * params.max_radius_m) ** 2  # (m, m), diagonal true
+    np.fill_diagonal(near, False)
+    degree = near.sum(axis=1)
+    seeds = np.flatnonzero(degree >= 2)
+    if len(seeds) == 0:
+        return best_count, best_centre, best_radius, best_inliers
+    rank = np.cumsum(near, axis=1, dtype=np.int32)  # rank[i, j]: neighbours of i up to and including j
     budget = min(params.circle_iterations, comb(m, 3))
     q32 = q.astype(np.float32)
+    qq = (q32**2).sum(1)
+    tol = np.float32(params.tolerance_m)
     tried = 0
     log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
     while tried < budget:
         count = min(params.circle_batch, budget - tried)
-        idx = _sample_triples(rng, m, count)
-        a, b, c = q[idx[:, 0]], q[idx[:, 1]], q[idx[:, 2]]
+        i = seeds[rng.integers(0, len(seeds), count)]
+        deg = degree[i]
+        rj = (rng.random(count) * deg).astype(np.intp)
+        rk = (rng.random(count) * (deg - 1)).astype(np.intp)
+        rk = rk + (rk >= rj)
+        # the r-th neighbour of i (0-based) is the first column whose running count exceeds r
+        j = np.count_nonzero(rank[i] <= rj[:, None], axis=1)
+        k = np.count_nonzero(rank[i] <= rk[:, None], axis=1)
+        a, b, c = q[i], q[j], q[k]
         xc, yc, radius, _ = circle_through(a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1])
         ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)
         tried += count
         if np.any(ok):
-            centres = np.column_stack((xc[ok], yc[ok])).astype(np.float32)
+            centres = np.column_stack((xc[ok], yc[ok])).astype(np.float32)  # (c, 2)
             radii = radius[ok].astype(np.float32)
-            rel = q32[:, None, :] - centres[None, :, :]  # (m, c, 2)
-            dist = np.sqrt((rel**2).sum(-1))
-            inliers = np.abs(dist - radii) <= np.float32(params.tolerance_m)
+            # |d - r| <= t  <=>  (r - t)^2 <= d^2 <= (r + t)^2, with d^2 = |q|^2 - 2 q.c + |c|^2
+            d2 = qq[:, None] - 2.0 * (q32 @ centres.T) + (centres**2).sum(1)[None, :]  # (m, c)
+            lo = np.maximum(radii - tol, 0.0) ** 2
+            hi = (radii + tol) ** 2
+            inliers = (d2 >= lo[None, :]) & (d2 <= hi[None, :])
             if params.camera_facing:
                 towards = camera_2d.astype(np.float32)[None, :] - centres  # (c, 2)
-                inliers &= (rel * towards[None, :, :]).sum(-1) > 0
-            counts = inliers.sum(axis=0)
-            k = int(np.argmax(counts))
-            if counts[k] > best_count:
-                best_count = int(counts[k])
-                best_centre = centres[k].astype(float)
-                best_radius = float(radii[k])
-                best_inliers = inliers[:, k]
+                inliers &= (q32 @ towards.T) > (centres * towards).sum(1)[None, :]
+            counts = np.count_nonzero(inliers, axis=0)
+            best = int(np.argmax(counts))
+            if counts[best] > best_count:
+                best_count = int(counts[best])
+                best_centre = centres[best].astype(float)
+                best_radius = float(radii[best])
+                best_inliers = inliers[:, best]
         if params.circle_confidence < 1.0 and best_count >= 3:
-            w = best_count / m
-            miss = 1.0 - w**3
-            needed = budget if miss <= 0 else (0 if miss >= 1 else log_fail / np.log(miss))
-            if miss <= 0 or tried >= needed:
+            # P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers)
+            inner = (near & best_inliers[None, :]).sum(axis=1)
+            good = best_inliers & (degree >= 2)
+            d = degree[good].astype(float)
+            c_in = inner[good].astype(float)
+            probability = float((c_in / d * np.maximum(c_in - 1, 0) / np.maximum(d - 1, 1)).sum()) / len(seeds)
+            if probability >= 1.0 or (probability > 0 and tried >= log_fail / np.log1p(-probability)):
                 break
     return best_count, best_centre, best_radius, best_inliers
+
+
+@dataclass(frozen=True)
+class AxisCandidate:
+    """One axis of the Gaussian image with the best cylinder found around it (None if no circle fits)."""
+
+    axis: NDArray[np.float64]
+    cylinder: Cylinder | None
+    count: int
+
+
+def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Orthonormal (3, 2) basis of the plane orthogonal to a unit ``axis``."""
+    helper = np.eye(3)[np.argmin(np.abs(axis))]
+    e1 = _cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.column_stack((e1, _cross(axis, e1)))
+
+
+def _search_axis(
+    axis: NDArray[np.float64],
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    camera: NDArray[np.float64],
+    params: CylinderRansacParams,
+    rng: np.random.Generator,
+    support: NDArray[np.bool_] | None = None,
+) -> tuple[AxisCandidate, NDArray[np.bool_]]:
+    """The best circle around ``axis`` among the points whose normals support it; (candidate, inliers (n,))."""
+    if support is None:
+        support = np.abs(normals @ axis) <= np.sin(np.radians(params.axis_tolerance_deg))
+    members = np.flatnonzero(support)
+    mask = np.zeros(len(points), bool)
+    if len(members) < 3:
+        return AxisCandidate(axis, None, 0), mask
+    basis = _circle_basis(axis)
+    sample = members
+    if 0 < params.circle_sample_points < len(members):
+        sample = np.sort(rng.choice(members, params.circle_sample_points, replace=False))
+    count, centre_2d, radius, _ = _best_circle(points[sample] @ basis, camera @ basis, params, rng)
+    if count == 0:
+        return AxisCandidate(axis, None, 0), mask
+    cyl = Cylinder(axis.copy(), basis @ centre_2d, radius)
+    mask[members] = _many_cylinder_inliers([cyl], points[members], camera, params)[:, 0]
+    return AxisCandidate(axis, cyl, int(mask.sum())), mask
+
+
+def cylinder_candidates(
+    points: ArrayLike,
+    camera_position: ArrayLike,
+    params: CylinderRansacParams,
+    rng: np.random.Generator,
+    normals: ArrayLike | None = None,
+    must_beat: int = 0,
+) -> list[AxisCandidate]:
+    """Stage 1 and 2 of the cylinder search: the best cylinder around each of up to ``max_axes`` axes.
+
+    Axes whose Gaussian-image support is not above ``must_beat`` are skipped (their cylinders
+    cannot have more inliers). See :func:`fit_cylinder` for the parameters.
+    """
+    p = check_points(points)
+    camera = _check_vector(camera_position, "camera_position")
+    if len(p) < 3:
+        return []
+    normals = surface_normals(p, params.normal_neighbours) if normals is None else np.asarray(normals, dtype=float)
+    if normals.shape != p.shape:
+        raise ValueError(f"normals: expected shape {p.shape}, got {normals.shape}")
+    axes, supports = _axis_candidates(normals, params, rng)
+    found = []
+    for axis, support in zip(axes, supports):
+        if support.sum() <= must_beat:
+            break  # sorted by support: no later axis can win either
+        found.append(_search_axis(axis, p, normals, camera, params, rng, support)[0])
+    return found
 
 
 def fit_cylinder(
@@ -399,36 +516,13 @@ def fit_cylinder(
         Points within ``tolerance_m`` of it, on its camera-facing half, whose normals support its axis.
     """
     p = check_points(points)
-    n = len(p)
     camera = _check_vector(camera_position, "camera_position")
-    none = (None, np.zeros(n, bool))
-    if n < 3:
-        return none
-    normals = surface_normals(p, params.normal_neighbours) if normals is None else np.asarray(normals, dtype=float)
-    if normals.shape != p.shape:
-        raise ValueError(f"normals: expected shape {p.shape}, got {normals.shape}")
-    axes, supports = _axis_candidates(normals, params, rng)
-    best: tuple[int, Cylinder | None, NDArray[np.bool_]] = (must_beat, None, np.zeros(n, bool))
-    for axis, support in zip(axes, supports):
-        members = np.flatnonzero(support)
-        if len(members) <= best[0]:
-            break  # sorted by support: no later axis can win either
-        helper = np.eye(3)[np.argmin(np.abs(axis))]
-        e1 = np.cross(axis, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
-        basis = np.column_stack((e1, e2))  # (3, 2)
-        q = p[members] @ basis
-        count, centre_2d, radius, inliers = _best_circle(q, camera @ basis, params, rng)
-        if count > best[0]:
-            centre = basis @ centre_2d
-            mask = np.zeros(n, bool)
-            mask[members[inliers]] = True
-            best = (count, Cylinder(axis.copy(), centre, radius), mask)
-    return best[1], best[2]
-
-
-# ------------------------------------------------------------------------------------------------- loop
+    normals = surface_normals(p, params.normal_neighbours) if normals is None and len(p) >= 3 else normals
+    candidates = cylinder_candidates(p, camera, params, rng, normals, must_beat)
+    best = max(candidates, key=lambda c: c.count, default=None)
+    if best is None or best.cylinder is None or best.count <= must_beat:
+        return None, np.zeros(len(p), bool)
+    return best.cylinder, _cylinder_inliers(best.cylinder, p, np.asarray(normals, dtype=float), camera, params)
 
 
 @dataclass
@@ -468,9 +562,9 @@ class HypothesisSet:
 def _plane_coordinates(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
     """In-plane coordinates (n, 2) of points on a plane with unit ``normal``."""
     helper = np.eye(3)[np.argmin(np.abs(normal))]
-    e1 = np.cross(normal, helper)
+    e1 = _cross(normal, helper)
     e1 /= np.linalg.norm(e1)
-    return points @ np.column_stack((e1, np.cross(normal, e1)))
+    return points @ np.column_stack((e1, _cross(normal, e1)))
 
 
 def find_hypotheses(
@@ -515,7 +609,8 @@ def find_hypotheses(
         timings.cylinders_s += time.perf_counter() - t0
     remaining = np.arange(len(p))
     found: list[Hypothesis] = []
-    cached: Cylinder | None = None
+    axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
+    searched: list[AxisCandidate | None] = []  # per axis, its best cylinder once searched
     while len(remaining) >= params.min_points:
         if params.max_hypotheses and len(found) >= params.max_hypotheses:
             break
@@ -528,22 +623,44 @@ def find_hypotheses(
         cyl, cyl_inliers = None, np.zeros(len(pool), bool)
         if params.cylinders:
             t0 = time.perf_counter()
-            if cached is not None and cylinder.reuse:
-                cyl = cached
-                cyl_inliers = _cylinder_inliers(cached, pool, normals[remaining], camera, cylinder)
-            else:
-                cyl, cyl_inliers = fit_cylinder(
-                    pool, camera, cylinder, rng, normals=normals[remaining], must_beat=params.min_points - 1
-                )
-                cached = cyl
+            pool_normals = normals[remaining]
+            if axes is None or not cylinder.reuse:
+                axes, _ = _axis_candidates(pool_normals, cylinder, rng)
+                searched = [None] * len(axes)
+            sin_tol = np.sin(np.radians(cylinder.axis_tolerance_deg))
+            support = np.abs(pool_normals @ axes.T) <= sin_tol  # (n, a)
+            # Branch and bound over the axes: an axis' support bounds its cylinders' inliers, and a
+            # cylinder found earlier only loses inliers as points are removed.
+            bound = support.sum(axis=0)
+            known: dict[int, NDArray[np.bool_]] = {}
+            done = [k for k, c in enumerate(searched) if c is not None and c.cylinder is not None]
+            bound[[k for k, c in enumerate(searched) if c is not None and c.cylinder is None]] = 0
+            if done:
+                together = _many_cylinder_inliers([searched[k].cylinder for k in done], pool, camera, cylinder)
+                together &= support[:, done]
+                for column, k in enumerate(done):
+                    known[k] = together[:, column]
+                bound[done] = together.sum(axis=0)
+            best_k, best_count = -1, max(plane_count, params.min_points - 1)
+            for k in np.argsort(-bound, kind="stable"):
+                if bound[k] <= best_count:
+                    break
+                if k not in known:
+                    searched[k], inliers = _search_axis(axes[k], pool, pool_normals, camera, cylinder, rng, support[:, k])
+                    if searched[k].cylinder is None:
+                        continue
+                    known[k] = _cylinder_inliers(searched[k].cylinder, pool, pool_normals, camera, cylinder)
+                count = int(known[k].sum())
+                if count > best_count:
+                    best_k, best_count, cyl, cyl_inliers = int(k), count, searched[k].cylinder, known[k]
             timings.cylinders_s += time.perf_counter() - t0
-        if cyl is not None and cyl_inliers.sum() > plane_count:
+        if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
             members = remaining[cyl_inliers]
             keep = _drop_far(p[members], xmeans_params)
-            if keep.sum() >= params.min_points:
-                found.append(Hypothesis("cylinder", cyl, members[keep], p[members[keep]]))
+            for piece in _pieces(members[keep], p, params):
+                found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
             remaining = remaining[~cyl_inliers]
-            cached = None
+            searched[best_k] = None  # the same axis may hold another cylinder: search it again when it can win
             continue
         if best_plane is None or plane_count < params.min_points:
             break
@@ -551,13 +668,12 @@ def find_hypotheses(
         t0 = time.perf_counter()
         if params.split_planes:
             clusters = xmeans(_plane_coordinates(p[members], best_plane.normal), xmeans_params, xmeans_params.min_cluster_points)
-            for k in range(len(clusters)):
-                chosen = members[clusters.labels == k]
-                if len(chosen) >= params.min_points:
-                    found.append(Hypothesis("plane", best_plane, chosen, p[chosen]))
+            groups = [members[clusters.labels == k] for k in range(len(clusters))]
         else:
-            keep = _drop_far(p[members], xmeans_params)
-            found.append(Hypothesis("plane", best_plane, members[keep], p[members[keep]]))
+            groups = [members[_drop_far(p[members], xmeans_params)]]
+        for group in groups:
+            for piece in _pieces(group, p, params):
+                found.append(Hypothesis("plane", best_plane, piece, p[piece]))
         timings.planes_s += time.perf_counter() - t0
         remaining = remaining[~plane_inliers]
     found.sort(key=len, reverse=True)
@@ -578,6 +694,40 @@ def _cylinder_inliers(
     if params.camera_facing:
         inliers &= facing_camera(points, cyl.axis, cyl.centre, camera)
     return inliers
+
+
+def _many_cylinder_inliers(
+    cylinders: list[Cylinder], points: NDArray[np.float64], camera: NDArray[np.float64], params: CylinderRansacParams
+) -> NDArray[np.bool_]:
+    """(n, c) distance and camera-facing tests of points (n, 3) against c cylinders at once (no normal test)."""
+    axes = np.array([c.axis for c in cylinders])  # (c, 3)
+    centres = np.array([c.centre for c in cylinders])
+    radii = np.array([c.radius for c in cylinders])
+    rel = points[:, None, :] - centres[None, :, :]  # (n, c, 3)
+    along = np.einsum("nci,ci->nc", rel, axes)
+    radial2 = np.einsum("nci,nci->nc", rel, rel) - along**2
+    lo = np.maximum(radii - params.tolerance_m, 0.0) ** 2
+    hi = (radii + params.tolerance_m) ** 2
+    inliers = (radial2 >= lo) & (radial2 <= hi)
+    if params.camera_facing:
+        to_camera = camera[None, :] - centres
+        towards = _cross(_cross(axes, to_camera), axes)  # (c, 3)
+        inliers &= np.einsum("nci,ci->nc", rel, towards) > 0
+    return inliers
+
+
+def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: HypothesisParams) -> list[NDArray[np.intp]]:
+    """``indices`` split into chains of points closer than ``link_m``; pieces with at least ``min_points``."""
+    if len(indices) < params.min_points:
+        return []
+    if params.link_m <= 0:
+        return [indices]
+    pairs = cKDTree(points[indices]).query_pairs(params.link_m, output_type="ndarray")
+    n = len(indices)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    sizes = np.bincount(component)
+    return [indices[component == c] for c in np.argsort(-sizes, kind="stable") if sizes[c] >= params.min_points]
 
 
 def _drop_far(points: NDArray[np.float64], params: XMeansParams) -> NDArray[np.bool_]:
