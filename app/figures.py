@@ -79,4 +79,6 @@ def look_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
 
 def task_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
     """The figures of the world's task."""
-    return {"look": look_figures}[world.task.name](world, truth)
+    from app.bench_carry import carry_figures, guide_figures
+
+    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures}[world.task.name](world, truth)

@@ -67,8 +67,13 @@ def hold_home_posture(sim: Simulation, world: World) -> None:
 def task_context(world: World) -> TaskContext:
     """The scene layout the robot is told about: the tunables and where the table top is."""
     table = world.table
+    extra = {}
+    if world.carry is not None:
+        from app.sim.mobile import object_reach_m
+
+        extra = {"object_reach_m": object_reach_m(world), "carry_predictive": world.carry.mode == "predictive"}
     return TaskContext(
-        params=world.params, table=TableRegion((table.position[0], table.position[1], table.height), table.size)
+        params=world.params, table=TableRegion((table.position[0], table.position[1], table.height), table.size), **extra
     )
 
 
@@ -142,6 +147,9 @@ def run_world(
                 recorder.log_tree(root)
                 recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
                 recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
+                log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
+                if log_telemetry is not None:
+                    log_telemetry(recorder)
                 shapes = {}
                 ticks += 1
                 if progress is not None:

@@ -27,7 +27,9 @@ from pydantic import (
 from skills.params import Params
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
-TASKS = ("look",)
+TASKS = ("look", "carry", "guide")
+#: Tasks that need the robot on its holonomic base (``robots/xperience_mobile.urdf``).
+MOBILE_TASKS = ("carry", "guide")
 
 
 class WorldFileError(ValueError):
@@ -149,7 +151,76 @@ SceneObject = Annotated[Union[BoxObject, CylinderObject], Field(discriminator="s
 
 
 class Task(_Model):
-    name: Literal["look"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
+    name: Literal["look", "carry", "guide"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
+
+
+class MobileBase(_Model):
+    """The planar holonomic base of ``robots/xperience_mobile.urdf`` (velocity-servoed x, y, yaw joints)."""
+
+    max_speed_m_s: float = Field(1.5, gt=0, le=5, description="Hardware limit of the base's planar speed, m/s.")
+    max_yaw_rate_rad_s: float = Field(1.5, gt=0, le=10, description="Hardware limit of the base's yaw rate, rad/s.")
+    motor_force_n: float = Field(5000.0, gt=0, description="Force of the x and y velocity servos, N.")
+    motor_torque_nm: float = Field(3000.0, gt=0, description="Torque of the yaw velocity servo, N m.")
+    waist_max_velocity_rad_s: float = Field(1.0, gt=0, le=5, description="Speed limit of the torso_yaw position servo, rad/s.")
+    waist_max_torque_nm: float = Field(500.0, gt=0, description="Torque limit of the torso_yaw position servo, N m.")
+
+
+class CarriedObject(_Model):
+    """The long object carried with the partner: a plank held by both hands at its near end."""
+
+    length_m: float = Field(1.2, ge=0.5, le=3.0, description="Length along the robot's forward axis, m.")
+    width_m: float = Field(0.5, ge=0.1, le=1.0, description="Width across, m (the hands hold its near corners).")
+    thickness_m: float = Field(0.03, gt=0, le=0.2, description="Thickness, m.")
+    mass: float = Field(4.0, gt=0, le=20, description="Mass, kg.")
+    grip_limit_n: float = Field(
+        400.0, gt=0, description="Force between a hand and the object beyond which the grasp slips: the object drops, N."
+    )
+    color: Colour = Field((0.72, 0.55, 0.35), description="Plain RGB colour.")
+    mode: Literal["predictive", "follower"] = Field(
+        "predictive", description="`follower` (the partner always leads) or `predictive` (the robot leads when it can predict the partner)."
+    )
+
+
+class PathSegment(_Model):
+    """One piece of the partner's intended path; ``kind`` picks which fields matter."""
+
+    kind: Literal["straight", "turn", "stop"] = Field(description="`straight`, `turn` (an arc) or `stop` (stand still).")
+    distance_m: float = Field(1.0, gt=0, le=100, description="Length of a straight segment, m.")
+    speed_m_s: float = Field(0.6, gt=0, le=2.0, description="Walking speed on a straight or turn segment, m/s.")
+    angle_deg: float = Field(90.0, ge=-360, le=360, description="Heading change of a turn, degrees (positive: to the left).")
+    radius_m: float = Field(1.5, gt=0.2, le=50, description="Radius of a turn, m.")
+    duration_s: float = Field(1.0, gt=0, le=60, description="Duration of a stop, s.")
+
+
+class Partner(_Model):
+    """The simulated partner: a compliant body whose hand pulls the object's far end towards its intended path."""
+
+    stiffness_n_m: float = Field(400.0, gt=0, description="Horizontal pull per metre of lag behind the intended path, N/m.")
+    damping_ns_m: float = Field(60.0, ge=0, description="Horizontal damping of the hand's velocity error, N s/m.")
+    vertical_stiffness_n_m: float = Field(2000.0, gt=0, description="Vertical stiffness holding its end at the start height, N/m.")
+    vertical_damping_ns_m: float = Field(150.0, ge=0, description="Vertical damping, N s/m.")
+    max_force_n: float = Field(300.0, gt=0, description="Strongest pull the partner exerts, N.")
+    accel_m_s2: float = Field(0.8, gt=0, le=5, description="Acceleration and deceleration between segment speeds, m/s^2.")
+    start_s: float = Field(2.0, ge=0, le=60, description="Time the partner stands still before walking, s.")
+    grip_from_end_m: float = Field(0.05, ge=0, le=0.5, description="Partner's grip from the object's far end, m.")
+    path: tuple[PathSegment, ...] = Field(
+        (PathSegment(kind="straight"),), min_length=1, max_length=64, description="`[[partner.path]]` segments, walked in order."
+    )
+
+
+class GuidePush(_Model):
+    """A force a coach applies to a hand over a time window (whole-body guiding)."""
+
+    hand: Literal["left", "right", "both"] = Field(description="Which palm is pushed (`both`: each gets the force).")
+    start_s: float = Field(ge=0, le=3600, description="Start of the push, s.")
+    duration_s: float = Field(gt=0, le=600, description="Duration, s.")
+    force_n: Vec3 = Field(description="Force in the odometry frame (x forward at the start, y left, z up), N.")
+
+
+class Guide(_Model):
+    """Whole-body kinesthetic guiding: scripted coach forces on the hands."""
+
+    pushes: tuple[GuidePush, ...] = Field(min_length=1, max_length=64, description="`[[guide.pushes]]`, applied in time order.")
 
 
 class Run(_Model):
@@ -168,6 +239,10 @@ class World(_Model):
     table: Table = Table()
     floor_color: Colour = Field((0.75, 0.75, 0.78), description="Plain RGB colour of the floor.")
     objects: tuple[SceneObject, ...] = Field((), max_length=32, description="`[[objects]]` tables: the unknown objects on the table.")
+    base: MobileBase = MobileBase()
+    carry: CarriedObject | None = None
+    partner: Partner | None = None
+    guide: Guide | None = None
     params: Params = Params()  # every tunable, see skills/params.py
 
     @model_validator(mode="after")
@@ -182,6 +257,12 @@ class World(_Model):
             dy = obj.position[1] - self.table.position[1]
             if abs(dx) > half[0] or abs(dy) > half[1]:
                 raise ValueError(f"objects[{index}].position: ({obj.position[0]}, {obj.position[1]}) is off the table top")
+        if self.task.name == "carry":
+            for section in ("carry", "partner"):
+                if getattr(self, section) is None:
+                    raise ValueError(f"{section}: task carry needs a [{section}] section")
+        if self.task.name == "guide" and self.guide is None:
+            raise ValueError("guide: task guide needs a [guide] section with [[guide.pushes]]")
         if self.params.control.control_hz < self.run.tick_hz:
             raise ValueError("params.control.control_hz: must not be below run.tick_hz")
         return self
@@ -257,6 +338,11 @@ def load_world(path: str | Path) -> World:
     urdf = robot_urdf_path(world, path)
     if not urdf.is_file():
         raise WorldFileError(f"{source}: robot.urdf: no such file {urdf}")
+    if world.task.name in MOBILE_TASKS and 'name="base_x"' not in urdf.read_text(encoding="utf-8", errors="replace"):
+        raise WorldFileError(
+            f"{source}: robot.urdf: task {world.task.name} needs the robot on its mobile base "
+            f"(robots/xperience_mobile.urdf), got {world.robot.urdf}"
+        )
     return world
 
 

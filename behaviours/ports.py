@@ -28,6 +28,7 @@ __all__ = [
     "Arm",
     "Head",
     "StereoCamera",
+    "Base",
     "Robot",
     "Recorder",
     "ImageFeatures",
@@ -135,8 +136,53 @@ class StereoCamera(Protocol):
         ...
 
 
+class Base(Protocol):
+    """A planar holonomic base (x, y, yaw) with a waist joint, on robots that have one (``Robot.base``).
+
+    Poses are in the odometry frame: the floor frame the robot started in (x forward, y left, z up).
+    On a mobile robot ``Arm.hand2base`` answers in this frame too.
+    """
+
+    def pose(self) -> NDArray[np.float64]:
+        """(x m, y m, yaw rad) of the base in the odometry frame, from the base's joint encoders."""
+        ...
+
+    def velocity(self) -> NDArray[np.float64]:
+        """(vx m/s, vy m/s, yaw rate rad/s) in the base's own frame, from the encoders."""
+        ...
+
+    def set_velocity(self, vx_m_s: float, vy_m_s: float, yaw_rate_rad_s: float) -> None:
+        """Servo to this velocity, given in the base's own frame; clipped to the hardware limits."""
+        ...
+
+    def stop(self) -> None:
+        """Servo to zero velocity."""
+        ...
+
+    def waist(self) -> float:
+        """The waist (``torso_yaw``) angle, rad."""
+        ...
+
+    def set_waist(self, angle_rad: float) -> None:
+        """Servo the waist to this angle; clipped to its limits."""
+        ...
+
+    def joint_positions(self) -> Mapping[str, float]:
+        """Every movable joint of the robot by URDF name (rad or m), for the kinematic model."""
+        ...
+
+    @property
+    def kinematics(self):
+        """The robot's kinematic model (:class:`skills.motion.kinematics.UrdfKinematics`, pure numpy)."""
+        ...
+
+
 class Robot(Protocol):
-    """Everything a behaviour may sense or command."""
+    """Everything a behaviour may sense or command.
+
+    A robot on a mobile base also has ``base`` (a :class:`Base`); behaviours that need one read it
+    with ``getattr(robot, "base", None)`` so fixed robots and their fakes need not declare it.
+    """
 
     @property
     def arms(self) -> Mapping[ArmSide, Arm]: ...

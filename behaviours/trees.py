@@ -12,6 +12,7 @@ from typing import Callable
 
 import py_trees
 
+from behaviours.carry import create_carry_tree as _carry_tree, create_guide_tree as _guide_tree
 from behaviours.gaze import create_look_subtree
 from skills.params import Params
 from skills.vision.segmentation import TableRegion
@@ -27,10 +28,17 @@ class TaskContext:
         All tunables of the world.
     table : TableRegion
         Where the table top is: the scene layout the robot is told (objects on it are unknown).
+    object_reach_m : float
+        ``carry``: how far ahead of the hands the partner holds the carried object, m (the object's
+        length the robot is told).
+    carry_predictive : bool
+        ``carry``: lead when the partner's motion is predictable (else always follow).
     """
 
     params: Params = field(default_factory=Params)
     table: TableRegion = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
+    object_reach_m: float = 1.12
+    carry_predictive: bool = True
 
 
 def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
@@ -39,8 +47,22 @@ def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     return create_look_subtree("Look", context.table, p.look, p.gaze, p.segmentation, p.stereo)
 
 
+def create_carry_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``carry``: carry a long object with a partner, following its pull or leading on a prediction of it."""
+    p = context.params
+    return _carry_tree(p.admittance, p.prediction, p.carry, p.control, context.object_reach_m, context.carry_predictive)
+
+
+def create_guide_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``guide``: whole-body kinesthetic guiding — forces on the hands move arms, waist and base."""
+    p = context.params
+    return _guide_tree(p.whole_body, p.carry, p.control)
+
+
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {
     "look": create_look_tree,
+    "carry": create_carry_tree,
+    "guide": create_guide_tree,
 }
 
 

@@ -159,5 +159,13 @@ class Simulation:
 
 
 def build_simulation(world: World, world_path: str | Path, seed: int | None = None) -> Simulation:
-    """The runner's entry point: a :class:`Simulation` of ``world`` whose robot model is resolved against ``world_path``."""
-    return Simulation(world, robot_urdf_path(world, world_path), seed)
+    """The runner's entry point: a :class:`Simulation` of ``world`` whose robot model is resolved against ``world_path``.
+
+    A robot model with a holonomic base (joint ``base_x``) gets :class:`app.sim.mobile.MobileSimulation`.
+    """
+    urdf = robot_urdf_path(world, world_path)
+    if 'name="base_x"' in urdf.read_text(encoding="utf-8", errors="replace"):
+        from app.sim.mobile import MobileSimulation
+
+        return MobileSimulation(world, urdf, seed)
+    return Simulation(world, urdf, seed)

@@ -1,0 +1,203 @@
+"""Cooperative carrying: the run summary's figures and ``xperience bench carry``.
+
+The figures are scored on ground truth (:class:`app.sim.mobile.CarryTruth`): the partner's planar
+force on the object (the interaction force a person would feel), how far the partner's hand is
+pulled off its intended path, the object's tilt, drops; the robot's roles come from the tree's
+blackboard. The bench walks the partner along ``PATHS`` (at least ten), each once with a follower
+robot and once with a predictive one, from ``worlds/carry_bar.toml`` with its path replaced.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from app.world import World, parse_world
+
+#: Targets of issue 7.
+PEAK_FORCE_TARGET_N = 140.0
+REDUCTION_TARGET = 0.30
+
+
+def _blackboard(key: str) -> Any:
+    client = py_trees.blackboard.Client(name="carry figures")
+    client.register_key(key, access=Access.READ)
+    return client.get(key) if client.exists(key) else None
+
+
+def carry_figures(world: World, truth: Any) -> dict[str, Any]:
+    """Figures of a ``carry`` run (see the module docstring)."""
+    from behaviours import carry
+
+    record = truth.record
+    lead_s = _blackboard(carry.LEAD_S) or 0.0
+    carry_s = _blackboard(carry.CARRY_S) or 0.0
+    switches = _blackboard(carry.SWITCHES) or []
+    role_switches = sum(1 for _, a, b, _ in switches if {a, b} == {"leader", "follower"})
+    fallbacks = sum(1 for _, a, b, _ in switches if a == "leader" and b == "follower")
+    walk = max(record.walk_steps, 1)
+    duration = truth.partner_duration_s()
+    return {
+        "mode": world.carry.mode,
+        "mean_force_N": round(record.force_sum / walk, 3),
+        "peak_force_N": round(record.peak_force_n, 3),
+        "tracking_error_m": round(record.tracking_sum / walk, 4),
+        "max_tracking_error_m": round(record.max_tracking_m, 4),
+        "max_tilt_deg": round(record.max_tilt_deg, 3),
+        "dropped": record.dropped,
+        "dropped_at_s": record.dropped_at_s,
+        "lead_share": round(lead_s / carry_s, 4) if carry_s > 0 else 0.0,
+        "role_switches": role_switches,
+        "fallbacks": fallbacks,
+        "roles": [list(s) for s in switches[:40]],
+        "travel_m": round(float(_blackboard(carry.TRAVEL) or 0.0), 3),
+        "partner_walk_s": None if duration is None else round(duration, 3),
+        "final_base_pose": [round(float(v), 4) for v in truth.base_pose()],
+    }
+
+
+def guide_figures(world: World, truth: Any) -> dict[str, Any]:
+    """Figures of a ``guide`` run: how far the base, waist and arms moved under the coach's pushes."""
+    from behaviours import carry
+
+    pose = truth.base_pose()
+    return {
+        "base_travel_m": round(float(np.hypot(pose[0], pose[1])), 4),
+        "base_yaw_deg": round(float(np.degrees(pose[2])), 3),
+        "waist_deg": round(float(np.degrees(truth._sim.robot.base.waist())), 3),
+        "guided_s": round(float(_blackboard(carry.GUIDE_S) or 0.0), 3),
+        "pushes": len(truth.guide_pushes()),
+    }
+
+
+def _s(distance: float, speed: float) -> dict[str, Any]:
+    return {"kind": "straight", "distance_m": distance, "speed_m_s": speed}
+
+
+def _t(angle: float, radius: float, speed: float) -> dict[str, Any]:
+    return {"kind": "turn", "angle_deg": angle, "radius_m": radius, "speed_m_s": speed}
+
+
+def _stop(duration: float) -> dict[str, Any]:
+    return {"kind": "stop", "duration_s": duration}
+
+
+#: The partner's paths of the bench: straight, turns, stops and speed changes.
+PATHS: dict[str, list[dict[str, Any]]] = {
+    "straight_slow": [_s(3.0, 0.4)],
+    "straight_fast": [_s(5.0, 1.0)],
+    "speed_up": [_s(1.5, 0.4), _s(3.0, 0.9)],
+    "slow_down": [_s(3.0, 0.9), _s(1.5, 0.4)],
+    "left_turn": [_s(1.5, 0.6), _t(90.0, 1.5, 0.6), _s(1.5, 0.6)],
+    "right_turn": [_s(1.5, 0.6), _t(-90.0, 1.5, 0.6), _s(1.5, 0.6)],
+    "s_curve": [_s(1.0, 0.6), _t(60.0, 2.0, 0.7), _t(-60.0, 2.0, 0.7), _s(1.0, 0.7)],
+    "stop_go": [_s(2.0, 0.7), _stop(1.5), _s(2.0, 0.7)],
+    "stop_turn_go": [_s(2.0, 0.6), _stop(1.0), _t(90.0, 1.2, 0.5), _s(1.0, 0.6)],
+    "u_turn": [_s(1.0, 0.5), _t(180.0, 1.5, 0.5), _s(1.0, 0.5)],
+    "mixed": [_s(2.0, 0.6), _t(90.0, 1.5, 0.6), _s(1.5, 0.9), _stop(1.5), _s(1.5, 0.5), _t(-60.0, 2.0, 0.7)],
+}
+
+
+class _NullRecorder:
+    """A recorder that keeps nothing (the bench writes no recordings)."""
+
+    def log_stereo(self, frame: Any) -> None: ...
+    def log_image_features(self, camera: str, features: Any) -> None: ...
+    def log_points(self, path: str, points_base: Any, labels: Any = ()) -> None: ...
+    def log_scalar(self, name: str, value: float) -> None: ...
+    def log_text(self, path: str, text: str, level: str = "INFO") -> None: ...
+
+
+def carry_world(base_path: Path, path: list[dict[str, Any]], mode: str) -> World:
+    """``base_path``'s world with the partner's path and the robot's mode replaced."""
+    data = tomllib.loads(Path(base_path).read_text(encoding="utf-8"))
+    data = copy.deepcopy(data)
+    data.setdefault("partner", {})["path"] = path
+    data.setdefault("carry", {})["mode"] = mode
+    return parse_world(data, str(base_path))
+
+
+def run_carry(world: World, world_path: Path) -> dict[str, Any]:
+    """Run one carrying world without a recording; returns its figures and outcome."""
+    from app.runner import hold_home_posture, task_context
+    from app.sim import build_simulation
+    from behaviours.trees import create_tree
+
+    py_trees.blackboard.Blackboard.clear()
+    root = create_tree(world.task.name, task_context(world))
+    with build_simulation(world, world_path) as sim:
+        hold_home_posture(sim, world)
+        py_trees.trees.setup(root, robot=sim.robot, recorder=_NullRecorder())
+        tick_s = 1.0 / world.run.tick_hz
+        status = "TIMEOUT"
+        while True:
+            root.tick_once()
+            if root.status in (Status.SUCCESS, Status.FAILURE):
+                status = root.status.value
+                break
+            if sim.robot.clock.now_s() + tick_s > world.run.max_sim_s + 1e-9:
+                break
+            sim.advance(tick_s)
+        figures = carry_figures(world, sim.evaluation)
+        figures["status"] = status
+        figures["sim_s"] = round(sim.robot.clock.now_s(), 3)
+    root.shutdown()
+    py_trees.blackboard.Blackboard.clear()
+    return figures
+
+
+def run_carry_benchmark(world_path: Path, paths: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, Any]:
+    """Every path with a follower and a predictive robot; the issue's keys plus per-path rows.
+
+    Returns
+    -------
+    dict
+        ``paths`` (count), ``follower_mean_force_N`` and ``predictive_mean_force_N`` (means over the
+        paths of each run's mean partner force), ``force_reduction`` (1 - predictive / follower),
+        ``peak_force_N`` (largest over all runs), ``tracking_error_m`` (mean of the runs' mean
+        tracking errors, both modes) with ``follower_tracking_error_m`` and ``predictive_tracking_error_m``,
+        ``lead_share`` (predictive runs' mean), ``max_tilt_deg``, ``drops``, ``failures`` (runs not
+        ending in SUCCESS), the targets met, and ``per_path``.
+    """
+    paths = PATHS if paths is None else paths
+    rows: dict[str, dict[str, Any]] = {}
+    for name, path in paths.items():
+        rows[name] = {mode: run_carry(carry_world(world_path, path, mode), world_path) for mode in ("follower", "predictive")}
+    runs = [run for row in rows.values() for run in row.values()]
+    follower = float(np.mean([row["follower"]["mean_force_N"] for row in rows.values()]))
+    predictive = float(np.mean([row["predictive"]["mean_force_N"] for row in rows.values()]))
+    peak = max(run["peak_force_N"] for run in runs)
+    drops = sum(1 for run in runs if run["dropped"])
+    reduction = 1.0 - predictive / follower if follower > 0 else 0.0
+    return {
+        "paths": len(rows),
+        "follower_mean_force_N": round(follower, 3),
+        "predictive_mean_force_N": round(predictive, 3),
+        "force_reduction": round(reduction, 4),
+        "peak_force_N": round(peak, 3),
+        "follower_peak_force_N": round(max(r["follower"]["peak_force_N"] for r in rows.values()), 3),
+        "predictive_peak_force_N": round(max(r["predictive"]["peak_force_N"] for r in rows.values()), 3),
+        "tracking_error_m": round(float(np.mean([run["tracking_error_m"] for run in runs])), 4),
+        "follower_tracking_error_m": round(float(np.mean([r["follower"]["tracking_error_m"] for r in rows.values()])), 4),
+        "predictive_tracking_error_m": round(float(np.mean([r["predictive"]["tracking_error_m"] for r in rows.values()])), 4),
+        "lead_share": round(float(np.mean([r["predictive"]["lead_share"] for r in rows.values()])), 4),
+        "max_tilt_deg": round(max(run["max_tilt_deg"] for run in runs), 3),
+        "drops": drops,
+        "failures": sum(1 for run in runs if run["status"] != "SUCCESS"),
+        "fallbacks": sum(r["predictive"]["fallbacks"] for r in rows.values()),
+        "target_no_drop": drops == 0,
+        "target_peak_below_140_N": peak < PEAK_FORCE_TARGET_N,
+        "target_reduction_30_percent": reduction >= REDUCTION_TARGET,
+        "per_path": {
+            name: {mode: {k: run[k] for k in ("mean_force_N", "peak_force_N", "tracking_error_m", "lead_share",
+                                              "max_tilt_deg", "dropped", "status", "sim_s", "fallbacks")}
+                   for mode, run in row.items()}
+            for name, row in rows.items()
+        },
+    }

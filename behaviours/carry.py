@@ -1,0 +1,575 @@
+"""Cooperative carrying (seed §2.2, Fig. 2.3) and whole-body kinesthetic guiding (Fig. 2.2).
+
+Carrying: the robot holds one end of a long object with both hands; the partner holds the other.
+The interaction wrench in both wrists gives the partner's intended direction; a planar admittance
+maps it to base motion (and, through a series compliance, to the arms). With a model of the
+partner's motion (:class:`skills.motion.prediction.PartnerPredictor`, fitted online to the path of
+the object's far end) the robot *leads*: it moves at the predicted velocity and the admittance only
+corrects; when the force opposes the prediction beyond a threshold it falls back to *following*.
+
+Tree (``create_carry_tree``)::
+
+    Carry                           Sequence (memory)
+    ├── Tare wrist sensors          stand still, average both wrists -> /carry/tare
+    └── Carry with partner          Parallel (success on one)
+        ├── Interaction             Sequence (no memory), every tick
+        │   ├── Sense interaction   wrench -> /carry/wrench, partner estimate, prediction
+        │   ├── Force within limit? FAILURE = safety stop (base halted)
+        │   └── Role                Selector (no memory): leader first
+        │       ├── Lead            Sequence: Prediction holds? -> Move ahead
+        │       └── Follow
+        └── Partner at rest?        SUCCESS once carried and standing for rest_s
+
+Blackboard keys (absolute): ``/carry/tare``, ``/carry/wrench`` ((fx, fy, mz), robot frame),
+``/carry/force_n`` (planar magnitude), ``/carry/partner_xy`` (the partner's estimated intended position, odometry frame),
+``/carry/prediction``, ``/carry/role`` (``idle``, ``follower``, ``leader``, ``stopped``),
+``/carry/switches`` (list of (t, from, to, reason)), ``/carry/lead_s``, ``/carry/carry_s``,
+``/carry/travel_m``. Guiding: ``/guide/tare``, ``/guide/hand_force_n``, ``/guide/guided_s``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, ParallelPolicy, Status
+
+from behaviours.ports import ArmSide, Recorder, Robot
+from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z
+from skills.control.computed_torque import ComputedTorqueController
+from skills.control.whole_body import MovingSetpoint, point_jacobian, redundancy_step
+from skills.motion.prediction import PartnerPredictor, Prediction
+from skills.params import AdmittanceParams, CarryParams, ControlParams, PredictionParams, WholeBodyParams
+
+TARE = "/carry/tare"
+WRENCH = "/carry/wrench"
+FORCE = "/carry/force_n"
+PARTNER = "/carry/partner_xy"
+PREDICTION = "/carry/prediction"
+ROLE = "/carry/role"
+SWITCHES = "/carry/switches"
+LEAD_S = "/carry/lead_s"
+CARRY_S = "/carry/carry_s"
+TRAVEL = "/carry/travel_m"
+GUIDE_TARE = "/guide/tare"
+GUIDE_FORCE = "/guide/hand_force_n"
+GUIDE_S = "/guide/guided_s"
+
+SIDES = (ArmSide.LEFT, ArmSide.RIGHT)
+BASE_JOINT_NAMES = ("base_x", "base_y", "base_yaw")
+WAIST_JOINT_NAME = "torso_yaw"
+
+
+def _ports(behaviour: py_trees.behaviour.Behaviour, kwargs: dict[str, Any]) -> tuple[Robot, Recorder]:
+    try:
+        return kwargs["robot"], kwargs["recorder"]
+    except KeyError as missing:
+        raise KeyError(f"{behaviour.name}: setup() needs the {missing} port") from None
+
+
+class CarrySession:
+    """What the carrying behaviours share within one run: the filters, the admittance, the predictor.
+
+    Created by the tree factory (no ports); the behaviours fill it in as they run. Everything a
+    test or the summary needs to see is also published on the blackboard.
+    """
+
+    def __init__(self, admittance: AdmittanceParams, prediction: PredictionParams, control: ControlParams,
+                 object_reach_m: float) -> None:
+        self.admittance_params = admittance
+        self.control = control
+        self.admittance = PlanarAdmittance(admittance)
+        self.predictor = PartnerPredictor(prediction)
+        self.filter = LowPass(admittance.filter_hz)
+        self.object_reach_m = float(object_reach_m)
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+        self.tares: dict[ArmSide, np.ndarray] = {}
+        self.grip_in_hand: np.ndarray | None = None  # partner's grip in the left hand frame (4,)
+        self.home: dict[ArmSide, np.ndarray] = {}
+        self.setpoints: dict[ArmSide, MovingSetpoint] = {}
+        self.arm_pinv: dict[ArmSide, np.ndarray] = {}
+        self.wrench = np.zeros(3)
+        self.prediction: Prediction | None = None
+        self.last_t: float | None = None
+        self.last_drive_t: float | None = None
+        self.last_pose: np.ndarray | None = None
+        self.role = "idle"
+        self.blackboard = py_trees.blackboard.Client(name="carry session")
+        for key in (ROLE, SWITCHES, LEAD_S, CARRY_S, TRAVEL):
+            self.blackboard.register_key(key, access=Access.WRITE)
+
+    def now(self) -> float:
+        return self.robot.clock.now_s()
+
+    def set_role(self, role: str, reason: str) -> None:
+        """Change the role, logging the switch (text and blackboard)."""
+        if role == self.role:
+            return
+        t = self.now()
+        switches = list(self.blackboard.get(SWITCHES)) if self.blackboard.exists(SWITCHES) else []
+        switches.append((round(t, 3), self.role, role, reason))
+        self.blackboard.set(SWITCHES, switches)
+        self.blackboard.set(ROLE, role)
+        if self.recorder is not None:
+            self.recorder.log_text("carry/role", f"t={t:.2f} s: {self.role} -> {role} ({reason})",
+                                   "WARN" if role == "stopped" else "INFO")
+        self.role = role
+
+    def _add(self, key: str, value: float) -> None:
+        self.blackboard.set(key, (self.blackboard.get(key) if self.blackboard.exists(key) else 0.0) + value)
+
+    def drive(self, feedforward: np.ndarray, leading: bool) -> np.ndarray:
+        """One admittance step with ``feedforward`` (robot frame) -> base velocity and arm offset."""
+        t = self.now()
+        dt = 0.0 if self.last_drive_t is None else t - self.last_drive_t
+        self.last_drive_t = t
+        velocity = self.admittance.step(self.wrench, dt, feedforward)
+        base = self.robot.base
+        base.set_velocity(*velocity)
+        self._add(CARRY_S, dt)
+        if leading:
+            self._add(LEAD_S, dt)
+        offset = arm_offset(self.wrench[:2], self.admittance_params)
+        for side, setpoint in self.setpoints.items():
+            setpoint.move(self.home[side] + self.arm_pinv[side] @ np.array([offset[0], offset[1], 0.0]))
+        if self.recorder is not None:
+            self.recorder.log_scalar("carry/leading", 1.0 if leading else 0.0)
+            self.recorder.log_scalar("carry/command/vx_m_s", float(velocity[0]))
+            self.recorder.log_scalar("carry/command/vy_m_s", float(velocity[1]))
+            self.recorder.log_scalar("carry/command/yaw_rate_rad_s", float(velocity[2]))
+        return velocity
+
+
+class TareWrists(py_trees.behaviour.Behaviour):
+    """Stand still for ``tare_s`` and average both wrist readings: the hand and object weight and the sensor bias.
+
+    Then locate the partner's grip in the left hand's frame (the grasp is rigid: the object points
+    along the robot's x, ``object_reach_m`` ahead of the hands), and give each arm a computed-torque
+    controller on a reference the admittance may move.
+    """
+
+    def __init__(self, name: str, session: CarrySession, carry: CarryParams) -> None:
+        super().__init__(name)
+        self.session = session
+        self.carry = carry
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(TARE, access=Access.WRITE)
+        self.blackboard.register_key(ROLE, access=Access.WRITE)
+        self._sums: dict[ArmSide, np.ndarray] = {}
+        self._count = 0
+        self._start = 0.0
+
+    def setup(self, **kwargs: Any) -> None:
+        self.session.robot, self.session.recorder = _ports(self, kwargs)
+
+    def initialise(self) -> None:
+        self._sums = {side: np.zeros(6) for side in SIDES}
+        self._count = 0
+        self._start = self.session.now()
+        self.blackboard.set(ROLE, "idle")
+
+    def update(self) -> Status:
+        robot = self.session.robot
+        base = getattr(robot, "base", None)
+        if base is None or any(side not in robot.arms for side in SIDES):
+            self.feedback_message = "carrying needs a mobile base and both arms"
+            return Status.FAILURE
+        base.stop()
+        for side in SIDES:
+            self._sums[side] += robot.arms[side].wrist_wrench()
+        self._count += 1
+        elapsed = self.session.now() - self._start
+        if elapsed < self.carry.tare_s:
+            self.feedback_message = f"taring {elapsed:.2f}/{self.carry.tare_s} s"
+            return Status.RUNNING
+        s = self.session
+        s.tares = {side: self._sums[side] / self._count for side in SIDES}
+        self.blackboard.set(TARE, {side.value: s.tares[side].copy() for side in SIDES})
+        hands = {side: robot.arms[side].hand2base() for side in SIDES}
+        pose = base.pose()
+        middle = 0.5 * (hands[ArmSide.LEFT][:3, 3] + hands[ArmSide.RIGHT][:3, 3])
+        forward = np.array([np.cos(pose[2]), np.sin(pose[2]), 0.0])
+        grip = np.append(middle + s.object_reach_m * forward, 1.0)
+        s.grip_in_hand = np.linalg.inv(hands[ArmSide.LEFT]) @ grip
+        positions = dict(base.joint_positions())
+        for side in SIDES:
+            arm = robot.arms[side]
+            q = np.asarray(arm.joint_state().position, dtype=float)
+            s.home[side] = q
+            _, jacobian = point_jacobian(base.kinematics, positions, f"{side.value}_palm", arm.joint_names)
+            # Planar hand offsets are given in the robot frame: rotate the odometry-frame Jacobian.
+            rotation = np.eye(3)
+            rotation[:2, :2] = rotation_z(-pose[2])
+            jr = rotation @ jacobian
+            s.arm_pinv[side] = jr.T @ np.linalg.inv(jr @ jr.T + 1e-4 * np.eye(3))
+            s.setpoints[side] = MovingSetpoint(q)
+            arm.set_controller(ComputedTorqueController(arm.dynamics, s.setpoints[side], s.control))
+        s.admittance.reset()
+        s.filter.reset()
+        s.predictor.reset()
+        s.last_pose = pose.copy()
+        self.feedback_message = f"tared over {self._count} readings"
+        return Status.SUCCESS
+
+
+class SenseInteraction(py_trees.behaviour.Behaviour):
+    """The interaction wrench (robot frame, filtered), the partner's grip position and the prediction."""
+
+    def __init__(self, name: str, session: CarrySession, carry: CarryParams) -> None:
+        super().__init__(name)
+        self.session = session
+        self.carry = carry
+        self.blackboard = self.attach_blackboard_client(name)
+        for key in (WRENCH, FORCE, PARTNER, PREDICTION, TRAVEL):
+            self.blackboard.register_key(key, access=Access.WRITE)
+        self.blackboard.register_key(TARE, access=Access.READ)
+
+    def update(self) -> Status:
+        s = self.session
+        robot = s.robot
+        if not s.tares:
+            self.feedback_message = "wrist sensors not tared"
+            return Status.FAILURE
+        base = robot.base
+        pose = base.pose()
+        hands = [robot.arms[side].hand2base() for side in SIDES]
+        raw = interaction_wrench([robot.arms[side].wrist_wrench() for side in SIDES], [s.tares[side] for side in SIDES],
+                                 hands, pose)
+        t = s.now()
+        dt = 0.0 if s.last_t is None else t - s.last_t
+        s.last_t = t
+        s.wrench = s.filter(raw, dt)
+        force = float(np.hypot(s.wrench[0], s.wrench[1]))
+        grip = (hands[0] @ s.grip_in_hand)[:2]
+        # The partner's intent: where its hand would be without the pull (its arm modelled as a spring).
+        intent = grip + rotation_z(pose[2]) @ s.wrench[:2] / self.carry.partner_stiffness_n_m
+        s.predictor.add(t, intent)
+        s.prediction = s.predictor.predict()
+        if s.last_pose is not None:
+            travelled = float(np.hypot(*(pose[:2] - s.last_pose[:2])))
+            self.blackboard.set(TRAVEL, (self.blackboard.get(TRAVEL) if self.blackboard.exists(TRAVEL) else 0.0) + travelled)
+        s.last_pose = pose.copy()
+        self.blackboard.set(WRENCH, s.wrench.copy())
+        self.blackboard.set(FORCE, force)
+        self.blackboard.set(PARTNER, intent.copy())
+        self.blackboard.set(PREDICTION, s.prediction)
+        if s.recorder is not None:
+            s.recorder.log_scalar("carry/wrench/fx_n", float(s.wrench[0]))
+            s.recorder.log_scalar("carry/wrench/fy_n", float(s.wrench[1]))
+            s.recorder.log_scalar("carry/wrench/mz_nm", float(s.wrench[2]))
+            s.recorder.log_scalar("carry/measured_force_n", force)
+            if s.prediction is not None:
+                s.recorder.log_scalar("carry/predicted_speed_m_s", s.prediction.speed)
+        self.feedback_message = f"{force:.1f} N"
+        return Status.SUCCESS
+
+
+class ForceWithinLimit(py_trees.behaviour.Behaviour):
+    """SUCCESS while the planar interaction force is within ``safety_force_n``; else stop the base: FAILURE."""
+
+    def __init__(self, name: str, session: CarrySession, carry: CarryParams) -> None:
+        super().__init__(name)
+        self.session = session
+        self.carry = carry
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(FORCE, access=Access.READ)
+
+    def update(self) -> Status:
+        force = self.blackboard.get(FORCE) if self.blackboard.exists(FORCE) else 0.0
+        if force > self.carry.safety_force_n:
+            self.session.robot.base.stop()
+            self.session.admittance.reset()
+            self.session.set_role("stopped", f"safety stop: {force:.0f} N > {self.carry.safety_force_n:.0f} N")
+            self.feedback_message = f"safety stop: {force:.0f} N > {self.carry.safety_force_n:.0f} N"
+            return Status.FAILURE
+        self.feedback_message = f"{force:.1f} N"
+        return Status.SUCCESS
+
+
+class PredictionHolds(py_trees.behaviour.Behaviour):
+    """May the robot lead? SUCCESS while the prediction is trusted and the force does not oppose it.
+
+    - ``follower`` mode: always FAILURE.
+    - The prediction must have been trusted for ``confident_s``.
+    - A planar force against the predicted direction beyond ``oppose_force_n`` for ``oppose_s``
+      means the prediction failed: FAILURE, and the robot follows for at least ``follow_hold_s``.
+    """
+
+    def __init__(self, name: str, session: CarrySession, carry: CarryParams, predictive: bool) -> None:
+        super().__init__(name)
+        self.session = session
+        self.carry = carry
+        self.predictive = predictive
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(PREDICTION, access=Access.READ)
+        self._trusted_since: float | None = None
+        self._opposed_since: float | None = None
+        self._hold_until = -np.inf
+        self.last_reason = ""
+
+    def update(self) -> Status:
+        if not self.predictive:
+            self.feedback_message = "follower mode"
+            return Status.FAILURE
+        s = self.session
+        t = s.now()
+        prediction = self.blackboard.get(PREDICTION) if self.blackboard.exists(PREDICTION) else None
+        if prediction is None or not prediction.trusted:
+            self._trusted_since = None
+            self._opposed_since = None
+            self.feedback_message = "no trusted prediction"
+            return Status.FAILURE
+        # The force along the predicted direction (both in the odometry frame).
+        yaw = s.robot.base.pose()[2]
+        force = rotation_z(yaw) @ s.wrench[:2]
+        along = float(force @ prediction.velocity) / max(prediction.speed, 1e-9)
+        if along < -self.carry.oppose_force_n:
+            self._opposed_since = t if self._opposed_since is None else self._opposed_since
+            if t - self._opposed_since >= self.carry.oppose_s - 1e-9:
+                self._hold_until = t + self.carry.follow_hold_s
+                self._trusted_since = None
+                self.last_reason = f"force opposes the prediction: {along:.0f} N"
+        else:
+            self._opposed_since = None
+        if t < self._hold_until - 1e-9:
+            self.feedback_message = f"{self.last_reason}; following for {self._hold_until - t:.2f} s"
+            return Status.FAILURE
+        self._trusted_since = t if self._trusted_since is None else self._trusted_since
+        if t - self._trusted_since < self.carry.confident_s - 1e-9:
+            self.feedback_message = f"prediction trusted for {t - self._trusted_since:.2f}/{self.carry.confident_s} s"
+            return Status.FAILURE
+        self.feedback_message = f"predicted {prediction.speed:.2f} m/s, force along it {along:+.0f} N"
+        return Status.SUCCESS
+
+
+class MoveAhead(py_trees.behaviour.Behaviour):
+    """Lead: move at the predicted partner velocity (feedforward); the admittance corrects. Always RUNNING."""
+
+    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds) -> None:
+        super().__init__(name)
+        self.session = session
+        self.condition = condition
+
+    def initialise(self) -> None:
+        self.session.set_role("leader", self.condition.feedback_message)
+
+    def update(self) -> Status:
+        s = self.session
+        prediction = s.prediction
+        yaw = s.robot.base.pose()[2]
+        velocity = rotation_z(-yaw) @ prediction.velocity
+        command = s.drive(np.array([velocity[0], velocity[1], prediction.yaw_rate]), leading=True)
+        self.feedback_message = f"leading at {np.hypot(command[0], command[1]):.2f} m/s"
+        return Status.RUNNING
+
+
+class Follow(py_trees.behaviour.Behaviour):
+    """Follow: the admittance alone moves the robot (the partner leads). Always RUNNING."""
+
+    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds) -> None:
+        super().__init__(name)
+        self.session = session
+        self.condition = condition
+
+    def initialise(self) -> None:
+        self.session.set_role("follower", self.condition.feedback_message or "start")
+
+    def update(self) -> Status:
+        command = self.session.drive(np.zeros(3), leading=False)
+        self.feedback_message = f"following at {np.hypot(command[0], command[1]):.2f} m/s"
+        return Status.RUNNING
+
+
+class PartnerAtRest(py_trees.behaviour.Behaviour):
+    """SUCCESS once the base has travelled ``min_travel_m`` and then stood, with no pull, for ``rest_s``."""
+
+    def __init__(self, name: str, session: CarrySession, carry: CarryParams) -> None:
+        super().__init__(name)
+        self.session = session
+        self.carry = carry
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(TRAVEL, access=Access.READ)
+        self.blackboard.register_key(FORCE, access=Access.READ)
+        self._since: float | None = None
+
+    def initialise(self) -> None:
+        self._since = None
+
+    def update(self) -> Status:
+        s = self.session
+        travel = self.blackboard.get(TRAVEL) if self.blackboard.exists(TRAVEL) else 0.0
+        force = self.blackboard.get(FORCE) if self.blackboard.exists(FORCE) else 0.0
+        speed = float(np.hypot(*s.robot.base.velocity()[:2]))
+        t = s.now()
+        if travel < self.carry.min_travel_m or speed > self.carry.rest_speed_m_s or force > self.carry.rest_force_n:
+            self._since = None
+            self.feedback_message = f"carried {travel:.2f} m"
+            return Status.RUNNING
+        self._since = t if self._since is None else self._since
+        if t - self._since < self.carry.rest_s - 1e-9:
+            self.feedback_message = f"standing {t - self._since:.1f}/{self.carry.rest_s} s"
+            return Status.RUNNING
+        s.robot.base.stop()
+        s.set_role("idle", "partner at rest")
+        self.feedback_message = f"carried {travel:.2f} m; at rest"
+        return Status.SUCCESS
+
+
+def create_carry_tree(
+    admittance: AdmittanceParams,
+    prediction: PredictionParams,
+    carry: CarryParams,
+    control: ControlParams,
+    object_reach_m: float,
+    predictive: bool = True,
+) -> py_trees.behaviour.Behaviour:
+    """The carrying tree; ``predictive=False`` never leads (pure following)."""
+    session = CarrySession(admittance, prediction, control, object_reach_m)
+    holds = PredictionHolds("Prediction holds?", session, carry, predictive)
+    role = py_trees.composites.Selector("Role", memory=False, children=[
+        py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, holds)]),
+        Follow("Follow", session, holds),
+    ])
+    interaction = py_trees.composites.Sequence("Interaction", memory=False, children=[
+        SenseInteraction("Sense interaction", session, carry),
+        ForceWithinLimit("Force within limit?", session, carry),
+        role,
+    ])
+    together = py_trees.composites.Parallel("Carry with partner", policy=ParallelPolicy.SuccessOnOne(), children=[
+        interaction, PartnerAtRest("Partner at rest?", session, carry),
+    ])
+    root = py_trees.composites.Sequence("Carry", memory=True, children=[
+        TareWrists("Tare wrist sensors", session, carry), together,
+    ])
+    root.session = session  # for tests and figures
+    return root
+
+
+# --- whole-body kinesthetic guiding --------------------------------------------------------------
+
+
+class WholeBodyGuiding(py_trees.behaviour.Behaviour):
+    """Forces on the hands move arms, waist and base together (weighted pseudo-inverse of the whole-body Jacobian).
+
+    Each tick: the hands' tared wrist forces (odometry frame) -> desired hand velocities
+    ``f / hand_damping`` -> joint velocities over (base x, y, yaw, waist, left arm, right arm) with
+    a null-space pull of arms and waist back to their start posture -> base velocity command,
+    waist target, arm references for the computed-torque controllers. Tares in its first
+    ``tare_s``; SUCCESS once it was guided and no force acted for ``rest_s``.
+    """
+
+    def __init__(self, name: str, params: WholeBodyParams, carry: CarryParams, control: ControlParams) -> None:
+        super().__init__(name)
+        self.params = params
+        self.carry = carry
+        self.control = control
+        self.blackboard = self.attach_blackboard_client(name)
+        for key in (GUIDE_TARE, GUIDE_FORCE, GUIDE_S):
+            self.blackboard.register_key(key, access=Access.WRITE)
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.robot, self.recorder = _ports(self, kwargs)
+
+    def initialise(self) -> None:
+        self._start = self.robot.clock.now_s()
+        self._sums = {side: np.zeros(6) for side in SIDES}
+        self._count = 0
+        self._tares: dict[ArmSide, np.ndarray] | None = None
+        self._last_t: float | None = None
+        self._quiet_since: float | None = None
+        self._guided_s = 0.0
+        self._filter = LowPass(10.0)
+
+    def update(self) -> Status:
+        robot, p = self.robot, self.params
+        base = getattr(robot, "base", None)
+        if base is None:
+            self.feedback_message = "guiding needs a mobile base"
+            return Status.FAILURE
+        t = robot.clock.now_s()
+        if self._tares is None:
+            base.stop()
+            for side in SIDES:
+                self._sums[side] += robot.arms[side].wrist_wrench()
+            self._count += 1
+            if t - self._start < self.carry.tare_s:
+                self.feedback_message = "taring"
+                return Status.RUNNING
+            self._tares = {side: self._sums[side] / self._count for side in SIDES}
+            self.blackboard.set(GUIDE_TARE, {side.value: w.copy() for side, w in self._tares.items()})
+            self._rest = {side: np.asarray(robot.arms[side].joint_state().position, float) for side in SIDES}
+            self._rest_waist = base.waist()
+            self._setpoints = {side: MovingSetpoint(self._rest[side]) for side in SIDES}
+            for side in SIDES:
+                arm = robot.arms[side]
+                arm.set_controller(ComputedTorqueController(arm.dynamics, self._setpoints[side], self.control))
+            self._q = {side: self._rest[side].copy() for side in SIDES}
+            self._waist = self._rest_waist
+            self._last_t = t
+            return Status.RUNNING
+        dt = t - self._last_t
+        self._last_t = t
+        arms = {side: robot.arms[side] for side in SIDES}
+        forces = []
+        for side in SIDES:
+            pose = arms[side].hand2base()
+            forces.append(-(pose[:3, :3] @ (arms[side].wrist_wrench() - self._tares[side])[:3]))
+        forces = self._filter(np.concatenate(forces), dt)
+        velocities = []
+        for k in range(2):
+            f = forces[3 * k:3 * k + 3]
+            norm = float(np.linalg.norm(f))
+            shrink = max(norm - p.deadband_n, 0.0) / norm if norm > 0 else 0.0
+            velocities.append(f * shrink / p.hand_damping_ns_m)
+        task = np.concatenate(velocities)
+        strongest = float(max(np.linalg.norm(forces[:3]), np.linalg.norm(forces[3:])))
+        self.blackboard.set(GUIDE_FORCE, strongest)
+        names = list(BASE_JOINT_NAMES) + [WAIST_JOINT_NAME] + list(arms[ArmSide.LEFT].joint_names) + list(arms[ArmSide.RIGHT].joint_names)
+        positions = dict(base.joint_positions())
+        jacobian = np.vstack([point_jacobian(base.kinematics, positions, f"{side.value}_palm", names)[1] for side in SIDES])
+        weights = np.concatenate([[p.base_weight, p.base_weight, p.yaw_weight, p.waist_weight], np.full(14, p.arm_weight)])
+        current = np.concatenate([[self._waist], self._q[ArmSide.LEFT], self._q[ArmSide.RIGHT]])
+        rest = np.concatenate([[self._rest_waist], self._rest[ArmSide.LEFT], self._rest[ArmSide.RIGHT]])
+        null = np.concatenate([np.zeros(3), p.posture_gain_s * (rest - current)])
+        qd = redundancy_step(jacobian, task, weights, p.damping, null)
+        qd[3:] = np.clip(qd[3:], -p.max_joint_speed_rad_s, p.max_joint_speed_rad_s)
+        yaw = base.pose()[2]
+        planar = rotation_z(-yaw) @ qd[:2]
+        speed = float(np.hypot(*planar))
+        if speed > p.max_speed_m_s:
+            planar *= p.max_speed_m_s / speed
+        base.set_velocity(planar[0], planar[1], float(np.clip(qd[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s)))
+        self._waist += qd[3] * dt
+        base.set_waist(self._waist)
+        for k, side in enumerate(SIDES):
+            rate = qd[4 + 7 * k: 11 + 7 * k]
+            self._q[side] = self._q[side] + rate * dt
+            self._setpoints[side].move(self._q[side], rate)
+        guided = strongest > p.deadband_n
+        if guided:
+            self._guided_s += dt
+            self._quiet_since = None
+        else:
+            self._quiet_since = t if self._quiet_since is None else self._quiet_since
+        self.blackboard.set(GUIDE_S, self._guided_s)
+        if self.recorder is not None:
+            self.recorder.log_scalar("guide/hand_force_n", strongest)
+            self.recorder.log_scalar("guide/base_speed_m_s", speed)
+            self.recorder.log_scalar("guide/waist_rad", self._waist)
+        if self._guided_s > 0 and self._quiet_since is not None and t - self._quiet_since >= p.rest_s:
+            base.stop()
+            self.feedback_message = f"guided for {self._guided_s:.1f} s; released"
+            return Status.SUCCESS
+        self.feedback_message = f"{strongest:.1f} N on the hands"
+        return Status.RUNNING
+
+
+def create_guide_tree(params: WholeBodyParams, carry: CarryParams, control: ControlParams) -> py_trees.behaviour.Behaviour:
+    """Task ``guide``: whole-body kinesthetic guiding until the coach lets go."""
+    return py_trees.composites.Sequence("Guide", memory=True, children=[
+        WholeBodyGuiding("Whole-body guiding", params, carry, control),
+    ])
