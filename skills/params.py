@@ -372,8 +372,10 @@ class CoachParams(_Params):
 
     stiffness_n_m: float = Field(800.0, gt=0, description="Coach's pull per metre of hand error, N/m.")
     damping_ns_m: float = Field(80.0, ge=0, description="Coach's damping of hand velocity error, N s/m.")
-    rot_stiffness_nm_rad: float = Field(30.0, ge=0, description="Coach's torque holding the hand's start orientation, N m/rad.")
-    rot_damping_nms_rad: float = Field(3.0, ge=0, description="Coach's damping of hand angular velocity, N m s/rad.")
+    rot_stiffness_nm_rad: float = Field(3.0, ge=0, description="Coach's torque holding the hand's start orientation, N m/rad.")
+    rot_damping_nms_rad: float = Field(
+        0.3, ge=0, description="Coach's damping of hand angular velocity, N m s/rad (3 is unstable at 1 kHz: the wrist's inertia is small)."
+    )
     reach_s: float = Field(3.0, gt=0, description="Duration of each guided minimum-jerk reach, s.")
     hold_s: float = Field(0.5, ge=0, description="Time the coach holds the hand at the target before letting go, s.")
     return_s: float = Field(1.5, gt=0, description="Time the robot takes to return to the start posture between demonstrations, s.")
