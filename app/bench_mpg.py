@@ -51,7 +51,8 @@ class MPGStudy:
     duration_base_s: float = 3.0  # reach duration = base + per_m * distance (3.5-4.2 s: ~2000 samples)
     duration_per_m: float = 5.0
     kernel_counts: tuple[int, ...] = tuple(range(3, 41))  # Fig. 3: N = 3..40
-    trajectory_tests: int = 100  # test queries (seeded sample of the 1 cm grid) for trajectory errors
+    trajectory_tests: int = 60  # test queries (seeded sample of the 1 cm grid) for trajectory errors
+    cartesian_stride: int = 4  # Cartesian errors on every 4th sample (125 Hz): FK is the costly part
     rtg_timing_queries: int = 20
     mpg_timing_queries: int = 200
     timing_repeats: int = 5
@@ -118,11 +119,11 @@ def _median_us(function: Callable[[], Any], repeats: int) -> float:
 
 
 def _trajectory_errors(rollout_joints: NDArray[np.float64], ideal_joints: NDArray[np.float64], ideal_xyz: NDArray[np.float64],
-                       chain: SerialChain) -> tuple[float, float]:
+                       chain: SerialChain, stride: int = 1) -> tuple[float, float]:
     """Eq. (17): mean Cartesian (m) and joint (rad) distance between a generalised and the ideal trajectory."""
     n = len(ideal_joints)
     q = rollout_joints[:n]
-    cart = float(np.linalg.norm(chain.position(q) - ideal_xyz, axis=1).mean())
+    cart = float(np.linalg.norm(chain.position(q[::stride]) - ideal_xyz[::stride], axis=1).mean())
     joint = float(np.linalg.norm(q - ideal_joints, axis=1).mean())
     return cart, joint
 
@@ -231,6 +232,8 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
     dt = reaches.dt
     chain = reaches.chain
 
+    stride = study.cartesian_stride
+
     def to_task(q: NDArray[np.float64]) -> NDArray[np.float64]:
         return chain.position(q)
 
@@ -251,23 +254,23 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         if n == default_n or goal_errors_default is None:
             goal_errors_default = goal_errors if n == default_n or goal_errors_default is None else goal_errors_default
         # encoding error alone: the training DMPs against their own ideal reaches
-        enc = [_trajectory_errors(d.rollout(dt, (len(q) - 1) * dt)[1], q, xyz, chain)
+        enc = [_trajectory_errors(d.rollout(dt, (len(q) - 1) * dt)[1], q, xyz, chain, stride)
                for d, q, xyz in zip(dmps, train_q, train_xyz)]
         mpg_err, rtg_err = [], []
         for q_ideal, xyz_ideal, target in zip(test_q, test_xyz, subset):
             duration = (len(q_ideal) - 1) * dt
             mpg_dmp = model.query(target, reaches.q_home).dmp
-            mpg_err.append(_trajectory_errors(mpg_dmp.rollout(dt, duration)[1], q_ideal, xyz_ideal, chain))
+            mpg_err.append(_trajectory_errors(mpg_dmp.rollout(dt, duration)[1], q_ideal, xyz_ideal, chain, stride))
             rtg_dmp = rtg.query(target, reaches.q_home)
-            rtg_err.append(_trajectory_errors(rtg_dmp.rollout(dt, duration)[1], q_ideal, xyz_ideal, chain))
-        mpg_cv = l1ocv(model, train_q, dt, to_task)
+            rtg_err.append(_trajectory_errors(rtg_dmp.rollout(dt, duration)[1], q_ideal, xyz_ideal, chain, stride))
+        mpg_cv = l1ocv(model, train_q, dt, to_task, train_xyz, stride)
         rtg_cv_cart, rtg_cv_joint = [], []
         for i, (q_demo, xyz_demo) in enumerate(zip(train_q, train_xyz)):
             try:
                 dmp = rtg.query(train[i], q_demo[0], exclude=i)
             except ValueError:
                 continue  # too few neighbours once this example is out
-            c, j = _trajectory_errors(dmp.rollout(dt, (len(q_demo) - 1) * dt)[1], q_demo, to_task(q_demo), chain)
+            c, j = _trajectory_errors(dmp.rollout(dt, (len(q_demo) - 1) * dt)[1], q_demo, xyz_demo, chain, stride)
             rtg_cv_cart.append(c)
             rtg_cv_joint.append(j)
         timing = subset[: study.rtg_timing_queries]

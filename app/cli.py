@@ -5,6 +5,7 @@
     xperience tree TASK [--dot]
     xperience worlds
     xperience bench sim [--json PATH]
+    xperience coach SKILL [--world W] [--out PATH] [--store DIR]
 
 Bad input (a malformed world file, an out-of-range option) prints one ``error: ...`` line on
 standard error and exits with status 2, having written nothing.
@@ -98,6 +99,39 @@ def cmd_worlds(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_coach(args: argparse.Namespace) -> int:
+    """Coach a skill in simulation: guided demonstrations -> DMPs -> MPG, stored in the experience store."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from app.coach import coach_skill
+
+    console = _stderr_console()
+    with Progress(
+        TextColumn("[bold]coaching {task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("demonstrations"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
+    ) as bar:
+        task = bar.add_task(args.skill, total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+    s = result.summary
+    print(
+        f"{s['status']}: {s['n_demonstrations']} demonstrations of {s['skill']} "
+        f"(hand within {s['reach_error_mm_max']:.2f} mm of the targets, stereo error {s['vision_error_mm_mean']:.1f} mm mean); "
+        f"model {result.files['model']}; recording {result.recording} (open it with: .venv/bin/rerun {result.recording}); "
+        f"summary {result.summary_path}"
+    )
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from app.bench import run_benchmark
 
@@ -138,6 +172,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     worlds = commands.add_parser("worlds", help="list the shipped worlds")
     worlds.set_defaults(handler=cmd_worlds)
+
+    from app.coach import SKILLS
+
+    coach = commands.add_parser(
+        "coach", help="coach a skill by kinesthetic guiding in simulation and store its trajectory database",
+        description=cmd_coach.__doc__,
+    )
+    coach.add_argument("skill", metavar="SKILL", choices=sorted(SKILLS),
+                       help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items())))
+    coach.add_argument("--world", metavar="W", default=str(Path("worlds") / "tabletop.toml"),
+                       help="world file; [params.coach] sets the target grid and the coach's gains (default: worlds/tabletop.toml)")
+    coach.add_argument("--out", metavar="PATH", help="recording path (default: recordings/coach_<skill>.rrd)")
+    coach.add_argument("--store", metavar="DIR", help="experience store (default: recordings/experience)")
+    coach.set_defaults(handler=cmd_coach)
 
     bench = commands.add_parser("bench", help="run a benchmark, print a table and write JSON")
     studies = bench_studies()

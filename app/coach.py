@@ -151,12 +151,13 @@ def coach_skill(
         An unknown skill, a bad world file (:class:`app.world.WorldFileError`), or a world whose
         target grid is empty.
     """
+    from app.sim import build_simulation  # first: it keeps pybullet's banner off standard output
+
     import pybullet as pb
     import rerun as rr
 
     from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
     from app.runner import summary_path_for
-    from app.sim import build_simulation
     from app.sim.urdf_model import arm_joint_names
     from app.storage import write_json_atomic
     from app.telemetry import RerunRecorder

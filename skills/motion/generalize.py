@@ -429,6 +429,8 @@ def l1ocv(
     demonstrations: list[NDArray[np.float64]],
     dt: float,
     to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+    task_demonstrations: list[NDArray[np.float64]] | None = None,
+    task_stride: int = 1,
 ) -> dict[str, float]:
     """Leave-one-out cross-validation score of MPG (Sec. 3.1): mean over examples of the Eq. (17) error.
 
@@ -446,6 +448,11 @@ def l1ocv(
     to_task : callable, optional
         Maps (T, dof) joint positions to (T, 3) task positions (forward kinematics), for the
         Cartesian score.
+    task_demonstrations : list of ndarray, each (T_i, 3), optional
+        The demonstrations already in task space (default ``to_task`` of each).
+    task_stride : int
+        Evaluate the Cartesian error on every ``task_stride``-th sample only (forward kinematics is
+        the expensive part; the error is smooth in time).
 
     Returns
     -------
@@ -462,7 +469,8 @@ def l1ocv(
         _, y, _, _ = dmp.rollout(dt, (len(demo) - 1) * dt)
         joint.append(np.linalg.norm(y - demo, axis=1).mean())
         if to_task is not None:
-            task.append(np.linalg.norm(to_task(y) - to_task(demo), axis=1).mean())
+            demo_task = to_task(demo) if task_demonstrations is None else task_demonstrations[i]
+            task.append(np.linalg.norm(to_task(y[::task_stride]) - demo_task[::task_stride], axis=1).mean())
     scores = {"joint": float(np.mean(joint))}
     if to_task is not None:
         scores["task"] = float(np.mean(task))
