@@ -337,80 +337,6 @@ def _axis_candidates(
     return axes[chosen], support[:, chosen].T
 
 
-def _best_circle(
-    q: NDArray[np.float64],
-    camera_2d: NDArray[np.float64],
-    params: CylinderRansacParams,
-    rng: np.random.Generator,
-) -> tuple[int, NDArray[np.float64], float, NDArray[np.bool_]]:
-    """Circle RANSAC on projected points (m, 2): (inlier count, centre (2,), radius, inliers (m,)).
-
-    Only triples that can lie on a circle of radius at most ``max_radius_m`` are drawn: the first
-    point at random, the other two among the points within ``2 max_radius_m`` of it (any other
-    triple has a larger circle and would be rejected). The stopping bound uses the probability of
-    drawing three inliers under this scheme.
-    """
-    m = len(q)
-    best_count, best_centre, best_radius, best_inliers = 0, np.zeros(2), 0.0, np.zeros(m, bool)
-    if m < 3:
-        return best_count, best_centre, best_radius, best_inliers
-    near = ((q[:, None, :] - q[None, :, :]) ** 2).sum(-1) <= (2.0 * params.max_radius_m) ** 2  # (m, m), diagonal true
-    np.fill_diagonal(near, False)
-    degree = near.sum(axis=1)
-    seeds = np.flatnonzero(degree >= 2)
-    if len(seeds) == 0:
-        return best_count, best_centre, best_radius, best_inliers
-    rank = np.cumsum(near, axis=1, dtype=np.int32)  # rank[i, j]: neighbours of i up to and including j
-    budget = min(params.circle_iterations, comb(m, 3))
-    q32 = q.astype(np.float32)
-    qq = (q32**2).sum(1)
-    tol = np.float32(params.tolerance_m)
-    tried = 0
-    log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
-    while tried < budget:
-        count = min(params.circle_batch, budget - tried)
-        i = seeds[rng.integers(0, len(seeds), count)]
-        deg = degree[i]
-        rj = (rng.random(count) * deg).astype(np.intp)
-        rk = (rng.random(count) * (deg - 1)).astype(np.intp)
-        rk = rk + (rk >= rj)
-        # the r-th neighbour of i (0-based) is the first column whose running count exceeds r
-        j = np.count_nonzero(rank[i] <= rj[:, None], axis=1)
-        k = np.count_nonzero(rank[i] <= rk[:, None], axis=1)
-        a, b, c = q[i], q[j], q[k]
-        xc, yc, radius, _ = circle_through(a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1])
-        ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)
-        tried += count
-        if np.any(ok):
-            centres = np.column_stack((xc[ok], yc[ok])).astype(np.float32)  # (c, 2)
-            radii = radius[ok].astype(np.float32)
-            # |d - r| <= t  <=>  (r - t)^2 <= d^2 <= (r + t)^2, with d^2 = |q|^2 - 2 q.c + |c|^2
-            d2 = qq[:, None] - 2.0 * (q32 @ centres.T) + (centres**2).sum(1)[None, :]  # (m, c)
-            lo = np.maximum(radii - tol, 0.0) ** 2
-            hi = (radii + tol) ** 2
-            inliers = (d2 >= lo[None, :]) & (d2 <= hi[None, :])
-            if params.camera_facing:
-                towards = camera_2d.astype(np.float32)[None, :] - centres  # (c, 2)
-                inliers &= (q32 @ towards.T) > (centres * towards).sum(1)[None, :]
-            counts = np.count_nonzero(inliers, axis=0)
-            best = int(np.argmax(counts))
-            if counts[best] > best_count:
-                best_count = int(counts[best])
-                best_centre = centres[best].astype(float)
-                best_radius = float(radii[best])
-                best_inliers = inliers[:, best]
-        if params.circle_confidence < 1.0 and best_count >= 3:
-            # P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers)
-            inner = (near & best_inliers[None, :]).sum(axis=1)
-            good = best_inliers & (degree >= 2)
-            d = degree[good].astype(float)
-            c_in = inner[good].astype(float)
-            probability = float((c_in / d * np.maximum(c_in - 1, 0) / np.maximum(d - 1, 1)).sum()) / len(seeds)
-            if probability >= 1.0 or (probability > 0 and tried >= log_fail / np.log1p(-probability)):
-                break
-    return best_count, best_centre, best_radius, best_inliers
-
-
 @dataclass(frozen=True)
 class AxisCandidate:
     """One axis of the Gaussian image with the best cylinder found around it (None if no circle fits)."""
@@ -428,32 +354,143 @@ def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.column_stack((e1, _cross(axis, e1)))
 
 
-def _search_axis(
-    axis: NDArray[np.float64],
+def _best_circles(
+    q: NDArray[np.float32],
+    valid: NDArray[np.bool_],
+    camera_2d: NDArray[np.float32],
+    params: CylinderRansacParams,
+    rng: np.random.Generator,
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """Circle RANSAC for many axes at once on their projected points ``q`` (a, s, 2) (``valid`` (a, s) marks real points).
+
+    Only triples that can lie on a circle of radius at most ``max_radius_m`` are drawn: the first
+    point at random, the other two among the points within ``2 max_radius_m`` of it (any other
+    triple has a larger circle and would be rejected). ``circle_batch`` circles per axis are scored
+    at once; an axis stops when ``circle_iterations`` (at most ``C(m, 3)``) are spent or when the
+    adaptive bound at ``circle_confidence`` is reached, using the probability of drawing three
+    inliers under this scheme.
+
+    Returns
+    -------
+    counts : ndarray, shape (a,)
+        Inliers (among the axis' points) of each axis' best circle; 0 when none fits.
+    centres : ndarray, shape (a, 2)
+    radii : ndarray, shape (a,)
+    """
+    n_axes, s = valid.shape
+    counts = np.zeros(n_axes, np.intp)
+    centres = np.zeros((n_axes, 2))
+    radii = np.zeros(n_axes)
+    if n_axes == 0 or s < 3:
+        return counts, centres, radii
+    diff = q[:, :, None, :] - q[:, None, :, :]
+    near = ((diff**2).sum(-1) <= np.float32((2.0 * params.max_radius_m) ** 2)) & valid[:, :, None] & valid[:, None, :]
+    near[:, np.arange(s), np.arange(s)] = False
+    degree = near.sum(axis=2)  # (a, s)
+    seed_ok = degree >= 2
+    n_seeds = seed_ok.sum(axis=1)
+    seed_rank = np.cumsum(seed_ok, axis=1, dtype=np.int32)
+    neighbours = np.argsort(~near, axis=2, kind="stable")  # row (a, i): the neighbours of i first
+    m = valid.sum(axis=1)
+    budget = np.array([min(params.circle_iterations, comb(int(k), 3)) for k in m])
+    active = n_seeds > 0
+    tried = np.zeros(n_axes, np.int64)
+    best_inliers = np.zeros((n_axes, s), bool)
+    qq = (q**2).sum(-1)  # (a, s)
+    tol = np.float32(params.tolerance_m)
+    log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
+    batch = params.circle_batch
+    while np.any(active):
+        ax = np.flatnonzero(active)
+        na = len(ax)
+        # seeds: the r-th point with two neighbours or more
+        r = (rng.random((na, batch)) * n_seeds[ax, None]).astype(np.int32)
+        i = np.count_nonzero(seed_rank[ax][:, None, :] <= r[:, :, None], axis=2)  # (na, b)
+        deg = degree[ax[:, None], i]
+        rj = (rng.random((na, batch)) * deg).astype(np.int32)
+        rk = (rng.random((na, batch)) * (deg - 1)).astype(np.int32)
+        rk = rk + (rk >= rj)
+        j = neighbours[ax[:, None], i, rj]
+        k = neighbours[ax[:, None], i, rk]
+        qa = q[ax]  # (na, s, 2)
+        take = lambda idx: np.take_along_axis(qa, idx[:, :, None], axis=1)  # noqa: E731
+        p1, p2, p3 = take(i), take(j), take(k)
+        xc, yc, radius, _ = circle_through(p1[..., 0], p1[..., 1], p2[..., 0], p2[..., 1], p3[..., 0], p3[..., 1])
+        ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)  # (na, b)
+        c = np.stack((np.where(ok, xc, 0.0), np.where(ok, yc, 0.0)), axis=-1).astype(np.float32)  # (na, b, 2)
+        rad = np.where(ok, radius, 0.0).astype(np.float32)
+        d2 = qq[ax][:, :, None] - 2.0 * (qa @ c.transpose(0, 2, 1)) + (c**2).sum(-1)[:, None, :]  # (na, s, b)
+        lo = np.maximum(rad - tol, 0.0) ** 2
+        hi = (rad + tol) ** 2
+        inliers = (d2 >= lo[:, None, :]) & (d2 <= hi[:, None, :]) & valid[ax][:, :, None] & ok[:, None, :]
+        if params.camera_facing:
+            towards = camera_2d[ax][:, None, :] - c  # (na, b, 2)
+            inliers &= (qa @ towards.transpose(0, 2, 1)) > (c * towards).sum(-1)[:, None, :]
+        batch_counts = inliers.sum(axis=1)  # (na, b)
+        best = np.argmax(batch_counts, axis=1)
+        top = batch_counts[np.arange(na), best]
+        better = top > counts[ax]
+        for row in np.flatnonzero(better):
+            axis_index = ax[row]
+            counts[axis_index] = top[row]
+            centres[axis_index] = c[row, best[row]]
+            radii[axis_index] = rad[row, best[row]]
+            best_inliers[axis_index] = inliers[row, :, best[row]]
+        tried[ax] += batch
+        done = tried[ax] >= budget[ax]
+        if params.circle_confidence < 1.0:
+            # P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers)
+            inner = (near[ax] & best_inliers[ax][:, None, :]).sum(axis=2).astype(float)  # (na, s)
+            d = degree[ax].astype(float)
+            good = best_inliers[ax] & seed_ok[ax]
+            term = np.where(good, inner / np.maximum(d, 1) * np.maximum(inner - 1, 0) / np.maximum(d - 1, 1), 0.0)
+            probability = term.sum(axis=1) / np.maximum(n_seeds[ax], 1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                needed = np.where(probability >= 1.0, 0.0, log_fail / np.log1p(-np.minimum(probability, 1 - 1e-12)))
+            done |= (counts[ax] >= 3) & (tried[ax] >= needed)
+        active[ax[done]] = False
+    return counts, centres, radii
+
+
+def _search_axes(
+    axes: NDArray[np.float64],
     points: NDArray[np.float64],
-    normals: NDArray[np.float64],
     camera: NDArray[np.float64],
     params: CylinderRansacParams,
     rng: np.random.Generator,
-    support: NDArray[np.bool_] | None = None,
-) -> tuple[AxisCandidate, NDArray[np.bool_]]:
-    """The best circle around ``axis`` among the points whose normals support it; (candidate, inliers (n,))."""
-    if support is None:
-        support = np.abs(normals @ axis) <= np.sin(np.radians(params.axis_tolerance_deg))
-    members = np.flatnonzero(support)
-    mask = np.zeros(len(points), bool)
-    if len(members) < 3:
-        return AxisCandidate(axis, None, 0), mask
-    basis = _circle_basis(axis)
-    sample = members
-    if 0 < params.circle_sample_points < len(members):
-        sample = np.sort(rng.choice(members, params.circle_sample_points, replace=False))
-    count, centre_2d, radius, _ = _best_circle(points[sample] @ basis, camera @ basis, params, rng)
-    if count == 0:
-        return AxisCandidate(axis, None, 0), mask
-    cyl = Cylinder(axis.copy(), basis @ centre_2d, radius)
-    mask[members] = _many_cylinder_inliers([cyl], points[members], camera, params)[:, 0]
-    return AxisCandidate(axis, cyl, int(mask.sum())), mask
+    supports: NDArray[np.bool_],
+) -> list[AxisCandidate]:
+    """The best circle around each of ``axes`` (a, 3) among the points (n, 3) its normals support (``supports`` (n, a))."""
+    n_axes = len(axes)
+    if n_axes == 0:
+        return []
+    cap = params.circle_sample_points if params.circle_sample_points > 0 else len(points)
+    samples = []
+    for a in range(n_axes):
+        members = np.flatnonzero(supports[:, a])
+        if len(members) > cap:
+            members = np.sort(rng.choice(members, cap, replace=False))
+        samples.append(members)
+    width = max(3, max(len(m) for m in samples))
+    index = np.zeros((n_axes, width), np.intp)
+    valid = np.zeros((n_axes, width), bool)
+    bases = np.empty((n_axes, 3, 2))
+    for a, members in enumerate(samples):
+        index[a, : len(members)] = members
+        valid[a, : len(members)] = True
+        bases[a] = _circle_basis(axes[a])
+    q = np.einsum("asi,aid->asd", points[index], bases).astype(np.float32)
+    camera_2d = np.einsum("i,aid->ad", camera, bases).astype(np.float32)
+    counts, centres_2d, radii = _best_circles(q, valid, camera_2d, params, rng)
+    found = []
+    cylinders = [Cylinder(axes[a].copy(), bases[a] @ centres_2d[a], float(radii[a])) for a in range(n_axes)]
+    inliers = _many_cylinder_inliers(cylinders, points, camera, params) & supports
+    for a in range(n_axes):
+        if counts[a] == 0:
+            found.append(AxisCandidate(axes[a], None, 0))
+        else:
+            found.append(AxisCandidate(axes[a], cylinders[a], int(inliers[:, a].sum())))
+    return found
 
 
 def cylinder_candidates(
@@ -477,12 +514,8 @@ def cylinder_candidates(
     if normals.shape != p.shape:
         raise ValueError(f"normals: expected shape {p.shape}, got {normals.shape}")
     axes, supports = _axis_candidates(normals, params, rng)
-    found = []
-    for axis, support in zip(axes, supports):
-        if support.sum() <= must_beat:
-            break  # sorted by support: no later axis can win either
-        found.append(_search_axis(axis, p, normals, camera, params, rng, support)[0])
-    return found
+    keep = supports.sum(axis=1) > must_beat  # an axis' support bounds its cylinders' inliers
+    return _search_axes(axes[keep], p, camera, params, rng, supports[keep].T)
 
 
 def fit_cylinder(
@@ -642,17 +675,19 @@ def find_hypotheses(
                     known[k] = together[:, column]
                 bound[done] = together.sum(axis=0)
             best_k, best_count = -1, max(plane_count, params.min_points - 1)
-            for k in np.argsort(-bound, kind="stable"):
-                if bound[k] <= best_count:
-                    break
-                if k not in known:
-                    searched[k], inliers = _search_axis(axes[k], pool, pool_normals, camera, cylinder, rng, support[:, k])
-                    if searched[k].cylinder is None:
-                        continue
-                    known[k] = _cylinder_inliers(searched[k].cylinder, pool, pool_normals, camera, cylinder)
-                count = int(known[k].sum())
-                if count > best_count:
-                    best_k, best_count, cyl, cyl_inliers = int(k), count, searched[k].cylinder, known[k]
+            if known:
+                best_known = max(known, key=lambda k: int(known[k].sum()))
+                best_count = max(best_count, int(known[best_known].sum()))
+            # every axis not yet searched whose support could beat the best, searched at once
+            todo = [k for k in range(len(axes)) if searched[k] is None and bound[k] > best_count]
+            for k, candidate in zip(todo, _search_axes(axes[todo], pool, camera, cylinder, rng, support[:, todo])):
+                searched[k] = candidate
+                if candidate.cylinder is not None:
+                    known[k] = _many_cylinder_inliers([candidate.cylinder], pool, camera, cylinder)[:, 0] & support[:, k]
+            best_count = max(plane_count, params.min_points - 1)
+            for k, inliers in known.items():
+                if int(inliers.sum()) > best_count:
+                    best_k, best_count, cyl, cyl_inliers = int(k), int(inliers.sum()), searched[k].cylinder, inliers
             timings.cylinders_s += time.perf_counter() - t0
         if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
             members = remaining[cyl_inliers]
