@@ -5,14 +5,19 @@ Scenes
     together around ``CLUSTER_CENTRE`` on the table (footprints at least ``GAP_M`` apart, each new
     object placed as near the cluster as it fits), so that they partly occlude one another as in the
     paper's "complex scenes". Built with :func:`app.world.parse_world` and
-    :func:`app.sim.build_simulation`; one stereo capture each at 640x480 (at 320x240 a scene yields
-    under 100 stereo points; 640x480 gives a few hundred, closest to the paper's ~500), head tilted
-    ``TILT_DEG`` down so that the cluster fills the view.
+    :func:`app.sim.build_simulation`; one stereo capture each, head tilted ``TILT_DEG`` down so that
+    the cluster fills the view.
+
+Resolution
+    960x720 (fovy 50 degrees). The paper's scenes had about 500 stereo points; with our textures
+    320x240 gives under 100, 640x480 about 250, 800x600 about 400 and 960x720 about 550 (median
+    over scenes in ``points_median``). The finer pixels also make the points more precise
+    (depth error ~ z^2 / (f b) per pixel of disparity), which the paper's 2 mm plane tolerance needs.
 
 Points
-    :func:`skills.vision.stereo.match_stereo` with ``STEREO`` (the defaults plus a lower Harris
-    quality level and spacing for density, and three Gauss-Newton refinement steps), in the base
-    frame; the camera-facing test uses the left camera's position.
+    :func:`skills.vision.stereo.match_stereo` with ``STEREO`` (the defaults, with more and denser
+    Harris points and a ratio test at 0.9), in the base frame; the camera-facing test uses the left
+    camera's position.
 
 Labels (ground truth: the simulator's segmentation and depth of the left image)
     Each stereo point takes the body seen at the pixel of the 3x3 neighbourhood of its rounded
@@ -23,16 +28,28 @@ Labels (ground truth: the simulator's segmentation and depth of the left image)
 
     * **wrong**: ``purity < 0.8`` - more than a fifth of its points lie on other objects or on no
       object (it spans two or more objects, or is mostly not an object at all);
-    * **good**: not wrong and ``coverage >= 0.5`` - it holds at least half of the stereo points
-      of one object's visible featured surface, i.e. it approximately coincides with that object;
+    * **good**: not wrong and ``coverage >= 0.5`` - it holds at least half of all the stereo points
+      of one object, i.e. it approximately coincides with that object's visible featured surface;
     * **part**: not wrong and ``coverage < 0.5`` - it is (mostly) a part of one object.
 
-Timings (wall clock, medians over scenes; the paper: ~15 ms for a plane, 150-200 ms for a cylinder,
-~350 ms for all, 500 points, 2.67 GHz i7)
+    ``surface_*`` figures use the same purity test but measure coverage against one visible surface
+    of the object instead (a box face, a cylinder's side or top; each point's surface from its
+    position in the object's true pose): good when the hypothesis holds at least half of the stereo
+    points of the surface most of its points lie on. A box seen from above shows two or three
+    textured faces, each a separate plane, so the object-level "good" is out of reach for one
+    plane; the surface-level one asks whether each surface was found whole.
+
+Configurations (same points, same seeds)
+    the defaults of :mod:`skills.params`, and ``paper_*``: :func:`paper_params`, every addition
+    beyond the paper switched off.
+
+Timings (wall clock, one BLAS thread, medians over scenes; the paper: ~15 ms for a plane,
+150-200 ms for a cylinder, ~350 ms for all, 500 points, 2.67 GHz i7)
     ``plane_ms_median``: one plane RANSAC (1000 samples, 2 mm) on all the scene's points;
     ``peer_plane_ms_median``: pyransac3d's ``Plane.fit`` on the same points with the same iteration
     count and tolerance (None when pyransac3d is not installed: ``pip install -e '.[bench]'``);
     ``planes_ms_median``: all plane searches (with X-means) of a scene's hypothesis loop;
+    ``cylinders_ms_median``: all cylinder searches of a scene's loop (normals included);
     ``cylinder_ms_median``: one cylinder search (normals included) on all the scene's points;
     ``all_ms_median``: the whole hypothesis loop of a scene.
 """

@@ -212,13 +212,23 @@ def fit_plane(
         return None, np.zeros(n, bool)
     idx = _sample_triples(rng, n, params.iterations)
     normal, offset, valid = planes_through(p[idx])
-    p32 = p.astype(np.float32)
-    distance = np.abs(p32 @ normal.T.astype(np.float32) + offset.astype(np.float32))  # (n, iterations)
-    counts = np.count_nonzero(distance <= np.float32(params.tolerance_m), axis=0)
-    counts[~valid] = -1
-    best = int(np.argmax(counts))
+    tol = np.float32(params.tolerance_m)
+    normal32 = np.ascontiguousarray(normal.T, dtype=np.float32)  # (3, iterations)
+    offset32 = offset.astype(np.float32)
+    if 0 < params.preemptive_points < n and params.preemptive_keep < params.iterations:
+        subset = p[rng.choice(n, params.preemptive_points, replace=False)].astype(np.float32)
+        counts = np.count_nonzero(np.abs(subset @ normal32 + offset32) <= tol, axis=0)
+        counts[~valid] = -1
+        shortlist = np.argsort(-counts, kind="stable")[: params.preemptive_keep]
+    else:
+        shortlist = np.arange(params.iterations)
+    distance = np.abs(p.astype(np.float32) @ normal32[:, shortlist] + offset32[shortlist])  # (n, shortlist)
+    counts = np.count_nonzero(distance <= tol, axis=0)
+    counts[~valid[shortlist]] = -1
+    column = int(np.argmax(counts))
+    best = int(shortlist[column])
     plane = Plane(normal[best], float(offset[best]))
-    inliers = distance[:, best] <= np.float32(params.tolerance_m)
+    inliers = distance[:, column] <= tol
     if params.refine and inliers.sum() >= 3:
         refined = _least_squares_plane(p[inliers])
         refined_inliers = refined.distance(p) <= params.tolerance_m
