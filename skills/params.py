@@ -136,9 +136,9 @@ class StereoMatchParams(_Params):
         2, ge=1, description="Whole-pixel shifts either side of the descriptor match searched by correlation, px."
     )
     refine_iterations: int = Field(
-        3, ge=0,
+        0, ge=0,
         description="Gauss-Newton (1-D Lucas-Kanade) steps after the correlation peak fit (0: peak fit only); on "
-        "rendered scenes they cut the 90th-percentile depth error at 0.6 m from about 7.7 to 4.2 mm.",
+        "rendered 640x480 scenes 3 steps cut the 90th-percentile depth error at 0.6 m from about 7.7 to 4.2 mm.",
     )
     min_ncc: float = Field(
         -1.0, ge=-1, le=1,
@@ -439,6 +439,59 @@ class AccumulationParams(_Params):
     match_max_distance: float = Field(350.0, gt=0, description="Largest SIFT L2 distance of a match across a push.")
 
 
+class PushParams(_Params):
+    """The learned push skill of each arm (seed §2.3): coached pre-push posture and push, generalised by MPG.
+
+    Pushes go towards a central target point in front of the robot and are long enough that the
+    object passes it, so that its position oscillates around the point rather than converging to it.
+    Positions are in the base frame; the coaching grid lies on the arm's own side of the target.
+    """
+
+    target_point_m: tuple[float, float] = Field(
+        (0.56, 0.0), description="Central target point (x, y) on the table the pushes aim at, m (directly in front of the robot)."
+    )
+    at_target_m: float = Field(
+        0.02, ge=0, description="An object this close to the target point sideways is at it: the arm alternates, m."
+    )
+    grid_x_m: tuple[float, ...] = Field((0.5, 0.58, 0.66), min_length=1, description="Coached object positions along x, m.")
+    grid_lateral_m: tuple[float, ...] = Field(
+        (0.0, 0.08, 0.16), min_length=1, description="Coached object distances sideways from the target, on the arm's side, m."
+    )
+    hand_height_m: float = Field(0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m.")
+    approach_m: float = Field(0.1, gt=0, description="The push starts this far behind the object's centre, m.")
+    lift_m: float = Field(0.1, ge=0, description="The hand comes in this much higher than the push, then descends, m.")
+    beyond_target_m: float = Field(
+        0.0, description="The hand stops this far past the target point along the push; the object, ahead of it, ends beyond, m."
+    )
+    approach_s: float = Field(1.5, gt=0, description="Time from the start posture to above the pre-push point, s.")
+    descend_s: float = Field(0.8, gt=0, description="Time to descend to the pre-push posture, s.")
+    push_s: float = Field(1.6, gt=0, description="Time of the push itself, s.")
+    hold_s: float = Field(0.3, ge=0, description="The coach holds the hand at the end of the push, s.")
+    return_s: float = Field(1.5, gt=0, description="Time the arm takes back to its start posture after a push, s.")
+    reach_margin_m: float = Field(
+        0.04, ge=0, description="Objects farther than this outside the coached grid are out of reach of the skill, m."
+    )
+    skill_store: str = Field(
+        "recordings/experience", description="Experience store the coached push skills (push_left, push_right) are read from."
+    )
+
+
+class ExploreParams(_Params):
+    """The exploration task: learn an unknown object by pushing it again and again (seed §2.3, second paper §IV-V)."""
+
+    pushes: int = Field(5, ge=1, description="Successful pushes (the object moved) after which the object is learned.")
+    max_misses: int = Field(
+        3, ge=1, description="Pushes in a row that move no hypothesis before the task fails (each tries another hypothesis)."
+    )
+    min_features: int = Field(10, ge=3, description="Features a hypothesis or the learned object needs to go on.")
+    regaze_attempts: int = Field(1, ge=0, description="Times a lost object is looked for again before the task fails.")
+    capture_frames: int = Field(1, ge=1, description="Stereo frames captured before and after each push.")
+    seed: int = Field(0, ge=0, description="Seeds the RANSAC of hypotheses and motion estimation.")
+    table_margin_m: float = Field(
+        0.03, ge=0, description="An object whose centre comes this close to the table's edge is about to fall off, m."
+    )
+
+
 class AdmittanceParams(_Params):
     """Planar admittance of the carrying robot: ``M v' + D (v - v_ff) = w`` per axis (x, y, yaw), robot frame.
 
@@ -590,3 +643,5 @@ class Params(_Params):
     prediction: PredictionParams = PredictionParams()
     carry: CarryParams = CarryParams()
     whole_body: WholeBodyParams = WholeBodyParams()
+    push: PushParams = PushParams()
+    explore: ExploreParams = ExploreParams()
