@@ -8,9 +8,11 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
+import tomli_w
 
 from app.cli import main
 from app.runner import run_world
@@ -70,23 +72,32 @@ def test_cli_run_prints_the_outcome_and_the_recording_path(tmp_path, capsys):
 
 
 def test_a_run_killed_with_sigterm_still_verifies(tmp_path):
+    # An empty table and a detector that never gives up: the run lasts until the signal.
+    world = tomllib.loads(TABLETOP.read_text())
+    world["objects"] = []
+    world["params"] = {"look": {"detect_attempts": 100000}}
+    world["run"]["max_sim_s"] = 600.0
+    path = tmp_path / "endless.toml"
+    path.write_text(tomli_w.dumps(world))
+    (tmp_path / "robots").symlink_to(WORLDS_DIR / "robots")
     out = tmp_path / "killed.rrd"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     child = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "run", str(TABLETOP), "--out", str(out), "--max-sim-s", "60"],
+        [sys.executable, "-m", "app.cli", "run", str(path), "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
-        env=env,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    deadline = time.monotonic() + 60
-    while not out.exists() or out.stat().st_size < 200_000:  # the robot model and a few ticks are in
+    deadline = time.monotonic() + 120
+    while not out.exists() or out.stat().st_size < 200_000:  # the robot model is in
         assert child.poll() is None, child.stderr.read().decode()
         assert time.monotonic() < deadline
         time.sleep(0.1)
+    time.sleep(2.0)  # and some ticks
+    assert child.poll() is None
     child.send_signal(signal.SIGTERM)
     child.wait(timeout=60)
     assert child.returncode == 128 + signal.SIGTERM
     ok, output = verify_recording(out)
     assert ok, output
     summary = json.loads((tmp_path / "killed.summary.json").read_text())
-    assert summary["status"] == "TERMINATED"
+    assert summary["status"] == "TERMINATED" and summary["ticks"] > 0
