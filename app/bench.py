@@ -38,8 +38,18 @@ def _mpg_study() -> dict[str, Any]:
     return figures
 
 
+def _carry_study() -> dict[str, Any]:
+    from rich.console import Console
+
+    from app.bench_carry import run_carry_benchmark
+
+    console = Console(stderr=True)
+    return run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", progress=lambda message: console.log(message))
+
+
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
     "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),
+    "carry": ("cooperative carrying over 11 partner paths, follower and predictive robot on each", _carry_study),
     "hypotheses": (
         "object hypotheses (RANSAC planes + X-means, Gaussian-image cylinders) in 20 cluttered scenes: Table I and timings",
         _hypotheses_study,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import py_trees
@@ -152,7 +152,9 @@ def run_carry(world: World, world_path: Path) -> dict[str, Any]:
     return figures
 
 
-def run_carry_benchmark(world_path: Path, paths: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, Any]:
+def run_carry_benchmark(
+    world_path: Path, paths: dict[str, list[dict[str, Any]]] | None = None, progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Every path with a follower and a predictive robot; the issue's keys plus per-path rows.
 
     Returns
@@ -168,7 +170,14 @@ def run_carry_benchmark(world_path: Path, paths: dict[str, list[dict[str, Any]]]
     paths = PATHS if paths is None else paths
     rows: dict[str, dict[str, Any]] = {}
     for name, path in paths.items():
-        rows[name] = {mode: run_carry(carry_world(world_path, path, mode), world_path) for mode in ("follower", "predictive")}
+        rows[name] = {}
+        for mode in ("follower", "predictive"):
+            run = run_carry(carry_world(world_path, path, mode), world_path)
+            rows[name][mode] = run
+            if progress is not None:
+                progress(f"{name:14s} {mode:10s} mean {run['mean_force_N']:6.1f} N  peak {run['peak_force_N']:6.1f} N  "
+                         f"tracking {run['tracking_error_m']:.3f} m  lead {run['lead_share']:.2f}  "
+                         f"tilt {run['max_tilt_deg']:.2f} deg  {run['status']}")
     runs = [run for row in rows.values() for run in row.values()]
     follower = float(np.mean([row["follower"]["mean_force_N"] for row in rows.values()]))
     predictive = float(np.mean([row["predictive"]["mean_force_N"] for row in rows.values()]))

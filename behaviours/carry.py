@@ -210,6 +210,8 @@ class TareWrists(py_trees.behaviour.Behaviour):
         s.filter.reset()
         s.predictor.reset()
         s.last_pose = pose.copy()
+        for key in (LEAD_S, CARRY_S, TRAVEL):
+            s.blackboard.set(key, 0.0)
         self.feedback_message = f"tared over {self._count} readings"
         return Status.SUCCESS
 
@@ -499,7 +501,8 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
             if t - self._start < self.carry.tare_s:
                 self.feedback_message = "taring"
                 return Status.RUNNING
-            self._tares = {side: self._sums[side] / self._count for side in SIDES}
+            # Tared in the odometry frame: the hand's weight stays vertical however the hand turns.
+            self._tares = {side: robot.arms[side].hand2base()[:3, :3] @ (self._sums[side][:3] / self._count) for side in SIDES}
             self.blackboard.set(GUIDE_TARE, {side.value: w.copy() for side, w in self._tares.items()})
             self._rest = {side: np.asarray(robot.arms[side].joint_state().position, float) for side in SIDES}
             self._rest_waist = base.waist()
@@ -517,7 +520,7 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
         forces = []
         for side in SIDES:
             pose = arms[side].hand2base()
-            forces.append(-(pose[:3, :3] @ (arms[side].wrist_wrench() - self._tares[side])[:3]))
+            forces.append(-(pose[:3, :3] @ arms[side].wrist_wrench()[:3] - self._tares[side]))
         forces = self._filter(np.concatenate(forces), dt)
         velocities = []
         for k in range(2):
@@ -549,7 +552,7 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
             rate = qd[4 + 7 * k: 11 + 7 * k]
             self._q[side] = self._q[side] + rate * dt
             self._setpoints[side].move(self._q[side], rate)
-        guided = strongest > p.deadband_n
+        guided = strongest > p.release_force_n
         if guided:
             self._guided_s += dt
             self._quiet_since = None
