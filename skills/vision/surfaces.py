@@ -364,6 +364,9 @@ def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.column_stack((e1, _cross(axis, e1)))
 
 
+_FAR = 1.0e3  # m: where padding points and circles are put so that they never meet
+
+
 def _best_circles(
     q: NDArray[np.float32],
     valid: NDArray[np.bool_],
@@ -406,6 +409,7 @@ def _best_circles(
     active = n_seeds > 0
     tried = np.zeros(n_axes, np.int64)
     best_inliers = np.zeros((n_axes, s), bool)
+    q = np.where(valid[:, :, None], q, np.float32(_FAR))  # padding far from every circle
     qq = (q**2).sum(-1)  # (a, s)
     tol = np.float32(params.tolerance_m)
     log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
@@ -422,21 +426,24 @@ def _best_circles(
         rk = rk + (rk >= rj)
         j = neighbours[ax[:, None], i, rj]
         k = neighbours[ax[:, None], i, rk]
-        qa = q[ax]  # (na, s, 2)
+        qa = q[ax]  # (na, s, 2); padding rows sit far away and never count
         take = lambda idx: np.take_along_axis(qa, idx[:, :, None], axis=1)  # noqa: E731
         p1, p2, p3 = take(i), take(j), take(k)
         xc, yc, radius, _ = circle_through(p1[..., 0], p1[..., 1], p2[..., 0], p2[..., 1], p3[..., 0], p3[..., 1])
         ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)  # (na, b)
-        c = np.stack((np.where(ok, xc, 0.0), np.where(ok, yc, 0.0)), axis=-1).astype(np.float32)  # (na, b, 2)
+        # keep only the circles in range, the same number for every axis (padding circles lie far away)
+        keep = max(int(ok.sum(axis=1).max()), 1)
+        order = np.argsort(~ok, axis=1, kind="stable")[:, :keep]
+        ok = np.take_along_axis(ok, order, axis=1)
+        xc, yc, radius = (np.take_along_axis(v, order, axis=1) for v in (xc, yc, radius))
+        c = np.stack((np.where(ok, xc, _FAR), np.where(ok, yc, _FAR)), axis=-1).astype(np.float32)  # (na, b, 2)
         rad = np.where(ok, radius, 0.0).astype(np.float32)
-        d2 = qq[ax][:, :, None] - 2.0 * (qa @ c.transpose(0, 2, 1)) + (c**2).sum(-1)[:, None, :]  # (na, s, b)
-        lo = np.maximum(rad - tol, 0.0) ** 2
-        hi = (rad + tol) ** 2
-        inliers = (d2 >= lo[:, None, :]) & (d2 <= hi[:, None, :]) & valid[ax][:, :, None] & ok[:, None, :]
+        d2 = (c**2).sum(-1)[:, :, None] - 2.0 * (c @ qa.transpose(0, 2, 1)) + qq[ax][:, None, :]  # (na, b, s)
+        inliers = (d2 >= (np.maximum(rad - tol, 0.0) ** 2)[:, :, None]) & (d2 <= ((rad + tol) ** 2)[:, :, None])
         if params.camera_facing:
             towards = camera_2d[ax][:, None, :] - c  # (na, b, 2)
-            inliers &= (qa @ towards.transpose(0, 2, 1)) > (c * towards).sum(-1)[:, None, :]
-        batch_counts = inliers.sum(axis=1)  # (na, b)
+            inliers &= (towards @ qa.transpose(0, 2, 1)) > (c * towards).sum(-1)[:, :, None]
+        batch_counts = np.count_nonzero(inliers, axis=2)  # (na, b)
         best = np.argmax(batch_counts, axis=1)
         top = batch_counts[np.arange(na), best]
         better = top > counts[ax]
@@ -445,7 +452,7 @@ def _best_circles(
             counts[axis_index] = top[row]
             centres[axis_index] = c[row, best[row]]
             radii[axis_index] = rad[row, best[row]]
-            best_inliers[axis_index] = inliers[row, :, best[row]]
+            best_inliers[axis_index] = inliers[row, best[row], :]
         tried[ax] += batch
         done = tried[ax] >= budget[ax]
         if params.circle_confidence < 1.0:
