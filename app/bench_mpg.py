@@ -64,10 +64,13 @@ class MPGStudy:
 
     @classmethod
     def quick(cls) -> "MPGStudy":
-        """A tiny version for smoke tests (seconds)."""
-        return cls(kernel_counts=(5, 27), trajectory_tests=4, rtg_timing_queries=3, mpg_timing_queries=20, timing_repeats=2,
-                   speed_grid=(2, 3, 3), duration_base_s=0.6, duration_per_m=2.0, rate_hz=250.0, peer_samples=400,
-                   test_spacing_m=0.03 / 2)
+        """A tiny version for smoke tests (seconds): a 6 cm training grid (18 reaches), 100 Hz, short reaches."""
+        params = Params()
+        params = params.model_copy(update={"lwr": params.lwr.model_copy(update={"radius": 0.13, "n_phase_samples": 100}),
+                                           "gp": params.gp.model_copy(update={"n_restarts": 1})})
+        return cls(kernel_counts=(5, 27), trajectory_tests=3, rtg_timing_queries=2, mpg_timing_queries=10, timing_repeats=2,
+                   speed_grid=(2, 2, 3), duration_base_s=0.5, duration_per_m=2.0, rate_hz=100.0, peer_samples=300,
+                   train_spacing_m=0.06, test_spacing_m=0.03, cartesian_stride=2, params=params)
 
 
 def grid(centre: NDArray[np.float64], extent: tuple[float, float, float], spacing: float) -> NDArray[np.float64]:
