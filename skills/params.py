@@ -390,7 +390,8 @@ class CoachParams(_Params):
     return_s: float = Field(1.5, gt=0, description="Time the robot takes to return to the start posture between demonstrations, s.")
     record_hz: float = Field(500.0, gt=0, description="Joint trajectory recording rate (the paper's 500 Hz), Hz.")
     target_offset_m: tuple[float, float, float] = Field(
-        (0.06, 0.10, -0.10), description="Centre of the target cuboid relative to the start hand position (base frame), m."
+        (0.06, 0.08, -0.06), description="Centre of the target cuboid relative to the start hand position (base frame), m "
+        "(in front of and below the home hand, clear of the default world's objects)."
     )
     target_extent_m: tuple[float, float, float] = Field(
         (0.10, 0.10, 0.10), description="Extent of the target cuboid along x, y, z, m."
