@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
 from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
+from skills.motion.generalize import MPG, TrajectoryDatabase, choose_n_kernels, l1ocv
 from skills.motion.ik import solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.lwr import RTG
@@ -317,6 +317,7 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         "mpg_query_us_median_75": default_row["mpg_query_us"],
         "mpg_speedup_vs_rtg": default_row["rtg_query_us"] / default_row["mpg_query_us"],
         **peer,
+        "n_kernels_by_l1ocv": choose_n_kernels([r["n"] for r in rows], [r["l1ocv_mpg_cart_mm"] for r in rows]),
         "error_vs_kernels": rows,
     }
     figures["targets"] = _targets(figures)

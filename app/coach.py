@@ -34,7 +34,7 @@ from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
 from skills.control.guiding import GuidingController, rotation_error
 from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase
+from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import minimum_jerk
 from skills.params import CoachParams
@@ -297,6 +297,7 @@ def coach_skill(
         database = TrajectoryDatabase.from_dmps(np.array(queries), dmps)
         model = MPG(database, params.gp)
         predicted = np.array([chain.position(model.goal(q)) for q in queries])
+        cv = l1ocv(model, demos, dt_record, chain.position) if len(demos) > 2 else None
         demonstrations = Demonstrations(np.array(queries), np.array(asked), np.array(reached), demos, dt_record, names)
         config = {
             "skill": skill,
@@ -325,6 +326,8 @@ def coach_skill(
             "vision_error_mm_max": 1e3 * float(vision_errors.max()),
             "mpg_goal_error_mm_mean": 1e3 * float(np.linalg.norm(predicted - np.array(reached), axis=1).mean()),
             "gp_length_scales_m": [float(v) for v in model.gp.hyper.length_scales],
+            "l1ocv_cart_mm": None if cv is None else 1e3 * cv["task"],
+            "l1ocv_joint_rad": None if cv is None else cv["joint"],
             "sim_s": round(sim.time_s, 3),
             "wall_s": round(time.perf_counter() - started, 2),
             "recording": str(recording),

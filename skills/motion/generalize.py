@@ -475,3 +475,22 @@ def l1ocv(
     if to_task is not None:
         scores["task"] = float(np.mean(task))
     return scores
+
+
+def choose_n_kernels(kernel_counts: list[int], scores: list[float], tolerance: float = 0.05) -> int:
+    """The smallest kernel count whose L1OCV score is within ``tolerance`` (relative) of the best one.
+
+    The paper's rule (Sec. 3.2, Fig. 8): take N where more kernels no longer change the score
+    significantly.
+    """
+    if len(kernel_counts) != len(scores) or not scores:
+        raise ValueError(f"kernel_counts and scores: expected equal non-zero lengths, got {len(kernel_counts)} and {len(scores)}")
+    values = np.asarray(scores, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise ValueError("scores: contains NaN or infinity")
+    best = values.min()
+    order = np.argsort(kernel_counts)
+    for i in order:
+        if values[i] <= best * (1.0 + tolerance):
+            return int(kernel_counts[i])
+    raise AssertionError("unreachable")
