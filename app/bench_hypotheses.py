@@ -16,8 +16,9 @@ Resolution
 
 Points
     :func:`skills.vision.stereo.match_stereo` with ``STEREO`` (the defaults, with more and denser
-    Harris points and a ratio test at 0.9), in the base frame; the camera-facing test uses the left
-    camera's position.
+    Harris points, a ratio test at 0.9, three Gauss-Newton refinement steps and matches whose
+    refined correlation is below 0.8 dropped: windows across occluding edges), in the base frame;
+    the camera-facing test uses the left camera's position.
 
 Labels (ground truth: the simulator's segmentation and depth of the left image)
     Each stereo point takes the body seen at the pixel of the 3x3 neighbourhood of its rounded
@@ -51,7 +52,9 @@ Timings (wall clock, one BLAS thread, medians over scenes; the paper: ~15 ms for
     ``planes_ms_median``: all plane searches (with X-means) of a scene's hypothesis loop;
     ``cylinders_ms_median``: all cylinder searches of a scene's loop (normals included);
     ``cylinder_ms_median``: one cylinder search (normals included) on all the scene's points;
-    ``all_ms_median``: the whole hypothesis loop of a scene.
+    ``all_ms_median``: the whole hypothesis loop of a scene;
+    ``all_cpu_ms_median``: the same in CPU time of the process (what the loop costs when other
+    processes share the cores; wall time then runs longer).
 """
 
 from __future__ import annotations
@@ -81,7 +84,9 @@ BOX_HEIGHT_M = (0.06, 0.2)
 CYLINDER_RADIUS_M = (0.025, 0.05)
 CYLINDER_HEIGHT_M = (0.08, 0.2)
 TEXTURE = {"shapes": 300, "text_lines": 30}
-STEREO = StereoMatchParams(max_corners=2000, quality_level=0.001, min_distance_px=3.0, ratio=0.9, refine_iterations=3)
+STEREO = StereoMatchParams(
+    max_corners=2000, quality_level=0.001, min_distance_px=3.0, ratio=0.9, refine_iterations=3, min_ncc=0.8
+)
 WRONG_PURITY = 0.8
 GOOD_COVERAGE = 0.5
 _PLACEMENT_TRIES = 400
@@ -311,6 +316,7 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
                 verdicts.setdefault(prefix, []).extend(objects)
                 verdicts.setdefault(prefix + "surface_", []).extend(label_hypotheses(found, scene.labels, scene.surfaces))
                 add(prefix + "all_ms", found.timings.total_s * 1e3)
+                add(prefix + "all_cpu_ms", found.timings.cpu_s * 1e3)
                 add(prefix + "planes_ms", found.timings.planes_s * 1e3)
                 add(prefix + "cylinders_ms", found.timings.cylinders_s * 1e3)
                 add(prefix + "hypotheses_per_scene", len(found))
@@ -352,6 +358,7 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         planes_ms_median=median(timing["planes_ms"]),
         cylinders_ms_median=median(timing["cylinders_ms"]),
         all_ms_median=median(timing["all_ms"]),
+        all_cpu_ms_median=median(timing["all_cpu_ms"]),
         cylinder_ms_median=median(timing["cylinder_ms"]),
         plane_ms_median=median(timing["plane_ms"]),
         peer_plane_ms_median=median(timing.get("peer_plane_ms")),
@@ -365,6 +372,7 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         paper_planes_ms_median=median(timing["paper_planes_ms"]),
         paper_cylinders_ms_median=median(timing["paper_cylinders_ms"]),
         paper_all_ms_median=median(timing["paper_all_ms"]),
+        paper_all_cpu_ms_median=median(timing["paper_all_cpu_ms"]),
         good_paper=0.5, part_paper=0.39, wrong_paper=0.11,
         plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0,
     )

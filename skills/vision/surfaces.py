@@ -577,11 +577,13 @@ def fit_cylinder(
 
 @dataclass
 class HypothesisTimings:
-    """Wall time spent, s: in plane RANSAC (with X-means), in cylinder RANSAC (with normals), in total."""
+    """Wall time spent, s: in plane RANSAC (with X-means), in cylinder RANSAC (with normals), in total;
+    the total in CPU time of the process; the number of rounds of the loop."""
 
     planes_s: float = 0.0
     cylinders_s: float = 0.0
     total_s: float = 0.0
+    cpu_s: float = 0.0
     rounds: int = 0
 
 
@@ -650,7 +652,7 @@ def find_hypotheses(
     """
     p = check_points(points)
     camera = _check_vector(camera_position, "camera_position")
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     timings = HypothesisTimings()
     normals = None
     if params.cylinders and len(p) >= 3:
@@ -730,6 +732,7 @@ def find_hypotheses(
         remaining = remaining[~plane_inliers]
     found.sort(key=len, reverse=True)
     timings.total_s = time.perf_counter() - started
+    timings.cpu_s = time.process_time() - started_cpu
     return HypothesisSet(tuple(found), timings)
 
 

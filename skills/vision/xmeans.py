@@ -40,8 +40,7 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
         d2 = ((x[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
         new_labels = np.argmin(d2, axis=1)
         counts = np.bincount(new_labels, minlength=len(centres))
-        sums = np.zeros_like(centres)
-        np.add.at(sums, new_labels, x)
+        sums = np.column_stack([np.bincount(new_labels, weights=x[:, d], minlength=len(centres)) for d in range(x.shape[1])])
         filled = counts > 0
         centres[filled] = sums[filled] / counts[filled, None]
         if np.array_equal(new_labels, labels) and _ > 0:
