@@ -41,10 +41,12 @@ def _mpg_study() -> dict[str, Any]:
 def _carry_study() -> dict[str, Any]:
     from rich.console import Console
 
-    from app.bench_carry import run_carry_benchmark
+    from app.bench_carry import per_path_table, run_carry_benchmark
 
     console = Console(stderr=True)
-    return run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", progress=lambda message: console.log(message))
+    figures = run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", progress=lambda message: console.log(message))
+    Console().print(per_path_table(figures))
+    return figures
 
 
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {

@@ -63,12 +63,24 @@ def carry_figures(world: World, truth: Any) -> dict[str, Any]:
 
 
 def guide_figures(world: World, truth: Any) -> dict[str, Any]:
-    """Figures of a ``guide`` run: how far the base, waist and arms moved under the coach's pushes."""
+    """Figures of a ``guide`` run: how far the hands, the base, the waist and the arms moved under the coach's pushes.
+
+    ``hands_from_start_in_base_m`` is how far the hands ended from their start *relative to the base*
+    (what the arms and waist still hold); small against ``hand_travel_m`` when the base took the
+    motion over, as the null-space pull back to the start posture intends.
+    """
     from behaviours import carry
 
     pose = truth.base_pose()
+    start, now = truth.start_palms(), truth.palms()
+    hand_travel = float(np.mean([np.linalg.norm(now[side][:2] - start[side][:2]) for side in start]))
+    base_travel = float(np.hypot(pose[0], pose[1]))
     return {
-        "base_travel_m": round(float(np.hypot(pose[0], pose[1])), 4),
+        "hand_travel_m": round(hand_travel, 4),
+        "hand_lift_m": round(float(np.mean([now[side][2] - start[side][2] for side in start])), 4),
+        "hands_from_start_in_base_m": round(truth.hands_from_start_in_base_m(), 4),
+        "arm_joint_change_rad": round(truth.arm_joint_change_rad(), 4),
+        "base_travel_m": round(base_travel, 4),
         "base_yaw_deg": round(float(np.degrees(pose[2])), 3),
         "waist_deg": round(float(np.degrees(truth._sim.robot.base.waist())), 3),
         "guided_s": round(float(_blackboard(carry.GUIDE_S) or 0.0), 3),
@@ -210,3 +222,15 @@ def run_carry_benchmark(
             for name, row in rows.items()
         },
     }
+
+
+def per_path_table(figures: dict[str, Any]) -> Any:
+    """A rich table of the bench's per-path rows (both modes side by side)."""
+    from rich.table import Table
+
+    table = Table("path", "mode", "mean N", "peak N", "tracking m", "lead", "tilt deg", "drop", "status", title="per path")
+    for name, row in figures["per_path"].items():
+        for mode, run in row.items():
+            table.add_row(name, mode, f"{run['mean_force_N']:.1f}", f"{run['peak_force_N']:.1f}", f"{run['tracking_error_m']:.3f}",
+                          f"{run['lead_share']:.2f}", f"{run['max_tilt_deg']:.2f}", str(run["dropped"]), run["status"])
+    return table

@@ -38,7 +38,7 @@ from py_trees.common import Access, ParallelPolicy, Status
 from behaviours.ports import ArmSide, Recorder, Robot
 from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z
 from skills.control.computed_torque import ComputedTorqueController
-from skills.control.whole_body import MovingSetpoint, point_jacobian, redundancy_step
+from skills.control.whole_body import MovingSetpoint, WithFeedforward, point_jacobian, redundancy_step
 from skills.motion.prediction import PartnerPredictor, Prediction
 from skills.params import AdmittanceParams, CarryParams, ControlParams, PredictionParams, WholeBodyParams
 
@@ -205,7 +205,11 @@ class TareWrists(py_trees.behaviour.Behaviour):
             jr = rotation @ jacobian
             s.arm_pinv[side] = jr.T @ np.linalg.inv(jr @ jr.T + 1e-4 * np.eye(3))
             s.setpoints[side] = MovingSetpoint(q)
-            arm.set_controller(ComputedTorqueController(arm.dynamics, s.setpoints[side], s.control))
+            # The object's weight is not in the arm's model: keep the torque that holds it now
+            # (last command minus the model's gravity torque) as a feedforward, so the arm does not sag further.
+            state = arm.joint_state()
+            load = np.asarray(state.effort, float) - np.asarray(arm.dynamics.inverse_dynamics(q, np.zeros_like(q), np.zeros_like(q)))
+            arm.set_controller(WithFeedforward(ComputedTorqueController(arm.dynamics, s.setpoints[side], s.control), load))
         s.admittance.reset()
         s.filter.reset()
         s.predictor.reset()

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from app.sim.evaluation import GroundTruth
 from app.sim.robot import BodyState, SimRobot
 from app.sim.simulation import Simulation
-from app.sim.urdf_model import BASE_JOINTS, WAIST_JOINT
+from app.sim.urdf_model import BASE_JOINTS, WAIST_JOINT, arm_joint_names
 from app.world import GuidePush, Partner, World
 from behaviours.ports import ArmSide
 
@@ -175,7 +175,7 @@ class PartnerPath:
                     speed = min(speed + accel * dt, target)
                 else:
                     speed = max(speed - accel * dt, target)
-                speed = max(speed, 0.05)  # never stall inside a walking segment
+                speed = max(speed, accel * dt)  # never stall inside a walking segment (a crawl of one step's change)
                 step = min(speed * dt, remaining)
                 yaw_mid = yaw + 0.5 * curvature * step
                 position = position + step * np.array([math.cos(yaw_mid), math.sin(yaw_mid)])
@@ -357,6 +357,30 @@ class CarryTruth(GroundTruth):
     def base_pose(self) -> NDArray[np.float64]:
         return self._sim.robot.base.pose()
 
+    def start_palms(self) -> dict[str, NDArray[np.float64]]:
+        """Palm positions (3,) by side at the start, odometry frame."""
+        return {side.value: p.copy() for side, p in self._sim.start_palms.items()}
+
+    def palms(self) -> dict[str, NDArray[np.float64]]:
+        """Palm positions (3,) by side now, odometry frame."""
+        return {side.value: arm.hand2base()[:3, 3] for side, arm in self._sim.robot.arms.items()}
+
+    def hands_from_start_in_base_m(self) -> float:
+        """Mean distance of the palms from their start positions in the base's own frame, m."""
+        x, y, yaw = self._sim.robot.base.pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        to_base = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        now = self.palms()
+        return float(np.mean([np.linalg.norm(to_base @ (now[side] - np.array([x, y, 0.0])) - start)
+                              for side, start in self.start_palms().items()]))
+
+    def arm_joint_change_rad(self) -> float:
+        """Largest change of an arm joint from its start (home) posture, rad."""
+        home = {**dict(zip(arm_joint_names("left"), self._sim.world.robot.home_left)),
+                **dict(zip(arm_joint_names("right"), self._sim.world.robot.home_right))}
+        positions = self._sim.joint_positions()
+        return float(max(abs(positions[name] - value) for name, value in home.items()))
+
     def guide_pushes(self) -> tuple[GuidePush, ...]:
         return () if self._sim.world.guide is None else self._sim.world.guide.pushes
 
@@ -387,6 +411,7 @@ class MobileSimulation(Simulation):
             self.partner_point = grip
         self._pushes = () if self.world.guide is None else self.world.guide.pushes
         self._palm_links = {side: self.scene.robot.link_index[f"{side.value}_palm"] for side in ArmSide}
+        self.start_palms = {side: arm.hand2base()[:3, 3].copy() for side, arm in self.robot.arms.items()}
         self.evaluation = CarryTruth(self.evaluation, self)
         self._telemetry_started = False
 
@@ -453,6 +478,8 @@ class MobileSimulation(Simulation):
     def step(self) -> None:
         t = self.clock.now_s()
         self._state.invalidate()
+        for event in getattr(self, "events", ()):  # scripted events of the base simulation, if it has any
+            event(t)
         self.base.apply()
         self._apply_partner(t)
         self._apply_pushes(t)
@@ -470,6 +497,9 @@ class MobileSimulation(Simulation):
 
         if getattr(recorder, "closed", False):
             return
+        base_telemetry = getattr(super(), "log_telemetry", None)
+        if base_telemetry is not None:
+            base_telemetry(recorder)
         stream = recorder.stream
         if not self._telemetry_started:
             self._telemetry_started = True
@@ -484,7 +514,7 @@ class MobileSimulation(Simulation):
                 stream.log("/world/paths/partner_intended", rr.LineStrips3D([np.hstack((path, heights))],
                                                                             colors=np.array([0xF59E0BFF], dtype=np.uint32),
                                                                             radii=0.01), static=True)
-            stream.log("/bt/status/role", rr.StateConfiguration(values=list(ROLE_COLORS), labels=list(ROLE_COLORS),
+            stream.log("/bt/status/carry_role", rr.StateConfiguration(values=list(ROLE_COLORS), labels=list(ROLE_COLORS),
                                                                colors=np.array(list(ROLE_COLORS.values()), dtype=np.uint32)),
                        static=True)
             self._last_role = None
@@ -519,9 +549,16 @@ class MobileSimulation(Simulation):
             if self._partner_trace:
                 stream.log("/world/paths/partner_actual", rr.LineStrips3D([np.array(self._partner_trace[::2] + [self._partner_trace[-1]])],
                                                                           colors=np.array([0x22C55EFF], dtype=np.uint32), radii=0.008))
+        estimate = py_trees.blackboard.Blackboard.storage.get("/carry/wrench")
+        if estimate is not None:  # what the robot believes the object pulls it with (tared, filtered), 5 mm per N
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            planar = np.array([c * estimate[0] - s * estimate[1], s * estimate[0] + c * estimate[1], 0.0])
+            stream.log("/world/carry/interaction_estimate", rr.Arrows3D(origins=[np.mean(origins, axis=0)], vectors=[planar * 0.005],
+                                                                        colors=np.array([0xA855F7FF], dtype=np.uint32),
+                                                                        labels=["estimate"]))
         role = _blackboard_role()
         if role is not None and role != self._last_role:
-            stream.log("/bt/status/role", rr.StateChange(state=role))
+            stream.log("/bt/status/carry_role", rr.StateChange(state=role))
             self._last_role = role
 
 

@@ -98,3 +98,18 @@ class MovingSetpoint:
         moving = elapsed < self.hold_s
         velocity = self.velocity if moving else np.zeros_like(self.velocity)
         return JointSetpoint(self.position + self.velocity * elapsed, velocity, np.zeros_like(self.position))
+
+
+class WithFeedforward:
+    """A controller plus a constant joint torque (n,) N m: e.g. the load a grasp adds, which the arm's model lacks."""
+
+    def __init__(self, controller, torque: NDArray[np.float64]) -> None:
+        self.controller = controller
+        self.torque = np.asarray(torque, dtype=float).copy()
+
+    @property
+    def _reference(self):
+        return self.controller._reference
+
+    def step(self, state, dt: float) -> NDArray[np.float64]:
+        return self.controller.step(state, dt) + self.torque

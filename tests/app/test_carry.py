@@ -63,7 +63,7 @@ def test_a_short_carry_succeeds_without_drop_and_reports_the_figures(short_carry
 def test_the_carry_recording_holds_wrenches_paths_roles_and_the_tree(short_carry):
     paths = read_entity_paths(short_carry.recording)
     for path in ("/world/carry/wrist_wrench", "/world/carry/partner_force", "/world/paths/robot",
-                 "/world/paths/partner_intended", "/world/paths/partner_actual", "/bt/status/role", "/bt/graph",
+                 "/world/paths/partner_intended", "/world/paths/partner_actual", "/bt/status/carry_role", "/bt/graph",
                  "/world/objects/carried", "/log/carry/role"):
         assert path in paths, path
     assert any(p.startswith("/metrics/carry/") for p in paths)
@@ -99,3 +99,29 @@ def test_bad_carry_worlds_exit_2_with_one_line(tmp_path, capsys, edit, message):
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
+
+
+def test_partner_path_walks_its_segments_with_bounded_acceleration():
+    import numpy as np
+
+    from app.sim.mobile import PATH_DT_S, PartnerPath
+    from app.world import Partner, PathSegment
+
+    partner = Partner(start_s=1.0, accel_m_s2=0.8, path=(
+        PathSegment(kind="straight", distance_m=2.0, speed_m_s=0.8),
+        PathSegment(kind="stop", duration_s=1.0),
+        PathSegment(kind="turn", angle_deg=90.0, radius_m=1.0, speed_m_s=0.5),
+    ))
+    path = PartnerPath(partner, np.array([1.5, 0.0]), 0.0)
+    speeds = np.hypot(*path.velocities.T)
+    assert np.all(speeds[path.times < 1.0] == 0)  # stands until start_s
+    assert speeds.max() == pytest.approx(0.8, abs=1e-6)
+    assert np.all(np.abs(np.diff(speeds)) <= 0.8 * PATH_DT_S + 1e-9)
+    # The stop: standing still for its duration, 2 m ahead of the start.
+    standing = (speeds == 0) & (path.times > 1.05) & (path.times < path.duration_s - 0.1)
+    assert standing.sum() * PATH_DT_S == pytest.approx(1.0, abs=0.05)
+    assert path.points[standing][0] == pytest.approx([3.5, 0.0], abs=0.01)
+    # The turn: a quarter circle to the left of radius 1 m.
+    assert path.points[-1] == pytest.approx([4.5, 1.0], abs=0.02)
+    position, velocity = path.sample(path.duration_s + 5.0)
+    assert position == pytest.approx(path.points[-1]) and np.all(velocity == 0)

@@ -30,6 +30,9 @@ KINEMATICS = UrdfKinematics(MOBILE_URDF)
 class FakeDynamics:
     n_joints = 7
 
+    def inverse_dynamics(self, q, qd, qdd):
+        return np.zeros(7)
+
 
 class FakeBase:
     """Integrates the commanded velocity (base frame) into an odometry pose."""
