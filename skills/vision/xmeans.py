@@ -139,12 +139,19 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
         return Clusters(np.zeros((0, x.shape[1])), np.zeros(0, np.intp))
     centres = x.mean(axis=0, keepdims=True)
     labels = np.zeros(len(x), np.intp)
+    unsplittable: set[bytes] = set()  # memberships whose split test failed (the test is deterministic)
     while len(centres) < params.max_clusters:
         new_centres = []
         split_any = False
         for j in range(len(centres)):
-            members = x[labels == j]
-            if len(new_centres) + (len(centres) - j) + 1 > params.max_clusters or len(members) < 2 * min_cluster:
+            in_j = labels == j
+            members = x[in_j]
+            key = np.flatnonzero(in_j).tobytes()
+            if (
+                len(new_centres) + (len(centres) - j) + 1 > params.max_clusters
+                or len(members) < 2 * min_cluster
+                or key in unsplittable
+            ):
                 new_centres.append(centres[j])
                 continue
             children, child_labels = kmeans(members, _split_start(members), params.kmeans_iterations)
@@ -155,6 +162,7 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
                 split_any = True
             else:
                 new_centres.append(centres[j])
+                unsplittable.add(key)
         if not split_any:
             break
         centres, labels = kmeans(x, np.array(new_centres[: params.max_clusters]), params.kmeans_iterations)
