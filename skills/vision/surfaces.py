@@ -663,6 +663,8 @@ def find_hypotheses(
     found: list[Hypothesis] = []
     axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
     searched: list[AxisCandidate | None] = []  # per axis, its best cylinder once searched
+    masks: dict[int, NDArray[np.bool_]] = {}
+    support_all = np.zeros((len(p), 0), bool)
     while len(remaining) >= params.min_points:
         if params.max_hypotheses and len(found) >= params.max_hypotheses:
             break
@@ -675,38 +677,33 @@ def find_hypotheses(
         cyl, cyl_inliers = None, np.zeros(len(pool), bool)
         if params.cylinders:
             t0 = time.perf_counter()
-            pool_normals = normals[remaining]
             if axes is None or not cylinder.reuse:
-                axes, _ = _axis_candidates(pool_normals, cylinder, rng)
+                axes, _ = _axis_candidates(normals[remaining], cylinder, rng)
                 searched = [None] * len(axes)
-            sin_tol = np.sin(np.radians(cylinder.axis_tolerance_deg))
-            support = np.abs(pool_normals @ axes.T) <= sin_tol  # (n, a)
+                support_all = np.abs(normals @ axes.T) <= np.sin(np.radians(cylinder.axis_tolerance_deg))  # (N, a)
+                masks: dict[int, NDArray[np.bool_]] = {}  # searched axis -> its cylinder's inliers among all points
             # Branch and bound over the axes: an axis' support bounds its cylinders' inliers, and a
-            # cylinder found earlier only loses inliers as points are removed.
+            # cylinder found earlier only loses inliers as points are removed (its inliers in the pool
+            # are its inliers among all points, restricted to the pool).
+            support = support_all[remaining]
             bound = support.sum(axis=0)
-            known: dict[int, NDArray[np.bool_]] = {}
-            done = [k for k, c in enumerate(searched) if c is not None and c.cylinder is not None]
-            bound[[k for k, c in enumerate(searched) if c is not None and c.cylinder is None]] = 0
-            if done:
-                together = _many_cylinder_inliers([searched[k].cylinder for k in done], pool, camera, cylinder)
-                together &= support[:, done]
-                for column, k in enumerate(done):
-                    known[k] = together[:, column]
-                bound[done] = together.sum(axis=0)
-            best_k, best_count = -1, max(plane_count, params.min_points - 1)
-            if known:
-                best_known = max(known, key=lambda k: int(known[k].sum()))
-                best_count = max(best_count, int(known[best_known].sum()))
+            for k, candidate in enumerate(searched):
+                if candidate is not None:
+                    bound[k] = int(masks[k][remaining].sum()) if k in masks else 0
+            best_count = max(plane_count, params.min_points - 1, int(max((bound[k] for k in masks), default=0)))
             # every axis not yet searched whose support could beat the best, searched at once
             todo = [k for k in range(len(axes)) if searched[k] is None and bound[k] > best_count]
             for k, candidate in zip(todo, _search_axes(axes[todo], pool, camera, cylinder, rng, support[:, todo])):
                 searched[k] = candidate
+                masks.pop(k, None)
                 if candidate.cylinder is not None:
-                    known[k] = _many_cylinder_inliers([candidate.cylinder], pool, camera, cylinder)[:, 0] & support[:, k]
-            best_count = max(plane_count, params.min_points - 1)
-            for k, inliers in known.items():
-                if int(inliers.sum()) > best_count:
-                    best_k, best_count, cyl, cyl_inliers = int(k), int(inliers.sum()), searched[k].cylinder, inliers
+                    masks[k] = _many_cylinder_inliers([candidate.cylinder], p, camera, cylinder)[:, 0] & support_all[:, k]
+            best_k, best_count = -1, max(plane_count, params.min_points - 1)
+            for k, mask in masks.items():
+                inliers = mask[remaining]
+                count = int(inliers.sum())
+                if count > best_count:
+                    best_k, best_count, cyl, cyl_inliers = int(k), count, searched[k].cylinder, inliers
             timings.cylinders_s += time.perf_counter() - t0
         if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
             members = remaining[cyl_inliers]
@@ -715,6 +712,7 @@ def find_hypotheses(
                 found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
             remaining = remaining[~cyl_inliers]
             searched[best_k] = None  # the same axis may hold another cylinder: search it again when it can win
+            masks.pop(best_k, None)
             continue
         if best_plane is None or plane_count < params.min_points:
             break
