@@ -364,6 +364,7 @@ def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.column_stack((e1, _cross(axis, e1)))
 
 
+_DENSE_LINKS = 64  # below this many points, link components by label propagation (faster than a k-d tree)
 _FAR = 1.0e3  # m: where padding points and circles are put so that they never meet
 
 
@@ -775,10 +776,22 @@ def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: Hypo
         return []
     if params.link_m <= 0:
         return [indices]
-    pairs = cKDTree(points[indices]).query_pairs(params.link_m, output_type="ndarray")
+    x = points[indices]
     n = len(indices)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
+    if n <= _DENSE_LINKS:  # small: label propagation on the dense neighbour matrix beats building a tree
+        near = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1) <= params.link_m**2
+        component = np.arange(n)
+        while True:
+            lowest = np.where(near, component[None, :], n).min(axis=1)
+            lowest = lowest[lowest]  # pointer jumping
+            if np.array_equal(lowest, component):
+                break
+            component = lowest
+        component = np.unique(component, return_inverse=True)[1]
+    else:
+        pairs = cKDTree(x).query_pairs(params.link_m, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, component = connected_components(graph, directed=False)
     sizes = np.bincount(component)
     return [indices[component == c] for c in np.argsort(-sizes, kind="stable") if sizes[c] >= params.min_points]
 
