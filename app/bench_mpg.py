@@ -241,7 +241,7 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         return chain.position(q)
 
     rows: list[dict[str, Any]] = []
-    goal_errors_default: NDArray[np.float64] | None = None
+    goal_errors_by_n: dict[int, NDArray[np.float64]] = {}
     default_n = study.params.dmp.n_kernels
     for n in study.kernel_counts:
         say(f"N = {n} kernels")
@@ -254,8 +254,7 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         outputs, _ = model.gp.predict(test)
         goals = outputs[:, n * 7 : n * 7 + 7]
         goal_errors = np.linalg.norm(chain.position(goals) - test, axis=1)
-        if n == default_n or goal_errors_default is None:
-            goal_errors_default = goal_errors if n == default_n or goal_errors_default is None else goal_errors_default
+        goal_errors_by_n[int(n)] = goal_errors
         # encoding error alone: the training DMPs against their own ideal reaches
         enc = [_trajectory_errors(d.rollout(dt, (len(q) - 1) * dt)[1], q, xyz, chain, stride)
                for d, q, xyz in zip(dmps, train_q, train_xyz)]
@@ -296,12 +295,12 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
             "rtg_query_us": rtg_us,
             "gp_length_scales_m": [float(v) for v in model.gp.hyper.length_scales],
         })
-    assert goal_errors_default is not None
     say("speed: MPG against scikit-learn on 144 examples")
     speed = _speed_comparison(study, reaches, centre)
     say("DMP against movement_primitives")
     peer = _peer_comparison(study.peer_samples, study.rate_hz, default_n, study.seed, study.params)
-    default_row = next((r for r in rows if r["n"] == default_n), rows[-1])
+    default_row = next((r for r in rows if r["n"] == default_n), rows[-1])  # the headline figures use params.dmp's N
+    goal_errors_default = goal_errors_by_n[default_row["n"]]
     figures: dict[str, Any] = {
         "n_train": int(len(train)),
         "n_test": int(len(test)),
