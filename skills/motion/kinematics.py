@@ -11,6 +11,7 @@ what the inverse kinematics of :mod:`skills.motion.ik` and the benchmarks need.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -193,6 +194,7 @@ class SerialChain:
         self._k = np.array([_skew(a) for a in axes])  # (n, 3, 3)
         self._k2 = np.einsum("nij,njk->nik", self._k, self._k)
         self._post = pending @ offset  # (4, 4) last revolute frame -> tool point
+        self._eye3 = np.eye(3)
 
     @property
     def n_joints(self) -> int:
@@ -222,11 +224,29 @@ class SerialChain:
             pose[:, :3, :3] = pose[:, :3, :3] @ rotation
         return origins, axes, pose @ self._post
 
+    def _single(self, q: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]], NDArray[np.float64]]:
+        """:meth:`_frames` for one joint vector with 3x3 algebra (the control loop's path: ~4x fewer numpy calls)."""
+        rotation = np.eye(3)
+        position = np.zeros(3)
+        origins, axes = [], []
+        for k, angle in enumerate(q):
+            pre = self._pre[k]
+            position = position + rotation @ pre[:3, 3]
+            rotation = rotation @ pre[:3, :3]
+            origins.append(position)
+            axes.append(rotation @ self._axes[k])
+            rotation = rotation @ (self._eye3 + math.sin(angle) * self._k[k] + (1.0 - math.cos(angle)) * self._k2[k])
+        pose = np.eye(4)
+        pose[:3, :3] = rotation @ self._post[:3, :3]
+        pose[:3, 3] = position + rotation @ self._post[:3, 3]
+        return origins, axes, pose
+
     def forward(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Tool-point pose(s): (4, 4) for q of shape (n,), (B, 4, 4) for (B, n)."""
         array, single = self._check(q)
-        pose = self._frames(array)[2]
-        return pose[0] if single else pose
+        if single:
+            return self._single(array[0])[2]
+        return self._frames(array)[2]
 
     def position(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Tool-point position(s) in the base frame: (3,) or (B, 3), m."""
@@ -244,6 +264,11 @@ class SerialChain:
             Rows 0-2 linear velocity (m/s per rad/s), rows 3-5 angular velocity.
         """
         array, single = self._check(q)
+        if single:
+            origins1, axes1, pose1 = self._single(array[0])
+            z = np.array(axes1)
+            lever1 = pose1[:3, 3] - np.array(origins1)
+            return pose1, np.vstack([np.cross(z, lever1).T, z.T])
         origins, axes, pose = self._frames(array)
         lever = pose[:, None, :3, 3] - origins  # (B, n, 3)
         jac = np.concatenate([np.cross(axes, lever), axes], axis=2).transpose(0, 2, 1)

@@ -41,6 +41,11 @@ def test_chain_jacobian_matches_finite_differences():
     eps = 1e-6
     numeric = np.column_stack([(chain.position(q + eps * e) - chain.position(q - eps * e)) / (2 * eps) for e in np.eye(7)])
     assert np.abs(numeric - jac[:3]).max() < 1e-8
+    batch = np.random.default_rng(0).uniform(-2, 2, (4, 7))
+    poses, jacobians = chain.jacobian(batch)
+    for k in range(4):  # the single-vector path equals the batched one
+        pose, jacobian = chain.jacobian(batch[k])
+        assert np.abs(pose - poses[k]).max() < 1e-14 and np.abs(jacobian - jacobians[k]).max() < 1e-14
     with pytest.raises(ValueError, match=r"q: expected shape \(7,\)"):
         chain.position(np.zeros(6))
 
