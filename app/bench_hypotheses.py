@@ -259,12 +259,14 @@ def _peer_plane():
 
 
 def paper_params(params: Params) -> Params:
-    """``params`` with every addition beyond the paper switched off (spherical X-means, no plane refit,
-    no cylinder reuse, no link split, X-means halves of at least ``min_points``)."""
+    """``params`` with every addition beyond the paper switched off: spherical X-means with halves of at
+    least ``min_points``, no plane refit, a fresh cylinder search every round on all candidate points,
+    no link split. (Circles are still drawn only among points that can share a small circle, and
+    scored in batches with the adaptive stop: the same search, fewer wasted samples.)"""
     return params.model_copy(
         update={
             "plane_ransac": params.plane_ransac.model_copy(update={"refine": False}),
-            "cylinder_ransac": params.cylinder_ransac.model_copy(update={"reuse": False}),
+            "cylinder_ransac": params.cylinder_ransac.model_copy(update={"reuse": False, "circle_sample_points": 0}),
             "xmeans": params.xmeans.model_copy(
                 update={"covariance": "spherical", "min_cluster_points": params.hypotheses.min_points}
             ),
