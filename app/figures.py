@@ -14,6 +14,7 @@ from py_trees.common import Access
 
 from app.world import World
 from behaviours import gaze
+from app.explore_figures import explore_figures  # noqa: E402 (also installs the exploration's telemetry calls)
 from skills.transforms import invert_transform, transform_points
 
 
@@ -81,4 +82,6 @@ def task_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
     """The figures of the world's task."""
     from app.bench_carry import carry_figures, guide_figures
 
-    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures}[world.task.name](world, truth)
+    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures, "explore": explore_figures}[world.task.name](
+        world, truth
+    )

@@ -1,0 +1,117 @@
+"""Figures of an ``explore`` run for its summary: the pushes, the arms, the features, the histograms, the recoveries.
+
+``object`` names the true object nearest the learned object's final position (ground truth enters
+only here, never a decision).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Access
+
+from behaviours import explore
+
+
+def _value(key: str) -> Any:
+    client = py_trees.blackboard.Client(name="explore figures")
+    client.register_key(key, access=Access.READ)
+    return client.get(key) if client.exists(key) else None
+
+
+def _rounded(values: Any) -> list[float] | None:
+    return None if values is None else [round(float(v), 5) for v in np.asarray(values).ravel()]
+
+
+def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
+    model = _value(explore.MODEL)
+    history = _value(explore.HISTORY) or []
+    recoveries = _value(explore.RECOVERIES) or []
+    figures: dict[str, Any] = {
+        "object": None,
+        "object_position_m": None,
+        "pushes": int(model.pushes) if model is not None else 0,
+        "push_attempts": len(history),
+        "arms": [r.arm for r in history],
+        "arm_reasons": [r.reason for r in history],
+        "moved": [bool(r.moved) for r in history],
+        "object_xy_before_push_m": [[round(v, 4) for v in r.object_xy] for r in history],
+        "motion_cm": [round(100 * r.motion_m, 2) for r in history],
+        "rotation_deg": [round(r.rotation_deg, 2) for r in history],
+        "confirmed_features": [int(r.confirmed) for r in history],
+        "candidates": [int(r.candidates) for r in history],
+        "excluded": [int(r.excluded) for r in history],
+        "histograms": [
+            None if r.snapshot is None else {
+                "accumulated_descriptors": int(len(r.snapshot.accumulated_descriptors)),
+                "visible_descriptors": int(len(r.snapshot.visible_descriptors)),
+                "accumulated_words": None if r.snapshot.accumulated is None else int(np.count_nonzero(r.snapshot.accumulated)),
+                "visible_words": None if r.snapshot.visible is None else int(np.count_nonzero(r.snapshot.visible)),
+                "color_bins": None if r.snapshot.color is None else int(np.count_nonzero(r.snapshot.color)),
+            }
+            for r in history
+        ],
+        "recoveries": list(recoveries),
+    }
+    if model is not None and model.features:
+        position = explore.object_position(model)
+        figures["object_position_m"] = _rounded(position)
+        poses = {name: pose.matrix for name, pose in truth.object_poses().items()}
+        if poses:
+            nearest = min(poses, key=lambda n: float(np.linalg.norm(poses[n][:2, 3] - position[:2])))
+            figures["object"] = nearest
+            figures["object_error_mm"] = round(1e3 * float(np.linalg.norm(poses[nearest][:2, 3] - position[:2])), 1)
+            # share of the confirmed features that lie on that object (within 1.5 cm of its box/cylinder)
+            from app.figures import distance_to_surface
+
+            objects = {o.name: o for o in world.objects}
+            confirmed = np.array([f.position for f in model.confirmed]).reshape(-1, 3)
+            if len(confirmed):
+                on = [distance_to_surface(p[None], poses[nearest], objects[nearest]) < 0.015 for p in confirmed]
+                figures["confirmed_on_object_frac"] = round(float(np.mean(on)), 3)
+    return figures
+
+
+# --- telemetry the exploration logs beyond the Recorder protocol ----------------------------------
+# Behaviours never import rerun: VerifyAndAccumulate and SnapshotHistograms call ``log_arrows`` and
+# ``log_histogram`` when the recorder has them. Until app/telemetry/recorder.py carries these two
+# calls itself, this module (imported by the runner through app.figures) adds them to RerunRecorder.
+
+
+def _log_arrows(self, path: str, origins_base, vectors_base) -> None:
+    """Arrows (n, 3) from ``origins_base`` along ``vectors_base`` at ``/world/<path>`` (the estimated motion)."""
+    import rerun as rr
+
+    from app.telemetry.recorder import sanitize_path
+
+    if self.closed:
+        return
+    origins = np.asarray(origins_base, dtype=float).reshape(-1, 3)
+    vectors = np.asarray(vectors_base, dtype=float).reshape(-1, 3)
+    self.stream.log(f"/world/{sanitize_path(path)}", rr.Arrows3D(origins=origins, vectors=vectors,
+                                                                 colors=np.full(len(origins), 0xFF8C00FF, np.uint32)))
+
+
+def _log_histogram(self, name: str, values) -> None:
+    """A bar chart at ``/histograms/<name>`` (``accumulated``, ``snapshot``, ``color``)."""
+    import rerun as rr
+
+    from app.telemetry.recorder import sanitize_path
+
+    if self.closed:
+        return
+    self.stream.log(f"/histograms/{sanitize_path(name)}", rr.BarChart(np.asarray(values, dtype=float)))
+
+
+def install_recorder_extensions() -> None:
+    from app.telemetry.recorder import RerunRecorder
+
+    if not hasattr(RerunRecorder, "log_arrows"):
+        RerunRecorder.log_arrows = _log_arrows
+    if not hasattr(RerunRecorder, "log_histogram"):
+        RerunRecorder.log_histogram = _log_histogram
+
+
+install_recorder_extensions()

@@ -1,0 +1,682 @@
+"""Exploration by bimanual pushing (seed §2.3; second attached paper §IV-V): the task ``explore``.
+
+The tree::
+
+    Explore (sequence)
+    ├ Look at table centre                   GazeAtPoint
+    ├ Find hypotheses                        capture, stereo, on-table points, planes/cylinders; the largest
+    └ Push until learned                     UntilPushes: SUCCESS once the object moved `pushes` times
+      └ One push (sequence)
+        ├ Keep object in view (selector)
+        │ ├ Gaze at object                   GazeAt (the look task's), target = the object's features
+        │ └ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
+        ├ Choose arm                         by the object's side of the target point; reach, table edge
+        ├ Push                               the chosen arm's learned skill (MPG query: object x, y)
+        ├ Capture                            stereo features after the push (arm back home)
+        ├ Verify and accumulate              ObjectModel.update; no motion -> the next hypothesis
+        └ Snapshot histograms                accumulated confirmed, visible confirmed, colour
+
+Sensing and pushing come through two injectable objects, given to ``setup()`` as keyword
+arguments (tests pass scripted stand-ins): ``explore_perception`` (:class:`ExplorePerception`,
+default :class:`StereoExplorePerception` on the robot's cameras) and ``push_skill``
+(:class:`PushSkill`, default :class:`LearnedPush`, the coached MPG of each arm read from
+``PushParams.skill_store``). The bag-of-features vocabulary comes as ``vocabulary`` or is read
+from ``ExploreParams``' store (``<skill_store>/vocabulary/vocabulary.npz``); without one the
+snapshots keep the descriptors and the colour histogram only.
+
+Blackboard keys (absolute): ``/explore/model`` (:class:`ObjectModel`), ``/explore/before`` and
+``/explore/after`` (:class:`Scene`), ``/explore/hypotheses`` (remaining hypotheses of the current
+scene), ``/explore/history`` (list of :class:`PushRecord`), ``/explore/recoveries`` (list of str),
+``/arm/side``, ``/arm/reason``, ``/object/target`` and ``/object/position``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import py_trees
+from numpy.typing import NDArray
+from py_trees.common import Access, Status
+
+from behaviours.gaze import POSITION, TARGET, GazeAt, GazeAtPoint
+from behaviours.perception import observe
+from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot
+from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
+from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, match_features
+from skills.learning.bag_of_features import Vocabulary, color_histogram
+from skills.motion.minimum_jerk import minimum_jerk
+from skills.params import Params, PushParams
+from skills.vision.segmentation import Sighting, TableRegion
+from skills.vision.surfaces import find_hypotheses
+
+MODEL = "/explore/model"
+BEFORE = "/explore/before"
+AFTER = "/explore/after"
+HYPOTHESES = "/explore/hypotheses"
+HISTORY = "/explore/history"
+RECOVERIES = "/explore/recoveries"
+MISSES = "/explore/misses"
+TRIED = "/explore/tried"
+ARM = "/arm/side"
+ARM_REASON = "/arm/reason"
+
+
+# ------------------------------------------------------------------------------------------ data
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One capture as the exploration sees it: on-table stereo features and the left image."""
+
+    features: FeatureSet
+    image: NDArray[np.uint8] | None = None
+    camera_position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The histograms taken after one push (second paper §V-A).
+
+    ``accumulated`` and ``visible`` are word histograms (None without a vocabulary) of all confirmed
+    descriptors so far and of the confirmed features seen now; ``color`` the hue-saturation
+    histogram of the image region the visible confirmed features span.
+    """
+
+    accumulated: NDArray[np.float64] | None
+    visible: NDArray[np.float64] | None
+    color: NDArray[np.float64] | None
+    accumulated_descriptors: NDArray[np.float32]
+    visible_descriptors: NDArray[np.float32]
+
+
+@dataclass
+class PushRecord:
+    """One push of the loop: which arm and why, whether the object moved, the feature counts."""
+
+    arm: str
+    reason: str
+    moved: bool
+    object_xy: tuple[float, float]
+    confirmed: int = 0
+    candidates: int = 0
+    excluded: int = 0
+    motion_m: float = 0.0
+    rotation_deg: float = 0.0
+    hypothesis_changed: bool = False
+    snapshot: Snapshot | None = None
+
+
+# ----------------------------------------------------------------------------------------- ports
+
+
+class ExplorePerception(Protocol):
+    """What the exploration needs to see."""
+
+    def capture(self) -> Scene:
+        """Capture now; on-table features off the hands, in the base frame."""
+        ...
+
+    def hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
+        """Object hypotheses of ``scene``: feature indices, largest first."""
+        ...
+
+
+class PushSkill(Protocol):
+    """What the exploration needs to push."""
+
+    def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
+        """Whether ``side``'s skill was coached for an object there."""
+        ...
+
+    def start(self, side: ArmSide, object_xy: NDArray[np.float64]) -> None:
+        """Start pushing the object at ``object_xy`` with ``side``; the arm comes back to its posture after."""
+        ...
+
+    def done(self) -> bool:
+        """The push and the return are over."""
+        ...
+
+
+class StereoExplorePerception:
+    """:class:`ExplorePerception` on the robot's stereo pair: the look task's observation, then hypotheses."""
+
+    def __init__(self, robot: Robot, recorder: Recorder, table: TableRegion, params: Params) -> None:
+        self.robot, self.recorder, self.table, self.params = robot, recorder, table, params
+        self.rng = np.random.default_rng(params.explore.seed)
+
+    def capture(self) -> Scene:
+        p = self.params
+        observation = observe(self.robot, self.recorder, self.table, p.segmentation, p.stereo)
+        m = observation.matches.subset(observation.candidates)
+        features = FeatureSet(m.points_base, m.uv_left, m.descriptors.astype(np.float32))
+        return Scene(features, observation.frame.left, observation.frame.calibration.cyclops2base[:3, 3].copy())
+
+    def hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
+        if len(scene.features) < self.params.hypotheses.min_points:
+            return []
+        p = self.params
+        found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, p.plane_ransac,
+                                p.cylinder_ransac, p.xmeans, p.hypotheses)
+        return [np.asarray(h.indices, dtype=np.intp) for h in found]
+
+
+class _SampledPath:
+    """A joint reference: a rolled-out DMP (sampled every ``dt``), then a minimum-jerk return to ``home``."""
+
+    def __init__(self, y: NDArray[np.float64], yd: NDArray[np.float64], ydd: NDArray[np.float64], dt: float,
+                 home: NDArray[np.float64], return_s: float) -> None:
+        self.y, self.yd, self.ydd, self.dt = y, yd, ydd, dt
+        self.home, self.return_s = home, return_s
+        self.push_s = (len(y) - 1) * dt
+        self.total_s = self.push_s + return_s
+
+    def sample(self, t: float) -> JointSetpoint:
+        if t <= self.push_s:
+            k = min(int(round(t / self.dt)), len(self.y) - 1)
+            return JointSetpoint(self.y[k], self.yd[k], self.ydd[k])
+        y, yd, ydd = minimum_jerk(self.y[-1], self.home, [t - self.push_s], self.return_s)
+        return JointSetpoint(y[0], yd[0], ydd[0])
+
+
+class LearnedPush:
+    """:class:`PushSkill` from the coached MPG models (``push_left``, ``push_right``), one per arm.
+
+    A push queries the arm's model with the object's (x, y), rolls the generalised DMP out from the
+    arm's current posture and tracks it with computed torque; then the arm returns to that posture.
+    """
+
+    def __init__(self, robot: Robot, models: dict[ArmSide, object], params: Params) -> None:
+        self.robot, self.models, self.params = robot, models, params
+        self._controller: ComputedTorqueController | None = None
+        self._path: _SampledPath | None = None
+
+    @classmethod
+    def from_store(cls, robot: Robot, params: Params) -> "LearnedPush":
+        """Read ``<skill_store>/push_<side>/mpg.npz``; FileNotFoundError naming the coach command otherwise."""
+        from skills.motion.generalize import MPG
+
+        models = {}
+        for side in (ArmSide.LEFT, ArmSide.RIGHT):
+            path = Path(params.push.skill_store) / f"push_{side.value}" / "mpg.npz"
+            if not path.exists():
+                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}`")
+            models[side] = MPG.load(path)
+        return cls(robot, models, params)
+
+    def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
+        model = self.models[side]
+        queries = model.database.queries
+        margin = self.params.push.reach_margin_m
+        xy = np.asarray(object_xy, dtype=float)[:2]
+        return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
+
+    def start(self, side: ArmSide, object_xy: NDArray[np.float64]) -> None:
+        arm = self.robot.arms[side]
+        q0 = arm.joint_state().position.copy()
+        generalized = self.models[side].query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
+        dt = 1.0 / self.params.control.control_hz
+        _, y, yd, ydd = generalized.dmp.rollout(dt)
+        self._path = _SampledPath(y, yd, ydd, dt, q0, self.params.push.return_s)
+        self._controller = ComputedTorqueController(arm.dynamics, self._path, self.params.control)
+        arm.set_controller(self._controller)
+
+    def done(self) -> bool:
+        return self._controller is None or self._controller.elapsed_s >= self._path.total_s + 0.2
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def _client(behaviour: py_trees.behaviour.Behaviour, read: tuple[str, ...] = (), write: tuple[str, ...] = ()):
+    client = behaviour.attach_blackboard_client(behaviour.name)
+    for key in read:
+        client.register_key(key, access=Access.READ)
+    for key in write:
+        client.register_key(key, access=Access.WRITE)
+    return client
+
+
+def _get(client, key: str, default=None):
+    return client.get(key) if client.exists(key) else default
+
+
+def sighting_of(points: NDArray[np.float64], uv: NDArray[np.float64]) -> Sighting:
+    """A :class:`Sighting` the gaze can track, made of the object's feature points."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+    return Sighting(uv, points, np.median(points, axis=0), uv.mean(axis=0), points.mean(axis=0))
+
+
+def model_sighting(model: ObjectModel) -> Sighting:
+    """The object as a sighting: its visible confirmed features (else all of its features)."""
+    members = [f for f in model.confirmed if f.visible] or model.confirmed or model.features
+    return sighting_of(np.array([f.position for f in members]), np.array([f.uv for f in members]))
+
+
+def object_position(model: ObjectModel) -> NDArray[np.float64]:
+    """The object's position (3,): the median of its confirmed features, else of its candidates."""
+    members = model.confirmed or model.features
+    return np.median(np.array([f.position for f in members]), axis=0)
+
+
+def choose_arm(object_xy: NDArray[np.float64], params: PushParams, last: ArmSide | None) -> tuple[ArmSide, str]:
+    """The arm by the object's side of the target point (seed §2.3): right of it the right arm, and vice versa.
+
+    Sideways within ``at_target_m`` of the target the arms alternate (the right arm first).
+    """
+    offset = float(object_xy[1] - params.target_point_m[1])  # +y is the robot's left
+    if abs(offset) <= params.at_target_m:
+        side = ArmSide.RIGHT if last is not ArmSide.RIGHT else ArmSide.LEFT
+        return side, f"object {100 * offset:+.1f} cm sideways of the target point: at it, arms alternate ({side.value})"
+    if offset < 0:
+        return ArmSide.RIGHT, f"object {100 * -offset:.1f} cm right of the target point: right arm"
+    return ArmSide.LEFT, f"object {100 * offset:.1f} cm left of the target point: left arm"
+
+
+def _region_mask(shape: tuple[int, int], uv: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """The convex hull of image points as a mask (h, w)."""
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    if len(uv) >= 3:
+        hull = cv2.convexHull(np.round(uv).astype(np.int32).reshape(-1, 1, 2))
+        cv2.fillConvexPoly(mask, hull, 1)
+    return mask.astype(bool)
+
+
+def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, params: Params) -> Snapshot:
+    """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region."""
+    confirmed = model.confirmed
+    accumulated = np.concatenate([np.stack(f.descriptors) for f in confirmed]) if confirmed else np.zeros((0, 128), np.float32)
+    visible_features = [f for f in confirmed if f.visible]
+    visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
+    color = None
+    if scene.image is not None and visible_features:
+        mask = _region_mask(scene.image.shape[:2], np.array([f.uv for f in visible_features]))
+        color = color_histogram(scene.image, mask, params.bag_of_features)
+    bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
+    bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
+    return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32))
+
+
+def log_model(recorder: Recorder, model: ObjectModel) -> None:
+    """The object's features coloured by state, in the left image and in 3-D."""
+    if not model.features:
+        return
+    labels = tuple(f.state.value for f in model.features)
+    recorder.log_points("object/features", np.array([f.position for f in model.features]), labels)
+    seen = [f for f in model.features if f.visible]
+    if seen:
+        recorder.log_image_features("left", ImageFeatures(np.array([f.uv for f in seen]), tuple(f.state.value for f in seen)))
+
+
+# ------------------------------------------------------------------------------------ behaviours
+
+
+_SHARED: dict[tuple[int, int], tuple] = {}
+
+
+class _Exploring(py_trees.behaviour.Behaviour):
+    """Receives the robot, recorder, perception and push skill in ``setup()``."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name)
+        self.params, self.table = params, table
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+        self.perception: ExplorePerception | None = None
+        self.push_skill: PushSkill | None = None
+        self.push_skill_error = ""
+
+    def setup(self, **kwargs) -> None:
+        try:
+            self.robot = kwargs["robot"]
+            self.recorder = kwargs["recorder"]
+        except KeyError as missing:
+            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+        key = (id(self.robot), id(self.params))
+        if key not in _SHARED:  # one perception and one push skill for all the tree's nodes
+            _SHARED.clear()
+            error, skill = "", None
+            try:
+                skill = LearnedPush.from_store(self.robot, self.params) if "push_skill" not in kwargs else None
+            except FileNotFoundError as missing:
+                error = str(missing)
+            _SHARED[key] = (StereoExplorePerception(self.robot, self.recorder, self.table, self.params), skill, error)
+        perception, skill, self.push_skill_error = _SHARED[key]
+        self.perception = kwargs.get("explore_perception") or perception
+        self.push_skill = kwargs.get("push_skill") or skill
+        self.vocabulary = kwargs.get("vocabulary")
+
+
+class FindHypotheses(_Exploring):
+    """Capture, generate hypotheses, take the largest as the object to learn; FAILURE when there is none."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, write=(MODEL, BEFORE, HYPOTHESES, TARGET, POSITION, HISTORY, RECOVERIES, MISSES, TRIED))
+
+    def initialise(self) -> None:
+        self._tries = 0
+
+    def update(self) -> Status:
+        self._tries += 1
+        scene = self.perception.capture()
+        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.params.explore.min_features]
+        self.bb.set(HISTORY, [])
+        self.bb.set(RECOVERIES, [])
+        self.bb.set(MISSES, 0)
+        self.bb.set(TRIED, [])
+        if not hypotheses:
+            self.feedback_message = (f"no hypothesis of {self.params.explore.min_features}+ features among "
+                                     f"{len(scene.features)} points ({self._tries}/{self.params.look.detect_attempts})")
+            return Status.FAILURE if self._tries >= self.params.look.detect_attempts else Status.RUNNING
+        start_model(self.bb, scene, hypotheses, self.params)
+        self.feedback_message = f"{len(hypotheses)} hypotheses; the largest has {len(hypotheses[0])} features"
+        log_model(self.recorder, self.bb.get(MODEL))
+        return Status.SUCCESS
+
+
+def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], params: Params) -> None:
+    """Make the first of ``hypotheses`` the object being learned; the rest wait for a missed push."""
+    f = scene.features
+    first = hypotheses[0]
+    model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[first], f.uv[first], f.descriptors[first]),
+                                        params.accumulation, params.rigid_motion)
+    bb.set(MODEL, model)
+    bb.set(BEFORE, scene)
+    bb.set(HYPOTHESES, hypotheses[1:])
+    bb.set(TARGET, model_sighting(model))
+    bb.set(POSITION, object_position(model))
+
+
+class Relocate(_Exploring):
+    """Find the object again after the gaze lost it: match its descriptors in a new capture.
+
+    FAILURE with a reason when the re-gaze attempts are used up or too few of its features are seen.
+    """
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, read=(MODEL,), write=(TARGET, RECOVERIES))
+
+    def update(self) -> Status:
+        recoveries = list(_get(self.bb, RECOVERIES, []))
+        if sum(r.startswith("re-gaze") for r in recoveries) >= self.params.explore.regaze_attempts:
+            self.feedback_message = f"object lost from view; {self.params.explore.regaze_attempts} re-gaze attempts used up"
+            return Status.FAILURE
+        recoveries.append("re-gaze: object lost from view")
+        self.bb.set(RECOVERIES, recoveries)
+        model: ObjectModel = self.bb.get(MODEL)
+        scene = self.perception.capture()
+        matched = match_features([np.stack(f.descriptors) for f in model.features], scene.features.descriptors,
+                                 self.params.accumulation)
+        found = matched[matched >= 0]
+        if len(found) < 3:
+            self.feedback_message = f"object lost: {len(found)} of its features seen after the re-gaze"
+            return Status.FAILURE
+        self.bb.set(TARGET, sighting_of(scene.features.points_base[found], scene.features.uv[found]))
+        self.feedback_message = f"relocated by {len(found)} features"
+        return Status.SUCCESS
+
+
+class ChooseArm(_Exploring):
+    """Pick the arm by the object's side of the target point; FAILURE if it is off the table or out of reach."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, read=(MODEL, HISTORY), write=(ARM, ARM_REASON, POSITION, RECOVERIES))
+
+    def update(self) -> Status:
+        model: ObjectModel = self.bb.get(MODEL)
+        position = object_position(model)
+        self.bb.set(POSITION, position)
+        centre, half = np.asarray(self.table.centre_base), np.asarray(self.table.size_xy) / 2
+        margin = self.params.explore.table_margin_m
+        if np.any(np.abs(position[:2] - centre[:2]) > half - margin) or position[2] < centre[2] - margin:
+            self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
+            return Status.FAILURE
+        history = _get(self.bb, HISTORY, [])
+        last = ArmSide(history[-1].arm) if history else None
+        side, reason = choose_arm(position[:2], self.params.push, last)
+        if self.push_skill is not None and not self.push_skill.reachable(side, position[:2]):
+            other = ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT
+            if not self.push_skill.reachable(other, position[:2]):
+                self.feedback_message = f"object out of reach of both arms at ({position[0]:.3f}, {position[1]:.3f}) m"
+                return Status.FAILURE
+            recoveries = list(_get(self.bb, RECOVERIES, []))
+            recoveries.append(f"{side.value} arm cannot reach the object: {other.value} arm instead")
+            self.bb.set(RECOVERIES, recoveries)
+            reason = f"{reason}; out of its reach, so the {other.value} arm"
+            side = other
+        self.bb.set(ARM, side)
+        self.bb.set(ARM_REASON, reason)
+        # the features lie on the surface facing the camera; the skill is queried with the centre behind it
+        sight = position[:2] - self.robot.stereo.calibration().cyclops2base[:2, 3]
+        if np.linalg.norm(sight) > 0:
+            self.bb.set(POSITION, np.concatenate([position[:2] + self.params.push.surface_to_centre_m * sight / np.linalg.norm(sight),
+                                                  position[2:]]))
+        self.recorder.log_text("explore/arm", reason)
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+class Push(_Exploring):
+    """Push with the chosen arm's skill; RUNNING until the push and the return are done."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, read=(ARM, POSITION))
+
+    def initialise(self) -> None:
+        if self.push_skill is not None:
+            self.push_skill.start(self.bb.get(ARM), self.bb.get(POSITION)[:2])
+
+    def update(self) -> Status:
+        if self.push_skill is None:
+            self.feedback_message = self.push_skill_error or "no push skill"
+            return Status.FAILURE
+        if self.push_skill.done():
+            self.feedback_message = f"pushed with the {self.bb.get(ARM).value} arm"
+            return Status.SUCCESS
+        self.feedback_message = "pushing"
+        return Status.RUNNING
+
+
+class Capture(_Exploring):
+    """The stereo features after the push, into ``/explore/after``."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, write=(AFTER,))
+
+    def update(self) -> Status:
+        scene = self.perception.capture()
+        self.bb.set(AFTER, scene)
+        self.feedback_message = f"{len(scene.features)} features"
+        return Status.SUCCESS
+
+
+class VerifyAndAccumulate(_Exploring):
+    """Verify the push by the object's rigid motion and accumulate features (:meth:`ObjectModel.update`).
+
+    Moved: the history gains a record and the object's features become the gaze target. Not moved
+    (a missed push or a hypothesis that is no object): the next hypothesis becomes the object, from
+    the scene's remaining ones or from a new search; FAILURE after ``max_misses`` misses in a row.
+    """
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION),
+                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED))
+        self.rng = np.random.default_rng(params.explore.seed + 1)
+
+    def update(self) -> Status:
+        model: ObjectModel = self.bb.get(MODEL)
+        before: Scene = self.bb.get(BEFORE)
+        after: Scene = self.bb.get(AFTER)
+        outcome: PushOutcome = model.update(before.features, after.features, self.rng)
+        history = list(_get(self.bb, HISTORY, []))
+        position = self.bb.get(POSITION)
+        record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
+                            (float(position[0]), float(position[1])))
+        if outcome.moved:
+            self.bb.set(MISSES, 0)
+            record.confirmed = len(model.confirmed)
+            record.candidates = len(model.of_state(FeatureState.CANDIDATE))
+            record.excluded = len(model.of_state(FeatureState.EXCLUDED))
+            record.motion_m = float(np.linalg.norm(outcome.motion.translation))
+            record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))
+            history.append(record)
+            self.bb.set(HISTORY, history)
+            self.bb.set(BEFORE, after)
+            self.bb.set(TARGET, model_sighting(model))
+            self.bb.set(POSITION, object_position(model))
+            self._log(model, before, outcome)
+            self.feedback_message = (f"moved {100 * record.motion_m:.1f} cm, {record.rotation_deg:.0f} deg: "
+                                     f"{record.confirmed} confirmed, {outcome.candidates_added} new candidates")
+            return Status.SUCCESS
+        misses = int(_get(self.bb, MISSES, 0)) + 1
+        self.bb.set(MISSES, misses)
+        history.append(record)
+        self.bb.set(HISTORY, history)
+        if misses >= self.params.explore.max_misses:
+            self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
+            return Status.FAILURE
+        # the hypotheses of the scene now, but the ones already tried (their centres) and the model's own
+        tried = list(_get(self.bb, TRIED, []))
+        tried.append(object_position(model))
+        self.bb.set(TRIED, tried)
+        hypotheses = [h for h in self.perception.hypotheses(after) if len(h) >= self.params.explore.min_features]
+        hypotheses = [h for h in hypotheses if not _same_object(after.features.points_base[h], model)
+                      and min(float(np.linalg.norm(np.median(after.features.points_base[h], axis=0) - c)) for c in tried) > 0.03]
+        if model.pushes > 0 and len(model.confirmed) >= self.params.explore.min_features:
+            hypotheses = []  # a learned object that missed once is pushed again, not replaced
+        recoveries = list(_get(self.bb, RECOVERIES, []))
+        if hypotheses:
+            start_model(self.bb, after, hypotheses, self.params)
+            record.hypothesis_changed = True
+            recoveries.append(f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
+            self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
+        else:
+            self.bb.set(BEFORE, after)
+            recoveries.append(f"push {len(history)} moved nothing: pushing again")
+            self.feedback_message = "no motion: pushing again"
+        self.bb.set(RECOVERIES, recoveries)
+        self.recorder.log_text("explore/verify", self.feedback_message, "WARN")
+        return Status.SUCCESS
+
+    def _log(self, model: ObjectModel, before: Scene, outcome: PushOutcome) -> None:
+        log_model(self.recorder, model)
+        arrows = getattr(self.recorder, "log_arrows", None)
+        if arrows is not None and outcome.motion is not None:
+            origins = np.array([f.position for f in model.confirmed]) if model.confirmed else np.zeros((0, 3))
+            start = outcome.motion.rotation.T @ (origins - outcome.motion.translation).T if len(origins) else np.zeros((3, 0))
+            arrows("motion", start.T, origins - start.T)
+        self.recorder.log_scalar("explore/confirmed", float(len(model.confirmed)))
+        self.recorder.log_scalar("explore/candidates", float(len(model.of_state(FeatureState.CANDIDATE))))
+
+
+def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: float = 0.03) -> bool:
+    """Whether a hypothesis' centre lies within ``radius_m`` of one of the model's features."""
+    centre = np.median(points, axis=0)
+    positions = np.array([f.position for f in model.features]).reshape(-1, 3)
+    return bool(len(positions)) and float(np.min(np.linalg.norm(positions - centre, axis=1))) < radius_m
+
+
+class SnapshotHistograms(_Exploring):
+    """After a push that moved the object: the accumulated, visible and colour histograms into the history."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = _client(self, read=(MODEL, AFTER, HISTORY), write=(HISTORY,))
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        if self.vocabulary is None:
+            path = Path(self.params.push.skill_store) / "vocabulary" / "vocabulary.npz"
+            if path.exists():
+                with np.load(path, allow_pickle=False) as data:
+                    self.vocabulary = Vocabulary(data["words"].astype(np.float32))
+
+    def update(self) -> Status:
+        history = list(_get(self.bb, HISTORY, []))
+        if not history or not history[-1].moved:
+            self.feedback_message = "nothing moved: no snapshot"
+            return Status.SUCCESS
+        snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.vocabulary, self.params)
+        history[-1].snapshot = snapshot
+        self.bb.set(HISTORY, history)
+        charts = getattr(self.recorder, "log_histogram", None)
+        if charts is not None:
+            for name, values in (("accumulated", snapshot.accumulated), ("snapshot", snapshot.visible), ("color", snapshot.color)):
+                if values is not None:
+                    charts(name, values)
+        self.feedback_message = (f"snapshot {sum(r.snapshot is not None for r in history)}: "
+                                 f"{len(snapshot.accumulated_descriptors)} accumulated, {len(snapshot.visible_descriptors)} visible descriptors")
+        return Status.SUCCESS
+
+
+class UntilPushes(py_trees.decorators.Decorator):
+    """Re-run the child until the object has moved ``pushes`` times: SUCCESS then; the child's FAILURE is FAILURE."""
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, pushes: int) -> None:
+        super().__init__(name=name, child=child)
+        self.pushes = pushes
+        self.bb = _client(self, read=(MODEL,))
+
+    def update(self) -> Status:
+        if self.decorated.status == Status.FAILURE:
+            self.feedback_message = self.decorated.feedback_message
+            return Status.FAILURE
+        if self.decorated.status == Status.SUCCESS:
+            done = self.bb.get(MODEL).pushes if self.bb.exists(MODEL) else 0
+            self.feedback_message = f"{done}/{self.pushes} pushes moved the object"
+            if done >= self.pushes:
+                return Status.SUCCESS
+        return Status.RUNNING
+
+
+def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
+    """The exploration tree (see the module docstring)."""
+    p = params
+    keep_in_view = py_trees.composites.Selector(
+        "Keep object in view",
+        memory=True,
+        children=[
+            GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
+            py_trees.composites.Sequence(
+                "Re-gaze",
+                memory=True,
+                children=[
+                    GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
+                    Relocate("Relocate object", p, table),
+                    GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
+                ],
+            ),
+        ],
+    )
+    one_push = py_trees.composites.Sequence(
+        "One push",
+        memory=True,
+        children=[
+            keep_in_view,
+            ChooseArm("Choose arm", p, table),
+            Push("Push", p, table),
+            Capture("Capture", p, table),
+            VerifyAndAccumulate("Verify and accumulate", p, table),
+            SnapshotHistograms("Snapshot histograms", p, table),
+        ],
+    )
+    return py_trees.composites.Sequence(
+        name,
+        memory=True,
+        children=[
+            GazeAtPoint("Look at table centre", table.centre_base, p.gaze),
+            FindHypotheses("Find hypotheses", p, table),
+            UntilPushes("Push until learned", one_push, p.explore.pushes),
+        ],
+    )
