@@ -36,7 +36,7 @@ import py_trees
 from py_trees.common import Access, ParallelPolicy, Status
 
 from behaviours.ports import ArmSide, Recorder, Robot
-from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z
+from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z, trailer_feedforward
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.whole_body import MovingSetpoint, WithFeedforward, point_jacobian, redundancy_step
 from skills.motion.prediction import PartnerPredictor, Prediction
@@ -87,6 +87,7 @@ class CarrySession:
         self.recorder: Recorder | None = None
         self.tares: dict[ArmSide, np.ndarray] = {}
         self.grip_in_hand: np.ndarray | None = None  # partner's grip in the left hand frame (4,)
+        self.grip_xy = np.zeros(2)  # partner's grip now, odometry frame
         self.home: dict[ArmSide, np.ndarray] = {}
         self.setpoints: dict[ArmSide, MovingSetpoint] = {}
         self.arm_pinv: dict[ArmSide, np.ndarray] = {}
@@ -249,6 +250,7 @@ class SenseInteraction(py_trees.behaviour.Behaviour):
         s.wrench = s.filter(raw, dt)
         force = float(np.hypot(s.wrench[0], s.wrench[1]))
         grip = (hands[0] @ s.grip_in_hand)[:2]
+        s.grip_xy = grip
         # The partner's intent: where its hand would be without the pull (its arm modelled as a spring).
         intent = grip + rotation_z(pose[2]) @ s.wrench[:2] / self.carry.partner_stiffness_n_m
         s.predictor.add(t, intent)
@@ -351,12 +353,19 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
 
 
 class MoveAhead(py_trees.behaviour.Behaviour):
-    """Lead: move at the predicted partner velocity (feedforward); the admittance corrects. Always RUNNING."""
+    """Lead: move so that the partner's grip moves at its predicted velocity (feedforward); the admittance corrects.
 
-    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds) -> None:
+    With ``by_turning`` (``carry.lead_by_turning``) the lateral part of the partner's motion is taken by
+    turning the base, as a trailer follows (:func:`~skills.control.admittance.trailer_feedforward`), so
+    the object stays in line with the walk; otherwise the base side-steps at the predicted velocity and
+    turns at the path's heading rate. Always RUNNING.
+    """
+
+    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds, by_turning: bool = True) -> None:
         super().__init__(name)
         self.session = session
         self.condition = condition
+        self.by_turning = by_turning
 
     def initialise(self) -> None:
         self.session.set_role("leader", self.condition.feedback_message)
@@ -364,9 +373,14 @@ class MoveAhead(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         s = self.session
         prediction = s.prediction
-        yaw = s.robot.base.pose()[2]
-        velocity = rotation_z(-yaw) @ prediction.velocity
-        command = s.drive(np.array([velocity[0], velocity[1], prediction.yaw_rate]), leading=True)
+        pose = s.robot.base.pose()
+        velocity = rotation_z(-pose[2]) @ prediction.velocity
+        if self.by_turning:
+            grip = rotation_z(-pose[2]) @ (s.grip_xy - pose[:2])
+            feedforward = trailer_feedforward(velocity, grip)
+        else:
+            feedforward = np.array([velocity[0], velocity[1], prediction.yaw_rate])
+        command = s.drive(feedforward, leading=True)
         self.feedback_message = f"leading at {np.hypot(command[0], command[1]):.2f} m/s"
         return Status.RUNNING
 
@@ -435,7 +449,7 @@ def create_carry_tree(
     session = CarrySession(admittance, prediction, control, object_reach_m)
     holds = PredictionHolds("Prediction holds?", session, carry, predictive)
     role = py_trees.composites.Selector("Role", memory=False, children=[
-        py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, holds)]),
+        py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, holds, carry.lead_by_turning)]),
         Follow("Follow", session, holds),
     ])
     interaction = py_trees.composites.Sequence("Interaction", memory=False, children=[

@@ -141,3 +141,17 @@ def arm_offset(force_xy: NDArray[np.float64], params: AdmittanceParams) -> NDArr
     elif params.max_arm_offset_m == 0:
         offset[:] = 0.0
     return offset
+
+
+def trailer_feedforward(partner_velocity: NDArray[np.float64], grip: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The base velocity (vx, 0, yaw rate) that moves the partner's grip at ``partner_velocity`` without side-stepping.
+
+    Both in the robot frame; ``grip`` is the partner's grip point relative to the base axis, m. The grip
+    moves at ``(vx - w gy, vy + w gx)``: with ``vy = 0`` the lateral part is taken by turning, as a
+    trailer follows its tractor, so the object stays in line with the partner's walk.
+    """
+    gx, gy = float(grip[0]), float(grip[1])
+    if gx <= 1e-3:
+        return np.array([float(partner_velocity[0]), float(partner_velocity[1]), 0.0])
+    yaw_rate = float(partner_velocity[1]) / gx
+    return np.array([float(partner_velocity[0]) + yaw_rate * gy, 0.0, yaw_rate])

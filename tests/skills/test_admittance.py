@@ -179,3 +179,14 @@ def test_moving_setpoint_extrapolates_briefly_then_holds():
     assert ref.sample(5.05).position == pytest.approx([1.05, -0.05])
     held = ref.sample(6.0)
     assert held.position == pytest.approx([1.1, -0.1]) and np.all(held.velocity == 0)
+
+
+def test_trailer_feedforward_moves_the_grip_at_the_partner_velocity_without_side_stepping():
+    from skills.control.admittance import trailer_feedforward
+
+    grip = np.array([1.5, 0.1])
+    partner = np.array([0.6, 0.3])
+    vx, vy, w = trailer_feedforward(partner, grip)
+    assert vy == 0.0
+    # The grip's velocity on the rigid body: v + w x r.
+    assert np.array([vx - w * grip[1], vy + w * grip[0]]) == pytest.approx(partner)
