@@ -125,3 +125,13 @@ def test_partner_path_walks_its_segments_with_bounded_acceleration():
     assert path.points[-1] == pytest.approx([4.5, 1.0], abs=0.02)
     position, velocity = path.sample(path.duration_s + 5.0)
     assert position == pytest.approx(path.points[-1]) and np.all(velocity == 0)
+
+
+@pytest.mark.sim
+def test_a_yanking_partner_trips_the_safety_stop(tmp_path):
+    doc = tomllib.loads((WORLDS_DIR / "carry_bar_yank.toml").read_text())
+    doc["run"]["max_sim_s"] = 6.0
+    summary = run_world(_write(tmp_path, "yank", doc), tmp_path / "yank.rrd").summary
+    assert summary["status"] == "FAILURE"
+    assert summary["failed_behaviour"] == "Force within limit?" and summary["failure_reason"].startswith("safety stop")
+    assert summary["roles"][-1][2] == "stopped" and summary["dropped"] is False
