@@ -121,7 +121,18 @@ def cmd_coach(args: argparse.Namespace) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+        if args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coach_grasp)
+            from app.coach_grasp import coach_grasps
+
+            world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "reach_static.toml")
+            g = coach_grasps(world, args.store, out=args.out, progress=progress)
+        else:
+            result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+    if args.skill == "grasp":
+        print(f"{g['status']}: {g['n_demonstrations']} grasp demonstrations ("
+              + ", ".join(f"{side} {f['n_demonstrations']}, hand within {f['reach_error_mm_max']:.2f} mm" for side, f in g["sides"].items())
+              + f"); models {', '.join(g['store'].values())}; recording {g['recording']}")
+        return EXIT_OK
     s = result.summary
     print(
         f"{s['status']}: {s['n_demonstrations']} demonstrations of {s['skill']} "
@@ -179,8 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
         "coach", help="coach a skill by kinesthetic guiding in simulation and store its trajectory database",
         description=cmd_coach.__doc__,
     )
-    coach.add_argument("skill", metavar="SKILL", choices=sorted(SKILLS),
-                       help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items())))
+    coach.add_argument("skill", metavar="SKILL", choices=sorted([*SKILLS, "grasp"]),
+                       help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items()))
+                       + "; grasp: the reach task's 144 grasps, 72 from each side of the object (default world: worlds/reach_static.toml)")
     coach.add_argument("--world", metavar="W", default=str(Path("worlds") / "tabletop.toml"),
                        help="world file; [params.coach] sets the target grid and the coach's gains (default: worlds/tabletop.toml)")
     coach.add_argument("--out", metavar="PATH", help="recording path (default: recordings/coach_<skill>.rrd)")

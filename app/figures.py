@@ -14,7 +14,6 @@ from py_trees.common import Access
 
 from app.world import World
 from behaviours import gaze
-from app.explore_figures import explore_figures  # noqa: E402 (also installs the exploration's telemetry calls)
 from skills.transforms import invert_transform, transform_points
 
 
@@ -80,8 +79,10 @@ def look_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
 
 def task_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
     """The figures of the world's task."""
+    if world.task.name == "reach":
+        from app.bench_reach import reach_figures
+
+        return reach_figures(world, truth)
     from app.bench_carry import carry_figures, guide_figures
 
-    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures, "explore": explore_figures}[world.task.name](
-        world, truth
-    )
+    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures}[world.task.name](world, truth)

@@ -116,6 +116,10 @@ def run_world(
             raise ValueError(f"--max-sim-s: expected a positive number of seconds, got {max_sim_s}")
         updates["run"] = world.run.model_copy(update={"max_sim_s": float(max_sim_s)})
     world = world.model_copy(update=updates)
+    if world.task.name == "reach":  # a run that lacks its grasp library coaches it first (then cached)
+        from app.coach_grasp import ensure_grasp_library
+
+        ensure_grasp_library(world_path)
     recording = Path(out) if out is not None else Path("recordings") / f"{world_path.stem}.rrd"
     if recording.suffix != ".rrd":
         recording = recording.with_name(recording.name + ".rrd")

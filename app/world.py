@@ -27,7 +27,7 @@ from pydantic import (
 from skills.params import Params
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
-TASKS = ("look", "carry", "guide", "explore")
+TASKS = ("look", "carry", "guide", "reach")
 #: Tasks that need the robot on its holonomic base (``robots/xperience_mobile.urdf``).
 MOBILE_TASKS = ("carry", "guide")
 
@@ -151,7 +151,7 @@ SceneObject = Annotated[Union[BoxObject, CylinderObject], Field(discriminator="s
 
 
 class Task(_Model):
-    name: Literal["look", "carry", "guide", "explore"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
+    name: Literal["look", "carry", "guide", "reach"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
 
 
 class MobileBase(_Model):
@@ -223,6 +223,42 @@ class Guide(_Model):
     pushes: tuple[GuidePush, ...] = Field(min_length=1, max_length=64, description="`[[guide.pushes]]`, applied in time order.")
 
 
+class PushEvent(_Model):
+    """A person's hand pushing the arm: a sphere that appears beside a robot link and moves along a line.
+
+    At ``start_s`` the sphere is placed at the link's position plus ``offset_m`` (base frame), moves
+    by ``displacement_m`` over ``duration_s`` (minimum-jerk), then withdraws ``retreat_m`` against the
+    push direction over ``retreat_s`` and leaves the scene. It is held on its path by a constraint of
+    at most ``max_force_n`` (the person's strength), so the contact force it meets is measured.
+    """
+
+    kind: Literal["push"] = Field(description="`push` or `move_object`; picks the fields below.")
+    start_s: float = Field(ge=0, le=3600, description="Start of the push, s.")
+    duration_s: float = Field(gt=0, le=60, description="Duration of the pushing motion, s.")
+    link: str = Field("right_palm", min_length=1, description="Robot link the push starts beside (URDF name).")
+    offset_m: Vec3 = Field((0.0, -0.1, 0.0), description="Start of the sphere's centre relative to the link, base frame, m.")
+    displacement_m: Vec3 = Field(description="Motion of the sphere over the push, base frame, m.")
+    radius_m: float = Field(0.035, gt=0.005, le=0.2, description="Radius of the pushing sphere, m.")
+    max_force_n: float = Field(200.0, gt=0, le=2000, description="Strongest force the person's hand exerts on its path, N.")
+    stiffness_n_m: float = Field(5000.0, gt=0, description="Contact stiffness of the person's hand (soft tissue), N/m.")
+    damping_ns_m: float = Field(100.0, ge=0, description="Contact damping of the person's hand, N s/m.")
+    retreat_m: float = Field(0.12, ge=0, le=1, description="Withdrawal against the push direction after the push, m.")
+    retreat_s: float = Field(0.3, gt=0, le=10, description="Duration of the withdrawal, s.")
+
+
+class MoveObjectEvent(_Model):
+    """An object slid over the table by a scripted hand (kinematically), e.g. while the arm reaches for it."""
+
+    kind: Literal["move_object"] = Field(description="`push` or `move_object`; picks the fields below.")
+    object: str = Field(min_length=1, description="Name of the object moved.")
+    start_s: float = Field(ge=0, le=3600, description="Start of the motion, s.")
+    duration_s: float = Field(gt=0, le=60, description="Duration of the motion (minimum-jerk), s.")
+    displacement_m: Vec2 = Field(description="Planar displacement (x, y), m.")
+
+
+Event = Annotated[Union[PushEvent, MoveObjectEvent], Field(discriminator="kind")]
+
+
 class Run(_Model):
     max_sim_s: float = Field(20.0, gt=0, le=3600, description="Simulated-time limit, s.")
     tick_hz: float = Field(30.0, gt=0, le=1000, description="Behaviour-tree tick rate (the seed's camera rate), Hz.")
@@ -243,6 +279,7 @@ class World(_Model):
     carry: CarriedObject | None = None
     partner: Partner | None = None
     guide: Guide | None = None
+    events: tuple[Event, ...] = Field((), max_length=64, description="`[[events]]`: scripted pushes and object motions.")
     params: Params = Params()  # every tunable, see skills/params.py
 
     @model_validator(mode="after")
@@ -263,6 +300,9 @@ class World(_Model):
                     raise ValueError(f"{section}: task carry needs a [{section}] section")
         if self.task.name == "guide" and self.guide is None:
             raise ValueError("guide: task guide needs a [guide] section with [[guide.pushes]]")
+        for index, event in enumerate(self.events):
+            if event.kind == "move_object" and event.object not in names:
+                raise ValueError(f"events[{index}].object: no object named {event.object!r}")
         if self.params.control.control_hz < self.run.tick_hz:
             raise ValueError("params.control.control_hz: must not be below run.tick_hz")
         return self
@@ -273,7 +313,7 @@ def _format_location(location: tuple[Any, ...]) -> str:
     for part in location:
         if isinstance(part, int):
             text += f"[{part}]"
-        elif part in ("box", "cylinder") or str(part).startswith(("function-", "tagged-union")):
+        elif part in ("box", "cylinder", "push", "move_object") or str(part).startswith(("function-", "tagged-union")):
             continue  # discriminator tags and validator wrappers are not fields
         else:
             text += ("." if text else "") + str(part)
@@ -288,6 +328,8 @@ def _format_error(error: dict[str, Any]) -> str:
         return f"{location}: unknown key"
     if kind == "missing":
         return f"{location}: required key is missing"
+    if kind in ("union_tag_invalid", "union_tag_not_found") and location.startswith("events"):
+        return f"{location}.kind: expected 'push' or 'move_object'"
     if kind == "union_tag_invalid":
         tag = error.get("ctx", {}).get("tag", "?")
         return f"{location}.shape: unknown shape {tag!r}, expected 'box' or 'cylinder'"

@@ -13,8 +13,8 @@ from typing import Callable
 import py_trees
 
 from behaviours.carry import create_carry_tree as _carry_tree, create_guide_tree as _guide_tree
-from behaviours.explore import create_explore_subtree
 from behaviours.gaze import create_look_subtree
+from behaviours.reach import create_reach_tree as _reach_tree
 from skills.params import Params
 from skills.vision.segmentation import TableRegion
 
@@ -60,16 +60,16 @@ def create_guide_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     return _guide_tree(p.whole_body, p.carry, p.control)
 
 
-def create_explore_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
-    """Task ``explore``: learn the largest object hypothesis by pushing it with one arm or the other, verifying and accumulating."""
-    return create_explore_subtree("Explore", context.params, context.table)
+def create_reach_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``reach``: reach and grasp an object with the side's coached primitive, compliant and regenerating when pushed."""
+    return _reach_tree(context.params, context.table)
 
 
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {
     "look": create_look_tree,
     "carry": create_carry_tree,
     "guide": create_guide_tree,
-    "explore": create_explore_tree,
+    "reach": create_reach_tree,
 }
 
 

@@ -459,23 +459,18 @@ class PushParams(_Params):
         (0.0, 0.08, 0.16), min_length=1, description="Coached object distances sideways from the target, on the arm's side, m."
     )
     hand_height_m: float = Field(0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m.")
-    approach_m: float = Field(0.13, gt=0, description="The push starts this far behind the object's centre, m.")
+    approach_m: float = Field(0.1, gt=0, description="The push starts this far behind the object's centre, m.")
     lift_m: float = Field(0.1, ge=0, description="The hand comes in this much higher than the push, then descends, m.")
     beyond_target_m: float = Field(
-        -0.075, description="The hand stops this far past the target point along the push (but not short of the object's "
-        "centre); the object, about 11 cm ahead of the palm's centre at the end, ends some 4 cm beyond the target point, m."
+        0.0, description="The hand stops this far past the target point along the push; the object, ahead of it, ends beyond, m."
     )
     approach_s: float = Field(1.5, gt=0, description="Time from the start posture to above the pre-push point, s.")
     descend_s: float = Field(0.8, gt=0, description="Time to descend to the pre-push posture, s.")
-    push_s: float = Field(2.0, gt=0, description="Time of the push itself, s.")
+    push_s: float = Field(1.6, gt=0, description="Time of the push itself, s.")
     hold_s: float = Field(0.3, ge=0, description="The coach holds the hand at the end of the push, s.")
     return_s: float = Field(1.5, gt=0, description="Time the arm takes back to its start posture after a push, s.")
     reach_margin_m: float = Field(
         0.04, ge=0, description="Objects farther than this outside the coached grid are out of reach of the skill, m."
-    )
-    surface_to_centre_m: float = Field(
-        0.03, ge=0, description="The object's stereo features lie on its camera-facing surface: its centre, the skill's query, "
-        "is taken this far behind them along the horizontal line of sight, m (ours)."
     )
     skill_store: str = Field(
         "recordings/experience", description="Experience store the coached push skills (push_left, push_right) are read from."
@@ -553,9 +548,6 @@ class CarryParams(_Params):
         350.0, gt=0,
         description="The robot's model of the partner's arm: its hand lags its intent by force / stiffness, so the "
         "intended position is the object's far end plus the pull over this, N/m (ours; the simulated partner's is 400).",
-    )
-    lead_by_turning: bool = Field(
-        True, description="Leading, take the partner's sideways motion by turning (as a trailer), not by side-stepping."
     )
     rest_s: float = Field(3.0, gt=0, description="Standing still this long after carrying ends the task, s.")
     rest_speed_m_s: float = Field(0.03, gt=0, description="Below this base speed the robot stands, m/s.")
@@ -643,6 +635,7 @@ class ReachParams(_Params):
         30.0, gt=0, description="External torque on any joint beyond which the arm stops, compliant, and the task fails, N m (ours)."
     )
     goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
+    track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reached_joint_rad: float = Field(0.01, gt=0, description="Largest joint error from the generalised goal that counts as reached, rad.")
     reached_speed_rad_s: float = Field(0.03, gt=0, description="Largest joint speed that counts as reached, rad/s.")
@@ -665,7 +658,7 @@ class GraspCoachParams(_Params):
 
     The paper coached 144 (72 per side) on the KUKA LWR. The object grid spans ``extent_m`` around
     ``centre_m`` with ``nx`` x ``ny`` positions (72 by default: 9 x 8). Each path is a minimum-jerk
-    line from the home hand to the grasp point (the palm ``palm_above_top_m`` over the object's top)
+    line from the home hand to the grasp point (the palm ``palm_above_top_m`` over the top of the world's first object, which is moved over the grid)
     plus a bulge ``64 s^3 (1-s)^3 (0, +-lateral, up)`` so the hand comes in from above and from the
     chosen side.
     """
@@ -674,7 +667,6 @@ class GraspCoachParams(_Params):
     extent_m: tuple[float, float] = Field((0.16, 0.14), description="Extent of the object grid along x and y, m.")
     nx: int = Field(9, ge=1, description="Object positions along x.")
     ny: int = Field(8, ge=1, description="Object positions along y.")
-    object_size_m: tuple[float, float, float] = Field((0.04, 0.04, 0.1), description="Size of the coaching object (a box), m.")
     palm_above_top_m: float = Field(0.012, ge=0, description="Palm face above the object's top at the grasp, m.")
     left_lateral_m: float = Field(0.15, ge=0, description="Peak sideways bulge of a left-side approach (towards +y), m.")
     right_lateral_m: float = Field(0.0, ge=0, description="Peak sideways bulge of a right-side approach (towards -y), m.")

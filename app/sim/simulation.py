@@ -87,6 +87,10 @@ class Simulation:
         for side, arm in arms.items():
             arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home_posture(world, side)), world.params.control))
         self._target_s = 0.0
+        from app.sim.perturbation import build_events  # scripted [[events]]: run before every physics step
+
+        self.events = build_events(self, world.events)
+        self.evaluation.events = self.events
 
     def _rng(self, stream: int) -> np.random.Generator:
         return np.random.default_rng(np.random.SeedSequence([self.seed, stream]))
@@ -111,6 +115,8 @@ class Simulation:
     def step(self) -> None:
         """One physics step of ``1/control_hz`` s, each arm's controller run before it."""
         self._state.invalidate()
+        for event in self.events:
+            event(self.time_s)
         for arm in self.robot.arms.values():
             arm.apply_controller(self.dt)
         pb.stepSimulation(physicsClientId=self.client)
@@ -128,6 +134,11 @@ class Simulation:
         return steps
 
     # --- for the recorder -----------------------------------------------------------------------
+    def log_telemetry(self, recorder) -> None:
+        """The scripted events' own telemetry (the pushing hand, its contact force), once per tick."""
+        for event in self.events:
+            event.log_telemetry(recorder)
+
     def joint_positions(self) -> dict[str, float]:
         """Position of every movable joint by URDF joint name (rad or m)."""
         return self._state.positions_by_name()

@@ -1,0 +1,514 @@
+"""Reaching and grasping under perturbation (Forte et al. §3.3 on the KUKA LWR; the moving object of §3.2).
+
+Tree (``create_reach_tree``)::
+
+    Reach                                 Sequence (memory)
+    ├── Look                              the look subtree: find, fixate and locate the object
+    ├── Load grasp library                the left and right MPG models from the experience store
+    ├── Grasp (retry once)                RetryGrasp: a failed hold is retried, a safety stop never
+    │   └── Attempt                       Sequence (memory)
+    │       ├── Prepare                   open the gripper; back home first on a retry
+    │       ├── Reach with torque monitor Parallel: succeeds with Reach, fails with any child
+    │       │   ├── Torque monitor        external torque and stiffness mode; FAILURE on the hard limit
+    │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal
+    │       │   └── Reach                 ReachController in the control loop; SUCCESS at the goal
+    │       ├── Close gripper
+    │       ├── Lift
+    │       └── Check hold                wrist load (the object's weight) and hand height
+    └── Return home
+
+The long motion runs in the control loop (:class:`skills.control.reach_controller.ReachController`):
+the observer, the stiffness switch, the DMP and the computed torque at 1 kHz, and while compliant an
+MPG regeneration from the current state every ``regen_period_s``. Behaviours start it in
+``initialise()`` and poll it in ``update()``.
+
+Blackboard keys (absolute): ``/reach/library`` (side -> :class:`GraspPrimitive`), ``/reach/home``
+(joint positions), ``/reach/controller`` (the running controller), ``/reach/object_position``
+(tracked estimate, base frame), ``/reach/record`` (:class:`ReachRecord`: what the figures read).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import py_trees
+from numpy.typing import NDArray
+from py_trees.common import Access, ParallelPolicy, Status
+
+from behaviours.gaze import POSITION, TARGET, create_look_subtree
+from behaviours.perception import observe, reacquire
+from behaviours.ports import ArmSide, Recorder, Robot
+from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
+from skills.control.stiffness import StiffnessMode
+from skills.motion.generalize import MPG, load_npz
+from skills.params import Params, ReachParams
+from skills.vision.segmentation import TableRegion
+
+LIBRARY = "/reach/library"
+HOME = "/reach/home"
+CONTROLLER = "/reach/controller"
+OBJECT = "/reach/object_position"
+RECORD = "/reach/record"
+SIDES = ("left", "right")
+
+
+@dataclass
+class GraspPrimitive:
+    """One side's grasp library: the joint-space MPG, the hand-path MPG and the demonstrations' hand paths."""
+
+    side: str
+    model: MPG
+    hand_model: MPG | None = None
+    queries: NDArray[np.float64] | None = None
+    paths: list[NDArray[np.float64]] = field(default_factory=list)
+
+    def nearby_paths(self, query: NDArray[np.float64], k: int = 5) -> list[NDArray[np.float64]]:
+        if self.queries is None or not self.paths:
+            return []
+        order = np.argsort(np.linalg.norm(self.queries - query, axis=1))[:k]
+        return [self.paths[i] for i in order]
+
+
+@dataclass
+class ReachRecord:
+    """What the reach did, for the summary figures (the controllers' logs of every attempt, the grasp)."""
+
+    logs: list[Any] = field(default_factory=list)
+    attempts: int = 0
+    grasped: bool = False
+    grasp_hand_position: NDArray[np.float64] | None = None
+    failure: str | None = None
+    hold_load_n: float | None = None
+    hold_rise_m: float | None = None
+    requeries: int = 0
+
+
+def load_library(store_dir: str | Path, skill: str) -> dict[str, GraspPrimitive]:
+    """Read ``<store>/<skill>_{left,right}/`` (written by ``xperience coach grasp``); FileNotFoundError naming what is missing."""
+    library = {}
+    for side in SIDES:
+        folder = Path(store_dir) / f"{skill}_{side}"
+        model_path = folder / "mpg.npz"
+        if not model_path.exists():
+            raise FileNotFoundError(f"no grasp library {model_path} (run: xperience coach grasp)")
+        primitive = GraspPrimitive(side, MPG.load(model_path))
+        if (folder / "hand_mpg.npz").exists():
+            primitive.hand_model = MPG.load(folder / "hand_mpg.npz")
+        if (folder / "hand_paths.npz").exists():
+            _, arrays = load_npz(folder / "hand_paths.npz", "hand_paths")
+            bounds = np.concatenate([[0], np.cumsum(arrays["lengths"])])
+            primitive.queries = arrays["queries"]
+            primitive.paths = [arrays["points"][a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        library[side] = primitive
+    return library
+
+
+class _ArmBehaviour(py_trees.behaviour.Behaviour):
+    """A behaviour on the reaching arm; ports arrive in ``setup()``."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name)
+        self.reach = reach
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+        self.blackboard = self.attach_blackboard_client(name)
+
+    def setup(self, **kwargs) -> None:
+        try:
+            self.robot = kwargs["robot"]
+            self.recorder = kwargs["recorder"]
+        except KeyError as missing:
+            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+
+    @property
+    def arm(self):
+        return self.robot.arms[ArmSide(self.reach.arm)]
+
+    def now(self) -> float:
+        return self.robot.clock.now_s()
+
+
+class LoadGraspLibrary(_ArmBehaviour):
+    """The grasp library into ``/reach/library``, the arm's current posture into ``/reach/home``; FAILURE if not coached."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        for key in (LIBRARY, HOME, RECORD):
+            self.blackboard.register_key(key, access=Access.WRITE)
+
+    def update(self) -> Status:
+        try:
+            library = load_library(self.reach.store_dir, self.reach.skill)
+        except (FileNotFoundError, ValueError) as error:
+            self.feedback_message = str(error)
+            return Status.FAILURE
+        self.blackboard.set(LIBRARY, library)
+        self.blackboard.set(HOME, self.arm.joint_state().position.copy())
+        self.blackboard.set(RECORD, ReachRecord())
+        self.feedback_message = ", ".join(f"{s}: {p.model.database.size} demonstrations" for s, p in library.items())
+        return Status.SUCCESS
+
+
+class Prepare(_ArmBehaviour):
+    """Open the gripper; on a retry first go back home (``release_s``) so the new reach starts where the library's did."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        self.blackboard.register_key(HOME, access=Access.READ)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.blackboard.register_key(RECORD, access=Access.WRITE)
+        self._until = 0.0
+
+    def initialise(self) -> None:
+        self.arm.set_gripper(self.reach.open_opening_m)
+        record: ReachRecord = self.blackboard.get(RECORD)
+        record.attempts += 1
+        self._until = self.now()
+        if record.attempts > 1 and self.blackboard.exists(CONTROLLER):
+            controller: ReachController = self.blackboard.get(CONTROLLER)
+            home = self.blackboard.get(HOME)
+            controller.switching_enabled = False
+            controller.follow(MinimumJerkReference(self.arm.joint_state().position, home, self.reach.return_s))
+            self._until = self.now() + self.reach.return_s + 0.2
+        else:
+            self._until = self.now() + 0.1
+
+    def update(self) -> Status:
+        record: ReachRecord = self.blackboard.get(RECORD)
+        self.feedback_message = f"attempt {record.attempts}"
+        return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
+
+
+class Reach(_ArmBehaviour):
+    """Reach the grasp pose with the side's generalised primitive, regenerated under perturbation.
+
+    ``initialise()`` picks the side from where the hand is relative to the object, queries its MPG
+    at the object's estimate and installs a :class:`ReachController` (with this behaviour's planner)
+    on the arm. ``update()`` logs the executed path and succeeds when the controller is at its
+    goal; FAILURE after ``reach_timeout_s``. A primitive past its predicted tau keeps running (the
+    DMP's spring part): the goal follows the tracked object until it is reached.
+    """
+
+    def __init__(self, name: str, params: Params) -> None:
+        super().__init__(name, params.reach)
+        self.params = params
+        for key, access in ((LIBRARY, Access.READ), (OBJECT, Access.WRITE), (POSITION, Access.READ), (CONTROLLER, Access.WRITE),
+                            (RECORD, Access.WRITE)):
+            self.blackboard.register_key(key, access=access)
+        self.controller: ReachController | None = None
+        self._start_s = 0.0
+        self._path: list[NDArray[np.float64]] = []
+        self.generalized: NDArray[np.float64] | None = None
+        self._drawn_regens = 0
+        self._drawn_side: str | None = None
+
+    # the planner runs inside the control loop (every regen_period_s while compliant)
+    def plan(self, q: NDArray[np.float64]):
+        library = self.blackboard.get(LIBRARY)
+        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
+        hand = self.arm.hand2base()[:3, 3]
+        current = self.controller.side if self.controller is not None else "right"
+        side = choose_side(float(hand[1]), float(target[1]), current, self.reach.side_margin_m)
+        answer = library[side].model.query(target, y0=q)
+        return answer.dmp, side
+
+    def requery(self) -> None:
+        """The object moved: the current side's primitive for its new estimate (the goal follows through the runner's filter)."""
+        if self.controller is None:
+            return
+        library = self.blackboard.get(LIBRARY)
+        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
+        side = self.controller.side
+        self.controller.set_primitive(library[side].model.query(target, y0=self.controller.position).dmp, side)
+
+    def initialise(self) -> None:
+        if not self.blackboard.exists(OBJECT):
+            self.blackboard.set(OBJECT, np.asarray(self.blackboard.get(POSITION), dtype=float))
+        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
+        library = self.blackboard.get(LIBRARY)
+        hand = self.arm.hand2base()[:3, 3]
+        side = choose_side(float(hand[1]), float(target[1]), "right" if hand[1] < target[1] else "left", 0.0)
+        q = self.arm.joint_state().position
+        p = self.params
+        self.controller = ReachController(self.arm.dynamics, library[side].model.query(target, y0=q).dmp, side, self.plan,
+                                          p.control, p.stiffness, p.observer, p.reach, time_s=self.robot.clock.now_s)
+        self.arm.set_controller(self.controller)
+        self.blackboard.set(CONTROLLER, self.controller)
+        self.blackboard.get(RECORD).logs.append(self.controller.log)
+        self._start_s = self.now()
+        self._path = []
+        self._drawn_regens = 0
+        self._drawn_side = None
+        self._draw(library, target, hand, side)
+
+    def _draw(self, library, target, hand, side) -> None:
+        primitive = library[side]
+        nearby = primitive.nearby_paths(target)
+        if nearby:
+            self.recorder.log_points("trajectories/demos", np.concatenate(nearby), ["background"] * sum(len(p) for p in nearby))
+        if primitive.hand_model is not None:
+            dmp = primitive.hand_model.query(target, y0=hand).dmp
+            _, path, _, _ = dmp.rollout(0.02)
+            self.generalized = path
+            self.recorder.log_points("trajectories/generalized", path, ["candidate"] * len(path))
+        self._drawn_side = side
+
+    def update(self) -> Status:
+        controller = self.controller
+        hand = self.arm.hand2base()[:3, 3]
+        self._path.append(hand.copy())
+        if len(self._path) % 3 == 1:
+            self.recorder.log_points("trajectories/actual", np.array(self._path), ["object"] * len(self._path))
+        regens = len(controller.log.regen_times_s)
+        if regens > self._drawn_regens or controller.side != self._drawn_side:  # at most one drawing per tick
+            self._drawn_regens = regens
+            self._draw(self.blackboard.get(LIBRARY), np.asarray(self.blackboard.get(OBJECT), dtype=float), hand, controller.side)
+        self.recorder.log_scalar("reach/side_left", 1.0 if controller.side == "left" else 0.0)
+        self.recorder.log_scalar("reach/regenerations", float(regens))
+        if controller.stopped:
+            self.feedback_message = "safety stop"
+            return Status.RUNNING  # the torque monitor reports it
+        if controller.reached():
+            record: ReachRecord = self.blackboard.get(RECORD)
+            record.grasp_hand_position = hand.copy()
+            self.feedback_message = f"reached with the {controller.side} primitive"
+            return Status.SUCCESS
+        if self.now() - self._start_s > self.reach.reach_timeout_s:
+            self.feedback_message = f"goal not reached within {self.reach.reach_timeout_s} s"
+            return Status.FAILURE
+        self.feedback_message = f"{controller.side} primitive, {controller.mode.value} stiffness, {regens} regenerations"
+        return Status.RUNNING
+
+
+class TorqueMonitor(_ArmBehaviour):
+    """The external-torque estimate and the stiffness mode of the running controller, every tick.
+
+    RUNNING while the estimate stays below ``hard_torque_limit_nm``; once the controller has
+    latched a safety stop (it holds the arm compliant) FAILURE with the torque in the message.
+    """
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.blackboard.register_key(RECORD, access=Access.WRITE)
+
+    def update(self) -> Status:
+        if not self.blackboard.exists(CONTROLLER):
+            return Status.RUNNING
+        controller: ReachController = self.blackboard.get(CONTROLLER)
+        peak = float(np.max(np.abs(controller.external_torque)))
+        self.recorder.log_scalar("reach/external_torque_Nm", peak)
+        self.recorder.log_scalar("reach/stiffness_low", 1.0 if controller.mode is StiffnessMode.LOW else 0.0)
+        if controller.stopped:
+            reason = (f"hard torque limit: external torque {controller.log.safety_torque_nm:.1f} N m > "
+                      f"{self.reach.hard_torque_limit_nm:.1f} N m; arm stopped compliant")
+            self.blackboard.get(RECORD).failure = reason
+            self.feedback_message = reason
+            return Status.FAILURE
+        self.feedback_message = f"{controller.mode.value} stiffness, |tau_ext| {peak:.2f} N m"
+        return Status.RUNNING
+
+
+class TrackObject(_ArmBehaviour):
+    """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; re-query the goal when it moved.
+
+    The estimate is the median of the last ``track_window`` sightings of the target. When the
+    object is not seen (the hand hides it, or comes so close that its points count as the hand)
+    the last estimate stands. Never fails: it runs as long as the reach, past the predicted tau.
+    """
+
+    def __init__(self, name: str, params: Params, table: TableRegion, reach_behaviour: Reach) -> None:
+        super().__init__(name, params.reach)
+        self.params = params
+        self.table = table
+        self.reach_behaviour = reach_behaviour
+        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE)):
+            self.blackboard.register_key(key, access=access)
+        self._ticks = 0
+        self._history: list[NDArray[np.float64]] = []
+        self._queried: NDArray[np.float64] | None = None
+
+    def initialise(self) -> None:
+        self._ticks = 0
+        start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
+        self._history = [start]
+        self._queried = start
+        self.blackboard.set(OBJECT, start)
+
+    def update(self) -> Status:
+        self._ticks += 1
+        if self._ticks % self.reach.track_every_ticks:
+            return Status.RUNNING
+        p = self.params
+        observation = observe(self.robot, self.recorder, self.table, p.segmentation, p.stereo)
+        if not self.blackboard.exists(TARGET):
+            return Status.RUNNING
+        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * p.gaze.track_radius_m)
+        if target is None:
+            self.feedback_message = "object not seen: last estimate stands"
+            return Status.RUNNING
+        self.blackboard.set(TARGET, target)
+        self._history = (self._history + [target.position_base])[-self.reach.track_window:]
+        estimate = np.median(np.array(self._history), axis=0)
+        self.blackboard.set(OBJECT, estimate)
+        self.recorder.log_points("object/target", target.points_base)
+        moved = float(np.linalg.norm(estimate - self._queried))
+        self.feedback_message = f"object at {np.array2string(estimate, precision=3)}"
+        if moved > self.reach.goal_requery_m:
+            self._queried = estimate
+            self.reach_behaviour.requery()
+            self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
+        return Status.RUNNING
+
+
+class CloseGripper(_ArmBehaviour):
+    """Tare the wrist, close the gripper at the end pose, wait ``close_s``; stiffness switching off from here on."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.tare: NDArray[np.float64] | None = None
+        self._until = 0.0
+
+    def initialise(self) -> None:
+        self.blackboard.get(CONTROLLER).switching_enabled = False
+        self.tare = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        self.arm.set_gripper(self.reach.closed_opening_m)
+        self._until = self.now() + self.reach.close_s
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
+
+
+class Lift(_ArmBehaviour):
+    """Move ``lift_fraction`` of the joint-space way home over ``lift_s``, then settle ``settle_s``."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.blackboard.register_key(HOME, access=Access.READ)
+        self._until = 0.0
+        self.start_height = 0.0
+
+    def initialise(self) -> None:
+        q = self.arm.joint_state().position
+        goal = q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q)
+        self.start_height = float(self.arm.hand2base()[2, 3])
+        self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(q, goal, self.reach.lift_s))
+        self._until = self.now() + self.reach.lift_s + self.reach.settle_s
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
+
+
+class CheckHold(_ArmBehaviour):
+    """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
+
+    def __init__(self, name: str, reach: ReachParams, close: CloseGripper, lift: Lift) -> None:
+        super().__init__(name, reach)
+        self.close, self.lift = close, lift
+        self.blackboard.register_key(RECORD, access=Access.WRITE)
+
+    def update(self) -> Status:
+        record: ReachRecord = self.blackboard.get(RECORD)
+        force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        tare = self.close.tare if self.close.tare is not None else np.zeros(3)
+        # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
+        load = float(force[2] - tare[2])
+        rise = float(self.arm.hand2base()[2, 3]) - self.lift.start_height
+        record.hold_load_n, record.hold_rise_m = load, rise
+        self.recorder.log_scalar("reach/hold_load_N", load)
+        if rise < self.reach.min_lift_m:
+            self.feedback_message = record.failure = f"not lifted: hand rose {1e3 * rise:.0f} mm < {1e3 * self.reach.min_lift_m:.0f} mm"
+            return Status.FAILURE
+        if abs(load) < self.reach.min_load_n:
+            self.feedback_message = record.failure = (f"object not held: wrist load {load:.2f} N below {self.reach.min_load_n:.2f} N "
+                                                      f"(hand rose {1e3 * rise:.0f} mm)")
+            return Status.FAILURE
+        record.grasped = True
+        record.failure = None
+        self.feedback_message = f"held: load {load:.2f} N, rose {1e3 * rise:.0f} mm"
+        return Status.SUCCESS
+
+
+class RetryGrasp(py_trees.decorators.Decorator):
+    """Run the attempt; a failed grasp is retried ``retries`` times, a safety stop (hard torque limit) never.
+
+    FAILURE after the last attempt, its message naming the reason of the last failure.
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, reach: ReachParams) -> None:
+        super().__init__(name=name, child=child)
+        self.reach = reach
+        self.failures = 0
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.blackboard.register_key(RECORD, access=Access.READ)
+
+    def initialise(self) -> None:
+        self.failures = 0
+
+    def _reason(self) -> str:
+        tip = self.decorated.tip()
+        record = self.blackboard.get(RECORD) if self.blackboard.exists(RECORD) else None
+        if record is not None and record.failure:
+            return record.failure
+        return tip.feedback_message if tip is not None else "unknown"
+
+    def update(self) -> Status:
+        status = self.decorated.status
+        if status is not Status.FAILURE:
+            self.feedback_message = self.decorated.feedback_message
+            return status
+        reason = self._reason()
+        stopped = self.blackboard.exists(CONTROLLER) and self.blackboard.get(CONTROLLER).stopped
+        self.failures += 1
+        if stopped:
+            self.feedback_message = reason
+            return Status.FAILURE
+        if self.failures > self.reach.retries:
+            self.feedback_message = f"grasp failed {self.failures} times: {reason}"
+            return Status.FAILURE
+        self.feedback_message = f"attempt {self.failures} failed ({reason}); retrying"
+        self.decorated.stop(Status.INVALID)
+        return Status.RUNNING
+
+
+class ReturnHome(_ArmBehaviour):
+    """Back to the home posture over ``return_s`` with the object in hand."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
+        self.blackboard.register_key(CONTROLLER, access=Access.READ)
+        self.blackboard.register_key(HOME, access=Access.READ)
+        self._until = 0.0
+
+    def initialise(self) -> None:
+        home = self.blackboard.get(HOME)
+        self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(self.arm.joint_state().position, home, self.reach.return_s))
+        self._until = self.now() + self.reach.return_s + 0.2
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
+
+
+def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
+    """Task ``reach``: look at the object, reach it with the side's primitive under a torque monitor, grasp, lift, check, return."""
+    r = params.reach
+    reach = Reach("Reach", params)
+    monitor = TorqueMonitor("Torque monitor", r)
+    track = TrackObject("Track object", params, table, reach)
+    moving = py_trees.composites.Parallel("Reach with torque monitor", policy=ParallelPolicy.SuccessOnSelected([reach]),
+                                          children=[monitor, track, reach])
+    close = CloseGripper("Close gripper", r)
+    lift = Lift("Lift", r)
+    attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
+        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r, close, lift)])
+    children: list[py_trees.behaviour.Behaviour] = []
+    if look:
+        children.append(create_look_subtree("Look", table, params.look, params.gaze, params.segmentation, params.stereo))
+    children += [LoadGraspLibrary("Load grasp library", r), RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
+    return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -1,0 +1,265 @@
+"""Reaching under perturbation as one controller of the control loop (Forte et al. §3.3).
+
+Each control step (1 kHz) :class:`ReachController`
+
+1. updates the momentum observer with the torque it commanded last step (the external joint torque
+   estimate ``tau_ext``);
+2. feeds ``tau_ext`` to the :class:`~skills.control.stiffness.StiffnessSwitch` (high stiffness for
+   reaching, low when pushed, back to high when the push has ended); a torque beyond
+   ``hard_torque_limit_nm`` latches a safety stop: compliant, holding where it is, for good;
+3. in high stiffness steps the :class:`~skills.motion.dmp.DMPRunner` of the current primitive and
+   tracks it with computed torque (seed Eq. 2.2); in low stiffness it tracks the arm's own position
+   (zero error, the low damping gain only), so the person moves the arm freely while gravity is
+   compensated, and every ``regen_period_s`` calls the planner for a new DMP from the current state;
+4. when the push ends, the newest DMP starts from the current position and velocity (a new runner
+   whose phase and time continue the old one's): no jump in position or velocity.
+
+The planner is a callable ``plan(q) -> (DMP, side)`` supplied by the behaviour (an MPG query for
+the object's latest position with the primitive of the side the hand is on). Other references
+(lift, return home) can replace the DMP at any time; the observer keeps running through all of
+them. Everything here is plain numpy; the timings it keeps are wall-clock for the benchmark.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skills.control.computed_torque import JointReference
+from skills.control.dynamics import ArmDynamics, JointState
+from skills.control.stiffness import StiffnessMode, StiffnessSwitch
+from skills.motion.dmp import DMP, DMPRunner
+from skills.params import ControlParams, ObserverParams, ReachParams, StiffnessParams
+
+#: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
+Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
+
+
+@dataclass
+class ReachLog:
+    """What happened in the control loop, for the tree's figures and the benchmark."""
+
+    switch_times_s: list[tuple[float, str]] = field(default_factory=list)
+    regen_times_s: list[float] = field(default_factory=list)
+    sides: list[tuple[float, str]] = field(default_factory=list)
+    requeries: int = 0
+    max_external_torque_nm: float = 0.0
+    step_us: list[float] = field(default_factory=list)
+    plan_us: list[float] = field(default_factory=list)
+    safety_stop_s: float | None = None
+    safety_torque_nm: float = 0.0
+
+
+class ReachController:
+    """The reaching arm's controller: DMP + computed torque + observer + stiffness switch + regeneration.
+
+    Parameters
+    ----------
+    dynamics : ArmDynamics
+    dmp : DMP
+        The first primitive (its start is replaced by the current state at the first step).
+    side : str
+        Its side, ``"left"`` or ``"right"``.
+    planner : Planner
+        Called every ``reach.regen_period_s`` while compliant, and once when the push ends.
+    control, stiffness, observer, reach : the parameter groups.
+    time_s : callable, optional
+        The simulated clock (for the log); default the controller's own elapsed time.
+    keep_timings : bool
+        Keep the wall time of every step (``log.step_us``) for the benchmark.
+    """
+
+    def __init__(self, dynamics: ArmDynamics, dmp: DMP, side: str, planner: Planner, control: ControlParams,
+                 stiffness: StiffnessParams, observer: ObserverParams, reach: ReachParams,
+                 time_s: Callable[[], float] | None = None, keep_timings: bool = True) -> None:
+        self._dynamics = dynamics
+        self._planner = planner
+        self._control = control
+        self._stiffness_params = stiffness
+        self._reach = reach
+        self._observer_gain = observer.gain_per_s
+        self._p0: NDArray[np.float64] | None = None
+        self._integral = np.zeros(dynamics.n_joints)
+        self._previous_mass: NDArray[np.float64] | None = None
+        self.switch = StiffnessSwitch(stiffness)
+        self._pending: tuple[DMP, str] | None = (dmp, side)
+        self.dmp = dmp
+        self.side = side
+        self.runner: DMPRunner | None = None
+        self._reference: JointReference | None = None
+        self._reference_t0 = 0.0
+        self._elapsed = 0.0
+        self._time = time_s if time_s is not None else (lambda: self._elapsed)
+        self._last_torque: NDArray[np.float64] | None = None
+        self._last_regen_s = -np.inf
+        self.switching_enabled = True
+        self.stopped = False
+        self.keep_timings = keep_timings
+        self.log = ReachLog()
+        self.log.sides.append((self._time(), side))
+        self.external_torque = np.zeros(dynamics.n_joints)
+        self.position = np.zeros(dynamics.n_joints)
+        self.velocity = np.zeros(dynamics.n_joints)
+        self.setpoint = np.zeros(dynamics.n_joints)
+
+    # --- commands from behaviours (between ticks) ------------------------------------------------
+    @property
+    def mode(self) -> StiffnessMode:
+        return self.switch.mode
+
+    def set_primitive(self, dmp: DMP, side: str) -> None:
+        """Re-query (e.g. the object moved): weights, goal and tau move to ``dmp``'s through the runner's filter."""
+        self.log.requeries += 1
+        if side != self.side:
+            self._pending = (dmp, side)  # another primitive: restart the runner from the current state
+            return
+        self.dmp = dmp
+        if self.runner is not None:
+            self.runner.set_parameters(dmp)
+
+    def follow(self, reference: JointReference) -> None:
+        """Track another reference (lift, return home) from the next step on; the DMP stops."""
+        self._reference = reference
+        self._reference_t0 = self._elapsed
+        self.runner = None
+        self._pending = None
+
+    @property
+    def goal(self) -> NDArray[np.float64]:
+        return self.runner.goal if self.runner is not None else self.dmp.goal
+
+    def reached(self) -> bool:
+        """At the current primitive's goal (joint error and speed within ``ReachParams``), stiff and unperturbed."""
+        if self.runner is None or self.mode is not StiffnessMode.HIGH or self.stopped:
+            return False
+        error = np.max(np.abs(self.dmp.goal - self.position))
+        settled = np.max(np.abs(self.runner.goal - self.dmp.goal))
+        return bool(error < self._reach.reached_joint_rad and settled < self._reach.reached_joint_rad
+                    and np.max(np.abs(self.velocity)) < self._reach.reached_speed_rad_s)
+
+    # --- the control loop ----------------------------------------------------------------------
+    def _start_runner(self, state: JointState) -> None:
+        dmp, side = self._pending  # type: ignore[misc]
+        previous = self.runner
+        runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
+        if previous is not None:  # phase and time go on: the newest primitive continues the reach
+            runner.x, runner.t = previous.x, previous.t
+        self.runner, self.dmp, self._pending = runner, dmp, None
+        if side != self.side:
+            self.log.sides.append((self._time(), side))
+        self.side = side
+
+    def _regenerate(self, q: NDArray[np.float64]) -> None:
+        started = time.perf_counter()
+        dmp, side = self._planner(q)
+        if self.keep_timings:
+            self.log.plan_us.append(1e6 * (time.perf_counter() - started))
+        self._pending = (dmp, side)
+        self.log.regen_times_s.append(self._time())
+        if side != self.side:  # primitive switch: the hand crossed to the object's other side
+            self.log.sides.append((self._time(), side))
+            self.side = side
+
+    def _observe(self, mass, bias, qd, dt) -> NDArray[np.float64]:
+        """The generalised-momentum observer of :class:`skills.control.observer.MomentumObserver`, on this step's H and h."""
+        momentum = mass @ qd
+        if self._p0 is None:
+            self._p0, self._previous_mass = momentum, mass
+            return self.external_torque
+        torque = self._last_torque if self._last_torque is not None else np.zeros(len(qd))
+        mass_rate = (mass - self._previous_mass) / dt
+        self._integral += (torque - bias + mass_rate @ qd + self.external_torque) * dt
+        self._previous_mass = mass
+        return self._observer_gain * (momentum - self._p0 - self._integral)
+
+    def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
+        started = time.perf_counter()
+        n = len(state.position)
+        q, qd = state.position, state.velocity
+        # One mass matrix and one inverse dynamics serve both the observer and the control law.
+        mass = self._dynamics.mass_matrix(q)
+        bias = self._dynamics.inverse_dynamics(q, qd, np.zeros(n))  # h(q, qd)
+        tau_ext = self._observe(mass, bias, qd, dt)
+        self.external_torque = tau_ext
+        self.position, self.velocity = state.position, state.velocity
+        now = self._time()
+        peak = float(np.max(np.abs(tau_ext)))
+        self.log.max_external_torque_nm = max(self.log.max_external_torque_nm, peak)
+        if not self.stopped and peak > self._reach.hard_torque_limit_nm:
+            self.stopped = True
+            self.log.safety_stop_s, self.log.safety_torque_nm = now, peak
+        before = self.switch.mode
+        mode = self.switch.update(tau_ext, now) if (self.switching_enabled or before is StiffnessMode.LOW) else before
+        if mode is not before:
+            self.log.switch_times_s.append((now, mode.value))
+        low = self.stopped or mode is StiffnessMode.LOW
+        if low:
+            kp, kv = self._stiffness_params.low_kp, self._stiffness_params.low_kv
+            qd_ref, qdd_ref = np.zeros(n), np.zeros(n)
+            q_ref = state.position  # compliant: no spring pulls the person's hand back
+            if not self.stopped and self.runner is not None and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
+                self._last_regen_s = now
+                self._regenerate(state.position)
+        else:
+            kp, kv = self._control.kp, self._control.kv
+            if before is StiffnessMode.LOW and self.runner is not None and self._pending is None:
+                self._regenerate(state.position)  # the newest primitive, from where the push left the arm
+            if self._pending is not None:
+                self._start_runner(state)
+            if self.runner is not None:
+                q_ref, qd_ref, qdd_ref = self.runner.step(dt)
+            elif self._reference is not None:
+                sp = self._reference.sample(self._elapsed - self._reference_t0)
+                q_ref, qd_ref, qdd_ref = sp.position, sp.velocity, sp.acceleration
+            else:
+                q_ref, qd_ref, qdd_ref = state.position, np.zeros(n), np.zeros(n)
+        if low and self.runner is not None:
+            # Keep the runner's time and phase moving while compliant, its state on the arm's.
+            runner = self.runner
+            runner.t += dt
+            runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
+        self.setpoint = q_ref
+        command = qdd_ref + kv * (qd_ref - state.velocity) + kp * (q_ref - state.position)
+        torque = mass @ command + bias  # seed Eq. (2.2): H (qdd_d + Kv e' + Kp e) + h
+        limit = self._control.torque_limit_nm
+        torque = np.clip(torque, -limit, limit)
+        self._last_torque = torque
+        self._elapsed += dt
+        if self.keep_timings:
+            self.log.step_us.append(1e6 * (time.perf_counter() - started))
+        return torque
+
+
+class MinimumJerkReference:
+    """A joint reference: minimum-jerk from ``start`` (n,) to ``goal`` (n,) rad in ``duration`` s, then hold."""
+
+    def __init__(self, start: NDArray[np.float64], goal: NDArray[np.float64], duration: float) -> None:
+        from skills.motion.minimum_jerk import minimum_jerk
+
+        self._fn = minimum_jerk
+        self.start, self.goal, self.duration = np.asarray(start, float), np.asarray(goal, float), float(duration)
+
+    def sample(self, t: float):
+        from skills.control.computed_torque import JointSetpoint
+
+        y, yd, ydd = self._fn(self.start, self.goal, [min(max(t, 0.0), self.duration)], self.duration)
+        if t >= self.duration:
+            return JointSetpoint(self.goal.copy(), np.zeros_like(self.goal), np.zeros_like(self.goal))
+        return JointSetpoint(y[0], yd[0], ydd[0])
+
+
+def choose_side(hand_y: float, object_y: float, current: str, margin_m: float) -> str:
+    """The primitive for a hand at ``hand_y`` next to an object at ``object_y`` (base frame, +y the robot's left).
+
+    The other side's primitive is chosen only once the hand is ``margin_m`` past the object's centre.
+    """
+    offset = hand_y - object_y
+    if offset > margin_m:
+        return "left"
+    if offset < -margin_m:
+        return "right"
+    return current

@@ -1,0 +1,284 @@
+"""The ``reach`` tree, built by the real factory, ticked against fake ports tick by tick.
+
+The fake arm is a unit point-mass per joint (no gravity) whose first three joints move the hand
+along y, x and z: the controller, observer, stiffness switch and regeneration run for real at
+1 kHz between ticks. A synthetic grasp library (left and right primitives, min-jerk paths with a
+side bulge in the y joint) stands in for the coached one. Perception is real, on the fake
+stereo pair's textured patch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Access, Status
+
+from behaviours import reach as reach_module
+from behaviours.ports import ArmSide
+from behaviours.trees import TaskContext, create_tree
+from skills.control.dynamics import JointState
+from skills.control.stiffness import StiffnessMode
+from skills.motion.dmp import fit_dmp
+from skills.motion.generalize import MPG, TrajectoryDatabase
+from skills.motion.minimum_jerk import minimum_jerk
+from skills.params import GPParams, Params, ReachParams, StiffnessParams
+from skills.vision.segmentation import TableRegion
+from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
+
+S, F, R, I = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.INVALID
+TABLE = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
+OBJECT = np.array([0.62, 0.0, 0.80])
+HAND_HOME = np.array([0.42, -0.30, 0.98])
+CONTROL_HZ = 1000.0
+
+
+def hand_of(q: np.ndarray) -> np.ndarray:
+    return HAND_HOME + np.array([q[1], q[0], q[2]])
+
+
+def joints_for(hand: np.ndarray) -> np.ndarray:
+    d = hand - HAND_HOME
+    return np.array([d[1], d[0], d[2], 0.0, 0.0, 0.0, 0.0])
+
+
+class PointMassDynamics:
+    n_joints = 7
+
+    def inverse_dynamics(self, q, qd, qdd):
+        return 0.5 * np.asarray(qdd, dtype=float)
+
+    def mass_matrix(self, q):
+        return 0.5 * np.eye(7)
+
+
+class FakeArm:
+    side = ArmSide.RIGHT
+    joint_names = tuple(f"j{i}" for i in range(7))
+
+    def __init__(self) -> None:
+        self.dynamics = PointMassDynamics()
+        self.q = np.zeros(7)
+        self.qd = np.zeros(7)
+        self.controller = None
+        self.push = np.zeros(7)  # the perturbation: external joint torque, N m
+        self.load_n = 0.0  # extra weight on the wrist when an object is held
+        self.gripper: list[float] = []
+
+    def joint_state(self) -> JointState:
+        return JointState(self.q.copy(), self.qd.copy(), np.zeros(7))
+
+    def set_controller(self, controller) -> None:
+        self.controller = controller
+
+    def hand2base(self) -> np.ndarray:
+        pose = np.eye(4)
+        pose[:3, 3] = hand_of(self.q)
+        return pose
+
+    def wrist_wrench(self) -> np.ndarray:
+        return np.array([0.0, 0.0, 5.0 + self.load_n, 0.0, 0.0, 0.0])
+
+    def set_gripper(self, opening_m: float) -> None:
+        self.gripper.append(opening_m)
+
+    def step(self, dt: float) -> None:
+        if self.controller is None:
+            return
+        tau = self.controller.step(self.joint_state(), dt)
+        self.qd = self.qd + (tau + self.push) / 0.5 * dt
+        self.q = self.q + self.qd * dt
+
+
+class ReachRobot(FakeRobot):
+    def __init__(self, patches) -> None:
+        super().__init__(patches, pan=0.0, tilt=0.55)
+        self.arm = FakeArm()
+        self.arms = {ArmSide.RIGHT: self.arm}
+
+    def advance(self, dt: float = 1.0 / 30.0) -> None:
+        steps = int(round(dt * CONTROL_HZ))
+        for _ in range(steps):
+            self.arm.step(1.0 / CONTROL_HZ)
+            self.clock.t += 1.0 / CONTROL_HZ
+        self.head.advance()
+
+
+def synthetic_library(folder, skill: str) -> None:
+    """Left and right primitives over a 3 x 3 grid of object positions; the goal puts the hand 5 cm above the query."""
+    t = np.linspace(0.0, 1.0, 101)
+    for side, bulge in (("left", 0.12), ("right", -0.04)):
+        queries, dmps = [], []
+        for x in (0.56, 0.62, 0.68):
+            for y in (-0.06, 0.0, 0.06):
+                query = np.array([x, y, OBJECT[2]])
+                goal = joints_for(query + np.array([0.0, 0.0, 0.05]))
+                y_path, _, _ = minimum_jerk(np.zeros(7), goal, t, 1.0)
+                s = t / t[-1]
+                y_path[:, 0] += bulge * 64 * s**3 * (1 - s) ** 3
+                dmps.append(fit_dmp(t, y_path))
+                queries.append(query)
+        model = MPG(TrajectoryDatabase.from_dmps(np.array(queries), dmps), GPParams(n_restarts=0))
+        model.save(folder / f"{skill}_{side}" / "mpg.npz")
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("store")
+    synthetic_library(folder, "fake")
+    return folder
+
+
+def build(robot, store, **reach):
+    params = Params(reach=ReachParams(skill="fake", store_dir=str(store), **reach),
+                    stiffness=StiffnessParams(threshold_nm=0.8, release_nm=0.4, quiet_s=0.1, min_low_s=0.2))
+    root = create_tree("reach", TaskContext(params=params, table=TABLE))
+    recorder = FakeRecorder()
+    py_trees.trees.setup(root, robot=robot, recorder=recorder)
+    return root, recorder, params
+
+
+def read(key: str):
+    client = py_trees.blackboard.Client(name="test reader")
+    client.register_key(key, access=Access.READ)
+    return client.get(key) if client.exists(key) else None
+
+
+def node(root, name):
+    return next(n for n in root.iterate() if n.name == name)
+
+
+def tick(root, robot):
+    root.tick_once()
+    robot.advance()
+    return root.status
+
+
+def tick_until(root, robot, predicate, limit=400):
+    for _ in range(limit):
+        tick(root, robot)
+        if predicate():
+            return
+    raise AssertionError("condition not reached")
+
+
+def start_reaching(root, robot):
+    reach = node(root, "Reach")
+    tick_until(root, robot, lambda: reach.status == R, limit=120)
+    return reach
+
+
+def test_tree_builds_and_prints_without_ports():
+    root = create_tree("reach", TaskContext())
+    assert [c.name for c in root.children] == ["Look", "Load grasp library", "Grasp (retry once)", "Return home"]
+    text = py_trees.display.unicode_tree(root)
+    for name in ("Torque monitor", "Track object", "Reach", "Close gripper", "Lift", "Check hold"):
+        assert name in text
+
+
+def test_missing_library_fails_with_the_command_that_makes_it(tmp_path):
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, _ = build(robot, tmp_path)
+    tick_until(root, robot, lambda: root.status == F, limit=150)
+    loader = node(root, "Load grasp library")
+    assert loader.status == F and "xperience coach grasp" in loader.feedback_message
+
+
+def test_push_turns_stiffness_low_regenerates_at_the_period_switches_side_and_recovers(store):
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, recorder, params = build(robot, store)
+    reach = start_reaching(root, robot)
+    controller = read(reach_module.CONTROLLER)
+    assert controller.side == "right" and controller.mode is StiffnessMode.HIGH
+    for _ in range(6):
+        assert tick(root, robot) == R
+    assert not controller.log.regen_times_s, "no regeneration without a perturbation"
+
+    # A person pushes the hand towards +y (the y joint) across the object.
+    robot.arm.push = np.array([3.0, 0, 0, 0, 0, 0, 0])
+    tick(root, robot)
+    assert controller.mode is StiffnessMode.LOW
+    onset = controller.log.switch_times_s[0][0]
+    assert controller.log.switch_times_s[0][1] == "low"
+    for _ in range(8):
+        tick(root, robot)
+        assert controller.mode is StiffnessMode.LOW
+    regens = np.array(controller.log.regen_times_s)
+    assert regens[0] - onset < 1e-9, "the first regeneration comes with the switch"
+    assert np.allclose(np.diff(regens), params.reach.regen_period_s, atol=1.5e-3)
+    assert node(root, "Torque monitor").status == R
+    # The push carried the hand past the object's centre: the left primitive took over.
+    tick_until(root, robot, lambda: hand_of(robot.arm.q)[1] > OBJECT[1] + 0.03, limit=60)
+    tick(root, robot)
+    assert controller.side == "left"
+    assert [side for _, side in controller.log.sides] == ["right", "left"]
+
+    # The person lets go: quiet for quiet_s, then high stiffness again, regenerations stop.
+    robot.arm.push = np.zeros(7)
+    robot.arm.qd[:] = 0.0
+    tick_until(root, robot, lambda: controller.mode is StiffnessMode.HIGH, limit=30)
+    assert controller.log.switch_times_s[-1][1] == "high"
+    count = len(controller.log.regen_times_s)
+    for _ in range(5):
+        tick(root, robot)
+    assert len(controller.log.regen_times_s) == count
+    assert reach.status in (R, S)
+    assert ("log_scalar", ("reach/stiffness_low", 1.0)) in recorder.calls
+
+
+def test_a_moved_object_requeries_the_goal(store):
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, _ = build(robot, store)
+    start_reaching(root, robot)
+    controller = read(reach_module.CONTROLLER)
+    goal_before = controller.dmp.goal.copy()
+    requeries = controller.log.requeries
+    patch.centre_base = OBJECT + np.array([0.0, 0.04, 0.0])  # someone slides it 4 cm to the left
+    for _ in range(8):
+        tick(root, robot)
+    assert controller.log.requeries > requeries
+    assert read(reach_module.OBJECT)[1] > OBJECT[1] + 0.025
+    assert controller.dmp.goal[0] - goal_before[0] > 0.025, "the y joint's goal followed the object"
+
+
+def test_a_failed_grasp_is_retried_once_then_fails_with_the_reason(store):
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, _ = build(robot, store, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    retry = node(root, "Grasp (retry once)")
+    check = node(root, "Check hold")
+    tick_until(root, robot, lambda: "retrying" in retry.feedback_message, limit=400)  # nothing to hold: no load on the wrist
+    assert root.status == R and retry.status == R and "not held" in retry.feedback_message
+    assert check.status == I, "the attempt was reset for the retry"
+    assert robot.arm.gripper[-1] == 0.0
+    tick_until(root, robot, lambda: root.status != R, limit=400)
+    assert root.status == F and retry.status == F
+    assert "grasp failed 2 times" in retry.feedback_message and "not held" in retry.feedback_message
+    assert read(reach_module.RECORD).attempts == 2
+
+
+def test_a_grasp_that_holds_lifts_and_returns_home(store):
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, _ = build(robot, store, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    close = node(root, "Close gripper")
+    tick_until(root, robot, lambda: close.status == R, limit=400)
+    robot.arm.load_n = 3.0  # the fingers closed on the object: its weight is on the wrist
+    tick_until(root, robot, lambda: root.status != R, limit=200)
+    assert root.status == S
+    assert read(reach_module.RECORD).grasped
+    assert np.allclose(robot.arm.q, 0.0, atol=0.01)
+
+
+def test_the_hard_torque_limit_stops_the_arm_compliant_and_fails_with_that_reason(store):
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, params = build(robot, store)
+    start_reaching(root, robot)
+    controller = read(reach_module.CONTROLLER)
+    robot.arm.push = np.array([0, 0, 60.0, 0, 0, 0, 0])
+    tick_until(root, robot, lambda: root.status != R, limit=10)
+    assert root.status == F
+    assert controller.stopped and controller.mode is StiffnessMode.LOW
+    monitor = node(root, "Torque monitor")
+    assert monitor.status == F and "hard torque limit" in monitor.feedback_message
+    assert "hard torque limit" in node(root, "Grasp (retry once)").feedback_message
+    assert read(reach_module.RECORD).attempts == 1, "a safety stop is never retried"
