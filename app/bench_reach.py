@@ -71,7 +71,7 @@ def reach_figures(world, truth) -> dict[str, Any]:
     steps = [u for log in logs for u in log.step_us]
     plans = [u for log in logs for u in log.plan_us]
     figures.update(
-        hold_check=bool(record.grasped), attempts=record.attempts, side_initial=sides[0][1], side_final=sides[-1][1],
+        hold_check=bool(record.grasped), attempts=record.attempts, reach_starts_s=[round(t, 3) for t in record.reach_starts_s], side_initial=sides[0][1], side_final=sides[-1][1],
         switches=int(sum(max(0, len(log.sides) - 1) for log in logs)), stiffness_switches=len(switches),
         regenerations=len(regens), requeries=int(sum(log.requeries for log in logs)),
         max_external_torque_Nm=round(max(log.max_external_torque_nm for log in logs), 3),
@@ -100,10 +100,17 @@ def reach_figures(world, truth) -> dict[str, Any]:
     pushes = [e for e in events if e.kind == "push" and e.log.link_at_last_contact is not None]
     arm_side = ArmSide(world.params.reach.arm)
     if pushes and name is not None:
+        # Where the hand truly was (against the object) when the arm stiffened again after the last push:
+        # the side the newest primitive had to be for (the arm coasts on after the person lets go).
         last = max(pushes, key=lambda e: e.log.last_contact_s)
-        hand_y = float(last.log.link_at_last_contact[1])
-        object_y = float(last.log.objects_at_last_contact[name][1])
-        figures["side_expected"] = "left" if hand_y > object_y else "right"
+        stiff = [t for t, mode in switches if mode == "high" and t >= last.log.last_contact_s]
+        when = stiff[0] if stiff else last.log.last_contact_s
+        sample = min(last.log.trace, key=lambda row: abs(row[0] - when)) if last.log.trace else None
+        hand_y = float(sample[1][1] if sample else last.log.link_at_last_contact[1])
+        object_y = float(sample[2][name][1] if sample else last.log.objects_at_last_contact[name][1])
+        margin = world.params.reach.side_margin_m
+        figures["side_expected"] = ("left" if hand_y > object_y else "right") if abs(hand_y - object_y) > margin else sides[-1][1]
+        figures["side_expected_at_s"] = round(when, 3)
     elif name is not None:
         figures["side_expected"] = sides[0][1]
     figures["side_correct"] = figures["side_expected"] == figures["side_final"]

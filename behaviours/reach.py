@@ -84,6 +84,7 @@ class ReachRecord:
     hold_load_n: float | None = None
     hold_rise_m: float | None = None
     requeries: int = 0
+    reach_starts_s: list[float] = field(default_factory=list)
 
 
 def load_library(store_dir: str | Path, skill: str) -> dict[str, GraspPrimitive]:
@@ -238,6 +239,7 @@ class Reach(_ArmBehaviour):
         self.arm.set_controller(self.controller)
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)
+        self.blackboard.get(RECORD).reach_starts_s.append(self.now())
         self._start_s = self.now()
         self._path = []
         self._drawn_regens = 0

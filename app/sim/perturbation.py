@@ -37,6 +37,12 @@ class PushLog:
     path: list[NDArray[np.float64]] = field(default_factory=list)
     link_at_last_contact: NDArray[np.float64] | None = None
     objects_at_last_contact: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    #: (t, link position, {object: position}) every 10 ms from the first contact until AFTER_S after the push.
+    trace: list[tuple[float, NDArray[np.float64], dict[str, NDArray[np.float64]]]] = field(default_factory=list)
+
+
+#: How long after its end a push keeps tracing the pushed link (the arm coasts on after the hand lets go), s.
+AFTER_S = 2.0
 
 
 class Pusher:
@@ -91,6 +97,8 @@ class Pusher:
             self._start = anchor + np.asarray(e.offset_m, dtype=float)
             pb.resetBasePositionAndOrientation(self.body, self._start.tolist(), [0, 0, 0, 1], physicsClientId=self.client)
             pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        if self.log.onset_s is not None and t <= self.end_s + AFTER_S and round(t * 1000) % 10 == 0:
+            self.log.trace.append((t, self._link_position(), self._object_positions()))
         target = self._target(t)
         if target is None:
             if self._start is not None and t > self.end_s and self.position[1] != PARK_POSITION[1]:
@@ -111,12 +119,17 @@ class Pusher:
                 self.log.onset_s = t
             self.log.last_contact_s = t
             self.log.max_force_n = max(self.log.max_force_n, force)
-            link = self._robot.link_index[self.event.link]
-            self.log.link_at_last_contact = np.asarray(
-                pb.getLinkState(self._robot.body, link, computeForwardKinematics=True, physicsClientId=self.client)[4]
-                if link != -1 else pb.getBasePositionAndOrientation(self._robot.body, physicsClientId=self.client)[0])
-            self.log.objects_at_last_contact = {
-                name: np.asarray(pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[0])
+            self.log.link_at_last_contact = self._link_position()
+            self.log.objects_at_last_contact = self._object_positions()
+
+    def _link_position(self) -> NDArray[np.float64]:
+        link = self._robot.link_index[self.event.link]
+        if link == -1:
+            return np.asarray(pb.getBasePositionAndOrientation(self._robot.body, physicsClientId=self.client)[0])
+        return np.asarray(pb.getLinkState(self._robot.body, link, computeForwardKinematics=True, physicsClientId=self.client)[4])
+
+    def _object_positions(self) -> dict[str, NDArray[np.float64]]:
+        return {name: np.asarray(pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[0])
                 for name, body in self.sim.scene.objects.items()}
 
     def log_telemetry(self, recorder) -> None:

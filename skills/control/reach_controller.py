@@ -193,7 +193,11 @@ class ReachController:
             self.stopped = True
             self.log.safety_stop_s, self.log.safety_torque_nm = now, peak
         before = self.switch.mode
-        mode = self.switch.update(tau_ext, now) if (self.switching_enabled or before is StiffnessMode.LOW) else before
+        signal = tau_ext
+        if before is StiffnessMode.LOW and float(np.max(np.abs(qd))) > self._reach.release_speed_rad_s:
+            # Still being moved: not quiet, however small the torque a compliant arm needs.
+            signal = np.full(n, max(peak, self._stiffness_params.release_nm))
+        mode = self.switch.update(signal, now) if (self.switching_enabled or before is StiffnessMode.LOW) else before
         if mode is not before:
             self.log.switch_times_s.append((now, mode.value))
         low = self.stopped or mode is StiffnessMode.LOW
