@@ -636,6 +636,10 @@ class ReachParams(_Params):
     )
     goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
     track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
+    release_speed_rad_s: float = Field(
+        0.1, ge=0, description="While compliant, a joint moving faster than this means the person still moves the arm: the push has not "
+        "ended, however small its torque (ours: a compliant arm needs little force to be moved), rad/s."
+    )
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reached_joint_rad: float = Field(0.01, gt=0, description="Largest joint error from the generalised goal that counts as reached, rad.")
     reached_speed_rad_s: float = Field(0.03, gt=0, description="Largest joint speed that counts as reached, rad/s.")
