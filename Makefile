@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-WORLD ?= worlds/tabletop.toml
+WORLD ?= worlds/explore.toml
 
 .PHONY: run test bench docs venv clean
 

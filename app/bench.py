@@ -58,7 +58,26 @@ def _reach_study() -> dict[str, Any]:
     return run_reach_benchmark(WORLDS_DIR / "reach_perturbed.toml", progress=lambda message: console.log(message))
 
 
+def _recognition_study() -> dict[str, Any]:
+    import os
+
+    from rich.console import Console
+
+    from app.bench_recognition import run_recognition_benchmark
+
+    console = Console(stderr=True)
+    # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes" shrinks the study (default: the paper's 15,25,1)
+    size = [int(v) for v in os.environ.get("XPERIENCE_RECOGNITION_SIZE", "15,25,1").split(",")]
+    return run_recognition_benchmark(n_pushed=size[0], n_presegmented=size[1], scenes=size[2],
+                                     progress=lambda message: console.log(message))
+
+
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
+    "recognition": (
+        "Schiebener et al. Table II: vocabulary, 40-object database (15 learned by pushing, 25 presegmented), "
+        "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time",
+        _recognition_study,
+    ),
     "reach": ("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
               "moving objects)", _reach_study),
     "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),

@@ -80,9 +80,11 @@ class WaypointPull:
     """The coach's wrench (6,): a PD pull along minimum-jerk segments through waypoints, holding the start orientation."""
 
     def __init__(self, start2base: NDArray[np.float64], waypoints: NDArray[np.float64], durations: list[float],
-                 coach: CoachParams) -> None:
+                 coach: CoachParams, yaw_rad: float = 0.0, rot_stiffness_nm_rad: float | None = None) -> None:
         self._points = np.vstack([start2base[:3, 3], waypoints])
         self._r0 = start2base[:3, :3].copy()
+        self._yaw = float(yaw_rad)  # turned about the vertical over the first segment
+        self._rot_k = coach.rot_stiffness_nm_rad if rot_stiffness_nm_rad is None else rot_stiffness_nm_rad
         self._ends = np.cumsum(durations)
         self._durations = list(durations)
         self._coach = coach
@@ -103,8 +105,19 @@ class WaypointPull:
         xd, vd = self.desired(t)
         twist = jacobian @ state.velocity
         force = p.stiffness_n_m * (xd - hand2base[:3, 3]) + p.damping_ns_m * (vd - twist[:3])
-        moment = p.rot_stiffness_nm_rad * rotation_error(self._r0, hand2base[:3, :3]) - p.rot_damping_nms_rad * twist[3:]
+        s = min(max(t / self._durations[0], 0.0), 1.0)
+        c, n = np.cos(self._yaw * (10 * s**3 - 15 * s**4 + 6 * s**5)), np.sin(self._yaw * (10 * s**3 - 15 * s**4 + 6 * s**5))
+        desired = np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]]) @ self._r0
+        moment = self._rot_k * rotation_error(desired, hand2base[:3, :3]) - p.rot_damping_nms_rad * twist[3:]
         return np.concatenate([force, moment])
+
+
+def palm_yaw(start2base: NDArray[np.float64], side: ArmSide) -> float:
+    """Turn (rad, about the vertical) that squares the palm's pushing edge to the push (hand x along -y right, +y left)."""
+    x = start2base[:3, 0]
+    current = np.arctan2(x[1], x[0])
+    wanted = -np.pi / 2 if side is ArmSide.RIGHT else np.pi / 2
+    return float((wanted - current + np.pi) % (2 * np.pi) - np.pi)
 
 
 @dataclass
@@ -153,7 +166,8 @@ def coach_push(
                 sim.step()
             start_pose = chain.forward(arm.joint_state().position)
             waypoints = push_waypoints(object_xy, side, world.table.height, push)
-            pull = WaypointPull(start_pose, waypoints, durations, coach)
+            yaw = palm_yaw(start_pose, side) if push.align_palm else 0.0
+            pull = WaypointPull(start_pose, waypoints, durations, coach, yaw, push.rot_stiffness_nm_rad)
             arm.set_controller(GuidingController(arm.dynamics, chain.jacobian, pull, params.guiding, params.control.torque_limit_nm))
             samples = [arm.joint_state().position.copy()]
             for k in range(int(round((sum(durations) + push.hold_s) * sim.control_hz))):
@@ -212,3 +226,24 @@ def ensure_push_skills(world_path: str | Path, store_root: str | Path | None = N
             coach_push(skill, world_path, store.root)
         models[skill] = store.folder(skill) / "mpg.npz"
     return models
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.coach_push [--world W] [--store DIR] [--skill push_left|push_right]``: coach the push skills."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m app.coach_push", description=main.__doc__)
+    parser.add_argument("--world", default="worlds/explore.toml", help="world file (default: worlds/explore.toml)")
+    parser.add_argument("--store", help="experience store (default: the world's params.push.skill_store)")
+    parser.add_argument("--skill", choices=sorted(PUSH_SKILLS), help="only this arm's skill (default: both)")
+    args = parser.parse_args(argv)
+    for skill in [args.skill] if args.skill else sorted(PUSH_SKILLS):
+        summary = coach_push(skill, args.world, args.store, lambda done, total: print(f"  {skill}: {done}/{total}", flush=True)).summary
+        print(f"{summary['status']}: {summary['n_demonstrations']} demonstrations of {skill} (push end within "
+              f"{summary['push_end_error_mm_max']:.1f} mm, MPG goal error {summary['mpg_goal_error_mm_mean']:.2f} mm mean); "
+              f"model {summary['store']['model']}; {summary['wall_s']:.0f} s wall")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

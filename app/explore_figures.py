@@ -74,6 +74,22 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
     return figures
 
 
+
+def recognize_figures(world: Any, truth: Any) -> dict[str, Any]:
+    """``recognize``: the exploration's figures plus the identity and confidence after each stage."""
+    from behaviours.recognize import RESULTS
+
+    figures = explore_figures(world, truth)
+    steps = _value(RESULTS) or []
+    figures["recognitions"] = [
+        {"pushes": s.pushes, "label": s.recognition.label, "confidence": round(float(s.recognition.confidence), 3),
+         "distance": round(float(s.recognition.distance), 4), "neighbours": list(s.recognition.neighbours), "features": s.features}
+        for s in steps
+    ]
+    figures["identity"] = steps[-1].recognition.label if steps else None
+    figures["confidence"] = round(float(steps[-1].recognition.confidence), 3) if steps else None
+    return figures
+
 # --- telemetry the exploration logs beyond the Recorder protocol ----------------------------------
 # Behaviours never import rerun: VerifyAndAccumulate and SnapshotHistograms call ``log_arrows`` and
 # ``log_histogram`` when the recorder has them. Until app/telemetry/recorder.py carries these two

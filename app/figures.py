@@ -14,6 +14,7 @@ from py_trees.common import Access
 
 from app.world import World
 from behaviours import gaze
+from app.explore_figures import explore_figures, recognize_figures  # noqa: E402 (also installs the exploration's telemetry calls)
 from skills.transforms import invert_transform, transform_points
 
 
@@ -85,4 +86,6 @@ def task_figures(world: World, truth: ObjectTruth) -> dict[str, Any]:
         return reach_figures(world, truth)
     from app.bench_carry import carry_figures, guide_figures
 
-    return {"look": look_figures, "carry": carry_figures, "guide": guide_figures}[world.task.name](world, truth)
+    figures = {"look": look_figures, "carry": carry_figures, "guide": guide_figures, "explore": explore_figures,
+               "recognize": recognize_figures}
+    return figures[world.task.name](world, truth)

@@ -27,7 +27,7 @@ from pydantic import (
 from skills.params import Params
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
-TASKS = ("look", "carry", "guide", "reach")
+TASKS = ("look", "carry", "guide", "reach", "explore", "recognize")
 #: Tasks that need the robot on its holonomic base (``robots/xperience_mobile.urdf``).
 MOBILE_TASKS = ("carry", "guide")
 
@@ -151,7 +151,7 @@ SceneObject = Annotated[Union[BoxObject, CylinderObject], Field(discriminator="s
 
 
 class Task(_Model):
-    name: Literal["look", "carry", "guide", "reach"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
+    name: Literal["look", "carry", "guide", "reach", "explore", "recognize"] = Field("look", description="Which task tree runs: " + ", ".join(TASKS) + ".")
 
 
 class MobileBase(_Model):

@@ -202,7 +202,7 @@ class LearnedPush:
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
             path = Path(params.push.skill_store) / f"push_{side.value}" / "mpg.npz"
             if not path.exists():
-                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}`")
+                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `python -m app.coach_push`")
             models[side] = MPG.load(path)
         return cls(robot, models, params)
 
@@ -528,7 +528,9 @@ class VerifyAndAccumulate(_Exploring):
             record.confirmed = len(model.confirmed)
             record.candidates = len(model.of_state(FeatureState.CANDIDATE))
             record.excluded = len(model.of_state(FeatureState.EXCLUDED))
-            record.motion_m = float(np.linalg.norm(outcome.motion.translation))
+            centre_after = np.array([f.position for f in model.confirmed]).mean(axis=0)  # where the object is now
+            centre_before = outcome.motion.rotation.T @ (centre_after - outcome.motion.translation)
+            record.motion_m = float(np.linalg.norm(centre_after - centre_before))  # the object's displacement
             record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))
             history.append(record)
             self.bb.set(HISTORY, history)

@@ -13,7 +13,9 @@ from typing import Callable
 import py_trees
 
 from behaviours.carry import create_carry_tree as _carry_tree, create_guide_tree as _guide_tree
+from behaviours.explore import create_explore_subtree
 from behaviours.gaze import create_look_subtree
+from behaviours.recognize import create_recognize_subtree
 from behaviours.reach import create_reach_tree as _reach_tree
 from skills.params import Params
 from skills.vision.segmentation import TableRegion
@@ -65,7 +67,19 @@ def create_reach_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     return _reach_tree(context.params, context.table)
 
 
+def create_explore_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``explore``: learn the largest object hypothesis by pushing it with one arm or the other, verifying and accumulating."""
+    return create_explore_subtree("Explore", context.params, context.table)
+
+
+def create_recognize_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``recognize``: segment the largest hypothesis of a cluttered scene by pushing, classify it after every push."""
+    return create_recognize_subtree("Recognize", context.params, context.table)
+
+
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {
+    "explore": create_explore_tree,
+    "recognize": create_recognize_tree,
     "look": create_look_tree,
     "carry": create_carry_tree,
     "guide": create_guide_tree,

@@ -459,18 +459,30 @@ class PushParams(_Params):
         (0.0, 0.08, 0.16), min_length=1, description="Coached object distances sideways from the target, on the arm's side, m."
     )
     hand_height_m: float = Field(0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m.")
-    approach_m: float = Field(0.1, gt=0, description="The push starts this far behind the object's centre, m.")
+    approach_m: float = Field(0.13, gt=0, description="The push starts this far behind the object's centre, m.")
     lift_m: float = Field(0.1, ge=0, description="The hand comes in this much higher than the push, then descends, m.")
     beyond_target_m: float = Field(
-        0.0, description="The hand stops this far past the target point along the push; the object, ahead of it, ends beyond, m."
+        -0.075, description="The hand stops this far past the target point along the push (but not short of the object's "
+        "centre); the object, about 11 cm ahead of the palm's centre at the end, ends some 4 cm beyond the target point, m."
     )
     approach_s: float = Field(1.5, gt=0, description="Time from the start posture to above the pre-push point, s.")
     descend_s: float = Field(0.8, gt=0, description="Time to descend to the pre-push posture, s.")
-    push_s: float = Field(1.6, gt=0, description="Time of the push itself, s.")
+    push_s: float = Field(2.0, gt=0, description="Time of the push itself, s.")
     hold_s: float = Field(0.3, ge=0, description="The coach holds the hand at the end of the push, s.")
     return_s: float = Field(1.5, gt=0, description="Time the arm takes back to its start posture after a push, s.")
     reach_margin_m: float = Field(
         0.04, ge=0, description="Objects farther than this outside the coached grid are out of reach of the skill, m."
+    )
+    surface_to_centre_m: float = Field(
+        0.03, ge=0, description="The object's stereo features lie on its camera-facing surface: its centre, the skill's query, "
+        "is taken this far behind them along the horizontal line of sight, m (ours)."
+    )
+    align_palm: bool = Field(
+        True, description="During the approach the coach turns the palm about the vertical so that its pushing edge is square "
+        "to the push (at home it is 26 degrees off, and an oblique edge shoves the object away from the robot at every push)."
+    )
+    rot_stiffness_nm_rad: float = Field(
+        30.0, ge=0, description="Coach's torque per radian of palm orientation error during a push demonstration, N m/rad."
     )
     skill_store: str = Field(
         "recordings/experience", description="Experience store the coached push skills (push_left, push_right) are read from."

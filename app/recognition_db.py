@@ -1,0 +1,208 @@
+"""The visual vocabulary and the object database of the recognition experiments (second paper §V-VI).
+
+* **Catalogue**: 40 textured objects (boxes and cylinders, seeded sizes, colours and textures);
+  the first 15 are the objects learned by pushing, the other 25 are learned from presegmented
+  images.
+* **Vocabulary**: ``n_words`` (1000) k-means words from ``vocabulary_features`` (50000) SIFT
+  descriptors at Harris points of ``vocabulary_images`` (25) rendered stereo pairs of scenes of 5-8
+  catalogue objects each (both images: one 640x480 image has about 900 Harris points), cached atomically in the experience store (``<store>/vocabulary/vocabulary.npz``,
+  with the config that made it).
+* **Presegmented views**: each object alone on the table at ``views`` (18) yaw angles; the
+  simulator's ground-truth mask of the object selects the descriptors (the paper's presegmented
+  images) and the colour region.
+* **Database**: :class:`skills.learning.bag_of_features.ObjectDatabase` of all views, stored
+  atomically as ``<store>/objects/database.npz`` (``to_arrays``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skills.learning.bag_of_features import ObjectDatabase, View, Vocabulary, color_histogram
+from skills.motion.generalize import load_npz, save_npz_atomic
+from skills.params import BagOfFeaturesParams, Params, StereoMatchParams
+from skills.vision.stereo import harris_points, sift_descriptors, to_gray
+
+N_OBJECTS = 40
+N_PUSHED = 15
+#: Harris settings of the scene images: more and denser points than a stereo match needs.
+_DENSE = {"max_corners": 2500, "quality_level": 0.001, "min_distance_px": 3.0}
+
+
+@dataclass(frozen=True)
+class CatalogueObject:
+    name: str
+    spec: dict[str, Any]  # an [[objects]] table without position and yaw
+
+    def placed(self, x: float, y: float, yaw_deg: float) -> dict[str, Any]:
+        return {**self.spec, "name": self.name, "position": [float(x), float(y)], "yaw_deg": float(yaw_deg)}
+
+    @property
+    def footprint_m(self) -> float:
+        return 2 * self.spec["radius"] if self.spec["shape"] == "cylinder" else float(max(self.spec["size"][:2]))
+
+
+def catalogue(seed: int = 2026) -> list[CatalogueObject]:
+    """The 40 objects: ``obj00``-``obj14`` are learned by pushing, ``obj15``-``obj39`` from presegmented images."""
+    rng = np.random.default_rng(seed)
+    objects = []
+    for k in range(N_OBJECTS):
+        hue = rng.uniform(0, 1)
+        colour = [float(c) for c in _hsv(hue, rng.uniform(0.3, 0.8), rng.uniform(0.6, 0.95))]
+        texture = {"seed": int(1000 + k), "shapes": int(rng.integers(400, 700)), "text_lines": int(rng.integers(6, 14))}
+        if rng.uniform() < 0.7:
+            size = [float(rng.uniform(0.06, 0.09)), float(rng.uniform(0.08, 0.13)), float(rng.uniform(0.1, 0.17))]
+            spec = {"shape": "box", "size": size}
+        else:
+            spec = {"shape": "cylinder", "radius": float(rng.uniform(0.035, 0.05)), "height": float(rng.uniform(0.1, 0.18))}
+        spec.update(color=colour, mass=float(rng.uniform(0.2, 0.35)), friction=0.4, texture=texture)
+        objects.append(CatalogueObject(f"obj{k:02d}", spec))
+    return objects
+
+
+def _hsv(h: float, s: float, v: float) -> tuple[float, float, float]:
+    import colorsys
+
+    return colorsys.hsv_to_rgb(h, s, v)
+
+
+def scene_world(objects: list[dict[str, Any]], seed: int, params: Params | None = None, task: str = "look") -> Any:
+    """A validated world of the explore robot (640x480 stereo) with these ``[[objects]]`` tables."""
+    from app.world import parse_world
+
+    data: dict[str, Any] = {
+        "description": "recognition scene",
+        "seed": int(seed),
+        "task": {"name": task},
+        "robot": {"urdf": str(_urdf()), "head": {"pan_deg": 0.0, "tilt_deg": 40.0}, "stereo": {"width_px": 640, "height_px": 480}},
+        "objects": objects,
+    }
+    if params is not None:
+        data["params"] = params.model_dump(mode="json")
+    return parse_world(data, "<recognition scene>")
+
+
+def _urdf() -> Path:
+    from app.world import WORLDS_DIR
+
+    return WORLDS_DIR / "robots" / "xperience_upper_body.urdf"
+
+
+def _look_at_table(sim: Any, world: Any) -> None:
+    """Turn the head to the table centre (encoders only) and let it settle."""
+    centre = np.array([world.table.position[0], world.table.position[1], world.table.height])
+    head = sim.robot.head
+    for _ in range(4):
+        cam = sim.robot.stereo.calibration().cyclops2base
+        d = cam[:3, :3].T @ (centre - cam[:3, 3])
+        pan, tilt = head.target()
+        head.set_target(pan - math.atan2(d[0], d[2]), tilt + math.atan2(d[1], d[2]))
+        sim.advance(0.3)
+
+
+def dense_descriptors(image: NDArray[np.uint8], stereo: StereoMatchParams, mask: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:
+    gray = to_gray(image)
+    dense = stereo.model_copy(update=_DENSE)
+    _, descriptors = sift_descriptors(gray, harris_points(gray, dense, mask), stereo.sift_size_px)
+    return descriptors
+
+
+def random_scene(rng: np.random.Generator, objects: list[CatalogueObject], count: int, table_xy=(0.62, 0.0)) -> list[dict[str, Any]]:
+    """``count`` catalogue objects placed close together without overlapping footprints, in front of the robot."""
+    chosen = rng.choice(len(objects), size=count, replace=False)
+    placed: list[tuple[float, float, float]] = []
+    tables = []
+    for k in chosen:
+        obj = objects[int(k)]
+        r = obj.footprint_m * 0.72
+        for _ in range(200):
+            x, y = table_xy[0] + rng.uniform(-0.14, 0.14), table_xy[1] + rng.uniform(-0.3, 0.3)
+            if all(math.hypot(x - px, y - py) > r + pr + 0.01 for px, py, pr in placed):
+                break
+        placed.append((x, y, r))
+        tables.append(obj.placed(x, y, rng.uniform(-40, 40)))
+    return tables
+
+
+def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
+                     progress: Callable[[str], None] | None = None) -> Vocabulary:
+    """The cached vocabulary of ``store_root``, learned (and stored atomically) first if it is missing or stale."""
+    from app.sim import build_simulation
+
+    bof = params.bag_of_features
+    path = Path(store_root) / "vocabulary" / "vocabulary.npz"
+    config = {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
+              "catalogue": "recognition_db.catalogue(2026)", "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px}
+    if path.exists():
+        meta, arrays = load_npz(path, "vocabulary")
+        if meta.get("config") == config:
+            return Vocabulary(arrays["words"].astype(np.float32))
+    started = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    objects = catalogue()
+    per_image = int(math.ceil(bof.vocabulary_features / bof.vocabulary_images))
+    chunks = []
+    for k in range(bof.vocabulary_images):
+        world = scene_world(random_scene(rng, objects, int(rng.integers(5, 9))), seed=seed + k, params=params)
+        with build_simulation(world, _urdf()) as sim:
+            _look_at_table(sim, world)
+            frame = sim.robot.stereo.capture()
+        descriptors = np.concatenate([dense_descriptors(frame.left, params.stereo), dense_descriptors(frame.right, params.stereo)])
+        if len(descriptors) > per_image:
+            descriptors = descriptors[rng.choice(len(descriptors), per_image, replace=False)]
+        chunks.append(descriptors)
+        if progress is not None:
+            progress(f"vocabulary image {k + 1}/{bof.vocabulary_images}: {len(descriptors)} descriptors")
+    descriptors = np.concatenate(chunks)[: bof.vocabulary_features]
+    vocabulary = Vocabulary.learn(descriptors, bof, seed)
+    config["descriptors_used"] = int(len(descriptors))
+    config["learn_wall_s"] = round(time.perf_counter() - started, 1)
+    meta = {"format_version": 1, "kind": "vocabulary", "config": {k: v for k, v in config.items() if k not in ("descriptors_used", "learn_wall_s")},
+            "descriptors_used": int(len(descriptors)), "learn_wall_s": config["learn_wall_s"]}
+    save_npz_atomic(path, meta, words=vocabulary.words)
+    return vocabulary
+
+
+def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Params, views: int = 18,
+                       seed: int = 0) -> list[View]:
+    """Views of ``obj`` alone on the table at ``views`` yaw angles, segmented by the simulator's ground-truth mask."""
+    import pybullet as pb
+
+    from app.sim import build_simulation
+
+    world = scene_world([obj.placed(0.6, 0.0, 0.0)], seed=seed, params=params)
+    out = []
+    with build_simulation(world, _urdf()) as sim:
+        _look_at_table(sim, world)
+        body = sim.scene.objects[obj.name]
+        position, _ = pb.getBasePositionAndOrientation(body, physicsClientId=sim.client)
+        for k in range(views):
+            quaternion = pb.getQuaternionFromEuler([0.0, 0.0, math.radians(360.0 * k / views)])
+            pb.resetBasePositionAndOrientation(body, position, quaternion, physicsClientId=sim.client)
+            frame = sim.robot.stereo.capture()
+            mask = sim.evaluation.last_capture().mask(obj.name)
+            descriptors = dense_descriptors(frame.left, params.stereo, mask)
+            out.append(View(obj.name, vocabulary.histogram(descriptors), color_histogram(frame.left, mask, params.bag_of_features),
+                            "presegmented"))
+    return out
+
+
+def save_database(database: ObjectDatabase, store_root: str | Path, config: dict[str, Any]) -> Path:
+    arrays = database.to_arrays()
+    return save_npz_atomic(Path(store_root) / "objects" / "database.npz",
+                           {"format_version": 1, "kind": "object_database", "config": config}, **arrays)
+
+
+def load_database(store_root: str | Path, params: BagOfFeaturesParams) -> ObjectDatabase | None:
+    path = Path(store_root) / "objects" / "database.npz"
+    if not path.exists():
+        return None
+    _, arrays = load_npz(path, "object_database")
+    return ObjectDatabase.from_arrays(arrays, params)

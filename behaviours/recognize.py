@@ -1,0 +1,116 @@
+"""Recognition by pushing (second paper §V-B): the task ``recognize``.
+
+In a cluttered scene the object is segmented the way it is learned — the largest hypothesis,
+verified and extended by pushing (the exploration tree of :mod:`behaviours.explore`) — and after
+the initial hypothesis and after every push its bag-of-features histogram (the confirmed features
+visible now) and colour histogram are classified against the object database by the chi-squared
+3-nearest-neighbour rule with rejection of unknown objects
+(:meth:`skills.learning.bag_of_features.ObjectDatabase.recognise`).
+
+The database and the vocabulary come to ``setup()`` as ``object_database`` and ``vocabulary``, or
+are read from the experience store (``PushParams.skill_store``: ``objects/database.npz`` and
+``vocabulary/vocabulary.npz``, written by :mod:`app.recognition_db`).
+
+Blackboard: ``/recognize/results`` — one :class:`RecognitionStep` per stage (0: the initial
+hypothesis, then after each push that moved the object).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from behaviours import explore
+from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, Recognition, color_histogram
+from skills.params import Params
+from skills.vision.segmentation import TableRegion
+
+RESULTS = "/recognize/results"
+
+
+@dataclass(frozen=True)
+class RecognitionStep:
+    pushes: int
+    recognition: Recognition
+    features: int
+
+
+def initial_histograms(model, scene: explore.Scene, vocabulary, params: Params):
+    """Word and colour histograms of an initial hypothesis (all its features are candidates)."""
+    descriptors = np.stack([f.descriptors[0] for f in model.features]) if model.features else np.zeros((0, 128), np.float32)
+    color = None
+    if scene.image is not None and model.features:
+        mask = explore._region_mask(scene.image.shape[:2], np.array([f.uv for f in model.features]))
+        color = color_histogram(scene.image, mask, params.bag_of_features)
+    return vocabulary.histogram(descriptors), color
+
+
+class Recognize(explore._Exploring):
+    """Classify the object being pushed: after the initial hypothesis, then after every push that moved it."""
+
+    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+        super().__init__(name, params, table)
+        self.bb = explore._client(self, read=(explore.MODEL, explore.BEFORE, explore.HISTORY), write=(RESULTS,))
+        self.database: ObjectDatabase | None = None
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.database = kwargs.get("object_database")
+        store = Path(self.params.push.skill_store)
+        if self.database is None and (store / "objects" / "database.npz").exists():
+            from skills.motion.generalize import load_npz
+
+            _, arrays = load_npz(store / "objects" / "database.npz", "object_database")
+            self.database = ObjectDatabase.from_arrays(arrays, self.params.bag_of_features)
+        if self.vocabulary is None and (store / "vocabulary" / "vocabulary.npz").exists():
+            from skills.learning.bag_of_features import Vocabulary
+
+            with np.load(store / "vocabulary" / "vocabulary.npz", allow_pickle=False) as data:
+                self.vocabulary = Vocabulary(data["words"].astype(np.float32))
+
+    def update(self) -> Status:
+        if self.database is None or self.vocabulary is None:
+            self.feedback_message = "no object database or vocabulary: run `xperience bench recognition` to learn them"
+            return Status.FAILURE
+        results = list(explore._get(self.bb, RESULTS, []))
+        model = self.bb.get(explore.MODEL)
+        history = explore._get(self.bb, explore.HISTORY, [])
+        if not results or model.pushes == 0:  # the initial hypothesis (again, after a miss)
+            bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.params)
+            step = RecognitionStep(0, self._recognise(bof, color), len(model.features))
+            results = [step]
+        elif history and history[-1].moved and history[-1].snapshot is not None:
+            s = history[-1].snapshot
+            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color), len(s.visible_descriptors))
+            results.append(step)
+        else:
+            self.feedback_message = "nothing moved: no new recognition"
+            return Status.SUCCESS
+        self.bb.set(RESULTS, results)
+        r = step.recognition
+        text = (f"after {step.pushes} pushes: {r.label} (confidence {r.confidence:.2f}, distance {r.distance:.3f}, "
+                f"neighbours {', '.join(r.neighbours)})" if r.label != UNKNOWN else
+                f"after {step.pushes} pushes: unknown object (nearest view at {r.distance:.3f})")
+        self.recorder.log_text("recognize", text)
+        self.feedback_message = text
+        return Status.SUCCESS
+
+    def _recognise(self, bof, color) -> Recognition:
+        if color is None:
+            color = np.zeros_like(self.database.views[0].color)
+        return self.database.recognise(bof, color)
+
+
+def create_recognize_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
+    """The exploration tree with a recognition after the initial hypothesis and after every push."""
+    root = explore.create_explore_subtree(name, params, table)
+    look, find, loop = root.children
+    first = Recognize("Recognize initial hypothesis", params, table)
+    root.insert_child(first, 2)
+    one_push = loop.decorated
+    one_push.add_child(Recognize("Recognize", params, table))
+    return root

@@ -1,0 +1,80 @@
+"""End to end: coach a small push skill for the right arm, then one exploratory push in PyBullet.
+
+Short on purpose (a 2 x 2 coaching grid, quicker coached movements, one push); the full run is
+``xperience run worlds/explore.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.world import WORLDS_DIR
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+@pytest.fixture(scope="module")
+def small_world(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("explore")
+    data = tomllib.loads((WORLDS_DIR / "explore.toml").read_text(encoding="utf-8"))
+    store = folder / "store"
+    lines = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
+    lines = lines.replace('max_sim_s = 90.0', 'max_sim_s = 20.0')
+    urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
+    lines = lines.replace('[robot.head]', f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
+    lines += f"""
+[params.explore]
+pushes = 1
+max_misses = 1
+
+[params.push]
+grid_x_m = [0.54, 0.62]
+grid_lateral_m = [0.06, 0.14]
+approach_s = 1.0
+descend_s = 0.5
+push_s = 1.6
+hold_s = 0.1
+return_s = 1.0
+skill_store = "{store.as_posix()}"
+"""
+    path = folder / "explore_small.toml"
+    path.write_text(lines, encoding="utf-8")
+    assert data["task"]["name"] == "explore"
+    from app.coach_push import coach_push
+
+    summary = coach_push("push_right", path, store).summary
+    assert summary["n_demonstrations"] == 4
+    assert summary["push_end_error_mm_max"] < 10.0
+    # the left arm's skill: the right one's model stands in (this test pushes with the right arm only)
+    (store / "push_left").mkdir(parents=True, exist_ok=True)
+    for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
+        (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
+    return path
+
+
+def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_world: Path, tmp_path: Path):
+    from app.runner import run_world
+
+    result = run_world(small_world, out=tmp_path / "explore.rrd")
+    s = result.summary
+    assert s["status"] == "SUCCESS", (s.get("failed_behaviour"), s.get("failure_reason"))
+    assert s["arms"] == ["right"] and s["moved"] == [True] and s["pushes"] == 1
+    assert "right of the target point" in s["arm_reasons"][0]
+    assert s["object"] == "tea_box" and s["confirmed_features"][0] >= 4
+    assert s["confirmed_on_object_frac"] >= 0.9
+    assert s["histograms"][0]["color_bins"] > 0
+    # the box went past the target point (y = 0) towards the left
+    pose = np.array(s["final_object_poses"]["tea_box"]).reshape(3, 4)
+    assert pose[1, 3] > 0.0
+    written = json.loads(result.summary_path.read_text())
+    assert written["pushes"] == 1
+    from app.telemetry.readback import read_entity_paths
+
+    paths = read_entity_paths(result.recording)
+    for expected in ("/world/motion", "/world/object/features", "/histograms/color", "/log/explore/arm", "/camera/left/features"):
+        assert expected in paths, expected
