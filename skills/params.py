@@ -561,6 +561,9 @@ class CarryParams(_Params):
         description="The robot's model of the partner's arm: its hand lags its intent by force / stiffness, so the "
         "intended position is the object's far end plus the pull over this, N/m (ours; the simulated partner's is 400).",
     )
+    lead_by_turning: bool = Field(
+        True, description="Leading, take the partner's sideways motion by turning (as a trailer), not by side-stepping."
+    )
     rest_s: float = Field(3.0, gt=0, description="Standing still this long after carrying ends the task, s.")
     rest_speed_m_s: float = Field(0.03, gt=0, description="Below this base speed the robot stands, m/s.")
     rest_force_n: float = Field(6.0, gt=0, description="Below this planar force the partner pulls no more, N.")
