@@ -99,9 +99,10 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int) ->
 
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
     world = scene_world([obj.placed(0.58, -0.1, 0.0)], seed=seed, params=p, task="explore")
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     status, _ = run_tree(world, create_explore_tree, {"vocabulary": vocabulary}, max_sim_s=12.0 + 9.0 * pushes)
     wall = time.perf_counter() - started
+    cpu = time.process_time() - cpu
     history = _read(explore.HISTORY) or []
     views = []
     for record in history:
@@ -110,7 +111,7 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int) ->
             continue
         views.append(View(obj.name, s.accumulated, s.color, "pushing"))
         views.append(View(obj.name, s.visible, s.color, "pushing"))
-    return views, wall, {"status": status, "moved": sum(r.moved for r in history), "attempts": len(history)}
+    return views, wall, {"status": status, "moved": sum(r.moved for r in history), "attempts": len(history), "cpu_s": round(cpu, 1)}
 
 
 def _truth(sim, uv: np.ndarray) -> str:
@@ -135,11 +136,14 @@ def recognise_in_clutter(target, others, database: ObjectDatabase, vocabulary, p
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
     placed = [target.placed(0.58, -0.1, float(rng.uniform(-20, 20)))]
     count = int(rng.integers(4, 8))
-    rest = random_scene(rng, others, count, table_xy=(0.66, 0.12))
-    for table in rest:  # keep the push corridor (y from -0.25 to 0.1 in front of the target) clear
+    # the others behind the push corridor (x > 0.72) or beside it on the left (y > 0.16), not overlapping
+    for table in random_scene(rng, others, 3 * count, table_xy=(0.7, 0.05)):
         x, y = table["position"]
-        if not (y < 0.12 and x < 0.68):
+        r = 0.09
+        if (x > 0.72 or y > 0.16) and all(np.hypot(x - q["position"][0], y - q["position"][1]) > r for q in placed):
             placed.append(table)
+        if len(placed) == count + 1:
+            break
     world = scene_world(placed, seed=seed, params=p, task="recognize")
     steps: list[tuple[int, str, str, float]] = []
 
@@ -175,12 +179,13 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
         for view in presegmented_views(obj, vocabulary, params, views, seed):
             database.add(view)
         log(f"presegmented {k + 1}/{len(presegmented)}: {obj.name}")
-    learn_walls, learning = [], {}
+    learn_walls, learn_cpu, learning = [], [], {}
     for k, obj in enumerate(pushed):
         obj_views, wall, info = learn_by_pushing(obj, vocabulary, params, learn_pushes, seed + k)
         for view in obj_views:
             database.add(view)
         learn_walls.append(wall * 5.0 / learn_pushes)  # the wall time of 5 of its pushes
+        learn_cpu.append(info["cpu_s"] * 5.0 / learn_pushes)
         learning[obj.name] = {**info, "views": len(obj_views), "wall_s": round(wall, 1)}
         log(f"learned {obj.name} by pushing: {info}, {len(obj_views)} views, {wall:.0f} s")
     save_database(database, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
@@ -208,6 +213,7 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
         "trials_by_pushes": {s: sum(len(st.get(s, [])) for st in correct.values()) for s in STAGES},
         "per_object": per_object,
         "learn_wall_s_median": round(float(np.median(learn_walls)), 1) if learn_walls else None,
+        "learn_cpu_s_median": round(float(np.median(learn_cpu)), 1) if learn_cpu else None,
         "learning": learning,
         "unknown_label": UNKNOWN,
         "paper_rate_by_pushes": {"0": 68, "1": 65, "2": 79, "3": 86, "5": 92},

@@ -236,8 +236,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--world", default="worlds/explore.toml", help="world file (default: worlds/explore.toml)")
     parser.add_argument("--store", help="experience store (default: the world's params.push.skill_store)")
     parser.add_argument("--skill", choices=sorted(PUSH_SKILLS), help="only this arm's skill (default: both)")
+    parser.add_argument("--missing", action="store_true",
+                        help="only what the store lacks, and only for a world whose task pushes (explore, recognize)")
     args = parser.parse_args(argv)
-    for skill in [args.skill] if args.skill else sorted(PUSH_SKILLS):
+    skills = [args.skill] if args.skill else sorted(PUSH_SKILLS)
+    if args.missing:
+        from app.experience import ExperienceStore
+        from app.world import load_world
+
+        world = load_world(args.world)
+        if world.task.name not in ("explore", "recognize"):
+            return 0
+        store = ExperienceStore(args.store if args.store is not None else world.params.push.skill_store)
+        skills = [skill for skill in skills if not store.has(skill)]
+        if skills:
+            print(f"the push skills {', '.join(skills)} are not coached yet: coaching them first (about a minute each)", flush=True)
+    for skill in skills:
         summary = coach_push(skill, args.world, args.store, lambda done, total: print(f"  {skill}: {done}/{total}", flush=True)).summary
         print(f"{summary['status']}: {summary['n_demonstrations']} demonstrations of {skill} (push end within "
               f"{summary['push_end_error_mm_max']:.1f} mm, MPG goal error {summary['mpg_goal_error_mm_mean']:.2f} mm mean); "

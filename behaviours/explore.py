@@ -338,15 +338,15 @@ class _Exploring(py_trees.behaviour.Behaviour):
         except KeyError as missing:
             raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
         key = (id(self.robot), id(self.params))
-        if key not in _SHARED:  # one perception and one push skill for all the tree's nodes
+        if key not in _SHARED or _SHARED[key][3] is not self.robot:  # one perception and push skill for the tree's nodes
             _SHARED.clear()
             error, skill = "", None
             try:
                 skill = LearnedPush.from_store(self.robot, self.params) if "push_skill" not in kwargs else None
             except FileNotFoundError as missing:
                 error = str(missing)
-            _SHARED[key] = (StereoExplorePerception(self.robot, self.recorder, self.table, self.params), skill, error)
-        perception, skill, self.push_skill_error = _SHARED[key]
+            _SHARED[key] = (StereoExplorePerception(self.robot, self.recorder, self.table, self.params), skill, error, self.robot)
+        perception, skill, self.push_skill_error, _ = _SHARED[key]
         self.perception = kwargs.get("explore_perception") or perception
         self.push_skill = kwargs.get("push_skill") or skill
         self.vocabulary = kwargs.get("vocabulary")
