@@ -78,3 +78,27 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
     paths = read_entity_paths(result.recording)
     for expected in ("/world/motion", "/world/object/features", "/histograms/color", "/log/explore/arm", "/camera/left/features"):
         assert expected in paths, expected
+
+
+def test_push_geometry_goes_sideways_through_the_target_on_the_arms_own_side():
+    from app.coach_push import grid_positions, palm_yaw, push_waypoints
+    from behaviours.ports import ArmSide
+    from skills.params import PushParams
+
+    p = PushParams()
+    right, left = grid_positions(ArmSide.RIGHT, p), grid_positions(ArmSide.LEFT, p)
+    assert np.all(right[:, 1] <= p.target_point_m[1]) and np.all(left[:, 1] >= p.target_point_m[1])
+    above, start, end = push_waypoints(np.array([0.6, -0.1]), ArmSide.RIGHT, 0.72, p)
+    assert np.isclose(start[1], -0.1 - p.approach_m) and np.isclose(above[2] - start[2], p.lift_m)
+    assert np.isclose(start[2], 0.72 + p.hand_height_m) and np.isclose(end[0], 0.6)
+    assert np.isclose(end[1], p.target_point_m[1] + p.beyond_target_m)  # the object, ahead of the palm, passes the target
+    _, start, end = push_waypoints(np.array([0.6, 0.1]), ArmSide.LEFT, 0.72, p)
+    assert start[1] > 0.1 and end[1] < start[1]
+    # an object already past the target is still pushed forward, never pulled back
+    _, start, end = push_waypoints(np.array([0.6, 0.05]), ArmSide.RIGHT, 0.72, p)
+    assert end[1] >= 0.05
+    home = np.eye(4)
+    home[:3, 0] = [-0.435, -0.9, 0.0]
+    yaw = palm_yaw(home, ArmSide.RIGHT)
+    turned = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]) @ home[:3, 0]
+    assert np.allclose(turned / np.linalg.norm(turned), [0.0, -1.0, 0.0], atol=1e-6)

@@ -272,3 +272,29 @@ def test_out_of_reach_fails_with_a_reason():
     assert root.status == Status.FAILURE
     assert root.tip().name == "Choose arm" and "out of reach" in root.tip().feedback_message
     assert push.started == []
+
+
+def test_recognize_classifies_the_initial_hypothesis_and_after_every_push():
+    from behaviours.recognize import RESULTS
+    from skills.learning.bag_of_features import ObjectDatabase, View
+    from skills.params import BagOfFeaturesParams
+
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj], image=True), ScriptedPush(obj)
+    rng = np.random.default_rng(5)
+    vocabulary = Vocabulary(rng.uniform(0, 60, (20, 128)).astype(np.float32))
+    bof = BagOfFeaturesParams(color_weight=0.0)
+    database = ObjectDatabase(bof)
+    database.add(View("the_object", vocabulary.histogram(obj.descriptors), np.ones(64) / 64))
+    other = rng.uniform(0, 60, (30, 128)).astype(np.float32) * np.linspace(0.2, 1.8, 128)[None]
+    database.add(View("another", vocabulary.histogram(other), np.ones(64) / 64))
+    params = Params(explore=ExploreParams(pushes=2), bag_of_features=bof, gaze=QUICK_GAZE)
+    robot = FakeRobot([obj.patch])
+    root = create_tree("recognize", TaskContext(params=params, table=TABLE))
+    py_trees.trees.setup(root, robot=robot, recorder=FakeRecorder(), explore_perception=perception, push_skill=push,
+                         vocabulary=vocabulary, object_database=database)
+    run(root, robot)
+    assert root.status == Status.SUCCESS
+    results = read(RESULTS)
+    assert [r.pushes for r in results] == [0, 1, 2]
+    assert all(r.recognition.label == "the_object" for r in results)
