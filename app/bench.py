@@ -73,7 +73,18 @@ def _recognition_study() -> dict[str, Any]:
                                      progress=lambda message: console.log(message))
 
 
+def _reach_study() -> dict[str, Any]:
+    from rich.console import Console
+
+    from app.bench_reach import run_reach_benchmark
+
+    console = Console(stderr=True)
+    return run_reach_benchmark(WORLDS_DIR / "reach_perturbed.toml", progress=lambda message: console.log(message))
+
+
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
+    "reach": ("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
+              "moving objects)", _reach_study),
     "recognition": (
         "Schiebener et al. Table II: vocabulary, 40-object database (15 learned by pushing, 25 presegmented), "
         "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time",

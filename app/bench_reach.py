@@ -137,23 +137,30 @@ TARGETS = {"success_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step
 
 
 def episode_world(base: dict[str, Any], rng: np.random.Generator, index: int) -> dict[str, Any]:
-    """One randomised episode's world document from the perturbed world's."""
+    """One randomised episode's world document from the perturbed world's.
+
+    Three in four episodes push (onset, duration and size drawn; every fourth of those pushes forward
+    or further right instead of across to the left), one in four has no push; every fourth episode,
+    and every fifth, slides the object while the arm is on its way.
+    """
     doc = json.loads(json.dumps(base))
     doc["seed"] = int(1000 + index)
     obj = doc["objects"][0]
-    obj["position"] = [round(float(rng.uniform(0.53, 0.63)), 4), round(float(rng.uniform(-0.08, 0.01)), 4)]
+    moving = index % 4 == 3 or index % 5 == 0
+    y_range = (-0.09, -0.03) if moving else (-0.08, 0.01)
+    obj["position"] = [round(float(rng.uniform(0.54, 0.62)), 4), round(float(rng.uniform(*y_range)), 4)]
     events = []
     kind = index % 4
-    if kind != 3:  # pushes: mostly across to the left side, some forward/backward or further right
-        direction = rng.choice(["left", "left", "forward", "right"]) if kind == 2 else "left"
-        size = float(rng.uniform(0.18, 0.3))
-        vector = {"left": [0.0, size, 0.0], "forward": [size * 0.6, 0.0, 0.0], "right": [0.0, -size * 0.5, 0.0]}[direction]
-        offset = {"left": [0.0, -0.075, 0.0], "forward": [-0.075, 0.0, 0.0], "right": [0.0, 0.075, 0.0]}[direction]
-        events.append({"kind": "push", "start_s": round(float(rng.uniform(0.5, 1.3)), 3), "duration_s": round(float(rng.uniform(0.6, 1.0)), 3),
+    if kind != 3:
+        direction = str(rng.choice(["forward", "right"])) if kind == 2 else "left"
+        size = float(rng.uniform(0.3, 0.42))
+        vector = {"left": [0.0, size, 0.0], "forward": [size * 0.4, 0.0, 0.0], "right": [0.0, -size * 0.4, 0.0]}[direction]
+        offset = {"left": [0.0, -0.1, 0.01], "forward": [-0.1, 0.0, 0.01], "right": [0.0, 0.1, 0.01]}[direction]
+        events.append({"kind": "push", "start_s": round(float(rng.uniform(1.3, 1.7)), 3), "duration_s": round(float(rng.uniform(0.8, 1.1)), 3),
                        "link": "right_palm", "offset_m": offset, "displacement_m": [round(v, 4) for v in vector]})
-    if kind == 3 or index % 5 == 0:  # the object slides while the arm is on its way
-        events.append({"kind": "move_object", "object": obj["name"], "start_s": round(float(rng.uniform(0.2, 0.8)), 3),
-                       "duration_s": 1.2, "displacement_m": [round(float(rng.uniform(-0.03, 0.03)), 4), round(float(rng.uniform(0.02, 0.05)), 4)]})
+    if moving:  # the object slides while the arm is on its way
+        events.append({"kind": "move_object", "object": obj["name"], "start_s": round(float(rng.uniform(0.5, 1.0)), 3),
+                       "duration_s": 1.2, "displacement_m": [round(float(rng.uniform(-0.02, 0.02)), 4), round(float(rng.uniform(0.02, 0.05)), 4)]})
     doc["events"] = events
     return doc
 

@@ -162,7 +162,7 @@ def coach_grasps(
 
         # Head: the grid centre on the optical axis.
         head = sim.robot.head
-        centre = np.array([gc.centre_m[0], gc.centre_m[1], table.height + obj.height / 2])
+        centre = np.array([gc.centre_m[0], gc.centre_m[1], table.height + gc.view_height_m])
         for _ in range(4):
             cam = sim.robot.stereo.calibration().cyclops2base
             d = cam[:3, :3].T @ (centre - cam[:3, 3])

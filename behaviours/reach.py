@@ -4,6 +4,7 @@ Tree (``create_reach_tree``)::
 
     Reach                                 Sequence (memory)
     ├── Look                              the look subtree: find, fixate and locate the object
+    ├── Look from the coaching view       the head back to where it looked while coaching (same stereo bias)
     ├── Load grasp library                the left and right MPG models from the experience store
     ├── Grasp (retry once)                RetryGrasp: a failed hold is retried, a safety stop never
     │   └── Attempt                       Sequence (memory)
@@ -38,7 +39,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, ParallelPolicy, Status
 
-from behaviours.gaze import POSITION, TARGET, create_look_subtree
+from behaviours.gaze import POSITION, TARGET, GazeAtPoint, create_look_subtree
 from behaviours.perception import observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot
 from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
@@ -336,7 +337,7 @@ class TrackObject(_ArmBehaviour):
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
-        self._history = [start]
+        self._history = []  # only estimates from this (the coaching) viewpoint
         self._queried = start
         self.blackboard.set(OBJECT, start)
 
@@ -512,5 +513,8 @@ def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> 
     children: list[py_trees.behaviour.Behaviour] = []
     if look:
         children.append(create_look_subtree("Look", table, params.look, params.gaze, params.segmentation, params.stereo))
-    children += [LoadGraspLibrary("Load grasp library", r), RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
+    gc = params.grasp_coach
+    view = (gc.centre_m[0], gc.centre_m[1], table.centre_base[2] + gc.view_height_m)
+    children += [GazeAtPoint("Look from the coaching view", view, params.gaze), LoadGraspLibrary("Load grasp library", r),
+                 RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -15,6 +15,7 @@ import py_trees
 from behaviours.carry import create_carry_tree as _carry_tree, create_guide_tree as _guide_tree
 from behaviours.explore import create_explore_subtree
 from behaviours.gaze import create_look_subtree
+from behaviours.reach import create_reach_tree as _reach_tree
 from behaviours.recognize import create_recognize_subtree
 from behaviours.reach import create_reach_tree as _reach_tree
 from skills.params import Params
@@ -75,6 +76,11 @@ def create_explore_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
 def create_recognize_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     """Task ``recognize``: segment the largest hypothesis of a cluttered scene by pushing, classify it after every push."""
     return create_recognize_subtree("Recognize", context.params, context.table)
+
+
+def create_reach_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
+    """Task ``reach``: reach and grasp an object with the side's coached primitive, compliant and regenerating when pushed."""
+    return _reach_tree(context.params, context.table)
 
 
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {

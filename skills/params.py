@@ -687,6 +687,10 @@ class GraspCoachParams(_Params):
     nx: int = Field(9, ge=1, description="Object positions along x.")
     ny: int = Field(8, ge=1, description="Object positions along y.")
     palm_above_top_m: float = Field(0.012, ge=0, description="Palm face above the object's top at the grasp, m.")
+    view_height_m: float = Field(
+        0.06, ge=0, description="The cameras look at the grid centre this high above the table while coaching, and again while the "
+        "robot reaches, so that stereo sees the object from the viewpoint its queries were learned from, m."
+    )
     left_lateral_m: float = Field(0.15, ge=0, description="Peak sideways bulge of a left-side approach (towards +y), m.")
     right_lateral_m: float = Field(0.0, ge=0, description="Peak sideways bulge of a right-side approach (towards -y), m.")
     up_m: float = Field(0.15, ge=0, description="Peak upward bulge of either approach, m.")

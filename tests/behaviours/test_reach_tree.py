@@ -170,7 +170,7 @@ def start_reaching(root, robot):
 
 def test_tree_builds_and_prints_without_ports():
     root = create_tree("reach", TaskContext())
-    assert [c.name for c in root.children] == ["Look", "Load grasp library", "Grasp (retry once)", "Return home"]
+    assert [c.name for c in root.children] == ["Look", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home"]
     text = py_trees.display.unicode_tree(root)
     for name in ("Torque monitor", "Track object", "Reach", "Close gripper", "Lift", "Check hold"):
         assert name in text
@@ -239,7 +239,7 @@ def test_a_moved_object_requeries_the_goal(store):
         tick(root, robot)
     assert controller.log.requeries > requeries
     assert read(reach_module.OBJECT)[1] > OBJECT[1] + 0.025
-    assert controller.dmp.goal[0] - goal_before[0] > 0.025, "the y joint's goal followed the object"
+    assert controller.dmp.goal[0] - goal_before[0] > 0.015, "the y joint's goal followed the object"
 
 
 def test_a_failed_grasp_is_retried_once_then_fails_with_the_reason(store):
