@@ -17,7 +17,6 @@ from behaviours.explore import create_explore_subtree
 from behaviours.gaze import create_look_subtree
 from behaviours.reach import create_reach_tree as _reach_tree
 from behaviours.recognize import create_recognize_subtree
-from behaviours.reach import create_reach_tree as _reach_tree
 from skills.params import Params
 from skills.vision.segmentation import TableRegion
 
@@ -76,11 +75,6 @@ def create_explore_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
 def create_recognize_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     """Task ``recognize``: segment the largest hypothesis of a cluttered scene by pushing, classify it after every push."""
     return create_recognize_subtree("Recognize", context.params, context.table)
-
-
-def create_reach_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
-    """Task ``reach``: reach and grasp an object with the side's coached primitive, compliant and regenerating when pushed."""
-    return _reach_tree(context.params, context.table)
 
 
 TREE_FACTORIES: dict[str, Callable[[TaskContext], py_trees.behaviour.Behaviour]] = {
