@@ -121,13 +121,23 @@ def cmd_coach(args: argparse.Namespace) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        if args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coach_grasp)
+        if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coach_push)
+            from app.coach_push import coach_push
+
+            world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "explore.toml")
+            pushed = coach_push(args.skill, world, args.store, progress).summary
+        elif args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coach_grasp)
             from app.coach_grasp import coach_grasps
 
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "reach_static.toml")
             g = coach_grasps(world, args.store, out=args.out, progress=progress)
         else:
             result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+    if args.skill in ("push_left", "push_right"):
+        print(f"{pushed['status']}: {pushed['n_demonstrations']} push demonstrations of {args.skill} (push end within "
+              f"{pushed['push_end_error_mm_max']:.1f} mm, MPG goal error {pushed['mpg_goal_error_mm_mean']:.2f} mm mean); "
+              f"model {pushed['store']['model']}")
+        return EXIT_OK
     if args.skill == "grasp":
         print(f"{g['status']}: {g['n_demonstrations']} grasp demonstrations ("
               + ", ".join(f"{side} {f['n_demonstrations']}, hand within {f['reach_error_mm_max']:.2f} mm" for side, f in g["sides"].items())
@@ -190,9 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
         "coach", help="coach a skill by kinesthetic guiding in simulation and store its trajectory database",
         description=cmd_coach.__doc__,
     )
-    coach.add_argument("skill", metavar="SKILL", choices=sorted([*SKILLS, "grasp"]),
+    coach.add_argument("skill", metavar="SKILL", choices=sorted([*SKILLS, "grasp", "push_left", "push_right"]),
                        help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items()))
-                       + "; grasp: the reach task's 144 grasps, 72 from each side of the object (default world: worlds/reach_static.toml)")
+                       + "; grasp: the reach task's 144 grasps, 72 from each side of the object (default world: worlds/reach_static.toml)"
+                       + "; push_left, push_right: the exploration's pushes over a grid of object positions (default world: "
+                       "worlds/explore.toml)")
     coach.add_argument("--world", metavar="W", default=str(Path("worlds") / "tabletop.toml"),
                        help="world file; [params.coach] sets the target grid and the coach's gains (default: worlds/tabletop.toml)")
     coach.add_argument("--out", metavar="PATH", help="recording path (default: recordings/coach_<skill>.rrd)")

@@ -202,7 +202,7 @@ class LearnedPush:
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
             path = Path(params.push.skill_store) / f"push_{side.value}" / "mpg.npz"
             if not path.exists():
-                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `python -m app.coach_push`")
+                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (or `python -m app.coach_push` for both)")
             models[side] = MPG.load(path)
         return cls(robot, models, params)
 
