@@ -53,9 +53,9 @@ class MPGStudy:
     kernel_counts: tuple[int, ...] = tuple(range(3, 41))  # Fig. 3: N = 3..40
     trajectory_tests: int = 60  # test queries (seeded sample of the 1 cm grid) for trajectory errors
     cartesian_stride: int = 4  # Cartesian errors on every 4th sample (125 Hz): FK is the costly part
-    rtg_timing_queries: int = 20
+    rtg_timing_queries: int = 10
     mpg_timing_queries: int = 200
-    timing_repeats: int = 5
+    timing_repeats: int = 3
     speed_grid: tuple[int, int, int] = (4, 6, 6)  # 144 examples for the query-time comparison
     peer_samples: int = 2000  # the DMP comparison trajectory: 7 DOF, 2000 samples
     seed: int = 0
@@ -275,9 +275,12 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
             c, j = _trajectory_errors(dmp.rollout(dt, (len(q_demo) - 1) * dt)[1], q_demo, xyz_demo, chain, stride)
             rtg_cv_cart.append(c)
             rtg_cv_joint.append(j)
-        timing = subset[: study.rtg_timing_queries]
-        mpg_us = float(np.median([_median_us(lambda q=q: model.query(q, reaches.q_home), study.timing_repeats) for q in timing]))
-        rtg_us = float(np.median([_median_us(lambda q=q: rtg.query(q, reaches.q_home), 1) for q in timing]))
+        # MPG and RTG timed interleaved, query by query, so that both see the same machine load.
+        mpg_times, rtg_times = [], []
+        for q in subset[: study.rtg_timing_queries]:
+            mpg_times.append(_median_us(lambda q=q: model.query(q, reaches.q_home), study.timing_repeats))
+            rtg_times.append(_median_us(lambda q=q: rtg.query(q, reaches.q_home), study.timing_repeats))
+        mpg_us, rtg_us = float(np.median(mpg_times)), float(np.median(rtg_times))
         rows.append({
             "n": int(n),
             "mpg_cart_mm": 1e3 * float(np.mean([e[0] for e in mpg_err])),
