@@ -3,7 +3,8 @@
 Tree (``create_reach_tree``)::
 
     Reach                                 Sequence (memory)
-    ├── Look                              the look subtree: find, fixate and locate the object
+    ├── Find object                       Selector: the look subtree (find, fixate, locate), else locate
+    │                                     from the coaching view without fixating
     ├── Look from the coaching view       the head back to where it looked while coaching (same stereo bias)
     ├── Load grasp library                the left and right MPG models from the experience store
     ├── Grasp (retry once)                RetryGrasp: a failed hold is retried, a safety stop never
@@ -39,7 +40,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, ParallelPolicy, Status
 
-from behaviours.gaze import POSITION, TARGET, GazeAtPoint, create_look_subtree
+from behaviours.gaze import POSITION, TARGET, DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
 from behaviours.perception import observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot
 from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
@@ -511,10 +512,19 @@ def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> 
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
         Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r, close, lift)])
     children: list[py_trees.behaviour.Behaviour] = []
-    if look:
-        children.append(create_look_subtree("Look", table, params.look, params.gaze, params.segmentation, params.stereo))
     gc = params.grasp_coach
     view = (gc.centre_m[0], gc.centre_m[1], table.centre_base[2] + gc.view_height_m)
+    if look:
+        p = params
+        # A small object gives few stereo points and the fixating gaze may lose it: then locate it from the coaching view.
+        fallback = py_trees.composites.Sequence("Locate from the coaching view", memory=True, children=[
+            GazeAtPoint("Look at the grasp workspace", view, p.gaze),
+            DetectObjects("Detect objects again", table, p.segmentation, p.stereo, p.look.detect_attempts),
+            SelectNearest("Choose nearest to the workspace", view, p.look.min_target_points),
+            EstimatePosition("Estimate position from the view", p.look.estimate_frames, p.gaze, table, p.segmentation, p.stereo),
+        ])
+        children.append(py_trees.composites.Selector("Find object", memory=True, children=[
+            create_look_subtree("Look", table, p.look, p.gaze, p.segmentation, p.stereo), fallback]))
     children += [GazeAtPoint("Look from the coaching view", view, params.gaze), LoadGraspLibrary("Load grasp library", r),
                  RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -170,7 +170,7 @@ def start_reaching(root, robot):
 
 def test_tree_builds_and_prints_without_ports():
     root = create_tree("reach", TaskContext())
-    assert [c.name for c in root.children] == ["Look", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home"]
+    assert [c.name for c in root.children] == ["Find object", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home"]
     text = py_trees.display.unicode_tree(root)
     for name in ("Torque monitor", "Track object", "Reach", "Close gripper", "Lift", "Check hold"):
         assert name in text
