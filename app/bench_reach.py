@@ -165,7 +165,7 @@ def episode_world(base: dict[str, Any], rng: np.random.Generator, index: int) ->
     return doc
 
 
-def run_reach_benchmark(world_path: str | Path, episodes: int = 20, seed: int = 5,
+def run_reach_benchmark(world_path: str | Path, episodes: int | None = None, seed: int = 5,
                         progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """``episodes`` randomised runs of ``world_path`` (its events replaced); the summary figures."""
     import tomllib
@@ -173,6 +173,9 @@ def run_reach_benchmark(world_path: str | Path, episodes: int = 20, seed: int = 
     from app.coach_grasp import ensure_grasp_library
     from app.runner import run_world
 
+    import os
+
+    episodes = int(os.environ.get("XPERIENCE_REACH_EPISODES", "20")) if episodes is None else episodes
     world_path = Path(world_path)
     ensure_grasp_library(world_path)
     base = tomllib.loads(world_path.read_text(encoding="utf-8"))
@@ -197,10 +200,22 @@ def run_reach_benchmark(world_path: str | Path, episodes: int = 20, seed: int = 
         row.update(episode=index, sim_s=s.get("sim_s"), wall_s=round(wall, 2), events=[e["kind"] for e in doc["events"]],
                    object_position=doc["objects"][0]["position"])
         rows.append(row)
+        _write_partial(out_dir.with_suffix(".partial.json"), _aggregate(rows, started))
         if progress is not None:
             progress(f"episode {index + 1}/{episodes}: {row['status']} grasped={row['grasped']} side {row['side_initial']}->"
                      f"{row['side_final']} (expected {row['side_expected']}) latency {row['detection_latency_ms']} ms "
                      f"force {row['max_contact_force_N']} N, {wall:.1f} s wall")
+    return _aggregate(rows, started)
+
+
+def _write_partial(path: Path, figures: dict[str, Any]) -> None:
+    from app.storage import write_json_atomic
+
+    write_json_atomic(path, figures)
+
+
+def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
+    """The benchmark's figures over the episodes run so far."""
     success = [bool(r["grasped"]) and r["status"] == "SUCCESS" for r in rows]
     latencies = [r["detection_latency_ms"] for r in rows if r["detection_latency_ms"] is not None]
     steps = [r["control_step_us_median"] for r in rows if r["control_step_us_median"] is not None]
