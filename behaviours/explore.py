@@ -428,7 +428,7 @@ class ChooseArm(_Exploring):
 
     def __init__(self, name: str, params: Params, table: TableRegion) -> None:
         super().__init__(name, params, table)
-        self.bb = _client(self, read=(MODEL, HISTORY), write=(ARM, ARM_REASON, POSITION, RECOVERIES))
+        self.bb = _client(self, read=(HISTORY,), write=(MODEL, BEFORE, HYPOTHESES, TARGET, ARM, ARM_REASON, POSITION, RECOVERIES, TRIED))
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
@@ -445,6 +445,8 @@ class ChooseArm(_Exploring):
         if self.push_skill is not None and not self.push_skill.reachable(side, position[:2]):
             other = ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT
             if not self.push_skill.reachable(other, position[:2]):
+                if model.pushes == 0 and self._next_hypothesis(model, position):
+                    return self.update()  # a hypothesis not yet pushed: take the next one of the scene
                 self.feedback_message = f"object out of reach of both arms at ({position[0]:.3f}, {position[1]:.3f}) m"
                 return Status.FAILURE
             recoveries = list(_get(self.bb, RECOVERIES, []))
@@ -462,6 +464,25 @@ class ChooseArm(_Exploring):
         self.recorder.log_text("explore/arm", reason)
         self.feedback_message = reason
         return Status.SUCCESS
+
+
+    def _next_hypothesis(self, model: ObjectModel, position: NDArray[np.float64]) -> bool:
+        """Replace an unpushed hypothesis out of reach by the next one of its scene; False if there is none."""
+        tried = list(_get(self.bb, TRIED, [])) + [position]
+        self.bb.set(TRIED, tried)
+        scene: Scene = self.bb.get(BEFORE)
+        points = scene.features.points_base
+        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.params.explore.min_features]
+        hypotheses = [h for h in hypotheses
+                      if min(float(np.linalg.norm(np.median(points[h], axis=0) - c)) for c in tried) > 0.03]
+        if not hypotheses or len(tried) > self.params.explore.max_misses + 2:
+            return False
+        start_model(self.bb, scene, hypotheses, self.params)
+        recoveries = list(_get(self.bb, RECOVERIES, []))
+        recoveries.append(f"hypothesis at ({position[0]:.3f}, {position[1]:.3f}) m out of reach: next hypothesis")
+        self.bb.set(RECOVERIES, recoveries)
+        self.recorder.log_text("explore/arm", recoveries[-1], "WARN")
+        return True
 
 
 class Push(_Exploring):

@@ -79,10 +79,10 @@ class Recognize(explore._Exploring):
         results = list(explore._get(self.bb, RESULTS, []))
         model = self.bb.get(explore.MODEL)
         history = explore._get(self.bb, explore.HISTORY, [])
-        if not results or model.pushes == 0:  # the initial hypothesis (again, after a miss)
+        if not results or model.pushes == 0:  # an initial hypothesis (the first, or the next after a miss)
             bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.params)
             step = RecognitionStep(0, self._recognise(bof, color), len(model.features))
-            results = [step]
+            results.append(step)
         elif history and history[-1].moved and history[-1].snapshot is not None:
             s = history[-1].snapshot
             step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color), len(s.visible_descriptors))
