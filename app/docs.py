@@ -12,7 +12,27 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from app.world import BoxObject, CylinderObject, Head, Robot, Run, StereoRig, Table, Task, Texture, World, WristSensor
+from app.world import (
+    BoxObject,
+    CarriedObject,
+    CylinderObject,
+    Guide,
+    GuidePush,
+    Head,
+    MobileBase,
+    MoveObjectEvent,
+    Partner,
+    PathSegment,
+    PushEvent,
+    Robot,
+    Run,
+    StereoRig,
+    Table,
+    Task,
+    Texture,
+    World,
+    WristSensor,
+)
 from skills.params import Params
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -47,6 +67,9 @@ def world_reference_markdown() -> str:
         ("", World), ("run.", Run), ("task.", Task), ("robot.", Robot), ("robot.head.", Head),
         ("robot.stereo.", StereoRig), ("robot.wrist.", WristSensor), ("table.", Table),
         ("objects[].", BoxObject), ("objects[].", CylinderObject), ("objects[].texture.", Texture),
+        ("events[].", PushEvent), ("events[].", MoveObjectEvent),
+        ("base.", MobileBase), ("carry.", CarriedObject), ("partner.", Partner), ("partner.path[].", PathSegment),
+        ("guide.", Guide), ("guide.pushes[].", GuidePush),
     ]  # fmt: skip
     for prefix, model in sections:
         lines += _rows(model, prefix, seen)
