@@ -73,15 +73,6 @@ def _recognition_study() -> dict[str, Any]:
                                      progress=lambda message: console.log(message))
 
 
-def _reach_study() -> dict[str, Any]:
-    from rich.console import Console
-
-    from app.bench_reach import run_reach_benchmark
-
-    console = Console(stderr=True)
-    return run_reach_benchmark(WORLDS_DIR / "reach_perturbed.toml", progress=lambda message: console.log(message))
-
-
 STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
     "reach": ("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
               "moving objects)", _reach_study),
@@ -90,8 +81,6 @@ STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
         "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time",
         _recognition_study,
     ),
-    "reach": ("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
-              "moving objects)", _reach_study),
     "sim": ("physics + control with both arms under torque control and five objects; stereo capture", _sim_study),
     "carry": ("cooperative carrying over 11 partner paths, follower and predictive robot on each", _carry_study),
     "hypotheses": (
