@@ -41,17 +41,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
+from skills.transforms import check_points
 from skills.vision.xmeans import xmeans
-
-
-def check_points(points: ArrayLike, what: str = "points") -> NDArray[np.float64]:
-    """``points`` as a float array (n, 3) of finite values; ValueError naming the expected shape otherwise."""
-    p = np.asarray(points, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"{what}: expected shape (n, 3), got {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError(f"{what}: contains NaN or infinite values")
-    return p
 
 
 def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
