@@ -219,3 +219,11 @@ class Recorder(Protocol):
     def log_text(self, path: str, text: str, level: str = "INFO") -> None:
         """A line in the text log ``/log/<path>``."""
         ...
+
+    def log_arrows(self, path: str, origins_base: NDArray[np.float64], vectors_base: NDArray[np.float64]) -> None:
+        """Arrows (n, 3) in the base frame under ``/world/<path>`` (e.g. an estimated motion)."""
+        ...
+
+    def log_histogram(self, name: str, values: NDArray[np.float64]) -> None:
+        """A bar chart at ``/histograms/<name>``."""
+        ...

@@ -171,3 +171,9 @@ class FakeRecorder:
 
     def log_text(self, path: str, text: str, level: str = "INFO") -> None:
         self.calls.append(("log_text", (path, text, level)))
+
+    def log_arrows(self, path: str, origins_base, vectors_base) -> None:
+        self.calls.append(("log_arrows", (path, len(origins_base))))
+
+    def log_histogram(self, name: str, values) -> None:
+        self.calls.append(("log_histogram", (name, len(values))))

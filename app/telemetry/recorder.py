@@ -603,6 +603,17 @@ class RerunRecorder:
         """A line of ``/log/<path>`` (levels: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)."""
         self._log(f"/log/{sanitize_path(path)}", rr.TextLog(str(text), level=str(level).upper()))
 
+    def log_arrows(self, path: str, origins_base: ArrayLike, vectors_base: ArrayLike) -> None:
+        """Arrows (n, 3) from ``origins_base`` along ``vectors_base`` at ``/world/<path>`` (e.g. an estimated motion)."""
+        origins = np.asarray(origins_base, dtype=float).reshape(-1, 3)
+        vectors = np.asarray(vectors_base, dtype=float).reshape(-1, 3)
+        colors = np.full(len(origins), 0xFF8C00FF, np.uint32)
+        self._log(f"/world/{sanitize_path(path)}", rr.Arrows3D(origins=origins, vectors=vectors, colors=colors))
+
+    def log_histogram(self, name: str, values: ArrayLike) -> None:
+        """A bar chart at ``/histograms/<name>`` (``accumulated``, ``snapshot``, ``color``)."""
+        self._log(f"/histograms/{sanitize_path(name)}", rr.BarChart(np.asarray(values, dtype=float)))
+
 
 def _tree_layout(
     keys: Iterable[str], edges: Sequence[tuple[str, str]], depth: Mapping[str, int], dx: float = 120.0, dy: float = 90.0
