@@ -36,7 +36,7 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
 from skills.motion.kinematics import SerialChain
-from skills.motion.minimum_jerk import minimum_jerk
+from skills.motion.minimum_jerk import minimum_jerk, profile
 from skills.params import CoachParams
 
 
@@ -87,8 +87,9 @@ class CoachPull:
     def desired(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         T = self._params.reach_s
         s = min(max(t / T, 0.0), 1.0)
-        position = self._p0 + self._delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        velocity = self._delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+        shape, rate = profile(s)
+        position = self._p0 + self._delta * shape
+        velocity = self._delta * rate / T
         return position, velocity
 
     def __call__(self, t: float, state: Any, hand2base: NDArray[np.float64], jacobian: NDArray[np.float64]) -> NDArray[np.float64]:

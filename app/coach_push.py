@@ -37,6 +37,7 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
 from skills.motion.kinematics import SerialChain
+from skills.motion.minimum_jerk import profile
 from skills.params import CoachParams, PushParams
 
 PUSH_SKILLS: dict[str, ArmSide] = {"push_left": ArmSide.LEFT, "push_right": ArmSide.RIGHT}
@@ -96,8 +97,9 @@ class WaypointPull:
         T = self._durations[k]
         s = (t - (self._ends[k] - T)) / T
         delta = self._points[k + 1] - self._points[k]
-        position = self._points[k] + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        velocity = delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+        shape, rate = profile(s)
+        position = self._points[k] + delta * shape
+        velocity = delta * rate / T
         return position, velocity
 
     def __call__(self, t: float, state: Any, hand2base: NDArray[np.float64], jacobian: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -106,7 +108,8 @@ class WaypointPull:
         twist = jacobian @ state.velocity
         force = p.stiffness_n_m * (xd - hand2base[:3, 3]) + p.damping_ns_m * (vd - twist[:3])
         s = min(max(t / self._durations[0], 0.0), 1.0)
-        c, n = np.cos(self._yaw * (10 * s**3 - 15 * s**4 + 6 * s**5)), np.sin(self._yaw * (10 * s**3 - 15 * s**4 + 6 * s**5))
+        turned = self._yaw * profile(s)[0]
+        c, n = np.cos(turned), np.sin(turned)
         desired = np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]]) @ self._r0
         moment = self._rot_k * rotation_error(desired, hand2base[:3, :3]) - p.rot_damping_nms_rad * twist[3:]
         return np.concatenate([force, moment])

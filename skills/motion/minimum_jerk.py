@@ -6,6 +6,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+def profile(s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The normalised minimum-jerk profile at phase ``s`` in [0, 1] and its derivative d/ds.
+
+    ``10 s^3 - 15 s^4 + 6 s^5`` rises from 0 to 1 with zero velocity and acceleration at both ends.
+    Scalar or array ``s``; cheap enough for the control loop.
+    """
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
+
+
 def minimum_jerk(
     start: ArrayLike, goal: ArrayLike, times: ArrayLike, duration: float | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -45,8 +54,9 @@ def minimum_jerk(
     s = np.clip(t / T, 0.0, 1.0)[:, None]
     inside = ((t >= 0) & (t <= T))[:, None]
     delta = (g - y0)[None, :]
-    y = y0 + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
-    yd = np.where(inside, delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T, 0.0)
+    shape, rate = profile(s)
+    y = y0 + delta * shape
+    yd = np.where(inside, delta * rate / T, 0.0)
     ydd = np.where(inside, delta * (60 * s - 180 * s**2 + 120 * s**3) / T**2, 0.0)
     return y, yd, ydd
 
