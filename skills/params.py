@@ -291,6 +291,28 @@ class HypothesisParams(_Params):
         description="A hypothesis' points are split where no chain of points closer than this joins them, and pieces "
         "under min_points are dropped: the paper discards points that lie far from the others (ours: 0 disables).",
     )
+    merge_faces: bool = Field(
+        True,
+        description="After the loop, join hypotheses that are faces of one convex object (a box's faces, a cylinder's "
+        "mantle and top): adjacent, and neither in front of the other's surface (ours; the paper keeps every surface "
+        "patch a hypothesis of its own).",
+    )
+    merge_gap_m: float = Field(
+        0.02, gt=0,
+        description="Two hypotheses are adjacent when a point of one lies within this of a point of the other, m "
+        "(ours: Harris points on a textured face lie about 1 cm apart).",
+    )
+    merge_tolerance_m: float = Field(
+        0.008, ge=0,
+        description="A point is in front of a hypothesis' surface when it lies more than this outside it - on the "
+        "camera's side of its plane, or beyond its cylinder's radius - m (ours: twice the cylinder tolerance, since "
+        "planes and radii fitted to small noisy patches are off by a few mm).",
+    )
+    merge_outside_fraction: float = Field(
+        0.1, ge=0, lt=1,
+        description="Two hypotheses are faces of one convex object only if at most this fraction of either's points "
+        "is in front of the other's surface (ours: stray stereo points).",
+    )
 
 
 class DMPParams(_Params):

@@ -119,17 +119,26 @@ class Hypothesis:
     surface: Plane | Cylinder
     indices: NDArray[np.intp]
     points: NDArray[np.float64]
+    parts: tuple["Hypothesis", ...] = ()
 
     def __len__(self) -> int:
         return len(self.indices)
+
+    def faces(self) -> tuple["Hypothesis", ...]:
+        """The surface patches of the hypothesis, largest first: its ``parts`` when it joins several faces
+        (:func:`merge_faces`; ``kind`` and ``surface`` are then those of the largest), else itself."""
+        return self.parts if self.parts else (self,)
 
     def patch(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """The hypothesis' extent for drawing: ``(centre (3,), rotation (3, 3), half_sizes (3,))``.
 
         Plane: the points' bounding rectangle in the plane (principal axes), zero thickness along the
         normal (the rotation's third column). Cylinder: centred on the axis at the points' mid-height,
-        the rotation's third column the axis, half sizes ``(radius, radius, half length)``.
+        the rotation's third column the axis, half sizes ``(radius, radius, half length)``. A hypothesis
+        of several faces: the patch of its largest face.
         """
+        if self.parts:
+            return self.parts[0].patch()
         if isinstance(self.surface, Plane):
             n = self.surface.normal
             centre = self.points.mean(axis=0)
@@ -569,11 +578,13 @@ def fit_cylinder(
 
 @dataclass
 class HypothesisTimings:
-    """Wall time spent, s: in plane RANSAC (with X-means), in cylinder RANSAC (with normals), in total;
-    the total in CPU time of the process; the number of rounds of the loop."""
+    """Wall time spent, s: in plane RANSAC (with X-means), in cylinder RANSAC (with normals), in joining
+    faces (:func:`merge_faces`), in total; the total in CPU time of the process; the number of rounds of
+    the loop."""
 
     planes_s: float = 0.0
     cylinders_s: float = 0.0
+    merge_s: float = 0.0
     total_s: float = 0.0
     cpu_s: float = 0.0
     rounds: int = 0
@@ -640,7 +651,8 @@ def find_hypotheses(
         points; no point belongs to two. Each round keeps the surface (plane or cylinder) with most
         inliers and removes all of them from the pool; a plane's inliers become one hypothesis per
         X-means cluster with at least ``min_points`` points (outliers and small clusters are dropped).
-        Normals are computed once, on all points.
+        Normals are computed once, on all points. With ``params.merge_faces``, hypotheses that are
+        faces of one convex object are then joined (:func:`merge_faces`).
     """
     p = check_points(points)
     camera = _check_vector(camera_position, "camera_position")
@@ -653,6 +665,7 @@ def find_hypotheses(
         timings.cylinders_s += time.perf_counter() - t0
     remaining = np.arange(len(p))
     found: list[Hypothesis] = []
+    rounds: list[int] = []  # the round each hypothesis came from
     axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
     searched: list[AxisCandidate | None] = []  # per axis, its best cylinder once searched
     masks: dict[int, NDArray[np.bool_]] = {}
@@ -702,6 +715,7 @@ def find_hypotheses(
             keep = _drop_far(p[members], xmeans_params)
             for piece in _pieces(members[keep], p, params):
                 found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
+                rounds.append(timings.rounds)
             remaining = remaining[~cyl_inliers]
             searched[best_k] = None  # the same axis may hold another cylinder: search it again when it can win
             masks.pop(best_k, None)
@@ -718,8 +732,13 @@ def find_hypotheses(
         for group in groups:
             for piece in _pieces(group, p, params):
                 found.append(Hypothesis("plane", best_plane, piece, p[piece]))
+                rounds.append(timings.rounds)
         timings.planes_s += time.perf_counter() - t0
         remaining = remaining[~plane_inliers]
+    if params.merge_faces:
+        t0 = time.perf_counter()
+        found = merge_faces(found, camera, params, np.array(rounds, dtype=np.intp))
+        timings.merge_s = time.perf_counter() - t0
     found.sort(key=len, reverse=True)
     timings.total_s = time.perf_counter() - started
     timings.cpu_s = time.process_time() - started_cpu
@@ -794,3 +813,128 @@ def _drop_far(points: NDArray[np.float64], params: XMeansParams) -> NDArray[np.b
     distance = np.linalg.norm(points - points.mean(axis=0), axis=1)
     rms = np.sqrt(np.mean(distance**2))
     return distance <= params.outlier_factor * rms + 1e-12
+
+
+# ------------------------------------------------------------------------------------------ face merging
+
+
+def outside_distance(hypothesis: Hypothesis, points: ArrayLike, camera_position: ArrayLike) -> NDArray[np.float64]:
+    """How far points (n, 3) lie outside a hypothesis' surface, m (n,); negative inside.
+
+    Plane: the signed distance, positive on the camera's side (a visible face's outside). Cylinder:
+    the distance from the axis minus the radius. For a convex object, every point of it lies inside
+    each of its faces' surfaces (up to noise).
+    """
+    p = check_points(points)
+    camera = _check_vector(camera_position, "camera_position")
+    s = hypothesis.surface
+    if isinstance(s, Plane):
+        sign = 1.0 if camera @ s.normal + s.offset >= 0 else -1.0
+        return sign * (p @ s.normal + s.offset)
+    return np.linalg.norm(s.radial(p), axis=1) - s.radius
+
+
+def merge_faces(
+    hypotheses: list[Hypothesis] | tuple[Hypothesis, ...],
+    camera_position: ArrayLike,
+    params: HypothesisParams = HypothesisParams(),
+    rounds: ArrayLike | None = None,
+) -> list[Hypothesis]:
+    """Join hypotheses that are faces of one convex object (ours, beyond the paper).
+
+    A box seen from above shows two or three textured faces and a cylinder its mantle and top; the
+    loop makes each a hypothesis of its own. Two hypotheses A and B are *consistent* when at most
+    ``merge_outside_fraction`` of B's points lie more than ``merge_tolerance_m`` outside A's surface
+    (:func:`outside_distance`: in front of A's plane as seen from the camera, or beyond A's radius)
+    and vice versa - the faces of a convex body each have the whole body behind them, while a face
+    of another object standing behind or beside it pokes out in front (a concave arrangement). They
+    are *adjacent* when a point of one lies within ``merge_gap_m`` of a point of the other.
+
+    Groups grow greedily, closest adjacent pair first; two groups join only when every member of
+    one is consistent with every member of the other:
+
+    1. through adjacent pairs of different surfaces (the faces meet at an edge);
+    2. then also through adjacent pieces of one surface (X-means split one plane), but only into a
+       group that already spans two surfaces: a lone plane keeps X-means' split (two objects side by
+       side with coplanar tops), a piece of a face of a known object joins that object.
+
+    Parameters
+    ----------
+    hypotheses : sequence of Hypothesis
+        From the hypothesis loop (of one point set).
+    camera_position : ndarray, shape (3,)
+        The viewpoint, in the points' frame.
+    params : HypothesisParams
+        ``merge_gap_m``, ``merge_tolerance_m``, ``merge_outside_fraction``.
+    rounds : ndarray, shape (h,), int, optional
+        The loop round of each hypothesis: hypotheses of one round are pieces of one surface. Omitted:
+        each hypothesis its own surface.
+
+    Returns
+    -------
+    list of Hypothesis
+        Ordered by decreasing size. A joined hypothesis holds the union of its parts' points (indices
+        sorted), the ``kind`` and ``surface`` of its largest part, and its parts in ``parts``
+        (largest first); a hypothesis that joined nothing is returned unchanged.
+    """
+    camera = _check_vector(camera_position, "camera_position")
+    hs = list(hypotheses)
+    h = len(hs)
+    rounds = np.arange(h) if rounds is None else np.asarray(rounds, dtype=np.intp)
+    if rounds.shape != (h,):
+        raise ValueError(f"rounds: expected shape ({h},), got {rounds.shape}")
+    if h < 2:
+        return sorted(hs, key=len, reverse=True)
+    owner = np.concatenate([np.full(len(x), k) for k, x in enumerate(hs)])
+    x = np.vstack([x.points for x in hs])  # (m, 3)
+    sizes = np.bincount(owner, minlength=h)
+    # out[a, b]: the fraction of b's points in front of a's surface
+    front = np.stack([outside_distance(a, x, camera) > params.merge_tolerance_m for a in hs])  # (h, m)
+    out = np.stack([np.bincount(owner, weights=row, minlength=h) for row in front]) / sizes[None, :]
+    consistent = (out <= params.merge_outside_fraction) & (out.T <= params.merge_outside_fraction)
+    pairs = cKDTree(x).query_pairs(params.merge_gap_m, output_type="ndarray")
+    gap = np.full((h, h), np.inf)
+    if len(pairs):
+        a, b = owner[pairs[:, 0]], owner[pairs[:, 1]]
+        apart = a != b
+        d = np.linalg.norm(x[pairs[apart, 0]] - x[pairs[apart, 1]], axis=1)
+        np.minimum.at(gap, (a[apart], b[apart]), d)
+        np.minimum.at(gap, (b[apart], a[apart]), d)
+    same = rounds[:, None] == rounds[None, :]
+    a_idx, b_idx = np.nonzero(np.triu(np.isfinite(gap) & consistent, 1))
+    order = np.lexsort((b_idx, a_idx, gap[a_idx, b_idx]))
+    candidates = [(int(a_idx[i]), int(b_idx[i])) for i in order]
+    group = np.arange(h)
+    members: dict[int, list[int]] = {k: [k] for k in range(h)}
+
+    def join(a: int, b: int) -> bool:
+        ga, gb = int(group[a]), int(group[b])
+        if ga == gb or not consistent[np.ix_(members[ga], members[gb])].all():
+            return False
+        members[ga].extend(members.pop(gb))
+        group[members[ga]] = ga
+        return True
+
+    for a, b in candidates:  # 1: edges between different surfaces
+        if not same[a, b]:
+            join(a, b)
+    changed = True
+    while changed:  # 2: pieces of one surface, into objects of two surfaces or more
+        changed = False
+        for a, b in candidates:
+            if same[a, b]:
+                spans = [len(set(rounds[members[int(group[k])]].tolist())) > 1 for k in (a, b)]
+                if not any(spans):
+                    continue
+            changed |= join(a, b)
+    result = []
+    for ms in members.values():
+        if len(ms) == 1:
+            result.append(hs[ms[0]])
+            continue
+        parts = tuple(sorted((hs[k] for k in ms), key=len, reverse=True))
+        indices = np.sort(np.concatenate([p.indices for p in parts]))
+        points = np.vstack([p.points for p in parts])[np.argsort(np.concatenate([p.indices for p in parts]), kind="stable")]
+        result.append(Hypothesis(parts[0].kind, parts[0].surface, indices, points, parts))
+    result.sort(key=len, reverse=True)
+    return result

@@ -8,6 +8,7 @@ import pytest
 from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
 from skills.vision.surfaces import (
     Cylinder,
+    Hypothesis,
     Plane,
     check_points,
     circle_through,
@@ -15,6 +16,7 @@ from skills.vision.surfaces import (
     find_hypotheses,
     fit_cylinder,
     fit_plane,
+    merge_faces,
     surface_normals,
 )
 from skills.vision.xmeans import bic, xmeans
@@ -255,3 +257,87 @@ def test_paper_configuration_runs_and_finds_no_fewer_points():
     assert len(paper) >= 3
     planes_only = find_hypotheses(points, CAMERA, np.random.default_rng(17), params=HypothesisParams(cylinders=False))
     assert all(h.kind == "plane" for h in planes_only)
+
+
+# ------------------------------------------------------------------------------------------ face merging
+
+BOX_CAMERA = np.array([-0.6, 0.0, 0.7])  # above and in front (-x) of the boxes, like the robot's head
+
+
+def face_hypothesis(rng, offset, corner, u, v, normal, spacing=0.01, noise=0.0005):
+    """A plane hypothesis: grid points ``spacing`` apart on the rectangle corner + [0, 1] u + [0, 1] v."""
+    nu, nv = int(np.linalg.norm(u) / spacing), int(np.linalg.norm(v) / spacing)
+    a, b = np.meshgrid((np.arange(nu) + 0.5) / nu, (np.arange(nv) + 0.5) / nv)
+    normal = unit(normal)
+    points = np.asarray(corner) + np.outer(a.ravel(), u) + np.outer(b.ravel(), v)
+    points += np.outer(rng.normal(0, noise, len(points)), normal)
+    plane = Plane(normal, float(-normal @ np.asarray(corner)))
+    return Hypothesis("plane", plane, offset + np.arange(len(points)), points)
+
+
+def box_faces(rng, offset, x0, y0, size=(0.06, 0.08, 0.1)):
+    """The top and front (-x) faces of an axis-aligned box with its front-left-bottom corner at (x0, y0, 0)."""
+    dx, dy, dz = size
+    top = face_hypothesis(rng, offset, [x0, y0, dz], [dx, 0, 0], [0, dy, 0], [0, 0, 1])
+    front = face_hypothesis(rng, offset + len(top), [x0, y0, 0], [0, dy, 0], [0, 0, dz], [-1, 0, 0])
+    return [top, front]
+
+
+def test_faces_of_one_box_are_merged_and_two_boxes_side_by_side_are_not():
+    rng = np.random.default_rng(30)
+    first = box_faces(rng, 0, 0.0, 0.0)
+    second = box_faces(rng, sum(len(h) for h in first), 0.0, 0.11)  # 3 cm beside the first
+    merged = merge_faces(first + second, BOX_CAMERA, HypothesisParams())
+    assert len(merged) == 2
+    for h, faces in zip(sorted(merged, key=lambda h: h.indices[0]), (first, second)):
+        assert len(h.parts) == 2 and h.faces() == h.parts
+        np.testing.assert_array_equal(h.indices, np.sort(np.concatenate([f.indices for f in faces])))
+        assert len(h) == sum(len(f) for f in faces) and h.kind == "plane"
+    # each merged hypothesis keeps its parts' points at its indices
+    for h in merged:
+        lookup = {int(i): p for part in h.parts for i, p in zip(part.indices, part.points)}
+        np.testing.assert_array_equal(h.points, np.array([lookup[int(i)] for i in h.indices]))
+
+
+def test_a_concave_arrangement_is_not_merged():
+    # the top of a low box, and the front face of a taller box standing right behind it: the front face
+    # rises above the top's plane (in front of it, seen from the camera) - two objects, not one
+    rng = np.random.default_rng(31)
+    low_top = face_hypothesis(rng, 0, [0.0, 0.0, 0.06], [0.06, 0, 0], [0, 0.08, 0], [0, 0, 1])
+    tall_front = face_hypothesis(rng, len(low_top), [0.07, 0.0, 0.0], [0, 0.08, 0], [0, 0, 0.15], [-1, 0, 0])
+    merged = merge_faces([low_top, tall_front], BOX_CAMERA, HypothesisParams())
+    assert len(merged) == 2 and all(not h.parts for h in merged)
+
+
+def test_a_cylinders_top_joins_its_mantle_and_pieces_of_one_plane_join_only_a_known_object():
+    rng = np.random.default_rng(32)
+    camera = np.array([0.0, -0.6, 0.5])
+    mantle_points = cylinder_points(rng, 80, [0, 0, 1], [0, 0, 0.06], 0.035, camera=camera, length=0.12)
+    mantle = Hypothesis("cylinder", Cylinder(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.06]), 0.035),
+                        np.arange(80), mantle_points)
+    phi, r = rng.uniform(0, 2 * np.pi, 40), 0.033 * np.sqrt(rng.uniform(0, 1, 40))
+    disc = np.column_stack((r * np.cos(phi), r * np.sin(phi), np.full(40, 0.12)))
+    top = Hypothesis("plane", Plane(np.array([0.0, 0.0, 1.0]), -0.12), 80 + np.arange(40), disc)
+    merged = merge_faces([mantle, top], camera, HypothesisParams())
+    assert len(merged) == 1 and merged[0].kind == "cylinder" and len(merged[0]) == 120
+    # two coplanar pieces of one plane (X-means split them): kept apart on their own ...
+    left = face_hypothesis(rng, 0, [0.0, 0.0, 0.1], [0.06, 0, 0], [0, 0.04, 0], [0, 0, 1])
+    right = face_hypothesis(rng, len(left), [0.0, 0.045, 0.1], [0.06, 0, 0], [0, 0.04, 0], [0, 0, 1])
+    assert len(merge_faces([left, right], BOX_CAMERA, HypothesisParams(), rounds=[0, 0])) == 2
+    # ... but joined when both are the top of one box whose front face was found too
+    front = face_hypothesis(rng, len(left) + len(right), [0.0, 0.0, 0.0], [0, 0.085, 0], [0, 0, 0.1], [-1, 0, 0])
+    merged = merge_faces([left, right, front], BOX_CAMERA, HypothesisParams(), rounds=[0, 0, 1])
+    assert len(merged) == 1 and len(merged[0].parts) == 3
+
+
+def test_merge_faces_checks_its_input_and_can_be_switched_off():
+    rng = np.random.default_rng(33)
+    faces = box_faces(rng, 0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="shape"):
+        merge_faces(faces, BOX_CAMERA, HypothesisParams(), rounds=[0])
+    with pytest.raises(ValueError, match="shape"):
+        merge_faces(faces, np.zeros(2), HypothesisParams())
+    points = np.vstack([f.points for f in faces])
+    kept = find_hypotheses(points, BOX_CAMERA, np.random.default_rng(0), params=HypothesisParams(merge_faces=False, cylinders=False))
+    joined = find_hypotheses(points, BOX_CAMERA, np.random.default_rng(0), params=HypothesisParams(cylinders=False))
+    assert len(kept) == 2 and len(joined) == 1 and len(joined[0]) == len(points)
