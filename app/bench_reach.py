@@ -17,7 +17,12 @@ Figures (``reach_figures``, scored against ground truth after the run):
   vertical axis at the end of the reach (with the object held, measured at the end of the run in
   the hand frame, which the grasp preserves; otherwise from the palm position at the end of the
   reach to the object where it rests).
-* ``control_step_us_median``: wall time of one control step (DMP step + computed torque + observer).
+* ``control_step_us_median``: CPU time of one control step of the reaching arm (observer, stiffness
+  switch, DMP step, computed torque; the thread's CPU clock, so other processes on the machine do not
+  inflate it); ``control_step_wall_us_median`` the same in wall time.
+* ``control_realtime_factor``: simulated time over the process's CPU time per physics step
+  (both arms' controllers, scripted events, ``stepSimulation``; perception ticks excluded by the
+  median); ``control_realtime_factor_wall`` the same over wall time.
 
 The benchmark runs randomised episodes of ``worlds/reach_perturbed.toml`` (push onset, direction and
 size, object position, every fourth with the object slid while the arm is on its way) without
@@ -59,8 +64,12 @@ def reach_figures(world, truth) -> dict[str, Any]:
         "max_contact_force_N": pert["max_contact_force_N"], "final_position_error_mm": None, "control_step_us_median": None,
         "attempts": 0, "requeries": 0, "pushes": pert["pushes"], "object_motions": pert["object_motions"],
         "physics_step_us_median": pert["physics_step_us_median"],
+        "physics_step_wall_us_median": pert["physics_step_wall_us_median"],
         "control_realtime_factor": None if not pert["physics_step_us_median"] else
         round(1e6 / (pert["physics_step_us_median"] * world.params.control.control_hz), 3),
+        "control_realtime_factor_wall": None if not pert["physics_step_wall_us_median"] else
+        round(1e6 / (pert["physics_step_wall_us_median"] * world.params.control.control_hz), 3),
+        "control_step_wall_us_median": None,
     }
     if record is None or not record.logs:
         return figures
@@ -68,7 +77,8 @@ def reach_figures(world, truth) -> dict[str, Any]:
     sides = [s for log in logs for s in log.sides]
     switches = [s for log in logs for s in log.switch_times_s]
     regens = [t for log in logs for t in log.regen_times_s]
-    steps = [u for log in logs for u in log.step_us]
+    steps = [u for log in logs for u in log.step_cpu_us]
+    steps_wall = [u for log in logs for u in log.step_us]
     plans = [u for log in logs for u in log.plan_us]
     figures.update(
         hold_check=bool(record.grasped), attempts=record.attempts, reach_starts_s=[round(t, 3) for t in record.reach_starts_s], side_initial=sides[0][1], side_final=sides[-1][1],
@@ -86,6 +96,7 @@ def reach_figures(world, truth) -> dict[str, Any]:
         figures["regen_rate_max_hz"] = round(1e6 / float(np.median(plans)), 1)
     if steps:
         figures["control_step_us_median"] = round(float(np.median(steps)), 2)
+        figures["control_step_wall_us_median"] = round(float(np.median(steps_wall)), 2)
     lows = [t for t, mode in switches if mode == "low"]
     latencies = []
     for onset in pert["push_onsets_s"]:
@@ -196,7 +207,8 @@ def run_reach_benchmark(world_path: str | Path, episodes: int | None = None, see
         row = {k: s.get(k) for k in ("status", "grasped", "side_initial", "side_final", "side_expected", "side_correct", "switches",
                                       "detection_latency_ms", "regenerations", "regen_period_ms_median", "regen_us_median",
                                       "max_external_torque_Nm", "max_contact_force_N", "final_position_error_mm",
-                                      "control_step_us_median", "control_realtime_factor", "attempts", "failure_reason")}
+                                      "control_step_us_median", "control_step_wall_us_median", "control_realtime_factor",
+                                      "control_realtime_factor_wall", "attempts", "failure_reason", "failed_behaviour")}
         row.update(episode=index, sim_s=s.get("sim_s"), wall_s=round(wall, 2), events=[e["kind"] for e in doc["events"]],
                    object_position=doc["objects"][0]["position"])
         rows.append(row)
@@ -224,6 +236,8 @@ def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
     sim_total = sum(r["sim_s"] or 0.0 for r in rows)
     wall_total = sum(r["wall_s"] for r in rows)
     control_rtf = [r["control_realtime_factor"] for r in rows if r["control_realtime_factor"]]
+    control_rtf_wall = [r["control_realtime_factor_wall"] for r in rows if r.get("control_realtime_factor_wall")]
+    steps_wall = [r["control_step_wall_us_median"] for r in rows if r.get("control_step_wall_us_median") is not None]
     pushed = [r for r in rows if "push" in r["events"]]
     figures = {
         "episodes": len(rows),
@@ -236,10 +250,12 @@ def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
         "detection_latency_ms_median": float(np.median(latencies)) if latencies else None,
         "undetected_pushes": int(sum(1 for r in pushed if r["detection_latency_ms"] is None)),
         "control_step_us_median": round(float(np.median(steps)), 2) if steps else None,
+        "control_step_wall_us_median": round(float(np.median(steps_wall)), 2) if steps_wall else None,
         "regen_period_ms_median": round(float(np.median(periods)), 3) if periods else None,
         "regen_us_median": round(float(np.median(regens)), 2) if regens else None,
         "regen_rate_max_hz": round(1e6 / float(np.median(regens)), 1) if regens else None,
         "realtime_factor": round(float(np.median(control_rtf)), 3) if control_rtf else None,
+        "realtime_factor_wall": round(float(np.median(control_rtf_wall)), 3) if control_rtf_wall else None,
         "realtime_factor_with_vision": round(sim_total / wall_total, 3) if wall_total else None,
         "max_contact_force_N": max((r["max_contact_force_N"] or 0.0) for r in rows),
         "contact_force_below_140N_all": all((r["max_contact_force_N"] or 0.0) < 140.0 for r in rows),

@@ -170,8 +170,11 @@ def coach_grasps(
             head.set_target(pan - math.atan2(d[0], d[2]), tilt + math.atan2(d[1], d[2]))
             run_steps(int(0.4 * sim.control_hz))
 
+        a = gc.retry_nudge_rad
+        nudges = [(a, 0.0), (0.0, a), (-a, 0.0), (0.0, -a)]
         per_side: dict[str, dict[str, list]] = {s: {"demos": [], "queries": [], "asked": [], "reached": [], "paths": []} for s in SIDES}
         dropped: list[int] = []
+        nudged: list[int] = []  # positions measured from a nudged view
         done = 0
         palette = {"left": np.uint32(0x2CA02CFF), "right": np.uint32(0x1F77B4FF)}
         from skills.control.computed_torque import ComputedTorqueController
@@ -187,12 +190,21 @@ def coach_grasps(
             place(xy)
             run_steps(int(0.1 * sim.control_hz))
             sighting = None
-            for _ in range(3):
+            view = head.target()
+            # From the coaching view first; where the object's texture gives stereo too few points
+            # there, from views turned a little in pan or tilt (nearly the same stereo bias).
+            for d_pan, d_tilt in [(0.0, 0.0)] + nudges:
+                if d_pan or d_tilt:
+                    head.set_target(view[0] + d_pan, view[1] + d_tilt)
+                    run_steps(int(0.4 * sim.control_hz))
                 observation = observe(sim.robot, recorder, table_region, params.segmentation, params.stereo)
                 sighting = nearest_sighting(observation.sightings, np.array([xy[0], xy[1], z_centre]), radius_m=0.05, planar=True)
                 if sighting is not None:
                     break
-                run_steps(log_every)
+            if np.any(head.target() != view):
+                nudged.append(index)
+                head.set_target(*view)
+                run_steps(int(0.4 * sim.control_hz))
             place((5.0 + index, 5.0))  # out of the coach's way
             if sighting is None:
                 dropped.append(index)
@@ -261,7 +273,7 @@ def coach_grasps(
             }
         summary = {
             "status": "SUCCESS", "skill": skill, "world": str(world_path), "seed": world.seed,
-            "object_positions": int(len(grid)), "dropped_positions": dropped,
+            "object_positions": int(len(grid)), "dropped_positions": dropped, "nudged_positions": nudged,
             "n_demonstrations": int(sum(f["n_demonstrations"] for f in figures.values())),
             "sides": figures, "sim_s": round(sim.time_s, 3), "wall_s": round(time.perf_counter() - started, 2),
             "recording": str(recording), "store": files,

@@ -34,6 +34,10 @@ class ControlParams(_Params):
     torque_limit_nm: float = Field(
         300.0, gt=0, description="Per-joint torque saturation in N m (iiwa URDF effort limit)."
     )
+    inertia_period_s: float = Field(
+        0.005, gt=0, description="The reaching controller re-evaluates the joint-space inertia H(q) this often and holds it in "
+        "between (h(q, qd) every step), s (ours: H changes by about 1 % in 5 ms of a fast reach)."
+    )
 
 
 class HeadParams(_Params):
@@ -719,6 +723,10 @@ class GraspCoachParams(_Params):
     reach_s: float = Field(2.5, gt=0, description="Duration of each coached reach, s.")
     hold_s: float = Field(0.3, ge=0, description="Time the coach holds the hand at the grasp point, s.")
     return_s: float = Field(1.0, gt=0, description="Time the robot takes back to its home posture between demonstrations, s.")
+    retry_nudge_rad: float = Field(
+        0.02, gt=0, description="Where stereo finds too few points of the object from the coaching view, the head turns this much "
+        "in pan or tilt (each way in turn) and measures again, then looks from the coaching view again, rad (ours)."
+    )
 
 
 class Params(_Params):

@@ -180,23 +180,27 @@ class ObjectMover:
 
 
 class StepTimer:
-    """Wall time between consecutive physics steps (controllers, events and ``stepSimulation``), for the real-time factor.
+    """Time between consecutive physics steps (controllers, events and ``stepSimulation``), for the real-time factor.
 
-    The median over a run ignores the gaps in which a tick perceives (one in ``control_hz / tick_hz``).
+    ``gaps_us`` is the process's CPU time per step (what the step costs, whatever else the machine
+    runs), ``wall_gaps_us`` the wall time. The median over a run ignores the gaps in which a tick
+    perceives (one in ``control_hz / tick_hz``).
     """
 
     kind = "timer"
 
     def __init__(self) -> None:
-        self._last: float | None = None
+        self._last: tuple[float, float] | None = None
         self.gaps_us: list[float] = []
+        self.wall_gaps_us: list[float] = []
 
     def __call__(self, t: float) -> None:
         import time
 
-        now = time.perf_counter()
+        now = (time.process_time(), time.perf_counter())
         if self._last is not None:
-            self.gaps_us.append(1e6 * (now - self._last))
+            self.gaps_us.append(1e6 * (now[0] - self._last[0]))
+            self.wall_gaps_us.append(1e6 * (now[1] - self._last[1]))
         self._last = now
 
     def log_telemetry(self, recorder) -> None:
@@ -217,8 +221,10 @@ def perturbation_figures(events) -> dict:
     onsets = [p.log.onset_s for p in pushes if p.log.onset_s is not None]
     timers = [e for e in events if e.kind == "timer" and e.gaps_us]
     step_us = float(np.median(timers[0].gaps_us)) if timers else None
+    wall_us = float(np.median(timers[0].wall_gaps_us)) if timers else None
     return {
         "physics_step_us_median": None if step_us is None else round(step_us, 2),
+        "physics_step_wall_us_median": None if wall_us is None else round(wall_us, 2),
         "pushes": len(pushes),
         "push_onsets_s": [round(v, 4) for v in onsets],
         "push_ends_s": [round(p.log.last_contact_s, 4) for p in pushes if p.log.last_contact_s is not None],

@@ -42,6 +42,7 @@ class BodyState:
         self._indices = model.movable_indices
         self._position: NDArray[np.float64] | None = None
         self._velocity: NDArray[np.float64] | None = None
+        self._position_list: list[float] = []
         self.dof = {name: k for k, name in enumerate(model.movable)}
 
     def invalidate(self) -> None:
@@ -49,7 +50,8 @@ class BodyState:
 
     def _read(self) -> None:
         states = pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)
-        self._position = np.array([s[0] for s in states])
+        self._position_list = [s[0] for s in states]
+        self._position = np.array(self._position_list)
         self._velocity = np.array([s[1] for s in states])
 
     @property
@@ -57,6 +59,13 @@ class BodyState:
         if self._position is None:
             self._read()
         return self._position  # type: ignore[return-value]
+
+    @property
+    def position_list(self) -> list[float]:
+        """The positions as a plain list (for PyBullet's dynamics calls); do not modify."""
+        if self._position is None:
+            self._read()
+        return self._position_list
 
     @property
     def velocity(self) -> NDArray[np.float64]:
@@ -72,36 +81,45 @@ class SimArmDynamics:
     """``ArmDynamics`` of one arm from PyBullet's inverse dynamics of the whole body.
 
     The other joints stay at their current positions with zero velocity and acceleration.
-    Plain lists only (FACTS: numpy arrays segfault these calls).
+    Plain lists only (FACTS: numpy arrays segfault these calls), built and read element-wise: at
+    ~20 movable joints that is cheaper than numpy's fancy indexing and conversions.
     """
 
     def __init__(self, state: BodyState, dofs: list[int]) -> None:
         self._state = state
         self._dofs = np.asarray(dofs)
-        self._zeros = np.zeros(len(state.model.movable))
+        self._dof_list = [int(k) for k in dofs]
+        first = self._dof_list[0]
+        if self._dof_list != list(range(first, first + len(self._dof_list))):
+            raise ValueError(f"an arm's joints must be consecutive movable joints, got dofs {self._dof_list}")
+        self._first, self._end = first, first + len(self._dof_list)
+        self._zero_list = [0.0] * len(state.model.movable)
 
     @property
     def n_joints(self) -> int:
         return len(self._dofs)
 
+    def _full(self, base: list[float], arm: NDArray[np.float64]) -> list[float]:
+        """``base`` (every movable joint) with this arm's entries replaced by ``arm`` (n,)."""
+        return base[:self._first] + np.asarray(arm, dtype=float).tolist() + base[self._end:]
+
     def inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], qdd: NDArray[np.float64]) -> NDArray[np.float64]:
-        position = self._state.position.copy()
-        velocity = self._zeros.copy()
-        acceleration = self._zeros.copy()
-        position[self._dofs] = q
-        velocity[self._dofs] = qd
-        acceleration[self._dofs] = qdd
-        torque = pb.calculateInverseDynamics(
-            self._state.model.body, position.tolist(), velocity.tolist(), acceleration.tolist(),
-            physicsClientId=self._state.client,
-        )
-        return np.asarray(torque)[self._dofs]
+        return self._inverse_dynamics(q, qd, self._full(self._zero_list, qdd))
+
+    def bias(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``h(q, qd)`` (n,) N m: Coriolis, centrifugal and gravity torques (inverse dynamics at zero acceleration)."""
+        return self._inverse_dynamics(q, qd, self._zero_list)
+
+    def _inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], acceleration: list[float]) -> NDArray[np.float64]:
+        torque = pb.calculateInverseDynamics(self._state.model.body, self._full(self._state.position_list, q),
+                                             self._full(self._zero_list, qd), acceleration, physicsClientId=self._state.client)
+        return np.array(torque[self._first:self._end])
 
     def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        position = self._state.position.copy()
-        position[self._dofs] = q
-        full = np.asarray(pb.calculateMassMatrix(self._state.model.body, position.tolist(), physicsClientId=self._state.client))
-        return full[np.ix_(self._dofs, self._dofs)]
+        full = pb.calculateMassMatrix(self._state.model.body, self._full(self._state.position_list, q),
+                                      physicsClientId=self._state.client)
+        first, end = self._first, self._end
+        return np.array([row[first:end] for row in full[first:end]])
 
 
 class SimArm:

@@ -76,4 +76,4 @@ class ComputedTorqueController:
         self._elapsed_s += dt
         self.last_error = error
         limit = self._params.torque_limit_nm
-        return np.clip(torque, -limit, limit)
+        return np.minimum(np.maximum(torque, -limit), limit)

@@ -48,7 +48,8 @@ class ReachLog:
     sides: list[tuple[float, str]] = field(default_factory=list)
     requeries: int = 0
     max_external_torque_nm: float = 0.0
-    step_us: list[float] = field(default_factory=list)
+    step_us: list[float] = field(default_factory=list)  # wall time of each control step
+    step_cpu_us: list[float] = field(default_factory=list)  # CPU time (this thread) of each control step
     plan_us: list[float] = field(default_factory=list)
     safety_stop_s: float | None = None
     safety_torque_nm: float = 0.0
@@ -82,9 +83,15 @@ class ReachController:
         self._stiffness_params = stiffness
         self._reach = reach
         self._observer_gain = observer.gain_per_s
-        self._p0: NDArray[np.float64] | None = None
-        self._integral = np.zeros(dynamics.n_joints)
+        self._offset: NDArray[np.float64] | None = None  # observer: p_0 + integral (tau - h + H' qd + r) dt
+        self._zeros = np.zeros(dynamics.n_joints)
+        # h(q, qd): the model's own bias term where it has one (one call, no zero acceleration to build).
+        bias = getattr(dynamics, "bias", None)
+        self._bias = bias if callable(bias) else (lambda q, qd: dynamics.inverse_dynamics(q, qd, self._zeros))
         self._previous_mass: NDArray[np.float64] | None = None
+        self._mass: NDArray[np.float64] | None = None
+        self._mass_every = max(1, int(round(control.inertia_period_s * control.control_hz)))
+        self._steps_since_mass = 0
         self.switch = StiffnessSwitch(stiffness)
         self._pending: tuple[DMP, str] | None = (dmp, side)
         self.dmp = dmp
@@ -94,7 +101,7 @@ class ReachController:
         self._reference_t0 = 0.0
         self._elapsed = 0.0
         self._time = time_s if time_s is not None else (lambda: self._elapsed)
-        self._last_torque: NDArray[np.float64] | None = None
+        self._last_torque = np.zeros(dynamics.n_joints)
         self._last_regen_s = -np.inf
         self.switching_enabled = True
         self.stopped = False
@@ -164,54 +171,74 @@ class ReachController:
             self.log.sides.append((self._time(), side))
             self.side = side
 
-    def _observe(self, mass, bias, qd, dt) -> NDArray[np.float64]:
-        """The generalised-momentum observer of :class:`skills.control.observer.MomentumObserver`, on this step's H and h."""
+    def _inertia(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
+        """H(q) (n, n), re-evaluated every ``control.inertia_period_s`` (held in between); and whether it is new."""
+        if self._mass is None or self._steps_since_mass + 1 >= self._mass_every:
+            self._mass, self._steps_since_mass = self._dynamics.mass_matrix(q), 0
+            return self._mass, True
+        self._steps_since_mass += 1
+        return self._mass, False
+
+    def _observe(self, mass, fresh, bias, qd, dt) -> NDArray[np.float64]:
+        """The generalised-momentum observer of :class:`skills.control.observer.MomentumObserver`, on this step's H and h.
+
+        With H held between evaluations, ``H'`` is zero there and ``(H_new - H_old) / dt`` at an
+        evaluation: the momentum's jump is integrated exactly as it happens.
+        """
         momentum = mass @ qd
-        if self._p0 is None:
-            self._p0, self._previous_mass = momentum, mass
+        if self._offset is None:  # the offset p_0 + integral starts at the first momentum
+            self._offset, self._previous_mass = momentum, mass
             return self.external_torque
-        torque = self._last_torque if self._last_torque is not None else np.zeros(len(qd))
-        mass_rate = (mass - self._previous_mass) / dt
-        self._integral += (torque - bias + mass_rate @ qd + self.external_torque) * dt
-        self._previous_mass = mass
-        return self._observer_gain * (momentum - self._p0 - self._integral)
+        drive = self._last_torque - bias + self.external_torque
+        if fresh:
+            drive += (mass - self._previous_mass) @ qd / dt
+            self._previous_mass = mass
+        drive *= dt
+        self._offset += drive
+        return self._observer_gain * (momentum - self._offset)
 
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
-        started = time.perf_counter()
-        n = len(state.position)
+        started, started_cpu = time.perf_counter(), time.thread_time()
         q, qd = state.position, state.velocity
         # One mass matrix and one inverse dynamics serve both the observer and the control law.
-        mass = self._dynamics.mass_matrix(q)
-        bias = self._dynamics.inverse_dynamics(q, qd, np.zeros(n))  # h(q, qd)
-        tau_ext = self._observe(mass, bias, qd, dt)
+        mass, fresh = self._inertia(q)
+        bias = self._bias(q, qd)  # h(q, qd)
+        tau_ext = self._observe(mass, fresh, bias, qd, dt)
         self.external_torque = tau_ext
-        self.position, self.velocity = state.position, state.velocity
+        self.position, self.velocity = q, qd
         now = self._time()
-        peak = float(np.max(np.abs(tau_ext)))
-        self.log.max_external_torque_nm = max(self.log.max_external_torque_nm, peak)
+        peak = float(np.abs(tau_ext).max())
+        if peak > self.log.max_external_torque_nm:
+            self.log.max_external_torque_nm = peak
         if not self.stopped and peak > self._reach.hard_torque_limit_nm:
             self.stopped = True
             self.log.safety_stop_s, self.log.safety_torque_nm = now, peak
         before = self.switch.mode
-        signal = tau_ext
-        if before is StiffnessMode.LOW and float(np.max(np.abs(qd))) > self._reach.release_speed_rad_s:
+        signal = peak
+        if before is StiffnessMode.LOW and float(np.abs(qd).max()) > self._reach.release_speed_rad_s:
             # Still being moved: not quiet, however small the torque a compliant arm needs.
-            signal = np.full(n, max(peak, self._stiffness_params.release_nm))
-        mode = self.switch.update(signal, now) if (self.switching_enabled or before is StiffnessMode.LOW) else before
+            signal = max(peak, self._stiffness_params.release_nm)
+        mode = self.switch.update_peak(signal, now) if (self.switching_enabled or before is StiffnessMode.LOW) else before
         if mode is not before:
             self.log.switch_times_s.append((now, mode.value))
         low = self.stopped or mode is StiffnessMode.LOW
         if low:
-            kp, kv = self._stiffness_params.low_kp, self._stiffness_params.low_kv
-            qd_ref, qdd_ref = np.zeros(n), np.zeros(n)
-            q_ref = state.position  # compliant: no spring pulls the person's hand back
+            # Compliant: the reference is the arm's own state (no spring pulls the person's hand back),
+            # so the law is the low damping gain alone.
+            self.setpoint = q
+            command = -self._stiffness_params.low_kv * qd
             if not self.stopped and self.runner is not None and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
                 self._last_regen_s = now
-                self._regenerate(state.position)
+                self._regenerate(q)
+            if self.runner is not None:
+                # Keep the runner's time and phase moving while compliant, its state on the arm's.
+                runner = self.runner
+                runner.t += dt
+                runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
         else:
             kp, kv = self._control.kp, self._control.kv
             if before is StiffnessMode.LOW and self.runner is not None and self._pending is None:
-                self._regenerate(state.position)  # the newest primitive, from where the push left the arm
+                self._regenerate(q)  # the newest primitive, from where the push left the arm
             if self._pending is not None:
                 self._start_runner(state)
             if self.runner is not None:
@@ -220,20 +247,16 @@ class ReachController:
                 sp = self._reference.sample(self._elapsed - self._reference_t0)
                 q_ref, qd_ref, qdd_ref = sp.position, sp.velocity, sp.acceleration
             else:
-                q_ref, qd_ref, qdd_ref = state.position, np.zeros(n), np.zeros(n)
-        if low and self.runner is not None:
-            # Keep the runner's time and phase moving while compliant, its state on the arm's.
-            runner = self.runner
-            runner.t += dt
-            runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
-        self.setpoint = q_ref
-        command = qdd_ref + kv * (qd_ref - state.velocity) + kp * (q_ref - state.position)
+                q_ref, qd_ref, qdd_ref = q, self._zeros, self._zeros
+            self.setpoint = q_ref
+            command = qdd_ref + kv * (qd_ref - qd) + kp * (q_ref - q)
         torque = mass @ command + bias  # seed Eq. (2.2): H (qdd_d + Kv e' + Kp e) + h
         limit = self._control.torque_limit_nm
-        torque = np.clip(torque, -limit, limit)
+        np.minimum(np.maximum(torque, -limit, out=torque), limit, out=torque)
         self._last_torque = torque
         self._elapsed += dt
         if self.keep_timings:
+            self.log.step_cpu_us.append(1e6 * (time.thread_time() - started_cpu))
             self.log.step_us.append(1e6 * (time.perf_counter() - started))
         return torque
 

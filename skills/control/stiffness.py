@@ -35,7 +35,10 @@ class StiffnessSwitch:
 
     def update(self, external_torque: NDArray[np.float64], now_s: float) -> StiffnessMode:
         """The mode after seeing the estimate (n,) N m at time ``now_s`` s."""
-        peak = float(np.max(np.abs(external_torque))) if len(external_torque) else 0.0
+        return self.update_peak(float(np.max(np.abs(external_torque))) if len(external_torque) else 0.0, now_s)
+
+    def update_peak(self, peak: float, now_s: float) -> StiffnessMode:
+        """:meth:`update` given the largest joint's external torque magnitude ``peak``, N m (the control loop's form)."""
         p = self._params
         if self.mode is StiffnessMode.HIGH:
             if peak > p.threshold_nm:

@@ -311,6 +311,10 @@ def fit_dmp(
 # ----------------------------------------------------------------------------- on-line runner
 
 
+#: Below this kernel sum the runner re-normalises by the largest exponent (as :func:`basis` always does).
+_TINY = 1e-200
+
+
 class DMPRunner:
     """The DMP as a stateful system for the control loop: ``step(dt)`` advances it by ``dt`` seconds.
 
@@ -326,83 +330,161 @@ class DMPRunner:
     :meth:`set_goal` and :meth:`set_parameters` may be called between any two steps; the goal and
     weights then follow the filter ``tau p' = alpha_g (p_new - p)`` (exact per step), so the
     acceleration stays continuous; position and velocity are continuous by construction.
+
+    ``step`` is the control loop's hot path (one call per control step). Everything in it is linear
+    in the stacked rows ``(y, z, g, g_target, f0, f1)`` (dof,) each — the exact transition of
+    :func:`_transition` with the goal at its filtered mid-step value, the goal filter, and the new
+    velocity and acceleration — so one cached (5, 6) matrix (per ``dt`` and ``tau``) maps them to
+    ``(y, z, g, yd, ydd)``. The weights in use are ``target + s * offset`` with the scalar
+    ``s = exp(-alpha_g t / tau)`` since the last change, so one product of the kernel row with
+    ``[target | offset | 1]`` gives the forcing term; the step's starting forcing term is the previous
+    step's final one unless ``x`` or the weights were changed from outside. Same arithmetic as
+    :meth:`DMP.rollout` up to rounding (tests: within 1e-10).
     """
 
     def __init__(self, dmp: DMP, y0: ArrayLike | None = None, yd0: ArrayLike | None = None) -> None:
         self._params = dmp.params
         self._centres, self._widths = dmp.kernels()
+        c, h = self._centres, self._widths
+        self._exponent_poly = np.stack([-h, 2.0 * h * c, -h * c * c], axis=1)  # -h (x - c)^2 = (x^2, x, 1) . row
         self.dof = dmp.dof
         self.tau = dmp.tau
-        self._goal = dmp.goal.copy()
-        self._goal_target = dmp.goal.copy()
-        self._weights = dmp.weights.copy()
-        self._weights_target = dmp.weights.copy()
-        self.y = (dmp.y0 if y0 is None else check_vector(y0, self.dof, "y0")).copy()
-        self.z = self.tau * (np.zeros(self.dof) if yd0 is None else check_vector(yd0, self.dof, "yd0"))
+        n = self.dof
+        self._state = np.zeros((6, n))  # rows y, z, g (filtered goal), g_target, f0, f1
+        self._state[0] = dmp.y0 if y0 is None else check_vector(y0, n, "y0")
+        if yd0 is not None:
+            self._state[1] = self.tau * check_vector(yd0, n, "yd0")
+        self._state[2] = self._state[3] = dmp.goal
+        self._weight_pair = self._pair(dmp.weights, np.zeros_like(dmp.weights))
+        self._weight_scale = 0.0  # s: weights in use = target + s * offset
         self.x = 1.0
         self.t = 0.0
+        self._key: tuple[float, float] | None = None  # (dt, tau) of _matrix
+        self._matrix = np.zeros((5, 6))
+        self._decay = self._keep = 0.0
+        self._forcing_at: float | None = None  # the phase at which row f1 holds f for the current weights
+
+    # --- state ---------------------------------------------------------------------------------
+    @property
+    def y(self) -> NDArray[np.float64]:
+        return self._state[0].copy()
+
+    @y.setter
+    def y(self, value: ArrayLike) -> None:
+        self._state[0] = check_vector(value, self.dof, "y")
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return self._state[1].copy()
+
+    @z.setter
+    def z(self, value: ArrayLike) -> None:
+        self._state[1] = check_vector(value, self.dof, "z")
 
     @property
     def goal(self) -> NDArray[np.float64]:
         """The filtered attractor (dof,) in use now."""
-        return self._goal.copy()
+        return self._state[2].copy()
+
+    @property
+    def weights(self) -> NDArray[np.float64]:
+        """The filtered weights (N, dof) in use now."""
+        n = self.dof
+        return self._weight_pair[:, :n] + self._weight_scale * self._weight_pair[:, n:2 * n]
 
     @property
     def yd(self) -> NDArray[np.float64]:
-        return self.z / self.tau
+        return self._state[1] / self.tau
 
     @property
     def ydd(self) -> NDArray[np.float64]:
-        return self._acceleration(self.y, self.z, self.x, self._goal, self._weights)
+        p, s = self._params, self._state
+        return (p.alpha_z * (p.beta_z * (s[2] - s[0]) - s[1]) + self._forcing(self.x, self._weight_scale)) / self.tau**2
 
-    def _forcing(self, x: float, weights: NDArray[np.float64]) -> NDArray[np.float64]:
-        return (basis(np.array([x]), self._centres, self._widths) @ weights)[0]
+    def _forcing(self, x: float, scale: float) -> NDArray[np.float64]:
+        """``f(x)`` (dof,) of Eq. (4) with the weights ``target + scale * offset``.
 
-    def _acceleration(self, y, z, x, goal, weights) -> NDArray[np.float64]:
-        p = self._params
-        return (p.alpha_z * (p.beta_z * (goal - y) - z) + self._forcing(x, weights)) / self.tau**2
+        The kernels' exponents ``-h_k (x - c_k)^2`` are one (N, 3) product with ``(x^2, x, 1)``;
+        one product of the kernel row with ``[target | offset | 1]`` gives both weighted sums and
+        the normaliser.
+        """
+        exponent = self._exponent_poly @ np.array([x * x, x, 1.0])
+        psi = np.exp(exponent)
+        sums = psi @ self._weight_pair
+        total = float(sums[-1])
+        if total < _TINY:  # far from every centre: as basis(), the ratios without underflow
+            psi = np.exp(exponent - exponent.max())
+            sums = psi @ self._weight_pair
+            total = float(sums[-1])
+        return np.array([x / total, scale * x / total]) @ sums[:-1].reshape(2, self.dof)
+
+    # --- parameters ----------------------------------------------------------------------------
+    @staticmethod
+    def _pair(target: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``[target | offset | 1]`` (N, 2 dof + 1): the weights in use are ``target + s * offset``."""
+        return np.hstack([target, offset, np.ones((target.shape[0], 1))])
 
     def set_goal(self, goal: ArrayLike) -> None:
         """New attractor (dof,); the one in use moves to it through the goal filter."""
-        self._goal_target = check_vector(goal, self.dof, "goal")
+        self._state[3] = check_vector(goal, self.dof, "goal")
 
     def set_parameters(self, dmp: DMP) -> None:
         """New weights, goal and tau (e.g. a fresh MPG query); same kernel count and dof required."""
         if dmp.dof != self.dof:
             raise ValueError(f"dmp: expected {self.dof} degrees of freedom, got {dmp.dof}")
-        if dmp.n_kernels != self._weights.shape[0]:
-            raise ValueError(f"dmp: mismatched kernel count: expected {self._weights.shape[0]}, got {dmp.n_kernels}")
+        if dmp.n_kernels != self._weight_pair.shape[0]:
+            raise ValueError(f"dmp: mismatched kernel count: expected {self._weight_pair.shape[0]}, got {dmp.n_kernels}")
         if dmp.params != self._params:
             raise ValueError("dmp: alpha_z, beta_z, alpha_x and widths must match the running DMP's params")
         self.set_goal(dmp.goal)
-        self._weights_target = dmp.weights.copy()
+        current = self.weights
+        self._weight_pair = self._pair(dmp.weights, current - dmp.weights)
+        self._weight_scale = 1.0
+        self._forcing_at = None
         self.set_tau(dmp.tau)
 
     def set_tau(self, tau: float) -> None:
         """New duration, s; ``z`` is rescaled so the velocity ``z / tau`` does not jump."""
         if not (np.isfinite(tau) and tau > 0):
             raise ValueError(f"tau: expected a positive duration in s, got {tau}")
-        self.z = self.z * (float(tau) / self.tau)
+        self._state[1] *= float(tau) / self.tau
         self.tau = float(tau)
+
+    # --- stepping ------------------------------------------------------------------------------
+    def _constants(self, dt: float, tau: float) -> None:
+        """The (5, 6) map from (y, z, g, g_target, f0, f1) to the new (y, z, g, yd, ydd) for ``dt`` and ``tau``."""
+        p = self._params
+        h = dt / tau
+        phi, g0, g1 = _transition(h, p.alpha_z, p.beta_z)
+        keep = float(np.exp(-p.alpha_g * h))
+        goal_new = np.array([0.0, 0.0, keep, 1.0 - keep, 0.0, 0.0])
+        goal_mid = np.array([0.0, 0.0, 0.5 * (1.0 + keep), 0.5 * (1.0 - keep), 0.0, 0.0])
+        y_new = np.array([phi[0, 0], phi[0, 1], 0.0, 0.0, g0[0], g1[0]]) + (1.0 - phi[0, 0]) * goal_mid
+        z_new = np.array([phi[1, 0], phi[1, 1], 0.0, 0.0, g0[1], g1[1]]) - phi[1, 0] * goal_mid
+        f1 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        ydd = (p.alpha_z * (p.beta_z * (goal_new - y_new) - z_new) + f1) / tau**2
+        self._matrix = np.stack([y_new, z_new, goal_new, z_new / tau, ydd])
+        self._keep = keep
+        self._decay = float(np.exp(-p.alpha_x * h))
+        self._key = (dt, tau)
 
     def step(self, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Advance by ``dt`` s; returns the new ``(y, yd, ydd)``, each (dof,)."""
-        if not (np.isfinite(dt) and dt > 0):
+        if not (dt > 0 and dt < np.inf):
             raise ValueError(f"dt: expected a positive period in s, got {dt}")
-        p = self._params
-        h = dt / self.tau
-        keep = np.exp(-p.alpha_g * h)
-        goal_new = self._goal_target + (self._goal - self._goal_target) * keep
-        weights_new = self._weights_target + (self._weights - self._weights_target) * keep
-        goal_mid = 0.5 * (self._goal + goal_new)
-        x_new = self.x * np.exp(-p.alpha_x * h)
-        f0 = self._forcing(self.x, self._weights)
-        f1 = self._forcing(x_new, weights_new)
-        phi, g0, g1 = _transition(h, p.alpha_z, p.beta_z)
-        s = phi @ np.stack([self.y - goal_mid, self.z]) + np.outer(g0, f0) + np.outer(g1, f1)
-        self.y = s[0] + goal_mid
-        self.z = s[1]
-        self.x = float(x_new)
-        self._goal, self._weights = goal_new, weights_new
+        if self._key != (dt, self.tau):
+            self._constants(dt, self.tau)
+        state = self._state
+        x = self.x
+        if self._forcing_at == x:
+            state[4] = state[5]
+        else:
+            state[4] = self._forcing(x, self._weight_scale)
+        x_new = x * self._decay
+        scale = self._weight_scale * self._keep
+        state[5] = self._forcing(x_new, scale)
+        out = self._matrix @ state
+        state[:3] = out[:3]
+        self.x, self._weight_scale, self._forcing_at = x_new, scale, x_new
         self.t += dt
-        return self.y.copy(), self.yd, self.ydd
+        return out[0], out[3], out[4]
