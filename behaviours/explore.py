@@ -45,11 +45,12 @@ from behaviours.gaze import POSITION, TARGET, GazeAt, GazeAtPoint
 from behaviours.perception import observe
 from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot
 from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
-from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, match_features
+from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, describe_rotated, match_features
 from skills.learning.bag_of_features import Vocabulary, color_histogram
 from skills.motion.minimum_jerk import minimum_jerk
 from skills.params import Params, PushParams
 from skills.vision.segmentation import Sighting, TableRegion
+from skills.vision.stereo import to_gray
 from skills.vision.surfaces import find_hypotheses
 
 MODEL = "/explore/model"
@@ -105,6 +106,8 @@ class PushRecord:
     excluded: int = 0
     motion_m: float = 0.0
     rotation_deg: float = 0.0
+    match_angle_deg: float = 0.0  # the keypoint angle whose matches verified the push
+    guided: int = 0  # features matched guided by the estimated motion
     hypothesis_changed: bool = False
     snapshot: Snapshot | None = None
 
@@ -172,13 +175,16 @@ class _SampledPath:
         self.home, self.return_s = home, return_s
         self.push_s = (len(y) - 1) * dt
         self.total_s = self.push_s + return_s
+        # the return sampled once on the same grid (a per-step minimum-jerk call cost a sixth of a learning run)
+        self._back = minimum_jerk(y[-1], home, np.arange(int(np.ceil(return_s / dt)) + 1) * dt, return_s)
 
     def sample(self, t: float) -> JointSetpoint:
         if t <= self.push_s:
             k = min(int(round(t / self.dt)), len(self.y) - 1)
             return JointSetpoint(self.y[k], self.yd[k], self.ydd[k])
-        y, yd, ydd = minimum_jerk(self.y[-1], self.home, [t - self.push_s], self.return_s)
-        return JointSetpoint(y[0], yd[0], ydd[0])
+        y, yd, ydd = self._back
+        k = min(int(round((t - self.push_s) / self.dt)), len(y) - 1)
+        return JointSetpoint(y[k], yd[k], ydd[k])
 
 
 class LearnedPush:
@@ -539,7 +545,11 @@ class VerifyAndAccumulate(_Exploring):
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
-        outcome: PushOutcome = model.update(before.features, after.features, self.rng)
+        rotated = []
+        if after.image is not None:  # the after frame described again at other keypoint angles (a push turns the object)
+            rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
+                                       self.params.accumulation.rotation_search_deg, self.params.stereo.sift_size_px)
+        outcome: PushOutcome = model.update(before.features, after.features, self.rng, rotated)
         history = list(_get(self.bb, HISTORY, []))
         position = self.bb.get(POSITION)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
@@ -553,6 +563,7 @@ class VerifyAndAccumulate(_Exploring):
             centre_before = outcome.motion.rotation.T @ (centre_after - outcome.motion.translation)
             record.motion_m = float(np.linalg.norm(centre_after - centre_before))  # the object's displacement
             record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))
+            record.match_angle_deg, record.guided = outcome.angle_deg, outcome.guided
             history.append(record)
             self.bb.set(HISTORY, history)
             self.bb.set(BEFORE, after)

@@ -464,6 +464,12 @@ class AccumulationParams(_Params):
     )
     match_ratio: float = Field(0.8, gt=0, le=1, description="Lowe's ratio for matching features across a push.")
     match_max_distance: float = Field(350.0, gt=0, description="Largest SIFT L2 distance of a match across a push.")
+    rotation_search_deg: tuple[float, ...] = Field(
+        (-40.0, -30.0, -20.0, -10.0, 10.0, 20.0, 30.0, 40.0),
+        description="In-plane keypoint angles at which the features after a push are described again, besides the upright "
+        "descriptor, deg: the stereo SIFT descriptors are upright, and a push that turns the object by 20 degrees or more "
+        "(most do) leaves almost none of them matchable; the angle whose matches agree on the most inliers wins (ours).",
+    )
 
 
 class PushParams(_Params):

@@ -12,13 +12,25 @@ The rules of the second attached paper (§IV, §V-A):
   estimates it; after ``discard_after_fails_in_row`` failures in a row it is discarded.
 * A confirmed feature seen again gets a new descriptor when its appearance differs enough from all
   the descriptors it has.
+
+Matching across a push (ours; the paper only says SIFT): the stereo descriptors are *upright*
+(keypoint angle 0), so a push that turns the object about the vertical by 20 degrees or more — most
+pushes do — turns its texture in the image and leaves almost no descriptor matchable. The caller
+therefore also hands in the after-frame's descriptors computed again at other in-plane keypoint
+angles (:func:`describe_rotated`, ``AccumulationParams.rotation_search_deg``); each angle's matches
+go through RANSAC and the angle whose motion the most pairs agree with wins (the upright one on a
+tie). Under the winning motion, features the ratio test left unmatched (the simulator's textures
+repeat on every face of a box) are matched *guided*: the most similar descriptor among the after
+points within the inlier tolerance of the feature's predicted position.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Sequence
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -91,6 +103,9 @@ class PushOutcome:
     excluded: int = 0
     discarded: int = 0
     descriptors_added: int = 0
+    angle_deg: float = 0.0  # the keypoint angle whose matches gave the motion
+    matched: int = 0  # motion-estimating features matched at that angle
+    guided: int = 0  # features matched guided by the motion
 
 
 def _distances(descriptors: NDArray[np.float32], others: NDArray[np.float32]) -> NDArray[np.float64]:
@@ -121,6 +136,29 @@ def match_features(
     ok = mutual & (best_distance <= params.match_max_distance) & (best_distance < params.match_ratio * second)
     matches[ok] = best[ok]
     return matches
+
+
+def describe_rotated(
+    gray: NDArray[np.uint8], uv: NDArray[np.float64], fallback: NDArray[np.float32], angles_deg: Sequence[float], size_px: float
+) -> list[tuple[float, NDArray[np.float32]]]:
+    """SIFT descriptors (n, 128) at the points ``uv`` (n, 2) with the keypoint turned by each of ``angles_deg``.
+
+    Angles are OpenCV keypoint angles, deg (the sign follows OpenCV's convention, the search is symmetric); points OpenCV drops (too
+    close to the border) keep their ``fallback`` descriptor (the upright one), so row i is always point i.
+    """
+    uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+    if len(uv) == 0 or not len(angles_deg):
+        return []
+    sift = cv2.SIFT_create()
+    out = []
+    for angle in angles_deg:
+        keypoints = [cv2.KeyPoint(float(u), float(v), float(size_px), float(angle % 360.0), 0.0, 0, i) for i, (u, v) in enumerate(uv)]
+        kept, descriptors = sift.compute(gray, keypoints)
+        rotated = np.array(fallback, dtype=np.float32, copy=True)
+        if descriptors is not None:
+            rotated[[k.class_id for k in kept]] = descriptors
+        out.append((float(angle), rotated))
+    return out
 
 
 @dataclass
@@ -164,33 +202,56 @@ class ObjectModel:
         centre = points.mean(axis=0)
         return centre, float(np.max(np.linalg.norm(points - centre, axis=1))) if len(points) else 0.0
 
-    def update(self, before: FeatureSet, after: FeatureSet, rng: np.random.Generator) -> PushOutcome:
+    def update(
+        self,
+        before: FeatureSet,
+        after: FeatureSet,
+        rng: np.random.Generator,
+        rotated: Sequence[tuple[float, NDArray[np.float32]]] = (),
+    ) -> PushOutcome:
         """Apply one push: ``before`` and ``after`` are the stereo features of the frames around it.
 
-        Returns the outcome; when the object did not move (or no motion could be estimated) the
-        model is left unchanged so that another hypothesis can be pushed.
+        ``rotated``: the after features described again at other keypoint angles, (angle in deg,
+        descriptors (n, 128)) pairs from :func:`describe_rotated`; the upright ``after.descriptors``
+        are always tried. Returns the outcome; when the object did not move (or no motion could be
+        estimated) the model is left unchanged so that another hypothesis can be pushed.
         """
-        matched = match_features([np.stack(f.descriptors) for f in self.features], after.descriptors, self.accumulation)
+        stacks = [np.stack(f.descriptors) for f in self.features]
         estimators = [i for i, f in enumerate(self.features) if f.estimates_motion]
         if not estimators:  # before the first confirmation the candidates estimate the motion
             estimators = [i for i, f in enumerate(self.features) if f.state is FeatureState.CANDIDATE]
-        pairs = [i for i in estimators if matched[i] >= 0]
-        if len(pairs) < 3:
+        old = np.array([f.position for f in self.features]).reshape(-1, 3)
+        best = None  # (inliers, angle, descriptors, matched, motion, pairs)
+        options = sorted([(0.0, after.descriptors)] + [(float(a), d) for a, d in rotated], key=lambda o: abs(o[0]))
+        for angle, descriptors in options:
+            matched = match_features(stacks, descriptors, self.accumulation)
+            pairs = [i for i in estimators if matched[i] >= 0]
+            if len(pairs) < 3:
+                continue
+            motion = estimate_rigid_motion(old[pairs], after.points_base[matched[pairs]], self.motion, rng)
+            if motion is not None and (best is None or int(motion.inliers.sum()) > best[0]):
+                best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
+        if best is None:
             return PushOutcome(False, None)
-        motion = estimate_rigid_motion(
-            np.array([self.features[i].position for i in pairs]), after.points_base[matched[pairs]], self.motion, rng
-        )
-        if motion is None or not motion.moved(self.motion):
-            return PushOutcome(False, motion)
+        _, angle, descriptors, matched, motion, n_pairs = best
+        if not motion.moved(self.motion):
+            return PushOutcome(False, motion, angle_deg=angle, matched=n_pairs)
 
         self.pushes += 1
         tolerance = self.motion.inlier_tolerance_m
         counts = dict(confirmed=0, dropped_candidates=0, excluded=0, discarded=0, descriptors_added=0)
         claimed = set(int(j) for j in matched[matched >= 0])
+        predictions = motion.apply(old)
+        guided = 0
         kept: list[Feature] = []
-        for feature, j in zip(self.features, matched):
-            predicted = motion.apply(feature.position)[0]
+        for feature, stack, j, predicted in zip(self.features, stacks, matched, predictions):
             follows = j >= 0 and np.linalg.norm(after.points_base[j] - predicted) < tolerance
+            if not follows:  # guided by the motion: the most similar descriptor where the feature should be now
+                g = self._guided_match(stack, predicted, after, descriptors, claimed)
+                if g >= 0:
+                    j, follows = g, True
+                    claimed.add(g)
+                    guided += 1
             feature.visible = j >= 0
             if feature.state is FeatureState.CANDIDATE:
                 if follows:
@@ -217,8 +278,19 @@ class ObjectModel:
                         continue
             kept.append(feature)
         self.features = kept
-        added = self._add_candidates(before, after, motion, claimed)
-        return PushOutcome(True, motion, candidates_added=added, **counts)
+        added = self._add_candidates(before, after, descriptors, motion, claimed)
+        return PushOutcome(True, motion, candidates_added=added, angle_deg=angle, matched=n_pairs, guided=guided, **counts)
+
+    def _guided_match(self, stack: NDArray[np.float32], predicted: NDArray[np.float64], after: FeatureSet,
+                      descriptors: NDArray[np.float32], claimed: set[int]) -> int:
+        """The unclaimed after point within the inlier tolerance of ``predicted`` whose descriptor is nearest, or -1."""
+        near = np.flatnonzero(np.linalg.norm(after.points_base - predicted, axis=1) < self.motion.inlier_tolerance_m)
+        near = np.array([j for j in near if int(j) not in claimed], dtype=np.intp)
+        if len(near) == 0:
+            return -1
+        distance = _distances(stack, descriptors[near]).min(axis=0)
+        k = int(np.argmin(distance))
+        return int(near[k]) if distance[k] <= self.accumulation.match_max_distance else -1
 
     def _observe(self, feature: Feature, after: FeatureSet, index: int) -> int:
         """Move a feature to where it was seen; add the new descriptor if it looks different enough."""
@@ -230,14 +302,18 @@ class ObjectModel:
             return 1
         return 0
 
-    def _add_candidates(self, before: FeatureSet, after: FeatureSet, motion: RigidMotion, claimed: set[int]) -> int:
-        """New points of ``after`` that moved with the object during the push or lie inside it."""
+    def _add_candidates(self, before: FeatureSet, after: FeatureSet, descriptors: NDArray[np.float32], motion: RigidMotion,
+                        claimed: set[int]) -> int:
+        """New points of ``after`` that moved with the object during the push or lie inside it.
+
+        ``descriptors``: the after points' descriptors at the keypoint angle that matched the push.
+        """
         unclaimed = np.array([j for j in range(len(after)) if j not in claimed], dtype=np.intp)
         if len(unclaimed) == 0:
             return 0
         moved_with = np.zeros(len(after), bool)
         if len(before):
-            back = match_features([after.descriptors[j][None] for j in unclaimed], before.descriptors, self.accumulation)
+            back = match_features([descriptors[j][None] for j in unclaimed], before.descriptors, self.accumulation)
             for j, i in zip(unclaimed, back):
                 if i >= 0:
                     predicted = motion.apply(before.points_base[i])[0]

@@ -133,3 +133,49 @@ def test_match_features_is_mutual_and_ratio_tested():
 def test_bad_feature_sets_are_rejected():
     with pytest.raises(ValueError, match=r"descriptors \(n, 128\)"):
         FeatureSet(np.zeros((3, 3)), np.zeros((3, 2)), np.zeros((3, 64), np.float32))
+
+
+def _textured(seed: int = 3, size: int = 240) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    image = np.full((size, size), 128, np.uint8)
+    for _ in range(160):
+        centre = (int(rng.integers(size)), int(rng.integers(size)))
+        axes = (int(rng.integers(3, 14)), int(rng.integers(3, 14)))
+        cv2.ellipse(image, centre, axes, float(rng.uniform(0, 180)), 0, 360, int(rng.integers(256)), -1, cv2.LINE_AA)
+    return image
+
+
+def test_a_turn_of_the_object_is_matched_by_describing_the_after_frame_at_other_keypoint_angles():
+    import cv2
+
+    from skills.learning.accumulation import describe_rotated
+    from skills.vision.stereo import harris_points, sift_descriptors
+    from skills.params import StereoMatchParams
+
+    stereo = StereoMatchParams()
+    image = _textured()
+    centre = np.array([120.0, 120.0])
+    uv = harris_points(image, stereo.model_copy(update={"max_corners": 80}))
+    uv = uv[np.linalg.norm(uv - centre, axis=1) < 70]
+    uv, before_desc = sift_descriptors(image, uv, stereo.sift_size_px)
+    turn = 35.0  # degrees, counter-clockwise in the image
+    warp = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), turn, 1.0)
+    turned = cv2.warpAffine(image, warp, image.shape[::-1], flags=cv2.INTER_LINEAR, borderValue=128)
+    uv_after = uv @ warp[:, :2].T + warp[:, 2]
+    uv_after, after_desc = sift_descriptors(turned, uv_after, stereo.sift_size_px)
+
+    def points(p):  # the image plane as a table top 0.5 mm per pixel
+        return np.column_stack([p * 0.0005, np.full(len(p), 0.8)])
+
+    before = FeatureSet(points(uv), uv, before_desc)
+    after = FeatureSet(points(uv_after), uv_after, after_desc)
+    params = AccumulationParams()
+    upright = ObjectModel.from_hypothesis(before, params, RigidMotionParams())
+    assert not upright.update(before, after, np.random.default_rng(0)).moved  # upright SIFT loses a 35 degree turn
+    model = ObjectModel.from_hypothesis(before, params, RigidMotionParams())
+    rotated = describe_rotated(turned, uv_after, after_desc, params.rotation_search_deg, stereo.sift_size_px)
+    outcome = model.update(before, after, np.random.default_rng(0), rotated)
+    assert outcome.moved and abs(outcome.angle_deg) in (30.0, 40.0)  # the grid angles nearest the turn
+    assert outcome.confirmed >= 0.6 * len(uv)
