@@ -397,22 +397,34 @@ def _best_circles(
     radii = np.zeros(n_axes)
     if n_axes == 0 or s < 3:
         return counts, centres, radii
-    diff = q[:, :, None, :] - q[:, None, :, :]
-    near = ((diff**2).sum(-1) <= np.float32((2.0 * params.max_radius_m) ** 2)) & valid[:, :, None] & valid[:, None, :]
+    m = valid.sum(axis=1)
+    # coordinates relative to each axis' mean point (float32 keeps its precision near the origin)
+    origin = (np.where(valid[:, :, None], q, 0).sum(axis=1) / np.maximum(m, 1)[:, None]).astype(np.float32)  # (a, 2)
+    q = np.where(valid[:, :, None], q - origin[:, None, :], np.float32(_FAR))  # padding far from every circle
+    camera_2d = camera_2d - origin
+    qx, qy = np.ascontiguousarray(q[:, :, 0]), np.ascontiguousarray(q[:, :, 1])
+    dx = qx[:, :, None] - qx[:, None, :]
+    dy = qy[:, :, None] - qy[:, None, :]
+    near = dx * dx + dy * dy <= np.float32((2.0 * params.max_radius_m) ** 2)  # (a, s, s); padding is far from all
+    near &= valid[:, :, None]
     near[:, np.arange(s), np.arange(s)] = False
     degree = near.sum(axis=2)  # (a, s)
     seed_ok = degree >= 2
     n_seeds = seed_ok.sum(axis=1)
-    seed_rank = np.cumsum(seed_ok, axis=1, dtype=np.int32)
-    neighbours = np.argsort(~near, axis=2, kind="stable")  # row (a, i): the neighbours of i first
-    m = valid.sum(axis=1)
+    seed_list = np.argsort(~seed_ok, axis=1, kind="stable")  # row a: the seeds of axis a first
+    # the neighbours of point i of axis a are neighbour_list[first[a, i] : first[a, i] + degree[a, i]]
+    neighbour_list = np.flatnonzero(near) % s
+    first = (np.cumsum(degree, axis=None) - degree.ravel()).reshape(n_axes, s)
+    qx64, qy64 = qx.astype(float), qy.astype(float)
     budget = np.array([min(params.circle_iterations, comb(int(k), 3)) for k in m])
     active = n_seeds > 0
     tried = np.zeros(n_axes, np.int64)
     best_inliers = np.zeros((n_axes, s), bool)
-    q = np.where(valid[:, :, None], q, np.float32(_FAR))  # padding far from every circle
-    qq = (q**2).sum(-1)  # (a, s)
-    tol = np.float32(params.tolerance_m)
+    # each point as (x, y, x^2 + y^2, 1): a circle's annulus test and its camera-facing test are then
+    # both linear in it, and all circles of a batch are scored by one matrix product
+    lifted = np.concatenate((q, (q**2).sum(-1, keepdims=True), np.ones_like(q[:, :, :1])), axis=2)
+    lifted_t = np.ascontiguousarray(lifted.transpose(0, 2, 1))  # (a, 4, s)
+    tol = params.tolerance_m
     log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
     batch = params.circle_batch
     while np.any(active):
@@ -420,30 +432,37 @@ def _best_circles(
         na = len(ax)
         # seeds: the r-th point with two neighbours or more
         r = (rng.random((na, batch)) * n_seeds[ax, None]).astype(np.int32)
-        i = np.count_nonzero(seed_rank[ax][:, None, :] <= r[:, :, None], axis=2)  # (na, b)
+        i = seed_list[ax[:, None], r]  # (na, b)
         deg = degree[ax[:, None], i]
         rj = (rng.random((na, batch)) * deg).astype(np.int32)
         rk = (rng.random((na, batch)) * (deg - 1)).astype(np.int32)
         rk = rk + (rk >= rj)
-        j = neighbours[ax[:, None], i, rj]
-        k = neighbours[ax[:, None], i, rk]
-        qa = q[ax]  # (na, s, 2); padding rows sit far away and never count
-        take = lambda idx: np.take_along_axis(qa, idx[:, :, None], axis=1)  # noqa: E731
-        p1, p2, p3 = take(i), take(j), take(k)
-        xc, yc, radius, _ = circle_through(p1[..., 0], p1[..., 1], p2[..., 0], p2[..., 1], p3[..., 0], p3[..., 1])
+        start = first[ax[:, None], i]
+        j = neighbour_list[start + rj]
+        k = neighbour_list[start + rk]
+        rows = ax[:, None]
+        xc, yc, radius, _ = circle_through(qx64[rows, i], qy64[rows, i], qx64[rows, j], qy64[rows, j], qx64[rows, k], qy64[rows, k])
         ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)  # (na, b)
-        # keep only the circles in range, the same number for every axis (padding circles lie far away)
+        # keep only the circles in range, the same number for every axis (padding circles score nothing)
         keep = max(int(ok.sum(axis=1).max()), 1)
         order = np.argsort(~ok, axis=1, kind="stable")[:, :keep]
         ok = np.take_along_axis(ok, order, axis=1)
-        xc, yc, radius = (np.take_along_axis(v, order, axis=1) for v in (xc, yc, radius))
-        c = np.stack((np.where(ok, xc, _FAR), np.where(ok, yc, _FAR)), axis=-1).astype(np.float32)  # (na, b, 2)
-        rad = np.where(ok, radius, 0.0).astype(np.float32)
-        d2 = (c**2).sum(-1)[:, :, None] - 2.0 * (c @ qa.transpose(0, 2, 1)) + qq[ax][:, None, :]  # (na, b, s)
-        inliers = (d2 >= (np.maximum(rad - tol, 0.0) ** 2)[:, :, None]) & (d2 <= ((rad + tol) ** 2)[:, :, None])
+        xc, yc, radius = (np.where(ok, np.take_along_axis(v, order, axis=1), 0.0) for v in (xc, yc, radius))
+        c = np.stack((xc, yc), axis=-1)  # (na, b, 2)
+        # annulus: | |q - c|^2 - (r^2 + t^2) | <= 2 r t, scaled to |.| <= 1; padding circles: 2 (never)
+        width = np.where(ok, 2.0 * radius * tol, 1.0)
+        cc = (c**2).sum(-1) - radius**2 - tol**2
+        ring = np.stack((-2.0 * xc, -2.0 * yc, np.ones_like(xc), np.where(ok, cc, 2.0)), axis=-1) / width[:, :, None]
         if params.camera_facing:
+            # facing: (q - c) . (camera - c) > 0; padding circles: -1 (never)
             towards = camera_2d[ax][:, None, :] - c  # (na, b, 2)
-            inliers &= (towards @ qa.transpose(0, 2, 1)) > (c * towards).sum(-1)[:, :, None]
+            face = np.concatenate((towards, np.zeros_like(xc)[:, :, None],
+                                   np.where(ok, -(c * towards).sum(-1), -1.0)[:, :, None]), axis=-1)
+            both = np.matmul(np.concatenate((ring, face), axis=1).astype(np.float32), lifted_t[ax])  # (na, 2b, s)
+            inliers = (np.abs(both[:, :keep]) <= 1.0) & (both[:, keep:] > 0.0)
+        else:
+            inliers = np.abs(np.matmul(ring.astype(np.float32), lifted_t[ax])) <= 1.0
+        rad = radius
         batch_counts = np.count_nonzero(inliers, axis=2)  # (na, b)
         best = np.argmax(batch_counts, axis=1)
         top = batch_counts[np.arange(na), best]
@@ -451,7 +470,7 @@ def _best_circles(
         for row in np.flatnonzero(better):
             axis_index = ax[row]
             counts[axis_index] = top[row]
-            centres[axis_index] = c[row, best[row]]
+            centres[axis_index] = c[row, best[row]] + origin[axis_index]
             radii[axis_index] = rad[row, best[row]]
             best_inliers[axis_index] = inliers[row, best[row], :]
         tried[ax] += batch

@@ -35,18 +35,44 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
     A centre that loses all its points keeps its position.
     """
     centres = np.array(centres, dtype=float)
+    k = len(centres)
     labels = np.zeros(len(x), np.intp)
-    for _ in range(iterations):
+    ks = np.arange(k)
+    for step in range(iterations):
         d2 = ((x[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
         new_labels = np.argmin(d2, axis=1)
-        counts = np.bincount(new_labels, minlength=len(centres))
-        sums = np.column_stack([np.bincount(new_labels, weights=x[:, d], minlength=len(centres)) for d in range(x.shape[1])])
+        onehot = (new_labels[:, None] == ks).astype(float)  # (n, k)
+        counts = onehot.sum(axis=0)
         filled = counts > 0
-        centres[filled] = sums[filled] / counts[filled, None]
-        if np.array_equal(new_labels, labels) and _ > 0:
+        centres[filled] = (onehot.T @ x)[filled] / counts[filled, None]
+        if step > 0 and np.array_equal(new_labels, labels):
             break
         labels = new_labels
     return centres, labels
+
+
+def _two_means(x: NDArray[np.float64], start: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`kmeans` with two centres (2, d) on ``x`` (n, d); returns the centres and, per point, whether it went to the second.
+
+    The same iteration, with the nearest centre found by the sign of one projection (the bisector of
+    the two centres) instead of all distances.
+    """
+    centres = np.array(start, dtype=float)
+    n = len(x)
+    total = x.sum(axis=0)
+    second = np.zeros(n, bool)
+    for step in range(iterations):
+        new = x @ (centres[1] - centres[0]) > 0.5 * (centres[1] @ centres[1] - centres[0] @ centres[0])
+        n1 = int(np.count_nonzero(new))
+        s1 = x[new].sum(axis=0)
+        if n1:
+            centres[1] = s1 / n1
+        if n - n1:
+            centres[0] = (total - s1) / (n - n1)
+        if step > 0 and np.array_equal(new, second):
+            break
+        second = new
+    return centres, second
 
 
 def bic(
@@ -108,12 +134,38 @@ class Clusters:
 
 
 def _split_start(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The two starting centres (2, d) of a split: the mean moved by plus and minus one standard deviation
+    along the principal axis of ``x`` (n, d)."""
     centre = x.mean(axis=0)
     if len(x) < 2:
         return np.array([centre, centre])
-    _, s, vt = np.linalg.svd(x - centre, full_matrices=False)
-    offset = vt[0] * s[0] / np.sqrt(len(x))
+    r = x - centre
+    values, vectors = np.linalg.eigh(r.T @ r)  # the scatter matrix's largest eigenpair: the principal axis
+    offset = vectors[:, -1] * np.sqrt(max(values[-1], 0.0) / len(x))
     return np.array([centre + offset, centre - offset])
+
+
+def _spherical_split_gain(members: NDArray[np.float64], second: NDArray[np.bool_], min_std: float) -> float:
+    """BIC of ``members`` (n, d) split by ``second`` (n,) into two clusters minus their BIC as one (spherical
+    model, as :func:`bic`), from the clusters' sums and sums of squares."""
+    n, d = members.shape
+    n1 = int(np.count_nonzero(second))
+    n0 = n - n1
+    total, squares = members.sum(axis=0), float((members**2).sum())
+    s1 = members[second].sum(axis=0)
+    s0 = total - s1
+    sse_one = squares - float(total @ total) / n
+    sse_two = squares - float(s1 @ s1) / max(n1, 1) - float(s0 @ s0) / max(n0, 1)
+    floor = min_std**2
+
+    def score(sse: float, k: int, mixing: float) -> float:
+        if n <= k:
+            return -np.inf
+        variance = max(sse / (d * (n - k)), floor, 1e-300)
+        return mixing - 0.5 * n * d * np.log(2 * np.pi * variance) - 0.5 * d * (n - k) - 0.5 * k * (d + 1) * np.log(n)
+
+    mixing = sum(c * np.log(c / n) for c in (n0, n1) if c > 0)
+    return score(max(sse_two, 0.0), 2, mixing) - score(max(sse_one, 0.0), 1, 0.0)
 
 
 def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -> Clusters:
@@ -154,10 +206,17 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
             ):
                 new_centres.append(centres[j])
                 continue
-            children, child_labels = kmeans(members, _split_start(members), params.kmeans_iterations)
-            sizes = np.bincount(child_labels, minlength=2)
-            parent_bic = bic(members, centres[j : j + 1], np.zeros(len(members), np.intp), params.covariance, params.min_std_m)
-            if sizes.min() >= min_cluster and bic(members, children, child_labels, params.covariance, params.min_std_m) > parent_bic:
+            children, second = _two_means(members, _split_start(members), params.kmeans_iterations)
+            n1 = int(np.count_nonzero(second))
+            if min(n1, len(members) - n1) < min_cluster:
+                accept = False
+            elif params.covariance == "spherical":
+                accept = _spherical_split_gain(members, second, params.min_std_m) > 0
+            else:
+                child_labels = second.astype(np.intp)
+                parent = bic(members, centres[j : j + 1], np.zeros(len(members), np.intp), params.covariance, params.min_std_m)
+                accept = bic(members, children, child_labels, params.covariance, params.min_std_m) > parent
+            if accept:
                 new_centres.extend(children)
                 split_any = True
             else:
