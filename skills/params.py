@@ -195,6 +195,13 @@ class PlaneRansacParams(_Params):
         "point, as the paper).",
     )
     preemptive_keep: int = Field(20, ge=1, description="Samples re-scored on all points after the preemptive round.")
+    reuse_samples: bool = Field(
+        True,
+        description="In the hypothesis loop, keep a round's samples whose three points are all still in the pool (a "
+        "uniform sample of the new pool, like a fresh one) and update their inlier counts by the removed points; draw "
+        "only the others anew. Every round still scores iterations samples on all remaining points (ours, for speed; "
+        "False: fresh samples every round, as the paper).",
+    )
     refine: bool = Field(
         True,
         description="Refit the best plane to its inliers by least squares and take the inliers again (ours; the "

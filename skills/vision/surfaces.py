@@ -237,6 +237,87 @@ def fit_plane(
     return plane, inliers
 
 
+class PlaneSearch:
+    """Plane RANSAC over a pool of points that shrinks from round to round (the hypothesis loop).
+
+    Each :meth:`fit` scores ``params.iterations`` three-point planes, every one on all points of the
+    current pool, like :func:`fit_plane`. A sample of the previous round whose three points are all
+    still in the pool is kept - given that it survived, it is a uniform sample of the new pool's
+    triples, like a fresh one - and its inlier count is brought up to date by subtracting the
+    removed points among its inliers (exact: the same float32 distances). Only the other samples are
+    drawn anew and scored on the whole pool. ``params.preemptive_points`` is not supported here.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        All points; pools are given as row indices into them.
+    params : PlaneRansacParams
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, points: ArrayLike, params: PlaneRansacParams, rng: np.random.Generator) -> None:
+        self.points = check_points(points)
+        self.points32 = self.points.astype(np.float32)
+        self.params, self.rng = params, rng
+        m = params.iterations
+        self.triples = np.zeros((m, 3), np.intp)
+        self.normals = np.zeros((m, 3))
+        self.offsets = np.zeros(m)
+        self.valid = np.zeros(m, bool)
+        self.counts = np.full(m, -1, np.int64)
+        self.pool = np.zeros(len(self.points), bool)
+        self.fresh = np.ones(m, bool)  # samples to draw at the next fit
+
+    def _distance32(self, rows: NDArray[np.intp], samples: NDArray[np.intp]) -> NDArray[np.float32]:
+        """|distance| (len(rows), len(samples)) of points ``rows`` to the planes of ``samples``, float32."""
+        normal32 = np.ascontiguousarray(self.normals[samples].T, dtype=np.float32)
+        return np.abs(self.points32[rows] @ normal32 + self.offsets[samples].astype(np.float32))
+
+    def fit(self, pool: ArrayLike) -> tuple[Plane | None, NDArray[np.bool_]]:
+        """The best plane among the pool's points (row indices (k,)); returns it and its inliers (k,) bool.
+
+        Same result contract as :func:`fit_plane` on ``points[pool]``.
+        """
+        pool = np.asarray(pool, dtype=np.intp)
+        k = len(pool)
+        if k < 3:
+            self.pool[:] = False
+            self.pool[pool] = True
+            self.fresh[:] = True
+            return None, np.zeros(k, bool)
+        tol = np.float32(self.params.tolerance_m)
+        in_pool = np.zeros(len(self.points), bool)
+        in_pool[pool] = True
+        removed = np.flatnonzero(self.pool & ~in_pool)
+        if (~in_pool & self.pool).any() or (in_pool & ~self.pool).any():
+            # a sample dies when one of its points left the pool; one whose points are all in is kept
+            self.fresh |= ~in_pool[self.triples].all(axis=1)
+            if (in_pool & ~self.pool).any():  # the pool grew: counts cannot be updated
+                self.fresh[:] = True
+        keep = np.flatnonzero(~self.fresh)
+        if len(keep) and len(removed):
+            self.counts[keep] -= np.count_nonzero(self._distance32(removed, keep) <= tol, axis=0)
+        draw = np.flatnonzero(self.fresh)
+        if len(draw):
+            triples = pool[_sample_triples(self.rng, k, len(draw))]
+            normal, offset, valid = planes_through(self.points[triples])
+            self.triples[draw], self.normals[draw], self.offsets[draw], self.valid[draw] = triples, normal, offset, valid
+            self.counts[draw] = np.count_nonzero(self._distance32(pool, draw) <= tol, axis=0)
+        self.fresh[:] = False
+        self.pool = in_pool
+        counts = np.where(self.valid, self.counts, -1)
+        best = int(np.argmax(counts))
+        inliers = self._distance32(pool, np.array([best]))[:, 0] <= tol
+        plane = Plane(self.normals[best].copy(), float(self.offsets[best]))
+        p = self.points[pool]
+        if self.params.refine and inliers.sum() >= 3:
+            refined = _least_squares_plane(p[inliers])
+            refined_inliers = refined.distance(p) <= self.params.tolerance_m
+            if refined_inliers.sum() >= inliers.sum():
+                plane, inliers = refined, refined_inliers
+        return plane, inliers
+
+
 def _least_squares_plane(points: NDArray[np.float64]) -> Plane:
     """The plane (total least squares) through points (n, 3), n >= 3."""
     centre = points.mean(axis=0)
@@ -336,15 +417,21 @@ def _axis_candidates(
     support = np.abs(normals.astype(np.float32) @ axes.T.astype(np.float32)) <= np.float32(sin_tol)  # (n, a)
     counts = support.sum(axis=0)
     order = np.argsort(-counts, kind="stable")
+    ranked = axes[order]
     cos_sep = np.cos(np.radians(params.axis_separation_deg))
+    # greedy, best supported first: an axis is taken unless one taken before lies within the separation
+    blocked = np.zeros(len(order), bool)
     chosen: list[int] = []
-    for candidate in order:
-        if len(chosen) >= params.max_axes:
+    while len(chosen) < params.max_axes:
+        free = np.flatnonzero(~blocked)
+        if len(free) == 0:
             break
-        if chosen and np.max(np.abs(axes[chosen] @ axes[candidate])) > cos_sep:
-            continue
-        chosen.append(int(candidate))
-    return axes[chosen], support[:, chosen].T
+        first = int(free[0])
+        chosen.append(first)
+        blocked |= np.abs(ranked @ ranked[first]) > cos_sep
+        blocked[first] = True
+    picked = order[chosen]
+    return axes[picked], support[:, picked].T
 
 
 @dataclass(frozen=True)
@@ -357,11 +444,12 @@ class AxisCandidate:
 
 
 def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Orthonormal (3, 2) basis of the plane orthogonal to a unit ``axis``."""
-    helper = np.eye(3)[np.argmin(np.abs(axis))]
+    """Orthonormal bases (..., 3, 2) of the planes orthogonal to unit axes (..., 3)."""
+    axis = np.asarray(axis, dtype=float)
+    helper = np.eye(3)[np.argmin(np.abs(axis), axis=-1)]
     e1 = _cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.column_stack((e1, _cross(axis, e1)))
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    return np.stack((e1, _cross(axis, e1)), axis=-1)
 
 
 _DENSE_LINKS = 64  # below this many points, link components by label propagation (faster than a k-d tree)
@@ -496,8 +584,14 @@ def _search_axes(
     params: CylinderRansacParams,
     rng: np.random.Generator,
     supports: NDArray[np.bool_],
+    count: bool = True,
 ) -> list[AxisCandidate]:
-    """The best circle around each of ``axes`` (a, 3) among the points (n, 3) its normals support (``supports`` (n, a))."""
+    """The best circle around each of ``axes`` (a, 3) among the points (n, 3) its normals support (``supports`` (n, a)).
+
+    Each candidate's ``count`` is its cylinder's inliers among ``points`` (within tolerance, facing
+    the camera, normal on the axis' great circle); with ``count=False`` it is left 0 (the caller
+    counts them itself).
+    """
     n_axes = len(axes)
     if n_axes == 0:
         return []
@@ -511,22 +605,22 @@ def _search_axes(
     width = max(3, max(len(m) for m in samples))
     index = np.zeros((n_axes, width), np.intp)
     valid = np.zeros((n_axes, width), bool)
-    bases = np.empty((n_axes, 3, 2))
     for a, members in enumerate(samples):
         index[a, : len(members)] = members
         valid[a, : len(members)] = True
-        bases[a] = _circle_basis(axes[a])
+    bases = _circle_basis(axes)  # (a, 3, 2)
     q = np.einsum("asi,aid->asd", points[index], bases).astype(np.float32)
     camera_2d = np.einsum("i,aid->ad", camera, bases).astype(np.float32)
     counts, centres_2d, radii = _best_circles(q, valid, camera_2d, params, rng)
     found = []
-    cylinders = [Cylinder(axes[a].copy(), bases[a] @ centres_2d[a], float(radii[a])) for a in range(n_axes)]
-    inliers = _many_cylinder_inliers(cylinders, points, camera, params) & supports
+    centres = np.einsum("aid,ad->ai", bases, centres_2d)
+    cylinders = [Cylinder(axes[a].copy(), centres[a], float(radii[a])) for a in range(n_axes)]
+    totals = (_many_cylinder_inliers(cylinders, points, camera, params) & supports).sum(axis=0) if count else np.zeros(n_axes, int)
     for a in range(n_axes):
         if counts[a] == 0:
             found.append(AxisCandidate(axes[a], None, 0))
         else:
-            found.append(AxisCandidate(axes[a], cylinders[a], int(inliers[:, a].sum())))
+            found.append(AxisCandidate(axes[a], cylinders[a], int(totals[a])))
     return found
 
 
@@ -683,19 +777,18 @@ def find_hypotheses(
         normals = surface_normals(p, cylinder.normal_neighbours)
         timings.cylinders_s += time.perf_counter() - t0
     remaining = np.arange(len(p))
+    planes = PlaneSearch(p, plane, rng) if plane.reuse_samples and plane.preemptive_points == 0 else None
     found: list[Hypothesis] = []
     rounds: list[int] = []  # the round each hypothesis came from
     axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
-    searched: list[AxisCandidate | None] = []  # per axis, its best cylinder once searched
-    masks: dict[int, NDArray[np.bool_]] = {}
-    support_all = np.zeros((len(p), 0), bool)
+    sin_tol = np.sin(np.radians(cylinder.axis_tolerance_deg))
     while len(remaining) >= params.min_points:
         if params.max_hypotheses and len(found) >= params.max_hypotheses:
             break
         timings.rounds += 1
         pool = p[remaining]
         t0 = time.perf_counter()
-        best_plane, plane_inliers = fit_plane(pool, plane, rng)
+        best_plane, plane_inliers = planes.fit(remaining) if planes is not None else fit_plane(pool, plane, rng)
         timings.planes_s += time.perf_counter() - t0
         plane_count = int(plane_inliers.sum())
         cyl, cyl_inliers = None, np.zeros(len(pool), bool)
@@ -703,31 +796,33 @@ def find_hypotheses(
             t0 = time.perf_counter()
             if axes is None or not cylinder.reuse:
                 axes, _ = _axis_candidates(normals[remaining], cylinder, rng)
-                searched = [None] * len(axes)
-                support_all = np.abs(normals @ axes.T) <= np.sin(np.radians(cylinder.axis_tolerance_deg))  # (N, a)
-                masks: dict[int, NDArray[np.bool_]] = {}  # searched axis -> its cylinder's inliers among all points
+                support_all = np.abs(normals @ axes.T) <= sin_tol  # (N, a)
+                searched = np.zeros(len(axes), bool)  # axes whose best cylinder is known
+                cylinders: list[Cylinder | None] = [None] * len(axes)
+                masks = np.zeros((len(p), len(axes)), bool)  # a searched axis' cylinder's inliers among all points
             # Branch and bound over the axes: an axis' support bounds its cylinders' inliers, and a
             # cylinder found earlier only loses inliers as points are removed (its inliers in the pool
             # are its inliers among all points, restricted to the pool).
             support = support_all[remaining]
-            bound = support.sum(axis=0)
-            for k, candidate in enumerate(searched):
-                if candidate is not None:
-                    bound[k] = int(masks[k][remaining].sum()) if k in masks else 0
-            best_count = max(plane_count, params.min_points - 1, int(max((bound[k] for k in masks), default=0)))
+            bound = np.where(searched, masks[remaining].sum(axis=0), support.sum(axis=0))
+            best_count = max(plane_count, params.min_points - 1, int(bound[searched].max(initial=0)))
             # every axis not yet searched whose support could beat the best, searched at once
-            todo = [k for k in range(len(axes)) if searched[k] is None and bound[k] > best_count]
-            for k, candidate in zip(todo, _search_axes(axes[todo], pool, camera, cylinder, rng, support[:, todo])):
-                searched[k] = candidate
-                masks.pop(k, None)
-                if candidate.cylinder is not None:
-                    masks[k] = _many_cylinder_inliers([candidate.cylinder], p, camera, cylinder)[:, 0] & support_all[:, k]
-            best_k, best_count = -1, max(plane_count, params.min_points - 1)
-            for k, mask in masks.items():
-                inliers = mask[remaining]
-                count = int(inliers.sum())
-                if count > best_count:
-                    best_k, best_count, cyl, cyl_inliers = int(k), count, searched[k].cylinder, inliers
+            todo = np.flatnonzero(~searched & (bound > best_count))
+            if len(todo):
+                candidates = _search_axes(axes[todo], pool, camera, cylinder, rng, support[:, todo], count=False)
+                searched[todo] = True
+                masks[:, todo] = False
+                hits = [i for i, c in enumerate(candidates) if c.cylinder is not None]
+                for i, c in enumerate(candidates):
+                    cylinders[todo[i]] = c.cylinder
+                if hits:
+                    columns = todo[hits]
+                    masks[:, columns] = _many_cylinder_inliers([candidates[i].cylinder for i in hits], p, camera, cylinder) & support_all[:, columns]
+            pool_masks = masks[remaining]
+            counts = pool_masks.sum(axis=0)
+            best_k = int(np.argmax(counts)) if len(counts) else -1
+            if best_k >= 0 and counts[best_k] > max(plane_count, params.min_points - 1):
+                cyl, cyl_inliers = cylinders[best_k], pool_masks[:, best_k]
             timings.cylinders_s += time.perf_counter() - t0
         if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
             members = remaining[cyl_inliers]
@@ -736,8 +831,8 @@ def find_hypotheses(
                 found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
                 rounds.append(timings.rounds)
             remaining = remaining[~cyl_inliers]
-            searched[best_k] = None  # the same axis may hold another cylinder: search it again when it can win
-            masks.pop(best_k, None)
+            searched[best_k] = False  # the same axis may hold another cylinder: search it again when it can win
+            masks[:, best_k] = False
             continue
         if best_plane is None or plane_count < params.min_points:
             break

@@ -10,6 +10,7 @@ from skills.vision.surfaces import (
     Cylinder,
     Hypothesis,
     Plane,
+    PlaneSearch,
     check_points,
     circle_through,
     facing_camera,
@@ -114,6 +115,29 @@ def test_plane_rejects_points_of_the_wrong_shape():
 
 
 # ---------------------------------------------------------------------------------------- cylinders
+
+
+def test_plane_search_over_a_shrinking_pool_counts_exactly_and_keeps_surviving_samples():
+    rng = np.random.default_rng(40)
+    points = np.vstack((plane_points(rng, 120, [0, 0, 1], [0, 0, 0.7]), plane_points(rng, 80, [1, 0, 0.2], [0.2, 0, 0.7]),
+                        outliers(rng, 40)))
+    params = PlaneRansacParams(refine=False)
+    search = PlaneSearch(points, params, np.random.default_rng(41))
+    pool = np.arange(len(points))
+    plane, inliers = search.fit(pool)
+    assert inliers.sum() >= 110 and abs(abs(plane.normal[2]) - 1) < 0.05
+    first_triples = search.triples.copy()
+    pool = pool[~inliers]
+    plane, inliers = search.fit(pool)
+    assert inliers.sum() >= 70 and abs(plane.normal[0]) > 0.9
+    survived = np.all(np.isin(first_triples, pool), axis=1)
+    assert survived.any()
+    np.testing.assert_array_equal(search.triples[survived], first_triples[survived])  # kept, not redrawn
+    assert np.all(np.isin(search.triples, pool))  # every sample lies in the current pool
+    # the updated counts are the counts on the pool
+    distance = np.abs(points[pool].astype(np.float32) @ search.normals.T.astype(np.float32) + search.offsets.astype(np.float32))
+    np.testing.assert_array_equal(search.counts[search.valid], (distance <= np.float32(params.tolerance_m)).sum(axis=0)[search.valid])
+    assert search.fit(pool[:2])[0] is None
 
 
 def test_surface_normals_of_a_plane_are_its_normal():
