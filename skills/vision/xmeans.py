@@ -35,16 +35,15 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
     A centre that loses all its points keeps its position.
     """
     centres = np.array(centres, dtype=float)
-    k = len(centres)
     labels = np.zeros(len(x), np.intp)
-    ks = np.arange(k)
+    ks = np.arange(len(centres))
     for step in range(iterations):
-        d2 = ((x[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
-        new_labels = np.argmin(d2, axis=1)
-        onehot = (new_labels[:, None] == ks).astype(float)  # (n, k)
-        counts = onehot.sum(axis=0)
+        # nearest centre: |x - c|^2 = |x|^2 - 2 x.c + |c|^2, the first term the same for every centre
+        new_labels = np.argmin((centres**2).sum(axis=1) - 2.0 * (x @ centres.T), axis=1)
+        onehot = new_labels == ks[:, None]  # (k, n)
+        counts = onehot.sum(axis=1)
         filled = counts > 0
-        centres[filled] = (onehot.T @ x)[filled] / counts[filled, None]
+        centres[filled] = (onehot[filled] @ x) / counts[filled, None]
         if step > 0 and np.array_equal(new_labels, labels):
             break
         labels = new_labels
@@ -54,25 +53,28 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
 def _two_means(x: NDArray[np.float64], start: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """:func:`kmeans` with two centres (2, d) on ``x`` (n, d); returns the centres and, per point, whether it went to the second.
 
-    The same iteration, with the nearest centre found by the sign of one projection (the bisector of
-    the two centres) instead of all distances.
+    The same iteration, with the nearest centre found by the side of the two centres' bisector
+    (one projection) instead of all distances.
     """
-    centres = np.array(start, dtype=float)
+    c0, c1 = np.array(start[0], dtype=float), np.array(start[1], dtype=float)
     n = len(x)
-    total = x.sum(axis=0)
+    xt = np.ascontiguousarray(x.T)
+    total = xt.sum(axis=1)
     second = np.zeros(n, bool)
     for step in range(iterations):
-        new = x @ (centres[1] - centres[0]) > 0.5 * (centres[1] @ centres[1] - centres[0] @ centres[0])
+        new = (c1 - c0) @ xt > 0.5 * (c1 @ c1 - c0 @ c0)
         n1 = int(np.count_nonzero(new))
-        s1 = x[new].sum(axis=0)
         if n1:
-            centres[1] = s1 / n1
-        if n - n1:
-            centres[0] = (total - s1) / (n - n1)
+            s1 = xt @ new
+            c1 = s1 / n1
+            if n1 < n:
+                c0 = (total - s1) / (n - n1)
+        else:
+            c0 = total / n
         if step > 0 and np.array_equal(new, second):
             break
         second = new
-    return centres, second
+    return np.array([c0, c1]), second
 
 
 def bic(
