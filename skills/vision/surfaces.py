@@ -177,15 +177,14 @@ def planes_through(triples: NDArray[np.float64]) -> tuple[NDArray[np.float64], N
 
 
 def _sample_triples(rng: np.random.Generator, n: int, count: int) -> NDArray[np.intp]:
-    """``count`` triples (count, 3) of distinct indices below ``n`` (n >= 3)."""
-    i = rng.integers(0, n, count)
-    j = rng.integers(0, n - 1, count)
-    j = j + (j >= i)
-    k = rng.integers(0, n - 2, count)
+    """``count`` triples (count, 3) of distinct indices below ``n`` (n >= 3), uniform over ordered triples."""
+    u = (rng.random((3, count)) * np.array([[n], [n - 1], [n - 2]])).astype(np.intp)
+    i, j, k = u[0], u[1], u[2]
+    j += j >= i
     lo, hi = np.minimum(i, j), np.maximum(i, j)
-    k = k + (k >= lo)
-    k = k + (k >= hi)
-    return np.column_stack((i, j, k))
+    k += k >= lo
+    k += k >= hi
+    return u.T
 
 
 def fit_plane(
@@ -257,21 +256,23 @@ class PlaneSearch:
 
     def __init__(self, points: ArrayLike, params: PlaneRansacParams, rng: np.random.Generator) -> None:
         self.points = check_points(points)
-        self.points32 = self.points.astype(np.float32)
+        # points as (x, y, z, 1) and planes as (normal, offset): a distance is one dot product
+        self.lifted = np.hstack((self.points, np.ones((len(self.points), 1)))).astype(np.float32)
         self.params, self.rng = params, rng
         m = params.iterations
         self.triples = np.zeros((m, 3), np.intp)
         self.normals = np.zeros((m, 3))
         self.offsets = np.zeros(m)
         self.valid = np.zeros(m, bool)
+        self.planes32 = np.zeros((m, 4), np.float32)
         self.counts = np.full(m, -1, np.int64)
         self.pool = np.zeros(len(self.points), bool)
         self.fresh = np.ones(m, bool)  # samples to draw at the next fit
 
-    def _distance32(self, rows: NDArray[np.intp], samples: NDArray[np.intp]) -> NDArray[np.float32]:
-        """|distance| (len(rows), len(samples)) of points ``rows`` to the planes of ``samples``, float32."""
-        normal32 = np.ascontiguousarray(self.normals[samples].T, dtype=np.float32)
-        return np.abs(self.points32[rows] @ normal32 + self.offsets[samples].astype(np.float32))
+    def _inlier_counts(self, rows: NDArray[np.intp], samples: NDArray[np.intp]) -> NDArray[np.int64]:
+        """Points among ``rows`` within tolerance of each plane of ``samples``, (len(samples),) (float32 distances)."""
+        distance = self.planes32[samples] @ self.lifted[rows].T  # (samples, rows)
+        return np.count_nonzero(np.abs(distance) <= np.float32(self.params.tolerance_m), axis=1)
 
     def fit(self, pool: ArrayLike) -> tuple[Plane | None, NDArray[np.bool_]]:
         """The best plane among the pool's points (row indices (k,)); returns it and its inliers (k,) bool.
@@ -296,18 +297,19 @@ class PlaneSearch:
                 self.fresh[:] = True
         keep = np.flatnonzero(~self.fresh)
         if len(keep) and len(removed):
-            self.counts[keep] -= np.count_nonzero(self._distance32(removed, keep) <= tol, axis=0)
+            self.counts[keep] -= self._inlier_counts(removed, keep)
         draw = np.flatnonzero(self.fresh)
         if len(draw):
             triples = pool[_sample_triples(self.rng, k, len(draw))]
             normal, offset, valid = planes_through(self.points[triples])
             self.triples[draw], self.normals[draw], self.offsets[draw], self.valid[draw] = triples, normal, offset, valid
-            self.counts[draw] = np.count_nonzero(self._distance32(pool, draw) <= tol, axis=0)
+            self.planes32[draw, :3], self.planes32[draw, 3] = normal, offset
+            self.counts[draw] = self._inlier_counts(pool, draw)
         self.fresh[:] = False
         self.pool = in_pool
         counts = np.where(self.valid, self.counts, -1)
         best = int(np.argmax(counts))
-        inliers = self._distance32(pool, np.array([best]))[:, 0] <= tol
+        inliers = np.abs(self.lifted[pool] @ self.planes32[best]) <= tol
         plane = Plane(self.normals[best].copy(), float(self.offsets[best]))
         p = self.points[pool]
         if self.params.refine and inliers.sum() >= 3:
@@ -319,10 +321,12 @@ class PlaneSearch:
 
 
 def _least_squares_plane(points: NDArray[np.float64]) -> Plane:
-    """The plane (total least squares) through points (n, 3), n >= 3."""
+    """The plane (total least squares) through points (n, 3), n >= 3: normal along the scatter matrix's
+    eigenvector of least eigenvalue."""
     centre = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
-    normal = vt[2]
+    r = points - centre
+    _, vectors = np.linalg.eigh(r.T @ r)
+    normal = vectors[:, 0]
     return Plane(normal, float(-normal @ centre))
 
 

@@ -135,8 +135,8 @@ def test_plane_search_over_a_shrinking_pool_counts_exactly_and_keeps_surviving_s
     np.testing.assert_array_equal(search.triples[survived], first_triples[survived])  # kept, not redrawn
     assert np.all(np.isin(search.triples, pool))  # every sample lies in the current pool
     # the updated counts are the counts on the pool
-    distance = np.abs(points[pool].astype(np.float32) @ search.normals.T.astype(np.float32) + search.offsets.astype(np.float32))
-    np.testing.assert_array_equal(search.counts[search.valid], (distance <= np.float32(params.tolerance_m)).sum(axis=0)[search.valid])
+    distance = search.planes32 @ np.hstack((points[pool], np.ones((len(pool), 1)))).astype(np.float32).T
+    np.testing.assert_array_equal(search.counts[search.valid], (np.abs(distance) <= np.float32(params.tolerance_m)).sum(axis=1)[search.valid])
     assert search.fit(pool[:2])[0] is None
 
 
