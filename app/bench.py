@@ -66,10 +66,12 @@ def _recognition_study() -> dict[str, Any]:
     from app.bench_recognition import run_recognition_benchmark
 
     console = Console(stderr=True)
-    # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes,learn_pushes,views" shrinks the study
-    size = [int(v) for v in os.environ.get("XPERIENCE_RECOGNITION_SIZE", "15,25,1,8,18").split(",")]
+    # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes,learn_pushes,views" shrinks the study;
+    # XPERIENCE_RECOGNITION_WORKERS=n runs its test scenes in n processes (the timed learning runs stay alone)
+    size = [int(v) for v in os.environ.get("XPERIENCE_RECOGNITION_SIZE", "15,25,3,8,18").split(",")]
     return run_recognition_benchmark(n_pushed=size[0], n_presegmented=size[1], scenes=size[2], learn_pushes=size[3],
                                      views=size[4], store_root=os.environ.get("XPERIENCE_RECOGNITION_STORE"),
+                                     workers=int(os.environ.get("XPERIENCE_RECOGNITION_WORKERS", "1")),
                                      progress=lambda message: console.log(message))
 
 

@@ -1,18 +1,47 @@
 """``xperience bench recognition``: the second paper's Table II in simulation.
 
-1. The vocabulary (1000 words from 50000 SIFT features of 25 scene stereo pairs), cached.
-2. The object database of 40 catalogue objects: 25 from presegmented images (ground-truth masks,
-   ``views`` yaw angles each) and 15 learned by pushing — each alone on the table, explored with
-   ``learn_pushes`` pushes; every push gives two views (the accumulated and the visible confirmed
-   features, with the colour histogram). The wall time of each learning run is measured.
-3. Recognition: each of the 15 pushed objects in ``scenes`` cluttered scenes of 5-8 catalogue
-   objects (it stands where the pushes start, right of the target point); the recognize tree segments
-   the largest hypothesis by pushing and classifies it after the initial hypothesis and after every
-   push. The truth of a classification is the object owning most of the classified features in the
-   simulator's segmentation of that capture (ground truth enters only the scoring).
+Protocol
+--------
+1. **Vocabulary**: 1000 words, k-means of exactly 50000 SIFT descriptors drawn from 25 rendered scene
+   stereo pairs of 6-9 catalogue objects (:func:`app.recognition_db.learn_vocabulary`), cached.
+2. **Presegmented objects**: the 25 catalogue objects ``obj15``-``obj39``, each alone on the table at
+   ``views`` (18) yaw angles, segmented by the simulator's ground-truth mask; cached (they depend on
+   nothing this study measures).
+3. **Learning by pushing** (the measured part, never cached): each of the 15 objects ``obj00``-``obj14``
+   alone on the table in its *learning scene* (at (0.58, -0.10) m, yaw 0, world seed ``seed + k``),
+   explored by the explore tree with ``learn_pushes`` (8) pushes. The initial hypothesis gives one
+   view; every verified push gives two (the accumulated and the visible confirmed features, with the
+   colour histogram of their region), so the full model has 16 views (the paper's 15-20).
+   ``learn_wall_s`` is the wall time from building the learning simulation to the snapshot of the
+   5th verified push — learning one object with 5 pushes — measured on the run itself.
+4. **Object models after k pushes**: ``database(k)`` holds the 25 presegmented objects and, of each
+   pushed object, the views its learning run had after k verified pushes: the initial-hypothesis
+   view for k = 0, the 2k snapshot views for k >= 1 (all it has if the run verified fewer). The
+   stored database (``<store>/objects/database.npz``) is the full one (all ``learn_pushes``).
+5. **Recognition in clutter**: each pushed object in ``scenes`` (3) *test scenes* it was not learned
+   in: 4-7 other catalogue objects (behind the push corridor or beside it on the left, none
+   overlapping), the object itself at a random pose near the learning position (x, y within
+   +-3 cm, yaw within +-45 degrees), world seeds disjoint from the learning ones. The recognize tree
+   segments the largest hypothesis by pushing (up to ``pushes`` (5) pushes); its query after j pushes
+   is the initial hypothesis (j = 0) or the visible confirmed features after the j-th verified
+   push, with the colour of their region (word and colour histograms). After a missed push the
+   tree takes the next hypothesis, whose initial hypothesis is another stage-0 query.
+6. **Scoring**: the truth of a query is the object owning most of its features in the simulator's
+   segmentation of that capture (ground truth enters only the scoring). A query is correct when
+   the 3-NN label equals the truth (a rejection as unknown is wrong). Table II rates count the
+   queries whose truth is one of the 15 pushed objects.
 
-Figures: ``objects_in_db``, ``views_in_db``, ``rate_by_pushes`` (keys "0", "1", "2", "3", "5"),
-``per_object`` (object -> rate by pushes), ``learn_wall_s_median``, ``vocabulary`` details.
+Figures
+-------
+``rate_by_pushes`` (keys "0", "1", "2", "3", "5"): the headline, query after k pushes against
+``database(k)`` — the object model after k pushes, both in learning and in the recognition scene.
+``trials_by_pushes``: its query counts (a scene whose pushing stops early has no query at later
+stages); ``rate_by_pushes_unreached_as_failures``: the same with every test scene that did not reach
+stage k (with no query on a pushed object at that stage) counted as a failure. ``rate_by_pushes_full_db``: queries after k pushes against the full
+database (the other reading of Table II: only the recognition's segmentation improves).
+``rate_matrix`` [db pushes][query pushes]: all combinations. ``per_object``, ``learn_wall_s_median``,
+``learn_cpu_s_median``, ``verification``: push attempts and verified pushes of the learning runs,
+by attempt index. ``objects_in_db``, ``views_in_db``, ``views_per_object``.
 """
 
 from __future__ import annotations
@@ -25,10 +54,9 @@ import numpy as np
 
 from app.recognition_db import (
     N_PUSHED,
+    cached_presegmented_views,
     catalogue,
     learn_vocabulary,
-    load_database,
-    presegmented_views,
     random_scene,
     save_database,
     scene_world,
@@ -37,6 +65,12 @@ from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View
 from skills.params import Params
 
 STAGES = ("0", "1", "2", "3", "5")
+#: Where the pushed object stands when learned (right of the target point, where the pushes start), m.
+LEARN_XY = (0.58, -0.1)
+#: A test scene moves the object within this much of the learning position (m) and turns it within this (deg).
+TEST_SHIFT_M, TEST_YAW_DEG = 0.03, 45.0
+#: Sim-time budget of an explore or recognize run: the first gaze and hypotheses, then per push, s.
+RUN_BASE_S, RUN_PER_PUSH_S = 12.0, 9.0
 
 
 class _NullRecorder:
@@ -54,14 +88,17 @@ def _explore_params(path: Path | None = None) -> Params:
 
 
 def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
-             on_tick: Callable[[Any], None] | None = None) -> tuple[str, Any]:
-    """Tick a task tree on a simulation of ``world`` (no recording); returns (status, simulation's last evaluation)."""
+             on_tick: Callable[[Any], bool | None] | None = None) -> tuple[str, Any]:
+    """Tick a task tree on a simulation of ``world`` (no recording); returns (status, root).
+
+    ``on_tick(sim)`` runs after every tick; returning True stops the run (status "STOPPED").
+    """
     import py_trees
     from py_trees.common import Status
 
+    from app.recognition_db import _urdf
     from app.runner import hold_home_posture, task_context
     from app.sim import build_simulation
-    from app.recognition_db import _urdf
 
     py_trees.blackboard.Blackboard.clear()
     context = task_context(world)
@@ -73,8 +110,9 @@ def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
         status = "TIMEOUT"
         while sim.robot.clock.now_s() < max_sim_s:
             root.tick_once()
-            if on_tick is not None:
-                on_tick(sim)
+            if on_tick is not None and on_tick(sim):
+                status = "STOPPED"
+                break
             if root.status in (Status.SUCCESS, Status.FAILURE):
                 status = root.status.value
                 break
@@ -92,26 +130,73 @@ def _read(key: str):
     return client.get(key) if client.exists(key) else None
 
 
-def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int) -> tuple[list[View], float, dict[str, Any]]:
-    """Explore ``obj`` alone on the table with ``pushes`` pushes; its views and the wall time of the run."""
+def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, timed_pushes: int = 5
+                     ) -> tuple[list[View], dict[str, Any]]:
+    """Explore ``obj`` alone in its learning scene with ``pushes`` pushes.
+
+    Returns its views in order — the initial hypothesis' (source "initial"), then two per verified
+    push (source "push<k>") — and the run's figures: status, verified pushes, verification flag of
+    every push attempt, wall and CPU time of the run and ``wall_s_to_<timed_pushes>`` (to the
+    snapshot of that verified push; None if the run verified fewer).
+    """
     from behaviours import explore
+    from behaviours.recognize import initial_histograms
     from behaviours.trees import create_explore_tree
 
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
-    world = scene_world([obj.placed(0.58, -0.1, 0.0)], seed=seed, params=p, task="explore")
+    world = scene_world([obj.placed(*LEARN_XY, 0.0)], seed=seed, params=p, task="explore")
     started, cpu = time.perf_counter(), time.process_time()
-    status, _ = run_tree(world, create_explore_tree, {"vocabulary": vocabulary}, max_sim_s=12.0 + 9.0 * pushes)
-    wall = time.perf_counter() - started
-    cpu = time.process_time() - cpu
+    timed: dict[str, float] = {}
+    initial: list[View] = []
+    seen: list[tuple[int, int]] = []
+
+    def on_tick(sim) -> None:
+        model, before = _read(explore.MODEL), _read(explore.BEFORE)
+        if model is not None and model.pushes == 0 and (id(model), id(before)) not in seen:
+            seen.append((id(model), id(before)))  # the current initial hypothesis (replaced after a miss)
+            bof, color = initial_histograms(model, before, vocabulary, p)
+            if color is not None:
+                initial[:] = [View(obj.name, bof, color, "initial")]
+        history = _read(explore.HISTORY) or []
+        if "wall" not in timed and sum(r.snapshot is not None for r in history) >= timed_pushes:
+            timed["wall"], timed["cpu"] = time.perf_counter() - started, time.process_time() - cpu
+
+    status, _ = run_tree(world, create_explore_tree, {"vocabulary": vocabulary}, RUN_BASE_S + RUN_PER_PUSH_S * pushes, on_tick)
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu
     history = _read(explore.HISTORY) or []
-    views = []
+    views = list(initial)
     for record in history:
         s = record.snapshot
         if s is None or s.color is None:
             continue
-        views.append(View(obj.name, s.accumulated, s.color, "pushing"))
-        views.append(View(obj.name, s.visible, s.color, "pushing"))
-    return views, wall, {"status": status, "moved": sum(r.moved for r in history), "attempts": len(history), "cpu_s": round(cpu, 1)}
+        k = sum(v.source.startswith("push") for v in views) // 2 + 1
+        views.append(View(obj.name, s.accumulated, s.color, f"push{k}"))
+        views.append(View(obj.name, s.visible, s.color, f"push{k}"))
+    return views, {
+        "status": status, "moved": sum(r.moved for r in history), "attempts": len(history),
+        "verified_by_attempt": [bool(r.moved) for r in history],
+        "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
+        f"wall_s_to_{timed_pushes}": round(timed["wall"], 1) if "wall" in timed else None,
+        f"cpu_s_to_{timed_pushes}": round(timed["cpu"], 1) if "cpu" in timed else None,
+    }
+
+
+def views_after(views: list[View], pushes: int) -> list[View]:
+    """The object model after ``pushes`` verified pushes: the initial view for 0, the snapshot views of pushes 1..k else."""
+    if pushes == 0:
+        return [v for v in views if v.source == "initial"]
+    return [v for v in views if v.source.startswith("push") and int(v.source[4:]) <= pushes]
+
+
+def database_after(presegmented: list[View], learned: dict[str, list[View]], pushes: int | None, params: Params) -> ObjectDatabase:
+    """``database(k)``: the presegmented views and every pushed object's model after ``pushes`` pushes (None: all views)."""
+    database = ObjectDatabase(params.bag_of_features)
+    for view in presegmented:
+        database.add(view)
+    for views in learned.values():
+        for view in ([v for v in views if v.source != "initial"] if pushes is None else views_after(views, pushes)):
+            database.add(view)
+    return database
 
 
 def _truth(sim, uv: np.ndarray) -> str:
@@ -121,20 +206,16 @@ def _truth(sim, uv: np.ndarray) -> str:
     seg = truth.segmentation_left
     h, w = seg.shape
     cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
-    rows = np.clip(np.round(uv[:, 1]).astype(int) - 1, 0, h - 1)
+    rows = np.clip(np.round(uv[:, 1]).astype(int) - 1, 0, h - 1)  # TinyRenderer's row i sits at v = i + 1 (FACTS)
     labels = [truth.names.get(int(b), "background") for b in seg[rows, cols]]
     values, counts = np.unique(labels, return_counts=True)
     return str(values[np.argmax(counts)])
 
 
-def recognise_in_clutter(target, others, database: ObjectDatabase, vocabulary, params: Params, pushes: int,
-                         rng: np.random.Generator, seed: int) -> list[tuple[int, str, str, float]]:
-    """(pushes, truth, label, confidence) of each recognition of the recognize tree in one cluttered scene."""
-    from behaviours import explore
-    from behaviours.recognize import RESULTS, create_recognize_subtree
-
-    p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
-    placed = [target.placed(0.58, -0.1, float(rng.uniform(-20, 20)))]
+def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """A cluttered test scene: ``target`` near its learning pose and 4-7 of ``others`` behind or beside the push corridor."""
+    shift = rng.uniform(-TEST_SHIFT_M, TEST_SHIFT_M, 2)
+    placed = [target.placed(LEARN_XY[0] + shift[0], LEARN_XY[1] + shift[1], float(rng.uniform(-TEST_YAW_DEG, TEST_YAW_DEG)))]
     count = int(rng.integers(4, 8))
     # the others behind the push corridor (x > 0.72) or beside it on the left (y > 0.16), not overlapping
     for table in random_scene(rng, others, 3 * count, table_xy=(0.7, 0.05)):
@@ -144,28 +225,100 @@ def recognise_in_clutter(target, others, database: ObjectDatabase, vocabulary, p
             placed.append(table)
         if len(placed) == count + 1:
             break
+    return placed
+
+
+def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase, vocabulary, params: Params, pushes: int,
+                         seed: int) -> list[dict[str, Any]]:
+    """Every query of the recognize tree in one cluttered scene: stage (pushes), truth, histograms, the tree's own decision."""
+    from behaviours import explore
+    from behaviours.recognize import RESULTS, create_recognize_subtree
+
+    p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
     world = scene_world(placed, seed=seed, params=p, task="recognize")
-    steps: list[tuple[int, str, str, float]] = []
+    steps: list[dict[str, Any]] = []
 
     def on_tick(sim) -> None:
         results = _read(RESULTS) or []
         while len(steps) < len(results):
             step = results[len(steps)]
             model = _read(explore.MODEL)
-            members = [f for f in model.features] if step.pushes == 0 else [f for f in model.confirmed if f.visible]
+            members = list(model.features) if step.pushes == 0 else [f for f in model.confirmed if f.visible]
             truth = _truth(sim, np.array([f.uv for f in members]).reshape(-1, 2))
-            steps.append((step.pushes, truth, step.recognition.label, step.recognition.confidence))
+            steps.append({"pushes": step.pushes, "truth": truth, "bof": step.bof, "color": step.color,
+                          "features": step.features, "tree_label": step.recognition.label})
 
     def factory(context):
         return create_recognize_subtree("Recognize", context.params, context.table)
 
-    run_tree(world, factory, {"vocabulary": vocabulary, "object_database": database}, 12.0 + 9.0 * pushes, on_tick)
+    run_tree(world, factory, {"vocabulary": vocabulary, "object_database": database}, RUN_BASE_S + RUN_PER_PUSH_S * pushes, on_tick)
     return steps
 
 
+def classify(database: ObjectDatabase, step: dict[str, Any]) -> str:
+    if step["bof"] is None:
+        return UNKNOWN
+    color = step["color"] if step["color"] is not None else np.zeros_like(database.views[0].color)
+    return database.recognise(step["bof"], color).label
+
+
+def _rate(values: list[bool]) -> float | None:
+    return round(100.0 * float(np.mean(values)), 1) if values else None
+
+
+def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], full: ObjectDatabase, pushed: set[str],
+          stages: tuple[str, ...] = STAGES) -> dict[str, Any]:
+    """Table II figures from the test scenes' queries (see the module docstring).
+
+    ``scenes``: one dict per test scene, ``target`` and ``steps`` (from :func:`recognise_in_clutter`).
+    Every query whose truth is a pushed object counts at its stage: after a missed push the tree
+    starts over on the next hypothesis, whose initial hypothesis is another stage-0 query.
+    """
+    matrix: dict[str, dict[str, list[bool]]] = {d: {q: [] for q in stages} for d in stages}
+    full_db: dict[str, list[bool]] = {q: [] for q in stages}
+    per_object: dict[str, dict[str, list[bool]]] = {}
+    other = {q: 0 for q in stages}
+    unreached = {q: 0 for q in stages}
+    for scene in scenes:
+        for q in stages:
+            steps = [step for step in scene["steps"] if str(step["pushes"]) == q]
+            unreached[q] += not any(step["truth"] in pushed for step in steps)
+            for step in steps:
+                if step["truth"] not in pushed:
+                    other[q] += 1
+                    continue
+                for d in stages:
+                    matrix[d][q].append(classify(databases[d], step) == step["truth"])
+                full_db[q].append(classify(full, step) == step["truth"])
+                per_object.setdefault(step["truth"], {}).setdefault(q, []).append(matrix[q][q][-1])
+    n_scenes = len(scenes)
+    return {
+        "rate_by_pushes": {q: _rate(matrix[q][q]) for q in stages},
+        "trials_by_pushes": {q: len(matrix[q][q]) for q in stages},
+        "rate_by_pushes_unreached_as_failures": {
+            q: _rate(matrix[q][q] + [False] * unreached[q]) for q in stages},
+        "scenes_without_query_by_pushes": unreached,
+        "rate_by_pushes_full_db": {q: _rate(full_db[q]) for q in stages},
+        "rate_matrix": {d: {q: _rate(matrix[d][q]) for q in stages} for d in stages},
+        "queries_on_other_objects": other,
+        "per_object": {name: {q: _rate(v) for q, v in sorted(st.items())} for name, st in sorted(per_object.items())},
+        "test_scenes": n_scenes,
+    }
+
+
+def _scene_task(task: tuple) -> list[dict[str, Any]]:
+    """One test scene in a worker process (the arguments of :func:`recognise_in_clutter`)."""
+    return recognise_in_clutter(*task)
+
+
 def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: int = N_PUSHED, n_presegmented: int = 25,
-                              views: int = 18, learn_pushes: int = 8, scenes: int = 1, pushes: int = 5, seed: int = 0,
-                              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                              views: int = 18, learn_pushes: int = 8, scenes: int = 3, pushes: int = 5, seed: int = 0,
+                              workers: int = 1, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The study of the module docstring.
+
+    ``workers`` > 1 runs the test scenes in that many processes (the learning runs, which are timed,
+    always run alone in this one); the scenes are drawn here first, so the figures do not depend on it.
+    """
     log = progress or (lambda message: None)
     params = _explore_params()
     store = Path(store_root or params.push.skill_store)
@@ -174,49 +327,76 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
     log(f"vocabulary: {vocabulary.n_words} words ({time.perf_counter() - started:.0f} s)")
     objects = catalogue()
     pushed, presegmented = objects[:n_pushed], objects[N_PUSHED:N_PUSHED + n_presegmented]
-    database = ObjectDatabase(params.bag_of_features)
-    for k, obj in enumerate(presegmented):
-        for view in presegmented_views(obj, vocabulary, params, views, seed):
-            database.add(view)
-        log(f"presegmented {k + 1}/{len(presegmented)}: {obj.name}")
-    learn_walls, learn_cpu, learning = [], [], {}
+    preseg_views = cached_presegmented_views(presegmented, vocabulary, params, views, seed, store, progress=log)
+    learned: dict[str, list[View]] = {}
+    learning: dict[str, dict[str, Any]] = {}
     for k, obj in enumerate(pushed):
-        obj_views, wall, info = learn_by_pushing(obj, vocabulary, params, learn_pushes, seed + k)
-        for view in obj_views:
-            database.add(view)
-        learn_walls.append(wall * 5.0 / learn_pushes)  # the wall time of 5 of its pushes
-        learn_cpu.append(info["cpu_s"] * 5.0 / learn_pushes)
-        learning[obj.name] = {**info, "views": len(obj_views), "wall_s": round(wall, 1)}
-        log(f"learned {obj.name} by pushing: {info}, {len(obj_views)} views, {wall:.0f} s")
-    save_database(database, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
-                                    "views": views, "learn_pushes": learn_pushes, "seed": seed})
+        obj_views, info = learn_by_pushing(obj, vocabulary, params, learn_pushes, seed + k)
+        learned[obj.name] = obj_views
+        learning[obj.name] = {**info, "views": len([v for v in obj_views if v.source != "initial"])}
+        log(f"learned {obj.name} by pushing: {learning[obj.name]}")
+    full = database_after(preseg_views, learned, None, params)
+    save_database(full, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
+                                "views": views, "learn_pushes": learn_pushes, "seed": seed})
+    databases = {q: database_after(preseg_views, learned, int(q), params) for q in STAGES}
     rng = np.random.default_rng(seed + 100)
-    correct: dict[str, dict[str, list[bool]]] = {}
+    tasks, targets = [], []
     for k, obj in enumerate(pushed):
         others = [o for o in objects if o.name != obj.name]
         for scene in range(scenes):
-            for stage, truth, label, _ in recognise_in_clutter(obj, others, database, vocabulary, params, pushes, rng,
-                                                               seed + 1000 + 10 * k + scene):
-                if str(stage) in STAGES and truth in {o.name for o in objects}:
-                    correct.setdefault(truth, {}).setdefault(str(stage), []).append(label == truth)
-        log(f"recognition scenes of {obj.name}: {correct.get(obj.name)}")
-    per_object = {name: {stage: round(100.0 * float(np.mean(v)), 1) for stage, v in stages.items()}
-                  for name, stages in sorted(correct.items())}
-    rate = {}
-    for stage in STAGES:
-        values = [v for stages in correct.values() for v in stages.get(stage, [])]
-        rate[stage] = round(100.0 * float(np.mean(values)), 1) if values else None
+            tasks.append((clutter_scene(obj, others, rng), full, vocabulary, params, pushes, seed + 1000 + 10 * k + scene))
+            targets.append(obj.name)
+    recognition_started = time.perf_counter()
+
+    def report(index: int, steps: list[dict[str, Any]]) -> None:
+        log(f"test scene {index + 1}/{len(tasks)} of {targets[index]} ({len(tasks[index][0])} objects): "
+            + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(databases[str(s['pushes'])], s) if str(s['pushes']) in databases else '-'}"
+                        for s in steps))
+
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        results: list[Any] = [None] * len(tasks)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_scene_task, task): index for index, task in enumerate(tasks)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                report(futures[future], results[futures[future]])
+    else:
+        results = []
+        for index, task in enumerate(tasks):
+            results.append(recognise_in_clutter(*task))
+            report(index, results[-1])
+    test_scenes = [{"target": target, "steps": steps} for target, steps in zip(targets, results)]
+    scores = score(test_scenes, databases, full, {o.name for o in pushed})
+    walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
+    cpus = [v["cpu_s_to_5"] for v in learning.values() if v.get("cpu_s_to_5") is not None]
+    attempts = [v["verified_by_attempt"] for v in learning.values()]
+    longest = max((len(a) for a in attempts), default=0)
+    counts: dict[str, int] = {}
+    for v in full.views:
+        counts[v.label] = counts.get(v.label, 0) + 1
     return {
-        "objects_in_db": len(database.labels),
-        "views_in_db": len(database.views),
-        "rate_by_pushes": rate,
-        "trials_by_pushes": {s: sum(len(st.get(s, [])) for st in correct.values()) for s in STAGES},
-        "per_object": per_object,
-        "learn_wall_s_median": round(float(np.median(learn_walls)), 1) if learn_walls else None,
-        "learn_cpu_s_median": round(float(np.median(learn_cpu)), 1) if learn_cpu else None,
+        "objects_in_db": len(full.labels),
+        "views_in_db": len(full.views),
+        "views_per_object": {"min": min(counts.values()), "max": max(counts.values())} if counts else None,
+        **scores,
+        "learn_wall_s_median": round(float(np.median(walls)), 1) if walls else None,
+        "learn_cpu_s_median": round(float(np.median(cpus)), 1) if cpus else None,
+        "objects_learned_with_5_pushes": len(walls),
+        "verification": {
+            "attempts": sum(len(a) for a in attempts),
+            "verified": sum(sum(a) for a in attempts),
+            "rate_by_attempt": [_rate([a[i] for a in attempts if len(a) > i]) for i in range(longest)],
+        },
         "learning": learning,
+        "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], q["tree_label"]) for q in s["steps"]]}
+                               for s in test_scenes],
         "unknown_label": UNKNOWN,
         "paper_rate_by_pushes": {"0": 68, "1": 65, "2": 79, "3": 86, "5": 92},
         "targets": {"rate_5_pushes_min": 92, "learn_wall_s_max": 60},
+        "recognition_wall_s": round(time.perf_counter() - recognition_started, 1),
+        "workers": workers,
         "wall_s": round(time.perf_counter() - started, 1),
     }

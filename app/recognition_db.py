@@ -3,13 +3,17 @@
 * **Catalogue**: 40 textured objects (boxes and cylinders, seeded sizes, colours and textures);
   the first 15 are the objects learned by pushing, the other 25 are learned from presegmented
   images.
-* **Vocabulary**: ``n_words`` (1000) k-means words from ``vocabulary_features`` (50000) SIFT
-  descriptors at Harris points of ``vocabulary_images`` (25) rendered stereo pairs of scenes of 5-8
-  catalogue objects each (both images: one 640x480 image has about 900 Harris points), cached atomically in the experience store (``<store>/vocabulary/vocabulary.npz``,
+* **Vocabulary**: ``n_words`` (1000) k-means words from exactly ``vocabulary_features`` (50000) SIFT
+  descriptors, drawn at random from the pool of descriptors at the Harris points of
+  ``vocabulary_images`` (25) rendered stereo pairs of scenes of 6-9 catalogue objects each (both
+  images; with the denser Harris settings of ``_VOCABULARY_HARRIS`` one 640x480 image gives about
+  1000-1400 points); a pool short of 50000 is an error, not a
+  smaller vocabulary. Cached atomically in the experience store (``<store>/vocabulary/vocabulary.npz``,
   with the config that made it).
 * **Presegmented views**: each object alone on the table at ``views`` (18) yaw angles; the
   simulator's ground-truth mask of the object selects the descriptors (the paper's presegmented
-  images) and the colour region.
+  images) and the colour region. They depend on nothing the recognition study measures, so they
+  are cached too (``<store>/objects/presegmented.npz``, keyed by the vocabulary and the config).
 * **Database**: :class:`skills.learning.bag_of_features.ObjectDatabase` of all views, stored
   atomically as ``<store>/objects/database.npz`` (``to_arrays``).
 """
@@ -34,6 +38,12 @@ N_OBJECTS = 40
 N_PUSHED = 15
 #: Harris settings of the scene images: more and denser points than a stereo match needs.
 _DENSE = {"max_corners": 2500, "quality_level": 0.001, "min_distance_px": 3.0}
+#: Harris settings of the vocabulary's scene images: every corner the textures have (the Harris count saturates
+#: near these settings: quality 0.001 / 3 px gives 830-1090 points per left image, these 1040-1360).
+_VOCABULARY_HARRIS = {"max_corners": 5000, "quality_level": 0.0001, "min_distance_px": 2.0}
+#: Objects in a vocabulary scene (low inclusive, high exclusive): "several objects" each; with 5-8 the 25 pairs
+#: gave 49601 descriptors, just short of the 50000.
+_VOCABULARY_OBJECTS = (6, 10)
 
 
 @dataclass(frozen=True)
@@ -107,9 +117,10 @@ def _look_at_table(sim: Any, world: Any) -> None:
         sim.advance(0.3)
 
 
-def dense_descriptors(image: NDArray[np.uint8], stereo: StereoMatchParams, mask: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:
+def dense_descriptors(image: NDArray[np.uint8], stereo: StereoMatchParams, mask: NDArray[np.bool_] | None = None,
+                      harris: dict[str, Any] = _DENSE) -> NDArray[np.float32]:
     gray = to_gray(image)
-    dense = stereo.model_copy(update=_DENSE)
+    dense = stereo.model_copy(update=harris)
     _, descriptors = sift_descriptors(gray, harris_points(gray, dense, mask), stereo.sift_size_px)
     return descriptors
 
@@ -139,7 +150,8 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
     bof = params.bag_of_features
     path = Path(store_root) / "vocabulary" / "vocabulary.npz"
     config = {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
-              "catalogue": "recognition_db.catalogue(2026)", "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px}
+              "catalogue": "recognition_db.catalogue(2026)", "harris": _VOCABULARY_HARRIS, "sift_size_px": params.stereo.sift_size_px,
+              "sampling": "pooled", "objects_per_scene": list(_VOCABULARY_OBJECTS)}
     if path.exists():
         meta, arrays = load_npz(path, "vocabulary")
         if meta.get("config") == config:
@@ -147,25 +159,26 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     objects = catalogue()
-    per_image = int(math.ceil(bof.vocabulary_features / bof.vocabulary_images))
     chunks = []
     for k in range(bof.vocabulary_images):
-        world = scene_world(random_scene(rng, objects, int(rng.integers(5, 9))), seed=seed + k, params=params)
+        world = scene_world(random_scene(rng, objects, int(rng.integers(*_VOCABULARY_OBJECTS))), seed=seed + k, params=params)
         with build_simulation(world, _urdf()) as sim:
             _look_at_table(sim, world)
             frame = sim.robot.stereo.capture()
-        descriptors = np.concatenate([dense_descriptors(frame.left, params.stereo), dense_descriptors(frame.right, params.stereo)])
-        if len(descriptors) > per_image:
-            descriptors = descriptors[rng.choice(len(descriptors), per_image, replace=False)]
-        chunks.append(descriptors)
+        chunks.append(np.concatenate([dense_descriptors(frame.left, params.stereo, harris=_VOCABULARY_HARRIS),
+                                      dense_descriptors(frame.right, params.stereo, harris=_VOCABULARY_HARRIS)]))
         if progress is not None:
-            progress(f"vocabulary image {k + 1}/{bof.vocabulary_images}: {len(descriptors)} descriptors")
-    descriptors = np.concatenate(chunks)[: bof.vocabulary_features]
+            progress(f"vocabulary image {k + 1}/{bof.vocabulary_images}: {len(chunks[-1])} descriptors")
+    pool = np.concatenate(chunks)
+    if len(pool) < bof.vocabulary_features:
+        raise ValueError(f"vocabulary: {bof.vocabulary_images} scene images gave {len(pool)} SIFT descriptors, "
+                         f"fewer than the {bof.vocabulary_features} it is to be learned from")
+    descriptors = pool[np.sort(rng.choice(len(pool), bof.vocabulary_features, replace=False))]
     vocabulary = Vocabulary.learn(descriptors, bof, seed)
     config["descriptors_used"] = int(len(descriptors))
     config["learn_wall_s"] = round(time.perf_counter() - started, 1)
     meta = {"format_version": 1, "kind": "vocabulary", "config": {k: v for k, v in config.items() if k not in ("descriptors_used", "learn_wall_s")},
-            "descriptors_used": int(len(descriptors)), "learn_wall_s": config["learn_wall_s"]}
+            "descriptors_used": int(len(descriptors)), "descriptor_pool": int(len(pool)), "learn_wall_s": config["learn_wall_s"]}
     save_npz_atomic(path, meta, words=vocabulary.words)
     return vocabulary
 
@@ -191,6 +204,37 @@ def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Par
             descriptors = dense_descriptors(frame.left, params.stereo, mask)
             out.append(View(obj.name, vocabulary.histogram(descriptors), color_histogram(frame.left, mask, params.bag_of_features),
                             "presegmented"))
+    return out
+
+
+def cached_presegmented_views(objects: list[CatalogueObject], vocabulary: Vocabulary, params: Params, views: int, seed: int,
+                              store_root: str | Path, progress: Callable[[str], None] | None = None) -> list[View]:
+    """:func:`presegmented_views` of ``objects``, from ``<store>/objects/presegmented.npz`` when it was made the same way.
+
+    The key is everything the views depend on: the vocabulary's words (a digest), the objects, the
+    yaw count, the seed, the Harris and colour settings.
+    """
+    import hashlib
+
+    path = Path(store_root) / "objects" / "presegmented.npz"
+    config = {"vocabulary": hashlib.sha256(np.ascontiguousarray(vocabulary.words).tobytes()).hexdigest()[:16],
+              "objects": [o.name for o in objects], "specs": hashlib.sha256(repr([o.spec for o in objects]).encode()).hexdigest()[:16],
+              "views": views, "seed": seed, "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px,
+              "bins": [params.bag_of_features.hue_bins, params.bag_of_features.saturation_bins]}
+    if path.exists():
+        meta, arrays = load_npz(path, "presegmented_views")
+        if meta.get("config") == config:
+            if progress is not None:
+                progress(f"presegmented views: {len(arrays['labels'])} from the cache ({path})")
+            return [View(str(label), np.asarray(b, float), np.asarray(c, float), "presegmented")
+                    for label, b, c in zip(arrays["labels"], arrays["bof"], arrays["color"])]
+    out: list[View] = []
+    for k, obj in enumerate(objects):
+        out.extend(presegmented_views(obj, vocabulary, params, views, seed))
+        if progress is not None:
+            progress(f"presegmented {k + 1}/{len(objects)}: {obj.name}")
+    save_npz_atomic(path, {"format_version": 1, "kind": "presegmented_views", "config": config},
+                    labels=np.array([v.label for v in out]), bof=np.stack([v.bof for v in out]), color=np.stack([v.color for v in out]))
     return out
 
 

@@ -34,9 +34,13 @@ RESULTS = "/recognize/results"
 
 @dataclass(frozen=True)
 class RecognitionStep:
+    """One classification: after ``pushes`` pushes, of a query of ``features`` descriptors (its histograms kept)."""
+
     pushes: int
     recognition: Recognition
     features: int
+    bof: np.ndarray | None = None
+    color: np.ndarray | None = None
 
 
 def initial_histograms(model, scene: explore.Scene, vocabulary, params: Params):
@@ -81,11 +85,11 @@ class Recognize(explore._Exploring):
         history = explore._get(self.bb, explore.HISTORY, [])
         if not results or model.pushes == 0:  # an initial hypothesis (the first, or the next after a miss)
             bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.params)
-            step = RecognitionStep(0, self._recognise(bof, color), len(model.features))
+            step = RecognitionStep(0, self._recognise(bof, color), len(model.features), bof, color)
             results.append(step)
         elif history and history[-1].moved and history[-1].snapshot is not None:
             s = history[-1].snapshot
-            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color), len(s.visible_descriptors))
+            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color), len(s.visible_descriptors), s.visible, s.color)
             results.append(step)
         else:
             self.feedback_message = "nothing moved: no new recognition"
