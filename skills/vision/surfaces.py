@@ -600,18 +600,19 @@ def _search_axes(
     if n_axes == 0:
         return []
     cap = params.circle_sample_points if params.circle_sample_points > 0 else len(points)
-    samples = []
-    for a in range(n_axes):
-        members = np.flatnonzero(supports[:, a])
-        if len(members) > cap:
-            members = np.sort(rng.choice(members, cap, replace=False))
-        samples.append(members)
-    width = max(3, max(len(m) for m in samples))
-    index = np.zeros((n_axes, width), np.intp)
-    valid = np.zeros((n_axes, width), bool)
-    for a, members in enumerate(samples):
-        index[a, : len(members)] = members
-        valid[a, : len(members)] = True
+    # each axis' candidates: all its supporting points, or ``cap`` of them drawn at random (the
+    # supporting points with the smallest random keys), in the order of the points
+    sizes = supports.sum(axis=0)
+    width = int(max(3, min(cap, sizes.max())))
+    keys = np.where(supports.T, rng.random((n_axes, len(points))), 2.0)  # (a, n); 2: not a candidate
+    if width < len(points):
+        chosen = np.argpartition(keys, width - 1, axis=1)[:, :width]
+    else:
+        chosen = np.broadcast_to(np.arange(len(points)), (n_axes, len(points)))
+    valid = np.take_along_axis(keys, chosen, axis=1) < 2.0
+    index = np.sort(np.where(valid, chosen, len(points)), axis=1)  # candidates first, in point order
+    valid = index < len(points)
+    index = np.where(valid, index, 0)
     bases = _circle_basis(axes)  # (a, 3, 2)
     q = np.einsum("asi,aid->asd", points[index], bases).astype(np.float32)
     camera_2d = np.einsum("i,aid->ad", camera, bases).astype(np.float32)
@@ -733,10 +734,7 @@ class HypothesisSet:
 
 def _plane_coordinates(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
     """In-plane coordinates (n, 2) of points on a plane with unit ``normal``."""
-    helper = np.eye(3)[np.argmin(np.abs(normal))]
-    e1 = _cross(normal, helper)
-    e1 /= np.linalg.norm(e1)
-    return points @ np.column_stack((e1, _cross(normal, e1)))
+    return points @ _circle_basis(normal)
 
 
 def find_hypotheses(
@@ -1007,7 +1005,16 @@ def merge_faces(
     x = np.vstack([x.points for x in hs])  # (m, 3)
     sizes = np.bincount(owner, minlength=h)
     # out[a, b]: the fraction of b's points in front of a's surface
-    front = np.stack([outside_distance(a, x, camera) > params.merge_tolerance_m for a in hs])  # (h, m)
+    front = np.empty((h, len(x)), bool)
+    flat = [k for k, a in enumerate(hs) if isinstance(a.surface, Plane)]
+    if flat:
+        normals = np.array([hs[k].surface.normal for k in flat])  # (f, 3)
+        offsets = np.array([hs[k].surface.offset for k in flat])
+        signs = np.where(normals @ camera + offsets >= 0, 1.0, -1.0)
+        front[flat] = (signs[:, None] * (normals @ x.T + offsets[:, None])) > params.merge_tolerance_m
+    for k, a in enumerate(hs):
+        if not isinstance(a.surface, Plane):
+            front[k] = outside_distance(a, x, camera) > params.merge_tolerance_m
     out = np.stack([np.bincount(owner, weights=row, minlength=h) for row in front]) / sizes[None, :]
     consistent = (out <= params.merge_outside_fraction) & (out.T <= params.merge_outside_fraction)
     pairs = cKDTree(x).query_pairs(params.merge_gap_m, output_type="ndarray")

@@ -142,8 +142,17 @@ def _split_start(x: NDArray[np.float64]) -> NDArray[np.float64]:
     if len(x) < 2:
         return np.array([centre, centre])
     r = x - centre
-    values, vectors = np.linalg.eigh(r.T @ r)  # the scatter matrix's largest eigenpair: the principal axis
-    offset = vectors[:, -1] * np.sqrt(max(values[-1], 0.0) / len(x))
+    scatter = r.T @ r
+    if scatter.shape == (2, 2):  # the plane's coordinates: the largest eigenpair in closed form
+        a, b, c = float(scatter[0, 0]), float(scatter[0, 1]), float(scatter[1, 1])
+        value = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+        vector = np.array([b, value - a]) if abs(value - a) >= abs(value - c) else np.array([value - c, b])
+        length = np.hypot(vector[0], vector[1])
+        vector = vector / length if length > 0 else np.array([1.0, 0.0])
+    else:
+        values, vectors = np.linalg.eigh(scatter)
+        value, vector = values[-1], vectors[:, -1]
+    offset = vector * np.sqrt(max(value, 0.0) / len(x))
     return np.array([centre + offset, centre - offset])
 
 

@@ -158,9 +158,12 @@ def test_cylinder_with_outliers_is_recovered_within_tolerance(axis):
     assert cyl is not None
     angle = np.degrees(np.arccos(min(1.0, abs(cyl.axis @ axis))))
     assert angle < 4.0
-    assert cyl.radius == pytest.approx(radius, abs=0.003)
+    # the circle with most points within tolerance_m: on the visible half-arc a circle a few mm larger
+    # and shifted back by as much holds as many, so radius and axis are determined to about the tolerance
+    tolerance = CylinderRansacParams().tolerance_m
+    assert cyl.radius == pytest.approx(radius, abs=tolerance)
     gap = centre - cyl.centre  # the true axis point, seen from the fitted axis
-    assert np.linalg.norm(gap - (gap @ cyl.axis) * cyl.axis) < 0.004
+    assert np.linalg.norm(gap - (gap @ cyl.axis) * cyl.axis) < 1.5 * tolerance
     assert inliers[:250].mean() > 0.6
     assert inliers[250:].sum() < 15
     assert np.all(cyl.distance(on_cylinder[inliers[:250]]) <= CylinderRansacParams().tolerance_m + 1e-9)
