@@ -37,8 +37,14 @@ Labels (ground truth: the simulator's segmentation and depth of the left image)
     of the object instead (a box face, a cylinder's side or top; each point's surface from its
     position in the object's true pose): good when the hypothesis holds at least half of the stereo
     points of the surface most of its points lie on. A box seen from above shows two or three
-    textured faces, each a separate plane, so the object-level "good" is out of reach for one
-    plane; the surface-level one asks whether each surface was found whole.
+    textured faces, each a separate plane: the loop's own hypotheses are single faces, and only
+    joining the faces of one object (``params.hypotheses.merge_faces``, see
+    :func:`skills.vision.surfaces.merge_faces`: a geometric rule, adjacency and mutual convexity,
+    with no use of the ground truth) makes the object-level "good" reachable; the surface-level
+    figure asks whether each surface was found whole.
+
+    The labels are computed the same way for every configuration; they see only the hypotheses'
+    point indices.
 
 Configurations (same points, same seeds)
     the defaults of :mod:`skills.params`, and ``paper_*``: :func:`paper_params`, every addition
@@ -51,6 +57,7 @@ Timings (wall clock, one BLAS thread, medians over scenes; the paper: ~15 ms for
     count and tolerance (None when pyransac3d is not installed: ``pip install -e '.[bench]'``);
     ``planes_ms_median``: all plane searches (with X-means) of a scene's hypothesis loop;
     ``cylinders_ms_median``: all cylinder searches of a scene's loop (normals included);
+    ``merge_ms_median``: joining the faces of one object after the loop;
     ``cylinder_ms_median``: one cylinder search (normals included) on all the scene's points;
     ``all_ms_median``: the whole hypothesis loop of a scene;
     ``all_cpu_ms_median``: the same in CPU time of the process (what the loop costs when other
@@ -260,17 +267,18 @@ def _peer_plane():
 
 def paper_params(params: Params) -> Params:
     """``params`` with every addition beyond the paper switched off: spherical X-means with halves of at
-    least ``min_points``, no plane refit, a fresh cylinder search every round on all candidate points,
-    no link split. (Circles are still drawn only among points that can share a small circle, and
-    scored in batches with the adaptive stop: the same search, fewer wasted samples.)"""
+    least ``min_points``, no plane refit, fresh plane samples and a fresh cylinder search every round
+    on all candidate points, no link split, no joining of faces. (Circles are still drawn only among
+    points that can share a small circle, and scored in batches with the adaptive stop: the same
+    search, fewer wasted samples.)"""
     return params.model_copy(
         update={
-            "plane_ransac": params.plane_ransac.model_copy(update={"refine": False}),
+            "plane_ransac": params.plane_ransac.model_copy(update={"refine": False, "reuse_samples": False}),
             "cylinder_ransac": params.cylinder_ransac.model_copy(update={"reuse": False, "circle_sample_points": 0}),
             "xmeans": params.xmeans.model_copy(
                 update={"covariance": "spherical", "min_cluster_points": params.hypotheses.min_points}
             ),
-            "hypotheses": params.hypotheses.model_copy(update={"link_m": 0.0}),
+            "hypotheses": params.hypotheses.model_copy(update={"link_m": 0.0, "merge_faces": False}),
         }
     )
 
@@ -321,6 +329,7 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
                 add(prefix + "all_cpu_ms", found.timings.cpu_s * 1e3)
                 add(prefix + "planes_ms", found.timings.planes_s * 1e3)
                 add(prefix + "cylinders_ms", found.timings.cylinders_s * 1e3)
+                add(prefix + "merge_ms", found.timings.merge_s * 1e3)
                 add(prefix + "hypotheses_per_scene", len(found))
                 if record is not None and seed == 0 and prefix == "":
                     from app.hypotheses_view import record_hypotheses
@@ -359,6 +368,7 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         hypotheses_per_scene=median(timing["hypotheses_per_scene"]),
         planes_ms_median=median(timing["planes_ms"]),
         cylinders_ms_median=median(timing["cylinders_ms"]),
+        merge_ms_median=median(timing["merge_ms"]),
         all_ms_median=median(timing["all_ms"]),
         all_cpu_ms_median=median(timing["all_cpu_ms"]),
         cylinder_ms_median=median(timing["cylinder_ms"]),

@@ -8,7 +8,8 @@ Entity paths (DESIGN.md's telemetry table):
   point to its right partner's position (the match);
 - ``/world/points``: all triangulated points (grey); ``/world/hypotheses/<k>``: the points of
   hypothesis k (k = 0 is the largest) in its colour, with the fitted surface at
-  ``/world/hypotheses/<k>/surface`` — a thin ``Boxes3D`` patch for a plane, a ``Cylinders3D`` for a
+  ``/world/hypotheses/<k>/surface`` (further faces of a hypothesis that joins several at
+  ``/world/hypotheses/<k>/face_<j>``) — a thin ``Boxes3D`` patch for a plane, a ``Cylinders3D`` for a
   cylinder — and its label (kind, size, and the ground-truth verdict when given).
 """
 
@@ -66,15 +67,19 @@ def log_hypotheses(
     for k, hypothesis in enumerate(hypotheses):
         color = np.array([hypothesis_color(k)], dtype=np.uint32)
         verdict = f", {labels[k]}" if labels is not None else ""
-        text = f"{k}: {hypothesis.kind}, {len(hypothesis)} points{verdict}"
+        faces = hypothesis.faces()
+        kinds = " + ".join(face.kind for face in faces)
+        text = f"{k}: {kinds}, {len(hypothesis)} points{verdict}"
         rec.log(f"/world/hypotheses/{k}", rr.Points3D(hypothesis.points, colors=np.repeat(color, len(hypothesis)), radii=0.004))
-        centre, rotation, half = hypothesis.patch()
-        pose = rr.Transform3D(translation=centre, quaternion=rr.Quaternion(xyzw=quaternion_xyzw_from_matrix(rotation)))
-        if hypothesis.kind == "plane":
-            shape = rr.Boxes3D(half_sizes=[[half[0], half[1], PATCH_THICKNESS_M / 2]], colors=color, labels=[text], fill_mode="solid")
-        else:
-            shape = rr.Cylinders3D(lengths=[2 * half[2]], radii=[half[0]], colors=color, labels=[text])
-        rec.log(f"/world/hypotheses/{k}/surface", pose, shape)
+        for j, face in enumerate(faces):  # the largest at .../surface, further faces of a joined object at .../face_<j>
+            centre, rotation, half = face.patch()
+            pose = rr.Transform3D(translation=centre, quaternion=rr.Quaternion(xyzw=quaternion_xyzw_from_matrix(rotation)))
+            label = [text] if j == 0 else None
+            if face.kind == "plane":
+                shape = rr.Boxes3D(half_sizes=[[half[0], half[1], PATCH_THICKNESS_M / 2]], colors=color, labels=label, fill_mode="solid")
+            else:
+                shape = rr.Cylinders3D(lengths=[2 * half[2]], radii=[half[0]], colors=color, labels=label)
+            rec.log(f"/world/hypotheses/{k}/surface" if j == 0 else f"/world/hypotheses/{k}/face_{j}", pose, shape)
     recorder.log_text("hypotheses", f"{len(hypotheses)} hypotheses from {len(matches)} stereo points")
 
 

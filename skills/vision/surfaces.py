@@ -346,9 +346,9 @@ def surface_normals(points: ArrayLike, neighbours: int) -> NDArray[np.float64]:
     k = min(neighbours + 1, n)
     _, idx = cKDTree(p).query(p, k=k)
     idx = np.asarray(idx).reshape(n, k)
-    local = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (n, k, 3)
-    cov = np.einsum("nki,nkj->nij", local, local)
-    _, vectors = np.linalg.eigh(cov)
+    near = p[idx]
+    local = near - near.mean(axis=1, keepdims=True)  # (n, k, 3)
+    _, vectors = np.linalg.eigh(local.transpose(0, 2, 1) @ local)  # scatter matrices (n, 3, 3)
     return vectors[:, :, 0]
 
 
@@ -733,8 +733,15 @@ class HypothesisSet:
 
 
 def _plane_coordinates(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
-    """In-plane coordinates (n, 2) of points on a plane with unit ``normal``."""
-    return points @ _circle_basis(normal)
+    """In-plane coordinates (n, 2) of points on a plane with unit ``normal`` (the basis of :func:`_circle_basis`)."""
+    nx, ny, nz = (float(v) for v in normal)
+    k = min(range(3), key=lambda i: abs((nx, ny, nz)[i]))  # the helper axis least aligned with the normal
+    hx, hy, hz = (1.0 if i == k else 0.0 for i in range(3))
+    ax, ay, az = ny * hz - nz * hy, nz * hx - nx * hz, nx * hy - ny * hx
+    length = (ax * ax + ay * ay + az * az) ** 0.5
+    ax, ay, az = ax / length, ay / length, az / length
+    bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+    return points @ np.array([[ax, bx], [ay, by], [az, bz]])
 
 
 def find_hypotheses(

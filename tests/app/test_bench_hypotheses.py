@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from app.bench import STUDIES
-from app.bench_hypotheses import OBJECTS, label_hypotheses, run_hypotheses_benchmark, scene_world
+from app.bench_hypotheses import OBJECTS, label_hypotheses, paper_params, run_hypotheses_benchmark, scene_world
+from skills.params import Params
 from skills.vision.surfaces import Hypothesis, HypothesisSet, Plane
 
 PLANE = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
@@ -40,6 +41,18 @@ def test_scenes_are_deterministic_cluttered_and_valid():
         xy = np.array([obj.position for obj in world.objects])
         nearest = np.sort(np.linalg.norm(xy[:, None] - xy[None], axis=2), axis=1)[:, 1]
         assert nearest.max() < 0.2  # packed close together
+
+
+def test_joined_faces_are_labelled_by_their_points_and_the_paper_configuration_joins_none():
+    labels = np.array(["a"] * 20 + ["b"] * 10, dtype=object)
+    top, front = (Hypothesis("plane", PLANE, np.array(i), np.zeros((len(i), 3))) for i in (range(0, 8), range(8, 16)))
+    joined = Hypothesis("plane", PLANE, np.arange(16), np.zeros((16, 3)), parts=(top, front))
+    # each face alone covers 8 of a's 20 points (part); joined they cover 16 (good)
+    assert label_hypotheses(HypothesisSet((top, front)), labels) == ["part", "part"]
+    assert label_hypotheses(HypothesisSet((joined,)), labels) == ["good"]
+    paper = paper_params(Params())
+    assert not paper.hypotheses.merge_faces and not paper.plane_ransac.reuse_samples
+    assert Params().hypotheses.merge_faces
 
 
 def test_the_study_is_registered():
