@@ -40,6 +40,8 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
         "object_xy_before_push_m": [[round(v, 4) for v in r.object_xy] for r in history],
         "motion_cm": [round(100 * r.motion_m, 2) for r in history],
         "rotation_deg": [round(r.rotation_deg, 2) for r in history],
+        "match_angle_deg": [round(r.match_angle_deg, 1) for r in history],  # the keypoint angle that verified the push
+        "guided_matches": [int(r.guided) for r in history],
         "confirmed_features": [int(r.confirmed) for r in history],
         "candidates": [int(r.candidates) for r in history],
         "excluded": [int(r.excluded) for r in history],
