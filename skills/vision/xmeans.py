@@ -12,6 +12,7 @@ objects and to drop points far from their cluster centre.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,27 +55,28 @@ def _two_means(x: NDArray[np.float64], start: NDArray[np.float64], iterations: i
     """:func:`kmeans` with two centres (2, d) on ``x`` (n, d); returns the centres and, per point, whether it went to the second.
 
     The same iteration, with the nearest centre found by the side of the two centres' bisector
-    (one projection) instead of all distances.
+    (one projection) instead of all distances; the centres are updated in plain floats.
     """
-    c0, c1 = np.array(start[0], dtype=float), np.array(start[1], dtype=float)
+    c0, c1 = [float(v) for v in start[0]], [float(v) for v in start[1]]
     n = len(x)
     xt = np.ascontiguousarray(x.T)
-    total = xt.sum(axis=1)
-    second = np.zeros(n, bool)
+    total = xt.sum(axis=1).tolist()
+    second = None
     for step in range(iterations):
-        new = (c1 - c0) @ xt > 0.5 * (c1 @ c1 - c0 @ c0)
+        w = np.array([b - a for a, b in zip(c0, c1)])
+        new = w @ xt > 0.5 * (sum(b * b for b in c1) - sum(a * a for a in c0))
         n1 = int(np.count_nonzero(new))
         if n1:
-            s1 = xt @ new
-            c1 = s1 / n1
+            s1 = (xt @ new).tolist()
+            c1 = [v / n1 for v in s1]
             if n1 < n:
-                c0 = (total - s1) / (n - n1)
+                c0 = [(t - v) / (n - n1) for t, v in zip(total, s1)]
         else:
-            c0 = total / n
-        if step > 0 and np.array_equal(new, second):
+            c0 = [t / n for t in total]
+        if second is not None and not (new != second).any():
             break
         second = new
-    return np.array([c0, c1]), second
+    return np.array([c0, c1]), second if second is not None else np.zeros(n, bool)
 
 
 def bic(
@@ -162,21 +164,22 @@ def _spherical_split_gain(members: NDArray[np.float64], second: NDArray[np.bool_
     n, d = members.shape
     n1 = int(np.count_nonzero(second))
     n0 = n - n1
-    total, squares = members.sum(axis=0), float((members**2).sum())
-    s1 = members[second].sum(axis=0)
-    s0 = total - s1
-    sse_one = squares - float(total @ total) / n
-    sse_two = squares - float(s1 @ s1) / max(n1, 1) - float(s0 @ s0) / max(n0, 1)
+    total = members.sum(axis=0).tolist()
+    squares = float(np.vdot(members, members))
+    s1 = (second @ members).tolist()
+    s0 = [t - v for t, v in zip(total, s1)]
+    sse_one = max(squares - sum(t * t for t in total) / n, 0.0)
+    sse_two = max(squares - sum(v * v for v in s1) / max(n1, 1) - sum(v * v for v in s0) / max(n0, 1), 0.0)
     floor = min_std**2
 
     def score(sse: float, k: int, mixing: float) -> float:
         if n <= k:
-            return -np.inf
+            return -math.inf
         variance = max(sse / (d * (n - k)), floor, 1e-300)
-        return mixing - 0.5 * n * d * np.log(2 * np.pi * variance) - 0.5 * d * (n - k) - 0.5 * k * (d + 1) * np.log(n)
+        return mixing - 0.5 * n * d * math.log(2 * math.pi * variance) - 0.5 * d * (n - k) - 0.5 * k * (d + 1) * math.log(n)
 
-    mixing = sum(c * np.log(c / n) for c in (n0, n1) if c > 0)
-    return score(max(sse_two, 0.0), 2, mixing) - score(max(sse_one, 0.0), 1, 0.0)
+    mixing = sum(c * math.log(c / n) for c in (n0, n1) if c > 0)
+    return score(sse_two, 2, mixing) - score(sse_one, 1, 0.0)
 
 
 def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -> Clusters:
