@@ -51,34 +51,6 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
     return centres, labels
 
 
-def _two_means(x: NDArray[np.float64], start: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """:func:`kmeans` with two centres (2, d) on ``x`` (n, d); returns the centres and, per point, whether it went to the second.
-
-    The same iteration, with the nearest centre found by the side of the two centres' bisector
-    (one projection) instead of all distances; the centres are updated in plain floats.
-    """
-    c0, c1 = [float(v) for v in start[0]], [float(v) for v in start[1]]
-    n = len(x)
-    xt = np.ascontiguousarray(x.T)
-    total = xt.sum(axis=1).tolist()
-    second = None
-    for step in range(iterations):
-        w = np.array([b - a for a, b in zip(c0, c1)])
-        new = w @ xt > 0.5 * (sum(b * b for b in c1) - sum(a * a for a in c0))
-        n1 = int(np.count_nonzero(new))
-        if n1:
-            s1 = (xt @ new).tolist()
-            c1 = [v / n1 for v in s1]
-            if n1 < n:
-                c0 = [(t - v) / (n - n1) for t, v in zip(total, s1)]
-        else:
-            c0 = [t / n for t in total]
-        if second is not None and not (new != second).any():
-            break
-        second = new
-    return np.array([c0, c1]), second if second is not None else np.zeros(n, bool)
-
-
 def bic(
     x: NDArray[np.float64],
     centres: NDArray[np.float64],
@@ -137,40 +109,62 @@ class Clusters:
         return len(self.centres)
 
 
-def _split_start(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The two starting centres (2, d) of a split: the mean moved by plus and minus one standard deviation
-    along the principal axis of ``x`` (n, d)."""
-    centre = x.mean(axis=0)
-    if len(x) < 2:
-        return np.array([centre, centre])
-    r = x - centre
-    scatter = r.T @ r
-    if scatter.shape == (2, 2):  # the plane's coordinates: the largest eigenpair in closed form
-        a, b, c = float(scatter[0, 0]), float(scatter[0, 1]), float(scatter[1, 1])
-        value = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
-        vector = np.array([b, value - a]) if abs(value - a) >= abs(value - c) else np.array([value - c, b])
-        length = np.hypot(vector[0], vector[1])
-        vector = vector / length if length > 0 else np.array([1.0, 0.0])
-    else:
-        values, vectors = np.linalg.eigh(scatter)
-        value, vector = values[-1], vectors[:, -1]
-    offset = vector * np.sqrt(max(value, 0.0) / len(x))
-    return np.array([centre + offset, centre - offset])
+def _split_test(
+    members: NDArray[np.float64], params: XMeansParams, min_cluster: int, centre: NDArray[np.float64]
+) -> tuple[bool, NDArray[np.float64]]:
+    """X-means' test of one cluster ``members`` (n, d) at ``centre`` (d,): split it by a local 2-means
+    and keep the split when both children have ``min_cluster`` points and the BIC (:func:`bic`)
+    rises. Returns the verdict and the two children (2, d).
 
-
-def _spherical_split_gain(members: NDArray[np.float64], second: NDArray[np.bool_], min_std: float) -> float:
-    """BIC of ``members`` (n, d) split by ``second`` (n,) into two clusters minus their BIC as one (spherical
-    model, as :func:`bic`), from the clusters' sums and sums of squares."""
+    The 2-means starts from the mean moved by plus and minus one standard deviation along the
+    principal axis and runs :func:`kmeans`' iteration (at most ``kmeans_iterations``, until the
+    labels stop changing) with the nearest centre found by the side of the two centres' bisector.
+    Everything the spherical BIC needs comes from the cluster's sums, sums of squares and Gram
+    matrix, so the test costs little beyond the 2-means' projections.
+    """
     n, d = members.shape
-    n1 = int(np.count_nonzero(second))
+    xt = np.ascontiguousarray(members.T)
+    gram = (xt @ members).tolist()
+    total = xt.sum(axis=1).tolist()
+    mean = [t / n for t in total]
+    scatter = [[gram[i][j] - n * mean[i] * mean[j] for j in range(d)] for i in range(d)]
+    if d == 2:  # the largest eigenpair in closed form
+        a, b, c = scatter[0][0], scatter[0][1], scatter[1][1]
+        value = 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+        vector = [b, value - a] if abs(value - a) >= abs(value - c) else [value - c, b]
+        length = math.hypot(vector[0], vector[1])
+        vector = [v / length for v in vector] if length > 0 else [1.0, 0.0]
+    else:
+        values, vectors = np.linalg.eigh(np.array(scatter))
+        value, vector = float(values[-1]), vectors[:, -1].tolist()
+    step_size = math.sqrt(max(value, 0.0) / n)
+    c0 = [m + v * step_size for m, v in zip(mean, vector)]
+    c1 = [m - v * step_size for m, v in zip(mean, vector)]
+    second, s1, n1 = None, [0.0] * d, 0
+    for _ in range(params.kmeans_iterations):
+        w = np.array([q - p for p, q in zip(c0, c1)])
+        new = w @ xt > 0.5 * (sum(q * q for q in c1) - sum(p * p for p in c0))
+        n1 = int(np.count_nonzero(new))
+        s1 = (xt @ new).tolist() if n1 else [0.0] * d
+        if n1:
+            c1 = [v / n1 for v in s1]
+        c0 = [(t - v) / (n - n1) for t, v in zip(total, s1)] if n1 < n else c0
+        if second is not None and not (new != second).any():
+            break
+        second = new
+    children = np.array([c0, c1])
     n0 = n - n1
-    total = members.sum(axis=0).tolist()
-    squares = float(np.vdot(members, members))
-    s1 = (second @ members).tolist()
+    if min(n0, n1) < min_cluster:
+        return False, children
+    if params.covariance != "spherical":
+        labels = second.astype(np.intp)
+        parent = bic(members, np.asarray(centre)[None, :], np.zeros(n, np.intp), params.covariance, params.min_std_m)
+        return bic(members, children, labels, params.covariance, params.min_std_m) > parent, children
+    squares = sum(gram[i][i] for i in range(d))
     s0 = [t - v for t, v in zip(total, s1)]
     sse_one = max(squares - sum(t * t for t in total) / n, 0.0)
-    sse_two = max(squares - sum(v * v for v in s1) / max(n1, 1) - sum(v * v for v in s0) / max(n0, 1), 0.0)
-    floor = min_std**2
+    sse_two = max(squares - sum(v * v for v in s1) / n1 - sum(v * v for v in s0) / n0, 0.0)
+    floor = params.min_std_m**2
 
     def score(sse: float, k: int, mixing: float) -> float:
         if n <= k:
@@ -178,8 +172,8 @@ def _spherical_split_gain(members: NDArray[np.float64], second: NDArray[np.bool_
         variance = max(sse / (d * (n - k)), floor, 1e-300)
         return mixing - 0.5 * n * d * math.log(2 * math.pi * variance) - 0.5 * d * (n - k) - 0.5 * k * (d + 1) * math.log(n)
 
-    mixing = sum(c * math.log(c / n) for c in (n0, n1) if c > 0)
-    return score(sse_two, 2, mixing) - score(sse_one, 1, 0.0)
+    mixing = n0 * math.log(n0 / n) + n1 * math.log(n1 / n)
+    return score(sse_two, 2, mixing) > score(sse_one, 1, 0.0), children
 
 
 def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -> Clusters:
@@ -209,27 +203,16 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
     while len(centres) < params.max_clusters:
         new_centres = []
         split_any = False
-        for j in range(len(centres)):
-            in_j = labels == j
-            members = x[in_j]
-            key = np.flatnonzero(in_j).tobytes()
-            if (
-                len(new_centres) + (len(centres) - j) + 1 > params.max_clusters
-                or len(members) < 2 * min_cluster
-                or key in unsplittable
-            ):
+        k = len(centres)
+        order = np.argsort(labels, kind="stable")
+        bounds = np.searchsorted(labels[order], np.arange(k + 1)).tolist()
+        for j in range(k):
+            rows = order[bounds[j] : bounds[j + 1]]
+            key = rows.tobytes()
+            if len(new_centres) + (k - j) + 1 > params.max_clusters or len(rows) < 2 * min_cluster or key in unsplittable:
                 new_centres.append(centres[j])
                 continue
-            children, second = _two_means(members, _split_start(members), params.kmeans_iterations)
-            n1 = int(np.count_nonzero(second))
-            if min(n1, len(members) - n1) < min_cluster:
-                accept = False
-            elif params.covariance == "spherical":
-                accept = _spherical_split_gain(members, second, params.min_std_m) > 0
-            else:
-                child_labels = second.astype(np.intp)
-                parent = bic(members, centres[j : j + 1], np.zeros(len(members), np.intp), params.covariance, params.min_std_m)
-                accept = bic(members, children, child_labels, params.covariance, params.min_std_m) > parent
+            accept, children = _split_test(x[rows], params, min_cluster, centres[j])
             if accept:
                 new_centres.extend(children)
                 split_any = True

@@ -20,7 +20,7 @@ from skills.vision.surfaces import (
     merge_faces,
     surface_normals,
 )
-from skills.vision.xmeans import bic, xmeans
+from skills.vision.xmeans import _split_test, bic, kmeans, xmeans
 
 CAMERA = np.array([0.0, 0.0, 0.0])
 
@@ -206,6 +206,23 @@ def test_full_covariance_xmeans_keeps_an_elongated_uniform_patch_whole():
     patch = np.column_stack((rng.uniform(0, 0.15, 60), rng.uniform(0, 0.05, 60)))
     assert len(xmeans(patch, XMeansParams(covariance="full"))) == 1
     assert len(xmeans(patch, XMeansParams(covariance="spherical"))) >= 2  # the paper's model cuts it
+
+
+def test_split_test_is_a_local_two_means_and_the_bic_comparison():
+    rng = np.random.default_rng(21)
+    params = XMeansParams()
+    for gap in (0.0, 0.01, 0.04):  # one blob, touching blobs, two separate blobs
+        x = np.vstack((rng.normal(0, 0.01, (30, 2)), rng.normal(gap, 0.01, (20, 2))))
+        accept, children = _split_test(x, params, 3, x.mean(axis=0))
+        # the same as k-means from the children and the BIC of the two against the one
+        centres, labels = kmeans(x, children, params.kmeans_iterations)
+        np.testing.assert_allclose(centres, children, atol=1e-12)
+        one = bic(x, x.mean(axis=0, keepdims=True), np.zeros(len(x), np.intp), "spherical", params.min_std_m)
+        assert accept == (bic(x, centres, labels, "spherical", params.min_std_m) > one)
+        if gap == 0.04:
+            assert accept
+        if gap == 0.0:
+            assert not accept
 
 
 def test_xmeans_drops_far_points_and_bic_prefers_the_true_model():
