@@ -267,6 +267,7 @@ class PlaneSearch:
         self.planes32 = np.zeros((m, 4), np.float32)
         self.counts = np.full(m, -1, np.int64)
         self.pool = np.zeros(len(self.points), bool)
+        self.pool_size = 0
         self.fresh = np.ones(m, bool)  # samples to draw at the next fit
 
     def _inlier_counts(self, rows: NDArray[np.intp], samples: NDArray[np.intp]) -> NDArray[np.int64]:
@@ -284,17 +285,17 @@ class PlaneSearch:
         if k < 3:
             self.pool[:] = False
             self.pool[pool] = True
+            self.pool_size = k
             self.fresh[:] = True
             return None, np.zeros(k, bool)
         tol = np.float32(self.params.tolerance_m)
         in_pool = np.zeros(len(self.points), bool)
         in_pool[pool] = True
         removed = np.flatnonzero(self.pool & ~in_pool)
-        if (~in_pool & self.pool).any() or (in_pool & ~self.pool).any():
-            # a sample dies when one of its points left the pool; one whose points are all in is kept
+        if k + len(removed) != self.pool_size:  # the pool grew: no count can be updated
+            self.fresh[:] = True
+        elif len(removed):  # a sample dies when one of its points left the pool; one whose points are all in is kept
             self.fresh |= ~in_pool[self.triples].all(axis=1)
-            if (in_pool & ~self.pool).any():  # the pool grew: counts cannot be updated
-                self.fresh[:] = True
         keep = np.flatnonzero(~self.fresh)
         if len(keep) and len(removed):
             self.counts[keep] -= self._inlier_counts(removed, keep)
@@ -306,16 +307,16 @@ class PlaneSearch:
             self.planes32[draw, :3], self.planes32[draw, 3] = normal, offset
             self.counts[draw] = self._inlier_counts(pool, draw)
         self.fresh[:] = False
-        self.pool = in_pool
-        counts = np.where(self.valid, self.counts, -1)
-        best = int(np.argmax(counts))
+        self.pool, self.pool_size = in_pool, k
+        best = int(np.argmax(np.where(self.valid, self.counts, -1)))
         inliers = np.abs(self.lifted[pool] @ self.planes32[best]) <= tol
         plane = Plane(self.normals[best].copy(), float(self.offsets[best]))
-        p = self.points[pool]
-        if self.params.refine and inliers.sum() >= 3:
+        count = int(np.count_nonzero(inliers))
+        if self.params.refine and count >= 3:
+            p = self.points[pool]
             refined = _least_squares_plane(p[inliers])
-            refined_inliers = refined.distance(p) <= self.params.tolerance_m
-            if refined_inliers.sum() >= inliers.sum():
+            refined_inliers = np.abs(p @ refined.normal + refined.offset) <= self.params.tolerance_m
+            if np.count_nonzero(refined_inliers) >= count:
                 plane, inliers = refined, refined_inliers
         return plane, inliers
 
