@@ -273,7 +273,8 @@ class PlaneSearch:
     def _inlier_counts(self, rows: NDArray[np.intp], samples: NDArray[np.intp]) -> NDArray[np.int64]:
         """Points among ``rows`` within tolerance of each plane of ``samples``, (len(samples),) (float32 distances)."""
         distance = self.planes32[samples] @ self.lifted[rows].T  # (samples, rows)
-        return np.count_nonzero(np.abs(distance) <= np.float32(self.params.tolerance_m), axis=1)
+        np.abs(distance, out=distance)
+        return np.count_nonzero(distance <= np.float32(self.params.tolerance_m), axis=1)
 
     def fit(self, pool: ArrayLike) -> tuple[Plane | None, NDArray[np.bool_]]:
         """The best plane among the pool's points (row indices (k,)); returns it and its inliers (k,) bool.
@@ -419,7 +420,8 @@ def _axis_candidates(
     axes = axes[valid] / length[valid, None]
     if len(axes) == 0:
         return np.zeros((0, 3)), np.zeros((0, n), bool)
-    support = np.abs(normals.astype(np.float32) @ axes.T.astype(np.float32)) <= np.float32(sin_tol)  # (n, a)
+    cosines = normals.astype(np.float32) @ axes.T.astype(np.float32)  # (n, a)
+    support = np.abs(cosines, out=cosines) <= np.float32(sin_tol)
     counts = support.sum(axis=0)
     order = np.argsort(-counts, kind="stable")
     ranked = axes[order]
@@ -501,6 +503,7 @@ def _best_circles(
     near = dx * dx + dy * dy <= np.float32((2.0 * params.max_radius_m) ** 2)  # (a, s, s); padding is far from all
     near &= valid[:, :, None]
     near[:, np.arange(s), np.arange(s)] = False
+    near32 = near.astype(np.float32)  # for the bound's neighbour counts, one product per batch
     degree = near.sum(axis=2)  # (a, s)
     seed_ok = degree >= 2
     n_seeds = seed_ok.sum(axis=1)
@@ -552,7 +555,10 @@ def _best_circles(
             face = np.concatenate((towards, np.zeros_like(xc)[:, :, None],
                                    np.where(ok, -(c * towards).sum(-1), -1.0)[:, :, None]), axis=-1)
             both = np.matmul(np.concatenate((ring, face), axis=1).astype(np.float32), lifted_t[ax])  # (na, 2b, s)
-            inliers = (np.abs(both[:, :keep]) <= 1.0) & (both[:, keep:] > 0.0)
+            annulus = both[:, :keep]
+            np.abs(annulus, out=annulus)
+            inliers = annulus <= 1.0
+            inliers &= both[:, keep:] > 0.0
         else:
             inliers = np.abs(np.matmul(ring.astype(np.float32), lifted_t[ax])) <= 1.0
         rad = radius
@@ -570,7 +576,7 @@ def _best_circles(
         done = tried[ax] >= budget[ax]
         if params.circle_confidence < 1.0:
             # P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers)
-            inner = (near[ax] & best_inliers[ax][:, None, :]).sum(axis=2).astype(float)  # (na, s)
+            inner = np.matmul(near32[ax], best_inliers[ax, :, None].astype(np.float32))[:, :, 0].astype(float)  # (na, s)
             d = degree[ax].astype(float)
             good = best_inliers[ax] & seed_ok[ax]
             term = np.where(good, inner / np.maximum(d, 1) * np.maximum(inner - 1, 0) / np.maximum(d - 1, 1), 0.0)
