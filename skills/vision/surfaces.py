@@ -459,7 +459,7 @@ def _circle_basis(axis: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack((e1, _cross(axis, e1)), axis=-1)
 
 
-_DENSE_LINKS = 64  # below this many points, link components by label propagation (faster than a k-d tree)
+_DENSE_LINKS = 256  # up to this many points, link components by label propagation (faster than a k-d tree)
 _FAR = 1.0e3  # m: where padding points and circles are put so that they never meet
 
 
@@ -897,16 +897,16 @@ def _many_cylinder_inliers(
     axes = np.array([c.axis for c in cylinders])  # (c, 3)
     centres = np.array([c.centre for c in cylinders])
     radii = np.array([c.radius for c in cylinders])
-    rel = points[:, None, :] - centres[None, :, :]  # (n, c, 3)
-    along = np.einsum("nci,ci->nc", rel, axes)
-    radial2 = np.einsum("nci,nci->nc", rel, rel) - along**2
+    # |x - c|^2 - ((x - c) . a)^2 from products of the points with the centres and axes (n, c)
+    along = points @ axes.T - (centres * axes).sum(axis=1)
+    radial2 = (points**2).sum(axis=1)[:, None] - 2.0 * (points @ centres.T) + (centres**2).sum(axis=1) - along**2
     lo = np.maximum(radii - params.tolerance_m, 0.0) ** 2
     hi = (radii + params.tolerance_m) ** 2
     inliers = (radial2 >= lo) & (radial2 <= hi)
     if params.camera_facing:
         to_camera = camera[None, :] - centres
         towards = _cross(_cross(axes, to_camera), axes)  # (c, 3)
-        inliers &= np.einsum("nci,ci->nc", rel, towards) > 0
+        inliers &= points @ towards.T > (centres * towards).sum(axis=1)
     return inliers
 
 
