@@ -350,8 +350,41 @@ def surface_normals(points: ArrayLike, neighbours: int) -> NDArray[np.float64]:
     idx = np.asarray(idx).reshape(n, k)
     near = p[idx]
     local = near - near.mean(axis=1, keepdims=True)  # (n, k, 3)
-    _, vectors = np.linalg.eigh(local.transpose(0, 2, 1) @ local)  # scatter matrices (n, 3, 3)
-    return vectors[:, :, 0]
+    return _least_eigenvectors(local.transpose(0, 2, 1) @ local)  # of the scatter matrices (n, 3, 3)
+
+
+def _least_eigenvectors(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit eigenvectors (n, 3) of the least eigenvalue of symmetric matrices (n, 3, 3).
+
+    In closed form: the eigenvalue by the trigonometric solution of the characteristic cubic, the
+    eigenvector as the longest cross product of two rows of ``a - lambda I`` (which span the plane
+    orthogonal to it). Matrices where that is ill-defined (a repeated least eigenvalue) go to
+    ``numpy.linalg.eigh``.
+    """
+    a00, a11, a22 = a[:, 0, 0], a[:, 1, 1], a[:, 2, 2]
+    a01, a02, a12 = a[:, 0, 1], a[:, 0, 2], a[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    off = a01**2 + a02**2 + a12**2
+    p = np.sqrt(((a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = (a00 - q) / safe, (a11 - q) / safe, (a22 - q) / safe
+    b01, b02, b12 = a01 / safe, a02 / safe, a12 / safe
+    half_det = 0.5 * (b00 * (b11 * b22 - b12**2) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02))
+    phi = np.arccos(np.clip(half_det, -1.0, 1.0)) / 3.0
+    least = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    rows = a - least[:, None, None] * np.eye(3)  # (n, 3, 3), rank 2 for a simple least eigenvalue
+    candidates = np.stack((_cross(rows[:, 0], rows[:, 1]), _cross(rows[:, 0], rows[:, 2]), _cross(rows[:, 1], rows[:, 2])), axis=1)
+    lengths = np.linalg.norm(candidates, axis=2)  # (n, 3)
+    pick = np.argmax(lengths, axis=1)
+    n = len(a)
+    vectors = candidates[np.arange(n), pick]
+    longest = lengths[np.arange(n), pick]
+    scale = np.maximum(np.abs(rows).max(axis=(1, 2)), 1e-300)
+    good = longest > 1e-6 * scale**2
+    vectors[good] /= longest[good, None]
+    if not good.all():
+        vectors[~good] = np.linalg.eigh(a[~good])[1][:, :, 0]
+    return vectors
 
 
 def circle_through(

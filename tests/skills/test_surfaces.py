@@ -140,6 +140,23 @@ def test_plane_search_over_a_shrinking_pool_counts_exactly_and_keeps_surviving_s
     assert search.fit(pool[:2])[0] is None
 
 
+def test_closed_form_least_eigenvectors_match_eigh_and_fall_back_on_repeated_eigenvalues():
+    from skills.vision.surfaces import _least_eigenvectors
+
+    rng = np.random.default_rng(22)
+    x = rng.normal(size=(300, 5, 3)) * np.array([0.01, 0.008, 0.001])
+    x -= x.mean(axis=1, keepdims=True)
+    scatter = x.transpose(0, 2, 1) @ x
+    ours, reference = _least_eigenvectors(scatter), np.linalg.eigh(scatter)[1][:, :, 0]
+    np.testing.assert_allclose(np.linalg.norm(ours, axis=1), 1.0, atol=1e-12)
+    assert np.all(np.abs((ours * reference).sum(axis=1)) > 1 - 1e-9)
+    repeated = np.array([np.eye(3), np.diag([1.0, 1.0, 2.0]), np.zeros((3, 3))])
+    vectors = _least_eigenvectors(repeated)
+    for matrix, vector in zip(repeated, vectors):
+        least = np.linalg.eigvalsh(matrix)[0]
+        np.testing.assert_allclose(matrix @ vector, least * vector, atol=1e-12)
+
+
 def test_surface_normals_of_a_plane_are_its_normal():
     rng = np.random.default_rng(3)
     normal = unit([0.0, 0.5, 1.0])
