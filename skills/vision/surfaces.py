@@ -52,18 +52,15 @@ def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
     return v
 
 
+_NEXT = np.array([1, 2, 0])  # component permutations of the cross product
+_PREV = np.array([2, 0, 1])
+
+
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cross products along the last axis of (..., 3) arrays (``np.cross`` without its per-call overhead)."""
     a = np.asarray(a)
     b = np.asarray(b)
-    return np.stack(
-        (
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ),
-        axis=-1,
-    )
+    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
 
 
 # ----------------------------------------------------------------------------------------------- shapes
