@@ -949,7 +949,8 @@ def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: Hypo
     x = points[indices]
     n = len(indices)
     if n <= _DENSE_LINKS:  # small: label propagation on the dense neighbour matrix beats building a tree
-        near = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1) <= params.link_m**2
+        squares = (x**2).sum(axis=1)
+        near = squares[:, None] + squares[None, :] - 2.0 * (x @ x.T) <= params.link_m**2
         component = np.arange(n)
         while True:
             lowest = np.where(near, component[None, :], n).min(axis=1)
@@ -957,7 +958,8 @@ def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: Hypo
             if np.array_equal(lowest, component):
                 break
             component = lowest
-        component = np.unique(component, return_inverse=True)[1]
+        # each component is labelled by its lowest member: number them in that order
+        component = (np.cumsum(component == np.arange(n)) - 1)[component]
     else:
         pairs = cKDTree(x).query_pairs(params.link_m, output_type="ndarray")
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
