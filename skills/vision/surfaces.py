@@ -457,15 +457,15 @@ def _axis_candidates(
     ranked = axes[order]
     cos_sep = np.cos(np.radians(params.axis_separation_deg))
     # greedy, best supported first: an axis is taken unless one taken before lies within the separation
+    close = np.abs(ranked @ ranked.T) > cos_sep  # (v, v); the diagonal is True
     blocked = np.zeros(len(order), bool)
     chosen: list[int] = []
     while len(chosen) < params.max_axes:
-        free = np.flatnonzero(~blocked)
-        if len(free) == 0:
+        first = int(np.argmin(blocked))  # the best supported axis not yet blocked
+        if blocked[first]:
             break
-        first = int(free[0])
         chosen.append(first)
-        blocked |= np.abs(ranked @ ranked[first]) > cos_sep
+        blocked |= close[first]
         blocked[first] = True
     picked = order[chosen]
     return axes[picked], support[:, picked].T
