@@ -37,15 +37,15 @@ def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int
     """
     centres = np.array(centres, dtype=float)
     labels = np.zeros(len(x), np.intp)
-    ks = np.arange(len(centres))
+    ks = np.arange(len(centres))[:, None]
+    xt2 = -2.0 * x.T  # (d, n)
     for step in range(iterations):
         # nearest centre: |x - c|^2 = |x|^2 - 2 x.c + |c|^2, the first term the same for every centre
-        new_labels = np.argmin((centres**2).sum(axis=1) - 2.0 * (x @ centres.T), axis=1)
-        onehot = new_labels == ks[:, None]  # (k, n)
+        new_labels = np.argmin(centres @ xt2 + (centres**2).sum(axis=1)[:, None], axis=0)
+        onehot = (new_labels == ks).astype(float)  # (k, n)
         counts = onehot.sum(axis=1)
-        filled = counts > 0
-        centres[filled] = (onehot[filled] @ x) / counts[filled, None]
-        if step > 0 and np.array_equal(new_labels, labels):
+        centres = np.where(counts[:, None] > 0, (onehot @ x) / np.maximum(counts, 1.0)[:, None], centres)
+        if step > 0 and not (new_labels != labels).any():
             break
         labels = new_labels
     return centres, labels
