@@ -52,6 +52,11 @@ def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
     return v
 
 
+def _count(mask: NDArray[np.bool_], axis: int) -> NDArray[np.int32]:
+    """``np.count_nonzero(mask, axis=axis)`` of a bool array, summed as bytes (about twice as fast)."""
+    return mask.view(np.uint8).sum(axis=axis, dtype=np.int32)
+
+
 _NEXT = np.array([1, 2, 0])  # component permutations of the cross product
 _PREV = np.array([2, 0, 1])
 
@@ -271,7 +276,7 @@ class PlaneSearch:
         """Points among ``rows`` within tolerance of each plane of ``samples``, (len(samples),) (float32 distances)."""
         distance = self.planes32[samples] @ self.lifted[rows].T  # (samples, rows)
         np.abs(distance, out=distance)
-        return np.count_nonzero(distance <= np.float32(self.params.tolerance_m), axis=1)
+        return _count(distance <= np.float32(self.params.tolerance_m), 1)
 
     def fit(self, pool: ArrayLike) -> tuple[Plane | None, NDArray[np.bool_]]:
         """The best plane among the pool's points (row indices (k,)); returns it and its inliers (k,) bool.
@@ -452,7 +457,7 @@ def _axis_candidates(
         return np.zeros((0, 3)), np.zeros((0, n), bool)
     cosines = normals.astype(np.float32) @ axes.T.astype(np.float32)  # (n, a)
     support = np.abs(cosines, out=cosines) <= np.float32(sin_tol)
-    counts = support.sum(axis=0)
+    counts = _count(support, 0)
     order = np.argsort(-counts, kind="stable")
     ranked = axes[order]
     cos_sep = np.cos(np.radians(params.axis_separation_deg))
@@ -534,7 +539,7 @@ def _best_circles(
     near &= valid[:, :, None]
     near[:, np.arange(s), np.arange(s)] = False
     near32 = near.astype(np.float32)  # for the bound's neighbour counts, one product per batch
-    degree = near.sum(axis=2)  # (a, s)
+    degree = _count(near, 2)  # (a, s)
     seed_ok = degree >= 2
     n_seeds = seed_ok.sum(axis=1)
     seed_list = np.argsort(~seed_ok, axis=1, kind="stable")  # row a: the seeds of axis a first
@@ -592,7 +597,7 @@ def _best_circles(
         else:
             inliers = np.abs(np.matmul(ring.astype(np.float32), lifted_t[ax])) <= 1.0
         rad = radius
-        batch_counts = np.count_nonzero(inliers, axis=2)  # (na, b)
+        batch_counts = _count(inliers, 2)  # (na, b)
         best = np.argmax(batch_counts, axis=1)
         top = batch_counts[np.arange(na), best]
         better = top > counts[ax]
@@ -850,7 +855,7 @@ def find_hypotheses(
             # cylinder found earlier only loses inliers as points are removed (its inliers in the pool
             # are its inliers among all points, restricted to the pool).
             support = support_all[remaining]
-            bound = np.where(searched, masks[remaining].sum(axis=0), support.sum(axis=0))
+            bound = np.where(searched, _count(masks[remaining], 0), _count(support, 0))
             best_count = max(plane_count, params.min_points - 1, int(bound[searched].max(initial=0)))
             # every axis not yet searched whose support could beat the best, searched at once
             todo = np.flatnonzero(~searched & (bound > best_count))
@@ -865,7 +870,7 @@ def find_hypotheses(
                     columns = todo[hits]
                     masks[:, columns] = _many_cylinder_inliers([candidates[i].cylinder for i in hits], p, camera, cylinder) & support_all[:, columns]
             pool_masks = masks[remaining]
-            counts = pool_masks.sum(axis=0)
+            counts = _count(pool_masks, 0)
             best_k = int(np.argmax(counts)) if len(counts) else -1
             if best_k >= 0 and counts[best_k] > max(plane_count, params.min_points - 1):
                 cyl, cyl_inliers = cylinders[best_k], pool_masks[:, best_k]
