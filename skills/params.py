@@ -239,9 +239,10 @@ class CylinderRansacParams(_Params):
     )
     circle_batch: int = Field(256, ge=1, description="Circles scored at once between two checks of the stopping bound.")
     circle_sample_points: int = Field(
-        64, ge=0,
+        32, ge=0,
         description="Circles are drawn and scored on at most this many of an axis' candidate points, picked at random; "
-        "the winner's inliers are then counted on all of them (ours, for speed; 0: all, as the paper).",
+        "the winner's inliers are then counted on all of them (ours, for speed: on the hypotheses bench 32 points "
+        "give the same Table I figures as 64; 0: all, as the paper).",
     )
     tolerance_m: float = Field(0.004, gt=0, description="Largest point-to-cylinder distance of an inlier, m.")
     min_radius_m: float = Field(0.01, gt=0, description="Smallest radius accepted, m (ours: below it the circle fits noise).")
