@@ -26,6 +26,14 @@ Cylinder search (Chaperon & Goulette 2001, as the paper)
 Exact shortcuts (same result as scoring everything): an axis whose support cannot beat the best
 cylinder so far, or the plane found in the same round, is not searched, because a circle's inliers
 are a subset of its axis' support.
+
+Plane samples across rounds (:class:`PlaneSearch`): a sample whose three points are all still in
+the pool is kept with its inlier count brought up to date; only the others are drawn anew, so each
+round still scores ``N_p`` planes on all remaining points.
+
+Faces of one object (:func:`merge_faces`, ours): after the loop, hypotheses that are adjacent and
+each behind the other's surface (a convex arrangement) are joined - a box's two or three visible
+faces, a cylinder's mantle and top.
 """
 
 from __future__ import annotations
