@@ -200,7 +200,8 @@ def _sample_triples(rng: np.random.Generator, n: int, count: int) -> NDArray[np.
 def fit_plane(
     points: ArrayLike, params: PlaneRansacParams, rng: np.random.Generator
 ) -> tuple[Plane | None, NDArray[np.bool_]]:
-    """RANSAC plane: ``params.iterations`` random three-point planes scored at once.
+    """RANSAC plane: ``params.iterations`` random three-point planes scored at once (:class:`PlaneSearch`,
+    or preemptively with ``params.preemptive_points``).
 
     Parameters
     ----------
@@ -219,18 +220,18 @@ def fit_plane(
     n = len(p)
     if n < 3:
         return None, np.zeros(n, bool)
+    if not (0 < params.preemptive_points < n and params.preemptive_keep < params.iterations):
+        return PlaneSearch(p, params, rng).fit(np.arange(n))  # every sample on every point
     idx = _sample_triples(rng, n, params.iterations)
     normal, offset, valid = planes_through(p[idx])
     tol = np.float32(params.tolerance_m)
     normal32 = np.ascontiguousarray(normal.T, dtype=np.float32)  # (3, iterations)
     offset32 = offset.astype(np.float32)
-    if 0 < params.preemptive_points < n and params.preemptive_keep < params.iterations:
-        subset = p[rng.choice(n, params.preemptive_points, replace=False)].astype(np.float32)
-        counts = np.count_nonzero(np.abs(subset @ normal32 + offset32) <= tol, axis=0)
-        counts[~valid] = -1
-        shortlist = np.argsort(-counts, kind="stable")[: params.preemptive_keep]
-    else:
-        shortlist = np.arange(params.iterations)
+    # preemptive: all samples on a random subset, the best few on all points
+    subset = p[rng.choice(n, params.preemptive_points, replace=False)].astype(np.float32)
+    counts = np.count_nonzero(np.abs(subset @ normal32 + offset32) <= tol, axis=0)
+    counts[~valid] = -1
+    shortlist = np.argsort(-counts, kind="stable")[: params.preemptive_keep]
     distance = np.abs(p.astype(np.float32) @ normal32[:, shortlist] + offset32[shortlist])  # (n, shortlist)
     counts = np.count_nonzero(distance <= tol, axis=0)
     counts[~valid[shortlist]] = -1

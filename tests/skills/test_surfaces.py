@@ -103,6 +103,8 @@ def test_plane_with_outliers_is_recovered_within_tolerance():
     assert inliers[150:].sum() < 20  # a 4 mm slab through the clutter cube holds a few by chance
     paper, paper_inliers = fit_plane(points, PlaneRansacParams(refine=False), np.random.default_rng(2))
     assert paper_inliers.sum() <= inliers.sum()  # the refit never loses inliers
+    quick, quick_inliers = fit_plane(points, PlaneRansacParams(preemptive_points=160), np.random.default_rng(2))
+    assert np.degrees(np.arccos(min(1.0, abs(quick.normal @ normal)))) < 1.0 and quick_inliers[:150].mean() > 0.9
 
 
 def test_plane_rejects_points_of_the_wrong_shape():
