@@ -293,6 +293,8 @@ class PlaneSearch:
         Same result contract as :func:`fit_plane` on ``points[pool]``.
         """
         pool = np.asarray(pool, dtype=np.intp)
+        if pool.ndim != 1 or (len(pool) and (pool.min() < 0 or pool.max() >= len(self.points))):
+            raise ValueError(f"pool: expected row indices of shape (k,) below {len(self.points)}, got shape {pool.shape}")
         k = len(pool)
         if k < 3:
             self.pool[:] = False

@@ -140,6 +140,10 @@ def test_plane_search_over_a_shrinking_pool_counts_exactly_and_keeps_surviving_s
     distance = search.planes32 @ np.hstack((points[pool], np.ones((len(pool), 1)))).astype(np.float32).T
     np.testing.assert_array_equal(search.counts[search.valid], (np.abs(distance) <= np.float32(params.tolerance_m)).sum(axis=1)[search.valid])
     assert search.fit(pool[:2])[0] is None
+    with pytest.raises(ValueError, match="shape"):
+        search.fit(np.array([[0, 1, 2]]))
+    with pytest.raises(ValueError, match="below"):
+        search.fit(np.array([0, 1, len(points)]))
 
 
 def test_closed_form_least_eigenvectors_match_eigh_and_fall_back_on_repeated_eigenvalues():
