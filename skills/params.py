@@ -478,6 +478,10 @@ class AccumulationParams(_Params):
         "descriptor, deg: the stereo SIFT descriptors are upright, and a push that turns the object by 20 degrees or more "
         "(most do) leaves almost none of them matchable; the angle whose matches agree on the most inliers wins (ours).",
     )
+    loose_min_inliers: int = Field(
+        8, ge=3, description="When no ratio-tested match set shows the object moving, nearest-descriptor pairs (no ratio test) "
+        "must agree on a motion this many times: twice the strict minimum, as a third or more of such pairs are wrong (ours).",
+    )
 
 
 class PushParams(_Params):

@@ -19,7 +19,9 @@ pushes do — turns its texture in the image and leaves almost no descriptor mat
 therefore also hands in the after-frame's descriptors computed again at other in-plane keypoint
 angles (:func:`describe_rotated`, ``AccumulationParams.rotation_search_deg``); each angle's matches
 go through RANSAC and the angle whose motion the most pairs agree with wins (the upright one on a
-tie). Under the winning motion, features the ratio test left unmatched (the simulator's textures
+tie). When no angle's ratio-tested matches show the object moving, each feature is paired with its
+nearest descriptor without ratio test or cross-check and RANSAC must find ``loose_min_inliers``
+pairs agreeing on a motion. Under the winning motion, features the ratio test left unmatched (the simulator's textures
 repeat on every face of a box) are matched *guided*: the most similar descriptor among the after
 points within the inlier tolerance of the feature's predicted position.
 """
@@ -231,6 +233,10 @@ class ObjectModel:
             motion = estimate_rigid_motion(old[pairs], after.points_base[matched[pairs]], self.motion, rng)
             if motion is not None and (best is None or int(motion.inliers.sum()) > best[0]):
                 best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
+        if best is None or not best[4].moved(self.motion):  # the ratio test may have left too few pairs: loosely again
+            loose = self._loose_motion(stacks, estimators, old, after, options, rng)
+            if loose is not None and (best is None or loose[0] > best[0]):
+                best = loose
         if best is None:
             return PushOutcome(False, None)
         _, angle, descriptors, matched, motion, n_pairs = best
@@ -280,6 +286,32 @@ class ObjectModel:
         self.features = kept
         added = self._add_candidates(before, after, descriptors, motion, claimed)
         return PushOutcome(True, motion, candidates_added=added, angle_deg=angle, matched=n_pairs, guided=guided, **counts)
+
+    def _loose_motion(self, stacks, estimators, old, after: FeatureSet, options, rng: np.random.Generator):
+        """A motion from each feature's nearest after descriptor (no ratio test, no cross-check), if it moved the object.
+
+        Every estimating feature pairs with its nearest descriptor within ``match_max_distance``; a
+        motion counts only with ``loose_min_inliers`` agreeing pairs, and only its inlier pairs stay
+        matched. Returns (inliers, angle, descriptors, matched, motion, pairs) or None.
+        """
+        best = None
+        for angle, descriptors in options:
+            if not estimators or len(descriptors) == 0:
+                break
+            distance = np.stack([_distances(stacks[i], descriptors).min(axis=0) for i in estimators])
+            nearest = np.argmin(distance, axis=1)
+            close = distance[np.arange(len(estimators)), nearest] <= self.accumulation.match_max_distance
+            pairs = np.asarray(estimators, dtype=np.intp)[close]
+            if len(pairs) < self.accumulation.loose_min_inliers:
+                continue
+            motion = estimate_rigid_motion(old[pairs], after.points_base[nearest[close]], self.motion, rng)
+            if motion is None or int(motion.inliers.sum()) < self.accumulation.loose_min_inliers or not motion.moved(self.motion):
+                continue
+            if best is None or int(motion.inliers.sum()) > best[0]:
+                matched = np.full(len(stacks), -1, np.intp)
+                matched[pairs[motion.inliers]] = nearest[close][motion.inliers]
+                best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
+        return best
 
     def _guided_match(self, stack: NDArray[np.float32], predicted: NDArray[np.float64], after: FeatureSet,
                       descriptors: NDArray[np.float32], claimed: set[int]) -> int:

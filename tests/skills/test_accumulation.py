@@ -172,10 +172,25 @@ def test_a_turn_of_the_object_is_matched_by_describing_the_after_frame_at_other_
     before = FeatureSet(points(uv), uv, before_desc)
     after = FeatureSet(points(uv_after), uv_after, after_desc)
     params = AccumulationParams()
-    upright = ObjectModel.from_hypothesis(before, params, RigidMotionParams())
-    assert not upright.update(before, after, np.random.default_rng(0)).moved  # upright SIFT loses a 35 degree turn
+    upright = match_features([d[None] for d in before_desc], after_desc, params)
+    assert (upright >= 0).sum() < 0.25 * len(uv)  # upright SIFT loses most of a 35 degree turn
     model = ObjectModel.from_hypothesis(before, params, RigidMotionParams())
     rotated = describe_rotated(turned, uv_after, after_desc, params.rotation_search_deg, stereo.sift_size_px)
     outcome = model.update(before, after, np.random.default_rng(0), rotated)
     assert outcome.moved and abs(outcome.angle_deg) in (30.0, 40.0)  # the grid angles nearest the turn
     assert outcome.confirmed >= 0.6 * len(uv)
+
+
+def test_a_texture_repeated_on_the_object_is_matched_without_the_ratio_test():
+    scene = Scene()
+    model = model_for(scene)
+    before = scene.frame()
+    scene.push()
+    after = scene.frame()
+    # every object feature appears a second time 5 cm away (the same texture on another face): no match passes the ratio test
+    twins = FeatureSet(after.points_base[:30] + [0.0, 0.0, 0.05], after.uv[:30], after.descriptors[:30])
+    after = FeatureSet(np.vstack([after.points_base, twins.points_base]), np.vstack([after.uv, twins.uv]),
+                       np.vstack([after.descriptors, twins.descriptors]))
+    assert (match_features([np.stack(f.descriptors) for f in model.features], after.descriptors, model.accumulation)[:20] < 0).all()
+    outcome = model.update(before, after, np.random.default_rng(0))
+    assert outcome.moved and outcome.confirmed == 20
