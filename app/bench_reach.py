@@ -8,7 +8,8 @@ Figures (``reach_figures``, scored against ground truth after the run):
 * ``side_expected``: the side the hand was truly on when the last push let go of it (the side it
   started on without a push); ``side_correct``: ``side_final == side_expected``.
 * ``perturbation_onset_s``: first contact of the pushing body; ``detection_latency_ms``: from each
-  push's first contact to the controller's switch to low stiffness (the largest over the pushes).
+  push's first contact to the controller's switch to low stiffness (the largest over the pushes; 0
+  for a push that finds the arm still compliant from an earlier one).
 * ``regenerations``, ``regen_period_ms_median`` (between consecutive regenerations in one
   compliant spell), ``regen_us_median`` (one MPG query plus side choice) and
   ``regen_rate_max_hz`` (how fast it could go: 1 / that cost).
@@ -100,6 +101,10 @@ def reach_figures(world, truth) -> dict[str, Any]:
     lows = [t for t, mode in switches if mode == "low"]
     latencies = []
     for onset in pert["push_onsets_s"]:
+        before = [mode for t, mode in switches if t < onset - 1e-9]
+        if before and before[-1] == "low":  # still compliant from an earlier push: nothing to detect
+            latencies.append(0.0)
+            continue
         after = [t for t in lows if t >= onset - 1e-9]
         latencies.append(round(1e3 * (after[0] - onset), 3) if after else None)
     figures["detection_latencies_ms"] = latencies

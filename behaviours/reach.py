@@ -67,6 +67,14 @@ class GraspPrimitive:
     queries: NDArray[np.float64] | None = None
     paths: list[NDArray[np.float64]] = field(default_factory=list)
 
+    def grasp_point(self, query: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where the palm goes to grasp the object measured at ``query`` (base frame, m), by the hand-path model.
+
+        The coached grasp point is above the object's true centre, so this is the object's position
+        with stereo's systematic error taken out (the model learned it); without a hand model, the query.
+        """
+        return self.hand_model.goal(query) if self.hand_model is not None else np.asarray(query, dtype=float)
+
     def nearby_paths(self, query: NDArray[np.float64], k: int = 5) -> list[NDArray[np.float64]]:
         if self.queries is None or not self.paths:
             return []
@@ -156,7 +164,12 @@ class LoadGraspLibrary(_ArmBehaviour):
 
 
 class Prepare(_ArmBehaviour):
-    """Open the gripper; on a retry first go back home (``release_s``) so the new reach starts where the library's did."""
+    """Open the gripper; on a retry first back off and go home so the new reach starts where the library's did.
+
+    The back-off (``release_s``) is the lift's motion (``lift_fraction`` of the joint-space way home,
+    up and away) with the gripper opening, so fingers resting on the object leave it upwards instead
+    of dragging it along the way home; then home over ``return_s``.
+    """
 
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
@@ -164,24 +177,30 @@ class Prepare(_ArmBehaviour):
         self.blackboard.register_key(CONTROLLER, access=Access.READ)
         self.blackboard.register_key(RECORD, access=Access.WRITE)
         self._until = 0.0
+        self._home_at: float | None = None
 
     def initialise(self) -> None:
         self.arm.set_gripper(self.reach.open_opening_m)
         record: ReachRecord = self.blackboard.get(RECORD)
         record.attempts += 1
-        self._until = self.now()
+        self._home_at = None
         if record.attempts > 1 and self.blackboard.exists(CONTROLLER):
             controller: ReachController = self.blackboard.get(CONTROLLER)
-            home = self.blackboard.get(HOME)
+            q = self.arm.joint_state().position
             controller.switching_enabled = False
-            controller.follow(MinimumJerkReference(self.arm.joint_state().position, home, self.reach.return_s))
-            self._until = self.now() + self.reach.return_s + 0.2
+            controller.follow(MinimumJerkReference(q, q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q), self.reach.release_s))
+            self._home_at = self.now() + self.reach.release_s
+            self._until = self._home_at + self.reach.return_s + 0.2
         else:
             self._until = self.now() + 0.1
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
         self.feedback_message = f"attempt {record.attempts}"
+        if self._home_at is not None and self.now() >= self._home_at:
+            self._home_at = None
+            self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(self.arm.joint_state().position, self.blackboard.get(HOME),
+                                                                        self.reach.return_s))
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
 
 
@@ -207,14 +226,22 @@ class Reach(_ArmBehaviour):
         self.generalized: NDArray[np.float64] | None = None
         self._drawn_regens = 0
         self._drawn_side: str | None = None
+        self._object_y_cache: tuple[tuple[str, bytes], float] | None = None
 
     # the planner runs inside the control loop (every regen_period_s while compliant)
+    def _object_y(self, library, target: NDArray[np.float64], side: str) -> float:
+        """The object's y (base frame) for the side choice: the library's grasp point for the estimate (cached per estimate)."""
+        key = (side, target.tobytes())
+        if self._object_y_cache is None or self._object_y_cache[0] != key:
+            self._object_y_cache = (key, float(library[side].grasp_point(target)[1]))
+        return self._object_y_cache[1]
+
     def plan(self, q: NDArray[np.float64]):
         library = self.blackboard.get(LIBRARY)
         target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
         hand = self.arm.hand2base()[:3, 3]
         current = self.controller.side if self.controller is not None else "right"
-        side = choose_side(float(hand[1]), float(target[1]), current, self.reach.side_margin_m)
+        side = choose_side(float(hand[1]), self._object_y(library, target, current), current, self.reach.side_margin_m)
         answer = library[side].model.query(target, y0=q)
         return answer.dmp, side
 
@@ -233,7 +260,8 @@ class Reach(_ArmBehaviour):
         target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
         library = self.blackboard.get(LIBRARY)
         hand = self.arm.hand2base()[:3, 3]
-        side = choose_side(float(hand[1]), float(target[1]), "right" if hand[1] < target[1] else "left", 0.0)
+        object_y = self._object_y(library, target, "right")
+        side = choose_side(float(hand[1]), object_y, "right" if hand[1] < object_y else "left", 0.0)
         q = self.arm.joint_state().position
         p = self.params
         self.controller = ReachController(self.arm.dynamics, library[side].model.query(target, y0=q).dmp, side, self.plan,
@@ -319,9 +347,16 @@ class TorqueMonitor(_ArmBehaviour):
 class TrackObject(_ArmBehaviour):
     """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; re-query the goal when it moved.
 
-    The estimate is the median of the last ``track_window`` sightings of the target. When the
-    object is not seen (the hand hides it, or comes so close that its points count as the hand)
-    the last estimate stands. Never fails: it runs as long as the reach, past the predicted tau.
+    The first sighting (the arm still at home, as while coaching) is the reference: its points and
+    its position, the kind of estimate the library's queries are. Later sightings give the object's
+    *displacement* from it: each of their points is paired with the nearest reference point (moved
+    by the displacement so far) within ``track_match_m``, and the displacement is the median of the
+    pairs' differences. Which of the box's few stereo points are matched changes with the arm's
+    motion through the images, and a sighting's centre moves with that subset by a centimetre or
+    two; the paired displacement does not. With fewer than ``track_min_pairs`` pairs the sighting
+    becomes the new reference (its own position). The estimate is the median of the last
+    ``track_window`` of these. When the object is not seen the last estimate stands. Never fails: it
+    runs as long as the reach, past the predicted tau.
     """
 
     def __init__(self, name: str, params: Params, table: TableRegion, reach_behaviour: Reach) -> None:
@@ -334,13 +369,30 @@ class TrackObject(_ArmBehaviour):
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
+        self._reference: tuple[NDArray[np.float64], Any, NDArray[np.float64]] | None = None  # (position, KD-tree of points, displacement)
 
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
         self._history = []  # only estimates from this (the coaching) viewpoint
+        self._reference = None
         self._queried = start
         self.blackboard.set(OBJECT, start)
+
+    def _position(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
+        """The object's position from one sighting (its points, its own position) by displacement from the reference; pairs used."""
+        from scipy.spatial import cKDTree
+
+        if self._reference is not None:
+            origin, tree, shift = self._reference
+            distance, index = tree.query(points - shift, distance_upper_bound=self.reach.track_match_m)
+            paired = np.isfinite(distance)
+            if int(paired.sum()) >= self.reach.track_min_pairs:
+                shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
+                self._reference = (origin, tree, shift)
+                return origin + shift, int(paired.sum())
+        self._reference = (np.asarray(position, float), cKDTree(points), np.zeros(3))
+        return np.asarray(position, float), 0
 
     def update(self) -> Status:
         self._ticks += 1
@@ -355,12 +407,13 @@ class TrackObject(_ArmBehaviour):
             self.feedback_message = "object not seen: last estimate stands"
             return Status.RUNNING
         self.blackboard.set(TARGET, target)
-        self._history = (self._history + [target.position_base])[-self.reach.track_window:]
+        position, pairs = self._position(np.asarray(target.points_base, float), target.position_base)
+        self._history = (self._history + [position])[-self.reach.track_window:]
         estimate = np.median(np.array(self._history), axis=0)
         self.blackboard.set(OBJECT, estimate)
         self.recorder.log_points("object/target", target.points_base)
         moved = float(np.linalg.norm(estimate - self._queried))
-        self.feedback_message = f"object at {np.array2string(estimate, precision=3)}"
+        self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
         if moved > self.reach.goal_requery_m:
             self._queried = estimate
             self.reach_behaviour.requery()
@@ -525,6 +578,8 @@ def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> 
         ])
         children.append(py_trees.composites.Selector("Find object", memory=True, children=[
             create_look_subtree("Look", table, p.look, p.gaze, p.segmentation, p.stereo), fallback]))
-    children += [GazeAtPoint("Look from the coaching view", view, params.gaze), LoadGraspLibrary("Load grasp library", r),
+    # Exactly the coaching view: the queries of the library were measured from it (stereo's bias depends on the view).
+    coaching_gaze = params.gaze.model_copy(update={"tolerance_deg": gc.view_tolerance_deg, "gain": 1.0})  # the coach's full-step aim
+    children += [GazeAtPoint("Look from the coaching view", view, coaching_gaze), LoadGraspLibrary("Load grasp library", r),
                  RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -695,6 +695,13 @@ class ReachParams(_Params):
     )
     goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
     track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
+    track_match_m: float = Field(
+        0.01, gt=0, description="While reaching, a stereo point of the object within this of a point of the first sighting (moved by the "
+        "displacement so far) is paired with it; the pairs give the object's displacement, m (ours: the box's points lie ~1 cm apart)."
+    )
+    track_min_pairs: int = Field(
+        3, ge=1, description="Fewer pairs than this and a sighting becomes the new reference (its own position) (ours)."
+    )
     release_speed_rad_s: float = Field(
         0.1, ge=0, description="While compliant, a joint moving faster than this means the person still moves the arm: the push has not "
         "ended, however small its torque (ours: a compliant arm needs little force to be moved), rad/s."
@@ -734,6 +741,11 @@ class GraspCoachParams(_Params):
     view_height_m: float = Field(
         0.06, ge=0, description="The cameras look at the grid centre this high above the table while coaching, and again while the "
         "robot reaches, so that stereo sees the object from the viewpoint its queries were learned from, m."
+    )
+    view_tolerance_deg: float = Field(
+        0.01, gt=0, description="The reach turns the head to the coaching view until the grid centre is this close to the optical "
+        "axis: the coach's own aim converges to about 0.002 deg, and stereo's bias on the small box changes by centimetres "
+        "with a view 1-2 deg off (the gaze's usual tolerance), deg (ours)."
     )
     left_lateral_m: float = Field(0.15, ge=0, description="Peak sideways bulge of a left-side approach (towards +y), m.")
     right_lateral_m: float = Field(0.0, ge=0, description="Peak sideways bulge of a right-side approach (towards -y), m.")

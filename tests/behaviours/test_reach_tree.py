@@ -22,7 +22,7 @@ from skills.control.stiffness import StiffnessMode
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
 from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import GPParams, Params, ReachParams, StiffnessParams
+from skills.params import GazeParams, GPParams, GraspCoachParams, Params, ReachParams, StiffnessParams
 from skills.vision.segmentation import TableRegion
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
 
@@ -130,8 +130,10 @@ def store(tmp_path_factory):
 
 
 def build(robot, store, **reach):
+    # The synthetic library was not coached from any view: the coaching view need only be as centred as any gaze.
     params = Params(reach=ReachParams(skill="fake", store_dir=str(store), **reach),
-                    stiffness=StiffnessParams(threshold_nm=0.8, release_nm=0.4, quiet_s=0.1, min_low_s=0.2))
+                    stiffness=StiffnessParams(threshold_nm=0.8, release_nm=0.4, quiet_s=0.1, min_low_s=0.2),
+                    grasp_coach=GraspCoachParams(view_tolerance_deg=GazeParams().tolerance_deg))
     root = create_tree("reach", TaskContext(params=params, table=TABLE))
     recorder = FakeRecorder()
     py_trees.trees.setup(root, robot=robot, recorder=recorder)
