@@ -41,7 +41,8 @@ stage k (with no query on a pushed object at that stage) counted as a failure. `
 database (the other reading of Table II: only the recognition's segmentation improves).
 ``rate_matrix`` [db pushes][query pushes]: all combinations. ``per_object``, ``learn_wall_s_median``,
 ``learn_cpu_s_median``, ``verification``: push attempts and verified pushes of the learning runs,
-by attempt index. ``objects_in_db``, ``views_in_db``, ``views_per_object``.
+by attempt index. ``objects_in_db``, ``views_in_db``, ``views_per_object``. The learned views and
+the queries' histograms are also written to ``<store>/objects/recognition_queries.npz``.
 """
 
 from __future__ import annotations
@@ -311,6 +312,27 @@ def _scene_task(task: tuple) -> list[dict[str, Any]]:
     return recognise_in_clutter(*task)
 
 
+def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list[dict[str, Any]]) -> Path:
+    """The learned views (with their stages) and every test query's histograms, for scoring again without simulating.
+
+    ``<store>/objects/recognition_queries.npz``; the figures never read it back.
+    """
+    from skills.motion.generalize import save_npz_atomic
+
+    views = [v for vs in learned.values() for v in vs]
+    queries = [(k, q) for k, scene in enumerate(test_scenes) for q in scene["steps"] if q["bof"] is not None and q["color"] is not None]
+    return save_npz_atomic(
+        store / "objects" / "recognition_queries.npz", {"format_version": 1, "kind": "recognition_queries"},
+        view_labels=np.array([v.label for v in views]), view_sources=np.array([v.source for v in views]),
+        view_bof=np.stack([v.bof for v in views]) if views else np.zeros((0, 0)),
+        view_color=np.stack([v.color for v in views]) if views else np.zeros((0, 0)),
+        query_scene=np.array([k for k, _ in queries], dtype=int), query_pushes=np.array([q["pushes"] for _, q in queries], dtype=int),
+        query_target=np.array([test_scenes[k]["target"] for k, _ in queries]), query_truth=np.array([q["truth"] for _, q in queries]),
+        query_bof=np.stack([q["bof"] for _, q in queries]) if queries else np.zeros((0, 0)),
+        query_color=np.stack([q["color"] for _, q in queries]) if queries else np.zeros((0, 0)),
+    )
+
+
 def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: int = N_PUSHED, n_presegmented: int = 25,
                               views: int = 18, learn_pushes: int = 8, scenes: int = 3, pushes: int = 5, seed: int = 0,
                               workers: int = 1, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -369,6 +391,7 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
             results.append(recognise_in_clutter(*task))
             report(index, results[-1])
     test_scenes = [{"target": target, "steps": steps} for target, steps in zip(targets, results)]
+    _save_queries(store, learned, test_scenes)
     scores = score(test_scenes, databases, full, {o.name for o in pushed})
     walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
     cpus = [v["cpu_s_to_5"] for v in learning.values() if v.get("cpu_s_to_5") is not None]
