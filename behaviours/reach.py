@@ -347,14 +347,15 @@ class TorqueMonitor(_ArmBehaviour):
 class TrackObject(_ArmBehaviour):
     """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; re-query the goal when it moved.
 
-    The first sighting (the arm still at home, as while coaching) is the reference: its points and
-    its position, the kind of estimate the library's queries are. Later sightings give the object's
+    The first ``track_window`` sightings (the arm still near home, as while coaching) make the
+    reference: the median of their positions (the kind of estimate the library's queries are) and
+    the points of the sighting nearest it. Later sightings give the object's
     *displacement* from it: each of their points is paired with the nearest reference point (moved
     by the displacement so far) within ``track_match_m``, and the displacement is the median of the
     pairs' differences. Which of the box's few stereo points are matched changes with the arm's
     motion through the images, and a sighting's centre moves with that subset by a centimetre or
-    two; the paired displacement does not. With fewer than ``track_min_pairs`` pairs the sighting
-    becomes the new reference (its own position). The estimate is the median of the last
+    two; the paired displacement does not. With fewer than ``track_min_pairs`` pairs the estimate
+    stands; ``track_window`` such sightings in a row make the latest the new reference (its own position). The estimate is the median of the last
     ``track_window`` of these. When the object is not seen the last estimate stands. Never fails: it
     runs as long as the reach, past the predicted tau.
     """
@@ -370,28 +371,48 @@ class TrackObject(_ArmBehaviour):
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
         self._reference: tuple[NDArray[np.float64], Any, NDArray[np.float64]] | None = None  # (position, KD-tree of points, displacement)
+        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # (position, points) before the reference
+        self._unpaired = 0  # sightings in a row with too few pairs
 
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
         self._history = []  # only estimates from this (the coaching) viewpoint
         self._reference = None
+        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+        self._unpaired = 0
         self._queried = start
         self.blackboard.set(OBJECT, start)
 
-    def _position(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
-        """The object's position from one sighting (its points, its own position) by displacement from the reference; pairs used."""
+    def _position(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
+        """The object's position from one sighting (its points, its own position) by displacement from the reference; pairs used.
+
+        The reference is made from the first ``track_window`` sightings (the arm still near home): the
+        median of their positions, and the points of the one nearest it. A sighting with too few
+        pairs gives no position (None) until ``track_window`` of them in a row make it the new reference.
+        """
         from scipy.spatial import cKDTree
 
-        if self._reference is not None:
-            origin, tree, shift = self._reference
-            distance, index = tree.query(points - shift, distance_upper_bound=self.reach.track_match_m)
-            paired = np.isfinite(distance)
-            if int(paired.sum()) >= self.reach.track_min_pairs:
-                shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
-                self._reference = (origin, tree, shift)
-                return origin + shift, int(paired.sum())
-        self._reference = (np.asarray(position, float), cKDTree(points), np.zeros(3))
+        if self._reference is None:
+            self._first.append((np.asarray(position, float), points))
+            if len(self._first) < self.reach.track_window:
+                return np.median(np.array([p for p, _ in self._first]), axis=0), 0
+            centre = np.median(np.array([p for p, _ in self._first]), axis=0)
+            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
+            self._reference = (nearest[0], cKDTree(nearest[1]), np.zeros(3))
+            self._first, self._unpaired = [], 0
+            return nearest[0], len(nearest[1])
+        origin, tree, shift = self._reference
+        distance, index = tree.query(points - shift, distance_upper_bound=self.reach.track_match_m)
+        paired = np.isfinite(distance)
+        if int(paired.sum()) >= self.reach.track_min_pairs:
+            shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
+            self._reference, self._unpaired = (origin, tree, shift), 0
+            return origin + shift, int(paired.sum())
+        self._unpaired += 1
+        if self._unpaired < self.reach.track_window:
+            return None, int(paired.sum())
+        self._reference, self._unpaired = (np.asarray(position, float), cKDTree(points), np.zeros(3)), 0
         return np.asarray(position, float), 0
 
     def update(self) -> Status:
@@ -408,6 +429,9 @@ class TrackObject(_ArmBehaviour):
             return Status.RUNNING
         self.blackboard.set(TARGET, target)
         position, pairs = self._position(np.asarray(target.points_base, float), target.position_base)
+        if position is None:
+            self.feedback_message = f"object seen, but only {pairs} of its points pair with the reference: last estimate stands"
+            return Status.RUNNING
         self._history = (self._history + [position])[-self.reach.track_window:]
         estimate = np.median(np.array(self._history), axis=0)
         self.blackboard.set(OBJECT, estimate)

@@ -700,7 +700,8 @@ class ReachParams(_Params):
         "displacement so far) is paired with it; the pairs give the object's displacement, m (ours: the box's points lie ~1 cm apart)."
     )
     track_min_pairs: int = Field(
-        3, ge=1, description="Fewer pairs than this and a sighting becomes the new reference (its own position) (ours)."
+        3, ge=1, description="With fewer pairs a sighting leaves the estimate as it is; track_window such sightings in a row make the "
+        "latest the new reference (its own position) (ours)."
     )
     release_speed_rad_s: float = Field(
         0.1, ge=0, description="While compliant, a joint moving faster than this means the person still moves the arm: the push has not "
