@@ -35,7 +35,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, ParallelPolicy, Status
 
-from behaviours.ports import ArmSide, Recorder, Robot
+from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z, trailer_feedforward
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.whole_body import MovingSetpoint, WithFeedforward, point_jacobian, redundancy_step
@@ -62,10 +62,7 @@ WAIST_JOINT_NAME = "torso_yaw"
 
 
 def _ports(behaviour: py_trees.behaviour.Behaviour, kwargs: dict[str, Any]) -> tuple[Robot, Recorder]:
-    try:
-        return kwargs["robot"], kwargs["recorder"]
-    except KeyError as missing:
-        raise KeyError(f"{behaviour.name}: setup() needs the {missing} port") from None
+    return require_ports(behaviour.name, kwargs, "robot", "recorder")
 
 
 class CarrySession:

@@ -43,7 +43,7 @@ from py_trees.common import Access, Status
 
 from behaviours.gaze import POSITION, TARGET, GazeAt, GazeAtPoint
 from behaviours.perception import observe
-from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot
+from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot, require_ports
 from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
 from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, describe_rotated, match_features
 from skills.learning.bag_of_features import Vocabulary, color_histogram
@@ -338,11 +338,7 @@ class _Exploring(py_trees.behaviour.Behaviour):
         self.push_skill_error = ""
 
     def setup(self, **kwargs) -> None:
-        try:
-            self.robot = kwargs["robot"]
-            self.recorder = kwargs["recorder"]
-        except KeyError as missing:
-            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+        self.robot, self.recorder = require_ports(self.name, kwargs, "robot", "recorder")
         key = (id(self.robot), id(self.params))
         if key not in _SHARED or _SHARED[key][3] is not self.robot:  # one perception and push skill for the tree's nodes
             _SHARED.clear()

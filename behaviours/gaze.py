@@ -15,7 +15,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from behaviours.perception import nearest_sighting, observe, reacquire
-from behaviours.ports import Recorder, Robot
+from behaviours.ports import Recorder, Robot, require_ports
 from skills.control.gaze import gaze_step
 from skills.params import GazeParams, LookParams, SegmentationParams, StereoMatchParams
 from skills.vision.segmentation import TableRegion, angle_to_axis_deg
@@ -38,11 +38,7 @@ class _Perceiving(py_trees.behaviour.Behaviour):
         self.recorder: Recorder | None = None
 
     def setup(self, **kwargs) -> None:
-        try:
-            self.robot = kwargs["robot"]
-            self.recorder = kwargs["recorder"]
-        except KeyError as missing:
-            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+        self.robot, self.recorder = require_ports(self.name, kwargs, "robot", "recorder")
 
     def observe(self):
         return observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
@@ -63,9 +59,7 @@ class GazeAtPoint(py_trees.behaviour.Behaviour):
         self._start_s = 0.0
 
     def setup(self, **kwargs) -> None:
-        if "robot" not in kwargs:
-            raise KeyError(f"{self.name}: setup() needs the 'robot' port")
-        self.robot = kwargs["robot"]
+        (self.robot,) = require_ports(self.name, kwargs, "robot")
 
     def initialise(self) -> None:
         self._start_s = self.robot.clock.now_s()

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Mapping, Protocol, Sequence
+from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,20 @@ __all__ = [
     "Robot",
     "Recorder",
     "ImageFeatures",
+    "require_ports",
 ]
+
+
+def require_ports(owner: str, kwargs: Mapping[str, Any], *names: str) -> tuple[Any, ...]:
+    """The ports ``names`` from a behaviour's ``setup(**kwargs)``, in that order.
+
+    Raises ``KeyError`` naming the behaviour ``owner`` and the first missing port, so a tree set up
+    without its middleware fails at ``setup()`` rather than at its first tick.
+    """
+    missing = [name for name in names if name not in kwargs]
+    if missing:
+        raise KeyError(f"{owner}: setup() needs the {missing[0]!r} port")
+    return tuple(kwargs[name] for name in names)
 
 
 class ArmSide(str, Enum):

@@ -42,7 +42,7 @@ from py_trees.common import Access, ParallelPolicy, Status
 
 from behaviours.gaze import POSITION, TARGET, DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
 from behaviours.perception import observe, reacquire
-from behaviours.ports import ArmSide, Recorder, Robot
+from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
 from skills.control.stiffness import StiffnessMode
 from skills.motion.generalize import MPG, load_npz
@@ -128,11 +128,7 @@ class _ArmBehaviour(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(name)
 
     def setup(self, **kwargs) -> None:
-        try:
-            self.robot = kwargs["robot"]
-            self.recorder = kwargs["recorder"]
-        except KeyError as missing:
-            raise KeyError(f"{self.name}: setup() needs the {missing} port") from None
+        self.robot, self.recorder = require_ports(self.name, kwargs, "robot", "recorder")
 
     @property
     def arm(self):

@@ -8,7 +8,7 @@ import pytest
 from py_trees.common import Access, Status
 
 from behaviours import gaze
-from behaviours.trees import TaskContext, create_tree
+from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 from skills.params import GazeParams, LookParams, Params
 from skills.vision.segmentation import TableRegion, angle_to_axis_deg
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
@@ -51,6 +51,13 @@ def test_tree_builds_and_prints_without_ports():
         "Estimate position",
     ]
     assert "Gaze at target" in text
+
+
+@pytest.mark.parametrize("task", sorted(TREE_FACTORIES))
+def test_setup_without_the_recorder_names_the_missing_port(task):
+    root = create_tree(task, TaskContext(params=Params(), table=TABLE))
+    with pytest.raises(KeyError, match="setup\\(\\) needs the 'recorder' port"):
+        py_trees.trees.setup(root, robot=FakeRobot([]))
 
 
 def test_unknown_task_names_the_known_ones():
