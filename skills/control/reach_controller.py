@@ -29,10 +29,11 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from skills.control.computed_torque import JointReference
+from skills.control.computed_torque import JointReference, JointSetpoint
 from skills.control.dynamics import ArmDynamics, JointState
 from skills.control.stiffness import StiffnessMode, StiffnessSwitch
 from skills.motion.dmp import DMP, DMPRunner
+from skills.motion.minimum_jerk import profile, profile_acceleration
 from skills.params import ControlParams, ObserverParams, ReachParams, StiffnessParams
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
@@ -262,21 +263,31 @@ class ReachController:
 
 
 class MinimumJerkReference:
-    """A joint reference: minimum-jerk from ``start`` (n,) to ``goal`` (n,) rad in ``duration`` s, then hold."""
+    """A joint reference: minimum-jerk from ``start`` (n,) to ``goal`` (n,) rad in ``duration`` s, then hold.
+
+    Sampled at the control rate, so each sample is the scalar profile and three vector products
+    (the batched :func:`skills.motion.minimum_jerk.minimum_jerk` gives the same path).
+    """
 
     def __init__(self, start: NDArray[np.float64], goal: NDArray[np.float64], duration: float) -> None:
-        from skills.motion.minimum_jerk import minimum_jerk
-
-        self._fn = minimum_jerk
         self.start, self.goal, self.duration = np.asarray(start, float), np.asarray(goal, float), float(duration)
+        if self.start.ndim != 1 or self.start.shape != self.goal.shape:
+            raise ValueError(f"start and goal: expected equal shapes (n,), got {self.start.shape} and {self.goal.shape}")
+        if not (np.all(np.isfinite(self.start)) and np.all(np.isfinite(self.goal))):
+            raise ValueError("MinimumJerkReference: start and goal must be finite")
+        if not self.duration > 0:
+            raise ValueError(f"duration: expected > 0 s, got {self.duration}")
+        self._delta = self.goal - self.start
+        self._rest = np.zeros_like(self.goal)
 
-    def sample(self, t: float):
-        from skills.control.computed_torque import JointSetpoint
-
-        y, yd, ydd = self._fn(self.start, self.goal, [min(max(t, 0.0), self.duration)], self.duration)
+    def sample(self, t: float) -> JointSetpoint:
         if t >= self.duration:
-            return JointSetpoint(self.goal.copy(), np.zeros_like(self.goal), np.zeros_like(self.goal))
-        return JointSetpoint(y[0], yd[0], ydd[0])
+            return JointSetpoint(self.goal.copy(), self._rest.copy(), self._rest.copy())
+        s = max(t, 0.0) / self.duration
+        shape, rate = profile(s)
+        delta = self._delta
+        return JointSetpoint(self.start + delta * shape, delta * (rate / self.duration),
+                             delta * (float(profile_acceleration(s)) / self.duration**2))
 
 
 def choose_side(hand_y: float, object_y: float, current: str, margin_m: float) -> str:

@@ -15,6 +15,11 @@ def profile(s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
 
 
+def profile_acceleration(s: ArrayLike) -> NDArray[np.float64]:
+    """d^2/ds^2 of :func:`profile`: ``60 s - 180 s^2 + 120 s^3`` (scalar or array ``s``)."""
+    return 60 * s - 180 * s**2 + 120 * s**3
+
+
 def minimum_jerk(
     start: ArrayLike, goal: ArrayLike, times: ArrayLike, duration: float | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -57,7 +62,7 @@ def minimum_jerk(
     shape, rate = profile(s)
     y = y0 + delta * shape
     yd = np.where(inside, delta * rate / T, 0.0)
-    ydd = np.where(inside, delta * (60 * s - 180 * s**2 + 120 * s**3) / T**2, 0.0)
+    ydd = np.where(inside, delta * profile_acceleration(s) / T**2, 0.0)
     return y, yd, ydd
 
 

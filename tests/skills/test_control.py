@@ -83,3 +83,24 @@ def test_gaze_step_turns_towards_the_target_and_respects_limits():
     assert pan == pytest.approx(np.radians(5.0))
     pan, tilt = gaze_step(0.99, 1.19, horizontal_deg=-40.0, vertical_deg=40.0, params=params, limits=limits)
     assert (pan, tilt) == (1.0, 1.2)
+
+
+def test_minimum_jerk_reference_samples_the_batched_minimum_jerk_path_then_holds():
+    from skills.control.reach_controller import MinimumJerkReference
+    from skills.motion.minimum_jerk import minimum_jerk
+
+    rng = np.random.default_rng(3)
+    start, goal, duration = rng.normal(size=7), rng.normal(size=7), 1.7
+    reference = MinimumJerkReference(start, goal, duration)
+    times = np.array([-0.1, 0.0, 0.23, 0.85, 1.4, duration, 2.5])
+    y, yd, ydd = minimum_jerk(start, goal, np.clip(times, 0.0, duration), duration)
+    for k, t in enumerate(times):
+        sample = reference.sample(float(t))
+        held = t >= duration
+        np.testing.assert_allclose(sample.position, goal if held else y[k], atol=1e-12)
+        np.testing.assert_allclose(sample.velocity, 0.0 if held else yd[k], atol=1e-12)
+        np.testing.assert_allclose(sample.acceleration, 0.0 if held else ydd[k], atol=1e-12)
+    with pytest.raises(ValueError, match="duration"):
+        MinimumJerkReference(start, goal, 0.0)
+    with pytest.raises(ValueError, match="shapes"):
+        MinimumJerkReference(start, goal[:3], duration)
