@@ -4,7 +4,7 @@ Figures (``reach_figures``, scored against ground truth after the run):
 
 * ``grasped``: the object ends at least 2 cm above its resting height, within 8 cm of the palm
   (ground truth); ``hold_check`` is what the robot itself concluded (wrist load and hand height).
-* ``side_initial``, ``side_final``, ``switches`` (primitive switches), ``stiffness_switches``.
+* ``side_initial``, ``side_final``, ``switches`` (primitive switches), ``stiffness_switches`` and ``stiffness_switch_times_s`` ([time s, "low"|"high"] pairs).
 * ``side_expected``: the side the hand was truly on when the last push let go of it (the side it
   started on without a push); ``side_correct``: ``side_final == side_expected``.
 * ``perturbation_onset_s``: first contact of the pushing body; ``detection_latency_ms``: from each
@@ -84,6 +84,7 @@ def reach_figures(world, truth) -> dict[str, Any]:
     figures.update(
         hold_check=bool(record.grasped), attempts=record.attempts, reach_starts_s=[round(t, 3) for t in record.reach_starts_s], side_initial=sides[0][1], side_final=sides[-1][1],
         switches=int(sum(max(0, len(log.sides) - 1) for log in logs)), stiffness_switches=len(switches),
+        stiffness_switch_times_s=[[round(t, 4), mode] for t, mode in switches],
         regenerations=len(regens), requeries=int(sum(log.requeries for log in logs)),
         max_external_torque_Nm=round(max(log.max_external_torque_nm for log in logs), 3),
     )
