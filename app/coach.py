@@ -31,12 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from behaviours.ports import ArmSide
-from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
+from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController, rotation_error
+from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
 from skills.motion.kinematics import SerialChain
-from skills.motion.minimum_jerk import minimum_jerk, profile
+from skills.motion.minimum_jerk import profile
 from skills.params import CoachParams
 
 
@@ -101,15 +102,23 @@ class CoachPull:
         return np.concatenate([force, moment])
 
 
-class JointMinimumJerk:
-    """A joint reference: minimum-jerk from ``start`` to ``goal`` in ``duration`` s, then hold."""
+@dataclass(frozen=True)
+class CoachingArm:
+    """The arm a coach guides: its port, palm chain, joint names and home posture (7,) rad."""
 
-    def __init__(self, start: NDArray[np.float64], goal: NDArray[np.float64], duration: float) -> None:
-        self._start, self._goal, self._duration = start, goal, duration
+    arm: Any
+    chain: SerialChain
+    names: list[str]
+    home: NDArray[np.float64]
 
-    def sample(self, t: float) -> JointSetpoint:
-        y, yd, ydd = minimum_jerk(self._start, self._goal, [t], self._duration)
-        return JointSetpoint(y[0], yd[0], ydd[0])
+    @classmethod
+    def of(cls, sim: Any, world: Any, side: ArmSide) -> "CoachingArm":
+        """The ``side`` arm of simulation ``sim`` built from ``world`` (its home posture from ``world.robot``)."""
+        from app.sim.urdf_model import arm_joint_names
+
+        home = world.robot.home_left if side is ArmSide.LEFT else world.robot.home_right
+        return cls(sim.robot.arms[side], SerialChain(sim.kinematics, f"{side.value}_palm"),
+                   arm_joint_names(side.value), np.array(home, dtype=float))
 
 
 def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pixels: int) -> NDArray[np.float64] | None:
@@ -159,7 +168,6 @@ def coach_skill(
 
     from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
     from app.runner import summary_path_for
-    from app.sim.urdf_model import arm_joint_names
     from app.storage import write_json_atomic
     from app.telemetry import RerunRecorder
     from app.world import load_world
@@ -181,10 +189,8 @@ def coach_skill(
     with build_simulation(world, world_path) as sim, RerunRecorder(
         recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
     ) as recorder:
-        arm = sim.robot.arms[side]
-        chain = SerialChain(sim.kinematics, f"{side.value}_palm")
-        names = arm_joint_names(side.value)
-        home = np.array(world.robot.home_left if side is ArmSide.LEFT else world.robot.home_right, dtype=float)
+        rig = CoachingArm.of(sim, world, side)
+        arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
         start2base = chain.forward(home)
         targets = target_grid(start2base[:3, 3], coach, side)
         if len(targets) == 0:
@@ -264,7 +270,7 @@ def coach_skill(
         palette = np.array([0x1F77B4FF, 0xFF7F0EFF, 0x2CA02CFF, 0xD62728FF, 0x9467BDFF, 0x8C564BFF], dtype=np.uint32)
         for index, target in enumerate(targets):
             q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, JointMinimumJerk(q_now, home, coach.return_s), params.control))
+            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, coach.return_s), params.control))
             run_steps(int(round((coach.return_s + 0.3) * sim.control_hz)))
             start_pose = chain.forward(arm.joint_state().position)
             pull = CoachPull(start_pose, target, coach)

@@ -28,8 +28,9 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from app.coach import CoachPull, JointMinimumJerk
+from app.coach import CoachingArm, CoachPull
 from behaviours.ports import ArmSide
+from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, save_npz_atomic
 from skills.params import GraspCoachParams
@@ -104,12 +105,10 @@ def coach_grasps(
 
     from app.experience import Demonstrations, ExperienceStore, file_sha256
     from app.runner import summary_path_for
-    from app.sim.urdf_model import arm_joint_names
     from app.storage import write_json_atomic
     from app.telemetry import RerunRecorder
     from app.world import load_world
     from behaviours.perception import nearest_sighting, observe
-    from skills.motion.kinematics import SerialChain
     from skills.vision.segmentation import TableRegion
 
     world_path = Path(world_path)
@@ -132,10 +131,8 @@ def coach_grasps(
     with build_simulation(world, world_path) as sim, RerunRecorder(
         recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
     ) as recorder:
-        arm = sim.robot.arms[side_arm]
-        chain = SerialChain(sim.kinematics, f"{side_arm.value}_palm")
-        names = arm_joint_names(side_arm.value)
-        home = np.array(world.robot.home_left if side_arm is ArmSide.LEFT else world.robot.home_right, dtype=float)
+        rig = CoachingArm.of(sim, world, side_arm)
+        arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
         obj = world.objects[0]
         body = sim.scene.objects[obj.name]
         z_centre = table.height + obj.height / 2.0
@@ -182,7 +179,7 @@ def coach_grasps(
 
         def go_home() -> None:
             q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, JointMinimumJerk(q_now, home, gc.return_s), params.control))
+            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, gc.return_s), params.control))
             run_steps(int(round((gc.return_s + 0.2) * sim.control_hz)))
 
         for index, xy in enumerate(grid):
@@ -236,7 +233,7 @@ def coach_grasps(
                 done += 1
                 if progress is not None:
                     progress(done, total)
-        arm.set_controller(ComputedTorqueController(arm.dynamics, JointMinimumJerk(arm.joint_state().position, home, gc.return_s),
+        arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(arm.joint_state().position, home, gc.return_s),
                                                     params.control))
         files: dict[str, str] = {}
         figures: dict[str, Any] = {}

@@ -34,9 +34,9 @@ from numpy.typing import NDArray
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController, rotation_error
+from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
-from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
 from skills.params import CoachParams, PushParams
 
@@ -138,9 +138,8 @@ def coach_push(
     """Coach ``push_left`` or ``push_right`` in the world of ``world_path``; store demonstrations and MPG."""
     from app.sim import build_simulation  # first: it keeps pybullet's banner off standard output
 
-    from app.coach import JointMinimumJerk
+    from app.coach import CoachingArm
     from app.experience import Demonstrations, ExperienceStore, file_sha256
-    from app.sim.urdf_model import arm_joint_names
     from app.world import load_world
 
     if skill not in PUSH_SKILLS:
@@ -154,9 +153,8 @@ def coach_push(
     started = time.perf_counter()
     empty = world.model_copy(update={"objects": ()})  # the coach shows the movement on an empty table
     with build_simulation(empty, world_path) as sim:
-        arm = sim.robot.arms[side]
-        chain = SerialChain(sim.kinematics, f"{side.value}_palm")
-        home = np.array(world.robot.home_left if side is ArmSide.LEFT else world.robot.home_right, dtype=float)
+        rig = CoachingArm.of(sim, world, side)
+        arm, chain, home = rig.arm, rig.chain, rig.home
         stride = max(1, int(round(sim.control_hz / coach.record_hz)))
         dt_record = stride / sim.control_hz
         objects = grid_positions(side, push)
@@ -164,7 +162,7 @@ def coach_push(
         demos, queries, asked, reached = [], [], [], []
         for index, object_xy in enumerate(objects):
             q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, JointMinimumJerk(q_now, home, push.return_s), params.control))
+            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, push.return_s), params.control))
             for _ in range(int(round((push.return_s + 0.3) * sim.control_hz))):
                 sim.step()
             start_pose = chain.forward(arm.joint_state().position)
@@ -186,7 +184,7 @@ def coach_push(
                 progress(index + 1, len(objects))
         dmps = [fit_dmp(np.arange(len(d)) * dt_record, d, params=params.dmp) for d in demos]
         model = MPG(TrajectoryDatabase.from_dmps(np.array(queries)[:, :2], dmps), params.gp)
-        names = arm_joint_names(side.value)
+        names = rig.names
         demonstrations = Demonstrations(np.array(queries), np.array(asked), np.array(reached), demos, dt_record, names)
         config = {
             "skill": skill,
