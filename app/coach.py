@@ -121,6 +121,27 @@ class CoachingArm:
                    arm_joint_names(side.value), np.array(home, dtype=float))
 
 
+class RecordedStepper:
+    """Steps a coaching simulation, logging the robot's state to the recording at ``tick_hz``."""
+
+    def __init__(self, sim: Any, recorder: Any, tick_hz: float) -> None:
+        self._sim, self._recorder = sim, recorder
+        self.log_every = max(1, int(round(sim.control_hz / tick_hz)))  # control steps per logged tick
+        self._tick = 0
+
+    def run(self, n: int, each: Callable[[int], None] | None = None) -> None:
+        """``n`` control steps; ``each(k)`` after step k."""
+        sim = self._sim
+        for k in range(n):
+            sim.step()
+            if each is not None:
+                each(k)
+            if sim.robot.clock.steps % self.log_every == 0:
+                self._recorder.set_time(self._tick, sim.time_s)
+                self._recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+                self._tick += 1
+
+
 def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pixels: int) -> NDArray[np.float64] | None:
     """Centroid (u, v), px, of the marker-coloured pixels within a window around ``centre_uv``; None if too few."""
     h, w = image.shape[:2]
@@ -198,21 +219,8 @@ def coach_skill(
         recorder.log_robot_model(sim.urdf_path)
         stride = max(1, int(round(sim.control_hz / coach.record_hz)))
         dt_record = stride / sim.control_hz
-        log_every = max(1, int(round(sim.control_hz / world.run.tick_hz)))
-        tick = [0]
-
-        def log_state() -> None:
-            recorder.set_time(tick[0], sim.time_s)
-            recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
-            tick[0] += 1
-
-        def run_steps(n: int, each: Callable[[int], None] | None = None) -> None:
-            for k in range(n):
-                sim.step()
-                if each is not None:
-                    each(k)
-                if sim.robot.clock.steps % log_every == 0:
-                    log_state()
+        stepper = RecordedStepper(sim, recorder, world.run.tick_hz)
+        run_steps, log_every = stepper.run, stepper.log_every
 
         # Marker on the side of the palm plate that faces the cameras at the start posture.
         head = sim.robot.head

@@ -28,7 +28,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from app.coach import CoachingArm, CoachPull
+from app.coach import CoachingArm, CoachPull, RecordedStepper
 from behaviours.ports import ArmSide
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
@@ -140,18 +140,7 @@ def coach_grasps(
         stride = max(1, int(round(sim.control_hz / coach.record_hz)))
         dt_record = stride / sim.control_hz
         path_stride = max(1, int(round(coach.record_hz / PATH_HZ)))
-        log_every = max(1, int(round(sim.control_hz / world.run.tick_hz)))
-        tick = [0]
-
-        def run_steps(n: int, each: Callable[[int], None] | None = None) -> None:
-            for k in range(n):
-                sim.step()
-                if each is not None:
-                    each(k)
-                if sim.robot.clock.steps % log_every == 0:
-                    recorder.set_time(tick[0], sim.time_s)
-                    recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
-                    tick[0] += 1
+        run_steps = RecordedStepper(sim, recorder, world.run.tick_hz).run
 
         def place(xy) -> None:
             pb.resetBasePositionAndOrientation(body, [float(xy[0]), float(xy[1]), z_centre], [0, 0, 0, 1], physicsClientId=sim.client)
