@@ -33,30 +33,38 @@ class MomentumObserver:
     def __init__(self, dynamics: ArmDynamics, params: ObserverParams) -> None:
         self._dynamics = dynamics
         self._gain = params.gain_per_s
-        self._integral: NDArray[np.float64] | None = None
-        self._p0: NDArray[np.float64] | None = None
+        self._offset: NDArray[np.float64] | None = None  # p_0 + integral (tau - h + H' qd + r) dt
         self._previous_mass: NDArray[np.float64] | None = None
         self.residual = np.zeros(dynamics.n_joints)
 
     def reset(self) -> None:
-        self._integral = self._p0 = self._previous_mass = None
+        self._offset = self._previous_mass = None
         self.residual = np.zeros(self._dynamics.n_joints)
 
     def update(self, state: JointState, torque: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
         """Advance by ``dt`` s with the torque (n,) commanded over the last step; return the estimate (n,)."""
         q, qd = state.position, state.velocity
-        mass = self._dynamics.mass_matrix(q)
-        momentum = mass @ qd
-        if self._p0 is None:
-            self._p0 = momentum
-            self._integral = np.zeros_like(momentum)
-            self._previous_mass = mass
-            return self.residual
-        mass_rate = (mass - self._previous_mass) / dt
         bias = self._dynamics.inverse_dynamics(q, qd, np.zeros_like(q))  # h(q, qd)
-        self._integral += (np.asarray(torque, dtype=float) - bias + mass_rate @ qd + self.residual) * dt
-        self.residual = self._gain * (momentum - self._p0 - self._integral)
-        self._previous_mass = mass
+        return self.update_model(self._dynamics.mass_matrix(q), bias, qd, np.asarray(torque, dtype=float), dt)
+
+    def update_model(self, mass: NDArray[np.float64], bias: NDArray[np.float64], qd: NDArray[np.float64],
+                     torque: NDArray[np.float64], dt: float, mass_changed: bool = True) -> NDArray[np.float64]:
+        """:meth:`update` on this step's H (n, n) and h (n,), for a controller that evaluates them anyway.
+
+        ``mass_changed=False`` says H is the one of the previous step (held between evaluations):
+        ``H'`` is then zero, and at an evaluation ``(H_new - H_old) / dt`` integrates the jump exactly.
+        """
+        momentum = mass @ qd
+        if self._offset is None:  # the offset starts at the first momentum
+            self._offset, self._previous_mass = momentum, mass
+            return self.residual
+        drive = torque - bias + self.residual
+        if mass_changed:
+            drive += (mass - self._previous_mass) @ qd / dt
+            self._previous_mass = mass
+        drive *= dt
+        self._offset += drive
+        self.residual = self._gain * (momentum - self._offset)
         return self.residual
 
 

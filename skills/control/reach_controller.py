@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from skills.control.computed_torque import JointReference, JointSetpoint
 from skills.control.dynamics import ArmDynamics, JointState
+from skills.control.observer import MomentumObserver
 from skills.control.stiffness import StiffnessMode, StiffnessSwitch
 from skills.motion.dmp import DMP, DMPRunner
 from skills.motion.minimum_jerk import profile, profile_acceleration
@@ -83,13 +84,11 @@ class ReachController:
         self._control = control
         self._stiffness_params = stiffness
         self._reach = reach
-        self._observer_gain = observer.gain_per_s
-        self._offset: NDArray[np.float64] | None = None  # observer: p_0 + integral (tau - h + H' qd + r) dt
+        self._observer = MomentumObserver(dynamics, observer)
         self._zeros = np.zeros(dynamics.n_joints)
         # h(q, qd): the model's own bias term where it has one (one call, no zero acceleration to build).
         bias = getattr(dynamics, "bias", None)
         self._bias = bias if callable(bias) else (lambda q, qd: dynamics.inverse_dynamics(q, qd, self._zeros))
-        self._previous_mass: NDArray[np.float64] | None = None
         self._mass: NDArray[np.float64] | None = None
         self._mass_every = max(1, int(round(control.inertia_period_s * control.control_hz)))
         self._steps_since_mass = 0
@@ -180,31 +179,13 @@ class ReachController:
         self._steps_since_mass += 1
         return self._mass, False
 
-    def _observe(self, mass, fresh, bias, qd, dt) -> NDArray[np.float64]:
-        """The generalised-momentum observer of :class:`skills.control.observer.MomentumObserver`, on this step's H and h.
-
-        With H held between evaluations, ``H'`` is zero there and ``(H_new - H_old) / dt`` at an
-        evaluation: the momentum's jump is integrated exactly as it happens.
-        """
-        momentum = mass @ qd
-        if self._offset is None:  # the offset p_0 + integral starts at the first momentum
-            self._offset, self._previous_mass = momentum, mass
-            return self.external_torque
-        drive = self._last_torque - bias + self.external_torque
-        if fresh:
-            drive += (mass - self._previous_mass) @ qd / dt
-            self._previous_mass = mass
-        drive *= dt
-        self._offset += drive
-        return self._observer_gain * (momentum - self._offset)
-
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
         started, started_cpu = time.perf_counter(), time.thread_time()
         q, qd = state.position, state.velocity
         # One mass matrix and one inverse dynamics serve both the observer and the control law.
         mass, fresh = self._inertia(q)
         bias = self._bias(q, qd)  # h(q, qd)
-        tau_ext = self._observe(mass, fresh, bias, qd, dt)
+        tau_ext = self._observer.update_model(mass, bias, qd, self._last_torque, dt, mass_changed=fresh)
         self.external_torque = tau_ext
         self.position, self.velocity = q, qd
         now = self._time()
