@@ -66,11 +66,11 @@ def _recognition_study() -> dict[str, Any]:
     from app.bench_recognition import run_recognition_benchmark
 
     console = Console(stderr=True)
-    # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes,learn_pushes,views" shrinks the study;
+    # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes,learn_pushes,views[,unknown_scenes]" shrinks the study;
     # XPERIENCE_RECOGNITION_WORKERS=n runs its test scenes in n processes (the timed learning runs stay alone)
-    size = [int(v) for v in os.environ.get("XPERIENCE_RECOGNITION_SIZE", "15,25,3,8,18").split(",")]
+    size = [int(v) for v in os.environ.get("XPERIENCE_RECOGNITION_SIZE", "15,25,3,8,18,2").split(",")]
     return run_recognition_benchmark(n_pushed=size[0], n_presegmented=size[1], scenes=size[2], learn_pushes=size[3],
-                                     views=size[4], store_root=os.environ.get("XPERIENCE_RECOGNITION_STORE"),
+                                     views=size[4], unknown_scenes=size[5] if len(size) > 5 else 2, store_root=os.environ.get("XPERIENCE_RECOGNITION_STORE"),
                                      workers=int(os.environ.get("XPERIENCE_RECOGNITION_WORKERS", "1")),
                                      progress=lambda message: console.log(message))
 

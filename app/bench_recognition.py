@@ -54,7 +54,9 @@ from typing import Any, Callable
 import numpy as np
 
 from app.recognition_db import (
+    N_OBJECTS,
     N_PUSHED,
+    N_UNKNOWN,
     cached_presegmented_views,
     catalogue,
     learn_vocabulary,
@@ -235,7 +237,7 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
     from behaviours import explore
     from behaviours.recognize import RESULTS, create_recognize_subtree
 
-    p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
+    p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes, "focus_xy_m": LEARN_XY})})
     world = scene_world(placed, seed=seed, params=p, task="recognize")
     steps: list[dict[str, Any]] = []
 
@@ -293,7 +295,10 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
                 full_db[q].append(classify(full, step) == step["truth"])
                 per_object.setdefault(step["truth"], {}).setdefault(q, []).append(matrix[q][q][-1])
     n_scenes = len(scenes)
+    rejected_known = {q: sum(classify(databases[q], step) == UNKNOWN for scene in scenes for step in scene["steps"]
+                             if str(step["pushes"]) == q and step["truth"] in pushed) for q in stages}
     return {
+        "known_rejected_as_unknown_by_pushes": rejected_known,
         "rate_by_pushes": {q: _rate(matrix[q][q]) for q in stages},
         "trials_by_pushes": {q: len(matrix[q][q]) for q in stages},
         "rate_by_pushes_unreached_as_failures": {
@@ -305,6 +310,19 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
         "per_object": {name: {q: _rate(v) for q, v in sorted(st.items())} for name, st in sorted(per_object.items())},
         "test_scenes": n_scenes,
     }
+
+
+def score_unknown(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], unknown: set[str],
+                  stages: tuple[str, ...] = STAGES) -> dict[str, Any]:
+    """Rejection of objects the database does not hold: the share of queries on them (by truth) labelled unknown."""
+    rejected: dict[str, list[bool]] = {q: [] for q in stages}
+    for scene in scenes:
+        for step in scene["steps"]:
+            q = str(step["pushes"])
+            if q in rejected and step["truth"] in unknown:
+                rejected[q].append(classify(databases[q], step) == UNKNOWN)
+    return {"unknown_rejected_by_pushes": {q: _rate(v) for q, v in rejected.items()},
+            "unknown_trials_by_pushes": {q: len(v) for q, v in rejected.items()}}
 
 
 def _scene_task(task: tuple) -> list[dict[str, Any]]:
@@ -335,7 +353,8 @@ def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list
 
 def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: int = N_PUSHED, n_presegmented: int = 25,
                               views: int = 18, learn_pushes: int = 8, scenes: int = 3, pushes: int = 5, seed: int = 0,
-                              workers: int = 1, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                              workers: int = 1, unknown_scenes: int = 2,
+                              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The study of the module docstring.
 
     ``workers`` > 1 runs the test scenes in that many processes (the learning runs, which are timed,
@@ -368,6 +387,13 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
         for scene in range(scenes):
             tasks.append((clutter_scene(obj, others, rng), full, vocabulary, params, pushes, seed + 1000 + 10 * k + scene))
             targets.append(obj.name)
+    known_tasks = len(tasks)
+    rng_unknown = np.random.default_rng(seed + 200)  # its own draw: the known scenes do not depend on unknown_scenes
+    for k, obj in enumerate(catalogue(count=N_OBJECTS + N_UNKNOWN)[N_OBJECTS:]):
+        for scene in range(unknown_scenes):
+            tasks.append((clutter_scene(obj, objects, rng_unknown), full, vocabulary, params, pushes,
+                          seed + 3000 + 10 * k + scene))
+            targets.append(obj.name)
     recognition_started = time.perf_counter()
 
     def report(index: int, steps: list[dict[str, Any]]) -> None:
@@ -392,7 +418,9 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
             report(index, results[-1])
     test_scenes = [{"target": target, "steps": steps} for target, steps in zip(targets, results)]
     _save_queries(store, learned, test_scenes)
-    scores = score(test_scenes, databases, full, {o.name for o in pushed})
+    scores = score(test_scenes[:known_tasks], databases, full, {o.name for o in pushed})
+    scores.update(score_unknown(test_scenes[known_tasks:], databases, set(targets[known_tasks:])))
+    scores["unknown_test_scenes"] = len(tasks) - known_tasks
     walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
     cpus = [v["cpu_s_to_5"] for v in learning.values() if v.get("cpu_s_to_5") is not None]
     attempts = [v["verified_by_attempt"] for v in learning.values()]

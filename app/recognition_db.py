@@ -36,6 +36,8 @@ from skills.vision.stereo import harris_points, sift_descriptors, to_gray
 
 N_OBJECTS = 40
 N_PUSHED = 15
+#: Objects drawn after the database's 40 (``obj40``...), never learned: the unknown objects of the rejection test.
+N_UNKNOWN = 5
 #: Harris settings of the scene images: more and denser points than a stereo match needs.
 _DENSE = {"max_corners": 2500, "quality_level": 0.001, "min_distance_px": 3.0}
 #: Harris settings of the vocabulary's scene images: every corner the textures have (the Harris count saturates
@@ -59,11 +61,15 @@ class CatalogueObject:
         return 2 * self.spec["radius"] if self.spec["shape"] == "cylinder" else float(max(self.spec["size"][:2]))
 
 
-def catalogue(seed: int = 2026) -> list[CatalogueObject]:
-    """The 40 objects: ``obj00``-``obj14`` are learned by pushing, ``obj15``-``obj39`` from presegmented images."""
+def catalogue(seed: int = 2026, count: int = N_OBJECTS) -> list[CatalogueObject]:
+    """The objects: ``obj00``-``obj14`` are learned by pushing, ``obj15``-``obj39`` from presegmented images.
+
+    ``count`` > 40 draws more from the same sequence (the first 40 stay the same): objects the
+    database never learns.
+    """
     rng = np.random.default_rng(seed)
     objects = []
-    for k in range(N_OBJECTS):
+    for k in range(count):
         hue = rng.uniform(0, 1)
         colour = [float(c) for c in _hsv(hue, rng.uniform(0.3, 0.8), rng.uniform(0.6, 0.95))]
         texture = {"seed": int(1000 + k), "shapes": int(rng.integers(400, 700)), "text_lines": int(rng.integers(6, 14))}

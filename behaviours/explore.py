@@ -5,6 +5,7 @@ The tree::
     Explore (sequence)
     ├ Look at table centre                   GazeAtPoint
     ├ Find hypotheses                        capture, stereo, on-table points, planes/cylinders; the largest
+    │                                        (or the largest near ExploreParams.focus_xy_m)
     └ Push until learned                     UntilPushes: SUCCESS once the object moved `pushes` times
       └ One push (sequence)
         ├ Keep object in view (selector)
@@ -48,7 +49,7 @@ from skills.control.computed_torque import ComputedTorqueController, JointSetpoi
 from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, describe_rotated, match_features
 from skills.learning.bag_of_features import Vocabulary, color_histogram
 from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import Params, PushParams
+from skills.params import ExploreParams, Params, PushParams
 from skills.vision.segmentation import Sighting, TableRegion
 from skills.vision.stereo import to_gray
 from skills.vision.surfaces import find_hypotheses
@@ -282,6 +283,21 @@ def choose_arm(object_xy: NDArray[np.float64], params: PushParams, last: ArmSide
     return ArmSide.LEFT, f"object {100 * offset:.1f} cm left of the target point: left arm"
 
 
+def rank_hypotheses(points_base: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], params: ExploreParams
+                    ) -> list[NDArray[np.intp]]:
+    """Hypotheses (feature indices, largest first) of ``min_features``+ features, in the order they are pushed.
+
+    Without ``focus_xy_m`` the order stays (the largest first); with it, the hypotheses whose median
+    point lies within ``focus_radius_m`` of the focus come first, each group still largest first.
+    """
+    kept = [h for h in hypotheses if len(h) >= params.min_features]
+    if params.focus_xy_m is None:
+        return kept
+    focus = np.asarray(params.focus_xy_m, dtype=float)
+    far = [float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) > params.focus_radius_m for h in kept]
+    return [h for _, h in sorted(zip(far, kept), key=lambda pair: pair[0])]  # stable: the largest first in each group
+
+
 def _region_mask(shape: tuple[int, int], uv: NDArray[np.float64]) -> NDArray[np.bool_]:
     """The convex hull of image points as a mask (h, w)."""
     import cv2
@@ -353,9 +369,13 @@ class _Exploring(py_trees.behaviour.Behaviour):
         self.push_skill = kwargs.get("push_skill") or skill
         self.vocabulary = kwargs.get("vocabulary")
 
+    def _hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
+        """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`rank_hypotheses`)."""
+        return rank_hypotheses(scene.features.points_base, self.perception.hypotheses(scene), self.params.explore)
+
 
 class FindHypotheses(_Exploring):
-    """Capture, generate hypotheses, take the largest as the object to learn; FAILURE when there is none."""
+    """Capture, generate hypotheses, take the first by :func:`rank_hypotheses` as the object; FAILURE when there is none."""
 
     def __init__(self, name: str, params: Params, table: TableRegion) -> None:
         super().__init__(name, params, table)
@@ -367,7 +387,7 @@ class FindHypotheses(_Exploring):
     def update(self) -> Status:
         self._tries += 1
         scene = self.perception.capture()
-        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.params.explore.min_features]
+        hypotheses = self._hypotheses(scene)
         self.bb.set(HISTORY, [])
         self.bb.set(RECOVERIES, [])
         self.bb.set(MISSES, 0)
@@ -377,7 +397,7 @@ class FindHypotheses(_Exploring):
                                      f"{len(scene.features)} points ({self._tries}/{self.params.look.detect_attempts})")
             return Status.FAILURE if self._tries >= self.params.look.detect_attempts else Status.RUNNING
         start_model(self.bb, scene, hypotheses, self.params)
-        self.feedback_message = f"{len(hypotheses)} hypotheses; the largest has {len(hypotheses[0])} features"
+        self.feedback_message = f"{len(hypotheses)} hypotheses; the one pushed first has {len(hypotheses[0])} features"
         log_model(self.recorder, self.bb.get(MODEL))
         return Status.SUCCESS
 
@@ -474,8 +494,7 @@ class ChooseArm(_Exploring):
         self.bb.set(TRIED, tried)
         scene: Scene = self.bb.get(BEFORE)
         points = scene.features.points_base
-        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.params.explore.min_features]
-        hypotheses = [h for h in hypotheses
+        hypotheses = [h for h in self._hypotheses(scene)
                       if min(float(np.linalg.norm(np.median(points[h], axis=0) - c)) for c in tried) > 0.03]
         if not hypotheses or len(tried) > self.params.explore.max_misses + 2:
             return False
@@ -580,8 +599,7 @@ class VerifyAndAccumulate(_Exploring):
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
         self.bb.set(TRIED, tried)
-        hypotheses = [h for h in self.perception.hypotheses(after) if len(h) >= self.params.explore.min_features]
-        hypotheses = [h for h in hypotheses if not _same_object(after.features.points_base[h], model)
+        hypotheses = [h for h in self._hypotheses(after) if not _same_object(after.features.points_base[h], model)
                       and min(float(np.linalg.norm(np.median(after.features.points_base[h], axis=0) - c)) for c in tried) > 0.03]
         if model.pushes > 0 and len(model.confirmed) >= self.params.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced

@@ -547,6 +547,11 @@ class ExploreParams(_Params):
     table_margin_m: float = Field(
         0.03, ge=0, description="An object whose centre comes this close to the table's edge is about to fall off, m."
     )
+    focus_xy_m: tuple[float, float] | None = Field(
+        None, description="A point on the table (x, y), m, that names the object to push: the hypotheses whose centre lies "
+        "within focus_radius_m of it come first (largest first). None: the largest hypothesis of the scene (the paper's rule)."
+    )
+    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be taken first, m.")
 
 
 class AdmittanceParams(_Params):

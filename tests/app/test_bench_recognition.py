@@ -55,3 +55,19 @@ def test_stage_k_queries_are_scored_against_the_models_after_k_pushes():
     assert s["rate_by_pushes_unreached_as_failures"]["3"] == round(100 / 3, 1)  # two scenes never got there
     assert s["rate_by_pushes"]["0"] == round(200 / 3, 1)  # "b" and the later hypothesis "a"; "a" seen as word 1 is rejected
     assert s["rate_by_pushes_full_db"]["1"] == 100.0
+
+
+def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
+    from app.bench_recognition import score_unknown
+
+    params = Params()
+    databases = {k: database_after([], _learned(), int(k), params) for k in ("0", "1", "2", "3", "5")}
+    near_a, far = _view("x", 0, "query"), _view("x", 7, "query")  # word 0 is a's; no object has word 7
+    scenes = [{"target": "x", "steps": [
+        {"pushes": 0, "truth": "x", "bof": far.bof, "color": far.color},
+        {"pushes": 1, "truth": "x", "bof": near_a.bof, "color": near_a.color},  # taken for "a": wrong
+        {"pushes": 1, "truth": "a", "bof": near_a.bof, "color": near_a.color},  # a known neighbour: not counted
+    ]}]
+    s = score_unknown(scenes, databases, {"x"})
+    assert s["unknown_rejected_by_pushes"]["0"] == 100.0 and s["unknown_rejected_by_pushes"]["1"] == 0.0
+    assert s["unknown_trials_by_pushes"] == {"0": 1, "1": 1, "2": 0, "3": 0, "5": 0}

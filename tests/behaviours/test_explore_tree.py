@@ -201,6 +201,24 @@ def test_a_hypothesis_that_does_not_move_is_dropped_for_another():
     assert abs(explore.object_position(model)[1] - obj.patch.centre_base[1]) < 0.02
 
 
+@pytest.mark.parametrize("focus, pushed", [(None, "poster"), ((0.6, -0.08), "object")])
+def test_the_focus_point_names_the_hypothesis_pushed_first(focus, pushed):
+    obj, poster = an_object(-0.08, seed=1), an_object(0.16, n=40, seed=2)
+    perception = ScriptedPerception([obj, poster], order=[1, 0])  # the poster is the largest hypothesis
+    push = ScriptedPush(obj)
+    root, robot, _ = build([obj, poster], perception, push, Params(explore=ExploreParams(pushes=1, focus_xy_m=focus)))
+    root.tick_once()
+    while read(explore.MODEL) is None:
+        robot.advance()
+        root.tick_once()
+    first = explore.object_position(read(explore.MODEL))
+    expected = (obj if pushed == "object" else poster).patch.centre_base
+    assert abs(first[1] - expected[1]) < 0.02
+    run(root, robot)
+    assert root.status == Status.SUCCESS
+    assert read(explore.HISTORY)[0].moved is (pushed == "object")  # only the object moves when pushed
+
+
 def test_nothing_moves_fails_after_max_misses_with_a_reason():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(None)
