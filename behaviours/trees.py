@@ -73,7 +73,7 @@ def create_explore_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
 
 
 def create_recognize_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
-    """Task ``recognize``: segment the largest hypothesis of a cluttered scene by pushing, classify it after every push."""
+    """Task ``recognize``: segment the object at the focus point (else the largest hypothesis) by pushing, classify it after every push."""
     return create_recognize_subtree("Recognize", context.params, context.table)
 
 

@@ -655,6 +655,10 @@ class BagOfFeaturesParams(_Params):
     reject_distance: float = Field(
         0.9, gt=0, description="A query farther than this from every stored view is an unknown object."
     )
+    reject_ratio: float = Field(
+        1.0, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
+        "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
+    )
 
 
 class ObserverParams(_Params):

@@ -8,7 +8,9 @@
   combination is a weighted sum because both distances share the same [0, 1] scale; colour
   resolves objects whose few features leave the word histogram ambiguous.
 * A query is labelled by its ``k`` nearest stored views (majority, ties to the nearest); it is
-  rejected as unknown when even the nearest view is farther than ``reject_distance``.
+  rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
+  nearest view of any other object is less than ``reject_ratio`` times as far as the winner's
+  nearest view (Lowe's ratio test over objects rather than descriptors: ours).
 """
 
 from __future__ import annotations
@@ -105,12 +107,14 @@ class View:
 
 @dataclass(frozen=True)
 class Recognition:
-    """A decision: the label (or ``UNKNOWN``), the share of the k votes it got, and the nearest distance."""
+    """A decision: the label (or ``UNKNOWN``), the share of the k votes it got, the nearest distance, and
+    ``ratio``: the nearest other object's distance over the voted object's nearest distance."""
 
     label: str
     confidence: float
     distance: float
     neighbours: tuple[str, ...]
+    ratio: float = float("inf")
 
 
 @dataclass
@@ -146,12 +150,15 @@ class ObjectDatabase:
         order = np.argsort(distance, kind="stable")[: self.params.k_neighbours]
         neighbours = tuple(self.views[i].label for i in order)
         nearest = float(distance[order[0]])
-        if nearest > self.params.reject_distance:
-            return Recognition(UNKNOWN, 0.0, nearest, neighbours)
         votes = Counter(neighbours)
         best = max(votes.values())
         label = next(n for n in neighbours if votes[n] == best)  # ties go to the nearest
-        return Recognition(label, best / len(neighbours), nearest, neighbours)
+        mine = np.array([v.label == label for v in self.views])
+        own, other = float(distance[mine].min()), float(distance[~mine].min()) if not mine.all() else float("inf")
+        ratio = other / own if own > 0 else float("inf")
+        if nearest > self.params.reject_distance or ratio < self.params.reject_ratio:
+            return Recognition(UNKNOWN, 0.0, nearest, neighbours, ratio)
+        return Recognition(label, best / len(neighbours), nearest, neighbours, ratio)
 
     def to_arrays(self) -> dict[str, NDArray]:
         """Plain arrays for storage (the app writes them atomically)."""

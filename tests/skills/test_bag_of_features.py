@@ -88,6 +88,27 @@ def test_knn_recognises_views_of_known_objects_and_rejects_unknown_ones():
     assert stranger.label == UNKNOWN
 
 
+def test_a_query_about_as_near_two_objects_is_rejected_by_the_ratio_test():
+    def onehot(*words):
+        h = np.zeros(8)
+        h[list(words)] = 1.0 / len(words)
+        return h
+
+    colour = np.full(4, 0.25)
+    lenient = BagOfFeaturesParams(n_words=8, reject_distance=10.0)
+    database = ObjectDatabase(lenient)
+    for label, words in (("a", (0, 1)), ("b", (2, 3))):
+        for _ in range(3):
+            database.add(View(label, onehot(*words), colour))
+    between, near_a = onehot(0, 2), onehot(0, 1, 4)
+    assert database.recognise(between, colour).label in ("a", "b")  # no ratio test: the nearest wins
+    assert database.recognise(between, colour).ratio == pytest.approx(1.0)
+    strict = ObjectDatabase(lenient.model_copy(update={"reject_ratio": 1.1}), database.views)
+    assert strict.recognise(between, colour).label == UNKNOWN
+    result = strict.recognise(near_a, colour)
+    assert result.label == "a" and result.ratio > 1.1
+
+
 def test_database_round_trips_through_arrays_and_rejects_mismatched_views():
     database = ObjectDatabase(PARAMS)
     database.add(View("a", np.array([1.0, 0.0]), np.array([0.5, 0.5]), "presegmented"))
