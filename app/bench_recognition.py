@@ -14,35 +14,46 @@ Protocol
    colour histogram of their region), so the full model has 16 views (the paper's 15-20).
    ``learn_wall_s`` is the wall time from building the learning simulation to the snapshot of the
    5th verified push — learning one object with 5 pushes — measured on the run itself.
-4. **Object models after k pushes**: ``database(k)`` holds the 25 presegmented objects and, of each
-   pushed object, the views its learning run had after k verified pushes: the initial-hypothesis
-   view for k = 0, the 2k snapshot views for k >= 1 (all it has if the run verified fewer). The
-   stored database (``<store>/objects/database.npz``) is the full one (all ``learn_pushes``).
+4. **The object database**: the 25 presegmented objects and the 16 views of each pushed object
+   (``<store>/objects/database.npz``): 40 objects with 15-20 histograms each, as in the paper.
+   ``database(k)``, for a second reading, holds instead of the pushed objects' full models only the
+   views their learning runs had after k verified pushes (the initial-hypothesis view for k = 0, the
+   2k snapshot views for k >= 1).
 5. **Recognition in clutter**: each pushed object in ``scenes`` (3) *test scenes* it was not learned
    in: 4-7 other catalogue objects (behind the push corridor or beside it on the left, none
    overlapping), the object itself at a random pose near the learning position (x, y within
-   +-3 cm, yaw within +-45 degrees), world seeds disjoint from the learning ones. The recognize tree
-   segments the largest hypothesis by pushing (up to ``pushes`` (5) pushes); its query after j pushes
-   is the initial hypothesis (j = 0) or the visible confirmed features after the j-th verified
-   push, with the colour of their region (word and colour histograms). After a missed push the
-   tree takes the next hypothesis, whose initial hypothesis is another stage-0 query.
-6. **Scoring**: the truth of a query is the object owning most of its features in the simulator's
+   +-3 cm, yaw within +-45 degrees), world seeds disjoint from the learning ones and from the
+   validation scenes the recognition's weights were chosen on. The recognize tree is given the
+   learning position as its focus point (``ExploreParams.focus_xy_m``: "what is the object here?",
+   the nominal position, not the drawn one) and segments the largest hypothesis near it by pushing
+   (up to ``pushes`` (5) pushes); its query after j pushes is the initial hypothesis (j = 0) or the
+   visible confirmed features after the j-th verified push, with the colour of their region (word
+   and colour histograms). After a missed push the tree takes the next hypothesis, whose initial
+   hypothesis is another stage-0 query.
+6. **Unknown objects**: ``unknown_scenes`` (2) test scenes for each of 5 catalogue objects the
+   database never learned (``obj40``-``obj44``), built the same way from their own seeds.
+7. **Scoring**: the truth of a query is the object owning most of its features in the simulator's
    segmentation of that capture (ground truth enters only the scoring). A query is correct when
    the 3-NN label equals the truth (a rejection as unknown is wrong). Table II rates count the
-   queries whose truth is one of the 15 pushed objects.
+   queries whose truth is one of the 15 pushed objects; a query on an unknown object is right
+   when it is rejected.
 
 Figures
 -------
-``rate_by_pushes`` (keys "0", "1", "2", "3", "5"): the headline, query after k pushes against
-``database(k)`` — the object model after k pushes, both in learning and in the recognition scene.
-``trials_by_pushes``: its query counts (a scene whose pushing stops early has no query at later
-stages); ``rate_by_pushes_unreached_as_failures``: the same with every test scene that did not reach
-stage k (with no query on a pushed object at that stage) counted as a failure. ``rate_by_pushes_full_db``: queries after k pushes against the full
-database (the other reading of Table II: only the recognition's segmentation improves).
-``rate_matrix`` [db pushes][query pushes]: all combinations. ``per_object``, ``learn_wall_s_median``,
-``learn_cpu_s_median``, ``verification``: push attempts and verified pushes of the learning runs,
-by attempt index. ``objects_in_db``, ``views_in_db``, ``views_per_object``. The learned views and
-the queries' histograms are also written to ``<store>/objects/recognition_queries.npz``.
+``rate_by_pushes`` (keys "0", "1", "2", "3", "5"): the headline, the query after k pushes against
+the database, Table II's reading (the paper's database holds the learned objects; what the pushes
+in the recognition scene change is the query: "after the first push ... only the confirmed points
+are used for recognition"). ``trials_by_pushes``: its query counts (a scene whose pushing stops
+early has no query at later stages); ``rate_by_pushes_unreached_as_failures``: the same with every
+test scene that did not reach stage k (with no query on a pushed object at that stage) counted as
+a failure; ``known_rejected_as_unknown_by_pushes``: how many of the misses were rejections.
+``unknown_rejected_by_pushes`` and ``unknown_trials_by_pushes``: the rejection of unknown objects.
+``rate_by_pushes_model_after_k``: queries after k pushes against ``database(k)`` (the model after
+k pushes both in learning and in recognition); ``rate_matrix`` [db pushes][query pushes]: all
+combinations. ``per_object``, ``learn_wall_s_median``, ``learn_cpu_s_median``, ``verification``:
+push attempts and verified pushes of the learning runs, by attempt index. ``objects_in_db``,
+``views_in_db``, ``views_per_object``. The learned views and the queries' histograms are also
+written to ``<store>/objects/recognition_queries.npz``.
 """
 
 from __future__ import annotations
@@ -298,18 +309,17 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
                 for d in stages:
                     matrix[d][q].append(classify(databases[d], step) == step["truth"])
                 full_db[q].append(classify(full, step) == step["truth"])
-                per_object.setdefault(step["truth"], {}).setdefault(q, []).append(matrix[q][q][-1])
+                per_object.setdefault(step["truth"], {}).setdefault(q, []).append(full_db[q][-1])
     n_scenes = len(scenes)
-    rejected_known = {q: sum(classify(databases[q], step) == UNKNOWN for scene in scenes for step in scene["steps"]
+    rejected_known = {q: sum(classify(full, step) == UNKNOWN for scene in scenes for step in scene["steps"]
                              if str(step["pushes"]) == q and step["truth"] in pushed) for q in stages}
     return {
-        "known_rejected_as_unknown_by_pushes": rejected_known,
-        "rate_by_pushes": {q: _rate(matrix[q][q]) for q in stages},
-        "trials_by_pushes": {q: len(matrix[q][q]) for q in stages},
-        "rate_by_pushes_unreached_as_failures": {
-            q: _rate(matrix[q][q] + [False] * unreached[q]) for q in stages},
+        "rate_by_pushes": {q: _rate(full_db[q]) for q in stages},
+        "trials_by_pushes": {q: len(full_db[q]) for q in stages},
+        "rate_by_pushes_unreached_as_failures": {q: _rate(full_db[q] + [False] * unreached[q]) for q in stages},
         "scenes_without_query_by_pushes": unreached,
-        "rate_by_pushes_full_db": {q: _rate(full_db[q]) for q in stages},
+        "known_rejected_as_unknown_by_pushes": rejected_known,
+        "rate_by_pushes_model_after_k": {q: _rate(matrix[q][q]) for q in stages},
         "rate_matrix": {d: {q: _rate(matrix[d][q]) for q in stages} for d in stages},
         "queries_on_other_objects": other,
         "per_object": {name: {q: _rate(v) for q, v in sorted(st.items())} for name, st in sorted(per_object.items())},
@@ -317,15 +327,15 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
     }
 
 
-def score_unknown(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], unknown: set[str],
+def score_unknown(scenes: list[dict[str, Any]], full: ObjectDatabase, unknown: set[str],
                   stages: tuple[str, ...] = STAGES) -> dict[str, Any]:
-    """Rejection of objects the database does not hold: the share of queries on them (by truth) labelled unknown."""
+    """Rejection of objects the (full) database does not hold: the share of queries on them (by truth) labelled unknown."""
     rejected: dict[str, list[bool]] = {q: [] for q in stages}
     for scene in scenes:
         for step in scene["steps"]:
             q = str(step["pushes"])
             if q in rejected and step["truth"] in unknown:
-                rejected[q].append(classify(databases[q], step) == UNKNOWN)
+                rejected[q].append(classify(full, step) == UNKNOWN)
     return {"unknown_rejected_by_pushes": {q: _rate(v) for q, v in rejected.items()},
             "unknown_trials_by_pushes": {q: len(v) for q, v in rejected.items()}}
 
@@ -424,7 +434,7 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
     test_scenes = [{"target": target, "steps": steps} for target, steps in zip(targets, results)]
     _save_queries(store, learned, test_scenes)
     scores = score(test_scenes[:known_tasks], databases, full, {o.name for o in pushed})
-    scores.update(score_unknown(test_scenes[known_tasks:], databases, set(targets[known_tasks:])))
+    scores.update(score_unknown(test_scenes[known_tasks:], full, set(targets[known_tasks:])))
     scores["unknown_test_scenes"] = len(tasks) - known_tasks
     walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
     cpus = [v["cpu_s_to_5"] for v in learning.values() if v.get("cpu_s_to_5") is not None]

@@ -5,7 +5,7 @@ The tree::
     Explore (sequence)
     ├ Look at table centre                   GazeAtPoint
     ├ Find hypotheses                        capture, stereo, on-table points, planes/cylinders; the largest
-    │                                        (or the largest near ExploreParams.focus_xy_m)
+    │                                        (or the largest near ExploreParams.focus_xy_m, none else)
     └ Push until learned                     UntilPushes: SUCCESS once the object moved `pushes` times
       └ One push (sequence)
         ├ Keep object in view (selector)
@@ -287,15 +287,15 @@ def rank_hypotheses(points_base: NDArray[np.float64], hypotheses: list[NDArray[n
                     ) -> list[NDArray[np.intp]]:
     """Hypotheses (feature indices, largest first) of ``min_features``+ features, in the order they are pushed.
 
-    Without ``focus_xy_m`` the order stays (the largest first); with it, the hypotheses whose median
-    point lies within ``focus_radius_m`` of the focus come first, each group still largest first.
+    Without ``focus_xy_m`` the order stays (the largest first); with it, only the hypotheses whose
+    median point lies within ``focus_radius_m`` of the focus, still largest first: the task was asked
+    about the object there, and pushing another one would not answer it.
     """
     kept = [h for h in hypotheses if len(h) >= params.min_features]
     if params.focus_xy_m is None:
         return kept
     focus = np.asarray(params.focus_xy_m, dtype=float)
-    far = [float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) > params.focus_radius_m for h in kept]
-    return [h for _, h in sorted(zip(far, kept), key=lambda pair: pair[0])]  # stable: the largest first in each group
+    return [h for h in kept if float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) <= params.focus_radius_m]
 
 
 def _region_mask(shape: tuple[int, int], uv: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -393,7 +393,9 @@ class FindHypotheses(_Exploring):
         self.bb.set(MISSES, 0)
         self.bb.set(TRIED, [])
         if not hypotheses:
-            self.feedback_message = (f"no hypothesis of {self.params.explore.min_features}+ features among "
+            focus = self.params.explore.focus_xy_m
+            near = "" if focus is None else f" within {self.params.explore.focus_radius_m} m of the focus point {tuple(focus)}"
+            self.feedback_message = (f"no hypothesis of {self.params.explore.min_features}+ features{near} among "
                                      f"{len(scene.features)} points ({self._tries}/{self.params.look.detect_attempts})")
             return Status.FAILURE if self._tries >= self.params.look.detect_attempts else Status.RUNNING
         start_model(self.bb, scene, hypotheses, self.params)

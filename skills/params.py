@@ -548,10 +548,10 @@ class ExploreParams(_Params):
         0.03, ge=0, description="An object whose centre comes this close to the table's edge is about to fall off, m."
     )
     focus_xy_m: tuple[float, float] | None = Field(
-        None, description="A point on the table (x, y), m, that names the object to push: the hypotheses whose centre lies "
-        "within focus_radius_m of it come first (largest first). None: the largest hypothesis of the scene (the paper's rule)."
+        None, description="A point on the table (x, y), m, that names the object to push: only hypotheses whose centre lies "
+        "within focus_radius_m of it are pushed (largest first). None: the largest hypothesis of the scene (the paper's rule)."
     )
-    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be taken first, m.")
+    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be pushed, m.")
 
 
 class AdmittanceParams(_Params):
@@ -651,12 +651,15 @@ class BagOfFeaturesParams(_Params):
     k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
     hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
     saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
-    color_weight: float = Field(0.5, ge=0, description="Weight of the colour chi-squared distance against the word one.")
+    color_weight: float = Field(
+        3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
+        "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
+    )
     reject_distance: float = Field(
-        0.9, gt=0, description="A query farther than this from every stored view is an unknown object."
+        1.6, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object."
     )
     reject_ratio: float = Field(
-        1.0, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
+        1.08, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
         "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
     )
 

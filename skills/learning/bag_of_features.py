@@ -5,8 +5,10 @@
   hue-saturation histogram of its image region (the paper's second cue).
 * Two views differ by ``d = chi2(bof_a, bof_b) + color_weight * chi2(color_a, color_b)`` with
   ``chi2(a, b) = 1/2 sum (a - b)^2 / (a + b)`` (0 for equal histograms, 1 for disjoint ones). The
-  combination is a weighted sum because both distances share the same [0, 1] scale; colour
-  resolves objects whose few features leave the word histogram ambiguous.
+  combination is a weighted sum because both distances share the same [0, 1] scale. Colour weighs
+  more (``color_weight`` 3): a segment of 10-50 features fills few of the 1000 words, so even two
+  views of one object stay 0.4-1 apart in words, while the region's colour histogram is dense and
+  stable; the words still separate objects of similar colour.
 * A query is labelled by its ``k`` nearest stored views (majority, ties to the nearest); it is
   rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
   nearest view of any other object is less than ``reject_ratio`` times as far as the winner's

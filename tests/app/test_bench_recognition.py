@@ -51,23 +51,25 @@ def test_stage_k_queries_are_scored_against_the_models_after_k_pushes():
     assert s["trials_by_pushes"] == {"0": 3, "1": 1, "2": 0, "3": 1, "5": 0}
     assert s["queries_on_other_objects"]["0"] == 1
     assert s["rate_by_pushes"]["3"] == 100.0 and s["rate_by_pushes"]["2"] is None
-    assert s["rate_matrix"]["1"]["3"] == 0.0  # the model after one push has no view of word 1
+    assert s["rate_by_pushes"]["0"] == 100.0 and s["rate_by_pushes"]["1"] == 100.0  # the full model knows word 1 of "a"
     assert s["rate_by_pushes_unreached_as_failures"]["3"] == round(100 / 3, 1)  # two scenes never got there
-    assert s["rate_by_pushes"]["0"] == round(200 / 3, 1)  # "b" and the later hypothesis "a"; "a" seen as word 1 is rejected
-    assert s["rate_by_pushes_full_db"]["1"] == 100.0
+    assert s["rate_matrix"]["1"]["3"] == 0.0  # the model after one push has no view of word 1
+    # against the models after k pushes, "a" seen as word 1 is rejected at stage 0 (its one view is word 0)
+    assert s["rate_by_pushes_model_after_k"]["0"] == round(200 / 3, 1)
+    assert s["known_rejected_as_unknown_by_pushes"]["0"] == 0
 
 
 def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
     from app.bench_recognition import score_unknown
 
     params = Params()
-    databases = {k: database_after([], _learned(), int(k), params) for k in ("0", "1", "2", "3", "5")}
+    full = database_after([], _learned(), None, params)
     near_a, far = _view("x", 0, "query"), _view("x", 7, "query")  # word 0 is a's; no object has word 7
     scenes = [{"target": "x", "steps": [
         {"pushes": 0, "truth": "x", "bof": far.bof, "color": far.color},
         {"pushes": 1, "truth": "x", "bof": near_a.bof, "color": near_a.color},  # taken for "a": wrong
         {"pushes": 1, "truth": "a", "bof": near_a.bof, "color": near_a.color},  # a known neighbour: not counted
     ]}]
-    s = score_unknown(scenes, databases, {"x"})
+    s = score_unknown(scenes, full, {"x"})
     assert s["unknown_rejected_by_pushes"]["0"] == 100.0 and s["unknown_rejected_by_pushes"]["1"] == 0.0
     assert s["unknown_trials_by_pushes"] == {"0": 1, "1": 1, "2": 0, "3": 0, "5": 0}

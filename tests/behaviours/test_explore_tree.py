@@ -219,6 +219,17 @@ def test_the_focus_point_names_the_hypothesis_pushed_first(focus, pushed):
     assert read(explore.HISTORY)[0].moved is (pushed == "object")  # only the object moves when pushed
 
 
+def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing():
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.6, 0.2)))
+    root, robot, _ = build([obj], perception, push, params)
+    run(root, robot)
+    assert root.status == Status.FAILURE
+    assert "within 0.08 m of the focus point (0.6, 0.2)" in root.tip().feedback_message
+    assert push.started == [] and perception.captures == params.look.detect_attempts
+
+
 def test_nothing_moves_fails_after_max_misses_with_a_reason():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(None)

@@ -95,7 +95,7 @@ def test_a_query_about_as_near_two_objects_is_rejected_by_the_ratio_test():
         return h
 
     colour = np.full(4, 0.25)
-    lenient = BagOfFeaturesParams(n_words=8, reject_distance=10.0)
+    lenient = BagOfFeaturesParams(n_words=8, reject_distance=10.0, reject_ratio=1.0)
     database = ObjectDatabase(lenient)
     for label, words in (("a", (0, 1)), ("b", (2, 3))):
         for _ in range(3):
