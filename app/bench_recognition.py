@@ -413,7 +413,7 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
 
     def report(index: int, steps: list[dict[str, Any]]) -> None:
         log(f"test scene {index + 1}/{len(tasks)} of {targets[index]} ({len(tasks[index][0])} objects): "
-            + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(databases[str(s['pushes'])], s) if str(s['pushes']) in databases else '-'}"
+            + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(full, s)}"
                         for s in steps))
 
     if workers > 1:
