@@ -259,13 +259,8 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
             model = _read(explore.MODEL)
             members = list(model.features) if step.pushes == 0 else [f for f in model.confirmed if f.visible]
             truth = _truth(sim, np.array([f.uv for f in members]).reshape(-1, 2))
-            history = _read(explore.HISTORY) or []
-            snapshot = history[-1].snapshot if step.pushes > 0 and history else None
             steps.append({"pushes": step.pushes, "truth": truth, "bof": step.bof, "color": step.color,
-                          "features": step.features, "tree_label": step.recognition.label,
-                          "bof_accumulated": snapshot.accumulated if snapshot is not None else step.bof,
-                          "descriptors_visible": snapshot.visible_descriptors if snapshot is not None else None,
-                          "descriptors_accumulated": snapshot.accumulated_descriptors if snapshot is not None else None})
+                          "features": step.features, "tree_label": step.recognition.label})
 
     def factory(context):
         return create_recognize_subtree("Recognize", context.params, context.table)
