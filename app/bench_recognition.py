@@ -293,6 +293,7 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
     per_object: dict[str, dict[str, list[bool]]] = {}
     other = {q: 0 for q in stages}
     unreached = {q: 0 for q in stages}
+    rejected_known = {q: 0 for q in stages}
     for scene in scenes:
         for q in stages:
             steps = [step for step in scene["steps"] if str(step["pushes"]) == q]
@@ -303,11 +304,11 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
                     continue
                 for d in stages:
                     matrix[d][q].append(classify(databases[d], step) == step["truth"])
-                full_db[q].append(classify(full, step) == step["truth"])
+                label = classify(full, step)
+                full_db[q].append(label == step["truth"])
+                rejected_known[q] += label == UNKNOWN
                 per_object.setdefault(step["truth"], {}).setdefault(q, []).append(full_db[q][-1])
     n_scenes = len(scenes)
-    rejected_known = {q: sum(classify(full, step) == UNKNOWN for scene in scenes for step in scene["steps"]
-                             if str(step["pushes"]) == q and step["truth"] in pushed) for q in stages}
     return {
         "rate_by_pushes": {q: _rate(full_db[q]) for q in stages},
         "trials_by_pushes": {q: len(full_db[q]) for q in stages},

@@ -283,9 +283,9 @@ def choose_arm(object_xy: NDArray[np.float64], params: PushParams, last: ArmSide
     return ArmSide.LEFT, f"object {100 * offset:.1f} cm left of the target point: left arm"
 
 
-def rank_hypotheses(points_base: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], params: ExploreParams
-                    ) -> list[NDArray[np.intp]]:
-    """Hypotheses (feature indices, largest first) of ``min_features``+ features, in the order they are pushed.
+def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], params: ExploreParams
+                       ) -> list[NDArray[np.intp]]:
+    """The hypotheses (feature indices, largest first) that may be pushed, in the order they are: ``min_features``+ features.
 
     Without ``focus_xy_m`` the order stays (the largest first); with it, only the hypotheses whose
     median point lies within ``focus_radius_m`` of the focus, still largest first: the task was asked
@@ -370,12 +370,12 @@ class _Exploring(py_trees.behaviour.Behaviour):
         self.vocabulary = kwargs.get("vocabulary")
 
     def _hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
-        """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`rank_hypotheses`)."""
-        return rank_hypotheses(scene.features.points_base, self.perception.hypotheses(scene), self.params.explore)
+        """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`hypotheses_to_push`)."""
+        return hypotheses_to_push(scene.features.points_base, self.perception.hypotheses(scene), self.params.explore)
 
 
 class FindHypotheses(_Exploring):
-    """Capture, generate hypotheses, take the first by :func:`rank_hypotheses` as the object; FAILURE when there is none."""
+    """Capture, generate hypotheses, take the first by :func:`hypotheses_to_push` as the object; FAILURE when there is none."""
 
     def __init__(self, name: str, params: Params, table: TableRegion) -> None:
         super().__init__(name, params, table)
