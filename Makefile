@@ -15,7 +15,6 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m app.coach_push --missing --world $(WORLD)
 	$(BIN)/xperience run $(WORLD)
 
 test: $(STAMP)

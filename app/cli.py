@@ -19,6 +19,18 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import py_trees
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from app.bench import STUDIES, run_benchmark
+from app.coaching import run_coached
+from app.coaching.grasp import coach_grasps
+from app.coaching.push import coach_push
+from app.coaching.reach import SKILLS, coach_skill
+from app.world import WorldFileError, load_world, shipped_worlds
+from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -28,17 +40,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _stderr_console():
-    from rich.console import Console
-
     return Console(stderr=True)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a world file under its task's behaviour tree; write a Rerun recording and a summary."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from app.runner import run_world
-
     console = _stderr_console()
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -54,7 +60,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         def progress(sim_s: float, limit_s: float) -> None:
             bar.update(task, completed=sim_s, total=limit_s)
 
-        result = run_world(args.world, args.out, args.seed, args.max_sim_s, progress)
+        result = run_coached(args.world, args.out, args.seed, args.max_sim_s, progress,
+                             coach_progress=lambda line: console.print(line, highlight=False))
     summary = result.summary
     figures = {
         k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording", "final_object_poses"}
@@ -70,8 +77,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a world file against the schema and exit (0 valid, 2 invalid)."""
-    from app.world import load_world
-
     world = load_world(args.world)
     print(f"ok: {args.world}: task {world.task.name}, {len(world.objects)} objects, seed {world.seed}")
     return EXIT_OK
@@ -79,10 +84,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_tree(args: argparse.Namespace) -> int:
     """Print a task's behaviour tree as built by its factory, without a simulator."""
-    import py_trees
-
-    from behaviours.trees import TaskContext, create_tree
-
     root = create_tree(args.task, TaskContext())
     if args.dot:
         print(py_trees.display.dot_tree(root).to_string())
@@ -92,8 +93,6 @@ def cmd_tree(args: argparse.Namespace) -> int:
 
 
 def cmd_worlds(args: argparse.Namespace) -> int:
-    from app.world import shipped_worlds
-
     for path, description in shipped_worlds():
         print(f"{path.stem:<24} {description}")
     return EXIT_OK
@@ -101,10 +100,6 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 
 def cmd_coach(args: argparse.Namespace) -> int:
     """Coach a skill in simulation: guided demonstrations -> DMPs -> MPG, stored in the experience store."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from app.coach import coach_skill
-
     console = _stderr_console()
     with Progress(
         TextColumn("[bold]coaching {task.description}"),
@@ -121,14 +116,10 @@ def cmd_coach(args: argparse.Namespace) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coach_push)
-            from app.coach_push import coach_push
-
+        if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coaching.push)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "explore.toml")
             pushed = coach_push(args.skill, world, args.store, progress).summary
-        elif args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coach_grasp)
-            from app.coach_grasp import coach_grasps
-
+        elif args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coaching.grasp)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "reach_static.toml")
             g = coach_grasps(world, args.store, out=args.out, progress=progress)
         else:
@@ -154,21 +145,15 @@ def cmd_coach(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from app.bench import run_benchmark
-
     return run_benchmark(args.study, args.json)
 
 
 def bench_studies() -> dict[str, str]:
     """Study name -> one-line description, without importing any study's heavy dependencies."""
-    from app.bench import STUDIES
-
     return {name: description for name, (description, _) in STUDIES.items()}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from behaviours.trees import TREE_FACTORIES
-
     parser = _Parser(
         prog="xperience",
         description="Simulated Xperience robot (D4.1.1): run world files under a behaviour tree, recorded to Rerun.",
@@ -194,7 +179,6 @@ def build_parser() -> argparse.ArgumentParser:
     worlds = commands.add_parser("worlds", help="list the shipped worlds")
     worlds.set_defaults(handler=cmd_worlds)
 
-    from app.coach import SKILLS
 
     coach = commands.add_parser(
         "coach", help="coach a skill by kinesthetic guiding in simulation and store its trajectory database",
@@ -222,8 +206,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from app.world import WorldFileError
-
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)

@@ -15,14 +15,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Callable, Literal, Union
 
-from pydantic import (
-    AfterValidator,
-    BaseModel,
-    ConfigDict,
-    Field,
-    ValidationError,
-    model_validator,
-)
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from skills.params import Params
 

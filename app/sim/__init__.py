@@ -6,6 +6,7 @@
 """
 
 from app.sim.evaluation import CaptureGroundTruth, GroundTruth, ObjectPose, ObjectShape
-from app.sim.simulation import Simulation, build_simulation
+from app.sim.factory import build_simulation
+from app.sim.simulation import Simulation
 
 __all__ = ["Simulation", "build_simulation", "GroundTruth", "ObjectPose", "ObjectShape", "CaptureGroundTruth"]

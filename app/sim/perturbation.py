@@ -10,10 +10,12 @@ Everything here is ground truth: it reaches the summary and the recording, never
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as pb
+import rerun as rr
 from numpy.typing import NDArray
 
 #: Where idle pushers wait, far from everything, m.
@@ -133,8 +135,6 @@ class Pusher:
                 for name, body in self.sim.scene.objects.items()}
 
     def log_telemetry(self, recorder) -> None:
-        import rerun as rr
-
         if self.position[1] == PARK_POSITION[1]:
             recorder.stream.log("/world/perturbation/pusher", rr.Clear(recursive=False))
         else:
@@ -195,8 +195,6 @@ class StepTimer:
         self.wall_gaps_us: list[float] = []
 
     def __call__(self, t: float) -> None:
-        import time
-
         now = (time.process_time(), time.perf_counter())
         if self._last is not None:
             self.gaps_us.append(1e6 * (now[0] - self._last[0]))

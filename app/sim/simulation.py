@@ -21,10 +21,11 @@ from numpy.typing import NDArray
 
 from app.sim.evaluation import GroundTruth
 from app.sim.kinematics import UrdfKinematics
+from app.sim.perturbation import build_events
 from app.sim.robot import BodyState, SimArm, SimClock, SimHead, SimRobot, SimStereo
 from app.sim.scene import Scene, build_scene
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
-from app.world import World, robot_urdf_path
+from app.world import World
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 
@@ -87,7 +88,6 @@ class Simulation:
         for side, arm in arms.items():
             arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home_posture(world, side)), world.params.control))
         self._target_s = 0.0
-        from app.sim.perturbation import build_events  # scripted [[events]]: run before every physics step
 
         self.events = build_events(self, world.events)
         self.evaluation.events = self.events
@@ -167,16 +167,3 @@ class Simulation:
             self.close()
         except Exception:
             pass
-
-
-def build_simulation(world: World, world_path: str | Path, seed: int | None = None) -> Simulation:
-    """The runner's entry point: a :class:`Simulation` of ``world`` whose robot model is resolved against ``world_path``.
-
-    A robot model with a holonomic base (joint ``base_x``) gets :class:`app.sim.mobile.MobileSimulation`.
-    """
-    urdf = robot_urdf_path(world, world_path)
-    if 'name="base_x"' in urdf.read_text(encoding="utf-8", errors="replace"):
-        from app.sim.mobile import MobileSimulation
-
-        return MobileSimulation(world, urdf, seed)
-    return Simulation(world, urdf, seed)

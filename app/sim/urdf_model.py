@@ -29,6 +29,8 @@ import math
 import shutil
 from pathlib import Path
 
+import pybullet_data
+
 SIDES = ("left", "right")
 ROBOT_URDF = Path(__file__).resolve().parents[2] / "worlds" / "robots" / "xperience_upper_body.urdf"
 
@@ -244,8 +246,6 @@ def mobile_robot_urdf_text() -> str:
 
 def write_robot_urdf(path: Path = ROBOT_URDF) -> Path:
     """Write the URDF and copy the iiwa meshes beside it (``meshes/link_{0..7}.{obj,mtl,stl}``)."""
-    import pybullet_data
-
     path.parent.mkdir(parents=True, exist_ok=True)
     meshes = path.parent / "meshes"
     meshes.mkdir(exist_ok=True)

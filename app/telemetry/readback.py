@@ -8,6 +8,8 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from rerun.chunk import RrdReader
+
 __all__ = ["read_entity_paths", "read_chunks_by_entity", "rerun_cli", "verify_recording"]
 
 
@@ -18,8 +20,6 @@ def read_entity_paths(rrd_path: str | Path, *, include_static: bool = True) -> s
 
 def read_chunks_by_entity(rrd_path: str | Path, *, include_static: bool = True) -> dict[str, list]:
     """Chunks of the recording grouped by entity path, as ``rerun.chunk.Chunk`` objects."""
-    from rerun.chunk import RrdReader
-
     out: dict[str, list] = defaultdict(list)
     for chunk in RrdReader(Path(rrd_path)).stream():
         if chunk.is_empty or (chunk.is_static and not include_static):

@@ -23,6 +23,7 @@ then reads back with ``rerun rrd verify --check-footers false``).
 from __future__ import annotations
 
 import re
+import sys
 import threading
 import time
 import uuid
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 from numpy.typing import ArrayLike, NDArray
 
@@ -398,8 +400,6 @@ class RerunRecorder:
             if n in self._urdf_joints and abs(v - self._last_joint_values.get(n, np.inf)) > 1e-9
         ]
         if moved:
-            import pyarrow as pa
-
             batch = self._urdf_tree.compute_joint_transform_batches(
                 pa.array([moved], type=pa.list_(pa.string())),
                 pa.array([[values[n] for n in moved]], type=pa.list_(pa.float64())),
@@ -638,8 +638,6 @@ def _tree_layout(
         return x[k]
 
     if keys:
-        import sys
-
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(keys) + 100))
         place(keys[0])
     return {k: (x.get(k, 0.0) * dx, depth.get(k, 0) * dy) for k in keys}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.bench import STUDIES
-from app.bench_hypotheses import OBJECTS, label_hypotheses, paper_params, run_hypotheses_benchmark, scene_world
+from app.bench.hypotheses import OBJECTS, label_hypotheses, paper_params, run_hypotheses_benchmark, scene_world
 from skills.params import Params
 from skills.vision.surfaces import Hypothesis, HypothesisSet, Plane
 

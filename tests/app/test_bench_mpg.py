@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import pytest
 
-from app.bench_mpg import MPGStudy, format_report, run_mpg_benchmark
+from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 
 
 @pytest.fixture(scope="module")

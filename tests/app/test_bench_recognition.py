@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.bench_recognition import database_after, score, views_after
+from app.bench.recognition import database_after, score, views_after
 from skills.learning.bag_of_features import View
 from skills.params import Params
 
@@ -60,7 +60,7 @@ def test_stage_k_queries_are_scored_against_the_models_after_k_pushes():
 
 
 def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
-    from app.bench_recognition import score_unknown
+    from app.bench.recognition import score_unknown
 
     params = Params()
     full = database_after([], _learned(), None, params)

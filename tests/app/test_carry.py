@@ -9,7 +9,7 @@ import pytest
 import tomli_w
 
 from app.cli import main
-from app.runner import run_world
+from app.run import run_world
 from app.sim.urdf_model import MOBILE_URDF, mobile_robot_urdf_text
 from app.telemetry.readback import read_entity_paths, verify_recording
 from app.world import WORLDS_DIR

@@ -45,7 +45,7 @@ skill_store = "{store.as_posix()}"
     path = folder / "explore_small.toml"
     path.write_text(lines, encoding="utf-8")
     assert data["task"]["name"] == "explore"
-    from app.coach_push import coach_push
+    from app.coaching.push import coach_push
 
     summary = coach_push("push_right", path, store).summary
     assert summary["n_demonstrations"] == 4
@@ -58,7 +58,7 @@ skill_store = "{store.as_posix()}"
 
 
 def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_world: Path, tmp_path: Path):
-    from app.runner import run_world
+    from app.run import run_world
 
     result = run_world(small_world, out=tmp_path / "explore.rrd")
     s = result.summary
@@ -81,7 +81,7 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
 
 
 def test_push_geometry_goes_sideways_through_the_target_on_the_arms_own_side():
-    from app.coach_push import grid_positions, palm_yaw, push_waypoints
+    from app.coaching.push import grid_positions, palm_yaw, push_waypoints
     from behaviours.ports import ArmSide
     from skills.params import PushParams
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from app.bench_reach import _to_toml
-from app.coach_grasp import has_grasp_library
-from app.runner import run_world
+from app.bench.reach import _to_toml
+from app.coaching import run_coached  # coaches the missing library first, as `xperience run` does
+from app.coaching.grasp import has_grasp_library
 from app.world import WORLDS_DIR
 
 pytestmark = pytest.mark.sim
@@ -38,7 +38,7 @@ def store(tmp_path_factory):
 
 def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path, store):
     world = small("reach_static.toml", tmp_path, store)
-    result = run_world(world, out=tmp_path / "static.rrd")
+    result = run_coached(world, out=tmp_path / "static.rrd")
     s = result.summary
     assert has_grasp_library(store, "grasp_test"), "the run coached the missing library first"
     assert s["status"] == "SUCCESS", s.get("failure_reason")
@@ -52,7 +52,7 @@ def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path
 
 def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store):
     world = small("reach_perturbed.toml", tmp_path, store)
-    s = run_world(world, out=tmp_path / "perturbed.rrd").summary
+    s = run_coached(world, out=tmp_path / "perturbed.rrd").summary
     assert s["status"] == "SUCCESS", s.get("failure_reason")
     assert s["grasped"]
     assert s["perturbation_onset_s"] is not None and s["detection_latency_ms"] <= 10

@@ -97,31 +97,3 @@ def record_hypotheses(
         recorder.set_time(0, 0.0)
         log_hypotheses(recorder, frame, matches, hypotheses, stereo, labels)
     return path
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m app.hypotheses_view [--seed N] [--out PATH]``: record one generated scene of the study."""
-    import argparse
-
-    from app.bench_hypotheses import capture_scene, hypotheses_of, label_hypotheses
-    from skills.params import Params
-
-    parser = argparse.ArgumentParser(prog="python -m app.hypotheses_view", description=main.__doc__)
-    parser.add_argument("--seed", type=int, default=0, help="scene seed of the hypotheses study (default 0)")
-    parser.add_argument("--out", type=Path, default=None, help="recording (default recordings/hypotheses_<seed>.rrd)")
-    args = parser.parse_args(argv)
-    scene = capture_scene(args.seed)
-    found = hypotheses_of(scene.matches, scene.frame, Params(), args.seed)
-    verdicts = label_hypotheses(found, scene.labels)
-    out = args.out or Path("recordings") / f"hypotheses_{args.seed}.rrd"
-    record_hypotheses(out, scene.frame, scene.matches, found, scene.world.params.stereo, labels=verdicts)
-    print(
-        f"scene {args.seed}: {len(scene.matches)} stereo points, {len(found)} hypotheses "
-        f"({verdicts.count('good')} good, {verdicts.count('part')} part, {verdicts.count('wrong')} wrong) "
-        f"in {found.timings.total_s * 1e3:.0f} ms; recording {out} (open it with: .venv/bin/rerun {out})"
-    )
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -12,26 +12,28 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from rich.console import Console
+from rich.table import Table
+
+from app.bench.carry import per_path_table, run_carry_benchmark
+from app.bench.hypotheses import run_hypotheses_benchmark
+from app.bench.mpg import format_report, run_mpg_benchmark
+from app.bench.reach import run_reach_benchmark
+from app.bench.recognition import run_recognition_benchmark
+from app.bench.sim import run_sim_benchmark
 from app.storage import write_json_atomic
 from app.world import WORLDS_DIR
 
 
 def _sim_study() -> dict[str, Any]:
-    from app.bench_sim import run_sim_benchmark
-
     return run_sim_benchmark(WORLDS_DIR / "tabletop.toml")
 
 
 def _hypotheses_study() -> dict[str, Any]:
-    from app.bench_hypotheses import run_hypotheses_benchmark
-
     return run_hypotheses_benchmark(record=Path("recordings") / "bench_hypotheses.rrd")
 
 
 def _mpg_study() -> dict[str, Any]:
-    from app.bench_mpg import format_report, run_mpg_benchmark
-    from rich.console import Console
-
     console = Console(stderr=True)
     figures = run_mpg_benchmark(progress=lambda message: console.log(message))
     print(format_report(figures), flush=True)
@@ -39,10 +41,6 @@ def _mpg_study() -> dict[str, Any]:
 
 
 def _carry_study() -> dict[str, Any]:
-    from rich.console import Console
-
-    from app.bench_carry import per_path_table, run_carry_benchmark
-
     console = Console(stderr=True)
     figures = run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", progress=lambda message: console.log(message))
     Console(width=120).print(per_path_table(figures))
@@ -50,21 +48,11 @@ def _carry_study() -> dict[str, Any]:
 
 
 def _reach_study() -> dict[str, Any]:
-    from rich.console import Console
-
-    from app.bench_reach import run_reach_benchmark
-
     console = Console(stderr=True)
     return run_reach_benchmark(WORLDS_DIR / "reach_perturbed.toml", progress=lambda message: console.log(message))
 
 
 def _recognition_study() -> dict[str, Any]:
-    import os
-
-    from rich.console import Console
-
-    from app.bench_recognition import run_recognition_benchmark
-
     console = Console(stderr=True)
     # XPERIENCE_RECOGNITION_SIZE="pushed,presegmented,scenes,learn_pushes,views[,unknown_scenes]" shrinks the study;
     # XPERIENCE_RECOGNITION_WORKERS=n runs its test scenes in n processes (the timed learning runs stay alone)
@@ -99,9 +87,6 @@ STUDIES: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
 
 def run_benchmark(study: str, json_path: Path | None = None) -> int:
     """Run ``study``, print its figures as a table and write them to ``json_path``."""
-    from rich.console import Console
-    from rich.table import Table
-
     description, function = STUDIES[study]
     console = Console()
     console.print(f"[bold]bench {study}[/bold]: {description}")

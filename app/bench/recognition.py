@@ -3,7 +3,7 @@
 Protocol
 --------
 1. **Vocabulary**: 1000 words, k-means of exactly 50000 SIFT descriptors drawn from 25 rendered scene
-   stereo pairs of 6-9 catalogue objects (:func:`app.recognition_db.learn_vocabulary`), cached.
+   stereo pairs of 6-9 catalogue objects (:func:`app.coaching.recognition_db.learn_vocabulary`), cached.
 2. **Presegmented objects**: the 25 catalogue objects ``obj15``-``obj39``, each alone on the table at
    ``views`` (18) yaw angles, segmented by the simulator's ground-truth mask; cached (they depend on
    nothing this study measures).
@@ -58,16 +58,21 @@ written to ``<store>/objects/recognition_queries.npz``.
 
 from __future__ import annotations
 
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import py_trees
+from py_trees.common import Access, Status
 
-from app.recognition_db import (
+from app.coaching.recognition_db import (
     N_OBJECTS,
     N_PUSHED,
     N_UNKNOWN,
+    _urdf,
     cached_presegmented_views,
     catalogue,
     learn_vocabulary,
@@ -75,7 +80,15 @@ from app.recognition_db import (
     save_database,
     scene_world,
 )
+from app.session import hold_home_posture, task_context
+from app.sim import build_simulation
+from app.telemetry.null import NullRecorder
+from app.world import WORLDS_DIR, load_world
+from behaviours import explore
+from behaviours.recognize import RESULTS, create_recognize_subtree, initial_histograms
+from behaviours.trees import create_explore_tree
 from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View
+from skills.motion.generalize import save_npz_atomic
 from skills.params import Params
 
 STAGES = ("0", "1", "2", "3", "5")
@@ -87,17 +100,7 @@ TEST_SHIFT_M, TEST_YAW_DEG = 0.03, 45.0
 RUN_BASE_S, RUN_PER_PUSH_S = 12.0, 9.0
 
 
-class _NullRecorder:
-    def log_stereo(self, frame) -> None: ...
-    def log_image_features(self, camera, features) -> None: ...
-    def log_points(self, path, points_base, labels=()) -> None: ...
-    def log_scalar(self, name, value) -> None: ...
-    def log_text(self, path, text, level="INFO") -> None: ...
-
-
 def _explore_params(path: Path | None = None) -> Params:
-    from app.world import WORLDS_DIR, load_world
-
     return load_world(path or WORLDS_DIR / "explore.toml").params
 
 
@@ -107,19 +110,12 @@ def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
 
     ``on_tick(sim)`` runs after every tick; returning True stops the run (status "STOPPED").
     """
-    import py_trees
-    from py_trees.common import Status
-
-    from app.recognition_db import _urdf
-    from app.runner import hold_home_posture, task_context
-    from app.sim import build_simulation
-
     py_trees.blackboard.Blackboard.clear()
     context = task_context(world)
     root = factory(context)
     with build_simulation(world, _urdf()) as sim:
         hold_home_posture(sim, world)
-        py_trees.trees.setup(root, robot=sim.robot, recorder=_NullRecorder(), **setup)
+        py_trees.trees.setup(root, robot=sim.robot, recorder=NullRecorder(), **setup)
         tick_s = 1.0 / world.run.tick_hz
         status = "TIMEOUT"
         while sim.robot.clock.now_s() < max_sim_s:
@@ -136,9 +132,6 @@ def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
 
 
 def _read(key: str):
-    import py_trees
-    from py_trees.common import Access
-
     client = py_trees.blackboard.Client(name="bench recognition")
     client.register_key(key, access=Access.READ)
     return client.get(key) if client.exists(key) else None
@@ -153,10 +146,6 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
     every push attempt, wall and CPU time of the run and ``wall_s_to_<timed_pushes>`` (to the
     snapshot of that verified push; None if the run verified fewer).
     """
-    from behaviours import explore
-    from behaviours.recognize import initial_histograms
-    from behaviours.trees import create_explore_tree
-
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
     world = scene_world([obj.placed(*LEARN_XY, 0.0)], seed=seed, params=p, task="explore")
     started, cpu = time.perf_counter(), time.process_time()
@@ -245,9 +234,6 @@ def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, An
 def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase, vocabulary, params: Params, pushes: int,
                          seed: int) -> list[dict[str, Any]]:
     """Every query of the recognize tree in one cluttered scene: stage (pushes), truth, histograms, the tree's own decision."""
-    from behaviours import explore
-    from behaviours.recognize import RESULTS, create_recognize_subtree
-
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes, "focus_xy_m": LEARN_XY})})
     world = scene_world(placed, seed=seed, params=p, task="recognize")
     steps: list[dict[str, Any]] = []
@@ -346,8 +332,6 @@ def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list
 
     ``<store>/objects/recognition_queries.npz``; the figures never read it back.
     """
-    from skills.motion.generalize import save_npz_atomic
-
     views = [v for vs in learned.values() for v in vs]
     queries = [(k, q) for k, scene in enumerate(test_scenes) for q in scene["steps"] if q["bof"] is not None and q["color"] is not None]
     return save_npz_atomic(
@@ -413,9 +397,6 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
                         for s in steps))
 
     if workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
         results: list[Any] = [None] * len(tasks)
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(_scene_task, task): index for index, task in enumerate(tasks)}

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pybullet as pb
 
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
@@ -75,7 +76,6 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         for _ in range(steps):
             sim.step()
         wall = time.perf_counter() - start
-        import pybullet as pb  # physics alone, for comparison
 
         start = time.perf_counter()
         for _ in range(steps):

@@ -3,7 +3,7 @@
 Over a grid of object positions on the table (``GraspCoachParams``: 9 x 8 = 72 by default) the
 simulated coach guides the reaching arm twice to the grasp point above the object — once coming in
 from the object's left side, once from its right — under the guiding law of seed Eq. (2.1)
-(:class:`skills.control.guiding.GuidingController`, the coach's PD pull of :class:`app.coach.CoachPull`
+(:class:`skills.control.guiding.GuidingController`, the coach's PD pull of :class:`app.coaching.reach.CoachPull`
 along a minimum-jerk line plus a side bulge). 144 demonstrations by default, 72 per side.
 
 Each position's query is the object's position *as the stereo cameras measure it* (the
@@ -26,14 +26,26 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import pybullet as pb
+import rerun as rr
 from numpy.typing import NDArray
 
-from app.coach import CoachingArm, CoachPull, RecordedStepper
+from app.coaching.reach import CoachingArm, CoachPull, RecordedStepper
+from app.experience import Demonstrations, ExperienceStore, file_sha256
+from app.session import summary_path_for
+from app.sim import build_simulation
+from app.storage import write_json_atomic
+from app.telemetry import RerunRecorder
+from app.world import load_world
+from behaviours.perception import nearest_sighting, observe
 from behaviours.ports import ArmSide
+from skills.control.computed_torque import ComputedTorqueController
+from skills.control.guiding import GuidingController
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, save_npz_atomic
 from skills.params import GraspCoachParams
+from skills.vision.segmentation import TableRegion
 
 SIDES = ("left", "right")
 HAND_MPG = "hand_mpg.npz"
@@ -80,8 +92,6 @@ def skill_names(skill: str) -> dict[str, str]:
 
 
 def has_grasp_library(store_root: str | Path, skill: str) -> bool:
-    from app.experience import ExperienceStore
-
     store = ExperienceStore(store_root)
     return all(store.has(name) and (store.folder(name) / HAND_MPG).exists() for name in skill_names(skill).values())
 
@@ -98,19 +108,6 @@ def coach_grasps(
     The world needs one box object (the coaching object; moved over the grid). ``skill`` and
     ``store_root`` default to the world's ``[params.reach]`` ``skill`` and ``store_dir``.
     """
-    from app.sim import build_simulation  # first: it keeps pybullet's banner off standard output
-
-    import pybullet as pb
-    import rerun as rr
-
-    from app.experience import Demonstrations, ExperienceStore, file_sha256
-    from app.runner import summary_path_for
-    from app.storage import write_json_atomic
-    from app.telemetry import RerunRecorder
-    from app.world import load_world
-    from behaviours.perception import nearest_sighting, observe
-    from skills.vision.segmentation import TableRegion
-
     world_path = Path(world_path)
     world = load_world(world_path)
     params = world.params
@@ -163,8 +160,6 @@ def coach_grasps(
         nudged: list[int] = []  # positions measured from a nudged view
         done = 0
         palette = {"left": np.uint32(0x2CA02CFF), "right": np.uint32(0x1F77B4FF)}
-        from skills.control.computed_torque import ComputedTorqueController
-        from skills.control.guiding import GuidingController
 
         def go_home() -> None:
             q_now = arm.joint_state().position
@@ -271,8 +266,6 @@ def coach_grasps(
 
 def ensure_grasp_library(world_path: str | Path, progress: Callable[[int, int], None] | None = None) -> dict[str, Any] | None:
     """Coach the world's grasp library if the experience store lacks it (the run's pre-step); the summary, or None if cached."""
-    from app.world import load_world
-
     world = load_world(world_path)
     reach = world.params.reach
     if has_grasp_library(reach.store_dir, reach.skill):

@@ -9,16 +9,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import py_trees
-from py_trees.common import Access
 
+from app.figures.blackboard import read_blackboard
+from app.figures.surface import distance_to_surface
 from behaviours import explore
-
-
-def _value(key: str) -> Any:
-    client = py_trees.blackboard.Client(name="explore figures")
-    client.register_key(key, access=Access.READ)
-    return client.get(key) if client.exists(key) else None
+from behaviours.recognize import RESULTS
 
 
 def _rounded(values: Any) -> list[float] | None:
@@ -26,9 +21,9 @@ def _rounded(values: Any) -> list[float] | None:
 
 
 def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
-    model = _value(explore.MODEL)
-    history = _value(explore.HISTORY) or []
-    recoveries = _value(explore.RECOVERIES) or []
+    model = read_blackboard(explore.MODEL)
+    history = read_blackboard(explore.HISTORY) or []
+    recoveries = read_blackboard(explore.RECOVERIES) or []
     figures: dict[str, Any] = {
         "object": None,
         "object_position_m": None,
@@ -66,8 +61,6 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
             figures["object"] = nearest
             figures["object_error_mm"] = round(1e3 * float(np.linalg.norm(poses[nearest][:2, 3] - position[:2])), 1)
             # share of the confirmed features that lie on that object (within 1.5 cm of its box/cylinder)
-            from app.figures import distance_to_surface
-
             objects = {o.name: o for o in world.objects}
             confirmed = np.array([f.position for f in model.confirmed]).reshape(-1, 3)
             if len(confirmed):
@@ -79,10 +72,8 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
 
 def recognize_figures(world: Any, truth: Any) -> dict[str, Any]:
     """``recognize``: the exploration's figures plus the identity and confidence after each stage."""
-    from behaviours.recognize import RESULTS
-
     figures = explore_figures(world, truth)
-    steps = _value(RESULTS) or []
+    steps = read_blackboard(RESULTS) or []
     figures["recognitions"] = [
         {"pushes": s.pushes, "label": s.recognition.label, "confidence": round(float(s.recognition.confidence), 3),
          "distance": round(float(s.recognition.distance), 4), "neighbours": list(s.recognition.neighbours), "features": s.features}

@@ -20,6 +20,8 @@
 
 from __future__ import annotations
 
+import colorsys
+import hashlib
 import math
 import time
 from dataclasses import dataclass
@@ -27,8 +29,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import pybullet as pb
 from numpy.typing import NDArray
 
+from app.sim import build_simulation
+from app.world import WORLDS_DIR, parse_world
 from skills.learning.bag_of_features import ObjectDatabase, View, Vocabulary, color_histogram
 from skills.motion.generalize import load_npz, save_npz_atomic
 from skills.params import BagOfFeaturesParams, Params, StereoMatchParams
@@ -84,15 +89,11 @@ def catalogue(seed: int = 2026, count: int = N_OBJECTS) -> list[CatalogueObject]
 
 
 def _hsv(h: float, s: float, v: float) -> tuple[float, float, float]:
-    import colorsys
-
     return colorsys.hsv_to_rgb(h, s, v)
 
 
 def scene_world(objects: list[dict[str, Any]], seed: int, params: Params | None = None, task: str = "look") -> Any:
     """A validated world of the explore robot (640x480 stereo) with these ``[[objects]]`` tables."""
-    from app.world import parse_world
-
     data: dict[str, Any] = {
         "description": "recognition scene",
         "seed": int(seed),
@@ -106,8 +107,6 @@ def scene_world(objects: list[dict[str, Any]], seed: int, params: Params | None 
 
 
 def _urdf() -> Path:
-    from app.world import WORLDS_DIR
-
     return WORLDS_DIR / "robots" / "xperience_upper_body.urdf"
 
 
@@ -151,8 +150,6 @@ def random_scene(rng: np.random.Generator, objects: list[CatalogueObject], count
 def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
                      progress: Callable[[str], None] | None = None) -> Vocabulary:
     """The cached vocabulary of ``store_root``, learned (and stored atomically) first if it is missing or stale."""
-    from app.sim import build_simulation
-
     bof = params.bag_of_features
     path = Path(store_root) / "vocabulary" / "vocabulary.npz"
     config = {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
@@ -192,10 +189,6 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
 def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Params, views: int = 18,
                        seed: int = 0) -> list[View]:
     """Views of ``obj`` alone on the table at ``views`` yaw angles, segmented by the simulator's ground-truth mask."""
-    import pybullet as pb
-
-    from app.sim import build_simulation
-
     world = scene_world([obj.placed(0.6, 0.0, 0.0)], seed=seed, params=params)
     out = []
     with build_simulation(world, _urdf()) as sim:
@@ -220,8 +213,6 @@ def cached_presegmented_views(objects: list[CatalogueObject], vocabulary: Vocabu
     The key is everything the views depend on: the vocabulary's words (a digest), the objects, the
     yaw count, the seed, the Harris and colour settings.
     """
-    import hashlib
-
     path = Path(store_root) / "objects" / "presegmented.npz"
     config = {"vocabulary": hashlib.sha256(np.ascontiguousarray(vocabulary.words).tobytes()).hexdigest()[:16],
               "objects": [o.name for o in objects], "specs": hashlib.sha256(repr([o.spec for o in objects]).encode()).hexdigest()[:16],

@@ -23,6 +23,7 @@ exploration task queries the model with the object position it measures by stere
 
 from __future__ import annotations
 
+import argparse
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +32,10 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from app.coaching.reach import CoachingArm
+from app.experience import Demonstrations, ExperienceStore, file_sha256
+from app.sim import build_simulation
+from app.world import load_world
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController, rotation_error
@@ -136,12 +141,6 @@ def coach_push(
     progress: Callable[[int, int], None] | None = None,
 ) -> PushCoachResult:
     """Coach ``push_left`` or ``push_right`` in the world of ``world_path``; store demonstrations and MPG."""
-    from app.sim import build_simulation  # first: it keeps pybullet's banner off standard output
-
-    from app.coach import CoachingArm
-    from app.experience import Demonstrations, ExperienceStore, file_sha256
-    from app.world import load_world
-
     if skill not in PUSH_SKILLS:
         raise ValueError(f"skill: unknown {skill!r}; expected one of {', '.join(sorted(PUSH_SKILLS))}")
     side = PUSH_SKILLS[skill]
@@ -214,26 +213,22 @@ def coach_push(
 def ensure_push_skills(world_path: str | Path, store_root: str | Path | None = None,
                        progress: Callable[[str], None] | None = None) -> dict[str, Path]:
     """Coach whichever push skill the store lacks; return the model file of each."""
-    from app.experience import ExperienceStore
-    from app.world import load_world
-
     world = load_world(world_path)
     store = ExperienceStore(store_root if store_root is not None else world.params.push.skill_store)
     models = {}
     for skill in PUSH_SKILLS:
         if not store.has(skill):
             if progress is not None:
-                progress(f"coaching {skill}")
-            coach_push(skill, world_path, store.root)
+                progress(f"the push skill {skill} is not coached yet: coaching it first (about a minute)")
+            coach_push(skill, world_path, store.root,
+                       None if progress is None else lambda done, total, skill=skill: progress(f"  {skill}: {done}/{total} demonstrations"))
         models[skill] = store.folder(skill) / "mpg.npz"
     return models
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m app.coach_push [--world W] [--store DIR] [--skill push_left|push_right]``: coach the push skills."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m app.coach_push", description=main.__doc__)
+    """``python -m app.coaching.push [--world W] [--store DIR] [--skill push_left|push_right]``: coach the push skills."""
+    parser = argparse.ArgumentParser(prog="python -m app.coaching.push", description=main.__doc__)
     parser.add_argument("--world", default="worlds/explore.toml", help="world file (default: worlds/explore.toml)")
     parser.add_argument("--store", help="experience store (default: the world's params.push.skill_store)")
     parser.add_argument("--skill", choices=sorted(PUSH_SKILLS), help="only this arm's skill (default: both)")
@@ -242,9 +237,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     skills = [args.skill] if args.skill else sorted(PUSH_SKILLS)
     if args.missing:
-        from app.experience import ExperienceStore
-        from app.world import load_world
-
         world = load_world(args.world)
         if world.task.name not in ("explore", "recognize"):
             return 0

@@ -1,9 +1,6 @@
-"""Cooperative carrying: the run summary's figures and ``xperience bench carry``.
+"""``xperience bench carry``: cooperative carrying along many partner paths (figures: :mod:`app.figures.carry`).
 
-The figures are scored on ground truth (:class:`app.sim.mobile.CarryTruth`): the partner's planar
-force on the object (the interaction force a person would feel), how far the partner's hand is
-pulled off its intended path, the object's tilt, drops; the robot's roles come from the tree's
-blackboard. The bench walks the partner along ``PATHS`` (at least ten), each once with a follower
+The bench walks the partner along ``PATHS`` (at least ten), each once with a follower
 robot and once with a predictive one, from ``worlds/carry_bar.toml`` with its path replaced.
 """
 
@@ -16,76 +13,19 @@ from typing import Any, Callable
 
 import numpy as np
 import py_trees
-from py_trees.common import Access, Status
+from py_trees.common import Status
+from rich.table import Table
 
+from app.figures.carry import carry_figures
+from app.session import hold_home_posture, task_context
+from app.sim import build_simulation
+from app.telemetry.null import NullRecorder
 from app.world import World, parse_world
+from behaviours.trees import create_tree
 
 #: Targets of issue 7.
 PEAK_FORCE_TARGET_N = 140.0
 REDUCTION_TARGET = 0.30
-
-
-def _blackboard(key: str) -> Any:
-    client = py_trees.blackboard.Client(name="carry figures")
-    client.register_key(key, access=Access.READ)
-    return client.get(key) if client.exists(key) else None
-
-
-def carry_figures(world: World, truth: Any) -> dict[str, Any]:
-    """Figures of a ``carry`` run (see the module docstring)."""
-    from behaviours import carry
-
-    record = truth.record
-    lead_s = _blackboard(carry.LEAD_S) or 0.0
-    carry_s = _blackboard(carry.CARRY_S) or 0.0
-    switches = _blackboard(carry.SWITCHES) or []
-    role_switches = sum(1 for _, a, b, _ in switches if {a, b} == {"leader", "follower"})
-    fallbacks = sum(1 for _, a, b, _ in switches if a == "leader" and b == "follower")
-    walk = max(record.walk_steps, 1)
-    duration = truth.partner_duration_s()
-    return {
-        "mode": world.carry.mode,
-        "mean_force_N": round(record.force_sum / walk, 3),
-        "peak_force_N": round(record.peak_force_n, 3),
-        "tracking_error_m": round(record.tracking_sum / walk, 4),
-        "max_tracking_error_m": round(record.max_tracking_m, 4),
-        "max_tilt_deg": round(record.max_tilt_deg, 3),
-        "dropped": record.dropped,
-        "dropped_at_s": record.dropped_at_s,
-        "lead_share": round(lead_s / carry_s, 4) if carry_s > 0 else 0.0,
-        "role_switches": role_switches,
-        "fallbacks": fallbacks,
-        "roles": [list(s) for s in switches[:40]],
-        "travel_m": round(float(_blackboard(carry.TRAVEL) or 0.0), 3),
-        "partner_walk_s": None if duration is None else round(duration, 3),
-        "final_base_pose": [round(float(v), 4) for v in truth.base_pose()],
-    }
-
-
-def guide_figures(world: World, truth: Any) -> dict[str, Any]:
-    """Figures of a ``guide`` run: how far the hands, the base, the waist and the arms moved under the coach's pushes.
-
-    ``hands_from_start_in_base_m`` is how far the hands ended from their start *relative to the base*
-    (what the arms and waist still hold); small against ``hand_travel_m`` when the base took the
-    motion over, as the null-space pull back to the start posture intends.
-    """
-    from behaviours import carry
-
-    pose = truth.base_pose()
-    start, now = truth.start_palms(), truth.palms()
-    hand_travel = float(np.mean([np.linalg.norm(now[side][:2] - start[side][:2]) for side in start]))
-    base_travel = float(np.hypot(pose[0], pose[1]))
-    return {
-        "hand_travel_m": round(hand_travel, 4),
-        "hand_lift_m": round(float(np.mean([now[side][2] - start[side][2] for side in start])), 4),
-        "hands_from_start_in_base_m": round(truth.hands_from_start_in_base_m(), 4),
-        "arm_joint_change_rad": round(truth.arm_joint_change_rad(), 4),
-        "base_travel_m": round(base_travel, 4),
-        "base_yaw_deg": round(float(np.degrees(pose[2])), 3),
-        "waist_deg": round(float(np.degrees(truth._sim.robot.base.waist())), 3),
-        "guided_s": round(float(_blackboard(carry.GUIDE_S) or 0.0), 3),
-        "pushes": len(truth.guide_pushes()),
-    }
 
 
 def _s(distance: float, speed: float) -> dict[str, Any]:
@@ -116,16 +56,6 @@ PATHS: dict[str, list[dict[str, Any]]] = {
 }
 
 
-class _NullRecorder:
-    """A recorder that keeps nothing (the bench writes no recordings)."""
-
-    def log_stereo(self, frame: Any) -> None: ...
-    def log_image_features(self, camera: str, features: Any) -> None: ...
-    def log_points(self, path: str, points_base: Any, labels: Any = ()) -> None: ...
-    def log_scalar(self, name: str, value: float) -> None: ...
-    def log_text(self, path: str, text: str, level: str = "INFO") -> None: ...
-
-
 def carry_world(base_path: Path, path: list[dict[str, Any]], mode: str) -> World:
     """``base_path``'s world with the partner's path and the robot's mode replaced."""
     data = tomllib.loads(Path(base_path).read_text(encoding="utf-8"))
@@ -137,15 +67,11 @@ def carry_world(base_path: Path, path: list[dict[str, Any]], mode: str) -> World
 
 def run_carry(world: World, world_path: Path) -> dict[str, Any]:
     """Run one carrying world without a recording; returns its figures and outcome."""
-    from app.runner import hold_home_posture, task_context
-    from app.sim import build_simulation
-    from behaviours.trees import create_tree
-
     py_trees.blackboard.Blackboard.clear()
     root = create_tree(world.task.name, task_context(world))
     with build_simulation(world, world_path) as sim:
         hold_home_posture(sim, world)
-        py_trees.trees.setup(root, robot=sim.robot, recorder=_NullRecorder())
+        py_trees.trees.setup(root, robot=sim.robot, recorder=NullRecorder())
         tick_s = 1.0 / world.run.tick_hz
         status = "TIMEOUT"
         while True:
@@ -226,8 +152,6 @@ def run_carry_benchmark(
 
 def per_path_table(figures: dict[str, Any]) -> Any:
     """A rich table of the bench's per-path rows (both modes side by side)."""
-    from rich.table import Table
-
     table = Table("path", "mode", "mean N", "peak N", "tracking m", "lead", "tilt deg", "drop", "status", title="per path")
     for name, row in figures["per_path"].items():
         for mode, run in row.items():

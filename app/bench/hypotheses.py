@@ -66,6 +66,7 @@ Timings (wall clock, one BLAS thread, medians over scenes; the paper: ~15 ms for
 
 from __future__ import annotations
 
+import argparse
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,7 +74,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
+from app.sim import build_simulation
+from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
+from app.telemetry.hypotheses import record_hypotheses
 from app.world import WORLDS_DIR, World, parse_world
 from skills.params import Params, StereoMatchParams
 from skills.vision.stereo import StereoMatches, match_stereo
@@ -101,8 +106,6 @@ _PLACEMENT_TRIES = 400
 
 def scene_world(seed: int) -> World:
     """The world of scene ``seed``: 5-8 objects packed around ``CLUSTER_CENTRE``, deterministic per seed."""
-    from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
-
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x4859]))
     count = int(rng.integers(OBJECTS[0], OBJECTS[1] + 1))
     placed: list[tuple[float, float, float]] = []  # x, y, bounding radius
@@ -230,8 +233,6 @@ class Scene:
 
 def capture_scene(seed: int) -> Scene:
     """Build scene ``seed``, capture once, match, and label every match from ground truth."""
-    from app.sim import build_simulation
-
     world = scene_world(seed)
     with build_simulation(world, WORLDS_DIR / "tabletop.toml") as sim:
         frame = sim.robot.stereo.capture()
@@ -257,11 +258,9 @@ def hypotheses_of(matches: StereoMatches, frame: Any, params: Params, seed: int)
 
 def _peer_plane():
     try:
-        import pyransac3d  # noqa: F401
+        import pyransac3d  # optional peer (the bench extra)
     except ImportError:
         return None
-    import pyransac3d
-
     return pyransac3d.Plane
 
 
@@ -299,8 +298,6 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         visible surface instead of the whole object); the same with the ``paper_`` prefix; the
         paper's figures as ``*_paper``.
     """
-    from threadpoolctl import threadpool_limits
-
     params = Params()
     variants = {"": params, "paper_": paper_params(params)}
     peer = _peer_plane()
@@ -332,8 +329,6 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
                 add(prefix + "merge_ms", found.timings.merge_s * 1e3)
                 add(prefix + "hypotheses_per_scene", len(found))
                 if record is not None and seed == 0 and prefix == "":
-                    from app.hypotheses_view import record_hypotheses
-
                     record_hypotheses(record, frame, matches, found, scene.world.params.stereo, labels=objects)
             rng = np.random.default_rng(seed)
             start = time.perf_counter()
@@ -389,3 +384,31 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0,
     )
     return figures
+
+
+def record_scene(seed: int, out: Path | None = None) -> str:
+    """Record one generated scene of the study with its hypotheses; returns a one-line report."""
+    scene = capture_scene(seed)
+    found = hypotheses_of(scene.matches, scene.frame, Params(), seed)
+    verdicts = label_hypotheses(found, scene.labels)
+    out = out or Path("recordings") / f"hypotheses_{seed}.rrd"
+    record_hypotheses(out, scene.frame, scene.matches, found, scene.world.params.stereo, labels=verdicts)
+    return (
+        f"scene {seed}: {len(scene.matches)} stereo points, {len(found)} hypotheses "
+        f"({verdicts.count('good')} good, {verdicts.count('part')} part, {verdicts.count('wrong')} wrong) "
+        f"in {found.timings.total_s * 1e3:.0f} ms; recording {out} (open it with: .venv/bin/rerun {out})"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.bench.hypotheses [--seed N] [--out PATH]``: record one generated scene of the study."""
+    parser = argparse.ArgumentParser(prog="python -m app.bench.hypotheses", description=main.__doc__)
+    parser.add_argument("--seed", type=int, default=0, help="scene seed of the hypotheses study (default 0)")
+    parser.add_argument("--out", type=Path, default=None, help="recording (default recordings/hypotheses_<seed>.rrd)")
+    args = parser.parse_args(argv)
+    print(record_scene(args.seed, args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -28,16 +28,23 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import pybullet as pb
+import rerun as rr
 from numpy.typing import NDArray
 
+from app.coaching.session import CoachingArm, CoachPull, RecordedStepper
+from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
+from app.session import summary_path_for
+from app.sim import build_simulation
+from app.storage import write_json_atomic
+from app.telemetry import RerunRecorder
+from app.world import load_world
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
-from skills.control.guiding import GuidingController, rotation_error
+from skills.control.guiding import GuidingController
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
-from skills.motion.kinematics import SerialChain
-from skills.motion.minimum_jerk import profile
 from skills.params import CoachParams
 
 
@@ -74,72 +81,6 @@ def target_grid(start: NDArray[np.float64], params: CoachParams, side: ArmSide) 
     axes = [np.linspace(-e / 2, e / 2, int(round(e / params.target_spacing_m)) + 1) if e > 0 else np.zeros(1)
             for e in params.target_extent_m]
     return centre + np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-
-
-class CoachPull:
-    """The coach's wrench (6,) on the hand: PD along a minimum-jerk path to ``target``, holding the start orientation."""
-
-    def __init__(self, start2base: NDArray[np.float64], target: NDArray[np.float64], params: CoachParams) -> None:
-        self._p0 = start2base[:3, 3].copy()
-        self._r0 = start2base[:3, :3].copy()
-        self._delta = np.asarray(target, dtype=float) - self._p0
-        self._params = params
-
-    def desired(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        T = self._params.reach_s
-        s = min(max(t / T, 0.0), 1.0)
-        shape, rate = profile(s)
-        position = self._p0 + self._delta * shape
-        velocity = self._delta * rate / T
-        return position, velocity
-
-    def __call__(self, t: float, state: Any, hand2base: NDArray[np.float64], jacobian: NDArray[np.float64]) -> NDArray[np.float64]:
-        p = self._params
-        xd, vd = self.desired(t)
-        twist = jacobian @ state.velocity
-        force = p.stiffness_n_m * (xd - hand2base[:3, 3]) + p.damping_ns_m * (vd - twist[:3])
-        moment = p.rot_stiffness_nm_rad * rotation_error(self._r0, hand2base[:3, :3]) - p.rot_damping_nms_rad * twist[3:]
-        return np.concatenate([force, moment])
-
-
-@dataclass(frozen=True)
-class CoachingArm:
-    """The arm a coach guides: its port, palm chain, joint names and home posture (7,) rad."""
-
-    arm: Any
-    chain: SerialChain
-    names: list[str]
-    home: NDArray[np.float64]
-
-    @classmethod
-    def of(cls, sim: Any, world: Any, side: ArmSide) -> "CoachingArm":
-        """The ``side`` arm of simulation ``sim`` built from ``world`` (its home posture from ``world.robot``)."""
-        from app.sim.urdf_model import arm_joint_names
-
-        home = world.robot.home_left if side is ArmSide.LEFT else world.robot.home_right
-        return cls(sim.robot.arms[side], SerialChain(sim.kinematics, f"{side.value}_palm"),
-                   arm_joint_names(side.value), np.array(home, dtype=float))
-
-
-class RecordedStepper:
-    """Steps a coaching simulation, logging the robot's state to the recording at ``tick_hz``."""
-
-    def __init__(self, sim: Any, recorder: Any, tick_hz: float) -> None:
-        self._sim, self._recorder = sim, recorder
-        self.log_every = max(1, int(round(sim.control_hz / tick_hz)))  # control steps per logged tick
-        self._tick = 0
-
-    def run(self, n: int, each: Callable[[int], None] | None = None) -> None:
-        """``n`` control steps; ``each(k)`` after step k."""
-        sim = self._sim
-        for k in range(n):
-            sim.step()
-            if each is not None:
-                each(k)
-            if sim.robot.clock.steps % self.log_every == 0:
-                self._recorder.set_time(self._tick, sim.time_s)
-                self._recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
-                self._tick += 1
 
 
 def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pixels: int) -> NDArray[np.float64] | None:
@@ -182,17 +123,6 @@ def coach_skill(
         An unknown skill, a bad world file (:class:`app.world.WorldFileError`), or a world whose
         target grid is empty.
     """
-    from app.sim import build_simulation  # first: it keeps pybullet's banner off standard output
-
-    import pybullet as pb
-    import rerun as rr
-
-    from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
-    from app.runner import summary_path_for
-    from app.storage import write_json_atomic
-    from app.telemetry import RerunRecorder
-    from app.world import load_world
-
     if skill not in SKILLS:
         raise ValueError(f"skill: unknown {skill!r}; expected one of {', '.join(sorted(SKILLS))}")
     spec = SKILLS[skill]

@@ -28,6 +28,8 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
 from skills.motion.dmp import fit_dmp
@@ -198,8 +200,6 @@ def _speed_comparison(study: MPGStudy, reaches: Reaches, centre: NDArray[np.floa
         "mpg_query_us_median": float(np.median(ours)),
         "mpg_query_dmp_us_median": float(np.median(ours_dmp)),
     }
-    from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
     h = model.gp.hyper
     kernel = ConstantKernel(h.signal_variance, "fixed") * RBF(h.length_scales, "fixed")

@@ -1,0 +1,191 @@
+"""Run one world: build the simulator, the recorder and the task's tree; tick; summarise.
+
+The tree is ticked at ``run.tick_hz`` of simulated time (the seed's 30 Hz camera rate); between
+ticks the simulator steps physics at the control rate, running each arm's active controller. The
+run stops when the root returns SUCCESS or FAILURE, or at the time limit, and writes
+``<out>.summary.json`` (atomically) beside the ``.rrd`` recording.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from app.figures import task_figures
+from app.session import hold_home_posture, object_shapes, recording_path, summary_path_for, task_context
+from app.sim import Simulation, build_simulation
+from app.storage import write_json_atomic
+from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
+from app.world import World, load_world
+from behaviours.trees import create_tree
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run produced: the summary written next to the recording, and the paths."""
+
+    summary: dict[str, Any]
+    recording: Path
+    summary_path: Path
+
+
+@dataclass
+class _Progress:
+    """Where a run stands: what the summary reports however the run ends."""
+
+    status: str = "ERROR"
+    ticks: int = 0
+    sim_s: float = 0.0
+    figures: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+
+
+def apply_overrides(world: World, seed: int | None, max_sim_s: float | None) -> World:
+    """``world`` with the command line's seed and time limit; ValueError naming the option when out of range."""
+    updates: dict[str, Any] = {}
+    if seed is not None:
+        if not 0 <= seed < 2**32:
+            raise ValueError(f"--seed: expected an integer in [0, 2^32), got {seed}")
+        updates["seed"] = seed
+    if max_sim_s is not None:
+        if not (np.isfinite(max_sim_s) and max_sim_s > 0):
+            raise ValueError(f"--max-sim-s: expected a positive number of seconds, got {max_sim_s}")
+        updates["run"] = world.run.model_copy(update={"max_sim_s": float(max_sim_s)})
+    return world.model_copy(update=updates)
+
+
+def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
+    """One tick's telemetry: the tree, the robot's joints, the objects (their shapes once), the simulation's own extras."""
+    recorder.log_tree(root)
+    recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+    recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
+    log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
+    if log_telemetry is not None:
+        log_telemetry(recorder)
+
+
+def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.behaviour.Behaviour, world: World,
+                    state: _Progress, progress: Callable[[float, float], None] | None) -> None:
+    """Tick the tree at ``run.tick_hz`` until the root ends or the time limit; ``state`` follows along."""
+    shapes = object_shapes(world)
+    tick_s = 1.0 / world.run.tick_hz
+    while True:
+        state.sim_s = sim.robot.clock.now_s()
+        recorder.set_time(state.ticks, state.sim_s)
+        tick_started = time.perf_counter()
+        root.tick_once()
+        recorder.log_scalar("tick_ms", 1e3 * (time.perf_counter() - tick_started))
+        log_tick(recorder, sim, root, shapes)
+        shapes = {}
+        state.ticks += 1
+        if progress is not None:
+            progress(state.sim_s, world.run.max_sim_s)
+        if root.status in (Status.SUCCESS, Status.FAILURE):
+            state.status = root.status.value
+            tip = root.tip()
+            if state.status == "FAILURE" and tip is not None:
+                state.figures["failed_behaviour"] = tip.name
+                state.figures["failure_reason"] = tip.feedback_message
+            return
+        if state.sim_s + tick_s > world.run.max_sim_s + 1e-9:
+            state.status = "TIMEOUT"
+            return
+        sim.advance(tick_s)
+
+
+def final_figures(world: World, sim: Simulation) -> dict[str, Any]:
+    """The task's figures and every object's final pose (row-major 3 x 4 ``obj2base``)."""
+    figures = task_figures(world, sim.evaluation)
+    figures["final_object_poses"] = {
+        name: [float(v) for v in pose.matrix[:3, :].ravel()] for name, pose in sim.evaluation.object_poses().items()
+    }
+    return figures
+
+
+def run_summary(world: World, world_path: Path, recording: Path, state: _Progress, wall_s: float) -> dict[str, Any]:
+    """The summary written beside the recording (README: "Every run also writes ...")."""
+    summary = {
+        "status": state.status,
+        "task": world.task.name,
+        "world": str(world_path),
+        "seed": world.seed,
+        "sim_s": round(state.sim_s, 6),
+        "wall_s": round(wall_s, 3),
+        "ticks": state.ticks,
+        "recording": str(recording),
+        **state.figures,
+    }
+    if state.error is not None:
+        summary["error"] = state.error
+    return summary
+
+
+def run_world(
+    world_path: str | Path,
+    out: str | Path | None = None,
+    seed: int | None = None,
+    max_sim_s: float | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> RunResult:
+    """Run a world file to the end and return its summary.
+
+    Parameters
+    ----------
+    world_path : path
+        The world file; validated before anything is written.
+    out : path, optional
+        Recording path (``.rrd`` is appended if missing). Default ``recordings/<world>.rrd``.
+    seed : int, optional
+        Overrides the world's seed.
+    max_sim_s : float, optional
+        Overrides ``run.max_sim_s``.
+    progress : callable, optional
+        Called after each tick with (simulated seconds, limit in seconds).
+
+    Raises
+    ------
+    app.world.WorldFileError
+        For a bad world file or an override out of range; nothing is written then.
+    """
+    world_path = Path(world_path)
+    world = apply_overrides(load_world(world_path), seed, max_sim_s)
+    recording = recording_path(world_path, out)
+    summary_path = summary_path_for(recording)
+
+    py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
+    root = create_tree(world.task.name, task_context(world))
+    started = time.perf_counter()
+    state = _Progress()
+    with build_simulation(world, world_path) as sim, RerunRecorder(
+        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+    ) as recorder:
+        previous_handlers = install_termination_handler()
+        try:
+            recorder.log_robot_model(sim.urdf_path)
+            hold_home_posture(sim, world)
+            py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
+            tick_until_done(sim, recorder, root, world, state, progress)
+            state.figures.update(final_figures(world, sim))
+        except KeyboardInterrupt:
+            state.status, state.error = "INTERRUPTED", "interrupted by the user (SIGINT)"
+            raise
+        except TerminationRequested:
+            state.status, state.error = "TERMINATED", "terminated by a signal"
+            raise
+        except Exception as exc:
+            state.status, state.error = "ERROR", f"{type(exc).__name__}: {exc}"
+            raise
+        finally:
+            restore_handlers(previous_handlers)
+            root.shutdown()
+            summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
+            recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
+            write_json_atomic(summary_path, summary)
+    return RunResult(summary, recording, summary_path)
