@@ -23,8 +23,16 @@ Tree (``create_carry_tree``)::
 Blackboard keys (absolute): ``/carry/tare``, ``/carry/wrench`` ((fx, fy, mz), robot frame),
 ``/carry/force_n`` (planar magnitude), ``/carry/partner_xy`` (the partner's estimated intended position, odometry frame),
 ``/carry/prediction``, ``/carry/role`` (``idle``, ``follower``, ``leader``, ``stopped``),
-``/carry/switches`` (list of (t, from, to, reason)), ``/carry/lead_s``, ``/carry/carry_s``,
-``/carry/travel_m``. Guiding: ``/guide/tare``, ``/guide/hand_force_n``, ``/guide/guided_s``.
+``/carry/role_reason`` (why the role condition answered as it did), ``/carry/switches`` (list of (t, from, to, reason)), ``/carry/lead_s``, ``/carry/carry_s``,
+``/carry/travel_m``. Guiding: ``/guide/tare``, ``/guide/hand_force_n``, ``/guide/guided_s``
+(all defined in :mod:`behaviours.keys`).
+
+The behaviours schedule and poll; the work is in skills: the admittance and the low-pass
+(:mod:`skills.control.admittance`), the grip geometry and the arms' offset map
+(:mod:`skills.control.grip`), the partner model (:mod:`skills.motion.prediction`) and the
+whole-body guiding controller (:class:`skills.control.whole_body.WholeBodyGuide`). What the robot
+believes (wrench, role) is told to the base port (``Base.report_carry``), so the simulator can
+draw it beside its ground truth without reading the blackboard.
 """
 
 from __future__ import annotations
@@ -35,26 +43,25 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, ParallelPolicy, Status
 
+from behaviours.keys import CARRY_CARRY_S as CARRY_S
+from behaviours.keys import CARRY_FORCE as FORCE
+from behaviours.keys import CARRY_LEAD_S as LEAD_S
+from behaviours.keys import CARRY_PARTNER as PARTNER
+from behaviours.keys import CARRY_PREDICTION as PREDICTION
+from behaviours.keys import CARRY_ROLE as ROLE
+from behaviours.keys import CARRY_ROLE_REASON as ROLE_REASON
+from behaviours.keys import CARRY_SWITCHES as SWITCHES
+from behaviours.keys import CARRY_TARE as TARE
+from behaviours.keys import CARRY_TRAVEL as TRAVEL
+from behaviours.keys import CARRY_WRENCH as WRENCH
+from behaviours.keys import GUIDE_FORCE, GUIDE_S, GUIDE_TARE
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z, trailer_feedforward
 from skills.control.computed_torque import ComputedTorqueController
-from skills.control.whole_body import MovingSetpoint, WithFeedforward, point_jacobian, redundancy_step
+from skills.control.grip import holding_torque, partner_grip_in_hand, partner_grip_xy, partner_intent, planar_hand_pinv
+from skills.control.whole_body import MovingSetpoint, WholeBodyGuide, WithFeedforward, point_jacobian
 from skills.motion.prediction import PartnerPredictor, Prediction
 from skills.params import AdmittanceParams, CarryParams, ControlParams, PredictionParams, WholeBodyParams
-
-TARE = "/carry/tare"
-WRENCH = "/carry/wrench"
-FORCE = "/carry/force_n"
-PARTNER = "/carry/partner_xy"
-PREDICTION = "/carry/prediction"
-ROLE = "/carry/role"
-SWITCHES = "/carry/switches"
-LEAD_S = "/carry/lead_s"
-CARRY_S = "/carry/carry_s"
-TRAVEL = "/carry/travel_m"
-GUIDE_TARE = "/guide/tare"
-GUIDE_FORCE = "/guide/hand_force_n"
-GUIDE_S = "/guide/guided_s"
 
 SIDES = (ArmSide.LEFT, ArmSide.RIGHT)
 BASE_JOINT_NAMES = ("base_x", "base_y", "base_yaw")
@@ -63,6 +70,13 @@ WAIST_JOINT_NAME = "torso_yaw"
 
 def _ports(behaviour: py_trees.behaviour.Behaviour, kwargs: dict[str, Any]) -> tuple[Robot, Recorder]:
     return require_ports(behaviour.name, kwargs, "robot", "recorder")
+
+
+def _report(robot: Robot | None, **belief: Any) -> None:
+    """Tell a mobile robot's base what the carrying behaviours believe (``Base.report_carry``); fixed robots have no base."""
+    base = getattr(robot, "base", None)
+    if base is not None:
+        base.report_carry(**belief)
 
 
 class CarrySession:
@@ -110,6 +124,7 @@ class CarrySession:
         switches.append((round(t, 3), self.role, role, reason))
         self.blackboard.set(SWITCHES, switches)
         self.blackboard.set(ROLE, role)
+        _report(self.robot, role=role)
         if self.recorder is not None:
             self.recorder.log_text("carry/role", f"t={t:.2f} s: {self.role} -> {role} ({reason})",
                                    "WARN" if role == "stopped" else "INFO")
@@ -167,6 +182,7 @@ class TareWrists(py_trees.behaviour.Behaviour):
         self._count = 0
         self._start = self.session.now()
         self.blackboard.set(ROLE, "idle")
+        _report(self.session.robot, role="idle")
 
     def update(self) -> Status:
         robot = self.session.robot
@@ -187,26 +203,16 @@ class TareWrists(py_trees.behaviour.Behaviour):
         self.blackboard.set(TARE, {side.value: s.tares[side].copy() for side in SIDES})
         hands = {side: robot.arms[side].hand2base() for side in SIDES}
         pose = base.pose()
-        middle = 0.5 * (hands[ArmSide.LEFT][:3, 3] + hands[ArmSide.RIGHT][:3, 3])
-        forward = np.array([np.cos(pose[2]), np.sin(pose[2]), 0.0])
-        grip = np.append(middle + s.object_reach_m * forward, 1.0)
-        s.grip_in_hand = np.linalg.inv(hands[ArmSide.LEFT]) @ grip
+        s.grip_in_hand = partner_grip_in_hand(hands[ArmSide.LEFT], hands[ArmSide.RIGHT], pose[2], s.object_reach_m)
         positions = dict(base.joint_positions())
         for side in SIDES:
             arm = robot.arms[side]
             q = np.asarray(arm.joint_state().position, dtype=float)
             s.home[side] = q
             _, jacobian = point_jacobian(base.kinematics, positions, f"{side.value}_palm", arm.joint_names)
-            # Planar hand offsets are given in the robot frame: rotate the odometry-frame Jacobian.
-            rotation = np.eye(3)
-            rotation[:2, :2] = rotation_z(-pose[2])
-            jr = rotation @ jacobian
-            s.arm_pinv[side] = jr.T @ np.linalg.inv(jr @ jr.T + 1e-4 * np.eye(3))
+            s.arm_pinv[side] = planar_hand_pinv(jacobian, pose[2], s.admittance_params.arm_offset_damping_m2)
             s.setpoints[side] = MovingSetpoint(q)
-            # The object's weight is not in the arm's model: keep the torque that holds it now
-            # (last command minus the model's gravity torque) as a feedforward, so the arm does not sag further.
-            state = arm.joint_state()
-            load = np.asarray(state.effort, float) - np.asarray(arm.dynamics.inverse_dynamics(q, np.zeros_like(q), np.zeros_like(q)))
+            load = holding_torque(arm.joint_state().effort, arm.dynamics.inverse_dynamics(q, np.zeros_like(q), np.zeros_like(q)))
             arm.set_controller(WithFeedforward(ComputedTorqueController(arm.dynamics, s.setpoints[side], s.control), load))
         s.admittance.reset()
         s.filter.reset()
@@ -246,10 +252,8 @@ class SenseInteraction(py_trees.behaviour.Behaviour):
         s.last_t = t
         s.wrench = s.filter(raw, dt)
         force = float(np.hypot(s.wrench[0], s.wrench[1]))
-        grip = (hands[0] @ s.grip_in_hand)[:2]
-        s.grip_xy = grip
-        # The partner's intent: where its hand would be without the pull (its arm modelled as a spring).
-        intent = grip + rotation_z(pose[2]) @ s.wrench[:2] / self.carry.partner_stiffness_n_m
+        s.grip_xy = partner_grip_xy(hands[0], s.grip_in_hand)
+        intent = partner_intent(s.grip_xy, pose[2], s.wrench, self.carry.partner_stiffness_n_m)
         s.predictor.add(t, intent)
         s.prediction = s.predictor.predict()
         if s.last_pose is not None:
@@ -257,6 +261,7 @@ class SenseInteraction(py_trees.behaviour.Behaviour):
             self.blackboard.set(TRAVEL, (self.blackboard.get(TRAVEL) if self.blackboard.exists(TRAVEL) else 0.0) + travelled)
         s.last_pose = pose.copy()
         self.blackboard.set(WRENCH, s.wrench.copy())
+        _report(robot, wrench=s.wrench.copy())
         self.blackboard.set(FORCE, force)
         self.blackboard.set(PARTNER, intent.copy())
         self.blackboard.set(PREDICTION, s.prediction)
@@ -309,12 +314,18 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
         self.predictive = predictive
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(PREDICTION, access=Access.READ)
+        self.blackboard.register_key(ROLE_REASON, access=Access.WRITE)
         self._trusted_since: float | None = None
         self._opposed_since: float | None = None
         self._hold_until = -np.inf
         self.last_reason = ""
 
     def update(self) -> Status:
+        status = self._judge()
+        self.blackboard.set(ROLE_REASON, self.feedback_message)  # the role behaviours name it when they take over
+        return status
+
+    def _judge(self) -> Status:
         if not self.predictive:
             self.feedback_message = "follower mode"
             return Status.FAILURE
@@ -358,14 +369,15 @@ class MoveAhead(py_trees.behaviour.Behaviour):
     turns at the path's heading rate. Always RUNNING.
     """
 
-    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds, by_turning: bool = True) -> None:
+    def __init__(self, name: str, session: CarrySession, by_turning: bool = True) -> None:
         super().__init__(name)
         self.session = session
-        self.condition = condition
         self.by_turning = by_turning
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(ROLE_REASON, access=Access.READ)
 
     def initialise(self) -> None:
-        self.session.set_role("leader", self.condition.feedback_message)
+        self.session.set_role("leader", self.blackboard.get(ROLE_REASON) if self.blackboard.exists(ROLE_REASON) else "")
 
     def update(self) -> Status:
         s = self.session
@@ -385,13 +397,15 @@ class MoveAhead(py_trees.behaviour.Behaviour):
 class Follow(py_trees.behaviour.Behaviour):
     """Follow: the admittance alone moves the robot (the partner leads). Always RUNNING."""
 
-    def __init__(self, name: str, session: CarrySession, condition: PredictionHolds) -> None:
+    def __init__(self, name: str, session: CarrySession) -> None:
         super().__init__(name)
         self.session = session
-        self.condition = condition
+        self.blackboard = self.attach_blackboard_client(name)
+        self.blackboard.register_key(ROLE_REASON, access=Access.READ)
 
     def initialise(self) -> None:
-        self.session.set_role("follower", self.condition.feedback_message or "start")
+        reason = self.blackboard.get(ROLE_REASON) if self.blackboard.exists(ROLE_REASON) else ""
+        self.session.set_role("follower", reason or "start")
 
     def update(self) -> Status:
         command = self.session.drive(np.zeros(3), leading=False)
@@ -446,8 +460,8 @@ def create_carry_tree(
     session = CarrySession(admittance, prediction, control, object_reach_m)
     holds = PredictionHolds("Prediction holds?", session, carry, predictive)
     role = py_trees.composites.Selector("Role", memory=False, children=[
-        py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, holds, carry.lead_by_turning)]),
-        Follow("Follow", session, holds),
+        py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, carry.lead_by_turning)]),
+        Follow("Follow", session),
     ])
     interaction = py_trees.composites.Sequence("Interaction", memory=False, children=[
         SenseInteraction("Sense interaction", session, carry),
@@ -468,13 +482,12 @@ def create_carry_tree(
 
 
 class WholeBodyGuiding(py_trees.behaviour.Behaviour):
-    """Forces on the hands move arms, waist and base together (weighted pseudo-inverse of the whole-body Jacobian).
+    """Forces on the hands move arms, waist and base together (:class:`~skills.control.whole_body.WholeBodyGuide`).
 
-    Each tick: the hands' tared wrist forces (odometry frame) -> desired hand velocities
-    ``f / hand_damping`` -> joint velocities over (base x, y, yaw, waist, left arm, right arm) with
-    a null-space pull of arms and waist back to their start posture -> base velocity command,
-    waist target, arm references for the computed-torque controllers. Tares in its first
-    ``tare_s``; SUCCESS once it was guided and no force acted for ``rest_s``.
+    Tares in its first ``tare_s`` (standing still); then installs the guide and a computed-torque
+    controller per arm on references the guide moves, and each tick hands the guide the wrists'
+    readings and passes its command on to the base, the waist and the arms. SUCCESS once it was
+    guided and no force acted for ``rest_s``.
     """
 
     def __init__(self, name: str, params: WholeBodyParams, carry: CarryParams, control: ControlParams) -> None:
@@ -495,11 +508,27 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
         self._start = self.robot.clock.now_s()
         self._sums = {side: np.zeros(6) for side in SIDES}
         self._count = 0
-        self._tares: dict[ArmSide, np.ndarray] | None = None
+        self._guide: WholeBodyGuide | None = None
+        self._setpoints: dict[ArmSide, MovingSetpoint] = {}
         self._last_t: float | None = None
         self._quiet_since: float | None = None
         self._guided_s = 0.0
-        self._filter = LowPass(10.0)
+
+    def _install(self, base, t: float) -> None:
+        """The tare is done: the guide from the rest posture, and the arms' controllers on its references."""
+        robot = self.robot
+        # Tared in the odometry frame: the hand's weight stays vertical however the hand turns.
+        tares = {side: robot.arms[side].hand2base()[:3, :3] @ (self._sums[side][:3] / self._count) for side in SIDES}
+        self.blackboard.set(GUIDE_TARE, {side.value: w.copy() for side, w in tares.items()})
+        rest = {side: np.asarray(robot.arms[side].joint_state().position, float) for side in SIDES}
+        self._setpoints = {side: MovingSetpoint(rest[side]) for side in SIDES}
+        for side in SIDES:
+            arm = robot.arms[side]
+            arm.set_controller(ComputedTorqueController(arm.dynamics, self._setpoints[side], self.control))
+        arms = [(f"{side.value}_palm", robot.arms[side].joint_names) for side in SIDES]
+        self._guide = WholeBodyGuide(self.params, base.kinematics, BASE_JOINT_NAMES + (WAIST_JOINT_NAME,), arms,
+                                     [rest[side] for side in SIDES], base.waist(), [tares[side] for side in SIDES])
+        self._last_t = t
 
     def update(self) -> Status:
         robot, p = self.robot, self.params
@@ -508,7 +537,7 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
             self.feedback_message = "guiding needs a mobile base"
             return Status.FAILURE
         t = robot.clock.now_s()
-        if self._tares is None:
+        if self._guide is None:
             base.stop()
             for side in SIDES:
                 self._sums[side] += robot.arms[side].wrist_wrench()
@@ -516,57 +545,19 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
             if t - self._start < self.carry.tare_s:
                 self.feedback_message = "taring"
                 return Status.RUNNING
-            # Tared in the odometry frame: the hand's weight stays vertical however the hand turns.
-            self._tares = {side: robot.arms[side].hand2base()[:3, :3] @ (self._sums[side][:3] / self._count) for side in SIDES}
-            self.blackboard.set(GUIDE_TARE, {side.value: w.copy() for side, w in self._tares.items()})
-            self._rest = {side: np.asarray(robot.arms[side].joint_state().position, float) for side in SIDES}
-            self._rest_waist = base.waist()
-            self._setpoints = {side: MovingSetpoint(self._rest[side]) for side in SIDES}
-            for side in SIDES:
-                arm = robot.arms[side]
-                arm.set_controller(ComputedTorqueController(arm.dynamics, self._setpoints[side], self.control))
-            self._q = {side: self._rest[side].copy() for side in SIDES}
-            self._waist = self._rest_waist
-            self._last_t = t
+            self._install(base, t)
             return Status.RUNNING
         dt = t - self._last_t
         self._last_t = t
-        arms = {side: robot.arms[side] for side in SIDES}
-        forces = []
-        for side in SIDES:
-            pose = arms[side].hand2base()
-            forces.append(-(pose[:3, :3] @ arms[side].wrist_wrench()[:3] - self._tares[side]))
-        forces = self._filter(np.concatenate(forces), dt)
-        velocities = []
-        for k in range(2):
-            f = forces[3 * k:3 * k + 3]
-            norm = float(np.linalg.norm(f))
-            shrink = max(norm - p.deadband_n, 0.0) / norm if norm > 0 else 0.0
-            velocities.append(f * shrink / p.hand_damping_ns_m)
-        task = np.concatenate(velocities)
-        strongest = float(max(np.linalg.norm(forces[:3]), np.linalg.norm(forces[3:])))
+        arms = [robot.arms[side] for side in SIDES]
+        command = self._guide.step([arm.hand2base()[:3, :3] for arm in arms], [arm.wrist_wrench()[:3] for arm in arms],
+                                   dict(base.joint_positions()), base.pose()[2], dt)
+        strongest = command.strongest_n
         self.blackboard.set(GUIDE_FORCE, strongest)
-        names = list(BASE_JOINT_NAMES) + [WAIST_JOINT_NAME] + list(arms[ArmSide.LEFT].joint_names) + list(arms[ArmSide.RIGHT].joint_names)
-        positions = dict(base.joint_positions())
-        jacobian = np.vstack([point_jacobian(base.kinematics, positions, f"{side.value}_palm", names)[1] for side in SIDES])
-        weights = np.concatenate([[p.base_weight, p.base_weight, p.yaw_weight, p.waist_weight], np.full(14, p.arm_weight)])
-        current = np.concatenate([[self._waist], self._q[ArmSide.LEFT], self._q[ArmSide.RIGHT]])
-        rest = np.concatenate([[self._rest_waist], self._rest[ArmSide.LEFT], self._rest[ArmSide.RIGHT]])
-        null = np.concatenate([np.zeros(3), p.posture_gain_s * (rest - current)])
-        qd = redundancy_step(jacobian, task, weights, p.damping, null)
-        qd[3:] = np.clip(qd[3:], -p.max_joint_speed_rad_s, p.max_joint_speed_rad_s)
-        yaw = base.pose()[2]
-        planar = rotation_z(-yaw) @ qd[:2]
-        speed = float(np.hypot(*planar))
-        if speed > p.max_speed_m_s:
-            planar *= p.max_speed_m_s / speed
-        base.set_velocity(planar[0], planar[1], float(np.clip(qd[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s)))
-        self._waist += qd[3] * dt
-        base.set_waist(self._waist)
+        base.set_velocity(*command.base_velocity)
+        base.set_waist(command.waist_rad)
         for k, side in enumerate(SIDES):
-            rate = qd[4 + 7 * k: 11 + 7 * k]
-            self._q[side] = self._q[side] + rate * dt
-            self._setpoints[side].move(self._q[side], rate)
+            self._setpoints[side].move(command.arm_positions[k], command.arm_rates[k])
         guided = strongest > p.release_force_n
         if guided:
             self._guided_s += dt
@@ -576,8 +567,8 @@ class WholeBodyGuiding(py_trees.behaviour.Behaviour):
         self.blackboard.set(GUIDE_S, self._guided_s)
         if self.recorder is not None:
             self.recorder.log_scalar("guide/hand_force_n", strongest)
-            self.recorder.log_scalar("guide/base_speed_m_s", speed)
-            self.recorder.log_scalar("guide/waist_rad", self._waist)
+            self.recorder.log_scalar("guide/base_speed_m_s", command.base_speed_m_s)
+            self.recorder.log_scalar("guide/waist_rad", command.waist_rad)
         if self._guided_s > 0 and self._quiet_since is not None and t - self._quiet_since >= p.rest_s:
             base.stop()
             self.feedback_message = f"guided for {self._guided_s:.1f} s; released"

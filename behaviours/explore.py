@@ -22,48 +22,69 @@ arguments (tests pass scripted stand-ins): ``explore_perception`` (:class:`Explo
 default :class:`StereoExplorePerception` on the robot's cameras) and ``push_skill``
 (:class:`PushSkill`, default :class:`LearnedPush`, the coached MPG of each arm read from
 ``PushParams.skill_store``). The bag-of-features vocabulary comes as ``vocabulary`` or is read
-from ``ExploreParams``' store (``<skill_store>/vocabulary/vocabulary.npz``); without one the
-snapshots keep the descriptors and the colour histogram only.
+from the same store (``<skill_store>/vocabulary/vocabulary.npz``); without one the snapshots keep
+the descriptors and the colour histogram only. The tree's nodes share one :class:`ExploreSession`
+(made by the factory, connected in the first node's ``setup()``): learned data is read there,
+once, never while ticking.
 
-Blackboard keys (absolute): ``/explore/model`` (:class:`ObjectModel`), ``/explore/before`` and
-``/explore/after`` (:class:`Scene`), ``/explore/hypotheses`` (remaining hypotheses of the current
-scene), ``/explore/history`` (list of :class:`PushRecord`), ``/explore/recoveries`` (list of str),
-``/arm/side``, ``/arm/reason``, ``/object/target`` and ``/object/position``.
+Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model``
+(:class:`ObjectModel`), ``/explore/before`` and ``/explore/after`` (:class:`Scene`),
+``/explore/hypotheses`` (remaining hypotheses of the current scene), ``/explore/history`` (list of
+:class:`PushRecord`), ``/explore/recoveries`` (list of str), ``/explore/misses``,
+``/explore/tried``, ``/arm/side``, ``/arm/reason``, ``/object/target`` and ``/object/position``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from behaviours.gaze import POSITION, TARGET, GazeAt, GazeAtPoint
+from behaviours.gaze import GazeAt, GazeAtPoint
+from behaviours.keys import ARM_REASON
+from behaviours.keys import ARM_SIDE as ARM
+from behaviours.keys import EXPLORE_AFTER as AFTER
+from behaviours.keys import EXPLORE_BEFORE as BEFORE
+from behaviours.keys import EXPLORE_HISTORY as HISTORY
+from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
+from behaviours.keys import EXPLORE_MISSES as MISSES
+from behaviours.keys import EXPLORE_MODEL as MODEL
+from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
+from behaviours.keys import EXPLORE_TRIED as TRIED
+from behaviours.keys import OBJECT_POSITION as POSITION
+from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.perception import observe
 from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot, require_ports
-from skills.control.computed_torque import ComputedTorqueController, JointSetpoint
+from skills.control.computed_torque import ComputedTorqueController
 from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, describe_rotated, match_features
 from skills.learning.bag_of_features import Vocabulary, color_histogram
-from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import ExploreParams, Params, PushParams
+from skills.motion.generalize import MPG
+from skills.motion.path import SampledPath
+from skills.params import (
+    AccumulationParams,
+    BagOfFeaturesParams,
+    ControlParams,
+    CylinderRansacParams,
+    ExploreParams,
+    HypothesisParams,
+    LookParams,
+    Params,
+    PlaneRansacParams,
+    PushParams,
+    RigidMotionParams,
+    SegmentationParams,
+    StereoMatchParams,
+    XMeansParams,
+)
+from skills.vision.masks import convex_hull_mask
 from skills.vision.segmentation import Sighting, TableRegion
 from skills.vision.stereo import to_gray
 from skills.vision.surfaces import find_hypotheses
-
-MODEL = "/explore/model"
-BEFORE = "/explore/before"
-AFTER = "/explore/after"
-HYPOTHESES = "/explore/hypotheses"
-HISTORY = "/explore/history"
-RECOVERIES = "/explore/recoveries"
-MISSES = "/explore/misses"
-TRIED = "/explore/tried"
-ARM = "/arm/side"
-ARM_REASON = "/arm/reason"
 
 
 # ------------------------------------------------------------------------------------------ data
@@ -147,45 +168,26 @@ class PushSkill(Protocol):
 class StereoExplorePerception:
     """:class:`ExplorePerception` on the robot's stereo pair: the look task's observation, then hypotheses."""
 
-    def __init__(self, robot: Robot, recorder: Recorder, table: TableRegion, params: Params) -> None:
-        self.robot, self.recorder, self.table, self.params = robot, recorder, table, params
-        self.rng = np.random.default_rng(params.explore.seed)
+    def __init__(self, robot: Robot, recorder: Recorder, table: TableRegion, segmentation: SegmentationParams,
+                 stereo: StereoMatchParams, hypotheses: HypothesisParams, plane_ransac: PlaneRansacParams,
+                 cylinder_ransac: CylinderRansacParams, xmeans: XMeansParams, seed: int) -> None:
+        self.robot, self.recorder, self.table = robot, recorder, table
+        self.segmentation, self.stereo = segmentation, stereo
+        self.hypothesis_params, self.plane_ransac, self.cylinder_ransac, self.xmeans = hypotheses, plane_ransac, cylinder_ransac, xmeans
+        self.rng = np.random.default_rng(seed)
 
     def capture(self) -> Scene:
-        p = self.params
-        observation = observe(self.robot, self.recorder, self.table, p.segmentation, p.stereo)
+        observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
         m = observation.matches.subset(observation.candidates)
         features = FeatureSet(m.points_base, m.uv_left, m.descriptors.astype(np.float32))
         return Scene(features, observation.frame.left, observation.frame.calibration.cyclops2base[:3, 3].copy())
 
     def hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
-        if len(scene.features) < self.params.hypotheses.min_points:
+        if len(scene.features) < self.hypothesis_params.min_points:
             return []
-        p = self.params
-        found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, p.plane_ransac,
-                                p.cylinder_ransac, p.xmeans, p.hypotheses)
+        found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, self.plane_ransac,
+                                self.cylinder_ransac, self.xmeans, self.hypothesis_params)
         return [np.asarray(h.indices, dtype=np.intp) for h in found]
-
-
-class _SampledPath:
-    """A joint reference: a rolled-out DMP (sampled every ``dt``), then a minimum-jerk return to ``home``."""
-
-    def __init__(self, y: NDArray[np.float64], yd: NDArray[np.float64], ydd: NDArray[np.float64], dt: float,
-                 home: NDArray[np.float64], return_s: float) -> None:
-        self.y, self.yd, self.ydd, self.dt = y, yd, ydd, dt
-        self.home, self.return_s = home, return_s
-        self.push_s = (len(y) - 1) * dt
-        self.total_s = self.push_s + return_s
-        # the return sampled once on the same grid (a per-step minimum-jerk call cost a sixth of a learning run)
-        self._back = minimum_jerk(y[-1], home, np.arange(int(np.ceil(return_s / dt)) + 1) * dt, return_s)
-
-    def sample(self, t: float) -> JointSetpoint:
-        if t <= self.push_s:
-            k = min(int(round(t / self.dt)), len(self.y) - 1)
-            return JointSetpoint(self.y[k], self.yd[k], self.ydd[k])
-        y, yd, ydd = self._back
-        k = min(int(round((t - self.push_s) / self.dt)), len(y) - 1)
-        return JointSetpoint(y[k], yd[k], ydd[k])
 
 
 class LearnedPush:
@@ -195,28 +197,26 @@ class LearnedPush:
     arm's current posture and tracks it with computed torque; then the arm returns to that posture.
     """
 
-    def __init__(self, robot: Robot, models: dict[ArmSide, object], params: Params) -> None:
-        self.robot, self.models, self.params = robot, models, params
+    def __init__(self, robot: Robot, models: dict[ArmSide, MPG], push: PushParams, control: ControlParams) -> None:
+        self.robot, self.models, self.push, self.control = robot, models, push, control
         self._controller: ComputedTorqueController | None = None
-        self._path: _SampledPath | None = None
+        self._path: SampledPath | None = None
 
     @classmethod
-    def from_store(cls, robot: Robot, params: Params) -> "LearnedPush":
+    def from_store(cls, robot: Robot, push: PushParams, control: ControlParams) -> "LearnedPush":
         """Read ``<skill_store>/push_<side>/mpg.npz``; FileNotFoundError naming the coach command otherwise."""
-        from skills.motion.generalize import MPG
-
         models = {}
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
-            path = Path(params.push.skill_store) / f"push_{side.value}" / "mpg.npz"
+            path = Path(push.skill_store) / f"push_{side.value}" / "mpg.npz"
             if not path.exists():
                 raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (or `python -m app.coach_push` for both)")
             models[side] = MPG.load(path)
-        return cls(robot, models, params)
+        return cls(robot, models, push, control)
 
     def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
         model = self.models[side]
         queries = model.database.queries
-        margin = self.params.push.reach_margin_m
+        margin = self.push.reach_margin_m
         xy = np.asarray(object_xy, dtype=float)[:2]
         return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
 
@@ -224,14 +224,62 @@ class LearnedPush:
         arm = self.robot.arms[side]
         q0 = arm.joint_state().position.copy()
         generalized = self.models[side].query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
-        dt = 1.0 / self.params.control.control_hz
+        dt = 1.0 / self.control.control_hz
         _, y, yd, ydd = generalized.dmp.rollout(dt)
-        self._path = _SampledPath(y, yd, ydd, dt, q0, self.params.push.return_s)
-        self._controller = ComputedTorqueController(arm.dynamics, self._path, self.params.control)
+        self._path = SampledPath(y, yd, ydd, dt, q0, self.push.return_s)
+        self._controller = ComputedTorqueController(arm.dynamics, self._path, self.control)
         arm.set_controller(self._controller)
 
     def done(self) -> bool:
-        return self._controller is None or self._controller.elapsed_s >= self._path.total_s + 0.2
+        return self._controller is None or self._controller.elapsed_s >= self._path.total_s + self.push.settle_s
+
+
+def load_vocabulary(store: str | Path) -> Vocabulary | None:
+    """The bag-of-features vocabulary of the experience store (``<store>/vocabulary/vocabulary.npz``), None if not learned."""
+    path = Path(store) / "vocabulary" / "vocabulary.npz"
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        return Vocabulary(data["words"].astype(np.float32))
+
+
+class ExploreSession:
+    """What the nodes of one exploration tree share: the ports, the perception, the push skill, the vocabulary.
+
+    Made by the tree factory without ports; :meth:`connect` (from each node's ``setup()``) fills it
+    in on the first call for a robot — so all nodes see through one perception (one RANSAC stream)
+    and push with one skill — and reads the learned data then, never while ticking.
+    """
+
+    def __init__(self, table: TableRegion, params: Params) -> None:
+        p = params
+        self.table = table
+        self.push_params, self.control = p.push, p.control
+        self._perception_groups = (p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac, p.xmeans, p.explore.seed)
+        self.robot: Robot | None = None
+        self.recorder: Recorder | None = None
+        self.perception: ExplorePerception | None = None
+        self.push_skill: PushSkill | None = None
+        self.push_skill_error = ""
+        self.vocabulary: Vocabulary | None = None
+
+    def connect(self, kwargs: dict[str, Any], owner: str) -> None:
+        """Take the ports from ``setup(**kwargs)``; build the defaults of what was not injected (once per robot)."""
+        robot, recorder = require_ports(owner, kwargs, "robot", "recorder")
+        if self.robot is robot:
+            return
+        self.robot, self.recorder = robot, recorder
+        self.perception = kwargs.get("explore_perception") or StereoExplorePerception(robot, recorder, self.table,
+                                                                                      *self._perception_groups)
+        self.push_skill, self.push_skill_error = kwargs.get("push_skill"), ""
+        if "push_skill" not in kwargs:
+            try:
+                self.push_skill = LearnedPush.from_store(robot, self.push_params, self.control)
+            except FileNotFoundError as missing:
+                self.push_skill_error = str(missing)
+        self.vocabulary = kwargs.get("vocabulary")
+        if self.vocabulary is None:
+            self.vocabulary = load_vocabulary(self.push_params.skill_store)
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -298,18 +346,7 @@ def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArra
     return [h for h in kept if float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) <= params.focus_radius_m]
 
 
-def _region_mask(shape: tuple[int, int], uv: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """The convex hull of image points as a mask (h, w)."""
-    import cv2
-
-    mask = np.zeros(shape, np.uint8)
-    if len(uv) >= 3:
-        hull = cv2.convexHull(np.round(uv).astype(np.int32).reshape(-1, 1, 2))
-        cv2.fillConvexPoly(mask, hull, 1)
-    return mask.astype(bool)
-
-
-def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, params: Params) -> Snapshot:
+def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams) -> Snapshot:
     """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region."""
     confirmed = model.confirmed
     accumulated = np.concatenate([np.stack(f.descriptors) for f in confirmed]) if confirmed else np.zeros((0, 128), np.float32)
@@ -317,8 +354,8 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
     visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and visible_features:
-        mask = _region_mask(scene.image.shape[:2], np.array([f.uv for f in visible_features]))
-        color = color_histogram(scene.image, mask, params.bag_of_features)
+        mask = convex_hull_mask(scene.image.shape[:2], np.array([f.uv for f in visible_features]))
+        color = color_histogram(scene.image, mask, bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
     return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32))
@@ -338,47 +375,51 @@ def log_model(recorder: Recorder, model: ObjectModel) -> None:
 # ------------------------------------------------------------------------------------ behaviours
 
 
-_SHARED: dict[tuple[int, int], tuple] = {}
-
-
 class _Exploring(py_trees.behaviour.Behaviour):
-    """Receives the robot, recorder, perception and push skill in ``setup()``."""
+    """A node of the exploration tree: the ports, perception and push skill come through the tree's :class:`ExploreSession`."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
+    def __init__(self, name: str, session: ExploreSession) -> None:
         super().__init__(name)
-        self.params, self.table = params, table
-        self.robot: Robot | None = None
-        self.recorder: Recorder | None = None
-        self.perception: ExplorePerception | None = None
-        self.push_skill: PushSkill | None = None
-        self.push_skill_error = ""
+        self.session = session
 
     def setup(self, **kwargs) -> None:
-        self.robot, self.recorder = require_ports(self.name, kwargs, "robot", "recorder")
-        key = (id(self.robot), id(self.params))
-        if key not in _SHARED or _SHARED[key][3] is not self.robot:  # one perception and push skill for the tree's nodes
-            _SHARED.clear()
-            error, skill = "", None
-            try:
-                skill = LearnedPush.from_store(self.robot, self.params) if "push_skill" not in kwargs else None
-            except FileNotFoundError as missing:
-                error = str(missing)
-            _SHARED[key] = (StereoExplorePerception(self.robot, self.recorder, self.table, self.params), skill, error, self.robot)
-        perception, skill, self.push_skill_error, _ = _SHARED[key]
-        self.perception = kwargs.get("explore_perception") or perception
-        self.push_skill = kwargs.get("push_skill") or skill
-        self.vocabulary = kwargs.get("vocabulary")
+        self.session.connect(kwargs, self.name)
 
-    def _hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
-        """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`hypotheses_to_push`)."""
-        return hypotheses_to_push(scene.features.points_base, self.perception.hypotheses(scene), self.params.explore)
+    @property
+    def robot(self) -> Robot:
+        return self.session.robot
+
+    @property
+    def recorder(self) -> Recorder:
+        return self.session.recorder
+
+    @property
+    def perception(self) -> ExplorePerception:
+        return self.session.perception
+
+    @property
+    def push_skill(self) -> PushSkill | None:
+        return self.session.push_skill
+
+
+def _scene_hypotheses(perception: ExplorePerception, scene: Scene, explore: ExploreParams) -> list[NDArray[np.intp]]:
+    """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`hypotheses_to_push`)."""
+    return hypotheses_to_push(scene.features.points_base, perception.hypotheses(scene), explore)
+
+
+def _untried(points: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], tried: list[NDArray[np.float64]],
+             radius_m: float) -> list[NDArray[np.intp]]:
+    """The hypotheses whose median point lies farther than ``radius_m`` from every centre in ``tried``."""
+    return [h for h in hypotheses if min(float(np.linalg.norm(np.median(points[h], axis=0) - c)) for c in tried) > radius_m]
 
 
 class FindHypotheses(_Exploring):
     """Capture, generate hypotheses, take the first by :func:`hypotheses_to_push` as the object; FAILURE when there is none."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams,
+                 accumulation: AccumulationParams, rigid_motion: RigidMotionParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.look, self.accumulation, self.rigid_motion = explore, look, accumulation, rigid_motion
         self.bb = _client(self, write=(MODEL, BEFORE, HYPOTHESES, TARGET, POSITION, HISTORY, RECOVERIES, MISSES, TRIED))
 
     def initialise(self) -> None:
@@ -387,29 +428,30 @@ class FindHypotheses(_Exploring):
     def update(self) -> Status:
         self._tries += 1
         scene = self.perception.capture()
-        hypotheses = self._hypotheses(scene)
+        hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
         self.bb.set(HISTORY, [])
         self.bb.set(RECOVERIES, [])
         self.bb.set(MISSES, 0)
         self.bb.set(TRIED, [])
         if not hypotheses:
-            focus = self.params.explore.focus_xy_m
-            near = "" if focus is None else f" within {self.params.explore.focus_radius_m} m of the focus point {tuple(focus)}"
-            self.feedback_message = (f"no hypothesis of {self.params.explore.min_features}+ features{near} among "
-                                     f"{len(scene.features)} points ({self._tries}/{self.params.look.detect_attempts})")
-            return Status.FAILURE if self._tries >= self.params.look.detect_attempts else Status.RUNNING
-        start_model(self.bb, scene, hypotheses, self.params)
+            focus = self.explore.focus_xy_m
+            near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
+            self.feedback_message = (f"no hypothesis of {self.explore.min_features}+ features{near} among "
+                                     f"{len(scene.features)} points ({self._tries}/{self.look.detect_attempts})")
+            return Status.FAILURE if self._tries >= self.look.detect_attempts else Status.RUNNING
+        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion)
         self.feedback_message = f"{len(hypotheses)} hypotheses; the one pushed first has {len(hypotheses[0])} features"
         log_model(self.recorder, self.bb.get(MODEL))
         return Status.SUCCESS
 
 
-def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], params: Params) -> None:
+def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulation: AccumulationParams,
+                rigid_motion: RigidMotionParams) -> None:
     """Make the first of ``hypotheses`` the object being learned; the rest wait for a missed push."""
     f = scene.features
     first = hypotheses[0]
     model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[first], f.uv[first], f.descriptors[first]),
-                                        params.accumulation, params.rigid_motion)
+                                        accumulation, rigid_motion)
     bb.set(MODEL, model)
     bb.set(BEFORE, scene)
     bb.set(HYPOTHESES, hypotheses[1:])
@@ -423,21 +465,22 @@ class Relocate(_Exploring):
     FAILURE with a reason when the re-gaze attempts are used up or too few of its features are seen.
     """
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.accumulation = explore, accumulation
         self.bb = _client(self, read=(MODEL,), write=(TARGET, RECOVERIES))
 
     def update(self) -> Status:
         recoveries = list(_get(self.bb, RECOVERIES, []))
-        if sum(r.startswith("re-gaze") for r in recoveries) >= self.params.explore.regaze_attempts:
-            self.feedback_message = f"object lost from view; {self.params.explore.regaze_attempts} re-gaze attempts used up"
+        if sum(r.startswith("re-gaze") for r in recoveries) >= self.explore.regaze_attempts:
+            self.feedback_message = f"object lost from view; {self.explore.regaze_attempts} re-gaze attempts used up"
             return Status.FAILURE
         recoveries.append("re-gaze: object lost from view")
         self.bb.set(RECOVERIES, recoveries)
         model: ObjectModel = self.bb.get(MODEL)
         scene = self.perception.capture()
         matched = match_features([np.stack(f.descriptors) for f in model.features], scene.features.descriptors,
-                                 self.params.accumulation)
+                                 self.accumulation)
         found = matched[matched >= 0]
         if len(found) < 3:
             self.feedback_message = f"object lost: {len(found)} of its features seen after the re-gaze"
@@ -448,29 +491,42 @@ class Relocate(_Exploring):
 
 
 class ChooseArm(_Exploring):
-    """Pick the arm by the object's side of the target point; FAILURE if it is off the table or out of reach."""
+    """Pick the arm by the object's side of the target point; FAILURE if it is off the table or out of reach.
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    An unpushed hypothesis out of reach of both arms is replaced by the next one of its scene, and
+    the choice made again, until one is in reach or none is left.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams, push: PushParams,
+                 accumulation: AccumulationParams, rigid_motion: RigidMotionParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore, self.push, self.accumulation, self.rigid_motion = table, explore, push, accumulation, rigid_motion
         self.bb = _client(self, read=(HISTORY,), write=(MODEL, BEFORE, HYPOTHESES, TARGET, ARM, ARM_REASON, POSITION, RECOVERIES, TRIED))
 
     def update(self) -> Status:
+        while True:
+            status = self._choose()
+            if status is not None:
+                return status
+
+    def _choose(self) -> Status | None:
+        """One choice for the current object; None when it was replaced by the next hypothesis (choose again)."""
         model: ObjectModel = self.bb.get(MODEL)
         position = object_position(model)
         self.bb.set(POSITION, position)
         centre, half = np.asarray(self.table.centre_base), np.asarray(self.table.size_xy) / 2
-        margin = self.params.explore.table_margin_m
+        margin = self.explore.table_margin_m
         if np.any(np.abs(position[:2] - centre[:2]) > half - margin) or position[2] < centre[2] - margin:
             self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
             return Status.FAILURE
         history = _get(self.bb, HISTORY, [])
         last = ArmSide(history[-1].arm) if history else None
-        side, reason = choose_arm(position[:2], self.params.push, last)
+        side, reason = choose_arm(position[:2], self.push, last)
         if self.push_skill is not None and not self.push_skill.reachable(side, position[:2]):
             other = ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT
             if not self.push_skill.reachable(other, position[:2]):
-                if model.pushes == 0 and self._next_hypothesis(model, position):
-                    return self.update()  # a hypothesis not yet pushed: take the next one of the scene
+                if model.pushes == 0 and self._next_hypothesis(position):
+                    return None  # a hypothesis not yet pushed: take the next one of the scene
                 self.feedback_message = f"object out of reach of both arms at ({position[0]:.3f}, {position[1]:.3f}) m"
                 return Status.FAILURE
             recoveries = list(_get(self.bb, RECOVERIES, []))
@@ -483,24 +539,22 @@ class ChooseArm(_Exploring):
         # the features lie on the surface facing the camera; the skill is queried with the centre behind it
         sight = position[:2] - self.robot.stereo.calibration().cyclops2base[:2, 3]
         if np.linalg.norm(sight) > 0:
-            self.bb.set(POSITION, np.concatenate([position[:2] + self.params.push.surface_to_centre_m * sight / np.linalg.norm(sight),
+            self.bb.set(POSITION, np.concatenate([position[:2] + self.push.surface_to_centre_m * sight / np.linalg.norm(sight),
                                                   position[2:]]))
         self.recorder.log_text("explore/arm", reason)
         self.feedback_message = reason
         return Status.SUCCESS
 
-
-    def _next_hypothesis(self, model: ObjectModel, position: NDArray[np.float64]) -> bool:
+    def _next_hypothesis(self, position: NDArray[np.float64]) -> bool:
         """Replace an unpushed hypothesis out of reach by the next one of its scene; False if there is none."""
         tried = list(_get(self.bb, TRIED, [])) + [position]
         self.bb.set(TRIED, tried)
         scene: Scene = self.bb.get(BEFORE)
-        points = scene.features.points_base
-        hypotheses = [h for h in self._hypotheses(scene)
-                      if min(float(np.linalg.norm(np.median(points[h], axis=0) - c)) for c in tried) > 0.03]
-        if not hypotheses or len(tried) > self.params.explore.max_misses + 2:
+        hypotheses = _untried(scene.features.points_base, _scene_hypotheses(self.perception, scene, self.explore), tried,
+                              self.explore.same_hypothesis_m)
+        if not hypotheses or len(tried) > self.explore.max_misses + 2:
             return False
-        start_model(self.bb, scene, hypotheses, self.params)
+        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion)
         recoveries = list(_get(self.bb, RECOVERIES, []))
         recoveries.append(f"hypothesis at ({position[0]:.3f}, {position[1]:.3f}) m out of reach: next hypothesis")
         self.bb.set(RECOVERIES, recoveries)
@@ -509,10 +563,10 @@ class ChooseArm(_Exploring):
 
 
 class Push(_Exploring):
-    """Push with the chosen arm's skill; RUNNING until the push and the return are done."""
+    """Push with the chosen arm's skill: started in ``initialise()``, polled until the push and the return are done."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession) -> None:
+        super().__init__(name, session)
         self.bb = _client(self, read=(ARM, POSITION))
 
     def initialise(self) -> None:
@@ -521,7 +575,7 @@ class Push(_Exploring):
 
     def update(self) -> Status:
         if self.push_skill is None:
-            self.feedback_message = self.push_skill_error or "no push skill"
+            self.feedback_message = self.session.push_skill_error or "no push skill"
             return Status.FAILURE
         if self.push_skill.done():
             self.feedback_message = f"pushed with the {self.bb.get(ARM).value} arm"
@@ -533,8 +587,8 @@ class Push(_Exploring):
 class Capture(_Exploring):
     """The stereo features after the push, into ``/explore/after``."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession) -> None:
+        super().__init__(name, session)
         self.bb = _client(self, write=(AFTER,))
 
     def update(self) -> Status:
@@ -552,11 +606,13 @@ class VerifyAndAccumulate(_Exploring):
     the scene's remaining ones or from a new search; FAILURE after ``max_misses`` misses in a row.
     """
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams, sift_size_px: float) -> None:
+        super().__init__(name, session)
+        self.explore, self.accumulation, self.rigid_motion, self.sift_size_px = explore, accumulation, rigid_motion, sift_size_px
         self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION),
                           write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED))
-        self.rng = np.random.default_rng(params.explore.seed + 1)
+        self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
@@ -565,7 +621,7 @@ class VerifyAndAccumulate(_Exploring):
         rotated = []
         if after.image is not None:  # the after frame described again at other keypoint angles (a push turns the object)
             rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
-                                       self.params.accumulation.rotation_search_deg, self.params.stereo.sift_size_px)
+                                       self.accumulation.rotation_search_deg, self.sift_size_px)
         outcome: PushOutcome = model.update(before.features, after.features, self.rng, rotated)
         history = list(_get(self.bb, HISTORY, []))
         position = self.bb.get(POSITION)
@@ -594,20 +650,22 @@ class VerifyAndAccumulate(_Exploring):
         self.bb.set(MISSES, misses)
         history.append(record)
         self.bb.set(HISTORY, history)
-        if misses >= self.params.explore.max_misses:
+        if misses >= self.explore.max_misses:
             self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
             return Status.FAILURE
         # the hypotheses of the scene now, but the ones already tried (their centres) and the model's own
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
         self.bb.set(TRIED, tried)
-        hypotheses = [h for h in self._hypotheses(after) if not _same_object(after.features.points_base[h], model)
-                      and min(float(np.linalg.norm(np.median(after.features.points_base[h], axis=0) - c)) for c in tried) > 0.03]
-        if model.pushes > 0 and len(model.confirmed) >= self.params.explore.min_features:
+        radius = self.explore.same_hypothesis_m
+        points = after.features.points_base
+        hypotheses = _untried(points, [h for h in _scene_hypotheses(self.perception, after, self.explore)
+                                       if not _same_object(points[h], model, radius)], tried, radius)
+        if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
         recoveries = list(_get(self.bb, RECOVERIES, []))
         if hypotheses:
-            start_model(self.bb, after, hypotheses, self.params)
+            start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion)
             record.hypothesis_changed = True
             recoveries.append(f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
@@ -630,7 +688,7 @@ class VerifyAndAccumulate(_Exploring):
         self.recorder.log_scalar("explore/candidates", float(len(model.of_state(FeatureState.CANDIDATE))))
 
 
-def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: float = 0.03) -> bool:
+def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: float) -> bool:
     """Whether a hypothesis' centre lies within ``radius_m`` of one of the model's features."""
     centre = np.median(points, axis=0)
     positions = np.array([f.position for f in model.features]).reshape(-1, 3)
@@ -640,24 +698,17 @@ def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: floa
 class SnapshotHistograms(_Exploring):
     """After a push that moved the object: the accumulated, visible and colour histograms into the history."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: ExploreSession, bag_of_features: BagOfFeaturesParams) -> None:
+        super().__init__(name, session)
+        self.bag_of_features = bag_of_features
         self.bb = _client(self, read=(MODEL, AFTER, HISTORY), write=(HISTORY,))
-
-    def setup(self, **kwargs) -> None:
-        super().setup(**kwargs)
-        if self.vocabulary is None:
-            path = Path(self.params.push.skill_store) / "vocabulary" / "vocabulary.npz"
-            if path.exists():
-                with np.load(path, allow_pickle=False) as data:
-                    self.vocabulary = Vocabulary(data["words"].astype(np.float32))
 
     def update(self) -> Status:
         history = list(_get(self.bb, HISTORY, []))
         if not history or not history[-1].moved:
             self.feedback_message = "nothing moved: no snapshot"
             return Status.SUCCESS
-        snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.vocabulary, self.params)
+        snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.session.vocabulary, self.bag_of_features)
         history[-1].snapshot = snapshot
         self.bb.set(HISTORY, history)
         charts = getattr(self.recorder, "log_histogram", None)
@@ -691,8 +742,9 @@ class UntilPushes(py_trees.decorators.Decorator):
 
 
 def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
-    """The exploration tree (see the module docstring)."""
+    """The exploration tree (see the module docstring); its :class:`ExploreSession` is ``root.session``."""
     p = params
+    session = ExploreSession(table, p)
     keep_in_view = py_trees.composites.Selector(
         "Keep object in view",
         memory=True,
@@ -703,7 +755,7 @@ def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_
                 memory=True,
                 children=[
                     GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
-                    Relocate("Relocate object", p, table),
+                    Relocate("Relocate object", session, p.explore, p.accumulation),
                     GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
                 ],
             ),
@@ -714,19 +766,21 @@ def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_
         memory=True,
         children=[
             keep_in_view,
-            ChooseArm("Choose arm", p, table),
-            Push("Push", p, table),
-            Capture("Capture", p, table),
-            VerifyAndAccumulate("Verify and accumulate", p, table),
-            SnapshotHistograms("Snapshot histograms", p, table),
+            ChooseArm("Choose arm", session, table, p.explore, p.push, p.accumulation, p.rigid_motion),
+            Push("Push", session),
+            Capture("Capture", session),
+            VerifyAndAccumulate("Verify and accumulate", session, p.explore, p.accumulation, p.rigid_motion, p.stereo.sift_size_px),
+            SnapshotHistograms("Snapshot histograms", session, p.bag_of_features),
         ],
     )
-    return py_trees.composites.Sequence(
+    root = py_trees.composites.Sequence(
         name,
         memory=True,
         children=[
             GazeAtPoint("Look at table centre", table.centre_base, p.gaze),
-            FindHypotheses("Find hypotheses", p, table),
+            FindHypotheses("Find hypotheses", session, p.explore, p.look, p.accumulation, p.rigid_motion),
             UntilPushes("Push until learned", one_push, p.explore.pushes),
         ],
     )
+    root.session = session  # the recognition nodes join it; tests read it
+    return root

@@ -1,6 +1,6 @@
 """Looking: find objects, choose one, fixate it in closed loop, locate it. Reused by the exploration task.
 
-Blackboard keys (all absolute):
+Blackboard keys (all absolute, defined in :mod:`behaviours.keys`):
 
 * ``/perception/sightings``: list of :class:`~skills.vision.segmentation.Sighting` of the last detection.
 * ``/object/target``: the chosen :class:`Sighting`, kept up to date while tracking.
@@ -14,16 +14,15 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from behaviours.keys import OBJECT_GAZE_ERROR as GAZE_ERROR
+from behaviours.keys import OBJECT_POSITION as POSITION
+from behaviours.keys import OBJECT_TARGET as TARGET
+from behaviours.keys import PERCEPTION_SIGHTINGS as SIGHTINGS
 from behaviours.perception import nearest_sighting, observe, reacquire
 from behaviours.ports import Recorder, Robot, require_ports
 from skills.control.gaze import gaze_step
 from skills.params import GazeParams, LookParams, SegmentationParams, StereoMatchParams
 from skills.vision.segmentation import TableRegion, angle_to_axis_deg
-
-SIGHTINGS = "/perception/sightings"
-TARGET = "/object/target"
-GAZE_ERROR = "/object/gaze_error_deg"
-POSITION = "/object/position"
 
 
 class _Perceiving(py_trees.behaviour.Behaviour):

@@ -189,6 +189,16 @@ class Base(Protocol):
         """The robot's kinematic model (:class:`skills.motion.kinematics.UrdfKinematics`, pure numpy)."""
         ...
 
+    def report_carry(self, wrench: NDArray[np.float64] | None = None, role: str | None = None) -> None:
+        """What the carrying behaviours believe now, for the adapter's own telemetry beside its ground truth.
+
+        ``wrench``: the interaction wrench (fx N, fy N, mz N m) in the base's own frame, tared and
+        filtered, (3,); ``role``: ``idle``, ``follower``, ``leader`` or ``stopped``. Either may be
+        None: unchanged. The simulator learns the robot's beliefs only this way, never from the
+        blackboard.
+        """
+        ...
+
 
 class Robot(Protocol):
     """Everything a behaviour may sense or command.

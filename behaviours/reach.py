@@ -22,11 +22,16 @@ Tree (``create_reach_tree``)::
 The long motion runs in the control loop (:class:`skills.control.reach_controller.ReachController`):
 the observer, the stiffness switch, the DMP and the computed torque at 1 kHz, and while compliant an
 MPG regeneration from the current state every ``regen_period_s``. Behaviours start it in
-``initialise()`` and poll it in ``update()``.
+``initialise()`` and poll it in ``update()``. The object is tracked by
+:class:`skills.vision.tracking.DisplacementTracker`; the grasp library is read from the experience
+store in ``setup()``, never while ticking. Behaviours share state through the blackboard only.
 
-Blackboard keys (absolute): ``/reach/library`` (side -> :class:`GraspPrimitive`), ``/reach/home``
-(joint positions), ``/reach/controller`` (the running controller), ``/reach/object_position``
-(tracked estimate, base frame), ``/reach/record`` (:class:`ReachRecord`: what the figures read).
+Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/reach/library`` (side ->
+:class:`GraspPrimitive`), ``/reach/home`` (joint positions), ``/reach/controller`` (the running
+controller), ``/reach/object_position`` (tracked estimate, base frame), ``/reach/goal_requeries``
+(how often the tracker asked the reach to re-query its goal), ``/reach/wrist_tare`` and
+``/reach/lift_start_m`` (what the hold check compares with), ``/reach/record``
+(:class:`ReachRecord`: what the figures read).
 """
 
 from __future__ import annotations
@@ -40,20 +45,26 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, ParallelPolicy, Status
 
-from behaviours.gaze import POSITION, TARGET, DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
+from behaviours.gaze import DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
+from behaviours.keys import OBJECT_POSITION as POSITION
+from behaviours.keys import OBJECT_TARGET as TARGET
+from behaviours.keys import REACH_CONTROLLER as CONTROLLER
+from behaviours.keys import REACH_HOME as HOME
+from behaviours.keys import REACH_LIBRARY as LIBRARY
+from behaviours.keys import REACH_LIFT_START as LIFT_START
+from behaviours.keys import REACH_OBJECT as OBJECT
+from behaviours.keys import REACH_RECORD as RECORD
+from behaviours.keys import REACH_REQUERIES as REQUERIES
+from behaviours.keys import REACH_TARE as WRIST_TARE
 from behaviours.perception import observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
 from skills.control.stiffness import StiffnessMode
 from skills.motion.generalize import MPG, load_npz
-from skills.params import Params, ReachParams
+from skills.params import ControlParams, GazeParams, ObserverParams, Params, ReachParams, SegmentationParams, StereoMatchParams, StiffnessParams
 from skills.vision.segmentation import TableRegion
+from skills.vision.tracking import DisplacementTracker
 
-LIBRARY = "/reach/library"
-HOME = "/reach/home"
-CONTROLLER = "/reach/controller"
-OBJECT = "/reach/object_position"
-RECORD = "/reach/record"
 SIDES = ("left", "right")
 
 
@@ -139,19 +150,30 @@ class _ArmBehaviour(py_trees.behaviour.Behaviour):
 
 
 class LoadGraspLibrary(_ArmBehaviour):
-    """The grasp library into ``/reach/library``, the arm's current posture into ``/reach/home``; FAILURE if not coached."""
+    """The grasp library into ``/reach/library``, the arm's current posture into ``/reach/home``; FAILURE if not coached.
+
+    The library is read from the experience store in ``setup()``; ticking only publishes it.
+    """
 
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         for key in (LIBRARY, HOME, RECORD):
             self.blackboard.register_key(key, access=Access.WRITE)
+        self.library: dict[str, GraspPrimitive] | None = None
+        self.error = ""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        try:
+            self.library, self.error = load_library(self.reach.store_dir, self.reach.skill), ""
+        except (FileNotFoundError, ValueError) as error:
+            self.library, self.error = None, str(error)
 
     def update(self) -> Status:
-        try:
-            library = load_library(self.reach.store_dir, self.reach.skill)
-        except (FileNotFoundError, ValueError) as error:
-            self.feedback_message = str(error)
+        if self.library is None:
+            self.feedback_message = self.error
             return Status.FAILURE
+        library = self.library
         self.blackboard.set(LIBRARY, library)
         self.blackboard.set(HOME, self.arm.joint_state().position.copy())
         self.blackboard.set(RECORD, ReachRecord())
@@ -186,9 +208,9 @@ class Prepare(_ArmBehaviour):
             controller.switching_enabled = False
             controller.follow(MinimumJerkReference(q, q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q), self.reach.release_s))
             self._home_at = self.now() + self.reach.release_s
-            self._until = self._home_at + self.reach.return_s + 0.2
+            self._until = self._home_at + self.reach.return_s + self.reach.return_settle_s
         else:
-            self._until = self.now() + 0.1
+            self._until = self.now() + self.reach.prepare_s
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
@@ -210,13 +232,15 @@ class Reach(_ArmBehaviour):
     DMP's spring part): the goal follows the tracked object until it is reached.
     """
 
-    def __init__(self, name: str, params: Params) -> None:
-        super().__init__(name, params.reach)
-        self.params = params
+    def __init__(self, name: str, reach: ReachParams, control: ControlParams, stiffness: StiffnessParams,
+                 observer: ObserverParams) -> None:
+        super().__init__(name, reach)
+        self.control, self.stiffness, self.observer = control, stiffness, observer
         for key, access in ((LIBRARY, Access.READ), (OBJECT, Access.WRITE), (POSITION, Access.READ), (CONTROLLER, Access.WRITE),
-                            (RECORD, Access.WRITE)):
+                            (RECORD, Access.WRITE), (REQUERIES, Access.READ)):
             self.blackboard.register_key(key, access=access)
         self.controller: ReachController | None = None
+        self._requeries_seen = 0
         self._start_s = 0.0
         self._path: list[NDArray[np.float64]] = []
         self.generalized: NDArray[np.float64] | None = None
@@ -241,6 +265,13 @@ class Reach(_ArmBehaviour):
         answer = library[side].model.query(target, y0=q)
         return answer.dmp, side
 
+    def _follow_object(self) -> None:
+        """The tracker asked for a re-query since the last poll (the object moved): re-query the running primitive."""
+        asked = self.blackboard.get(REQUERIES) if self.blackboard.exists(REQUERIES) else 0
+        if asked > self._requeries_seen:
+            self._requeries_seen = asked
+            self.requery()
+
     def requery(self) -> None:
         """The object moved: the current side's primitive for its new estimate (the goal follows through the runner's filter)."""
         if self.controller is None:
@@ -251,6 +282,8 @@ class Reach(_ArmBehaviour):
         self.controller.set_primitive(library[side].model.query(target, y0=self.controller.position).dmp, side)
 
     def initialise(self) -> None:
+        # A re-query the tracker asked for as this attempt began goes to the controller still installed (the last attempt's).
+        self._follow_object()
         if not self.blackboard.exists(OBJECT):
             self.blackboard.set(OBJECT, np.asarray(self.blackboard.get(POSITION), dtype=float))
         target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
@@ -259,9 +292,8 @@ class Reach(_ArmBehaviour):
         object_y = self._object_y(library, target, "right")
         side = choose_side(float(hand[1]), object_y, "right" if hand[1] < object_y else "left", 0.0)
         q = self.arm.joint_state().position
-        p = self.params
         self.controller = ReachController(self.arm.dynamics, library[side].model.query(target, y0=q).dmp, side, self.plan,
-                                          p.control, p.stiffness, p.observer, p.reach, time_s=self.robot.clock.now_s)
+                                          self.control, self.stiffness, self.observer, self.reach, time_s=self.robot.clock.now_s)
         self.arm.set_controller(self.controller)
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)
@@ -285,6 +317,7 @@ class Reach(_ArmBehaviour):
         self._drawn_side = side
 
     def update(self) -> Status:
+        self._follow_object()
         controller = self.controller
         hand = self.arm.hand2base()[:3, 3]
         self._path.append(hand.copy())
@@ -341,90 +374,51 @@ class TorqueMonitor(_ArmBehaviour):
 
 
 class TrackObject(_ArmBehaviour):
-    """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; re-query the goal when it moved.
+    """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; ask for a re-query when it moved.
 
-    The first ``track_window`` sightings (the arm still near home, as while coaching) make the
-    reference: the median of their positions (the kind of estimate the library's queries are) and
-    the points of the sighting nearest it. Later sightings give the object's
-    *displacement* from it: each of their points is paired with the nearest reference point (moved
-    by the displacement so far) within ``track_match_m``, and the displacement is the median of the
-    pairs' differences. Which of the box's few stereo points are matched changes with the arm's
-    motion through the images, and a sighting's centre moves with that subset by a centimetre or
-    two; the paired displacement does not. With fewer than ``track_min_pairs`` pairs the estimate
-    stands; ``track_window`` such sightings in a row make the latest the new reference (its own position). The estimate is the median of the last
-    ``track_window`` of these. When the object is not seen the last estimate stands. Never fails: it
-    runs as long as the reach, past the predicted tau.
+    Each sighting goes to a :class:`~skills.vision.tracking.DisplacementTracker` (installed in
+    ``initialise()``): the first ``track_window`` sightings (the arm still near home, as while
+    coaching) make its reference, and later ones give the object's displacement from it, robust to
+    which of the box's few stereo points are matched. The estimate is the median of the last
+    ``track_window`` positions; when the object is not seen, or too few of its points pair with the
+    reference, the last estimate stands. An estimate farther than ``goal_requery_m`` from the last
+    one queried counts up ``/reach/goal_requeries``, which the reach polls. Never fails: it runs as
+    long as the reach, past the predicted tau.
     """
 
-    def __init__(self, name: str, params: Params, table: TableRegion, reach_behaviour: Reach) -> None:
-        super().__init__(name, params.reach)
-        self.params = params
-        self.table = table
-        self.reach_behaviour = reach_behaviour
-        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE)):
+    def __init__(self, name: str, reach: ReachParams, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams,
+                 stereo: StereoMatchParams) -> None:
+        super().__init__(name, reach)
+        self.gaze, self.table, self.segmentation, self.stereo = gaze, table, segmentation, stereo
+        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE)):
             self.blackboard.register_key(key, access=access)
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
-        self._reference: tuple[NDArray[np.float64], Any, NDArray[np.float64]] | None = None  # (position, KD-tree of points, displacement)
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # (position, points) before the reference
-        self._unpaired = 0  # sightings in a row with too few pairs
+        self.tracker: DisplacementTracker | None = None
 
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
         self._history = []  # only estimates from this (the coaching) viewpoint
-        self._reference = None
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
-        self._unpaired = 0
+        self.tracker = DisplacementTracker(self.reach.track_window, self.reach.track_match_m, self.reach.track_min_pairs)
         self._queried = start
         self.blackboard.set(OBJECT, start)
-
-    def _position(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
-        """The object's position from one sighting (its points, its own position) by displacement from the reference; pairs used.
-
-        The reference is made from the first ``track_window`` sightings (the arm still near home): the
-        median of their positions, and the points of the one nearest it. A sighting with too few
-        pairs gives no position (None) until ``track_window`` of them in a row make it the new reference.
-        """
-        from scipy.spatial import cKDTree
-
-        if self._reference is None:
-            self._first.append((np.asarray(position, float), points))
-            if len(self._first) < self.reach.track_window:
-                return np.median(np.array([p for p, _ in self._first]), axis=0), 0
-            centre = np.median(np.array([p for p, _ in self._first]), axis=0)
-            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
-            self._reference = (nearest[0], cKDTree(nearest[1]), np.zeros(3))
-            self._first, self._unpaired = [], 0
-            return nearest[0], len(nearest[1])
-        origin, tree, shift = self._reference
-        distance, index = tree.query(points - shift, distance_upper_bound=self.reach.track_match_m)
-        paired = np.isfinite(distance)
-        if int(paired.sum()) >= self.reach.track_min_pairs:
-            shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
-            self._reference, self._unpaired = (origin, tree, shift), 0
-            return origin + shift, int(paired.sum())
-        self._unpaired += 1
-        if self._unpaired < self.reach.track_window:
-            return None, int(paired.sum())
-        self._reference, self._unpaired = (np.asarray(position, float), cKDTree(points), np.zeros(3)), 0
-        return np.asarray(position, float), 0
 
     def update(self) -> Status:
         self._ticks += 1
         if self._ticks % self.reach.track_every_ticks:
             return Status.RUNNING
-        p = self.params
-        observation = observe(self.robot, self.recorder, self.table, p.segmentation, p.stereo)
+        observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
         if not self.blackboard.exists(TARGET):
             return Status.RUNNING
-        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * p.gaze.track_radius_m)
+        # twice the gaze's radius: the arm passing through the images breaks the object's sightings up more than a still scene
+        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * self.gaze.track_radius_m)
         if target is None:
             self.feedback_message = "object not seen: last estimate stands"
             return Status.RUNNING
         self.blackboard.set(TARGET, target)
-        position, pairs = self._position(np.asarray(target.points_base, float), target.position_base)
+        position, pairs = self.tracker.update(np.asarray(target.points_base, float), target.position_base)
         if position is None:
             self.feedback_message = f"object seen, but only {pairs} of its points pair with the reference: last estimate stands"
             return Status.RUNNING
@@ -436,7 +430,8 @@ class TrackObject(_ArmBehaviour):
         self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
         if moved > self.reach.goal_requery_m:
             self._queried = estimate
-            self.reach_behaviour.requery()
+            asked = self.blackboard.get(REQUERIES) if self.blackboard.exists(REQUERIES) else 0
+            self.blackboard.set(REQUERIES, asked + 1)
             self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
         return Status.RUNNING
 
@@ -447,12 +442,12 @@ class CloseGripper(_ArmBehaviour):
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         self.blackboard.register_key(CONTROLLER, access=Access.READ)
-        self.tare: NDArray[np.float64] | None = None
+        self.blackboard.register_key(WRIST_TARE, access=Access.WRITE)
         self._until = 0.0
 
     def initialise(self) -> None:
         self.blackboard.get(CONTROLLER).switching_enabled = False
-        self.tare = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        self.blackboard.set(WRIST_TARE, self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3])
         self.arm.set_gripper(self.reach.closed_opening_m)
         self._until = self.now() + self.reach.close_s
 
@@ -467,13 +462,13 @@ class Lift(_ArmBehaviour):
         super().__init__(name, reach)
         self.blackboard.register_key(CONTROLLER, access=Access.READ)
         self.blackboard.register_key(HOME, access=Access.READ)
+        self.blackboard.register_key(LIFT_START, access=Access.WRITE)
         self._until = 0.0
-        self.start_height = 0.0
 
     def initialise(self) -> None:
         q = self.arm.joint_state().position
         goal = q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q)
-        self.start_height = float(self.arm.hand2base()[2, 3])
+        self.blackboard.set(LIFT_START, float(self.arm.hand2base()[2, 3]))
         self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(q, goal, self.reach.lift_s))
         self._until = self.now() + self.reach.lift_s + self.reach.settle_s
 
@@ -484,18 +479,19 @@ class Lift(_ArmBehaviour):
 class CheckHold(_ArmBehaviour):
     """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
 
-    def __init__(self, name: str, reach: ReachParams, close: CloseGripper, lift: Lift) -> None:
+    def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
-        self.close, self.lift = close, lift
         self.blackboard.register_key(RECORD, access=Access.WRITE)
+        self.blackboard.register_key(WRIST_TARE, access=Access.READ)
+        self.blackboard.register_key(LIFT_START, access=Access.READ)
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
         force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
-        tare = self.close.tare if self.close.tare is not None else np.zeros(3)
+        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
         # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
         load = float(force[2] - tare[2])
-        rise = float(self.arm.hand2base()[2, 3]) - self.lift.start_height
+        rise = float(self.arm.hand2base()[2, 3]) - (self.blackboard.get(LIFT_START) if self.blackboard.exists(LIFT_START) else 0.0)
         record.hold_load_n, record.hold_rise_m = load, rise
         self.recorder.log_scalar("reach/hold_load_N", load)
         if rise < self.reach.min_lift_m:
@@ -566,7 +562,7 @@ class ReturnHome(_ArmBehaviour):
     def initialise(self) -> None:
         home = self.blackboard.get(HOME)
         self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(self.arm.joint_state().position, home, self.reach.return_s))
-        self._until = self.now() + self.reach.return_s + 0.2
+        self._until = self.now() + self.reach.return_s + self.reach.return_settle_s
 
     def update(self) -> Status:
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
@@ -575,15 +571,15 @@ class ReturnHome(_ArmBehaviour):
 def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
     """Task ``reach``: look at the object, reach it with the side's primitive under a torque monitor, grasp, lift, check, return."""
     r = params.reach
-    reach = Reach("Reach", params)
+    reach = Reach("Reach", r, params.control, params.stiffness, params.observer)
     monitor = TorqueMonitor("Torque monitor", r)
-    track = TrackObject("Track object", params, table, reach)
+    track = TrackObject("Track object", r, params.gaze, table, params.segmentation, params.stereo)
     moving = py_trees.composites.Parallel("Reach with torque monitor", policy=ParallelPolicy.SuccessOnSelected([reach]),
                                           children=[monitor, track, reach])
     close = CloseGripper("Close gripper", r)
     lift = Lift("Lift", r)
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
-        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r, close, lift)])
+        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r)])
     children: list[py_trees.behaviour.Behaviour] = []
     gc = params.grasp_coach
     view = (gc.centre_m[0], gc.centre_m[1], table.centre_base[2] + gc.view_height_m)

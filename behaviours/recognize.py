@@ -8,10 +8,11 @@ visible now) and colour histogram are classified against the object database by 
 (:meth:`skills.learning.bag_of_features.ObjectDatabase.recognise`).
 
 The database and the vocabulary come to ``setup()`` as ``object_database`` and ``vocabulary``, or
-are read from the experience store (``PushParams.skill_store``: ``objects/database.npz`` and
-``vocabulary/vocabulary.npz``, written by :mod:`app.recognition_db`).
+are read there from the experience store (``PushParams.skill_store``: ``objects/database.npz`` and
+``vocabulary/vocabulary.npz``, written by :mod:`app.recognition_db`); the vocabulary through the
+tree's :class:`~behaviours.explore.ExploreSession`.
 
-Blackboard: ``/recognize/results`` — one :class:`RecognitionStep` per stage (0: the initial
+Blackboard (:mod:`behaviours.keys`): ``/recognize/results`` — one :class:`RecognitionStep` per stage (0: the initial
 hypothesis, then after each push that moved the object).
 """
 
@@ -25,11 +26,12 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours import explore
+from behaviours.keys import RECOGNIZE_RESULTS as RESULTS
 from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, Recognition, color_histogram
-from skills.params import Params
+from skills.motion.generalize import load_npz
+from skills.params import BagOfFeaturesParams, Params
+from skills.vision.masks import convex_hull_mask
 from skills.vision.segmentation import TableRegion
-
-RESULTS = "/recognize/results"
 
 
 @dataclass(frozen=True)
@@ -43,38 +45,47 @@ class RecognitionStep:
     color: np.ndarray | None = None
 
 
-def initial_histograms(model, scene: explore.Scene, vocabulary, params: Params):
-    """Word and colour histograms of an initial hypothesis (all its features are candidates)."""
+def initial_histograms(model, scene: explore.Scene, vocabulary, params: Params | BagOfFeaturesParams):
+    """Word and colour histograms of an initial hypothesis (all its features are candidates).
+
+    ``params`` is the bag-of-features group (the world's whole :class:`Params` is accepted for the app's callers).
+    """
+    bag_of_features = params.bag_of_features if isinstance(params, Params) else params
     descriptors = np.stack([f.descriptors[0] for f in model.features]) if model.features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and model.features:
-        mask = explore._region_mask(scene.image.shape[:2], np.array([f.uv for f in model.features]))
-        color = color_histogram(scene.image, mask, params.bag_of_features)
+        mask = convex_hull_mask(scene.image.shape[:2], np.array([f.uv for f in model.features]))
+        color = color_histogram(scene.image, mask, bag_of_features)
     return vocabulary.histogram(descriptors), color
+
+
+def load_object_database(store: str | Path, bag_of_features: BagOfFeaturesParams) -> ObjectDatabase | None:
+    """The object database of the experience store (``<store>/objects/database.npz``), None if not learned."""
+    path = Path(store) / "objects" / "database.npz"
+    if not path.exists():
+        return None
+    _, arrays = load_npz(path, "object_database")
+    return ObjectDatabase.from_arrays(arrays, bag_of_features)
 
 
 class Recognize(explore._Exploring):
     """Classify the object being pushed: after the initial hypothesis, then after every push that moved it."""
 
-    def __init__(self, name: str, params: Params, table: TableRegion) -> None:
-        super().__init__(name, params, table)
+    def __init__(self, name: str, session: explore.ExploreSession, bag_of_features: BagOfFeaturesParams, store: str) -> None:
+        super().__init__(name, session)
+        self.bag_of_features, self.store = bag_of_features, store
         self.bb = explore._client(self, read=(explore.MODEL, explore.BEFORE, explore.HISTORY), write=(RESULTS,))
         self.database: ObjectDatabase | None = None
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         self.database = kwargs.get("object_database")
-        store = Path(self.params.push.skill_store)
-        if self.database is None and (store / "objects" / "database.npz").exists():
-            from skills.motion.generalize import load_npz
+        if self.database is None:
+            self.database = load_object_database(self.store, self.bag_of_features)
 
-            _, arrays = load_npz(store / "objects" / "database.npz", "object_database")
-            self.database = ObjectDatabase.from_arrays(arrays, self.params.bag_of_features)
-        if self.vocabulary is None and (store / "vocabulary" / "vocabulary.npz").exists():
-            from skills.learning.bag_of_features import Vocabulary
-
-            with np.load(store / "vocabulary" / "vocabulary.npz", allow_pickle=False) as data:
-                self.vocabulary = Vocabulary(data["words"].astype(np.float32))
+    @property
+    def vocabulary(self):
+        return self.session.vocabulary
 
     def update(self) -> Status:
         if self.database is None or self.vocabulary is None:
@@ -84,7 +95,7 @@ class Recognize(explore._Exploring):
         model = self.bb.get(explore.MODEL)
         history = explore._get(self.bb, explore.HISTORY, [])
         if not results or model.pushes == 0:  # an initial hypothesis (the first, or the next after a miss)
-            bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.params)
+            bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.bag_of_features)
             step = RecognitionStep(0, self._recognise(bof, color), len(model.features), bof, color)
             results.append(step)
         elif history and history[-1].moved and history[-1].snapshot is not None:
@@ -113,8 +124,9 @@ def create_recognize_subtree(name: str, params: Params, table: TableRegion) -> p
     """The exploration tree with a recognition after the initial hypothesis and after every push."""
     root = explore.create_explore_subtree(name, params, table)
     look, find, loop = root.children
-    first = Recognize("Recognize initial hypothesis", params, table)
+    store = params.push.skill_store
+    first = Recognize("Recognize initial hypothesis", root.session, params.bag_of_features, store)
     root.insert_child(first, 2)
     one_push = loop.decorated
-    one_push.add_child(Recognize("Recognize", params, table))
+    one_push.add_child(Recognize("Recognize", root.session, params.bag_of_features, store))
     return root

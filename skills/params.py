@@ -531,6 +531,9 @@ class PushParams(_Params):
     skill_store: str = Field(
         "recordings/experience", description="Experience store the coached push skills (push_left, push_right) are read from."
     )
+    settle_s: float = Field(
+        0.2, ge=0, description="A push counts as done this long after its reference (push and return) ends: the arm settles, s."
+    )
 
 
 class ExploreParams(_Params):
@@ -552,6 +555,10 @@ class ExploreParams(_Params):
         "within focus_radius_m of it are pushed (largest first). None: the largest hypothesis of the scene (the paper's rule)."
     )
     focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be pushed, m.")
+    same_hypothesis_m: float = Field(
+        0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
+        "being learned, is the same object and is not tried again, m."
+    )
 
 
 class AdmittanceParams(_Params):
@@ -576,6 +583,10 @@ class AdmittanceParams(_Params):
         3000.0, gt=0, description="The arms yield to the planar interaction force with this stiffness (series compliance), N/m."
     )
     max_arm_offset_m: float = Field(0.04, ge=0, description="Largest planar hand offset from the carrying posture, m.")
+    arm_offset_damping_m2: float = Field(
+        1e-4, gt=0, description="Damping lambda^2 of the pseudo-inverse J^T (J J^T + lambda^2 I)^-1 that maps a planar hand offset "
+        "to arm joint offsets, m^2 (a 1 cm lambda: bounded near singular postures)."
+    )
 
 
 class PredictionParams(_Params):
@@ -639,6 +650,7 @@ class WholeBodyParams(_Params):
         5.0, gt=0, description="Below this on both hands the coach has let go (above the deadband: a turned sensor's bias remains), N."
     )
     rest_s: float = Field(2.0, gt=0, description="Without guiding forces this long after being guided, the task ends, s.")
+    force_filter_hz: float = Field(10.0, gt=0, description="Cut-off of the first-order low-pass on the hands' tared forces, Hz.")
 
 
 class BagOfFeaturesParams(_Params):
@@ -734,6 +746,10 @@ class ReachParams(_Params):
     return_s: float = Field(2.0, gt=0, description="Duration of the return home, s.")
     retries: int = Field(1, ge=0, description="Failed grasps retried this many times before the task fails.")
     release_s: float = Field(0.8, gt=0, description="Time to open the gripper and back off before a retry, s.")
+    prepare_s: float = Field(0.1, ge=0, description="Time given to the gripper to open before a first reach, s.")
+    return_settle_s: float = Field(
+        0.2, ge=0, description="A return home (before a retry and at the end) counts as done this long after its reference ends, s."
+    )
 
 
 class GraspCoachParams(_Params):

@@ -177,3 +177,19 @@ class FakeRecorder:
 
     def log_histogram(self, name: str, values) -> None:
         self.calls.append(("log_histogram", (name, len(values))))
+
+
+class FakeCarryReports:
+    """The ``Base.report_carry`` port: keeps every report, and the latest wrench and role as the simulator would."""
+
+    def __init__(self) -> None:
+        self.reports: list[tuple[np.ndarray | None, str | None]] = []
+        self.believed_wrench: np.ndarray | None = None
+        self.believed_role: str | None = None
+
+    def report_carry(self, wrench=None, role=None) -> None:
+        self.reports.append((None if wrench is None else np.array(wrench, float), role))
+        if wrench is not None:
+            self.believed_wrench = np.array(wrench, float)
+        if role is not None:
+            self.believed_role = role

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-import py_trees
 import pybullet as pb
 from numpy.typing import NDArray
 
@@ -63,6 +62,9 @@ class SimBase:
         self._waist_limits = (float(info[8]), float(info[9]))
         self._command = np.zeros(3)
         self.set_waist(0.0)
+        # What the carrying behaviours last reported believing (report_carry): drawn beside the ground truth.
+        self.believed_wrench: NDArray[np.float64] | None = None
+        self.believed_role: str | None = None
 
     # --- ports.Base ----------------------------------------------------------------------------
     def pose(self) -> NDArray[np.float64]:
@@ -102,6 +104,12 @@ class SimBase:
     @property
     def kinematics(self) -> Any:
         return self._kinematics
+
+    def report_carry(self, wrench: NDArray[np.float64] | None = None, role: str | None = None) -> None:
+        if wrench is not None:
+            self.believed_wrench = np.asarray(wrench, dtype=float).copy()
+        if role is not None:
+            self.believed_role = str(role)
 
     # --- stepping -------------------------------------------------------------------------------
     @property
@@ -549,23 +557,17 @@ class MobileSimulation(Simulation):
             if self._partner_trace:
                 stream.log("/world/paths/partner_actual", rr.LineStrips3D([np.array(self._partner_trace[::2] + [self._partner_trace[-1]])],
                                                                           colors=np.array([0x22C55EFF], dtype=np.uint32), radii=0.008))
-        estimate = py_trees.blackboard.Blackboard.storage.get("/carry/wrench")
+        estimate = self.base.believed_wrench
         if estimate is not None:  # what the robot believes the object pulls it with (tared, filtered), 5 mm per N
             c, s = math.cos(pose[2]), math.sin(pose[2])
             planar = np.array([c * estimate[0] - s * estimate[1], s * estimate[0] + c * estimate[1], 0.0])
             stream.log("/world/carry/interaction_estimate", rr.Arrows3D(origins=[np.mean(origins, axis=0)], vectors=[planar * 0.005],
                                                                         colors=np.array([0xA855F7FF], dtype=np.uint32),
                                                                         labels=["estimate"]))
-        role = _blackboard_role()
+        role = self.base.believed_role
         if role is not None and role != self._last_role:
             stream.log("/bt/status/carry_role", rr.StateChange(state=role))
             self._last_role = role
-
-
-def _blackboard_role() -> str | None:
-    storage = py_trees.blackboard.Blackboard.storage
-    role = storage.get("/carry/role")
-    return None if role is None else str(role)
 
 
 def _u32(colour: tuple[float, ...]) -> int:

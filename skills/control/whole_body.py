@@ -8,13 +8,16 @@ inside the null space — small motions are taken by the light arms, large ones 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from skills.control.admittance import LowPass, rotation_z
 from skills.control.computed_torque import JointSetpoint
 from skills.motion.kinematics import UrdfKinematics
+from skills.params import WholeBodyParams
 
 
 def point_jacobian(
@@ -113,3 +116,135 @@ class WithFeedforward:
 
     def step(self, state, dt: float) -> NDArray[np.float64]:
         return self.controller.step(state, dt) + self.torque
+
+
+@dataclass(frozen=True)
+class GuideCommand:
+    """One step of :class:`WholeBodyGuide`: what the base, the waist and each arm are told.
+
+    Attributes
+    ----------
+    base_velocity : ndarray, shape (3,)
+        (vx m/s, vy m/s, yaw rate rad/s) in the base's own frame, within the speed limits.
+    base_speed_m_s : float
+        The planar speed the redundancy resolution asked of the base, before the limit, m/s.
+    waist_rad : float
+        The waist's new target, rad.
+    arm_positions, arm_rates : tuple of ndarray, shape (n_arm,)
+        Each arm's new joint reference (rad) and its rate (rad/s), in the order the arms were given.
+    hand_forces : ndarray, shape (3 * n_arms,)
+        The tared, filtered forces on the hands, odometry frame, N.
+    strongest_n : float
+        The larger of the hands' force magnitudes, N.
+    """
+
+    base_velocity: NDArray[np.float64]
+    base_speed_m_s: float
+    waist_rad: float
+    arm_positions: tuple[NDArray[np.float64], ...]
+    arm_rates: tuple[NDArray[np.float64], ...]
+    hand_forces: NDArray[np.float64]
+    strongest_n: float
+
+
+class WholeBodyGuide:
+    """Whole-body kinesthetic guiding (seed Fig. 2.2): forces on the hands move the arms, the waist and the base.
+
+    Each :meth:`step`: the hands' tared wrist forces (odometry frame, low-passed) -> desired hand
+    velocities ``f / hand_damping`` past a deadband -> joint velocities over (base x, y, yaw,
+    waist, each arm) by :func:`redundancy_step`, with a null-space pull of waist and arms back to
+    their rest posture -> a base velocity in the base frame, a waist target and arm references
+    integrated from the rates.
+
+    Parameters
+    ----------
+    params : WholeBodyParams
+        Gains, weights and limits.
+    kinematics : UrdfKinematics
+        The whole robot's model.
+    base_joints : sequence of str, length 4
+        URDF names of base x, base y, base yaw and the waist, in that order.
+    arms : sequence of (str, sequence of str)
+        Per arm: its hand link and its joint names.
+    rest : sequence of ndarray, shape (n_arm,)
+        Each arm's rest (start) posture, rad.
+    rest_waist : float
+        The waist's rest angle, rad.
+    tares : sequence of ndarray, shape (3,)
+        Each hand's weight and sensor bias as the wrist reads it at rest, odometry frame, N.
+    """
+
+    def __init__(self, params: WholeBodyParams, kinematics: UrdfKinematics, base_joints: Sequence[str],
+                 arms: Sequence[tuple[str, Sequence[str]]], rest: Sequence[NDArray[np.float64]], rest_waist: float,
+                 tares: Sequence[NDArray[np.float64]]) -> None:
+        self.params = params
+        self.kinematics = kinematics
+        self.tips = [tip for tip, _ in arms]
+        self.names = list(base_joints) + [name for _, joints in arms for name in joints]
+        self.sizes = [len(joints) for _, joints in arms]
+        self.rest = [np.asarray(q, float) for q in rest]
+        self.rest_waist = rest_waist
+        self.tares = [np.asarray(t, float) for t in tares]
+        self.q = [q.copy() for q in self.rest]
+        self.waist = rest_waist
+        self.filter = LowPass(params.force_filter_hz)
+
+    def hand_forces(self, hand_rotations: Sequence[NDArray[np.float64]], wrist_forces: Sequence[NDArray[np.float64]],
+                    dt: float) -> NDArray[np.float64]:
+        """The forces on the hands (3 * n_arms,), odometry frame, tared and low-passed, N.
+
+        ``hand_rotations`` (3, 3) are the hands' orientations in the odometry frame; ``wrist_forces``
+        (3,) what each wrist reads (the force the arm exerts on the hand, hand frame): the force on
+        the hand is its opposite.
+        """
+        forces = [-(rotation @ force - tare) for rotation, force, tare in zip(hand_rotations, wrist_forces, self.tares)]
+        return self.filter(np.concatenate(forces), dt)
+
+    def step(self, hand_rotations: Sequence[NDArray[np.float64]], wrist_forces: Sequence[NDArray[np.float64]],
+             positions: Mapping[str, float], yaw: float, dt: float) -> GuideCommand:
+        """One guiding step over ``dt`` s, from the wrists' readings and the robot's joint positions now.
+
+        Parameters
+        ----------
+        hand_rotations : sequence of ndarray, shape (3, 3)
+            Each hand's orientation, odometry frame.
+        wrist_forces : sequence of ndarray, shape (3,)
+            Each wrist's force reading, hand frame, N.
+        positions : mapping of str to float
+            Every joint of the robot by URDF name, for the Jacobian.
+        yaw : float
+            The base's heading, rad.
+        dt : float
+            Time since the last step, s.
+        """
+        p = self.params
+        forces = self.hand_forces(hand_rotations, wrist_forces, dt)
+        velocities = []
+        for k in range(len(self.tips)):
+            f = forces[3 * k:3 * k + 3]
+            norm = float(np.linalg.norm(f))
+            shrink = max(norm - p.deadband_n, 0.0) / norm if norm > 0 else 0.0
+            velocities.append(f * shrink / p.hand_damping_ns_m)
+        task = np.concatenate(velocities)
+        strongest = float(max(np.linalg.norm(forces[3 * k:3 * k + 3]) for k in range(len(self.tips))))
+        jacobian = np.vstack([point_jacobian(self.kinematics, positions, tip, self.names)[1] for tip in self.tips])
+        weights = np.concatenate([[p.base_weight, p.base_weight, p.yaw_weight, p.waist_weight], np.full(sum(self.sizes), p.arm_weight)])
+        current = np.concatenate([[self.waist], *self.q])
+        rest = np.concatenate([[self.rest_waist], *self.rest])
+        null = np.concatenate([np.zeros(3), p.posture_gain_s * (rest - current)])
+        qd = redundancy_step(jacobian, task, weights, p.damping, null)
+        qd[3:] = np.clip(qd[3:], -p.max_joint_speed_rad_s, p.max_joint_speed_rad_s)
+        planar = rotation_z(-yaw) @ qd[:2]
+        speed = float(np.hypot(*planar))
+        if speed > p.max_speed_m_s:
+            planar *= p.max_speed_m_s / speed
+        base_velocity = np.array([planar[0], planar[1], float(np.clip(qd[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s))])
+        self.waist += qd[3] * dt
+        rates = []
+        start = 4
+        for k, size in enumerate(self.sizes):
+            rate = qd[start:start + size]
+            start += size
+            self.q[k] = self.q[k] + rate * dt
+            rates.append(rate)
+        return GuideCommand(base_velocity, speed, self.waist, tuple(self.q), tuple(rates), forces, strongest)

@@ -19,7 +19,7 @@ from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.motion.kinematics import UrdfKinematics
 from skills.params import CarryParams, Params, PredictionParams
-from tests.fakes import FakeClock, FakeRecorder
+from tests.fakes import FakeCarryReports, FakeClock, FakeRecorder
 
 S, F, R, I = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.INVALID
 TICK_S = 0.02
@@ -34,10 +34,11 @@ class FakeDynamics:
         return np.zeros(7)
 
 
-class FakeBase:
+class FakeBase(FakeCarryReports):
     """Integrates the commanded velocity (base frame) into an odometry pose."""
 
     def __init__(self, robot: "FakeMobileRobot") -> None:
+        super().__init__()
         self.robot = robot
         self.pose_ = np.zeros(3)
         self.command = np.zeros(3)
