@@ -320,3 +320,18 @@ def test_guiding_moves_the_base_waist_and_arms_from_hand_forces():
     assert root.status == S and np.all(robot.base.command == 0.0)
     assert ticks * TICK_S >= Params().whole_body.rest_s
     assert read(carry.GUIDE_S) > 0.5
+
+
+def test_the_base_port_hears_what_the_robot_believes_as_the_blackboard_holds_it():
+    """The simulator draws the robot's belief from Base.report_carry, never from the blackboard: the two must agree."""
+    root, robot, _ = build()
+    tick(root, robot)
+    assert robot.base.believed_role == "idle" and robot.base.believed_wrench is None
+    tare(root, robot)
+    robot.pull(30.0)
+    for _ in range(10):
+        tick(root, robot)
+        assert robot.base.believed_role == read(carry.ROLE)
+        assert np.array_equal(robot.base.believed_wrench, read(carry.WRENCH))
+    roles = [role for _, role in robot.base.reports if role is not None]
+    assert roles[:2] == ["idle", "follower"]
