@@ -251,11 +251,12 @@ class ExploreSession:
     and push with one skill — and reads the learned data then, never while ticking.
     """
 
-    def __init__(self, table: TableRegion, params: Params) -> None:
-        p = params
+    def __init__(self, table: TableRegion, push: PushParams, control: ControlParams, segmentation: SegmentationParams,
+                 stereo: StereoMatchParams, hypotheses: HypothesisParams, plane_ransac: PlaneRansacParams,
+                 cylinder_ransac: CylinderRansacParams, xmeans: XMeansParams, seed: int) -> None:
         self.table = table
-        self.push_params, self.control = p.push, p.control
-        self._perception_groups = (p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac, p.xmeans, p.explore.seed)
+        self.push_params, self.control = push, control
+        self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
         self.perception: ExplorePerception | None = None
@@ -744,7 +745,8 @@ class UntilPushes(py_trees.decorators.Decorator):
 def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
     """The exploration tree (see the module docstring); its :class:`ExploreSession` is ``root.session``."""
     p = params
-    session = ExploreSession(table, p)
+    session = ExploreSession(table, p.push, p.control, p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac,
+                             p.xmeans, p.explore.seed)
     keep_in_view = py_trees.composites.Selector(
         "Keep object in view",
         memory=True,

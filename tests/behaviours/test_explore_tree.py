@@ -327,3 +327,23 @@ def test_recognize_classifies_the_initial_hypothesis_and_after_every_push():
     results = read(RESULTS)
     assert [r.pushes for r in results] == [0, 1, 2]
     assert all(r.recognition.label == "the_object" for r in results)
+
+
+def test_the_nodes_of_a_tree_share_one_session_and_a_second_tree_its_own(tmp_path):
+    """One perception (one RANSAC stream) and one push skill per tree, with no state kept between trees."""
+    params = Params(explore=ExploreParams(pushes=1), push=PushParams(skill_store=str(tmp_path)))  # nothing coached there
+    trees = []
+    for _ in range(2):
+        root = create_tree("explore", TaskContext(params=params, table=TABLE))
+        robot = FakeRobot([an_object(0.0).patch])
+        py_trees.trees.setup(root, robot=robot, recorder=FakeRecorder())
+        trees.append((root, robot))
+    sessions = [root.session for root, _ in trees]
+    assert sessions[0] is not sessions[1]
+    for (root, robot), session in zip(trees, sessions):
+        exploring = [n for n in root.iterate() if isinstance(n, explore._Exploring)]
+        assert len(exploring) == 6 and all(n.session is session for n in exploring)
+        assert session.robot is robot and isinstance(session.perception, explore.StereoExplorePerception)
+        assert session.push_skill is None and "xperience coach push_left" in session.push_skill_error
+        assert session.vocabulary is None
+    assert sessions[0].perception is not sessions[1].perception
