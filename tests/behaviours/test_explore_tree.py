@@ -342,7 +342,7 @@ def test_the_nodes_of_a_tree_share_one_session_and_a_second_tree_its_own(tmp_pat
     assert sessions[0] is not sessions[1]
     for (root, robot), session in zip(trees, sessions):
         exploring = [n for n in root.iterate() if isinstance(n, explore._Exploring)]
-        assert len(exploring) == 6 and all(n.session is session for n in exploring)
+        assert len(exploring) == 7 and all(n.session is session for n in exploring)
         assert session.robot is robot and isinstance(session.perception, explore.StereoExplorePerception)
         assert session.push_skill is None and "xperience coach push_left" in session.push_skill_error
         assert session.vocabulary is None
