@@ -19,7 +19,7 @@ from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.motion.kinematics import UrdfKinematics
 from skills.params import CarryParams, Params, PredictionParams
-from tests.fakes import FakeClock, FakeRecorder
+from tests.fakes import FakeCarryReports, FakeClock, FakeRecorder
 
 S, F, R, I = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.INVALID
 TICK_S = 0.02
@@ -34,10 +34,11 @@ class FakeDynamics:
         return np.zeros(7)
 
 
-class FakeBase:
+class FakeBase(FakeCarryReports):
     """Integrates the commanded velocity (base frame) into an odometry pose."""
 
     def __init__(self, robot: "FakeMobileRobot") -> None:
+        super().__init__()
         self.robot = robot
         self.pose_ = np.zeros(3)
         self.command = np.zeros(3)
@@ -319,3 +320,18 @@ def test_guiding_moves_the_base_waist_and_arms_from_hand_forces():
     assert root.status == S and np.all(robot.base.command == 0.0)
     assert ticks * TICK_S >= Params().whole_body.rest_s
     assert read(carry.GUIDE_S) > 0.5
+
+
+def test_the_base_port_hears_what_the_robot_believes_as_the_blackboard_holds_it():
+    """The simulator draws the robot's belief from Base.report_carry, never from the blackboard: the two must agree."""
+    root, robot, _ = build()
+    tick(root, robot)
+    assert robot.base.believed_role == "idle" and robot.base.believed_wrench is None
+    tare(root, robot)
+    robot.pull(30.0)
+    for _ in range(10):
+        tick(root, robot)
+        assert robot.base.believed_role == read(carry.ROLE)
+        assert np.array_equal(robot.base.believed_wrench, read(carry.WRENCH))
+    roles = [role for _, role in robot.base.reports if role is not None]
+    assert roles[:2] == ["idle", "follower"]
