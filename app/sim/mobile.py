@@ -25,9 +25,10 @@ from typing import Any, Mapping
 
 import numpy as np
 import pybullet as pb
+import rerun as rr
 from numpy.typing import NDArray
 
-from app.sim.evaluation import GroundTruth
+from app.sim.evaluation import GroundTruth, ObjectPose
 from app.sim.robot import BodyState, SimRobot
 from app.sim.simulation import Simulation
 from app.sim.urdf_model import BASE_JOINTS, WAIST_JOINT, arm_joint_names
@@ -353,8 +354,6 @@ class CarryTruth(GroundTruth):
     def object_poses(self) -> dict:
         poses = super().object_poses()
         if self._sim.carried is not None:
-            from app.sim.evaluation import ObjectPose
-
             matrix = self._sim.carried.pose()
             poses["carried"] = ObjectPose(matrix[:3, 3].copy(), np.array(_quaternion(matrix[:3, :3])), matrix)
         return poses
@@ -501,8 +500,6 @@ class MobileSimulation(Simulation):
     # --- the runner's per-tick telemetry hook ---------------------------------------------------
     def log_telemetry(self, recorder: Any) -> None:
         """Wrench arrows at the wrists and the partner's hand, paths, the object and the role lane."""
-        import rerun as rr
-
         if getattr(recorder, "closed", False):
             return
         base_telemetry = getattr(super(), "log_telemetry", None)
