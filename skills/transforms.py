@@ -1,60 +1,44 @@
-"""Rigid transforms named by their frames (``cam2base``) and validators that name the expected shape."""
+"""Rigid transforms named by their frames (``cam2base``); rotations through ``scipy.spatial.transform.Rotation``.
+
+Every function validates its inputs with :mod:`skills.check` (shape, finiteness, rigidity), so a
+wrong argument fails where it enters, naming itself and the expected shape. Quaternions are
+(x, y, z, w), scalar last, as PyBullet and Rerun take them. The rotation log (rotation vector, angle)
+is scipy's, which stays exact near pi where ``arccos((trace - 1) / 2)`` loses half the digits.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
+from skills.check import check_array, check_points, check_quaternion, check_rotation, check_transform, check_vector
 
-def check_points(points: ArrayLike, name: str = "points") -> NDArray[np.float64]:
-    """Return ``points`` as a finite float array of shape (n, 3).
-
-    Raises
-    ------
-    ValueError
-        If the shape is not (n, 3) or a value is not finite.
-    """
-    array = np.asarray(points, dtype=float)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name}: expected shape (n, 3), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    return array
-
-
-def check_transform(a2b: ArrayLike, name: str = "transform", tolerance: float = 1e-6) -> NDArray[np.float64]:
-    """Return ``a2b`` as a (4, 4) rigid transform after checking it is one.
-
-    Raises
-    ------
-    ValueError
-        If the shape is not (4, 4), the last row is not (0, 0, 0, 1), a value is not finite or the
-        rotation block is not orthonormal with determinant +1.
-    """
-    array = np.asarray(a2b, dtype=float)
-    if array.shape != (4, 4):
-        raise ValueError(f"{name}: expected shape (4, 4), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    if not np.allclose(array[3], (0.0, 0.0, 0.0, 1.0), atol=tolerance):
-        raise ValueError(f"{name}: last row must be (0, 0, 0, 1)")
-    rotation = array[:3, :3]
-    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=tolerance) or np.linalg.det(rotation) < 0:
-        raise ValueError(f"{name}: rotation block is not a proper rotation")
-    return array
+__all__ = [
+    "check_points",
+    "check_transform",
+    "invert_transform",
+    "matrix_from_quaternion_xyzw",
+    "matrix_from_rotation_vector",
+    "quaternion_xyzw_from_matrix",
+    "rotation_angle",
+    "rotation_vector_from_matrix",
+    "transform_from",
+    "transform_points",
+]
 
 
 def transform_from(rotation: ArrayLike, translation: ArrayLike) -> NDArray[np.float64]:
-    """Build a (4, 4) transform from a (3, 3) rotation and a (3,) translation."""
+    """Build a (4, 4) transform from a (3, 3) proper rotation and a (3,) translation."""
     a2b = np.eye(4)
-    a2b[:3, :3] = np.asarray(rotation, dtype=float)
-    a2b[:3, 3] = np.asarray(translation, dtype=float)
+    a2b[:3, :3] = check_rotation(rotation, "rotation")
+    a2b[:3, 3] = check_vector(translation, 3, "translation")
     return a2b
 
 
 def invert_transform(a2b: ArrayLike) -> NDArray[np.float64]:
-    """Return ``b2a`` for a rigid ``a2b`` without a general matrix inverse."""
-    a2b = np.asarray(a2b, dtype=float)
+    """Return ``b2a`` (4, 4) for a rigid ``a2b`` (4, 4) without a general matrix inverse."""
+    a2b = check_transform(a2b, "a2b")
     b2a = np.eye(4)
     b2a[:3, :3] = a2b[:3, :3].T
     b2a[:3, 3] = -a2b[:3, :3].T @ a2b[:3, 3]
@@ -62,39 +46,36 @@ def invert_transform(a2b: ArrayLike) -> NDArray[np.float64]:
 
 
 def transform_points(a2b: ArrayLike, points_a: ArrayLike) -> NDArray[np.float64]:
-    """Map points (n, 3) given in frame a into frame b."""
-    a2b = np.asarray(a2b, dtype=float)
-    points_a = np.asarray(points_a, dtype=float).reshape(-1, 3)
-    return points_a @ a2b[:3, :3].T + a2b[:3, 3]
+    """Map points (n, 3), or one point (3,), given in frame a into frame b: (n, 3).
+
+    NaN rows are allowed and stay NaN: triangulation marks points without a depth that way.
+    """
+    a2b = check_transform(a2b, "a2b")
+    points = np.asarray(points_a, dtype=float)
+    points = check_array(points, (3,) if points.ndim == 1 else ("n", 3), "points_a", finite=False).reshape(-1, 3)
+    return points @ a2b[:3, :3].T + a2b[:3, 3]
 
 
 def quaternion_xyzw_from_matrix(rotation: ArrayLike) -> NDArray[np.float64]:
-    """Unit quaternion (x, y, z, w) of a (3, 3) rotation matrix, with w >= 0."""
-    r = np.asarray(rotation, dtype=float)
-    trace = np.trace(r)
-    if trace > 0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        q = np.array([(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s])
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = np.empty(4)
-        q[i] = 0.25 * s
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-        q[3] = (r[k, j] - r[j, k]) / s
-    q /= np.linalg.norm(q)
-    return q if q[3] >= 0 else -q
+    """Unit quaternion (4,) (x, y, z, w) of a (3, 3) rotation matrix, with w >= 0."""
+    return Rotation.from_matrix(check_rotation(rotation, "rotation")).as_quat(canonical=True)
 
 
 def matrix_from_quaternion_xyzw(quaternion: ArrayLike) -> NDArray[np.float64]:
-    """(3, 3) rotation matrix of a quaternion (x, y, z, w); the quaternion need not be unit."""
-    x, y, z, w = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """(3, 3) rotation matrix of a quaternion (4,) (x, y, z, w); the quaternion need not be unit."""
+    return Rotation.from_quat(check_quaternion(quaternion, "quaternion")).as_matrix()
+
+
+def rotation_vector_from_matrix(rotation: ArrayLike) -> NDArray[np.float64]:
+    """The rotation's log (3,): axis times angle in [0, pi], rad."""
+    return Rotation.from_matrix(check_rotation(rotation, "rotation")).as_rotvec()
+
+
+def matrix_from_rotation_vector(rotation_vector: ArrayLike) -> NDArray[np.float64]:
+    """(3, 3) rotation matrix of a rotation vector (3,) (axis times angle, rad)."""
+    return Rotation.from_rotvec(check_vector(rotation_vector, 3, "rotation_vector")).as_matrix()
+
+
+def rotation_angle(rotation: ArrayLike) -> float:
+    """Angle of a (3, 3) rotation, rad, in [0, pi]."""
+    return float(Rotation.from_matrix(check_rotation(rotation, "rotation")).magnitude())

@@ -13,8 +13,10 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from skills.check import check_array
 from skills.control.dynamics import ArmDynamics, JointState
 from skills.params import GuidingParams
+from skills.transforms import rotation_vector_from_matrix
 
 #: ``kinematics(q) -> (hand2base (4, 4), jacobian (6, n))``.
 HandKinematics = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
@@ -53,11 +55,8 @@ class GuidingController:
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
         h = self._dynamics.inverse_dynamics(state.position, state.velocity, self._zeros)
         hand2base, jacobian = self._kinematics(state.position)
-        f = np.asarray(self._wrench(self.elapsed_s, state, hand2base, jacobian), dtype=float)
-        if f.shape != (6,):
-            raise ValueError(f"wrench: expected shape (6,), got {f.shape}")
-        if jacobian.shape != (6, len(state.position)):
-            raise ValueError(f"jacobian: expected shape (6, {len(state.position)}), got {jacobian.shape}")
+        f = check_array(self._wrench(self.elapsed_s, state, hand2base, jacobian), (6,), "wrench")
+        jacobian = check_array(jacobian, (6, len(state.position)), "jacobian")
         tau = h + jacobian.T @ f - self._params.joint_damping_nms * state.velocity
         self.elapsed_s += dt
         self.last_wrench = f
@@ -67,10 +66,4 @@ class GuidingController:
 
 def rotation_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation vector (3,) rad taking ``actual`` (3, 3) to ``desired`` (3, 3), base frame: log(R_d R_a^T)."""
-    r = desired @ actual.T
-    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if angle < 1e-9:
-        return 0.5 * axis
-    return angle / (2.0 * np.sin(angle)) * axis
+    return rotation_vector_from_matrix(desired @ actual.T)

@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from skills.check import check_finite
 from skills.control.computed_torque import JointReference, JointSetpoint
 from skills.control.dynamics import ArmDynamics, JointState
 from skills.control.observer import MomentumObserver
@@ -254,8 +255,8 @@ class MinimumJerkReference:
         self.start, self.goal, self.duration = np.asarray(start, float), np.asarray(goal, float), float(duration)
         if self.start.ndim != 1 or self.start.shape != self.goal.shape:
             raise ValueError(f"start and goal: expected equal shapes (n,), got {self.start.shape} and {self.goal.shape}")
-        if not (np.all(np.isfinite(self.start)) and np.all(np.isfinite(self.goal))):
-            raise ValueError("MinimumJerkReference: start and goal must be finite")
+        check_finite(self.start, "start")
+        check_finite(self.goal, "goal")
         if not self.duration > 0:
             raise ValueError(f"duration: expected > 0 s, got {self.duration}")
         self._delta = self.goal - self.start

@@ -25,18 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.cluster import MiniBatchKMeans
 
+from skills.check import check_descriptors
 from skills.params import BagOfFeaturesParams
 
 UNKNOWN = "unknown"
-
-
-def _check_descriptors(descriptors: NDArray, name: str = "descriptors") -> NDArray[np.float32]:
-    array = np.asarray(descriptors, dtype=np.float32)
-    if array.ndim != 2 or array.shape[1] != 128:
-        raise ValueError(f"{name}: expected shape (n, 128), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    return array
 
 
 @dataclass(frozen=True)
@@ -48,7 +40,7 @@ class Vocabulary:
     @classmethod
     def learn(cls, descriptors: NDArray, params: BagOfFeaturesParams, seed: int) -> "Vocabulary":
         """k-means (mini-batch, seeded) of ``descriptors`` (n, 128) into ``params.n_words`` words."""
-        descriptors = _check_descriptors(descriptors)
+        descriptors = check_descriptors(descriptors)
         if len(descriptors) < params.n_words:
             raise ValueError(f"descriptors: need at least n_words = {params.n_words} of them, got {len(descriptors)}")
         kmeans = MiniBatchKMeans(
@@ -63,7 +55,7 @@ class Vocabulary:
 
     def assign(self, descriptors: NDArray) -> NDArray[np.intp]:
         """Index (n,) of each descriptor's nearest word."""
-        descriptors = _check_descriptors(descriptors)
+        descriptors = check_descriptors(descriptors)
         if len(descriptors) == 0:
             return np.zeros(0, np.intp)
         d2 = (self.words.astype(np.float64) ** 2).sum(1)[None, :] - 2.0 * descriptors.astype(np.float64) @ self.words.T.astype(np.float64)

@@ -26,55 +26,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 from scipy.signal import lfilter
 
+from skills.check import check_finite, check_times, check_trajectory, check_vector
 from skills.params import DMPParams
 
 
-# ----------------------------------------------------------------------------- validation
-
-
-def check_trajectory(y: ArrayLike, name: str = "y", dof: int | None = None) -> NDArray[np.float64]:
-    """Return ``y`` as a finite float array of shape (T, dof); a 1-D array is one degree of freedom.
-
-    Raises
-    ------
-    ValueError
-        Naming the array, the expected shape, and the first non-finite sample.
-    """
-    array = np.asarray(y, dtype=float)
-    if array.ndim == 1:
-        array = array[:, None]
-    if array.ndim != 2 or array.shape[0] < 2:
-        raise ValueError(f"{name}: expected shape (T, dof) with T >= 2, got {np.shape(y)}")
-    if dof is not None and array.shape[1] != dof:
-        raise ValueError(f"{name}: expected shape (T, {dof}), got {array.shape}")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        sample, column = np.argwhere(bad)[0]
-        raise ValueError(f"{name}: sample {sample} (dof {column}) is {array[sample, column]} (NaN or infinite)")
-    return array
-
-
-def check_vector(v: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
-    """Return ``v`` as a finite float array of shape (n,)."""
-    array = np.atleast_1d(np.asarray(v, dtype=float))
-    if array.shape != (n,):
-        raise ValueError(f"{name}: expected shape ({n},), got {np.shape(v)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    return array
-
-
-def check_times(t: ArrayLike, n: int | None = None, name: str = "t") -> NDArray[np.float64]:
-    """Return ``t`` as a finite, strictly increasing float array of shape (T,) starting at 0."""
-    array = np.asarray(t, dtype=float)
-    if array.ndim != 1 or array.size < 2 or (n is not None and array.size != n):
-        expected = f"({n},)" if n is not None else "(T,) with T >= 2"
-        raise ValueError(f"{name}: expected shape {expected}, got {np.shape(t)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    if np.any(np.diff(array) <= 0):
-        raise ValueError(f"{name}: sample times must increase strictly")
-    return array - array[0]
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -168,8 +123,7 @@ class DMP:
             raise ValueError(
                 f"weights: mismatched kernel count: expected {self.params.n_kernels} rows (params.n_kernels), got {w.shape[0]}"
             )
-        if not np.all(np.isfinite(w)):
-            raise ValueError("weights: contains NaN or infinity")
+        check_finite(w, "weights")
         dof = w.shape[1]
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "goal", check_vector(self.goal, dof, "goal"))

@@ -30,23 +30,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
 
-from skills.motion.dmp import DMP, check_vector
+from skills.check import check_array, check_finite, check_queries, check_vector
+from skills.motion.dmp import DMP
 from skills.params import DMPParams, GPParams
 
 FORMAT_VERSION = 1
 _LOG_2PI = float(np.log(2 * np.pi))
-
-
-def check_queries(q: ArrayLike, m: int | None = None, name: str = "queries") -> NDArray[np.float64]:
-    """Return queries as a finite float array (n, m)."""
-    array = np.asarray(q, dtype=float)
-    if array.ndim != 2 or (m is not None and array.shape[1] != m):
-        expected = f"(n, {m})" if m is not None else "(n, m)"
-        raise ValueError(f"{name}: expected shape {expected}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        row = int(np.argwhere(~np.isfinite(array))[0, 0])
-        raise ValueError(f"{name}: row {row} contains NaN or infinity")
-    return array
 
 
 # ----------------------------------------------------------------------------- the database
@@ -87,10 +76,7 @@ class TrajectoryDatabase:
                   "starts": np.asarray(self.starts, dtype=float)}
         shapes = {"weights": w.shape, "goals": (n, dof), "taus": (n,), "starts": (n, dof)}
         for name, array in arrays.items():
-            if array.shape != shapes[name]:
-                raise ValueError(f"{name}: expected shape {shapes[name]}, got {array.shape}")
-            if not np.all(np.isfinite(array)):
-                raise ValueError(f"{name}: contains NaN or infinity")
+            check_array(array, shapes[name], name)
         if np.any(arrays["taus"] <= 0):
             raise ValueError("taus: durations must be positive")
         object.__setattr__(self, "queries", q)
@@ -213,8 +199,7 @@ class GaussianProcess:
         y = np.asarray(outputs, dtype=float)
         if y.ndim != 2 or y.shape[0] != q.shape[0]:
             raise ValueError(f"outputs: expected shape ({q.shape[0]}, P), got {y.shape}")
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"outputs: row {int(np.argwhere(~np.isfinite(y))[0, 0])} contains NaN or infinity")
+        check_finite(y, "outputs")
         if q.shape[0] < 2:
             raise ValueError(f"queries: expected at least 2 examples, got {q.shape[0]}")
         self.queries = q
@@ -485,9 +470,7 @@ def choose_n_kernels(kernel_counts: list[int], scores: list[float], tolerance: f
     """
     if len(kernel_counts) != len(scores) or not scores:
         raise ValueError(f"kernel_counts and scores: expected equal non-zero lengths, got {len(kernel_counts)} and {len(scores)}")
-    values = np.asarray(scores, dtype=float)
-    if not np.all(np.isfinite(values)):
-        raise ValueError("scores: contains NaN or infinity")
+    values = check_finite(np.asarray(scores, dtype=float), "scores")
     best = values.min()
     order = np.argsort(kernel_counts)
     for i in order:

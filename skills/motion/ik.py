@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skills.check import check_array, check_finite, check_vector
 from skills.motion.kinematics import SerialChain
 from skills.params import IKParams
 
@@ -41,8 +42,8 @@ def solve_positions(
     params = params if params is not None else IKParams()
     p = np.asarray(targets, dtype=float).reshape(-1, 3)
     q = np.array(np.broadcast_to(np.asarray(q_init, dtype=float), (len(p), chain.n_joints)))
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
-        raise ValueError("targets and q_init: must be finite")
+    check_finite(p, "targets")
+    check_finite(q, "q_init")
     travel = np.zeros(len(p)) if travel is None else np.broadcast_to(np.asarray(travel, dtype=float), (len(p),))
     if q_rest is not None and params.posture_gain_per_m > 0 and np.any(travel > 0):
         pose, jac = chain.jacobian(q)
@@ -81,11 +82,8 @@ def solve_paths(
     xyz = np.asarray(paths, dtype=float)
     if xyz.ndim == 2:
         xyz = xyz[None]
-    if xyz.ndim != 3 or xyz.shape[2] != 3:
-        raise ValueError(f"paths: expected shape (B, T, 3), got {np.shape(paths)}")
-    start = np.asarray(q_start, dtype=float)
-    if start.shape != (chain.n_joints,):
-        raise ValueError(f"q_start: expected shape ({chain.n_joints},), got {start.shape}")
+    xyz = check_array(xyz, ("B", "T", 3), "paths")
+    start = check_vector(q_start, chain.n_joints, "q_start")
     rest = start if q_rest is None else np.asarray(q_rest, dtype=float)
     batch, samples, _ = xyz.shape
     out = np.empty((batch, samples, chain.n_joints))

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skills.motion.dmp import DMP, check_trajectory, fit_dmp
-from skills.motion.generalize import check_queries
+from skills.check import check_queries, check_trajectory, check_vector
+from skills.motion.dmp import DMP, fit_dmp
 from skills.params import DMPParams, LWRParams
 
 
@@ -62,12 +62,8 @@ class RTG:
 
         ``exclude`` leaves one example out (leave-one-out cross-validation).
         """
-        q = np.asarray(q, dtype=float)
         m = self.queries.shape[1]
-        if q.shape != (m,):
-            raise ValueError(f"query: expected shape ({m},), got {q.shape}")
-        if not np.all(np.isfinite(q)):
-            raise ValueError("query: contains NaN or infinity")
+        q = check_vector(q, m, "query")
         offsets = self.queries - q
         distance = np.linalg.norm(offsets, axis=1) / self.params.radius
         if exclude is not None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skills.check import check_finite
+
 
 def profile(s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The normalised minimum-jerk profile at phase ``s`` in [0, 1] and its derivative d/ds.
@@ -51,8 +53,9 @@ def minimum_jerk(
     t = np.asarray(times, dtype=float).reshape(-1)
     if y0.ndim != 1 or y0.shape != g.shape:
         raise ValueError(f"start and goal: expected equal shapes (d,), got {y0.shape} and {g.shape}")
-    if not (np.all(np.isfinite(y0)) and np.all(np.isfinite(g)) and np.all(np.isfinite(t))):
-        raise ValueError("minimum_jerk: start, goal and times must be finite")
+    check_finite(y0, "start")
+    check_finite(g, "goal")
+    check_finite(t, "times")
     T = float(t[-1]) if duration is None else float(duration)
     if not T > 0:
         raise ValueError(f"duration: expected > 0 s, got {T}")

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skills.transforms import check_transform, transform_points
+from skills.check import check_transform
+from skills.transforms import transform_points
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skills.params import RigidMotionParams
-from skills.transforms import check_points
+from skills.check import check_points
+from skills.transforms import rotation_angle
 
 
 _REFITS = 5  # least-squares refits on the growing inlier set; two or three suffice in practice
@@ -39,8 +40,8 @@ class RigidMotion:
 
     @property
     def angle_rad(self) -> float:
-        """Rotation angle phi, rad."""
-        return float(np.arccos(np.clip((np.trace(self.rotation) - 1.0) / 2.0, -1.0, 1.0)))
+        """Rotation angle phi, rad, in [0, pi] (scipy's rotation log: exact also near pi)."""
+        return rotation_angle(self.rotation)
 
     def magnitude(self, params: RigidMotionParams) -> float:
         """``w_t ||t|| + w_r phi`` in metres-equivalent."""

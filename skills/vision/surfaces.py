@@ -49,15 +49,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
-from skills.transforms import check_points
+from skills.check import check_array, check_points, check_vector
 from skills.vision.xmeans import xmeans
-
-
-def _check_vector(v: ArrayLike, what: str) -> NDArray[np.float64]:
-    v = np.asarray(v, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{what}: expected a finite vector of shape (3,), got shape {v.shape}")
-    return v
 
 
 def _count(mask: NDArray[np.bool_], axis: int) -> NDArray[np.int32]:
@@ -440,10 +433,10 @@ def facing_camera(
     point ``centre``). That plane's normal is the viewing direction's component orthogonal to the axis.
     """
     p = check_points(points)
-    a = _check_vector(axis, "axis")
+    a = check_vector(axis, 3, "axis")
     a = a / np.linalg.norm(a)
-    c = _check_vector(centre, "centre")
-    to_camera = _check_vector(camera_position, "camera_position") - c
+    c = check_vector(centre, 3, "centre")
+    to_camera = check_vector(camera_position, 3, "camera_position") - c
     side = _cross(a, to_camera)  # orthogonal to the axis and to the viewing direction
     normal = _cross(side, a)  # in the plane of axis and viewing direction, orthogonal to the axis, towards the camera
     return (p - c) @ normal > 0
@@ -696,12 +689,10 @@ def cylinder_candidates(
     cannot have more inliers). See :func:`fit_cylinder` for the parameters.
     """
     p = check_points(points)
-    camera = _check_vector(camera_position, "camera_position")
+    camera = check_vector(camera_position, 3, "camera_position")
     if len(p) < 3:
         return []
-    normals = surface_normals(p, params.normal_neighbours) if normals is None else np.asarray(normals, dtype=float)
-    if normals.shape != p.shape:
-        raise ValueError(f"normals: expected shape {p.shape}, got {normals.shape}")
+    normals = surface_normals(p, params.normal_neighbours) if normals is None else check_array(normals, p.shape, "normals")
     axes, supports = _axis_candidates(normals, params, rng)
     keep = supports.sum(axis=1) > must_beat  # an axis' support bounds its cylinders' inliers
     return _search_axes(axes[keep], p, camera, params, rng, supports[keep].T)
@@ -738,7 +729,7 @@ def fit_cylinder(
         Points within ``tolerance_m`` of it, on its camera-facing half, whose normals support its axis.
     """
     p = check_points(points)
-    camera = _check_vector(camera_position, "camera_position")
+    camera = check_vector(camera_position, 3, "camera_position")
     normals = surface_normals(p, params.normal_neighbours) if normals is None and len(p) >= 3 else normals
     candidates = cylinder_candidates(p, camera, params, rng, normals, must_beat)
     best = max(candidates, key=lambda c: c.count, default=None)
@@ -830,7 +821,7 @@ def find_hypotheses(
         faces of one convex object are then joined (:func:`merge_faces`).
     """
     p = check_points(points)
-    camera = _check_vector(camera_position, "camera_position")
+    camera = check_vector(camera_position, 3, "camera_position")
     started, started_cpu = time.perf_counter(), time.process_time()
     timings = HypothesisTimings()
     normals = None
@@ -1004,7 +995,7 @@ def outside_distance(hypothesis: Hypothesis, points: ArrayLike, camera_position:
     each of its faces' surfaces (up to noise).
     """
     p = check_points(points)
-    camera = _check_vector(camera_position, "camera_position")
+    camera = check_vector(camera_position, 3, "camera_position")
     s = hypothesis.surface
     if isinstance(s, Plane):
         sign = 1.0 if camera @ s.normal + s.offset >= 0 else -1.0
@@ -1055,7 +1046,7 @@ def merge_faces(
         sorted), the ``kind`` and ``surface`` of its largest part, and its parts in ``parts``
         (largest first); a hypothesis that joined nothing is returned unchanged.
     """
-    camera = _check_vector(camera_position, "camera_position")
+    camera = check_vector(camera_position, 3, "camera_position")
     hs = list(hypotheses)
     h = len(hs)
     rounds = np.arange(h) if rounds is None else np.asarray(rounds, dtype=np.intp)

@@ -18,16 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from skills.check import check_samples
 from skills.params import XMeansParams
-
-
-def _check_samples(x: NDArray[np.float64], what: str = "points") -> NDArray[np.float64]:
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[1] < 1:
-        raise ValueError(f"{what}: expected shape (n, d), got {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{what}: contains NaN or infinite values")
-    return x
 
 
 def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -194,7 +186,7 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
         Centres ordered by decreasing size and labels (n,), -1 for outliers: points farther from
         their centre than ``outlier_factor`` times the cluster's RMS distance to it.
     """
-    x = _check_samples(x)
+    x = check_samples(x)
     if len(x) == 0:
         return Clusters(np.zeros((0, x.shape[1])), np.zeros(0, np.intp))
     centres = x.mean(axis=0, keepdims=True)
