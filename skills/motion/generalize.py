@@ -243,11 +243,14 @@ class GaussianProcess:
             raise ValueError(f"hyper.length_scales: expected shape ({self.m},), got {h.length_scales.shape}")
         k = ard_kernel(self.queries, self.queries, h) + (h.noise_variance + self.params.jitter) * np.eye(len(self.queries))
         self._chol = np.linalg.cholesky(k)
-        eye = np.eye(len(k))
-        k_inv = cho_solve((self._chol, True), eye)
+        # L^-1 from the triangular solve of the batched predict: k*^T K^-1 k* = |L^-1 k*|^2, a sum of squares
+        # that keeps the variance positive inside the data where an explicit K^-1 cancels to <= 0.
+        chol_inv = solve_triangular(self._chol, np.eye(len(k)), lower=True)
         self.z = cho_solve((self._chol, True), self._y)  # Eq. (15), standardised (M, P)
-        # One product gives everything: k* @ [Z * std | K^-1] -> means (P) and k*^T K^-1 (M).
-        self._combined = np.hstack([self.z * self.y_std, k_inv])
+        # One product gives everything: k* @ [Z * std | L^-T] -> means (P) and (L^-1 k*)^T (M).
+        # Column-major, as before: each output is then one dot product of k* with a contiguous column,
+        # so the means do not depend on what the other columns hold (bit-identical to the K^-1 layout).
+        self._combined = np.asfortranarray(np.hstack([self.z * self.y_std, chol_inv.T]))
         self._p = self._y.shape[1]
         self._scaled_queries = self.queries / h.length_scales
         # log k(q*, q_i) = Qs_i . qs - (|Qs_i|^2 / 2 - log sigma_f^2) - |qs|^2 / 2, with Qs = Q / l, qs = q* / l.
@@ -269,6 +272,8 @@ class GaussianProcess:
         ValueError
             If ``q`` is not a finite vector of the queries' dimension m.
         """
+        # checked inline rather than by skills.check: one query per control cycle, and the finiteness
+        # test rides on the norm the kernel needs anyway (same messages as check_vector)
         q = np.asarray(q, dtype=float)
         if q.shape != (self.m,):
             raise ValueError(f"query: expected shape ({self.m},), got {q.shape}")
@@ -279,7 +284,8 @@ class GaussianProcess:
         k = np.exp(self._scaled_queries @ scaled - self._half_sq - 0.5 * norm)
         both = k @ self._combined
         mean = self.y_mean + both[: self._p]
-        var = self.hyper.signal_variance - float(both[self._p :] @ k)
+        v = both[self._p :]
+        var = self.hyper.signal_variance - float(v @ v)
         return mean, math.sqrt(var) if var > 0 else 0.0, var > self._far_var
 
     def predict(self, queries: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

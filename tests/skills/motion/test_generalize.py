@@ -123,3 +123,20 @@ def test_bad_input_raises_value_error_naming_it(trained):
     y = minimum_jerk(np.zeros(4), np.ones(4), t)[0]
     with pytest.raises(ValueError, match=r"dmps\[1\]: mismatched kernel count"):
         TrajectoryDatabase.from_dmps(np.zeros((2, 3)), [fit_dmp(t, y, params=DMP_PARAMS), fit_dmp(t, y, params=DMPParams(n_kernels=8))])
+
+
+def test_one_query_and_batched_variances_agree_and_stay_positive_at_the_data():
+    # a long length scale and little noise: K is ill-conditioned, and k*^T K^-1 k* through an explicit
+    # inverse cancelled to exactly 0 at most training points (std 0 where the noise says otherwise)
+    rng = np.random.default_rng(3)
+    queries = rng.uniform(0, 1, (144, 3))
+    outputs = np.column_stack([np.sin(3 * queries[:, 0]) + queries[:, 1], queries[:, 2] ** 2])
+    gp = GaussianProcess(queries, outputs, GPParams(), GPHyperparameters(np.full(3, 1.0), 1.0, 1e-8))
+    probes = np.vstack((queries[:20], rng.uniform(-0.5, 1.5, (20, 3))))
+    mean, std = gp.predict(probes)
+    for q, m, s in zip(probes, mean, std / gp.y_std):
+        m_one, s_one, _ = gp.predict_one(q)
+        assert np.abs(m_one - m).max() < 1e-10
+        assert abs(s_one - s[0]) < 1e-10
+    at_data = np.array([gp.predict_one(q)[1] for q in queries[:20]])
+    assert np.all(at_data > 0)
