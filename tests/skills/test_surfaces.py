@@ -408,3 +408,65 @@ def test_merge_faces_checks_its_input_and_can_be_switched_off():
     kept = find_hypotheses(points, BOX_CAMERA, np.random.default_rng(0), params=HypothesisParams(merge_faces=False, cylinders=False))
     joined = find_hypotheses(points, BOX_CAMERA, np.random.default_rng(0), params=HypothesisParams(cylinders=False))
     assert len(kept) == 2 and len(joined) == 1 and len(joined[0]) == len(points)
+
+
+# ------------------------------------------------------------------------------------------ pinned outputs
+
+
+def _signature(hypotheses):
+    """Per hypothesis: kind, size, sum and sum of squares of its indices, number of parts, surface checksum."""
+    out = []
+    for h in hypotheses:
+        s = h.surface
+        values = np.concatenate((s.normal, [s.offset])) if isinstance(s, Plane) else np.concatenate((s.axis, s.centre, [s.radius]))
+        idx = h.indices.astype(np.int64)
+        out.append((h.kind[0], len(h), int(idx.sum()), int((idx**2).sum()), len(h.parts),
+                    float(values @ np.arange(1, len(values) + 1))))
+    return out
+
+
+# Computed on the code before find_hypotheses, _best_circles and merge_faces were split into steps:
+# (rounds, [(kind, size, sum of indices, sum of squared indices, parts, surface checksum), ...]).
+PINNED = {
+    "default21": (5, [("c", 118, 23558, 4846816, 2, 6.406856958), ("p", 80, 3160, 167480, 0, -0.004550911),
+                      ("p", 60, 6570, 737410, 0, 0.33956401)]),
+    "default22": (5, [("c", 107, 21319, 4382001, 0, 2.202961564), ("p", 80, 3160, 167480, 0, -0.027093717),
+                      ("p", 60, 6570, 737410, 0, 0.327629322)]),
+    "default23": (4, [("c", 117, 23360, 4802146, 0, 6.459758413), ("p", 80, 3160, 167480, 0, -0.011401334),
+                      ("p", 60, 6570, 737410, 0, 0.309990515)]),
+    "paper": (5, [("c", 110, 22001, 4532671, 0, 2.75343587), ("p", 80, 3160, 167480, 0, -0.0006275),
+                  ("p", 60, 6570, 737410, 0, -0.312577877), ("p", 12, 2785, 675641, 0, -1.572666039)]),
+    "noface": (5, [("c", 113, 22406, 4579320, 2, 6.450369077), ("p", 80, 3160, 167480, 0, 0.005012122),
+                   ("p", 60, 6570, 737410, 0, 0.312474301)]),
+    "merge": (None, [("p", 128, 8128, 690880, 2, -1.0), ("p", 128, 24512, 4868800, 2, -1.0),
+                     ("p", 128, 40896, 13241024, 2, -0.2)]),
+}
+
+
+def _pinned_runs():
+    out = {}
+    for seed in (21, 22, 23):
+        points, _ = synthetic_scene(np.random.default_rng(seed))
+        out[f"default{seed}"] = find_hypotheses(points, CAMERA, np.random.default_rng(seed + 100))
+    points, _ = synthetic_scene(np.random.default_rng(24))
+    out["paper"] = find_hypotheses(
+        points, CAMERA, np.random.default_rng(124), PlaneRansacParams(refine=False),
+        CylinderRansacParams(reuse=False, circle_sample_points=0), XMeansParams(covariance="spherical", min_cluster_points=10),
+        HypothesisParams(link_m=0.0))
+    out["noface"] = find_hypotheses(points, CAMERA, np.random.default_rng(125),
+                                    cylinder=CylinderRansacParams(camera_facing=False, circle_confidence=1.0))
+    rng = np.random.default_rng(26)
+    faces = box_faces(rng, 0, 0.0, 0.0)
+    faces = faces + box_faces(rng, sum(len(h) for h in faces), 0.0, 0.11)
+    faces = faces + box_faces(rng, sum(len(h) for h in faces), 0.2, 0.0)
+    out["merge"] = merge_faces(faces, BOX_CAMERA, HypothesisParams(), rounds=[0, 1, 2, 3, 3, 4])
+    return out
+
+
+def test_hypotheses_for_seeded_scenes_are_pinned():
+    for name, found in _pinned_runs().items():
+        rounds, expected = PINNED[name]
+        assert getattr(getattr(found, "timings", None), "rounds", None) == rounds, name
+        got = _signature(found)
+        assert [g[:5] for g in got] == [e[:5] for e in expected], name
+        np.testing.assert_allclose([g[5] for g in got], [e[5] for e in expected], atol=1e-8, err_msg=name)
