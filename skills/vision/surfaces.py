@@ -39,6 +39,8 @@ faces, a cylinder's mantle and top.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from math import comb
 
@@ -48,8 +50,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
 from skills.check import check_array, check_points, check_vector
+from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
 from skills.vision.xmeans import xmeans
 
 
@@ -502,6 +504,118 @@ _DENSE_LINKS = 256  # up to this many points, link components by label propagati
 _FAR = 1.0e3  # m: where padding points and circles are put so that they never meet
 
 
+@dataclass(frozen=True)
+class _CircleNeighbours:
+    """Which projected points can share a circle of radius at most ``max_radius_m`` (within ``2 max_radius_m``).
+
+    The neighbours of point i of axis a are ``neighbour_list[first[a, i] : first[a, i] + degree[a, i]]``;
+    ``seed_list[a, :n_seeds[a]]`` are axis a's points with two neighbours or more (the seeds).
+    """
+
+    near: NDArray[np.bool_]  # (a, s, s)
+    near32: NDArray[np.float32]  # the same as float32, for the bound's neighbour counts (one product per batch)
+    degree: NDArray[np.int32]  # (a, s)
+    seed_ok: NDArray[np.bool_]  # (a, s)
+    n_seeds: NDArray[np.intp]  # (a,)
+    seed_list: NDArray[np.intp]  # (a, s)
+    neighbour_list: NDArray[np.intp]
+    first: NDArray[np.intp]  # (a, s)
+
+
+def _circle_neighbours(qx: NDArray[np.float32], qy: NDArray[np.float32], valid: NDArray[np.bool_], max_radius_m: float) -> _CircleNeighbours:
+    """Neighbour lists of projected points (a, s) (``valid`` marks real ones; padding is far from all)."""
+    n_axes, s = valid.shape
+    dx = qx[:, :, None] - qx[:, None, :]
+    dy = qy[:, :, None] - qy[:, None, :]
+    near = dx * dx + dy * dy <= np.float32((2.0 * max_radius_m) ** 2)  # (a, s, s)
+    near &= valid[:, :, None]
+    near[:, np.arange(s), np.arange(s)] = False
+    degree = _count(near, 2)
+    seed_ok = degree >= 2
+    return _CircleNeighbours(
+        near=near,
+        near32=near.astype(np.float32),
+        degree=degree,
+        seed_ok=seed_ok,
+        n_seeds=seed_ok.sum(axis=1),
+        seed_list=np.argsort(~seed_ok, axis=1, kind="stable"),  # row a: the seeds of axis a first
+        neighbour_list=np.flatnonzero(near) % s,
+        first=(np.cumsum(degree, axis=None) - degree.ravel()).reshape(n_axes, s),
+    )
+
+
+def _draw_triples(rng: np.random.Generator, nb: _CircleNeighbours, ax: NDArray[np.intp],
+                  batch: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """``batch`` triples (i, j, k) (na, b) for each axis in ``ax``: a random seed i and two distinct of its neighbours."""
+    r = (rng.random((len(ax), batch)) * nb.n_seeds[ax, None]).astype(np.int32)
+    i = nb.seed_list[ax[:, None], r]  # (na, b)
+    deg = nb.degree[ax[:, None], i]
+    rj = (rng.random((len(ax), batch)) * deg).astype(np.int32)
+    rk = (rng.random((len(ax), batch)) * (deg - 1)).astype(np.int32)
+    rk = rk + (rk >= rj)
+    start = nb.first[ax[:, None], i]
+    return i, nb.neighbour_list[start + rj], nb.neighbour_list[start + rk]
+
+
+def _circle_inliers(
+    xc: NDArray[np.float64],
+    yc: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    lifted_t: NDArray[np.float32],
+    camera_2d: NDArray[np.float32],
+    params: CylinderRansacParams,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Score circles (na, b) on the lifted points (na, 4, s): the circles in range first, and their inliers.
+
+    Returns
+    -------
+    inliers : ndarray, shape (na, keep, s), bool
+        Points within ``tolerance_m`` of each kept circle (and, with ``camera_facing``, on its camera side).
+    centres : ndarray, shape (na, keep, 2)
+    radii : ndarray, shape (na, keep)
+        Zero for padding circles (an axis with fewer circles in range than the most of any axis).
+    """
+    tol = params.tolerance_m
+    ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)  # (na, b)
+    # keep only the circles in range, the same number for every axis (padding circles score nothing)
+    keep = max(int(ok.sum(axis=1).max()), 1)
+    order = np.argsort(~ok, axis=1, kind="stable")[:, :keep]
+    ok = np.take_along_axis(ok, order, axis=1)
+    xc, yc, radius = (np.where(ok, np.take_along_axis(v, order, axis=1), 0.0) for v in (xc, yc, radius))
+    c = np.stack((xc, yc), axis=-1)  # (na, b, 2)
+    # annulus: | |q - c|^2 - (r^2 + t^2) | <= 2 r t, scaled to |.| <= 1; padding circles: 2 (never)
+    width = np.where(ok, 2.0 * radius * tol, 1.0)
+    cc = (c**2).sum(-1) - radius**2 - tol**2
+    ring = np.stack((-2.0 * xc, -2.0 * yc, np.ones_like(xc), np.where(ok, cc, 2.0)), axis=-1) / width[:, :, None]
+    if params.camera_facing:
+        # facing: (q - c) . (camera - c) > 0; padding circles: -1 (never)
+        towards = camera_2d[:, None, :] - c  # (na, b, 2)
+        face = np.concatenate((towards, np.zeros_like(xc)[:, :, None],
+                               np.where(ok, -(c * towards).sum(-1), -1.0)[:, :, None]), axis=-1)
+        both = np.matmul(np.concatenate((ring, face), axis=1).astype(np.float32), lifted_t)  # (na, 2b, s)
+        annulus = both[:, :keep]
+        np.abs(annulus, out=annulus)
+        inliers = annulus <= 1.0
+        inliers &= both[:, keep:] > 0.0
+    else:
+        inliers = np.abs(np.matmul(ring.astype(np.float32), lifted_t)) <= 1.0
+    return inliers, c, radius
+
+
+def _circles_needed(nb: _CircleNeighbours, ax: NDArray[np.intp], best_inliers: NDArray[np.bool_], log_fail: float) -> NDArray[np.float64]:
+    """The adaptive RANSAC bound (na,): circles needed for each axis in ``ax`` given its best circle's inliers (na, s).
+
+    P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers).
+    """
+    inner = np.matmul(nb.near32[ax], best_inliers[:, :, None].astype(np.float32))[:, :, 0].astype(float)  # (na, s)
+    d = nb.degree[ax].astype(float)
+    good = best_inliers & nb.seed_ok[ax]
+    term = np.where(good, inner / np.maximum(d, 1) * np.maximum(inner - 1, 0) / np.maximum(d - 1, 1), 0.0)
+    probability = term.sum(axis=1) / np.maximum(nb.n_seeds[ax], 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(probability >= 1.0, 0.0, log_fail / np.log1p(-np.minimum(probability, 1 - 1e-12)))
+
+
 def _best_circles(
     q: NDArray[np.float32],
     valid: NDArray[np.bool_],
@@ -537,75 +651,28 @@ def _best_circles(
     q = np.where(valid[:, :, None], q - origin[:, None, :], np.float32(_FAR))  # padding far from every circle
     camera_2d = camera_2d - origin
     qx, qy = np.ascontiguousarray(q[:, :, 0]), np.ascontiguousarray(q[:, :, 1])
-    dx = qx[:, :, None] - qx[:, None, :]
-    dy = qy[:, :, None] - qy[:, None, :]
-    near = dx * dx + dy * dy <= np.float32((2.0 * params.max_radius_m) ** 2)  # (a, s, s); padding is far from all
-    near &= valid[:, :, None]
-    near[:, np.arange(s), np.arange(s)] = False
-    near32 = near.astype(np.float32)  # for the bound's neighbour counts, one product per batch
-    degree = _count(near, 2)  # (a, s)
-    seed_ok = degree >= 2
-    n_seeds = seed_ok.sum(axis=1)
-    seed_list = np.argsort(~seed_ok, axis=1, kind="stable")  # row a: the seeds of axis a first
-    # the neighbours of point i of axis a are neighbour_list[first[a, i] : first[a, i] + degree[a, i]]
-    neighbour_list = np.flatnonzero(near) % s
-    first = (np.cumsum(degree, axis=None) - degree.ravel()).reshape(n_axes, s)
+    nb = _circle_neighbours(qx, qy, valid, params.max_radius_m)
     qx64, qy64 = qx.astype(float), qy.astype(float)
     budget = np.array([min(params.circle_iterations, comb(int(k), 3)) for k in m])
-    active = n_seeds > 0
+    active = nb.n_seeds > 0
     tried = np.zeros(n_axes, np.int64)
     best_inliers = np.zeros((n_axes, s), bool)
     # each point as (x, y, x^2 + y^2, 1): a circle's annulus test and its camera-facing test are then
     # both linear in it, and all circles of a batch are scored by one matrix product
     lifted = np.concatenate((q, (q**2).sum(-1, keepdims=True), np.ones_like(q[:, :, :1])), axis=2)
     lifted_t = np.ascontiguousarray(lifted.transpose(0, 2, 1))  # (a, 4, s)
-    tol = params.tolerance_m
     log_fail = np.log(max(1.0 - params.circle_confidence, 1e-300))
     batch = params.circle_batch
     while np.any(active):
         ax = np.flatnonzero(active)
-        na = len(ax)
-        # seeds: the r-th point with two neighbours or more
-        r = (rng.random((na, batch)) * n_seeds[ax, None]).astype(np.int32)
-        i = seed_list[ax[:, None], r]  # (na, b)
-        deg = degree[ax[:, None], i]
-        rj = (rng.random((na, batch)) * deg).astype(np.int32)
-        rk = (rng.random((na, batch)) * (deg - 1)).astype(np.int32)
-        rk = rk + (rk >= rj)
-        start = first[ax[:, None], i]
-        j = neighbour_list[start + rj]
-        k = neighbour_list[start + rk]
+        i, j, k = _draw_triples(rng, nb, ax, batch)
         rows = ax[:, None]
         xc, yc, radius, _ = circle_through(qx64[rows, i], qy64[rows, i], qx64[rows, j], qy64[rows, j], qx64[rows, k], qy64[rows, k])
-        ok = np.isfinite(radius) & (radius >= params.min_radius_m) & (radius <= params.max_radius_m)  # (na, b)
-        # keep only the circles in range, the same number for every axis (padding circles score nothing)
-        keep = max(int(ok.sum(axis=1).max()), 1)
-        order = np.argsort(~ok, axis=1, kind="stable")[:, :keep]
-        ok = np.take_along_axis(ok, order, axis=1)
-        xc, yc, radius = (np.where(ok, np.take_along_axis(v, order, axis=1), 0.0) for v in (xc, yc, radius))
-        c = np.stack((xc, yc), axis=-1)  # (na, b, 2)
-        # annulus: | |q - c|^2 - (r^2 + t^2) | <= 2 r t, scaled to |.| <= 1; padding circles: 2 (never)
-        width = np.where(ok, 2.0 * radius * tol, 1.0)
-        cc = (c**2).sum(-1) - radius**2 - tol**2
-        ring = np.stack((-2.0 * xc, -2.0 * yc, np.ones_like(xc), np.where(ok, cc, 2.0)), axis=-1) / width[:, :, None]
-        if params.camera_facing:
-            # facing: (q - c) . (camera - c) > 0; padding circles: -1 (never)
-            towards = camera_2d[ax][:, None, :] - c  # (na, b, 2)
-            face = np.concatenate((towards, np.zeros_like(xc)[:, :, None],
-                                   np.where(ok, -(c * towards).sum(-1), -1.0)[:, :, None]), axis=-1)
-            both = np.matmul(np.concatenate((ring, face), axis=1).astype(np.float32), lifted_t[ax])  # (na, 2b, s)
-            annulus = both[:, :keep]
-            np.abs(annulus, out=annulus)
-            inliers = annulus <= 1.0
-            inliers &= both[:, keep:] > 0.0
-        else:
-            inliers = np.abs(np.matmul(ring.astype(np.float32), lifted_t[ax])) <= 1.0
-        rad = radius
+        inliers, c, rad = _circle_inliers(xc, yc, radius, lifted_t[ax], camera_2d[ax], params)
         batch_counts = _count(inliers, 2)  # (na, b)
         best = np.argmax(batch_counts, axis=1)
-        top = batch_counts[np.arange(na), best]
-        better = top > counts[ax]
-        for row in np.flatnonzero(better):
+        top = batch_counts[np.arange(len(ax)), best]
+        for row in np.flatnonzero(top > counts[ax]):
             axis_index = ax[row]
             counts[axis_index] = top[row]
             centres[axis_index] = c[row, best[row]] + origin[axis_index]
@@ -614,15 +681,7 @@ def _best_circles(
         tried[ax] += batch
         done = tried[ax] >= budget[ax]
         if params.circle_confidence < 1.0:
-            # P(three inliers) = mean over seeds of P(seed inlier) P(two of its neighbours inliers)
-            inner = np.matmul(near32[ax], best_inliers[ax, :, None].astype(np.float32))[:, :, 0].astype(float)  # (na, s)
-            d = degree[ax].astype(float)
-            good = best_inliers[ax] & seed_ok[ax]
-            term = np.where(good, inner / np.maximum(d, 1) * np.maximum(inner - 1, 0) / np.maximum(d - 1, 1), 0.0)
-            probability = term.sum(axis=1) / np.maximum(n_seeds[ax], 1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                needed = np.where(probability >= 1.0, 0.0, log_fail / np.log1p(-np.minimum(probability, 1 - 1e-12)))
-            done |= (counts[ax] >= 3) & (tried[ax] >= needed)
+            done |= (counts[ax] >= 3) & (tried[ax] >= _circles_needed(nb, ax, best_inliers[ax], log_fail))
         active[ax[done]] = False
     return counts, centres, radii
 
@@ -751,6 +810,17 @@ class HypothesisTimings:
     cpu_s: float = 0.0
     rounds: int = 0
 
+    @contextmanager
+    def timed(self, name: str, cpu: str | None = None) -> Iterator[None]:
+        """Add the block's wall time, s, to the field ``name`` (and its process CPU time to the field ``cpu``)."""
+        wall, process = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            setattr(self, name, getattr(self, name) + time.perf_counter() - wall)
+            if cpu is not None:
+                setattr(self, cpu, getattr(self, cpu) + time.process_time() - process)
+
 
 @dataclass(frozen=True)
 class HypothesisSet:
@@ -788,6 +858,105 @@ def _plane_coordinates(points: NDArray[np.float64], normal: NDArray[np.float64])
     return points @ np.array([[ax, bx], [ay, by], [az, bz]])
 
 
+class AxisSearch:
+    """The cylinder half of each round of :func:`find_hypotheses`: branch and bound over the Gaussian image's axes.
+
+    The axes are drawn once (or every round without ``params.reuse``) from the normals of the points
+    still in the pool. An axis' support among the pool bounds the inliers of any cylinder around it,
+    and a cylinder found earlier only loses inliers as points are removed (its inliers in the pool are
+    its inliers among all points, restricted to the pool), so each round searches only the axes whose
+    bound beats the best known count, all at once.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        All input points, m.
+    normals : ndarray, shape (N, 3)
+        Their unit surface normals.
+    camera : ndarray, shape (3,)
+        The viewpoint, in the points' frame.
+    params : CylinderRansacParams
+    rng : numpy.random.Generator
+        Shared with the rest of the loop (the draws happen in the same order as the loop's).
+    """
+
+    def __init__(self, points: NDArray[np.float64], normals: NDArray[np.float64], camera: NDArray[np.float64],
+                 params: CylinderRansacParams, rng: np.random.Generator) -> None:
+        self.points, self.normals, self.camera, self.params, self.rng = points, normals, camera, params, rng
+        self._sin_tol = np.sin(np.radians(params.axis_tolerance_deg))
+        self.axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
+
+    def _draw_axes(self, remaining: NDArray[np.intp]) -> None:
+        self.axes, _ = _axis_candidates(self.normals[remaining], self.params, self.rng)
+        self._support_all = np.abs(self.normals @ self.axes.T) <= self._sin_tol  # (N, a)
+        self._searched = np.zeros(len(self.axes), bool)  # axes whose best cylinder is known
+        self._cylinders: list[Cylinder | None] = [None] * len(self.axes)
+        self._masks = np.zeros((len(self.points), len(self.axes)), bool)  # a searched axis' cylinder's inliers among all points
+
+    def _search(self, todo: NDArray[np.intp], pool: NDArray[np.float64], support: NDArray[np.bool_]) -> None:
+        """Find the best cylinder around each axis in ``todo`` and its inliers among all points."""
+        candidates = _search_axes(self.axes[todo], pool, self.camera, self.params, self.rng, support[:, todo], count=False)
+        self._searched[todo] = True
+        self._masks[:, todo] = False
+        hits = [i for i, c in enumerate(candidates) if c.cylinder is not None]
+        for i, c in enumerate(candidates):
+            self._cylinders[todo[i]] = c.cylinder
+        if hits:
+            columns = todo[hits]
+            self._masks[:, columns] = _many_cylinder_inliers([candidates[i].cylinder for i in hits], self.points, self.camera,
+                                                             self.params) & self._support_all[:, columns]
+
+    def best(self, remaining: NDArray[np.intp], must_beat: int) -> tuple[Cylinder | None, NDArray[np.bool_], int]:
+        """The cylinder with most inliers among the pool ``remaining`` (n,) if it has more than ``must_beat``.
+
+        Returns
+        -------
+        cylinder : Cylinder or None
+        inliers : ndarray, shape (n,), bool
+            Its inliers among the pool (all False without a cylinder).
+        axis : int
+            Its axis' index (for :meth:`forget`), -1 without axes.
+        """
+        if self.axes is None or not self.params.reuse:
+            self._draw_axes(remaining)
+        support = self._support_all[remaining]
+        bound = np.where(self._searched, _count(self._masks[remaining], 0), _count(support, 0))
+        best_count = max(must_beat, int(bound[self._searched].max(initial=0)))
+        # every axis not yet searched whose support could beat the best, searched at once
+        todo = np.flatnonzero(~self._searched & (bound > best_count))
+        if len(todo):
+            self._search(todo, self.points[remaining], support)
+        pool_masks = self._masks[remaining]
+        counts = _count(pool_masks, 0)
+        best_k = int(np.argmax(counts)) if len(counts) else -1
+        if best_k >= 0 and counts[best_k] > must_beat:
+            return self._cylinders[best_k], pool_masks[:, best_k], best_k
+        return None, np.zeros(len(remaining), bool), best_k
+
+    def forget(self, axis: int) -> None:
+        """The cylinder of ``axis`` was taken: the same axis may hold another, search it again when it can win."""
+        self._searched[axis] = False
+        self._masks[:, axis] = False
+
+
+def _plane_pieces(members: NDArray[np.intp], plane: Plane, points: NDArray[np.float64], params: HypothesisParams,
+                  xmeans_params: XMeansParams) -> list[NDArray[np.intp]]:
+    """A plane's inliers ``members`` (rows of ``points`` (N, 3)) as object pieces: X-means clusters (or the inliers
+    without far points), each split into linked chains of at least ``min_points``."""
+    if params.split_planes:
+        clusters = xmeans(_plane_coordinates(points[members], plane.normal), xmeans_params, xmeans_params.min_cluster_points)
+        groups = [members[clusters.labels == k] for k in range(len(clusters))]
+    else:
+        groups = [members[_drop_far(points[members], xmeans_params)]]
+    return [piece for group in groups for piece in _pieces(group, points, params)]
+
+
+def _cylinder_pieces(members: NDArray[np.intp], points: NDArray[np.float64], params: HypothesisParams,
+                     xmeans_params: XMeansParams) -> list[NDArray[np.intp]]:
+    """A cylinder's inliers ``members`` without far points, split into linked chains of at least ``min_points``."""
+    return _pieces(members[_drop_far(points[members], xmeans_params)], points, params)
+
+
 def find_hypotheses(
     points: ArrayLike,
     camera_position: ArrayLike,
@@ -822,93 +991,45 @@ def find_hypotheses(
     """
     p = check_points(points)
     camera = check_vector(camera_position, 3, "camera_position")
-    started, started_cpu = time.perf_counter(), time.process_time()
     timings = HypothesisTimings()
-    normals = None
-    if params.cylinders and len(p) >= 3:
-        t0 = time.perf_counter()
-        normals = surface_normals(p, cylinder.normal_neighbours)
-        timings.cylinders_s += time.perf_counter() - t0
-    remaining = np.arange(len(p))
-    planes = PlaneSearch(p, plane, rng) if plane.reuse_samples and plane.preemptive_points == 0 else None
     found: list[Hypothesis] = []
     rounds: list[int] = []  # the round each hypothesis came from
-    axes: NDArray[np.float64] | None = None  # the Gaussian image's distinct axes (a, 3)
-    sin_tol = np.sin(np.radians(cylinder.axis_tolerance_deg))
-    while len(remaining) >= params.min_points:
-        if params.max_hypotheses and len(found) >= params.max_hypotheses:
-            break
-        timings.rounds += 1
-        pool = p[remaining]
-        t0 = time.perf_counter()
-        best_plane, plane_inliers = planes.fit(remaining) if planes is not None else fit_plane(pool, plane, rng)
-        timings.planes_s += time.perf_counter() - t0
-        plane_count = int(plane_inliers.sum())
-        cyl, cyl_inliers = None, np.zeros(len(pool), bool)
-        if params.cylinders:
-            t0 = time.perf_counter()
-            if axes is None or not cylinder.reuse:
-                axes, _ = _axis_candidates(normals[remaining], cylinder, rng)
-                support_all = np.abs(normals @ axes.T) <= sin_tol  # (N, a)
-                searched = np.zeros(len(axes), bool)  # axes whose best cylinder is known
-                cylinders: list[Cylinder | None] = [None] * len(axes)
-                masks = np.zeros((len(p), len(axes)), bool)  # a searched axis' cylinder's inliers among all points
-            # Branch and bound over the axes: an axis' support bounds its cylinders' inliers, and a
-            # cylinder found earlier only loses inliers as points are removed (its inliers in the pool
-            # are its inliers among all points, restricted to the pool).
-            support = support_all[remaining]
-            bound = np.where(searched, _count(masks[remaining], 0), _count(support, 0))
-            best_count = max(plane_count, params.min_points - 1, int(bound[searched].max(initial=0)))
-            # every axis not yet searched whose support could beat the best, searched at once
-            todo = np.flatnonzero(~searched & (bound > best_count))
-            if len(todo):
-                candidates = _search_axes(axes[todo], pool, camera, cylinder, rng, support[:, todo], count=False)
-                searched[todo] = True
-                masks[:, todo] = False
-                hits = [i for i, c in enumerate(candidates) if c.cylinder is not None]
-                for i, c in enumerate(candidates):
-                    cylinders[todo[i]] = c.cylinder
-                if hits:
-                    columns = todo[hits]
-                    masks[:, columns] = _many_cylinder_inliers([candidates[i].cylinder for i in hits], p, camera, cylinder) & support_all[:, columns]
-            pool_masks = masks[remaining]
-            counts = _count(pool_masks, 0)
-            best_k = int(np.argmax(counts)) if len(counts) else -1
-            if best_k >= 0 and counts[best_k] > max(plane_count, params.min_points - 1):
-                cyl, cyl_inliers = cylinders[best_k], pool_masks[:, best_k]
-            timings.cylinders_s += time.perf_counter() - t0
-        if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
-            members = remaining[cyl_inliers]
-            keep = _drop_far(p[members], xmeans_params)
-            for piece in _pieces(members[keep], p, params):
-                found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
-                rounds.append(timings.rounds)
-            remaining = remaining[~cyl_inliers]
-            searched[best_k] = False  # the same axis may hold another cylinder: search it again when it can win
-            masks[:, best_k] = False
-            continue
-        if best_plane is None or plane_count < params.min_points:
-            break
-        members = remaining[plane_inliers]
-        t0 = time.perf_counter()
-        if params.split_planes:
-            clusters = xmeans(_plane_coordinates(p[members], best_plane.normal), xmeans_params, xmeans_params.min_cluster_points)
-            groups = [members[clusters.labels == k] for k in range(len(clusters))]
-        else:
-            groups = [members[_drop_far(p[members], xmeans_params)]]
-        for group in groups:
-            for piece in _pieces(group, p, params):
-                found.append(Hypothesis("plane", best_plane, piece, p[piece]))
-                rounds.append(timings.rounds)
-        timings.planes_s += time.perf_counter() - t0
-        remaining = remaining[~plane_inliers]
-    if params.merge_faces:
-        t0 = time.perf_counter()
-        found = merge_faces(found, camera, params, np.array(rounds, dtype=np.intp))
-        timings.merge_s = time.perf_counter() - t0
-    found.sort(key=len, reverse=True)
-    timings.total_s = time.perf_counter() - started
-    timings.cpu_s = time.process_time() - started_cpu
+    with timings.timed("total_s", cpu="cpu_s"):
+        axis_search = None
+        if params.cylinders and len(p) >= 3:
+            with timings.timed("cylinders_s"):
+                axis_search = AxisSearch(p, surface_normals(p, cylinder.normal_neighbours), camera, cylinder, rng)
+        remaining = np.arange(len(p))
+        planes = PlaneSearch(p, plane, rng) if plane.reuse_samples and plane.preemptive_points == 0 else None
+        while len(remaining) >= params.min_points:
+            if params.max_hypotheses and len(found) >= params.max_hypotheses:
+                break
+            timings.rounds += 1
+            with timings.timed("planes_s"):
+                best_plane, plane_inliers = planes.fit(remaining) if planes is not None else fit_plane(p[remaining], plane, rng)
+            plane_count = int(plane_inliers.sum())
+            cyl, cyl_inliers = None, np.zeros(len(remaining), bool)
+            if axis_search is not None:
+                with timings.timed("cylinders_s"):
+                    cyl, cyl_inliers, axis = axis_search.best(remaining, max(plane_count, params.min_points - 1))
+            if cyl is not None and cyl_inliers.sum() > plane_count and cyl_inliers.sum() >= params.min_points:
+                for piece in _cylinder_pieces(remaining[cyl_inliers], p, params, xmeans_params):
+                    found.append(Hypothesis("cylinder", cyl, piece, p[piece]))
+                    rounds.append(timings.rounds)
+                remaining = remaining[~cyl_inliers]
+                axis_search.forget(axis)
+                continue
+            if best_plane is None or plane_count < params.min_points:
+                break
+            with timings.timed("planes_s"):
+                for piece in _plane_pieces(remaining[plane_inliers], best_plane, p, params, xmeans_params):
+                    found.append(Hypothesis("plane", best_plane, piece, p[piece]))
+                    rounds.append(timings.rounds)
+            remaining = remaining[~plane_inliers]
+        if params.merge_faces:
+            with timings.timed("merge_s"):
+                found = merge_faces(found, camera, params, np.array(rounds, dtype=np.intp))
+        found.sort(key=len, reverse=True)
     return HypothesisSet(tuple(found), timings)
 
 
@@ -1003,6 +1124,85 @@ def outside_distance(hypothesis: Hypothesis, points: ArrayLike, camera_position:
     return np.linalg.norm(s.radial(p), axis=1) - s.radius
 
 
+def _outside_fractions(hs: list[Hypothesis], x: NDArray[np.float64], owner: NDArray[np.intp], camera: NDArray[np.float64],
+                       tolerance_m: float) -> NDArray[np.float64]:
+    """``out[a, b]`` (h, h): the fraction of b's points more than ``tolerance_m`` outside a's surface.
+
+    ``x`` (m, 3) are all hypotheses' points stacked, ``owner`` (m,) the hypothesis of each.
+    """
+    h = len(hs)
+    sizes = np.bincount(owner, minlength=h)
+    front = np.empty((h, len(x)), bool)
+    flat = [k for k, a in enumerate(hs) if isinstance(a.surface, Plane)]
+    if flat:  # all planes at once: the signed distance, positive on the camera's side
+        normals = np.array([hs[k].surface.normal for k in flat])  # (f, 3)
+        offsets = np.array([hs[k].surface.offset for k in flat])
+        signs = np.where(normals @ camera + offsets >= 0, 1.0, -1.0)
+        front[flat] = (signs[:, None] * (normals @ x.T + offsets[:, None])) > tolerance_m
+    for k, a in enumerate(hs):
+        if not isinstance(a.surface, Plane):
+            front[k] = outside_distance(a, x, camera) > tolerance_m
+    return np.stack([np.bincount(owner, weights=row, minlength=h) for row in front]) / sizes[None, :]
+
+
+def _gaps(x: NDArray[np.float64], owner: NDArray[np.intp], h: int, gap_m: float) -> NDArray[np.float64]:
+    """``gap[a, b]`` (h, h): the closest distance between a point of a and one of b, m, if below ``gap_m``, else inf."""
+    pairs = cKDTree(x).query_pairs(gap_m, output_type="ndarray")
+    gap = np.full((h, h), np.inf)
+    if len(pairs):
+        a, b = owner[pairs[:, 0]], owner[pairs[:, 1]]
+        apart = a != b
+        d = np.linalg.norm(x[pairs[apart, 0]] - x[pairs[apart, 1]], axis=1)
+        np.minimum.at(gap, (a[apart], b[apart]), d)
+        np.minimum.at(gap, (b[apart], a[apart]), d)
+    return gap
+
+
+def _join_groups(candidates: list[tuple[int, int]], consistent: NDArray[np.bool_], rounds: NDArray[np.intp]) -> list[list[int]]:
+    """Greedy grouping of h hypotheses through adjacent ``candidates`` pairs, closest first (see :func:`merge_faces`).
+
+    Two groups join only when every member of one is ``consistent`` (h, h) with every member of the
+    other: first through pairs of different surfaces (``rounds`` (h,) differ), then also through pieces
+    of one surface, but only into a group that already spans two surfaces. Returns the groups' members.
+    """
+    h = len(rounds)
+    same = rounds[:, None] == rounds[None, :]
+    group = np.arange(h)
+    members: dict[int, list[int]] = {k: [k] for k in range(h)}
+
+    def join(a: int, b: int) -> bool:
+        ga, gb = int(group[a]), int(group[b])
+        if ga == gb or not consistent[np.ix_(members[ga], members[gb])].all():
+            return False
+        members[ga].extend(members.pop(gb))
+        group[members[ga]] = ga
+        return True
+
+    for a, b in candidates:  # 1: edges between different surfaces
+        if not same[a, b]:
+            join(a, b)
+    changed = True
+    while changed:  # 2: pieces of one surface, into objects of two surfaces or more
+        changed = False
+        for a, b in candidates:
+            if same[a, b]:
+                spans = [len(set(rounds[members[int(group[k])]].tolist())) > 1 for k in (a, b)]
+                if not any(spans):
+                    continue
+            changed |= join(a, b)
+    return list(members.values())
+
+
+def _joined(hs: list[Hypothesis], members: list[int]) -> Hypothesis:
+    """One hypothesis of the parts ``hs[members]``: their points by sorted index, kind and surface of the largest."""
+    if len(members) == 1:
+        return hs[members[0]]
+    parts = tuple(sorted((hs[k] for k in members), key=len, reverse=True))
+    indices = np.sort(np.concatenate([p.indices for p in parts]))
+    points = np.vstack([p.points for p in parts])[np.argsort(np.concatenate([p.indices for p in parts]), kind="stable")]
+    return Hypothesis(parts[0].kind, parts[0].surface, indices, points, parts)
+
+
 def merge_faces(
     hypotheses: list[Hypothesis] | tuple[Hypothesis, ...],
     camera_position: ArrayLike,
@@ -1056,63 +1256,12 @@ def merge_faces(
         return sorted(hs, key=len, reverse=True)
     owner = np.concatenate([np.full(len(x), k) for k, x in enumerate(hs)])
     x = np.vstack([x.points for x in hs])  # (m, 3)
-    sizes = np.bincount(owner, minlength=h)
-    # out[a, b]: the fraction of b's points in front of a's surface
-    front = np.empty((h, len(x)), bool)
-    flat = [k for k, a in enumerate(hs) if isinstance(a.surface, Plane)]
-    if flat:
-        normals = np.array([hs[k].surface.normal for k in flat])  # (f, 3)
-        offsets = np.array([hs[k].surface.offset for k in flat])
-        signs = np.where(normals @ camera + offsets >= 0, 1.0, -1.0)
-        front[flat] = (signs[:, None] * (normals @ x.T + offsets[:, None])) > params.merge_tolerance_m
-    for k, a in enumerate(hs):
-        if not isinstance(a.surface, Plane):
-            front[k] = outside_distance(a, x, camera) > params.merge_tolerance_m
-    out = np.stack([np.bincount(owner, weights=row, minlength=h) for row in front]) / sizes[None, :]
+    out = _outside_fractions(hs, x, owner, camera, params.merge_tolerance_m)
     consistent = (out <= params.merge_outside_fraction) & (out.T <= params.merge_outside_fraction)
-    pairs = cKDTree(x).query_pairs(params.merge_gap_m, output_type="ndarray")
-    gap = np.full((h, h), np.inf)
-    if len(pairs):
-        a, b = owner[pairs[:, 0]], owner[pairs[:, 1]]
-        apart = a != b
-        d = np.linalg.norm(x[pairs[apart, 0]] - x[pairs[apart, 1]], axis=1)
-        np.minimum.at(gap, (a[apart], b[apart]), d)
-        np.minimum.at(gap, (b[apart], a[apart]), d)
-    same = rounds[:, None] == rounds[None, :]
+    gap = _gaps(x, owner, h, params.merge_gap_m)
     a_idx, b_idx = np.nonzero(np.triu(np.isfinite(gap) & consistent, 1))
     order = np.lexsort((b_idx, a_idx, gap[a_idx, b_idx]))
     candidates = [(int(a_idx[i]), int(b_idx[i])) for i in order]
-    group = np.arange(h)
-    members: dict[int, list[int]] = {k: [k] for k in range(h)}
-
-    def join(a: int, b: int) -> bool:
-        ga, gb = int(group[a]), int(group[b])
-        if ga == gb or not consistent[np.ix_(members[ga], members[gb])].all():
-            return False
-        members[ga].extend(members.pop(gb))
-        group[members[ga]] = ga
-        return True
-
-    for a, b in candidates:  # 1: edges between different surfaces
-        if not same[a, b]:
-            join(a, b)
-    changed = True
-    while changed:  # 2: pieces of one surface, into objects of two surfaces or more
-        changed = False
-        for a, b in candidates:
-            if same[a, b]:
-                spans = [len(set(rounds[members[int(group[k])]].tolist())) > 1 for k in (a, b)]
-                if not any(spans):
-                    continue
-            changed |= join(a, b)
-    result = []
-    for ms in members.values():
-        if len(ms) == 1:
-            result.append(hs[ms[0]])
-            continue
-        parts = tuple(sorted((hs[k] for k in ms), key=len, reverse=True))
-        indices = np.sort(np.concatenate([p.indices for p in parts]))
-        points = np.vstack([p.points for p in parts])[np.argsort(np.concatenate([p.indices for p in parts]), kind="stable")]
-        result.append(Hypothesis(parts[0].kind, parts[0].surface, indices, points, parts))
+    result = [_joined(hs, members) for members in _join_groups(candidates, consistent, rounds)]
     result.sort(key=len, reverse=True)
     return result

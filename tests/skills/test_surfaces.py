@@ -470,3 +470,108 @@ def test_hypotheses_for_seeded_scenes_are_pinned():
         got = _signature(found)
         assert [g[:5] for g in got] == [e[:5] for e in expected], name
         np.testing.assert_allclose([g[5] for g in got], [e[5] for e in expected], atol=1e-8, err_msg=name)
+
+
+# ------------------------------------------------------------------------------------------ the named steps
+
+
+def test_timed_adds_wall_and_cpu_time_to_the_named_fields():
+    from skills.vision.surfaces import HypothesisTimings
+
+    timings = HypothesisTimings()
+    for _ in range(2):
+        with timings.timed("planes_s", cpu="cpu_s"):
+            sum(i * i for i in range(20000))
+    assert timings.planes_s > 0 and timings.cpu_s > 0 and timings.cylinders_s == 0
+    with pytest.raises(RuntimeError), timings.timed("merge_s"):
+        raise RuntimeError("the time of a failed block still counts")
+    assert timings.merge_s > 0
+
+
+def test_circle_neighbours_and_triples_stay_within_twice_the_largest_radius():
+    from skills.vision.surfaces import _circle_neighbours, _draw_triples
+
+    rng = np.random.default_rng(50)
+    q = rng.uniform(-0.1, 0.1, (2, 30, 2)).astype(np.float32)
+    valid = np.ones((2, 30), bool)
+    valid[1, 20:] = False
+    q[1, 20:] = 1.0e3  # padding, placed far from every point as _best_circles does
+    nb = _circle_neighbours(np.ascontiguousarray(q[:, :, 0]), np.ascontiguousarray(q[:, :, 1]), valid, 0.03)
+    distance = np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1)
+    expected = (distance <= 0.06) & valid[:, :, None] & valid[:, None, :] & ~np.eye(30, dtype=bool)
+    np.testing.assert_array_equal(nb.near, expected)
+    np.testing.assert_array_equal(nb.degree, expected.sum(axis=2))
+    i, j, k = _draw_triples(rng, nb, np.arange(2), 64)
+    rows = np.arange(2)[:, None]
+    assert np.all(nb.seed_ok[rows, i]) and np.all(j != k)
+    assert np.all(nb.near[rows, i, j]) and np.all(nb.near[rows, i, k])
+
+
+def test_circles_needed_falls_as_the_inlier_share_grows():
+    from skills.vision.surfaces import _circle_neighbours, _circles_needed
+
+    q = np.random.default_rng(51).uniform(-0.02, 0.02, (1, 40, 2)).astype(np.float32)
+    nb = _circle_neighbours(np.ascontiguousarray(q[:, :, 0]), np.ascontiguousarray(q[:, :, 1]), np.ones((1, 40), bool), 0.05)
+    log_fail = np.log(1.0 - 0.99)
+    shares = [np.arange(40)[None] < n for n in (10, 20, 40)]
+    needed = [float(_circles_needed(nb, np.arange(1), inliers, log_fail)[0]) for inliers in shares]
+    assert needed[0] > needed[1] > needed[2] == 0.0  # all points inliers: one triple surely suffices
+
+
+def test_axis_search_finds_the_cylinder_and_searches_a_taken_axis_again():
+    from skills.vision.surfaces import AxisSearch
+
+    rng = np.random.default_rng(52)
+    points = np.vstack((cylinder_points(rng, 150, [0.0, 1.0, 0.0], [0.0, 0.0, 0.7], 0.04), outliers(rng, 30)))
+    search = AxisSearch(points, surface_normals(points, CylinderRansacParams().normal_neighbours), CAMERA,
+                        CylinderRansacParams(), np.random.default_rng(53))
+    remaining = np.arange(len(points))
+    cyl, inliers, axis = search.best(remaining, must_beat=9)
+    assert cyl is not None and abs(cyl.radius - 0.04) < 0.005 and abs(abs(cyl.axis[1]) - 1.0) < 0.01
+    assert inliers.shape == (180,) and inliers[:150].mean() > 0.8 and inliers[150:].mean() < 0.1
+    again = search.best(remaining, must_beat=9)  # nothing changed: the known cylinder, no new search
+    assert again[0] is cyl and again[2] == axis
+    assert search.best(remaining, must_beat=int(inliers.sum()))[0] is None  # nothing beats its own count
+    search.forget(axis)
+    left = remaining[~inliers]
+    cyl2, inliers2, _ = search.best(left, must_beat=9)
+    assert inliers2.shape == left.shape and (cyl2 is None or inliers2.sum() < inliers.sum())
+
+
+def test_plane_pieces_split_two_patches_of_one_plane_and_drop_far_points():
+    from skills.vision.surfaces import _plane_pieces
+
+    rng = np.random.default_rng(54)
+    left = plane_points(rng, 60, [0.0, 0.0, 1.0], [-0.1, 0.0, 0.7], extent=0.02)
+    right = plane_points(rng, 60, [0.0, 0.0, 1.0], [0.1, 0.0, 0.7], extent=0.02)
+    points = np.vstack((left, right))
+    plane = Plane(np.array([0.0, 0.0, 1.0]), -0.7)
+    pieces = _plane_pieces(np.arange(120), plane, points, HypothesisParams(), XMeansParams())
+    assert sorted(len(p) for p in pieces) == [60, 60]
+    assert {tuple(sorted(set(p // 60))) for p in pieces} == {(0,), (1,)}
+    whole = _plane_pieces(np.arange(120), plane, points, HypothesisParams(split_planes=False, link_m=0.0), XMeansParams())
+    assert len(whole) == 1 and len(whole[0]) == 120
+
+
+def test_merge_steps_outside_fractions_gaps_and_groups():
+    from skills.vision.surfaces import _gaps, _join_groups, _outside_fractions
+
+    rng = np.random.default_rng(55)
+    faces = box_faces(rng, 0, 0.0, 0.0)
+    low_top = face_hypothesis(rng, 200, [0.2, 0.0, 0.06], [0.06, 0, 0], [0, 0.08, 0], [0, 0, 1])
+    tall_front = face_hypothesis(rng, 300, [0.27, 0.0, 0.0], [0, 0.08, 0], [0, 0, 0.15], [-1, 0, 0])
+    hs = faces + [low_top, tall_front]
+    owner = np.concatenate([np.full(len(h), k) for k, h in enumerate(hs)])
+    x = np.vstack([h.points for h in hs])
+    out = _outside_fractions(hs, x, owner, BOX_CAMERA, HypothesisParams().merge_tolerance_m)
+    assert out.shape == (4, 4) and np.all(np.diag(out) == 0)
+    assert out[0, 1] == 0 and out[1, 0] == 0  # one box's faces: each behind the other
+    assert out[2, 3] > 0.5  # the tall front rises above the low top's plane
+    gap = _gaps(x, owner, 4, HypothesisParams().merge_gap_m)
+    assert np.isfinite(gap[0, 1]) and gap[0, 1] == gap[1, 0] and np.isinf(gap[0, 2]) and np.isinf(np.diag(gap)).all()
+    consistent = (out <= 0.1) & (out.T <= 0.1)
+    assert sorted(map(sorted, _join_groups([(0, 1), (2, 3)], consistent, np.arange(4)))) == [[0, 1], [2], [3]]
+    # pieces of one surface (same round) stay apart unless their group spans two surfaces
+    everything = np.ones((3, 3), bool)
+    assert len(_join_groups([(0, 1)], everything, np.array([0, 0, 1]))) == 3
+    assert sorted(map(sorted, _join_groups([(0, 2), (0, 1)], everything, np.array([0, 0, 1])))) == [[0, 1, 2]]
