@@ -36,6 +36,7 @@ APP_RANKS = {
     "app.world": 0,
     "app.experience": 0,
     "app.storage": 0,
+    "app.params": 0,
 }
 
 #: Imports that may stay inside a function: optional peers, absent unless their extra is installed.
@@ -48,6 +49,7 @@ class Import:
     target: str  # the imported module, dotted (a project submodule when the name is one)
     line: int
     in_function: bool
+    type_only: bool = False  # under ``if TYPE_CHECKING:``: never executed, so it cannot close a circle
 
 
 def module_name(path: Path) -> str:
@@ -74,9 +76,12 @@ def _resolve(name: str, modules: dict[str, Path]) -> str:
 def imports_of(module: str, path: Path, modules: dict[str, Path]) -> list[Import]:
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     in_function: set[int] = set()
+    type_only: set[int] = set()
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
             in_function.update(id(n) for n in ast.walk(node) if isinstance(n, (ast.Import, ast.ImportFrom)))
+        if isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+            type_only.update(id(n) for n in ast.walk(node) if isinstance(n, (ast.Import, ast.ImportFrom)))
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -88,7 +93,7 @@ def imports_of(module: str, path: Path, modules: dict[str, Path]) -> list[Import
         else:
             continue
         for name in names:
-            found.append(Import(module, _resolve(name, modules), node.lineno, id(node) in in_function))
+            found.append(Import(module, _resolve(name, modules), node.lineno, id(node) in in_function, id(node) in type_only))
     return found
 
 
@@ -170,7 +175,7 @@ def test_no_import_circle_among_the_project_modules(graph):
     successors: dict[str, set[str]] = {m: set() for m in modules}
     for e in edges:
         # a package's __init__ re-exporting its own submodules is how packages work, not a circle
-        if e.target in modules and e.target != e.module and not e.target.startswith(e.module + "."):
+        if e.target in modules and e.target != e.module and not e.target.startswith(e.module + ".") and not e.type_only:
             successors[e.module].add(e.target)
     circles = find_circles(successors)
     assert not circles, f"import circles: {circles}"
@@ -194,12 +199,12 @@ def test_the_checker_sees_a_circle_an_upward_import_and_a_hidden_one(tmp_path):
     modules = {"app.run": tmp_path / "run.py", "app.cli": tmp_path / "cli.py", "app.world": tmp_path / "world.py"}
     modules["app.run"].write_text("from app.cli import main\n")
     modules["app.cli"].write_text("from app.run import run_world\n")
-    modules["app.world"].write_text("def load():\n    import numpy\n    from . import storage\n")
+    modules["app.world"].write_text("def load():\n    import numpy\n    from . import storage\nif TYPE_CHECKING:\n    import app.run\n")
     edges = [imp for m, p in modules.items() for imp in imports_of(m, p, modules)]
     assert {(e.module, e.target) for e in edges if e.module != "app.world"} == {("app.run", "app.cli"), ("app.cli", "app.run")}
     upward = [e for e in edges if e.module != "app.world" and APP_RANKS[_room(e.target)] > APP_RANKS[_room(e.module)]]
     assert [(e.module, e.target) for e in upward] == [("app.run", "app.cli")]
     assert find_circles({e.module: {e.target} for e in edges if e.module != "app.world"}) == [["app.cli", "app.run"]]
     assert find_circles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
-    hidden = [(e.target, e.in_function) for e in edges if e.module == "app.world"]
-    assert hidden == [("numpy", True), ("..storage", True)]
+    hidden = [(e.target, e.in_function, e.type_only) for e in edges if e.module == "app.world"]
+    assert sorted(hidden) == [("..storage", True, False), ("app.run", False, True), ("numpy", True, False)]
