@@ -17,7 +17,7 @@ from typing import Annotated, Any, Callable, Literal, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from skills.params import Params
+from app.params import Params
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
 TASKS = ("look", "carry", "guide", "reach", "explore", "recognize")
@@ -273,7 +273,7 @@ class World(_Model):
     partner: Partner | None = None
     guide: Guide | None = None
     events: tuple[Event, ...] = Field((), max_length=64, description="`[[events]]`: scripted pushes and object motions.")
-    params: Params = Params()  # every tunable, see skills/params.py
+    params: Params = Params()  # every tunable, see app/params.py
 
     @model_validator(mode="after")
     def _scene_consistent(self) -> "World":

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import py_trees
 from py_trees.common import Access, ParallelPolicy, Status
+from pydantic import Field
 
 from behaviours.keys import CARRY_CARRY_S as CARRY_S
 from behaviours.keys import CARRY_FORCE as FORCE
@@ -56,12 +57,47 @@ from behaviours.keys import CARRY_TRAVEL as TRAVEL
 from behaviours.keys import CARRY_WRENCH as WRENCH
 from behaviours.keys import GUIDE_FORCE, GUIDE_S, GUIDE_TARE
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
-from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, rotation_z, trailer_feedforward
-from skills.control.computed_torque import ComputedTorqueController
+from skills.config import ParamGroup
+from skills.control.admittance import (
+    AdmittanceParams,
+    LowPass,
+    PlanarAdmittance,
+    arm_offset,
+    interaction_wrench,
+    rotation_z,
+    trailer_feedforward,
+)
+from skills.control.computed_torque import ComputedTorqueController, ControlParams
 from skills.control.grip import holding_torque, partner_grip_in_hand, partner_grip_xy, partner_intent, planar_hand_pinv
-from skills.control.whole_body import MovingSetpoint, WholeBodyGuide, WithFeedforward, point_jacobian
-from skills.motion.prediction import PartnerPredictor, Prediction
-from skills.params import AdmittanceParams, CarryParams, ControlParams, PredictionParams, WholeBodyParams
+from skills.control.whole_body import MovingSetpoint, WholeBodyGuide, WholeBodyParams, WithFeedforward, point_jacobian
+from skills.motion.prediction import PartnerPredictor, Prediction, PredictionParams
+
+
+class CarryParams(ParamGroup):
+    """Cooperative carrying: taring, leader/follower switching, safety and the end of the task."""
+
+    tare_s: float = Field(1.0, gt=0, description="Standing time at the start over which the wrist sensors are tared, s.")
+    oppose_force_n: float = Field(
+        12.0, gt=0, description="A planar force against the predicted direction beyond this means the prediction failed, N."
+    )
+    oppose_s: float = Field(0.06, ge=0, description="How long the force must oppose before the robot falls back to following, s.")
+    follow_hold_s: float = Field(1.0, ge=0, description="After a fallback the robot follows at least this long, s.")
+    confident_s: float = Field(0.4, ge=0, description="The prediction must be trusted this long before the robot leads, s.")
+    safety_force_n: float = Field(
+        180.0, gt=0, description="Planar interaction force beyond which the robot stops its base and the task fails, N."
+    )
+    partner_stiffness_n_m: float = Field(
+        350.0, gt=0,
+        description="The robot's model of the partner's arm: its hand lags its intent by force / stiffness, so the "
+        "intended position is the object's far end plus the pull over this, N/m (ours; the simulated partner's is 400).",
+    )
+    lead_by_turning: bool = Field(
+        True, description="Leading, take the partner's sideways motion by turning (as a trailer), not by side-stepping."
+    )
+    rest_s: float = Field(3.0, gt=0, description="Standing still this long after carrying ends the task, s.")
+    rest_speed_m_s: float = Field(0.03, gt=0, description="Below this base speed the robot stands, m/s.")
+    rest_force_n: float = Field(6.0, gt=0, description="Below this planar force the partner pulls no more, N.")
+    min_travel_m: float = Field(0.5, ge=0, description="Distance the base must have moved before standing can end the task, m.")
 
 SIDES = (ArmSide.LEFT, ArmSide.RIGHT)
 BASE_JOINT_NAMES = ("base_x", "base_y", "base_yaw")

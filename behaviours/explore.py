@@ -38,14 +38,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
+from pydantic import Field
 
-from behaviours.gaze import GazeAt, GazeAtPoint
+from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_REASON
 from behaviours.keys import ARM_SIDE as ARM
 from behaviours.keys import EXPLORE_AFTER as AFTER
@@ -60,31 +61,106 @@ from behaviours.keys import OBJECT_POSITION as POSITION
 from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.perception import observe
 from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot, require_ports
-from skills.control.computed_torque import ComputedTorqueController
-from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, PushOutcome, describe_rotated, match_features
-from skills.learning.bag_of_features import Vocabulary, color_histogram
+from skills.config import ParamGroup
+from skills.control.computed_torque import ComputedTorqueController, ControlParams
+from skills.learning.accumulation import (
+    AccumulationParams,
+    FeatureSet,
+    FeatureState,
+    ObjectModel,
+    PushOutcome,
+    describe_rotated,
+    match_features,
+)
+from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, color_histogram
 from skills.motion.generalize import MPG
 from skills.motion.path import SampledPath
-from skills.params import (
-    AccumulationParams,
-    BagOfFeaturesParams,
-    ControlParams,
-    CylinderRansacParams,
-    ExploreParams,
-    HypothesisParams,
-    LookParams,
-    Params,
-    PlaneRansacParams,
-    PushParams,
-    RigidMotionParams,
-    SegmentationParams,
-    StereoMatchParams,
-    XMeansParams,
-)
 from skills.vision.masks import convex_hull_mask
-from skills.vision.segmentation import Sighting, TableRegion
-from skills.vision.stereo import to_gray
-from skills.vision.surfaces import find_hypotheses
+from skills.vision.rigid_motion import RigidMotionParams
+from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
+from skills.vision.stereo import StereoMatchParams, to_gray
+from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses
+from skills.vision.xmeans import XMeansParams
+
+if TYPE_CHECKING:  # behaviours.params imports this module's groups
+    from behaviours.params import TaskParams
+
+
+class PushParams(ParamGroup):
+    """The learned push skill of each arm (seed §2.3): coached pre-push posture and push, generalised by MPG.
+
+    Pushes go towards a central target point in front of the robot and are long enough that the
+    object passes it, so that its position oscillates around the point rather than converging to it.
+    Positions are in the base frame; the coaching grid lies on the arm's own side of the target.
+    """
+
+    target_point_m: tuple[float, float] = Field(
+        (0.56, 0.0), description="Central target point (x, y) on the table the pushes aim at, m (directly in front of the robot)."
+    )
+    at_target_m: float = Field(
+        0.02, ge=0, description="An object this close to the target point sideways is at it: the arm alternates, m."
+    )
+    grid_x_m: tuple[float, ...] = Field((0.5, 0.58, 0.66), min_length=1, description="Coached object positions along x, m.")
+    grid_lateral_m: tuple[float, ...] = Field(
+        (0.0, 0.08, 0.16), min_length=1, description="Coached object distances sideways from the target, on the arm's side, m."
+    )
+    hand_height_m: float = Field(0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m.")
+    approach_m: float = Field(0.13, gt=0, description="The push starts this far behind the object's centre, m.")
+    lift_m: float = Field(0.1, ge=0, description="The hand comes in this much higher than the push, then descends, m.")
+    beyond_target_m: float = Field(
+        -0.075, description="The hand stops this far past the target point along the push (but not short of the object's "
+        "centre); the object, about 11 cm ahead of the palm's centre at the end, ends some 4 cm beyond the target point, m."
+    )
+    approach_s: float = Field(1.5, gt=0, description="Time from the start posture to above the pre-push point, s.")
+    descend_s: float = Field(0.8, gt=0, description="Time to descend to the pre-push posture, s.")
+    push_s: float = Field(2.0, gt=0, description="Time of the push itself, s.")
+    hold_s: float = Field(0.3, ge=0, description="The coach holds the hand at the end of the push, s.")
+    return_s: float = Field(1.5, gt=0, description="Time the arm takes back to its start posture after a push, s.")
+    reach_margin_m: float = Field(
+        0.04, ge=0, description="Objects farther than this outside the coached grid are out of reach of the skill, m."
+    )
+    surface_to_centre_m: float = Field(
+        0.03, ge=0, description="The object's stereo features lie on its camera-facing surface: its centre, the skill's query, "
+        "is taken this far behind them along the horizontal line of sight, m (ours)."
+    )
+    align_palm: bool = Field(
+        True, description="During the approach the coach turns the palm about the vertical so that its pushing edge is square "
+        "to the push (at home it is 26 degrees off, and an oblique edge shoves the object away from the robot at every push)."
+    )
+    rot_stiffness_nm_rad: float = Field(
+        30.0, ge=0, description="Coach's torque per radian of palm orientation error during a push demonstration, N m/rad."
+    )
+    skill_store: str = Field(
+        "recordings/experience", description="Experience store the coached push skills (push_left, push_right) are read from."
+    )
+    settle_s: float = Field(
+        0.2, ge=0, description="A push counts as done this long after its reference (push and return) ends: the arm settles, s."
+    )
+
+
+class ExploreParams(ParamGroup):
+    """The exploration task: learn an unknown object by pushing it again and again (seed §2.3, second paper §IV-V)."""
+
+    pushes: int = Field(5, ge=1, description="Successful pushes (the object moved) after which the object is learned.")
+    max_misses: int = Field(
+        3, ge=1, description="Pushes in a row that move no hypothesis before the task fails (each tries another hypothesis)."
+    )
+    min_features: int = Field(10, ge=3, description="Features a hypothesis or the learned object needs to go on.")
+    regaze_attempts: int = Field(1, ge=0, description="Times a lost object is looked for again before the task fails.")
+    capture_frames: int = Field(1, ge=1, description="Stereo frames captured before and after each push.")
+    seed: int = Field(0, ge=0, description="Seeds the RANSAC of hypotheses and motion estimation.")
+    table_margin_m: float = Field(
+        0.03, ge=0, description="An object whose centre comes this close to the table's edge is about to fall off, m."
+    )
+    focus_xy_m: tuple[float, float] | None = Field(
+        None, description="A point on the table (x, y), m, that names the object to push: only hypotheses whose centre lies "
+        "within focus_radius_m of it are pushed (largest first). None: the largest hypothesis of the scene (the paper's rule)."
+    )
+    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be pushed, m.")
+    same_hypothesis_m: float = Field(
+        0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
+        "being learned, is the same object and is not tried again, m."
+    )
 
 
 # ------------------------------------------------------------------------------------------ data
@@ -742,7 +818,7 @@ class UntilPushes(py_trees.decorators.Decorator):
         return Status.RUNNING
 
 
-def create_explore_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
+def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) -> py_trees.behaviour.Behaviour:
     """The exploration tree (see the module docstring); its :class:`ExploreSession` is ``root.session``."""
     p = params
     session = ExploreSession(table, p.push, p.control, p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import py_trees
 from py_trees.common import Access, Status
+from pydantic import Field
 
 from behaviours.keys import OBJECT_GAZE_ERROR as GAZE_ERROR
 from behaviours.keys import OBJECT_POSITION as POSITION
@@ -20,9 +21,24 @@ from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.keys import PERCEPTION_SIGHTINGS as SIGHTINGS
 from behaviours.perception import nearest_sighting, observe, reacquire
 from behaviours.ports import Recorder, Robot, require_ports
-from skills.control.gaze import gaze_step
-from skills.params import GazeParams, LookParams, SegmentationParams, StereoMatchParams
-from skills.vision.segmentation import TableRegion, angle_to_axis_deg
+from skills.config import ParamGroup
+from skills.control.gaze import GazeParams, gaze_step
+from skills.vision.segmentation import SegmentationParams, TableRegion, angle_to_axis_deg
+from skills.vision.stereo import StereoMatchParams
+
+
+class LookParams(ParamGroup):
+    """The ``look`` task: find the object nearest the table centre, gaze at it, locate it."""
+
+    detect_attempts: int = Field(
+        15, ge=1, description="Ticks spent trying to see any object before the task fails."
+    )
+    min_target_points: int = Field(
+        8, ge=1, description="Stereo points a sighting needs to be preferred as the target."
+    )
+    estimate_frames: int = Field(
+        5, ge=1, description="Stereo frames averaged for the final 3-D position estimate."
+    )
 
 
 class _Perceiving(py_trees.behaviour.Behaviour):

@@ -9,9 +9,8 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from behaviours.ports import ImageFeatures, Recorder, Robot, StereoFrame
-from skills.params import SegmentationParams, StereoMatchParams
-from skills.vision.segmentation import Sighting, TableRegion, cluster_sightings, on_table
-from skills.vision.stereo import StereoMatches, match_stereo
+from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion, cluster_sightings, on_table
+from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
 
 
 @dataclass(frozen=True)

@@ -27,9 +27,9 @@ from py_trees.common import Status
 
 from behaviours import explore
 from behaviours.keys import RECOGNIZE_RESULTS as RESULTS
-from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, Recognition, color_histogram
+from behaviours.params import TaskParams
+from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, color_histogram
 from skills.motion.generalize import load_npz
-from skills.params import BagOfFeaturesParams, Params
 from skills.vision.masks import convex_hull_mask
 from skills.vision.segmentation import TableRegion
 
@@ -45,12 +45,12 @@ class RecognitionStep:
     color: np.ndarray | None = None
 
 
-def initial_histograms(model, scene: explore.Scene, vocabulary, params: Params | BagOfFeaturesParams):
+def initial_histograms(model, scene: explore.Scene, vocabulary, params: TaskParams | BagOfFeaturesParams):
     """Word and colour histograms of an initial hypothesis (all its features are candidates).
 
-    ``params`` is the bag-of-features group (the world's whole :class:`Params` is accepted for the app's callers).
+    ``params`` is the bag-of-features group (the world's whole :class:`TaskParams` is accepted for the app's callers).
     """
-    bag_of_features = params.bag_of_features if isinstance(params, Params) else params
+    bag_of_features = params.bag_of_features if isinstance(params, TaskParams) else params
     descriptors = np.stack([f.descriptors[0] for f in model.features]) if model.features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and model.features:
@@ -120,7 +120,7 @@ class Recognize(explore._Exploring):
         return self.database.recognise(bof, color)
 
 
-def create_recognize_subtree(name: str, params: Params, table: TableRegion) -> py_trees.behaviour.Behaviour:
+def create_recognize_subtree(name: str, params: TaskParams, table: TableRegion) -> py_trees.behaviour.Behaviour:
     """The exploration tree with a recognition after the initial hypothesis and after every push."""
     root = explore.create_explore_subtree(name, params, table)
     look, find, loop = root.children

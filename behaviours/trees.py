@@ -12,12 +12,13 @@ from typing import Callable
 
 import py_trees
 
-from behaviours.carry import create_carry_tree as _carry_tree, create_guide_tree as _guide_tree
+from behaviours.carry import create_carry_tree as _carry_tree
+from behaviours.carry import create_guide_tree as _guide_tree
 from behaviours.explore import create_explore_subtree
 from behaviours.gaze import create_look_subtree
+from behaviours.params import TaskParams
 from behaviours.reach import create_reach_tree as _reach_tree
 from behaviours.recognize import create_recognize_subtree
-from skills.params import Params
 from skills.vision.segmentation import TableRegion
 
 
@@ -27,7 +28,7 @@ class TaskContext:
 
     Attributes
     ----------
-    params : Params
+    params : TaskParams
         All tunables of the world.
     table : TableRegion
         Where the table top is: the scene layout the robot is told (objects on it are unknown).
@@ -38,7 +39,7 @@ class TaskContext:
         ``carry``: lead when the partner's motion is predictable (else always follow).
     """
 
-    params: Params = field(default_factory=Params)
+    params: TaskParams = field(default_factory=TaskParams)
     table: TableRegion = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
     object_reach_m: float = 1.12
     carry_predictive: bool = True

@@ -13,8 +13,8 @@ import numpy as np
 
 from behaviours.ports import ArmSide, ImageFeatures, StereoFrame
 from skills.control.dynamics import JointState
-from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.transforms import transform_from
+from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 
 HEAD_ORIGIN_BASE = np.array([0.05, 0.0, 1.35])
 CAMERA_FORWARD_M = 0.1

@@ -47,7 +47,7 @@ Labels (ground truth: the simulator's segmentation and depth of the left image)
     point indices.
 
 Configurations (same points, same seeds)
-    the defaults of :mod:`skills.params`, and ``paper_*``: :func:`paper_params`, every addition
+    the default parameter groups (:class:`app.params.Params`), and ``paper_*``: :func:`paper_params`, every addition
     beyond the paper switched off.
 
 Timings (wall clock, one BLAS thread, medians over scenes; the paper: ~15 ms for a plane,
@@ -76,12 +76,12 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from app.params import Params
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.telemetry.hypotheses import record_hypotheses
 from app.world import WORLDS_DIR, World, parse_world
-from skills.params import Params, StereoMatchParams
-from skills.vision.stereo import StereoMatches, match_stereo
+from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
 from skills.vision.surfaces import HypothesisSet, find_hypotheses, fit_cylinder, fit_plane
 
 SCENES = 20
@@ -285,7 +285,7 @@ def paper_params(params: Params) -> Params:
 def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -> dict[str, Any]:
     """Run the study (see the module docstring); optionally record scene 0 to ``record`` (.rrd).
 
-    Two configurations run on the same points: the defaults of :mod:`skills.params` and
+    Two configurations run on the same points: the default parameter groups (:class:`app.params.Params`) and
     :func:`paper_params` (keys prefixed ``paper_``). Timings run with one BLAS thread.
 
     Returns

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
+from app.params import Params
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, choose_n_kernels, l1ocv
@@ -38,7 +39,6 @@ from skills.motion.ik import solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.lwr import RTG
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
-from skills.params import Params
 
 
 @dataclass(frozen=True)

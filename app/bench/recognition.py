@@ -80,6 +80,7 @@ from app.coaching.recognition_db import (
     save_database,
     scene_world,
 )
+from app.params import Params
 from app.session import hold_home_posture, task_context
 from app.sim import build_simulation
 from app.telemetry.null import NullRecorder
@@ -89,7 +90,6 @@ from behaviours.recognize import RESULTS, create_recognize_subtree, initial_hist
 from behaviours.trees import create_explore_tree
 from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View
 from skills.motion.generalize import save_npz_atomic
-from skills.params import Params
 
 STAGES = ("0", "1", "2", "3", "5")
 #: Where the pushed object stands when learned (right of the target point, where the pushes start), m.

@@ -39,12 +39,12 @@ from app.telemetry import RerunRecorder
 from app.world import load_world
 from behaviours.perception import nearest_sighting, observe
 from behaviours.ports import ArmSide
+from behaviours.reach import GraspCoachParams
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, save_npz_atomic
-from skills.params import GraspCoachParams
 from skills.vision.segmentation import TableRegion
 
 SIDES = ("left", "right")

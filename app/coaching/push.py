@@ -34,8 +34,10 @@ from numpy.typing import NDArray
 
 from app.coaching.reach import CoachingArm
 from app.experience import Demonstrations, ExperienceStore, file_sha256
+from app.params import CoachParams
 from app.sim import build_simulation
 from app.world import load_world
+from behaviours.explore import PushParams
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController, rotation_error
@@ -43,7 +45,6 @@ from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
 from skills.motion.minimum_jerk import profile
-from skills.params import CoachParams, PushParams
 
 PUSH_SKILLS: dict[str, ArmSide] = {"push_left": ArmSide.LEFT, "push_right": ArmSide.RIGHT}
 

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from app.coaching.session import CoachingArm, CoachPull, RecordedStepper
 from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
+from app.params import CoachParams
 from app.session import summary_path_for
 from app.sim import build_simulation
 from app.storage import write_json_atomic
@@ -45,7 +46,6 @@ from skills.control.guiding import GuidingController
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
-from skills.params import CoachParams
 
 
 @dataclass(frozen=True)

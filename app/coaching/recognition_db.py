@@ -32,12 +32,12 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
+from app.params import Params
 from app.sim import build_simulation
 from app.world import WORLDS_DIR, parse_world
-from skills.learning.bag_of_features import ObjectDatabase, View, Vocabulary, color_histogram
+from skills.learning.bag_of_features import BagOfFeaturesParams, ObjectDatabase, View, Vocabulary, color_histogram
 from skills.motion.generalize import load_npz, save_npz_atomic
-from skills.params import BagOfFeaturesParams, Params, StereoMatchParams
-from skills.vision.stereo import harris_points, sift_descriptors, to_gray
+from skills.vision.stereo import StereoMatchParams, harris_points, sift_descriptors, to_gray
 
 N_OBJECTS = 40
 N_PUSHED = 15

@@ -14,12 +14,12 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from app.params import CoachParams
 from app.sim.urdf_model import arm_joint_names
 from behaviours.ports import ArmSide
 from skills.control.guiding import rotation_error
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
-from skills.params import CoachParams
 
 
 class CoachPull:

@@ -14,13 +14,13 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
+from app.params import HeadParams
 from app.sim.kinematics import UrdfKinematics
 from app.sim.scene import RobotModel
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
 from app.world import StereoRig, WristSensor
 from behaviours.ports import ArmSide, JointState, StereoFrame
 from skills.control.dynamics import Controller
-from skills.params import HeadParams
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 
 GRIPPER_FORCE_N = 20.0

@@ -22,9 +22,8 @@ import numpy as np
 import rerun as rr
 
 from app.telemetry.recorder import RerunRecorder
-from skills.params import StereoMatchParams
 from skills.transforms import quaternion_xyzw_from_matrix
-from skills.vision.stereo import StereoMatches, harris_points, to_gray
+from skills.vision.stereo import StereoMatches, StereoMatchParams, harris_points, to_gray
 from skills.vision.surfaces import HypothesisSet
 
 _PALETTE = np.array(

@@ -16,8 +16,38 @@ from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from skills.params import AdmittanceParams
+from skills.config import ParamGroup
+
+
+class AdmittanceParams(ParamGroup):
+    """Planar admittance of the carrying robot: ``M v' + D (v - v_ff) = w`` per axis (x, y, yaw), robot frame.
+
+    ``w`` is the interaction wrench from both wrists; ``v_ff`` the predicted partner motion when the robot
+    leads (0 when it follows). The seed gives no numbers; ours make a follower need about 40 N to walk
+    at 0.8 m/s, a common feel for admittance-controlled carrying.
+    """
+
+    mass_kg: float = Field(15.0, gt=0, description="Virtual mass of the planar translation, kg.")
+    damping_ns_m: float = Field(50.0, gt=0, description="Virtual damping of the planar translation, N s/m.")
+    inertia_kgm2: float = Field(6.0, gt=0, description="Virtual inertia about the vertical axis, kg m^2.")
+    yaw_damping_nms: float = Field(25.0, gt=0, description="Virtual damping about the vertical axis, N m s/rad.")
+    max_speed_m_s: float = Field(1.2, gt=0, description="Largest commanded planar speed, m/s.")
+    max_accel_m_s2: float = Field(2.0, gt=0, description="Largest commanded planar acceleration, m/s^2.")
+    max_yaw_rate_rad_s: float = Field(1.0, gt=0, description="Largest commanded yaw rate, rad/s.")
+    deadband_n: float = Field(2.0, ge=0, description="Planar forces below this are ignored (sensor noise and bias), N.")
+    deadband_nm: float = Field(1.0, ge=0, description="Yaw moments below this are ignored, N m.")
+    filter_hz: float = Field(10.0, gt=0, description="Cut-off of the first-order low-pass on the measured wrench, Hz.")
+    arm_stiffness_n_m: float = Field(
+        3000.0, gt=0, description="The arms yield to the planar interaction force with this stiffness (series compliance), N/m."
+    )
+    max_arm_offset_m: float = Field(0.04, ge=0, description="Largest planar hand offset from the carrying posture, m.")
+    arm_offset_damping_m2: float = Field(
+        1e-4, gt=0, description="Damping lambda^2 of the pseudo-inverse J^T (J J^T + lambda^2 I)^-1 that maps a planar hand offset "
+        "to arm joint offsets, m^2 (a 1 cm lambda: bounded near singular postures)."
+    )
+
 
 
 def rotation_z(yaw: float) -> NDArray[np.float64]:

@@ -3,8 +3,28 @@
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
-from skills.params import GazeParams
+from skills.config import ParamGroup
+
+
+class GazeParams(ParamGroup):
+    """Closed-loop gaze: turn the head until the target's image centroid is on the optical axis."""
+
+    tolerance_deg: float = Field(
+        2.0, gt=0, description="Angle between target direction and optical axis that counts as centred."
+    )
+    gain: float = Field(
+        0.7, gt=0, le=1, description="Fraction of the measured angular error corrected per tick."
+    )
+    max_step_deg: float = Field(8.0, gt=0, description="Largest head command change per tick, degrees.")
+    settle_ticks: int = Field(3, ge=1, description="Consecutive centred ticks needed to succeed.")
+    lost_ticks: int = Field(10, ge=1, description="Consecutive ticks without the target before failing.")
+    timeout_s: float = Field(8.0, gt=0, description="Longest a gaze may take, s of simulated time.")
+    track_radius_m: float = Field(
+        0.02, gt=0, description="A sighting with a point this close to one of the target's last points is the target, m."
+    )
+
 
 
 def gaze_step(

@@ -12,11 +12,20 @@ from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from skills.check import check_array
+from skills.config import ParamGroup
 from skills.control.dynamics import ArmDynamics, JointState
-from skills.params import GuidingParams
 from skills.transforms import rotation_vector_from_matrix
+
+
+class GuidingParams(ParamGroup):
+    """Kinesthetic guiding, seed Eq. (2.1): ``tau = h + J^T f`` (plus viscous joint damping)."""
+
+    joint_damping_nms: float = Field(
+        1.5, ge=0, description="Viscous damping -D qd added to the law so the arm's null space does not coast, N m s/rad."
+    )
 
 #: ``kinematics(q) -> (hand2base (4, 4), jacobian (6, n))``.
 HandKinematics = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]

@@ -14,9 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
+from skills.config import ParamGroup
 from skills.control.dynamics import ArmDynamics, Controller, JointState
-from skills.params import ObserverParams
+
+
+class ObserverParams(ParamGroup):
+    """Generalised-momentum observer of external joint torques."""
+
+    gain_per_s: float = Field(
+        50.0, gt=0, description="Observer gain K_O, the estimate's bandwidth, 1/s (FACTS: ~50 reads within 0.3 N m of J^T f)."
+    )
 
 
 class MomentumObserver:

@@ -28,15 +28,34 @@ from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from skills.check import check_finite
-from skills.control.computed_torque import JointReference, JointSetpoint
+from skills.config import ParamGroup
+from skills.control.computed_torque import ControlParams, JointReference, JointSetpoint
 from skills.control.dynamics import ArmDynamics, JointState
-from skills.control.observer import MomentumObserver
-from skills.control.stiffness import StiffnessMode, StiffnessSwitch
+from skills.control.observer import MomentumObserver, ObserverParams
+from skills.control.stiffness import StiffnessMode, StiffnessParams, StiffnessSwitch
 from skills.motion.dmp import DMP, DMPRunner
 from skills.motion.minimum_jerk import profile, profile_acceleration
-from skills.params import ControlParams, ObserverParams, ReachParams, StiffnessParams
+
+
+class ReachControlParams(ParamGroup):
+    """What the reach controller itself uses of ``[params.reach]``: regeneration, limits, arrival, release.
+
+    The reach task's group (:class:`behaviours.reach.ReachParams`) extends it with the task's own fields.
+    """
+
+    regen_period_s: float = Field(0.03, gt=0, description="Period of MPG regeneration while perturbed, s (the paper's 0.03 s).")
+    hard_torque_limit_nm: float = Field(
+        30.0, gt=0, description="External torque on any joint beyond which the arm stops, compliant, and the task fails, N m (ours)."
+    )
+    release_speed_rad_s: float = Field(
+        0.1, ge=0, description="While compliant, a joint moving faster than this means the person still moves the arm: the push has not "
+        "ended, however small its torque (ours: a compliant arm needs little force to be moved), rad/s."
+    )
+    reached_joint_rad: float = Field(0.01, gt=0, description="Largest joint error from the generalised goal that counts as reached, rad.")
+    reached_speed_rad_s: float = Field(0.03, gt=0, description="Largest joint speed that counts as reached, rad/s.")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
@@ -78,7 +97,7 @@ class ReachController:
     """
 
     def __init__(self, dynamics: ArmDynamics, dmp: DMP, side: str, planner: Planner, control: ControlParams,
-                 stiffness: StiffnessParams, observer: ObserverParams, reach: ReachParams,
+                 stiffness: StiffnessParams, observer: ObserverParams, reach: ReachControlParams,
                  time_s: Callable[[], float] | None = None, keep_timings: bool = True) -> None:
         self._dynamics = dynamics
         self._planner = planner
@@ -141,7 +160,7 @@ class ReachController:
         return self.runner.goal if self.runner is not None else self.dmp.goal
 
     def reached(self) -> bool:
-        """At the current primitive's goal (joint error and speed within ``ReachParams``), stiff and unperturbed."""
+        """At the current primitive's goal (joint error and speed within ``ReachControlParams``), stiff and unperturbed."""
         if self.runner is None or self.mode is not StiffnessMode.HIGH or self.stopped:
             return False
         error = np.max(np.abs(self.dmp.goal - self.position))

@@ -12,8 +12,25 @@ from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from skills.params import ControlParams, StiffnessParams
+from skills.config import ParamGroup
+from skills.control.computed_torque import ControlParams
+
+
+class StiffnessParams(ParamGroup):
+    """Stiffness switching of the reaching arm on external torque (Forte et al. §3.3: threshold 'determined empirically').
+
+    The threshold default sits well above the observer's no-contact reading (below 0.03 N m on this
+    simulator, FACTS) and well below a person's push.
+    """
+
+    threshold_nm: float = Field(0.8, gt=0, description="External torque on any joint that turns the arm compliant, N m.")
+    release_nm: float = Field(0.4, gt=0, description="Every joint below this for quiet_s ends the perturbation, N m.")
+    quiet_s: float = Field(0.2, ge=0, description="How long the torque must stay below release_nm, s.")
+    min_low_s: float = Field(0.3, ge=0, description="Shortest compliant spell, s.")
+    low_kp: float = Field(2.0, ge=0, description="Compliant-mode stiffness gain, s^-2.")
+    low_kv: float = Field(6.0, ge=0, description="Compliant-mode damping gain, s^-1.")
 
 
 class StiffnessMode(str, Enum):

@@ -13,11 +13,35 @@ from typing import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
+from skills.config import ParamGroup
 from skills.control.admittance import LowPass, rotation_z
 from skills.control.computed_torque import JointSetpoint
 from skills.motion.kinematics import UrdfKinematics
-from skills.params import WholeBodyParams
+
+
+class WholeBodyParams(ParamGroup):
+    """Whole-body kinesthetic guiding: hand forces -> hand velocities -> weighted pseudo-inverse over base, waist and arms."""
+
+    hand_damping_ns_m: float = Field(60.0, gt=0, description="Hand admittance: velocity = force / damping, N s/m.")
+    deadband_n: float = Field(3.0, ge=0, description="Hand forces below this are ignored, N.")
+    base_weight: float = Field(4.0, gt=0, description="Cost weight of the base's x and y velocities (higher: moves less).")
+    yaw_weight: float = Field(4.0, gt=0, description="Cost weight of the base's yaw rate.")
+    waist_weight: float = Field(2.0, gt=0, description="Cost weight of the waist (torso_yaw) velocity.")
+    arm_weight: float = Field(1.0, gt=0, description="Cost weight of each arm joint velocity.")
+    damping: float = Field(0.02, ge=0, description="Damping lambda of the pseudo-inverse (J W^-1 J^T + lambda^2 I), m/s.")
+    posture_gain_s: float = Field(
+        1.5, ge=0, description="Null-space pull of arms and waist back to the start posture, 1/s: the base takes over large motions."
+    )
+    max_joint_speed_rad_s: float = Field(1.0, gt=0, description="Largest arm or waist joint speed commanded, rad/s.")
+    max_speed_m_s: float = Field(0.8, gt=0, description="Largest base speed commanded, m/s.")
+    max_yaw_rate_rad_s: float = Field(0.8, gt=0, description="Largest base yaw rate commanded, rad/s.")
+    release_force_n: float = Field(
+        5.0, gt=0, description="Below this on both hands the coach has let go (above the deadband: a turned sensor's bias remains), N."
+    )
+    rest_s: float = Field(2.0, gt=0, description="Without guiding forces this long after being guided, the task ends, s.")
+    force_filter_hz: float = Field(10.0, gt=0, description="Cut-off of the first-order low-pass on the hands' tared forces, Hz.")
 
 
 def point_jacobian(

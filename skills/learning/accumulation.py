@@ -35,9 +35,39 @@ from typing import Sequence
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from skills.params import AccumulationParams, RigidMotionParams
-from skills.vision.rigid_motion import RigidMotion, estimate_rigid_motion
+from skills.config import ParamGroup
+from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
+
+
+class AccumulationParams(ParamGroup):
+    """Accumulating an object's features over pushes (second paper, §V-A)."""
+
+    inside_radius_frac: float = Field(
+        0.8, gt=0, description="A new point lies inside the object within this fraction of the object's extent from its centre."
+    )
+    exclude_after_fails: int = Field(
+        2, ge=1, description="Confirmed features that failed to follow the motion this often stop estimating it."
+    )
+    discard_after_fails_in_row: int = Field(
+        4, ge=1, description="Confirmed features that failed this many times in a row are discarded."
+    )
+    new_descriptor_distance: float = Field(
+        250.0, gt=0, description="A descriptor farther than this (SIFT L2) from all a feature has is added to it."
+    )
+    match_ratio: float = Field(0.8, gt=0, le=1, description="Lowe's ratio for matching features across a push.")
+    match_max_distance: float = Field(350.0, gt=0, description="Largest SIFT L2 distance of a match across a push.")
+    rotation_search_deg: tuple[float, ...] = Field(
+        (-40.0, -30.0, -20.0, -10.0, 10.0, 20.0, 30.0, 40.0),
+        description="In-plane keypoint angles at which the features after a push are described again, besides the upright "
+        "descriptor, deg: the stereo SIFT descriptors are upright, and a push that turns the object by 20 degrees or more "
+        "(most do) leaves almost none of them matchable; the angle whose matches agree on the most inliers wins (ours).",
+    )
+    loose_min_inliers: int = Field(
+        8, ge=3, description="When no ratio-tested match set shows the object moving, nearest-descriptor pairs (no ratio test) "
+        "must agree on a motion this many times: twice the strict minimum, as a third or more of such pairs are wrong (ours).",
+    )
 
 
 class FeatureState(str, Enum):

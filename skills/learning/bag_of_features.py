@@ -23,10 +23,34 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 from sklearn.cluster import MiniBatchKMeans
 
 from skills.check import check_descriptors
-from skills.params import BagOfFeaturesParams
+from skills.config import ParamGroup
+
+
+class BagOfFeaturesParams(ParamGroup):
+    """Bag-of-features recognition (second paper, §V-B and §VI): vocabulary, histograms, kNN."""
+
+    n_words: int = Field(1000, ge=2, description="Visual words in the vocabulary (the paper's 1000).")
+    vocabulary_features: int = Field(50000, ge=2, description="SIFT descriptors the vocabulary is learned from (the paper's 50000).")
+    vocabulary_images: int = Field(25, ge=1, description="Scene images those descriptors come from (the paper's 25).")
+    kmeans_iterations: int = Field(100, ge=1, description="Mini-batch k-means passes when learning the vocabulary.")
+    k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
+    hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
+    saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
+    color_weight: float = Field(
+        3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
+        "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
+    )
+    reject_distance: float = Field(
+        1.6, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object."
+    )
+    reject_ratio: float = Field(
+        1.08, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
+        "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
+    )
 
 UNKNOWN = "unknown"
 

@@ -23,11 +23,34 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 from scipy.linalg import expm
 from scipy.signal import lfilter
 
 from skills.check import check_finite, check_times, check_trajectory, check_vector
-from skills.params import DMPParams
+from skills.config import ParamGroup
+
+
+class DMPParams(ParamGroup):
+    """Discrete dynamic movement primitives (Forte et al. Eqs. 1-4, notation in :mod:`skills.motion`).
+
+    ``alpha_z = 48``, ``beta_z = alpha_z / 4 = 12`` make the transformation system critically damped;
+    ``alpha_x = 2`` leaves the phase at ``exp(-2) = 0.14`` at ``t = tau``, so the kernel centres
+    ``c_k = exp(-alpha_x (k-1)/(N-1))`` span the demonstration; 27 kernels are the paper's choice
+    for the robot reaches (its Fig. 8).
+    """
+
+    alpha_z: float = Field(48.0, gt=0, description="Spring-damper gain alpha_z of Eq. (1), dimensionless.")
+    beta_z: float = Field(12.0, gt=0, description="Spring gain beta_z of Eq. (1), dimensionless (alpha_z/4: critical damping).")
+    alpha_x: float = Field(2.0, gt=0, description="Phase decay alpha_x of Eq. (3), dimensionless.")
+    n_kernels: int = Field(27, ge=2, description="Radial basis functions N per degree of freedom.")
+    width_scale: float = Field(
+        0.3, gt=0, description="Kernel widths h_k = width_scale / (c_{k+1} - c_k)^2; 0.3 (wider than 1, where neighbours "
+        "cross at exp(-1/4)) halves to quarters the fit error of a 27-kernel minimum-jerk reach (bench mpg)."
+    )
+    alpha_g: float = Field(
+        24.0, gt=0, description="Goal and weight filter of the on-line runner, tau g' = alpha_g (g_new - g), dimensionless."
+    )
 
 
 

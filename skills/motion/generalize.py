@@ -27,12 +27,43 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
 
 from skills.check import check_array, check_finite, check_queries, check_vector
-from skills.motion.dmp import DMP
-from skills.params import DMPParams, GPParams
+from skills.config import ParamGroup
+from skills.motion.dmp import DMP, DMPParams
+
+
+class GPParams(ParamGroup):
+    """Gaussian process regression from task queries to DMP parameters (MPG, Eqs. 11-16).
+
+    One ARD squared-exponential kernel shared by all outputs (every output standardised), its
+    hyperparameters found by maximising the summed log marginal likelihood with restarts.
+    """
+
+    n_restarts: int = Field(4, ge=0, description="Random restarts of the hyperparameter search beyond the first.")
+    seed: int = Field(0, ge=0, description="Seeds the restarts' starting points.")
+    length_scale_bounds: tuple[float, float] = Field(
+        (0.05, 50.0), description="Bounds on each length scale, as multiples of the queries' spread along it."
+    )
+    signal_variance_bounds: tuple[float, float] = Field(
+        (1e-2, 1e3), description="Bounds on sigma_f^2 of the standardised outputs."
+    )
+    noise_variance_bounds: tuple[float, float] = Field(
+        (1e-12, 1e-1), description="Bounds on sigma_n^2 of the standardised outputs."
+    )
+    jitter: float = Field(1e-12, ge=0, description="Added to the kernel diagonal for the Cholesky factor (standardised units).")
+    far_std_ratio: float = Field(
+        0.5, gt=0, le=1, description="A query whose predictive std exceeds this fraction of sigma_f is flagged as far from the data."
+    )
+    max_iterations: int = Field(200, ge=1, description="L-BFGS-B iterations per start.")
+    min_output_std: float = Field(
+        1e-9, ge=0, description="Floor on the spread an output is divided by when standardised (its units): a joint "
+        "that does not move the hand (the iiwa's last, for a position query) is constant up to rounding, and scaling "
+        "that rounding to unit variance would make the GP explain it as noise."
+    )
 
 FORMAT_VERSION = 1
 _LOG_2PI = float(np.log(2 * np.pi))

@@ -13,10 +13,23 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
 from skills.check import check_array, check_finite, check_vector
+from skills.config import ParamGroup
 from skills.motion.kinematics import SerialChain
-from skills.params import IKParams
+
+
+class IKParams(ParamGroup):
+    """Damped-least-squares inverse kinematics of a hand position (3 of the arm's 7 DOF)."""
+
+    damping: float = Field(1e-3, ge=0, description="Damping lambda of (J J^T + lambda^2 I), m.")
+    tolerance_m: float = Field(1e-11, gt=0, description="Position error at which the iteration stops, m.")
+    max_iterations: int = Field(50, ge=1, description="Iterations per target point.")
+    posture_gain_per_m: float = Field(
+        2.0, ge=0, description="Null-space pull towards the rest posture per metre of hand travel along a path, 1/m "
+        "(per distance, not per sample, so the solution does not depend on the sampling)."
+    )
 
 
 def _dls_step(jac: NDArray[np.float64], error: NDArray[np.float64], damping: float) -> NDArray[np.float64]:

@@ -12,10 +12,22 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
 from skills.check import check_queries, check_trajectory, check_vector
-from skills.motion.dmp import DMP, fit_dmp
-from skills.params import DMPParams, LWRParams
+from skills.config import ParamGroup
+from skills.motion.dmp import DMP, DMPParams, fit_dmp
+
+
+class LWRParams(ParamGroup):
+    """RTG, the baseline of Ude et al. (2010): locally weighted regression over raw trajectories."""
+
+    radius: float = Field(
+        0.06, gt=0, description="Influence radius of the tricube weights, in query units (m for reach targets)."
+    )
+    n_phase_samples: int = Field(
+        2000, ge=10, description="Samples of each time-normalised trajectory kept in memory (the paper's 4 s at 500 Hz)."
+    )
 
 
 class RTG:

@@ -17,8 +17,24 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from skills.params import PredictionParams
+from skills.config import ParamGroup
+
+
+class PredictionParams(ParamGroup):
+    """Online model of the partner's motion: a quadratic least-squares fit of its recent path, extrapolated."""
+
+    window_s: float = Field(0.8, gt=0, description="History the fit uses, s.")
+    horizon_s: float = Field(0.25, ge=0, description="How far ahead the robot moves: the predicted velocity is taken at now + horizon, s.")
+    min_samples: int = Field(10, ge=3, description="Samples the fit needs before it predicts.")
+    min_speed_m_s: float = Field(0.15, ge=0, description="Below this predicted speed the partner is taken to stand: no lead, m/s.")
+    max_residual_m: float = Field(0.01, gt=0, description="RMS fit residual above which the prediction is not trusted, m.")
+    max_accel_m_s2: float = Field(1.5, gt=0, description="Fitted accelerations are clipped to this, m/s^2.")
+    tangential_gain: float = Field(
+        0.0, ge=0, le=1, description="Share of the fitted speed change extrapolated over the horizon (0: constant speed)."
+    )
+
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,30 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
-from skills.params import RigidMotionParams
 from skills.check import check_points
+from skills.config import ParamGroup
 from skills.transforms import rotation_angle
+
+
+class RigidMotionParams(ParamGroup):
+    """Verifying a push: RANSAC over Horn's absolute orientation from three feature pairs (second paper, §IV).
+
+    The paper gives no numbers; the tolerance is a few times the stereo error at arm's length and
+    the threshold a motion no stereo noise produces.
+    """
+
+    iterations: int = Field(300, ge=1, description="RANSAC samples of three pairs.")
+    inlier_tolerance_m: float = Field(0.01, gt=0, description="Largest distance of a moved feature from its prediction, m.")
+    min_inliers: int = Field(4, ge=3, description="Pairs that must agree on a motion.")
+    translation_weight: float = Field(1.0, ge=0, description="Weight of |t| in the motion measure (dimensionless).")
+    rotation_weight_m_per_rad: float = Field(
+        0.05, ge=0, description="Weight of the rotation angle in the motion measure, m per rad."
+    )
+    motion_threshold_m: float = Field(
+        0.012, gt=0, description="The hypothesis moved when w_t |t| + w_r phi exceeds this, m."
+    )
 
 
 _REFITS = 5  # least-squares refits on the growing inlier set; two or three suffice in practice

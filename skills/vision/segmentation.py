@@ -17,13 +17,70 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field, model_validator
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from skills.params import SegmentationParams
+from skills.config import ParamGroup
 from skills.vision.camera import StereoCalibration
 from skills.vision.stereo import StereoMatches, to_gray
+
+
+class SegmentationParams(ParamGroup):
+    """Figure-ground segmentation of textured objects in one image (no prior object model).
+
+    Objects in the seed carry visual features; the table and floor are plain. A pixel belongs to a
+    candidate object when the local standard deviation of the smoothed grey image is high.
+    """
+
+    blur_sigma_px: float = Field(1.0, ge=0, description="Gaussian pre-blur against pixel noise, px.")
+    window_px: int = Field(7, ge=3, description="Side of the local-variance window, px (odd).")
+    texture_std_threshold: float = Field(
+        14.0, gt=0, description="Local grey-level standard deviation above which a pixel is textured."
+    )
+    close_px: int = Field(
+        11, ge=1, description="Side of the closing kernel that fills an object between its texture edges, px."
+    )
+    open_px: int = Field(9, ge=1, description="Side of the opening kernel that removes thin edges (table, arm), px.")
+    min_area_frac: float = Field(
+        0.0015, gt=0, lt=1, description="Smallest blob kept, as a fraction of the image area."
+    )
+    max_area_frac: float = Field(
+        0.5, gt=0, le=1, description="Largest blob kept, as a fraction of the image area."
+    )
+    min_fill: float = Field(
+        0.35, gt=0, le=1, description="Smallest ratio of blob area to its bounding-box area."
+    )
+
+    depth_gap_m: float = Field(
+        0.01, gt=0, description="3-D gap between image neighbours that separates two objects in one blob, m."
+    )
+    slant: float = Field(
+        2.0, ge=0, description="Allowance for slanted surfaces: multiples of the neighbours' pixel offset at their depth."
+    )
+    link_radius_px: float = Field(
+        25.0, gt=0, description="Stereo points this close in the image may be linked into one object, px."
+    )
+    max_link_m: float = Field(
+        0.035, gt=0, description="Image neighbours farther apart than this in 3-D are never linked, m."
+    )
+    min_points: int = Field(4, ge=1, description="Stereo points an object sighting needs.")
+    table_margin_m: float = Field(
+        0.008, ge=0, description="Points closer than this to the table top are the table, m."
+    )
+    max_object_height_m: float = Field(0.4, gt=0, description="Points higher above the table top are not objects, m.")
+    hand_clearance_m: float = Field(
+        0.12, ge=0, description="Points this close to one of the robot's own hands are the hand, m."
+    )
+
+    @model_validator(mode="after")
+    def _odd_window(self) -> "SegmentationParams":
+        if self.window_px % 2 == 0:
+            raise ValueError("window_px must be odd")
+        if self.min_area_frac >= self.max_area_frac:
+            raise ValueError("min_area_frac must be below max_area_frac")
+        return self
 
 
 

@@ -14,11 +14,58 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 from scipy.spatial import cKDTree
 
-from skills.params import StereoMatchParams
+from skills.config import ParamGroup
 from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
+
+
+class StereoMatchParams(ParamGroup):
+    """Harris interest points with SIFT descriptors, matched along rectified epipolar lines."""
+
+    max_corners: int = Field(600, ge=1, description="Harris points kept per image.")
+    quality_level: float = Field(
+        0.005, gt=0, lt=1, description="Harris response kept, relative to the strongest."
+    )
+    min_distance_px: float = Field(4.0, ge=0, description="Minimum spacing of Harris points, px.")
+    block_size_px: int = Field(5, ge=3, description="Harris neighbourhood, px.")
+    harris_k: float = Field(0.04, gt=0, lt=0.25, description="Harris detector free parameter k.")
+    sift_size_px: float = Field(12.0, gt=0, description="Support diameter of the SIFT descriptor, px.")
+    row_tolerance_px: float = Field(
+        1.0, ge=0, description="Largest row difference of a match in a rectified pair, px."
+    )
+    ratio: float = Field(0.8, gt=0, le=1, description="Lowe's ratio test on descriptor distances.")
+    min_disparity_px: float = Field(1.0, ge=0, description="Smallest disparity accepted, px.")
+    max_disparity_px: float = Field(200.0, gt=0, description="Largest disparity accepted, px.")
+    min_depth_m: float = Field(0.2, gt=0, description="Nearest triangulated point kept, m.")
+    max_depth_m: float = Field(3.0, gt=0, description="Farthest triangulated point kept, m.")
+    support_radius_px: float = Field(
+        30.0, gt=0, description="Image radius within which a match looks for supporting neighbours, px."
+    )
+    support_disparity_px: float = Field(
+        2.0, gt=0, description="Largest disparity difference of a supporting neighbour, px."
+    )
+    support_neighbours: int = Field(
+        1, ge=0, description="Supporting neighbours a match needs to be kept (0 keeps all)."
+    )
+    refine_half_window_px: int = Field(
+        4, ge=1, description="Half side of the square patch that refines a disparity by correlation, px (4: 9x9)."
+    )
+    refine_search_px: int = Field(
+        2, ge=1, description="Whole-pixel shifts either side of the descriptor match searched by correlation, px."
+    )
+    refine_iterations: int = Field(
+        0, ge=0,
+        description="Gauss-Newton (1-D Lucas-Kanade) steps after the correlation peak fit (0: peak fit only); on "
+        "rendered 640x480 scenes 3 steps cut the 90th-percentile depth error at 0.6 m from about 7.7 to 4.2 mm.",
+    )
+    min_ncc: float = Field(
+        -1.0, ge=-1, le=1,
+        description="Smallest normalised cross-correlation of a refined match; windows across an occluding edge "
+        "correlate poorly (-1 keeps all).",
+    )
 
 
 

@@ -46,13 +46,133 @@ from math import comb
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, model_validator
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from skills.check import check_array, check_points, check_vector
-from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
-from skills.vision.xmeans import xmeans
+from skills.config import ParamGroup
+from skills.vision.xmeans import XMeansParams, xmeans
+
+
+class PlaneRansacParams(ParamGroup):
+    """RANSAC for planes among stereo points (second attached paper, §III-A and §VI)."""
+
+    iterations: int = Field(1000, ge=1, description="Random three-point samples N_p scored per plane search.")
+    tolerance_m: float = Field(0.002, gt=0, description="Largest point-to-plane distance t_p of an inlier, m.")
+    preemptive_points: int = Field(
+        0, ge=0,
+        description="Score all samples on this many random points first, then only the best preemptive_keep on all "
+        "points (preemptive RANSAC, for speed: 160 halves the work but loses some small planes; 0: every sample on every "
+        "point, as the paper).",
+    )
+    preemptive_keep: int = Field(20, ge=1, description="Samples re-scored on all points after the preemptive round.")
+    reuse_samples: bool = Field(
+        True,
+        description="In the hypothesis loop, keep a round's samples whose three points are all still in the pool (a "
+        "uniform sample of the new pool, like a fresh one) and update their inlier counts by the removed points; draw "
+        "only the others anew. Every round still scores iterations samples on all remaining points (ours, for speed; "
+        "False: fresh samples every round, as the paper).",
+    )
+    refine: bool = Field(
+        True,
+        description="Refit the best plane to its inliers by least squares and take the inliers again (ours; the "
+        "paper keeps the three-point plane, which noisy stereo points tilt).",
+    )
+
+
+class CylinderRansacParams(ParamGroup):
+    """Two-stage RANSAC for cylinders through the Gaussian image (paper §III-B and §VI, after Chaperon & Goulette).
+
+    Stage one finds axes as great circles of the points' surface normals; stage two finds, per axis, the
+    circle through three projected points (the paper's formula) with the most points on it.
+    """
+
+    normal_neighbours: int = Field(
+        4, ge=2, description="Nearest neighbours that, with the point itself, fit the plane giving its normal."
+    )
+    axis_iterations: int = Field(500, ge=1, description="Random normal pairs scored as great circles (axis candidates).")
+    axis_tolerance_deg: float = Field(
+        20.0, gt=0, lt=90,
+        description="Largest angle between a normal and a great circle's plane for the normal to lie on it, degrees "
+        "(the paper gives none; normals from 5 stereo points 1 cm apart with 1-2 mm noise scatter by 10-15 degrees).",
+    )
+    max_axes: int = Field(30, ge=1, description="Most distinct axes whose circles are searched.")
+    axis_separation_deg: float = Field(
+        5.0, ge=0, lt=90, description="Axes closer than this count as the same axis, degrees (ours)."
+    )
+    circle_iterations: int = Field(
+        10000, ge=1, description="Most random three-point circles tried per axis (fewer with few candidate points)."
+    )
+    circle_confidence: float = Field(
+        0.99, gt=0, le=1,
+        description="Stop trying circles once a better one would have been drawn with this probability "
+        "(the standard adaptive RANSAC bound; 1 always runs circle_iterations).",
+    )
+    circle_batch: int = Field(256, ge=1, description="Circles scored at once between two checks of the stopping bound.")
+    circle_sample_points: int = Field(
+        32, ge=0,
+        description="Circles are drawn and scored on at most this many of an axis' candidate points, picked at random; "
+        "the winner's inliers are then counted on all of them (ours, for speed: on the hypotheses bench 32 points "
+        "give the same Table I figures as 64; 0: all, as the paper).",
+    )
+    tolerance_m: float = Field(0.004, gt=0, description="Largest point-to-cylinder distance of an inlier, m.")
+    min_radius_m: float = Field(0.01, gt=0, description="Smallest radius accepted, m (ours: below it the circle fits noise).")
+    max_radius_m: float = Field(
+        0.06, gt=0, description="Largest radius accepted, m: only small cylinders (cups, cans, bottles), so that several objects do not fuse."
+    )
+    camera_facing: bool = Field(
+        True, description="Count only points on the half of the cylinder that faces the camera."
+    )
+    reuse: bool = Field(
+        True,
+        description="In the hypothesis loop, take a cylinder found in an earlier round without a new search when, "
+        "re-counted on the remaining points, it still has more inliers than the round's plane (ours: a cylinder "
+        "search costs about ten plane searches).",
+    )
+
+    @model_validator(mode="after")
+    def _radii(self) -> "CylinderRansacParams":
+        if self.min_radius_m >= self.max_radius_m:
+            raise ValueError("min_radius_m must be below max_radius_m")
+        return self
+
+
+class HypothesisParams(ParamGroup):
+    """The hypothesis loop: find the largest plane or cylinder, remove its points, repeat (paper §III, §VI)."""
+
+    min_points: int = Field(10, ge=3, description="Fewest points of a hypothesis; the loop ends when no surface has as many.")
+    max_hypotheses: int = Field(0, ge=0, description="Most hypotheses per scene (0: unlimited, as the paper).")
+    cylinders: bool = Field(True, description="Look for cylinders as well as planes.")
+    split_planes: bool = Field(True, description="Split each plane's points into objects with X-means.")
+    link_m: float = Field(
+        0.03, ge=0,
+        description="A hypothesis' points are split where no chain of points closer than this joins them, and pieces "
+        "under min_points are dropped: the paper discards points that lie far from the others (ours: 0 disables).",
+    )
+    merge_faces: bool = Field(
+        True,
+        description="After the loop, join hypotheses that are faces of one convex object (a box's faces, a cylinder's "
+        "mantle and top): adjacent, and neither in front of the other's surface (ours; the paper keeps every surface "
+        "patch a hypothesis of its own).",
+    )
+    merge_gap_m: float = Field(
+        0.02, gt=0,
+        description="Two hypotheses are adjacent when a point of one lies within this of a point of the other, m "
+        "(ours: Harris points on a textured face lie about 1 cm apart).",
+    )
+    merge_tolerance_m: float = Field(
+        0.008, ge=0,
+        description="A point is in front of a hypothesis' surface when it lies more than this outside it - on the "
+        "camera's side of its plane, or beyond its cylinder's radius - m (ours: twice the cylinder tolerance, since "
+        "planes and radii fitted to small noisy patches are off by a few mm).",
+    )
+    merge_outside_fraction: float = Field(
+        0.1, ge=0, lt=1,
+        description="Two hypotheses are faces of one convex object only if at most this fraction of either's points "
+        "is in front of the other's surface (ours: stray stereo points).",
+    )
 
 
 def _count(mask: NDArray[np.bool_], axis: int) -> NDArray[np.int32]:

@@ -14,12 +14,39 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from skills.check import check_samples
-from skills.params import XMeansParams
+from skills.config import ParamGroup
+
+
+class XMeansParams(ParamGroup):
+    """X-means (Pelleg & Moore 2000): k-means that splits a cluster while the split raises the BIC."""
+
+    max_clusters: int = Field(8, ge=1, description="Most clusters one plane is split into (ours).")
+    kmeans_iterations: int = Field(20, ge=1, description="Lloyd iterations of each k-means run.")
+    covariance: Literal["spherical", "full"] = Field(
+        "spherical",
+        description="Cluster model of the BIC: 'spherical' (Pelleg & Moore: one shared variance, the paper's) or "
+        "'full' (each cluster its own covariance: a uniformly textured rectangle is no longer split in two).",
+    )
+    min_std_m: float = Field(
+        0.001, gt=0, description="Floor of every standard deviation in the BIC, m (the stereo noise), so few points never fit perfectly."
+    )
+    min_cluster_points: int = Field(
+        3, ge=1,
+        description="A split is kept only if both halves have this many points; halves below the hypothesis' "
+        "min_points are then dropped as outliers (ours: lets a few stray points of a neighbour split off).",
+    )
+    outlier_factor: float = Field(
+        2.5, gt=0,
+        description="Points farther from their cluster centre than this many times the cluster's RMS radius "
+        "are dropped as outliers (ours: a uniform rectangle's corners lie within 1.8 RMS radii).",
+    )
 
 
 def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:

@@ -7,7 +7,7 @@ import pytest
 
 from app.bench import STUDIES
 from app.bench.hypotheses import OBJECTS, label_hypotheses, paper_params, run_hypotheses_benchmark, scene_world
-from skills.params import Params
+from app.params import Params
 from skills.vision.surfaces import Hypothesis, HypothesisSet, Plane
 
 PLANE = Plane(np.array([0.0, 0.0, 1.0]), 0.0)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.bench.recognition import database_after, score, views_after
+from app.params import Params
 from skills.learning.bag_of_features import View
-from skills.params import Params
 
 
 def _view(label: str, word: int, source: str) -> View:

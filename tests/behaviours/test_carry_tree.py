@@ -12,13 +12,15 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from app.params import Params
 from app.sim.urdf_model import MOBILE_URDF, RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT, arm_joint_names
 from behaviours import carry
+from behaviours.carry import CarryParams
 from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.motion.kinematics import UrdfKinematics
-from skills.params import CarryParams, Params, PredictionParams
+from skills.motion.prediction import PredictionParams
 from tests.fakes import FakeCarryReports, FakeClock, FakeRecorder
 
 S, F, R, I = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.INVALID

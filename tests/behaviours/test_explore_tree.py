@@ -13,12 +13,14 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from app.params import Params
 from behaviours import explore
+from behaviours.explore import ExploreParams, PushParams
 from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext, create_tree
+from skills.control.gaze import GazeParams
 from skills.learning.accumulation import FeatureSet, FeatureState
 from skills.learning.bag_of_features import Vocabulary
-from skills.params import ExploreParams, GazeParams, Params, PushParams
 from skills.vision.segmentation import TableRegion
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
 
@@ -305,8 +307,7 @@ def test_out_of_reach_fails_with_a_reason():
 
 def test_recognize_classifies_the_initial_hypothesis_and_after_every_push():
     from behaviours.recognize import RESULTS
-    from skills.learning.bag_of_features import ObjectDatabase, View
-    from skills.params import BagOfFeaturesParams
+    from skills.learning.bag_of_features import BagOfFeaturesParams, ObjectDatabase, View
 
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj], image=True), ScriptedPush(obj)

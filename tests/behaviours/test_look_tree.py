@@ -7,9 +7,11 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from app.params import Params
 from behaviours import gaze
+from behaviours.gaze import LookParams
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
-from skills.params import GazeParams, LookParams, Params
+from skills.control.gaze import GazeParams
 from skills.vision.segmentation import TableRegion, angle_to_axis_deg
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
 

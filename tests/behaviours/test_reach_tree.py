@@ -14,15 +14,17 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from app.params import Params
 from behaviours import reach as reach_module
 from behaviours.ports import ArmSide
+from behaviours.reach import GraspCoachParams, ReachParams
 from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
-from skills.control.stiffness import StiffnessMode
+from skills.control.gaze import GazeParams
+from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase
+from skills.motion.generalize import MPG, GPParams, TrajectoryDatabase
 from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import GazeParams, GPParams, GraspCoachParams, Params, ReachParams, StiffnessParams
 from skills.vision.segmentation import TableRegion
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.world import World, parse_world
 

@@ -1,13 +1,11 @@
-import time
 
 import numpy as np
 import pytest
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture, JointSetpoint
-
-from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 pytestmark = pytest.mark.sim
 

@@ -1,12 +1,11 @@
 import numpy as np
 import pytest
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.textures import make_texture, texture_seed
 from app.world import Texture
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
-
-from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 OBJECTS = [
     {"name": "a", "shape": "box", "size": [0.07, 0.11, 0.16], "position": [0.58, -0.08], "yaw_deg": 15.0},

@@ -3,15 +3,13 @@
 import numpy as np
 import pybullet as pb
 import pytest
+from sim_helpers import TABLETOP, make_world
 
 from app.sim import build_simulation
 from behaviours.ports import ArmSide
-from skills.control.computed_torque import ComputedTorqueController, HoldPosture
-from skills.control.observer import MomentumObserver, ObservedController
+from skills.control.computed_torque import ComputedTorqueController, ControlParams, HoldPosture
+from skills.control.observer import MomentumObserver, ObservedController, ObserverParams
 from skills.motion.kinematics import SerialChain
-from skills.params import ControlParams, ObserverParams
-
-from sim_helpers import TABLETOP, make_world
 
 pytestmark = pytest.mark.sim
 FORCE_N = np.array([0.0, 15.0, -10.0])

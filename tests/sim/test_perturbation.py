@@ -2,16 +2,18 @@
 
 import numpy as np
 import pytest
+from sim_helpers import TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.perturbation import PARK_POSITION, ObjectMover, Pusher, perturbation_figures
 from app.world import WorldFileError
 from behaviours.ports import ArmSide
+from behaviours.reach import ReachParams
+from skills.control.computed_torque import ControlParams
+from skills.control.observer import ObserverParams
 from skills.control.reach_controller import ReachController
-from skills.motion.dmp import DMP
-from skills.params import ControlParams, DMPParams, ObserverParams, ReachParams, StiffnessParams
-
-from sim_helpers import TABLETOP, make_world
+from skills.control.stiffness import StiffnessParams
+from skills.motion.dmp import DMP, DMPParams
 
 pytestmark = pytest.mark.sim
 BOX = {"name": "box", "shape": "box", "size": [0.05, 0.05, 0.12], "position": [0.58, -0.02]}

@@ -1,12 +1,11 @@
 import numpy as np
 import pybullet as pb
 import pytest
+from sim_helpers import TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.robot import sim_intrinsics
 from skills.transforms import invert_transform, quaternion_xyzw_from_matrix, transform_points
-
-from sim_helpers import TABLETOP, make_world
 
 pytestmark = pytest.mark.sim
 

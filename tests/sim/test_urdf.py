@@ -1,12 +1,11 @@
 import numpy as np
 import pybullet as pb
 import pytest
+from sim_helpers import TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.kinematics import UrdfKinematics
 from app.sim.urdf_model import ROBOT_URDF, robot_urdf_text
-
-from sim_helpers import TABLETOP, make_world
 
 
 def test_shipped_urdf_matches_generator():

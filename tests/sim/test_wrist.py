@@ -1,11 +1,10 @@
 import numpy as np
 import pybullet as pb
 import pytest
+from sim_helpers import HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
 from behaviours.ports import ArmSide
-
-from sim_helpers import HOME_RIGHT, TABLETOP, make_world
 
 pytestmark = pytest.mark.sim
 

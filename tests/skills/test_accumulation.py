@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from skills.learning.accumulation import FeatureSet, FeatureState, ObjectModel, match_features
-from skills.params import AccumulationParams, RigidMotionParams
+from skills.learning.accumulation import AccumulationParams, FeatureSet, FeatureState, ObjectModel, match_features
+from skills.vision.rigid_motion import RigidMotionParams
 
 CENTRE = np.array([0.6, 0.0, 0.8])
 
@@ -151,8 +151,7 @@ def test_a_turn_of_the_object_is_matched_by_describing_the_after_frame_at_other_
     import cv2
 
     from skills.learning.accumulation import describe_rotated
-    from skills.vision.stereo import harris_points, sift_descriptors
-    from skills.params import StereoMatchParams
+    from skills.vision.stereo import StereoMatchParams, harris_points, sift_descriptors
 
     stereo = StereoMatchParams()
     image = _textured()

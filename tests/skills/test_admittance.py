@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from app.sim.urdf_model import MOBILE_URDF, RECOMMENDED_HOME_LEFT, arm_joint_names
-from skills.control.admittance import LowPass, PlanarAdmittance, arm_offset, interaction_wrench, planar_deadband
+from skills.control.admittance import AdmittanceParams, LowPass, PlanarAdmittance, arm_offset, interaction_wrench, planar_deadband
 from skills.control.whole_body import MovingSetpoint, point_jacobian, redundancy_step, weighted_pseudo_inverse
 from skills.motion.kinematics import UrdfKinematics
-from skills.motion.prediction import PartnerPredictor
-from skills.params import AdmittanceParams, PredictionParams
+from skills.motion.prediction import PartnerPredictor, PredictionParams
 
 
 def _pose(x: float, y: float, z: float, yaw: float = 0.0) -> np.ndarray:

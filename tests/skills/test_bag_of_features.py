@@ -7,13 +7,13 @@ import pytest
 
 from skills.learning.bag_of_features import (
     UNKNOWN,
+    BagOfFeaturesParams,
     ObjectDatabase,
     View,
     Vocabulary,
     chi2_distance,
     color_histogram,
 )
-from skills.params import BagOfFeaturesParams
 
 PARAMS = BagOfFeaturesParams(n_words=40, kmeans_iterations=50, reject_distance=0.8)
 

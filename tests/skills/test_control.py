@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.control.computed_torque import ComputedTorqueController, HoldPosture, JointSetpoint
+from skills.control.computed_torque import ComputedTorqueController, ControlParams, HoldPosture, JointSetpoint
 from skills.control.dynamics import JointState
-from skills.control.gaze import gaze_step
-from skills.params import ControlParams, GazeParams
+from skills.control.gaze import GazeParams, gaze_step
 
 
 class PointMasses:

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.control.computed_torque import ComputedTorqueController, HoldPosture, JointSetpoint
+from skills.control.computed_torque import ComputedTorqueController, ControlParams, HoldPosture, JointSetpoint
 from skills.control.dynamics import JointState
-from skills.control.observer import MomentumObserver
-from skills.control.stiffness import StiffnessMode, StiffnessSwitch, gains_for
-from skills.params import ControlParams, ObserverParams, StiffnessParams
+from skills.control.observer import MomentumObserver, ObserverParams
+from skills.control.stiffness import StiffnessMode, StiffnessParams, StiffnessSwitch, gains_for
 
 GRAVITY = 9.81
 

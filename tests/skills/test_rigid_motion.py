@@ -8,8 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from skills.params import RigidMotionParams
-from skills.vision.rigid_motion import absolute_orientation, estimate_rigid_motion
+from skills.vision.rigid_motion import RigidMotionParams, absolute_orientation, estimate_rigid_motion
 
 
 def random_motion(rng, max_angle=0.8, max_shift=0.1):

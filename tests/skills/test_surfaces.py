@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.params import CylinderRansacParams, HypothesisParams, PlaneRansacParams, XMeansParams
 from skills.vision.surfaces import (
     Cylinder,
+    CylinderRansacParams,
     Hypothesis,
+    HypothesisParams,
     Plane,
+    PlaneRansacParams,
     PlaneSearch,
     check_points,
     circle_through,
@@ -20,7 +22,7 @@ from skills.vision.surfaces import (
     merge_faces,
     surface_normals,
 )
-from skills.vision.xmeans import _split_test, bic, kmeans, xmeans
+from skills.vision.xmeans import XMeansParams, _split_test, bic, kmeans, xmeans
 
 CAMERA = np.array([0.0, 0.0, 0.0])
 

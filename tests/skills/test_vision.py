@@ -8,11 +8,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skills.params import SegmentationParams, StereoMatchParams
 from skills.transforms import check_points, check_transform, invert_transform, transform_from
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
-from skills.vision.segmentation import TableRegion, angle_to_axis_deg, cluster_sightings, on_table, textured_blobs
-from skills.vision.stereo import match_stereo
+from skills.vision.segmentation import (
+    SegmentationParams,
+    TableRegion,
+    angle_to_axis_deg,
+    cluster_sightings,
+    on_table,
+    textured_blobs,
+)
+from skills.vision.stereo import StereoMatchParams, match_stereo
 
 K640 = PinholeIntrinsics.from_vertical_fov(640, 480, 50.0)
 

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from app.sim.urdf_model import MOBILE_URDF, RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT, arm_joint_names
-from skills.control.whole_body import WholeBodyGuide, point_jacobian
+from skills.control.whole_body import WholeBodyGuide, WholeBodyParams, point_jacobian
 from skills.motion.kinematics import UrdfKinematics
-from skills.params import WholeBodyParams
 
 KIN = UrdfKinematics(MOBILE_URDF)
 BASE = ("base_x", "base_y", "base_yaw", "torso_yaw")

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.motion.dmp import DMP, DMPRunner, fit_dmp, kernel_centres
+from skills.motion.dmp import DMP, DMPParams, DMPRunner, fit_dmp, kernel_centres
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
-from skills.params import DMPParams
 
 RATE_HZ = 500.0
 

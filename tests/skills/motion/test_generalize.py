@@ -7,10 +7,9 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
-from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, GaussianProcess, GPHyperparameters, TrajectoryDatabase, l1ocv
+from skills.motion.dmp import DMPParams, fit_dmp
+from skills.motion.generalize import MPG, GaussianProcess, GPHyperparameters, GPParams, TrajectoryDatabase, l1ocv
 from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import DMPParams, GPParams
 
 DT = 1.0 / 100.0
 DMP_PARAMS = DMPParams(n_kernels=12)

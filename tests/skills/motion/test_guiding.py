@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from skills.control.dynamics import JointState
-from skills.control.guiding import GuidingController, rotation_error
+from skills.control.guiding import GuidingController, GuidingParams, rotation_error
 from skills.motion.generalize import choose_n_kernels
-from skills.params import GuidingParams
 
 
 class ToyDynamics:

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
-from skills.motion.ik import solve_paths
+from skills.motion.dmp import DMPParams
+from skills.motion.ik import IKParams, solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
-from skills.motion.lwr import RTG
+from skills.motion.lwr import RTG, LWRParams
 from skills.motion.minimum_jerk import minimum_jerk
-from skills.params import DMPParams, IKParams, LWRParams
 
 DT = 0.01
 
