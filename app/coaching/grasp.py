@@ -20,8 +20,8 @@ the nearby demonstrations).
 
 from __future__ import annotations
 
-import math
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -30,21 +30,14 @@ import pybullet as pb
 import rerun as rr
 from numpy.typing import NDArray
 
-from app.coaching.reach import CoachingArm, CoachPull, RecordedStepper
-from app.experience import Demonstrations, ExperienceStore, file_sha256
-from app.session import summary_path_for
-from app.sim import build_simulation
-from app.storage import write_json_atomic
-from app.telemetry import RerunRecorder
+from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, write_summary
+from app.experience import Demonstrations, ExperienceStore
+from app.session import task_context
 from app.world import load_world
-from behaviours.perception import nearest_sighting, observe
+from behaviours.perception import Sighting, nearest_sighting, observe
 from behaviours.ports import ArmSide
-from skills.control.computed_torque import ComputedTorqueController
-from skills.control.guiding import GuidingController
-from skills.control.reach_controller import MinimumJerkReference
-from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase, save_npz_atomic
-from skills.params import GraspCoachParams
+from skills.motion.generalize import save_npz_atomic
+from skills.params import CoachParams, GraspCoachParams
 from skills.vision.segmentation import TableRegion
 
 SIDES = ("left", "right")
@@ -52,6 +45,16 @@ HAND_MPG = "hand_mpg.npz"
 HAND_PATHS = "hand_paths.npz"
 #: Hand paths are kept at this rate for drawing, Hz.
 PATH_HZ = 50.0
+#: The arm holds its home posture this long after each return, before the coach takes the hand, s.
+HOME_SETTLE_S = 0.2
+#: The object settles this long on the table after it is placed at a grid position, before it is looked at, s.
+PLACE_SETTLE_S = 0.1
+#: A sighting counts as the coaching object within this planar distance of where the object was placed, m.
+SIGHTING_RADIUS_M = 0.05
+#: Where the object waits while the coach guides the arm (off the table, out of reach; one spot per position), m.
+PARKING_XY_M = (5.0, 5.0)
+#: Colours of the left and right demonstrations' hand paths in the recording (0xRRGGBBAA).
+PALETTE = {"left": np.uint32(0x2CA02CFF), "right": np.uint32(0x1F77B4FF)}
 
 
 class BulgedPull(CoachPull):
@@ -96,6 +99,169 @@ def has_grasp_library(store_root: str | Path, skill: str) -> bool:
     return all(store.has(name) and (store.folder(name) / HAND_MPG).exists() for name in skill_names(skill).values())
 
 
+@dataclass
+class SideDemonstrations:
+    """One side's demonstrations: trajectories (n_i, 7) rad, queries, asked and reached points (3,) m, hand paths (m_i, 3) m."""
+
+    trajectories: list[NDArray[np.float64]] = field(default_factory=list)
+    queries: list[NDArray[np.float64]] = field(default_factory=list)
+    asked: list[NDArray[np.float64]] = field(default_factory=list)
+    reached: list[NDArray[np.float64]] = field(default_factory=list)
+    paths: list[NDArray[np.float64]] = field(default_factory=list)
+
+
+@dataclass
+class GraspDemonstrations:
+    """The whole grid's: per side, and the positions dropped (never sighted) or sighted only from a nudged view."""
+
+    sides: dict[str, SideDemonstrations] = field(default_factory=lambda: {s: SideDemonstrations() for s in SIDES})
+    dropped: list[int] = field(default_factory=list)
+    nudged: list[int] = field(default_factory=list)
+
+
+class CoachingObject:
+    """The world's first object, moved over the grid by the coach (a box standing upright)."""
+
+    def __init__(self, session: CoachingSession) -> None:
+        self._session = session
+        self.spec = session.world.objects[0]
+        self.body = session.sim.scene.objects[self.spec.name]
+        self.z_centre = session.world.table.height + self.spec.height / 2.0
+
+    def place(self, xy: NDArray[np.float64] | tuple[float, float]) -> None:
+        """Stand the object at ``xy`` (2,), m, at rest."""
+        client = self._session.sim.client
+        pb.resetBasePositionAndOrientation(self.body, [float(xy[0]), float(xy[1]), self.z_centre], [0, 0, 0, 1], physicsClientId=client)
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=client)
+
+
+def view_nudges(gc: GraspCoachParams) -> list[tuple[float, float]]:
+    """Head offsets (pan, tilt), rad, tried in turn after the coaching view: the coaching view itself first."""
+    a = gc.retry_nudge_rad
+    return [(0.0, 0.0), (a, 0.0), (0.0, a), (-a, 0.0), (0.0, -a)]
+
+
+def _sight(session: CoachingSession, obj: CoachingObject, xy: NDArray[np.float64], table: TableRegion,
+           gc: GraspCoachParams) -> tuple[Sighting | None, bool]:
+    """The look pipeline's sighting of the object at ``xy`` with the arm at home, and whether the view had to be nudged.
+
+    From the coaching view first; where the object's texture gives stereo too few points there,
+    from views turned a little in pan or tilt (nearly the same stereo bias). The head is back at
+    the coaching view afterwards.
+    """
+    params = session.params
+    head = session.sim.robot.head
+    sighting = None
+    view = head.target()
+    for d_pan, d_tilt in view_nudges(gc):
+        if d_pan or d_tilt:
+            session.turn_head(view[0] + d_pan, view[1] + d_tilt)
+        observation = observe(session.sim.robot, session.recorder, table, params.segmentation, params.stereo)
+        sighting = nearest_sighting(observation.sightings, np.array([xy[0], xy[1], obj.z_centre]), radius_m=SIGHTING_RADIUS_M,
+                                    planar=True)
+        if sighting is not None:
+            break
+    nudged = bool(np.any(head.target() != view))
+    if nudged:
+        session.turn_head(*view)
+    return sighting, nudged
+
+
+def _demonstrate_sides(session: CoachingSession, index: int, query: NDArray[np.float64], target: NDArray[np.float64],
+                       coach: CoachParams, gc: GraspCoachParams, demos: GraspDemonstrations,
+                       progress: Callable[[], None]) -> None:
+    """Coach the reach to ``target`` from each side in turn (home between them); ``progress()`` after each."""
+    chain = session.rig.chain
+    path_stride = hand_path_stride(coach)
+    for k, side in enumerate(SIDES):
+        if k:
+            session.go_home(gc.return_s, HOME_SETTLE_S)
+        pull = BulgedPull(session.hand_pose(), target, coach, side_bulge(side, gc))
+        trajectory = session.demonstrate(pull, gc.reach_s + gc.hold_s)
+        path = chain.position(trajectory[::path_stride])
+        record = demos.sides[side]
+        record.trajectories.append(trajectory)
+        record.queries.append(query)
+        record.asked.append(target)
+        record.reached.append(chain.position(trajectory[-1]))
+        record.paths.append(path)
+        session.recorder.stream.log(f"/world/trajectories/demos/{side}/demo_{index:03d}",
+                                    rr.LineStrips3D([path], colors=[PALETTE[side]], radii=0.0015))
+        progress()
+
+
+def _demonstrate_all(session: CoachingSession, grid: NDArray[np.float64], coach: CoachParams, gc: GraspCoachParams,
+                     progress: Callable[[int, int], None] | None) -> GraspDemonstrations:
+    """For each object position (n, 2): the arm home, the object placed and sighted, taken away, the two reaches coached."""
+    world = session.world
+    table = world.table
+    obj = CoachingObject(session)
+    region = task_context(world).table
+    session.aim_head(np.array([gc.centre_m[0], gc.centre_m[1], table.height + gc.view_height_m]))
+    demos = GraspDemonstrations()
+    total = 2 * len(grid)
+    done = 0
+
+    def one_done() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    for index, xy in enumerate(grid):
+        session.go_home(gc.return_s, HOME_SETTLE_S)  # the hand would hide the object (and its points count as the hand's)
+        obj.place(xy)
+        session.run(int(PLACE_SETTLE_S * session.sim.control_hz))
+        sighting, nudged = _sight(session, obj, xy, region, gc)
+        if nudged:
+            demos.nudged.append(index)
+        obj.place((PARKING_XY_M[0] + index, PARKING_XY_M[1]))  # out of the coach's way
+        if sighting is None:
+            demos.dropped.append(index)
+            done += 1  # neither side is coached here: one progress report for both
+            one_done()
+            continue
+        target = grasp_point(xy, table.height, obj.spec.height, gc)
+        _demonstrate_sides(session, index, sighting.position_base, target, coach, gc, demos, one_done)
+    return demos
+
+
+def hand_path_stride(coach: CoachParams) -> int:
+    """Recorded samples per kept hand-path sample (hand paths at ``PATH_HZ``)."""
+    return max(1, int(round(coach.record_hz / PATH_HZ)))
+
+
+def _store_side(session: CoachingSession, store: ExperienceStore, name: str, side: str, record: SideDemonstrations,
+                coach: CoachParams) -> tuple[Path, dict[str, Any]]:
+    """Learn one side's joint and hand MPGs, store them with the demonstrations and hand paths; the model file and the side's figures."""
+    if len(record.trajectories) < 2:
+        raise ValueError(f"coaching produced {len(record.trajectories)} usable {side} demonstrations")
+    params, dt, path_stride = session.params, session.dt_record, hand_path_stride(coach)
+    path_dt = dt * path_stride
+    queries = np.array(record.queries)
+    model = fit_mpg(record.trajectories, queries, dt, params)
+    hand_model = fit_mpg(record.paths, queries, dt, params, path_stride)
+    config = coach_config(session.world, session.world_path, ("grasp_coach", "coach", "guiding", "dmp", "gp", "control"),
+                          skill=name, side=side, arm=session.side.value)
+    demonstrations = Demonstrations(queries, np.array(record.asked), np.array(record.reached), record.trajectories, dt,
+                                    session.rig.names)
+    saved = store.save(name, demonstrations, model, config)
+    hand_model.save(store.folder(name) / HAND_MPG, {"skill": name, "kind": "hand paths", **config})
+    lengths = np.array([len(p) for p in record.paths])
+    save_npz_atomic(store.folder(name) / HAND_PATHS, {"format_version": 1, "kind": "hand_paths", "skill": name, "dt": path_dt},
+                    queries=queries, lengths=lengths, points=np.concatenate(record.paths))
+    chain = session.rig.chain
+    predicted_err = [np.linalg.norm(chain.position(model.goal(q)) - r) for q, r in zip(queries, record.reached)]
+    reach_err = np.linalg.norm(np.array(record.reached) - np.array(record.asked), axis=1)
+    figures = {
+        "n_demonstrations": len(record.trajectories),
+        "reach_error_mm_mean": round(1e3 * float(reach_err.mean()), 3),
+        "reach_error_mm_max": round(1e3 * float(reach_err.max()), 3),
+        "mpg_goal_error_mm_mean": round(1e3 * float(np.mean(predicted_err)), 3),
+    }
+    return saved["model"], figures
+
+
 def coach_grasps(
     world_path: str | Path,
     store_root: str | Path | None = None,
@@ -117,150 +283,27 @@ def coach_grasps(
     store = ExperienceStore(store_root if store_root is not None else reach.store_dir)
     if not world.objects:
         raise ValueError(f"{world_path}: coaching grasps needs an object on the table (it is moved over the grid)")
-    side_arm = ArmSide(reach.arm)
     coach = params.coach.model_copy(update={"reach_s": gc.reach_s, "hold_s": gc.hold_s})
-    recording = Path(out) if out is not None else Path("recordings") / f"coach_{skill}.rrd"
+    recording = coach_recording(skill, out)
     started = time.perf_counter()
     grid = object_grid(gc)
-    total = 2 * len(grid)
-    table = world.table
-    table_region = TableRegion((table.position[0], table.position[1], table.height), table.size)
-    with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
-    ) as recorder:
-        rig = CoachingArm.of(sim, world, side_arm)
-        arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
-        obj = world.objects[0]
-        body = sim.scene.objects[obj.name]
-        z_centre = table.height + obj.height / 2.0
-        recorder.log_robot_model(sim.urdf_path)
-        stride = max(1, int(round(sim.control_hz / coach.record_hz)))
-        dt_record = stride / sim.control_hz
-        path_stride = max(1, int(round(coach.record_hz / PATH_HZ)))
-        run_steps = RecordedStepper(sim, recorder, world.run.tick_hz).run
-
-        def place(xy) -> None:
-            pb.resetBasePositionAndOrientation(body, [float(xy[0]), float(xy[1]), z_centre], [0, 0, 0, 1], physicsClientId=sim.client)
-            pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=sim.client)
-
-        # Head: the grid centre on the optical axis.
-        head = sim.robot.head
-        centre = np.array([gc.centre_m[0], gc.centre_m[1], table.height + gc.view_height_m])
-        for _ in range(4):
-            cam = sim.robot.stereo.calibration().cyclops2base
-            d = cam[:3, :3].T @ (centre - cam[:3, 3])
-            pan, tilt = head.target()
-            head.set_target(pan - math.atan2(d[0], d[2]), tilt + math.atan2(d[1], d[2]))
-            run_steps(int(0.4 * sim.control_hz))
-
-        a = gc.retry_nudge_rad
-        nudges = [(a, 0.0), (0.0, a), (-a, 0.0), (0.0, -a)]
-        per_side: dict[str, dict[str, list]] = {s: {"demos": [], "queries": [], "asked": [], "reached": [], "paths": []} for s in SIDES}
-        dropped: list[int] = []
-        nudged: list[int] = []  # positions measured from a nudged view
-        done = 0
-        palette = {"left": np.uint32(0x2CA02CFF), "right": np.uint32(0x1F77B4FF)}
-
-        def go_home() -> None:
-            q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, gc.return_s), params.control))
-            run_steps(int(round((gc.return_s + 0.2) * sim.control_hz)))
-
-        for index, xy in enumerate(grid):
-            go_home()  # the hand would hide the object (and its points count as the hand's)
-            place(xy)
-            run_steps(int(0.1 * sim.control_hz))
-            sighting = None
-            view = head.target()
-            # From the coaching view first; where the object's texture gives stereo too few points
-            # there, from views turned a little in pan or tilt (nearly the same stereo bias).
-            for d_pan, d_tilt in [(0.0, 0.0)] + nudges:
-                if d_pan or d_tilt:
-                    head.set_target(view[0] + d_pan, view[1] + d_tilt)
-                    run_steps(int(0.4 * sim.control_hz))
-                observation = observe(sim.robot, recorder, table_region, params.segmentation, params.stereo)
-                sighting = nearest_sighting(observation.sightings, np.array([xy[0], xy[1], z_centre]), radius_m=0.05, planar=True)
-                if sighting is not None:
-                    break
-            if np.any(head.target() != view):
-                nudged.append(index)
-                head.set_target(*view)
-                run_steps(int(0.4 * sim.control_hz))
-            place((5.0 + index, 5.0))  # out of the coach's way
-            if sighting is None:
-                dropped.append(index)
-                done += 2
-                if progress is not None:
-                    progress(done, total)
-                continue
-            query = sighting.position_base
-            target = grasp_point(xy, table.height, obj.height, gc)
-            for k, side in enumerate(SIDES):
-                if k:
-                    go_home()
-                start_pose = chain.forward(arm.joint_state().position)
-                pull = BulgedPull(start_pose, target, coach, side_bulge(side, gc))
-                arm.set_controller(GuidingController(arm.dynamics, chain.jacobian, pull, params.guiding, params.control.torque_limit_nm))
-                samples = [arm.joint_state().position.copy()]
-                n_steps = int(round((gc.reach_s + gc.hold_s) * sim.control_hz))
-                run_steps(n_steps, lambda k: samples.append(arm.joint_state().position.copy()) if (k + 1) % stride == 0 else None)
-                trajectory = np.array(samples)
-                path = chain.position(trajectory[::path_stride])
-                record = per_side[side]
-                record["demos"].append(trajectory)
-                record["queries"].append(query)
-                record["asked"].append(target)
-                record["reached"].append(chain.position(trajectory[-1]))
-                record["paths"].append(path)
-                recorder.stream.log(f"/world/trajectories/demos/{side}/demo_{index:03d}",
-                                    rr.LineStrips3D([path], colors=[palette[side]], radii=0.0015))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-        arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(arm.joint_state().position, home, gc.return_s),
-                                                    params.control))
+    with CoachingSession(world, world_path, ArmSide(reach.arm), coach.record_hz, recording,
+                         f"coach_{skill}_{world_path.stem}") as session:
+        demos = _demonstrate_all(session, grid, coach, gc, progress)
         files: dict[str, str] = {}
         figures: dict[str, Any] = {}
-        for side, record in per_side.items():
-            if len(record["demos"]) < 2:
-                raise ValueError(f"coaching produced {len(record['demos'])} usable {side} demonstrations")
-            dmps = [fit_dmp(np.arange(len(d)) * dt_record, d, params=params.dmp) for d in record["demos"]]
-            queries = np.array(record["queries"])
-            model = MPG(TrajectoryDatabase.from_dmps(queries, dmps), params.gp)
-            hand_dmps = [fit_dmp(np.arange(len(p)) * dt_record * path_stride, p, params=params.dmp) for p in record["paths"]]
-            hand_model = MPG(TrajectoryDatabase.from_dmps(queries, hand_dmps), params.gp)
-            name = skill_names(skill)[side]
-            config = {
-                "skill": name, "side": side, "arm": side_arm.value, "world": str(world_path), "world_sha256": file_sha256(world_path),
-                "seed": world.seed,
-                "params": {g: getattr(params, g).model_dump() for g in ("grasp_coach", "coach", "guiding", "dmp", "gp", "control")},
-            }
-            demonstrations = Demonstrations(queries, np.array(record["asked"]), np.array(record["reached"]), record["demos"],
-                                            dt_record, names)
-            saved = store.save(name, demonstrations, model, config)
-            hand_model.save(store.folder(name) / HAND_MPG, {"skill": name, "kind": "hand paths", **config})
-            lengths = np.array([len(p) for p in record["paths"]])
-            save_npz_atomic(store.folder(name) / HAND_PATHS, {"format_version": 1, "kind": "hand_paths", "skill": name,
-                                                              "dt": dt_record * path_stride},
-                            queries=queries, lengths=lengths, points=np.concatenate(record["paths"]))
-            files[side] = str(saved["model"])
-            predicted_err = [np.linalg.norm(chain.position(model.goal(q)) - r) for q, r in zip(queries, record["reached"])]
-            reach_err = np.linalg.norm(np.array(record["reached"]) - np.array(record["asked"]), axis=1)
-            figures[side] = {
-                "n_demonstrations": len(dmps),
-                "reach_error_mm_mean": round(1e3 * float(reach_err.mean()), 3),
-                "reach_error_mm_max": round(1e3 * float(reach_err.max()), 3),
-                "mpg_goal_error_mm_mean": round(1e3 * float(np.mean(predicted_err)), 3),
-            }
+        for side, record in demos.sides.items():
+            model_file, figures[side] = _store_side(session, store, skill_names(skill)[side], side, record, coach)
+            files[side] = str(model_file)
         summary = {
             "status": "SUCCESS", "skill": skill, "world": str(world_path), "seed": world.seed,
-            "object_positions": int(len(grid)), "dropped_positions": dropped, "nudged_positions": nudged,
+            "object_positions": int(len(grid)), "dropped_positions": demos.dropped, "nudged_positions": demos.nudged,
             "n_demonstrations": int(sum(f["n_demonstrations"] for f in figures.values())),
-            "sides": figures, "sim_s": round(sim.time_s, 3), "wall_s": round(time.perf_counter() - started, 2),
+            "sides": figures, "sim_s": round(session.sim.time_s, 3), "wall_s": round(time.perf_counter() - started, 2),
             "recording": str(recording), "store": files,
         }
-        recorder.log_text("coach", f"{summary['n_demonstrations']} grasp demonstrations; stored under {store.root}")
-    write_json_atomic(summary_path_for(recording), summary)
+        session.recorder.log_text("coach", f"{summary['n_demonstrations']} grasp demonstrations; stored under {store.root}")
+    write_summary(recording, summary)
     return summary
 
 

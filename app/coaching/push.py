@@ -25,27 +25,25 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from app.coaching.reach import CoachingArm
-from app.experience import Demonstrations, ExperienceStore, file_sha256
-from app.sim import build_simulation
+from app.coaching.session import CoachingSession, coach_config, fit_mpg
+from app.experience import Demonstrations, ExperienceStore
 from app.world import load_world
 from behaviours.ports import ArmSide
-from skills.control.computed_torque import ComputedTorqueController
-from skills.control.guiding import GuidingController, rotation_error
-from skills.control.reach_controller import MinimumJerkReference
-from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase
+from skills.control.guiding import rotation_error
+from skills.motion.generalize import MPG
 from skills.motion.minimum_jerk import profile
 from skills.params import CoachParams, PushParams
 
 PUSH_SKILLS: dict[str, ArmSide] = {"push_left": ArmSide.LEFT, "push_right": ArmSide.RIGHT}
+#: The arm holds its home posture this long after each return, before the coach takes the hand, s.
+HOME_SETTLE_S = 0.3
 
 
 def skill_name(side: ArmSide) -> str:
@@ -129,9 +127,60 @@ def palm_yaw(start2base: NDArray[np.float64], side: ArmSide) -> float:
 
 
 @dataclass
+class PushDemonstrations:
+    """The coached pushes: trajectories (n_i, 7) rad, queries (object x, y and the table height, m), asked and reached push ends (3,) m."""
+
+    trajectories: list[NDArray[np.float64]] = field(default_factory=list)
+    queries: list[list[float]] = field(default_factory=list)
+    asked: list[NDArray[np.float64]] = field(default_factory=list)
+    reached: list[NDArray[np.float64]] = field(default_factory=list)
+
+
+@dataclass
 class PushCoachResult:
     summary: dict[str, Any]
     files: dict[str, Path]
+
+
+def _demonstrate_all(session: CoachingSession, objects: NDArray[np.float64], push: PushParams,
+                     progress: Callable[[int, int], None] | None) -> PushDemonstrations:
+    """Coach a push of an object at each of ``objects`` (n, 2), m, from the home posture (the table is empty)."""
+    side, coach, table_z = session.side, session.params.coach, session.world.table.height
+    durations = [push.approach_s, push.descend_s, push.push_s]
+    demos = PushDemonstrations()
+    for index, object_xy in enumerate(objects):
+        session.go_home(push.return_s, HOME_SETTLE_S)
+        start_pose = session.hand_pose()
+        waypoints = push_waypoints(object_xy, side, table_z, push)
+        yaw = palm_yaw(start_pose, side) if push.align_palm else 0.0
+        pull = WaypointPull(start_pose, waypoints, durations, coach, yaw, push.rot_stiffness_nm_rad)
+        trajectory = session.demonstrate(pull, sum(durations) + push.hold_s)
+        demos.trajectories.append(trajectory)
+        demos.queries.append([object_xy[0], object_xy[1], table_z])
+        demos.asked.append(waypoints[-1])
+        demos.reached.append(session.rig.chain.position(trajectory[-1]))
+        if progress is not None:
+            progress(index + 1, len(objects))
+    return demos
+
+
+def _summarise(skill: str, session: CoachingSession, demos: PushDemonstrations, model: MPG, started: float,
+               files: dict[str, Path]) -> dict[str, Any]:
+    """The coaching summary: how close each push ended to where it was asked to, the MPG's goal error, where it is stored."""
+    chain = session.rig.chain
+    reached = np.array(demos.reached)
+    errors = np.linalg.norm(reached - np.array(demos.asked), axis=1)
+    predicted = np.array([chain.position(model.goal(q[:2])) for q in demos.queries])
+    return {
+        "status": "SUCCESS",
+        "skill": skill,
+        "n_demonstrations": len(demos.trajectories),
+        "push_end_error_mm_max": round(1e3 * float(errors.max()), 2),
+        "mpg_goal_error_mm_mean": round(1e3 * float(np.linalg.norm(predicted - reached, axis=1).mean()), 3),
+        "sim_s": round(session.sim.time_s, 3),
+        "wall_s": round(time.perf_counter() - started, 2),
+        "store": {k: str(v) for k, v in files.items()},
+    }
 
 
 def coach_push(
@@ -147,66 +196,19 @@ def coach_push(
     world_path = Path(world_path)
     world = load_world(world_path)
     params = world.params
-    push, coach = params.push, params.coach
-    store = ExperienceStore(store_root if store_root is not None else push.skill_store)
+    store = ExperienceStore(store_root if store_root is not None else params.push.skill_store)
     started = time.perf_counter()
     empty = world.model_copy(update={"objects": ()})  # the coach shows the movement on an empty table
-    with build_simulation(empty, world_path) as sim:
-        rig = CoachingArm.of(sim, world, side)
-        arm, chain, home = rig.arm, rig.chain, rig.home
-        stride = max(1, int(round(sim.control_hz / coach.record_hz)))
-        dt_record = stride / sim.control_hz
-        objects = grid_positions(side, push)
-        durations = [push.approach_s, push.descend_s, push.push_s]
-        demos, queries, asked, reached = [], [], [], []
-        for index, object_xy in enumerate(objects):
-            q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, push.return_s), params.control))
-            for _ in range(int(round((push.return_s + 0.3) * sim.control_hz))):
-                sim.step()
-            start_pose = chain.forward(arm.joint_state().position)
-            waypoints = push_waypoints(object_xy, side, world.table.height, push)
-            yaw = palm_yaw(start_pose, side) if push.align_palm else 0.0
-            pull = WaypointPull(start_pose, waypoints, durations, coach, yaw, push.rot_stiffness_nm_rad)
-            arm.set_controller(GuidingController(arm.dynamics, chain.jacobian, pull, params.guiding, params.control.torque_limit_nm))
-            samples = [arm.joint_state().position.copy()]
-            for k in range(int(round((sum(durations) + push.hold_s) * sim.control_hz))):
-                sim.step()
-                if (k + 1) % stride == 0:
-                    samples.append(arm.joint_state().position.copy())
-            trajectory = np.array(samples)
-            demos.append(trajectory)
-            queries.append([object_xy[0], object_xy[1], world.table.height])
-            asked.append(waypoints[-1])
-            reached.append(chain.position(trajectory[-1]))
-            if progress is not None:
-                progress(index + 1, len(objects))
-        dmps = [fit_dmp(np.arange(len(d)) * dt_record, d, params=params.dmp) for d in demos]
-        model = MPG(TrajectoryDatabase.from_dmps(np.array(queries)[:, :2], dmps), params.gp)
-        names = rig.names
-        demonstrations = Demonstrations(np.array(queries), np.array(asked), np.array(reached), demos, dt_record, names)
-        config = {
-            "skill": skill,
-            "side": side.value,
-            "query": "object (x, y) on the table, base frame, m",
-            "world": str(world_path),
-            "world_sha256": file_sha256(world_path),
-            "seed": world.seed,
-            "params": {group: getattr(params, group).model_dump() for group in ("push", "coach", "guiding", "dmp", "gp", "control")},
-        }
+    with CoachingSession(world, world_path, side, params.coach.record_hz, scene=empty) as session:
+        demos = _demonstrate_all(session, grid_positions(side, params.push), params.push, progress)
+        queries = np.array(demos.queries)
+        model = fit_mpg(demos.trajectories, queries[:, :2], session.dt_record, params)
+        demonstrations = Demonstrations(queries, np.array(demos.asked), np.array(demos.reached), demos.trajectories,
+                                        session.dt_record, session.rig.names)
+        config = coach_config(world, world_path, ("push", "coach", "guiding", "dmp", "gp", "control"), skill=skill, side=side.value,
+                              query="object (x, y) on the table, base frame, m")
         files = store.save(skill, demonstrations, model, config)
-        errors = np.linalg.norm(np.array(reached) - np.array(asked), axis=1)
-        predicted = np.array([chain.position(model.goal(q[:2])) for q in queries])
-        summary = {
-            "status": "SUCCESS",
-            "skill": skill,
-            "n_demonstrations": len(demos),
-            "push_end_error_mm_max": round(1e3 * float(errors.max()), 2),
-            "mpg_goal_error_mm_mean": round(1e3 * float(np.linalg.norm(predicted - np.array(reached), axis=1).mean()), 3),
-            "sim_s": round(sim.time_s, 3),
-            "wall_s": round(time.perf_counter() - started, 2),
-            "store": {k: str(v) for k, v in files.items()},
-        }
+        summary = _summarise(skill, session, demos, model, started, files)
     return PushCoachResult(summary, files)
 
 

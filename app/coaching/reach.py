@@ -21,9 +21,8 @@ pair of each demonstration.
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,19 +31,11 @@ import pybullet as pb
 import rerun as rr
 from numpy.typing import NDArray
 
-from app.coaching.session import CoachingArm, CoachPull, RecordedStepper
-from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
-from app.session import summary_path_for
-from app.sim import build_simulation
-from app.storage import write_json_atomic
-from app.telemetry import RerunRecorder
+from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, write_summary
+from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore
 from app.world import load_world
 from behaviours.ports import ArmSide
-from skills.control.computed_torque import ComputedTorqueController
-from skills.control.guiding import GuidingController
-from skills.control.reach_controller import MinimumJerkReference
-from skills.motion.dmp import fit_dmp
-from skills.motion.generalize import MPG, TrajectoryDatabase, l1ocv
+from skills.motion.generalize import MPG, l1ocv
 from skills.params import CoachParams
 
 
@@ -61,12 +52,21 @@ SKILLS: dict[str, CoachSkill] = {
     "reach_left": CoachSkill(ArmSide.LEFT, "left-hand reaches (the right-hand layout mirrored)"),
 }
 
-#: Colour of the hand marker (RGBA) and the thresholds that find it: red and blue high, green low.
+#: Colour of the hand marker (RGBA): magenta, a colour no object, table or robot link of the worlds has.
 MARKER_RGBA = (1.0, 0.0, 1.0, 1.0)
+#: A marker pixel has red and blue above this (0-255): the lit and shaded sides of the sphere both pass.
 _MARKER_MIN_RB = 90
+#: ... and green below this fraction of the smaller of red and blue (the table's and the skin's greys fail).
 _MARKER_MAX_G_FRACTION = 0.45
 #: Half-size of the image window around the marker's expected projection that is searched, px.
 _MARKER_WINDOW_PX = 40
+#: Palm plate geometry (app.sim.urdf_model.PALM_SIZE = 9 x 9 x 2 cm), for placing the marker on its side.
+PALM_HALF_WIDTH_M = 0.045
+PALM_HALF_THICKNESS_M = 0.01
+#: The arm holds its home posture this long after each return, before the coach takes the hand, s.
+HOME_SETTLE_S = 0.3
+#: Colours of the demonstrations' hand paths in the recording (0xRRGGBBAA, cycled).
+DEMO_PALETTE = np.array([0x1F77B4FF, 0xFF7F0EFF, 0x2CA02CFF, 0xD62728FF, 0x9467BDFF, 0x8C564BFF], dtype=np.uint32)
 
 
 def target_grid(start: NDArray[np.float64], params: CoachParams, side: ArmSide) -> NDArray[np.float64]:
@@ -100,12 +100,169 @@ def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pi
     return np.array([cols.mean() + lo_u, rows.mean() + lo_v])
 
 
+
+
+def marker_offset(hand2base: NDArray[np.float64], camera_position: NDArray[np.float64], marker_radius_m: float) -> NDArray[np.float64]:
+    """Where the marker sits in the palm frame (3,), m: mid-plate, on the plate's side that faces the cameras at ``hand2base``."""
+    towards = hand2base[:3, :3].T @ (camera_position - hand2base[:3, 3])
+    axis = int(np.argmax(np.abs(towards[:2])))
+    offset = np.zeros(3)
+    offset[axis] = np.sign(towards[axis]) * (PALM_HALF_WIDTH_M + marker_radius_m * 0.5)
+    offset[2] = -PALM_HALF_THICKNESS_M  # mid-plate (the palm frame sits on its outer face)
+    return offset
+
+
+class HandMarker:
+    """The magenta sphere riding on the palm plate, and the stereo measurement of the palm position from it.
+
+    The sphere is a visual-only body of ``session``'s simulation, moved with the hand before each capture.
+    """
+
+    def __init__(self, session: CoachingSession, offset: NDArray[np.float64], coach: CoachParams) -> None:
+        self._session, self._offset, self._coach = session, offset, coach
+        sim = session.sim
+        visual = pb.createVisualShape(pb.GEOM_SPHERE, radius=coach.marker_radius_m, rgbaColor=list(MARKER_RGBA),
+                                      physicsClientId=sim.client)
+        start = session.rig.chain.forward(session.rig.home)
+        self.body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=visual, baseCollisionShapeIndex=-1,
+                                       basePosition=start[:3, 3].tolist(), physicsClientId=sim.client)
+
+    def place(self) -> NDArray[np.float64]:
+        """Move the marker to the hand; the hand pose (4, 4) it was placed on."""
+        pose = self._session.hand_pose()
+        position = pose[:3, :3] @ self._offset + pose[:3, 3]
+        pb.resetBasePositionAndOrientation(self.body, position.tolist(), [0, 0, 0, 1], physicsClientId=self._session.sim.client)
+        return pose
+
+    def sight(self, frame: Any, pose: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Palm position (3,), base frame, m, from the marker triangulated in ``frame``; None if either image lacks it."""
+        calibration = frame.calibration
+        expected = pose[:3, :3] @ self._offset + pose[:3, 3]
+        left2base = calibration.left2base
+        in_left = left2base[:3, :3].T @ (expected - left2base[:3, 3])
+        k = calibration.intrinsics
+        uv_left = k.project(in_left[None])[0]
+        uv_right = k.project((in_left - np.array([calibration.baseline_m, 0.0, 0.0]))[None])[0]
+        found_left = find_marker(frame.left, uv_left, self._coach.marker_min_pixels)
+        found_right = find_marker(frame.right, uv_right, self._coach.marker_min_pixels)
+        if found_left is None or found_right is None:
+            return None
+        point = calibration.triangulate_base(found_left[None], found_right[None])[0]
+        if not np.all(np.isfinite(point)):
+            return None
+        return point - pose[:3, :3] @ self._offset
+
+    def measure(self) -> NDArray[np.float64] | None:
+        """Palm position (3,), base frame, m, averaged over ``measure_frames`` captures; None if no capture saw the marker."""
+        session = self._session
+        points = []
+        frame = None
+        for _ in range(self._coach.measure_frames):
+            pose = self.place()
+            frame = session.sim.robot.stereo.capture()
+            point = self.sight(frame, pose)
+            if point is not None:
+                points.append(point)
+            session.run(session.log_every)
+        if frame is not None:
+            session.recorder.log_stereo(frame)
+        return np.mean(points, axis=0) if points else None
+
+
+@dataclass
+class ReachDemonstrations:
+    """What the coach's demonstrations gave: the usable ones (trajectories (n, 7) rad, queries, reached and asked points (3,), m)."""
+
+    trajectories: list[NDArray[np.float64]] = field(default_factory=list)
+    queries: list[NDArray[np.float64]] = field(default_factory=list)
+    reached: list[NDArray[np.float64]] = field(default_factory=list)
+    asked: list[NDArray[np.float64]] = field(default_factory=list)
+    dropped: list[int] = field(default_factory=list)  # indices of the targets whose marker was not seen
+
+
 @dataclass
 class CoachResult:
     summary: dict[str, Any]
     recording: Path
     summary_path: Path
     files: dict[str, Path]
+
+
+def _demonstrate(session: CoachingSession, index: int, target: NDArray[np.float64], coach: CoachParams, marker: HandMarker,
+                 demos: ReachDemonstrations) -> NDArray[np.float64]:
+    """Coach one reach from home to ``target``, measure where it ended, draw it; the hand's final position (3,), m."""
+    session.go_home(coach.return_s, HOME_SETTLE_S)
+    pull = CoachPull(session.hand_pose(), target, coach)
+    trajectory = session.demonstrate(pull, coach.reach_s + coach.hold_s)
+    chain = session.rig.chain
+    final = chain.position(trajectory[-1])
+    measured = marker.measure()
+    session.recorder.stream.log(f"/world/trajectories/demos/demo_{index:03d}",
+                                rr.LineStrips3D([chain.position(trajectory)], colors=[DEMO_PALETTE[index % len(DEMO_PALETTE)]],
+                                                radii=0.0015))
+    if measured is None:
+        demos.dropped.append(index)
+    else:
+        demos.trajectories.append(trajectory)
+        demos.queries.append(measured)
+        demos.reached.append(final)
+        demos.asked.append(target)
+        session.recorder.log_points("trajectories/demos/queries", np.array(demos.queries), ["candidate"] * len(demos.queries))
+    return final
+
+
+def _demonstrate_all(session: CoachingSession, targets: NDArray[np.float64], coach: CoachParams,
+                     progress: Callable[[int, int], None] | None) -> ReachDemonstrations:
+    """Aim the cameras at the target cuboid, put the marker on the hand and coach a reach to each target (n, 3)."""
+    session.aim_head(targets.mean(axis=0))
+    start2base = session.rig.chain.forward(session.rig.home)
+    camera = session.sim.robot.stereo.calibration().cyclops2base[:3, 3]
+    marker = HandMarker(session, marker_offset(start2base, camera, coach.marker_radius_m), coach)
+    demos = ReachDemonstrations()
+    recorder = session.recorder
+    for index, target in enumerate(targets):
+        final = _demonstrate(session, index, target, coach, marker, demos)
+        recorder.log_points("trajectories/demos/targets", targets[: index + 1], ["object"] * (index + 1))
+        recorder.log_scalar("coach/reach_error_mm", 1e3 * float(np.linalg.norm(final - target)))
+        if progress is not None:
+            progress(index + 1, len(targets))
+    if len(demos.trajectories) < 2:
+        raise ValueError(f"coaching produced {len(demos.trajectories)} usable demonstrations "
+                         f"(the marker was not seen in {len(demos.dropped)})")
+    return demos
+
+
+def _summarise(skill: str, session: CoachingSession, n_targets: int, demos: ReachDemonstrations, model: MPG,
+               cv: dict[str, Any] | None, started: float, recording: Path, files: dict[str, Path]) -> dict[str, Any]:
+    """The coaching summary: the reach, vision and MPG errors, the cross-validation, where it is stored."""
+    chain = session.rig.chain
+    reached, asked, queries = np.array(demos.reached), np.array(demos.asked), np.array(demos.queries)
+    predicted = np.array([chain.position(model.goal(q)) for q in demos.queries])
+    reach_errors = np.linalg.norm(reached - asked, axis=1)
+    vision_errors = np.linalg.norm(queries - reached, axis=1)
+    return {
+        "status": "SUCCESS",
+        "skill": skill,
+        "world": str(session.world_path),
+        "seed": session.world.seed,
+        "n_targets": int(n_targets),
+        "n_demonstrations": len(demos.trajectories),
+        "dropped_demonstrations": demos.dropped,
+        "samples_per_demonstration": int(len(demos.trajectories[0])),
+        "record_hz": 1.0 / session.dt_record,
+        "reach_error_mm_mean": 1e3 * float(reach_errors.mean()),
+        "reach_error_mm_max": 1e3 * float(reach_errors.max()),
+        "vision_error_mm_mean": 1e3 * float(vision_errors.mean()),
+        "vision_error_mm_max": 1e3 * float(vision_errors.max()),
+        "mpg_goal_error_mm_mean": 1e3 * float(np.linalg.norm(predicted - reached, axis=1).mean()),
+        "gp_length_scales_m": [float(v) for v in model.gp.hyper.length_scales],
+        "l1ocv_cart_mm": None if cv is None else 1e3 * cv["task"],
+        "l1ocv_joint_rad": None if cv is None else cv["joint"],
+        "sim_s": round(session.sim.time_s, 3),
+        "wall_s": round(time.perf_counter() - started, 2),
+        "recording": str(recording),
+        "store": {k: str(v) for k, v in files.items()},
+    }
 
 
 def coach_skill(
@@ -125,165 +282,26 @@ def coach_skill(
     """
     if skill not in SKILLS:
         raise ValueError(f"skill: unknown {skill!r}; expected one of {', '.join(sorted(SKILLS))}")
-    spec = SKILLS[skill]
+    side = SKILLS[skill].side
     world_path = Path(world_path)
     world = load_world(world_path)
     params = world.params
     coach = params.coach
-    recording = Path(out) if out is not None else Path("recordings") / f"coach_{skill}.rrd"
-    if recording.suffix != ".rrd":
-        recording = recording.with_name(recording.name + ".rrd")
+    recording = coach_recording(skill, out)
     store = ExperienceStore(store_root if store_root is not None else DEFAULT_ROOT)
-    side = spec.side
     started = time.perf_counter()
-
-    with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
-    ) as recorder:
-        rig = CoachingArm.of(sim, world, side)
-        arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
-        start2base = chain.forward(home)
-        targets = target_grid(start2base[:3, 3], coach, side)
+    with CoachingSession(world, world_path, side, coach.record_hz, recording, f"coach_{skill}_{world_path.stem}") as session:
+        targets = target_grid(session.rig.chain.forward(session.rig.home)[:3, 3], coach, side)
         if len(targets) == 0:
             raise ValueError("params.coach: the target grid is empty")
-        recorder.log_robot_model(sim.urdf_path)
-        stride = max(1, int(round(sim.control_hz / coach.record_hz)))
-        dt_record = stride / sim.control_hz
-        stepper = RecordedStepper(sim, recorder, world.run.tick_hz)
-        run_steps, log_every = stepper.run, stepper.log_every
-
-        # Marker on the side of the palm plate that faces the cameras at the start posture.
-        head = sim.robot.head
-        centre = targets.mean(axis=0)
-        for _ in range(4):  # turn the head until the target cuboid is on the optical axis
-            cam = sim.robot.stereo.calibration().cyclops2base
-            d = cam[:3, :3].T @ (centre - cam[:3, 3])
-            pan, tilt = head.target()
-            head.set_target(pan - math.atan2(d[0], d[2]), tilt + math.atan2(d[1], d[2]))
-            run_steps(int(0.4 * sim.control_hz))
-        cam_position = sim.robot.stereo.calibration().cyclops2base[:3, 3]
-        towards = start2base[:3, :3].T @ (cam_position - start2base[:3, 3])
-        axis = int(np.argmax(np.abs(towards[:2])))
-        marker_offset = np.zeros(3)
-        marker_offset[axis] = np.sign(towards[axis]) * (PALM_HALF_WIDTH_M + coach.marker_radius_m * 0.5)
-        marker_offset[2] = -PALM_HALF_THICKNESS_M  # mid-plate (the palm frame sits on its outer face)
-        visual = pb.createVisualShape(pb.GEOM_SPHERE, radius=coach.marker_radius_m, rgbaColor=list(MARKER_RGBA),
-                                      physicsClientId=sim.client)
-        marker = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=visual, baseCollisionShapeIndex=-1,
-                                    basePosition=start2base[:3, 3].tolist(), physicsClientId=sim.client)
-
-        def place_marker() -> NDArray[np.float64]:
-            pose = chain.forward(arm.joint_state().position)
-            position = pose[:3, :3] @ marker_offset + pose[:3, 3]
-            pb.resetBasePositionAndOrientation(marker, position.tolist(), [0, 0, 0, 1], physicsClientId=sim.client)
-            return pose
-
-        def measure() -> NDArray[np.float64] | None:
-            """Palm position from the triangulated marker, averaged over ``measure_frames`` captures."""
-            points = []
-            frame = None
-            for _ in range(coach.measure_frames):
-                pose = place_marker()
-                frame = sim.robot.stereo.capture()
-                calibration = frame.calibration
-                expected = pose[:3, :3] @ marker_offset + pose[:3, 3]
-                left2base = calibration.left2base
-                in_left = left2base[:3, :3].T @ (expected - left2base[:3, 3])
-                k = calibration.intrinsics
-                uv_left = k.project(in_left[None])[0]
-                uv_right = k.project((in_left - np.array([calibration.baseline_m, 0.0, 0.0]))[None])[0]
-                found_left = find_marker(frame.left, uv_left, coach.marker_min_pixels)
-                found_right = find_marker(frame.right, uv_right, coach.marker_min_pixels)
-                if found_left is not None and found_right is not None:
-                    point = calibration.triangulate_base(found_left[None], found_right[None])[0]
-                    if np.all(np.isfinite(point)):
-                        points.append(point - pose[:3, :3] @ marker_offset)
-                run_steps(log_every)
-            if frame is not None:
-                recorder.log_stereo(frame)
-            return np.mean(points, axis=0) if points else None
-
-        demos: list[NDArray[np.float64]] = []
-        queries, reached, asked, dropped = [], [], [], []
-        palette = np.array([0x1F77B4FF, 0xFF7F0EFF, 0x2CA02CFF, 0xD62728FF, 0x9467BDFF, 0x8C564BFF], dtype=np.uint32)
-        for index, target in enumerate(targets):
-            q_now = arm.joint_state().position
-            arm.set_controller(ComputedTorqueController(arm.dynamics, MinimumJerkReference(q_now, home, coach.return_s), params.control))
-            run_steps(int(round((coach.return_s + 0.3) * sim.control_hz)))
-            start_pose = chain.forward(arm.joint_state().position)
-            pull = CoachPull(start_pose, target, coach)
-            controller = GuidingController(arm.dynamics, chain.jacobian, pull, params.guiding, params.control.torque_limit_nm)
-            arm.set_controller(controller)
-            samples = [arm.joint_state().position.copy()]
-            n_steps = int(round((coach.reach_s + coach.hold_s) * sim.control_hz))
-            run_steps(n_steps, lambda k: samples.append(arm.joint_state().position.copy()) if (k + 1) % stride == 0 else None)
-            trajectory = np.array(samples)
-            final = chain.position(trajectory[-1])
-            measured = measure()
-            path = chain.position(trajectory)
-            rr_colour = palette[index % len(palette)]
-            recorder.stream.log(f"/world/trajectories/demos/demo_{index:03d}",
-                                rr.LineStrips3D([path], colors=[rr_colour], radii=0.0015))
-            if measured is None:
-                dropped.append(index)
-            else:
-                demos.append(trajectory)
-                queries.append(measured)
-                reached.append(final)
-                asked.append(target)
-                recorder.log_points("trajectories/demos/queries", np.array(queries), ["candidate"] * len(queries))
-            recorder.log_points("trajectories/demos/targets", targets[: index + 1], ["object"] * (index + 1))
-            recorder.log_scalar("coach/reach_error_mm", 1e3 * float(np.linalg.norm(final - target)))
-            if progress is not None:
-                progress(index + 1, len(targets))
-        if len(demos) < 2:
-            raise ValueError(f"coaching produced {len(demos)} usable demonstrations (the marker was not seen in {len(dropped)})")
-        dmps = [fit_dmp(np.arange(len(d)) * dt_record, d, params=params.dmp) for d in demos]
-        database = TrajectoryDatabase.from_dmps(np.array(queries), dmps)
-        model = MPG(database, params.gp)
-        predicted = np.array([chain.position(model.goal(q)) for q in queries])
-        cv = l1ocv(model, demos, dt_record, chain.position) if len(demos) > 2 else None
-        demonstrations = Demonstrations(np.array(queries), np.array(asked), np.array(reached), demos, dt_record, names)
-        config = {
-            "skill": skill,
-            "side": side.value,
-            "world": str(world_path),
-            "world_sha256": file_sha256(world_path),
-            "seed": world.seed,
-            "params": {group: getattr(params, group).model_dump() for group in ("coach", "guiding", "dmp", "gp", "control")},
-        }
+        demos = _demonstrate_all(session, targets, coach, progress)
+        dt = session.dt_record
+        model = fit_mpg(demos.trajectories, np.array(demos.queries), dt, params)
+        cv = l1ocv(model, demos.trajectories, dt, session.rig.chain.position) if len(demos.trajectories) > 2 else None
+        demonstrations = Demonstrations(np.array(demos.queries), np.array(demos.asked), np.array(demos.reached), demos.trajectories,
+                                        dt, session.rig.names)
+        config = coach_config(world, world_path, ("coach", "guiding", "dmp", "gp", "control"), skill=skill, side=side.value)
         files = store.save(skill, demonstrations, model, config)
-        reach_errors = np.linalg.norm(np.array(reached) - np.array(asked), axis=1)
-        vision_errors = np.linalg.norm(np.array(queries) - np.array(reached), axis=1)
-        summary = {
-            "status": "SUCCESS",
-            "skill": skill,
-            "world": str(world_path),
-            "seed": world.seed,
-            "n_targets": int(len(targets)),
-            "n_demonstrations": len(demos),
-            "dropped_demonstrations": dropped,
-            "samples_per_demonstration": int(len(demos[0])),
-            "record_hz": 1.0 / dt_record,
-            "reach_error_mm_mean": 1e3 * float(reach_errors.mean()),
-            "reach_error_mm_max": 1e3 * float(reach_errors.max()),
-            "vision_error_mm_mean": 1e3 * float(vision_errors.mean()),
-            "vision_error_mm_max": 1e3 * float(vision_errors.max()),
-            "mpg_goal_error_mm_mean": 1e3 * float(np.linalg.norm(predicted - np.array(reached), axis=1).mean()),
-            "gp_length_scales_m": [float(v) for v in model.gp.hyper.length_scales],
-            "l1ocv_cart_mm": None if cv is None else 1e3 * cv["task"],
-            "l1ocv_joint_rad": None if cv is None else cv["joint"],
-            "sim_s": round(sim.time_s, 3),
-            "wall_s": round(time.perf_counter() - started, 2),
-            "recording": str(recording),
-            "store": {k: str(v) for k, v in files.items()},
-        }
-        recorder.log_text("coach", f"{len(demos)} demonstrations of {skill}; stored in {files['model']}")
-    summary_path = summary_path_for(recording)
-    write_json_atomic(summary_path, summary)
-    return CoachResult(summary, recording, summary_path, files)
-
-
-#: Palm plate geometry (app.sim.urdf_model.PALM_SIZE = 9 x 9 x 2 cm), for placing the marker on its side.
-PALM_HALF_WIDTH_M = 0.045
-PALM_HALF_THICKNESS_M = 0.01
+        summary = _summarise(skill, session, len(targets), demos, model, cv, started, recording, files)
+        session.recorder.log_text("coach", f"{len(demos.trajectories)} demonstrations of {skill}; stored in {files['model']}")
+    return CoachResult(summary, recording, write_summary(recording, summary), files)

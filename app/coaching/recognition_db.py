@@ -32,6 +32,7 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
+from app.coaching.session import aim_head
 from app.sim import build_simulation
 from app.world import WORLDS_DIR, parse_world
 from skills.learning.bag_of_features import ObjectDatabase, View, Vocabulary, color_histogram
@@ -51,6 +52,8 @@ _VOCABULARY_HARRIS = {"max_corners": 5000, "quality_level": 0.0001, "min_distanc
 #: Objects in a vocabulary scene (low inclusive, high exclusive): "several objects" each; with 5-8 the 25 pairs
 #: gave 49601 descriptors, just short of the 50000.
 _VOCABULARY_OBJECTS = (6, 10)
+#: Time the head settles after each turn towards the table, s (the scenes are static: no recording to fill).
+_LOOK_SETTLE_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -113,13 +116,7 @@ def _urdf() -> Path:
 def _look_at_table(sim: Any, world: Any) -> None:
     """Turn the head to the table centre (encoders only) and let it settle."""
     centre = np.array([world.table.position[0], world.table.position[1], world.table.height])
-    head = sim.robot.head
-    for _ in range(4):
-        cam = sim.robot.stereo.calibration().cyclops2base
-        d = cam[:3, :3].T @ (centre - cam[:3, 3])
-        pan, tilt = head.target()
-        head.set_target(pan - math.atan2(d[0], d[2]), tilt + math.atan2(d[1], d[2]))
-        sim.advance(0.3)
+    aim_head(sim, centre, lambda: sim.advance(_LOOK_SETTLE_S))
 
 
 def dense_descriptors(image: NDArray[np.uint8], stereo: StereoMatchParams, mask: NDArray[np.bool_] | None = None,
