@@ -3,7 +3,7 @@
 Over a grid of object positions on the table (``GraspCoachParams``: 9 x 8 = 72 by default) the
 simulated coach guides the reaching arm twice to the grasp point above the object — once coming in
 from the object's left side, once from its right — under the guiding law of seed Eq. (2.1)
-(:class:`skills.control.guiding.GuidingController`, the coach's PD pull of :class:`app.coaching.reach.CoachPull`
+(:class:`skills.control.guiding.GuidingController`, the coach's PD pull of :class:`app.coaching.session.CoachPull`
 along a minimum-jerk line plus a side bulge). 144 demonstrations by default, 72 per side.
 
 Each position's query is the object's position *as the stereo cameras measure it* (the
