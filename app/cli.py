@@ -7,8 +7,12 @@
     xperience bench sim [--json PATH]
     xperience coach SKILL [--world W] [--out PATH] [--store DIR]
 
-Bad input (a malformed world file, an out-of-range option) prints one ``error: ...`` line on
-standard error and exits with status 2, having written nothing.
+Exit statuses (README, "Command line"): 0 success; 1 the task failed or timed out; 2 bad input (a
+malformed world file, an out-of-range option, an output that is a folder, read-only or being
+written by another run), found before anything was written; 3 the experience store or the disk
+failed (a damaged store file, no space left): the recording and the store are left consistent;
+130 interrupted (SIGINT) and 143 terminated (SIGTERM), the recording closed. Statuses 2 and 3 print
+one ``error: ...`` line on standard error; an internal error keeps its traceback.
 """
 
 from __future__ import annotations
@@ -28,10 +32,12 @@ from app.coaching import run_coached
 from app.coaching.grasp import coach_grasps
 from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
-from app.world import WorldFileError, load_world, shipped_worlds
+from app.storage import InputError, StorageError
+from app.telemetry.signals import TerminationRequested
+from app.world import load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STORAGE = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -205,16 +211,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(error: Exception) -> str:
+    """An error's message on one line (a path or a parser's message may hold a newline)."""
+    return " ".join(str(error).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (WorldFileError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+    except InputError as error:
+        print(f"error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
+    except StorageError as error:
+        print(f"error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_STORAGE
     except KeyboardInterrupt:
         print("interrupted: the recording was closed and verifies", file=sys.stderr)
         return 130
+    except TerminationRequested as stop:
+        print("terminated: the recording was closed and verifies", file=sys.stderr)
+        return int(stop.code)
     except BrokenPipeError:
         return EXIT_OK
 

@@ -10,12 +10,22 @@ Every file is written atomically (temporary file in the same folder, then a rena
 ``format_version``; the manifest's ``revision`` counts the saves. The ``config`` stored with them
 holds the world file (path and SHA-256), the seed and every parameter group used, so a model can be
 traced to what made it.
+
+Faults. :meth:`ExperienceStore.problem` checks a skill before it is used: the manifest parses and
+is of this format, every file it lists has its SHA-256, and every ``.npz`` of the folder reads whole
+(every array, so zip CRCs are checked) with the kind and format version expected. A damaged skill
+is moved aside (:meth:`ExperienceStore.discard`, to ``<skill>.damaged``) before it is coached again;
+:meth:`ExperienceStore.lock` makes sure two processes never coach the same skill at once, and
+:meth:`save` replaces the files with SIGTERM and SIGINT held back, so a signal never leaves a skill
+half-stored.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,13 +33,41 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.storage import write_json_atomic
+from app.storage import PathLock, StorageError, check_writable_dir, deferred_signals, describe_os_error, write_json_atomic
 from skills.motion.generalize import FORMAT_VERSION, MPG, load_npz, save_npz_atomic
 
 DEFAULT_ROOT = Path("recordings") / "experience"
 DEMONSTRATIONS = "demonstrations.npz"
 MODEL = "mpg.npz"
 MANIFEST = "manifest.json"
+#: Suffix of the folder a damaged skill is moved to before it is coached again.
+DAMAGED_SUFFIX = ".damaged"
+
+
+def npz_problem(path: Path, kind: str | None = None) -> str | None:
+    """Why ``path`` is not a whole file of :func:`save_npz_atomic` (of ``kind`` if given), or None.
+
+    Reads every array, so a truncated file, a flipped byte (zip CRC) or foreign content is found here
+    rather than as a ``BadZipFile`` traceback where the file is used.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "meta" not in data.files:
+                return "not a file of this project (no meta record)"
+            meta = json.loads(str(data["meta"]))
+            for name in data.files:
+                data[name]  # noqa: B018 (reading checks the member's CRC)
+    except FileNotFoundError:
+        return "missing"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, KeyError, UnicodeDecodeError) as error:
+        return f"unreadable ({type(error).__name__}: {str(error).splitlines()[0] if str(error) else 'empty'})"
+    if not isinstance(meta, dict):
+        return "not a file of this project (meta is not a table)"
+    if kind is not None and meta.get("kind") != kind:
+        return f"a {meta.get('kind')!r} file where a {kind!r} file belongs"
+    if meta.get("kind") in ("mpg", "demonstrations") and meta.get("format_version") != FORMAT_VERSION:
+        return f"format_version {meta.get('format_version')!r}, not the supported {FORMAT_VERSION}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -98,9 +136,99 @@ class ExperienceStore:
     def has(self, skill: str) -> bool:
         return (self.folder(skill) / MODEL).exists() and (self.folder(skill) / DEMONSTRATIONS).exists()
 
+    # --- checking ------------------------------------------------------------------------------
+    def problem(self, skill: str) -> tuple[Path, str] | None:
+        """(the file, what is wrong with it) for the first damaged or missing file of ``skill``; None if it is whole."""
+        folder = self.folder(skill)
+        path = folder / MANIFEST
+        try:
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return path, "missing"
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            return path, f"unreadable ({type(error).__name__})"
+        try:
+            if manifest.get("format_version") != FORMAT_VERSION:
+                return path, f"format_version {manifest.get('format_version')!r}, not the supported {FORMAT_VERSION}"
+            listed = {entry["path"]: entry["sha256"] for entry in manifest["files"].values()}
+        except (AttributeError, KeyError, TypeError):
+            return path, "not a manifest of this project"
+        for name in (DEMONSTRATIONS, MODEL):
+            if name not in listed:
+                return path, f"does not list {name}"
+        for name, digest in listed.items():
+            if "/" in str(name) or str(name).startswith("."):
+                return path, f"lists a file outside the skill's folder ({name!r})"
+            file = folder / str(name)
+            try:
+                if file_sha256(file) != digest:
+                    return file, "its SHA-256 differs from the manifest's (changed or damaged)"
+            except FileNotFoundError:
+                return file, "missing"
+            except OSError as error:
+                return file, f"unreadable ({describe_os_error(error)})"
+        kinds = {DEMONSTRATIONS: "demonstrations", MODEL: "mpg"}
+        for file in sorted(folder.glob("*.npz")):
+            reason = npz_problem(file, kinds.get(file.name))
+            if reason is not None:
+                return file, reason
+        return None
+
+    def verify(self, skill: str, recover: str) -> None:
+        """StorageError naming the damaged file of ``skill`` and how to recover (``recover``), if any."""
+        found = self.problem(skill)
+        if found is not None:
+            file, reason = found
+            raise StorageError(f"experience store: {file}: {reason}; {recover}")
+
+    def discard(self, skill: str) -> Path | None:
+        """Move a damaged skill's folder aside to ``<skill>.damaged`` (replacing an older one); its new path."""
+        folder = self.folder(skill)
+        if not folder.exists():
+            return None
+        aside = folder.with_name(folder.name + DAMAGED_SUFFIX)
+        shutil.rmtree(aside, ignore_errors=True)
+        folder.rename(aside)
+        return aside
+
+    def lock(self, skill: str) -> PathLock:
+        """The lock (not yet taken) that one process holds while it coaches ``skill``: ``<root>/<skill>.lock``."""
+        return PathLock(self.folder(skill))
+
+    def check_writable(self) -> None:
+        """StorageError if the store's folder cannot be written (asked before minutes of coaching)."""
+        try:
+            check_writable_dir(self.root)
+        except OSError as error:
+            raise StorageError(f"experience store: cannot write {self.root} ({describe_os_error(error)}): "
+                               f"make it writable, or point the world's store_dir / --store elsewhere") from None
+
     # --- writing -------------------------------------------------------------------------------
     def save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any]) -> dict[str, Path]:
-        """Write the demonstrations, the model and the manifest (each atomically); returns the paths."""
+        """Write the demonstrations, the model and the manifest (each atomically, the three with signals held back); returns the paths.
+
+        Raises
+        ------
+        StorageError
+            If a file cannot be written (no space, read-only); the message names it.
+        """
+        try:
+            with deferred_signals():
+                return self._save(skill, demonstrations, model, config)
+        except OSError as error:
+            raise StorageError(f"experience store: cannot save {skill} ({describe_os_error(error)})") from None
+
+    def seal(self, skill: str, **files: Path) -> None:
+        """Add ``files`` (written beside the skill's own, e.g. the hand-path model) with their SHA-256 to the manifest."""
+        manifest = self.manifest(skill) or {}
+        for key, path in files.items():
+            manifest.setdefault("files", {})[key] = {"path": Path(path).name, "sha256": file_sha256(path)}
+        try:
+            write_json_atomic(self.folder(skill) / MANIFEST, manifest)
+        except OSError as error:
+            raise StorageError(f"experience store: cannot save {skill} ({describe_os_error(error)})") from None
+
+    def _save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any]) -> dict[str, Path]:
         folder = self.folder(skill)
         lengths = np.array([len(t) for t in demonstrations.trajectories])
         meta = {

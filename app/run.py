@@ -4,26 +4,35 @@ The tree is ticked at ``run.tick_hz`` of simulated time (the seed's 30 Hz camera
 ticks the simulator steps physics at the control rate, running each arm's active controller. The
 run stops when the root returns SUCCESS or FAILURE, or at the time limit, and writes
 ``<out>.summary.json`` (atomically) beside the ``.rrd`` recording.
+
+Outputs (:func:`claim_outputs`). Before anything is written a run takes an exclusive lock on its
+recording path (``<out>.lock``: a second run on the same path is refused at once), checks that the
+folder is writable and removes the previous run's recording, partial recording and summary there,
+so that whatever a killed run leaves cannot be mistaken for its result. The recording is written to
+``<out>.part`` and renamed when closed; the summary follows it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
+from pydantic import ValidationError
 
 from app.figures import task_figures
 from app.session import hold_home_posture, object_shapes, recording_path, summary_path_for, task_context
 from app.sim import Simulation, build_simulation
-from app.storage import write_json_atomic
+from app.storage import DISK_ERRNOS, InputError, LockHeld, PathLock, StorageError, check_writable_dir, describe_os_error, write_json_atomic
 from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry.recorder import partial_path_for
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
-from app.world import World, load_world
+from app.world import Run, World, load_world
 from behaviours.trees import create_tree
 
 
@@ -48,17 +57,67 @@ class _Progress:
 
 
 def apply_overrides(world: World, seed: int | None, max_sim_s: float | None) -> World:
-    """``world`` with the command line's seed and time limit; ValueError naming the option when out of range."""
+    """``world`` with the command line's seed and time limit, checked by the schema's own bounds.
+
+    Raises
+    ------
+    InputError
+        Naming the option when it is out of the schema's range.
+    """
     updates: dict[str, Any] = {}
     if seed is not None:
         if not 0 <= seed < 2**32:
-            raise ValueError(f"--seed: expected an integer in [0, 2^32), got {seed}")
+            raise InputError(f"--seed: expected an integer in [0, 2^32), got {seed}")
         updates["seed"] = seed
     if max_sim_s is not None:
-        if not (np.isfinite(max_sim_s) and max_sim_s > 0):
-            raise ValueError(f"--max-sim-s: expected a positive number of seconds, got {max_sim_s}")
-        updates["run"] = world.run.model_copy(update={"max_sim_s": float(max_sim_s)})
+        try:
+            updates["run"] = Run.model_validate({**world.run.model_dump(), "max_sim_s": float(max_sim_s)})
+        except ValidationError:
+            most = next(m.le for m in Run.model_fields["max_sim_s"].metadata if getattr(m, "le", None) is not None)
+            raise InputError(f"--max-sim-s: expected a positive number of seconds, at most {most:g}, got {max_sim_s}") from None
     return world.model_copy(update=updates)
+
+
+@dataclass(frozen=True)
+class ClaimedOutputs:
+    """A run's output paths, held under its lock (see :func:`claim_outputs`)."""
+
+    recording: Path
+    summary_path: Path
+
+
+@contextlib.contextmanager
+def claim_outputs(recording: Path) -> Iterator[ClaimedOutputs]:
+    """Lock ``recording`` for this process, check its folder is writable, clear what an earlier run left there.
+
+    Raises
+    ------
+    InputError
+        ``--out`` names a folder, its folder cannot be written, or another process writes the same
+        recording; nothing is written then.
+    """
+    summary_path = summary_path_for(recording)
+    for path in (recording, summary_path):
+        if path.is_dir():
+            raise InputError(f"--out: {path} is a folder; name a file (e.g. {path / 'run.rrd'})")
+    try:
+        check_writable_dir(recording.parent)
+    except OSError as error:
+        raise InputError(f"--out: cannot write into {recording.parent} ({describe_os_error(error)})") from None
+    lock = PathLock(recording)
+    try:
+        lock.acquire()
+    except LockHeld as held:
+        raise InputError(f"--out: {recording} is being written by another run (process {held.holder or '?'}); "
+                         f"wait for it or choose another --out") from None
+    except OSError as error:
+        raise InputError(f"--out: cannot lock {lock.lock_path} ({describe_os_error(error)})") from None
+    try:
+        for stale in (summary_path, recording, partial_path_for(recording)):
+            stale.unlink(missing_ok=True)  # a run killed later must not leave the previous run's result beside its own
+        yield ClaimedOutputs(recording, summary_path)
+    finally:
+        lock.release()
 
 
 def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
@@ -151,41 +210,60 @@ def run_world(
 
     Raises
     ------
-    app.world.WorldFileError
-        For a bad world file or an override out of range; nothing is written then.
+    app.storage.InputError
+        For a bad world file, an override out of range or an output that cannot be claimed; nothing
+        is written then.
+    app.storage.StorageError
+        If the disk fails mid-run (no space, file too large); the message names the file.
     """
     world_path = Path(world_path)
     world = apply_overrides(load_world(world_path), seed, max_sim_s)
-    recording = recording_path(world_path, out)
-    summary_path = summary_path_for(recording)
+    with claim_outputs(recording_path(world_path, out)) as claimed:
+        return run_claimed(world, world_path, claimed, progress)
 
+
+def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
+                progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Run the validated ``world`` into the outputs ``claimed`` (:func:`claim_outputs`); see :func:`run_world`."""
+    recording, summary_path = claimed.recording, claimed.summary_path
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
     root = create_tree(world.task.name, task_context(world))
     started = time.perf_counter()
     state = _Progress()
-    with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
-    ) as recorder:
-        previous_handlers = install_termination_handler()
-        try:
-            recorder.log_robot_model(sim.urdf_path)
-            hold_home_posture(sim, world)
-            py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
-            tick_until_done(sim, recorder, root, world, state, progress)
-            state.figures.update(final_figures(world, sim))
-        except KeyboardInterrupt:
-            state.status, state.error = "INTERRUPTED", "interrupted by the user (SIGINT)"
+    summary: dict[str, Any] | None = None
+    try:
+        with build_simulation(world, world_path) as sim, RerunRecorder(
+            recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+        ) as recorder:
+            previous_handlers = install_termination_handler()
+            try:
+                recorder.log_robot_model(sim.urdf_path)
+                hold_home_posture(sim, world)
+                py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
+                tick_until_done(sim, recorder, root, world, state, progress)
+                state.figures.update(final_figures(world, sim))
+            except KeyboardInterrupt:
+                state.status, state.error = "INTERRUPTED", "interrupted by the user (SIGINT)"
+                raise
+            except TerminationRequested:
+                state.status, state.error = "TERMINATED", "terminated by a signal"
+                raise
+            except Exception as exc:
+                state.status, state.error = "ERROR", f"{type(exc).__name__}: {exc}"
+                raise
+            finally:
+                restore_handlers(previous_handlers)
+                root.shutdown()
+                summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
+                recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
+    except OSError as error:
+        if error.errno not in DISK_ERRNOS:
             raise
-        except TerminationRequested:
-            state.status, state.error = "TERMINATED", "terminated by a signal"
-            raise
-        except Exception as exc:
-            state.status, state.error = "ERROR", f"{type(exc).__name__}: {exc}"
-            raise
-        finally:
-            restore_handlers(previous_handlers)
-            root.shutdown()
-            summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
-            recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
-            write_json_atomic(summary_path, summary)
+        raise StorageError(f"cannot write the recording {recording} ({describe_os_error(error)})") from None
+    finally:
+        if summary is not None:  # after the recording is closed and renamed: the summary never names a missing file
+            try:
+                write_json_atomic(summary_path, summary)
+            except OSError as error:
+                raise StorageError(f"cannot write the summary {summary_path} ({describe_os_error(error)})") from None
     return RunResult(summary, recording, summary_path)

@@ -11,12 +11,16 @@ the reason, e.g. ``worlds/x.toml: objects[2].size: expected 3 positive lengths i
 from __future__ import annotations
 
 import math
+import os
 import tomllib
+import typing
+import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 from typing import Annotated, Any, Callable, Literal, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.storage import InputError
 from skills.params import Params
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
@@ -25,7 +29,32 @@ TASKS = ("look", "carry", "guide", "reach", "explore", "recognize")
 MOBILE_TASKS = ("carry", "guide")
 
 
-class WorldFileError(ValueError):
+#: The longest string any field takes (a file name's parts are bounded by ``MAX_NAME`` too), characters.
+MAX_STRING = 1024
+#: The longest part of a path (``NAME_MAX`` of Linux file systems), characters.
+MAX_NAME = 255
+#: The deepest nesting of tables and arrays a world file may use (the schema needs 5).
+MAX_DEPTH = 16
+#: The largest world file or robot model read, bytes (the shipped ones are below 60 kB).
+MAX_FILE_BYTES = 4 * 2**20
+#: Two objects may touch at the start but not interpenetrate by more than this, m.
+OVERLAP_TOLERANCE_M = 1e-6
+#: Joints the adapter drives or reads on every robot (``app/sim``: arms, fingers, wrist sensors, head).
+REQUIRED_JOINTS = tuple(
+    [f"{side}_iiwa_joint_{i}" for side in ("left", "right") for i in range(1, 8)]
+    + [f"{side}_finger_{i}" for side in ("left", "right") for i in (1, 2)]
+    + [f"{side}_wrist_ft" for side in ("left", "right")]
+    + ["head_pan", "head_tilt"]
+)
+#: Links whose poses the adapter computes (palms, hands, the stereo rig's mount).
+REQUIRED_LINKS = ("left_palm", "right_palm", "left_hand", "right_hand", "head_camera_mount")
+#: Joints of the holonomic base and the waist that the mobile tasks drive (``robots/xperience_mobile.urdf``).
+MOBILE_JOINTS = ("base_x", "base_y", "base_yaw", "torso_yaw")
+#: Tasks that act on an object of the table, so a world of theirs needs one.
+OBJECT_TASKS = ("reach", "explore", "recognize")
+
+
+class WorldFileError(InputError):
     """A world file that cannot be used; ``str(error)`` is the one-line message for the user."""
 
 
@@ -44,10 +73,16 @@ def _vector(n: int, what: str, check: Callable[[float], bool] = math.isfinite) -
     return Annotated[tuple[float, ...], AfterValidator(validate)]
 
 
-Vec2 = _vector(2, "2 finite coordinates in metres")
-Vec3 = _vector(3, "3 finite numbers")
-Lengths2 = _vector(2, "2 positive lengths in metres", lambda v: math.isfinite(v) and v > 0)
-Lengths3 = _vector(3, "3 positive lengths in metres", lambda v: math.isfinite(v) and v > 0)
+def _within(low: float, high: float) -> Callable[[float], bool]:
+    return lambda v: math.isfinite(v) and low <= v <= high
+
+
+Vec2 = _vector(2, "2 coordinates in metres within [-10, 10]", _within(-10.0, 10.0))
+Offset3 = _vector(3, "3 coordinates in metres within [-2, 2]", _within(-2.0, 2.0))
+Force3 = _vector(3, "3 force components in newtons within [-2000, 2000]", _within(-2000.0, 2000.0))
+Bias3 = _vector(3, "3 components within [-100, 100]", _within(-100.0, 100.0))
+TableSize = _vector(2, "2 lengths in metres within [0.2, 3]", _within(0.2, 3.0))
+ObjectSize = _vector(3, "3 lengths in metres within [0.005, 0.5]", _within(0.005, 0.5))
 Colour = _vector(3, "3 components between 0 and 1 (RGB)", lambda v: 0.0 <= v <= 1.0)
 Posture = _vector(7, "7 joint angles in radians within [-pi, pi]", lambda v: math.isfinite(v) and abs(v) <= math.pi)
 
@@ -81,12 +116,15 @@ class WristSensor(_Model):
 
     force_noise_std: float = Field(0.2, ge=0, description="Force noise, N (standard deviation).")
     torque_noise_std: float = Field(0.01, ge=0, description="Moment noise, N m (standard deviation).")
-    force_bias: Vec3 = Field((0.0, 0.0, 0.0), description="Constant force bias, N.")
-    torque_bias: Vec3 = Field((0.0, 0.0, 0.0), description="Constant moment bias, N m.")
+    force_bias: Bias3 = Field((0.0, 0.0, 0.0), description="Constant force bias, N.")
+    torque_bias: Bias3 = Field((0.0, 0.0, 0.0), description="Constant moment bias, N m.")
 
 
 class Robot(_Model):
-    urdf: str = Field("robots/xperience_upper_body.urdf", description="Robot model, relative to the world file.")
+    urdf: str = Field(
+        "robots/xperience_upper_body.urdf", min_length=1, max_length=MAX_STRING,
+        description="Robot model, relative to the world file (else to the shipped worlds/ folder), or absolute.",
+    )
     home_left: Posture = Field(
         (-0.94, 1.56, 0.76, -1.77, 0.92, 1.68, 0.0), description="Initial left-arm joint angles, rad (palm down above the table, elbow out)."
     )
@@ -100,9 +138,9 @@ class Robot(_Model):
 
 class Table(_Model):
     position: Vec2 = Field((0.62, 0.0), description="Centre of the table top in the base frame (x, y), m.")
-    size: Lengths2 = Field((0.6, 1.0), description="Table top extent along x and y, m.")
+    size: TableSize = Field((0.6, 1.0), description="Table top extent along x and y, m.")
     height: float = Field(0.72, gt=0.2, lt=1.5, description="Height of the table top above the floor, m.")
-    thickness: float = Field(0.04, gt=0, lt=0.3, description="Thickness of the table top, m.")
+    thickness: float = Field(0.04, ge=0.005, lt=0.3, description="Thickness of the table top, m.")
     color: Colour = Field((0.55, 0.42, 0.3), description="Plain RGB colour of the top.")
     friction: float = Field(0.6, ge=0, le=3, description="Coulomb friction coefficient.")
 
@@ -119,7 +157,7 @@ class _Object(_Model):
     )
     position: Vec2 = Field(description="Centre of the object's footprint on the table (x, y), m.")
     yaw_deg: float = Field(0.0, ge=-360, le=360, description="Rotation about the vertical, degrees.")
-    mass: float = Field(0.3, gt=0, le=20, description="Mass, kg.")
+    mass: float = Field(0.3, ge=0.001, le=20, description="Mass, kg (1 g to 20 kg: what the arms can push and the solver keeps stable).")
     friction: float = Field(0.5, ge=0, le=3, description="Coulomb friction coefficient.")
     color: Colour = Field((0.8, 0.8, 0.8), description="Base RGB colour of the texture.")
     texture: Texture = Texture()
@@ -127,17 +165,25 @@ class _Object(_Model):
 
 class BoxObject(_Object):
     shape: Literal["box"] = Field(description="`box` or `cylinder`; picks the fields below.")
-    size: Lengths3 = Field(description="Extent along the object's x, y and z axes, m.")
+    size: ObjectSize = Field(description="Extent along the object's x, y and z axes, m.")
 
     @property
     def height(self) -> float:
         return self.size[2]
 
+    def footprint(self) -> tuple[str, tuple[float, float], tuple[float, ...], float]:
+        """(``box``, centre (x, y) m, half extents (2,) m, yaw rad): the object's outline on the table."""
+        return "box", self.position, (self.size[0] / 2, self.size[1] / 2), math.radians(self.yaw_deg)
+
 
 class CylinderObject(_Object):
     shape: Literal["cylinder"] = Field(description="`box` or `cylinder`; picks the fields below.")
-    radius: float = Field(gt=0, le=0.5, description="Radius, m.")
-    height: float = Field(gt=0, le=1.0, description="Height, m.")
+    radius: float = Field(ge=0.005, le=0.5, description="Radius, m.")
+    height: float = Field(ge=0.005, le=1.0, description="Height, m.")
+
+    def footprint(self) -> tuple[str, tuple[float, float], tuple[float, ...], float]:
+        """(``circle``, centre (x, y) m, (radius,) m, 0): the object's outline on the table."""
+        return "circle", self.position, (self.radius,), 0.0
 
 
 SceneObject = Annotated[Union[BoxObject, CylinderObject], Field(discriminator="shape")]
@@ -207,7 +253,7 @@ class GuidePush(_Model):
     hand: Literal["left", "right", "both"] = Field(description="Which palm is pushed (`both`: each gets the force).")
     start_s: float = Field(ge=0, le=3600, description="Start of the push, s.")
     duration_s: float = Field(gt=0, le=600, description="Duration, s.")
-    force_n: Vec3 = Field(description="Force in the odometry frame (x forward at the start, y left, z up), N.")
+    force_n: Force3 = Field(description="Force in the odometry frame (x forward at the start, y left, z up), N.")
 
 
 class Guide(_Model):
@@ -228,9 +274,9 @@ class PushEvent(_Model):
     kind: Literal["push"] = Field(description="`push` or `move_object`; picks the fields below.")
     start_s: float = Field(ge=0, le=3600, description="Start of the push, s.")
     duration_s: float = Field(gt=0, le=60, description="Duration of the pushing motion, s.")
-    link: str = Field("right_palm", min_length=1, description="Robot link the push starts beside (URDF name).")
-    offset_m: Vec3 = Field((0.0, -0.1, 0.0), description="Start of the sphere's centre relative to the link, base frame, m.")
-    displacement_m: Vec3 = Field(description="Motion of the sphere over the push, base frame, m.")
+    link: str = Field("right_palm", min_length=1, max_length=MAX_NAME, description="Robot link the push starts beside (URDF name).")
+    offset_m: Offset3 = Field((0.0, -0.1, 0.0), description="Start of the sphere's centre relative to the link, base frame, m.")
+    displacement_m: Offset3 = Field(description="Motion of the sphere over the push, base frame, m.")
     radius_m: float = Field(0.035, gt=0.005, le=0.2, description="Radius of the pushing sphere, m.")
     max_force_n: float = Field(200.0, gt=0, le=2000, description="Strongest force the person's hand exerts on its path, N.")
     stiffness_n_m: float = Field(5000.0, gt=0, description="Contact stiffness of the person's hand (soft tissue), N/m.")
@@ -243,7 +289,7 @@ class MoveObjectEvent(_Model):
     """An object slid over the table by a scripted hand (kinematically), e.g. while the arm reaches for it."""
 
     kind: Literal["move_object"] = Field(description="`push` or `move_object`; picks the fields below.")
-    object: str = Field(min_length=1, description="Name of the object moved.")
+    object: str = Field(min_length=1, max_length=64, description="Name of the object moved.")
     start_s: float = Field(ge=0, le=3600, description="Start of the motion, s.")
     duration_s: float = Field(gt=0, le=60, description="Duration of the motion (minimum-jerk), s.")
     displacement_m: Vec2 = Field(description="Planar displacement (x, y), m.")
@@ -287,6 +333,15 @@ class World(_Model):
             dy = obj.position[1] - self.table.position[1]
             if abs(dx) > half[0] or abs(dy) > half[1]:
                 raise ValueError(f"objects[{index}].position: ({obj.position[0]}, {obj.position[1]}) is off the table top")
+            reach_x, reach_y = _footprint_extent(obj.footprint())
+            if abs(dx) + reach_x > half[0] + OVERLAP_TOLERANCE_M or abs(dy) + reach_y > half[1] + OVERLAP_TOLERANCE_M:
+                raise ValueError(f"objects[{index}] ({obj.name}): overhangs the table top (it must stand on it whole)")
+        for i, first in enumerate(self.objects):
+            for j in range(i + 1, len(self.objects)):
+                if _footprints_overlap(first.footprint(), self.objects[j].footprint()):
+                    raise ValueError(f"objects[{j}] ({self.objects[j].name}): overlaps objects[{i}] ({first.name}) at the start")
+        if self.task.name in OBJECT_TASKS and not self.objects:
+            raise ValueError(f"objects: task {self.task.name} needs an object on the table ([[objects]])")
         if self.task.name == "carry":
             for section in ("carry", "partner"):
                 if getattr(self, section) is None:
@@ -299,6 +354,51 @@ class World(_Model):
         if self.params.control.control_hz < self.run.tick_hz:
             raise ValueError("params.control.control_hz: must not be below run.tick_hz")
         return self
+
+
+Footprint = tuple[str, tuple[float, float], tuple[float, ...], float]
+
+
+def _corners(footprint: Footprint) -> list[tuple[float, float]]:
+    """The four corners (x, y) of a box footprint, m."""
+    _, (x, y), (hx, hy), yaw = footprint
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [(x + c * u - s * v, y + s * u + c * v) for u, v in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))]
+
+
+def _footprint_extent(footprint: Footprint) -> tuple[float, float]:
+    """Half extents (x, y) of the footprint's axis-aligned bounding box, m."""
+    kind, (x, y), size, _ = footprint
+    if kind == "circle":
+        return size[0], size[0]
+    corners = _corners(footprint)
+    return max(abs(cx - x) for cx, _ in corners), max(abs(cy - y) for _, cy in corners)
+
+
+def _box_axes(footprint: Footprint) -> list[tuple[float, float]]:
+    yaw = footprint[3]
+    return [(math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))]
+
+
+def _footprints_overlap(a: Footprint, b: Footprint) -> bool:
+    """Whether two footprints interpenetrate by more than ``OVERLAP_TOLERANCE_M`` (separating axes; circles exactly)."""
+    if a[0] == "circle" and b[0] == "circle":
+        return math.dist(a[1], b[1]) < a[2][0] + b[2][0] - OVERLAP_TOLERANCE_M
+    if a[0] == "circle":
+        a, b = b, a
+    if b[0] == "circle":  # box a, circle b: the box's point nearest the circle's centre, in the box frame
+        (x, y), (hx, hy), yaw = a[1], a[2], a[3]
+        c, s = math.cos(yaw), math.sin(yaw)
+        u, v = c * (b[1][0] - x) + s * (b[1][1] - y), -s * (b[1][0] - x) + c * (b[1][1] - y)
+        nearest = (min(max(u, -hx), hx), min(max(v, -hy), hy))
+        return math.dist((u, v), nearest) < b[2][0] - OVERLAP_TOLERANCE_M
+    corners_a, corners_b = _corners(a), _corners(b)
+    for ax, ay in _box_axes(a) + _box_axes(b):
+        pa = [ax * px + ay * py for px, py in corners_a]
+        pb = [ax * px + ay * py for px, py in corners_b]
+        if min(max(pa), max(pb)) - max(min(pa), min(pb)) <= OVERLAP_TOLERANCE_M:
+            return False  # a separating axis
+    return True
 
 
 def _format_location(location: tuple[Any, ...]) -> str:
@@ -341,49 +441,165 @@ def _format_error(error: dict[str, Any]) -> str:
     return f"{location}: {message[:1].lower()}{message[1:]}"
 
 
+def _flat_types(annotation: Any) -> set[Any]:
+    """Every type named anywhere in ``annotation`` (through Annotated, unions, tuples, Optional)."""
+    found = {annotation}
+    for arg in typing.get_args(annotation):
+        found |= _flat_types(arg)
+    origin = typing.get_origin(annotation)
+    if origin is not None:
+        found.add(origin)
+    return found
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    return [t for t in _flat_types(annotation) if isinstance(t, type) and issubclass(t, BaseModel)]
+
+
+def _check_document(value: Any, models: list[type[BaseModel]], annotation: Any, location: str, depth: int = 0) -> None:
+    """What pydantic would let through or choke on: nesting beyond ``MAX_DEPTH``, strings longer than
+    ``MAX_STRING``, and booleans where the schema wants a number (pydantic reads ``true`` as 1.0).
+
+    ``models`` are the schema models ``value`` may be (a table), ``annotation`` the type of a scalar
+    or array; ValueError naming ``location``.
+    """
+    where = location or "(top level)"
+    if depth > MAX_DEPTH:
+        raise ValueError(f"{where}: nested deeper than {MAX_DEPTH} levels")
+    if isinstance(value, str):
+        if len(value) > MAX_STRING:
+            raise ValueError(f"{where}: longer than {MAX_STRING} characters")
+    elif isinstance(value, bool):
+        types = _flat_types(annotation)
+        if bool not in types and Any not in types:
+            raise ValueError(f"{where}: expected a number, got the boolean {str(value).lower()}")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            fields = [m.model_fields[key] for m in models if isinstance(key, str) and key in m.model_fields]
+            inner = Union[tuple(f.annotation for f in fields)] if fields else Any  # unknown keys: pydantic names them
+            _check_document(item, [m for f in fields for m in _models_in(f.annotation)], inner,
+                            f"{location}.{key}" if location else str(key), depth + 1)
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            _check_document(item, models, annotation, f"{location}[{index}]", depth + 1)
+
+
 def parse_world(data: dict[str, Any], source: str = "<world>") -> World:
     """Validate a parsed TOML document; raise :class:`WorldFileError` with a one-line message."""
     try:
+        _check_document(data, [World], World, "")
         return World.model_validate(data)
     except ValidationError as error:
         errors = error.errors()
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
         raise WorldFileError(f"{source}: {_format_error(errors[0])}{more}") from None
+    except ValueError as error:
+        raise WorldFileError(f"{source}: {error}") from None
+    except RecursionError:
+        raise WorldFileError(f"{source}: nested too deeply") from None
+
+
+def _check_path_length(path: str, what: str) -> None:
+    """ValueError when ``path`` or one of its parts is longer than the file system takes."""
+    if len(path) > MAX_STRING or any(len(part) > MAX_NAME for part in path.split("/")):
+        raise ValueError(f"{what}: path too long (at most {MAX_STRING} characters, {MAX_NAME} per part)")
+
+
+def _read_bounded(path: Path, what: str) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``MAX_FILE_BYTES``; ValueError otherwise."""
+    try:
+        if not path.is_file():
+            raise ValueError(f"{what}: no such file")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ValueError(f"{what}: larger than {MAX_FILE_BYTES // 2**20} MiB")
+        return path.read_bytes()
+    except OSError as error:
+        raise ValueError(f"{what}: cannot read it ({error.strerror or error})") from None
+
+
+def urdf_names(text: bytes, what: str) -> tuple[set[str], set[str]]:
+    """(joint names, link names that are a joint's child) of a URDF document; ValueError if it is none.
+
+    Only a joint's child link gets a link index in PyBullet (the root link has none), so these
+    are the links an event can name.
+    """
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as error:
+        raise ValueError(f"{what}: not a URDF file (XML error: {error})") from None
+    if root.tag != "robot":
+        raise ValueError(f"{what}: not a URDF file (its root element is <{root.tag}>, not <robot>)")
+    joints = {j.get("name", "") for j in root.findall("joint")}
+    children = {c.get("link", "") for c in root.findall("joint/child")}
+    return joints, children
+
+
+def check_robot(world: World, urdf: Path) -> None:
+    """The robot model parses and has every joint and link the world's task and events use; ValueError naming the first missing one."""
+    joints, links = urdf_names(_read_bounded(urdf, f"robot.urdf ({urdf})"), f"robot.urdf ({urdf})")
+    needed = REQUIRED_JOINTS + (MOBILE_JOINTS if world.task.name in MOBILE_TASKS else ())
+    missing = [name for name in needed if name not in joints]
+    if missing and world.task.name in MOBILE_TASKS and all(name in joints for name in REQUIRED_JOINTS):
+        raise ValueError(
+            f"robot.urdf: task {world.task.name} needs the robot on its mobile base "
+            f"(robots/xperience_mobile.urdf), got {world.robot.urdf}"
+        )
+    if missing:
+        raise ValueError(f"robot.urdf: {urdf} lacks the joint {missing[0]!r} (and {len(missing) - 1} more)"
+                         if len(missing) > 1 else f"robot.urdf: {urdf} lacks the joint {missing[0]!r}")
+    for name in REQUIRED_LINKS:
+        if name not in links:
+            raise ValueError(f"robot.urdf: {urdf} lacks the link {name!r}")
+    for index, event in enumerate(world.events):
+        if event.kind == "push" and event.link not in links:
+            raise ValueError(f"events[{index}].link: the robot has no (movable) link {event.link!r}")
 
 
 def load_world(path: str | Path) -> World:
-    """Read and validate a world file.
+    """Read and validate a world file: its schema, then the robot model it names.
 
     Raises
     ------
     WorldFileError
-        If the file is missing, is not TOML or does not match the schema.
+        If the file is missing, is not TOML, does not match the schema or names a robot model that
+        is not one (every case a one-line message naming the file, the field and the reason).
     """
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise WorldFileError(f"{source}: no such world file")
+    if len(source) > 2 * MAX_STRING:
+        source = source[:MAX_STRING] + "..."
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        _check_path_length(str(path), "world file")
+        raw = _read_bounded(path, "world file")
+    except ValueError as error:
+        raise WorldFileError(f"{source}: {str(error).removeprefix('world file: ')}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise WorldFileError(f"{source}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as error:
         raise WorldFileError(f"{source}: invalid TOML: {error}") from None
+    except RecursionError:
+        raise WorldFileError(f"{source}: invalid TOML: nested too deeply") from None
     world = parse_world(data, source)
-    urdf = robot_urdf_path(world, path)
-    if not urdf.is_file():
-        raise WorldFileError(f"{source}: robot.urdf: no such file {urdf}")
-    if world.task.name in MOBILE_TASKS and 'name="base_x"' not in urdf.read_text(encoding="utf-8", errors="replace"):
-        raise WorldFileError(
-            f"{source}: robot.urdf: task {world.task.name} needs the robot on its mobile base "
-            f"(robots/xperience_mobile.urdf), got {world.robot.urdf}"
-        )
+    try:
+        _check_path_length(world.robot.urdf, "robot.urdf")
+        check_robot(world, robot_urdf_path(world, path))
+    except ValueError as error:
+        raise WorldFileError(f"{source}: {error}") from None
     return world
 
 
 def robot_urdf_path(world: World, world_path: str | Path) -> Path:
-    """The robot model's path, resolved against the world file's folder."""
-    return (Path(world_path).resolve().parent / world.robot.urdf).resolve()
+    """The robot model's path: absolute, or relative to the world file's folder, else to the shipped ``worlds/``.
+
+    The fallback lets a world file kept anywhere use the shipped robots (``robots/...``).
+    """
+    beside = (Path(world_path).resolve().parent / world.robot.urdf).resolve()
+    if beside.exists() or os.path.isabs(world.robot.urdf):
+        return beside
+    shipped = (WORLDS_DIR / world.robot.urdf).resolve()
+    return shipped if shipped.exists() else beside
 
 
 def shipped_worlds() -> list[tuple[Path, str]]:

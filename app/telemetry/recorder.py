@@ -16,12 +16,16 @@ Closing. A file sink only gets its footer (and passes ``rerun rrd verify``) when
 flushed and its sinks are closed: :meth:`close` does ``flush`` then ``disconnect``. It is idempotent
 and safe to call from a shutdown path triggered by a signal (see :mod:`app.telemetry.signals`);
 every logging call after it is a no-op. A SIGKILL can still not be survived, so the stream is also
-flushed every ``flush_interval_s`` of wall time, so that a killed run loses little data (its file
-then reads back with ``rerun rrd verify --check-footers false``).
+flushed every ``flush_interval_s`` of wall time (1 s), so that a killed run loses at most that much.
+
+Naming. The stream writes to ``<path>.part`` and :meth:`close` renames it to ``path``: a file at
+``path`` is always a finished recording. A killed run leaves its ``.part`` file, which reads back
+with ``rerun rrd verify --check-footers false``.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 import threading
@@ -44,6 +48,7 @@ __all__ = [
     "ObjectShape",
     "RerunRecorder",
     "recording_id_for",
+    "partial_path_for",
     "sanitize_path",
     "STATUS_COLORS",
     "LABEL_COLORS",
@@ -87,6 +92,15 @@ def sanitize_path(path: str) -> str:
     if not parts:
         raise ValueError(f"empty entity path: {path!r}")
     return "/".join(parts)
+
+
+PARTIAL_SUFFIX = ".part"
+
+
+def partial_path_for(path: str | Path) -> Path:
+    """Where a recording of ``path`` is written until it is closed: ``<path>.part``."""
+    path = Path(path)
+    return path.with_name(path.name + PARTIAL_SUFFIX)
 
 
 def recording_id_for(world_name: str, seed: int | None = None) -> str:
@@ -202,7 +216,8 @@ class RerunRecorder:
     jpeg_quality : int
         JPEG quality (1–100) of the camera images.
     flush_interval_s : float
-        Wall-clock period of the background-free periodic flush, checked in :meth:`set_time`.
+        Wall-clock period of the periodic flush, s, checked in :meth:`set_time` (a tick or a
+        coaching step calls it far more often).
     blueprint : rerun.blueprint.Blueprint, optional
         Default blueprint sent with the file (default: :func:`default_blueprint`).
     """
@@ -216,7 +231,7 @@ class RerunRecorder:
         world_name: str | None = None,
         seed: int | None = None,
         jpeg_quality: int = 80,
-        flush_interval_s: float = 2.0,
+        flush_interval_s: float = 1.0,
         blueprint: Any = None,
     ) -> None:
         if not 1 <= int(jpeg_quality) <= 100:
@@ -224,6 +239,7 @@ class RerunRecorder:
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s: expected > 0, got {flush_interval_s}")
         self.path = Path(path)
+        self.partial_path = partial_path_for(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if recording_id is None and world_name is not None:
             recording_id = recording_id_for(world_name, seed)
@@ -239,7 +255,7 @@ class RerunRecorder:
         self._rec = rr.RecordingStream(
             application_id, recording_id=recording_id, make_default=False, make_thread_default=False
         )
-        self._rec.save(self.path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
+        self._rec.save(self.partial_path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
 
         # robot
         self._urdf_tree: Any = None
@@ -288,7 +304,10 @@ class RerunRecorder:
             self._last_flush = time.monotonic()
 
     def close(self, timeout_s: float = 10.0) -> None:
-        """Flush and finalise the file (footer written). Idempotent; later logging calls do nothing."""
+        """Flush and finalise the file (footer written), then rename it from ``<path>.part`` to ``path``.
+
+        Idempotent; later logging calls do nothing. OSError if the rename fails (the ``.part`` file stays).
+        """
         with self._lock:
             if self._closed:
                 return
@@ -297,6 +316,8 @@ class RerunRecorder:
                 self._rec.flush(timeout_sec=timeout_s)
             finally:
                 self._rec.disconnect()
+                if self.partial_path.exists():
+                    os.replace(self.partial_path, self.path)
 
     def __del__(self) -> None:  # a forgotten close() still yields a valid file
         try:

@@ -400,8 +400,13 @@ def save_npz_atomic(path: str | Path, meta: dict[str, Any], **arrays: NDArray[An
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # mkstemp's 0600 would make a store that others cannot read
         with os.fdopen(fd, "wb") as handle:
             np.savez(handle, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+            handle.flush()
+            os.fsync(handle.fileno())  # the rename must not publish a file whose data is still in flight
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
