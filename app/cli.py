@@ -29,11 +29,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from app.bench import STUDIES, run_benchmark
 from app.coaching import run_coached
-from app.coaching.grasp import coach_grasps
+from app.coaching.grasp import coach_grasps, skill_names
 from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
-from app.storage import InputError, StorageError
-from app.telemetry.signals import TerminationRequested
+from app.experience import DEFAULT_ROOT, ExperienceStore
+from app.storage import InputError, LockHeld, StorageError
+from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
 from app.world import load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 
@@ -124,12 +125,39 @@ def cmd_coach(args: argparse.Namespace) -> int:
 
         if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coaching.push)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "explore.toml")
-            pushed = coach_push(args.skill, world, args.store, progress).summary
+            loaded = load_world(world)
+            store, names = ExperienceStore(args.store or loaded.params.push.skill_store), [args.skill]
         elif args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coaching.grasp)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "reach_static.toml")
-            g = coach_grasps(world, args.store, out=args.out, progress=progress)
+            loaded = load_world(world)
+            if not loaded.objects:
+                raise InputError(f"{world}: coaching grasps needs an object on the table (it is moved over the grid)")
+            store = ExperienceStore(args.store or loaded.params.reach.store_dir)
+            names = sorted(skill_names(loaded.params.reach.skill).values())
         else:
-            result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+            world = args.world
+            load_world(world)
+            store, names = ExperienceStore(args.store or DEFAULT_ROOT), [args.skill]
+        store.check_writable()  # before minutes of coaching, not after
+        locks = [store.lock(name) for name in names]
+        previous = install_termination_handler()  # SIGTERM: the recording closed, nothing half-stored
+        try:
+            for lock in locks:
+                try:
+                    lock.acquire()
+                except LockHeld as held:
+                    raise InputError(f"--store: process {held.holder or '?'} is coaching {lock.path.name} in {store.root}; "
+                                     f"wait for it") from None
+            if args.skill in ("push_left", "push_right"):
+                pushed = coach_push(args.skill, world, args.store, progress).summary
+            elif args.skill == "grasp":
+                g = coach_grasps(world, args.store, out=args.out, progress=progress)
+            else:
+                result = coach_skill(args.skill, world, args.out, args.store, progress)
+        finally:
+            restore_handlers(previous)
+            for lock in locks:
+                lock.release()
     if args.skill in ("push_left", "push_right"):
         print(f"{pushed['status']}: {pushed['n_demonstrations']} push demonstrations of {args.skill} (push end within "
               f"{pushed['push_end_error_mm_max']:.1f} mm, MPG goal error {pushed['mpg_goal_error_mm_mean']:.2f} mm mean); "

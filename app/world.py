@@ -5,7 +5,7 @@ masses in kilograms, times in seconds. Positions are in the robot base frame: x 
 robot's left, z up, the origin on the floor below the torso.
 
 A bad file raises :class:`WorldFileError` whose message is one line naming the file, the field and
-the reason, e.g. ``worlds/x.toml: objects[2].size: expected 3 positive lengths in metres``.
+the reason, e.g. ``worlds/x.toml: objects[2].size: expected 3 lengths in metres within [0.005, 0.5]``.
 """
 
 from __future__ import annotations
@@ -572,7 +572,8 @@ def load_world(path: str | Path) -> World:
         _check_path_length(str(path), "world file")
         raw = _read_bounded(path, "world file")
     except ValueError as error:
-        raise WorldFileError(f"{source}: {str(error).removeprefix('world file: ')}") from None
+        reason = str(error).removeprefix("world file: ")
+        raise WorldFileError(f"{source}: {'no such world file' if reason == 'no such file' else reason}") from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

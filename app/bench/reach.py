@@ -8,6 +8,7 @@ recording, and reports success, side correctness, latencies, costs and the real-
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 import tomllib
@@ -136,39 +137,49 @@ def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
 
 
 def _to_toml(doc: dict[str, Any]) -> str:
-    """A small TOML writer for the episode worlds (tables, arrays of tables, scalars and arrays)."""
+    """A TOML writer for the episode worlds: tables and arrays of tables nested to any depth, scalars and arrays.
+
+    A table inside an element of an array of tables is written under the element's full dotted
+    name (``[objects.texture]`` after ``[[objects]]``), which TOML reads as a table of that last
+    element; deeper levels recurse the same way (the former writer dropped them or wrote Python
+    reprs). Floats are written as ``repr`` gives them (round-trip exact), strings JSON-quoted.
+    """
     lines: list[str] = []
 
-    def value(v) -> str:
+    def key(k: str) -> str:
+        return k if k and all(c.isalnum() or c in "_-" for c in k) else json.dumps(k)
+
+    def value(v: Any) -> str:
         if isinstance(v, bool):
             return "true" if v else "false"
         if isinstance(v, str):
-            return json.dumps(v)
+            return json.dumps(v, ensure_ascii=False)
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(v)
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{key(k)} = {value(x)}" for k, x in v.items()) + "}"
+        if isinstance(v, float) and not math.isfinite(v):
+            return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        if isinstance(v, (int, float)):
+            return repr(v)
+        raise TypeError(f"cannot write {type(v).__name__} as TOML")
 
-    def table(prefix: str, d: dict[str, Any]) -> None:
-        scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
-        if prefix and scalars:
-            lines.append(f"[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {value(v)}")
+    def is_tables(v: Any) -> bool:
+        return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
+
+    def body(name: str, d: dict[str, Any]) -> None:
         for k, v in d.items():
-            name = f"{prefix}.{k}" if prefix else k
+            if not isinstance(v, dict) and not is_tables(v):
+                lines.append(f"{key(k)} = {value(v)}")
+        for k, v in d.items():
+            child = f"{name}.{key(k)}" if name else key(k)
             if isinstance(v, dict):
-                table(name, v)
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                lines.append(f"[{child}]")
+                body(child, v)
+            elif is_tables(v):
                 for item in v:
-                    lines.append(f"[[{name}]]")
-                    for kk, vv in item.items():
-                        if isinstance(vv, dict):
-                            continue
-                        lines.append(f"{kk} = {value(vv)}")
-                    for kk, vv in item.items():
-                        if isinstance(vv, dict):
-                            lines.append(f"[{name}.{kk}]")
-                            for k3, v3 in vv.items():
-                                lines.append(f"{k3} = {value(v3)}")
-    table("", doc)
+                    lines.append(f"[[{child}]]")
+                    body(child, item)
+
+    body("", doc)
     return "\n".join(lines) + "\n"

@@ -36,6 +36,12 @@ def store(tmp_path_factory):
     return tmp_path_factory.mktemp("experience")
 
 
+@pytest.fixture(autouse=True)
+def _outputs_in_tmp(tmp_path, monkeypatch):
+    """Coaching writes its recording under ``recordings/`` of the working directory: keep it out of the tree."""
+    monkeypatch.chdir(tmp_path)
+
+
 def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path, store):
     world = small("reach_static.toml", tmp_path, store)
     result = run_coached(world, out=tmp_path / "static.rrd")

@@ -49,8 +49,8 @@ def _set(document: dict, dotted: str, value) -> dict:
 
 
 MALFORMED = [
-    ("objects.2.size", [0.1, -0.2, 0.04], "objects[2].size: expected 3 positive lengths in metres"),
-    ("objects.0.size", [0.1, 0.2], "objects[0].size: expected 3 positive lengths in metres"),
+    ("objects.2.size", [0.1, -0.2, 0.04], "objects[2].size: expected 3 lengths in metres within [0.005, 0.5]"),
+    ("objects.0.size", [0.1, 0.2], "objects[0].size: expected 3 lengths in metres within [0.005, 0.5]"),
     ("objects.1.shape", "cone", "objects[1].shape: unknown shape 'cone'"),
     ("objects.1.radius", 0.0, "objects[1].radius"),
     ("objects.0.position", [5.0, 5.0], "objects[0].position"),
@@ -64,7 +64,7 @@ MALFORMED = [
     ("params.gaze.tolerance_deg", -2.0, "params.gaze.tolerance_deg"),
     ("params.gaze.tolerence_deg", 2.0, "params.gaze.tolerence_deg: unknown key"),
     ("table.size", [0.6, float("inf")], "table.size[1]: expected a finite number"),
-    ("table.size", [0.6, -1.0], "table.size: expected 2 positive lengths in metres"),
+    ("table.size", [0.6, -1.0], "table.size: expected 2 lengths in metres within [0.2, 3]"),
     ("seed", -1, "seed"),
 ]
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from app.telemetry.recorder import partial_path_for
 from app.telemetry import read_entity_paths, verify_recording
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -59,7 +60,9 @@ def test_sigterm_without_handler_loses_the_footer(tmp_path: Path) -> None:
     out = tmp_path / "cut.rrd"
     rc = _run_child(out, "nohandler", signal.SIGTERM)
     assert rc == -signal.SIGTERM
-    ok, _ = verify_recording(out)
+    assert not out.exists(), "an unfinished recording keeps its temporary name"
+    partial = partial_path_for(out)
+    ok, _ = verify_recording(partial)
     assert not ok
-    ok, output = verify_recording(out, check_footers=False)
+    ok, output = verify_recording(partial, check_footers=False)
     assert ok, output
