@@ -19,9 +19,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
+
+# Rerun's own log lines about a file it cannot write (disk full) would come before the command's one
+# error line; the command reports the failure itself. Set before rerun is first imported.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
 import py_trees
 from rich.console import Console
@@ -34,6 +39,7 @@ from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
 from app.experience import DEFAULT_ROOT, ExperienceStore
 from app.storage import InputError, LockHeld, StorageError
+from app.telemetry.recorder import has_abandoned_streams
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
 from app.world import load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
@@ -253,6 +259,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except StorageError as error:
         print(f"error: {_one_line(error)}", file=sys.stderr)
+        if has_abandoned_streams():  # interpreter shutdown would wait forever for the dead recording writer
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(EXIT_STORAGE)
         return EXIT_STORAGE
     except KeyboardInterrupt:
         print("interrupted: the recording was closed and verifies", file=sys.stderr)

@@ -259,7 +259,10 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
     except OSError as error:
         if error.errno not in DISK_ERRNOS:
             raise
-        raise StorageError(f"cannot write the recording {recording} ({describe_os_error(error)})") from None
+        failure = f"cannot write the recording {describe_os_error(error)}"
+        if summary is not None:  # the run's figures are kept; the summary says the recording is incomplete
+            summary.update(recording=str(partial_path_for(recording)), recording_error=failure)
+        raise StorageError(f"{failure}; what was written stays there, the summary {summary_path} says how far the run got") from None
     finally:
         if summary is not None:  # after the recording is closed and renamed: the summary never names a missing file
             try:

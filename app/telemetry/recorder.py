@@ -25,6 +25,7 @@ with ``rerun rrd verify --check-footers false``.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import sys
@@ -48,6 +49,7 @@ __all__ = [
     "ObjectShape",
     "RerunRecorder",
     "recording_id_for",
+    "has_abandoned_streams",
     "partial_path_for",
     "sanitize_path",
     "STATUS_COLORS",
@@ -95,6 +97,15 @@ def sanitize_path(path: str) -> str:
 
 
 PARTIAL_SUFFIX = ".part"
+#: Streams whose file writer died (disk full, file too large). Rerun 0.41 waits forever for that writer
+#: when such a stream is disconnected or dropped, so they are kept here, never dropped; a process
+#: that has any ends with ``os._exit`` (see :func:`has_abandoned_streams`).
+_ABANDONED: list[Any] = []
+
+
+def has_abandoned_streams() -> bool:
+    """Whether a recording's file writer failed in this process (its end must then skip interpreter shutdown)."""
+    return bool(_ABANDONED)
 
 
 def partial_path_for(path: str | Path) -> Path:
@@ -295,29 +306,50 @@ class RerunRecorder:
             self.log_text("run", f"aborted by {type(exc).__name__}: {exc}", level="ERROR")
         self.close()
 
+    def _flush_stream(self, timeout_s: float) -> None:
+        """``RecordingStream.flush``, its file writer's failure (no space, file too large) as an OSError naming the file."""
+        try:
+            self._rec.flush(timeout_sec=timeout_s)
+        except RuntimeError as error:  # rerun 0.41: "File-writer thread shut down prematurely"
+            _ABANDONED.append(self._rec)
+            raise OSError(errno.EIO, f"the disk is full or the file too large (rerun: {error})", str(self.partial_path)) from None
+
     def flush(self, blocking: bool = True, timeout_s: float = 10.0) -> None:
-        """Push everything logged so far to the file; ``blocking=False`` only starts the flush."""
+        """Push everything logged so far to the file; ``blocking=False`` only starts the flush.
+
+        Raises
+        ------
+        OSError
+            ``EIO`` if the file cannot be written (the recorder is closed then; the ``.part`` file keeps what was written).
+        """
         with self._lock:
             if self._closed:
                 return
-            self._rec.flush(timeout_sec=timeout_s if blocking else 0.0)
+            try:
+                self._flush_stream(timeout_s if blocking else 0.0)
+            except OSError:
+                self._closed = True
+                raise
             self._last_flush = time.monotonic()
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Flush and finalise the file (footer written), then rename it from ``<path>.part`` to ``path``.
 
-        Idempotent; later logging calls do nothing. OSError if the rename fails (the ``.part`` file stays).
+        Idempotent; later logging calls do nothing.
+
+        Raises
+        ------
+        OSError
+            If the file cannot be written or renamed; the ``.part`` file stays with what was written.
         """
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-            try:
-                self._rec.flush(timeout_sec=timeout_s)
-            finally:
-                self._rec.disconnect()
-                if self.partial_path.exists():
-                    os.replace(self.partial_path, self.path)
+            self._flush_stream(timeout_s)  # on failure no disconnect: it waits forever for the dead writer (rerun 0.41)
+            self._rec.disconnect()
+            if self.partial_path.exists():
+                os.replace(self.partial_path, self.path)
 
     def __del__(self) -> None:  # a forgotten close() still yields a valid file
         try:
