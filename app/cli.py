@@ -74,7 +74,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.update(task, completed=sim_s, total=limit_s)
 
         result = run_coached(args.world, args.out, args.seed, args.max_sim_s, progress,
-                             coach_progress=lambda line: console.print(line, highlight=False))
+                             coach_progress=lambda line: console.print(line, highlight=False, soft_wrap=True))
     summary = result.summary
     figures = {
         k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording", "final_object_poses"}

@@ -31,7 +31,7 @@ from app.sim import Simulation, build_simulation
 from app.storage import DISK_ERRNOS, InputError, LockHeld, PathLock, StorageError, check_writable_dir, describe_os_error, write_json_atomic
 from app.telemetry import ObjectShape, RerunRecorder
 from app.telemetry.recorder import partial_path_for
-from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
+from app.telemetry.signals import TerminationRequested, install_termination_handler, raise_if_requested, restore_handlers
 from app.world import Run, World, load_world
 from behaviours.trees import create_tree
 
@@ -136,6 +136,7 @@ def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.beh
     shapes = object_shapes(world)
     tick_s = 1.0 / world.run.tick_hz
     while True:
+        raise_if_requested()
         state.sim_s = sim.robot.clock.now_s()
         recorder.set_time(state.ticks, state.sim_s)
         tick_started = time.perf_counter()

@@ -12,7 +12,21 @@ import signal
 import threading
 from typing import Callable, Iterable
 
-__all__ = ["install_termination_handler", "restore_handlers", "TerminationRequested"]
+__all__ = ["install_termination_handler", "raise_if_requested", "restore_handlers", "TerminationRequested"]
+
+#: Signals received by a handler of :func:`install_termination_handler` and not yet acted on.
+_REQUESTED: list[int] = []
+
+
+def raise_if_requested() -> None:
+    """Raise :class:`TerminationRequested` for a signal whose handler's exception was swallowed.
+
+    A signal handler's exception raised while the interpreter runs a ``__del__`` (rerun's
+    ``RecordingStream.__del__``, measured) is printed as "Exception ignored" and lost; a loop that
+    calls this every iteration still stops.
+    """
+    if _REQUESTED:
+        raise TerminationRequested(_REQUESTED.pop())
 
 
 class TerminationRequested(SystemExit):
@@ -41,6 +55,7 @@ def install_termination_handler(
         if state["fired"]:
             return
         state["fired"] = True
+        _REQUESTED.append(signum)  # if the raise below lands in a __del__ and is swallowed, raise_if_requested() repeats it
         if callback is not None:
             try:
                 callback()
@@ -58,3 +73,4 @@ def restore_handlers(previous: dict[int, object]) -> None:
     """Put back handlers returned by :func:`install_termination_handler`."""
     for sig, old in previous.items():
         signal.signal(sig, old if old is not None else signal.SIG_DFL)  # type: ignore[arg-type]
+    _REQUESTED.clear()
