@@ -17,6 +17,7 @@ import tomli_w
 from app.cli import main
 from app.run import run_world
 from app.telemetry.readback import read_entity_paths, verify_recording
+from app.telemetry.recorder import partial_path_for
 from app.world import WORLDS_DIR
 
 pytestmark = pytest.mark.sim
@@ -88,7 +89,8 @@ def test_a_run_killed_with_sigterm_still_verifies(tmp_path):
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     deadline = time.monotonic() + 120
-    while not out.exists() or out.stat().st_size < 200_000:  # the robot model is in
+    partial = partial_path_for(out)  # where the recording is until it is closed
+    while not partial.exists() or partial.stat().st_size < 200_000:  # the robot model is in
         assert child.poll() is None, child.stderr.read().decode()
         assert time.monotonic() < deadline
         time.sleep(0.1)
