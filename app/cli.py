@@ -7,17 +7,26 @@
     xperience bench sim [--json PATH]
     xperience coach SKILL [--world W] [--out PATH] [--store DIR]
 
-Bad input (a malformed world file, an out-of-range option) prints one ``error: ...`` line on
-standard error and exits with status 2, having written nothing.
+Exit statuses (README, "Command line"): 0 success; 1 the task failed or timed out; 2 bad input (a
+malformed world file, an out-of-range option, an output that is a folder, read-only or being
+written by another run), found before anything was written; 3 the experience store or the disk
+failed (a damaged store file, no space left): the recording and the store are left consistent;
+130 interrupted (SIGINT) and 143 terminated (SIGTERM), the recording closed. Statuses 2 and 3 print
+one ``error: ...`` line on standard error; an internal error keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
+
+# Rerun's own log lines about a file it cannot write (disk full) would come before the command's one
+# error line; the command reports the failure itself. Set before rerun is first imported.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
 import py_trees
 from rich.console import Console
@@ -25,13 +34,17 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from app.bench import STUDIES, run_benchmark
 from app.coaching import run_coached
-from app.coaching.grasp import coach_grasps
+from app.coaching.grasp import coach_grasps, skill_names
 from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
-from app.world import WorldFileError, load_world, shipped_worlds
+from app.experience import DEFAULT_ROOT, ExperienceStore
+from app.storage import InputError, LockHeld, StorageError
+from app.telemetry.recorder import has_abandoned_streams
+from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
+from app.world import load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STORAGE = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,7 +74,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.update(task, completed=sim_s, total=limit_s)
 
         result = run_coached(args.world, args.out, args.seed, args.max_sim_s, progress,
-                             coach_progress=lambda line: console.print(line, highlight=False))
+                             coach_progress=lambda line: console.print(line, highlight=False, soft_wrap=True))
     summary = result.summary
     figures = {
         k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording", "final_object_poses"}
@@ -118,12 +131,39 @@ def cmd_coach(args: argparse.Namespace) -> int:
 
         if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coaching.push)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "explore.toml")
-            pushed = coach_push(args.skill, world, args.store, progress).summary
+            loaded = load_world(world)
+            store, names = ExperienceStore(args.store or loaded.params.push.skill_store), [args.skill]
         elif args.skill == "grasp":  # the left and right grasp libraries of the reach task (app.coaching.grasp)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "reach_static.toml")
-            g = coach_grasps(world, args.store, out=args.out, progress=progress)
+            loaded = load_world(world)
+            if not loaded.objects:
+                raise InputError(f"{world}: coaching grasps needs an object on the table (it is moved over the grid)")
+            store = ExperienceStore(args.store or loaded.params.reach.store_dir)
+            names = sorted(skill_names(loaded.params.reach.skill).values())
         else:
-            result = coach_skill(args.skill, args.world, args.out, args.store, progress)
+            world = args.world
+            load_world(world)
+            store, names = ExperienceStore(args.store or DEFAULT_ROOT), [args.skill]
+        store.check_writable()  # before minutes of coaching, not after
+        locks = [store.lock(name) for name in names]
+        previous = install_termination_handler()  # SIGTERM: the recording closed, nothing half-stored
+        try:
+            for lock in locks:
+                try:
+                    lock.acquire()
+                except LockHeld as held:
+                    raise InputError(f"--store: process {held.holder or '?'} is coaching {lock.path.name} in {store.root}; "
+                                     f"wait for it") from None
+            if args.skill in ("push_left", "push_right"):
+                pushed = coach_push(args.skill, world, args.store, progress).summary
+            elif args.skill == "grasp":
+                g = coach_grasps(world, args.store, out=args.out, progress=progress)
+            else:
+                result = coach_skill(args.skill, world, args.out, args.store, progress)
+        finally:
+            restore_handlers(previous)
+            for lock in locks:
+                lock.release()
     if args.skill in ("push_left", "push_right"):
         print(f"{pushed['status']}: {pushed['n_demonstrations']} push demonstrations of {args.skill} (push end within "
               f"{pushed['push_end_error_mm_max']:.1f} mm, MPG goal error {pushed['mpg_goal_error_mm_mean']:.2f} mm mean); "
@@ -205,16 +245,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(error: Exception) -> str:
+    """An error's message on one line (a path or a parser's message may hold a newline)."""
+    return " ".join(str(error).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (WorldFileError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+    except InputError as error:
+        print(f"error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
+    except StorageError as error:
+        print(f"error: {_one_line(error)}", file=sys.stderr)
+        if has_abandoned_streams():  # interpreter shutdown would wait forever for the dead recording writer
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(EXIT_STORAGE)
+        return EXIT_STORAGE
     except KeyboardInterrupt:
         print("interrupted: the recording was closed and verifies", file=sys.stderr)
         return 130
+    except TerminationRequested as stop:
+        print("terminated: the recording was closed and verifies", file=sys.stderr)
+        return int(stop.code)
     except BrokenPipeError:
         return EXIT_OK
 

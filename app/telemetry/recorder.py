@@ -16,12 +16,17 @@ Closing. A file sink only gets its footer (and passes ``rerun rrd verify``) when
 flushed and its sinks are closed: :meth:`close` does ``flush`` then ``disconnect``. It is idempotent
 and safe to call from a shutdown path triggered by a signal (see :mod:`app.telemetry.signals`);
 every logging call after it is a no-op. A SIGKILL can still not be survived, so the stream is also
-flushed every ``flush_interval_s`` of wall time, so that a killed run loses little data (its file
-then reads back with ``rerun rrd verify --check-footers false``).
+flushed every ``flush_interval_s`` of wall time (1 s), so that a killed run loses at most that much.
+
+Naming. The stream writes to ``<path>.part`` and :meth:`close` renames it to ``path``: a file at
+``path`` is always a finished recording. A killed run leaves its ``.part`` file, which reads back
+with ``rerun rrd verify --check-footers false``.
 """
 
 from __future__ import annotations
 
+import errno
+import os
 import re
 import sys
 import threading
@@ -44,6 +49,8 @@ __all__ = [
     "ObjectShape",
     "RerunRecorder",
     "recording_id_for",
+    "has_abandoned_streams",
+    "partial_path_for",
     "sanitize_path",
     "STATUS_COLORS",
     "LABEL_COLORS",
@@ -87,6 +94,24 @@ def sanitize_path(path: str) -> str:
     if not parts:
         raise ValueError(f"empty entity path: {path!r}")
     return "/".join(parts)
+
+
+PARTIAL_SUFFIX = ".part"
+#: Streams whose file writer died (disk full, file too large). Rerun 0.41 waits forever for that writer
+#: when such a stream is disconnected or dropped, so they are kept here, never dropped; a process
+#: that has any ends with ``os._exit`` (see :func:`has_abandoned_streams`).
+_ABANDONED: list[Any] = []
+
+
+def has_abandoned_streams() -> bool:
+    """Whether a recording's file writer failed in this process (its end must then skip interpreter shutdown)."""
+    return bool(_ABANDONED)
+
+
+def partial_path_for(path: str | Path) -> Path:
+    """Where a recording of ``path`` is written until it is closed: ``<path>.part``."""
+    path = Path(path)
+    return path.with_name(path.name + PARTIAL_SUFFIX)
 
 
 def recording_id_for(world_name: str, seed: int | None = None) -> str:
@@ -202,7 +227,8 @@ class RerunRecorder:
     jpeg_quality : int
         JPEG quality (1–100) of the camera images.
     flush_interval_s : float
-        Wall-clock period of the background-free periodic flush, checked in :meth:`set_time`.
+        Wall-clock period of the periodic flush, s, checked in :meth:`set_time` (a tick or a
+        coaching step calls it far more often).
     blueprint : rerun.blueprint.Blueprint, optional
         Default blueprint sent with the file (default: :func:`default_blueprint`).
     """
@@ -216,7 +242,7 @@ class RerunRecorder:
         world_name: str | None = None,
         seed: int | None = None,
         jpeg_quality: int = 80,
-        flush_interval_s: float = 2.0,
+        flush_interval_s: float = 1.0,
         blueprint: Any = None,
     ) -> None:
         if not 1 <= int(jpeg_quality) <= 100:
@@ -224,6 +250,7 @@ class RerunRecorder:
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s: expected > 0, got {flush_interval_s}")
         self.path = Path(path)
+        self.partial_path = partial_path_for(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if recording_id is None and world_name is not None:
             recording_id = recording_id_for(world_name, seed)
@@ -239,7 +266,7 @@ class RerunRecorder:
         self._rec = rr.RecordingStream(
             application_id, recording_id=recording_id, make_default=False, make_thread_default=False
         )
-        self._rec.save(self.path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
+        self._rec.save(self.partial_path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
 
         # robot
         self._urdf_tree: Any = None
@@ -279,24 +306,50 @@ class RerunRecorder:
             self.log_text("run", f"aborted by {type(exc).__name__}: {exc}", level="ERROR")
         self.close()
 
+    def _flush_stream(self, timeout_s: float) -> None:
+        """``RecordingStream.flush``, its file writer's failure (no space, file too large) as an OSError naming the file."""
+        try:
+            self._rec.flush(timeout_sec=timeout_s)
+        except RuntimeError as error:  # rerun 0.41: "File-writer thread shut down prematurely"
+            _ABANDONED.append(self._rec)
+            raise OSError(errno.EIO, f"the disk is full or the file too large (rerun: {error})", str(self.partial_path)) from None
+
     def flush(self, blocking: bool = True, timeout_s: float = 10.0) -> None:
-        """Push everything logged so far to the file; ``blocking=False`` only starts the flush."""
+        """Push everything logged so far to the file; ``blocking=False`` only starts the flush.
+
+        Raises
+        ------
+        OSError
+            ``EIO`` if the file cannot be written (the recorder is closed then; the ``.part`` file keeps what was written).
+        """
         with self._lock:
             if self._closed:
                 return
-            self._rec.flush(timeout_sec=timeout_s if blocking else 0.0)
+            try:
+                self._flush_stream(timeout_s if blocking else 0.0)
+            except OSError:
+                self._closed = True
+                raise
             self._last_flush = time.monotonic()
 
     def close(self, timeout_s: float = 10.0) -> None:
-        """Flush and finalise the file (footer written). Idempotent; later logging calls do nothing."""
+        """Flush and finalise the file (footer written), then rename it from ``<path>.part`` to ``path``.
+
+        Idempotent; later logging calls do nothing.
+
+        Raises
+        ------
+        OSError
+            If the file cannot be written or renamed; the ``.part`` file stays with what was written.
+        """
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-            try:
-                self._rec.flush(timeout_sec=timeout_s)
-            finally:
-                self._rec.disconnect()
+            self._flush_stream(timeout_s)  # on failure no disconnect: it waits forever for the dead writer (rerun 0.41)
+            self._rec.disconnect()
+            if self.partial_path.exists():
+                os.replace(self.partial_path, self.path)
 
     def __del__(self) -> None:  # a forgotten close() still yields a valid file
         try:
