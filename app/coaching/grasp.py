@@ -251,6 +251,7 @@ def _store_side(session: CoachingSession, store: ExperienceStore, name: str, sid
     lengths = np.array([len(p) for p in record.paths])
     save_npz_atomic(store.folder(name) / HAND_PATHS, {"format_version": 1, "kind": "hand_paths", "skill": name, "dt": path_dt},
                     queries=queries, lengths=lengths, points=np.concatenate(record.paths))
+    store.seal(name, hand_model=store.folder(name) / HAND_MPG, hand_paths=store.folder(name) / HAND_PATHS)  # hashed like the rest
     chain = session.rig.chain
     predicted_err = [np.linalg.norm(chain.position(model.goal(q)) - r) for q, r in zip(queries, record.reached)]
     reach_err = np.linalg.norm(np.array(record.reached) - np.array(record.asked), axis=1)
