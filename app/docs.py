@@ -24,6 +24,7 @@ from app.world import (
     Partner,
     PathSegment,
     PushEvent,
+    Render,
     Robot,
     Run,
     StereoRig,
@@ -65,7 +66,7 @@ def world_reference_markdown() -> str:
     lines = ["| key | default | meaning |", "|---|---|---|"]
     sections = [
         ("", World), ("run.", Run), ("task.", Task), ("robot.", Robot), ("robot.head.", Head),
-        ("robot.stereo.", StereoRig), ("robot.wrist.", WristSensor), ("table.", Table),
+        ("robot.stereo.", StereoRig), ("robot.stereo.render.", Render), ("robot.wrist.", WristSensor), ("table.", Table),
         ("objects[].", BoxObject), ("objects[].", CylinderObject), ("objects[].texture.", Texture),
         ("events[].", PushEvent), ("events[].", MoveObjectEvent),
         ("base.", MobileBase), ("carry.", CarriedObject), ("partner.", Partner), ("partner.path[].", PathSegment),

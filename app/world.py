@@ -52,6 +52,29 @@ Colour = _vector(3, "3 components between 0 and 1 (RGB)", lambda v: 0.0 <= v <= 
 Posture = _vector(7, "7 joint angles in radians within [-pi, pi]", lambda v: math.isfinite(v) and abs(v) <= math.pi)
 
 
+class Render(_Model):
+    """How the simulator draws the camera images (pybullet's TinyRenderer, a software rasteriser).
+
+    TinyRenderer tests every pixel of each triangle's screen bounding box and shades every fragment
+    that passes the depth test, so a capture's cost is set by large triangles drawn early (the floor
+    and the table top) and by the triangle count (the iiwa's visual meshes). Each choice below keeps
+    the old path available; the defaults were measured with ``xperience bench sim`` (README, Rendering).
+    """
+
+    planes_last: bool = Field(
+        True, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
+                          "test rejects their hidden fragments before shading; false draws them first (the old path). Same pixels.")
+    plane_tile_m: float = Field(
+        0.25, ge=0, description="Split the faces of the floor and table boxes into tiles of at most this edge, m, so no triangle's "
+                                "screen bounding box spans the image; 0 keeps one box per part (the old path). Same pixels.")
+    robot_mesh_cell_m: float = Field(
+        0.0, ge=0, description="Draw the robot's visual meshes simplified by vertex clustering on a grid of this cell, m (collision "
+                                 "geometry untouched); 0 draws pybullet_data's full meshes (~15k triangles per arm, the old path).")
+    noise: Literal["table", "float"] = Field(
+        "float", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
+                             "(same distribution as 'float', ~3x faster); 'float' rounds float32 normal samples (the old path).")
+
+
 class StereoRig(_Model):
     """The rectified stereo pair on the head (the seed's Karlsruhe head has a 9 cm baseline)."""
 
@@ -63,6 +86,7 @@ class StereoRig(_Model):
     near: float = Field(0.05, gt=0, description="Near clipping distance, m.")
     far: float = Field(5.0, gt=0, description="Far clipping distance, m.")
     jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of the recorded images.")
+    render: Render = Field(Render(), description="Rendering speed choices (robot.stereo.render.*).")
 
     @model_validator(mode="after")
     def _near_far(self) -> "StereoRig":

@@ -12,9 +12,13 @@ import pybullet as pb
 
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
-from app.world import parse_world
+from app.world import Render, parse_world
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
+from skills.vision.stereo import match_stereo
+
+#: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
+OLD_RENDER = Render(planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
 
 #: Two objects added to the default world's three, so five rest on the table.
 _EXTRA_OBJECTS = (
@@ -40,8 +44,15 @@ def _world_with_five_objects(world_path: Path, width: int, height: int) -> Any:
     return parse_world(data, str(world_path))
 
 
-def _stereo_ms(world_path: Path, width: int, height: int, captures: int) -> float:
-    world = _world_with_five_objects(world_path, width, height)
+def _with_render(world: Any, render: Render | None) -> Any:
+    if render is None:
+        return world
+    stereo = world.robot.stereo.model_copy(update={"render": render})
+    return world.model_copy(update={"robot": world.robot.model_copy(update={"stereo": stereo})})
+
+
+def _stereo_ms(world_path: Path, width: int, height: int, captures: int, render: Render | None = None) -> float:
+    world = _with_render(_world_with_five_objects(world_path, width, height), render)
     with build_simulation(world, world_path) as sim:
         sim.robot.stereo.capture()  # warm-up (texture upload)
         times = []
@@ -50,6 +61,45 @@ def _stereo_ms(world_path: Path, width: int, height: int, captures: int) -> floa
             sim.robot.stereo.capture()
             times.append(time.perf_counter() - start)
     return float(np.median(times) * 1e3)
+
+
+def _median_ms(call: Any, repeats: int, clock: Any = time.perf_counter) -> float:
+    call()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = clock()
+        call()
+        times.append(clock() - start)
+    return float(np.median(times) * 1e3)
+
+
+def stereo_profile(world_path: Path, width: int, height: int, captures: int, render: Render | None = None) -> dict[str, float]:
+    """Where one stereo capture's time goes (median ms): per stage, wall clock and CPU time of this process.
+
+    Stages: ``render`` (one camera's ``getCameraImage``, TinyRenderer), ``convert`` (its buffers to
+    image, depth and segmentation arrays), ``noise`` (one image's pixel noise), ``capture`` (both
+    cameras, everything), ``match`` (Harris + SIFT + stereo matching of the pair with the world's params).
+    CPU time is robust to a loaded machine (the renderer runs in this process's thread).
+    """
+    world = _with_render(_world_with_five_objects(world_path, width, height), render)
+    figures: dict[str, float] = {}
+    with build_simulation(world, world_path) as sim:
+        stereo = sim.robot.stereo
+        left, _ = stereo.camera_poses()
+        view = np.linalg.inv(left @ np.diag([1.0, -1.0, -1.0, 1.0])).flatten(order="F").tolist()
+        render_one = lambda: pb.getCameraImage(width, height, view, stereo._projection, renderer=pb.ER_TINY_RENDERER,  # noqa: E731
+                                               physicsClientId=sim.client)
+        rgb = stereo._render(left)[0]
+        frame = stereo.capture()
+        stages = {"render": render_one, "convert_render": lambda: stereo._render(left), "noise": lambda: stereo._noisy(rgb),
+                  "capture": stereo.capture,
+                  "match": lambda: match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)}
+        for name, call in stages.items():
+            figures[f"{name}_ms"] = _median_ms(call, captures)
+            figures[f"{name}_cpu_ms"] = _median_ms(call, captures, time.process_time)
+    figures["convert_ms"] = figures.pop("convert_render_ms") - figures["render_ms"]
+    figures["convert_cpu_ms"] = figures.pop("convert_render_cpu_ms") - figures["render_cpu_ms"]
+    return figures
 
 
 def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, float]:
@@ -62,7 +112,9 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``realtime_factor`` (simulated s per wall s at the world's control rate, 1 kHz by default),
         ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
         ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
-        cameras, at 320x240 and 640x480), ``objects``.
+        cameras, at 320x240 and 640x480), ``stereo_ms_320_old`` and ``stereo_ms_640_old`` (the same
+        with :data:`OLD_RENDER`, the path before issue 16), ``profile_640_*`` and ``profile_640_old_*``
+        (:func:`stereo_profile` of both paths), ``objects``.
     """
     world_path = Path(world_path)
     world = _world_with_five_objects(world_path, 320, 240)
@@ -92,5 +144,10 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "physics_only_steps_per_s": steps / physics_wall,
         "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
         "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
+        # The render path before issue 16 in the same run, for comparison on a shared machine.
+        "stereo_ms_320_old": _stereo_ms(world_path, 320, 240, captures, OLD_RENDER),
+        "stereo_ms_640_old": _stereo_ms(world_path, 640, 480, captures, OLD_RENDER),
+        **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
+        **{f"profile_640_old_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, OLD_RENDER).items()},
         "objects": float(n_objects),
     }

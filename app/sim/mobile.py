@@ -391,7 +391,8 @@ class MobileSimulation(Simulation):
     def _setup(self) -> None:
         super()._setup()
         client = self.client
-        pb.removeBody(self.scene.table, physicsClientId=client)  # carrying and guiding need the floor clear
+        for body in self.scene.bodies_of("table"):  # carrying and guiding need the floor clear (its visual-only bodies too)
+            pb.removeBody(body, physicsClientId=client)
         robot = self.scene.robot
         for link in [-1, *robot.link_index.values()]:  # the base glides on its joints: no floor contact
             pb.setCollisionFilterPair(robot.body, self.scene.floor, link, -1, 0, physicsClientId=client)

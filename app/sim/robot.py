@@ -10,9 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping
 
+import cv2
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
+from scipy.special import ndtri
 
 from app.sim.kinematics import UrdfKinematics
 from app.sim.scene import RobotModel
@@ -271,6 +273,20 @@ class CaptureTruth:
     depth_right: NDArray[np.float64]
 
 
+#: Entries of the pixel-noise quantile table: one per value of 16 random bits.
+NOISE_TABLE_SIZE = 1 << 16
+
+
+def noise_table(std: float) -> NDArray[np.int16]:
+    """Rounded normal quantiles (``NOISE_TABLE_SIZE``,) of standard deviation ``std``, grey levels.
+
+    Indexed by uniform 16-bit integers they draw rounded normal noise: the distribution of
+    ``rint(std * N(0, 1))`` to within 2^-16 in probability, without a float sample per pixel.
+    """
+    quantiles = (np.arange(NOISE_TABLE_SIZE) + 0.5) / NOISE_TABLE_SIZE
+    return np.rint(std * ndtri(quantiles)).astype(np.int16)
+
+
 def sim_intrinsics(rig: StereoRig) -> PinholeIntrinsics:
     """Intrinsics matching TinyRenderer's output for the rig (principal point corrected by the render offset)."""
     ideal = PinholeIntrinsics.from_vertical_fov(rig.width_px, rig.height_px, rig.fovy_deg)
@@ -292,6 +308,7 @@ class SimStereo:
         self._projection = pb.computeProjectionMatrixFOV(rig.fovy_deg, rig.width_px / rig.height_px, rig.near, rig.far,
                                                          physicsClientId=state.client)
         self.last_truth: CaptureTruth | None = None
+        self._noise_table = noise_table(rig.pixel_noise_std)
 
     def camera_poses(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(left2base, right2base) in the OpenCV camera convention, from the head's joint state."""
@@ -326,6 +343,10 @@ class SimStereo:
         std = self._rig.pixel_noise_std
         if std <= 0:
             return np.ascontiguousarray(rgb)
+        if self._rig.render.noise == "table":
+            index = np.frombuffer(self._rng.bytes(rgb.size * 2), dtype="<u2").reshape(rgb.shape)
+            # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
+            return cv2.add(np.ascontiguousarray(rgb), self._noise_table[index], dtype=cv2.CV_8U)
         noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
         return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
 

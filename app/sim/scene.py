@@ -14,8 +14,9 @@ import cv2
 import numpy as np
 import pybullet as pb
 
+from app.sim.render import render_urdf, tiled_box_mesh
 from app.sim.textures import make_texture, texture_seed
-from app.world import BoxObject, CylinderObject, World
+from app.world import BoxObject, CylinderObject, Render, World
 
 FLOOR_HALF_EXTENT_M = 2.5
 FLOOR_THICKNESS_M = 0.02
@@ -46,43 +47,96 @@ class Scene:
     robot: RobotModel
     objects: dict[str, int] = field(default_factory=dict)  # name -> body id
     textures: dict[str, np.ndarray] = field(default_factory=dict)  # name -> RGB texture applied
+    #: Visual-only bodies drawing the floor and table (``Render.planes_last``) -> 'floor' | 'table'.
+    visuals: dict[int, str] = field(default_factory=dict)
 
     def body_names(self) -> dict[int, str]:
         """Segmentation id -> name ('floor', 'table', 'robot' or an object's name)."""
         names = {self.floor: "floor", self.table: "table", self.robot.body: "robot"}
         names.update({body: name for name, body in self.objects.items()})
+        names.update(self.visuals)
         return names
+
+    def bodies_of(self, name: str) -> list[int]:
+        """Every body id drawn or simulated as ``name`` (the collision body first)."""
+        return [body for body, label in self.body_names().items() if label == name]
 
 
 def _quaternion_yaw(yaw_rad: float) -> list[float]:
     return [0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)]
 
 
-def _add_floor(world: World, client: int) -> int:
-    half = [FLOOR_HALF_EXTENT_M, FLOOR_HALF_EXTENT_M, FLOOR_THICKNESS_M / 2]
-    collision = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-    visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[*world.floor_color, 1.0], physicsClientId=client)
+@dataclass(frozen=True)
+class _Slab:
+    """A box to draw: half extents, centre (in the body frame) and colour."""
+
+    half: list[float]
+    centre: list[float]
+    rgba: list[float]
+
+
+#: Half extent of the placeholder visual of a body drawn by visual-only bodies, m: pybullet draws the
+#: collision shapes of a body without a visual shape, so it gets a box too small to cover a pixel.
+PLACEHOLDER_HALF_M = 1e-5
+
+
+def _placeholder_visual(client: int) -> int:
+    return pb.createVisualShape(pb.GEOM_BOX, halfExtents=[PLACEHOLDER_HALF_M] * 3, physicsClientId=client)
+
+
+def _slab_visual(slab: _Slab, tile_m: float, client: int) -> int:
+    if tile_m <= 0:
+        return pb.createVisualShape(pb.GEOM_BOX, halfExtents=slab.half, rgbaColor=slab.rgba, visualFramePosition=slab.centre,
+                                    physicsClientId=client)
+    vertices, indices, normals = tiled_box_mesh(np.asarray(slab.half), tile_m)
+    return pb.createVisualShape(pb.GEOM_MESH, vertices=vertices, indices=indices, normals=normals, rgbaColor=slab.rgba,
+                                visualFramePosition=slab.centre, physicsClientId=client)
+
+
+def _add_visual_bodies(name: str, body: int, slabs: list[_Slab], render: Render, client: int) -> dict[int, str]:
+    """Visual-only copies (no collision shape: physics unchanged) of ``body``'s slabs, one body per slab."""
+    position, orientation = pb.getBasePositionAndOrientation(body, physicsClientId=client)
+    return {pb.createMultiBody(0.0, -1, _slab_visual(slab, render.plane_tile_m, client), position, orientation,
+                               physicsClientId=client): name for slab in slabs}
+
+
+def _floor_slabs(world: World) -> list[_Slab]:
+    return [_Slab([FLOOR_HALF_EXTENT_M, FLOOR_HALF_EXTENT_M, FLOOR_THICKNESS_M / 2], [0.0, 0.0, 0.0], [*world.floor_color, 1.0])]
+
+
+def _add_floor(world: World, client: int, drawn: bool) -> int:
+    """The floor's body; with ``drawn`` false only a placeholder visual (a visual-only body draws it later)."""
+    slab = _floor_slabs(world)[0]
+    collision = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=slab.half, physicsClientId=client)
+    visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=slab.half, rgbaColor=slab.rgba, physicsClientId=client) if drawn \
+        else _placeholder_visual(client)
     return pb.createMultiBody(0.0, collision, visual, [0, 0, -FLOOR_THICKNESS_M / 2], physicsClientId=client)
 
 
-def _add_table(world: World, client: int) -> int:
+def _table_slabs(world: World) -> list[_Slab]:
+    """The table top and its four legs, in the body frame (centred on the top slab)."""
     t = world.table
     half_top = [t.size[0] / 2, t.size[1] / 2, t.thickness / 2]
-    colour = [*t.color, 1.0]
     leg_height = t.height - t.thickness
     half_leg = [TABLE_LEG_SIDE_M / 2, TABLE_LEG_SIDE_M / 2, leg_height / 2]
     inset_x = half_top[0] - TABLE_LEG_SIDE_M
     inset_y = half_top[1] - TABLE_LEG_SIDE_M
-    corners = [[sx * inset_x, sy * inset_y, -t.thickness / 2 - leg_height / 2] for sx in (-1, 1) for sy in (-1, 1)]
+    legs = [[sx * inset_x, sy * inset_y, -t.thickness / 2 - leg_height / 2] for sx in (-1, 1) for sy in (-1, 1)]
+    leg_rgba = [0.8 * c for c in t.color] + [1.0]
+    return [_Slab(half_top, [0.0, 0.0, 0.0], [*t.color, 1.0])] + [_Slab(half_leg, leg, leg_rgba) for leg in legs]
+
+
+def _add_table(world: World, client: int, drawn: bool) -> int:
+    """The table's body; with ``drawn`` false only a placeholder visual (visual-only bodies draw it later)."""
+    t = world.table
+    slabs = _table_slabs(world)
+    halves, centres = [slab.half for slab in slabs], [slab.centre for slab in slabs]
     # One static rigid body with a compound shape (a multibody with leg links costs ~0.3 ms per step).
-    collision = pb.createCollisionShapeArray(
-        [pb.GEOM_BOX] * 5, halfExtents=[half_top] + [half_leg] * 4, collisionFramePositions=[[0, 0, 0]] + corners,
-        physicsClientId=client,
-    )
-    visual = pb.createVisualShapeArray(
-        [pb.GEOM_BOX] * 5, halfExtents=[half_top] + [half_leg] * 4, visualFramePositions=[[0, 0, 0]] + corners,
-        rgbaColors=[colour] + [[0.8 * c for c in t.color] + [1.0]] * 4, physicsClientId=client,
-    )
+    collision = pb.createCollisionShapeArray([pb.GEOM_BOX] * len(slabs), halfExtents=halves, collisionFramePositions=centres,
+                                             physicsClientId=client)
+    visual = pb.createVisualShapeArray([pb.GEOM_BOX] * len(slabs), halfExtents=halves, visualFramePositions=centres,
+                                       rgbaColors=[slab.rgba for slab in slabs], physicsClientId=client) if drawn \
+        else _placeholder_visual(client)
     body = pb.createMultiBody(0.0, collision, visual, [t.position[0], t.position[1], t.height - t.thickness / 2],
                               physicsClientId=client)
     pb.changeDynamics(body, -1, lateralFriction=t.friction, physicsClientId=client)
@@ -111,11 +165,14 @@ def _add_object(world: World, seed: int, index: int, obj: BoxObject | CylinderOb
     return body, image
 
 
-def _load_robot(urdf_path: Path, client: int) -> RobotModel:
-    body = pb.loadURDF(
-        str(urdf_path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE,
-        physicsClientId=client,
-    )
+def _load_robot(urdf_path: Path, client: int, render: Render) -> RobotModel:
+    with tempfile.TemporaryDirectory(prefix="xperience_render_") as tmp:
+        # pybullet reads the meshes while loading: the simplified copies may go right after.
+        drawn = render_urdf(urdf_path, Path(tmp), render.robot_mesh_cell_m) if render.robot_mesh_cell_m > 0 else urdf_path
+        body = pb.loadURDF(
+            str(drawn), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=client,
+        )
     joint_index, link_index, movable = {}, {pb.getBodyInfo(body, physicsClientId=client)[0].decode(): -1}, []
     for j in range(pb.getNumJoints(body, physicsClientId=client)):
         info = pb.getJointInfo(body, j, physicsClientId=client)
@@ -136,14 +193,21 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
     ``seed`` (default ``world.seed``) derives the texture seeds the world file leaves open.
     """
     seed = world.seed if seed is None else int(seed)
+    render = world.robot.stereo.render
     pb.setGravity(0, 0, -9.81, physicsClientId=client)
-    floor = _add_floor(world, client)
-    table = _add_table(world, client)
-    robot = _load_robot(urdf_path, client)
+    floor = _add_floor(world, client, drawn=not render.planes_last)
+    table = _add_table(world, client, drawn=not render.planes_last)
+    robot = _load_robot(urdf_path, client, render)
     scene = Scene(client, floor, table, robot)
     with tempfile.TemporaryDirectory(prefix="xperience_textures_") as tmp:
         for index, obj in enumerate(world.objects):
             body, image = _add_object(world, seed, index, obj, client, Path(tmp))
             scene.objects[obj.name] = body
             scene.textures[obj.name] = image
+    if render.planes_last:
+        # TinyRenderer draws bodies in creation order: near things first, so the depth test spares the
+        # floor's and table's hidden fragments their shading. Created after every simulated body, these
+        # leave the physics world's body order (and so the simulation) as it was.
+        scene.visuals.update(_add_visual_bodies("table", table, _table_slabs(world), render, client))
+        scene.visuals.update(_add_visual_bodies("floor", floor, _floor_slabs(world), render, client))
     return scene

@@ -219,8 +219,11 @@ class ReachController:
                 runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
         else:
             kp, kv = self._control.kp, self._control.kv
-            if before is StiffnessMode.LOW and self.runner is not None and self._pending is None:
-                self._regenerate(q)  # the newest primitive, from where the push left the arm
+            if before is StiffnessMode.LOW and self.runner is not None:
+                # The newest primitive, from where the push left the arm, for the side the hand is on now:
+                # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
+                # came to rest, possibly still on the object's other side.
+                self._regenerate(q)
             if self._pending is not None:
                 self._start_runner(state)
             if self.runner is not None:

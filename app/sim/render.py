@@ -1,0 +1,175 @@
+"""Cheap geometry for camera renders: tiled boxes and simplified robot meshes (TinyRenderer's cost model).
+
+TinyRenderer (pybullet's software rasteriser) loops over every pixel of a triangle's screen bounding
+box and shades each fragment that passes the depth test. Two triangles spanning a 5 m floor therefore
+cost a full-image pass each, and the ~30k triangles of the two iiwa arms cost their vertex work even
+where they cover a few hundred pixels. :func:`tiled_box_mesh` keeps a box's surfaces but splits them
+into small triangles; :func:`cluster_mesh` and :func:`render_urdf` give the robot visual meshes with
+a fraction of the triangles (collision geometry untouched: physics is unchanged).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def tiled_box_mesh(half_extents: NDArray[np.float64], tile_m: float) -> tuple[list[list[float]], list[int], list[list[float]]]:
+    """The six faces of a box centred at the origin, each split into a grid of tiles of edge <= ``tile_m``.
+
+    Parameters
+    ----------
+    half_extents : (3,) array
+        Half sizes along x, y, z, m.
+    tile_m : float
+        Largest tile edge, m (> 0).
+
+    Returns
+    -------
+    vertices : list of (3,) lists
+        Corner positions, m.
+    indices : list of int
+        Three vertex indices per triangle, counter-clockwise seen from outside the box.
+    normals : list of (3,) lists
+        The outward face normal at each vertex (flat shading, as a primitive box).
+    """
+    half = np.asarray(half_extents, dtype=np.float64)
+    vertices: list[list[float]] = []
+    normals: list[list[float]] = []
+    indices: list[int] = []
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        nu, nv = (max(1, int(np.ceil(2.0 * half[a] / tile_m))) for a in (u, v))
+        for sign in (-1.0, 1.0):
+            normal = [0.0, 0.0, 0.0]
+            normal[axis] = sign
+            base = len(vertices)
+            for i in range(nu + 1):
+                for j in range(nv + 1):
+                    p = [0.0, 0.0, 0.0]
+                    p[axis] = sign * half[axis]
+                    p[u] = -half[u] + 2.0 * half[u] * i / nu
+                    p[v] = -half[v] + 2.0 * half[v] * j / nv
+                    vertices.append(p)
+                    normals.append(list(normal))
+            # (u, v, axis) is right-handed for axis 0 and 2 and left-handed for 1: flip where the winding points inwards.
+            flip = (sign > 0) != (axis != 1)
+            for i in range(nu):
+                for j in range(nv):
+                    a = base + i * (nv + 1) + j
+                    b = a + nv + 1
+                    for tri in ((a, b, b + 1), (a, b + 1, a + 1)):
+                        indices += [tri[0], tri[2], tri[1]] if flip else list(tri)
+    return vertices, indices, normals
+
+
+def read_obj(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Vertices (n, 3) and triangles (m, 3) (0-based; polygons fanned) of a Wavefront OBJ file."""
+    vertices, faces = [], []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        if line.startswith("v "):
+            vertices.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            corner = [int(token.split("/")[0]) for token in line.split()[1:]]
+            faces += [[corner[0] - 1, corner[k] - 1, corner[k + 1] - 1] for k in range(1, len(corner) - 1)]
+    return np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+
+
+def cluster_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64], cell_m: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Simplify a triangle mesh by vertex clustering: one vertex (the mean) per occupied grid cell.
+
+    Triangles whose corners fall into fewer than three distinct cells vanish, as do duplicates. The
+    result deviates from the surface by at most about one cell diagonal.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array
+        Vertex positions, m.
+    faces : (m, 3) int array
+        Triangles (vertex indices, counter-clockwise from outside).
+    cell_m : float
+        Grid cell edge, m (> 0).
+
+    Returns
+    -------
+    vertices : (k, 3) array
+    faces : (l, 3) int array
+        The simplified mesh, same orientation.
+    """
+    cells = np.floor(vertices / cell_m).astype(np.int64)
+    _, cluster, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    cluster = cluster.reshape(-1)
+    merged = np.zeros((len(counts), 3))
+    np.add.at(merged, cluster, vertices)
+    merged /= counts[:, None]
+    tri = cluster[faces]
+    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    tri = tri[keep]
+    # Drop duplicate triangles (same corners in any rotation), keeping the first's orientation.
+    rolled = tri[np.arange(len(tri))[:, None], (np.argmin(tri, axis=1)[:, None] + np.arange(3)) % 3]
+    _, first = np.unique(rolled, axis=0, return_index=True)
+    tri = tri[np.sort(first)]
+    used, remap = np.unique(tri, return_inverse=True)
+    return merged[used], remap.reshape(tri.shape)
+
+
+def vertex_normals(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Area-weighted unit normals (n, 3) at the vertices of a triangle mesh."""
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    face_normals = np.cross(b - a, c - a)
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], face_normals)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals / np.where(length > 0, length, 1.0)
+
+
+def write_obj(path: Path, vertices: NDArray[np.float64], faces: NDArray[np.int64], mtllib: str | None = None) -> None:
+    """Write a triangle mesh with per-vertex normals as a Wavefront OBJ (optionally naming a material library)."""
+    normals = vertex_normals(vertices, faces)
+    lines = [f"mtllib {mtllib}", "usemtl None"] if mtllib else []
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
+    lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in normals]
+    lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in faces]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+#: A mesh reference inside one <visual> or <collision> element (the lazy match never leaves its element).
+_MESH = re.compile(r'(<(visual|collision)>(?:(?!</\2>).)*?<mesh filename=")([^"]+)(")', re.S)
+
+
+def render_urdf(urdf_path: Path, out_dir: Path, cell_m: float) -> Path:
+    """A copy of ``urdf_path`` in ``out_dir`` whose visual meshes are simplified with :func:`cluster_mesh`.
+
+    Collision meshes are referenced by absolute path, unchanged, so the loaded body's physics is the
+    original's; only what a camera draws changes. Material libraries are copied beside the simplified
+    meshes so the links keep their colours.
+    """
+    urdf_path = Path(urdf_path).resolve()
+    out_dir = Path(out_dir)
+    done: dict[Path, Path] = {}
+
+    def swap(match: re.Match[str]) -> str:
+        source = (urdf_path.parent / match.group(3)).resolve()
+        if match.group(2) == "collision" or source.suffix.lower() != ".obj":
+            return f"{match.group(1)}{source}{match.group(4)}"
+        if source not in done:
+            vertices, faces = read_obj(source)
+            simple_v, simple_f = cluster_mesh(vertices, faces, cell_m)
+            mtl = source.with_suffix(".mtl")
+            mtllib = None
+            if mtl.exists():
+                shutil.copyfile(mtl, out_dir / mtl.name)
+                mtllib = mtl.name
+            target = out_dir / f"{source.stem}_render.obj"
+            write_obj(target, simple_v, simple_f, mtllib)
+            done[source] = target
+        return f"{match.group(1)}{done[source]}{match.group(4)}"
+
+    target = out_dir / urdf_path.name
+    target.write_text(_MESH.sub(swap, urdf_path.read_text(encoding="utf-8")), encoding="utf-8")
+    return target

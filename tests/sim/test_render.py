@@ -1,0 +1,111 @@
+"""The cheap render path: same pixels for the floor and table, the same physics, a simplified robot drawn."""
+
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from app.sim import build_simulation
+from app.sim.render import cluster_mesh, read_obj, render_urdf, tiled_box_mesh
+from app.sim.robot import noise_table
+from app.sim.urdf_model import ROBOT_URDF
+from skills.control.computed_torque import ComputedTorqueController, HoldPosture
+
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
+
+OLD = {"planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}
+OBJECTS = [{"name": "a", "shape": "box", "size": [0.07, 0.11, 0.16], "position": [0.58, -0.08], "yaw_deg": 15.0}]
+
+
+@pytest.mark.parametrize("half,tile", [((0.3, 0.5, 0.01), 0.25), ((2.5, 2.5, 0.01), 0.4), ((0.02, 0.02, 0.3), 1.0)])
+def test_tiled_box_covers_the_box_surface_with_outward_triangles(half, tile):
+    vertices, indices, normals = tiled_box_mesh(np.array(half), tile)
+    v, n = np.asarray(vertices), np.asarray(normals)
+    tri = np.asarray(indices).reshape(-1, 3)
+    cross = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+    area = np.linalg.norm(cross, axis=1) / 2
+    hx, hy, hz = half
+    assert area.sum() == pytest.approx(8 * (hx * hy + hy * hz + hx * hz))
+    # Counter-clockwise from outside: each triangle's winding normal is its vertices' outward normal.
+    assert np.all(np.einsum("ij,ij->i", cross, n[tri[:, 0]]) > 0)
+    assert np.all(np.abs(v) <= np.asarray(half) + 1e-12)
+    extent = v[tri].max(axis=1) - v[tri].min(axis=1)  # each triangle's box: within one tile
+    assert extent.max() <= tile + 1e-12
+
+
+def test_clustering_keeps_the_link_shape_with_fewer_triangles():
+    vertices, faces = read_obj(ROBOT_URDF.parent / "meshes" / "link_2.obj")
+    cell = 0.02
+    simple_v, simple_f = cluster_mesh(vertices, faces, cell)
+    assert 0 < len(simple_f) < 0.6 * len(faces)
+    assert simple_f.max() < len(simple_v)
+    # Every kept vertex lies within one cell diagonal of the original vertices, every original near a kept one.
+    gap = np.linalg.norm(simple_v[:, None] - vertices[None], axis=2)
+    assert gap.min(axis=1).max() <= cell * np.sqrt(3)
+    assert gap.min(axis=0).max() <= cell * np.sqrt(3)
+    assert np.allclose(simple_v.min(axis=0), vertices.min(axis=0), atol=cell) and np.allclose(simple_v.max(axis=0), vertices.max(axis=0), atol=cell)
+
+
+def test_render_urdf_swaps_only_the_visual_meshes(tmp_path):
+    text = render_urdf(ROBOT_URDF, tmp_path, 0.01).read_text(encoding="utf-8")
+    original = ROBOT_URDF.read_text(encoding="utf-8")
+    assert text.count("_render.obj") == original.count(".obj\"")
+    assert text.count(str(ROBOT_URDF.parent / "meshes")) == original.count(".stl\"")  # collision meshes: the originals
+    assert len(list(tmp_path.glob("*_render.obj"))) == 8
+
+
+def test_noise_table_draws_rounded_normal_noise():
+    table = noise_table(2.0)
+    assert table.dtype == np.int16 and np.all(np.diff(table) >= 0)
+    samples = table[np.random.default_rng(0).integers(0, len(table), 200_000)]
+    reference = np.rint(2.0 * np.random.default_rng(1).standard_normal(200_000))
+    assert abs(samples.mean()) < 0.02 and samples.std() == pytest.approx(reference.std(), rel=0.02)
+    for level in range(-4, 5):  # the probability of each grey-level step, as rint(2 N(0, 1)) has it
+        assert np.mean(samples == level) == pytest.approx(np.mean(reference == level), abs=0.004)
+
+
+def _run(render, steps=20):
+    world = make_world(objects=OBJECTS, robot={"stereo": {"width_px": 320, "height_px": 240, "render": render}})
+    with build_simulation(world, TABLETOP) as sim:
+        for side, arm in sim.robot.arms.items():
+            home = HOME_LEFT if side.value == "left" else HOME_RIGHT
+            arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home), world.params.control))
+        sim.robot.head.set_target(0.1, 0.7)
+        for _ in range(steps):
+            sim.advance(1 / 30)
+        frame = sim.robot.stereo.capture()
+        truth = sim.evaluation.last_capture()
+        poses = {name: pose.matrix for name, pose in sim.evaluation.object_poses().items()}
+        return frame, truth, poses, sim.joint_positions()
+
+
+@pytest.mark.sim
+def test_cheap_planes_draw_the_same_pixels_and_leave_the_physics_alone():
+    old = _run(dict(OLD))
+    new = _run(dict(OLD, planes_last=True, plane_tile_m=0.25))
+    assert old[3] == new[3] and all(np.array_equal(old[2][n], new[2][n]) for n in old[2])  # physics bit-identical
+    assert np.array_equal(old[0].left, new[0].left) and np.array_equal(old[0].right, new[0].right)
+    for name in ("table", "floor", "a", "robot"):
+        assert np.array_equal(old[1].mask(name), new[1].mask(name)), name
+    assert np.allclose(old[1].depth_left, new[1].depth_left)
+
+
+@pytest.mark.sim
+def test_simplified_robot_changes_only_robot_pixels_and_not_the_physics():
+    old = _run(dict(OLD), steps=10)
+    new = _run(dict(OLD, robot_mesh_cell_m=0.008), steps=10)
+    assert old[3] == new[3]
+    robot_old, robot_new = old[1].mask("robot"), new[1].mask("robot")
+    changed = np.any(old[0].left != new[0].left, axis=2)
+    assert robot_old.sum() > 0
+    assert not np.any(changed & ~(robot_old | robot_new) & ~_dilate(robot_old | robot_new))
+    assert np.sum(robot_old ^ robot_new) <= 0.1 * robot_old.sum()
+
+
+def _dilate(mask):
+    grown = mask.copy()
+    for axis in (0, 1):
+        for shift in (-1, 1):
+            grown |= np.roll(mask, shift, axis=axis)
+    return grown
