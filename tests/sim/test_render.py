@@ -81,10 +81,11 @@ def _run(render, steps=20):
 
 
 @pytest.mark.sim
-def test_cheap_planes_draw_the_same_pixels_and_leave_the_physics_alone():
+def test_cheap_planes_draw_the_same_pixels_and_the_same_free_motion():
     old = _run(dict(OLD))
     new = _run(dict(OLD, planes_last=True, plane_tile_m=0.25))
-    assert old[3] == new[3] and all(np.array_equal(old[2][n], new[2][n]) for n in old[2])  # physics bit-identical
+    # Without contact bit-identical; under contact the extra bodies perturb Bullet at ~1e-16 (README, Rendering).
+    assert old[3] == new[3] and all(np.array_equal(old[2][n], new[2][n]) for n in old[2])
     assert np.array_equal(old[0].left, new[0].left) and np.array_equal(old[0].right, new[0].right)
     for name in ("table", "floor", "a", "robot"):
         assert np.array_equal(old[1].mask(name), new[1].mask(name)), name
