@@ -22,38 +22,136 @@ Tree (``create_reach_tree``)::
 The long motion runs in the control loop (:class:`skills.control.reach_controller.ReachController`):
 the observer, the stiffness switch, the DMP and the computed torque at 1 kHz, and while compliant an
 MPG regeneration from the current state every ``regen_period_s``. Behaviours start it in
-``initialise()`` and poll it in ``update()``.
+``initialise()`` and poll it in ``update()``. The object is tracked by
+:class:`skills.vision.tracking.DisplacementTracker`; the grasp library is read from the experience
+store in ``setup()``, never while ticking. Behaviours share state through the blackboard only.
 
-Blackboard keys (absolute): ``/reach/library`` (side -> :class:`GraspPrimitive`), ``/reach/home``
-(joint positions), ``/reach/controller`` (the running controller), ``/reach/object_position``
-(tracked estimate, base frame), ``/reach/record`` (:class:`ReachRecord`: what the figures read).
+Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/reach/library`` (side ->
+:class:`GraspPrimitive`), ``/reach/home`` (joint positions), ``/reach/controller`` (the running
+controller), ``/reach/object_position`` (tracked estimate, base frame), ``/reach/goal_requeries``
+(how often the tracker asked the reach to re-query its goal), ``/reach/wrist_tare`` and
+``/reach/lift_start_m`` (what the hold check compares with), ``/reach/record``
+(:class:`ReachRecord`: what the figures read).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, ParallelPolicy, Status
+from pydantic import Field
 
-from behaviours.gaze import POSITION, TARGET, DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
+from behaviours.gaze import DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
+from behaviours.keys import OBJECT_POSITION as POSITION
+from behaviours.keys import OBJECT_TARGET as TARGET
+from behaviours.keys import REACH_CONTROLLER as CONTROLLER
+from behaviours.keys import REACH_HOME as HOME
+from behaviours.keys import REACH_LIBRARY as LIBRARY
+from behaviours.keys import REACH_LIFT_START as LIFT_START
+from behaviours.keys import REACH_OBJECT as OBJECT
+from behaviours.keys import REACH_RECORD as RECORD
+from behaviours.keys import REACH_REQUERIES as REQUERIES
+from behaviours.keys import REACH_TARE as WRIST_TARE
 from behaviours.perception import observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
-from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
-from skills.control.stiffness import StiffnessMode
+from skills.config import ParamGroup
+from skills.control.computed_torque import ControlParams
+from skills.control.gaze import GazeParams
+from skills.control.observer import ObserverParams
+from skills.control.reach_controller import MinimumJerkReference, ReachController, ReachControlParams, choose_side
+from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.generalize import MPG, load_npz
-from skills.params import Params, ReachParams
-from skills.vision.segmentation import TableRegion
+from skills.vision.segmentation import SegmentationParams, TableRegion
+from skills.vision.stereo import StereoMatchParams
+from skills.vision.tracking import DisplacementTracker
 
-LIBRARY = "/reach/library"
-HOME = "/reach/home"
-CONTROLLER = "/reach/controller"
-OBJECT = "/reach/object_position"
-RECORD = "/reach/record"
+if TYPE_CHECKING:  # behaviours.params imports this module's groups
+    from behaviours.params import TaskParams
+
+
+class GraspCoachParams(ParamGroup):
+    """The grasp library: reaches coached over a grid of object positions, once approaching the object's left side and once its right.
+
+    The paper coached 144 (72 per side) on the KUKA LWR. The object grid spans ``extent_m`` around
+    ``centre_m`` with ``nx`` x ``ny`` positions (72 by default: 9 x 8). Each path is a minimum-jerk
+    line from the home hand to the grasp point (the palm ``palm_above_top_m`` over the top of the world's first object, which is moved over the grid)
+    plus a bulge ``64 s^3 (1-s)^3 (0, +-lateral, up)`` so the hand comes in from above and from the
+    chosen side.
+    """
+
+    centre_m: tuple[float, float] = Field((0.58, -0.04), description="Centre of the object grid on the table (x, y), m.")
+    extent_m: tuple[float, float] = Field((0.16, 0.14), description="Extent of the object grid along x and y, m.")
+    nx: int = Field(9, ge=1, description="Object positions along x.")
+    ny: int = Field(8, ge=1, description="Object positions along y.")
+    palm_above_top_m: float = Field(0.012, ge=0, description="Palm face above the object's top at the grasp, m.")
+    view_height_m: float = Field(
+        0.06, ge=0, description="The cameras look at the grid centre this high above the table while coaching, and again while the "
+        "robot reaches, so that stereo sees the object from the viewpoint its queries were learned from, m."
+    )
+    view_tolerance_deg: float = Field(
+        0.01, gt=0, description="The reach turns the head to the coaching view until the grid centre is this close to the optical "
+        "axis: the coach's own aim converges to about 0.002 deg, and stereo's bias on the small box changes by centimetres "
+        "with a view 1-2 deg off (the gaze's usual tolerance), deg (ours)."
+    )
+    left_lateral_m: float = Field(0.15, ge=0, description="Peak sideways bulge of a left-side approach (towards +y), m.")
+    right_lateral_m: float = Field(0.0, ge=0, description="Peak sideways bulge of a right-side approach (towards -y), m.")
+    up_m: float = Field(0.15, ge=0, description="Peak upward bulge of either approach, m.")
+    reach_s: float = Field(2.5, gt=0, description="Duration of each coached reach, s.")
+    hold_s: float = Field(0.3, ge=0, description="Time the coach holds the hand at the grasp point, s.")
+    return_s: float = Field(1.0, gt=0, description="Time the robot takes back to its home posture between demonstrations, s.")
+    retry_nudge_rad: float = Field(
+        0.02, gt=0, description="Where stereo finds too few points of the object from the coaching view, the head turns this much "
+        "in pan or tilt (each way in turn) and measures again, then looks from the coaching view again, rad (ours)."
+    )
+
+
+class ReachParams(ReachControlParams):
+    """Reaching and grasping under perturbation (Forte et al. §3.3 on the KUKA LWR, §3.2 on HOAP-3).
+
+    The arm reaches with the generalised grasp primitive of the side it is on; a torque monitor
+    turns it compliant when pushed (:class:`StiffnessParams`); while compliant a new DMP is
+    generated by MPG from the current state every ``regen_period_s`` (the paper's 0.03 s).
+    """
+
+    skill: str = Field("grasp", min_length=1, description="Experience-store skill of the grasp library (`<skill>_left`, `<skill>_right`).")
+    store_dir: str = Field("recordings/experience", min_length=1, description="Experience store folder, relative to the working directory.")
+    arm: Literal["left", "right"] = Field("right", description="The reaching arm.")
+    side_margin_m: float = Field(
+        0.01, ge=0, description="The hand must be this far past the object's centre (along y) for the other side's primitive to be chosen, m (ours: hysteresis)."
+    )
+    goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
+    track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
+    track_match_m: float = Field(
+        0.01, gt=0, description="While reaching, a stereo point of the object within this of a point of the first sighting (moved by the "
+        "displacement so far) is paired with it; the pairs give the object's displacement, m (ours: the box's points lie ~1 cm apart)."
+    )
+    track_min_pairs: int = Field(
+        3, ge=1, description="With fewer pairs a sighting leaves the estimate as it is; track_window such sightings in a row make the "
+        "latest the new reference (its own position) (ours)."
+    )
+    track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
+    reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
+    close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")
+    closed_opening_m: float = Field(0.0, ge=0, description="Gripper opening commanded to grasp, m.")
+    open_opening_m: float = Field(0.08, gt=0, description="Gripper opening while reaching, m.")
+    lift_fraction: float = Field(0.5, gt=0, le=1, description="Lift: this fraction of the joint-space way from the grasp posture back home.")
+    lift_s: float = Field(1.2, gt=0, description="Duration of the lift, s.")
+    settle_s: float = Field(0.3, ge=0, description="Still time after the lift before the hold check, s.")
+    min_lift_m: float = Field(0.04, gt=0, description="The hand must have risen this much for the hold check, m.")
+    min_load_n: float = Field(1.2, gt=0, description="Extra vertical wrist load (the object's weight) that proves a hold, N.")
+    return_s: float = Field(2.0, gt=0, description="Duration of the return home, s.")
+    retries: int = Field(1, ge=0, description="Failed grasps retried this many times before the task fails.")
+    release_s: float = Field(0.8, gt=0, description="Time to open the gripper and back off before a retry, s.")
+    prepare_s: float = Field(0.1, ge=0, description="Time given to the gripper to open before a first reach, s.")
+    return_settle_s: float = Field(
+        0.2, ge=0, description="A return home (before a retry and at the end) counts as done this long after its reference ends, s."
+    )
+
 SIDES = ("left", "right")
 
 
@@ -139,19 +237,30 @@ class _ArmBehaviour(py_trees.behaviour.Behaviour):
 
 
 class LoadGraspLibrary(_ArmBehaviour):
-    """The grasp library into ``/reach/library``, the arm's current posture into ``/reach/home``; FAILURE if not coached."""
+    """The grasp library into ``/reach/library``, the arm's current posture into ``/reach/home``; FAILURE if not coached.
+
+    The library is read from the experience store in ``setup()``; ticking only publishes it.
+    """
 
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         for key in (LIBRARY, HOME, RECORD):
             self.blackboard.register_key(key, access=Access.WRITE)
+        self.library: dict[str, GraspPrimitive] | None = None
+        self.error = ""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        try:
+            self.library, self.error = load_library(self.reach.store_dir, self.reach.skill), ""
+        except (FileNotFoundError, ValueError) as error:
+            self.library, self.error = None, str(error)
 
     def update(self) -> Status:
-        try:
-            library = load_library(self.reach.store_dir, self.reach.skill)
-        except (FileNotFoundError, ValueError) as error:
-            self.feedback_message = str(error)
+        if self.library is None:
+            self.feedback_message = self.error
             return Status.FAILURE
+        library = self.library
         self.blackboard.set(LIBRARY, library)
         self.blackboard.set(HOME, self.arm.joint_state().position.copy())
         self.blackboard.set(RECORD, ReachRecord())
@@ -186,9 +295,9 @@ class Prepare(_ArmBehaviour):
             controller.switching_enabled = False
             controller.follow(MinimumJerkReference(q, q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q), self.reach.release_s))
             self._home_at = self.now() + self.reach.release_s
-            self._until = self._home_at + self.reach.return_s + 0.2
+            self._until = self._home_at + self.reach.return_s + self.reach.return_settle_s
         else:
-            self._until = self.now() + 0.1
+            self._until = self.now() + self.reach.prepare_s
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
@@ -210,13 +319,15 @@ class Reach(_ArmBehaviour):
     DMP's spring part): the goal follows the tracked object until it is reached.
     """
 
-    def __init__(self, name: str, params: Params) -> None:
-        super().__init__(name, params.reach)
-        self.params = params
+    def __init__(self, name: str, reach: ReachParams, control: ControlParams, stiffness: StiffnessParams,
+                 observer: ObserverParams) -> None:
+        super().__init__(name, reach)
+        self.control, self.stiffness, self.observer = control, stiffness, observer
         for key, access in ((LIBRARY, Access.READ), (OBJECT, Access.WRITE), (POSITION, Access.READ), (CONTROLLER, Access.WRITE),
-                            (RECORD, Access.WRITE)):
+                            (RECORD, Access.WRITE), (REQUERIES, Access.READ)):
             self.blackboard.register_key(key, access=access)
         self.controller: ReachController | None = None
+        self._requeries_seen = 0
         self._start_s = 0.0
         self._path: list[NDArray[np.float64]] = []
         self.generalized: NDArray[np.float64] | None = None
@@ -241,6 +352,13 @@ class Reach(_ArmBehaviour):
         answer = library[side].model.query(target, y0=q)
         return answer.dmp, side
 
+    def _follow_object(self) -> None:
+        """The tracker asked for a re-query since the last poll (the object moved): re-query the running primitive."""
+        asked = self.blackboard.get(REQUERIES) if self.blackboard.exists(REQUERIES) else 0
+        if asked > self._requeries_seen:
+            self._requeries_seen = asked
+            self.requery()
+
     def requery(self) -> None:
         """The object moved: the current side's primitive for its new estimate (the goal follows through the runner's filter)."""
         if self.controller is None:
@@ -251,6 +369,8 @@ class Reach(_ArmBehaviour):
         self.controller.set_primitive(library[side].model.query(target, y0=self.controller.position).dmp, side)
 
     def initialise(self) -> None:
+        # A re-query the tracker asked for as this attempt began goes to the controller still installed (the last attempt's).
+        self._follow_object()
         if not self.blackboard.exists(OBJECT):
             self.blackboard.set(OBJECT, np.asarray(self.blackboard.get(POSITION), dtype=float))
         target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
@@ -259,9 +379,8 @@ class Reach(_ArmBehaviour):
         object_y = self._object_y(library, target, "right")
         side = choose_side(float(hand[1]), object_y, "right" if hand[1] < object_y else "left", 0.0)
         q = self.arm.joint_state().position
-        p = self.params
         self.controller = ReachController(self.arm.dynamics, library[side].model.query(target, y0=q).dmp, side, self.plan,
-                                          p.control, p.stiffness, p.observer, p.reach, time_s=self.robot.clock.now_s)
+                                          self.control, self.stiffness, self.observer, self.reach, time_s=self.robot.clock.now_s)
         self.arm.set_controller(self.controller)
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)
@@ -285,6 +404,7 @@ class Reach(_ArmBehaviour):
         self._drawn_side = side
 
     def update(self) -> Status:
+        self._follow_object()
         controller = self.controller
         hand = self.arm.hand2base()[:3, 3]
         self._path.append(hand.copy())
@@ -341,90 +461,51 @@ class TorqueMonitor(_ArmBehaviour):
 
 
 class TrackObject(_ArmBehaviour):
-    """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; re-query the goal when it moved.
+    """Re-estimate the object from the stereo images every ``track_every_ticks`` ticks; ask for a re-query when it moved.
 
-    The first ``track_window`` sightings (the arm still near home, as while coaching) make the
-    reference: the median of their positions (the kind of estimate the library's queries are) and
-    the points of the sighting nearest it. Later sightings give the object's
-    *displacement* from it: each of their points is paired with the nearest reference point (moved
-    by the displacement so far) within ``track_match_m``, and the displacement is the median of the
-    pairs' differences. Which of the box's few stereo points are matched changes with the arm's
-    motion through the images, and a sighting's centre moves with that subset by a centimetre or
-    two; the paired displacement does not. With fewer than ``track_min_pairs`` pairs the estimate
-    stands; ``track_window`` such sightings in a row make the latest the new reference (its own position). The estimate is the median of the last
-    ``track_window`` of these. When the object is not seen the last estimate stands. Never fails: it
-    runs as long as the reach, past the predicted tau.
+    Each sighting goes to a :class:`~skills.vision.tracking.DisplacementTracker` (installed in
+    ``initialise()``): the first ``track_window`` sightings (the arm still near home, as while
+    coaching) make its reference, and later ones give the object's displacement from it, robust to
+    which of the box's few stereo points are matched. The estimate is the median of the last
+    ``track_window`` positions; when the object is not seen, or too few of its points pair with the
+    reference, the last estimate stands. An estimate farther than ``goal_requery_m`` from the last
+    one queried counts up ``/reach/goal_requeries``, which the reach polls. Never fails: it runs as
+    long as the reach, past the predicted tau.
     """
 
-    def __init__(self, name: str, params: Params, table: TableRegion, reach_behaviour: Reach) -> None:
-        super().__init__(name, params.reach)
-        self.params = params
-        self.table = table
-        self.reach_behaviour = reach_behaviour
-        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE)):
+    def __init__(self, name: str, reach: ReachParams, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams,
+                 stereo: StereoMatchParams) -> None:
+        super().__init__(name, reach)
+        self.gaze, self.table, self.segmentation, self.stereo = gaze, table, segmentation, stereo
+        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE)):
             self.blackboard.register_key(key, access=access)
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
-        self._reference: tuple[NDArray[np.float64], Any, NDArray[np.float64]] | None = None  # (position, KD-tree of points, displacement)
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # (position, points) before the reference
-        self._unpaired = 0  # sightings in a row with too few pairs
+        self.tracker: DisplacementTracker | None = None
 
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
         self._history = []  # only estimates from this (the coaching) viewpoint
-        self._reference = None
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
-        self._unpaired = 0
+        self.tracker = DisplacementTracker(self.reach.track_window, self.reach.track_match_m, self.reach.track_min_pairs)
         self._queried = start
         self.blackboard.set(OBJECT, start)
-
-    def _position(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
-        """The object's position from one sighting (its points, its own position) by displacement from the reference; pairs used.
-
-        The reference is made from the first ``track_window`` sightings (the arm still near home): the
-        median of their positions, and the points of the one nearest it. A sighting with too few
-        pairs gives no position (None) until ``track_window`` of them in a row make it the new reference.
-        """
-        from scipy.spatial import cKDTree
-
-        if self._reference is None:
-            self._first.append((np.asarray(position, float), points))
-            if len(self._first) < self.reach.track_window:
-                return np.median(np.array([p for p, _ in self._first]), axis=0), 0
-            centre = np.median(np.array([p for p, _ in self._first]), axis=0)
-            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
-            self._reference = (nearest[0], cKDTree(nearest[1]), np.zeros(3))
-            self._first, self._unpaired = [], 0
-            return nearest[0], len(nearest[1])
-        origin, tree, shift = self._reference
-        distance, index = tree.query(points - shift, distance_upper_bound=self.reach.track_match_m)
-        paired = np.isfinite(distance)
-        if int(paired.sum()) >= self.reach.track_min_pairs:
-            shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
-            self._reference, self._unpaired = (origin, tree, shift), 0
-            return origin + shift, int(paired.sum())
-        self._unpaired += 1
-        if self._unpaired < self.reach.track_window:
-            return None, int(paired.sum())
-        self._reference, self._unpaired = (np.asarray(position, float), cKDTree(points), np.zeros(3)), 0
-        return np.asarray(position, float), 0
 
     def update(self) -> Status:
         self._ticks += 1
         if self._ticks % self.reach.track_every_ticks:
             return Status.RUNNING
-        p = self.params
-        observation = observe(self.robot, self.recorder, self.table, p.segmentation, p.stereo)
+        observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
         if not self.blackboard.exists(TARGET):
             return Status.RUNNING
-        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * p.gaze.track_radius_m)
+        # twice the gaze's radius: the arm passing through the images breaks the object's sightings up more than a still scene
+        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * self.gaze.track_radius_m)
         if target is None:
             self.feedback_message = "object not seen: last estimate stands"
             return Status.RUNNING
         self.blackboard.set(TARGET, target)
-        position, pairs = self._position(np.asarray(target.points_base, float), target.position_base)
+        position, pairs = self.tracker.update(np.asarray(target.points_base, float), target.position_base)
         if position is None:
             self.feedback_message = f"object seen, but only {pairs} of its points pair with the reference: last estimate stands"
             return Status.RUNNING
@@ -436,7 +517,8 @@ class TrackObject(_ArmBehaviour):
         self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
         if moved > self.reach.goal_requery_m:
             self._queried = estimate
-            self.reach_behaviour.requery()
+            asked = self.blackboard.get(REQUERIES) if self.blackboard.exists(REQUERIES) else 0
+            self.blackboard.set(REQUERIES, asked + 1)
             self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
         return Status.RUNNING
 
@@ -447,12 +529,12 @@ class CloseGripper(_ArmBehaviour):
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         self.blackboard.register_key(CONTROLLER, access=Access.READ)
-        self.tare: NDArray[np.float64] | None = None
+        self.blackboard.register_key(WRIST_TARE, access=Access.WRITE)
         self._until = 0.0
 
     def initialise(self) -> None:
         self.blackboard.get(CONTROLLER).switching_enabled = False
-        self.tare = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        self.blackboard.set(WRIST_TARE, self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3])
         self.arm.set_gripper(self.reach.closed_opening_m)
         self._until = self.now() + self.reach.close_s
 
@@ -467,13 +549,13 @@ class Lift(_ArmBehaviour):
         super().__init__(name, reach)
         self.blackboard.register_key(CONTROLLER, access=Access.READ)
         self.blackboard.register_key(HOME, access=Access.READ)
+        self.blackboard.register_key(LIFT_START, access=Access.WRITE)
         self._until = 0.0
-        self.start_height = 0.0
 
     def initialise(self) -> None:
         q = self.arm.joint_state().position
         goal = q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q)
-        self.start_height = float(self.arm.hand2base()[2, 3])
+        self.blackboard.set(LIFT_START, float(self.arm.hand2base()[2, 3]))
         self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(q, goal, self.reach.lift_s))
         self._until = self.now() + self.reach.lift_s + self.reach.settle_s
 
@@ -484,18 +566,19 @@ class Lift(_ArmBehaviour):
 class CheckHold(_ArmBehaviour):
     """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
 
-    def __init__(self, name: str, reach: ReachParams, close: CloseGripper, lift: Lift) -> None:
+    def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
-        self.close, self.lift = close, lift
         self.blackboard.register_key(RECORD, access=Access.WRITE)
+        self.blackboard.register_key(WRIST_TARE, access=Access.READ)
+        self.blackboard.register_key(LIFT_START, access=Access.READ)
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
         force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
-        tare = self.close.tare if self.close.tare is not None else np.zeros(3)
+        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
         # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
         load = float(force[2] - tare[2])
-        rise = float(self.arm.hand2base()[2, 3]) - self.lift.start_height
+        rise = float(self.arm.hand2base()[2, 3]) - (self.blackboard.get(LIFT_START) if self.blackboard.exists(LIFT_START) else 0.0)
         record.hold_load_n, record.hold_rise_m = load, rise
         self.recorder.log_scalar("reach/hold_load_N", load)
         if rise < self.reach.min_lift_m:
@@ -566,24 +649,24 @@ class ReturnHome(_ArmBehaviour):
     def initialise(self) -> None:
         home = self.blackboard.get(HOME)
         self.blackboard.get(CONTROLLER).follow(MinimumJerkReference(self.arm.joint_state().position, home, self.reach.return_s))
-        self._until = self.now() + self.reach.return_s + 0.2
+        self._until = self.now() + self.reach.return_s + self.reach.return_settle_s
 
     def update(self) -> Status:
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
 
 
-def create_reach_tree(params: Params, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
+def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
     """Task ``reach``: look at the object, reach it with the side's primitive under a torque monitor, grasp, lift, check, return."""
     r = params.reach
-    reach = Reach("Reach", params)
+    reach = Reach("Reach", r, params.control, params.stiffness, params.observer)
     monitor = TorqueMonitor("Torque monitor", r)
-    track = TrackObject("Track object", params, table, reach)
+    track = TrackObject("Track object", r, params.gaze, table, params.segmentation, params.stereo)
     moving = py_trees.composites.Parallel("Reach with torque monitor", policy=ParallelPolicy.SuccessOnSelected([reach]),
                                           children=[monitor, track, reach])
     close = CloseGripper("Close gripper", r)
     lift = Lift("Lift", r)
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
-        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r, close, lift)])
+        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r)])
     children: list[py_trees.behaviour.Behaviour] = []
     gc = params.grasp_coach
     view = (gc.centre_m[0], gc.centre_m[1], table.centre_base[2] + gc.view_height_m)

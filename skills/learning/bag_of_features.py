@@ -23,20 +23,36 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 from sklearn.cluster import MiniBatchKMeans
 
-from skills.params import BagOfFeaturesParams
+from skills.check import check_descriptors
+from skills.config import ParamGroup
+
+
+class BagOfFeaturesParams(ParamGroup):
+    """Bag-of-features recognition (second paper, §V-B and §VI): vocabulary, histograms, kNN."""
+
+    n_words: int = Field(1000, ge=2, description="Visual words in the vocabulary (the paper's 1000).")
+    vocabulary_features: int = Field(50000, ge=2, description="SIFT descriptors the vocabulary is learned from (the paper's 50000).")
+    vocabulary_images: int = Field(25, ge=1, description="Scene images those descriptors come from (the paper's 25).")
+    kmeans_iterations: int = Field(100, ge=1, description="Mini-batch k-means passes when learning the vocabulary.")
+    k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
+    hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
+    saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
+    color_weight: float = Field(
+        3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
+        "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
+    )
+    reject_distance: float = Field(
+        1.6, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object."
+    )
+    reject_ratio: float = Field(
+        1.08, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
+        "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
+    )
 
 UNKNOWN = "unknown"
-
-
-def _check_descriptors(descriptors: NDArray, name: str = "descriptors") -> NDArray[np.float32]:
-    array = np.asarray(descriptors, dtype=np.float32)
-    if array.ndim != 2 or array.shape[1] != 128:
-        raise ValueError(f"{name}: expected shape (n, 128), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: contains NaN or infinity")
-    return array
 
 
 @dataclass(frozen=True)
@@ -48,7 +64,7 @@ class Vocabulary:
     @classmethod
     def learn(cls, descriptors: NDArray, params: BagOfFeaturesParams, seed: int) -> "Vocabulary":
         """k-means (mini-batch, seeded) of ``descriptors`` (n, 128) into ``params.n_words`` words."""
-        descriptors = _check_descriptors(descriptors)
+        descriptors = check_descriptors(descriptors)
         if len(descriptors) < params.n_words:
             raise ValueError(f"descriptors: need at least n_words = {params.n_words} of them, got {len(descriptors)}")
         kmeans = MiniBatchKMeans(
@@ -63,7 +79,7 @@ class Vocabulary:
 
     def assign(self, descriptors: NDArray) -> NDArray[np.intp]:
         """Index (n,) of each descriptor's nearest word."""
-        descriptors = _check_descriptors(descriptors)
+        descriptors = check_descriptors(descriptors)
         if len(descriptors) == 0:
             return np.zeros(0, np.intp)
         d2 = (self.words.astype(np.float64) ** 2).sum(1)[None, :] - 2.0 * descriptors.astype(np.float64) @ self.words.T.astype(np.float64)

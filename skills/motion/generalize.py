@@ -27,26 +27,46 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
 
-from skills.motion.dmp import DMP, check_vector
-from skills.params import DMPParams, GPParams
+from skills.check import check_array, check_finite, check_queries, check_vector
+from skills.config import ParamGroup
+from skills.motion.dmp import DMP, DMPParams
+
+
+class GPParams(ParamGroup):
+    """Gaussian process regression from task queries to DMP parameters (MPG, Eqs. 11-16).
+
+    One ARD squared-exponential kernel shared by all outputs (every output standardised), its
+    hyperparameters found by maximising the summed log marginal likelihood with restarts.
+    """
+
+    n_restarts: int = Field(4, ge=0, description="Random restarts of the hyperparameter search beyond the first.")
+    seed: int = Field(0, ge=0, description="Seeds the restarts' starting points.")
+    length_scale_bounds: tuple[float, float] = Field(
+        (0.05, 50.0), description="Bounds on each length scale, as multiples of the queries' spread along it."
+    )
+    signal_variance_bounds: tuple[float, float] = Field(
+        (1e-2, 1e3), description="Bounds on sigma_f^2 of the standardised outputs."
+    )
+    noise_variance_bounds: tuple[float, float] = Field(
+        (1e-12, 1e-1), description="Bounds on sigma_n^2 of the standardised outputs."
+    )
+    jitter: float = Field(1e-12, ge=0, description="Added to the kernel diagonal for the Cholesky factor (standardised units).")
+    far_std_ratio: float = Field(
+        0.5, gt=0, le=1, description="A query whose predictive std exceeds this fraction of sigma_f is flagged as far from the data."
+    )
+    max_iterations: int = Field(200, ge=1, description="L-BFGS-B iterations per start.")
+    min_output_std: float = Field(
+        1e-9, ge=0, description="Floor on the spread an output is divided by when standardised (its units): a joint "
+        "that does not move the hand (the iiwa's last, for a position query) is constant up to rounding, and scaling "
+        "that rounding to unit variance would make the GP explain it as noise."
+    )
 
 FORMAT_VERSION = 1
 _LOG_2PI = float(np.log(2 * np.pi))
-
-
-def check_queries(q: ArrayLike, m: int | None = None, name: str = "queries") -> NDArray[np.float64]:
-    """Return queries as a finite float array (n, m)."""
-    array = np.asarray(q, dtype=float)
-    if array.ndim != 2 or (m is not None and array.shape[1] != m):
-        expected = f"(n, {m})" if m is not None else "(n, m)"
-        raise ValueError(f"{name}: expected shape {expected}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        row = int(np.argwhere(~np.isfinite(array))[0, 0])
-        raise ValueError(f"{name}: row {row} contains NaN or infinity")
-    return array
 
 
 # ----------------------------------------------------------------------------- the database
@@ -87,10 +107,7 @@ class TrajectoryDatabase:
                   "starts": np.asarray(self.starts, dtype=float)}
         shapes = {"weights": w.shape, "goals": (n, dof), "taus": (n,), "starts": (n, dof)}
         for name, array in arrays.items():
-            if array.shape != shapes[name]:
-                raise ValueError(f"{name}: expected shape {shapes[name]}, got {array.shape}")
-            if not np.all(np.isfinite(array)):
-                raise ValueError(f"{name}: contains NaN or infinity")
+            check_array(array, shapes[name], name)
         if np.any(arrays["taus"] <= 0):
             raise ValueError("taus: durations must be positive")
         object.__setattr__(self, "queries", q)
@@ -213,8 +230,7 @@ class GaussianProcess:
         y = np.asarray(outputs, dtype=float)
         if y.ndim != 2 or y.shape[0] != q.shape[0]:
             raise ValueError(f"outputs: expected shape ({q.shape[0]}, P), got {y.shape}")
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"outputs: row {int(np.argwhere(~np.isfinite(y))[0, 0])} contains NaN or infinity")
+        check_finite(y, "outputs")
         if q.shape[0] < 2:
             raise ValueError(f"queries: expected at least 2 examples, got {q.shape[0]}")
         self.queries = q
@@ -258,11 +274,14 @@ class GaussianProcess:
             raise ValueError(f"hyper.length_scales: expected shape ({self.m},), got {h.length_scales.shape}")
         k = ard_kernel(self.queries, self.queries, h) + (h.noise_variance + self.params.jitter) * np.eye(len(self.queries))
         self._chol = np.linalg.cholesky(k)
-        eye = np.eye(len(k))
-        k_inv = cho_solve((self._chol, True), eye)
+        # L^-1 from the triangular solve of the batched predict: k*^T K^-1 k* = |L^-1 k*|^2, a sum of squares
+        # that keeps the variance positive inside the data where an explicit K^-1 cancels to <= 0.
+        chol_inv = solve_triangular(self._chol, np.eye(len(k)), lower=True)
         self.z = cho_solve((self._chol, True), self._y)  # Eq. (15), standardised (M, P)
-        # One product gives everything: k* @ [Z * std | K^-1] -> means (P) and k*^T K^-1 (M).
-        self._combined = np.hstack([self.z * self.y_std, k_inv])
+        # One product gives everything: k* @ [Z * std | L^-T] -> means (P) and (L^-1 k*)^T (M).
+        # Column-major, as before: each output is then one dot product of k* with a contiguous column,
+        # so the means do not depend on what the other columns hold (bit-identical to the K^-1 layout).
+        self._combined = np.asfortranarray(np.hstack([self.z * self.y_std, chol_inv.T]))
         self._p = self._y.shape[1]
         self._scaled_queries = self.queries / h.length_scales
         # log k(q*, q_i) = Qs_i . qs - (|Qs_i|^2 / 2 - log sigma_f^2) - |qs|^2 / 2, with Qs = Q / l, qs = q* / l.
@@ -284,6 +303,8 @@ class GaussianProcess:
         ValueError
             If ``q`` is not a finite vector of the queries' dimension m.
         """
+        # checked inline rather than by skills.check: one query per control cycle, and the finiteness
+        # test rides on the norm the kernel needs anyway (same messages as check_vector)
         q = np.asarray(q, dtype=float)
         if q.shape != (self.m,):
             raise ValueError(f"query: expected shape ({self.m},), got {q.shape}")
@@ -294,7 +315,8 @@ class GaussianProcess:
         k = np.exp(self._scaled_queries @ scaled - self._half_sq - 0.5 * norm)
         both = k @ self._combined
         mean = self.y_mean + both[: self._p]
-        var = self.hyper.signal_variance - float(both[self._p :] @ k)
+        v = both[self._p :]
+        var = self.hyper.signal_variance - float(v @ v)
         return mean, math.sqrt(var) if var > 0 else 0.0, var > self._far_var
 
     def predict(self, queries: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -485,9 +507,7 @@ def choose_n_kernels(kernel_counts: list[int], scores: list[float], tolerance: f
     """
     if len(kernel_counts) != len(scores) or not scores:
         raise ValueError(f"kernel_counts and scores: expected equal non-zero lengths, got {len(kernel_counts)} and {len(scores)}")
-    values = np.asarray(scores, dtype=float)
-    if not np.all(np.isfinite(values)):
-        raise ValueError("scores: contains NaN or infinity")
+    values = check_finite(np.asarray(scores, dtype=float), "scores")
     best = values.min()
     order = np.argsort(kernel_counts)
     for i in order:

@@ -14,20 +14,39 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from skills.params import XMeansParams
+from skills.check import check_samples
+from skills.config import ParamGroup
 
 
-def _check_samples(x: NDArray[np.float64], what: str = "points") -> NDArray[np.float64]:
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[1] < 1:
-        raise ValueError(f"{what}: expected shape (n, d), got {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{what}: contains NaN or infinite values")
-    return x
+class XMeansParams(ParamGroup):
+    """X-means (Pelleg & Moore 2000): k-means that splits a cluster while the split raises the BIC."""
+
+    max_clusters: int = Field(8, ge=1, description="Most clusters one plane is split into (ours).")
+    kmeans_iterations: int = Field(20, ge=1, description="Lloyd iterations of each k-means run.")
+    covariance: Literal["spherical", "full"] = Field(
+        "spherical",
+        description="Cluster model of the BIC: 'spherical' (Pelleg & Moore: one shared variance, the paper's) or "
+        "'full' (each cluster its own covariance: a uniformly textured rectangle is no longer split in two).",
+    )
+    min_std_m: float = Field(
+        0.001, gt=0, description="Floor of every standard deviation in the BIC, m (the stereo noise), so few points never fit perfectly."
+    )
+    min_cluster_points: int = Field(
+        3, ge=1,
+        description="A split is kept only if both halves have this many points; halves below the hypothesis' "
+        "min_points are then dropped as outliers (ours: lets a few stray points of a neighbour split off).",
+    )
+    outlier_factor: float = Field(
+        2.5, gt=0,
+        description="Points farther from their cluster centre than this many times the cluster's RMS radius "
+        "are dropped as outliers (ours: a uniform rectangle's corners lie within 1.8 RMS radii).",
+    )
 
 
 def kmeans(x: NDArray[np.float64], centres: NDArray[np.float64], iterations: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -194,7 +213,7 @@ def xmeans(x: NDArray[np.float64], params: XMeansParams, min_cluster: int = 1) -
         Centres ordered by decreasing size and labels (n,), -1 for outliers: points farther from
         their centre than ``outlier_factor`` times the cluster's RMS distance to it.
     """
-    x = _check_samples(x)
+    x = check_samples(x)
     if len(x) == 0:
         return Clusters(np.zeros((0, x.shape[1])), np.zeros(0, np.intp))
     centres = x.mean(axis=0, keepdims=True)
