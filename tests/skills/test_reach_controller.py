@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from skills.control.computed_torque import ControlParams
 from skills.control.dynamics import JointState
-from skills.control.reach_controller import ReachController, choose_side
-from skills.control.stiffness import StiffnessMode
-from skills.motion.dmp import DMP
-from skills.params import ControlParams, DMPParams, ObserverParams, ReachParams, StiffnessParams
+from skills.control.observer import ObserverParams
+from skills.control.reach_controller import ReachControlParams, ReachController, choose_side
+from skills.control.stiffness import StiffnessMode, StiffnessParams
+from skills.motion.dmp import DMP, DMPParams
 
 N = 7
+#: The side choice's hysteresis (the reach task's ``side_margin_m``), m.
+SIDE_MARGIN_M = 0.01
 
 
 class UnitDynamics:
@@ -48,11 +51,11 @@ def hold_dmp(q):
 def test_the_primitive_after_a_push_is_for_the_side_the_hand_came_to_rest_on():
     """The hand (joint 0 standing in for its y) crosses the object's centre line between the last
     regeneration while compliant and the end of the push: the arm stiffens on the new side's primitive."""
-    reach = ReachParams(hard_torque_limit_nm=1e9)  # the scripted joint states are no dynamics: no safety stop
+    reach = ReachControlParams(hard_torque_limit_nm=1e9)  # the scripted joint states are no dynamics: no safety stop
     object_y = 0.5
 
     def plan(q):
-        return hold_dmp(q), choose_side(float(q[0]), object_y, controller.side, reach.side_margin_m)
+        return hold_dmp(q), choose_side(float(q[0]), object_y, controller.side, SIDE_MARGIN_M)
 
     dt = 1e-3
     controller = ReachController(UnitDynamics(), hold_dmp(np.full(N, 0.4)), "right", plan, ControlParams(), StiffnessParams(),
@@ -72,10 +75,10 @@ def test_the_primitive_after_a_push_is_for_the_side_the_hand_came_to_rest_on():
 
 
 def test_a_hand_that_stays_on_its_side_keeps_its_primitive():
-    reach = ReachParams(hard_torque_limit_nm=1e9)  # the scripted joint states are no dynamics: no safety stop
+    reach = ReachControlParams(hard_torque_limit_nm=1e9)  # the scripted joint states are no dynamics: no safety stop
 
     def plan(q):
-        return hold_dmp(q), choose_side(float(q[0]), 0.5, controller.side, reach.side_margin_m)
+        return hold_dmp(q), choose_side(float(q[0]), 0.5, controller.side, SIDE_MARGIN_M)
 
     controller = ReachController(UnitDynamics(), hold_dmp(np.full(N, 0.4)), "right", plan, ControlParams(), StiffnessParams(),
                                  ObserverParams(), reach)
