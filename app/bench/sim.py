@@ -86,19 +86,15 @@ def stereo_profile(world_path: Path, width: int, height: int, captures: int, ren
     with build_simulation(world, world_path) as sim:
         stereo = sim.robot.stereo
         left, _ = stereo.camera_poses()
-        view = np.linalg.inv(left @ np.diag([1.0, -1.0, -1.0, 1.0])).flatten(order="F").tolist()
-        render_one = lambda: pb.getCameraImage(width, height, view, stereo._projection, renderer=pb.ER_TINY_RENDERER,  # noqa: E731
-                                               physicsClientId=sim.client)
-        rgb = stereo._render(left)[0]
+        buffers = stereo.render_buffers(left)
+        rgb = stereo.convert_buffers(*buffers)[0]
         frame = stereo.capture()
-        stages = {"render": render_one, "convert_render": lambda: stereo._render(left), "noise": lambda: stereo._noisy(rgb),
-                  "capture": stereo.capture,
+        stages = {"render": lambda: stereo.render_buffers(left), "convert": lambda: stereo.convert_buffers(*buffers),
+                  "noise": lambda: stereo.noisy(rgb), "capture": stereo.capture,
                   "match": lambda: match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)}
         for name, call in stages.items():
             figures[f"{name}_ms"] = _median_ms(call, captures)
             figures[f"{name}_cpu_ms"] = _median_ms(call, captures, time.process_time)
-    figures["convert_ms"] = figures.pop("convert_render_ms") - figures["render_ms"]
-    figures["convert_cpu_ms"] = figures.pop("convert_render_cpu_ms") - figures["render_cpu_ms"]
     return figures
 
 

@@ -325,21 +325,30 @@ class SimStereo:
     def calibration(self) -> StereoCalibration:
         return StereoCalibration(self.intrinsics, self._rig.baseline, self.camera_poses()[0])
 
-    def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        gl2base = cam2base @ np.diag([1.0, -1.0, -1.0, 1.0])
-        view = np.linalg.inv(gl2base)
+    def render_buffers(self, cam2base: NDArray[np.float64]) -> tuple[object, object, object]:
+        """TinyRenderer's raw (rgba, zbuffer, segmentation) buffers for a camera at ``cam2base`` (4, 4)."""
+        view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
         _, _, rgba, zbuffer, segmentation = pb.getCameraImage(
             rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection,
             renderer=pb.ER_TINY_RENDERER, physicsClientId=self._state.client,
         )
+        return rgba, zbuffer, segmentation
+
+    def convert_buffers(self, rgba: object, zbuffer: object, segmentation: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image (h, w, 3) uint8, depth (h, w) m along the optical axis and body ids (h, w) from the raw buffers."""
+        rig = self._rig
         shape = (rig.height_px, rig.width_px)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(shape + (4,))[:, :, :3]
-        zbuffer = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
-        depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * zbuffer)
+        z = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
+        depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * z)
         return rgb, depth, np.asarray(segmentation, dtype=np.int32).reshape(shape)
 
-    def _noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
+    def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.convert_buffers(*self.render_buffers(cam2base))
+
+    def noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
+        """``rgb`` (h, w, 3) uint8 with the rig's pixel noise (``render.noise`` chooses how it is drawn)."""
         std = self._rig.pixel_noise_std
         if std <= 0:
             return np.ascontiguousarray(rgb)
@@ -357,7 +366,7 @@ class SimStereo:
         stamp = self._clock.now_s()
         self.last_truth = CaptureTruth(stamp, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(stamp, self._noisy(rgb_l), self._noisy(rgb_r), calibration)
+        return StereoFrame(stamp, self.noisy(rgb_l), self.noisy(rgb_r), calibration)
 
 
 class SimRobot:
