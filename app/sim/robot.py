@@ -10,9 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping
 
+import cv2
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
+from scipy.special import ndtri
 
 from app.params import HeadParams
 from app.sim.kinematics import UrdfKinematics
@@ -271,6 +273,20 @@ class CaptureTruth:
     depth_right: NDArray[np.float64]
 
 
+#: Entries of the pixel-noise quantile table: one per value of 16 random bits.
+NOISE_TABLE_SIZE = 1 << 16
+
+
+def noise_table(std: float) -> NDArray[np.int16]:
+    """Rounded normal quantiles (``NOISE_TABLE_SIZE``,) of standard deviation ``std``, grey levels.
+
+    Indexed by uniform 16-bit integers they draw rounded normal noise: the distribution of
+    ``rint(std * N(0, 1))`` to within 2^-16 in probability, without a float sample per pixel.
+    """
+    quantiles = (np.arange(NOISE_TABLE_SIZE) + 0.5) / NOISE_TABLE_SIZE
+    return np.rint(std * ndtri(quantiles)).astype(np.int16)
+
+
 def sim_intrinsics(rig: StereoRig) -> PinholeIntrinsics:
     """Intrinsics matching TinyRenderer's output for the rig (principal point corrected by the render offset)."""
     ideal = PinholeIntrinsics.from_vertical_fov(rig.width_px, rig.height_px, rig.fovy_deg)
@@ -292,6 +308,7 @@ class SimStereo:
         self._projection = pb.computeProjectionMatrixFOV(rig.fovy_deg, rig.width_px / rig.height_px, rig.near, rig.far,
                                                          physicsClientId=state.client)
         self.last_truth: CaptureTruth | None = None
+        self._noise_table = noise_table(rig.pixel_noise_std)
 
     def camera_poses(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(left2base, right2base) in the OpenCV camera convention, from the head's joint state."""
@@ -308,24 +325,37 @@ class SimStereo:
     def calibration(self) -> StereoCalibration:
         return StereoCalibration(self.intrinsics, self._rig.baseline, self.camera_poses()[0])
 
-    def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        gl2base = cam2base @ np.diag([1.0, -1.0, -1.0, 1.0])
-        view = np.linalg.inv(gl2base)
+    def render_buffers(self, cam2base: NDArray[np.float64]) -> tuple[object, object, object]:
+        """TinyRenderer's raw (rgba, zbuffer, segmentation) buffers for a camera at ``cam2base`` (4, 4)."""
+        view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
         _, _, rgba, zbuffer, segmentation = pb.getCameraImage(
             rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection,
             renderer=pb.ER_TINY_RENDERER, physicsClientId=self._state.client,
         )
+        return rgba, zbuffer, segmentation
+
+    def convert_buffers(self, rgba: object, zbuffer: object, segmentation: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image (h, w, 3) uint8, depth (h, w) m along the optical axis and body ids (h, w) from the raw buffers."""
+        rig = self._rig
         shape = (rig.height_px, rig.width_px)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(shape + (4,))[:, :, :3]
-        zbuffer = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
-        depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * zbuffer)
+        z = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
+        depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * z)
         return rgb, depth, np.asarray(segmentation, dtype=np.int32).reshape(shape)
 
-    def _noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
+    def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.convert_buffers(*self.render_buffers(cam2base))
+
+    def noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
+        """``rgb`` (h, w, 3) uint8 with the rig's pixel noise (``render.noise`` chooses how it is drawn)."""
         std = self._rig.pixel_noise_std
         if std <= 0:
             return np.ascontiguousarray(rgb)
+        if self._rig.render.noise == "table":
+            index = np.frombuffer(self._rng.bytes(rgb.size * 2), dtype="<u2").reshape(rgb.shape)
+            # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
+            return cv2.add(np.ascontiguousarray(rgb), self._noise_table[index], dtype=cv2.CV_8U)
         noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
         return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
 
@@ -336,7 +366,7 @@ class SimStereo:
         stamp = self._clock.now_s()
         self.last_truth = CaptureTruth(stamp, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(stamp, self._noisy(rgb_l), self._noisy(rgb_r), calibration)
+        return StereoFrame(stamp, self.noisy(rgb_l), self.noisy(rgb_r), calibration)
 
 
 class SimRobot:
