@@ -97,8 +97,10 @@ class Render(_Model):
     """
 
     planes_last: bool = Field(
-        True, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
-                          "test rejects their hidden fragments before shading; false draws them first (the old path). Same pixels.")
+        False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
+                           "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures. Off by default: "
+                           "the extra bodies join the physics world and perturb contacts by ~1e-16, so runs are not bit-identical "
+                           "to the old path (false).")
     plane_tile_m: float = Field(
         0.25, ge=0, description="Split the faces of the floor and table boxes into tiles of at most this edge, m, so no triangle's "
                                 "screen bounding box spans the image; 0 keeps one box per part (the old path). Same pixels.")
