@@ -285,7 +285,7 @@ class LearnedPush:
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
             path = Path(push.skill_store) / f"push_{side.value}" / "mpg.npz"
             if not path.exists():
-                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (or `python -m app.coach_push` for both)")
+                raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (`xperience run` on the world coaches both first)")
             models[side] = MPG.load(path)
         return cls(robot, models, push, control)
 

@@ -23,7 +23,6 @@ exploration task queries the model with the object position it measures by stere
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,33 +226,3 @@ def ensure_push_skills(world_path: str | Path, store_root: str | Path | None = N
                        None if progress is None else lambda done, total, skill=skill: progress(f"  {skill}: {done}/{total} demonstrations"))
         models[skill] = store.folder(skill) / "mpg.npz"
     return models
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m app.coaching.push [--world W] [--store DIR] [--skill push_left|push_right]``: coach the push skills."""
-    parser = argparse.ArgumentParser(prog="python -m app.coaching.push", description=main.__doc__)
-    parser.add_argument("--world", default="worlds/explore.toml", help="world file (default: worlds/explore.toml)")
-    parser.add_argument("--store", help="experience store (default: the world's params.push.skill_store)")
-    parser.add_argument("--skill", choices=sorted(PUSH_SKILLS), help="only this arm's skill (default: both)")
-    parser.add_argument("--missing", action="store_true",
-                        help="only what the store lacks, and only for a world whose task pushes (explore, recognize)")
-    args = parser.parse_args(argv)
-    skills = [args.skill] if args.skill else sorted(PUSH_SKILLS)
-    if args.missing:
-        world = load_world(args.world)
-        if world.task.name not in ("explore", "recognize"):
-            return 0
-        store = ExperienceStore(args.store if args.store is not None else world.params.push.skill_store)
-        skills = [skill for skill in skills if not store.has(skill)]
-        if skills:
-            print(f"the push skills {', '.join(skills)} are not coached yet: coaching them first (about a minute each)", flush=True)
-    for skill in skills:
-        summary = coach_push(skill, args.world, args.store, lambda done, total: print(f"  {skill}: {done}/{total}", flush=True)).summary
-        print(f"{summary['status']}: {summary['n_demonstrations']} demonstrations of {skill} (push end within "
-              f"{summary['push_end_error_mm_max']:.1f} mm, MPG goal error {summary['mpg_goal_error_mm_mean']:.2f} mm mean); "
-              f"model {summary['store']['model']}; {summary['wall_s']:.0f} s wall")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
