@@ -22,6 +22,7 @@ from app.session import hold_home_posture, object_shapes, recording_path, summar
 from app.sim import Simulation, build_simulation
 from app.storage import write_json_atomic
 from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry.null import NullRecorder
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
 from app.world import World, load_world
 from behaviours.trees import create_tree
@@ -32,8 +33,8 @@ class RunResult:
     """What a run produced: the summary written next to the recording, and the paths."""
 
     summary: dict[str, Any]
-    recording: Path
-    summary_path: Path
+    recording: Path | None  # None: run without a recording (``record=False``)
+    summary_path: Path | None
 
 
 @dataclass
@@ -61,17 +62,18 @@ def apply_overrides(world: World, seed: int | None, max_sim_s: float | None) -> 
     return world.model_copy(update=updates)
 
 
-def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
+def log_tick(recorder: RerunRecorder | NullRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour,
+             shapes: dict[str, ObjectShape]) -> None:
     """One tick's telemetry: the tree, the robot's joints, the objects (their shapes once), the simulation's own extras."""
     recorder.log_tree(root)
     recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
     recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
-    log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
-    if log_telemetry is not None:
+    log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry (straight to the stream)
+    if log_telemetry is not None and not isinstance(recorder, NullRecorder):
         log_telemetry(recorder)
 
 
-def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.behaviour.Behaviour, world: World,
+def tick_until_done(sim: Simulation, recorder: RerunRecorder | NullRecorder, root: py_trees.behaviour.Behaviour, world: World,
                     state: _Progress, progress: Callable[[float, float], None] | None) -> None:
     """Tick the tree at ``run.tick_hz`` until the root ends or the time limit; ``state`` follows along."""
     shapes = object_shapes(world)
@@ -109,7 +111,7 @@ def final_figures(world: World, sim: Simulation) -> dict[str, Any]:
     return figures
 
 
-def run_summary(world: World, world_path: Path, recording: Path, state: _Progress, wall_s: float) -> dict[str, Any]:
+def run_summary(world: World, world_path: Path, recording: Path | None, state: _Progress, wall_s: float) -> dict[str, Any]:
     """The summary written beside the recording (README: "Every run also writes ...")."""
     summary = {
         "status": state.status,
@@ -119,7 +121,7 @@ def run_summary(world: World, world_path: Path, recording: Path, state: _Progres
         "sim_s": round(state.sim_s, 6),
         "wall_s": round(wall_s, 3),
         "ticks": state.ticks,
-        "recording": str(recording),
+        "recording": str(recording) if recording is not None else None,
         **state.figures,
     }
     if state.error is not None:
@@ -133,8 +135,11 @@ def run_world(
     seed: int | None = None,
     max_sim_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    *,
+    world: World | None = None,
+    record: bool = True,
 ) -> RunResult:
-    """Run a world file to the end and return its summary.
+    """Run a world file (or a world model already in memory) to the end and return its summary.
 
     Parameters
     ----------
@@ -148,6 +153,12 @@ def run_world(
         Overrides ``run.max_sim_s``.
     progress : callable, optional
         Called after each tick with (simulated seconds, limit in seconds).
+    world : World, optional
+        The world to run instead of reading ``world_path`` (a study's task spec); ``world_path`` then
+        only names the run and resolves the robot model.
+    record : bool
+        False runs without a recording and writes no summary file (the studies' workers, which
+        return the summary instead); ``RunResult.recording`` and ``summary_path`` are then None.
 
     Raises
     ------
@@ -155,17 +166,17 @@ def run_world(
         For a bad world file or an override out of range; nothing is written then.
     """
     world_path = Path(world_path)
-    world = apply_overrides(load_world(world_path), seed, max_sim_s)
-    recording = recording_path(world_path, out)
-    summary_path = summary_path_for(recording)
+    world = apply_overrides(load_world(world_path) if world is None else world, seed, max_sim_s)
+    recording = recording_path(world_path, out) if record else None
+    summary_path = summary_path_for(recording) if recording is not None else None
 
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
     root = create_tree(world.task.name, task_context(world))
     started = time.perf_counter()
     state = _Progress()
-    with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
-    ) as recorder:
+    recorder_cm = NullRecorder() if recording is None else RerunRecorder(
+        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality)
+    with build_simulation(world, world_path) as sim, recorder_cm as recorder:
         previous_handlers = install_termination_handler()
         try:
             recorder.log_robot_model(sim.urdf_path)
@@ -187,5 +198,6 @@ def run_world(
             root.shutdown()
             summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
             recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
-            write_json_atomic(summary_path, summary)
+            if summary_path is not None:
+                write_json_atomic(summary_path, summary)
     return RunResult(summary, recording, summary_path)

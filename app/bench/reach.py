@@ -2,26 +2,44 @@
 
 The benchmark runs randomised episodes of ``worlds/reach_perturbed.toml`` (push onset, direction and
 size, object position, every fourth with the object slid while the arm is on its way) without
-recording, and reports success, side correctness, latencies, costs and the real-time factor.
+recording (``record_dir`` records each episode), and reports success, side correctness, latencies,
+costs and the real-time factor.
+
+Steps: :func:`episode_tasks` draws every episode up front, each from its own generator seeded by
+(``seed``, episode index) (:func:`episode_rng`), so that an episode does not depend on which ran
+before it or where; :func:`run_episode` runs one (a campaign task: the world model in memory, no
+file written unless recording); :func:`reach_figures` aggregates the rows. Timed figures are CPU
+time per episode (``control_step_us_median``, ``regen_us_median``, ``realtime_factor``) or say
+``wall`` in their name (those grow when episodes share the cores).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import time
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from app.bench.campaign import SERIAL, Backend, CampaignResult, Outcome, Task, run_campaign
 from app.coaching.grasp import ensure_grasp_library
 from app.run import run_world
-from app.storage import write_json_atomic
+from app.world import World, parse_world
 
 TARGETS = {"success_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step_us_median": 100.0, "realtime_factor": 2.0,
            "max_contact_force_N": 140.0}
+#: Episodes of the study (the issue's 20).
+EPISODES = 20
+#: The study's seed: episode k draws from the generator of (SEED, k).
+SEED = 5
+#: The per-episode summary keys a row keeps.
+ROW_KEYS = ("status", "grasped", "side_initial", "side_final", "side_expected", "side_correct", "switches",
+            "detection_latency_ms", "regenerations", "regen_period_ms_median", "regen_us_median",
+            "max_external_torque_Nm", "max_contact_force_N", "final_position_error_mm",
+            "control_step_us_median", "control_step_wall_us_median", "control_realtime_factor",
+            "control_realtime_factor_wall", "attempts", "failure_reason", "failed_behaviour")
 
 
 def episode_world(base: dict[str, Any], rng: np.random.Generator, index: int) -> dict[str, Any]:
@@ -53,49 +71,84 @@ def episode_world(base: dict[str, Any], rng: np.random.Generator, index: int) ->
     return doc
 
 
-def run_reach_benchmark(world_path: str | Path, episodes: int | None = None, seed: int = 5,
-                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """``episodes`` randomised runs of ``world_path`` (its events replaced); the summary figures."""
-    episodes = int(os.environ.get("XPERIENCE_REACH_EPISODES", "20")) if episodes is None else episodes
+def episode_rng(seed: int, index: int) -> np.random.Generator:
+    """Episode ``index``'s own generator: its draw depends on (``seed``, ``index``) only, not on the episodes before it."""
+    return np.random.default_rng(np.random.SeedSequence([seed, index]))
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's task spec: its index and its world (validated, in memory)."""
+
+    index: int
+    world: World
+
+
+@dataclass(frozen=True)
+class EpisodeInputs:
+    """What every episode shares: the base world file (names the run, resolves the robot model) and where to record."""
+
+    world_path: Path
+    record_dir: Path | None = None
+
+
+def episode_tasks(world_path: str | Path, episodes: int = EPISODES, seed: int = SEED) -> list[Task]:
+    """Every episode of the study, drawn up front (see :func:`episode_world` and :func:`episode_rng`)."""
     world_path = Path(world_path)
-    ensure_grasp_library(world_path)
     base = tomllib.loads(world_path.read_text(encoding="utf-8"))
-    base.setdefault("robot", {})["urdf"] = str((world_path.parent / base.get("robot", {}).get("urdf", "robots/xperience_upper_body.urdf")).resolve())
-    rng = np.random.default_rng(seed)
-    rows = []
-    out_dir = Path("recordings") / "bench_reach"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
+    tasks = []
     for index in range(episodes):
-        doc = episode_world(base, rng, index)
-        path = out_dir / f"episode_{index:02d}.toml"
-        path.write_text(_to_toml(doc), encoding="utf-8")
-        t0 = time.perf_counter()
-        result = run_world(path, out=out_dir / f"episode_{index:02d}.rrd")
-        wall = time.perf_counter() - t0
-        s = result.summary
-        row = {k: s.get(k) for k in ("status", "grasped", "side_initial", "side_final", "side_expected", "side_correct", "switches",
-                                      "detection_latency_ms", "regenerations", "regen_period_ms_median", "regen_us_median",
-                                      "max_external_torque_Nm", "max_contact_force_N", "final_position_error_mm",
-                                      "control_step_us_median", "control_step_wall_us_median", "control_realtime_factor",
-                                      "control_realtime_factor_wall", "attempts", "failure_reason", "failed_behaviour")}
-        row.update(episode=index, sim_s=s.get("sim_s"), wall_s=round(wall, 2), events=[e["kind"] for e in doc["events"]],
-                   object_position=doc["objects"][0]["position"])
-        rows.append(row)
-        _write_partial(out_dir.with_suffix(".partial.json"), _aggregate(rows, started))
-        if progress is not None:
-            progress(f"episode {index + 1}/{episodes}: {row['status']} grasped={row['grasped']} side {row['side_initial']}->"
-                     f"{row['side_final']} (expected {row['side_expected']}) latency {row['detection_latency_ms']} ms "
-                     f"force {row['max_contact_force_N']} N, {wall:.1f} s wall")
-    return _aggregate(rows, started)
+        doc = episode_world(base, episode_rng(seed, index), index)
+        tasks.append(Task(f"episode-{index:02d}", Episode(index, parse_world(doc, f"{world_path} (episode {index})"))))
+    return tasks
 
 
-def _write_partial(path: Path, figures: dict[str, Any]) -> None:
-    write_json_atomic(path, figures)
+def run_episode(inputs: EpisodeInputs, episode: Episode) -> dict[str, Any]:
+    """Run one episode (a campaign task); its row of figures."""
+    world = episode.world
+    out = inputs.record_dir / f"episode_{episode.index:02d}.rrd" if inputs.record_dir is not None else None
+    s = run_world(inputs.world_path, out, world=world, record=out is not None).summary
+    row = {k: s.get(k) for k in ROW_KEYS}
+    row.update(episode=episode.index, sim_s=s.get("sim_s"), events=[e.kind for e in world.events],
+               object_position=[float(v) for v in world.objects[0].position])
+    return row
 
 
-def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
-    """The benchmark's figures over the episodes run so far."""
+def _episode_line(outcome: Outcome, done: int, total: int) -> str:
+    if not outcome.ok():
+        return f"{outcome.key} ({done}/{total}): ERROR {outcome.error.splitlines()[0] if outcome.error else ''}"
+    row = outcome.value
+    return (f"{outcome.key} ({done}/{total}): {row['status']} grasped={row['grasped']} side {row['side_initial']}->"
+            f"{row['side_final']} (expected {row['side_expected']}) latency {row['detection_latency_ms']} ms "
+            f"force {row['max_contact_force_N']} N, {outcome.wall_s:.1f} s wall, {outcome.cpu_s:.1f} s CPU")
+
+
+def run_reach_benchmark(world_path: str | Path, episodes: int = EPISODES, seed: int = SEED, backend: Backend = SERIAL,
+                        record_dir: Path | None = None, partial: Path | None = None, resume: bool = False,
+                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """``episodes`` randomised runs of ``world_path`` (its events replaced) on ``backend``; the summary figures."""
+    world_path = Path(world_path)
+    ensure_grasp_library(world_path)  # before the campaign: every worker reads the one library
+    tasks = episode_tasks(world_path, episodes, seed)
+    result = run_campaign("bench reach", tasks, run_episode, EpisodeInputs(world_path, record_dir), backend, partial, resume,
+                          progress=None if progress is None else lambda o, d, t: progress(_episode_line(o, d, t)))
+    return reach_figures(result)
+
+
+def reach_figures(result: CampaignResult) -> dict[str, Any]:
+    """The study's figures from its campaign: the aggregate of the finished episodes plus the campaign's counts."""
+    rows = []
+    for outcome in result.outcomes:
+        if outcome.ok():
+            rows.append({**outcome.value, "wall_s": round(outcome.wall_s, 2), "cpu_s": round(outcome.cpu_s, 2)})
+    figures = _aggregate(rows, result.wall_s)
+    figures["failed_tasks"] = {o.key: o.error for o in result.errors()}
+    figures["campaign"] = result.summary()
+    return figures
+
+
+def _aggregate(rows: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
+    """The benchmark's figures over ``rows`` (one per finished episode); ``wall_s`` the campaign's wall time."""
     success = [bool(r["grasped"]) and r["status"] == "SUCCESS" for r in rows]
     latencies = [r["detection_latency_ms"] for r in rows if r["detection_latency_ms"] is not None]
     steps = [r["control_step_us_median"] for r in rows if r["control_step_us_median"] is not None]
@@ -103,14 +156,15 @@ def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
     periods = [r["regen_period_ms_median"] for r in rows if r["regen_period_ms_median"] is not None]
     sim_total = sum(r["sim_s"] or 0.0 for r in rows)
     wall_total = sum(r["wall_s"] for r in rows)
+    cpu_total = sum(r["cpu_s"] for r in rows)
     control_rtf = [r["control_realtime_factor"] for r in rows if r["control_realtime_factor"]]
     control_rtf_wall = [r["control_realtime_factor_wall"] for r in rows if r.get("control_realtime_factor_wall")]
     steps_wall = [r["control_step_wall_us_median"] for r in rows if r.get("control_step_wall_us_median") is not None]
     pushed = [r for r in rows if "push" in r["events"]]
     figures = {
         "episodes": len(rows),
-        "success_rate": round(float(np.mean(success)), 4),
-        "side_correct_rate": round(float(np.mean([bool(r["side_correct"]) for r in rows])), 4),
+        "success_rate": round(float(np.mean(success)), 4) if rows else None,
+        "side_correct_rate": round(float(np.mean([bool(r["side_correct"]) for r in rows])), 4) if rows else None,
         "side_switch_episodes": int(sum(1 for r in rows if r["switches"])),
         "pushed_episodes": len(pushed),
         "moving_object_episodes": int(sum(1 for r in rows if "move_object" in r["events"])),
@@ -125,50 +179,12 @@ def _aggregate(rows: list[dict[str, Any]], started: float) -> dict[str, Any]:
         "realtime_factor": round(float(np.median(control_rtf)), 3) if control_rtf else None,
         "realtime_factor_wall": round(float(np.median(control_rtf_wall)), 3) if control_rtf_wall else None,
         "realtime_factor_with_vision": round(sim_total / wall_total, 3) if wall_total else None,
-        "max_contact_force_N": max((r["max_contact_force_N"] or 0.0) for r in rows),
+        "realtime_factor_with_vision_cpu": round(sim_total / cpu_total, 3) if cpu_total else None,
+        "max_contact_force_N": max(((r["max_contact_force_N"] or 0.0) for r in rows), default=None),
         "contact_force_below_140N_all": all((r["max_contact_force_N"] or 0.0) < 140.0 for r in rows),
         "final_position_error_mm_median": float(np.median([r["final_position_error_mm"] for r in rows if r["final_position_error_mm"] is not None] or [np.nan])),
-        "wall_s": round(time.perf_counter() - started, 1),
+        "wall_s": round(wall_s, 1),
         "targets": TARGETS,
         "per_episode": rows,
     }
     return figures
-
-
-def _to_toml(doc: dict[str, Any]) -> str:
-    """A small TOML writer for the episode worlds (tables, arrays of tables, scalars and arrays)."""
-    lines: list[str] = []
-
-    def value(v) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(v)
-
-    def table(prefix: str, d: dict[str, Any]) -> None:
-        scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
-        if prefix and scalars:
-            lines.append(f"[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {value(v)}")
-        for k, v in d.items():
-            name = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                table(name, v)
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append(f"[[{name}]]")
-                    for kk, vv in item.items():
-                        if isinstance(vv, dict):
-                            continue
-                        lines.append(f"{kk} = {value(vv)}")
-                    for kk, vv in item.items():
-                        if isinstance(vv, dict):
-                            lines.append(f"[{name}.{kk}]")
-                            for k3, v3 in vv.items():
-                                lines.append(f"{k3} = {value(v3)}")
-    table("", doc)
-    return "\n".join(lines) + "\n"

@@ -10,8 +10,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
+import tomli_w
 
-from app.bench.reach import _to_toml
 from app.coaching import run_coached  # coaches the missing library first, as `xperience run` does
 from app.coaching.grasp import has_grasp_library
 from app.world import WORLDS_DIR
@@ -27,7 +27,7 @@ def small(world: str, tmp: Path, store: Path) -> Path:
     params["reach"] = {**params.get("reach", {}), "skill": "grasp_test", "store_dir": str(store), "track_every_ticks": 3}
     params["grasp_coach"] = {"nx": 2, "ny": 2, "centre_m": obj["position"], "extent_m": [0.04, 0.04]}
     path = tmp / world
-    path.write_text(_to_toml(doc), encoding="utf-8")
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
     return path
 
 
