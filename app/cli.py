@@ -4,7 +4,8 @@
     xperience validate WORLD
     xperience tree TASK [--dot]
     xperience worlds
-    xperience bench sim [--json PATH]
+    xperience bench STUDY [--json PATH] [study flags] [--workers N | --backend ray [--address ADDR]] [--resume]
+    xperience sweep WORLD... [--seeds A:B] [--set KEY=V1,V2,...] [--workers N | --backend ray] [--json PATH]
     xperience coach SKILL [--world W] [--out PATH] [--store DIR]
 
 Bad input (a malformed world file, an out-of-range option) prints one ``error: ...`` line on
@@ -22,12 +23,16 @@ from typing import Sequence
 import py_trees
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
 
-from app.bench import STUDIES, run_benchmark
+from app.bench import STUDIES, add_campaign_arguments, backend_of, run_benchmark
+from app.bench.campaign import CampaignInterrupted
+from app.bench.sweep import RUN_KEYS, parse_seeds, parse_setting, run_sweep, write_csv
 from app.coaching import run_coached
 from app.coaching.grasp import coach_grasps
 from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
+from app.storage import write_json_atomic
 from app.world import WorldFileError, load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 
@@ -144,13 +149,63 @@ def cmd_coach(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+EXIT_INTERRUPTED = 130
+#: Figure columns the sweep's console table shows (the JSON and CSV hold them all).
+SWEEP_TABLE_FIGURES = 6
+#: Characters per line of the sweep's table when standard output is not a terminal.
+SWEEP_TABLE_WIDTH = 200
+
+
+def _interrupted(error: CampaignInterrupted) -> int:
+    print(f"interrupted: {error}", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
-    return run_benchmark(args.study, args.json)
+    """Run a study: its figures as a table and as JSON (see each study's --help for its sizes)."""
+    try:
+        return run_benchmark(args.study, args)
+    except CampaignInterrupted as error:
+        return _interrupted(error)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run the grid WORLD x seeds x --set values as one campaign: a table of each run, JSON and CSV (exit 1 unless all succeed)."""
+    seeds = parse_seeds(args.seeds)
+    settings = [parse_setting(text) for text in args.set]
+    backend = backend_of(args)
+    console = _stderr_console()
+    json_path = args.json if args.json is not None else Path("recordings") / "sweep.json"
+    try:
+        rows, document = run_sweep([Path(w) for w in args.worlds], seeds, settings, backend, args.record_dir,
+                                   json_path.with_name(json_path.stem + ".partial.jsonl"), args.resume,
+                                   progress=lambda line: console.log(line), coach_progress=lambda line: console.print(line))
+    except CampaignInterrupted as error:
+        return _interrupted(error)
+    fixed = ["run", "status", *(k for k, _ in settings)]
+    figures = [k for k in dict.fromkeys(k for row in rows for k in row)
+               if k not in (*fixed, *RUN_KEYS, "world", "seed", "cpu_s", "sim_s", "wall_s", "ticks")
+               and all(not isinstance(row.get(k), (dict, list)) for row in rows)][:SWEEP_TABLE_FIGURES]
+    table = Table(*fixed, *figures, "cpu_s", title=f"sweep: {len(rows)} runs")
+    for row in rows:
+        table.add_row(*(_cell(row.get(k)) for k in (*fixed, *figures, "cpu_s")))
+    Console(width=None if sys.stdout.isatty() else SWEEP_TABLE_WIDTH).print(table)
+    write_json_atomic(json_path, document)
+    csv_path = json_path.with_suffix(".csv")
+    write_csv(csv_path, rows)
+    print(f"wrote {json_path} and {csv_path}")
+    return EXIT_OK if all(row["status"] == "SUCCESS" for row in rows) else EXIT_FAILED
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def bench_studies() -> dict[str, str]:
     """Study name -> one-line description, without importing any study's heavy dependencies."""
-    return {name: description for name, (description, _) in STUDIES.items()}
+    return {name: study.description for name, study in STUDIES.items()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -195,13 +250,25 @@ def build_parser() -> argparse.ArgumentParser:
     coach.add_argument("--store", metavar="DIR", help="experience store (default: recordings/experience)")
     coach.set_defaults(handler=cmd_coach)
 
-    bench = commands.add_parser("bench", help="run a benchmark, print a table and write JSON")
-    studies = bench_studies()
-    bench.add_argument(
-        "study", metavar="STUDY", choices=sorted(studies), help="; ".join(f"{k}: {v}" for k, v in sorted(studies.items()))
-    )
-    bench.add_argument("--json", metavar="PATH", type=Path, help="where to write the results (default: recordings/bench_<study>.json)")
-    bench.set_defaults(handler=cmd_bench)
+    bench = commands.add_parser("bench", help="run a benchmark, print a table and write JSON", description=cmd_bench.__doc__)
+    studies = bench.add_subparsers(dest="study", required=True, metavar="STUDY", parser_class=_Parser,
+                                   help="the study (each has its own --help: its sizes and where it runs)")
+    for name, study in sorted(STUDIES.items()):
+        sub = studies.add_parser(name, help=study.description, description=study.description)
+        sub.add_argument("--json", metavar="PATH", type=Path, help=f"where to write the results (default: recordings/bench_{name}.json)")
+        study.add_arguments(sub)
+        sub.set_defaults(handler=cmd_bench)
+
+    sweep = commands.add_parser("sweep", help="run worlds x seeds x parameter values as one campaign; table, JSON and CSV",
+                                description=cmd_sweep.__doc__)
+    sweep.add_argument("worlds", metavar="WORLD", nargs="+", help="world files (worlds/*.toml)")
+    sweep.add_argument("--seeds", metavar="A:B", help="seeds A to B-1 (or one seed N; default: each world's own)")
+    sweep.add_argument("--set", metavar="KEY=V1,V2,...", action="append", default=[],
+                       help="a world-file key and the values to sweep, e.g. params.reach.track_every_ticks=1,3 (repeatable: the grid "
+                            "takes every combination)")
+    sweep.add_argument("--json", metavar="PATH", type=Path, help="the results (default recordings/sweep.json; the CSV beside it)")
+    add_campaign_arguments(sweep)
+    sweep.set_defaults(handler=cmd_sweep)
     return parser
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -16,6 +17,7 @@ import py_trees
 from py_trees.common import Status
 from rich.table import Table
 
+from app.bench.campaign import SERIAL, Backend, CampaignResult, Outcome, Task, run_campaign
 from app.figures.carry import carry_figures
 from app.session import hold_home_posture, task_context
 from app.sim import build_simulation
@@ -90,10 +92,42 @@ def run_carry(world: World, world_path: Path) -> dict[str, Any]:
     return figures
 
 
+MODES = ("follower", "predictive")
+
+
+@dataclass(frozen=True)
+class CarryRun:
+    """One run's task spec: the path's name, the robot's mode and the world (in memory)."""
+
+    path: str
+    mode: str
+    world: World
+
+
+def carry_tasks(world_path: Path, paths: dict[str, list[dict[str, Any]]]) -> list[Task]:
+    """Every (path, mode) run of the bench, drawn up front."""
+    return [Task(f"{name}-{mode}", CarryRun(name, mode, carry_world(world_path, path, mode))) for name, path in paths.items()
+            for mode in MODES]
+
+
+def run_carry_task(world_path: Path, run: CarryRun) -> dict[str, Any]:
+    """A campaign task: :func:`run_carry` of one run."""
+    return run_carry(run.world, world_path)
+
+
+def _carry_line(outcome: Outcome, done: int, total: int) -> str:
+    if not outcome.ok():
+        return f"{outcome.key} ({done}/{total}): ERROR {outcome.error}"
+    run = outcome.value
+    return (f"{outcome.key:26s} mean {run['mean_force_N']:6.1f} N  peak {run['peak_force_N']:6.1f} N  "
+            f"tracking {run['tracking_error_m']:.3f} m  lead {run['lead_share']:.2f}  tilt {run['max_tilt_deg']:.2f} deg  {run['status']}")
+
+
 def run_carry_benchmark(
-    world_path: Path, paths: dict[str, list[dict[str, Any]]] | None = None, progress: Callable[[str], None] | None = None
+    world_path: Path, paths: dict[str, list[dict[str, Any]]] | None = None, backend: Backend = SERIAL, partial: Path | None = None,
+    resume: bool = False, progress: Callable[[str], None] | None = None
 ) -> dict[str, Any]:
-    """Every path with a follower and a predictive robot; the issue's keys plus per-path rows.
+    """Every path with a follower and a predictive robot, on ``backend``; the issue's keys plus per-path rows.
 
     Returns
     -------
@@ -103,19 +137,30 @@ def run_carry_benchmark(
         ``peak_force_N`` (largest over all runs), ``tracking_error_m`` (mean of the runs' mean
         tracking errors, both modes) with ``follower_tracking_error_m`` and ``predictive_tracking_error_m``,
         ``lead_share`` (predictive runs' mean), ``max_tilt_deg``, ``drops``, ``failures`` (runs not
-        ending in SUCCESS), the targets met, and ``per_path``.
+        ending in SUCCESS), the targets met, and ``per_path``; ``failed_tasks`` (runs that raised,
+        with their errors: their path is left out of the figures) and ``campaign``.
     """
-    paths = PATHS if paths is None else paths
+    world_path = Path(world_path)
+    tasks = carry_tasks(world_path, PATHS if paths is None else paths)
+    result = run_campaign("bench carry", tasks, run_carry_task, world_path, backend, partial, resume,
+                          None if progress is None else lambda o, d, t: progress(_carry_line(o, d, t)))
+    figures = carry_benchmark_figures(tasks, result)
+    figures["failed_tasks"] = {o.key: o.error for o in result.errors()}
+    figures["campaign"] = result.summary()
+    return figures
+
+
+def carry_benchmark_figures(tasks: list[Task], result: CampaignResult) -> dict[str, Any]:
+    """The bench's figures over the paths both of whose runs finished."""
+    done = result.by_key()
     rows: dict[str, dict[str, Any]] = {}
-    for name, path in paths.items():
-        rows[name] = {}
-        for mode in ("follower", "predictive"):
-            run = run_carry(carry_world(world_path, path, mode), world_path)
-            rows[name][mode] = run
-            if progress is not None:
-                progress(f"{name:14s} {mode:10s} mean {run['mean_force_N']:6.1f} N  peak {run['peak_force_N']:6.1f} N  "
-                         f"tracking {run['tracking_error_m']:.3f} m  lead {run['lead_share']:.2f}  "
-                         f"tilt {run['max_tilt_deg']:.2f} deg  {run['status']}")
+    for task in tasks:
+        outcome = done.get(task.key)
+        if outcome is not None and outcome.ok():
+            rows.setdefault(task.spec.path, {})[task.spec.mode] = outcome.value
+    rows = {name: row for name, row in rows.items() if len(row) == len(MODES)}
+    if not rows:
+        return {"paths": 0}
     runs = [run for row in rows.values() for run in row.values()]
     follower = float(np.mean([row["follower"]["mean_force_N"] for row in rows.values()]))
     predictive = float(np.mean([row["predictive"]["mean_force_N"] for row in rows.values()]))
@@ -153,7 +198,7 @@ def run_carry_benchmark(
 def per_path_table(figures: dict[str, Any]) -> Any:
     """A rich table of the bench's per-path rows (both modes side by side)."""
     table = Table("path", "mode", "mean N", "peak N", "tracking m", "lead", "tilt deg", "drop", "status", title="per path")
-    for name, row in figures["per_path"].items():
+    for name, row in figures.get("per_path", {}).items():
         for mode, run in row.items():
             table.add_row(name, mode, f"{run['mean_force_N']:.1f}", f"{run['peak_force_N']:.1f}", f"{run['tracking_error_m']:.3f}",
                           f"{run['lead_share']:.2f}", f"{run['max_tilt_deg']:.2f}", str(run["dropped"]), run["status"])

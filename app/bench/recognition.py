@@ -58,9 +58,9 @@ written to ``<store>/objects/recognition_queries.npz``.
 
 from __future__ import annotations
 
-import multiprocessing
+import json
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -68,6 +68,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from app.bench.campaign import SERIAL, Backend, CampaignResult, Outcome, Task, encode, run_campaign
 from app.coaching.recognition_db import (
     N_OBJECTS,
     N_PUSHED,
@@ -322,9 +323,123 @@ def score_unknown(scenes: list[dict[str, Any]], full: ObjectDatabase, unknown: s
             "unknown_trials_by_pushes": {q: len(v) for q, v in rejected.items()}}
 
 
-def _scene_task(task: tuple) -> list[dict[str, Any]]:
-    """One test scene in a worker process (the arguments of :func:`recognise_in_clutter`)."""
-    return recognise_in_clutter(*task)
+@dataclass(frozen=True)
+class RecognitionStudy:
+    """The study's sizes (the paper's by default) and where it reads its tunables and keeps its store.
+
+    ``world`` gives the tunables (its ``[params]``: explore, push, bag_of_features ...); ``store_root``
+    the experience store (default: the world's ``params.push.skill_store``).
+    """
+
+    n_pushed: int = N_PUSHED
+    n_presegmented: int = 25
+    views: int = 18
+    learn_pushes: int = 8
+    scenes: int = 3
+    pushes: int = 5
+    unknown_scenes: int = 2
+    seed: int = 0
+    world: Path = WORLDS_DIR / "explore.toml"
+    store_root: Path | None = None
+
+    def params(self) -> Params:
+        return _explore_params(self.world)
+
+    def store(self, params: Params) -> Path:
+        return Path(self.store_root or params.push.skill_store)
+
+
+@dataclass(frozen=True)
+class LearnInputs:
+    """What every learning run shares."""
+
+    vocabulary: Any
+    params: Params
+    pushes: int
+
+
+@dataclass(frozen=True)
+class LearnSpec:
+    """One learning run: the object, alone in its learning scene with world seed ``seed``."""
+
+    obj: Any  # CatalogueObject
+    seed: int
+
+
+@dataclass(frozen=True)
+class SceneInputs:
+    """What every test scene shares (sent once to each worker): the full database, the vocabulary, the tunables."""
+
+    database: ObjectDatabase
+    vocabulary: Any
+    params: Params
+    pushes: int
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """One test scene: the object to recognise (``target``), every object placed, the world seed."""
+
+    target: str
+    placed: list[dict[str, Any]]
+    seed: int
+
+
+def _view_row(view: View) -> dict[str, Any]:
+    return {"label": view.label, "bof": view.bof, "color": view.color, "source": view.source}
+
+
+def learn_object(inputs: LearnInputs, spec: LearnSpec) -> dict[str, Any]:
+    """A campaign task: :func:`learn_by_pushing` of one object; its views (as rows) and its run's figures."""
+    views, info = learn_by_pushing(spec.obj, inputs.vocabulary, inputs.params, inputs.pushes, spec.seed)
+    return {"views": [_view_row(v) for v in views], "info": {**info, "views": len([v for v in views if v.source != "initial"])}}
+
+
+def recognise_scene(inputs: SceneInputs, spec: SceneSpec) -> dict[str, Any]:
+    """A campaign task: every query of the recognize tree in one test scene (:func:`recognise_in_clutter`)."""
+    return {"target": spec.target, "steps": recognise_in_clutter(spec.placed, inputs.database, inputs.vocabulary, inputs.params,
+                                                                 inputs.pushes, spec.seed)}
+
+
+def learning_tasks(study: RecognitionStudy, pushed: list) -> list[Task]:
+    """One learning run per pushed object, world seed ``seed + k``."""
+    return [Task(f"learn-{obj.name}", LearnSpec(obj, study.seed + k)) for k, obj in enumerate(pushed)]
+
+
+def scene_tasks(study: RecognitionStudy, objects: list, pushed: list) -> tuple[list[Task], int]:
+    """Every test scene, drawn up front: ``scenes`` per pushed object, then ``unknown_scenes`` per unknown object.
+
+    Returns the tasks and how many of them (the first) show a pushed object. The two draws have their
+    own generators, so that the known scenes do not depend on ``unknown_scenes``.
+    """
+    rng = np.random.default_rng(study.seed + 100)
+    tasks = []
+    for k, obj in enumerate(pushed):
+        others = [o for o in objects if o.name != obj.name]
+        for scene in range(study.scenes):
+            tasks.append(Task(f"scene-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, others, rng),
+                                                                       study.seed + 1000 + 10 * k + scene)))
+    known = len(tasks)
+    rng_unknown = np.random.default_rng(study.seed + 200)
+    for k, obj in enumerate(catalogue(count=N_OBJECTS + N_UNKNOWN)[N_OBJECTS:]):
+        for scene in range(study.unknown_scenes):
+            tasks.append(Task(f"unknown-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, objects, rng_unknown),
+                                                                         study.seed + 3000 + 10 * k + scene)))
+    return tasks, known
+
+
+def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[str, dict[str, Any]]]:
+    """The learning campaign's views and figures per object name (a failed run learned nothing)."""
+    learned: dict[str, list[View]] = {}
+    learning: dict[str, dict[str, Any]] = {}
+    for outcome in result.outcomes:
+        name = outcome.key.removeprefix("learn-")
+        if outcome.ok():
+            learned[name] = [View(r["label"], r["bof"], r["color"], r["source"]) for r in outcome.value["views"]]
+            learning[name] = outcome.value["info"]
+        else:
+            learned[name], learning[name] = [], {"status": "ERROR", "error": outcome.error, "verified_by_attempt": []}
+    return learned, learning
 
 
 def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list[dict[str, Any]]) -> Path:
@@ -346,73 +461,100 @@ def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list
     )
 
 
-def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: int = N_PUSHED, n_presegmented: int = 25,
-                              views: int = 18, learn_pushes: int = 8, scenes: int = 3, pushes: int = 5, seed: int = 0,
-                              workers: int = 1, unknown_scenes: int = 2,
-                              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The study of the module docstring.
+def parse_compare(text: str | None) -> list[Backend]:
+    """``--compare-workers 1,2,ray:2``: the backends to run the test scenes on, one after another, in one run."""
+    if not text:
+        return []
+    backends = []
+    for item in text.split(","):
+        kind, _, count = item.strip().rpartition(":")
+        try:
+            backends.append(Backend(kind or "local", int(count)))
+        except ValueError as error:
+            raise ValueError(f"--compare-workers: expected N or ray:N items, got {item!r} ({error})") from None
+    return backends
 
-    ``workers`` > 1 runs the test scenes in that many processes (the learning runs, which are timed,
-    always run alone in this one); the scenes are drawn here first, so the figures do not depend on it.
+
+def _scenes_identical(a: CampaignResult, b: CampaignResult) -> bool:
+    """Whether two runs of the test scenes gave the same queries (histograms bit for bit)."""
+    def flat(result: CampaignResult) -> str:
+        return json.dumps(encode([o.value for o in result.outcomes]), sort_keys=True)
+    return flat(a) == flat(b)
+
+
+def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), backend: Backend = SERIAL,
+                              compare: list[Backend] | None = None, partial_dir: Path | None = None, resume: bool = False,
+                              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The study of the module docstring, its test scenes on ``backend``.
+
+    The learning runs, which are timed, run one after another in this process; the test scenes are
+    drawn first, so their figures do not depend on the backend. ``compare`` runs the test scenes
+    again on each of those backends, one after another, and reports each run's wall time
+    (``recognition_wall_s_by_backend``) and whether they all gave the same queries.
     """
     log = progress or (lambda message: None)
-    params = _explore_params()
-    store = Path(store_root or params.push.skill_store)
+    params = study.params()
+    store = study.store(params)
     started = time.perf_counter()
-    vocabulary = learn_vocabulary(store, params, seed, progress=log)
+    vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
     log(f"vocabulary: {vocabulary.n_words} words ({time.perf_counter() - started:.0f} s)")
     objects = catalogue()
-    pushed, presegmented = objects[:n_pushed], objects[N_PUSHED:N_PUSHED + n_presegmented]
-    preseg_views = cached_presegmented_views(presegmented, vocabulary, params, views, seed, store, progress=log)
-    learned: dict[str, list[View]] = {}
-    learning: dict[str, dict[str, Any]] = {}
-    for k, obj in enumerate(pushed):
-        obj_views, info = learn_by_pushing(obj, vocabulary, params, learn_pushes, seed + k)
-        learned[obj.name] = obj_views
-        learning[obj.name] = {**info, "views": len([v for v in obj_views if v.source != "initial"])}
-        log(f"learned {obj.name} by pushing: {learning[obj.name]}")
+    pushed, presegmented = objects[:study.n_pushed], objects[N_PUSHED:N_PUSHED + study.n_presegmented]
+    preseg_views = cached_presegmented_views(presegmented, vocabulary, params, study.views, study.seed, store, progress=log)
+
+    def partial(name: str) -> Path | None:
+        return partial_dir / f"{name}.jsonl" if partial_dir is not None else None
+
+    learning_run = run_campaign(
+        "bench recognition: learning", learning_tasks(study, pushed), learn_object, LearnInputs(vocabulary, params, study.learn_pushes),
+        SERIAL, partial("learn"), resume, lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
+    learned, learning = learned_views(learning_run)
     full = database_after(preseg_views, learned, None, params)
     save_database(full, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
-                                "views": views, "learn_pushes": learn_pushes, "seed": seed})
+                                "views": study.views, "learn_pushes": study.learn_pushes, "seed": study.seed})
     databases = {q: database_after(preseg_views, learned, int(q), params) for q in STAGES}
-    rng = np.random.default_rng(seed + 100)
-    tasks, targets = [], []
-    for k, obj in enumerate(pushed):
-        others = [o for o in objects if o.name != obj.name]
-        for scene in range(scenes):
-            tasks.append((clutter_scene(obj, others, rng), full, vocabulary, params, pushes, seed + 1000 + 10 * k + scene))
-            targets.append(obj.name)
-    known_tasks = len(tasks)
-    rng_unknown = np.random.default_rng(seed + 200)  # its own draw: the known scenes do not depend on unknown_scenes
-    for k, obj in enumerate(catalogue(count=N_OBJECTS + N_UNKNOWN)[N_OBJECTS:]):
-        for scene in range(unknown_scenes):
-            tasks.append((clutter_scene(obj, objects, rng_unknown), full, vocabulary, params, pushes,
-                          seed + 3000 + 10 * k + scene))
-            targets.append(obj.name)
-    recognition_started = time.perf_counter()
+    tasks, known = scene_tasks(study, objects, pushed)
+    inputs = SceneInputs(full, vocabulary, params, study.pushes)
 
-    def report(index: int, steps: list[dict[str, Any]]) -> None:
-        log(f"test scene {index + 1}/{len(tasks)} of {targets[index]} ({len(tasks[index][0])} objects): "
-            + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(full, s)}"
-                        for s in steps))
+    def report(outcome: Outcome, done: int, total: int) -> None:
+        if not outcome.ok():
+            log(f"{outcome.key} ({done}/{total}): ERROR {outcome.error}")
+            return
+        log(f"{outcome.key} ({done}/{total}): " + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(full, s)}"
+                                                        for s in outcome.value["steps"]))
 
-    if workers > 1:
-        results: list[Any] = [None] * len(tasks)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_scene_task, task): index for index, task in enumerate(tasks)}
-            for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                report(futures[future], results[futures[future]])
-    else:
-        results = []
-        for index, task in enumerate(tasks):
-            results.append(recognise_in_clutter(*task))
-            report(index, results[-1])
-    test_scenes = [{"target": target, "steps": steps} for target, steps in zip(targets, results)]
+    scenes_run = run_campaign("bench recognition: test scenes", tasks, recognise_scene, inputs, backend, partial("scenes"), resume,
+                              report)
+    compared = {json.dumps(scenes_run.backend, sort_keys=True): scenes_run}
+    for other in compare or []:
+        log(f"test scenes again on {other.describe()}")
+        compared[json.dumps(other.describe(), sort_keys=True)] = run_campaign(
+            "bench recognition: test scenes (compared)", tasks, recognise_scene, inputs, other, progress=report)
+    figures = recognition_figures(study, scenes_run, known, learned, learning, databases, full, store)
+    figures["campaign"] = {"learning": learning_run.summary(), "test_scenes": scenes_run.summary()}
+    if compare:
+        figures["recognition_wall_s_by_backend"] = [{**r.backend, "wall_s": round(r.wall_s, 1), "cpu_s": r.summary()["cpu_s"]}
+                                                    for r in compared.values()]
+        walls = [r.wall_s for r in compared.values()]
+        figures["recognition_speedup_vs_first"] = [round(walls[0] / w, 2) for w in walls]
+        figures["compared_backends_identical"] = all(_scenes_identical(scenes_run, r) for r in compared.values())
+    figures["wall_s"] = round(time.perf_counter() - started, 1)
+    return figures
+
+
+def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, known: int, learned: dict[str, list[View]],
+                        learning: dict[str, dict[str, Any]], databases: dict[str, ObjectDatabase], full: ObjectDatabase,
+                        store: Path) -> dict[str, Any]:
+    """Table II and the learning figures from the two campaigns (see the module docstring)."""
+    by_key = scenes_run.by_key()
+    keys = [o.key for o in scenes_run.outcomes]
+    test_scenes = [by_key[k].value for k in keys if by_key[k].ok()]
+    known_scenes = [by_key[k].value for k in keys[:known] if k in by_key and by_key[k].ok()]
+    unknown_scenes = [by_key[k].value for k in keys if k.startswith("unknown-") and by_key[k].ok()]
     _save_queries(store, learned, test_scenes)
-    scores = score(test_scenes[:known_tasks], databases, full, {o.name for o in pushed})
-    scores.update(score_unknown(test_scenes[known_tasks:], full, set(targets[known_tasks:])))
-    scores["unknown_test_scenes"] = len(tasks) - known_tasks
+    scores = score(known_scenes, databases, full, set(learned))
+    scores.update(score_unknown(unknown_scenes, full, {s["target"] for s in unknown_scenes}))
+    scores["unknown_test_scenes"] = len(unknown_scenes)
     walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
     cpus = [v["cpu_s_to_5"] for v in learning.values() if v.get("cpu_s_to_5") is not None]
     attempts = [v["verified_by_attempt"] for v in learning.values()]
@@ -436,10 +578,10 @@ def run_recognition_benchmark(store_root: str | Path | None = None, n_pushed: in
         "learning": learning,
         "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], q["tree_label"]) for q in s["steps"]]}
                                for s in test_scenes],
+        "failed_tasks": {o.key: o.error for o in scenes_run.errors()},
         "unknown_label": UNKNOWN,
         "paper_rate_by_pushes": {"0": 68, "1": 65, "2": 79, "3": 86, "5": 92},
         "targets": {"rate_5_pushes_min": 92, "learn_wall_s_max": 60},
-        "recognition_wall_s": round(time.perf_counter() - recognition_started, 1),
-        "workers": workers,
-        "wall_s": round(time.perf_counter() - started, 1),
+        "recognition_wall_s": round(scenes_run.wall_s, 1),
+        "workers": scenes_run.backend["workers"],
     }
