@@ -25,7 +25,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from app.bench import STUDIES, add_campaign_arguments, backend_of, run_benchmark
+from app.bench.studies import STUDIES, add_campaign_arguments, backend_of, run_benchmark
 from app.bench.campaign import CampaignInterrupted
 from app.bench.sweep import RUN_KEYS, parse_seeds, parse_setting, run_sweep, write_csv
 from app.coaching import run_coached

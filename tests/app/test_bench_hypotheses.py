@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.bench import STUDIES
+from app.bench.studies import STUDIES
 from app.bench.hypotheses import OBJECTS, label_hypotheses, paper_params, run_hypotheses_benchmark, scene_world
 from skills.params import Params
 from skills.vision.surfaces import Hypothesis, HypothesisSet, Plane

@@ -1,0 +1,224 @@
+"""``xperience bench STUDY``: the study registry; run a study, print a table, write JSON (atomically).
+
+Speed and accuracy targets live here, not in unit tests: these machines are noisy, so a study
+compares its candidates side by side in one run and reports the machine it ran on.
+
+Each study is a :class:`Study`: its description, its size flags (shown by ``xperience bench STUDY
+--help``) and a function of the parsed options. The studies that run many independent worlds
+(reach, recognition's test scenes, carry) run them as one campaign (:mod:`app.bench.campaign`) on
+``--workers N`` processes or ``--backend ray``; the timed studies (sim, mpg, hypotheses) and timed
+phases (recognition's learning runs) run one task after another in this process, so that
+parallelism never changes a timing figure. Every JSON records the backend, the worker count and the
+package versions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rich.console import Console
+from rich.table import Table
+
+from app.bench.campaign import SERIAL, Backend, package_versions
+from app.bench.carry import PATHS, per_path_table, run_carry_benchmark
+from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
+from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
+from app.bench.reach import EPISODES, SEED, run_reach_benchmark
+from app.bench.recognition import RecognitionStudy, parse_compare, run_recognition_benchmark
+from app.bench.sim import run_sim_benchmark
+from app.storage import write_json_atomic
+from app.world import WORLDS_DIR
+
+RECORDINGS = Path("recordings")
+
+
+def _log() -> Callable[[str], None]:
+    console = Console(stderr=True)
+    return lambda message: console.log(message)
+
+
+def add_campaign_arguments(parser: argparse.ArgumentParser, record: bool = True) -> None:
+    """``--workers``, ``--backend``, ``--address``, ``--resume`` (and ``--record-dir``): where a campaign runs."""
+    group = parser.add_argument_group("campaign (where the runs go)")
+    group.add_argument("--workers", type=int, metavar="N", default=None,
+                       help=f"processes on this machine (default: the number of cores, {os.cpu_count()}); 1 runs in this process; "
+                            "with --backend ray: actors (default: the cluster's CPUs)")
+    group.add_argument("--backend", choices=("local", "ray"), default="local",
+                       help="local processes, or a Ray cluster (pip install -e '.[cluster]')")
+    group.add_argument("--address", metavar="ADDR", default=None,
+                       help="the Ray cluster's address, e.g. 10.0.0.1:6379 (default: $RAY_ADDRESS, else a local Ray)")
+    group.add_argument("--resume", action="store_true",
+                       help="reuse the finished runs of an interrupted campaign (its partial file beside the JSON)")
+    if record:
+        group.add_argument("--record-dir", type=Path, metavar="DIR", default=None,
+                           help="write a Rerun recording of every run into DIR (default: none)")
+
+
+def backend_of(args: argparse.Namespace) -> Backend:
+    """The campaign backend the options ask for; ValueError naming the option when one is out of range."""
+    return Backend(args.backend, args.workers, args.address)
+
+
+def partial_path(args: argparse.Namespace, study: str) -> Path:
+    """Where a study keeps its finished runs while it runs: beside its JSON, ``<json>.partial/``."""
+    json_path = args.json if args.json is not None else RECORDINGS / f"bench_{study}.json"
+    return json_path.with_name(json_path.stem + ".partial")
+
+
+@dataclass(frozen=True)
+class Study:
+    """A bench study: a one-line description, its flags, and its function of the parsed options."""
+
+    description: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], dict[str, Any]]
+    campaign: bool = True  # whether --workers / --backend apply (else it is timed and runs in this process)
+
+
+def _sim_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seconds", type=float, default=2.0, metavar="S", help="simulated seconds of the control-rate loop (default 2)")
+    parser.add_argument("--captures", type=int, default=5, metavar="N", help="stereo captures per resolution (default 5)")
+
+
+def _sim_study(args: argparse.Namespace) -> dict[str, Any]:
+    return run_sim_benchmark(WORLDS_DIR / "tabletop.toml", seconds=args.seconds, captures=args.captures)
+
+
+def _hypotheses_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenes", type=int, default=SCENES, metavar="N", help=f"generated scenes, seeds 0..N-1 (default {SCENES})")
+    parser.add_argument("--record", type=Path, default=RECORDINGS / "bench_hypotheses.rrd", metavar="PATH",
+                        help="recording of scene 0 with its hypotheses (default recordings/bench_hypotheses.rrd)")
+
+
+def _hypotheses_study(args: argparse.Namespace) -> dict[str, Any]:
+    return run_hypotheses_benchmark(scenes=args.scenes, record=args.record)
+
+
+def _mpg_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="the smoke-test size (seconds): a 6 cm grid, 100 Hz, N = 5 and 27")
+
+
+def _mpg_study(args: argparse.Namespace) -> dict[str, Any]:
+    figures = run_mpg_benchmark(MPGStudy.quick() if args.quick else MPGStudy(), progress=_log())
+    print(format_report(figures), flush=True)
+    return figures
+
+
+def _carry_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--paths", type=int, default=len(PATHS), metavar="N",
+                        help=f"the first N of the partner's {len(PATHS)} paths (default all)")
+    add_campaign_arguments(parser, record=False)
+
+
+def _carry_study(args: argparse.Namespace) -> dict[str, Any]:
+    if not 1 <= args.paths <= len(PATHS):
+        raise ValueError(f"--paths: expected 1..{len(PATHS)}, got {args.paths}")
+    paths = dict(list(PATHS.items())[: args.paths])
+    figures = run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", paths, backend_of(args), partial_path(args, "carry") / "runs.jsonl",
+                                  args.resume, progress=_log())
+    Console(width=120).print(per_path_table(figures))
+    return figures
+
+
+def _reach_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--episodes", type=int, default=EPISODES, metavar="N", help=f"randomised episodes (default {EPISODES})")
+    parser.add_argument("--seed", type=int, default=SEED, metavar="N", help=f"episode k draws from the generator of (seed, k) (default {SEED})")
+    parser.add_argument("--world", type=Path, default=WORLDS_DIR / "reach_perturbed.toml", metavar="W",
+                        help="the world the episodes vary (default worlds/reach_perturbed.toml)")
+    add_campaign_arguments(parser)
+
+
+def _reach_study(args: argparse.Namespace) -> dict[str, Any]:
+    if args.episodes < 1:
+        raise ValueError(f"--episodes: expected a positive count, got {args.episodes}")
+    return run_reach_benchmark(args.world, args.episodes, args.seed, backend_of(args), args.record_dir,
+                               partial_path(args, "reach") / "episodes.jsonl", args.resume, progress=_log())
+
+
+def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
+    d = RecognitionStudy()
+    parser.add_argument("--objects", type=int, default=d.n_pushed, metavar="N", help=f"objects learned by pushing (default {d.n_pushed})")
+    parser.add_argument("--presegmented", type=int, default=d.n_presegmented, metavar="N",
+                        help=f"objects learned from presegmented views (default {d.n_presegmented})")
+    parser.add_argument("--views", type=int, default=d.views, metavar="N", help=f"presegmented views per object (default {d.views})")
+    parser.add_argument("--learn-pushes", type=int, default=d.learn_pushes, metavar="N",
+                        help=f"pushes of each learning run (default {d.learn_pushes})")
+    parser.add_argument("--scenes", type=int, default=d.scenes, metavar="N", help=f"test scenes per learned object (default {d.scenes})")
+    parser.add_argument("--pushes", type=int, default=d.pushes, metavar="N", help=f"pushes in a test scene (default {d.pushes})")
+    parser.add_argument("--unknown-scenes", type=int, default=d.unknown_scenes, metavar="N",
+                        help=f"test scenes per object the database lacks (default {d.unknown_scenes})")
+    parser.add_argument("--world", type=Path, default=d.world, metavar="W", help="the world whose [params] the study uses "
+                        "(default worlds/explore.toml)")
+    parser.add_argument("--store", type=Path, default=None, metavar="DIR",
+                        help="experience store: vocabulary, database, push skills (default: the world's params.push.skill_store)")
+    parser.add_argument("--compare-workers", metavar="LIST", default=None,
+                        help="run the test scenes again on each of these backends, one after another, and report each run's "
+                             "wall time: e.g. 1,2 or 1,2,ray:2 (the parallel phase's speed-up, measured in one run)")
+    add_campaign_arguments(parser, record=False)
+
+
+def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
+    sizes = {"--objects": args.objects, "--presegmented": args.presegmented, "--views": args.views, "--learn-pushes": args.learn_pushes,
+             "--scenes": args.scenes, "--pushes": args.pushes}
+    for flag, value in sizes.items():
+        if value < 1:
+            raise ValueError(f"{flag}: expected a positive count, got {value}")
+    if args.unknown_scenes < 0:
+        raise ValueError(f"--unknown-scenes: expected a count >= 0, got {args.unknown_scenes}")
+    study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
+                             scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, world=args.world,
+                             store_root=args.store)
+    return run_recognition_benchmark(study, backend_of(args), parse_compare(args.compare_workers), partial_path(args, "recognition"),
+                                     args.resume, progress=_log())
+
+
+STUDIES: dict[str, Study] = {
+    "reach": Study("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
+                   "moving objects)", _reach_arguments, _reach_study),
+    "recognition": Study(
+        "Schiebener et al. Table II: vocabulary, 40-object database (15 learned by pushing, 25 presegmented), "
+        "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time", _recognition_arguments, _recognition_study),
+    "sim": Study("physics + control with both arms under torque control and five objects; stereo capture", _sim_arguments, _sim_study,
+                 campaign=False),
+    "carry": Study("cooperative carrying over 11 partner paths, follower and predictive robot on each", _carry_arguments, _carry_study),
+    "hypotheses": Study(
+        "object hypotheses (RANSAC planes + X-means, Gaussian-image cylinders) in 20 cluttered scenes: Table I and timings",
+        _hypotheses_arguments, _hypotheses_study, campaign=False),
+    "mpg": Study(
+        "Forte et al. Sec. 3.1 on the iiwa: 75 minimum-jerk reaches; MPG vs RTG goal/trajectory/L1OCV errors against N; "
+        "query times vs RTG and scikit-learn; DMP vs movement_primitives", _mpg_arguments, _mpg_study, campaign=False),
+}
+
+
+def run_benchmark(study: str, args: argparse.Namespace) -> int:
+    """Run ``study`` with the parsed options, print its figures as a table and write them to ``args.json``."""
+    entry = STUDIES[study]
+    backend = backend_of(args) if entry.campaign else SERIAL
+    console = Console()
+    console.print(f"[bold]bench {study}[/bold]: {entry.description}")
+    started = time.perf_counter()
+    figures = entry.run(args)
+    result = {
+        "study": study,
+        "figures": figures,
+        "wall_s": round(time.perf_counter() - started, 2),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+        "campaign": backend.describe(),
+        "versions": package_versions(),
+    }
+    table = Table("figure", "value")
+    for key, value in figures.items():
+        if isinstance(value, (list, dict)) and len(str(value)) > 120:
+            continue  # long nested results (e.g. per-N rows) are in the JSON
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    path = args.json if args.json is not None else RECORDINGS / f"bench_{study}.json"
+    write_json_atomic(path, result)
+    console.print(f"wrote {path}")
+    return 0
