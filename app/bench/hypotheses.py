@@ -76,6 +76,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from app.bench.campaign import SERIAL, Task, run_campaign
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.telemetry.hypotheses import record_hypotheses
@@ -282,11 +283,67 @@ def paper_params(params: Params) -> Params:
     )
 
 
+@dataclass(frozen=True)
+class HypothesesInputs:
+    """What every scene of the study shares: the configurations, the pyransac3d peer (or None), where scene 0 records."""
+
+    variants: dict[str, Params]
+    peer: Any
+    record: Path | None = None
+
+
+def measure_scene(inputs: HypothesesInputs, seed: int) -> dict[str, Any]:
+    """A campaign task: capture scene ``seed``, label every configuration's hypotheses, time the single fits.
+
+    Returns per-scene values: ``points``, ``verdicts`` (prefix -> labels), ``timing`` (key -> value),
+    ``plane_inliers`` and ``peer_inliers`` (None without the peer).
+    """
+    params = inputs.variants[""]
+    scene = capture_scene(seed)
+    matches, frame = scene.matches, scene.frame
+    pts = matches.points_base
+    verdicts: dict[str, list[str]] = {}
+    timing: dict[str, float] = {}
+    for prefix, variant in inputs.variants.items():
+        found = hypotheses_of(matches, frame, variant, seed)
+        objects = label_hypotheses(found, scene.labels)
+        verdicts[prefix] = objects
+        verdicts[prefix + "surface_"] = label_hypotheses(found, scene.labels, scene.surfaces)
+        timing.update({prefix + "all_ms": found.timings.total_s * 1e3, prefix + "all_cpu_ms": found.timings.cpu_s * 1e3,
+                       prefix + "planes_ms": found.timings.planes_s * 1e3, prefix + "cylinders_ms": found.timings.cylinders_s * 1e3,
+                       prefix + "merge_ms": found.timings.merge_s * 1e3, prefix + "hypotheses_per_scene": len(found)})
+        if inputs.record is not None and seed == 0 and prefix == "":
+            record_hypotheses(inputs.record, frame, matches, found, scene.world.params.stereo, labels=objects)
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    _, inliers = fit_plane(pts, params.plane_ransac, rng)
+    timing["plane_ms"] = (time.perf_counter() - start) * 1e3
+    start = time.perf_counter()
+    fit_cylinder(pts, frame.calibration.left2base[:3, 3], params.cylinder_ransac, rng)
+    timing["cylinder_ms"] = (time.perf_counter() - start) * 1e3
+    peer_inliers = None
+    if inputs.peer is not None:
+        np.random.seed(seed)  # pyransac3d draws from numpy's global generator
+        start = time.perf_counter()
+        _, peer_in = inputs.peer().fit(pts, thresh=params.plane_ransac.tolerance_m, maxIteration=params.plane_ransac.iterations)
+        timing["peer_plane_ms"] = (time.perf_counter() - start) * 1e3
+        peer_inliers = len(peer_in)
+    return {"points": len(pts), "verdicts": verdicts, "timing": timing, "plane_inliers": int(inliers.sum()), "peer_inliers": peer_inliers}
+
+
+def _warm_up(params: Params) -> None:
+    """First calls pay for imports and set-up: make them before anything is timed."""
+    warm = np.random.default_rng(0).normal(size=(200, 3))
+    fit_plane(warm, params.plane_ransac, np.random.default_rng(0))
+    fit_cylinder(warm, np.zeros(3) + 5.0, params.cylinder_ransac, np.random.default_rng(0))
+
+
 def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -> dict[str, Any]:
     """Run the study (see the module docstring); optionally record scene 0 to ``record`` (.rrd).
 
     Two configurations run on the same points: the defaults of :mod:`skills.params` and
-    :func:`paper_params` (keys prefixed ``paper_``). Timings run with one BLAS thread.
+    :func:`paper_params` (keys prefixed ``paper_``). The scenes run one after another in this
+    process (a campaign on the serial backend: the study is timed), with one BLAS thread.
 
     Returns
     -------
@@ -296,57 +353,34 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
         ``peer_plane_ms_median``, ``plane_inliers_median`` / ``peer_plane_inliers_median`` (inliers
         found on the same points), ``hypotheses_per_scene``; ``surface_*_frac`` (coverage against one
         visible surface instead of the whole object); the same with the ``paper_`` prefix; the
-        paper's figures as ``*_paper``.
+        paper's figures as ``*_paper``; ``failed_tasks`` (scenes that raised, with their errors).
     """
     params = Params()
-    variants = {"": params, "paper_": paper_params(params)}
-    peer = _peer_plane()
+    inputs = HypothesesInputs({"": params, "paper_": paper_params(params)}, _peer_plane(), record)
+    with threadpool_limits(1):
+        _warm_up(params)
+    result = run_campaign("bench hypotheses", [Task(f"scene-{seed:02d}", seed) for seed in range(scenes)], measure_scene, inputs, SERIAL)
+    figures = hypotheses_figures(result.values(), inputs.peer is not None)
+    figures["scenes"] = scenes
+    figures["failed_tasks"] = {o.key: o.error for o in result.errors()}
+    return figures
+
+
+def hypotheses_figures(per_scene: list[dict[str, Any]], peer: bool) -> dict[str, Any]:
+    """The study's figures from :func:`measure_scene`'s values, one per scene."""
     verdicts: dict[str, list[str]] = {}
     timing: dict[str, list[float]] = {}
-    points, plane_inliers, peer_inliers = [], [], []
-
-    def add(key: str, value: Any) -> None:
-        timing.setdefault(key, []).append(value)
-
-    with threadpool_limits(1):
-        warm = np.random.default_rng(0).normal(size=(200, 3))  # first calls pay for imports and set-up
-        fit_plane(warm, params.plane_ransac, np.random.default_rng(0))
-        fit_cylinder(warm, np.zeros(3) + 5.0, params.cylinder_ransac, np.random.default_rng(0))
-        for seed in range(scenes):
-            scene = capture_scene(seed)
-            matches, frame = scene.matches, scene.frame
-            pts = matches.points_base
-            points.append(len(pts))
-            for prefix, variant in variants.items():
-                found = hypotheses_of(matches, frame, variant, seed)
-                objects = label_hypotheses(found, scene.labels)
-                verdicts.setdefault(prefix, []).extend(objects)
-                verdicts.setdefault(prefix + "surface_", []).extend(label_hypotheses(found, scene.labels, scene.surfaces))
-                add(prefix + "all_ms", found.timings.total_s * 1e3)
-                add(prefix + "all_cpu_ms", found.timings.cpu_s * 1e3)
-                add(prefix + "planes_ms", found.timings.planes_s * 1e3)
-                add(prefix + "cylinders_ms", found.timings.cylinders_s * 1e3)
-                add(prefix + "merge_ms", found.timings.merge_s * 1e3)
-                add(prefix + "hypotheses_per_scene", len(found))
-                if record is not None and seed == 0 and prefix == "":
-                    record_hypotheses(record, frame, matches, found, scene.world.params.stereo, labels=objects)
-            rng = np.random.default_rng(seed)
-            start = time.perf_counter()
-            _, inliers = fit_plane(pts, params.plane_ransac, rng)
-            add("plane_ms", (time.perf_counter() - start) * 1e3)
-            plane_inliers.append(int(inliers.sum()))
-            start = time.perf_counter()
-            fit_cylinder(pts, frame.calibration.left2base[:3, 3], params.cylinder_ransac, rng)
-            add("cylinder_ms", (time.perf_counter() - start) * 1e3)
-            if peer is not None:
-                np.random.seed(seed)  # pyransac3d draws from numpy's global generator
-                start = time.perf_counter()
-                _, peer_in = peer().fit(pts, thresh=params.plane_ransac.tolerance_m, maxIteration=params.plane_ransac.iterations)
-                add("peer_plane_ms", (time.perf_counter() - start) * 1e3)
-                peer_inliers.append(len(peer_in))
+    for one in per_scene:
+        for prefix, labels in one["verdicts"].items():
+            verdicts.setdefault(prefix, []).extend(labels)
+        for key, value in one["timing"].items():
+            timing.setdefault(key, []).append(value)
+    points = [one["points"] for one in per_scene]
+    plane_inliers = [one["plane_inliers"] for one in per_scene]
+    peer_inliers = [one["peer_inliers"] for one in per_scene if one["peer_inliers"] is not None]
 
     def fractions(prefix: str) -> dict[str, Any]:
-        v = verdicts[prefix]
+        v = verdicts.get(prefix, [])
         n = max(len(v), 1)
         return {
             f"{prefix}good_frac": round(v.count("good") / n, 3),
@@ -357,29 +391,29 @@ def run_hypotheses_benchmark(scenes: int = SCENES, record: Path | None = None) -
     def median(values: list[float] | None) -> float | None:
         return round(float(np.median(values)), 2) if values else None
 
-    figures: dict[str, Any] = {"scenes": scenes, "hypotheses": len(verdicts[""]), **fractions(""), **fractions("surface_")}
+    figures: dict[str, Any] = {"scenes": len(per_scene), "hypotheses": len(verdicts.get("", [])), **fractions(""), **fractions("surface_")}
     figures.update(
         points_median=median(points),
-        hypotheses_per_scene=median(timing["hypotheses_per_scene"]),
-        planes_ms_median=median(timing["planes_ms"]),
-        cylinders_ms_median=median(timing["cylinders_ms"]),
-        merge_ms_median=median(timing["merge_ms"]),
-        all_ms_median=median(timing["all_ms"]),
-        all_cpu_ms_median=median(timing["all_cpu_ms"]),
-        cylinder_ms_median=median(timing["cylinder_ms"]),
-        plane_ms_median=median(timing["plane_ms"]),
+        hypotheses_per_scene=median(timing.get("hypotheses_per_scene")),
+        planes_ms_median=median(timing.get("planes_ms")),
+        cylinders_ms_median=median(timing.get("cylinders_ms")),
+        merge_ms_median=median(timing.get("merge_ms")),
+        all_ms_median=median(timing.get("all_ms")),
+        all_cpu_ms_median=median(timing.get("all_cpu_ms")),
+        cylinder_ms_median=median(timing.get("cylinder_ms")),
+        plane_ms_median=median(timing.get("plane_ms")),
         peer_plane_ms_median=median(timing.get("peer_plane_ms")),
         plane_inliers_median=median(plane_inliers),
         peer_plane_inliers_median=median(peer_inliers),
-        peer="pyransac3d.Plane" if peer is not None else None,
-        paper_hypotheses=len(verdicts["paper_"]),
+        peer="pyransac3d.Plane" if peer else None,
+        paper_hypotheses=len(verdicts.get("paper_", [])),
         **fractions("paper_"),
         **fractions("paper_surface_"),
-        paper_hypotheses_per_scene=median(timing["paper_hypotheses_per_scene"]),
-        paper_planes_ms_median=median(timing["paper_planes_ms"]),
-        paper_cylinders_ms_median=median(timing["paper_cylinders_ms"]),
-        paper_all_ms_median=median(timing["paper_all_ms"]),
-        paper_all_cpu_ms_median=median(timing["paper_all_cpu_ms"]),
+        paper_hypotheses_per_scene=median(timing.get("paper_hypotheses_per_scene")),
+        paper_planes_ms_median=median(timing.get("paper_planes_ms")),
+        paper_cylinders_ms_median=median(timing.get("paper_cylinders_ms")),
+        paper_all_ms_median=median(timing.get("paper_all_ms")),
+        paper_all_cpu_ms_median=median(timing.get("paper_all_cpu_ms")),
         good_paper=0.5, part_paper=0.39, wrong_paper=0.11,
         plane_ms_paper=15.0, cylinder_ms_paper=175.0, all_ms_paper=350.0,
     )

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from app.bench.recognition import database_after, score, views_after
+from app.bench.campaign import Backend
+from app.bench.recognition import RecognitionStudy, database_after, parse_compare, run_recognition_benchmark, score, views_after
+from app.coaching.push import coach_push
+from app.world import WORLDS_DIR
+from tests.app.conftest import without_timings
 from skills.learning.bag_of_features import View
 from skills.params import Params
 
@@ -73,3 +78,67 @@ def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
     s = score_unknown(scenes, full, {"x"})
     assert s["unknown_rejected_by_pushes"]["0"] == 100.0 and s["unknown_rejected_by_pushes"]["1"] == 0.0
     assert s["unknown_trials_by_pushes"] == {"0": 1, "1": 1, "2": 0, "3": 0, "5": 0}
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    """The study at its smallest: a 2 x 2 push skill, a 20-word vocabulary, one object learned with one push, two test scenes."""
+    folder = tmp_path_factory.mktemp("recognition")
+    store = folder / "store"
+    text = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
+    urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
+    text = text.replace("[robot.head]", f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
+    text += f"""
+[params.explore]
+pushes = 1
+max_misses = 1
+
+[params.push]
+grid_x_m = [0.54, 0.62]
+grid_lateral_m = [0.06, 0.14]
+approach_s = 1.0
+descend_s = 0.5
+push_s = 1.6
+hold_s = 0.1
+return_s = 1.0
+skill_store = "{store.as_posix()}"
+
+[params.bag_of_features]
+n_words = 20
+vocabulary_features = 400
+vocabulary_images = 2
+kmeans_iterations = 10
+"""
+    world = folder / "recognition_small.toml"
+    world.write_text(text, encoding="utf-8")
+    coach_push("push_right", world, store)
+    (store / "push_left").mkdir(parents=True, exist_ok=True)  # the right arm's model stands in for the left one
+    for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
+        (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
+    return RecognitionStudy(n_pushed=1, n_presegmented=1, views=2, learn_pushes=1, scenes=1, pushes=1, unknown_scenes=1,
+                            world=world, store_root=store)
+
+
+@pytest.mark.sim
+def test_the_test_scenes_give_the_same_queries_on_one_process_two_workers_and_ray(small_study, local_ray, tmp_path):
+    figures = run_recognition_benchmark(small_study, Backend(workers=1), compare=[Backend(workers=2), Backend("ray", workers=2)],
+                                        partial_dir=tmp_path)
+    assert figures["compared_backends_identical"] is True
+    assert [(r["backend"], r["workers"]) for r in figures["recognition_wall_s_by_backend"]] == [("local", 1), ("local", 2), ("ray", 2)]
+    assert figures["objects_in_db"] == 2 and figures["test_scenes"] == 1 and figures["unknown_test_scenes"] == 1
+    assert figures["failed_tasks"] == {} and figures["campaign"]["test_scenes"]["errors"] == 0
+    assert len(figures["test_scene_queries"]) == 2 and all(s["queries"] for s in figures["test_scene_queries"])
+    assert (tmp_path / "learn.jsonl").exists() and (tmp_path / "scenes.jsonl").exists()
+    # the figures come from the scenes' queries alone: resumed from the partial files, the same figures
+    again = run_recognition_benchmark(small_study, Backend(workers=2), partial_dir=tmp_path, resume=True)
+    assert again["campaign"]["test_scenes"]["resumed"] == 2 and again["campaign"]["learning"]["resumed"] == 1
+    assert again["workers"] == 2
+    compared = ("compared", "recognition_", "workers")
+    assert without_timings(again) == without_timings({k: v for k, v in figures.items() if not k.startswith(compared)} | {"workers": 2})
+
+
+def test_compare_lists_backends_and_names_the_option_when_wrong():
+    assert parse_compare("1,2,ray:2") == [Backend(workers=1), Backend(workers=2), Backend("ray", 2)]
+    assert parse_compare(None) == []
+    with pytest.raises(ValueError, match="--compare-workers"):
+        parse_compare("1,two")

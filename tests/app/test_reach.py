@@ -12,9 +12,12 @@ from pathlib import Path
 import pytest
 import tomli_w
 
+from app.bench.campaign import Backend
+from app.bench.reach import episode_tasks, run_reach_benchmark
 from app.coaching import run_coached  # coaches the missing library first, as `xperience run` does
 from app.coaching.grasp import has_grasp_library
 from app.world import WORLDS_DIR
+from tests.app.conftest import without_timings
 
 pytestmark = pytest.mark.sim
 
@@ -62,3 +65,26 @@ def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_gra
     assert s["side_initial"] == "right" and s["switches"] >= 1 and s["side_expected"] in ("left", "right")
     assert 0 < s["max_contact_force_N"] < 140
     assert s["max_external_torque_Nm"] > 0.8
+
+
+#: Simulated seconds of each episode of the backend comparison (the push starts at 1.3-1.7 s, the slide at 0.5-1.0 s).
+EPISODE_SIM_S = 6.0
+
+
+def test_the_reach_bench_gives_the_same_figures_on_one_process_two_workers_and_ray(tmp_path, store, local_ray):
+    """Two episodes (one pushed, one with the object sliding) drawn from (seed, index): identical but for timings."""
+    world = small("reach_perturbed.toml", tmp_path, store)
+    doc = tomllib.loads(world.read_text(encoding="utf-8"))
+    doc["run"]["max_sim_s"] = EPISODE_SIM_S  # through the push and the slide; the grasp is the tests above
+    world.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    runs = {name: run_reach_benchmark(world, episodes=2, backend=backend, partial=tmp_path / f"{name}.jsonl")
+            for name, backend in (("one", Backend(workers=1)), ("two", Backend(workers=2)), ("ray", Backend("ray", workers=2)))}
+    one = runs["one"]
+    assert one["episodes"] == 2 and one["failed_tasks"] == {}
+    assert [r["events"] for r in one["per_episode"]] == [["push", "move_object"], ["push"]]
+    assert runs["two"]["campaign"]["workers"] == 2 and runs["ray"]["campaign"]["backend"] == "ray"
+    for name in ("two", "ray"):
+        assert without_timings(runs[name]) == without_timings(one), name
+    # the draw depends on (seed, index) only: episode 1 alone is episode 1 of the pair
+    alone = episode_tasks(world, 2)[1].spec.world
+    assert alone.objects[0].position == tuple(one["per_episode"][1]["object_position"])
