@@ -82,7 +82,7 @@ def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
 
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
-    """The study at its smallest: a 2 x 2 push skill, a 20-word vocabulary, one object learned with one push, two test scenes."""
+    """The study at its smallest: a 2 x 2 push skill, a 20-word vocabulary, one object learned with one push, two test scenes of it."""
     folder = tmp_path_factory.mktemp("recognition")
     store = folder / "store"
     text = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
@@ -115,7 +115,7 @@ kmeans_iterations = 10
     (store / "push_left").mkdir(parents=True, exist_ok=True)  # the right arm's model stands in for the left one
     for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
         (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
-    return RecognitionStudy(n_pushed=1, n_presegmented=1, views=2, learn_pushes=1, scenes=1, pushes=1, unknown_scenes=1,
+    return RecognitionStudy(n_pushed=1, n_presegmented=1, views=2, learn_pushes=1, scenes=2, pushes=1, unknown_scenes=0,
                             world=world, store_root=store)
 
 
@@ -125,7 +125,7 @@ def test_the_test_scenes_give_the_same_queries_on_one_process_two_workers_and_ra
                                         partial_dir=tmp_path)
     assert figures["compared_backends_identical"] is True
     assert [(r["backend"], r["workers"]) for r in figures["recognition_wall_s_by_backend"]] == [("local", 1), ("local", 2), ("ray", 2)]
-    assert figures["objects_in_db"] == 2 and figures["test_scenes"] == 1 and figures["unknown_test_scenes"] == 1
+    assert figures["objects_in_db"] == 2 and figures["test_scenes"] == 2 and figures["unknown_test_scenes"] == 0
     assert figures["failed_tasks"] == {} and figures["campaign"]["test_scenes"]["errors"] == 0
     assert len(figures["test_scene_queries"]) == 2 and all(s["queries"] for s in figures["test_scene_queries"])
     assert (tmp_path / "learn.jsonl").exists() and (tmp_path / "scenes.jsonl").exists()
