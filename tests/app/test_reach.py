@@ -88,3 +88,12 @@ def test_the_reach_bench_gives_the_same_figures_on_one_process_two_workers_and_r
     # the draw depends on (seed, index) only: episode 1 alone is episode 1 of the pair
     alone = episode_tasks(world, 2)[1].spec.world
     assert alone.objects[0].position == tuple(one["per_episode"][1]["object_position"])
+
+
+def test_an_episode_is_drawn_from_the_seed_and_its_index_alone():
+    few, many = episode_tasks(WORLDS_DIR / "reach_perturbed.toml", 3), episode_tasks(WORLDS_DIR / "reach_perturbed.toml", 6)
+    assert [t.spec.world for t in few] == [t.spec.world for t in many[:3]]
+    assert [t.key for t in many] == [f"episode-{k:02d}" for k in range(6)]
+    other = episode_tasks(WORLDS_DIR / "reach_perturbed.toml", 3, seed=6)
+    assert few[1].spec.world.objects[0].position != other[1].spec.world.objects[0].position
+    assert [e.kind for e in many[3].spec.world.events] == ["move_object"]  # every fourth: no push, the object slides
