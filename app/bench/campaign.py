@@ -31,14 +31,16 @@ import json
 import multiprocessing
 import os
 import signal
+import threading
 import time
 import traceback
 from collections import Counter, deque
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, is_dataclass
 from importlib import metadata
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 from pydantic import BaseModel
@@ -414,6 +416,41 @@ def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Back
 
 # -- the executor ---------------------------------------------------------------------------------------
 
+class _DeferredInterrupt:
+    """A SIGINT handler that holds Ctrl-C while the driver saves a finished task, then raises it."""
+
+    def __init__(self) -> None:
+        self.holding = False
+        self.pending = False
+        self.previous: Any = None
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread only
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+
+    def restore(self) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.holding:
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        self.holding = True
+        try:
+            yield
+        finally:
+            self.holding = False
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
 def _read_partial(path: Path, name: str) -> dict[str, dict[str, Any]]:
     """Finished records of an earlier run of campaign ``name`` by key (a torn last line is skipped)."""
     records: dict[str, dict[str, Any]] = {}
@@ -485,7 +522,13 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
             handle.write(json.dumps({**earlier[key]}) + "\n")
         handle.flush()
 
+    stop = _DeferredInterrupt()
+
     def record(task: Task, message: dict[str, Any], attempts: int) -> None:
+        with stop.held():  # Ctrl-C waits until the task is both saved and counted
+            _record(task, message, attempts)
+
+    def _record(task: Task, message: dict[str, Any], attempts: int) -> None:
         line = {"key": task.key, "fingerprint": prints[task.key], "status": message["status"], "value": message["value"],
                 "error": message.get("error"), "attempts": attempts, "cpu_s": round(message["cpu_s"], 4),
                 "wall_s": round(message["wall_s"], 4)}
@@ -505,6 +548,7 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
     started = time.perf_counter()
     interrupted = False
     try:
+        stop.install()
         if not driver.queue:
             pass
         elif backend.kind == "ray":
@@ -516,6 +560,7 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        stop.restore()
         if handle is not None:
             handle.close()
     result = CampaignResult(name, [outcomes[k] for k in keys if k in outcomes], len(tasks), described,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pytest
@@ -22,9 +23,11 @@ def local_ray():
 
 
 def without_timings(value: Any) -> Any:
-    """``value`` (nested figures) without the keys that measure time."""
+    """``value`` (nested figures) without the keys that measure time; NaN as "nan" (so that equal figures compare equal)."""
     if isinstance(value, dict):
         return {k: without_timings(v) for k, v in value.items() if not any(m in k for m in TIMING_MARKERS)}
     if isinstance(value, list):
         return [without_timings(v) for v in value]
+    if isinstance(value, float) and math.isnan(value):
+        return "nan"
     return value
