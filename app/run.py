@@ -38,6 +38,7 @@ from app.storage import (
     write_json_atomic,
 )
 from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry.null import NullRecorder
 from app.telemetry.recorder import partial_path_for
 from app.telemetry.signals import TerminationRequested, install_termination_handler, raise_if_requested, restore_handlers
 from app.world import Run, World, load_world
@@ -49,8 +50,8 @@ class RunResult:
     """What a run produced: the summary written next to the recording, and the paths."""
 
     summary: dict[str, Any]
-    recording: Path
-    summary_path: Path
+    recording: Path | None  # None: run without a recording (``record=False``)
+    summary_path: Path | None
 
 
 @dataclass
@@ -187,7 +188,7 @@ def run_summary(world: World, world_path: Path, recording: Path, state: _Progres
         "sim_s": round(state.sim_s, 6),
         "wall_s": round(wall_s, 3),
         "ticks": state.ticks,
-        "recording": str(recording),
+        "recording": None if recording is None else str(recording),
         **state.figures,
     }
     if state.error is not None:
@@ -201,6 +202,9 @@ def run_world(
     seed: int | None = None,
     max_sim_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    *,
+    world: World | None = None,
+    record: bool = True,
 ) -> RunResult:
     """Run a world file to the end and return its summary.
 
@@ -216,6 +220,11 @@ def run_world(
         Overrides ``run.max_sim_s``.
     progress : callable, optional
         Called after each tick with (simulated seconds, limit in seconds).
+    world : World, optional
+        The world model already in memory (a study's episode); ``world_path`` then only resolves
+        its robot model and names the run.
+    record : bool
+        False runs with no recording and no summary file (the summary is only returned).
 
     Raises
     ------
@@ -226,9 +235,29 @@ def run_world(
         If the disk fails mid-run (no space, file too large); the message names the file.
     """
     world_path = Path(world_path)
-    world = apply_overrides(load_world(world_path), seed, max_sim_s)
+    world = apply_overrides(load_world(world_path) if world is None else world, seed, max_sim_s)
+    if not record:
+        return run_unrecorded(world, world_path, progress)
     with claim_outputs(recording_path(world_path, out)) as claimed:
         return run_claimed(world, world_path, claimed, progress)
+
+
+def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Run the validated ``world`` with no recording and no summary file (a study's worker); the summary is returned."""
+    py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
+    root = create_tree(world.task.name, task_context(world))
+    started = time.perf_counter()
+    state = _Progress()
+    recorder = NullRecorder()
+    with build_simulation(world, world_path) as sim:
+        try:
+            hold_home_posture(sim, world)
+            py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
+            tick_until_done(sim, recorder, root, world, state, progress)
+            state.figures.update(final_figures(world, sim))
+        finally:
+            root.shutdown()
+    return RunResult(run_summary(world, world_path, None, state, time.perf_counter() - started), None, None)
 
 
 def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
