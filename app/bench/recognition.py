@@ -216,6 +216,17 @@ def _truth(sim, uv: np.ndarray) -> str:
     return str(values[np.argmax(counts)])
 
 
+#: Least distance between the centres of two objects of a clutter scene, m.
+CLUTTER_MIN_CENTRES_M = 0.09
+
+
+def _bounding_radius_m(obj: dict[str, Any]) -> float:
+    """Radius of the circle that holds an [[objects]] table's footprint at any yaw, m."""
+    if obj["shape"] == "cylinder":
+        return float(obj["radius"])
+    return 0.5 * float(np.hypot(obj["size"][0], obj["size"][1]))
+
+
 def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, Any]]:
     """A cluttered test scene: ``target`` near its learning pose and 4-7 of ``others`` behind or beside the push corridor."""
     shift = rng.uniform(-TEST_SHIFT_M, TEST_SHIFT_M, 2)
@@ -224,8 +235,11 @@ def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, An
     # the others behind the push corridor (x > 0.72) or beside it on the left (y > 0.16), not overlapping
     for table in random_scene(rng, others, 3 * count, table_xy=(0.7, 0.05)):
         x, y = table["position"]
-        r = 0.09
-        if (x > 0.72 or y > 0.16) and all(np.hypot(x - q["position"][0], y - q["position"][1]) > r for q in placed):
+        # 9 cm from every placed object's centre, and never overlapping it: bounding circles of any yaw
+        if (x > 0.72 or y > 0.16) and all(
+            np.hypot(x - q["position"][0], y - q["position"][1]) > max(CLUTTER_MIN_CENTRES_M, _bounding_radius_m(table) + _bounding_radius_m(q))
+            for q in placed
+        ):
             placed.append(table)
         if len(placed) == count + 1:
             break
