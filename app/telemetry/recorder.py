@@ -6,11 +6,18 @@ follow the Telemetry table of ``DESIGN.md``:
 
 - timelines ``tick`` (sequence) and ``sim_time`` (duration, s), both set by :meth:`set_time`;
 - ``/world/robot/...`` the URDF model; ``/world/robot/joints/<joint>`` its moving joint transforms;
-- ``/world/objects/<name>``, ``/world/camera/{left,right}``, ``/world/<path>`` points;
-- ``/camera/{left,right}/image`` JPEG images, ``/camera/<camera>/features`` 2-D points;
-- ``/bt/graph``, ``/bt/status/<node>``, ``/log/bt``; ``/metrics/...``; ``/log/...``.
+- ``/world/table``, ``/world/objects/<name>``, ``/world/<path>`` points (class-coloured through the
+  annotation context at ``/``: hovering a point names its class);
+- ``/world/camera/{left,right}`` the pinholes, with their JPEG images at ``.../image`` and the 2-D
+  features at ``/world/camera/<camera>/features`` (so images sit in their frusta);
+- ``/bt/graph`` (status-coloured circles), ``/bt/graph/labels``, ``/bt/legend``, ``/bt/status/<NN>_<node>``
+  (NN: pre-order index, so the lanes sort in tree order), ``/bt/blackboard`` (changed keys per tick),
+  ``/bt/stats``; ``/log/bt``; ``/metrics/...``; ``/log/...``.
 
-The recording never touches Rerun's global/default recording.
+The recording never touches Rerun's global/default recording. Its sinks are a file and, for live
+viewing, a gRPC viewer (:class:`LiveViewer`); it carries a name and properties (task, world, seed,
+git revision). On close the file is compacted (``rerun rrd optimize``: a few hundred chunks instead
+of thousands, so the viewer loads it fast).
 
 Closing. A file sink only gets its footer (and passes ``rerun rrd verify``) when the stream is
 flushed and its sinks are closed: :meth:`close` does ``flush`` then ``disconnect``. It is idempotent
@@ -22,9 +29,13 @@ then reads back with ``rerun rrd verify --check-footers false``).
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
 import sys
+import tempfile
 import threading
+import xml.etree.ElementTree as ET
 import time
 import uuid
 from dataclasses import dataclass
@@ -35,13 +46,20 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Field
 
-from app.telemetry.blueprint import default_blueprint
+from app.telemetry.blueprint import default_blueprint, task_blueprint
+from app.telemetry.readback import rerun_cli
 from behaviours.ports import ImageFeatures, StereoFrame
 
 __all__ = [
     "APPLICATION_ID",
+    "POINT_CLASSES",
+    "LiveViewer",
     "ObjectShape",
+    "TreeViewParams",
+    "compact_recording",
+    "git_revision",
     "RerunRecorder",
     "recording_id_for",
     "sanitize_path",
@@ -59,16 +77,36 @@ STATUS_COLORS: dict[str, int] = {
     "INVALID": 0x9CA3AFFF,  # grey
 }
 
-#: Colours of feature/point labels used by the perception behaviours; other labels get a
-#: stable colour hashed from their name.
-LABEL_COLORS: dict[str, int] = {
-    "confirmed": 0x22C55EFF,
-    "candidate": 0xFACC15FF,
-    "rejected": 0xEF4444FF,
-    "background": 0x9CA3AFFF,
-    "object": 0x3B82F6FF,
-    "unknown": 0xFFFFFFFF,
+#: Classes of the points and features the behaviours label: class id, colour (0xRRGGBBAA). They are
+#: the annotation context at ``/``, so hovering a point in any view names its class. A label not
+#: listed gets the next free id (from :data:`_FIRST_DYNAMIC_CLASS`) and a colour hashed from its name;
+#: ``hypothesis <k>`` labels get ids from :data:`HYPOTHESIS_CLASS_BASE` + k.
+POINT_CLASSES: dict[str, tuple[int, int]] = {
+    "background": (0, 0x9CA3AFFF),  # grey: points off the table or on the hands
+    "candidate": (1, 0xFACC15FF),  # yellow: a feature (or point) not yet seen to move with the object
+    "confirmed": (2, 0x22C55EFF),  # green: moved with the object
+    "excluded": (3, 0xEF4444FF),  # red: confirmed but no longer trusted for the motion estimate
+    "object": (4, 0x3B82F6FF),  # blue: the fixated object's points
+    "rejected": (5, 0xB91C1CFF),
+    "demonstration": (6, 0xA78BFAFF),  # violet: coached demonstrations
+    "generalized": (7, 0xF97316FF),  # orange: MPG output
+    "actual": (8, 0x06B6D4FF),  # cyan: the executed path
+    "target": (9, 0xEC4899FF),  # pink: a reach target / coaching target
+    "unknown": (10, 0xFFFFFFFF),
 }
+#: Class id of ``hypothesis 0``; hypothesis k is this + k.
+HYPOTHESIS_CLASS_BASE = 100
+_FIRST_DYNAMIC_CLASS = 50
+#: Colours of the hypotheses (k modulo its length), as in :mod:`app.telemetry.hypotheses`.
+HYPOTHESIS_COLORS = np.array(
+    [0xE6194BFF, 0x3CB44BFF, 0x4363D8FF, 0xF58231FF, 0x911EB4FF, 0x46F0F0FF, 0xF032E6FF, 0xBCF60CFF,
+     0xFABEBEFF, 0x008080FF, 0xE6BEFFFF, 0x9A6324FF, 0xFFE119FF, 0x800000FF, 0xAAFFC3FF, 0x808000FF],
+    dtype=np.uint32,
+)
+#: How many hypothesis classes the annotation context names.
+HYPOTHESIS_CLASSES = 32
+#: The colour of each class label (kept for callers that colour without class ids).
+LABEL_COLORS: dict[str, int] = {label: color for label, (_, color) in POINT_CLASSES.items()}
 
 _PALETTE = np.array(
     [0x1F77B4FF, 0xFF7F0EFF, 0x2CA02CFF, 0xD62728FF, 0x9467BDFF, 0x8C564BFF, 0xE377C2FF, 0x17BECFFF, 0xBCBD22FF],
@@ -76,6 +114,7 @@ _PALETTE = np.array(
 )
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_\-]+")
+_HYPOTHESIS_LABEL = re.compile(r"hypothesis[ _](\d+)")
 
 
 def sanitize_path(path: str) -> str:
@@ -103,12 +142,61 @@ def _label_color(label: str) -> int:
     return int(_PALETTE[h % len(_PALETTE)])
 
 
-def _label_colors(labels: Sequence[str], n: int) -> NDArray[np.uint32] | None:
-    if len(labels) == 0:
-        return None
-    if len(labels) != n:
+def _check_labels(labels: Sequence[str], n: int) -> list[str]:
+    if len(labels) not in (0, n):
         raise ValueError(f"labels: expected {n} labels (one per point), got {len(labels)}")
-    return np.array([_label_color(str(label)) for label in labels], dtype=np.uint32)
+    return [str(label) for label in labels]
+
+
+def annotation_classes(extra: Mapping[str, int] = {}) -> list[rr.ClassDescription]:
+    """The annotation context's classes: :data:`POINT_CLASSES`, ``hypothesis 0..31`` and ``extra`` (label -> id)."""
+    classes = [rr.ClassDescription(info=rr.AnnotationInfo(id=i, label=label, color=int(color)))
+               for label, (i, color) in POINT_CLASSES.items()]
+    classes += [rr.ClassDescription(info=rr.AnnotationInfo(id=HYPOTHESIS_CLASS_BASE + k, label=f"hypothesis {k}",
+                                                           color=int(HYPOTHESIS_COLORS[k % len(HYPOTHESIS_COLORS)])))
+                for k in range(HYPOTHESIS_CLASSES)]
+    classes += [rr.ClassDescription(info=rr.AnnotationInfo(id=i, label=label, color=_label_color(label)))
+                for label, i in extra.items()]
+    return classes
+
+
+def git_revision(cwd: str | Path | None = None) -> str:
+    """The short git revision of the working tree (``+dirty`` when it has changes); ``"unknown"`` outside git."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10,
+                             cwd=cwd).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10, cwd=cwd).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (rev + ("+dirty" if dirty else "")) if rev else "unknown"
+
+
+@dataclass(frozen=True)
+class LiveViewer:
+    """Where to stream a recording live while its file is written.
+
+    Attributes
+    ----------
+    spawn : bool
+        Start a native viewer (``rerun``) listening on ``port`` and stream to it.
+    connect : str, optional
+        A viewer or gRPC server's URL (``rerun+http://HOST:PORT/proxy``), or ``HOST:PORT``.
+    port : int
+        Port of the spawned viewer.
+    """
+
+    spawn: bool = False
+    connect: str | None = None
+    port: int = 9876
+
+    @property
+    def url(self) -> str:
+        if self.connect is None:
+            return f"rerun+http://127.0.0.1:{self.port}/proxy"
+        if "://" in self.connect:
+            return self.connect
+        return f"rerun+http://{self.connect}/proxy"
 
 
 def _rgb_to_u32(color: ArrayLike) -> int:
@@ -132,6 +220,71 @@ def _check_pose(pose: ArrayLike, what: str) -> NDArray[np.float64]:
 
 def _transform(pose: NDArray[np.float64], **kwargs: Any) -> rr.Transform3D:
     return rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3], **kwargs)
+
+
+class TreeViewParams(BaseModel):
+    """How the behaviour tree and the blackboard are drawn. Graph-view units are points at zoom 1."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    row: float = Field(26.0, gt=0, description="Vertical distance between consecutive nodes, graph units.")
+    indent: float = Field(30.0, gt=0, description="Horizontal indent per tree depth, graph units.")
+    node_radius: float = Field(7.0, gt=0, description="Radius of a node's status circle, graph units.")
+    label_gap: float = Field(6.0, ge=0, description="Gap between a circle and its label, graph units.")
+    char_width: float = Field(7.0, gt=0, description="Estimated width of one label character, graph units.")
+    legend_offset: float = Field(330.0, gt=0, description="Legend distance right of the deepest node, graph units.")
+    summary_chars: int = Field(120, ge=8, description="Longest text of one blackboard value, characters.")
+    point_radius_ui: float = Field(3.0, gt=0, description="Radius of 2-D features, UI points (any zoom).")
+    point_radius_m: float = Field(0.004, gt=0, description="Radius of 3-D points, m.")
+
+
+class _visual_only_urdf:
+    """Context manager: a temporary copy of a URDF without its ``<collision>`` elements, mesh paths
+    made absolute (the viewer never shows collision meshes, so the recording need not store them)."""
+
+    def __init__(self, urdf_path: Path) -> None:
+        self._source = Path(urdf_path).resolve()
+        self._dir: tempfile.TemporaryDirectory | None = None
+
+    def __enter__(self) -> Path:
+        tree = ET.parse(self._source)
+        for link in tree.getroot().iter("link"):
+            for collision in link.findall("collision"):
+                link.remove(collision)
+        for mesh in tree.getroot().iter("mesh"):
+            filename = mesh.get("filename", "")
+            if filename and "://" not in filename and not os.path.isabs(filename):
+                mesh.set("filename", str((self._source.parent / filename).resolve()))
+        self._dir = tempfile.TemporaryDirectory(prefix="xperience-urdf-")
+        out = Path(self._dir.name) / self._source.name
+        tree.write(out, encoding="utf-8", xml_declaration=True)
+        return out
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._dir is not None:
+            self._dir.cleanup()
+
+
+def compact_recording(path: str | Path, *, timeout_s: float = 120.0) -> bool:
+    """Compact ``path`` in place with ``rerun rrd optimize`` (merges the many small chunks a live
+    recording writes into a few hundred; the viewer loads it much faster). Returns whether it did;
+    on any failure the file is left as it was."""
+    path = Path(path)
+    if not path.is_file():
+        return False
+    tmp = path.with_name(f".{path.name}.compacting")
+    cmd = [*rerun_cli(), "rrd", "optimize", str(path), "-o", str(tmp)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        if proc.returncode != 0 or not tmp.is_file() or tmp.stat().st_size == 0:
+            return False
+        os.replace(tmp, path)
+        return True
+    except (OSError, subprocess.SubprocessError):
+        return False
+    finally:
+        if tmp.exists():
+            tmp.unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)
@@ -204,7 +357,19 @@ class RerunRecorder:
     flush_interval_s : float
         Wall-clock period of the background-free periodic flush, checked in :meth:`set_time`.
     blueprint : rerun.blueprint.Blueprint, optional
-        Default blueprint sent with the file (default: :func:`default_blueprint`).
+        Default blueprint sent with the file (default: :func:`task_blueprint` of ``task``).
+    task : str, optional
+        The task (or ``"coaching"``) whose blueprint the recording gets.
+    name : str, optional
+        The recording's name shown by the viewer (default: ``<world_name> (<task>)``).
+    properties : mapping, optional
+        Recording properties (str -> str / number), e.g. world, seed, git revision; sent with ``task``.
+    live : LiveViewer, optional
+        Also stream to a viewer while the file is written.
+    compact : bool
+        Compact the file on :meth:`close` (``rerun rrd optimize``), so it loads fast.
+    graph : TreeViewParams, optional
+        Layout of the tree graph, point radii, blackboard summaries.
     """
 
     def __init__(
@@ -218,6 +383,12 @@ class RerunRecorder:
         jpeg_quality: int = 80,
         flush_interval_s: float = 2.0,
         blueprint: Any = None,
+        task: str | None = None,
+        name: str | None = None,
+        properties: Mapping[str, Any] | None = None,
+        live: LiveViewer | None = None,
+        compact: bool = True,
+        graph: TreeViewParams | None = None,
     ) -> None:
         if not 1 <= int(jpeg_quality) <= 100:
             raise ValueError(f"jpeg_quality: expected 1..100, got {jpeg_quality}")
@@ -230,17 +401,35 @@ class RerunRecorder:
         self.recording_id = recording_id
         self.jpeg_quality = int(jpeg_quality)
         self.flush_interval_s = float(flush_interval_s)
+        self.task = task
+        self.compact = bool(compact)
+        self.graph = graph if graph is not None else TreeViewParams()
         self._lock = threading.RLock()
         self._closed = False
         self._tick: int | None = None
         self._sim_s: float | None = None
+        self._tick_period_s: float | None = None
         self._last_flush = time.monotonic()
 
         self._rec = rr.RecordingStream(
             application_id, recording_id=recording_id, make_default=False, make_thread_default=False
         )
-        self._rec.save(self.path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
+        self._blueprint = blueprint
+        sinks: list[Any] = [rr.FileSink(str(self.path))]
+        if live is not None and (live.spawn or live.connect):
+            if live.spawn:
+                self._rec.spawn(port=live.port, connect=False)
+            sinks.append(rr.GrpcSink(live.url))
+        self._rec.set_sinks(*sinks, default_blueprint=self._make_blueprint())
+        self._rec.send_recording_name(name or " ".join(p for p in (world_name, f"({task})" if task else None) if p) or "xperience")
+        props = {"task": task or "", **{k: v for k, v in (properties or {}).items()}}
+        if seed is not None:
+            props.setdefault("seed", int(seed))
+        self._rec.send_property("run", rr.AnyValues(**{k: (v if isinstance(v, (int, float)) else str(v)) for k, v in props.items()}))
 
+        # classes of the annotation context beyond the fixed ones (label -> id)
+        self._extra_classes: dict[str, int] = {}
+        self._rec.log("/", rr.AnnotationContext(annotation_classes()), static=True)
         # robot
         self._urdf_tree: Any = None
         self._urdf_joints: dict[str, Any] = {}
@@ -258,7 +447,19 @@ class RerunRecorder:
         # tree
         self._node_keys: dict[Any, str] = {}
         self._node_status: dict[str, str] = {}
+        self._node_names: dict[str, str] = {}
         self._graph_signature: tuple | None = None
+        self._key_width: int | None = None
+        self._root_key: str | None = None
+        self._tick_ms: list[float] = []
+        self._tree_name: str | None = None
+        # blackboard: key -> (last value object, its summary)
+        self._blackboard: dict[str, tuple[Any, str]] = {}
+
+    def _make_blueprint(self) -> Any:
+        if self._blueprint is not None:
+            return self._blueprint
+        return task_blueprint(self.task) if self.task is not None else default_blueprint()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -287,16 +488,36 @@ class RerunRecorder:
             self._rec.flush(timeout_sec=timeout_s if blocking else 0.0)
             self._last_flush = time.monotonic()
 
-    def close(self, timeout_s: float = 10.0) -> None:
-        """Flush and finalise the file (footer written). Idempotent; later logging calls do nothing."""
+    def close(self, timeout_s: float = 10.0, compact_timeout_s: float = 120.0) -> None:
+        """Finish the status lanes, flush and finalise the file (footer written), then compact it.
+
+        Idempotent; later logging calls do nothing. Compaction (``rerun rrd optimize`` into a
+        temporary file, then an atomic rename) keeps the uncompacted file when the CLI fails.
+        """
         with self._lock:
             if self._closed:
                 return
-            self._closed = True
             try:
-                self._rec.flush(timeout_sec=timeout_s)
+                self._finish_lanes()
             finally:
-                self._rec.disconnect()
+                self._closed = True
+                try:
+                    self._rec.flush(timeout_sec=timeout_s)
+                finally:
+                    self._rec.disconnect()
+            if self.compact:
+                compact_recording(self.path, timeout_s=compact_timeout_s)
+
+    def _finish_lanes(self) -> None:
+        """Repeat every node's last status one tick after the last one, so a status reached on the
+        last tick (the root's SUCCESS) gets a visible width in the lanes and the graph."""
+        if not self._node_status or self._tick is None or self._sim_s is None:
+            return
+        period = self._tick_period_s or 0.0
+        self._rec.set_time("tick", sequence=self._tick + 1)
+        self._rec.set_time("sim_time", duration=self._sim_s + period)
+        for key, status in self._node_status.items():
+            self._rec.log(f"/bt/status/{key}", rr.StateChange(state=status))
 
     def __del__(self) -> None:  # a forgotten close() still yields a valid file
         try:
@@ -310,6 +531,8 @@ class RerunRecorder:
         """Set both timelines for what follows; flushes (non-blocking) every ``flush_interval_s``."""
         if self._closed:
             return
+        if self._tick is not None and self._sim_s is not None and int(tick) > self._tick:
+            self._tick_period_s = (float(sim_s) - self._sim_s) / (int(tick) - self._tick)
         self._tick = int(tick)
         self._sim_s = float(sim_s)
         self._rec.set_time("tick", sequence=self._tick)
@@ -330,7 +553,6 @@ class RerunRecorder:
         *,
         base_pose: ArrayLike | None = None,
         entity_path: str = "/world/robot",
-        hide_collision: bool = True,
     ) -> list[str]:
         """Import a URDF statically under ``entity_path`` and attach its root link there.
 
@@ -339,7 +561,8 @@ class RerunRecorder:
         origin as a static transform between link frames at ``/tf_static``. We attach the root
         link's frame to the entity frame ``tf#<entity_path>`` (pose ``base_pose``, default identity)
         and :meth:`log_robot_state` moves each non-fixed joint with a frame-to-frame transform row
-        at ``<entity_path>/joints``. Returns the movable joint names.
+        at ``<entity_path>/joints``. Only the visual geometry is imported (the collision meshes are
+        never shown, so they are not stored). Returns the movable joint names.
         """
         urdf_path = Path(urdf_path)
         if not urdf_path.is_file():
@@ -351,7 +574,9 @@ class RerunRecorder:
         root = tree.root_link().name
         # log_file_from_path resolves meshes relative to the file and parses the prefix as a path
         # (UrdfTree.from_file_path(entity_path_prefix=...) escapes it into a single part in 0.41).
-        self._rec.log_file_from_path(urdf_path, entity_path_prefix=entity_path.lstrip("/"), static=True)
+        with _visual_only_urdf(urdf_path) as visual_urdf:
+            self._rec.log_file_from_path(visual_urdf, entity_path_prefix=entity_path.lstrip("/"), static=True)
+            self._rec.flush(timeout_sec=30.0)  # the loader reads the temporary file: let it finish first
         pose = np.eye(4) if base_pose is None else _check_pose(base_pose, "base_pose")
         self._log(
             f"{entity_path}/root",
@@ -364,13 +589,6 @@ class RerunRecorder:
         self._urdf_joints = {j.name: j for j in tree.joints() if j.joint_type != "fixed"}
         self._joints_path = f"{entity_path}/joints"
         self._last_joint_values = {}
-        if hide_collision:
-            self._rec.send_blueprint(
-                default_blueprint(hidden_paths=[f"{self.robot_root_path}/collision_geometries"]),
-                make_active=True,
-                make_default=True,
-            )
-        self._rec.flush(timeout_sec=30.0)  # let the loader finish before the first tick
         return list(self._urdf_joints)
 
     def log_robot_state(
@@ -468,12 +686,21 @@ class RerunRecorder:
 
     def log_tree(self, root: Any) -> None:
         """Log a py_trees tree: ``/bt/graph`` (when structure or a status changed), the status lane
-        ``/bt/status/<node>`` of each node whose status changed, and one ``/log/bt`` line per change."""
+        ``/bt/status/<NN>_<node>`` of each node whose status changed, and one ``/log/bt`` line per change.
+
+        The graph is an indented tree (one row per node in pre-order, one column per depth): status
+        as the colour of each node's circle, its name as a label beside it (``/bt/graph/labels``), a
+        legend of the colours at ``/bt/legend``. A node turning FAILURE logs at WARN (its parent may
+        recover), the root's FAILURE at ERROR.
+        """
         if self._closed:
             return
         nodes, edges, depth = self._walk(root)
+        if self._root_key is None and nodes:
+            self._root_key = nodes[0][0]
+            self._tree_name = str(root.name)
         statuses = {key: node.status.name if node.status is not None else "INVALID" for key, node in nodes}
-        changed: list[tuple[str, str, str]] = []
+        changed: list[tuple[str, str, str, str]] = []
         for key, node in nodes:
             status = statuses[key]
             prev = self._node_status.get(key)
@@ -492,38 +719,93 @@ class RerunRecorder:
                 )
             self._log(path, rr.StateChange(state=status))
             self._node_status[key] = status
-            changed.append((node.name, prev or "INVALID", status))
-        tick = "-" if self._tick is None else str(self._tick)
-        for name, prev, status in changed:
+            changed.append((key, node.name, prev or "INVALID", status))
+        for key, name, prev, status in changed:
             if prev != status:
-                level = "WARN" if status == "FAILURE" else "INFO"
-                self._log("/log/bt", rr.TextLog(f"tick {tick}: {name} {prev} -> {status}", level=level))
+                level = "INFO"
+                if status == "FAILURE":
+                    level = "ERROR" if key == self._root_key else "WARN"
+                self._log("/log/bt", rr.TextLog(f"{name}: {prev} -> {status}", level=level))
         signature = (tuple(k for k, _ in nodes), tuple(edges), tuple(statuses[k] for k, _ in nodes))
         if signature != self._graph_signature:
+            first = self._graph_signature is None or self._graph_signature[:2] != signature[:2]
             self._graph_signature = signature
             keys = [k for k, _ in nodes]
-            positions = _tree_layout(keys, edges, depth)
-            self._log(
-                "/bt/graph",
-                rr.GraphNodes(
-                    node_ids=keys,
-                    labels=[node.name for _, node in nodes],
-                    positions=np.array([positions[k] for k in keys]),
-                    colors=np.array([STATUS_COLORS.get(statuses[k], STATUS_COLORS["INVALID"]) for k in keys], dtype=np.uint32),
-                    show_labels=True,
-                ),
-                rr.GraphEdges(edges=edges or [], graph_type="directed"),
-            )
+            colors = np.array([STATUS_COLORS.get(statuses[k], STATUS_COLORS["INVALID"]) for k in keys], dtype=np.uint32)
+            if first:  # structure: positions, edges, labels; later only the colours change
+                names = [str(node.name) for _, node in nodes]
+                positions = _indented_layout(keys, depth, self.graph)
+                self._log(
+                    "/bt/graph",
+                    rr.GraphNodes(node_ids=keys, labels=names, positions=positions, colors=colors,
+                                  radii=np.full(len(keys), self.graph.node_radius), show_labels=False),
+                    rr.GraphEdges(edges=edges or [], graph_type="directed"),
+                )
+                self._log("/bt/graph/labels", rr.GraphNodes(
+                    node_ids=[f"{k}:label" for k in keys], labels=names, show_labels=True,
+                    positions=_label_positions(positions, names, self.graph)))
+                self._log_legend(positions)
+            else:
+                self._log("/bt/graph", rr.GraphNodes.from_fields(node_ids=keys, colors=colors))
+
+    def _log_legend(self, positions: NDArray[np.float64]) -> None:
+        """Circles of the four status colours with their names, right of the tree."""
+        g = self.graph
+        x0 = float(positions[:, 0].max(initial=0.0)) + g.legend_offset
+        names = list(STATUS_COLORS)
+        circles = np.array([[x0, i * g.row] for i in range(len(names))])
+        self._log("/bt/legend", rr.GraphNodes(
+            node_ids=[f"legend:{n}" for n in names], labels=names, positions=circles,
+            colors=np.array(list(STATUS_COLORS.values()), dtype=np.uint32), radii=np.full(len(names), g.node_radius),
+            show_labels=False))
+        self._log("/bt/legend/labels", rr.GraphNodes(
+            node_ids=[f"legend:{n}:label" for n in names], labels=names, show_labels=True,
+            positions=_label_positions(circles, names, g)))
+
+    def log_tick_time(self, tick_ms: float) -> None:
+        """The tree's tick duration: ``/metrics/timing/tick_ms`` and the running statistics of the
+        tree at ``/bt/stats`` (ticks, mean and max tick time, ms)."""
+        if self._closed:
+            return
+        self._tick_ms.append(float(tick_ms))
+        ms = np.asarray(self._tick_ms)
+        self._log("/metrics/timing/tick_ms", rr.Scalars(float(tick_ms)))
+        self._log("/bt/stats", rr.AnyValues(tree=self._tree_name or "", ticks=len(ms), tick_ms=float(tick_ms),
+                                            mean_tick_ms=float(ms.mean()), max_tick_ms=float(ms.max())))
+
+    def log_blackboard(self, storage: Mapping[str, Any]) -> None:
+        """The blackboard keys whose value changed since the last call, one ``/bt/blackboard``
+        entry (``key = summary`` lines) per call that saw a change."""
+        if self._closed:
+            return
+        lines = []
+        for key in sorted(storage):
+            value = storage[key]
+            last = self._blackboard.get(key)
+            if last is not None and last[0] is value and not _mutable(value):
+                continue
+            summary = _summarize(value, self.graph.summary_chars)
+            if last is not None and last[0] is value and last[1] == summary:
+                continue
+            self._blackboard[key] = (value, summary)
+            lines.append(f"{key} = {summary}")
+        gone = [key for key in self._blackboard if key not in storage]
+        for key in gone:
+            del self._blackboard[key]
+            lines.append(f"{key} (removed)")
+        if lines:
+            self._log("/bt/blackboard", rr.TextLog("\n".join(lines), level="DEBUG"))
 
     def _walk(self, root: Any) -> tuple[list[tuple[str, Any]], list[tuple[str, str]], dict[str, int]]:
         """Pre-order nodes as (unique sanitised key, node), parent->child edges and depths."""
         nodes: list[tuple[str, Any]] = []
         edges: list[tuple[str, str]] = []
         depth: dict[str, int] = {}
+        count = sum(1 for _ in root.iterate()) if hasattr(root, "iterate") else 1
         stack: list[tuple[Any, str | None, int]] = [(root, None, 0)]
         while stack:
             node, parent, d = stack.pop()
-            key = self._node_key(node)
+            key = self._node_key(node, len(nodes), count)
             nodes.append((key, node))
             depth[key] = d
             if parent is not None:
@@ -532,23 +814,30 @@ class RerunRecorder:
                 stack.append((child, key, d + 1))
         return nodes, edges, depth
 
-    def _node_key(self, node: Any) -> str:
+    def _node_key(self, node: Any, index: int, count: int) -> str:
+        """``<NN>_<name>``: NN the node's pre-order index when first seen (zero-padded to the first
+        tree's size), so the status lanes, sorted by path, come in tree order."""
         ident = getattr(node, "id", None) or id(node)
         key = self._node_keys.get(ident)
         if key is None:
+            if self._key_width is None:
+                self._key_width = max(2, len(str(count - 1)))
             base = sanitize_path(str(node.name).replace("/", "_")) if str(node.name).strip("/ ") else "node"
+            index = max(index, len(self._node_keys))
             taken = set(self._node_keys.values())
-            key, n = base, 2
+            key = f"{index:0{self._key_width}d}_{base}"
             while key in taken:
-                key, n = f"{base}_{n}", n + 1
+                index += 1
+                key = f"{index:0{self._key_width}d}_{base}"
             self._node_keys[ident] = key
         return key
 
     # ------------------------------------------------------------------ Recorder protocol
 
     def log_stereo(self, frame: StereoFrame) -> None:
-        """JPEG images at ``/camera/{left,right}/image``; the cameras as pinholes (RDF) with their
-        poses at ``/world/camera/{left,right}``."""
+        """The cameras as pinholes (RDF) with their poses at ``/world/camera/{left,right}`` and their
+        JPEG images below them at ``/world/camera/{left,right}/image``, so each image shows inside its
+        frustum in 3-D and the 2-D features project onto it."""
         if self._closed:
             return
         cal = frame.calibration
@@ -559,7 +848,6 @@ class RerunRecorder:
             ("left", frame.left, cal.left2base),
             ("right", frame.right, cal.left2base @ right2left),
         ):
-            self._log(f"/camera/{side}/image", rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=self.jpeg_quality))
             cam = f"/world/camera/{side}"
             key = (k.width, k.height, k.fx, k.fy, k.cx, k.cy)
             if self._pinholes.get(side) != key:
@@ -574,25 +862,62 @@ class RerunRecorder:
                 )
                 self._pinholes[side] = key
             self._log(cam, _transform(np.asarray(pose, dtype=float)))
+            self._log(f"{cam}/image", rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=self.jpeg_quality))
+
+    def _class_ids(self, labels: Sequence[str]) -> NDArray[np.uint16] | None:
+        """Class ids of ``labels`` in the annotation context (a new label gets the next free id and
+        the context is logged again with it)."""
+        if not labels:
+            return None
+        ids = []
+        for label in labels:
+            if label in POINT_CLASSES:
+                ids.append(POINT_CLASSES[label][0])
+                continue
+            match = _HYPOTHESIS_LABEL.fullmatch(label)
+            if match is not None and int(match.group(1)) < HYPOTHESIS_CLASSES:
+                ids.append(HYPOTHESIS_CLASS_BASE + int(match.group(1)))
+                continue
+            if label not in self._extra_classes:
+                self._extra_classes[label] = _FIRST_DYNAMIC_CLASS + len(self._extra_classes)
+                self._log("/", rr.AnnotationContext(annotation_classes(self._extra_classes)), static=True)
+            ids.append(self._extra_classes[label])
+        return np.array(ids, dtype=np.uint16)
 
     def log_image_features(self, camera: str, features: ImageFeatures) -> None:
-        """2-D points at ``/camera/<camera>/features``, coloured by label."""
+        """2-D points at ``/world/camera/<camera>/features`` (on the image), classed by label,
+        radii in UI points so they stay visible at any zoom."""
         if self._closed:
             return
         uv = np.asarray(features.uv, dtype=float).reshape(-1, 2)
+        labels = _check_labels(list(features.labels), len(uv))
         self._log(
-            f"/camera/{sanitize_path(camera)}/features",
-            rr.Points2D(uv, colors=_label_colors(list(features.labels), len(uv)), radii=2.5),
+            f"/world/camera/{sanitize_path(camera)}/features",
+            rr.Points2D(uv, class_ids=self._class_ids(labels), radii=rr.Radius.ui_points(self.graph.point_radius_ui)),
         )
 
     def log_points(self, path: str, points_base: NDArray[np.float64], labels: Sequence[str] = ()) -> None:
-        """3-D points (n, 3) in the base frame at ``/world/<path>``, coloured by label."""
+        """3-D points (n, 3) in the base frame at ``/world/<path>``, classed by label."""
         if self._closed:
             return
         pts = np.asarray(points_base, dtype=float).reshape(-1, 3)
+        labels = _check_labels(list(labels), len(pts))
         self._log(
             f"/world/{sanitize_path(path)}",
-            rr.Points3D(pts, colors=_label_colors(list(labels), len(pts)), radii=0.004),
+            rr.Points3D(pts, class_ids=self._class_ids(labels), radii=self.graph.point_radius_m),
+        )
+
+    def log_table(self, centre_xy: Sequence[float], size_xy: Sequence[float], height_m: float, thickness_m: float,
+                  color: Sequence[float]) -> None:
+        """The table top as a static solid box at ``/world/table`` (its top surface at ``height_m``)."""
+        if self._closed:
+            return
+        self._log(
+            "/world/table",
+            rr.Boxes3D(centers=[[float(centre_xy[0]), float(centre_xy[1]), float(height_m) - float(thickness_m) / 2.0]],
+                       half_sizes=[[float(size_xy[0]) / 2.0, float(size_xy[1]) / 2.0, float(thickness_m) / 2.0]],
+                       colors=np.array([_rgb_to_u32(color)], dtype=np.uint32), fill_mode="solid"),
+            static=True,
         )
 
     def log_scalar(self, name: str, value: float) -> None:
@@ -611,33 +936,45 @@ class RerunRecorder:
         self._log(f"/world/{sanitize_path(path)}", rr.Arrows3D(origins=origins, vectors=vectors, colors=colors))
 
     def log_histogram(self, name: str, values: ArrayLike) -> None:
-        """A bar chart at ``/histograms/<name>`` (``accumulated``, ``snapshot``, ``color``)."""
-        self._log(f"/histograms/{sanitize_path(name)}", rr.BarChart(np.asarray(values, dtype=float)))
+        """A bar chart at ``/histograms/<name>`` (``accumulated``, ``snapshot``, ``color``); its
+        abscissa is the word (or colour bin) index."""
+        values = np.asarray(values, dtype=float).ravel()
+        self._log(f"/histograms/{sanitize_path(name)}", rr.BarChart(values, abscissa=np.arange(len(values), dtype=np.int64)))
 
 
-def _tree_layout(
-    keys: Iterable[str], edges: Sequence[tuple[str, str]], depth: Mapping[str, int], dx: float = 120.0, dy: float = 90.0
-) -> dict[str, tuple[float, float]]:
-    """Tidy-ish layout: leaves on consecutive columns in pre-order, parents centred over their
-    children, one row per depth (y grows downwards, as in the graph view)."""
-    keys = list(keys)
-    children: dict[str, list[str]] = {k: [] for k in keys}
-    for parent, child in edges:
-        children[parent].append(child)
-    x: dict[str, float] = {}
-    next_leaf = 0.0
+def _indented_layout(keys: Sequence[str], depth: Mapping[str, int], g: "TreeViewParams") -> NDArray[np.float64]:
+    """Positions (n, 2) of an indented tree: row i for the i-th node in pre-order, column = depth
+    (y grows downwards, as in the graph view). Compact, so the names stay readable at the view's
+    default zoom."""
+    return np.array([[depth.get(k, 0) * g.indent, i * g.row] for i, k in enumerate(keys)], dtype=float)
 
-    def place(k: str) -> float:
-        nonlocal next_leaf
-        if not children[k]:
-            x[k] = next_leaf
-            next_leaf += 1.0
-        else:
-            xs = [place(c) for c in children[k]]
-            x[k] = 0.5 * (xs[0] + xs[-1])
-        return x[k]
 
-    if keys:
-        sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(keys) + 100))
-        place(keys[0])
-    return {k: (x.get(k, 0.0) * dx, depth.get(k, 0) * dy) for k in keys}
+def _label_positions(circles: NDArray[np.float64], names: Sequence[str], g: "TreeViewParams") -> NDArray[np.float64]:
+    """Centres of text labels placed right of their circles (a text node is drawn centred on its position)."""
+    widths = np.array([len(n) * g.char_width for n in names], dtype=float)
+    out = np.asarray(circles, dtype=float).copy().reshape(-1, 2)
+    out[:, 0] += g.node_radius + g.label_gap + widths / 2.0
+    return out
+
+
+def _mutable(value: Any) -> bool:
+    """Whether a blackboard value may change in place (then its summary decides whether it changed)."""
+    return isinstance(value, (list, dict, set, np.ndarray)) or hasattr(value, "__dict__")
+
+
+def _summarize(value: Any, limit: int) -> str:
+    """A short text for a blackboard value: scalars and strings as they are, arrays by shape, containers by length."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        text = repr(value)
+    elif isinstance(value, np.ndarray):
+        text = f"array{tuple(value.shape)} {value.dtype}" if value.size > 6 else np.array2string(value, precision=3)
+    elif isinstance(value, (list, tuple, set, dict)):
+        text = f"{type(value).__name__} of {len(value)}"
+        if isinstance(value, (list, tuple)) and value and isinstance(value[-1], (bool, int, float, str)):
+            text += f", last {value[-1]!r}"
+    elif hasattr(value, "value") and isinstance(getattr(value, "value"), (str, int)):  # enums
+        text = str(value.value)
+    else:
+        fields = getattr(value, "__dataclass_fields__", None)
+        text = type(value).__name__ + (f"({', '.join(list(fields)[:4])}{', ...' if len(fields) > 4 else ''})" if fields else "")
+    return text if len(text) <= limit else text[: limit - 1] + "…"

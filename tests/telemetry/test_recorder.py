@@ -67,8 +67,10 @@ def recording(tmp_path_factory: pytest.TempPathFactory, urdf_path: Path) -> dict
             rec.log_stereo(_frame(rng, tick / 30.0))
             rec.log_image_features("left", ImageFeatures(rng.uniform(0, 300, (8, 2)), ["confirmed"] * 4 + ["candidate"] * 4))
             rec.log_points("points", rng.normal(size=(30, 3)), ["object"] * 30)
-            rec.log_scalar("tick_duration", 0.001 * tick)
+            rec.log_tick_time(0.5 * tick)
+            rec.log_blackboard({"/object/name": "box", "/perception/count": tick // 2, "/arm/path": [1.0] * (tick + 1)})
             rec.log_text("run", f"tick {tick}")
+        rec.log_table((0.62, 0.0), (0.6, 1.0), 0.72, 0.04, (0.55, 0.42, 0.3))
     return {"path": out, "joints": joints, "recorder": rec}
 
 
@@ -85,15 +87,20 @@ def test_entity_paths(recording: dict) -> None:
     paths = read_entity_paths(recording["path"])
     for expected in (
         "/bt/graph",
-        "/bt/status/Main_Task",
-        "/bt/status/Gaze",
-        "/bt/status/Push_left",
-        "/bt/status/Done",
+        "/bt/graph/labels",
+        "/bt/legend",
+        "/bt/status/00_Main_Task",
+        "/bt/status/01_Gaze",
+        "/bt/status/02_Push_left",
+        "/bt/status/03_Done",
+        "/bt/blackboard",
+        "/bt/stats",
         "/log/bt",
         "/log/run",
-        "/camera/left/image",
-        "/camera/right/image",
-        "/camera/left/features",
+        "/world/camera/left/image",
+        "/world/camera/right/image",
+        "/world/camera/left/features",
+        "/world/table",
         "/world/camera/left",
         "/world/camera/right",
         "/world/objects/red_box",
@@ -101,10 +108,11 @@ def test_entity_paths(recording: dict) -> None:
         "/world/points",
         "/world/robot/joints",
         "/metrics/joints/position",
-        "/metrics/tick_duration",
+        "/metrics/timing/tick_ms",
     ):
         assert expected in paths, f"{expected} missing from {sorted(paths)}"
     assert any(p.startswith("/world/robot/") and "visual_geometries" in p for p in paths)
+    assert not any("collision_geometries" in p for p in paths)  # never shown, so never stored
 
 
 def _column(chunks: list, suffix: str) -> list:
@@ -137,19 +145,39 @@ def test_robot_root_attached_to_world(recording: dict) -> None:
 
 def test_status_lanes_and_transitions(recording: dict) -> None:
     by_entity = read_chunks_by_entity(recording["path"])
-    gaze = _column([c for c in by_entity["/bt/status/Gaze"] if not c.is_static], "state")
-    assert [s for row in gaze for s in row] == ["RUNNING", "SUCCESS"]
+    gaze = _column([c for c in by_entity["/bt/status/01_Gaze"] if not c.is_static], "state")
+    assert [s for row in gaze for s in row] == ["RUNNING", "SUCCESS", "SUCCESS"]  # the last repeated on close: a visible width
     lines = [s for row in _column(by_entity["/log/bt"], "text") for s in row]
-    assert "tick 0: Gaze INVALID -> RUNNING" in lines
-    assert "tick 1: Gaze RUNNING -> SUCCESS" in lines
-    assert any("Push/left RUNNING -> FAILURE" in line for line in lines)
-    config = [c for c in by_entity["/bt/status/Gaze"] if c.is_static]
+    assert "Gaze: INVALID -> RUNNING" in lines
+    assert "Gaze: RUNNING -> SUCCESS" in lines
+    levels = dict(zip(lines, [s for row in _column(by_entity["/log/bt"], "level") for s in row]))
+    assert levels["Push/left: RUNNING -> FAILURE"] == "WARN"  # a child's failure: its parent may recover
+    assert not any(line.startswith("tick ") for line in lines)  # the timeline says when
+    config = [c for c in by_entity["/bt/status/01_Gaze"] if c.is_static]
     assert _column(config, "values") == [["SUCCESS", "FAILURE", "RUNNING", "INVALID"]]
-    # the graph is re-logged only when a status changed, with explicit positions
+    # the graph's structure (explicit positions) once, then only its colours when a status changed
     graph = by_entity["/bt/graph"]
-    positions = _column(graph, "positions")
-    assert 1 <= len(positions) <= N_TICKS
-    assert all(len(p) == 4 for p in positions)
+    positions = [p for p in _column(graph, "positions") if p is not None]
+    assert len(positions) == 1 and len(positions[0]) == 4
+    colors = [c for c in _column(graph, "colors") if c is not None]
+    assert 2 <= len(colors) <= N_TICKS
+
+
+def test_annotation_context_names_every_class(recording: dict) -> None:
+    chunks = read_chunks_by_entity(recording["path"])["/"]
+    batch = chunks[-1].to_record_batch()
+    name = [n for n in batch.schema.names if n.endswith("context")][0]
+    labels = {entry["class_description"]["info"]["label"] for entry in batch.column(name).to_pylist()[0][0]}
+    assert {"candidate", "confirmed", "excluded", "background", "hypothesis 0", "hypothesis 5"} <= labels
+    ids = _column(read_chunks_by_entity(recording["path"])["/world/camera/left/features"], "class_ids")
+    assert ids and set(ids[0]) == {1, 2}  # candidate, confirmed
+
+
+def test_blackboard_logs_changed_keys_only(recording: dict) -> None:
+    texts = [t for row in _column(read_chunks_by_entity(recording["path"])["/bt/blackboard"], "text") for t in row]
+    assert texts[0].splitlines() == ["/arm/path = list of 1, last 1.0", "/object/name = 'box'", "/perception/count = 0"]
+    assert texts[1].splitlines() == ["/arm/path = list of 2, last 1.0"]  # the name and the count did not change
+    assert len(texts) == N_TICKS
 
 
 def test_objects_static_geometry_and_moving_pose(recording: dict) -> None:
@@ -162,7 +190,7 @@ def test_objects_static_geometry_and_moving_pose(recording: dict) -> None:
 
 
 def test_images_are_jpeg(recording: dict) -> None:
-    chunks = read_chunks_by_entity(recording["path"])["/camera/left/image"]
+    chunks = read_chunks_by_entity(recording["path"])["/world/camera/left/image"]
     media = _column(chunks, "media_type")
     assert media and all(m == ["image/jpeg"] for m in media)
 
