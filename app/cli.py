@@ -1,6 +1,6 @@
 """The ``xperience`` command line.
 
-    xperience run WORLD [--out PATH] [--seed N] [--max-sim-s S]
+    xperience run WORLD [--out PATH] [--seed N] [--max-sim-s S] [--spawn | --connect ADDR]
     xperience validate WORLD
     xperience tree TASK [--dot]
     xperience worlds
@@ -28,6 +28,7 @@ from app.coaching import run_coached
 from app.coaching.grasp import coach_grasps
 from app.coaching.push import coach_push
 from app.coaching.reach import SKILLS, coach_skill
+from app.telemetry import LiveViewer
 from app.world import WorldFileError, load_world, shipped_worlds
 from behaviours.trees import TREE_FACTORIES, TaskContext, create_tree
 
@@ -60,8 +61,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         def progress(sim_s: float, limit_s: float) -> None:
             bar.update(task, completed=sim_s, total=limit_s)
 
+        live = LiveViewer(spawn=args.spawn, connect=args.connect) if (args.spawn or args.connect) else None
         result = run_coached(args.world, args.out, args.seed, args.max_sim_s, progress,
-                             coach_progress=lambda line: console.print(line, highlight=False))
+                             coach_progress=lambda line: console.print(line, highlight=False), live=live)
     summary = result.summary
     figures = {
         k: v for k, v in summary.items() if k not in {"status", "task", "world", "seed", "recording", "final_object_poses"}
@@ -165,6 +167,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="PATH", help="recording path (default: recordings/<world>.rrd)")
     run.add_argument("--seed", type=int, metavar="N", help="override the world's seed")
     run.add_argument("--max-sim-s", type=float, metavar="S", help="override the simulated-time limit, s")
+    viewer = run.add_mutually_exclusive_group()
+    viewer.add_argument("--spawn", action="store_true", help="open a Rerun viewer and stream to it while the file is written")
+    viewer.add_argument("--connect", metavar="ADDR",
+                        help="stream to a running viewer at ADDR (HOST:PORT or rerun+http://HOST:PORT/proxy) while the file is written")
     run.set_defaults(handler=cmd_run)
 
     validate = commands.add_parser("validate", help="check a world file and exit", description=cmd_validate.__doc__)

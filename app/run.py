@@ -20,8 +20,9 @@ from py_trees.common import Status
 from app.figures import task_figures
 from app.session import hold_home_posture, object_shapes, recording_path, summary_path_for, task_context
 from app.sim import Simulation, build_simulation
+from app.sim.mobile import MobileSimulation
 from app.storage import write_json_atomic
-from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry import LiveViewer, ObjectShape, RerunRecorder, git_revision
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
 from app.world import World, load_world
 from behaviours.trees import create_tree
@@ -62,13 +63,25 @@ def apply_overrides(world: World, seed: int | None, max_sim_s: float | None) -> 
 
 
 def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
-    """One tick's telemetry: the tree, the robot's joints, the objects (their shapes once), the simulation's own extras."""
+    """One tick's telemetry: the tree, the blackboard's changes, the robot's joints and true wrist forces, the objects
+    (their shapes once), the simulation's own extras. Reads ground truth only: nothing here draws on the robot's noise."""
     recorder.log_tree(root)
+    recorder.log_blackboard(py_trees.blackboard.Blackboard.storage)
     recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+    for side in sim.robot.arms:  # the exact wrench (evaluation): the robot's own sensor would draw noise
+        force = sim.evaluation.wrist_wrench(side)[:3]
+        recorder.log_scalar(f"forces/wrist_{side.value}_N", float(np.linalg.norm(force)))
     recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
     log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
     if log_telemetry is not None:
         log_telemetry(recorder)
+
+
+def log_scene(recorder: RerunRecorder, world: World, sim: Simulation) -> None:
+    """What stays put: the table (a mobile world has none)."""
+    if not isinstance(sim, MobileSimulation):
+        t = world.table
+        recorder.log_table(t.position, t.size, t.height, t.thickness, t.color)
 
 
 def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.behaviour.Behaviour, world: World,
@@ -81,7 +94,7 @@ def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.beh
         recorder.set_time(state.ticks, state.sim_s)
         tick_started = time.perf_counter()
         root.tick_once()
-        recorder.log_scalar("tick_ms", 1e3 * (time.perf_counter() - tick_started))
+        recorder.log_tick_time(1e3 * (time.perf_counter() - tick_started))
         log_tick(recorder, sim, root, shapes)
         shapes = {}
         state.ticks += 1
@@ -133,6 +146,7 @@ def run_world(
     seed: int | None = None,
     max_sim_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    live: LiveViewer | None = None,
 ) -> RunResult:
     """Run a world file to the end and return its summary.
 
@@ -148,6 +162,8 @@ def run_world(
         Overrides ``run.max_sim_s``.
     progress : callable, optional
         Called after each tick with (simulated seconds, limit in seconds).
+    live : LiveViewer, optional
+        Also stream the recording to a viewer (spawned, or at an address) while the file is written.
 
     Raises
     ------
@@ -164,11 +180,14 @@ def run_world(
     started = time.perf_counter()
     state = _Progress()
     with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+        recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality,
+        task=world.task.name, properties={"world": str(world_path), "git_revision": git_revision(Path(__file__).parent)},
+        live=live,
     ) as recorder:
         previous_handlers = install_termination_handler()
         try:
             recorder.log_robot_model(sim.urdf_path)
+            log_scene(recorder, world, sim)
             hold_home_posture(sim, world)
             py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
             tick_until_done(sim, recorder, root, world, state, progress)
@@ -186,6 +205,8 @@ def run_world(
             restore_handlers(previous_handlers)
             root.shutdown()
             summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
-            recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
+            level = {"SUCCESS": "INFO", "TIMEOUT": "WARN", "INTERRUPTED": "WARN", "TERMINATED": "WARN"}.get(state.status, "ERROR")
+            recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated"
+                              + (f": {state.error}" if state.error else ""), level=level)
             write_json_atomic(summary_path, summary)
     return RunResult(summary, recording, summary_path)

@@ -15,6 +15,7 @@ from typing import Callable
 from app.coaching.grasp import ensure_grasp_library
 from app.coaching.push import ensure_push_skills
 from app.run import RunResult, run_world
+from app.telemetry import LiveViewer
 from app.world import World, load_world
 
 #: The tasks that push an object with the coached push skills.
@@ -36,7 +37,8 @@ def run_coached(
     max_sim_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
     coach_progress: Callable[[str], None] | None = None,
+    live: LiveViewer | None = None,
 ) -> RunResult:
     """:func:`app.run.run_world` after coaching what the task lacks; a bad world file fails before any coaching."""
     ensure_task_skills(load_world(world_path), world_path, coach_progress)
-    return run_world(world_path, out, seed, max_sim_s, progress)
+    return run_world(world_path, out, seed, max_sim_s, progress, live=live)

@@ -2,12 +2,13 @@
 
 Entity paths (DESIGN.md's telemetry table):
 
-- ``/camera/{left,right}/image``: the stereo images; ``/camera/{left,right}/features`` all Harris
-  points of each image (grey); ``/camera/left/matches`` the matched points coloured by hypothesis and
-  ``/camera/right/matches`` their partners; ``/camera/left/disparity`` line strips from each left
-  point to its right partner's position (the match);
-- ``/world/points``: all triangulated points (grey); ``/world/hypotheses/<k>``: the points of
-  hypothesis k (k = 0 is the largest) in its colour, with the fitted surface at
+- ``/world/camera/{left,right}/image``: the stereo images under their pinholes;
+  ``/world/camera/{left,right}/features`` all Harris points of each image (class ``background``);
+  ``/world/camera/left/matches`` the matched points by hypothesis (class ``hypothesis <k>``, named
+  on hover by the annotation context) and ``/world/camera/right/matches`` their partners;
+  ``/world/camera/left/disparity`` line strips from each left point to its right partner's position;
+- ``/world/points``: all triangulated points (background); ``/world/hypotheses/<k>``: the points of
+  hypothesis k (k = 0 is the largest) in its class, with the fitted surface at
   ``/world/hypotheses/<k>/surface`` (further faces of a hypothesis that joins several at
   ``/world/hypotheses/<k>/face_<j>``) — a thin ``Boxes3D`` patch for a plane, a ``Cylinders3D`` for a
   cylinder — and its label (kind, size, and the ground-truth verdict when given).
@@ -21,17 +22,14 @@ from typing import Any, Sequence
 import numpy as np
 import rerun as rr
 
-from app.telemetry.recorder import RerunRecorder
+from app.telemetry.recorder import HYPOTHESIS_COLORS, RerunRecorder
+from behaviours.ports import ImageFeatures
 from skills.params import StereoMatchParams
 from skills.transforms import quaternion_xyzw_from_matrix
 from skills.vision.stereo import StereoMatches, harris_points, to_gray
 from skills.vision.surfaces import HypothesisSet
 
-_PALETTE = np.array(
-    [0xE6194BFF, 0x3CB44BFF, 0x4363D8FF, 0xF58231FF, 0x911EB4FF, 0x46F0F0FF, 0xF032E6FF, 0xBCF60CFF,
-     0xFABEBEFF, 0x008080FF, 0xE6BEFFFF, 0x9A6324FF, 0xFFE119FF, 0x800000FF, 0xAAFFC3FF, 0x808000FF],
-    dtype=np.uint32,
-)
+_PALETTE = HYPOTHESIS_COLORS
 _GREY = np.uint32(0x9CA3AFFF)
 PATCH_THICKNESS_M = 0.001  # drawn thickness of a plane patch
 
@@ -54,23 +52,25 @@ def log_hypotheses(
     recorder.log_stereo(frame)
     for side, image in (("left", frame.left), ("right", frame.right)):
         corners = harris_points(to_gray(image), stereo)
-        rec.log(f"/camera/{side}/features", rr.Points2D(corners, colors=np.full(len(corners), _GREY), radii=1.5))
+        recorder.log_image_features(side, ImageFeatures(corners, ("background",) * len(corners)))
     owner = hypotheses.labels(len(matches))
+    classes = tuple(f"hypothesis {k}" if k >= 0 else "background" for k in owner)
     colors = np.where(owner >= 0, _PALETTE[np.maximum(owner, 0) % len(_PALETTE)], _GREY).astype(np.uint32)
-    rec.log("/camera/left/matches", rr.Points2D(matches.uv_left, colors=colors, radii=3.0))
-    rec.log("/camera/right/matches", rr.Points2D(matches.uv_right, colors=colors, radii=3.0))
+    for side, uv in (("left", matches.uv_left), ("right", matches.uv_right)):
+        ids = recorder.class_ids(classes)
+        rec.log(f"/world/camera/{side}/matches", rr.Points2D(uv, class_ids=ids, radii=rr.Radius.ui_points(4.0)))
     rec.log(
-        "/camera/left/disparity",
-        rr.LineStrips2D(np.stack((matches.uv_left, matches.uv_right), axis=1), colors=colors, radii=0.5),
+        "/world/camera/left/disparity",
+        rr.LineStrips2D(np.stack((matches.uv_left, matches.uv_right), axis=1), colors=colors, radii=rr.Radius.ui_points(1.0)),
     )
-    rec.log("/world/points", rr.Points3D(matches.points_base, colors=np.full(len(matches), _GREY), radii=0.002))
+    recorder.log_points("points", matches.points_base, ("background",) * len(matches))
     for k, hypothesis in enumerate(hypotheses):
         color = np.array([hypothesis_color(k)], dtype=np.uint32)
         verdict = f", {labels[k]}" if labels is not None else ""
         faces = hypothesis.faces()
         kinds = " + ".join(face.kind for face in faces)
         text = f"{k}: {kinds}, {len(hypothesis)} points{verdict}"
-        rec.log(f"/world/hypotheses/{k}", rr.Points3D(hypothesis.points, colors=np.repeat(color, len(hypothesis)), radii=0.004))
+        recorder.log_points(f"hypotheses/{k}", hypothesis.points, (f"hypothesis {k}",) * len(hypothesis))
         for j, face in enumerate(faces):  # the largest at .../surface, further faces of a joined object at .../face_<j>
             centre, rotation, half = face.patch()
             pose = rr.Transform3D(translation=centre, quaternion=rr.Quaternion(xyzw=quaternion_xyzw_from_matrix(rotation)))

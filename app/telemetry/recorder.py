@@ -422,10 +422,10 @@ class RerunRecorder:
             sinks.append(rr.GrpcSink(live.url))
         self._rec.set_sinks(*sinks, default_blueprint=self._make_blueprint())
         self._rec.send_recording_name(name or " ".join(p for p in (world_name, f"({task})" if task else None) if p) or "xperience")
-        props = {"task": task or "", **{k: v for k, v in (properties or {}).items()}}
-        if seed is not None:
-            props.setdefault("seed", int(seed))
-        self._rec.send_property("run", rr.AnyValues(**{k: (v if isinstance(v, (int, float)) else str(v)) for k, v in props.items()}))
+        props = {"task": task, "seed": None if seed is None else int(seed), **(properties or {})}
+        props = {k: (v if isinstance(v, (int, float)) else str(v)) for k, v in props.items() if v not in (None, "")}
+        if props:
+            self._rec.send_property("run", rr.AnyValues(**props))
 
         # classes of the annotation context beyond the fixed ones (label -> id)
         self._extra_classes: dict[str, int] = {}
@@ -864,7 +864,7 @@ class RerunRecorder:
             self._log(cam, _transform(np.asarray(pose, dtype=float)))
             self._log(f"{cam}/image", rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=self.jpeg_quality))
 
-    def _class_ids(self, labels: Sequence[str]) -> NDArray[np.uint16] | None:
+    def class_ids(self, labels: Sequence[str]) -> NDArray[np.uint16] | None:
         """Class ids of ``labels`` in the annotation context (a new label gets the next free id and
         the context is logged again with it)."""
         if not labels:
@@ -893,7 +893,7 @@ class RerunRecorder:
         labels = _check_labels(list(features.labels), len(uv))
         self._log(
             f"/world/camera/{sanitize_path(camera)}/features",
-            rr.Points2D(uv, class_ids=self._class_ids(labels), radii=rr.Radius.ui_points(self.graph.point_radius_ui)),
+            rr.Points2D(uv, class_ids=self.class_ids(labels), radii=rr.Radius.ui_points(self.graph.point_radius_ui)),
         )
 
     def log_points(self, path: str, points_base: NDArray[np.float64], labels: Sequence[str] = ()) -> None:
@@ -904,7 +904,7 @@ class RerunRecorder:
         labels = _check_labels(list(labels), len(pts))
         self._log(
             f"/world/{sanitize_path(path)}",
-            rr.Points3D(pts, class_ids=self._class_ids(labels), radii=self.graph.point_radius_m),
+            rr.Points3D(pts, class_ids=self.class_ids(labels), radii=self.graph.point_radius_m),
         )
 
     def log_table(self, centre_xy: Sequence[float], size_xy: Sequence[float], height_m: float, thickness_m: float,

@@ -77,6 +77,6 @@ def test_one_scene_runs_end_to_end_and_records(tmp_path):
     passed, output = verify_recording(record)
     assert passed, output
     paths = read_entity_paths(record)
-    for path in ("/camera/left/image", "/camera/right/image", "/camera/left/features", "/camera/left/matches",
+    for path in ("/world/camera/left/image", "/world/camera/right/image", "/world/camera/left/features", "/world/camera/left/matches",
                  "/world/points", "/world/hypotheses/0", "/world/hypotheses/0/surface"):
         assert path in paths, (path, sorted(paths))

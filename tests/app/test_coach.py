@@ -67,7 +67,7 @@ def test_recording_shows_the_demonstrations_and_verifies(coached):
     _, _, recording, _ = coached
     paths = read_entity_paths(recording)
     assert {"/world/trajectories/demos/demo_000", "/world/trajectories/demos/demo_001"} <= paths
-    assert any(p.startswith("/world/robot") for p in paths) and "/camera/left/image" in paths
+    assert any(p.startswith("/world/robot") for p in paths) and "/world/camera/left/image" in paths
     ok, output = verify_recording(recording)
     assert ok, output
 

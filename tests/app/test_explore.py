@@ -76,7 +76,7 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
     from app.telemetry.readback import read_entity_paths
 
     paths = read_entity_paths(result.recording)
-    for expected in ("/world/motion", "/world/object/features", "/histograms/color", "/log/explore/arm", "/camera/left/features"):
+    for expected in ("/world/motion", "/world/object/features", "/histograms/color", "/log/explore/arm", "/world/camera/left/features"):
         assert expected in paths, expected
 
 

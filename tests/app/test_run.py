@@ -46,7 +46,7 @@ def test_recording_holds_tree_robot_and_camera_and_verifies(tabletop_run):
     assert any(p.startswith("/bt/status/") for p in paths)
     assert "/bt/graph" in paths
     assert any(p.startswith("/world/robot") for p in paths)
-    assert "/camera/left/image" in paths and "/camera/right/image" in paths
+    assert "/world/camera/left/image" in paths and "/world/camera/right/image" in paths
     assert any(p.startswith("/world/objects/") for p in paths)
     ok, output = verify_recording(tabletop_run.recording)
     assert ok, output
