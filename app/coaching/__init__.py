@@ -14,18 +14,24 @@ from typing import Callable
 
 from app.coaching.grasp import ensure_grasp_library
 from app.coaching.push import ensure_push_skills
+from app.coaching.recognition_db import ensure_vocabulary
 from app.run import RunResult, run_world
 from app.telemetry import LiveViewer
 from app.world import World, load_world
 
 #: The tasks that push an object with the coached push skills.
 PUSHING_TASKS = frozenset({"explore", "recognize"})
+#: The tasks that snapshot bag-of-features histograms after each push and learn a vocabulary if the store has none
+#: (``recognize`` needs the full vocabulary and the object database of ``xperience bench recognition``).
+SNAPSHOT_TASKS = frozenset({"explore"})
 
 
 def ensure_task_skills(world: World, world_path: str | Path, progress: Callable[[str], None] | None = None) -> None:
-    """Coach what the world's task needs and the experience store lacks (push skills, grasp library)."""
+    """Coach what the world's task needs and the experience store lacks (push skills, grasp library, a vocabulary)."""
     if world.task.name in PUSHING_TASKS:
         ensure_push_skills(world_path, progress=progress)
+    if world.task.name in SNAPSHOT_TASKS:  # the histograms after each push need words
+        ensure_vocabulary(world.params.push.skill_store, world.params, progress=progress)
     elif world.task.name == "reach":
         ensure_grasp_library(world_path, None if progress is None else lambda done, total: progress(f"grasp library {done}/{total}"))
 

@@ -10,6 +10,12 @@
   1000-1400 points); a pool short of 50000 is an error, not a
   smaller vocabulary. Cached atomically in the experience store (``<store>/vocabulary/vocabulary.npz``,
   with the config that made it).
+* **First-need vocabulary**: a run that snapshots histograms (``explore``) and finds no vocabulary in
+  its store learns one first with :func:`ensure_vocabulary` — the same procedure, made smaller by
+  :class:`FirstNeedVocabulary` (fewer scene images and descriptors, the same ``n_words``) so that
+  ``make run`` does not wait minutes; deterministic (seeded) and cached at the same path with its
+  config. ``xperience bench recognition`` finds that config differs from the paper's and learns the
+  full vocabulary over it; a run uses whichever vocabulary the store holds.
 * **Presegmented views**: each object alone on the table at ``views`` (18) yaw angles; the
   simulator's ground-truth mask of the object selects the descriptors (the paper's presegmented
   images) and the colour region. They depend on nothing the recognition study measures, so they
@@ -36,6 +42,8 @@ from app.sim import build_simulation
 from app.world import WORLDS_DIR, parse_world
 from skills.learning.bag_of_features import ObjectDatabase, View, Vocabulary, color_histogram
 from skills.motion.generalize import load_npz, save_npz_atomic
+from pydantic import BaseModel, ConfigDict, Field
+
 from skills.params import BagOfFeaturesParams, Params, StereoMatchParams
 from skills.vision.stereo import harris_points, sift_descriptors, to_gray
 
@@ -184,6 +192,41 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
             "descriptors_used": int(len(descriptors)), "descriptor_pool": int(len(pool)), "learn_wall_s": config["learn_wall_s"]}
     save_npz_atomic(path, meta, words=vocabulary.words)
     return vocabulary
+
+
+class FirstNeedVocabulary(BaseModel):
+    """The smaller vocabulary a run learns when its store has none (the full one is the paper's 50000
+    descriptors from 25 images into 1000 words: minutes of rendering and k-means, whose k-means++
+    start alone grows with the number of words times the descriptors)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    words: int = Field(200, ge=2, description="Visual words (the histograms' length).")
+    images: int = Field(3, ge=1, description="Scene images (stereo pairs) the descriptors come from.")
+    features: int = Field(6000, ge=2, description="SIFT descriptors drawn from their pool (each pair gives about 2000-2800).")
+    kmeans_iterations: int = Field(10, ge=1, description="Mini-batch k-means passes.")
+    seed: int = Field(0, ge=0, description="Seeds the scenes, the draw and k-means: the same vocabulary on every machine.")
+
+
+def vocabulary_path(store_root: str | Path) -> Path:
+    """Where the store keeps its vocabulary (``<store>/vocabulary/vocabulary.npz``, as the behaviours read it)."""
+    return Path(store_root) / "vocabulary" / "vocabulary.npz"
+
+
+def ensure_vocabulary(store_root: str | Path, params: Params, first_need: FirstNeedVocabulary | None = None,
+                      progress: Callable[[str], None] | None = None) -> Path:
+    """The store's vocabulary, whatever made it; learned with :class:`FirstNeedVocabulary`'s settings first when there is none."""
+    path = vocabulary_path(store_root)
+    if path.exists():
+        return path
+    q = first_need if first_need is not None else FirstNeedVocabulary()
+    bof = params.bag_of_features.model_copy(update={"n_words": q.words, "vocabulary_images": q.images,
+                                                    "vocabulary_features": q.features, "kmeans_iterations": q.kmeans_iterations})
+    if progress is not None:
+        progress(f"learning a first-need visual vocabulary ({bof.n_words} words from {q.features} SIFT descriptors of "
+                 f"{q.images} scene images; `xperience bench recognition` learns the full one)")
+    learn_vocabulary(store_root, params.model_copy(update={"bag_of_features": bof}), seed=q.seed, progress=progress)
+    return path
 
 
 def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Params, views: int = 18,
