@@ -13,8 +13,8 @@ import numpy as np
 
 from behaviours.ports import ArmSide, ImageFeatures, StereoFrame
 from skills.control.dynamics import JointState
-from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.transforms import transform_from
+from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 
 HEAD_ORIGIN_BASE = np.array([0.05, 0.0, 1.35])
 CAMERA_FORWARD_M = 0.1
@@ -177,3 +177,19 @@ class FakeRecorder:
 
     def log_histogram(self, name: str, values) -> None:
         self.calls.append(("log_histogram", (name, len(values))))
+
+
+class FakeCarryReports:
+    """The ``Base.report_carry`` port: keeps every report, and the latest wrench and role as the simulator would."""
+
+    def __init__(self) -> None:
+        self.reports: list[tuple[np.ndarray | None, str | None]] = []
+        self.believed_wrench: np.ndarray | None = None
+        self.believed_role: str | None = None
+
+    def report_carry(self, wrench=None, role=None) -> None:
+        self.reports.append((None if wrench is None else np.array(wrench, float), role))
+        if wrench is not None:
+            self.believed_wrench = np.array(wrench, float)
+        if role is not None:
+            self.believed_role = role

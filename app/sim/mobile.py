@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-import py_trees
 import pybullet as pb
+import rerun as rr
 from numpy.typing import NDArray
 
-from app.sim.evaluation import GroundTruth
+from app.sim.evaluation import GroundTruth, ObjectPose
 from app.sim.robot import BodyState, SimRobot
 from app.sim.simulation import Simulation
 from app.sim.urdf_model import BASE_JOINTS, WAIST_JOINT, arm_joint_names
@@ -63,6 +63,9 @@ class SimBase:
         self._waist_limits = (float(info[8]), float(info[9]))
         self._command = np.zeros(3)
         self.set_waist(0.0)
+        # What the carrying behaviours last reported believing (report_carry): drawn beside the ground truth.
+        self.believed_wrench: NDArray[np.float64] | None = None
+        self.believed_role: str | None = None
 
     # --- ports.Base ----------------------------------------------------------------------------
     def pose(self) -> NDArray[np.float64]:
@@ -102,6 +105,12 @@ class SimBase:
     @property
     def kinematics(self) -> Any:
         return self._kinematics
+
+    def report_carry(self, wrench: NDArray[np.float64] | None = None, role: str | None = None) -> None:
+        if wrench is not None:
+            self.believed_wrench = np.asarray(wrench, dtype=float).copy()
+        if role is not None:
+            self.believed_role = str(role)
 
     # --- stepping -------------------------------------------------------------------------------
     @property
@@ -345,8 +354,6 @@ class CarryTruth(GroundTruth):
     def object_poses(self) -> dict:
         poses = super().object_poses()
         if self._sim.carried is not None:
-            from app.sim.evaluation import ObjectPose
-
             matrix = self._sim.carried.pose()
             poses["carried"] = ObjectPose(matrix[:3, 3].copy(), np.array(_quaternion(matrix[:3, :3])), matrix)
         return poses
@@ -493,8 +500,6 @@ class MobileSimulation(Simulation):
     # --- the runner's per-tick telemetry hook ---------------------------------------------------
     def log_telemetry(self, recorder: Any) -> None:
         """Wrench arrows at the wrists and the partner's hand, paths, the object and the role lane."""
-        import rerun as rr
-
         if getattr(recorder, "closed", False):
             return
         base_telemetry = getattr(super(), "log_telemetry", None)
@@ -549,23 +554,17 @@ class MobileSimulation(Simulation):
             if self._partner_trace:
                 stream.log("/world/paths/partner_actual", rr.LineStrips3D([np.array(self._partner_trace[::2] + [self._partner_trace[-1]])],
                                                                           colors=np.array([0x22C55EFF], dtype=np.uint32), radii=0.008))
-        estimate = py_trees.blackboard.Blackboard.storage.get("/carry/wrench")
+        estimate = self.base.believed_wrench
         if estimate is not None:  # what the robot believes the object pulls it with (tared, filtered), 5 mm per N
             c, s = math.cos(pose[2]), math.sin(pose[2])
             planar = np.array([c * estimate[0] - s * estimate[1], s * estimate[0] + c * estimate[1], 0.0])
             stream.log("/world/carry/interaction_estimate", rr.Arrows3D(origins=[np.mean(origins, axis=0)], vectors=[planar * 0.005],
                                                                         colors=np.array([0xA855F7FF], dtype=np.uint32),
                                                                         labels=["estimate"]))
-        role = _blackboard_role()
+        role = self.base.believed_role
         if role is not None and role != self._last_role:
             stream.log("/bt/status/carry_role", rr.StateChange(state=role))
             self._last_role = role
-
-
-def _blackboard_role() -> str | None:
-    storage = py_trees.blackboard.Blackboard.storage
-    role = storage.get("/carry/role")
-    return None if role is None else str(role)
 
 
 def _u32(colour: tuple[float, ...]) -> int:

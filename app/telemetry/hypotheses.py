@@ -24,9 +24,8 @@ import rerun as rr
 
 from app.telemetry.recorder import HYPOTHESIS_COLORS, RerunRecorder
 from behaviours.ports import ImageFeatures
-from skills.params import StereoMatchParams
 from skills.transforms import quaternion_xyzw_from_matrix
-from skills.vision.stereo import StereoMatches, harris_points, to_gray
+from skills.vision.stereo import StereoMatches, StereoMatchParams, harris_points, to_gray
 from skills.vision.surfaces import HypothesisSet
 
 _PALETTE = HYPOTHESIS_COLORS
