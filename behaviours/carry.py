@@ -162,7 +162,7 @@ class CarrySession:
         self.blackboard.set(ROLE, role)
         _report(self.robot, role=role)
         if self.recorder is not None:
-            self.recorder.log_text("carry/role", f"t={t:.2f} s: {self.role} -> {role} ({reason})",
+            self.recorder.log_text("carry/role", f"{self.role} -> {role} ({reason})",
                                    "WARN" if role == "stopped" else "INFO")
         self.role = role
 

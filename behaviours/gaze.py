@@ -244,7 +244,7 @@ class EstimatePosition(_Perceiving):
             return Status.FAILURE if self._misses >= self.gaze.lost_ticks else Status.RUNNING
         self.blackboard.set(TARGET, target)
         self._positions.append(target.position_base)
-        self.recorder.log_points("object/target", target.points_base)
+        self.recorder.log_points("object/target", target.points_base, ["object"] * len(target.points_base))
         if len(self._positions) < self.frames:
             self.feedback_message = f"{len(self._positions)}/{self.frames} frames"
             return Status.RUNNING

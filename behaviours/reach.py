@@ -395,12 +395,12 @@ class Reach(_ArmBehaviour):
         primitive = library[side]
         nearby = primitive.nearby_paths(target)
         if nearby:
-            self.recorder.log_points("trajectories/demos", np.concatenate(nearby), ["background"] * sum(len(p) for p in nearby))
+            self.recorder.log_points("trajectories/demos", np.concatenate(nearby), ["demonstration"] * sum(len(p) for p in nearby))
         if primitive.hand_model is not None:
             dmp = primitive.hand_model.query(target, y0=hand).dmp
             _, path, _, _ = dmp.rollout(0.02)
             self.generalized = path
-            self.recorder.log_points("trajectories/generalized", path, ["candidate"] * len(path))
+            self.recorder.log_points("trajectories/generalized", path, ["generalized"] * len(path))
         self._drawn_side = side
 
     def update(self) -> Status:
@@ -409,7 +409,7 @@ class Reach(_ArmBehaviour):
         hand = self.arm.hand2base()[:3, 3]
         self._path.append(hand.copy())
         if len(self._path) % 3 == 1:
-            self.recorder.log_points("trajectories/actual", np.array(self._path), ["object"] * len(self._path))
+            self.recorder.log_points("trajectories/actual", np.array(self._path), ["actual"] * len(self._path))
         regens = len(controller.log.regen_times_s)
         if regens > self._drawn_regens or controller.side != self._drawn_side:  # at most one drawing per tick
             self._drawn_regens = regens
@@ -512,7 +512,7 @@ class TrackObject(_ArmBehaviour):
         self._history = (self._history + [position])[-self.reach.track_window:]
         estimate = np.median(np.array(self._history), axis=0)
         self.blackboard.set(OBJECT, estimate)
-        self.recorder.log_points("object/target", target.points_base)
+        self.recorder.log_points("object/target", target.points_base, ["object"] * len(target.points_base))
         moved = float(np.linalg.norm(estimate - self._queried))
         self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
         if moved > self.reach.goal_requery_m:
