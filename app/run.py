@@ -22,7 +22,7 @@ from app.session import hold_home_posture, object_shapes, recording_path, summar
 from app.sim import Simulation, build_simulation
 from app.sim.mobile import MobileSimulation
 from app.storage import write_json_atomic
-from app.telemetry import LiveViewer, ObjectShape, RerunRecorder, git_revision
+from app.telemetry import BlueprintParams, LiveViewer, ObjectShape, RerunRecorder, git_revision, task_blueprint
 from app.telemetry.signals import TerminationRequested, install_termination_handler, restore_handlers
 from app.world import World, load_world
 from behaviours.trees import create_tree
@@ -75,6 +75,14 @@ def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.
     log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
     if log_telemetry is not None:
         log_telemetry(recorder)
+
+
+def blueprint_params(world: World) -> BlueprintParams:
+    """The 3-D view looks at the table-top centre (a mobile world: the default point ahead of the robot)."""
+    if world.carry is not None or world.guide is not None:
+        return BlueprintParams()
+    t = world.table
+    return BlueprintParams(look_target_m=(t.position[0], t.position[1], t.height))
 
 
 def log_scene(recorder: RerunRecorder, world: World, sim: Simulation) -> None:
@@ -182,7 +190,7 @@ def run_world(
     with build_simulation(world, world_path) as sim, RerunRecorder(
         recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality,
         task=world.task.name, properties={"world": str(world_path), "git_revision": git_revision(Path(__file__).parent)},
-        live=live,
+        live=live, blueprint=task_blueprint(world.task.name, params=blueprint_params(world)),
     ) as recorder:
         previous_handlers = install_termination_handler()
         try:

@@ -2,7 +2,8 @@
 
     python -m tests.viewer_check [--out DIR] [--timeout-s S] RECORDING.rrd ...
 
-For each recording: ``rerun RECORDING --serve-web`` hosts the web viewer and the recording; a
+For each recording: ``rerun --serve-web`` hosts the web viewer, a local HTTP server the file (the
+viewer downloads it whole: much faster than streaming it message by message over gRPC); a
 headless Chromium (``--use-angle=swiftshader --enable-unsafe-swiftshader``: WebGL on the CPU) loads
 the page at a fixed window size through the DevTools protocol; the script takes a screenshot every
 ``poll_s`` and waits until the picture has stopped changing (the viewer has loaded the file and
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import base64
+import functools
+import http.server
 import io
 import json
 import shutil
@@ -23,7 +26,9 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,8 +58,8 @@ class BrowserCheck:
         Extra wait after the picture is stable, so late panels (tree layout, lanes) are drawn, s.
     """
 
-    width: int = 1600
-    height: int = 1000
+    width: int = 1400
+    height: int = 860
     poll_s: float = 4.0
     stable_polls: int = 5
     timeout_s: float = 600.0
@@ -88,6 +93,24 @@ def _wait_http(url: str, timeout_s: float) -> None:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"nothing answered at {url} within {timeout_s:.0f} s")
             time.sleep(0.5)
+
+
+class _CorsHandler(http.server.SimpleHTTPRequestHandler):
+    """Serves files with the CORS header the web viewer (another origin) needs."""
+
+    def end_headers(self) -> None:
+        self.send_header("Access-Control-Allow-Origin", "*")
+        super().end_headers()
+
+    def log_message(self, *args: object) -> None:  # quiet
+        pass
+
+
+def _serve_file(path: Path) -> tuple[http.server.ThreadingHTTPServer, str]:
+    handler = functools.partial(_CorsHandler, directory=str(path.parent))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, f"http://127.0.0.1:{server.server_address[1]}/{urllib.parse.quote(path.name)}"
 
 
 class _DevTools:
@@ -125,9 +148,10 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
     the picture is stable and not blank. Returns the seconds from navigation to a stable picture;
     raises TimeoutError when it never settles."""
     web_port, grpc_port, debug_port = _free_port(), _free_port(), _free_port()
-    server = subprocess.Popen([*rerun, str(recording), "--serve-web", "--web-viewer-port", str(web_port),
+    server = subprocess.Popen([*rerun, "--serve-web", "--web-viewer-port", str(web_port),
                                "--port", str(grpc_port), "--bind", "127.0.0.1"],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    files, file_url = _serve_file(Path(recording).resolve())
     profile = tempfile.TemporaryDirectory(prefix="xperience-chromium-")
     browser = None
     try:
@@ -145,7 +169,7 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
         try:
             tools.call("Emulation.setDeviceMetricsOverride", width=check.width, height=check.height,
                        deviceScaleFactor=1, mobile=False)
-            url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+            url = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(file_url, safe='')}"
             started = time.monotonic()
             tools.call("Page.navigate", url=url)
             last, same = None, 0
@@ -172,6 +196,7 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
         finally:
             tools.close()
     finally:
+        files.shutdown()
         for process in (browser, server):
             if process is not None:
                 process.terminate()

@@ -32,10 +32,11 @@ from numpy.typing import NDArray
 
 from app.coaching.reach import CoachingArm, CoachPull, RecordedStepper
 from app.experience import Demonstrations, ExperienceStore, file_sha256
-from app.session import summary_path_for
+from app.run import log_scene
+from app.session import object_shapes, summary_path_for
 from app.sim import build_simulation
 from app.storage import write_json_atomic
-from app.telemetry import RerunRecorder
+from app.telemetry import RerunRecorder, git_revision
 from app.world import load_world
 from behaviours.perception import nearest_sighting, observe
 from behaviours.ports import ArmSide
@@ -126,7 +127,8 @@ def coach_grasps(
     table = world.table
     table_region = TableRegion((table.position[0], table.position[1], table.height), table.size)
     with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality,
+        task="coaching", properties={"world": str(world_path), "skill": skill, "git_revision": git_revision(Path(__file__).parent)},
     ) as recorder:
         rig = CoachingArm.of(sim, world, side_arm)
         arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
@@ -134,10 +136,11 @@ def coach_grasps(
         body = sim.scene.objects[obj.name]
         z_centre = table.height + obj.height / 2.0
         recorder.log_robot_model(sim.urdf_path)
+        log_scene(recorder, world, sim)
         stride = max(1, int(round(sim.control_hz / coach.record_hz)))
         dt_record = stride / sim.control_hz
         path_stride = max(1, int(round(coach.record_hz / PATH_HZ)))
-        run_steps = RecordedStepper(sim, recorder, world.run.tick_hz).run
+        run_steps = RecordedStepper(sim, recorder, world.run.tick_hz, object_shapes(world)).run
 
         def place(xy) -> None:
             pb.resetBasePositionAndOrientation(body, [float(xy[0]), float(xy[1]), z_centre], [0, 0, 0, 1], physicsClientId=sim.client)

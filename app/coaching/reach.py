@@ -35,10 +35,11 @@ from numpy.typing import NDArray
 from app.coaching.session import CoachingArm, CoachPull, RecordedStepper
 from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore, file_sha256
 from app.params import CoachParams
-from app.session import summary_path_for
+from app.run import log_scene
+from app.session import object_shapes, summary_path_for
 from app.sim import build_simulation
 from app.storage import write_json_atomic
-from app.telemetry import RerunRecorder
+from app.telemetry import RerunRecorder, git_revision
 from app.world import load_world
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
@@ -138,7 +139,8 @@ def coach_skill(
     started = time.perf_counter()
 
     with build_simulation(world, world_path) as sim, RerunRecorder(
-        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+        recording, world_name=f"coach_{skill}_{world_path.stem}", seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality,
+        task="coaching", properties={"world": str(world_path), "skill": skill, "git_revision": git_revision(Path(__file__).parent)},
     ) as recorder:
         rig = CoachingArm.of(sim, world, side)
         arm, chain, names, home = rig.arm, rig.chain, rig.names, rig.home
@@ -147,9 +149,10 @@ def coach_skill(
         if len(targets) == 0:
             raise ValueError("params.coach: the target grid is empty")
         recorder.log_robot_model(sim.urdf_path)
+        log_scene(recorder, world, sim)
         stride = max(1, int(round(sim.control_hz / coach.record_hz)))
         dt_record = stride / sim.control_hz
-        stepper = RecordedStepper(sim, recorder, world.run.tick_hz)
+        stepper = RecordedStepper(sim, recorder, world.run.tick_hz, object_shapes(world))
         run_steps, log_every = stepper.run, stepper.log_every
 
         # Marker on the side of the palm plate that faces the cameras at the start posture.

@@ -66,10 +66,11 @@ class CoachingArm:
 
 
 class RecordedStepper:
-    """Steps a coaching simulation, logging the robot's state to the recording at ``tick_hz``."""
+    """Steps a coaching simulation, logging the robot's state (and the objects, given their shapes) at ``tick_hz``."""
 
-    def __init__(self, sim: Any, recorder: Any, tick_hz: float) -> None:
+    def __init__(self, sim: Any, recorder: Any, tick_hz: float, shapes: dict[str, Any] | None = None) -> None:
         self._sim, self._recorder = sim, recorder
+        self._shapes = dict(shapes) if shapes else None
         self.log_every = max(1, int(round(sim.control_hz / tick_hz)))  # control steps per logged tick
         self._tick = 0
 
@@ -83,4 +84,7 @@ class RecordedStepper:
             if sim.robot.clock.steps % self.log_every == 0:
                 self._recorder.set_time(self._tick, sim.time_s)
                 self._recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+                if self._shapes is not None:
+                    self._recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, self._shapes)
+                    self._shapes = {}  # the shapes once; then poses that changed
                 self._tick += 1

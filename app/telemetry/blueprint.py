@@ -5,8 +5,8 @@ Every blueprint has the same skeleton, so a user who has read one reads them all
 - left column: the 3-D ``World`` view (table, robot, objects, points, features, camera frusta with
   their images inside), above the task's second row (the two camera images, or the force and base
   plots of a mobile task);
-- right column: tabs ``Tree`` (the behaviour-tree graph coloured by status with its legend, the
-  per-node status lanes in tree order, the log) and ``Blackboard``, above tabs of time series split
+- right column: tabs of the behaviour-tree graph (status as colour, with its legend), the per-node
+  status lanes in tree order, the blackboard's changes and the log, above tabs of time series split
   by unit (only the groups the task records) and, for the tasks that learn objects, the three
   histograms as bar charts.
 
@@ -48,8 +48,8 @@ METRIC_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
                               "/metrics/carry/wrench/**", "/metrics/carry/measured_force_n", "/metrics/guide/hand_force_n")),
     "base": ("Base motion (m/s, rad/s, rad)", ("/metrics/carry/command/**", "/metrics/carry/predicted_speed_m_s",
                                                 "/metrics/carry/leading", "/metrics/guide/base_speed_m_s", "/metrics/guide/waist_rad")),
-    "learning": ("Learning (counts)", ("/metrics/explore/**", "/metrics/reach/regenerations", "/metrics/reach/side_left",
-                                       "/metrics/coach/**")),
+    "learning": ("Learning (counts)", ("/metrics/explore/**", "/metrics/reach/regenerations", "/metrics/reach/side_left")),
+    "coach": ("Coaching error (mm)", ("/metrics/coach/**",)),
     "timing": ("Timing (ms)", ("/metrics/timing/**",)),
 }
 
@@ -62,7 +62,7 @@ TASK_METRICS: dict[str, tuple[str, ...]] = {
     "reach": ("torque", "forces", "learning", "gaze", "joints", "timing"),
     "carry": ("joints", "timing"),
     "guide": ("joints", "timing"),
-    "coaching": ("learning", "forces", "joints", "timing"),
+    "coaching": ("coach", "joints"),
 }
 TASKS = tuple(TASK_METRICS)
 
@@ -88,18 +88,15 @@ def _metrics(task: str) -> rrb.Tabs:
 
 
 def _tree_tabs() -> rrb.Tabs:
-    tree = rrb.Vertical(
+    """The tree graph, the status lanes, the blackboard and the log as tabs of the right column's
+    top: each gets the whole height (16-27 nodes at a readable size, one lane per node)."""
+    return rrb.Tabs(
         rrb.GraphView(name="Behaviour tree", origin="/bt", contents=["/bt/graph/**", "/bt/legend/**"]),
         rrb.StateTimelineView(name="Node status (tree order)", origin="/bt/status"),
+        rrb.TextLogView(name="Blackboard changes", origin="/bt/blackboard"),
         rrb.TextLogView(name="Log", origin="/log"),
-        row_shares=[5, 4, 2],
         name="Tree",
     )
-    blackboard = rrb.Vertical(
-        rrb.TextLogView(name="Blackboard changes", origin="/bt/blackboard"),
-        name="Blackboard",
-    )
-    return rrb.Tabs(tree, blackboard, name="Tree")
 
 
 def _histograms() -> rrb.Horizontal:
@@ -137,13 +134,18 @@ def task_blueprint(task: str, *, hidden_paths: Sequence[str] = (), params: Bluep
     right_bottom: rrb.Container = _metrics(task)
     if task in _HISTOGRAM_TASKS:
         right_bottom = rrb.Tabs(_histograms(), *_metrics(task).contents, name="Histograms and metrics")
+    # coaching runs no tree: its log takes the tree's place
+    right_top = rrb.TextLogView(name="Log", origin="/log") if task == "coaching" else _tree_tabs()
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(world, below, row_shares=[3, 2]),
-            rrb.Vertical(_tree_tabs(), right_bottom, row_shares=[3, 2]),
+            rrb.Vertical(right_top, right_bottom, row_shares=[5, 3]),
             column_shares=[3, 2],
         ),
-        collapse_panels=False,
+        # the views get the window: the side panels start collapsed, the time panel shows its play bar
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
     )
 
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
-__all__ = ["read_entity_paths", "read_chunks_by_entity", "rerun_cli", "verify_recording"]
+__all__ = ["read_annotation_labels", "read_blueprint_names", "read_entity_paths", "read_chunks_by_entity", "read_rows",
+           "rerun_cli", "verify_recording"]
 
 
 def read_entity_paths(rrd_path: str | Path, *, include_static: bool = True) -> set[str]:
@@ -26,6 +27,38 @@ def read_chunks_by_entity(rrd_path: str | Path, *, include_static: bool = True) 
             continue
         out[str(chunk.entity_path)].append(chunk)
     return dict(out)
+
+
+def read_rows(rrd_path: str | Path) -> dict[str, int]:
+    """Rows (logged time points, static ones included) per entity path."""
+    return {path: sum(c.num_rows for c in chunks) for path, chunks in read_chunks_by_entity(rrd_path).items()}
+
+
+def read_blueprint_names(rrd_path: str | Path) -> set[str]:
+    """Names of the views and containers of the blueprint(s) stored in the recording."""
+    reader = RrdReader(Path(rrd_path))
+    names: set[str] = set()
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            for column in batch.schema.names:
+                if column.endswith(":display_name"):
+                    for value in batch.column(column).to_pylist():
+                        names.update(v for v in (value if isinstance(value, list) else [value]) if v)
+    return names
+
+
+def read_annotation_labels(rrd_path: str | Path, entity: str = "/") -> set[str]:
+    """Class labels of the (last) annotation context at ``entity``."""
+    labels: set[str] = set()
+    for chunk in read_chunks_by_entity(rrd_path).get(entity, []):
+        batch = chunk.to_record_batch()
+        for column in batch.schema.names:
+            if column.endswith("AnnotationContext:context"):
+                rows = [r for r in batch.column(column).to_pylist() if r]
+                if rows:
+                    labels = {entry["class_description"]["info"]["label"] for entry in rows[-1][0]}
+    return labels
 
 
 def rerun_cli() -> list[str]:

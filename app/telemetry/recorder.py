@@ -227,12 +227,12 @@ class TreeViewParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    row: float = Field(26.0, gt=0, description="Vertical distance between consecutive nodes, graph units.")
+    row: float = Field(20.0, gt=0, description="Vertical distance between consecutive nodes, graph units.")
     indent: float = Field(30.0, gt=0, description="Horizontal indent per tree depth, graph units.")
     node_radius: float = Field(7.0, gt=0, description="Radius of a node's status circle, graph units.")
     label_gap: float = Field(6.0, ge=0, description="Gap between a circle and its label, graph units.")
     char_width: float = Field(7.0, gt=0, description="Estimated width of one label character, graph units.")
-    legend_offset: float = Field(330.0, gt=0, description="Legend distance right of the deepest node, graph units.")
+    legend_offset: float = Field(30.0, gt=0, description="Legend distance right of the widest label, graph units.")
     summary_chars: int = Field(120, ge=8, description="Longest text of one blackboard value, characters.")
     point_radius_ui: float = Field(3.0, gt=0, description="Radius of 2-D features, UI points (any zoom).")
     point_radius_m: float = Field(0.004, gt=0, description="Radius of 3-D points, m.")
@@ -453,6 +453,7 @@ class RerunRecorder:
         self._root_key: str | None = None
         self._tick_ms: list[float] = []
         self._tree_name: str | None = None
+        self._label_right = 0.0
         # blackboard: key -> (last value object, its summary)
         self._blackboard: dict[str, tuple[Any, str]] = {}
 
@@ -741,9 +742,10 @@ class RerunRecorder:
                                   radii=np.full(len(keys), self.graph.node_radius), show_labels=False),
                     rr.GraphEdges(edges=edges or [], graph_type="directed"),
                 )
+                labels = _label_positions(positions, names, self.graph)
+                self._label_right = float(max((x + len(n) * self.graph.char_width / 2 for (x, _), n in zip(labels, names)), default=0.0))
                 self._log("/bt/graph/labels", rr.GraphNodes(
-                    node_ids=[f"{k}:label" for k in keys], labels=names, show_labels=True,
-                    positions=_label_positions(positions, names, self.graph)))
+                    node_ids=[f"{k}:label" for k in keys], labels=names, show_labels=True, positions=labels))
                 self._log_legend(positions)
             else:
                 self._log("/bt/graph", rr.GraphNodes.from_fields(node_ids=keys, colors=colors))
@@ -751,8 +753,8 @@ class RerunRecorder:
     def _log_legend(self, positions: NDArray[np.float64]) -> None:
         """Circles of the four status colours with their names, right of the tree."""
         g = self.graph
-        x0 = float(positions[:, 0].max(initial=0.0)) + g.legend_offset
         names = list(STATUS_COLORS)
+        x0 = float(self._label_right) + g.legend_offset
         circles = np.array([[x0, i * g.row] for i in range(len(names))])
         self._log("/bt/legend", rr.GraphNodes(
             node_ids=[f"legend:{n}" for n in names], labels=names, positions=circles,
