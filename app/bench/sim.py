@@ -1,7 +1,8 @@
-"""Benchmark of the PyBullet adapter: control-loop rate and stereo capture time."""
+"""Benchmark of the PyBullet adapter: control-loop rate, stereo capture time, and the recording's size per simulated second."""
 
 from __future__ import annotations
 
+import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+from app.run import run_world
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.world import parse_world
@@ -52,6 +54,25 @@ def _stereo_ms(world_path: Path, width: int, height: int, captures: int) -> floa
     return float(np.median(times) * 1e3)
 
 
+#: The recording's size budget, kB per simulated second (compacted; images at 30 Hz while the robot looks).
+#: The explore run writes about 120 kB/s; the uncompacted recordings before issue 17 wrote 235-460 kB/s.
+RECORDING_BUDGET_KB_PER_SIM_S = 200.0
+#: Simulated seconds of the world run whose recording is measured.
+RECORDING_SIM_S = 3.0
+
+
+def recording_size(world_path: Path, sim_s: float = RECORDING_SIM_S) -> dict[str, float]:
+    """Run ``world_path`` for ``sim_s`` simulated seconds into a temporary recording (compacted on
+    close, as every run) and measure it: ``recording_kB_per_sim_s``, its budget and whether it holds."""
+    with tempfile.TemporaryDirectory(prefix="xperience-bench-") as folder:
+        result = run_world(world_path, Path(folder) / "bench.rrd", max_sim_s=sim_s)
+        size = result.recording.stat().st_size
+        simulated = max(float(result.summary["sim_s"]), 1e-9)
+    per_s = size / 1e3 / simulated
+    return {"recording_kB_per_sim_s": per_s, "recording_budget_kB_per_sim_s": RECORDING_BUDGET_KB_PER_SIM_S,
+            "recording_within_budget": float(per_s <= RECORDING_BUDGET_KB_PER_SIM_S)}
+
+
 def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, float]:
     """Measure the adapter on ``world_path`` made up to five objects.
 
@@ -62,7 +83,7 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``realtime_factor`` (simulated s per wall s at the world's control rate, 1 kHz by default),
         ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
         ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
-        cameras, at 320x240 and 640x480), ``objects``.
+        cameras, at 320x240 and 640x480), ``objects``, and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
     world = _world_with_five_objects(world_path, 320, 240)
@@ -93,4 +114,5 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
         "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
         "objects": float(n_objects),
+        **recording_size(world_path),
     }

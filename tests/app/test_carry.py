@@ -69,6 +69,9 @@ def test_the_carry_recording_holds_wrenches_paths_roles_and_the_tree(short_carry
     assert any(p.startswith("/metrics/carry/") for p in paths)
     ok, output = verify_recording(short_carry.recording)
     assert ok, output
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(short_carry.recording, "carry")
 
 
 @pytest.mark.sim
@@ -81,6 +84,9 @@ def test_guiding_pushes_move_the_base_and_the_task_ends_when_released(tmp_path):
     summary = result.summary
     assert summary["status"] == "SUCCESS", summary
     assert summary["base_travel_m"] > 0.1 and summary["guided_s"] > 0.5
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(result.recording, "guide")
 
 
 @pytest.mark.parametrize("edit,message", [

@@ -70,6 +70,9 @@ def test_recording_shows_the_demonstrations_and_verifies(coached):
     assert any(p.startswith("/world/robot") for p in paths) and "/world/camera/left/image" in paths
     ok, output = verify_recording(recording)
     assert ok, output
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(recording, "coaching")
 
 
 def test_bad_input_exits_2_with_one_line(capsys):

@@ -50,6 +50,11 @@ skill_store = "{store.as_posix()}"
     summary = coach_push("push_right", path, store).summary
     assert summary["n_demonstrations"] == 4
     assert summary["push_end_error_mm_max"] < 10.0
+    # a tiny first-need vocabulary (seconds), so the snapshots hold word histograms
+    from app.coaching.recognition_db import FirstNeedVocabulary, ensure_vocabulary
+    from app.world import load_world
+
+    ensure_vocabulary(store, load_world(path).params, FirstNeedVocabulary(words=40, images=1, features=1500, kmeans_iterations=3))
     # the left arm's skill: the right one's model stands in (this test pushes with the right arm only)
     (store / "push_left").mkdir(parents=True, exist_ok=True)
     for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
@@ -68,6 +73,7 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
     assert s["object"] == "tea_box" and s["confirmed_features"][0] >= 4
     assert s["confirmed_on_object_frac"] >= 0.9
     assert s["histograms"][0]["color_bins"] > 0
+    assert s["histograms"][0]["accumulated_words"] > 0  # the vocabulary's words
     # the box went past the target point (y = 0) towards the left
     pose = np.array(s["final_object_poses"]["tea_box"]).reshape(3, 4)
     assert pose[1, 3] > 0.0
@@ -78,6 +84,9 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
     paths = read_entity_paths(result.recording)
     for expected in ("/world/motion", "/world/object/features", "/histograms/color", "/log/explore/arm", "/world/camera/left/features"):
         assert expected in paths, expected
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(result.recording, "explore", pushes=1)
 
 
 def test_push_geometry_goes_sideways_through_the_target_on_the_arms_own_side():

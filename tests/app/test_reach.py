@@ -48,6 +48,9 @@ def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path
     assert s["final_position_error_mm"] < 25
     assert s["max_contact_force_N"] == 0.0
     assert result.recording.exists() and result.summary_path.exists()
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(result.recording, "reach")
 
 
 def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store):

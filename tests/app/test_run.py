@@ -40,6 +40,12 @@ def test_tabletop_look_succeeds_and_fixates_the_object_nearest_the_table_centre(
     assert json.loads(tabletop_run.summary_path.read_text()) == summary
 
 
+def test_look_recording_holds_what_the_readme_lists(tabletop_run):
+    from tests.recording_checks import assert_task_recording
+
+    assert_task_recording(tabletop_run.recording, "look")
+
+
 def test_recording_holds_tree_robot_and_camera_and_verifies(tabletop_run):
     paths = read_entity_paths(tabletop_run.recording)
     assert any(p.startswith("/bt/status/") for p in paths)
@@ -100,3 +106,11 @@ def test_a_run_killed_with_sigterm_still_verifies(tmp_path):
     assert ok, output
     summary = json.loads((tmp_path / "killed.summary.json").read_text())
     assert summary["status"] == "TERMINATED" and summary["ticks"] > 0
+
+
+def test_bench_sim_measures_the_recording_against_its_budget():
+    from app.bench.sim import RECORDING_BUDGET_KB_PER_SIM_S, recording_size
+
+    figures = recording_size(TABLETOP, sim_s=1.0)
+    assert 0 < figures["recording_kB_per_sim_s"] <= RECORDING_BUDGET_KB_PER_SIM_S
+    assert figures["recording_within_budget"] == 1.0
