@@ -486,7 +486,10 @@ class RerunRecorder:
         with self._lock:
             if self._closed:
                 return
-            self._rec.flush(timeout_sec=timeout_s if blocking else 0.0)
+            try:
+                self._rec.flush(timeout_sec=timeout_s if blocking else 0.0)
+            except RuntimeError as error:  # the live viewer's sink; the file sink keeps going
+                print(f"warning: recording {self.path}: {error}", file=sys.stderr)
             self._last_flush = time.monotonic()
 
     def close(self, timeout_s: float = 10.0, compact_timeout_s: float = 120.0) -> None:
@@ -504,6 +507,8 @@ class RerunRecorder:
                 self._closed = True
                 try:
                     self._rec.flush(timeout_sec=timeout_s)
+                except RuntimeError as error:  # a live viewer that went away must not cost the file its footer
+                    print(f"warning: recording {self.path}: {error}", file=sys.stderr)
                 finally:
                     self._rec.disconnect()
             if self.compact:

@@ -54,7 +54,8 @@ def recording(tmp_path_factory: pytest.TempPathFactory, urdf_path: Path) -> dict
         "red box": ObjectShape.box((0.1, 0.08, 0.06), (1.0, 0.0, 0.0)),
         "can": ObjectShape.cylinder(0.03, 0.12, (0, 0, 255)),
     }
-    with RerunRecorder(out, world_name="tabletop", seed=3, jpeg_quality=70) as rec:
+    with RerunRecorder(out, world_name="tabletop", seed=3, jpeg_quality=70, task="look",
+                       properties={"world": "worlds/tabletop.toml", "git_revision": "abc1234"}) as rec:
         joints = rec.log_robot_model(urdf_path)
         for tick in range(N_TICKS):
             rec.set_time(tick, tick / 30.0)
@@ -225,3 +226,23 @@ def test_uses_no_global_recording(tmp_path: Path) -> None:
         rec.log_scalar("x", 1.0)
         assert rr.get_global_data_recording() is None
         assert rr.get_thread_local_data_recording() is None
+
+
+def test_a_live_viewer_that_is_not_there_costs_the_file_nothing(tmp_path: Path) -> None:
+    from app.telemetry import LiveViewer
+
+    out = tmp_path / "live.rrd"
+    with RerunRecorder(out, task="look", live=LiveViewer(connect="127.0.0.1:1")) as rec:  # nothing listens on port 1
+        rec.set_time(0, 0.0)
+        rec.log_scalar("x", 1.0)
+    ok, output = verify_recording(out)
+    assert ok, output
+    assert "/metrics/x" in read_entity_paths(out)
+
+
+def test_recording_name_and_properties(recording: dict) -> None:
+    chunks = read_chunks_by_entity(recording["path"])["/__properties/run"]
+    assert _column(chunks, "seed") == [[3]]
+    assert _column(chunks, "task") == [["look"]]
+    assert _column(chunks, "world") == [["worlds/tabletop.toml"]]
+    assert _column(chunks, "git_revision") == [["abc1234"]]
