@@ -224,11 +224,11 @@ class Recorder(Protocol):
     """Typed telemetry calls behaviours may make. Paths follow DESIGN.md's table."""
 
     def log_stereo(self, frame: StereoFrame) -> None:
-        """Both images of a capture, at ``/camera/{left,right}/image``."""
+        """Both images of a capture, under the pinholes, at ``/world/camera/{left,right}/image``."""
         ...
 
     def log_image_features(self, camera: str, features: ImageFeatures) -> None:
-        """2-D features over ``/camera/<camera>/image``."""
+        """2-D features over ``/world/camera/<camera>/image``."""
         ...
 
     def log_points(self, path: str, points_base: NDArray[np.float64], labels: Sequence[str] = ()) -> None:
