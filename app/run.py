@@ -77,10 +77,16 @@ def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.
         log_telemetry(recorder)
 
 
+#: Where a mobile world's 3-D view looks (base frame at the start, m) and where its eye sits relative to that, m.
+MOBILE_LOOK_TARGET_M = (1.0, 0.0, 0.6)
+MOBILE_EYE_OFFSET_M = (-1.0, -3.5, 2.6)
+
+
 def blueprint_params(world: World) -> BlueprintParams:
-    """The 3-D view looks at the table-top centre (a mobile world: the default point ahead of the robot)."""
+    """The 3-D view looks at the table-top centre; a mobile world's from farther back, above the
+    robot's start, so the base stays in view as it drives (seen too close, the arms fill the view)."""
     if world.carry is not None or world.guide is not None:
-        return BlueprintParams()
+        return BlueprintParams(look_target_m=MOBILE_LOOK_TARGET_M, eye_offset_m=MOBILE_EYE_OFFSET_M)
     t = world.table
     return BlueprintParams(look_target_m=(t.position[0], t.position[1], t.height))
 
