@@ -57,7 +57,7 @@ def log_hypotheses(
     colors = np.where(owner >= 0, _PALETTE[np.maximum(owner, 0) % len(_PALETTE)], _GREY).astype(np.uint32)
     for side, uv in (("left", matches.uv_left), ("right", matches.uv_right)):
         ids = recorder.class_ids(classes)
-        rec.log(f"/world/camera/{side}/matches", rr.Points2D(uv, class_ids=ids, radii=rr.Radius.ui_points(4.0)))
+        rec.log(f"/world/camera/{side}/matches", rr.Points2D(uv, class_ids=ids, radii=rr.Radius.ui_points(4.0), show_labels=False))
     rec.log(
         "/world/camera/left/disparity",
         rr.LineStrips2D(np.stack((matches.uv_left, matches.uv_right), axis=1), colors=colors, radii=rr.Radius.ui_points(1.0)),

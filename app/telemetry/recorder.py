@@ -900,7 +900,7 @@ class RerunRecorder:
         labels = _check_labels(list(features.labels), len(uv))
         self._log(
             f"/world/camera/{sanitize_path(camera)}/features",
-            rr.Points2D(uv, class_ids=self.class_ids(labels), radii=rr.Radius.ui_points(self.graph.point_radius_ui)),
+            rr.Points2D(uv, class_ids=self.class_ids(labels), radii=rr.Radius.ui_points(self.graph.point_radius_ui), show_labels=False),
         )
 
     def log_points(self, path: str, points_base: NDArray[np.float64], labels: Sequence[str] = ()) -> None:
@@ -911,7 +911,7 @@ class RerunRecorder:
         labels = _check_labels(list(labels), len(pts))
         self._log(
             f"/world/{sanitize_path(path)}",
-            rr.Points3D(pts, class_ids=self.class_ids(labels), radii=self.graph.point_radius_m),
+            rr.Points3D(pts, class_ids=self.class_ids(labels), radii=self.graph.point_radius_m, show_labels=False),
         )
 
     def log_table(self, centre_xy: Sequence[float], size_xy: Sequence[float], height_m: float, thickness_m: float,
