@@ -21,7 +21,9 @@ import functools
 import http.server
 import io
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -150,7 +152,7 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
     web_port, grpc_port, debug_port = _free_port(), _free_port(), _free_port()
     server = subprocess.Popen([*rerun, "--serve-web", "--web-viewer-port", str(web_port),
                                "--port", str(grpc_port), "--bind", "127.0.0.1"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     files, file_url = _serve_file(Path(recording).resolve())
     profile = tempfile.TemporaryDirectory(prefix="xperience-chromium-")
     browser = None
@@ -161,7 +163,7 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", f"--window-size={check.width},{check.height}",
              f"--remote-debugging-port={debug_port}", f"--user-data-dir={profile.name}", "--no-first-run",
              "--hide-scrollbars", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         _wait_http(f"http://127.0.0.1:{debug_port}/json/version", 60)
         with urllib.request.urlopen(f"http://127.0.0.1:{debug_port}/json/list", timeout=10) as response:
             pages = [t for t in json.load(response) if t.get("type") == "page"]
@@ -197,13 +199,15 @@ def screenshot_recording(recording: Path, out_png: Path, chromium: str, rerun: l
             tools.close()
     finally:
         files.shutdown()
-        for process in (browser, server):
-            if process is not None:
-                process.terminate()
-                try:
-                    process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
+        for process in (browser, server):  # each in its own session: end the whole group (the `rerun`
+            if process is not None:        # launcher leaves the viewer binary behind otherwise)
+                for sig in (signal.SIGTERM, signal.SIGKILL):
+                    try:
+                        os.killpg(process.pid, sig)
+                        process.wait(timeout=10)
+                        break
+                    except (ProcessLookupError, subprocess.TimeoutExpired):
+                        continue
         profile.cleanup()
 
 
