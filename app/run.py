@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 from pydantic import ValidationError
@@ -27,6 +28,7 @@ from pydantic import ValidationError
 from app.figures import task_figures
 from app.session import hold_home_posture, object_shapes, recording_path, summary_path_for, task_context
 from app.sim import Simulation, build_simulation
+from app.sim.mobile import MobileSimulation
 from app.storage import (
     DISK_ERRNOS,
     InputError,
@@ -37,7 +39,7 @@ from app.storage import (
     describe_os_error,
     write_json_atomic,
 )
-from app.telemetry import ObjectShape, RerunRecorder
+from app.telemetry import BlueprintParams, LiveViewer, ObjectShape, RerunRecorder, git_revision, task_blueprint
 from app.telemetry.null import NullRecorder
 from app.telemetry.recorder import partial_path_for
 from app.telemetry.signals import TerminationRequested, install_termination_handler, raise_if_requested, restore_handlers
@@ -130,28 +132,59 @@ def claim_outputs(recording: Path) -> Iterator[ClaimedOutputs]:
 
 
 def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
-    """One tick's telemetry: the tree, the robot's joints, the objects (their shapes once), the simulation's own extras."""
+    """One tick's telemetry: the tree, the blackboard's changes, the robot's joints and true wrist forces, the objects
+    (their shapes once), the simulation's own extras. Reads ground truth only: nothing here draws on the robot's noise."""
     recorder.log_tree(root)
+    recorder.log_blackboard(py_trees.blackboard.Blackboard.storage)
     recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+    for side in sim.robot.arms:  # the exact wrench (evaluation): the robot's own sensor would draw noise
+        force = sim.evaluation.wrist_wrench(side)[:3]
+        recorder.log_scalar(f"forces/wrist_{side.value}_N", float(np.linalg.norm(force)))
     recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, shapes)
     log_telemetry = getattr(sim, "log_telemetry", None)  # a simulation's own extra telemetry
     if log_telemetry is not None:
         log_telemetry(recorder)
 
 
-def tick_until_done(sim: Simulation, recorder: RerunRecorder, root: py_trees.behaviour.Behaviour, world: World,
+#: Where a mobile world's 3-D view looks (base frame at the start, m) and where its eye sits relative to that, m.
+MOBILE_LOOK_TARGET_M = (1.0, 0.0, 0.6)
+MOBILE_EYE_OFFSET_M = (-1.0, -3.5, 2.6)
+
+
+def blueprint_params(world: World) -> BlueprintParams:
+    """The 3-D view looks at the table-top centre; a mobile world's from farther back, above the
+    robot's start, so the base stays in view as it drives (seen too close, the arms fill the view)."""
+    if world.carry is not None or world.guide is not None:
+        return BlueprintParams(look_target_m=MOBILE_LOOK_TARGET_M, eye_offset_m=MOBILE_EYE_OFFSET_M)
+    t = world.table
+    return BlueprintParams(look_target_m=(t.position[0], t.position[1], t.height))
+
+
+def log_scene(recorder: RerunRecorder, world: World, sim: Simulation) -> None:
+    """What stays put: the table (a mobile world has none)."""
+    if not isinstance(sim, MobileSimulation):
+        t = world.table
+        recorder.log_table(t.position, t.size, t.height, t.thickness, t.color)
+
+
+def tick_until_done(sim: Simulation, recorder: RerunRecorder | None, root: py_trees.behaviour.Behaviour, world: World,
                     state: _Progress, progress: Callable[[float, float], None] | None) -> None:
-    """Tick the tree at ``run.tick_hz`` until the root ends or the time limit; ``state`` follows along."""
+    """Tick the tree at ``run.tick_hz`` until the root ends or the time limit; ``state`` follows along.
+
+    ``recorder`` None: no per-tick telemetry (a study's unrecorded run).
+    """
     shapes = object_shapes(world)
     tick_s = 1.0 / world.run.tick_hz
     while True:
         raise_if_requested()
         state.sim_s = sim.robot.clock.now_s()
-        recorder.set_time(state.ticks, state.sim_s)
+        if recorder is not None:
+            recorder.set_time(state.ticks, state.sim_s)
         tick_started = time.perf_counter()
         root.tick_once()
-        recorder.log_scalar("tick_ms", 1e3 * (time.perf_counter() - tick_started))
-        log_tick(recorder, sim, root, shapes)
+        if recorder is not None:
+            recorder.log_tick_time(1e3 * (time.perf_counter() - tick_started))
+            log_tick(recorder, sim, root, shapes)
         shapes = {}
         state.ticks += 1
         if progress is not None:
@@ -205,6 +238,7 @@ def run_world(
     *,
     world: World | None = None,
     record: bool = True,
+    live: LiveViewer | None = None,
 ) -> RunResult:
     """Run a world file to the end and return its summary.
 
@@ -225,6 +259,8 @@ def run_world(
         its robot model and names the run.
     record : bool
         False runs with no recording and no summary file (the summary is only returned).
+    live : LiveViewer, optional
+        Also stream the recording to a viewer (spawned, or at an address) while the file is written.
 
     Raises
     ------
@@ -239,7 +275,7 @@ def run_world(
     if not record:
         return run_unrecorded(world, world_path, progress)
     with claim_outputs(recording_path(world_path, out)) as claimed:
-        return run_claimed(world, world_path, claimed, progress)
+        return run_claimed(world, world_path, claimed, progress, live)
 
 
 def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None) -> RunResult:
@@ -253,7 +289,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
         try:
             hold_home_posture(sim, world)
             py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
-            tick_until_done(sim, recorder, root, world, state, progress)
+            tick_until_done(sim, None, root, world, state, progress)
             state.figures.update(final_figures(world, sim))
         finally:
             root.shutdown()
@@ -261,7 +297,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
 
 
 def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
-                progress: Callable[[float, float], None] | None = None) -> RunResult:
+                progress: Callable[[float, float], None] | None = None, live: LiveViewer | None = None) -> RunResult:
     """Run the validated ``world`` into the outputs ``claimed`` (:func:`claim_outputs`); see :func:`run_world`."""
     recording, summary_path = claimed.recording, claimed.summary_path
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
@@ -271,11 +307,14 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
     summary: dict[str, Any] | None = None
     try:
         with build_simulation(world, world_path) as sim, RerunRecorder(
-            recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality
+            recording, world_name=world_path.stem, seed=world.seed, jpeg_quality=world.robot.stereo.jpeg_quality,
+            task=world.task.name, properties={"world": str(world_path), "git_revision": git_revision(Path(__file__).parent)},
+            live=live, blueprint=task_blueprint(world.task.name, params=blueprint_params(world)),
         ) as recorder:
             previous_handlers = install_termination_handler()
             try:
                 recorder.log_robot_model(sim.urdf_path)
+                log_scene(recorder, world, sim)
                 hold_home_posture(sim, world)
                 py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
                 tick_until_done(sim, recorder, root, world, state, progress)
@@ -293,7 +332,9 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
                 restore_handlers(previous_handlers)
                 root.shutdown()
                 summary = run_summary(world, world_path, recording, state, time.perf_counter() - started)
-                recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated")
+                level = {"SUCCESS": "INFO", "TIMEOUT": "WARN", "INTERRUPTED": "WARN", "TERMINATED": "WARN"}.get(state.status, "ERROR")
+                recorder.log_text("run", f"{state.status} after {state.ticks} ticks, {state.sim_s:.2f} s simulated"
+                                  + (f": {state.error}" if state.error else ""), level=level)
     except OSError as error:
         if error.errno not in DISK_ERRNOS:
             raise

@@ -1,7 +1,8 @@
-"""Benchmark of the PyBullet adapter: control-loop rate and stereo capture time."""
+"""Benchmark of the PyBullet adapter: control-loop rate, stereo capture time, and the recording's size per simulated second."""
 
 from __future__ import annotations
 
+import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -10,9 +11,11 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+from app.run import run_world
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
-from app.world import Render, parse_world
+from app.telemetry import RerunRecorder
+from app.world import Render, load_world, parse_world, robot_urdf_path
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 from skills.vision.stereo import match_stereo
@@ -98,6 +101,33 @@ def stereo_profile(world_path: Path, width: int, height: int, captures: int, ren
     return figures
 
 
+#: The recording's size budget beyond the robot model, kB per simulated second, on the bench world
+#: (tabletop: the look task captures every tick, two 640x480 JPEGs of ~19 kB at 30 Hz: ~1150 kB/s
+#: measured). A task that captures less writes far less: explore averages 120 kB/s (235 kB/s
+#: before issue 17, uncompacted, collision meshes included).
+RECORDING_BUDGET_KB_PER_SIM_S = 1500.0
+#: Simulated seconds of the world run whose recording is measured.
+RECORDING_SIM_S = 3.0
+
+
+def recording_size(world_path: Path, sim_s: float = RECORDING_SIM_S) -> dict[str, float]:
+    """Run ``world_path`` for ``sim_s`` simulated seconds into a temporary recording (compacted on
+    close, as every run) and measure it: ``recording_static_kB`` (the robot model, written once),
+    ``recording_kB_per_sim_s`` (the rest per simulated second), its budget and whether it holds."""
+    with tempfile.TemporaryDirectory(prefix="xperience-bench-") as folder:
+        result = run_world(world_path, Path(folder) / "bench.rrd", max_sim_s=sim_s)
+        size = result.recording.stat().st_size
+        simulated = max(float(result.summary["sim_s"]), 1e-9)
+        model = Path(folder) / "model.rrd"
+        with RerunRecorder(model, task=load_world(world_path).task.name) as recorder:
+            recorder.log_robot_model(robot_urdf_path(load_world(world_path), world_path))
+        static = model.stat().st_size
+    per_s = max(size - static, 0) / 1e3 / simulated
+    return {"recording_static_kB": static / 1e3, "recording_kB_per_sim_s": per_s,
+            "recording_budget_kB_per_sim_s": RECORDING_BUDGET_KB_PER_SIM_S,
+            "recording_within_budget": float(per_s <= RECORDING_BUDGET_KB_PER_SIM_S)}
+
+
 def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, float]:
     """Measure the adapter on ``world_path`` made up to five objects.
 
@@ -110,7 +140,8 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
         cameras, at 320x240 and 640x480), ``stereo_ms_320_old`` and ``stereo_ms_640_old`` (the same
         with :data:`OLD_RENDER`, the path before issue 16), ``profile_640_*`` and ``profile_640_old_*``
-        (:func:`stereo_profile` of both paths), ``objects``.
+        (:func:`stereo_profile` of both paths), ``objects``,
+        and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
     world = _world_with_five_objects(world_path, 320, 240)
@@ -146,4 +177,5 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
         **{f"profile_640_old_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, OLD_RENDER).items()},
         "objects": float(n_objects),
+        **recording_size(world_path),
     }

@@ -23,10 +23,12 @@ from typing import Callable
 
 from app.coaching.grasp import ensure_grasp_library, skill_names
 from app.coaching.push import PUSH_SKILLS, ensure_push_skills
+from app.coaching.recognition_db import ensure_vocabulary
 from app.experience import ExperienceStore
 from app.run import RunResult, apply_overrides, claim_outputs, run_claimed
 from app.session import recording_path
 from app.storage import LockHeld, PathLock, StorageError, describe_os_error
+from app.telemetry import LiveViewer
 from app.telemetry.signals import install_termination_handler, restore_handlers
 from app.world import World, load_world
 
@@ -103,7 +105,7 @@ def _take_locks(store: ExperienceStore, skills: list[str], say: Callable[[str], 
     return locks
 
 
-def ensure_task_skills(world: World, world_path: str | Path, progress: Callable[[str], None] | None = None) -> None:
+def _ensure_coached_skills(world: World, world_path: str | Path, progress: Callable[[str], None] | None = None) -> None:
     """Coach what the world's task needs and the experience store lacks or holds damaged (push skills, grasp library).
 
     Raises
@@ -148,6 +150,19 @@ def ensure_task_skills(world: World, world_path: str | Path, progress: Callable[
             lock.release()
 
 
+#: The tasks that snapshot bag-of-features histograms after each push and learn a vocabulary if the store has none
+#: (``recognize`` needs the full vocabulary and the object database of ``xperience bench recognition``).
+SNAPSHOT_TASKS = frozenset({"explore"})
+
+
+def ensure_task_skills(world: World, world_path: str | Path, progress: Callable[[str], None] | None = None) -> None:
+    """Coach what the world's task needs (push skills, grasp library: re-coached when damaged) and learn a
+    vocabulary for the histograms of an exploration when the store has none."""
+    _ensure_coached_skills(world, world_path, progress)
+    if world.task.name in SNAPSHOT_TASKS:  # the histograms after each push need words
+        ensure_vocabulary(world.params.push.skill_store, world.params, progress=progress)
+
+
 def run_coached(
     world_path: str | Path,
     out: str | Path | None = None,
@@ -155,6 +170,7 @@ def run_coached(
     max_sim_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
     coach_progress: Callable[[str], None] | None = None,
+    live: LiveViewer | None = None,
 ) -> RunResult:
     """:func:`app.run.run_world` after coaching what the task lacks.
 
@@ -170,4 +186,4 @@ def run_coached(
             ensure_task_skills(world, world_path, coach_progress)
         finally:
             restore_handlers(previous)
-        return run_claimed(world, world_path, claimed, progress)
+        return run_claimed(world, world_path, claimed, progress, live)

@@ -25,11 +25,12 @@ from numpy.typing import NDArray
 
 from app.experience import file_sha256
 from app.params import CoachParams, Params
-from app.session import RECORDING_SUFFIX, RECORDINGS_DIR, summary_path_for
+from app.run import log_scene
+from app.session import RECORDING_SUFFIX, RECORDINGS_DIR, object_shapes, summary_path_for
 from app.sim import build_simulation
 from app.sim.urdf_model import arm_joint_names
 from app.storage import write_json_atomic
-from app.telemetry import RerunRecorder
+from app.telemetry import RerunRecorder, git_revision
 from app.world import World
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
@@ -91,10 +92,11 @@ class CoachingArm:
 
 
 class RecordedStepper:
-    """Steps a coaching simulation, logging the robot's state to the recording (if any) at ``tick_hz``."""
+    """Steps a coaching simulation, logging the robot's state (and the objects, given their shapes) to the recording (if any) at ``tick_hz``."""
 
-    def __init__(self, sim: Any, recorder: Any | None, tick_hz: float) -> None:
+    def __init__(self, sim: Any, recorder: Any | None, tick_hz: float, shapes: dict[str, Any] | None = None) -> None:
         self._sim, self._recorder = sim, recorder
+        self._shapes = dict(shapes) if shapes else None
         self.log_every = max(1, int(round(sim.control_hz / tick_hz)))  # control steps per logged tick
         self._tick = 0
 
@@ -108,6 +110,9 @@ class RecordedStepper:
             if self._recorder is not None and sim.robot.clock.steps % self.log_every == 0:
                 self._recorder.set_time(self._tick, sim.time_s)
                 self._recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+                if self._shapes is not None:
+                    self._recorder.log_objects({n: p.matrix for n, p in sim.evaluation.object_poses().items()}, self._shapes)
+                    self._shapes = {}  # the shapes once; then poses that changed
                 self._tick += 1
 
 
@@ -179,12 +184,16 @@ class CoachingSession:
             self.recorder: RerunRecorder | None = None
             if self._recording is not None:
                 self.recorder = stack.enter_context(RerunRecorder(
-                    self._recording, world_name=self._name, seed=self.world.seed, jpeg_quality=self.world.robot.stereo.jpeg_quality))
+                    self._recording, world_name=self._name, seed=self.world.seed, jpeg_quality=self.world.robot.stereo.jpeg_quality,
+                    task="coaching", properties={"world": str(self.world_path), "session": self._name or "",
+                                                 "git_revision": git_revision(Path(__file__).parent)}))
             self.rig = CoachingArm.of(self.sim, self.world, self.side)
             if self.recorder is not None:
                 self.recorder.log_robot_model(self.sim.urdf_path)
+                log_scene(self.recorder, self.world, self.sim)  # the table and objects, as a run's recording shows them
             self.stride, self.dt_record = record_stride(self.sim.control_hz, self._record_hz)
-            self._stepper = RecordedStepper(self.sim, self.recorder, self.world.run.tick_hz)
+            self._stepper = RecordedStepper(self.sim, self.recorder, self.world.run.tick_hz,
+                                            object_shapes(self.world) if self.recorder is not None else None)
             self._stack = stack.pop_all()
         return self
 
