@@ -146,6 +146,8 @@ def random_scene(rng: np.random.Generator, objects: list[CatalogueObject], count
             x, y = table_xy[0] + rng.uniform(-0.14, 0.14), table_xy[1] + rng.uniform(-0.3, 0.3)
             if all(math.hypot(x - px, y - py) > r + pr + 0.01 for px, py, pr in placed):
                 break
+        else:  # no free spot: leave the object out rather than start it inside another
+            continue
         placed.append((x, y, r))
         tables.append(obj.placed(x, y, rng.uniform(-40, 40)))
     return tables
