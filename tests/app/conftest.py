@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
+
+from app.world import WORLDS_DIR
 
 #: CPUs of the tests' local Ray: the CI machine's two cores.
 RAY_CPUS = 2
@@ -31,3 +34,28 @@ def without_timings(value: Any) -> Any:
     if isinstance(value, float) and math.isnan(value):
         return "nan"
     return value
+
+
+#: The push skill of the small worlds: a 2 x 2 grid of object positions, short phases (coached in seconds).
+SMALL_PUSH_SKILL = """
+[params.explore]
+pushes = 1
+max_misses = 1
+
+[params.push]
+grid_x_m = [0.54, 0.62]
+grid_lateral_m = [0.06, 0.14]
+approach_s = 1.0
+descend_s = 0.5
+push_s = 1.6
+hold_s = 0.1
+return_s = 1.0
+"""
+
+
+def small_explore_world_text(store: Path) -> str:
+    """``worlds/explore.toml`` with one push, a 2 x 2 push skill read from ``store``, and the shipped robot by absolute path."""
+    text = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
+    urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
+    text = text.replace("[robot.head]", f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
+    return text + SMALL_PUSH_SKILL + f'skill_store = "{store.as_posix()}"\n'

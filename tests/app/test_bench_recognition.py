@@ -9,9 +9,8 @@ from app.bench.campaign import Backend
 from app.bench.recognition import RecognitionStudy, database_after, parse_compare, run_recognition_benchmark, score, views_after
 from app.coaching.push import coach_push
 from app.params import Params
-from app.world import WORLDS_DIR
 from skills.learning.bag_of_features import View
-from tests.app.conftest import without_timings
+from tests.app.conftest import small_explore_world_text, without_timings
 
 
 def _view(label: str, word: int, source: str) -> View:
@@ -85,24 +84,8 @@ def small_study(tmp_path_factory):
     """The study at its smallest: a 2 x 2 push skill, a 20-word vocabulary, one object learned with one push, two test scenes of it."""
     folder = tmp_path_factory.mktemp("recognition")
     store = folder / "store"
-    text = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
-    urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
-    text = text.replace("[robot.head]", f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
+    text = small_explore_world_text(store)
     text += f"""
-[params.explore]
-pushes = 1
-max_misses = 1
-
-[params.push]
-grid_x_m = [0.54, 0.62]
-grid_lateral_m = [0.06, 0.14]
-approach_s = 1.0
-descend_s = 0.5
-push_s = 1.6
-hold_s = 0.1
-return_s = 1.0
-skill_store = "{store.as_posix()}"
-
 [params.bag_of_features]
 n_words = 20
 vocabulary_features = 400

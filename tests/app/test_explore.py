@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from app.world import WORLDS_DIR
+from tests.app.conftest import small_explore_world_text
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -23,25 +24,7 @@ def small_world(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("explore")
     data = tomllib.loads((WORLDS_DIR / "explore.toml").read_text(encoding="utf-8"))
     store = folder / "store"
-    lines = (WORLDS_DIR / "explore.toml").read_text(encoding="utf-8").replace("[params.explore]\npushes = 5\n", "")
-    lines = lines.replace('max_sim_s = 90.0', 'max_sim_s = 20.0')
-    urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
-    lines = lines.replace('[robot.head]', f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
-    lines += f"""
-[params.explore]
-pushes = 1
-max_misses = 1
-
-[params.push]
-grid_x_m = [0.54, 0.62]
-grid_lateral_m = [0.06, 0.14]
-approach_s = 1.0
-descend_s = 0.5
-push_s = 1.6
-hold_s = 0.1
-return_s = 1.0
-skill_store = "{store.as_posix()}"
-"""
+    lines = small_explore_world_text(store).replace('max_sim_s = 90.0', 'max_sim_s = 20.0')
     path = folder / "explore_small.toml"
     path.write_text(lines, encoding="utf-8")
     assert data["task"]["name"] == "explore"
