@@ -26,7 +26,10 @@ def raise_if_requested() -> None:
     calls this every iteration still stops.
     """
     if _REQUESTED:
-        raise TerminationRequested(_REQUESTED.pop())
+        signum = _REQUESTED.pop()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise TerminationRequested(signum)
 
 
 class TerminationRequested(SystemExit):
@@ -63,9 +66,15 @@ def install_termination_handler(
                 pass
         raise TerminationRequested(signum)
 
+    def interrupt(signum: int, frame: object) -> None:  # Ctrl-C as before, but remembered like SIGTERM
+        _REQUESTED.append(signum)  # a KeyboardInterrupt swallowed in a __del__ (seen once) is raised again
+        raise KeyboardInterrupt
+
     previous: dict[int, object] = {}
     for sig in signals:
         previous[int(sig)] = signal.signal(sig, handler)
+    if int(signal.SIGINT) not in previous and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[int(signal.SIGINT)] = signal.signal(signal.SIGINT, interrupt)
     return previous
 
 
