@@ -15,6 +15,7 @@ import pytest
 
 from app.bench.campaign import Backend, CampaignInterrupted, Task, decode, encode, fingerprint, run_campaign
 from tests.app.campaign_tasks import always_die, die_once, square
+from tests.sigint import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -103,7 +104,8 @@ def test_ctrl_c_saves_the_finished_tasks_and_resume_runs_only_the_rest(tmp_path)
     script = tmp_path / "campaign.py"
     script.write_text(SCRIPT, encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen([sys.executable, str(script), str(partial)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, str(script), str(partial)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
+                               preexec_fn=default_sigint)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and (not partial.exists() or len(partial.read_text().splitlines()) < 4):
         time.sleep(0.2)

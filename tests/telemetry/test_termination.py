@@ -13,6 +13,7 @@ import pytest
 
 from app.telemetry import read_entity_paths, verify_recording
 from app.telemetry.recorder import partial_path_for
+from tests.sigint import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,6 +27,7 @@ def _run_child(out: Path, mode: str, sig: int) -> int:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     try:
         assert proc.stdout is not None

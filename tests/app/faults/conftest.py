@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.sigint import default_sigint
+
 ROOT = Path(__file__).resolve().parents[3]
 WORLDS = ROOT / "worlds"
 
@@ -31,7 +33,7 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300, preexec_fn=None) -> sub
 
 def start_cli(*args: str, cwd: Path, preexec_fn=None) -> subprocess.Popen:
     return subprocess.Popen(cli_command(*args), cwd=cwd, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=preexec_fn)
+                            preexec_fn=preexec_fn if preexec_fn is not None else default_sigint)
 
 
 def wait_for_size(path: Path, min_bytes: int, proc: subprocess.Popen, timeout: float = 240) -> None:
