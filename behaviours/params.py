@@ -10,9 +10,10 @@ the tasks' groups beside their behaviours. A world file overrides any field unde
 from __future__ import annotations
 
 from behaviours.carry import CarryParams
-from behaviours.explore import ExploreParams, PushParams
+from behaviours.explore_params import ExploreParams
 from behaviours.gaze import LookParams
-from behaviours.reach import GraspCoachParams, ReachParams
+from behaviours.push import PushParams
+from behaviours.reach_params import GraspCoachParams, ReachParams
 from skills.config import ParamGroup
 from skills.control.admittance import AdmittanceParams
 from skills.control.computed_torque import ControlParams

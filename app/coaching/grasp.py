@@ -21,9 +21,10 @@ the nearby demonstrations).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pybullet as pb
@@ -37,7 +38,7 @@ from app.session import task_context
 from app.world import load_world
 from behaviours.perception import Sighting, nearest_sighting, observe
 from behaviours.ports import ArmSide
-from behaviours.reach import GraspCoachParams
+from behaviours.reach_params import GraspCoachParams
 from skills.motion.generalize import save_npz_atomic
 from skills.vision.segmentation import TableRegion
 
@@ -299,7 +300,7 @@ def coach_grasps(
             files[side] = str(model_file)
         summary = {
             "status": "SUCCESS", "skill": skill, "world": str(world_path), "seed": world.seed,
-            "object_positions": int(len(grid)), "dropped_positions": demos.dropped, "nudged_positions": demos.nudged,
+            "object_positions": len(grid), "dropped_positions": demos.dropped, "nudged_positions": demos.nudged,
             "n_demonstrations": int(sum(f["n_demonstrations"] for f in figures.values())),
             "sides": figures, "sim_s": round(session.sim.time_s, 3), "wall_s": round(time.perf_counter() - started, 2),
             "recording": str(recording), "store": files,

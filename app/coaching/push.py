@@ -24,9 +24,10 @@ exploration task queries the model with the object position it measures by stere
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,8 +36,8 @@ from app.coaching.session import CoachingSession, coach_config, fit_mpg
 from app.experience import Demonstrations, ExperienceStore
 from app.params import CoachParams
 from app.world import load_world
-from behaviours.explore import PushParams
 from behaviours.ports import ArmSide
+from behaviours.push import PushParams
 from skills.control.guiding import rotation_error
 from skills.motion.generalize import MPG
 from skills.motion.minimum_jerk import profile

@@ -74,8 +74,8 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
 
 def test_push_geometry_goes_sideways_through_the_target_on_the_arms_own_side():
     from app.coaching.push import grid_positions, palm_yaw, push_waypoints
-    from behaviours.explore import PushParams
     from behaviours.ports import ArmSide
+    from behaviours.push import PushParams
 
     p = PushParams()
     right, left = grid_positions(ArmSide.RIGHT, p), grid_positions(ArmSide.LEFT, p)

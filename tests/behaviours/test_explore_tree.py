@@ -15,8 +15,9 @@ from py_trees.common import Access, Status
 
 from app.params import Params
 from behaviours import explore
-from behaviours.explore import ExploreParams, PushParams
+from behaviours.explore_params import ExploreParams
 from behaviours.ports import ArmSide
+from behaviours.push import PushParams
 from behaviours.trees import TaskContext, create_tree
 from skills.control.gaze import GazeParams
 from skills.learning.accumulation import FeatureSet, FeatureState

@@ -17,7 +17,7 @@ from py_trees.common import Access, Status
 from app.params import Params
 from behaviours import reach as reach_module
 from behaviours.ports import ArmSide
-from behaviours.reach import GraspCoachParams, ReachParams
+from behaviours.reach_params import GraspCoachParams, ReachParams
 from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.control.gaze import GazeParams

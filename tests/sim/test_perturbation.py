@@ -8,7 +8,7 @@ from app.sim import build_simulation
 from app.sim.perturbation import PARK_POSITION, ObjectMover, Pusher, perturbation_figures
 from app.world import WorldFileError
 from behaviours.ports import ArmSide
-from behaviours.reach import ReachParams
+from behaviours.reach_params import ReachParams
 from skills.control.computed_torque import ControlParams
 from skills.control.observer import ObserverParams
 from skills.control.reach_controller import ReachController
