@@ -70,21 +70,40 @@ class PushParams(ParamGroup):
     settle_s: float = Field(
         0.2, ge=0, description="A push counts as done this long after its reference (push and return) ends: the arm settles, s."
     )
+    end_beyond_target_m: float = Field(
+        0.04, description="Where a push leaves the object: this far past the target point along the push (see beyond_target_m), m."
+    )
 
 
 class PushSkill(Protocol):
-    """What the exploration needs to push."""
+    """What the exploration needs to push.
+
+    ``object_xy`` is the object's centre (x, y) in the base frame, m; ``height_m`` its top's height
+    above the table, m (the tree measures it from the hypothesis' features; None when unknown).
+    """
 
     def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
-        """Whether ``side``'s skill was coached for an object there."""
+        """Whether ``side``'s push skill was coached for an object there."""
         ...
 
-    def start(self, side: ArmSide, object_xy: NDArray[np.float64]) -> None:
+    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where (x, y) the object's centre is expected after ``side`` pushes it from ``object_xy`` (2,), m."""
+        ...
+
+    def start(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
         """Start pushing the object at ``object_xy`` with ``side``; the arm comes back to its posture after."""
         ...
 
+    def bring_back_side(self, object_xy: NDArray[np.float64]) -> ArmSide | None:
+        """The arm whose recovery skill brings an object at ``object_xy`` (out of the push skills' reach) back; None: none can."""
+        ...
+
+    def start_bring_back(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
+        """Start bringing the object at ``object_xy`` back into reach with ``side``; polled by :meth:`done` as a push."""
+        ...
+
     def done(self) -> bool:
-        """The push and the return are over."""
+        """The push (or the bringing back) and the return are over."""
         ...
 
 
@@ -118,7 +137,18 @@ class LearnedPush:
         xy = np.asarray(object_xy, dtype=float)[:2]
         return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
 
-    def start(self, side: ArmSide, object_xy: NDArray[np.float64]) -> None:
+    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        xy = np.asarray(object_xy, dtype=float)[:2]
+        sideways = 1.0 if side is ArmSide.RIGHT else -1.0  # the right arm pushes towards +y (app.coaching.push.push_direction)
+        return np.array([xy[0], self.push.target_point_m[1] + sideways * self.push.end_beyond_target_m])
+
+    def bring_back_side(self, object_xy: NDArray[np.float64]) -> ArmSide | None:
+        return None  # no recovery skill is coached yet
+
+    def start_bring_back(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
+        raise RuntimeError("no recovery skill is coached: bring_back_side() is None for every position")
+
+    def start(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
         arm = self.robot.arms[side]
         q0 = arm.joint_state().position.copy()
         generalized = self.models[side].query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
