@@ -168,10 +168,12 @@ def log_scene(recorder: RerunRecorder, world: World, sim: Simulation) -> None:
 
 
 def tick_until_done(sim: Simulation, recorder: RerunRecorder | None, root: py_trees.behaviour.Behaviour, world: World,
-                    state: _Progress, progress: Callable[[float, float], None] | None) -> None:
+                    state: _Progress, progress: Callable[[float, float], None] | None,
+                    on_tick: Callable[[Simulation], None] | None = None) -> None:
     """Tick the tree at ``run.tick_hz`` until the root ends or the time limit; ``state`` follows along.
 
-    ``recorder`` None: no per-tick telemetry (a study's unrecorded run).
+    ``recorder`` None: no per-tick telemetry (a study's unrecorded run). ``on_tick(sim)`` runs after
+    every tick (a study's ground-truth probe: it reads the evaluation interface, never the tree's inputs).
     """
     shapes = object_shapes(world)
     tick_s = 1.0 / world.run.tick_hz
@@ -187,6 +189,8 @@ def tick_until_done(sim: Simulation, recorder: RerunRecorder | None, root: py_tr
             log_tick(recorder, sim, root, shapes)
         shapes = {}
         state.ticks += 1
+        if on_tick is not None:
+            on_tick(sim)
         if progress is not None:
             progress(state.sim_s, world.run.max_sim_s)
         if root.status in (Status.SUCCESS, Status.FAILURE):
@@ -239,6 +243,7 @@ def run_world(
     world: World | None = None,
     record: bool = True,
     live: LiveViewer | None = None,
+    on_tick: Callable[[Simulation], None] | None = None,
 ) -> RunResult:
     """Run a world file to the end and return its summary.
 
@@ -261,6 +266,8 @@ def run_world(
         False runs with no recording and no summary file (the summary is only returned).
     live : LiveViewer, optional
         Also stream the recording to a viewer (spawned, or at an address) while the file is written.
+    on_tick : callable, optional
+        ``on_tick(sim)`` after every tick (a study's ground-truth probe, see :func:`tick_until_done`).
 
     Raises
     ------
@@ -273,12 +280,13 @@ def run_world(
     world_path = Path(world_path)
     world = apply_overrides(load_world(world_path) if world is None else world, seed, max_sim_s)
     if not record:
-        return run_unrecorded(world, world_path, progress)
+        return run_unrecorded(world, world_path, progress, on_tick)
     with claim_outputs(recording_path(world_path, out)) as claimed:
-        return run_claimed(world, world_path, claimed, progress, live)
+        return run_claimed(world, world_path, claimed, progress, live, on_tick)
 
 
-def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None) -> RunResult:
+def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None,
+                   on_tick: Callable[[Simulation], None] | None = None) -> RunResult:
     """Run the validated ``world`` with no recording and no summary file (a study's worker); the summary is returned."""
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
     root = create_tree(world.task.name, task_context(world))
@@ -289,7 +297,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
         try:
             hold_home_posture(sim, world)
             py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
-            tick_until_done(sim, None, root, world, state, progress)
+            tick_until_done(sim, None, root, world, state, progress, on_tick)
             state.figures.update(final_figures(world, sim))
         finally:
             root.shutdown()
@@ -297,7 +305,8 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
 
 
 def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
-                progress: Callable[[float, float], None] | None = None, live: LiveViewer | None = None) -> RunResult:
+                progress: Callable[[float, float], None] | None = None, live: LiveViewer | None = None,
+                on_tick: Callable[[Simulation], None] | None = None) -> RunResult:
     """Run the validated ``world`` into the outputs ``claimed`` (:func:`claim_outputs`); see :func:`run_world`."""
     recording, summary_path = claimed.recording, claimed.summary_path
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
@@ -317,7 +326,7 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
                 log_scene(recorder, world, sim)
                 hold_home_posture(sim, world)
                 py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
-                tick_until_done(sim, recorder, root, world, state, progress)
+                tick_until_done(sim, recorder, root, world, state, progress, on_tick)
                 state.figures.update(final_figures(world, sim))
             except KeyboardInterrupt:
                 state.status, state.error = "INTERRUPTED", "interrupted by the user (SIGINT)"

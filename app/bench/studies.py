@@ -5,7 +5,7 @@ compares its candidates side by side in one run and reports the machine it ran o
 
 Each study is a :class:`Study`: its description, its size flags (shown by ``xperience bench STUDY
 --help``) and a function of the parsed options. The studies that run many independent worlds
-(reach, recognition's test scenes, carry) run them as one campaign (:mod:`app.bench.campaign`) on
+(reach, recognition's test scenes, carry, explore) run them as one campaign (:mod:`app.bench.campaign`) on
 ``--workers N`` processes or ``--backend ray``; the timed studies (sim, mpg, hypotheses) and timed
 phases (recognition's learning runs) run one task after another in this process, so that
 parallelism never changes a timing figure. Every JSON records the backend, the worker count and the
@@ -27,12 +27,14 @@ from rich.table import Table
 
 from app.bench.campaign import SERIAL, Backend, package_versions
 from app.bench.carry import PATHS, per_path_table, run_carry_benchmark
+from app.bench.explore import KINDS, SEED_RANGE, WORLDS, ExploreDistribution, print_tables, run_explore_benchmark
+from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
 from app.bench.recognition import RecognitionStudy, parse_compare, run_recognition_benchmark
 from app.bench.sim import run_sim_benchmark
-from app.storage import write_json_atomic
+from app.storage import InputError, write_json_atomic
 from app.world import WORLDS_DIR
 
 RECORDINGS = Path("recordings")
@@ -178,9 +180,58 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
                                      args.resume, progress=_log())
 
 
+def _explore_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--worlds", type=int, default=WORLDS, metavar="N", help=f"generated worlds (default {WORLDS})")
+    parser.add_argument("--seed", type=int, default=EXPLORE_SEED, metavar="N",
+                        help=f"the distribution's base seed: world k has world seed N + k, all in [{SEED_RANGE[0]}, {SEED_RANGE[1]}) "
+                             f"(default {EXPLORE_SEED})")
+    parser.add_argument("--world", type=Path, default=WORLDS_DIR / "explore.toml", metavar="W",
+                        help="the template world: its table, robot, run and [params] (default worlds/explore.toml)")
+    parser.add_argument("--pushes", type=int, default=None, metavar="N",
+                        help="verified pushes a world asks for (default: the template's params.explore.pushes)")
+    parser.add_argument("--write-worlds", type=Path, default=None, metavar="DIR",
+                        help="also write every generated world as DIR/explore_<k>.toml (re-run one with `xperience run`)")
+    parser.add_argument("--plot", type=Path, default=None, metavar="PATH",
+                        help="the PNG of the outcomes by object kind (default: beside the JSON, <json>_outcomes.png)")
+    d = ExploreDistribution()
+    parser.add_argument("--kinds", default=",".join(d.kinds), metavar="LIST",
+                        help=f"object kinds, cycled over the worlds' targets (default {','.join(KINDS)})")
+    parser.add_argument("--neighbours", default=f"{d.neighbours[0]}:{d.neighbours[1]}", metavar="A:B",
+                        help=f"neighbours per world, uniform in A..B (default {d.neighbours[0]}:{d.neighbours[1]})")
+    add_campaign_arguments(parser)
+
+
+def _explore_distribution(args: argparse.Namespace) -> ExploreDistribution:
+    """The distribution with the options' kinds and neighbour counts; InputError naming the option when one is wrong."""
+    kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
+    unknown = [k for k in kinds if k not in KINDS]
+    if not kinds or unknown:
+        raise InputError(f"--kinds: expected some of {','.join(KINDS)}, got {args.kinds!r}")
+    low, sep, high = args.neighbours.partition(":")
+    try:
+        counts = (int(low), int(high if sep else low))
+    except ValueError:
+        raise InputError(f"--neighbours: expected A:B (two counts), got {args.neighbours!r}") from None
+    if not 0 <= counts[0] <= counts[1]:
+        raise InputError(f"--neighbours: expected 0 <= A <= B, got {args.neighbours!r}")
+    return ExploreDistribution(kinds=kinds, neighbours=counts)
+
+
+def _explore_study(args: argparse.Namespace) -> dict[str, Any]:
+    json_path = args.json if args.json is not None else RECORDINGS / "bench_explore.json"
+    plot = args.plot if args.plot is not None else json_path.with_name(json_path.stem + "_outcomes.png")
+    figures = run_explore_benchmark(args.world, args.worlds, args.seed, backend_of(args), args.record_dir,
+                                    partial_path(args, "explore") / "worlds.jsonl", args.resume, args.pushes, args.write_worlds,
+                                    plot, _explore_distribution(args), progress=_log())
+    print_tables(figures, Console(width=160))
+    return figures
+
+
 STUDIES: dict[str, Study] = {
     "reach": Study("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
                    "moving objects)", _reach_arguments, _reach_study),
+    "explore": Study("the exploratory loop on 40 generated worlds (boxes, books, cans, bottles, weakly textured objects; "
+                     "0-6 neighbours; with and without a focus point): completion, failure reasons", _explore_arguments, _explore_study),
     "recognition": Study(
         "Schiebener et al. Table II: vocabulary, 40-object database (15 learned by pushing, 25 presegmented), "
         "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time", _recognition_arguments, _recognition_study),
