@@ -111,6 +111,8 @@ FAILURE_CLASSES: tuple[tuple[str, tuple[str, ...]], ...] = (
 TIMEOUT, ERROR, OTHER = "timeout", "error", "other"
 #: The study's targets (issue 13).
 TARGETS = {"completion_rate_min": 0.90, "confirmed_on_object_frac_median_min": 0.95, "wall_s_max": 1800.0}
+#: Bar colours of the failure classes in the outcome plot (green is the completed worlds').
+FAILURE_COLOURS = ("tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "tab:blue")
 #: Sampling grid of the reach band's description in the JSON, m.
 BAND_GRID_M = 0.01
 
@@ -664,16 +666,17 @@ def plot_outcomes(figures: dict[str, Any], path: Path) -> dict[str, Any]:
     except Exception as error:
         return {"available": False, "error": f"matplotlib not installed ({type(error).__name__}); install the 'bench' extra"}
     rows = figures["per_world"]
-    kinds = list(figures["worlds_by_kind"])
+    kinds = [k for k in KINDS if k in figures["worlds_by_kind"]]  # the distribution's order (a JSON read back sorts its keys)
     outcomes = ["completed"] + sorted({r["failure_class"] for r in rows if not r["completed"]})
     counts = {o: [sum(1 for r in rows if r["kind"] == k and (r["completed"] if o == "completed" else r["failure_class"] == o))
                   for k in kinds] for o in outcomes}
     fig, ax = plt.subplots(figsize=(8, 4.5))
     bottom = np.zeros(len(kinds))
-    colours = plt.get_cmap("tab10")
     for n, o in enumerate(outcomes):
-        ax.bar(kinds, counts[o], bottom=bottom, label=o, color="tab:green" if o == "completed" else colours((n + 1) % 10))
+        colour = "tab:green" if o == "completed" else FAILURE_COLOURS[(n - 1) % len(FAILURE_COLOURS)]
+        ax.bar(kinds, counts[o], bottom=bottom, label=o, color=colour)
         bottom += np.array(counts[o])
+    ax.yaxis.get_major_locator().set_params(integer=True)
     ax.set(title=f"bench explore: {figures['completed']}/{figures['worlds']} worlds completed "
                  f"(completion rate {figures['completion_rate']})", xlabel="target kind", ylabel="worlds")
     ax.legend(fontsize=8)
