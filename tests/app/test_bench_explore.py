@@ -273,7 +273,7 @@ def small_template(tmp_path_factory) -> Path:
 @pytest.mark.sim
 def test_a_small_study_end_to_end_writes_its_figures_json_worlds_and_plot(small_template: Path, tmp_path: Path):
     out = tmp_path / "explore.json"
-    code = main(["bench", "explore", "--world", str(small_template), "--worlds", "1", "--workers", "1", "--kinds", "box",
+    code = main(["bench", "explore", "--world", str(small_template), "--worlds", "1", "--workers", "1", "--kinds", "can",
                  "--neighbours", "0:0", "--json", str(out), "--write-worlds", str(tmp_path / "worlds")])
     assert code == 0
     document = json.loads(out.read_text())
@@ -284,10 +284,10 @@ def test_a_small_study_end_to_end_writes_its_figures_json_worlds_and_plot(small_
         assert key in f, key
     assert f["worlds"] == 1 and f["campaign"]["errors"] == 0
     row = f["per_world"][0]
-    assert row["kind"] == "box" and row["focus"] is True and row["neighbours"] == 0 and row["requested_pushes"] == 1
+    assert row["kind"] == "can" and row["focus"] is True and row["neighbours"] == 0 and row["requested_pushes"] == 1
     assert row["completed"] is True, (row["failure_class"], row["failure_reason"])
     assert row["pushes"] == 1 and row["attempts"] >= 1 and row["status"] == "SUCCESS" and row["failure_class"] is None
     assert row["learned_object"] == TARGET and row["learned_by_push"] == [TARGET] and row["tipped"] is False
-    assert f["completion_rate"] == 1.0 and f["completion_rate_by_kind"] == {"box": 1.0} and f["failure_reasons"] == {}
+    assert f["completion_rate"] == 1.0 and f["completion_rate_by_kind"] == {"can": 1.0} and f["failure_reasons"] == {}
     assert Path(f["plot"]["files"][0]).stat().st_size > 0
     assert load_world(tmp_path / "worlds" / "explore_00.toml").seed == row["seed"]
