@@ -15,6 +15,7 @@ so that whatever a killed run leaves cannot be mistaken for its result. The reco
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,10 +132,16 @@ def claim_outputs(recording: Path) -> Iterator[ClaimedOutputs]:
         lock.release()
 
 
-def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape]) -> None:
+def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.Behaviour, shapes: dict[str, ObjectShape],
+             viewer_hz: float = 0.0) -> None:
     """One tick's telemetry: the tree, the blackboard's changes, the robot's joints and true wrist forces, the objects
-    (their shapes once), the simulation's own extras. Reads ground truth only: nothing here draws on the robot's noise."""
+    (their shapes once), the simulation's own extras, and the cameras' images when the tree took none for ``1/viewer_hz``
+    s. Reads ground truth only: nothing here draws on the robot's noise."""
     recorder.log_tree(root)
+    viewer_frame = getattr(getattr(sim.robot, "stereo", None), "viewer_frame", None)
+    age = recorder.images_age_s()  # infinite until the tree's first picture: a task that never looks gets none
+    if viewer_hz > 0 and viewer_frame is not None and math.isfinite(age) and age >= 1.0 / viewer_hz - 1e-9:
+        recorder.log_stereo(viewer_frame())
     recorder.log_blackboard(py_trees.blackboard.Blackboard.storage)
     recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
     for side in sim.robot.arms:  # the exact wrench (evaluation): the robot's own sensor would draw noise
@@ -184,7 +191,7 @@ def tick_until_done(sim: Simulation, recorder: RerunRecorder | None, root: py_tr
         root.tick_once()
         if recorder is not None:
             recorder.log_tick_time(1e3 * (time.perf_counter() - tick_started))
-            log_tick(recorder, sim, root, shapes)
+            log_tick(recorder, sim, root, shapes, world.robot.stereo.viewer_hz)
         shapes = {}
         state.ticks += 1
         if progress is not None:

@@ -123,6 +123,10 @@ class StereoRig(_Model):
     near: float = Field(0.05, gt=0, description="Near clipping distance, m.")
     far: float = Field(5.0, gt=0, description="Far clipping distance, m.")
     jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of the recorded images.")
+    viewer_hz: float = Field(
+        1.0, ge=0, le=30, description="While the tree takes no picture (a push, a reach), the recording still gets a fresh "
+        "image of both cameras this often in simulated time: rendered for the viewer only, noise-free, never seen by the "
+        "robot (0: none), Hz.")
     render: Render = Field(Render(), description="Rendering speed choices (robot.stereo.render.*).")
 
     @model_validator(mode="after")

@@ -359,6 +359,13 @@ class SimStereo:
         noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
         return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
 
+    def viewer_frame(self) -> StereoFrame:
+        """Both cameras' images now, noise-free, for the recording only: the robot's noise stream and
+        :attr:`last_truth` (the evaluation's capture) are left untouched, so a run's outcome is the same with or without it."""
+        left2base, right2base = self.camera_poses()
+        calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
+        return StereoFrame(self._clock.now_s(), self._render(left2base)[0], self._render(right2base)[0], calibration)
+
     def capture(self) -> StereoFrame:
         left2base, right2base = self.camera_poses()
         rgb_l, depth_l, seg_l = self._render(left2base)

@@ -34,6 +34,20 @@ def read_rows(rrd_path: str | Path) -> dict[str, int]:
     return {path: sum(c.num_rows for c in chunks) for path, chunks in read_chunks_by_entity(rrd_path).items()}
 
 
+def read_times(rrd_path: str | Path, entity: str, timeline: str = "sim_time") -> list[float]:
+    """The times (sorted; seconds for a duration timeline, else the raw values) at which ``entity`` was logged."""
+    times: list[float] = []
+    for chunk in read_chunks_by_entity(rrd_path, include_static=False).get(entity, []):
+        batch = chunk.to_record_batch()
+        if timeline not in batch.schema.names:
+            continue
+        column = batch.column(timeline)
+        values = column.cast("int64").to_pylist() if str(column.type).startswith("duration") else column.to_pylist()
+        scale = 1e-9 if str(column.type).startswith("duration") else 1.0
+        times.extend(scale * float(v) for v in values if v is not None)
+    return sorted(times)
+
+
 def read_blueprint_names(rrd_path: str | Path) -> set[str]:
     """Names of the views and containers of the blueprint(s) stored in the recording."""
     reader = RrdReader(Path(rrd_path))

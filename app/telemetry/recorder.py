@@ -434,6 +434,7 @@ class RerunRecorder:
         self._closed = False
         self._tick: int | None = None
         self._sim_s: float | None = None
+        self._stereo_sim_s: float | None = None  # when the cameras' images were last logged
         self._tick_period_s: float | None = None
         self._last_flush = time.monotonic()
 
@@ -896,6 +897,7 @@ class RerunRecorder:
         frustum in 3-D and the 2-D features project onto it."""
         if self._closed:
             return
+        self._stereo_sim_s = self._sim_s
         cal = frame.calibration
         k = cal.intrinsics
         right2left = np.eye(4)
@@ -919,6 +921,12 @@ class RerunRecorder:
                 self._pinholes[side] = key
             self._log(cam, _transform(np.asarray(pose, dtype=float)))
             self._log(f"{cam}/image", rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=self.jpeg_quality))
+
+    def images_age_s(self) -> float:
+        """Simulated time since the cameras' images were last logged, s (infinite before the first)."""
+        if self._stereo_sim_s is None or self._sim_s is None:
+            return float("inf")
+        return self._sim_s - self._stereo_sim_s
 
     def class_ids(self, labels: Sequence[str]) -> NDArray[np.uint16] | None:
         """Class ids of ``labels`` in the annotation context (a new label gets the next free id and
