@@ -39,7 +39,7 @@ from app.bench.studies import STUDIES, add_campaign_arguments, backend_of, run_b
 from app.bench.sweep import RUN_KEYS, parse_seeds, parse_setting, run_sweep, write_csv
 from app.coaching import run_coached
 from app.coaching.grasp import coach_grasps, skill_names
-from app.coaching.push import coach_push
+from app.coaching.push import COACHED_SKILLS, coach_push
 from app.coaching.reach import SKILLS, coach_skill
 from app.experience import DEFAULT_ROOT, ExperienceStore
 from app.storage import InputError, LockHeld, StorageError, write_json_atomic
@@ -135,7 +135,7 @@ def cmd_coach(args: argparse.Namespace) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        if args.skill in ("push_left", "push_right"):  # the exploration's push skills (app.coaching.push)
+        if args.skill in COACHED_SKILLS:  # the exploration's push and sweep skills (app.coaching.push)
             world = args.world if args.world != str(Path("worlds") / "tabletop.toml") else str(Path("worlds") / "explore.toml")
             loaded = load_world(world)
             store, names = ExperienceStore(args.store or loaded.params.push.skill_store), [args.skill]
@@ -160,7 +160,7 @@ def cmd_coach(args: argparse.Namespace) -> int:
                 except LockHeld as held:
                     raise InputError(f"--store: process {held.holder or '?'} is coaching {lock.path.name} in {store.root}; "
                                      f"wait for it") from None
-            if args.skill in ("push_left", "push_right"):
+            if args.skill in COACHED_SKILLS:
                 pushed = coach_push(args.skill, world, args.store, progress).summary
             elif args.skill == "grasp":
                 g = coach_grasps(world, args.store, out=args.out, progress=progress)
@@ -170,7 +170,7 @@ def cmd_coach(args: argparse.Namespace) -> int:
             restore_handlers(previous)
             for lock in locks:
                 lock.release()
-    if args.skill in ("push_left", "push_right"):
+    if args.skill in COACHED_SKILLS:
         print(f"{pushed['status']}: {pushed['n_demonstrations']} push demonstrations of {args.skill} (push end within "
               f"{pushed['push_end_error_mm_max']:.1f} mm, MPG goal error {pushed['mpg_goal_error_mm_mean']:.2f} mm mean); "
               f"model {pushed['store']['model']}")
@@ -284,10 +284,11 @@ def build_parser() -> argparse.ArgumentParser:
         "coach", help="coach a skill by kinesthetic guiding in simulation and store its trajectory database",
         description=cmd_coach.__doc__,
     )
-    coach.add_argument("skill", metavar="SKILL", choices=sorted([*SKILLS, "grasp", "push_left", "push_right"]),
+    coach.add_argument("skill", metavar="SKILL", choices=sorted([*SKILLS, "grasp", *COACHED_SKILLS]),
                        help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items()))
                        + "; grasp: the reach task's 144 grasps, 72 from each side of the object (default world: worlds/reach_static.toml)"
-                       + "; push_left, push_right: the exploration's pushes over a grid of object positions (default world: "
+                       + "; push_left, push_right: the exploration's pushes over a grid of object positions; sweep_left, "
+                       "sweep_right: its bring-back of objects outside that grid, towards the target point (default world: "
                        "worlds/explore.toml)")
     coach.add_argument("--world", metavar="W", default=str(Path("worlds") / "tabletop.toml"),
                        help="world file; [params.coach] sets the target grid and the coach's gains (default: worlds/tabletop.toml)")

@@ -24,8 +24,16 @@ class PushParams(ParamGroup):
     """The learned push skill of each arm (seed §2.3): coached pre-push posture and push, generalised by MPG.
 
     Pushes go towards a central target point in front of the robot and are long enough that the
-    object passes it, so that its position oscillates around the point rather than converging to it.
-    Positions are in the base frame; the coaching grid lies on the arm's own side of the target.
+    object passes it, so that its position swings about the point rather than converging to it. A
+    push aims at the point ``end_beyond_target_m`` past the target on the far side (the *aimed end*):
+    its direction turns from sideways towards that point by at most ``max_turn_deg`` (so the palm,
+    squared to the push, still meets the object nearly face on), and it ends where the object's
+    centre is on the line nearest the aimed end. An object that drifted towards the torso or away
+    from the robot is so brought back to the target's row at every push, and lies where the other
+    arm can push it next. Positions are in the base frame; the coaching grid lies on the arm's own
+    side of the target. Objects outside the push grid but on the table are *swept*: pushed straight
+    towards the target point by the sweep skill of the arm on their side (``sweep_left``,
+    ``sweep_right``), coached at ``sweep_positions_m`` outside the push grid.
     """
 
     target_point_m: tuple[float, float] = Field(
@@ -34,16 +42,40 @@ class PushParams(ParamGroup):
     at_target_m: float = Field(
         0.02, ge=0, description="An object this close to the target point sideways is at it: the arm alternates, m."
     )
-    grid_x_m: tuple[float, ...] = Field((0.5, 0.58, 0.66), min_length=1, description="Coached object positions along x, m.")
-    grid_lateral_m: tuple[float, ...] = Field(
-        (0.0, 0.08, 0.16), min_length=1, description="Coached object distances sideways from the target, on the arm's side, m."
+    grid_x_m: tuple[float, ...] = Field(
+        (0.44, 0.51, 0.58, 0.65), min_length=1, description="Coached object positions along x, m (the palm, turned to the "
+        "push, reaches pre-push points from about 0.30 to 0.72 m)."
     )
-    hand_height_m: float = Field(0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m.")
+    grid_lateral_m: tuple[float, ...] = Field(
+        (0.0, 0.08, 0.16, 0.24), min_length=1,
+        description="Coached object distances sideways from the target, on the arm's side, m."
+    )
+    hand_height_m: float = Field(
+        0.075, gt=0, description="Height of the palm's outer face above the table top while pushing, m (the fingers hang 6 cm "
+        "below it: the lowest the hand goes without touching the table, so the pushing edge is as low as it can be)."
+    )
     approach_m: float = Field(0.13, gt=0, description="The push starts this far behind the object's centre, m.")
     lift_m: float = Field(0.1, ge=0, description="The hand comes in this much higher than the push, then descends, m.")
-    beyond_target_m: float = Field(
-        -0.075, description="The hand stops this far past the target point along the push (but not short of the object's "
-        "centre); the object, about 11 cm ahead of the palm's centre at the end, ends some 4 cm beyond the target point, m."
+    max_turn_deg: float = Field(
+        25.0, ge=0, le=60, description="A push turns from sideways towards the aimed end by at most this much, deg (the palm "
+        "is squared to the push; a box face on to the robot then meets it at most this obliquely and turns by about as much, "
+        "within the accumulation's rotation search)."
+    )
+    end_beyond_target_m: float = Field(
+        0.04, description="The aimed end of a push: this far past the target point sideways, on the side away from the arm, m."
+    )
+    object_ahead_m: float = Field(
+        0.105, gt=0, description="At the end of a push the object's centre is this far ahead of the palm's centre along the "
+        "push: the palm plate's half-width (4.5 cm) and a nominal half-depth of the object (6 cm); the hand stops this short "
+        "of the aimed end, m."
+    )
+    finger_setback_m: float = Field(
+        0.035, ge=0, description="An object lower than the palm's face passes under the plate and is pushed by the fingers, "
+        "whose front lies this far behind the plate's edge: it ends this much shorter, m."
+    )
+    end_slip_m: float = Field(
+        0.0, description="Measured mean slide of the object beyond the palm's end position along the push (positive: it "
+        "coasts on), added to the predicted end, m."
     )
     approach_s: float = Field(1.5, gt=0, description="Time from the start posture to above the pre-push point, s.")
     descend_s: float = Field(0.8, gt=0, description="Time to descend to the pre-push posture, s.")
@@ -70,9 +102,158 @@ class PushParams(ParamGroup):
     settle_s: float = Field(
         0.2, ge=0, description="A push counts as done this long after its reference (push and return) ends: the arm settles, s."
     )
-    end_beyond_target_m: float = Field(
-        0.04, description="Where a push leaves the object: this far past the target point along the push (see beyond_target_m), m."
+    tall_from_m: float = Field(
+        0.16, gt=0, description="An object whose top is higher than this above the table is pushed slower (see "
+        "tall_time_scale): a tall, narrow object tips when the palm's impact and acceleration are large, m."
     )
+    tall_time_scale: float = Field(
+        2.0, ge=1, description="A push of a tall object (tall_from_m) is rolled out this many times slower (DMP time "
+        "scaling: the same path at 1/scale the speed and 1/scale^2 the acceleration), dimensionless."
+    )
+    sweep_positions_m: tuple[tuple[float, float], ...] = Field(
+        ((0.36, 0.0), (0.36, 0.08), (0.44, 0.36), (0.52, 0.36), (0.6, 0.36), (0.68, 0.36), (0.72, 0.26)),
+        description="Object positions (x, sideways distance from the target on the arm's side) the sweep skill of each arm "
+        "is coached at, m: outside the push grid's reach (too close to the torso, too far sideways, far and sideways) but "
+        "where the palm, turned to face the target point, still reaches (IK with the palm down); farther from the robot "
+        "than about 0.72 m the palm cannot get behind an object. Empty: no sweep skills."
+    )
+    sweep_end_m: float = Field(
+        0.0, description="A sweep aims the object's centre this far short of the target point along the sweep (0: at it), m."
+    )
+    sweep_tolerance_m: float = Field(
+        0.03, gt=0, description="A sweep demonstration whose hand ends farther than this from where the coach asked (out of "
+        "the arm's reach, or blocked by the table or the torso) is dropped from the sweep skill, m."
+    )
+    sweep_reach_m: float = Field(
+        0.06, gt=0, description="An object this close to a coached sweep position can be swept by that arm, m."
+    )
+
+# ------------------------------------------------------------------------------------ geometry
+# Shared by the coach (app.coaching.push), which demonstrates these pushes, and LearnedPush, which predicts their ends.
+
+#: The x axis of the base frame: away from the robot (a push turned "towards +x" pushes away from the torso).
+_AWAY = np.array([1.0, 0.0])
+
+
+def sideways(side: ArmSide) -> NDArray[np.float64]:
+    """Unit planar direction (2,) across the robot away from the pushing arm: +y for the right arm, -y for the left."""
+    return np.array([0.0, 1.0 if side is ArmSide.RIGHT else -1.0])
+
+
+def lateral_sign(side: ArmSide) -> float:
+    """The sign of y on ``side``'s own side of the target point: -1 for the right arm, +1 for the left."""
+    return -1.0 if side is ArmSide.RIGHT else 1.0
+
+
+def aimed_end(side: ArmSide, params: PushParams) -> NDArray[np.float64]:
+    """Where (2,) a push by ``side`` aims the object's centre: ``end_beyond_target_m`` past the target point, away from the arm, m."""
+    return np.asarray(params.target_point_m, dtype=float) + sideways(side) * params.end_beyond_target_m
+
+
+def push_turn(object_xy: NDArray[np.float64], side: ArmSide, params: PushParams) -> float:
+    """Angle (rad) the push of an object at ``object_xy`` (2,) turns from sideways towards +x (away from the robot).
+
+    Towards the aimed end, bounded to +-``max_turn_deg``; an object already past the aimed end
+    sideways gets the bound on the side of the aimed end's x.
+    """
+    to_aim = aimed_end(side, params) - np.asarray(object_xy, dtype=float)[:2]
+    bound = np.radians(params.max_turn_deg)
+    return float(np.clip(np.arctan2(to_aim[0], float(to_aim @ sideways(side))), -bound, bound))
+
+
+def push_direction(object_xy: NDArray[np.float64], side: ArmSide, params: PushParams) -> NDArray[np.float64]:
+    """Unit planar direction (2,) of ``side``'s push of the object at ``object_xy`` (2,), m: sideways turned by :func:`push_turn`.
+
+    Mostly sideways across the robot, away from the pushing arm: the palm, squared to the push,
+    meets a box that faces the robot nearly face on (a turned object loses its SIFT matches); the
+    turn towards the aimed end brings an object that drifted in x back to the target's row.
+    """
+    turn = push_turn(object_xy, side, params)
+    return np.cos(turn) * sideways(side) + np.sin(turn) * _AWAY
+
+
+def hand_travel(object_xy: NDArray[np.float64], direction: NDArray[np.float64], aim: NDArray[np.float64], params: PushParams) -> float:
+    """How far (m) the palm's centre ends past the object's start along ``direction`` (2,) for the object to reach ``aim`` (2,).
+
+    The object ends ``object_ahead_m`` ahead of the palm, on the push line nearest ``aim``; never
+    less than 0 (the palm goes at least to where the object's centre was: an object past the aim is
+    still pushed forward, never pulled back).
+    """
+    along = float((np.asarray(aim, dtype=float) - np.asarray(object_xy, dtype=float)[:2]) @ direction)
+    return max(along - params.object_ahead_m, 0.0)
+
+
+def object_end(object_xy: NDArray[np.float64], direction: NDArray[np.float64], travel_m: float, params: PushParams,
+               height_m: float | None = None) -> NDArray[np.float64]:
+    """Where (2,) the object's centre ends when the palm ends ``travel_m`` past its start along ``direction`` (2,), m.
+
+    ``object_ahead_m`` ahead of the palm (less ``finger_setback_m`` for an object lower than the
+    palm's face, which the fingers push), plus ``end_slip_m``; an object the palm never reaches stays.
+    """
+    ahead = params.object_ahead_m
+    if height_m is not None and height_m < params.hand_height_m:
+        ahead -= params.finger_setback_m
+    return np.asarray(object_xy, dtype=float)[:2] + direction * max(travel_m + ahead + params.end_slip_m, 0.0)
+
+
+def push_end(object_xy: NDArray[np.float64], side: ArmSide, params: PushParams, height_m: float | None = None) -> NDArray[np.float64]:
+    """Where (2,) ``side``'s push leaves the object from ``object_xy`` (2,), m (:func:`push_direction`, :func:`hand_travel`)."""
+    direction = push_direction(object_xy, side, params)
+    return object_end(object_xy, direction, hand_travel(object_xy, direction, aimed_end(side, params), params), params, height_m)
+
+
+def sweep_aim(object_xy: NDArray[np.float64], params: PushParams) -> NDArray[np.float64]:
+    """Where (2,) a sweep of the object at ``object_xy`` (2,) aims it: ``sweep_end_m`` short of the target point on the way, m."""
+    target = np.asarray(params.target_point_m, dtype=float)
+    return target - sweep_direction(object_xy, params) * params.sweep_end_m
+
+
+def sweep_direction(object_xy: NDArray[np.float64], params: PushParams) -> NDArray[np.float64]:
+    """Unit planar direction (2,) of a sweep: straight from the object at ``object_xy`` (2,) towards the target point (+x at it)."""
+    to_target = np.asarray(params.target_point_m, dtype=float) - np.asarray(object_xy, dtype=float)[:2]
+    distance = float(np.linalg.norm(to_target))
+    return to_target / distance if distance > 0 else _AWAY.copy()
+
+
+def sweep_end(object_xy: NDArray[np.float64], params: PushParams, height_m: float | None = None) -> NDArray[np.float64]:
+    """Where (2,) a sweep leaves the object from ``object_xy`` (2,), m."""
+    direction = sweep_direction(object_xy, params)
+    return object_end(object_xy, direction, hand_travel(object_xy, direction, sweep_aim(object_xy, params), params), params, height_m)
+
+
+def push_grid(side: ArmSide, params: PushParams) -> NDArray[np.float64]:
+    """Object positions (n, 2) the push skill of ``side`` is coached at: ``grid_x_m`` x ``grid_lateral_m`` on its side, m."""
+    cy, sign = params.target_point_m[1], lateral_sign(side)
+    return np.array([[x, cy + sign * lateral] for x in params.grid_x_m for lateral in params.grid_lateral_m])
+
+
+def sweep_grid(side: ArmSide, params: PushParams) -> NDArray[np.float64]:
+    """Object positions (n, 2) the sweep skill of ``side`` is coached at (``sweep_positions_m`` on its side), m; (0, 2) if none."""
+    cy, sign = params.target_point_m[1], lateral_sign(side)
+    return np.array([[x, cy + sign * lateral] for x, lateral in params.sweep_positions_m], dtype=float).reshape(-1, 2)
+
+
+def tall_time_scale(height_m: float | None, params: PushParams) -> float:
+    """DMP time scale (>= 1) of a push of an object whose top is ``height_m`` above the table: slower for tall ones."""
+    return params.tall_time_scale if height_m is not None and height_m > params.tall_from_m else 1.0
+
+
+def sweep_skill_name(side: ArmSide) -> str:
+    return f"sweep_{side.value}"
+
+
+def push_skill_name(side: ArmSide) -> str:
+    return f"push_{side.value}"
+
+
+#: PushParams fields that only the run uses (not the coach): a change of one does not re-coach the skills.
+RUN_TIME_FIELDS = frozenset({"at_target_m", "reach_margin_m", "surface_to_centre_m", "skill_store", "settle_s",
+                             "finger_setback_m", "end_slip_m", "tall_from_m", "tall_time_scale", "sweep_reach_m"})
+
+
+def coaching_config(params: PushParams) -> dict[str, object]:
+    """The fields of ``params`` that shape the coached demonstrations (JSON-ready): a change re-coaches the skills."""
+    return {k: v for k, v in params.model_dump(mode="json").items() if k not in RUN_TIME_FIELDS}
 
 
 class PushSkill(Protocol):
@@ -86,7 +267,7 @@ class PushSkill(Protocol):
         """Whether ``side``'s push skill was coached for an object there."""
         ...
 
-    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
         """Where (x, y) the object's centre is expected after ``side`` pushes it from ``object_xy`` (2,), m."""
         ...
 
@@ -108,27 +289,35 @@ class PushSkill(Protocol):
 
 
 class LearnedPush:
-    """:class:`PushSkill` from the coached MPG models (``push_left``, ``push_right``), one per arm.
+    """:class:`PushSkill` from the coached MPG models (``push_left``, ``push_right``; ``sweep_left``, ``sweep_right``).
 
     A push queries the arm's model with the object's (x, y), rolls the generalised DMP out from the
-    arm's current posture and tracks it with computed torque; then the arm returns to that posture.
+    arm's current posture (slower for a tall object: :func:`tall_time_scale`) and tracks it with
+    computed torque; then the arm returns to that posture. A bring-back does the same with the
+    arm's sweep model. The ends are predicted from the geometry the coach demonstrated
+    (:func:`push_end`, :func:`sweep_end`).
     """
 
-    def __init__(self, robot: Robot, models: dict[ArmSide, MPG], push: PushParams, control: ControlParams) -> None:
+    def __init__(self, robot: Robot, models: dict[ArmSide, MPG], push: PushParams, control: ControlParams,
+                 sweeps: dict[ArmSide, MPG] | None = None) -> None:
         self.robot, self.models, self.push, self.control = robot, models, push, control
+        self.sweeps = dict(sweeps or {})
         self._controller: ComputedTorqueController | None = None
         self._path: SampledPath | None = None
 
     @classmethod
     def from_store(cls, robot: Robot, push: PushParams, control: ControlParams) -> LearnedPush:
-        """Read ``<skill_store>/push_<side>/mpg.npz``; FileNotFoundError naming the coach command otherwise."""
-        models = {}
+        """Read ``<skill_store>/push_<side>/mpg.npz`` (FileNotFoundError naming the coach command otherwise) and the sweep skills there are."""
+        models, sweeps = {}, {}
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
-            path = Path(push.skill_store) / f"push_{side.value}" / "mpg.npz"
+            path = Path(push.skill_store) / push_skill_name(side) / "mpg.npz"
             if not path.exists():
                 raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (`xperience run` on the world coaches both first)")
             models[side] = MPG.load(path)
-        return cls(robot, models, push, control)
+            sweep = Path(push.skill_store) / sweep_skill_name(side) / "mpg.npz"
+            if push.sweep_positions_m and sweep.exists():  # without one that arm brings nothing back
+                sweeps[side] = MPG.load(sweep)
+        return cls(robot, models, push, control, sweeps)
 
     def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
         model = self.models[side]
@@ -137,23 +326,41 @@ class LearnedPush:
         xy = np.asarray(object_xy, dtype=float)[:2]
         return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
 
-    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        xy = np.asarray(object_xy, dtype=float)[:2]
-        sideways = 1.0 if side is ArmSide.RIGHT else -1.0  # the right arm pushes towards +y (app.coaching.push.push_direction)
-        return np.array([xy[0], self.push.target_point_m[1] + sideways * self.push.end_beyond_target_m])
+    def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
+        return push_end(object_xy, side, self.push, height_m)
 
     def bring_back_side(self, object_xy: NDArray[np.float64]) -> ArmSide | None:
-        return None  # no recovery skill is coached yet
+        """The arm with a coached sweep position nearest ``object_xy`` within ``sweep_reach_m``; None if none is."""
+        xy = np.asarray(object_xy, dtype=float)[:2]
+        best, best_m = None, self.push.sweep_reach_m
+        for side in (ArmSide.RIGHT, ArmSide.LEFT):
+            if side not in self.sweeps:
+                continue
+            nearest = float(np.min(np.linalg.norm(self.sweeps[side].database.queries - xy, axis=1)))
+            if nearest <= best_m:
+                best, best_m = side, nearest
+        return best
+
+    def bring_back_end(self, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
+        """Where (2,) a bring-back leaves the object from ``object_xy``, m (:func:`sweep_end`)."""
+        return sweep_end(object_xy, self.push, height_m)
 
     def start_bring_back(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
-        raise RuntimeError("no recovery skill is coached: bring_back_side() is None for every position")
+        if side not in self.sweeps:
+            raise RuntimeError(f"no sweep skill of the {side.value} arm is coached: bring_back_side() names the arm that has one")
+        self._track(side, self.sweeps[side], object_xy, height_m)
 
     def start(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
+        self._track(side, self.models[side], object_xy, height_m)
+
+    def _track(self, side: ArmSide, model: MPG, object_xy: NDArray[np.float64], height_m: float | None) -> None:
+        """Roll ``model``'s DMP for ``object_xy`` out from the arm's posture (time-scaled by the height) and track it, then return."""
         arm = self.robot.arms[side]
         q0 = arm.joint_state().position.copy()
-        generalized = self.models[side].query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
+        generalized = model.query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
         dt = 1.0 / self.control.control_hz
-        _, y, yd, ydd = generalized.dmp.rollout(dt)
+        tau = generalized.dmp.tau * tall_time_scale(height_m, self.push)
+        _, y, yd, ydd = generalized.dmp.rollout(dt, tau=tau)
         self._path = SampledPath(y, yd, ydd, dt, q0, self.push.return_s)
         self._controller = ComputedTorqueController(arm.dynamics, self._path, self.control)
         arm.set_controller(self._controller)

@@ -6,6 +6,10 @@ One module per skill family — :mod:`~app.coaching.reach` (reaches), :mod:`~app
 :func:`ensure_task_skills` coaches whatever a world's task lacks before it runs (then it is cached);
 :func:`run_coached` does that and runs the world, as ``xperience run`` does.
 
+Push and sweep skills coached with other values of the params that shape them (the push params'
+coaching fields, the coach, guiding, DMP and GP groups: :func:`~app.coaching.push.stale_reason`) are
+coached again before the run, so a changed ``[params.push]`` never runs on old demonstrations.
+
 Faults. Before a task uses a skill of the experience store, each of its files is checked (SHA-256
 of the manifest, every array read whole): a damaged or missing skill is moved aside and coached
 again, under a lock per skill so that two processes never coach the same one (the second waits and
@@ -22,7 +26,7 @@ from pathlib import Path
 from typing import Callable
 
 from app.coaching.grasp import ensure_grasp_library, skill_names
-from app.coaching.push import PUSH_SKILLS, ensure_push_skills
+from app.coaching.push import ensure_push_skills, pushing_skills, stale_reason
 from app.coaching.recognition_db import ensure_vocabulary
 from app.experience import ExperienceStore
 from app.run import RunResult, apply_overrides, claim_outputs, run_claimed
@@ -79,7 +83,7 @@ class Heartbeat:
 def task_skills(world: World) -> tuple[ExperienceStore, list[str]] | None:
     """The experience store and the skills of it the world's task uses; None for a task that uses none."""
     if world.task.name in PUSHING_TASKS:
-        return ExperienceStore(world.params.push.skill_store), sorted(PUSH_SKILLS)
+        return ExperienceStore(world.params.push.skill_store), pushing_skills(world.params.push)
     if world.task.name == "reach":
         reach = world.params.reach
         return ExperienceStore(reach.store_dir), sorted(skill_names(reach.skill).values())
@@ -119,8 +123,10 @@ def _ensure_coached_skills(world: World, world_path: str | Path, progress: Calla
     store, skills = needed
     say = progress if progress is not None else (lambda line: None)
 
-    def whole() -> bool:
-        return all(store.problem(skill) is None for skill in skills)
+    pushing = world.task.name in PUSHING_TASKS
+
+    def whole() -> bool:  # and, for the push and sweep skills, coached with the world's params
+        return all(store.problem(skill) is None and not (pushing and stale_reason(store, skill, world)) for skill in skills)
 
     if whole():
         return
@@ -139,7 +145,7 @@ def _ensure_coached_skills(world: World, world_path: str | Path, progress: Calla
         if whole():
             return
         with Heartbeat(say) as beat:
-            if world.task.name in PUSHING_TASKS:
+            if pushing:
                 ensure_push_skills(world_path, store.root, progress=beat)
             else:
                 ensure_grasp_library(world_path, lambda done, total: beat(f"grasp library {done}/{total} demonstrations"))

@@ -1,20 +1,28 @@
-"""Coaching the push skill of each arm: ``xperience coach push_left|push_right [--world W]``.
+"""Coaching the push and sweep skills of each arm: ``xperience coach push_left|push_right|sweep_left|sweep_right [--world W]``.
 
 Seed §2.3: the pushing movements of each arm are learned by kinesthetic guiding; pushes go towards
 a central target point in front of the robot and are long enough that the object's position
-oscillates around that point. For each object position of a grid (``PushParams.grid_x_m`` x
-``grid_lateral_m``, on the arm's own side of the target point) the simulated coach takes the hand
-under the guiding law (:class:`skills.control.guiding.GuidingController`, seed Eq. 2.1) through
+swings about that point. For each object position of a grid (:func:`behaviours.push.push_grid`:
+``PushParams.grid_x_m`` x ``grid_lateral_m``, on the arm's own side of the target point) the
+simulated coach takes the hand under the guiding law (:class:`skills.control.guiding.GuidingController`,
+seed Eq. 2.1) through
 
-1. the approach: from the start posture to above the pre-push point (``lift_m`` higher),
-2. the pre-push posture: down to ``approach_m`` behind the object on the line through the target,
-3. the push: along that line to ``beyond_target_m`` past the target point (the object, ahead of the
-   palm, ends beyond it),
+1. the approach: from the start posture to above the pre-push point (``lift_m`` higher), turning
+   the palm so that its pushing edge is square to the push (``align_palm``),
+2. the pre-push posture: down to ``approach_m`` behind the object on the push line,
+3. the push: along that line until the object, ``object_ahead_m`` ahead of the palm, would be at
+   the line's point nearest the aimed end (:mod:`behaviours.push`: sideways, turned towards
+   ``end_beyond_target_m`` past the target by at most ``max_turn_deg``),
 
-each segment a minimum-jerk Cartesian path tracked by the coach's PD pull (``CoachParams`` gains,
-holding the start orientation: palm down). The joint trajectory is recorded at ``record_hz``,
-encoded as one DMP per demonstration and generalised by MPG with the object's (x, y) on the table
-as query; the store holds it as skill ``push_<side>`` (:class:`app.experience.ExperienceStore`).
+each segment a minimum-jerk Cartesian path tracked by the coach's PD pull (``CoachParams`` gains).
+The sweep skills (``sweep_<side>``, the bring-back of an object outside the push grid) are coached
+the same way at ``sweep_positions_m``, each push straight towards the target point; a sweep the
+arm cannot complete (its hand ends more than ``sweep_tolerance_m`` from where it was asked) is
+dropped. The joint trajectory is recorded at ``record_hz``, encoded as one DMP per demonstration
+and generalised by MPG with the object's (x, y) on the table as query; the store holds it as skill
+``push_<side>`` or ``sweep_<side>`` (:class:`app.experience.ExperienceStore`), with the coaching
+fields of the push params (:func:`behaviours.push.coaching_config`): a store coached with other
+values is coached again before a run (:func:`stale_reason`).
 
 The demonstrations are coached on an empty table (the world's objects removed): the coach shows the
 movement, not its effect. The query is the object position the coach asked for; at run time the
@@ -23,6 +31,7 @@ exploration task queries the model with the object position it measures by stere
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,50 +44,89 @@ from numpy.typing import NDArray
 from app.coaching.session import CoachingSession, coach_config, fit_mpg
 from app.experience import Demonstrations, ExperienceStore
 from app.params import CoachParams
-from app.world import load_world
+from app.world import World, load_world
 from behaviours.ports import ArmSide
-from behaviours.push import PushParams
+from behaviours.push import (
+    PushParams,
+    aimed_end,
+    coaching_config,
+    hand_travel,
+    push_direction,
+    push_grid,
+    sweep_aim,
+    sweep_direction,
+    sweep_grid,
+    sweep_skill_name,
+)
 from skills.control.guiding import rotation_error
 from skills.motion.generalize import MPG
 from skills.motion.minimum_jerk import profile
 
 PUSH_SKILLS: dict[str, ArmSide] = {"push_left": ArmSide.LEFT, "push_right": ArmSide.RIGHT}
+#: The bring-back skills: an object outside the push grid pushed straight towards the target point.
+SWEEP_SKILLS: dict[str, ArmSide] = {"sweep_left": ArmSide.LEFT, "sweep_right": ArmSide.RIGHT}
+#: Every skill this module coaches, and its arm.
+COACHED_SKILLS: dict[str, ArmSide] = {**PUSH_SKILLS, **SWEEP_SKILLS}
 #: The arm holds its home posture this long after each return, before the coach takes the hand, s.
 HOME_SETTLE_S = 0.3
+#: The param groups a push or sweep skill is stored with; those of them that shape it are compared before a run.
+CONFIG_GROUPS = ("push", "coach", "guiding", "dmp", "gp", "control")
+#: The groups whose change makes a stored skill stale (push: its coaching fields only; control only tracks it).
+SHAPING_GROUPS = ("push", "coach", "guiding", "dmp", "gp")
 
 
-def skill_name(side: ArmSide) -> str:
-    return f"push_{side.value}"
+def pushing_skills(params: PushParams) -> list[str]:
+    """The skills a pushing task uses, sorted: both push skills, and both sweep skills unless ``sweep_positions_m`` is empty."""
+    return sorted([*PUSH_SKILLS, *(SWEEP_SKILLS if params.sweep_positions_m else ())])
 
 
-def push_direction(object_xy: NDArray[np.float64], side: ArmSide, params: PushParams) -> NDArray[np.float64]:
-    """Unit planar direction (2,) of a push of the object at ``object_xy`` by the arm on ``side``.
-
-    Sideways across the robot towards the target point, away from the pushing arm (the right arm
-    pushes to the left, +y): a push along the line through the object's centre that the palm meets
-    squarely turns the object least, and turned objects lose their SIFT matches (beyond about 20
-    degrees none are left on our textures).
-    """
-    return np.array([0.0, 1.0 if side is ArmSide.RIGHT else -1.0])
-
-
-def push_waypoints(object_xy: NDArray[np.float64], side: ArmSide, table_z: float, params: PushParams) -> NDArray[np.float64]:
-    """Hand positions (3, 3): above the pre-push point, the pre-push point, the end of the push."""
-    o = np.asarray(object_xy, dtype=float)
-    d = push_direction(o, side, params)
-    target = np.asarray(params.target_point_m, dtype=float)
+def _line_waypoints(object_xy: NDArray[np.float64], direction: NDArray[np.float64], travel_m: float, table_z: float,
+                    params: PushParams) -> NDArray[np.float64]:
+    o = np.asarray(object_xy, dtype=float)[:2]
     z = table_z + params.hand_height_m
-    start = o - d * params.approach_m
-    along = float((target - o) @ d) + params.beyond_target_m  # from the object to past the target, along d
-    end = o + d * max(along, 0.0)
+    start = o - direction * params.approach_m
+    end = o + direction * travel_m
     return np.array([[*start, z + params.lift_m], [*start, z], [*end, z]])
 
 
+def push_waypoints(object_xy: NDArray[np.float64], side: ArmSide, table_z: float, params: PushParams) -> NDArray[np.float64]:
+    """Hand positions (3, 3), m: above the pre-push point, the pre-push point, the end of ``side``'s push of the object at ``object_xy``."""
+    d = push_direction(object_xy, side, params)
+    return _line_waypoints(object_xy, d, hand_travel(object_xy, d, aimed_end(side, params), params), table_z, params)
+
+
+def sweep_waypoints(object_xy: NDArray[np.float64], table_z: float, params: PushParams) -> NDArray[np.float64]:
+    """Hand positions (3, 3), m, of a sweep of the object at ``object_xy``: as :func:`push_waypoints`, straight towards the target."""
+    d = sweep_direction(object_xy, params)
+    return _line_waypoints(object_xy, d, hand_travel(object_xy, d, sweep_aim(object_xy, params), params), table_z, params)
+
+
 def grid_positions(side: ArmSide, params: PushParams) -> NDArray[np.float64]:
-    """Object positions (n, 2) coached for ``side``: the grid on the arm's side of the target point."""
-    sign = -1.0 if side is ArmSide.RIGHT else 1.0
-    cy = params.target_point_m[1]
-    return np.array([[x, cy + sign * lateral] for x in params.grid_x_m for lateral in params.grid_lateral_m])
+    """Object positions (n, 2) coached for ``side``'s push skill: the grid on the arm's side of the target point."""
+    return push_grid(side, params)
+
+
+def stale_reason(store: ExperienceStore, skill: str, world: World) -> str | None:
+    """Why the stored ``skill`` was coached with other values than ``world``'s (a group, fields), or None if it was not.
+
+    Compared: the coaching fields of the push params (:func:`behaviours.push.coaching_config`) and
+    the coach, guiding, DMP and GP groups, as stored in the skill's manifest.
+    """
+    manifest = store.manifest(skill) or {}
+    stored = (manifest.get("config") or {}).get("params") or {}
+    for group in SHAPING_GROUPS:
+        current = getattr(world.params, group)
+        now = coaching_config(current) if group == "push" else current.model_dump(mode="json")
+        before = stored.get(group)
+        if not isinstance(before, dict):
+            return f"stored without its {group} params"
+        before = json.loads(json.dumps(before))
+        if group == "push":
+            before = {k: v for k, v in before.items() if k in now or k not in current.model_fields}
+        changed = sorted(k for k in set(now) | set(before) if now.get(k) != before.get(k))
+        if changed:
+            return f"coached with other {group} params ({', '.join(changed[:4])}{', ...' if len(changed) > 4 else ''})"
+    return None
 
 
 class WaypointPull:
@@ -119,11 +167,11 @@ class WaypointPull:
         return np.concatenate([force, moment])
 
 
-def palm_yaw(start2base: NDArray[np.float64], side: ArmSide) -> float:
-    """Turn (rad, about the vertical) that squares the palm's pushing edge to the push (hand x along -y right, +y left)."""
+def palm_yaw(start2base: NDArray[np.float64], direction: NDArray[np.float64]) -> float:
+    """Turn (rad, about the vertical) that squares the palm's pushing edge to a push along ``direction`` (2,): hand x along -direction."""
     x = start2base[:3, 0]
     current = np.arctan2(x[1], x[0])
-    wanted = -np.pi / 2 if side is ArmSide.RIGHT else np.pi / 2
+    wanted = np.arctan2(-direction[1], -direction[0])
     return float((wanted - current + np.pi) % (2 * np.pi) - np.pi)
 
 
@@ -143,17 +191,20 @@ class PushCoachResult:
     files: dict[str, Path]
 
 
-def _demonstrate_all(session: CoachingSession, objects: NDArray[np.float64], push: PushParams,
+def _demonstrate_all(session: CoachingSession, objects: NDArray[np.float64], push: PushParams, sweep: bool,
                      progress: Callable[[int, int], None] | None) -> PushDemonstrations:
-    """Coach a push of an object at each of ``objects`` (n, 2), m, from the home posture (the table is empty)."""
+    """Coach a push (``sweep``: a sweep) of an object at each of ``objects`` (n, 2), m, from the home posture (the table is empty)."""
     side, coach, table_z = session.side, session.params.coach, session.world.table.height
     durations = [push.approach_s, push.descend_s, push.push_s]
     demos = PushDemonstrations()
     for index, object_xy in enumerate(objects):
         session.go_home(push.return_s, HOME_SETTLE_S)
         start_pose = session.hand_pose()
-        waypoints = push_waypoints(object_xy, side, table_z, push)
-        yaw = palm_yaw(start_pose, side) if push.align_palm else 0.0
+        if sweep:
+            waypoints, direction = sweep_waypoints(object_xy, table_z, push), sweep_direction(object_xy, push)
+        else:
+            waypoints, direction = push_waypoints(object_xy, side, table_z, push), push_direction(object_xy, side, push)
+        yaw = palm_yaw(start_pose, direction) if push.align_palm else 0.0
         pull = WaypointPull(start_pose, waypoints, durations, coach, yaw, push.rot_stiffness_nm_rad)
         trajectory = session.demonstrate(pull, sum(durations) + push.hold_s)
         demos.trajectories.append(trajectory)
@@ -165,8 +216,22 @@ def _demonstrate_all(session: CoachingSession, objects: NDArray[np.float64], pus
     return demos
 
 
+def _feasible(demos: PushDemonstrations, tolerance_m: float) -> tuple[PushDemonstrations, list[list[float]]]:
+    """The demonstrations whose hand ended within ``tolerance_m`` of where it was asked, and the object positions of the others."""
+    kept, dropped = PushDemonstrations(), []
+    for trajectory, query, asked, reached in zip(demos.trajectories, demos.queries, demos.asked, demos.reached):
+        if float(np.linalg.norm(reached - asked)) <= tolerance_m:
+            kept.trajectories.append(trajectory)
+            kept.queries.append(query)
+            kept.asked.append(asked)
+            kept.reached.append(reached)
+        else:
+            dropped.append([round(float(query[0]), 3), round(float(query[1]), 3)])
+    return kept, dropped
+
+
 def _summarise(skill: str, session: CoachingSession, demos: PushDemonstrations, model: MPG, started: float,
-               files: dict[str, Path]) -> dict[str, Any]:
+               files: dict[str, Path], dropped: list[list[float]]) -> dict[str, Any]:
     """The coaching summary: how close each push ended to where it was asked to, the MPG's goal error, where it is stored."""
     chain = session.rig.chain
     reached = np.array(demos.reached)
@@ -176,6 +241,7 @@ def _summarise(skill: str, session: CoachingSession, demos: PushDemonstrations, 
         "status": "SUCCESS",
         "skill": skill,
         "n_demonstrations": len(demos.trajectories),
+        "dropped_positions": dropped,
         "push_end_error_mm_max": round(1e3 * float(errors.max()), 2),
         "mpg_goal_error_mm_mean": round(1e3 * float(np.linalg.norm(predicted - reached, axis=1).mean()), 3),
         "sim_s": round(session.sim.time_s, 3),
@@ -184,45 +250,66 @@ def _summarise(skill: str, session: CoachingSession, demos: PushDemonstrations, 
     }
 
 
+#: Fewest demonstrations a sweep skill is stored with (a GP over fewer generalises nothing).
+MIN_SWEEP_DEMONSTRATIONS = 2
+
+
 def coach_push(
     skill: str,
     world_path: str | Path,
     store_root: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> PushCoachResult:
-    """Coach ``push_left`` or ``push_right`` in the world of ``world_path``; store demonstrations and MPG."""
-    if skill not in PUSH_SKILLS:
-        raise ValueError(f"skill: unknown {skill!r}; expected one of {', '.join(sorted(PUSH_SKILLS))}")
-    side = PUSH_SKILLS[skill]
+    """Coach ``push_left``, ``push_right``, ``sweep_left`` or ``sweep_right`` in the world of ``world_path``; store demonstrations and MPG.
+
+    Raises
+    ------
+    ValueError
+        For an unknown skill, a sweep skill of a world with no ``sweep_positions_m``, or one the
+        arm could complete fewer than ``MIN_SWEEP_DEMONSTRATIONS`` sweeps of.
+    """
+    if skill not in COACHED_SKILLS:
+        raise ValueError(f"skill: unknown {skill!r}; expected one of {', '.join(sorted(COACHED_SKILLS))}")
+    side, sweep = COACHED_SKILLS[skill], skill in SWEEP_SKILLS
     world_path = Path(world_path)
     world = load_world(world_path)
     params = world.params
+    positions = sweep_grid(side, params.push) if sweep else push_grid(side, params.push)
+    if not len(positions):
+        raise ValueError(f"{world_path}: params.push.sweep_positions_m is empty: no {skill} to coach")
     store = ExperienceStore(store_root if store_root is not None else params.push.skill_store)
     started = time.perf_counter()
     empty = world.model_copy(update={"objects": ()})  # the coach shows the movement on an empty table
     with CoachingSession(world, world_path, side, params.coach.record_hz, scene=empty) as session:
-        demos = _demonstrate_all(session, grid_positions(side, params.push), params.push, progress)
+        demos = _demonstrate_all(session, positions, params.push, sweep, progress)
+        dropped: list[list[float]] = []
+        if sweep:  # a sweep the arm cannot complete is no skill of it
+            demos, dropped = _feasible(demos, params.push.sweep_tolerance_m)
+            if len(demos.trajectories) < MIN_SWEEP_DEMONSTRATIONS:
+                raise ValueError(f"{skill}: the arm completed {len(demos.trajectories)} of {len(positions)} sweeps "
+                                 f"(within sweep_tolerance_m); check params.push.sweep_positions_m")
         queries = np.array(demos.queries)
         model = fit_mpg(demos.trajectories, queries[:, :2], session.dt_record, params)
         demonstrations = Demonstrations(queries, np.array(demos.asked), np.array(demos.reached), demos.trajectories,
                                         session.dt_record, session.rig.names)
-        config = coach_config(world, world_path, ("push", "coach", "guiding", "dmp", "gp", "control"), skill=skill, side=side.value,
+        config = coach_config(world, world_path, CONFIG_GROUPS, skill=skill, side=side.value,
                               query="object (x, y) on the table, base frame, m")
         files = store.save(skill, demonstrations, model, config)
-        summary = _summarise(skill, session, demos, model, started, files)
+        summary = _summarise(skill, session, demos, model, started, files, dropped)
     return PushCoachResult(summary, files)
 
 
 def ensure_push_skills(world_path: str | Path, store_root: str | Path | None = None,
                        progress: Callable[[str], None] | None = None) -> dict[str, Path]:
-    """Coach whichever push skill the store lacks; return the model file of each."""
+    """Coach whichever push or sweep skill the store lacks or holds coached with other params (:func:`stale_reason`); the model file of each."""
     world = load_world(world_path)
     store = ExperienceStore(store_root if store_root is not None else world.params.push.skill_store)
     models = {}
-    for skill in PUSH_SKILLS:
-        if not store.has(skill):
+    for skill in pushing_skills(world.params.push):
+        reason = "is not coached yet" if not store.has(skill) else stale_reason(store, skill, world)
+        if reason is not None:
             if progress is not None:
-                progress(f"the push skill {skill} is not coached yet: coaching it first (about a minute)")
+                progress(f"the skill {skill} {reason}: coaching it first (a minute or two)")
             coach_push(skill, world_path, store.root,
                        None if progress is None else lambda done, total, skill=skill: progress(f"  {skill}: {done}/{total} demonstrations"))
         models[skill] = store.folder(skill) / "mpg.npz"

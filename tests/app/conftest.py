@@ -36,7 +36,7 @@ def without_timings(value: Any) -> Any:
     return value
 
 
-#: The push skill of the small worlds: a 2 x 2 grid of object positions, short phases (coached in seconds).
+#: The push skill of the small worlds: a 2 x 2 grid of object positions, short phases, no sweep skills (coached in seconds).
 SMALL_PUSH_SKILL = """
 [params.explore]
 pushes = 1
@@ -45,6 +45,7 @@ max_misses = 1
 [params.push]
 grid_x_m = [0.54, 0.62]
 grid_lateral_m = [0.06, 0.14]
+sweep_positions_m = []
 approach_s = 1.0
 descend_s = 0.5
 push_s = 1.6

@@ -72,25 +72,32 @@ def test_one_push_of_the_object_right_of_the_target_with_the_right_arm(small_wor
     assert_task_recording(result.recording, "explore", pushes=1)
 
 
-def test_push_geometry_goes_sideways_through_the_target_on_the_arms_own_side():
-    from app.coaching.push import grid_positions, palm_yaw, push_waypoints
+def test_push_waypoints_follow_the_push_line_on_the_arms_own_side():
+    from app.coaching.push import grid_positions, palm_yaw, push_waypoints, sweep_waypoints
     from behaviours.ports import ArmSide
-    from behaviours.push import PushParams
+    from behaviours.push import PushParams, push_direction, push_end, sweep_direction
 
     p = PushParams()
     right, left = grid_positions(ArmSide.RIGHT, p), grid_positions(ArmSide.LEFT, p)
     assert np.all(right[:, 1] <= p.target_point_m[1]) and np.all(left[:, 1] >= p.target_point_m[1])
-    above, start, end = push_waypoints(np.array([0.6, -0.1]), ArmSide.RIGHT, 0.72, p)
-    assert np.isclose(start[1], -0.1 - p.approach_m) and np.isclose(above[2] - start[2], p.lift_m)
-    assert np.isclose(start[2], 0.72 + p.hand_height_m) and np.isclose(end[0], 0.6)
-    assert np.isclose(end[1], p.target_point_m[1] + p.beyond_target_m)  # the object, ahead of the palm, passes the target
-    _, start, end = push_waypoints(np.array([0.6, 0.1]), ArmSide.LEFT, 0.72, p)
-    assert start[1] > 0.1 and end[1] < start[1]
+    assert len(right) == len(p.grid_x_m) * len(p.grid_lateral_m)
+    for side, xy in ((ArmSide.RIGHT, np.array([0.6, -0.1])), (ArmSide.LEFT, np.array([0.47, 0.2]))):
+        above, start, end = push_waypoints(xy, side, 0.72, p)
+        d = push_direction(xy, side, p)
+        assert np.allclose(start[:2], xy - d * p.approach_m) and np.isclose(above[2] - start[2], p.lift_m)
+        assert np.isclose(start[2], 0.72 + p.hand_height_m) and np.isclose(end[2], start[2])
+        # the palm ends object_ahead_m short of where the object is predicted to end
+        assert np.allclose(push_end(xy, side, p) - end[:2], d * (p.object_ahead_m + p.end_slip_m))
     # an object already past the target is still pushed forward, never pulled back
     _, start, end = push_waypoints(np.array([0.6, 0.05]), ArmSide.RIGHT, 0.72, p)
     assert end[1] >= 0.05
+    # a sweep starts behind the object on the line to the target point
+    xy = np.array([0.36, -0.05])
+    _, start, end = sweep_waypoints(xy, 0.72, p)
+    assert np.allclose(start[:2], xy - sweep_direction(xy, p) * p.approach_m) and end[0] > xy[0]
     home = np.eye(4)
     home[:3, 0] = [-0.435, -0.9, 0.0]
-    yaw = palm_yaw(home, ArmSide.RIGHT)
-    turned = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]) @ home[:3, 0]
-    assert np.allclose(turned / np.linalg.norm(turned), [0.0, -1.0, 0.0], atol=1e-6)
+    for d in (np.array([0.0, 1.0]), push_direction(np.array([0.45, -0.2]), ArmSide.RIGHT, p)):
+        yaw = palm_yaw(home, d)
+        turned = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]) @ home[:3, 0]
+        assert np.allclose(turned[:2] / np.linalg.norm(turned[:2]), -d, atol=1e-6)  # the hand's x against the push

@@ -5,11 +5,14 @@ from __future__ import annotations
 import json
 import os
 import stat
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.coaching import ensure_task_skills
+from app.coaching.push import CONFIG_GROUPS
+from app.coaching.session import coach_config
 from app.experience import Demonstrations, ExperienceStore
 from app.storage import StorageError
 from app.world import load_world
@@ -18,14 +21,16 @@ from skills.motion.generalize import MPG, GPParams, TrajectoryDatabase, save_npz
 from tests.app.faults.conftest import WORLDS, run_cli
 
 
-def _skill(store: ExperienceStore, name: str = "push_left") -> None:
+def _skill(store: ExperienceStore, name: str = "push_left", world: Path | None = None) -> None:
+    """A synthetic skill in ``store``; stored with ``world``'s params (as the coach stores them) if given, so a run does not find it stale."""
     t = np.linspace(0.0, 1.0, 51)
     rng = np.random.default_rng(0)
     trajectories = [np.outer(t, rng.normal(size=7)) for _ in range(3)]
     queries = rng.normal(size=(3, 3))
     model = MPG(TrajectoryDatabase.from_dmps(queries[:, :2], [fit_dmp(t, y) for y in trajectories]), GPParams(n_restarts=0))
     demos = Demonstrations(queries, queries, queries, trajectories, 0.02, tuple(f"j{i}" for i in range(7)))
-    store.save(name, demos, model, {"world": "synthetic"})
+    config = coach_config(load_world(world), world, CONFIG_GROUPS) if world is not None else {"world": "synthetic"}
+    store.save(name, demos, model, config)
 
 
 def _flip(path, offset=-100):
@@ -85,7 +90,7 @@ def test_a_read_only_store_fails_before_coaching_in_one_line(tmp_path, monkeypat
     assert "cannot write /sys/xperience-store" in str(error.value) and "\n" not in str(error.value)
 
 
-SMALL_PUSH = '\n[params.push]\nskill_store = "{store}"\ngrid_x_m = [0.54, 0.62]\ngrid_lateral_m = [0.08]\n'
+SMALL_PUSH = '\n[params.push]\nskill_store = "{store}"\ngrid_x_m = [0.54, 0.62]\ngrid_lateral_m = [0.08]\nsweep_positions_m = []\n'
 
 
 @pytest.mark.sim
@@ -93,8 +98,8 @@ def test_a_run_re_coaches_a_damaged_skill_by_itself(tmp_path):
     store = tmp_path / "store"
     world = tmp_path / "explore.toml"
     world.write_text((WORLDS / "explore.toml").read_text() + SMALL_PUSH.format(store=store))
-    _skill(ExperienceStore(store), "push_left")
-    _skill(ExperienceStore(store), "push_right")
+    _skill(ExperienceStore(store), "push_left", world)
+    _skill(ExperienceStore(store), "push_right", world)
     _flip(store / "push_left" / "mpg.npz")
     done = run_cli("run", str(world), "--out", str(tmp_path / "e.rrd"), "--max-sim-s", "0.1", cwd=tmp_path)
     assert done.returncode in (0, 1), done.stderr  # the 0.1 s run times out: status 1

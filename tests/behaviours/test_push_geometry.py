@@ -1,0 +1,161 @@
+"""The push and sweep geometry (behaviours.push) the coach demonstrates and LearnedPush predicts from."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from behaviours.ports import ArmSide
+from behaviours.push import (
+    LearnedPush,
+    PushParams,
+    aimed_end,
+    coaching_config,
+    push_direction,
+    push_end,
+    push_grid,
+    push_turn,
+    sideways,
+    sweep_direction,
+    sweep_end,
+    sweep_grid,
+    tall_time_scale,
+)
+
+OTHER = {ArmSide.LEFT: ArmSide.RIGHT, ArmSide.RIGHT: ArmSide.LEFT}
+
+
+def _reach_box(side: ArmSide, p: PushParams) -> tuple[np.ndarray, np.ndarray]:
+    """What LearnedPush.reachable accepts for ``side``: the coached grid's bounding box and the margin."""
+    grid = push_grid(side, p)
+    return grid.min(axis=0) - p.reach_margin_m, grid.max(axis=0) + p.reach_margin_m
+
+
+def _in_box(xy: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> bool:
+    return bool(np.all(xy >= box[0] - 1e-9) and np.all(xy <= box[1] + 1e-9))
+
+
+def _positions(side: ArmSide, p: PushParams, n: int = 400, seed: int = 3) -> np.ndarray:
+    """Random object positions (n, 2) in ``side``'s reach on its own side of the target point."""
+    low, high = _reach_box(side, p)
+    xy = np.random.default_rng(seed).uniform(low, high, size=(n, 2))
+    own = (xy[:, 1] - p.target_point_m[1]) * (1 if side is ArmSide.LEFT else -1) > p.at_target_m
+    return xy[own]
+
+
+@pytest.mark.parametrize("side", list(ArmSide))
+def test_a_push_from_the_targets_row_ends_at_the_aimed_end_past_the_target(side):
+    p = PushParams()
+    start = np.array([p.target_point_m[0], p.target_point_m[1] - 0.15 * sideways(side)[1]])
+    assert np.allclose(push_direction(start, side, p), sideways(side))
+    assert np.allclose(push_end(start, side, p), aimed_end(side, p) + sideways(side) * p.end_slip_m)
+    # past the target, away from the arm
+    assert (aimed_end(side, p)[1] - p.target_point_m[1]) * sideways(side)[1] == pytest.approx(p.end_beyond_target_m)
+
+
+@pytest.mark.parametrize("side", list(ArmSide))
+def test_the_push_turns_towards_the_targets_row_within_the_bound(side):
+    p = PushParams()
+    for xy in _positions(side, p):
+        d = push_direction(xy, side, p)
+        assert np.linalg.norm(d) == pytest.approx(1.0)
+        angle = np.degrees(np.arccos(np.clip(d @ sideways(side), -1, 1)))
+        assert angle <= p.max_turn_deg + 1e-9
+        # an object nearer the torso than the target's row is pushed away from it, a farther one towards it
+        dx = xy[0] - p.target_point_m[0]
+        if abs(dx) > 0.01:
+            assert np.sign(d[0]) == -np.sign(dx)
+            assert np.sign(push_turn(xy, side, p)) == -np.sign(dx)
+
+
+@pytest.mark.parametrize("side", list(ArmSide))
+def test_every_push_of_the_reach_ends_where_the_other_arm_can_push_next(side):
+    p = PushParams()
+    other = _reach_box(OTHER[side], p)
+    for xy in _positions(side, p):
+        for height in (None, 0.04, 0.2):
+            end = push_end(xy, side, p, height)
+            assert _in_box(end, other), (xy, end)
+            # past the target sideways, and no farther from the target's row than the object was
+            assert (end[1] - p.target_point_m[1]) * sideways(side)[1] > 0
+            assert abs(end[0] - p.target_point_m[0]) <= abs(xy[0] - p.target_point_m[0]) + 1e-9
+
+
+def test_repeated_pushes_bring_a_drifted_object_back_to_the_targets_row():
+    """Alternating arms from where the book of the issue ended (x = 0.43): the ends converge on the target's row."""
+    p = PushParams()
+    xy, side = np.array([0.43, -0.1]), ArmSide.RIGHT
+    rows = []
+    for _ in range(5):
+        xy = push_end(xy, side, p)
+        rows.append(abs(xy[0] - p.target_point_m[0]))
+        side = OTHER[side]
+    assert rows[-1] < 0.01 and all(b <= a + 1e-9 for a, b in zip(rows, rows[1:]))
+
+
+def test_an_object_lower_than_the_palm_ends_shorter_by_the_finger_setback():
+    p = PushParams()
+    xy = np.array([0.56, -0.12])
+    tall, low = push_end(xy, ArmSide.RIGHT, p, 0.15), push_end(xy, ArmSide.RIGHT, p, p.hand_height_m / 2)
+    assert np.allclose(tall - low, sideways(ArmSide.RIGHT) * p.finger_setback_m)
+    assert np.allclose(push_end(xy, ArmSide.RIGHT, p), tall)  # unknown height: the plate's contact
+
+
+def test_an_object_past_the_aimed_end_is_still_pushed_forward():
+    p = PushParams()
+    xy = np.array([0.56, 0.08])  # already beyond the right arm's aimed end
+    end = push_end(xy, ArmSide.RIGHT, p)
+    assert end[1] > xy[1]
+
+
+def test_sweeps_go_straight_to_the_target_and_their_positions_lie_outside_the_push_reach():
+    p = PushParams()
+    target = np.asarray(p.target_point_m)
+    for side in ArmSide:
+        grid = sweep_grid(side, p)
+        assert len(grid) == len(p.sweep_positions_m)
+        box = _reach_box(side, p)
+        for xy in grid:
+            assert not _in_box(xy, box), xy
+            d = sweep_direction(xy, p)
+            assert np.allclose(d, (target - xy) / np.linalg.norm(target - xy))
+            end = sweep_end(xy, p)
+            assert np.linalg.norm(end - target) < np.linalg.norm(xy - target)
+            # the swept object lies where a push skill reaches it
+            assert _in_box(end, box) or _in_box(end, _reach_box(OTHER[side], p))
+    assert sweep_grid(ArmSide.LEFT, p.model_copy(update={"sweep_positions_m": ()})).shape == (0, 2)
+
+
+def _stand_in(queries: np.ndarray) -> SimpleNamespace:
+    """What LearnedPush reads of an MPG for reach: its database's queries (n, 2)."""
+    return SimpleNamespace(database=SimpleNamespace(queries=np.asarray(queries, dtype=float)))
+
+
+def test_bring_back_names_the_arm_whose_sweep_reaches_the_object():
+    p = PushParams()
+    models = {side: _stand_in(push_grid(side, p)) for side in ArmSide}
+    sweeps = {side: _stand_in(sweep_grid(side, p)) for side in ArmSide}
+    skill = LearnedPush(None, models, p, None, sweeps)
+    close_right, far_left, beyond = np.array([0.35, -0.05]), np.array([0.58, 0.38]), np.array([0.9, 0.0])
+    assert not any(skill.reachable(s, close_right) for s in ArmSide)
+    assert skill.bring_back_side(close_right) is ArmSide.RIGHT
+    assert skill.bring_back_side(far_left) is ArmSide.LEFT
+    assert skill.bring_back_side(beyond) is None
+    assert LearnedPush(None, models, p, None).bring_back_side(close_right) is None
+    with pytest.raises(RuntimeError, match="no sweep skill"):
+        LearnedPush(None, models, p, None).start_bring_back(ArmSide.RIGHT, close_right)
+
+
+def test_tall_objects_are_pushed_slower_and_others_at_the_coached_speed():
+    p = PushParams()
+    assert tall_time_scale(None, p) == 1.0 and tall_time_scale(p.tall_from_m, p) == 1.0
+    assert tall_time_scale(p.tall_from_m + 0.01, p) == p.tall_time_scale > 1.0
+
+
+def test_the_coaching_config_leaves_out_what_only_the_run_uses():
+    p = PushParams()
+    assert coaching_config(p.model_copy(update={"reach_margin_m": 0.1, "tall_time_scale": 3.0})) == coaching_config(p)
+    assert coaching_config(p.model_copy(update={"max_turn_deg": 10.0})) != coaching_config(p)
+    assert coaching_config(p.model_copy(update={"grid_x_m": (0.5,)})) != coaching_config(p)
