@@ -125,7 +125,8 @@ class PushParams(ParamGroup):
         "the arm's reach, or blocked by the table or the torso) is dropped from the sweep skill, m."
     )
     sweep_reach_m: float = Field(
-        0.06, gt=0, description="An object this close to a coached sweep position can be swept by that arm, m."
+        0.08, gt=0, description="An object this close to a coached sweep position can be swept by that arm, m (the "
+        "positions lie up to 8 cm apart and up to 8 cm outside the push grid's reach)."
     )
 
 # ------------------------------------------------------------------------------------ geometry
