@@ -103,12 +103,15 @@ class PushParams(ParamGroup):
         0.2, ge=0, description="A push counts as done this long after its reference (push and return) ends: the arm settles, s."
     )
     tall_from_m: float = Field(
-        0.16, gt=0, description="An object whose top is higher than this above the table is pushed slower (see "
-        "tall_time_scale): a tall, narrow object tips when the palm's impact and acceleration are large, m."
+        0.16, gt=0, description="An object whose top is higher than this above the table is pushed tall_time_scale times "
+        "slower, m."
     )
     tall_time_scale: float = Field(
-        2.0, ge=1, description="A push of a tall object (tall_from_m) is rolled out this many times slower (DMP time "
-        "scaling: the same path at 1/scale the speed and 1/scale^2 the acceleration), dimensionless."
+        1.0, ge=1, description="A push of a tall object (tall_from_m) is rolled out this many times slower (DMP time "
+        "scaling: the same path at 1/scale the speed and 1/scale^2 the acceleration), dimensionless. 1 (off): measured, "
+        "a 2x slower push tipped the same tall cylinders (r 3-3.5 cm, h 20-22 cm) as the coached speed, since they tip "
+        "quasi-statically: above the palm plate (7.5-9.5 cm) the wrist (link 7, r 5.2 cm) and link 6 (up to 8.6 cm) "
+        "lead the plate's edge (4.5 cm) and meet a tall object at 10-25 cm, where mu h > r."
     )
     sweep_positions_m: tuple[tuple[float, float], ...] = Field(
         ((0.36, 0.0), (0.36, 0.08), (0.44, 0.36), (0.52, 0.36), (0.6, 0.36), (0.68, 0.36), (0.72, 0.26)),
@@ -331,14 +334,16 @@ class LearnedPush:
         return push_end(object_xy, side, self.push, height_m)
 
     def bring_back_side(self, object_xy: NDArray[np.float64]) -> ArmSide | None:
-        """The arm with a coached sweep position nearest ``object_xy`` within ``sweep_reach_m``; None if none is."""
+        """The arm with a coached sweep position nearest ``object_xy`` within ``sweep_reach_m`` (on a tie the arm on the
+        object's side of the target point: its own sweeps, not the other's extrapolated); None if none is."""
         xy = np.asarray(object_xy, dtype=float)[:2]
-        best, best_m = None, self.push.sweep_reach_m
-        for side in (ArmSide.RIGHT, ArmSide.LEFT):
+        own = ArmSide.LEFT if xy[1] > self.push.target_point_m[1] else ArmSide.RIGHT
+        best, best_m = None, np.inf
+        for side in (own, ArmSide.RIGHT if own is ArmSide.LEFT else ArmSide.LEFT):
             if side not in self.sweeps:
                 continue
             nearest = float(np.min(np.linalg.norm(self.sweeps[side].database.queries - xy, axis=1)))
-            if nearest <= best_m:
+            if nearest <= self.push.sweep_reach_m and nearest < best_m:
                 best, best_m = side, nearest
         return best
 

@@ -143,15 +143,19 @@ def test_bring_back_names_the_arm_whose_sweep_reaches_the_object():
     assert skill.bring_back_side(close_right) is ArmSide.RIGHT
     assert skill.bring_back_side(far_left) is ArmSide.LEFT
     assert skill.bring_back_side(beyond) is None
+    # equally near a sweep position of each arm: the arm on the object's side (the other one would extrapolate)
+    assert skill.bring_back_side(np.array([0.36, -0.04])) is ArmSide.RIGHT
+    assert skill.bring_back_side(np.array([0.36, 0.04])) is ArmSide.LEFT
     assert LearnedPush(None, models, p, None).bring_back_side(close_right) is None
     with pytest.raises(RuntimeError, match="no sweep skill"):
         LearnedPush(None, models, p, None).start_bring_back(ArmSide.RIGHT, close_right)
 
 
 def test_tall_objects_are_pushed_slower_and_others_at_the_coached_speed():
-    p = PushParams()
+    p = PushParams(tall_time_scale=2.0)
     assert tall_time_scale(None, p) == 1.0 and tall_time_scale(p.tall_from_m, p) == 1.0
-    assert tall_time_scale(p.tall_from_m + 0.01, p) == p.tall_time_scale > 1.0
+    assert tall_time_scale(p.tall_from_m + 0.01, p) == 2.0
+    assert tall_time_scale(p.tall_from_m + 0.01, PushParams()) == PushParams().tall_time_scale
 
 
 def test_the_coaching_config_leaves_out_what_only_the_run_uses():
