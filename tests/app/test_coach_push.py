@@ -25,7 +25,10 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def _world(folder: Path, store: Path, extra: str = "") -> Path:
     """The small explore world (2 x 2 push grid, no sweeps) with ``extra`` lines appended to its [params.push]."""
     path = folder / f"explore_{zlib.crc32(extra.encode())}.toml"
-    path.write_text(small_explore_world_text(store) + extra, encoding="utf-8")
+    text = small_explore_world_text(store)
+    if "sweep_positions_m" in extra:  # in place of the small world's (none)
+        text = text.replace("sweep_positions_m = []\n", "")
+    path.write_text(text + extra, encoding="utf-8")
     return path
 
 
