@@ -1,20 +1,43 @@
 """Exploration by bimanual pushing (seed §2.3; second attached paper §IV-V): the task ``explore``.
 
-The tree::
+The tree (every recovery is a branch of its own, so it has its own status lane in the recording; a
+recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure logs an ERROR line)::
 
     Explore (sequence)
     ├ Look at table centre                   GazeAtPoint
-    ├ Find hypotheses                        capture, stereo, on-table points, planes/cylinders; the largest
-    │                                        (or the largest near ExploreParams.focus_xy_m, none else)
+    ├ Find hypotheses (sequence)
+    │ ├ Detect hypotheses                    capture, stereo, on-table points, planes/cylinders (near
+    │ │                                      ExploreParams.focus_xy_m only, when given), largest first
+    │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
+    │   ├ Largest hypothesis in reach
+    │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
+    │   └ No hypothesis in reach             FAILURE, saying so
     └ Push until learned                     UntilPushes: SUCCESS once the object moved `pushes` times
       └ One push (sequence)
         ├ Keep object in view (selector)
         │ ├ Gaze at object                   GazeAt (the look task's), target = the object's features
-        │ └ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
-        ├ Choose arm                         by the object's side of the target point; reach, table edge
-        ├ Push                               the chosen arm's learned skill (MPG query: object x, y)
+        │ ├ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
+        │ └ Search the table (sequence)
+        │   ├ Look for it (selector)
+        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
+        │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ └ Object gone                  FAILURE: off the table, or out of every view
+        │   └ Gaze at object found
+        ├ Keep object in reach (selector)
+        │ ├ Object in reach                  an arm's push skill reaches it
+        │ ├ Bring back (sequence)            the skill's bring-back (a pull or sweep) until in reach again
+        │ └ Out of reach                     FAILURE "object out of reach of both arms at (x, y)"
+        ├ Choose arm (selector)
+        │ ├ Arm on the object's side         the seed's rule, when its push leaves the object pushable
+        │ ├ Other arm keeps it in reach      else the other arm, when its push does
+        │ └ Arm in reach                     else an arm that reaches it (a bring-back follows)
+        ├ Push                               the chosen arm's learned skill, told the object's height
         ├ Capture                            stereo features after the push (arm back home)
-        ├ Verify and accumulate              ObjectModel.update; no motion -> the next hypothesis
+        ├ Verify and accumulate              ObjectModel.update; no motion -> the next hypothesis; tip-over?
+        ├ Stay upright (selector)
+        │ ├ Object upright
+        │ ├ Learn it as it lies              a fallen object re-seeded where it lies, descriptors kept
+        │ └ Tipped over                      FAILURE (ExploreParams.tip_over_action "fail")
         └ Snapshot histograms                accumulated confirmed, visible confirmed, colour
 
 Sensing and pushing come through two injectable objects, given to ``setup()`` as keyword
@@ -27,11 +50,20 @@ the descriptors and the colour histogram only. The tree's nodes share one :class
 (made by the factory, connected in the first node's ``setup()``): learned data is read there,
 once, never while ticking.
 
+Tip-overs are seen two ways: a verified motion that turns the object by more than
+``tip_over_tilt_deg`` about a horizontal axis (the model followed it: learning goes on), or a push
+whose verification failed while a hypothesis that is the object (descriptors or colour) lies near
+its old place much lower, or with its longest extent turned horizontal (the object fell: the model
+is re-seeded there and the old model's descriptors are kept in ``/explore/retained``).
+
 Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model``
 (:class:`ObjectModel`), ``/explore/before`` and ``/explore/after`` (:class:`Scene`),
-``/explore/hypotheses`` (remaining hypotheses of the current scene), ``/explore/history`` (list of
-:class:`PushRecord`), ``/explore/recoveries`` (list of str), ``/explore/misses``,
-``/explore/tried``, ``/arm/side``, ``/arm/reason``, ``/object/target`` and ``/object/position``.
+``/explore/candidates`` (the first scene's hypotheses), ``/explore/hypotheses`` (remaining
+hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
+``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
+``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
+``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
+and ``/object/height_m``.
 """
 
 from __future__ import annotations
@@ -47,16 +79,22 @@ from py_trees.common import Access, Status
 
 from behaviours.explore_params import ExploreParams
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
+from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
 from behaviours.keys import ARM_SIDE as ARM
 from behaviours.keys import EXPLORE_AFTER as AFTER
 from behaviours.keys import EXPLORE_BEFORE as BEFORE
+from behaviours.keys import EXPLORE_CANDIDATES as CANDIDATES
+from behaviours.keys import EXPLORE_COLOR as COLOR
 from behaviours.keys import EXPLORE_HISTORY as HISTORY
 from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
 from behaviours.keys import EXPLORE_MISSES as MISSES
 from behaviours.keys import EXPLORE_MODEL as MODEL
 from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
+from behaviours.keys import EXPLORE_RETAINED as RETAINED
+from behaviours.keys import EXPLORE_TIPPED as TIPPED
 from behaviours.keys import EXPLORE_TRIED as TRIED
+from behaviours.keys import OBJECT_HEIGHT as HEIGHT
 from behaviours.keys import OBJECT_POSITION as POSITION
 from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.params import TaskParams
@@ -73,9 +111,9 @@ from skills.learning.accumulation import (
     describe_rotated,
     match_features,
 )
-from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, color_histogram
+from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.vision.masks import convex_hull_mask
-from skills.vision.rigid_motion import RigidMotionParams
+from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
 from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses
@@ -98,8 +136,8 @@ class Snapshot:
     """The histograms taken after one push (second paper §V-A).
 
     ``accumulated`` and ``visible`` are word histograms (None without a vocabulary) of all confirmed
-    descriptors so far and of the confirmed features seen now; ``color`` the hue-saturation
-    histogram of the image region the visible confirmed features span.
+    descriptors so far (with those kept from a re-seeded model) and of the confirmed features seen
+    now; ``color`` the hue-saturation histogram of the image region the visible confirmed features span.
     """
 
     accumulated: NDArray[np.float64] | None
@@ -111,7 +149,11 @@ class Snapshot:
 
 @dataclass
 class PushRecord:
-    """One push of the loop: which arm and why, whether the object moved, the feature counts."""
+    """One push (or bring-back) of the loop: which arm and why, whether the object moved, the feature counts.
+
+    ``kind`` is ``"push"`` or ``"bring back"``; ``height_m`` the object's measured top above the
+    table when the arm was chosen, m; ``tipped`` says how the push tipped the object over ("" if not).
+    """
 
     arm: str
     reason: str
@@ -126,6 +168,54 @@ class PushRecord:
     guided: int = 0  # features matched guided by the estimated motion
     hypothesis_changed: bool = False
     snapshot: Snapshot | None = None
+    kind: str = "push"
+    height_m: float | None = None
+    tilt_deg: float = 0.0  # the estimated motion's turn about a horizontal axis
+    tipped: str = ""
+
+
+@dataclass(frozen=True)
+class TipOver:
+    """A push that tipped the object over.
+
+    Attributes
+    ----------
+    kind : str
+        ``"turned"`` (a verified motion turned it about a horizontal axis; the model followed) or
+        ``"fell"`` (verification failed; the object lies near its old place, lower).
+    detail : str
+        What was seen, for the log.
+    hypothesis : ndarray, shape (k,), or None
+        ``"fell"``: indices into the after scene's features of the hypothesis where it lies.
+    """
+
+    kind: str
+    detail: str
+    hypothesis: NDArray[np.intp] | None = None
+
+
+@dataclass(frozen=True)
+class Identification:
+    """How much a hypothesis looks like the object being learned.
+
+    Attributes
+    ----------
+    matches : int
+        Object descriptors matched into the hypothesis at the best keypoint angle.
+    color_distance : float or None
+        Chi-squared distance of the colour histograms (None when either is unknown).
+    rows, indices : ndarray, shape (matches,)
+        The matched pairs: rows of the object's descriptor stacks, indices of the scene's features.
+    """
+
+    matches: int
+    color_distance: float | None
+    rows: NDArray[np.intp]
+    indices: NDArray[np.intp]
+
+    def describe(self) -> str:
+        colour = "unknown" if self.color_distance is None else f"{self.color_distance:.2f}"
+        return f"{self.matches} descriptor matches, colour distance {colour}"
 
 
 # ----------------------------------------------------------------------------------------- ports
@@ -281,16 +371,22 @@ def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArra
     return [h for h in kept if float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) <= params.focus_radius_m]
 
 
-def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams) -> Snapshot:
-    """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region."""
+
+
+def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams,
+                  retained: list[NDArray[np.float32]] | None = None) -> Snapshot:
+    """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region.
+
+    ``retained``: descriptor stacks (k, 128) kept from a model re-seeded after a tip-over; they count as accumulated.
+    """
     confirmed = model.confirmed
-    accumulated = np.concatenate([np.stack(f.descriptors) for f in confirmed]) if confirmed else np.zeros((0, 128), np.float32)
+    stacks = [np.stack(f.descriptors) for f in confirmed] + list(retained or [])
+    accumulated = np.concatenate(stacks) if stacks else np.zeros((0, 128), np.float32)
     visible_features = [f for f in confirmed if f.visible]
     visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and visible_features:
-        mask = convex_hull_mask(scene.image.shape[:2], np.array([f.uv for f in visible_features]))
-        color = color_histogram(scene.image, mask, bag_of_features)
+        color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
     return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32))
@@ -305,6 +401,157 @@ def log_model(recorder: Recorder, model: ObjectModel) -> None:
     seen = [f for f in model.features if f.visible]
     if seen:
         recorder.log_image_features("left", ImageFeatures(np.array([f.uv for f in seen]), tuple(f.state.value for f in seen)))
+
+
+
+
+def region_color(image: NDArray[np.uint8], uv: NDArray[np.float64], bag_of_features: BagOfFeaturesParams) -> NDArray[np.float64]:
+    """Hue-saturation histogram of the convex hull of image points ``uv`` (n, 2) in ``image`` (h, w, 3)."""
+    return color_histogram(image, convex_hull_mask(image.shape[:2], np.asarray(uv, dtype=float).reshape(-1, 2)), bag_of_features)
+
+
+def object_centre_xy(position: NDArray[np.float64], camera_xy: NDArray[np.float64], surface_to_centre_m: float) -> NDArray[np.float64]:
+    """The object's centre (2,) from the median (3,) of its features, which lie on its camera-facing surface.
+
+    The centre is taken ``surface_to_centre_m`` behind that point along the horizontal line of
+    sight from the camera at ``camera_xy`` (2,): it is what the push skill is queried with.
+    """
+    xy = np.asarray(position, dtype=float)[:2]
+    sight = xy - np.asarray(camera_xy, dtype=float)[:2]
+    norm = float(np.linalg.norm(sight))
+    return xy + surface_to_centre_m * sight / norm if norm > 0 else xy.copy()
+
+
+def feature_height(points: NDArray[np.float64], table_z: float, percentile: float) -> float:
+    """The top (m, >= 0) above the table of an object whose features are ``points`` (n, 3): their ``percentile`` height."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if not len(points):
+        return 0.0
+    return max(0.0, float(np.percentile(points[:, 2], percentile)) - table_z)
+
+
+def object_height(model: ObjectModel, table_z: float, percentile: float) -> float:
+    """The learned object's top above the table, m, from its confirmed features (else all of them)."""
+    members = model.confirmed or model.features
+    return feature_height(np.array([f.position for f in members]), table_z, percentile)
+
+
+def extents(points: NDArray[np.float64], percentile: float) -> tuple[float, float]:
+    """(horizontal, vertical) extent of a feature cloud (n, 3), m: its spread between the ``100 - percentile``
+    and ``percentile`` percentiles along its main horizontal axis and along z."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(points) < 2:
+        return 0.0, 0.0
+    low = 100.0 - percentile
+    vertical = float(np.percentile(points[:, 2], percentile) - np.percentile(points[:, 2], low))
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
+    axis = np.linalg.svd(xy, full_matrices=False)[2][0]  # the main horizontal direction
+    along = xy @ axis
+    return float(np.percentile(along, percentile) - np.percentile(along, low)), vertical
+
+
+def tilt_deg(rotation: NDArray[np.float64]) -> float:
+    """How far a rotation (3, 3) turns the vertical, deg: its turn about a horizontal axis (a spin about z is 0)."""
+    return float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0))))
+
+
+def pushable(push_skill: PushSkill | None, object_xy: NDArray[np.float64]) -> bool:
+    """Whether an arm's push skill reaches an object centred at ``object_xy`` (2,); True without a skill (nothing to ask)."""
+    return push_skill is None or any(push_skill.reachable(side, object_xy) for side in ArmSide)
+
+
+def can_handle(push_skill: PushSkill | None, object_xy: NDArray[np.float64]) -> bool:
+    """Whether an arm can push the object at ``object_xy`` (2,) or its recovery skill can bring it back into reach."""
+    return pushable(push_skill, object_xy) or push_skill.bring_back_side(object_xy) is not None
+
+
+def on_table(xy: NDArray[np.float64], table: TableRegion, margin_m: float) -> bool:
+    """Whether (x, y) lies on the table top, at least ``margin_m`` from its edges."""
+    centre, half = np.asarray(table.centre_base, dtype=float), np.asarray(table.size_xy, dtype=float) / 2
+    return bool(np.all(np.abs(np.asarray(xy, dtype=float)[:2] - centre[:2]) <= half - margin_m))
+
+
+def off_table(position: NDArray[np.float64], table: TableRegion, margin_m: float) -> bool:
+    """Whether an object at ``position`` (3,) is about to fall off the table (``margin_m`` from its edge) or below its top."""
+    return not on_table(position[:2], table, margin_m) or float(position[2]) < table.centre_base[2] - margin_m
+
+
+def descriptor_stacks(model: ObjectModel, retained: list[NDArray[np.float32]] | None = None) -> list[NDArray[np.float32]]:
+    """The object's descriptors, one stack (k, 128) per feature: the model's features first, then the retained ones."""
+    return [np.stack(f.descriptors) for f in model.features] + list(retained or [])
+
+
+def identify(stacks: list[NDArray[np.float32]], color: NDArray[np.float64] | None, scene: Scene,
+             hypotheses: list[NDArray[np.intp]], explore: ExploreParams, accumulation: AccumulationParams,
+             bag_of_features: BagOfFeaturesParams, sift_size_px: float) -> list[Identification]:
+    """How much each hypothesis of ``scene`` looks like the object whose descriptors are ``stacks`` and colour ``color``.
+
+    The object's descriptors are matched (:func:`match_features`: ratio test, cross-check) into
+    the whole scene, upright and described again at ``explore.reidentify_angles_deg`` (a lost or
+    fallen object may lie turned); a hypothesis' count is the matches landing in it at its best
+    angle. Its colour distance is the chi-squared distance of the colour histograms of the object
+    and of the hypothesis' image region.
+    """
+    f = scene.features
+    options = [f.descriptors]
+    if scene.image is not None and len(f) and explore.reidentify_angles_deg:
+        options += [d for _, d in describe_rotated(to_gray(scene.image), f.uv, f.descriptors, explore.reidentify_angles_deg,
+                                                   sift_size_px)]
+    empty = np.zeros(0, np.intp)
+    best = [(empty, empty) for _ in hypotheses]
+    for descriptors in options:
+        matched = match_features(stacks, descriptors, accumulation)
+        rows = np.flatnonzero(matched >= 0)
+        for k, h in enumerate(hypotheses):
+            inside = rows[np.isin(matched[rows], h)]
+            if len(inside) > len(best[k][0]):
+                best[k] = (inside, matched[inside])
+    out = []
+    for h, (rows, indices) in zip(hypotheses, best):
+        distance = None
+        if color is not None and scene.image is not None and len(h):
+            distance = float(chi2_distance(color, region_color(scene.image, f.uv[h], bag_of_features)))
+        out.append(Identification(len(rows), distance, rows, indices))
+    return out
+
+
+def is_the_object(identification: Identification, explore: ExploreParams) -> bool:
+    """A searched-for hypothesis is the object: ``reidentify_min_matches`` descriptor matches and, when known, a close colour."""
+    colour_ok = identification.color_distance is None or identification.color_distance <= explore.reidentify_max_color_distance
+    return identification.matches >= explore.reidentify_min_matches and colour_ok
+
+
+def looks_like(identification: Identification, explore: ExploreParams) -> bool:
+    """A hypothesis where the object fell is the object by descriptors or by colour (the place already speaks for it)."""
+    colour = identification.color_distance
+    return identification.matches >= explore.reidentify_min_matches or (
+        colour is not None and colour <= explore.reidentify_max_color_distance)
+
+
+def relocate_model(model: ObjectModel, scene: Scene, identification: Identification, rigid_motion: RigidMotionParams,
+                   rng: np.random.Generator) -> RigidMotion | None:
+    """Move the model's features by the rigid motion its matched pairs agree on (RANSAC); None (model unchanged) if none does.
+
+    Relocation is no verification: feature states stay as they are.
+    """
+    keep = identification.rows < len(model.features)
+    rows, indices = identification.rows[keep], identification.indices[keep]
+    if len(rows) < max(3, rigid_motion.min_inliers):
+        return None
+    old = np.array([model.features[r].position for r in rows])
+    motion = estimate_rigid_motion(old, scene.features.points_base[indices], rigid_motion, rng)
+    if motion is None:
+        return None
+    seen = {int(r): int(j) for r, j, ok in zip(rows, indices, motion.inliers) if ok}
+    for r, feature in enumerate(model.features):
+        feature.position = motion.apply(feature.position)[0]
+        feature.visible = r in seen
+        if r in seen:
+            feature.position = scene.features.points_base[seen[r]].copy()
+            feature.uv = scene.features.uv[seen[r]].copy()
+    return motion
+
+
 
 
 # ------------------------------------------------------------------------------------ behaviours
@@ -337,6 +584,25 @@ class _Exploring(py_trees.behaviour.Behaviour):
         return self.session.push_skill
 
 
+    def note(self, bb, path: str, text: str, level: str = "WARN") -> None:
+        """A recovery: appended to ``/explore/recoveries`` (``bb`` writes it) and logged at ``level``."""
+        recoveries = list(_get(bb, RECOVERIES, []))
+        recoveries.append(text)
+        bb.set(RECOVERIES, recoveries)
+        self.recorder.log_text(path, text, level)
+
+    def fail(self, path: str, text: str) -> Status:
+        """FAILURE with ``text`` as the reason, logged as an ERROR."""
+        self.feedback_message = text
+        self.recorder.log_text(path, text, "ERROR")
+        return Status.FAILURE
+
+    def centre_xy(self, model: ObjectModel) -> NDArray[np.float64]:
+        """The learned object's centre (2,) as the push skill is queried with it (:func:`object_centre_xy`)."""
+        camera = self.robot.stereo.calibration().cyclops2base[:2, 3]
+        return object_centre_xy(object_position(model), camera, self.session.push_params.surface_to_centre_m)
+
+
 def _scene_hypotheses(perception: ExplorePerception, scene: Scene, explore: ExploreParams) -> list[NDArray[np.intp]]:
     """The scene's hypotheses of ``min_features``+ features in the order they are pushed (:func:`hypotheses_to_push`)."""
     return hypotheses_to_push(scene.features.points_base, perception.hypotheses(scene), explore)
@@ -348,41 +614,22 @@ def _untried(points: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], tr
     return [h for h in hypotheses if min(float(np.linalg.norm(np.median(points[h], axis=0) - c)) for c in tried) > radius_m]
 
 
-class FindHypotheses(_Exploring):
-    """Capture, generate hypotheses, take the first by :func:`hypotheses_to_push` as the object; FAILURE when there is none."""
+def _xy(v) -> str:
+    return f"({float(v[0]):.3f}, {float(v[1]):.3f}) m"
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams,
-                 accumulation: AccumulationParams, rigid_motion: RigidMotionParams) -> None:
-        super().__init__(name, session)
-        self.explore, self.look, self.accumulation, self.rigid_motion = explore, look, accumulation, rigid_motion
-        self.bb = _client(self, write=(MODEL, BEFORE, HYPOTHESES, TARGET, POSITION, HISTORY, RECOVERIES, MISSES, TRIED))
 
-    def initialise(self) -> None:
-        self._tries = 0
-
-    def update(self) -> Status:
-        self._tries += 1
-        scene = self.perception.capture()
-        hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
-        self.bb.set(HISTORY, [])
-        self.bb.set(RECOVERIES, [])
-        self.bb.set(MISSES, 0)
-        self.bb.set(TRIED, [])
-        if not hypotheses:
-            focus = self.explore.focus_xy_m
-            near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
-            self.feedback_message = (f"no hypothesis of {self.explore.min_features}+ features{near} among "
-                                     f"{len(scene.features)} points ({self._tries}/{self.look.detect_attempts})")
-            return Status.FAILURE if self._tries >= self.look.detect_attempts else Status.RUNNING
-        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion)
-        self.feedback_message = f"{len(hypotheses)} hypotheses; the one pushed first has {len(hypotheses[0])} features"
-        log_model(self.recorder, self.bb.get(MODEL))
-        return Status.SUCCESS
+def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams) -> NDArray[np.float64]:
+    """A hypothesis' centre (2,) as the push skill would be queried with it."""
+    return object_centre_xy(np.median(scene.features.points_base[hypothesis], axis=0), scene.camera_position,
+                            push.surface_to_centre_m)
 
 
 def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulation: AccumulationParams,
-                rigid_motion: RigidMotionParams) -> None:
-    """Make the first of ``hypotheses`` the object being learned; the rest wait for a missed push."""
+                rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams | None = None) -> None:
+    """Make the first of ``hypotheses`` the object being learned; the rest wait for a missed push.
+
+    With ``bag_of_features`` and an image, ``/explore/color`` becomes the hypothesis' colour histogram.
+    """
     f = scene.features
     first = hypotheses[0]
     model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[first], f.uv[first], f.descriptors[first]),
@@ -392,121 +639,497 @@ def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulati
     bb.set(HYPOTHESES, hypotheses[1:])
     bb.set(TARGET, model_sighting(model))
     bb.set(POSITION, object_position(model))
+    if bag_of_features is not None:
+        bb.set(COLOR, region_color(scene.image, f.uv[first], bag_of_features) if scene.image is not None else None)
+
+
+def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams) -> tuple[ObjectModel, int]:
+    """The object seen anew as ``hypothesis`` of ``scene``: a new model there, its count of pushes and the old descriptors kept.
+
+    The old model's confirmed features' descriptor stacks join ``/explore/retained`` (re-identification
+    and the accumulated histogram use them). Returns the new model and the number of stacks kept.
+    """
+    old: ObjectModel = bb.get(MODEL)
+    kept = [np.stack(f.descriptors) for f in old.confirmed]
+    retained = list(_get(bb, RETAINED, [])) + kept
+    f = scene.features
+    model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[hypothesis], f.uv[hypothesis], f.descriptors[hypothesis]),
+                                        accumulation, rigid_motion)
+    model.pushes = old.pushes  # the pushes that taught the object still count
+    bb.set(MODEL, model)
+    bb.set(RETAINED, retained)
+    bb.set(BEFORE, scene)
+    bb.set(TARGET, model_sighting(model))
+    bb.set(POSITION, object_position(model))
+    return model, len(kept)
+
+
+class FindHypotheses(_Exploring):
+    """Capture and generate hypotheses (:func:`hypotheses_to_push`) into ``/explore/candidates``; FAILURE when there are none.
+
+    Resets the run's history, recoveries and counters.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.look = explore, look
+        self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR))
+
+    def initialise(self) -> None:
+        self._tries = 0
+
+    def update(self) -> Status:
+        self._tries += 1
+        scene = self.perception.capture()
+        hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
+        for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None)):
+            self.bb.set(key, empty)
+        if not hypotheses:
+            focus = self.explore.focus_xy_m
+            near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
+            self.feedback_message = (f"no hypothesis of {self.explore.min_features}+ features{near} among "
+                                     f"{len(scene.features)} points ({self._tries}/{self.look.detect_attempts})")
+            return Status.FAILURE if self._tries >= self.look.detect_attempts else Status.RUNNING
+        self.bb.set(BEFORE, scene)
+        self.bb.set(CANDIDATES, hypotheses)
+        self.feedback_message = f"{len(hypotheses)} hypotheses, the largest of {len(hypotheses[0])} features"
+        return Status.SUCCESS
+
+
+class _Targeting(_Exploring):
+    """A node of the target choice: the hypotheses of ``/explore/candidates``, in reach or not."""
+
+    def __init__(self, name: str, session: ExploreSession, accumulation: AccumulationParams, rigid_motion: RigidMotionParams,
+                 bag_of_features: BagOfFeaturesParams) -> None:
+        super().__init__(name, session)
+        self.accumulation, self.rigid_motion, self.bag_of_features = accumulation, rigid_motion, bag_of_features
+        self.bb = _client(self, read=(CANDIDATES,), write=(MODEL, BEFORE, HYPOTHESES, TARGET, POSITION, RECOVERIES, COLOR))
+
+    def candidates(self) -> tuple[Scene, list[NDArray[np.intp]], list[NDArray[np.float64]], list[bool]]:
+        """The scene, its hypotheses, their centres (2,) and whether each can be pushed (or brought back)."""
+        scene: Scene = self.bb.get(BEFORE)
+        hypotheses = list(self.bb.get(CANDIDATES))
+        centres = [hypothesis_centre_xy(scene, h, self.session.push_params) for h in hypotheses]
+        return scene, hypotheses, centres, [can_handle(self.push_skill, c) for c in centres]
+
+    def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]]) -> None:
+        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
+        log_model(self.recorder, self.bb.get(MODEL))
+
+
+class TakeLargest(_Targeting):
+    """The largest hypothesis becomes the object when an arm can push it (or bring it back); FAILURE, saying why, if not."""
+
+    def update(self) -> Status:
+        scene, hypotheses, centres, ok = self.candidates()
+        if not ok[0]:
+            self.feedback_message = f"the largest hypothesis ({len(hypotheses[0])} features) at {_xy(centres[0])} is out of reach of both arms"
+            return Status.FAILURE
+        self.take(scene, [h for h, good in zip(hypotheses, ok) if good])
+        self.feedback_message = f"the largest hypothesis ({len(hypotheses[0])} features) at {_xy(centres[0])}"
+        return Status.SUCCESS
+
+
+class SkipUnreachable(_Targeting):
+    """The largest hypothesis an arm can push becomes the object; each larger one skipped is a recovery with its reason."""
+
+    def update(self) -> Status:
+        scene, hypotheses, centres, ok = self.candidates()
+        if not any(ok):
+            self.feedback_message = "no hypothesis in reach"
+            return Status.FAILURE
+        chosen = ok.index(True)
+        for k in range(chosen):
+            self.note(self.bb, "explore/target", f"hypothesis {k + 1} ({len(hypotheses[k])} features) at {_xy(centres[k])} "
+                      "out of reach of both arms: skipped")
+        self.take(scene, [h for h, good in zip(hypotheses, ok) if good])
+        self.feedback_message = f"hypothesis {chosen + 1} ({len(hypotheses[chosen])} features) at {_xy(centres[chosen])}"
+        return Status.SUCCESS
+
+
+class NoneInReach(_Targeting):
+    """FAILURE: no hypothesis of the scene can be pushed, saying where they are."""
+
+    def update(self) -> Status:
+        _, hypotheses, centres, _ = self.candidates()
+        where = ", ".join(_xy(c) for c in centres)
+        return self.fail("explore/target", f"no hypothesis within reach of an arm: all {len(hypotheses)} hypotheses are out of "
+                         f"reach of both arms (at {where})")
 
 
 class Relocate(_Exploring):
-    """Find the object again after the gaze lost it: match its descriptors in a new capture.
+    """Find the object again after the gaze lost it: match its descriptors in a new capture, move the model there.
 
     FAILURE with a reason when the re-gaze attempts are used up or too few of its features are seen.
     """
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams) -> None:
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams) -> None:
         super().__init__(name, session)
-        self.explore, self.accumulation = explore, accumulation
-        self.bb = _client(self, read=(MODEL,), write=(TARGET, RECOVERIES))
+        self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
+        self.bb = _client(self, read=(MODEL, RETAINED), write=(TARGET, RECOVERIES, BEFORE, POSITION))
+        self.rng = np.random.default_rng(explore.seed + 3)
 
     def update(self) -> Status:
         recoveries = list(_get(self.bb, RECOVERIES, []))
         if sum(r.startswith("re-gaze") for r in recoveries) >= self.explore.regaze_attempts:
             self.feedback_message = f"object lost from view; {self.explore.regaze_attempts} re-gaze attempts used up"
             return Status.FAILURE
-        recoveries.append("re-gaze: object lost from view")
-        self.bb.set(RECOVERIES, recoveries)
+        self.note(self.bb, "explore/view", "re-gaze: object lost from view")
         model: ObjectModel = self.bb.get(MODEL)
         scene = self.perception.capture()
-        matched = match_features([np.stack(f.descriptors) for f in model.features], scene.features.descriptors,
-                                 self.accumulation)
-        found = matched[matched >= 0]
-        if len(found) < 3:
-            self.feedback_message = f"object lost: {len(found)} of its features seen after the re-gaze"
+        matched = match_features(descriptor_stacks(model), scene.features.descriptors, self.accumulation)
+        rows = np.flatnonzero(matched >= 0)
+        if len(rows) < max(3, self.rigid_motion.min_inliers):
+            self.feedback_message = f"object lost: {len(rows)} of its features seen after the re-gaze"
             return Status.FAILURE
+        found = matched[rows]
+        if relocate_model(model, scene, Identification(len(rows), None, rows, found), self.rigid_motion, self.rng) is not None:
+            self.bb.set(BEFORE, scene)  # the model moved to where it is seen: the next push is verified from here
+            self.bb.set(POSITION, object_position(model))
         self.bb.set(TARGET, sighting_of(scene.features.points_base[found], scene.features.uv[found]))
         self.feedback_message = f"relocated by {len(found)} features"
         return Status.SUCCESS
 
 
-class ChooseArm(_Exploring):
-    """Pick the arm by the object's side of the target point; FAILURE if it is off the table or out of reach.
+def search_points(table: TableRegion, explore: ExploreParams) -> list[tuple[str, tuple[float, float, float]]]:
+    """The search's gaze points on the table top (``search_gaze_frac``), each with a name a user reads."""
+    centre, half = np.asarray(table.centre_base, dtype=float), np.asarray(table.size_xy, dtype=float) / 2
+    out = []
+    for fx, fy in explore.search_gaze_frac:
+        words = [w for w, on in (("far", fx > 0), ("near", fx < 0), ("left", fy > 0), ("right", fy < 0)) if on]
+        name = "table centre" if not words else f"the table's {' '.join(words)} part"
+        out.append((name, (float(centre[0] + fx * half[0]), float(centre[1] + fy * half[1]), float(centre[2]))))
+    return out
 
-    An unpushed hypothesis out of reach of both arms is replaced by the next one of its scene, and
-    the choice made again, until one is in reach or none is left.
+
+class ReidentifyObject(_Exploring):
+    """Look for the lost object among the hypotheses seen from here: by its accumulated descriptors and its colour.
+
+    The hypothesis with the most descriptor matches that :func:`is_the_object` becomes the object:
+    the model moves there by the motion its matches agree on (re-seeded there when they agree on
+    none, its descriptors kept) and it becomes the gaze target. FAILURE when no hypothesis is it.
     """
 
-    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams, push: PushParams,
-                 accumulation: AccumulationParams, rigid_motion: RigidMotionParams) -> None:
+    def __init__(self, name: str, session: ExploreSession, where: str, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams, sift_size_px: float) -> None:
         super().__init__(name, session)
-        self.table, self.explore, self.push, self.accumulation, self.rigid_motion = table, explore, push, accumulation, rigid_motion
-        self.bb = _client(self, read=(HISTORY,), write=(MODEL, BEFORE, HYPOTHESES, TARGET, ARM, ARM_REASON, POSITION, RECOVERIES, TRIED))
+        self.where, self.explore, self.accumulation, self.rigid_motion = where, explore, accumulation, rigid_motion
+        self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
+        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED))
+        self.rng = np.random.default_rng(explore.seed + 4)
 
     def update(self) -> Status:
-        while True:
-            status = self._choose()
-            if status is not None:
-                return status
-
-    def _choose(self) -> Status | None:
-        """One choice for the current object; None when it was replaced by the next hypothesis (choose again)."""
         model: ObjectModel = self.bb.get(MODEL)
-        position = object_position(model)
-        self.bb.set(POSITION, position)
-        centre, half = np.asarray(self.table.centre_base), np.asarray(self.table.size_xy) / 2
-        margin = self.explore.table_margin_m
-        if np.any(np.abs(position[:2] - centre[:2]) > half - margin) or position[2] < centre[2] - margin:
-            self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
+        scene = self.perception.capture()
+        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
+        found = identify(descriptor_stacks(model, _get(self.bb, RETAINED, [])), _get(self.bb, COLOR), scene, hypotheses,
+                         self.explore, self.accumulation, self.bag_of_features, self.sift_size_px)
+        matches = [k for k, i in enumerate(found) if is_the_object(i, self.explore)]
+        if not matches:
+            best = max(found, key=lambda i: i.matches, default=None)
+            self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
+                                     + ("" if best is None else f" (the likest: {best.describe()})"))
+            self.recorder.log_text("explore/search", self.feedback_message)
             return Status.FAILURE
-        history = _get(self.bb, HISTORY, [])
-        last = ArmSide(history[-1].arm) if history else None
-        side, reason = choose_arm(position[:2], self.push, last)
-        if self.push_skill is not None and not self.push_skill.reachable(side, position[:2]):
-            other = ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT
-            if not self.push_skill.reachable(other, position[:2]):
-                if model.pushes == 0 and self._next_hypothesis(position):
-                    return None  # a hypothesis not yet pushed: take the next one of the scene
-                self.feedback_message = f"object out of reach of both arms at ({position[0]:.3f}, {position[1]:.3f}) m"
-                return Status.FAILURE
-            recoveries = list(_get(self.bb, RECOVERIES, []))
-            recoveries.append(f"{side.value} arm cannot reach the object: {other.value} arm instead")
-            self.bb.set(RECOVERIES, recoveries)
-            reason = f"{reason}; out of its reach, so the {other.value} arm"
-            side = other
-        self.bb.set(ARM, side)
-        self.bb.set(ARM_REASON, reason)
-        # the features lie on the surface facing the camera; the skill is queried with the centre behind it
-        sight = position[:2] - self.robot.stereo.calibration().cyclops2base[:2, 3]
-        if np.linalg.norm(sight) > 0:
-            self.bb.set(POSITION, np.concatenate([position[:2] + self.push.surface_to_centre_m * sight / np.linalg.norm(sight),
-                                                  position[2:]]))
-        self.recorder.log_text("explore/arm", reason)
-        self.feedback_message = reason
+        k = max(matches, key=lambda j: (found[j].matches, -(found[j].color_distance or 0.0)))
+        h = hypotheses[k]
+        if relocate_model(model, scene, found[k], self.rigid_motion, self.rng) is not None:
+            how = "the model moved there"
+            self.bb.set(BEFORE, scene)
+            self.bb.set(POSITION, object_position(model))
+        else:
+            _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion)
+            how = f"re-seeded there ({len(h)} features, {kept} descriptor stacks kept)"
+        where = np.median(scene.features.points_base[h], axis=0)
+        self.bb.set(TARGET, sighting_of(scene.features.points_base[h], scene.features.uv[h]))
+        self.note(self.bb, "explore/search", f"search: object re-identified at {_xy(where)} from {self.where} among "
+                  f"{len(hypotheses)} hypotheses by {found[k].describe()}: {how}")
+        self.feedback_message = f"re-identified by {found[k].describe()}"
         return Status.SUCCESS
 
-    def _next_hypothesis(self, position: NDArray[np.float64]) -> bool:
-        """Replace an unpushed hypothesis out of reach by the next one of its scene; False if there is none."""
-        tried = list(_get(self.bb, TRIED, [])) + [position]
-        self.bb.set(TRIED, tried)
-        scene: Scene = self.bb.get(BEFORE)
-        hypotheses = _untried(scene.features.points_base, _scene_hypotheses(self.perception, scene, self.explore), tried,
-                              self.explore.same_hypothesis_m)
-        if not hypotheses or len(tried) > self.explore.max_misses + 2:
-            return False
-        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion)
-        recoveries = list(_get(self.bb, RECOVERIES, []))
-        recoveries.append(f"hypothesis at ({position[0]:.3f}, {position[1]:.3f}) m out of reach: next hypothesis")
-        self.bb.set(RECOVERIES, recoveries)
-        self.recorder.log_text("explore/arm", recoveries[-1], "WARN")
-        return True
+
+class ObjectGone(_Exploring):
+    """FAILURE: the search did not find the object: off the table (it was last at, or pushed past, the edge) or out of every view."""
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore = table, explore
+        self.bb = _client(self, read=(MODEL, PREDICTED_END))
+
+    def update(self) -> Status:
+        last = object_position(self.bb.get(MODEL))
+        end = _get(self.bb, PREDICTED_END)
+        views = len(self.explore.search_gaze_frac)
+        margin = self.explore.table_margin_m
+        if not on_table(last[:2], self.table, margin) or (end is not None and not on_table(end, self.table, margin)):
+            where = "" if end is None else f", the last push was to leave it at {_xy(end)}"
+            return self.fail("explore/search", f"object lost off the table: last seen at {_xy(last)}{where}, at or past the "
+                             f"table's edge; not seen in any of {views} views of the table")
+        return self.fail("explore/search", f"object lost: not seen in any of {views} views of the table, nor re-identified "
+                         f"among their hypotheses (last seen at {_xy(last)})")
 
 
-class Push(_Exploring):
-    """Push with the chosen arm's skill: started in ``initialise()``, polled until the push and the return are done."""
+def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.Generator, accumulation: AccumulationParams,
+                sift_size_px: float) -> PushOutcome:
+    """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object)."""
+    rotated = []
+    if after.image is not None:
+        rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
+                                   accumulation.rotation_search_deg, sift_size_px)
+    return model.update(before.features, after.features, rng, rotated)
+
+
+def fill_moved(record: PushRecord, model: ObjectModel, outcome: PushOutcome) -> None:
+    """The feature counts and the object's motion of a push that moved it, into its record."""
+    record.confirmed = len(model.confirmed)
+    record.candidates = len(model.of_state(FeatureState.CANDIDATE))
+    record.excluded = len(model.of_state(FeatureState.EXCLUDED))
+    centre_after = np.array([f.position for f in model.confirmed]).mean(axis=0)  # where the object is now
+    centre_before = outcome.motion.rotation.T @ (centre_after - outcome.motion.translation)
+    record.motion_m = float(np.linalg.norm(centre_after - centre_before))  # the object's displacement
+    record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))
+    record.tilt_deg = tilt_deg(outcome.motion.rotation)
+    record.match_angle_deg, record.guided = outcome.angle_deg, outcome.guided
+
+
+class ObjectInReach(_Exploring):
+    """SUCCESS when an arm's push skill reaches the learned object; FAILURE (off the table, or out of reach) otherwise."""
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore = table, explore
+        self.bb = _client(self, read=(MODEL,))
+
+    def update(self) -> Status:
+        model: ObjectModel = self.bb.get(MODEL)
+        position, centre = object_position(model), self.centre_xy(model)
+        if off_table(position, self.table, self.explore.table_margin_m):
+            self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
+            return Status.FAILURE
+        if not pushable(self.push_skill, centre):
+            self.feedback_message = f"object out of reach of both arms at {_xy(centre)}"
+            return Status.FAILURE
+        self.feedback_message = f"object at {_xy(centre)}, in reach"
+        return Status.SUCCESS
+
+
+class BringBackAvailable(_Exploring):
+    """SUCCESS when the push skill has a recovery (pull or sweep) that brings the object back from where it is."""
 
     def __init__(self, name: str, session: ExploreSession) -> None:
         super().__init__(name, session)
-        self.bb = _client(self, read=(ARM, POSITION))
+        self.bb = _client(self, read=(MODEL,))
+
+    def update(self) -> Status:
+        centre = self.centre_xy(self.bb.get(MODEL))
+        side = None if self.push_skill is None else self.push_skill.bring_back_side(centre)
+        if side is None:
+            self.feedback_message = f"no recovery skill brings an object at {_xy(centre)} back"
+            return Status.FAILURE
+        self.feedback_message = f"the {side.value} arm can bring it back"
+        return Status.SUCCESS
+
+
+class BringBack(_Exploring):
+    """Bring the object back into reach with the recovery skill's arm: started in ``initialise()``, polled until done."""
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore = table, explore
+        self.bb = _client(self, read=(MODEL,), write=(ARM, ARM_REASON, POSITION, HEIGHT, RECOVERIES))
+        self._side: ArmSide | None = None
+
+    def initialise(self) -> None:
+        model: ObjectModel = self.bb.get(MODEL)
+        centre = self.centre_xy(model)
+        height = object_height(model, self.table.centre_base[2], self.explore.height_percentile)
+        self._side = None if self.push_skill is None else self.push_skill.bring_back_side(centre)
+        if self._side is None:
+            return
+        reason = f"object out of reach at {_xy(centre)}: the {self._side.value} arm brings it back"
+        for key, value in ((ARM, self._side), (ARM_REASON, reason), (POSITION, np.array([*centre, object_position(model)[2]])),
+                           (HEIGHT, height)):
+            self.bb.set(key, value)
+        self.note(self.bb, "explore/reach", reason)
+        self.push_skill.start_bring_back(self._side, centre, height_m=height)
+
+    def update(self) -> Status:
+        if self._side is None:
+            self.feedback_message = "no recovery skill brings the object back from here"
+            return Status.FAILURE
+        if self.push_skill.done():
+            self.feedback_message = f"brought back with the {self._side.value} arm"
+            return Status.SUCCESS
+        self.feedback_message = "bringing the object back"
+        return Status.RUNNING
+
+
+class VerifyBringBack(_Exploring):
+    """Verify the bring-back by the object's rigid motion (features accumulate as after a push; it is no learning push).
+
+    FAILURE when the object was not seen to move.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 sift_size_px: float) -> None:
+        super().__init__(name, session)
+        self.accumulation, self.sift_size_px = accumulation, sift_size_px
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION, HEIGHT), write=(MODEL, BEFORE, HISTORY, TARGET, POSITION))
+        self.rng = np.random.default_rng(explore.seed + 2)
+
+    def update(self) -> Status:
+        model: ObjectModel = self.bb.get(MODEL)
+        after: Scene = self.bb.get(AFTER)
+        outcome = verify_push(model, self.bb.get(BEFORE), after, self.rng, self.accumulation, self.sift_size_px)
+        position = self.bb.get(POSITION)
+        record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved, (float(position[0]), float(position[1])),
+                            kind="bring back", height_m=_get(self.bb, HEIGHT))
+        self.bb.set(HISTORY, list(_get(self.bb, HISTORY, [])) + [record])
+        if not outcome.moved:
+            self.feedback_message = "the bring-back moved nothing that was seen"
+            return Status.FAILURE
+        model.pushes -= 1  # a bring-back verifies features, but it is not one of the pushes the object is learned by
+        fill_moved(record, model, outcome)
+        self.bb.set(BEFORE, after)
+        self.bb.set(TARGET, model_sighting(model))
+        self.bb.set(POSITION, object_position(model))
+        log_model(self.recorder, model)
+        self.feedback_message = f"brought back {100 * record.motion_m:.1f} cm"
+        return Status.SUCCESS
+
+
+class OutOfReach(_Exploring):
+    """FAILURE: the object is out of reach of both arms and no bring-back brought it back."""
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore = table, explore
+        self.bb = _client(self, read=(MODEL, HISTORY))
+
+    def update(self) -> Status:
+        model: ObjectModel = self.bb.get(MODEL)
+        position, centre = object_position(model), self.centre_xy(model)
+        if off_table(position, self.table, self.explore.table_margin_m):
+            return self.fail("explore/reach", f"object off the table (at {np.array2string(position, precision=3)})")
+        history = _get(self.bb, HISTORY, [])
+        tries = 0
+        for record in reversed(history):  # the bring-backs since the last push
+            if record.kind != "bring back":
+                break
+            tries += 1
+        why = f"; {tries} bring-backs did not bring it back" if tries else "; no recovery skill brings it back"
+        return self.fail("explore/reach", f"object out of reach of both arms at ({centre[0]:.3f}, {centre[1]:.3f}) m{why}")
+
+
+@dataclass(frozen=True)
+class _Situation:
+    """What the arm choice looks at: the object's centre (2,), height, position (3,) and the seed's arm for it."""
+
+    centre: NDArray[np.float64]
+    height_m: float
+    position: NDArray[np.float64]
+    seed_side: ArmSide
+    seed_reason: str
+
+
+class _ArmChoice(_Exploring):
+    """A node of the arm choice: each arm's reach and where its push would leave the object (``predicted_end``)."""
+
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams, push: PushParams) -> None:
+        super().__init__(name, session)
+        self.table, self.explore, self.push = table, explore, push
+        self.bb = _client(self, read=(MODEL, HISTORY), write=(ARM, ARM_REASON, PREDICTED_END, POSITION, HEIGHT, RECOVERIES))
+
+    def situation(self) -> _Situation:
+        model: ObjectModel = self.bb.get(MODEL)
+        position = object_position(model)
+        pushes = [r for r in _get(self.bb, HISTORY, []) if r.kind == "push"]
+        last = ArmSide(pushes[-1].arm) if pushes else None
+        side, reason = choose_arm(position[:2], self.push, last)
+        return _Situation(self.centre_xy(model), object_height(model, self.table.centre_base[2], self.explore.height_percentile),
+                          position, side, reason)
+
+    def leaves_pushable(self, side: ArmSide, s: _Situation) -> tuple[bool, NDArray[np.float64] | None]:
+        """Whether ``side`` reaches the object and its push leaves it where an arm can push it next; the predicted end."""
+        if self.push_skill is None:
+            return True, None
+        if not self.push_skill.reachable(side, s.centre):
+            return False, None
+        end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+        return pushable(self.push_skill, end), end
+
+    def commit(self, side: ArmSide, reason: str, s: _Situation, end: NDArray[np.float64] | None, recovery: bool) -> Status:
+        self.bb.set(ARM, side)
+        self.bb.set(ARM_REASON, reason)
+        self.bb.set(PREDICTED_END, end)
+        self.bb.set(HEIGHT, s.height_m)
+        self.bb.set(POSITION, np.array([s.centre[0], s.centre[1], s.position[2]]))  # the skill is queried with the centre
+        if recovery:
+            self.note(self.bb, "explore/arm", reason)
+        else:
+            self.recorder.log_text("explore/arm", reason)
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+class ArmBySide(_ArmChoice):
+    """The seed's rule (:func:`choose_arm`), when that arm reaches the object and its push leaves it pushable."""
+
+    def update(self) -> Status:
+        s = self.situation()
+        ok, end = self.leaves_pushable(s.seed_side, s)
+        if ok:
+            return self.commit(s.seed_side, s.seed_reason, s, end, recovery=False)
+        side = s.seed_side.value
+        self.feedback_message = (f"{side} arm cannot reach the object at {_xy(s.centre)}" if end is None else
+                                 f"{side} arm's push would leave the object at {_xy(end)}, out of reach of both arms")
+        return Status.FAILURE
+
+
+class OtherArm(_ArmChoice):
+    """The other arm, when it reaches the object and its push leaves it pushable (a recovery)."""
+
+    def update(self) -> Status:
+        s = self.situation()
+        other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
+        ok, end = self.leaves_pushable(other, s)
+        if not ok:
+            self.feedback_message = f"the {other.value} arm does not keep the object in reach either"
+            return Status.FAILURE
+        seed_ok = self.push_skill.reachable(s.seed_side, s.centre)
+        why = (f"{s.seed_side.value} arm's push would leave the object at "
+               f"{_xy(self.push_skill.predicted_end(s.seed_side, s.centre))}, out of reach of both arms" if seed_ok else
+               f"{s.seed_side.value} arm cannot reach the object")
+        return self.commit(other, f"{why}: {other.value} arm instead ({s.seed_reason})", s, end, recovery=True)
+
+
+class AnyArmInReach(_ArmChoice):
+    """An arm that reaches the object (the seed's first) though its push leaves it out of reach: a bring-back follows."""
+
+    def update(self) -> Status:
+        s = self.situation()
+        other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
+        for side in (s.seed_side, other):
+            if self.push_skill.reachable(side, s.centre):
+                end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+                return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
+                                   f"({s.seed_reason})", s, end, recovery=True)
+        self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
+        return Status.FAILURE
+
+
+class Push(_Exploring):
+    """Push with the chosen arm's skill, told the object's height: started in ``initialise()``, polled until the push and the return are done."""
+
+    def __init__(self, name: str, session: ExploreSession) -> None:
+        super().__init__(name, session)
+        self.bb = _client(self, read=(ARM, POSITION, HEIGHT))
 
     def initialise(self) -> None:
         if self.push_skill is not None:
-            self.push_skill.start(self.bb.get(ARM), self.bb.get(POSITION)[:2])
+            self.push_skill.start(self.bb.get(ARM), self.bb.get(POSITION)[:2], height_m=_get(self.bb, HEIGHT))
 
     def update(self) -> Status:
         if self.push_skill is None:
@@ -534,52 +1157,68 @@ class Capture(_Exploring):
 
 
 class VerifyAndAccumulate(_Exploring):
-    """Verify the push by the object's rigid motion and accumulate features (:meth:`ObjectModel.update`).
+    """Verify the push by the object's rigid motion and accumulate features (:meth:`ObjectModel.update`); see tip-overs.
 
-    Moved: the history gains a record and the object's features become the gaze target. Not moved
-    (a missed push or a hypothesis that is no object): the next hypothesis becomes the object, from
-    the scene's remaining ones or from a new search; FAILURE after ``max_misses`` misses in a row.
+    Moved: the history gains a record and the object's features become the gaze target; a motion
+    that turns the object's vertical by more than ``tip_over_tilt_deg`` is a tip-over
+    (``/explore/tipped``). Not moved: when a hypothesis that looks like the object lies near its
+    old place with its top much lower (or its longest extent turned horizontal), the push tipped it
+    over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
+    object, from the scene's remaining ones or from a new search; FAILURE after ``max_misses``
+    misses in a row.
     """
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
-                 rigid_motion: RigidMotionParams, sift_size_px: float) -> None:
+    def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
+                 accumulation: AccumulationParams, rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams,
+                 sift_size_px: float) -> None:
         super().__init__(name, session)
-        self.explore, self.accumulation, self.rigid_motion, self.sift_size_px = explore, accumulation, rigid_motion, sift_size_px
-        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION),
-                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED))
+        self.table, self.explore, self.accumulation, self.rigid_motion = table, explore, accumulation, rigid_motion
+        self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED),
+                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR))
         self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
-        rotated = []
-        if after.image is not None:  # the after frame described again at other keypoint angles (a push turns the object)
-            rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
-                                       self.accumulation.rotation_search_deg, self.sift_size_px)
-        outcome: PushOutcome = model.update(before.features, after.features, self.rng, rotated)
+        height = _get(self.bb, HEIGHT)
+        stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
+        points_before = np.array([f.position for f in (model.confirmed or model.features)])
+        outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px)
         history = list(_get(self.bb, HISTORY, []))
         position = self.bb.get(POSITION)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
-                            (float(position[0]), float(position[1])))
+                            (float(position[0]), float(position[1])), height_m=height)
+        self.bb.set(TIPPED, None)
         if outcome.moved:
             self.bb.set(MISSES, 0)
-            record.confirmed = len(model.confirmed)
-            record.candidates = len(model.of_state(FeatureState.CANDIDATE))
-            record.excluded = len(model.of_state(FeatureState.EXCLUDED))
-            centre_after = np.array([f.position for f in model.confirmed]).mean(axis=0)  # where the object is now
-            centre_before = outcome.motion.rotation.T @ (centre_after - outcome.motion.translation)
-            record.motion_m = float(np.linalg.norm(centre_after - centre_before))  # the object's displacement
-            record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))
-            record.match_angle_deg, record.guided = outcome.angle_deg, outcome.guided
+            fill_moved(record, model, outcome)
             history.append(record)
             self.bb.set(HISTORY, history)
             self.bb.set(BEFORE, after)
             self.bb.set(TARGET, model_sighting(model))
             self.bb.set(POSITION, object_position(model))
+            visible = [f for f in model.confirmed if f.visible]
+            if after.image is not None and visible:
+                self.bb.set(COLOR, region_color(after.image, np.array([f.uv for f in visible]), self.bag_of_features))
             self._log(model, before, outcome)
             self.feedback_message = (f"moved {100 * record.motion_m:.1f} cm, {record.rotation_deg:.0f} deg: "
                                      f"{record.confirmed} confirmed, {outcome.candidates_added} new candidates")
+            if record.tilt_deg > self.explore.tip_over_tilt_deg:
+                record.tipped = f"push {len(history)} turned the object {record.tilt_deg:.0f} deg about a horizontal axis"
+                self.bb.set(TIPPED, TipOver("turned", record.tipped))
+                self.feedback_message += f"; {record.tipped}: tipped over"
+            return Status.SUCCESS
+        found = self.perception.hypotheses(after)  # once: the tip-over check and the next hypothesis share them
+        sized = [h for h in found if len(h) >= self.explore.min_features]  # a fallen object may lie outside the focus
+        fallen = self._fallen(stacks, points_before, height, after, sized)
+        if fallen is not None:
+            record.tipped = fallen.detail
+            history.append(record)
+            self.bb.set(HISTORY, history)
+            self.bb.set(TIPPED, fallen)
+            self.feedback_message = f"no motion verified: {fallen.detail}: tipped over"
             return Status.SUCCESS
         misses = int(_get(self.bb, MISSES, 0)) + 1
         self.bb.set(MISSES, misses)
@@ -588,29 +1227,55 @@ class VerifyAndAccumulate(_Exploring):
         if misses >= self.explore.max_misses:
             self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
             return Status.FAILURE
-        # the hypotheses of the scene now, but the ones already tried (their centres) and the model's own
+        # the hypotheses of the scene now, but the ones already tried (their centres), the model's own, those out of reach
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
         self.bb.set(TRIED, tried)
         radius = self.explore.same_hypothesis_m
         points = after.features.points_base
-        hypotheses = _untried(points, [h for h in _scene_hypotheses(self.perception, after, self.explore)
-                                       if not _same_object(points[h], model, radius)], tried, radius)
+        hypotheses = _untried(points, [h for h in hypotheses_to_push(points, found, self.explore)
+                                       if not _same_object(points[h], model, radius)
+                                       and can_handle(self.push_skill, hypothesis_centre_xy(after, h, self.session.push_params))],
+                              tried, radius)
         if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
-        recoveries = list(_get(self.bb, RECOVERIES, []))
         if hypotheses:
-            start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion)
+            start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
             record.hypothesis_changed = True
-            recoveries.append(f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
+            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
         else:
             self.bb.set(BEFORE, after)
-            recoveries.append(f"push {len(history)} moved nothing: pushing again")
             self.feedback_message = "no motion: pushing again"
-        self.bb.set(RECOVERIES, recoveries)
-        self.recorder.log_text("explore/verify", self.feedback_message, "WARN")
+            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again")
         return Status.SUCCESS
+
+    def _fallen(self, stacks: list[NDArray[np.float32]], points_before: NDArray[np.float64], height_before: float | None,
+                after: Scene, hypotheses: list[NDArray[np.intp]]) -> TipOver | None:
+        """The object fallen near its old place, if a hypothesis of ``after`` shows it so (see the class docstring)."""
+        if height_before is None or not len(points_before) or not hypotheses:
+            return None
+        e = self.explore
+        table_z = self.table.centre_base[2]
+        centre = np.median(points_before, axis=0)[:2]
+        horizontal_before, vertical_before = extents(points_before, e.height_percentile)
+        upright = vertical_before > horizontal_before
+        near = [h for h in hypotheses  # a fallen object lies within its height of where it stood
+                if np.linalg.norm(np.median(after.features.points_base[h], axis=0)[:2] - centre) <= height_before + e.same_hypothesis_m]
+        if not near:
+            return None
+        found = identify(stacks, _get(self.bb, COLOR), after, near, e, self.accumulation, self.bag_of_features, self.sift_size_px)
+        for h, identification in sorted(zip(near, found), key=lambda p: -p[1].matches):
+            points = after.features.points_base[h]
+            height = feature_height(points, table_z, e.height_percentile)
+            horizontal, vertical = extents(points, e.height_percentile)
+            lower = height <= e.tip_over_height_ratio * height_before
+            turned = upright and horizontal > vertical
+            if height_before - height >= e.tip_over_min_drop_m and (lower or turned) and looks_like(identification, e):
+                where = np.median(points, axis=0)
+                return TipOver("fell", f"the object fell: its top came down from {100 * height_before:.1f} to {100 * height:.1f} cm, "
+                               f"it lies at {_xy(where)} ({identification.describe()})", h)
+        return None
 
     def _log(self, model: ObjectModel, before: Scene, outcome: PushOutcome) -> None:
         log_model(self.recorder, model)
@@ -630,20 +1295,74 @@ def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: floa
     return bool(len(positions)) and float(np.min(np.linalg.norm(positions - centre, axis=1))) < radius_m
 
 
+class ObjectUpright(_Exploring):
+    """SUCCESS when the last push did not tip the object over."""
+
+    def __init__(self, name: str, session: ExploreSession) -> None:
+        super().__init__(name, session)
+        self.bb = _client(self, read=(TIPPED,))
+
+    def update(self) -> Status:
+        tipped: TipOver | None = _get(self.bb, TIPPED)
+        self.feedback_message = "upright" if tipped is None else f"tipped over: {tipped.detail}"
+        return Status.SUCCESS if tipped is None else Status.FAILURE
+
+
+class LearnAsItLies(_Exploring):
+    """After a tip-over learning goes on with the object as it lies (``tip_over_action`` "learn_as_it_lies").
+
+    Turned (the model followed the verified motion): nothing to change. Fell: the model is re-seeded
+    from the hypothesis where it lies, the old model's descriptors and count of pushes kept.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
+        self.bb = _client(self, read=(TIPPED, AFTER), write=(MODEL, BEFORE, TARGET, POSITION, RETAINED, RECOVERIES))
+
+    def update(self) -> Status:
+        tipped: TipOver = self.bb.get(TIPPED)
+        if self.explore.tip_over_action != "learn_as_it_lies":
+            self.feedback_message = f"tip_over_action is {self.explore.tip_over_action!r}"
+            return Status.FAILURE
+        if tipped.kind == "fell":
+            model, kept = reseed_model(self.bb, self.bb.get(AFTER), tipped.hypothesis, self.accumulation, self.rigid_motion)
+            log_model(self.recorder, model)
+            how = f"re-seeded where it lies ({len(model.features)} features), {kept} descriptor stacks kept"
+        else:
+            how = "its features followed the motion"
+        self.note(self.bb, "explore/tip", f"tipped over ({tipped.detail}): learning goes on as it lies, {how}")
+        self.feedback_message = f"learning it as it lies: {how}"
+        return Status.SUCCESS
+
+
+class TippedOver(_Exploring):
+    """FAILURE: the push tipped the object over, saying how."""
+
+    def __init__(self, name: str, session: ExploreSession) -> None:
+        super().__init__(name, session)
+        self.bb = _client(self, read=(TIPPED,))
+
+    def update(self) -> Status:
+        return self.fail("explore/tip", f"tipped over: {self.bb.get(TIPPED).detail}")
+
+
 class SnapshotHistograms(_Exploring):
     """After a push that moved the object: the accumulated, visible and colour histograms into the history."""
 
     def __init__(self, name: str, session: ExploreSession, bag_of_features: BagOfFeaturesParams) -> None:
         super().__init__(name, session)
         self.bag_of_features = bag_of_features
-        self.bb = _client(self, read=(MODEL, AFTER, HISTORY), write=(HISTORY,))
+        self.bb = _client(self, read=(MODEL, AFTER, HISTORY, RETAINED), write=(HISTORY,))
 
     def update(self) -> Status:
         history = list(_get(self.bb, HISTORY, []))
         if not history or not history[-1].moved:
             self.feedback_message = "nothing moved: no snapshot"
             return Status.SUCCESS
-        snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.session.vocabulary, self.bag_of_features)
+        snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.session.vocabulary, self.bag_of_features,
+                                 _get(self.bb, RETAINED, []))
         history[-1].snapshot = snapshot
         self.bb.set(HISTORY, history)
         charts = getattr(self.recorder, "log_histogram", None)
@@ -676,47 +1395,85 @@ class UntilPushes(py_trees.decorators.Decorator):
         return Status.RUNNING
 
 
+
 def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) -> py_trees.behaviour.Behaviour:
     """The exploration tree (see the module docstring); its :class:`ExploreSession` is ``root.session``."""
     p = params
     session = ExploreSession(table, p.push, p.control, p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac,
                              p.xmeans, p.explore.seed)
-    keep_in_view = py_trees.composites.Selector(
-        "Keep object in view",
-        memory=True,
-        children=[
-            GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
-            py_trees.composites.Sequence(
-                "Re-gaze",
-                memory=True,
-                children=[
-                    GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
-                    Relocate("Relocate object", session, p.explore, p.accumulation),
-                    GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
-                ],
-            ),
-        ],
-    )
-    one_push = py_trees.composites.Sequence(
-        "One push",
-        memory=True,
-        children=[
-            keep_in_view,
-            ChooseArm("Choose arm", session, table, p.explore, p.push, p.accumulation, p.rigid_motion),
-            Push("Push", session),
-            Capture("Capture", session),
-            VerifyAndAccumulate("Verify and accumulate", session, p.explore, p.accumulation, p.rigid_motion, p.stereo.sift_size_px),
-            SnapshotHistograms("Snapshot histograms", session, p.bag_of_features),
-        ],
-    )
-    root = py_trees.composites.Sequence(
-        name,
-        memory=True,
-        children=[
-            GazeAtPoint("Look at table centre", table.centre_base, p.gaze),
-            FindHypotheses("Find hypotheses", session, p.explore, p.look, p.accumulation, p.rigid_motion),
-            UntilPushes("Push until learned", one_push, p.explore.pushes),
-        ],
-    )
+    sift = p.stereo.sift_size_px
+    sequence = py_trees.composites.Sequence
+    selector = py_trees.composites.Selector
+
+    def targeting(kind, label):
+        return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features)
+
+    find = sequence("Find hypotheses", memory=True, children=[
+        FindHypotheses("Detect hypotheses", session, p.explore, p.look),
+        selector("Choose target", memory=True, children=[
+            targeting(TakeLargest, "Largest hypothesis in reach"),
+            targeting(SkipUnreachable, "Skip out-of-reach hypotheses"),
+            targeting(NoneInReach, "No hypothesis in reach"),
+        ]),
+    ])
+    searches = [
+        sequence(f"Search at {where}", memory=True, children=[
+            GazeAtPoint(f"Look at {where} for it", point, p.gaze),
+            ReidentifyObject(f"Re-identify object from {where}", session, where, p.explore, p.accumulation, p.rigid_motion,
+                             p.bag_of_features, sift),
+        ])
+        for where, point in search_points(table, p.explore)
+    ]
+    keep_in_view = selector("Keep object in view", memory=True, children=[
+        GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
+        sequence("Re-gaze", memory=True, children=[
+            GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
+            Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion),
+            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
+        ]),
+        sequence("Search the table", memory=True, children=[
+            selector("Look for it", memory=True, children=[*searches, ObjectGone("Object gone", session, table, p.explore)]),
+            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo),
+        ]),
+    ])
+    keep_in_reach = selector("Keep object in reach", memory=True, children=[
+        ObjectInReach("Object in reach", session, table, p.explore),
+        sequence("Bring back", memory=True, children=[
+            BringBackAvailable("Recovery skill for it", session),
+            py_trees.decorators.Retry("Bring back until in reach", sequence("Bring back once", memory=True, children=[
+                BringBack("Bring object back", session, table, p.explore),
+                Capture("Capture after bring-back", session),
+                VerifyBringBack("Verify bring-back", session, p.explore, p.accumulation, sift),
+                ObjectInReach("Back in reach", session, table, p.explore),
+            ]), p.explore.bring_back_attempts),
+        ]),
+        OutOfReach("Out of reach", session, table, p.explore),
+    ])
+    choose_arm_ = selector("Choose arm", memory=True, children=[
+        ArmBySide("Arm on the object's side", session, table, p.explore, p.push),
+        OtherArm("Other arm keeps it in reach", session, table, p.explore, p.push),
+        AnyArmInReach("Arm in reach", session, table, p.explore, p.push),
+    ])
+    stay_upright = selector("Stay upright", memory=True, children=[
+        ObjectUpright("Object upright", session),
+        LearnAsItLies("Learn it as it lies", session, p.explore, p.accumulation, p.rigid_motion),
+        TippedOver("Tipped over", session),
+    ])
+    one_push = sequence("One push", memory=True, children=[
+        keep_in_view,
+        keep_in_reach,
+        choose_arm_,
+        Push("Push", session),
+        Capture("Capture", session),
+        VerifyAndAccumulate("Verify and accumulate", session, table, p.explore, p.accumulation, p.rigid_motion,
+                            p.bag_of_features, sift),
+        stay_upright,
+        SnapshotHistograms("Snapshot histograms", session, p.bag_of_features),
+    ])
+    root = sequence(name, memory=True, children=[
+        GazeAtPoint("Look at table centre", table.centre_base, p.gaze),
+        find,
+        UntilPushes("Push until learned", one_push, p.explore.pushes),
+    ])
     root.session = session  # the recognition nodes join it; tests read it
     return root

@@ -6,6 +6,8 @@ the exploration tree's factory takes the assembled :class:`behaviours.params.Tas
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from skills.config import ParamGroup
@@ -33,4 +35,46 @@ class ExploreParams(ParamGroup):
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."
+    )
+    height_percentile: float = Field(
+        95.0, gt=0, le=100, description="The object's top is this percentile of its features' heights above the table (a "
+        "stray feature above it does not count), percent; the push skill picks its contact height and speed from it (ours)."
+    )
+    tip_over_tilt_deg: float = Field(
+        45.0, gt=0, le=180, description="A verified push that turns the object by more than this about a horizontal axis "
+        "(the angle between the object's vertical before and after) tipped it over, deg (ours: a sliding object tilts a few "
+        "degrees at most, a fallen one about 90)."
+    )
+    tip_over_height_ratio: float = Field(
+        0.6, gt=0, lt=1, description="A push whose verification failed tipped the object over when a hypothesis that is the "
+        "object (by descriptors or colour) lies near its old place with its top lower than this fraction of the height it "
+        "had, or with its longest extent turned from vertical to horizontal (dimensionless, ours)."
+    )
+    tip_over_min_drop_m: float = Field(
+        0.03, ge=0, description="A fallen object's top came down by this much at least (a flat object cannot fall), m (ours)."
+    )
+    tip_over_action: Literal["learn_as_it_lies", "fail"] = Field(
+        "learn_as_it_lies", description="What a tip-over does: learning goes on with the object as it lies (a fallen object "
+        "is re-seeded from the hypothesis where it lies, its accumulated descriptors kept), or the run ends, \"tipped over\"."
+    )
+    bring_back_attempts: int = Field(
+        2, ge=1, description="Bring-backs tried in a row to return an object pushed out of reach before the task fails."
+    )
+    search_gaze_frac: tuple[tuple[float, float], ...] = Field(
+        ((0.0, 0.0), (0.0, 0.6), (0.0, -0.6), (0.6, 0.0)), min_length=1,
+        description="Where the head looks when a lost object is searched for: points (x, y) on the table top as fractions "
+        "of its half-sizes from its centre (+x away from the robot, +y to its left), in the order tried (dimensionless)."
+    )
+    reidentify_min_matches: int = Field(
+        6, ge=1, description="SIFT matches between the object's accumulated descriptors and a hypothesis' that make the "
+        "hypothesis the object when it is searched for (or has fallen), at the best keypoint angle (ours)."
+    )
+    reidentify_max_color_distance: float = Field(
+        0.5, gt=0, description="Largest chi-squared distance between the object's colour histogram and a hypothesis' for the "
+        "hypothesis to be the object (when both are known; 0 equal, 1 disjoint) (ours)."
+    )
+    reidentify_angles_deg: tuple[float, ...] = Field(
+        (-90.0, -60.0, -30.0, 30.0, 60.0, 90.0, 180.0),
+        description="In-plane keypoint angles at which a scene is described again to re-identify the object, besides the "
+        "upright descriptor, deg: a lost or fallen object may lie turned by any angle (ours)."
     )

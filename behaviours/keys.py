@@ -14,10 +14,12 @@ PERCEPTION_SIGHTINGS = "/perception/sightings"  #: list of Sighting of the last 
 OBJECT_TARGET = "/object/target"  #: the chosen Sighting, kept up to date while tracking
 OBJECT_GAZE_ERROR = "/object/gaze_error_deg"  #: target centroid's angle from the optical axis, deg
 OBJECT_POSITION = "/object/position"  #: the target's estimated position (3,), base frame, m
+OBJECT_HEIGHT = "/object/height_m"  #: the object's top above the table, measured from its features, m
 
 # --- the arm chosen to act (behaviours.explore) --------------------------------------------------
 ARM_SIDE = "/arm/side"  #: ArmSide of the next push
 ARM_REASON = "/arm/reason"  #: why that arm, as text
+ARM_PREDICTED_END = "/arm/predicted_end"  #: where (x, y) the chosen push is expected to leave the object (2,), m
 
 # --- exploration by pushing (behaviours.explore) -------------------------------------------------
 EXPLORE_MODEL = "/explore/model"  #: ObjectModel being learned
@@ -28,6 +30,10 @@ EXPLORE_HISTORY = "/explore/history"  #: list of PushRecord
 EXPLORE_RECOVERIES = "/explore/recoveries"  #: list of str
 EXPLORE_MISSES = "/explore/misses"  #: pushes in a row that moved nothing
 EXPLORE_TRIED = "/explore/tried"  #: centres (3,) of hypotheses already tried in this scene
+EXPLORE_CANDIDATES = "/explore/candidates"  #: hypotheses (feature indices) of the first scene, before the target choice
+EXPLORE_TIPPED = "/explore/tipped"  #: TipOver of the last push, or None (the object stayed upright)
+EXPLORE_RETAINED = "/explore/retained"  #: descriptor stacks (k, 128) kept from models re-seeded after a tip-over or a search
+EXPLORE_COLOR = "/explore/color"  #: colour histogram of the object's image region when last verified, or None
 
 # --- recognition (behaviours.recognize) ----------------------------------------------------------
 RECOGNIZE_RESULTS = "/recognize/results"  #: list of RecognitionStep

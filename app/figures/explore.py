@@ -1,4 +1,5 @@
-"""Figures of an ``explore`` run for its summary: the pushes, the arms, the features, the histograms, the recoveries.
+"""Figures of an ``explore`` run for its summary: the pushes (and bring-backs), the arms, the features, the histograms,
+the tip-overs, the recoveries.
 
 ``object`` names the true object nearest the learned object's final position (ground truth enters
 only here, never a decision).
@@ -30,6 +31,7 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
         "pushes": int(model.pushes) if model is not None else 0,
         "push_attempts": len(history),
         "arms": [r.arm for r in history],
+        "kinds": [r.kind for r in history],  # "push" or "bring back"
         "arm_reasons": [r.reason for r in history],
         "moved": [bool(r.moved) for r in history],
         "object_xy_before_push_m": [[round(v, 4) for v in r.object_xy] for r in history],
@@ -40,6 +42,10 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
         "confirmed_features": [int(r.confirmed) for r in history],
         "candidates": [int(r.candidates) for r in history],
         "excluded": [int(r.excluded) for r in history],
+        "object_height_m": [None if r.height_m is None else round(float(r.height_m), 4) for r in history],
+        "tilt_deg": [round(r.tilt_deg, 2) for r in history],  # the motion's turn about a horizontal axis
+        "tipped_over": any(bool(r.tipped) for r in history),
+        "tip_overs": [r.tipped for r in history if r.tipped],
         "histograms": [
             None if r.snapshot is None else {
                 "accumulated_descriptors": int(len(r.snapshot.accumulated_descriptors)),

@@ -46,6 +46,24 @@ class ScriptedObject:
     def move(self, dy: float) -> None:
         self.patch.centre_base = self.patch.centre_base + np.array([0.0, dy, 0.0])
 
+    def place(self, y: float) -> None:
+        self.patch.centre_base = np.array([self.patch.centre_base[0], y, self.patch.centre_base[2]])
+
+    def turn_over(self) -> None:
+        """Tip over away from the robot: a rigid 90 degree turn about the y axis through the features' bottom edge."""
+        pivot = np.array([0.0, 0.0, self.local[:, 2].min()])
+        turn = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x <- z, z <- -x
+        self.local = (self.local - pivot) @ turn.T + pivot
+
+    def fall(self, rng: np.random.Generator, height_m: float = 0.04) -> None:
+        """Fall flat where it stood, so that no feature is seen as before: a low wide patch, new features and descriptors."""
+        n = len(self.local)
+        bottom = self.patch.centre_base[2] - self.patch.height_m / 2
+        self.patch.centre_base = np.array([self.patch.centre_base[0], self.patch.centre_base[1], bottom + height_m / 2])
+        self.patch.height_m, self.patch.width_m = height_m, 0.2
+        self.local = np.column_stack((np.zeros(n), rng.uniform(-0.45, 0.45, n) * 0.2, rng.uniform(-0.45, 0.45, n) * height_m))
+        self.descriptors = rng.uniform(0, 60, (n, 128)).astype(np.float32)
+
 
 class ScriptedPerception:
     """Scenes of the scripted objects; hypotheses in a scripted order (indices of each object's features)."""
@@ -56,9 +74,12 @@ class ScriptedPerception:
         self.image = image
         self.captures = 0
         self.visible = [True] * len(objects)
+        self.on_capture = None  # optional hook run before each capture
 
     def capture(self) -> explore.Scene:
         self.captures += 1
+        if self.on_capture is not None:
+            self.on_capture()
         points, descriptors, uv = [], [], []
         for k, obj in enumerate(self.objects):
             if not self.visible[k]:
@@ -87,24 +108,46 @@ class ScriptedPerception:
 
 
 class ScriptedPush:
-    """Moves one object sideways towards and past the target point; done after ``ticks`` polls."""
+    """Moves one object sideways towards and past the target point; done after ``ticks`` polls.
+
+    ``reach``: True, False or a function (side, xy) -> bool; ``throws``: the sideways throw of each
+    arm's push (the right arm pushes towards +y), which ``predicted_end`` predicts; ``bring_back``:
+    None (no recovery skill) or the (side, y) a bring-back uses and leaves the object at.
+    """
 
     def __init__(self, pushed: ScriptedObject | None, ticks: int = 1, throw_m: float = 0.16) -> None:
-        self.pushed, self.ticks, self.throw_m = pushed, ticks, throw_m
+        self.pushed, self.ticks = pushed, ticks
+        self.throws = {ArmSide.RIGHT: throw_m, ArmSide.LEFT: throw_m}
         self.started: list[tuple[ArmSide, np.ndarray]] = []
+        self.heights: list[float | None] = []
+        self.brought: list[tuple[ArmSide, np.ndarray]] = []
         self.reach = True
+        self.bring_back: tuple[ArmSide, float] | None = None
         self.on_push = None  # optional hook(k) run as each push starts
         self._polls = 0
 
     def reachable(self, side, object_xy) -> bool:
-        return self.reach
+        return self.reach(side, np.asarray(object_xy)) if callable(self.reach) else self.reach
 
-    def start(self, side, object_xy) -> None:
+    def predicted_end(self, side, object_xy) -> np.ndarray:
+        throw = self.throws[side] if side is ArmSide.RIGHT else -self.throws[side]
+        return np.array([object_xy[0], object_xy[1] + throw])
+
+    def start(self, side, object_xy, height_m=None) -> None:
         self.started.append((side, np.array(object_xy)))
+        self.heights.append(height_m)
         if self.on_push is not None:
             self.on_push(len(self.started))
         if self.pushed is not None:
-            self.pushed.move(self.throw_m if side is ArmSide.RIGHT else -self.throw_m)
+            self.pushed.move(self.throws[side] if side is ArmSide.RIGHT else -self.throws[side])
+        self._polls = 0
+
+    def bring_back_side(self, object_xy):
+        return None if self.bring_back is None or self.reachable(self.bring_back[0], object_xy) else self.bring_back[0]
+
+    def start_bring_back(self, side, object_xy, height_m=None) -> None:
+        self.brought.append((side, np.array(object_xy)))
+        self.pushed.place(self.bring_back[1])
         self._polls = 0
 
     def done(self) -> bool:
@@ -147,11 +190,46 @@ def an_object(y: float, n: int = 30, seed: int = 1) -> ScriptedObject:
     return ScriptedObject(TexturedPatch(np.array([0.6, y, 0.8]), seed=seed), n, np.random.default_rng(seed))
 
 
+def node(root, name: str):
+    return next(n for n in root.iterate() if n.name == name)
+
+
+def trace(root, robot, names: list[str], limit: int = 600) -> dict[str, list[Status]]:
+    """Tick until the root ends; each named node's status after every tick (the lane of each node, tick by tick)."""
+    nodes = {name: node(root, name) for name in names + [root.name]}
+    lanes: dict[str, list[Status]] = {name: [] for name in nodes}
+    for _ in range(limit):
+        root.tick_once()
+        robot.advance()
+        for name, n in nodes.items():
+            lanes[name].append(n.status)
+        if root.status != Status.RUNNING:
+            return lanes
+    raise AssertionError(f"still running after {limit} ticks: {root.tip().name}: {root.tip().feedback_message}")
+
+
+def changes(lane: list[Status]) -> list[Status]:
+    """A lane with repeats dropped: the statuses a node went through."""
+    return [s for i, s in enumerate(lane) if i == 0 or s != lane[i - 1]]
+
+
+def first(lane: list[Status], status: Status) -> int:
+    """The first tick at which a lane shows ``status``."""
+    return lane.index(status)
+
+
+def within(half_width_m: float):
+    """A reach: an arm reaches objects at most this far sideways of the target point."""
+    return lambda side, xy: abs(float(xy[1]) - TARGET[1]) <= half_width_m
+
+
 def test_tree_builds_and_prints_without_ports():
     root = create_tree("explore", TaskContext())
     assert [c.name for c in root.children] == ["Look at table centre", "Find hypotheses", "Push until learned"]
     text = py_trees.display.unicode_tree(root)
-    for name in ("Gaze at object", "Re-gaze", "Choose arm", "Push", "Capture", "Verify and accumulate", "Snapshot histograms"):
+    for name in ("Gaze at object", "Re-gaze", "Search the table", "Object gone", "Choose target", "Skip out-of-reach hypotheses",
+                 "Keep object in reach", "Bring back", "Out of reach", "Choose arm", "Other arm keeps it in reach", "Push", "Capture",
+                 "Verify and accumulate", "Stay upright", "Learn it as it lies", "Tipped over", "Snapshot histograms"):
         assert name in text
 
 
@@ -275,7 +353,7 @@ def test_histograms_are_snapshotted_at_each_push():
         assert len(s.visible_descriptors) == 30
 
 
-def test_a_lost_object_is_looked_for_again_then_the_task_fails_with_a_reason():
+def test_a_lost_object_is_looked_for_again_searched_for_over_the_table_then_the_task_fails_saying_so():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
 
@@ -285,25 +363,200 @@ def test_a_lost_object_is_looked_for_again_then_the_task_fails_with_a_reason():
             perception.visible[0] = False
 
     push.on_push = take_away
-    root, robot, _ = build([obj], perception, push, Params(explore=ExploreParams(pushes=5), gaze=QUICK_GAZE.model_copy(update={'lost_ticks': 2})))
-    run(root, robot)
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=5), gaze=QUICK_GAZE.model_copy(update={'lost_ticks': 2})))
+    searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
+    lanes = trace(root, robot, ["Relocate object", *searches, "Object gone"])
     assert root.status == Status.FAILURE
-    assert root.tip().name == "Relocate object"
-    assert "object lost" in root.tip().feedback_message
+    assert root.tip().name == "Object gone"
+    assert "not seen in any of 4 views of the table" in root.tip().feedback_message
+    # the re-gaze failed, then each search point in turn, then the search gave up: all in one lost spell
+    assert changes(lanes["Relocate object"])[-1] == Status.FAILURE
+    order = [first(lanes["Relocate object"], Status.FAILURE)] + [first(lanes[s], Status.FAILURE) for s in searches]
+    assert order == sorted(order) and len(set(order)) == len(order)
+    assert first(lanes["Object gone"], Status.FAILURE) == len(lanes["Object gone"]) - 1
     assert any(r.startswith("re-gaze") for r in read(explore.RECOVERIES))
+    assert ("log_text", ("explore/search", root.tip().feedback_message, "ERROR")) in recorder.calls
     history = read(explore.HISTORY)
     assert history[0].moved and not history[1].moved
 
 
-def test_out_of_reach_fails_with_a_reason():
+def test_a_lost_object_is_found_elsewhere_by_its_descriptors_not_by_where_it_was():
+    obj = an_object(-0.08, seed=1)
+    decoy = an_object(-0.08, n=40, seed=7)  # larger, and it comes to stand where the object was
+    perception = ScriptedPerception([obj, decoy])
+    perception.visible[1] = False
+    push = ScriptedPush(obj)
+
+    def take_away(k: int) -> None:
+        if k == 2:  # the object is taken away during the second push ...
+            robot.stereo.patches.remove(obj.patch)
+            perception.visible[0] = False
+
+    def bring_elsewhere() -> None:  # ... and comes back elsewhere, with the decoy at its old place, once the head looks left
+        if not perception.visible[0] and len(push.started) == 2 and robot.head.position[0] > 0.2:
+            obj.place(0.15)
+            robot.stereo.patches.extend([obj.patch, decoy.patch])
+            perception.visible = [True, True]
+
+    push.on_push, perception.on_capture = take_away, bring_elsewhere
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={'lost_ticks': 2})))
+    centre = "Re-identify object from table centre"
+    left = "Re-identify object from the table's left part"
+    lanes = trace(root, robot, ["Relocate object", centre, left, "Object gone", "Gaze at object found", "Push"])
+    assert root.status == Status.SUCCESS
+    assert read(explore.MODEL).pushes == 3 and len(push.started) == 4  # the second push moved nothing
+    found = first(lanes[left], Status.SUCCESS)
+    assert first(lanes["Relocate object"], Status.FAILURE) < first(lanes[centre], Status.FAILURE) < found
+    assert first(lanes["Gaze at object found"], Status.SUCCESS) > found
+    assert Status.FAILURE not in lanes["Object gone"] and Status.SUCCESS not in lanes["Object gone"]
+    # the third push went to the object where it came back, not to the decoy standing where it had been
+    assert abs(push.started[2][1][1] - 0.15) < 0.03
+    assert any(r.startswith("search: object re-identified") for r in read(explore.RECOVERIES))
+    assert any(c[0] == "log_text" and c[1][0] == "explore/search" and c[1][2] == "WARN" for c in recorder.calls)
+    model = read(explore.MODEL)
+    assert np.median([f.position[1] for f in model.confirmed]) - obj.patch.centre_base[1] == pytest.approx(0.0, abs=0.02)
+
+
+def test_no_hypothesis_in_reach_fails_saying_so_and_pushes_nothing():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
     push.reach = False
+    root, robot, recorder = build([obj], perception, push)
+    lanes = trace(root, robot, ["Largest hypothesis in reach", "Skip out-of-reach hypotheses", "No hypothesis in reach"])
+    assert root.status == Status.FAILURE
+    assert root.tip().name == "No hypothesis in reach"
+    assert "no hypothesis within reach of an arm" in root.tip().feedback_message
+    # one tick: the largest is out of reach, no other is in reach, the choice fails
+    assert [lanes[n][-1] for n in lanes if n != root.name] == [Status.FAILURE] * 3
+    assert ("log_text", ("explore/target", root.tip().feedback_message, "ERROR")) in recorder.calls
+    assert push.started == []
+
+
+def test_an_out_of_reach_largest_hypothesis_is_skipped_for_the_largest_in_reach():
+    obj, can = an_object(-0.08, seed=1), an_object(0.22, n=40, seed=2)
+    perception = ScriptedPerception([obj, can], order=[1, 0])  # the can, out of reach, is the largest hypothesis
+    push = ScriptedPush(obj)
+    push.reach = within(0.15)
+    root, robot, recorder = build([obj, can], perception, push)
+    lanes = trace(root, robot, ["Largest hypothesis in reach", "Skip out-of-reach hypotheses", "No hypothesis in reach", "Push"])
+    assert root.status == Status.SUCCESS
+    chosen = first(lanes["Skip out-of-reach hypotheses"], Status.SUCCESS)
+    assert lanes["Largest hypothesis in reach"][chosen] == Status.FAILURE
+    assert lanes["No hypothesis in reach"][chosen] == Status.INVALID and Status.FAILURE not in lanes["No hypothesis in reach"]
+    assert first(lanes["Push"], Status.RUNNING) > chosen
+    assert abs(push.started[0][1][1] - obj.patch.centre_base[1] + 0.16) < 0.03  # the object, not the can, is pushed first
+    assert all(r.moved for r in read(explore.HISTORY)) and read(explore.MODEL).pushes == 3
+    skipped = [r for r in read(explore.RECOVERIES) if "skipped" in r]
+    assert len(skipped) == 1 and "out of reach of both arms" in skipped[0]
+    assert ("log_text", ("explore/target", skipped[0], "WARN")) in recorder.calls
+
+
+def test_the_other_arm_pushes_when_the_seed_arms_push_would_leave_the_object_out_of_reach():
+    obj = an_object(-0.06)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    push.throws = {ArmSide.RIGHT: 0.30, ArmSide.LEFT: 0.10}  # the right arm throws the object far past the target
+    push.reach = lambda side, xy: -0.2 <= xy[1] <= 0.05 if side is ArmSide.RIGHT else -0.1 <= xy[1] <= 0.2
+    root, robot, recorder = build([obj], perception, push)
+    lanes = trace(root, robot, ["Arm on the object's side", "Other arm keeps it in reach", "Arm in reach", "Push"])
+    assert root.status == Status.SUCCESS
+    first_push = first(lanes["Push"], Status.RUNNING)
+    assert lanes["Arm on the object's side"][first_push] == Status.FAILURE
+    assert lanes["Other arm keeps it in reach"][first_push] == Status.SUCCESS
+    assert Status.SUCCESS not in lanes["Arm in reach"]
+    # right of the target the seed says right arm, whose push would leave it out of reach: the left arm pushes
+    assert [s for s, _ in push.started] == [ArmSide.LEFT, ArmSide.RIGHT, ArmSide.LEFT]
+    assert "left arm instead" in read(explore.HISTORY)[0].reason
+    assert any("left arm instead" in r for r in read(explore.RECOVERIES))
+
+
+@pytest.mark.parametrize("bring_back", [True, False])
+def test_an_object_pushed_out_of_reach_is_brought_back_or_the_task_fails_saying_where(bring_back):
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    push.reach = within(0.15)
+    push.on_push = lambda k: obj.move(0.14) if k == 1 else None  # the first push overshoots, out of reach
+    push.bring_back = (ArmSide.LEFT, 0.08) if bring_back else None
+    root, robot, recorder = build([obj], perception, push)
+    lanes = trace(root, robot, ["Object in reach", "Recovery skill for it", "Bring object back", "Back in reach", "Out of reach", "Push"])
+    out = first(lanes["Object in reach"], Status.FAILURE)
+    assert out > first(lanes["Push"], Status.SUCCESS)  # after the first push
+    if not bring_back:
+        assert root.status == Status.FAILURE and root.tip().name == "Out of reach"
+        message = root.tip().feedback_message
+        assert message.startswith("object out of reach of both arms at (") and "no recovery skill" in message
+        x, y = (float(v) for v in message.split("at (")[1].split(")")[0].split(","))
+        assert abs(y - obj.patch.centre_base[1]) < 0.03
+        assert lanes["Recovery skill for it"][out] == Status.FAILURE and lanes["Out of reach"][out] == Status.FAILURE
+        assert len(push.started) == 1 and push.brought == []
+        assert ("log_text", ("explore/reach", message, "ERROR")) in recorder.calls
+        return
+    assert root.status == Status.SUCCESS
+    assert lanes["Recovery skill for it"][out] == Status.SUCCESS and lanes["Bring object back"][out] == Status.RUNNING
+    back = first(lanes["Back in reach"], Status.SUCCESS)
+    assert back > out and lanes["Object in reach"][back] == Status.FAILURE
+    assert Status.FAILURE not in lanes["Out of reach"] and Status.FAILURE not in lanes["Back in reach"]
+    assert lanes["Push"][back] != Status.RUNNING and lanes["Push"][back + 1] == Status.RUNNING  # then it is pushed again
+    assert [s for s, _ in push.brought] == [ArmSide.LEFT]
+    history = read(explore.HISTORY)
+    assert [r.kind for r in history] == ["push", "bring back", "push", "push"]
+    assert all(r.moved for r in history) and read(explore.MODEL).pushes == 3  # the bring-back is no learning push
+    assert any("brings it back" in r for r in read(explore.RECOVERIES))
+
+
+@pytest.mark.parametrize("action", ["learn_as_it_lies", "fail"])
+def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    push.on_push = lambda k: obj.turn_over() if k == 2 else None
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=3, tip_over_action=action)))
+    lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Tipped over"])
+    history = read(explore.HISTORY)
+    assert history[1].moved and history[1].tilt_deg == pytest.approx(90.0, abs=2.0) and "horizontal axis" in history[1].tipped
+    assert not history[0].tipped
+    upright = changes(lanes["Object upright"])
+    assert upright[:4] == [Status.INVALID, Status.SUCCESS, Status.INVALID, Status.FAILURE]  # push 1 upright, push 2 not
+    tipped = first(lanes["Object upright"], Status.FAILURE)
+    if action == "fail":
+        assert root.status == Status.FAILURE and root.tip().name == "Tipped over"
+        assert root.tip().feedback_message.startswith("tipped over: push 2 turned the object 90 deg")
+        assert lanes["Learn it as it lies"][tipped] == Status.FAILURE and lanes["Tipped over"][tipped] == Status.FAILURE
+        assert len(push.started) == 2
+        assert ("log_text", ("explore/tip", root.tip().feedback_message, "ERROR")) in recorder.calls
+        return
+    assert root.status == Status.SUCCESS and read(explore.MODEL).pushes == 3
+    assert lanes["Learn it as it lies"][tipped] == Status.SUCCESS and Status.FAILURE not in lanes["Tipped over"]
+    assert any(r.startswith("tipped over") and "learning goes on as it lies" in r for r in read(explore.RECOVERIES))
+
+
+def test_an_object_that_fell_where_no_motion_verifies_is_reseeded_where_it_lies_its_descriptors_kept():
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj], image=True), ScriptedPush(obj)  # one colour: the fallen object looks alike
+    push.on_push = lambda k: obj.fall(np.random.default_rng(9)) if k == 2 else None
+    root, robot, recorder = build([obj], perception, push)
+    old_descriptors = obj.descriptors.copy()
+    lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Tipped over"])
+    assert root.status == Status.SUCCESS
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, False, True, True]
+    assert "fell" in history[1].tipped and "came down from" in history[1].tipped
+    tipped = first(lanes["Object upright"], Status.FAILURE)
+    assert lanes["Learn it as it lies"][tipped] == Status.SUCCESS and Status.FAILURE not in lanes["Tipped over"]
+    retained = read(explore.RETAINED)
+    assert len(retained) == 30 and any(np.array_equal(stack[0], old_descriptors[0]) for stack in retained)
+    model = read(explore.MODEL)
+    assert model.pushes == 3 and len(model.confirmed) == 30  # the object as it lies, learned in two more pushes
+    assert len(history[-1].snapshot.accumulated_descriptors) >= 60  # the old model's descriptors count as accumulated
+    assert any("re-seeded where it lies" in r for r in read(explore.RECOVERIES))
+
+
+def test_the_push_is_told_the_objects_height_from_its_features():
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
     root, robot, _ = build([obj], perception, push)
     run(root, robot)
-    assert root.status == Status.FAILURE
-    assert root.tip().name == "Choose arm" and "out of reach" in root.tip().feedback_message
-    assert push.started == []
+    top = obj.patch.centre_base[2] + obj.patch.height_m / 2 - TABLE.centre_base[2]
+    assert len(push.heights) == 3 and all(abs(h - top) < 0.015 for h in push.heights)
+    assert [r.height_m for r in read(explore.HISTORY)] == push.heights
 
 
 def test_recognize_classifies_the_initial_hypothesis_and_after_every_push():
@@ -344,7 +597,7 @@ def test_the_nodes_of_a_tree_share_one_session_and_a_second_tree_its_own(tmp_pat
     assert sessions[0] is not sessions[1]
     for (root, robot), session in zip(trees, sessions):
         exploring = [n for n in root.iterate() if isinstance(n, explore._Exploring)]
-        assert len(exploring) == 7 and all(n.session is session for n in exploring)
+        assert len(exploring) >= 7 and all(n.session is session for n in exploring)
         assert session.robot is robot and isinstance(session.perception, explore.StereoExplorePerception)
         assert session.push_skill is None and "xperience coach push_left" in session.push_skill_error
         assert session.vocabulary is None
