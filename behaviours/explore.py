@@ -1174,7 +1174,7 @@ class VerifyAndAccumulate(_Exploring):
         super().__init__(name, session)
         self.table, self.explore, self.accumulation, self.rigid_motion = table, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
-        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED),
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED, PREDICTED_END),
                           write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR))
         self.rng = np.random.default_rng(explore.seed + 1)
 
@@ -1257,11 +1257,13 @@ class VerifyAndAccumulate(_Exploring):
             return None
         e = self.explore
         table_z = self.table.centre_base[2]
-        centre = np.median(points_before, axis=0)[:2]
+        start = np.median(points_before, axis=0)[:2]
+        end = _get(self.bb, PREDICTED_END)
         horizontal_before, vertical_before = extents(points_before, e.height_percentile)
         upright = vertical_before > horizontal_before
-        near = [h for h in hypotheses  # a fallen object lies within its height of where it stood
-                if np.linalg.norm(np.median(after.features.points_base[h], axis=0)[:2] - centre) <= height_before + e.same_hypothesis_m]
+        near = [h for h in hypotheses  # a fallen object lies within its height of its path, from where it stood to the push's end
+                if _to_segment(np.median(after.features.points_base[h], axis=0)[:2], start, start if end is None else end)
+                <= height_before + e.same_hypothesis_m]
         if not near:
             return None
         found = identify(stacks, _get(self.bb, COLOR), after, near, e, self.accumulation, self.bag_of_features, self.sift_size_px)
@@ -1286,6 +1288,13 @@ class VerifyAndAccumulate(_Exploring):
             arrows("motion", start.T, origins - start.T)
         self.recorder.log_scalar("explore/confirmed", float(len(model.confirmed)))
         self.recorder.log_scalar("explore/candidates", float(len(model.of_state(FeatureState.CANDIDATE))))
+
+
+def _to_segment(point: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Distance from ``point`` to the segment from ``a`` to ``b`` (all (2,)), m."""
+    d = np.asarray(b, dtype=float) - a
+    t = 0.0 if float(d @ d) == 0 else float(np.clip((point - a) @ d / (d @ d), 0.0, 1.0))
+    return float(np.linalg.norm(point - (a + t * d)))
 
 
 def _same_object(points: NDArray[np.float64], model: ObjectModel, radius_m: float) -> bool:

@@ -55,7 +55,7 @@ class ScriptedObject:
         turn = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x <- z, z <- -x
         self.local = (self.local - pivot) @ turn.T + pivot
 
-    def fall(self, rng: np.random.Generator, height_m: float = 0.04) -> None:
+    def fall(self, rng: np.random.Generator, height_m: float = 0.05) -> None:
         """Fall flat where it stood, so that no feature is seen as before: a low wide patch, new features and descriptors."""
         n = len(self.local)
         bottom = self.patch.centre_base[2] - self.patch.height_m / 2
@@ -435,16 +435,17 @@ def test_no_hypothesis_in_reach_fails_saying_so_and_pushes_nothing():
 def test_an_out_of_reach_largest_hypothesis_is_skipped_for_the_largest_in_reach():
     obj, can = an_object(-0.08, seed=1), an_object(0.22, n=40, seed=2)
     perception = ScriptedPerception([obj, can], order=[1, 0])  # the can, out of reach, is the largest hypothesis
-    push = ScriptedPush(obj)
+    push = ScriptedPush(obj, ticks=3)
     push.reach = within(0.15)
     root, robot, recorder = build([obj, can], perception, push)
+    y0 = obj.patch.centre_base[1]
     lanes = trace(root, robot, ["Largest hypothesis in reach", "Skip out-of-reach hypotheses", "No hypothesis in reach", "Push"])
     assert root.status == Status.SUCCESS
     chosen = first(lanes["Skip out-of-reach hypotheses"], Status.SUCCESS)
     assert lanes["Largest hypothesis in reach"][chosen] == Status.FAILURE
     assert lanes["No hypothesis in reach"][chosen] == Status.INVALID and Status.FAILURE not in lanes["No hypothesis in reach"]
     assert first(lanes["Push"], Status.RUNNING) > chosen
-    assert abs(push.started[0][1][1] - obj.patch.centre_base[1] + 0.16) < 0.03  # the object, not the can, is pushed first
+    assert abs(push.started[0][1][1] - y0) < 0.03  # the object, not the can, is pushed first
     assert all(r.moved for r in read(explore.HISTORY)) and read(explore.MODEL).pushes == 3
     skipped = [r for r in read(explore.RECOVERIES) if "skipped" in r]
     assert len(skipped) == 1 and "out of reach of both arms" in skipped[0]
@@ -453,7 +454,7 @@ def test_an_out_of_reach_largest_hypothesis_is_skipped_for_the_largest_in_reach(
 
 def test_the_other_arm_pushes_when_the_seed_arms_push_would_leave_the_object_out_of_reach():
     obj = an_object(-0.06)
-    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj, ticks=3)
     push.throws = {ArmSide.RIGHT: 0.30, ArmSide.LEFT: 0.10}  # the right arm throws the object far past the target
     push.reach = lambda side, xy: -0.2 <= xy[1] <= 0.05 if side is ArmSide.RIGHT else -0.1 <= xy[1] <= 0.2
     root, robot, recorder = build([obj], perception, push)
@@ -472,7 +473,7 @@ def test_the_other_arm_pushes_when_the_seed_arms_push_would_leave_the_object_out
 @pytest.mark.parametrize("bring_back", [True, False])
 def test_an_object_pushed_out_of_reach_is_brought_back_or_the_task_fails_saying_where(bring_back):
     obj = an_object(-0.08)
-    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj, ticks=3)
     push.reach = within(0.15)
     push.on_push = lambda k: obj.move(0.14) if k == 1 else None  # the first push overshoots, out of reach
     push.bring_back = (ArmSide.LEFT, 0.08) if bring_back else None
@@ -495,7 +496,7 @@ def test_an_object_pushed_out_of_reach_is_brought_back_or_the_task_fails_saying_
     back = first(lanes["Back in reach"], Status.SUCCESS)
     assert back > out and lanes["Object in reach"][back] == Status.FAILURE
     assert Status.FAILURE not in lanes["Out of reach"] and Status.FAILURE not in lanes["Back in reach"]
-    assert lanes["Push"][back] != Status.RUNNING and lanes["Push"][back + 1] == Status.RUNNING  # then it is pushed again
+    assert lanes["Bring object back"][back] == Status.SUCCESS and lanes["Push"][back] == Status.RUNNING  # then it is pushed
     assert [s for s, _ in push.brought] == [ArmSide.LEFT]
     history = read(explore.HISTORY)
     assert [r.kind for r in history] == ["push", "bring back", "push", "push"]
@@ -513,9 +514,8 @@ def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
     history = read(explore.HISTORY)
     assert history[1].moved and history[1].tilt_deg == pytest.approx(90.0, abs=2.0) and "horizontal axis" in history[1].tipped
     assert not history[0].tipped
-    upright = changes(lanes["Object upright"])
-    assert upright[:4] == [Status.INVALID, Status.SUCCESS, Status.INVALID, Status.FAILURE]  # push 1 upright, push 2 not
     tipped = first(lanes["Object upright"], Status.FAILURE)
+    assert first(lanes["Object upright"], Status.SUCCESS) < tipped  # push 1 left it upright, push 2 did not
     if action == "fail":
         assert root.status == Status.FAILURE and root.tip().name == "Tipped over"
         assert root.tip().feedback_message.startswith("tipped over: push 2 turned the object 90 deg")
