@@ -583,7 +583,6 @@ class _Exploring(py_trees.behaviour.Behaviour):
     def push_skill(self) -> PushSkill | None:
         return self.session.push_skill
 
-
     def note(self, bb, path: str, text: str, level: str = "WARN") -> None:
         """A recovery: appended to ``/explore/recoveries`` (``bb`` writes it) and logged at ``level``."""
         recoveries = list(_get(bb, RECOVERIES, []))
@@ -768,7 +767,7 @@ class Relocate(_Exploring):
                  rigid_motion: RigidMotionParams) -> None:
         super().__init__(name, session)
         self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
-        self.bb = _client(self, read=(MODEL, RETAINED), write=(TARGET, RECOVERIES, BEFORE, POSITION))
+        self.bb = _client(self, read=(MODEL,), write=(TARGET, RECOVERIES, BEFORE, POSITION))
         self.rng = np.random.default_rng(explore.seed + 3)
 
     def update(self) -> Status:
