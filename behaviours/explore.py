@@ -455,14 +455,24 @@ def tilt_deg(rotation: NDArray[np.float64]) -> float:
     return float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0))))
 
 
-def pushable(push_skill: PushSkill | None, object_xy: NDArray[np.float64]) -> bool:
-    """Whether an arm's push skill reaches an object centred at ``object_xy`` (2,); True without a skill (nothing to ask)."""
-    return push_skill is None or any(push_skill.reachable(side, object_xy) for side in ArmSide)
+def reaches(push_skill: PushSkill, side: ArmSide, *places: NDArray[np.float64]) -> bool:
+    """Whether ``side``'s push skill reaches an object at any of ``places`` (each (2,)).
+
+    An object is given by two places: its estimated centre and the median of its features (its
+    near face): the centre is a guess ``surface_to_centre_m`` behind the features, and the skill
+    reaches an object when it reaches either (the check of the features alone, the seed's, stays).
+    """
+    return any(push_skill.reachable(side, p) for p in places)
 
 
-def can_handle(push_skill: PushSkill | None, object_xy: NDArray[np.float64]) -> bool:
-    """Whether an arm can push the object at ``object_xy`` (2,) or its recovery skill can bring it back into reach."""
-    return pushable(push_skill, object_xy) or push_skill.bring_back_side(object_xy) is not None
+def pushable(push_skill: PushSkill | None, *places: NDArray[np.float64]) -> bool:
+    """Whether an arm's push skill reaches an object at ``places`` (:func:`reaches`); True without a skill (nothing to ask)."""
+    return push_skill is None or any(reaches(push_skill, side, *places) for side in ArmSide)
+
+
+def can_handle(push_skill: PushSkill | None, centre: NDArray[np.float64], *places: NDArray[np.float64]) -> bool:
+    """Whether an arm can push the object centred at ``centre`` (2,) (or at ``places``), or a recovery skill can bring it back."""
+    return pushable(push_skill, centre, *places) or push_skill.bring_back_side(centre) is not None
 
 
 def on_table(xy: NDArray[np.float64], table: TableRegion, margin_m: float) -> bool:
@@ -710,7 +720,8 @@ class _Targeting(_Exploring):
         scene: Scene = self.bb.get(BEFORE)
         hypotheses = list(self.bb.get(CANDIDATES))
         centres = [hypothesis_centre_xy(scene, h, self.session.push_params) for h in hypotheses]
-        return scene, hypotheses, centres, [can_handle(self.push_skill, c) for c in centres]
+        faces = [np.median(scene.features.points_base[h, :2], axis=0) for h in hypotheses]
+        return scene, hypotheses, centres, [can_handle(self.push_skill, c, f) for c, f in zip(centres, faces)]
 
     def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]]) -> None:
         start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
@@ -907,7 +918,7 @@ class ObjectInReach(_Exploring):
         if off_table(position, self.table, self.explore.table_margin_m):
             self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
             return Status.FAILURE
-        if not pushable(self.push_skill, centre):
+        if not pushable(self.push_skill, centre, position[:2]):
             self.feedback_message = f"object out of reach of both arms at {_xy(centre)}"
             return Status.FAILURE
         self.feedback_message = f"object at {_xy(centre)}, in reach"
@@ -1054,10 +1065,10 @@ class _ArmChoice(_Exploring):
         """Whether ``side`` reaches the object and its push leaves it where an arm can push it next; the predicted end."""
         if self.push_skill is None:
             return True, None
-        if not self.push_skill.reachable(side, s.centre):
+        if not reaches(self.push_skill, side, s.centre, s.position[:2]):
             return False, None
         end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
-        return pushable(self.push_skill, end), end
+        return pushable(self.push_skill, end, end - (s.centre - s.position[:2])), end  # judged there as here: centre or face
 
     def commit(self, side: ArmSide, reason: str, s: _Situation, end: NDArray[np.float64] | None, recovery: bool) -> Status:
         self.bb.set(ARM, side)
@@ -1097,7 +1108,7 @@ class OtherArm(_ArmChoice):
         if not ok:
             self.feedback_message = f"the {other.value} arm does not keep the object in reach either"
             return Status.FAILURE
-        seed_ok = self.push_skill.reachable(s.seed_side, s.centre)
+        seed_ok = reaches(self.push_skill, s.seed_side, s.centre, s.position[:2])
         why = (f"{s.seed_side.value} arm's push would leave the object at "
                f"{_xy(self.push_skill.predicted_end(s.seed_side, s.centre))}, out of reach of both arms" if seed_ok else
                f"{s.seed_side.value} arm cannot reach the object")
@@ -1111,7 +1122,7 @@ class AnyArmInReach(_ArmChoice):
         s = self.situation()
         other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
         for side in (s.seed_side, other):
-            if self.push_skill.reachable(side, s.centre):
+            if reaches(self.push_skill, side, s.centre, s.position[:2]):
                 end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
                 return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
                                    f"({s.seed_reason})", s, end, recovery=True)
@@ -1184,6 +1195,7 @@ class VerifyAndAccumulate(_Exploring):
         height = _get(self.bb, HEIGHT)
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
+        z_before = {f.id: float(f.position[2]) for f in model.features}
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px)
         history = list(_get(self.bb, HISTORY, []))
         position = self.bb.get(POSITION)
@@ -1204,8 +1216,8 @@ class VerifyAndAccumulate(_Exploring):
             self._log(model, before, outcome)
             self.feedback_message = (f"moved {100 * record.motion_m:.1f} cm, {record.rotation_deg:.0f} deg: "
                                      f"{record.confirmed} confirmed, {outcome.candidates_added} new candidates")
-            if record.tilt_deg > self.explore.tip_over_tilt_deg:
-                record.tipped = f"push {len(history)} turned the object {record.tilt_deg:.0f} deg about a horizontal axis"
+            record.tipped = self._turned(len(history), record.tilt_deg, model, z_before)
+            if record.tipped:
                 self.bb.set(TIPPED, TipOver("turned", record.tipped))
                 self.feedback_message += f"; {record.tipped}: tipped over"
             return Status.SUCCESS
@@ -1234,7 +1246,8 @@ class VerifyAndAccumulate(_Exploring):
         points = after.features.points_base
         hypotheses = _untried(points, [h for h in hypotheses_to_push(points, found, self.explore)
                                        if not _same_object(points[h], model, radius)
-                                       and can_handle(self.push_skill, hypothesis_centre_xy(after, h, self.session.push_params))],
+                                       and can_handle(self.push_skill, hypothesis_centre_xy(after, h, self.session.push_params),
+                                                      np.median(points[h, :2], axis=0))],
                               tried, radius)
         if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
@@ -1248,6 +1261,27 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = "no motion: pushing again"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again")
         return Status.SUCCESS
+
+    def _turned(self, push: int, tilt: float, model: ObjectModel, z_before: dict[int, float]) -> str:
+        """How a verified push tipped the object over ("" if it did not).
+
+        Either the motion turned it more than ``tip_over_tilt_deg`` about a horizontal axis, or the
+        top of the features it verified came down as a fallen object's does (``tip_over_height_ratio``,
+        ``tip_over_min_drop_m``; their heights before and after: the same features, so a subset
+        verified is no drop) - a motion estimated from a few features can understate the turn.
+        """
+        if tilt > self.explore.tip_over_tilt_deg:
+            return f"push {push} turned the object {tilt:.0f} deg about a horizontal axis"
+        same = [f for f in model.confirmed if f.id in z_before]
+        if not same:
+            return ""
+        table_z, e = self.table.centre_base[2], self.explore
+        before = feature_height(np.array([[0.0, 0.0, z_before[f.id]] for f in same]), table_z, e.height_percentile)
+        after = feature_height(np.array([f.position for f in same]), table_z, e.height_percentile)
+        if before - after >= e.tip_over_min_drop_m and after <= e.tip_over_height_ratio * before:
+            return (f"push {push} tipped the object over: the top of its verified features came down from {100 * before:.1f} "
+                    f"to {100 * after:.1f} cm (turned {tilt:.0f} deg about a horizontal axis)")
+        return ""
 
     def _fallen(self, stacks: list[NDArray[np.float32]], points_before: NDArray[np.float64], height_before: float | None,
                 after: Scene, hypotheses: list[NDArray[np.intp]]) -> TipOver | None:

@@ -512,6 +512,7 @@ def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
     lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Tipped over"])
     history = read(explore.HISTORY)
     assert history[1].moved and history[1].tilt_deg == pytest.approx(90.0, abs=2.0) and "horizontal axis" in history[1].tipped
+    assert history[2].height_m < 0.5 * history[1].height_m  # pushed on as it lies, and told so
     assert not history[0].tipped
     tipped = first(lanes["Object upright"], Status.FAILURE)
     assert first(lanes["Object upright"], Status.SUCCESS) < tipped  # push 1 left it upright, push 2 did not
@@ -525,6 +526,20 @@ def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
     assert root.status == Status.SUCCESS and read(explore.MODEL).pushes == 3
     assert lanes["Learn it as it lies"][tipped] == Status.SUCCESS and Status.FAILURE not in lanes["Tipped over"]
     assert any(r.startswith("tipped over") and "learning goes on as it lies" in r for r in read(explore.RECOVERIES))
+
+
+def test_a_verified_push_whose_features_came_down_tipped_the_object_over_even_if_the_turn_seems_small():
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
+    push.on_push = lambda k: obj.turn_over() if k == 2 else None
+    # the turn criterion out of play (a motion from a few features can understate the turn): the height speaks
+    root, robot, _ = build([obj], perception, push, Params(explore=ExploreParams(pushes=3, tip_over_tilt_deg=180.0)))
+    lanes = trace(root, robot, ["Object upright", "Learn it as it lies"])
+    assert root.status == Status.SUCCESS
+    history = read(explore.HISTORY)
+    assert "the top of its verified features came down from" in history[1].tipped and not history[0].tipped
+    tipped = first(lanes["Object upright"], Status.FAILURE)
+    assert lanes["Learn it as it lies"][tipped] == Status.SUCCESS
 
 
 def test_an_object_that_fell_where_no_motion_verifies_is_reseeded_where_it_lies_its_descriptors_kept():
