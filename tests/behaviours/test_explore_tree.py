@@ -512,7 +512,6 @@ def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
     lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Tipped over"])
     history = read(explore.HISTORY)
     assert history[1].moved and history[1].tilt_deg == pytest.approx(90.0, abs=2.0) and "horizontal axis" in history[1].tipped
-    assert history[2].height_m < 0.5 * history[1].height_m  # pushed on as it lies, and told so
     assert not history[0].tipped
     tipped = first(lanes["Object upright"], Status.FAILURE)
     assert first(lanes["Object upright"], Status.SUCCESS) < tipped  # push 1 left it upright, push 2 did not
@@ -524,6 +523,7 @@ def test_a_push_that_turns_the_object_over_is_a_tip_over(action):
         assert ("log_text", ("explore/tip", root.tip().feedback_message, "ERROR")) in recorder.calls
         return
     assert root.status == Status.SUCCESS and read(explore.MODEL).pushes == 3
+    assert history[2].height_m < 0.5 * history[1].height_m  # pushed on as it lies, and told so
     assert lanes["Learn it as it lies"][tipped] == Status.SUCCESS and Status.FAILURE not in lanes["Tipped over"]
     assert any(r.startswith("tipped over") and "learning goes on as it lies" in r for r in read(explore.RECOVERIES))
 
