@@ -1,13 +1,15 @@
-"""Fixtures of the app tests: one local Ray for every test that runs a campaign on the Ray backend."""
+"""Fixtures of the app tests: one local Ray for every test that runs a campaign on the Ray backend; the small worlds' push skills."""
 
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from app.coaching.push import coach_push
 from app.world import WORLDS_DIR
 
 #: CPUs of the tests' local Ray: the CI machine's two cores.
@@ -60,3 +62,27 @@ def small_explore_world_text(store: Path) -> str:
     urdf = (WORLDS_DIR / "robots" / "xperience_upper_body.urdf").as_posix()
     text = text.replace("[robot.head]", f'[robot]\nurdf = "{urdf}"\n\n[robot.head]')
     return text + SMALL_PUSH_SKILL + f'skill_store = "{store.as_posix()}"\n'
+
+
+#: The push skills of the small worlds, one per arm.
+SMALL_PUSH_SKILLS = ("push_right", "push_left")
+
+
+@pytest.fixture(scope="session")
+def small_push_skills(tmp_path_factory) -> tuple[Path, dict[str, dict[str, Any]]]:
+    """Both arms' push skills of the small worlds, coached once per session: (a store to copy from, each skill's coaching summary).
+
+    Each arm needs its own: the tree picks the arm by where its push leaves the object (``predicted_end``),
+    so a left arm standing in with the right arm's model would be a different robot.
+    """
+    folder = tmp_path_factory.mktemp("small_push_skills")
+    store = folder / "store"
+    world = folder / "small.toml"
+    world.write_text(small_explore_world_text(store), encoding="utf-8")
+    return store, {skill: coach_push(skill, world, store).summary for skill in SMALL_PUSH_SKILLS}
+
+
+def copy_push_skills(source: Path, store: Path) -> None:
+    """Copy the small worlds' push skills (:func:`small_push_skills`) into the experience store ``store``."""
+    for skill in SMALL_PUSH_SKILLS:
+        shutil.copytree(source / skill, store / skill, dirs_exist_ok=True)

@@ -7,10 +7,9 @@ import pytest
 
 from app.bench.campaign import Backend
 from app.bench.recognition import RecognitionStudy, database_after, parse_compare, run_recognition_benchmark, score, views_after
-from app.coaching.push import coach_push
 from app.params import Params
 from skills.learning.bag_of_features import View
-from tests.app.conftest import small_explore_world_text, without_timings
+from tests.app.conftest import copy_push_skills, small_explore_world_text, without_timings
 
 
 def _view(label: str, word: int, source: str) -> View:
@@ -80,7 +79,7 @@ def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
 
 
 @pytest.fixture(scope="module")
-def small_study(tmp_path_factory):
+def small_study(tmp_path_factory, small_push_skills):
     """The study at its smallest: a 2 x 2 push skill, a 20-word vocabulary, one object learned with one push, two test scenes of it."""
     folder = tmp_path_factory.mktemp("recognition")
     store = folder / "store"
@@ -94,10 +93,7 @@ kmeans_iterations = 10
 """
     world = folder / "recognition_small.toml"
     world.write_text(text, encoding="utf-8")
-    coach_push("push_right", world, store)
-    (store / "push_left").mkdir(parents=True, exist_ok=True)  # the right arm's model stands in for the left one
-    for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
-        (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
+    copy_push_skills(small_push_skills[0], store)
     return RecognitionStudy(n_pushed=1, n_presegmented=1, views=2, learn_pushes=1, scenes=2, pushes=1, unknown_scenes=0,
                             world=world, store_root=store)
 

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from app.world import WORLDS_DIR
-from tests.app.conftest import small_explore_world_text
+from tests.app.conftest import copy_push_skills, small_explore_world_text
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 @pytest.fixture(scope="module")
-def small_world(tmp_path_factory) -> Path:
+def small_world(tmp_path_factory, small_push_skills) -> Path:
     folder = tmp_path_factory.mktemp("explore")
     data = tomllib.loads((WORLDS_DIR / "explore.toml").read_text(encoding="utf-8"))
     store = folder / "store"
@@ -28,20 +28,16 @@ def small_world(tmp_path_factory) -> Path:
     path = folder / "explore_small.toml"
     path.write_text(lines, encoding="utf-8")
     assert data["task"]["name"] == "explore"
-    from app.coaching.push import coach_push
-
-    summary = coach_push("push_right", path, store).summary
-    assert summary["n_demonstrations"] == 4
-    assert summary["push_end_error_mm_max"] < 10.0
+    source, summaries = small_push_skills
+    for summary in summaries.values():
+        assert summary["n_demonstrations"] == 4
+        assert summary["push_end_error_mm_max"] < 10.0
+    copy_push_skills(source, store)
     # a tiny first-need vocabulary (seconds), so the snapshots hold word histograms
     from app.coaching.recognition_db import FirstNeedVocabulary, ensure_vocabulary
     from app.world import load_world
 
     ensure_vocabulary(store, load_world(path).params, FirstNeedVocabulary(words=40, images=1, features=1500, kmeans_iterations=3))
-    # the left arm's skill: the right one's model stands in (this test pushes with the right arm only)
-    (store / "push_left").mkdir(parents=True, exist_ok=True)
-    for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
-        (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
     return path
 
 

@@ -1,6 +1,6 @@
 """End to end: the recognize task's recording holds what the README lists for it.
 
-The store is made in seconds: a 2 x 2 push skill, a 40-word vocabulary and an object database of
+The store is made in seconds: the small worlds' 2 x 2 push skills, a 40-word vocabulary and an object database of
 presegmented views of two catalogue objects (``xperience bench recognition`` makes the full ones).
 The scene's box is in neither, so the task may call it unknown: this test reads the recording, it
 does not score recognition (the bench does).
@@ -12,30 +12,26 @@ from pathlib import Path
 
 import pytest
 
-from app.coaching.push import coach_push
 from app.coaching.recognition_db import FirstNeedVocabulary, catalogue, ensure_vocabulary, presegmented_views, save_database
 from app.run import run_world
 from app.telemetry.readback import read_rows, read_times
 from app.world import load_world
 from behaviours.explore import load_vocabulary
 from skills.learning.bag_of_features import ObjectDatabase
-from tests.app.conftest import small_explore_world_text
+from tests.app.conftest import copy_push_skills, small_explore_world_text
 from tests.recording_checks import assert_task_recording
 
 pytestmark = [pytest.mark.sim, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 
 @pytest.fixture(scope="module")
-def recognize_world(tmp_path_factory) -> Path:
+def recognize_world(tmp_path_factory, small_push_skills) -> Path:
     folder = tmp_path_factory.mktemp("recognize")
     store = folder / "store"
     text = small_explore_world_text(store).replace('name = "explore"', 'name = "recognize"').replace("max_sim_s = 90.0", "max_sim_s = 20.0")
     path = folder / "recognize_small.toml"
     path.write_text(text, encoding="utf-8")
-    coach_push("push_right", path, store)
-    (store / "push_left").mkdir(parents=True, exist_ok=True)  # this scene pushes with the right arm only
-    for name in ("mpg.npz", "demonstrations.npz", "manifest.json"):
-        (store / "push_left" / name).write_bytes((store / "push_right" / name).read_bytes())
+    copy_push_skills(small_push_skills[0], store)
     params = load_world(path).params
     ensure_vocabulary(store, params, FirstNeedVocabulary(words=40, images=1, features=1500, kmeans_iterations=3))
     vocabulary = load_vocabulary(store)
