@@ -357,10 +357,16 @@ class MPG:
     params : GPParams
     hyper : GPHyperparameters, optional
         Reuse these instead of maximising the marginal likelihood.
+    query_names : sequence of str, optional
+        The named signals the query is made of, in order (:mod:`skills.motion.select`); None for a
+        model made before queries were named (its users know the hand-chosen layout).
     """
 
     def __init__(self, database: TrajectoryDatabase, params: GPParams | None = None,
-                 hyper: GPHyperparameters | None = None) -> None:
+                 hyper: GPHyperparameters | None = None, query_names: tuple[str, ...] | list[str] | None = None) -> None:
+        if query_names is not None and len(query_names) != database.queries.shape[1]:
+            raise ValueError(f"query_names: expected {database.queries.shape[1]} names (the query's dimension), got {len(query_names)}")
+        self.query_names = None if query_names is None else tuple(query_names)
         self.database = database
         self.params = params if params is not None else GPParams()
         self.gp = GaussianProcess(database.queries, database.outputs(), self.params, hyper)
@@ -395,6 +401,7 @@ class MPG:
             "dmp_params": db.dmp_params.model_dump(),
             "gp_params": self.params.model_dump(),
             "hyper": self.gp.hyper.as_dict(),
+            "query_names": None if self.query_names is None else list(self.query_names),
             "config": config or {},
         }
         return save_npz_atomic(path, meta, queries=db.queries, weights=db.weights, goals=db.goals, taus=db.taus,
@@ -409,7 +416,7 @@ class MPG:
                                       dmp_params)
         h = meta["hyper"]
         hyper = GPHyperparameters(np.asarray(h["length_scales"], dtype=float), h["signal_variance"], h["noise_variance"])
-        model = cls(database, GPParams(**meta["gp_params"]), hyper)
+        model = cls(database, GPParams(**meta["gp_params"]), hyper, meta.get("query_names"))
         model.config = meta.get("config", {})
         return model
 

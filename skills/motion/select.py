@@ -1,0 +1,278 @@
+"""Choosing the sensing data MPG indexes by (D4.1.1 Ch. 1, future work).
+
+The seed's coach names by hand which sensing data index the library ("the human coach manually
+specifies which sensing data is relevant for the task"). Here coaching records a wide vector of
+named candidate signals per demonstration (:class:`CandidateSignals`) and :func:`select_query`
+chooses the subset MPG indexes by, in two steps:
+
+1. **Relevance.** One GP with an ARD squared-exponential kernel (:class:`~skills.motion.generalize.GaussianProcess`,
+   the kernel MPG uses) is fitted over *all* non-constant candidates, each standardised to zero
+   mean and unit spread. Signal ``d``'s relevance is its inverse squared length scale ``1 / l_d^2``,
+   normalised to sum 1: a signal the outputs do not vary with gets a length scale at its upper
+   bound and a relevance near 0. A signal whose spread over the demonstrations is below its
+   resolution is *constant*: it cannot index anything and gets relevance 0 without a fit.
+2. **Confirmation by leave-one-out error.** Greedy forward selection in order of relevance: for
+   every prefix of the ordered signals (the most relevant one, the two most relevant, ...) a GP
+   is fitted (hyperparameters re-optimised on that subset) and its closed-form leave-one-out
+   means (R&W Eq. 5.12, as :func:`~skills.motion.generalize.l1ocv` uses) give the subset's LOO
+   error. The smallest prefix within ``loo_tolerance`` (relative) of the best prefix is kept.
+   Then greedy backward elimination: each kept signal, least relevant first, is dropped when the
+   subset without it stays within the same tolerance of the best error seen; repeated until no
+   signal can go. Every subset tried is recorded with its LOO error.
+
+The LOO error is by default the RMS over examples and outputs of the standardised LOO residuals;
+a caller that knows what the outputs mean passes ``score`` (e.g. the task-space goal error).
+Cost: about 2 x (number of candidates) GP fits on the demonstrations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
+
+from skills.check import check_array
+from skills.config import ParamGroup
+from skills.motion.generalize import GaussianProcess, GPParams
+
+#: LOO score of a subset: leave-one-out means (M, P) in output units -> error (lower is better).
+Score = Callable[[NDArray[np.float64]], float]
+
+
+class QuerySelectionParams(ParamGroup):
+    """Automatic choice of MPG's query among recorded candidate signals (ARD relevance + LOO confirmation)."""
+
+    enabled: bool = Field(True, description="Choose the query automatically when a skill is coached (else the hand choice).")
+    loo_tolerance: float = Field(
+        0.05, ge=0, description="A subset is as good as the best one when its LOO error is within this fraction above the best's "
+        "(the same rule as the kernel count's, Sec. 3.2).")
+    backward: bool = Field(True, description="After the forward pass, drop kept signals one at a time while the LOO error stays within tolerance.")
+    subset_restarts: int = Field(
+        1, ge=0, description="Random restarts of each subset's hyperparameter search beyond the first (the relevance fit uses the GP's own).")
+
+
+@dataclass(frozen=True)
+class CandidateSignals:
+    """Named candidate query signals of M demonstrations.
+
+    Attributes
+    ----------
+    names : tuple of str, length d
+    units : tuple of str, length d
+        Each signal's unit (``m``, ``rad``, ``s``, ``1``, ...).
+    values : ndarray, shape (M, d)
+    resolutions : ndarray, shape (d,)
+        Each signal's resolution, its units: a signal spreading less than this over the
+        demonstrations counts as constant.
+    """
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    values: NDArray[np.float64]
+    resolutions: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        names, units = tuple(self.names), tuple(self.units)
+        d = len(names)
+        if len(set(names)) != d:
+            raise ValueError(f"names: expected distinct signal names, got {list(names)}")
+        if len(units) != d:
+            raise ValueError(f"units: expected {d} units (one per name), got {len(units)}")
+        values = check_array(self.values, ("M", d), "values")
+        resolutions = check_array(self.resolutions, (d,), "resolutions")
+        if np.any(resolutions <= 0):
+            raise ValueError("resolutions: expected positive values")
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "units", units)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "resolutions", resolutions)
+
+    def __len__(self) -> int:
+        return self.values.shape[0]
+
+    def index(self, names: tuple[str, ...] | list[str]) -> list[int]:
+        """Column indices of ``names``; ValueError naming an unknown one."""
+        missing = [n for n in names if n not in self.names]
+        if missing:
+            raise ValueError(f"signals: unknown {missing}; recorded: {list(self.names)}")
+        return [self.names.index(n) for n in names]
+
+    def column(self, names: tuple[str, ...] | list[str]) -> NDArray[np.float64]:
+        """The values (M, k) of ``names``, in that order."""
+        return self.values[:, self.index(names)]
+
+    def rows(self, keep: NDArray[np.intp] | NDArray[np.bool_]) -> "CandidateSignals":
+        """The same signals for a subset of the demonstrations."""
+        return CandidateSignals(self.names, self.units, self.values[keep], self.resolutions)
+
+    def constant(self) -> tuple[str, ...]:
+        """Names of the signals whose spread (max - min) is below their resolution."""
+        spread = np.ptp(self.values, axis=0) if len(self) else np.zeros(len(self.names))
+        return tuple(n for n, s, r in zip(self.names, spread, self.resolutions) if s < r)
+
+    def describe(self) -> list[dict[str, Any]]:
+        """One entry per signal: name, unit, resolution (JSON-able)."""
+        return [{"name": n, "unit": u, "resolution": float(r)} for n, u, r in zip(self.names, self.units, self.resolutions)]
+
+
+@dataclass(frozen=True)
+class SubsetTrial:
+    """One candidate subset and its leave-one-out error (``stage``: ``forward`` or ``backward``)."""
+
+    names: tuple[str, ...]
+    loo_error: float
+    stage: str
+
+
+@dataclass(frozen=True)
+class QuerySelection:
+    """The chosen query and why: relevance of every candidate, the subsets tried and their LOO errors."""
+
+    chosen: tuple[str, ...]
+    relevance: dict[str, float]
+    length_scales: dict[str, float | None]  # in standardised units; None for a constant signal
+    constant: tuple[str, ...]
+    trials: list[SubsetTrial] = field(default_factory=list)
+    loo_error: float = float("nan")
+    score: str = "standardised_rms"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"chosen": list(self.chosen), "relevance": dict(self.relevance), "length_scales": dict(self.length_scales),
+                "constant": list(self.constant), "loo_error": float(self.loo_error), "score": self.score,
+                "trials": [{"names": list(t.names), "loo_error": float(t.loo_error), "stage": t.stage} for t in self.trials]}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "QuerySelection":
+        return cls(tuple(data["chosen"]), {k: float(v) for k, v in data["relevance"].items()},
+                   {k: (None if v is None else float(v)) for k, v in data["length_scales"].items()}, tuple(data["constant"]),
+                   [SubsetTrial(tuple(t["names"]), float(t["loo_error"]), str(t["stage"])) for t in data["trials"]],
+                   float(data["loo_error"]), str(data.get("score", "standardised_rms")))
+
+    def summary(self) -> str:
+        """One line for logs: the chosen signals, and the relevance of every candidate."""
+        ranked = sorted(self.relevance.items(), key=lambda kv: -kv[1])
+        return (f"query {list(self.chosen)} (LOO error {self.loo_error:.4g}, {len(self.trials)} subsets tried); relevance "
+                + ", ".join(f"{n} {r:.3f}" for n, r in ranked))
+
+
+def standardise(values: ArrayLike, resolutions: ArrayLike) -> NDArray[np.float64]:
+    """Each column (M, d) to zero mean and unit std, the std floored at the column's resolution (d,)."""
+    v = np.asarray(values, dtype=float)
+    std = np.maximum(v.std(axis=0), np.asarray(resolutions, dtype=float))
+    return (v - v.mean(axis=0)) / std
+
+
+def loo_means(queries: ArrayLike, outputs: ArrayLike, params: GPParams) -> tuple[NDArray[np.float64], GaussianProcess]:
+    """Closed-form leave-one-out means (M, P) of a GP fitted (hyperparameters by maximum likelihood) on queries (M, k)."""
+    gp = GaussianProcess(queries, outputs, params)
+    return gp.loo_means(), gp
+
+
+def standardised_rms(outputs: NDArray[np.float64], params: GPParams) -> Score:
+    """The default LOO score: RMS of (LOO mean - output) / output std over examples and outputs (M, P)."""
+    std = np.maximum(outputs.std(axis=0), max(params.min_output_std, np.finfo(float).tiny))
+
+    def score(loo: NDArray[np.float64]) -> float:
+        return float(np.sqrt(np.mean(((loo - outputs) / std) ** 2)))
+
+    return score
+
+
+def ard_relevance(candidates: CandidateSignals, outputs: ArrayLike, params: GPParams) -> tuple[dict[str, float], dict[str, float | None]]:
+    """Normalised ARD relevance ``1/l_d^2`` of every candidate (constant ones 0) and the length scales (standardised units)."""
+    constant = set(candidates.constant())
+    varying = [n for n in candidates.names if n not in constant]
+    relevance = {n: 0.0 for n in candidates.names}
+    scales: dict[str, float | None] = {n: None for n in candidates.names}
+    if not varying:
+        return relevance, scales
+    idx = candidates.index(varying)
+    gp = GaussianProcess(standardise(candidates.values[:, idx], candidates.resolutions[idx]), outputs, params)
+    inverse = 1.0 / gp.hyper.length_scales**2
+    inverse = inverse / inverse.sum()
+    for n, r, ls in zip(varying, inverse, gp.hyper.length_scales):
+        relevance[n], scales[n] = float(r), float(ls)
+    return relevance, scales
+
+
+def select_query(
+    candidates: CandidateSignals,
+    outputs: ArrayLike,
+    params: QuerySelectionParams | None = None,
+    gp_params: GPParams | None = None,
+    score: Score | None = None,
+    score_name: str = "standardised_rms",
+) -> QuerySelection:
+    """Choose which candidate signals MPG indexes by (see the module docstring for the procedure).
+
+    Parameters
+    ----------
+    candidates : CandidateSignals
+        M demonstrations' d candidate signals.
+    outputs : array_like, shape (M, P)
+        What MPG regresses on the query: the DMP parameters of each demonstration.
+    params : QuerySelectionParams
+    gp_params : GPParams
+        The GP's search settings (the relevance fit uses them as they are; each subset's fit uses
+        ``params.subset_restarts`` restarts).
+    score : callable, optional
+        LOO means (M, P) -> error; default :func:`standardised_rms`.
+    score_name : str
+        What ``score`` measures, stored with the selection.
+
+    Returns
+    -------
+    QuerySelection
+
+    Raises
+    ------
+    ValueError
+        If every candidate is constant or fewer than 3 demonstrations are given (no LOO error).
+    """
+    params = params if params is not None else QuerySelectionParams()
+    gp_params = gp_params if gp_params is not None else GPParams()
+    y = check_array(outputs, (len(candidates), "P"), "outputs")
+    if len(candidates) < 3:
+        raise ValueError(f"candidates: expected at least 3 demonstrations for a leave-one-out error, got {len(candidates)}")
+    score = score if score is not None else standardised_rms(y, gp_params)
+    relevance, scales = ard_relevance(candidates, y, gp_params)
+    constant = candidates.constant()
+    order = sorted((n for n in candidates.names if n not in constant), key=lambda n: -relevance[n])
+    if not order:
+        raise ValueError(f"candidates: every signal is constant over the demonstrations ({list(candidates.names)})")
+    subset_gp = gp_params.model_copy(update={"n_restarts": params.subset_restarts})
+    errors: dict[frozenset[str], float] = {}
+    trials: list[SubsetTrial] = []
+
+    def error_of(names: tuple[str, ...], stage: str) -> float:
+        key = frozenset(names)
+        if key not in errors:
+            idx = candidates.index(list(names))
+            # the MPG is fitted on raw signals; its length-scale bounds are relative to each signal's spread, so scaling is moot
+            loo, _ = loo_means(candidates.values[:, idx], y, subset_gp)
+            errors[key] = score(loo)
+            trials.append(SubsetTrial(names, errors[key], stage))
+        return errors[key]
+
+    forward = [error_of(tuple(order[: k + 1]), "forward") for k in range(len(order))]
+    best = min(forward)
+    k = next(i for i, e in enumerate(forward) if e <= best * (1.0 + params.loo_tolerance))
+    chosen = list(order[: k + 1])
+    if params.backward:
+        dropped = True
+        while dropped and len(chosen) > 1:
+            dropped = False
+            for name in sorted(chosen, key=lambda n: relevance[n]):  # least relevant first
+                rest = tuple(n for n in chosen if n != name)
+                e = error_of(rest, "backward")
+                best = min(best, e)
+                if e <= best * (1.0 + params.loo_tolerance):
+                    chosen = list(rest)
+                    dropped = True
+                    break
+    # keep the candidates' order (a stable query layout, whatever the relevance ranking)
+    chosen_t = tuple(n for n in candidates.names if n in chosen)
+    return QuerySelection(chosen_t, relevance, scales, constant, trials, errors[frozenset(chosen_t)], score_name)
