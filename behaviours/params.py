@@ -14,6 +14,7 @@ from behaviours.explore_params import ExploreParams
 from behaviours.gaze import LookParams
 from behaviours.push import PushParams
 from behaviours.reach_params import GraspCoachParams, ReachParams
+from behaviours.signals import SignalParams
 from skills.config import ParamGroup
 from skills.control.admittance import AdmittanceParams
 from skills.control.computed_torque import ControlParams
@@ -28,6 +29,7 @@ from skills.motion.dmp import DMPParams
 from skills.motion.generalize import GPParams
 from skills.motion.ik import IKParams
 from skills.motion.lwr import LWRParams
+from skills.motion.select import QuerySelectionParams
 from skills.motion.prediction import PredictionParams
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams
@@ -66,3 +68,5 @@ class TaskParams(ParamGroup):
     grasp_coach: GraspCoachParams = GraspCoachParams()
     push: PushParams = PushParams()
     explore: ExploreParams = ExploreParams()
+    signals: SignalParams = SignalParams()
+    query_selection: QuerySelectionParams = QuerySelectionParams()

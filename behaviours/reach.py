@@ -48,6 +48,7 @@ from py_trees.common import Access, ParallelPolicy, Status
 from behaviours.gaze import DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
 from behaviours.keys import OBJECT_POSITION as POSITION
 from behaviours.keys import OBJECT_TARGET as TARGET
+from behaviours.keys import PERCEPTION_SIGHTINGS as SIGHTINGS
 from behaviours.keys import REACH_CONTROLLER as CONTROLLER
 from behaviours.keys import REACH_HOME as HOME
 from behaviours.keys import REACH_LIBRARY as LIBRARY
@@ -60,6 +61,7 @@ from behaviours.params import TaskParams
 from behaviours.perception import observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from behaviours.reach_params import ReachParams
+from behaviours.signals import OBJECT_POSITION_QUERY, SIGNALS, SignalParams, SignalSources, measure
 from skills.control.computed_torque import ControlParams
 from skills.control.gaze import GazeParams
 from skills.control.observer import ObserverParams
@@ -73,28 +75,50 @@ from skills.vision.tracking import DisplacementTracker
 SIDES = ("left", "right")
 
 
+def query_names(model: MPG) -> tuple[str, ...]:
+    """The named signals ``model`` is indexed by: the ones chosen when it was coached, else the seed's hand choice (the object's position)."""
+    return model.query_names if model.query_names is not None else OBJECT_POSITION_QUERY
+
+
 @dataclass
 class GraspPrimitive:
-    """One side's grasp library: the joint-space MPG, the hand-path MPG and the demonstrations' hand paths."""
+    """One side's grasp library: the joint-space MPG, the hand-path MPG and the demonstrations' hand paths.
+
+    Each model is queried with the named signals it was coached with (:func:`query_names`),
+    measured by the one provider :func:`behaviours.signals.measure`: a model whose chosen query
+    has another dimension needs no other code.
+    """
 
     side: str
     model: MPG
     hand_model: MPG | None = None
-    queries: NDArray[np.float64] | None = None
+    queries: NDArray[np.float64] | None = None  # the hand paths' object positions (3,), for drawing the nearby ones
     paths: list[NDArray[np.float64]] = field(default_factory=list)
+    signals: SignalParams = field(default_factory=SignalParams)
 
-    def grasp_point(self, query: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Where the palm goes to grasp the object measured at ``query`` (base frame, m), by the hand-path model.
+    def query(self, sources: SignalSources) -> NDArray[np.float64]:
+        """The joint-space model's query (m,) from what was measured."""
+        return measure(query_names(self.model), sources, self.signals)
+
+    def hand_query(self, sources: SignalSources) -> NDArray[np.float64]:
+        """The hand-path model's query (m,) from what was measured."""
+        return measure(query_names(self.hand_model), sources, self.signals)
+
+    def grasp_point(self, sources: SignalSources) -> NDArray[np.float64]:
+        """Where the palm goes to grasp the object (base frame, m), by the hand-path model.
 
         The coached grasp point is above the object's true centre, so this is the object's position
-        with stereo's systematic error taken out (the model learned it); without a hand model, the query.
+        with stereo's systematic error taken out (the model learned it); without a hand model, the object's estimate.
         """
-        return self.hand_model.goal(query) if self.hand_model is not None else np.asarray(query, dtype=float)
+        if self.hand_model is None:
+            return np.asarray(sources.object_position, dtype=float)
+        return self.hand_model.goal(self.hand_query(sources))
 
-    def nearby_paths(self, query: NDArray[np.float64], k: int = 5) -> list[NDArray[np.float64]]:
+    def nearby_paths(self, position: NDArray[np.float64], k: int = 5) -> list[NDArray[np.float64]]:
+        """The hand paths of the ``k`` demonstrations whose object was nearest ``position`` (3,)."""
         if self.queries is None or not self.paths:
             return []
-        order = np.argsort(np.linalg.norm(self.queries - query, axis=1))[:k]
+        order = np.argsort(np.linalg.norm(self.queries[:, :3] - position, axis=1))[:k]
         return [self.paths[i] for i in order]
 
 
@@ -113,17 +137,24 @@ class ReachRecord:
     reach_starts_s: list[float] = field(default_factory=list)
 
 
-def load_library(store_dir: str | Path, skill: str) -> dict[str, GraspPrimitive]:
-    """Read ``<store>/<skill>_{left,right}/`` (written by ``xperience coach grasp``); FileNotFoundError naming what is missing."""
+def load_library(store_dir: str | Path, skill: str, signals: SignalParams | None = None) -> dict[str, GraspPrimitive]:
+    """Read ``<store>/<skill>_{left,right}/`` (written by ``xperience coach grasp``); FileNotFoundError naming what is missing.
+
+    ValueError if a model is indexed by a signal the trees cannot measure.
+    """
     library = {}
     for side in SIDES:
         folder = Path(store_dir) / f"{skill}_{side}"
         model_path = folder / "mpg.npz"
         if not model_path.exists():
             raise FileNotFoundError(f"no grasp library {model_path} (run: xperience coach grasp)")
-        primitive = GraspPrimitive(side, MPG.load(model_path))
+        primitive = GraspPrimitive(side, MPG.load(model_path), signals=signals if signals is not None else SignalParams())
         if (folder / "hand_mpg.npz").exists():
             primitive.hand_model = MPG.load(folder / "hand_mpg.npz")
+        for model in (primitive.model, primitive.hand_model):
+            unknown = [n for n in query_names(model) if n not in SIGNALS] if model is not None else []
+            if unknown:
+                raise ValueError(f"{folder}: indexed by signals the trees cannot measure: {unknown}")
         if (folder / "hand_paths.npz").exists():
             _, arrays = load_npz(folder / "hand_paths.npz", "hand_paths")
             bounds = np.concatenate([[0], np.cumsum(arrays["lengths"])])
@@ -160,17 +191,18 @@ class LoadGraspLibrary(_ArmBehaviour):
     The library is read from the experience store in ``setup()``; ticking only publishes it.
     """
 
-    def __init__(self, name: str, reach: ReachParams) -> None:
+    def __init__(self, name: str, reach: ReachParams, signals: SignalParams | None = None) -> None:
         super().__init__(name, reach)
         for key in (LIBRARY, HOME, RECORD):
             self.blackboard.register_key(key, access=Access.WRITE)
+        self.signals = signals if signals is not None else SignalParams()
         self.library: dict[str, GraspPrimitive] | None = None
         self.error = ""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         try:
-            self.library, self.error = load_library(self.reach.store_dir, self.reach.skill), ""
+            self.library, self.error = load_library(self.reach.store_dir, self.reach.skill, self.signals), ""
         except (FileNotFoundError, ValueError) as error:
             self.library, self.error = None, str(error)
 
@@ -182,7 +214,8 @@ class LoadGraspLibrary(_ArmBehaviour):
         self.blackboard.set(LIBRARY, library)
         self.blackboard.set(HOME, self.arm.joint_state().position.copy())
         self.blackboard.set(RECORD, ReachRecord())
-        self.feedback_message = ", ".join(f"{s}: {p.model.database.size} demonstrations" for s, p in library.items())
+        self.feedback_message = ", ".join(f"{s}: {p.model.database.size} demonstrations, query {list(query_names(p.model))}"
+                                          for s, p in library.items())
         return Status.SUCCESS
 
 
@@ -231,19 +264,27 @@ class Reach(_ArmBehaviour):
     """Reach the grasp pose with the side's generalised primitive, regenerated under perturbation.
 
     ``initialise()`` picks the side from where the hand is relative to the object, queries its MPG
-    at the object's estimate and installs a :class:`ReachController` (with this behaviour's planner)
+    with the named signals the primitive was coached with (measured from the object's estimate and
+    sighting, the other sightings, the hand's start, the table and the clock: :class:`SignalSources`)
+    and installs a :class:`ReachController` (with this behaviour's planner)
     on the arm. ``update()`` logs the executed path and succeeds when the controller is at its
     goal; FAILURE after ``reach_timeout_s``. A primitive past its predicted tau keeps running (the
     DMP's spring part): the goal follows the tracked object until it is reached.
     """
 
     def __init__(self, name: str, reach: ReachParams, control: ControlParams, stiffness: StiffnessParams,
-                 observer: ObserverParams) -> None:
+                 observer: ObserverParams, table_height_m: float | None = None, signals: SignalParams | None = None) -> None:
         super().__init__(name, reach)
         self.control, self.stiffness, self.observer = control, stiffness, observer
+        self.table_height_m = table_height_m
+        self.signals = signals if signals is not None else SignalParams()
         for key, access in ((LIBRARY, Access.READ), (OBJECT, Access.WRITE), (POSITION, Access.READ), (CONTROLLER, Access.WRITE),
-                            (RECORD, Access.WRITE), (REQUERIES, Access.READ)):
+                            (RECORD, Access.WRITE), (REQUERIES, Access.READ), (TARGET, Access.READ), (SIGHTINGS, Access.READ)):
             self.blackboard.register_key(key, access=access)
+        self._rng = np.random.default_rng(self.signals.draw_seed)
+        self._hand_start: NDArray[np.float64] | None = None
+        self._start_clock_s: float | None = None
+        self._draw_value: float | None = None
         self.controller: ReachController | None = None
         self._requeries_seen = 0
         self._start_s = 0.0
@@ -253,21 +294,33 @@ class Reach(_ArmBehaviour):
         self._drawn_side: str | None = None
         self._object_y_cache: tuple[tuple[str, bytes], float] | None = None
 
+    def sources(self) -> SignalSources:
+        """What the tree measured for this reach: the named signals' sources (the hand, clock and draw of the attempt's start)."""
+        target = self.blackboard.get(TARGET) if self.blackboard.exists(TARGET) else None
+        sightings = self.blackboard.get(SIGHTINGS) if self.blackboard.exists(SIGHTINGS) else []
+        return SignalSources(
+            object_position=np.asarray(self.blackboard.get(OBJECT), dtype=float),
+            object_points=None if target is None else np.asarray(target.points_base, dtype=float),
+            others=[np.asarray(s.position_base, dtype=float) for s in sightings], hand_start=self._hand_start,
+            table_height_m=self.table_height_m, clock_s=self._start_clock_s, draw=self._draw_value)
+
     # the planner runs inside the control loop (every regen_period_s while compliant)
-    def _object_y(self, library, target: NDArray[np.float64], side: str) -> float:
-        """The object's y (base frame) for the side choice: the library's grasp point for the estimate (cached per estimate)."""
-        key = (side, target.tobytes())
+    def _object_y(self, library, sources: SignalSources, side: str) -> float:
+        """The object's y (base frame) for the side choice: the library's grasp point for the estimate (cached per query)."""
+        primitive = library[side]
+        query = primitive.hand_query(sources) if primitive.hand_model is not None else sources.object_position
+        key = (side, np.asarray(query, dtype=float).tobytes())
         if self._object_y_cache is None or self._object_y_cache[0] != key:
-            self._object_y_cache = (key, float(library[side].grasp_point(target)[1]))
+            self._object_y_cache = (key, float(primitive.grasp_point(sources)[1]))
         return self._object_y_cache[1]
 
     def plan(self, q: NDArray[np.float64]):
         library = self.blackboard.get(LIBRARY)
-        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
+        sources = self.sources()
         hand = self.arm.hand2base()[:3, 3]
         current = self.controller.side if self.controller is not None else "right"
-        side = choose_side(float(hand[1]), self._object_y(library, target, current), current, self.reach.side_margin_m)
-        answer = library[side].model.query(target, y0=q)
+        side = choose_side(float(hand[1]), self._object_y(library, sources, current), current, self.reach.side_margin_m)
+        answer = library[side].model.query(library[side].query(sources), y0=q)
         return answer.dmp, side
 
     def _follow_object(self) -> None:
@@ -282,9 +335,9 @@ class Reach(_ArmBehaviour):
         if self.controller is None:
             return
         library = self.blackboard.get(LIBRARY)
-        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
         side = self.controller.side
-        self.controller.set_primitive(library[side].model.query(target, y0=self.controller.position).dmp, side)
+        primitive = library[side]
+        self.controller.set_primitive(primitive.model.query(primitive.query(self.sources()), y0=self.controller.position).dmp, side)
 
     def initialise(self) -> None:
         # A re-query the tracker asked for as this attempt began goes to the controller still installed (the last attempt's).
@@ -294,10 +347,13 @@ class Reach(_ArmBehaviour):
         target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
         library = self.blackboard.get(LIBRARY)
         hand = self.arm.hand2base()[:3, 3]
-        object_y = self._object_y(library, target, "right")
+        # the attempt's own start: the hand, the clock and the draw stay as they were when the reach began
+        self._hand_start, self._start_clock_s, self._draw_value = hand.copy(), self.now(), float(self._rng.uniform())
+        sources = self.sources()
+        object_y = self._object_y(library, sources, "right")
         side = choose_side(float(hand[1]), object_y, "right" if hand[1] < object_y else "left", 0.0)
         q = self.arm.joint_state().position
-        self.controller = ReachController(self.arm.dynamics, library[side].model.query(target, y0=q).dmp, side, self.plan,
+        self.controller = ReachController(self.arm.dynamics, library[side].model.query(library[side].query(sources), y0=q).dmp, side, self.plan,
                                           self.control, self.stiffness, self.observer, self.reach, time_s=self.robot.clock.now_s)
         self.arm.set_controller(self.controller)
         self.blackboard.set(CONTROLLER, self.controller)
@@ -307,15 +363,15 @@ class Reach(_ArmBehaviour):
         self._path = []
         self._drawn_regens = 0
         self._drawn_side = None
-        self._draw(library, target, hand, side)
+        self._draw(library, sources, hand, side)
 
-    def _draw(self, library, target, hand, side) -> None:
+    def _draw(self, library, sources: SignalSources, hand, side) -> None:
         primitive = library[side]
-        nearby = primitive.nearby_paths(target)
+        nearby = primitive.nearby_paths(sources.object_position)
         if nearby:
             self.recorder.log_points("trajectories/demos", np.concatenate(nearby), ["demonstration"] * sum(len(p) for p in nearby))
         if primitive.hand_model is not None:
-            dmp = primitive.hand_model.query(target, y0=hand).dmp
+            dmp = primitive.hand_model.query(primitive.hand_query(sources), y0=hand).dmp
             _, path, _, _ = dmp.rollout(0.02)
             self.generalized = path
             self.recorder.log_points("trajectories/generalized", path, ["generalized"] * len(path))
@@ -331,7 +387,7 @@ class Reach(_ArmBehaviour):
         regens = len(controller.log.regen_times_s)
         if regens > self._drawn_regens or controller.side != self._drawn_side:  # at most one drawing per tick
             self._drawn_regens = regens
-            self._draw(self.blackboard.get(LIBRARY), np.asarray(self.blackboard.get(OBJECT), dtype=float), hand, controller.side)
+            self._draw(self.blackboard.get(LIBRARY), self.sources(), hand, controller.side)
         self.recorder.log_scalar("reach/side_left", 1.0 if controller.side == "left" else 0.0)
         self.recorder.log_scalar("reach/regenerations", float(regens))
         if controller.stopped:
@@ -576,7 +632,7 @@ class ReturnHome(_ArmBehaviour):
 def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
     """Task ``reach``: look at the object, reach it with the side's primitive under a torque monitor, grasp, lift, check, return."""
     r = params.reach
-    reach = Reach("Reach", r, params.control, params.stiffness, params.observer)
+    reach = Reach("Reach", r, params.control, params.stiffness, params.observer, table.centre_base[2], params.signals)
     monitor = TorqueMonitor("Torque monitor", r)
     track = TrackObject("Track object", r, params.gaze, table, params.segmentation, params.stereo)
     moving = py_trees.composites.Parallel("Reach with torque monitor", policy=ParallelPolicy.SuccessOnSelected([reach]),
@@ -601,6 +657,6 @@ def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True)
             create_look_subtree("Look", table, p.look, p.gaze, p.segmentation, p.stereo), fallback]))
     # Exactly the coaching view: the queries of the library were measured from it (stereo's bias depends on the view).
     coaching_gaze = params.gaze.model_copy(update={"tolerance_deg": gc.view_tolerance_deg, "gain": 1.0})  # the coach's full-step aim
-    children += [GazeAtPoint("Look from the coaching view", view, coaching_gaze), LoadGraspLibrary("Load grasp library", r),
+    children += [GazeAtPoint("Look from the coaching view", view, coaching_gaze), LoadGraspLibrary("Load grasp library", r, params.signals),
                  RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -47,6 +47,7 @@ class SignalParams(ParamGroup):
                                                   "of the points along their principal axis, %.")
     neighbour_horizon_m: float = Field(0.4, gt=0, description="neighbour_distance is capped at, and neighbour_count counts within, this "
                                        "planar distance, m.")
+    draw_seed: int = Field(0, ge=0, description="Seeds the random_draw of a tree's motions (a run stays deterministic).")
     same_object_m: float = Field(0.03, gt=0, description="A sighting within this planar distance of the object estimate is the object "
                                  "itself, not a neighbour, m.")
 
