@@ -4,7 +4,14 @@ Layout, per skill::
 
     <root>/<skill>/demonstrations.npz   raw coached demonstrations (joint trajectories at 500 Hz, queries)
     <root>/<skill>/mpg.npz              the trajectory database (DMPs) and its GP hyperparameters
+    <root>/<skill>/selection.json       which candidate signals the model is indexed by, and why (optional)
     <root>/<skill>/manifest.json        format version, revision, the files and the config that made them
+
+The demonstrations may carry each demonstration's wide candidate query (named signals with units
+and resolutions, :class:`skills.motion.select.CandidateSignals`); the selection made from them
+(:class:`skills.motion.select.QuerySelection`: the chosen names, every signal's relevance, each
+subset tried with its leave-one-out error) is stored beside the model and hashed in the manifest
+like the rest, so a revision of the skill carries the query it was indexed by.
 
 Every file is written atomically (temporary file in the same folder, then a rename) and carries
 ``format_version``; the manifest's ``revision`` counts the saves. The ``config`` stored with them
@@ -35,11 +42,13 @@ from numpy.typing import NDArray
 
 from app.storage import PathLock, StorageError, check_writable_dir, deferred_signals, describe_os_error, write_json_atomic
 from skills.motion.generalize import FORMAT_VERSION, MPG, load_npz, save_npz_atomic
+from skills.motion.select import CandidateSignals, QuerySelection
 
 DEFAULT_ROOT = Path("recordings") / "experience"
 DEMONSTRATIONS = "demonstrations.npz"
 MODEL = "mpg.npz"
 MANIFEST = "manifest.json"
+SELECTION = "selection.json"
 #: Suffix of the folder a damaged skill is moved to before it is coached again.
 DAMAGED_SUFFIX = ".damaged"
 
@@ -87,6 +96,8 @@ class Demonstrations:
     dt : float
         Sample period, s (1/500).
     joint_names : tuple of str
+    candidates : CandidateSignals, optional
+        Each demonstration's wide candidate query (M rows), named, with units.
     """
 
     queries: NDArray[np.float64]
@@ -95,6 +106,7 @@ class Demonstrations:
     trajectories: list[NDArray[np.float64]]
     dt: float
     joint_names: tuple[str, ...]
+    candidates: CandidateSignals | None = None
 
     def __post_init__(self) -> None:
         m = len(self.trajectories)
@@ -107,6 +119,8 @@ class Demonstrations:
         for i, trajectory in enumerate(self.trajectories):
             if trajectory.ndim != 2 or trajectory.shape[1] != len(self.joint_names):
                 raise ValueError(f"trajectories[{i}]: expected shape (T, {len(self.joint_names)}), got {trajectory.shape}")
+        if self.candidates is not None and len(self.candidates) != m:
+            raise ValueError(f"candidates: expected {m} rows (one per demonstration), got {len(self.candidates)}")
 
     def __len__(self) -> int:
         return len(self.trajectories)
@@ -204,8 +218,9 @@ class ExperienceStore:
                                f"make it writable, or point the world's store_dir / --store elsewhere") from None
 
     # --- writing -------------------------------------------------------------------------------
-    def save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any]) -> dict[str, Path]:
-        """Write the demonstrations, the model and the manifest (each atomically, the three with signals held back); returns the paths.
+    def save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any],
+             selection: QuerySelection | None = None) -> dict[str, Path]:
+        """Write the demonstrations, the model, the query selection (if any) and the manifest (each atomically, all with signals held back); returns the paths.
 
         Raises
         ------
@@ -214,7 +229,7 @@ class ExperienceStore:
         """
         try:
             with deferred_signals():
-                return self._save(skill, demonstrations, model, config)
+                return self._save(skill, demonstrations, model, config, selection)
         except OSError as error:
             raise StorageError(f"experience store: cannot save {skill} ({describe_os_error(error)})") from None
 
@@ -228,38 +243,53 @@ class ExperienceStore:
         except OSError as error:
             raise StorageError(f"experience store: cannot save {skill} ({describe_os_error(error)})") from None
 
-    def _save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any]) -> dict[str, Path]:
+    def _save(self, skill: str, demonstrations: Demonstrations, model: MPG, config: dict[str, Any],
+              selection: QuerySelection | None) -> dict[str, Path]:
         folder = self.folder(skill)
         lengths = np.array([len(t) for t in demonstrations.trajectories])
+        candidates = demonstrations.candidates
         meta = {
             "format_version": FORMAT_VERSION,
             "kind": "demonstrations",
             "skill": skill,
             "dt": demonstrations.dt,
             "joint_names": list(demonstrations.joint_names),
+            "candidates": None if candidates is None else candidates.describe(),
             "config": config,
         }
+        extra = {} if candidates is None else {"candidate_values": candidates.values}
         demos_path = save_npz_atomic(
             folder / DEMONSTRATIONS, meta, queries=np.asarray(demonstrations.queries), targets=np.asarray(demonstrations.targets),
             final_positions=np.asarray(demonstrations.final_positions), lengths=lengths,
-            joints=np.concatenate(demonstrations.trajectories, axis=0),
+            joints=np.concatenate(demonstrations.trajectories, axis=0), **extra,
         )
         model_path = model.save(folder / MODEL, {"skill": skill, **config})
+        files = {
+            "demonstrations": {"path": demos_path.name, "sha256": file_sha256(demos_path)},
+            "model": {"path": model_path.name, "sha256": file_sha256(model_path)},
+        }
+        paths = {"demonstrations": demos_path, "model": model_path}
+        selection_path = folder / SELECTION
+        if selection is not None:
+            write_json_atomic(selection_path, {"format_version": FORMAT_VERSION, "kind": "query_selection", "skill": skill,
+                                               **selection.as_dict()})
+            files["selection"] = {"path": selection_path.name, "sha256": file_sha256(selection_path)}
+            paths["selection"] = selection_path
+        else:
+            selection_path.unlink(missing_ok=True)  # an older revision's selection does not describe this model
         previous = self.manifest(skill)
         manifest = {
             "format_version": FORMAT_VERSION,
             "skill": skill,
             "revision": (previous or {}).get("revision", 0) + 1,
-            "files": {
-                "demonstrations": {"path": demos_path.name, "sha256": file_sha256(demos_path)},
-                "model": {"path": model_path.name, "sha256": file_sha256(model_path)},
-            },
+            "files": files,
             "n_demonstrations": len(demonstrations),
+            "query": list(model.query_names) if model.query_names is not None else None,
             "config": config,
         }
         manifest_path = folder / MANIFEST
         write_json_atomic(manifest_path, manifest)
-        return {"demonstrations": demos_path, "model": model_path, "manifest": manifest_path}
+        return {**paths, "manifest": manifest_path}
 
     # --- reading -------------------------------------------------------------------------------
     def load_demonstrations(self, skill: str) -> Demonstrations:
@@ -267,8 +297,29 @@ class ExperienceStore:
         bounds = np.concatenate([[0], np.cumsum(arrays["lengths"])])
         joints = arrays["joints"]
         trajectories = [joints[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        described = meta.get("candidates")
+        candidates = None
+        if described is not None:
+            candidates = CandidateSignals(tuple(d["name"] for d in described), tuple(d["unit"] for d in described),
+                                          arrays["candidate_values"], np.array([d["resolution"] for d in described], dtype=float))
         return Demonstrations(arrays["queries"], arrays["targets"], arrays["final_positions"], trajectories, float(meta["dt"]),
-                              tuple(meta["joint_names"]))
+                              tuple(meta["joint_names"]), candidates)
+
+    def load_selection(self, skill: str) -> QuerySelection | None:
+        """The query selection stored with ``skill``; None if it was indexed by the hand choice.
+
+        Raises
+        ------
+        ValueError
+            If the file is of another kind or format version.
+        """
+        path = self.folder(skill) / SELECTION
+        if not path.exists():
+            return None
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("kind") != "query_selection" or data.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"{path}: not a query selection of format_version {FORMAT_VERSION}")
+        return QuerySelection.from_dict(data)
 
     def load_model(self, skill: str) -> MPG:
         return MPG.load(self.folder(skill) / MODEL)

@@ -9,7 +9,12 @@ along a minimum-jerk line plus a side bulge). 144 demonstrations by default, 72 
 Each position's query is the object's position *as the stereo cameras measure it* (the
 look pipeline's sighting nearest the object, arm at home), so the GP also learns vision's
 systematic error, as in the paper; the object is then taken off the table while the coach guides
-the arm (the coach knows where it was).
+the arm (the coach knows where it was). Beside it every demonstration records a wide candidate
+query of named signals (:mod:`behaviours.signals`: the object's position, yaw and size from its
+sighting, the neighbours, the table height, the hand's start, a random draw and the session clock);
+with ``[params.query_selection] enabled`` MPG is indexed by the signals
+:func:`skills.motion.select.select_query` chooses among them (stored with the skill), else by the
+seed's hand choice, the object's position.
 
 Stored per side, in the experience store (:class:`app.experience.ExperienceStore`), as skills
 ``<skill>_left`` and ``<skill>_right``: the demonstrations and the joint-space MPG model; beside
@@ -31,7 +36,7 @@ import pybullet as pb
 import rerun as rr
 from numpy.typing import NDArray
 
-from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, write_summary
+from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, fit_selected_mpg, write_summary
 from app.experience import Demonstrations, ExperienceStore
 from app.params import CoachParams
 from app.session import task_context
@@ -39,6 +44,7 @@ from app.world import load_world
 from behaviours.perception import Sighting, nearest_sighting, observe
 from behaviours.ports import ArmSide
 from behaviours.reach_params import GraspCoachParams
+from behaviours.signals import OBJECT_POSITION_QUERY, SignalSources, candidate_signals
 from skills.motion.generalize import save_npz_atomic
 from skills.vision.segmentation import TableRegion
 
@@ -110,6 +116,7 @@ class SideDemonstrations:
     asked: list[NDArray[np.float64]] = field(default_factory=list)
     reached: list[NDArray[np.float64]] = field(default_factory=list)
     paths: list[NDArray[np.float64]] = field(default_factory=list)
+    sources: list[SignalSources] = field(default_factory=list)  # what was measured for each demonstration's candidate query
 
 
 @dataclass
@@ -144,8 +151,8 @@ def view_nudges(gc: GraspCoachParams) -> list[tuple[float, float]]:
 
 
 def _sight(session: CoachingSession, obj: CoachingObject, xy: NDArray[np.float64], table: TableRegion,
-           gc: GraspCoachParams) -> tuple[Sighting | None, bool]:
-    """The look pipeline's sighting of the object at ``xy`` with the arm at home, and whether the view had to be nudged.
+           gc: GraspCoachParams) -> tuple[Sighting | None, bool, list[Sighting]]:
+    """The look pipeline's sighting of the object at ``xy`` with the arm at home, whether the view had to be nudged, and every sighting of that view.
 
     From the coaching view first; where the object's texture gives stereo too few points there,
     from views turned a little in pan or tilt (nearly the same stereo bias). The head is back at
@@ -154,11 +161,13 @@ def _sight(session: CoachingSession, obj: CoachingObject, xy: NDArray[np.float64
     params = session.params
     head = session.sim.robot.head
     sighting = None
+    sightings: list[Sighting] = []
     view = head.target()
     for d_pan, d_tilt in view_nudges(gc):
         if d_pan or d_tilt:
             session.turn_head(view[0] + d_pan, view[1] + d_tilt)
         observation = observe(session.sim.robot, session.recorder, table, params.segmentation, params.stereo)
+        sightings = list(observation.sightings)
         sighting = nearest_sighting(observation.sightings, np.array([xy[0], xy[1], obj.z_centre]), radius_m=SIGHTING_RADIUS_M,
                                     planar=True)
         if sighting is not None:
@@ -166,19 +175,27 @@ def _sight(session: CoachingSession, obj: CoachingObject, xy: NDArray[np.float64
     nudged = bool(np.any(head.target() != view))
     if nudged:
         session.turn_head(*view)
-    return sighting, nudged
+    return sighting, nudged, sightings
 
 
-def _demonstrate_sides(session: CoachingSession, index: int, query: NDArray[np.float64], target: NDArray[np.float64],
-                       coach: CoachParams, gc: GraspCoachParams, demos: GraspDemonstrations,
+def _demonstrate_sides(session: CoachingSession, index: int, seen: SignalSources, target: NDArray[np.float64],
+                       coach: CoachParams, gc: GraspCoachParams, demos: GraspDemonstrations, rng: np.random.Generator,
                        progress: Callable[[], None]) -> None:
-    """Coach the reach to ``target`` from each side in turn (home between them); ``progress()`` after each."""
+    """Coach the reach to ``target`` from each side in turn (home between them); ``progress()`` after each.
+
+    ``seen`` holds what vision measured of the object (its query is ``seen.object_position``); each
+    demonstration adds the hand's start, the clock and a draw from ``rng`` to its candidate query.
+    """
     chain = session.rig.chain
     path_stride = hand_path_stride(coach)
+    query = seen.object_position
     for k, side in enumerate(SIDES):
         if k:
             session.go_home(gc.return_s, HOME_SETTLE_S)
-        pull = BulgedPull(session.hand_pose(), target, coach, side_bulge(side, gc))
+        start = session.hand_pose()
+        sources = SignalSources(seen.object_position, seen.object_points, seen.others, start[:3, 3].copy(), seen.table_height_m,
+                                session.sim.time_s, float(rng.uniform()))
+        pull = BulgedPull(start, target, coach, side_bulge(side, gc))
         trajectory = session.demonstrate(pull, gc.reach_s + gc.hold_s)
         path = chain.position(trajectory[::path_stride])
         record = demos.sides[side]
@@ -187,6 +204,7 @@ def _demonstrate_sides(session: CoachingSession, index: int, query: NDArray[np.f
         record.asked.append(target)
         record.reached.append(chain.position(trajectory[-1]))
         record.paths.append(path)
+        record.sources.append(sources)
         session.recorder.stream.log(f"/world/trajectories/demos/{side}/demo_{index:03d}",
                                     rr.LineStrips3D([path], colors=[PALETTE[side]], radii=0.0015))
         progress()
@@ -201,6 +219,7 @@ def _demonstrate_all(session: CoachingSession, grid: NDArray[np.float64], coach:
     region = task_context(world).table
     session.aim_head(np.array([gc.centre_m[0], gc.centre_m[1], table.height + gc.view_height_m]))
     demos = GraspDemonstrations()
+    rng = np.random.default_rng(world.seed)  # the candidate query's random draw: irrelevant by construction, reproducible
     total = 2 * len(grid)
     done = 0
 
@@ -214,7 +233,7 @@ def _demonstrate_all(session: CoachingSession, grid: NDArray[np.float64], coach:
         session.go_home(gc.return_s, HOME_SETTLE_S)  # the hand would hide the object (and its points count as the hand's)
         obj.place(xy)
         session.run(int(PLACE_SETTLE_S * session.sim.control_hz))
-        sighting, nudged = _sight(session, obj, xy, region, gc)
+        sighting, nudged, sightings = _sight(session, obj, xy, region, gc)
         if nudged:
             demos.nudged.append(index)
         obj.place((PARKING_XY_M[0] + index, PARKING_XY_M[1]))  # out of the coach's way
@@ -224,7 +243,9 @@ def _demonstrate_all(session: CoachingSession, grid: NDArray[np.float64], coach:
             one_done()
             continue
         target = grasp_point(xy, table.height, obj.spec.height, gc)
-        _demonstrate_sides(session, index, sighting.position_base, target, coach, gc, demos, one_done)
+        seen = SignalSources(np.asarray(sighting.position_base, dtype=float), np.asarray(sighting.points_base, dtype=float),
+                             [np.asarray(s.position_base, dtype=float) for s in sightings], table_height_m=float(region.centre_base[2]))
+        _demonstrate_sides(session, index, seen, target, coach, gc, demos, rng, one_done)
     return demos
 
 
@@ -241,26 +262,34 @@ def _store_side(session: CoachingSession, store: ExperienceStore, name: str, sid
     params, dt, path_stride = session.params, session.dt_record, hand_path_stride(coach)
     path_dt = dt * path_stride
     queries = np.array(record.queries)
-    model = fit_mpg(record.trajectories, queries, dt, params)
-    hand_model = fit_mpg(record.paths, queries, dt, params, path_stride)
-    config = coach_config(session.world, session.world_path, ("grasp_coach", "coach", "guiding", "dmp", "gp", "control"),
+    candidates = candidate_signals(record.sources, params.signals)
+    chain = session.rig.chain
+    model, selection = fit_selected_mpg(record.trajectories, candidates, OBJECT_POSITION_QUERY, dt, params, chain.position)
+    chosen = candidates.column(model.query_names)
+    hand_model = fit_mpg(record.paths, chosen, dt, params, path_stride, model.query_names)
+    config = coach_config(session.world, session.world_path, ("grasp_coach", "coach", "guiding", "dmp", "gp", "control", "signals",
+                                                                   "query_selection"),
                           skill=name, side=side, arm=session.side.value)
     demonstrations = Demonstrations(queries, np.array(record.asked), np.array(record.reached), record.trajectories, dt,
-                                    session.rig.names)
-    saved = store.save(name, demonstrations, model, config)
+                                    session.rig.names, candidates)
+    saved = store.save(name, demonstrations, model, config, selection)
+    if selection is not None:
+        session.recorder.log_text("coach", f"{name}: {selection.summary()}")
     hand_model.save(store.folder(name) / HAND_MPG, {"skill": name, "kind": "hand paths", **config})
     lengths = np.array([len(p) for p in record.paths])
     save_npz_atomic(store.folder(name) / HAND_PATHS, {"format_version": 1, "kind": "hand_paths", "skill": name, "dt": path_dt},
                     queries=queries, lengths=lengths, points=np.concatenate(record.paths))
     store.seal(name, hand_model=store.folder(name) / HAND_MPG, hand_paths=store.folder(name) / HAND_PATHS)  # hashed like the rest
-    chain = session.rig.chain
-    predicted_err = [np.linalg.norm(chain.position(model.goal(q)) - r) for q, r in zip(queries, record.reached)]
+    predicted_err = [np.linalg.norm(chain.position(model.goal(q)) - r) for q, r in zip(chosen, record.reached)]
     reach_err = np.linalg.norm(np.array(record.reached) - np.array(record.asked), axis=1)
     figures = {
         "n_demonstrations": len(record.trajectories),
         "reach_error_mm_mean": round(1e3 * float(reach_err.mean()), 3),
         "reach_error_mm_max": round(1e3 * float(reach_err.max()), 3),
         "mpg_goal_error_mm_mean": round(1e3 * float(np.mean(predicted_err)), 3),
+        "candidates": list(candidates.names),
+        "query": list(model.query_names),
+        "query_loo_goal_error_mm": None if selection is None else round(1e3 * selection.loo_error, 3),
     }
     return saved["model"], figures
 

@@ -10,7 +10,11 @@ Each demonstration's query is its final hand position as the stereo cameras meas
 paper (so the GP also learns vision's systematic error): a small magenta marker sphere rides on
 the side of the palm plate; it is found by colour in both images near where the arm's kinematics
 expects it, its centroids are triangulated, and the marker's known offset in the hand is removed
-with the hand orientation from the joint angles.
+with the hand orientation from the joint angles. Each demonstration also records a wide candidate
+query of named signals (:mod:`behaviours.signals`): the measured end (as ``object_x/y/z``: the
+reach's object is the point the coach showed), the hand's start, the table height, a random draw
+and the session clock; MPG is indexed by the ones :func:`skills.motion.select.select_query`
+chooses (``[params.query_selection]``), stored with the skill.
 
 Between demonstrations a computed-torque controller takes the arm back to its start posture along
 a joint-space minimum-jerk path. The demonstrations are encoded as DMPs, generalised by MPG and
@@ -31,12 +35,14 @@ import pybullet as pb
 import rerun as rr
 from numpy.typing import NDArray
 
-from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, write_summary
+from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_selected_mpg, write_summary
 from app.experience import DEFAULT_ROOT, Demonstrations, ExperienceStore
 from app.params import CoachParams
 from app.world import load_world
 from behaviours.ports import ArmSide
+from behaviours.signals import OBJECT_POSITION_QUERY, SignalSources, candidate_signals
 from skills.motion.generalize import MPG, l1ocv
+from skills.motion.select import QuerySelection
 
 
 @dataclass(frozen=True)
@@ -178,6 +184,7 @@ class ReachDemonstrations:
     reached: list[NDArray[np.float64]] = field(default_factory=list)
     asked: list[NDArray[np.float64]] = field(default_factory=list)
     dropped: list[int] = field(default_factory=list)  # indices of the targets whose marker was not seen
+    sources: list[SignalSources] = field(default_factory=list)  # what was measured for each usable one's candidate query
 
 
 @dataclass
@@ -189,10 +196,12 @@ class CoachResult:
 
 
 def _demonstrate(session: CoachingSession, index: int, target: NDArray[np.float64], coach: CoachParams, marker: HandMarker,
-                 demos: ReachDemonstrations) -> NDArray[np.float64]:
+                 demos: ReachDemonstrations, rng: np.random.Generator) -> NDArray[np.float64]:
     """Coach one reach from home to ``target``, measure where it ended, draw it; the hand's final position (3,), m."""
     session.go_home(coach.return_s, HOME_SETTLE_S)
-    pull = CoachPull(session.hand_pose(), target, coach)
+    start = session.hand_pose()
+    start_s, draw = session.sim.time_s, float(rng.uniform())
+    pull = CoachPull(start, target, coach)
     trajectory = session.demonstrate(pull, coach.reach_s + coach.hold_s)
     chain = session.rig.chain
     final = chain.position(trajectory[-1])
@@ -207,6 +216,8 @@ def _demonstrate(session: CoachingSession, index: int, target: NDArray[np.float6
         demos.queries.append(measured)
         demos.reached.append(final)
         demos.asked.append(target)
+        demos.sources.append(SignalSources(measured, hand_start=start[:3, 3].copy(), table_height_m=session.world.table.height,
+                                           clock_s=start_s, draw=draw))
         session.recorder.log_points("trajectories/demos/queries", np.array(demos.queries), ["candidate"] * len(demos.queries))
     return final
 
@@ -220,8 +231,9 @@ def _demonstrate_all(session: CoachingSession, targets: NDArray[np.float64], coa
     marker = HandMarker(session, marker_offset(start2base, camera, coach.marker_radius_m), coach)
     demos = ReachDemonstrations()
     recorder = session.recorder
+    rng = np.random.default_rng(session.world.seed)  # the candidate query's random draw: irrelevant by construction, reproducible
     for index, target in enumerate(targets):
-        final = _demonstrate(session, index, target, coach, marker, demos)
+        final = _demonstrate(session, index, target, coach, marker, demos, rng)
         recorder.log_points("trajectories/demos/targets", targets[: index + 1], ["object"] * (index + 1))
         recorder.log_scalar("coach/reach_error_mm", 1e3 * float(np.linalg.norm(final - target)))
         if progress is not None:
@@ -233,11 +245,12 @@ def _demonstrate_all(session: CoachingSession, targets: NDArray[np.float64], coa
 
 
 def _summarise(skill: str, session: CoachingSession, n_targets: int, demos: ReachDemonstrations, model: MPG,
-               cv: dict[str, Any] | None, started: float, recording: Path, files: dict[str, Path]) -> dict[str, Any]:
-    """The coaching summary: the reach, vision and MPG errors, the cross-validation, where it is stored."""
+               cv: dict[str, Any] | None, started: float, recording: Path, files: dict[str, Path], chosen: NDArray[np.float64],
+               selection: QuerySelection | None) -> dict[str, Any]:
+    """The coaching summary: the reach, vision and MPG errors, the cross-validation, the query chosen, where it is stored."""
     chain = session.rig.chain
     reached, asked, queries = np.array(demos.reached), np.array(demos.asked), np.array(demos.queries)
-    predicted = np.array([chain.position(model.goal(q)) for q in demos.queries])
+    predicted = np.array([chain.position(model.goal(q)) for q in chosen])
     reach_errors = np.linalg.norm(reached - asked, axis=1)
     vision_errors = np.linalg.norm(queries - reached, axis=1)
     return {
@@ -258,6 +271,8 @@ def _summarise(skill: str, session: CoachingSession, n_targets: int, demos: Reac
         "gp_length_scales_m": [float(v) for v in model.gp.hyper.length_scales],
         "l1ocv_cart_mm": None if cv is None else 1e3 * cv["task"],
         "l1ocv_joint_rad": None if cv is None else cv["joint"],
+        "query": list(model.query_names),
+        "query_selection": None if selection is None else selection.as_dict(),
         "sim_s": round(session.sim.time_s, 3),
         "wall_s": round(time.perf_counter() - started, 2),
         "recording": str(recording),
@@ -296,12 +311,17 @@ def coach_skill(
             raise ValueError("params.coach: the target grid is empty")
         demos = _demonstrate_all(session, targets, coach, progress)
         dt = session.dt_record
-        model = fit_mpg(demos.trajectories, np.array(demos.queries), dt, params)
+        candidates = candidate_signals(demos.sources, params.signals)
+        model, selection = fit_selected_mpg(demos.trajectories, candidates, OBJECT_POSITION_QUERY, dt, params, session.rig.chain.position)
+        if selection is not None:
+            session.recorder.log_text("coach", f"{skill}: {selection.summary()}")
         cv = l1ocv(model, demos.trajectories, dt, session.rig.chain.position) if len(demos.trajectories) > 2 else None
         demonstrations = Demonstrations(np.array(demos.queries), np.array(demos.asked), np.array(demos.reached), demos.trajectories,
-                                        dt, session.rig.names)
-        config = coach_config(world, world_path, ("coach", "guiding", "dmp", "gp", "control"), skill=skill, side=side.value)
-        files = store.save(skill, demonstrations, model, config)
-        summary = _summarise(skill, session, len(targets), demos, model, cv, started, recording, files)
+                                        dt, session.rig.names, candidates)
+        config = coach_config(world, world_path, ("coach", "guiding", "dmp", "gp", "control", "signals", "query_selection"),
+                              skill=skill, side=side.value)
+        files = store.save(skill, demonstrations, model, config, selection)
+        summary = _summarise(skill, session, len(targets), demos, model, cv, started, recording, files,
+                             candidates.column(model.query_names), selection)
         session.recorder.log_text("coach", f"{len(demos.trajectories)} demonstrations of {skill}; stored in {files['model']}")
     return CoachResult(summary, recording, write_summary(recording, summary), files)

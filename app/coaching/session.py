@@ -9,7 +9,9 @@ demonstration (:meth:`~CoachingSession.demonstrate`).
 The coach's pull is a wrench on the hand (a PD law along a minimum-jerk path, holding the start
 orientation) that enters the guiding law ``tau = h + J^T f`` of seed Eq. (2.1) as the measured hand
 wrench ``f``. The demonstrations become DMPs generalised by MPG (:func:`fit_mpg`) and are stored with
-the config that made them (:func:`coach_config`).
+the config that made them (:func:`coach_config`). Where a coach records a wide candidate query per
+demonstration, :func:`fit_selected_mpg` chooses the signals MPG indexes by
+(:func:`skills.motion.select.select_query`, scored by the leave-one-out goal error in task space).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
+from skills.motion.select import CandidateSignals, QuerySelection, Score, select_query
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
 
@@ -245,10 +248,43 @@ class CoachingSession:
 
 
 def fit_mpg(trajectories: Sequence[NDArray[np.float64]], queries: NDArray[np.float64], dt: float, params: Params,
-            stride: int = 1) -> MPG:
+            stride: int = 1, query_names: Sequence[str] | None = None) -> MPG:
     """One DMP per trajectory (each (n_i, d), every ``stride``-th sample of a recording at ``dt`` s), generalised by MPG over ``queries`` (n, q)."""
     dmps = [fit_dmp(np.arange(len(d)) * dt * stride, d, params=params.dmp) for d in trajectories]
-    return MPG(TrajectoryDatabase.from_dmps(queries, dmps), params.gp)
+    return MPG(TrajectoryDatabase.from_dmps(queries, dmps), params.gp, query_names=None if query_names is None else tuple(query_names))
+
+
+#: Fewer demonstrations than this give no leave-one-out error to choose a query by: the hand choice is kept.
+MIN_SELECTION_DEMONSTRATIONS = 3
+
+
+def goal_score(database: TrajectoryDatabase, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> Score:
+    """LOO score of a subset: mean distance (task units) between the task-space goals of the LOO means (M, P) and of the examples."""
+    n, dof = database.dmp_params.n_kernels, database.dof
+    reference = to_task(database.goals)
+
+    def score(loo: NDArray[np.float64]) -> float:
+        return float(np.linalg.norm(to_task(loo[:, n * dof : n * dof + dof]) - reference, axis=1).mean())
+
+    return score
+
+
+def fit_selected_mpg(trajectories: Sequence[NDArray[np.float64]], candidates: CandidateSignals, hand_choice: Sequence[str], dt: float,
+                     params: Params, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+                     stride: int = 1) -> tuple[MPG, QuerySelection | None]:
+    """MPG over the query chosen among ``candidates`` (M rows), or over ``hand_choice`` when selection is off (or M < 3); and the selection.
+
+    The DMPs are fitted once; the selection scores each subset by the LOO goal error through
+    ``to_task`` (joint goals -> task positions, or the identity for task-space paths).
+    """
+    dmps = [fit_dmp(np.arange(len(d)) * dt * stride, d, params=params.dmp) for d in trajectories]
+    if not params.query_selection.enabled or len(candidates) < MIN_SELECTION_DEMONSTRATIONS:
+        names = tuple(hand_choice)
+        return MPG(TrajectoryDatabase.from_dmps(candidates.column(names), dmps), params.gp, query_names=names), None
+    full = TrajectoryDatabase.from_dmps(candidates.values, dmps)
+    selection = select_query(candidates, full.outputs(), params.query_selection, params.gp, goal_score(full, to_task), "goal_error_m")
+    database = TrajectoryDatabase.from_dmps(candidates.column(selection.chosen), dmps)
+    return MPG(database, params.gp, query_names=selection.chosen), selection
 
 
 def coach_config(world: World, world_path: Path, groups: Sequence[str], **identity: Any) -> dict[str, Any]:
