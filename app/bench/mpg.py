@@ -14,7 +14,12 @@ side in one run:
 - MPG's query time against scikit-learn's ``GaussianProcessRegressor.predict`` on the same data and
   hyperparameters (144 examples on a 4 x 6 x 6 grid, 7 DOF, 27 kernels);
 - our DMP's fit and rollout time and error against dfki's ``movement_primitives`` on the same
-  7-DOF, 2000-sample trajectory (optional: reported as unavailable when it is not installed).
+  7-DOF, 2000-sample trajectory (optional: reported as unavailable when it is not installed);
+- the query selection rows (:mod:`app.bench.queries`): the 75 reaches' candidate query (the
+  target, the home hand, a random draw, the session clock of a shuffled visiting order), MPG
+  indexed by the hand choice (the target), by the automatically chosen signals and by the full
+  candidate vector, with the goal and trajectory errors on the test reaches (``bench select``
+  does the same for the reach and grasp coaches' layouts with a wider candidate query).
 
 PNG plots go to ``recordings/bench/`` (matplotlib, the ``bench`` extra; skipped without it).
 """
@@ -31,14 +36,17 @@ from numpy.typing import NDArray
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
+from app.bench.queries import TABLE_HEADER, HeldOut, compare, format_rows
 from app.params import Params
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
-from skills.motion.dmp import fit_dmp
+from behaviours.signals import OBJECT_POSITION_QUERY, SignalSources, candidate_signals
+from skills.motion.dmp import DMP, fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase, choose_n_kernels, l1ocv
 from skills.motion.ik import solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.lwr import RTG
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
+from skills.motion.select import goal_score, select_query
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,7 @@ class MPGStudy:
     speed_grid: tuple[int, int, int] = (4, 6, 6)  # 144 examples for the query-time comparison
     peer_samples: int = 2000  # the DMP comparison trajectory: 7 DOF, 2000 samples
     seed: int = 0
+    demo_period_s: float = 8.0  # session clock advance per reach (the query selection's irrelevant clock)
     plots_dir: Path | None = Path("recordings") / "bench"
     params: Params = field(default_factory=Params)
 
@@ -214,6 +223,27 @@ def _speed_comparison(study: MPGStudy, reaches: Reaches, centre: NDArray[np.floa
     return result
 
 
+def _query_selection(study: MPGStudy, reaches: Reaches, train: NDArray[np.float64], dmps: list[DMP], test: NDArray[np.float64],
+                     test_q: list[NDArray[np.float64]], test_xyz: list[NDArray[np.float64]]) -> dict[str, Any]:
+    """Hand-chosen, automatically chosen and full candidate queries of the study's reaches, on its test reaches."""
+    rng = np.random.default_rng([study.seed, 2])
+    visit = rng.permutation(len(train))  # the reaches' shuffled visiting order sets the session clock
+    period = study.demo_period_s
+
+    def sources(targets: NDArray[np.float64], clocks: NDArray[np.float64]) -> list[SignalSources]:
+        return [SignalSources(t, hand_start=reaches.p_home, clock_s=float(c), draw=float(rng.uniform())) for t, c in zip(targets, clocks)]
+
+    params = study.params
+    candidates = candidate_signals(sources(train, visit * period), params.signals)
+    held = HeldOut(candidate_signals(sources(test, (len(train) + np.arange(len(test))) * period), params.signals, candidates.names),
+                   test, test_q, test_xyz, np.repeat(reaches.q_home[None], len(test), axis=0))
+    database = TrajectoryDatabase.from_dmps(candidates.values, dmps)
+    selection = select_query(candidates, database.outputs(), params.query_selection, params.gp,
+                             goal_score(database, reaches.chain.position), "goal_error_m")
+    return compare(candidates, dmps, held, OBJECT_POSITION_QUERY, selection, ("random_draw", "session_clock"),
+                   reaches.chain.position, reaches.dt, params.gp, study.cartesian_stride)
+
+
 def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the study; returns the figures (see the module docstring and the issue's JSON keys)."""
     study = study if study is not None else MPGStudy()
@@ -243,11 +273,14 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
     rows: list[dict[str, Any]] = []
     goal_errors_by_n: dict[int, NDArray[np.float64]] = {}
     default_n = study.params.dmp.n_kernels
+    default_dmps: list[DMP] | None = None
     for n in study.kernel_counts:
         say(f"N = {n} kernels")
         dmp_params = study.params.dmp.model_copy(update={"n_kernels": n})
         dmps = [fit_dmp(np.arange(len(q)) * dt, q, params=dmp_params) for q in train_q]
         database = TrajectoryDatabase.from_dmps(train, dmps)
+        if n == default_n or default_dmps is None:
+            default_dmps = dmps  # the query selection rows use params.dmp's N (else the first N studied)
         model = MPG(database, study.params.gp)
         rtg = RTG(train, train_q, dt, study.params.lwr, dmp_params)
         # goal error over every test query: FK of the generalised goal against the query
@@ -300,6 +333,8 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         })
     say("speed: MPG against scikit-learn on 144 examples")
     speed = _speed_comparison(study, reaches, centre)
+    say("query selection: hand-chosen, automatically chosen and full candidate queries")
+    selection_rows = _query_selection(study, reaches, train, default_dmps, subset, test_q, test_xyz)
     say("DMP against movement_primitives")
     peer = _peer_comparison(study.peer_samples, study.rate_hz, default_n, study.seed, study.params)
     default_row = next((r for r in rows if r["n"] == default_n), rows[-1])  # the headline figures use params.dmp's N
@@ -321,6 +356,7 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
         **peer,
         "n_kernels_by_l1ocv": choose_n_kernels([r["n"] for r in rows], [r["l1ocv_mpg_cart_mm"] for r in rows]),
         "error_vs_kernels": rows,
+        "query_selection": selection_rows,
     }
     figures["targets"] = _targets(figures)
     if study.plots_dir is not None:
@@ -348,6 +384,11 @@ def _targets(f: dict[str, Any]) -> dict[str, Any]:
             f"{f['dmp_fit_ms'] + f['dmp_rollout_ms']:.1f} ms vs {f['peer_dmp_fit_ms'] + f['peer_dmp_rollout_ms']:.1f} ms; "
             f"rms {f['dmp_rms_rad']:.2e} vs {f['peer_dmp_rms_rad']:.2e} rad",
             "fit + rollout faster at equal or lower error", peer_ok),
+        **({} if "query_selection" not in f else {
+            "query_selection_drops_irrelevant": entry(f["query_selection"]["selection"]["chosen"], "no random_draw, session_clock",
+                                                      f["query_selection"]["irrelevant_dropped"]),
+            "query_selection_auto_vs_hand": entry(f["query_selection"]["auto_vs_hand_goal_ratio"], "auto goal error <= hand's (+5%)",
+                                                  f["query_selection"]["auto_matches_or_beats_hand"])}),
     }
 
 
@@ -428,6 +469,8 @@ def format_report(figures: dict[str, Any]) -> str:
             f"  {r['rtg_joint_rad']:13.2e}  {r['goal_error_mm_mean']:7.4f}  {r['l1ocv_mpg_cart_mm']:12.3f}  "
             f"{(rtg_cv if rtg_cv is not None else float('nan')):12.3f}  {r['mpg_query_us']:6.1f}  {r['rtg_query_us']:7.0f}"
         )
+    if "query_selection" in figures:
+        lines += ["", TABLE_HEADER] + format_rows("mpg", figures["query_selection"])
     lines.append("")
     lines.append("target                         measured                                      target                                  met")
     for name, t in figures["targets"].items():

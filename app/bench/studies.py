@@ -31,6 +31,8 @@ from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
 from app.bench.recognition import RecognitionStudy, parse_compare, run_recognition_benchmark
+from app.bench.select import add_arguments as _select_arguments
+from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
 from app.storage import write_json_atomic
 from app.world import WORLDS_DIR
@@ -193,6 +195,9 @@ STUDIES: dict[str, Study] = {
     "mpg": Study(
         "Forte et al. Sec. 3.1 on the iiwa: 75 minimum-jerk reaches; MPG vs RTG goal/trajectory/L1OCV errors against N; "
         "query times vs RTG and scikit-learn; DMP vs movement_primitives", _mpg_arguments, _mpg_study, campaign=False),
+    "select": Study(
+        "choosing MPG's query (D4.1.1 Ch. 1 future work): reach and grasp goal/trajectory errors on held-out queries with the hand-chosen, "
+        "the automatically chosen and the full candidate query", _select_arguments, _select_study, campaign=False),
 }
 
 

@@ -40,7 +40,7 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
-from skills.motion.select import CandidateSignals, QuerySelection, Score, select_query
+from skills.motion.select import CandidateSignals, QuerySelection, goal_score, select_query
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
 
@@ -256,17 +256,6 @@ def fit_mpg(trajectories: Sequence[NDArray[np.float64]], queries: NDArray[np.flo
 
 #: Fewer demonstrations than this give no leave-one-out error to choose a query by: the hand choice is kept.
 MIN_SELECTION_DEMONSTRATIONS = 3
-
-
-def goal_score(database: TrajectoryDatabase, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> Score:
-    """LOO score of a subset: mean distance (task units) between the task-space goals of the LOO means (M, P) and of the examples."""
-    n, dof = database.dmp_params.n_kernels, database.dof
-    reference = to_task(database.goals)
-
-    def score(loo: NDArray[np.float64]) -> float:
-        return float(np.linalg.norm(to_task(loo[:, n * dof : n * dof + dof]) - reference, axis=1).mean())
-
-    return score
 
 
 def fit_selected_mpg(trajectories: Sequence[NDArray[np.float64]], candidates: CandidateSignals, hand_choice: Sequence[str], dt: float,

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from skills.check import check_array, check_finite, check_queries, check_vector
 from skills.config import ParamGroup
@@ -258,11 +259,14 @@ class GaussianProcess:
         starts = [np.concatenate([np.log(spread * 0.5), [0.0, np.log(max(p.noise_variance_bounds[0], 1e-6))]])]
         starts += [rng.uniform(lo, hi) for _ in range(p.n_restarts)]
         best: tuple[float, NDArray[np.float64]] | None = None
-        for start in starts:
-            result = minimize(_negative_lml, np.clip(start, lo, hi), args=(q, self._y, sqdist, p.jitter), jac=True,
-                              method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": p.max_iterations})
-            if np.isfinite(result.fun) and (best is None or result.fun < best[0]):
-                best = (float(result.fun), result.x)
+        # One BLAS thread: the matrices are small (M of tens to hundreds), and OpenBLAS's threads cost far more
+        # than they save on a shared machine (27x the CPU time for M = 72 on a loaded 2-core machine).
+        with threadpool_limits(limits=1, user_api="blas"):
+            for start in starts:
+                result = minimize(_negative_lml, np.clip(start, lo, hi), args=(q, self._y, sqdist, p.jitter), jac=True,
+                                  method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": p.max_iterations})
+                if np.isfinite(result.fun) and (best is None or result.fun < best[0]):
+                    best = (float(result.fun), result.x)
         assert best is not None
         self.log_marginal_likelihood = -best[0]
         theta = best[1]

@@ -36,7 +36,7 @@ from pydantic import Field
 
 from skills.check import check_array
 from skills.config import ParamGroup
-from skills.motion.generalize import GaussianProcess, GPParams
+from skills.motion.generalize import GaussianProcess, GPParams, TrajectoryDatabase
 
 #: LOO score of a subset: leave-one-out means (M, P) in output units -> error (lower is better).
 Score = Callable[[NDArray[np.float64]], float]
@@ -177,6 +177,21 @@ def standardised_rms(outputs: NDArray[np.float64], params: GPParams) -> Score:
 
     def score(loo: NDArray[np.float64]) -> float:
         return float(np.sqrt(np.mean(((loo - outputs) / std) ** 2)))
+
+    return score
+
+
+def goal_score(database: TrajectoryDatabase, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> Score:
+    """A LOO score for MPG: mean distance (task units) between the task-space goals of the LOO means (M, P) and of the examples.
+
+    ``to_task`` maps goals (M, dof) to task positions (M, 3): forward kinematics for joint-space
+    DMPs, the identity for hand paths.
+    """
+    n, dof = database.dmp_params.n_kernels, database.dof
+    reference = to_task(database.goals)
+
+    def score(loo: NDArray[np.float64]) -> float:
+        return float(np.linalg.norm(to_task(loo[:, n * dof : n * dof + dof]) - reference, axis=1).mean())
 
     return score
 
