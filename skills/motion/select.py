@@ -11,24 +11,30 @@ chooses the subset MPG indexes by, in two steps:
    normalised to sum 1: a signal the outputs do not vary with gets a length scale at its upper
    bound and a relevance near 0. A signal whose spread over the demonstrations is below its
    resolution is *constant*: it cannot index anything and gets relevance 0 without a fit.
-2. **Confirmation by leave-one-out error.** Greedy forward selection in order of relevance: for
-   every prefix of the ordered signals (the most relevant one, the two most relevant, ...) a GP
-   is fitted (hyperparameters re-optimised on that subset) and its closed-form leave-one-out
-   means (R&W Eq. 5.12, as :func:`~skills.motion.generalize.l1ocv` uses) give the subset's LOO
-   error. The smallest prefix within ``loo_tolerance`` (relative) of the best prefix is kept.
-   Then greedy backward elimination: each kept signal, least relevant first, is dropped when the
-   subset without it stays within the same tolerance of the best error seen; repeated until no
-   signal can go. Every subset tried is recorded with its LOO error.
+2. **Confirmation by leave-one-out error.** Every subset tried gets a GP fitted on it
+   (hyperparameters re-optimised on that subset) whose closed-form leave-one-out means (R&W
+   Eq. 5.12, as :func:`~skills.motion.generalize.l1ocv` uses) give the subset's LOO error.
+   Greedy forward selection (``search = "greedy"``): starting from no signal, each step tries
+   adding every remaining signal (in order of relevance) and keeps the addition with the lowest
+   LOO error, while it lowers the error by more than ``loo_tolerance`` (relative). With
+   ``search = "prefix"`` the forward pass only tries the prefixes of the relevance ranking (the
+   most relevant signal, the two most relevant, ...) and keeps the smallest within ``loo_tolerance``
+   of the best: d fits instead of up to d^2/2, but a weakly relevant signal ranked below the
+   irrelevant ones is never reached alone. Then greedy backward elimination: each kept signal,
+   least relevant first, is dropped when the subset without it stays within the same tolerance
+   of the best error seen; repeated until no signal can go. Every subset tried is recorded with
+   its LOO error.
 
 The LOO error is by default the RMS over examples and outputs of the standardised LOO residuals;
 a caller that knows what the outputs mean passes ``score`` (e.g. the task-space goal error).
-Cost: about 2 x (number of candidates) GP fits on the demonstrations.
+Cost: one GP fit per subset tried: for d candidates of which k are kept, about k d fits (greedy) or
+2 d (prefix).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,6 +55,9 @@ class QuerySelectionParams(ParamGroup):
     loo_tolerance: float = Field(
         0.05, ge=0, description="A subset is as good as the best one when its LOO error is within this fraction above the best's "
         "(the same rule as the kernel count's, Sec. 3.2).")
+    search: Literal["greedy", "prefix"] = Field(
+        "greedy", description="Forward pass: greedy (each step tries every remaining signal) or prefix (only the prefixes of the "
+        "relevance ranking).")
     backward: bool = Field(True, description="After the forward pass, drop kept signals one at a time while the LOO error stays within tolerance.")
     subset_restarts: int = Field(
         1, ge=0, description="Random restarts of each subset's hyperparameter search beyond the first (the relevance fit uses the GP's own).")
@@ -272,16 +281,31 @@ def select_query(
             trials.append(SubsetTrial(names, errors[key], stage))
         return errors[key]
 
-    forward = [error_of(tuple(order[: k + 1]), "forward") for k in range(len(order))]
-    best = min(forward)
-    k = next(i for i, e in enumerate(forward) if e <= best * (1.0 + params.loo_tolerance))
-    chosen = list(order[: k + 1])
+    def in_candidate_order(names: list[str]) -> tuple[str, ...]:
+        return tuple(n for n in candidates.names if n in names)
+
+    if params.search == "prefix":
+        forward = [error_of(in_candidate_order(order[: k + 1]), "forward") for k in range(len(order))]
+        best = min(forward)
+        k = next(i for i, e in enumerate(forward) if e <= best * (1.0 + params.loo_tolerance))
+        chosen = list(order[: k + 1])
+    else:
+        chosen, current, remaining = [], float("inf"), list(order)
+        while remaining:
+            tries = [(error_of(in_candidate_order(chosen + [n]), "forward"), i, n) for i, n in enumerate(remaining)]
+            e, _, name = min(tries)  # ties go to the more relevant signal
+            if chosen and e > current * (1.0 - params.loo_tolerance):
+                break  # no addition lowers the error by more than the tolerance
+            chosen.append(name)
+            remaining.remove(name)
+            current = e
+        best = min(errors.values())
     if params.backward:
         dropped = True
         while dropped and len(chosen) > 1:
             dropped = False
             for name in sorted(chosen, key=lambda n: relevance[n]):  # least relevant first
-                rest = tuple(n for n in chosen if n != name)
+                rest = in_candidate_order([n for n in chosen if n != name])
                 e = error_of(rest, "backward")
                 best = min(best, e)
                 if e <= best * (1.0 + params.loo_tolerance):
