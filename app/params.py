@@ -45,6 +45,9 @@ class CoachParams(ParamGroup):
     marker_radius_m: float = Field(0.012, gt=0, description="Radius of the coloured hand marker the cameras triangulate, m.")
     marker_min_pixels: int = Field(6, ge=1, description="Marker pixels each image needs for a measurement.")
     measure_frames: int = Field(3, ge=1, description="Stereo frames averaged for a demonstration's measured end point.")
+    shuffle_order: bool = Field(
+        True, description="Visit the target (or object) grid in a shuffled order seeded by the world's seed: visited row by row, the "
+        "session clock follows the layout, and the query selection cannot tell it from the position (ours).")
 
 
 class Params(TaskParams):

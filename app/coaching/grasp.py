@@ -229,7 +229,9 @@ def _demonstrate_all(session: CoachingSession, grid: NDArray[np.float64], coach:
         if progress is not None:
             progress(done, total)
 
-    for index, xy in enumerate(grid):
+    order = rng.permutation(len(grid)) if coach.shuffle_order else np.arange(len(grid))
+    for index in (int(i) for i in order):
+        xy = grid[index]
         session.go_home(gc.return_s, HOME_SETTLE_S)  # the hand would hide the object (and its points count as the hand's)
         obj.place(xy)
         session.run(int(PLACE_SETTLE_S * session.sim.control_hz))

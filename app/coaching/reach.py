@@ -232,12 +232,14 @@ def _demonstrate_all(session: CoachingSession, targets: NDArray[np.float64], coa
     demos = ReachDemonstrations()
     recorder = session.recorder
     rng = np.random.default_rng(session.world.seed)  # the candidate query's random draw: irrelevant by construction, reproducible
-    for index, target in enumerate(targets):
-        final = _demonstrate(session, index, target, coach, marker, demos, rng)
-        recorder.log_points("trajectories/demos/targets", targets[: index + 1], ["object"] * (index + 1))
+    order = rng.permutation(len(targets)) if coach.shuffle_order else np.arange(len(targets))
+    for done, index in enumerate(order):
+        target = targets[index]
+        final = _demonstrate(session, int(index), target, coach, marker, demos, rng)
+        recorder.log_points("trajectories/demos/targets", targets[order[: done + 1]], ["object"] * (done + 1))
         recorder.log_scalar("coach/reach_error_mm", 1e3 * float(np.linalg.norm(final - target)))
         if progress is not None:
-            progress(index + 1, len(targets))
+            progress(done + 1, len(targets))
     if len(demos.trajectories) < 2:
         raise ValueError(f"coaching produced {len(demos.trajectories)} usable demonstrations "
                          f"(the marker was not seen in {len(demos.dropped)})")

@@ -41,6 +41,15 @@ def test_selection_keeps_the_relevant_signals_and_drops_the_irrelevant(seed):
     assert errors[frozenset({"a", "b"})] > selection.loo_error  # c is weak but real: dropping it costs
 
 
+def test_the_prefix_search_tries_only_the_relevance_ranking_and_finds_the_same_signals():
+    candidates, y = _problem(0)
+    selection = select_query(candidates, y, gp_params=FAST, params=QuerySelectionParams(search="prefix"))
+    assert set(selection.chosen) == {"a", "b", "c"}
+    ranking = sorted((n for n in NAMES if n != "floor"), key=lambda n: -selection.relevance[n])
+    forward = [set(t.names) for t in selection.trials if t.stage == "forward"]
+    assert forward == [set(ranking[: k + 1]) for k in range(len(ranking))]
+
+
 def test_relevance_ranks_a_strong_signal_above_a_weak_one():
     candidates, y = _problem(3)
     relevance, scales = ard_relevance(candidates, y, FAST)
