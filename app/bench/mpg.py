@@ -46,7 +46,7 @@ from skills.motion.ik import solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.lwr import RTG
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
-from skills.motion.select import goal_score, select_query
+from skills.motion.select import mpg_score, select_query
 
 
 @dataclass(frozen=True)
@@ -223,8 +223,8 @@ def _speed_comparison(study: MPGStudy, reaches: Reaches, centre: NDArray[np.floa
     return result
 
 
-def _query_selection(study: MPGStudy, reaches: Reaches, train: NDArray[np.float64], dmps: list[DMP], test: NDArray[np.float64],
-                     test_q: list[NDArray[np.float64]], test_xyz: list[NDArray[np.float64]]) -> dict[str, Any]:
+def _query_selection(study: MPGStudy, reaches: Reaches, train: NDArray[np.float64], train_q: list[NDArray[np.float64]], dmps: list[DMP],
+                     test: NDArray[np.float64], test_q: list[NDArray[np.float64]], test_xyz: list[NDArray[np.float64]]) -> dict[str, Any]:
     """Hand-chosen, automatically chosen and full candidate queries of the study's reaches, on its test reaches."""
     rng = np.random.default_rng([study.seed, 2])
     visit = rng.permutation(len(train))  # the reaches' shuffled visiting order sets the session clock
@@ -238,8 +238,8 @@ def _query_selection(study: MPGStudy, reaches: Reaches, train: NDArray[np.float6
     held = HeldOut(candidate_signals(sources(test, (len(train) + np.arange(len(test))) * period), params.signals, candidates.names),
                    test, test_q, test_xyz, np.repeat(reaches.q_home[None], len(test), axis=0))
     database = TrajectoryDatabase.from_dmps(candidates.values, dmps)
-    selection = select_query(candidates, database.outputs(), params.query_selection, params.gp,
-                             goal_score(database, reaches.chain.position), "goal_error_m")
+    score, name = mpg_score(params.query_selection, database, train_q, reaches.dt, reaches.chain.position)
+    selection = select_query(candidates, database.outputs(), params.query_selection, params.gp, score, name)
     return compare(candidates, dmps, held, OBJECT_POSITION_QUERY, selection, ("random_draw", "session_clock"),
                    reaches.chain.position, reaches.dt, params.gp, study.cartesian_stride)
 
@@ -334,7 +334,7 @@ def run_mpg_benchmark(study: MPGStudy | None = None, progress: Callable[[str], N
     say("speed: MPG against scikit-learn on 144 examples")
     speed = _speed_comparison(study, reaches, centre)
     say("query selection: hand-chosen, automatically chosen and full candidate queries")
-    selection_rows = _query_selection(study, reaches, train, default_dmps, subset, test_q, test_xyz)
+    selection_rows = _query_selection(study, reaches, train, train_q, default_dmps, subset, test_q, test_xyz)
     say("DMP against movement_primitives")
     peer = _peer_comparison(study.peer_samples, study.rate_hz, default_n, study.seed, study.params)
     default_row = next((r for r in rows if r["n"] == default_n), rows[-1])  # the headline figures use params.dmp's N

@@ -18,7 +18,7 @@ minimum-jerk Cartesian paths turned into joint paths by the damped-least-squares
 
 MPG is then fitted on the demonstrations three times: indexed by the hand choice (the object's
 position, as in the seed), by the signals :func:`skills.motion.select.select_query` chooses (ARD
-relevance confirmed by the leave-one-out goal error), and by the full candidate vector (every
+relevance confirmed by the leave-one-out trajectory error), and by the full candidate vector (every
 signal that varies); each is tested on ``n_test`` held-out demonstrations drawn the same way at
 random (positions anywhere in the grid's extent) for the goal error and the Cartesian trajectory
 error against the ideal path (Eq. 17), as ``bench mpg`` measures them. The study is synthetic in
@@ -53,7 +53,7 @@ from skills.motion.generalize import TrajectoryDatabase
 from skills.motion.ik import solve_paths
 from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
-from skills.motion.select import goal_score, select_query
+from skills.motion.select import mpg_score, select_query
 
 SKILLS = ("reach", "grasp")
 #: The candidate signals that are irrelevant by construction: the chosen query must not contain them.
@@ -226,8 +226,8 @@ def run_skill(study: SelectStudy, skill: str, say: Callable[[str], None]) -> dic
     say(f"{skill}: selecting among {len(candidates.names)} candidate signals")
     started = time.perf_counter()
     database = TrajectoryDatabase.from_dmps(candidates.values, dmps)
-    selection = select_query(candidates, database.outputs(), params.query_selection, params.gp,
-                             goal_score(database, coach.chain.position), "goal_error_m")
+    score, name = mpg_score(params.query_selection, database, train_q, coach.dt, coach.chain.position)
+    selection = select_query(candidates, database.outputs(), params.query_selection, params.gp, score, name)
     select_s = time.perf_counter() - started
     say(f"{skill}: {selection.summary()}")
     held_out = HeldOut(test_candidates, np.array(test.targets), test_q, [coach.chain.position(q) for q in test_q],

@@ -40,7 +40,7 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
-from skills.motion.select import CandidateSignals, QuerySelection, goal_score, select_query
+from skills.motion.select import CandidateSignals, QuerySelection, mpg_score, select_query
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
 
@@ -263,15 +263,17 @@ def fit_selected_mpg(trajectories: Sequence[NDArray[np.float64]], candidates: Ca
                      stride: int = 1) -> tuple[MPG, QuerySelection | None]:
     """MPG over the query chosen among ``candidates`` (M rows), or over ``hand_choice`` when selection is off (or M < 3); and the selection.
 
-    The DMPs are fitted once; the selection scores each subset by the LOO goal error through
-    ``to_task`` (joint goals -> task positions, or the identity for task-space paths).
+    The DMPs are fitted once; the selection scores each subset by its LOO error in task space
+    (``params.query_selection.score``: the trajectory error of Eq. 17 or the goal error) through
+    ``to_task`` (joint positions -> task positions, or the identity for task-space paths).
     """
     dmps = [fit_dmp(np.arange(len(d)) * dt * stride, d, params=params.dmp) for d in trajectories]
     if not params.query_selection.enabled or len(candidates) < MIN_SELECTION_DEMONSTRATIONS:
         names = tuple(hand_choice)
         return MPG(TrajectoryDatabase.from_dmps(candidates.column(names), dmps), params.gp, query_names=names), None
     full = TrajectoryDatabase.from_dmps(candidates.values, dmps)
-    selection = select_query(candidates, full.outputs(), params.query_selection, params.gp, goal_score(full, to_task), "goal_error_m")
+    score, name = mpg_score(params.query_selection, full, list(trajectories), dt * stride, to_task)
+    selection = select_query(candidates, full.outputs(), params.query_selection, params.gp, score, name)
     database = TrajectoryDatabase.from_dmps(candidates.column(selection.chosen), dmps)
     return MPG(database, params.gp, query_names=selection.chosen), selection
 

@@ -497,22 +497,38 @@ def l1ocv(
     dict
         ``joint`` (mean error, the units of y) and, with ``to_task``, ``task`` (task-space units).
     """
-    db = model.database
+    each = loo_trajectory_errors(model.database, model.gp.loo_means(), demonstrations, dt, to_task, task_demonstrations, task_stride)
+    return {k: float(v.mean()) for k, v in each.items()}
+
+
+def loo_trajectory_errors(
+    db: TrajectoryDatabase,
+    loo: NDArray[np.float64],
+    demonstrations: list[NDArray[np.float64]],
+    dt: float,
+    to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+    task_demonstrations: list[NDArray[np.float64]] | None = None,
+    task_stride: int = 1,
+) -> dict[str, NDArray[np.float64]]:
+    """The Eq. (17) errors of :func:`l1ocv`, example by example, for leave-one-out outputs ``loo`` (M, P) of ``db``'s examples.
+
+    Returns ``joint`` (M,) and, with ``to_task``, ``task`` (M,).
+    """
     if len(demonstrations) != db.size:
         raise ValueError(f"demonstrations: expected {db.size} trajectories (one per example), got {len(demonstrations)}")
-    loo = model.gp.loo_means()
     joint, task = [], []
     for i, demo in enumerate(demonstrations):
         dmp = db.dmp_from_outputs(loo[i], db.starts[i])
         _, y, _, _ = dmp.rollout(dt, (len(demo) - 1) * dt)
+        y = y[: len(demo)]
         joint.append(np.linalg.norm(y - demo, axis=1).mean())
         if to_task is not None:
             demo_task = to_task(demo) if task_demonstrations is None else task_demonstrations[i]
             task.append(np.linalg.norm(to_task(y[::task_stride]) - demo_task[::task_stride], axis=1).mean())
-    scores = {"joint": float(np.mean(joint))}
+    errors = {"joint": np.array(joint)}
     if to_task is not None:
-        scores["task"] = float(np.mean(task))
-    return scores
+        errors["task"] = np.array(task)
+    return errors
 
 
 def choose_n_kernels(kernel_counts: list[int], scores: list[float], tolerance: float = 0.05) -> int:

@@ -14,16 +14,19 @@ chooses the subset MPG indexes by, in two steps:
 2. **Confirmation by leave-one-out error.** Every subset tried gets a GP fitted on it
    (hyperparameters re-optimised on that subset) whose closed-form leave-one-out means (R&W
    Eq. 5.12, as :func:`~skills.motion.generalize.l1ocv` uses) give the subset's LOO error.
+   One subset *beats* another when its mean error is lower by more than ``loo_tolerance``
+   (relative) and by more than ``significance`` standard errors of the examples' paired
+   differences: with a few dozen examples a useless signal lowers the mean LOO error by a few
+   per cent by chance, and only the pairing tells such a gain from a real one.
    Greedy forward selection (``search = "greedy"``): starting from no signal, each step tries
    adding every remaining signal (in order of relevance) and keeps the addition with the lowest
-   LOO error, while it lowers the error by more than ``loo_tolerance`` (relative). With
-   ``search = "prefix"`` the forward pass only tries the prefixes of the relevance ranking (the
-   most relevant signal, the two most relevant, ...) and keeps the smallest within ``loo_tolerance``
-   of the best: d fits instead of up to d^2/2, but a weakly relevant signal ranked below the
-   irrelevant ones is never reached alone. Then greedy backward elimination: each kept signal,
-   least relevant first, is dropped when the subset without it stays within the same tolerance
-   of the best error seen; repeated until no signal can go. Every subset tried is recorded with
-   its LOO error.
+   mean LOO error while that subset beats the current one. With ``search = "prefix"`` the forward
+   pass only tries the prefixes of the relevance ranking (the most relevant signal, the two most
+   relevant, ...) and keeps the last prefix that beats the kept one: d fits instead of up to
+   d^2/2, but a weakly relevant signal ranked below the irrelevant ones is never reached alone.
+   Then greedy backward elimination: a kept signal (least relevant first) is dropped when the
+   subset with it does not beat the subset without it; repeated until no signal can go. Every
+   subset tried is recorded with its mean LOO error.
 
 The LOO error is by default the RMS over examples and outputs of the standardised LOO residuals;
 a caller that knows what the outputs mean passes ``score`` (e.g. the task-space goal error).
@@ -42,10 +45,10 @@ from pydantic import Field
 
 from skills.check import check_array
 from skills.config import ParamGroup
-from skills.motion.generalize import GaussianProcess, GPParams, TrajectoryDatabase
+from skills.motion.generalize import GaussianProcess, GPParams, TrajectoryDatabase, loo_trajectory_errors
 
-#: LOO score of a subset: leave-one-out means (M, P) in output units -> error (lower is better).
-Score = Callable[[NDArray[np.float64]], float]
+#: LOO score of a subset: leave-one-out means (M, P) in output units -> each example's error (M,) (lower is better).
+Score = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
 class QuerySelectionParams(ParamGroup):
@@ -59,6 +62,14 @@ class QuerySelectionParams(ParamGroup):
         "greedy", description="Forward pass: greedy (each step tries every remaining signal) or prefix (only the prefixes of the "
         "relevance ranking).")
     backward: bool = Field(True, description="After the forward pass, drop kept signals one at a time while the LOO error stays within tolerance.")
+    score: Literal["trajectory", "goal"] = Field(
+        "trajectory", description="What a subset's LOO error measures: the Cartesian trajectory error of Eq. (17) (as l1ocv), or "
+        "the task-space goal error alone.")
+    task_stride: int = Field(10, ge=1, description="The trajectory score compares every this many samples in task space (FK is the "
+                             "costly part; the error is smooth in time).")
+    significance: float = Field(
+        2.0, ge=0, description="A signal is added (or kept) only if the examples' LOO errors with it are lower than without it by at "
+        "least this many standard errors of their paired differences (against chance gains of a few per cent with few examples).")
     subset_restarts: int = Field(
         1, ge=0, description="Random restarts of each subset's hyperparameter search beyond the first (the relevance fit uses the GP's own).")
 
@@ -181,17 +192,17 @@ def loo_means(queries: ArrayLike, outputs: ArrayLike, params: GPParams) -> tuple
 
 
 def standardised_rms(outputs: NDArray[np.float64], params: GPParams) -> Score:
-    """The default LOO score: RMS of (LOO mean - output) / output std over examples and outputs (M, P)."""
+    """The default LOO score: per example, the RMS over outputs of (LOO mean - output) / output std (M, P) -> (M,)."""
     std = np.maximum(outputs.std(axis=0), max(params.min_output_std, np.finfo(float).tiny))
 
-    def score(loo: NDArray[np.float64]) -> float:
-        return float(np.sqrt(np.mean(((loo - outputs) / std) ** 2)))
+    def score(loo: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.sqrt(np.mean(((loo - outputs) / std) ** 2, axis=1))
 
     return score
 
 
 def goal_score(database: TrajectoryDatabase, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> Score:
-    """A LOO score for MPG: mean distance (task units) between the task-space goals of the LOO means (M, P) and of the examples.
+    """A LOO score for MPG: per example, the distance (task units) between the task-space goals of its LOO mean and its own.
 
     ``to_task`` maps goals (M, dof) to task positions (M, 3): forward kinematics for joint-space
     DMPs, the identity for hand paths.
@@ -199,10 +210,34 @@ def goal_score(database: TrajectoryDatabase, to_task: Callable[[NDArray[np.float
     n, dof = database.dmp_params.n_kernels, database.dof
     reference = to_task(database.goals)
 
-    def score(loo: NDArray[np.float64]) -> float:
-        return float(np.linalg.norm(to_task(loo[:, n * dof : n * dof + dof]) - reference, axis=1).mean())
+    def score(loo: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.linalg.norm(to_task(loo[:, n * dof : n * dof + dof]) - reference, axis=1)
 
     return score
+
+
+def trajectory_score(database: TrajectoryDatabase, demonstrations: list[NDArray[np.float64]], dt: float,
+                     to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]], stride: int = 1) -> Score:
+    """A LOO score for MPG: the Cartesian error of Eq. (17) as :func:`~skills.motion.generalize.l1ocv` computes it (task units).
+
+    Each example's LOO DMP is rolled out from its own start at ``dt`` and compared with its
+    demonstration (T_i, dof) in task space on every ``stride``-th sample: the goal and the path's
+    shape both count.
+    """
+    task = [to_task(d) for d in demonstrations]
+
+    def score(loo: NDArray[np.float64]) -> NDArray[np.float64]:
+        return loo_trajectory_errors(database, loo, demonstrations, dt, to_task, task, stride)["task"]
+
+    return score
+
+
+def mpg_score(params: QuerySelectionParams, database: TrajectoryDatabase, demonstrations: list[NDArray[np.float64]], dt: float,
+              to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> tuple[Score, str]:
+    """The LOO score ``params.score`` names for an MPG over ``database`` (demonstrations (T_i, dof) at ``dt``), and its name."""
+    if params.score == "goal":
+        return goal_score(database, to_task), "goal_error"
+    return trajectory_score(database, demonstrations, dt, to_task, params.task_stride), "trajectory_error"
 
 
 def ard_relevance(candidates: CandidateSignals, outputs: ArrayLike, params: GPParams) -> tuple[dict[str, float], dict[str, float | None]]:
@@ -268,50 +303,58 @@ def select_query(
     if not order:
         raise ValueError(f"candidates: every signal is constant over the demonstrations ({list(candidates.names)})")
     subset_gp = gp_params.model_copy(update={"n_restarts": params.subset_restarts})
-    errors: dict[frozenset[str], float] = {}
+    each: dict[frozenset[str], NDArray[np.float64]] = {}
     trials: list[SubsetTrial] = []
 
-    def error_of(names: tuple[str, ...], stage: str) -> float:
+    def errors_of(names: tuple[str, ...], stage: str) -> NDArray[np.float64]:
+        """The examples' LOO errors (M,) of a GP on ``names`` (fitted once per subset)."""
         key = frozenset(names)
-        if key not in errors:
+        if key not in each:
             idx = candidates.index(list(names))
             # the MPG is fitted on raw signals; its length-scale bounds are relative to each signal's spread, so scaling is moot
             loo, _ = loo_means(candidates.values[:, idx], y, subset_gp)
-            errors[key] = score(loo)
-            trials.append(SubsetTrial(names, errors[key], stage))
-        return errors[key]
+            each[key] = np.asarray(score(loo), dtype=float).reshape(-1)
+            trials.append(SubsetTrial(names, float(each[key].mean()), stage))
+        return each[key]
+
+    def better(with_: NDArray[np.float64], without: NDArray[np.float64]) -> bool:
+        """Whether the errors ``with_`` beat ``without``: lower by more than the tolerance and than chance (paired differences)."""
+        gain = without - with_
+        standard_error = gain.std(ddof=1) / np.sqrt(len(gain))
+        return bool(gain.mean() > params.loo_tolerance * without.mean() and gain.mean() > params.significance * standard_error)
 
     def in_candidate_order(names: list[str]) -> tuple[str, ...]:
         return tuple(n for n in candidates.names if n in names)
 
     if params.search == "prefix":
-        forward = [error_of(in_candidate_order(order[: k + 1]), "forward") for k in range(len(order))]
-        best = min(forward)
-        k = next(i for i, e in enumerate(forward) if e <= best * (1.0 + params.loo_tolerance))
+        prefixes = [errors_of(in_candidate_order(order[: k + 1]), "forward") for k in range(len(order))]
+        k = 0
+        for j in range(1, len(order)):
+            if better(prefixes[j], prefixes[k]):
+                k = j
         chosen = list(order[: k + 1])
     else:
-        chosen, current, remaining = [], float("inf"), list(order)
+        chosen, remaining = [], list(order)
+        current: NDArray[np.float64] | None = None
         while remaining:
-            tries = [(error_of(in_candidate_order(chosen + [n]), "forward"), i, n) for i, n in enumerate(remaining)]
-            e, _, name = min(tries)  # ties go to the more relevant signal
-            if chosen and e > current * (1.0 - params.loo_tolerance):
-                break  # no addition lowers the error by more than the tolerance
+            tries = [(float(errors_of(in_candidate_order(chosen + [n]), "forward").mean()), i, n) for i, n in enumerate(remaining)]
+            _, _, name = min(tries)  # ties go to the more relevant signal
+            candidate = errors_of(in_candidate_order(chosen + [name]), "forward")
+            if current is not None and not better(candidate, current):
+                break  # no addition beats the current subset
             chosen.append(name)
             remaining.remove(name)
-            current = e
-        best = min(errors.values())
+            current = candidate
     if params.backward:
         dropped = True
         while dropped and len(chosen) > 1:
             dropped = False
             for name in sorted(chosen, key=lambda n: relevance[n]):  # least relevant first
                 rest = in_candidate_order([n for n in chosen if n != name])
-                e = error_of(rest, "backward")
-                best = min(best, e)
-                if e <= best * (1.0 + params.loo_tolerance):
-                    chosen = list(rest)
+                if not better(errors_of(in_candidate_order(chosen), "backward"), errors_of(rest, "backward")):
+                    chosen = list(rest)  # the signal does not earn its place
                     dropped = True
                     break
     # keep the candidates' order (a stable query layout, whatever the relevance ranking)
     chosen_t = tuple(n for n in candidates.names if n in chosen)
-    return QuerySelection(chosen_t, relevance, scales, constant, trials, errors[frozenset(chosen_t)], score_name)
+    return QuerySelection(chosen_t, relevance, scales, constant, trials, float(each[frozenset(chosen_t)].mean()), score_name)

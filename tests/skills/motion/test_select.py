@@ -37,7 +37,8 @@ def test_selection_keeps_the_relevant_signals_and_drops_the_irrelevant(seed):
     # every subset tried is recorded, and the chosen one's error is the best within the tolerance
     errors = {frozenset(t.names): t.loo_error for t in selection.trials}
     assert selection.loo_error == errors[frozenset(selection.chosen)]
-    assert selection.loo_error <= min(errors.values()) * (1 + QuerySelectionParams().loo_tolerance)
+    for name in selection.chosen:  # each kept signal was tried out, and the subset without it is worse
+        assert errors[frozenset(selection.chosen) - {name}] > selection.loo_error
     assert errors[frozenset({"a", "b"})] > selection.loo_error  # c is weak but real: dropping it costs
 
 
@@ -87,7 +88,8 @@ def test_recorded_loo_errors_are_those_of_refits():
         q = candidates.column(list(trial.names))
         _, gp = loo_means(q, y, subset_params)
         brute = _brute_force_loo(q, y, gp)
-        assert trial.loo_error == pytest.approx(float(np.sqrt(np.mean(((brute - y) / std) ** 2))), rel=1e-6)
+        per_example = np.sqrt(np.mean(((brute - y) / std) ** 2, axis=1))
+        assert trial.loo_error == pytest.approx(float(per_example.mean()), rel=1e-6)
 
 
 def test_the_selection_survives_its_dict_form():
