@@ -58,6 +58,8 @@ from skills.motion.select import mpg_score, select_query
 SKILLS = ("reach", "grasp")
 #: The candidate signals that are irrelevant by construction: the chosen query must not contain them.
 IRRELEVANT = ("random_draw", "session_clock")
+#: Fewest demonstrations that give a leave-one-out error to select by.
+MIN_DEMONSTRATIONS = 3
 
 
 @dataclass(frozen=True)
@@ -209,6 +211,9 @@ def run_skill(study: SelectStudy, skill: str, say: Callable[[str], None]) -> dic
     coach = Coach(study)
     rng = np.random.default_rng([study.seed, SKILLS.index(skill)])
     train_layout, test_layout = _layouts(coach, skill, rng)
+    if len(train_layout) < MIN_DEMONSTRATIONS:
+        raise ValueError(f"--grid-scale: {study.grid_scale} thins the {skill} grid to {len(train_layout)} demonstrations; "
+                         f"the selection needs at least {MIN_DEMONSTRATIONS}")
     if not study.grid_order:
         train_layout = train_layout[rng.permutation(len(train_layout))]  # as the coaches visit their grids (shuffled)
     make = _grasp_demos if skill == "grasp" else _reach_demos

@@ -13,7 +13,7 @@ from app.bench.select import IRRELEVANT, box_points, format_report, run_select_b
 
 @pytest.fixture(scope="module")
 def figures():
-    return run_select_benchmark(study_for_tests(grid_scale=4, n_test=3))
+    return run_select_benchmark(study_for_tests(n_test=3))
 
 
 def test_reports_three_query_choices_per_skill(figures):
@@ -47,6 +47,8 @@ def test_box_points_lie_on_the_top_and_the_side_facing_the_robot():
     assert np.abs(local[:, 0]).max() <= 0.0375 + 1e-12 and np.abs(local[:, 1]).max() <= 0.025 + 1e-12
 
 
-def test_unknown_skill_is_refused():
+def test_unknown_skill_and_too_coarse_a_grid_are_refused():
     with pytest.raises(ValueError, match="unknown"):
         run_select_benchmark(study_for_tests(skills=("push",)))
+    with pytest.raises(ValueError, match="--grid-scale: 4 thins the reach grid to 1 demonstrations"):
+        run_select_benchmark(study_for_tests(skills=("reach",), grid_scale=4))
