@@ -291,7 +291,8 @@ def _store_side(session: CoachingSession, store: ExperienceStore, name: str, sid
         "mpg_goal_error_mm_mean": round(1e3 * float(np.mean(predicted_err)), 3),
         "candidates": list(candidates.names),
         "query": list(model.query_names),
-        "query_loo_goal_error_mm": None if selection is None else round(1e3 * selection.loo_error, 3),
+        "query_loo_error_mm": None if selection is None else round(1e3 * selection.loo_error, 3),
+        "query_loo_score": None if selection is None else selection.score,
     }
     return saved["model"], figures
 

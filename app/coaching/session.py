@@ -254,21 +254,17 @@ def fit_mpg(trajectories: Sequence[NDArray[np.float64]], queries: NDArray[np.flo
     return MPG(TrajectoryDatabase.from_dmps(queries, dmps), params.gp, query_names=None if query_names is None else tuple(query_names))
 
 
-#: Fewer demonstrations than this give no leave-one-out error to choose a query by: the hand choice is kept.
-MIN_SELECTION_DEMONSTRATIONS = 3
-
-
 def fit_selected_mpg(trajectories: Sequence[NDArray[np.float64]], candidates: CandidateSignals, hand_choice: Sequence[str], dt: float,
                      params: Params, to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]],
                      stride: int = 1) -> tuple[MPG, QuerySelection | None]:
-    """MPG over the query chosen among ``candidates`` (M rows), or over ``hand_choice`` when selection is off (or M < 3); and the selection.
+    """MPG over the query chosen among ``candidates`` (M rows), or over ``hand_choice`` when selection is off or M is below its minimum; and the selection.
 
     The DMPs are fitted once; the selection scores each subset by its LOO error in task space
     (``params.query_selection.score``: the trajectory error of Eq. 17 or the goal error) through
     ``to_task`` (joint positions -> task positions, or the identity for task-space paths).
     """
     dmps = [fit_dmp(np.arange(len(d)) * dt * stride, d, params=params.dmp) for d in trajectories]
-    if not params.query_selection.enabled or len(candidates) < MIN_SELECTION_DEMONSTRATIONS:
+    if not params.query_selection.enabled or len(candidates) < params.query_selection.min_demonstrations:
         names = tuple(hand_choice)
         return MPG(TrajectoryDatabase.from_dmps(candidates.column(names), dmps), params.gp, query_names=names), None
     full = TrajectoryDatabase.from_dmps(candidates.values, dmps)

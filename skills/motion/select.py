@@ -55,6 +55,9 @@ class QuerySelectionParams(ParamGroup):
     """Automatic choice of MPG's query among recorded candidate signals (ARD relevance + LOO confirmation)."""
 
     enabled: bool = Field(True, description="Choose the query automatically when a skill is coached (else the hand choice).")
+    min_demonstrations: int = Field(
+        10, ge=3, description="A skill coached with fewer demonstrations keeps the hand choice: too few leave-one-out errors to tell "
+        "signals apart (ours).")
     loo_tolerance: float = Field(
         0.05, ge=0, description="A subset is as good as the best one when its LOO error is within this fraction above the best's "
         "(the same rule as the kernel count's, Sec. 3.2).")

@@ -89,3 +89,12 @@ def test_demonstrations_without_candidates_still_load(tmp_path, coached):
     with pytest.raises(ValueError, match="candidates: expected 12 rows"):
         Demonstrations(demos.queries, demos.targets, demos.final_positions, demos.trajectories, DT, demos.joint_names,
                        demos.candidates.rows(np.arange(5)))
+
+
+def test_too_few_demonstrations_keep_the_hand_choice():
+    trajectories, sources, _ = _demonstrations(m=5)
+    params = Params(gp=GPParams(n_restarts=0))
+    assert len(trajectories) < params.query_selection.min_demonstrations
+    model, selection = fit_selected_mpg(trajectories, candidate_signals(sources, params.signals), OBJECT_POSITION_QUERY, DT, params,
+                                        lambda goals: goals)
+    assert selection is None and model.query_names == OBJECT_POSITION_QUERY and model.query_dim == 3
