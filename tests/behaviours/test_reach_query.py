@@ -17,7 +17,7 @@ from behaviours.signals import SignalParams, SignalSources, measure
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, GPParams, TrajectoryDatabase
 from skills.motion.minimum_jerk import minimum_jerk
-from tests.behaviours.test_reach_tree import OBJECT, TABLE, ReachRobot, build, joints_for, node, read, tick, tick_until
+from tests.behaviours.test_reach_tree import OBJECT, TABLE, ReachRobot, build, joints_for, node, read, tick_until
 from tests.fakes import TexturedPatch
 
 S, F, R = Status.SUCCESS, Status.FAILURE, Status.RUNNING
