@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from skills.check import check_array, check_finite, check_queries, check_vector
 from skills.config import ParamGroup
@@ -258,11 +259,14 @@ class GaussianProcess:
         starts = [np.concatenate([np.log(spread * 0.5), [0.0, np.log(max(p.noise_variance_bounds[0], 1e-6))]])]
         starts += [rng.uniform(lo, hi) for _ in range(p.n_restarts)]
         best: tuple[float, NDArray[np.float64]] | None = None
-        for start in starts:
-            result = minimize(_negative_lml, np.clip(start, lo, hi), args=(q, self._y, sqdist, p.jitter), jac=True,
-                              method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": p.max_iterations})
-            if np.isfinite(result.fun) and (best is None or result.fun < best[0]):
-                best = (float(result.fun), result.x)
+        # One BLAS thread: the matrices are small (M of tens to hundreds), and OpenBLAS's threads cost far more
+        # than they save on a shared machine (27x the CPU time for M = 72 on a loaded 2-core machine).
+        with threadpool_limits(limits=1, user_api="blas"):
+            for start in starts:
+                result = minimize(_negative_lml, np.clip(start, lo, hi), args=(q, self._y, sqdist, p.jitter), jac=True,
+                                  method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": p.max_iterations})
+                if np.isfinite(result.fun) and (best is None or result.fun < best[0]):
+                    best = (float(result.fun), result.x)
         assert best is not None
         self.log_marginal_likelihood = -best[0]
         theta = best[1]
@@ -357,10 +361,16 @@ class MPG:
     params : GPParams
     hyper : GPHyperparameters, optional
         Reuse these instead of maximising the marginal likelihood.
+    query_names : sequence of str, optional
+        The named signals the query is made of, in order (:mod:`skills.motion.select`); None for a
+        model made before queries were named (its users know the hand-chosen layout).
     """
 
     def __init__(self, database: TrajectoryDatabase, params: GPParams | None = None,
-                 hyper: GPHyperparameters | None = None) -> None:
+                 hyper: GPHyperparameters | None = None, query_names: tuple[str, ...] | list[str] | None = None) -> None:
+        if query_names is not None and len(query_names) != database.queries.shape[1]:
+            raise ValueError(f"query_names: expected {database.queries.shape[1]} names (the query's dimension), got {len(query_names)}")
+        self.query_names = None if query_names is None else tuple(query_names)
         self.database = database
         self.params = params if params is not None else GPParams()
         self.gp = GaussianProcess(database.queries, database.outputs(), self.params, hyper)
@@ -395,6 +405,7 @@ class MPG:
             "dmp_params": db.dmp_params.model_dump(),
             "gp_params": self.params.model_dump(),
             "hyper": self.gp.hyper.as_dict(),
+            "query_names": None if self.query_names is None else list(self.query_names),
             "config": config or {},
         }
         return save_npz_atomic(path, meta, queries=db.queries, weights=db.weights, goals=db.goals, taus=db.taus,
@@ -409,7 +420,7 @@ class MPG:
                                       dmp_params)
         h = meta["hyper"]
         hyper = GPHyperparameters(np.asarray(h["length_scales"], dtype=float), h["signal_variance"], h["noise_variance"])
-        model = cls(database, GPParams(**meta["gp_params"]), hyper)
+        model = cls(database, GPParams(**meta["gp_params"]), hyper, meta.get("query_names"))
         model.config = meta.get("config", {})
         return model
 
@@ -486,22 +497,38 @@ def l1ocv(
     dict
         ``joint`` (mean error, the units of y) and, with ``to_task``, ``task`` (task-space units).
     """
-    db = model.database
+    each = loo_trajectory_errors(model.database, model.gp.loo_means(), demonstrations, dt, to_task, task_demonstrations, task_stride)
+    return {k: float(v.mean()) for k, v in each.items()}
+
+
+def loo_trajectory_errors(
+    db: TrajectoryDatabase,
+    loo: NDArray[np.float64],
+    demonstrations: list[NDArray[np.float64]],
+    dt: float,
+    to_task: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+    task_demonstrations: list[NDArray[np.float64]] | None = None,
+    task_stride: int = 1,
+) -> dict[str, NDArray[np.float64]]:
+    """The Eq. (17) errors of :func:`l1ocv`, example by example, for leave-one-out outputs ``loo`` (M, P) of ``db``'s examples.
+
+    Returns ``joint`` (M,) and, with ``to_task``, ``task`` (M,).
+    """
     if len(demonstrations) != db.size:
         raise ValueError(f"demonstrations: expected {db.size} trajectories (one per example), got {len(demonstrations)}")
-    loo = model.gp.loo_means()
     joint, task = [], []
     for i, demo in enumerate(demonstrations):
         dmp = db.dmp_from_outputs(loo[i], db.starts[i])
         _, y, _, _ = dmp.rollout(dt, (len(demo) - 1) * dt)
+        y = y[: len(demo)]
         joint.append(np.linalg.norm(y - demo, axis=1).mean())
         if to_task is not None:
             demo_task = to_task(demo) if task_demonstrations is None else task_demonstrations[i]
             task.append(np.linalg.norm(to_task(y[::task_stride]) - demo_task[::task_stride], axis=1).mean())
-    scores = {"joint": float(np.mean(joint))}
+    errors = {"joint": np.array(joint)}
     if to_task is not None:
-        scores["task"] = float(np.mean(task))
-    return scores
+        errors["task"] = np.array(task)
+    return errors
 
 
 def choose_n_kernels(kernel_counts: list[int], scores: list[float], tolerance: float = 0.05) -> int:
