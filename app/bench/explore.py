@@ -20,8 +20,8 @@ The scene is the template world's (``worlds/explore.toml`` by default: its table
   ``book``     flat textured box with more text, 13-17 x 19-24 cm, 4-6 cm high
   ``can``      textured cylinder, radius 3-5 cm, height 8-17 cm
   ``bottle``   tall textured cylinder, radius 3-4 cm, height 17-22 cm
-  ``plain``    weakly textured: a box or a cylinder (one in two) of the sizes above, 3-12 shapes
-               on its texture and no text
+  ``plain``    weakly textured: a box or a cylinder (one in two) of the sizes above, 30-80 shapes
+               on its texture (a tenth of a textured one's) and no text
   ============ ====================================================================================
 
   Textured objects carry 300-700 random shapes and 4-14 lines of text (books 10-20); mass
@@ -140,7 +140,9 @@ class ExploreDistribution(BaseModel):
     textured_shapes: IntRange = Field((300, 700), description="Random shapes on a textured object's texture (inclusive).")
     textured_text_lines: IntRange = Field((4, 14), description="Lines of text on a textured box, can or bottle (inclusive).")
     book_text_lines: IntRange = Field((10, 20), description="Lines of text on a book (inclusive).")
-    plain_shapes: IntRange = Field((3, 12), description="Shapes on a weakly textured object's texture (inclusive); no text.")
+    plain_shapes: IntRange = Field((30, 80), description="Shapes on a weakly textured object's texture (inclusive); no text. "
+                                  "Below about 15 a box gives fewer stereo features than a hypothesis needs (measured: 8 in a "
+                                  "whole scene with a 10-shape box): that is an untextured object (region features), not a weakly textured one.")
     saturation: Range = Field((0.3, 0.8), description="Saturation of an object's base colour (HSV; hue uniform in [0, 1)).")
     value: Range = Field((0.55, 0.95), description="Value (brightness) of an object's base colour (HSV).")
     neighbours: IntRange = Field((0, 6), description="Objects besides the target (inclusive).")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,6 @@ import numpy as np
 import pytest
 
 from app.bench import hypotheses, reach, recognition
-from app.cli import main
 from app.bench.campaign import CampaignResult, Outcome
 from app.bench.explore import (
     ERROR,
@@ -36,13 +34,14 @@ from app.bench.explore import (
     world_row,
     write_worlds,
 )
-from app.coaching.push import coach_push, grid_positions
+from app.cli import main
+from app.coaching.push import grid_positions
 from app.coaching.recognition_db import N_PUSHED, FirstNeedVocabulary, catalogue, ensure_vocabulary
 from app.storage import InputError
 from app.world import WORLDS_DIR, _footprints_overlap, load_world, parse_world
 from behaviours.ports import ArmSide
 from behaviours.push import PushParams
-from tests.app.conftest import small_explore_world_text
+from tests.app.conftest import copy_push_skills, small_explore_world_text
 
 TEMPLATE = WORLDS_DIR / "explore.toml"
 
@@ -258,14 +257,13 @@ def test_the_figures_count_completions_failure_classes_and_rates_per_kind():
 
 
 @pytest.fixture(scope="module")
-def small_template(tmp_path_factory) -> Path:
-    """The explore world with a 2 x 2 push skill of the right arm (standing in for both), one push, a tiny vocabulary."""
+def small_template(tmp_path_factory, small_push_skills) -> Path:
+    """The explore world with the small worlds' 2 x 2 push skills, one push, a tiny vocabulary."""
     folder = tmp_path_factory.mktemp("bench_explore")
     store = folder / "store"
     path = folder / "explore_small.toml"
     path.write_text(small_explore_world_text(store).replace("max_sim_s = 90.0", "max_sim_s = 30.0"), encoding="utf-8")
-    coach_push("push_right", path, store)
-    shutil.copytree(store / "push_right", store / "push_left")
+    copy_push_skills(small_push_skills[0], store)
     ensure_vocabulary(store, load_world(path).params, FirstNeedVocabulary(words=40, images=1, features=1500, kmeans_iterations=3))
     return path
 
