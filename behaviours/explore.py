@@ -358,19 +358,27 @@ def choose_arm(object_xy: NDArray[np.float64], params: PushParams, last: ArmSide
 
 def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArray[np.intp]], params: ExploreParams
                        ) -> list[NDArray[np.intp]]:
-    """The hypotheses (feature indices, largest first) that may be pushed, in the order they are: ``min_features``+ features.
+    """The hypotheses (feature indices) that may be pushed, in the order they are tried: ``min_features``+ features.
 
-    Without ``focus_xy_m`` the order stays (the largest first); with it, only the hypotheses whose
-    median point lies within ``focus_radius_m`` of the focus, still largest first: the task was asked
-    about the object there, and pushing another one would not answer it.
+    Without ``focus_xy_m`` the order stays (the largest first). With it, only the hypotheses that have
+    a point within ``focus_radius_m`` of the focus (on the table plane), the one whose points' median
+    lies nearest the focus first: the task was asked about the object there, and pushing another one
+    would not answer it. The nearest point, not the median, decides who is there, because a large
+    object's features lie on its camera-facing faces, up to half its size from its centre.
     """
     kept = [h for h in hypotheses if len(h) >= params.min_features]
     if params.focus_xy_m is None:
         return kept
     focus = np.asarray(params.focus_xy_m, dtype=float)
-    return [h for h in kept if float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus)) <= params.focus_radius_m]
 
+    def nearest(h: NDArray[np.intp]) -> float:
+        return float(np.min(np.linalg.norm(points_base[h, :2] - focus, axis=1)))
 
+    def median_distance(h: NDArray[np.intp]) -> float:
+        return float(np.linalg.norm(np.median(points_base[h, :2], axis=0) - focus))
+
+    near = [h for h in kept if nearest(h) <= params.focus_radius_m]
+    return sorted(near, key=median_distance)
 
 
 def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams,

@@ -28,10 +28,11 @@ class ExploreParams(ParamGroup):
         0.03, ge=0, description="An object whose centre comes this close to the table's edge is about to fall off, m."
     )
     focus_xy_m: tuple[float, float] | None = Field(
-        None, description="A point on the table (x, y), m, that names the object to push: only hypotheses whose centre lies "
-        "within focus_radius_m of it are pushed (largest first). None: the largest hypothesis of the scene (the paper's rule)."
+        None, description="A point on the table (x, y), m, that names the object to push: only hypotheses with a point within "
+        "focus_radius_m of it are pushed, the one whose median lies nearest it first. None: the largest hypothesis of the scene "
+        "(the paper's rule)."
     )
-    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m a hypothesis' centre must lie to be pushed, m.")
+    focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m one of a hypothesis' points must lie for it to be pushed, m.")
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."

@@ -616,3 +616,19 @@ def test_the_nodes_of_a_tree_share_one_session_and_a_second_tree_its_own(tmp_pat
         assert session.push_skill is None and "xperience coach push_left" in session.push_skill_error
         assert session.vocabulary is None
     assert sessions[0].perception is not sessions[1].perception
+
+
+def test_the_focus_names_the_object_it_lies_on_even_when_its_features_lie_on_its_far_faces():
+    """A 20 cm box seen from the robot: its features lie on its front face and top, their median 9 cm from its centre."""
+    big = np.column_stack([np.linspace(0.50, 0.52, 12), np.linspace(-0.10, 0.10, 12), np.full(12, 0.8)])  # front face, x 0.50
+    neighbour = np.column_stack([np.full(12, 0.72), np.linspace(0.05, 0.09, 12), np.full(12, 0.8)])  # 13 cm behind the focus
+    points = np.vstack([big, neighbour])
+    hypotheses = [np.arange(12, 24), np.arange(12)]  # the neighbour listed first (say, the larger)
+    params = ExploreParams(focus_xy_m=(0.59, 0.0), focus_radius_m=0.08)
+    chosen = explore.hypotheses_to_push(points, hypotheses, params)
+    assert len(chosen) == 1 and set(chosen[0]) == set(range(12))  # only the box has a point within 8 cm
+    # with both near, the one whose median lies nearest the focus comes first, whatever their sizes
+    params = params.model_copy(update={"focus_radius_m": 0.15})
+    chosen = explore.hypotheses_to_push(points, hypotheses, params)
+    assert [set(h) for h in chosen] == [set(range(12)), set(range(12, 24))]
+    assert explore.hypotheses_to_push(points, hypotheses, ExploreParams()) == hypotheses  # no focus: the order stays
