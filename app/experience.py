@@ -6,6 +6,12 @@ Layout, per skill::
     <root>/<skill>/mpg.npz              the trajectory database (DMPs) and its GP hyperparameters
     <root>/<skill>/manifest.json        format version, revision, the files and the config that made them
 
+and the partner model of cooperative carrying (:mod:`skills.motion.partner_model`), learned in every
+successful carry and read by the next::
+
+    <root>/partner_model/model.npz      its sufficient statistics (kind ``partner_model``)
+    <root>/partner_model/manifest.json  format version, revision, the file's SHA-256, evidence, runs, config
+
 Every file is written atomically (temporary file in the same folder, then a rename) and carries
 ``format_version``; the manifest's ``revision`` counts the saves. The ``config`` stored with them
 holds the world file (path and SHA-256), the seed and every parameter group used, so a model can be
@@ -35,6 +41,7 @@ from numpy.typing import NDArray
 
 from app.storage import PathLock, StorageError, check_writable_dir, deferred_signals, describe_os_error, write_json_atomic
 from skills.motion.generalize import FORMAT_VERSION, MPG, load_npz, save_npz_atomic
+from skills.motion.partner_model import FEATURES, PartnerModel
 
 DEFAULT_ROOT = Path("recordings") / "experience"
 DEMONSTRATIONS = "demonstrations.npz"
@@ -42,6 +49,10 @@ MODEL = "mpg.npz"
 MANIFEST = "manifest.json"
 #: Suffix of the folder a damaged skill is moved to before it is coached again.
 DAMAGED_SUFFIX = ".damaged"
+#: The partner model's skill name, file and npz kind.
+PARTNER_MODEL = "partner_model"
+PARTNER_MODEL_FILE = "model.npz"
+PARTNER_MODEL_KIND = "partner_model"
 
 
 def npz_problem(path: Path, kind: str | None = None) -> str | None:
@@ -65,7 +76,7 @@ def npz_problem(path: Path, kind: str | None = None) -> str | None:
         return "not a file of this project (meta is not a table)"
     if kind is not None and meta.get("kind") != kind:
         return f"a {meta.get('kind')!r} file where a {kind!r} file belongs"
-    if meta.get("kind") in ("mpg", "demonstrations") and meta.get("format_version") != FORMAT_VERSION:
+    if meta.get("kind") in ("mpg", "demonstrations", PARTNER_MODEL_KIND) and meta.get("format_version") != FORMAT_VERSION:
         return f"format_version {meta.get('format_version')!r}, not the supported {FORMAT_VERSION}"
     return None
 
@@ -272,3 +283,91 @@ class ExperienceStore:
 
     def load_model(self, skill: str) -> MPG:
         return MPG.load(self.folder(skill) / MODEL)
+
+    # --- the partner model ----------------------------------------------------------------------
+    def partner_model_problem(self) -> tuple[Path, str] | None:
+        """(the file, what is wrong) for a damaged partner model; None when it is whole or not stored at all."""
+        folder = self.folder(PARTNER_MODEL)
+        path = folder / MANIFEST
+        if not folder.exists():
+            return None
+        try:
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return path, "missing"
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            return path, f"unreadable ({type(error).__name__})"
+        try:
+            if manifest.get("format_version") != FORMAT_VERSION:
+                return path, f"format_version {manifest.get('format_version')!r}, not the supported {FORMAT_VERSION}"
+            entry = manifest["files"]["model"]
+            name, digest = str(entry["path"]), entry["sha256"]
+        except (AttributeError, KeyError, TypeError):
+            return path, "not a partner-model manifest of this project"
+        if name != PARTNER_MODEL_FILE:
+            return path, f"lists {name!r}, not {PARTNER_MODEL_FILE}"
+        file = folder / name
+        try:
+            if file_sha256(file) != digest:
+                return file, "its SHA-256 differs from the manifest's (changed or damaged)"
+        except FileNotFoundError:
+            return file, "missing"
+        except OSError as error:
+            return file, f"unreadable ({describe_os_error(error)})"
+        reason = npz_problem(file, PARTNER_MODEL_KIND)
+        if reason is not None:
+            return file, reason
+        meta, arrays = load_npz(file, PARTNER_MODEL_KIND)
+        if tuple(meta.get("features", ())) != FEATURES:
+            return file, f"a model of the features {meta.get('features')!r}, not {list(FEATURES)}"
+        try:
+            PartnerModel.from_arrays(arrays)
+        except ValueError as error:
+            return file, str(error)
+        return None
+
+    def load_partner_model(self) -> tuple[PartnerModel, dict[str, Any]] | None:
+        """The stored partner model and where it came from (path, revision, SHA-256, evidence, runs); None if none is stored.
+
+        Raises
+        ------
+        StorageError
+            One line naming the damaged file (and how to carry on) when the stored model is damaged.
+        """
+        found = self.partner_model_problem()
+        if found is not None:
+            file, reason = found
+            raise StorageError(f"experience store: {file}: {reason}; remove {self.folder(PARTNER_MODEL)} (the robot learns "
+                               f"the partner anew) or set [params.prediction] prior = false")
+        folder = self.folder(PARTNER_MODEL)
+        if not (folder / MANIFEST).exists():
+            return None
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+        _, arrays = load_npz(folder / PARTNER_MODEL_FILE, PARTNER_MODEL_KIND)
+        model = PartnerModel.from_arrays(arrays)
+        return model, {"path": str(folder / PARTNER_MODEL_FILE), "revision": manifest.get("revision"),
+                       "sha256": manifest["files"]["model"]["sha256"], "evidence_s": round(model.evidence_s, 3), "runs": model.runs}
+
+    def save_partner_model(self, model: PartnerModel, config: dict[str, Any]) -> dict[str, Any]:
+        """Store ``model`` as the next revision of ``partner_model`` (file and manifest atomically, signals held back).
+
+        Returns what :meth:`load_partner_model` would report of it. Raises StorageError (one line) if it cannot be written.
+        """
+        folder = self.folder(PARTNER_MODEL)
+        try:
+            with deferred_signals():
+                previous = self.manifest(PARTNER_MODEL) if (folder / MANIFEST).exists() else None
+                meta = {"format_version": FORMAT_VERSION, "kind": PARTNER_MODEL_KIND, "features": list(FEATURES), "config": config}
+                path = save_npz_atomic(folder / PARTNER_MODEL_FILE, meta, **model.arrays())
+                digest = file_sha256(path)
+                revision = (previous or {}).get("revision", 0) + 1
+                write_json_atomic(folder / MANIFEST, {
+                    "format_version": FORMAT_VERSION, "skill": PARTNER_MODEL, "revision": revision,
+                    "files": {"model": {"path": path.name, "sha256": digest}}, "features": list(FEATURES),
+                    "evidence_s": round(model.evidence_s, 3), "runs": model.runs, "config": config,
+                })
+        except (OSError, json.JSONDecodeError) as error:
+            reason = describe_os_error(error) if isinstance(error, OSError) else "its manifest is unreadable"
+            raise StorageError(f"experience store: cannot save {PARTNER_MODEL} in {self.root} ({reason})") from None
+        return {"path": str(path), "revision": revision, "sha256": digest, "evidence_s": round(model.evidence_s, 3),
+                "runs": model.runs}

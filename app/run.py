@@ -26,7 +26,15 @@ from py_trees.common import Status
 from pydantic import ValidationError
 
 from app.figures import task_figures
-from app.session import hold_home_posture, object_shapes, recording_path, summary_path_for, task_context
+from app.session import (
+    hold_home_posture,
+    object_shapes,
+    partner_prior,
+    recording_path,
+    store_partner_experience,
+    summary_path_for,
+    task_context,
+)
 from app.sim import Simulation, build_simulation
 from app.sim.mobile import MobileSimulation
 from app.storage import (
@@ -211,6 +219,15 @@ def final_figures(world: World, sim: Simulation) -> dict[str, Any]:
     return figures
 
 
+def _partner_figures(world: World, world_path: Path, root: py_trees.behaviour.Behaviour, state: _Progress,
+                     prior_info: dict[str, Any] | None) -> None:
+    """A carry's summary says which partner model it started from and which it stored (then stores it)."""
+    if world.task.name != "carry":
+        return
+    state.figures["partner_prior"] = prior_info
+    state.figures["partner_model_stored"] = store_partner_experience(world, world_path, root, state.status, prior_info)
+
+
 def run_summary(world: World, world_path: Path, recording: Path, state: _Progress, wall_s: float) -> dict[str, Any]:
     """The summary written beside the recording (README: "Every run also writes ...")."""
     summary = {
@@ -281,7 +298,8 @@ def run_world(
 def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None) -> RunResult:
     """Run the validated ``world`` with no recording and no summary file (a study's worker); the summary is returned."""
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
-    root = create_tree(world.task.name, task_context(world))
+    prior, prior_info = partner_prior(world)
+    root = create_tree(world.task.name, task_context(world, prior))
     started = time.perf_counter()
     state = _Progress()
     recorder = NullRecorder()
@@ -291,6 +309,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
             py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
             tick_until_done(sim, None, root, world, state, progress)
             state.figures.update(final_figures(world, sim))
+            _partner_figures(world, world_path, root, state, prior_info)
         finally:
             root.shutdown()
     return RunResult(run_summary(world, world_path, None, state, time.perf_counter() - started), None, None)
@@ -301,7 +320,8 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
     """Run the validated ``world`` into the outputs ``claimed`` (:func:`claim_outputs`); see :func:`run_world`."""
     recording, summary_path = claimed.recording, claimed.summary_path
     py_trees.blackboard.Blackboard.clear()  # no state leaks from an earlier run in this process
-    root = create_tree(world.task.name, task_context(world))
+    prior, prior_info = partner_prior(world)
+    root = create_tree(world.task.name, task_context(world, prior))
     started = time.perf_counter()
     state = _Progress()
     summary: dict[str, Any] | None = None
@@ -319,6 +339,7 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
                 py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
                 tick_until_done(sim, recorder, root, world, state, progress)
                 state.figures.update(final_figures(world, sim))
+                _partner_figures(world, world_path, root, state, prior_info)
             except KeyboardInterrupt:
                 state.status, state.error = "INTERRUPTED", "interrupted by the user (SIGINT)"
                 raise

@@ -4,15 +4,20 @@
   and ``<out>.summary.json`` beside it);
 - :func:`task_context`: what the robot is told about the scene (the tunables, where the table top is);
 - :func:`hold_home_posture`: each arm's idle controller;
-- :func:`object_shapes`: how the recorder draws the world's objects.
+- :func:`object_shapes`: how the recorder draws the world's objects;
+- :func:`partner_prior` and :func:`store_partner_experience`: a carry run's partner model, read
+  from the experience store before the run and stored after a successful one.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import py_trees
 
+from app.experience import ExperienceStore, file_sha256
 from app.sim import Simulation
 from app.sim.mobile import object_reach_m
 from app.telemetry import ObjectShape
@@ -20,6 +25,7 @@ from app.world import World
 from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
+from skills.motion.partner_model import PartnerModel
 from skills.vision.segmentation import TableRegion
 
 RECORDINGS_DIR = Path("recordings")
@@ -58,12 +64,48 @@ def hold_home_posture(sim: Simulation, world: World) -> None:
         arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(np.array(homes[side])), world.params.control))
 
 
-def task_context(world: World) -> TaskContext:
-    """The scene layout the robot is told about: the tunables and where the table top is."""
+def task_context(world: World, partner_prior: PartnerModel | None = None) -> TaskContext:
+    """The scene layout the robot is told about: the tunables and where the table top is (and a carry's partner prior)."""
     table = world.table
     extra = {}
     if world.carry is not None:
-        extra = {"object_reach_m": object_reach_m(world), "carry_predictive": world.carry.mode == "predictive"}
+        extra = {"object_reach_m": object_reach_m(world), "carry_predictive": world.carry.mode == "predictive",
+                 "partner_prior": partner_prior}
     return TaskContext(
         params=world.params, table=TableRegion((table.position[0], table.position[1], table.height), table.size), **extra
     )
+
+
+def partner_prior(world: World) -> tuple[PartnerModel | None, dict[str, Any] | None]:
+    """A carry's partner model from the experience store (``[params.prediction]`` ``prior``, ``store_dir``) and where it
+    came from (path, revision, SHA-256, evidence, runs); (None, None) when the task is not ``carry``, the prior is off
+    or none is stored.
+
+    Raises
+    ------
+    StorageError
+        One line naming the file when the stored model is damaged.
+    """
+    p = world.params.prediction
+    if world.task.name != "carry" or not p.prior:
+        return None, None
+    found = ExperienceStore(p.store_dir).load_partner_model()
+    return (None, None) if found is None else found
+
+
+def store_partner_experience(world: World, world_path: Path, root: py_trees.behaviour.Behaviour, status: str,
+                             prior: dict[str, Any] | None) -> dict[str, Any] | None:
+    """After a successful carry with ``learn`` on, store what its partner model learned (from ``prior`` on) as the next
+    revision of ``partner_model``; what was stored (path, revision, SHA-256, evidence, runs), or None."""
+    p = world.params.prediction
+    session = getattr(root, "session", None)
+    if world.task.name != "carry" or not p.learn or status != "SUCCESS" or session is None:
+        return None
+    model = session.predictor.experience()
+    if model.evidence_s <= 0:
+        return None
+    world_sha = file_sha256(world_path) if Path(world_path).is_file() else None
+    config = {"world": str(world_path), "world_sha256": world_sha, "seed": world.seed,
+              "prior": None if prior is None else {k: prior[k] for k in ("revision", "sha256")},
+              "params": {"prediction": p.model_dump()}}
+    return ExperienceStore(p.store_dir).save_partner_model(model, config)

@@ -4,7 +4,8 @@ Carrying: the robot holds one end of a long object with both hands; the partner 
 The interaction wrench in both wrists gives the partner's intended direction; a planar admittance
 maps it to base motion (and, through a series compliance, to the arms). With a model of the
 partner's motion (:class:`skills.motion.prediction.PartnerPredictor`, fitted online to the path of
-the object's far end) the robot *leads*: it moves at the predicted velocity and the admittance only
+the object's far end, and a partner model learned from experience, started from the prior of
+earlier runs when there is one: :mod:`skills.motion.partner_model`) the robot *leads*: it moves at the predicted velocity and the admittance only
 corrects; when the force opposes the prediction beyond a threshold it falls back to *following*.
 
 Tree (``create_carry_tree``)::
@@ -70,6 +71,7 @@ from skills.control.admittance import (
 from skills.control.computed_torque import ComputedTorqueController, ControlParams
 from skills.control.grip import holding_torque, partner_grip_in_hand, partner_grip_xy, partner_intent, planar_hand_pinv
 from skills.control.whole_body import MovingSetpoint, WholeBodyGuide, WholeBodyParams, WithFeedforward, point_jacobian
+from skills.motion.partner_model import PartnerModel
 from skills.motion.prediction import PartnerPredictor, Prediction, PredictionParams
 
 
@@ -123,11 +125,11 @@ class CarrySession:
     """
 
     def __init__(self, admittance: AdmittanceParams, prediction: PredictionParams, control: ControlParams,
-                 object_reach_m: float) -> None:
+                 object_reach_m: float, prior: PartnerModel | None = None) -> None:
         self.admittance_params = admittance
         self.control = control
         self.admittance = PlanarAdmittance(admittance)
-        self.predictor = PartnerPredictor(prediction)
+        self.predictor = PartnerPredictor(prediction, prior)
         self.filter = LowPass(admittance.filter_hz)
         self.object_reach_m = float(object_reach_m)
         self.robot: Robot | None = None
@@ -290,7 +292,10 @@ class SenseInteraction(py_trees.behaviour.Behaviour):
         force = float(np.hypot(s.wrench[0], s.wrench[1]))
         s.grip_xy = partner_grip_xy(hands[0], s.grip_in_hand)
         intent = partner_intent(s.grip_xy, pose[2], s.wrench, self.carry.partner_stiffness_n_m)
-        s.predictor.add(t, intent)
+        # The grip's velocity as the base moves it (robot frame): the partner model's feature beside the force.
+        grip = rotation_z(-pose[2]) @ (s.grip_xy - pose[:2])
+        vx, vy, wz = base.velocity()
+        s.predictor.add(t, intent, pose[2], np.array([vx - wz * grip[1], vy + wz * grip[0]]), s.wrench[:2])
         s.prediction = s.predictor.predict()
         if s.last_pose is not None:
             travelled = float(np.hypot(*(pose[:2] - s.last_pose[:2])))
@@ -338,7 +343,9 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
     """May the robot lead? SUCCESS while the prediction is trusted and the force does not oppose it.
 
     - ``follower`` mode: always FAILURE.
-    - The prediction must have been trusted for ``confident_s``.
+    - A prediction of the window's fit must have been trusted for ``confident_s``; one of the partner
+      model from experience (``source == "model"``) is trusted at once: its error was measured over
+      the seconds of carrying it learned from.
     - A planar force against the predicted direction beyond ``oppose_force_n`` for ``oppose_s``
       means the prediction failed: FAILURE, and the robot follows for at least ``follow_hold_s``.
     """
@@ -389,7 +396,7 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
             self.feedback_message = f"{self.last_reason}; following for {self._hold_until - t:.2f} s"
             return Status.FAILURE
         self._trusted_since = t if self._trusted_since is None else self._trusted_since
-        if t - self._trusted_since < self.carry.confident_s - 1e-9:
+        if prediction.source != "model" and t - self._trusted_since < self.carry.confident_s - 1e-9:
             self.feedback_message = f"prediction trusted for {t - self._trusted_since:.2f}/{self.carry.confident_s} s"
             return Status.FAILURE
         self.feedback_message = f"predicted {prediction.speed:.2f} m/s, force along it {along:+.0f} N"
@@ -491,9 +498,13 @@ def create_carry_tree(
     control: ControlParams,
     object_reach_m: float,
     predictive: bool = True,
+    prior: PartnerModel | None = None,
 ) -> py_trees.behaviour.Behaviour:
-    """The carrying tree; ``predictive=False`` never leads (pure following)."""
-    session = CarrySession(admittance, prediction, control, object_reach_m)
+    """The carrying tree; ``predictive=False`` never leads (pure following); ``prior``: the partner model to start from.
+
+    The tree's session (``root.session``) holds the predictor, whose ``model`` is what the run learned.
+    """
+    session = CarrySession(admittance, prediction, control, object_reach_m, prior)
     holds = PredictionHolds("Prediction holds?", session, carry, predictive)
     role = py_trees.composites.Selector("Role", memory=False, children=[
         py_trees.composites.Sequence("Lead", memory=False, children=[holds, MoveAhead("Move ahead", session, carry.lead_by_turning)]),

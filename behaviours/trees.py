@@ -19,6 +19,7 @@ from behaviours.gaze import create_look_subtree
 from behaviours.params import TaskParams
 from behaviours.reach import create_reach_tree as _reach_tree
 from behaviours.recognize import create_recognize_subtree
+from skills.motion.partner_model import PartnerModel
 from skills.vision.segmentation import TableRegion
 
 
@@ -37,12 +38,15 @@ class TaskContext:
         length the robot is told).
     carry_predictive : bool
         ``carry``: lead when the partner's motion is predictable (else always follow).
+    partner_prior : PartnerModel or None
+        ``carry``: the partner model learned in earlier runs the predictor starts from (None: none).
     """
 
     params: TaskParams = field(default_factory=TaskParams)
     table: TableRegion = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
     object_reach_m: float = 1.12
     carry_predictive: bool = True
+    partner_prior: PartnerModel | None = None
 
 
 def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
@@ -54,7 +58,8 @@ def create_look_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
 def create_carry_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:
     """Task ``carry``: carry a long object with a partner, following its pull or leading on a prediction of it."""
     p = context.params
-    return _carry_tree(p.admittance, p.prediction, p.carry, p.control, context.object_reach_m, context.carry_predictive)
+    return _carry_tree(p.admittance, p.prediction, p.carry, p.control, context.object_reach_m, context.carry_predictive,
+                       context.partner_prior)
 
 
 def create_guide_tree(context: TaskContext) -> py_trees.behaviour.Behaviour:

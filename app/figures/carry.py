@@ -2,7 +2,8 @@
 
 The figures are scored on ground truth (:class:`app.sim.mobile.CarryTruth`): the partner's planar
 force on the object (the interaction force a person would feel), how far the partner's hand is
-pulled off its intended path, the object's tilt, drops; the robot's roles come from the tree's
+pulled off its intended path, the object's tilt, drops (the mean and peak force also over the first
+``EARLY_WALK_S`` of the walk, ``early_*``: the start-up, where experience of the partner helps most); the robot's roles come from the tree's
 blackboard.
 """
 
@@ -31,6 +32,8 @@ def carry_figures(world: World, truth: Any) -> dict[str, Any]:
         "mode": world.carry.mode,
         "mean_force_N": round(record.force_sum / walk, 3),
         "peak_force_N": round(record.peak_force_n, 3),
+        "early_mean_force_N": round(record.early_force_sum / max(record.early_steps, 1), 3),
+        "early_peak_force_N": round(record.early_peak_force_n, 3),
         "tracking_error_m": round(record.tracking_sum / walk, 4),
         "max_tracking_error_m": round(record.max_tracking_m, 4),
         "max_tilt_deg": round(record.max_tilt_deg, 3),

@@ -44,6 +44,8 @@ BEAM_WIDTH_M = 0.06
 HISTORY_EVERY_STEPS = 20
 #: The mean force and tracking error cover the partner's walk and this long after it stops, s.
 WALK_MARGIN_S = 1.0
+#: The start-up figures (issue 18: what a partner model from experience changes) cover the first this long of the walk, s.
+EARLY_WALK_S = 5.0
 ROLE_COLORS = {"follower": 0x3B82F6FF, "leader": 0x22C55EFF, "stopped": 0xD8343BFF, "idle": 0x9CA3AFFF}
 
 
@@ -235,6 +237,9 @@ class CarryRecord:
     tracking_sum: float = 0.0
     steps: int = 0
     peak_force_n: float = 0.0
+    early_steps: int = 0  # the first EARLY_WALK_S of the walk
+    early_force_sum: float = 0.0
+    early_peak_force_n: float = 0.0
     max_tilt_deg: float = 0.0
     max_tracking_m: float = 0.0
     dropped: bool = False
@@ -450,6 +455,10 @@ class MobileSimulation(Simulation):
             record.walk_steps += 1
             record.force_sum += planar_norm
             record.tracking_sum += tracking
+            if t <= partner.start_s + EARLY_WALK_S:
+                record.early_steps += 1
+                record.early_force_sum += planar_norm
+                record.early_peak_force_n = max(record.early_peak_force_n, planar_norm)
         record.peak_force_n = max(record.peak_force_n, planar_norm)
         record.max_tracking_m = max(record.max_tracking_m, tracking)
         record.max_tilt_deg = max(record.max_tilt_deg, tilt)

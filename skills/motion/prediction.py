@@ -8,6 +8,16 @@ tangential acceleration extrapolated with ``tangential_gain`` (the robot's own m
 history through the rigid object, so a full extrapolation of speed-ups runs away) — and the
 heading rate of the path. The prediction
 is *trusted* when there are enough samples, the fit's RMS residual is small and the partner walks.
+
+Experience (seed §2.2: prediction models "acquired from ... sensorimotor experience"). Given the
+grip's velocity and the interaction force with each sample, the predictor also trains a
+:class:`~skills.motion.partner_model.PartnerModel` online: each sample's features are labelled
+``horizon_s`` later with the fitted velocity of the partner, once the fit is reliable. Started from
+a *prior* (a model learned in earlier runs, ``prior`` of the constructor) it predicts from the
+model whenever the fit cannot yet (the start of a walk, a start after a stop) and the model's
+honest error is small; its trust comes from that experience (``Prediction.source`` is
+``"model"``). Started without a prior the model only learns (for the next run): the robot predicts
+by the fit alone, as before.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from skills.config import ParamGroup
+from skills.motion.partner_model import PartnerModel, features
 
 
 class PredictionParams(ParamGroup):
@@ -33,6 +44,32 @@ class PredictionParams(ParamGroup):
     max_accel_m_s2: float = Field(1.5, gt=0, description="Fitted accelerations are clipped to this, m/s^2.")
     tangential_gain: float = Field(
         0.0, ge=0, le=1, description="Share of the fitted speed change extrapolated over the horizon (0: constant speed)."
+    )
+    prior: bool = Field(
+        True, description="Start the partner model from the one stored in the experience store (skill partner_model of "
+        "store_dir) when there is one; without one the run only gathers experience."
+    )
+    learn: bool = Field(
+        True, description="At the end of a successful carry store what the partner model learned (with the prior it started "
+        "from) in the experience store, a new revision of partner_model, for the next run."
+    )
+    store_dir: str = Field("recordings/experience", description="Experience store the partner model is read from and stored to.")
+    prior_weight: float = Field(
+        1.0, gt=0, le=1, description="Share of the stored evidence the run starts with (1: all; less lets this partner's own "
+        "samples outweigh the prior sooner)."
+    )
+    forget_s: float = Field(
+        120.0, gt=0, description="Time constant of the partner model's fading: evidence this many seconds of carrying old "
+        "weighs 1/e, s."
+    )
+    model_min_evidence_s: float = Field(
+        5.0, ge=0, description="Labelled carrying the partner model must hold before it predicts, s."
+    )
+    model_max_error_m_s: float = Field(
+        0.15, gt=0, description="The partner model predicts only while its RMS a-priori error is below this, m/s."
+    )
+    model_ridge: float = Field(
+        1e-3, gt=0, description="Ridge regulariser of the partner model's least squares, feature^2 s (features: m/s and N)."
     )
 
 
@@ -52,7 +89,10 @@ class Prediction:
     samples : int
         Samples in the window.
     trusted : bool
-        Enough samples, small residual and a walking partner.
+        Enough samples, small residual and a walking partner (``fit``); a model from experience
+        with a small error and a walking partner (``model``).
+    source : str
+        ``"fit"`` (the window's quadratic fit) or ``"model"`` (the partner model from experience).
     """
 
     velocity: NDArray[np.float64]
@@ -60,6 +100,7 @@ class Prediction:
     residual_m: float
     samples: int
     trusted: bool
+    source: str = "fit"
 
     @property
     def speed(self) -> float:
@@ -67,43 +108,131 @@ class Prediction:
 
 
 class PartnerPredictor:
-    """A sliding-window quadratic fit of the partner's planar path."""
+    """A sliding-window quadratic fit of the partner's planar path, and the partner model it trains.
 
-    def __init__(self, params: PredictionParams) -> None:
+    Parameters
+    ----------
+    params : PredictionParams
+    prior : PartnerModel, optional
+        Experience of earlier runs; the run's model starts from it (its evidence times
+        ``prior_weight``) and predicts where the fit cannot. None: the model only learns.
+    """
+
+    def __init__(self, params: PredictionParams, prior: PartnerModel | None = None) -> None:
         self.params = params
+        self.prior = prior
         self._t: deque[float] = deque()
         self._p: deque[NDArray[np.float64]] = deque()
+        self.model = PartnerModel()
+        # Features waiting for their label: (time s, features (4,), yaw rad, duration s).
+        self._pending: deque[tuple[float, NDArray[np.float64], float, float]] = deque()
+        self._features: NDArray[np.float64] | None = None
+        self._yaw = 0.0
+        self.predictions = 0  # predict() calls that returned a prediction, and those of them from the model
+        self.model_predictions = 0
+        self.reset_model()
 
     def reset(self) -> None:
+        """Forget the window (the model's experience stays)."""
         self._t.clear()
         self._p.clear()
+        self._pending.clear()
+        self._features = None
+
+    def reset_model(self) -> None:
+        """Start the model again from the prior (or empty)."""
+        self.model = PartnerModel() if self.prior is None else self.prior.scaled(self.params.prior_weight)
 
     def __len__(self) -> int:
         return len(self._t)
 
-    def add(self, t_s: float, position_xy: NDArray[np.float64]) -> None:
-        """Append one sample (time s, planar position m); drops samples older than the window."""
+    def experience(self) -> PartnerModel:
+        """What the model holds now with this run counted: the item a run stores for the next."""
+        model = self.model.copy()
+        model.runs += 1
+        return model
+
+    def add(self, t_s: float, position_xy: NDArray[np.float64], yaw: float = 0.0,
+            grip_velocity_xy: NDArray[np.float64] | None = None, force_xy: NDArray[np.float64] | None = None) -> None:
+        """Append one sample (time s, the partner's planar position m, odometry frame); drops samples older than the window.
+
+        With ``grip_velocity_xy`` (m/s) and ``force_xy`` (N), both in the robot frame of heading ``yaw``
+        (rad), the sample also trains the partner model: its features get their label ``horizon_s``
+        later, from the fit.
+        """
         if self._t and t_s <= self._t[-1]:
             return
+        previous = self._t[-1] if self._t else None
         self._t.append(float(t_s))
         self._p.append(np.asarray(position_xy, dtype=float)[:2].copy())
         while self._t and self._t[-1] - self._t[0] > self.params.window_s + 1e-9:
             self._t.popleft()
             self._p.popleft()
+        self._yaw = float(yaw)
+        if grip_velocity_xy is None or force_xy is None:
+            self._features = None
+            return
+        self._features = features(grip_velocity_xy, force_xy)
+        if previous is not None:
+            self._pending.append((float(t_s), self._features.copy(), self._yaw, float(t_s) - previous))
+        self._label(previous)
 
-    def predict(self) -> Prediction | None:
-        """The prediction from the current window; None with fewer than three samples."""
+    def _label(self, previous: float | None) -> None:
+        """Label the pending features that came due since the previous sample with the fit's velocity now."""
+        p = self.params
+        now = self._t[-1]
+        fit = self._fit()
+        reliable = fit is not None and len(self._t) >= p.min_samples and fit[2] <= p.max_residual_m
+        while self._pending and self._pending[0][0] + p.horizon_s <= now + 1e-9:
+            t_i, phi, yaw_i, duration = self._pending.popleft()
+            due_since_previous = previous is None or t_i + p.horizon_s > previous + 1e-9
+            if reliable and due_since_previous:
+                label = rotation(-yaw_i) @ fit[0]
+                self.model.learn(phi, label, duration, p.forget_s, p.model_ridge)
+
+    def _fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+        """(velocity now (2,), acceleration (2,), RMS residual m) of the window's quadratic fit; None below three samples."""
         n = len(self._t)
         if n < 3:
             return None
-        p = self.params
         t = np.array(self._t) - self._t[-1]
         positions = np.array(self._p)
         design = np.column_stack((np.ones(n), t, t * t))
         coefficients, *_ = np.linalg.lstsq(design, positions, rcond=None)
         residual = float(np.sqrt(np.mean(np.sum((design @ coefficients - positions) ** 2, axis=1))))
-        velocity_now = coefficients[1]
-        acceleration = 2.0 * coefficients[2]
+        return coefficients[1], 2.0 * coefficients[2], residual
+
+    def model_usable(self) -> bool:
+        """Whether the model may predict: it started from a prior, holds enough evidence and its error is small."""
+        p = self.params
+        return (self.prior is not None and self.model.evidence_s >= p.model_min_evidence_s
+                and self.model.rms_error_m_s() <= p.model_max_error_m_s)
+
+    def predict(self) -> Prediction | None:
+        """The prediction from the current window (or, where the fit cannot, from the partner model); None if neither can."""
+        fit = self._predict_fit()
+        if fit is not None and fit.trusted:
+            self.predictions += 1
+            return fit
+        if self._features is not None and self.model_usable():
+            p = self.params
+            velocity = rotation(self._yaw) @ self.model.predict(self._features, p.model_ridge)
+            speed = float(np.hypot(*velocity))
+            self.predictions += 1
+            self.model_predictions += 1
+            return Prediction(velocity, 0.0 if fit is None else fit.yaw_rate, 0.0 if fit is None else fit.residual_m,
+                              len(self._t), speed >= p.min_speed_m_s, "model")
+        self.predictions += fit is not None
+        return fit
+
+    def _predict_fit(self) -> Prediction | None:
+        """The prediction from the window's quadratic fit; None with fewer than three samples."""
+        fitted = self._fit()
+        if fitted is None:
+            return None
+        n = len(self._t)
+        p = self.params
+        velocity_now, acceleration, residual = fitted
         norm = float(np.hypot(*acceleration))
         if norm > p.max_accel_m_s2:
             acceleration = acceleration * (p.max_accel_m_s2 / norm)
@@ -121,3 +250,9 @@ class PartnerPredictor:
             velocity = velocity + p.tangential_gain * tangential * p.horizon_s * velocity / max(np.hypot(*velocity), 1e-9)
         trusted = n >= p.min_samples and residual <= p.max_residual_m and float(np.hypot(*velocity)) >= p.min_speed_m_s
         return Prediction(velocity, yaw_rate, residual, n, trusted)
+
+
+def rotation(yaw: float) -> NDArray[np.float64]:
+    """The 2-D rotation (2, 2) by ``yaw`` rad."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])

@@ -1,0 +1,139 @@
+"""A partner model learned from experience: the partner's velocity a horizon ahead from what the robot feels now (pure numpy).
+
+Seed §2.2: prediction models "acquired from ... sensorimotor experience ... during cooperative task
+execution". The quadratic fit of :class:`skills.motion.prediction.PartnerPredictor` needs a window
+of the partner's path before it predicts; what it cannot know at the start of a walk is how *this
+kind of pull* turns into walking. :class:`PartnerModel` learns that: a linear map, in the robot's
+frame, from the features
+
+    ``phi = (v_grip_x, v_grip_y, f_x, f_y)``: the partner's grip velocity as the robot moves it (m/s)
+    and the planar interaction force (N), both in the robot frame,
+
+to the partner's intended velocity ``horizon_s`` later, in the same frame (the label comes from the
+fit once the path is known, so the robot labels its own experience). It is a weighted least squares
+kept as sufficient statistics: ``A = sum w phi phi^T`` (4, 4), ``B = sum w phi y^T`` (4, 2), with each
+sample weighted by its duration ``w`` (s) and all statistics fading with ``exp(-dt / forget_s)``, so
+the evidence is counted in seconds of carrying and the model follows the current partner.
+Statistics of several runs add up (:meth:`PartnerModel.merged`): that is how a prior is learned
+from other runs and how each run adds to what the store holds. The model has no constant term: no
+force and no motion predict a standing partner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: What each feature is (the store writes it beside the statistics, so a model of other features is refused).
+FEATURES = ("grip_vx_m_s", "grip_vy_m_s", "force_x_n", "force_y_n")
+N_FEATURES = len(FEATURES)
+
+
+def features(grip_velocity_xy: NDArray[np.float64], force_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The model's feature vector (4,): grip velocity (m/s) and interaction force (N), both robot frame."""
+    return np.concatenate([np.asarray(grip_velocity_xy, float)[:2], np.asarray(force_xy, float)[:2]])
+
+
+@dataclass
+class PartnerModel:
+    """Sufficient statistics of the weighted least squares ``y = W^T phi`` (see the module docstring).
+
+    Attributes
+    ----------
+    gram : ndarray, shape (4, 4)
+        ``sum w phi phi^T``, units of feature^2 s.
+    cross : ndarray, shape (4, 2)
+        ``sum w phi y^T``.
+    sq_error : float
+        ``sum w |y - W^T phi|^2`` of each sample's error *before* it was learned (an honest,
+        a-priori error), (m/s)^2 s.
+    evidence_s : float
+        ``sum w``: seconds of labelled carrying the statistics hold (faded).
+    runs : int
+        Runs whose experience the statistics hold.
+    """
+
+    gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((N_FEATURES, N_FEATURES)))
+    cross: NDArray[np.float64] = field(default_factory=lambda: np.zeros((N_FEATURES, 2)))
+    sq_error: float = 0.0
+    evidence_s: float = 0.0
+    runs: int = 0
+
+    def __post_init__(self) -> None:
+        self.gram = np.array(self.gram, dtype=float)
+        self.cross = np.array(self.cross, dtype=float)
+        if self.gram.shape != (N_FEATURES, N_FEATURES) or self.cross.shape != (N_FEATURES, 2):
+            raise ValueError(f"partner model: expected gram ({N_FEATURES}, {N_FEATURES}) and cross ({N_FEATURES}, 2), "
+                             f"got {self.gram.shape} and {self.cross.shape}")
+        if not (np.all(np.isfinite(self.gram)) and np.all(np.isfinite(self.cross)) and np.isfinite(self.sq_error)
+                and np.isfinite(self.evidence_s)):
+            raise ValueError("partner model: statistics contain NaN or infinity")
+        if self.evidence_s < 0 or self.sq_error < 0:
+            raise ValueError("partner model: negative evidence or error")
+
+    def copy(self) -> PartnerModel:
+        return PartnerModel(self.gram.copy(), self.cross.copy(), self.sq_error, self.evidence_s, self.runs)
+
+    def scaled(self, weight: float) -> PartnerModel:
+        """The same model with its evidence counted ``weight`` times (0..1 down-weights old experience)."""
+        return PartnerModel(self.gram * weight, self.cross * weight, self.sq_error * weight, self.evidence_s * weight, self.runs)
+
+    @staticmethod
+    def merged(models: Iterable[PartnerModel]) -> PartnerModel:
+        """The model of all ``models``' experience together (their statistics added)."""
+        total = PartnerModel()
+        for model in models:
+            total.gram += model.gram
+            total.cross += model.cross
+            total.sq_error += model.sq_error
+            total.evidence_s += model.evidence_s
+            total.runs += model.runs
+        return total
+
+    def weights(self, ridge: float) -> NDArray[np.float64]:
+        """``W`` (4, 2) of the ridge-regularised least squares (``ridge`` in feature^2 s)."""
+        return np.linalg.solve(self.gram + ridge * np.eye(N_FEATURES), self.cross)
+
+    def rms_error_m_s(self) -> float:
+        """RMS a-priori prediction error, m/s (infinite without evidence)."""
+        return float(np.sqrt(self.sq_error / self.evidence_s)) if self.evidence_s > 0 else float("inf")
+
+    def predict(self, phi: NDArray[np.float64], ridge: float) -> NDArray[np.float64]:
+        """The partner's velocity (2,) a horizon ahead, robot frame, m/s, for features ``phi`` (4,)."""
+        return self.weights(ridge).T @ np.asarray(phi, float)
+
+    def learn(self, phi: NDArray[np.float64], label: NDArray[np.float64], weight_s: float, forget_s: float, ridge: float) -> None:
+        """Fade the statistics by ``exp(-weight_s / forget_s)``, then add one sample of duration ``weight_s`` (s).
+
+        ``label`` (2,) is the partner's velocity a horizon after ``phi`` was felt, robot frame of
+        that moment, m/s. The sample's error is scored before it is learned.
+        """
+        phi = np.asarray(phi, float)
+        label = np.asarray(label, float)[:2]
+        if weight_s <= 0:
+            return
+        error = label - self.predict(phi, ridge) if self.evidence_s > 0 else label
+        fade = float(np.exp(-weight_s / forget_s))
+        self.gram = fade * self.gram + weight_s * np.outer(phi, phi)
+        self.cross = fade * self.cross + weight_s * np.outer(phi, label)
+        self.sq_error = fade * self.sq_error + weight_s * float(error @ error)
+        self.evidence_s = fade * self.evidence_s + weight_s
+
+    def arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The statistics as arrays (for the experience store)."""
+        return {"gram": self.gram.copy(), "cross": self.cross.copy(),
+                "scalars": np.array([self.sq_error, self.evidence_s, float(self.runs)])}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, NDArray[np.float64]]) -> PartnerModel:
+        """Inverse of :meth:`arrays`; ValueError (naming what is wrong) for arrays of another shape."""
+        try:
+            scalars = np.asarray(arrays["scalars"], float)
+            if scalars.shape != (3,):
+                raise ValueError(f"partner model: expected 3 scalars, got shape {scalars.shape}")
+            return cls(arrays["gram"], arrays["cross"], float(scalars[0]), float(scalars[1]), int(round(scalars[2])))
+        except KeyError as missing:
+            raise ValueError(f"partner model: no {missing.args[0]!r} array") from None
