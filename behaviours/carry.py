@@ -343,9 +343,9 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
     """May the robot lead? SUCCESS while the prediction is trusted and the force does not oppose it.
 
     - ``follower`` mode: always FAILURE.
-    - A prediction of the window's fit must have been trusted for ``confident_s``; one of the partner
-      model from experience (``source == "model"``) is trusted at once: its error was measured over
-      the seconds of carrying it learned from.
+    - The prediction must have been trusted for ``confident_s`` — unless experience vouches for it
+      (``Prediction.experienced``: the partner model started from a prior of earlier runs predicts
+      this partner within its error bound), which needs no probation.
     - A planar force against the predicted direction beyond ``oppose_force_n`` for ``oppose_s``
       means the prediction failed: FAILURE, and the robot follows for at least ``follow_hold_s``.
     """
@@ -396,7 +396,7 @@ class PredictionHolds(py_trees.behaviour.Behaviour):
             self.feedback_message = f"{self.last_reason}; following for {self._hold_until - t:.2f} s"
             return Status.FAILURE
         self._trusted_since = t if self._trusted_since is None else self._trusted_since
-        if prediction.source != "model" and t - self._trusted_since < self.carry.confident_s - 1e-9:
+        if not prediction.experienced and t - self._trusted_since < self.carry.confident_s - 1e-9:
             self.feedback_message = f"prediction trusted for {t - self._trusted_since:.2f}/{self.carry.confident_s} s"
             return Status.FAILURE
         self.feedback_message = f"predicted {prediction.speed:.2f} m/s, force along it {along:+.0f} N"

@@ -186,7 +186,8 @@ STUDIES: dict[str, Study] = {
         "recognition in clutter after 0, 1, 2, 3, 5 pushes; learning time", _recognition_arguments, _recognition_study),
     "sim": Study("physics + control with both arms under torque control and five objects; stereo capture", _sim_arguments, _sim_study,
                  campaign=False),
-    "carry": Study("cooperative carrying over 11 partner paths, follower and predictive robot on each", _carry_arguments, _carry_study),
+    "carry": Study("cooperative carrying over 11 partner paths: follower, predictive robot, and predictive robot "
+                   "starting from a partner model learned on the other paths (held out)", _carry_arguments, _carry_study),
     "hypotheses": Study(
         "object hypotheses (RANSAC planes + X-means, Gaussian-image cylinders) in 20 cluttered scenes: Table I and timings",
         _hypotheses_arguments, _hypotheses_study, campaign=False),

@@ -6,12 +6,15 @@ of the partner's path before it predicts; what it cannot know at the start of a 
 kind of pull* turns into walking. :class:`PartnerModel` learns that: a linear map, in the robot's
 frame, from the features
 
-    ``phi = (v_grip_x, v_grip_y, f_x, f_y)``: the partner's grip velocity as the robot moves it (m/s)
-    and the planar interaction force (N), both in the robot frame,
+    ``phi = (v_grip, f, v_fit, a_fit)`` (8,): the partner's grip velocity as the robot moves it (m/s),
+    the planar interaction force (N) and the window fit's velocity (m/s) and acceleration (m/s^2) of
+    the partner's intended position (zero while the fit is not reliable), all in the robot frame,
 
 to the partner's intended velocity ``horizon_s`` later, in the same frame (the label comes from the
-fit once the path is known, so the robot labels its own experience). It is a weighted least squares
-kept as sufficient statistics: ``A = sum w phi phi^T`` (4, 4), ``B = sum w phi y^T`` (4, 2), with each
+fit once the path is known, so the robot labels its own experience). What the fit alone cannot
+know is what experience gives: how much of a fitted speed-up or slow-down a partner carries on
+over the horizon, and how a pull turns into walking before the fit has a window. It is a weighted
+least squares kept as sufficient statistics: ``A = sum w phi phi^T`` (8, 8), ``B = sum w phi y^T`` (8, 2), with each
 sample weighted by its duration ``w`` (s) and all statistics fading with ``exp(-dt / forget_s)``, so
 the evidence is counted in seconds of carrying and the model follows the current partner.
 Statistics of several runs add up (:meth:`PartnerModel.merged`): that is how a prior is learned
@@ -28,13 +31,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 #: What each feature is (the store writes it beside the statistics, so a model of other features is refused).
-FEATURES = ("grip_vx_m_s", "grip_vy_m_s", "force_x_n", "force_y_n")
+FEATURES = ("grip_vx_m_s", "grip_vy_m_s", "force_x_n", "force_y_n", "fit_vx_m_s", "fit_vy_m_s", "fit_ax_m_s2", "fit_ay_m_s2")
 N_FEATURES = len(FEATURES)
 
 
-def features(grip_velocity_xy: NDArray[np.float64], force_xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The model's feature vector (4,): grip velocity (m/s) and interaction force (N), both robot frame."""
-    return np.concatenate([np.asarray(grip_velocity_xy, float)[:2], np.asarray(force_xy, float)[:2]])
+def features(grip_velocity_xy: NDArray[np.float64], force_xy: NDArray[np.float64],
+             fit_velocity_xy: NDArray[np.float64] | None = None, fit_acceleration_xy: NDArray[np.float64] | None = None
+             ) -> NDArray[np.float64]:
+    """The model's feature vector (8,): grip velocity (m/s), interaction force (N), the fit's velocity (m/s) and
+    acceleration (m/s^2; both zero when None: no reliable fit), all (2,) in the robot frame."""
+    fit_v = np.zeros(2) if fit_velocity_xy is None else np.asarray(fit_velocity_xy, float)[:2]
+    fit_a = np.zeros(2) if fit_acceleration_xy is None else np.asarray(fit_acceleration_xy, float)[:2]
+    return np.concatenate([np.asarray(grip_velocity_xy, float)[:2], np.asarray(force_xy, float)[:2], fit_v, fit_a])
 
 
 @dataclass
@@ -43,9 +51,9 @@ class PartnerModel:
 
     Attributes
     ----------
-    gram : ndarray, shape (4, 4)
+    gram : ndarray, shape (8, 8)
         ``sum w phi phi^T``, units of feature^2 s.
-    cross : ndarray, shape (4, 2)
+    cross : ndarray, shape (8, 2)
         ``sum w phi y^T``.
     sq_error : float
         ``sum w |y - W^T phi|^2`` of each sample's error *before* it was learned (an honest,
@@ -94,7 +102,7 @@ class PartnerModel:
         return total
 
     def weights(self, ridge: float) -> NDArray[np.float64]:
-        """``W`` (4, 2) of the ridge-regularised least squares (``ridge`` in feature^2 s)."""
+        """``W`` (8, 2) of the ridge-regularised least squares (``ridge`` in feature^2 s)."""
         return np.linalg.solve(self.gram + ridge * np.eye(N_FEATURES), self.cross)
 
     def rms_error_m_s(self) -> float:
@@ -102,7 +110,7 @@ class PartnerModel:
         return float(np.sqrt(self.sq_error / self.evidence_s)) if self.evidence_s > 0 else float("inf")
 
     def predict(self, phi: NDArray[np.float64], ridge: float) -> NDArray[np.float64]:
-        """The partner's velocity (2,) a horizon ahead, robot frame, m/s, for features ``phi`` (4,)."""
+        """The partner's velocity (2,) a horizon ahead, robot frame, m/s, for features ``phi`` (8,)."""
         return self.weights(ridge).T @ np.asarray(phi, float)
 
     def learn(self, phi: NDArray[np.float64], label: NDArray[np.float64], weight_s: float, forget_s: float, ridge: float) -> None:

@@ -23,7 +23,7 @@ by the fit alone, as before.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,6 +93,10 @@ class Prediction:
         with a small error and a walking partner (``model``).
     source : str
         ``"fit"`` (the window's quadratic fit) or ``"model"`` (the partner model from experience).
+    experienced : bool
+        The partner model from experience vouches for the predictions (:meth:`PartnerPredictor.model_usable`):
+        started from a prior, it predicted this partner's walk a horizon ahead within its error bound
+        over seconds of carrying, so a trusted prediction needs no probation.
     """
 
     velocity: NDArray[np.float64]
@@ -101,6 +105,7 @@ class Prediction:
     samples: int
     trusted: bool
     source: str = "fit"
+    experienced: bool = False
 
     @property
     def speed(self) -> float:
@@ -172,17 +177,26 @@ class PartnerPredictor:
         if grip_velocity_xy is None or force_xy is None:
             self._features = None
             return
-        self._features = features(grip_velocity_xy, force_xy)
+        fit = self._fit()
+        reliable = fit is not None and len(self._t) >= self.params.min_samples and fit[2] <= self.params.max_residual_m
+        to_robot = rotation(-self._yaw)
+        self._features = features(grip_velocity_xy, force_xy, to_robot @ fit[0] if reliable else None,
+                                  to_robot @ self._clipped(fit[1]) if reliable else None)
         if previous is not None:
             self._pending.append((float(t_s), self._features.copy(), self._yaw, float(t_s) - previous))
-        self._label(previous)
+        self._label(previous, fit if reliable else None)
 
-    def _label(self, previous: float | None) -> None:
-        """Label the pending features that came due since the previous sample with the fit's velocity now."""
+    def _clipped(self, acceleration: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A fitted acceleration clipped to ``max_accel_m_s2``."""
+        norm = float(np.hypot(*acceleration))
+        limit = self.params.max_accel_m_s2
+        return acceleration * (limit / norm) if norm > limit else acceleration
+
+    def _label(self, previous: float | None, fit: tuple[NDArray[np.float64], NDArray[np.float64], float] | None) -> None:
+        """Label the pending features that came due since the previous sample with the (reliable) fit's velocity now."""
         p = self.params
         now = self._t[-1]
-        fit = self._fit()
-        reliable = fit is not None and len(self._t) >= p.min_samples and fit[2] <= p.max_residual_m
+        reliable = fit is not None
         while self._pending and self._pending[0][0] + p.horizon_s <= now + 1e-9:
             t_i, phi, yaw_i, duration = self._pending.popleft()
             due_since_previous = previous is None or t_i + p.horizon_s > previous + 1e-9
@@ -209,21 +223,20 @@ class PartnerPredictor:
                 and self.model.rms_error_m_s() <= p.model_max_error_m_s)
 
     def predict(self) -> Prediction | None:
-        """The prediction from the current window (or, where the fit cannot, from the partner model); None if neither can."""
+        """The prediction: from the window's fit, or — once the partner model from experience vouches for itself
+        (:meth:`model_usable`) — from the model, which also predicts before the window holds a fit; None if neither can."""
         fit = self._predict_fit()
-        if fit is not None and fit.trusted:
-            self.predictions += 1
+        experienced = self.model_usable()
+        if not experienced or self._features is None:
+            self.predictions += fit is not None
             return fit
-        if self._features is not None and self.model_usable():
-            p = self.params
-            velocity = rotation(self._yaw) @ self.model.predict(self._features, p.model_ridge)
-            speed = float(np.hypot(*velocity))
-            self.predictions += 1
-            self.model_predictions += 1
-            return Prediction(velocity, 0.0 if fit is None else fit.yaw_rate, 0.0 if fit is None else fit.residual_m,
-                              len(self._t), speed >= p.min_speed_m_s, "model")
-        self.predictions += fit is not None
-        return fit
+        p = self.params
+        velocity = rotation(self._yaw) @ self.model.predict(self._features, p.model_ridge)
+        speed = float(np.hypot(*velocity))
+        self.predictions += 1
+        self.model_predictions += 1
+        return Prediction(velocity, 0.0 if fit is None else fit.yaw_rate, 0.0 if fit is None else fit.residual_m,
+                          len(self._t), speed >= p.min_speed_m_s, "model", True)
 
     def _predict_fit(self) -> Prediction | None:
         """The prediction from the window's quadratic fit; None with fewer than three samples."""
@@ -233,9 +246,7 @@ class PartnerPredictor:
         n = len(self._t)
         p = self.params
         velocity_now, acceleration, residual = fitted
-        norm = float(np.hypot(*acceleration))
-        if norm > p.max_accel_m_s2:
-            acceleration = acceleration * (p.max_accel_m_s2 / norm)
+        acceleration = self._clipped(acceleration)
         speed_sq = float(velocity_now @ velocity_now)
         yaw_rate = float((velocity_now[0] * acceleration[1] - velocity_now[1] * acceleration[0]) / speed_sq) if speed_sq > 1e-4 else 0.0
         if float(np.hypot(*velocity_now)) < p.min_speed_m_s:

@@ -20,8 +20,10 @@ GUIDE = tomllib.loads((WORLDS_DIR / "guide_whole_body.toml").read_text())
 
 
 def _write(tmp_path, name: str, document: dict) -> str:
+    """The world file ``name`` in ``tmp_path``, its partner model kept in ``tmp_path/experience`` (never the repository's)."""
     doc = copy.deepcopy(document)
     doc.setdefault("robot", {})["urdf"] = str(MOBILE_URDF)
+    doc.setdefault("params", {}).setdefault("prediction", {}).setdefault("store_dir", str(tmp_path / "experience"))
     path = tmp_path / f"{name}.toml"
     path.write_text(tomli_w.dumps(doc))
     return path
@@ -35,15 +37,33 @@ def test_shipped_mobile_urdf_matches_its_generator_and_has_a_holonomic_base():
     assert {j.name: j.kind for j in kinematics.joints}["base_x"] == "prismatic"
 
 
-@pytest.fixture(scope="module")
-def short_carry(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("carry")
+def _short_carry_doc() -> dict:
     doc = copy.deepcopy(CARRY)
     doc["partner"]["start_s"] = 1.2
     doc["partner"]["path"] = [{"kind": "straight", "distance_m": 1.0, "speed_m_s": 0.6}]
     doc.setdefault("params", {})["carry"] = {"rest_s": 0.8}
     doc["run"]["max_sim_s"] = 12.0
-    return run_world(_write(tmp, "short_carry", doc), tmp / "short_carry.rrd")
+    return doc
+
+
+@pytest.fixture(scope="module")
+def short_carry(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("carry")
+    return run_world(_write(tmp, "short_carry", _short_carry_doc()), tmp / "short_carry.rrd")
+
+
+@pytest.mark.sim
+def test_a_carry_stores_its_partner_model_and_the_next_run_starts_from_it(short_carry):
+    summary = short_carry.summary
+    assert summary["partner_prior"] is None  # the store held none: the run only gathered experience
+    stored = summary["partner_model_stored"]
+    assert stored["revision"] == 1 and stored["runs"] == 1 and stored["evidence_s"] > 1.0
+    world = short_carry.summary["world"]
+    second = run_world(world, world.replace(".toml", "_again.rrd")).summary
+    assert second["status"] == "SUCCESS"
+    assert second["partner_prior"]["revision"] == 1 and second["partner_prior"]["sha256"] == stored["sha256"]
+    assert second["partner_model_stored"]["revision"] == 2 and second["partner_model_stored"]["runs"] == 2
+    assert second["partner_model_stored"]["evidence_s"] > stored["evidence_s"]
 
 
 @pytest.mark.sim

@@ -12,6 +12,7 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from app.experience import ExperienceStore
 from app.params import Params
 from app.sim.urdf_model import MOBILE_URDF, RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT, arm_joint_names
 from behaviours import carry
@@ -20,6 +21,7 @@ from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.motion.kinematics import UrdfKinematics
+from skills.motion.partner_model import PartnerModel, features
 from skills.motion.prediction import PredictionParams
 from tests.fakes import FakeCarryReports, FakeClock, FakeRecorder
 
@@ -131,8 +133,8 @@ def read(key: str):
     return client.get(key) if client.exists(key) else None
 
 
-def build(params: Params = Params(), predictive: bool = True):
-    root = create_tree("carry", TaskContext(params=params, carry_predictive=predictive))
+def build(params: Params = Params(), predictive: bool = True, prior: PartnerModel | None = None):
+    root = create_tree("carry", TaskContext(params=params, carry_predictive=predictive, partner_prior=prior))
     robot, recorder = FakeMobileRobot(), FakeRecorder()
     py_trees.trees.setup(root, robot=robot, recorder=recorder)
     return root, robot, recorder
@@ -337,3 +339,61 @@ def test_the_base_port_hears_what_the_robot_believes_as_the_blackboard_holds_it(
         assert np.array_equal(robot.base.believed_wrench, read(carry.WRENCH))
     roles = [role for _, role in robot.base.reports if role is not None]
     assert roles[:2] == ["idle", "follower"]
+
+
+#: The partner of the stored experience walks at the grip's speed plus its pull over this, N s/m.
+PRIOR_PULL_NS_M = 40.0
+
+
+def _experienced_partner(seconds: float, seed: int = 0) -> PartnerModel:
+    """A partner model that learned ``seconds`` of a partner walking at v_grip + f / PRIOR_PULL_NS_M (robot frame)."""
+    rng = np.random.default_rng(seed)
+    model = PartnerModel()
+    p = PredictionParams()
+    for _ in range(int(seconds / TICK_S)):
+        phi = rng.normal(0, [0.5, 0.2, 20.0, 10.0, 0.5, 0.2, 0.5, 0.3])  # grip velocity, pull, the fit's velocity and acceleration
+        model.learn(phi, phi[:2] + phi[2:4] / PRIOR_PULL_NS_M, TICK_S, p.forget_s, p.model_ridge)
+    model.runs = 4
+    return model
+
+
+def test_the_carry_tree_starts_from_a_stored_prior_leads_at_the_first_pull_and_keeps_adapting(tmp_path):
+    p = Params(prediction=PredictionParams(max_residual_m=0.05))
+    # Without a prior: the first tick of a pull has no trusted prediction; the robot follows.
+    root, robot, _ = build(p)
+    tare(root, robot)
+    robot.pull(30.0)
+    assert tick(root, robot) == [R, S, R, R, S, R, F, F, I, R, R]
+    assert read(carry.PREDICTION) is None and read(carry.ROLE) == "follower"
+    root.shutdown()
+    py_trees.blackboard.Blackboard.clear()
+    # With the prior stored by an earlier run and read back from the experience store.
+    store = ExperienceStore(tmp_path)
+    store.save_partner_model(_experienced_partner(12.0), {"world": "test"})
+    prior, info = store.load_partner_model()
+    assert info["revision"] == 1 and info["runs"] == 4
+    root, robot, _ = build(p, prior=prior)
+    tare(root, robot)
+    robot.pull(30.0)
+    # The first tick of the pull: the model turns the pull into the partner's walk, trusted at once (its
+    # error was measured over the seconds it learned from): the robot leads.
+    assert tick(root, robot) == [R, S, R, R, S, R, R, S, R, I, R]
+    assert read(carry.ROLE) == "leader"
+    prediction = read(carry.PREDICTION)
+    wrench = read(carry.WRENCH)
+    assert prediction.source == "model" and prediction.trusted
+    expected = prior.predict(features(np.zeros(2), wrench[:2]), p.prediction.model_ridge)
+    assert prediction.velocity == pytest.approx(expected, abs=1e-9)
+    assert prediction.velocity[0] == pytest.approx(wrench[0] / PRIOR_PULL_NS_M, rel=0.02)
+    # The robot moves at the predicted speed plus the admittance's share, faster than a follower would.
+    assert robot.base.command[0] > wrench[0] / p.admittance.damping_ns_m
+    # It goes on leading on the model and learning from this partner (who pulls steadily however fast the robot
+    # goes): the model's evidence grows past the prior's and its map moves away from the stored one.
+    model = root.session.predictor
+    statuses = [tick(root, robot) for _ in range(60)]
+    assert all(s[8] == R for s in statuses) and read(carry.PREDICTION).source == "model"
+    assert model.model.evidence_s > prior.evidence_s
+    assert not np.allclose(model.model.weights(p.prediction.model_ridge), prior.weights(p.prediction.model_ridge), rtol=1e-3)
+    assert model.experience().runs == prior.runs + 1
+    # The stored prior itself is untouched (the run's model is a copy).
+    assert np.array_equal(store.load_partner_model()[0].gram, prior.gram)
