@@ -260,8 +260,9 @@ def prior_figures(tasks: list[Task], result: CampaignResult, prior_result: Campa
 
     ``prior``: per mode the means over the paths of the first 5 s' and the whole walk's mean force and
     the largest peaks; ``early_force_reduction`` (1 - prior / no prior of the first 5 s' mean force,
-    means over the paths) and its target; ``per_path_prior`` (each path's prior run); the per-path
-    cut is in ``per_path_early_reduction``.
+    means over the paths) and its target; the per-path cut is in ``per_path_early_reduction``. At the
+    top level: ``{no_prior,prior,follower}_early_mean_force_N``, ``prior_early_force_reduction`` and
+    ``target_prior_early_reduction_30_percent``; ``per_path_prior`` (each path's prior run).
     """
     rows = _rows(tasks, [result, prior_result], ALL_MODES)
     if not rows:
@@ -287,6 +288,11 @@ def prior_figures(tasks: list[Task], result: CampaignResult, prior_result: Campa
         name: round(1.0 - r[PRIOR]["early_mean_force_N"] / r["predictive"]["early_mean_force_N"], 4)
         if r["predictive"]["early_mean_force_N"] > 0 else 0.0 for name, r in rows.items()}
     return {"prior": block,
+            "no_prior_early_mean_force_N": block["no_prior"]["early_mean_force_N"],
+            "prior_early_mean_force_N": block["prior"]["early_mean_force_N"],
+            "follower_early_mean_force_N": block["follower"]["early_mean_force_N"],
+            "prior_early_force_reduction": block["early_force_reduction"],
+            "target_prior_early_reduction_30_percent": block["target_early_reduction_30_percent"],
             "per_path_prior": {name: {k: r[PRIOR][k] for k in RUN_KEYS} for name, r in rows.items()}}
 
 

@@ -343,6 +343,8 @@ def test_the_base_port_hears_what_the_robot_believes_as_the_blackboard_holds_it(
 
 #: The partner of the stored experience walks at the grip's speed plus its pull over this, N s/m.
 PRIOR_PULL_NS_M = 40.0
+#: Ticks of the pull compared: fewer than the fit needs to be trusted (min_samples) and confident (confident_s).
+LEAD_TICKS = 20
 
 
 def _experienced_partner(seconds: float, seed: int = 0) -> PartnerModel:
@@ -365,6 +367,9 @@ def test_the_carry_tree_starts_from_a_stored_prior_leads_at_the_first_pull_and_k
     robot.pull(30.0)
     assert tick(root, robot) == [R, S, R, R, S, R, F, F, I, R, R]
     assert read(carry.PREDICTION) is None and read(carry.ROLE) == "follower"
+    # ... and it follows on while the fit earns its trust (samples, then confident_s).
+    assert all(tick(root, robot)[9] == R for _ in range(LEAD_TICKS - 1))
+    follower_speed = robot.base.command[0]
     root.shutdown()
     py_trees.blackboard.Blackboard.clear()
     # With the prior stored by an earlier run and read back from the experience store.
@@ -385,8 +390,9 @@ def test_the_carry_tree_starts_from_a_stored_prior_leads_at_the_first_pull_and_k
     expected = prior.predict(features(np.zeros(2), wrench[:2]), p.prediction.model_ridge)
     assert prediction.velocity == pytest.approx(expected, abs=1e-9)
     assert prediction.velocity[0] == pytest.approx(wrench[0] / PRIOR_PULL_NS_M, rel=0.02)
-    # The robot moves at the predicted speed plus the admittance's share, faster than a follower would.
-    assert robot.base.command[0] > wrench[0] / p.admittance.damping_ns_m
+    # Leading, the robot speeds up past what the pull alone would move it at (the follower above).
+    assert all(tick(root, robot)[8] == R for _ in range(LEAD_TICKS - 1))
+    assert robot.base.command[0] > follower_speed + 0.2
     # It goes on leading on the model and learning from this partner (who pulls steadily however fast the robot
     # goes): the model's evidence grows past the prior's and its map moves away from the stored one.
     model = root.session.predictor

@@ -59,7 +59,8 @@ def test_merged_statistics_are_those_of_all_the_samples_and_scaling_weighs_evide
 
 def test_fading_lets_a_new_partner_take_over():
     old = _trained(300, seed=4)
-    other = TRUE_W * np.array([[1.0], [1.0], [2.0], [2.0]])  # a partner who pulls half as hard for the same walk
+    other = TRUE_W.copy()
+    other[2:4] *= 2.0  # a partner who pulls half as hard for the same walk
     rng = np.random.default_rng(5)
     faded, kept = old.copy(), old.copy()
     for _ in range(300):
