@@ -10,10 +10,11 @@ frame, from the features
     the planar interaction force (N) and the window fit's velocity (m/s) and acceleration (m/s^2) of
     the partner's intended position (zero while the fit is not reliable), all in the robot frame,
 
-to the partner's intended velocity ``horizon_s`` later, in the same frame (the label comes from the
-fit once the path is known, so the robot labels its own experience). What the fit alone cannot
-know is what experience gives: how much of a fitted speed-up or slow-down a partner carries on
-over the horizon, and how a pull turns into walking before the fit has a window. It is a weighted
+to the error, ``horizon_s`` later, of the window fit's prediction of the partner's intended
+velocity (all of that velocity where there is no reliable fit), in the same frame: the label comes
+from the fit once the path is known, so the robot labels its own experience. What the fit alone
+cannot know is what experience gives: how a pull turns into walking before the fit has a window,
+and how far a fit lags a speed-up or a slow-down. It is a weighted
 least squares kept as sufficient statistics: ``A = sum w phi phi^T`` (8, 8), ``B = sum w phi y^T`` (8, 2), with each
 sample weighted by its duration ``w`` (s) and all statistics fading with ``exp(-dt / forget_s)``, so
 the evidence is counted in seconds of carrying and the model follows the current partner.

@@ -11,13 +11,15 @@ is *trusted* when there are enough samples, the fit's RMS residual is small and 
 
 Experience (seed §2.2: prediction models "acquired from ... sensorimotor experience"). Given the
 grip's velocity and the interaction force with each sample, the predictor also trains a
-:class:`~skills.motion.partner_model.PartnerModel` online: each sample's features are labelled
-``horizon_s`` later with the fitted velocity of the partner, once the fit is reliable. Started from
-a *prior* (a model learned in earlier runs, ``prior`` of the constructor) it predicts from the
-model whenever the fit cannot yet (the start of a walk, a start after a stop) and the model's
-honest error is small; its trust comes from that experience (``Prediction.source`` is
-``"model"``). Started without a prior the model only learns (for the next run): the robot predicts
-by the fit alone, as before.
+:class:`~skills.motion.partner_model.PartnerModel` online: it learns the fit's error a horizon
+ahead — each sample's features are labelled ``horizon_s`` later with the fitted velocity then less
+what the fit predicted for then (zero without a reliable fit, so that the model then learns the
+whole walk). Started from a *prior* (a model learned in earlier runs, ``prior`` of the
+constructor) whose honest error is small, the prediction is the fit's plus the model's correction
+— also before the window holds a fit (the start of a walk, a start after a stop) — and experience
+vouches for it (``Prediction.source`` ``"model"``, ``experienced``): the tree leads without the
+probation a fresh fit needs. Started without a prior the model only learns (for the next run): the
+robot predicts by the fit alone, as before.
 """
 
 from __future__ import annotations
@@ -130,8 +132,11 @@ class PartnerPredictor:
         self._p: deque[NDArray[np.float64]] = deque()
         self.model = PartnerModel()
         # Features waiting for their label: (time s, features (4,), yaw rad, duration s).
-        self._pending: deque[tuple[float, NDArray[np.float64], float, float]] = deque()
+        # Features waiting for their label: (time s, features (8,), yaw rad, duration s, the fit's prediction then (2,),
+        # robot frame, m/s).
+        self._pending: deque[tuple[float, NDArray[np.float64], float, float, NDArray[np.float64]]] = deque()
         self._features: NDArray[np.float64] | None = None
+        self._base = np.zeros(2)  # the reliable fit's prediction now (robot frame; zero without one), m/s
         self._yaw = 0.0
         self.predictions = 0  # predict() calls that returned a prediction, and those of them from the model
         self.model_predictions = 0
@@ -182,8 +187,9 @@ class PartnerPredictor:
         to_robot = rotation(-self._yaw)
         self._features = features(grip_velocity_xy, force_xy, to_robot @ fit[0] if reliable else None,
                                   to_robot @ self._clipped(fit[1]) if reliable else None)
+        self._base = to_robot @ self._predict_fit().velocity if reliable else np.zeros(2)
         if previous is not None:
-            self._pending.append((float(t_s), self._features.copy(), self._yaw, float(t_s) - previous))
+            self._pending.append((float(t_s), self._features.copy(), self._yaw, float(t_s) - previous, self._base.copy()))
         self._label(previous, fit if reliable else None)
 
     def _clipped(self, acceleration: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -193,15 +199,16 @@ class PartnerPredictor:
         return acceleration * (limit / norm) if norm > limit else acceleration
 
     def _label(self, previous: float | None, fit: tuple[NDArray[np.float64], NDArray[np.float64], float] | None) -> None:
-        """Label the pending features that came due since the previous sample with the (reliable) fit's velocity now."""
+        """Label the pending features that came due since the previous sample: the (reliable) fit's velocity now less
+        what the fit predicted for now back then (robot frame of then): the model learns the fit's error."""
         p = self.params
         now = self._t[-1]
         reliable = fit is not None
         while self._pending and self._pending[0][0] + p.horizon_s <= now + 1e-9:
-            t_i, phi, yaw_i, duration = self._pending.popleft()
+            t_i, phi, yaw_i, duration, base = self._pending.popleft()
             due_since_previous = previous is None or t_i + p.horizon_s > previous + 1e-9
             if reliable and due_since_previous:
-                label = rotation(-yaw_i) @ fit[0]
+                label = rotation(-yaw_i) @ fit[0] - base
                 self.model.learn(phi, label, duration, p.forget_s, p.model_ridge)
 
     def _fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
@@ -231,7 +238,7 @@ class PartnerPredictor:
             self.predictions += fit is not None
             return fit
         p = self.params
-        velocity = rotation(self._yaw) @ self.model.predict(self._features, p.model_ridge)
+        velocity = rotation(self._yaw) @ (self._base + self.model.predict(self._features, p.model_ridge))
         speed = float(np.hypot(*velocity))
         self.predictions += 1
         self.model_predictions += 1

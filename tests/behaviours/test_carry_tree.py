@@ -348,13 +348,15 @@ LEAD_TICKS = 20
 
 
 def _experienced_partner(seconds: float, seed: int = 0) -> PartnerModel:
-    """A partner model that learned ``seconds`` of a partner walking at v_grip + f / PRIOR_PULL_NS_M (robot frame)."""
+    """A partner model that learned ``seconds`` of a partner walking at v_grip + f / PRIOR_PULL_NS_M (robot frame): the
+    fit's error a horizon ahead."""
     rng = np.random.default_rng(seed)
     model = PartnerModel()
     p = PredictionParams()
     for _ in range(int(seconds / TICK_S)):
         phi = rng.normal(0, [0.5, 0.2, 20.0, 10.0, 0.5, 0.2, 0.5, 0.3])  # grip velocity, pull, the fit's velocity and acceleration
-        model.learn(phi, phi[:2] + phi[2:4] / PRIOR_PULL_NS_M, TICK_S, p.forget_s, p.model_ridge)
+        # The fit's error: the grip's lead on the fit plus the pull's share (the whole walk where there is no fit).
+        model.learn(phi, phi[:2] - phi[4:6] + phi[2:4] / PRIOR_PULL_NS_M, TICK_S, p.forget_s, p.model_ridge)
     model.runs = 4
     return model
 
@@ -374,7 +376,7 @@ def test_the_carry_tree_starts_from_a_stored_prior_leads_at_the_first_pull_and_k
     py_trees.blackboard.Blackboard.clear()
     # With the prior stored by an earlier run and read back from the experience store.
     store = ExperienceStore(tmp_path)
-    store.save_partner_model(_experienced_partner(12.0), {"world": "test"})
+    store.save_partner_model(_experienced_partner(40.0), {"world": "test"})
     prior, info = store.load_partner_model()
     assert info["revision"] == 1 and info["runs"] == 4
     root, robot, _ = build(p, prior=prior)

@@ -10,8 +10,10 @@ from skills.motion.prediction import PartnerPredictor, PredictionParams, rotatio
 
 RIDGE = PredictionParams().model_ridge
 FORGET = 1e9  # no fading
-#: (8, 2): the grip's velocity, a fiftieth of the pull ahead (less sideways), a quarter second of the fitted acceleration.
-TRUE_W = np.array([[1.0, 0.0], [0.0, 1.0], [0.02, 0.0], [0.0, 0.01], [0.0, 0.0], [0.0, 0.0], [0.25, 0.0], [0.0, 0.25]])
+#: (8, 2): the fit's error a horizon ahead for a partner walking at the grip's velocity plus a fiftieth of the pull
+#: (less sideways) and a quarter second of the fitted acceleration: the whole walk where there is no fit (its
+#: features zero), the grip's lead on the fit (v_grip - v_fit) plus pull and acceleration where there is one.
+TRUE_W = np.array([[1.0, 0.0], [0.0, 1.0], [0.02, 0.0], [0.0, 0.01], [-1.0, 0.0], [0.0, -1.0], [0.25, 0.0], [0.0, 0.25]])
 #: Spread of each feature in the synthetic samples (m/s, N, m/s, m/s^2).
 SCALES = [0.5, 0.2, 20.0, 10.0, 0.5, 0.2, 0.5, 0.3]
 
@@ -94,18 +96,19 @@ def _walk(predictor: PartnerPredictor, speed, force, yaw: float, t0: float, n: i
         predictor.add(t, x * heading, yaw, np.array([speed(t), 0.0]), np.array([force(t), 0.0]))
 
 
-def test_the_predictor_labels_each_sample_with_the_fitted_velocity_a_horizon_later_in_its_robot_frame():
+def test_the_predictor_labels_each_sample_with_the_fits_error_a_horizon_later_in_its_robot_frame():
     p = PredictionParams()
     predictor = PartnerPredictor(p)
     yaw = 0.7  # labels are rotated into the robot frame: the model learns the same map on any heading
     _walk(predictor, lambda t: 0.3 + 0.2 * t, lambda t: 10.0 + 5.0 * t, yaw, 0.0, 150)
     model = predictor.model
     assert model.evidence_s > 0 and predictor.prior is None
-    # The speed a horizon later is 0.3 + 0.2 (t + h): on the data's own features (grip and fit at speed v, the
-    # fit's acceleration 0.2, the pull 2.5 + 25 v) the model predicts v + 0.2 h.
+    # The speed a horizon later is 0.3 + 0.2 (t + h), the fit (at constant speed) predicted 0.3 + 0.2 t: on the
+    # data's own features (grip and fit at speed v, the fit's acceleration 0.2, the pull 2.5 + 25 v) the model
+    # learned the fit's error, 0.2 h.
     v = 0.5
     phi = features(np.array([v, 0.0]), np.array([2.5 + 25 * v, 0.0]), np.array([v, 0.0]), np.array([0.2, 0.0]))
-    assert model.predict(phi, p.model_ridge)[0] == pytest.approx(v + 0.2 * p.horizon_s, abs=0.01)
+    assert model.predict(phi, p.model_ridge)[0] == pytest.approx(0.2 * p.horizon_s, abs=0.01)
     assert abs(model.predict(phi, p.model_ridge)[1]) < 0.01
 
 
