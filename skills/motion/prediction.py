@@ -25,7 +25,7 @@ robot predicts by the fit alone, as before.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -122,7 +122,8 @@ class PartnerPredictor:
     params : PredictionParams
     prior : PartnerModel, optional
         Experience of earlier runs; the run's model starts from it (its evidence times
-        ``prior_weight``) and predicts where the fit cannot. None: the model only learns.
+        ``prior_weight``) and, once it vouches for itself, corrects the fit's prediction (and
+        predicts before there is a fit). None: the model only learns.
     """
 
     def __init__(self, params: PredictionParams, prior: PartnerModel | None = None) -> None:
@@ -131,7 +132,6 @@ class PartnerPredictor:
         self._t: deque[float] = deque()
         self._p: deque[NDArray[np.float64]] = deque()
         self.model = PartnerModel()
-        # Features waiting for their label: (time s, features (4,), yaw rad, duration s).
         # Features waiting for their label: (time s, features (8,), yaw rad, duration s, the fit's prediction then (2,),
         # robot frame, m/s).
         self._pending: deque[tuple[float, NDArray[np.float64], float, float, NDArray[np.float64]]] = deque()
@@ -148,6 +148,7 @@ class PartnerPredictor:
         self._p.clear()
         self._pending.clear()
         self._features = None
+        self._base = np.zeros(2)
 
     def reset_model(self) -> None:
         """Start the model again from the prior (or empty)."""
