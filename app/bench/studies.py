@@ -65,8 +65,11 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, record: bool = True)
 
 
 def backend_of(args: argparse.Namespace) -> Backend:
-    """The campaign backend the options ask for; ValueError naming the option when one is out of range."""
-    return Backend(args.backend, args.workers, args.address)
+    """The campaign backend the options ask for; InputError (exit 2) naming the option when one is out of range."""
+    try:
+        return Backend(args.backend, args.workers, args.address)
+    except ValueError as error:
+        raise InputError(str(error)) from None
 
 
 def partial_path(args: argparse.Namespace, study: str) -> Path:
@@ -122,7 +125,7 @@ def _carry_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _carry_study(args: argparse.Namespace) -> dict[str, Any]:
     if not 1 <= args.paths <= len(PATHS):
-        raise ValueError(f"--paths: expected 1..{len(PATHS)}, got {args.paths}")
+        raise InputError(f"--paths: expected 1..{len(PATHS)}, got {args.paths}")
     paths = dict(list(PATHS.items())[: args.paths])
     figures = run_carry_benchmark(WORLDS_DIR / "carry_bar.toml", paths, backend_of(args), partial_path(args, "carry") / "runs.jsonl",
                                   args.resume, progress=_log())
@@ -140,7 +143,7 @@ def _reach_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _reach_study(args: argparse.Namespace) -> dict[str, Any]:
     if args.episodes < 1:
-        raise ValueError(f"--episodes: expected a positive count, got {args.episodes}")
+        raise InputError(f"--episodes: expected a positive count, got {args.episodes}")
     return run_reach_benchmark(args.world, args.episodes, args.seed, backend_of(args), args.record_dir,
                                partial_path(args, "reach") / "episodes.jsonl", args.resume, progress=_log())
 
@@ -172,9 +175,9 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
              "--scenes": args.scenes, "--pushes": args.pushes}
     for flag, value in sizes.items():
         if value < 1:
-            raise ValueError(f"{flag}: expected a positive count, got {value}")
+            raise InputError(f"{flag}: expected a positive count, got {value}")
     if args.unknown_scenes < 0:
-        raise ValueError(f"--unknown-scenes: expected a count >= 0, got {args.unknown_scenes}")
+        raise InputError(f"--unknown-scenes: expected a count >= 0, got {args.unknown_scenes}")
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
                              scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, world=args.world,
                              store_root=args.store)

@@ -149,3 +149,18 @@ def test_bad_backends_are_refused_with_the_option_named():
         Backend("slurm")
     with pytest.raises(ValueError, match="--address"):
         Backend("local", address="10.0.0.1:6379")
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["bench", "reach", "--episodes", "0"], "--episodes"),
+    (["bench", "carry", "--paths", "99"], "--paths"),
+    (["bench", "recognition", "--workers", "0"], "--workers"),
+    (["bench", "explore", "--backend", "local", "--address", "10.0.0.1:6379"], "--address"),
+])
+def test_a_bench_option_out_of_range_is_one_line_and_exit_2(argv, named, capsys, tmp_path):
+    from app.cli import main
+
+    assert main(argv + ["--json", str(tmp_path / "b.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err and "Traceback" not in err, err
+    assert not (tmp_path / "b.json").exists()
