@@ -122,7 +122,7 @@ def stale_reason(store: ExperienceStore, skill: str, world: World) -> str | None
             return f"stored without its {group} params"
         before = json.loads(json.dumps(before))
         if group == "push":
-            before = {k: v for k, v in before.items() if k in now or k not in current.model_fields}
+            before = {k: v for k, v in before.items() if k in now or k not in type(current).model_fields}
         changed = sorted(k for k in set(now) | set(before) if now.get(k) != before.get(k))
         if changed:
             return f"coached with other {group} params ({', '.join(changed[:4])}{', ...' if len(changed) > 4 else ''})"
