@@ -63,6 +63,34 @@ PARTNER_MODEL_FILE = "model.npz"
 PARTNER_MODEL_KIND = "partner_model"
 
 
+def _read_manifest(path: Path) -> tuple[Any, str | None]:
+    """(the manifest, None), or (None, what is wrong with it): missing, unreadable or of another format version.
+
+    A manifest that is no JSON object is returned as it is: the caller's reading of its fields finds that.
+    """
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None, "missing"
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        return None, f"unreadable ({type(error).__name__})"
+    if isinstance(manifest, dict) and manifest.get("format_version") != FORMAT_VERSION:
+        return None, f"format_version {manifest.get('format_version')!r}, not the supported {FORMAT_VERSION}"
+    return manifest, None
+
+
+def _hash_problem(file: Path, digest: str) -> str | None:
+    """What is wrong with ``file`` against the manifest's SHA-256 ``digest`` (changed, missing, unreadable); None if it matches."""
+    try:
+        if file_sha256(file) != digest:
+            return "its SHA-256 differs from the manifest's (changed or damaged)"
+    except FileNotFoundError:
+        return "missing"
+    except OSError as error:
+        return f"unreadable ({describe_os_error(error)})"
+    return None
+
+
 def npz_problem(path: Path, kind: str | None = None) -> str | None:
     """Why ``path`` is not a whole file of :func:`save_npz_atomic` (of ``kind`` if given), or None.
 
@@ -165,15 +193,10 @@ class ExperienceStore:
         """(the file, what is wrong with it) for the first damaged or missing file of ``skill``; None if it is whole."""
         folder = self.folder(skill)
         path = folder / MANIFEST
+        manifest, reason = _read_manifest(path)
+        if reason is not None:
+            return path, reason
         try:
-            manifest = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return path, "missing"
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-            return path, f"unreadable ({type(error).__name__})"
-        try:
-            if manifest.get("format_version") != FORMAT_VERSION:
-                return path, f"format_version {manifest.get('format_version')!r}, not the supported {FORMAT_VERSION}"
             listed = {entry["path"]: entry["sha256"] for entry in manifest["files"].values()}
         except (AttributeError, KeyError, TypeError):
             return path, "not a manifest of this project"
@@ -184,13 +207,9 @@ class ExperienceStore:
             if "/" in str(name) or str(name).startswith("."):
                 return path, f"lists a file outside the skill's folder ({name!r})"
             file = folder / str(name)
-            try:
-                if file_sha256(file) != digest:
-                    return file, "its SHA-256 differs from the manifest's (changed or damaged)"
-            except FileNotFoundError:
-                return file, "missing"
-            except OSError as error:
-                return file, f"unreadable ({describe_os_error(error)})"
+            reason = _hash_problem(file, digest)
+            if reason is not None:
+                return file, reason
         kinds = {DEMONSTRATIONS: "demonstrations", MODEL: "mpg"}
         for file in sorted(folder.glob("*.npz")):
             reason = npz_problem(file, kinds.get(file.name))
@@ -341,15 +360,10 @@ class ExperienceStore:
         path = folder / MANIFEST
         if not folder.exists():
             return None
+        manifest, reason = _read_manifest(path)
+        if reason is not None:
+            return path, reason
         try:
-            manifest = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return path, "missing"
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-            return path, f"unreadable ({type(error).__name__})"
-        try:
-            if manifest.get("format_version") != FORMAT_VERSION:
-                return path, f"format_version {manifest.get('format_version')!r}, not the supported {FORMAT_VERSION}"
             entry = manifest["files"]["model"]
             name, digest = str(entry["path"]), entry["sha256"]
         except (AttributeError, KeyError, TypeError):
@@ -357,14 +371,7 @@ class ExperienceStore:
         if name != PARTNER_MODEL_FILE:
             return path, f"lists {name!r}, not {PARTNER_MODEL_FILE}"
         file = folder / name
-        try:
-            if file_sha256(file) != digest:
-                return file, "its SHA-256 differs from the manifest's (changed or damaged)"
-        except FileNotFoundError:
-            return file, "missing"
-        except OSError as error:
-            return file, f"unreadable ({describe_os_error(error)})"
-        reason = npz_problem(file, PARTNER_MODEL_KIND)
+        reason = _hash_problem(file, digest) or npz_problem(file, PARTNER_MODEL_KIND)
         if reason is not None:
             return file, reason
         meta, arrays = load_npz(file, PARTNER_MODEL_KIND)
