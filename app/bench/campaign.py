@@ -12,8 +12,9 @@ them on a :class:`Backend`:
 
 Every task calls the campaign's one ``function(shared, spec) -> dict``. The shared inputs (the
 recognition database and vocabulary, say) reach each worker once: a pool process receives them when
-it starts, a Ray actor through ``ray.put``. Workers run with one BLAS thread (so that N of them do
-not fight over the cores, and so that results do not depend on the thread count), and return
+it starts, a Ray actor through ``ray.put``. Workers run with one BLAS thread and one OpenCV thread
+(:func:`one_thread`: so that N of them do not fight over the cores, so that ``workers=1`` is one core
+and not OpenCV's pool of all of them, and so that results do not depend on the thread count), and return
 summaries; a summary travels as JSON (arrays tagged with their dtype and shape, so they come back
 bit for bit) whatever the backend, so that every backend hands the study identical values.
 
@@ -42,6 +43,7 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+import cv2
 import numpy as np
 from pydantic import BaseModel
 from threadpoolctl import threadpool_limits
@@ -56,6 +58,18 @@ VERSIONED_PACKAGES = ("xperience-sim", "numpy", "scipy", "scikit-learn", "pybull
                       "pydantic", "rerun-sdk", "threadpoolctl", "ray")
 
 TaskFunction = Callable[[Any, Any], dict[str, Any]]
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """BLAS and OpenCV limited to one thread each while the block runs (OpenCV's matcher would take every core)."""
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        cv2.setNumThreads(opencv_threads)
 
 
 @dataclass(frozen=True)
@@ -236,24 +250,24 @@ def _attempt(function: TaskFunction, shared: Any, key: str, spec: Any) -> dict[s
 def _pool_worker(conn: Connection, function: TaskFunction) -> None:
     """A local worker process: the shared inputs once, then tasks until told to stop (None)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the driver stops us
-    threadpool_limits(1)
-    shared = conn.recv()
-    while True:
-        message = conn.recv()
-        if message is None:
-            return
-        conn.send(_attempt(function, shared, *message))
+    with one_thread():
+        shared = conn.recv()
+        while True:
+            message = conn.recv()
+            if message is None:
+                return
+            conn.send(_attempt(function, shared, *message))
 
 
 class _RayWorker:
     """A Ray actor: the shared inputs once (``ray.put`` by the driver), then tasks."""
 
     def __init__(self, function: TaskFunction, shared: Any) -> None:
-        threadpool_limits(1)
         self.function, self.shared = function, shared
 
     def run(self, key: str, spec: Any) -> dict[str, Any]:
-        return _attempt(self.function, self.shared, key, spec)
+        with one_thread():  # per call: Ray may run the actor's calls on a thread of its own
+            return _attempt(self.function, self.shared, key, spec)
 
 
 @dataclass
@@ -287,7 +301,7 @@ class _Driver:
 
 
 def _run_serial(driver: _Driver, function: TaskFunction, shared: Any) -> None:
-    with threadpool_limits(1):  # as in a worker: results do not depend on the backend
+    with one_thread():  # as in a worker: one core, and results that do not depend on the backend
         while driver.queue:
             task = driver.queue.popleft()
             driver.record(task, _attempt(function, shared, task.key, task.spec), 1)

@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from threadpoolctl import threadpool_info
 
 
 def square(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
@@ -35,3 +37,8 @@ def always_die(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
     if spec["x"] == shared["kill"]:
         os.kill(os.getpid(), signal.SIGKILL)
     return square(shared, spec)
+
+
+def thread_counts(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
+    """How many threads OpenCV and each BLAS pool would use inside the task."""
+    return {"opencv": cv2.getNumThreads(), "blas": sorted({pool["num_threads"] for pool in threadpool_info()})}

@@ -10,11 +10,12 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from app.bench.campaign import Backend, CampaignInterrupted, Task, decode, encode, fingerprint, run_campaign
-from tests.app.campaign_tasks import always_die, die_once, square
+from tests.app.campaign_tasks import always_die, die_once, square, thread_counts
 from tests.sigint import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,6 +61,18 @@ def test_every_backend_gives_the_values_of_one_process(backend, request):
             assert b.value["f32"].dtype == np.float32 and np.array_equal(a.value["f32"], b.value["f32"])
         else:
             assert a.error.splitlines()[0] == b.error.splitlines()[0]
+
+
+@pytest.mark.parametrize("backend", ["in-process", "2 workers", "ray"])
+def test_every_backend_runs_its_tasks_on_one_opencv_and_one_blas_thread(backend, request):
+    """Else ``workers=1`` takes every core through OpenCV's matcher, and N workers oversubscribe them."""
+    if backend == "ray":
+        request.getfixturevalue("local_ray")
+    chosen = {"in-process": Backend(workers=1), "2 workers": Backend(workers=2), "ray": Backend("ray", workers=2)}[backend]
+    before = cv2.getNumThreads()
+    result = run_campaign("threads", [Task(f"t{k}", {"k": k}) for k in range(3)], thread_counts, None, chosen)
+    assert [o.value for o in result.outcomes] == [{"opencv": 1, "blas": [1]}] * 3
+    assert cv2.getNumThreads() == before, "the driver's own OpenCV threads were not given back"
 
 
 def test_a_worker_killed_mid_campaign_has_its_task_retried_on_another_and_the_result_is_complete(tmp_path):
