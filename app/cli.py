@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -198,8 +199,9 @@ SWEEP_TABLE_WIDTH = 200
 
 
 def _interrupted(error: CampaignInterrupted) -> int:
-    print(f"interrupted: {error}", file=sys.stderr)
-    return EXIT_INTERRUPTED
+    """130 after Ctrl-C, 143 after SIGTERM (128 + the signal), as for a run."""
+    print(f"{'interrupted' if error.signum == signal.SIGINT else 'terminated'}: {error}", file=sys.stderr)
+    return EXIT_INTERRUPTED if error.signum == signal.SIGINT else 128 + error.signum
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

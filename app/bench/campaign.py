@@ -51,6 +51,10 @@ from threadpoolctl import threadpool_limits
 BACKENDS = ("local", "ray")
 #: A task whose worker dies is run again this many times, each time on a fresh worker.
 RETRIES_AFTER_WORKER_DEATH = 1
+#: How often a local worker checks that its driver still lives, s.
+WORKER_PARENT_POLL_S = 0.5
+#: Signals that stop a campaign with its finished tasks saved (Ctrl-C, and SIGTERM as a scheduler or ``kill`` sends it).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: How the partial file's first line names its format.
 PARTIAL_FORMAT = 1
 #: The distributions whose versions every bench JSON records.
@@ -164,12 +168,13 @@ class CampaignResult:
 
 
 class CampaignInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a campaign; the finished tasks are in ``result`` and saved in its partial file."""
+    """Ctrl-C or SIGTERM (``signum``) stopped a campaign; the finished tasks are in ``result`` and saved in its partial file."""
 
-    def __init__(self, result: CampaignResult) -> None:
+    def __init__(self, result: CampaignResult, signum: int = signal.SIGINT) -> None:
         saved = f"; saved in {result.partial} (run again with --resume)" if result.partial is not None else ""
         super().__init__(f"{result.name}: {len(result.outcomes)} of {result.total} tasks finished{saved}")
         self.result = result
+        self.signum = int(signum)
 
 
 def package_versions() -> dict[str, str | None]:
@@ -247,9 +252,22 @@ def _attempt(function: TaskFunction, shared: Any, key: str, spec: Any) -> dict[s
             "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - wall}
 
 
+def _exit_with_parent(poll_s: float = WORKER_PARENT_POLL_S) -> None:
+    """Exit this process once its parent is gone: a driver killed by SIGKILL must not leave its workers computing."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)  # orphaned: nobody reads the result
+
+    threading.Thread(target=watch, name="parent watchdog", daemon=True).start()
+
+
 def _pool_worker(conn: Connection, function: TaskFunction) -> None:
     """A local worker process: the shared inputs once, then tasks until told to stop (None)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the driver stops us
+    _exit_with_parent()
     with one_thread():
         shared = conn.recv()
         while True:
@@ -431,23 +449,26 @@ def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Back
 # -- the executor ---------------------------------------------------------------------------------------
 
 class _DeferredInterrupt:
-    """A SIGINT handler that holds Ctrl-C while the driver saves a finished task, then raises it."""
+    """A handler of :data:`STOP_SIGNALS` that holds them while the driver saves a finished task, then raises
+    KeyboardInterrupt; ``signum`` remembers which signal stopped the campaign."""
 
     def __init__(self) -> None:
         self.holding = False
         self.pending = False
-        self.previous: Any = None
+        self.signum = int(signal.SIGINT)
+        self.previous: dict[int, Any] = {}
 
     def install(self) -> None:
         if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread only
-            self.previous = signal.signal(signal.SIGINT, self._handle)
+            self.previous = {int(s): signal.signal(s, self._handle) for s in STOP_SIGNALS}
 
     def restore(self) -> None:
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
-            self.previous = None
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+        self.previous = {}
 
     def _handle(self, signum: int, frame: Any) -> None:
+        self.signum = int(signum)
         if self.holding:
             self.pending = True
             return
@@ -580,5 +601,5 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
     result = CampaignResult(name, [outcomes[k] for k in keys if k in outcomes], len(tasks), described,
                             time.perf_counter() - started, interrupted, partial)
     if interrupted:
-        raise CampaignInterrupted(result)
+        raise CampaignInterrupted(result, stop.signum)
     return result

@@ -23,6 +23,13 @@ def square(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
             "f32": np.arange(3, dtype=np.float32) / 3}
 
 
+def slow_after(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
+    """Like :func:`square`, but a task with ``x >= shared["slow_from"]`` first sleeps ``shared["slow_s"]``."""
+    if spec["x"] >= shared["slow_from"]:
+        time.sleep(shared["slow_s"])
+    return square(shared, spec)
+
+
 def die_once(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
     """Like :func:`square`, but the worker SIGKILLs itself the first time it runs the task named in ``shared["kill"]``."""
     marker = Path(shared["marker"])

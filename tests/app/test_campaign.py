@@ -99,29 +99,93 @@ SCRIPT = """
 import sys
 from pathlib import Path
 from app.bench.campaign import Backend, CampaignInterrupted, Task, run_campaign
-from tests.app.campaign_tasks import square
+from tests.app.campaign_tasks import slow_after
 
 if __name__ == "__main__":
     tasks = [Task(f"t{x}", {"x": x}) for x in range(12)]
+    shared = {"offset": 0, "sleep_s": 1.0, "slow_from": int(sys.argv[2]), "slow_s": 60.0}
     try:
-        run_campaign("resume", tasks, square, {"offset": 0, "sleep_s": 1.0}, Backend(workers=2), partial=Path(sys.argv[1]))
+        run_campaign("resume", tasks, slow_after, shared, Backend(workers=2), partial=Path(sys.argv[1]))
     except CampaignInterrupted as error:
         print(f"interrupted: {error}", flush=True)
-        sys.exit(130)
+        sys.exit(128 + error.signum)
     sys.exit(0)
 """
 
 
-def test_ctrl_c_saves_the_finished_tasks_and_resume_runs_only_the_rest(tmp_path):
+def start_campaign(tmp_path: Path, slow_from: int = 12) -> tuple[subprocess.Popen, Path]:
+    """The SCRIPT's 12-task campaign on 2 workers in a child process, once 3 of its tasks have finished.
+
+    Tasks from ``slow_from`` on take a minute each (12: none does).
+    """
     partial = tmp_path / "partial.jsonl"
     script = tmp_path / "campaign.py"
     script.write_text(SCRIPT, encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen([sys.executable, str(script), str(partial)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
+    process = subprocess.Popen([sys.executable, str(script), str(partial), str(slow_from)], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
                                preexec_fn=default_sigint)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and (not partial.exists() or len(partial.read_text().splitlines()) < 4):
         time.sleep(0.2)
+    return process, partial
+
+
+def workers_of(pid: int) -> set[int]:
+    """The campaign's worker processes: children of ``pid`` started by multiprocessing's spawn (Linux /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            command = (stat.parent / "cmdline").read_text(errors="replace")
+        except OSError:
+            continue
+        if parent == pid and "spawn_main" in command and "resource_tracker" not in command:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def gone_within(pids: set[int], seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(alive(p) for p in pids):
+        time.sleep(0.1)
+    return not any(alive(p) for p in pids)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_sigterm_stops_the_campaign_like_ctrl_c_with_the_finished_tasks_saved(tmp_path):
+    process, partial = start_campaign(tmp_path)
+    workers = workers_of(process.pid)
+    assert len(workers) == 2, "expected the campaign's two worker processes"
+    process.send_signal(signal.SIGTERM)  # a scheduler's or kill's stop
+    out, _ = process.communicate(timeout=60)
+    assert process.returncode == 143, out
+    finished = len(partial.read_text().splitlines()) - 1
+    assert 3 <= finished < 12 and f"{finished} of 12 tasks finished" in out
+    assert gone_within(workers, 10.0), "the driver left workers running"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_workers_of_a_driver_killed_by_sigkill_exit_instead_of_computing_on(tmp_path):
+    process, partial = start_campaign(tmp_path, slow_from=3)  # both workers are a minute into a task when the driver dies
+    workers = workers_of(process.pid)
+    assert len(workers) == 2, "expected the campaign's two worker processes"
+    process.kill()
+    process.wait(timeout=30)
+    assert gone_within(workers, 10.0), "orphaned workers went on computing after their driver was killed"
+    finished = len(partial.read_text().splitlines()) - 1
+    assert finished >= 3, "the tasks saved before the kill are still in the partial file"
+
+
+def test_ctrl_c_saves_the_finished_tasks_and_resume_runs_only_the_rest(tmp_path):
+    process, partial = start_campaign(tmp_path)
     process.send_signal(signal.SIGINT)  # Ctrl-C, to the driver: it stops its workers
     out, _ = process.communicate(timeout=60)
     assert process.returncode == 130, out
