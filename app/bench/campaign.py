@@ -145,6 +145,12 @@ class CampaignResult:
     wall_s: float
     interrupted: bool = False
     partial: Path | None = None
+    cluster_start_s: float = 0.0  # of wall_s: starting (or connecting to) the Ray cluster, before any worker
+
+    @property
+    def run_wall_s(self) -> float:
+        """Wall time from a running cluster to the last result: what a cluster started beforehand (``ray start``) costs."""
+        return self.wall_s - self.cluster_start_s
 
     def values(self) -> list[Any]:
         """The summaries of the tasks that finished well, in task order."""
@@ -163,7 +169,8 @@ class CampaignResult:
             "error_messages": {o.key: o.error for o in self.errors()},
             "retried_after_worker_death": sum(o.attempts > 1 for o in self.outcomes),
             "resumed": sum(o.resumed for o in self.outcomes), "interrupted": self.interrupted,
-            "wall_s": round(self.wall_s, 2), "cpu_s": round(sum(o.cpu_s for o in self.outcomes), 2), **self.backend,
+            "wall_s": round(self.wall_s, 2), "cluster_start_s": round(self.cluster_start_s, 2),
+            "cpu_s": round(sum(o.cpu_s for o in self.outcomes), 2), **self.backend,
         }
 
 
@@ -395,17 +402,19 @@ def _run_pool(driver: _Driver, function: TaskFunction, shared: Any, workers: int
             slot.conn.close()
 
 
-def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Backend) -> int:
-    """Run on Ray; returns the number of actors used."""
+def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Backend) -> tuple[int, float]:
+    """Run on Ray; returns the number of actors used and the seconds it took to start (or join) the cluster."""
     import ray  # optional peer: the `cluster` extra
 
     address = backend.address or os.environ.get("RAY_ADDRESS")
     started_here = not ray.is_initialized()
+    joining = time.perf_counter()
     if started_here:
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=backend.local_workers(), include_dashboard=False, log_to_driver=False)
+    cluster_start_s = time.perf_counter() - joining
     actors: list[Any] = []
     try:
         workers = backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -438,7 +447,7 @@ def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Back
                 continue
             driver.record(task, message, driver.deaths[task.key] + 1)
             assign(actor)
-        return workers
+        return workers, cluster_start_s
     finally:
         for actor in actors:
             ray.kill(actor)
@@ -582,12 +591,13 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
     described = backend.describe()
     started = time.perf_counter()
     interrupted = False
+    cluster_start_s = 0.0
     try:
         stop.install()
         if not driver.queue:
             pass
         elif backend.kind == "ray":
-            described["workers"] = _run_ray(driver, function, shared, backend)
+            described["workers"], cluster_start_s = _run_ray(driver, function, shared, backend)
         elif backend.local_workers() == 1:
             _run_serial(driver, function, shared)
         else:
@@ -599,7 +609,7 @@ def run_campaign(name: str, tasks: Iterable[Task], function: TaskFunction, share
         if handle is not None:
             handle.close()
     result = CampaignResult(name, [outcomes[k] for k in keys if k in outcomes], len(tasks), described,
-                            time.perf_counter() - started, interrupted, partial)
+                            time.perf_counter() - started, interrupted, partial, cluster_start_s)
     if interrupted:
         raise CampaignInterrupted(result, stop.signum)
     return result

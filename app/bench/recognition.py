@@ -547,10 +547,14 @@ def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), back
     figures = recognition_figures(study, scenes_run, known, learned, learning, databases, full, store)
     figures["campaign"] = {"learning": learning_run.summary(), "test_scenes": scenes_run.summary()}
     if compare:
-        figures["recognition_wall_s_by_backend"] = [{**r.backend, "wall_s": round(r.wall_s, 1), "cpu_s": r.summary()["cpu_s"]}
-                                                    for r in compared.values()]
-        walls = [r.wall_s for r in compared.values()]
+        figures["recognition_wall_s_by_backend"] = [
+            {**r.backend, "wall_s": round(r.wall_s, 1), "cluster_start_s": round(r.cluster_start_s, 1),
+             "run_wall_s": round(r.run_wall_s, 1), "cpu_s": r.summary()["cpu_s"]} for r in compared.values()]
+        walls = [r.run_wall_s for r in compared.values()]
+        with_start = [r.wall_s for r in compared.values()]
+        # The speed-up of the parallel phase: a cluster is started once (`ray start`), not per study.
         figures["recognition_speedup_vs_first"] = [round(walls[0] / w, 2) for w in walls]
+        figures["recognition_speedup_vs_first_with_cluster_start"] = [round(with_start[0] / w, 2) for w in with_start]
         figures["compared_backends_identical"] = all(_scenes_identical(scenes_run, r) for r in compared.values())
     figures["wall_s"] = round(time.perf_counter() - started, 1)
     return figures

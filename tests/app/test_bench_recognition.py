@@ -84,7 +84,7 @@ def small_study(tmp_path_factory, small_push_skills):
     folder = tmp_path_factory.mktemp("recognition")
     store = folder / "store"
     text = small_explore_world_text(store)
-    text += f"""
+    text += """
 [params.bag_of_features]
 n_words = 20
 vocabulary_features = 400
@@ -103,7 +103,10 @@ def test_the_test_scenes_give_the_same_queries_on_one_process_two_workers_and_ra
     figures = run_recognition_benchmark(small_study, Backend(workers=1), compare=[Backend(workers=2), Backend("ray", workers=2)],
                                         partial_dir=tmp_path)
     assert figures["compared_backends_identical"] is True
-    assert [(r["backend"], r["workers"]) for r in figures["recognition_wall_s_by_backend"]] == [("local", 1), ("local", 2), ("ray", 2)]
+    runs = figures["recognition_wall_s_by_backend"]
+    assert [(r["backend"], r["workers"]) for r in runs] == [("local", 1), ("local", 2), ("ray", 2)]
+    assert runs[0]["cluster_start_s"] == runs[1]["cluster_start_s"] == 0.0, "a local pool starts no cluster"
+    assert all(abs(r["run_wall_s"] + r["cluster_start_s"] - r["wall_s"]) <= 0.11 for r in runs)
     assert figures["objects_in_db"] == 2 and figures["test_scenes"] == 2 and figures["unknown_test_scenes"] == 0
     assert figures["failed_tasks"] == {} and figures["campaign"]["test_scenes"]["errors"] == 0
     assert len(figures["test_scene_queries"]) == 2 and all(s["queries"] for s in figures["test_scene_queries"])
