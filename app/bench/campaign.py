@@ -64,16 +64,29 @@ VERSIONED_PACKAGES = ("xperience-sim", "numpy", "scipy", "scikit-learn", "pybull
 TaskFunction = Callable[[Any, Any], dict[str, Any]]
 
 
+#: Environment variables that bound a renderer's own threads (Mesa's llvmpipe, behind the EGL renderer plugin,
+#: starts one per core when it creates a context).
+RENDER_THREAD_VARIABLES = ("LP_NUM_THREADS",)
+
+
 @contextmanager
 def one_thread() -> Iterator[None]:
-    """BLAS and OpenCV limited to one thread each while the block runs (OpenCV's matcher would take every core)."""
+    """BLAS, OpenCV and a software GL renderer limited to one thread each while the block runs (OpenCV's matcher and
+    llvmpipe would each take every core)."""
     opencv_threads = cv2.getNumThreads()
+    saved = {name: os.environ.get(name) for name in RENDER_THREAD_VARIABLES}
     cv2.setNumThreads(1)
+    os.environ.update({name: "1" for name in RENDER_THREAD_VARIABLES})
     try:
         with threadpool_limits(1):
             yield
     finally:
         cv2.setNumThreads(opencv_threads)
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 @dataclass(frozen=True)

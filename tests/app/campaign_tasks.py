@@ -47,5 +47,6 @@ def always_die(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
 
 
 def thread_counts(shared: dict[str, Any], spec: dict[str, Any]) -> dict[str, Any]:
-    """How many threads OpenCV and each BLAS pool would use inside the task."""
-    return {"opencv": cv2.getNumThreads(), "blas": sorted({pool["num_threads"] for pool in threadpool_info()})}
+    """How many threads OpenCV, each BLAS pool and Mesa's llvmpipe would use inside the task."""
+    return {"opencv": cv2.getNumThreads(), "blas": sorted({pool["num_threads"] for pool in threadpool_info()}),
+            "llvmpipe": os.environ.get("LP_NUM_THREADS")}

@@ -69,10 +69,10 @@ def test_every_backend_runs_its_tasks_on_one_opencv_and_one_blas_thread(backend,
     if backend == "ray":
         request.getfixturevalue("local_ray")
     chosen = {"in-process": Backend(workers=1), "2 workers": Backend(workers=2), "ray": Backend("ray", workers=2)}[backend]
-    before = cv2.getNumThreads()
+    before = cv2.getNumThreads(), os.environ.get("LP_NUM_THREADS")
     result = run_campaign("threads", [Task(f"t{k}", {"k": k}) for k in range(3)], thread_counts, None, chosen)
-    assert [o.value for o in result.outcomes] == [{"opencv": 1, "blas": [1]}] * 3
-    assert cv2.getNumThreads() == before, "the driver's own OpenCV threads were not given back"
+    assert [o.value for o in result.outcomes] == [{"opencv": 1, "blas": [1], "llvmpipe": "1"}] * 3
+    assert (cv2.getNumThreads(), os.environ.get("LP_NUM_THREADS")) == before, "the driver's own threads were not given back"
 
 
 def test_a_worker_killed_mid_campaign_has_its_task_retried_on_another_and_the_result_is_complete(tmp_path):
