@@ -88,7 +88,7 @@ Posture = _vector(7, "7 joint angles in radians within [-pi, pi]", lambda v: mat
 
 
 class Render(_Model):
-    """How the simulator draws the camera images (pybullet's TinyRenderer, a software rasteriser).
+    """How the simulator draws the camera images (pybullet's EGL plugin or TinyRenderer, both in software here).
 
     TinyRenderer tests every pixel of each triangle's screen bounding box and shades every fragment
     that passes the depth test, so a capture's cost is set by large triangles drawn early (the floor
@@ -96,6 +96,11 @@ class Render(_Model):
     the old path available; the defaults were measured with ``xperience bench sim`` (README, Rendering).
     """
 
+    renderer: Literal["auto", "egl", "tiny"] = Field(
+        "auto", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
+                            "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
+                            "process), else TinyRenderer. Measured on the 2-core machine, 640x480, one camera: EGL "
+                            "~25 ms, TinyRenderer ~110 ms (README, Rendering).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures. Off by default: "
@@ -127,6 +132,13 @@ class StereoRig(_Model):
         1.0, ge=0, le=30, description="While the tree takes no picture (a push, a reach), the recording still gets a fresh "
         "image of both cameras this often in simulated time: rendered for the viewer only, noise-free, never seen by the "
         "robot (0: none), Hz.")
+    camera_hz: float = Field(
+        30.0, gt=0, le=1000, description="Frame rate of the cameras (the seed's 30 Hz): they expose at multiples of "
+        "1/camera_hz of simulated time, Hz.")
+    latency_frames: int = Field(
+        1, ge=0, le=10, description="A capture hands over the newest frame exposed at least this many camera periods "
+        "ago (the robot's camera, transfer and processing take one period: the seed's 30 Hz loop); 0 renders the "
+        "scene as it is at the call (the old path). Frames.")
     render: Render = Field(Render(), description="Rendering speed choices (robot.stereo.render.*).")
 
     @model_validator(mode="after")
@@ -512,6 +524,12 @@ def _check_document(value: Any, models: list[type[BaseModel]], annotation: Any, 
     elif isinstance(value, list):
         for index, item in enumerate(value):
             _check_document(item, models, annotation, f"{location}[{index}]", depth + 1)
+
+
+def with_stereo(world: World, **updates: Any) -> World:
+    """``world`` with ``robot.stereo`` fields replaced (e.g. ``latency_frames=0`` for a scripted still capture)."""
+    stereo = StereoRig.model_validate({**world.robot.stereo.model_dump(), **updates})
+    return world.model_copy(update={"robot": world.robot.model_copy(update={"stereo": stereo})})
 
 
 def parse_world(data: dict[str, Any], source: str = "<world>") -> World:

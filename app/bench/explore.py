@@ -487,6 +487,8 @@ class SegmentationProbe:
     verified: int = 0
 
     def __call__(self, sim: Any) -> None:
+        # From the first tick on (a verified push's capture comes later): the captures keep their segmentation.
+        sim.evaluation.record_captures()
         history = _peek(EXPLORE_HISTORY) or []
         verified = sum(bool(r.moved) for r in history)
         if verified <= self.verified:

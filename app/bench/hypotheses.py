@@ -236,6 +236,7 @@ def capture_scene(seed: int) -> Scene:
     """Build scene ``seed``, capture once, match, and label every match from ground truth."""
     world = scene_world(seed)
     with build_simulation(world, WORLDS_DIR / "tabletop.toml") as sim:
+        sim.evaluation.record_captures()
         frame = sim.robot.stereo.capture()
         truth = sim.evaluation.last_capture()
         matches = match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)

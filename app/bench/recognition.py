@@ -115,6 +115,7 @@ def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
     context = task_context(world)
     root = factory(context)
     with build_simulation(world, _urdf()) as sim:
+        sim.evaluation.record_captures()  # the probe labels queries from the capture's segmentation
         hold_home_posture(sim, world)
         py_trees.trees.setup(root, robot=sim.robot, recorder=NullRecorder(), **setup)
         tick_s = 1.0 / world.run.tick_hz

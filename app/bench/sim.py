@@ -15,13 +15,16 @@ from app.run import run_world
 from app.sim import build_simulation
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.telemetry import RerunRecorder
-from app.world import Render, load_world, parse_world, robot_urdf_path
+from app.world import Render, load_world, parse_world, robot_urdf_path, with_stereo
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 from skills.vision.stereo import match_stereo
 
+#: Today's TinyRenderer path (main before the EGL renderer): TinyRenderer with the segmentation pass in every capture,
+#: the scene as it is at the call (no camera latency).
+OLD_RENDER = Render(renderer="tiny")
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
-OLD_RENDER = Render(planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
+PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
 
 #: Two objects added to the default world's three, so five rest on the table.
 _EXTRA_OBJECTS = (
@@ -48,15 +51,21 @@ def _world_with_five_objects(world_path: Path, width: int, height: int) -> Any:
 
 
 def _with_render(world: Any, render: Render | None) -> Any:
+    """``world`` drawn with ``render``; a TinyRenderer path (the old ones) also without camera latency, as before."""
     if render is None:
         return world
-    stereo = world.robot.stereo.model_copy(update={"render": render})
-    return world.model_copy(update={"robot": world.robot.model_copy(update={"stereo": stereo})})
+    return with_stereo(world, render=render, **({"latency_frames": 0} if render.renderer == "tiny" else {}))
+
+
+def _old_path(render: Render | None) -> bool:
+    """Whether ``render`` names an old path (its captures rendered the segmentation every time)."""
+    return render is not None and render.renderer == "tiny"
 
 
 def _stereo_ms(world_path: Path, width: int, height: int, captures: int, render: Render | None = None) -> float:
     world = _with_render(_world_with_five_objects(world_path, width, height), render)
     with build_simulation(world, world_path) as sim:
+        sim.evaluation.record_captures(_old_path(render))
         sim.robot.stereo.capture()  # warm-up (texture upload)
         times = []
         for _ in range(captures):
@@ -79,20 +88,28 @@ def _median_ms(call: Any, repeats: int, clock: Any = time.perf_counter) -> float
 def stereo_profile(world_path: Path, width: int, height: int, captures: int, render: Render | None = None) -> dict[str, float]:
     """Where one stereo capture's time goes (median ms): per stage, wall clock and CPU time of this process.
 
-    Stages: ``render`` (one camera's ``getCameraImage``, TinyRenderer), ``convert`` (its buffers to
-    image, depth and segmentation arrays), ``noise`` (one image's pixel noise), ``capture`` (both
-    cameras, everything), ``match`` (Harris + SIFT + stereo matching of the pair with the world's params).
-    CPU time is robust to a loaded machine (the renderer runs in this process's thread).
+    Stages: ``render`` (one camera's ``getCameraImage`` as a capture calls it: with the segmentation
+    pass on an old path, without it on the new), ``render_segmentation`` (the same with the
+    segmentation pass, what a ground-truth probe pays), ``convert`` (its buffers to image, depth and
+    segmentation arrays), ``noise`` (one image's pixel noise), ``capture`` (both cameras, everything:
+    on the new path also setting the moved bodies back to the exposure and forward again), ``match``
+    (Harris + SIFT + stereo matching of the pair with the world's params). CPU time counts every
+    thread of this process (Mesa's llvmpipe rasterises on several).
     """
     world = _with_render(_world_with_five_objects(world_path, width, height), render)
     figures: dict[str, float] = {}
     with build_simulation(world, world_path) as sim:
         stereo = sim.robot.stereo
+        old = _old_path(render)
+        sim.evaluation.record_captures(old)
         left, _ = stereo.camera_poses()
         buffers = stereo.render_buffers(left)
         rgb = stereo.convert_buffers(*buffers)[0]
         frame = stereo.capture()
-        stages = {"render": lambda: stereo.render_buffers(left), "convert": lambda: stereo.convert_buffers(*buffers),
+        sim.advance(1.0 / world.robot.stereo.camera_hz)  # the next capture hands over the exposure of one period ago
+        stages = {"render": lambda: stereo.render_buffers(left, segmentation=old),
+                  "render_segmentation": lambda: stereo.render_buffers(left, segmentation=True),
+                  "convert": lambda: stereo.convert_buffers(*buffers),
                   "noise": lambda: stereo.noisy(rgb), "capture": stereo.capture,
                   "match": lambda: match_stereo(frame.left, frame.right, frame.calibration, world.params.stereo)}
         for name, call in stages.items():
@@ -128,7 +145,7 @@ def recording_size(world_path: Path, sim_s: float = RECORDING_SIM_S) -> dict[str
             "recording_within_budget": float(per_s <= RECORDING_BUDGET_KB_PER_SIM_S)}
 
 
-def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, float]:
+def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5) -> dict[str, Any]:
     """Measure the adapter on ``world_path`` made up to five objects.
 
     Returns
@@ -137,10 +154,12 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``steps_per_s`` (physics + both arms' computed-torque control, wall clock),
         ``realtime_factor`` (simulated s per wall s at the world's control rate, 1 kHz by default),
         ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
+        ``renderer`` ('egl' or 'tiny': what the world's ``render.renderer`` resolved to here),
         ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
         cameras, at 320x240 and 640x480), ``stereo_ms_320_old`` and ``stereo_ms_640_old`` (the same
-        with :data:`OLD_RENDER`, the path before issue 16), ``profile_640_*`` and ``profile_640_old_*``
-        (:func:`stereo_profile` of both paths), ``objects``,
+        with :data:`OLD_RENDER`, today's TinyRenderer path), ``stereo_ms_640_pre16`` (with
+        :data:`PRE16_RENDER`, the path before issue 16), ``profile_640_*`` and ``profile_640_old_*``
+        (:func:`stereo_profile` of the new and today's paths), ``objects``,
         and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
@@ -162,6 +181,7 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         physics_wall = time.perf_counter() - start
         control_hz = sim.control_hz
         n_objects = len(world.objects)
+        renderer = sim.renderer
     steps_per_s = steps / wall
     return {
         "steps_per_s": steps_per_s,
@@ -169,11 +189,13 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "control_hz": control_hz,
         "step_us": wall / steps * 1e6,
         "physics_only_steps_per_s": steps / physics_wall,
+        "renderer": renderer,
         "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
         "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
-        # The render path before issue 16 in the same run, for comparison on a shared machine.
+        # Today's TinyRenderer path and the path before issue 16 in the same run, for comparison on a shared machine.
         "stereo_ms_320_old": _stereo_ms(world_path, 320, 240, captures, OLD_RENDER),
         "stereo_ms_640_old": _stereo_ms(world_path, 640, 480, captures, OLD_RENDER),
+        "stereo_ms_640_pre16": _stereo_ms(world_path, 640, 480, captures, PRE16_RENDER),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
         **{f"profile_640_old_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, OLD_RENDER).items()},
         "objects": float(n_objects),

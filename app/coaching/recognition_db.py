@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.coaching.session import aim_head
 from app.params import Params
 from app.sim import build_simulation
-from app.world import WORLDS_DIR, parse_world
+from app.world import WORLDS_DIR, parse_world, with_stereo
 from skills.learning.bag_of_features import BagOfFeaturesParams, ObjectDatabase, View, Vocabulary, color_histogram
 from skills.motion.generalize import load_npz, save_npz_atomic
 from skills.vision.stereo import StereoMatchParams, harris_points, sift_descriptors, to_gray
@@ -171,7 +171,7 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
     chunks = []
     for k in range(bof.vocabulary_images):
         world = scene_world(random_scene(rng, objects, int(rng.integers(*_VOCABULARY_OBJECTS))), seed=seed + k, params=params)
-        with build_simulation(world, _urdf()) as sim:
+        with build_simulation(with_stereo(world, latency_frames=0), _urdf()) as sim:  # a still shot: the scene as it is
             _look_at_table(sim, world)
             frame = sim.robot.stereo.capture()
         chunks.append(np.concatenate([dense_descriptors(frame.left, params.stereo, harris=_VOCABULARY_HARRIS),
@@ -232,7 +232,8 @@ def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Par
     """Views of ``obj`` alone on the table at ``views`` yaw angles, segmented by the simulator's ground-truth mask."""
     world = scene_world([obj.placed(0.6, 0.0, 0.0)], seed=seed, params=params)
     out = []
-    with build_simulation(world, _urdf()) as sim:
+    with build_simulation(with_stereo(world, latency_frames=0), _urdf()) as sim:  # turned by hand, shot at once
+        sim.evaluation.record_captures()
         _look_at_table(sim, world)
         body = sim.scene.objects[obj.name]
         position, _ = pb.getBasePositionAndOrientation(body, physicsClientId=sim.client)

@@ -33,7 +33,7 @@ from app.sim import build_simulation
 from app.sim.urdf_model import arm_joint_names
 from app.storage import write_json_atomic
 from app.telemetry import RerunRecorder, git_revision
-from app.world import World
+from app.world import World, with_stereo
 from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController
 from skills.control.guiding import GuidingController, rotation_error
@@ -183,7 +183,8 @@ class CoachingSession:
 
     def __enter__(self) -> "CoachingSession":
         with ExitStack() as stack:
-            self.sim = stack.enter_context(build_simulation(self._scene, self.world_path))
+            # A coach moves markers and objects by hand and looks at once: its captures show the scene as it is now.
+            self.sim = stack.enter_context(build_simulation(with_stereo(self._scene, latency_frames=0), self.world_path))
             self.recorder: RerunRecorder | None = None
             if self._recording is not None:
                 self.recorder = stack.enter_context(RerunRecorder(

@@ -113,11 +113,24 @@ class GroundTruth:
         left, right = self._stereo.camera_poses()
         return {"left": left, "right": right}
 
+    def record_captures(self, on: bool = True) -> None:
+        """Keep every later capture's segmentation and depth for :meth:`last_capture` (a study's or a test's
+        probe). Off by default: a capture then skips the segmentation pass, which only the probes read."""
+        self._stereo.keep_truth = bool(on)
+
     def last_capture(self) -> CaptureGroundTruth | None:
-        """Segmentation and depth of the last ``robot.stereo.capture()``; None before the first."""
+        """Segmentation and depth of the last ``robot.stereo.capture()``; None before the first.
+
+        Raises
+        ------
+        RuntimeError
+            When that capture kept no truth (call :meth:`record_captures` before capturing).
+        """
         truth: CaptureTruth | None = self._stereo.last_truth
         if truth is None:
             return None
+        if truth.segmentation_left is None:
+            raise RuntimeError("the last capture kept no segmentation: call sim.evaluation.record_captures() before capturing")
         return CaptureGroundTruth(
             truth.stamp_s, truth.left2base, truth.right2base, truth.segmentation_left, truth.segmentation_right,
             truth.depth_left, truth.depth_right, self._scene.body_names(),

@@ -6,16 +6,125 @@ cost a full-image pass each, and the ~30k triangles of the two iiwa arms cost th
 where they cover a few hundred pixels. :func:`tiled_box_mesh` keeps a box's surfaces but splits them
 into small triangles; :func:`cluster_mesh` and :func:`render_urdf` give the robot visual meshes with
 a fraction of the triangles (collision geometry untouched: physics is unchanged).
+
+:func:`load_renderer` picks the rasteriser of a client: pybullet's ``eglRenderer`` plugin (OpenGL
+through EGL; Mesa's llvmpipe on a machine without a GPU) where it works, TinyRenderer otherwise.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
+import importlib.util
+import os
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
+import pybullet as pb
 from numpy.typing import NDArray
+
+#: pybullet's renderer ids by the names ``robot.stereo.render.renderer`` resolves to.
+RENDERERS = {"egl": pb.ER_BULLET_HARDWARE_OPENGL, "tiny": pb.ER_TINY_RENDERER}
+#: Seconds the EGL probe may take before the plugin counts as missing (a broken driver can hang).
+EGL_PROBE_TIMEOUT_S = 60.0
+#: Side of the probe's test image, px.
+EGL_PROBE_SIZE_PX = 16
+
+# Run in a fresh interpreter: the plugin calls exit() when EGL cannot initialise, which must not
+# take the run down. A red box in front of the camera must come out red, or EGL draws nothing useful.
+_EGL_PROBE = f"""
+import sys, numpy as np, pybullet as pb
+c = pb.connect(pb.DIRECT)
+if pb.loadPlugin(sys.argv[1], "_eglRendererPlugin", physicsClientId=c) < 0:
+    sys.exit(3)
+v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.5], rgbaColor=[1, 0, 0, 1], physicsClientId=c)
+pb.createMultiBody(0, -1, v, [0, 0, 0], physicsClientId=c)
+n = {EGL_PROBE_SIZE_PX}
+view = pb.computeViewMatrix([3, 0, 0], [0, 0, 0], [0, 0, 1], physicsClientId=c)
+projection = pb.computeProjectionMatrixFOV(40, 1, 0.1, 10, physicsClientId=c)
+rgba = pb.getCameraImage(n, n, view, projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)[2]
+centre = np.asarray(rgba, dtype=np.uint8).reshape(n, n, 4)[n // 2, n // 2, :3]
+sys.exit(0 if centre[0] > 128 and centre[1] < 64 and centre[2] < 64 else 4)
+"""
+
+
+def egl_plugin_path() -> str | None:
+    """The file of pybullet's ``eglRenderer`` plugin, None when this pybullet build has none."""
+    spec = importlib.util.find_spec("eglRenderer")
+    return None if spec is None or spec.origin is None else spec.origin
+
+
+@functools.cache
+def egl_available() -> bool:
+    """Whether the EGL plugin loads and draws here: probed once per process, in a child interpreter."""
+    path = egl_plugin_path()
+    if path is None:
+        return False
+    try:
+        done = subprocess.run([sys.executable, "-c", _EGL_PROBE, path], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, timeout=EGL_PROBE_TIMEOUT_S, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return done.returncode == 0
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence file descriptors 1 and 2 for the block: the EGL plugin prints its device list and its
+    greetings from C (loading, first drawing, unloading), which would litter the command line's output."""
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    libc.fflush(None)
+    saved = [os.dup(fd) for fd in (1, 2)]
+    try:
+        with open(os.devnull, "wb") as null:
+            for fd in (1, 2):
+                os.dup2(null.fileno(), fd)
+        yield
+    finally:
+        libc.fflush(None)
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def load_renderer(client: int, choice: str) -> str:
+    """Give ``client`` its rasteriser and name it ('egl' or 'tiny'), before any body is created.
+
+    Parameters
+    ----------
+    client : int
+        A pybullet client (never the default one: the plugin is loaded per client).
+    choice : {'auto', 'egl', 'tiny'}
+        'auto' loads the EGL plugin where :func:`egl_available`, else keeps TinyRenderer; 'egl'
+        insists (RuntimeError where it is missing); 'tiny' keeps TinyRenderer.
+
+    Notes
+    -----
+    The plugin draws only the visual shapes created after it is loaded, and once loaded it serves
+    TinyRenderer's requests too: a client has one rasteriser for its lifetime.
+    """
+    if choice == "tiny":
+        return "tiny"
+    if not egl_available():
+        if choice == "egl":
+            raise RuntimeError("robot.stereo.render.renderer = 'egl', but pybullet's eglRenderer plugin does not work here "
+                               "(no EGL/Mesa?): use 'auto' or 'tiny'")
+        return "tiny"
+    with quiet_stdout():
+        plugin = pb.loadPlugin(egl_plugin_path(), "_eglRendererPlugin", physicsClientId=client)
+    if plugin < 0:
+        if choice == "egl":
+            raise RuntimeError("pybullet's eglRenderer plugin failed to load into this client")
+        return "tiny"
+    return "egl"
 
 
 def tiled_box_mesh(half_extents: NDArray[np.float64], tile_m: float) -> tuple[list[list[float]], list[int], list[list[float]]]:

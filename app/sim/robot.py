@@ -7,8 +7,9 @@ private record.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Iterator, Mapping
 
 import cv2
 import numpy as np
@@ -18,6 +19,7 @@ from scipy.special import ndtri
 
 from app.params import HeadParams
 from app.sim.kinematics import UrdfKinematics
+from app.sim.render import RENDERERS, quiet_stdout
 from app.sim.scene import RobotModel
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
 from app.world import StereoRig, WristSensor
@@ -33,6 +35,15 @@ CV_IN_MOUNT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 #: 640x480 (tests/sim/test_stereo.py re-measures it): TinyRenderer samples pixels at their corners.
 RENDER_OFFSET_U_PX = 0.5
 RENDER_OFFSET_V_PX = -0.5
+#: (u, v) offset of each rasteriser's pixels from the ideal pinhole, px: OpenGL (EGL) samples pixel centres, measured as
+#: TinyRenderer's (tests/sim/test_stereo.py).
+RENDER_OFFSET_PX = {"tiny": (RENDER_OFFSET_U_PX, RENDER_OFFSET_V_PX), "egl": (0.0, 0.0)}
+#: Light direction of the EGL renderer (world frame, z up): TinyRenderer's own default for a z-up world.
+_TINY_LIGHT_Z_UP = np.array([-50.0, 30.0, 100.0])
+EGL_LIGHT_DIRECTION = tuple((_TINY_LIGHT_Z_UP / np.linalg.norm(_TINY_LIGHT_Z_UP)).tolist())  # unit length: the plugin
+# draws consistently only with a unit vector (a longer one lets the previous view's lighting through)
+#: The EGL plugin's segmentation value where no body was drawn (24 bits of ones).
+SEGMENTATION_EMPTY_EGL = (1 << 24) - 1
 
 
 class BodyState:
@@ -262,15 +273,18 @@ class SimClock:
 
 @dataclass(frozen=True)
 class CaptureTruth:
-    """What the renderer knows about one stereo capture (for :class:`GroundTruth`, never for behaviours)."""
+    """What the renderer knows about one stereo capture (for :class:`GroundTruth`, never for behaviours).
+
+    ``segmentation_*`` and ``depth_*`` are None unless the capture kept its truth (:attr:`SimStereo.keep_truth`).
+    """
 
     stamp_s: float
     left2base: NDArray[np.float64]
     right2base: NDArray[np.float64]
-    segmentation_left: NDArray[np.int32]  # body id per pixel, -1 where nothing was drawn
-    segmentation_right: NDArray[np.int32]
-    depth_left: NDArray[np.float64]  # metres along the optical axis
-    depth_right: NDArray[np.float64]
+    segmentation_left: NDArray[np.int32] | None  # body id per pixel, -1 where nothing was drawn
+    segmentation_right: NDArray[np.int32] | None
+    depth_left: NDArray[np.float64] | None  # metres along the optical axis
+    depth_right: NDArray[np.float64] | None
 
 
 #: Entries of the pixel-noise quantile table: one per value of 16 random bits.
@@ -287,29 +301,151 @@ def noise_table(std: float) -> NDArray[np.int16]:
     return np.rint(std * ndtri(quantiles)).astype(np.int16)
 
 
-def sim_intrinsics(rig: StereoRig) -> PinholeIntrinsics:
-    """Intrinsics matching TinyRenderer's output for the rig (principal point corrected by the render offset)."""
+def sim_intrinsics(rig: StereoRig, renderer: str = "tiny") -> PinholeIntrinsics:
+    """Intrinsics matching the renderer's output for the rig (principal point corrected by its render offset)."""
     ideal = PinholeIntrinsics.from_vertical_fov(rig.width_px, rig.height_px, rig.fovy_deg)
-    return PinholeIntrinsics(ideal.width, ideal.height, ideal.fx, ideal.fy,
-                             ideal.cx + RENDER_OFFSET_U_PX, ideal.cy + RENDER_OFFSET_V_PX)
+    du, dv = RENDER_OFFSET_PX[renderer]
+    return PinholeIntrinsics(ideal.width, ideal.height, ideal.fx, ideal.fy, ideal.cx + du, ideal.cy + dv)
+
+
+@dataclass(frozen=True)
+class BodyPose:
+    """One body's base pose and velocity and its movable joints' positions and velocities at one instant."""
+
+    body: int
+    position: tuple[float, ...]  # (3,) m
+    orientation: tuple[float, ...]  # (4,) quaternion x, y, z, w
+    velocity: tuple[tuple[float, ...], tuple[float, ...]]  # linear m/s, angular rad/s
+    joints: tuple[tuple[float, float], ...]  # (position, velocity) per entry of the body's movable joints
+
+
+class SceneSnapshots:
+    """Poses of every body of a client at chosen instants, and rendering the scene as it was at one of them.
+
+    A past scene is drawn in the physics client itself: the bodies that moved since are set back,
+    drawn, and set forward to the exact state they had (positions and velocities, bit for bit);
+    a body that did not move is not touched, so a still scene renders with no reset at all.
+    """
+
+    def __init__(self, client: int) -> None:
+        self._client = client
+        self._movable: dict[int, list[int]] = {}
+
+    def _joints_of(self, body: int) -> list[int]:
+        if body not in self._movable:
+            n = pb.getNumJoints(body, physicsClientId=self._client)
+            self._movable[body] = [j for j in range(n)
+                                   if pb.getJointInfo(body, j, physicsClientId=self._client)[2] != pb.JOINT_FIXED]
+        return self._movable[body]
+
+    def take(self) -> tuple[BodyPose, ...]:
+        """Every body's :class:`BodyPose` now."""
+        c = self._client
+        poses = []
+        for index in range(pb.getNumBodies(physicsClientId=c)):
+            body = pb.getBodyUniqueId(index, physicsClientId=c)
+            position, orientation = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+            joints = self._joints_of(body)
+            states = pb.getJointStates(body, joints, physicsClientId=c) if joints else []
+            poses.append(BodyPose(body, tuple(position), tuple(orientation), pb.getBaseVelocity(body, physicsClientId=c),
+                                  tuple((s[0], s[1]) for s in states)))
+        return tuple(poses)
+
+    def _apply(self, poses: list[BodyPose], reference: dict[int, BodyPose]) -> None:
+        c = self._client
+        for pose in poses:
+            other = reference[pose.body]
+            if (pose.position, pose.orientation) != (other.position, other.orientation) or pose.velocity != other.velocity:
+                pb.resetBasePositionAndOrientation(pose.body, pose.position, pose.orientation, physicsClientId=c)
+                pb.resetBaseVelocity(pose.body, *pose.velocity, physicsClientId=c)
+            for joint, state, was in zip(self._joints_of(pose.body), pose.joints, other.joints):
+                if state != was:
+                    pb.resetJointState(pose.body, joint, state[0], state[1], physicsClientId=c)
+
+    @contextlib.contextmanager
+    def restored(self, past: tuple[BodyPose, ...]) -> Iterator[None]:
+        """Within the block the bodies stand as in ``past`` (bodies created since stay where they are)."""
+        now = {pose.body: pose for pose in self.take()}
+        back = [pose for pose in past if pose.body in now]
+        was = {pose.body: pose for pose in back}
+        self._apply(back, now)
+        try:
+            yield
+        finally:
+            self._apply([now[body] for body in was], was)
 
 
 class SimStereo:
-    """The head's rectified stereo pair rendered by TinyRenderer."""
+    """The head's rectified stereo pair, rendered by the client's rasteriser, with the rig's frame rate and latency.
+
+    The cameras expose at multiples of ``1 / rig.camera_hz`` of simulated time; :meth:`on_step`
+    (called by the simulation after every physics step) keeps the scene's poses at each exposure.
+    :meth:`capture` hands over the newest frame exposed at least ``rig.latency_frames`` periods
+    ago, rendered then from those poses: the controller runs on at the control rate, and what the
+    tree sees is one camera period old, as on the robot. Only captured frames are rendered.
+    """
 
     def __init__(self, state: BodyState, kinematics: UrdfKinematics, rig: StereoRig, clock: SimClock,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, renderer: str = "tiny") -> None:
         self._state = state
         self._kinematics = kinematics
         self._rig = rig
         self._clock = clock
         self._rng = rng
-        self.intrinsics = sim_intrinsics(rig)
+        self.renderer = renderer
+        self._renderer_id = RENDERERS[renderer]
+        self.intrinsics = sim_intrinsics(rig, renderer)
         self._projection = pb.computeProjectionMatrixFOV(rig.fovy_deg, rig.width_px / rig.height_px, rig.near, rig.far,
                                                          physicsClientId=state.client)
         self.last_truth: CaptureTruth | None = None
+        #: Render segmentation and depth with every capture for :class:`GroundTruth` (benches, tests); off, a capture
+        #: skips the segmentation pass. Set through ``GroundTruth.record_captures``.
+        self.keep_truth = False
         self._noise_table = noise_table(rig.pixel_noise_std)
+        self._snapshots = SceneSnapshots(state.client)
+        self._exposures: dict[int, tuple[BodyPose, ...]] = {}  # exposure index -> poses; the last latency + 1 kept
+        self._next_exposure_step = 0
+        self._drawn = False
+        # The plugin lights a view from the previous view's camera unless told where the light is: fixed, as TinyRenderer's.
+        self._light = {"lightDirection": list(EGL_LIGHT_DIRECTION)} if renderer == "egl" else {}
 
+    # --- frame timing ------------------------------------------------------------------------
+    def exposure_step(self, index: int) -> int:
+        """Control step at which exposure ``index`` (0, 1, ...) is taken."""
+        return int(round(index * self._clock_hz / self._rig.camera_hz))
+
+    @property
+    def _clock_hz(self) -> float:
+        return 1.0 / self._clock.dt
+
+    def _exposure_at(self, step: int) -> int:
+        """Index of the newest exposure at or before ``step``."""
+        index = int(np.floor(step * self._rig.camera_hz / self._clock_hz + 1e-9))
+        while self.exposure_step(index) > step:
+            index -= 1
+        while self.exposure_step(index + 1) <= step:
+            index += 1
+        return index
+
+    def on_step(self) -> None:
+        """Keep the scene's poses when the clock stands at an exposure; called before every physics step (and by
+        :meth:`capture`), so exposure 0 is the world as it stood before the first step."""
+        step = self._clock.steps
+        if self._rig.latency_frames == 0 or step < self._next_exposure_step:
+            return
+        index = self._exposure_at(step)
+        if self.exposure_step(index) == step and index not in self._exposures:
+            self._exposures[index] = self._snapshots.take()
+            for old in [k for k in self._exposures if k < index - self._rig.latency_frames]:
+                del self._exposures[old]
+        self._next_exposure_step = self.exposure_step(index + 1)
+
+    def delivered_exposure(self) -> int:
+        """Index of the frame a capture now hands over: exposed ``latency_frames`` periods before the newest
+        exposure; the first exposure (step 0, the world at rest before the run) until then."""
+        return max(0, self._exposure_at(self._clock.steps) - self._rig.latency_frames)
+
+    # --- rendering -----------------------------------------------------------------------------
     def camera_poses(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(left2base, right2base) in the OpenCV camera convention, from the head's joint state."""
         positions = self._state.positions_by_name()
@@ -325,15 +461,26 @@ class SimStereo:
     def calibration(self) -> StereoCalibration:
         return StereoCalibration(self.intrinsics, self._rig.baseline, self.camera_poses()[0])
 
-    def render_buffers(self, cam2base: NDArray[np.float64]) -> tuple[object, object, object]:
-        """TinyRenderer's raw (rgba, zbuffer, segmentation) buffers for a camera at ``cam2base`` (4, 4)."""
+    def render_buffers(self, cam2base: NDArray[np.float64], segmentation: bool = True) -> tuple[object, object, object]:
+        """The rasteriser's raw (rgba, zbuffer, segmentation) buffers for a camera at ``cam2base`` (4, 4).
+
+        ``segmentation`` False skips the segmentation pass (its buffer is then meaningless).
+        """
         view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
-        _, _, rgba, zbuffer, segmentation = pb.getCameraImage(
-            rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection,
-            renderer=pb.ER_TINY_RENDERER, physicsClientId=self._state.client,
-        )
-        return rgba, zbuffer, segmentation
+        def draw() -> tuple[object, object, object]:
+            return pb.getCameraImage(
+                rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
+                flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,
+                **self._light,
+            )[2:]
+
+        if not self._drawn:
+            with quiet_stdout():  # the plugin greets on its first drawing
+                # The plugin's first image of a client is drawn before its textures and lights are set up: discarded.
+                draw()
+            self._drawn = True
+        return draw()
 
     def convert_buffers(self, rgba: object, zbuffer: object, segmentation: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image (h, w, 3) uint8, depth (h, w) m along the optical axis and body ids (h, w) from the raw buffers."""
@@ -342,10 +489,20 @@ class SimStereo:
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(shape + (4,))[:, :, :3]
         z = np.asarray(zbuffer, dtype=np.float64).reshape(shape)
         depth = rig.far * rig.near / (rig.far - (rig.far - rig.near) * z)
-        return rgb, depth, np.asarray(segmentation, dtype=np.int32).reshape(shape)
+        labels = np.asarray(segmentation, dtype=np.int32).reshape(shape)
+        if self.renderer == "egl":
+            # The plugin writes the body id in the low 24 bits, all ones where nothing was drawn.
+            labels = np.where(labels == SEGMENTATION_EMPTY_EGL, -1, labels)
+        return rgb, depth, labels
 
     def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.convert_buffers(*self.render_buffers(cam2base))
+
+    def _image(self, cam2base: NDArray[np.float64]) -> np.ndarray:
+        """The camera's RGB image (h, w, 3) uint8 alone (no segmentation pass, no depth conversion)."""
+        rig = self._rig
+        rgba = self.render_buffers(cam2base, segmentation=False)[0]
+        return np.asarray(rgba, dtype=np.uint8).reshape((rig.height_px, rig.width_px, 4))[:, :, :3]
 
     def noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
         """``rgb`` (h, w, 3) uint8 with the rig's pixel noise (``render.noise`` chooses how it is drawn)."""
@@ -364,16 +521,36 @@ class SimStereo:
         :attr:`last_truth` (the evaluation's capture) are left untouched, so a run's outcome is the same with or without it."""
         left2base, right2base = self.camera_poses()
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(self._clock.now_s(), self._render(left2base)[0], self._render(right2base)[0], calibration)
+        return StereoFrame(self._clock.now_s(), self._image(left2base), self._image(right2base), calibration)
+
+    def _expose(self, stamp_s: float) -> tuple[np.ndarray, np.ndarray, NDArray[np.float64]]:
+        """Render both cameras from the bodies' current poses; (left rgb, right rgb, left2base); sets :attr:`last_truth`."""
+        left2base, right2base = self.camera_poses()
+        if self.keep_truth:
+            rgb_l, depth_l, seg_l = self._render(left2base)
+            rgb_r, depth_r, seg_r = self._render(right2base)
+            self.last_truth = CaptureTruth(stamp_s, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
+        else:
+            rgb_l, rgb_r = self._image(left2base), self._image(right2base)
+            self.last_truth = CaptureTruth(stamp_s, left2base, right2base, None, None, None, None)
+        return rgb_l, rgb_r, left2base
 
     def capture(self) -> StereoFrame:
-        left2base, right2base = self.camera_poses()
-        rgb_l, depth_l, seg_l = self._render(left2base)
-        rgb_r, depth_r, seg_r = self._render(right2base)
-        stamp = self._clock.now_s()
-        self.last_truth = CaptureTruth(stamp, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
+        """The newest delivered frame (see the class docstring), stamped with its exposure time and the calibration then."""
+        if self._rig.latency_frames == 0:
+            rgb_l, rgb_r, left2base = self._expose(self._clock.now_s())
+        else:
+            self.on_step()  # an exposure due now (the next step would have kept it)
+            index = max(k for k in self._exposures if k <= self.delivered_exposure())
+            stamp = self.exposure_step(index) * self._clock.dt
+            with self._snapshots.restored(self._exposures[index]):
+                self._state.invalidate()  # the head's encoders as they read at the exposure
+                try:
+                    rgb_l, rgb_r, left2base = self._expose(stamp)
+                finally:
+                    self._state.invalidate()
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(stamp, self.noisy(rgb_l), self.noisy(rgb_r), calibration)
+        return StereoFrame(self.last_truth.stamp_s, self.noisy(rgb_l), self.noisy(rgb_r), calibration)
 
 
 class SimRobot:

@@ -49,6 +49,8 @@ class Scene:
     textures: dict[str, np.ndarray] = field(default_factory=dict)  # name -> RGB texture applied
     #: Visual-only bodies drawing the floor and table (``Render.planes_last``) -> 'floor' | 'table'.
     visuals: dict[int, str] = field(default_factory=dict)
+    #: The folder of the objects' texture images (removed with the scene).
+    texture_files: tempfile.TemporaryDirectory | None = None
 
     def body_names(self) -> dict[int, str]:
         """Segmentation id -> name ('floor', 'table', 'robot' or an object's name)."""
@@ -143,7 +145,15 @@ def _add_table(world: World, client: int, drawn: bool) -> int:
     return body
 
 
-def _add_object(world: World, seed: int, index: int, obj: BoxObject | CylinderObject, client: int, tmp: Path) -> tuple[int, np.ndarray]:
+def _load_texture(seed: int, index: int, obj: BoxObject | CylinderObject, client: int, tmp: Path) -> tuple[int, np.ndarray]:
+    """The object's texture image (RGB) made and loaded into ``client``: (texture id, image)."""
+    image = make_texture(obj.texture, obj.color, texture_seed(seed, index, obj.texture))
+    path = tmp / f"texture_{index}.png"
+    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    return pb.loadTexture(str(path), physicsClientId=client), image
+
+
+def _add_object(world: World, obj: BoxObject | CylinderObject, texture_id: int, client: int) -> int:
     white = [1.0, 1.0, 1.0, 1.0]
     if isinstance(obj, BoxObject):
         half = [s / 2 for s in obj.size]
@@ -157,12 +167,8 @@ def _add_object(world: World, seed: int, index: int, obj: BoxObject | CylinderOb
         obj.mass, collision, visual, position, _quaternion_yaw(math.radians(obj.yaw_deg)), physicsClientId=client
     )
     pb.changeDynamics(body, -1, lateralFriction=obj.friction, physicsClientId=client)
-    image = make_texture(obj.texture, obj.color, texture_seed(seed, index, obj.texture))
-    path = tmp / f"texture_{index}.png"
-    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    texture_id = pb.loadTexture(str(path), physicsClientId=client)
     pb.changeVisualShape(body, -1, textureUniqueId=texture_id, rgbaColor=white, physicsClientId=client)
-    return body, image
+    return body
 
 
 def _load_robot(urdf_path: Path, client: int, render: Render) -> RobotModel:
@@ -195,15 +201,18 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
     seed = world.seed if seed is None else int(seed)
     render = world.robot.stereo.render
     pb.setGravity(0, 0, -9.81, physicsClientId=client)
+    # Textures before any mesh: the EGL plugin hands changeVisualShape's texture id to its renderer unmapped
+    # (bullet3 discussion 3419), which matches the renderer's own numbering only for the first textures loaded.
+    # The plugin also reads a texture's file only when it first draws it: the files live as long as the scene.
+    folder = tempfile.TemporaryDirectory(prefix="xperience_textures_")
+    textures = [_load_texture(seed, index, obj, client, Path(folder.name)) for index, obj in enumerate(world.objects)]
     floor = _add_floor(world, client, drawn=not render.planes_last)
     table = _add_table(world, client, drawn=not render.planes_last)
+    # The objects before the robot: the plugin draws no texture on a body created after a URDF's meshes.
+    objects = {obj.name: _add_object(world, obj, texture_id, client) for obj, (texture_id, _) in zip(world.objects, textures)}
     robot = _load_robot(urdf_path, client, render)
-    scene = Scene(client, floor, table, robot)
-    with tempfile.TemporaryDirectory(prefix="xperience_textures_") as tmp:
-        for index, obj in enumerate(world.objects):
-            body, image = _add_object(world, seed, index, obj, client, Path(tmp))
-            scene.objects[obj.name] = body
-            scene.textures[obj.name] = image
+    scene = Scene(client, floor, table, robot, objects, {obj.name: image for obj, (_, image) in zip(world.objects, textures)},
+                  texture_files=folder)
     if render.planes_last:
         # TinyRenderer draws bodies in creation order: near things first, so the depth test spares the
         # floor's and table's hidden fragments their shading. Created after every simulated body, these

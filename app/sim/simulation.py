@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from app.sim.evaluation import GroundTruth
 from app.sim.kinematics import UrdfKinematics
 from app.sim.perturbation import build_events
+from app.sim.render import load_renderer, quiet_stdout
 from app.sim.robot import BodyState, SimArm, SimClock, SimHead, SimRobot, SimStereo
 from app.sim.scene import Scene, build_scene
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
@@ -69,6 +70,8 @@ class Simulation:
         client, world = self.client, self.world
         pb.setTimeStep(self.dt, physicsClientId=client)
         pb.setPhysicsEngineParameter(jointFeedbackMode=pb.JOINT_FEEDBACK_IN_JOINT_FRAME, physicsClientId=client)
+        # The rasteriser first: the EGL plugin draws only what is created after it.
+        self.renderer = load_renderer(client, world.robot.stereo.render.renderer)
         self.scene: Scene = build_scene(world, self.urdf_path, client, self.seed)
         model = self.scene.robot
         self.kinematics = UrdfKinematics(self.urdf_path)
@@ -81,7 +84,7 @@ class Simulation:
         }
         head = SimHead(self._state, world.params.head)
         head.set_target(math.radians(world.robot.head.pan_deg), math.radians(world.robot.head.tilt_deg))
-        stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA))
+        stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA), self.renderer)
         self.robot = SimRobot(arms, head, stereo, self.clock)
         self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)
         # Hold the home posture until someone installs another controller.
@@ -115,6 +118,7 @@ class Simulation:
     def step(self) -> None:
         """One physics step of ``1/control_hz`` s, each arm's controller run before it."""
         self._state.invalidate()
+        self.robot.stereo.on_step()  # the cameras keep the scene's poses at each exposure
         for event in self.events:
             event(self.time_s)
         for arm in self.robot.arms.values():
@@ -151,7 +155,8 @@ class Simulation:
     def close(self) -> None:
         if getattr(self, "client", None) is not None and self.client >= 0:
             try:
-                pb.disconnect(physicsClientId=self.client)
+                with quiet_stdout():  # the EGL plugin says goodbye on stdout
+                    pb.disconnect(physicsClientId=self.client)
             except pb.error:
                 pass
             self.client = -1

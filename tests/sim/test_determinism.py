@@ -53,6 +53,7 @@ def test_textures_are_deterministic_per_seed_and_differ_across_seeds():
 def test_ground_truth_reports_objects_resting_on_the_table():
     world = make_world(objects=OBJECTS)
     with build_simulation(world, TABLETOP) as sim:
+        sim.evaluation.record_captures()
         sim.advance(0.3)
         pose = sim.evaluation.object_pose("a")
         assert pose.position[2] == pytest.approx(world.table.height + 0.08, abs=2e-3)

@@ -68,6 +68,7 @@ def test_noise_table_draws_rounded_normal_noise():
 def _run(render, steps=20):
     world = make_world(objects=OBJECTS, robot={"stereo": {"width_px": 320, "height_px": 240, "render": render}})
     with build_simulation(world, TABLETOP) as sim:
+        sim.evaluation.record_captures()
         for side, arm in sim.robot.arms.items():
             home = HOME_LEFT if side.value == "left" else HOME_RIGHT
             arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home), world.params.control))

@@ -23,12 +23,13 @@ def _spheres(sim, points_left_cam, radius=0.008):
 def test_intrinsics_match_the_renderer_and_the_pair_is_rectified(size):
     world = make_world(robot={"stereo": {"width_px": size[0], "height_px": size[1], "pixel_noise_std": 0.0}})
     with build_simulation(world, TABLETOP) as sim:
+        sim.evaluation.record_captures()
         points = np.array([(x, y, 0.6) for x in (-0.15, 0.0, 0.15) for y in (-0.1, 0.0, 0.1)])
         bodies = _spheres(sim, points)
         frame = sim.robot.stereo.capture()
         truth = sim.evaluation.last_capture()
         cal = frame.calibration
-        assert cal.intrinsics == sim_intrinsics(world.robot.stereo)
+        assert cal.intrinsics == sim_intrinsics(world.robot.stereo, sim.renderer)
         assert np.allclose(cal.left2base, truth.left2base)
         # Rectified: same orientation, right camera at +baseline along the left camera's x axis.
         assert np.allclose(truth.right2base[:3, :3], truth.left2base[:3, :3])
@@ -55,6 +56,7 @@ def test_triangulation_at_0_8_m_matches_ground_truth_depth():
     box = {"name": "target", "shape": "box", "size": [0.05, 0.25, 0.2], "position": [0.6, 0.0], "color": [0.8, 0.6, 0.3]}
     world = make_world(objects=[box], robot={"stereo": {"width_px": 640, "height_px": 480}})
     with build_simulation(world, TABLETOP) as sim:
+        sim.evaluation.record_captures()
         left2base = sim.robot.stereo.calibration().left2base
         # Put the box's -x face (box x along the optical axis) square to the left camera, 0.8 m away.
         pose = left2base.copy()
