@@ -103,7 +103,8 @@ class Render(_Model):
                             "~25 ms, TinyRenderer ~110 ms (README, Rendering).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
-                           "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures. Off by default: "
+                           "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "
+                           "ignored under EGL). Off by default: "
                            "the extra bodies join the physics world and perturb contacts by ~1e-16, so runs are not bit-identical "
                            "to the old path (false).")
     plane_tile_m: float = Field(

@@ -193,13 +193,17 @@ def _load_robot(urdf_path: Path, client: int, render: Render) -> RobotModel:
     return RobotModel(body, joint_index, link_index, tuple(movable))
 
 
-def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = None) -> Scene:
+def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = None, renderer: str = "tiny") -> Scene:
     """Populate ``client`` with the world's floor, table, objects and robot (gravity on).
 
-    ``seed`` (default ``world.seed``) derives the texture seeds the world file leaves open.
+    ``seed`` (default ``world.seed``) derives the texture seeds the world file leaves open;
+    ``renderer`` is the client's rasteriser ('tiny' or 'egl'): ``render.planes_last`` is a
+    TinyRenderer draw-order choice, ignored under EGL (whose plugin does not draw bodies created after the robot).
     """
     seed = world.seed if seed is None else int(seed)
     render = world.robot.stereo.render
+    if renderer != "tiny":
+        render = render.model_copy(update={"planes_last": False})
     pb.setGravity(0, 0, -9.81, physicsClientId=client)
     # Textures before any mesh: the EGL plugin hands changeVisualShape's texture id to its renderer unmapped
     # (bullet3 discussion 3419), which matches the renderer's own numbering only for the first textures loaded.

@@ -72,7 +72,7 @@ class Simulation:
         pb.setPhysicsEngineParameter(jointFeedbackMode=pb.JOINT_FEEDBACK_IN_JOINT_FRAME, physicsClientId=client)
         # The rasteriser first: the EGL plugin draws only what is created after it.
         self.renderer = load_renderer(client, world.robot.stereo.render.renderer)
-        self.scene: Scene = build_scene(world, self.urdf_path, client, self.seed)
+        self.scene: Scene = build_scene(world, self.urdf_path, client, self.seed, self.renderer)
         model = self.scene.robot
         self.kinematics = UrdfKinematics(self.urdf_path)
         self._state = BodyState(client, model)

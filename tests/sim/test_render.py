@@ -14,7 +14,8 @@ from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 
 from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
-OLD = {"planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}
+# TinyRenderer's draw-order and mesh choices (the EGL plugin rasterises with a depth test of its own).
+OLD = {"renderer": "tiny", "planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}
 OBJECTS = [{"name": "a", "shape": "box", "size": [0.07, 0.11, 0.16], "position": [0.58, -0.08], "yaw_deg": 15.0}]
 
 
