@@ -475,12 +475,13 @@ class SimStereo:
                 **self._light,
             )[2:]
 
-        if not self._drawn:
-            with quiet_stdout():  # the plugin greets on its first drawing
+        # The plugin prints its vendor on some drawings (from C): silenced (a few microseconds a drawing).
+        with quiet_stdout() if self.renderer == "egl" else contextlib.nullcontext():
+            if not self._drawn:
                 # The plugin's first image of a client is drawn before its textures and lights are set up: discarded.
                 draw()
-            self._drawn = True
-        return draw()
+                self._drawn = True
+            return draw()
 
     def convert_buffers(self, rgba: object, zbuffer: object, segmentation: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image (h, w, 3) uint8, depth (h, w) m along the optical axis and body ids (h, w) from the raw buffers."""
