@@ -198,7 +198,8 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
 
     ``seed`` (default ``world.seed``) derives the texture seeds the world file leaves open;
     ``renderer`` is the client's rasteriser ('tiny' or 'egl'): ``render.planes_last`` is a
-    TinyRenderer draw-order choice, ignored under EGL (whose plugin does not draw bodies created after the robot).
+    TinyRenderer draw-order choice, ignored under EGL (its plugin drew the tiled visual-only planes created after
+    the robot as nothing: the background showed through).
     """
     seed = world.seed if seed is None else int(seed)
     render = world.robot.stereo.render
@@ -212,7 +213,7 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
     textures = [_load_texture(seed, index, obj, client, Path(folder.name)) for index, obj in enumerate(world.objects)]
     floor = _add_floor(world, client, drawn=not render.planes_last)
     table = _add_table(world, client, drawn=not render.planes_last)
-    # The objects before the robot: the plugin draws no texture on a body created after a URDF's meshes.
+    # The objects before the robot: the plugin drew a textured body created after the URDF's meshes white.
     objects = {obj.name: _add_object(world, obj, texture_id, client) for obj, (texture_id, _) in zip(world.objects, textures)}
     robot = _load_robot(urdf_path, client, render)
     scene = Scene(client, floor, table, robot, objects, {obj.name: image for obj, (_, image) in zip(world.objects, textures)},
