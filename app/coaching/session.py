@@ -183,8 +183,11 @@ class CoachingSession:
 
     def __enter__(self) -> "CoachingSession":
         with ExitStack() as stack:
-            # A coach moves markers and objects by hand and looks at once: its captures show the scene as it is now.
-            self.sim = stack.enter_context(build_simulation(with_stereo(self._scene, latency_frames=0), self.world_path))
+            # A coach moves markers and objects by hand and looks at once: its captures show the scene as it is now,
+            # drawn by TinyRenderer (the EGL plugin misdraws bodies created after the robot, such as the coach's marker).
+            render = self._scene.robot.stereo.render.model_copy(update={"renderer": "tiny"})
+            self.sim = stack.enter_context(build_simulation(with_stereo(self._scene, latency_frames=0, render=render),
+                                                            self.world_path))
             self.recorder: RerunRecorder | None = None
             if self._recording is not None:
                 self.recorder = stack.enter_context(RerunRecorder(
