@@ -14,7 +14,8 @@ from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 
 from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
-OLD = {"planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}
+# TinyRenderer's draw-order and mesh choices (the EGL plugin rasterises with a depth test of its own).
+OLD = {"renderer": "tiny", "planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}
 OBJECTS = [{"name": "a", "shape": "box", "size": [0.07, 0.11, 0.16], "position": [0.58, -0.08], "yaw_deg": 15.0}]
 
 
@@ -68,6 +69,7 @@ def test_noise_table_draws_rounded_normal_noise():
 def _run(render, steps=20):
     world = make_world(objects=OBJECTS, robot={"stereo": {"width_px": 320, "height_px": 240, "render": render}})
     with build_simulation(world, TABLETOP) as sim:
+        sim.evaluation.record_captures()
         for side, arm in sim.robot.arms.items():
             home = HOME_LEFT if side.value == "left" else HOME_RIGHT
             arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(home), world.params.control))
