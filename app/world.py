@@ -97,7 +97,7 @@ class Render(_Model):
     """
 
     renderer: Literal["auto", "egl", "tiny"] = Field(
-        "auto", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
+        "tiny", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
                             "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
                             "process), else TinyRenderer. Measured on the 2-core machine, 640x480, one camera: EGL "
                             "~25 ms, TinyRenderer ~110 ms (README, Rendering).")
@@ -137,7 +137,7 @@ class StereoRig(_Model):
         30.0, gt=0, le=1000, description="Frame rate of the cameras (the seed's 30 Hz): they expose at multiples of "
         "1/camera_hz of simulated time, Hz.")
     latency_frames: int = Field(
-        1, ge=0, le=10, description="A capture hands over the newest frame exposed at least this many camera periods "
+        0, ge=0, le=10, description="A capture hands over the newest frame exposed at least this many camera periods "
         "ago (the robot's camera, transfer and processing take one period: the seed's 30 Hz loop); 0 renders the "
         "scene as it is at the call (the old path). Frames.")
     render: Render = Field(Render(), description="Rendering speed choices (robot.stereo.render.*).")
