@@ -23,10 +23,18 @@ from typing import Any, Callable
 
 import numpy as np
 
+import time
+
 from app.bench.campaign import SERIAL, Backend, CampaignResult, Outcome, Task, run_campaign
 from app.coaching.grasp import ensure_grasp_library
 from app.run import run_world
-from app.world import World, parse_world
+from app.sim.factory import build_simulation
+from app.sim.simulation import Simulation
+from app.world import World, load_world, parse_world
+from behaviours.ports import ArmSide
+from behaviours.reach import load_library
+from behaviours.signals import SignalSources
+from skills.control.reach_controller import ReachController
 
 TARGETS = {"success_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step_us_median": 100.0, "realtime_factor": 2.0,
            "max_contact_force_N": 140.0}
@@ -34,6 +42,9 @@ TARGETS = {"success_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step
 EPISODES = 20
 #: The study's seed: episode k draws from the generator of (SEED, k).
 SEED = 5
+#: The control-step comparison: physics steps per timed block, blocks per adapter path (alternating old and new).
+COMPARE_STEPS = 500
+COMPARE_BLOCKS = 8
 #: The per-episode summary keys a row keeps.
 ROW_KEYS = ("status", "grasped", "side_initial", "side_final", "side_expected", "side_correct", "switches",
             "detection_latency_ms", "regenerations", "regen_period_ms_median", "regen_us_median",
@@ -132,7 +143,68 @@ def run_reach_benchmark(world_path: str | Path, episodes: int = EPISODES, seed: 
     tasks = episode_tasks(world_path, episodes, seed)
     result = run_campaign("bench reach", tasks, run_episode, EpisodeInputs(world_path, record_dir), backend, partial, resume,
                           progress=None if progress is None else lambda o, d, t: progress(_episode_line(o, d, t)))
-    return reach_figures(result)
+    figures = reach_figures(result)
+    figures["control_step_comparison"] = compare_control_step(world_path)
+    return figures
+
+
+def _reaching_sim(world: World, world_path: Path, batched: bool) -> tuple[Simulation, ReachController]:
+    """The world with ``control.batched_adapter = batched``, its reaching arm running the grasp library's reach (no tree, no vision)."""
+    params = world.params
+    control = params.control.model_copy(update={"batched_adapter": batched})
+    world = world.model_copy(update={"params": params.model_copy(update={"control": control})})
+    sim = build_simulation(world, world_path)
+    p = world.params
+    library = load_library(p.reach.store_dir, p.reach.skill, p.signals)
+    arm = sim.robot.arms[ArmSide(p.reach.arm)]
+    obj = world.objects[0]
+    position = np.array([obj.position[0], obj.position[1], world.table.height + obj.height / 2.0])
+    sources = SignalSources(object_position=position, object_points=None, others=[], hand_start=arm.hand2base()[:3, 3].copy(),
+                            table_height_m=world.table.height, clock_s=0.0, draw=0.5)
+    side = "right" if arm.hand2base()[1, 3] < position[1] else "left"
+
+    def plan(q):
+        return library[side].model.query(library[side].query(sources), y0=q).dmp, side
+
+    controller = ReachController(arm.dynamics, plan(arm.joint_state().position)[0], side, plan, p.control, p.stiffness,
+                                 p.observer, p.reach, time_s=sim.clock.now_s)
+    arm.set_controller(controller)
+    return sim, controller
+
+
+def compare_control_step(world_path: str | Path, steps: int = COMPARE_STEPS, blocks: int = COMPARE_BLOCKS) -> dict[str, Any]:
+    """The 1 kHz step on the old adapter path (one PyBullet call per arm) and the batched one, side by side in this process.
+
+    Both simulations run the same reach (``world_path``'s object, its scripted events) from the same
+    start; blocks of ``steps`` physics steps alternate between them so that the machine's load falls
+    on both alike. Figures: each path's median CPU time of the reaching arm's control step and of a
+    physics step (both arms' controllers, events, ``stepSimulation``), its real-time factor, and
+    whether the two paths left the robot in bit-identical states.
+    """
+    world_path = Path(world_path)
+    world = load_world(world_path)
+    runs = {name: _reaching_sim(world, world_path, batched) for name, batched in (("old", False), ("new", True))}
+    block_us: dict[str, list[float]] = {name: [] for name in runs}
+    try:
+        for _ in range(blocks):
+            for name, (sim, _) in runs.items():
+                started = time.process_time()
+                for _ in range(steps):
+                    sim.step()
+                block_us[name].append(1e6 * (time.process_time() - started) / steps)
+        figures: dict[str, Any] = {"steps": steps * blocks}
+        for name, (sim, controller) in runs.items():
+            physics = float(np.median(block_us[name]))
+            figures[name] = {"control_step_us_median": round(float(np.median(controller.log.step_cpu_us)), 2),
+                             "physics_step_us_median": round(physics, 2),
+                             "realtime_factor": round(1e6 / (physics * world.params.control.control_hz), 3)}
+        states = [np.concatenate([list(sim.joint_positions().values())] + [np.concatenate([a.joint_state().velocity, a.joint_state().effort])
+                                                                          for a in sim.robot.arms.values()]) for sim, _ in runs.values()]
+        figures["identical"] = bool(np.array_equal(states[0], states[1]))
+    finally:
+        for sim, _ in runs.values():
+            sim.close()
+    return figures
 
 
 def reach_figures(result: CampaignResult) -> dict[str, Any]:

@@ -45,16 +45,21 @@ class BodyState:
         self._position: NDArray[np.float64] | None = None
         self._velocity: NDArray[np.float64] | None = None
         self._position_list: list[float] = []
+        self._velocity_list: list[float] = []
         self.dof = {name: k for k, name in enumerate(model.movable)}
+        #: Counts invalidations: a value computed from the state is current while the generation it was computed at is.
+        self.generation = 0
 
     def invalidate(self) -> None:
         self._position = None
+        self.generation += 1
 
     def _read(self) -> None:
-        states = pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)
-        self._position_list = [s[0] for s in states]
-        self._position = np.array(self._position_list)
-        self._velocity = np.array([s[1] for s in states])
+        # One batched call per physics step; zip(*) splits the per-joint tuples without a Python loop per field.
+        positions, velocities = tuple(zip(*pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)))[:2]
+        self._position_list, self._velocity_list = list(positions), list(velocities)
+        self._position = np.array(positions)
+        self._velocity = np.array(velocities)
 
     @property
     def position(self) -> NDArray[np.float64]:
@@ -68,6 +73,13 @@ class BodyState:
         if self._position is None:
             self._read()
         return self._position_list
+
+    @property
+    def velocity_list(self) -> list[float]:
+        """The velocities as a plain list; do not modify."""
+        if self._position is None:
+            self._read()
+        return self._velocity_list
 
     @property
     def velocity(self) -> NDArray[np.float64]:
@@ -85,6 +97,13 @@ class SimArmDynamics:
     The other joints stay at their current positions with zero velocity and acceleration.
     Plain lists only (FACTS: numpy arrays segfault these calls), built and read element-wise: at
     ~20 movable joints that is cheaper than numpy's fancy indexing and conversions.
+
+    With :meth:`share_with` the arms of one body share their inverse-dynamics calls: an
+    ``inverse_dynamics`` call also gives every peer arm moving at its measured velocity with zero
+    acceleration, which is that peer's ``bias`` for this physics step. The arms are disjoint chains
+    hanging off joints held at rest (zero velocity and acceleration in every call), so one arm's
+    torques do not depend on another's motion and the shared call returns what separate calls
+    would: the same recursive Newton-Euler operations on each chain.
     """
 
     def __init__(self, state: BodyState, dofs: list[int]) -> None:
@@ -96,6 +115,19 @@ class SimArmDynamics:
             raise ValueError(f"an arm's joints must be consecutive movable joints, got dofs {self._dof_list}")
         self._first, self._end = first, first + len(self._dof_list)
         self._zero_list = [0.0] * len(state.model.movable)
+        self._peers: list[SimArmDynamics] = []
+        self._shared_bias: tuple[int, NDArray[np.float64]] | None = None  # (state generation, h) left by a peer's call
+
+    def share_with(self, peers: list["SimArmDynamics"]) -> None:
+        """Share inverse-dynamics calls with the other arms ``peers`` of the same body (see the class docstring)."""
+        if any(p._state is not self._state or (p._first < self._end and self._first < p._end) for p in peers if p is not self):
+            raise ValueError("peers must be other arms (disjoint joints) of the same body state")
+        self._peers = [p for p in peers if p is not self]
+
+    def _is_state(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> bool:
+        """Whether (q, qd) (n,) are this arm's measured state of the current physics step."""
+        span = slice(self._first, self._end)
+        return bool(np.array_equal(q, self._state.position[span]) and np.array_equal(qd, self._state.velocity[span]))
 
     @property
     def n_joints(self) -> int:
@@ -106,10 +138,24 @@ class SimArmDynamics:
         return base[:self._first] + np.asarray(arm, dtype=float).tolist() + base[self._end:]
 
     def inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], qdd: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self._inverse_dynamics(q, qd, self._full(self._zero_list, qdd))
+        if not self._peers or not self._is_state(q, qd):
+            return self._inverse_dynamics(q, qd, self._full(self._zero_list, qdd))
+        state = self._state
+        velocity = list(self._zero_list)
+        measured = state.velocity_list
+        for arm in (self, *self._peers):
+            velocity[arm._first:arm._end] = measured[arm._first:arm._end]
+        torque = pb.calculateInverseDynamics(state.model.body, state.position_list, velocity, self._full(self._zero_list, qdd),
+                                             physicsClientId=state.client)
+        for peer in self._peers:
+            peer._shared_bias = (state.generation, np.array(torque[peer._first:peer._end]))
+        return np.array(torque[self._first:self._end])
 
     def bias(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """``h(q, qd)`` (n,) N m: Coriolis, centrifugal and gravity torques (inverse dynamics at zero acceleration)."""
+        shared = self._shared_bias
+        if shared is not None and shared[0] == self._state.generation and self._is_state(q, qd):
+            return shared[1].copy()
         return self._inverse_dynamics(q, qd, self._zero_list)
 
     def _inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], acceleration: list[float]) -> NDArray[np.float64]:
@@ -140,6 +186,8 @@ class SimArm:
         self._fingers = [state.model.joint_index[name] for name in finger_joint_names(side.value)]
         self._wrist_joint = state.model.joint_index[f"{side.value}_wrist_ft"]
         self._dynamics = SimArmDynamics(state, self._dofs)
+        # The arm's movable joints are consecutive (SimArmDynamics checks it): a slice reads them without fancy indexing.
+        self._span = slice(self._dofs[0], self._dofs[0] + len(self._dofs))
         self._controller: Controller | None = None
         self._torque = np.zeros(len(self._names))
         self._wrist = wrist
@@ -170,7 +218,8 @@ class SimArm:
         return self._controller
 
     def joint_state(self) -> JointState:
-        return JointState(self._state.position[self._dofs].copy(), self._state.velocity[self._dofs].copy(), self._torque.copy())
+        span = self._span
+        return JointState(self._state.position[span].copy(), self._state.velocity[span].copy(), self._torque.copy())
 
     def set_controller(self, controller: Controller) -> None:
         self._controller = controller
@@ -206,14 +255,28 @@ class SimArm:
                                      forces=[GRIPPER_FORCE_N] * 2, physicsClientId=self._client)
 
     # --- stepping -------------------------------------------------------------------------------
-    def apply_controller(self, dt: float) -> None:
-        """Run the active controller on the current state and command its torques for one step."""
+    @property
+    def joint_indices(self) -> list[int]:
+        """PyBullet joint indices of the arm's joints, in order (for a caller that commands several arms in one call)."""
+        return self._joint_indices
+
+    def compute_torque(self, dt: float) -> list[float] | None:
+        """Run the active controller on the current state for one step; its torques (n,) N m as a plain list, None without one.
+
+        The caller commands them (:meth:`apply_controller`, or one batched call for every arm).
+        """
         if self._controller is None:
-            return
+            return None
         torque = np.asarray(self._controller.step(self.joint_state(), dt), dtype=float)
         self._torque = torque
-        pb.setJointMotorControlArray(self._body, self._joint_indices, pb.TORQUE_CONTROL, forces=torque.tolist(),
-                                     physicsClientId=self._client)
+        return torque.tolist()
+
+    def apply_controller(self, dt: float) -> None:
+        """Run the active controller on the current state and command its torques for one step."""
+        torque = self.compute_torque(dt)
+        if torque is not None:
+            pb.setJointMotorControlArray(self._body, self._joint_indices, pb.TORQUE_CONTROL, forces=torque,
+                                         physicsClientId=self._client)
 
 
 class SimHead:

@@ -79,6 +79,11 @@ class Simulation:
             side: SimArm(side, self._state, self.kinematics, world.robot.wrist, self._rng(STREAM_WRIST[side]))
             for side in (ArmSide.LEFT, ArmSide.RIGHT)
         }
+        self._batched = world.params.control.batched_adapter
+        if self._batched:
+            dynamics = [arm.dynamics for arm in arms.values()]
+            for each in dynamics:
+                each.share_with(dynamics)
         head = SimHead(self._state, world.params.head)
         head.set_target(math.radians(world.robot.head.pan_deg), math.radians(world.robot.head.tilt_deg))
         stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA))
@@ -117,11 +122,26 @@ class Simulation:
         self._state.invalidate()
         for event in self.events:
             event(self.time_s)
-        for arm in self.robot.arms.values():
-            arm.apply_controller(self.dt)
+        self._command_arms()
         pb.stepSimulation(physicsClientId=self.client)
         self.clock.steps += 1
         self._state.invalidate()
+
+    def _command_arms(self) -> None:
+        """Run each arm's controller and command its torques: in one PyBullet call for all arms (``batched_adapter``), else one per arm."""
+        if not self._batched:
+            for arm in self.robot.arms.values():
+                arm.apply_controller(self.dt)
+            return
+        joints: list[int] = []
+        forces: list[float] = []
+        for arm in self.robot.arms.values():
+            torque = arm.compute_torque(self.dt)
+            if torque is not None:
+                joints += arm.joint_indices
+                forces += torque
+        if joints:
+            pb.setJointMotorControlArray(self.scene.robot.body, joints, pb.TORQUE_CONTROL, forces=forces, physicsClientId=self.client)
 
     def advance(self, duration_s: float) -> int:
         """Step physics until ``duration_s`` more seconds have passed (rounded to whole steps); returns the step count."""

@@ -31,6 +31,11 @@ class ControlParams(ParamGroup):
         0.005, gt=0, description="The reaching controller re-evaluates the joint-space inertia H(q) this often and holds it in "
         "between (h(q, qd) every step), s (ours: H changes by about 1 % in 5 ms of a fast reach)."
     )
+    batched_adapter: bool = Field(
+        True, description="The simulator's arms share one inverse-dynamics call per physics step (the arm that calls first also "
+        "gets the others' h(q, qd), the same numbers as their own calls) and command their torques in one call; false: one call "
+        "of each per arm, the old path (ours: `bench reach` times both in one run)."
+    )
 
 
 @dataclass(frozen=True)

@@ -71,3 +71,31 @@ def test_advance_rounds_to_whole_steps():
         for _ in range(30):
             sim.advance(1 / 30)
         assert sim.clock.steps == 1000
+
+
+def _moving_arms(batched: bool, steps: int):
+    """Both arms tracking sinusoids for ``steps`` physics steps on the old (per-arm) or the batched adapter path; the final states."""
+    world = make_world(params={"control": {"batched_adapter": batched}})
+    with build_simulation(world, TABLETOP) as sim:
+        for side, home, amplitude in ((ArmSide.LEFT, HOME_LEFT, 0.15), (ArmSide.RIGHT, HOME_RIGHT, -0.1)):
+            arm = sim.robot.arms[side]
+            arm.set_controller(ComputedTorqueController(arm.dynamics, Sinusoid(home, np.full(7, amplitude), 0.7), world.params.control))
+        for _ in range(steps):
+            sim.step()
+        right = sim.robot.arms[ArmSide.RIGHT]
+        state = right.joint_state()
+        # h(q, qd) of the moving right arm: once left by the left arm's shared call, once from its own call
+        left = sim.robot.arms[ArmSide.LEFT].joint_state()
+        sim.robot.arms[ArmSide.LEFT].dynamics.inverse_dynamics(left.position, left.velocity, np.ones(7))
+        shared = right.dynamics.bias(state.position, state.velocity)
+        own = right.dynamics._inverse_dynamics(state.position, state.velocity, [0.0] * len(sim.joint_positions()))
+        return np.array(list(sim.joint_positions().values())), state.velocity, shared, own
+
+
+def test_the_batched_adapter_gives_the_same_motion_as_one_call_per_arm():
+    positions_old, velocities_old, _, _ = _moving_arms(False, 400)
+    positions_new, velocities_new, shared, own = _moving_arms(True, 400)
+    # Exact, not close: the shared call runs the same operations on each arm's chain.
+    assert np.array_equal(positions_old, positions_new) and np.array_equal(velocities_old, velocities_new)
+    assert np.any(np.abs(velocities_new) > 0.05), "the arms were moving"
+    assert np.array_equal(shared, own)
