@@ -5,8 +5,9 @@ Figures (``reach_figures``, scored against ground truth after the run):
 * ``grasped``: the object ends at least 2 cm above its resting height, within 8 cm of the palm
   (ground truth); ``hold_check`` is what the robot itself concluded (wrist load and hand height).
 * ``side_initial``, ``side_final``, ``switches`` (primitive switches), ``stiffness_switches`` and ``stiffness_switch_times_s`` ([time s, "low"|"high"] pairs).
-* ``side_expected``: the side the hand was truly on when the last push let go of it (the side it
-  started on without a push); ``side_correct``: ``side_final == side_expected``.
+* ``side_expected``: the side the hand was truly on when the last push of the last attempt let go of
+  it (the side that attempt started on without a push: a retry starts again from home);
+  ``side_correct``: ``side_final == side_expected``.
 * ``perturbation_onset_s``: first contact of the pushing body; ``detection_latency_ms``: from each
   push's first contact to the controller's switch to low stiffness (the largest over the pushes; 0
   for a push that finds the arm still compliant from an earlier one).
@@ -101,7 +102,11 @@ def reach_figures(world: World, truth: Any) -> dict[str, Any]:
     # Ground truth: the side the hand was on when the last push let go, the hold, the final error.
     objects = list(truth.object_poses().items()) if hasattr(truth, "object_poses") else []
     name, pose = objects[0] if objects else (None, None)
-    pushes = [e for e in events if e.kind == "push" and e.log.link_at_last_contact is not None]
+    # The side is scored for the last attempt, the one side_final comes from: a retry starts again from home, so a push
+    # of an earlier attempt says nothing about the side its reach must take (it starts on the side the hand is on).
+    attempt_start = record.reach_starts_s[-1] if record.reach_starts_s else -np.inf
+    pushes = [e for e in events if e.kind == "push" and e.log.link_at_last_contact is not None
+              and e.log.last_contact_s >= attempt_start - 1e-9]
     arm_side = ArmSide(world.params.reach.arm)
     if pushes and name is not None:
         # Where the hand truly was (against the object) when the arm stiffened again after the last push:
@@ -116,7 +121,7 @@ def reach_figures(world: World, truth: Any) -> dict[str, Any]:
         figures["side_expected"] = ("left" if hand_y > object_y else "right") if abs(hand_y - object_y) > margin else sides[-1][1]
         figures["side_expected_at_s"] = round(when, 3)
     elif name is not None:
-        figures["side_expected"] = sides[0][1]
+        figures["side_expected"] = logs[-1].sides[0][1]
     figures["side_correct"] = figures["side_expected"] == figures["side_final"]
     if name is not None:
         obj = next(o for o in world.objects if o.name == name)
