@@ -197,6 +197,7 @@ def compare_control_step(world_path: str | Path, steps: int = COMPARE_STEPS, blo
             physics = float(np.median(block_us[name]))
             figures[name] = {"control_step_us_median": round(float(np.median(controller.log.step_cpu_us)), 2),
                              "physics_step_us_median": round(physics, 2),
+                             "physics_step_us_min": round(float(np.min(block_us[name])), 2),  # the block least disturbed by the machine's load
                              "realtime_factor": round(1e6 / (physics * world.params.control.control_hz), 3)}
         states = [np.concatenate([list(sim.joint_positions().values())] + [np.concatenate([a.joint_state().velocity, a.joint_state().effort])
                                                                           for a in sim.robot.arms.values()]) for sim, _ in runs.values()]
