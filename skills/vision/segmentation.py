@@ -23,8 +23,10 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from skills.config import ParamGroup
+from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
-from skills.vision.stereo import StereoMatches, to_gray
+from skills.vision.regions import RegionParams, detect_regions, match_regions, region_points, untextured
+from skills.vision.stereo import StereoMatches, StereoMatchParams, to_gray
 
 
 class SegmentationParams(ParamGroup):
@@ -72,6 +74,9 @@ class SegmentationParams(ParamGroup):
     max_object_height_m: float = Field(0.4, gt=0, description="Points higher above the table top are not objects, m.")
     hand_clearance_m: float = Field(
         0.12, ge=0, description="Points this close to one of the robot's own hands are the hand, m."
+    )
+    regions: RegionParams = Field(
+        RegionParams(), description="Region features (MSER) of objects without texture: edge points where point features are few."
     )
 
     @model_validator(mode="after")
@@ -283,3 +288,44 @@ def angle_to_axis_deg(point_base: NDArray[np.float64], cam2base: NDArray[np.floa
     p = rotation.T @ (np.asarray(point_base, dtype=float) - origin)
     total = np.degrees(np.arctan2(np.hypot(p[0], p[1]), p[2]))
     return float(total), float(np.degrees(np.arctan2(p[0], p[2]))), float(np.degrees(np.arctan2(p[1], p[2])))
+
+
+def with_region_points(
+    left_rgb: NDArray[np.uint8],
+    right_rgb: NDArray[np.uint8],
+    calibration: StereoCalibration,
+    matches: StereoMatches,
+    params: SegmentationParams,
+    stereo: StereoMatchParams,
+) -> tuple[StereoMatches, int]:
+    """``matches`` followed by the edge points of uniform regions not surrounded by texture, and how many were added.
+
+    Objects without texture give the Harris detector almost nothing; their faces are uniform MSER
+    regions (:mod:`skills.vision.regions`). Regions of the left image whose surroundings are
+    textured (``params.regions.max_ring_texture``: patches of a textured object, whose point
+    features suffice) are left out, so a scene of textured objects keeps its point features alone.
+    The added points obey the stereo depth range; their descriptors are SIFT at the edge, turned
+    towards the region's centroid.
+    """
+    regions = params.regions
+    if not regions.enabled:
+        return matches, 0
+    left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions)
+    if not left:
+        return matches, 0
+    right = detect_regions(right_rgb, regions)
+    pairs = match_regions(left, right, regions, stereo.min_disparity_px, stereo.max_disparity_px)
+    found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions)
+    depth = found.points_cam[:, 2]
+    keep = np.isfinite(depth) & (depth >= stereo.min_depth_m) & (depth <= stereo.max_depth_m)
+    if len(matches) and keep.any():  # a point feature already there describes the spot better
+        near = cKDTree(matches.uv_left).query(found.uv_left)[0] < regions.duplicate_px
+        keep &= ~near
+    if not keep.any():
+        return matches, 0
+    points_cam = found.points_cam[keep]
+    added = StereoMatches(found.uv_left[keep], found.uv_right[keep], found.descriptors[keep], points_cam,
+                          transform_points(calibration.left2base, points_cam))
+    combined = StereoMatches(*(np.concatenate((getattr(matches, name), getattr(added, name)))
+                               for name in ("uv_left", "uv_right", "descriptors", "points_cam", "points_base")))
+    return combined, int(keep.sum())

@@ -1,0 +1,426 @@
+"""Region features for objects without texture: MSER regions, matched left/right, and the stereo points of their edges.
+
+Schiebener et al. (Sec. VII) ask whether the approach "can be adapted to deal with more uniformly
+colored objects, e.g. by using maximally stable extremal regions (MSER)". A uniformly coloured box
+gives the Harris detector a handful of corners (its silhouette's), too few for a hypothesis; its
+faces, however, are large regions of nearly constant grey level, which MSER finds in both images.
+
+* :func:`detect_regions`: MSER regions of one image (grey level, and the chroma channels a* and b*
+  so that a face whose grey level equals its background's, or a shaded curved surface, is still found), with their mask, contour, mean
+  colour (Lab) and shape (log Hu moments); nested duplicates and textured areas dropped.
+* :func:`match_regions`: left/right pairs in a rectified pair: rows overlap, positive disparity,
+  similar area, colour and shape.
+* :func:`region_points`: stereo points of a matched pair: on rows across the region, its left and
+  right boundary in both images (sub-pixel, at the grey-level gradient peak): edges whose
+  direction is not horizontal have one point per row in both images, so a row gives the match
+  itself (where corners are few, the edges still give 3-D points). Each point gets a SIFT
+  descriptor whose keypoint angle points from the region's centroid to the point, which turns with
+  the object in the image (the descriptors are comparable across a push that turns it).
+* :func:`region_descriptor`: colour (Lab) and shape (log Hu moments) of a region, what the object
+  accumulates and the recognition compares besides the words.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field, model_validator
+
+from skills.config import ParamGroup
+from skills.vision.camera import StereoCalibration
+from skills.vision.stereo import to_gray
+
+
+class RegionParams(ParamGroup):
+    """MSER region features where point features are few (ours; the seed names MSER but gives no numbers)."""
+
+    enabled: bool = Field(True, description="Add region edge points to a frame's stereo points where point features are few.")
+    detect_scale: float = Field(
+        0.5, gt=0, le=1, description="MSER runs on the image reduced by this factor (4x faster at 0.5); edges are refined at full size."
+    )
+    delta: int = Field(5, ge=1, description="MSER threshold step (OpenCV's default), grey levels.")
+    min_area_frac: float = Field(
+        0.0008, gt=0, lt=1, description="Smallest region kept, as a fraction of the image area (a 4 cm face at 1 m is ~0.002)."
+    )
+    max_area_frac: float = Field(0.1, gt=0, le=1, description="Largest region kept (the table top is larger), fraction of the image area.")
+    max_variation: float = Field(0.25, gt=0, description="MSER's largest relative area change over delta (OpenCV's default).")
+    uniform_std: float = Field(
+        6.0, gt=0, description="A region is uniform when the standard deviation of its channel inside it (eroded) is below this, "
+        "8-bit levels."
+    )
+    chroma_gain: float = Field(
+        3.0, gt=0, description="Contrast gain on the Lab a* and b* channels before MSER: shading changes the grey level across a "
+        "curved uniform surface (a cylinder), hardly its chroma, whose range in 8 bits is narrow."
+    )
+    erode_px: int = Field(2, ge=0, description="Erosion of a region before its inside is measured, px of the reduced image (its "
+                          "boundary is blurred).")
+    duplicate_iou: float = Field(
+        0.8, gt=0, le=1, description="A region overlapping a kept one by this intersection over union is the same region."
+    )
+    ring_inner_px: int = Field(6, ge=0, description="Inner radius of the ring around a region whose texture is measured, px "
+                               "(the region's own edge, textured in a local-variance sense, lies within it).")
+    ring_outer_px: int = Field(14, ge=1, description="Outer radius of that ring, px.")
+    max_ring_texture: float = Field(
+        0.25, ge=0, le=1, description="A region whose ring has more textured pixels than this fraction lies on a textured object: "
+        "its point features suffice (ours)."
+    )
+    row_tolerance_px: float = Field(3.0, ge=0, description="Largest difference of a left and a right region's top or bottom row, px.")
+    area_ratio: float = Field(0.7, gt=0, le=1, description="Smallest ratio of the smaller to the larger area of a matched pair.")
+    color_distance: float = Field(12.0, gt=0, description="Largest Lab distance of the mean colours of a matched pair.")
+    shape_distance: float = Field(1.0, gt=0, description="Largest L1 distance of the log Hu moments (first four) of a matched pair.")
+    row_step_px: int = Field(3, ge=1, description="Rows between two edge points of a region, px.")
+    edge_margin_px: int = Field(2, ge=0, description="Rows this close to a region's top or bottom give no edge point (edges there are horizontal).")
+    max_edge_slope: float = Field(
+        2.0, gt=0, description="Edge points whose boundary moves more than this many columns per row are skipped (near-horizontal edges)."
+    )
+    gradient_half_window_px: int = Field(3, ge=1, description="Columns either side of a boundary pixel searched for the gradient peak, px.")
+    min_gradient: float = Field(4.0, gt=0, description="Smallest grey-level gradient of an edge point, grey levels per px.")
+    duplicate_px: float = Field(1.5, gt=0, description="Edge points closer than this in the left image to a kept one are dropped, px.")
+    sift_size_px: float = Field(16.0, gt=0, description="Support diameter of an edge point's SIFT descriptor, px.")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "RegionParams":
+        if self.min_area_frac >= self.max_area_frac:
+            raise ValueError("min_area_frac must be below max_area_frac")
+        return self
+
+
+@dataclass(frozen=True)
+class Region:
+    """One uniform region of an image.
+
+    Attributes
+    ----------
+    mask : ndarray, shape (h, w), bool
+    bbox : tuple of int
+        ``(u_min, v_min, u_max, v_max)``, inclusive, px.
+    area_px : int
+    centroid_uv : ndarray, shape (2,)
+        px.
+    color_lab : ndarray, shape (3,)
+        Mean colour, OpenCV 8-bit Lab.
+    hu : ndarray, shape (7,)
+        Signed log10 of the Hu moments of the mask.
+    """
+
+    mask: NDArray[np.bool_]
+    bbox: tuple[int, int, int, int]
+    area_px: int
+    centroid_uv: NDArray[np.float64]
+    color_lab: NDArray[np.float64]
+    hu: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RegionPoints:
+    """Stereo points on the edges of matched regions.
+
+    Attributes
+    ----------
+    uv_left, uv_right : ndarray, shape (n, 2)
+        Sub-pixel image positions, px.
+    points_cam : ndarray, shape (n, 3)
+        Triangulated points, left camera frame, m.
+    descriptors : ndarray, shape (n, 128), float32
+        SIFT descriptors in the left image, keypoint angle from the region's centroid to the point.
+    region : ndarray, shape (n,), int
+        Index of the matched pair each point came from.
+    """
+
+    uv_left: NDArray[np.float64]
+    uv_right: NDArray[np.float64]
+    points_cam: NDArray[np.float64]
+    descriptors: NDArray[np.float32]
+    region: NDArray[np.intp]
+
+    def __len__(self) -> int:
+        return len(self.uv_left)
+
+
+def _log_hu(mask: NDArray[np.uint8]) -> NDArray[np.float64]:
+    hu = cv2.HuMoments(cv2.moments(mask, binaryImage=True)).ravel()
+    return -np.sign(hu) * np.log10(np.abs(hu) + 1e-30)
+
+
+def _mser(channel: NDArray[np.uint8], params: RegionParams) -> list[NDArray[np.int32]]:
+    """Pixel coordinates (m, 2) as (u, v) of each MSER region of one 8-bit channel."""
+    area = channel.shape[0] * channel.shape[1]
+    mser = cv2.MSER_create(params.delta, max(int(params.min_area_frac * area), 1), int(params.max_area_frac * area), params.max_variation)
+    regions, _ = mser.detectRegions(channel)
+    return list(regions)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """An MSER region of the reduced image: its bounding box (u0, v0, u1, v1), inclusive, and its mask within it."""
+
+    bbox: tuple[int, int, int, int]
+    crop: NDArray[np.bool_]
+
+    @property
+    def area(self) -> int:
+        return int(self.crop.sum())
+
+
+def _candidate(pixels: NDArray[np.int32]) -> _Candidate:
+    u0, v0 = pixels.min(axis=0)
+    u1, v1 = pixels.max(axis=0)
+    crop = np.zeros((v1 - v0 + 1, u1 - u0 + 1), bool)
+    crop[pixels[:, 1] - v0, pixels[:, 0] - u0] = True
+    return _Candidate((int(u0), int(v0), int(u1), int(v1)), crop)
+
+
+def _crop_iou(a: _Candidate, b: _Candidate) -> float:
+    """Intersection over union of two candidates (0 when their boxes do not overlap)."""
+    u0, v0 = max(a.bbox[0], b.bbox[0]), max(a.bbox[1], b.bbox[1])
+    u1, v1 = min(a.bbox[2], b.bbox[2]), min(a.bbox[3], b.bbox[3])
+    if u0 > u1 or v0 > v1:
+        return 0.0
+    ia = a.crop[v0 - a.bbox[1] : v1 - a.bbox[1] + 1, u0 - a.bbox[0] : u1 - a.bbox[0] + 1]
+    ib = b.crop[v0 - b.bbox[1] : v1 - b.bbox[1] + 1, u0 - b.bbox[0] : u1 - b.bbox[0] + 1]
+    inter = int(np.count_nonzero(ia & ib))
+    return inter / (a.area + b.area - inter)
+
+
+def detect_regions(rgb: NDArray[np.uint8], params: RegionParams) -> list[Region]:
+    """Uniform MSER regions of one image, largest first.
+
+    Parameters
+    ----------
+    rgb : ndarray, shape (h, w, 3), uint8
+    params : RegionParams
+
+    Returns
+    -------
+    list of Region
+        Regions of the grey image and of the (contrast-stretched) chroma channels a* and b*, found
+        on the image reduced by ``detect_scale``, whose inside (eroded by ``erode_px``) varies by
+        less than ``uniform_std`` levels of its channel, without duplicates (``duplicate_iou``);
+        masks, colours and shapes at full resolution.
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb: expected shape (h, w, 3), got {rgb.shape}")
+    h, w = rgb.shape[:2]
+    small = cv2.resize(rgb, (max(int(round(w * params.detect_scale)), 1), max(int(round(h * params.detect_scale)), 1)),
+                       interpolation=cv2.INTER_AREA) if params.detect_scale != 1.0 else rgb
+    lab_small = cv2.cvtColor(small, cv2.COLOR_RGB2LAB)
+    chroma = [np.clip((lab_small[:, :, c].astype(float) - 128.0) * params.chroma_gain + 128.0, 0, 255).astype(np.uint8) for c in (1, 2)]
+    channels = [to_gray(small)] + chroma
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.erode_px + 1,) * 2) if params.erode_px else None
+    candidates = sorted(((_candidate(px), c) for c, channel in enumerate(channels) for px in _mser(channel, params)),
+                        key=lambda item: (-item[0].area, item[1], item[0].bbox))
+    kept: list[_Candidate] = []
+    for candidate, c in candidates:
+        if any(_crop_iou(candidate, other) >= params.duplicate_iou for other in kept):
+            continue
+        u0, v0, u1, v1 = candidate.bbox
+        inside = cv2.erode(candidate.crop.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool) \
+            if kernel is not None else candidate.crop
+        values = channels[c][v0 : v1 + 1, u0 : u1 + 1][inside].astype(float)
+        if len(values) < 3 or float(values.std()) >= params.uniform_std:
+            continue
+        kept.append(candidate)
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+    regions = []
+    for candidate in kept:
+        u0, v0, u1, v1 = candidate.bbox
+        mask = np.zeros((h, w), np.uint8)
+        su, sv = w / small.shape[1], h / small.shape[0]
+        U0, V0 = int(round(u0 * su)), int(round(v0 * sv))
+        U1, V1 = min(int(round((u1 + 1) * su)), w), min(int(round((v1 + 1) * sv)), h)
+        mask[V0:V1, U0:U1] = cv2.resize(candidate.crop.astype(np.uint8), (U1 - U0, V1 - V0), interpolation=cv2.INTER_NEAREST)
+        full = mask.astype(bool)
+        vs, us = np.nonzero(full)
+        if len(us) == 0:
+            continue
+        regions.append(Region(full, (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())), len(us),
+                              np.array([us.mean(), vs.mean()]), lab[full].astype(float).mean(axis=0), _log_hu(mask)))
+    return regions
+
+
+def untextured(regions: list[Region], texture: NDArray[np.bool_], params: RegionParams) -> list[Region]:
+    """The regions not surrounded by texture: a uniform patch of a textured object lies among textured pixels.
+
+    Parameters
+    ----------
+    regions : list of Region
+    texture : ndarray, shape (h, w), bool
+        Textured pixels of the same image (:func:`skills.vision.segmentation.texture_mask`).
+    params : RegionParams
+        A region is kept when at most ``max_ring_texture`` of the ring from ``ring_inner_px`` to
+        ``ring_outer_px`` around it (its own edge lies inside the inner radius) is textured.
+    """
+    inner = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.ring_inner_px + 1,) * 2)
+    outer = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.ring_outer_px + 1,) * 2)
+    kept = []
+    h, w = texture.shape
+    r = params.ring_outer_px
+    for region in regions:
+        u0, v0, u1, v1 = region.bbox
+        window = (slice(max(v0 - r, 0), min(v1 + r + 1, h)), slice(max(u0 - r, 0), min(u1 + r + 1, w)))
+        mask = region.mask[window].astype(np.uint8)
+        ring = cv2.dilate(mask, outer).astype(bool) & ~cv2.dilate(mask, inner).astype(bool)
+        total = np.count_nonzero(ring)
+        if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total:
+            kept.append(region)
+    return kept
+
+
+def match_regions(left: list[Region], right: list[Region], params: RegionParams, min_disparity_px: float,
+                  max_disparity_px: float) -> list[tuple[int, int]]:
+    """Mutual-best pairs (i, j) of left and right regions of a rectified pair.
+
+    A pair's top and bottom rows differ by at most ``row_tolerance_px``, its centroid disparity lies
+    within [``min_disparity_px``, ``max_disparity_px``], its areas, mean colours and shapes agree
+    (``area_ratio``, ``color_distance``, ``shape_distance``); the cost is the sum of the row gaps,
+    the colour and the shape distances, each over its tolerance.
+    """
+    if not left or not right:
+        return []
+    cost = np.full((len(left), len(right)), np.inf)
+    for i, a in enumerate(left):
+        for j, b in enumerate(right):
+            rows = max(abs(a.bbox[1] - b.bbox[1]), abs(a.bbox[3] - b.bbox[3]))
+            disparity = a.centroid_uv[0] - b.centroid_uv[0]
+            ratio = min(a.area_px, b.area_px) / max(a.area_px, b.area_px)
+            color = float(np.linalg.norm(a.color_lab - b.color_lab))
+            shape = float(np.abs(a.hu[:4] - b.hu[:4]).sum())
+            if (rows <= params.row_tolerance_px and min_disparity_px <= disparity <= max_disparity_px and ratio >= params.area_ratio
+                    and color <= params.color_distance and shape <= params.shape_distance):
+                cost[i, j] = rows / max(params.row_tolerance_px, 1.0) + color / params.color_distance + shape / params.shape_distance
+    pairs = []
+    for i in range(len(left)):
+        j = int(np.argmin(cost[i]))
+        if np.isfinite(cost[i, j]) and int(np.argmin(cost[:, j])) == i:
+            pairs.append((i, j))
+    return pairs
+
+
+def _boundaries(mask: NDArray[np.bool_], rows: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Leftmost and rightmost column (len(rows),) of ``mask`` on each row (NaN on an empty row)."""
+    sub = mask[rows]
+    has = sub.any(axis=1)
+    first = np.where(has, np.argmax(sub, axis=1), -1).astype(float)
+    last = np.where(has, sub.shape[1] - 1 - np.argmax(sub[:, ::-1], axis=1), -1).astype(float)
+    first[~has], last[~has] = np.nan, np.nan
+    return first, last
+
+
+def _gradient_peak(gray: NDArray[np.float32], rows: NDArray[np.intp], columns: NDArray[np.float64], outward: float,
+                   params: RegionParams) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Sub-pixel column of the strongest horizontal grey-level gradient near each boundary pixel, and whether it is strong enough.
+
+    ``outward`` is -1 for a left boundary (the edge lies between the pixel and the one left of it), +1 for a right one.
+    """
+    half = params.gradient_half_window_px
+    w = gray.shape[1]
+    offsets = np.arange(-half, half + 1)
+    edge = columns + 0.5 * outward  # between the last pixel inside and the first outside
+    at = np.clip(np.floor(edge)[:, None] + offsets[None, :], 1, w - 2).astype(np.intp)  # gradient between col k and k+1
+    g = np.abs(gray[rows[:, None], at + 1] - gray[rows[:, None], at])
+    k = np.argmax(g, axis=1)
+    n = np.arange(len(rows))
+    ki = np.clip(k, 1, len(offsets) - 2)
+    g_minus, g_zero, g_plus = g[n, ki - 1], g[n, ki], g[n, ki + 1]
+    denom = g_minus - 2 * g_zero + g_plus
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where((k == ki) & (denom < 0), 0.5 * (g_minus - g_plus) / denom, 0.0)
+    u = at[n, k] + 0.5 + np.clip(shift, -0.5, 0.5)
+    return u, g[n, k] >= params.min_gradient
+
+
+def _edge_samples(region: Region, gray: NDArray[np.float32], params: RegionParams):
+    """Rows (m,), sub-pixel left and right boundary columns (m,) each, and which of them are usable (m,) each."""
+    v0, v1 = region.bbox[1] + params.edge_margin_px, region.bbox[3] - params.edge_margin_px
+    rows = np.arange(v0, v1 + 1, params.row_step_px, dtype=np.intp)
+    if len(rows) == 0:
+        empty = np.zeros(0)
+        return rows, empty, empty, empty.astype(bool), empty.astype(bool)
+    first, last = _boundaries(region.mask, rows)
+    usable_first = np.isfinite(first)
+    usable_last = np.isfinite(last)
+    # a boundary moving fast from row to row is a near-horizontal edge: a row crosses it nowhere in particular
+    for values, usable in ((first, usable_first), (last, usable_last)):
+        above, below = _boundaries(region.mask, np.clip(rows - 1, 0, gray.shape[0] - 1)), _boundaries(region.mask, np.clip(rows + 1, 0, gray.shape[0] - 1))
+        side = 0 if values is first else 1
+        slope = 0.5 * np.abs(below[side] - above[side])
+        usable &= np.isfinite(slope) & (slope <= params.max_edge_slope)
+    first_u, strong_first = _gradient_peak(gray, rows, np.nan_to_num(first), -1.0, params)
+    last_u, strong_last = _gradient_peak(gray, rows, np.nan_to_num(last), 1.0, params)
+    return rows, first_u, last_u, usable_first & strong_first, usable_last & strong_last
+
+
+_SIFT = None
+
+
+def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], left: list[Region], right: list[Region],
+                  pairs: list[tuple[int, int]], calibration: StereoCalibration, params: RegionParams) -> RegionPoints:
+    """Stereo points on the non-horizontal edges of matched regions (see the module docstring).
+
+    Parameters
+    ----------
+    left_rgb, right_rgb : ndarray, shape (h, w, 3), uint8
+    left, right : list of Region
+        The regions of each image.
+    pairs : list of (int, int)
+        Matched (left, right) indices (:func:`match_regions`).
+    calibration : StereoCalibration
+    params : RegionParams
+
+    Returns
+    -------
+    RegionPoints
+        One point per usable boundary of a sampled row whose left and right boundaries are both
+        usable; points closer than ``duplicate_px`` to an earlier one dropped.
+    """
+    global _SIFT
+    if _SIFT is None:  # creating the extractor costs more than describing a few hundred points
+        _SIFT = cv2.SIFT_create()
+    gray_l, gray_r = to_gray(left_rgb), to_gray(right_rgb)
+    fl, fr = gray_l.astype(np.float32), gray_r.astype(np.float32)
+    uv_l, uv_r, owner, angles = [], [], [], []
+    for k, (i, j) in enumerate(pairs):
+        a, b = left[i], right[j]
+        rows_a, first_a, last_a, ok_first_a, ok_last_a = _edge_samples(a, fl, params)
+        rows_b, first_b, last_b, ok_first_b, ok_last_b = _edge_samples(b, fr, params)
+        common, ia, ib = np.intersect1d(rows_a, rows_b, return_indices=True)
+        for ua, ub, oka, okb in ((first_a, first_b, ok_first_a, ok_first_b), (last_a, last_b, ok_last_a, ok_last_b)):
+            ok = oka[ia] & okb[ib] & (ua[ia] - ub[ib] > 0)
+            for row, u_left, u_right in zip(common[ok], ua[ia][ok], ub[ib][ok]):
+                uv_l.append((u_left, float(row)))
+                uv_r.append((u_right, float(row)))
+                owner.append(k)
+                angles.append(float(np.degrees(np.arctan2(row - a.centroid_uv[1], u_left - a.centroid_uv[0]))) % 360.0)
+    if not uv_l:
+        return RegionPoints(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 128), np.float32), np.zeros(0, np.intp))
+    uv_left, uv_right, owner_a, angle_a = np.array(uv_l), np.array(uv_r), np.array(owner, np.intp), np.array(angles)
+    keep = _spread(uv_left, params.duplicate_px)
+    uv_left, uv_right, owner_a, angle_a = uv_left[keep], uv_right[keep], owner_a[keep], angle_a[keep]
+    keypoints = [cv2.KeyPoint(float(u), float(v), params.sift_size_px, float(t), 0.0, 0, n)
+                 for n, ((u, v), t) in enumerate(zip(uv_left, angle_a))]
+    kept, descriptors = _SIFT.compute(gray_l, keypoints)
+    index = np.array([kp.class_id for kp in kept], np.intp) if kept else np.zeros(0, np.intp)
+    if descriptors is None or len(index) == 0:
+        return RegionPoints(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 128), np.float32), np.zeros(0, np.intp))
+    uv_left, uv_right, owner_a = uv_left[index], uv_right[index], owner_a[index]
+    return RegionPoints(uv_left, uv_right, calibration.triangulate(uv_left, uv_right), descriptors.astype(np.float32), owner_a)
+
+
+def _spread(uv: NDArray[np.float64], min_px: float) -> NDArray[np.intp]:
+    """Indices of the points (n, 2) kept when each one closer than ``min_px`` to an earlier kept one is dropped."""
+    kept: list[int] = []
+    for n, p in enumerate(uv):
+        if not kept or np.min(np.linalg.norm(uv[kept] - p, axis=1)) >= min_px:
+            kept.append(n)
+    return np.asarray(kept, np.intp)
+
+
+def region_descriptor(rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Colour and shape of an image region: mean Lab (3,) scaled to [0, 1] and the first four log Hu moments (4,): shape (7,)."""
+    if not mask.any():
+        return np.zeros(7)
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)[mask].astype(float).mean(axis=0) / 255.0
+    return np.concatenate((lab, _log_hu(mask.astype(np.uint8))[:4]))
