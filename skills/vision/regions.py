@@ -13,7 +13,10 @@ faces, however, are large regions of nearly constant grey level, which MSER find
 * :func:`region_points`: stereo points of a matched pair: on rows across the region, its left and
   right boundary in both images (sub-pixel, at the grey-level gradient peak): edges whose
   direction is not horizontal have one point per row in both images, so a row gives the match
-  itself (where corners are few, the edges still give 3-D points). Each point gets a SIFT
+  itself (where corners are few, the edges still give 3-D points). Between a row's two edge
+  points the disparity is interpolated linearly in u (exact on a plane, the chord on a curved
+  surface), which fills a face with points; a region that covers another one (the silhouette of
+  several faces) is not filled. Each point gets a SIFT
   descriptor whose keypoint angle points from the region's centroid to the point, which turns with
   the object in the image (the descriptors are comparable across a push that turns it).
 * :func:`region_descriptor`: colour (Lab) and shape (log Hu moments) of a region, what the object
@@ -70,7 +73,11 @@ class RegionParams(ParamGroup):
     row_tolerance_px: float = Field(3.0, ge=0, description="Largest difference of a left and a right region's top or bottom row, px.")
     area_ratio: float = Field(0.7, gt=0, le=1, description="Smallest ratio of the smaller to the larger area of a matched pair.")
     color_distance: float = Field(12.0, gt=0, description="Largest Lab distance of the mean colours of a matched pair.")
-    shape_distance: float = Field(1.0, gt=0, description="Largest L1 distance of the log Hu moments (first four) of a matched pair.")
+    shape_moments: int = Field(
+        2, ge=1, le=7, description="Log Hu moments compared (the first ones): the higher ones of a region seen from 9 cm further "
+        "right already differ by more than one decade."
+    )
+    shape_distance: float = Field(0.5, gt=0, description="Largest L1 distance of the compared log Hu moments of a matched pair.")
     row_step_px: int = Field(3, ge=1, description="Rows between two edge points of a region, px.")
     edge_margin_px: int = Field(2, ge=0, description="Rows this close to a region's top or bottom give no edge point (edges there are horizontal).")
     max_edge_slope: float = Field(
@@ -79,6 +86,13 @@ class RegionParams(ParamGroup):
     gradient_half_window_px: int = Field(3, ge=1, description="Columns either side of a boundary pixel searched for the gradient peak, px.")
     min_gradient: float = Field(4.0, gt=0, description="Smallest grey-level gradient of an edge point, grey levels per px.")
     duplicate_px: float = Field(1.5, gt=0, description="Edge points closer than this in the left image to a kept one are dropped, px.")
+    fill_step_px: int = Field(
+        8, ge=1, description="Spacing of the points filled inside a region between its edges on a row, and of the rows filled, px."
+    )
+    fill_margin_px: float = Field(4.0, ge=0, description="Filled points stay this far inside the region's edges on their row, px.")
+    fill_contain: float = Field(
+        0.6, gt=0, le=1, description="A region covering this fraction of another matched region spans several faces: not filled."
+    )
     sift_size_px: float = Field(16.0, gt=0, description="Support diameter of an edge point's SIFT descriptor, px.")
 
     @model_validator(mode="after")
@@ -287,7 +301,7 @@ def match_regions(left: list[Region], right: list[Region], params: RegionParams,
             disparity = a.centroid_uv[0] - b.centroid_uv[0]
             ratio = min(a.area_px, b.area_px) / max(a.area_px, b.area_px)
             color = float(np.linalg.norm(a.color_lab - b.color_lab))
-            shape = float(np.abs(a.hu[:4] - b.hu[:4]).sum())
+            shape = float(np.abs(a.hu[:params.shape_moments] - b.hu[:params.shape_moments]).sum())
             if (rows <= params.row_tolerance_px and min_disparity_px <= disparity <= max_disparity_px and ratio >= params.area_ratio
                     and color <= params.color_distance and shape <= params.shape_distance):
                 cost[i, j] = rows / max(params.row_tolerance_px, 1.0) + color / params.color_distance + shape / params.shape_distance
@@ -382,18 +396,32 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
     gray_l, gray_r = to_gray(left_rgb), to_gray(right_rgb)
     fl, fr = gray_l.astype(np.float32), gray_r.astype(np.float32)
     uv_l, uv_r, owner, angles = [], [], [], []
+    fill = set(_fillable([left[i] for i, _ in pairs], params))
     for k, (i, j) in enumerate(pairs):
         a, b = left[i], right[j]
         rows_a, first_a, last_a, ok_first_a, ok_last_a = _edge_samples(a, fl, params)
         rows_b, first_b, last_b, ok_first_b, ok_last_b = _edge_samples(b, fr, params)
         common, ia, ib = np.intersect1d(rows_a, rows_b, return_indices=True)
+        ends = []
         for ua, ub, oka, okb in ((first_a, first_b, ok_first_a, ok_first_b), (last_a, last_b, ok_last_a, ok_last_b)):
             ok = oka[ia] & okb[ib] & (ua[ia] - ub[ib] > 0)
+            ends.append((ua[ia], ua[ia] - ub[ib], ok))
             for row, u_left, u_right in zip(common[ok], ua[ia][ok], ub[ib][ok]):
                 uv_l.append((u_left, float(row)))
                 uv_r.append((u_right, float(row)))
                 owner.append(k)
-                angles.append(float(np.degrees(np.arctan2(row - a.centroid_uv[1], u_left - a.centroid_uv[0]))) % 360.0)
+        if k in fill:  # inside a face: disparity is affine in u along a row of a plane, so interpolate it between the edges
+            (u0, d0, ok0), (u1, d1, ok1) = ends
+            for n in np.flatnonzero(ok0 & ok1 & (common % params.fill_step_px == 0)):
+                inner = np.arange(u0[n] + params.fill_margin_px, u1[n] - params.fill_margin_px + 1e-9, params.fill_step_px)
+                t = (inner - u0[n]) / max(u1[n] - u0[n], 1e-9)
+                for u, d in zip(inner, d0[n] + t * (d1[n] - d0[n])):
+                    uv_l.append((float(u), float(common[n])))
+                    uv_r.append((float(u - d), float(common[n])))
+                    owner.append(k)
+    centroids = np.array([left[i].centroid_uv for i, _ in pairs]).reshape(-1, 2)
+    for (u, v), k in zip(uv_l, owner):
+        angles.append(float(np.degrees(np.arctan2(v - centroids[k, 1], u - centroids[k, 0]))) % 360.0)
     if not uv_l:
         return RegionPoints(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 128), np.float32), np.zeros(0, np.intp))
     uv_left, uv_right, owner_a, angle_a = np.array(uv_l), np.array(uv_r), np.array(owner, np.intp), np.array(angles)
@@ -409,6 +437,18 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
     return RegionPoints(uv_left, uv_right, calibration.triangulate(uv_left, uv_right), descriptors.astype(np.float32), owner_a)
 
 
+def _fillable(regions: list[Region], params: RegionParams) -> list[int]:
+    """Indices of the regions whose inside is filled: those not covering ``fill_contain`` of another (a silhouette of several faces is no plane)."""
+    out = []
+    for k, region in enumerate(regions):
+        covers = any(n != k and other.area_px < region.area_px
+                     and np.count_nonzero(region.mask & other.mask) >= params.fill_contain * other.area_px
+                     for n, other in enumerate(regions))
+        if not covers:
+            out.append(k)
+    return out
+
+
 def _spread(uv: NDArray[np.float64], min_px: float) -> NDArray[np.intp]:
     """Indices of the points (n, 2) kept when each one closer than ``min_px`` to an earlier kept one is dropped."""
     kept: list[int] = []
@@ -419,8 +459,8 @@ def _spread(uv: NDArray[np.float64], min_px: float) -> NDArray[np.intp]:
 
 
 def region_descriptor(rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Colour and shape of an image region: mean Lab (3,) scaled to [0, 1] and the first four log Hu moments (4,): shape (7,)."""
+    """Colour and shape of an image region: mean Lab (3,) scaled to [0, 1] and the first two log Hu moments (2,): shape (5,)."""
     if not mask.any():
-        return np.zeros(7)
+        return np.zeros(5)
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)[mask].astype(float).mean(axis=0) / 255.0
-    return np.concatenate((lab, _log_hu(mask.astype(np.uint8))[:4]))
+    return np.concatenate((lab, _log_hu(mask.astype(np.uint8))[:2]))
