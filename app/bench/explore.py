@@ -13,7 +13,8 @@ world seed and the object's index (:func:`app.sim.textures.texture_seed`), so te
 The scene is the template world's (``worlds/explore.toml`` by default: its table, robot, run and
 ``[params]``) with its objects replaced:
 
-- **the target** (named ``target``), of kind ``KINDS[k % 5]`` (8 of each in 40 worlds):
+- **the target** (named ``target``), of kind ``kinds[k % len(kinds)]``; the default study's kinds are the
+  first five (8 of each in 40 worlds), ``untextured`` (issue 18) is chosen with ``--kinds``:
 
   ============ ====================================================================================
   ``box``      textured box, each side 5-20 cm
@@ -22,7 +23,14 @@ The scene is the template world's (``worlds/explore.toml`` by default: its table
   ``bottle``   tall textured cylinder, radius 3-4 cm, height 17-22 cm
   ``plain``    weakly textured: a box or a cylinder (one in two) of the sizes above, 30-80 shapes
                on its texture (a tenth of a textured one's) and no text
+  ``untextured`` uniformly coloured (issue 18): a box or a cylinder as ``plain``, no shape and no
+               text at all, one colour; seen through region features (:mod:`skills.vision.regions`)
   ============ ====================================================================================
+
+  The untextured kind is not in the default study, so that the default 40 worlds stayed the same
+  world by world when it came: ``--kinds untextured`` is its own study (its neighbours drawn from
+  the same kinds: untextured too), ``--kinds box,book,can,bottle,plain,untextured --worlds 48``
+  mixes it in (8 of each); the completion rate per kind reports it separately either way.
 
   Textured objects carry 300-700 random shapes and 4-14 lines of text (books 10-20); mass
   0.15-0.5 kg, friction 0.3-0.5, a random colour. All uniform within their bounds
@@ -91,8 +99,13 @@ WORLDS = 40
 SEED_RANGE = (1_313_000, 1_323_000)
 #: The distribution's base seed by default: world k has world seed SEED + k.
 SEED = SEED_RANGE[0]
-#: The object kinds; world k's target is KINDS[k % len(KINDS)].
-KINDS = ("box", "book", "can", "bottle", "plain")
+#: The object kinds a study may draw; world k's target is ``kinds[k % len(kinds)]`` of its distribution.
+KINDS = ("box", "book", "can", "bottle", "plain", "untextured")
+#: The kinds of the default study: the textured and weakly textured ones (40 worlds, 8 of each, as before issue 18);
+#: the untextured kind is a study of its own (``--kinds untextured``), so that adding it changed no world of the default study.
+DEFAULT_KINDS = KINDS[:5]
+#: Kinds drawn as a box or a cylinder (one in ``plain_cylinder_share``), of the sizes of both.
+MIXED_SHAPES = ("plain", "untextured")
 #: The target object's name in every generated world.
 TARGET = "target"
 #: An object whose up axis leans more than this from the vertical lies on another face: tipped over, degrees.
@@ -125,7 +138,7 @@ class ExploreDistribution(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    kinds: tuple[str, ...] = Field(KINDS, min_length=1, description="Target kinds, cycled over the worlds; neighbours draw from them.")
+    kinds: tuple[str, ...] = Field(DEFAULT_KINDS, min_length=1, description="Target kinds, cycled over the worlds; neighbours draw from them.")
     box_side_m: Range = Field((0.05, 0.20), description="Each side of a textured or plain box, m.")
     book_width_m: Range = Field((0.13, 0.17), description="The shorter side of a book's cover, m.")
     book_length_m: Range = Field((0.19, 0.24), description="The longer side of a book's cover, m.")
@@ -134,7 +147,8 @@ class ExploreDistribution(BaseModel):
     can_height_m: Range = Field((0.08, 0.17), description="Height of a can, m.")
     bottle_radius_m: Range = Field((0.03, 0.04), description="Radius of a bottle, m.")
     bottle_height_m: Range = Field((0.17, 0.22), description="Height of a bottle, m.")
-    plain_cylinder_share: float = Field(0.5, ge=0, le=1, description="Share of the plain objects that are cylinders (else boxes).")
+    plain_cylinder_share: float = Field(0.5, ge=0, le=1, description="Share of the plain and untextured objects that are cylinders "
+                                        "(else boxes).")
     mass_kg: Range = Field((0.15, 0.5), description="Mass of any object, kg.")
     friction: Range = Field((0.3, 0.5), description="Coulomb friction of any object.")
     textured_shapes: IntRange = Field((300, 700), description="Random shapes on a textured object's texture (inclusive).")
@@ -275,7 +289,7 @@ def _integer(rng: np.random.Generator, bounds: IntRange) -> int:
 def draw_object(rng: np.random.Generator, kind: str, d: ExploreDistribution) -> dict[str, Any]:
     """An ``[[objects]]`` table of ``kind`` without name, position and yaw (see the module docstring)."""
     shape = kind
-    if kind == "plain":
+    if kind in MIXED_SHAPES:
         shape = "can" if rng.uniform() < d.plain_cylinder_share else "box"
     if shape == "box":
         spec: dict[str, Any] = {"shape": "box", "size": [round(_uniform(rng, d.box_side_m), 4) for _ in range(3)]}
@@ -284,13 +298,15 @@ def draw_object(rng: np.random.Generator, kind: str, d: ExploreDistribution) -> 
                                          round(_uniform(rng, d.book_height_m), 4)]}
     elif shape == "can":
         # a plain cylinder spans the heights of cans and bottles alike
-        height = (d.can_height_m[0], d.bottle_height_m[1]) if kind == "plain" else d.can_height_m
+        height = (d.can_height_m[0], d.bottle_height_m[1]) if kind in MIXED_SHAPES else d.can_height_m
         spec = {"shape": "cylinder", "radius": round(_uniform(rng, d.can_radius_m), 4), "height": round(_uniform(rng, height), 4)}
     else:  # bottle
         spec = {"shape": "cylinder", "radius": round(_uniform(rng, d.bottle_radius_m), 4),
                 "height": round(_uniform(rng, d.bottle_height_m), 4)}
     if kind == "plain":
         texture = {"shapes": _integer(rng, d.plain_shapes), "text_lines": 0}
+    elif kind == "untextured":
+        texture = {"shapes": 0, "text_lines": 0}  # one plain colour all over: region features only
     else:
         lines = d.book_text_lines if kind == "book" else d.textured_text_lines
         texture = {"shapes": _integer(rng, d.textured_shapes), "text_lines": _integer(rng, lines)}

@@ -200,7 +200,7 @@ def _explore_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the PNG of the outcomes by object kind (default: beside the JSON, <json>_outcomes.png)")
     d = ExploreDistribution()
     parser.add_argument("--kinds", default=",".join(d.kinds), metavar="LIST",
-                        help=f"object kinds, cycled over the worlds' targets (default {','.join(KINDS)})")
+                        help=f"object kinds, cycled over the worlds' targets (default {','.join(d.kinds)}; any of {','.join(KINDS)})")
     parser.add_argument("--neighbours", default=f"{d.neighbours[0]}:{d.neighbours[1]}", metavar="A:B",
                         help=f"neighbours per world, uniform in A..B (default {d.neighbours[0]}:{d.neighbours[1]})")
     add_campaign_arguments(parser)

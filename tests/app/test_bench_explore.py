@@ -15,6 +15,7 @@ from app.bench import hypotheses, reach, recognition
 from app.bench.campaign import CampaignResult, Outcome
 from app.bench.explore import (
     ERROR,
+    DEFAULT_KINDS,
     KINDS,
     OTHER,
     SEED,
@@ -139,7 +140,7 @@ def test_the_distribution_bounds_hold_over_many_draws():
         s = g.spec
         objects = {o["name"]: o for o in g.document["objects"]}
         target = objects[TARGET]
-        assert s.kind == KINDS[s.index % len(KINDS)]
+        assert s.kind == DEFAULT_KINDS[s.index % len(DEFAULT_KINDS)]
         kinds.append(s.kind)
         assert s.focus == (s.index % 2 == 0)
         focus = g.document["params"]["explore"].get("focus_xy_m")
@@ -165,7 +166,7 @@ def test_the_distribution_bounds_hold_over_many_draws():
         for i, a in enumerate(names):
             for b in names[i + 1:]:
                 assert footprint_gap_m(footprint_of(objects[a]), footprint_of(objects[b])) >= d.gap_m - 1e-4, (s.index, a, b)
-    assert {k: kinds.count(k) for k in KINDS} == {k: 40 for k in KINDS}
+    assert {k: kinds.count(k) for k in DEFAULT_KINDS} == {k: 40 for k in DEFAULT_KINDS}
     assert plain_shapes == {"box", "cylinder"}
     assert set(neighbours) == set(range(d.neighbours[0], d.neighbours[1] + 1))  # every count drawn, none refused for room
     angles = [t["yaw_deg"] for g in generated for t in g.document["objects"] if t["name"] == TARGET]
@@ -177,13 +178,15 @@ def _check_kind(kind: str, o: dict[str, Any], d: ExploreDistribution) -> None:
         return bounds[0] - 1e-4 <= value <= bounds[1] + 1e-4
 
     texture = o["texture"]
-    if kind == "plain":
+    if kind == "untextured":
+        assert texture["shapes"] == 0 and texture["text_lines"] == 0
+    elif kind == "plain":
         assert d.plain_shapes[0] <= texture["shapes"] <= d.plain_shapes[1] and texture["text_lines"] == 0
     else:
         assert d.textured_shapes[0] <= texture["shapes"] <= d.textured_shapes[1]
         lines = d.book_text_lines if kind == "book" else d.textured_text_lines
         assert lines[0] <= texture["text_lines"] <= lines[1]
-    if kind == "box" or (kind == "plain" and o["shape"] == "box"):
+    if kind == "box" or (kind in ("plain", "untextured") and o["shape"] == "box"):
         assert all(within(v, d.box_side_m) for v in o["size"])
     elif kind == "book":
         w, length, h = o["size"]
@@ -193,6 +196,23 @@ def _check_kind(kind: str, o: dict[str, Any], d: ExploreDistribution) -> None:
     else:  # a can, or a plain cylinder (the heights of cans and bottles)
         assert within(o["radius"], d.can_radius_m)
         assert within(o["height"], d.can_height_m if kind == "can" else (d.can_height_m[0], d.bottle_height_m[1]))
+
+
+def test_the_untextured_kind_is_a_study_of_its_own_and_leaves_the_default_worlds_alone():
+    """Issue 18: ``--kinds untextured`` draws uniformly coloured boxes and cylinders; the default study has none and is unchanged."""
+    assert "untextured" in KINDS and "untextured" not in ExploreDistribution().kinds
+    d = ExploreDistribution(kinds=("untextured",))
+    generated = generate_worlds(TEMPLATE, 12, SEED, REACH, d)
+    shapes = set()
+    for g in generated:
+        for o in g.document["objects"]:  # the neighbours are drawn from the same kinds
+            _check_kind("untextured", o, d)
+        shapes.add({o["name"]: o for o in g.document["objects"]}[TARGET]["shape"])
+    assert shapes == {"box", "cylinder"}
+    mixed = generate_worlds(TEMPLATE, 12, SEED, REACH, ExploreDistribution(kinds=KINDS))
+    assert [g.spec.kind for g in mixed] == [KINDS[k % len(KINDS)] for k in range(12)]
+    default = generate_worlds(TEMPLATE, 5, SEED, REACH)
+    assert [g.spec.kind for g in default] == list(DEFAULT_KINDS)
 
 
 def test_an_empty_reach_band_is_refused_with_a_message():
