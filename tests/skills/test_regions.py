@@ -1,0 +1,186 @@
+"""Region features of a uniformly coloured object (issue 18): MSER regions found, matched, triangulated, motion recovered.
+
+The images are rendered here: a box of one colour (its faces shaded by a fixed light) on a plain
+background, seen by a rectified stereo pair, drawn at 4x and reduced (anti-aliased edges), with
+seeded pixel noise.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
+from skills.transforms import transform_from, transform_points
+from skills.vision.camera import PinholeIntrinsics, StereoCalibration
+from skills.vision.regions import (
+    RegionParams,
+    detect_regions,
+    match_regions,
+    region_descriptor,
+    region_points,
+    untextured,
+)
+from skills.vision.rigid_motion import RigidMotionParams
+from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_points
+from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
+
+K = PinholeIntrinsics.from_vertical_fov(640, 480, 50.0)
+BASELINE_M = 0.09
+SUPERSAMPLE = 4
+BACKGROUND = (140, 105, 75)
+LIGHT = np.array([0.3, -0.8, -0.5]) / np.linalg.norm([0.3, -0.8, -0.5])
+# the six faces of a unit box: outward normal and corner indices (counter-clockwise seen from outside)
+_FACES = ((0, (0, 3, 2, 1)), (1, (4, 5, 6, 7)), (2, (0, 1, 5, 4)), (3, (2, 3, 7, 6)), (4, (1, 2, 6, 5)), (5, (0, 4, 7, 3)))
+
+
+def box_pose(yaw_deg: float, shift=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """A box 0.8 m in front of the left camera, tilted towards it so that three faces show, turned by ``yaw_deg`` about its own axis."""
+    tilt = np.radians(-35.0)
+    rx = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    yaw = np.radians(yaw_deg)
+    ry = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+    return transform_from(rx @ ry, np.array([0.03, 0.02, 0.8]) + np.asarray(shift))
+
+
+def box_corners(size: tuple[float, float, float], pose: np.ndarray) -> np.ndarray:
+    half = np.asarray(size) / 2
+    signs = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]])
+    return transform_points(pose, signs * half)
+
+
+def render(corners: np.ndarray, colour: tuple[int, int, int], camera_x_m: float, rng: np.random.Generator) -> np.ndarray:
+    """The box seen by a camera at ``camera_x_m`` on the left camera's x axis: RGB (480, 640, 3) uint8."""
+    big = np.empty((K.height * SUPERSAMPLE, K.width * SUPERSAMPLE, 3), np.uint8)
+    big[:] = BACKGROUND
+    centre = corners.mean(axis=0)
+    eye = np.array([camera_x_m, 0.0, 0.0])
+    faces = []
+    for _, index in _FACES:
+        quad = corners[list(index)]
+        normal = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+        normal /= np.linalg.norm(normal)
+        if np.dot(quad.mean(axis=0) - centre, normal) < 0:
+            normal = -normal
+        if np.dot(normal, eye - quad.mean(axis=0)) <= 0:
+            continue  # faces away from this camera
+        faces.append((float(np.linalg.norm(quad.mean(axis=0) - eye)), quad, normal))
+    for _, quad, normal in sorted(faces, key=lambda f: -f[0]):
+        shade = 0.45 + 0.55 * max(float(-np.dot(normal, LIGHT)), 0.0)
+        p = quad - eye
+        uv = np.column_stack((K.fx * p[:, 0] / p[:, 2] + K.cx, K.fy * p[:, 1] / p[:, 2] + K.cy))
+        pts = np.round((uv + 0.5) * SUPERSAMPLE - 0.5).astype(np.int32)
+        cv2.fillConvexPoly(big, pts, tuple(int(c * shade) for c in colour), lineType=cv2.LINE_8)
+    image = cv2.resize(big, (K.width, K.height), interpolation=cv2.INTER_AREA).astype(float)
+    return np.clip(image + rng.normal(0, 1.5, image.shape), 0, 255).astype(np.uint8)
+
+
+def distance_to_box(points: np.ndarray, size: tuple[float, float, float], pose: np.ndarray) -> np.ndarray:
+    """Distance (n,) of points (n, 3) to the surface of the box, m."""
+    local = transform_points(np.linalg.inv(pose), points)
+    half = np.asarray(size) / 2
+    outside = np.linalg.norm(np.maximum(np.abs(local) - half, 0.0), axis=1)
+    inside = np.min(half - np.abs(local), axis=1)
+    return np.where(outside > 0, outside, np.maximum(inside, 0.0))
+
+
+SIZE = (0.09, 0.07, 0.12)
+COLOUR = (40, 110, 200)
+CALIBRATION = StereoCalibration(K, BASELINE_M, np.eye(4))
+
+
+def stereo_pair(pose: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    corners = box_corners(SIZE, pose)
+    return render(corners, COLOUR, 0.0, rng), render(corners, COLOUR, BASELINE_M, rng)
+
+
+def test_a_uniform_box_gives_no_point_features_but_its_regions_are_found_matched_and_triangulated():
+    params = RegionParams()
+    left, right = stereo_pair(box_pose(20.0), seed=3)
+    assert len(match_stereo(left, right, CALIBRATION, StereoMatchParams())) < 10  # too few for a hypothesis (min_points 10)
+    regions_l, regions_r = detect_regions(left, params), detect_regions(right, params)
+    assert len(regions_l) >= 3 and len(regions_r) >= 3  # three faces (and their union)
+    pairs = match_regions(regions_l, regions_r, params, 1.0, 200.0)
+    assert len(pairs) >= 3
+    for i, j in pairs:  # matched regions: same rows, same colour, positive disparity
+        assert abs(regions_l[i].bbox[1] - regions_r[j].bbox[1]) <= params.row_tolerance_px
+        assert regions_l[i].centroid_uv[0] > regions_r[j].centroid_uv[0]
+    found = region_points(left, right, regions_l, regions_r, pairs, CALIBRATION, params)
+    assert len(found) >= 60
+    error = distance_to_box(found.points_cam, SIZE, box_pose(20.0))
+    # measured: median 1.1 mm, 90th percentile 6.2 mm (filled points of the silhouettes of two faces lie on chords)
+    assert np.median(error) < 0.003 and np.percentile(error, 90) < 0.008, (np.median(error), np.percentile(error, 90))
+    assert found.descriptors.shape == (len(found), 128) and np.all(np.isfinite(found.descriptors))
+
+
+def test_the_rigid_motion_of_a_uniform_box_is_recovered_from_its_region_points():
+    params = SegmentationParams()
+    stereo = StereoMatchParams()
+    before_pose, after_pose = box_pose(20.0), box_pose(35.0, shift=(0.04, 0.0, 0.01))
+
+    def features(pose: np.ndarray, seed: int) -> FeatureSet:
+        left, right = stereo_pair(pose, seed)
+        matches, added = with_region_points(left, right, CALIBRATION, match_stereo(left, right, CALIBRATION, stereo), params, stereo)
+        assert added >= 60
+        return FeatureSet(matches.points_base, matches.uv_left, matches.descriptors)
+
+    before, after = features(before_pose, 5), features(after_pose, 6)
+    model = ObjectModel.from_hypothesis(before, AccumulationParams(), RigidMotionParams())
+    outcome = model.update(before, after, np.random.default_rng(0))
+    assert outcome.moved
+    truth = after_pose @ np.linalg.inv(before_pose)
+    centre = box_corners(SIZE, before_pose).mean(axis=0)
+    moved_centre = outcome.motion.apply(centre[None])[0]
+    assert np.linalg.norm(moved_centre - transform_points(truth, centre[None])[0]) < 0.008
+    assert abs(np.degrees(outcome.motion.angle_rad) - 15.0) < 3.0
+    assert outcome.confirmed >= 20
+
+
+def test_regions_surrounded_by_texture_are_left_to_the_point_features():
+    """A uniform patch of a textured object lies among textured pixels: no region points there."""
+    rng = np.random.default_rng(7)
+    image = np.full((480, 640, 3), BACKGROUND, np.uint8)
+    for _ in range(3000):  # a densely textured panel (as the simulator's textures) with one uniform square inside it
+        centre = (int(rng.integers(150, 490)), int(rng.integers(100, 380)))
+        cv2.circle(image, centre, int(rng.integers(3, 12)), tuple(int(c) for c in rng.integers(0, 256, 3)), -1)
+    cv2.rectangle(image, (300, 200), (340, 240), (200, 60, 60), -1)
+    cv2.rectangle(image, (520, 60), (600, 120), (60, 200, 60), -1)  # a uniform object alone on the background
+    params = SegmentationParams()
+    regions = detect_regions(image, params.regions)
+    kept = untextured(regions, texture_mask(image, params), params.regions)
+    assert any(r.bbox[0] >= 515 and r.bbox[2] <= 605 for r in kept)  # the lone square
+    assert not any(295 <= r.centroid_uv[0] <= 345 and 195 <= r.centroid_uv[1] <= 245 for r in kept)
+    assert any(295 <= r.centroid_uv[0] <= 345 and 195 <= r.centroid_uv[1] <= 245 for r in regions)  # found, then left out
+
+
+def test_region_points_are_off_when_disabled_and_deterministic_otherwise():
+    left, right = stereo_pair(box_pose(10.0), seed=11)
+    stereo = StereoMatchParams()
+    base = match_stereo(left, right, CALIBRATION, stereo)
+    off = SegmentationParams(regions=RegionParams(enabled=False))
+    assert with_region_points(left, right, CALIBRATION, base, off, stereo) == (base, 0)
+    a, n = with_region_points(left, right, CALIBRATION, base, SegmentationParams(), stereo)
+    b, m = with_region_points(left, right, CALIBRATION, base, SegmentationParams(), stereo)
+    assert n == m > 0 and np.array_equal(a.points_base, b.points_base) and np.array_equal(a.descriptors, b.descriptors)
+    assert isinstance(a, StereoMatches) and len(a) == len(base) + n
+
+
+def test_region_descriptor_tells_colours_and_shapes_apart():
+    image = np.full((120, 160, 3), 30, np.uint8)
+    cv2.rectangle(image, (10, 10), (70, 40), (200, 50, 50), -1)
+    cv2.circle(image, (120, 80), 25, (50, 50, 200), -1)
+    rect = np.all(image == (200, 50, 50), axis=2)
+    disc = np.all(image == (50, 50, 200), axis=2)
+    a, b = region_descriptor(image, rect), region_descriptor(image, disc)
+    assert a.shape == b.shape == (5,)
+    assert np.linalg.norm(a[:3] - b[:3]) > 0.2 and abs(a[3] - b[3]) > 0.05
+    assert np.array_equal(region_descriptor(image, np.zeros_like(rect)), np.zeros(5))
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="expected shape"):
+        detect_regions(np.zeros((10, 10), np.uint8), RegionParams())
+    with pytest.raises(ValueError, match="min_area_frac"):
+        RegionParams(min_area_frac=0.2, max_area_frac=0.1)
