@@ -80,6 +80,11 @@ def world_reference_markdown() -> str:
         model = field.annotation
         lines.append(f"| **`params.{group}`** | | `{model.__module__}.{model.__name__}` |")
         lines += _rows(model, f"params.{group}.", seen)
+        for name, nested in model.model_fields.items():  # a group within a group (e.g. params.segmentation.regions)
+            inner = nested.annotation
+            if isinstance(inner, type) and issubclass(inner, BaseModel):
+                lines.append(f"| **`params.{group}.{name}`** | | `{inner.__module__}.{inner.__name__}` |")
+                lines += _rows(inner, f"params.{group}.{name}.", seen)
     return "\n".join(lines)
 
 
