@@ -78,6 +78,10 @@ class RegionParams(ParamGroup):
         "right already differ by more than one decade."
     )
     shape_distance: float = Field(0.5, gt=0, description="Largest L1 distance of the compared log Hu moments of a matched pair.")
+    border_px: int = Field(
+        3, ge=0, description="A region this close to the image's border is cut by it: its area and shape are not compared, its "
+        "boundary there is no edge, px."
+    )
     row_step_px: int = Field(3, ge=1, description="Rows between two edge points of a region, px.")
     edge_margin_px: int = Field(2, ge=0, description="Rows this close to a region's top or bottom give no edge point (edges there are horizontal).")
     max_edge_slope: float = Field(
@@ -297,11 +301,15 @@ def match_regions(left: list[Region], right: list[Region], params: RegionParams,
     cost = np.full((len(left), len(right)), np.inf)
     for i, a in enumerate(left):
         for j, b in enumerate(right):
-            rows = max(abs(a.bbox[1] - b.bbox[1]), abs(a.bbox[3] - b.bbox[3]))
+            # a region cut by the image's border shows different parts in the two images: its area and shape say nothing,
+            # and only one of its top and bottom rows need be whole
+            cut = _touches_border(a, params.border_px) or _touches_border(b, params.border_px)
+            gaps = (abs(a.bbox[1] - b.bbox[1]), abs(a.bbox[3] - b.bbox[3]))
+            rows = min(gaps) if cut else max(gaps)
             disparity = a.centroid_uv[0] - b.centroid_uv[0]
-            ratio = min(a.area_px, b.area_px) / max(a.area_px, b.area_px)
+            ratio = 1.0 if cut else min(a.area_px, b.area_px) / max(a.area_px, b.area_px)
             color = float(np.linalg.norm(a.color_lab - b.color_lab))
-            shape = float(np.abs(a.hu[:params.shape_moments] - b.hu[:params.shape_moments]).sum())
+            shape = 0.0 if cut else float(np.abs(a.hu[:params.shape_moments] - b.hu[:params.shape_moments]).sum())
             if (rows <= params.row_tolerance_px and min_disparity_px <= disparity <= max_disparity_px and ratio >= params.area_ratio
                     and color <= params.color_distance and shape <= params.shape_distance):
                 cost[i, j] = rows / max(params.row_tolerance_px, 1.0) + color / params.color_distance + shape / params.shape_distance
@@ -311,6 +319,13 @@ def match_regions(left: list[Region], right: list[Region], params: RegionParams,
         if np.isfinite(cost[i, j]) and int(np.argmin(cost[:, j])) == i:
             pairs.append((i, j))
     return pairs
+
+
+def _touches_border(region: Region, border_px: int) -> bool:
+    """Whether the region reaches within ``border_px`` of the image's border."""
+    h, w = region.mask.shape
+    u0, v0, u1, v1 = region.bbox
+    return u0 <= border_px or v0 <= border_px or u1 >= w - 1 - border_px or v1 >= h - 1 - border_px
 
 
 def _boundaries(mask: NDArray[np.bool_], rows: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -362,6 +377,9 @@ def _edge_samples(region: Region, gray: NDArray[np.float32], params: RegionParam
         side = 0 if values is first else 1
         slope = 0.5 * np.abs(below[side] - above[side])
         usable &= np.isfinite(slope) & (slope <= params.max_edge_slope)
+    width = gray.shape[1]
+    usable_first &= np.nan_to_num(first, nan=0.0) > params.border_px  # the image's border is no edge of the object
+    usable_last &= np.nan_to_num(last, nan=width) < width - 1 - params.border_px
     first_u, strong_first = _gradient_peak(gray, rows, np.nan_to_num(first), -1.0, params)
     last_u, strong_last = _gradient_peak(gray, rows, np.nan_to_num(last), 1.0, params)
     return rows, first_u, last_u, usable_first & strong_first, usable_last & strong_last
