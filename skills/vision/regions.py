@@ -65,7 +65,11 @@ class RegionParams(ParamGroup):
     )
     ring_inner_px: int = Field(6, ge=0, description="Inner radius of the ring around a region whose texture is measured, px "
                                "(the region's own edge, textured in a local-variance sense, lies within it).")
-    ring_outer_px: int = Field(14, ge=1, description="Outer radius of that ring, px.")
+    ring_outer_px: int = Field(14, ge=1, description="Outer radius of that ring, and of the neighbourhood whose point matches count, px.")
+    max_point_features: int = Field(
+        1, ge=0, description="A region with more point matches than this within ring_outer_px lies among texture corners: its "
+        "point features suffice (a uniform box gives none, its silhouette's corners a few)."
+    )
     max_ring_texture: float = Field(
         0.25, ge=0, le=1, description="A region whose ring has more textured pixels than this fraction lies on a textured object: "
         "its point features suffice (ours)."
@@ -259,7 +263,8 @@ def detect_regions(rgb: NDArray[np.uint8], params: RegionParams) -> list[Region]
     return regions
 
 
-def untextured(regions: list[Region], texture: NDArray[np.bool_], params: RegionParams) -> list[Region]:
+def untextured(regions: list[Region], texture: NDArray[np.bool_], params: RegionParams,
+               uv_points: NDArray[np.float64] | None = None) -> list[Region]:
     """The regions not surrounded by texture: a uniform patch of a textured object lies among textured pixels.
 
     Parameters
@@ -269,8 +274,11 @@ def untextured(regions: list[Region], texture: NDArray[np.bool_], params: Region
         Textured pixels of the same image (:func:`skills.vision.segmentation.texture_mask`).
     params : RegionParams
         A region is kept when at most ``max_ring_texture`` of the ring from ``ring_inner_px`` to
-        ``ring_outer_px`` around it (its own edge lies inside the inner radius) is textured.
+        ``ring_outer_px`` around it (its own edge lies inside the inner radius) is textured, and at
+        most ``max_point_features`` of the point matches ``uv_points`` (n, 2), if given, lie within
+        ``ring_outer_px`` of it (texture corners: the point features suffice there).
     """
+    uv = np.zeros((0, 2), int) if uv_points is None else np.round(np.asarray(uv_points, dtype=float).reshape(-1, 2)).astype(int)
     inner = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.ring_inner_px + 1,) * 2)
     outer = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.ring_outer_px + 1,) * 2)
     kept = []
@@ -282,7 +290,11 @@ def untextured(regions: list[Region], texture: NDArray[np.bool_], params: Region
         mask = region.mask[window].astype(np.uint8)
         ring = cv2.dilate(mask, outer).astype(bool) & ~cv2.dilate(mask, inner).astype(bool)
         total = np.count_nonzero(ring)
-        if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total:
+        grown = cv2.dilate(mask, outer).astype(bool)
+        at = uv - np.array([window[1].start, window[0].start])
+        inside = (at[:, 0] >= 0) & (at[:, 0] < grown.shape[1]) & (at[:, 1] >= 0) & (at[:, 1] < grown.shape[0])
+        points = int(grown[at[inside, 1], at[inside, 0]].sum())
+        if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total and points <= params.max_point_features:
             kept.append(region)
     return kept
 

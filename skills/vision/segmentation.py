@@ -302,15 +302,15 @@ def with_region_points(
 
     Objects without texture give the Harris detector almost nothing; their faces are uniform MSER
     regions (:mod:`skills.vision.regions`). Regions of the left image whose surroundings are
-    textured (``params.regions.max_ring_texture``: patches of a textured object, whose point
-    features suffice) are left out, so a scene of textured objects keeps its point features alone.
+    textured (``params.regions.max_ring_texture``) or that hold point matches
+    (``max_point_features``): patches of a textured object, whose point features suffice, are left out, so a scene of textured objects keeps its point features alone.
     The added points obey the stereo depth range; their descriptors are SIFT at the edge, turned
     towards the region's centroid.
     """
     regions = params.regions
     if not regions.enabled:
         return matches, 0
-    left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions)
+    left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions, matches.uv_left)
     if not left:
         return matches, 0
     right = detect_regions(right_rgb, regions)
