@@ -413,6 +413,8 @@ def generate_world(template: dict[str, Any], index: int, seed: int, reach: Reach
         explore["focus_xy_m"] = list(target["position"])
     if pushes is not None:
         explore["pushes"] = int(pushes)
+    if "untextured" in d.kinds:  # the region features are off by default (their cost): a study of them turns them on
+        document["params"].setdefault("segmentation", {}).setdefault("regions", {})["enabled"] = True
     document.pop("events", None)
     world = parse_world(document, f"{source} world {index}")
     shape = target_spec["shape"]

@@ -19,6 +19,7 @@ from behaviours.explore_params import ExploreParams
 from skills.learning.accumulation import FeatureSet
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import StereoCalibration
+from skills.vision.regions import RegionParams
 from skills.vision.segmentation import SegmentationParams, on_table, with_region_points
 from skills.vision.stereo import StereoMatchParams, match_stereo
 from tests.behaviours.test_explore_tree import TABLE, ScriptedPush, build, first, read, trace
@@ -70,7 +71,7 @@ class RenderedPerception:
     def __init__(self, box: UniformBox) -> None:
         self.box, self.captures = box, 0
         self.calibration = StereoCalibration(K, BASELINE_M, CAM2BASE)
-        self.segmentation, self.stereo = SegmentationParams(), StereoMatchParams()
+        self.segmentation, self.stereo = SegmentationParams(regions=RegionParams(enabled=True)), StereoMatchParams()
 
     def capture(self) -> explore.Scene:
         self.captures += 1

@@ -116,7 +116,7 @@ def test_a_uniform_box_gives_no_point_features_but_its_regions_are_found_matched
 
 
 def test_the_rigid_motion_of_a_uniform_box_is_recovered_from_its_region_points():
-    params = SegmentationParams()
+    params = SegmentationParams(regions=RegionParams(enabled=True))
     stereo = StereoMatchParams()
     before_pose, after_pose = box_pose(20.0), box_pose(35.0, shift=(0.04, 0.0, 0.01))
 
@@ -147,7 +147,7 @@ def test_regions_surrounded_by_texture_are_left_to_the_point_features():
         cv2.circle(image, centre, int(rng.integers(3, 12)), tuple(int(c) for c in rng.integers(0, 256, 3)), -1)
     cv2.rectangle(image, (300, 200), (340, 240), (200, 60, 60), -1)
     cv2.rectangle(image, (520, 60), (600, 120), (60, 200, 60), -1)  # a uniform object alone on the background
-    params = SegmentationParams()
+    params = SegmentationParams(regions=RegionParams(enabled=True))
     regions = detect_regions(image, params.regions)
     kept = untextured(regions, texture_mask(image, params), params.regions)
     assert any(r.bbox[0] >= 515 and r.bbox[2] <= 605 for r in kept)  # the lone square
@@ -161,8 +161,8 @@ def test_region_points_are_off_when_disabled_and_deterministic_otherwise():
     base = match_stereo(left, right, CALIBRATION, stereo)
     off = SegmentationParams(regions=RegionParams(enabled=False))
     assert with_region_points(left, right, CALIBRATION, base, off, stereo) == (base, 0)
-    a, n = with_region_points(left, right, CALIBRATION, base, SegmentationParams(), stereo)
-    b, m = with_region_points(left, right, CALIBRATION, base, SegmentationParams(), stereo)
+    a, n = with_region_points(left, right, CALIBRATION, base, SegmentationParams(regions=RegionParams(enabled=True)), stereo)
+    b, m = with_region_points(left, right, CALIBRATION, base, SegmentationParams(regions=RegionParams(enabled=True)), stereo)
     assert n == m > 0 and np.array_equal(a.points_base, b.points_base) and np.array_equal(a.descriptors, b.descriptors)
     assert isinstance(a, StereoMatches) and len(a) == len(base) + n
 
