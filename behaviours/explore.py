@@ -6,8 +6,11 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     Explore (sequence)
     ├ Look at table centre                   GazeAtPoint
     ├ Find hypotheses (sequence)
-    │ ├ Detect hypotheses                    capture, stereo, on-table points, planes/cylinders (near
-    │ │                                      ExploreParams.focus_xy_m only, when given), largest first
+    │ ├ Detect (selector)
+    │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
+    │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
+    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │                                      alone, else the points at the focus as the object
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -463,6 +466,21 @@ def tilt_deg(rotation: NDArray[np.float64]) -> float:
     return float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0))))
 
 
+def nudged_centre(centre: NDArray[np.float64], push: PushParams) -> NDArray[np.float64]:
+    """The object's estimated centre (2,) moved ``centre_tolerance_m`` towards the target point (not past it), m.
+
+    The centre is guessed from the features on the object's camera-facing surface and is off by a
+    few centimetres; an object whose nudged centre a push skill reaches is pushed (the skill's query
+    is held inside its coached range, :meth:`behaviours.push.LearnedPush.start`).
+    """
+    xy = np.asarray(centre, dtype=float)[:2]
+    to_target = np.asarray(push.target_point_m, dtype=float) - xy
+    distance = float(np.linalg.norm(to_target))
+    if distance == 0.0:
+        return xy.copy()
+    return xy + to_target * min(push.centre_tolerance_m, distance) / distance
+
+
 def reaches(push_skill: PushSkill, side: ArmSide, *places: NDArray[np.float64]) -> bool:
     """Whether ``side``'s push skill reaches an object at any of ``places`` (each (2,)).
 
@@ -614,6 +632,10 @@ class _Exploring(py_trees.behaviour.Behaviour):
         self.recorder.log_text(path, text, "ERROR")
         return Status.FAILURE
 
+    def nudged(self, centre: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``centre`` (2,) moved ``centre_tolerance_m`` towards the target point (:func:`nudged_centre`)."""
+        return nudged_centre(centre, self.session.push_params)
+
     def centre_xy(self, model: ObjectModel) -> NDArray[np.float64]:
         """The learned object's centre (2,) as the push skill is queried with it (:func:`object_centre_xy`)."""
         camera = self.robot.stereo.calibration().cyclops2base[:2, 3]
@@ -714,6 +736,87 @@ class FindHypotheses(_Exploring):
         return Status.SUCCESS
 
 
+def focus_pool(points_base: NDArray[np.float64], focus_xy: NDArray[np.float64], radius_m: float) -> NDArray[np.intp]:
+    """Indices of the points of ``points_base`` (n, 3) within ``radius_m`` of ``focus_xy`` (2,) on the table plane."""
+    near = np.linalg.norm(np.asarray(points_base, dtype=float)[:, :2] - np.asarray(focus_xy, dtype=float)[:2], axis=1) <= radius_m
+    return np.flatnonzero(near).astype(np.intp)
+
+
+def linked_from(points: NDArray[np.float64], start: int, link_m: float) -> NDArray[np.intp]:
+    """Indices (k,) of ``points`` (n, 3) reached from point ``start`` by steps of at most ``link_m`` (single linkage), sorted."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    reached = np.zeros(len(p), dtype=bool)
+    reached[start] = True
+    frontier = [start]
+    while frontier:
+        near = np.linalg.norm(p[:, None, :] - p[frontier][None, :, :], axis=2).min(axis=1) <= link_m
+        new = np.flatnonzero(near & ~reached)
+        reached[new] = True
+        frontier = list(new)
+    return np.flatnonzero(reached).astype(np.intp)
+
+
+def scene_subset(scene: Scene, indices: NDArray[np.intp]) -> Scene:
+    """``scene`` with only its features ``indices`` (k,) (same image and camera)."""
+    f = scene.features
+    return Scene(FeatureSet(f.points_base[indices], f.uv[indices], f.descriptors[indices]), scene.image, scene.camera_position)
+
+
+class HypothesesAtFocus(_Exploring):
+    """A recovery when no hypothesis of the whole scene lies at the focus point: look at the points there alone.
+
+    The planes and cylinders of a crowded scene may take a flat or weakly textured object's few points
+    into a surface of its neighbours (a round's inliers leave the pool): the hypotheses are searched
+    again among the points within ``focus_pool_m`` of the focus only. When none comes of them either,
+    the points of the pool linked (steps of ``focus_link_m`` at most) to the one nearest the focus are
+    the object, if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
+    them (the task named the object there; the pushes' verification keeps only what moves with it).
+    FAILURE (saying how many points lie there) otherwise, or without a focus point.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams) -> None:
+        super().__init__(name, session)
+        self.explore = explore
+        self.bb = _client(self, write=(CANDIDATES, BEFORE, RECOVERIES))
+
+    def update(self) -> Status:
+        if self.explore.focus_xy_m is None:
+            self.feedback_message = "no focus point"
+            return Status.FAILURE
+        scene = self.perception.capture()
+        focus = np.asarray(self.explore.focus_xy_m, dtype=float)
+        pool = focus_pool(scene.features.points_base, focus, self.explore.focus_pool_m)
+        hypotheses: list[NDArray[np.intp]] = []
+        how = ""
+        if len(pool) >= self.explore.min_features:
+            found = self.perception.hypotheses(scene_subset(scene, pool))
+            hypotheses = hypotheses_to_push(scene.features.points_base, [pool[h] for h in found], self.explore)
+            how = f"{len(hypotheses)} hypotheses among the {len(pool)} points within {self.explore.focus_pool_m} m of it"
+        if not hypotheses:
+            at = self.linked_at_focus(scene.features.points_base, pool, focus)
+            if len(at) < self.explore.min_features:
+                self.feedback_message = (f"{len(at)} points linked at the focus point {tuple(self.explore.focus_xy_m)}, "
+                                         f"fewer than {self.explore.min_features}")
+                return Status.FAILURE
+            hypotheses = [at]
+            how = f"the {len(at)} points linked at it taken as the object"
+        self.bb.set(BEFORE, scene)
+        self.bb.set(CANDIDATES, hypotheses)
+        self.note(self.bb, "explore/target", f"no hypothesis of the scene at the focus point {tuple(self.explore.focus_xy_m)}: {how}")
+        self.feedback_message = how
+        return Status.SUCCESS
+
+    def linked_at_focus(self, points: NDArray[np.float64], pool: NDArray[np.intp], focus: NDArray[np.float64]) -> NDArray[np.intp]:
+        """The points of ``pool`` linked to its point nearest ``focus`` (2,), if that one is within ``focus_radius_m``; else none."""
+        if not len(pool):
+            return pool
+        distance = np.linalg.norm(points[pool, :2] - focus, axis=1)
+        nearest = int(np.argmin(distance))
+        if distance[nearest] > self.explore.focus_radius_m:
+            return pool[:0]
+        return pool[linked_from(points[pool], nearest, self.explore.focus_link_m)]
+
+
 class _Targeting(_Exploring):
     """A node of the target choice: the hypotheses of ``/explore/candidates``, in reach or not."""
 
@@ -729,7 +832,7 @@ class _Targeting(_Exploring):
         hypotheses = list(self.bb.get(CANDIDATES))
         centres = [hypothesis_centre_xy(scene, h, self.session.push_params) for h in hypotheses]
         faces = [np.median(scene.features.points_base[h, :2], axis=0) for h in hypotheses]
-        return scene, hypotheses, centres, [can_handle(self.push_skill, c, f) for c, f in zip(centres, faces)]
+        return scene, hypotheses, centres, [can_handle(self.push_skill, c, f, self.nudged(c)) for c, f in zip(centres, faces)]
 
     def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]]) -> None:
         start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
@@ -926,7 +1029,7 @@ class ObjectInReach(_Exploring):
         if off_table(position, self.table, self.explore.table_margin_m):
             self.feedback_message = f"object off the table (at {np.array2string(position, precision=3)})"
             return Status.FAILURE
-        if not pushable(self.push_skill, centre, position[:2]):
+        if not pushable(self.push_skill, centre, position[:2], self.nudged(centre)):
             self.feedback_message = f"object out of reach of both arms at {_xy(centre)}"
             return Status.FAILURE
         self.feedback_message = f"object at {_xy(centre)}, in reach"
@@ -1073,7 +1176,7 @@ class _ArmChoice(_Exploring):
         """Whether ``side`` reaches the object and its push leaves it where an arm can push it next; the predicted end."""
         if self.push_skill is None:
             return True, None
-        if not reaches(self.push_skill, side, s.centre, s.position[:2]):
+        if not reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
             return False, None
         end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
         return pushable(self.push_skill, end, end - (s.centre - s.position[:2])), end  # judged there as here: centre or face
@@ -1116,7 +1219,7 @@ class OtherArm(_ArmChoice):
         if not ok:
             self.feedback_message = f"the {other.value} arm does not keep the object in reach either"
             return Status.FAILURE
-        seed_ok = reaches(self.push_skill, s.seed_side, s.centre, s.position[:2])
+        seed_ok = reaches(self.push_skill, s.seed_side, s.centre, s.position[:2], self.nudged(s.centre))
         why = (f"{s.seed_side.value} arm's push would leave the object at "
                f"{_xy(self.push_skill.predicted_end(s.seed_side, s.centre))}, out of reach of both arms" if seed_ok else
                f"{s.seed_side.value} arm cannot reach the object")
@@ -1130,7 +1233,7 @@ class AnyArmInReach(_ArmChoice):
         s = self.situation()
         other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
         for side in (s.seed_side, other):
-            if reaches(self.push_skill, side, s.centre, s.position[:2]):
+            if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
                 end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
                 return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
                                    f"({s.seed_reason})", s, end, recovery=True)
@@ -1255,7 +1358,8 @@ class VerifyAndAccumulate(_Exploring):
         hypotheses = _untried(points, [h for h in hypotheses_to_push(points, found, self.explore)
                                        if not _same_object(points[h], model, radius)
                                        and can_handle(self.push_skill, hypothesis_centre_xy(after, h, self.session.push_params),
-                                                      np.median(points[h, :2], axis=0))],
+                                                      np.median(points[h, :2], axis=0),
+                                                      self.nudged(hypothesis_centre_xy(after, h, self.session.push_params)))],
                               tried, radius)
         if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
@@ -1459,7 +1563,10 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features)
 
     find = sequence("Find hypotheses", memory=True, children=[
-        FindHypotheses("Detect hypotheses", session, p.explore, p.look),
+        selector("Detect", memory=True, children=[
+            FindHypotheses("Detect hypotheses", session, p.explore, p.look),
+            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
+        ]),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),
             targeting(SkipUnreachable, "Skip out-of-reach hypotheses"),

@@ -33,6 +33,14 @@ class ExploreParams(ParamGroup):
         "(the paper's rule)."
     )
     focus_radius_m: float = Field(0.08, gt=0, description="How near focus_xy_m one of a hypothesis' points must lie for it to be pushed, m.")
+    focus_pool_m: float = Field(
+        0.15, gt=0, description="When no hypothesis of the scene lies at the focus point, hypotheses are searched again among "
+        "the points within this of it alone (a crowded scene's surfaces may have taken a small object's points), m (ours)."
+    )
+    focus_link_m: float = Field(
+        0.03, gt=0, description="When no hypothesis comes of the points near the focus either, the points linked to the one "
+        "nearest the focus by steps of at most this are the object, m (ours)."
+    )
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."

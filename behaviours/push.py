@@ -85,6 +85,11 @@ class PushParams(ParamGroup):
     reach_margin_m: float = Field(
         0.04, ge=0, description="Objects farther than this outside the coached grid are out of reach of the skill, m."
     )
+    centre_tolerance_m: float = Field(
+        0.05, ge=0, description="An object whose estimated centre lies this much nearer the target point is reached by a "
+        "push skill when that point is (the centre is guessed from the features of its camera-facing surface, a few cm "
+        "off); the skill's query is then held inside its coached range plus reach_margin_m, m (ours)."
+    )
     surface_to_centre_m: float = Field(
         0.03, ge=0, description="The object's stereo features lie on its camera-facing surface: its centre, the skill's query, "
         "is taken this far behind them along the horizontal line of sight, m (ours)."
@@ -251,7 +256,7 @@ def push_skill_name(side: ArmSide) -> str:
 
 
 #: PushParams fields that only the run uses (not the coach): a change of one does not re-coach the skills.
-RUN_TIME_FIELDS = frozenset({"at_target_m", "reach_margin_m", "surface_to_centre_m", "skill_store", "settle_s",
+RUN_TIME_FIELDS = frozenset({"at_target_m", "reach_margin_m", "centre_tolerance_m", "surface_to_centre_m", "skill_store", "settle_s",
                              "finger_setback_m", "end_slip_m", "tall_from_m", "tall_time_scale", "sweep_reach_m"})
 
 
@@ -363,7 +368,10 @@ class LearnedPush:
         """Roll ``model``'s DMP for ``object_xy`` out from the arm's posture (time-scaled by the height) and track it, then return."""
         arm = self.robot.arms[side]
         q0 = arm.joint_state().position.copy()
-        generalized = model.query(np.asarray(object_xy, dtype=float)[:2], y0=q0)
+        queries = model.database.queries  # an object just outside the coached range is pushed from its edge: no extrapolation
+        margin = self.push.reach_margin_m
+        query = np.clip(np.asarray(object_xy, dtype=float)[:2], queries.min(axis=0) - margin, queries.max(axis=0) + margin)
+        generalized = model.query(query, y0=q0)
         dt = 1.0 / self.control.control_hz
         tau = generalized.dmp.tau * tall_time_scale(height_m, self.push)
         _, y, yd, ydd = generalized.dmp.rollout(dt, tau=tau)
