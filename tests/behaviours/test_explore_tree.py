@@ -307,8 +307,92 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
     root, robot, _ = build([obj], perception, push, params)
     run(root, robot)
     assert root.status == Status.FAILURE
-    assert "within 0.08 m of the focus point (0.6, 0.2)" in root.tip().feedback_message
-    assert push.started == [] and perception.captures == params.look.detect_attempts
+    assert "within 0.08 m of the focus point (0.6, 0.2)" in node(root, "Detect hypotheses").feedback_message
+    # the recovery looked at the points near the focus once more: none there either
+    assert root.tip().name == "Hypotheses at the focus"
+    assert "0 points linked at the focus point (0.6, 0.2), fewer than 10" in root.tip().feedback_message
+    assert push.started == [] and perception.captures == params.look.detect_attempts + 1
+
+
+class CrowdedPerception(ScriptedPerception):
+    """The whole scene's surfaces miss the object named by the focus (only the poster is a hypothesis);
+    the points near the focus alone give ``pool_hypotheses`` (indices into the subset scene)."""
+
+    def __init__(self, objects, pool_hypotheses) -> None:
+        super().__init__(objects, order=[1])
+        self.total = sum(len(o.local) for o in objects)
+        self.pool_hypotheses = pool_hypotheses
+        self.asked: list[int] = []
+
+    def hypotheses(self, scene):
+        self.asked.append(len(scene.features))
+        if len(scene.features) == self.total:
+            return super().hypotheses(scene)
+        return self.pool_hypotheses(len(scene.features))
+
+
+@pytest.mark.parametrize("pool, how", [(lambda n: [np.arange(n)], "1 hypotheses among the 30 points within 0.15 m"),
+                                       (lambda n: [], "the 30 points linked at it taken as the object")])
+def test_an_object_the_scene_s_surfaces_missed_is_found_among_the_points_at_the_focus(pool, how):
+    obj, poster = an_object(-0.08, seed=1), an_object(0.16, n=40, seed=2)
+    perception = CrowdedPerception([obj, poster], pool)
+    push = ScriptedPush(obj)
+    params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.6, -0.08), focus_link_m=0.05))
+    root, robot, _ = build([obj, poster], perception, push, params)
+    lanes = trace(root, robot, ["Detect hypotheses", "Hypotheses at the focus", "Push"])
+    detect, at_focus = lanes["Detect hypotheses"], lanes["Hypotheses at the focus"]
+    # the scene is searched detect_attempts times, then the recovery runs once, on the tick after the last detection
+    assert changes(detect) == [Status.INVALID, Status.RUNNING, Status.FAILURE]
+    assert first(at_focus, Status.SUCCESS) == first(detect, Status.FAILURE)
+    assert Status.FAILURE not in at_focus
+    assert first(lanes["Push"], Status.SUCCESS) > first(at_focus, Status.SUCCESS)
+    assert root.status == Status.SUCCESS
+    assert perception.captures >= params.look.detect_attempts + 1
+    assert perception.asked[-1] <= 30 and perception.asked.count(70) >= params.look.detect_attempts  # the pool: the object only
+    recoveries = read(explore.RECOVERIES)
+    assert any("no hypothesis of the scene at the focus point (0.6, -0.08)" in r and how in r for r in recoveries)
+    model = read(explore.MODEL)
+    assert model.pushes == 1 and read(explore.HISTORY)[0].moved
+    assert abs(explore.object_position(model)[1] - obj.patch.centre_base[1]) < 0.02  # the object, not the poster
+
+
+def test_linked_points_stop_at_a_gap_wider_than_the_link():
+    points = np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.04, 0.0, 0.0], [0.1, 0.0, 0.0], [0.12, 0.0, 0.0]])
+    assert list(explore.linked_from(points, 1, 0.03)) == [0, 1, 2]
+    assert list(explore.linked_from(points, 4, 0.03)) == [3, 4]
+    assert list(explore.linked_from(points, 0, 0.07)) == [0, 1, 2, 3, 4]
+
+
+def test_the_nudged_centre_moves_towards_the_target_point_and_never_past_it():
+    push = PushParams(centre_tolerance_m=0.05)
+    target = np.asarray(TARGET)
+    far = target + np.array([-0.3, 0.4])
+    nudged = explore.nudged_centre(far, push)
+    assert np.linalg.norm(nudged - far) == pytest.approx(0.05)
+    assert np.linalg.norm(nudged - target) == pytest.approx(0.5 - 0.05)
+    near = target + np.array([0.0, 0.02])
+    assert np.allclose(explore.nudged_centre(near, push), target)  # 2 cm away: at the target, not past it
+    assert np.allclose(explore.nudged_centre(far, PushParams(centre_tolerance_m=0.0)), far)
+
+
+@pytest.mark.parametrize("tolerance_m, pushed", [(0.05, True), (0.0, False)])
+def test_an_object_whose_estimated_centre_lies_just_outside_the_reach_is_pushed_from_there(tolerance_m, pushed):
+    obj = an_object(-0.29)  # its centre is estimated ~31 cm right of the target; the skills reach 27 cm sideways
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj, throw_m=0.3)
+    push.reach = within(0.27)
+    params = Params(explore=ExploreParams(pushes=1), push=PushParams(centre_tolerance_m=tolerance_m))
+    root, robot, _ = build([obj], perception, push, params)
+    lanes = trace(root, robot, ["Largest hypothesis in reach", "No hypothesis in reach", "Push"])
+    if pushed:
+        assert changes(lanes["Largest hypothesis in reach"])[-1] == Status.SUCCESS
+        assert Status.SUCCESS in lanes["Push"]
+        assert root.status == Status.SUCCESS
+        side, xy = push.started[0]
+        assert side is ArmSide.RIGHT and xy[1] < -0.27  # queried with the estimate; the skill holds it in its range
+    else:
+        assert changes(lanes["No hypothesis in reach"]) == [Status.INVALID, Status.FAILURE]
+        assert root.status == Status.FAILURE and push.started == []
+        assert "out of reach of both arms" in root.tip().feedback_message
 
 
 def test_nothing_moves_fails_after_max_misses_with_a_reason():
