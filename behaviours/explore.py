@@ -795,8 +795,8 @@ class HypothesesAtFocus(_Exploring):
         if not hypotheses:
             at = self.linked_at_focus(scene.features.points_base, pool, focus)
             if len(at) < self.explore.min_features:
-                self.feedback_message = (f"{len(at)} points linked at the focus point {tuple(self.explore.focus_xy_m)}, "
-                                         f"fewer than {self.explore.min_features}")
+                self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
+                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}")
                 return Status.FAILURE
             hypotheses = [at]
             how = f"the {len(at)} points linked at it taken as the object"

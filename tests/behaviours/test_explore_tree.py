@@ -310,7 +310,8 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
     assert "within 0.08 m of the focus point (0.6, 0.2)" in node(root, "Detect hypotheses").feedback_message
     # the recovery looked at the points near the focus once more: none there either
     assert root.tip().name == "Hypotheses at the focus"
-    assert "0 points linked at the focus point (0.6, 0.2), fewer than 10" in root.tip().feedback_message
+    assert "no hypothesis at the focus point (0.6, 0.2), even among the points near it alone: 0 points linked there, fewer than 10" \
+        in root.tip().feedback_message
     assert push.started == [] and perception.captures == params.look.detect_attempts + 1
 
 
