@@ -13,6 +13,7 @@ import pybullet as pb
 
 from app.run import run_world
 from app.sim import build_simulation
+from app.sim.render import egl_available
 from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.telemetry import RerunRecorder
 from app.world import Render, load_world, parse_world, robot_urdf_path, with_stereo
@@ -23,6 +24,8 @@ from skills.vision.stereo import match_stereo
 #: Today's TinyRenderer path (main before the EGL renderer): TinyRenderer with the segmentation pass in every capture,
 #: the scene as it is at the call (no camera latency).
 OLD_RENDER = Render(renderer="tiny")
+#: The EGL renderer where this machine has it (opt-in: the default stays TinyRenderer), else the same fall-back.
+EGL_RENDER = Render(renderer="auto")
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
 PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
 
@@ -158,7 +161,8 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
         cameras, at 320x240 and 640x480), ``stereo_ms_320_old`` and ``stereo_ms_640_old`` (the same
         with :data:`OLD_RENDER`, today's TinyRenderer path), ``stereo_ms_640_pre16`` (with
-        :data:`PRE16_RENDER`, the path before issue 16), ``profile_640_*`` and ``profile_640_old_*``
+        :data:`PRE16_RENDER`, the path before issue 16), ``renderer_opt_in`` and ``stereo_ms_*_egl``
+        (with :data:`EGL_RENDER`, the opt-in EGL path, or its fall-back), ``profile_640_*`` and ``profile_640_old_*``
         (:func:`stereo_profile` of the new and today's paths), ``objects``,
         and :func:`recording_size`'s keys.
     """
@@ -196,6 +200,10 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "stereo_ms_320_old": _stereo_ms(world_path, 320, 240, captures, OLD_RENDER),
         "stereo_ms_640_old": _stereo_ms(world_path, 640, 480, captures, OLD_RENDER),
         "stereo_ms_640_pre16": _stereo_ms(world_path, 640, 480, captures, PRE16_RENDER),
+        # The opt-in EGL path (robot.stereo.render.renderer = "auto"), and what it resolved to here.
+        "renderer_opt_in": "egl" if egl_available() else "tiny",
+        "stereo_ms_320_egl": _stereo_ms(world_path, 320, 240, captures, EGL_RENDER),
+        "stereo_ms_640_egl": _stereo_ms(world_path, 640, 480, captures, EGL_RENDER),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
         **{f"profile_640_old_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, OLD_RENDER).items()},
         "objects": float(n_objects),
