@@ -290,8 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="; ".join(f"{k}: {v.description}" for k, v in sorted(SKILLS.items()))
                        + "; grasp: the reach task's 144 grasps, 72 from each side of the object (default world: worlds/reach_static.toml)"
                        + "; push_left, push_right: the exploration's pushes over a grid of object positions; sweep_left, "
-                       "sweep_right: its bring-back of objects outside that grid, towards the target point (default world: "
-                       "worlds/explore.toml)")
+                       "sweep_right: its bring-back of objects outside that grid, towards the target point; push_tall_left, push_tall_right: "
+                       "the low-contact push of tall objects (palm pitched back, fingers leading low); pull_left, pull_right: the "
+                       "bring-back of objects far from the robot or far sideways (default world: worlds/explore.toml)")
     coach.add_argument("--world", metavar="W", default=str(Path("worlds") / "tabletop.toml"),
                        help="world file; [params.coach] sets the target grid and the coach's gains (default: worlds/tabletop.toml)")
     coach.add_argument("--out", metavar="PATH", help="recording path (default: recordings/coach_<skill>.rrd)")

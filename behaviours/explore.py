@@ -103,7 +103,7 @@ from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.params import TaskParams
 from behaviours.perception import observe
 from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot, require_ports
-from behaviours.push import LearnedPush, PushParams, PushSkill
+from behaviours.push import LearnedPush, PushParams, PushSkill, push_meets
 from skills.control.computed_torque import ControlParams
 from skills.learning.accumulation import (
     AccumulationParams,
@@ -303,6 +303,8 @@ class ExploreSession:
         if "push_skill" not in kwargs:
             try:
                 self.push_skill = LearnedPush.from_store(robot, self.push_params, self.control)
+                for note in self.push_skill.notes:  # push13: optional skills the store lacks (the old behaviour for them)
+                    recorder.log_text("explore/push", note, "WARN")
             except FileNotFoundError as missing:
                 self.push_skill_error = str(missing)
         self.vocabulary = kwargs.get("vocabulary")
@@ -487,8 +489,9 @@ def reaches(push_skill: PushSkill, side: ArmSide, *places: NDArray[np.float64]) 
     An object is given by two places: its estimated centre and the median of its features (its
     near face): the centre is a guess ``surface_to_centre_m`` behind the features, and the skill
     reaches an object when it reaches either (the check of the features alone, the seed's, stays).
+    The first place is the centre: the push must still meet it (push13: :func:`behaviours.push.push_meets`).
     """
-    return any(push_skill.reachable(side, p) for p in places)
+    return any(push_skill.reachable(side, p) for p in places) and push_meets(push_skill, side, places[0])
 
 
 def pushable(push_skill: PushSkill | None, *places: NDArray[np.float64]) -> bool:

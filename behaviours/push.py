@@ -136,6 +136,51 @@ class PushParams(ParamGroup):
         0.08, gt=0, description="An object this close to a coached sweep position can be swept by that arm, m (the "
         "positions lie up to 8 cm apart and up to 8 cm outside the push grid's reach)."
     )
+    tall_push: bool = Field(
+        True, description="Objects whose top is higher than tall_from_m are pushed by the low-contact skill of the arm "
+        "(push_tall_left, push_tall_right: the palm pitched back, the fingers leading low, opened into a fork), when the "
+        "store holds it; off (or not coached): the ordinary push skill, as before."
+    )
+    tall_pitch_deg: float = Field(
+        45.0, ge=0, le=75, description="The low-contact push pitches the palm back by this much about the horizontal axis "
+        "across the push: the finger tips swing ahead of the palm plate's edge and the wrist (link 7) and link 6 swing back, "
+        "so a tall object is met only by the fingers, a few cm above the table, deg (ours)."
+    )
+    tall_clearance_m: float = Field(
+        0.012, gt=0, description="Height above the table top of the lowest corner of the pitched fingers during the "
+        "low-contact push, m (the palm's height follows from the pitch and the finger geometry)."
+    )
+    tall_opening_m: float = Field(
+        0.04, ge=0, le=0.08, description="Gripper opening during the low-contact push, m: the two fingers fork a "
+        "cylinder (the gap between them narrower than its diameter), which the fork keeps on the push line."
+    )
+    push_opening_m: float = Field(
+        0.08, ge=0, le=0.08, description="Gripper opening of the ordinary pushes, m: the arms start fully open (8 cm) and "
+        "a low-contact push opens them back to this when it is done."
+    )
+    finger_length_m: float = Field(
+        0.06, gt=0, description="How far the fingers hang below the palm's outer face, m (the shipped hand: 6 cm)."
+    )
+    finger_half_depth_m: float = Field(
+        0.01, ge=0, description="Half the fingers' depth along the push, m (the shipped hand: 2 cm deep fingers)."
+    )
+    pull_positions_m: tuple[tuple[float, float], ...] = Field(
+        ((0.8, 0.0), (0.8, 0.12), (0.8, 0.24), (0.86, 0.06), (0.86, 0.18), (0.48, 0.38), (0.6, 0.38)),
+        description="Object positions (x, sideways distance from the target on the arm's side) the pull skill of each arm "
+        "(pull_left, pull_right) is coached at, m: beyond the sweeps, far from the robot (x 0.78-0.86 m) and far sideways "
+        "(0.35-0.40 m); the hand comes in above the object, descends pull_approach_m beyond it and pulls it straight "
+        "towards the target point. A pull the arm cannot complete (the pre-pull point or the end farther than "
+        "sweep_tolerance_m from where the coach asked) is dropped. Empty: no pull skills (the sweeps alone bring back)."
+    )
+    pull_approach_m: float = Field(
+        0.09, gt=0, description="A pull starts this far beyond the object's centre on its far side, m (shorter than "
+        "approach_m: the palm's half-width and a slim object's half-depth, so that the arm reaches behind a far object)."
+    )
+    contact_offset_m: float = Field(
+        0.03, ge=0, description="A push whose query the skill holds inside its coached range (an object beyond it, "
+        "reached by its nudged centre) must still pass this close to the object's estimated centre across the push, else "
+        "the push would go beside the object and the arm does not count as reaching it, m (ours)."
+    )
 
 # ------------------------------------------------------------------------------------ geometry
 # Shared by the coach (app.coaching.push), which demonstrates these pushes, and LearnedPush, which predicts their ends.
@@ -255,14 +300,62 @@ def push_skill_name(side: ArmSide) -> str:
     return f"push_{side.value}"
 
 
+def tall_skill_name(side: ArmSide) -> str:
+    return f"push_tall_{side.value}"
+
+
+def pull_skill_name(side: ArmSide) -> str:
+    return f"pull_{side.value}"
+
+
 #: PushParams fields that only the run uses (not the coach): a change of one does not re-coach the skills.
 RUN_TIME_FIELDS = frozenset({"at_target_m", "reach_margin_m", "centre_tolerance_m", "surface_to_centre_m", "skill_store", "settle_s",
-                             "finger_setback_m", "end_slip_m", "tall_from_m", "tall_time_scale", "sweep_reach_m"})
+                             "finger_setback_m", "end_slip_m", "tall_from_m", "tall_time_scale", "sweep_reach_m", "tall_push",
+                             "tall_opening_m", "push_opening_m", "contact_offset_m"})
+#: PushParams fields that shape only the low-contact push skills (push_tall_<side>).
+TALL_FIELDS = frozenset({"tall_pitch_deg", "tall_clearance_m", "finger_length_m", "finger_half_depth_m"})
+#: PushParams fields that shape only the pull skills (pull_<side>).
+PULL_FIELDS = frozenset({"pull_positions_m", "pull_approach_m"})
+#: The skill families of :func:`coaching_config`: which of the family-own fields shape each.
+FAMILY_FIELDS = {"push": frozenset(), "tall": TALL_FIELDS, "pull": PULL_FIELDS}
 
 
-def coaching_config(params: PushParams) -> dict[str, object]:
-    """The fields of ``params`` that shape the coached demonstrations (JSON-ready): a change re-coaches the skills."""
-    return {k: v for k, v in params.model_dump(mode="json").items() if k not in RUN_TIME_FIELDS}
+def coaching_config(params: PushParams, family: str = "push") -> dict[str, object]:
+    """The fields of ``params`` that shape the coached demonstrations of a skill ``family`` (JSON-ready): a change re-coaches them.
+
+    ``family`` is "push" (push and sweep skills), "tall" (the low-contact pushes) or "pull": the fields
+    of the other families are left out, so that a new or changed field of one family never makes the
+    skills of another stale.
+    """
+    others = (TALL_FIELDS | PULL_FIELDS) - FAMILY_FIELDS[family]
+    return {k: v for k, v in params.model_dump(mode="json").items() if k not in RUN_TIME_FIELDS and k not in others}
+
+
+def tall_palm_height(params: PushParams) -> float:
+    """Height (m) of the palm's outer face above the table in the low-contact push: the pitched fingers' lowest corner at ``tall_clearance_m``.
+
+    The palm pitched back by ``tall_pitch_deg`` (theta) lowers a finger's rear bottom corner to
+    ``finger_length_m cos(theta) + finger_half_depth_m sin(theta)`` below the palm's face.
+    """
+    theta = np.radians(params.tall_pitch_deg)
+    return params.tall_clearance_m + params.finger_length_m * np.cos(theta) + params.finger_half_depth_m * np.sin(theta)
+
+
+def uses_tall_push(height_m: float | None, params: PushParams) -> bool:
+    """Whether an object whose top is ``height_m`` above the table gets the low-contact push (``tall_push`` and taller than ``tall_from_m``)."""
+    return params.tall_push and height_m is not None and height_m > params.tall_from_m
+
+
+def held_query(object_xy: NDArray[np.float64], queries: NDArray[np.float64], margin_m: float) -> NDArray[np.float64]:
+    """The query (2,) a skill coached at ``queries`` (n, 2) is given for an object at ``object_xy``: clipped to their range plus ``margin_m``."""
+    return np.clip(np.asarray(object_xy, dtype=float)[:2], queries.min(axis=0) - margin_m, queries.max(axis=0) + margin_m)
+
+
+def contact_offset(object_xy: NDArray[np.float64], query_xy: NDArray[np.float64], direction: NDArray[np.float64]) -> float:
+    """How far (m, >= 0) across ``direction`` (2,) the push line of the held query ``query_xy`` (2,) passes the object's centre ``object_xy`` (2,)."""
+    d = np.asarray(direction, dtype=float)
+    offset = np.asarray(object_xy, dtype=float)[:2] - np.asarray(query_xy, dtype=float)[:2]
+    return float(abs(offset[0] * d[1] - offset[1] * d[0]))
 
 
 class PushSkill(Protocol):
@@ -297,36 +390,60 @@ class PushSkill(Protocol):
         ...
 
 
+def push_meets(skill: PushSkill, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
+    """Whether ``side``'s push of an object centred at ``object_xy`` (2,) still meets it (:meth:`LearnedPush.meets`).
+
+    A skill without a ``meets`` method (a scripted stand-in) always meets it.
+    """
+    meets = getattr(skill, "meets", None)
+    return True if meets is None else bool(meets(side, object_xy))
+
+
 class LearnedPush:
     """:class:`PushSkill` from the coached MPG models (``push_left``, ``push_right``; ``sweep_left``, ``sweep_right``).
 
     A push queries the arm's model with the object's (x, y), rolls the generalised DMP out from the
     arm's current posture (slower for a tall object: :func:`tall_time_scale`) and tracks it with
-    computed torque; then the arm returns to that posture. A bring-back does the same with the
-    arm's sweep model. The ends are predicted from the geometry the coach demonstrated
-    (:func:`push_end`, :func:`sweep_end`).
+    computed torque; then the arm returns to that posture. An object taller than ``tall_from_m`` is
+    pushed by the arm's low-contact skill (``push_tall_<side>``: the palm pitched back, the fingers
+    opened to ``tall_opening_m`` and leading a few cm above the table) when the store holds it. A
+    bring-back does the same with the arm's sweep or pull model (``pull_<side>``, far from the
+    robot or far sideways), whichever was coached nearest the object. The ends are predicted from
+    the geometry the coach demonstrated (:func:`push_end`, :func:`sweep_end`). ``notes`` says which
+    optional skills the store lacks (the run logs it: those objects get the old behaviour).
     """
 
     def __init__(self, robot: Robot, models: dict[ArmSide, MPG], push: PushParams, control: ControlParams,
-                 sweeps: dict[ArmSide, MPG] | None = None) -> None:
+                 sweeps: dict[ArmSide, MPG] | None = None, talls: dict[ArmSide, MPG] | None = None,
+                 pulls: dict[ArmSide, MPG] | None = None, notes: list[str] | None = None) -> None:
         self.robot, self.models, self.push, self.control = robot, models, push, control
-        self.sweeps = dict(sweeps or {})
+        self.sweeps, self.talls, self.pulls = dict(sweeps or {}), dict(talls or {}), dict(pulls or {})
+        self.notes = list(notes or [])
+        self.last_kind = ""
         self._controller: ComputedTorqueController | None = None
         self._path: SampledPath | None = None
+        self._opened: ArmSide | None = None
 
     @classmethod
     def from_store(cls, robot: Robot, push: PushParams, control: ControlParams) -> LearnedPush:
-        """Read ``<skill_store>/push_<side>/mpg.npz`` (FileNotFoundError naming the coach command otherwise) and the sweep skills there are."""
-        models, sweeps = {}, {}
+        """Read ``<skill_store>/push_<side>/mpg.npz`` (FileNotFoundError naming the coach command otherwise) and the optional
+        sweep, low-contact push and pull skills there are (each one missing is named in ``notes``)."""
+        models, optional, notes = {}, {"sweep": {}, "tall": {}, "pull": {}}, []
+        wanted = {"sweep": (sweep_skill_name, bool(push.sweep_positions_m), "that arm sweeps nothing back"),
+                  "tall": (tall_skill_name, push.tall_push, "tall objects get its ordinary push"),
+                  "pull": (pull_skill_name, bool(push.pull_positions_m), "that arm pulls nothing back from far")}
         for side in (ArmSide.LEFT, ArmSide.RIGHT):
             path = Path(push.skill_store) / push_skill_name(side) / "mpg.npz"
             if not path.exists():
                 raise FileNotFoundError(f"push skill push_{side.value} not coached ({path}): run `xperience coach push_{side.value}` (`xperience run` on the world coaches both first)")
             models[side] = MPG.load(path)
-            sweep = Path(push.skill_store) / sweep_skill_name(side) / "mpg.npz"
-            if push.sweep_positions_m and sweep.exists():  # without one that arm brings nothing back
-                sweeps[side] = MPG.load(sweep)
-        return cls(robot, models, push, control, sweeps)
+            for family, (name, enabled, without) in wanted.items():
+                folder = Path(push.skill_store) / name(side) / "mpg.npz"
+                if enabled and folder.exists():
+                    optional[family][side] = MPG.load(folder)
+                elif enabled:  # an older store: the run goes on as before, saying so
+                    notes.append(f"skill {name(side)} not coached ({folder}): {without}; `xperience coach {name(side)}` adds it")
+        return cls(robot, models, push, control, optional["sweep"], optional["tall"], optional["pull"], notes)
 
     def reachable(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
         model = self.models[side]
@@ -335,42 +452,68 @@ class LearnedPush:
         xy = np.asarray(object_xy, dtype=float)[:2]
         return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
 
+    def meets(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
+        """Whether ``side``'s push of the object centred at ``object_xy`` (2,) passes within ``contact_offset_m`` of it across the push.
+
+        The skill holds its query inside the coached range (:func:`held_query`): for an object beyond
+        it the palm pushes along the held query's line, which may pass beside the object.
+        """
+        query = held_query(object_xy, self.models[side].database.queries, self.push.reach_margin_m)
+        return contact_offset(object_xy, query, push_direction(query, side, self.push)) <= self.push.contact_offset_m
+
     def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
         return push_end(object_xy, side, self.push, height_m)
 
+    def _bring_backs(self, side: ArmSide) -> list[tuple[str, MPG]]:
+        """``side``'s bring-back models (kind, model): its sweep and its pull, those coached."""
+        return [(kind, models[side]) for kind, models in (("sweep", self.sweeps), ("pull", self.pulls)) if side in models]
+
+    def _nearest_bring_back(self, side: ArmSide, xy: NDArray[np.float64]) -> tuple[float, str, MPG | None]:
+        """The distance (m) from ``xy`` (2,) to the nearest position a bring-back of ``side`` was coached at, its kind and model."""
+        best: tuple[float, str, MPG | None] = (np.inf, "", None)
+        for kind, model in self._bring_backs(side):
+            nearest = float(np.min(np.linalg.norm(model.database.queries - xy, axis=1)))
+            if nearest < best[0]:
+                best = (nearest, kind, model)
+        return best
+
     def bring_back_side(self, object_xy: NDArray[np.float64]) -> ArmSide | None:
-        """The arm with a coached sweep position nearest ``object_xy`` within ``sweep_reach_m`` (on a tie the arm on the
-        object's side of the target point: its own sweeps, not the other's extrapolated); None if none is."""
+        """The arm with a coached sweep or pull position nearest ``object_xy`` within ``sweep_reach_m`` (on a tie the arm on the
+        object's side of the target point: its own bring-backs, not the other's extrapolated); None if none is."""
         xy = np.asarray(object_xy, dtype=float)[:2]
         own = ArmSide.LEFT if xy[1] > self.push.target_point_m[1] else ArmSide.RIGHT
         best, best_m = None, np.inf
         for side in (own, ArmSide.RIGHT if own is ArmSide.LEFT else ArmSide.LEFT):
-            if side not in self.sweeps:
-                continue
-            nearest = float(np.min(np.linalg.norm(self.sweeps[side].database.queries - xy, axis=1)))
+            nearest = self._nearest_bring_back(side, xy)[0]
             if nearest <= self.push.sweep_reach_m and nearest < best_m:
                 best, best_m = side, nearest
         return best
 
     def bring_back_end(self, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
-        """Where (2,) a bring-back leaves the object from ``object_xy``, m (:func:`sweep_end`)."""
+        """Where (2,) a bring-back leaves the object from ``object_xy``, m (:func:`sweep_end`: a pull aims as a sweep does)."""
         return sweep_end(object_xy, self.push, height_m)
 
     def start_bring_back(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
-        if side not in self.sweeps:
-            raise RuntimeError(f"no sweep skill of the {side.value} arm is coached: bring_back_side() names the arm that has one")
-        self._track(side, self.sweeps[side], object_xy, height_m)
+        _, kind, model = self._nearest_bring_back(side, np.asarray(object_xy, dtype=float)[:2])
+        if model is None:
+            raise RuntimeError(f"no sweep or pull skill of the {side.value} arm is coached: bring_back_side() names the arm that has one")
+        self.last_kind = kind
+        self._track(side, model, object_xy, height_m)
 
     def start(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> None:
-        self._track(side, self.models[side], object_xy, height_m)
+        tall = uses_tall_push(height_m, self.push) and side in self.talls
+        self.last_kind = "low-contact push" if tall else "push"
+        if tall:  # the fingers fork the object; closed again when the push is done
+            self.robot.arms[side].set_gripper(self.push.tall_opening_m)
+            self._opened = side
+        self._track(side, self.talls[side] if tall else self.models[side], object_xy, height_m)
 
     def _track(self, side: ArmSide, model: MPG, object_xy: NDArray[np.float64], height_m: float | None) -> None:
         """Roll ``model``'s DMP for ``object_xy`` out from the arm's posture (time-scaled by the height) and track it, then return."""
         arm = self.robot.arms[side]
         q0 = arm.joint_state().position.copy()
-        queries = model.database.queries  # an object just outside the coached range is pushed from its edge: no extrapolation
-        margin = self.push.reach_margin_m
-        query = np.clip(np.asarray(object_xy, dtype=float)[:2], queries.min(axis=0) - margin, queries.max(axis=0) + margin)
+        # an object just outside the coached range is pushed from its edge: no extrapolation
+        query = held_query(object_xy, model.database.queries, self.push.reach_margin_m)
         generalized = model.query(query, y0=q0)
         dt = 1.0 / self.control.control_hz
         tau = generalized.dmp.tau * tall_time_scale(height_m, self.push)
@@ -380,4 +523,8 @@ class LearnedPush:
         arm.set_controller(self._controller)
 
     def done(self) -> bool:
-        return self._controller is None or self._controller.elapsed_s >= self._path.total_s + self.push.settle_s
+        finished = self._controller is None or self._controller.elapsed_s >= self._path.total_s + self.push.settle_s
+        if finished and self._opened is not None:
+            self.robot.arms[self._opened].set_gripper(self.push.push_opening_m)
+            self._opened = None
+        return finished

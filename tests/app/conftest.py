@@ -38,7 +38,8 @@ def without_timings(value: Any) -> Any:
     return value
 
 
-#: The push skill of the small worlds: a 2 x 2 grid of object positions, short phases, no sweep skills (coached in seconds).
+#: The push skill of the small worlds: a 2 x 2 grid of object positions, short phases, no sweep, pull or low-contact skills
+#: (coached in seconds).
 SMALL_PUSH_SKILL = """
 [params.explore]
 pushes = 1
@@ -48,6 +49,8 @@ max_misses = 1
 grid_x_m = [0.54, 0.62]
 grid_lateral_m = [0.06, 0.14]
 sweep_positions_m = []
+pull_positions_m = []
+tall_push = false
 approach_s = 1.0
 descend_s = 0.5
 push_s = 1.6

@@ -90,7 +90,7 @@ def test_a_read_only_store_fails_before_coaching_in_one_line(tmp_path, monkeypat
     assert "cannot write /sys/xperience-store" in str(error.value) and "\n" not in str(error.value)
 
 
-SMALL_PUSH = '\n[params.push]\nskill_store = "{store}"\ngrid_x_m = [0.54, 0.62]\ngrid_lateral_m = [0.08]\nsweep_positions_m = []\n'
+SMALL_PUSH = '\n[params.push]\nskill_store = "{store}"\ngrid_x_m = [0.54, 0.62]\ngrid_lateral_m = [0.08]\nsweep_positions_m = []\npull_positions_m = []\ntall_push = false\n'
 
 
 @pytest.mark.sim
