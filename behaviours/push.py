@@ -173,8 +173,13 @@ class PushParams(ParamGroup):
         "sweep_tolerance_m from where the coach asked) is dropped. Empty: no pull skills (the sweeps alone bring back)."
     )
     pull_approach_m: float = Field(
-        0.09, gt=0, description="A pull starts this far beyond the object's centre on its far side, m (shorter than "
-        "approach_m: the palm's half-width and a slim object's half-depth, so that the arm reaches behind a far object)."
+        0.05, gt=0, description="A pull starts with the palm's centre this far beyond the object's centre on its far side, m "
+        "(shorter than approach_m: the fingers, pitched outwards by pull_pitch_deg, hang about 4 cm farther out and rake "
+        "the object from behind, so that the arm reaches behind a far object)."
+    )
+    pull_pitch_deg: float = Field(
+        45.0, ge=0, le=75, description="A pull pitches the palm about the horizontal axis across the pull so that the "
+        "fingers swing outwards, away from the robot (a rake), deg; the palm's height follows as in the low-contact push."
     )
     contact_offset_m: float = Field(
         0.03, ge=0, description="A push whose query the skill holds inside its coached range (an object beyond it, "
@@ -315,7 +320,7 @@ RUN_TIME_FIELDS = frozenset({"at_target_m", "reach_margin_m", "centre_tolerance_
 #: PushParams fields that shape only the low-contact push skills (push_tall_<side>).
 TALL_FIELDS = frozenset({"tall_pitch_deg", "tall_clearance_m", "finger_length_m", "finger_half_depth_m"})
 #: PushParams fields that shape only the pull skills (pull_<side>).
-PULL_FIELDS = frozenset({"pull_positions_m", "pull_approach_m"})
+PULL_FIELDS = frozenset({"pull_positions_m", "pull_approach_m", "pull_pitch_deg"})
 #: The skill families of :func:`coaching_config`: which of the family-own fields shape each.
 FAMILY_FIELDS = {"push": frozenset(), "tall": TALL_FIELDS, "pull": PULL_FIELDS}
 
@@ -331,13 +336,13 @@ def coaching_config(params: PushParams, family: str = "push") -> dict[str, objec
     return {k: v for k, v in params.model_dump(mode="json").items() if k not in RUN_TIME_FIELDS and k not in others}
 
 
-def tall_palm_height(params: PushParams) -> float:
+def tall_palm_height(params: PushParams, pitch_deg: float | None = None) -> float:
     """Height (m) of the palm's outer face above the table in the low-contact push: the pitched fingers' lowest corner at ``tall_clearance_m``.
 
     The palm pitched back by ``tall_pitch_deg`` (theta) lowers a finger's rear bottom corner to
     ``finger_length_m cos(theta) + finger_half_depth_m sin(theta)`` below the palm's face.
     """
-    theta = np.radians(params.tall_pitch_deg)
+    theta = np.radians(params.tall_pitch_deg if pitch_deg is None else pitch_deg)
     return params.tall_clearance_m + params.finger_length_m * np.cos(theta) + params.finger_half_depth_m * np.sin(theta)
 
 

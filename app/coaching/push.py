@@ -117,11 +117,13 @@ def push_waypoints(object_xy: NDArray[np.float64], side: ArmSide, table_z: float
 def sweep_waypoints(object_xy: NDArray[np.float64], table_z: float, params: PushParams, pull: bool = False) -> NDArray[np.float64]:
     """Hand positions (3, 3), m, of a sweep of the object at ``object_xy``: as :func:`push_waypoints`, straight towards the target.
 
-    ``pull``: the pull, which starts only ``pull_approach_m`` beyond the object (a far object's far side).
+    ``pull``: the pull, which starts only ``pull_approach_m`` beyond the object (a far object's far side), the palm pitched
+    outwards by ``pull_pitch_deg`` and as low as the fingers let it (a rake).
     """
     d = sweep_direction(object_xy, params)
     return _line_waypoints(object_xy, d, hand_travel(object_xy, d, sweep_aim(object_xy, params), params), table_z, params,
-                           approach_m=params.pull_approach_m if pull else None)
+                           tall_palm_height(params, params.pull_pitch_deg) if pull else None,
+                           params.pull_approach_m if pull else None)
 
 
 def pull_grid(side: ArmSide, params: PushParams) -> NDArray[np.float64]:
@@ -269,7 +271,8 @@ def _demonstrate_all(session: CoachingSession, objects: NDArray[np.float64], pus
         else:
             waypoints, direction = push_waypoints(object_xy, side, table_z, push, tall), push_direction(object_xy, side, push)
         yaw = palm_yaw(start_pose, direction) if push.align_palm else 0.0
-        pitch = np.radians(push.tall_pitch_deg) if tall else 0.0
+        # the low-contact push pitches the fingers ahead (towards the push); a pull pitches them outwards (behind the object)
+        pitch = np.radians(push.tall_pitch_deg) if tall else -np.radians(push.pull_pitch_deg) if kind == "pull" else 0.0
         pull = WaypointPull(start_pose, waypoints, durations, coach, yaw, push.rot_stiffness_nm_rad, pitch)
         trajectory = session.demonstrate(pull, sum(durations) + push.hold_s)
         demos.trajectories.append(trajectory)

@@ -9,10 +9,14 @@ import pytest
 
 from behaviours.ports import ArmSide
 from behaviours.push import (
+    PULL_FIELDS,
+    TALL_FIELDS,
     LearnedPush,
     PushParams,
     aimed_end,
     coaching_config,
+    contact_offset,
+    held_query,
     push_direction,
     push_end,
     push_grid,
@@ -21,7 +25,10 @@ from behaviours.push import (
     sweep_direction,
     sweep_end,
     sweep_grid,
+    push_meets,
+    tall_palm_height,
     tall_time_scale,
+    uses_tall_push,
 )
 
 OTHER = {ArmSide.LEFT: ArmSide.RIGHT, ArmSide.RIGHT: ArmSide.LEFT}
@@ -147,7 +154,7 @@ def test_bring_back_names_the_arm_whose_sweep_reaches_the_object():
     assert skill.bring_back_side(np.array([0.36, -0.04])) is ArmSide.RIGHT
     assert skill.bring_back_side(np.array([0.36, 0.04])) is ArmSide.LEFT
     assert LearnedPush(None, models, p, None).bring_back_side(close_right) is None
-    with pytest.raises(RuntimeError, match="no sweep skill"):
+    with pytest.raises(RuntimeError, match="no sweep or pull skill"):
         LearnedPush(None, models, p, None).start_bring_back(ArmSide.RIGHT, close_right)
 
 
@@ -163,3 +170,64 @@ def test_the_coaching_config_leaves_out_what_only_the_run_uses():
     assert coaching_config(p.model_copy(update={"reach_margin_m": 0.1, "tall_time_scale": 3.0})) == coaching_config(p)
     assert coaching_config(p.model_copy(update={"max_turn_deg": 10.0})) != coaching_config(p)
     assert coaching_config(p.model_copy(update={"grid_x_m": (0.5,)})) != coaching_config(p)
+
+
+def test_a_held_query_meets_the_object_only_while_its_push_line_passes_near_its_centre():
+    p = PushParams()
+    models = {side: _stand_in(push_grid(side, p)) for side in ArmSide}
+    skill = LearnedPush(None, models, p, None)
+    box = _reach_box(ArmSide.RIGHT, p)
+    inside = np.array([0.55, -0.1])
+    assert skill.meets(ArmSide.RIGHT, inside)  # the query is the centre itself
+    # beyond the far edge of the range: the held query's (mostly sideways) push passes nearer the robot by the excess
+    for excess, meets in ((0.01, True), (p.contact_offset_m - 0.005, True), (p.contact_offset_m + 0.01, False), (0.05, False)):
+        far = np.array([box[1][0] + excess, -0.1])
+        query = held_query(far, models[ArmSide.RIGHT].database.queries, p.reach_margin_m)
+        assert query[0] == pytest.approx(box[1][0])
+        offset = contact_offset(far, query, push_direction(query, ArmSide.RIGHT, p))
+        assert offset == pytest.approx(excess * np.cos(push_turn(query, ArmSide.RIGHT, p)), abs=1e-9)
+        assert skill.meets(ArmSide.RIGHT, far) is meets
+    # beyond the range along the push (sideways): the push line still runs through the centre
+    wide = np.array([0.55, box[0][1] - 0.05])
+    assert contact_offset(wide, held_query(wide, models[ArmSide.RIGHT].database.queries, p.reach_margin_m),
+                          push_direction(wide, ArmSide.RIGHT, p)) < p.contact_offset_m
+    assert push_meets(SimpleNamespace(), ArmSide.RIGHT, np.array([5.0, 5.0]))  # a stand-in without meets always meets
+
+
+def test_the_low_contact_push_is_for_objects_taller_than_tall_from_m_and_can_be_turned_off():
+    p = PushParams()
+    assert not uses_tall_push(None, p) and not uses_tall_push(p.tall_from_m, p)
+    assert uses_tall_push(p.tall_from_m + 0.01, p)
+    assert not uses_tall_push(p.tall_from_m + 0.01, p.model_copy(update={"tall_push": False}))
+    # the pitched fingers' lowest corner sits at the clearance: higher pitch, palm lower (fingers swing up and out)
+    flat = tall_palm_height(p, 0.0)
+    assert flat == pytest.approx(p.tall_clearance_m + p.finger_length_m)
+    assert p.tall_clearance_m < tall_palm_height(p) < flat and tall_palm_height(p, 60.0) < tall_palm_height(p, 30.0)
+
+
+def test_the_families_coaching_fields_are_apart_so_a_new_field_of_one_never_makes_another_stale():
+    p = PushParams()
+    tall = p.model_copy(update={"tall_pitch_deg": 30.0})
+    pull = p.model_copy(update={"pull_positions_m": ((0.8, 0.0), (0.8, 0.1)), "pull_approach_m": 0.07})
+    assert coaching_config(tall, "push") == coaching_config(p, "push") == coaching_config(pull, "push")
+    assert coaching_config(tall, "tall") != coaching_config(p, "tall") and coaching_config(pull, "tall") == coaching_config(p, "tall")
+    assert coaching_config(pull, "pull") != coaching_config(p, "pull") and coaching_config(tall, "pull") == coaching_config(p, "pull")
+    assert not set(coaching_config(p, "push")) & (TALL_FIELDS | PULL_FIELDS)
+    # the run-time fields shape none of them
+    run_only = p.model_copy(update={"tall_opening_m": 0.02, "contact_offset_m": 0.01, "tall_push": False})
+    assert all(coaching_config(run_only, f) == coaching_config(p, f) for f in ("push", "tall", "pull"))
+
+
+def test_a_far_object_is_brought_back_by_the_pull_coached_nearest_it():
+    p = PushParams()
+    models = {side: _stand_in(push_grid(side, p)) for side in ArmSide}
+    sweeps = {side: _stand_in(sweep_grid(side, p)) for side in ArmSide}
+    pulls = {ArmSide.RIGHT: _stand_in([[0.78, -0.02], [0.82, -0.12]])}
+    far = np.array([0.84, -0.08])
+    assert LearnedPush(None, models, p, None, sweeps).bring_back_side(far) is None  # the sweeps do not reach there
+    skill = LearnedPush(None, models, p, None, sweeps, pulls=pulls)
+    assert skill.bring_back_side(far) is ArmSide.RIGHT
+    assert skill._nearest_bring_back(ArmSide.RIGHT, far)[1] == "pull"
+    assert skill._nearest_bring_back(ArmSide.RIGHT, np.array([0.36, -0.04]))[1] == "sweep"
+    assert skill.bring_back_side(np.array([0.8, 0.04])) is ArmSide.RIGHT  # left of the target, but the left arm has no pull
+    assert skill.bring_back_side(np.array([1.0, 0.0])) is None
