@@ -165,17 +165,19 @@ class PushParams(ParamGroup):
         0.01, ge=0, description="Half the fingers' depth along the push, m (the shipped hand: 2 cm deep fingers)."
     )
     pull_positions_m: tuple[tuple[float, float], ...] = Field(
-        ((0.8, 0.0), (0.8, 0.12), (0.8, 0.24), (0.86, 0.06), (0.86, 0.18), (0.48, 0.38), (0.6, 0.38)),
+        ((0.74, 0.04), (0.78, 0.14), (0.8, 0.24), (0.76, 0.32), (0.5, 0.4), (0.62, 0.4)),
         description="Object positions (x, sideways distance from the target on the arm's side) the pull skill of each arm "
-        "(pull_left, pull_right) is coached at, m: beyond the sweeps, far from the robot (x 0.78-0.86 m) and far sideways "
-        "(0.35-0.40 m); the hand comes in above the object, descends pull_approach_m beyond it and pulls it straight "
+        "(pull_left, pull_right) is coached at, m: beyond the sweeps, far from the robot (x 0.74-0.80 m) and far sideways "
+        "(0.32-0.40 m); the hand comes in above the object, descends pull_approach_m beyond it and pulls it straight "
         "towards the target point. A pull the arm cannot complete (the pre-pull point or the end farther than "
-        "sweep_tolerance_m from where the coach asked) is dropped. Empty: no pull skills (the sweeps alone bring back)."
+        "sweep_tolerance_m from where the coach asked) is dropped: measured, the pitched palm gets to x 0.81 m in front of "
+        "the robot and 0.84 m on the arm's own side. Empty: no pull skills (the sweeps alone bring back)."
     )
     pull_approach_m: float = Field(
-        0.05, gt=0, description="A pull starts with the palm's centre this far beyond the object's centre on its far side, m "
-        "(shorter than approach_m: the fingers, pitched outwards by pull_pitch_deg, hang about 4 cm farther out and rake "
-        "the object from behind, so that the arm reaches behind a far object)."
+        0.07, gt=0, description="A pull starts with the palm's centre this far beyond the object's centre on its far side, m "
+        "(shorter than approach_m, so that the arm reaches behind a far object: pitched outwards by pull_pitch_deg, the "
+        "plate's edge towards the robot comes down to about 3 cm above the table, 3.8 cm nearer than the palm's centre, "
+        "and rakes the object from behind)."
     )
     pull_pitch_deg: float = Field(
         45.0, ge=0, le=75, description="A pull pitches the palm about the horizontal axis across the pull so that the "

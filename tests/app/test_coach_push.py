@@ -1,4 +1,5 @@
-"""Coaching the push and sweep skills: stale skills are coached again, sweeps the arm cannot complete are dropped."""
+"""Coaching the push, sweep, low-contact push and pull skills: stale skills are coached again, sweeps the arm cannot complete are
+dropped, a store without the newer skills runs as before."""
 
 from __future__ import annotations
 
@@ -10,14 +11,15 @@ import numpy as np
 import pytest
 
 from app.coaching import ensure_task_skills, task_skills
-from app.coaching.push import CONFIG_GROUPS, coach_push, pushing_skills, stale_reason
+from app.coaching.push import CONFIG_GROUPS, coach_push, pitch_about, pushing_skills, stale_reason
 from app.coaching.recognition_db import FirstNeedVocabulary, ensure_vocabulary
 from app.coaching.session import coach_config
 from app.experience import Demonstrations, ExperienceStore
 from app.world import load_world
+from behaviours.push import LearnedPush, tall_palm_height
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, GPParams, TrajectoryDatabase
-from tests.app.conftest import small_explore_world_text
+from tests.app.conftest import copy_push_skills, small_explore_world_text
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -26,8 +28,9 @@ def _world(folder: Path, store: Path, extra: str = "") -> Path:
     """The small explore world (2 x 2 push grid, no sweeps) with ``extra`` lines appended to its [params.push]."""
     path = folder / f"explore_{zlib.crc32(extra.encode())}.toml"
     text = small_explore_world_text(store)
-    if "sweep_positions_m" in extra:  # in place of the small world's (none)
-        text = text.replace("sweep_positions_m = []\n", "")
+    for line in ("sweep_positions_m = []\n", "pull_positions_m = []\n", "tall_push = false\n"):
+        if line.split(" = ")[0] in extra:  # in place of the small world's (none, off)
+            text = text.replace(line, "")
     path.write_text(text + extra, encoding="utf-8")
     return path
 
@@ -68,7 +71,59 @@ def test_the_sweep_skills_belong_to_a_pushing_task_unless_it_has_no_sweep_positi
     assert pushing_skills(world.params.push) == ["push_left", "push_right"]
     assert task_skills(world)[1] == ["push_left", "push_right"]
     default = load_world(Path(__file__).parents[2] / "worlds" / "explore.toml")
-    assert task_skills(default)[1] == ["push_left", "push_right", "sweep_left", "sweep_right"]
+    assert task_skills(default)[1] == ["pull_left", "pull_right", "push_left", "push_right", "push_tall_left", "push_tall_right",
+                                       "sweep_left", "sweep_right"]
+
+
+def test_a_store_coached_before_the_low_contact_and_pull_skills_is_not_stale_and_their_own_fields_make_only_them_stale(tmp_path):
+    store = ExperienceStore(tmp_path / "store")
+    coached = _world(tmp_path, store.root)
+    _synthetic(store, "push_right", coached)
+    _synthetic(store, "push_tall_right", coached)
+    _synthetic(store, "pull_right", coached)
+    # main's store: its push skill's manifest predates the new families' fields
+    manifest_path = store.folder("push_right") / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    push = manifest["config"]["params"]["push"]
+    for name in ("tall_pitch_deg", "tall_clearance_m", "finger_length_m", "finger_half_depth_m", "pull_positions_m",
+                 "pull_approach_m", "pull_pitch_deg", "tall_push", "tall_opening_m", "push_opening_m", "contact_offset_m"):
+        del push[name]
+    manifest_path.write_text(json.dumps(manifest))
+    assert stale_reason(store, "push_right", load_world(coached)) is None
+    pitched = load_world(_world(tmp_path, store.root, "tall_pitch_deg = 30.0\n"))
+    assert stale_reason(store, "push_right", pitched) is None and stale_reason(store, "pull_right", pitched) is None
+    assert "tall_pitch_deg" in stale_reason(store, "push_tall_right", pitched)
+    raked = load_world(_world(tmp_path, store.root, "pull_approach_m = 0.06\n"))
+    assert stale_reason(store, "push_tall_right", raked) is None and "pull_approach_m" in stale_reason(store, "pull_right", raked)
+
+
+def test_a_store_without_the_low_contact_and_pull_skills_runs_the_old_pushes_and_says_so(tmp_path, small_push_skills):
+    source, _ = small_push_skills
+    store = tmp_path / "store"
+    copy_push_skills(source, store)
+    world = load_world(_world(tmp_path, store, "tall_push = true\npull_positions_m = [[0.78, 0.1], [0.5, 0.4]]\n"))
+    skill = LearnedPush.from_store(None, world.params.push, world.params.control)
+    assert skill.talls == {} and skill.pulls == {}
+    assert sorted(note.split()[1] for note in skill.notes) == ["pull_left", "pull_right", "push_tall_left", "push_tall_right"]
+    assert all("not coached" in note and "xperience coach" in note for note in skill.notes)
+    off = load_world(_world(tmp_path, store))  # the small world: neither family asked for
+    assert LearnedPush.from_store(None, off.params.push, off.params.control).notes == []
+
+
+@pytest.mark.sim
+def test_the_low_contact_push_is_coached_pitched_back_with_the_palm_low(tmp_path):
+    store = tmp_path / "store"
+    world_path = _world(tmp_path, store, "tall_push = true\n")
+    world = load_world(world_path)
+    summary = coach_push("push_tall_right", world_path, store).summary
+    assert summary["n_demonstrations"] == 4 and summary["push_end_error_mm_max"] < 15.0, summary
+    demos = np.load(store / "push_tall_right" / "demonstrations.npz")
+    table = world.table.height
+    # the palm ends as low as the pitched fingers let it, below the ordinary push's palm
+    heights = demos["final_positions"][:, 2] - table
+    assert np.allclose(heights, tall_palm_height(world.params.push), atol=0.01), heights
+    assert np.all(heights < world.params.push.hand_height_m - 0.01)
+    assert pitch_about(np.diag([1.0, -1.0, -1.0]), np.radians(world.params.push.tall_pitch_deg))[:, 2] @ np.array([-1.0, 0, 0]) > 0
 
 
 @pytest.mark.sim
