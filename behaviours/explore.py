@@ -489,9 +489,10 @@ def reaches(push_skill: PushSkill, side: ArmSide, *places: NDArray[np.float64]) 
     An object is given by two places: its estimated centre and the median of its features (its
     near face): the centre is a guess ``surface_to_centre_m`` behind the features, and the skill
     reaches an object when it reaches either (the check of the features alone, the seed's, stays).
-    The first place is the centre: the push must still meet it (push13: :func:`behaviours.push.push_meets`).
+    The first place is the centre, the second (if given) the features' median: the push must still meet the object there
+    (push13: :func:`behaviours.push.push_meets`).
     """
-    return any(push_skill.reachable(side, p) for p in places) and push_meets(push_skill, side, places[0])
+    return any(push_skill.reachable(side, p) for p in places) and push_meets(push_skill, side, *places[:2])
 
 
 def pushable(push_skill: PushSkill | None, *places: NDArray[np.float64]) -> bool:

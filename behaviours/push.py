@@ -184,9 +184,12 @@ class PushParams(ParamGroup):
         "fingers swing outwards, away from the robot (a rake), deg; the palm's height follows as in the low-contact push."
     )
     contact_offset_m: float = Field(
-        0.03, ge=0, description="A push whose query the skill holds inside its coached range (an object beyond it, "
-        "reached by its nudged centre) must still pass this close to the object's estimated centre across the push, else "
-        "the push would go beside the object and the arm does not count as reaching it, m (ours)."
+        0.06, ge=0, description="A push whose query the skill holds inside its coached range (an object beyond it, "
+        "reached by its nudged centre) must still pass this close, across the push, to the object's estimated centre or to "
+        "the median of its features (a point on its surface), else the push would go beside the object and the arm does "
+        "not count as reaching it, m: the palm's half-width (4.5 cm) and half the radius of the slimmest objects (3 cm), "
+        "under the palm (ours). Measured on the bench, 3 cm turned away far objects (a book, a bottle) that a held push "
+        "still met."
     )
 
 # ------------------------------------------------------------------------------------ geometry
@@ -397,13 +400,11 @@ class PushSkill(Protocol):
         ...
 
 
-def push_meets(skill: PushSkill, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
-    """Whether ``side``'s push of an object centred at ``object_xy`` (2,) still meets it (:meth:`LearnedPush.meets`).
-
-    A skill without a ``meets`` method (a scripted stand-in) always meets it.
-    """
+def push_meets(skill: PushSkill, side: ArmSide, object_xy: NDArray[np.float64], *surface: NDArray[np.float64]) -> bool:
+    """Whether ``side``'s push of an object centred at ``object_xy`` (2,) (``surface``: points (2,) on it) still meets it
+    (:meth:`LearnedPush.meets`). A skill without a ``meets`` method (a scripted stand-in) always meets it."""
     meets = getattr(skill, "meets", None)
-    return True if meets is None else bool(meets(side, object_xy))
+    return True if meets is None else bool(meets(side, object_xy, *surface))
 
 
 class LearnedPush:
@@ -459,14 +460,16 @@ class LearnedPush:
         xy = np.asarray(object_xy, dtype=float)[:2]
         return bool(np.all(xy >= queries.min(axis=0) - margin) and np.all(xy <= queries.max(axis=0) + margin))
 
-    def meets(self, side: ArmSide, object_xy: NDArray[np.float64]) -> bool:
-        """Whether ``side``'s push of the object centred at ``object_xy`` (2,) passes within ``contact_offset_m`` of it across the push.
+    def meets(self, side: ArmSide, object_xy: NDArray[np.float64], *surface: NDArray[np.float64]) -> bool:
+        """Whether ``side``'s push of the object centred at ``object_xy`` (2,) passes within ``contact_offset_m`` of it, or of
+        one of the points ``surface`` (each (2,), on the object), across the push.
 
         The skill holds its query inside the coached range (:func:`held_query`): for an object beyond
         it the palm pushes along the held query's line, which may pass beside the object.
         """
         query = held_query(object_xy, self.models[side].database.queries, self.push.reach_margin_m)
-        return contact_offset(object_xy, query, push_direction(query, side, self.push)) <= self.push.contact_offset_m
+        direction = push_direction(query, side, self.push)
+        return min(contact_offset(p, query, direction) for p in (object_xy, *surface)) <= self.push.contact_offset_m
 
     def predicted_end(self, side: ArmSide, object_xy: NDArray[np.float64], height_m: float | None = None) -> NDArray[np.float64]:
         return push_end(object_xy, side, self.push, height_m)

@@ -123,7 +123,9 @@ def test_the_low_contact_push_is_coached_pitched_back_with_the_palm_low(tmp_path
     heights = demos["final_positions"][:, 2] - table
     assert np.allclose(heights, tall_palm_height(world.params.push), atol=0.01), heights
     assert np.all(heights < world.params.push.hand_height_m - 0.01)
-    assert pitch_about(np.diag([1.0, -1.0, -1.0]), np.radians(world.params.push.tall_pitch_deg))[:, 2] @ np.array([-1.0, 0, 0]) > 0
+    level = np.diag([1.0, -1.0, -1.0])  # hand x along +x (a push towards -x), z down
+    pitched = pitch_about(level, np.radians(world.params.push.tall_pitch_deg)) @ level
+    assert pitched[:, 2] @ np.array([-1.0, 0.0, 0.0]) == pytest.approx(np.sin(np.radians(world.params.push.tall_pitch_deg)))
 
 
 @pytest.mark.sim

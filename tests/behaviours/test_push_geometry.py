@@ -180,13 +180,16 @@ def test_a_held_query_meets_the_object_only_while_its_push_line_passes_near_its_
     inside = np.array([0.55, -0.1])
     assert skill.meets(ArmSide.RIGHT, inside)  # the query is the centre itself
     # beyond the far edge of the range: the held query's (mostly sideways) push passes nearer the robot by the excess
-    for excess, meets in ((0.01, True), (p.contact_offset_m - 0.005, True), (p.contact_offset_m + 0.01, False), (0.05, False)):
+    for excess, meets in ((0.01, True), (p.contact_offset_m - 0.005, True), (p.contact_offset_m + 0.01, False), (0.1, False)):
         far = np.array([box[1][0] + excess, -0.1])
         query = held_query(far, models[ArmSide.RIGHT].database.queries, p.reach_margin_m)
         assert query[0] == pytest.approx(box[1][0])
         offset = contact_offset(far, query, push_direction(query, ArmSide.RIGHT, p))
         assert offset == pytest.approx(excess * np.cos(push_turn(query, ArmSide.RIGHT, p)), abs=1e-9)
         assert skill.meets(ArmSide.RIGHT, far) is meets
+    # a centre too far off, but a point of its surface (its features' median) under the palm: met
+    far = np.array([box[1][0] + p.contact_offset_m + 0.03, -0.1])
+    assert not skill.meets(ArmSide.RIGHT, far) and skill.meets(ArmSide.RIGHT, far, far - np.array([0.04, 0.0]))
     # beyond the range along the push (sideways): the push line still runs through the centre
     wide = np.array([0.55, box[0][1] - 0.05])
     assert contact_offset(wide, held_query(wide, models[ArmSide.RIGHT].database.queries, p.reach_margin_m),

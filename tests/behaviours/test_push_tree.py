@@ -22,15 +22,15 @@ class MissingPush(ScriptedPush):
         self.meets_within_m = meets_within_m
         self.asked: list[tuple[ArmSide, np.ndarray]] = []
 
-    def meets(self, side, object_xy) -> bool:
+    def meets(self, side, object_xy, *surface) -> bool:
         self.asked.append((side, np.asarray(object_xy, dtype=float)))
-        return abs(float(object_xy[1])) <= self.meets_within_m
+        return any(abs(float(p[1])) <= self.meets_within_m for p in (object_xy, *surface))
 
 
 def _nudged_world(bring_back: bool):
     obj = an_object(-0.29)  # its centre is estimated ~31 cm right of the target; the skills reach 27 cm sideways
     perception = ScriptedPerception([obj])
-    push = MissingPush(obj, ticks=2, throw_m=0.3, meets_within_m=0.29)  # the held query (27 cm) passes beside it
+    push = MissingPush(obj, ticks=2, throw_m=0.3, meets_within_m=0.28)  # the held query (27 cm) passes beside it
     push.reach = within(0.27)
     push.bring_back = (ArmSide.RIGHT, -0.1) if bring_back else None
     params = Params(explore=ExploreParams(pushes=1), push=PushParams(centre_tolerance_m=0.05))
@@ -47,7 +47,7 @@ def test_a_held_push_that_would_pass_beside_the_object_does_not_count_as_reachin
     assert first(lanes["No hypothesis in reach"], Status.FAILURE) == first(lanes["Largest hypothesis in reach"], Status.FAILURE)
     assert root.status == Status.FAILURE and push.started == [] and Status.RUNNING not in lanes["Push"]
     assert "out of reach" in root.tip().feedback_message
-    assert push.asked and all(abs(xy[1]) > 0.29 for _, xy in push.asked)  # asked with the centre, not the nudged point
+    assert push.asked and all(abs(xy[1]) > 0.28 for _, xy in push.asked)  # asked with the centre, not the nudged point
 
 
 def test_an_object_a_held_push_would_miss_is_brought_back_then_pushed():
