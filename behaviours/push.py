@@ -165,13 +165,16 @@ class PushParams(ParamGroup):
         0.01, ge=0, description="Half the fingers' depth along the push, m (the shipped hand: 2 cm deep fingers)."
     )
     pull_positions_m: tuple[tuple[float, float], ...] = Field(
-        ((0.74, 0.04), (0.78, 0.14), (0.8, 0.24), (0.76, 0.32), (0.5, 0.4), (0.62, 0.4)),
+        (),
         description="Object positions (x, sideways distance from the target on the arm's side) the pull skill of each arm "
         "(pull_left, pull_right) is coached at, m: beyond the sweeps, far from the robot (x 0.74-0.80 m) and far sideways "
         "(0.32-0.40 m); the hand comes in above the object, descends pull_approach_m beyond it and pulls it straight "
         "towards the target point. A pull the arm cannot complete (the pre-pull point or the end farther than "
         "sweep_tolerance_m from where the coach asked) is dropped: measured, the pitched palm gets to x 0.81 m in front of "
-        "the robot and 0.84 m on the arm's own side. Empty: no pull skills (the sweeps alone bring back)."
+        "the robot and 0.84 m on the arm's own side. Empty (the default): no pull skills (the sweeps alone bring back). Opt in "
+        "with e.g. [[0.74, 0.04], [0.78, 0.14], [0.8, 0.24], [0.76, 0.32], [0.5, 0.4], [0.62, 0.4]]: measured on bench explore "
+        "(seed 1313000) those pulls moved none of 5 far objects into reach in 10 attempts, and by offering a bring-back "
+        "they made far hypotheses eligible targets ahead of a reachable one (worlds 11, 13 failed; 11 passes without)."
     )
     pull_approach_m: float = Field(
         0.07, gt=0, description="A pull starts with the palm's centre this far beyond the object's centre on its far side, m "

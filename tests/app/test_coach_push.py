@@ -71,7 +71,9 @@ def test_the_sweep_skills_belong_to_a_pushing_task_unless_it_has_no_sweep_positi
     assert pushing_skills(world.params.push) == ["push_left", "push_right"]
     assert task_skills(world)[1] == ["push_left", "push_right"]
     default = load_world(Path(__file__).parents[2] / "worlds" / "explore.toml")
-    assert task_skills(default)[1] == ["pull_left", "pull_right", "push_left", "push_right", "push_tall_left", "push_tall_right",
+    assert task_skills(default)[1] == ["push_left", "push_right", "push_tall_left", "push_tall_right", "sweep_left", "sweep_right"]
+    pulling = default.params.push.model_copy(update={"pull_positions_m": ((0.78, 0.14), (0.5, 0.4))})
+    assert pushing_skills(pulling) == ["pull_left", "pull_right", "push_left", "push_right", "push_tall_left", "push_tall_right",
                                        "sweep_left", "sweep_right"]
 
 
