@@ -313,6 +313,7 @@ class SenseInteraction(py_trees.behaviour.Behaviour):
             s.recorder.log_scalar("carry/measured_force_n", force)
             if s.prediction is not None:
                 s.recorder.log_scalar("carry/predicted_speed_m_s", s.prediction.speed)
+                s.recorder.log_scalar("carry/startup_accel_m_s2", float(np.hypot(*s.prediction.acceleration)))
         self.feedback_message = f"{force:.1f} N"
         return Status.SUCCESS
 
@@ -426,7 +427,10 @@ class MoveAhead(py_trees.behaviour.Behaviour):
         s = self.session
         prediction = s.prediction
         pose = s.robot.base.pose()
-        velocity = rotation_z(-pose[2]) @ prediction.velocity
+        # A partner who speeds up must still push the admittance's virtual mass (M a) unless the feedforward leads
+        # it by the admittance's time constant M / D: experience (the start-up profile) supplies that a.
+        lead_s = s.admittance_params.mass_kg / s.admittance_params.damping_ns_m
+        velocity = rotation_z(-pose[2]) @ (prediction.velocity + lead_s * prediction.acceleration)
         if self.by_turning:
             grip = rotation_z(-pose[2]) @ (s.grip_xy - pose[:2])
             feedforward = trailer_feedforward(velocity, grip)

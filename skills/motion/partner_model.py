@@ -34,6 +34,9 @@ from numpy.typing import NDArray
 #: What each feature is (the store writes it beside the statistics, so a model of other features is refused).
 FEATURES = ("grip_vx_m_s", "grip_vy_m_s", "force_x_n", "force_y_n", "fit_vx_m_s", "fit_vy_m_s", "fit_ax_m_s2", "fit_ay_m_s2")
 N_FEATURES = len(FEATURES)
+#: Bin width (s) and bin count of the start-up profile: part of the stored format, like FEATURES.
+STARTUP_BIN_S = 0.1
+STARTUP_BINS = 25
 
 
 def features(grip_velocity_xy: NDArray[np.float64], force_xy: NDArray[np.float64],
@@ -63,6 +66,10 @@ class PartnerModel:
         ``sum w``: seconds of labelled carrying the statistics hold (faded).
     runs : int
         Runs whose experience the statistics hold.
+    startup_sum : ndarray, shape (STARTUP_BINS,)
+        Sum over start-ups of the partner's acceleration along its walk in each bin after it set off, m/s^2.
+    startup_count : ndarray, shape (STARTUP_BINS,)
+        Start-ups behind each bin of ``startup_sum`` (faded like the evidence).
     """
 
     gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((N_FEATURES, N_FEATURES)))
@@ -70,25 +77,35 @@ class PartnerModel:
     sq_error: float = 0.0
     evidence_s: float = 0.0
     runs: int = 0
+    startup_sum: NDArray[np.float64] = field(default_factory=lambda: np.zeros(STARTUP_BINS))
+    startup_count: NDArray[np.float64] = field(default_factory=lambda: np.zeros(STARTUP_BINS))
 
     def __post_init__(self) -> None:
         self.gram = np.array(self.gram, dtype=float)
         self.cross = np.array(self.cross, dtype=float)
+        self.startup_sum = np.array(self.startup_sum, dtype=float)
+        self.startup_count = np.array(self.startup_count, dtype=float)
         if self.gram.shape != (N_FEATURES, N_FEATURES) or self.cross.shape != (N_FEATURES, 2):
             raise ValueError(f"partner model: expected gram ({N_FEATURES}, {N_FEATURES}) and cross ({N_FEATURES}, 2), "
                              f"got {self.gram.shape} and {self.cross.shape}")
+        if self.startup_sum.shape != (STARTUP_BINS,) or self.startup_count.shape != (STARTUP_BINS,):
+            raise ValueError(f"partner model: expected start-up statistics ({STARTUP_BINS},), "
+                             f"got {self.startup_sum.shape} and {self.startup_count.shape}")
         if not (np.all(np.isfinite(self.gram)) and np.all(np.isfinite(self.cross)) and np.isfinite(self.sq_error)
-                and np.isfinite(self.evidence_s)):
+                and np.isfinite(self.evidence_s) and np.all(np.isfinite(self.startup_sum))
+                and np.all(np.isfinite(self.startup_count))):
             raise ValueError("partner model: statistics contain NaN or infinity")
-        if self.evidence_s < 0 or self.sq_error < 0:
+        if self.evidence_s < 0 or self.sq_error < 0 or np.any(self.startup_count < 0):
             raise ValueError("partner model: negative evidence or error")
 
     def copy(self) -> PartnerModel:
-        return PartnerModel(self.gram.copy(), self.cross.copy(), self.sq_error, self.evidence_s, self.runs)
+        return PartnerModel(self.gram.copy(), self.cross.copy(), self.sq_error, self.evidence_s, self.runs,
+                            self.startup_sum.copy(), self.startup_count.copy())
 
     def scaled(self, weight: float) -> PartnerModel:
         """The same model with its evidence counted ``weight`` times (0..1 down-weights old experience)."""
-        return PartnerModel(self.gram * weight, self.cross * weight, self.sq_error * weight, self.evidence_s * weight, self.runs)
+        return PartnerModel(self.gram * weight, self.cross * weight, self.sq_error * weight, self.evidence_s * weight, self.runs,
+                            self.startup_sum * weight, self.startup_count * weight)
 
     @staticmethod
     def merged(models: Iterable[PartnerModel]) -> PartnerModel:
@@ -100,6 +117,8 @@ class PartnerModel:
             total.sq_error += model.sq_error
             total.evidence_s += model.evidence_s
             total.runs += model.runs
+            total.startup_sum += model.startup_sum
+            total.startup_count += model.startup_count
         return total
 
     def weights(self, ridge: float) -> NDArray[np.float64]:
@@ -130,19 +149,67 @@ class PartnerModel:
         self.cross = fade * self.cross + weight_s * np.outer(phi, label)
         self.sq_error = fade * self.sq_error + weight_s * float(error @ error)
         self.evidence_s = fade * self.evidence_s + weight_s
+        self.startup_sum *= fade
+        self.startup_count *= fade
+
+    def learn_startup(self, accelerations: NDArray[np.float64]) -> None:
+        """Add one start-up: the partner's acceleration along its walk (``STARTUP_BINS``,) m/s^2 per bin after it set
+        off, NaN where a bin could not be labelled."""
+        accelerations = np.asarray(accelerations, float)
+        if accelerations.shape != (STARTUP_BINS,):
+            raise ValueError(f"partner model: expected start-up accelerations ({STARTUP_BINS},), got {accelerations.shape}")
+        known = np.isfinite(accelerations)
+        self.startup_sum[known] += accelerations[known]
+        self.startup_count[known] += 1.0
+
+    def startup_acceleration(self, tau_s: float, min_count: float) -> float | None:
+        """The partner's habitual acceleration along its walk ``tau_s`` after setting off, m/s^2; None outside the
+        profile or where fewer than ``min_count`` start-ups back the bin."""
+        if tau_s < 0:
+            return None
+        index = int(tau_s / STARTUP_BIN_S)
+        if index >= STARTUP_BINS or self.startup_count[index] < min_count:
+            return None
+        return float(self.startup_sum[index] / self.startup_count[index])
+
+    def startup_speed_gain(self, from_s: float, to_s: float, min_count: float) -> float | None:
+        """Speed (m/s) the partner habitually gains along its walk between ``from_s`` and ``to_s`` after setting off: the
+        profile's acceleration integrated; None where a bin on the way is outside the profile or backed by fewer than
+        ``min_count`` start-ups."""
+        if to_s <= from_s:
+            return 0.0
+        if from_s < 0 or to_s > STARTUP_BINS * STARTUP_BIN_S:
+            return None
+        gain = 0.0
+        edge = from_s
+        while edge < to_s - 1e-12:
+            index = min(int(edge / STARTUP_BIN_S + 1e-9), STARTUP_BINS - 1)
+            if self.startup_count[index] < min_count:
+                return None
+            upper = min((index + 1) * STARTUP_BIN_S, to_s)
+            gain += (upper - edge) * self.startup_sum[index] / self.startup_count[index]
+            edge = upper
+        return float(gain)
 
     def arrays(self) -> dict[str, NDArray[np.float64]]:
         """The statistics as arrays (for the experience store)."""
         return {"gram": self.gram.copy(), "cross": self.cross.copy(),
-                "scalars": np.array([self.sq_error, self.evidence_s, float(self.runs)])}
+                "scalars": np.array([self.sq_error, self.evidence_s, float(self.runs)]),
+                "startup": np.stack([self.startup_sum, self.startup_count])}
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, NDArray[np.float64]]) -> PartnerModel:
-        """Inverse of :meth:`arrays`; ValueError (naming what is wrong) for arrays of another shape."""
+        """Inverse of :meth:`arrays`; ValueError (naming what is wrong) for arrays of another shape.
+
+        Statistics stored before the start-up profile existed (no ``startup`` array) load with an empty profile."""
         try:
             scalars = np.asarray(arrays["scalars"], float)
             if scalars.shape != (3,):
                 raise ValueError(f"partner model: expected 3 scalars, got shape {scalars.shape}")
-            return cls(arrays["gram"], arrays["cross"], float(scalars[0]), float(scalars[1]), int(round(scalars[2])))
+            startup = np.asarray(arrays["startup"], float) if "startup" in arrays else np.zeros((2, STARTUP_BINS))
+            if startup.shape != (2, STARTUP_BINS):
+                raise ValueError(f"partner model: expected start-up statistics (2, {STARTUP_BINS}), got {startup.shape}")
+            return cls(arrays["gram"], arrays["cross"], float(scalars[0]), float(scalars[1]), int(round(scalars[2])),
+                       startup[0], startup[1])
         except KeyError as missing:
             raise ValueError(f"partner model: no {missing.args[0]!r} array") from None

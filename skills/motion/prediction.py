@@ -25,14 +25,14 @@ robot predicts by the fit alone, as before.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
 from skills.config import ParamGroup
-from skills.motion.partner_model import PartnerModel, features
+from skills.motion.partner_model import STARTUP_BIN_S, STARTUP_BINS, PartnerModel, features
 
 
 class PredictionParams(ParamGroup):
@@ -73,6 +73,37 @@ class PredictionParams(ParamGroup):
     model_ridge: float = Field(
         1e-3, gt=0, description="Ridge regulariser of the partner model's least squares, feature^2 s (features: m/s and N)."
     )
+    model_in_steady_walk: bool = Field(
+        False, description="Add the partner model's correction also while a reliable fit follows the walk outside a "
+        "start-up; false: the model corrects only where the fit cannot know (no reliable fit yet, or a start-up), since "
+        "in a steady walk its linear correction biases speeds outside its experience."
+    )
+    startup_profile: bool = Field(
+        True, description="With experience, a start-up's prediction carries the partner's habitual acceleration from the "
+        "model's start-up profile (fed forward by the leading controller); false: velocity only."
+    )
+    startup_speed_gain: bool = Field(
+        True, description="With the start-up profile, a start-up's predicted velocity also gains the speed the partner "
+        "habitually gains over the horizon (the fit predicts the present speed)."
+    )
+    startup_onset_force_n: float = Field(
+        3.0, gt=0, description="A walk starts when the planar force reaches this after the partner stood, N."
+    )
+    startup_rest_s: float = Field(
+        0.5, ge=0, description="The partner must have stood (force under the onset force, no fitted walk) this long before "
+        "a rise of the force counts as a start-up, s."
+    )
+    startup_fit_half_s: float = Field(
+        0.2, gt=0, description="Half-width of the centred quadratic fit that labels each bin of the start-up profile, s."
+    )
+    startup_min_count: float = Field(
+        0.5, gt=0, description="Start-ups (faded: one start-up counts a little less than 1 as carrying goes on) a bin of "
+        "the profile needs before its acceleration is fed forward."
+    )
+    startup_end_force_n: float = Field(
+        3.0, ge=0, description="A start-up's feed-forward ends for good once the force opposes the direction the partner "
+        "set off in by more than this: the partner stopped speeding up before the habit said, N."
+    )
 
 
 
@@ -99,6 +130,9 @@ class Prediction:
         The partner model from experience vouches for the predictions (:meth:`PartnerPredictor.model_usable`):
         started from a prior, it predicted this partner's walk a horizon ahead within its error bound
         over seconds of carrying, so a trusted prediction needs no probation.
+    acceleration : (2,)
+        The partner's habitual acceleration at ``now + horizon`` during a start-up, from the model's start-up
+        profile, odometry frame, m/s^2 (zero outside a start-up or without experience).
     """
 
     velocity: NDArray[np.float64]
@@ -108,6 +142,7 @@ class Prediction:
     trusted: bool
     source: str = "fit"
     experienced: bool = False
+    acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
 
     @property
     def speed(self) -> float:
@@ -137,9 +172,19 @@ class PartnerPredictor:
         self._pending: deque[tuple[float, NDArray[np.float64], float, float, NDArray[np.float64]]] = deque()
         self._features: NDArray[np.float64] | None = None
         self._base = np.zeros(2)  # the reliable fit's prediction now (robot frame; zero without one), m/s
+        self._reliable = False
         self._yaw = 0.0
         self.predictions = 0  # predict() calls that returned a prediction, and those of them from the model
         self.model_predictions = 0
+        self.startups = 0  # start-ups detected, and those that labelled the profile
+        self.startups_learned = 0
+        self._force_n = 0.0
+        self._pull = np.zeros(2)  # the latest planar force, robot frame, N
+        self._rest_since: float | None = -np.inf  # a carry starts with the partner standing
+        self._onset: float | None = None  # the current start-up's onset, s
+        self._onset_direction = np.zeros(2)  # the pull's direction at the onset, odometry frame
+        self._startup_fed = False  # the current start-up's profile is still fed forward
+        self._track: list[tuple[float, NDArray[np.float64]]] = []  # (time s, position (2,)) around the start-up
         self.reset_model()
 
     def reset(self) -> None:
@@ -149,6 +194,11 @@ class PartnerPredictor:
         self._pending.clear()
         self._features = None
         self._base = np.zeros(2)
+        self._reliable = False
+        self._rest_since = -np.inf
+        self._onset = None
+        self._startup_fed = False
+        self._track = []
 
     def reset_model(self) -> None:
         """Start the model again from the prior (or empty)."""
@@ -185,13 +235,73 @@ class PartnerPredictor:
             return
         fit = self._fit()
         reliable = fit is not None and len(self._t) >= self.params.min_samples and fit[2] <= self.params.max_residual_m
+        self._pull = np.asarray(force_xy, float)[:2].copy()
+        self._force_n = float(np.hypot(*self._pull))
+        self._watch_startup(float(t_s), self._force_n, float(np.hypot(*fit[0])) if reliable else 0.0)
         to_robot = rotation(-self._yaw)
         self._features = features(grip_velocity_xy, force_xy, to_robot @ fit[0] if reliable else None,
                                   to_robot @ self._clipped(fit[1]) if reliable else None)
         self._base = to_robot @ self._predict_fit().velocity if reliable else np.zeros(2)
+        self._reliable = reliable
         if previous is not None:
             self._pending.append((float(t_s), self._features.copy(), self._yaw, float(t_s) - previous, self._base.copy()))
         self._label(previous, fit if reliable else None)
+
+    def _watch_startup(self, t_s: float, force_n: float, fitted_speed: float) -> None:
+        """Detect a start-up from rest, keep its path and, once it is long enough, label the model's profile with it."""
+        p = self.params
+        if self._onset is None:
+            standing = force_n < p.startup_onset_force_n and fitted_speed < p.min_speed_m_s
+            if standing:
+                if self._rest_since is None:
+                    self._rest_since = t_s
+                return
+            if self._rest_since is not None and t_s - self._rest_since >= p.startup_rest_s - 1e-9 \
+                    and force_n >= p.startup_onset_force_n:
+                self._onset = t_s
+                self._onset_direction = self._pull_odometry() / force_n
+                self._startup_fed = True
+                self.startups += 1
+                # The window's samples before the onset let the first bins' fits be centred.
+                self._track = [(t, q.copy()) for t, q in zip(self._t, self._p) if t >= t_s - p.startup_fit_half_s - 1e-9]
+            self._rest_since = None
+            return
+        self._track.append((t_s, self._p[-1].copy()))
+        if float(self._pull_odometry() @ self._onset_direction) < -p.startup_end_force_n:
+            self._startup_fed = False
+        if t_s - self._onset >= STARTUP_BINS * STARTUP_BIN_S + p.startup_fit_half_s - 1e-9:
+            accelerations = startup_accelerations(np.array([t for t, _ in self._track]) - self._onset,
+                                                  np.array([q for _, q in self._track]), p.startup_fit_half_s)
+            if accelerations is not None:
+                self.model.learn_startup(accelerations)
+                self.startups_learned += 1
+            self._onset = None
+            self._track = []
+
+    def _pull_odometry(self) -> NDArray[np.float64]:
+        """The latest planar force (2,), odometry frame, N."""
+        return rotation(self._yaw) @ self._pull
+
+    def in_startup(self) -> float | None:
+        """Seconds since the current start-up's onset; None outside a start-up."""
+        return None if self._onset is None or not self._t else self._t[-1] - self._onset
+
+    def _startup_terms(self, velocity: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(acceleration (2,) m/s^2, speed gain (2,) m/s), odometry frame, of the current start-up from the profile: the
+        habitual acceleration a horizon ahead, and the speed the partner habitually gains over the horizon; along the
+        predicted velocity (the pull's direction while that is tiny); zeros outside a start-up or an unbacked bin."""
+        p = self.params
+        tau = self.in_startup()
+        zero = (np.zeros(2), np.zeros(2))
+        if not p.startup_profile or tau is None or not self._startup_fed:
+            return zero
+        magnitude = self.model.startup_acceleration(tau + p.horizon_s, p.startup_min_count)
+        gain = self.model.startup_speed_gain(tau, tau + p.horizon_s, p.startup_min_count) if p.startup_speed_gain else 0.0
+        if magnitude is None:
+            return zero
+        speed = float(np.hypot(*velocity))
+        direction = velocity / speed if speed > 1e-6 else self._onset_direction
+        return magnitude * direction, (gain or 0.0) * direction
 
     def _clipped(self, acceleration: NDArray[np.float64]) -> NDArray[np.float64]:
         """A fitted acceleration clipped to ``max_accel_m_s2``."""
@@ -239,12 +349,16 @@ class PartnerPredictor:
             self.predictions += fit is not None
             return fit
         p = self.params
-        velocity = rotation(self._yaw) @ (self._base + self.model.predict(self._features, p.model_ridge))
+        corrects = p.model_in_steady_walk or not self._reliable or self.in_startup() is not None
+        correction = self.model.predict(self._features, p.model_ridge) if corrects else np.zeros(2)
+        velocity = rotation(self._yaw) @ (self._base + correction)
+        acceleration, gain = self._startup_terms(velocity)
+        velocity = velocity + gain
         speed = float(np.hypot(*velocity))
         self.predictions += 1
         self.model_predictions += 1
         return Prediction(velocity, 0.0 if fit is None else fit.yaw_rate, 0.0 if fit is None else fit.residual_m,
-                          len(self._t), speed >= p.min_speed_m_s, "model", True)
+                          len(self._t), speed >= p.min_speed_m_s, "model", True, acceleration)
 
     def _predict_fit(self) -> Prediction | None:
         """The prediction from the window's quadratic fit; None with fewer than three samples."""
@@ -269,6 +383,44 @@ class PartnerPredictor:
             velocity = velocity + p.tangential_gain * tangential * p.horizon_s * velocity / max(np.hypot(*velocity), 1e-9)
         trusted = n >= p.min_samples and residual <= p.max_residual_m and float(np.hypot(*velocity)) >= p.min_speed_m_s
         return Prediction(velocity, yaw_rate, residual, n, trusted)
+
+
+def startup_accelerations(tau_s: NDArray[np.float64], positions: NDArray[np.float64], half_s: float
+                          ) -> NDArray[np.float64] | None:
+    """The partner's acceleration along its walk in each start-up bin, labelled in hindsight.
+
+    Parameters
+    ----------
+    tau_s : (n,)
+        Sample times since the onset, s (ascending; some may precede the onset).
+    positions : (n, 2)
+        The partner's planar positions then, m.
+    half_s : float
+        Half-width of the quadratic fit centred on each bin, s.
+
+    Returns
+    -------
+    (STARTUP_BINS,) m/s^2, NaN for a bin the samples do not surround; None when the partner did not walk.
+    """
+    tau_s = np.asarray(tau_s, float)
+    positions = np.asarray(positions, float)
+    if len(tau_s) < 3:
+        return None
+    walk = positions[-1] - positions[0]
+    length = float(np.hypot(*walk))
+    if length < 1e-3:
+        return None
+    along = (positions - positions[0]) @ (walk / length)
+    result = np.full(STARTUP_BINS, np.nan)
+    for index in range(STARTUP_BINS):
+        centre = (index + 0.5) * STARTUP_BIN_S
+        near = np.abs(tau_s - centre) <= half_s + 1e-9
+        if near.sum() < 5 or tau_s[near].min() > centre - 0.5 * half_s or tau_s[near].max() < centre + 0.5 * half_s:
+            continue
+        t = tau_s[near] - centre
+        coefficients = np.polyfit(t, along[near], 2)
+        result[index] = 2.0 * coefficients[0]
+    return result
 
 
 def rotation(yaw: float) -> NDArray[np.float64]:

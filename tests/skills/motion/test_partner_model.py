@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.motion.partner_model import N_FEATURES, PartnerModel, features
-from skills.motion.prediction import PartnerPredictor, PredictionParams, rotation
+from skills.motion.partner_model import N_FEATURES, STARTUP_BIN_S, STARTUP_BINS, PartnerModel, features
+from skills.motion.prediction import PartnerPredictor, PredictionParams, rotation, startup_accelerations
 
 RIDGE = PredictionParams().model_ridge
 FORGET = 1e9  # no fading
@@ -84,6 +84,128 @@ def test_arrays_round_trip_and_bad_arrays_are_refused():
         PartnerModel.from_arrays({**model.arrays(), "cross": np.full((N_FEATURES, 2), np.nan)})
     with pytest.raises(ValueError, match="scalars"):
         PartnerModel.from_arrays({"gram": model.gram, "cross": model.cross})
+    # The start-up profile travels with the statistics; a model stored before it existed loads with none.
+    model.learn_startup(np.linspace(0.8, 0.0, STARTUP_BINS))
+    back = PartnerModel.from_arrays(model.arrays())
+    assert back.startup_sum == pytest.approx(model.startup_sum) and back.startup_count == pytest.approx(model.startup_count)
+    old = {key: value for key, value in model.arrays().items() if key != "startup"}
+    assert PartnerModel.from_arrays(old).startup_count.sum() == 0
+    with pytest.raises(ValueError, match="start-up"):
+        PartnerModel.from_arrays({**model.arrays(), "startup": np.zeros((2, STARTUP_BINS - 1))})
+    with pytest.raises(ValueError, match="NaN"):
+        PartnerModel.from_arrays({**model.arrays(), "startup": np.full((2, STARTUP_BINS), np.nan)})
+
+
+RAMP_ACCEL = 0.8  # m/s^2
+RAMP_CRUISE = 0.6  # m/s: reached after 0.75 s
+
+
+def _ramp_speed(tau: float) -> float:
+    """A partner setting off at ``tau`` = 0 from rest at RAMP_ACCEL up to RAMP_CRUISE."""
+    return float(np.clip(RAMP_ACCEL * tau, 0.0, RAMP_CRUISE))
+
+
+def test_a_startup_is_labelled_in_hindsight_with_its_acceleration_along_the_walk():
+    dt, heading = 0.01, rotation(0.7) @ np.array([1.0, 0.0])
+    tau = np.arange(-0.3, STARTUP_BINS * STARTUP_BIN_S + 0.3, dt)
+    along = np.cumsum([_ramp_speed(t) * dt for t in tau])
+    labels = startup_accelerations(tau, along[:, None] * heading, half_s=0.2)
+    centres = (np.arange(STARTUP_BINS) + 0.5) * STARTUP_BIN_S
+    ramp, cruise = (centres > 0.2) & (centres < 0.75 - 0.2), centres > 0.75 + 0.2
+    assert labels[ramp] == pytest.approx(RAMP_ACCEL, abs=0.02)
+    assert labels[cruise] == pytest.approx(0.0, abs=0.02)
+    assert np.all(np.isfinite(labels))
+    # A partner who stood throughout labels nothing.
+    assert startup_accelerations(tau, np.zeros((len(tau), 2)), half_s=0.2) is None
+
+
+def test_the_profile_integrates_to_the_speed_a_partner_habitually_gains():
+    model = PartnerModel()
+    profile = np.where((np.arange(STARTUP_BINS) + 0.5) * STARTUP_BIN_S < 0.75, RAMP_ACCEL, 0.0)
+    model.learn_startup(profile)
+    model.learn_startup(profile)
+    assert model.startup_acceleration(0.3, min_count=2) == pytest.approx(RAMP_ACCEL)
+    assert model.startup_acceleration(0.3, min_count=3) is None  # too few start-ups behind the bin
+    assert model.startup_acceleration(STARTUP_BINS * STARTUP_BIN_S + 0.01, 1) is None  # beyond the profile
+    assert model.startup_speed_gain(0.1, 0.35, 1) == pytest.approx(RAMP_ACCEL * 0.25)
+    assert model.startup_speed_gain(0.0, 2.0, 1) == pytest.approx(RAMP_ACCEL * 0.7)  # the seven bins centred before 0.75 s
+    assert model.startup_speed_gain(2.4, 2.7, 1) is None
+
+
+def _set_off(predictor: PartnerPredictor, stand_s: float, walk_s: float, yaw: float = 0.0, dt: float = 0.02,
+             pull_ns_m: float = 50.0):
+    """The partner stands ``stand_s``, then sets off along ``yaw`` on the ramp; the pull grows with its speed (robot
+    frame). Yields after each sample (time since setting off)."""
+    heading = rotation(yaw) @ np.array([1.0, 0.0])
+    x = 0.0
+    for k in range(int(round((stand_s + walk_s) / dt))):
+        tau = k * dt - stand_s
+        speed = _ramp_speed(tau)
+        x += speed * dt
+        predictor.add(k * dt, x * heading, yaw, np.zeros(2), np.array([pull_ns_m * speed + (4.0 if tau >= 0 else 0.0), 0.0]))
+        yield tau
+
+
+def test_the_predictor_learns_a_startup_from_rest_and_with_experience_predicts_its_acceleration():
+    p = PredictionParams()
+    learner = PartnerPredictor(p)
+    for _ in _set_off(learner, stand_s=1.0, walk_s=3.0):
+        pass
+    assert learner.startups == 1 and learner.startups_learned == 1
+    assert learner.model.startup_acceleration(0.3, p.startup_min_count) == pytest.approx(RAMP_ACCEL, abs=0.05)
+    assert learner.model.startup_acceleration(1.5, p.startup_min_count) == pytest.approx(0.0, abs=0.05)
+    # Without a prior nothing of it is predicted: acceleration zero, the fit alone.
+    assert np.all(learner.predict().acceleration == 0)
+    # With experience (a linear map that vouches for itself and this start-up profile), a start-up's prediction
+    # carries the habitual acceleration along the walk (a horizon ahead) and the speed it gains over the horizon.
+    prior = _trained(600, seed=7)
+    prior.startup_sum, prior.startup_count = learner.model.startup_sum.copy(), learner.model.startup_count.copy()
+    yaw = np.pi / 2
+    early = {}
+    for use_profile in (True, False):
+        predictor = PartnerPredictor(PredictionParams(startup_profile=use_profile), prior)
+        seen = {}
+        for tau in _set_off(predictor, stand_s=1.0, walk_s=3.0, yaw=yaw):
+            seen[round(tau, 2)] = predictor.predict()
+        early[use_profile] = seen[0.1]
+        assert np.all(seen[-0.5].acceleration == 0)  # standing: no start-up yet
+        assert np.all(seen[2.9].acceleration == 0)  # the profile's span is over
+    assert early[True].acceleration == pytest.approx([0.0, RAMP_ACCEL], abs=0.06)  # along the 90 degree heading
+    assert np.all(early[False].acceleration == 0)
+    # The same start-up with the profile predicts the speed the partner gains over the horizon on top.
+    assert early[True].velocity - early[False].velocity == pytest.approx([0.0, RAMP_ACCEL * p.horizon_s], abs=0.03)
+
+
+def test_a_partner_who_stops_speeding_up_early_ends_the_startup_feed_forward():
+    p = PredictionParams()
+    prior = _trained(600, seed=7)
+    prior.learn_startup(np.full(STARTUP_BINS, RAMP_ACCEL))  # a habit of speeding up for the whole profile
+    predictor = PartnerPredictor(p, prior)
+    accelerations = []
+    x = 0.0
+    for k in range(100):
+        t = k * 0.02
+        speed = _ramp_speed(t)
+        x += speed * 0.02
+        # The partner pulls while it speeds up; from 0.75 s it walks on and holds the over-leading robot back.
+        pull = 50.0 * speed + 4.0 if t < 0.75 else -(p.startup_end_force_n + 2.0)
+        predictor.add(t, np.array([x, 0.0]), 0.0, np.zeros(2), np.array([pull, 0.0]))
+        accelerations.append(predictor.predict().acceleration[0])
+    assert accelerations[10] == pytest.approx(RAMP_ACCEL)
+    assert all(a == 0 for a in accelerations[40:])  # ended for good
+    assert predictor.in_startup() is not None  # still labelling the profile
+
+
+def test_in_a_steady_walk_the_fit_predicts_alone_unless_told_otherwise():
+    prior = _trained(600, seed=7)
+    for steady, expect_model_term in ((False, False), (True, True)):
+        predictor = PartnerPredictor(PredictionParams(model_in_steady_walk=steady, max_residual_m=0.05), prior)
+        # Three seconds into a steady walk: the start-up (from the carry's first pull) is over.
+        _walk(predictor, lambda t: 0.6, lambda t: 5.0, 0.0, 0.0, 150)
+        prediction = predictor.predict()
+        assert prediction.source == "model" and predictor.in_startup() is None
+        fit_only = predictor._predict_fit().velocity
+        assert (not np.allclose(prediction.velocity, fit_only, atol=1e-6)) == expect_model_term
 
 
 def _walk(predictor: PartnerPredictor, speed, force, yaw: float, t0: float, n: int, dt: float = 0.02) -> None:
