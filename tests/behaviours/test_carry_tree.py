@@ -21,7 +21,7 @@ from behaviours.ports import ArmSide
 from behaviours.trees import TaskContext, create_tree
 from skills.control.dynamics import JointState
 from skills.motion.kinematics import UrdfKinematics
-from skills.motion.partner_model import PartnerModel, features
+from skills.motion.partner_model import STARTUP_BINS, PartnerModel, features
 from skills.motion.prediction import PredictionParams
 from tests.fakes import FakeCarryReports, FakeClock, FakeRecorder
 
@@ -405,3 +405,27 @@ def test_the_carry_tree_starts_from_a_stored_prior_leads_at_the_first_pull_and_k
     assert model.experience().runs == prior.runs + 1
     # The stored prior itself is untouched (the run's model is a copy).
     assert np.array_equal(store.load_partner_model()[0].gram, prior.gram)
+
+
+def test_a_prior_with_a_startup_habit_leads_the_first_pull_by_the_habitual_acceleration():
+    """The stored experience also holds the partner's start-up profile: from the first pull the leader's feedforward
+    carries the habitual acceleration (the admittance's M / D ahead) and the speed gained over the horizon, so the
+    robot speeds up faster than with the same map and no habit; the tree's statuses are those of leading either way."""
+    p = Params(prediction=PredictionParams(max_residual_m=0.05))
+    speeds, accelerations = {}, {}
+    for habit in (False, True):
+        prior = _experienced_partner(40.0)
+        if habit:
+            prior.learn_startup(np.full(STARTUP_BINS, 0.8))
+        root, robot, _ = build(p, prior=prior)
+        tare(root, robot)
+        robot.pull(10.0)
+        statuses = [tick(root, robot) for _ in range(5)]
+        assert all(s == [R, S, R, R, S, R, R, S, R, I, R] for s in statuses)  # leading from the first pull
+        accelerations[habit] = read(carry.PREDICTION).acceleration
+        speeds[habit] = robot.base.command[0]
+        root.shutdown()
+        py_trees.blackboard.Blackboard.clear()
+    assert accelerations[True] == pytest.approx([0.8, 0.0], abs=1e-4)  # along the predicted walk: the pull
+    assert np.all(accelerations[False] == 0)
+    assert speeds[True] > speeds[False] + 0.05
