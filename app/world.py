@@ -101,6 +101,11 @@ class Render(_Model):
                             "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
                             "process), else TinyRenderer. Measured on the 2-core machine, 640x480, one camera: EGL "
                             "~25 ms, TinyRenderer ~110 ms (README, Rendering).")
+    egl_scissor: bool = Field(
+        True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
+                          "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "
+                          "camera 39 -> 25 ms CPU, a 32x24 one 22 -> 4.5 ms (README, Rendering); false clears the whole "
+                          "buffer (the old path).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "

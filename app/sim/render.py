@@ -9,12 +9,26 @@ a fraction of the triangles (collision geometry untouched: physics is unchanged)
 
 :func:`load_renderer` picks the rasteriser of a client: pybullet's ``eglRenderer`` plugin (OpenGL
 through EGL; Mesa's llvmpipe on a machine without a GPU) where it works, TinyRenderer otherwise.
+
+Two behaviours of the plugin (pybullet 3.2.7) are worked around here, through the EGL and OpenGL
+libraries the plugin itself draws with (:func:`prepare_egl_draw`, before every drawing):
+
+- Its OpenGL context is made current once, when the plugin is loaded, and never again; unloading
+  a client's plugin leaves no context current. A second EGL client in the same process therefore
+  drew every other client's images with its own context (wrong or no geometry), and after it was
+  closed the others drew garbage. Each client's display, surface and context are kept at load time
+  and made current before each of its drawings.
+- Each drawing clears the plugin's whole 2560 x 2048 off-screen buffer (colour, depth, stencil),
+  whatever the requested image size: ~17 ms of CPU on llvmpipe, more than drawing a 640 x 480 scene.
+  A scissor box of the requested size limits the clear (and the drawing, which the viewport already
+  limits) to the pixels read back: the same images.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import ctypes.util
 import functools
 import importlib.util
 import os
@@ -22,6 +36,7 @@ import re
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
@@ -95,6 +110,76 @@ def quiet_stdout() -> Iterator[None]:
             os.close(copy)
 
 
+#: EGL's name of the draw surface in ``eglGetCurrentSurface``.
+_EGL_DRAW = 0x3059
+#: OpenGL's capability number of the scissor test.
+_GL_SCISSOR_TEST = 0x0C11
+
+
+@dataclass(frozen=True)
+class EglContext:
+    """The EGL display, surface and context the plugin of one pybullet client draws with (opaque handles)."""
+
+    display: int
+    surface: int
+    context: int
+
+
+#: The plugin's context of each pybullet client that loaded it (entries go with :func:`forget_renderer`).
+_EGL_CONTEXTS: dict[int, EglContext] = {}
+
+
+@functools.cache
+def _gl_libraries() -> tuple[ctypes.CDLL, ctypes.CDLL]:
+    """(libEGL, libOpenGL) through which the plugin draws (GLVND dispatches both to the current context)."""
+    egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+    gl = ctypes.CDLL(ctypes.util.find_library("OpenGL") or "libOpenGL.so.0")
+    for name in ("eglGetCurrentDisplay", "eglGetCurrentContext", "eglGetCurrentSurface"):
+        getattr(egl, name).restype = ctypes.c_void_p
+    egl.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+    egl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+    egl.eglMakeCurrent.restype = ctypes.c_uint
+    gl.glScissor.argtypes = [ctypes.c_int] * 4
+    gl.glEnable.argtypes = [ctypes.c_uint]
+    gl.glDisable.argtypes = [ctypes.c_uint]
+    return egl, gl
+
+
+def _current_egl_context() -> EglContext | None:
+    egl, _ = _gl_libraries()
+    handles = egl.eglGetCurrentDisplay(), egl.eglGetCurrentSurface(_EGL_DRAW), egl.eglGetCurrentContext()
+    return None if not all(handles) else EglContext(*handles)
+
+
+def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool) -> None:
+    """Before a drawing of ``client`` through the plugin: make its context current and, with ``scissor``, limit the
+    plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old path)."""
+    context = _EGL_CONTEXTS.get(client)
+    if context is None:
+        return
+    egl, gl = _gl_libraries()
+    if not egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context):
+        raise RuntimeError(f"the EGL renderer's context of pybullet client {client} could not be made current")
+    if scissor:
+        gl.glEnable(_GL_SCISSOR_TEST)
+        gl.glScissor(0, 0, int(width_px), int(height_px))
+    else:
+        gl.glDisable(_GL_SCISSOR_TEST)
+
+
+def make_egl_current(client: int) -> None:
+    """Make ``client``'s plugin context current (before creating or changing its visual shapes); a no-op for TinyRenderer."""
+    context = _EGL_CONTEXTS.get(client)
+    if context is not None:
+        egl, _ = _gl_libraries()
+        egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context)
+
+
+def forget_renderer(client: int) -> None:
+    """Drop what :func:`load_renderer` kept of ``client`` (call when the client disconnects)."""
+    _EGL_CONTEXTS.pop(client, None)
+
+
 def load_renderer(client: int, choice: str) -> str:
     """Give ``client`` its rasteriser and name it ('egl' or 'tiny'), before any body is created.
 
@@ -124,6 +209,10 @@ def load_renderer(client: int, choice: str) -> str:
         if choice == "egl":
             raise RuntimeError("pybullet's eglRenderer plugin failed to load into this client")
         return "tiny"
+    # The plugin made its new context current while loading: keep it, to make it current again before each drawing.
+    context = _current_egl_context()
+    if context is not None:
+        _EGL_CONTEXTS[client] = context
     return "egl"
 
 

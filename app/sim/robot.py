@@ -19,7 +19,7 @@ from scipy.special import ndtri
 
 from app.params import HeadParams
 from app.sim.kinematics import UrdfKinematics
-from app.sim.render import RENDERERS, quiet_stdout
+from app.sim.render import RENDERERS, prepare_egl_draw, quiet_stdout
 from app.sim.scene import RobotModel
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
 from app.world import StereoRig, WristSensor
@@ -533,6 +533,8 @@ class SimStereo:
         view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
         def draw() -> tuple[object, object, object]:
+            if self.renderer == "egl":
+                prepare_egl_draw(self._state.client, rig.width_px, rig.height_px, rig.render.egl_scissor)
             return pb.getCameraImage(
                 rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
                 flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from app.sim.evaluation import GroundTruth
 from app.sim.kinematics import UrdfKinematics
 from app.sim.perturbation import build_events
-from app.sim.render import load_renderer, quiet_stdout
+from app.sim.render import forget_renderer, load_renderer, quiet_stdout
 from app.sim.robot import BodyState, SimArm, SimClock, SimHead, SimRobot, SimStereo
 from app.sim.scene import Scene, build_scene
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
@@ -179,6 +179,7 @@ class Simulation:
                     pb.disconnect(physicsClientId=self.client)
             except pb.error:
                 pass
+            forget_renderer(self.client)
             self.client = -1
 
     def __enter__(self) -> "Simulation":
