@@ -106,6 +106,10 @@ class Render(_Model):
                           "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "
                           "camera 39 -> 25 ms CPU, a 32x24 one 22 -> 4.5 ms (README, Rendering); false clears the whole "
                           "buffer (the old path).")
+    egl_shadow_map: bool = Field(
+        False, description="Under EGL, let the plugin draw its shadow-map pass before every image, although the "
+                           "cameras ask for no shadow (TinyRenderer draws none): true is the old path (a stray shadow "
+                           "across the table); false skips it, ~7 ms CPU less per 640x480 camera (README, Rendering).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "

@@ -22,6 +22,10 @@ libraries the plugin itself draws with (:func:`prepare_egl_draw`, before every d
   whatever the requested image size: ~17 ms of CPU on llvmpipe, more than drawing a 640 x 480 scene.
   A scissor box of the requested size limits the clear (and the drawing, which the viewport already
   limits) to the pixels read back: the same images.
+- Its OpenGL renderer draws a shadow-map pass before every image although ``getCameraImage`` asks
+  for no shadow (``shadow=0``, which TinyRenderer obeys): ~7 ms of CPU a 640 x 480 image, and a
+  stray shadow across the table. The switch is a file-level flag of the plugin's library
+  (``useShadowMap``, true); :func:`plugin_shadow_flag` finds it through the library's symbol table.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import importlib.util
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -151,12 +156,63 @@ def _current_egl_context() -> EglContext | None:
     return None if not all(handles) else EglContext(*handles)
 
 
-def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool) -> None:
-    """Before a drawing of ``client`` through the plugin: make its context current and, with ``scissor``, limit the
-    plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old path)."""
+#: Name of the plugin library's shadow-map switch (a C++ file-level ``bool``, initialised true).
+_SHADOW_FLAG_SYMBOL = b"useShadowMap"
+
+
+def _elf_symbol_offset(path: str, name: bytes) -> int | None:
+    """Value (offset from the load address) of the symbol ``name`` in the ELF64 shared library ``path``'s symbol
+    table, None where the file is no little-endian ELF64 or has no such symbol (stripped)."""
+    data = Path(path).read_bytes()
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        return None
+    section_offset, = struct.unpack_from("<Q", data, 0x28)
+    entry_size, count = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, section_offset + k * entry_size) for k in range(count)]
+    for kind, link, offset, size, item in ((s[1], s[6], s[4], s[5], s[9]) for s in sections):
+        if kind != 2 or item == 0:  # SHT_SYMTAB
+            continue
+        strings = sections[link][4]
+        for at in range(offset, offset + size, item):
+            name_at, _, _, _, value, _ = struct.unpack_from("<IBBHQQ", data, at)
+            end = data.index(b"\0", strings + name_at)
+            if data[strings + name_at:end] == name:
+                return value
+    return None
+
+
+@functools.cache
+def plugin_shadow_flag() -> ctypes.c_ubyte | None:
+    """The loaded plugin library's shadow-map switch (1: a shadow pass before every image), None where it cannot be
+    found (not loaded in this process, stripped library, no ``/proc``): then the plugin keeps drawing its pass."""
+    path = egl_plugin_path()
+    offset = None if path is None else _elf_symbol_offset(path, _SHADOW_FLAG_SYMBOL)
+    if offset is None:
+        return None
+    real = os.path.realpath(path)
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            starts = [int(line.split("-", 1)[0], 16) for line in maps
+                      if line.rstrip().endswith(real) and int(line.split()[2], 16) == 0]
+    except OSError:
+        return None
+    if not starts:
+        return None
+    flag = ctypes.c_ubyte.from_address(min(starts) + offset)
+    return flag if flag.value in (0, 1) else None  # a bool: anything else means the symbol was misread
+
+
+def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True) -> None:
+    """Before a drawing of ``client`` through the plugin: make its context current; with ``scissor``, limit the
+    plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old
+    path); ``shadow_map`` False skips the plugin's shadow-map pass (where :func:`plugin_shadow_flag` finds its switch;
+    it holds for the whole process, so it is set before each drawing)."""
     context = _EGL_CONTEXTS.get(client)
     if context is None:
         return
+    flag = plugin_shadow_flag()
+    if flag is not None:
+        flag.value = 1 if shadow_map else 0
     egl, gl = _gl_libraries()
     if not egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context):
         raise RuntimeError(f"the EGL renderer's context of pybullet client {client} could not be made current")

@@ -534,7 +534,7 @@ class SimStereo:
         rig = self._rig
         def draw() -> tuple[object, object, object]:
             if self.renderer == "egl":
-                prepare_egl_draw(self._state.client, rig.width_px, rig.height_px, rig.render.egl_scissor)
+                prepare_egl_draw(self._state.client, rig.width_px, rig.height_px, rig.render.egl_scissor, rig.render.egl_shadow_map)
             return pb.getCameraImage(
                 rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
                 flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,
