@@ -21,11 +21,13 @@ from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 from skills.vision.stereo import match_stereo
 
-#: Today's TinyRenderer path (main before the EGL renderer): TinyRenderer with the segmentation pass in every capture,
-#: the scene as it is at the call (no camera latency).
-OLD_RENDER = Render(renderer="tiny")
-#: The EGL renderer where this machine has it (opt-in: the default stays TinyRenderer), else the same fall-back.
-EGL_RENDER = Render(renderer="auto")
+#: The render path of main before issue 16's EGL renderer: TinyRenderer with the segmentation pass in every capture,
+#: float pixel noise, the scene as it is at the call (no camera latency).
+OLD_RENDER = Render(renderer="tiny", noise="float")
+#: Main's default at 290323b, before this path became the default: TinyRenderer without the segmentation pass, float noise.
+MAIN_RENDER = Render(renderer="tiny", noise="float")
+#: Main's opt-in EGL path at 290323b: the plugin's whole-buffer clear and shadow-map pass in every drawing, float noise.
+MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float")
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
 PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
 
@@ -61,8 +63,9 @@ def _with_render(world: Any, render: Render | None) -> Any:
 
 
 def _old_path(render: Render | None) -> bool:
-    """Whether ``render`` names an old path (its captures rendered the segmentation every time)."""
-    return render is not None and render.renderer == "tiny"
+    """Whether ``render`` names a path whose captures rendered the segmentation every time (:data:`OLD_RENDER`,
+    :data:`PRE16_RENDER`)."""
+    return render is OLD_RENDER or render is PRE16_RENDER
 
 
 def _stereo_ms(world_path: Path, width: int, height: int, captures: int, render: Render | None = None) -> float:
@@ -158,12 +161,13 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``realtime_factor`` (simulated s per wall s at the world's control rate, 1 kHz by default),
         ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
         ``renderer`` ('egl' or 'tiny': what the world's ``render.renderer`` resolved to here),
-        ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo capture, both
-        cameras, at 320x240 and 640x480), ``stereo_ms_320_old`` and ``stereo_ms_640_old`` (the same
-        with :data:`OLD_RENDER`, today's TinyRenderer path), ``stereo_ms_640_pre16`` (with
-        :data:`PRE16_RENDER`, the path before issue 16), ``renderer_opt_in`` and ``stereo_ms_*_egl``
-        (with :data:`EGL_RENDER`, the opt-in EGL path, or its fall-back), ``profile_640_*`` and ``profile_640_old_*``
-        (:func:`stereo_profile` of the new and today's paths), ``objects``,
+        ``egl_available``, ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo
+        capture, both cameras, at 320x240 and 640x480, on the default path), ``stereo_ms_*_main``
+        (:data:`MAIN_RENDER`, main's default TinyRenderer path before this one) and
+        ``stereo_ms_*_main_egl`` (:data:`MAIN_EGL_RENDER`, main's opt-in EGL path), ``stereo_ms_*_old``
+        (:data:`OLD_RENDER`, the segmentation pass in every capture), ``stereo_ms_640_pre16`` (with
+        :data:`PRE16_RENDER`, the path before issue 16), all in the same run; ``profile_640_*`` and
+        ``profile_640_main_*`` (:func:`stereo_profile` of the default and main's paths), ``objects``,
         and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
@@ -196,16 +200,18 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "renderer": renderer,
         "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
         "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
-        # Today's TinyRenderer path and the path before issue 16 in the same run, for comparison on a shared machine.
+        # Main's default path (TinyRenderer) and its opt-in EGL path before this branch, in the same run.
+        "stereo_ms_320_main": _stereo_ms(world_path, 320, 240, captures, MAIN_RENDER),
+        "stereo_ms_640_main": _stereo_ms(world_path, 640, 480, captures, MAIN_RENDER),
+        "stereo_ms_320_main_egl": _stereo_ms(world_path, 320, 240, captures, MAIN_EGL_RENDER),
+        "stereo_ms_640_main_egl": _stereo_ms(world_path, 640, 480, captures, MAIN_EGL_RENDER),
+        # The segmentation-every-capture TinyRenderer path and the path before issue 16.
         "stereo_ms_320_old": _stereo_ms(world_path, 320, 240, captures, OLD_RENDER),
         "stereo_ms_640_old": _stereo_ms(world_path, 640, 480, captures, OLD_RENDER),
         "stereo_ms_640_pre16": _stereo_ms(world_path, 640, 480, captures, PRE16_RENDER),
-        # The opt-in EGL path (robot.stereo.render.renderer = "auto"), and what it resolved to here.
-        "renderer_opt_in": "egl" if egl_available() else "tiny",
-        "stereo_ms_320_egl": _stereo_ms(world_path, 320, 240, captures, EGL_RENDER),
-        "stereo_ms_640_egl": _stereo_ms(world_path, 640, 480, captures, EGL_RENDER),
+        "egl_available": egl_available(),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
-        **{f"profile_640_old_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, OLD_RENDER).items()},
+        **{f"profile_640_main_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, MAIN_RENDER).items()},
         "objects": float(n_objects),
         **recording_size(world_path),
     }
