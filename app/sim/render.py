@@ -10,7 +10,7 @@ a fraction of the triangles (collision geometry untouched: physics is unchanged)
 :func:`load_renderer` picks the rasteriser of a client: pybullet's ``eglRenderer`` plugin (OpenGL
 through EGL; Mesa's llvmpipe on a machine without a GPU) where it works, TinyRenderer otherwise.
 
-Two behaviours of the plugin (pybullet 3.2.7) are worked around here, through the EGL and OpenGL
+Three behaviours of the plugin (pybullet 3.2.7) are worked around here, through the EGL and OpenGL
 libraries the plugin itself draws with (:func:`prepare_egl_draw`, before every drawing):
 
 - Its OpenGL context is made current once, when the plugin is loaded, and never again; unloading
@@ -221,14 +221,6 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
         gl.glScissor(0, 0, int(width_px), int(height_px))
     else:
         gl.glDisable(_GL_SCISSOR_TEST)
-
-
-def make_egl_current(client: int) -> None:
-    """Make ``client``'s plugin context current (before creating or changing its visual shapes); a no-op for TinyRenderer."""
-    context = _EGL_CONTEXTS.get(client)
-    if context is not None:
-        egl, _ = _gl_libraries()
-        egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context)
 
 
 def forget_renderer(client: int) -> None:
