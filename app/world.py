@@ -97,11 +97,12 @@ class Render(_Model):
     """
 
     renderer: Literal["auto", "egl", "tiny"] = Field(
-        "auto", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
+        "tiny", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
                             "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
                             "process), else TinyRenderer. Every shipped world's bodies are drawn alike by both "
-                            "(tests/sim/test_render_worlds.py). Measured on the 2-core machine, 640x480, both cameras: "
-                            "EGL ~41 ms CPU, TinyRenderer ~250 ms (README, Rendering).")
+                            "(tests/sim/test_render_worlds.py); opt-in because the coached experience (the grasp library's "
+                            "stereo bias) was measured through TinyRenderer. Measured on the 2-core machine, 640x480, both "
+                            "cameras: EGL ~41 ms CPU, TinyRenderer ~250 ms (README, Rendering).")
     egl_scissor: bool = Field(
         True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
                           "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "
@@ -124,7 +125,7 @@ class Render(_Model):
         0.0, ge=0, description="Draw the robot's visual meshes simplified by vertex clustering on a grid of this cell, m (collision "
                                  "geometry untouched); 0 draws pybullet_data's full meshes (~15k triangles per arm, the old path).")
     noise: Literal["table", "float"] = Field(
-        "table", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
+        "float", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
                              "(same distribution as 'float', 19.6 -> 4.5 ms CPU a 640x480 image, a different realisation); "
                              "'float' rounds float32 normal samples (the old path).")
 

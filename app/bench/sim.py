@@ -21,11 +21,11 @@ from behaviours.ports import ArmSide
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 from skills.vision.stereo import match_stereo
 
-#: The render path of main before issue 16's EGL renderer: TinyRenderer with the segmentation pass in every capture,
-#: float pixel noise, the scene as it is at the call (no camera latency).
+#: TinyRenderer with the segmentation pass in every capture (main before the EGL renderer), float pixel noise, the
+#: scene as it is at the call (no camera latency).
 OLD_RENDER = Render(renderer="tiny", noise="float")
-#: Main's default at 290323b, before this path became the default: TinyRenderer without the segmentation pass, float noise.
-MAIN_RENDER = Render(renderer="tiny", noise="float")
+#: The EGL path of this branch (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise.
+EGL_RENDER = Render(renderer="auto", noise="table")
 #: Main's opt-in EGL path at 290323b: the plugin's whole-buffer clear and shadow-map pass in every drawing, float noise.
 MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float")
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
@@ -162,12 +162,13 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``control_hz``, ``step_us`` (mean wall time per control step), ``physics_only_steps_per_s``,
         ``renderer`` ('egl' or 'tiny': what the world's ``render.renderer`` resolved to here),
         ``egl_available``, ``stereo_ms_320`` and ``stereo_ms_640`` (median wall time of one stereo
-        capture, both cameras, at 320x240 and 640x480, on the default path), ``stereo_ms_*_main``
-        (:data:`MAIN_RENDER`, main's default TinyRenderer path before this one) and
-        ``stereo_ms_*_main_egl`` (:data:`MAIN_EGL_RENDER`, main's opt-in EGL path), ``stereo_ms_*_old``
-        (:data:`OLD_RENDER`, the segmentation pass in every capture), ``stereo_ms_640_pre16`` (with
-        :data:`PRE16_RENDER`, the path before issue 16), all in the same run; ``profile_640_*`` and
-        ``profile_640_main_*`` (:func:`stereo_profile` of the default and main's paths), ``objects``,
+        capture, both cameras, at 320x240 and 640x480, on the world's default path, TinyRenderer),
+        ``stereo_ms_*_egl`` (:data:`EGL_RENDER`, this branch's opt-in EGL path, or its fall-back)
+        and ``stereo_ms_*_main_egl`` (:data:`MAIN_EGL_RENDER`, main's opt-in EGL path),
+        ``stereo_ms_*_old`` (:data:`OLD_RENDER`, the segmentation pass in every capture),
+        ``stereo_ms_640_pre16`` (with :data:`PRE16_RENDER`, the path before issue 16), all in the same
+        run; ``profile_640_*`` and ``profile_640_egl_*`` (:func:`stereo_profile` of the default and the
+        EGL paths), ``objects``,
         and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
@@ -200,9 +201,9 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "renderer": renderer,
         "stereo_ms_320": _stereo_ms(world_path, 320, 240, captures),
         "stereo_ms_640": _stereo_ms(world_path, 640, 480, captures),
-        # Main's default path (TinyRenderer) and its opt-in EGL path before this branch, in the same run.
-        "stereo_ms_320_main": _stereo_ms(world_path, 320, 240, captures, MAIN_RENDER),
-        "stereo_ms_640_main": _stereo_ms(world_path, 640, 480, captures, MAIN_RENDER),
+        # This branch's EGL path and main's opt-in EGL path, in the same run.
+        "stereo_ms_320_egl": _stereo_ms(world_path, 320, 240, captures, EGL_RENDER),
+        "stereo_ms_640_egl": _stereo_ms(world_path, 640, 480, captures, EGL_RENDER),
         "stereo_ms_320_main_egl": _stereo_ms(world_path, 320, 240, captures, MAIN_EGL_RENDER),
         "stereo_ms_640_main_egl": _stereo_ms(world_path, 640, 480, captures, MAIN_EGL_RENDER),
         # The segmentation-every-capture TinyRenderer path and the path before issue 16.
@@ -211,7 +212,7 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "stereo_ms_640_pre16": _stereo_ms(world_path, 640, 480, captures, PRE16_RENDER),
         "egl_available": egl_available(),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
-        **{f"profile_640_main_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, MAIN_RENDER).items()},
+        **{f"profile_640_egl_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, EGL_RENDER).items()},
         "objects": float(n_objects),
         **recording_size(world_path),
     }

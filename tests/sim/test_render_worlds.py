@@ -158,14 +158,12 @@ def test_scissor_keeps_the_images_and_the_shadow_pass_is_skipped():
     assert np.abs(images[(True, False)] - tiny).mean() < np.abs(images[(True, True)] - tiny).mean()
 
 
-def test_the_default_renderer_falls_back_to_tinyrenderer_with_the_same_images(monkeypatch):
+def test_auto_falls_back_to_tinyrenderer_with_the_same_images(monkeypatch):
     path = SHIPPED_BY_NAME["reach_perturbed"]
     with _sim(path, "tiny") as sim:
         tiny = sim.robot.stereo.capture()
     monkeypatch.setattr(render, "egl_available", lambda: False)
-    world = load_world(path)
-    assert world.robot.stereo.render.renderer == "auto"
-    with build_simulation(with_stereo(world, pixel_noise_std=0.0), path) as sim:
+    with _sim(path, "auto") as sim:
         assert sim.renderer == "tiny"
         frame = sim.robot.stereo.capture()
     assert np.array_equal(frame.left, tiny.left) and np.array_equal(frame.right, tiny.right)
