@@ -99,8 +99,19 @@ class Render(_Model):
     renderer: Literal["auto", "egl", "tiny"] = Field(
         "tiny", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
                             "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
-                            "process), else TinyRenderer. Measured on the 2-core machine, 640x480, one camera: EGL "
-                            "~25 ms, TinyRenderer ~110 ms (README, Rendering).")
+                            "process), else TinyRenderer. Every shipped world's bodies are drawn alike by both "
+                            "(tests/sim/test_render_worlds.py); opt-in because the coached experience (the grasp library's "
+                            "stereo bias) was measured through TinyRenderer. Measured on the 2-core machine, 640x480, both "
+                            "cameras: EGL ~41 ms CPU, TinyRenderer ~250 ms (README, Rendering).")
+    egl_scissor: bool = Field(
+        True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
+                          "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "
+                          "camera 39 -> 25 ms CPU, a 32x24 one 22 -> 4.5 ms (README, Rendering); false clears the whole "
+                          "buffer (the old path).")
+    egl_shadow_map: bool = Field(
+        False, description="Under EGL, let the plugin draw its shadow-map pass before every image, although the "
+                           "cameras ask for no shadow (TinyRenderer draws none): true is the old path (a stray shadow "
+                           "across the table); false skips it, ~7 ms CPU less per 640x480 camera (README, Rendering).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "
@@ -115,7 +126,8 @@ class Render(_Model):
                                  "geometry untouched); 0 draws pybullet_data's full meshes (~15k triangles per arm, the old path).")
     noise: Literal["table", "float"] = Field(
         "float", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
-                             "(same distribution as 'float', ~3x faster); 'float' rounds float32 normal samples (the old path).")
+                             "(same distribution as 'float', 19.6 -> 4.5 ms CPU a 640x480 image, a different realisation); "
+                             "'float' rounds float32 normal samples (the old path).")
 
 
 class StereoRig(_Model):

@@ -9,19 +9,39 @@ a fraction of the triangles (collision geometry untouched: physics is unchanged)
 
 :func:`load_renderer` picks the rasteriser of a client: pybullet's ``eglRenderer`` plugin (OpenGL
 through EGL; Mesa's llvmpipe on a machine without a GPU) where it works, TinyRenderer otherwise.
+
+Three behaviours of the plugin (pybullet 3.2.7) are worked around here, through the EGL and OpenGL
+libraries the plugin itself draws with (:func:`prepare_egl_draw`, before every drawing):
+
+- Its OpenGL context is made current once, when the plugin is loaded, and never again; unloading
+  a client's plugin leaves no context current. A second EGL client in the same process therefore
+  drew every other client's images with its own context (wrong or no geometry), and after it was
+  closed the others drew garbage. Each client's display, surface and context are kept at load time
+  and made current before each of its drawings.
+- Each drawing clears the plugin's whole 2560 x 2048 off-screen buffer (colour, depth, stencil),
+  whatever the requested image size: ~17 ms of CPU on llvmpipe, more than drawing a 640 x 480 scene.
+  A scissor box of the requested size limits the clear (and the drawing, which the viewport already
+  limits) to the pixels read back: the same images.
+- Its OpenGL renderer draws a shadow-map pass before every image although ``getCameraImage`` asks
+  for no shadow (``shadow=0``, which TinyRenderer obeys): ~7 ms of CPU a 640 x 480 image, and a
+  stray shadow across the table. The switch is a file-level flag of the plugin's library
+  (``useShadowMap``, true); :func:`plugin_shadow_flag` finds it through the library's symbol table.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import ctypes.util
 import functools
 import importlib.util
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
@@ -95,6 +115,119 @@ def quiet_stdout() -> Iterator[None]:
             os.close(copy)
 
 
+#: EGL's name of the draw surface in ``eglGetCurrentSurface``.
+_EGL_DRAW = 0x3059
+#: OpenGL's capability number of the scissor test.
+_GL_SCISSOR_TEST = 0x0C11
+
+
+@dataclass(frozen=True)
+class EglContext:
+    """The EGL display, surface and context the plugin of one pybullet client draws with (opaque handles)."""
+
+    display: int
+    surface: int
+    context: int
+
+
+#: The plugin's context of each pybullet client that loaded it (entries go with :func:`forget_renderer`).
+_EGL_CONTEXTS: dict[int, EglContext] = {}
+
+
+@functools.cache
+def _gl_libraries() -> tuple[ctypes.CDLL, ctypes.CDLL]:
+    """(libEGL, libOpenGL) through which the plugin draws (GLVND dispatches both to the current context)."""
+    egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+    gl = ctypes.CDLL(ctypes.util.find_library("OpenGL") or "libOpenGL.so.0")
+    for name in ("eglGetCurrentDisplay", "eglGetCurrentContext", "eglGetCurrentSurface"):
+        getattr(egl, name).restype = ctypes.c_void_p
+    egl.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+    egl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+    egl.eglMakeCurrent.restype = ctypes.c_uint
+    gl.glScissor.argtypes = [ctypes.c_int] * 4
+    gl.glEnable.argtypes = [ctypes.c_uint]
+    gl.glDisable.argtypes = [ctypes.c_uint]
+    return egl, gl
+
+
+def _current_egl_context() -> EglContext | None:
+    egl, _ = _gl_libraries()
+    handles = egl.eglGetCurrentDisplay(), egl.eglGetCurrentSurface(_EGL_DRAW), egl.eglGetCurrentContext()
+    return None if not all(handles) else EglContext(*handles)
+
+
+#: Name of the plugin library's shadow-map switch (a C++ file-level ``bool``, initialised true).
+_SHADOW_FLAG_SYMBOL = b"useShadowMap"
+
+
+def _elf_symbol_offset(path: str, name: bytes) -> int | None:
+    """Value (offset from the load address) of the symbol ``name`` in the ELF64 shared library ``path``'s symbol
+    table, None where the file is no little-endian ELF64 or has no such symbol (stripped)."""
+    data = Path(path).read_bytes()
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        return None
+    section_offset, = struct.unpack_from("<Q", data, 0x28)
+    entry_size, count = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, section_offset + k * entry_size) for k in range(count)]
+    for kind, link, offset, size, item in ((s[1], s[6], s[4], s[5], s[9]) for s in sections):
+        if kind != 2 or item == 0:  # SHT_SYMTAB
+            continue
+        strings = sections[link][4]
+        for at in range(offset, offset + size, item):
+            name_at, _, _, _, value, _ = struct.unpack_from("<IBBHQQ", data, at)
+            end = data.index(b"\0", strings + name_at)
+            if data[strings + name_at:end] == name:
+                return value
+    return None
+
+
+@functools.cache
+def plugin_shadow_flag() -> ctypes.c_ubyte | None:
+    """The loaded plugin library's shadow-map switch (1: a shadow pass before every image), None where it cannot be
+    found (not loaded in this process, stripped library, no ``/proc``): then the plugin keeps drawing its pass."""
+    path = egl_plugin_path()
+    offset = None if path is None else _elf_symbol_offset(path, _SHADOW_FLAG_SYMBOL)
+    if offset is None:
+        return None
+    real = os.path.realpath(path)
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            starts = [int(line.split("-", 1)[0], 16) for line in maps
+                      if line.rstrip().endswith(real) and int(line.split()[2], 16) == 0]
+    except OSError:
+        return None
+    if not starts:
+        return None
+    flag = ctypes.c_ubyte.from_address(min(starts) + offset)
+    return flag if flag.value in (0, 1) else None  # a bool: anything else means the symbol was misread
+
+
+def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True) -> None:
+    """Before a drawing of ``client`` through the plugin: make its context current; with ``scissor``, limit the
+    plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old
+    path); ``shadow_map`` False skips the plugin's shadow-map pass (where :func:`plugin_shadow_flag` finds its switch;
+    it holds for the whole process, so it is set before each drawing)."""
+    context = _EGL_CONTEXTS.get(client)
+    if context is None:
+        return
+    flag = plugin_shadow_flag()
+    if flag is not None:
+        flag.value = 1 if shadow_map else 0
+    egl, gl = _gl_libraries()
+    if not egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context):
+        raise RuntimeError(f"the EGL renderer's context of pybullet client {client} could not be made current")
+    if scissor:
+        gl.glEnable(_GL_SCISSOR_TEST)
+        gl.glScissor(0, 0, int(width_px), int(height_px))
+    else:
+        gl.glDisable(_GL_SCISSOR_TEST)
+
+
+def forget_renderer(client: int) -> None:
+    """Drop what :func:`load_renderer` kept of ``client`` (call when the client disconnects)."""
+    _EGL_CONTEXTS.pop(client, None)
+
+
 def load_renderer(client: int, choice: str) -> str:
     """Give ``client`` its rasteriser and name it ('egl' or 'tiny'), before any body is created.
 
@@ -124,6 +257,10 @@ def load_renderer(client: int, choice: str) -> str:
         if choice == "egl":
             raise RuntimeError("pybullet's eglRenderer plugin failed to load into this client")
         return "tiny"
+    # The plugin made its new context current while loading: keep it, to make it current again before each drawing.
+    context = _current_egl_context()
+    if context is not None:
+        _EGL_CONTEXTS[client] = context
     return "egl"
 
 
