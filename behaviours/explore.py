@@ -24,6 +24,8 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │   ├ Look for it (selector)
         │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
         │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ ├ Find it by colour where    none did: of the hypotheses those views saw that stand where
+        │   │ │ something moved            nothing stood before the push, the one of the object's colour
         │   │ └ Object gone                  FAILURE: off the table, or out of every view
         │   └ Gaze at object found
         ├ Keep object in reach (selector)
@@ -65,6 +67,7 @@ Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model`
 hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
 ``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
 ``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
+``/explore/pushed_from`` (:class:`Scene`), ``/explore/searched`` (list of (Scene, hypotheses)),
 ``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
 and ``/object/height_m``.
 """
@@ -94,7 +97,9 @@ from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
 from behaviours.keys import EXPLORE_MISSES as MISSES
 from behaviours.keys import EXPLORE_MODEL as MODEL
 from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
+from behaviours.keys import EXPLORE_PUSHED_FROM as PUSHED_FROM
 from behaviours.keys import EXPLORE_RETAINED as RETAINED
+from behaviours.keys import EXPLORE_SEARCHED as SEARCHED
 from behaviours.keys import EXPLORE_TIPPED as TIPPED
 from behaviours.keys import EXPLORE_TRIED as TRIED
 from behaviours.keys import OBJECT_HEIGHT as HEIGHT
@@ -938,7 +943,7 @@ class ReidentifyObject(_Exploring):
         super().__init__(name, session)
         self.where, self.explore, self.accumulation, self.rigid_motion = where, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
-        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED))
+        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
         self.rng = np.random.default_rng(explore.seed + 4)
 
     def update(self) -> Status:
@@ -953,7 +958,9 @@ class ReidentifyObject(_Exploring):
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
                                      + ("" if best is None else f" (the likest: {best.describe()})"))
             self.recorder.log_text("explore/search", self.feedback_message)
+            self.bb.set(SEARCHED, list(_get(self.bb, SEARCHED, [])) + [(scene, hypotheses)])  # for the search by colour
             return Status.FAILURE
+        self.bb.set(SEARCHED, [])
         k = max(matches, key=lambda j: (found[j].matches, -(found[j].color_distance or 0.0)))
         h = hypotheses[k]
         if relocate_model(model, scene, found[k], self.rigid_motion, self.rng) is not None:
@@ -968,6 +975,128 @@ class ReidentifyObject(_Exploring):
         self.note(self.bb, "explore/search", f"search: object re-identified at {_xy(where)} from {self.where} among "
                   f"{len(hypotheses)} hypotheses by {found[k].describe()}: {how}")
         self.feedback_message = f"re-identified by {found[k].describe()}"
+        return Status.SUCCESS
+
+
+def stood_before(points: NDArray[np.float64], before: NDArray[np.float64], radius_m: float) -> NDArray[np.bool_]:
+    """Which of ``points`` (n, 3) lie within ``radius_m`` of a point of ``before`` (m, 3): something stood there already."""
+    if not len(before) or not len(points):
+        return np.zeros(len(points), bool)
+    d2 = ((points[:, None, :] - before[None, :, :]) ** 2).sum(axis=2)  # (n, m): a view's few hundred points at most
+    return d2.min(axis=1) <= radius_m ** 2
+
+
+@dataclass(frozen=True)
+class MovedFind:
+    """The object found by colour where something moved (:func:`find_moved`).
+
+    Attributes
+    ----------
+    scene : Scene
+        The view it was found in.
+    hypothesis : ndarray, shape (k,)
+        Indices into ``scene``'s features.
+    color_distance : float
+        Chi-squared distance of its colour histogram to the object's.
+    rival : float or None
+        The next moved hypothesis elsewhere's colour distance.
+    still : int
+        Hypotheses that stood where they stood before the push.
+    """
+
+    scene: Scene
+    hypothesis: NDArray[np.intp]
+    color_distance: float
+    rival: float | None
+    still: int
+
+    @property
+    def where(self) -> NDArray[np.float64]:
+        return np.median(self.scene.features.points_base[self.hypothesis], axis=0)
+
+    def describe(self) -> str:
+        rival = "" if self.rival is None else f", the next elsewhere {self.rival:.2f}"
+        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still"
+
+
+def _half_extent(points_xy: NDArray[np.float64]) -> float:
+    """The largest horizontal distance of points (n, 2) from their median, m: another view of the same object lies within it."""
+    return float(np.max(np.linalg.norm(points_xy - np.median(points_xy, axis=0), axis=1))) if len(points_xy) else 0.0
+
+
+def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[NDArray[np.intp]]]],
+               before: NDArray[np.float64], own: NDArray[np.float64], explore: ExploreParams,
+               bag_of_features: BagOfFeaturesParams) -> MovedFind | str:
+    """The object by colour among the hypotheses of ``views`` that stand where nothing stood before the push, or why not.
+
+    ``before`` (m, 3): the points seen before the push; those within ``same_hypothesis_m`` of the
+    object's own features ``own`` (k, 3) are its old place, no neighbour's. A hypothesis
+    ``static_frac`` of whose points lie within ``static_point_m`` of the others stood still. Of the
+    rest, the one nearest the object's colour ``color`` is it when within
+    ``reidentify_moved_max_color_distance`` and nearer by ``reidentify_color_margin`` than every other
+    moved hypothesis elsewhere (beyond ``same_hypothesis_m`` plus its half extent).
+    """
+    if color is None:
+        return "no colour of the object known"
+    e = explore
+    if len(before) and len(own):
+        before = before[~stood_before(before, own, e.same_hypothesis_m)]
+    moved = []  # (colour distance, scene, hypothesis)
+    still = 0
+    for scene, hypotheses in views:
+        if scene.image is None:
+            continue
+        points = scene.features.points_base
+        for h in hypotheses:
+            if float(np.mean(stood_before(points[h], before, e.static_point_m))) >= e.static_frac:
+                still += 1
+                continue
+            moved.append((float(chi2_distance(color, region_color(scene.image, scene.features.uv[h], bag_of_features))), scene, h))
+    if not moved:
+        return f"every one of the {still} hypotheses seen stood where it stood before the push"
+    moved.sort(key=lambda m: m[0])
+    distance, scene, h = moved[0]
+    where, reach = np.median(scene.features.points_base[h], axis=0), e.same_hypothesis_m + _half_extent(scene.features.points_base[h, :2])
+    rival = min((m[0] for m in moved[1:] if np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2]) > reach),
+                default=None)
+    found = MovedFind(scene, h, distance, rival, still)
+    if distance > e.reidentify_moved_max_color_distance or (rival is not None and rival - distance < e.reidentify_color_margin):
+        return f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: {found.describe()})"
+    return found
+
+
+class ReidentifyMoved(_Exploring):
+    """The object found by colour where something moved, when no view of the search re-identified it by descriptors.
+
+    A large push can show the object from a side never seen, or so obliquely that no descriptor
+    matches; its colour stays. :func:`find_moved` over the hypotheses the search's views saw
+    (``/explore/searched``) against the scene before the push (``/explore/pushed_from``); the model
+    is re-seeded where it is found (its descriptors kept in ``/explore/retained``). FAILURE when it
+    is not found.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.accumulation, self.rigid_motion, self.bag_of_features = explore, accumulation, rigid_motion, bag_of_features
+        self.bb = _client(self, read=(COLOR, PUSHED_FROM), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
+
+    def update(self) -> Status:
+        searched = list(_get(self.bb, SEARCHED, []))
+        self.bb.set(SEARCHED, [])  # the next search starts afresh
+        model: ObjectModel = self.bb.get(MODEL)
+        pushed_from: Scene | None = _get(self.bb, PUSHED_FROM)
+        before = np.zeros((0, 3)) if pushed_from is None else pushed_from.features.points_base
+        found = find_moved(_get(self.bb, COLOR), searched, before, np.array([f.position for f in model.features]).reshape(-1, 3),
+                           self.explore, self.bag_of_features)
+        if isinstance(found, str):
+            self.feedback_message = found
+            self.recorder.log_text("explore/search", found)
+            return Status.FAILURE
+        _, kept = reseed_model(self.bb, found.scene, found.hypothesis, self.accumulation, self.rigid_motion)
+        self.note(self.bb, "explore/search", f"search: object re-identified by colour at {_xy(found.where)} where something moved "
+                  f"({found.describe()}): re-seeded there ({len(found.hypothesis)} features, {kept} descriptor stacks kept)")
+        self.feedback_message = f"re-identified by colour ({found.describe()})"
         return Status.SUCCESS
 
 
@@ -1296,13 +1425,15 @@ class VerifyAndAccumulate(_Exploring):
         self.table, self.explore, self.accumulation, self.rigid_motion = table, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
         self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED, PREDICTED_END),
-                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR))
+                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR,
+                                 PUSHED_FROM))
         self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
+        self.bb.set(PUSHED_FROM, before)  # where everything stood: a search by colour tells the moved from the still
         height = _get(self.bb, HEIGHT)
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
@@ -1589,7 +1720,12 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
             GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
         ]),
         sequence("Search the table", memory=True, children=[
-            selector("Look for it", memory=True, children=[*searches, ObjectGone("Object gone", session, table, p.explore)]),
+            selector("Look for it", memory=True, children=[
+                *searches,
+                ReidentifyMoved("Find it by colour where something moved", session, p.explore, p.accumulation, p.rigid_motion,
+                                p.bag_of_features),
+                ObjectGone("Object gone", session, table, p.explore),
+            ]),
             GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo),
         ]),
     ])

@@ -87,3 +87,21 @@ class ExploreParams(ParamGroup):
         description="In-plane keypoint angles at which a scene is described again to re-identify the object, besides the "
         "upright descriptor, deg: a lost or fallen object may lie turned by any angle (ours)."
     )
+    reidentify_moved_max_color_distance: float = Field(
+        0.6, gt=0, description="When no view of the search re-identifies the object by descriptors (a large push shows it from a "
+        "side never seen, or so obliquely that no descriptor matches), a hypothesis that stands where nothing stood before the "
+        "push is the object when its colour histogram lies within this chi-squared distance of the object's (0 equal, 1 "
+        "disjoint; dimensionless, ours)."
+    )
+    reidentify_color_margin: float = Field(
+        0.05, ge=0, description="A hypothesis re-identified by colour alone must be nearer the object's colour by this than every "
+        "other moved hypothesis elsewhere on the table (chi-squared distance, dimensionless, ours): two alike are no answer."
+    )
+    static_point_m: float = Field(
+        0.02, gt=0, description="A point of a searched view within this of a point seen before the push (not the object's own) "
+        "stood there before: a hypothesis most of whose points did is a neighbour that did not move, m (ours)."
+    )
+    static_frac: float = Field(
+        0.5, gt=0, le=1, description="The fraction of a hypothesis' points that stood there before the push for it to be a "
+        "neighbour that did not move (dimensionless, ours)."
+    )

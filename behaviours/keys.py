@@ -34,6 +34,8 @@ EXPLORE_CANDIDATES = "/explore/candidates"  #: hypotheses (feature indices) of t
 EXPLORE_TIPPED = "/explore/tipped"  #: TipOver of the last push, or None (the object stayed upright)
 EXPLORE_RETAINED = "/explore/retained"  #: descriptor stacks (k, 128) kept from models re-seeded after a tip-over or a search
 EXPLORE_COLOR = "/explore/color"  #: colour histogram of the object's image region when last verified, or None
+EXPLORE_PUSHED_FROM = "/explore/pushed_from"  #: Scene before the last push (where everything stood), or None
+EXPLORE_SEARCHED = "/explore/searched"  #: list of (Scene, hypotheses) the current search saw and found no descriptor match in
 
 # --- recognition (behaviours.recognize) ----------------------------------------------------------
 RECOGNIZE_RESULTS = "/recognize/results"  #: list of RecognitionStep

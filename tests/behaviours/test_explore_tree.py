@@ -717,3 +717,92 @@ def test_the_focus_names_the_object_it_lies_on_even_when_its_features_lie_on_its
     chosen = explore.hypotheses_to_push(points, hypotheses, params)
     assert [set(h) for h in chosen] == [set(range(12)), set(range(12, 24))]
     assert explore.hypotheses_to_push(points, hypotheses, ExploreParams()) == hypotheses  # no focus: the order stays
+
+
+class ColouredPerception(ScriptedPerception):
+    """Scenes whose image shows each visible object as a block of its own colour where its features project."""
+
+    def __init__(self, objects, colours) -> None:
+        super().__init__(objects, image=True)
+        self.colours = colours
+
+    def capture(self) -> explore.Scene:
+        scene = super().capture()
+        image = np.full((240, 320, 3), 128, np.uint8)  # grey: no hue of its own
+        start = 0
+        for k, obj in enumerate(self.objects):
+            if not self.visible[k]:
+                continue
+            uv = scene.features.uv[start:start + len(obj.local)]
+            start += len(obj.local)
+            (u0, v0), (u1, v1) = np.floor(uv.min(axis=0)).astype(int), np.ceil(uv.max(axis=0)).astype(int)
+            image[max(v0, 0):v1 + 1, max(u0, 0):u1 + 1] = self.colours[k]
+        return explore.Scene(scene.features, image, scene.camera_position)
+
+
+def lost_behind_a_new_face(neighbour_colour):
+    """An object thrown by its second push so far that it shows a face never seen (new descriptors), beside a still neighbour.
+
+    Returns the object, the neighbour, the perception, the push, the tree and its ports.
+    """
+    obj = an_object(-0.08, seed=1)
+    neighbour = an_object(0.3, n=20, seed=7)  # smaller: the object is pushed first; it never moves
+    perception = ColouredPerception([obj, neighbour], [(200, 30, 30), neighbour_colour])
+    push = ScriptedPush(obj)
+
+    def new_face(k: int) -> None:
+        if k == 2:  # the second push throws it farther, turned: none of its descriptors is seen again
+            obj.move(0.1 if push.started[-1][0] is ArmSide.RIGHT else -0.1)
+            obj.descriptors = np.random.default_rng(11).uniform(0, 60, obj.descriptors.shape).astype(np.float32)
+
+    push.on_push = new_face
+    params = Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2}))
+    root, robot, recorder = build([obj, neighbour], perception, push, params)
+    return obj, neighbour, perception, push, root, robot, recorder
+
+
+def test_a_lost_object_showing_a_face_never_seen_is_found_by_colour_where_something_moved_not_in_a_still_neighbour():
+    # the neighbour has the object's colour too: only where things moved tells them apart
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30))
+    searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
+    by_colour = "Find it by colour where something moved"
+    lanes = trace(root, robot, ["Relocate object", *searches, by_colour, "Object gone", "Gaze at object found", "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert read(explore.MODEL).pushes == 3 and len(push.started) == 4  # the second push verified nothing: it was lost
+    # every view's search by descriptors failed, in turn, before the search by colour found it; nothing said it gone
+    order = [first(lanes[s], Status.FAILURE) for s in searches]
+    found = first(lanes[by_colour], Status.SUCCESS)
+    assert first(lanes["Relocate object"], Status.FAILURE) <= order[0] and order == sorted(order) and order[-1] == found
+    assert len(set(order)) == len(searches)  # one view after the other, and the colour search in the tick of the last
+    assert changes(lanes[by_colour])[:2] == [Status.INVALID, Status.SUCCESS] and Status.FAILURE not in lanes[by_colour]
+    assert Status.FAILURE not in lanes["Object gone"] and Status.SUCCESS not in lanes["Object gone"]
+    assert first(lanes["Gaze at object found"], Status.SUCCESS) > found
+    # the third push went to the object where it was thrown, not to the still neighbour of its colour
+    thrown_y = -0.08 + sum((0.16 if s is ArmSide.RIGHT else -0.16) for s, _ in push.started[:2]) + (
+        0.1 if push.started[1][0] is ArmSide.RIGHT else -0.1)
+    assert abs(push.started[2][1][1] - thrown_y) < 0.03
+    assert abs(push.started[2][1][1] - neighbour.patch.centre_base[1]) > 0.1
+    line = next(r for r in read(explore.RECOVERIES) if r.startswith("search: object re-identified by colour"))
+    assert f"{len(searches)} hypotheses stood still" in line  # the neighbour, in every view
+    assert ("log_text", ("explore/search", line, "WARN")) in recorder.calls
+    model = read(explore.MODEL)
+    assert np.median([f.position[1] for f in model.confirmed]) == pytest.approx(obj.patch.centre_base[1], abs=0.02)
+
+
+def test_a_lost_object_of_no_moved_hypothesis_s_colour_is_gone_saying_so():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200))
+    by_colour = "Find it by colour where something moved"
+    new_face = push.on_push
+
+    def new_face_and_colour(k: int) -> None:
+        new_face(k)
+        if k == 2:  # it also shows another colour now: nothing of the object's colour moved
+            perception.colours = [(30, 200, 30), (30, 30, 200)]
+
+    push.on_push = new_face_and_colour
+    lanes = trace(root, robot, [by_colour, "Object gone"])
+    assert root.status == Status.FAILURE and root.tip().name == "Object gone"
+    assert changes(lanes[by_colour])[:2] == [Status.INVALID, Status.FAILURE]
+    assert first(lanes[by_colour], Status.FAILURE) == first(lanes["Object gone"], Status.FAILURE)
+    assert any(c[0] == "log_text" and c[1][0] == "explore/search" and "moved hypotheses has the object's colour" in c[1][1]
+               for c in recorder.calls)
