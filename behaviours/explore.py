@@ -38,7 +38,10 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ └ Arm in reach                     else an arm that reaches it (a bring-back follows)
         ├ Push                               the chosen arm's learned skill, told the object's height
         ├ Capture                            stereo features after the push (arm back home)
-        ├ Verify and accumulate              ObjectModel.update; no motion -> the next hypothesis; tip-over?
+        ├ Verify push (selector)
+        │ ├ Verify and accumulate            ObjectModel.update; no motion -> the next hypothesis; tip-over?
+        │ └ Found where the push took it     no motion verified and its old place empty: the model re-seeded
+        │                                    where it was found by colour, where something moved
         ├ Stay upright (selector)
         │ ├ Object upright
         │ ├ Learn it as it lies              a fallen object re-seeded where it lies, descriptors kept
@@ -67,7 +70,7 @@ Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model`
 hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
 ``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
 ``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
-``/explore/pushed_from`` (:class:`Scene`), ``/explore/searched`` (list of (Scene, hypotheses)),
+``/explore/pushed_from`` (:class:`Scene`), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene, hypotheses)),
 ``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
 and ``/object/height_m``.
 """
@@ -96,6 +99,7 @@ from behaviours.keys import EXPLORE_HISTORY as HISTORY
 from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
 from behaviours.keys import EXPLORE_MISSES as MISSES
 from behaviours.keys import EXPLORE_MODEL as MODEL
+from behaviours.keys import EXPLORE_MOVED_TO as MOVED_TO
 from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
 from behaviours.keys import EXPLORE_PUSHED_FROM as PUSHED_FROM
 from behaviours.keys import EXPLORE_RETAINED as RETAINED
@@ -1415,7 +1419,8 @@ class VerifyAndAccumulate(_Exploring):
     old place with its top much lower (or its longest extent turned horizontal), the push tipped it
     over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
     object, from the scene's remaining ones or from a new search; FAILURE after ``max_misses``
-    misses in a row.
+    misses in a row, or when its old place is empty and :func:`find_moved` found it elsewhere in the
+    after scene (``/explore/moved_to``: :class:`FoundWhereThePushTookIt` follows it there).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1426,7 +1431,7 @@ class VerifyAndAccumulate(_Exploring):
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
         self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED, PREDICTED_END),
                           write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR,
-                                 PUSHED_FROM))
+                                 PUSHED_FROM, MOVED_TO))
         self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
@@ -1444,6 +1449,7 @@ class VerifyAndAccumulate(_Exploring):
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
                             (float(position[0]), float(position[1])), height_m=height)
         self.bb.set(TIPPED, None)
+        self.bb.set(MOVED_TO, None)
         if outcome.moved:
             self.bb.set(MISSES, 0)
             fill_moved(record, model, outcome)
@@ -1480,6 +1486,15 @@ class VerifyAndAccumulate(_Exploring):
         if misses >= self.explore.max_misses:
             self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
             return Status.FAILURE
+        own = np.array([f.position for f in model.features]).reshape(-1, 3)
+        if len(own) and float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) < self.explore.static_frac:
+            # its old place is empty: the push took it out of its features' sight; "Found where the push took it" looks for it
+            moved = find_moved(_get(self.bb, COLOR), [(after, sized)], before.features.points_base, own, self.explore,
+                               self.bag_of_features)
+            if isinstance(moved, MovedFind):
+                self.bb.set(MOVED_TO, moved)
+                self.feedback_message = f"no motion verified, but the object left its place: found by colour at {_xy(moved.where)}"
+                return Status.FAILURE
         # the hypotheses of the scene now, but the ones already tried (their centres), the model's own, those out of reach
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
@@ -1564,6 +1579,37 @@ class VerifyAndAccumulate(_Exploring):
             arrows("motion", start.T, origins - start.T)
         self.recorder.log_scalar("explore/confirmed", float(len(model.confirmed)))
         self.recorder.log_scalar("explore/candidates", float(len(model.of_state(FeatureState.CANDIDATE))))
+
+
+class FoundWhereThePushTookIt(_Exploring):
+    """A push that took the object out of its features' sight: the model re-seeded where it was found by colour.
+
+    :class:`VerifyAndAccumulate` fails when no motion verified while the object's old place is
+    empty and :func:`find_moved` found it in the after scene (``/explore/moved_to``): a large push
+    showed it from a side never seen. The model is re-seeded there (its descriptors kept), the push
+    counted a miss (it verified nothing), and the next push learns from there. Without
+    ``/explore/moved_to`` the verification's failure stands (FAILURE with its message).
+    """
+
+    def __init__(self, name: str, session: ExploreSession, accumulation: AccumulationParams, rigid_motion: RigidMotionParams,
+                 verify: py_trees.behaviour.Behaviour) -> None:
+        super().__init__(name, session)
+        self.accumulation, self.rigid_motion, self.verify = accumulation, rigid_motion, verify
+        self.bb = _client(self, read=(MOVED_TO, HISTORY), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, MOVED_TO))
+
+    def update(self) -> Status:
+        moved: MovedFind | None = _get(self.bb, MOVED_TO)
+        if moved is None:
+            self.feedback_message = self.verify.feedback_message
+            return Status.FAILURE
+        self.bb.set(MOVED_TO, None)
+        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion)
+        push = len(_get(self.bb, HISTORY, []))
+        self.note(self.bb, "explore/verify", f"push {push} took the object out of its features' sight: found by colour at "
+                  f"{_xy(moved.where)} where something moved ({moved.describe()}): re-seeded there ({len(moved.hypothesis)} "
+                  f"features, {kept} descriptor stacks kept)")
+        self.feedback_message = f"re-seeded where the push took it ({moved.describe()})"
+        return Status.SUCCESS
 
 
 def _to_segment(point: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -1752,14 +1798,18 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         LearnAsItLies("Learn it as it lies", session, p.explore, p.accumulation, p.rigid_motion),
         TippedOver("Tipped over", session),
     ])
+    verify = VerifyAndAccumulate("Verify and accumulate", session, table, p.explore, p.accumulation, p.rigid_motion,
+                                 p.bag_of_features, sift)
     one_push = sequence("One push", memory=True, children=[
         keep_in_view,
         keep_in_reach,
         choose_arm_,
         Push("Push", session),
         Capture("Capture", session),
-        VerifyAndAccumulate("Verify and accumulate", session, table, p.explore, p.accumulation, p.rigid_motion,
-                            p.bag_of_features, sift),
+        selector("Verify push", memory=True, children=[
+            verify,
+            FoundWhereThePushTookIt("Found where the push took it", session, p.accumulation, p.rigid_motion, verify),
+        ]),
         stay_upright,
         SnapshotHistograms("Snapshot histograms", session, p.bag_of_features),
     ])

@@ -740,30 +740,47 @@ class ColouredPerception(ScriptedPerception):
         return explore.Scene(scene.features, image, scene.camera_position)
 
 
-def lost_behind_a_new_face(neighbour_colour):
+def lost_behind_a_new_face(neighbour_colour, out_of_view: bool):
     """An object thrown by its second push so far that it shows a face never seen (new descriptors), beside a still neighbour.
 
-    Returns the object, the neighbour, the perception, the push, the tree and its ports.
+    ``out_of_view``: the capture after the push does not show it (it is seen again from the capture
+    after). Returns the object, the neighbour, the perception, the push, the tree and its ports.
     """
     obj = an_object(-0.08, seed=1)
     neighbour = an_object(0.3, n=20, seed=7)  # smaller: the object is pushed first; it never moves
     perception = ColouredPerception([obj, neighbour], [(200, 30, 30), neighbour_colour])
     push = ScriptedPush(obj)
+    hidden_until = []
 
     def new_face(k: int) -> None:
         if k == 2:  # the second push throws it farther, turned: none of its descriptors is seen again
             obj.move(0.1 if push.started[-1][0] is ArmSide.RIGHT else -0.1)
             obj.descriptors = np.random.default_rng(11).uniform(0, 60, obj.descriptors.shape).astype(np.float32)
+            if out_of_view:
+                robot.stereo.patches.remove(obj.patch)
+                perception.visible[0] = False
+                hidden_until.append(perception.captures + 2)
 
-    push.on_push = new_face
+    def seen_again() -> None:
+        if hidden_until and perception.captures >= hidden_until[0] and not perception.visible[0]:
+            robot.stereo.patches.append(obj.patch)
+            perception.visible[0] = True
+
+    push.on_push, perception.on_capture = new_face, seen_again
     params = Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2}))
     root, robot, recorder = build([obj, neighbour], perception, push, params)
     return obj, neighbour, perception, push, root, robot, recorder
 
 
+def thrown_y(push: ScriptedPush) -> float:
+    """Where the scripted pushes left the object before the third push: two throws, and the second's extra 10 cm."""
+    return -0.08 + sum((0.16 if s is ArmSide.RIGHT else -0.16) for s, _ in push.started[:2]) + (
+        0.1 if push.started[1][0] is ArmSide.RIGHT else -0.1)
+
+
 def test_a_lost_object_showing_a_face_never_seen_is_found_by_colour_where_something_moved_not_in_a_still_neighbour():
     # the neighbour has the object's colour too: only where things moved tells them apart
-    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30))
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=True)
     searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
     by_colour = "Find it by colour where something moved"
     lanes = trace(root, robot, ["Relocate object", *searches, by_colour, "Object gone", "Gaze at object found", "Push"])
@@ -778,9 +795,7 @@ def test_a_lost_object_showing_a_face_never_seen_is_found_by_colour_where_someth
     assert Status.FAILURE not in lanes["Object gone"] and Status.SUCCESS not in lanes["Object gone"]
     assert first(lanes["Gaze at object found"], Status.SUCCESS) > found
     # the third push went to the object where it was thrown, not to the still neighbour of its colour
-    thrown_y = -0.08 + sum((0.16 if s is ArmSide.RIGHT else -0.16) for s, _ in push.started[:2]) + (
-        0.1 if push.started[1][0] is ArmSide.RIGHT else -0.1)
-    assert abs(push.started[2][1][1] - thrown_y) < 0.03
+    assert abs(push.started[2][1][1] - thrown_y(push)) < 0.03
     assert abs(push.started[2][1][1] - neighbour.patch.centre_base[1]) > 0.1
     line = next(r for r in read(explore.RECOVERIES) if r.startswith("search: object re-identified by colour"))
     assert f"{len(searches)} hypotheses stood still" in line  # the neighbour, in every view
@@ -790,7 +805,7 @@ def test_a_lost_object_showing_a_face_never_seen_is_found_by_colour_where_someth
 
 
 def test_a_lost_object_of_no_moved_hypothesis_s_colour_is_gone_saying_so():
-    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200))
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200), out_of_view=True)
     by_colour = "Find it by colour where something moved"
     new_face = push.on_push
 
@@ -806,3 +821,40 @@ def test_a_lost_object_of_no_moved_hypothesis_s_colour_is_gone_saying_so():
     assert first(lanes[by_colour], Status.FAILURE) == first(lanes["Object gone"], Status.FAILURE)
     assert any(c[0] == "log_text" and c[1][0] == "explore/search" and "moved hypotheses has the object's colour" in c[1][1]
                for c in recorder.calls)
+
+
+def test_a_push_that_takes_the_object_out_of_its_features_sight_is_followed_by_colour_where_it_went():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=False)
+    follow = "Found where the push took it"
+    searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
+    lanes = trace(root, robot, ["Verify and accumulate", follow, "Relocate object", *searches, "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert read(explore.MODEL).pushes == 3 and len(push.started) == 4
+    # the second push's verification failed (its old place empty), and in that very tick the model followed it
+    verify = lanes["Verify and accumulate"]
+    failed = first(verify, Status.FAILURE)
+    assert lanes[follow][failed] == Status.SUCCESS and changes(lanes[follow])[:2] == [Status.INVALID, Status.SUCCESS]
+    assert verify.count(Status.FAILURE) == 1 and Status.FAILURE not in lanes[follow]
+    # no gaze was lost, nothing was searched for: the next push went where it was thrown, not to the still neighbour
+    for name in ["Relocate object", *searches]:
+        assert set(lanes[name]) == {Status.INVALID}
+    assert abs(push.started[2][1][1] - thrown_y(push)) < 0.03
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, False, True, True]
+    line = next(r for r in read(explore.RECOVERIES) if r.startswith("push 2 took the object out of its features' sight"))
+    assert "1 hypotheses stood still" in line and ("log_text", ("explore/verify", line, "WARN")) in recorder.calls
+
+
+def test_a_push_that_missed_the_object_is_no_large_push_and_is_not_followed():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=False)
+    def miss(k: int) -> None:
+        if k == 2:  # the first push moved it (it is learned); this and every later one miss: its old place stays full
+            push.pushed = None
+
+    push.on_push = miss
+    lanes = trace(root, robot, ["Verify and accumulate", "Found where the push took it"])
+    assert [r.moved for r in read(explore.HISTORY)] == [True, False, False, False]
+    assert root.status == Status.FAILURE and "no hypothesis moved in 3 pushes in a row" in root.tip().feedback_message
+    follow = lanes["Found where the push took it"]
+    assert changes(follow) == [Status.INVALID, Status.FAILURE] and follow.index(Status.FAILURE) == len(follow) - 1
+    assert not any("out of its features' sight" in r for r in read(explore.RECOVERIES) or [])
