@@ -70,14 +70,14 @@ Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model`
 hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
 ``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
 ``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
-``/explore/pushed_from`` (:class:`Scene`), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene, hypotheses)),
+``/explore/pushed_from`` (:class:`Scene`: the one before the push from where the model was last seen), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene, hypotheses)),
 ``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
 and ``/object/height_m``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -136,11 +136,16 @@ from skills.vision.xmeans import XMeansParams
 
 @dataclass(frozen=True)
 class Scene:
-    """One capture as the exploration sees it: on-table stereo features and the left image."""
+    """One capture as the exploration sees it: on-table stereo features and the left image.
+
+    ``model_seen``: False for a scene the next push is verified from although the learned model
+    was not seen in it (a push that verified nothing): no reference of where things stood.
+    """
 
     features: FeatureSet
     image: NDArray[np.uint8] | None = None
     camera_position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    model_seen: bool = True
 
 
 @dataclass(frozen=True)
@@ -1438,7 +1443,8 @@ class VerifyAndAccumulate(_Exploring):
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
-        self.bb.set(PUSHED_FROM, before)  # where everything stood: a search by colour tells the moved from the still
+        if before.model_seen:  # where everything stood when the object was last seen: a search by colour tells the moved from the still
+            self.bb.set(PUSHED_FROM, before)
         height = _get(self.bb, HEIGHT)
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
@@ -1489,7 +1495,8 @@ class VerifyAndAccumulate(_Exploring):
         own = np.array([f.position for f in model.features]).reshape(-1, 3)
         if len(own) and float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) < self.explore.static_frac:
             # its old place is empty: the push took it out of its features' sight; "Found where the push took it" looks for it
-            moved = find_moved(_get(self.bb, COLOR), [(after, sized)], before.features.points_base, own, self.explore,
+            last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
+            moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
                                self.bag_of_features)
             if isinstance(moved, MovedFind):
                 self.bb.set(MOVED_TO, moved)
@@ -1515,7 +1522,7 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
         else:
-            self.bb.set(BEFORE, after)
+            self.bb.set(BEFORE, replace(after, model_seen=False))  # the model stays where it was last seen (pushed_from)
             self.feedback_message = "no motion: pushing again"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again")
         return Status.SUCCESS
