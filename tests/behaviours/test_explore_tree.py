@@ -858,3 +858,57 @@ def test_a_push_that_missed_the_object_is_no_large_push_and_is_not_followed():
     follow = lanes["Found where the push took it"]
     assert changes(follow) == [Status.INVALID, Status.FAILURE] and follow.index(Status.FAILURE) == len(follow) - 1
     assert not any("out of its features' sight" in r for r in read(explore.RECOVERIES) or [])
+
+
+def _blob_scene(blobs):
+    """A scene of point blobs, each (centre (3,), n, colour): its hypotheses are the blobs; the image paints each in its colour."""
+    rng = np.random.default_rng(3)
+    points, uv, hypotheses = [], [], []
+    image = np.full((240, 320, 3), 128, np.uint8)
+    for k, (centre, n, colour) in enumerate(blobs):
+        p = np.asarray(centre) + rng.uniform(-0.03, 0.03, (n, 3))
+        u0 = 20 + 70 * k
+        q = np.column_stack((rng.uniform(u0, u0 + 40, n), rng.uniform(80, 160, n)))
+        image[80:161, u0:u0 + 41] = colour
+        hypotheses.append(np.arange(sum(len(x) for x in points), sum(len(x) for x in points) + n))
+        points.append(p)
+        uv.append(q)
+    features = FeatureSet(np.vstack(points), np.vstack(uv), np.zeros((len(np.vstack(points)), 128), np.float32))
+    return explore.Scene(features, image, np.array([0.15, 0.0, 1.35])), hypotheses
+
+
+RED, BLUE, REDDISH = (200, 30, 30), (30, 30, 200), (200, 60, 40)
+
+
+def _red_histogram():
+    scene, hypotheses = _blob_scene([((0.6, 0.0, 0.8), 20, RED)])
+    return explore.region_color(scene.image, scene.features.uv[hypotheses[0]], Params().bag_of_features)
+
+
+@pytest.mark.parametrize("blobs, found_at", [
+    # a still red neighbour where it stood, the object moved (red) elsewhere: the moved one
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, RED)], (0.6, -0.2)),
+    # two moved hypotheses of about the object's colour, far apart: no answer
+    ([((0.5, 0.1, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, REDDISH)], None),
+    # only a blue hypothesis moved: not the object
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, BLUE)], None),
+])
+def test_find_moved_takes_the_hypothesis_of_the_object_s_colour_where_nothing_stood_and_only_a_clear_one(blobs, found_at):
+    before, _ = _blob_scene([((0.5, 0.3, 0.8), 20, RED), ((0.6, 0.1, 0.8), 20, RED)])  # a neighbour, and the object (its own place)
+    own = before.features.points_base[20:]
+    scene, hypotheses = _blob_scene(blobs)
+    found = explore.find_moved(_red_histogram(), [(scene, hypotheses)], before.features.points_base, own, ExploreParams(),
+                               Params().bag_of_features)
+    if found_at is None:
+        assert isinstance(found, str) and "moved hypotheses has the object's colour" in found
+    else:
+        assert isinstance(found, explore.MovedFind), found
+        assert found.where[:2] == pytest.approx(found_at, abs=0.02) and found.still == 1
+
+
+def test_find_moved_without_the_object_s_colour_or_with_every_hypothesis_still_says_why():
+    before, _ = _blob_scene([((0.5, 0.3, 0.8), 20, RED)])
+    scene, hypotheses = _blob_scene([((0.5, 0.3, 0.8), 20, RED)])
+    args = ([(scene, hypotheses)], before.features.points_base, np.zeros((0, 3)), ExploreParams(), Params().bag_of_features)
+    assert explore.find_moved(None, *args) == "no colour of the object known"
+    assert explore.find_moved(_red_histogram(), *args) == "every one of the 1 hypotheses seen stood where it stood before the push"
