@@ -70,7 +70,9 @@ Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model`
 hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
 ``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
 ``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
-``/explore/pushed_from`` (:class:`Scene`: the one before the push from where the model was last seen), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene, hypotheses)),
+``/explore/pushed_from`` (:class:`Scene`: the one before the push from where the model was last
+seen), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene,
+hypotheses)),
 ``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
 and ``/object/height_m``.
 """
@@ -727,7 +729,8 @@ class FindHypotheses(_Exploring):
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
         super().__init__(name, session)
         self.explore, self.look = explore, look
-        self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR))
+        self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR,
+                                       PUSHED_FROM, MOVED_TO, SEARCHED))
 
     def initialise(self) -> None:
         self._tries = 0
@@ -736,7 +739,8 @@ class FindHypotheses(_Exploring):
         self._tries += 1
         scene = self.perception.capture()
         hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
-        for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None)):
+        for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None),
+                           (PUSHED_FROM, None), (MOVED_TO, None), (SEARCHED, [])):
             self.bb.set(key, empty)
         if not hypotheses:
             focus = self.explore.focus_xy_m
@@ -1060,17 +1064,23 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
             if float(np.mean(stood_before(points[h], before, e.static_point_m))) >= e.static_frac:
                 still += 1
                 continue
-            moved.append((float(chi2_distance(color, region_color(scene.image, scene.features.uv[h], bag_of_features))), scene, h))
+            distance = float(chi2_distance(color, region_color(scene.image, scene.features.uv[h], bag_of_features)))
+            moved.append((distance, scene, h))
     if not moved:
         return f"every one of the {still} hypotheses seen stood where it stood before the push"
     moved.sort(key=lambda m: m[0])
     distance, scene, h = moved[0]
-    where, reach = np.median(scene.features.points_base[h], axis=0), e.same_hypothesis_m + _half_extent(scene.features.points_base[h, :2])
-    rival = min((m[0] for m in moved[1:] if np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2]) > reach),
-                default=None)
+    where = np.median(scene.features.points_base[h], axis=0)
+    reach = e.same_hypothesis_m + _half_extent(scene.features.points_base[h, :2])  # farther: another object, not another view
+
+    def elsewhere(m) -> bool:
+        return float(np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2])) > reach
+
+    rival = min((m[0] for m in moved[1:] if elsewhere(m)), default=None)
     found = MovedFind(scene, h, distance, rival, still)
     if distance > e.reidentify_moved_max_color_distance or (rival is not None and rival - distance < e.reidentify_color_margin):
-        return f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: {found.describe()})"
+        return (f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: "
+                f"{found.describe()})")
     return found
 
 
@@ -1087,8 +1097,10 @@ class ReidentifyMoved(_Exploring):
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
                  rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams) -> None:
         super().__init__(name, session)
-        self.explore, self.accumulation, self.rigid_motion, self.bag_of_features = explore, accumulation, rigid_motion, bag_of_features
-        self.bb = _client(self, read=(COLOR, PUSHED_FROM), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
+        self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
+        self.bag_of_features = bag_of_features
+        self.bb = _client(self, read=(COLOR, PUSHED_FROM),
+                          write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
 
     def update(self) -> Status:
         searched = list(_get(self.bb, SEARCHED, []))
@@ -1443,7 +1455,7 @@ class VerifyAndAccumulate(_Exploring):
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
-        if before.model_seen:  # where everything stood when the object was last seen: a search by colour tells the moved from the still
+        if before.model_seen:  # where everything stood when the object was last seen: tells the moved from the still
             self.bb.set(PUSHED_FROM, before)
         height = _get(self.bb, HEIGHT)
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
@@ -1493,8 +1505,8 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
             return Status.FAILURE
         own = np.array([f.position for f in model.features]).reshape(-1, 3)
-        if len(own) and float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) < self.explore.static_frac:
-            # its old place is empty: the push took it out of its features' sight; "Found where the push took it" looks for it
+        occupied = float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) if len(own) else 1.0
+        if occupied < self.explore.static_frac:  # its old place empty: the push took it out of its features' sight
             last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
             moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
                                self.bag_of_features)

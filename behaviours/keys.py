@@ -34,7 +34,7 @@ EXPLORE_CANDIDATES = "/explore/candidates"  #: hypotheses (feature indices) of t
 EXPLORE_TIPPED = "/explore/tipped"  #: TipOver of the last push, or None (the object stayed upright)
 EXPLORE_RETAINED = "/explore/retained"  #: descriptor stacks (k, 128) kept from models re-seeded after a tip-over or a search
 EXPLORE_COLOR = "/explore/color"  #: colour histogram of the object's image region when last verified, or None
-EXPLORE_PUSHED_FROM = "/explore/pushed_from"  #: Scene before the push from where the object was last seen (where everything stood then), or None
+EXPLORE_PUSHED_FROM = "/explore/pushed_from"  #: Scene the object was last seen in before a push (where all stood), or None
 EXPLORE_MOVED_TO = "/explore/moved_to"  #: MovedFind: where a push that verified nothing took the object (by colour), or None
 EXPLORE_SEARCHED = "/explore/searched"  #: list of (Scene, hypotheses) the current search saw and found no descriptor match in
 
