@@ -1433,8 +1433,9 @@ class VerifyAndAccumulate(_Exploring):
     Moved: the history gains a record and the object's features become the gaze target; a motion
     that turns the object's vertical by more than ``tip_over_tilt_deg`` is a tip-over
     (``/explore/tipped``). Not moved: when a hypothesis that looks like the object lies near its
-    old place with its top much lower (or its longest extent turned horizontal), the push tipped it
-    over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
+    old place with its top much lower (or its longest extent turned horizontal), and did not stand
+    there before the push (``static_point_m``, ``static_frac``: a low neighbour is no fallen object),
+    the push tipped it over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
     object, from the scene's remaining ones or from a new search; FAILURE after ``max_misses``
     misses in a row, or when its old place is empty and :func:`find_moved` found it elsewhere in the
     after scene (``/explore/moved_to``: :class:`FoundWhereThePushTookIt` follows it there).
@@ -1574,6 +1575,12 @@ class VerifyAndAccumulate(_Exploring):
         near = [h for h in hypotheses  # a fallen object lies within its height of its path, from where it stood to the push's end
                 if _to_segment(np.median(after.features.points_base[h], axis=0)[:2], start, start if end is None else end)
                 <= height_before + e.same_hypothesis_m]
+        last_seen: Scene | None = _get(self.bb, PUSHED_FROM)
+        if last_seen is not None:  # a neighbour that stood there before the push did not fall (the object's old place aside)
+            still = last_seen.features.points_base
+            still = still[~stood_before(still, points_before, e.same_hypothesis_m)]
+            near = [h for h in near if float(np.mean(stood_before(after.features.points_base[h], still, e.static_point_m)))
+                    < e.static_frac]
         if not near:
             return None
         found = identify(stacks, _get(self.bb, COLOR), after, near, e, self.accumulation, self.bag_of_features, self.sift_size_px)

@@ -648,6 +648,30 @@ def test_an_object_that_fell_where_no_motion_verifies_is_reseeded_where_it_lies_
     assert any("re-seeded where it lies" in r for r in read(explore.RECOVERIES))
 
 
+def test_a_low_neighbour_of_the_object_s_colour_that_stood_beside_its_path_is_no_fallen_object():
+    obj = an_object(-0.08)
+    low = ScriptedObject(TexturedPatch(np.array([0.6, -0.2, 0.745]), width_m=0.2, height_m=0.05, seed=5), 20,
+                         np.random.default_rng(5))  # flat and wide, 12 cm beside the object: as it would lie had it fallen
+    perception, push = ScriptedPerception([obj, low], image=True), ScriptedPush(obj)  # one colour: colour tells nothing
+
+    def take_away(k: int) -> None:
+        if k == 2:  # the object is taken away during its second push: nothing fell
+            robot.stereo.patches.remove(obj.patch)
+            perception.visible[0] = False
+
+    push.on_push = take_away
+    root, robot, recorder = build([obj, low], perception, push,
+                                  Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2})))
+    lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Object gone"])
+    assert root.status == Status.FAILURE and root.tip().name == "Object gone"
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, False] and history[1].tipped == ""
+    assert Status.FAILURE not in lanes["Object upright"] and set(lanes["Learn it as it lies"]) == {Status.INVALID}
+    assert not any(r.startswith("tipped over") for r in read(explore.RECOVERIES))
+    assert np.median([f.position[1] for f in read(explore.MODEL).features]) == pytest.approx(-0.08 + (
+        0.16 if push.started[0][0] is ArmSide.RIGHT else -0.16), abs=0.02)  # never re-seeded on the neighbour
+
+
 def test_the_push_is_told_the_objects_height_from_its_features():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
