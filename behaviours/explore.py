@@ -24,6 +24,8 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │   ├ Look for it (selector)
         │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
         │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ ├ Find it by colour where    none did: of the hypotheses those views saw that stand where
+        │   │ │ something moved            nothing stood before the push, the one of the object's colour
         │   │ └ Object gone                  FAILURE: off the table, or out of every view
         │   └ Gaze at object found
         ├ Keep object in reach (selector)
@@ -36,7 +38,10 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ └ Arm in reach                     else an arm that reaches it (a bring-back follows)
         ├ Push                               the chosen arm's learned skill, told the object's height
         ├ Capture                            stereo features after the push (arm back home)
-        ├ Verify and accumulate              ObjectModel.update; no motion -> the next hypothesis; tip-over?
+        ├ Verify push (selector)
+        │ ├ Verify and accumulate            ObjectModel.update; no motion -> the next hypothesis; tip-over?
+        │ └ Found where the push took it     no motion verified and its old place empty: the model re-seeded
+        │                                    where it was found by colour, where something moved
         ├ Stay upright (selector)
         │ ├ Object upright
         │ ├ Learn it as it lies              a fallen object re-seeded where it lies, descriptors kept
@@ -65,13 +70,16 @@ Blackboard keys (absolute, defined in :mod:`behaviours.keys`): ``/explore/model`
 hypotheses of the current scene), ``/explore/history`` (list of :class:`PushRecord`),
 ``/explore/recoveries`` (list of str), ``/explore/misses``, ``/explore/tried``,
 ``/explore/tipped`` (:class:`TipOver` or None), ``/explore/retained``, ``/explore/color``,
+``/explore/pushed_from`` (:class:`Scene`: the one before the push from where the model was last
+seen), ``/explore/moved_to`` (:class:`MovedFind` or None), ``/explore/searched`` (list of (Scene,
+hypotheses)),
 ``/arm/side``, ``/arm/reason``, ``/arm/predicted_end``, ``/object/target``, ``/object/position``
 and ``/object/height_m``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -93,8 +101,11 @@ from behaviours.keys import EXPLORE_HISTORY as HISTORY
 from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
 from behaviours.keys import EXPLORE_MISSES as MISSES
 from behaviours.keys import EXPLORE_MODEL as MODEL
+from behaviours.keys import EXPLORE_MOVED_TO as MOVED_TO
 from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
+from behaviours.keys import EXPLORE_PUSHED_FROM as PUSHED_FROM
 from behaviours.keys import EXPLORE_RETAINED as RETAINED
+from behaviours.keys import EXPLORE_SEARCHED as SEARCHED
 from behaviours.keys import EXPLORE_TIPPED as TIPPED
 from behaviours.keys import EXPLORE_TRIED as TRIED
 from behaviours.keys import OBJECT_HEIGHT as HEIGHT
@@ -127,11 +138,16 @@ from skills.vision.xmeans import XMeansParams
 
 @dataclass(frozen=True)
 class Scene:
-    """One capture as the exploration sees it: on-table stereo features and the left image."""
+    """One capture as the exploration sees it: on-table stereo features and the left image.
+
+    ``model_seen``: False for a scene the next push is verified from although the learned model
+    was not seen in it (a push that verified nothing): no reference of where things stood.
+    """
 
     features: FeatureSet
     image: NDArray[np.uint8] | None = None
     camera_position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    model_seen: bool = True
 
 
 @dataclass(frozen=True)
@@ -717,7 +733,8 @@ class FindHypotheses(_Exploring):
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
         super().__init__(name, session)
         self.explore, self.look = explore, look
-        self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR))
+        self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR,
+                                       PUSHED_FROM, MOVED_TO, SEARCHED))
 
     def initialise(self) -> None:
         self._tries = 0
@@ -726,7 +743,8 @@ class FindHypotheses(_Exploring):
         self._tries += 1
         scene = self.perception.capture()
         hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
-        for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None)):
+        for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None),
+                           (PUSHED_FROM, None), (MOVED_TO, None), (SEARCHED, [])):
             self.bb.set(key, empty)
         if not hypotheses:
             focus = self.explore.focus_xy_m
@@ -942,7 +960,7 @@ class ReidentifyObject(_Exploring):
         super().__init__(name, session)
         self.where, self.explore, self.accumulation, self.rigid_motion = where, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
-        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED))
+        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
         self.rng = np.random.default_rng(explore.seed + 4)
 
     def update(self) -> Status:
@@ -957,7 +975,9 @@ class ReidentifyObject(_Exploring):
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
                                      + ("" if best is None else f" (the likest: {best.describe()})"))
             self.recorder.log_text("explore/search", self.feedback_message)
+            self.bb.set(SEARCHED, list(_get(self.bb, SEARCHED, [])) + [(scene, hypotheses)])  # for the search by colour
             return Status.FAILURE
+        self.bb.set(SEARCHED, [])
         k = max(matches, key=lambda j: (found[j].matches, -(found[j].color_distance or 0.0)))
         h = hypotheses[k]
         if relocate_model(model, scene, found[k], self.rigid_motion, self.rng) is not None:
@@ -972,6 +992,136 @@ class ReidentifyObject(_Exploring):
         self.note(self.bb, "explore/search", f"search: object re-identified at {_xy(where)} from {self.where} among "
                   f"{len(hypotheses)} hypotheses by {found[k].describe()}: {how}")
         self.feedback_message = f"re-identified by {found[k].describe()}"
+        return Status.SUCCESS
+
+
+def stood_before(points: NDArray[np.float64], before: NDArray[np.float64], radius_m: float) -> NDArray[np.bool_]:
+    """Which of ``points`` (n, 3) lie within ``radius_m`` of a point of ``before`` (m, 3): something stood there already."""
+    if not len(before) or not len(points):
+        return np.zeros(len(points), bool)
+    d2 = ((points[:, None, :] - before[None, :, :]) ** 2).sum(axis=2)  # (n, m): a view's few hundred points at most
+    return d2.min(axis=1) <= radius_m ** 2
+
+
+@dataclass(frozen=True)
+class MovedFind:
+    """The object found by colour where something moved (:func:`find_moved`).
+
+    Attributes
+    ----------
+    scene : Scene
+        The view it was found in.
+    hypothesis : ndarray, shape (k,)
+        Indices into ``scene``'s features.
+    color_distance : float
+        Chi-squared distance of its colour histogram to the object's.
+    rival : float or None
+        The next moved hypothesis elsewhere's colour distance.
+    still : int
+        Hypotheses that stood where they stood before the push.
+    """
+
+    scene: Scene
+    hypothesis: NDArray[np.intp]
+    color_distance: float
+    rival: float | None
+    still: int
+
+    @property
+    def where(self) -> NDArray[np.float64]:
+        return np.median(self.scene.features.points_base[self.hypothesis], axis=0)
+
+    def describe(self) -> str:
+        rival = "" if self.rival is None else f", the next elsewhere {self.rival:.2f}"
+        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still"
+
+
+def _half_extent(points_xy: NDArray[np.float64]) -> float:
+    """The largest horizontal distance of points (n, 2) from their median, m: another view of the same object lies within it."""
+    return float(np.max(np.linalg.norm(points_xy - np.median(points_xy, axis=0), axis=1))) if len(points_xy) else 0.0
+
+
+def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[NDArray[np.intp]]]],
+               before: NDArray[np.float64], own: NDArray[np.float64], explore: ExploreParams,
+               bag_of_features: BagOfFeaturesParams) -> MovedFind | str:
+    """The object by colour among the hypotheses of ``views`` that stand where nothing stood before the push, or why not.
+
+    ``before`` (m, 3): the points seen before the push; those within ``same_hypothesis_m`` of the
+    object's own features ``own`` (k, 3) are its old place, no neighbour's. A hypothesis
+    ``static_frac`` of whose points lie within ``static_point_m`` of the others stood still. Of the
+    rest, the one nearest the object's colour ``color`` is it when within
+    ``reidentify_moved_max_color_distance`` and nearer by ``reidentify_color_margin`` than every other
+    moved hypothesis elsewhere (beyond ``same_hypothesis_m`` plus its half extent).
+    """
+    if color is None:
+        return "no colour of the object known"
+    e = explore
+    if len(before) and len(own):
+        before = before[~stood_before(before, own, e.same_hypothesis_m)]
+    moved = []  # (colour distance, scene, hypothesis)
+    still = 0
+    for scene, hypotheses in views:
+        if scene.image is None:
+            continue
+        points = scene.features.points_base
+        for h in hypotheses:
+            if float(np.mean(stood_before(points[h], before, e.static_point_m))) >= e.static_frac:
+                still += 1
+                continue
+            distance = float(chi2_distance(color, region_color(scene.image, scene.features.uv[h], bag_of_features)))
+            moved.append((distance, scene, h))
+    if not moved:
+        return f"every one of the {still} hypotheses seen stood where it stood before the push"
+    moved.sort(key=lambda m: m[0])
+    distance, scene, h = moved[0]
+    where = np.median(scene.features.points_base[h], axis=0)
+    reach = e.same_hypothesis_m + _half_extent(scene.features.points_base[h, :2])  # farther: another object, not another view
+
+    def elsewhere(m) -> bool:
+        return float(np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2])) > reach
+
+    rival = min((m[0] for m in moved[1:] if elsewhere(m)), default=None)
+    found = MovedFind(scene, h, distance, rival, still)
+    if distance > e.reidentify_moved_max_color_distance or (rival is not None and rival - distance < e.reidentify_color_margin):
+        return (f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: "
+                f"{found.describe()})")
+    return found
+
+
+class ReidentifyMoved(_Exploring):
+    """The object found by colour where something moved, when no view of the search re-identified it by descriptors.
+
+    A large push can show the object from a side never seen, or so obliquely that no descriptor
+    matches; its colour stays. :func:`find_moved` over the hypotheses the search's views saw
+    (``/explore/searched``) against the scene before the push (``/explore/pushed_from``); the model
+    is re-seeded where it is found (its descriptors kept in ``/explore/retained``). FAILURE when it
+    is not found.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
+                 rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams) -> None:
+        super().__init__(name, session)
+        self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
+        self.bag_of_features = bag_of_features
+        self.bb = _client(self, read=(COLOR, PUSHED_FROM),
+                          write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
+
+    def update(self) -> Status:
+        searched = list(_get(self.bb, SEARCHED, []))
+        self.bb.set(SEARCHED, [])  # the next search starts afresh
+        model: ObjectModel = self.bb.get(MODEL)
+        pushed_from: Scene | None = _get(self.bb, PUSHED_FROM)
+        before = np.zeros((0, 3)) if pushed_from is None else pushed_from.features.points_base
+        found = find_moved(_get(self.bb, COLOR), searched, before, np.array([f.position for f in model.features]).reshape(-1, 3),
+                           self.explore, self.bag_of_features)
+        if isinstance(found, str):
+            self.feedback_message = found
+            self.recorder.log_text("explore/search", found)
+            return Status.FAILURE
+        _, kept = reseed_model(self.bb, found.scene, found.hypothesis, self.accumulation, self.rigid_motion)
+        self.note(self.bb, "explore/search", f"search: object re-identified by colour at {_xy(found.where)} where something moved "
+                  f"({found.describe()}): re-seeded there ({len(found.hypothesis)} features, {kept} descriptor stacks kept)")
+        self.feedback_message = f"re-identified by colour ({found.describe()})"
         return Status.SUCCESS
 
 
@@ -1287,10 +1437,12 @@ class VerifyAndAccumulate(_Exploring):
     Moved: the history gains a record and the object's features become the gaze target; a motion
     that turns the object's vertical by more than ``tip_over_tilt_deg`` is a tip-over
     (``/explore/tipped``). Not moved: when a hypothesis that looks like the object lies near its
-    old place with its top much lower (or its longest extent turned horizontal), the push tipped it
-    over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
+    old place with its top much lower (or its longest extent turned horizontal), and did not stand
+    there before the push (``static_point_m``, ``static_frac``: a low neighbour is no fallen object),
+    the push tipped it over; else (a missed push or a hypothesis that is no object) the next hypothesis becomes the
     object, from the scene's remaining ones or from a new search; FAILURE after ``max_misses``
-    misses in a row.
+    misses in a row, or when its old place is empty and :func:`find_moved` found it elsewhere in the
+    after scene (``/explore/moved_to``: :class:`FoundWhereThePushTookIt` follows it there).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1300,13 +1452,16 @@ class VerifyAndAccumulate(_Exploring):
         self.table, self.explore, self.accumulation, self.rigid_motion = table, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
         self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED, PREDICTED_END),
-                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR))
+                          write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR,
+                                 PUSHED_FROM, MOVED_TO))
         self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         before: Scene = self.bb.get(BEFORE)
         after: Scene = self.bb.get(AFTER)
+        if before.model_seen:  # where everything stood when the object was last seen: tells the moved from the still
+            self.bb.set(PUSHED_FROM, before)
         height = _get(self.bb, HEIGHT)
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
@@ -1317,6 +1472,7 @@ class VerifyAndAccumulate(_Exploring):
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
                             (float(position[0]), float(position[1])), height_m=height)
         self.bb.set(TIPPED, None)
+        self.bb.set(MOVED_TO, None)
         if outcome.moved:
             self.bb.set(MISSES, 0)
             fill_moved(record, model, outcome)
@@ -1353,6 +1509,16 @@ class VerifyAndAccumulate(_Exploring):
         if misses >= self.explore.max_misses:
             self.feedback_message = f"no hypothesis moved in {misses} pushes in a row"
             return Status.FAILURE
+        own = np.array([f.position for f in model.features]).reshape(-1, 3)
+        occupied = float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) if len(own) else 1.0
+        if occupied < self.explore.static_frac:  # its old place empty: the push took it out of its features' sight
+            last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
+            moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
+                               self.bag_of_features)
+            if isinstance(moved, MovedFind):
+                self.bb.set(MOVED_TO, moved)
+                self.feedback_message = f"no motion verified, but the object left its place: found by colour at {_xy(moved.where)}"
+                return Status.FAILURE
         # the hypotheses of the scene now, but the ones already tried (their centres), the model's own, those out of reach
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
@@ -1373,7 +1539,7 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
         else:
-            self.bb.set(BEFORE, after)
+            self.bb.set(BEFORE, replace(after, model_seen=False))  # the model stays where it was last seen (pushed_from)
             self.feedback_message = "no motion: pushing again"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again")
         return Status.SUCCESS
@@ -1413,6 +1579,12 @@ class VerifyAndAccumulate(_Exploring):
         near = [h for h in hypotheses  # a fallen object lies within its height of its path, from where it stood to the push's end
                 if _to_segment(np.median(after.features.points_base[h], axis=0)[:2], start, start if end is None else end)
                 <= height_before + e.same_hypothesis_m]
+        last_seen: Scene | None = _get(self.bb, PUSHED_FROM)
+        if last_seen is not None:  # a neighbour that stood there before the push did not fall (the object's old place aside)
+            still = last_seen.features.points_base
+            still = still[~stood_before(still, points_before, e.same_hypothesis_m)]
+            near = [h for h in near if float(np.mean(stood_before(after.features.points_base[h], still, e.static_point_m)))
+                    < e.static_frac]
         if not near:
             return None
         found = identify(stacks, _get(self.bb, COLOR), after, near, e, self.accumulation, self.bag_of_features, self.sift_size_px)
@@ -1437,6 +1609,37 @@ class VerifyAndAccumulate(_Exploring):
             arrows("motion", start.T, origins - start.T)
         self.recorder.log_scalar("explore/confirmed", float(len(model.confirmed)))
         self.recorder.log_scalar("explore/candidates", float(len(model.of_state(FeatureState.CANDIDATE))))
+
+
+class FoundWhereThePushTookIt(_Exploring):
+    """A push that took the object out of its features' sight: the model re-seeded where it was found by colour.
+
+    :class:`VerifyAndAccumulate` fails when no motion verified while the object's old place is
+    empty and :func:`find_moved` found it in the after scene (``/explore/moved_to``): a large push
+    showed it from a side never seen. The model is re-seeded there (its descriptors kept), the push
+    counted a miss (it verified nothing), and the next push learns from there. Without
+    ``/explore/moved_to`` the verification's failure stands (FAILURE with its message).
+    """
+
+    def __init__(self, name: str, session: ExploreSession, accumulation: AccumulationParams, rigid_motion: RigidMotionParams,
+                 verify: py_trees.behaviour.Behaviour) -> None:
+        super().__init__(name, session)
+        self.accumulation, self.rigid_motion, self.verify = accumulation, rigid_motion, verify
+        self.bb = _client(self, read=(MOVED_TO, HISTORY), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, MOVED_TO))
+
+    def update(self) -> Status:
+        moved: MovedFind | None = _get(self.bb, MOVED_TO)
+        if moved is None:
+            self.feedback_message = self.verify.feedback_message
+            return Status.FAILURE
+        self.bb.set(MOVED_TO, None)
+        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion)
+        push = len(_get(self.bb, HISTORY, []))
+        self.note(self.bb, "explore/verify", f"push {push} took the object out of its features' sight: found by colour at "
+                  f"{_xy(moved.where)} where something moved ({moved.describe()}): re-seeded there ({len(moved.hypothesis)} "
+                  f"features, {kept} descriptor stacks kept)")
+        self.feedback_message = f"re-seeded where the push took it ({moved.describe()})"
+        return Status.SUCCESS
 
 
 def _to_segment(point: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -1593,7 +1796,12 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
             GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
         ]),
         sequence("Search the table", memory=True, children=[
-            selector("Look for it", memory=True, children=[*searches, ObjectGone("Object gone", session, table, p.explore)]),
+            selector("Look for it", memory=True, children=[
+                *searches,
+                ReidentifyMoved("Find it by colour where something moved", session, p.explore, p.accumulation, p.rigid_motion,
+                                p.bag_of_features),
+                ObjectGone("Object gone", session, table, p.explore),
+            ]),
             GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo),
         ]),
     ])
@@ -1620,14 +1828,18 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         LearnAsItLies("Learn it as it lies", session, p.explore, p.accumulation, p.rigid_motion),
         TippedOver("Tipped over", session),
     ])
+    verify = VerifyAndAccumulate("Verify and accumulate", session, table, p.explore, p.accumulation, p.rigid_motion,
+                                 p.bag_of_features, sift)
     one_push = sequence("One push", memory=True, children=[
         keep_in_view,
         keep_in_reach,
         choose_arm_,
         Push("Push", session),
         Capture("Capture", session),
-        VerifyAndAccumulate("Verify and accumulate", session, table, p.explore, p.accumulation, p.rigid_motion,
-                            p.bag_of_features, sift),
+        selector("Verify push", memory=True, children=[
+            verify,
+            FoundWhereThePushTookIt("Found where the push took it", session, p.accumulation, p.rigid_motion, verify),
+        ]),
         stay_upright,
         SnapshotHistograms("Snapshot histograms", session, p.bag_of_features),
     ])

@@ -648,6 +648,30 @@ def test_an_object_that_fell_where_no_motion_verifies_is_reseeded_where_it_lies_
     assert any("re-seeded where it lies" in r for r in read(explore.RECOVERIES))
 
 
+def test_a_low_neighbour_of_the_object_s_colour_that_stood_beside_its_path_is_no_fallen_object():
+    obj = an_object(-0.08)
+    low = ScriptedObject(TexturedPatch(np.array([0.6, -0.2, 0.745]), width_m=0.2, height_m=0.05, seed=5), 20,
+                         np.random.default_rng(5))  # flat and wide, 12 cm beside the object: as it would lie had it fallen
+    perception, push = ScriptedPerception([obj, low], image=True), ScriptedPush(obj)  # one colour: colour tells nothing
+
+    def take_away(k: int) -> None:
+        if k == 2:  # the object is taken away during its second push: nothing fell
+            robot.stereo.patches.remove(obj.patch)
+            perception.visible[0] = False
+
+    push.on_push = take_away
+    root, robot, recorder = build([obj, low], perception, push,
+                                  Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2})))
+    lanes = trace(root, robot, ["Verify and accumulate", "Object upright", "Learn it as it lies", "Object gone"])
+    assert root.status == Status.FAILURE and root.tip().name == "Object gone"
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, False] and history[1].tipped == ""
+    assert Status.FAILURE not in lanes["Object upright"] and set(lanes["Learn it as it lies"]) == {Status.INVALID}
+    assert not any(r.startswith("tipped over") for r in read(explore.RECOVERIES))
+    assert np.median([f.position[1] for f in read(explore.MODEL).features]) == pytest.approx(-0.08 + (
+        0.16 if push.started[0][0] is ArmSide.RIGHT else -0.16), abs=0.02)  # never re-seeded on the neighbour
+
+
 def test_the_push_is_told_the_objects_height_from_its_features():
     obj = an_object(-0.08)
     perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
@@ -717,3 +741,198 @@ def test_the_focus_names_the_object_it_lies_on_even_when_its_features_lie_on_its
     chosen = explore.hypotheses_to_push(points, hypotheses, params)
     assert [set(h) for h in chosen] == [set(range(12)), set(range(12, 24))]
     assert explore.hypotheses_to_push(points, hypotheses, ExploreParams()) == hypotheses  # no focus: the order stays
+
+
+class ColouredPerception(ScriptedPerception):
+    """Scenes whose image shows each visible object as a block of its own colour where its features project."""
+
+    def __init__(self, objects, colours) -> None:
+        super().__init__(objects, image=True)
+        self.colours = colours
+
+    def capture(self) -> explore.Scene:
+        scene = super().capture()
+        image = np.full((240, 320, 3), 128, np.uint8)  # grey: no hue of its own
+        start = 0
+        for k, obj in enumerate(self.objects):
+            if not self.visible[k]:
+                continue
+            uv = scene.features.uv[start:start + len(obj.local)]
+            start += len(obj.local)
+            (u0, v0), (u1, v1) = np.floor(uv.min(axis=0)).astype(int), np.ceil(uv.max(axis=0)).astype(int)
+            image[max(v0, 0):v1 + 1, max(u0, 0):u1 + 1] = self.colours[k]
+        return explore.Scene(scene.features, image, scene.camera_position)
+
+
+def lost_behind_a_new_face(neighbour_colour, out_of_view: bool):
+    """An object thrown by its second push so far that it shows a face never seen (new descriptors), beside a still neighbour.
+
+    ``out_of_view``: the capture after the push does not show it (it is seen again from the capture
+    after). Returns the object, the neighbour, the perception, the push, the tree and its ports.
+    """
+    obj = an_object(-0.08, seed=1)
+    neighbour = an_object(0.3, n=20, seed=7)  # smaller: the object is pushed first; it never moves
+    perception = ColouredPerception([obj, neighbour], [(200, 30, 30), neighbour_colour])
+    push = ScriptedPush(obj)
+    hidden_until = []
+
+    def new_face(k: int) -> None:
+        if k == 2:  # the second push throws it farther, turned: none of its descriptors is seen again
+            obj.move(0.1 if push.started[-1][0] is ArmSide.RIGHT else -0.1)
+            obj.descriptors = np.random.default_rng(11).uniform(0, 60, obj.descriptors.shape).astype(np.float32)
+            if out_of_view:
+                robot.stereo.patches.remove(obj.patch)
+                perception.visible[0] = False
+                hidden_until.append(perception.captures + 2)
+
+    def seen_again() -> None:
+        if hidden_until and perception.captures >= hidden_until[0] and not perception.visible[0]:
+            robot.stereo.patches.append(obj.patch)
+            perception.visible[0] = True
+
+    push.on_push, perception.on_capture = new_face, seen_again
+    params = Params(explore=ExploreParams(pushes=3), gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2}))
+    root, robot, recorder = build([obj, neighbour], perception, push, params)
+    return obj, neighbour, perception, push, root, robot, recorder
+
+
+def thrown_y(push: ScriptedPush) -> float:
+    """Where the scripted pushes left the object before the third push: two throws, and the second's extra 10 cm."""
+    return -0.08 + sum((0.16 if s is ArmSide.RIGHT else -0.16) for s, _ in push.started[:2]) + (
+        0.1 if push.started[1][0] is ArmSide.RIGHT else -0.1)
+
+
+def test_a_lost_object_showing_a_face_never_seen_is_found_by_colour_where_something_moved_not_in_a_still_neighbour():
+    # the neighbour has the object's colour too: only where things moved tells them apart
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=True)
+    searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
+    by_colour = "Find it by colour where something moved"
+    lanes = trace(root, robot, ["Relocate object", *searches, by_colour, "Object gone", "Gaze at object found", "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert read(explore.MODEL).pushes == 3 and len(push.started) == 4  # the second push verified nothing: it was lost
+    # every view's search by descriptors failed, in turn, before the search by colour found it; nothing said it gone
+    order = [first(lanes[s], Status.FAILURE) for s in searches]
+    found = first(lanes[by_colour], Status.SUCCESS)
+    assert first(lanes["Relocate object"], Status.FAILURE) <= order[0] and order == sorted(order) and order[-1] == found
+    assert len(set(order)) == len(searches)  # one view after the other, and the colour search in the tick of the last
+    assert changes(lanes[by_colour])[:2] == [Status.INVALID, Status.SUCCESS] and Status.FAILURE not in lanes[by_colour]
+    assert Status.FAILURE not in lanes["Object gone"] and Status.SUCCESS not in lanes["Object gone"]
+    assert first(lanes["Gaze at object found"], Status.SUCCESS) > found
+    # the third push went to the object where it was thrown, not to the still neighbour of its colour
+    assert abs(push.started[2][1][1] - thrown_y(push)) < 0.03
+    assert abs(push.started[2][1][1] - neighbour.patch.centre_base[1]) > 0.1
+    line = next(r for r in read(explore.RECOVERIES) if r.startswith("search: object re-identified by colour"))
+    assert f"{len(searches)} hypotheses stood still" in line  # the neighbour, in every view
+    assert ("log_text", ("explore/search", line, "WARN")) in recorder.calls
+    model = read(explore.MODEL)
+    assert np.median([f.position[1] for f in model.confirmed]) == pytest.approx(obj.patch.centre_base[1], abs=0.02)
+
+
+def test_a_lost_object_of_no_moved_hypothesis_s_colour_is_gone_saying_so():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200), out_of_view=True)
+    by_colour = "Find it by colour where something moved"
+    new_face = push.on_push
+
+    def new_face_and_colour(k: int) -> None:
+        new_face(k)
+        if k == 2:  # it also shows another colour now: nothing of the object's colour moved
+            perception.colours = [(30, 200, 30), (30, 30, 200)]
+
+    push.on_push = new_face_and_colour
+    lanes = trace(root, robot, [by_colour, "Object gone"])
+    assert root.status == Status.FAILURE and root.tip().name == "Object gone"
+    assert changes(lanes[by_colour])[:2] == [Status.INVALID, Status.FAILURE]
+    assert first(lanes[by_colour], Status.FAILURE) == first(lanes["Object gone"], Status.FAILURE)
+    assert any(c[0] == "log_text" and c[1][0] == "explore/search" and "moved hypotheses has the object's colour" in c[1][1]
+               for c in recorder.calls)
+
+
+def test_a_push_that_takes_the_object_out_of_its_features_sight_is_followed_by_colour_where_it_went():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=False)
+    follow = "Found where the push took it"
+    searches = [f"Re-identify object from {where}" for where, _ in explore.search_points(TABLE, ExploreParams())]
+    lanes = trace(root, robot, ["Verify and accumulate", follow, "Relocate object", *searches, "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert read(explore.MODEL).pushes == 3 and len(push.started) == 4
+    # the second push's verification failed (its old place empty), and in that very tick the model followed it
+    verify = lanes["Verify and accumulate"]
+    failed = first(verify, Status.FAILURE)
+    assert lanes[follow][failed] == Status.SUCCESS and changes(lanes[follow])[:2] == [Status.INVALID, Status.SUCCESS]
+    assert verify.count(Status.FAILURE) == 1 and Status.FAILURE not in lanes[follow]
+    # no gaze was lost, nothing was searched for: the next push went where it was thrown, not to the still neighbour
+    for name in ["Relocate object", *searches]:
+        assert set(lanes[name]) == {Status.INVALID}
+    assert abs(push.started[2][1][1] - thrown_y(push)) < 0.03
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, False, True, True]
+    line = next(r for r in read(explore.RECOVERIES) if r.startswith("push 2 took the object out of its features' sight"))
+    assert "1 hypotheses stood still" in line and ("log_text", ("explore/verify", line, "WARN")) in recorder.calls
+
+
+def test_a_push_that_missed_the_object_is_no_large_push_and_is_not_followed():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((200, 30, 30), out_of_view=False)
+    def miss(k: int) -> None:
+        if k == 2:  # the first push moved it (it is learned); this and every later one miss: its old place stays full
+            push.pushed = None
+
+    push.on_push = miss
+    lanes = trace(root, robot, ["Verify and accumulate", "Found where the push took it"])
+    assert [r.moved for r in read(explore.HISTORY)] == [True, False, False, False]
+    assert root.status == Status.FAILURE and "no hypothesis moved in 3 pushes in a row" in root.tip().feedback_message
+    follow = lanes["Found where the push took it"]
+    assert changes(follow) == [Status.INVALID, Status.FAILURE] and follow.index(Status.FAILURE) == len(follow) - 1
+    assert not any("out of its features' sight" in r for r in read(explore.RECOVERIES) or [])
+
+
+def _blob_scene(blobs):
+    """A scene of point blobs, each (centre (3,), n, colour): its hypotheses are the blobs; the image paints each in its colour."""
+    rng = np.random.default_rng(3)
+    points, uv, hypotheses = [], [], []
+    image = np.full((240, 320, 3), 128, np.uint8)
+    for k, (centre, n, colour) in enumerate(blobs):
+        p = np.asarray(centre) + rng.uniform(-0.03, 0.03, (n, 3))
+        u0 = 20 + 70 * k
+        q = np.column_stack((rng.uniform(u0, u0 + 40, n), rng.uniform(80, 160, n)))
+        image[80:161, u0:u0 + 41] = colour
+        hypotheses.append(np.arange(sum(len(x) for x in points), sum(len(x) for x in points) + n))
+        points.append(p)
+        uv.append(q)
+    features = FeatureSet(np.vstack(points), np.vstack(uv), np.zeros((len(np.vstack(points)), 128), np.float32))
+    return explore.Scene(features, image, np.array([0.15, 0.0, 1.35])), hypotheses
+
+
+RED, BLUE, REDDISH = (200, 30, 30), (30, 30, 200), (200, 60, 40)
+
+
+def _red_histogram():
+    scene, hypotheses = _blob_scene([((0.6, 0.0, 0.8), 20, RED)])
+    return explore.region_color(scene.image, scene.features.uv[hypotheses[0]], Params().bag_of_features)
+
+
+@pytest.mark.parametrize("blobs, found_at", [
+    # a still red neighbour where it stood, the object moved (red) elsewhere: the moved one
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, RED)], (0.6, -0.2)),
+    # two moved hypotheses of about the object's colour, far apart: no answer
+    ([((0.5, 0.1, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, REDDISH)], None),
+    # only a blue hypothesis moved: not the object
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, BLUE)], None),
+])
+def test_find_moved_takes_the_hypothesis_of_the_object_s_colour_where_nothing_stood_and_only_a_clear_one(blobs, found_at):
+    before, _ = _blob_scene([((0.5, 0.3, 0.8), 20, RED), ((0.6, 0.1, 0.8), 20, RED)])  # a neighbour, and the object (its own place)
+    own = before.features.points_base[20:]
+    scene, hypotheses = _blob_scene(blobs)
+    found = explore.find_moved(_red_histogram(), [(scene, hypotheses)], before.features.points_base, own, ExploreParams(),
+                               Params().bag_of_features)
+    if found_at is None:
+        assert isinstance(found, str) and "moved hypotheses has the object's colour" in found
+    else:
+        assert isinstance(found, explore.MovedFind), found
+        assert found.where[:2] == pytest.approx(found_at, abs=0.02) and found.still == 1
+
+
+def test_find_moved_without_the_object_s_colour_or_with_every_hypothesis_still_says_why():
+    before, _ = _blob_scene([((0.5, 0.3, 0.8), 20, RED)])
+    scene, hypotheses = _blob_scene([((0.5, 0.3, 0.8), 20, RED)])
+    args = ([(scene, hypotheses)], before.features.points_base, np.zeros((0, 3)), ExploreParams(), Params().bag_of_features)
+    assert explore.find_moved(None, *args) == "no colour of the object known"
+    assert explore.find_moved(_red_histogram(), *args) == "every one of the 1 hypotheses seen stood where it stood before the push"
