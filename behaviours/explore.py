@@ -102,8 +102,8 @@ from behaviours.keys import EXPLORE_HYPOTHESES as HYPOTHESES
 from behaviours.keys import EXPLORE_MISSES as MISSES
 from behaviours.keys import EXPLORE_MODEL as MODEL
 from behaviours.keys import EXPLORE_MOVED_TO as MOVED_TO
-from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
 from behaviours.keys import EXPLORE_PUSHED_FROM as PUSHED_FROM
+from behaviours.keys import EXPLORE_RECOVERIES as RECOVERIES
 from behaviours.keys import EXPLORE_RETAINED as RETAINED
 from behaviours.keys import EXPLORE_SEARCHED as SEARCHED
 from behaviours.keys import EXPLORE_TIPPED as TIPPED

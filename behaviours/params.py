@@ -29,8 +29,8 @@ from skills.motion.dmp import DMPParams
 from skills.motion.generalize import GPParams
 from skills.motion.ik import IKParams
 from skills.motion.lwr import LWRParams
-from skills.motion.select import QuerySelectionParams
 from skills.motion.prediction import PredictionParams
+from skills.motion.select import QuerySelectionParams
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams
 from skills.vision.stereo import StereoMatchParams

@@ -9,14 +9,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from behaviours.ports import ImageFeatures, Recorder, Robot, StereoFrame
-from skills.vision.segmentation import (
-    SegmentationParams,
-    Sighting,
-    TableRegion,
-    cluster_sightings,
-    on_table,
-    with_region_points,
-)
+from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion, cluster_sightings, on_table, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
 
 

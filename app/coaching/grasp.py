@@ -36,7 +36,15 @@ import pybullet as pb
 import rerun as rr
 from numpy.typing import NDArray
 
-from app.coaching.session import CoachingSession, CoachPull, coach_config, coach_recording, fit_mpg, fit_selected_mpg, write_summary
+from app.coaching.session import (
+    CoachingSession,
+    CoachPull,
+    coach_config,
+    coach_recording,
+    fit_mpg,
+    fit_selected_mpg,
+    write_summary,
+)
 from app.experience import Demonstrations, ExperienceStore
 from app.params import CoachParams
 from app.session import task_context

@@ -40,9 +40,9 @@ from skills.control.guiding import GuidingController, rotation_error
 from skills.control.reach_controller import MinimumJerkReference
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import MPG, TrajectoryDatabase
-from skills.motion.select import CandidateSignals, QuerySelection, mpg_score, select_query
 from skills.motion.kinematics import SerialChain
 from skills.motion.minimum_jerk import profile
+from skills.motion.select import CandidateSignals, QuerySelection, mpg_score, select_query
 
 #: Turns of the head that put a point on the optical axis: each turn corrects the pan/tilt error seen from
 #: where the cameras are, which moves with the head, so a few rounds converge (to about 0.002 deg).

@@ -14,8 +14,8 @@ import pytest
 from app.bench import hypotheses, reach, recognition
 from app.bench.campaign import CampaignResult, Outcome
 from app.bench.explore import (
-    ERROR,
     DEFAULT_KINDS,
+    ERROR,
     KINDS,
     OTHER,
     SEED,

@@ -11,7 +11,17 @@ from behaviours import explore
 from behaviours.explore_params import ExploreParams
 from behaviours.ports import ArmSide
 from behaviours.push import PushParams
-from tests.behaviours.test_explore_tree import ScriptedPerception, ScriptedPush, an_object, build, changes, first, read, trace, within
+from tests.behaviours.test_explore_tree import (
+    ScriptedPerception,
+    ScriptedPush,
+    an_object,
+    build,
+    changes,
+    first,
+    read,
+    trace,
+    within,
+)
 
 
 class MissingPush(ScriptedPush):

@@ -27,7 +27,6 @@ from tests.fakes import TexturedPatch
 from tests.skills.test_regions import BASELINE_M, COLOUR, SIZE, K, box_corners, render
 
 
-
 def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Pose (4, 4) of a camera at ``eye`` looking at ``target`` (base frame), its x axis horizontal, y pointing down."""
     z = (target - eye) / np.linalg.norm(target - eye)

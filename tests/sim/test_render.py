@@ -1,18 +1,15 @@
 """The cheap render path: same pixels for the floor and table, the same physics, a simplified robot drawn."""
 
-from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 import pytest
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.render import cluster_mesh, read_obj, render_urdf, tiled_box_mesh
 from app.sim.robot import noise_table
 from app.sim.urdf_model import ROBOT_URDF
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
-
-from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 # TinyRenderer's draw-order and mesh choices (the EGL plugin rasterises with a depth test of its own).
 OLD = {"renderer": "tiny", "planes_last": False, "plane_tile_m": 0.0, "robot_mesh_cell_m": 0.0, "noise": "float"}

@@ -4,12 +4,11 @@ truth only on request, EGL optional with a clean fall-back to TinyRenderer."""
 import numpy as np
 import pybullet as pb
 import pytest
+from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation, render
 from app.sim.render import egl_available, load_renderer
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
-
-from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 pytestmark = pytest.mark.sim
 
@@ -145,7 +144,7 @@ def test_egl_draws_the_textured_scene_tinyrenderer_draws():
             sim.evaluation.record_captures()
             frame = sim.robot.stereo.capture()
             shots[name] = (frame.left, sim.evaluation.last_capture().mask("a"))
-    (tiny, tiny_mask), (egl, egl_mask) = shots["tiny"], shots["egl"]
+    (_, tiny_mask), (egl, egl_mask) = shots["tiny"], shots["egl"]
     assert np.mean(tiny_mask == egl_mask) > 0.99  # same geometry and segmentation
     both = tiny_mask & egl_mask
     assert egl[both].std() > 20  # the object's texture is drawn (untextured it would be one shaded white)

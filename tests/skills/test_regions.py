@@ -14,14 +14,7 @@ import pytest
 from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
-from skills.vision.regions import (
-    RegionParams,
-    detect_regions,
-    match_regions,
-    region_descriptor,
-    region_points,
-    untextured,
-)
+from skills.vision.regions import RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo

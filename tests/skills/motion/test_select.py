@@ -7,8 +7,15 @@ import pytest
 from scipy.linalg import cho_factor, cho_solve
 
 from skills.motion.generalize import GPParams, ard_kernel
-from skills.motion.select import (CandidateSignals, QuerySelection, QuerySelectionParams, ard_relevance, loo_means,
-                                  select_query, standardise)
+from skills.motion.select import (
+    CandidateSignals,
+    QuerySelection,
+    QuerySelectionParams,
+    ard_relevance,
+    loo_means,
+    select_query,
+    standardise,
+)
 
 FAST = GPParams(n_restarts=1)
 NAMES = ("a", "noise", "b", "clock", "floor", "c")
