@@ -22,9 +22,12 @@ from tests.app.conftest import without_timings
 pytestmark = pytest.mark.sim
 
 
-def small(world: str, tmp: Path, store: Path) -> Path:
+def small(world: str, tmp: Path, store: Path, latency_frames: int | None = None) -> Path:
+    """``world`` on the small library in ``store``; ``latency_frames`` overrides the cameras' (frames one camera period old)."""
     doc = tomllib.loads((WORLDS_DIR / world).read_text(encoding="utf-8"))
     doc.setdefault("robot", {})["urdf"] = str((WORLDS_DIR / "robots" / "xperience_upper_body.urdf").resolve())
+    if latency_frames is not None:
+        doc["robot"].setdefault("stereo", {})["latency_frames"] = latency_frames
     obj = doc["objects"][0]
     params = doc.setdefault("params", {})
     params["reach"] = {**params.get("reach", {}), "skill": "grasp_test", "store_dir": str(store), "track_every_ticks": 3}
@@ -62,8 +65,9 @@ def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path
     assert_task_recording(result.recording, "reach")
 
 
-def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store):
-    world = small("reach_perturbed.toml", tmp_path, store)
+@pytest.mark.parametrize("latency_frames", [0, 1])
+def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store, latency_frames):
+    world = small("reach_perturbed.toml", tmp_path, store, latency_frames)
     s = run_coached(world, out=tmp_path / "perturbed.rrd").summary
     assert s["status"] == "SUCCESS", s.get("failure_reason")
     assert s["grasped"]
