@@ -117,8 +117,11 @@ class SimArmDynamics:
     would: the same recursive Newton-Euler operations on each chain.
     """
 
-    def __init__(self, state: BodyState, dofs: list[int]) -> None:
+    def __init__(self, state: BodyState, dofs: list[int],
+                 joint_limits: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None) -> None:
         self._state = state
+        #: The arm's joints' (lower, upper) limits (n,) rad, from the URDF (the reach controller's soft limits while compliant).
+        self.joint_limits = joint_limits
         self._dofs = np.asarray(dofs)
         self._dof_list = [int(k) for k in dofs]
         first = self._dof_list[0]
@@ -197,7 +200,9 @@ class SimArm:
         self._joint_indices = [state.model.joint_index[name] for name in self._names]
         self._fingers = [state.model.joint_index[name] for name in finger_joint_names(side.value)]
         self._wrist_joint = state.model.joint_index[f"{side.value}_wrist_ft"]
-        self._dynamics = SimArmDynamics(state, self._dofs)
+        infos = [pb.getJointInfo(self._body, j, physicsClientId=self._client) for j in self._joint_indices]
+        limits = (np.array([info[8] for info in infos], dtype=float), np.array([info[9] for info in infos], dtype=float))
+        self._dynamics = SimArmDynamics(state, self._dofs, limits)
         # The arm's movable joints are consecutive (SimArmDynamics checks it): a slice reads them without fancy indexing.
         self._span = slice(self._dofs[0], self._dofs[0] + len(self._dofs))
         self._controller: Controller | None = None

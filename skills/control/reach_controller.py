@@ -109,6 +109,11 @@ class ReachController:
         # h(q, qd): the model's own bias term where it has one (one call, no zero acceleration to build).
         bias = getattr(dynamics, "bias", None)
         self._bias = bias if callable(bias) else (lambda q, qd: dynamics.inverse_dynamics(q, qd, self._zeros))
+        # The joints' (lower, upper) limits (n,) rad where the model knows them: the soft limits while compliant.
+        limits = getattr(dynamics, "joint_limits", None)
+        margin = stiffness.limit_margin_rad
+        self._soft_limits = None if limits is None or margin <= 0 else (np.asarray(limits[0], float) + margin,
+                                                                         np.asarray(limits[1], float) - margin)
         self._mass: NDArray[np.float64] | None = None
         self._mass_every = max(1, int(round(control.inertia_period_s * control.control_hz)))
         self._steps_since_mass = 0
@@ -199,6 +204,17 @@ class ReachController:
         self._steps_since_mass += 1
         return self._mass, False
 
+    def _limit_acceleration(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Soft joint limits (n,) rad/s^2: inside ``limit_margin_rad`` of a limit a spring on the depth and a damper on the
+        motion towards the limit; zero elsewhere (the compliant arm stays free)."""
+        low, high = self._soft_limits  # type: ignore[misc]
+        p = self._stiffness_params
+        below, above = np.maximum(low - q, 0.0), np.maximum(q - high, 0.0)
+        if not (below.any() or above.any()):
+            return self._zeros
+        towards = np.where(below > 0, np.minimum(qd, 0.0), 0.0) + np.where(above > 0, np.maximum(qd, 0.0), 0.0)
+        return p.limit_kp * (below - above) - p.limit_kv * towards
+
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
         started, started_cpu = time.perf_counter(), time.thread_time()
         q, qd = state.position, state.velocity
@@ -229,6 +245,8 @@ class ReachController:
             # so the law is the low damping gain alone.
             self.setpoint = q
             command = -self._stiffness_params.low_kv * qd
+            if self._soft_limits is not None:
+                command += self._limit_acceleration(q, qd)
             if not self.stopped and self.runner is not None and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
                 self._last_regen_s = now
                 self._regenerate(q)

@@ -31,6 +31,14 @@ class StiffnessParams(ParamGroup):
     min_low_s: float = Field(0.3, ge=0, description="Shortest compliant spell, s.")
     low_kp: float = Field(2.0, ge=0, description="Compliant-mode stiffness gain, s^-2.")
     low_kv: float = Field(6.0, ge=0, description="Compliant-mode damping gain, s^-1.")
+    limit_margin_rad: float = Field(
+        0.15, ge=0, description="Compliant, a joint closer than this to one of its limits is braked and pushed back (soft joint "
+        "limits, as the LWR's compliant modes have): a pushed arm that coasts on would otherwise hit the hard stop, whose "
+        "reaction the observer reads as an external torque above the hard limit; 0: none, rad (ours).")
+    limit_kp: float = Field(100.0, ge=0, description="Soft joint limit stiffness inside the margin, s^-2 (rad/s^2 per rad of depth).")
+    limit_kv: float = Field(
+        40.0, ge=0, description="Soft joint limit damping of motion towards the limit inside the margin, s^-1: a joint coasting "
+        "at 1.5 rad/s stops within about 0.04 rad (ours).")
 
 
 class StiffnessMode(str, Enum):

@@ -86,3 +86,49 @@ def test_a_hand_that_stays_on_its_side_keeps_its_primitive():
     for _ in range(90):
         controller.step(JointState(np.full(N, 0.495), np.zeros(N), np.zeros(N)), 1e-3)  # within the margin: no switch
     assert controller.side == "right" and [side for _, side in controller.log.sides] == ["right"]
+
+
+class LimitedUnitDynamics(UnitDynamics):
+    """H = I, h = 0, with the joints' limits (lower, upper) the controller's soft limits read."""
+
+    def __init__(self, lower: float, upper: float) -> None:
+        self.joint_limits = (np.full(N, lower), np.full(N, upper))
+
+
+def coast_towards_the_limit(stiffness: StiffnessParams, upper: float = 2.0, start: float = 1.85, speed: float = 1.5, steps: int = 600):
+    """A compliant arm (H = I) let go at ``start`` with ``speed`` rad/s towards the upper limit: the joint path (steps,) and the controller.
+
+    Undamped but for ``low_kv`` it would coast ``speed / low_kv`` (0.25 rad) on: through a limit 0.15 rad away.
+    """
+    dt = 1e-3
+    reach = ReachControlParams(hard_torque_limit_nm=1e9)
+    controller = ReachController(LimitedUnitDynamics(-upper, upper), hold_dmp(np.zeros(N)), "right", lambda q: (hold_dmp(q), "right"),
+                                 ControlParams(), stiffness, ObserverParams(), reach)
+    controller.switch = ScriptedSwitch(0, steps + 1)  # compliant throughout
+    q, qd, path = np.full(N, start), np.full(N, speed), []
+    for _ in range(steps):
+        torque = controller.step(JointState(q.copy(), qd.copy(), np.zeros(N)), dt)
+        qd = qd + torque * dt  # H = I, h = 0, nobody touching the arm
+        q = q + qd * dt
+        path.append(q[0])
+    return np.array(path), controller
+
+
+def test_a_compliant_arm_coasting_towards_a_joint_limit_stops_short_of_it():
+    """The cause of a safety stop in ``bench reach``: a pushed compliant arm coasted into joint 2's hard stop, whose reaction
+    the observer read as 65 N m of external torque. The soft limits brake it inside the margin, short of the limit."""
+    upper = 2.0
+    path, controller = coast_towards_the_limit(StiffnessParams(), upper)
+    margin = StiffnessParams().limit_margin_rad
+    assert path.max() < upper, f"reached {path.max():.3f} rad, limit {upper}"
+    assert path.max() > upper - margin, "the brake acts inside the margin only"
+    assert np.abs(controller.external_torque).max() < 1e-6, "the brake is commanded torque, not a person's"
+    # Without soft limits the same coast runs through the limit (what the hard stop then catches).
+    free, _ = coast_towards_the_limit(StiffnessParams(limit_margin_rad=0.0), upper)
+    assert free.max() > upper
+
+
+def test_a_compliant_arm_away_from_its_limits_is_left_free():
+    path, _ = coast_towards_the_limit(StiffnessParams(), upper=2.0, start=0.0)
+    free, _ = coast_towards_the_limit(StiffnessParams(limit_margin_rad=0.0), upper=2.0, start=0.0)
+    assert np.array_equal(path, free)
