@@ -73,9 +73,16 @@ def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_gra
     assert s["grasped"]
     assert s["perturbation_onset_s"] is not None and s["detection_latency_ms"] <= 10
     assert s["regenerations"] > 5 and abs(s["regen_period_ms_median"] - 30) < 2
-    # The push carries the hand across the object: the left primitive takes over at least once (the small
-    # library's primitives may switch again on the way in; side_correct is the benchmark's figure).
-    assert s["side_initial"] == "right" and s["switches"] >= 1 and s["side_expected"] in ("left", "right")
+    assert s["side_initial"] == "right" and s["side_expected"] in ("left", "right")
+    if latency_frames == 0:
+        # The push carries the hand across the object: the left primitive takes over at least once (the small
+        # library's primitives may switch again on the way in; side_correct is the benchmark's figure).
+        assert s["switches"] >= 1
+    else:
+        # With frames one period old the look subtree takes two more ticks, so the reach starts 67 ms later and the
+        # scripted push (placed beside the palm at 1.5 s) leaves the hand 3 mm past the object's centre line, inside
+        # the 10 mm side margin (measured): no switch is due, and the primitive must be the one for where the hand is.
+        assert s["side_correct"], (s["side_final"], s["side_expected"])
     assert 0 < s["max_contact_force_N"] < 140
     assert s["max_external_torque_Nm"] > 0.8
 
