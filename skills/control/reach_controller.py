@@ -56,6 +56,11 @@ class ReachControlParams(ParamGroup):
     )
     reached_joint_rad: float = Field(0.01, gt=0, description="Largest joint error from the generalised goal that counts as reached, rad.")
     reached_speed_rad_s: float = Field(0.03, gt=0, description="Largest joint speed that counts as reached, rad/s.")
+    restart_phase_after_push: bool = Field(
+        False, description="When a push ends, the newest primitive starts its phase afresh (the whole coached approach shape, "
+        "from above, from where the push left the arm) instead of continuing the interrupted reach's phase (the forcing term "
+        "nearly spent: a straight joint-space line to the goal, which after a push past the object sweeps the fingers through "
+        "it); false: continue the phase, the old path (ours).")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
@@ -174,11 +179,11 @@ class ReachController:
                     and np.max(np.abs(self.velocity)) < self._reach.reached_speed_rad_s)
 
     # --- the control loop ----------------------------------------------------------------------
-    def _start_runner(self, state: JointState) -> None:
+    def _start_runner(self, state: JointState, fresh_phase: bool = False) -> None:
         dmp, side = self._pending  # type: ignore[misc]
         previous = self.runner
         runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
-        if previous is not None:  # phase and time go on: the newest primitive continues the reach
+        if previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach
             runner.x, runner.t = previous.x, previous.t
         self.runner, self.dmp, self._pending = runner, dmp, None
         if side != self.side:
@@ -257,13 +262,15 @@ class ReachController:
                 runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
         else:
             kp, kv = self._control.kp, self._control.kv
+            fresh_phase = False
             if before is StiffnessMode.LOW and self.runner is not None:
+                fresh_phase = self._reach.restart_phase_after_push
                 # The newest primitive, from where the push left the arm, for the side the hand is on now:
                 # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
                 # came to rest, possibly still on the object's other side.
                 self._regenerate(q)
             if self._pending is not None:
-                self._start_runner(state)
+                self._start_runner(state, fresh_phase)
             if self.runner is not None:
                 q_ref, qd_ref, qdd_ref = self.runner.step(dt)
             elif self._reference is not None:

@@ -132,3 +132,19 @@ def test_a_compliant_arm_away_from_its_limits_is_left_free():
     path, _ = coast_towards_the_limit(StiffnessParams(), upper=2.0, start=0.0)
     free, _ = coast_towards_the_limit(StiffnessParams(limit_margin_rad=0.0), upper=2.0, start=0.0)
     assert np.array_equal(path, free)
+
+
+def test_restart_phase_after_push_starts_the_newest_primitive_from_the_beginning_of_its_phase():
+    """Off (the old path), the primitive after a push continues the interrupted reach's phase (its forcing term nearly spent);
+    on, it starts its phase afresh: the whole coached approach shape from where the push left the arm."""
+    phases = {}
+    for restart in (False, True):
+        reach = ReachControlParams(hard_torque_limit_nm=1e9, restart_phase_after_push=restart)
+        controller = ReachController(UnitDynamics(), hold_dmp(np.zeros(N)), "right", lambda q: (hold_dmp(q), "right"), ControlParams(),
+                                     StiffnessParams(), ObserverParams(), reach)
+        controller.switch = ScriptedSwitch(400, 500)  # a push from 0.4 s to 0.5 s
+        for _ in range(501):
+            controller.step(JointState(np.zeros(N), np.zeros(N), np.zeros(N)), 1e-3)
+        phases[restart] = (controller.runner.x, controller.runner.t)
+    assert phases[False][0] < 0.5 and phases[False][1] > 0.49
+    assert phases[True][0] > 0.99 and phases[True][1] < 0.01
