@@ -450,6 +450,8 @@ class TrackObject(_ArmBehaviour):
     def __init__(self, name: str, reach: ReachParams, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams,
                  stereo: StereoMatchParams) -> None:
         super().__init__(name, reach)
+        if reach.track_hand_clearance_m is not None:  # the reach's own hand filter for its tracking
+            segmentation = segmentation.model_copy(update={"hand_clearance_m": reach.track_hand_clearance_m})
         self.gaze, self.table, self.segmentation, self.stereo = gaze, table, segmentation, stereo
         for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE)):
             self.blackboard.register_key(key, access=access)

@@ -74,6 +74,10 @@ class ReachParams(ReachControlParams):
         3, ge=1, description="With fewer pairs a sighting leaves the estimate as it is; track_window such sightings in a row make the "
         "latest the new reference (its own position) (ours)."
     )
+    track_hand_clearance_m: float | None = Field(
+        None, gt=0, description="While reaching, stereo points this close to a hand are the hand (instead of "
+        "segmentation.hand_clearance_m, 12 cm, which blinds the tracker once the hand is within about 15 cm of the object: an "
+        "object sliding then leaves a stale goal); None: the segmentation's, the old path, m (ours: unvalidated on the 40 episodes).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")

@@ -286,3 +286,29 @@ def test_the_hard_torque_limit_stops_the_arm_compliant_and_fails_with_that_reaso
     assert monitor.status == F and "hard torque limit" in monitor.feedback_message
     assert "hard torque limit" in node(root, "Grasp (retry once)").feedback_message
     assert read(reach_module.RECORD).attempts == 1, "a safety stop is never retried"
+
+
+@pytest.mark.parametrize("clearance_m", [None, 0.04])
+def test_an_object_sliding_beside_the_hand_is_tracked_with_the_reach_own_hand_filter(store, clearance_m):
+    """The cause of a stale goal in ``bench reach`` (episode 5): with the hand 5 cm in front of the object every stereo point
+    of it lies within the segmentation's 12 cm hand clearance, so the tracker sees nothing and a slide goes unnoticed;
+    ``track_hand_clearance_m`` (4 cm here) keeps the object's points and the estimate follows."""
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, _ = build(robot, store, track_hand_clearance_m=clearance_m)
+    start_reaching(root, robot)
+    for _ in range(6):
+        tick(root, robot)
+    robot.arm.q = joints_for(OBJECT + np.array([-0.05, 0.0, 0.0]))  # a person holds the hand still in front of the object
+    robot.arm.qd = np.zeros(7)
+    robot.arm.step = lambda dt: None
+    before = read(reach_module.OBJECT).copy()
+    patch.centre_base = OBJECT + np.array([0.0, 0.04, 0.0])  # someone slides it 4 cm to the left
+    for _ in range(10):
+        assert tick(root, robot) == R
+    moved = read(reach_module.OBJECT)[1] - before[1]
+    if clearance_m is None:
+        assert abs(moved) < 0.005, "the old filter: the object behind the hand's 12 cm sphere is not seen"
+        assert node(root, "Track object").feedback_message.startswith("object not seen")
+    else:
+        assert moved > 0.025, f"the estimate followed the slide by {1e3 * moved:.0f} mm only"
