@@ -32,7 +32,7 @@ class StiffnessParams(ParamGroup):
     low_kp: float = Field(2.0, ge=0, description="Compliant-mode stiffness gain, s^-2.")
     low_kv: float = Field(6.0, ge=0, description="Compliant-mode damping gain, s^-1.")
     limit_margin_rad: float = Field(
-        0.15, ge=0, description="Compliant, a joint closer than this to one of its limits is braked and pushed back (soft joint "
+        0.05, ge=0, description="Compliant, a joint closer than this to one of its limits is braked and pushed back (soft joint "
         "limits, as the LWR's compliant modes have): a pushed arm that coasts on would otherwise hit the hard stop, whose "
         "reaction the observer reads as an external torque above the hard limit; 0: none, rad (ours).")
     limit_kp: float = Field(100.0, ge=0, description="Soft joint limit stiffness inside the margin, s^-2 (rad/s^2 per rad of depth).")
