@@ -56,6 +56,11 @@ class ReachControlParams(ParamGroup):
     )
     reached_joint_rad: float = Field(0.01, gt=0, description="Largest joint error from the generalised goal that counts as reached, rad.")
     reached_speed_rad_s: float = Field(0.03, gt=0, description="Largest joint speed that counts as reached, rad/s.")
+    restart_phase_after_push: bool = Field(
+        False, description="When a push ends, the newest primitive starts its phase afresh (the whole coached approach shape, "
+        "from above, from where the push left the arm) instead of continuing the interrupted reach's phase (the forcing term "
+        "nearly spent: a straight joint-space line to the goal, which after a push past the object sweeps the fingers through "
+        "it); false: continue the phase, the old path (ours).")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
@@ -109,6 +114,11 @@ class ReachController:
         # h(q, qd): the model's own bias term where it has one (one call, no zero acceleration to build).
         bias = getattr(dynamics, "bias", None)
         self._bias = bias if callable(bias) else (lambda q, qd: dynamics.inverse_dynamics(q, qd, self._zeros))
+        # The joints' (lower, upper) limits (n,) rad where the model knows them: the soft limits while compliant.
+        limits = getattr(dynamics, "joint_limits", None)
+        margin = stiffness.limit_margin_rad
+        self._soft_limits = None if limits is None or margin <= 0 else (np.asarray(limits[0], float) + margin,
+                                                                         np.asarray(limits[1], float) - margin)
         self._mass: NDArray[np.float64] | None = None
         self._mass_every = max(1, int(round(control.inertia_period_s * control.control_hz)))
         self._steps_since_mass = 0
@@ -169,11 +179,11 @@ class ReachController:
                     and np.max(np.abs(self.velocity)) < self._reach.reached_speed_rad_s)
 
     # --- the control loop ----------------------------------------------------------------------
-    def _start_runner(self, state: JointState) -> None:
+    def _start_runner(self, state: JointState, fresh_phase: bool = False) -> None:
         dmp, side = self._pending  # type: ignore[misc]
         previous = self.runner
         runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
-        if previous is not None:  # phase and time go on: the newest primitive continues the reach
+        if previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach
             runner.x, runner.t = previous.x, previous.t
         self.runner, self.dmp, self._pending = runner, dmp, None
         if side != self.side:
@@ -198,6 +208,17 @@ class ReachController:
             return self._mass, True
         self._steps_since_mass += 1
         return self._mass, False
+
+    def _limit_acceleration(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Soft joint limits (n,) rad/s^2: inside ``limit_margin_rad`` of a limit a spring on the depth and a damper on the
+        motion towards the limit; zero elsewhere (the compliant arm stays free)."""
+        low, high = self._soft_limits  # type: ignore[misc]
+        p = self._stiffness_params
+        below, above = np.maximum(low - q, 0.0), np.maximum(q - high, 0.0)
+        if not (below.any() or above.any()):
+            return self._zeros
+        towards = np.where(below > 0, np.minimum(qd, 0.0), 0.0) + np.where(above > 0, np.maximum(qd, 0.0), 0.0)
+        return p.limit_kp * (below - above) - p.limit_kv * towards
 
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
         started, started_cpu = time.perf_counter(), time.thread_time()
@@ -229,6 +250,8 @@ class ReachController:
             # so the law is the low damping gain alone.
             self.setpoint = q
             command = -self._stiffness_params.low_kv * qd
+            if self._soft_limits is not None:
+                command += self._limit_acceleration(q, qd)
             if not self.stopped and self.runner is not None and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
                 self._last_regen_s = now
                 self._regenerate(q)
@@ -239,13 +262,15 @@ class ReachController:
                 runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
         else:
             kp, kv = self._control.kp, self._control.kv
+            fresh_phase = False
             if before is StiffnessMode.LOW and self.runner is not None:
+                fresh_phase = self._reach.restart_phase_after_push
                 # The newest primitive, from where the push left the arm, for the side the hand is on now:
                 # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
                 # came to rest, possibly still on the object's other side.
                 self._regenerate(q)
             if self._pending is not None:
-                self._start_runner(state)
+                self._start_runner(state, fresh_phase)
             if self.runner is not None:
                 q_ref, qd_ref, qdd_ref = self.runner.step(dt)
             elif self._reference is not None:

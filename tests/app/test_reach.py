@@ -22,9 +22,12 @@ from tests.app.conftest import without_timings
 pytestmark = pytest.mark.sim
 
 
-def small(world: str, tmp: Path, store: Path) -> Path:
+def small(world: str, tmp: Path, store: Path, latency_frames: int | None = None) -> Path:
+    """``world`` on the small library in ``store``; ``latency_frames`` overrides the cameras' (frames one camera period old)."""
     doc = tomllib.loads((WORLDS_DIR / world).read_text(encoding="utf-8"))
     doc.setdefault("robot", {})["urdf"] = str((WORLDS_DIR / "robots" / "xperience_upper_body.urdf").resolve())
+    if latency_frames is not None:
+        doc["robot"].setdefault("stereo", {})["latency_frames"] = latency_frames
     obj = doc["objects"][0]
     params = doc.setdefault("params", {})
     params["reach"] = {**params.get("reach", {}), "skill": "grasp_test", "store_dir": str(store), "track_every_ticks": 3}
@@ -62,16 +65,24 @@ def test_reach_static_coaches_its_library_then_grasps_lifts_and_returns(tmp_path
     assert_task_recording(result.recording, "reach")
 
 
-def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store):
-    world = small("reach_perturbed.toml", tmp_path, store)
+@pytest.mark.parametrize("latency_frames", [0, 1])
+def test_reach_perturbed_turns_compliant_regenerates_switches_side_and_still_grasps(tmp_path, store, latency_frames):
+    world = small("reach_perturbed.toml", tmp_path, store, latency_frames)
     s = run_coached(world, out=tmp_path / "perturbed.rrd").summary
     assert s["status"] == "SUCCESS", s.get("failure_reason")
     assert s["grasped"]
     assert s["perturbation_onset_s"] is not None and s["detection_latency_ms"] <= 10
     assert s["regenerations"] > 5 and abs(s["regen_period_ms_median"] - 30) < 2
-    # The push carries the hand across the object: the left primitive takes over at least once (the small
-    # library's primitives may switch again on the way in; side_correct is the benchmark's figure).
-    assert s["side_initial"] == "right" and s["switches"] >= 1 and s["side_expected"] in ("left", "right")
+    assert s["side_initial"] == "right" and s["side_expected"] in ("left", "right")
+    if latency_frames == 0:
+        # The push carries the hand across the object: the left primitive takes over at least once (the small
+        # library's primitives may switch again on the way in; side_correct is the benchmark's figure).
+        assert s["switches"] >= 1
+    else:
+        # With frames one period old the look subtree takes two more ticks, so the reach starts 67 ms later and the
+        # scripted push (placed beside the palm at 1.5 s) leaves the hand 3 mm past the object's centre line, inside
+        # the 10 mm side margin (measured): no switch is due, and the primitive must be the one for where the hand is.
+        assert s["side_correct"], (s["side_final"], s["side_expected"])
     assert 0 < s["max_contact_force_N"] < 140
     assert s["max_external_torque_Nm"] > 0.8
 
