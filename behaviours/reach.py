@@ -344,7 +344,6 @@ class Reach(_ArmBehaviour):
         self._follow_object()
         if not self.blackboard.exists(OBJECT):
             self.blackboard.set(OBJECT, np.asarray(self.blackboard.get(POSITION), dtype=float))
-        target = np.asarray(self.blackboard.get(OBJECT), dtype=float)
         library = self.blackboard.get(LIBRARY)
         hand = self.arm.hand2base()[:3, 3]
         # the attempt's own start: the hand, the clock and the draw stay as they were when the reach began

@@ -16,14 +16,13 @@ time per episode (``control_step_us_median``, ``regen_us_median``, ``realtime_fa
 from __future__ import annotations
 
 import json
+import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-
-import time
 
 from app.bench.campaign import SERIAL, Backend, CampaignResult, Outcome, Task, run_campaign
 from app.coaching.grasp import ensure_grasp_library

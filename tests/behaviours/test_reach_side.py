@@ -16,14 +16,22 @@ side at the stiffening step must be the side the hand is on at that step.
 from __future__ import annotations
 
 import numpy as np
-import py_trees
 import pytest
 from py_trees.common import Status
 
 from behaviours import reach as reach_module
 from skills.control.reach_controller import choose_side
-from skills.control.stiffness import StiffnessMode
-from tests.behaviours.test_reach_tree import OBJECT, FakeArm, ReachRobot, build, hand_of, read, start_reaching, synthetic_library, tick
+from tests.behaviours.test_reach_tree import (
+    OBJECT,
+    FakeArm,
+    ReachRobot,
+    build,
+    hand_of,
+    read,
+    start_reaching,
+    synthetic_library,
+    tick,
+)
 from tests.fakes import TexturedPatch
 
 R = Status.RUNNING

@@ -7,7 +7,7 @@ import numpy as np
 from skills.control.computed_torque import ControlParams
 from skills.control.dynamics import JointState
 from skills.control.observer import ObserverParams
-from skills.control.reach_controller import ReachControlParams, ReachController, choose_side
+from skills.control.reach_controller import ReachController, ReachControlParams, choose_side
 from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.dmp import DMP, DMPParams
 
