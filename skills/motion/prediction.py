@@ -296,9 +296,9 @@ class PartnerPredictor:
         if not p.startup_profile or tau is None or not self._startup_fed:
             return zero
         magnitude = self.model.startup_acceleration(tau + p.horizon_s, p.startup_min_count)
-        gain = self.model.startup_speed_gain(tau, tau + p.horizon_s, p.startup_min_count) if p.startup_speed_gain else 0.0
         if magnitude is None:
             return zero
+        gain = self.model.startup_speed_gain(tau, tau + p.horizon_s, p.startup_min_count) if p.startup_speed_gain else 0.0
         speed = float(np.hypot(*velocity))
         direction = velocity / speed if speed > 1e-6 else self._onset_direction
         return magnitude * direction, (gain or 0.0) * direction
