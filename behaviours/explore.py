@@ -127,6 +127,8 @@ from skills.learning.accumulation import (
 )
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.vision.masks import convex_hull_mask
+from skills.vision.regions import RegionParams
+from skills.vision.reidentify import RegionMatch, reidentify_by_region
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
@@ -300,6 +302,7 @@ class ExploreSession:
         self.table = table
         self.push_params, self.control = push, control
         self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
+        self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
         self.perception: ExplorePerception | None = None
@@ -582,6 +585,21 @@ def looks_like(identification: Identification, explore: ExploreParams) -> bool:
     colour = identification.color_distance
     return identification.matches >= explore.reidentify_min_matches or (
         colour is not None and colour <= explore.reidentify_max_color_distance)
+
+
+def find_by_region(model: ObjectModel, color: NDArray[np.float64] | None, scene: Scene, hypotheses: list[NDArray[np.intp]],
+                   pushed: bool, regions: RegionParams, bag_of_features: BagOfFeaturesParams) -> RegionMatch | str:
+    """Issue 18: the hypothesis that is the object by colour, place and size (:func:`reidentify_by_region`), when the region
+    features are on (an object without texture: its descriptors do not survive a change of view); else why not."""
+    if not regions.enabled:
+        return "region features off"
+    if color is None or scene.image is None:
+        return "no colour of the object known"
+    f = scene.features
+    distances = [float(chi2_distance(color, region_color(scene.image, f.uv[h], bag_of_features))) if len(h) else None
+                 for h in hypotheses]
+    return reidentify_by_region(np.array([x.position for x in model.features]).reshape(-1, 3), distances,
+                                [f.points_base[h] for h in hypotheses], pushed, regions.reidentify)
 
 
 def relocate_model(model: ObjectModel, scene: Scene, identification: Identification, rigid_motion: RigidMotionParams,
@@ -904,14 +922,17 @@ class NoneInReach(_Targeting):
 class Relocate(_Exploring):
     """Find the object again after the gaze lost it: match its descriptors in a new capture, move the model there.
 
-    FAILURE with a reason when the re-gaze attempts are used up or too few of its features are seen.
+    Too few descriptor matches, with the region features on (an object without texture): the
+    hypothesis that is it by colour, place and size (:func:`find_by_region`) re-seeds the model there,
+    its descriptors kept. FAILURE with a reason when the re-gaze attempts are used up or it is not seen.
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
-                 rigid_motion: RigidMotionParams) -> None:
+                 rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams | None = None) -> None:
         super().__init__(name, session)
         self.explore, self.accumulation, self.rigid_motion = explore, accumulation, rigid_motion
-        self.bb = _client(self, read=(MODEL,), write=(TARGET, RECOVERIES, BEFORE, POSITION))
+        self.bag_of_features = bag_of_features or BagOfFeaturesParams()
+        self.bb = _client(self, read=(COLOR, HISTORY), write=(MODEL, TARGET, RECOVERIES, BEFORE, POSITION, RETAINED))
         self.rng = np.random.default_rng(explore.seed + 3)
 
     def update(self) -> Status:
@@ -925,14 +946,28 @@ class Relocate(_Exploring):
         matched = match_features(descriptor_stacks(model), scene.features.descriptors, self.accumulation)
         rows = np.flatnonzero(matched >= 0)
         if len(rows) < max(3, self.rigid_motion.min_inliers):
-            self.feedback_message = f"object lost: {len(rows)} of its features seen after the re-gaze"
-            return Status.FAILURE
+            return self.by_region(model, scene, len(rows))
         found = matched[rows]
         if relocate_model(model, scene, Identification(len(rows), None, rows, found), self.rigid_motion, self.rng) is not None:
             self.bb.set(BEFORE, scene)  # the model moved to where it is seen: the next push is verified from here
             self.bb.set(POSITION, object_position(model))
         self.bb.set(TARGET, sighting_of(scene.features.points_base[found], scene.features.uv[found]))
         self.feedback_message = f"relocated by {len(found)} features"
+        return Status.SUCCESS
+
+    def by_region(self, model: ObjectModel, scene: Scene, matches: int) -> Status:
+        """The object re-identified by colour, place and size, the model re-seeded there; FAILURE when it is not."""
+        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
+        before: Scene | None = _get(self.bb, BEFORE)
+        pushed = bool(_get(self.bb, HISTORY, [])) and before is not None and not before.model_seen
+        found = find_by_region(model, _get(self.bb, COLOR), scene, hypotheses, pushed, self.session.regions, self.bag_of_features)
+        if isinstance(found, str):
+            self.feedback_message = f"object lost: {matches} of its features seen after the re-gaze; by region: {found}"
+            return Status.FAILURE
+        _, kept = reseed_model(self.bb, scene, hypotheses[found.index], self.accumulation, self.rigid_motion)
+        self.note(self.bb, "explore/view", f"re-gaze: object re-identified by region ({found.describe()}): re-seeded there "
+                  f"({len(hypotheses[found.index])} features, {kept} descriptor stacks kept)")
+        self.feedback_message = f"relocated by region ({found.describe()})"
         return Status.SUCCESS
 
 
@@ -960,7 +995,7 @@ class ReidentifyObject(_Exploring):
         super().__init__(name, session)
         self.where, self.explore, self.accumulation, self.rigid_motion = where, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
-        self.bb = _client(self, read=(COLOR,), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
+        self.bb = _client(self, read=(COLOR, HISTORY), write=(MODEL, BEFORE, TARGET, POSITION, RECOVERIES, RETAINED, SEARCHED))
         self.rng = np.random.default_rng(explore.seed + 4)
 
     def update(self) -> Status:
@@ -970,6 +1005,21 @@ class ReidentifyObject(_Exploring):
         found = identify(descriptor_stacks(model, _get(self.bb, RETAINED, [])), _get(self.bb, COLOR), scene, hypotheses,
                          self.explore, self.accumulation, self.bag_of_features, self.sift_size_px)
         matches = [k for k, i in enumerate(found) if is_the_object(i, self.explore)]
+        if not matches and self.session.regions.enabled:  # an object without texture: by colour, place and size
+            before: Scene | None = _get(self.bb, BEFORE)
+            pushed = bool(_get(self.bb, HISTORY, [])) and before is not None and not before.model_seen
+            region = find_by_region(model, _get(self.bb, COLOR), scene, hypotheses, pushed, self.session.regions,
+                                    self.bag_of_features)
+            if isinstance(region, RegionMatch):
+                self.bb.set(SEARCHED, [])
+                h = hypotheses[region.index]
+                _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion)
+                self.bb.set(TARGET, sighting_of(scene.features.points_base[h], scene.features.uv[h]))
+                self.note(self.bb, "explore/search", f"search: object re-identified by region from {self.where} among "
+                          f"{len(hypotheses)} hypotheses ({region.describe()}): re-seeded there ({len(h)} features, {kept} "
+                          "descriptor stacks kept)")
+                self.feedback_message = f"re-identified by region ({region.describe()})"
+                return Status.SUCCESS
         if not matches:
             best = max(found, key=lambda i: i.matches, default=None)
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
@@ -1792,7 +1842,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
         sequence("Re-gaze", memory=True, children=[
             GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
-            Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion),
+            Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion, p.bag_of_features),
             GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
         ]),
         sequence("Search the table", memory=True, children=[

@@ -34,6 +34,7 @@ from pydantic import Field, model_validator
 
 from skills.config import ParamGroup
 from skills.vision.camera import StereoCalibration
+from skills.vision.reidentify import RegionReidentifyParams
 from skills.vision.stereo import to_gray
 
 
@@ -104,6 +105,9 @@ class RegionParams(ParamGroup):
         0.6, gt=0, le=1, description="A region covering this fraction of another matched region spans several faces: not filled."
     )
     sift_size_px: float = Field(16.0, gt=0, description="Support diameter of an edge point's SIFT descriptor, px.")
+    reidentify: RegionReidentifyParams = Field(
+        RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
+        "match too few is re-identified by colour, place and size (skills.vision.reidentify).")
 
     @model_validator(mode="after")
     def _ordered(self) -> "RegionParams":

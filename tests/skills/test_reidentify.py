@@ -1,0 +1,76 @@
+"""Issue 18: re-identifying an object without texture by colour, place and size; its motion from the centroids."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, reidentify_by_region, spread
+
+PARAMS = RegionReidentifyParams()
+
+
+def box_points(centre_xy, size_xy, yaw_deg: float, rng: np.random.Generator, n: int = 80, z: float = 0.78) -> np.ndarray:
+    """Points (n, 3) on the top of a box of footprint ``size_xy`` at ``centre_xy`` turned by ``yaw_deg``, with 2 mm noise."""
+    local = rng.uniform(-0.5, 0.5, (n, 2)) * np.asarray(size_xy)
+    t = np.radians(yaw_deg)
+    rotation = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    xy = local @ rotation.T + np.asarray(centre_xy)
+    return np.column_stack((xy, np.full(n, z))) + rng.normal(0, 0.002, (n, 3))
+
+
+def test_the_object_is_the_hypothesis_of_its_colour_near_where_it_was():
+    rng = np.random.default_rng(0)
+    own = box_points((0.50, -0.20), (0.10, 0.06), 20, rng)
+    seen_again = box_points((0.53, -0.18), (0.10, 0.06), 20, rng, n=40)  # another view: 3.6 cm off, half the points
+    same_colour_far = box_points((0.50, 0.25), (0.10, 0.06), 0, rng)
+    other_colour_near = box_points((0.56, -0.22), (0.08, 0.08), 0, rng)
+    found = reidentify_by_region(own, [0.9, 0.1, 0.05], [other_colour_near, seen_again, same_colour_far], False, PARAMS)
+    assert isinstance(found, RegionMatch) and found.index == 1
+    assert found.distance_m == pytest.approx(0.036, abs=0.01) and found.candidates == 1
+    # after a push the same-coloured object 45 cm away is still out of reach, the view 3.6 cm away in it
+    found = reidentify_by_region(own, [0.9, 0.1, 0.05], [other_colour_near, seen_again, same_colour_far], True, PARAMS)
+    assert isinstance(found, RegionMatch) and found.index == 1
+
+
+def test_a_push_widens_the_place_and_the_colour_still_decides():
+    rng = np.random.default_rng(1)
+    own = box_points((0.50, -0.20), (0.10, 0.06), 0, rng)
+    pushed = box_points((0.50, -0.02), (0.10, 0.06), 40, rng)  # 18 cm away and turned
+    neighbour = box_points((0.45, -0.10), (0.10, 0.06), 0, rng)  # nearer, but another colour
+    assert isinstance(reidentify_by_region(own, [0.08, 0.7], [pushed, neighbour], False, PARAMS), str)  # beyond still_radius_m
+    found = reidentify_by_region(own, [0.08, 0.7], [pushed, neighbour], True, PARAMS)
+    assert isinstance(found, RegionMatch) and found.index == 0
+
+
+def test_no_answer_without_a_colour_or_for_a_much_smaller_hypothesis():
+    rng = np.random.default_rng(2)
+    own = box_points((0.50, -0.20), (0.14, 0.10), 0, rng)
+    crumb = box_points((0.50, -0.20), (0.02, 0.02), 0, rng)  # a 2 cm piece of the table's edge of the same hue
+    reason = reidentify_by_region(own, [None, 0.05], [own.copy(), crumb], False, PARAMS)
+    assert isinstance(reason, str) and "colour, place and size" in reason
+    assert spread(crumb, PARAMS.spread_percentile) < PARAMS.min_size_ratio * spread(own, PARAMS.spread_percentile)
+    with pytest.raises(ValueError):
+        reidentify_by_region(own, [0.1], [own, crumb], False, PARAMS)
+
+
+@pytest.mark.parametrize("yaw_deg", [-25.0, 0.0, 30.0])
+def test_the_centroid_motion_recovers_a_push_of_an_oblong_box(yaw_deg: float):
+    rng = np.random.default_rng(3)
+    before = box_points((0.50, -0.20), (0.14, 0.06), 10, rng, n=150)
+    after = box_points((0.58, -0.12), (0.14, 0.06), 10 + yaw_deg, rng, n=120)  # other points of the same box
+    motion = centroid_motion(before, after, PARAMS)
+    assert np.degrees(motion.angle_rad) == pytest.approx(abs(yaw_deg), abs=6.0)  # the axis of 150 random points: a few deg
+    moved = motion.apply(np.array([[0.50, -0.20, 0.78]]))[0]
+    assert np.linalg.norm(moved[:2] - [0.58, -0.12]) < 0.01 and moved[2] == pytest.approx(0.78, abs=0.002)
+
+
+def test_a_round_footprint_gives_a_translation_only():
+    rng = np.random.default_rng(4)
+    angles = rng.uniform(0, 2 * np.pi, 200)
+    disc = np.column_stack((0.04 * np.cos(angles), 0.04 * np.sin(angles), np.full(200, 0.8)))
+    motion = centroid_motion(disc + [0.5, -0.2, 0], disc[::-1] + [0.6, -0.1, 0], PARAMS)
+    assert np.degrees(motion.angle_rad) < 1e-6
+    assert np.allclose(motion.translation[:2], [0.1, 0.1], atol=0.005)
+    with pytest.raises(ValueError):
+        centroid_motion(disc[:2], disc, PARAMS)
