@@ -95,7 +95,11 @@ class RegionParams(ParamGroup):
         2.0, gt=0, description="Edge points whose boundary moves more than this many columns per row are skipped (near-horizontal edges)."
     )
     gradient_half_window_px: int = Field(3, ge=1, description="Columns either side of a boundary pixel searched for the gradient peak, px.")
-    min_gradient: float = Field(4.0, gt=0, description="Smallest grey-level gradient of an edge point, grey levels per px.")
+    min_gradient: float = Field(4.0, gt=0, description="Smallest gradient of an edge point, grey levels per px (with "
+                                "edge_chroma: the norm over grey and the gained chroma channels).")
+    edge_chroma: bool = Field(
+        True, description="Edges are found on the grey level and the chroma channels a*, b* (times chroma_gain): a region "
+        "found in chroma (a blue object on a brown table of the same grey level) has its edge there.")
     duplicate_px: float = Field(1.5, gt=0, description="Edge points closer than this in the left image to a kept one are dropped, px.")
     fill_step_px: int = Field(
         8, ge=1, description="Spacing of the points filled inside a region between its edges on a row, and of the rows filled, px."
@@ -358,7 +362,7 @@ def _boundaries(mask: NDArray[np.bool_], rows: NDArray[np.intp]) -> tuple[NDArra
 
 def _gradient_peak(gray: NDArray[np.float32], rows: NDArray[np.intp], columns: NDArray[np.float64], outward: float,
                    params: RegionParams) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Sub-pixel column of the strongest horizontal grey-level gradient near each boundary pixel, and whether it is strong enough.
+    """Sub-pixel column of the strongest horizontal gradient (grey, or over the edge image's channels) near each boundary pixel, and whether it is strong enough.
 
     ``outward`` is -1 for a left boundary (the edge lies between the pixel and the one left of it), +1 for a right one.
     """
@@ -367,7 +371,8 @@ def _gradient_peak(gray: NDArray[np.float32], rows: NDArray[np.intp], columns: N
     offsets = np.arange(-half, half + 1)
     edge = columns + 0.5 * outward  # between the last pixel inside and the first outside
     at = np.clip(np.floor(edge)[:, None] + offsets[None, :], 1, w - 2).astype(np.intp)  # gradient between col k and k+1
-    g = np.abs(gray[rows[:, None], at + 1] - gray[rows[:, None], at])
+    step = gray[rows[:, None], at + 1] - gray[rows[:, None], at]
+    g = np.linalg.norm(step, axis=-1) if step.ndim == 3 else np.abs(step)  # an (h, w, c) edge image: over its channels
     k = np.argmax(g, axis=1)
     n = np.arange(len(rows))
     ki = np.clip(k, 1, len(offsets) - 2)
@@ -382,6 +387,7 @@ def _gradient_peak(gray: NDArray[np.float32], rows: NDArray[np.intp], columns: N
 def _edge_samples(region: Region, gray: NDArray[np.float32], params: RegionParams):
     """Rows (m,), sub-pixel left and right boundary columns (m,) each, and which of them are usable (m,) each."""
     v0, v1 = region.bbox[1] + params.edge_margin_px, region.bbox[3] - params.edge_margin_px
+    v0 = -(-v0 // params.row_step_px) * params.row_step_px  # on the image's row grid: a left and a right region share rows
     rows = np.arange(v0, v1 + 1, params.row_step_px, dtype=np.intp)
     if len(rows) == 0:
         empty = np.zeros(0)
@@ -430,7 +436,7 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
     if _SIFT is None:  # creating the extractor costs more than describing a few hundred points
         _SIFT = cv2.SIFT_create()
     gray_l, gray_r = to_gray(left_rgb), to_gray(right_rgb)
-    fl, fr = gray_l.astype(np.float32), gray_r.astype(np.float32)
+    fl, fr = (_edge_image(rgb, gray, params) for rgb, gray in ((left_rgb, gray_l), (right_rgb, gray_r)))
     uv_l, uv_r, owner, angles = [], [], [], []
     fill = set(_fillable([left[i] for i, _ in pairs], params))
     for k, (i, j) in enumerate(pairs):
@@ -471,6 +477,14 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
         return RegionPoints(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 128), np.float32), np.zeros(0, np.intp))
     uv_left, uv_right, owner_a = uv_left[index], uv_right[index], owner_a[index]
     return RegionPoints(uv_left, uv_right, calibration.triangulate(uv_left, uv_right), descriptors.astype(np.float32), owner_a)
+
+
+def _edge_image(rgb: NDArray[np.uint8], gray: NDArray[np.uint8], params: RegionParams) -> NDArray[np.float32]:
+    """What edges are found on: the grey image (h, w), or with ``edge_chroma`` grey and the gained a*, b* (h, w, 3)."""
+    if not params.edge_chroma:
+        return gray.astype(np.float32)
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    return np.dstack((gray.astype(np.float32), (lab[:, :, 1] - 128.0) * params.chroma_gain, (lab[:, :, 2] - 128.0) * params.chroma_gain))
 
 
 def _fillable(regions: list[Region], params: RegionParams) -> list[int]:
