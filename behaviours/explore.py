@@ -128,7 +128,7 @@ from skills.learning.accumulation import (
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams
-from skills.vision.reidentify import RegionMatch, reidentify_by_region
+from skills.vision.reidentify import RegionMatch, centroid_motion, refine_motion, reidentify_by_region
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
@@ -1197,13 +1197,25 @@ class ObjectGone(_Exploring):
 
 
 def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.Generator, accumulation: AccumulationParams,
-                sift_size_px: float) -> PushOutcome:
+                sift_size_px: float, prior: RigidMotion | None = None) -> PushOutcome:
     """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object)."""
     rotated = []
     if after.image is not None:
         rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
                                    accumulation.rotation_search_deg, sift_size_px)
-    return model.update(before.features, after.features, rng, rotated)
+    return model.update(before.features, after.features, rng, rotated, prior)
+
+
+def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: Scene, hypotheses: list[NDArray[np.intp]],
+                  regions: RegionParams, bag_of_features: BagOfFeaturesParams) -> tuple[RigidMotion, RegionMatch] | None:
+    """Issue 18: the push's motion from regions where descriptors verify none: the object re-identified in ``after`` by
+    colour, place and size, its motion from the centroids refined by aligning its points (:func:`refine_motion`)."""
+    found = find_by_region(model, color, after, hypotheses, True, regions, bag_of_features)
+    if isinstance(found, str):
+        return None
+    old = np.array([f.position for f in model.features]).reshape(-1, 3)
+    new = after.features.points_base[hypotheses[found.index]]
+    return refine_motion(old, new, centroid_motion(old, new, regions.reidentify), regions.reidentify), found
 
 
 def fill_moved(record: PushRecord, model: ObjectModel, outcome: PushOutcome) -> None:
@@ -1516,7 +1528,15 @@ class VerifyAndAccumulate(_Exploring):
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
         z_before = {f.id: float(f.position[2]) for f in model.features}
-        outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px)
+        found, by_region = None, None
+        if self.session.regions.enabled:  # an object without texture: its motion from its regions checks the descriptors'
+            found = self.perception.hypotheses(after)
+            by_region = region_motion(model, _get(self.bb, COLOR), after, [h for h in found if len(h) >= self.explore.min_features],
+                                      self.session.regions, self.bag_of_features)
+        outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
+                              None if by_region is None else by_region[0])
+        if by_region is not None and outcome.motion is by_region[0]:
+            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()})")
         history = list(_get(self.bb, HISTORY, []))
         position = self.bb.get(POSITION)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
@@ -1542,7 +1562,7 @@ class VerifyAndAccumulate(_Exploring):
                 self.bb.set(TIPPED, TipOver("turned", record.tipped))
                 self.feedback_message += f"; {record.tipped}: tipped over"
             return Status.SUCCESS
-        found = self.perception.hypotheses(after)  # once: the tip-over check and the next hypothesis share them
+        found = self.perception.hypotheses(after) if found is None else found  # once: the tip-over check and the next hypothesis share them
         sized = [h for h in found if len(h) >= self.explore.min_features]  # a fallen object may lie outside the focus
         fallen = self._fallen(stacks, points_before, height, after, sized)
         if fallen is not None:

@@ -68,6 +68,11 @@ class AccumulationParams(ParamGroup):
         8, ge=3, description="When no ratio-tested match set shows the object moving, nearest-descriptor pairs (no ratio test) "
         "must agree on a motion this many times: twice the strict minimum, as a third or more of such pairs are wrong (ours).",
     )
+    prior_agreement_m: float = Field(
+        0.01, gt=0, description="A push's motion from the descriptors that moves the features farther than this on average "
+        "from where a motion found without them (an untextured object's regions, aligned to a few mm) puts them is the "
+        "descriptors' mistake: the inlier tolerance, m (ours).",
+    )
 
 
 class FeatureState(str, Enum):
@@ -240,12 +245,15 @@ class ObjectModel:
         after: FeatureSet,
         rng: np.random.Generator,
         rotated: Sequence[tuple[float, NDArray[np.float32]]] = (),
+        prior: RigidMotion | None = None,
     ) -> PushOutcome:
         """Apply one push: ``before`` and ``after`` are the stereo features of the frames around it.
 
         ``rotated``: the after features described again at other keypoint angles, (angle in deg,
         descriptors (n, 128)) pairs from :func:`describe_rotated`; the upright ``after.descriptors``
-        are always tried. Returns the outcome; when the object did not move (or no motion could be
+        are always tried. ``prior``: a motion found without descriptors (an object without texture: its
+        region centroids, :func:`skills.vision.reidentify.centroid_motion`), taken when the descriptors
+        verify none; the features then follow it by the guided match alone. Returns the outcome; when the object did not move (or no motion could be
         estimated) the model is left unchanged so that another hypothesis can be pushed.
         """
         stacks = [np.stack(f.descriptors) for f in self.features]
@@ -267,6 +275,9 @@ class ObjectModel:
             loose = self._loose_motion(stacks, estimators, old, after, options, rng)
             if loose is not None and (best is None or loose[0] > best[0]):
                 best = loose
+        if prior is not None and prior.moved(self.motion) and (best is None or not best[4].moved(self.motion)
+                                                              or self._disagree(best[4], prior, old)):
+            best = (0, 0.0, after.descriptors, np.full(len(self.features), -1, np.intp), prior, 0)
         if best is None:
             return PushOutcome(False, None)
         _, angle, descriptors, matched, motion, n_pairs = best
@@ -342,6 +353,13 @@ class ObjectModel:
                 matched[pairs[motion.inliers]] = nearest[close][motion.inliers]
                 best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
         return best
+
+    def _disagree(self, motion: RigidMotion, prior: RigidMotion, old: NDArray[np.float64]) -> bool:
+        """Whether the descriptors' motion takes the features (n, 3) elsewhere than ``prior``, by ``prior_agreement_m`` on average.
+
+        Descriptors of uniform edges all look alike: a motion they agree on can be any (ours).
+        """
+        return float(np.mean(np.linalg.norm(motion.apply(old) - prior.apply(old), axis=1))) > self.accumulation.prior_agreement_m
 
     def _guided_match(self, stack: NDArray[np.float32], predicted: NDArray[np.float64], after: FeatureSet,
                       descriptors: NDArray[np.float32], claimed: set[int]) -> int:

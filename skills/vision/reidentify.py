@@ -13,7 +13,8 @@ the error of a view's stereo; after a push it stands within the push's reach of 
 * :func:`centroid_motion`: the rigid motion (a translation and a turn about the vertical) that takes
   the object's old points to a re-identified hypothesis': the centroids give the translation, the
   principal horizontal axes the turn (none for a round footprint), which moves a model there where
-  no descriptor correspondences exist.
+  no descriptor correspondences exist; :func:`refine_motion` aligns the points from there (ICP: nearest
+  neighbours, absolute orientation), so that the old points land on the new ones within the stereo error.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from scipy.spatial import cKDTree
+
 from skills.config import ParamGroup
-from skills.vision.rigid_motion import RigidMotion
+from skills.vision.rigid_motion import RigidMotion, absolute_orientation
 
 
 class RegionReidentifyParams(ParamGroup):
@@ -49,6 +52,10 @@ class RegionReidentifyParams(ParamGroup):
         1.0, ge=0, description="Weight of the distance (over the radius) against the colour distance (over its bound) in the "
         "choice among admissible hypotheses (dimensionless).")
     min_points: int = Field(3, ge=2, description="Fewest points of the object or a hypothesis to compare (a spread, a centroid).")
+    icp_iterations: int = Field(8, ge=0, description="Nearest-neighbour alignment steps refining a motion from the centroids.")
+    icp_radius_m: float = Field(
+        0.025, gt=0, description="Largest distance of a moved old point from its nearest new point for the pair to count in "
+        "an alignment step, m (the centroids of two partial views differ by a couple of cm).")
     min_axis_ratio: float = Field(
         1.3, ge=1, description="A footprint whose principal horizontal spreads differ by less than this factor is round: its "
         "turn is not measured (dimensionless).")
@@ -178,3 +185,25 @@ def centroid_motion(before: NDArray[np.float64], after: NDArray[np.float64], par
     rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     translation = np.array([cb[0], cb[1], ca[2]]) - rotation @ ca
     return RigidMotion(rotation, translation, np.ones(len(b), bool))
+
+
+def refine_motion(before: NDArray[np.float64], after: NDArray[np.float64], motion: RigidMotion,
+                  params: RegionReidentifyParams) -> RigidMotion:
+    """``motion`` refined by aligning the moved points ``before`` (n, 3) with their nearest points of ``after`` (m, 3).
+
+    ``icp_iterations`` steps: pairs within ``icp_radius_m`` after the current motion, then the absolute
+    orientation of those pairs; stops when fewer than ``min_points`` pairs remain. ``inliers`` (n,):
+    the points of ``before`` paired at the last step.
+    """
+    a = np.asarray(before, dtype=float).reshape(-1, 3)
+    b = np.asarray(after, dtype=float).reshape(-1, 3)
+    tree = cKDTree(b)
+    current = motion
+    for _ in range(params.icp_iterations):
+        distance, nearest = tree.query(current.apply(a))
+        paired = distance < params.icp_radius_m
+        if int(paired.sum()) < params.min_points:
+            break
+        rotation, translation = absolute_orientation(a[paired], b[nearest[paired]])
+        current = RigidMotion(rotation, translation, paired)
+    return current

@@ -6,6 +6,11 @@ robot's perception would: the Harris matches (almost none on a uniform box) foll
 region edge points (:func:`skills.vision.segmentation.with_region_points`); its hypothesis is the
 features on the table. The scripted push moves the box sideways and turns it; the tree's own
 verification (:meth:`ObjectModel.update` on the region points' descriptors) must see each motion.
+
+Losing it: the gaze's patch is hidden for a while (the box occluded) and the stereo pair looks
+from elsewhere when it comes back (the head turned), where the region points' descriptors match
+too few: the re-gaze (or the search) finds it again by colour, place and size
+(:func:`skills.vision.reidentify.reidentify_by_region`) and the pushes go on from there.
 """
 
 from __future__ import annotations
@@ -16,13 +21,13 @@ from py_trees.common import Status
 from app.params import Params
 from behaviours import explore
 from behaviours.explore_params import ExploreParams
-from skills.learning.accumulation import FeatureSet
+from skills.learning.accumulation import AccumulationParams, FeatureSet, match_features
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import StereoCalibration
 from skills.vision.regions import RegionParams
 from skills.vision.segmentation import SegmentationParams, on_table, with_region_points
 from skills.vision.stereo import StereoMatchParams, match_stereo
-from tests.behaviours.test_explore_tree import TABLE, ScriptedPush, build, first, read, trace
+from tests.behaviours.test_explore_tree import QUICK_GAZE, TABLE, ScriptedPush, build, first, read, trace
 from tests.fakes import TexturedPatch
 from tests.skills.test_regions import BASELINE_M, COLOUR, SIZE, K, box_corners, render
 
@@ -69,18 +74,28 @@ class RenderedPerception:
 
     def __init__(self, box: UniformBox) -> None:
         self.box, self.captures = box, 0
+        self.cam2base, self.camera_position = CAM2BASE, CAMERA_POSITION.copy()
+        self.on_capture = None  # optional hook run before each capture
         self.calibration = StereoCalibration(K, BASELINE_M, CAM2BASE)
         self.segmentation, self.stereo = SegmentationParams(regions=RegionParams(enabled=True)), StereoMatchParams()
 
     def capture(self) -> explore.Scene:
         self.captures += 1
+        if self.on_capture is not None:
+            self.on_capture()
         rng = np.random.default_rng(self.captures)
-        corners = transform_points(np.linalg.inv(CAM2BASE), box_corners(SIZE, self.box.pose_base()))
+        corners = transform_points(np.linalg.inv(self.cam2base), box_corners(SIZE, self.box.pose_base()))
         left, right = render(corners, COLOUR, 0.0, rng), render(corners, COLOUR, BASELINE_M, rng)
         points = match_stereo(left, right, self.calibration, self.stereo)
         matches, _ = with_region_points(left, right, self.calibration, points, self.segmentation, self.stereo)
         m = matches.subset(on_table(matches.points_base, TABLE, self.segmentation))
-        return explore.Scene(FeatureSet(m.points_base, m.uv_left, m.descriptors), left, CAMERA_POSITION.copy())
+        return explore.Scene(FeatureSet(m.points_base, m.uv_left, m.descriptors), left, self.camera_position.copy())
+
+    def look_from(self, position: np.ndarray) -> None:
+        """The stereo pair moves to ``position``, still looking at the box's start (the head turned)."""
+        self.camera_position = np.asarray(position, dtype=float)
+        self.cam2base = look_at(self.camera_position, np.array([0.6, -0.02, 0.78]))
+        self.calibration = StereoCalibration(K, BASELINE_M, self.cam2base)
 
     def hypotheses(self, scene: explore.Scene) -> list[np.ndarray]:
         return [np.arange(len(scene.features))] if len(scene.features) else []
@@ -112,3 +127,53 @@ def test_an_untextured_box_is_found_pushed_and_verified_from_its_region_features
     assert model.pushes == 2 and len(model.confirmed) >= ExploreParams().min_features
     # the first push started at the box: the hypothesis' centre lies within a few cm of the box's true centre
     assert abs(push.started[0][1][1] - (-0.06)) < 0.04
+
+
+#: Where the stereo pair looks from once the box is found again: 25 cm to the left and lower, a view the first one is not.
+OTHER_VIEW = np.array([0.18, 0.23, 1.15])
+#: Region features on in the tree (the untextured study's setting) and a gaze that gives up after two ticks without its target.
+REGION_PARAMS = Params(explore=ExploreParams(pushes=2), segmentation=SegmentationParams(regions=RegionParams(enabled=True)),
+                       gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2}))
+
+
+def lose_during_the_first_push(box: UniformBox, perception: RenderedPerception, push: ScriptedPush, robot_of, until):
+    """During the first push the box is occluded from the gaze; it comes back seen from OTHER_VIEW
+
+    at the capture for which ``until(robot, n)`` holds, n counting the captures since the push
+    (1: the capture after the push, 2: the re-gaze's).
+    """
+    pushed_at = {}
+
+    def occlude(k: int) -> None:
+        if k == 1:
+            robot_of().stereo.patches.clear()
+            pushed_at["captures"] = perception.captures
+
+    def reappear() -> None:
+        robot = robot_of()
+        if "captures" in pushed_at and not robot.stereo.patches and until(robot, perception.captures - pushed_at["captures"]):
+            robot.stereo.patches.append(box.patch)
+            perception.look_from(OTHER_VIEW)
+
+    push.on_push, perception.on_capture = occlude, reappear
+
+
+def test_an_untextured_box_lost_from_view_is_found_again_by_region_at_the_re_gaze_and_pushed_on():
+    box = UniformBox(-0.06)
+    perception = RenderedPerception(box)
+    push = ScriptedPush(box, throw_m=0.08)
+    holder = {}
+    lose_during_the_first_push(box, perception, push, lambda: holder["robot"], until=lambda robot, n: n >= 2)
+    root, robot, _ = build([box], perception, push, params=REGION_PARAMS)
+    holder["robot"] = robot
+    lanes = trace(root, robot, ["Gaze at object", "Relocate object", "Verify and accumulate", "Object gone"])
+    assert root.status == Status.SUCCESS
+    # the gaze lost the box after the first push, the re-gaze found it by region, the second push was verified from there
+    lost = first(lanes["Gaze at object"], Status.FAILURE)
+    assert first(lanes["Verify and accumulate"], Status.SUCCESS) < lost < first(lanes["Relocate object"], Status.SUCCESS)
+    assert Status.FAILURE not in lanes["Relocate object"] and Status.FAILURE not in lanes["Object gone"]
+    recoveries = read(explore.RECOVERIES)
+    assert any(r.startswith("re-gaze: object re-identified by region") for r in recoveries), recoveries
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, True] and len(push.started) == 2
+    assert 0.05 < history[1].motion_m < 0.11  # the second push, seen from the other view, verified at its true size

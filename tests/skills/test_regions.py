@@ -14,6 +14,7 @@ import pytest
 from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
+from skills.vision.reidentify import centroid_motion, refine_motion
 from skills.vision.regions import RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_points
@@ -121,7 +122,10 @@ def test_the_rigid_motion_of_a_uniform_box_is_recovered_from_its_region_points()
 
     before, after = features(before_pose, 5), features(after_pose, 6)
     model = ObjectModel.from_hypothesis(before, AccumulationParams(), RigidMotionParams())
-    outcome = model.update(before, after, np.random.default_rng(0))
+    # the region points' descriptors all look alike along a uniform edge: the motion of their points checks theirs
+    prior = refine_motion(before.points_base, after.points_base, centroid_motion(before.points_base, after.points_base,
+                                                                                 params.regions.reidentify), params.regions.reidentify)
+    outcome = model.update(before, after, np.random.default_rng(0), prior=prior)
     assert outcome.moved
     truth = after_pose @ np.linalg.inv(before_pose)
     centre = box_corners(SIZE, before_pose).mean(axis=0)

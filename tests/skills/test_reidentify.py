@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, reidentify_by_region, spread
+from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
+from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, refine_motion, reidentify_by_region, spread
+from skills.vision.rigid_motion import RigidMotion, RigidMotionParams
 
 PARAMS = RegionReidentifyParams()
 
@@ -74,3 +76,34 @@ def test_a_round_footprint_gives_a_translation_only():
     assert np.allclose(motion.translation[:2], [0.1, 0.1], atol=0.005)
     with pytest.raises(ValueError):
         centroid_motion(disc[:2], disc, PARAMS)
+
+
+def test_refining_aligns_two_views_of_a_pushed_box():
+    rng = np.random.default_rng(5)
+    before = box_points((0.50, -0.20), (0.14, 0.06), 0, rng, n=200)
+    after = box_points((0.55, -0.13), (0.14, 0.06), 12, rng, n=150)  # other points of the same box, pushed and turned
+    refined = refine_motion(before, after, centroid_motion(before, after, PARAMS), PARAMS)
+    corner = refined.apply(np.array([[0.57, -0.17, 0.78]]))[0]  # a corner of the box's footprint, where it went
+    t = np.radians(12.0)
+    expected = np.array([0.55 + 0.07 * np.cos(t) - 0.03 * np.sin(t), -0.13 + 0.07 * np.sin(t) + 0.03 * np.cos(t)])
+    assert np.linalg.norm(corner[:2] - expected) < 0.01
+    assert np.degrees(refined.angle_rad) == pytest.approx(12.0, abs=4.0)
+
+
+def test_a_model_whose_descriptors_all_look_alike_follows_a_motion_from_its_regions():
+    """Uniform edges give near-identical descriptors: the ratio test matches none; the region motion verifies the push."""
+    rng = np.random.default_rng(6)
+    points = box_points((0.50, -0.20), (0.10, 0.06), 0, rng, n=40)
+    alike = (np.full((40, 128), 30.0) + rng.normal(0, 0.5, (40, 128))).astype(np.float32)
+    uv = rng.uniform(0, 300, (40, 2))
+    before = FeatureSet(points, uv, alike)
+    motion = RigidMotion(np.eye(3), np.array([0.06, 0.02, 0.0]), np.ones(40, bool))
+    after = FeatureSet(motion.apply(points), uv, alike[rng.permutation(40)])
+    def model() -> ObjectModel:
+        return ObjectModel.from_hypothesis(before, AccumulationParams(), RigidMotionParams())
+
+    alone = model().update(before, after, np.random.default_rng(0))  # the descriptors alone: a motion, but not the push's
+    assert alone.motion is None or np.linalg.norm(alone.motion.apply(points) - motion.apply(points), axis=1).mean() > 0.03
+    followed = model()
+    outcome = followed.update(before, after, np.random.default_rng(0), prior=motion)
+    assert outcome.moved and outcome.motion is motion and outcome.confirmed >= 30 and followed.pushes == 1
