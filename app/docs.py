@@ -80,12 +80,19 @@ def world_reference_markdown() -> str:
         model = field.annotation
         lines.append(f"| **`params.{group}`** | | `{model.__module__}.{model.__name__}` |")
         lines += _rows(model, f"params.{group}.", seen)
-        for name, nested in model.model_fields.items():  # a group within a group (e.g. params.segmentation.regions)
-            inner = nested.annotation
-            if isinstance(inner, type) and issubclass(inner, BaseModel):
-                lines.append(f"| **`params.{group}.{name}`** | | `{inner.__module__}.{inner.__name__}` |")
-                lines += _rows(inner, f"params.{group}.{name}.", seen)
+        lines += _nested_rows(model, f"params.{group}.", seen)
     return "\n".join(lines)
+
+
+def _nested_rows(model: type[BaseModel], prefix: str, seen: set[str]) -> list[str]:
+    """The rows of the groups within a group (e.g. params.segmentation.regions, and its reidentify), depth first."""
+    lines = []
+    for name, nested in model.model_fields.items():
+        inner = nested.annotation
+        if isinstance(inner, type) and issubclass(inner, BaseModel):
+            lines.append(f"| **`{prefix}{name}`** | | `{inner.__module__}.{inner.__name__}` |")
+            lines += _rows(inner, f"{prefix}{name}.", seen) + _nested_rows(inner, f"{prefix}{name}.", seen)
+    return lines
 
 
 def updated_readme(text: str) -> str:

@@ -76,6 +76,7 @@ class RenderedPerception:
         self.box, self.captures = box, 0
         self.cam2base, self.camera_position = CAM2BASE, CAMERA_POSITION.copy()
         self.on_capture = None  # optional hook run before each capture
+        self.hidden = False  # the box out of sight: a scene without features
         self.calibration = StereoCalibration(K, BASELINE_M, CAM2BASE)
         self.segmentation, self.stereo = SegmentationParams(regions=RegionParams(enabled=True)), StereoMatchParams()
 
@@ -84,6 +85,9 @@ class RenderedPerception:
         if self.on_capture is not None:
             self.on_capture()
         rng = np.random.default_rng(self.captures)
+        if self.hidden:
+            return explore.Scene(FeatureSet(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 128), np.float32)),
+                                 np.zeros((480, 640, 3), np.uint8), self.camera_position.copy())
         corners = transform_points(np.linalg.inv(self.cam2base), box_corners(SIZE, self.box.pose_base()))
         left, right = render(corners, COLOUR, 0.0, rng), render(corners, COLOUR, BASELINE_M, rng)
         points = match_stereo(left, right, self.calibration, self.stereo)
@@ -136,23 +140,27 @@ REGION_PARAMS = Params(explore=ExploreParams(pushes=2), segmentation=Segmentatio
                        gaze=QUICK_GAZE.model_copy(update={"lost_ticks": 2}))
 
 
-def lose_during_the_first_push(box: UniformBox, perception: RenderedPerception, push: ScriptedPush, robot_of, until):
+def lose_during_the_first_push(box: UniformBox, perception: RenderedPerception, push: ScriptedPush, robot_of, until,
+                               hide_from_perception: bool = False):
     """During the first push the box is occluded from the gaze; it comes back seen from OTHER_VIEW
 
     at the capture for which ``until(robot, n)`` holds, n counting the captures since the push
-    (1: the capture after the push, 2: the re-gaze's).
+    (1: the capture after the push, 2: the re-gaze's, 3 on: the search's); with ``hide_from_perception`` the
+    exploration's captures do not see it either until then.
     """
     pushed_at = {}
 
     def occlude(k: int) -> None:
         if k == 1:
             robot_of().stereo.patches.clear()
+            perception.hidden = hide_from_perception
             pushed_at["captures"] = perception.captures
 
     def reappear() -> None:
         robot = robot_of()
         if "captures" in pushed_at and not robot.stereo.patches and until(robot, perception.captures - pushed_at["captures"]):
             robot.stereo.patches.append(box.patch)
+            perception.hidden = False
             perception.look_from(OTHER_VIEW)
 
     push.on_push, perception.on_capture = occlude, reappear
@@ -170,10 +178,36 @@ def test_an_untextured_box_lost_from_view_is_found_again_by_region_at_the_re_gaz
     assert root.status == Status.SUCCESS
     # the gaze lost the box after the first push, the re-gaze found it by region, the second push was verified from there
     lost = first(lanes["Gaze at object"], Status.FAILURE)
-    assert first(lanes["Verify and accumulate"], Status.SUCCESS) < lost < first(lanes["Relocate object"], Status.SUCCESS)
+    assert first(lanes["Verify and accumulate"], Status.SUCCESS) < lost <= first(lanes["Relocate object"], Status.SUCCESS)
+    assert lanes["Verify and accumulate"][lost:].count(Status.SUCCESS) == 1  # the second push, verified after the re-gaze
     assert Status.FAILURE not in lanes["Relocate object"] and Status.FAILURE not in lanes["Object gone"]
     recoveries = read(explore.RECOVERIES)
     assert any(r.startswith("re-gaze: object re-identified by region") for r in recoveries), recoveries
     history = read(explore.HISTORY)
     assert [r.moved for r in history] == [True, True] and len(push.started) == 2
     assert 0.05 < history[1].motion_m < 0.11  # the second push, seen from the other view, verified at its true size
+
+
+def test_an_untextured_box_out_of_sight_at_the_re_gaze_is_found_by_region_in_the_search():
+    box = UniformBox(-0.06)
+    perception = RenderedPerception(box)
+    push = ScriptedPush(box, throw_m=0.08)
+    holder = {}
+    # out of sight until the search's first view (the table centre), which sees it from elsewhere
+    lose_during_the_first_push(box, perception, push, lambda: holder["robot"], until=lambda robot, n: n >= 3,
+                               hide_from_perception=True)
+    root, robot, _ = build([box], perception, push, params=REGION_PARAMS)
+    holder["robot"] = robot
+    centre = "Re-identify object from table centre"
+    lanes = trace(root, robot, ["Relocate object", centre, "Find it by colour where something moved", "Object gone",
+                                "Verify and accumulate"])
+    assert root.status == Status.SUCCESS
+    assert first(lanes["Relocate object"], Status.FAILURE) <= first(lanes[centre], Status.SUCCESS)  # lost, then found
+    assert Status.FAILURE not in lanes[centre]
+    for name in ("Find it by colour where something moved", "Object gone"):  # the first search view found it
+        assert set(lanes[name]) == {Status.INVALID}
+    recoveries = read(explore.RECOVERIES)
+    assert any(r.startswith("search: object re-identified by region from table centre") for r in recoveries), recoveries
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, True] and len(push.started) == 2
+    assert 0.05 < history[1].motion_m < 0.11
