@@ -1207,15 +1207,17 @@ def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.
 
 
 def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: Scene, hypotheses: list[NDArray[np.intp]],
-                  regions: RegionParams, bag_of_features: BagOfFeaturesParams) -> tuple[RigidMotion, RegionMatch] | None:
-    """Issue 18: the push's motion from regions where descriptors verify none: the object re-identified in ``after`` by
-    colour, place and size, its motion from the centroids refined by aligning its points (:func:`refine_motion`)."""
+                  regions: RegionParams, bag_of_features: BagOfFeaturesParams
+                  ) -> tuple[RigidMotion, RegionMatch, NDArray[np.intp]] | None:
+    """Issue 18: the push's motion from regions, which checks the descriptors' (uniform edges' descriptors look alike): the
+    object re-identified in ``after`` by colour, place and size (that hypothesis is returned too), its motion from the
+    centroids refined by aligning its points (:func:`refine_motion`)."""
     found = find_by_region(model, color, after, hypotheses, True, regions, bag_of_features)
     if isinstance(found, str):
         return None
     old = np.array([f.position for f in model.features]).reshape(-1, 3)
     new = after.features.points_base[hypotheses[found.index]]
-    return refine_motion(old, new, centroid_motion(old, new, regions.reidentify), regions.reidentify), found
+    return refine_motion(old, new, centroid_motion(old, new, regions.reidentify), regions.reidentify), found, hypotheses[found.index]
 
 
 def fill_moved(record: PushRecord, model: ObjectModel, outcome: PushOutcome) -> None:
@@ -1513,9 +1515,9 @@ class VerifyAndAccumulate(_Exploring):
         super().__init__(name, session)
         self.table, self.explore, self.accumulation, self.rigid_motion = table, explore, accumulation, rigid_motion
         self.bag_of_features, self.sift_size_px = bag_of_features, sift_size_px
-        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, RETAINED, PREDICTED_END),
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, HEIGHT, PREDICTED_END),
                           write=(MODEL, BEFORE, HISTORY, HYPOTHESES, TARGET, POSITION, MISSES, RECOVERIES, TRIED, TIPPED, COLOR,
-                                 PUSHED_FROM, MOVED_TO))
+                                 PUSHED_FROM, MOVED_TO, RETAINED))
         self.rng = np.random.default_rng(explore.seed + 1)
 
     def update(self) -> Status:
@@ -1528,6 +1530,7 @@ class VerifyAndAccumulate(_Exploring):
         stacks = descriptor_stacks(model, _get(self.bb, RETAINED, []))  # before the update changes the model
         points_before = np.array([f.position for f in (model.confirmed or model.features)])
         z_before = {f.id: float(f.position[2]) for f in model.features}
+        position = self.bb.get(POSITION)  # where it was before the push (a model re-seeded by region moves it)
         found, by_region = None, None
         if self.session.regions.enabled:  # an object without texture: its motion from its regions checks the descriptors'
             found = self.perception.hypotheses(after)
@@ -1536,9 +1539,12 @@ class VerifyAndAccumulate(_Exploring):
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
                               None if by_region is None else by_region[0])
         if by_region is not None and outcome.motion is by_region[0]:
-            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()})")
+            how = ""
+            if len(model.features) < self.explore.min_features:  # too few features followed: the model is the hypothesis now
+                model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
+                how = f"; re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
+            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}){how}")
         history = list(_get(self.bb, HISTORY, []))
-        position = self.bb.get(POSITION)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
                             (float(position[0]), float(position[1])), height_m=height)
         self.bb.set(TIPPED, None)

@@ -73,6 +73,10 @@ class RegionParams(ParamGroup):
         1, ge=0, description="A region with more point matches than this within ring_outer_px lies among texture corners: its "
         "point features suffice (a uniform box gives none, its silhouette's corners a few)."
     )
+    max_points_per_edge_px: float = Field(
+        0.015, ge=0, description="A large region may have more point matches near it than max_point_features: this many per "
+        "px of its boundary (the corners where a uniform object's silhouette meets a gripper or a neighbour: 6 along a 17 cm "
+        "box's 700 px; a uniform patch among texture corners has several per 100 px) (ours).")
     max_ring_texture: float = Field(
         0.25, ge=0, le=1, description="A region whose ring has more textured pixels than this fraction lies on a textured object: "
         "its point features suffice (ours)."
@@ -285,8 +289,9 @@ def untextured(regions: list[Region], texture: NDArray[np.bool_], params: Region
     params : RegionParams
         A region is kept when at most ``max_ring_texture`` of the ring from ``ring_inner_px`` to
         ``ring_outer_px`` around it (its own edge lies inside the inner radius) is textured, and at
-        most ``max_point_features`` of the point matches ``uv_points`` (n, 2), if given, lie within
-        ``ring_outer_px`` of it (texture corners: the point features suffice there).
+        most ``max_point_features`` (or ``max_points_per_edge_px`` times its boundary's length, if more) of the
+        point matches ``uv_points`` (n, 2), if given, lie within ``ring_outer_px`` of it (texture corners: the
+        point features suffice there).
     """
     uv = np.zeros((0, 2), int) if uv_points is None else np.round(np.asarray(uv_points, dtype=float).reshape(-1, 2)).astype(int)
     inner = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.ring_inner_px + 1,) * 2)
@@ -304,7 +309,9 @@ def untextured(regions: list[Region], texture: NDArray[np.bool_], params: Region
         at = uv - np.array([window[1].start, window[0].start])
         inside = (at[:, 0] >= 0) & (at[:, 0] < grown.shape[1]) & (at[:, 1] >= 0) & (at[:, 1] < grown.shape[0])
         points = int(grown[at[inside, 1], at[inside, 0]].sum())
-        if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total and points <= params.max_point_features:
+        edge = np.count_nonzero(mask.astype(bool) & ~cv2.erode(mask, np.ones((3, 3), np.uint8)).astype(bool))
+        allowed = max(params.max_point_features, params.max_points_per_edge_px * edge)
+        if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total and points <= allowed:
             kept.append(region)
     return kept
 

@@ -146,19 +146,22 @@ def lose_during_the_first_push(box: UniformBox, perception: RenderedPerception, 
 
     at the capture for which ``until(robot, n)`` holds, n counting the captures since the push
     (1: the capture after the push, 2: the re-gaze's, 3 on: the search's); with ``hide_from_perception`` the
-    exploration's captures do not see it either until then.
+    exploration's captures after the one that verifies the push do not see it either until then.
     """
     pushed_at = {}
 
     def occlude(k: int) -> None:
         if k == 1:
             robot_of().stereo.patches.clear()
-            perception.hidden = hide_from_perception
             pushed_at["captures"] = perception.captures
 
     def reappear() -> None:
         robot = robot_of()
-        if "captures" in pushed_at and not robot.stereo.patches and until(robot, perception.captures - pushed_at["captures"]):
+        if "captures" not in pushed_at:
+            return
+        n = perception.captures - pushed_at["captures"]
+        perception.hidden = hide_from_perception and n >= 2 and not robot.stereo.patches and not until(robot, n)
+        if not robot.stereo.patches and until(robot, n):
             robot.stereo.patches.append(box.patch)
             perception.hidden = False
             perception.look_from(OTHER_VIEW)
