@@ -128,7 +128,7 @@ from skills.learning.accumulation import (
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams
-from skills.vision.reidentify import RegionMatch, centroid_motion, refine_motion, reidentify_by_region
+from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
@@ -1210,14 +1210,15 @@ def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: 
                   regions: RegionParams, bag_of_features: BagOfFeaturesParams
                   ) -> tuple[RigidMotion, RegionMatch, NDArray[np.intp]] | None:
     """Issue 18: the push's motion from regions, which checks the descriptors' (uniform edges' descriptors look alike): the
-    object re-identified in ``after`` by colour, place and size (that hypothesis is returned too), its motion from the
-    centroids refined by aligning its points (:func:`refine_motion`)."""
+    object re-identified in ``after`` by colour, place and size (that hypothesis is returned too), its points aligned from
+    the centroids (:func:`refine_motion`), and of that the slide of its centroid (:func:`centroid_slide`)."""
     found = find_by_region(model, color, after, hypotheses, True, regions, bag_of_features)
     if isinstance(found, str):
         return None
     old = np.array([f.position for f in model.features]).reshape(-1, 3)
     new = after.features.points_base[hypotheses[found.index]]
-    return refine_motion(old, new, centroid_motion(old, new, regions.reidentify), regions.reidentify), found, hypotheses[found.index]
+    aligned = refine_motion(old, new, centroid_motion(old, new, regions.reidentify), regions.reidentify)
+    return centroid_slide(old, aligned), found, hypotheses[found.index]
 
 
 def fill_moved(record: PushRecord, model: ObjectModel, outcome: PushOutcome) -> None:
@@ -1225,7 +1226,7 @@ def fill_moved(record: PushRecord, model: ObjectModel, outcome: PushOutcome) -> 
     record.confirmed = len(model.confirmed)
     record.candidates = len(model.of_state(FeatureState.CANDIDATE))
     record.excluded = len(model.of_state(FeatureState.EXCLUDED))
-    centre_after = np.array([f.position for f in model.confirmed]).mean(axis=0)  # where the object is now
+    centre_after = np.array([f.position for f in (model.confirmed or model.features)]).mean(axis=0)  # where the object is now
     centre_before = outcome.motion.rotation.T @ (centre_after - outcome.motion.translation)
     record.motion_m = float(np.linalg.norm(centre_after - centre_before))  # the object's displacement
     record.rotation_deg = float(np.degrees(outcome.motion.angle_rad))

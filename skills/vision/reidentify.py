@@ -207,3 +207,16 @@ def refine_motion(before: NDArray[np.float64], after: NDArray[np.float64], motio
         rotation, translation = absolute_orientation(a[paired], b[nearest[paired]])
         current = RigidMotion(rotation, translation, paired)
     return current
+
+
+def centroid_slide(points: NDArray[np.float64], motion: RigidMotion) -> RigidMotion:
+    """The horizontal translation ``motion`` gives the centroid of ``points`` (n, 3), as a motion without a turn.
+
+    The turn of two partial views' alignment is unreliable (another face seen, a principal axis
+    swapped: tens of degrees of spurious turn, which would count as motion); the slide of the
+    centroid is what a push of an untextured object is verified by.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    centre = p.mean(axis=0)
+    shift = motion.apply(centre[None])[0] - centre
+    return RigidMotion(np.eye(3), np.array([shift[0], shift[1], 0.0]), np.ones(len(p), bool))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
-from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, refine_motion, reidentify_by_region, spread
+from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, centroid_slide, refine_motion, reidentify_by_region, spread
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams
 
 PARAMS = RegionReidentifyParams()
@@ -107,3 +107,13 @@ def test_a_model_whose_descriptors_all_look_alike_follows_a_motion_from_its_regi
     followed = model()
     outcome = followed.update(before, after, np.random.default_rng(0), prior=motion)
     assert outcome.moved and outcome.motion is motion and outcome.confirmed >= 30 and followed.pushes == 1
+
+
+def test_the_slide_keeps_a_motion_s_centroid_translation_and_drops_its_turn():
+    points = box_points((0.50, -0.20), (0.10, 0.06), 0, np.random.default_rng(7))
+    t = np.radians(80.0)  # a spurious turn about a far axis: the centroid still moves by what the motion says
+    turn = RigidMotion(np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1.0]]), np.zeros(3), np.ones(1, bool))
+    slide = centroid_slide(points, turn)
+    centre = points.mean(axis=0)
+    assert slide.angle_rad == 0.0 and slide.translation[2] == 0.0
+    assert np.allclose(slide.apply(centre[None])[0][:2], turn.apply(centre[None])[0][:2])
