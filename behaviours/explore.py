@@ -1508,6 +1508,12 @@ class VerifyAndAccumulate(_Exploring):
     object, from the scene's remaining ones or from a new search; FAILURE after ``max_misses``
     misses in a row, or when its old place is empty and :func:`find_moved` found it elsewhere in the
     after scene (``/explore/moved_to``: :class:`FoundWhereThePushTookIt` follows it there).
+
+    With the region features on (issue 18, an object without texture) the object is also
+    re-identified in the after scene by colour, place and size, and the slide of its aligned points
+    (:func:`region_motion`) checks the descriptors' motion (``ObjectModel.update``'s ``prior``): the
+    descriptors of uniform edges look alike and agree on wrong motions. A model left with too few
+    features by a push verified so is re-seeded at that hypothesis (its pushes kept).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,

@@ -233,11 +233,13 @@ class ObjectModel:
         return self.of_state(FeatureState.CONFIRMED, FeatureState.EXCLUDED)
 
     def centre_and_extent(self) -> tuple[NDArray[np.float64], float]:
-        """Centre (3,) of the confirmed features (else of all) and their largest distance from it, m."""
+        """Centre (3,) of the confirmed features (else of all; NaN without features) and their largest distance from it, m."""
         members = self.confirmed or self.features
         points = np.array([f.position for f in members]).reshape(-1, 3)
+        if not len(points):  # every feature dropped (a push verified by its regions alone): no centre, nothing lies inside
+            return np.full(3, np.nan), 0.0
         centre = points.mean(axis=0)
-        return centre, float(np.max(np.linalg.norm(points - centre, axis=1))) if len(points) else 0.0
+        return centre, float(np.max(np.linalg.norm(points - centre, axis=1)))
 
     def update(
         self,
