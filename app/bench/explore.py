@@ -30,7 +30,9 @@ The scene is the template world's (``worlds/explore.toml`` by default: its table
   The untextured kind is not in the default study, so that the default 40 worlds stayed the same
   world by world when it came: ``--kinds untextured`` is its own study (its neighbours drawn from
   the same kinds: untextured too), ``--kinds box,book,can,bottle,plain,untextured --worlds 48``
-  mixes it in (8 of each); the completion rate per kind reports it separately either way.
+  mixes it in (8 of each); the completion rate per kind reports it separately either way. It
+  joins the default kinds once it completes >= 80 % of >= 8 worlds with neighbours; session 5
+  measured 0.75 (6 of 8, ``--kinds untextured --worlds 8``, default seed), so it stays a study.
 
   Textured objects carry 300-700 random shapes and 4-14 lines of text (books 10-20); mass
   0.15-0.5 kg, friction 0.3-0.5, a random colour. All uniform within their bounds

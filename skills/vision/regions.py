@@ -43,7 +43,8 @@ class RegionParams(ParamGroup):
 
     enabled: bool = Field(
         False, description="Add region edge points to a frame's stereo points where point features are few (off by "
-        "default for now: 0.1-0.4 s more per capture, and the untextured kind of bench explore completes 1 of 4 worlds).")
+        "default for now: 0.1-0.4 s more per capture; the untextured study of bench explore, which turns them on, completes "
+        "6 of 8 worlds with neighbours).")
     detect_scale: float = Field(
         0.5, gt=0, le=1, description="MSER runs on the image reduced by this factor (4x faster at 0.5); edges are refined at full size."
     )
