@@ -957,6 +957,9 @@ class Relocate(_Exploring):
 
     def by_region(self, model: ObjectModel, scene: Scene, matches: int) -> Status:
         """The object re-identified by colour, place and size, the model re-seeded there; FAILURE when it is not."""
+        if not self.session.regions.enabled:
+            self.feedback_message = f"object lost: {matches} of its features seen after the re-gaze"
+            return Status.FAILURE
         hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
         before: Scene | None = _get(self.bb, BEFORE)
         pushed = bool(_get(self.bb, HISTORY, [])) and before is not None and not before.model_seen
