@@ -9,8 +9,10 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     │ ├ Detect (selector)
     │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
     │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
-    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
-    │ │                                      alone, else the points at the focus as the object
+    │ │ ├ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │ │                                    alone, else the points at the focus as the object
+    │ │ └ Look at the focus point (sequence) with a focus point: gaze at it (the object may lie at the
+    │ │                                      view's edge), then the two above again from there
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -112,7 +114,7 @@ from behaviours.keys import OBJECT_HEIGHT as HEIGHT
 from behaviours.keys import OBJECT_POSITION as POSITION
 from behaviours.keys import OBJECT_TARGET as TARGET
 from behaviours.params import TaskParams
-from behaviours.perception import observe
+from behaviours.perception import grown_from, in_front_of, observe
 from behaviours.ports import ArmSide, ImageFeatures, Recorder, Robot, require_ports
 from behaviours.push import LearnedPush, PushParams, PushSkill, push_meets
 from skills.control.computed_torque import ControlParams
@@ -130,7 +132,7 @@ from skills.vision.masks import convex_hull_mask
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
-from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses
+from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses, point_colours
 from skills.vision.xmeans import XMeansParams
 
 # ------------------------------------------------------------------------------------------ data
@@ -272,8 +274,11 @@ class StereoExplorePerception:
     def hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
         if len(scene.features) < self.hypothesis_params.min_points:
             return []
+        colours = None  # the points' colours split flat neighbours that share a plane
+        if scene.image is not None and self.hypothesis_params.colour_split:
+            colours = point_colours(scene.image, scene.features.uv, self.hypothesis_params)
         found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, self.plane_ransac,
-                                self.cylinder_ransac, self.xmeans, self.hypothesis_params)
+                                self.cylinder_ransac, self.xmeans, self.hypothesis_params, colours)
         return [np.asarray(h.indices, dtype=np.intp) for h in found]
 
 
@@ -791,7 +796,8 @@ class HypothesesAtFocus(_Exploring):
     into a surface of its neighbours (a round's inliers leave the pool): the hypotheses are searched
     again among the points within ``focus_pool_m`` of the focus only. When none comes of them either,
     the points of the pool linked (steps of ``focus_link_m`` at most) to the one nearest the focus are
-    the object, if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
+    the object (the step grown up to ``focus_link_max_m`` when that chains ``min_features`` of them:
+    :func:`grown_from`), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
     them (the task named the object there; the pushes' verification keeps only what moves with it).
     FAILURE (saying how many points lie there) otherwise, or without a focus point.
     """
@@ -818,7 +824,8 @@ class HypothesesAtFocus(_Exploring):
             at = self.linked_at_focus(scene.features.points_base, pool, focus)
             if len(at) < self.explore.min_features:
                 self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
-                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}")
+                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}"
+                                         f"; {self.hidden(scene, focus)}")
                 return Status.FAILURE
             hypotheses = [at]
             how = f"the {len(at)} points linked at it taken as the object"
@@ -828,6 +835,18 @@ class HypothesesAtFocus(_Exploring):
         self.feedback_message = how
         return Status.SUCCESS
 
+    def hidden(self, scene: Scene, focus: NDArray[np.float64]) -> str:
+        """Whether something in front hides the focus point from this view (:func:`in_front_of`), for the failure."""
+        points = scene.features.points_base
+        at = np.array([focus[0], focus[1], self.session.table.centre_base[2]])
+        near = int(np.sum(np.linalg.norm(points[:, :2] - focus, axis=1) <= self.explore.focus_radius_m))
+        front = in_front_of(points, scene.camera_position, at, self.explore.focus_radius_m)
+        if not len(front):
+            return f"{near} points within {self.explore.focus_radius_m} m of it and none in front of it: too few features there"
+        where = np.median(points[front], axis=0)
+        return (f"{near} points within {self.explore.focus_radius_m} m of it and {len(front)} in front of it (around "
+                f"({where[0]:.3f}, {where[1]:.3f}, {where[2]:.3f}) m): hidden from this view")
+
     def linked_at_focus(self, points: NDArray[np.float64], pool: NDArray[np.intp], focus: NDArray[np.float64]) -> NDArray[np.intp]:
         """The points of ``pool`` linked to its point nearest ``focus`` (2,), if that one is within ``focus_radius_m``; else none."""
         if not len(pool):
@@ -836,7 +855,8 @@ class HypothesesAtFocus(_Exploring):
         nearest = int(np.argmin(distance))
         if distance[nearest] > self.explore.focus_radius_m:
             return pool[:0]
-        return pool[linked_from(points[pool], nearest, self.explore.focus_link_m)]
+        return pool[grown_from(points[pool], nearest, self.explore.focus_link_m, self.explore.focus_link_max_m,
+                               self.explore.min_features)]
 
 
 class _Targeting(_Exploring):
@@ -1769,11 +1789,19 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     def targeting(kind, label):
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features)
 
+    detect = [FindHypotheses("Detect hypotheses", session, p.explore, p.look),
+              HypothesesAtFocus("Hypotheses at the focus", session, p.explore)]
+    if p.explore.focus_xy_m is not None:  # the object there may lie at the view's edge: centre it and look again
+        focus = (*p.explore.focus_xy_m, table.centre_base[2])
+        detect.append(sequence("Look at the focus point", memory=True, children=[
+            GazeAtPoint("Gaze at the focus point", focus, p.gaze),
+            selector("Detect from there", memory=True, children=[
+                FindHypotheses("Detect hypotheses from there", session, p.explore, p.look),
+                HypothesesAtFocus("Hypotheses at the focus from there", session, p.explore),
+            ]),
+        ]))
     find = sequence("Find hypotheses", memory=True, children=[
-        selector("Detect", memory=True, children=[
-            FindHypotheses("Detect hypotheses", session, p.explore, p.look),
-            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
-        ]),
+        selector("Detect", memory=True, children=detect),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),
             targeting(SkipUnreachable, "Skip out-of-reach hypotheses"),

@@ -41,6 +41,10 @@ class ExploreParams(ParamGroup):
         0.03, gt=0, description="When no hypothesis comes of the points near the focus either, the points linked to the one "
         "nearest the focus by steps of at most this are the object, m (ours)."
     )
+    focus_link_max_m: float = Field(
+        0.06, gt=0, description="When focus_link_m chains fewer than min_features points there, the step grows up to this, "
+        "just far enough to chain min_features (a weakly textured object's points lie 4-6 cm apart), m (ours)."
+    )
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."

@@ -92,3 +92,57 @@ def nearest_sighting(
         if distance <= best_distance:
             best, best_distance = sighting, distance
     return best
+
+
+def in_front_of(points_base: NDArray[np.float64], camera_base: NDArray[np.float64], target_base: NDArray[np.float64],
+                radius_m: float) -> NDArray[np.intp]:
+    """Indices of the points (n, 3) that stand between the camera (3,) and a ball of ``radius_m`` about ``target_base`` (3,).
+
+    A point blocks the view when it lies nearer the camera than the ball's front and inside the cone
+    from the camera that the ball subtends (its distance from the viewing ray below ``radius_m``
+    scaled by its depth along the ray): what hides an object there from this viewpoint.
+    """
+    p = np.asarray(points_base, dtype=float).reshape(-1, 3)
+    camera = np.asarray(camera_base, dtype=float)
+    ray = np.asarray(target_base, dtype=float) - camera
+    distance = float(np.linalg.norm(ray))
+    if distance <= radius_m:
+        return np.zeros(0, np.intp)
+    ray /= distance
+    along = (p - camera) @ ray
+    across = np.linalg.norm((p - camera) - np.outer(along, ray), axis=1)
+    blocking = (along > 0) & (along < distance - radius_m) & (across <= radius_m * along / distance)
+    return np.flatnonzero(blocking).astype(np.intp)
+
+
+def grown_from(points: NDArray[np.float64], start: int, link_m: float, max_link_m: float, count: int) -> NDArray[np.intp]:
+    """The points (n, 3) chained to ``start`` by steps of at most ``L``, for the least ``L`` in ``[link_m, max_link_m]``
+    that chains ``count`` of them; indices (k,), sorted, or the chain at ``link_m`` if even ``max_link_m`` chains fewer.
+
+    Single linkage grown from ``start`` (Prim's order): the chain at step ``L`` is every point added
+    before the first step longer than ``L``. A sparse object (weak texture, points 4-6 cm apart) is
+    chained whole without a step long enough to join it to a neighbour when its own points suffice.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    n = len(p)
+    order, steps = [start], []
+    reached = np.zeros(n, bool)
+    reached[start] = True
+    gap = np.linalg.norm(p - p[start], axis=1)
+    gap[start] = np.inf
+    for _ in range(n - 1):
+        k = int(np.argmin(gap))
+        steps.append(float(gap[k]))
+        order.append(k)
+        reached[k] = True
+        gap = np.minimum(gap, np.linalg.norm(p - p[k], axis=1))
+        gap[reached] = np.inf
+    steps_arr = np.asarray(steps)
+    link = link_m
+    if len(order) >= count:
+        needed = float(steps_arr[:count - 1].max()) if count > 1 else 0.0
+        if needed <= max_link_m:
+            link = max(link_m, needed)
+    longer = np.flatnonzero(steps_arr > link)
+    size = (int(longer[0]) if len(longer) else len(steps_arr)) + 1
+    return np.sort(np.asarray(order[:size], dtype=np.intp))

@@ -83,7 +83,7 @@ from app.sim.urdf_model import RECOMMENDED_HOME_LEFT, RECOMMENDED_HOME_RIGHT
 from app.telemetry.hypotheses import record_hypotheses
 from app.world import WORLDS_DIR, World, parse_world
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
-from skills.vision.surfaces import HypothesisSet, find_hypotheses, fit_cylinder, fit_plane
+from skills.vision.surfaces import HypothesisSet, find_hypotheses, fit_cylinder, fit_plane, point_colours
 
 SCENES = 20
 WIDTH_PX, HEIGHT_PX = 960, 720
@@ -246,7 +246,7 @@ def capture_scene(seed: int) -> Scene:
 
 
 def hypotheses_of(matches: StereoMatches, frame: Any, params: Params, seed: int) -> HypothesisSet:
-    """The hypothesis loop on a capture's points (base frame, left camera as the viewpoint)."""
+    """The hypothesis loop on a capture's points (base frame, left camera as the viewpoint), with their colours in the left image."""
     return find_hypotheses(
         matches.points_base,
         frame.calibration.left2base[:3, 3],
@@ -255,6 +255,7 @@ def hypotheses_of(matches: StereoMatches, frame: Any, params: Params, seed: int)
         params.cylinder_ransac,
         params.xmeans,
         params.hypotheses,
+        colours=point_colours(frame.left, matches.uv_left, params.hypotheses),
     )
 
 
@@ -269,7 +270,7 @@ def _peer_plane():
 def paper_params(params: Params) -> Params:
     """``params`` with every addition beyond the paper switched off: spherical X-means with halves of at
     least ``min_points``, no plane refit, fresh plane samples and a fresh cylinder search every round
-    on all candidate points, no link split, no joining of faces. (Circles are still drawn only among
+    on all candidate points, no link split, no joining of faces, no split by colour. (Circles are still drawn only among
     points that can share a small circle, and scored in batches with the adaptive stop: the same
     search, fewer wasted samples.)"""
     return params.model_copy(
@@ -279,7 +280,7 @@ def paper_params(params: Params) -> Params:
             "xmeans": params.xmeans.model_copy(
                 update={"covariance": "spherical", "min_cluster_points": params.hypotheses.min_points}
             ),
-            "hypotheses": params.hypotheses.model_copy(update={"link_m": 0.0, "merge_faces": False}),
+            "hypotheses": params.hypotheses.model_copy(update={"link_m": 0.0, "merge_faces": False, "colour_split": False}),
         }
     )
 

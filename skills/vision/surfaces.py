@@ -34,6 +34,11 @@ round still scores ``N_p`` planes on all remaining points.
 Faces of one object (:func:`merge_faces`, ours): after the loop, hypotheses that are adjacent and
 each behind the other's surface (a convex arrangement) are joined - a box's two or three visible
 faces, a cylinder's mantle and top.
+
+Colour (:func:`point_colours`, :func:`colour_split`, ours): given the image, each point's colour is the
+hue histogram of its window. A plane's object piece whose points form two groups of clearly different
+colour (flat objects side by side whose tops share one plane) is split in two, and faces of clearly
+different colour are never joined.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from math import comb
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, model_validator
@@ -172,6 +178,42 @@ class HypothesisParams(ParamGroup):
         0.1, ge=0, lt=1,
         description="Two hypotheses are faces of one convex object only if at most this fraction of either's points "
         "is in front of the other's surface (ours: stray stereo points).",
+    )
+    colour_split: bool = Field(
+        False,
+        description="With the image (colours of the points), split a plane's object piece in two where its points form "
+        "two groups of clearly different colour, and never join faces of clearly different colour (ours: flat objects side "
+        "by side share one plane). Off: on the hypotheses bench two halves of one procedurally textured object differ in "
+        "mean hue as much as two objects do (Hellinger 0.45-0.85 against 0.43-0.79), and at 0.5 the split took good from "
+        "0.583 to 0.254.",
+    )
+    colour_window_px: int = Field(
+        5, ge=1, description="Half side of the square image window whose pixels give a point's colour, px."
+    )
+    colour_bins: int = Field(12, ge=2, description="Hue bins of a point's colour histogram (weighted by saturation).")
+    colour_min_saturation: float = Field(
+        0.2, ge=0, lt=1, description="Pixels less saturated than this (grey, black, white) carry no hue, 0..1."
+    )
+    colour_min_value: float = Field(0.15, ge=0, lt=1, description="Pixels darker than this carry no hue, 0..1.")
+    colour_min_coloured: float = Field(
+        0.2, ge=0, le=1,
+        description="A point's colour is known when at least this fraction of its window's pixels carry hue; the others "
+        "follow their neighbours in a split.",
+    )
+    colour_split_distance: float = Field(
+        0.5, gt=0, le=1,
+        description="Two groups of points are of different colour when the Hellinger distance of their mean hue "
+        "histograms is at least this (0..1; one point's histogram is noisy: within an object single points' distances "
+        "reach 0.5-0.9, the groups' means lie far closer).",
+    )
+    colour_neighbours: int = Field(
+        5, ge=1, description="Nearest points (3-D) whose majority a point's side of a colour split follows (smoothing single "
+        "points' colour noise)."
+    )
+    colour_link_m: float = Field(
+        0.08, ge=0,
+        description="A piece of a colour split is split further only where no chain of points closer than this joins it, m "
+        "(its colour already sets it apart from its neighbours: a weakly textured flat object's points lie up to 7 cm apart).",
     )
 
 
@@ -1059,16 +1101,148 @@ class AxisSearch:
         self._masks[:, axis] = False
 
 
+# ------------------------------------------------------------------------------------------ point colours
+
+
+@dataclass(frozen=True)
+class PointColours:
+    """The colour of each point: the hue histogram of its image window.
+
+    Attributes
+    ----------
+    histograms : ndarray, shape (n, bins)
+        Hue histograms weighted by saturation, each summing to 1 (zeros where unknown).
+    known : ndarray, shape (n,), bool
+        Whether enough of the window's pixels carry hue (``colour_min_coloured``).
+    """
+
+    histograms: NDArray[np.float64]
+    known: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return len(self.known)
+
+    def mean(self, indices: NDArray[np.intp]) -> NDArray[np.float64] | None:
+        """The mean histogram (bins,) of the known points among ``indices``, None when none is known."""
+        known = indices[self.known[indices]]
+        return self.histograms[known].mean(axis=0) if len(known) else None
+
+
+def point_colours(image_rgb: ArrayLike, uv: ArrayLike, params: HypothesisParams = HypothesisParams()) -> PointColours:
+    """The colours of points seen at ``uv`` (n, 2) px in ``image_rgb`` (h, w, 3) uint8 (see :class:`PointColours`).
+
+    Each pixel of a point's ``(2 colour_window_px + 1)``-square window that is saturated and bright enough
+    adds its saturation to its hue's bin (box sums over per-bin integral images: one pass per image).
+    """
+    image = np.asarray(image_rgb)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"image_rgb: expected shape (h, w, 3), got {image.shape}")
+    uv = check_array(uv, ("n", 2), "uv")
+    hsv = cv2.cvtColor(image.astype(np.uint8), cv2.COLOR_RGB2HSV)
+    hue = hsv[..., 0].astype(np.float64) / 180.0  # OpenCV's 8-bit hue runs 0..179
+    saturation = hsv[..., 1].astype(np.float64) / 255.0
+    coloured = (saturation >= params.colour_min_saturation) & (hsv[..., 2] >= params.colour_min_value * 255.0)
+    bins = params.colour_bins
+    hue_bin = np.minimum((hue * bins).astype(np.intp), bins - 1)
+    h, w = hue.shape
+    r = params.colour_window_px
+    u = np.clip(np.rint(uv[:, 0]).astype(np.intp), 0, w - 1)
+    v = np.clip(np.rint(uv[:, 1]).astype(np.intp), 0, h - 1)
+    u0, u1 = np.maximum(u - r, 0), np.minimum(u + r + 1, w)
+    v0, v1 = np.maximum(v - r, 0), np.minimum(v + r + 1, h)
+
+    def box(values: NDArray[np.float64]) -> NDArray[np.float64]:
+        total = cv2.integral(values.astype(np.float64))  # (h + 1, w + 1)
+        return np.maximum(total[v1, u1] - total[v0, u1] - total[v1, u0] + total[v0, u0], 0.0)  # no rounding below 0
+
+    histograms = np.stack([box(np.where(coloured & (hue_bin == b), saturation, 0.0)) for b in range(bins)], axis=1)
+    area = (u1 - u0) * (v1 - v0)
+    known = box(coloured.astype(np.float64)) >= params.colour_min_coloured * area
+    sums = histograms.sum(axis=1)
+    known &= sums > 0
+    histograms = np.where(known[:, None], histograms / np.where(sums > 0, sums, 1.0)[:, None], 0.0)
+    return PointColours(histograms, known)
+
+
+def hellinger(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64] | float:
+    """Hellinger distance (0..1) of normalised histograms along the last axis (broadcasting)."""
+    overlap = np.sum(np.sqrt(np.asarray(a, dtype=float) * np.asarray(b, dtype=float)), axis=-1)
+    return np.sqrt(np.maximum(1.0 - overlap, 0.0))
+
+
+def _colour_halves(group: NDArray[np.intp], points: NDArray[np.float64], colours: PointColours, params: HypothesisParams,
+                   iterations: int) -> tuple[NDArray[np.intp], NDArray[np.intp]] | None:
+    """``group`` in two of clearly different colour, or None.
+
+    2-means of the known points' square-root histograms (Euclidean there is Hellinger), seeded
+    deterministically by the point farthest from the mean and the one farthest from that; then every
+    point takes the side most of its ``colour_neighbours`` nearest known points (3-D) hold. Accepted when
+    both sides have ``min_points`` and their mean histograms lie ``colour_split_distance`` apart.
+    """
+    known = group[colours.known[group]]
+    if len(known) < 2 * params.min_points:
+        return None
+    x = np.sqrt(colours.histograms[known])
+    first = x[np.argmax(((x - x.mean(axis=0)) ** 2).sum(axis=1))]
+    centres = np.stack((first, x[np.argmax(((x - first) ** 2).sum(axis=1))]))
+    side = np.zeros(len(x), np.intp)
+    for _ in range(iterations):
+        side = np.argmin(((x[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2), axis=1)
+        if side.min() == side.max():
+            return None
+        moved = np.stack((x[side == 0].mean(axis=0), x[side == 1].mean(axis=0)))
+        if np.allclose(moved, centres):
+            break
+        centres = moved
+    k = min(params.colour_neighbours, len(known))
+    _, nearest = cKDTree(points[known]).query(points[group], k)
+    nearest = np.asarray(nearest).reshape(len(group), k)
+    label = side[nearest].mean(axis=1) > 0.5
+    a, b = group[~label], group[label]
+    if min(len(a), len(b)) < params.min_points:
+        return None
+    mean_a, mean_b = colours.mean(a), colours.mean(b)
+    if mean_a is None or mean_b is None or hellinger(mean_a, mean_b) < params.colour_split_distance:
+        return None
+    return a, b
+
+
+def colour_split(group: NDArray[np.intp], points: NDArray[np.float64], colours: PointColours,
+                 params: HypothesisParams = HypothesisParams(), iterations: int = 20) -> list[NDArray[np.intp]]:
+    """``group`` (indices into ``points`` (N, 3) and ``colours``) split in halves of clearly different colour
+    (:func:`_colour_halves`) until no half splits again; ``[group]`` when it is of one colour."""
+    stack, out = [np.asarray(group, dtype=np.intp)], []
+    while stack:
+        g = stack.pop()
+        halves = _colour_halves(g, points, colours, params, iterations)
+        if halves is None:
+            out.append(g)
+        else:
+            stack.extend(halves[::-1])
+    return out
+
+
 def _plane_pieces(members: NDArray[np.intp], plane: Plane, points: NDArray[np.float64], params: HypothesisParams,
-                  xmeans_params: XMeansParams) -> list[NDArray[np.intp]]:
+                  xmeans_params: XMeansParams, colours: PointColours | None = None) -> list[NDArray[np.intp]]:
     """A plane's inliers ``members`` (rows of ``points`` (N, 3)) as object pieces: X-means clusters (or the inliers
-    without far points), each split into linked chains of at least ``min_points``."""
+    without far points), each split into linked chains of at least ``min_points``.
+
+    With ``colours`` (and ``colour_split``), each cluster is first split where its points' colours part
+    (:func:`colour_split`); the parts of a split cluster are then chained with ``colour_link_m``.
+    """
     if params.split_planes:
         clusters = xmeans(_plane_coordinates(points[members], plane.normal), xmeans_params, xmeans_params.min_cluster_points)
         groups = [members[clusters.labels == k] for k in range(len(clusters))]
     else:
         groups = [members[_drop_far(points[members], xmeans_params)]]
-    return [piece for group in groups for piece in _pieces(group, points, params)]
+    if colours is None or not params.colour_split:
+        return [piece for group in groups for piece in _pieces(group, points, params)]
+    pieces = []
+    for group in groups:
+        parts = colour_split(group, points, colours, params, xmeans_params.kmeans_iterations)
+        link_m = params.link_m if len(parts) == 1 else params.colour_link_m
+        pieces.extend(piece for part in parts for piece in _pieces(part, points, params, link_m))
+    return pieces
 
 
 def _cylinder_pieces(members: NDArray[np.intp], points: NDArray[np.float64], params: HypothesisParams,
@@ -1085,6 +1259,7 @@ def find_hypotheses(
     cylinder: CylinderRansacParams = CylinderRansacParams(),
     xmeans_params: XMeansParams = XMeansParams(),
     params: HypothesisParams = HypothesisParams(),
+    colours: PointColours | None = None,
 ) -> HypothesisSet:
     """Object hypotheses among 3-D points: the paper's loop of plane and cylinder RANSAC.
 
@@ -1098,6 +1273,9 @@ def find_hypotheses(
         The only source of randomness: same seed, same hypotheses.
     plane, cylinder, xmeans_params, params
         The tunables (paper values by default).
+    colours : PointColours, optional
+        The points' colours (:func:`point_colours`, one per point): with ``params.colour_split`` a plane's
+        object pieces are split where colours part, and faces of clearly different colour are not joined.
 
     Returns
     -------
@@ -1111,6 +1289,8 @@ def find_hypotheses(
     """
     p = check_points(points)
     camera = check_vector(camera_position, 3, "camera_position")
+    if colours is not None and len(colours) != len(p):
+        raise ValueError(f"colours: expected one per point ({len(p)}), got {len(colours)}")
     timings = HypothesisTimings()
     found: list[Hypothesis] = []
     rounds: list[int] = []  # the round each hypothesis came from
@@ -1142,13 +1322,13 @@ def find_hypotheses(
             if best_plane is None or plane_count < params.min_points:
                 break
             with timings.timed("planes_s"):
-                for piece in _plane_pieces(remaining[plane_inliers], best_plane, p, params, xmeans_params):
+                for piece in _plane_pieces(remaining[plane_inliers], best_plane, p, params, xmeans_params, colours):
                     found.append(Hypothesis("plane", best_plane, piece, p[piece]))
                     rounds.append(timings.rounds)
             remaining = remaining[~plane_inliers]
         if params.merge_faces:
             with timings.timed("merge_s"):
-                found = merge_faces(found, camera, params, np.array(rounds, dtype=np.intp))
+                found = merge_faces(found, camera, params, np.array(rounds, dtype=np.intp), colours)
         found.sort(key=len, reverse=True)
     return HypothesisSet(tuple(found), timings)
 
@@ -1188,17 +1368,20 @@ def _many_cylinder_inliers(
     return inliers
 
 
-def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: HypothesisParams) -> list[NDArray[np.intp]]:
-    """``indices`` split into chains of points closer than ``link_m``; pieces with at least ``min_points``."""
+def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: HypothesisParams,
+            link_m: float | None = None) -> list[NDArray[np.intp]]:
+    """``indices`` split into chains of points closer than ``link_m`` (default ``params.link_m``); pieces with at
+    least ``min_points``."""
+    link_m = params.link_m if link_m is None else link_m
     if len(indices) < params.min_points:
         return []
-    if params.link_m <= 0:
+    if link_m <= 0:
         return [indices]
     x = points[indices]
     n = len(indices)
     if n <= _DENSE_LINKS:  # small: label propagation on the dense neighbour matrix beats building a tree
         squares = (x**2).sum(axis=1)
-        near = squares[:, None] + squares[None, :] - 2.0 * (x @ x.T) <= params.link_m**2
+        near = squares[:, None] + squares[None, :] - 2.0 * (x @ x.T) <= link_m**2
         component = np.arange(n)
         while True:
             lowest = np.where(near, component[None, :], n).min(axis=1)
@@ -1209,7 +1392,7 @@ def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: Hypo
         # each component is labelled by its lowest member: number them in that order
         component = (np.cumsum(component == np.arange(n)) - 1)[component]
     else:
-        pairs = cKDTree(x).query_pairs(params.link_m, output_type="ndarray")
+        pairs = cKDTree(x).query_pairs(link_m, output_type="ndarray")
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
         _, component = connected_components(graph, directed=False)
     sizes = np.bincount(component)
@@ -1328,6 +1511,7 @@ def merge_faces(
     camera_position: ArrayLike,
     params: HypothesisParams = HypothesisParams(),
     rounds: ArrayLike | None = None,
+    colours: PointColours | None = None,
 ) -> list[Hypothesis]:
     """Join hypotheses that are faces of one convex object (ours, beyond the paper).
 
@@ -1358,6 +1542,9 @@ def merge_faces(
     rounds : ndarray, shape (h,), int, optional
         The loop round of each hypothesis: hypotheses of one round are pieces of one surface. Omitted:
         each hypothesis its own surface.
+    colours : PointColours, optional
+        Colours of the points the hypotheses' indices refer to: with ``params.colour_split``, two
+        hypotheses whose mean colours lie ``colour_split_distance`` apart or more are not consistent.
 
     Returns
     -------
@@ -1378,6 +1565,12 @@ def merge_faces(
     x = np.vstack([x.points for x in hs])  # (m, 3)
     out = _outside_fractions(hs, x, owner, camera, params.merge_tolerance_m)
     consistent = (out <= params.merge_outside_fraction) & (out.T <= params.merge_outside_fraction)
+    if colours is not None and params.colour_split:
+        means = [colours.mean(np.asarray(x.indices, dtype=np.intp)) for x in hs]
+        for a in range(h):
+            for b in range(a + 1, h):
+                if means[a] is not None and means[b] is not None and hellinger(means[a], means[b]) >= params.colour_split_distance:
+                    consistent[a, b] = consistent[b, a] = False
     gap = _gaps(x, owner, h, params.merge_gap_m)
     a_idx, b_idx = np.nonzero(np.triu(np.isfinite(gap) & consistent, 1))
     order = np.lexsort((b_idx, a_idx, gap[a_idx, b_idx]))

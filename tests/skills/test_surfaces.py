@@ -577,3 +577,91 @@ def test_merge_steps_outside_fractions_gaps_and_groups():
     everything = np.ones((3, 3), bool)
     assert len(_join_groups([(0, 1)], everything, np.array([0, 0, 1]))) == 3
     assert sorted(map(sorted, _join_groups([(0, 2), (0, 1)], everything, np.array([0, 0, 1])))) == [[0, 1, 2]]
+
+
+# ------------------------------------------------------------------------------------------ colours
+
+def _two_colour_image():
+    """(120, 200, 3): red on the left (u < 100), blue on the right, a grey square at u, v 80-99, 0-19."""
+    image = np.zeros((120, 200, 3), np.uint8)
+    image[:, :100] = (200, 30, 30)
+    image[:, 100:] = (30, 30, 200)
+    image[:20, 80:100] = (128, 128, 128)
+    return image
+
+
+def test_point_colours_read_the_hue_of_each_point_s_window_and_know_none_on_grey():
+    from skills.vision.surfaces import point_colours
+
+    params = HypothesisParams(colour_window_px=3)
+    colours = point_colours(_two_colour_image(), np.array([[30.0, 60.0], [170.0, 60.0], [90.0, 10.0]]), params)
+    assert colours.known.tolist() == [True, True, False]
+    assert int(np.argmax(colours.histograms[0])) == 0  # red: hue 0
+    assert int(np.argmax(colours.histograms[1])) == 8  # blue: hue 240 deg, bin 8 of 12
+    assert np.allclose(colours.histograms[:2].sum(axis=1), 1.0) and not colours.histograms[2].any()
+    with pytest.raises(ValueError, match="uv"):
+        point_colours(_two_colour_image(), np.zeros((3, 3)), params)
+
+
+def _flat_pair(rng, gap_m=0.01):
+    """Two 4 x 4 cm flat patches side by side on one plane ``gap_m`` apart (60 points each), and their image positions:
+    the first on the red half, the second on the blue half of :func:`_two_colour_image`."""
+    left = plane_points(rng, 60, [0.0, 0.0, 1.0], [-0.02 - gap_m / 2, 0.0, 0.7], extent=0.02)
+    right = plane_points(rng, 60, [0.0, 0.0, 1.0], [0.02 + gap_m / 2, 0.0, 0.7], extent=0.02)
+    uv = np.vstack((np.column_stack((rng.uniform(20, 80, 60), rng.uniform(30, 110, 60))),
+                    np.column_stack((rng.uniform(120, 180, 60), rng.uniform(30, 110, 60)))))
+    return np.vstack((left, right)), uv
+
+
+def test_a_group_of_two_colours_splits_in_two_and_a_group_of_one_does_not():
+    from skills.vision.surfaces import colour_split, point_colours
+
+    points, uv = _flat_pair(np.random.default_rng(61))
+    params = HypothesisParams(colour_split=True)
+    colours = point_colours(_two_colour_image(), uv, params)
+    parts = colour_split(np.arange(120), points, colours, params)
+    assert sorted(tuple(sorted(set(p // 60))) for p in parts) == [(0,), (1,)]
+    assert len(colour_split(np.arange(60), points, colours, params)) == 1  # one object's points alone
+    one = point_colours(np.full((120, 200, 3), (200, 30, 30), np.uint8), uv, params)
+    assert len(colour_split(np.arange(120), points, one, params)) == 1  # one colour: no split
+
+
+def test_flat_neighbours_of_different_colour_on_one_plane_become_two_hypotheses_only_with_colours():
+    from skills.vision.surfaces import point_colours
+
+    points, uv = _flat_pair(np.random.default_rng(62), gap_m=0.0)
+    camera = np.array([0.0, -0.3, 1.2])
+    params = HypothesisParams(colour_split=True, link_m=0.03, split_planes=False)
+    colours = point_colours(_two_colour_image(), uv, params)
+    plain = find_hypotheses(points, camera, np.random.default_rng(0), params=params)
+    assert len(plain) == 1 and len(plain[0]) == 120  # one plane, touching: the link keeps them together
+    split = find_hypotheses(points, camera, np.random.default_rng(0), params=params, colours=colours)
+    assert len(split) == 2  # each of one patch, but for a point on the seam that follows its 3-D neighbours
+    assert sorted(int(np.argmax(np.bincount(h.indices // 60, minlength=2))) for h in split) == [0, 1]
+    assert all(np.bincount(h.indices // 60, minlength=2).max() >= 0.95 * len(h) for h in split)
+    off = find_hypotheses(points, camera, np.random.default_rng(0), params=params.model_copy(update={"colour_split": False}),
+                          colours=colours)
+    assert len(off) == 1
+    with pytest.raises(ValueError, match="colours"):
+        find_hypotheses(points[:100], camera, np.random.default_rng(0), params=params, colours=colours)
+
+
+def test_faces_of_clearly_different_colour_are_not_merged():
+    from skills.vision.surfaces import PointColours
+
+    rng = np.random.default_rng(63)
+    top = plane_points(rng, 40, [0.0, 0.0, 1.0], [0.0, 0.0, 0.75], extent=0.03)
+    top = top[top[:, 0] < 0.029]
+    front = plane_points(rng, 40, [1.0, 0.0, 0.0], [0.03, 0.0, 0.72], extent=0.03)
+    front = front[front[:, 2] < 0.749]
+    camera = np.array([0.5, 0.0, 1.2])
+    hs = [Hypothesis("plane", Plane(np.array([0.0, 0.0, 1.0]), -0.75), np.arange(len(top)), top),
+          Hypothesis("plane", Plane(np.array([1.0, 0.0, 0.0]), -0.03), len(top) + np.arange(len(front)), front)]
+    params = HypothesisParams(colour_split=True)
+    assert len(merge_faces(hs, camera, params)) == 1  # a box's two faces
+    n = len(top) + len(front)
+    same = PointColours(np.tile(np.eye(12)[0], (n, 1)), np.ones(n, bool))
+    assert len(merge_faces(hs, camera, params, colours=same)) == 1
+    two = PointColours(np.vstack((np.tile(np.eye(12)[0], (len(top), 1)), np.tile(np.eye(12)[8], (len(front), 1)))), np.ones(n, bool))
+    assert len(merge_faces(hs, camera, params, colours=two)) == 2
+    assert len(merge_faces(hs, camera, params.model_copy(update={"colour_split": False}), colours=two)) == 1
