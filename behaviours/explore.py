@@ -845,7 +845,8 @@ class HypothesesAtFocus(_Exploring):
             return f"{near} points within {self.explore.focus_radius_m} m of it and none in front of it: too few features there"
         where = np.median(points[front], axis=0)
         return (f"{near} points within {self.explore.focus_radius_m} m of it and {len(front)} in front of it (around "
-                f"({where[0]:.3f}, {where[1]:.3f}, {where[2]:.3f}) m): hidden from this view")
+                f"({where[0]:.3f}, {where[1]:.3f}, {where[2]:.3f}) m): hidden from this view behind another object, or the "
+                f"near side of a large one there")
 
     def linked_at_focus(self, points: NDArray[np.float64], pool: NDArray[np.intp], focus: NDArray[np.float64]) -> NDArray[np.intp]:
         """The points of ``pool`` linked to its point nearest ``focus`` (2,), if that one is within ``focus_radius_m``; else none."""
