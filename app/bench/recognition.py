@@ -77,6 +77,7 @@ from app.coaching.recognition_db import (
     cached_presegmented_views,
     catalogue,
     learn_vocabulary,
+    load_database,
     random_scene,
     save_database,
     scene_world,
@@ -84,6 +85,7 @@ from app.coaching.recognition_db import (
 from app.params import Params
 from app.session import hold_home_posture, task_context
 from app.sim import build_simulation
+from app.storage import InputError
 from app.telemetry.null import NullRecorder
 from app.world import WORLDS_DIR, load_world
 from behaviours import explore
@@ -559,6 +561,57 @@ def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), back
         figures["compared_backends_identical"] = all(_scenes_identical(scenes_run, r) for r in compared.values())
     figures["wall_s"] = round(time.perf_counter() - started, 1)
     return figures
+
+
+def parse_only(text: str, count: int) -> list[int]:
+    """``--only 4,19,42-44``: test-scene indices (the order of :func:`scene_tasks` and of ``figures.test_scene_queries``)."""
+    indices: list[int] = []
+    for item in text.split(","):
+        first, sep, last = item.strip().partition("-")
+        try:
+            lo, hi = int(first), int(last) if sep else int(first)
+        except ValueError:
+            raise InputError(f"--only: expected indices or ranges such as 4,19,42-44, got {item!r}") from None
+        if not 0 <= lo <= hi < count:
+            raise InputError(f"--only: test scenes are numbered 0..{count - 1}, got {item!r}")
+        indices.extend(k for k in range(lo, hi + 1) if k not in indices)
+    return indices
+
+
+def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIAL,
+                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Only the test scenes ``only`` names (:func:`parse_only`), against the database and vocabulary the store holds.
+
+    No learning run: the database is the one the last full study saved (``<store>/objects/database.npz``).
+    Each scene is drawn exactly as in the full study (same generator, same world seed), so its queries
+    are the study's for the same code. Figures: every scene's index, target, seed, status and queries
+    (stage, truth, the full database's label); no Table II rates.
+    """
+    log = progress or (lambda message: None)
+    params = study.params()
+    store = study.store(params)
+    database = load_database(store, params.bag_of_features)
+    if database is None:
+        raise InputError(f"--only: no object database in {store}/objects: run the full `xperience bench recognition` once")
+    vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
+    objects = catalogue()
+    tasks, known = scene_tasks(study, objects, objects[:study.n_pushed])
+    chosen = parse_only(only, len(tasks))
+    run = run_campaign("bench recognition: chosen test scenes", [tasks[k] for k in chosen], recognise_scene,
+                       SceneInputs(database, vocabulary, params, study.pushes), backend,
+                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (", ".join(
+                           f"{s['pushes']}:{s['truth']}->{classify(database, s)}" for s in o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
+    by_key = run.by_key()
+    scenes = []
+    for k in chosen:
+        outcome = by_key[tasks[k].key]
+        steps = outcome.value["steps"] if outcome.ok() else []
+        scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
+                       "known": k < known, "error": outcome.error,
+                       "queries": [(s["pushes"], s["truth"], classify(database, s)) for s in steps],
+                       "reached_pushes": max((s["pushes"] for s in steps if s["truth"] == tasks[k].spec.target), default=None)})
+    return {"only": chosen, "database": str(Path(store) / "objects" / "database.npz"), "scenes": scenes,
+            "recognition_wall_s": round(run.wall_s, 1)}
 
 
 def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, known: int, learned: dict[str, list[View]],

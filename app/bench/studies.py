@@ -32,7 +32,7 @@ from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
-from app.bench.recognition import RecognitionStudy, parse_compare, run_recognition_benchmark
+from app.bench.recognition import RecognitionStudy, parse_compare, run_only_scenes, run_recognition_benchmark
 from app.bench.select import add_arguments as _select_arguments
 from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
@@ -167,6 +167,9 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compare-workers", metavar="LIST", default=None,
                         help="run the test scenes again on each of these backends, one after another, and report each run's "
                              "wall time: e.g. 1,2 or 1,2,ray:2 (the parallel phase's speed-up, measured in one run)")
+    parser.add_argument("--only", metavar="LIST", default=None,
+                        help="run only these test scenes (indices of figures.test_scene_queries, e.g. 4,19,42-44), drawn as in "
+                             "the full study, against the store's saved database: no learning, no Table II (default: the full study)")
     add_campaign_arguments(parser, record=False)
 
 
@@ -181,6 +184,8 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
                              scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, world=args.world,
                              store_root=args.store)
+    if args.only is not None:
+        return run_only_scenes(study, args.only, backend_of(args), progress=_log())
     return run_recognition_benchmark(study, backend_of(args), parse_compare(args.compare_workers), partial_path(args, "recognition"),
                                      args.resume, progress=_log())
 

@@ -6,7 +6,17 @@ import numpy as np
 import pytest
 
 from app.bench.campaign import Backend
-from app.bench.recognition import RecognitionStudy, database_after, parse_compare, run_recognition_benchmark, score, views_after
+from app.bench.recognition import (
+    RecognitionStudy,
+    database_after,
+    parse_compare,
+    parse_only,
+    run_only_scenes,
+    run_recognition_benchmark,
+    score,
+    views_after,
+)
+from app.storage import InputError
 from app.params import Params
 from skills.learning.bag_of_features import View
 from tests.app.conftest import copy_push_skills, small_explore_world_text, without_timings
@@ -124,3 +134,19 @@ def test_compare_lists_backends_and_names_the_option_when_wrong():
     assert parse_compare(None) == []
     with pytest.raises(ValueError, match="--compare-workers"):
         parse_compare("1,two")
+
+
+def test_only_names_test_scenes_by_index_and_range_and_the_option_when_wrong():
+    assert parse_only("4,19,42-44", 55) == [4, 19, 42, 43, 44]
+    assert parse_only("3,3,2-3", 5) == [3, 2]
+    for bad in ("55", "x", "4-2", "-1"):
+        with pytest.raises(InputError, match="--only"):
+            parse_only(bad, 55)
+
+
+@pytest.mark.sim
+def test_one_test_scene_alone_gives_the_queries_it_gave_in_the_full_study(small_study):
+    figures = run_recognition_benchmark(small_study, Backend(workers=1))
+    alone = run_only_scenes(small_study, "1")
+    assert alone["only"] == [1] and alone["scenes"][0]["error"] is None
+    assert [tuple(q) for q in alone["scenes"][0]["queries"]] == [tuple(q) for q in figures["test_scene_queries"][1]["queries"]]

@@ -319,8 +319,8 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
 
 
 class EdgeOfViewPerception(ScriptedPerception):
-    """The object at the focus is seen only while the optical axis points within ``fov_deg`` of it: from
-    the table centre it lies beyond the view's edge."""
+    """The object at the focus is seen once the optical axis points within ``fov_deg`` of it (the gaze then
+    follows it): from the table centre it lies beyond the view's edge."""
 
     def __init__(self, objects, robot_box: list, fov_deg: float = 8.0) -> None:
         super().__init__(objects)
@@ -328,7 +328,7 @@ class EdgeOfViewPerception(ScriptedPerception):
 
     def capture(self):
         total, _, _ = angle_to_axis_deg(self.objects[0].patch.centre_base, self.robot_box[0].stereo.calibration().cyclops2base)
-        self.visible[0] = total <= self.fov_deg
+        self.visible[0] = self.visible[0] and self.captures > 0 or total <= self.fov_deg
         return super().capture()
 
 
@@ -412,6 +412,31 @@ def test_linked_points_stop_at_a_gap_wider_than_the_link():
     assert list(explore.linked_from(points, 1, 0.03)) == [0, 1, 2]
     assert list(explore.linked_from(points, 4, 0.03)) == [3, 4]
     assert list(explore.linked_from(points, 0, 0.07)) == [0, 1, 2, 3, 4]
+
+
+def test_the_chain_at_the_focus_grows_its_step_just_enough_to_chain_min_features_and_no_further():
+    from behaviours.perception import grown_from
+
+    sparse = np.column_stack((np.arange(6) * 0.045, np.zeros(6), np.zeros(6)))  # a weakly textured object: 4.5 cm apart
+    neighbour = sparse[-1] + np.array([[0.07, 0.0, 0.0], [0.08, 0.0, 0.0], [0.09, 0.0, 0.0]])  # 7 cm beyond its last point
+    points = np.vstack((sparse, neighbour))
+    assert list(grown_from(points, 0, 0.03, 0.06, 6)) == [0, 1, 2, 3, 4, 5]  # whole, without the neighbour
+    assert list(grown_from(points, 0, 0.03, 0.06, 8)) == [0]  # 8 would need a 7 cm step: the chain at 3 cm
+    assert list(grown_from(points, 0, 0.05, 0.06, 2)) == [0, 1, 2, 3, 4, 5]  # never below the base step
+    assert list(grown_from(points, 6, 0.03, 0.06, 3)) == [6, 7, 8]
+
+
+def test_points_in_front_of_a_place_are_those_in_the_cone_it_subtends_nearer_the_camera():
+    from behaviours.perception import in_front_of
+
+    camera, target = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    points = np.array([[0.5, 0.0, 0.5],    # on the line of sight, half way: blocks
+                       [0.5, 0.03, 0.5],   # 3 cm beside it, inside the cone (0.04 m at that depth): blocks
+                       [0.5, 0.06, 0.5],   # outside the cone
+                       [1.0, 0.0, 0.0],    # the place itself
+                       [1.2, 0.0, -0.2]])  # behind it
+    assert list(in_front_of(points, camera, target, 0.08)) == [0, 1]
+    assert list(in_front_of(points, camera, camera + [0.01, 0.0, 0.0], 0.08)) == []  # the camera inside the ball
 
 
 def test_the_nudged_centre_moves_towards_the_target_point_and_never_past_it():
