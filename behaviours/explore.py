@@ -796,8 +796,9 @@ class HypothesesAtFocus(_Exploring):
     into a surface of its neighbours (a round's inliers leave the pool): the hypotheses are searched
     again among the points within ``focus_pool_m`` of the focus only. When none comes of them either,
     the points of the pool linked (steps of ``focus_link_m`` at most) to the one nearest the focus are
-    the object (the step grown up to ``focus_link_max_m`` when that chains ``min_features`` of them:
-    :func:`grown_from`), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
+    the object (the step grown up to ``focus_link_max_m`` when that chains ``min_features`` of them,
+    :func:`grown_from`, unless the grown chain's median then lies farther than ``focus_radius_m`` from the
+    focus: mostly a neighbour), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
     them (the task named the object there; the pushes' verification keeps only what moves with it).
     FAILURE (saying how many points lie there) otherwise, or without a focus point.
     """
@@ -856,8 +857,12 @@ class HypothesesAtFocus(_Exploring):
         nearest = int(np.argmin(distance))
         if distance[nearest] > self.explore.focus_radius_m:
             return pool[:0]
-        return pool[grown_from(points[pool], nearest, self.explore.focus_link_m, self.explore.focus_link_max_m,
-                               self.explore.min_features)]
+        e = self.explore
+        grown = pool[grown_from(points[pool], nearest, e.focus_link_m, e.focus_link_max_m, e.min_features)]
+        # a longer step that reaches mostly another object moves the chain's middle away from the focus: keep the short one
+        if np.linalg.norm(np.median(points[grown, :2], axis=0) - focus) > e.focus_radius_m:
+            return pool[grown_from(points[pool], nearest, e.focus_link_m, e.focus_link_m, e.min_features)]
+        return grown
 
 
 class _Targeting(_Exploring):
