@@ -9,10 +9,9 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     │ ├ Detect (selector)
     │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
     │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
-    │ │ ├ Hypotheses at the focus            none there: the hypotheses of the points near the focus
-    │ │ │                                    alone, else the points at the focus as the object
-    │ │ └ Look at the focus point (sequence) with a focus point: gaze at it (the object may lie at the
-    │ │                                      view's edge), then the two above again from there
+    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │                                      alone, else the points at the focus as the object; the
+    │ │                                      failure says whether something in front hides the focus
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -1795,19 +1794,11 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     def targeting(kind, label):
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features)
 
-    detect = [FindHypotheses("Detect hypotheses", session, p.explore, p.look),
-              HypothesesAtFocus("Hypotheses at the focus", session, p.explore)]
-    if p.explore.focus_xy_m is not None:  # the object there may lie at the view's edge: centre it and look again
-        focus = (*p.explore.focus_xy_m, table.centre_base[2])
-        detect.append(sequence("Look at the focus point", memory=True, children=[
-            GazeAtPoint("Gaze at the focus point", focus, p.gaze),
-            selector("Detect from there", memory=True, children=[
-                FindHypotheses("Detect hypotheses from there", session, p.explore, p.look),
-                HypothesesAtFocus("Hypotheses at the focus from there", session, p.explore),
-            ]),
-        ]))
     find = sequence("Find hypotheses", memory=True, children=[
-        selector("Detect", memory=True, children=detect),
+        selector("Detect", memory=True, children=[
+            FindHypotheses("Detect hypotheses", session, p.explore, p.look),
+            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
+        ]),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),
             targeting(SkipUnreachable, "Skip out-of-reach hypotheses"),

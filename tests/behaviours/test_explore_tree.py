@@ -22,7 +22,7 @@ from behaviours.trees import TaskContext, create_tree
 from skills.control.gaze import GazeParams
 from skills.learning.accumulation import FeatureSet, FeatureState
 from skills.learning.bag_of_features import Vocabulary
-from skills.vision.segmentation import TableRegion, angle_to_axis_deg
+from skills.vision.segmentation import TableRegion
 from tests.fakes import FakeRecorder, FakeRobot, TexturedPatch
 
 TABLE = TableRegion((0.62, 0.0, 0.72), (0.6, 1.0))
@@ -305,50 +305,15 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
     perception, push = ScriptedPerception([obj]), ScriptedPush(obj)
     params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.6, 0.2)))
     root, robot, _ = build([obj], perception, push, params)
-    lanes = trace(root, robot, ["Hypotheses at the focus", "Gaze at the focus point", "Detect hypotheses from there"])
+    run(root, robot)
     assert root.status == Status.FAILURE
     assert "within 0.08 m of the focus point (0.6, 0.2)" in node(root, "Detect hypotheses").feedback_message
-    # the recovery looked at the points near the focus once more, then gazed at the focus and looked again: none there
-    assert Status.FAILURE in lanes["Hypotheses at the focus"]
-    assert first(lanes["Gaze at the focus point"], Status.SUCCESS) < first(lanes["Detect hypotheses from there"], Status.FAILURE)
-    assert root.tip().name == "Hypotheses at the focus from there"
+    # the recovery looked at the points near the focus once more: none there either, nor anything in front
+    assert root.tip().name == "Hypotheses at the focus"
     assert "no hypothesis at the focus point (0.6, 0.2), even among the points near it alone: 0 points linked there, fewer than 10" \
         in root.tip().feedback_message
     assert "0 points within 0.08 m of it and none in front of it: too few features there" in root.tip().feedback_message
-    assert push.started == [] and perception.captures == 2 * (params.look.detect_attempts + 1)
-
-
-class EdgeOfViewPerception(ScriptedPerception):
-    """The object at the focus is seen once the optical axis points within ``fov_deg`` of it (the gaze then
-    follows it): from the table centre it lies beyond the view's edge."""
-
-    def __init__(self, objects, robot_box: list, fov_deg: float = 8.0) -> None:
-        super().__init__(objects)
-        self.robot_box, self.fov_deg = robot_box, fov_deg
-
-    def capture(self):
-        total, _, _ = angle_to_axis_deg(self.objects[0].patch.centre_base, self.robot_box[0].stereo.calibration().cyclops2base)
-        self.visible[0] = self.visible[0] and self.captures > 0 or total <= self.fov_deg
-        return super().capture()
-
-
-def test_an_object_at_the_view_s_edge_is_found_after_gazing_at_the_focus_point():
-    obj = an_object(0.2)
-    box: list = []
-    perception, push = EdgeOfViewPerception([obj], box), ScriptedPush(obj)
-    params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.6, 0.2)))
-    root, robot, _ = build([obj], perception, push, params)
-    box.append(robot)
-    names = ["Detect hypotheses", "Hypotheses at the focus", "Gaze at the focus point", "Detect hypotheses from there", "Push"]
-    lanes = trace(root, robot, names)
-    assert changes(lanes["Detect hypotheses"])[:3] == [Status.INVALID, Status.RUNNING, Status.FAILURE]
-    assert Status.FAILURE in lanes["Hypotheses at the focus"]
-    gazed = first(lanes["Gaze at the focus point"], Status.SUCCESS)
-    assert gazed > first(lanes["Hypotheses at the focus"], Status.FAILURE)
-    assert first(lanes["Detect hypotheses from there"], Status.SUCCESS) >= gazed
-    assert Status.FAILURE not in lanes["Detect hypotheses from there"]
-    assert first(lanes["Push"], Status.SUCCESS) > first(lanes["Detect hypotheses from there"], Status.SUCCESS)
-    assert read(explore.HISTORY)[0].moved  # the object found from there was pushed and moved
+    assert push.started == [] and perception.captures == params.look.detect_attempts + 1
 
 
 def test_a_focus_point_hidden_behind_another_object_fails_saying_so():
@@ -360,7 +325,7 @@ def test_a_focus_point_hidden_behind_another_object_fails_saying_so():
     params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.62, 0.2)))
     root, robot, _ = build([front], perception, push, params)
     run(root, robot)
-    assert root.status == Status.FAILURE and root.tip().name == "Hypotheses at the focus from there"
+    assert root.status == Status.FAILURE and root.tip().name == "Hypotheses at the focus"
     assert "in front of it" in root.tip().feedback_message and "hidden from this view" in root.tip().feedback_message
     assert push.started == []
 
