@@ -16,15 +16,18 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+import cv2
 import numpy as np
 import py_trees
 from py_trees.common import Status
 from pydantic import ValidationError
+from threadpoolctl import threadpool_limits
 
 from app.figures import task_figures
 from app.session import (
@@ -54,6 +57,37 @@ from app.telemetry.recorder import partial_path_for
 from app.telemetry.signals import TerminationRequested, install_termination_handler, raise_if_requested, restore_handlers
 from app.world import Run, World, load_world
 from behaviours.trees import create_tree
+
+
+#: Environment variables that bound a renderer's own threads (Mesa's llvmpipe, behind the EGL renderer plugin,
+#: starts one per core when it creates a context).
+RENDER_THREAD_VARIABLES = ("LP_NUM_THREADS",)
+
+
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """BLAS, OpenCV and a software GL renderer limited to one thread each while the block runs (OpenCV's matcher and
+    llvmpipe would each take every core).
+
+    Every run computes under it (:func:`run_unrecorded`, :func:`run_claimed`), a study's worker as much as ``xperience run``: the
+    results of some BLAS calls depend on the thread count in their last bits, and a push's contact
+    amplifies those bits (issue 13: world 20 of bench explore, run alone with two BLAS threads, verified
+    its first push where its one-thread bench run did not, and the two runs ended differently).
+    """
+    opencv_threads = cv2.getNumThreads()
+    saved = {name: os.environ.get(name) for name in RENDER_THREAD_VARIABLES}
+    cv2.setNumThreads(1)
+    os.environ.update({name: "1" for name in RENDER_THREAD_VARIABLES})
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        cv2.setNumThreads(opencv_threads)
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 @dataclass(frozen=True)
@@ -309,6 +343,7 @@ def run_world(
         return run_claimed(world, world_path, claimed, progress, live, on_tick)
 
 
+@one_thread()  # the same numbers whatever the cores and whoever runs it (a study's worker, `xperience run`)
 def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, float], None] | None = None,
                    on_tick: Callable[[Simulation], None] | None = None) -> RunResult:
     """Run the validated ``world`` with no recording and no summary file (a study's worker); the summary is returned."""
@@ -330,6 +365,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
     return RunResult(run_summary(world, world_path, None, state, time.perf_counter() - started), None, None)
 
 
+@one_thread()  # as run_unrecorded
 def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
                 progress: Callable[[float, float], None] | None = None, live: LiveViewer | None = None,
                 on_tick: Callable[[Simulation], None] | None = None) -> RunResult:

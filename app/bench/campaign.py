@@ -13,7 +13,7 @@ them on a :class:`Backend`:
 Every task calls the campaign's one ``function(shared, spec) -> dict``. The shared inputs (the
 recognition database and vocabulary, say) reach each worker once: a pool process receives them when
 it starts, a Ray actor through ``ray.put``. Workers run with one BLAS thread and one OpenCV thread
-(:func:`one_thread`: so that N of them do not fight over the cores, so that ``workers=1`` is one core
+(:func:`app.run.one_thread`: so that N of them do not fight over the cores, so that ``workers=1`` is one core
 and not OpenCV's pool of all of them, and so that results do not depend on the thread count), and return
 summaries; a summary travels as JSON (arrays tagged with their dtype and shape, so they come back
 bit for bit) whatever the backend, so that every backend hands the study identical values.
@@ -43,10 +43,10 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
-import cv2
 import numpy as np
 from pydantic import BaseModel
-from threadpoolctl import threadpool_limits
+
+from app.run import one_thread
 
 BACKENDS = ("local", "ray")
 #: A task whose worker dies is run again this many times, each time on a fresh worker.
@@ -62,31 +62,6 @@ VERSIONED_PACKAGES = ("xperience-sim", "numpy", "scipy", "scikit-learn", "pybull
                       "pydantic", "rerun-sdk", "threadpoolctl", "ray")
 
 TaskFunction = Callable[[Any, Any], dict[str, Any]]
-
-
-#: Environment variables that bound a renderer's own threads (Mesa's llvmpipe, behind the EGL renderer plugin,
-#: starts one per core when it creates a context).
-RENDER_THREAD_VARIABLES = ("LP_NUM_THREADS",)
-
-
-@contextmanager
-def one_thread() -> Iterator[None]:
-    """BLAS, OpenCV and a software GL renderer limited to one thread each while the block runs (OpenCV's matcher and
-    llvmpipe would each take every core)."""
-    opencv_threads = cv2.getNumThreads()
-    saved = {name: os.environ.get(name) for name in RENDER_THREAD_VARIABLES}
-    cv2.setNumThreads(1)
-    os.environ.update({name: "1" for name in RENDER_THREAD_VARIABLES})
-    try:
-        with threadpool_limits(1):
-            yield
-    finally:
-        cv2.setNumThreads(opencv_threads)
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 @dataclass(frozen=True)

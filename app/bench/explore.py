@@ -543,12 +543,20 @@ class ExploreInputs:
     record_dir: Path | None = None
 
 
-def run_explore_world(inputs: ExploreInputs, spec: ExploreWorld) -> dict[str, Any]:
-    """Run one generated world (a campaign task, no file written unless recording); its row of figures."""
+def explore_run(inputs: ExploreInputs, spec: ExploreWorld) -> tuple[dict[str, Any], SegmentationProbe]:
+    """Run one generated world as the study does (no file written unless recording): its run summary and its probe.
+
+    The summary is the one ``xperience run`` of the world's written file gives (but for ``world``,
+    ``recording`` and ``wall_s``): ``tests/app/test_bench_explore.py`` checks it.
+    """
     probe = SegmentationProbe()
     out = inputs.record_dir / f"explore_{spec.index:02d}.rrd" if inputs.record_dir is not None else None
-    s = run_world(inputs.world_path, out, world=spec.world, record=out is not None, on_tick=probe).summary
-    return world_row(spec, s, probe)
+    return run_world(inputs.world_path, out, world=spec.world, record=out is not None, on_tick=probe).summary, probe
+
+
+def run_explore_world(inputs: ExploreInputs, spec: ExploreWorld) -> dict[str, Any]:
+    """Run one generated world (a campaign task, no file written unless recording); its row of figures."""
+    return world_row(spec, *explore_run(inputs, spec))
 
 
 def world_row(spec: ExploreWorld, s: dict[str, Any], probe: SegmentationProbe) -> dict[str, Any]:

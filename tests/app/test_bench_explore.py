@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from app.bench import hypotheses, reach, recognition
-from app.bench.campaign import CampaignResult, Outcome
+from app.bench.campaign import SERIAL, CampaignResult, Outcome, Task, run_campaign
 from app.bench.explore import (
     DEFAULT_KINDS,
     ERROR,
@@ -23,14 +23,17 @@ from app.bench.explore import (
     TARGET,
     TIMEOUT,
     ExploreDistribution,
+    ExploreInputs,
     SegmentationProbe,
     check_seeds,
+    explore_run,
     explore_figures,
     failure_class,
     footprint_gap_m,
     footprint_of,
     generate_worlds,
     half_extent,
+    store_reach,
     tilt_deg,
     world_row,
     write_worlds,
@@ -39,6 +42,7 @@ from app.cli import main
 from app.coaching.push import grid_positions
 from app.coaching.recognition_db import N_PUSHED, FirstNeedVocabulary, catalogue, ensure_vocabulary
 from app.storage import InputError
+from app.session import summary_path_for
 from app.world import WORLDS_DIR, _footprints_overlap, load_world, parse_world
 from behaviours.ports import ArmSide
 from behaviours.push import PushParams
@@ -309,3 +313,26 @@ def test_a_small_study_end_to_end_writes_its_figures_json_worlds_and_plot(small_
     assert f["completion_rate"] == 1.0 and f["completion_rate_by_kind"] == {"can": 1.0} and f["failure_reasons"] == {}
     assert Path(f["plot"]["files"][0]).stat().st_size > 0
     assert load_world(tmp_path / "worlds" / "explore_00.toml").seed == row["seed"]
+
+
+#: Summary keys that name the run's files or time its wall clock: the only ones a study's run and ``xperience run`` may differ in.
+RUN_ONLY_KEYS = ("world", "recording", "wall_s")
+
+
+@pytest.mark.sim
+def test_a_study_world_and_xperience_run_of_its_written_file_give_the_same_summary(small_template: Path, tmp_path: Path):
+    # issue 13: world 20 ended no_motion alone and out_of_reach in the study (two BLAS threads against one):
+    # run_world now computes with one thread whatever the caller, so the two runs agree to the last bit
+    template = load_world(small_template)
+    generated = generate_worlds(small_template, 1, SEED, store_reach(template), ExploreDistribution(kinds=("box",), neighbours=(1, 1)), 1)
+    path = write_worlds(generated, tmp_path / "worlds")[0]
+    spec = generated[0].spec
+    result = run_campaign("bench explore", [Task("world-00", spec)], lambda inputs, s: explore_run(inputs, s)[0],
+                          ExploreInputs(small_template), SERIAL)
+    study = result.outcomes[0].value
+    out = tmp_path / "alone.rrd"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    alone = json.loads(summary_path_for(out).read_text())
+    assert alone["world"] == str(path) and study["recording"] is None
+    assert alone["push_attempts"] >= 1 and alone["final_object_poses"]  # a push ran: its contact would amplify any difference
+    assert {k: v for k, v in study.items() if k not in RUN_ONLY_KEYS} == {k: v for k, v in alone.items() if k not in RUN_ONLY_KEYS}
