@@ -81,7 +81,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 import py_trees
@@ -89,6 +89,7 @@ from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
 from behaviours.explore_params import ExploreParams
+from behaviours.explore_target import choose_target, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
@@ -840,53 +841,67 @@ class HypothesesAtFocus(_Exploring):
 
 
 class _Targeting(_Exploring):
-    """A node of the target choice: the hypotheses of ``/explore/candidates``, in reach or not."""
+    """A node of the target choice: the hypotheses of ``/explore/candidates``, in reach or not (:func:`choose_target`)."""
 
     def __init__(self, name: str, session: ExploreSession, accumulation: AccumulationParams, rigid_motion: RigidMotionParams,
-                 bag_of_features: BagOfFeaturesParams) -> None:
+                 bag_of_features: BagOfFeaturesParams, explore: ExploreParams | None = None) -> None:
         super().__init__(name, session)
         self.accumulation, self.rigid_motion, self.bag_of_features = accumulation, rigid_motion, bag_of_features
+        self.keep_order = explore is not None and explore.focus_xy_m is not None  # a focus names the object: its order stands
         self.bb = _client(self, read=(CANDIDATES,), write=(MODEL, BEFORE, HYPOTHESES, TARGET, POSITION, RECOVERIES, COLOR))
 
-    def candidates(self) -> tuple[Scene, list[NDArray[np.intp]], list[NDArray[np.float64]], list[bool]]:
-        """The scene, its hypotheses, their centres (2,) and whether each can be pushed (or brought back)."""
+    def candidates(self) -> tuple[Scene, list[NDArray[np.intp]], list[NDArray[np.float64]], list[bool], list[bool]]:
+        """The scene, its hypotheses, their centres (2,), whether an arm pushes each directly and whether one can be pushed
+        or brought back."""
         scene: Scene = self.bb.get(BEFORE)
         hypotheses = list(self.bb.get(CANDIDATES))
         centres = [hypothesis_centre_xy(scene, h, self.session.push_params) for h in hypotheses]
         faces = [np.median(scene.features.points_base[h, :2], axis=0) for h in hypotheses]
-        return scene, hypotheses, centres, [can_handle(self.push_skill, c, f, self.nudged(c)) for c, f in zip(centres, faces)]
+        direct = [pushable(self.push_skill, c, f, self.nudged(c)) for c, f in zip(centres, faces)]
+        handled = [d or can_handle(self.push_skill, c, f, self.nudged(c)) for d, c, f in zip(direct, centres, faces)]
+        return scene, hypotheses, centres, direct, handled
 
-    def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]]) -> None:
-        start_model(self.bb, scene, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
+    def chosen(self) -> tuple[Scene, list[NDArray[np.intp]], list[NDArray[np.float64]], list[bool], list[bool], int | None]:
+        """:meth:`candidates` and the index :func:`choose_target` takes (None: none can be handled)."""
+        scene, hypotheses, centres, direct, handled = self.candidates()
+        return scene, hypotheses, centres, direct, handled, choose_target(direct, handled, self.keep_order)
+
+    def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]], handled: list[bool], chosen: int) -> None:
+        """The ``chosen`` hypothesis becomes the object; the others that can be handled wait for a missed push, in order."""
+        rest = [h for k, (h, good) in enumerate(zip(hypotheses, handled)) if good and k != chosen]
+        start_model(self.bb, scene, [hypotheses[chosen], *rest], self.accumulation, self.rigid_motion, self.bag_of_features)
         log_model(self.recorder, self.bb.get(MODEL))
 
 
 class TakeLargest(_Targeting):
-    """The largest hypothesis becomes the object when an arm can push it (or bring it back); FAILURE, saying why, if not."""
+    """The largest hypothesis becomes the object when an arm can push it (directly, or nothing can be: a bring-back; with a
+    focus point, the one nearest it when it can be pushed or brought back); FAILURE, saying why, if not."""
 
     def update(self) -> Status:
-        scene, hypotheses, centres, ok = self.candidates()
-        if not ok[0]:
-            self.feedback_message = f"the largest hypothesis ({len(hypotheses[0])} features) at {_xy(centres[0])} is out of reach of both arms"
+        scene, hypotheses, centres, direct, handled, chosen = self.chosen()
+        if chosen != 0:
+            why = "out of reach of both arms" if not handled[0] else "in reach only by a bring-back, and another hypothesis is not"
+            self.feedback_message = f"the largest hypothesis ({len(hypotheses[0])} features) at {_xy(centres[0])} is {why}"
             return Status.FAILURE
-        self.take(scene, [h for h, good in zip(hypotheses, ok) if good])
+        self.take(scene, hypotheses, handled, chosen)
         self.feedback_message = f"the largest hypothesis ({len(hypotheses[0])} features) at {_xy(centres[0])}"
         return Status.SUCCESS
 
 
 class SkipUnreachable(_Targeting):
-    """The largest hypothesis an arm can push becomes the object; each larger one skipped is a recovery with its reason."""
+    """The largest hypothesis an arm can push becomes the object (:func:`choose_target`); each one skipped is a recovery
+    with its reason (out of reach, or in reach only by a bring-back while this one is pushed directly)."""
 
     def update(self) -> Status:
-        scene, hypotheses, centres, ok = self.candidates()
-        if not any(ok):
+        scene, hypotheses, centres, direct, handled, chosen = self.chosen()
+        if chosen is None:
             self.feedback_message = "no hypothesis in reach"
             return Status.FAILURE
-        chosen = ok.index(True)
         for k in range(chosen):
+            why = "out of reach of both arms" if not handled[k] else "only a bring-back would bring it into reach"
             self.note(self.bb, "explore/target", f"hypothesis {k + 1} ({len(hypotheses[k])} features) at {_xy(centres[k])} "
-                      "out of reach of both arms: skipped")
-        self.take(scene, [h for h, good in zip(hypotheses, ok) if good])
+                      f"{why}: skipped")
+        self.take(scene, hypotheses, handled, chosen)
         self.feedback_message = f"hypothesis {chosen + 1} ({len(hypotheses[chosen])} features) at {_xy(centres[chosen])}"
         return Status.SUCCESS
 
@@ -895,7 +910,7 @@ class NoneInReach(_Targeting):
     """FAILURE: no hypothesis of the scene can be pushed, saying where they are."""
 
     def update(self) -> Status:
-        _, hypotheses, centres, _ = self.candidates()
+        _, hypotheses, centres, _, _ = self.candidates()
         where = ", ".join(_xy(c) for c in centres)
         return self.fail("explore/target", f"no hypothesis within reach of an arm: all {len(hypotheses)} hypotheses are out of "
                          f"reach of both arms (at {where})")
@@ -1019,6 +1034,8 @@ class MovedFind:
         The next moved hypothesis elsewhere's colour distance.
     still : int
         Hypotheses that stood where they stood before the push.
+    off_path : int
+        Moved hypotheses left out because they lie off the push's path (``find_moved``'s ``plausible``).
     """
 
     scene: Scene
@@ -1026,6 +1043,7 @@ class MovedFind:
     color_distance: float
     rival: float | None
     still: int
+    off_path: int = 0
 
     @property
     def where(self) -> NDArray[np.float64]:
@@ -1033,7 +1051,8 @@ class MovedFind:
 
     def describe(self) -> str:
         rival = "" if self.rival is None else f", the next elsewhere {self.rival:.2f}"
-        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still"
+        off = f", {self.off_path} moved off the push's path" if self.off_path else ""
+        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still{off}"
 
 
 def _half_extent(points_xy: NDArray[np.float64]) -> float:
@@ -1043,7 +1062,8 @@ def _half_extent(points_xy: NDArray[np.float64]) -> float:
 
 def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[NDArray[np.intp]]]],
                before: NDArray[np.float64], own: NDArray[np.float64], explore: ExploreParams,
-               bag_of_features: BagOfFeaturesParams) -> MovedFind | str:
+               bag_of_features: BagOfFeaturesParams, plausible: Callable[[NDArray[np.float64]], bool] | None = None
+               ) -> MovedFind | str:
     """The object by colour among the hypotheses of ``views`` that stand where nothing stood before the push, or why not.
 
     ``before`` (m, 3): the points seen before the push; those within ``same_hypothesis_m`` of the
@@ -1051,7 +1071,9 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
     ``static_frac`` of whose points lie within ``static_point_m`` of the others stood still. Of the
     rest, the one nearest the object's colour ``color`` is it when within
     ``reidentify_moved_max_color_distance`` and nearer by ``reidentify_color_margin`` than every other
-    moved hypothesis elsewhere (beyond ``same_hypothesis_m`` plus its half extent).
+    moved hypothesis elsewhere (beyond ``same_hypothesis_m`` plus its half extent). ``plausible(points_xy)``
+    ((k, 2) -> bool), when given, leaves out the moved hypotheses where the object cannot be (off the
+    push's path: :func:`behaviours.explore_target.on_push_path`), rivals included.
     """
     if color is None:
         return "no colour of the object known"
@@ -1059,7 +1081,7 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
     if len(before) and len(own):
         before = before[~stood_before(before, own, e.same_hypothesis_m)]
     moved = []  # (colour distance, scene, hypothesis)
-    still = 0
+    still = off_path = 0
     for scene, hypotheses in views:
         if scene.image is None:
             continue
@@ -1068,10 +1090,14 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
             if float(np.mean(stood_before(points[h], before, e.static_point_m))) >= e.static_frac:
                 still += 1
                 continue
+            if plausible is not None and not plausible(points[h, :2]):
+                off_path += 1
+                continue
             distance = float(chi2_distance(color, region_color(scene.image, scene.features.uv[h], bag_of_features)))
             moved.append((distance, scene, h))
     if not moved:
-        return f"every one of the {still} hypotheses seen stood where it stood before the push"
+        off = f" or moved off the push's path ({off_path})" if off_path else ""
+        return f"every one of the {still + off_path} hypotheses seen stood where it stood before the push{off}"
     moved.sort(key=lambda m: m[0])
     distance, scene, h = moved[0]
     where = np.median(scene.features.points_base[h], axis=0)
@@ -1081,7 +1107,7 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
         return float(np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2])) > reach
 
     rival = min((m[0] for m in moved[1:] if elsewhere(m)), default=None)
-    found = MovedFind(scene, h, distance, rival, still)
+    found = MovedFind(scene, h, distance, rival, still, off_path)
     if distance > e.reidentify_moved_max_color_distance or (rival is not None and rival - distance < e.reidentify_color_margin):
         return (f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: "
                 f"{found.describe()})")
@@ -1513,8 +1539,9 @@ class VerifyAndAccumulate(_Exploring):
         occupied = float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) if len(own) else 1.0
         if occupied < self.explore.static_frac:  # its old place empty: the push took it out of its features' sight
             last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
+            end = _get(self.bb, PREDICTED_END)  # only where the push can have taken it (explore_target.on_push_path)
             moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
-                               self.bag_of_features)
+                               self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m))
             if isinstance(moved, MovedFind):
                 self.bb.set(MOVED_TO, moved)
                 self.feedback_message = f"no motion verified, but the object left its place: found by colour at {_xy(moved.where)}"
@@ -1767,7 +1794,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     selector = py_trees.composites.Selector
 
     def targeting(kind, label):
-        return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features)
+        return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features, p.explore)
 
     find = sequence("Find hypotheses", memory=True, children=[
         selector("Detect", memory=True, children=[

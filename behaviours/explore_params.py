@@ -105,3 +105,9 @@ class ExploreParams(ParamGroup):
         0.5, gt=0, le=1, description="The fraction of a hypothesis' points that stood there before the push for it to be a "
         "neighbour that did not move (dimensionless, ours)."
     )
+    push_path_radius_m: float = Field(
+        0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
+        "hypothesis one of whose points lies this close to the push's path (from where the object stood to the skill's "
+        "predicted end, on the table plane): a push moves the object along its direction, m (ours: the palm's half-width "
+        "4.5 cm, an object's half-size up to 12 cm less its features' offset, and the prediction's error of a few cm)."
+    )

@@ -1,0 +1,66 @@
+"""Target choice and push-path plausibility of the exploration (issue 13): which hypothesis to learn, where a push can take it.
+
+Two rules, both pure functions of what the tree already knows (no ports):
+
+- :func:`choose_target`: without a focus point the largest hypothesis an arm pushes *directly* is
+  taken ahead of a larger one that only a recovery (a sweep or a pull) could bring into reach: a
+  bring-back is a guess that may not work (bench explore, default seed, world 31: the largest
+  hypothesis, a neighbour at (0.79, 0.29) m, was taken for the sweep that might bring it back, two
+  sweeps did not, while the book in front of it was in reach). With a focus point the order is the
+  focus' (the object asked about first): a neighbour in reach is no answer to the question.
+- :func:`on_push_path`: a push moves the object along its direction, from where it stood to about
+  the skill's predicted end; a hypothesis found by colour after a push is the object only if it lies
+  within ``ExploreParams.push_path_radius_m`` of that path (world 20: a push from (0.55, -0.02) m
+  predicted to end near (0.57, 0.09) m was "followed" by colour to a neighbour at (0.76, 0.31) m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def choose_target(direct: list[bool], recoverable: list[bool], keep_order: bool) -> int | None:
+    """The index of the hypothesis to learn (hypotheses in the order they are offered: largest, or nearest the focus, first).
+
+    Parameters
+    ----------
+    direct : list of bool, length n
+        Whether an arm's push skill reaches each hypothesis as it stands.
+    recoverable : list of bool, length n
+        Whether a recovery skill could bring each one into reach (a directly pushable one counts too).
+    keep_order : bool
+        True (a focus point names the object): the first hypothesis that can be handled at all. False: the
+        first directly pushable one, else the first a recovery could bring back.
+
+    Returns
+    -------
+    int or None
+        None when no hypothesis can be pushed or brought back.
+    """
+    handled = [d or r for d, r in zip(direct, recoverable)]
+    if keep_order or not any(direct):
+        return handled.index(True) if any(handled) else None
+    return direct.index(True)
+
+
+def distance_to_path(point_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64]) -> float:
+    """Distance (m) from ``point_xy`` (2,) to the segment from ``start_xy`` (2,) to ``end_xy`` (2,) on the table plane."""
+    p, a, b = (np.asarray(v, dtype=float)[:2] for v in (point_xy, start_xy, end_xy))
+    d = b - a
+    t = 0.0 if float(d @ d) == 0.0 else float(np.clip((p - a) @ d / (d @ d), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * d)))
+
+
+def on_push_path(points_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64] | None,
+                 radius_m: float) -> bool:
+    """Whether a hypothesis whose points are ``points_xy`` (k, 2) lies where a push from ``start_xy`` (2,) to about ``end_xy``
+    (2,) can have taken the object: its nearest point within ``radius_m`` of the path. No predicted end (a skill that
+    predicts none): anywhere.
+
+    The nearest point, not the median: a large object's features lie on its camera-facing faces, up to
+    half its size from its centre, which the path follows.
+    """
+    if end_xy is None or not len(points_xy):
+        return end_xy is None
+    return min(distance_to_path(p, start_xy, end_xy) for p in np.asarray(points_xy, dtype=float)[:, :2]) <= radius_m

@@ -1,0 +1,122 @@
+"""Target choice and the push's path (:mod:`behaviours.explore_target`): the rules, and the ``explore`` tree ticked on them.
+
+The tree runs against the scripted stand-ins of ``test_explore_tree`` (features on ray-cast patches, a
+scripted push that moves them); statuses are asserted tick by tick, per node lane.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from py_trees.common import Status
+
+from app.params import Params
+from behaviours import explore
+from behaviours.explore_params import ExploreParams
+from behaviours.explore_target import choose_target, distance_to_path, on_push_path
+from behaviours.ports import ArmSide
+from tests.behaviours.test_explore_tree import (
+    QUICK_GAZE,
+    ScriptedPerception,
+    ScriptedPush,
+    an_object,
+    build,
+    first,
+    lost_behind_a_new_face,
+    read,
+    trace,
+    within,
+)
+
+CHOICE = ["Largest hypothesis in reach", "Skip out-of-reach hypotheses", "No hypothesis in reach", "Push"]
+
+
+@pytest.mark.parametrize("direct, recoverable, keep_order, chosen", [
+    ([True, True], [True, True], False, 0),      # the largest, pushed directly
+    ([False, True], [True, True], False, 1),     # the largest needs a bring-back: the next, pushed directly
+    ([False, False], [False, True], False, 1),   # nothing is pushed directly: the largest a bring-back reaches
+    ([False, True], [True, True], True, 0),      # a focus names the first: brought back rather than replaced
+    ([False, True], [False, True], True, 1),     # ... unless nothing brings it back
+    ([False, False], [False, False], False, None),
+])
+def test_choose_target_prefers_a_directly_pushable_hypothesis_but_keeps_the_focus_order(direct, recoverable, keep_order, chosen):
+    assert choose_target(direct, recoverable, keep_order) == chosen
+
+
+def test_the_push_path_runs_from_where_the_object_stood_to_the_predicted_end():
+    start, end = np.array([0.55, -0.02]), np.array([0.57, 0.09])
+    assert distance_to_path(np.array([0.56, 0.03]), start, end) < 0.01  # on the way
+    assert distance_to_path(np.array([0.57, 0.19]), start, end) == pytest.approx(0.10)  # 10 cm past the end
+    assert distance_to_path(np.array([0.55, -0.12]), start, end) == pytest.approx(0.10)  # 10 cm behind the start
+    near = np.array([[0.76, 0.31], [0.62, 0.12]])  # its nearest point decides: 5.4 cm from the end
+    assert on_push_path(near, start, end, 0.15) and not on_push_path(near[:1], start, end, 0.15)
+    assert on_push_path(near[:1], start, None, 0.15)  # no prediction: anywhere
+    assert not on_push_path(np.zeros((0, 2)), start, end, 0.15)
+
+
+def test_a_largest_hypothesis_only_a_bring_back_reaches_is_skipped_for_one_pushed_directly():
+    obj, can = an_object(-0.08, seed=1), an_object(0.22, n=40, seed=2)
+    perception = ScriptedPerception([obj, can], order=[1, 0])  # the can, beyond the push skills, is the largest hypothesis
+    push = ScriptedPush(obj, ticks=3)
+    push.reach = within(0.15)
+    push.bring_back = (ArmSide.LEFT, 0.08)  # a sweep might bring the can back: a guess, the object is in reach as it is
+    root, robot, recorder = build([obj, can], perception, push)
+    y0 = obj.patch.centre_base[1]
+    lanes = trace(root, robot, CHOICE)
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    chosen = first(lanes["Skip out-of-reach hypotheses"], Status.SUCCESS)
+    assert lanes["Largest hypothesis in reach"][chosen] == Status.FAILURE  # in the same tick
+    assert "in reach only by a bring-back" in explore_node(root, "Largest hypothesis in reach").feedback_message
+    assert Status.FAILURE not in lanes["No hypothesis in reach"] and first(lanes["Push"], Status.RUNNING) > chosen
+    assert abs(push.started[0][1][1] - y0) < 0.03 and push.brought == []  # the object is pushed, the can never swept
+    skipped = [r for r in read(explore.RECOVERIES) if "skipped" in r]
+    assert len(skipped) == 1 and "only a bring-back would bring it into reach" in skipped[0]
+    assert ("log_text", ("explore/target", skipped[0], "WARN")) in recorder.calls
+
+
+def test_with_a_focus_point_the_hypothesis_there_is_brought_back_rather_than_replaced_by_one_in_reach():
+    obj, can = an_object(-0.08, seed=1), an_object(0.22, n=40, seed=2)
+    perception = ScriptedPerception([obj, can])
+    push = ScriptedPush(can, ticks=3)
+    push.reach = within(0.15)
+    push.bring_back = (ArmSide.LEFT, 0.08)
+    focus = tuple(float(v) for v in np.median(can.points(), axis=0)[:2])
+    params = Params(explore=ExploreParams(pushes=2, focus_xy_m=focus), gaze=QUICK_GAZE)
+    root, robot, recorder = build([obj, can], perception, push, params)
+    lanes = trace(root, robot, [*CHOICE, "Bring object back"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert changes_of(lanes["Largest hypothesis in reach"])[:2] == [Status.INVALID, Status.SUCCESS]
+    assert set(lanes["Skip out-of-reach hypotheses"]) == {Status.INVALID}
+    assert first(lanes["Bring object back"], Status.RUNNING) < first(lanes["Push"], Status.RUNNING)  # brought back, then pushed
+    assert [s for s, _ in push.brought] == [ArmSide.LEFT] and not any("skipped" in r for r in read(explore.RECOVERIES))
+
+
+def test_a_push_that_took_the_object_off_its_predicted_path_is_not_followed_by_colour_there():
+    # the second push throws the object 30 cm away from the robot (x), not sideways along the push as predicted
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200), out_of_view=False)
+    thrown = []
+
+    def off_path(k: int) -> None:
+        if k == 2:
+            obj.move(-0.16 if push.started[-1][0] is ArmSide.RIGHT else 0.16)  # undo the scripted throw along y
+            obj.patch.centre_base = obj.patch.centre_base + np.array([0.3, 0.0, 0.0])
+            obj.descriptors = np.random.default_rng(11).uniform(0, 60, obj.descriptors.shape).astype(np.float32)
+            thrown.append(len(perception.objects))
+
+    push.on_push = off_path
+    lanes = trace(root, robot, ["Verify and accumulate", "Found where the push took it", "Find it by colour where something moved"])
+    assert thrown, "the second push never ran"
+    # the verification of the second push: no motion, its old place empty, but the only moved hypothesis lies 30 cm off the
+    # push's path: no follow (the verification goes on, "pushing again"; the gaze and the search look for it after)
+    assert Status.FAILURE not in lanes["Verify and accumulate"] and set(lanes["Found where the push took it"]) == {Status.INVALID}
+    assert not any("out of its features' sight" in r for r in read(explore.RECOVERIES) or [])
+    assert any("push 2 moved nothing" in r for r in read(explore.RECOVERIES))
+    assert [r.moved for r in read(explore.HISTORY)][:2] == [True, False]
+
+
+def explore_node(root, name: str):
+    return next(n for n in root.iterate() if n.name == name)
+
+
+def changes_of(lane: list[Status]) -> list[Status]:
+    return [s for i, s in enumerate(lane) if i == 0 or s != lane[i - 1]]
