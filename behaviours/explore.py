@@ -89,7 +89,7 @@ from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
 from behaviours.explore_params import ExploreParams
-from behaviours.explore_target import choose_target, on_push_path
+from behaviours.explore_target import choose_target, direct_first, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
@@ -1558,6 +1558,9 @@ class VerifyAndAccumulate(_Exploring):
                                                       np.median(points[h, :2], axis=0),
                                                       self.nudged(hypothesis_centre_xy(after, h, self.session.push_params)))],
                               tried, radius)
+        direct = [pushable(self.push_skill, c, np.median(points[h, :2], axis=0), self.nudged(c))
+                  for h, c in ((h, hypothesis_centre_xy(after, h, self.session.push_params)) for h in hypotheses)]
+        hypotheses = direct_first(hypotheses, direct, self.explore.focus_xy_m is not None)  # a bring-back only if none is in reach
         if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
         if hypotheses:

@@ -44,6 +44,14 @@ def choose_target(direct: list[bool], recoverable: list[bool], keep_order: bool)
     return direct.index(True)
 
 
+def direct_first(items: list, direct: list[bool], keep_order: bool) -> list:
+    """``items`` with those an arm pushes directly (``direct``, same length) ahead of the rest, each part in its order
+    (:func:`choose_target`'s rule for the next hypothesis after a missed push); unchanged with ``keep_order`` (a focus)."""
+    if keep_order:
+        return list(items)
+    return [i for i, d in zip(items, direct) if d] + [i for i, d in zip(items, direct) if not d]
+
+
 def distance_to_path(point_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64]) -> float:
     """Distance (m) from ``point_xy`` (2,) to the segment from ``start_xy`` (2,) to ``end_xy`` (2,) on the table plane."""
     p, a, b = (np.asarray(v, dtype=float)[:2] for v in (point_xy, start_xy, end_xy))

@@ -13,7 +13,7 @@ from py_trees.common import Status
 from app.params import Params
 from behaviours import explore
 from behaviours.explore_params import ExploreParams
-from behaviours.explore_target import choose_target, distance_to_path, on_push_path
+from behaviours.explore_target import choose_target, direct_first, distance_to_path, on_push_path
 from behaviours.ports import ArmSide
 from tests.behaviours.test_explore_tree import (
     QUICK_GAZE,
@@ -41,6 +41,11 @@ CHOICE = ["Largest hypothesis in reach", "Skip out-of-reach hypotheses", "No hyp
 ])
 def test_choose_target_prefers_a_directly_pushable_hypothesis_but_keeps_the_focus_order(direct, recoverable, keep_order, chosen):
     assert choose_target(direct, recoverable, keep_order) == chosen
+
+
+def test_the_next_hypothesis_after_a_miss_is_one_pushed_directly_unless_a_focus_keeps_the_order():
+    assert direct_first(["far", "near", "side"], [False, True, True], keep_order=False) == ["near", "side", "far"]
+    assert direct_first(["far", "near", "side"], [False, True, True], keep_order=True) == ["far", "near", "side"]
 
 
 def test_the_push_path_runs_from_where_the_object_stood_to_the_predicted_end():
@@ -120,3 +125,21 @@ def explore_node(root, name: str):
 
 def changes_of(lane: list[Status]) -> list[Status]:
     return [s for i, s in enumerate(lane) if i == 0 or s != lane[i - 1]]
+
+
+def test_after_a_missed_push_the_next_hypothesis_is_one_in_reach_before_one_only_a_bring_back_reaches():
+    # the poster (largest, in reach) does not move; of the two left, the far can (larger) only a sweep would reach
+    obj, poster, can = an_object(-0.08, seed=1), an_object(0.1, n=50, seed=2), an_object(0.3, n=40, seed=3)
+    perception = ScriptedPerception([obj, poster, can], order=[1, 2, 0])
+    push = ScriptedPush(obj, ticks=2)
+    push.throws = {ArmSide.RIGHT: 0.16, ArmSide.LEFT: 0.05}  # the left arm's push of the poster nudges the object to y -0.13
+    push.reach = within(0.2)
+    push.bring_back = (ArmSide.LEFT, 0.08)
+    root, robot, _ = build([obj, poster, can], perception, push, Params(explore=ExploreParams(pushes=2), gaze=QUICK_GAZE))
+    lanes = trace(root, robot, ["Verify and accumulate", "Bring object back", "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [False, True, True] and push.brought == []  # the object next, never the can
+    assert abs(push.started[1][1][1] + 0.13) < 0.03  # the second push is the object's, where the first left it
+    assert set(lanes["Bring object back"]) == {Status.INVALID}
+    assert any("moved nothing: next hypothesis (30 features)" in r for r in read(explore.RECOVERIES))
