@@ -124,6 +124,16 @@ class Render(_Model):
     robot_mesh_cell_m: float = Field(
         0.0, ge=0, description="Draw the robot's visual meshes simplified by vertex clustering on a grid of this cell, m (collision "
                                  "geometry untouched); 0 draws pybullet_data's full meshes (~15k triangles per arm, the old path).")
+    worker: bool = Field(
+        False, description="Draw the stereo pair in a render process beside the simulation (its own pybullet client "
+                           "mirroring the scene's visual bodies, fed the poses at each exposure), so a capture is drawn on "
+                           "the other core while physics and control go on and handed over one camera period later; "
+                           "needs latency_frames >= 1 (ignored at 0, where a capture shows the scene as it is at the "
+                           "call). The same images as false, drawn in the simulation's process (the old path).")
+    worker_prefetch_frames: int = Field(
+        2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
+                                    "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "
+                                    "asks for its frame and waits. Changes only speed, never the images. Frames.")
     noise: Literal["table", "float"] = Field(
         "float", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
                              "(same distribution as 'float', 19.6 -> 4.5 ms CPU a 640x480 image, a different realisation); "

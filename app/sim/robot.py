@@ -475,6 +475,9 @@ class SimStereo:
         self._exposures: dict[int, tuple[BodyPose, ...]] = {}  # exposure index -> poses; the last latency + 1 kept
         self._next_exposure_step = 0
         self._drawn = False
+        #: The render process drawing exposures beside control (:class:`app.sim.render_worker.RenderWorker`), or None.
+        self.worker = None
+        self._last_delivered: int | None = None  # the exposure the latest capture handed over
         # The plugin lights a view from the previous view's camera unless told where the light is: fixed, as TinyRenderer's.
         self._light = {"lightDirection": list(EGL_LIGHT_DIRECTION)} if renderer == "egl" else {}
 
@@ -507,7 +510,17 @@ class SimStereo:
             self._exposures[index] = self._snapshots.take()
             for old in [k for k in self._exposures if k < index - self._rig.latency_frames]:
                 del self._exposures[old]
+            if self._streaming(index) and self.worker.can_draw(self._state.client, self._exposures[index]):
+                self.worker.request(index, self._exposures[index])  # drawn on the other core while control goes on
         self._next_exposure_step = self.exposure_step(index + 1)
+
+    def _streaming(self, index: int) -> bool:
+        """Whether exposure ``index`` is drawn ahead by the worker: the tree captured within the last
+        ``render.worker_prefetch_frames`` camera periods (simulated time: a capture every period consumes
+        exposure ``index`` one period from now), so its frame will likely be asked for."""
+        if self.worker is None or self._last_delivered is None or self.keep_truth:
+            return False
+        return index - self._last_delivered <= self._rig.latency_frames + self._rig.render.worker_prefetch_frames
 
     def delivered_exposure(self) -> int:
         """Index of the frame a capture now hands over: exposed ``latency_frames`` periods before the newest
@@ -570,7 +583,7 @@ class SimStereo:
     def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.convert_buffers(*self.render_buffers(cam2base))
 
-    def _image(self, cam2base: NDArray[np.float64]) -> np.ndarray:
+    def image(self, cam2base: NDArray[np.float64]) -> np.ndarray:
         """The camera's RGB image (h, w, 3) uint8 alone (no segmentation pass, no depth conversion)."""
         rig = self._rig
         rgba = self.render_buffers(cam2base, segmentation=False)[0]
@@ -593,7 +606,7 @@ class SimStereo:
         :attr:`last_truth` (the evaluation's capture) are left untouched, so a run's outcome is the same with or without it."""
         left2base, right2base = self.camera_poses()
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(self._clock.now_s(), self._image(left2base), self._image(right2base), calibration)
+        return StereoFrame(self._clock.now_s(), self.image(left2base), self.image(right2base), calibration)
 
     def _expose(self, stamp_s: float) -> tuple[np.ndarray, np.ndarray, NDArray[np.float64]]:
         """Render both cameras from the bodies' current poses; (left rgb, right rgb, left2base); sets :attr:`last_truth`."""
@@ -603,7 +616,7 @@ class SimStereo:
             rgb_r, depth_r, seg_r = self._render(right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
         else:
-            rgb_l, rgb_r = self._image(left2base), self._image(right2base)
+            rgb_l, rgb_r = self.image(left2base), self.image(right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, None, None, None, None)
         return rgb_l, rgb_r, left2base
 
@@ -615,12 +628,19 @@ class SimStereo:
             self.on_step()  # an exposure due now (the next step would have kept it)
             index = max(k for k in self._exposures if k <= self.delivered_exposure())
             stamp = self.exposure_step(index) * self._clock.dt
-            with self._snapshots.restored(self._exposures[index]):
-                self._state.invalidate()  # the head's encoders as they read at the exposure
-                try:
-                    rgb_l, rgb_r, left2base = self._expose(stamp)
-                finally:
-                    self._state.invalidate()
+            poses = self._exposures[index]
+            self._last_delivered = index
+            if self.worker is not None and not self.keep_truth and self.worker.can_draw(self._state.client, poses):
+                drawn = self.worker.drawn(index, poses)  # drawn ahead, or drawn now while this process waits
+                rgb_l, rgb_r, left2base = drawn.left, drawn.right, drawn.left2base
+                self.last_truth = CaptureTruth(stamp, drawn.left2base, drawn.right2base, None, None, None, None)
+            else:
+                with self._snapshots.restored(poses):
+                    self._state.invalidate()  # the head's encoders as they read at the exposure
+                    try:
+                        rgb_l, rgb_r, left2base = self._expose(stamp)
+                    finally:
+                        self._state.invalidate()
         calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
         return StereoFrame(self.last_truth.stamp_s, self.noisy(rgb_l), self.noisy(rgb_r), calibration)
 

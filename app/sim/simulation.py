@@ -23,6 +23,7 @@ from app.sim.evaluation import GroundTruth
 from app.sim.kinematics import UrdfKinematics
 from app.sim.perturbation import build_events
 from app.sim.render import forget_renderer, load_renderer, quiet_stdout
+from app.sim.render_worker import RenderWorker
 from app.sim.robot import BodyState, SimArm, SimClock, SimHead, SimRobot, SimStereo
 from app.sim.scene import Scene, build_scene
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
@@ -90,6 +91,9 @@ class Simulation:
         head = SimHead(self._state, world.params.head)
         head.set_target(math.radians(world.robot.head.pan_deg), math.radians(world.robot.head.tilt_deg))
         stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA), self.renderer)
+        rig = world.robot.stereo
+        if rig.render.worker and rig.latency_frames >= 1:
+            stereo.worker = RenderWorker(world, self.urdf_path, self.seed, self.renderer, set(self.scene.body_names()))
         self.robot = SimRobot(arms, head, stereo, self.clock)
         self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)
         # Hold the home posture until someone installs another controller.
@@ -173,6 +177,10 @@ class Simulation:
 
     # --- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
+        worker = getattr(getattr(getattr(self, "robot", None), "stereo", None), "worker", None)
+        if worker is not None:
+            worker.close()
+            self.robot.stereo.worker = None
         if getattr(self, "client", None) is not None and self.client >= 0:
             try:
                 with quiet_stdout():  # the EGL plugin says goodbye on stdout

@@ -1,0 +1,316 @@
+"""Perception beside control: a render process that draws the stereo pair while physics and control go on.
+
+With ``robot.stereo.render.worker`` on and ``latency_frames >= 1``, :class:`app.sim.robot.SimStereo` hands
+the scene's poses at each exposure (:class:`app.sim.robot.BodyPose`: base poses and joint states) to a
+:class:`RenderWorker`: a child process with its own pybullet DIRECT client holding a mirror of the
+scene's visual bodies (the same world, seed and rasteriser, built by :func:`app.sim.scene.build_scene`).
+The child draws both cameras of that exposure on the machine's other core while the parent steps
+physics and control through the camera period; the capture that hands the frame over (one period
+later) collects the images.
+
+Determinism: an exposure's images depend only on its poses, never on which process drew them or
+when, so a run's outcome does not depend on the wall clock. Which exposures are drawn ahead
+(:meth:`RenderWorker.prefetch`) depends on the simulated capture pattern and on whether the child is
+idle, and only changes speed: a capture whose frame was not drawn ahead asks for it and waits, in
+simulated time nothing happens meanwhile. The parent's pixel noise is added after the hand-over, from
+the run's own random stream.
+
+Bodies created after the scene (a pusher sphere, a coach's marker) are mirrored when they are
+single-link bodies of untextured primitive shapes (:func:`mirror_shapes`); an exposure that holds any
+other new body is drawn in the parent (:meth:`RenderWorker.can_draw` False), so what the cameras see
+never depends on the worker.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.connection
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+from numpy.typing import NDArray
+
+from app.sim.kinematics import UrdfKinematics
+from app.sim.render import forget_renderer, load_renderer, quiet_stdout
+from app.sim.robot import BodyPose, BodyState, SimClock, SimStereo
+from app.sim.scene import build_scene
+from app.world import World
+
+#: How often a waiting parent looks whether the child is still alive, s (liveness only: no outcome depends on it).
+ALIVE_POLL_S = 0.5
+#: How long a stopped child may take to exit before it is killed, s.
+STOP_GRACE_S = 5.0
+#: pybullet's primitive visual geometries a mirrored late body may have.
+_PRIMITIVES = {pb.GEOM_SPHERE, pb.GEOM_BOX, pb.GEOM_CYLINDER, pb.GEOM_CAPSULE}
+
+
+class RenderWorkerError(RuntimeError):
+    """The render worker died or failed (the message is one line)."""
+
+
+@dataclass(frozen=True)
+class MirrorShape:
+    """One visual shape of a late body: geometry kind, dimensions (pybullet's ``getVisualShapeData`` fields), frame, colour."""
+
+    kind: int
+    dimensions: tuple[float, ...]
+    position: tuple[float, ...]  # (3,) m, in the body's base frame
+    orientation: tuple[float, ...]  # (4,) quaternion x, y, z, w
+    rgba: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Exposure:
+    """What the child needs to draw one exposure: its index and every body's pose then."""
+
+    index: int
+    poses: tuple[BodyPose, ...]
+
+
+@dataclass(frozen=True)
+class Drawn:
+    """The child's answer: both cameras' RGB images (h, w, 3) uint8 and their poses (4, 4) in the base frame."""
+
+    index: int
+    left: NDArray[np.uint8]
+    right: NDArray[np.uint8]
+    left2base: NDArray[np.float64]
+    right2base: NDArray[np.float64]
+
+
+def mirror_shapes(client: int, body: int) -> tuple[MirrorShape, ...] | None:
+    """The visual shapes of a late ``body`` of ``client`` as the child can rebuild them; None where it cannot
+    (a body with links, a mesh or a texture): such a body's exposures are drawn in the parent."""
+    if pb.getNumJoints(body, physicsClientId=client) != 0:
+        return None
+    shapes = []
+    for data in pb.getVisualShapeData(body, flags=pb.VISUAL_SHAPE_DATA_TEXTURE_UNIQUE_IDS, physicsClientId=client):
+        kind, dimensions, _, position, orientation, rgba = data[2], data[3], data[4], data[5], data[6], data[7]
+        texture = data[8] if len(data) > 8 else -1
+        if kind not in _PRIMITIVES or texture >= 0:
+            return None
+        shapes.append(MirrorShape(int(kind), tuple(map(float, dimensions)), tuple(position), tuple(orientation), tuple(rgba)))
+    return tuple(shapes)
+
+
+def _create_mirror(shapes: tuple[MirrorShape, ...], client: int) -> int:
+    """A massless, collision-free body of ``shapes`` in ``client``; its id."""
+    visuals = []
+    for s in shapes:
+        size: dict[str, Any]
+        if s.kind == pb.GEOM_SPHERE:
+            size = {"radius": s.dimensions[0]}
+        elif s.kind == pb.GEOM_BOX:
+            size = {"halfExtents": [d / 2.0 for d in s.dimensions[:3]]}
+        else:  # cylinder, capsule: (length, radius)
+            size = {"length": s.dimensions[0], "radius": s.dimensions[1]}
+        visuals.append(pb.createVisualShape(s.kind, rgbaColor=list(s.rgba), visualFramePosition=list(s.position),
+                                            visualFrameOrientation=list(s.orientation), physicsClientId=client, **size))
+    visual = visuals[0] if len(visuals) == 1 else -1
+    return pb.createMultiBody(0.0, -1, visual, [0, 0, 0], physicsClientId=client)
+
+
+class _Mirror:
+    """The child's side: a client with the world's scene, posed per exposure and drawn by a :class:`SimStereo`."""
+
+    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str) -> None:
+        self.client = pb.connect(pb.DIRECT)
+        got = load_renderer(self.client, renderer)
+        if got != renderer:
+            raise RenderWorkerError(f"the render worker got rasteriser {got!r}, the simulation draws with {renderer!r}")
+        self.scene = build_scene(world, urdf_path, self.client, seed, renderer)
+        self.state = BodyState(self.client, self.scene.robot)
+        rig = world.robot.stereo
+        self.stereo = SimStereo(self.state, UrdfKinematics(urdf_path), rig, SimClock(world.params.control.control_hz),
+                                np.random.default_rng(0), renderer)  # its noise stream is never drawn: the parent adds noise
+        self._joints: dict[int, list[int]] = {}
+        self._late: dict[int, int] = {}  # parent's body id -> the mirror's
+
+    def _movable(self, body: int) -> list[int]:
+        if body not in self._joints:
+            n = pb.getNumJoints(body, physicsClientId=self.client)
+            self._joints[body] = [j for j in range(n) if pb.getJointInfo(body, j, physicsClientId=self.client)[2] != pb.JOINT_FIXED]
+        return self._joints[body]
+
+    def add(self, body: int, shapes: tuple[MirrorShape, ...]) -> None:
+        self._late[body] = _create_mirror(shapes, self.client)
+
+    def remove(self, body: int) -> None:
+        pb.removeBody(self._late.pop(body), physicsClientId=self.client)
+
+    def draw(self, exposure: Exposure) -> Drawn:
+        c = self.client
+        for pose in exposure.poses:
+            body = self._late.get(pose.body, pose.body)
+            pb.resetBasePositionAndOrientation(body, pose.position, pose.orientation, physicsClientId=c)
+            for joint, (position, velocity) in zip(self._movable(body), pose.joints):
+                pb.resetJointState(body, joint, position, velocity, physicsClientId=c)
+        self.state.invalidate()
+        left2base, right2base = self.stereo.camera_poses()
+        return Drawn(exposure.index, self.stereo.image(left2base), self.stereo.image(right2base), left2base, right2base)
+
+    def close(self) -> None:
+        with quiet_stdout():
+            pb.disconnect(physicsClientId=self.client)
+        forget_renderer(self.client)
+
+
+def _serve(conn: multiprocessing.connection.Connection, world_json: str, urdf_path: str, seed: int, renderer: str) -> None:
+    """The child's loop: build the mirror, answer ``("add" | "remove" | "draw", ...)`` messages until ``"stop"`` or EOF."""
+    try:
+        mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
+    except Exception as exc:  # reported to the parent as one line
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ready", len(mirror.scene.body_names())))
+    try:
+        while True:
+            try:
+                kind, payload = conn.recv()
+            except EOFError:
+                return
+            if kind == "stop":
+                return
+            if kind == "add":
+                mirror.add(*payload)
+            elif kind == "remove":
+                mirror.remove(payload)
+            elif kind == "draw":
+                conn.send(("drawn", mirror.draw(payload)))
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
+    finally:
+        mirror.close()
+
+
+class RenderWorker:
+    """The parent's handle on the render process (see the module docstring).
+
+    Parameters
+    ----------
+    world : World
+        The simulation's world (the child builds the same scene from it).
+    urdf_path : Path
+        The robot model the simulation loaded.
+    seed : int
+        The simulation's seed (the object textures the world leaves open derive from it).
+    renderer : {'egl', 'tiny'}
+        The rasteriser the simulation's client got.
+    scene_bodies : set of int
+        The body ids of the parent's scene (the child's scene has the same ids: built alike in a fresh client).
+    """
+
+    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int]) -> None:
+        self._scene_bodies = frozenset(scene_bodies)
+        self._late: set[int] = set()  # late bodies the child mirrors
+        self._unsupported: set[int] = set()  # late bodies it cannot
+        self._sent: list[int] = []  # exposure indices asked for, oldest first (answers come in this order)
+        self._done: dict[int, Drawn] = {}
+        self._ready = False
+        context = multiprocessing.get_context("spawn")  # a fresh interpreter: no pybullet or GL state is inherited
+        self._conn, child = context.Pipe()
+        self._process = context.Process(target=_serve, args=(child, world.model_dump_json(), str(urdf_path), int(seed), renderer),
+                                        name="xperience-render", daemon=True)
+        self._process.start()
+        child.close()
+
+    # --- the parent's protocol -----------------------------------------------------------------
+    def _receive(self) -> tuple[str, Any]:
+        """The child's next message; waits (polling liveness) and raises :class:`RenderWorkerError` if it died."""
+        while not self._conn.poll(ALIVE_POLL_S):
+            if not self._process.is_alive():
+                raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode}); "
+                                        "robot.stereo.render.worker = false draws in the simulation's process")
+        try:
+            kind, payload = self._conn.recv()
+        except (EOFError, OSError):
+            raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode}); "
+                                    "robot.stereo.render.worker = false draws in the simulation's process") from None
+        if kind == "error":
+            raise RenderWorkerError(f"the render worker failed: {payload}")
+        return kind, payload
+
+    def _wait_ready(self) -> None:
+        if self._ready:
+            return
+        kind, bodies = self._receive()
+        if kind != "ready":
+            raise RenderWorkerError(f"the render worker said {kind!r} before it was ready")
+        if bodies != len(self._scene_bodies):
+            raise RenderWorkerError(f"the render worker's scene has {bodies} bodies, the simulation's {len(self._scene_bodies)}")
+        self._ready = True
+
+    def _send(self, message: tuple[str, Any]) -> None:
+        try:
+            self._conn.send(message)
+        except (BrokenPipeError, OSError):
+            raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode})") from None
+
+    def _collect(self, block_for: int | None = None) -> None:
+        """Take the answers that arrived (without waiting), or wait until exposure ``block_for``'s has."""
+        while self._sent and (block_for in self._sent or self._conn.poll(0)):
+            kind, drawn = self._receive()
+            if kind != "drawn" or drawn.index != self._sent[0]:
+                raise RenderWorkerError(f"the render worker answered {kind!r} out of turn")
+            self._sent.pop(0)
+            self._done[drawn.index] = drawn
+
+    def can_draw(self, client: int, poses: tuple[BodyPose, ...]) -> bool:
+        """Whether the child can draw a scene with ``poses`` (every late body mirrored; mirrors them on the way)."""
+        bodies = {pose.body for pose in poses}
+        for body in sorted(bodies - self._scene_bodies - self._late - self._unsupported):
+            shapes = mirror_shapes(client, body)
+            if shapes is None:
+                self._unsupported.add(body)
+            else:
+                self._wait_ready()
+                self._send(("add", (body, shapes)))
+                self._late.add(body)
+        for body in sorted(self._late - bodies):  # removed since
+            self._send(("remove", body))
+            self._late.discard(body)
+        return not (bodies & self._unsupported) and self._scene_bodies <= bodies
+
+    @property
+    def idle(self) -> bool:
+        """No exposure is being drawn (answers that arrived are taken first)."""
+        if self._ready:
+            self._collect()
+        return not self._sent
+
+    def request(self, index: int, poses: tuple[BodyPose, ...]) -> None:
+        """Have the child draw exposure ``index`` from ``poses`` (call :meth:`can_draw` first); returns at once."""
+        if index in self._done or index in self._sent:
+            return
+        self._wait_ready()
+        self._send(("draw", Exposure(index, poses)))
+        self._sent.append(index)
+
+    def drawn(self, index: int, poses: tuple[BodyPose, ...]) -> Drawn:
+        """Exposure ``index``'s images: drawn ahead, or asked for now and waited for; older answers are dropped."""
+        self.request(index, poses)
+        self._collect(block_for=index)
+        for old in [k for k in self._done if k < index]:
+            del self._done[old]
+        return self._done[index]
+
+    def close(self) -> None:
+        """Stop the child (it exits when asked or when its pipe closes)."""
+        if self._process.is_alive():
+            try:
+                self._conn.send(("stop", None))
+            except (BrokenPipeError, OSError):
+                pass
+            self._process.join(timeout=STOP_GRACE_S)
+            if self._process.is_alive():
+                self._process.kill()
+                self._process.join()
+        self._conn.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid
