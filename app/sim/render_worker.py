@@ -23,8 +23,10 @@ never depends on the worker.
 
 from __future__ import annotations
 
-import multiprocessing
 import multiprocessing.connection
+import socket
+import subprocess
+import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,10 +161,14 @@ class _Mirror:
         forget_renderer(self.client)
 
 
-def _serve(conn: multiprocessing.connection.Connection, world_json: str, urdf_path: str, seed: int, renderer: str) -> None:
-    """The child's loop: build the mirror, answer ``("add" | "remove" | "draw", ...)`` messages until ``"stop"`` or EOF."""
+def _serve(conn: multiprocessing.connection.Connection) -> None:
+    """The child's loop: build the mirror from the first message ``(world JSON, URDF path, seed, rasteriser)``, then
+    answer ``("add" | "remove" | "draw", payload)`` messages until ``("stop", None)`` or the parent's end closes."""
     try:
+        world_json, urdf_path, seed, renderer = conn.recv()
         mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
+    except EOFError:
+        return
     except Exception as exc:  # reported to the parent as one line
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -185,6 +191,11 @@ def _serve(conn: multiprocessing.connection.Connection, world_json: str, urdf_pa
         conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
     finally:
         mirror.close()
+
+
+#: The child's program: this module imported by name (so what it sends unpickles as this module's classes), then served.
+_CHILD = ("import sys, multiprocessing.connection as mc; from app.sim.render_worker import _serve; "
+          "_serve(mc.Connection(int(sys.argv[1])))")
 
 
 class RenderWorker:
@@ -211,24 +222,28 @@ class RenderWorker:
         self._sent: list[int] = []  # exposure indices asked for, oldest first (answers come in this order)
         self._done: dict[int, Drawn] = {}
         self._ready = False
-        context = multiprocessing.get_context("spawn")  # a fresh interpreter: no pybullet or GL state is inherited
-        self._conn, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(child, world.model_dump_json(), str(urdf_path), int(seed), renderer),
-                                        name="xperience-render", daemon=True)
-        self._process.start()
-        child.close()
+        # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
+        # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
+        ours, theirs = socket.socketpair()
+        try:
+            self._process = subprocess.Popen([sys.executable, "-c", _CHILD, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
+                                             stdin=subprocess.DEVNULL)
+        finally:
+            theirs.close()
+        self._conn = multiprocessing.connection.Connection(ours.detach())
+        self._send((world.model_dump_json(), str(urdf_path), int(seed), renderer))
 
     # --- the parent's protocol -----------------------------------------------------------------
     def _receive(self) -> tuple[str, Any]:
         """The child's next message; waits (polling liveness) and raises :class:`RenderWorkerError` if it died."""
         while not self._conn.poll(ALIVE_POLL_S):
-            if not self._process.is_alive():
-                raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode}); "
+            if self._process.poll() is not None:
+                raise RenderWorkerError(f"the render worker died (exit code {self._process.poll()}); "
                                         "robot.stereo.render.worker = false draws in the simulation's process")
         try:
             kind, payload = self._conn.recv()
         except (EOFError, OSError):
-            raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode}); "
+            raise RenderWorkerError(f"the render worker died (exit code {self._process.poll()}); "
                                     "robot.stereo.render.worker = false draws in the simulation's process") from None
         if kind == "error":
             raise RenderWorkerError(f"the render worker failed: {payload}")
@@ -248,7 +263,7 @@ class RenderWorker:
         try:
             self._conn.send(message)
         except (BrokenPipeError, OSError):
-            raise RenderWorkerError(f"the render worker died (exit code {self._process.exitcode})") from None
+            raise RenderWorkerError(f"the render worker died (exit code {self._process.poll()})") from None
 
     def _collect(self, block_for: int | None = None) -> None:
         """Take the answers that arrived (without waiting), or wait until exposure ``block_for``'s has."""
@@ -299,16 +314,17 @@ class RenderWorker:
         return self._done[index]
 
     def close(self) -> None:
-        """Stop the child (it exits when asked or when its pipe closes)."""
-        if self._process.is_alive():
+        """Stop the child (it exits when asked or when its end of the socket closes)."""
+        if self._process.poll() is None:
             try:
                 self._conn.send(("stop", None))
             except (BrokenPipeError, OSError):
                 pass
-            self._process.join(timeout=STOP_GRACE_S)
-            if self._process.is_alive():
+            try:
+                self._process.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
                 self._process.kill()
-                self._process.join()
+                self._process.wait()
         self._conn.close()
 
     @property
