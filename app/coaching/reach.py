@@ -62,8 +62,12 @@ SKILLS: dict[str, CoachSkill] = {
 MARKER_RGBA = (1.0, 0.0, 1.0, 1.0)
 #: A marker pixel has red and blue above this (0-255): the lit and shaded sides of the sphere both pass.
 _MARKER_MIN_RB = 90
-#: ... and green below this fraction of the smaller of red and blue (the table's and the skin's greys fail).
-_MARKER_MAX_G_FRACTION = 0.45
+#: ... green below this fraction of the smaller of red and blue, and red and blue within this fraction of the larger of
+#: them: the marker's pixels measure <= 0.03 and <= 0.04 under both renderers (lit, shaded and highlighted sides), the
+#: table's and skin's greys fail the first, and a red or pink object texture fails both (>= 0.2 and >= 0.16 where EGL
+#: lights it brightly; the old green-only test at 0.45 let ~300 such pixels through at 320x240).
+_MARKER_MAX_G_FRACTION = 0.12
+_MARKER_MAX_RB_IMBALANCE = 0.12
 #: Half-size of the image window around the marker's expected projection that is searched, px.
 _MARKER_WINDOW_PX = 40
 #: Palm plate geometry (app.sim.urdf_model.PALM_SIZE = 9 x 9 x 2 cm), for placing the marker on its side.
@@ -99,7 +103,8 @@ def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pi
         return None
     patch = image[lo_v:hi_v, lo_u:hi_u].astype(np.int32)
     r, g, b = patch[..., 0], patch[..., 1], patch[..., 2]
-    mask = (r > _MARKER_MIN_RB) & (b > _MARKER_MIN_RB) & (g < _MARKER_MAX_G_FRACTION * np.minimum(r, b))
+    mask = ((r > _MARKER_MIN_RB) & (b > _MARKER_MIN_RB) & (g < _MARKER_MAX_G_FRACTION * np.minimum(r, b))
+            & (np.abs(r - b) < _MARKER_MAX_RB_IMBALANCE * np.maximum(r, b)))
     if mask.sum() < min_pixels:
         return None
     rows, cols = np.nonzero(mask)

@@ -184,11 +184,8 @@ class CoachingSession:
     def __enter__(self) -> "CoachingSession":
         with ExitStack() as stack:
             # A coach moves markers and objects by hand and looks at once: its captures show the scene as it is now,
-            # drawn by TinyRenderer: the marker's colour test (red and blue high, green low) also passes on pink object
-            # textures, which the EGL renderer lights brighter (README, Rendering).
-            render = self._scene.robot.stereo.render.model_copy(update={"renderer": "tiny"})
-            self.sim = stack.enter_context(build_simulation(with_stereo(self._scene, latency_frames=0, render=render),
-                                                            self.world_path))
+            # drawn by the world's rasteriser, the one its runs see (the grasp library learns that renderer's stereo bias).
+            self.sim = stack.enter_context(build_simulation(with_stereo(self._scene, latency_frames=0), self.world_path))
             self.recorder: RerunRecorder | None = None
             if self._recording is not None:
                 self.recorder = stack.enter_context(RerunRecorder(
