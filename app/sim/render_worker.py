@@ -16,7 +16,7 @@ simulated time nothing happens meanwhile. The parent's pixel noise is added afte
 the run's own random stream.
 
 Bodies created after the scene (a pusher sphere, a coach's marker) are mirrored when they are
-single-link bodies of untextured primitive shapes (:func:`mirror_shapes`); an exposure that holds any
+single-link bodies of primitive shapes (their colour; a texture is not mirrored) (:func:`mirror_shapes`); an exposure that holds any
 other new body is drawn in the parent (:meth:`RenderWorker.can_draw` False), so what the cameras see
 never depends on the worker.
 """
@@ -86,14 +86,15 @@ class Drawn:
 
 def mirror_shapes(client: int, body: int) -> tuple[MirrorShape, ...] | None:
     """The visual shapes of a late ``body`` of ``client`` as the child can rebuild them; None where it cannot
-    (a body with links, a mesh or a texture): such a body's exposures are drawn in the parent."""
+    (a body with links or a mesh): such a body's exposures are drawn in the parent. A texture given to a late
+    primitive is not mirrored (pybullet does not report it reliably; no late body of the app has one)."""
     if pb.getNumJoints(body, physicsClientId=client) != 0:
         return None
     shapes = []
-    for data in pb.getVisualShapeData(body, flags=pb.VISUAL_SHAPE_DATA_TEXTURE_UNIQUE_IDS, physicsClientId=client):
+    # Texture ids are not asked for: pybullet reports none for TinyRenderer's textured bodies and garbage under EGL.
+    for data in pb.getVisualShapeData(body, physicsClientId=client):
         kind, dimensions, _, position, orientation, rgba = data[2], data[3], data[4], data[5], data[6], data[7]
-        texture = data[8] if len(data) > 8 else -1
-        if kind not in _PRIMITIVES or texture >= 0:
+        if kind not in _PRIMITIVES:
             return None
         shapes.append(MirrorShape(int(kind), tuple(map(float, dimensions)), tuple(position), tuple(orientation), tuple(rgba)))
     return tuple(shapes)
@@ -222,6 +223,9 @@ class RenderWorker:
         self._sent: list[int] = []  # exposure indices asked for, oldest first (answers come in this order)
         self._done: dict[int, Drawn] = {}
         self._ready = False
+        #: Exposures the child drew (ahead or on demand), and those of them a capture handed over.
+        self.drawn_count = 0
+        self.used_count = 0
         # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
         # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
         ours, theirs = socket.socketpair()
@@ -273,6 +277,7 @@ class RenderWorker:
                 raise RenderWorkerError(f"the render worker answered {kind!r} out of turn")
             self._sent.pop(0)
             self._done[drawn.index] = drawn
+            self.drawn_count += 1
 
     def can_draw(self, client: int, poses: tuple[BodyPose, ...]) -> bool:
         """Whether the child can draw a scene with ``poses`` (every late body mirrored; mirrors them on the way)."""
@@ -311,6 +316,7 @@ class RenderWorker:
         self._collect(block_for=index)
         for old in [k for k in self._done if k < index]:
             del self._done[old]
+        self.used_count += 1
         return self._done[index]
 
     def close(self) -> None:
