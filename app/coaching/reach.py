@@ -93,6 +93,14 @@ def target_grid(start: NDArray[np.float64], params: CoachParams, side: ArmSide) 
     return centre + np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+def marker_mask(image: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Which pixels of ``image`` (h, w, 3) RGB have the marker's colour: (h, w) bool."""
+    pixels = image.astype(np.int32)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    return ((r > _MARKER_MIN_RB) & (b > _MARKER_MIN_RB) & (g < _MARKER_MAX_G_FRACTION * np.minimum(r, b))
+            & (np.abs(r - b) < _MARKER_MAX_RB_IMBALANCE * np.maximum(r, b)))
+
+
 def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pixels: int) -> NDArray[np.float64] | None:
     """Centroid (u, v), px, of the marker-coloured pixels within a window around ``centre_uv``; None if too few."""
     h, w = image.shape[:2]
@@ -101,10 +109,7 @@ def find_marker(image: NDArray[np.uint8], centre_uv: NDArray[np.float64], min_pi
     lo_v, hi_v = max(0, v0 - _MARKER_WINDOW_PX), min(h, v0 + _MARKER_WINDOW_PX + 1)
     if lo_u >= hi_u or lo_v >= hi_v:
         return None
-    patch = image[lo_v:hi_v, lo_u:hi_u].astype(np.int32)
-    r, g, b = patch[..., 0], patch[..., 1], patch[..., 2]
-    mask = ((r > _MARKER_MIN_RB) & (b > _MARKER_MIN_RB) & (g < _MARKER_MAX_G_FRACTION * np.minimum(r, b))
-            & (np.abs(r - b) < _MARKER_MAX_RB_IMBALANCE * np.maximum(r, b)))
+    mask = marker_mask(image[lo_v:hi_v, lo_u:hi_u])
     if mask.sum() < min_pixels:
         return None
     rows, cols = np.nonzero(mask)
