@@ -251,17 +251,25 @@ def load_renderer(client: int, choice: str) -> str:
             raise RuntimeError("robot.stereo.render.renderer = 'egl', but pybullet's eglRenderer plugin does not work here "
                                "(no EGL/Mesa?): use 'auto' or 'tiny'")
         return "tiny"
-    with quiet_stdout():
-        plugin = pb.loadPlugin(egl_plugin_path(), "_eglRendererPlugin", physicsClientId=client)
-    if plugin < 0:
+    if not load_egl_plugin(client):
         if choice == "egl":
             raise RuntimeError("pybullet's eglRenderer plugin failed to load into this client")
         return "tiny"
+    return "egl"
+
+
+def load_egl_plugin(client: int) -> bool:
+    """Load the EGL plugin into ``client`` without probing (:func:`load_renderer` probes first; a render worker whose
+    parent's probe passed skips it: a probe costs a fresh interpreter); whether it loaded."""
+    with quiet_stdout():
+        plugin = pb.loadPlugin(egl_plugin_path(), "_eglRendererPlugin", physicsClientId=client)
+    if plugin < 0:
+        return False
     # The plugin made its new context current while loading: keep it, to make it current again before each drawing.
     context = _current_egl_context()
     if context is not None:
         _EGL_CONTEXTS[client] = context
-    return "egl"
+    return True
 
 
 def tiled_box_mesh(half_extents: NDArray[np.float64], tile_m: float) -> tuple[list[list[float]], list[int], list[list[float]]]:

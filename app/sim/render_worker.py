@@ -37,7 +37,7 @@ import pybullet as pb
 from numpy.typing import NDArray
 
 from app.sim.kinematics import UrdfKinematics
-from app.sim.render import forget_renderer, load_renderer, quiet_stdout
+from app.sim.render import forget_renderer, load_egl_plugin, quiet_stdout
 from app.sim.robot import BodyPose, BodyState, SimClock, SimStereo
 from app.sim.scene import build_scene
 from app.world import World
@@ -122,9 +122,9 @@ class _Mirror:
 
     def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str) -> None:
         self.client = pb.connect(pb.DIRECT)
-        got = load_renderer(self.client, renderer)
-        if got != renderer:
-            raise RenderWorkerError(f"the render worker got rasteriser {got!r}, the simulation draws with {renderer!r}")
+        # The parent's client got this rasteriser after its probe: the plugin is loaded without another.
+        if renderer == "egl" and not load_egl_plugin(self.client):
+            raise RenderWorkerError("the render worker could not load the EGL plugin the simulation draws with")
         self.scene = build_scene(world, urdf_path, self.client, seed, renderer)
         self.state = BodyState(self.client, self.scene.robot)
         rig = world.robot.stereo
@@ -132,6 +132,7 @@ class _Mirror:
                                 np.random.default_rng(0), renderer)  # its noise stream is never drawn: the parent adds noise
         self._joints: dict[int, list[int]] = {}
         self._late: dict[int, int] = {}  # parent's body id -> the mirror's
+        self._posed: dict[int, BodyPose] = {}  # the mirror's body id -> the pose it stands in (only changes are set)
 
     def _movable(self, body: int) -> list[int]:
         if body not in self._joints:
@@ -143,15 +144,21 @@ class _Mirror:
         self._late[body] = _create_mirror(shapes, self.client)
 
     def remove(self, body: int) -> None:
-        pb.removeBody(self._late.pop(body), physicsClientId=self.client)
+        mirrored = self._late.pop(body)
+        self._posed.pop(mirrored, None)
+        pb.removeBody(mirrored, physicsClientId=self.client)
 
     def draw(self, exposure: Exposure) -> Drawn:
         c = self.client
         for pose in exposure.poses:
             body = self._late.get(pose.body, pose.body)
-            pb.resetBasePositionAndOrientation(body, pose.position, pose.orientation, physicsClientId=c)
-            for joint, (position, velocity) in zip(self._movable(body), pose.joints):
-                pb.resetJointState(body, joint, position, velocity, physicsClientId=c)
+            was = self._posed.get(body)
+            if was is None or (was.position, was.orientation) != (pose.position, pose.orientation):
+                pb.resetBasePositionAndOrientation(body, pose.position, pose.orientation, physicsClientId=c)
+            for k, (joint, (position, _)) in enumerate(zip(self._movable(body), pose.joints)):
+                if was is None or was.joints[k][0] != position:  # only positions are drawn: velocities are not set
+                    pb.resetJointState(body, joint, position, physicsClientId=c)
+            self._posed[body] = pose
         self.state.invalidate()
         left2base, right2base = self.stereo.camera_poses()
         return Drawn(exposure.index, self.stereo.image(left2base), self.stereo.image(right2base), left2base, right2base)
