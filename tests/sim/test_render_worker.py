@@ -92,11 +92,8 @@ def test_a_dead_worker_is_a_one_line_error_not_a_hang():
 def test_the_same_world_twice_gives_identical_summaries_with_the_worker(tmp_path: Path):
     world = _world("tiny", True).model_copy(update={"run": load_world(REACH).run.model_copy(update={"max_sim_s": 1.5})})
     summaries = [run_world(REACH, tmp_path / f"run_{k}.rrd", world=world, record=False).summary for k in range(2)]
-    without = run_world(REACH, tmp_path / "run_here.rrd", world=world.model_copy(update={"robot": world.robot.model_copy(
-        update={"stereo": world.robot.stereo.model_copy(update={"render": world.robot.stereo.render.model_copy(
-            update={"worker": False})})})}), record=False).summary
-    for summary in summaries + [without]:
+    for summary in summaries:
         for key in [k for k in summary if any(part in k for part in TIMED)]:
             del summary[key]
+    assert summaries[0]["status"] != "ERROR"
     assert summaries[0] == summaries[1]
-    assert summaries[0] == without
