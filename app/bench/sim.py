@@ -124,11 +124,38 @@ def stereo_profile(world_path: Path, width: int, height: int, captures: int, ren
     return figures
 
 
+#: :data:`EGL_RENDER` with the render worker (perception beside control: ``latency_frames = 1``).
+WORKER_RENDER = EGL_RENDER.model_copy(update={"worker": True})
+
+
+def camera_period_ms(world_path: Path, width: int, height: int, periods: int, render: Render) -> dict[str, float]:
+    """The tree's 30 Hz loop on ``render`` with one camera period of latency: median wall ms of one camera period
+    (physics and both arms' control through it, then one capture) and of the capture alone (with the worker: the
+    wait for a frame drawn during the period); keys ``period_ms`` and ``capture_ms``."""
+    world = with_stereo(_world_with_five_objects(world_path, width, height), render=render, latency_frames=1)
+    with build_simulation(world, world_path) as sim:
+        period = 1.0 / world.robot.stereo.camera_hz
+        sim.advance(period)
+        sim.robot.stereo.capture()  # warm-up: the worker starts and the captures stream
+        totals, waits = [], []
+        for _ in range(periods):
+            start = time.perf_counter()
+            sim.advance(period)
+            middle = time.perf_counter()
+            sim.robot.stereo.capture()
+            end = time.perf_counter()
+            totals.append(end - start)
+            waits.append(end - middle)
+    return {"period_ms": float(np.median(totals) * 1e3), "capture_ms": float(np.median(waits) * 1e3)}
+
+
 #: The recording's size budget beyond the robot model, kB per simulated second, on the bench world
 #: (tabletop: the look task captures every tick, two 640x480 JPEGs of ~19 kB at 30 Hz: ~1150 kB/s
 #: measured). A task that captures less writes far less: explore averages 120 kB/s (235 kB/s
 #: before issue 17, uncompacted, collision meshes included).
 RECORDING_BUDGET_KB_PER_SIM_S = 1500.0
+#: Camera periods timed by :func:`camera_period_ms`.
+PERIODS = 30
 #: Simulated seconds of the world run whose recording is measured.
 RECORDING_SIM_S = 3.0
 
@@ -168,7 +195,8 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``stereo_ms_*_old`` (:data:`OLD_RENDER`, the segmentation pass in every capture),
         ``stereo_ms_640_pre16`` (with :data:`PRE16_RENDER`, the path before issue 16), all in the same
         run; ``profile_640_*`` and ``profile_640_egl_*`` (:func:`stereo_profile` of the default and the
-        EGL paths), ``objects``,
+        EGL paths), ``loop_640_egl_*`` and ``loop_640_worker_*`` (:func:`camera_period_ms` on :data:`EGL_RENDER`
+        and :data:`WORKER_RENDER`), ``objects``,
         and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
@@ -213,6 +241,9 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "egl_available": egl_available(),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
         **{f"profile_640_egl_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, EGL_RENDER).items()},
+        # The 30 Hz loop on the EGL path, the frame drawn in this process or by the render worker, in the same run.
+        **{f"loop_640_egl_{k}": v for k, v in camera_period_ms(world_path, 640, 480, PERIODS, EGL_RENDER).items()},
+        **{f"loop_640_worker_{k}": v for k, v in camera_period_ms(world_path, 640, 480, PERIODS, WORKER_RENDER).items()},
         "objects": float(n_objects),
         **recording_size(world_path),
     }
