@@ -41,6 +41,10 @@ class ExploreParams(ParamGroup):
         0.03, gt=0, description="When no hypothesis comes of the points near the focus either, the points linked to the one "
         "nearest the focus by steps of at most this are the object, m (ours)."
     )
+    focus_link_max_m: float = Field(
+        0.06, gt=0, description="When focus_link_m chains fewer than min_features points there, the step grows up to this, "
+        "just far enough to chain min_features (a weakly textured object's points lie 4-6 cm apart), m (ours)."
+    )
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."
@@ -104,4 +108,10 @@ class ExploreParams(ParamGroup):
     static_frac: float = Field(
         0.5, gt=0, le=1, description="The fraction of a hypothesis' points that stood there before the push for it to be a "
         "neighbour that did not move (dimensionless, ours)."
+    )
+    push_path_radius_m: float = Field(
+        0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
+        "hypothesis one of whose points lies this close to the push's path (from where the object stood to the skill's "
+        "predicted end, on the table plane): a push moves the object along its direction, m (ours: the palm's half-width "
+        "4.5 cm, an object's half-size up to 12 cm less its features' offset, and the prediction's error of a few cm)."
     )

@@ -308,11 +308,26 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
     run(root, robot)
     assert root.status == Status.FAILURE
     assert "within 0.08 m of the focus point (0.6, 0.2)" in node(root, "Detect hypotheses").feedback_message
-    # the recovery looked at the points near the focus once more: none there either
+    # the recovery looked at the points near the focus once more: none there either, nor anything in front
     assert root.tip().name == "Hypotheses at the focus"
     assert "no hypothesis at the focus point (0.6, 0.2), even among the points near it alone: 0 points linked there, fewer than 10" \
         in root.tip().feedback_message
+    assert "0 points within 0.08 m of it and none in front of it: too few features there" in root.tip().feedback_message
     assert push.started == [] and perception.captures == params.look.detect_attempts + 1
+
+
+def test_a_focus_point_hidden_behind_another_object_fails_saying_so():
+    camera = np.array([0.15, 0.0, 1.35])  # ScriptedPerception's viewpoint
+    focus = np.array([0.62, 0.2, TABLE.centre_base[2]])
+    front = an_object(0.0)
+    front.patch.centre_base = camera + 0.7 * (focus - camera)  # on the line of sight, 30 % short of the focus
+    perception, push = ScriptedPerception([front], order=[]), ScriptedPush(None)
+    params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.62, 0.2)))
+    root, robot, _ = build([front], perception, push, params)
+    run(root, robot)
+    assert root.status == Status.FAILURE and root.tip().name == "Hypotheses at the focus"
+    assert "in front of it" in root.tip().feedback_message and "hidden from this view" in root.tip().feedback_message
+    assert push.started == []
 
 
 class CrowdedPerception(ScriptedPerception):
@@ -362,6 +377,31 @@ def test_linked_points_stop_at_a_gap_wider_than_the_link():
     assert list(explore.linked_from(points, 1, 0.03)) == [0, 1, 2]
     assert list(explore.linked_from(points, 4, 0.03)) == [3, 4]
     assert list(explore.linked_from(points, 0, 0.07)) == [0, 1, 2, 3, 4]
+
+
+def test_the_chain_at_the_focus_grows_its_step_just_enough_to_chain_min_features_and_no_further():
+    from behaviours.perception import grown_from
+
+    sparse = np.column_stack((np.arange(6) * 0.045, np.zeros(6), np.zeros(6)))  # a weakly textured object: 4.5 cm apart
+    neighbour = sparse[-1] + np.array([[0.07, 0.0, 0.0], [0.08, 0.0, 0.0], [0.09, 0.0, 0.0]])  # 7 cm beyond its last point
+    points = np.vstack((sparse, neighbour))
+    assert list(grown_from(points, 0, 0.03, 0.06, 6)) == [0, 1, 2, 3, 4, 5]  # whole, without the neighbour
+    assert list(grown_from(points, 0, 0.03, 0.06, 8)) == [0]  # 8 would need a 7 cm step: the chain at 3 cm
+    assert list(grown_from(points, 0, 0.05, 0.06, 2)) == [0, 1, 2, 3, 4, 5]  # never below the base step
+    assert list(grown_from(points, 6, 0.03, 0.06, 3)) == [6, 7, 8]
+
+
+def test_points_in_front_of_a_place_are_those_in_the_cone_it_subtends_nearer_the_camera():
+    from behaviours.perception import in_front_of
+
+    camera, target = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    points = np.array([[0.5, 0.0, 0.5],    # on the line of sight, half way: blocks
+                       [0.5, 0.03, 0.5],   # 3 cm beside it, inside the cone (0.04 m at that depth): blocks
+                       [0.5, 0.06, 0.5],   # outside the cone
+                       [1.0, 0.0, 0.0],    # the place itself
+                       [1.2, 0.0, -0.2]])  # behind it
+    assert list(in_front_of(points, camera, target, 0.08)) == [0, 1]
+    assert list(in_front_of(points, camera, camera + [0.01, 0.0, 0.0], 0.08)) == []  # the camera inside the ball
 
 
 def test_the_nudged_centre_moves_towards_the_target_point_and_never_past_it():
