@@ -20,7 +20,7 @@ import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -102,12 +102,17 @@ class EpisodeInputs:
     record_dir: Path | None = None
 
 
-def episode_tasks(world_path: str | Path, episodes: int = EPISODES, seed: int = SEED) -> list[Task]:
-    """Every episode of the study, drawn up front (see :func:`episode_world` and :func:`episode_rng`)."""
+def episode_tasks(world_path: str | Path, episodes: int = EPISODES, seed: int = SEED,
+                  only: Sequence[int] | None = None) -> list[Task]:
+    """Every episode of the study, drawn up front (see :func:`episode_world` and :func:`episode_rng`).
+
+    ``only``: just these episode indices (each drawn as in the whole study, so episode k is the same world either way).
+    """
     world_path = Path(world_path)
     base = tomllib.loads(world_path.read_text(encoding="utf-8"))
+    indices = range(episodes) if only is None else sorted(set(only))
     tasks = []
-    for index in range(episodes):
+    for index in indices:
         doc = episode_world(base, episode_rng(seed, index), index)
         tasks.append(Task(f"episode-{index:02d}", Episode(index, parse_world(doc, f"{world_path} (episode {index})"))))
     return tasks
@@ -135,11 +140,14 @@ def _episode_line(outcome: Outcome, done: int, total: int) -> str:
 
 def run_reach_benchmark(world_path: str | Path, episodes: int = EPISODES, seed: int = SEED, backend: Backend = SERIAL,
                         record_dir: Path | None = None, partial: Path | None = None, resume: bool = False,
-                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """``episodes`` randomised runs of ``world_path`` (its events replaced) on ``backend``; the summary figures."""
+                        progress: Callable[[str], None] | None = None, only: Sequence[int] | None = None) -> dict[str, Any]:
+    """``episodes`` randomised runs of ``world_path`` (its events replaced) on ``backend``; the summary figures.
+
+    ``only``: run just these episode indices (each the same world as in the whole study: a failing episode re-run alone).
+    """
     world_path = Path(world_path)
     ensure_grasp_library(world_path)  # before the campaign: every worker reads the one library
-    tasks = episode_tasks(world_path, episodes, seed)
+    tasks = episode_tasks(world_path, episodes, seed, only)
     result = run_campaign("bench reach", tasks, run_episode, EpisodeInputs(world_path, record_dir), backend, partial, resume,
                           progress=None if progress is None else lambda o, d, t: progress(_episode_line(o, d, t)))
     figures = reach_figures(result)

@@ -138,14 +138,24 @@ def _reach_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=SEED, metavar="N", help=f"episode k draws from the generator of (seed, k) (default {SEED})")
     parser.add_argument("--world", type=Path, default=WORLDS_DIR / "reach_perturbed.toml", metavar="W",
                         help="the world the episodes vary (default worlds/reach_perturbed.toml)")
+    parser.add_argument("--only", type=str, default=None, metavar="K[,K...]",
+                        help="run just these episode indices (0-based; each the same world as in the whole study), e.g. --only 5,10")
     add_campaign_arguments(parser)
 
 
 def _reach_study(args: argparse.Namespace) -> dict[str, Any]:
     if args.episodes < 1:
         raise InputError(f"--episodes: expected a positive count, got {args.episodes}")
+    only = None
+    if args.only is not None:
+        try:
+            only = [int(k) for k in args.only.split(",")]
+        except ValueError:
+            raise InputError(f"--only: expected comma-separated episode indices, got {args.only!r}") from None
+        if not only or min(only) < 0:
+            raise InputError(f"--only: expected indices >= 0, got {args.only!r}")
     return run_reach_benchmark(args.world, args.episodes, args.seed, backend_of(args), args.record_dir,
-                               partial_path(args, "reach") / "episodes.jsonl", args.resume, progress=_log())
+                               partial_path(args, "reach") / "episodes.jsonl", args.resume, progress=_log(), only=only)
 
 
 def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
