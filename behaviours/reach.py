@@ -44,6 +44,7 @@ import numpy as np
 import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, ParallelPolicy, Status
+from scipy.spatial import cKDTree
 
 from behaviours.gaze import DetectObjects, EstimatePosition, GazeAtPoint, SelectNearest, create_look_subtree
 from behaviours.keys import OBJECT_POSITION as POSITION
@@ -58,7 +59,7 @@ from behaviours.keys import REACH_RECORD as RECORD
 from behaviours.keys import REACH_REQUERIES as REQUERIES
 from behaviours.keys import REACH_TARE as WRIST_TARE
 from behaviours.params import TaskParams
-from behaviours.perception import observe, reacquire
+from behaviours.perception import Observation, observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from behaviours.reach_params import ReachParams
 from behaviours.signals import OBJECT_POSITION_QUERY, SIGNALS, SignalParams, SignalSources, measure
@@ -68,8 +69,9 @@ from skills.control.observer import ObserverParams
 from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
 from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.generalize import MPG, load_npz
-from skills.vision.segmentation import SegmentationParams, TableRegion
+from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams
+from skills.vision.feature_tracking import FeatureDisplacementTracker
 from skills.vision.tracking import DisplacementTracker
 
 SIDES = ("left", "right")
@@ -457,13 +459,15 @@ class TrackObject(_ArmBehaviour):
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
-        self.tracker: DisplacementTracker | None = None
+        self.tracker: DisplacementTracker | FeatureDisplacementTracker | None = None
 
     def initialise(self) -> None:
         self._ticks = 0
         start = np.asarray(self.blackboard.get(OBJECT) if self.blackboard.exists(OBJECT) else self.blackboard.get(POSITION), float)
         self._history = []  # only estimates from this (the coaching) viewpoint
-        self.tracker = DisplacementTracker(self.reach.track_window, self.reach.track_match_m, self.reach.track_min_pairs)
+        r = self.reach
+        self.tracker = (FeatureDisplacementTracker(r.track_window, r.track_search_m, r.track_min_pairs, self.stereo.ratio)
+                        if r.track_features else DisplacementTracker(r.track_window, r.track_match_m, r.track_min_pairs))
         self._queried = start
         self.blackboard.set(OBJECT, start)
 
@@ -475,12 +479,21 @@ class TrackObject(_ArmBehaviour):
         if not self.blackboard.exists(TARGET):
             return Status.RUNNING
         # twice the gaze's radius: the arm passing through the images breaks the object's sightings up more than a still scene
-        target = reacquire(observation.sightings, self.blackboard.get(TARGET), 2 * self.gaze.track_radius_m)
+        previous = self.blackboard.get(TARGET)
+        target = reacquire(observation.sightings, previous, 2 * self.gaze.track_radius_m)
+        if target is None and self.reach.track_loose_points:
+            target = loose_sighting(observation, previous, 2 * self.gaze.track_radius_m, self.reach.track_min_pairs)
         if target is None:
             self.feedback_message = "object not seen: last estimate stands"
             return Status.RUNNING
         self.blackboard.set(TARGET, target)
-        position, pairs = self.tracker.update(np.asarray(target.points_base, float), target.position_base)
+        points = np.asarray(target.points_base, float)
+        if isinstance(self.tracker, FeatureDisplacementTracker):
+            # the sighting's points are rows of the frame's matches: their SIFT descriptors pair them by feature
+            _, rows = cKDTree(observation.matches.points_base).query(points)
+            position, pairs = self.tracker.update(points, observation.matches.descriptors[rows], target.position_base)
+        else:
+            position, pairs = self.tracker.update(points, target.position_base)
         if position is None:
             self.feedback_message = f"object seen, but only {pairs} of its points pair with the reference: last estimate stands"
             return Status.RUNNING
@@ -496,6 +509,39 @@ class TrackObject(_ArmBehaviour):
             self.blackboard.set(REQUERIES, asked + 1)
             self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
         return Status.RUNNING
+
+
+def loose_sighting(observation: Observation, previous: Sighting, radius_m: float, min_points: int) -> Sighting | None:
+    """The tracked object's own candidate points in a frame where they make no sighting; None if fewer than ``min_points``.
+
+    The small box gives 3-9 stereo points a frame, which the segmentation's grouping often splits
+    into groups below its ``min_points`` (no sighting at all, for frames on end while it slides);
+    a known object needs no grouping: its points are the candidates within ``radius_m`` of one of
+    the previous target's points. The sighting's ``centroid_base`` is its points' median (no gaze
+    aims at it while reaching).
+
+    Parameters
+    ----------
+    observation : Observation
+        The frame's matches (``matches.points_base`` (n, 3), ``uv_left`` (n, 2)) and its candidate mask (n,).
+    previous : Sighting
+        The target as last seen (its ``points_base`` (m, 3)).
+    radius_m : float
+        Largest distance from a previous point, m.
+    min_points : int
+        Points the sighting needs.
+    """
+    index = np.flatnonzero(observation.candidates)
+    if len(index) < min_points or len(previous.points_base) == 0:
+        return None
+    distance, _ = cKDTree(np.asarray(previous.points_base, float)).query(observation.matches.points_base[index],
+                                                                          distance_upper_bound=radius_m)
+    members = index[np.isfinite(distance)]
+    if len(members) < min_points:
+        return None
+    points, uv = observation.matches.points_base[members], observation.matches.uv_left[members]
+    position = np.median(points, axis=0)
+    return Sighting(uv, points, position, uv.mean(axis=0), position)
 
 
 class CloseGripper(_ArmBehaviour):

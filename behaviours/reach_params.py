@@ -78,6 +78,19 @@ class ReachParams(ReachControlParams):
         None, gt=0, description="While reaching, stereo points this close to a hand are the hand (instead of "
         "segmentation.hand_clearance_m, 12 cm, which blinds the tracker once the hand is within about 15 cm of the object: an "
         "object sliding then leaves a stale goal); None: the segmentation's, the old path, m (ours: unvalidated on the 40 episodes).")
+    track_features: bool = Field(
+        True, description="The tracker pairs a new stereo point only with the reference point of the same texture feature (mutual "
+        "nearest SIFT descriptor within track_search_m, Lowe's ratio stereo.ratio); false: with the nearest reference point within "
+        "track_match_m, the old path, whose pairs between neighbouring features of the small box (about 1 cm apart) walk the "
+        "displacement off by centimetres (ours).")
+    track_search_m: float = Field(
+        0.03, gt=0, description="With track_features: largest distance of a new point from its reference point shifted by the "
+        "displacement so far, m (ours: a sliding box moves up to about 8 cm/s, and sightings lapse for a few frames).")
+    track_loose_points: bool = Field(
+        True, description="While reaching, a frame where the tracked object's points make no sighting (too few for the "
+        "segmentation's min_points in one group: the small box gives 3-9 a frame) gives the tracker the candidate points near "
+        "the target's last ones instead (at least track_min_pairs); false: such a frame leaves the estimate as it is, the old "
+        "path, which loses a sliding box for most of its slide (ours).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")
