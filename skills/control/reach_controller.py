@@ -61,6 +61,12 @@ class ReachControlParams(ParamGroup):
         "from above, from where the push left the arm) instead of continuing the interrupted reach's phase (the forcing term "
         "nearly spent: a straight joint-space line to the goal, which after a push past the object sweeps the fingers through "
         "it); false: continue the phase, the old path (ours).")
+    nearest_phase_after_push: bool = Field(
+        False, description="When a push ends, the newest primitive resumes at the phase where its path from the reach's start "
+        "(rolled out every regen_period_s) passes nearest the arm's joint positions, so a hand pushed back or past the object "
+        "replays the rest of the coached approach (from above) from there; overrides restart_phase_after_push; false: as "
+        "restart_phase_after_push says (ours: bench reach episode 6, pushed past the box near the end of the reach, resumes late "
+        "either way and still topples it; off until it is shown to help).")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
@@ -129,6 +135,7 @@ class ReachController:
         self.runner: DMPRunner | None = None
         self._reference: JointReference | None = None
         self._reference_t0 = 0.0
+        self._start_position: NDArray[np.float64] | None = None  # (n,) where the reach began: the primitives' paths start there
         self._elapsed = 0.0
         self._time = time_s if time_s is not None else (lambda: self._elapsed)
         self._last_torque = np.zeros(dynamics.n_joints)
@@ -179,11 +186,22 @@ class ReachController:
                     and np.max(np.abs(self.velocity)) < self._reach.reached_speed_rad_s)
 
     # --- the control loop ----------------------------------------------------------------------
-    def _start_runner(self, state: JointState, fresh_phase: bool = False) -> None:
+    def nearest_phase(self, dmp: DMP, q: NDArray[np.float64]) -> tuple[float, float]:
+        """(phase x, time t) where ``dmp``'s path from the reach's start passes nearest the joint positions ``q`` (n,)."""
+        start = self._start_position if self._start_position is not None else dmp.y0
+        t, path, _, _ = dmp.rollout(self._reach.regen_period_s, y0=start)
+        i = int(np.argmin(np.linalg.norm(path - q, axis=1)))
+        return float(np.exp(-dmp.params.alpha_x * t[i] / dmp.tau)), float(t[i])
+
+    def _start_runner(self, state: JointState, fresh_phase: bool = False, after_push: bool = False) -> None:
         dmp, side = self._pending  # type: ignore[misc]
         previous = self.runner
         runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
-        if previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach
+        if previous is None and self._start_position is None:
+            self._start_position = state.position.copy()
+        if after_push and self._reach.nearest_phase_after_push:
+            runner.x, runner.t = self.nearest_phase(dmp, state.position)
+        elif previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach
             runner.x, runner.t = previous.x, previous.t
         self.runner, self.dmp, self._pending = runner, dmp, None
         if side != self.side:
@@ -262,15 +280,15 @@ class ReachController:
                 runner.x = float(runner.x * np.exp(-self.dmp.params.alpha_x * dt / runner.tau))
         else:
             kp, kv = self._control.kp, self._control.kv
-            fresh_phase = False
+            fresh_phase = after_push = False
             if before is StiffnessMode.LOW and self.runner is not None:
-                fresh_phase = self._reach.restart_phase_after_push
+                fresh_phase, after_push = self._reach.restart_phase_after_push, True
                 # The newest primitive, from where the push left the arm, for the side the hand is on now:
                 # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
                 # came to rest, possibly still on the object's other side.
                 self._regenerate(q)
             if self._pending is not None:
-                self._start_runner(state, fresh_phase)
+                self._start_runner(state, fresh_phase, after_push)
             if self.runner is not None:
                 q_ref, qd_ref, qdd_ref = self.runner.step(dt)
             elif self._reference is not None:

@@ -139,7 +139,7 @@ def test_restart_phase_after_push_starts_the_newest_primitive_from_the_beginning
     on, it starts its phase afresh: the whole coached approach shape from where the push left the arm."""
     phases = {}
     for restart in (False, True):
-        reach = ReachControlParams(hard_torque_limit_nm=1e9, restart_phase_after_push=restart)
+        reach = ReachControlParams(hard_torque_limit_nm=1e9, restart_phase_after_push=restart, nearest_phase_after_push=False)
         controller = ReachController(UnitDynamics(), hold_dmp(np.zeros(N)), "right", lambda q: (hold_dmp(q), "right"), ControlParams(),
                                      StiffnessParams(), ObserverParams(), reach)
         controller.switch = ScriptedSwitch(400, 500)  # a push from 0.4 s to 0.5 s
@@ -148,3 +148,31 @@ def test_restart_phase_after_push_starts_the_newest_primitive_from_the_beginning
         phases[restart] = (controller.runner.x, controller.runner.t)
     assert phases[False][0] < 0.5 and phases[False][1] > 0.49
     assert phases[True][0] > 0.99 and phases[True][1] < 0.01
+
+
+def line_dmp(start, goal, tau=1.0):
+    """No forcing term: the path from ``start`` runs straight to ``goal``."""
+    params = DMPParams()
+    return DMP(np.zeros((params.n_kernels, len(start))), goal, start, tau, params)
+
+
+def test_after_a_push_the_newest_primitive_resumes_where_its_path_passes_nearest_the_arm():
+    """The cause of the toppled box (bench reach episode 6): a push carried the hand past the object late in the reach, and the
+    primitive continuing the interrupted phase (forcing spent) ran straight through it. With ``nearest_phase_after_push`` the
+    newest primitive resumes at the phase where its path from the reach's start passes nearest the arm: a hand pushed back
+    towards the start replays the approach from early on; one pushed near the goal goes on late."""
+    start, goal = np.zeros(N), np.ones(N)
+    reach = ReachControlParams(hard_torque_limit_nm=1e9, nearest_phase_after_push=True)
+    times = {}
+    for rest in (0.1, 0.95):  # where the push leaves the arm, as a fraction of the way to the goal
+        controller = ReachController(UnitDynamics(), line_dmp(start, goal), "right", lambda q: (line_dmp(start, goal), "right"),
+                                     ControlParams(), StiffnessParams(), ObserverParams(), reach)
+        controller.switch = ScriptedSwitch(400, 500)
+        for k in range(501):
+            q = start if k < 450 else start + rest * (goal - start)
+            controller.step(JointState(q, np.zeros(N), np.zeros(N)), 1e-3)
+        times[rest] = controller.runner.t
+        _, path, _, _ = line_dmp(start, goal).rollout(reach.regen_period_s)
+        expected = reach.regen_period_s * int(np.argmin(np.linalg.norm(path - q, axis=1)))
+        assert abs(controller.runner.t - expected) < 2e-3, (rest, controller.runner.t, expected)
+    assert times[0.1] < times[0.95] < 0.45, "the continued phase would be at 0.5 s either way"
