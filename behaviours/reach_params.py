@@ -87,10 +87,11 @@ class ReachParams(ReachControlParams):
         0.03, gt=0, description="With track_features: largest distance of a new point from its reference point shifted by the "
         "displacement so far, m (ours: a sliding box moves up to about 8 cm/s, and sightings lapse for a few frames).")
     track_loose_points: bool = Field(
-        True, description="While reaching, a frame where the tracked object's points make no sighting (too few for the "
+        False, description="While reaching, a frame where the tracked object's points make no sighting (too few for the "
         "segmentation's min_points in one group: the small box gives 3-9 a frame) gives the tracker the candidate points near "
-        "the target's last ones instead (at least track_min_pairs); false: such a frame leaves the estimate as it is, the old "
-        "path, which loses a sliding box for most of its slide (ours).")
+        "the target's last ones instead (at least track_min_pairs); false: such a frame leaves the estimate as it is (ours: off, "
+        "since loose points that are not the object's move the estimate: on, bench reach episode 12 of the default seed lost "
+        "its hold and episode 0 of seed 7 chose the wrong side; off, both grasp in runs alone, and episode 15's sliding box is grasped at its retry).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")
