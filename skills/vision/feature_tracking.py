@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.distance import cdist
 
+from skills.vision.tracking import ReferenceTracker
+
 
 def pair_features(points: NDArray[np.float64], descriptors: NDArray[np.float32], reference: NDArray[np.float64],
                   reference_descriptors: NDArray[np.float32], search_m: float, ratio: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -53,15 +55,11 @@ def pair_features(points: NDArray[np.float64], descriptors: NDArray[np.float32],
     return rows[keep].astype(np.intp), best[keep].astype(np.intp)
 
 
-class FeatureDisplacementTracker:
+class FeatureDisplacementTracker(ReferenceTracker):
     """An object's position as a reference position plus the displacement of its texture features from a reference sighting.
 
-    The first ``window`` sightings make the reference: the median of their positions, and the
-    points and descriptors of the sighting nearest that median. Each later sighting's points pair
-    with the reference's points of the same feature (:func:`pair_features`); with at least
-    ``min_pairs`` pairs the displacement is the median of the pairs' differences. With fewer the
-    sighting gives no position, and ``window`` such sightings in a row make the latest the new
-    reference (its own position).
+    A :class:`~skills.vision.tracking.ReferenceTracker` whose new points pair with the reference's
+    points of the same feature (:func:`pair_features`).
 
     Parameters
     ----------
@@ -76,17 +74,16 @@ class FeatureDisplacementTracker:
     """
 
     def __init__(self, window: int, search_m: float, min_pairs: int, ratio: float) -> None:
-        self.window = int(window)
         self.search_m = float(search_m)
-        self.min_pairs = int(min_pairs)
         self.ratio = float(ratio)
-        self._reference: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32], NDArray[np.float64]] | None = None
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]] = []
-        self._unpaired = 0
+        super().__init__(window, min_pairs)
 
-    @property
-    def has_reference(self) -> bool:
-        return self._reference is not None
+    def _index(self, points: NDArray[np.float64], extra: NDArray[np.float32]) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
+        return points, extra
+
+    def _pair(self, points: NDArray[np.float64], extra: NDArray[np.float32],
+              index: tuple[NDArray[np.float64], NDArray[np.float32]]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        return pair_features(points, extra, index[0], index[1], self.search_m, self.ratio)
 
     def update(self, points: NDArray[np.float64], descriptors: NDArray[np.float32],
                position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
@@ -109,25 +106,4 @@ class FeatureDisplacementTracker:
             Points paired with the reference.
         """
         points = np.asarray(points, dtype=float).reshape(-1, 3)
-        descriptors = np.asarray(descriptors, dtype=np.float32).reshape(len(points), -1)
-        position = np.asarray(position, float)
-        if self._reference is None:
-            self._first.append((position, points, descriptors))
-            if len(self._first) < self.window:
-                return np.median(np.array([p for p, _, _ in self._first]), axis=0), 0
-            centre = np.median(np.array([p for p, _, _ in self._first]), axis=0)
-            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
-            self._reference = (nearest[0], nearest[1], nearest[2], np.zeros(3))
-            self._first, self._unpaired = [], 0
-            return nearest[0], len(nearest[1])
-        origin, reference, reference_descriptors, shift = self._reference
-        new, ref = pair_features(points - shift, descriptors, reference, reference_descriptors, self.search_m, self.ratio)
-        if len(new) >= self.min_pairs:
-            shift = np.median(points[new] - reference[ref], axis=0)
-            self._reference, self._unpaired = (origin, reference, reference_descriptors, shift), 0
-            return origin + shift, len(new)
-        self._unpaired += 1
-        if self._unpaired < self.window:
-            return None, len(new)
-        self._reference, self._unpaired = (position, points, descriptors, np.zeros(3)), 0
-        return position, 0
+        return self._update(points, np.asarray(descriptors, dtype=np.float32).reshape(len(points), -1), position)

@@ -9,20 +9,85 @@ the object's displacement without that bias.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 
-class DisplacementTracker:
-    """An object's position as a reference position plus the displacement of its points from a reference sighting.
+class ReferenceTracker:
+    """The reference sighting and displacement that both trackers share; subclasses say how a sighting's points pair.
 
     The first ``window`` sightings make the reference: the median of their positions, and the
-    points of the sighting nearest that median. Each later sighting's points are paired with the
-    nearest reference point (shifted by the displacement so far) within ``match_m``; with at least
-    ``min_pairs`` pairs the displacement is the median of the pairs' differences. With fewer the
-    sighting gives no position, and ``window`` such sightings in a row make the latest the new
-    reference (its own position).
+    sighting nearest that median. Each later sighting's points pair with the reference's points
+    (:meth:`_pair`, shifted by the displacement so far); with at least ``min_pairs`` pairs the
+    displacement is the median of the pairs' differences. With fewer the sighting gives no
+    position, and ``window`` such sightings in a row make the latest the new reference (its own
+    position).
+
+    Parameters
+    ----------
+    window : int
+        Sightings that make the reference; unpaired sightings in a row that replace it.
+    min_pairs : int
+        Pairs a sighting needs to give a position.
+    """
+
+    def __init__(self, window: int, min_pairs: int) -> None:
+        self.window = int(window)
+        self.min_pairs = int(min_pairs)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the reference: the next ``window`` sightings make a new one."""
+        self._reference: tuple[NDArray[np.float64], NDArray[np.float64], Any, NDArray[np.float64]] | None = None  # (position, points, index, displacement)
+        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64], Any]] = []  # (position, points, extra) before the reference
+        self._unpaired = 0  # sightings in a row with too few pairs
+
+    @property
+    def has_reference(self) -> bool:
+        return self._reference is not None
+
+    def _index(self, points: NDArray[np.float64], extra: Any) -> Any:
+        """What :meth:`_pair` looks the reference up in, made once per reference from its ``points`` (m, 3) and ``extra``."""
+        raise NotImplementedError
+
+    def _pair(self, points: NDArray[np.float64], extra: Any, index: Any) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Pairs (new index, reference index) of ``points`` (n, 3), already shifted by the displacement so far."""
+        raise NotImplementedError
+
+    def _update(self, points: NDArray[np.float64], extra: Any, position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
+        """:meth:`DisplacementTracker.update` for a sighting with its pairing data ``extra``."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        position = np.asarray(position, float)
+        if self._reference is None:
+            self._first.append((position, points, extra))
+            centre = np.median(np.array([p for p, _, _ in self._first]), axis=0)
+            if len(self._first) < self.window:
+                return centre, 0
+            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
+            self._reference = (nearest[0], nearest[1], self._index(nearest[1], nearest[2]), np.zeros(3))
+            self._first, self._unpaired = [], 0
+            return nearest[0], len(nearest[1])
+        origin, reference, index, shift = self._reference
+        new, ref = self._pair(points - shift, extra, index)
+        if len(new) >= self.min_pairs:
+            shift = np.median(points[new] - reference[ref], axis=0)
+            self._reference, self._unpaired = (origin, reference, index, shift), 0
+            return origin + shift, len(new)
+        self._unpaired += 1
+        if self._unpaired < self.window:
+            return None, len(new)
+        self._reference, self._unpaired = (position, points, self._index(points, extra), np.zeros(3)), 0
+        return position, 0
+
+
+class DisplacementTracker(ReferenceTracker):
+    """An object's position as a reference position plus the displacement of its points from a reference sighting.
+
+    A :class:`ReferenceTracker` whose new points pair with the nearest reference point (shifted by
+    the displacement so far) within ``match_m``.
 
     Parameters
     ----------
@@ -35,20 +100,16 @@ class DisplacementTracker:
     """
 
     def __init__(self, window: int, match_m: float, min_pairs: int) -> None:
-        self.window = int(window)
         self.match_m = float(match_m)
-        self.min_pairs = int(min_pairs)
-        self.reset()
+        super().__init__(window, min_pairs)
 
-    def reset(self) -> None:
-        """Forget the reference: the next ``window`` sightings make a new one."""
-        self._reference: tuple[NDArray[np.float64], cKDTree, NDArray[np.float64]] | None = None  # (position, points, displacement)
-        self._first: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # (position, points) before the reference
-        self._unpaired = 0  # sightings in a row with too few pairs
+    def _index(self, points: NDArray[np.float64], extra: Any) -> cKDTree:
+        return cKDTree(points)
 
-    @property
-    def has_reference(self) -> bool:
-        return self._reference is not None
+    def _pair(self, points: NDArray[np.float64], extra: Any, index: cKDTree) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        distance, nearest = index.query(points, distance_upper_bound=self.match_m)
+        new = np.flatnonzero(np.isfinite(distance))
+        return new, nearest[new]
 
     def update(self, points: NDArray[np.float64], position: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, int]:
         """The object's position (3,) from one sighting, or None, and the number of points paired.
@@ -70,25 +131,4 @@ class DisplacementTracker:
             Points paired with the reference (the reference's own point count when it is made,
             0 while it is being made or replaced).
         """
-        points = np.asarray(points, dtype=float).reshape(-1, 3)
-        if self._reference is None:
-            self._first.append((np.asarray(position, float), points))
-            if len(self._first) < self.window:
-                return np.median(np.array([p for p, _ in self._first]), axis=0), 0
-            centre = np.median(np.array([p for p, _ in self._first]), axis=0)
-            nearest = min(self._first, key=lambda item: float(np.linalg.norm(item[0] - centre)))
-            self._reference = (nearest[0], cKDTree(nearest[1]), np.zeros(3))
-            self._first, self._unpaired = [], 0
-            return nearest[0], len(nearest[1])
-        origin, tree, shift = self._reference
-        distance, index = tree.query(points - shift, distance_upper_bound=self.match_m)
-        paired = np.isfinite(distance)
-        if int(paired.sum()) >= self.min_pairs:
-            shift = np.median(points[paired] - tree.data[index[paired]], axis=0)
-            self._reference, self._unpaired = (origin, tree, shift), 0
-            return origin + shift, int(paired.sum())
-        self._unpaired += 1
-        if self._unpaired < self.window:
-            return None, int(paired.sum())
-        self._reference, self._unpaired = (np.asarray(position, float), cKDTree(points), np.zeros(3)), 0
-        return np.asarray(position, float), 0
+        return self._update(points, None, position)
