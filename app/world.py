@@ -155,6 +155,10 @@ class StereoRig(_Model):
         1.0, ge=0, le=30, description="While the tree takes no picture (a push, a reach), the recording still gets a fresh "
         "image of both cameras this often in simulated time: rendered for the viewer only, noise-free, never seen by the "
         "robot (0: none), Hz.")
+    viewer_scale: float = Field(
+        0.5, gt=0, le=1, description="The viewer-only images (viewer_hz) are drawn at this fraction of width_px x "
+        "height_px, with the same field of view (their pinhole scaled alike): only the recording shows them, and on "
+        "llvmpipe a 640x480 pair costs about 4 times a 320x240 one. 1 draws them at the cameras' size (the old path).")
     camera_hz: float = Field(
         30.0, gt=0, le=1000, description="Frame rate of the cameras (the seed's 30 Hz): they expose at multiples of "
         "1/camera_hz of simulated time, Hz.")

@@ -370,9 +370,11 @@ def noise_table(std: float) -> NDArray[np.int16]:
     return np.rint(std * ndtri(quantiles)).astype(np.int16)
 
 
-def sim_intrinsics(rig: StereoRig, renderer: str = "tiny") -> PinholeIntrinsics:
-    """Intrinsics matching the renderer's output for the rig (principal point corrected by its render offset)."""
-    ideal = PinholeIntrinsics.from_vertical_fov(rig.width_px, rig.height_px, rig.fovy_deg)
+def sim_intrinsics(rig: StereoRig, renderer: str = "tiny", size_px: tuple[int, int] | None = None) -> PinholeIntrinsics:
+    """Intrinsics matching the renderer's output for the rig (principal point corrected by its render offset);
+    ``size_px`` (width, height): of an image of that size with the rig's field of view (default the rig's size)."""
+    width, height = size_px if size_px is not None else (rig.width_px, rig.height_px)
+    ideal = PinholeIntrinsics.from_vertical_fov(width, height, rig.fovy_deg)
     du, dv = RENDER_OFFSET_PX[renderer]
     return PinholeIntrinsics(ideal.width, ideal.height, ideal.fx, ideal.fy, ideal.cx + du, ideal.cy + dv)
 
@@ -543,18 +545,21 @@ class SimStereo:
     def calibration(self) -> StereoCalibration:
         return StereoCalibration(self.intrinsics, self._rig.baseline, self.camera_poses()[0])
 
-    def render_buffers(self, cam2base: NDArray[np.float64], segmentation: bool = True) -> tuple[object, object, object]:
+    def render_buffers(self, cam2base: NDArray[np.float64], segmentation: bool = True,
+                       size_px: tuple[int, int] | None = None) -> tuple[object, object, object]:
         """The rasteriser's raw (rgba, zbuffer, segmentation) buffers for a camera at ``cam2base`` (4, 4).
 
-        ``segmentation`` False skips the segmentation pass (its buffer is then meaningless).
+        ``segmentation`` False skips the segmentation pass (its buffer is then meaningless). ``size_px`` (width,
+        height): another image size with the same field of view (default the rig's).
         """
         view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
+        width, height = size_px if size_px is not None else (rig.width_px, rig.height_px)
         def draw() -> tuple[object, object, object]:
             if self.renderer == "egl":
-                prepare_egl_draw(self._state.client, rig.width_px, rig.height_px, rig.render.egl_scissor, rig.render.egl_shadow_map)
+                prepare_egl_draw(self._state.client, width, height, rig.render.egl_scissor, rig.render.egl_shadow_map)
             return pb.getCameraImage(
-                rig.width_px, rig.height_px, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
+                width, height, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
                 flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,
                 **self._light,
             )[2:]
@@ -583,11 +588,12 @@ class SimStereo:
     def _render(self, cam2base: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.convert_buffers(*self.render_buffers(cam2base))
 
-    def image(self, cam2base: NDArray[np.float64]) -> np.ndarray:
-        """The camera's RGB image (h, w, 3) uint8 alone (no segmentation pass, no depth conversion)."""
-        rig = self._rig
-        rgba = self.render_buffers(cam2base, segmentation=False)[0]
-        return np.asarray(rgba, dtype=np.uint8).reshape((rig.height_px, rig.width_px, 4))[:, :, :3]
+    def image(self, cam2base: NDArray[np.float64], size_px: tuple[int, int] | None = None) -> np.ndarray:
+        """The camera's RGB image (h, w, 3) uint8 alone (no segmentation pass, no depth conversion); ``size_px``
+        (width, height) as in :meth:`render_buffers`."""
+        width, height = size_px if size_px is not None else (self._rig.width_px, self._rig.height_px)
+        rgba = self.render_buffers(cam2base, segmentation=False, size_px=(width, height))[0]
+        return np.asarray(rgba, dtype=np.uint8).reshape((height, width, 4))[:, :, :3]
 
     def noisy(self, rgb: np.ndarray) -> NDArray[np.uint8]:
         """``rgb`` (h, w, 3) uint8 with the rig's pixel noise (``render.noise`` chooses how it is drawn)."""
@@ -597,16 +603,19 @@ class SimStereo:
         if self._rig.render.noise == "table":
             index = np.frombuffer(self._rng.bytes(rgb.size * 2), dtype="<u2").reshape(rgb.shape)
             # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
-            return cv2.add(np.ascontiguousarray(rgb), self._noise_table[index], dtype=cv2.CV_8U)
+            return cv2.add(np.ascontiguousarray(rgb), np.take(self._noise_table, index), dtype=cv2.CV_8U)
         noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
         return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
 
     def viewer_frame(self) -> StereoFrame:
-        """Both cameras' images now, noise-free, for the recording only: the robot's noise stream and
-        :attr:`last_truth` (the evaluation's capture) are left untouched, so a run's outcome is the same with or without it."""
+        """Both cameras' images now, noise-free, for the recording only, at ``viewer_scale`` of the cameras' size (its
+        calibration's intrinsics scaled alike): the robot's noise stream and :attr:`last_truth` (the evaluation's
+        capture) are left untouched, so a run's outcome is the same with or without it."""
         left2base, right2base = self.camera_poses()
-        calibration = StereoCalibration(self.intrinsics, self._rig.baseline, left2base)
-        return StereoFrame(self._clock.now_s(), self.image(left2base), self.image(right2base), calibration)
+        rig = self._rig
+        size = (max(1, round(rig.width_px * rig.viewer_scale)), max(1, round(rig.height_px * rig.viewer_scale)))
+        calibration = StereoCalibration(sim_intrinsics(rig, self.renderer, size), rig.baseline, left2base)
+        return StereoFrame(self._clock.now_s(), self.image(left2base, size), self.image(right2base, size), calibration)
 
     def _expose(self, stamp_s: float) -> tuple[np.ndarray, np.ndarray, NDArray[np.float64]]:
         """Render both cameras from the bodies' current poses; (left rgb, right rgb, left2base); sets :attr:`last_truth`."""

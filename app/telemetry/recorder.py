@@ -42,6 +42,7 @@ import threading
 import time
 import uuid
 import xml.etree.ElementTree as ET
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -242,6 +243,11 @@ def _check_pose(pose: ArrayLike, what: str) -> NDArray[np.float64]:
     return t
 
 
+def _jpeg(image: NDArray[np.uint8], quality: int) -> Any:
+    """``image`` (h, w, 3) uint8 as rerun's JPEG-encoded image (the raw image where rerun cannot encode it)."""
+    return rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=quality)
+
+
 def _transform(pose: NDArray[np.float64], **kwargs: Any) -> rr.Transform3D:
     return rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3], **kwargs)
 
@@ -395,6 +401,11 @@ class RerunRecorder:
         Compact the file on :meth:`close` (``rerun rrd optimize``), so it loads fast.
     graph : TreeViewParams, optional
         Layout of the tree graph, point radii, blackboard summaries.
+    encode_in_thread : bool
+        JPEG-encode the cameras' images on a thread of the recorder's own (the encoder releases the interpreter
+        lock, so it runs on the second core beside the simulation); each image is logged, with the time it was
+        logged at, when the next tick's time is set (or at :meth:`flush` / :meth:`close`), in the order logged:
+        the same recording either way. False encodes in :meth:`log_stereo`.
     """
 
     def __init__(
@@ -414,6 +425,7 @@ class RerunRecorder:
         live: LiveViewer | None = None,
         compact: bool = True,
         graph: TreeViewParams | None = None,
+        encode_in_thread: bool = True,
     ) -> None:
         if not 1 <= int(jpeg_quality) <= 100:
             raise ValueError(f"jpeg_quality: expected 1..100, got {jpeg_quality}")
@@ -435,6 +447,9 @@ class RerunRecorder:
         self._tick: int | None = None
         self._sim_s: float | None = None
         self._stereo_sim_s: float | None = None  # when the cameras' images were last logged
+        self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jpeg") if encode_in_thread else None
+        # (entity path, tick, sim_s, encoded image) logged at the next drain, oldest first
+        self._pending_images: list[tuple[str, int | None, float | None, Future]] = []
         self._tick_period_s: float | None = None
         self._last_flush = time.monotonic()
 
@@ -531,6 +546,7 @@ class RerunRecorder:
         with self._lock:
             if self._closed:
                 return
+            self._log_encoded_images(restore_time=True)
             try:
                 self._flush_stream(timeout_s if blocking else 0.0)
             except OSError:
@@ -554,8 +570,11 @@ class RerunRecorder:
             if self._closed:
                 return
             try:
+                self._log_encoded_images(restore_time=True)
                 self._finish_lanes()
             finally:
+                if self._encoder is not None:
+                    self._encoder.shutdown(wait=True)
                 self._closed = True
                 self._flush_stream(timeout_s)  # on failure no disconnect: it waits forever for the dead writer (rerun 0.41)
                 self._rec.disconnect()
@@ -587,6 +606,7 @@ class RerunRecorder:
         """Set both timelines for what follows; flushes (non-blocking) every ``flush_interval_s``."""
         if self._closed:
             return
+        self._log_encoded_images(restore_time=False)  # the new time is set below
         if self._tick is not None and self._sim_s is not None and int(tick) > self._tick:
             self._tick_period_s = (float(sim_s) - self._sim_s) / (int(tick) - self._tick)
         self._tick = int(tick)
@@ -600,6 +620,24 @@ class RerunRecorder:
         if self._closed:
             return
         self._rec.log(path, *archetypes, static=static)
+
+    def _set_stream_time(self, tick: int | None, sim_s: float | None) -> None:
+        if tick is not None:
+            self._rec.set_time("tick", sequence=tick)
+        if sim_s is not None:
+            self._rec.set_time("sim_time", duration=sim_s)
+
+    def _log_encoded_images(self, restore_time: bool) -> None:
+        """Log the images the encoder thread was given, each at the time it was logged at, oldest first; waits for any
+        still being encoded (never for wall time: the same rows whenever the encoder finished)."""
+        if not self._pending_images:
+            return
+        pending, self._pending_images = self._pending_images, []
+        for path, tick, sim_s, encoded in pending:
+            self._set_stream_time(tick, sim_s)
+            self._log(path, encoded.result())
+        if restore_time:
+            self._set_stream_time(self._tick, self._sim_s)
 
     # ------------------------------------------------------------------ robot
 
@@ -920,7 +958,11 @@ class RerunRecorder:
                 )
                 self._pinholes[side] = key
             self._log(cam, _transform(np.asarray(pose, dtype=float)))
-            self._log(f"{cam}/image", rr.Image(np.ascontiguousarray(image)).compress(jpeg_quality=self.jpeg_quality))
+            if self._encoder is None:
+                self._log(f"{cam}/image", _jpeg(image, self.jpeg_quality))
+            else:  # a copy: the caller may reuse its array before the thread reads it
+                encoded = self._encoder.submit(_jpeg, np.array(image, order="C"), self.jpeg_quality)
+                self._pending_images.append((f"{cam}/image", self._tick, self._sim_s, encoded))
 
     def images_age_s(self) -> float:
         """Simulated time since the cameras' images were last logged, s (infinite before the first)."""

@@ -9,6 +9,8 @@ fraction of a pixel by a 1-D normalised cross-correlation along the row.
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -65,6 +67,11 @@ class StereoMatchParams(ParamGroup):
         -1.0, ge=-1, le=1,
         description="Smallest normalised cross-correlation of a refined match; windows across an occluding edge "
         "correlate poorly (-1 keeps all).",
+    )
+    parallel_cameras: bool = Field(
+        True,
+        description="Detect and describe the right image's points on a second thread while the left's are computed "
+        "(OpenCV releases the interpreter lock, so the two run on two cores); the same points either way.",
     )
 
 
@@ -130,24 +137,35 @@ def harris_points(
     return refined.reshape(-1, 2).astype(float)
 
 
-_SIFT = None
+#: One SIFT extractor per thread (creating one costs more than describing a few hundred points; a thread never
+#: shares its extractor, so the two cameras' threads of :func:`match_stereo` cannot disturb each other).
+_SIFT = threading.local()
+#: The thread describing the right image while the caller describes the left (``parallel_cameras``).
+_CAMERA_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereo-right")
 
 
 def sift_descriptors(
     gray: NDArray[np.uint8], uv: NDArray[np.float64], size_px: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
     """SIFT descriptors (m, 128) at the points ``uv`` (n, 2); returns the m <= n points OpenCV kept."""
-    global _SIFT
-    if _SIFT is None:  # creating the extractor costs more than describing a few hundred points
-        _SIFT = cv2.SIFT_create()
+    sift = getattr(_SIFT, "extractor", None)
+    if sift is None:
+        sift = _SIFT.extractor = cv2.SIFT_create()
     if len(uv) == 0:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
     keypoints = [cv2.KeyPoint(float(u), float(v), size_px) for u, v in uv]
-    keypoints, descriptors = _SIFT.compute(gray, keypoints)
+    keypoints, descriptors = sift.compute(gray, keypoints)
     if descriptors is None or not keypoints:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
     kept = np.array([kp.pt for kp in keypoints], dtype=float)
     return kept, descriptors.astype(np.float32)
+
+
+def describe_points(
+    gray: NDArray[np.uint8], params: StereoMatchParams, mask: NDArray[np.bool_] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
+    """Harris points of ``gray`` (h, w) where ``mask`` (h, w) allows, with their SIFT descriptors: (m, 2), (m, 128)."""
+    return sift_descriptors(gray, harris_points(gray, params, mask), params.sift_size_px)
 
 
 def _epipolar_matches(
@@ -289,8 +307,11 @@ def match_stereo(
     gray_left, gray_right = to_gray(left_rgb), to_gray(right_rgb)
     if gray_left.shape != gray_right.shape:
         raise ValueError(f"left and right images differ in size: {gray_left.shape} and {gray_right.shape}")
-    uv_l, desc_l = sift_descriptors(gray_left, harris_points(gray_left, params, mask_left), params.sift_size_px)
-    uv_r, desc_r = sift_descriptors(gray_right, harris_points(gray_right, params), params.sift_size_px)
+    # Each camera's points are a function of its own image alone, so computing the right's on the pool's thread
+    # gives the same arrays in the same order whatever the scheduling (and OpenCV runs one thread per call).
+    right = _CAMERA_POOL.submit(describe_points, gray_right, params) if params.parallel_cameras else None
+    uv_l, desc_l = describe_points(gray_left, params, mask_left)
+    uv_r, desc_r = right.result() if right is not None else describe_points(gray_right, params)
     il, ir = _epipolar_matches(uv_l, desc_l, uv_r, desc_r, params)
     uv_left = uv_l[il]
     u_right, score = _refine_disparity(
