@@ -148,3 +148,23 @@ def test_egl_draws_the_textured_scene_tinyrenderer_draws():
     assert np.mean(tiny_mask == egl_mask) > 0.99  # same geometry and segmentation
     both = tiny_mask & egl_mask
     assert egl[both].std() > 20  # the object's texture is drawn (untextured it would be one shaded white)
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_viewer_images_are_drawn_smaller_with_the_same_view(renderer):
+    if renderer == "egl" and not egl_available():
+        pytest.skip("pybullet's EGL plugin does not work on this machine (TinyRenderer is used)")
+    frames = {}
+    for scale in (1.0, 0.5):
+        world = make_world(objects=OBJECTS, robot={"stereo": {"width_px": 160, "height_px": 120, "viewer_scale": scale,
+                                                              "render": {"renderer": renderer}}})
+        with build_simulation(world, TABLETOP) as sim:
+            frames[scale] = sim.robot.stereo.viewer_frame()
+    full, half = frames[1.0], frames[0.5]
+    assert full.left.shape == (120, 160, 3) and half.left.shape == half.right.shape == (60, 80, 3)
+    k_full, k_half = full.calibration.intrinsics, half.calibration.intrinsics
+    assert (k_half.width, k_half.height) == (80, 60)
+    assert k_half.fx == pytest.approx(k_full.fx / 2) and k_half.fy == pytest.approx(k_full.fy / 2)
+    # the same view: the full image averaged over 2x2 blocks is the small image, up to edges and shading
+    pooled = full.left.astype(float).reshape(60, 2, 80, 2, 3).mean(axis=(1, 3))
+    assert np.median(np.abs(pooled - half.left)) < 8

@@ -73,6 +73,20 @@ def test_epipolar_matching_recovers_subpixel_disparity(disparity):
     assert np.median(matches.points_cam[:, 2]) == pytest.approx(K640.fx * 0.09 / disparity, rel=0.01)
 
 
+
+def test_the_right_image_described_on_a_second_thread_gives_the_same_matches():
+    rng = np.random.default_rng(8)
+    left = random_texture(rng, 480, 640)
+    right = cv2.warpAffine(left, np.float32([[1, 0, -21.4], [0, 1, 0]]), (640, 480), flags=cv2.INTER_LINEAR)
+    calibration = StereoCalibration(K640, 0.09, np.eye(4))
+    mask = np.zeros((480, 640), bool)
+    mask[:, 100:] = True
+    runs = [match_stereo(left, right, calibration, StereoMatchParams(parallel_cameras=p), mask) for p in (False, True, True)]
+    assert len(runs[0]) > 100
+    for other in runs[1:]:
+        for name in ("uv_left", "uv_right", "descriptors", "points_base"):
+            np.testing.assert_array_equal(getattr(other, name), getattr(runs[0], name))
+
 def test_matching_rejects_points_with_no_counterpart_on_their_row():
     rng = np.random.default_rng(4)
     left = random_texture(rng, 240, 320, 120)

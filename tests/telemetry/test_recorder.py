@@ -246,3 +246,31 @@ def test_recording_name_and_properties(recording: dict) -> None:
     assert _column(chunks, "task") == [["look"]]
     assert _column(chunks, "world") == [["worlds/tabletop.toml"]]
     assert _column(chunks, "git_revision") == [["abc1234"]]
+
+
+def _image_rows(path: Path) -> list[tuple[int, bytes]]:
+    """(tick, JPEG bytes) of every left image row, in tick order."""
+    rows = []
+    for chunk in read_chunks_by_entity(path)["/world/camera/left/image"]:
+        batch = chunk.to_record_batch()
+        blob = next(n for n in batch.schema.names if n.endswith("blob"))
+        for tick, value in zip(batch.column("tick").to_pylist(), batch.column(blob).to_pylist()):
+            rows.append((tick, bytes(value[0])))
+    return sorted(rows)
+
+
+def test_images_encoded_on_the_recorders_thread_are_the_inline_rows(tmp_path: Path) -> None:
+    recordings = {}
+    for threaded in (False, True):
+        rng = np.random.default_rng(5)
+        out = tmp_path / f"threaded_{threaded}.rrd"
+        with RerunRecorder(out, world_name="tabletop", seed=3, task="look", compact=False, encode_in_thread=threaded) as rec:
+            for tick in range(4):
+                rec.set_time(tick, tick / 30.0)
+                frame = _frame(rng, tick / 30.0)
+                rec.log_stereo(frame)
+                frame.left[:] = 0  # the caller reuses its array at once: the thread encoded its own copy
+        recordings[threaded] = _image_rows(out)
+    assert [tick for tick, _ in recordings[True]] == [0, 1, 2, 3]
+    assert recordings[True] == recordings[False]
+    assert len({jpeg for _, jpeg in recordings[True]}) == 4
