@@ -122,9 +122,11 @@ def run_episode(inputs: EpisodeInputs, episode: Episode) -> dict[str, Any]:
     """Run one episode (a campaign task); its row of figures."""
     world = episode.world
     out = inputs.record_dir / f"episode_{episode.index:02d}.rrd" if inputs.record_dir is not None else None
+    main_thread = time.thread_time()
     s = run_world(inputs.world_path, out, world=world, record=out is not None).summary
     row = {k: s.get(k) for k in ROW_KEYS}
     row.update(episode=episode.index, sim_s=s.get("sim_s"), events=[e.kind for e in world.events],
+               main_thread_cpu_s=round(time.thread_time() - main_thread, 3),
                object_position=[float(v) for v in world.objects[0].position])
     return row
 
@@ -237,6 +239,9 @@ def _aggregate(rows: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
     sim_total = sum(r["sim_s"] or 0.0 for r in rows)
     wall_total = sum(r["wall_s"] for r in rows)
     cpu_total = sum(r["cpu_s"] for r in rows)
+    # the run's own thread (the second core takes the right image's features and the recording's JPEGs): what bounds
+    # the wall time on an idle two-core machine, and a figure the machine's load leaves alone
+    main_thread_total = sum(r.get("main_thread_cpu_s") or 0.0 for r in rows)
     control_rtf = [r["control_realtime_factor"] for r in rows if r["control_realtime_factor"]]
     control_rtf_wall = [r["control_realtime_factor_wall"] for r in rows if r.get("control_realtime_factor_wall")]
     steps_wall = [r["control_step_wall_us_median"] for r in rows if r.get("control_step_wall_us_median") is not None]
@@ -260,6 +265,7 @@ def _aggregate(rows: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
         "realtime_factor_wall": round(float(np.median(control_rtf_wall)), 3) if control_rtf_wall else None,
         "realtime_factor_with_vision": round(sim_total / wall_total, 3) if wall_total else None,
         "realtime_factor_with_vision_cpu": round(sim_total / cpu_total, 3) if cpu_total else None,
+        "realtime_factor_with_vision_main_thread": round(sim_total / main_thread_total, 3) if main_thread_total else None,
         "max_contact_force_N": max(((r["max_contact_force_N"] or 0.0) for r in rows), default=None),
         "contact_force_below_140N_all": all((r["max_contact_force_N"] or 0.0) < 140.0 for r in rows),
         "final_position_error_mm_median": float(np.median([r["final_position_error_mm"] for r in rows if r["final_position_error_mm"] is not None] or [np.nan])),
