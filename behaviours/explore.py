@@ -1251,13 +1251,14 @@ class ObjectGone(_Exploring):
 
 
 def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.Generator, accumulation: AccumulationParams,
-                sift_size_px: float, prior: RigidMotion | None = None) -> PushOutcome:
-    """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object)."""
+                sift_size_px: float, prior: RigidMotion | None = None, members: NDArray[np.intp] | None = None) -> PushOutcome:
+    """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object);
+    ``prior`` and ``members``: the motion and the after points of the object found by its regions."""
     rotated = []
     if after.image is not None:
         rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
                                    accumulation.rotation_search_deg, sift_size_px)
-    return model.update(before.features, after.features, rng, rotated, prior)
+    return model.update(before.features, after.features, rng, rotated, prior, members)
 
 
 def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: Scene, hypotheses: list[NDArray[np.intp]],
@@ -1566,8 +1567,9 @@ class VerifyAndAccumulate(_Exploring):
     With the region features on (issue 18, an object without texture) the object is also
     re-identified in the after scene by colour, place and size, and the slide of its aligned points
     (:func:`region_motion`) checks the descriptors' motion (``ObjectModel.update``'s ``prior``): the
-    descriptors of uniform edges look alike and agree on wrong motions. A model left with too few
-    features by a push verified so is re-seeded at that hypothesis (its pushes kept).
+    descriptors of uniform edges look alike and agree on wrong motions. A push verified so keeps the
+    model's confirmed features (those near that hypothesis' points where the motion puts them are seen
+    again) and adds the hypothesis' other points as candidates: the model is not seeded anew.
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1598,13 +1600,10 @@ class VerifyAndAccumulate(_Exploring):
             by_region = region_motion(model, _get(self.bb, COLOR), after, [h for h in found if len(h) >= self.explore.min_features],
                                       self.session.regions, self.bag_of_features)
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
-                              None if by_region is None else by_region[0])
-        if by_region is not None and outcome.motion is by_region[0]:
-            how = ""
-            if len(model.features) < self.explore.min_features:  # too few features followed: the model is the hypothesis now
-                model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
-                how = f"; re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
-            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}){how}")
+                              *((None, None) if by_region is None else (by_region[0], by_region[2])))
+        if by_region is not None and outcome.motion is by_region[0]:  # the model keeps its confirmed features, gains the hypothesis'
+            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {outcome.confirmed} "
+                                   f"confirmed, {outcome.candidates_added} candidates from the hypothesis' {len(by_region[2])} points")
         history = list(_get(self.bb, HISTORY, []))
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
                             (float(position[0]), float(position[1])), height_m=height)

@@ -248,6 +248,7 @@ class ObjectModel:
         rng: np.random.Generator,
         rotated: Sequence[tuple[float, NDArray[np.float32]]] = (),
         prior: RigidMotion | None = None,
+        members: NDArray[np.intp] | None = None,
     ) -> PushOutcome:
         """Apply one push: ``before`` and ``after`` are the stereo features of the frames around it.
 
@@ -255,7 +256,12 @@ class ObjectModel:
         descriptors (n, 128)) pairs from :func:`describe_rotated`; the upright ``after.descriptors``
         are always tried. ``prior``: a motion found without descriptors (an object without texture: its
         region centroids, :func:`skills.vision.reidentify.centroid_motion`), taken when the descriptors
-        verify none; the features then follow it by the guided match alone. Returns the outcome; when the object did not move (or no motion could be
+        verify none; the features then follow it by the guided match alone. ``members``: the indices
+        of ``after`` that are the object by its regions (the hypothesis the prior came from); when the
+        prior is taken, a feature follows when one of them lies within the inlier tolerance of where
+        the prior puts it, whatever its descriptor (uniform edges' descriptors all look alike), and
+        the members no feature claimed become candidates: the model keeps its confirmed features
+        instead of being seeded anew (issue 18). Returns the outcome; when the object did not move (or no motion could be
         estimated) the model is left unchanged so that another hypothesis can be pushed.
         """
         stacks = [np.stack(f.descriptors) for f in self.features]
@@ -277,9 +283,11 @@ class ObjectModel:
             loose = self._loose_motion(stacks, estimators, old, after, options, rng)
             if loose is not None and (best is None or loose[0] > best[0]):
                 best = loose
+        by_regions = None  # the after points that are the object by its regions, when the prior gives the motion
         if prior is not None and prior.moved(self.motion) and (best is None or not best[4].moved(self.motion)
                                                               or self._disagree(best[4], prior, old)):
             best = (0, 0.0, after.descriptors, np.full(len(self.features), -1, np.intp), prior, 0)
+            by_regions = None if members is None else np.asarray(members, dtype=np.intp).reshape(-1)
         if best is None:
             return PushOutcome(False, None)
         _, angle, descriptors, matched, motion, n_pairs = best
@@ -295,8 +303,9 @@ class ObjectModel:
         kept: list[Feature] = []
         for feature, stack, j, predicted in zip(self.features, stacks, matched, predictions):
             follows = j >= 0 and np.linalg.norm(after.points_base[j] - predicted) < tolerance
-            if not follows:  # guided by the motion: the most similar descriptor where the feature should be now
-                g = self._guided_match(stack, predicted, after, descriptors, claimed)
+            if not follows:  # guided by the motion: the most similar descriptor (or the object's nearest point) where it should be now
+                g = (self._guided_match(stack, predicted, after, descriptors, claimed) if by_regions is None
+                     else self._region_match(predicted, after, by_regions, claimed))
                 if g >= 0:
                     j, follows = g, True
                     claimed.add(g)
@@ -327,7 +336,7 @@ class ObjectModel:
                         continue
             kept.append(feature)
         self.features = kept
-        added = self._add_candidates(before, after, descriptors, motion, claimed)
+        added = self._add_candidates(before, after, descriptors, motion, claimed, by_regions)
         return PushOutcome(True, motion, candidates_added=added, angle_deg=angle, matched=n_pairs, guided=guided, **counts)
 
     def _loose_motion(self, stacks, estimators, old, after: FeatureSet, options, rng: np.random.Generator):
@@ -374,6 +383,16 @@ class ObjectModel:
         k = int(np.argmin(distance))
         return int(near[k]) if distance[k] <= self.accumulation.match_max_distance else -1
 
+    def _region_match(self, predicted: NDArray[np.float64], after: FeatureSet, members: NDArray[np.intp], claimed: set[int]) -> int:
+        """The unclaimed point of ``members`` (indices of ``after``, the object by its regions) nearest ``predicted`` (3,)
+        within the inlier tolerance, or -1: the regions verified the motion, the descriptors of uniform edges cannot."""
+        free = np.array([j for j in members if int(j) not in claimed], dtype=np.intp)
+        if len(free) == 0:
+            return -1
+        distance = np.linalg.norm(after.points_base[free] - predicted, axis=1)
+        k = int(np.argmin(distance))
+        return int(free[k]) if distance[k] < self.motion.inlier_tolerance_m else -1
+
     def _observe(self, feature: Feature, after: FeatureSet, index: int) -> int:
         """Move a feature to where it was seen; add the new descriptor if it looks different enough."""
         feature.position = after.points_base[index].copy()
@@ -385,10 +404,11 @@ class ObjectModel:
         return 0
 
     def _add_candidates(self, before: FeatureSet, after: FeatureSet, descriptors: NDArray[np.float32], motion: RigidMotion,
-                        claimed: set[int]) -> int:
-        """New points of ``after`` that moved with the object during the push or lie inside it.
+                        claimed: set[int], members: NDArray[np.intp] | None = None) -> int:
+        """New points of ``after`` that moved with the object during the push, lie inside it, or are among ``members``.
 
-        ``descriptors``: the after points' descriptors at the keypoint angle that matched the push.
+        ``descriptors``: the after points' descriptors at the keypoint angle that matched the push;
+        ``members``: indices of ``after`` that are the object by its regions (a push verified by them).
         """
         unclaimed = np.array([j for j in range(len(after)) if j not in claimed], dtype=np.intp)
         if len(unclaimed) == 0:
@@ -402,6 +422,8 @@ class ObjectModel:
                     moved_with[j] = np.linalg.norm(after.points_base[j] - predicted) < self.motion.inlier_tolerance_m
         centre, extent = self.centre_and_extent()
         inside = np.linalg.norm(after.points_base - centre, axis=1) <= self.accumulation.inside_radius_frac * extent
+        if members is not None:
+            inside[members] = True
         added = 0
         for j in unclaimed:
             if moved_with[j] or inside[j]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectModel
+from skills.learning.accumulation import AccumulationParams, FeatureSet, FeatureState, ObjectModel
 from skills.vision.reidentify import RegionMatch, RegionReidentifyParams, centroid_motion, centroid_slide, refine_motion, reidentify_by_region, spread
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams
 
@@ -117,3 +117,40 @@ def test_the_slide_keeps_a_motion_s_centroid_translation_and_drops_its_turn():
     centre = points.mean(axis=0)
     assert slide.angle_rad == 0.0 and slide.translation[2] == 0.0
     assert np.allclose(slide.apply(centre[None])[0][:2], turn.apply(centre[None])[0][:2])
+
+
+def test_a_push_verified_by_regions_keeps_the_confirmed_features_and_takes_the_object_s_new_points_as_candidates():
+    """Issue 18: no re-seed after a region-verified push; the features near the object's points where the motion puts them are
+    seen again whatever their descriptors, the object's other points join as candidates, a neighbour's points do not."""
+    rng = np.random.default_rng(8)
+    points = box_points((0.50, -0.20), (0.10, 0.06), 0, rng, n=40)
+
+    def alike(n: int) -> np.ndarray:  # uniform edges: descriptors that all look alike, redrawn in every frame
+        return (np.full((n, 128), 30.0) + rng.normal(0, 0.5, (n, 128))).astype(np.float32)
+
+    neighbour = box_points((0.50, 0.10), (0.06, 0.06), 0, rng, n=15)
+    before = FeatureSet(np.vstack([points, neighbour]), rng.uniform(0, 300, (55, 2)), alike(55))
+    model = ObjectModel.from_hypothesis(FeatureSet(points, before.uv[:40], before.descriptors[:40]), AccumulationParams(),
+                                        RigidMotionParams())
+    motion = RigidMotion(np.eye(3), np.array([0.06, 0.02, 0.0]), np.ones(40, bool))
+    # after the push 30 of the old points are seen again (jittered by a mm), 12 new ones on its top, the neighbour still
+    seen = motion.apply(points[:30]) + rng.normal(0, 0.001, (30, 3))
+    new = box_points((0.56, -0.18), (0.10, 0.06), 0, rng, n=12, z=0.84)
+    after = FeatureSet(np.vstack([seen, new, neighbour]), rng.uniform(0, 300, (57, 2)), alike(57))
+    members = np.arange(42)  # the object by its regions: the seen and the new points
+    ids = {f.id for f in model.features}
+    outcome = model.update(before, after, np.random.default_rng(0), prior=motion, members=members)
+    assert outcome.moved and outcome.motion is motion
+    assert outcome.confirmed == 30 and outcome.dropped_candidates == 10  # the 10 the after frame did not see are dropped
+    confirmed = {f.id for f in model.confirmed}
+    assert confirmed <= ids and len(confirmed) == 30  # the model's own features, not a new model's
+    assert outcome.candidates_added == 12  # the object's new points; none of the neighbour's 15
+    added = np.array([f.position for f in model.of_state(FeatureState.CANDIDATE)])
+    assert np.all(np.linalg.norm(added[:, None] - new[None], axis=2).min(axis=1) < 1e-9)
+    # the next region-verified push: the confirmed features stay confirmed (nothing seeded anew), the candidates confirm
+    motion2 = RigidMotion(np.eye(3), np.array([0.05, 0.0, 0.0]), np.ones(42, bool))
+    later = np.array([f.position for f in model.features])
+    after2 = FeatureSet(motion2.apply(later) + rng.normal(0, 0.001, later.shape), rng.uniform(0, 300, (42, 2)), alike(42))
+    outcome2 = model.update(after, after2, np.random.default_rng(0), prior=motion2, members=np.arange(42))
+    assert outcome2.confirmed == 12 and confirmed <= {f.id for f in model.confirmed} and len(model.confirmed) == 42
+    assert model.pushes == 2
