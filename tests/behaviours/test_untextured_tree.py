@@ -214,3 +214,52 @@ def test_an_untextured_box_out_of_sight_at_the_re_gaze_is_found_by_region_in_the
     history = read(explore.HISTORY)
     assert [r.moved for r in history] == [True, True] and len(push.started) == 2
     assert 0.05 < history[1].motion_m < 0.11
+
+
+class UnmatchablePerception(RenderedPerception):
+    """The rendered box whose points' descriptors are drawn anew at every capture: no descriptor matches across a push, as
+    for uniform edges seen from another side, so every push can be verified by the object's regions only."""
+
+    def capture(self) -> explore.Scene:
+        scene = super().capture()
+        rng = np.random.default_rng(1000 + self.captures)
+        f = scene.features
+        noise = (rng.uniform(0, 1, f.descriptors.shape) ** 4 * 255).astype(np.float32)
+        return explore.Scene(FeatureSet(f.points_base, f.uv, noise), scene.image, scene.camera_position)
+
+
+def test_pushes_verified_by_region_keep_the_model_s_confirmed_features_and_add_the_object_s_new_points():
+    """Issue 18: each region-verified push confirms the model's own features where its points are seen again and adds the
+    object's other points as candidates; the model is never seeded anew, so what it confirmed stays confirmed."""
+    box = UniformBox(-0.06)
+    perception = UnmatchablePerception(box)
+    push = ScriptedPush(box, throw_m=0.06)
+    confirmed_at_push: list[set[int]] = []
+    models: list[int] = []
+
+    def at_push(k: int) -> None:  # as push k starts: the model's confirmed features so far
+        model = read(explore.MODEL)
+        models.append(id(model))
+        confirmed_at_push.append({f.id for f in model.confirmed})
+
+    push.on_push = at_push
+    params = REGION_PARAMS.model_copy(update={"explore": ExploreParams(pushes=3)})
+    root, robot, recorder = build([box], perception, push, params=params)
+    lanes = trace(root, robot, ["Verify and accumulate"])
+    assert root.status == Status.SUCCESS
+    verify = lanes["Verify and accumulate"]
+    assert verify.count(Status.SUCCESS) == 3 and Status.FAILURE not in verify  # every push verified at the first try
+    by_region = [c[1][1] for c in recorder.calls if c[0] == "log_text" and c[1][0] == "explore/verify"]
+    assert len(by_region) == 3 and all(t.startswith("push verified by region") for t in by_region), by_region
+    history = read(explore.HISTORY)
+    assert [r.moved for r in history] == [True, True, True]
+    for record in history:
+        assert 0.03 < record.motion_m < 0.09
+    model = read(explore.MODEL)
+    assert len(set(models + [id(model)])) == 1  # one model from the first hypothesis to the end: never seeded anew
+    assert confirmed_at_push[0] == set()  # before the first push nothing is confirmed
+    final = {f.id for f in model.confirmed}
+    assert len(confirmed_at_push[1]) >= ExploreParams().min_features  # the first push confirmed the hypothesis' features
+    assert confirmed_at_push[1] <= confirmed_at_push[2] <= final  # confirmed features stay confirmed
+    assert len(final) > len(confirmed_at_push[1])  # and the new points the later pushes saw joined them
+    assert model.pushes == 3
