@@ -129,7 +129,7 @@ from skills.learning.accumulation import (
 )
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.vision.masks import convex_hull_mask
-from skills.vision.regions import RegionParams
+from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
@@ -160,7 +160,8 @@ class Snapshot:
 
     ``accumulated`` and ``visible`` are word histograms (None without a vocabulary) of all confirmed
     descriptors so far (with those kept from a re-seeded model) and of the confirmed features seen
-    now; ``color`` the hue-saturation histogram of the image region the visible confirmed features span.
+    now; ``color`` the hue-saturation histogram of the image region the visible confirmed features span;
+    ``regions`` (issue 18) the region histogram of that image region with the region features on, else None.
     """
 
     accumulated: NDArray[np.float64] | None
@@ -168,6 +169,7 @@ class Snapshot:
     color: NDArray[np.float64] | None
     accumulated_descriptors: NDArray[np.float32]
     visible_descriptors: NDArray[np.float32]
+    regions: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -411,10 +413,11 @@ def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArra
 
 
 def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams,
-                  retained: list[NDArray[np.float32]] | None = None) -> Snapshot:
+                  retained: list[NDArray[np.float32]] | None = None, regions: RegionParams | None = None) -> Snapshot:
     """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region.
 
     ``retained``: descriptor stacks (k, 128) kept from a model re-seeded after a tip-over; they count as accumulated.
+    ``regions``: with the region features enabled, the region histogram of that region too (:func:`region_histogram`).
     """
     confirmed = model.confirmed
     stacks = [np.stack(f.descriptors) for f in confirmed] + list(retained or [])
@@ -426,7 +429,10 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
         color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
-    return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32))
+    term = None
+    if regions is not None and regions.enabled and color is not None:
+        term = region_histogram(scene.image, np.array([f.uv for f in visible_features]), regions)
+    return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32), term)
 
 
 def log_model(recorder: Recorder, model: ObjectModel) -> None:
@@ -1569,7 +1575,9 @@ class VerifyAndAccumulate(_Exploring):
     (:func:`region_motion`) checks the descriptors' motion (``ObjectModel.update``'s ``prior``): the
     descriptors of uniform edges look alike and agree on wrong motions. A push verified so keeps the
     model's confirmed features (those near that hypothesis' points where the motion puts them are seen
-    again) and adds the hypothesis' other points as candidates: the model is not seeded anew.
+    again) and adds the hypothesis' other points as candidates; only when fewer than ``min_features``
+    confirmed features are seen again (the motion put them where the object is not) is the model
+    re-seeded at that hypothesis (its pushes and descriptors kept).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1601,9 +1609,13 @@ class VerifyAndAccumulate(_Exploring):
                                       self.session.regions, self.bag_of_features)
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
                               *((None, None) if by_region is None else (by_region[0], by_region[2])))
-        if by_region is not None and outcome.motion is by_region[0]:  # the model keeps its confirmed features, gains the hypothesis'
-            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {outcome.confirmed} "
-                                   f"confirmed, {outcome.candidates_added} candidates from the hypothesis' {len(by_region[2])} points")
+        if by_region is not None and outcome.motion is by_region[0]:
+            seen = sum(f.visible for f in model.confirmed)
+            how = f"{seen} confirmed features seen again, {outcome.candidates_added} candidates from its {len(by_region[2])} points"
+            if seen < self.explore.min_features:  # too few seen where the motion puts them: the hypothesis is the model now
+                model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
+                how = f"{seen} confirmed features seen again: re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
+            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {how}")
         history = list(_get(self.bb, HISTORY, []))
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
                             (float(position[0]), float(position[1])), height_m=height)
@@ -1863,7 +1875,7 @@ class SnapshotHistograms(_Exploring):
             self.feedback_message = "nothing moved: no snapshot"
             return Status.SUCCESS
         snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.session.vocabulary, self.bag_of_features,
-                                 _get(self.bb, RETAINED, []))
+                                 _get(self.bb, RETAINED, []), self.session.regions)
         history[-1].snapshot = snapshot
         self.bb.set(HISTORY, history)
         charts = getattr(self.recorder, "log_histogram", None)

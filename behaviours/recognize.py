@@ -31,6 +31,7 @@ from behaviours.params import TaskParams
 from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, color_histogram
 from skills.motion.generalize import load_npz
 from skills.vision.masks import convex_hull_mask
+from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.segmentation import TableRegion
 
 
@@ -43,6 +44,7 @@ class RecognitionStep:
     features: int
     bof: np.ndarray | None = None
     color: np.ndarray | None = None
+    regions: np.ndarray | None = None  # issue 18: the region histogram, with the region features on
 
 
 def initial_histograms(model, scene: explore.Scene, vocabulary, params: TaskParams | BagOfFeaturesParams):
@@ -57,6 +59,13 @@ def initial_histograms(model, scene: explore.Scene, vocabulary, params: TaskPara
         mask = convex_hull_mask(scene.image.shape[:2], np.array([f.uv for f in model.features]))
         color = color_histogram(scene.image, mask, bag_of_features)
     return vocabulary.histogram(descriptors), color
+
+
+def initial_regions(model, scene: explore.Scene, regions: RegionParams) -> np.ndarray | None:
+    """Issue 18: the region histogram of an initial hypothesis' image region with the region features on, else None."""
+    if not regions.enabled or scene.image is None or not model.features:
+        return None
+    return region_histogram(scene.image, np.array([f.uv for f in model.features]), regions)
 
 
 def load_object_database(store: str | Path, bag_of_features: BagOfFeaturesParams) -> ObjectDatabase | None:
@@ -95,12 +104,15 @@ class Recognize(explore._Exploring):
         model = self.bb.get(explore.MODEL)
         history = explore._get(self.bb, explore.HISTORY, [])
         if not results or model.pushes == 0:  # an initial hypothesis (the first, or the next after a miss)
-            bof, color = initial_histograms(model, self.bb.get(explore.BEFORE), self.vocabulary, self.bag_of_features)
-            step = RecognitionStep(0, self._recognise(bof, color), len(model.features), bof, color)
+            before = self.bb.get(explore.BEFORE)
+            bof, color = initial_histograms(model, before, self.vocabulary, self.bag_of_features)
+            regions = initial_regions(model, before, self.session.regions)
+            step = RecognitionStep(0, self._recognise(bof, color, regions), len(model.features), bof, color, regions)
             results.append(step)
         elif history and history[-1].moved and history[-1].snapshot is not None:
             s = history[-1].snapshot
-            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color), len(s.visible_descriptors), s.visible, s.color)
+            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color, s.regions), len(s.visible_descriptors), s.visible,
+                                   s.color, s.regions)
             results.append(step)
         else:
             self.feedback_message = "nothing moved: no new recognition"
@@ -114,10 +126,10 @@ class Recognize(explore._Exploring):
         self.feedback_message = text
         return Status.SUCCESS
 
-    def _recognise(self, bof, color) -> Recognition:
+    def _recognise(self, bof, color, regions=None) -> Recognition:
         if color is None:
             color = np.zeros_like(self.database.views[0].color)
-        return self.database.recognise(bof, color)
+        return self.database.recognise(bof, color, regions)
 
 
 def create_recognize_subtree(name: str, params: TaskParams, table: TableRegion) -> py_trees.behaviour.Behaviour:

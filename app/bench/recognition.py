@@ -38,6 +38,20 @@ Protocol
    queries whose truth is one of the 15 pushed objects; a query on an unknown object is right
    when it is rejected.
 
+8. **Uniformly coloured objects** (issue 18): ``uniform`` (5) objects ``uni00``-``uni04``, drawn like
+   the catalogue's (:func:`uniform_catalogue`: a box or a cylinder of the same sizes, a random
+   colour) but with no texture at all, learned by pushing like the 15 (world seeds ``seed + 50 +
+   k``) and tested in ``scenes`` clutter scenes each (after the unknown objects' scenes, so the
+   others keep their indices; clutter from the textured catalogue and the other uniform objects).
+   Their runs, learning and test, turn the region features on (``[params.segmentation.regions]
+   enabled``: hypotheses, verification and the region term of the descriptor); every other run
+   keeps them off, so its queries hold no region histogram and compare with the textured views
+   exactly as before (:class:`~skills.learning.bag_of_features.ObjectDatabase`). Their rates
+   are reported separately (``uniform``: the same figures as Table II's over their scenes).
+   ``--uniform-only`` learns and tests only them, against the store's saved database with their
+   views added, and scores the saved textured queries (``recognition_queries.npz``) against both
+   databases (``textured_rescored``: the textured rates with and without the uniform views).
+
 Figures
 -------
 ``rate_by_pushes`` (keys "0", "1", "2", "3", "5"): the headline, the query after k pushes against
@@ -73,6 +87,7 @@ from app.coaching.recognition_db import (
     N_OBJECTS,
     N_PUSHED,
     N_UNKNOWN,
+    CatalogueObject,
     _urdf,
     cached_presegmented_views,
     catalogue,
@@ -89,12 +104,18 @@ from app.storage import InputError
 from app.telemetry.null import NullRecorder
 from app.world import WORLDS_DIR, load_world
 from behaviours import explore
-from behaviours.recognize import RESULTS, create_recognize_subtree, initial_histograms
+from behaviours.recognize import RESULTS, create_recognize_subtree, initial_histograms, initial_regions
 from behaviours.trees import create_explore_tree
 from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View
-from skills.motion.generalize import save_npz_atomic
+from skills.motion.generalize import load_npz, save_npz_atomic
 
 STAGES = ("0", "1", "2", "3", "5")
+#: Uniformly coloured objects of the database (issue 18), their catalogue's seed and their learning scenes' world-seed offset.
+N_UNIFORM, UNIFORM_SEED, UNIFORM_LEARN_SEED = 5, 2027, 50
+#: Issue 18's target for them: the rate after 5 pushes, %.
+UNIFORM_TARGET_RATE = 85
+#: World-seed offset of the uniform objects' test scenes (10 per object), after the unknown objects' (3000).
+UNIFORM_SCENE_SEED = 5000
 #: Where the pushed object stands when learned (right of the target point, where the pushes start), m.
 LEARN_XY = (0.58, -0.1)
 #: A test scene moves the object within this much of the learning position (m) and turns it within this (deg).
@@ -105,6 +126,21 @@ RUN_BASE_S, RUN_PER_PUSH_S = 12.0, 9.0
 
 def _explore_params(path: Path | None = None) -> Params:
     return load_world(path or WORLDS_DIR / "explore.toml").params
+
+
+def uniform_catalogue(count: int = N_UNIFORM, seed: int = UNIFORM_SEED) -> list[CatalogueObject]:
+    """Issue 18: ``count`` uniformly coloured objects ``uni00``...: drawn as :func:`catalogue` draws (its own seed), no texture."""
+    drawn = catalogue(seed=seed, count=count)
+    return [CatalogueObject(f"uni{k:02d}", {**o.spec, "texture": {"seed": o.spec["texture"]["seed"], "shapes": 0, "text_lines": 0}})
+            for k, o in enumerate(drawn)]
+
+
+def with_regions(params: Params, on: bool) -> Params:
+    """``params`` with the region features on (a uniform object's run), or unchanged."""
+    if not on:
+        return params
+    regions = params.segmentation.regions.model_copy(update={"enabled": True})
+    return params.model_copy(update={"segmentation": params.segmentation.model_copy(update={"regions": regions})})
 
 
 def run_tree(world, factory: Callable, setup: dict[str, Any], max_sim_s: float,
@@ -151,6 +187,7 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
     snapshot of that verified push; None if the run verified fewer).
     """
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
+    p = with_regions(p, is_uniform(obj.name))
     world = scene_world([obj.placed(*LEARN_XY, 0.0)], seed=seed, params=p, task="explore")
     started, cpu = time.perf_counter(), time.process_time()
     timed: dict[str, float] = {}
@@ -163,7 +200,7 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
             seen.append((id(model), id(before)))  # the current initial hypothesis (replaced after a miss)
             bof, color = initial_histograms(model, before, vocabulary, p)
             if color is not None:
-                initial[:] = [View(obj.name, bof, color, "initial")]
+                initial[:] = [View(obj.name, bof, color, "initial", initial_regions(model, before, p.segmentation.regions))]
         history = _read(explore.HISTORY) or []
         if "wall" not in timed and sum(r.snapshot is not None for r in history) >= timed_pushes:
             timed["wall"], timed["cpu"] = time.perf_counter() - started, time.process_time() - cpu
@@ -177,8 +214,8 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
         if s is None or s.color is None:
             continue
         k = sum(v.source.startswith("push") for v in views) // 2 + 1
-        views.append(View(obj.name, s.accumulated, s.color, f"push{k}"))
-        views.append(View(obj.name, s.visible, s.color, f"push{k}"))
+        views.append(View(obj.name, s.accumulated, s.color, f"push{k}", s.regions))
+        views.append(View(obj.name, s.visible, s.color, f"push{k}", s.regions))
     return views, {
         "status": status, "moved": sum(r.moved for r in history), "attempts": len(history),
         "verified_by_attempt": [bool(r.moved) for r in history],
@@ -250,9 +287,13 @@ def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, An
 
 
 def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase, vocabulary, params: Params, pushes: int,
-                         seed: int) -> list[dict[str, Any]]:
-    """Every query of the recognize tree in one cluttered scene: stage (pushes), truth, histograms, the tree's own decision."""
+                         seed: int, regions: bool = False) -> list[dict[str, Any]]:
+    """Every query of the recognize tree in one cluttered scene: stage (pushes), truth, histograms, the tree's own decision.
+
+    ``regions``: the region features on (a uniform object's scene).
+    """
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes, "focus_xy_m": LEARN_XY})})
+    p = with_regions(p, regions)
     world = scene_world(placed, seed=seed, params=p, task="recognize")
     steps: list[dict[str, Any]] = []
 
@@ -263,7 +304,7 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
             model = _read(explore.MODEL)
             members = list(model.features) if step.pushes == 0 else [f for f in model.confirmed if f.visible]
             truth = _truth(sim, np.array([f.uv for f in members]).reshape(-1, 2))
-            steps.append({"pushes": step.pushes, "truth": truth, "bof": step.bof, "color": step.color,
+            steps.append({"pushes": step.pushes, "truth": truth, "bof": step.bof, "color": step.color, "regions": step.regions,
                           "features": step.features, "tree_label": step.recognition.label})
 
     def factory(context):
@@ -277,7 +318,7 @@ def classify(database: ObjectDatabase, step: dict[str, Any]) -> str:
     if step["bof"] is None:
         return UNKNOWN
     color = step["color"] if step["color"] is not None else np.zeros_like(database.views[0].color)
-    return database.recognise(step["bof"], color).label
+    return database.recognise(step["bof"], color, step.get("regions")).label
 
 
 def _rate(values: list[bool]) -> float | None:
@@ -355,6 +396,7 @@ class RecognitionStudy:
     scenes: int = 3
     pushes: int = 5
     unknown_scenes: int = 2
+    n_uniform: int = N_UNIFORM
     seed: int = 0
     world: Path = WORLDS_DIR / "explore.toml"
     store_root: Path | None = None
@@ -383,6 +425,11 @@ class LearnSpec:
     seed: int
 
 
+def is_uniform(name: str) -> bool:
+    """Whether a catalogue name is one of the uniformly coloured objects' (:func:`uniform_catalogue`)."""
+    return name.startswith("uni")
+
+
 @dataclass(frozen=True)
 class SceneInputs:
     """What every test scene shares (sent once to each worker): the full database, the vocabulary, the tunables."""
@@ -403,7 +450,7 @@ class SceneSpec:
 
 
 def _view_row(view: View) -> dict[str, Any]:
-    return {"label": view.label, "bof": view.bof, "color": view.color, "source": view.source}
+    return {"label": view.label, "bof": view.bof, "color": view.color, "source": view.source, "regions": view.regions}
 
 
 def learn_object(inputs: LearnInputs, spec: LearnSpec) -> dict[str, Any]:
@@ -415,12 +462,13 @@ def learn_object(inputs: LearnInputs, spec: LearnSpec) -> dict[str, Any]:
 def recognise_scene(inputs: SceneInputs, spec: SceneSpec) -> dict[str, Any]:
     """A campaign task: every query of the recognize tree in one test scene (:func:`recognise_in_clutter`)."""
     return {"target": spec.target, "steps": recognise_in_clutter(spec.placed, inputs.database, inputs.vocabulary, inputs.params,
-                                                                 inputs.pushes, spec.seed)}
+                                                                 inputs.pushes, spec.seed, is_uniform(spec.target))}
 
 
-def learning_tasks(study: RecognitionStudy, pushed: list) -> list[Task]:
-    """One learning run per pushed object, world seed ``seed + k``."""
-    return [Task(f"learn-{obj.name}", LearnSpec(obj, study.seed + k)) for k, obj in enumerate(pushed)]
+def learning_tasks(study: RecognitionStudy, pushed: list, uniform: list | None = None) -> list[Task]:
+    """One learning run per pushed object, world seed ``seed + k``; then per uniform object, ``seed + 50 + k``."""
+    return ([Task(f"learn-{obj.name}", LearnSpec(obj, study.seed + k)) for k, obj in enumerate(pushed)]
+            + [Task(f"learn-{obj.name}", LearnSpec(obj, study.seed + UNIFORM_LEARN_SEED + k)) for k, obj in enumerate(uniform or [])])
 
 
 def scene_tasks(study: RecognitionStudy, objects: list, pushed: list) -> tuple[list[Task], int]:
@@ -442,7 +490,20 @@ def scene_tasks(study: RecognitionStudy, objects: list, pushed: list) -> tuple[l
         for scene in range(study.unknown_scenes):
             tasks.append(Task(f"unknown-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, objects, rng_unknown),
                                                                          study.seed + 3000 + 10 * k + scene)))
-    return tasks, known
+    return tasks + uniform_scene_tasks(study, objects, uniform_catalogue(study.n_uniform)), known
+
+
+def uniform_scene_tasks(study: RecognitionStudy, objects: list, uniform: list) -> list[Task]:
+    """Issue 18: ``scenes`` test scenes per uniform object (their own generator and world seeds), clutter from the
+    textured catalogue and the other uniform objects."""
+    rng = np.random.default_rng(study.seed + 300)
+    tasks = []
+    for k, obj in enumerate(uniform):
+        others = [o for o in objects + uniform if o.name != obj.name]
+        for scene in range(study.scenes):
+            tasks.append(Task(f"scene-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, others, rng),
+                                                                       study.seed + UNIFORM_SCENE_SEED + 10 * k + scene)))
+    return tasks
 
 
 def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[str, dict[str, Any]]]:
@@ -452,7 +513,7 @@ def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[s
     for outcome in result.outcomes:
         name = outcome.key.removeprefix("learn-")
         if outcome.ok():
-            learned[name] = [View(r["label"], r["bof"], r["color"], r["source"]) for r in outcome.value["views"]]
+            learned[name] = [View(r["label"], r["bof"], r["color"], r["source"], r.get("regions")) for r in outcome.value["views"]]
             learning[name] = outcome.value["info"]
         else:
             learned[name], learning[name] = [], {"status": "ERROR", "error": outcome.error, "verified_by_attempt": []}
@@ -475,7 +536,16 @@ def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list
         query_target=np.array([test_scenes[k]["target"] for k, _ in queries]), query_truth=np.array([q["truth"] for _, q in queries]),
         query_bof=np.stack([q["bof"] for _, q in queries]) if queries else np.zeros((0, 0)),
         query_color=np.stack([q["color"] for _, q in queries]) if queries else np.zeros((0, 0)),
+        **_region_rows("view_regions", [v.regions for v in views]), **_region_rows("query_regions", [q.get("regions") for _, q in queries]),
     )
+
+
+def _region_rows(name: str, rows: list[np.ndarray | None]) -> dict[str, np.ndarray]:
+    """Region histograms as one array (a row of NaN for none), under ``name``; nothing when no row has one."""
+    sizes = [len(r) for r in rows if r is not None]
+    if not sizes:
+        return {}
+    return {name: np.stack([np.asarray(r, float) if r is not None else np.full(sizes[0], np.nan) for r in rows])}
 
 
 def parse_compare(text: str | None) -> list[Backend]:
@@ -517,18 +587,20 @@ def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), back
     log(f"vocabulary: {vocabulary.n_words} words ({time.perf_counter() - started:.0f} s)")
     objects = catalogue()
     pushed, presegmented = objects[:study.n_pushed], objects[N_PUSHED:N_PUSHED + study.n_presegmented]
+    uniform = uniform_catalogue(study.n_uniform)
     preseg_views = cached_presegmented_views(presegmented, vocabulary, params, study.views, study.seed, store, progress=log)
 
     def partial(name: str) -> Path | None:
         return partial_dir / f"{name}.jsonl" if partial_dir is not None else None
 
     learning_run = run_campaign(
-        "bench recognition: learning", learning_tasks(study, pushed), learn_object, LearnInputs(vocabulary, params, study.learn_pushes),
+        "bench recognition: learning", learning_tasks(study, pushed, uniform), learn_object, LearnInputs(vocabulary, params, study.learn_pushes),
         SERIAL, partial("learn"), resume, lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
     learned, learning = learned_views(learning_run)
     full = database_after(preseg_views, learned, None, params)
     save_database(full, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
-                                "views": study.views, "learn_pushes": study.learn_pushes, "seed": study.seed})
+                                "uniform": [o.name for o in uniform], "views": study.views, "learn_pushes": study.learn_pushes,
+                                "seed": study.seed})
     databases = {q: database_after(preseg_views, learned, int(q), params) for q in STAGES}
     tasks, known = scene_tasks(study, objects, pushed)
     inputs = SceneInputs(full, vocabulary, params, study.pushes)
@@ -623,8 +695,13 @@ def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, kno
     test_scenes = [by_key[k].value for k in keys if by_key[k].ok()]
     known_scenes = [by_key[k].value for k in keys[:known] if k in by_key and by_key[k].ok()]
     unknown_scenes = [by_key[k].value for k in keys if k.startswith("unknown-") and by_key[k].ok()]
+    uniform_scenes = [by_key[k].value for k in keys[known:] if k.startswith("scene-") and by_key[k].ok()]
     _save_queries(store, learned, test_scenes)
-    scores = score(known_scenes, databases, full, set(learned))
+    scores = score(known_scenes, databases, full, {n for n in learned if not is_uniform(n)})
+    uniform = {n for n in learned if is_uniform(n)}
+    if uniform:  # issue 18: the uniformly coloured objects' Table II, apart
+        scores["uniform"] = {**score(uniform_scenes, databases, full, uniform), "objects": sorted(uniform),
+                             "target_rate_5_pushes_min": UNIFORM_TARGET_RATE}
     scores.update(score_unknown(unknown_scenes, full, {s["target"] for s in unknown_scenes}))
     scores["unknown_test_scenes"] = len(unknown_scenes)
     walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
@@ -656,4 +733,77 @@ def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, kno
         "targets": {"rate_5_pushes_min": 92, "learn_wall_s_max": 60},
         "recognition_wall_s": round(scenes_run.wall_s, 1),
         "workers": scenes_run.backend["workers"],
+    }
+
+
+def rescore_saved_queries(store: Path, databases: dict[str, ObjectDatabase], stages: tuple[str, ...] = STAGES) -> dict[str, Any]:
+    """The saved test queries of the last full study (``recognition_queries.npz``) scored against each named database.
+
+    Only queries whose truth is a pushed (not uniform) object count, as in Table II; per database: the
+    rate by stage, and ``changed``: how many labels differ from the first database's.
+    """
+    path = Path(store) / "objects" / "recognition_queries.npz"
+    if not path.exists():
+        return {"error": f"no saved queries in {path}"}
+    _, q = load_npz(path, "recognition_queries")
+    pushed = {str(label) for label, source in zip(q["view_labels"], q["view_sources"]) if not is_uniform(str(label))}
+    regions = q.get("query_regions")
+    rows = [k for k, truth in enumerate(q["query_truth"]) if str(truth) in pushed]
+    out: dict[str, Any] = {"queries": len(rows)}
+    first: list[str] | None = None
+    for name, database in databases.items():
+        labels = []
+        for k in rows:
+            r = None if regions is None or np.isnan(regions[k]).any() else regions[k]
+            labels.append(database.recognise(q["query_bof"][k], q["query_color"][k], r).label)
+        correct = [label == str(q["query_truth"][k]) for label, k in zip(labels, rows)]
+        out[name] = {"rate_by_pushes": {s: _rate([c for c, k in zip(correct, rows) if str(q["query_pushes"][k]) == s]) for s in stages},
+                     "changed": None if first is None else sum(a != b for a, b in zip(labels, first))}
+        first = labels if first is None else first
+    return out
+
+
+def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None
+                     ) -> dict[str, Any]:
+    """Issue 18 without the whole study: learn the uniform objects, test them, and check the textured queries stay as they were.
+
+    The database is the store's saved one (its uniform views, if any, replaced by this run's); the
+    per-stage databases hold its textured views whole (the saved file keeps no stages) and the
+    uniform objects' views after k pushes. ``textured_rescored``: the saved textured queries
+    against the saved database and against it with the uniform views (:func:`rescore_saved_queries`).
+    Nothing is written to the store.
+    """
+    log = progress or (lambda message: None)
+    params = study.params()
+    store = study.store(params)
+    saved = load_database(store, params.bag_of_features)
+    if saved is None:
+        raise InputError(f"--uniform-only: no object database in {store}/objects: run the full `xperience bench recognition` once")
+    textured = [v for v in saved.views if not is_uniform(v.label)]
+    vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
+    uniform = uniform_catalogue(study.n_uniform)
+    learning_run = run_campaign(
+        "bench recognition: learning the uniform objects", learning_tasks(study, [], uniform), learn_object,
+        LearnInputs(vocabulary, params, study.learn_pushes), SERIAL, None, False,
+        lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
+    learned, learning = learned_views(learning_run)
+    full = database_after(textured, learned, None, params)
+    databases = {q: database_after(textured, learned, int(q), params) for q in STAGES}
+    tasks = uniform_scene_tasks(study, catalogue(), uniform)
+    run = run_campaign("bench recognition: uniform objects' test scenes", tasks, recognise_scene,
+                       SceneInputs(full, vocabulary, params, study.pushes), backend,
+                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (", ".join(
+                           f"{s['pushes']}:{s['truth']}->{classify(full, s)}" for s in o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
+    scenes = [o.value for o in run.outcomes if o.ok()]
+    textured_only = ObjectDatabase(params.bag_of_features, list(textured))
+    return {
+        "uniform": {**score(scenes, databases, full, set(learned)), "objects": sorted(learned),
+                    "target_rate_5_pushes_min": UNIFORM_TARGET_RATE},
+        "learning": learning,
+        "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], classify(full, q)) for q in s["steps"]]}
+                               for s in scenes],
+        "failed_tasks": {o.key: o.error for o in run.errors()},
+        "textured_rescored": rescore_saved_queries(store, {"saved_database": textured_only, "with_uniform_views": full}),
+        "objects_in_db": len(full.labels), "views_in_db": len(full.views),
+        "recognition_wall_s": round(run.wall_s, 1), "learning_wall_s": round(learning_run.wall_s, 1),
     }

@@ -32,7 +32,7 @@ from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
-from app.bench.recognition import RecognitionStudy, parse_compare, run_only_scenes, run_recognition_benchmark
+from app.bench.recognition import RecognitionStudy, parse_compare, run_only_scenes, run_recognition_benchmark, run_uniform_only
 from app.bench.select import add_arguments as _select_arguments
 from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
@@ -177,6 +177,11 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compare-workers", metavar="LIST", default=None,
                         help="run the test scenes again on each of these backends, one after another, and report each run's "
                              "wall time: e.g. 1,2 or 1,2,ray:2 (the parallel phase's speed-up, measured in one run)")
+    parser.add_argument("--uniform", type=int, default=d.n_uniform, metavar="N",
+                        help=f"uniformly coloured objects learned by pushing, reported apart (issue 18; default {d.n_uniform})")
+    parser.add_argument("--uniform-only", action="store_true",
+                        help="learn and test only the uniform objects, against the store's saved database with their views "
+                             "added, and score the saved textured queries against both (no other learning, no Table II)")
     parser.add_argument("--only", metavar="LIST", default=None,
                         help="run only these test scenes (indices of figures.test_scene_queries, e.g. 4,19,42-44), drawn as in "
                              "the full study, against the store's saved database: no learning, no Table II (default: the full study)")
@@ -191,9 +196,15 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
             raise InputError(f"{flag}: expected a positive count, got {value}")
     if args.unknown_scenes < 0:
         raise InputError(f"--unknown-scenes: expected a count >= 0, got {args.unknown_scenes}")
+    if args.uniform < 0 or (args.uniform_only and args.uniform < 1):
+        raise InputError(f"--uniform: expected a count >= {1 if args.uniform_only else 0}, got {args.uniform}")
+    if args.uniform_only and args.only is not None:
+        raise InputError("--uniform-only and --only: choose one")
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
-                             scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, world=args.world,
-                             store_root=args.store)
+                             scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, n_uniform=args.uniform,
+                             world=args.world, store_root=args.store)
+    if args.uniform_only:
+        return run_uniform_only(study, backend_of(args), progress=_log())
     if args.only is not None:
         return run_only_scenes(study, args.only, backend_of(args), progress=_log())
     return run_recognition_benchmark(study, backend_of(args), parse_compare(args.compare_workers), partial_path(args, "recognition"),

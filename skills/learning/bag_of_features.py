@@ -9,6 +9,12 @@
   more (``color_weight`` 3): a segment of 10-50 features fills few of the 1000 words, so even two
   views of one object stay 0.4-1 apart in words, while the region's colour histogram is dense and
   stable; the words still separate objects of similar colour.
+* Issue 18, objects without texture: a view may also hold a *region histogram* (the hue and
+  elongation of the uniform regions of its image region, :func:`skills.vision.regions.region_histogram`),
+  which adds ``region_weight * chi2(regions_a, regions_b)`` when both views hold one and
+  ``region_weight * region_absent_distance`` when only one does (a uniform object against a textured
+  one); two views without (every textured view, and every view with the region features off) are
+  compared exactly as before, so the textured objects' figures do not change.
 * A query is labelled by its ``k`` nearest stored views (majority, ties to the nearest); it is
   rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
   nearest view of any other object is less than ``reject_ratio`` times as far as the winner's
@@ -44,6 +50,12 @@ class BagOfFeaturesParams(ParamGroup):
         3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
         "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
     )
+    region_weight: float = Field(
+        1.0, ge=0, description="Weight of the region histograms' chi-squared distance (issue 18) when both views hold one "
+        "(ours: the words of uniform edges say little, the colour alone confuses objects of one hue).")
+    region_absent_distance: float = Field(
+        1.0, ge=0, le=1, description="The region term's distance when only one of two views holds a region histogram "
+        "(1: as disjoint histograms; a uniform object is not a textured one).")
     reject_distance: float = Field(
         1.6, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object."
     )
@@ -115,12 +127,13 @@ def chi2_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.
 
 @dataclass(frozen=True)
 class View:
-    """One stored view of an object: word histogram (n_words,) and colour histogram (bins,)."""
+    """One stored view of an object: word histogram (n_words,), colour histogram (bins,), region histogram (region bins,) or None."""
 
     label: str
     bof: NDArray[np.float64]
     color: NDArray[np.float64]
     source: str = "pushing"  # or "presegmented"
+    regions: NDArray[np.float64] | None = None  # issue 18: only views of uniform objects, with the region features on
 
 
 @dataclass(frozen=True)
@@ -148,23 +161,39 @@ class ObjectDatabase:
                 f"view {view.label!r}: histogram sizes {view.bof.shape}, {view.color.shape} differ from the database's "
                 f"{self.views[0].bof.shape}, {self.views[0].color.shape}"
             )
+        sizes = {v.regions.shape for v in self.views if v.regions is not None}
+        if view.regions is not None and sizes and view.regions.shape not in sizes:
+            raise ValueError(f"view {view.label!r}: region histogram size {view.regions.shape} differs from the database's {sizes.pop()}")
         self.views.append(view)
 
     @property
     def labels(self) -> list[str]:
         return sorted({view.label for view in self.views})
 
-    def distances(self, bof: NDArray[np.float64], color: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Combined distance (n_views,) from a query to every stored view."""
+    def distances(self, bof: NDArray[np.float64], color: NDArray[np.float64],
+                  regions: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Combined distance (n_views,) from a query to every stored view; ``regions``: the query's region histogram or None."""
         bofs = np.stack([v.bof for v in self.views])
         colors = np.stack([v.color for v in self.views])
-        return chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
+        distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
+        return distance + self.params.region_weight * self.region_distances(regions)
 
-    def recognise(self, bof: NDArray[np.float64], color: NDArray[np.float64]) -> Recognition:
-        """k-nearest-neighbour decision with rejection of unknown objects."""
+    def region_distances(self, regions: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """The region term (n_views,) before its weight: chi-squared where both hold a histogram, 0 where neither does."""
+        out = np.zeros(len(self.views))
+        for i, view in enumerate(self.views):
+            if (view.regions is None) != (regions is None):
+                out[i] = self.params.region_absent_distance
+            elif regions is not None:
+                out[i] = float(chi2_distance(view.regions, regions))
+        return out
+
+    def recognise(self, bof: NDArray[np.float64], color: NDArray[np.float64],
+                  regions: NDArray[np.float64] | None = None) -> Recognition:
+        """k-nearest-neighbour decision with rejection of unknown objects; ``regions``: the query's region histogram or None."""
         if not self.views:
             return Recognition(UNKNOWN, 0.0, float("inf"), ())
-        distance = self.distances(bof, color)
+        distance = self.distances(bof, color, regions)
         order = np.argsort(distance, kind="stable")[: self.params.k_neighbours]
         neighbours = tuple(self.views[i].label for i in order)
         nearest = float(distance[order[0]])
@@ -179,17 +208,23 @@ class ObjectDatabase:
         return Recognition(label, best / len(neighbours), nearest, neighbours, ratio)
 
     def to_arrays(self) -> dict[str, NDArray]:
-        """Plain arrays for storage (the app writes them atomically)."""
-        return {
+        """Plain arrays for storage (the app writes them atomically); views without a region histogram have a row of NaN."""
+        arrays = {
             "labels": np.array([v.label for v in self.views]),
             "sources": np.array([v.source for v in self.views]),
             "bof": np.stack([v.bof for v in self.views]) if self.views else np.zeros((0, 0)),
             "color": np.stack([v.color for v in self.views]) if self.views else np.zeros((0, 0)),
         }
+        sizes = [v.regions.shape[0] for v in self.views if v.regions is not None]
+        if sizes:  # only a database with uniform objects' views stores the region term (older files lack it)
+            arrays["regions"] = np.stack([v.regions if v.regions is not None else np.full(sizes[0], np.nan) for v in self.views])
+        return arrays
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, NDArray], params: BagOfFeaturesParams) -> "ObjectDatabase":
         database = cls(params)
-        for label, source, bof, color in zip(arrays["labels"], arrays["sources"], arrays["bof"], arrays["color"]):
-            database.add(View(str(label), np.asarray(bof, float), np.asarray(color, float), str(source)))
+        regions = arrays["regions"] if "regions" in arrays else [None] * len(arrays["labels"])
+        for label, source, bof, color, region in zip(arrays["labels"], arrays["sources"], arrays["bof"], arrays["color"], regions):
+            region = None if region is None or np.isnan(region).any() else np.asarray(region, float)
+            database.add(View(str(label), np.asarray(bof, float), np.asarray(color, float), str(source), region))
         return database

@@ -19,8 +19,9 @@ faces, however, are large regions of nearly constant grey level, which MSER find
   several faces) is not filled. Each point gets a SIFT
   descriptor whose keypoint angle points from the region's centroid to the point, which turns with
   the object in the image (the descriptors are comparable across a push that turns it).
-* :func:`region_descriptor`: colour (Lab) and shape (log Hu moments) of a region, what the object
-  accumulates and the recognition compares besides the words.
+* :func:`region_histogram`: the recognition's region term (issue 18): the regions of an object's
+  image region as a histogram of their hue and elongation, weighted by area, compared beside the
+  words and the colour (:meth:`skills.learning.bag_of_features.ObjectDatabase.distances`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from pydantic import Field, model_validator
 
 from skills.config import ParamGroup
 from skills.vision.camera import StereoCalibration
+from skills.vision.masks import convex_hull_mask
 from skills.vision.reidentify import RegionReidentifyParams
 from skills.vision.stereo import to_gray
 
@@ -114,6 +116,13 @@ class RegionParams(ParamGroup):
         0.6, gt=0, le=1, description="A region covering this fraction of another matched region spans several faces: not filled."
     )
     sift_size_px: float = Field(16.0, gt=0, description="Support diameter of an edge point's SIFT descriptor, px.")
+    histogram_hue_bins: int = Field(8, ge=1, description="Hue bins of the region histogram of a recognition view (ours).")
+    histogram_shape_bins: int = Field(
+        4, ge=1, description="Elongation bins (minor over major axis of a region, 0-1) of the region histogram of a "
+        "recognition view: a box's faces and a cylinder's body and top differ in it (ours).")
+    histogram_min_inside: float = Field(
+        0.5, gt=0, le=1, description="A region belongs to a view when this fraction of its pixels lies in the convex hull of "
+        "the view's features (the region the colour histogram is taken of).")
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")
@@ -522,3 +531,48 @@ def region_descriptor(rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArra
         return np.zeros(5)
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)[mask].astype(float).mean(axis=0) / 255.0
     return np.concatenate((lab, _log_hu(mask.astype(np.uint8))[:2]))
+
+
+def _elongation(mask: NDArray[np.bool_]) -> float:
+    """Minor over major axis (0-1) of a mask's second moments: 1 for a disc or a square, near 0 for a line."""
+    vs, us = np.nonzero(mask)
+    if len(us) < 3:
+        return 1.0
+    eigen = np.linalg.eigvalsh(np.cov(np.vstack([us, vs]).astype(float)))
+    return float(np.sqrt(max(eigen[0], 0.0) / eigen[1])) if eigen[1] > 0 else 1.0
+
+
+def region_histogram(rgb: NDArray[np.uint8], uv: NDArray[np.float64], params: RegionParams) -> NDArray[np.float64] | None:
+    """The region term of a recognition view: the uniform regions of an object's image region by hue and elongation.
+
+    Parameters
+    ----------
+    rgb : ndarray, shape (h, w, 3), uint8
+    uv : ndarray, shape (n, 2)
+        The view's features in ``rgb``, px; their convex hull is the object's image region.
+    params : RegionParams
+
+    Returns
+    -------
+    ndarray, shape (histogram_hue_bins * histogram_shape_bins,) or None
+        L1-normalised, each region (:func:`detect_regions`, ``histogram_min_inside`` of it inside
+        the hull) weighted by its area; None when no region lies there (a textured object: the
+        recognition then leaves the term out).
+    """
+    uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+    hull = convex_hull_mask(rgb.shape[:2], uv)
+    if not hull.any():
+        return None
+    hue_bins, shape_bins = params.histogram_hue_bins, params.histogram_shape_bins
+    histogram = np.zeros(hue_bins * shape_bins)
+    for region in detect_regions(rgb, params):
+        inside = int(np.count_nonzero(region.mask & hull))
+        if inside < params.histogram_min_inside * region.area_px:
+            continue
+        lab = np.clip(np.round(region.color_lab), 0, 255).astype(np.uint8).reshape(1, 1, 3)
+        hue = float(cv2.cvtColor(cv2.cvtColor(lab, cv2.COLOR_LAB2RGB), cv2.COLOR_RGB2HSV)[0, 0, 0])  # OpenCV hue, 0-180
+        h = min(int(hue / 180.0 * hue_bins), hue_bins - 1)
+        e = min(int(_elongation(region.mask) * shape_bins), shape_bins - 1)
+        histogram[h * shape_bins + e] += inside
+    total = histogram.sum()
+    return histogram / total if total > 0 else None

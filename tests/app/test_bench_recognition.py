@@ -105,7 +105,7 @@ kmeans_iterations = 10
     world.write_text(text, encoding="utf-8")
     copy_push_skills(small_push_skills[0], store)
     return RecognitionStudy(n_pushed=1, n_presegmented=1, views=2, learn_pushes=1, scenes=2, pushes=1, unknown_scenes=0,
-                            world=world, store_root=store)
+                            n_uniform=0, world=world, store_root=store)
 
 
 @pytest.mark.sim
