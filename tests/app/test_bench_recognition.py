@@ -9,6 +9,11 @@ from app.bench.campaign import Backend
 from app.bench.recognition import (
     RecognitionStudy,
     database_after,
+    is_uniform,
+    learning_tasks,
+    scene_tasks,
+    uniform_catalogue,
+    with_regions,
     parse_compare,
     parse_only,
     run_only_scenes,
@@ -18,6 +23,7 @@ from app.bench.recognition import (
 )
 from app.storage import InputError
 from app.params import Params
+from app.coaching.recognition_db import catalogue
 from skills.learning.bag_of_features import View
 from tests.app.conftest import copy_push_skills, small_explore_world_text, without_timings
 
@@ -150,3 +156,26 @@ def test_one_test_scene_alone_gives_the_queries_it_gave_in_the_full_study(small_
     alone = run_only_scenes(small_study, "1")
     assert alone["only"] == [1] and alone["scenes"][0]["error"] is None
     assert [tuple(q) for q in alone["scenes"][0]["queries"]] == [tuple(q) for q in figures["test_scene_queries"][1]["queries"]]
+
+
+def test_the_uniform_objects_have_no_texture_and_come_after_every_other_scene_and_learning_run():
+    """Issue 18: adding the uniform objects leaves every other test scene and learning run as it was, index by index."""
+    uniform = uniform_catalogue()
+    assert [o.name for o in uniform] == [f"uni{k:02d}" for k in range(5)] and all(is_uniform(o.name) for o in uniform)
+    assert all(o.spec["texture"]["shapes"] == 0 and o.spec["texture"]["text_lines"] == 0 for o in uniform)
+    assert len({tuple(o.spec["color"]) for o in uniform}) == 5 and not any(is_uniform(o.name) for o in catalogue())
+    objects = catalogue()
+    without, known = scene_tasks(RecognitionStudy(n_uniform=0), objects, objects[:15])
+    with_them, known_too = scene_tasks(RecognitionStudy(), objects, objects[:15])
+    assert known == known_too == 45 and len(with_them) == len(without) + 15
+    assert [(t.key, t.spec) for t in with_them[:len(without)]] == [(t.key, t.spec) for t in without]
+    added = with_them[len(without):]
+    assert [t.spec.target for t in added] == [o.name for o in uniform for _ in range(3)]
+    seeds = [t.spec.seed for t in with_them]
+    assert len(set(seeds)) == len(seeds)  # no scene shares a world seed
+    runs = learning_tasks(RecognitionStudy(), objects[:15], uniform)
+    assert [t.key for t in runs[:15]] == [t.key for t in learning_tasks(RecognitionStudy(), objects[:15])]
+    assert len({t.spec.seed for t in runs}) == 20
+    params = Params()
+    assert with_regions(params, False) is params and not params.segmentation.regions.enabled
+    assert with_regions(params, True).segmentation.regions.enabled
