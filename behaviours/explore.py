@@ -1575,9 +1575,9 @@ class VerifyAndAccumulate(_Exploring):
     (:func:`region_motion`) checks the descriptors' motion (``ObjectModel.update``'s ``prior``): the
     descriptors of uniform edges look alike and agree on wrong motions. A push verified so keeps the
     model's confirmed features (those near that hypothesis' points where the motion puts them are seen
-    again) and adds the hypothesis' other points as candidates; only when fewer than ``min_features``
-    confirmed features are seen again (the motion put them where the object is not) is the model
-    re-seeded at that hypothesis (its pushes and descriptors kept).
+    again) and adds the hypothesis' other points as candidates; only when fewer confirmed features
+    than a motion needs (``RigidMotionParams.min_inliers``) are seen again (the motion put them where
+    the object is not) is the model re-seeded at that hypothesis (its pushes and descriptors kept).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1612,7 +1612,7 @@ class VerifyAndAccumulate(_Exploring):
         if by_region is not None and outcome.motion is by_region[0]:
             seen = sum(f.visible for f in model.confirmed)
             how = f"{seen} confirmed features seen again, {outcome.candidates_added} candidates from its {len(by_region[2])} points"
-            if seen < self.explore.min_features:  # too few seen where the motion puts them: the hypothesis is the model now
+            if seen < self.rigid_motion.min_inliers:  # too few seen where the motion puts them to bear it out: re-seeded
                 model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
                 how = f"{seen} confirmed features seen again: re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
             self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {how}")

@@ -513,7 +513,8 @@ def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[s
     for outcome in result.outcomes:
         name = outcome.key.removeprefix("learn-")
         if outcome.ok():
-            learned[name] = [View(r["label"], r["bof"], r["color"], r["source"], r.get("regions")) for r in outcome.value["views"]]
+            learned[name] = [View(r["label"], r["bof"], r["color"], r["source"],
+                                  None if r.get("regions") is None else np.asarray(r["regions"], float)) for r in outcome.value["views"]]
             learning[name] = outcome.value["info"]
         else:
             learned[name], learning[name] = [], {"status": "ERROR", "error": outcome.error, "verified_by_attempt": []}
