@@ -128,6 +128,7 @@ from skills.learning.accumulation import (
     match_features,
 )
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
+from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams
 from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
@@ -195,6 +196,8 @@ class PushRecord:
     height_m: float | None = None
     tilt_deg: float = 0.0  # the estimated motion's turn about a horizontal axis
     tipped: str = ""
+    predicted_end: tuple[float, float] | None = None  # where the arm choice expected the push to leave the centre, m
+    measured_end: tuple[float, float] | None = None  # the centre as measured after a verified push, m
 
 
 @dataclass(frozen=True)
@@ -1451,8 +1454,20 @@ class _ArmChoice(_Exploring):
             return True, None
         if not reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
             return False, None
-        end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+        end = self.predicted_end(side, s)
         return pushable(self.push_skill, end, end - (s.centre - s.position[:2])), end  # judged there as here: centre or face
+
+    def predicted_end(self, side: ArmSide, s: _Situation) -> NDArray[np.float64]:
+        """Where (2,) ``side``'s push leaves the object: the skill's prediction moved by the run's measured ends
+        (:func:`skills.motion.push_planning.end_offset`), m."""
+        predicted = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+        return corrected_end(s.centre, predicted, self.end_offset())
+
+    def end_offset(self) -> NDArray[np.float64]:
+        """The (along, across) correction (2,), m, of the next push's predicted end from this run's verified pushes."""
+        measured = [MeasuredPush(r.object_xy, r.predicted_end, r.measured_end) for r in _get(self.bb, HISTORY, [])
+                    if r.kind == "push" and r.moved and r.predicted_end is not None and r.measured_end is not None]
+        return end_offset(measured, self.explore.end_correction_prior_pushes, self.explore.end_correction_max_m)
 
     def commit(self, side: ArmSide, reason: str, s: _Situation, end: NDArray[np.float64] | None, recovery: bool) -> Status:
         self.bb.set(ARM, side)
@@ -1494,7 +1509,7 @@ class OtherArm(_ArmChoice):
             return Status.FAILURE
         seed_ok = reaches(self.push_skill, s.seed_side, s.centre, s.position[:2], self.nudged(s.centre))
         why = (f"{s.seed_side.value} arm's push would leave the object at "
-               f"{_xy(self.push_skill.predicted_end(s.seed_side, s.centre))}, out of reach of both arms" if seed_ok else
+               f"{_xy(self.predicted_end(s.seed_side, s))}, out of reach of both arms" if seed_ok else
                f"{s.seed_side.value} arm cannot reach the object")
         return self.commit(other, f"{why}: {other.value} arm instead ({s.seed_reason})", s, end, recovery=True)
 
@@ -1507,7 +1522,7 @@ class AnyArmInReach(_ArmChoice):
         other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
         for side in (s.seed_side, other):
             if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
-                end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+                end = self.predicted_end(side, s)
                 return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
                                    f"({s.seed_reason})", s, end, recovery=True)
         self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
@@ -1606,13 +1621,16 @@ class VerifyAndAccumulate(_Exploring):
                 how = f"; re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
             self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}){how}")
         history = list(_get(self.bb, HISTORY, []))
+        predicted = _get(self.bb, PREDICTED_END)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
-                            (float(position[0]), float(position[1])), height_m=height)
+                            (float(position[0]), float(position[1])), height_m=height,
+                            predicted_end=None if predicted is None else (float(predicted[0]), float(predicted[1])))
         self.bb.set(TIPPED, None)
         self.bb.set(MOVED_TO, None)
         if outcome.moved:
             self.bb.set(MISSES, 0)
             fill_moved(record, model, outcome)
+            record.measured_end = tuple(float(v) for v in self.centre_xy(model))  # as the next push's query is taken
             history.append(record)
             self.bb.set(HISTORY, history)
             self.bb.set(BEFORE, after)

@@ -109,6 +109,15 @@ class ExploreParams(ParamGroup):
         0.5, gt=0, le=1, description="The fraction of a hypothesis' points that stood there before the push for it to be a "
         "neighbour that did not move (dimensionless, ours)."
     )
+    end_correction_prior_pushes: float = Field(
+        2.0, ge=0, description="A push's predicted end is moved by the mean error (along and across the push) of the ends "
+        "measured after the run's earlier verified pushes, times n / (n + this), n the pushes measured: with few pushes the "
+        "correction is shrunk towards none (0 trusts one push fully), pushes (ours; skills.motion.push_planning)."
+    )
+    end_correction_max_m: float = Field(
+        0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours: "
+        "about the prediction's error on a cylinder that rolls on; larger is a push gone wrong, no rule for the next)."
+    )
     push_path_radius_m: float = Field(
         0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
         "hypothesis one of whose points lies this close to the push's path (from where the object stood to the skill's "
