@@ -115,8 +115,8 @@ class ExploreParams(ParamGroup):
         "correction is shrunk towards none (0 trusts one push fully), pushes (ours; skills.motion.push_planning)."
     )
     end_correction_max_m: float = Field(
-        0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours: "
-        "about the prediction's error on a cylinder that rolls on; larger is a push gone wrong, no rule for the next)."
+        0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours, "
+        "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
     push_path_radius_m: float = Field(
         0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "

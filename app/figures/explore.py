@@ -36,6 +36,9 @@ def explore_figures(world: Any, truth: Any) -> dict[str, Any]:
         "moved": [bool(r.moved) for r in history],
         "object_xy_before_push_m": [[round(v, 4) for v in r.object_xy] for r in history],
         "motion_cm": [round(100 * r.motion_m, 2) for r in history],
+        # where the arm choice expected each push to leave the centre, and where it was measured (verified pushes)
+        "predicted_end_m": [None if r.predicted_end is None else [round(v, 4) for v in r.predicted_end] for r in history],
+        "measured_end_m": [None if r.measured_end is None else [round(v, 4) for v in r.measured_end] for r in history],
         "rotation_deg": [round(r.rotation_deg, 2) for r in history],
         "match_angle_deg": [round(r.match_angle_deg, 1) for r in history],  # the keypoint angle that verified the push
         "guided_matches": [int(r.guided) for r in history],
