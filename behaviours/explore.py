@@ -1515,18 +1515,22 @@ class OtherArm(_ArmChoice):
 
 
 class AnyArmInReach(_ArmChoice):
-    """An arm that reaches the object (the seed's first) though its push leaves it out of reach: a bring-back follows."""
+    """An arm that reaches the object though its push leaves it out of reach: a bring-back follows. The seed's arm first,
+    unless only the other arm's push leaves it where a recovery skill can bring it back (else that bring-back never comes)."""
 
     def update(self) -> Status:
         s = self.situation()
         other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
-        for side in (s.seed_side, other):
-            if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
-                end = self.predicted_end(side, s)
-                return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
-                                   f"({s.seed_reason})", s, end, recovery=True)
-        self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
-        return Status.FAILURE
+        ends = {side: self.predicted_end(side, s) for side in (s.seed_side, other)
+                if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre))}
+        if not ends:
+            self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
+            return Status.FAILURE
+        recoverable = [side for side, end in ends.items() if self.push_skill.bring_back_side(end) is not None]
+        side = recoverable[0] if recoverable else next(iter(ends))
+        why = "; a recovery skill brings it back from there" if recoverable else ""
+        return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(ends[side])}"
+                           f"{why} ({s.seed_reason})", s, ends[side], recovery=True)
 
 
 class Push(_Exploring):

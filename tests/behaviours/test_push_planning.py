@@ -80,3 +80,29 @@ def test_a_push_whose_corrected_end_leaves_the_object_out_of_reach_goes_to_the_o
     assert history[1].predicted_end[1] == pytest.approx(history[1].object_xy[1] + 0.04 + overshoot, abs=1e-6)
     assert "right arm instead" in history[1].reason and any("right arm instead" in r for r in read(explore.RECOVERIES))
     assert first(lanes["Push"], Status.RUNNING) < second
+
+
+@pytest.mark.parametrize("recovery_side", ["left end", "nowhere"])
+def test_when_no_push_keeps_the_object_in_reach_the_arm_whose_push_leaves_it_recoverable_pushes(recovery_side):
+    obj = an_object(-0.06)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj, ticks=3)
+    push.throws = {ArmSide.RIGHT: 0.30, ArmSide.LEFT: 0.20}  # right: to y 0.24 m, left: to -0.26 m; both arms reach 0.15 m
+    push.reach = within(0.15)
+    push.bring_back = (ArmSide.RIGHT, -0.08)
+    # a recovery skill brings objects back only from beyond -0.15 m (or from nowhere)
+    push.bring_back_side = lambda xy: ArmSide.RIGHT if recovery_side == "left end" and xy[1] < -0.15 else None
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=2)))
+    lanes = trace(root, robot, ["Arm on the object's side", "Other arm keeps it in reach", "Arm in reach", "Bring object back",
+                                "Out of reach"])
+    start = first(lanes["Arm in reach"], Status.SUCCESS)
+    assert lanes["Arm on the object's side"][start] == Status.FAILURE and lanes["Other arm keeps it in reach"][start] == Status.FAILURE
+    history = read(explore.HISTORY)
+    if recovery_side == "nowhere":  # the seed's arm, as before; the object then lies where nothing brings it back
+        assert push.started[0][0] is ArmSide.RIGHT and "recovery skill brings it back from there" not in history[0].reason
+        assert root.status == Status.FAILURE and root.tip().name == "Out of reach" and push.brought == []
+        return
+    # the left arm's push leaves it where the recovery brings it back: the left arm, then the bring-back, then the next push
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert push.started[0][0] is ArmSide.LEFT and "a recovery skill brings it back from there" in history[0].reason
+    assert [r.kind for r in history][:2] == ["push", "bring back"] and push.brought[0][0] is ArmSide.RIGHT
+    assert first(lanes["Bring object back"], Status.RUNNING) > start and Status.FAILURE not in lanes["Out of reach"]
