@@ -36,7 +36,7 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         ├ Choose arm (selector)
         │ ├ Arm on the object's side         the seed's rule, when its push leaves the object pushable
         │ ├ Other arm keeps it in reach      else the other arm, when its push does
-        │ └ Arm in reach                     else an arm that reaches it (a bring-back follows)
+        │ └ Arm in reach                     else an arm that reaches it, one whose push a bring-back undoes first
         ├ Push                               the chosen arm's learned skill, told the object's height
         ├ Capture                            stereo features after the push (arm back home)
         ├ Verify push (selector)
