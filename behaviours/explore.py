@@ -89,6 +89,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
+from behaviours.explore_focus import near_side_at_focus, search_candidates
 from behaviours.explore_params import ExploreParams
 from behaviours.explore_target import choose_target, direct_first, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
@@ -307,6 +308,7 @@ class ExploreSession:
         self.table = table
         self.push_params, self.control = push, control
         self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
+        self.hypothesis_params = hypotheses  # the search's loose chains step as the surfaces' pieces do
         self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
@@ -818,7 +820,9 @@ class HypothesesAtFocus(_Exploring):
     :func:`grown_from`, unless the grown chain's median then lies farther than ``focus_radius_m`` from the
     focus: mostly a neighbour), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
     them (the task named the object there; the pushes' verification keeps only what moves with it).
-    FAILURE (saying how many points lie there) otherwise, or without a focus point.
+    When that chain is short too, the points at the focus and on its near side are the object
+    (:func:`behaviours.explore_focus.near_side_at_focus`: a large box or book shows most of its points on the
+    faces turned to the camera). FAILURE (saying how many points lie there) otherwise, or without a focus point.
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams) -> None:
@@ -841,13 +845,20 @@ class HypothesesAtFocus(_Exploring):
             how = f"{len(hypotheses)} hypotheses among the {len(pool)} points within {self.explore.focus_pool_m} m of it"
         if not hypotheses:
             at = self.linked_at_focus(scene.features.points_base, pool, focus)
-            if len(at) < self.explore.min_features:
-                self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
-                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}"
-                                         f"; {self.hidden(scene, focus)}")
-                return Status.FAILURE
-            hypotheses = [at]
             how = f"the {len(at)} points linked at it taken as the object"
+            if len(at) < self.explore.min_features:
+                side = near_side_at_focus(scene.features.points_base, scene.camera_position, focus,
+                                          float(self.session.table.centre_base[2]), self.explore)
+                if len(side) < self.explore.min_features:
+                    self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
+                                             f"points near it alone: {len(at)} points linked there, fewer than "
+                                             f"{self.explore.min_features}, and {len(side)} there and on its near side; "
+                                             f"{self.hidden(scene, focus)}")
+                    return Status.FAILURE
+                how = (f"the {len(side)} points there and on its near side taken as the object (only {len(at)} linked at "
+                       "it)")
+                at = side
+            hypotheses = [at]
         self.bb.set(BEFORE, scene)
         self.bb.set(CANDIDATES, hypotheses)
         self.note(self.bb, "explore/target", f"no hypothesis of the scene at the focus point {tuple(self.explore.focus_xy_m)}: {how}")
@@ -1030,7 +1041,9 @@ class ReidentifyObject(_Exploring):
 
     The hypothesis with the most descriptor matches that :func:`is_the_object` becomes the object:
     the model moves there by the motion its matches agree on (re-seeded there when they agree on
-    none, its descriptors kept) and it becomes the gaze target. FAILURE when no hypothesis is it.
+    none, its descriptors kept) and it becomes the gaze target. The candidates are the view's hypotheses
+    and the chains of points none of them took (:func:`behaviours.explore_focus.search_candidates`).
+    FAILURE when no candidate is it.
     """
 
     def __init__(self, name: str, session: ExploreSession, where: str, explore: ExploreParams, accumulation: AccumulationParams,
@@ -1044,7 +1057,9 @@ class ReidentifyObject(_Exploring):
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         scene = self.perception.capture()
-        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
+        # the surfaces' hypotheses, then the chains of points no surface took (a box's sparse faces after a large push)
+        hypotheses, loose = search_candidates(scene.features.points_base, self.perception.hypotheses(scene), self.explore,
+                                              self.session.hypothesis_params)
         found = identify(descriptor_stacks(model, _get(self.bb, RETAINED, [])), _get(self.bb, COLOR), scene, hypotheses,
                          self.explore, self.accumulation, self.bag_of_features, self.sift_size_px)
         matches = [k for k, i in enumerate(found) if is_the_object(i, self.explore)]
@@ -1066,6 +1081,7 @@ class ReidentifyObject(_Exploring):
         if not matches:
             best = max(found, key=lambda i: i.matches, default=None)
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
+                                     + (f" ({loose} of them loose chains of points)" if loose else "")
                                      + ("" if best is None else f" (the likest: {best.describe()})"))
             self.recorder.log_text("explore/search", self.feedback_message)
             self.bb.set(SEARCHED, list(_get(self.bb, SEARCHED, [])) + [(scene, hypotheses)])  # for the search by colour

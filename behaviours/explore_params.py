@@ -45,6 +45,25 @@ class ExploreParams(ParamGroup):
         0.06, gt=0, description="When focus_link_m chains fewer than min_features points there, the step grows up to this, "
         "just far enough to chain min_features (a weakly textured object's points lie 4-6 cm apart), m (ours)."
     )
+    focus_near_side: bool = Field(
+        True, description="When no hypothesis and no chain of min_features points lies at the focus, the object there is its "
+        "points within focus_radius_m of the focus together with the points in front of it (its near side, as seen from the "
+        "camera) no higher than those: a large box or book shows few points at its centre and the rest on its near faces "
+        "(ours)."
+    )
+    focus_near_side_min_points: int = Field(
+        3, ge=1, description="Points within focus_radius_m of the focus the near-side rule needs: with fewer, what stands in "
+        "front hides the focus rather than being the object's near side (ours)."
+    )
+    focus_near_side_rise_m: float = Field(
+        0.01, ge=0, description="How far above the highest point at the focus a point in front of it may lie and still be the "
+        "object's near side; a higher one belongs to a taller object in front, m (ours: stereo noise of a top face)."
+    )
+    search_loose_chains: bool = Field(
+        True, description="When a lost object is searched for, the points that no surface hypothesis took but that chain "
+        "(steps of hypotheses.link_m) into min_features or more are candidates too: a box's faces after a large push may "
+        "hold too few points each for a plane (ours)."
+    )
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."

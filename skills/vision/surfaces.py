@@ -1399,6 +1399,20 @@ def _pieces(indices: NDArray[np.intp], points: NDArray[np.float64], params: Hypo
     return [indices[component == c] for c in np.argsort(-sizes, kind="stable") if sizes[c] >= params.min_points]
 
 
+def loose_chains(points: ArrayLike, hypotheses: list[NDArray[np.intp]],
+                 params: HypothesisParams = HypothesisParams()) -> list[NDArray[np.intp]]:
+    """The points (n, 3) that none of ``hypotheses`` (index arrays) holds, split into chains of steps below ``link_m``;
+    those of at least ``min_points``, largest first (indices into ``points``).
+
+    An object whose faces each hold too few points for a surface still hangs together in space.
+    """
+    p = check_points(points)
+    taken = np.zeros(len(p), bool)
+    for h in hypotheses:
+        taken[np.asarray(h, dtype=np.intp)] = True
+    return _pieces(np.flatnonzero(~taken).astype(np.intp), p, params)
+
+
 def _drop_far(points: NDArray[np.float64], params: XMeansParams) -> NDArray[np.bool_]:
     """True for points within ``outlier_factor`` RMS radii of their centroid (the paper drops far points)."""
     if len(points) == 0:
