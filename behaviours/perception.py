@@ -56,27 +56,19 @@ def observe(
 
 
 def reacquire(sightings: list[Sighting], previous: Sighting, radius_m: float) -> Sighting | None:
-    """The sighting next to most of the previous target's points (each within ``radius_m`` of one of its points);
-    among equals, the one with a point nearest any of them. None when no sighting comes within ``radius_m``.
+    """The sighting with a point nearest any point of the previous target, if within ``radius_m``.
 
     Sightings of one object split and merge from frame to frame as texture points come and go;
-    whichever piece holds points next to the old ones belongs to the same object, and the piece next
-    to most of them is the object itself rather than a small piece of it (or of a neighbour) that
-    touches one of its points: tracking a four-point piece loses the object on the next frame.
+    whichever piece holds points next to the old ones belongs to the same object.
     """
     if not sightings:
         return None
-    old = np.asarray(previous.points_base, dtype=float).reshape(-1, 3)
-    tree = cKDTree(old)
-    best, best_key = None, (0, -radius_m)
+    tree = cKDTree(previous.points_base)
+    best, best_distance = None, radius_m
     for sighting in sightings:
         distance = float(np.min(tree.query(sighting.points_base)[0]))
-        if distance > radius_m:
-            continue
-        near = int(np.sum(cKDTree(sighting.points_base).query(old)[0] <= radius_m))
-        key = (near, -distance)
-        if best is None or key > best_key:
-            best, best_key = sighting, key
+        if distance <= best_distance:
+            best, best_distance = sighting, distance
     return best
 
 
