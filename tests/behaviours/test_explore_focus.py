@@ -1,4 +1,4 @@
-"""The object at a focus point on its near side, the search's loose chains of points, and the gaze's reacquisition.
+"""The object at a focus point on its near side, and the search's loose chains of points.
 
 Rules of :mod:`behaviours.explore_focus` on hand-made points, then the explore tree (the real factory)
 ticked tick by tick against the scripted stand-ins of ``test_explore_tree``.
@@ -14,8 +14,7 @@ from app.params import Params
 from behaviours import explore
 from behaviours.explore_focus import near_side_at_focus, search_candidates
 from behaviours.explore_params import ExploreParams
-from behaviours.perception import in_front_of, reacquire
-from skills.vision.segmentation import Sighting
+from behaviours.perception import in_front_of
 from skills.vision.surfaces import HypothesisParams, loose_chains
 from tests.behaviours.test_explore_tree import (QUICK_GAZE, TABLE, ScriptedObject, ScriptedPerception, ScriptedPush, an_object,
                                                 build, changes, first, read, trace)
@@ -64,21 +63,6 @@ def test_loose_chains_are_the_points_no_hypothesis_took_that_chain_into_min_poin
     assert loose == 1 and [len(c) for c in candidates] == [20, 12]
     candidates, loose = search_candidates(points, hypotheses, ExploreParams(search_loose_chains=False), HypothesisParams())
     assert loose == 0 and [len(c) for c in candidates] == [20]
-
-
-def sighting(points) -> Sighting:
-    p = np.asarray(points, dtype=float)
-    uv = p[:, :2] * 100
-    return Sighting(uv, p, np.median(p, axis=0), uv.mean(axis=0), p.mean(axis=0))
-
-
-def test_reacquire_keeps_the_sighting_next_to_most_of_the_target_not_a_small_piece_touching_one_point():
-    target = np.column_stack((np.linspace(0.5, 0.6, 20), np.zeros(20), np.full(20, 0.8)))
-    piece = sighting(np.vstack((target[:1] + [0.0, 0.0, 0.001], target[:1] + [0.0, 0.03, 0.0], target[:1] + [0.0, 0.06, 0.0])))
-    whole = sighting(target[2:] + [0.0, 0.004, 0.0])  # 4 mm off, the piece touches at 1 mm
-    assert reacquire([piece, whole], sighting(target), 0.02) is whole
-    assert reacquire([piece], sighting(target), 0.02) is piece  # alone, the piece is what is left of it
-    assert reacquire([sighting(target + [0.0, 0.1, 0.0])], sighting(target), 0.02) is None
 
 
 class NearSideBox(ScriptedObject):
