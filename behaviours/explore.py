@@ -89,7 +89,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from behaviours.explore_focus import near_side_at_focus, search_candidates
+from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
 from behaviours.explore_target import choose_target, direct_first, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
@@ -892,6 +892,69 @@ class HypothesesAtFocus(_Exploring):
         if np.linalg.norm(np.median(points[grown, :2], axis=0) - focus) > e.focus_radius_m:
             return pool[grown_from(points[pool], nearest, e.focus_link_m, e.focus_link_m, e.min_features)]
         return grown
+
+
+class PushOccluderAside(_Exploring):
+    """A recovery when the focus point is hidden: push the hypothesis in front of it aside once, so that it can be seen.
+
+    The seed's robot pushes to perceive. In ``initialise()`` the scene is captured and the hypothesis
+    that hides the focus (:func:`behaviours.explore_focus.occluder_of_focus`) is pushed by the arm on
+    its side of the target point (the other arm when that one does not reach it): the push skills
+    swing objects sideways, off the line of sight. The push is polled until done; the tree then looks
+    at the focus again. FAILURE without a focus point, with ``focus_uncover`` off, when nothing hides
+    it, or when no arm reaches what does, saying why after what ``at_focus`` (the recovery before it)
+    saw; nothing of the push is learned.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, at_focus: py_trees.behaviour.Behaviour) -> None:
+        super().__init__(name, session)
+        self.explore, self.at_focus = explore, at_focus
+        self.bb = _client(self, write=(RECOVERIES,))
+        self._why = ""
+        self._side: ArmSide | None = None
+
+    def initialise(self) -> None:
+        self._side, self._why = None, ""
+        e = self.explore
+        if e.focus_xy_m is None or not e.focus_uncover:
+            self._why = "no focus point" if e.focus_xy_m is None else "uncovering the focus is off (explore.focus_uncover)"
+            return
+        if self.push_skill is None:
+            self._why = self.session.push_skill_error or "no push skill"
+            return
+        scene = self.perception.capture()
+        points = scene.features.points_base
+        hypotheses = self.perception.hypotheses(scene)
+        table_z = float(self.session.table.centre_base[2])
+        found = occluder_of_focus(points, scene.camera_position, hypotheses, np.asarray(e.focus_xy_m), table_z, e)
+        if found is None:
+            self._why = f"nothing in front of the focus point {tuple(e.focus_xy_m)} to push aside"
+            return
+        k, front = found
+        h = hypotheses[k]
+        centre = self.nudged(hypothesis_centre_xy(scene, h, self.session.push_params))
+        median = np.median(points[h, :2], axis=0)
+        side, _ = choose_arm(centre, self.session.push_params, None)
+        sides = [s for s in (side, ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT) if reaches(self.push_skill, s, centre, median)]
+        if not sides:
+            self._why = f"the hypothesis hiding the focus point (at {_xy(median)}, {front} points in front of it) is out of reach"
+            return
+        self._side = sides[0]
+        height = feature_height(points[h], table_z, e.height_percentile)
+        self.push_skill.start(self._side, centre, height_m=height)
+        self.note(self.bb, "explore/target", f"the focus point {tuple(e.focus_xy_m)} is hidden behind a hypothesis at {_xy(median)} "
+                  f"({len(h)} features, {front} in front of it): pushing it aside with the {self._side.value} arm, then looking again")
+
+    def update(self) -> Status:
+        if self._side is None:
+            seen = self.at_focus.feedback_message
+            self.feedback_message = f"{seen}; {self._why}" if seen else self._why
+            return Status.FAILURE
+        if self.push_skill.done():
+            self.feedback_message = f"pushed aside with the {self._side.value} arm"
+            return Status.SUCCESS
+        self.feedback_message = "pushing aside"
+        return Status.RUNNING
 
 
 class _Targeting(_Exploring):
@@ -1926,10 +1989,19 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     def targeting(kind, label):
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features, p.explore)
 
+    at_focus = HypothesesAtFocus("Hypotheses at the focus", session, p.explore)
     find = sequence("Find hypotheses", memory=True, children=[
         selector("Detect", memory=True, children=[
             FindHypotheses("Detect hypotheses", session, p.explore, p.look),
-            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
+            at_focus,
+            sequence("Uncover the focus", memory=True, children=[
+                PushOccluderAside("Push aside what hides the focus", session, p.explore, at_focus),
+                GazeAtPoint("Look at table centre after uncovering", table.centre_base, p.gaze),
+                selector("Detect after uncovering", memory=True, children=[
+                    FindHypotheses("Detect hypotheses after uncovering", session, p.explore, p.look),
+                    HypothesesAtFocus("Hypotheses at the focus after uncovering", session, p.explore),
+                ]),
+            ]),
         ]),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),

@@ -55,3 +55,22 @@ def search_candidates(points: NDArray[np.float64], hypotheses: list[NDArray[np.i
         return kept, 0
     chains = [c for c in loose_chains(points, hypotheses, hypothesis_params) if len(c) >= explore.min_features]
     return kept + chains, len(chains)
+
+
+def occluder_of_focus(points: NDArray[np.float64], camera: NDArray[np.float64], hypotheses: list[NDArray[np.intp]],
+                      focus_xy: NDArray[np.float64], table_z: float, explore: ExploreParams) -> tuple[int, int] | None:
+    """The hypothesis that hides the focus point: the one (of ``min_features``+ points) with most points (n, 3) between the
+    camera (3,) and the focus (``in_front_of`` a ball of ``focus_radius_m`` about it on the table top at ``table_z``),
+    ``focus_occluder_min_points`` at least; its index into ``hypotheses`` and its count of such points, or None.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if not len(p):
+        return None
+    focus = np.asarray(focus_xy, dtype=float)[:2]
+    front = np.zeros(len(p), bool)
+    front[in_front_of(p, np.asarray(camera, dtype=float), np.array([focus[0], focus[1], table_z]), explore.focus_radius_m)] = True
+    counts = [int(front[h].sum()) if len(h) >= explore.min_features else 0 for h in hypotheses]
+    if not counts or max(counts) < explore.focus_occluder_min_points:
+        return None
+    best = int(np.argmax(counts))
+    return best, counts[best]

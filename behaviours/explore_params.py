@@ -59,6 +59,15 @@ class ExploreParams(ParamGroup):
         0.01, ge=0, description="How far above the highest point at the focus a point in front of it may lie and still be the "
         "object's near side; a higher one belongs to a taller object in front, m (ours: stereo noise of a top face)."
     )
+    focus_uncover: bool = Field(
+        True, description="When nothing is found at the focus point and a hypothesis an arm can push stands in front of it "
+        "(as seen from the camera), that hypothesis is pushed aside once and the focus looked at again (the seed's robot "
+        "pushes to perceive); off, the run fails at once saying the focus is hidden (ours)."
+    )
+    focus_occluder_min_points: int = Field(
+        5, ge=1, description="Points of a hypothesis that must stand in front of the focus point for it to be the one that "
+        "hides it (the points of the hypothesis with most in front count; ours)."
+    )
     search_loose_chains: bool = Field(
         True, description="When a lost object is searched for, the points that no surface hypothesis took but that chain "
         "(steps of hypotheses.link_m) into min_features or more are candidates too: a box's faces after a large push may "

@@ -308,12 +308,14 @@ def test_no_hypothesis_at_the_focus_point_fails_with_a_reason_and_pushes_nothing
     run(root, robot)
     assert root.status == Status.FAILURE
     assert "within 0.08 m of the focus point (0.6, 0.2)" in node(root, "Detect hypotheses").feedback_message
-    # the recovery looked at the points near the focus once more: none there either, nor anything in front
-    assert root.tip().name == "Hypotheses at the focus"
+    # the recovery looked at the points near the focus once more: none there either, nor anything in front to push aside
+    assert node(root, "Hypotheses at the focus").status == Status.FAILURE
+    assert root.tip().name == "Push aside what hides the focus"
     assert "no hypothesis at the focus point (0.6, 0.2), even among the points near it alone: 0 points linked there, fewer than 10" \
         in root.tip().feedback_message
     assert "0 points within 0.08 m of it and none in front of it: too few features there" in root.tip().feedback_message
-    assert push.started == [] and perception.captures == params.look.detect_attempts + 1
+    assert root.tip().feedback_message.endswith("nothing in front of the focus point (0.6, 0.2) to push aside")
+    assert push.started == [] and perception.captures == params.look.detect_attempts + 2
 
 
 def test_a_focus_point_hidden_behind_another_object_fails_saying_so():
@@ -325,8 +327,9 @@ def test_a_focus_point_hidden_behind_another_object_fails_saying_so():
     params = Params(explore=ExploreParams(pushes=1, focus_xy_m=(0.62, 0.2)))
     root, robot, _ = build([front], perception, push, params)
     run(root, robot)
-    assert root.status == Status.FAILURE and root.tip().name == "Hypotheses at the focus"
+    assert root.status == Status.FAILURE and root.tip().name == "Push aside what hides the focus"
     assert "in front of it" in root.tip().feedback_message and "hidden from this view" in root.tip().feedback_message
+    assert "nothing in front of the focus point (0.62, 0.2) to push aside" in root.tip().feedback_message  # it is no hypothesis
     assert push.started == []
 
 
