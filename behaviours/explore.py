@@ -752,12 +752,14 @@ def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: A
 class FindHypotheses(_Exploring):
     """Capture and generate hypotheses (:func:`hypotheses_to_push`) into ``/explore/candidates``; FAILURE when there are none.
 
-    Resets the run's history, recoveries and counters.
+    Resets the run's history, recoveries and counters (``keep_recoveries``: all but the recoveries, for a
+    detection after a recovery such as :class:`PushOccluderAside`).
     """
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams,
+                 keep_recoveries: bool = False) -> None:
         super().__init__(name, session)
-        self.explore, self.look = explore, look
+        self.explore, self.look, self.keep_recoveries = explore, look, keep_recoveries
         self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR,
                                        PUSHED_FROM, MOVED_TO, SEARCHED))
 
@@ -770,7 +772,8 @@ class FindHypotheses(_Exploring):
         hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
         for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None),
                            (PUSHED_FROM, None), (MOVED_TO, None), (SEARCHED, [])):
-            self.bb.set(key, empty)
+            if not (key == RECOVERIES and self.keep_recoveries and self.bb.exists(RECOVERIES)):
+                self.bb.set(key, empty)
         if not hypotheses:
             focus = self.explore.focus_xy_m
             near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
@@ -1998,7 +2001,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
                 PushOccluderAside("Push aside what hides the focus", session, p.explore, at_focus),
                 GazeAtPoint("Look at table centre after uncovering", table.centre_base, p.gaze),
                 selector("Detect after uncovering", memory=True, children=[
-                    FindHypotheses("Detect hypotheses after uncovering", session, p.explore, p.look),
+                    FindHypotheses("Detect hypotheses after uncovering", session, p.explore, p.look, keep_recoveries=True),
                     HypothesesAtFocus("Hypotheses at the focus after uncovering", session, p.explore),
                 ]),
             ]),

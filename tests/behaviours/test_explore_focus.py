@@ -162,3 +162,63 @@ def test_a_lost_object_on_no_surface_is_re_identified_among_the_loose_chains_of_
     else:  # seen from the left too, but on no surface: not a candidate
         assert Status.SUCCESS not in lanes[left] and root.tip().name == "Object gone"
         assert "not seen in any of 4 views" in root.tip().feedback_message
+
+
+class WholeScenesOnly(ScriptedPerception):
+    """Hypotheses of whole scenes only: the points near the focus alone give none."""
+
+    def hypotheses(self, scene):
+        total = sum(len(o.local) for k, o in enumerate(self.objects) if self.visible[k])
+        return super().hypotheses(scene) if len(scene.features) == total else []
+
+
+def hidden_scene(uncover: bool):
+    """A target at the focus point (0.62, 0.2) and, on the line of sight 30 % short of it, a hypothesis that hides it."""
+    focus = np.array([0.62, 0.2, TABLE_Z])
+    target = an_object(0.2, n=30, seed=3)
+    target.patch.centre_base = np.array([0.62, 0.2, 0.8])
+    front = an_object(0.0, n=30, seed=4)
+    front.patch.centre_base = CAMERA + 0.7 * (focus - CAMERA)
+    perception = WholeScenesOnly([front, target], order=[0, 1])
+    perception.visible[1] = False  # hidden until the front one is pushed aside
+    push = ScriptedPush(front, ticks=3)  # a push polled over 3 ticks
+
+    def uncovered(k: int) -> None:
+        if k == 1:  # the front one goes aside: the target shows
+            perception.visible[1] = True
+        else:  # from then on the pushes are the target's
+            push.pushed = target
+
+    push.on_push = uncovered
+    params = Params(explore=ExploreParams(pushes=2, focus_xy_m=(0.62, 0.2), focus_uncover=uncover))
+    return front, target, perception, push, params
+
+
+def test_a_focus_hidden_behind_a_hypothesis_is_uncovered_by_pushing_that_aside_then_the_object_there_is_learned():
+    front, target, perception, push, params = hidden_scene(uncover=True)
+    root, robot, recorder = build([front, target], perception, push, params)
+    names = ["Hypotheses at the focus", "Push aside what hides the focus", "Detect hypotheses after uncovering", "Push"]
+    lanes = trace(root, robot, names)
+    aside, again = lanes["Push aside what hides the focus"], lanes["Detect hypotheses after uncovering"]
+    assert first(lanes["Hypotheses at the focus"], Status.FAILURE) == first(aside, Status.RUNNING)  # the recovery's turn
+    assert changes(aside)[-2:] == [Status.RUNNING, Status.SUCCESS]
+    assert first(aside, Status.SUCCESS) <= first(again, Status.SUCCESS) < first(lanes["Push"], Status.SUCCESS)  # same tick: the head is there
+    assert root.status == Status.SUCCESS
+    assert len(push.started) == 3  # one push aside, then the two of the target
+    assert np.linalg.norm(push.started[0][1] - front.points()[:, :2].mean(axis=0)) < 0.25  # the first went to the front one
+    model = read(explore.MODEL)
+    assert model.pushes == 2
+    assert np.median([f.position[1] for f in model.confirmed]) - target.patch.centre_base[1] == pytest.approx(0.0, abs=0.03)
+    note = [r for r in read(explore.RECOVERIES) if "is hidden behind a hypothesis" in r]
+    assert len(note) == 1 and "pushing it aside with the" in note[0]  # kept by the detection after uncovering
+    assert any(c[0] == "log_text" and c[1][0] == "explore/target" and "pushing it aside" in c[1][1] for c in recorder.calls)
+
+
+def test_with_uncovering_off_a_hidden_focus_fails_saying_what_was_seen_and_why_nothing_was_pushed():
+    front, target, perception, push, params = hidden_scene(uncover=False)
+    root, robot, _ = build([front, target], perception, push, params)
+    trace(root, robot, ["Push aside what hides the focus"])
+    assert root.status == Status.FAILURE and root.tip().name == "Push aside what hides the focus"
+    assert "no hypothesis" in root.tip().feedback_message and "in front of it" in root.tip().feedback_message
+    assert root.tip().feedback_message.endswith("uncovering the focus is off (explore.focus_uncover)")
+    assert push.started == []
