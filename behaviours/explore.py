@@ -9,9 +9,13 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     │ ├ Detect (selector)
     │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
     │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
-    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
-    │ │                                      alone, else the points at the focus as the object; the
-    │ │                                      failure says whether something in front hides the focus
+    │ │ ├ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │ │                                    alone, else the points chained at the focus, else those
+    │ │ │                                    there and on its near side, as the object
+    │ │ └ Uncover the focus (sequence)       a hypothesis in front hides the focus: push it aside once
+    │ │   ├ Push aside what hides the focus  (an arm that reaches it), look again; the failure says
+    │ │   ├ Look at table centre after ...   what was seen at the focus and why nothing was pushed
+    │ │   └ Detect after uncovering          (selector) Detect hypotheses / Hypotheses at the focus again
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -23,8 +27,9 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ ├ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
         │ └ Search the table (sequence)
         │   ├ Look for it (selector)
-        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
-        │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses (and the
+        │   │ │   ...                        chains of points no surface took) by its accumulated descriptors
+        │   │ │                              and colour (one per search point)
         │   │ ├ Find it by colour where    none did: of the hypotheses those views saw that stand where
         │   │ │ something moved            nothing stood before the push, the one of the object's colour
         │   │ └ Object gone                  FAILURE: off the table, or out of every view
