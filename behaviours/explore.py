@@ -9,9 +9,13 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     │ ├ Detect (selector)
     │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
     │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
-    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
-    │ │                                      alone, else the points at the focus as the object; the
-    │ │                                      failure says whether something in front hides the focus
+    │ │ ├ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │ │                                    alone, else the points chained at the focus, else those
+    │ │ │                                    there and on its near side, as the object
+    │ │ └ Uncover the focus (sequence)       a hypothesis in front hides the focus: push it aside once
+    │ │   ├ Push aside what hides the focus  (an arm that reaches it), look again; the failure says
+    │ │   ├ Look at table centre after ...   what was seen at the focus and why nothing was pushed
+    │ │   └ Detect after uncovering          (selector) Detect hypotheses / Hypotheses at the focus again
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -23,8 +27,9 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ ├ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
         │ └ Search the table (sequence)
         │   ├ Look for it (selector)
-        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
-        │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses (and the
+        │   │ │   ...                        chains of points no surface took) by its accumulated descriptors
+        │   │ │                              and colour (one per search point)
         │   │ ├ Find it by colour where    none did: of the hypotheses those views saw that stand where
         │   │ │ something moved            nothing stood before the push, the one of the object's colour
         │   │ └ Object gone                  FAILURE: off the table, or out of every view
@@ -89,6 +94,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
+from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
 from behaviours.explore_target import choose_target, direct_first, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
@@ -312,6 +318,7 @@ class ExploreSession:
         self.table = table
         self.push_params, self.control = push, control
         self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
+        self.hypothesis_params = hypotheses  # the search's loose chains step as the surfaces' pieces do
         self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
@@ -759,12 +766,14 @@ def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: A
 class FindHypotheses(_Exploring):
     """Capture and generate hypotheses (:func:`hypotheses_to_push`) into ``/explore/candidates``; FAILURE when there are none.
 
-    Resets the run's history, recoveries and counters.
+    Resets the run's history, recoveries and counters (``keep_recoveries``: all but the recoveries, for a
+    detection after a recovery such as :class:`PushOccluderAside`).
     """
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams,
+                 keep_recoveries: bool = False) -> None:
         super().__init__(name, session)
-        self.explore, self.look = explore, look
+        self.explore, self.look, self.keep_recoveries = explore, look, keep_recoveries
         self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR,
                                        PUSHED_FROM, MOVED_TO, SEARCHED))
 
@@ -777,7 +786,8 @@ class FindHypotheses(_Exploring):
         hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
         for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None),
                            (PUSHED_FROM, None), (MOVED_TO, None), (SEARCHED, [])):
-            self.bb.set(key, empty)
+            if not (key == RECOVERIES and self.keep_recoveries and self.bb.exists(RECOVERIES)):
+                self.bb.set(key, empty)
         if not hypotheses:
             focus = self.explore.focus_xy_m
             near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
@@ -827,7 +837,9 @@ class HypothesesAtFocus(_Exploring):
     :func:`grown_from`, unless the grown chain's median then lies farther than ``focus_radius_m`` from the
     focus: mostly a neighbour), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
     them (the task named the object there; the pushes' verification keeps only what moves with it).
-    FAILURE (saying how many points lie there) otherwise, or without a focus point.
+    When that chain is short too, the points at the focus and on its near side are the object
+    (:func:`behaviours.explore_focus.near_side_at_focus`: a large box or book shows most of its points on the
+    faces turned to the camera). FAILURE (saying how many points lie there) otherwise, or without a focus point.
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams) -> None:
@@ -850,13 +862,20 @@ class HypothesesAtFocus(_Exploring):
             how = f"{len(hypotheses)} hypotheses among the {len(pool)} points within {self.explore.focus_pool_m} m of it"
         if not hypotheses:
             at = self.linked_at_focus(scene.features.points_base, pool, focus)
-            if len(at) < self.explore.min_features:
-                self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
-                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}"
-                                         f"; {self.hidden(scene, focus)}")
-                return Status.FAILURE
-            hypotheses = [at]
             how = f"the {len(at)} points linked at it taken as the object"
+            if len(at) < self.explore.min_features:
+                side = near_side_at_focus(scene.features.points_base, scene.camera_position, focus,
+                                          float(self.session.table.centre_base[2]), self.explore)
+                if len(side) < self.explore.min_features:
+                    self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
+                                             f"points near it alone: {len(at)} points linked there, fewer than "
+                                             f"{self.explore.min_features}, and {len(side)} there and on its near side; "
+                                             f"{self.hidden(scene, focus)}")
+                    return Status.FAILURE
+                how = (f"the {len(side)} points there and on its near side taken as the object (only {len(at)} linked at "
+                       "it)")
+                at = side
+            hypotheses = [at]
         self.bb.set(BEFORE, scene)
         self.bb.set(CANDIDATES, hypotheses)
         self.note(self.bb, "explore/target", f"no hypothesis of the scene at the focus point {tuple(self.explore.focus_xy_m)}: {how}")
@@ -890,6 +909,69 @@ class HypothesesAtFocus(_Exploring):
         if np.linalg.norm(np.median(points[grown, :2], axis=0) - focus) > e.focus_radius_m:
             return pool[grown_from(points[pool], nearest, e.focus_link_m, e.focus_link_m, e.min_features)]
         return grown
+
+
+class PushOccluderAside(_Exploring):
+    """A recovery when the focus point is hidden: push the hypothesis in front of it aside once, so that it can be seen.
+
+    The seed's robot pushes to perceive. In ``initialise()`` the scene is captured and the hypothesis
+    that hides the focus (:func:`behaviours.explore_focus.occluder_of_focus`) is pushed by the arm on
+    its side of the target point (the other arm when that one does not reach it): the push skills
+    swing objects sideways, off the line of sight. The push is polled until done; the tree then looks
+    at the focus again. FAILURE without a focus point, with ``focus_uncover`` off, when nothing hides
+    it, or when no arm reaches what does, saying why after what ``at_focus`` (the recovery before it)
+    saw; nothing of the push is learned.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, at_focus: py_trees.behaviour.Behaviour) -> None:
+        super().__init__(name, session)
+        self.explore, self.at_focus = explore, at_focus
+        self.bb = _client(self, write=(RECOVERIES,))
+        self._why = ""
+        self._side: ArmSide | None = None
+
+    def initialise(self) -> None:
+        self._side, self._why = None, ""
+        e = self.explore
+        if e.focus_xy_m is None or not e.focus_uncover:
+            self._why = "no focus point" if e.focus_xy_m is None else "uncovering the focus is off (explore.focus_uncover)"
+            return
+        if self.push_skill is None:
+            self._why = self.session.push_skill_error or "no push skill"
+            return
+        scene = self.perception.capture()
+        points = scene.features.points_base
+        hypotheses = self.perception.hypotheses(scene)
+        table_z = float(self.session.table.centre_base[2])
+        found = occluder_of_focus(points, scene.camera_position, hypotheses, np.asarray(e.focus_xy_m), table_z, e)
+        if found is None:
+            self._why = f"nothing in front of the focus point {tuple(e.focus_xy_m)} to push aside"
+            return
+        k, front = found
+        h = hypotheses[k]
+        centre = self.nudged(hypothesis_centre_xy(scene, h, self.session.push_params))
+        median = np.median(points[h, :2], axis=0)
+        side, _ = choose_arm(centre, self.session.push_params, None)
+        sides = [s for s in (side, ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT) if reaches(self.push_skill, s, centre, median)]
+        if not sides:
+            self._why = f"the hypothesis hiding the focus point (at {_xy(median)}, {front} points in front of it) is out of reach"
+            return
+        self._side = sides[0]
+        height = feature_height(points[h], table_z, e.height_percentile)
+        self.push_skill.start(self._side, centre, height_m=height)
+        self.note(self.bb, "explore/target", f"the focus point {tuple(e.focus_xy_m)} is hidden behind a hypothesis at {_xy(median)} "
+                  f"({len(h)} features, {front} in front of it): pushing it aside with the {self._side.value} arm, then looking again")
+
+    def update(self) -> Status:
+        if self._side is None:
+            seen = self.at_focus.feedback_message
+            self.feedback_message = f"{seen}; {self._why}" if seen else self._why
+            return Status.FAILURE
+        if self.push_skill.done():
+            self.feedback_message = f"pushed aside with the {self._side.value} arm"
+            return Status.SUCCESS
+        self.feedback_message = "pushing aside"
+        return Status.RUNNING
 
 
 class _Targeting(_Exploring):
@@ -1039,7 +1121,9 @@ class ReidentifyObject(_Exploring):
 
     The hypothesis with the most descriptor matches that :func:`is_the_object` becomes the object:
     the model moves there by the motion its matches agree on (re-seeded there when they agree on
-    none, its descriptors kept) and it becomes the gaze target. FAILURE when no hypothesis is it.
+    none, its descriptors kept) and it becomes the gaze target. The candidates are the view's hypotheses
+    and the chains of points none of them took (:func:`behaviours.explore_focus.search_candidates`).
+    FAILURE when no candidate is it.
     """
 
     def __init__(self, name: str, session: ExploreSession, where: str, explore: ExploreParams, accumulation: AccumulationParams,
@@ -1053,7 +1137,9 @@ class ReidentifyObject(_Exploring):
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         scene = self.perception.capture()
-        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
+        # the surfaces' hypotheses, then the chains of points no surface took (a box's sparse faces after a large push)
+        hypotheses, loose = search_candidates(scene.features.points_base, self.perception.hypotheses(scene), self.explore,
+                                              self.session.hypothesis_params)
         found = identify(descriptor_stacks(model, _get(self.bb, RETAINED, [])), _get(self.bb, COLOR), scene, hypotheses,
                          self.explore, self.accumulation, self.bag_of_features, self.sift_size_px)
         matches = [k for k, i in enumerate(found) if is_the_object(i, self.explore)]
@@ -1075,6 +1161,7 @@ class ReidentifyObject(_Exploring):
         if not matches:
             best = max(found, key=lambda i: i.matches, default=None)
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
+                                     + (f" ({loose} of them loose chains of points)" if loose else "")
                                      + ("" if best is None else f" (the likest: {best.describe()})"))
             self.recorder.log_text("explore/search", self.feedback_message)
             self.bb.set(SEARCHED, list(_get(self.bb, SEARCHED, [])) + [(scene, hypotheses)])  # for the search by colour
@@ -1943,10 +2030,19 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     def targeting(kind, label):
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features, p.explore)
 
+    at_focus = HypothesesAtFocus("Hypotheses at the focus", session, p.explore)
     find = sequence("Find hypotheses", memory=True, children=[
         selector("Detect", memory=True, children=[
             FindHypotheses("Detect hypotheses", session, p.explore, p.look),
-            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
+            at_focus,
+            sequence("Uncover the focus", memory=True, children=[
+                PushOccluderAside("Push aside what hides the focus", session, p.explore, at_focus),
+                GazeAtPoint("Look at table centre after uncovering", table.centre_base, p.gaze),
+                selector("Detect after uncovering", memory=True, children=[
+                    FindHypotheses("Detect hypotheses after uncovering", session, p.explore, p.look, keep_recoveries=True),
+                    HypothesesAtFocus("Hypotheses at the focus after uncovering", session, p.explore),
+                ]),
+            ]),
         ]),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),
