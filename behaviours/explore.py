@@ -9,9 +9,13 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
     │ ├ Detect (selector)
     │ │ ├ Detect hypotheses                  capture, stereo, on-table points, planes/cylinders (near
     │ │ │                                    ExploreParams.focus_xy_m only, when given), largest first
-    │ │ └ Hypotheses at the focus            none there: the hypotheses of the points near the focus
-    │ │                                      alone, else the points at the focus as the object; the
-    │ │                                      failure says whether something in front hides the focus
+    │ │ ├ Hypotheses at the focus            none there: the hypotheses of the points near the focus
+    │ │ │                                    alone, else the points chained at the focus, else those
+    │ │ │                                    there and on its near side, as the object
+    │ │ └ Uncover the focus (sequence)       a hypothesis in front hides the focus: push it aside once
+    │ │   ├ Push aside what hides the focus  (an arm that reaches it), look again; the failure says
+    │ │   ├ Look at table centre after ...   what was seen at the focus and why nothing was pushed
+    │ │   └ Detect after uncovering          (selector) Detect hypotheses / Hypotheses at the focus again
     │ └ Choose target (selector)             the largest hypothesis an arm can push (or bring back)
     │   ├ Largest hypothesis in reach
     │   ├ Skip out-of-reach hypotheses       the next largest in reach; each one skipped, with its reason
@@ -23,8 +27,9 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ ├ Re-gaze (sequence)               look at the table centre, relocate by descriptors, gaze again
         │ └ Search the table (sequence)
         │   ├ Look for it (selector)
-        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses by
-        │   │ │   ...                        its accumulated descriptors and colour (one per search point)
+        │   │ ├ Search at <point> (sequence) look there, re-identify the object among the hypotheses (and the
+        │   │ │   ...                        chains of points no surface took) by its accumulated descriptors
+        │   │ │                              and colour (one per search point)
         │   │ ├ Find it by colour where    none did: of the hypotheses those views saw that stand where
         │   │ │ something moved            nothing stood before the push, the one of the object's colour
         │   │ └ Object gone                  FAILURE: off the table, or out of every view
@@ -36,7 +41,7 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         ├ Choose arm (selector)
         │ ├ Arm on the object's side         the seed's rule, when its push leaves the object pushable
         │ ├ Other arm keeps it in reach      else the other arm, when its push does
-        │ └ Arm in reach                     else an arm that reaches it (a bring-back follows)
+        │ └ Arm in reach                     else an arm that reaches it, one whose push a bring-back undoes first
         ├ Push                               the chosen arm's learned skill, told the object's height
         ├ Capture                            stereo features after the push (arm back home)
         ├ Verify push (selector)
@@ -89,6 +94,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
+from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
 from behaviours.explore_target import choose_target, direct_first, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
@@ -128,8 +134,9 @@ from skills.learning.accumulation import (
     match_features,
 )
 from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
+from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset
 from skills.vision.masks import convex_hull_mask
-from skills.vision.regions import RegionParams
+from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
@@ -160,7 +167,8 @@ class Snapshot:
 
     ``accumulated`` and ``visible`` are word histograms (None without a vocabulary) of all confirmed
     descriptors so far (with those kept from a re-seeded model) and of the confirmed features seen
-    now; ``color`` the hue-saturation histogram of the image region the visible confirmed features span.
+    now; ``color`` the hue-saturation histogram of the image region the visible confirmed features span;
+    ``regions`` (issue 18) the region histogram of that image region with the region features on, else None.
     """
 
     accumulated: NDArray[np.float64] | None
@@ -168,6 +176,7 @@ class Snapshot:
     color: NDArray[np.float64] | None
     accumulated_descriptors: NDArray[np.float32]
     visible_descriptors: NDArray[np.float32]
+    regions: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -195,6 +204,8 @@ class PushRecord:
     height_m: float | None = None
     tilt_deg: float = 0.0  # the estimated motion's turn about a horizontal axis
     tipped: str = ""
+    predicted_end: tuple[float, float] | None = None  # where the arm choice expected the push to leave the centre, m
+    measured_end: tuple[float, float] | None = None  # the centre as measured after a verified push, m
 
 
 @dataclass(frozen=True)
@@ -307,6 +318,7 @@ class ExploreSession:
         self.table = table
         self.push_params, self.control = push, control
         self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
+        self.hypothesis_params = hypotheses  # the search's loose chains step as the surfaces' pieces do
         self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
@@ -411,10 +423,11 @@ def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArra
 
 
 def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams,
-                  retained: list[NDArray[np.float32]] | None = None) -> Snapshot:
+                  retained: list[NDArray[np.float32]] | None = None, regions: RegionParams | None = None) -> Snapshot:
     """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region.
 
     ``retained``: descriptor stacks (k, 128) kept from a model re-seeded after a tip-over; they count as accumulated.
+    ``regions``: with the region features enabled, the region histogram of that region too (:func:`region_histogram`).
     """
     confirmed = model.confirmed
     stacks = [np.stack(f.descriptors) for f in confirmed] + list(retained or [])
@@ -426,7 +439,10 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
         color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
-    return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32))
+    term = None
+    if regions is not None and regions.enabled and color is not None:
+        term = region_histogram(scene.image, np.array([f.uv for f in visible_features]), regions)
+    return Snapshot(bof_all, bof_visible, color, accumulated.astype(np.float32), visible.astype(np.float32), term)
 
 
 def log_model(recorder: Recorder, model: ObjectModel) -> None:
@@ -750,12 +766,14 @@ def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: A
 class FindHypotheses(_Exploring):
     """Capture and generate hypotheses (:func:`hypotheses_to_push`) into ``/explore/candidates``; FAILURE when there are none.
 
-    Resets the run's history, recoveries and counters.
+    Resets the run's history, recoveries and counters (``keep_recoveries``: all but the recoveries, for a
+    detection after a recovery such as :class:`PushOccluderAside`).
     """
 
-    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams) -> None:
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, look: LookParams,
+                 keep_recoveries: bool = False) -> None:
         super().__init__(name, session)
-        self.explore, self.look = explore, look
+        self.explore, self.look, self.keep_recoveries = explore, look, keep_recoveries
         self.bb = _client(self, write=(CANDIDATES, BEFORE, HISTORY, RECOVERIES, MISSES, TRIED, TIPPED, RETAINED, COLOR,
                                        PUSHED_FROM, MOVED_TO, SEARCHED))
 
@@ -768,7 +786,8 @@ class FindHypotheses(_Exploring):
         hypotheses = _scene_hypotheses(self.perception, scene, self.explore)
         for key, empty in ((HISTORY, []), (RECOVERIES, []), (MISSES, 0), (TRIED, []), (TIPPED, None), (RETAINED, []), (COLOR, None),
                            (PUSHED_FROM, None), (MOVED_TO, None), (SEARCHED, [])):
-            self.bb.set(key, empty)
+            if not (key == RECOVERIES and self.keep_recoveries and self.bb.exists(RECOVERIES)):
+                self.bb.set(key, empty)
         if not hypotheses:
             focus = self.explore.focus_xy_m
             near = "" if focus is None else f" within {self.explore.focus_radius_m} m of the focus point {tuple(focus)}"
@@ -818,7 +837,9 @@ class HypothesesAtFocus(_Exploring):
     :func:`grown_from`, unless the grown chain's median then lies farther than ``focus_radius_m`` from the
     focus: mostly a neighbour), if that point lies within ``focus_radius_m`` of it and there are ``min_features``+ of
     them (the task named the object there; the pushes' verification keeps only what moves with it).
-    FAILURE (saying how many points lie there) otherwise, or without a focus point.
+    When that chain is short too, the points at the focus and on its near side are the object
+    (:func:`behaviours.explore_focus.near_side_at_focus`: a large box or book shows most of its points on the
+    faces turned to the camera). FAILURE (saying how many points lie there) otherwise, or without a focus point.
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams) -> None:
@@ -841,13 +862,20 @@ class HypothesesAtFocus(_Exploring):
             how = f"{len(hypotheses)} hypotheses among the {len(pool)} points within {self.explore.focus_pool_m} m of it"
         if not hypotheses:
             at = self.linked_at_focus(scene.features.points_base, pool, focus)
-            if len(at) < self.explore.min_features:
-                self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
-                                         f"points near it alone: {len(at)} points linked there, fewer than {self.explore.min_features}"
-                                         f"; {self.hidden(scene, focus)}")
-                return Status.FAILURE
-            hypotheses = [at]
             how = f"the {len(at)} points linked at it taken as the object"
+            if len(at) < self.explore.min_features:
+                side = near_side_at_focus(scene.features.points_base, scene.camera_position, focus,
+                                          float(self.session.table.centre_base[2]), self.explore)
+                if len(side) < self.explore.min_features:
+                    self.feedback_message = (f"no hypothesis at the focus point {tuple(self.explore.focus_xy_m)}, even among the "
+                                             f"points near it alone: {len(at)} points linked there, fewer than "
+                                             f"{self.explore.min_features}, and {len(side)} there and on its near side; "
+                                             f"{self.hidden(scene, focus)}")
+                    return Status.FAILURE
+                how = (f"the {len(side)} points there and on its near side taken as the object (only {len(at)} linked at "
+                       "it)")
+                at = side
+            hypotheses = [at]
         self.bb.set(BEFORE, scene)
         self.bb.set(CANDIDATES, hypotheses)
         self.note(self.bb, "explore/target", f"no hypothesis of the scene at the focus point {tuple(self.explore.focus_xy_m)}: {how}")
@@ -881,6 +909,69 @@ class HypothesesAtFocus(_Exploring):
         if np.linalg.norm(np.median(points[grown, :2], axis=0) - focus) > e.focus_radius_m:
             return pool[grown_from(points[pool], nearest, e.focus_link_m, e.focus_link_m, e.min_features)]
         return grown
+
+
+class PushOccluderAside(_Exploring):
+    """A recovery when the focus point is hidden: push the hypothesis in front of it aside once, so that it can be seen.
+
+    The seed's robot pushes to perceive. In ``initialise()`` the scene is captured and the hypothesis
+    that hides the focus (:func:`behaviours.explore_focus.occluder_of_focus`) is pushed by the arm on
+    its side of the target point (the other arm when that one does not reach it): the push skills
+    swing objects sideways, off the line of sight. The push is polled until done; the tree then looks
+    at the focus again. FAILURE without a focus point, with ``focus_uncover`` off, when nothing hides
+    it, or when no arm reaches what does, saying why after what ``at_focus`` (the recovery before it)
+    saw; nothing of the push is learned.
+    """
+
+    def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, at_focus: py_trees.behaviour.Behaviour) -> None:
+        super().__init__(name, session)
+        self.explore, self.at_focus = explore, at_focus
+        self.bb = _client(self, write=(RECOVERIES,))
+        self._why = ""
+        self._side: ArmSide | None = None
+
+    def initialise(self) -> None:
+        self._side, self._why = None, ""
+        e = self.explore
+        if e.focus_xy_m is None or not e.focus_uncover:
+            self._why = "no focus point" if e.focus_xy_m is None else "uncovering the focus is off (explore.focus_uncover)"
+            return
+        if self.push_skill is None:
+            self._why = self.session.push_skill_error or "no push skill"
+            return
+        scene = self.perception.capture()
+        points = scene.features.points_base
+        hypotheses = self.perception.hypotheses(scene)
+        table_z = float(self.session.table.centre_base[2])
+        found = occluder_of_focus(points, scene.camera_position, hypotheses, np.asarray(e.focus_xy_m), table_z, e)
+        if found is None:
+            self._why = f"nothing in front of the focus point {tuple(e.focus_xy_m)} to push aside"
+            return
+        k, front = found
+        h = hypotheses[k]
+        centre = self.nudged(hypothesis_centre_xy(scene, h, self.session.push_params))
+        median = np.median(points[h, :2], axis=0)
+        side, _ = choose_arm(centre, self.session.push_params, None)
+        sides = [s for s in (side, ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT) if reaches(self.push_skill, s, centre, median)]
+        if not sides:
+            self._why = f"the hypothesis hiding the focus point (at {_xy(median)}, {front} points in front of it) is out of reach"
+            return
+        self._side = sides[0]
+        height = feature_height(points[h], table_z, e.height_percentile)
+        self.push_skill.start(self._side, centre, height_m=height)
+        self.note(self.bb, "explore/target", f"the focus point {tuple(e.focus_xy_m)} is hidden behind a hypothesis at {_xy(median)} "
+                  f"({len(h)} features, {front} in front of it): pushing it aside with the {self._side.value} arm, then looking again")
+
+    def update(self) -> Status:
+        if self._side is None:
+            seen = self.at_focus.feedback_message
+            self.feedback_message = f"{seen}; {self._why}" if seen else self._why
+            return Status.FAILURE
+        if self.push_skill.done():
+            self.feedback_message = f"pushed aside with the {self._side.value} arm"
+            return Status.SUCCESS
+        self.feedback_message = "pushing aside"
+        return Status.RUNNING
 
 
 class _Targeting(_Exploring):
@@ -1030,7 +1121,9 @@ class ReidentifyObject(_Exploring):
 
     The hypothesis with the most descriptor matches that :func:`is_the_object` becomes the object:
     the model moves there by the motion its matches agree on (re-seeded there when they agree on
-    none, its descriptors kept) and it becomes the gaze target. FAILURE when no hypothesis is it.
+    none, its descriptors kept) and it becomes the gaze target. The candidates are the view's hypotheses
+    and the chains of points none of them took (:func:`behaviours.explore_focus.search_candidates`).
+    FAILURE when no candidate is it.
     """
 
     def __init__(self, name: str, session: ExploreSession, where: str, explore: ExploreParams, accumulation: AccumulationParams,
@@ -1044,7 +1137,9 @@ class ReidentifyObject(_Exploring):
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         scene = self.perception.capture()
-        hypotheses = [h for h in self.perception.hypotheses(scene) if len(h) >= self.explore.min_features]
+        # the surfaces' hypotheses, then the chains of points no surface took (a box's sparse faces after a large push)
+        hypotheses, loose = search_candidates(scene.features.points_base, self.perception.hypotheses(scene), self.explore,
+                                              self.session.hypothesis_params)
         found = identify(descriptor_stacks(model, _get(self.bb, RETAINED, [])), _get(self.bb, COLOR), scene, hypotheses,
                          self.explore, self.accumulation, self.bag_of_features, self.sift_size_px)
         matches = [k for k, i in enumerate(found) if is_the_object(i, self.explore)]
@@ -1066,6 +1161,7 @@ class ReidentifyObject(_Exploring):
         if not matches:
             best = max(found, key=lambda i: i.matches, default=None)
             self.feedback_message = (f"not among the {len(hypotheses)} hypotheses seen from {self.where}"
+                                     + (f" ({loose} of them loose chains of points)" if loose else "")
                                      + ("" if best is None else f" (the likest: {best.describe()})"))
             self.recorder.log_text("explore/search", self.feedback_message)
             self.bb.set(SEARCHED, list(_get(self.bb, SEARCHED, [])) + [(scene, hypotheses)])  # for the search by colour
@@ -1251,13 +1347,14 @@ class ObjectGone(_Exploring):
 
 
 def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.Generator, accumulation: AccumulationParams,
-                sift_size_px: float, prior: RigidMotion | None = None) -> PushOutcome:
-    """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object)."""
+                sift_size_px: float, prior: RigidMotion | None = None, members: NDArray[np.intp] | None = None) -> PushOutcome:
+    """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object);
+    ``prior`` and ``members``: the motion and the after points of the object found by its regions."""
     rotated = []
     if after.image is not None:
         rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
                                    accumulation.rotation_search_deg, sift_size_px)
-    return model.update(before.features, after.features, rng, rotated, prior)
+    return model.update(before.features, after.features, rng, rotated, prior, members)
 
 
 def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: Scene, hypotheses: list[NDArray[np.intp]],
@@ -1451,8 +1548,20 @@ class _ArmChoice(_Exploring):
             return True, None
         if not reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
             return False, None
-        end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+        end = self.predicted_end(side, s)
         return pushable(self.push_skill, end, end - (s.centre - s.position[:2])), end  # judged there as here: centre or face
+
+    def predicted_end(self, side: ArmSide, s: _Situation) -> NDArray[np.float64]:
+        """Where (2,) ``side``'s push leaves the object: the skill's prediction moved by the run's measured ends
+        (:func:`skills.motion.push_planning.end_offset`), m."""
+        predicted = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
+        return corrected_end(s.centre, predicted, self.end_offset())
+
+    def end_offset(self) -> NDArray[np.float64]:
+        """The (along, across) correction (2,), m, of the next push's predicted end from this run's verified pushes."""
+        measured = [MeasuredPush(r.object_xy, r.predicted_end, r.measured_end) for r in _get(self.bb, HISTORY, [])
+                    if r.kind == "push" and r.moved and r.predicted_end is not None and r.measured_end is not None]
+        return end_offset(measured, self.explore.end_correction_prior_pushes, self.explore.end_correction_max_m)
 
     def commit(self, side: ArmSide, reason: str, s: _Situation, end: NDArray[np.float64] | None, recovery: bool) -> Status:
         self.bb.set(ARM, side)
@@ -1494,24 +1603,28 @@ class OtherArm(_ArmChoice):
             return Status.FAILURE
         seed_ok = reaches(self.push_skill, s.seed_side, s.centre, s.position[:2], self.nudged(s.centre))
         why = (f"{s.seed_side.value} arm's push would leave the object at "
-               f"{_xy(self.push_skill.predicted_end(s.seed_side, s.centre))}, out of reach of both arms" if seed_ok else
+               f"{_xy(self.predicted_end(s.seed_side, s))}, out of reach of both arms" if seed_ok else
                f"{s.seed_side.value} arm cannot reach the object")
         return self.commit(other, f"{why}: {other.value} arm instead ({s.seed_reason})", s, end, recovery=True)
 
 
 class AnyArmInReach(_ArmChoice):
-    """An arm that reaches the object (the seed's first) though its push leaves it out of reach: a bring-back follows."""
+    """An arm that reaches the object though its push leaves it out of reach: a bring-back follows. The seed's arm first,
+    unless only the other arm's push leaves it where a recovery skill can bring it back (else that bring-back never comes)."""
 
     def update(self) -> Status:
         s = self.situation()
         other = ArmSide.LEFT if s.seed_side is ArmSide.RIGHT else ArmSide.RIGHT
-        for side in (s.seed_side, other):
-            if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre)):
-                end = np.asarray(self.push_skill.predicted_end(side, s.centre), dtype=float)
-                return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(end)} "
-                                   f"({s.seed_reason})", s, end, recovery=True)
-        self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
-        return Status.FAILURE
+        ends = {side: self.predicted_end(side, s) for side in (s.seed_side, other)
+                if reaches(self.push_skill, side, s.centre, s.position[:2], self.nudged(s.centre))}
+        if not ends:
+            self.feedback_message = f"object out of reach of both arms at {_xy(s.centre)}"
+            return Status.FAILURE
+        recoverable = [side for side, end in ends.items() if self.push_skill.bring_back_side(end) is not None]
+        side = recoverable[0] if recoverable else next(iter(ends))
+        why = "; a recovery skill brings it back from there" if recoverable else ""
+        return self.commit(side, f"no arm's push keeps the object in reach: {side.value} arm, to leave it at {_xy(ends[side])}"
+                           f"{why} ({s.seed_reason})", s, ends[side], recovery=True)
 
 
 class Push(_Exploring):
@@ -1566,8 +1679,11 @@ class VerifyAndAccumulate(_Exploring):
     With the region features on (issue 18, an object without texture) the object is also
     re-identified in the after scene by colour, place and size, and the slide of its aligned points
     (:func:`region_motion`) checks the descriptors' motion (``ObjectModel.update``'s ``prior``): the
-    descriptors of uniform edges look alike and agree on wrong motions. A model left with too few
-    features by a push verified so is re-seeded at that hypothesis (its pushes kept).
+    descriptors of uniform edges look alike and agree on wrong motions. A push verified so keeps the
+    model's confirmed features (those near that hypothesis' points where the motion puts them are seen
+    again) and adds the hypothesis' other points as candidates; only when fewer confirmed features
+    than a motion needs (``RigidMotionParams.min_inliers``) are seen again (the motion put them where
+    the object is not) is the model re-seeded at that hypothesis (its pushes and descriptors kept).
     """
 
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams,
@@ -1598,21 +1714,25 @@ class VerifyAndAccumulate(_Exploring):
             by_region = region_motion(model, _get(self.bb, COLOR), after, [h for h in found if len(h) >= self.explore.min_features],
                                       self.session.regions, self.bag_of_features)
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
-                              None if by_region is None else by_region[0])
+                              *((None, None) if by_region is None else (by_region[0], by_region[2])))
         if by_region is not None and outcome.motion is by_region[0]:
-            how = ""
-            if len(model.features) < self.explore.min_features:  # too few features followed: the model is the hypothesis now
+            seen = sum(f.visible for f in model.confirmed)
+            how = f"{seen} confirmed features seen again, {outcome.candidates_added} candidates from its {len(by_region[2])} points"
+            if seen < self.rigid_motion.min_inliers:  # too few seen where the motion puts them to bear it out: re-seeded
                 model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
-                how = f"; re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
-            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}){how}")
+                how = f"{seen} confirmed features seen again: re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
+            self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {how}")
         history = list(_get(self.bb, HISTORY, []))
+        predicted = _get(self.bb, PREDICTED_END)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved,
-                            (float(position[0]), float(position[1])), height_m=height)
+                            (float(position[0]), float(position[1])), height_m=height,
+                            predicted_end=None if predicted is None else (float(predicted[0]), float(predicted[1])))
         self.bb.set(TIPPED, None)
         self.bb.set(MOVED_TO, None)
         if outcome.moved:
             self.bb.set(MISSES, 0)
             fill_moved(record, model, outcome)
+            record.measured_end = tuple(float(v) for v in self.centre_xy(model))  # as the next push's query is taken
             history.append(record)
             self.bb.set(HISTORY, history)
             self.bb.set(BEFORE, after)
@@ -1864,7 +1984,7 @@ class SnapshotHistograms(_Exploring):
             self.feedback_message = "nothing moved: no snapshot"
             return Status.SUCCESS
         snapshot = take_snapshot(self.bb.get(MODEL), self.bb.get(AFTER), self.session.vocabulary, self.bag_of_features,
-                                 _get(self.bb, RETAINED, []))
+                                 _get(self.bb, RETAINED, []), self.session.regions)
         history[-1].snapshot = snapshot
         self.bb.set(HISTORY, history)
         charts = getattr(self.recorder, "log_histogram", None)
@@ -1910,10 +2030,19 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     def targeting(kind, label):
         return kind(label, session, p.accumulation, p.rigid_motion, p.bag_of_features, p.explore)
 
+    at_focus = HypothesesAtFocus("Hypotheses at the focus", session, p.explore)
     find = sequence("Find hypotheses", memory=True, children=[
         selector("Detect", memory=True, children=[
             FindHypotheses("Detect hypotheses", session, p.explore, p.look),
-            HypothesesAtFocus("Hypotheses at the focus", session, p.explore),
+            at_focus,
+            sequence("Uncover the focus", memory=True, children=[
+                PushOccluderAside("Push aside what hides the focus", session, p.explore, at_focus),
+                GazeAtPoint("Look at table centre after uncovering", table.centre_base, p.gaze),
+                selector("Detect after uncovering", memory=True, children=[
+                    FindHypotheses("Detect hypotheses after uncovering", session, p.explore, p.look, keep_recoveries=True),
+                    HypothesesAtFocus("Hypotheses at the focus after uncovering", session, p.explore),
+                ]),
+            ]),
         ]),
         selector("Choose target", memory=True, children=[
             targeting(TakeLargest, "Largest hypothesis in reach"),

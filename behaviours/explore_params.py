@@ -45,6 +45,34 @@ class ExploreParams(ParamGroup):
         0.06, gt=0, description="When focus_link_m chains fewer than min_features points there, the step grows up to this, "
         "just far enough to chain min_features (a weakly textured object's points lie 4-6 cm apart), m (ours)."
     )
+    focus_near_side: bool = Field(
+        True, description="When no hypothesis and no chain of min_features points lies at the focus, the object there is its "
+        "points within focus_radius_m of the focus together with the points in front of it (its near side, as seen from the "
+        "camera) no higher than those: a large box or book shows few points at its centre and the rest on its near faces "
+        "(ours)."
+    )
+    focus_near_side_min_points: int = Field(
+        3, ge=1, description="Points within focus_radius_m of the focus the near-side rule needs: with fewer, what stands in "
+        "front hides the focus rather than being the object's near side (ours)."
+    )
+    focus_near_side_rise_m: float = Field(
+        0.01, ge=0, description="How far above the highest point at the focus a point in front of it may lie and still be the "
+        "object's near side; a higher one belongs to a taller object in front, m (ours: stereo noise of a top face)."
+    )
+    focus_uncover: bool = Field(
+        True, description="When nothing is found at the focus point and a hypothesis an arm can push stands in front of it "
+        "(as seen from the camera), that hypothesis is pushed aside once and the focus looked at again (the seed's robot "
+        "pushes to perceive); off, the run fails at once saying the focus is hidden (ours)."
+    )
+    focus_occluder_min_points: int = Field(
+        5, ge=1, description="Points of a hypothesis that must stand in front of the focus point for it to be the one that "
+        "hides it (the points of the hypothesis with most in front count; ours)."
+    )
+    search_loose_chains: bool = Field(
+        True, description="When a lost object is searched for, the points that no surface hypothesis took but that chain "
+        "(steps of hypotheses.link_m) into min_features or more are candidates too: a box's faces after a large push may "
+        "hold too few points each for a plane (ours)."
+    )
     same_hypothesis_m: float = Field(
         0.03, gt=0, description="A hypothesis whose centre lies within this of one already tried, or of a feature of the object "
         "being learned, is the same object and is not tried again, m."
@@ -108,6 +136,15 @@ class ExploreParams(ParamGroup):
     static_frac: float = Field(
         0.5, gt=0, le=1, description="The fraction of a hypothesis' points that stood there before the push for it to be a "
         "neighbour that did not move (dimensionless, ours)."
+    )
+    end_correction_prior_pushes: float = Field(
+        2.0, ge=0, description="A push's predicted end is moved by the mean error (along and across the push) of the ends "
+        "measured after the run's earlier verified pushes, times n / (n + this), n the pushes measured: with few pushes the "
+        "correction is shrunk towards none (0 trusts one push fully), pushes (ours; skills.motion.push_planning)."
+    )
+    end_correction_max_m: float = Field(
+        0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours, "
+        "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
     push_path_radius_m: float = Field(
         0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
