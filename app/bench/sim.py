@@ -24,7 +24,7 @@ from skills.vision.stereo import match_stereo
 #: TinyRenderer with the segmentation pass in every capture (main before the EGL renderer), float pixel noise, the
 #: scene as it is at the call (no camera latency).
 OLD_RENDER = Render(renderer="tiny", noise="float")
-#: The EGL path (the default since session 6: `renderer = "auto"`, `noise = "table"`): scissored clear, no shadow pass.
+#: The EGL path (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise.
 EGL_RENDER = Render(renderer="auto", noise="table")
 #: Main's opt-in EGL path at 290323b: the plugin's whole-buffer clear and shadow-map pass in every drawing, float noise.
 MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float")
