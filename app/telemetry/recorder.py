@@ -589,8 +589,7 @@ class RerunRecorder:
         if not self._node_status or self._tick is None or self._sim_s is None:
             return
         period = self._tick_period_s or 0.0
-        self._rec.set_time("tick", sequence=self._tick + 1)
-        self._rec.set_time("sim_time", duration=self._sim_s + period)
+        self._set_stream_time(self._tick + 1, self._sim_s + period)
         for key, status in self._node_status.items():
             self._rec.log(f"/bt/status/{key}", rr.StateChange(state=status))
 
@@ -611,8 +610,7 @@ class RerunRecorder:
             self._tick_period_s = (float(sim_s) - self._sim_s) / (int(tick) - self._tick)
         self._tick = int(tick)
         self._sim_s = float(sim_s)
-        self._rec.set_time("tick", sequence=self._tick)
-        self._rec.set_time("sim_time", duration=self._sim_s)
+        self._set_stream_time(self._tick, self._sim_s)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush(blocking=False)
 
