@@ -39,6 +39,8 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ ├ Bring back (sequence)            the skill's bring-back (a pull or sweep) until in reach again
         │ └ Out of reach                     FAILURE "object out of reach of both arms at (x, y)"
         ├ Choose arm (selector)
+        │ ├ Other arm frees a jam            the last push moved nothing of the object pushed again: the other arm
+        │ │                                  (pushing it the other way), when it reaches it and keeps it pushable
         │ ├ Arm on the object's side         the seed's rule, when its push leaves the object pushable
         │ ├ Other arm keeps it in reach      else the other arm, when its push does
         │ └ Arm in reach                     else an arm that reaches it, one whose push a bring-back undoes first
@@ -96,7 +98,7 @@ from py_trees.common import Access, Status
 
 from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
-from behaviours.explore_target import choose_target, direct_first, on_push_path
+from behaviours.explore_target import choose_target, direct_first, jammed_arm, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
@@ -1577,6 +1579,37 @@ class _ArmChoice(_Exploring):
         return Status.SUCCESS
 
 
+class FreeJam(_ArmChoice):
+    """After a push that moved nothing of an object pushed again (:func:`behaviours.explore_target.jammed_arm`), the other
+    arm, which pushes it the other way: what blocks it lies in the first push's direction (``ExploreParams.jam_other_arm``).
+
+    The other arm counts as reaching it when it reaches the centre nudged ``jam_reach_extra_m`` farther towards the target
+    point (its query held at its range's edge; the push line must still meet the object), and its push must leave the
+    object pushable. FAILURE otherwise: the seed's rule chooses.
+    """
+
+    def update(self) -> Status:
+        history = _get(self.bb, HISTORY, [])
+        blocked = jammed_arm([r.kind for r in history], [r.moved for r in history],
+                             [r.hypothesis_changed or bool(r.tipped) for r in history], [r.arm for r in history])
+        if not self.explore.jam_other_arm or blocked is None or self.push_skill is None:
+            self.feedback_message = "no jammed push to free"
+            return Status.FAILURE
+        s = self.situation()
+        other = ArmSide.LEFT if blocked == ArmSide.RIGHT.value else ArmSide.RIGHT
+        farther = nudged_centre(s.centre, self.push.model_copy(
+            update={"centre_tolerance_m": self.push.centre_tolerance_m + self.explore.jam_reach_extra_m}))
+        if not reaches(self.push_skill, other, s.centre, s.position[:2], self.nudged(s.centre), farther):
+            self.feedback_message = f"push {len(history)} moved nothing; the {other.value} arm cannot reach the object at {_xy(s.centre)}"
+            return Status.FAILURE
+        end = self.predicted_end(other, s)
+        if not pushable(self.push_skill, end, end - (s.centre - s.position[:2])):
+            self.feedback_message = f"push {len(history)} moved nothing; the {other.value} arm's push would leave it at {_xy(end)}"
+            return Status.FAILURE
+        return self.commit(other, f"push {len(history)} by the {blocked} arm moved nothing: the {other.value} arm pushes it the "
+                           f"other way ({s.seed_reason})", s, end, recovery=True)
+
+
 class ArmBySide(_ArmChoice):
     """The seed's rule (:func:`choose_arm`), when that arm reaches the object and its push leaves it pushable."""
 
@@ -2089,6 +2122,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         OutOfReach("Out of reach", session, table, p.explore),
     ])
     choose_arm_ = selector("Choose arm", memory=True, children=[
+        FreeJam("Other arm frees a jam", session, table, p.explore, p.push),
         ArmBySide("Arm on the object's side", session, table, p.explore, p.push),
         OtherArm("Other arm keeps it in reach", session, table, p.explore, p.push),
         AnyArmInReach("Arm in reach", session, table, p.explore, p.push),

@@ -146,6 +146,18 @@ class ExploreParams(ParamGroup):
         0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours, "
         "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
+    jam_other_arm: bool = Field(
+        True, description="A push of the object that moved nothing while it was pushed again (no other hypothesis taken) is "
+        "followed by the other arm's push, which pushes it the other way: what jams it (a neighbour, the blocked side) lies "
+        "in the first push's direction (ours; bench explore: a book pushed three times into a neighbour by the arm on its "
+        "side). Off: the arm by the object's side again, as before."
+    )
+    jam_reach_extra_m: float = Field(
+        0.02, ge=0, description="For that push the other arm counts as reaching the object when it reaches its centre moved "
+        "this much farther towards the target point than centre_tolerance_m does: its query held at its coached range's "
+        "edge, the push line must still meet the object (PushParams.contact_offset_m); a push that misses moves nothing "
+        "again, m (ours)."
+    )
     push_path_radius_m: float = Field(
         0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
         "hypothesis one of whose points lies this close to the push's path (from where the object stood to the skill's "

@@ -1,6 +1,6 @@
 """Target choice and push-path plausibility of the exploration (issue 13): which hypothesis to learn, where a push can take it.
 
-Two rules, both pure functions of what the tree already knows (no ports):
+Rules, all pure functions of what the tree already knows (no ports):
 
 - :func:`choose_target`: without a focus point the largest hypothesis an arm pushes *directly* is
   taken ahead of a larger one that only a recovery (a sweep or a pull) could bring into reach: a
@@ -12,6 +12,8 @@ Two rules, both pure functions of what the tree already knows (no ports):
   the skill's predicted end; a hypothesis found by colour after a push is the object only if it lies
   within ``ExploreParams.push_path_radius_m`` of that path (world 20: a push from (0.55, -0.02) m
   predicted to end near (0.57, 0.09) m was "followed" by colour to a neighbour at (0.76, 0.31) m).
+- :func:`jammed_arm`: a push that moved nothing of an object pushed again names the arm whose direction is blocked
+  (world 31: a book pushed into a neighbour three times by the arm on its side); the other arm pushes it next.
 """
 
 from __future__ import annotations
@@ -72,3 +74,24 @@ def on_push_path(points_xy: NDArray[np.float64], start_xy: NDArray[np.float64], 
     if end_xy is None or not len(points_xy):
         return end_xy is None
     return min(distance_to_path(p, start_xy, end_xy) for p in np.asarray(points_xy, dtype=float)[:, :2]) <= radius_m
+
+
+def jammed_arm(kinds: list[str], moved: list[bool], replaced: list[bool], arms: list[str]) -> str | None:
+    """The arm whose last push of the object moved nothing though the object was pushed again, or None.
+
+    Parameters
+    ----------
+    kinds, moved, replaced, arms : lists of the same length n, oldest first
+        Per record of the loop: its kind (``"push"`` or ``"bring back"``), whether the object moved, whether the record
+        replaced the object (another hypothesis taken after the miss, or the object found fallen), and the arm
+        (``"left"``/``"right"``).
+
+    Returns
+    -------
+    str or None
+        The last record's arm when it is a push that moved nothing and kept the object (a jam: the next push goes the
+        other way); None otherwise (nothing pushed yet, the object moved or was replaced, a bring-back).
+    """
+    if not kinds or kinds[-1] != "push" or moved[-1] or replaced[-1]:
+        return None
+    return arms[-1]
