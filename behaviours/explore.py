@@ -1580,8 +1580,9 @@ class _ArmChoice(_Exploring):
 
 
 class FreeJam(_ArmChoice):
-    """After a push that moved nothing of an object pushed again (:func:`behaviours.explore_target.jammed_arm`), the other
-    arm, which pushes it the other way: what blocks it lies in the first push's direction (``ExploreParams.jam_other_arm``).
+    """After a push that moved nothing of an object pushed again (:func:`behaviours.explore_target.jammed_arm`) that earlier
+    pushes moved (a hypothesis never moved may be no object, or missed), the other arm, which pushes it the other way: what
+    blocks it lies in the first push's direction (``ExploreParams.jam_other_arm``).
 
     The other arm counts as reaching it when it reaches the centre nudged ``jam_reach_extra_m`` farther towards the target
     point (its query held at its range's edge; the push line must still meet the object), and its push must leave the
@@ -1592,8 +1593,9 @@ class FreeJam(_ArmChoice):
         history = _get(self.bb, HISTORY, [])
         blocked = jammed_arm([r.kind for r in history], [r.moved for r in history],
                              [r.hypothesis_changed or bool(r.tipped) for r in history], [r.arm for r in history])
-        if not self.explore.jam_other_arm or blocked is None or self.push_skill is None:
-            self.feedback_message = "no jammed push to free"
+        model: ObjectModel = self.bb.get(MODEL)
+        if not self.explore.jam_other_arm or blocked is None or self.push_skill is None or model.pushes == 0:
+            self.feedback_message = "no jammed push to free"  # a hypothesis never moved may be no object: not a jam
             return Status.FAILURE
         s = self.situation()
         other = ArmSide.LEFT if blocked == ArmSide.RIGHT.value else ArmSide.RIGHT

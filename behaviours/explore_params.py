@@ -147,7 +147,8 @@ class ExploreParams(ParamGroup):
         "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
     jam_other_arm: bool = Field(
-        True, description="A push of the object that moved nothing while it was pushed again (no other hypothesis taken) is "
+        True, description="A push that moved nothing of an object earlier pushes moved, pushed again (no other hypothesis "
+        "taken), is "
         "followed by the other arm's push, which pushes it the other way: what jams it (a neighbour, the blocked side) lies "
         "in the first push's direction (ours; bench explore: a book pushed three times into a neighbour by the arm on its "
         "side). Off: the arm by the object's side again, as before."

@@ -10,6 +10,7 @@ from py_trees.common import Status
 from app.params import Params
 from behaviours import explore
 from behaviours.explore_params import ExploreParams
+from behaviours.explore_target import jammed_arm
 from behaviours.ports import ArmSide
 from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset, push_frame
 from tests.behaviours.test_explore_tree import ScriptedPerception, ScriptedPush, an_object, build, first, read, trace, within
@@ -106,3 +107,64 @@ def test_when_no_push_keeps_the_object_in_reach_the_arm_whose_push_leaves_it_rec
     assert push.started[0][0] is ArmSide.LEFT and "a recovery skill brings it back from there" in history[0].reason
     assert [r.kind for r in history][:2] == ["push", "bring back"] and push.brought[0][0] is ArmSide.RIGHT
     assert first(lanes["Bring object back"], Status.RUNNING) > start and Status.FAILURE not in lanes["Out of reach"]
+
+
+def test_the_jammed_arm_is_the_last_push_that_moved_nothing_of_the_object_pushed_again():
+    assert jammed_arm([], [], [], []) is None
+    assert jammed_arm(["push", "push"], [True, False], [False, False], ["left", "right"]) == "right"
+    assert jammed_arm(["push"], [True], [False], ["right"]) is None  # it moved
+    assert jammed_arm(["push"], [False], [True], ["right"]) is None  # another hypothesis was taken: no jam of this one
+    assert jammed_arm(["push", "bring back"], [False, False], [False, False], ["right", "left"]) is None
+
+
+def jammed_object():
+    """An object right of the target point whose first push (right arm) moves it 3 cm towards +y, where it jams: the right
+    arm's later pushes cannot move it; the left arm's push moves it 4 cm towards -y."""
+    obj = an_object(-0.10)
+    perception, push = ScriptedPerception([obj]), ScriptedPush(obj, ticks=3)
+    push.throws = {ArmSide.RIGHT: 0.03, ArmSide.LEFT: 0.04}
+    push.on_push = lambda k: push.throws.update({ArmSide.RIGHT: 0.0}) if k == 2 else None
+    return obj, perception, push
+
+
+@pytest.mark.parametrize("free", [True, False])
+def test_a_push_that_moved_nothing_is_followed_by_the_other_arms_push_the_other_way(free):
+    obj, perception, push = jammed_object()
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=2, jam_other_arm=free)))
+    lanes = trace(root, robot, ["Other arm frees a jam", "Arm on the object's side", "Push"])
+    history = read(explore.HISTORY)
+    if not free:  # the seed's arm pushes into the jam three times
+        assert [s for s, _ in push.started] == [ArmSide.RIGHT] * 4 and [r.moved for r in history] == [True] + [False] * 3
+        assert root.status == Status.FAILURE and "3 pushes in a row" in root.tip().feedback_message
+        assert Status.SUCCESS not in lanes["Other arm frees a jam"]
+        return
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    # right (moved it), right (jammed), left (moved it the other way)
+    assert [s for s, _ in push.started] == [ArmSide.RIGHT, ArmSide.RIGHT, ArmSide.LEFT]
+    assert [r.moved for r in history] == [True, False, True]
+    assert "push 2 by the right arm moved nothing: the left arm pushes it the other way" in history[2].reason
+    assert any("pushes it the other way" in r for r in read(explore.RECOVERIES))
+    starts = [k for k, s in enumerate(lanes["Push"]) if s == Status.RUNNING and lanes["Push"][k - 1] != Status.RUNNING]
+    for k in starts[:2]:  # no jam yet: the seed's arm
+        assert lanes["Other arm frees a jam"][k] == Status.FAILURE and lanes["Arm on the object's side"][k] == Status.SUCCESS
+    assert lanes["Other arm frees a jam"][starts[2]] == Status.SUCCESS  # the selector stops there: the seed's arm is not asked
+    assert lanes["Arm on the object's side"][starts[2]] == Status.INVALID
+
+
+def test_a_miss_of_a_hypothesis_never_moved_is_no_jam():
+    obj, perception, push = jammed_object()
+    push.throws[ArmSide.RIGHT] = 0.0  # the first push already moves nothing: perhaps no object, perhaps missed
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=2)))
+    lanes = trace(root, robot, ["Other arm frees a jam", "Push"])
+    assert root.status == Status.FAILURE and "3 pushes in a row" in root.tip().feedback_message
+    assert [s for s, _ in push.started] == [ArmSide.RIGHT] * 3 and Status.SUCCESS not in lanes["Other arm frees a jam"]
+
+
+def test_a_jam_the_other_arm_cannot_reach_is_pushed_by_the_seeds_arm_as_before():
+    obj, perception, push = jammed_object()
+    push.reach = lambda side, xy: side is ArmSide.RIGHT
+    root, robot, recorder = build([obj], perception, push, Params(explore=ExploreParams(pushes=2)))
+    lanes = trace(root, robot, ["Other arm frees a jam", "Push"])
+    assert root.status == Status.FAILURE and "3 pushes in a row" in root.tip().feedback_message
+    assert [s for s, _ in push.started] == [ArmSide.RIGHT] * 4
+    assert Status.SUCCESS not in lanes["Other arm frees a jam"] and Status.FAILURE in lanes["Other arm frees a jam"]
