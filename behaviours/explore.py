@@ -2094,11 +2094,11 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         for where, point in search_points(table, p.explore)
     ]
     keep_in_view = selector("Keep object in view", memory=True, children=[
-        GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
+        GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         sequence("Re-gaze", memory=True, children=[
             GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
             Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion, p.bag_of_features),
-            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
+            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         ]),
         sequence("Search the table", memory=True, children=[
             selector("Look for it", memory=True, children=[
@@ -2107,7 +2107,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
                                 p.bag_of_features),
                 ObjectGone("Object gone", session, table, p.explore),
             ]),
-            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo),
+            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         ]),
     ])
     keep_in_reach = selector("Keep object in reach", memory=True, children=[

@@ -146,6 +146,13 @@ class ExploreParams(ParamGroup):
         0.08, ge=0, description="Largest correction of a push's predicted end by the run's measured ends (0: off), m (ours, "
         "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
+    anchored_gaze: bool = Field(
+        True, description="The gazes at the object re-find it each frame among the sightings by the points of the target as "
+        "the gaze began (the object stands still while the head turns), kept to those points, rather than by the last "
+        "frame's target: a small piece of it lost the next frame, or a neighbour 2-3 cm away whose points its chain joined, "
+        "no longer takes the target along (ours; bench explore: a box lost while in view). Off: frame to frame, as the look "
+        "task does."
+    )
     jam_other_arm: bool = Field(
         True, description="A push that moved nothing of an object earlier pushes moved, pushed again (no other hypothesis "
         "taken), is "

@@ -155,21 +155,25 @@ class GazeAt(_Perceiving):
     """
 
     def __init__(
-        self, name: str, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams
+        self, name: str, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams,
+        anchored: bool = False,
     ) -> None:
         super().__init__(name, table, segmentation, stereo)
         self.gaze = gaze
+        self.anchored = anchored  # re-find the target as it was when the gaze began (perception.reacquire_anchored)
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(TARGET, access=Access.WRITE)
         self.blackboard.register_key(GAZE_ERROR, access=Access.WRITE)
         self._start_s = 0.0
         self._lost = 0
         self._centred = 0
+        self._anchor = None
 
     def initialise(self) -> None:
         self._start_s = self.robot.clock.now_s()
         self._lost = 0
         self._centred = 0
+        self._anchor = self.blackboard.get(TARGET) if self.anchored and self.blackboard.exists(TARGET) else None
 
     def update(self) -> Status:
         if not self.blackboard.exists(TARGET):
@@ -180,7 +184,7 @@ class GazeAt(_Perceiving):
             return Status.FAILURE
         observation = self.observe()
         previous = self.blackboard.get(TARGET)
-        target = reacquire(observation.sightings, previous, self.gaze.track_radius_m)
+        target = reacquire(observation.sightings, previous, self.gaze.track_radius_m, self._anchor)
         if target is None:
             self._lost += 1
             self._centred = 0

@@ -55,12 +55,17 @@ def observe(
     return Observation(frame, matches, candidates, sightings, region_count)
 
 
-def reacquire(sightings: list[Sighting], previous: Sighting, radius_m: float) -> Sighting | None:
+def reacquire(sightings: list[Sighting], previous: Sighting, radius_m: float, anchor: Sighting | None = None) -> Sighting | None:
     """The sighting with a point nearest any point of the previous target, if within ``radius_m``.
 
     Sightings of one object split and merge from frame to frame as texture points come and go;
     whichever piece holds points next to the old ones belongs to the same object.
+
+    With ``anchor`` (the target as a gaze began: the object stands still while the head turns) the
+    choice is :func:`reacquire_anchored`'s instead, and ``previous`` is not used.
     """
+    if anchor is not None:
+        return reacquire_anchored(sightings, anchor, radius_m)
     if not sightings:
         return None
     tree = cKDTree(previous.points_base)
@@ -70,6 +75,33 @@ def reacquire(sightings: list[Sighting], previous: Sighting, radius_m: float) ->
         if distance <= best_distance:
             best, best_distance = sighting, distance
     return best
+
+
+def reacquire_anchored(sightings: list[Sighting], anchor: Sighting, radius_m: float) -> Sighting | None:
+    """The sighting with the most points within ``radius_m`` of the ``anchor``'s points, cut down to those points; None if none has one.
+
+    Tracked from frame to frame (:func:`reacquire` from the last frame's target), the target drifts:
+    a small piece of the object nearest the old points may be gone the next frame (the target is
+    lost though the object is in view), and a chain that joined a neighbour 2-3 cm away moves the
+    target onto it. Compared with the target as the gaze began, and kept to the points that lie
+    where that target's did, it stays on the object. On a tie the sighting whose nearest point lies
+    nearest wins; the result keeps the chosen points' image and base coordinates (its centroid in
+    the base frame is their mean, as :func:`behaviours.explore.sighting_of` makes a target).
+    """
+    if not sightings or not len(anchor.points_base):
+        return None
+    tree = cKDTree(anchor.points_base)
+    best, best_key, best_near = None, (0, -np.inf), None
+    for sighting in sightings:
+        distance = tree.query(sighting.points_base)[0]
+        near = distance <= radius_m
+        key = (int(near.sum()), -float(distance.min()))
+        if near.any() and key > best_key:
+            best, best_key, best_near = sighting, key, near
+    if best is None:
+        return None
+    points, uv = best.points_base[best_near], best.uv[best_near]
+    return Sighting(uv, points, np.median(points, axis=0), uv.mean(axis=0), points.mean(axis=0))
 
 
 def nearest_sighting(
