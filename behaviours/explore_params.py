@@ -147,11 +147,12 @@ class ExploreParams(ParamGroup):
         "not tuned: a larger error is a push gone wrong -- a tip, a neighbour in the way -- and no rule for the next one)."
     )
     anchored_gaze: bool = Field(
-        True, description="The gazes at the object re-find it each frame among the sightings by the points of the target as "
+        False, description="The gazes at the object re-find it each frame among the sightings by the points of the target as "
         "the gaze began (the object stands still while the head turns), kept to those points, rather than by the last "
         "frame's target: a small piece of it lost the next frame, or a neighbour 2-3 cm away whose points its chain joined, "
-        "no longer takes the target along (ours; bench explore: a box lost while in view). Off: frame to frame, as the look "
-        "task does."
+        "no longer takes the target along (ours). Off (the default): frame to frame, as the look task does. Measured on "
+        "(opt-in): bench explore default seed world 20 is no longer lost (3 pushes, then out of reach), 10 sampled worlds "
+        "complete as before; seed 1318005 worlds 0-9 stay 8/10 (world 2 completes, world 9 is lost after its 4th push)."
     )
     jam_other_arm: bool = Field(
         True, description="A push that moved nothing of an object earlier pushes moved, pushed again (no other hypothesis "
