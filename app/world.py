@@ -125,11 +125,13 @@ class Render(_Model):
         0.0, ge=0, description="Draw the robot's visual meshes simplified by vertex clustering on a grid of this cell, m (collision "
                                  "geometry untouched); 0 draws pybullet_data's full meshes (~15k triangles per arm, the old path).")
     worker: bool = Field(
-        False, description="Draw the stereo pair in a render process beside the simulation (its own pybullet client "
-                           "mirroring the scene's visual bodies, fed the poses at each exposure), so a capture is drawn on "
-                           "the other core while physics and control go on and handed over one camera period later; "
-                           "needs latency_frames >= 1 (ignored at 0, where a capture shows the scene as it is at the "
-                           "call). The same images as false, drawn in the simulation's process (the old path).")
+        True, description="Draw the stereo pair in a render process beside the simulation (its own pybullet client "
+                          "mirroring the scene's visual bodies, started at the first drawing): at latency_frames >= 1 it is "
+                          "fed the poses at each exposure, so a capture is drawn on the other core while physics and control "
+                          "go on and handed over one camera period later; at 0 (and for the viewer's images) it draws the "
+                          "right camera while the simulation draws the left. The same images as false, drawn in the "
+                          "simulation's process (the old path); make run's main thread, loaded: TinyRenderer 28.2 -> "
+                          "TBD s CPU (README, make run on two cores).")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "

@@ -15,6 +15,11 @@ idle, and only changes speed: a capture whose frame was not drawn ahead asks for
 simulated time nothing happens meanwhile. The parent's pixel noise is added after the hand-over, from
 the run's own random stream.
 
+At ``latency_frames = 0`` (a capture shows the scene as it is at the call) and for the recording's viewer images,
+the two cameras are drawn side by side instead (:meth:`RenderWorker.start_camera`): the child draws the right camera
+from the poses of the moment while the parent draws the left, so a capture costs one camera's drawing in wall time,
+with the same images.
+
 Bodies created after the scene (a pusher sphere, a coach's marker) are mirrored when they are
 single-link bodies of primitive shapes (their colour; a texture is not mirrored) (:func:`mirror_shapes`); an exposure that holds any
 other new body is drawn in the parent (:meth:`RenderWorker.can_draw` False), so what the cameras see
@@ -65,21 +70,29 @@ class MirrorShape:
     rgba: tuple[float, ...]
 
 
+#: The cameras a drawing may ask for.
+CAMERAS = ("left", "right")
+
+
 @dataclass(frozen=True)
 class Exposure:
-    """What the child needs to draw one exposure: its index and every body's pose then."""
+    """What the child needs to draw one exposure: its index and every body's pose then; which cameras, at what size
+    (width, height) px (None: the rig's)."""
 
     index: int
     poses: tuple[BodyPose, ...]
+    cameras: tuple[str, ...] = CAMERAS
+    size_px: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
 class Drawn:
-    """The child's answer: both cameras' RGB images (h, w, 3) uint8 and their poses (4, 4) in the base frame."""
+    """The child's answer: the cameras' RGB images (h, w, 3) uint8 (None for a camera not asked for) and their poses
+    (4, 4) in the base frame."""
 
     index: int
-    left: NDArray[np.uint8]
-    right: NDArray[np.uint8]
+    left: NDArray[np.uint8] | None
+    right: NDArray[np.uint8] | None
     left2base: NDArray[np.float64]
     right2base: NDArray[np.float64]
 
@@ -161,7 +174,9 @@ class _Mirror:
             self._posed[body] = pose
         self.state.invalidate()
         left2base, right2base = self.stereo.camera_poses()
-        return Drawn(exposure.index, self.stereo.image(left2base), self.stereo.image(right2base), left2base, right2base)
+        left, right = (self.stereo.image(pose, exposure.size_px) if camera in exposure.cameras else None
+                       for camera, pose in zip(CAMERAS, (left2base, right2base)))
+        return Drawn(exposure.index, left, right, left2base, right2base)
 
     def close(self) -> None:
         with quiet_stdout():
@@ -230,9 +245,18 @@ class RenderWorker:
         self._sent: list[int] = []  # exposure indices asked for, oldest first (answers come in this order)
         self._done: dict[int, Drawn] = {}
         self._ready = False
+        self._next_ticket = -1  # one-camera drawings (:meth:`start_camera`) are numbered -1, -2, ...: never an exposure's index
         #: Exposures the child drew (ahead or on demand), and those of them a capture handed over.
         self.drawn_count = 0
         self.used_count = 0
+        self._setup = (world.model_dump_json(), str(urdf_path), int(seed), renderer)
+        # Started at the first drawing asked of it (:meth:`ready`): a simulation that never draws starts no process.
+        self._process: subprocess.Popen | None = None
+        self._conn: multiprocessing.connection.Connection | None = None
+
+    def _start(self) -> None:
+        if self._process is not None:
+            return
         # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
         # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
         ours, theirs = socket.socketpair()
@@ -242,7 +266,17 @@ class RenderWorker:
         finally:
             theirs.close()
         self._conn = multiprocessing.connection.Connection(ours.detach())
-        self._send((world.model_dump_json(), str(urdf_path), int(seed), renderer))
+        self._send(self._setup)
+
+    def ready(self, wait: bool = False) -> bool:
+        """Whether the child has built its scene and draws (starting it on the first call); ``wait``: until it has.
+
+        Until then every drawing is made in the simulation's process: the same images, so which process drew a frame
+        never changes a run (it depends on the wall clock)."""
+        self._start()
+        if not self._ready and (wait or self._conn.poll(0) or self._process.poll() is not None):
+            self._wait_ready()  # raises if the child died
+        return self._ready
 
     # --- the parent's protocol -----------------------------------------------------------------
     def _receive(self) -> tuple[str, Any]:
@@ -284,10 +318,12 @@ class RenderWorker:
                 raise RenderWorkerError(f"the render worker answered {kind!r} out of turn")
             self._sent.pop(0)
             self._done[drawn.index] = drawn
-            self.drawn_count += 1
+            self.drawn_count += drawn.index >= 0  # exposures only, not one-camera drawings
 
     def can_draw(self, client: int, poses: tuple[BodyPose, ...]) -> bool:
         """Whether the child can draw a scene with ``poses`` (every late body mirrored; mirrors them on the way)."""
+        if not self.ready():
+            return False
         bodies = {pose.body for pose in poses}
         for body in sorted(bodies - self._scene_bodies - self._late - self._unsupported):
             shapes = mirror_shapes(client, body)
@@ -317,17 +353,40 @@ class RenderWorker:
         self._send(("draw", Exposure(index, poses)))
         self._sent.append(index)
 
+    def start_camera(self, poses: tuple[BodyPose, ...], camera: str, size_px: tuple[int, int] | None = None) -> int:
+        """Have the child draw one camera (``"left"`` or ``"right"``) of the scene at ``poses`` at ``size_px`` (width, height;
+        None: the rig's) while the caller draws the other (call :meth:`can_draw` first); returns at once with a ticket for
+        :meth:`finish_camera`. The child draws what this process would: the same image."""
+        if camera not in CAMERAS:
+            raise ValueError(f"camera: expected one of {CAMERAS}, got {camera!r}")
+        self._wait_ready()
+        ticket, self._next_ticket = self._next_ticket, self._next_ticket - 1
+        self._send(("draw", Exposure(ticket, poses, (camera,), size_px)))
+        self._sent.append(ticket)
+        return ticket
+
+    def finish_camera(self, ticket: int) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
+        """The image (h, w, 3) uint8 and camera pose (4, 4) of :meth:`start_camera`'s ``ticket`` (waits for it)."""
+        self._collect(block_for=ticket)
+        drawn = self._done.pop(ticket)
+        return (drawn.left, drawn.left2base) if drawn.left is not None else (drawn.right, drawn.right2base)
+
     def drawn(self, index: int, poses: tuple[BodyPose, ...]) -> Drawn:
         """Exposure ``index``'s images: drawn ahead, or asked for now and waited for; older answers are dropped."""
         self.request(index, poses)
         self._collect(block_for=index)
-        for old in [k for k in self._done if k < index]:
+        for old in [k for k in self._done if 0 <= k < index]:
             del self._done[old]
         self.used_count += 1
         return self._done[index]
 
     def close(self) -> None:
-        """Stop the child (it exits when asked or when its end of the socket closes)."""
+        """Stop the child (it exits when asked or when its end of the socket closes; one still building its scene is
+        killed at once)."""
+        if self._process is None:
+            return
+        if not self._ready and self._process.poll() is None:
+            self._process.kill()
         if self._process.poll() is None:
             try:
                 self._conn.send(("stop", None))
@@ -342,4 +401,5 @@ class RenderWorker:
 
     @property
     def pid(self) -> int | None:
-        return self._process.pid
+        """The child's process id (None before it started)."""
+        return None if self._process is None else self._process.pid

@@ -615,7 +615,21 @@ class SimStereo:
         rig = self._rig
         size = (max(1, round(rig.width_px * rig.viewer_scale)), max(1, round(rig.height_px * rig.viewer_scale)))
         calibration = StereoCalibration(sim_intrinsics(rig, self.renderer, size), rig.baseline, left2base)
-        return StereoFrame(self._clock.now_s(), self.image(left2base, size), self.image(right2base, size), calibration)
+        left, right = self._pair(left2base, right2base, size)
+        return StereoFrame(self._clock.now_s(), left, right, calibration)
+
+    def _pair(self, left2base: NDArray[np.float64], right2base: NDArray[np.float64],
+              size_px: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Both cameras' RGB images (h, w, 3) uint8 of the scene as it stands; with an idle render worker the right one
+        is drawn there while this process draws the left (the same images, in one camera's wall time)."""
+        ticket = None
+        if self.worker is not None and self.worker.idle:
+            poses = self._snapshots.take()
+            if self.worker.can_draw(self._state.client, poses):
+                ticket = self.worker.start_camera(poses, "right", size_px)
+        left = self.image(left2base, size_px)
+        right = self.image(right2base, size_px) if ticket is None else self.worker.finish_camera(ticket)[0]
+        return left, right
 
     def _expose(self, stamp_s: float) -> tuple[np.ndarray, np.ndarray, NDArray[np.float64]]:
         """Render both cameras from the bodies' current poses; (left rgb, right rgb, left2base); sets :attr:`last_truth`."""
@@ -625,7 +639,7 @@ class SimStereo:
             rgb_r, depth_r, seg_r = self._render(right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
         else:
-            rgb_l, rgb_r = self.image(left2base), self.image(right2base)
+            rgb_l, rgb_r = self._pair(left2base, right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, None, None, None, None)
         return rgb_l, rgb_r, left2base
 

@@ -92,7 +92,7 @@ class Simulation:
         head.set_target(math.radians(world.robot.head.pan_deg), math.radians(world.robot.head.tilt_deg))
         stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA), self.renderer)
         rig = world.robot.stereo
-        if rig.render.worker and rig.latency_frames >= 1:
+        if rig.render.worker:
             stereo.worker = RenderWorker(world, self.urdf_path, self.seed, self.renderer, set(self.scene.body_names()))
         self.robot = SimRobot(arms, head, stereo, self.clock)
         self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)

@@ -494,11 +494,17 @@ class RerunRecorder:
         self._graph_signature: tuple | None = None
         self._key_width: int | None = None
         self._root_key: str | None = None
-        self._tick_ms: list[float] = []
+        # the tree's tick times: count, sum and max (running, so a tick's statistics cost the same at tick 10 and 10 000)
+        self._tick_count = 0
+        self._tick_ms_sum = 0.0
+        self._tick_ms_max = -np.inf
         self._tree_name: str | None = None
         self._label_right = 0.0
         # blackboard: key -> (last value object, its summary)
         self._blackboard: dict[str, tuple[Any, str]] = {}
+        # key -> a copy of the array value last summarised (an array changed in place is told by comparing with it,
+        # cheaper than summarising it again every tick: the same summaries, so the same rows)
+        self._blackboard_arrays: dict[str, NDArray[Any]] = {}
 
     def _make_blueprint(self) -> Any:
         if self._blueprint is not None:
@@ -860,11 +866,13 @@ class RerunRecorder:
         tree at ``/bt/stats`` (ticks, mean and max tick time, ms)."""
         if self._closed:
             return
-        self._tick_ms.append(float(tick_ms))
-        ms = np.asarray(self._tick_ms)
-        self._log("/metrics/timing/tick_ms", rr.Scalars(float(tick_ms)))
-        self._log("/bt/stats", rr.AnyValues(tree=self._tree_name or "", ticks=len(ms), tick_ms=float(tick_ms),
-                                            mean_tick_ms=float(ms.mean()), max_tick_ms=float(ms.max())))
+        tick_ms = float(tick_ms)
+        self._tick_count += 1
+        self._tick_ms_sum += tick_ms
+        self._tick_ms_max = max(self._tick_ms_max, tick_ms)
+        self._log("/metrics/timing/tick_ms", rr.Scalars(tick_ms))
+        self._log("/bt/stats", rr.AnyValues(tree=self._tree_name or "", ticks=self._tick_count, tick_ms=tick_ms,
+                                            mean_tick_ms=self._tick_ms_sum / self._tick_count, max_tick_ms=self._tick_ms_max))
 
     def log_blackboard(self, storage: Mapping[str, Any]) -> None:
         """The blackboard keys whose value changed since the last call, one ``/bt/blackboard``
@@ -877,7 +885,15 @@ class RerunRecorder:
             last = self._blackboard.get(key)
             if last is not None and last[0] is value and not _mutable(value):
                 continue
+            if last is not None and last[0] is value and isinstance(value, np.ndarray):
+                kept = self._blackboard_arrays.get(key)
+                if kept is not None and kept.dtype == value.dtype and np.array_equal(kept, value):
+                    continue  # unchanged in place: its summary (a function of shape, dtype and values) is the same
             summary = _summarize(value, self.graph.summary_chars)
+            if isinstance(value, np.ndarray):
+                self._blackboard_arrays[key] = value.copy()
+            else:
+                self._blackboard_arrays.pop(key, None)
             if last is not None and last[0] is value and last[1] == summary:
                 continue
             self._blackboard[key] = (value, summary)
@@ -885,6 +901,7 @@ class RerunRecorder:
         gone = [key for key in self._blackboard if key not in storage]
         for key in gone:
             del self._blackboard[key]
+            self._blackboard_arrays.pop(key, None)
             lines.append(f"{key} (removed)")
         if lines:
             self._log("/bt/blackboard", rr.TextLog("\n".join(lines), level="DEBUG"))
@@ -894,7 +911,8 @@ class RerunRecorder:
         nodes: list[tuple[str, Any]] = []
         edges: list[tuple[str, str]] = []
         depth: dict[str, int] = {}
-        count = sum(1 for _ in root.iterate()) if hasattr(root, "iterate") else 1
+        # the node count only sizes the keys' padding, fixed by the first tree: not counted again every tick
+        count = 0 if self._key_width is not None else sum(1 for _ in root.iterate()) if hasattr(root, "iterate") else 1
         stack: list[tuple[Any, str | None, int]] = [(root, None, 0)]
         while stack:
             node, parent, d = stack.pop()

@@ -1,5 +1,6 @@
 """The render worker (perception beside control): the same frames as the in-process path, the same run twice, a late
-body it cannot mirror drawn in-process, a dead worker reported on one line without a hang, and no worker at latency 0."""
+body it cannot mirror drawn in-process, a dead worker reported on one line without a hang; at latency 0 and for the
+viewer's images the worker draws the right camera beside the left, the same images, and none is started before a drawing."""
 
 from __future__ import annotations
 
@@ -40,6 +41,8 @@ def _frames(renderer: str, worker: bool, late_body: bool = False) -> tuple[list[
     world = _world(renderer, worker)
     with build_simulation(world, REACH) as sim:
         assert (sim.robot.stereo.worker is not None) == worker
+        if worker:
+            sim.robot.stereo.worker.ready(wait=True)  # until it is up, frames are drawn here (the same images)
         period = 1.0 / world.robot.stereo.camera_hz
         sim.robot.head.set_target(0.1, 0.7)  # the head turns: every exposure differs
         frames, used = [], []
@@ -72,14 +75,45 @@ def test_a_late_body_the_worker_cannot_mirror_is_drawn_in_process():
     assert all(np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2]) for a, b in zip(here, there))
 
 
-def test_no_worker_at_latency_zero():
+def _still_frames(worker: bool, viewer: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each capture's (or viewer frame's) (left, right) at latency 0 while the head turns."""
+    world = _world("tiny", worker, latency_frames=0)
+    with build_simulation(world, REACH) as sim:
+        stereo = sim.robot.stereo
+        if worker:
+            assert stereo.worker.pid is None  # nothing drawn yet: no process
+            stereo.worker.ready(wait=True)
+        sim.robot.head.set_target(0.1, 0.7)
+        frames = []
+        for _ in range(3):
+            sim.advance(1.0 / world.robot.stereo.camera_hz)
+            frame = stereo.viewer_frame() if viewer else stereo.capture()
+            frames.append((frame.left, frame.right))
+        if worker:
+            assert stereo.worker.drawn_count == 0 and not stereo.worker._done  # one-camera drawings, all collected
+    return frames
+
+
+@pytest.mark.parametrize("viewer", [False, True], ids=["capture", "viewer"])
+def test_at_latency_zero_the_worker_draws_the_right_camera_the_same_images(viewer):
+    here, there = _still_frames(False, viewer), _still_frames(True, viewer)
+    for (left_a, right_a), (left_b, right_b) in zip(here, there):
+        assert np.array_equal(left_a, left_b) and np.array_equal(right_a, right_b)
+        assert not np.array_equal(left_b, right_b)  # two cameras, not one image twice
+    assert not np.array_equal(there[0][1], there[-1][1])  # the head turned
+
+
+def test_a_simulation_that_never_draws_starts_no_worker():
     with build_simulation(_world("tiny", True, latency_frames=0), REACH) as sim:
-        assert sim.robot.stereo.worker is None
+        sim.advance(0.1)
+        worker = sim.robot.stereo.worker
+        assert worker is not None and worker.pid is None
 
 
 def test_a_dead_worker_is_a_one_line_error_not_a_hang():
     with build_simulation(_world("tiny", True), REACH) as sim:
         stereo = sim.robot.stereo
+        stereo.worker.ready(wait=True)
         sim.advance(1.0 / 30.0)
         stereo.capture()  # the worker is up and answering
         os.kill(stereo.worker.pid, signal.SIGKILL)
