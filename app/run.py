@@ -185,7 +185,7 @@ def log_tick(recorder: RerunRecorder, sim: Simulation, root: py_trees.behaviour.
     if viewer_hz > 0 and viewer_frame is not None and math.isfinite(age) and age >= 1.0 / viewer_hz - 1e-9:
         recorder.log_stereo(viewer_frame())
     recorder.log_blackboard(py_trees.blackboard.Blackboard.storage)
-    recorder.log_robot_state(sim.joint_positions(), sim.link_poses())
+    recorder.log_robot_state(sim.joint_positions())  # the joints' transforms place every link: no link poses computed
     for side in sim.robot.arms:  # the exact wrench (evaluation): the robot's own sensor would draw noise
         force = sim.evaluation.wrist_wrench(side)[:3]
         recorder.log_scalar(f"forces/wrist_{side.value}_N", float(np.linalg.norm(force)))

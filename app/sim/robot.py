@@ -604,8 +604,13 @@ class SimStereo:
             index = np.frombuffer(self._rng.bytes(rgb.size * 2), dtype="<u2").reshape(rgb.shape)
             # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
             return cv2.add(np.ascontiguousarray(rgb), np.take(self._noise_table, index), dtype=cv2.CV_8U)
-        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
-        return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
+        # In place: the same float32 operations as rint(rgb + std * N), so the same pixels, with fewer temporaries.
+        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32)
+        noise *= np.float32(std)
+        noise += rgb
+        np.rint(noise, out=noise)
+        np.clip(noise, 0, 255, out=noise)
+        return noise.astype(np.uint8)
 
     def viewer_frame(self) -> StereoFrame:
         """Both cameras' images now, noise-free, for the recording only, at ``viewer_scale`` of the cameras' size (its

@@ -914,15 +914,17 @@ class RerunRecorder:
         # the node count only sizes the keys' padding, fixed by the first tree: not counted again every tick
         count = 0 if self._key_width is not None else sum(1 for _ in root.iterate()) if hasattr(root, "iterate") else 1
         stack: list[tuple[Any, str | None, int]] = [(root, None, 0)]
+        known = self._node_keys
         while stack:
             node, parent, d = stack.pop()
-            key = self._node_key(node, len(nodes), count)
+            key = known.get(getattr(node, "id", None) or id(node)) or self._node_key(node, len(nodes), count)
             nodes.append((key, node))
             depth[key] = d
             if parent is not None:
                 edges.append((parent, key))
-            for child in reversed(list(getattr(node, "children", ()) or ())):
-                stack.append((child, key, d + 1))
+            children = getattr(node, "children", None)
+            if children:
+                stack.extend((child, key, d + 1) for child in reversed(children))
         return nodes, edges, depth
 
     def _node_key(self, node: Any, index: int, count: int) -> str:
