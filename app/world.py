@@ -130,8 +130,9 @@ class Render(_Model):
                           "fed the poses at each exposure, so a capture is drawn on the other core while physics and control "
                           "go on and handed over one camera period later; at 0 (and for the viewer's images) it draws the "
                           "right camera while the simulation draws the left. The same images as false, drawn in the "
-                          "simulation's process (the old path); make run's main thread, loaded: TinyRenderer 28.2 -> "
-                          "TBD s CPU (README, make run on two cores).")
+                          "simulation's process (the old path). make run, main-thread CPU (loaded): TinyRenderer "
+                          "getCameraImage 11.5 -> 6.5 s, EGL 1.35 -> 0.46 s with its waits for llvmpipe (README, make "
+                          "run, session 7).")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "

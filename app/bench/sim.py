@@ -23,13 +23,14 @@ from skills.vision.stereo import match_stereo
 
 #: TinyRenderer with the segmentation pass in every capture (main before the EGL renderer), float pixel noise, the
 #: scene as it is at the call (no camera latency).
-OLD_RENDER = Render(renderer="tiny", noise="float")
-#: The EGL path (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise.
-EGL_RENDER = Render(renderer="auto", noise="table")
+OLD_RENDER = Render(renderer="tiny", noise="float", worker=False)
+#: The EGL path (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise. These paths draw
+#: in the simulation's process (``worker = False``): :data:`WORKER_RENDER` is the one with the render worker.
+EGL_RENDER = Render(renderer="auto", noise="table", worker=False)
 #: Main's opt-in EGL path at 290323b: the plugin's whole-buffer clear and shadow-map pass in every drawing, float noise.
-MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float")
+MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float", worker=False)
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
-PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
+PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float", worker=False)
 
 #: Two objects added to the default world's three, so five rest on the table.
 _EXTRA_OBJECTS = (
