@@ -74,6 +74,8 @@ def _stereo_ms(world_path: Path, width: int, height: int, captures: int, render:
     with build_simulation(world, world_path) as sim:
         sim.evaluation.record_captures(_old_path(render))
         sim.robot.stereo.capture()  # warm-up (texture upload)
+        if sim.robot.stereo.worker is not None:
+            sim.robot.stereo.worker.ready(wait=True)  # the render worker's drawings timed, not its start-up
         times = []
         for _ in range(captures):
             start = time.perf_counter()
@@ -138,6 +140,8 @@ def camera_period_ms(world_path: Path, width: int, height: int, periods: int, re
         period = 1.0 / world.robot.stereo.camera_hz
         sim.advance(period)
         sim.robot.stereo.capture()  # warm-up: the worker starts and the captures stream
+        if sim.robot.stereo.worker is not None:
+            sim.robot.stereo.worker.ready(wait=True)  # until it is up, frames are drawn in this process
         totals, waits = [], []
         for _ in range(periods):
             start = time.perf_counter()
