@@ -537,6 +537,7 @@ def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list
         query_target=np.array([test_scenes[k]["target"] for k, _ in queries]), query_truth=np.array([q["truth"] for _, q in queries]),
         query_bof=np.stack([q["bof"] for _, q in queries]) if queries else np.zeros((0, 0)),
         query_color=np.stack([q["color"] for _, q in queries]) if queries else np.zeros((0, 0)),
+        scene_targets=np.array([scene["target"] for scene in test_scenes]),  # also the scenes without a query
         **_region_rows("view_regions", [v.regions for v in views]), **_region_rows("query_regions", [q.get("regions") for _, q in queries]),
     )
 
@@ -762,6 +763,58 @@ def rescore_saved_queries(store: Path, databases: dict[str, ObjectDatabase], sta
                      "changed": None if first is None else sum(a != b for a, b in zip(labels, first))}
         first = labels if first is None else first
     return out
+
+
+def rescore_study(study: RecognitionStudy) -> dict[str, Any]:
+    """Table II again from the last full study's saved views and queries, with the world's current recognition tunables.
+
+    No simulation: the presegmented views come from the store's database (``objects/database.npz``), the
+    learned views (with their stages) and every test query's histograms from ``objects/recognition_queries.npz``,
+    and the figures are those of the full study (:func:`score`, :func:`score_unknown`), so a change of
+    ``[params.bag_of_features]`` (weights, rejection) is measured on all the test scenes in seconds. Equal to
+    the study's figures when the tunables are the ones it ran with. Nothing is written to the store.
+    """
+    params = study.params()
+    store = study.store(params)
+    saved = load_database(store, params.bag_of_features)
+    path = Path(store) / "objects" / "recognition_queries.npz"
+    if saved is None or not path.exists():
+        raise InputError(f"--rescore: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    _, q = load_npz(path, "recognition_queries")
+    learned: dict[str, list[View]] = {}
+    regions = q.get("view_regions")
+    for k, (label, source) in enumerate(zip(q["view_labels"], q["view_sources"])):
+        region = None if regions is None or np.isnan(regions[k]).any() else regions[k]
+        learned.setdefault(str(label), []).append(View(str(label), q["view_bof"][k], q["view_color"][k], str(source), region))
+    presegmented = [v for v in saved.views if v.source == "presegmented"]
+    full = database_after(presegmented, learned, None, params)
+    databases = {s: database_after(presegmented, learned, int(s), params) for s in STAGES}
+    if "scene_targets" in q:
+        index = {k: k for k in range(len(q["scene_targets"]))}
+        targets = [str(t) for t in q["scene_targets"]]
+    else:  # older files: only the scenes with a query
+        index = {k: i for i, k in enumerate(sorted(set(q["query_scene"].tolist())))}
+        targets = [""] * len(index)
+        for k, scene in enumerate(q["query_scene"]):
+            targets[index[int(scene)]] = str(q["query_target"][k])
+    scenes: list[dict[str, Any]] = [{"target": t, "steps": []} for t in targets]
+    query_regions = q.get("query_regions")
+    for k, scene in enumerate(q["query_scene"]):
+        region = None if query_regions is None or np.isnan(query_regions[k]).any() else query_regions[k]
+        scenes[index[int(scene)]]["steps"].append({"pushes": int(q["query_pushes"][k]), "truth": str(q["query_truth"][k]),
+                                                   "bof": q["query_bof"][k], "color": q["query_color"][k], "regions": region})
+    pushed = {n for n in learned if not is_uniform(n)}
+    uniform = {n for n in learned if is_uniform(n)}
+    known = [s for s in scenes if s["target"] in pushed]
+    unknown = [s for s in scenes if s["target"] not in learned]
+    figures = {"rescored": str(path), "objects_in_db": len(full.labels), "views_in_db": len(full.views),
+               **score(known, databases, full, pushed), **score_unknown(unknown, full, {s["target"] for s in unknown}),
+               "unknown_test_scenes": len(unknown)}
+    if uniform:
+        figures["uniform"] = score([s for s in scenes if s["target"] in uniform], databases, full, uniform)
+    figures["test_scene_queries"] = [{"target": s["target"], "queries": [(st["pushes"], st["truth"], classify(full, st)) for st in s["steps"]]}
+                                     for s in scenes]
+    return figures
 
 
 def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None

@@ -32,7 +32,7 @@ from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
-from app.bench.recognition import RecognitionStudy, parse_compare, run_only_scenes, run_recognition_benchmark, run_uniform_only
+from app.bench.recognition import RecognitionStudy, parse_compare, rescore_study, run_only_scenes, run_recognition_benchmark, run_uniform_only
 from app.bench.select import add_arguments as _select_arguments
 from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
@@ -185,6 +185,9 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", metavar="LIST", default=None,
                         help="run only these test scenes (indices of figures.test_scene_queries, e.g. 4,19,42-44), drawn as in "
                              "the full study, against the store's saved database: no learning, no Table II (default: the full study)")
+    parser.add_argument("--rescore", action="store_true",
+                        help="no simulation: Table II again from the last full study's saved views and queries "
+                             "(objects/recognition_queries.npz) with the world's current [params.bag_of_features]")
     add_campaign_arguments(parser, record=False)
 
 
@@ -203,6 +206,10 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
                              scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, n_uniform=args.uniform,
                              world=args.world, store_root=args.store)
+    if args.rescore and (args.uniform_only or args.only is not None):
+        raise InputError("--rescore with --uniform-only or --only: choose one")
+    if args.rescore:
+        return rescore_study(study)
     if args.uniform_only:
         return run_uniform_only(study, backend_of(args), progress=_log())
     if args.only is not None:

@@ -180,12 +180,11 @@ class ObjectDatabase:
 
     def region_distances(self, regions: NDArray[np.float64] | None) -> NDArray[np.float64]:
         """The region term (n_views,) before its weight: chi-squared where both hold a histogram, 0 where neither does."""
-        out = np.zeros(len(self.views))
-        for i, view in enumerate(self.views):
-            if (view.regions is None) != (regions is None):
-                out[i] = self.params.region_absent_distance
-            elif regions is not None:
-                out[i] = float(chi2_distance(view.regions, regions))
+        held = np.array([view.regions is not None for view in self.views])
+        out = np.where(held != (regions is not None), self.params.region_absent_distance, 0.0)
+        if regions is not None and held.any():  # only the views holding one need the chi-squared (most views of a textured study hold none)
+            both = np.flatnonzero(held)
+            out[both] = chi2_distance(np.stack([self.views[i].regions for i in both]), regions[None])
         return out
 
     def recognise(self, bof: NDArray[np.float64], color: NDArray[np.float64],

@@ -8,6 +8,7 @@ import pytest
 from app.bench.campaign import Backend
 from app.bench.recognition import (
     RecognitionStudy,
+    _save_queries,
     database_after,
     is_uniform,
     learning_tasks,
@@ -16,14 +17,16 @@ from app.bench.recognition import (
     with_regions,
     parse_compare,
     parse_only,
+    rescore_study,
     run_only_scenes,
     run_recognition_benchmark,
     score,
+    score_unknown,
     views_after,
 )
 from app.storage import InputError
 from app.params import Params
-from app.coaching.recognition_db import catalogue
+from app.coaching.recognition_db import catalogue, save_database
 from skills.learning.bag_of_features import View
 from tests.app.conftest import copy_push_skills, small_explore_world_text, without_timings
 
@@ -79,7 +82,6 @@ def test_stage_k_queries_are_scored_against_the_models_after_k_pushes():
 
 
 def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
-    from app.bench.recognition import score_unknown
 
     params = Params()
     full = database_after([], _learned(), None, params)
@@ -179,3 +181,56 @@ def test_the_uniform_objects_have_no_texture_and_come_after_every_other_scene_an
     params = Params()
     assert with_regions(params, False) is params and not params.segmentation.regions.enabled
     assert with_regions(params, True).segmentation.regions.enabled
+
+
+def _rescore_store(tmp_path, reject_distance: float | None) -> tuple[RecognitionStudy, list[dict]]:
+    """A store as a full study leaves it (database and saved queries, no simulation) and a world with the given rejection."""
+    store = tmp_path / "store"
+    learned, preseg = _learned(), [_view("c", 3, "presegmented")]
+    save_database(database_after(preseg, learned, None, Params()), store, {})
+    mixed = _view("a", 0, "query")
+    mixed = View("a", 0.75 * mixed.bof + 0.25 * np.eye(8)[5], mixed.color, "query")  # 0.14 from a's views, 1.0 from the others'
+
+    def step(pushes: int, view: View, truth: str) -> dict:
+        return {"pushes": pushes, "truth": truth, "bof": view.bof, "color": view.color}
+
+    scenes = [
+        {"target": "a", "steps": [step(0, _view("a", 0, "query"), "a"), step(1, mixed, "a")]},
+        {"target": "b", "steps": [{"pushes": 0, "truth": "b", "bof": None, "color": None}]},  # no histogram: never saved
+        {"target": "x", "steps": [step(0, _view("x", 7, "query"), "x")]},  # an object the database lacks
+    ]
+    _save_queries(store, learned, scenes)
+    text = small_explore_world_text(store)
+    if reject_distance is not None:
+        text += f"\n[params.bag_of_features]\nreject_distance = {reject_distance}\n"
+    world = tmp_path / "world.toml"
+    world.write_text(text, encoding="utf-8")
+    return RecognitionStudy(world=world, store_root=store), scenes
+
+
+def test_rescoring_the_saved_queries_gives_the_studys_figures_and_follows_the_worlds_rejection(tmp_path):
+    study, scenes = _rescore_store(tmp_path, None)
+    figures = rescore_study(study)
+    learned = _learned()
+    full = database_after([_view("c", 3, "presegmented")], learned, None, Params())
+    databases = {k: database_after([_view("c", 3, "presegmented")], learned, int(k), Params()) for k in ("0", "1", "2", "3", "5")}
+    saved = [{**s, "steps": [q for q in s["steps"] if q["bof"] is not None]} for s in scenes]
+    expected = score(saved[:2], databases, full, {"a", "b"})
+    for key in ("rate_by_pushes", "rate_by_pushes_unreached_as_failures", "trials_by_pushes", "rate_matrix", "test_scenes"):
+        assert figures[key] == expected[key], key
+    assert figures["test_scenes"] == 2 and figures["rate_by_pushes_unreached_as_failures"]["0"] == 50.0  # b's scene counts
+    assert figures["unknown_rejected_by_pushes"] == score_unknown(saved[2:], full, {"x"})["unknown_rejected_by_pushes"]
+    assert figures["unknown_rejected_by_pushes"]["0"] == 100.0
+    assert figures["test_scene_queries"][0]["queries"] == [(0, "a", "a"), (1, "a", "a")]
+
+    strict, _ = _rescore_store(tmp_path / "strict", 0.1)
+    figures = rescore_study(strict)
+    assert figures["test_scene_queries"][0]["queries"] == [(0, "a", "a"), (1, "a", "unknown")]  # 0.14 is past 0.1
+    assert figures["rate_by_pushes"]["1"] == 0.0 and figures["known_rejected_as_unknown_by_pushes"]["1"] == 1
+
+
+def test_rescoring_without_a_saved_study_names_the_option(tmp_path):
+    world = tmp_path / "world.toml"
+    world.write_text(small_explore_world_text(tmp_path / "empty"), encoding="utf-8")
+    with pytest.raises(InputError, match="--rescore"):
+        rescore_study(RecognitionStudy(world=world, store_root=tmp_path / "empty"))
