@@ -82,7 +82,6 @@ def test_stage_k_queries_are_scored_against_the_models_after_k_pushes():
 
 
 def test_queries_on_unknown_objects_count_as_right_only_when_rejected():
-
     params = Params()
     full = database_after([], _learned(), None, params)
     near_a, far = _view("x", 0, "query"), _view("x", 7, "query")  # word 0 is a's; no object has word 7
