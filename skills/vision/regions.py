@@ -92,6 +92,10 @@ class RegionParams(ParamGroup):
         "right already differ by more than one decade."
     )
     shape_distance: float = Field(0.5, gt=0, description="Largest L1 distance of the compared log Hu moments of a matched pair.")
+    shape_max_log: float = Field(
+        3.0, gt=0, description="Log Hu moments are compared clipped to +-this: a moment below 10^-this (the second moment of "
+        "a nearly square face) is pixel noise, and its log differs by decades between the two views (a box's face-on front: "
+        "5.1 left, 3.6 right) (ours).")
     border_px: int = Field(
         3, ge=0, description="A region this close to the image's border is cut by it: its area and shape are not compared, its "
         "boundary there is no edge, px."
@@ -348,7 +352,7 @@ def match_regions(left: list[Region], right: list[Region], params: RegionParams,
             disparity = a.centroid_uv[0] - b.centroid_uv[0]
             ratio = 1.0 if cut else min(a.area_px, b.area_px) / max(a.area_px, b.area_px)
             color = float(np.linalg.norm(a.color_lab - b.color_lab))
-            shape = 0.0 if cut else float(np.abs(a.hu[:params.shape_moments] - b.hu[:params.shape_moments]).sum())
+            shape = 0.0 if cut else float(np.abs(_shape(a, params) - _shape(b, params)).sum())
             if (rows <= params.row_tolerance_px and min_disparity_px <= disparity <= max_disparity_px and ratio >= params.area_ratio
                     and color <= params.color_distance and shape <= params.shape_distance):
                 cost[i, j] = rows / max(params.row_tolerance_px, 1.0) + color / params.color_distance + shape / params.shape_distance
@@ -358,6 +362,11 @@ def match_regions(left: list[Region], right: list[Region], params: RegionParams,
         if np.isfinite(cost[i, j]) and int(np.argmin(cost[:, j])) == i:
             pairs.append((i, j))
     return pairs
+
+
+def _shape(region: Region, params: RegionParams) -> NDArray[np.float64]:
+    """The compared log Hu moments of a region (``shape_moments``,), clipped to ``shape_max_log``."""
+    return np.clip(region.hu[:params.shape_moments], -params.shape_max_log, params.shape_max_log)
 
 
 def _touches_border(region: Region, border_px: int) -> bool:
