@@ -112,6 +112,10 @@ MIXED_SHAPES = ("plain", "untextured")
 TARGET = "target"
 #: An object whose up axis leans more than this from the vertical lies on another face: tipped over, degrees.
 TIPPED_DEG = 45.0
+#: Bodies of the scene that are no object (:class:`app.sim.evaluation.CaptureGroundTruth` ``names``).
+SCENE_BODIES = ("table", "floor", "robot", "background")
+#: A learned feature on a scene body this close to an object's pixel counts for the object, px (sub-pixel edge points).
+EDGE_PX = 1
 #: The failure classes (first match wins) and the words of the failing node's message that put a failure in each.
 FAILURE_CLASSES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tipped_over", ("tipped",)),
@@ -473,14 +477,31 @@ def band_description(reach: Reach, world: World) -> dict[str, Any]:
 # -- one world: a campaign task --------------------------------------------------------------------------
 
 def segmentation_label(capture: CaptureGroundTruth | None, uv: NDArray[np.float64]) -> tuple[str, float]:
-    """The body most of the pixels ``uv`` (n, 2) show in the capture's left segmentation, and its share of them."""
+    """The body most of the pixels ``uv`` (n, 2) show in the capture's left segmentation, and its share of them.
+
+    A point whose pixel shows a scene body ('table', 'floor', 'robot' or the background) while an object
+    shows within ``EDGE_PX`` of it counts for that object (the nearest such pixel's): an untextured object's
+    points are stereo points of its silhouette's edges, whose depth is the object's, and rounding their
+    sub-pixel position lands half of them on the table beside it (the counted figure then sat at exactly 0.5).
+    """
     if capture is None or len(uv) == 0:
         return "none", 0.0
     seg = capture.segmentation_left
     h, w = seg.shape
     cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
     rows = np.clip(np.round(uv[:, 1]).astype(int) - 1, 0, h - 1)  # TinyRenderer's row i sits at v = i + 1 (FACTS)
-    labels = [capture.names.get(int(b), "background") for b in seg[rows, cols]]
+    objects = np.array([body for body, name in capture.names.items() if name not in SCENE_BODIES], dtype=seg.dtype)
+    bodies = seg[rows, cols].copy()
+    offsets = sorted(((dr, dc) for dr in range(-EDGE_PX, EDGE_PX + 1) for dc in range(-EDGE_PX, EDGE_PX + 1)),
+                     key=lambda o: (o[0] ** 2 + o[1] ** 2, o))  # nearest first
+    for dr, dc in offsets:
+        scene = ~np.isin(bodies, objects)
+        if not scene.any():
+            break
+        near = seg[np.clip(rows + dr, 0, h - 1), np.clip(cols + dc, 0, w - 1)]
+        take = scene & np.isin(near, objects)
+        bodies[take] = near[take]
+    labels = [capture.names.get(int(b), "background") for b in bodies]
     values, counts = np.unique(labels, return_counts=True)
     best = int(np.argmax(counts))
     return str(values[best]), round(float(counts[best] / len(labels)), 3)

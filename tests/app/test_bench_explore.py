@@ -32,6 +32,7 @@ from app.bench.explore import (
     footprint_gap_m,
     footprint_of,
     generate_worlds,
+    segmentation_label,
     half_extent,
     store_reach,
     tilt_deg,
@@ -43,6 +44,7 @@ from app.coaching.push import grid_positions
 from app.coaching.recognition_db import N_PUSHED, FirstNeedVocabulary, catalogue, ensure_vocabulary
 from app.storage import InputError
 from app.session import summary_path_for
+from app.sim.evaluation import CaptureGroundTruth
 from app.world import WORLDS_DIR, _footprints_overlap, load_world, parse_world
 from behaviours.ports import ArmSide
 from behaviours.push import PushParams
@@ -336,3 +338,23 @@ def test_a_study_world_and_xperience_run_of_its_written_file_give_the_same_summa
     assert alone["world"] == str(path) and study["recording"] is None
     assert alone["push_attempts"] >= 1 and alone["final_object_poses"]  # a push ran: its contact would amplify any difference
     assert {k: v for k, v in study.items() if k not in RUN_ONLY_KEYS} == {k: v for k, v in alone.items() if k not in RUN_ONLY_KEYS}
+
+
+def _capture(seg: np.ndarray) -> CaptureGroundTruth:
+    eye, depth = np.eye(4), np.ones(seg.shape)
+    return CaptureGroundTruth(0.0, eye, eye, seg, seg, depth, depth, {0: "table", 1: TARGET, 2: "neighbour_1", 3: "robot"})
+
+
+def test_segmentation_label_counts_silhouette_edge_points_for_the_object_beside_them():
+    # rows 0-9 table, the target fills columns 10-19 of rows 0-9 (TinyRenderer: row i at v = i + 1)
+    seg = np.zeros((10, 30), np.int32)
+    seg[:, 10:20] = 1
+    seg[:, 25:] = 2
+    on_target = np.array([[12.0, 5.0], [15.0, 6.0]])
+    edge = np.array([[9.4, 3.0], [9.2, 4.0], [20.4, 5.0], [20.3, 7.0]])  # rounded onto the table, 1 px off the target
+    label, share = segmentation_label(_capture(seg), np.vstack((on_target, edge)))
+    assert (label, share) == (TARGET, 1.0)
+    far = np.array([[5.0, 3.0], [6.0, 4.0], [4.0, 5.0], [3.0, 6.0], [2.0, 7.0]])  # table points 3+ px from any object
+    assert segmentation_label(_capture(seg), np.vstack((on_target, far))) == ("table", round(5 / 7, 3))
+    between = np.array([[24.0, 5.0]] * 3)  # 1 px from the neighbour only
+    assert segmentation_label(_capture(seg), np.vstack((on_target, between))) == ("neighbour_1", 0.6)
