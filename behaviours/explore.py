@@ -291,7 +291,8 @@ class StereoExplorePerception:
         if scene.image is not None and self.hypothesis_params.colour_split:
             colours = point_colours(scene.image, scene.features.uv, self.hypothesis_params)
         found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, self.plane_ransac,
-                                self.cylinder_ransac, self.xmeans, self.hypothesis_params, colours)
+                                self.cylinder_ransac, self.xmeans, self.hypothesis_params, colours,
+                                edge_chains=self.segmentation.regions.enabled)  # issue 18: uniform objects' edge points
         return [np.asarray(h.indices, dtype=np.intp) for h in found]
 
 

@@ -1223,12 +1223,14 @@ def colour_split(group: NDArray[np.intp], points: NDArray[np.float64], colours: 
 
 
 def _plane_pieces(members: NDArray[np.intp], plane: Plane, points: NDArray[np.float64], params: HypothesisParams,
-                  xmeans_params: XMeansParams, colours: PointColours | None = None) -> list[NDArray[np.intp]]:
+                  xmeans_params: XMeansParams, colours: PointColours | None = None, edge_chains: bool = False
+                  ) -> list[NDArray[np.intp]]:
     """A plane's inliers ``members`` (rows of ``points`` (N, 3)) as object pieces: X-means clusters (or the inliers
     without far points), each split into linked chains of at least ``min_points``.
 
     With ``colours`` (and ``colour_split``), each cluster is first split where its points' colours part
     (:func:`colour_split`); the parts of a split cluster are then chained with ``colour_link_m``.
+    With ``edge_chains``, when no cluster gives a piece, the inliers without far points give their linked chains.
     """
     if params.split_planes:
         clusters = xmeans(_plane_coordinates(points[members], plane.normal), xmeans_params, xmeans_params.min_cluster_points)
@@ -1236,7 +1238,11 @@ def _plane_pieces(members: NDArray[np.intp], plane: Plane, points: NDArray[np.fl
     else:
         groups = [members[_drop_far(points[members], xmeans_params)]]
     if colours is None or not params.colour_split:
-        return [piece for group in groups for piece in _pieces(group, points, params)]
+        pieces = [piece for group in groups for piece in _pieces(group, points, params)]
+        if not pieces and edge_chains and params.split_planes:
+            # a uniform object's points lie on its edges: lines that X-means cuts into pieces each under min_points
+            pieces = _pieces(members[_drop_far(points[members], xmeans_params)], points, params)
+        return pieces
     pieces = []
     for group in groups:
         parts = colour_split(group, points, colours, params, xmeans_params.kmeans_iterations)
@@ -1260,6 +1266,7 @@ def find_hypotheses(
     xmeans_params: XMeansParams = XMeansParams(),
     params: HypothesisParams = HypothesisParams(),
     colours: PointColours | None = None,
+    edge_chains: bool = False,
 ) -> HypothesisSet:
     """Object hypotheses among 3-D points: the paper's loop of plane and cylinder RANSAC.
 
@@ -1276,6 +1283,10 @@ def find_hypotheses(
     colours : PointColours, optional
         The points' colours (:func:`point_colours`, one per point): with ``params.colour_split`` a plane's
         object pieces are split where colours part, and faces of clearly different colour are not joined.
+    edge_chains : bool
+        The points include the edge points of uniform regions (issue 18, :mod:`skills.vision.regions`): a plane
+        whose X-means clusters are all under ``min_points`` gives the linked chains of its inliers instead
+        (a uniform box's silhouette edges are lines X-means cuts short). Off, the paper's loop is unchanged.
 
     Returns
     -------
@@ -1322,7 +1333,7 @@ def find_hypotheses(
             if best_plane is None or plane_count < params.min_points:
                 break
             with timings.timed("planes_s"):
-                for piece in _plane_pieces(remaining[plane_inliers], best_plane, p, params, xmeans_params, colours):
+                for piece in _plane_pieces(remaining[plane_inliers], best_plane, p, params, xmeans_params, colours, edge_chains):
                     found.append(Hypothesis("plane", best_plane, piece, p[piece]))
                     rounds.append(timings.rounds)
             remaining = remaining[~plane_inliers]

@@ -15,7 +15,7 @@ from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectM
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.vision.reidentify import centroid_motion, refine_motion
-from skills.vision.regions import RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
+from skills.vision.regions import Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
@@ -181,3 +181,20 @@ def test_bad_input_is_refused():
         detect_regions(np.zeros((10, 10), np.uint8), RegionParams())
     with pytest.raises(ValueError, match="min_area_frac"):
         RegionParams(min_area_frac=0.2, max_area_frac=0.1)
+
+
+def _region(u0: int, hu: tuple[float, float]) -> Region:
+    mask = np.zeros((480, 640), bool)
+    mask[160:281, u0:u0 + 90] = True
+    return Region(mask, (u0, 160, u0 + 89, 280), int(mask.sum()), np.array([u0 + 44.5, 220.0]), np.array([90.0, 150.0, 140.0]),
+                  np.array([hu[0], hu[1], 7.0, 8.0, 15.0, 11.0, 15.0]))
+
+
+def test_a_noise_level_second_moment_does_not_keep_a_face_on_box_front_unmatched():
+    # measured on uni00's learning scene: its front's log Hu moments 0.75, 5.08 (left) and 0.76, 3.55 (right): both
+    # second moments lie below 1e-3, pixel noise; a real difference of shape above that still parts a pair
+    params = RegionParams()
+    left, right = [_region(398, (0.75, 5.08))], [_region(330, (0.76, 3.55))]
+    assert match_regions(left, right, params, 1.0, 200.0) == [(0, 0)]
+    assert match_regions(left, right, params.model_copy(update={"shape_max_log": 30.0}), 1.0, 200.0) == []
+    assert match_regions([_region(398, (0.75, 1.9))], [_region(330, (0.76, 2.6))], params, 1.0, 200.0) == []

@@ -665,3 +665,17 @@ def test_faces_of_clearly_different_colour_are_not_merged():
     two = PointColours(np.vstack((np.tile(np.eye(12)[0], (len(top), 1)), np.tile(np.eye(12)[8], (len(front), 1)))), np.ones(n, bool))
     assert len(merge_faces(hs, camera, params, colours=two)) == 2
     assert len(merge_faces(hs, camera, params.model_copy(update={"colour_split": False}), colours=two)) == 1
+
+
+def test_edge_chains_keep_a_uniform_box_s_silhouette_edges_that_xmeans_cuts_short():
+    # issue 18: a uniform box gives stereo points on its two vertical silhouette edges only (one plane through both);
+    # X-means cuts each 14 cm line into clusters under min_points, so the paper's loop finds nothing
+    rng = np.random.default_rng(18)
+    z = np.arange(0.73, 0.87, 0.007)
+    lines = [np.column_stack((np.full_like(z, x), np.full_like(z, y), z)) for x, y in ((0.52, -0.03), (0.555, 0.113))]
+    points = np.vstack(lines) + rng.normal(0, 0.0007, (2 * len(z), 3))
+    camera = np.array([0.085, 0.0, 1.243])
+    assert find_hypotheses(points, camera, np.random.default_rng(0)).hypotheses == ()
+    found = find_hypotheses(points, camera, np.random.default_rng(0), edge_chains=True).hypotheses
+    assert sorted(sorted(set(np.asarray(h.indices) // len(z))) for h in found) == [[0], [1]]
+    assert sum(len(h) for h in found) == len(points)
