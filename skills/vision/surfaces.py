@@ -179,6 +179,13 @@ class HypothesisParams(ParamGroup):
         description="Two hypotheses are faces of one convex object only if at most this fraction of either's points "
         "is in front of the other's surface (ours: stray stereo points).",
     )
+    edge_chains: bool = Field(
+        True,
+        description="When the points include uniform regions' edge points (region features on, issue 18), a plane whose "
+        "X-means clusters are all under min_points gives its inliers' linked chains (a uniform box's silhouette edges are "
+        "lines X-means cuts short: without it a pushed uniform box gave no hypothesis). Off: the paper's loop (ours; the "
+        "untextured bench explore world 7 of seed 1313000 is lost with it, completed without).",
+    )
     colour_split: bool = Field(
         False,
         description="With the image (colours of the points), split a plane's object piece in two where its points form "
@@ -1286,7 +1293,8 @@ def find_hypotheses(
     edge_chains : bool
         The points include the edge points of uniform regions (issue 18, :mod:`skills.vision.regions`): a plane
         whose X-means clusters are all under ``min_points`` gives the linked chains of its inliers instead
-        (a uniform box's silhouette edges are lines X-means cuts short). Off, the paper's loop is unchanged.
+        (a uniform box's silhouette edges are lines X-means cuts short), if ``params.edge_chains``. Off, the paper's
+        loop is unchanged.
 
     Returns
     -------
@@ -1300,6 +1308,7 @@ def find_hypotheses(
     """
     p = check_points(points)
     camera = check_vector(camera_position, 3, "camera_position")
+    edge_chains = edge_chains and params.edge_chains
     if colours is not None and len(colours) != len(p):
         raise ValueError(f"colours: expected one per point ({len(p)}), got {len(colours)}")
     timings = HypothesisTimings()

@@ -679,3 +679,5 @@ def test_edge_chains_keep_a_uniform_box_s_silhouette_edges_that_xmeans_cuts_shor
     found = find_hypotheses(points, camera, np.random.default_rng(0), edge_chains=True).hypotheses
     assert sorted(sorted(set(np.asarray(h.indices) // len(z))) for h in found) == [[0], [1]]
     assert sum(len(h) for h in found) == len(points)
+    off = HypothesisParams(edge_chains=False)
+    assert find_hypotheses(points, camera, np.random.default_rng(0), params=off, edge_chains=True).hypotheses == ()
