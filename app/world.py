@@ -112,6 +112,19 @@ class Render(_Model):
         False, description="Under EGL, let the plugin draw its shadow-map pass before every image, although the "
                            "cameras ask for no shadow (TinyRenderer draws none): true is the old path (a stray shadow "
                            "across the table); false skips it, ~7 ms CPU less per 640x480 camera (README, Rendering).")
+    egl_box_layout: bool = Field(
+        True, description="Under EGL, draw a textured box from a mesh with TinyRenderer's texture layout (each face its "
+                          "quarter x quarter of the image), so both rasterisers show the same texels on every face; false "
+                          "keeps the plugin's own box mapping (the old path: other texture, turned, on every face, so "
+                          "SIFT views and grasps coached on TinyRenderer images did not carry over).")
+    egl_nearest_textures: bool = Field(
+        True, description="Under EGL, sample textures at the nearest texel as TinyRenderer does; false keeps the plugin's "
+                          "trilinear mipmapped filtering (the old path), which blurs a 512 px texture drawn on a few dozen "
+                          "pixels into smooth blobs: fewer Harris corners, other SIFT descriptors than the ones coached.")
+    egl_tiny_background: bool = Field(
+        True, description="Under EGL, clear to TinyRenderer's white where no body is drawn; false keeps the plugin's pale "
+                          "lavender (the old path), which lowered the contrast of every silhouette against the background "
+                          "and so moved which Harris corners pass the detector's quality level (relative to the strongest).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "

@@ -115,6 +115,15 @@ def quiet_stdout() -> Iterator[None]:
             os.close(copy)
 
 
+#: OpenGL's names of the texture filter and wrap parameters and of their values used here.
+_GL_TEXTURE_MAG_FILTER, _GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T = 0x2800, 0x2801, 0x2802, 0x2803
+_GL_NEAREST, _GL_REPEAT = 0x2600, 0x2901
+#: The texture unit the plugin binds an object's texture to before drawing it (a sampler bound there changes the images).
+_TEXTURE_UNIT_DIFFUSE = 0
+#: Each client's nearest-texel sampler object (:func:`_nearest_sampler`; entries go with :func:`forget_renderer`).
+_NEAREST_SAMPLERS: dict[int, int] = {}
+#: TinyRenderer's colour where no body is drawn (RGB, 0-1): white.
+TINY_BACKGROUND_RGB = (1.0, 1.0, 1.0)
 #: EGL's name of the draw surface in ``eglGetCurrentSurface``.
 _EGL_DRAW = 0x3059
 #: OpenGL's capability number of the scissor test.
@@ -147,6 +156,10 @@ def _gl_libraries() -> tuple[ctypes.CDLL, ctypes.CDLL]:
     gl.glScissor.argtypes = [ctypes.c_int] * 4
     gl.glEnable.argtypes = [ctypes.c_uint]
     gl.glDisable.argtypes = [ctypes.c_uint]
+    gl.glClearColor.argtypes = [ctypes.c_float] * 4
+    gl.glGenSamplers.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_uint)]
+    gl.glSamplerParameteri.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int]
+    gl.glBindSampler.argtypes = [ctypes.c_uint, ctypes.c_uint]
     return egl, gl
 
 
@@ -202,11 +215,31 @@ def plugin_shadow_flag() -> ctypes.c_ubyte | None:
     return flag if flag.value in (0, 1) else None  # a bool: anything else means the symbol was misread
 
 
-def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True) -> None:
+def _nearest_sampler(client: int) -> int:
+    """``client``'s OpenGL sampler object that samples the nearest texel without mipmaps (made once, in its context)."""
+    if client not in _NEAREST_SAMPLERS:
+        _, gl = _gl_libraries()
+        name = ctypes.c_uint(0)
+        gl.glGenSamplers(1, ctypes.byref(name))
+        for parameter in (_GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_MAG_FILTER):
+            gl.glSamplerParameteri(name.value, parameter, _GL_NEAREST)
+        for parameter in (_GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T):
+            gl.glSamplerParameteri(name.value, parameter, _GL_REPEAT)
+        _NEAREST_SAMPLERS[client] = name.value
+    return _NEAREST_SAMPLERS[client]
+
+
+def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True,
+                     background_rgb: tuple[float, float, float] | None = None, nearest_textures: bool = False) -> None:
     """Before a drawing of ``client`` through the plugin: make its context current; with ``scissor``, limit the
     plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old
     path); ``shadow_map`` False skips the plugin's shadow-map pass (where :func:`plugin_shadow_flag` finds its switch;
-    it holds for the whole process, so it is set before each drawing)."""
+    it holds for the whole process, so it is set before each drawing); ``background_rgb`` (0-1 each): the colour the
+    plugin clears to, where no body is drawn (None keeps the plugin's, a pale lavender; it never sets one itself);
+    ``nearest_textures``: textures are sampled at the nearest texel, as TinyRenderer does, through a sampler object bound
+    to texture unit 0 (the plugin sets trilinear mipmapped filtering on each texture before each drawing, which blurred a
+    512 px texture drawn on 20 px to a few smooth blobs; a bound sampler overrides a texture's own filter); False
+    unbinds it (the plugin's filtering, the old path)."""
     context = _EGL_CONTEXTS.get(client)
     if context is None:
         return
@@ -216,6 +249,9 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
     egl, gl = _gl_libraries()
     if not egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context):
         raise RuntimeError(f"the EGL renderer's context of pybullet client {client} could not be made current")
+    if background_rgb is not None:
+        gl.glClearColor(*(float(c) for c in background_rgb), 1.0)
+    gl.glBindSampler(_TEXTURE_UNIT_DIFFUSE, _nearest_sampler(client) if nearest_textures else 0)
     if scissor:
         gl.glEnable(_GL_SCISSOR_TEST)
         gl.glScissor(0, 0, int(width_px), int(height_px))
@@ -226,6 +262,7 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
 def forget_renderer(client: int) -> None:
     """Drop what :func:`load_renderer` kept of ``client`` (call when the client disconnects)."""
     _EGL_CONTEXTS.pop(client, None)
+    _NEAREST_SAMPLERS.pop(client, None)
 
 
 def load_renderer(client: int, choice: str) -> str:
@@ -319,6 +356,59 @@ def tiled_box_mesh(half_extents: NDArray[np.float64], tile_m: float) -> tuple[li
                     for tri in ((a, b, b + 1), (a, b + 1, a + 1)):
                         indices += [tri[0], tri[2], tri[1]] if flip else list(tri)
     return vertices, indices, normals
+
+
+#: TinyRenderer's texture layout of a box (bullet3's ``cube_vertices_textured``, examples/OpenGLWindow/ShapeData.h):
+#: per corner of each face, the corner's sign along x, y, z and its (u, v); each face shows its own quarter x quarter
+#: of the image. The EGL plugin maps a ``GEOM_BOX`` through its convex-hull path instead (a projection centred on the
+#: image, another part of it, turned), so the same box showed other texture on every face there.
+TINY_BOX_LAYOUT = np.array([
+    [-1, -1, 1, 0.75, 0.25], [1, -1, 1, 1.0, 0.25], [1, 1, 1, 1.0, 0.0], [-1, 1, 1, 0.75, 0.0],
+    [-1, -1, -1, 0.5, 0.25], [1, -1, -1, 0.25, 0.25], [1, 1, -1, 0.25, 0.0], [-1, 1, -1, 0.5, 0.0],
+    [-1, -1, -1, 0.5, 0.0], [-1, 1, -1, 0.75, 0.0], [-1, 1, 1, 0.75, 0.25], [-1, -1, 1, 0.5, 0.25],
+    [1, -1, -1, 0.25, 0.5], [1, 1, -1, 0.25, 0.25], [1, 1, 1, 0.0, 0.25], [1, -1, 1, 0.0, 0.5],
+    [-1, -1, -1, 0.25, 0.5], [-1, -1, 1, 0.25, 0.25], [1, -1, 1, 0.5, 0.25], [1, -1, -1, 0.5, 0.5],
+    [-1, 1, -1, 0.0, 0.0], [-1, 1, 1, 0.0, 0.25], [1, 1, 1, 0.25, 0.25], [1, 1, -1, 0.25, 0.0],
+])
+#: Triangles of :data:`TINY_BOX_LAYOUT` (``cube_indices``), counter-clockwise from outside.
+TINY_BOX_TRIANGLES = np.array([
+    [0, 1, 2], [0, 2, 3], [6, 5, 4], [7, 6, 4], [10, 9, 8], [11, 10, 8],
+    [12, 13, 14], [12, 14, 15], [18, 17, 16], [19, 18, 16], [20, 21, 22], [20, 22, 23],
+])
+
+
+def write_textured_box_obj(path: Path, half_extents: NDArray[np.float64]) -> Path:
+    """Write a box centred at the origin as a Wavefront OBJ with TinyRenderer's texture layout (:data:`TINY_BOX_LAYOUT`).
+
+    Loaded as a ``GEOM_MESH`` visual under the EGL plugin, a textured box shows the texels TinyRenderer shows on its
+    ``GEOM_BOX`` (the plugin reads an OBJ's ``vt`` with TinyRenderer's convention: measured by
+    tests/sim/test_render.py).
+
+    Parameters
+    ----------
+    path : Path
+        File to write.
+    half_extents : (3,) array
+        Half sizes along x, y, z, m.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    corners = TINY_BOX_LAYOUT[:, :3] * np.asarray(half_extents, dtype=np.float64)
+    # Flat shading: each face's four corners share the normal of the axis along which they all have one sign.
+    normals = np.zeros((len(TINY_BOX_LAYOUT), 3))
+    for face in range(0, len(TINY_BOX_LAYOUT), 4):
+        signs = TINY_BOX_LAYOUT[face:face + 4, :3]
+        axis = int(np.flatnonzero(np.all(signs == signs[0], axis=0))[0])
+        normals[face:face + 4, axis] = signs[0, axis]
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in corners]
+    lines += [f"vt {u:.9g} {v:.9g}" for u, v in TINY_BOX_LAYOUT[:, 3:]]
+    lines += [f"vn {x:.9g} {y:.9g} {z:.9g}" for x, y, z in normals]
+    lines += ["f " + " ".join(f"{k + 1}/{k + 1}/{k + 1}" for k in tri) for tri in TINY_BOX_TRIANGLES]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return Path(path)
 
 
 def read_obj(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:

@@ -19,7 +19,7 @@ from scipy.special import ndtri
 
 from app.params import HeadParams
 from app.sim.kinematics import UrdfKinematics
-from app.sim.render import RENDERERS, prepare_egl_draw, quiet_stdout
+from app.sim.render import RENDERERS, TINY_BACKGROUND_RGB, prepare_egl_draw, quiet_stdout
 from app.sim.scene import RobotModel
 from app.sim.urdf_model import FINGER_TRAVEL, arm_joint_names, finger_joint_names
 from app.world import StereoRig, WristSensor
@@ -557,7 +557,8 @@ class SimStereo:
         width, height = size_px if size_px is not None else (rig.width_px, rig.height_px)
         def draw() -> tuple[object, object, object]:
             if self.renderer == "egl":
-                prepare_egl_draw(self._state.client, width, height, rig.render.egl_scissor, rig.render.egl_shadow_map)
+                prepare_egl_draw(self._state.client, width, height, rig.render.egl_scissor, rig.render.egl_shadow_map,
+                                 TINY_BACKGROUND_RGB if rig.render.egl_tiny_background else None, rig.render.egl_nearest_textures)
             return pb.getCameraImage(
                 width, height, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
                 flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,

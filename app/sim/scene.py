@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pybullet as pb
 
-from app.sim.render import render_urdf, tiled_box_mesh
+from app.sim.render import render_urdf, tiled_box_mesh, write_textured_box_obj
 from app.sim.textures import make_texture, texture_seed
 from app.world import BoxObject, CylinderObject, Render, World
 
@@ -153,12 +153,18 @@ def _load_texture(seed: int, index: int, obj: BoxObject | CylinderObject, client
     return pb.loadTexture(str(path), physicsClientId=client), image
 
 
-def _add_object(world: World, obj: BoxObject | CylinderObject, texture_id: int, client: int) -> int:
+def _add_object(world: World, obj: BoxObject | CylinderObject, texture_id: int, client: int, box_mesh: Path | None = None) -> int:
+    """The object's body; ``box_mesh``: a box's visual is drawn from this OBJ file (written here; see
+    :func:`write_textured_box_obj`) instead of a ``GEOM_BOX``."""
     white = [1.0, 1.0, 1.0, 1.0]
     if isinstance(obj, BoxObject):
         half = [s / 2 for s in obj.size]
         collision = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-        visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=white, physicsClientId=client)
+        if box_mesh is None:
+            visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=white, physicsClientId=client)
+        else:
+            visual = pb.createVisualShape(pb.GEOM_MESH, fileName=str(write_textured_box_obj(box_mesh, np.asarray(half))),
+                                          rgbaColor=white, physicsClientId=client)
     else:
         collision = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=obj.radius, height=obj.height, physicsClientId=client)
         visual = pb.createVisualShape(pb.GEOM_CYLINDER, radius=obj.radius, length=obj.height, rgbaColor=white, physicsClientId=client)
@@ -214,7 +220,10 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
     floor = _add_floor(world, client, drawn=not render.planes_last)
     table = _add_table(world, client, drawn=not render.planes_last)
     # The objects before the robot: the plugin drew a textured body created after the URDF's meshes white.
-    objects = {obj.name: _add_object(world, obj, texture_id, client) for obj, (texture_id, _) in zip(world.objects, textures)}
+    # Under EGL a box is drawn from a mesh with TinyRenderer's texture layout: the same texels on every face on both.
+    meshes = Path(folder.name) if renderer == "egl" and render.egl_box_layout else None
+    objects = {obj.name: _add_object(world, obj, texture_id, client, None if meshes is None else meshes / f"box_{index}.obj")
+               for index, (obj, (texture_id, _)) in enumerate(zip(world.objects, textures))}
     robot = _load_robot(urdf_path, client, render)
     scene = Scene(client, floor, table, robot, objects, {obj.name: image for obj, (_, image) in zip(world.objects, textures)},
                   texture_files=folder)
