@@ -6,7 +6,7 @@ import pytest
 from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
-from app.sim.render import cluster_mesh, read_obj, render_urdf, tiled_box_mesh
+from app.sim.render import TINY_BOX_LAYOUT, cluster_mesh, read_obj, render_urdf, tiled_box_mesh, write_textured_box_obj
 from app.sim.robot import noise_table
 from app.sim.urdf_model import ROBOT_URDF
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
@@ -30,6 +30,22 @@ def test_tiled_box_covers_the_box_surface_with_outward_triangles(half, tile):
     assert np.all(np.abs(v) <= np.asarray(half) + 1e-12)
     extent = v[tri].max(axis=1) - v[tri].min(axis=1)  # each triangle's box: within one tile
     assert extent.max() <= tile + 1e-12
+
+
+def test_textured_box_obj_has_tinyrenderers_layout_and_outward_faces(tmp_path):
+    half = np.array([0.025, 0.04, 0.06])
+    path = write_textured_box_obj(tmp_path / "box.obj", half)
+    vertices, faces = read_obj(path)
+    assert vertices.shape == (24, 3) and faces.shape == (12, 3)
+    assert np.allclose(np.abs(vertices), half)  # every corner on the box's corners
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    centres = (a + b + c) / 3
+    assert np.all(np.einsum("ij,ij->i", np.cross(b - a, c - a), centres) > 0)  # counter-clockwise from outside
+    uvs = np.array([[float(x) for x in line.split()[1:]] for line in path.read_text().splitlines() if line.startswith("vt ")])
+    assert np.allclose(uvs, TINY_BOX_LAYOUT[:, 3:])
+    # Each face shows its own quarter x quarter of the image: the six squares do not overlap.
+    squares = {tuple(np.round(uvs[k:k + 4].min(axis=0), 6)) for k in range(0, 24, 4)}
+    assert len(squares) == 6 and np.allclose(np.ptp(uvs.reshape(6, 4, 2), axis=1), 0.25)
 
 
 def test_clustering_keeps_the_link_shape_with_fewer_triangles():

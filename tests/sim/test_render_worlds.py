@@ -170,3 +170,71 @@ def test_auto_falls_back_to_tinyrenderer_with_the_same_images(monkeypatch):
 
 
 SHIPPED_BY_NAME = {p.stem: p for p in SHIPPED}
+
+
+#: Grey level of the blue channel of the texel-coordinate texture (:func:`_texel_code`): every shade keeps the ratio.
+CODE_BLUE = 200
+#: Largest median distance between the texels TinyRenderer and EGL show at the same pixel of a box, texels of the
+#: 512 px texture: measured ~3 (OpenGL samples pixel centres, TinyRenderer corners: half a pixel, ~3 texels here);
+#: the plugin's own box mapping puts other parts of the image there (~150).
+MAX_TEXEL_OFFSET = 12.0
+
+
+def _texel_code(texture, color, seed, size_px):
+    """A texture whose red and green channels count the texel's column and row (halved) over a constant blue."""
+    column, row = np.meshgrid(np.arange(size_px), np.arange(size_px))
+    return np.stack([column // 2, row // 2, np.full_like(column, CODE_BLUE)], axis=-1).astype(np.uint8)
+
+
+def _box_capture(renderer: str, **render_updates):
+    """A noise-free capture of the reach world (one textured box) and its truth, its texture the texel code."""
+    with _sim(SHIPPED_BY_NAME["reach_perturbed"], renderer, **render_updates) as sim:
+        sim.evaluation.record_captures()
+        frame = sim.robot.stereo.capture()
+        return frame, sim.evaluation.last_capture()
+
+
+def _decoded_texels(rgb: np.ndarray) -> np.ndarray:
+    """(h, w, 2) texel column and row a texel-coded image shows (shading scales the three channels alike)."""
+    pixels = rgb.astype(np.float64)
+    return 2.0 * CODE_BLUE * pixels[..., :2] / np.maximum(pixels[..., 2:3], 1.0)
+
+
+@needs_egl
+def test_a_box_shows_the_same_texels_on_both_renderers_and_sharp(monkeypatch):
+    monkeypatch.setattr("app.sim.scene.make_texture", lambda texture, color, seed: _texel_code(texture, color, seed, 512))
+    tiny, tiny_truth = _box_capture("tiny")
+    offsets = {}
+    for layout in (True, False):
+        egl, egl_truth = _box_capture("egl", egl_box_layout=layout)
+        # Pixels inside the box on both (a pixel in from its outline: the renderers' pixel centres differ by half a pixel).
+        inside = ~_grown(~(tiny_truth.mask("box") & egl_truth.mask("box")))
+        assert inside.sum() > 200
+        offsets[layout] = np.median(np.linalg.norm(_decoded_texels(tiny.left)[inside] - _decoded_texels(egl.left)[inside], axis=1))
+    assert offsets[True] <= MAX_TEXEL_OFFSET < offsets[False], offsets
+
+
+#: Least ratio of the box's fine detail under EGL (mean absolute Laplacian of its grey pixels) to TinyRenderer's with
+#: nearest-texel sampling (measured ~1); the plugin's mipmapped filtering leaves about half.
+MIN_DETAIL_RATIO = 0.8
+
+
+@needs_egl
+def test_nearest_texel_sampling_keeps_the_texture_detail_and_the_background_is_white():
+    tiny, tiny_truth = _box_capture("tiny")
+
+    def detail(frame, truth) -> float:
+        grey = frame.left.astype(np.float64).mean(axis=2)
+        inside = ~_grown(~truth.mask("box"))
+        laplacian = 4 * grey[1:-1, 1:-1] - grey[:-2, 1:-1] - grey[2:, 1:-1] - grey[1:-1, :-2] - grey[1:-1, 2:]
+        return float(np.abs(laplacian[inside[1:-1, 1:-1]]).mean())
+
+    ratios = {}
+    for nearest in (True, False):
+        egl, egl_truth = _box_capture("egl", egl_nearest_textures=nearest)
+        ratios[nearest] = detail(egl, egl_truth) / detail(tiny, tiny_truth)
+        empty = egl_truth.segmentation_left == -1
+        assert empty.sum() > 0 and np.all(egl.left[empty] == 255)  # TinyRenderer's white where nothing is drawn
+    assert ratios[False] < MIN_DETAIL_RATIO <= ratios[True], ratios
+    egl, egl_truth = _box_capture("egl", egl_tiny_background=False)
+    assert not np.all(egl.left[egl_truth.segmentation_left == -1] == 255)  # the plugin's own lavender
