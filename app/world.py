@@ -121,6 +121,17 @@ class Render(_Model):
         True, description="Under EGL, sample textures at the nearest texel as TinyRenderer does; false keeps the plugin's "
                           "trilinear mipmapped filtering (the old path), which blurs a 512 px texture drawn on a few dozen "
                           "pixels into smooth blobs: fewer Harris corners, other SIFT descriptors than the ones coached.")
+    egl_tiny_pixel_grid: bool = Field(
+        True, description="Under EGL, shift the projection by half a pixel so OpenGL's pixel centres fall where "
+                          "TinyRenderer samples (its pixel corners): both draw the same pixel grid and have the same "
+                          "principal point; false keeps OpenGL's grid (the old path, principal point at the ideal "
+                          "((w-1)/2, (h-1)/2)), where every texel and edge lands half a pixel off TinyRenderer's.")
+    egl_tiny_shading: bool = Field(
+        True, description="Under EGL, shade with TinyRenderer's law (texel x (0.6 + 0.35 max(0, n.l) + 0.05)) by rewriting "
+                          "one line of the plugin's fragment shader, and draw the table and the floor from meshes with flat "
+                          "normals (the plugin gives a GEOM_BOX the radial normals of its convex hull: a brightness gradient "
+                          "across the table); false keeps the plugin's half-Lambert law (0.75 + 0.25 n.l) and its boxes "
+                          "(the old path): other contrast between objects and table, other Harris corners.")
     egl_tiny_background: bool = Field(
         True, description="Under EGL, clear to TinyRenderer's white where no body is drawn; false keeps the plugin's pale "
                           "lavender (the old path), which lowered the contrast of every silhouette against the background "

@@ -160,6 +160,19 @@ def _gl_libraries() -> tuple[ctypes.CDLL, ctypes.CDLL]:
     gl.glGenSamplers.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_uint)]
     gl.glSamplerParameteri.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int]
     gl.glBindSampler.argtypes = [ctypes.c_uint, ctypes.c_uint]
+    gl.glIsProgram.argtypes = [ctypes.c_uint]
+    gl.glIsProgram.restype = ctypes.c_ubyte
+    gl.glGetAttachedShaders.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_uint)]
+    gl.glGetShaderiv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+    gl.glGetShaderSource.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.c_char_p]
+    gl.glShaderSource.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), ctypes.POINTER(ctypes.c_int)]
+    gl.glCompileShader.argtypes = [ctypes.c_uint]
+    gl.glLinkProgram.argtypes = [ctypes.c_uint]
+    gl.glGetProgramiv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+    gl.glGetActiveUniform.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int),
+                                      ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_uint), ctypes.c_char_p]
+    gl.glGetUniformLocation.argtypes = [ctypes.c_uint, ctypes.c_char_p]
+    gl.glGetUniformLocation.restype = ctypes.c_int
     return egl, gl
 
 
@@ -229,8 +242,98 @@ def _nearest_sampler(client: int) -> int:
     return _NEAREST_SAMPLERS[client]
 
 
+#: TinyRenderer's light coefficients (pybullet's defaults for ``getCameraImage``): a fragment's colour is its texel times
+#: ambient + diffuse * max(0, n.l) + specular * s, with s at most 1 (its specular exponent makes s ~1 where n.l > 0).
+TINY_AMBIENT, TINY_DIFFUSE, TINY_SPECULAR = 0.6, 0.35, 0.05
+#: The line of the plugin's fragment shader that shades a camera image's fragments (its instancing shader; the two
+#: shadow-map shaders are not used for ``getCameraImage`` here): half-Lambert ``0.5 + 0.5 n.l`` over an ambient 0.5.
+_EGL_SHADING = b"cf = intensity*(vec3(1.0,1.0,1.0)-ambient)+ambient;"
+# TinyRenderer's law instead. The min(., 0) terms add nothing (ambient and intensity are never negative) but keep every
+# input of the old line in use, so the relinked program has the same active uniforms at the same locations.
+_TINY_SHADING = (f"cf = vec3({TINY_AMBIENT} + {TINY_DIFFUSE} * max(dot(normalize(normal), lightDir), 0.0)"
+                 f" + {TINY_SPECULAR} * step(0.0, dot(normalize(normal), lightDir)))"
+                 " + min(ambient, vec3(0.0)) + min(vec3(intensity), vec3(0.0));").encode()
+#: OpenGL enums of the shader queries used here.
+_GL_FRAGMENT_SHADER, _GL_SHADER_TYPE, _GL_COMPILE_STATUS, _GL_LINK_STATUS = 0x8B30, 0x8B4F, 0x8B81, 0x8B82
+_GL_SHADER_SOURCE_LENGTH, _GL_ACTIVE_UNIFORMS = 0x8B88, 0x8B86
+#: Highest OpenGL object name searched for the plugin's programs (it makes about 30 objects when it loads).
+_MAX_GL_NAME = 256
+#: Per client: the plugin's camera-image fragment shader (program, shader, original source) and whether they shade as
+#: TinyRenderer now (:func:`_set_tiny_shading`; entries go with :func:`forget_renderer`).
+_SHADERS: dict[int, tuple[list[tuple[int, int, bytes]], bool]] = {}
+
+
+def _shader_source(shader: int) -> bytes:
+    _, gl = _gl_libraries()
+    length = ctypes.c_int(0)
+    gl.glGetShaderiv(shader, _GL_SHADER_SOURCE_LENGTH, ctypes.byref(length))
+    buffer = ctypes.create_string_buffer(length.value + 1)
+    gl.glGetShaderSource(shader, length.value + 1, None, buffer)
+    return buffer.value
+
+
+def _uniform_locations(program: int) -> dict[bytes, int]:
+    _, gl = _gl_libraries()
+    count = ctypes.c_int(0)
+    gl.glGetProgramiv(program, _GL_ACTIVE_UNIFORMS, ctypes.byref(count))
+    locations = {}
+    for index in range(count.value):
+        name, length, size, kind = ctypes.create_string_buffer(256), ctypes.c_int(), ctypes.c_int(), ctypes.c_uint()
+        gl.glGetActiveUniform(program, index, 256, ctypes.byref(length), ctypes.byref(size), ctypes.byref(kind), name)
+        locations[name.value] = gl.glGetUniformLocation(program, name.value)
+    return locations
+
+
+def _relink(program: int, shader: int, source: bytes) -> bool:
+    """Recompile ``shader`` from ``source`` and relink ``program``; whether both succeeded with the same uniforms."""
+    _, gl = _gl_libraries()
+    before = _uniform_locations(program)
+    text = ctypes.c_char_p(source)
+    gl.glShaderSource(shader, 1, ctypes.byref(text), None)
+    gl.glCompileShader(shader)
+    compiled, linked = ctypes.c_int(0), ctypes.c_int(0)
+    gl.glGetShaderiv(shader, _GL_COMPILE_STATUS, ctypes.byref(compiled))
+    if compiled.value:
+        gl.glLinkProgram(program)
+        gl.glGetProgramiv(program, _GL_LINK_STATUS, ctypes.byref(linked))
+    return bool(compiled.value and linked.value) and _uniform_locations(program) == before
+
+
+def _set_tiny_shading(client: int, on: bool) -> None:
+    """Make the plugin's camera-image fragment shader of ``client`` (its context current) shade as TinyRenderer (``on``)
+    or as the plugin does. The plugin caches its uniforms' locations when it loads, so a rewrite that would move one (or fail
+    to compile) is undone at once: RuntimeError then, the plugin's own shading kept."""
+    if client not in _SHADERS:
+        _, gl = _gl_libraries()
+        found = []
+        for program in range(1, _MAX_GL_NAME):
+            if not gl.glIsProgram(program):
+                continue
+            count, shaders = ctypes.c_int(0), (ctypes.c_uint * 8)()
+            gl.glGetAttachedShaders(program, 8, ctypes.byref(count), shaders)
+            for shader in shaders[:count.value]:
+                kind = ctypes.c_int(0)
+                gl.glGetShaderiv(shader, _GL_SHADER_TYPE, ctypes.byref(kind))
+                source = _shader_source(shader) if kind.value == _GL_FRAGMENT_SHADER else b""
+                if _EGL_SHADING in source:
+                    found.append((program, shader, source))
+        _SHADERS[client] = (found, False)
+    found, shaded = _SHADERS[client]
+    if shaded == on:
+        return
+    for program, shader, source in found:
+        if not _relink(program, shader, source.replace(_EGL_SHADING, _TINY_SHADING) if on else source):
+            for back_program, back_shader, back_source in found:
+                _relink(back_program, back_shader, back_source)
+            _SHADERS[client] = (found, False)
+            raise RuntimeError("the EGL plugin's shaders could not be given TinyRenderer's shading here: set "
+                               "robot.stereo.render.egl_tiny_shading = false")
+    _SHADERS[client] = (found, on)
+
+
 def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True,
-                     background_rgb: tuple[float, float, float] | None = None, nearest_textures: bool = False) -> None:
+                     background_rgb: tuple[float, float, float] | None = None, nearest_textures: bool = False,
+                     tiny_shading: bool = False) -> None:
     """Before a drawing of ``client`` through the plugin: make its context current; with ``scissor``, limit the
     plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old
     path); ``shadow_map`` False skips the plugin's shadow-map pass (where :func:`plugin_shadow_flag` finds its switch;
@@ -239,7 +342,9 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
     ``nearest_textures``: textures are sampled at the nearest texel, as TinyRenderer does, through a sampler object bound
     to texture unit 0 (the plugin sets trilinear mipmapped filtering on each texture before each drawing, which blurred a
     512 px texture drawn on 20 px to a few smooth blobs; a bound sampler overrides a texture's own filter); False
-    unbinds it (the plugin's filtering, the old path)."""
+    unbinds it (the plugin's filtering, the old path); ``tiny_shading``: fragments are shaded with TinyRenderer's law
+    (:data:`TINY_AMBIENT` ...) instead of the plugin's half-Lambert law (:func:`_set_tiny_shading`; False restores the
+    plugin's shader)."""
     context = _EGL_CONTEXTS.get(client)
     if context is None:
         return
@@ -252,6 +357,7 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
     if background_rgb is not None:
         gl.glClearColor(*(float(c) for c in background_rgb), 1.0)
     gl.glBindSampler(_TEXTURE_UNIT_DIFFUSE, _nearest_sampler(client) if nearest_textures else 0)
+    _set_tiny_shading(client, tiny_shading)
     if scissor:
         gl.glEnable(_GL_SCISSOR_TEST)
         gl.glScissor(0, 0, int(width_px), int(height_px))
@@ -263,6 +369,7 @@ def forget_renderer(client: int) -> None:
     """Drop what :func:`load_renderer` kept of ``client`` (call when the client disconnects)."""
     _EGL_CONTEXTS.pop(client, None)
     _NEAREST_SAMPLERS.pop(client, None)
+    _SHADERS.pop(client, None)
 
 
 def load_renderer(client: int, choice: str) -> str:

@@ -370,12 +370,33 @@ def noise_table(std: float) -> NDArray[np.int16]:
     return np.rint(std * ndtri(quantiles)).astype(np.int16)
 
 
+def render_offset_px(rig: StereoRig, renderer: str) -> tuple[float, float]:
+    """(u, v) offset of the renderer's pixels from the ideal pinhole, px: under EGL with ``render.egl_tiny_pixel_grid``
+    the projection is shifted onto TinyRenderer's grid (:func:`projection_matrix`), so both have TinyRenderer's."""
+    if renderer == "egl" and rig.render.egl_tiny_pixel_grid:
+        return RENDER_OFFSET_PX["tiny"]
+    return RENDER_OFFSET_PX[renderer]
+
+
+def projection_matrix(rig: StereoRig, renderer: str, width_px: int, height_px: int) -> list[float]:
+    """The OpenGL projection (16 floats, column-major) of a ``width_px`` x ``height_px`` image with the rig's field of
+    view; under EGL with ``render.egl_tiny_pixel_grid`` shifted by TinyRenderer's offset less OpenGL's, so OpenGL's
+    pixel centres fall where TinyRenderer samples (its pixel corners) and both draw the same pixel grid."""
+    projection = list(pb.computeProjectionMatrixFOV(rig.fovy_deg, width_px / height_px, rig.near, rig.far))
+    if renderer == "egl" and rig.render.egl_tiny_pixel_grid:
+        (tu, tv), (eu, ev) = RENDER_OFFSET_PX["tiny"], RENDER_OFFSET_PX["egl"]
+        # x_ndc += 2 du / w and y_ndc -= 2 dv / h (image v grows downwards): entries (0, 2) and (1, 2), times w_clip = -z.
+        projection[8] -= 2.0 * (tu - eu) / width_px
+        projection[9] += 2.0 * (tv - ev) / height_px
+    return projection
+
+
 def sim_intrinsics(rig: StereoRig, renderer: str = "tiny", size_px: tuple[int, int] | None = None) -> PinholeIntrinsics:
     """Intrinsics matching the renderer's output for the rig (principal point corrected by its render offset);
     ``size_px`` (width, height): of an image of that size with the rig's field of view (default the rig's size)."""
     width, height = size_px if size_px is not None else (rig.width_px, rig.height_px)
     ideal = PinholeIntrinsics.from_vertical_fov(width, height, rig.fovy_deg)
-    du, dv = RENDER_OFFSET_PX[renderer]
+    du, dv = render_offset_px(rig, renderer)
     return PinholeIntrinsics(ideal.width, ideal.height, ideal.fx, ideal.fy, ideal.cx + du, ideal.cy + dv)
 
 
@@ -466,8 +487,7 @@ class SimStereo:
         self.renderer = renderer
         self._renderer_id = RENDERERS[renderer]
         self.intrinsics = sim_intrinsics(rig, renderer)
-        self._projection = pb.computeProjectionMatrixFOV(rig.fovy_deg, rig.width_px / rig.height_px, rig.near, rig.far,
-                                                         physicsClientId=state.client)
+        self._projections: dict[tuple[int, int], list[float]] = {}  # by image size (width, height)
         self.last_truth: CaptureTruth | None = None
         #: Render segmentation and depth with every capture for :class:`GroundTruth` (benches, tests); off, a capture
         #: skips the segmentation pass. Set through ``GroundTruth.record_captures``.
@@ -555,12 +575,17 @@ class SimStereo:
         view = np.linalg.inv(cam2base @ np.diag([1.0, -1.0, -1.0, 1.0]))
         rig = self._rig
         width, height = size_px if size_px is not None else (rig.width_px, rig.height_px)
+        if (width, height) not in self._projections:
+            self._projections[(width, height)] = projection_matrix(rig, self.renderer, width, height)
+        projection = self._projections[(width, height)]
+
         def draw() -> tuple[object, object, object]:
             if self.renderer == "egl":
                 prepare_egl_draw(self._state.client, width, height, rig.render.egl_scissor, rig.render.egl_shadow_map,
-                                 TINY_BACKGROUND_RGB if rig.render.egl_tiny_background else None, rig.render.egl_nearest_textures)
+                                 TINY_BACKGROUND_RGB if rig.render.egl_tiny_background else None, rig.render.egl_nearest_textures,
+                                 rig.render.egl_tiny_shading)
             return pb.getCameraImage(
-                width, height, view.flatten(order="F").tolist(), self._projection, renderer=self._renderer_id,
+                width, height, view.flatten(order="F").tolist(), projection, renderer=self._renderer_id,
                 flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self._state.client,
                 **self._light,
             )[2:]

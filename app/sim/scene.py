@@ -106,12 +106,18 @@ def _floor_slabs(world: World) -> list[_Slab]:
     return [_Slab([FLOOR_HALF_EXTENT_M, FLOOR_HALF_EXTENT_M, FLOOR_THICKNESS_M / 2], [0.0, 0.0, 0.0], [*world.floor_color, 1.0])]
 
 
-def _add_floor(world: World, client: int, drawn: bool) -> int:
-    """The floor's body; with ``drawn`` false only a placeholder visual (a visual-only body draws it later)."""
+def _add_floor(world: World, client: int, drawn: bool, meshes: Path | None = None) -> int:
+    """The floor's body; with ``drawn`` false only a placeholder visual (a visual-only body draws it later); ``meshes``: a
+    folder where its box is written as a mesh with flat normals and drawn from it (see :func:`_flat_box_meshes`)."""
     slab = _floor_slabs(world)[0]
     collision = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=slab.half, physicsClientId=client)
-    visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=slab.half, rgbaColor=slab.rgba, physicsClientId=client) if drawn \
-        else _placeholder_visual(client)
+    if not drawn:
+        visual = _placeholder_visual(client)
+    elif meshes is not None:
+        visual = pb.createVisualShape(pb.GEOM_MESH, fileName=_flat_box_meshes([slab], meshes, "floor")[0], rgbaColor=slab.rgba,
+                                      physicsClientId=client)
+    else:
+        visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=slab.half, rgbaColor=slab.rgba, physicsClientId=client)
     return pb.createMultiBody(0.0, collision, visual, [0, 0, -FLOOR_THICKNESS_M / 2], physicsClientId=client)
 
 
@@ -128,17 +134,30 @@ def _table_slabs(world: World) -> list[_Slab]:
     return [_Slab(half_top, [0.0, 0.0, 0.0], [*t.color, 1.0])] + [_Slab(half_leg, leg, leg_rgba) for leg in legs]
 
 
-def _add_table(world: World, client: int, drawn: bool) -> int:
-    """The table's body; with ``drawn`` false only a placeholder visual (visual-only bodies draw it later)."""
+def _flat_box_meshes(slabs: list[_Slab], folder: Path, name: str) -> list[str]:
+    """Each slab's box written into ``folder`` as an OBJ with flat face normals (:func:`write_textured_box_obj`): the
+    EGL plugin shades a ``GEOM_BOX`` with the radial normals of its convex hull, TinyRenderer with its faces' normals."""
+    return [str(write_textured_box_obj(folder / f"{name}_{k}.obj", np.asarray(slab.half))) for k, slab in enumerate(slabs)]
+
+
+def _add_table(world: World, client: int, drawn: bool, meshes: Path | None = None) -> int:
+    """The table's body; with ``drawn`` false only a placeholder visual (visual-only bodies draw it later); ``meshes`` as
+    for :func:`_add_floor`."""
     t = world.table
     slabs = _table_slabs(world)
     halves, centres = [slab.half for slab in slabs], [slab.centre for slab in slabs]
     # One static rigid body with a compound shape (a multibody with leg links costs ~0.3 ms per step).
     collision = pb.createCollisionShapeArray([pb.GEOM_BOX] * len(slabs), halfExtents=halves, collisionFramePositions=centres,
                                              physicsClientId=client)
-    visual = pb.createVisualShapeArray([pb.GEOM_BOX] * len(slabs), halfExtents=halves, visualFramePositions=centres,
-                                       rgbaColors=[slab.rgba for slab in slabs], physicsClientId=client) if drawn \
-        else _placeholder_visual(client)
+    if not drawn:
+        visual = _placeholder_visual(client)
+    elif meshes is not None:
+        visual = pb.createVisualShapeArray([pb.GEOM_MESH] * len(slabs), fileNames=_flat_box_meshes(slabs, meshes, "table"),
+                                           meshScales=[[1.0, 1.0, 1.0]] * len(slabs), visualFramePositions=centres,
+                                           rgbaColors=[slab.rgba for slab in slabs], physicsClientId=client)
+    else:
+        visual = pb.createVisualShapeArray([pb.GEOM_BOX] * len(slabs), halfExtents=halves, visualFramePositions=centres,
+                                           rgbaColors=[slab.rgba for slab in slabs], physicsClientId=client)
     body = pb.createMultiBody(0.0, collision, visual, [t.position[0], t.position[1], t.height - t.thickness / 2],
                               physicsClientId=client)
     pb.changeDynamics(body, -1, lateralFriction=t.friction, physicsClientId=client)
@@ -217,8 +236,10 @@ def build_scene(world: World, urdf_path: Path, client: int, seed: int | None = N
     # The plugin also reads a texture's file only when it first draws it: the files live as long as the scene.
     folder = tempfile.TemporaryDirectory(prefix="xperience_textures_")
     textures = [_load_texture(seed, index, obj, client, Path(folder.name)) for index, obj in enumerate(world.objects)]
-    floor = _add_floor(world, client, drawn=not render.planes_last)
-    table = _add_table(world, client, drawn=not render.planes_last)
+    # Under EGL the floor and the table are drawn from meshes with flat normals, shaded as TinyRenderer shades them.
+    planes = Path(folder.name) if renderer == "egl" and render.egl_tiny_shading else None
+    floor = _add_floor(world, client, drawn=not render.planes_last, meshes=planes)
+    table = _add_table(world, client, drawn=not render.planes_last, meshes=planes)
     # The objects before the robot: the plugin drew a textured body created after the URDF's meshes white.
     # Under EGL a box is drawn from a mesh with TinyRenderer's texture layout: the same texels on every face on both.
     meshes = Path(folder.name) if renderer == "egl" and render.egl_box_layout else None
