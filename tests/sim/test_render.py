@@ -7,8 +7,9 @@ from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
 from app.sim import build_simulation
 from app.sim.render import TINY_BOX_LAYOUT, cluster_mesh, read_obj, render_urdf, tiled_box_mesh, write_textured_box_obj
-from app.sim.robot import noise_table
+from app.sim.robot import noise_table, projection_matrix, sim_intrinsics
 from app.sim.urdf_model import ROBOT_URDF
+from app.world import StereoRig
 from skills.control.computed_torque import ComputedTorqueController, HoldPosture
 
 # TinyRenderer's draw-order and mesh choices (the EGL plugin rasterises with a depth test of its own).
@@ -125,3 +126,24 @@ def _dilate(mask):
         for shift in (-1, 1):
             grown |= np.roll(mask, shift, axis=axis)
     return grown
+
+
+@pytest.mark.parametrize("size", [(320, 240), (640, 480), (160, 120)])
+def test_egl_projection_on_tinyrenderers_grid_matches_the_intrinsics(size):
+    """A point through the shifted OpenGL projection lands, in OpenGL's pixel convention (pixel k spans [k, k+1), its
+    centre sampled), where the rig's EGL intrinsics put it: TinyRenderer's principal point, not the ideal one."""
+    width, height = size
+    for grid in (True, False):
+        rig = StereoRig(width_px=width, height_px=height)
+        rig = rig.model_copy(update={"render": rig.render.model_copy(update={"egl_tiny_pixel_grid": grid})})
+        projection = np.array(projection_matrix(rig, "egl", width, height)).reshape(4, 4, order="F")
+        intrinsics = sim_intrinsics(rig, "egl", size)
+        for point_cv in ([0.1, -0.05, 0.7], [-0.2, 0.1, 1.3], [0.0, 0.0, 0.5]):
+            eye = np.array([point_cv[0], -point_cv[1], -point_cv[2], 1.0])  # OpenGL's eye frame: y up, looking along -z
+            clip = projection @ eye
+            ndc = clip[:2] / clip[3]
+            # Pixel centre k + 0.5 sits at ndc -1 + (k + 0.5) 2 / w: u = k at pixel centres; image rows run downwards.
+            uv = np.array([(ndc[0] + 1) * width / 2 - 0.5, (1 - ndc[1]) * height / 2 - 0.5])
+            assert np.allclose(uv, intrinsics.project(np.array([point_cv]))[0], atol=1e-6), (grid, size)
+    assert sim_intrinsics(StereoRig(width_px=width, height_px=height), "egl", size) == sim_intrinsics(
+        StereoRig(width_px=width, height_px=height), "tiny", size)

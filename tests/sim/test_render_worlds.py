@@ -238,3 +238,36 @@ def test_nearest_texel_sampling_keeps_the_texture_detail_and_the_background_is_w
     assert ratios[False] < MIN_DETAIL_RATIO <= ratios[True], ratios
     egl, egl_truth = _box_capture("egl", egl_tiny_background=False)
     assert not np.all(egl.left[egl_truth.segmentation_left == -1] == 255)  # the plugin's own lavender
+
+
+#: Largest mean difference between the EGL and TinyRenderer images of a shipped world's view, grey levels: measured
+#: 1.7 on the reach world (TinyRenderer's small view-dependent highlight is drawn as a constant); the plugin's own
+#: drawing (every ``egl_*`` image flag false) differs by ~39.
+MAX_IMAGE_DIFF = 4.0
+#: Largest fraction of the pixels whose body differs between the renderers (one pixel grid: measured 0).
+MAX_LABEL_DIFF = 0.002
+#: Every switch that makes EGL draw TinyRenderer's image (each false is the plugin's own drawing).
+TINY_LOOK = ("egl_box_layout", "egl_nearest_textures", "egl_tiny_background", "egl_tiny_shading", "egl_tiny_pixel_grid")
+
+
+@needs_egl
+@pytest.mark.parametrize("name", ["reach_perturbed", "explore"])
+def test_egl_draws_tinyrenderers_image_on_its_pixel_grid(name):
+    path = SHIPPED_BY_NAME[name]
+    with _sim(path, "tiny") as sim:
+        sim.evaluation.record_captures()
+        tiny, tiny_truth = sim.robot.stereo.capture(), sim.evaluation.last_capture()
+    differences = {}
+    for look in (True, False):
+        with _sim(path, "egl", **{flag: look for flag in TINY_LOOK}) as sim:
+            sim.evaluation.record_captures()
+            egl, egl_truth = sim.robot.stereo.capture(), sim.evaluation.last_capture()
+            assert (egl.calibration.intrinsics == tiny.calibration.intrinsics) == look
+        differences[look] = float(np.abs(egl.left.astype(np.int64) - tiny.left).mean())
+        if look:
+            for camera in ("left", "right"):
+                a, b = (getattr(t, f"segmentation_{camera}") for t in (tiny_truth, egl_truth))
+                assert (a != b).mean() <= MAX_LABEL_DIFF, camera
+            object_pixels = tiny_truth.mask(load_world(path).objects[0].name)
+            assert np.allclose(egl_truth.depth_left[object_pixels], tiny_truth.depth_left[object_pixels], atol=1e-3)
+    assert differences[True] <= MAX_IMAGE_DIFF < differences[False], differences
