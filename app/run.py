@@ -258,6 +258,7 @@ def tick_until_done(sim: Simulation, recorder: RerunRecorder | None, root: py_tr
 def final_figures(world: World, sim: Simulation) -> dict[str, Any]:
     """The task's figures and every object's final pose (row-major 3 x 4 ``obj2base``)."""
     figures = task_figures(world, sim.evaluation)
+    figures["renderer"] = sim.renderer  # what robot.stereo.render.renderer resolved to ('auto' probes the EGL plugin)
     figures["final_object_poses"] = {
         name: [float(v) for v in pose.matrix[:3, :].ravel()] for name, pose in sim.evaluation.object_poses().items()
     }

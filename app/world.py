@@ -97,12 +97,12 @@ class Render(_Model):
     """
 
     renderer: Literal["auto", "egl", "tiny"] = Field(
-        "tiny", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
-                            "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
-                            "process), else TinyRenderer. Every shipped world's bodies are drawn alike by both "
-                            "(tests/sim/test_render_worlds.py); opt-in: on the EGL path, with the grasp library re-coached through "
-                            "it, bench reach grasped 6 of 8 against 7 of 8 and explore tipped more targets (README, make run "
-                            "on two cores). Measured on the 2-core machine, 640x480, both cameras: EGL ~41 ms CPU, TinyRenderer ~250 ms (README, Rendering).")
+        "auto", description="Rasteriser: 'auto' EGL where pybullet's eglRenderer plugin loads and draws (probed once per "
+                            "process), else TinyRenderer; 'egl' the plugin (OpenGL; Mesa llvmpipe without a GPU), stopping "
+                            "where it is missing; 'tiny' TinyRenderer (the old path). The run's summary says which one drew "
+                            "(`renderer`). With the egl_* image flags below EGL draws TinyRenderer's image (1.7 grey levels "
+                            "apart on average, the same body at every pixel; tests/sim/test_render_worlds.py), ~6x cheaper: "
+                            "640x480, both cameras, EGL ~41 ms CPU, TinyRenderer ~250 ms on the 2-core machine (README, Rendering).")
     egl_scissor: bool = Field(
         True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
                           "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "

@@ -271,3 +271,14 @@ def test_egl_draws_tinyrenderers_image_on_its_pixel_grid(name):
             object_pixels = tiny_truth.mask(load_world(path).objects[0].name)
             assert np.allclose(egl_truth.depth_left[object_pixels], tiny_truth.depth_left[object_pixels], atol=1e-3)
     assert differences[True] <= MAX_IMAGE_DIFF < differences[False], differences
+
+
+def test_a_world_draws_with_egl_by_default_where_it_works_else_with_tinyrenderer(monkeypatch):
+    path = SHIPPED_BY_NAME["reach_static"]
+    world = load_world(path)
+    assert world.robot.stereo.render.renderer == "auto"
+    with build_simulation(world, path) as sim:
+        assert sim.renderer == ("egl" if egl_available() else "tiny")
+    monkeypatch.setattr(render, "egl_available", lambda: False)
+    with build_simulation(world, path) as sim:
+        assert sim.renderer == "tiny"
