@@ -382,7 +382,11 @@ def projection_matrix(rig: StereoRig, renderer: str, width_px: int, height_px: i
     """The OpenGL projection (16 floats, column-major) of a ``width_px`` x ``height_px`` image with the rig's field of
     view; under EGL with ``render.egl_tiny_pixel_grid`` shifted by TinyRenderer's offset less OpenGL's, so OpenGL's
     pixel centres fall where TinyRenderer samples (its pixel corners) and both draw the same pixel grid."""
-    projection = list(pb.computeProjectionMatrixFOV(rig.fovy_deg, width_px / height_px, rig.near, rig.far))
+    # pybullet's computeProjectionMatrixFOV (the OpenGL perspective), computed here: it needs no physics client.
+    f = 1.0 / np.tan(np.radians(rig.fovy_deg) / 2.0)
+    near, far = rig.near, rig.far
+    projection = [f * height_px / width_px, 0.0, 0.0, 0.0, 0.0, f, 0.0, 0.0, 0.0, 0.0, (far + near) / (near - far), -1.0,
+                  0.0, 0.0, 2.0 * far * near / (near - far), 0.0]
     if renderer == "egl" and rig.render.egl_tiny_pixel_grid:
         (tu, tv), (eu, ev) = RENDER_OFFSET_PX["tiny"], RENDER_OFFSET_PX["egl"]
         # x_ndc += 2 du / w and y_ndc -= 2 dv / h (image v grows downwards): entries (0, 2) and (1, 2), times w_clip = -z.

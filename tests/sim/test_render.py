@@ -2,6 +2,7 @@
 
 
 import numpy as np
+import pybullet as pb
 import pytest
 from sim_helpers import HOME_LEFT, HOME_RIGHT, TABLETOP, make_world
 
@@ -147,3 +148,10 @@ def test_egl_projection_on_tinyrenderers_grid_matches_the_intrinsics(size):
             assert np.allclose(uv, intrinsics.project(np.array([point_cv]))[0], atol=1e-6), (grid, size)
     assert sim_intrinsics(StereoRig(width_px=width, height_px=height), "egl", size) == sim_intrinsics(
         StereoRig(width_px=width, height_px=height), "tiny", size)
+    rig = StereoRig(width_px=width, height_px=height)
+    client = pb.connect(pb.DIRECT)
+    try:
+        pybullets = pb.computeProjectionMatrixFOV(rig.fovy_deg, width / height, rig.near, rig.far, physicsClientId=client)
+    finally:
+        pb.disconnect(client)
+    assert np.allclose(projection_matrix(rig, "tiny", width, height), pybullets, rtol=1e-6)
