@@ -97,12 +97,12 @@ class Render(_Model):
     """
 
     renderer: Literal["auto", "egl", "tiny"] = Field(
-        "tiny", description="Rasteriser: 'egl' pybullet's eglRenderer plugin (OpenGL; Mesa llvmpipe without a GPU), 'tiny' "
-                            "TinyRenderer (the old path), 'auto' EGL where the plugin loads and draws (probed once per "
-                            "process), else TinyRenderer. Every shipped world's bodies are drawn alike by both "
-                            "(tests/sim/test_render_worlds.py); opt-in: on the EGL path, with the grasp library re-coached through "
-                            "it, bench reach grasped 6 of 8 against 7 of 8 and explore tipped more targets (README, make run "
-                            "on two cores). Measured on the 2-core machine, 640x480, both cameras: EGL ~41 ms CPU, TinyRenderer ~250 ms (README, Rendering).")
+        "auto", description="Rasteriser: 'auto' EGL where pybullet's eglRenderer plugin loads and draws (probed once per "
+                            "process), else TinyRenderer; 'egl' the plugin (OpenGL; Mesa llvmpipe without a GPU), stopping "
+                            "where it is missing; 'tiny' TinyRenderer (the old path). The run's summary says which one drew "
+                            "(`renderer`). With the egl_* image flags below EGL draws TinyRenderer's image (1.7 grey levels "
+                            "apart on average, the same body at every pixel; tests/sim/test_render_worlds.py), ~6x cheaper: "
+                            "640x480, both cameras, EGL ~41 ms CPU, TinyRenderer ~250 ms on the 2-core machine (README, Rendering).")
     egl_scissor: bool = Field(
         True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
                           "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "
@@ -112,6 +112,30 @@ class Render(_Model):
         False, description="Under EGL, let the plugin draw its shadow-map pass before every image, although the "
                            "cameras ask for no shadow (TinyRenderer draws none): true is the old path (a stray shadow "
                            "across the table); false skips it, ~7 ms CPU less per 640x480 camera (README, Rendering).")
+    egl_box_layout: bool = Field(
+        True, description="Under EGL, draw a textured box from a mesh with TinyRenderer's texture layout (each face its "
+                          "quarter x quarter of the image), so both rasterisers show the same texels on every face; false "
+                          "keeps the plugin's own box mapping (the old path: other texture, turned, on every face, so "
+                          "SIFT views and grasps coached on TinyRenderer images did not carry over).")
+    egl_nearest_textures: bool = Field(
+        True, description="Under EGL, sample textures at the nearest texel as TinyRenderer does; false keeps the plugin's "
+                          "trilinear mipmapped filtering (the old path), which blurs a 512 px texture drawn on a few dozen "
+                          "pixels into smooth blobs: fewer Harris corners, other SIFT descriptors than the ones coached.")
+    egl_tiny_pixel_grid: bool = Field(
+        True, description="Under EGL, shift the projection by half a pixel so OpenGL's pixel centres fall where "
+                          "TinyRenderer samples (its pixel corners): both draw the same pixel grid and have the same "
+                          "principal point; false keeps OpenGL's grid (the old path, principal point at the ideal "
+                          "((w-1)/2, (h-1)/2)), where every texel and edge lands half a pixel off TinyRenderer's.")
+    egl_tiny_shading: bool = Field(
+        True, description="Under EGL, shade with TinyRenderer's law (texel x (0.6 + 0.35 max(0, n.l) + 0.05)) by rewriting "
+                          "one line of the plugin's fragment shader, and draw the table and the floor from meshes with flat "
+                          "normals (the plugin gives a GEOM_BOX the radial normals of its convex hull: a brightness gradient "
+                          "across the table); false keeps the plugin's half-Lambert law (0.75 + 0.25 n.l) and its boxes "
+                          "(the old path): other contrast between objects and table, other Harris corners.")
+    egl_tiny_background: bool = Field(
+        True, description="Under EGL, clear to TinyRenderer's white where no body is drawn; false keeps the plugin's pale "
+                          "lavender (the old path), which lowered the contrast of every silhouette against the background "
+                          "and so moved which Harris corners pass the detector's quality level (relative to the strongest).")
     planes_last: bool = Field(
         False, description="Draw the floor and the table after the robot and the objects (visual-only bodies created last), so the depth "
                            "test rejects their hidden fragments before shading: the same pixels, ~1.4x cheaper captures (TinyRenderer only: "

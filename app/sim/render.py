@@ -115,6 +115,15 @@ def quiet_stdout() -> Iterator[None]:
             os.close(copy)
 
 
+#: OpenGL's names of the texture filter and wrap parameters and of their values used here.
+_GL_TEXTURE_MAG_FILTER, _GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T = 0x2800, 0x2801, 0x2802, 0x2803
+_GL_NEAREST, _GL_REPEAT = 0x2600, 0x2901
+#: The texture unit the plugin binds an object's texture to before drawing it (a sampler bound there changes the images).
+_TEXTURE_UNIT_DIFFUSE = 0
+#: Each client's nearest-texel sampler object (:func:`_nearest_sampler`; entries go with :func:`forget_renderer`).
+_NEAREST_SAMPLERS: dict[int, int] = {}
+#: TinyRenderer's colour where no body is drawn (RGB, 0-1): white.
+TINY_BACKGROUND_RGB = (1.0, 1.0, 1.0)
 #: EGL's name of the draw surface in ``eglGetCurrentSurface``.
 _EGL_DRAW = 0x3059
 #: OpenGL's capability number of the scissor test.
@@ -147,6 +156,23 @@ def _gl_libraries() -> tuple[ctypes.CDLL, ctypes.CDLL]:
     gl.glScissor.argtypes = [ctypes.c_int] * 4
     gl.glEnable.argtypes = [ctypes.c_uint]
     gl.glDisable.argtypes = [ctypes.c_uint]
+    gl.glClearColor.argtypes = [ctypes.c_float] * 4
+    gl.glGenSamplers.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_uint)]
+    gl.glSamplerParameteri.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int]
+    gl.glBindSampler.argtypes = [ctypes.c_uint, ctypes.c_uint]
+    gl.glIsProgram.argtypes = [ctypes.c_uint]
+    gl.glIsProgram.restype = ctypes.c_ubyte
+    gl.glGetAttachedShaders.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_uint)]
+    gl.glGetShaderiv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+    gl.glGetShaderSource.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.c_char_p]
+    gl.glShaderSource.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), ctypes.POINTER(ctypes.c_int)]
+    gl.glCompileShader.argtypes = [ctypes.c_uint]
+    gl.glLinkProgram.argtypes = [ctypes.c_uint]
+    gl.glGetProgramiv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+    gl.glGetActiveUniform.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int),
+                                      ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_uint), ctypes.c_char_p]
+    gl.glGetUniformLocation.argtypes = [ctypes.c_uint, ctypes.c_char_p]
+    gl.glGetUniformLocation.restype = ctypes.c_int
     return egl, gl
 
 
@@ -202,11 +228,123 @@ def plugin_shadow_flag() -> ctypes.c_ubyte | None:
     return flag if flag.value in (0, 1) else None  # a bool: anything else means the symbol was misread
 
 
-def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True) -> None:
+def _nearest_sampler(client: int) -> int:
+    """``client``'s OpenGL sampler object that samples the nearest texel without mipmaps (made once, in its context)."""
+    if client not in _NEAREST_SAMPLERS:
+        _, gl = _gl_libraries()
+        name = ctypes.c_uint(0)
+        gl.glGenSamplers(1, ctypes.byref(name))
+        for parameter in (_GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_MAG_FILTER):
+            gl.glSamplerParameteri(name.value, parameter, _GL_NEAREST)
+        for parameter in (_GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T):
+            gl.glSamplerParameteri(name.value, parameter, _GL_REPEAT)
+        _NEAREST_SAMPLERS[client] = name.value
+    return _NEAREST_SAMPLERS[client]
+
+
+#: TinyRenderer's light coefficients (pybullet's defaults for ``getCameraImage``): a fragment's colour is its texel times
+#: ambient + diffuse * max(0, n.l) + specular * s, with s at most 1 (its specular exponent makes s ~1 where n.l > 0).
+TINY_AMBIENT, TINY_DIFFUSE, TINY_SPECULAR = 0.6, 0.35, 0.05
+#: The line of the plugin's fragment shader that shades a camera image's fragments (its instancing shader; the two
+#: shadow-map shaders are not used for ``getCameraImage`` here): half-Lambert ``0.5 + 0.5 n.l`` over an ambient 0.5.
+_EGL_SHADING = b"cf = intensity*(vec3(1.0,1.0,1.0)-ambient)+ambient;"
+# TinyRenderer's law instead. The min(., 0) terms add nothing (ambient and intensity are never negative) but keep every
+# input of the old line in use, so the relinked program has the same active uniforms at the same locations.
+_TINY_SHADING = (f"cf = vec3({TINY_AMBIENT} + {TINY_DIFFUSE} * max(dot(normalize(normal), lightDir), 0.0)"
+                 f" + {TINY_SPECULAR} * step(0.0, dot(normalize(normal), lightDir)))"
+                 " + min(ambient, vec3(0.0)) + min(vec3(intensity), vec3(0.0));").encode()
+#: OpenGL enums of the shader queries used here.
+_GL_FRAGMENT_SHADER, _GL_SHADER_TYPE, _GL_COMPILE_STATUS, _GL_LINK_STATUS = 0x8B30, 0x8B4F, 0x8B81, 0x8B82
+_GL_SHADER_SOURCE_LENGTH, _GL_ACTIVE_UNIFORMS = 0x8B88, 0x8B86
+#: Highest OpenGL object name searched for the plugin's programs (it makes about 30 objects when it loads).
+_MAX_GL_NAME = 256
+#: Per client: the plugin's camera-image fragment shader (program, shader, original source) and whether they shade as
+#: TinyRenderer now (:func:`_set_tiny_shading`; entries go with :func:`forget_renderer`).
+_SHADERS: dict[int, tuple[list[tuple[int, int, bytes]], bool]] = {}
+
+
+def _shader_source(shader: int) -> bytes:
+    _, gl = _gl_libraries()
+    length = ctypes.c_int(0)
+    gl.glGetShaderiv(shader, _GL_SHADER_SOURCE_LENGTH, ctypes.byref(length))
+    buffer = ctypes.create_string_buffer(length.value + 1)
+    gl.glGetShaderSource(shader, length.value + 1, None, buffer)
+    return buffer.value
+
+
+def _uniform_locations(program: int) -> dict[bytes, int]:
+    _, gl = _gl_libraries()
+    count = ctypes.c_int(0)
+    gl.glGetProgramiv(program, _GL_ACTIVE_UNIFORMS, ctypes.byref(count))
+    locations = {}
+    for index in range(count.value):
+        name, length, size, kind = ctypes.create_string_buffer(256), ctypes.c_int(), ctypes.c_int(), ctypes.c_uint()
+        gl.glGetActiveUniform(program, index, 256, ctypes.byref(length), ctypes.byref(size), ctypes.byref(kind), name)
+        locations[name.value] = gl.glGetUniformLocation(program, name.value)
+    return locations
+
+
+def _relink(program: int, shader: int, source: bytes) -> bool:
+    """Recompile ``shader`` from ``source`` and relink ``program``; whether both succeeded with the same uniforms."""
+    _, gl = _gl_libraries()
+    before = _uniform_locations(program)
+    text = ctypes.c_char_p(source)
+    gl.glShaderSource(shader, 1, ctypes.byref(text), None)
+    gl.glCompileShader(shader)
+    compiled, linked = ctypes.c_int(0), ctypes.c_int(0)
+    gl.glGetShaderiv(shader, _GL_COMPILE_STATUS, ctypes.byref(compiled))
+    if compiled.value:
+        gl.glLinkProgram(program)
+        gl.glGetProgramiv(program, _GL_LINK_STATUS, ctypes.byref(linked))
+    return bool(compiled.value and linked.value) and _uniform_locations(program) == before
+
+
+def _set_tiny_shading(client: int, on: bool) -> None:
+    """Make the plugin's camera-image fragment shader of ``client`` (its context current) shade as TinyRenderer (``on``)
+    or as the plugin does. The plugin caches its uniforms' locations when it loads, so a rewrite that would move one (or fail
+    to compile) is undone at once: RuntimeError then, the plugin's own shading kept."""
+    if client not in _SHADERS:
+        _, gl = _gl_libraries()
+        found = []
+        for program in range(1, _MAX_GL_NAME):
+            if not gl.glIsProgram(program):
+                continue
+            count, shaders = ctypes.c_int(0), (ctypes.c_uint * 8)()
+            gl.glGetAttachedShaders(program, 8, ctypes.byref(count), shaders)
+            for shader in shaders[:count.value]:
+                kind = ctypes.c_int(0)
+                gl.glGetShaderiv(shader, _GL_SHADER_TYPE, ctypes.byref(kind))
+                source = _shader_source(shader) if kind.value == _GL_FRAGMENT_SHADER else b""
+                if _EGL_SHADING in source:
+                    found.append((program, shader, source))
+        _SHADERS[client] = (found, False)
+    found, shaded = _SHADERS[client]
+    if shaded == on:
+        return
+    for program, shader, source in found:
+        if not _relink(program, shader, source.replace(_EGL_SHADING, _TINY_SHADING) if on else source):
+            for back_program, back_shader, back_source in found:
+                _relink(back_program, back_shader, back_source)
+            _SHADERS[client] = (found, False)
+            raise RuntimeError("the EGL plugin's shaders could not be given TinyRenderer's shading here: set "
+                               "robot.stereo.render.egl_tiny_shading = false")
+    _SHADERS[client] = (found, on)
+
+
+def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, shadow_map: bool = True,
+                     background_rgb: tuple[float, float, float] | None = None, nearest_textures: bool = False,
+                     tiny_shading: bool = False) -> None:
     """Before a drawing of ``client`` through the plugin: make its context current; with ``scissor``, limit the
     plugin's buffer clear to the ``width_px`` x ``height_px`` image it reads back (else the whole buffer, the old
     path); ``shadow_map`` False skips the plugin's shadow-map pass (where :func:`plugin_shadow_flag` finds its switch;
-    it holds for the whole process, so it is set before each drawing)."""
+    it holds for the whole process, so it is set before each drawing); ``background_rgb`` (0-1 each): the colour the
+    plugin clears to, where no body is drawn (None keeps the plugin's, a pale lavender; it never sets one itself);
+    ``nearest_textures``: textures are sampled at the nearest texel, as TinyRenderer does, through a sampler object bound
+    to texture unit 0 (the plugin sets trilinear mipmapped filtering on each texture before each drawing, which blurred a
+    512 px texture drawn on 20 px to a few smooth blobs; a bound sampler overrides a texture's own filter); False
+    unbinds it (the plugin's filtering, the old path); ``tiny_shading``: fragments are shaded with TinyRenderer's law
+    (:data:`TINY_AMBIENT` ...) instead of the plugin's half-Lambert law (:func:`_set_tiny_shading`; False restores the
+    plugin's shader)."""
     context = _EGL_CONTEXTS.get(client)
     if context is None:
         return
@@ -216,6 +354,10 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
     egl, gl = _gl_libraries()
     if not egl.eglMakeCurrent(context.display, context.surface, context.surface, context.context):
         raise RuntimeError(f"the EGL renderer's context of pybullet client {client} could not be made current")
+    if background_rgb is not None:
+        gl.glClearColor(*(float(c) for c in background_rgb), 1.0)
+    gl.glBindSampler(_TEXTURE_UNIT_DIFFUSE, _nearest_sampler(client) if nearest_textures else 0)
+    _set_tiny_shading(client, tiny_shading)
     if scissor:
         gl.glEnable(_GL_SCISSOR_TEST)
         gl.glScissor(0, 0, int(width_px), int(height_px))
@@ -226,6 +368,8 @@ def prepare_egl_draw(client: int, width_px: int, height_px: int, scissor: bool, 
 def forget_renderer(client: int) -> None:
     """Drop what :func:`load_renderer` kept of ``client`` (call when the client disconnects)."""
     _EGL_CONTEXTS.pop(client, None)
+    _NEAREST_SAMPLERS.pop(client, None)
+    _SHADERS.pop(client, None)
 
 
 def load_renderer(client: int, choice: str) -> str:
@@ -319,6 +463,59 @@ def tiled_box_mesh(half_extents: NDArray[np.float64], tile_m: float) -> tuple[li
                     for tri in ((a, b, b + 1), (a, b + 1, a + 1)):
                         indices += [tri[0], tri[2], tri[1]] if flip else list(tri)
     return vertices, indices, normals
+
+
+#: TinyRenderer's texture layout of a box (bullet3's ``cube_vertices_textured``, examples/OpenGLWindow/ShapeData.h):
+#: per corner of each face, the corner's sign along x, y, z and its (u, v); each face shows its own quarter x quarter
+#: of the image. The EGL plugin maps a ``GEOM_BOX`` through its convex-hull path instead (a projection centred on the
+#: image, another part of it, turned), so the same box showed other texture on every face there.
+TINY_BOX_LAYOUT = np.array([
+    [-1, -1, 1, 0.75, 0.25], [1, -1, 1, 1.0, 0.25], [1, 1, 1, 1.0, 0.0], [-1, 1, 1, 0.75, 0.0],
+    [-1, -1, -1, 0.5, 0.25], [1, -1, -1, 0.25, 0.25], [1, 1, -1, 0.25, 0.0], [-1, 1, -1, 0.5, 0.0],
+    [-1, -1, -1, 0.5, 0.0], [-1, 1, -1, 0.75, 0.0], [-1, 1, 1, 0.75, 0.25], [-1, -1, 1, 0.5, 0.25],
+    [1, -1, -1, 0.25, 0.5], [1, 1, -1, 0.25, 0.25], [1, 1, 1, 0.0, 0.25], [1, -1, 1, 0.0, 0.5],
+    [-1, -1, -1, 0.25, 0.5], [-1, -1, 1, 0.25, 0.25], [1, -1, 1, 0.5, 0.25], [1, -1, -1, 0.5, 0.5],
+    [-1, 1, -1, 0.0, 0.0], [-1, 1, 1, 0.0, 0.25], [1, 1, 1, 0.25, 0.25], [1, 1, -1, 0.25, 0.0],
+])
+#: Triangles of :data:`TINY_BOX_LAYOUT` (``cube_indices``), counter-clockwise from outside.
+TINY_BOX_TRIANGLES = np.array([
+    [0, 1, 2], [0, 2, 3], [6, 5, 4], [7, 6, 4], [10, 9, 8], [11, 10, 8],
+    [12, 13, 14], [12, 14, 15], [18, 17, 16], [19, 18, 16], [20, 21, 22], [20, 22, 23],
+])
+
+
+def write_textured_box_obj(path: Path, half_extents: NDArray[np.float64]) -> Path:
+    """Write a box centred at the origin as a Wavefront OBJ with TinyRenderer's texture layout (:data:`TINY_BOX_LAYOUT`).
+
+    Loaded as a ``GEOM_MESH`` visual under the EGL plugin, a textured box shows the texels TinyRenderer shows on its
+    ``GEOM_BOX`` (the plugin reads an OBJ's ``vt`` with TinyRenderer's convention: measured by
+    tests/sim/test_render.py).
+
+    Parameters
+    ----------
+    path : Path
+        File to write.
+    half_extents : (3,) array
+        Half sizes along x, y, z, m.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    corners = TINY_BOX_LAYOUT[:, :3] * np.asarray(half_extents, dtype=np.float64)
+    # Flat shading: each face's four corners share the normal of the axis along which they all have one sign.
+    normals = np.zeros((len(TINY_BOX_LAYOUT), 3))
+    for face in range(0, len(TINY_BOX_LAYOUT), 4):
+        signs = TINY_BOX_LAYOUT[face:face + 4, :3]
+        axis = int(np.flatnonzero(np.all(signs == signs[0], axis=0))[0])
+        normals[face:face + 4, axis] = signs[0, axis]
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in corners]
+    lines += [f"vt {u:.9g} {v:.9g}" for u, v in TINY_BOX_LAYOUT[:, 3:]]
+    lines += [f"vn {x:.9g} {y:.9g} {z:.9g}" for x, y, z in normals]
+    lines += ["f " + " ".join(f"{k + 1}/{k + 1}/{k + 1}" for k in tri) for tri in TINY_BOX_TRIANGLES]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return Path(path)
 
 
 def read_obj(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
