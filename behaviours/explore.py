@@ -742,14 +742,16 @@ def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulati
 
 
 def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: AccumulationParams,
-                 rigid_motion: RigidMotionParams) -> tuple[ObjectModel, int]:
+                 rigid_motion: RigidMotionParams, moved: bool = False) -> tuple[ObjectModel, int]:
     """The object seen anew as ``hypothesis`` of ``scene``: a new model there, its count of pushes and the old descriptors kept.
 
     The old model's confirmed features' descriptor stacks join ``/explore/retained`` (re-identification
-    and the accumulated histogram use them). Returns the new model and the number of stacks kept.
+    and the accumulated histogram use them); ``moved`` (the push emptied the old model's place and the
+    object was found where it went: its features were the object's, confirmed or not) keeps every
+    feature's. Returns the new model and the number of stacks kept.
     """
     old: ObjectModel = bb.get(MODEL)
-    kept = [np.stack(f.descriptors) for f in old.confirmed]
+    kept = [np.stack(f.descriptors) for f in (old.features if moved else old.confirmed)]
     retained = list(_get(bb, RETAINED, [])) + kept
     f = scene.features
     model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[hypothesis], f.uv[hypothesis], f.descriptors[hypothesis]),
@@ -1218,6 +1220,7 @@ class MovedFind:
     rival: float | None
     still: int
     off_path: int = 0
+    sole: bool = False
 
     @property
     def where(self) -> NDArray[np.float64]:
@@ -1226,7 +1229,8 @@ class MovedFind:
     def describe(self) -> str:
         rival = "" if self.rival is None else f", the next elsewhere {self.rival:.2f}"
         off = f", {self.off_path} moved off the push's path" if self.off_path else ""
-        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still{off}"
+        sole = ", the only hypothesis that moved" if self.sole else ""
+        return f"colour distance {self.color_distance:.2f}{rival}; {self.still} hypotheses stood still{off}{sole}"
 
 
 def _half_extent(points_xy: NDArray[np.float64]) -> float:
@@ -1236,8 +1240,8 @@ def _half_extent(points_xy: NDArray[np.float64]) -> float:
 
 def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[NDArray[np.intp]]]],
                before: NDArray[np.float64], own: NDArray[np.float64], explore: ExploreParams,
-               bag_of_features: BagOfFeaturesParams, plausible: Callable[[NDArray[np.float64]], bool] | None = None
-               ) -> MovedFind | str:
+               bag_of_features: BagOfFeaturesParams, plausible: Callable[[NDArray[np.float64]], bool] | None = None,
+               sole: bool = False) -> MovedFind | str:
     """The object by colour among the hypotheses of ``views`` that stand where nothing stood before the push, or why not.
 
     ``before`` (m, 3): the points seen before the push; those within ``same_hypothesis_m`` of the
@@ -1247,7 +1251,10 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
     ``reidentify_moved_max_color_distance`` and nearer by ``reidentify_color_margin`` than every other
     moved hypothesis elsewhere (beyond ``same_hypothesis_m`` plus its half extent). ``plausible(points_xy)``
     ((k, 2) -> bool), when given, leaves out the moved hypotheses where the object cannot be (off the
-    push's path: :func:`behaviours.explore_target.on_push_path`), rivals included.
+    push's path: :func:`behaviours.explore_target.on_push_path`), rivals included. ``sole`` (the push's own
+    verification, the object's old place empty): when exactly one hypothesis of the views moved, and it lies on the
+    push's path, it is the object whatever its colour - the push moved something, and a face never seen before can
+    differ in colour from the faces the object's colour was taken from; nothing else moved to tell it from.
     """
     if color is None:
         return "no colour of the object known"
@@ -1281,7 +1288,10 @@ def find_moved(color: NDArray[np.float64] | None, views: list[tuple[Scene, list[
         return float(np.linalg.norm(np.median(m[1].features.points_base[m[2]], axis=0)[:2] - where[:2])) > reach
 
     rival = min((m[0] for m in moved[1:] if elsewhere(m)), default=None)
-    found = MovedFind(scene, h, distance, rival, still, off_path)
+    alone = sole and plausible is not None and len(moved) == 1 and not off_path
+    found = MovedFind(scene, h, distance, rival, still, off_path, alone)
+    if alone:
+        return found
     if distance > e.reidentify_moved_max_color_distance or (rival is not None and rival - distance < e.reidentify_color_margin):
         return (f"none of the {len(moved)} moved hypotheses has the object's colour (the nearest at {_xy(where)}: "
                 f"{found.describe()})")
@@ -1772,7 +1782,8 @@ class VerifyAndAccumulate(_Exploring):
             last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
             end = _get(self.bb, PREDICTED_END)  # only where the push can have taken it (explore_target.on_push_path)
             moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
-                               self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m))
+                               self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m),
+                               sole=True)
             if isinstance(moved, MovedFind):
                 self.bb.set(MOVED_TO, moved)
                 self.feedback_message = f"no motion verified, but the object left its place: found by colour at {_xy(moved.where)}"
@@ -1894,7 +1905,7 @@ class FoundWhereThePushTookIt(_Exploring):
             self.feedback_message = self.verify.feedback_message
             return Status.FAILURE
         self.bb.set(MOVED_TO, None)
-        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion)
+        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion, moved=True)
         push = len(_get(self.bb, HISTORY, []))
         self.note(self.bb, "explore/verify", f"push {push} took the object out of its features' sight: found by colour at "
                   f"{_xy(moved.where)} where something moved ({moved.describe()}): re-seeded there ({len(moved.hypothesis)} "

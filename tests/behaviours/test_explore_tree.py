@@ -979,3 +979,68 @@ def test_find_moved_without_the_object_s_colour_or_with_every_hypothesis_still_s
     args = ([(scene, hypotheses)], before.features.points_base, np.zeros((0, 3)), ExploreParams(), Params().bag_of_features)
     assert explore.find_moved(None, *args) == "no colour of the object known"
     assert explore.find_moved(_red_histogram(), *args) == "every one of the 1 hypotheses seen stood where it stood before the push"
+
+
+@pytest.mark.parametrize("blobs, on_path, found_at", [
+    # the only hypothesis that moved, on the push's path, shows another colour (a face never seen): the object
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, BLUE)], lambda xy: True, (0.6, -0.2)),
+    # two moved, one of them off the path: nothing tells the object by colour, no answer
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, BLUE), ((0.7, 0.1, 0.8), 20, BLUE)],
+     lambda xy: float(np.median(xy[:, 1])) < 0.0, None),
+    # the only one that moved lies off the path: not the object
+    ([((0.5, 0.3, 0.8), 20, RED), ((0.6, -0.2, 0.8), 20, BLUE)], lambda xy: False, None),
+])
+def test_find_moved_for_the_push_s_verification_takes_the_only_hypothesis_that_moved_on_its_path_whatever_its_colour(
+        blobs, on_path, found_at):
+    before, _ = _blob_scene([((0.5, 0.3, 0.8), 20, RED), ((0.6, 0.1, 0.8), 20, RED)])
+    own = before.features.points_base[20:]
+    scene, hypotheses = _blob_scene(blobs)
+    args = ([(scene, hypotheses)], before.features.points_base, own, ExploreParams(), Params().bag_of_features, on_path)
+    found = explore.find_moved(_red_histogram(), *args, sole=True)
+    if found_at is None:
+        assert isinstance(found, str)
+    else:
+        assert isinstance(found, explore.MovedFind) and found.sole, found
+        assert found.where[:2] == pytest.approx(found_at, abs=0.02) and "the only hypothesis that moved" in found.describe()
+        assert isinstance(explore.find_moved(_red_histogram(), *args), str)  # the search's rule: its colour is not the object's
+
+
+def test_a_push_that_takes_the_object_out_of_sight_showing_another_colour_is_followed_when_nothing_else_moved():
+    obj, neighbour, perception, push, root, robot, recorder = lost_behind_a_new_face((30, 30, 200), out_of_view=False)
+    new_face = push.on_push
+
+    def new_face_and_colour(k: int) -> None:
+        new_face(k)
+        if k == 2:  # the face it shows now is green: its colour no longer tells it, only that nothing else moved
+            perception.colours = [(30, 200, 30), (30, 30, 200)]
+
+    push.on_push = new_face_and_colour
+    follow = "Found where the push took it"
+    lanes = trace(root, robot, ["Verify and accumulate", follow, "Relocate object", "Push"])
+    assert root.status == Status.SUCCESS, root.tip().feedback_message
+    assert [r.moved for r in read(explore.HISTORY)] == [True, False, True, True]
+    verify = lanes["Verify and accumulate"]
+    failed = first(verify, Status.FAILURE)
+    assert lanes[follow][failed] == Status.SUCCESS and verify.count(Status.FAILURE) == 1
+    assert set(lanes["Relocate object"]) == {Status.INVALID}
+    assert abs(push.started[2][1][1] - thrown_y(push)) < 0.03
+    line = next(r for r in read(explore.RECOVERIES) if r.startswith("push 2 took the object out of its features' sight"))
+    assert "the only hypothesis that moved" in line
+
+
+@pytest.mark.parametrize("moved, kept", [(False, 1), (True, 4)])
+def test_a_model_reseeded_where_the_push_took_it_keeps_every_feature_s_descriptors_else_only_the_confirmed(moved, kept):
+    py_trees.blackboard.Blackboard.clear()
+    client = py_trees.blackboard.Client(name="test writer")
+    for key in (explore.MODEL, explore.RETAINED, explore.BEFORE, explore.TARGET, explore.POSITION):
+        client.register_key(key, access=Access.WRITE)
+    rng = np.random.default_rng(5)
+    old = FeatureSet(rng.uniform(0.5, 0.6, (4, 3)), rng.uniform(0, 100, (4, 2)), rng.uniform(0, 60, (4, 128)).astype(np.float32))
+    params = Params()
+    model = explore.ObjectModel.from_hypothesis(old, params.accumulation, params.rigid_motion)
+    model.features[0].state = FeatureState.CONFIRMED  # one verified, three candidates never verified
+    client.set(explore.MODEL, model)
+    scene = explore.Scene(FeatureSet(old.points_base + 0.1, old.uv, old.descriptors), None, np.array([0.15, 0.0, 1.35]))
+    new, count = explore.reseed_model(client, scene, np.arange(3), params.accumulation, params.rigid_motion, moved=moved)
+    assert count == kept and len(client.get(explore.RETAINED)) == kept
+    assert len(new.features) == 3 and not new.confirmed
