@@ -1778,6 +1778,7 @@ class VerifyAndAccumulate(_Exploring):
             return Status.FAILURE
         own = np.array([f.position for f in model.features]).reshape(-1, 3)
         occupied = float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) if len(own) else 1.0
+        why = f"; {100 * occupied:.0f} % of its old place still occupied"  # the log says why no motion was taken
         if occupied < self.explore.static_frac:  # its old place empty: the push took it out of its features' sight
             last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
             end = _get(self.bb, PREDICTED_END)  # only where the push can have taken it (explore_target.on_push_path)
@@ -1788,6 +1789,7 @@ class VerifyAndAccumulate(_Exploring):
                 self.bb.set(MOVED_TO, moved)
                 self.feedback_message = f"no motion verified, but the object left its place: found by colour at {_xy(moved.where)}"
                 return Status.FAILURE
+            why = f"; its old place empty, but not followed: {moved}"
         # the hypotheses of the scene now, but the ones already tried (their centres), the model's own, those out of reach
         tried = list(_get(self.bb, TRIED, []))
         tried.append(object_position(model))
@@ -1809,11 +1811,11 @@ class VerifyAndAccumulate(_Exploring):
             start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
             record.hypothesis_changed = True
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
-            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features)")
+            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features){why}")
         else:
             self.bb.set(BEFORE, replace(after, model_seen=False))  # the model stays where it was last seen (pushed_from)
             self.feedback_message = "no motion: pushing again"
-            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again")
+            self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again{why}")
         return Status.SUCCESS
 
     def _turned(self, push: int, tilt: float, model: ObjectModel, z_before: dict[int, float]) -> str:

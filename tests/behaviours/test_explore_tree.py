@@ -925,6 +925,9 @@ def test_a_push_that_missed_the_object_is_no_large_push_and_is_not_followed():
     follow = lanes["Found where the push took it"]
     assert changes(follow) == [Status.INVALID, Status.FAILURE] and follow.index(Status.FAILURE) == len(follow) - 1
     assert not any("out of its features' sight" in r for r in read(explore.RECOVERIES) or [])
+    # the log says why no motion was taken: the object still stands where it stood
+    assert any(r.startswith("push 2 moved nothing: pushing again;") and "% of its old place still occupied" in r
+               for r in read(explore.RECOVERIES))
 
 
 def _blob_scene(blobs):
