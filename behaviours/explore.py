@@ -39,6 +39,8 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │ ├ Bring back (sequence)            the skill's bring-back (a pull or sweep) until in reach again
         │ └ Out of reach                     FAILURE "object out of reach of both arms at (x, y)"
         ├ Choose arm (selector)
+        │ ├ Other arm frees a jam            the last push moved nothing of the object pushed again: the other arm
+        │ │                                  (pushing it the other way), when it reaches it and keeps it pushable
         │ ├ Arm on the object's side         the seed's rule, when its push leaves the object pushable
         │ ├ Other arm keeps it in reach      else the other arm, when its push does
         │ └ Arm in reach                     else an arm that reaches it, one whose push a bring-back undoes first
@@ -96,7 +98,7 @@ from py_trees.common import Access, Status
 
 from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
-from behaviours.explore_target import choose_target, direct_first, on_push_path
+from behaviours.explore_target import choose_target, direct_first, jammed_arm, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
@@ -1587,6 +1589,39 @@ class _ArmChoice(_Exploring):
         return Status.SUCCESS
 
 
+class FreeJam(_ArmChoice):
+    """After a push that moved nothing of an object pushed again (:func:`behaviours.explore_target.jammed_arm`) that earlier
+    pushes moved (a hypothesis never moved may be no object, or missed), the other arm, which pushes it the other way: what
+    blocks it lies in the first push's direction (``ExploreParams.jam_other_arm``).
+
+    The other arm counts as reaching it when it reaches the centre nudged ``jam_reach_extra_m`` farther towards the target
+    point (its query held at its range's edge; the push line must still meet the object), and its push must leave the
+    object pushable. FAILURE otherwise: the seed's rule chooses.
+    """
+
+    def update(self) -> Status:
+        history = _get(self.bb, HISTORY, [])
+        blocked = jammed_arm([r.kind for r in history], [r.moved for r in history],
+                             [r.hypothesis_changed or bool(r.tipped) for r in history], [r.arm for r in history])
+        model: ObjectModel = self.bb.get(MODEL)
+        if not self.explore.jam_other_arm or blocked is None or self.push_skill is None or model.pushes == 0:
+            self.feedback_message = "no jammed push to free"  # a hypothesis never moved may be no object: not a jam
+            return Status.FAILURE
+        s = self.situation()
+        other = ArmSide.LEFT if blocked == ArmSide.RIGHT.value else ArmSide.RIGHT
+        farther = nudged_centre(s.centre, self.push.model_copy(
+            update={"centre_tolerance_m": self.push.centre_tolerance_m + self.explore.jam_reach_extra_m}))
+        if not reaches(self.push_skill, other, s.centre, s.position[:2], self.nudged(s.centre), farther):
+            self.feedback_message = f"push {len(history)} moved nothing; the {other.value} arm cannot reach the object at {_xy(s.centre)}"
+            return Status.FAILURE
+        end = self.predicted_end(other, s)
+        if not pushable(self.push_skill, end, end - (s.centre - s.position[:2])):
+            self.feedback_message = f"push {len(history)} moved nothing; the {other.value} arm's push would leave it at {_xy(end)}"
+            return Status.FAILURE
+        return self.commit(other, f"push {len(history)} by the {blocked} arm moved nothing: the {other.value} arm pushes it the "
+                           f"other way ({s.seed_reason})", s, end, recovery=True)
+
+
 class ArmBySide(_ArmChoice):
     """The seed's rule (:func:`choose_arm`), when that arm reaches the object and its push leaves it pushable."""
 
@@ -2072,11 +2107,11 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         for where, point in search_points(table, p.explore)
     ]
     keep_in_view = selector("Keep object in view", memory=True, children=[
-        GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo),
+        GazeAt("Gaze at object", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         sequence("Re-gaze", memory=True, children=[
             GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
             Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion, p.bag_of_features),
-            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo),
+            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         ]),
         sequence("Search the table", memory=True, children=[
             selector("Look for it", memory=True, children=[
@@ -2085,7 +2120,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
                                 p.bag_of_features),
                 ObjectGone("Object gone", session, table, p.explore),
             ]),
-            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo),
+            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         ]),
     ])
     keep_in_reach = selector("Keep object in reach", memory=True, children=[
@@ -2102,6 +2137,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         OutOfReach("Out of reach", session, table, p.explore),
     ])
     choose_arm_ = selector("Choose arm", memory=True, children=[
+        FreeJam("Other arm frees a jam", session, table, p.explore, p.push),
         ArmBySide("Arm on the object's side", session, table, p.explore, p.push),
         OtherArm("Other arm keeps it in reach", session, table, p.explore, p.push),
         AnyArmInReach("Arm in reach", session, table, p.explore, p.push),

@@ -23,13 +23,14 @@ from skills.vision.stereo import match_stereo
 
 #: TinyRenderer with the segmentation pass in every capture (main before the EGL renderer), float pixel noise, the
 #: scene as it is at the call (no camera latency).
-OLD_RENDER = Render(renderer="tiny", noise="float")
-#: The EGL path (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise.
-EGL_RENDER = Render(renderer="auto", noise="table")
+OLD_RENDER = Render(renderer="tiny", noise="float", worker=False)
+#: The EGL path (opt-in: the default stays TinyRenderer): scissored clear, no shadow pass, table noise. These paths draw
+#: in the simulation's process (``worker = False``): :data:`WORKER_RENDER` is the one with the render worker.
+EGL_RENDER = Render(renderer="auto", noise="table", worker=False)
 #: Main's opt-in EGL path at 290323b: the plugin's whole-buffer clear and shadow-map pass in every drawing, float noise.
-MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float")
+MAIN_EGL_RENDER = Render(renderer="auto", egl_scissor=False, egl_shadow_map=True, noise="float", worker=False)
 #: The render path before issue 16 (robot.stereo.render): boxes drawn first, full robot meshes, float noise.
-PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float")
+PRE16_RENDER = Render(renderer="tiny", planes_last=False, plane_tile_m=0.0, robot_mesh_cell_m=0.0, noise="float", worker=False)
 
 #: Two objects added to the default world's three, so five rest on the table.
 _EXTRA_OBJECTS = (
@@ -73,6 +74,8 @@ def _stereo_ms(world_path: Path, width: int, height: int, captures: int, render:
     with build_simulation(world, world_path) as sim:
         sim.evaluation.record_captures(_old_path(render))
         sim.robot.stereo.capture()  # warm-up (texture upload)
+        if sim.robot.stereo.worker is not None:
+            sim.robot.stereo.worker.ready(wait=True)  # the render worker's drawings timed, not its start-up
         times = []
         for _ in range(captures):
             start = time.perf_counter()
@@ -137,6 +140,8 @@ def camera_period_ms(world_path: Path, width: int, height: int, periods: int, re
         period = 1.0 / world.robot.stereo.camera_hz
         sim.advance(period)
         sim.robot.stereo.capture()  # warm-up: the worker starts and the captures stream
+        if sim.robot.stereo.worker is not None:
+            sim.robot.stereo.worker.ready(wait=True)  # until it is up, frames are drawn in this process
         totals, waits = [], []
         for _ in range(periods):
             start = time.perf_counter()

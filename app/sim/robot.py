@@ -604,8 +604,13 @@ class SimStereo:
             index = np.frombuffer(self._rng.bytes(rgb.size * 2), dtype="<u2").reshape(rgb.shape)
             # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
             return cv2.add(np.ascontiguousarray(rgb), np.take(self._noise_table, index), dtype=cv2.CV_8U)
-        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
-        return np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
+        # In place: the same float32 operations as rint(rgb + std * N), so the same pixels, with fewer temporaries.
+        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32)
+        noise *= np.float32(std)
+        noise += rgb
+        np.rint(noise, out=noise)
+        np.clip(noise, 0, 255, out=noise)
+        return noise.astype(np.uint8)
 
     def viewer_frame(self) -> StereoFrame:
         """Both cameras' images now, noise-free, for the recording only, at ``viewer_scale`` of the cameras' size (its
@@ -615,7 +620,21 @@ class SimStereo:
         rig = self._rig
         size = (max(1, round(rig.width_px * rig.viewer_scale)), max(1, round(rig.height_px * rig.viewer_scale)))
         calibration = StereoCalibration(sim_intrinsics(rig, self.renderer, size), rig.baseline, left2base)
-        return StereoFrame(self._clock.now_s(), self.image(left2base, size), self.image(right2base, size), calibration)
+        left, right = self._pair(left2base, right2base, size)
+        return StereoFrame(self._clock.now_s(), left, right, calibration)
+
+    def _pair(self, left2base: NDArray[np.float64], right2base: NDArray[np.float64],
+              size_px: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Both cameras' RGB images (h, w, 3) uint8 of the scene as it stands; with an idle render worker the right one
+        is drawn there while this process draws the left (the same images, in one camera's wall time)."""
+        ticket = None
+        if self.worker is not None and self.worker.idle:
+            poses = self._snapshots.take()
+            if self.worker.can_draw(self._state.client, poses):
+                ticket = self.worker.start_camera(poses, "right", size_px)
+        left = self.image(left2base, size_px)
+        right = self.image(right2base, size_px) if ticket is None else self.worker.finish_camera(ticket)[0]
+        return left, right
 
     def _expose(self, stamp_s: float) -> tuple[np.ndarray, np.ndarray, NDArray[np.float64]]:
         """Render both cameras from the bodies' current poses; (left rgb, right rgb, left2base); sets :attr:`last_truth`."""
@@ -625,7 +644,7 @@ class SimStereo:
             rgb_r, depth_r, seg_r = self._render(right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, seg_l, seg_r, depth_l, depth_r)
         else:
-            rgb_l, rgb_r = self.image(left2base), self.image(right2base)
+            rgb_l, rgb_r = self._pair(left2base, right2base)
             self.last_truth = CaptureTruth(stamp_s, left2base, right2base, None, None, None, None)
         return rgb_l, rgb_r, left2base
 
