@@ -21,6 +21,17 @@ CLASSES = {"candidate", "confirmed", "excluded", "background", "object", "hypoth
 HISTOGRAMS = ("/histograms/accumulated", "/histograms/snapshot", "/histograms/color")
 
 
+def column_values(chunks: list, suffix: str) -> list:
+    """Every row's value of the column whose name ends in ``suffix``, over ``chunks`` (read-back recording chunks)."""
+    values: list = []
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n.endswith(suffix)]
+        assert names, f"no column ending in {suffix!r} in {batch.schema.names}"
+        values.extend(batch.column(names[0]).to_pylist())
+    return values
+
+
 def _expand(pattern: str) -> list[str]:
     """``/a/{b,c}/d`` -> ``/a/b/d``, ``/a/c/d`` (every brace group)."""
     parts = re.split(r"\{([^}]*)\}", pattern)

@@ -21,6 +21,7 @@ from app.telemetry import (
 )
 from behaviours.ports import ImageFeatures, StereoFrame
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
+from tests.recording_checks import column_values
 
 N_TICKS = 6
 
@@ -116,21 +117,11 @@ def test_entity_paths(recording: dict) -> None:
     assert not any("collision_geometries" in p for p in paths)  # never shown, so never stored
 
 
-def _column(chunks: list, suffix: str) -> list:
-    values: list = []
-    for chunk in chunks:
-        batch = chunk.to_record_batch()
-        names = [n for n in batch.schema.names if n.endswith(suffix)]
-        assert names, f"no column ending in {suffix!r} in {batch.schema.names}"
-        values.extend(batch.column(names[0]).to_pylist())
-    return values
-
-
 def test_joint_transforms_change_over_ticks(recording: dict) -> None:
     chunks = [c for c in read_chunks_by_entity(recording["path"])["/world/robot/joints"] if not c.is_static]
-    child = [v[0] for v in _column(chunks, "child_frame")]
-    quats = [tuple(v[0]) for v in _column(chunks, "quaternion")]
-    trans = [tuple(v[0]) for v in _column(chunks, "translation")]
+    child = [v[0] for v in column_values(chunks, "child_frame")]
+    quats = [tuple(v[0]) for v in column_values(chunks, "quaternion")]
+    trans = [tuple(v[0]) for v in column_values(chunks, "translation")]
     assert len(child) == N_TICKS * len(recording["joints"])
     per_frame: dict[str, set] = {}
     for frame, q, t in zip(child, quats, trans):
@@ -141,26 +132,26 @@ def test_joint_transforms_change_over_ticks(recording: dict) -> None:
 
 def test_robot_root_attached_to_world(recording: dict) -> None:
     chunks = read_chunks_by_entity(recording["path"])["/world/robot/root"]
-    assert _column(chunks, "parent_frame") == [["tf#/world/robot"]]
+    assert column_values(chunks, "parent_frame") == [["tf#/world/robot"]]
 
 
 def test_status_lanes_and_transitions(recording: dict) -> None:
     by_entity = read_chunks_by_entity(recording["path"])
-    gaze = _column([c for c in by_entity["/bt/status/01_Gaze"] if not c.is_static], "state")
+    gaze = column_values([c for c in by_entity["/bt/status/01_Gaze"] if not c.is_static], "state")
     assert [s for row in gaze for s in row] == ["RUNNING", "SUCCESS", "SUCCESS"]  # the last repeated on close: a visible width
-    lines = [s for row in _column(by_entity["/log/bt"], "text") for s in row]
+    lines = [s for row in column_values(by_entity["/log/bt"], "text") for s in row]
     assert "Gaze: INVALID -> RUNNING" in lines
     assert "Gaze: RUNNING -> SUCCESS" in lines
-    levels = dict(zip(lines, [s for row in _column(by_entity["/log/bt"], "level") for s in row]))
+    levels = dict(zip(lines, [s for row in column_values(by_entity["/log/bt"], "level") for s in row]))
     assert levels["Push/left: RUNNING -> FAILURE"] == "WARN"  # a child's failure: its parent may recover
     assert not any(line.startswith("tick ") for line in lines)  # the timeline says when
     config = [c for c in by_entity["/bt/status/01_Gaze"] if c.is_static]
-    assert _column(config, "values") == [["SUCCESS", "FAILURE", "RUNNING", "INVALID"]]
+    assert column_values(config, "values") == [["SUCCESS", "FAILURE", "RUNNING", "INVALID"]]
     # the graph's structure (explicit positions) once, then only its colours when a status changed
     graph = by_entity["/bt/graph"]
-    positions = [p for p in _column(graph, "positions") if p is not None]
+    positions = [p for p in column_values(graph, "positions") if p is not None]
     assert len(positions) == 1 and len(positions[0]) == 4
-    colors = [c for c in _column(graph, "colors") if c is not None]
+    colors = [c for c in column_values(graph, "colors") if c is not None]
     assert 2 <= len(colors) <= N_TICKS
 
 
@@ -170,12 +161,12 @@ def test_annotation_context_names_every_class(recording: dict) -> None:
     name = [n for n in batch.schema.names if n.endswith("context")][0]
     labels = {entry["class_description"]["info"]["label"] for entry in batch.column(name).to_pylist()[0][0]}
     assert {"candidate", "confirmed", "excluded", "background", "hypothesis 0", "hypothesis 5"} <= labels
-    ids = _column(read_chunks_by_entity(recording["path"])["/world/camera/left/features"], "class_ids")
+    ids = column_values(read_chunks_by_entity(recording["path"])["/world/camera/left/features"], "class_ids")
     assert ids and set(ids[0]) == {1, 2}  # candidate, confirmed
 
 
 def test_blackboard_logs_changed_keys_only(recording: dict) -> None:
-    texts = [t for row in _column(read_chunks_by_entity(recording["path"])["/bt/blackboard"], "text") for t in row]
+    texts = [t for row in column_values(read_chunks_by_entity(recording["path"])["/bt/blackboard"], "text") for t in row]
     assert texts[0].splitlines() == ["/arm/path = list of 1, last 1.0", "/object/name = 'box'", "/perception/count = 0"]
     assert texts[1].splitlines() == ["/arm/path = list of 2, last 1.0"]  # the name and the count did not change
     assert len(texts) == N_TICKS
@@ -185,14 +176,14 @@ def test_objects_static_geometry_and_moving_pose(recording: dict) -> None:
     chunks = read_chunks_by_entity(recording["path"])["/world/objects/red_box"]
     assert any(c.is_static for c in chunks)
     temporal = [c for c in chunks if not c.is_static]
-    assert len(_column(temporal, "translation")) == N_TICKS
+    assert len(column_values(temporal, "translation")) == N_TICKS
     can = [c for c in read_chunks_by_entity(recording["path"])["/world/objects/can"] if not c.is_static]
-    assert len(_column(can, "translation")) == 1  # unchanged poses are not re-logged
+    assert len(column_values(can, "translation")) == 1  # unchanged poses are not re-logged
 
 
 def test_images_are_jpeg(recording: dict) -> None:
     chunks = read_chunks_by_entity(recording["path"])["/world/camera/left/image"]
-    media = _column(chunks, "media_type")
+    media = column_values(chunks, "media_type")
     assert media and all(m == ["image/jpeg"] for m in media)
 
 
@@ -242,10 +233,10 @@ def test_a_live_viewer_that_is_not_there_costs_the_file_nothing(tmp_path: Path) 
 
 def test_recording_name_and_properties(recording: dict) -> None:
     chunks = read_chunks_by_entity(recording["path"])["/__properties/run"]
-    assert _column(chunks, "seed") == [[3]]
-    assert _column(chunks, "task") == [["look"]]
-    assert _column(chunks, "world") == [["worlds/tabletop.toml"]]
-    assert _column(chunks, "git_revision") == [["abc1234"]]
+    assert column_values(chunks, "seed") == [[3]]
+    assert column_values(chunks, "task") == [["look"]]
+    assert column_values(chunks, "world") == [["worlds/tabletop.toml"]]
+    assert column_values(chunks, "git_revision") == [["abc1234"]]
 
 
 def _image_rows(path: Path) -> list[tuple[int, bytes]]:

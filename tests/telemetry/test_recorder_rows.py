@@ -10,16 +10,7 @@ import py_trees
 from py_trees.common import Status
 
 from app.telemetry import RerunRecorder, read_chunks_by_entity
-
-
-def _column(chunks: list, suffix: str) -> list:
-    values: list = []
-    for chunk in chunks:
-        batch = chunk.to_record_batch()
-        names = [n for n in batch.schema.names if n.endswith(suffix)]
-        assert names, f"no column ending in {suffix!r} in {batch.schema.names}"
-        values.extend(batch.column(names[0]).to_pylist())
-    return values
+from tests.recording_checks import column_values
 
 
 def test_an_array_changed_in_place_is_logged_an_unchanged_one_is_not(tmp_path: Path) -> None:
@@ -33,7 +24,7 @@ def test_an_array_changed_in_place_is_logged_an_unchanged_one_is_not(tmp_path: P
                 target[1] = 0.25  # the same object, new values
                 big[0, 0] = 1.0  # summarised by shape: its summary does not change
             rec.log_blackboard({"/target": target, "/big": big})
-    texts = [t for row in _column(read_chunks_by_entity(out)["/bt/blackboard"], "text") for t in row]
+    texts = [t for row in column_values(read_chunks_by_entity(out)["/bt/blackboard"], "text") for t in row]
     assert texts[0].splitlines() == ["/big = array(10, 3) float64", "/target = [0.5 0.1 0.8]"]
     assert texts[1:] == ["/target = [0.5  0.25 0.8 ]"]
 
@@ -46,9 +37,9 @@ def test_tick_statistics_are_over_every_tick(tmp_path: Path) -> None:
             rec.set_time(tick, tick / 30.0)
             rec.log_tick_time(ms)
     chunks = read_chunks_by_entity(out)["/bt/stats"]
-    ticks = [row[0] for row in _column(chunks, "ticks")]
-    means = [row[0] for row in _column(chunks, "mean_tick_ms")]
-    maxima = [row[0] for row in _column(chunks, "max_tick_ms")]
+    ticks = [row[0] for row in column_values(chunks, "ticks")]
+    means = [row[0] for row in column_values(chunks, "mean_tick_ms")]
+    maxima = [row[0] for row in column_values(chunks, "max_tick_ms")]
     assert ticks == [1, 2, 3, 4]
     assert np.allclose(means, [np.mean(times[: k + 1]) for k in range(len(times))])
     assert maxima == [2.0, 2.0, 6.0, 6.0]
