@@ -97,14 +97,13 @@ class Render(_Model):
     """
 
     renderer: Literal["auto", "egl", "tiny"] = Field(
-        "tiny", description="Rasteriser: 'auto' EGL where pybullet's eglRenderer plugin loads and draws (probed once per "
+        "auto", description="Rasteriser: 'auto' EGL where pybullet's eglRenderer plugin loads and draws (probed once per "
                             "process), else TinyRenderer; 'egl' the plugin (OpenGL; Mesa llvmpipe without a GPU), stopping "
                             "where it is missing; 'tiny' TinyRenderer (the old path). The run's summary says which one drew "
                             "(`renderer`). With the egl_* image flags below EGL draws TinyRenderer's image (1.7 grey levels "
                             "apart on average, the same body at every pixel; tests/sim/test_render_worlds.py), ~6x cheaper: "
                             "640x480, both cameras, EGL ~41 ms CPU, TinyRenderer ~250 ms on the 2-core machine (README, Rendering). "
-                            "The default stays 'tiny': on 'auto' (EGL) bench reach (40 episodes) grasped 35 against 38 and bench "
-                            "recognition after 5 pushes gave 90.7 % against 95.3 % (README, session 7).")
+                            "Default 'auto': the studies with the grasp library coached through EGL (README, session 8).")
     egl_scissor: bool = Field(
         True, description="Under EGL, clear only the requested image's pixels of the plugin's 2560x2048 off-screen buffer "
                           "before each drawing (a scissor box): the same images; measured on the 2-core machine, one 640x480 "

@@ -273,11 +273,9 @@ def test_egl_draws_tinyrenderers_image_on_its_pixel_grid(name):
     assert differences[True] <= MAX_IMAGE_DIFF < differences[False], differences
 
 
-def test_auto_draws_with_egl_where_it_works_else_with_tinyrenderer_and_tiny_is_the_default(monkeypatch):
+def test_auto_is_the_default_and_draws_with_egl_where_it_works_else_with_tinyrenderer(monkeypatch):
     path = SHIPPED_BY_NAME["reach_static"]
-    assert load_world(path).robot.stereo.render.renderer == "tiny"
     world = load_world(path)
-    world = with_stereo(world, render={**world.robot.stereo.render.model_dump(), "renderer": "auto"})
     assert world.robot.stereo.render.renderer == "auto"
     with build_simulation(world, path) as sim:
         assert sim.renderer == ("egl" if egl_available() else "tiny")
