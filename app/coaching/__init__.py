@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from app.coaching.grasp import ensure_grasp_library, skill_names
+from app.coaching.grasp import ensure_grasp_library, grasp_stale_reason, skill_names
 from app.coaching.push import ensure_push_skills, pushing_skills, stale_reason
 from app.coaching.recognition_db import ensure_vocabulary
 from app.experience import ExperienceStore
@@ -125,7 +125,9 @@ def _ensure_coached_skills(world: World, world_path: str | Path, progress: Calla
 
     pushing = world.task.name in PUSHING_TASKS
 
-    def whole() -> bool:  # and, for the push and sweep skills, coached with the world's params
+    def whole() -> bool:  # and, for the push and sweep skills, coached with the world's params; the grasp library through its rendering
+        if not pushing and grasp_stale_reason(store, world.params.reach.skill, world):
+            return False
         return all(store.problem(skill) is None and not (pushing and stale_reason(store, skill, world)) for skill in skills)
 
     if whole():

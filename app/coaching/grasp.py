@@ -48,7 +48,8 @@ from app.coaching.session import (
 from app.experience import Demonstrations, ExperienceStore
 from app.params import CoachParams
 from app.session import task_context
-from app.world import load_world
+from app.sim.render import egl_available
+from app.world import Render, World, load_world
 from behaviours.perception import Sighting, nearest_sighting, observe
 from behaviours.ports import ArmSide
 from behaviours.reach_params import GraspCoachParams
@@ -110,9 +111,51 @@ def skill_names(skill: str) -> dict[str, str]:
     return {side: f"{skill}_{side}" for side in SIDES}
 
 
-def has_grasp_library(store_root: str | Path, skill: str) -> bool:
+#: The ``robot.stereo.render`` flags that change what EGL draws (so the stereo estimates the library's queries are);
+#: the others change only speed, or apply to TinyRenderer only with the same pixels.
+EGL_IMAGE_FLAGS = ("egl_box_layout", "egl_nearest_textures", "egl_tiny_pixel_grid", "egl_tiny_shading", "egl_tiny_background",
+                   "egl_shadow_map")
+
+
+def resolved_renderer(choice: str) -> str:
+    """What ``robot.stereo.render.renderer`` = ``choice`` draws with in this process: 'egl' or 'tiny' (as the simulation resolves it)."""
+    if choice == "tiny":
+        return "tiny"
+    return "egl" if choice == "egl" or egl_available() else "tiny"
+
+
+def render_key(render: Render, renderer: str) -> dict[str, Any]:
+    """The rendering a grasp library's queries were measured through: the resolved ``renderer`` and, under EGL, its image flags.
+
+    Stereo's bias differs between rasterisers (and between EGL's image flags), and the library's
+    queries are stereo estimates, so a library coached through another rendering is coached again.
+    """
+    key: dict[str, Any] = {"renderer": renderer}
+    if renderer == "egl":
+        key.update({flag: getattr(render, flag) for flag in EGL_IMAGE_FLAGS})
+    return key
+
+
+def grasp_stale_reason(store: ExperienceStore, skill: str, world: World) -> str | None:
+    """Why the stored grasp library ``skill`` does not fit ``world``'s rendering (see :func:`render_key`), or None if it does."""
+    render = world.robot.stereo.render
+    now = render_key(render, resolved_renderer(render.renderer))
+    for name in skill_names(skill).values():
+        before = ((store.manifest(name) or {}).get("config") or {}).get("render")
+        if not isinstance(before, dict):
+            return f"{name} stored without the rendering it was coached through"
+        changed = sorted(k for k in set(now) | set(before) if now.get(k) != before.get(k))
+        if changed:
+            return f"{name} coached through another rendering ({', '.join(f'{k} {before.get(k)} -> {now.get(k)}' for k in changed)})"
+    return None
+
+
+def has_grasp_library(store_root: str | Path, skill: str, world: World | None = None) -> bool:
+    """Whether the store holds both sides of ``skill`` with their hand models (and, given ``world``, coached through its rendering)."""
     store = ExperienceStore(store_root)
-    return all(store.has(name) and (store.folder(name) / HAND_MPG).exists() for name in skill_names(skill).values())
+    if not all(store.has(name) and (store.folder(name) / HAND_MPG).exists() for name in skill_names(skill).values()):
+        return False
+    return world is None or grasp_stale_reason(store, skill, world) is None
 
 
 @dataclass
@@ -279,7 +322,8 @@ def _store_side(session: CoachingSession, store: ExperienceStore, name: str, sid
     hand_model = fit_mpg(record.paths, chosen, dt, params, path_stride, model.query_names)
     config = coach_config(session.world, session.world_path, ("grasp_coach", "coach", "guiding", "dmp", "gp", "control", "signals",
                                                                    "query_selection"),
-                          skill=name, side=side, arm=session.side.value)
+                          skill=name, side=side, arm=session.side.value,
+                          render=render_key(session.world.robot.stereo.render, session.sim.renderer))
     demonstrations = Demonstrations(queries, np.array(record.asked), np.array(record.reached), record.trajectories, dt,
                                     session.rig.names, candidates)
     saved = store.save(name, demonstrations, model, config, selection)
@@ -351,9 +395,10 @@ def coach_grasps(
 
 
 def ensure_grasp_library(world_path: str | Path, progress: Callable[[int, int], None] | None = None) -> dict[str, Any] | None:
-    """Coach the world's grasp library if the experience store lacks it (the run's pre-step); the summary, or None if cached."""
+    """Coach the world's grasp library if the experience store lacks it or holds one coached through another rendering
+    (the run's pre-step); the summary, or None if cached."""
     world = load_world(world_path)
     reach = world.params.reach
-    if has_grasp_library(reach.store_dir, reach.skill):
+    if has_grasp_library(reach.store_dir, reach.skill, world):
         return None
     return coach_grasps(world_path, reach.store_dir, reach.skill, progress=progress)
