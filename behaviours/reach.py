@@ -17,7 +17,8 @@ Tree (``create_reach_tree``)::
     │       ├── Close gripper
     │       ├── Lift
     │       └── Check hold                wrist load (the object's weight) and hand height
-    └── Return home
+    ├── Return home
+    └── Check hold at home                the wrist still carries the object (not dropped on the way)
 
 The long motion runs in the control loop (:class:`skills.control.reach_controller.ReachController`):
 the observer, the stiffness switch, the DMP and the computed torque at 1 kHz, and while compliant an
@@ -584,21 +585,32 @@ class Lift(_ArmBehaviour):
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
 
 
-class CheckHold(_ArmBehaviour):
-    """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
+class _WristLoad(_ArmBehaviour):
+    """A behaviour reading the wrist's extra vertical load since the gripper closed (the object's weight when held)."""
 
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         self.blackboard.register_key(RECORD, access=Access.WRITE)
         self.blackboard.register_key(WRIST_TARE, access=Access.READ)
+
+    def load_n(self) -> float:
+        """Vertical wrist force (base frame) minus its tare before closing, N."""
+        force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
+        # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
+        return float(force[2] - tare[2])
+
+
+class CheckHold(_WristLoad):
+    """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
         self.blackboard.register_key(LIFT_START, access=Access.READ)
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
-        force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
-        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
-        # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
-        load = float(force[2] - tare[2])
+        load = self.load_n()
         rise = float(self.arm.hand2base()[2, 3]) - (self.blackboard.get(LIFT_START) if self.blackboard.exists(LIFT_START) else 0.0)
         record.hold_load_n, record.hold_rise_m = load, rise
         self.recorder.log_scalar("reach/hold_load_N", load)
@@ -676,6 +688,25 @@ class ReturnHome(_ArmBehaviour):
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
 
 
+class CheckStillHeld(_WristLoad):
+    """Back home: SUCCESS while the wrist still carries the object's weight (``min_load_n``); FAILURE if it was dropped on the way.
+
+    The hold check after the lift proves a grasp at that moment only: an object that slips out
+    while the arm carries it home must not leave the task reporting success.
+    """
+
+    def update(self) -> Status:
+        record: ReachRecord = self.blackboard.get(RECORD)
+        load = self.load_n()
+        if abs(load) < self.reach.min_load_n:
+            record.grasped = False
+            self.feedback_message = record.failure = (f"object dropped on the way home: wrist load {load:.2f} N below "
+                                                      f"{self.reach.min_load_n:.2f} N")
+            return Status.FAILURE
+        self.feedback_message = f"still held at home: load {load:.2f} N"
+        return Status.SUCCESS
+
+
 def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
     """Task ``reach``: look at the object, reach it with the side's primitive under a torque monitor, grasp, lift, check, return."""
     r = params.reach
@@ -705,5 +736,5 @@ def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True)
     # Exactly the coaching view: the queries of the library were measured from it (stereo's bias depends on the view).
     coaching_gaze = params.gaze.model_copy(update={"tolerance_deg": gc.view_tolerance_deg, "gain": 1.0})  # the coach's full-step aim
     children += [GazeAtPoint("Look from the coaching view", view, coaching_gaze), LoadGraspLibrary("Load grasp library", r, params.signals),
-                 RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
+                 RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r), CheckStillHeld("Check hold at home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -174,7 +174,8 @@ def start_reaching(root, robot):
 
 def test_tree_builds_and_prints_without_ports():
     root = create_tree("reach", TaskContext())
-    assert [c.name for c in root.children] == ["Find object", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home"]
+    assert [c.name for c in root.children] == ["Find object", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home",
+                                                "Check hold at home"]
     text = py_trees.display.unicode_tree(root)
     for name in ("Torque monitor", "Track object", "Reach", "Close gripper", "Lift", "Check hold"):
         assert name in text
@@ -268,9 +269,31 @@ def test_a_grasp_that_holds_lifts_and_returns_home(store):
     tick_until(root, robot, lambda: close.status == R, limit=400)
     robot.arm.load_n = 3.0  # the fingers closed on the object: its weight is on the wrist
     tick_until(root, robot, lambda: root.status != R, limit=200)
-    assert root.status == S
+    assert root.status == S and node(root, "Check hold at home").status == S
     assert read(reach_module.RECORD).grasped
     assert np.allclose(robot.arm.q, 0.0, atol=0.01)
+
+
+def test_an_object_dropped_on_the_way_home_fails_the_task_not_succeeds(store):
+    """The hold check passes after the lift, then the object slips out while the arm carries it home: FAILURE, never SUCCESS."""
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, _ = build(robot, store, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    close, home, final = node(root, "Close gripper"), node(root, "Return home"), node(root, "Check hold at home")
+    tick_until(root, robot, lambda: close.status == R, limit=400)
+    robot.arm.load_n = 3.0
+    tick_until(root, robot, lambda: home.status == R, limit=200)
+    assert node(root, "Check hold").status == S and read(reach_module.RECORD).grasped
+    robot.arm.load_n = 0.0  # it slipped out of the fingers on the way
+    statuses = []
+    while root.status == R and len(statuses) < 100:
+        statuses.append(tick(root, robot))
+        assert final.status in (I, F) or statuses[-1] == R
+    assert statuses[-1] == F and final.status == F and home.status == S
+    assert statuses[:-1] == [R] * (len(statuses) - 1), "running until home, then the drop is noticed in one tick"
+    assert "dropped on the way home" in final.feedback_message
+    record = read(reach_module.RECORD)
+    assert not record.grasped and "dropped" in record.failure
+    assert read(reach_module.RECORD).attempts == 1, "the task fails: no retry outside the grasp"
 
 
 def test_the_hard_torque_limit_stops_the_arm_compliant_and_fails_with_that_reason(store):
