@@ -12,7 +12,8 @@ Tree (``create_reach_tree``)::
     │       ├── Prepare                   open the gripper; back home first on a retry
     │       ├── Reach with torque monitor Parallel: succeeds with Reach, fails with any child
     │       │   ├── Torque monitor        external torque and stiffness mode; FAILURE on the hard limit
-    │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal
+    │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal;
+    │       │   │                         FAILURE if the estimate sank fall_drop_m (the object fell over)
     │       │   └── Reach                 ReachController in the control loop; SUCCESS at the goal
     │       ├── Close gripper
     │       ├── Lift
@@ -138,6 +139,8 @@ class ReachRecord:
     hold_rise_m: float | None = None
     requeries: int = 0
     reach_starts_s: list[float] = field(default_factory=list)
+    fell: bool = False  # the object fell over while the arm reached: the attempt is not retried
+    max_drop_m: float = 0.0  # how far the tracked estimate sank below the attempt's first one, m (the fall check's margin)
 
 
 def load_library(store_dir: str | Path, skill: str, signals: SignalParams | None = None) -> dict[str, GraspPrimitive]:
@@ -445,8 +448,9 @@ class TrackObject(_ArmBehaviour):
     which of the box's few stereo points are matched. The estimate is the median of the last
     ``track_window`` positions; when the object is not seen, or too few of its points pair with the
     reference, the last estimate stands. An estimate farther than ``goal_requery_m`` from the last
-    one queried counts up ``/reach/goal_requeries``, which the reach polls. Never fails: it runs as
-    long as the reach, past the predicted tau.
+    one queried counts up ``/reach/goal_requeries``, which the reach polls. It runs as long as the
+    reach, past the predicted tau, and fails only when the estimate sank ``fall_drop_m`` below the
+    attempt's first one: the object fell over (``ReachRecord.fell``; not retried).
     """
 
     def __init__(self, name: str, reach: ReachParams, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams,
@@ -455,11 +459,13 @@ class TrackObject(_ArmBehaviour):
         if reach.track_hand_clearance_m is not None:  # the reach's own hand filter for its tracking
             segmentation = segmentation.model_copy(update={"hand_clearance_m": reach.track_hand_clearance_m})
         self.gaze, self.table, self.segmentation, self.stereo = gaze, table, segmentation, stereo
-        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE)):
+        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE),
+                            (RECORD, Access.WRITE)):
             self.blackboard.register_key(key, access=access)
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
+        self._first_z: float | None = None  # the attempt's first full-window estimate's height, m (what a fall is measured from)
         self.tracker: DisplacementTracker | FeatureDisplacementTracker | None = None
 
     def initialise(self) -> None:
@@ -470,6 +476,7 @@ class TrackObject(_ArmBehaviour):
         self.tracker = (FeatureDisplacementTracker(r.track_window, r.track_search_m, r.track_min_pairs, self.stereo.ratio)
                         if r.track_features else DisplacementTracker(r.track_window, r.track_match_m, r.track_min_pairs))
         self._queried = start
+        self._first_z = None
         self.blackboard.set(OBJECT, start)
 
     def update(self) -> Status:
@@ -501,6 +508,8 @@ class TrackObject(_ArmBehaviour):
         self._history = (self._history + [position])[-self.reach.track_window:]
         estimate = np.median(np.array(self._history), axis=0)
         self.blackboard.set(OBJECT, estimate)
+        if self._fell(float(estimate[2])):
+            return Status.FAILURE
         self.recorder.log_points("object/target", target.points_base, ["object"] * len(target.points_base))
         moved = float(np.linalg.norm(estimate - self._queried))
         self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
@@ -510,6 +519,32 @@ class TrackObject(_ArmBehaviour):
             self.blackboard.set(REQUERIES, asked + 1)
             self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
         return Status.RUNNING
+
+
+    @property
+    def first_height_m(self) -> float | None:
+        """The attempt's first full-window estimate's height (what a fall is measured from), m; None before it."""
+        return self._first_z
+
+    def _fell(self, z: float) -> bool:
+        """Whether the estimate's height ``z`` (m) sank ``fall_drop_m`` below the attempt's first full-window one (the object fell over).
+
+        The first height is taken once the tracker has its reference and the window is full (the
+        median of ``track_window`` estimates), so a single frame's stereo noise neither sets it nor trips it.
+        """
+        if len(self._history) < self.reach.track_window or not self.tracker.has_reference:
+            return False
+        if self._first_z is None:
+            self._first_z = z
+        record: ReachRecord = self.blackboard.get(RECORD)
+        drop = self._first_z - z
+        record.max_drop_m = max(record.max_drop_m, drop)
+        if self.reach.fall_drop_m is None or drop <= self.reach.fall_drop_m:
+            return False
+        record.fell = True
+        self.feedback_message = record.failure = (f"object fell over: its estimate sank {1e3 * drop:.0f} mm "
+                                                  f"(> {1e3 * self.reach.fall_drop_m:.0f} mm) while reaching")
+        return True
 
 
 def loose_sighting(observation: Observation, previous: Sighting, radius_m: float, min_points: int) -> Sighting | None:
@@ -628,7 +663,7 @@ class CheckHold(_WristLoad):
 
 
 class RetryGrasp(py_trees.decorators.Decorator):
-    """Run the attempt; a failed grasp is retried ``retries`` times, a safety stop (hard torque limit) never.
+    """Run the attempt; a failed grasp is retried ``retries`` times, a safety stop (hard torque limit) or a fallen object never.
 
     FAILURE after the last attempt, its message naming the reason of the last failure.
     """
@@ -657,9 +692,10 @@ class RetryGrasp(py_trees.decorators.Decorator):
             self.feedback_message = self.decorated.feedback_message
             return status
         reason = self._reason()
+        record = self.blackboard.get(RECORD) if self.blackboard.exists(RECORD) else None
         stopped = self.blackboard.exists(CONTROLLER) and self.blackboard.get(CONTROLLER).stopped
         self.failures += 1
-        if stopped:
+        if stopped or (record is not None and record.fell):  # a safety stop, or an object the library cannot grasp
             self.feedback_message = reason
             return Status.FAILURE
         if self.failures > self.reach.retries:

@@ -92,6 +92,11 @@ class ReachParams(ReachControlParams):
         "the target's last ones instead (at least track_min_pairs); false: such a frame leaves the estimate as it is (ours: off, "
         "since loose points that are not the object's move the estimate: on, bench reach episode 12 of the default seed lost "
         "its hold and episode 0 of seed 7 chose the wrong side; off, both grasp in runs alone, and episode 15's sliding box is grasped at its retry).")
+    fall_drop_m: float | None = Field(
+        0.03, gt=0, description="While reaching, a tracked estimate this much lower than the first one of the attempt (the tracker's "
+        "reference) means the object fell over: the attempt fails with 'object fell over' and is not retried (the grasp library "
+        "was coached on the object standing: its grasp point is above a standing object's top). None: not checked, the old path, "
+        "m (ours: a 5 x 5 x 12 cm box falling on its side drops its centre 3.5 cm and its visible top 7 cm).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")

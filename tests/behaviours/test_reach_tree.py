@@ -296,6 +296,34 @@ def test_an_object_dropped_on_the_way_home_fails_the_task_not_succeeds(store):
     assert read(reach_module.RECORD).attempts == 1, "the task fails: no retry outside the grasp"
 
 
+def test_an_object_that_falls_over_while_reaching_fails_the_task_without_a_retry(store):
+    """The object's estimate sinks (it fell on its side): the attempt fails in that tick, with that reason, and is not retried."""
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    # the fake patch's lower part sinks below the table's plane and is cut off: its estimate sinks ~2 of the 5 cm
+    root, _, params = build(robot, store, fall_drop_m=0.012)
+    start_reaching(root, robot)
+    track, retry = node(root, "Track object"), node(root, "Grasp (retry once)")
+    # the tracker's reference and a full window of estimates at the standing height
+    tick_until(root, robot, lambda: track.first_height_m is not None, limit=20)
+    assert track.status == R
+    record = read(reach_module.RECORD)
+    assert not record.fell and record.max_drop_m < params.reach.fall_drop_m
+    robot.arm.qd = np.zeros(7)
+    robot.arm.step = lambda dt: None  # the hand stays on its way (the fake reach would be over before the fall is seen)
+    statuses = []
+    while root.status == R and len(statuses) < 30:
+        # it tips over onto its side: 1 cm lower each frame, down to 5 cm
+        patch.centre_base = OBJECT + np.array([0.0, 0.0, -0.01 * min(len(statuses) + 1, 5)])
+        statuses.append(tick(root, robot))
+        if statuses[-1] == R:
+            assert track.status == R and not record.fell
+    assert statuses[-1] == F and track.status in (F, I) and retry.status == F
+    assert record.fell and "fell over" in record.failure and "fell over" in retry.feedback_message
+    assert record.attempts == 1, "a fallen object is not retried"
+    assert record.max_drop_m > params.reach.fall_drop_m
+
+
 def test_the_hard_torque_limit_stops_the_arm_compliant_and_fails_with_that_reason(store):
     robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
     root, _, params = build(robot, store)
