@@ -45,7 +45,7 @@ SEED = 5
 COMPARE_STEPS = 500
 COMPARE_BLOCKS = 8
 #: The per-episode summary keys a row keeps.
-ROW_KEYS = ("status", "grasped", "side_initial", "side_final", "side_expected", "side_correct", "switches",
+ROW_KEYS = ("status", "grasped", "hold_check", "side_initial", "side_final", "side_expected", "side_correct", "switches",
             "detection_latency_ms", "regenerations", "regen_period_ms_median", "regen_us_median",
             "max_external_torque_Nm", "max_contact_force_N", "final_position_error_mm",
             "control_step_us_median", "control_step_wall_us_median", "control_realtime_factor",
