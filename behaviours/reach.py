@@ -140,6 +140,8 @@ class ReachRecord:
     requeries: int = 0
     reach_starts_s: list[float] = field(default_factory=list)
     fell: bool = False  # the object fell over while the arm reached: the attempt is not retried
+    # the current attempt's reach as it went, (hand (3,) m, joints (n,) rad) per tick; emptied when it reaches its goal
+    reach_path: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = field(default_factory=list)
     max_drop_m: float = 0.0  # how far the tracked estimate sank below the attempt's first one, m (the fall check's margin)
 
 
@@ -230,7 +232,9 @@ class Prepare(_ArmBehaviour):
 
     The back-off (``release_s``) is the lift's motion (``lift_fraction`` of the joint-space way home,
     up and away) with the gripper opening, so fingers resting on the object leave it upwards instead
-    of dragging it along the way home; then home over ``return_s``.
+    of dragging it along the way home; then home over ``return_s``. After a reach that stopped short
+    of its goal (timed out against the object) the back-off retraces the reach instead, to the
+    posture it passed ``retreat_m`` before (:meth:`back_off`).
     """
 
     def __init__(self, name: str, reach: ReachParams) -> None:
@@ -250,11 +254,21 @@ class Prepare(_ArmBehaviour):
             controller: ReachController = self.blackboard.get(CONTROLLER)
             q = self.arm.joint_state().position
             controller.switching_enabled = False
-            controller.follow(MinimumJerkReference(q, q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q), self.reach.release_s))
+            controller.follow(MinimumJerkReference(q, self.back_off(q, record), self.reach.release_s))
             self._home_at = self.now() + self.reach.release_s
             self._until = self._home_at + self.reach.return_s + self.reach.return_settle_s
         else:
             self._until = self.now() + self.reach.prepare_s
+
+    def back_off(self, q: NDArray[np.float64], record: ReachRecord) -> NDArray[np.float64]:
+        """Where the retry's back-off goes from joints ``q`` (n,): back along a reach that stopped short, else the lift's way, rad."""
+        if self.reach.retreat_m is None or not record.reach_path:
+            return q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q)
+        hand = self.arm.hand2base()[:3, 3]
+        for passed, joints in reversed(record.reach_path):
+            if np.linalg.norm(passed - hand) >= self.reach.retreat_m:
+                return joints.copy()
+        return record.reach_path[0][1].copy()  # it stopped within retreat_m of its start: back to the start
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
@@ -364,6 +378,7 @@ class Reach(_ArmBehaviour):
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)
         self.blackboard.get(RECORD).reach_starts_s.append(self.now())
+        self.blackboard.get(RECORD).reach_path = []
         self._start_s = self.now()
         self._path = []
         self._drawn_regens = 0
@@ -387,6 +402,8 @@ class Reach(_ArmBehaviour):
         controller = self.controller
         hand = self.arm.hand2base()[:3, 3]
         self._path.append(hand.copy())
+        record: ReachRecord = self.blackboard.get(RECORD)
+        record.reach_path.append((hand.copy(), self.arm.joint_state().position.copy()))
         if len(self._path) % 3 == 1:
             self.recorder.log_points("trajectories/actual", np.array(self._path), ["actual"] * len(self._path))
         regens = len(controller.log.regen_times_s)
@@ -399,8 +416,8 @@ class Reach(_ArmBehaviour):
             self.feedback_message = "safety stop"
             return Status.RUNNING  # the torque monitor reports it
         if controller.reached():
-            record: ReachRecord = self.blackboard.get(RECORD)
             record.grasp_hand_position = hand.copy()
+            record.reach_path = []  # reached: a later retry backs off the lift's way
             self.feedback_message = f"reached with the {controller.side} primitive"
             return Status.SUCCESS
         if self.now() - self._start_s > self.reach.reach_timeout_s:

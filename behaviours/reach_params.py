@@ -110,6 +110,11 @@ class ReachParams(ReachControlParams):
     return_s: float = Field(2.0, gt=0, description="Duration of the return home, s.")
     retries: int = Field(1, ge=0, description="Failed grasps retried this many times before the task fails.")
     release_s: float = Field(0.8, gt=0, description="Time to open the gripper and back off before a retry, s.")
+    retreat_m: float | None = Field(
+        0.08, gt=0, description="A retry after a reach that did not reach (timed out against the object, or the object fell) backs "
+        "off to the posture the reach passed when its hand was last this far from where it stopped (back along its own path, through "
+        "free space) instead of the lift's joint-space way home, which from fingers jammed on the object's top dragged it over; "
+        "None: always the lift's way (the old path), m (ours).")
     prepare_s: float = Field(0.1, ge=0, description="Time given to the gripper to open before a first reach, s.")
     return_settle_s: float = Field(
         0.2, ge=0, description="A return home (before a retry and at the end) counts as done this long after its reference ends, s."

@@ -262,6 +262,31 @@ def test_a_failed_grasp_is_retried_once_then_fails_with_the_reason(store):
     assert read(reach_module.RECORD).attempts == 2
 
 
+def test_a_reach_that_stops_short_backs_off_along_its_own_path_before_the_retry(store):
+    """The hand jams against the object short of its goal: the retry's back-off retraces the reach to the posture it passed
+    ``retreat_m`` before (free space), not the lift's joint-space sweep towards home (which dragged the object over)."""
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, params = build(robot, store, reach_timeout_s=1.5)
+    reach, prepare = start_reaching(root, robot), node(root, "Prepare")
+    tick_until(root, robot, lambda: np.linalg.norm(hand_of(robot.arm.q) - hand_of(np.zeros(7))) > 0.15, limit=60)
+    robot.arm.qd = np.zeros(7)
+    stepper = robot.arm.step
+    robot.arm.step = lambda dt: None  # jammed: the hand moves no further
+    stuck = robot.arm.q.copy()
+    tick_until(root, robot, lambda: reach.status == F or prepare.status == R, limit=80)
+    record = read(reach_module.RECORD)
+    assert record.attempts == 2 and record.reach_path, "the reach stopped short: its path is kept for the back-off"
+    goal = read(reach_module.CONTROLLER)._reference.goal
+    backed = np.linalg.norm(hand_of(goal) - hand_of(stuck))
+    assert params.reach.retreat_m <= backed < params.reach.retreat_m + 0.03, f"backed off {1e3 * backed:.0f} mm"
+    assert any(np.allclose(goal, q) for _, q in record.reach_path), "a posture the reach passed"
+    lift_way = stuck + params.reach.lift_fraction * (read(reach_module.HOME) - stuck)
+    assert not np.allclose(goal, lift_way)
+    robot.arm.step = stepper
+    tick_until(root, robot, lambda: reach.status == R, limit=200)
+    assert not record.reach_path or np.linalg.norm(record.reach_path[0][0] - hand_of(np.zeros(7))) < 0.01, "the retry's own path"
+
+
 def test_a_grasp_that_holds_lifts_and_returns_home(store):
     robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
     root, _, _ = build(robot, store, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
