@@ -93,10 +93,11 @@ class ReachParams(ReachControlParams):
         "since loose points that are not the object's move the estimate: on, bench reach episode 12 of the default seed lost "
         "its hold and episode 0 of seed 7 chose the wrong side; off, both grasp in runs alone, and episode 15's sliding box is grasped at its retry).")
     fall_drop_m: float | None = Field(
-        0.03, gt=0, description="While reaching, a tracked estimate this much lower than the first one of the attempt (the tracker's "
-        "reference) means the object fell over: the attempt fails with 'object fell over' and is not retried (the grasp library "
-        "was coached on the object standing: its grasp point is above a standing object's top). None: not checked, the old path, "
-        "m (ours: a 5 x 5 x 12 cm box falling on its side drops its centre 3.5 cm and its visible top 7 cm).")
+        0.03, gt=0, description="While reaching, a tracked estimate this much lower than the attempt's first full-window one (the "
+        "median of track_window estimates once the tracker has its reference) means the object fell over: the attempt fails with "
+        "'object fell over' and is not retried (the grasp library was coached on the object standing: its grasp point is above a "
+        "standing object's top). None: not checked, the old path, m (ours: a 5 x 5 x 12 cm box falling on its side drops its "
+        "centre 3.5 cm and its visible top 7 cm; bench reach eps 6 and 26 of seed 5 measured 65 and 63 mm).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")
@@ -111,7 +112,7 @@ class ReachParams(ReachControlParams):
     retries: int = Field(1, ge=0, description="Failed grasps retried this many times before the task fails.")
     release_s: float = Field(0.8, gt=0, description="Time to open the gripper and back off before a retry, s.")
     retreat_m: float | None = Field(
-        0.08, gt=0, description="A retry after a reach that did not reach (timed out against the object, or the object fell) backs "
+        0.08, gt=0, description="A retry after a reach that did not reach its goal (timed out, the hand jammed against the object) backs "
         "off to the posture the reach passed when its hand was last this far from where it stopped (back along its own path, through "
         "free space) instead of the lift's joint-space way home, which from fingers jammed on the object's top dragged it over; "
         "None: always the lift's way (the old path), m (ours).")
