@@ -36,7 +36,9 @@ recovery logs a WARN line and is appended to ``/explore/recoveries``, a failure 
         │   └ Gaze at object found
         ├ Keep object in reach (selector)
         │ ├ Object in reach                  an arm's push skill reaches it
-        │ ├ Bring back (sequence)            the skill's bring-back (a pull or sweep) until in reach again
+        │ ├ Bring back (sequence)            the skill's bring-back (a pull or sweep) until in reach again; a
+        │ │                                  bring-back not followed by the features, its old place empty: the model
+        │ │                                  re-seeded where it was found on its path ("Found where the bring-back took it")
         │ └ Out of reach                     FAILURE "object out of reach of both arms at (x, y)"
         ├ Choose arm (selector)
         │ ├ Other arm frees a jam            the last push moved nothing of the object pushed again: the other arm
@@ -1442,7 +1444,7 @@ class BringBack(_Exploring):
     def __init__(self, name: str, session: ExploreSession, table: TableRegion, explore: ExploreParams) -> None:
         super().__init__(name, session)
         self.table, self.explore = table, explore
-        self.bb = _client(self, read=(MODEL,), write=(ARM, ARM_REASON, POSITION, HEIGHT, RECOVERIES))
+        self.bb = _client(self, read=(MODEL,), write=(ARM, ARM_REASON, POSITION, HEIGHT, RECOVERIES, PREDICTED_END))
         self._side: ArmSide | None = None
 
     def initialise(self) -> None:
@@ -1453,8 +1455,9 @@ class BringBack(_Exploring):
         if self._side is None:
             return
         reason = f"object out of reach at {_xy(centre)}: the {self._side.value} arm brings it back"
+        end = getattr(self.push_skill, "bring_back_end", None)  # where the object may be looked for if it is not followed
         for key, value in ((ARM, self._side), (ARM_REASON, reason), (POSITION, np.array([*centre, object_position(model)[2]])),
-                           (HEIGHT, height)):
+                           (HEIGHT, height), (PREDICTED_END, None if end is None else np.asarray(end(centre, height), dtype=float))):
             self.bb.set(key, value)
         self.note(self.bb, "explore/reach", reason)
         self.push_skill.start_bring_back(self._side, centre, height_m=height)
@@ -1473,26 +1476,37 @@ class BringBack(_Exploring):
 class VerifyBringBack(_Exploring):
     """Verify the bring-back by the object's rigid motion (features accumulate as after a push; it is no learning push).
 
-    FAILURE when the object was not seen to move.
+    FAILURE when the object was not seen to move. A bring-back carries the object far (from out of
+    reach to near the target point) and may turn it, so that no feature matches afterwards: when its
+    old place is then empty and :func:`find_moved` finds it on the bring-back's path (from where it
+    stood to the skill's predicted end, ``push_path_radius_m``; the sole hypothesis that moved, or the
+    one of its colour), ``/explore/moved_to`` names it and :class:`FoundWhereThePushTookIt` re-seeds
+    the model there (bench explore, default seed, world 10: a sweep took a box from (0.69, 0.25) m
+    to (0.55, 0.05) m, turned it 70 deg, and the same sweep was tried again where it no longer stood).
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
-                 sift_size_px: float) -> None:
+                 sift_size_px: float, bag_of_features: BagOfFeaturesParams | None = None) -> None:
         super().__init__(name, session)
-        self.accumulation, self.sift_size_px = accumulation, sift_size_px
-        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION, HEIGHT), write=(MODEL, BEFORE, HISTORY, TARGET, POSITION))
+        self.explore, self.accumulation, self.sift_size_px = explore, accumulation, sift_size_px
+        self.bag_of_features = bag_of_features or BagOfFeaturesParams()
+        self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION, HEIGHT, PREDICTED_END, COLOR, PUSHED_FROM),
+                          write=(MODEL, BEFORE, HISTORY, TARGET, POSITION, MOVED_TO))
         self.rng = np.random.default_rng(explore.seed + 2)
 
     def update(self) -> Status:
         model: ObjectModel = self.bb.get(MODEL)
         after: Scene = self.bb.get(AFTER)
-        outcome = verify_push(model, self.bb.get(BEFORE), after, self.rng, self.accumulation, self.sift_size_px)
+        before: Scene = self.bb.get(BEFORE)
+        own = np.array([f.position for f in model.features]).reshape(-1, 3)  # before the update changes the model
+        outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px)
         position = self.bb.get(POSITION)
         record = PushRecord(self.bb.get(ARM).value, self.bb.get(ARM_REASON), outcome.moved, (float(position[0]), float(position[1])),
                             kind="bring back", height_m=_get(self.bb, HEIGHT))
         self.bb.set(HISTORY, list(_get(self.bb, HISTORY, [])) + [record])
+        self.bb.set(MOVED_TO, None)
         if not outcome.moved:
-            self.feedback_message = "the bring-back moved nothing that was seen"
+            self.feedback_message = "the bring-back moved nothing that was seen" + self._follow(after, before, own, position)
             return Status.FAILURE
         model.pushes -= 1  # a bring-back verifies features, but it is not one of the pushes the object is learned by
         fill_moved(record, model, outcome)
@@ -1502,6 +1516,24 @@ class VerifyBringBack(_Exploring):
         log_model(self.recorder, model)
         self.feedback_message = f"brought back {100 * record.motion_m:.1f} cm"
         return Status.SUCCESS
+
+    def _follow(self, after: Scene, before: Scene, own: NDArray[np.float64], position: NDArray[np.float64]) -> str:
+        """Look for the object where the bring-back took it (``/explore/moved_to``); the log's reason, "" when found."""
+        if not self.explore.follow_bring_back:
+            return ""
+        occupied = float(np.mean(stood_before(own, after.features.points_base, self.explore.static_point_m))) if len(own) else 1.0
+        if occupied >= self.explore.static_frac:
+            return f" ({100 * occupied:.0f} % of its old place still occupied)"
+        last_seen: Scene = _get(self.bb, PUSHED_FROM) or before
+        end = _get(self.bb, PREDICTED_END)
+        sized = [h for h in self.perception.hypotheses(after) if len(h) >= self.explore.min_features]
+        moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
+                           self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m),
+                           sole=True)
+        if isinstance(moved, MovedFind):
+            self.bb.set(MOVED_TO, moved)
+            return f", but the object left its place: found by colour at {_xy(moved.where)}"
+        return f"; its old place empty, but not followed: {moved}"
 
 
 class OutOfReach(_Exploring):
@@ -1944,11 +1976,12 @@ class FoundWhereThePushTookIt(_Exploring):
             return Status.FAILURE
         self.bb.set(MOVED_TO, None)
         _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion, moved=True)
-        push = len(_get(self.bb, HISTORY, []))
-        self.note(self.bb, "explore/verify", f"push {push} took the object out of its features' sight: found by colour at "
+        history = _get(self.bb, HISTORY, [])
+        what = history[-1].kind if history else "push"  # a push, or a bring-back
+        self.note(self.bb, "explore/verify", f"{what} {len(history)} took the object out of its features' sight: found by colour at "
                   f"{_xy(moved.where)} where something moved ({moved.describe()}): re-seeded there ({len(moved.hypothesis)} "
                   f"features, {kept} descriptor stacks kept)")
-        self.feedback_message = f"re-seeded where the push took it ({moved.describe()})"
+        self.feedback_message = f"re-seeded where the {what} took it ({moved.describe()})"
         return Status.SUCCESS
 
 
@@ -2124,6 +2157,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
             GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
         ]),
     ])
+    verify_back = VerifyBringBack("Verify bring-back motion", session, p.explore, p.accumulation, sift, p.bag_of_features)
     keep_in_reach = selector("Keep object in reach", memory=True, children=[
         ObjectInReach("Object in reach", session, table, p.explore),
         sequence("Bring back", memory=True, children=[
@@ -2131,7 +2165,11 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
             py_trees.decorators.Retry("Bring back until in reach", sequence("Bring back once", memory=True, children=[
                 BringBack("Bring object back", session, table, p.explore),
                 Capture("Capture after bring-back", session),
-                VerifyBringBack("Verify bring-back", session, p.explore, p.accumulation, sift),
+                selector("Verify bring-back", memory=True, children=[
+                    verify_back,
+                    FoundWhereThePushTookIt("Found where the bring-back took it", session, p.accumulation, p.rigid_motion,
+                                            verify_back),
+                ]),
                 ObjectInReach("Back in reach", session, table, p.explore),
             ]), p.explore.bring_back_attempts),
         ]),

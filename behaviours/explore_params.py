@@ -101,6 +101,13 @@ class ExploreParams(ParamGroup):
     bring_back_attempts: int = Field(
         2, ge=1, description="Bring-backs tried in a row to return an object pushed out of reach before the task fails."
     )
+    follow_bring_back: bool = Field(
+        True, description="A bring-back whose motion no feature verifies (it carries the object far and may turn it), its "
+        "old place empty, is followed to the hypothesis on its path (from where the object stood to the skill's predicted "
+        "end, push_path_radius_m) that stands where nothing stood before (the only one that moved, or the one of its "
+        "colour): the model is re-seeded there, as after a push (ours; bench explore: a sweep brought a box from 0.69 to "
+        "0.55 m, turned 70 deg, and was tried again where the box no longer stood). Off: the bring-back is tried again."
+    )
     search_gaze_frac: tuple[tuple[float, float], ...] = Field(
         ((0.0, 0.0), (0.0, 0.6), (0.0, -0.6), (0.6, 0.0)), min_length=1,
         description="Where the head looks when a lost object is searched for: points (x, y) on the table top as fractions "

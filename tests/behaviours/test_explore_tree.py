@@ -1047,3 +1047,43 @@ def test_a_model_reseeded_where_the_push_took_it_keeps_every_feature_s_descripto
     new, count = explore.reseed_model(client, scene, np.arange(3), params.accumulation, params.rigid_motion, moved=moved)
     assert count == kept and len(client.get(explore.RETAINED)) == kept
     assert len(new.features) == 3 and not new.confirmed
+
+
+class FarBringBack(ScriptedPush):
+    """A bring-back that carries the object far and turns it: no feature is seen as before (new descriptors), and the skill
+    predicts where it leaves it (``bring_back_end``)."""
+
+    def start_bring_back(self, side, object_xy, height_m=None) -> None:
+        super().start_bring_back(side, object_xy, height_m)
+        self.pushed.descriptors = np.random.default_rng(7).uniform(0, 60, self.pushed.descriptors.shape).astype(np.float32)
+
+    def bring_back_end(self, object_xy, height_m=None) -> np.ndarray:
+        return np.array([object_xy[0], self.bring_back[1]])
+
+
+@pytest.mark.parametrize("follow", [True, False])
+def test_a_bring_back_no_feature_verifies_is_followed_to_where_it_left_the_object(follow):
+    obj = an_object(-0.08)
+    perception, push = ScriptedPerception([obj], image=True), FarBringBack(obj, ticks=3)
+    push.reach = within(0.15)
+    push.on_push = lambda k: obj.move(0.14) if k == 1 else None  # the first push overshoots, out of reach
+    push.bring_back = (ArmSide.LEFT, 0.08)
+    params = Params(explore=ExploreParams(pushes=3, follow_bring_back=follow))
+    root, robot, recorder = build([obj], perception, push, params)
+    lanes = trace(root, robot, ["Verify bring-back motion", "Found where the bring-back took it", "Back in reach", "Out of reach"])
+    missed = first(lanes["Verify bring-back motion"], Status.FAILURE)  # the bring-back's motion is never verified
+    history = read(explore.HISTORY)
+    if not follow:  # the bring-back is tried again where the object no longer stands, then the task fails
+        assert root.status == Status.FAILURE and root.tip().name == "Out of reach"
+        assert lanes["Found where the bring-back took it"][missed] == Status.FAILURE
+        assert "2 bring-backs did not bring it back" in root.tip().feedback_message
+        assert len(push.brought) == 2 and [r.kind for r in history] == ["push", "bring back", "bring back"]
+        return
+    assert root.status == Status.SUCCESS and len(push.brought) == 1
+    assert lanes["Found where the bring-back took it"][missed] == Status.SUCCESS
+    back = first(lanes["Back in reach"], Status.SUCCESS)
+    assert back == missed and Status.FAILURE not in lanes["Out of reach"]
+    assert [r.kind for r in history] == ["push", "bring back", "push", "push"]
+    assert [r.moved for r in history] == [True, False, True, True] and read(explore.MODEL).pushes == 3
+    assert abs(history[2].object_xy[1] - 0.08) < 0.03  # pushed from where the bring-back left it
+    assert any(r.startswith("bring back 2 took the object out of its features' sight") for r in read(explore.RECOVERIES))
