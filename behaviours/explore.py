@@ -1486,10 +1486,10 @@ class VerifyBringBack(_Exploring):
     """
 
     def __init__(self, name: str, session: ExploreSession, explore: ExploreParams, accumulation: AccumulationParams,
-                 sift_size_px: float, bag_of_features: BagOfFeaturesParams | None = None) -> None:
+                 sift_size_px: float, bag_of_features: BagOfFeaturesParams) -> None:
         super().__init__(name, session)
         self.explore, self.accumulation, self.sift_size_px = explore, accumulation, sift_size_px
-        self.bag_of_features = bag_of_features or BagOfFeaturesParams()
+        self.bag_of_features = bag_of_features
         self.bb = _client(self, read=(AFTER, ARM, ARM_REASON, POSITION, HEIGHT, PREDICTED_END, COLOR, PUSHED_FROM),
                           write=(MODEL, BEFORE, HISTORY, TARGET, POSITION, MOVED_TO))
         self.rng = np.random.default_rng(explore.seed + 2)
