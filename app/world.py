@@ -158,6 +158,12 @@ class Render(_Model):
                           "simulation's process (the old path). make run, main-thread CPU (loaded): TinyRenderer "
                           "getCameraImage 11.5 -> 6.5 s, EGL 1.35 -> 0.46 s with its waits for llvmpipe (README, make "
                           "run, session 7).")
+    worker_reuse: bool = Field(
+        True, description="Keep the render process when a simulation closes and build the next simulation's scene in it "
+                          "(a fresh client in the same interpreter: a study's worker runs its episodes one after the "
+                          "other), instead of starting an interpreter per simulation and waiting for it to exit at the "
+                          "end: the same images; the start-up it saves (imports ~1.5-2.6 s CPU, on the other core) and "
+                          "the wait at the end are in README, Rendering. False: a process per simulation (the old path).")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "
@@ -166,6 +172,11 @@ class Render(_Model):
         "float", description="Pixel noise: 'table' draws 16 random bits per channel through the rounded normal quantile table "
                              "(same distribution as 'float', 19.6 -> 4.5 ms CPU a 640x480 image, a different realisation); "
                              "'float' rounds float32 normal samples (the old path).")
+    noise_prefetch: bool = Field(
+        True, description="With 'float' noise, draw the next stereo pair's normal samples on a background thread while "
+                          "the simulation goes on (numpy draws them without the interpreter lock): the same samples in "
+                          "the same order, so the same pixels; the main thread only adds them (320x240: ~2.4 -> ~0.5 ms "
+                          "CPU an image, README, Rendering). False draws them at the capture (the old path).")
 
 
 class StereoRig(_Model):

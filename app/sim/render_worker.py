@@ -28,6 +28,7 @@ never depends on the worker.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing.connection
 import socket
 import subprocess
@@ -51,6 +52,11 @@ from app.world import World
 ALIVE_POLL_S = 0.5
 #: How long a stopped child may take to exit before it is killed, s.
 STOP_GRACE_S = 5.0
+#: Render processes kept between simulations of this process (``render.worker_reuse``): at most one waits for its next
+#: scene at a time (a process runs its simulations one after the other; a second one at once starts its own child).
+SPARE_WORKERS = 1
+#: The idle children (process, connection) a closed :class:`RenderWorker` left for the next one, oldest first.
+_SPARE: list[tuple[subprocess.Popen, multiprocessing.connection.Connection]] = []
 #: pybullet's primitive visual geometries a mirrored late body may have.
 _PRIMITIVES = {pb.GEOM_SPHERE, pb.GEOM_BOX, pb.GEOM_CYLINDER, pb.GEOM_CAPSULE}
 
@@ -185,35 +191,45 @@ class _Mirror:
 
 
 def _serve(conn: multiprocessing.connection.Connection) -> None:
-    """The child's loop: build the mirror from the first message ``(world JSON, URDF path, seed, rasteriser)``, then
-    answer ``("add" | "remove" | "draw", payload)`` messages until ``("stop", None)`` or the parent's end closes."""
-    try:
-        world_json, urdf_path, seed, renderer = conn.recv()
-        mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
-    except EOFError:
-        return
-    except Exception as exc:  # reported to the parent as one line
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("ready", len(mirror.scene.body_names())))
-    try:
-        while True:
-            try:
-                kind, payload = conn.recv()
-            except EOFError:
-                return
-            if kind == "stop":
-                return
-            if kind == "add":
-                mirror.add(*payload)
-            elif kind == "remove":
-                mirror.remove(payload)
-            elif kind == "draw":
-                conn.send(("drawn", mirror.draw(payload)))
-    except Exception as exc:
-        conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
-    finally:
-        mirror.close()
+    """The child's loop: build the mirror from a setup message ``(world JSON, URDF path, seed, rasteriser)``, then
+    answer ``("add" | "remove" | "draw", payload)`` messages until ``("stop", None)``, which drops the mirror and waits
+    for the next setup (the parent keeps this process for its next simulation: ``render.worker_reuse``), or
+    ``("exit", None)`` or the parent's end closing, which end the process."""
+    while True:
+        try:
+            message = conn.recv()
+        except EOFError:
+            return
+        if message[0] == "exit":
+            return
+        try:
+            world_json, urdf_path, seed, renderer = message
+            mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
+        except Exception as exc:  # reported to the parent as one line
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            return
+        conn.send(("ready", len(mirror.scene.body_names())))
+        try:
+            while True:
+                try:
+                    kind, payload = conn.recv()
+                except EOFError:
+                    return
+                if kind == "exit":
+                    return
+                if kind == "stop":
+                    break
+                if kind == "add":
+                    mirror.add(*payload)
+                elif kind == "remove":
+                    mirror.remove(payload)
+                elif kind == "draw":
+                    conn.send(("drawn", mirror.draw(payload)))
+        except Exception as exc:
+            conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
+            return
+        finally:
+            mirror.close()
 
 
 #: The child's program: this module imported by name (so what it sends unpickles as this module's classes), then served.
@@ -236,9 +252,15 @@ class RenderWorker:
         The rasteriser the simulation's client got.
     scene_bodies : set of int
         The body ids of the parent's scene (the child's scene has the same ids: built alike in a fresh client).
+    reuse : bool
+        Take a render process an earlier simulation of this process left (its interpreter and modules loaded: it only
+        builds this scene, in a fresh client) and leave it for the next one on :meth:`close`; False starts a fresh
+        process and ends it on close (the old path). The images are the same either way.
     """
 
-    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int]) -> None:
+    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int],
+                 reuse: bool = False) -> None:
+        self._reuse = reuse
         self._scene_bodies = frozenset(scene_bodies)
         self._late: set[int] = set()  # late bodies the child mirrors
         self._unsupported: set[int] = set()  # late bodies it cannot
@@ -257,6 +279,13 @@ class RenderWorker:
     def _start(self) -> None:
         if self._process is not None:
             return
+        while self._reuse and _SPARE:
+            process, conn = _SPARE.pop(0)
+            if process.poll() is None:
+                self._process, self._conn = process, conn
+                self._send(self._setup)
+                return
+            conn.close()
         # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
         # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
         ours, theirs = socket.socketpair()
@@ -382,14 +411,27 @@ class RenderWorker:
 
     def close(self) -> None:
         """Stop the child (it exits when asked or when its end of the socket closes; one still building its scene is
-        killed at once)."""
+        killed at once). With ``reuse`` a child that drew is left for the next simulation instead (its pending drawings
+        collected first, its scene dropped); the process is not waited for."""
         if self._process is None:
             return
+        if self._reuse and self._ready and self._process.poll() is None:
+            try:
+                self._collect(block_for=self._sent[-1] if self._sent else None)
+                self._send(("stop", None))
+            except RenderWorkerError:
+                pass
+            else:
+                _SPARE.append((self._process, self._conn))
+                while len(_SPARE) > SPARE_WORKERS:
+                    _end(*_SPARE.pop(0))
+                self._process = self._conn = None
+                return
         if not self._ready and self._process.poll() is None:
             self._process.kill()
         if self._process.poll() is None:
             try:
-                self._conn.send(("stop", None))
+                self._conn.send(("exit", None))
             except (BrokenPipeError, OSError):
                 pass
             try:
@@ -401,5 +443,20 @@ class RenderWorker:
 
     @property
     def pid(self) -> int | None:
-        """The child's process id (None before it started)."""
+        """The child's process id (None before it started and after a reusable child was left for the next one)."""
         return None if self._process is None else self._process.pid
+
+
+def _end(process: subprocess.Popen, conn: multiprocessing.connection.Connection) -> None:
+    """Tell an idle child to exit, without waiting for it (it also exits when the socket closes)."""
+    try:
+        conn.send(("exit", None))
+    except (BrokenPipeError, OSError):
+        pass
+    conn.close()
+
+
+@atexit.register
+def _end_spares() -> None:
+    while _SPARE:
+        _end(*_SPARE.pop(0))

@@ -8,6 +8,7 @@ private record.
 from __future__ import annotations
 
 import contextlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Iterator, Mapping
 
@@ -44,6 +45,55 @@ EGL_LIGHT_DIRECTION = tuple((_TINY_LIGHT_Z_UP / np.linalg.norm(_TINY_LIGHT_Z_UP)
 # draws consistently only with a unit vector (a longer one lets the previous view's lighting through)
 #: The EGL plugin's segmentation value where no body was drawn (24 bits of ones).
 SEGMENTATION_EMPTY_EGL = (1 << 24) - 1
+#: The thread drawing the cameras' next float pixel noise while the simulation goes on (``render.noise_prefetch``):
+#: numpy fills the samples without the interpreter lock, so they are drawn on the other core.
+_NOISE_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera-noise")
+
+
+class NoiseStream:
+    """The camera's float32 standard normal samples scaled by ``std``, in the order its generator draws them, drawn a
+    stereo pair ahead on a background thread.
+
+    A generator's float32 normals drawn as one block of n + m are the same numbers as a draw of n followed by one of
+    m (numpy fills them one after the other), so taking them from blocks drawn ahead gives every image the noise
+    it would get drawn at the call: the same pixels, drawn while the main thread steps physics and control.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The camera's own stream (nothing else draws from it).
+    std : float
+        The noise's standard deviation, grey levels.
+    prefetch : bool
+        Draw the next block ahead after each take; False draws at the call (the old path).
+    """
+
+    def __init__(self, rng: np.random.Generator, std: float, prefetch: bool) -> None:
+        self._rng = rng
+        self._std = np.float32(std)
+        self._prefetch = prefetch
+        self._buffer = np.zeros(0, np.float32)  # samples drawn and not yet taken, already scaled
+        self._ahead: Future | None = None
+        self._block = 0  # samples per block drawn ahead: the last stereo pair's
+
+    def _draw(self, n: int) -> NDArray[np.float32]:
+        noise = self._rng.standard_normal(n, dtype=np.float32)
+        noise *= self._std
+        return noise
+
+    def take(self, shape: tuple[int, ...]) -> NDArray[np.float32]:
+        """The next ``prod(shape)`` samples (scaled), shaped ``shape``; a fresh array the caller may write."""
+        n = int(np.prod(shape))
+        if len(self._buffer) < n and self._ahead is not None:
+            self._buffer = np.concatenate((self._buffer, self._ahead.result()))  # the block drawn ahead comes first
+            self._ahead = None
+        if len(self._buffer) < n:
+            self._buffer = np.concatenate((self._buffer, self._draw(n - len(self._buffer))))
+        noise, self._buffer = self._buffer[:n].reshape(shape), self._buffer[n:]
+        self._block = max(self._block, 2 * n)  # a stereo pair of images this size
+        if self._prefetch and self._ahead is None and len(self._buffer) < n:
+            self._ahead = _NOISE_POOL.submit(self._draw, self._block)
+        return noise
 
 
 class BodyState:
@@ -497,6 +547,7 @@ class SimStereo:
         #: skips the segmentation pass. Set through ``GroundTruth.record_captures``.
         self.keep_truth = False
         self._noise_table = noise_table(rig.pixel_noise_std)
+        self._noise = NoiseStream(rng, rig.pixel_noise_std, rig.render.noise_prefetch)
         self._snapshots = SceneSnapshots(state.client)
         self._exposures: dict[int, tuple[BodyPose, ...]] = {}  # exposure index -> poses; the last latency + 1 kept
         self._next_exposure_step = 0
@@ -635,8 +686,7 @@ class SimStereo:
             # rgb is integer, so rint(rgb + noise) = rgb + rint(noise); cv2.add saturates to 0..255.
             return cv2.add(np.ascontiguousarray(rgb), np.take(self._noise_table, index), dtype=cv2.CV_8U)
         # In place: the same float32 operations as rint(rgb + std * N), so the same pixels, with fewer temporaries.
-        noise = self._rng.standard_normal(rgb.shape, dtype=np.float32)
-        noise *= np.float32(std)
+        noise = self._noise.take(rgb.shape)
         noise += rgb
         np.rint(noise, out=noise)
         np.clip(noise, 0, 255, out=noise)

@@ -93,7 +93,8 @@ class Simulation:
         stereo = SimStereo(self._state, self.kinematics, world.robot.stereo, self.clock, self._rng(STREAM_CAMERA), self.renderer)
         rig = world.robot.stereo
         if rig.render.worker:
-            stereo.worker = RenderWorker(world, self.urdf_path, self.seed, self.renderer, set(self.scene.body_names()))
+            stereo.worker = RenderWorker(world, self.urdf_path, self.seed, self.renderer, set(self.scene.body_names()),
+                                         rig.render.worker_reuse)
         self.robot = SimRobot(arms, head, stereo, self.clock)
         self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)
         # Hold the home posture until someone installs another controller.
