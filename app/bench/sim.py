@@ -131,11 +131,13 @@ def stereo_profile(world_path: Path, width: int, height: int, captures: int, ren
 WORKER_RENDER = EGL_RENDER.model_copy(update={"worker": True})
 
 
-def camera_period_ms(world_path: Path, width: int, height: int, periods: int, render: Render) -> dict[str, float]:
-    """The tree's 30 Hz loop on ``render`` with one camera period of latency: median wall ms of one camera period
-    (physics and both arms' control through it, then one capture) and of the capture alone (with the worker: the
-    wait for a frame drawn during the period); keys ``period_ms`` and ``capture_ms``."""
-    world = with_stereo(_world_with_five_objects(world_path, width, height), render=render, latency_frames=1)
+def camera_period_ms(world_path: Path, width: int, height: int, periods: int, render: Render,
+                     latency_frames: int = 1) -> dict[str, float]:
+    """The tree's 30 Hz loop on ``render`` with ``latency_frames`` camera periods of latency: median wall ms of one
+    camera period (physics and both arms' control through it, then one capture) and of the capture alone (with the
+    worker at latency 1: the wait for a frame drawn during the period; at 0 both cameras drawn at the call, the right
+    one by the worker, and the pixel noise); keys ``period_ms`` and ``capture_ms``."""
+    world = with_stereo(_world_with_five_objects(world_path, width, height), render=render, latency_frames=latency_frames)
     with build_simulation(world, world_path) as sim:
         period = 1.0 / world.robot.stereo.camera_hz
         sim.advance(period)
@@ -152,6 +154,26 @@ def camera_period_ms(world_path: Path, width: int, height: int, periods: int, re
             totals.append(end - start)
             waits.append(end - middle)
     return {"period_ms": float(np.median(totals) * 1e3), "capture_ms": float(np.median(waits) * 1e3)}
+
+
+#: The default path (auto, the worker, float noise drawn ahead) with the noise drawn at each capture: the old path of
+#: ``render.noise_prefetch``.
+NO_PREFETCH_RENDER = Render(noise_prefetch=False)
+
+
+def worker_ready_s(world_path: Path, reuse: bool) -> float:
+    """Wall s from a simulation's first drawing until its render process draws (its scene built), with a fresh
+    process per simulation or the one an earlier simulation left (``render.worker_reuse``); a simulation is run
+    first either way, so a reused process is there."""
+    world = with_stereo(_world_with_five_objects(world_path, 320, 240),
+                        render=Render(worker_reuse=reuse), latency_frames=0)
+    for _ in range(2):
+        with build_simulation(world, world_path) as sim:
+            start = time.perf_counter()
+            sim.robot.stereo.capture()  # the first drawing starts (or takes) the render process
+            sim.robot.stereo.worker.ready(wait=True)
+            ready = time.perf_counter() - start
+    return ready
 
 
 #: The recording's size budget beyond the robot model, kB per simulated second, on the bench world
@@ -201,7 +223,9 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``stereo_ms_640_pre16`` (with :data:`PRE16_RENDER`, the path before issue 16), all in the same
         run; ``profile_640_*`` and ``profile_640_egl_*`` (:func:`stereo_profile` of the default and the
         EGL paths), ``loop_640_egl_*`` and ``loop_640_worker_*`` (:func:`camera_period_ms` on :data:`EGL_RENDER`
-        and :data:`WORKER_RENDER`), ``objects``,
+        and :data:`WORKER_RENDER`), ``loop_320_latency0_*`` and ``loop_320_latency0_noprefetch_*`` (the default path at
+        latency 0, and with :data:`NO_PREFETCH_RENDER`), ``worker_ready_s_fresh`` and ``worker_ready_s_reused``
+        (:func:`worker_ready_s`), ``objects``,
         and :func:`recording_size`'s keys.
     """
     world_path = Path(world_path)
@@ -249,6 +273,13 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         # The 30 Hz loop on the EGL path, the frame drawn in this process or by the render worker, in the same run.
         **{f"loop_640_egl_{k}": v for k, v in camera_period_ms(world_path, 640, 480, PERIODS, EGL_RENDER).items()},
         **{f"loop_640_worker_{k}": v for k, v in camera_period_ms(world_path, 640, 480, PERIODS, WORKER_RENDER).items()},
+        # The default 30 Hz loop at latency 0 (reach, explore) at the reach's 320x240, the noise drawn ahead or at the
+        # call; the render process's start, fresh or left by the previous simulation: in the same run.
+        **{f"loop_320_latency0_{k}": v for k, v in camera_period_ms(world_path, 320, 240, PERIODS, Render(), 0).items()},
+        **{f"loop_320_latency0_noprefetch_{k}": v
+           for k, v in camera_period_ms(world_path, 320, 240, PERIODS, NO_PREFETCH_RENDER, 0).items()},
+        "worker_ready_s_fresh": worker_ready_s(world_path, reuse=False),
+        "worker_ready_s_reused": worker_ready_s(world_path, reuse=True),
         "objects": float(n_objects),
         **recording_size(world_path),
     }
