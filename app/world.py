@@ -164,6 +164,12 @@ class Render(_Model):
                           "other), instead of starting an interpreter per simulation and waiting for it to exit at the "
                           "end: the same images; the start-up it saves (imports ~1.5-2.6 s CPU, on the other core) and "
                           "the wait at the end are in README, Rendering. False: a process per simulation (the old path).")
+    worker_prestart: bool = Field(
+        True, description="With worker_reuse, start the render process's interpreter when the simulation is built if "
+                          "none is left over (it loads its modules on the other core during the build; the scene is "
+                          "still built at the first drawing, a simulation that never draws builds none): the first "
+                          "captures of a process's first run draw the right camera there sooner. False starts it at "
+                          "the first drawing (the old path). The same images.")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "

@@ -252,6 +252,10 @@ class RenderWorker:
         The rasteriser the simulation's client got.
     scene_bodies : set of int
         The body ids of the parent's scene (the child's scene has the same ids: built alike in a fresh client).
+    prestart : bool
+        With ``reuse``, start an interpreter now when none is left over (it loads its modules while the simulation
+        is built and takes this scene at the first drawing, as a left-over one would); False starts it at the first
+        drawing (the old path). No scene is built and :attr:`pid` stays None until a drawing.
     reuse : bool
         Take a render process an earlier simulation of this process left (its interpreter and modules loaded: it only
         builds this scene, in a fresh client) and leave it for the next one on :meth:`close`; False starts a fresh
@@ -259,8 +263,10 @@ class RenderWorker:
     """
 
     def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int],
-                 reuse: bool = False) -> None:
+                 reuse: bool = False, prestart: bool = False) -> None:
         self._reuse = reuse
+        if reuse and prestart and not any(process.poll() is None for process, _ in _SPARE):
+            _SPARE.append(_spawn())  # its interpreter starts beside the simulation's build; the scene waits for a drawing
         self._scene_bodies = frozenset(scene_bodies)
         self._late: set[int] = set()  # late bodies the child mirrors
         self._unsupported: set[int] = set()  # late bodies it cannot
@@ -286,15 +292,7 @@ class RenderWorker:
                 self._send(self._setup)
                 return
             conn.close()
-        # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
-        # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
-        ours, theirs = socket.socketpair()
-        try:
-            self._process = subprocess.Popen([sys.executable, "-c", _CHILD, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
-                                             stdin=subprocess.DEVNULL)
-        finally:
-            theirs.close()
-        self._conn = multiprocessing.connection.Connection(ours.detach())
+        self._process, self._conn = _spawn()
         self._send(self._setup)
 
     def ready(self, wait: bool = False) -> bool:
@@ -445,6 +443,19 @@ class RenderWorker:
     def pid(self) -> int | None:
         """The child's process id (None before it started and after a reusable child was left for the next one)."""
         return None if self._process is None else self._process.pid
+
+
+def _spawn() -> tuple[subprocess.Popen, multiprocessing.connection.Connection]:
+    """A fresh child interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which
+    would re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's
+    chatter. It waits for a setup message."""
+    ours, theirs = socket.socketpair()
+    try:
+        process = subprocess.Popen([sys.executable, "-c", _CHILD, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
+                                   stdin=subprocess.DEVNULL)
+    finally:
+        theirs.close()
+    return process, multiprocessing.connection.Connection(ours.detach())
 
 
 def _end(process: subprocess.Popen, conn: multiprocessing.connection.Connection) -> None:

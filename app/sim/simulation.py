@@ -94,7 +94,7 @@ class Simulation:
         rig = world.robot.stereo
         if rig.render.worker:
             stereo.worker = RenderWorker(world, self.urdf_path, self.seed, self.renderer, set(self.scene.body_names()),
-                                         rig.render.worker_reuse)
+                                         rig.render.worker_reuse, rig.render.worker_prestart)
         self.robot = SimRobot(arms, head, stereo, self.clock)
         self.evaluation = GroundTruth(world, self.scene, stereo, self.robot.arms)
         # Hold the home posture until someone installs another controller.

@@ -95,3 +95,22 @@ def test_captures_with_noise_drawn_ahead_are_the_same_pixels():
     ahead, _, _ = _captures(_world("tiny", prefetch=True))
     at_call, _, _ = _captures(_world("tiny", prefetch=False))
     assert _same(ahead, at_call)
+
+
+def test_a_prestarted_interpreter_takes_the_scene_at_the_first_drawing():
+    _SPARE.clear()
+    world = _world("tiny")
+    with build_simulation(world, REACH) as sim:
+        stereo = sim.robot.stereo
+        assert len(_SPARE) == 1 and stereo.worker.pid is None  # an interpreter waits; no scene, no worker yet
+        waiting = _SPARE[0][0].pid
+        sim.advance(1.0 / world.robot.stereo.camera_hz)
+        stereo.capture()
+        assert stereo.worker.pid == waiting and not _SPARE
+        stereo.worker.ready(wait=True)  # one still building its scene at the end is killed, not kept
+    assert len(_SPARE) == 1 and _SPARE[0][0].pid == waiting  # left for the next simulation
+    without = _world("tiny").model_copy(deep=True)
+    render = without.robot.stereo.render.model_copy(update={"worker_prestart": False})
+    _SPARE.clear()
+    with build_simulation(with_stereo(without, render=render), REACH):
+        assert not _SPARE
