@@ -20,6 +20,11 @@ the two cameras are drawn side by side instead (:meth:`RenderWorker.start_camera
 from the poses of the moment while the parent draws the left, so a capture costs one camera's drawing in wall time,
 with the same images.
 
+With ``render.worker_reuse`` a closed simulation leaves its child (its scene dropped) for the next simulation of the
+process, which builds its own scene in a fresh client there: a study's worker starts one interpreter, not one per
+episode, and nobody waits for a child to exit. With ``render.worker_prestart`` the interpreter is started when the
+simulation is built if none is left over (its scene still waits for the first drawing).
+
 Bodies created after the scene (a pusher sphere, a coach's marker) are mirrored when they are
 single-link bodies of primitive shapes (their colour; a texture is not mirrored) (:func:`mirror_shapes`); an exposure that holds any
 other new body is drawn in the parent (:meth:`RenderWorker.can_draw` False), so what the cameras see

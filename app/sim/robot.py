@@ -82,7 +82,8 @@ class NoiseStream:
         return noise
 
     def take(self, shape: tuple[int, ...]) -> NDArray[np.float32]:
-        """The next ``prod(shape)`` samples (scaled), shaped ``shape``; a fresh array the caller may write."""
+        """The next ``prod(shape)`` samples, scaled, as a float32 array of ``shape`` (e.g. (h, w, 3)) the caller may
+        write (no later take shares its memory)."""
         n = int(np.prod(shape))
         if len(self._buffer) < n and self._ahead is not None:
             self._buffer = np.concatenate((self._buffer, self._ahead.result()))  # the block drawn ahead comes first
