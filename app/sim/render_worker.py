@@ -20,6 +20,11 @@ the two cameras are drawn side by side instead (:meth:`RenderWorker.start_camera
 from the poses of the moment while the parent draws the left, so a capture costs one camera's drawing in wall time,
 with the same images.
 
+With ``render.worker_reuse`` a closed simulation leaves its child (its scene dropped) for the next simulation of the
+process, which builds its own scene in a fresh client there: a study's worker starts one interpreter, not one per
+episode, and nobody waits for a child to exit. With ``render.worker_prestart`` the interpreter is started when the
+simulation is built if none is left over (its scene still waits for the first drawing).
+
 Bodies created after the scene (a pusher sphere, a coach's marker) are mirrored when they are
 single-link bodies of primitive shapes (their colour; a texture is not mirrored) (:func:`mirror_shapes`); an exposure that holds any
 other new body is drawn in the parent (:meth:`RenderWorker.can_draw` False), so what the cameras see
@@ -28,6 +33,7 @@ never depends on the worker.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing.connection
 import socket
 import subprocess
@@ -51,6 +57,11 @@ from app.world import World
 ALIVE_POLL_S = 0.5
 #: How long a stopped child may take to exit before it is killed, s.
 STOP_GRACE_S = 5.0
+#: Render processes kept between simulations of this process (``render.worker_reuse``): at most one waits for its next
+#: scene at a time (a process runs its simulations one after the other; a second one at once starts its own child).
+SPARE_WORKERS = 1
+#: The idle children (process, connection) a closed :class:`RenderWorker` left for the next one, oldest first.
+_SPARE: list[tuple[subprocess.Popen, multiprocessing.connection.Connection]] = []
 #: pybullet's primitive visual geometries a mirrored late body may have.
 _PRIMITIVES = {pb.GEOM_SPHERE, pb.GEOM_BOX, pb.GEOM_CYLINDER, pb.GEOM_CAPSULE}
 
@@ -185,35 +196,45 @@ class _Mirror:
 
 
 def _serve(conn: multiprocessing.connection.Connection) -> None:
-    """The child's loop: build the mirror from the first message ``(world JSON, URDF path, seed, rasteriser)``, then
-    answer ``("add" | "remove" | "draw", payload)`` messages until ``("stop", None)`` or the parent's end closes."""
-    try:
-        world_json, urdf_path, seed, renderer = conn.recv()
-        mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
-    except EOFError:
-        return
-    except Exception as exc:  # reported to the parent as one line
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("ready", len(mirror.scene.body_names())))
-    try:
-        while True:
-            try:
-                kind, payload = conn.recv()
-            except EOFError:
-                return
-            if kind == "stop":
-                return
-            if kind == "add":
-                mirror.add(*payload)
-            elif kind == "remove":
-                mirror.remove(payload)
-            elif kind == "draw":
-                conn.send(("drawn", mirror.draw(payload)))
-    except Exception as exc:
-        conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
-    finally:
-        mirror.close()
+    """The child's loop: build the mirror from a setup message ``(world JSON, URDF path, seed, rasteriser)``, then
+    answer ``("add" | "remove" | "draw", payload)`` messages until ``("stop", None)``, which drops the mirror and waits
+    for the next setup (the parent keeps this process for its next simulation: ``render.worker_reuse``), or
+    ``("exit", None)`` or the parent's end closing, which end the process."""
+    while True:
+        try:
+            message = conn.recv()
+        except EOFError:
+            return
+        if message[0] == "exit":
+            return
+        try:
+            world_json, urdf_path, seed, renderer = message
+            mirror = _Mirror(World.model_validate_json(world_json), Path(urdf_path), seed, renderer)
+        except Exception as exc:  # reported to the parent as one line
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            return
+        conn.send(("ready", len(mirror.scene.body_names())))
+        try:
+            while True:
+                try:
+                    kind, payload = conn.recv()
+                except EOFError:
+                    return
+                if kind == "exit":
+                    return
+                if kind == "stop":
+                    break
+                if kind == "add":
+                    mirror.add(*payload)
+                elif kind == "remove":
+                    mirror.remove(payload)
+                elif kind == "draw":
+                    conn.send(("drawn", mirror.draw(payload)))
+        except Exception as exc:
+            conn.send(("error", f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"))
+            return
+        finally:
+            mirror.close()
 
 
 #: The child's program: this module imported by name (so what it sends unpickles as this module's classes), then served.
@@ -236,9 +257,21 @@ class RenderWorker:
         The rasteriser the simulation's client got.
     scene_bodies : set of int
         The body ids of the parent's scene (the child's scene has the same ids: built alike in a fresh client).
+    prestart : bool
+        With ``reuse``, start an interpreter now when none is left over (it loads its modules while the simulation
+        is built and takes this scene at the first drawing, as a left-over one would); False starts it at the first
+        drawing (the old path). No scene is built and :attr:`pid` stays None until a drawing.
+    reuse : bool
+        Take a render process an earlier simulation of this process left (its interpreter and modules loaded: it only
+        builds this scene, in a fresh client) and leave it for the next one on :meth:`close`; False starts a fresh
+        process and ends it on close (the old path). The images are the same either way.
     """
 
-    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int]) -> None:
+    def __init__(self, world: World, urdf_path: Path, seed: int, renderer: str, scene_bodies: set[int],
+                 reuse: bool = False, prestart: bool = False) -> None:
+        self._reuse = reuse
+        if reuse and prestart and not any(process.poll() is None for process, _ in _SPARE):
+            _SPARE.append(_spawn())  # its interpreter starts beside the simulation's build; the scene waits for a drawing
         self._scene_bodies = frozenset(scene_bodies)
         self._late: set[int] = set()  # late bodies the child mirrors
         self._unsupported: set[int] = set()  # late bodies it cannot
@@ -257,15 +290,14 @@ class RenderWorker:
     def _start(self) -> None:
         if self._process is not None:
             return
-        # A fresh interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which would
-        # re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's chatter.
-        ours, theirs = socket.socketpair()
-        try:
-            self._process = subprocess.Popen([sys.executable, "-c", _CHILD, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
-                                             stdin=subprocess.DEVNULL)
-        finally:
-            theirs.close()
-        self._conn = multiprocessing.connection.Connection(ours.detach())
+        while self._reuse and _SPARE:
+            process, conn = _SPARE.pop(0)
+            if process.poll() is None:
+                self._process, self._conn = process, conn
+                self._send(self._setup)
+                return
+            conn.close()
+        self._process, self._conn = _spawn()
         self._send(self._setup)
 
     def ready(self, wait: bool = False) -> bool:
@@ -382,14 +414,27 @@ class RenderWorker:
 
     def close(self) -> None:
         """Stop the child (it exits when asked or when its end of the socket closes; one still building its scene is
-        killed at once)."""
+        killed at once). With ``reuse`` a child that drew is left for the next simulation instead (its pending drawings
+        collected first, its scene dropped); the process is not waited for."""
         if self._process is None:
             return
+        if self._reuse and self._ready and self._process.poll() is None:
+            try:
+                self._collect(block_for=self._sent[-1] if self._sent else None)
+                self._send(("stop", None))
+            except RenderWorkerError:
+                pass
+            else:
+                _SPARE.append((self._process, self._conn))
+                while len(_SPARE) > SPARE_WORKERS:
+                    _end(*_SPARE.pop(0))
+                self._process = self._conn = None
+                return
         if not self._ready and self._process.poll() is None:
             self._process.kill()
         if self._process.poll() is None:
             try:
-                self._conn.send(("stop", None))
+                self._conn.send(("exit", None))
             except (BrokenPipeError, OSError):
                 pass
             try:
@@ -401,5 +446,33 @@ class RenderWorker:
 
     @property
     def pid(self) -> int | None:
-        """The child's process id (None before it started)."""
+        """The child's process id (None before it started and after a reusable child was left for the next one)."""
         return None if self._process is None else self._process.pid
+
+
+def _spawn() -> tuple[subprocess.Popen, multiprocessing.connection.Connection]:
+    """A fresh child interpreter (not a fork: no pybullet or GL state is inherited; not multiprocessing's spawn, which
+    would re-run the caller's main script) talking over a socket pair; its stdout stays free for the EGL plugin's
+    chatter. It waits for a setup message."""
+    ours, theirs = socket.socketpair()
+    try:
+        process = subprocess.Popen([sys.executable, "-c", _CHILD, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
+                                   stdin=subprocess.DEVNULL)
+    finally:
+        theirs.close()
+    return process, multiprocessing.connection.Connection(ours.detach())
+
+
+def _end(process: subprocess.Popen, conn: multiprocessing.connection.Connection) -> None:
+    """Tell an idle child to exit, without waiting for it (it also exits when the socket closes)."""
+    try:
+        conn.send(("exit", None))
+    except (BrokenPipeError, OSError):
+        pass
+    conn.close()
+
+
+@atexit.register
+def _end_spares() -> None:
+    while _SPARE:
+        _end(*_SPARE.pop(0))
