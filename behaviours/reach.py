@@ -10,6 +10,7 @@ Tree (``create_reach_tree``)::
     ├── Grasp (retry once)                RetryGrasp: a failed hold is retried, a safety stop never
     │   └── Attempt                       Sequence (memory)
     │       ├── Prepare                   open the gripper; back home first on a retry
+    │       ├── Relocate on a retry       a retry finds the object afresh near its last estimate (FAILURE if it fell)
     │       ├── Reach with torque monitor Parallel: succeeds with Reach, fails with any child
     │       │   ├── Torque monitor        external torque and stiffness mode; FAILURE on the hard limit
     │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal;
@@ -61,7 +62,7 @@ from behaviours.keys import REACH_RECORD as RECORD
 from behaviours.keys import REACH_REQUERIES as REQUERIES
 from behaviours.keys import REACH_TARE as WRIST_TARE
 from behaviours.params import TaskParams
-from behaviours.perception import Observation, observe, reacquire
+from behaviours.perception import Observation, nearest_sighting, observe, reacquire
 from behaviours.ports import ArmSide, Recorder, Robot, require_ports
 from behaviours.reach_params import ReachParams
 from behaviours.signals import OBJECT_POSITION_QUERY, SIGNALS, SignalParams, SignalSources, measure
@@ -143,6 +144,7 @@ class ReachRecord:
     # the current attempt's reach as it went, (hand (3,) m, joints (n,) rad) per tick; emptied when it reaches its goal
     reach_path: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = field(default_factory=list)
     max_drop_m: float = 0.0  # how far the tracked estimate sank below the attempt's first one, m (the fall check's margin)
+    first_height_m: float | None = None  # the first attempt's first full-window estimate's height, m (a retry's relocation compares)
 
 
 def load_library(store_dir: str | Path, skill: str, signals: SignalParams | None = None) -> dict[str, GraspPrimitive]:
@@ -312,7 +314,7 @@ class Reach(_ArmBehaviour):
         self.generalized: NDArray[np.float64] | None = None
         self._drawn_regens = 0
         self._drawn_side: str | None = None
-        self._object_y_cache: tuple[tuple[str, bytes], float] | None = None
+        self._object_y_cache: tuple[tuple[tuple[str, ...], bytes], float] | None = None
 
     def sources(self) -> SignalSources:
         """What the tree measured for this reach: the named signals' sources (the hand, clock and draw of the attempt's start)."""
@@ -326,12 +328,16 @@ class Reach(_ArmBehaviour):
 
     # the planner runs inside the control loop (every regen_period_s while compliant)
     def _object_y(self, library, sources: SignalSources, side: str) -> float:
-        """The object's y (base frame) for the side choice: the library's grasp point for the estimate (cached per query)."""
-        primitive = library[side]
-        query = primitive.hand_query(sources) if primitive.hand_model is not None else sources.object_position
-        key = (side, np.asarray(query, dtype=float).tobytes())
+        """The object's centre line y (base frame) for the side choice, cached per query.
+
+        ``side_centre`` 'both': the mean of both primitives' grasp points for the estimate (the same for either running
+        side); 'current': the grasp point of ``side``'s primitive.
+        """
+        sides = SIDES if self.reach.side_centre == "both" else (side,)
+        queries = [library[s].hand_query(sources) if library[s].hand_model is not None else sources.object_position for s in sides]
+        key = (sides, b"".join(np.asarray(q, dtype=float).tobytes() for q in queries))
         if self._object_y_cache is None or self._object_y_cache[0] != key:
-            self._object_y_cache = (key, float(primitive.grasp_point(sources)[1]))
+            self._object_y_cache = (key, float(np.mean([library[s].grasp_point(sources)[1] for s in sides])))
         return self._object_y_cache[1]
 
     def plan(self, q: NDArray[np.float64]):
@@ -551,9 +557,11 @@ class TrackObject(_ArmBehaviour):
         """
         if len(self._history) < self.reach.track_window or not self.tracker.has_reference:
             return False
+        record: ReachRecord = self.blackboard.get(RECORD)
         if self._first_z is None:
             self._first_z = z
-        record: ReachRecord = self.blackboard.get(RECORD)
+            if record.first_height_m is None:
+                record.first_height_m = z
         drop = self._first_z - z
         record.max_drop_m = max(record.max_drop_m, drop)
         if self.reach.fall_drop_m is None or drop <= self.reach.fall_drop_m:
@@ -595,6 +603,74 @@ def loose_sighting(observation: Observation, previous: Sighting, radius_m: float
     points, uv = observation.matches.points_base[members], observation.matches.uv_left[members]
     position = np.median(points, axis=0)
     return Sighting(uv, points, position, uv.mean(axis=0), position)
+
+
+class Relocate(_ArmBehaviour):
+    """On a retry, find the object afresh before the new reach (``relocate_on_retry``); SUCCESS at once on a first attempt.
+
+    A push may carry the object off, or knock it over, while the hand is in the images and the
+    tracker loses it: the last estimate then stands where the object no longer is. With the arm back
+    home the view is clear: the sighting nearest (on the table plane) the last estimate within
+    ``relocate_radius_m``, the median of its positions over ``frames`` captures, becomes the estimate
+    (``/reach/object_position``, ``/object/position``, ``/object/target``). FAILURE when the estimate
+    lies ``fall_drop_m`` below the first attempt's first one (the object fell over: ``ReachRecord.fell``)
+    or when no such sighting is seen for ``lost_ticks`` captures in a row.
+    """
+
+    def __init__(self, name: str, reach: ReachParams, frames: int, lost_ticks: int, table: TableRegion,
+                 segmentation: SegmentationParams, stereo: StereoMatchParams) -> None:
+        super().__init__(name, reach)
+        self.frames, self.lost_ticks = frames, lost_ticks
+        self.table, self.segmentation, self.stereo = table, segmentation, stereo
+        for key, access in ((RECORD, Access.WRITE), (OBJECT, Access.WRITE), (POSITION, Access.WRITE), (TARGET, Access.WRITE)):
+            self.blackboard.register_key(key, access=access)
+        self._active = False
+        self._reference: NDArray[np.float64] | None = None
+        self._positions: list[NDArray[np.float64]] = []
+        self._misses = 0
+
+    def initialise(self) -> None:
+        record: ReachRecord = self.blackboard.get(RECORD)
+        self._active = self.reach.relocate_on_retry and record.attempts > 1
+        last = OBJECT if self.blackboard.exists(OBJECT) else POSITION
+        self._reference = np.asarray(self.blackboard.get(last), float) if self._active else None
+        self._positions, self._misses = [], 0
+
+    def update(self) -> Status:
+        if not self._active:
+            self.feedback_message = "first attempt: the look's estimate"
+            return Status.SUCCESS
+        record: ReachRecord = self.blackboard.get(RECORD)
+        observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
+        target = nearest_sighting(observation.sightings, self._reference, self.reach.relocate_radius_m, planar=True)
+        if target is None:
+            self._misses += 1
+            self.feedback_message = (f"object not seen within {1e3 * self.reach.relocate_radius_m:.0f} mm of its last estimate "
+                                     f"({self._misses}/{self.lost_ticks})")
+            if self._misses >= self.lost_ticks:
+                record.failure = f"object not found again within {1e3 * self.reach.relocate_radius_m:.0f} mm of its last estimate"
+                return Status.FAILURE
+            return Status.RUNNING
+        self._misses = 0
+        self.blackboard.set(TARGET, target)
+        self._positions.append(np.asarray(target.position_base, float))
+        if len(self._positions) < self.frames:
+            self.feedback_message = f"relocating: {len(self._positions)}/{self.frames} frames"
+            return Status.RUNNING
+        estimate = np.median(np.array(self._positions), axis=0)
+        moved = float(np.linalg.norm(estimate[:2] - self._reference[:2]))
+        if self.reach.fall_drop_m is not None and record.first_height_m is not None:
+            drop = record.first_height_m - float(estimate[2])
+            record.max_drop_m = max(record.max_drop_m, drop)
+            if drop > self.reach.fall_drop_m:
+                record.fell = True
+                self.feedback_message = record.failure = (f"object fell over: found again {1e3 * drop:.0f} mm lower "
+                                                          f"(> {1e3 * self.reach.fall_drop_m:.0f} mm), {1e3 * moved:.0f} mm away")
+                return Status.FAILURE
+        self.blackboard.set(OBJECT, estimate)
+        self.blackboard.set(POSITION, estimate)
+        self.feedback_message = f"found again at {np.array2string(estimate, precision=3)}, {1e3 * moved:.0f} mm from the last estimate"
+        return Status.SUCCESS
 
 
 class CloseGripper(_ArmBehaviour):
@@ -771,7 +847,9 @@ def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True)
     close = CloseGripper("Close gripper", r)
     lift = Lift("Lift", r)
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
-        Prepare("Prepare", r), moving, close, lift, CheckHold("Check hold", r)])
+        Prepare("Prepare", r), Relocate("Relocate on a retry", r, params.look.estimate_frames, params.gaze.lost_ticks, table,
+                                        params.segmentation, params.stereo),
+        moving, close, lift, CheckHold("Check hold", r)])
     children: list[py_trees.behaviour.Behaviour] = []
     gc = params.grasp_coach
     view = (gc.centre_m[0], gc.centre_m[1], table.centre_base[2] + gc.view_height_m)

@@ -64,6 +64,12 @@ class ReachParams(ReachControlParams):
     side_margin_m: float = Field(
         0.01, ge=0, description="The hand must be this far past the object's centre (along y) for the other side's primitive to be chosen, m (ours: hysteresis)."
     )
+    side_centre: Literal["both", "current"] = Field(
+        "both", description="The object's centre line the side choice measures the hand against: 'both', the mean of the two "
+        "primitives' grasp points (each library's hand model estimates the same true centre; the mean halves their independent "
+        "errors and does not depend on the side the hand is on); 'current', the running primitive's grasp point alone, the old "
+        "path (bench reach ep 33 of seed 5: the right model's point 9 mm left of the true centre, the left's 0.7 mm, so a hand "
+        "pushed 12 mm past the centre stayed right) (ours).")
     goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
     track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
     track_match_m: float = Field(
@@ -98,6 +104,15 @@ class ReachParams(ReachControlParams):
         "'object fell over' and is not retried (the grasp library was coached on the object standing: its grasp point is above a "
         "standing object's top). None: not checked, the old path, m (ours: a 5 x 5 x 12 cm box falling on its side drops its "
         "centre 3.5 cm and its visible top 7 cm; bench reach eps 6 and 26 of seed 5 measured 65 and 63 mm).")
+    relocate_on_retry: bool = Field(
+        True, description="A retry first finds the object afresh from the coaching view (the arm home, out of the images): the "
+        "sighting nearest the last estimate within relocate_radius_m, the median over look.estimate_frames captures, becomes the "
+        "estimate; one fall_drop_m lower than the first attempt's first one fails as 'object fell over'; none found within "
+        "gaze.lost_ticks captures fails the retry. false: the retry reaches for the last estimate, the old path (bench reach ep 0 "
+        "of seed 5: a push carried the box 8 cm and the tracker lost it; both attempts closed on the empty place) (ours).")
+    relocate_radius_m: float = Field(
+        0.15, gt=0, description="With relocate_on_retry: farthest (on the table plane) a sighting may lie from the last estimate to "
+        "be the object, m (ours: a push carries the box up to about 10 cm).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")
