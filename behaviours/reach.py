@@ -611,16 +611,16 @@ class Relocate(_ArmBehaviour):
     A push may carry the object off, or knock it over, while the hand is in the images and the
     tracker loses it: the last estimate then stands where the object no longer is. With the arm back
     home the view is clear: the sighting nearest (on the table plane) the last estimate within
-    ``relocate_radius_m``, the median of its positions over ``frames`` captures, becomes the estimate
+    ``relocate_radius_m`` (of at least ``min_points`` points if any is), the median of its positions over ``frames`` captures, becomes the estimate
     (``/reach/object_position``, ``/object/position``, ``/object/target``). FAILURE when the estimate
     lies ``fall_drop_m`` below the first attempt's first one (the object fell over: ``ReachRecord.fell``)
     or when no such sighting is seen for ``lost_ticks`` captures in a row.
     """
 
-    def __init__(self, name: str, reach: ReachParams, frames: int, lost_ticks: int, table: TableRegion,
+    def __init__(self, name: str, reach: ReachParams, frames: int, lost_ticks: int, min_points: int, table: TableRegion,
                  segmentation: SegmentationParams, stereo: StereoMatchParams) -> None:
         super().__init__(name, reach)
-        self.frames, self.lost_ticks = frames, lost_ticks
+        self.frames, self.lost_ticks, self.min_points = frames, lost_ticks, min_points
         self.table, self.segmentation, self.stereo = table, segmentation, stereo
         for key, access in ((RECORD, Access.WRITE), (OBJECT, Access.WRITE), (POSITION, Access.WRITE), (TARGET, Access.WRITE)):
             self.blackboard.register_key(key, access=access)
@@ -638,11 +638,12 @@ class Relocate(_ArmBehaviour):
 
     def update(self) -> Status:
         if not self._active:
-            self.feedback_message = "first attempt: the look's estimate"
+            self.feedback_message = "first attempt (or relocate_on_retry off): the last estimate"
             return Status.SUCCESS
         record: ReachRecord = self.blackboard.get(RECORD)
         observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
-        target = nearest_sighting(observation.sightings, self._reference, self.reach.relocate_radius_m, planar=True)
+        target = nearest_sighting(observation.sightings, self._reference, self.reach.relocate_radius_m, planar=True,
+                                  min_points=self.min_points)  # a fragment only when nothing larger is near
         if target is None:
             self._misses += 1
             self.feedback_message = (f"object not seen within {1e3 * self.reach.relocate_radius_m:.0f} mm of its last estimate "
@@ -847,7 +848,8 @@ def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True)
     close = CloseGripper("Close gripper", r)
     lift = Lift("Lift", r)
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[
-        Prepare("Prepare", r), Relocate("Relocate on a retry", r, params.look.estimate_frames, params.gaze.lost_ticks, table,
+        Prepare("Prepare", r), Relocate("Relocate on a retry", r, params.look.estimate_frames, params.gaze.lost_ticks,
+                                        params.look.min_target_points, table,
                                         params.segmentation, params.stereo),
         moving, close, lift, CheckHold("Check hold", r)])
     children: list[py_trees.behaviour.Behaviour] = []

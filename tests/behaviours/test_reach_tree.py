@@ -388,3 +388,93 @@ def test_an_object_sliding_beside_the_hand_is_tracked_with_the_reach_own_hand_fi
         assert node(root, "Track object").feedback_message.startswith("object not seen")
     else:
         assert moved > 0.025, f"the estimate followed the slide by {1e3 * moved:.0f} mm only"
+
+
+def _to_the_retry(root, robot):
+    """Tick until the first attempt failed its hold (nothing on the wrist) and the retry's relocation began."""
+    relocate = node(root, "Relocate on a retry")
+    tick_until(root, robot, lambda: read(reach_module.RECORD) is not None and read(reach_module.RECORD).attempts == 2
+               and relocate.status == R, limit=600)
+    return relocate
+
+
+def test_a_retry_relocates_an_object_carried_off_and_reaches_for_where_it_lies(store):
+    """The object was carried 3 cm while the first attempt reached: the retry finds it again, frame by frame, before reaching."""
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, params = build(robot, store, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    relocate = node(root, "Relocate on a retry")
+    reach = start_reaching(root, robot)
+    assert relocate.status == S and "first attempt" in relocate.feedback_message  # a first attempt has the look's estimate
+    carried = OBJECT + np.array([0.0, 0.03, 0.0])
+    looked = np.array(read(reach_module.POSITION), dtype=float)  # the look's estimate: the same kind (a sighting's median)
+    tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
+    patch.centre_base = carried  # moved while out of the tracker's sight (the hand over it)
+    _to_the_retry(root, robot)
+    frames = params.look.estimate_frames
+    statuses = [relocate.status]
+    while relocate.status == R:
+        tick(root, robot)
+        statuses.append(relocate.status)
+        assert reach.status in (I, R)
+        if relocate.status == R:
+            assert reach.status == I, "no reach before the object was found again"
+    assert statuses == [R] * (frames - 1) + [S], statuses  # one frame per tick, the first in the tick that began it
+    estimate = read(reach_module.POSITION)  # the relocated estimate (the tracker, begun in the same tick, refines /reach/object_position)
+    # the fake stereo's sighting medians scatter by a few mm
+    moved = estimate[:2] - looked[:2]
+    assert np.allclose(moved, (carried - OBJECT)[:2], atol=0.008), moved
+    assert "found again" in relocate.feedback_message
+    assert reach.status == R, "the new reach began in the tick the object was found"
+    tick(root, robot)
+    assert reach.status == R and not read(reach_module.RECORD).fell
+
+
+def test_a_retry_that_finds_the_object_fallen_fails_as_fell_over_without_reaching(store):
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, params = build(robot, store, fall_drop_m=0.012, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2,
+                            return_s=0.5)
+    tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
+    record = read(reach_module.RECORD)
+    assert record.first_height_m is not None and not record.fell
+    patch.centre_base = OBJECT + np.array([0.0, 0.04, -0.05])  # knocked over: its visible part sinks below the table's plane
+    relocate = _to_the_retry(root, robot)
+    reach = node(root, "Reach")
+    statuses = []
+    while root.status == R and len(statuses) < 20:
+        statuses.append(tick(root, robot))
+        assert reach.status == I
+    assert statuses[-1] == F and relocate.status in (F, I)
+    assert record.fell and "fell over: found again" in record.failure and record.attempts == 2
+    assert "fell over" in node(root, "Grasp (retry once)").feedback_message
+
+
+def test_a_retry_that_cannot_find_the_object_fails_instead_of_closing_on_its_old_place(store):
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, params = build(robot, store, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
+    patch.centre_base = OBJECT + np.array([0.0, 2.0 * params.reach.relocate_radius_m, 0.0])  # gone beyond the radius
+    relocate = _to_the_retry(root, robot)
+    statuses = []
+    while root.status == R and len(statuses) < 3 * params.gaze.lost_ticks:
+        statuses.append(tick(root, robot))
+    assert statuses == [R] * (params.gaze.lost_ticks - 2) + [F], statuses  # the first miss in the tick that began it
+    record = read(reach_module.RECORD)
+    assert "not found again" in record.failure and not record.fell and node(root, "Reach").status == I
+
+
+def test_without_relocation_a_retry_reaches_for_the_last_estimate(store):
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    root, _, _ = build(robot, store, relocate_on_retry=False, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2,
+                       return_s=0.5)
+    start_reaching(root, robot)
+    looked = np.array(read(reach_module.POSITION), dtype=float)
+    tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
+    patch.centre_base = OBJECT + np.array([0.0, 0.03, 0.0])
+    relocate = node(root, "Relocate on a retry")
+    tick_until(root, robot, lambda: read(reach_module.RECORD).attempts == 2 and relocate.status == S, limit=600)
+    assert "first attempt" in relocate.feedback_message and node(root, "Reach").status == R, "succeeded at once: the reach began"
+    assert np.allclose(read(reach_module.POSITION), looked), "nothing relocated the object"
