@@ -42,6 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.coaching.session import aim_head
 from app.params import Params
 from app.sim import build_simulation
+from app.sim.render import egl_available
 from app.world import WORLDS_DIR, parse_world, with_stereo
 from skills.learning.bag_of_features import BagOfFeaturesParams, ObjectDatabase, View, Vocabulary, color_histogram
 from skills.motion.generalize import load_npz, save_npz_atomic
@@ -61,6 +62,11 @@ _VOCABULARY_HARRIS = {"max_corners": 5000, "quality_level": 0.0001, "min_distanc
 _VOCABULARY_OBJECTS = (6, 10)
 #: Time the head settles after each turn towards the table, s (the scenes are static: no recording to fill).
 _LOOK_SETTLE_S = 0.3
+#: The ``robot.stereo.render`` flags that change the EGL plugin's pixels (the others change only speed).
+_EGL_IMAGE_FLAGS = ("egl_shadow_map", "egl_box_layout", "egl_nearest_textures", "egl_tiny_pixel_grid", "egl_tiny_shading",
+                    "egl_tiny_background")
+#: The ``robot.stereo.render`` settings that change either rasteriser's pixels.
+_IMAGE_SETTINGS = ("robot_mesh_cell_m", "noise")
 
 
 @dataclass(frozen=True)
@@ -120,6 +126,27 @@ def _urdf() -> Path:
     return WORLDS_DIR / "robots" / "xperience_upper_body.urdf"
 
 
+def resolved_renderer(choice: str) -> str:
+    """The rasteriser ``robot.stereo.render.renderer = choice`` draws with here ('egl' or 'tiny'), as a simulation resolves it."""
+    if choice == "auto":
+        return "egl" if egl_available() else "tiny"
+    return choice
+
+
+def image_config(world: Any) -> dict[str, Any]:
+    """What makes a recognition scene's images, for the caches' keys: the rasteriser that draws them (resolved,
+    so an 'auto' store made where EGL draws is not reused where TinyRenderer does, nor the other way), the render
+    settings that change its pixels, the image size and the pixel noise."""
+    stereo = world.robot.stereo
+    render = stereo.render
+    renderer = resolved_renderer(render.renderer)
+    flags = {name: getattr(render, name) for name in _IMAGE_SETTINGS}
+    if renderer == "egl":
+        flags.update({name: getattr(render, name) for name in _EGL_IMAGE_FLAGS})
+    return {"renderer": renderer, "render": flags, "size_px": [stereo.width_px, stereo.height_px],
+            "pixel_noise_std": stereo.pixel_noise_std}
+
+
 def _look_at_table(sim: Any, world: Any) -> None:
     """Turn the head to the table centre (encoders only) and let it settle."""
     centre = np.array([world.table.position[0], world.table.position[1], world.table.height])
@@ -160,7 +187,8 @@ def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
     path = Path(store_root) / "vocabulary" / "vocabulary.npz"
     config = {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
               "catalogue": "recognition_db.catalogue(2026)", "harris": _VOCABULARY_HARRIS, "sift_size_px": params.stereo.sift_size_px,
-              "sampling": "pooled", "objects_per_scene": list(_VOCABULARY_OBJECTS)}
+              "sampling": "pooled", "objects_per_scene": list(_VOCABULARY_OBJECTS),
+              "images_made": image_config(scene_world([], seed=seed, params=params))}
     if path.exists():
         meta, arrays = load_npz(path, "vocabulary")
         if meta.get("config") == config:
@@ -253,13 +281,14 @@ def cached_presegmented_views(objects: list[CatalogueObject], vocabulary: Vocabu
     """:func:`presegmented_views` of ``objects``, from ``<store>/objects/presegmented.npz`` when it was made the same way.
 
     The key is everything the views depend on: the vocabulary's words (a digest), the objects, the
-    yaw count, the seed, the Harris and colour settings.
+    yaw count, the seed, the Harris and colour settings, and what draws the images (:func:`image_config`).
     """
     path = Path(store_root) / "objects" / "presegmented.npz"
     config = {"vocabulary": hashlib.sha256(np.ascontiguousarray(vocabulary.words).tobytes()).hexdigest()[:16],
               "objects": [o.name for o in objects], "specs": hashlib.sha256(repr([o.spec for o in objects]).encode()).hexdigest()[:16],
               "views": views, "seed": seed, "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px,
-              "bins": [params.bag_of_features.hue_bins, params.bag_of_features.saturation_bins]}
+              "bins": [params.bag_of_features.hue_bins, params.bag_of_features.saturation_bins],
+              "images_made": image_config(scene_world([], seed=seed, params=params))}
     if path.exists():
         meta, arrays = load_npz(path, "presegmented_views")
         if meta.get("config") == config:
