@@ -5,7 +5,9 @@ verified and extended by pushing (the exploration tree of :mod:`behaviours.explo
 the initial hypothesis and after every push its bag-of-features histogram (the confirmed features
 visible now) and colour histogram are classified against the object database by the chi-squared
 3-nearest-neighbour rule with rejection of unknown objects
-(:meth:`skills.learning.bag_of_features.ObjectDatabase.recognise`).
+(:meth:`skills.learning.bag_of_features.ObjectDatabase.recognise`); after a push, together with the
+queries after the previous pushes of the same hypothesis when ``bag_of_features.evidence_pushes`` > 1
+(:func:`skills.learning.bag_of_features.evidence_window`).
 
 The database and the vocabulary come to ``setup()`` as ``object_database`` and ``vocabulary``, or
 are read there from the experience store (``PushParams.skill_store``: ``objects/database.npz`` and
@@ -28,7 +30,7 @@ from py_trees.common import Status
 from behaviours import explore
 from behaviours.keys import RECOGNIZE_RESULTS as RESULTS
 from behaviours.params import TaskParams
-from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, color_histogram
+from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, color_histogram, evidence_window
 from skills.motion.generalize import load_npz
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams, region_histogram
@@ -111,8 +113,10 @@ class Recognize(explore._Exploring):
             results.append(step)
         elif history and history[-1].moved and history[-1].snapshot is not None:
             s = history[-1].snapshot
-            step = RecognitionStep(model.pushes, self._recognise(s.visible, s.color, s.regions), len(s.visible_descriptors), s.visible,
-                                   s.color, s.regions)
+            # evidence over pushes: this query decided with the last ones of the same hypothesis
+            window = evidence_window([r.pushes for r in results] + [model.pushes], len(results), self.bag_of_features.evidence_pushes)
+            queries = [(r.bof, r.color, r.regions) for r in (results[i] for i in window[:-1])] + [(s.visible, s.color, s.regions)]
+            step = RecognitionStep(model.pushes, self._recognise_all(queries), len(s.visible_descriptors), s.visible, s.color, s.regions)
             results.append(step)
         else:
             self.feedback_message = "nothing moved: no new recognition"
@@ -127,9 +131,12 @@ class Recognize(explore._Exploring):
         return Status.SUCCESS
 
     def _recognise(self, bof, color, regions=None) -> Recognition:
-        if color is None:
-            color = np.zeros_like(self.database.views[0].color)
-        return self.database.recognise(bof, color, regions)
+        return self._recognise_all([(bof, color, regions)])
+
+    def _recognise_all(self, queries) -> Recognition:
+        """One decision on ``(bof, color, regions)`` queries (a query without a colour region gets an empty colour histogram)."""
+        empty = np.zeros_like(self.database.views[0].color) if self.database.views else None
+        return self.database.recognise_all([(bof, empty if color is None else color, regions) for bof, color, regions in queries])
 
 
 def create_recognize_subtree(name: str, params: TaskParams, table: TableRegion) -> py_trees.behaviour.Behaviour:

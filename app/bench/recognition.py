@@ -106,7 +106,7 @@ from app.world import WORLDS_DIR, load_world
 from behaviours import explore
 from behaviours.recognize import RESULTS, create_recognize_subtree, initial_histograms, initial_regions
 from behaviours.trees import create_explore_tree
-from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View
+from skills.learning.bag_of_features import UNKNOWN, ObjectDatabase, View, evidence_window
 from skills.motion.generalize import load_npz, save_npz_atomic
 
 STAGES = ("0", "1", "2", "3", "5")
@@ -116,6 +116,14 @@ N_UNIFORM, UNIFORM_SEED, UNIFORM_LEARN_SEED = 5, 2027, 50
 UNIFORM_TARGET_RATE = 85
 #: World-seed offset of the uniform objects' test scenes (10 per object), after the unknown objects' (3000).
 UNIFORM_SCENE_SEED = 5000
+#: Validation scenes (the scenes the recognition's tunables are chosen on, never the test scenes): their generators'
+#: seed offsets (known, unknown objects) and world-seed offsets, inside the README's validation seed ranges
+#: (1500-2040, 3500-3941), disjoint from the test scenes' (1000-1149, 3000-3049) and the uniform objects' (5000-).
+VALIDATION_RNG, VALIDATION_UNKNOWN_RNG, VALIDATION_SCENE_SEED, VALIDATION_UNKNOWN_SEED = 400, 500, 1500, 3500
+#: The validation scenes' unknown objects: drawn after the test scenes' (``obj45``...), so neither set sees the other's.
+VALIDATION_UNKNOWN_FIRST = N_OBJECTS + N_UNKNOWN
+#: Where the test scenes' and the validation scenes' queries are saved, in ``<store>/objects``.
+QUERIES_FILE, VALIDATION_QUERIES_FILE = "recognition_queries.npz", "validation_queries.npz"
 #: Where the pushed object stands when learned (right of the target point, where the pushes start), m.
 LEARN_XY = (0.58, -0.1)
 #: A test scene moves the object within this much of the learning position (m) and turns it within this (deg).
@@ -315,10 +323,32 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
 
 
 def classify(database: ObjectDatabase, step: dict[str, Any]) -> str:
+    """The label of one query alone (the rule with ``evidence_pushes`` = 1)."""
     if step["bof"] is None:
         return UNKNOWN
     color = step["color"] if step["color"] is not None else np.zeros_like(database.views[0].color)
     return database.recognise(step["bof"], color, step.get("regions")).label
+
+
+def classify_scene(database: ObjectDatabase, steps: list[dict[str, Any]]) -> list[str]:
+    """The label of every query of one scene, in order, as the recognize tree decides them: each query after a push
+    with those after the previous pushes of its hypothesis (``bag_of_features.evidence_pushes``, :func:`evidence_window`)."""
+    pushes = [int(step["pushes"]) for step in steps]
+    labels = []
+    for i, step in enumerate(steps):
+        window = [steps[j] for j in evidence_window(pushes, i, database.params.evidence_pushes) if steps[j]["bof"] is not None]
+        if step["bof"] is None or not window:
+            labels.append(UNKNOWN)
+            continue
+        empty = np.zeros_like(database.views[0].color)
+        labels.append(database.recognise_all([(w["bof"], w["color"] if w["color"] is not None else empty, w.get("regions"))
+                                              for w in window]).label)
+    return labels
+
+
+def _scene_labels(database: ObjectDatabase, steps: list[dict[str, Any]]) -> str:
+    """The log's line of a scene's queries: stage, truth and label of each."""
+    return ", ".join(f"{s['pushes']}:{s['truth']}->{label}" for s, label in zip(steps, classify_scene(database, steps)))
 
 
 def _rate(values: list[bool]) -> float | None:
@@ -340,16 +370,19 @@ def score(scenes: list[dict[str, Any]], databases: dict[str, ObjectDatabase], fu
     unreached = {q: 0 for q in stages}
     rejected_known = {q: 0 for q in stages}
     for scene in scenes:
+        labels = {d: classify_scene(databases[d], scene["steps"]) for d in stages}
+        full_labels = classify_scene(full, scene["steps"])
         for q in stages:
-            steps = [step for step in scene["steps"] if str(step["pushes"]) == q]
-            unreached[q] += not any(step["truth"] in pushed for step in steps)
-            for step in steps:
+            indices = [i for i, step in enumerate(scene["steps"]) if str(step["pushes"]) == q]
+            unreached[q] += not any(scene["steps"][i]["truth"] in pushed for i in indices)
+            for i in indices:
+                step = scene["steps"][i]
                 if step["truth"] not in pushed:
                     other[q] += 1
                     continue
                 for d in stages:
-                    matrix[d][q].append(classify(databases[d], step) == step["truth"])
-                label = classify(full, step)
+                    matrix[d][q].append(labels[d][i] == step["truth"])
+                label = full_labels[i]
                 full_db[q].append(label == step["truth"])
                 rejected_known[q] += label == UNKNOWN
                 per_object.setdefault(step["truth"], {}).setdefault(q, []).append(full_db[q][-1])
@@ -373,10 +406,10 @@ def score_unknown(scenes: list[dict[str, Any]], full: ObjectDatabase, unknown: s
     """Rejection of objects the (full) database does not hold: the share of queries on them (by truth) labelled unknown."""
     rejected: dict[str, list[bool]] = {q: [] for q in stages}
     for scene in scenes:
-        for step in scene["steps"]:
+        for step, label in zip(scene["steps"], classify_scene(full, scene["steps"])):
             q = str(step["pushes"])
             if q in rejected and step["truth"] in unknown:
-                rejected[q].append(classify(full, step) == UNKNOWN)
+                rejected[q].append(label == UNKNOWN)
     return {"unknown_rejected_by_pushes": {q: _rate(v) for q, v in rejected.items()},
             "unknown_trials_by_pushes": {q: len(v) for q, v in rejected.items()}}
 
@@ -506,6 +539,54 @@ def uniform_scene_tasks(study: RecognitionStudy, objects: list, uniform: list) -
     return tasks
 
 
+def validation_scene_tasks(study: RecognitionStudy, objects: list, pushed: list) -> list[Task]:
+    """The validation scenes: drawn as :func:`scene_tasks` draws the test scenes, from their own generators and world seeds.
+
+    ``scenes`` per pushed object (``valid-obj..``), then ``unknown_scenes`` for each of 5 objects the database
+    never learned and the test scenes never show (``obj45``-``obj49``; ``unknown-valid-obj..``). A rejection
+    rule or weight is chosen on these; the test scenes only report it.
+    """
+    rng = np.random.default_rng(study.seed + VALIDATION_RNG)
+    tasks = []
+    for k, obj in enumerate(pushed):
+        others = [o for o in objects if o.name != obj.name]
+        for scene in range(study.scenes):
+            tasks.append(Task(f"valid-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, others, rng),
+                                                                     study.seed + VALIDATION_SCENE_SEED + 10 * k + scene)))
+    rng_unknown = np.random.default_rng(study.seed + VALIDATION_UNKNOWN_RNG)
+    unknown = catalogue(count=VALIDATION_UNKNOWN_FIRST + N_UNKNOWN)[VALIDATION_UNKNOWN_FIRST:]
+    for k, obj in enumerate(unknown):
+        for scene in range(study.unknown_scenes):
+            tasks.append(Task(f"unknown-valid-{obj.name}-{scene}", SceneSpec(obj.name, clutter_scene(obj, objects, rng_unknown),
+                                                                             study.seed + VALIDATION_UNKNOWN_SEED + 10 * k + scene)))
+    return tasks
+
+
+def run_validation(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None
+                   ) -> dict[str, Any]:
+    """The validation scenes (:func:`validation_scene_tasks`) against the database the last full study saved; Table II on them.
+
+    Their queries go to ``<store>/objects/validation_queries.npz`` (``--validation --rescore`` scores them
+    again with other tunables); the figures are :func:`rescore_study`'s on that file.
+    """
+    log = progress or (lambda message: None)
+    params = study.params()
+    store = study.store(params)
+    database = load_database(store, params.bag_of_features)
+    if database is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
+        raise InputError(f"--validation: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
+    objects = catalogue()
+    tasks = validation_scene_tasks(study, objects, objects[:study.n_pushed])
+    run = run_campaign("bench recognition: validation scenes", tasks, recognise_scene, SceneInputs(database, vocabulary, params, study.pushes),
+                       backend, progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (_scene_labels(database, o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
+    _save_queries(store, {}, [o.value for o in run.outcomes if o.ok()], VALIDATION_QUERIES_FILE)
+    figures = rescore_study(study, validation=True)
+    figures.update({"failed_tasks": {o.key: o.error for o in run.errors()}, "validation_wall_s": round(run.wall_s, 1),
+                    "campaign": run.summary()})
+    return figures
+
+
 def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[str, dict[str, Any]]]:
     """The learning campaign's views and figures per object name (a failed run learned nothing)."""
     learned: dict[str, list[View]] = {}
@@ -521,15 +602,16 @@ def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[s
     return learned, learning
 
 
-def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list[dict[str, Any]]) -> Path:
+def _save_queries(store: Path, learned: dict[str, list[View]], test_scenes: list[dict[str, Any]], name: str = QUERIES_FILE) -> Path:
     """The learned views (with their stages) and every test query's histograms, for scoring again without simulating.
 
-    ``<store>/objects/recognition_queries.npz``; the figures never read it back.
+    ``<store>/objects/<name>`` (the test scenes': ``recognition_queries.npz``; the validation scenes' hold no views,
+    :data:`VALIDATION_QUERIES_FILE`); the figures never read it back.
     """
     views = [v for vs in learned.values() for v in vs]
     queries = [(k, q) for k, scene in enumerate(test_scenes) for q in scene["steps"] if q["bof"] is not None and q["color"] is not None]
     return save_npz_atomic(
-        store / "objects" / "recognition_queries.npz", {"format_version": 1, "kind": "recognition_queries"},
+        store / "objects" / name, {"format_version": 1, "kind": "recognition_queries"},
         view_labels=np.array([v.label for v in views]), view_sources=np.array([v.source for v in views]),
         view_bof=np.stack([v.bof for v in views]) if views else np.zeros((0, 0)),
         view_color=np.stack([v.color for v in views]) if views else np.zeros((0, 0)),
@@ -611,8 +693,7 @@ def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), back
         if not outcome.ok():
             log(f"{outcome.key} ({done}/{total}): ERROR {outcome.error}")
             return
-        log(f"{outcome.key} ({done}/{total}): " + ", ".join(f"{s['pushes']}:{s['truth']}->{classify(full, s)}"
-                                                        for s in outcome.value["steps"]))
+        log(f"{outcome.key} ({done}/{total}): " + _scene_labels(full, outcome.value["steps"]))
 
     scenes_run = run_campaign("bench recognition: test scenes", tasks, recognise_scene, inputs, backend, partial("scenes"), resume,
                               report)
@@ -673,8 +754,7 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
     chosen = parse_only(only, len(tasks))
     run = run_campaign("bench recognition: chosen test scenes", [tasks[k] for k in chosen], recognise_scene,
                        SceneInputs(database, vocabulary, params, study.pushes), backend,
-                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (", ".join(
-                           f"{s['pushes']}:{s['truth']}->{classify(database, s)}" for s in o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
+                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (_scene_labels(database, o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
     by_key = run.by_key()
     scenes = []
     for k in chosen:
@@ -682,7 +762,7 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
         steps = outcome.value["steps"] if outcome.ok() else []
         scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
                        "known": k < known, "error": outcome.error,
-                       "queries": [(s["pushes"], s["truth"], classify(database, s)) for s in steps],
+                       "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, classify_scene(database, steps))],
                        "reached_pushes": max((s["pushes"] for s in steps if s["truth"] == tasks[k].spec.target), default=None)})
     return {"only": chosen, "database": str(Path(store) / "objects" / "database.npz"), "scenes": scenes,
             "recognition_wall_s": round(run.wall_s, 1)}
@@ -744,7 +824,7 @@ def rescore_saved_queries(store: Path, databases: dict[str, ObjectDatabase], sta
     Only queries whose truth is a pushed (not uniform) object count, as in Table II; per database: the
     rate by stage, and ``changed``: how many labels differ from the first database's.
     """
-    path = Path(store) / "objects" / "recognition_queries.npz"
+    path = Path(store) / "objects" / QUERIES_FILE
     if not path.exists():
         return {"error": f"no saved queries in {path}"}
     _, q = load_npz(path, "recognition_queries")
@@ -765,7 +845,7 @@ def rescore_saved_queries(store: Path, databases: dict[str, ObjectDatabase], sta
     return out
 
 
-def rescore_study(study: RecognitionStudy) -> dict[str, Any]:
+def rescore_study(study: RecognitionStudy, validation: bool = False) -> dict[str, Any]:
     """Table II again from the last full study's saved views and queries, with the world's current recognition tunables.
 
     No simulation: the presegmented views come from the store's database (``objects/database.npz``), the
@@ -773,19 +853,27 @@ def rescore_study(study: RecognitionStudy) -> dict[str, Any]:
     and the figures are those of the full study (:func:`score`, :func:`score_unknown`), so a change of
     ``[params.bag_of_features]`` (weights, rejection) is measured on all the test scenes in seconds. Equal to
     the study's figures when the tunables are the ones it ran with. Nothing is written to the store.
+    ``validation``: the validation scenes' queries (``objects/validation_queries.npz``, :func:`run_validation`)
+    instead of the test scenes', against the same database and learned views.
     """
     params = study.params()
     store = study.store(params)
     saved = load_database(store, params.bag_of_features)
-    path = Path(store) / "objects" / "recognition_queries.npz"
+    path = Path(store) / "objects" / QUERIES_FILE
     if saved is None or not path.exists():
         raise InputError(f"--rescore: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
     _, q = load_npz(path, "recognition_queries")
+    views_q = q
+    if validation:
+        path = Path(store) / "objects" / VALIDATION_QUERIES_FILE
+        if not path.exists():
+            raise InputError(f"--rescore --validation: no saved validation queries in {store}/objects: run `xperience bench recognition --validation` once")
+        _, q = load_npz(path, "recognition_queries")
     learned: dict[str, list[View]] = {}
-    regions = q.get("view_regions")
-    for k, (label, source) in enumerate(zip(q["view_labels"], q["view_sources"])):
+    regions = views_q.get("view_regions")
+    for k, (label, source) in enumerate(zip(views_q["view_labels"], views_q["view_sources"])):
         region = None if regions is None or np.isnan(regions[k]).any() else regions[k]
-        learned.setdefault(str(label), []).append(View(str(label), q["view_bof"][k], q["view_color"][k], str(source), region))
+        learned.setdefault(str(label), []).append(View(str(label), views_q["view_bof"][k], views_q["view_color"][k], str(source), region))
     presegmented = [v for v in saved.views if v.source == "presegmented"]
     full = database_after(presegmented, learned, None, params)
     databases = {s: database_after(presegmented, learned, int(s), params) for s in STAGES}
@@ -812,8 +900,8 @@ def rescore_study(study: RecognitionStudy) -> dict[str, Any]:
                "unknown_test_scenes": len(unknown)}
     if uniform:
         figures["uniform"] = score([s for s in scenes if s["target"] in uniform], databases, full, uniform)
-    figures["test_scene_queries"] = [{"target": s["target"], "queries": [(st["pushes"], st["truth"], classify(full, st)) for st in s["steps"]]}
-                                     for s in scenes]
+    figures["test_scene_queries"] = [{"target": s["target"], "queries": [(st["pushes"], st["truth"], label) for st, label in
+                                                                         zip(s["steps"], classify_scene(full, s["steps"]))]} for s in scenes]
     return figures
 
 
@@ -846,16 +934,15 @@ def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progres
     tasks = uniform_scene_tasks(study, catalogue(), uniform)
     run = run_campaign("bench recognition: uniform objects' test scenes", tasks, recognise_scene,
                        SceneInputs(full, vocabulary, params, study.pushes), backend,
-                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (", ".join(
-                           f"{s['pushes']}:{s['truth']}->{classify(full, s)}" for s in o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
+                       progress=lambda o, d, t: log(f"{o.key} ({d}/{t}): " + (_scene_labels(full, o.value["steps"]) if o.ok() else f"ERROR {o.error}")))
     scenes = [o.value for o in run.outcomes if o.ok()]
     textured_only = ObjectDatabase(params.bag_of_features, list(textured))
     return {
         "uniform": {**score(scenes, databases, full, set(learned)), "objects": sorted(learned),
                     "target_rate_5_pushes_min": UNIFORM_TARGET_RATE},
         "learning": learning,
-        "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], classify(full, q)) for q in s["steps"]]}
-                               for s in scenes],
+        "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], label) for q, label in
+                                                                   zip(s["steps"], classify_scene(full, s["steps"]))]} for s in scenes],
         "failed_tasks": {o.key: o.error for o in run.errors()},
         "textured_rescored": rescore_saved_queries(store, {"saved_database": textured_only, "with_uniform_views": full}),
         "objects_in_db": len(full.labels), "views_in_db": len(full.views),

@@ -32,7 +32,7 @@ from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
-from app.bench.recognition import RecognitionStudy, parse_compare, rescore_study, run_only_scenes, run_recognition_benchmark, run_uniform_only
+from app.bench.recognition import RecognitionStudy, parse_compare, rescore_study, run_only_scenes, run_recognition_benchmark, run_uniform_only, run_validation
 from app.bench.select import add_arguments as _select_arguments
 from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
@@ -188,6 +188,10 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rescore", action="store_true",
                         help="no simulation: Table II again from the last full study's saved views and queries "
                              "(objects/recognition_queries.npz) with the world's current [params.bag_of_features]")
+    parser.add_argument("--validation", action="store_true",
+                        help="the validation scenes instead of the test scenes (drawn alike from other seeds, other unknown "
+                             "objects; --scenes and --unknown-scenes per object) against the store's saved database; with "
+                             "--rescore, their saved queries (objects/validation_queries.npz). Choose tunables on these")
     add_campaign_arguments(parser, record=False)
 
 
@@ -208,8 +212,12 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
                              world=args.world, store_root=args.store)
     if args.rescore and (args.uniform_only or args.only is not None):
         raise InputError("--rescore with --uniform-only or --only: choose one")
+    if args.validation and (args.uniform_only or args.only is not None):
+        raise InputError("--validation with --uniform-only or --only: choose one")
     if args.rescore:
-        return rescore_study(study)
+        return rescore_study(study, validation=args.validation)
+    if args.validation:
+        return run_validation(study, backend_of(args), progress=_log())
     if args.uniform_only:
         return run_uniform_only(study, backend_of(args), progress=_log())
     if args.only is not None:

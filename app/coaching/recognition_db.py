@@ -180,15 +180,21 @@ def random_scene(rng: np.random.Generator, objects: list[CatalogueObject], count
     return tables
 
 
+def vocabulary_config(params: Params, seed: int) -> dict[str, Any]:
+    """The key of a cached vocabulary: everything it depends on, what draws its scene images included (:func:`image_config`)."""
+    bof = params.bag_of_features
+    return {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
+            "catalogue": "recognition_db.catalogue(2026)", "harris": _VOCABULARY_HARRIS, "sift_size_px": params.stereo.sift_size_px,
+            "sampling": "pooled", "objects_per_scene": list(_VOCABULARY_OBJECTS),
+            "images_made": image_config(scene_world([], seed=seed, params=params))}
+
+
 def learn_vocabulary(store_root: str | Path, params: Params, seed: int = 0,
                      progress: Callable[[str], None] | None = None) -> Vocabulary:
     """The cached vocabulary of ``store_root``, learned (and stored atomically) first if it is missing or stale."""
     bof = params.bag_of_features
     path = Path(store_root) / "vocabulary" / "vocabulary.npz"
-    config = {"n_words": bof.n_words, "features": bof.vocabulary_features, "images": bof.vocabulary_images, "seed": seed,
-              "catalogue": "recognition_db.catalogue(2026)", "harris": _VOCABULARY_HARRIS, "sift_size_px": params.stereo.sift_size_px,
-              "sampling": "pooled", "objects_per_scene": list(_VOCABULARY_OBJECTS),
-              "images_made": image_config(scene_world([], seed=seed, params=params))}
+    config = vocabulary_config(params, seed)
     if path.exists():
         meta, arrays = load_npz(path, "vocabulary")
         if meta.get("config") == config:
@@ -276,6 +282,15 @@ def presegmented_views(obj: CatalogueObject, vocabulary: Vocabulary, params: Par
     return out
 
 
+def presegmented_config(objects: list[CatalogueObject], vocabulary: Vocabulary, params: Params, views: int, seed: int) -> dict[str, Any]:
+    """The key of cached presegmented views (:func:`cached_presegmented_views`)."""
+    return {"vocabulary": hashlib.sha256(np.ascontiguousarray(vocabulary.words).tobytes()).hexdigest()[:16],
+            "objects": [o.name for o in objects], "specs": hashlib.sha256(repr([o.spec for o in objects]).encode()).hexdigest()[:16],
+            "views": views, "seed": seed, "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px,
+            "bins": [params.bag_of_features.hue_bins, params.bag_of_features.saturation_bins],
+            "images_made": image_config(scene_world([], seed=seed, params=params))}
+
+
 def cached_presegmented_views(objects: list[CatalogueObject], vocabulary: Vocabulary, params: Params, views: int, seed: int,
                               store_root: str | Path, progress: Callable[[str], None] | None = None) -> list[View]:
     """:func:`presegmented_views` of ``objects``, from ``<store>/objects/presegmented.npz`` when it was made the same way.
@@ -284,11 +299,7 @@ def cached_presegmented_views(objects: list[CatalogueObject], vocabulary: Vocabu
     yaw count, the seed, the Harris and colour settings, and what draws the images (:func:`image_config`).
     """
     path = Path(store_root) / "objects" / "presegmented.npz"
-    config = {"vocabulary": hashlib.sha256(np.ascontiguousarray(vocabulary.words).tobytes()).hexdigest()[:16],
-              "objects": [o.name for o in objects], "specs": hashlib.sha256(repr([o.spec for o in objects]).encode()).hexdigest()[:16],
-              "views": views, "seed": seed, "harris": _DENSE, "sift_size_px": params.stereo.sift_size_px,
-              "bins": [params.bag_of_features.hue_bins, params.bag_of_features.saturation_bins],
-              "images_made": image_config(scene_world([], seed=seed, params=params))}
+    config = presegmented_config(objects, vocabulary, params, views, seed)
     if path.exists():
         meta, arrays = load_npz(path, "presegmented_views")
         if meta.get("config") == config:

@@ -19,6 +19,8 @@
   rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
   nearest view of any other object is less than ``reject_ratio`` times as far as the winner's
   nearest view (Lowe's ratio test over objects rather than descriptors: ours).
+* Evidence over pushes (ours, ``evidence_pushes``): the queries after several pushes of one object are
+  decided together, by the same rule on their mean distance to every view (:meth:`ObjectDatabase.recognise_all`).
 """
 
 from __future__ import annotations
@@ -63,8 +65,42 @@ class BagOfFeaturesParams(ParamGroup):
         1.08, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
         "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
     )
+    evidence_pushes: int = Field(
+        1, ge=1, description="Queries after pushes combined into one decision: the query after push j is decided on the "
+        "mean distance to every stored view of the queries after the last evidence_pushes pushes of the same hypothesis "
+        "(j-n+1 .. j, from push 1 on; the initial hypothesis' query stands alone). Evidence over pushes: one push's "
+        "confirmed features may show one face, the next another. 1 decides on each query alone (the paper's rule).")
 
 UNKNOWN = "unknown"
+
+
+def evidence_window(pushes: list[int], index: int, evidence_pushes: int) -> list[int]:
+    """Which queries decide query ``index`` together (``BagOfFeaturesParams.evidence_pushes``), oldest first.
+
+    Parameters
+    ----------
+    pushes : list of int, (n_queries,)
+        The push count of each query of a run, in order: 0 for an initial hypothesis (a new object
+        after a miss starts again at 0), j after the j-th verified push.
+    index : int
+        The query to decide.
+    evidence_pushes : int
+        Queries after pushes to combine (>= 1).
+
+    Returns
+    -------
+    list of int
+        ``[index]`` for an initial hypothesis' query; else the indices of the last ``evidence_pushes``
+        queries after pushes of the same hypothesis, ending at ``index``.
+    """
+    if pushes[index] == 0:
+        return [index]
+    window = [index]
+    for j in range(index - 1, -1, -1):
+        if pushes[j] == 0 or len(window) == evidence_pushes:
+            break
+        window.insert(0, j)
+    return window
 
 
 @dataclass(frozen=True)
@@ -192,7 +228,19 @@ class ObjectDatabase:
         """k-nearest-neighbour decision with rejection of unknown objects; ``regions``: the query's region histogram or None."""
         if not self.views:
             return Recognition(UNKNOWN, 0.0, float("inf"), ())
-        distance = self.distances(bof, color, regions)
+        return self.decide(self.distances(bof, color, regions))
+
+    def recognise_all(self, queries: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]]) -> Recognition:
+        """One decision on several queries of one object (``(bof, color, regions)`` each): the rule of :meth:`recognise`
+        on their mean distance (n_views,) to every stored view; one query gives :meth:`recognise`'s decision."""
+        if not queries:
+            raise ValueError("recognise_all: no query")
+        if not self.views:
+            return Recognition(UNKNOWN, 0.0, float("inf"), ())
+        return self.decide(np.mean([self.distances(*q) for q in queries], axis=0))
+
+    def decide(self, distance: NDArray[np.float64]) -> Recognition:
+        """The k-nearest-neighbour decision with rejection on a query's distance (n_views,) to every stored view."""
         order = np.argsort(distance, kind="stable")[: self.params.k_neighbours]
         neighbours = tuple(self.views[i].label for i in order)
         nearest = float(distance[order[0]])

@@ -7,8 +7,12 @@ import pytest
 
 from app.bench.campaign import Backend
 from app.bench.recognition import (
+    N_OBJECTS,
+    N_UNKNOWN,
+    VALIDATION_QUERIES_FILE,
     RecognitionStudy,
     _save_queries,
+    classify_scene,
     database_after,
     is_uniform,
     learning_tasks,
@@ -22,6 +26,7 @@ from app.bench.recognition import (
     run_recognition_benchmark,
     score,
     score_unknown,
+    validation_scene_tasks,
     views_after,
 )
 from app.storage import InputError
@@ -233,3 +238,54 @@ def test_rescoring_without_a_saved_study_names_the_option(tmp_path):
     world.write_text(small_explore_world_text(tmp_path / "empty"), encoding="utf-8")
     with pytest.raises(InputError, match="--rescore"):
         rescore_study(RecognitionStudy(world=world, store_root=tmp_path / "empty"))
+
+
+def test_validation_scenes_are_drawn_like_the_test_scenes_from_their_own_seeds_and_unknown_objects():
+    study, objects = RecognitionStudy(), catalogue()
+    tests, known = scene_tasks(study, objects, objects[:15])
+    valid = validation_scene_tasks(study, objects, objects[:15])
+    assert [t.spec.target for t in valid[:45]] == [t.spec.target for t in tests[:known]]  # the same objects, 3 scenes each
+    unknown = [t.spec.target for t in valid[45:]]
+    assert unknown == [f"obj{k}" for k in range(N_OBJECTS + N_UNKNOWN, N_OBJECTS + 2 * N_UNKNOWN) for _ in range(2)]
+    assert not set(unknown) & {t.spec.target for t in tests[known:]}  # never the test scenes' unknown objects
+    seeds = [t.spec.seed for t in valid]
+    assert len(set(seeds)) == len(seeds)
+    assert not set(seeds) & ({t.spec.seed for t in tests} | {t.spec.seed for t in learning_tasks(study, objects[:15], uniform_catalogue())})
+    assert all(s in range(1500, 2041) or s in range(3500, 3942) for s in seeds)  # the README's validation seeds
+    assert all(v.spec.placed != t.spec.placed for v, t in zip(valid, tests))  # other poses and clutter
+
+
+def _evidence_params(evidence_pushes: int) -> Params:
+    params = Params()
+    return params.model_copy(update={"bag_of_features": params.bag_of_features.model_copy(update={"evidence_pushes": evidence_pushes})})
+
+
+def test_a_scenes_queries_after_pushes_are_decided_with_the_previous_pushes_of_the_same_hypothesis():
+    a, b = _view("a", 0, "query"), _view("b", 2, "query")
+    torn = View("a", 0.5 * (a.bof + b.bof), a.color, "query")  # as far from a's word-0 views as from b's: unknown alone
+
+    def step(pushes: int, view: View) -> dict:
+        return {"pushes": pushes, "truth": "a", "bof": view.bof, "color": view.color}
+
+    steps = [step(0, torn), step(1, a), step(2, torn), step(0, torn), step(1, torn)]
+    alone = database_after([], _learned(), None, _evidence_params(1))
+    together = database_after([], _learned(), None, _evidence_params(2))
+    assert classify_scene(alone, steps) == ["a" if k == 1 else "unknown" for k in range(5)]
+    # push 2 with push 1's clear query: a; the initial queries and the next hypothesis' first push stay alone
+    assert classify_scene(together, steps) == ["unknown", "a", "a", "unknown", "unknown"]
+    scenes = [{"target": "a", "steps": steps}]
+    assert score(scenes, {k: alone for k in ("0", "1", "2", "3", "5")}, alone, {"a"})["rate_by_pushes"]["2"] == 0.0
+    assert score(scenes, {k: together for k in ("0", "1", "2", "3", "5")}, together, {"a"})["rate_by_pushes"]["2"] == 100.0
+
+
+def test_rescoring_the_validation_queries_scores_them_against_the_studys_database(tmp_path):
+    study, scenes = _rescore_store(tmp_path, None)
+    with pytest.raises(InputError, match="--validation"):
+        rescore_study(study, validation=True)
+    valid = [scenes[0], scenes[2], {"target": "x", "steps": [{**scenes[0]["steps"][0], "truth": "x"}]}]  # x taken for a
+    _save_queries(study.store_root, {}, valid, VALIDATION_QUERIES_FILE)
+    figures = rescore_study(study, validation=True)
+    assert figures["test_scenes"] == 1 and figures["unknown_test_scenes"] == 2
+    assert figures["unknown_rejected_by_pushes"]["0"] == 50.0
+    assert figures["test_scene_queries"][0]["queries"] == [(0, "a", "a"), (1, "a", "a")]
+    assert rescore_study(study)["unknown_rejected_by_pushes"]["0"] == 100.0  # the test queries untouched

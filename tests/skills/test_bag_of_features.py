@@ -13,6 +13,7 @@ from skills.learning.bag_of_features import (
     Vocabulary,
     chi2_distance,
     color_histogram,
+    evidence_window,
 )
 
 PARAMS = BagOfFeaturesParams(n_words=40, kmeans_iterations=50, reject_distance=0.8)
@@ -120,3 +121,35 @@ def test_database_round_trips_through_arrays_and_rejects_mismatched_views():
         database.add(View("c", np.zeros(3), np.zeros(2)))
     with pytest.raises(ValueError, match=r"expected shape \(n, 128\)"):
         Vocabulary(np.zeros((4, 128), np.float32)).assign(np.zeros((2, 64)))
+
+
+def test_the_evidence_window_takes_the_last_pushes_of_one_hypothesis_and_leaves_an_initial_query_alone():
+    pushes = [0, 1, 2, 3, 0, 1, 2]  # a miss after push 3: the next hypothesis starts at 0
+    assert evidence_window(pushes, 0, 3) == [0]
+    assert evidence_window(pushes, 3, 1) == [3]
+    assert evidence_window(pushes, 3, 2) == [2, 3]
+    assert evidence_window(pushes, 3, 5) == [1, 2, 3]  # never the initial query
+    assert evidence_window(pushes, 4, 3) == [4]
+    assert evidence_window(pushes, 6, 3) == [5, 6]  # never across hypotheses
+
+
+def test_queries_decided_together_average_their_distances_and_one_query_is_decided_alone():
+    def view(label, words):
+        bof = np.zeros(8)
+        bof[list(words)] = 1.0 / len(words)
+        return View(label, bof, np.full(4, 0.25))
+
+    params = BagOfFeaturesParams(reject_distance=0.9, reject_ratio=1.2)
+    database = ObjectDatabase(params, [view("a", [0, 1]), view("a", [0, 1]), view("b", [2, 3]), view("b", [2, 3])])
+    colour = np.full(4, 0.25)
+    torn = view("q", [1, 2])  # half of a's words, half of b's: ratio 1 -> unknown alone
+    clear = view("q", [0, 1, 4])  # mostly a's
+    alone = database.recognise(torn.bof, colour)
+    assert alone.label == UNKNOWN
+    assert database.recognise_all([(torn.bof, colour, None)]) == alone
+    together = database.recognise_all([(torn.bof, colour, None), (clear.bof, colour, None)])
+    assert together.label == "a"
+    mean = np.mean([database.distances(torn.bof, colour), database.distances(clear.bof, colour)], axis=0)
+    assert together.distance == pytest.approx(mean.min())
+    with pytest.raises(ValueError, match="no query"):
+        database.recognise_all([])
