@@ -38,6 +38,11 @@ Protocol
    queries whose truth is one of the 15 pushed objects; a query on an unknown object is right
    when it is rejected.
 
+Validation scenes (``--validation``, :func:`validation_scene_tasks`): drawn like the test scenes (5-6) from
+their own generators and world seeds, with 5 other unknown objects (``obj45``-``obj49``), run against
+the database the last full study saved; a rejection rule or weight is chosen on them, the test scenes
+only report it.
+
 8. **Uniformly coloured objects** (issue 18): ``uniform`` (5) objects ``uni00``-``uni04``, drawn like
    the catalogue's (:func:`uniform_catalogue`: a box or a cylinder of the same sizes, a random
    colour) but with no texture at all, learned by pushing like the 15 (world seeds ``seed + 50 +
