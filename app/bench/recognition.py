@@ -881,6 +881,11 @@ def rescore_study(study: RecognitionStudy, validation: bool = False) -> dict[str
         learned.setdefault(str(label), []).append(View(str(label), views_q["view_bof"][k], views_q["view_color"][k], str(source), region))
     presegmented = [v for v in saved.views if v.source == "presegmented"]
     full = database_after(presegmented, learned, None, params)
+    pushed_views = [v for v in saved.views if v.source != "presegmented"]
+    if len(pushed_views) != len(full.views) - len(presegmented) or not all(
+            np.array_equal(a.bof, b.bof) for a, b in zip(pushed_views, full.views[len(presegmented):])):
+        raise InputError(f"--rescore: {QUERIES_FILE} and database.npz in {store}/objects are not from the same full study: "
+                         "run the full `xperience bench recognition` again")
     databases = {s: database_after(presegmented, learned, int(s), params) for s in STAGES}
     if "scene_targets" in q:
         index = {k: k for k in range(len(q["scene_targets"]))}

@@ -289,3 +289,11 @@ def test_rescoring_the_validation_queries_scores_them_against_the_studys_databas
     assert figures["unknown_rejected_by_pushes"]["0"] == 50.0
     assert figures["test_scene_queries"][0]["queries"] == [(0, "a", "a"), (1, "a", "a")]
     assert rescore_study(study)["unknown_rejected_by_pushes"]["0"] == 100.0  # the test queries untouched
+
+
+def test_rescoring_refuses_queries_saved_by_another_study_than_the_saved_databases(tmp_path):
+    study, scenes = _rescore_store(tmp_path, None)
+    other = {name: [View(v.label, v.bof[::-1].copy(), v.color, v.source) for v in views] for name, views in _learned().items()}
+    _save_queries(study.store_root, other, scenes)
+    with pytest.raises(InputError, match="not from the same full study"):
+        rescore_study(study)
