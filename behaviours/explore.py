@@ -143,7 +143,7 @@ from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slid
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
-from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses, point_colours
+from skills.vision.surfaces import CylinderRansacParams, HypothesisParams, PlaneRansacParams, find_hypotheses, join_by_region, point_colours
 from skills.vision.xmeans import XMeansParams
 
 # ------------------------------------------------------------------------------------------ data
@@ -155,12 +155,14 @@ class Scene:
 
     ``model_seen``: False for a scene the next push is verified from although the learned model
     was not seen in it (a push that verified nothing): no reference of where things stood.
+    ``region_labels`` (n,): per feature, the uniform region whose outline it lies on (-1: a point feature; None: unknown).
     """
 
     features: FeatureSet
     image: NDArray[np.uint8] | None = None
     camera_position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     model_seen: bool = True
+    region_labels: NDArray[np.intp] | None = None
 
 
 @dataclass(frozen=True)
@@ -284,7 +286,8 @@ class StereoExplorePerception:
         observation = observe(self.robot, self.recorder, self.table, self.segmentation, self.stereo)
         m = observation.matches.subset(observation.candidates)
         features = FeatureSet(m.points_base, m.uv_left, m.descriptors.astype(np.float32))
-        return Scene(features, observation.frame.left, observation.frame.calibration.cyclops2base[:3, 3].copy())
+        labels = None if observation.region_labels is None else observation.region_labels[observation.candidates]
+        return Scene(features, observation.frame.left, observation.frame.calibration.cyclops2base[:3, 3].copy(), region_labels=labels)
 
     def hypotheses(self, scene: Scene) -> list[NDArray[np.intp]]:
         if len(scene.features) < self.hypothesis_params.min_points:
@@ -295,7 +298,10 @@ class StereoExplorePerception:
         found = find_hypotheses(scene.features.points_base, scene.camera_position, self.rng, self.plane_ransac,
                                 self.cylinder_ransac, self.xmeans, self.hypothesis_params, colours,
                                 edge_chains=self.segmentation.regions.enabled)  # issue 18: uniform objects' edge points
-        return [np.asarray(h.indices, dtype=np.intp) for h in found]
+        out = [np.asarray(h.indices, dtype=np.intp) for h in found]
+        if scene.region_labels is not None and self.hypothesis_params.region_join:  # one uniform face's edges: one object
+            out = join_by_region(out, scene.region_labels, self.hypothesis_params.region_join_min_points)
+        return out
 
 
 def load_vocabulary(store: str | Path) -> Vocabulary | None:
@@ -828,7 +834,9 @@ def linked_from(points: NDArray[np.float64], start: int, link_m: float) -> NDArr
 def scene_subset(scene: Scene, indices: NDArray[np.intp]) -> Scene:
     """``scene`` with only its features ``indices`` (k,) (same image and camera)."""
     f = scene.features
-    return Scene(FeatureSet(f.points_base[indices], f.uv[indices], f.descriptors[indices]), scene.image, scene.camera_position)
+    labels = None if scene.region_labels is None else scene.region_labels[indices]
+    return Scene(FeatureSet(f.points_base[indices], f.uv[indices], f.descriptors[indices]), scene.image, scene.camera_position,
+                 region_labels=labels)
 
 
 class HypothesesAtFocus(_Exploring):

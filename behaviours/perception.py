@@ -9,19 +9,23 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from behaviours.ports import ImageFeatures, Recorder, Robot, StereoFrame
-from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion, cluster_sightings, on_table, with_region_points
+from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion, cluster_sightings, on_table, with_region_labels
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
 
 
 @dataclass(frozen=True)
 class Observation:
-    """One stereo frame and what was found in it; the last ``region_points`` matches are region edge points."""
+    """One stereo frame and what was found in it; the last ``region_points`` matches are region edge points.
+
+    ``region_labels`` (n,): per match, -1 for a point feature, else the uniform region its edge point outlines (None: not kept).
+    """
 
     frame: StereoFrame
     matches: StereoMatches
     candidates: NDArray[np.bool_]
     sightings: list[Sighting]
     region_points: int = 0
+    region_labels: NDArray[np.intp] | None = None
 
 
 def away_from_hands(robot: Robot, points_base: NDArray[np.float64], clearance_m: float) -> NDArray[np.bool_]:
@@ -43,7 +47,7 @@ def observe(
     """Capture, match (points, and edge points of untextured regions), keep those on the table and off the hands, group them; stream it all."""
     frame = robot.stereo.capture()
     matches = match_stereo(frame.left, frame.right, frame.calibration, stereo)
-    matches, region_count = with_region_points(frame.left, frame.right, frame.calibration, matches, segmentation, stereo)
+    matches, region_labels = with_region_labels(frame.left, frame.right, frame.calibration, matches, segmentation, stereo)
     candidates = on_table(matches.points_base, table, segmentation) & away_from_hands(
         robot, matches.points_base, segmentation.hand_clearance_m
     )
@@ -52,7 +56,7 @@ def observe(
     labels = np.where(candidates, "candidate", "background")
     recorder.log_image_features("left", ImageFeatures(matches.uv_left, tuple(labels)))
     recorder.log_points("points", matches.points_base, tuple(labels))
-    return Observation(frame, matches, candidates, sightings, region_count)
+    return Observation(frame, matches, candidates, sightings, int(np.count_nonzero(region_labels >= 0)), region_labels)
 
 
 def reacquire(sightings: list[Sighting], previous: Sighting, radius_m: float, anchor: Sighting | None = None) -> Sighting | None:

@@ -298,7 +298,25 @@ def with_region_points(
     params: SegmentationParams,
     stereo: StereoMatchParams,
 ) -> tuple[StereoMatches, int]:
-    """``matches`` followed by the edge points of uniform regions not surrounded by texture, and how many were added.
+    """``matches`` followed by the edge points of uniform regions not surrounded by texture, and how many were added
+    (:func:`with_region_labels`, without the labels)."""
+    combined, labels = with_region_labels(left_rgb, right_rgb, calibration, matches, params, stereo)
+    return combined, int(np.count_nonzero(labels >= 0))
+
+
+def with_region_labels(
+    left_rgb: NDArray[np.uint8],
+    right_rgb: NDArray[np.uint8],
+    calibration: StereoCalibration,
+    matches: StereoMatches,
+    params: SegmentationParams,
+    stereo: StereoMatchParams,
+) -> tuple[StereoMatches, NDArray[np.intp]]:
+    """``matches`` followed by the edge points of uniform regions not surrounded by texture, and each point's region label.
+
+    ``labels`` (n,): -1 for a point feature of ``matches``, else the index of the matched region pair
+    the edge point came from (the points of one label lie on the outline of one uniform face: the
+    two silhouette edges of a uniform cylinder or face-on box share it).
 
     Objects without texture give the Harris detector almost nothing; their faces are uniform MSER
     regions (:mod:`skills.vision.regions`). Regions of the left image whose surroundings are
@@ -308,11 +326,12 @@ def with_region_points(
     towards the region's centroid.
     """
     regions = params.regions
+    none = np.full(len(matches), -1, dtype=np.intp)
     if not regions.enabled:
-        return matches, 0
+        return matches, none
     left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions, matches.uv_left)
     if not left:
-        return matches, 0
+        return matches, none
     right = detect_regions(right_rgb, regions)
     pairs = match_regions(left, right, regions, stereo.min_disparity_px, stereo.max_disparity_px)
     found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions)
@@ -322,10 +341,10 @@ def with_region_points(
         near = cKDTree(matches.uv_left).query(found.uv_left)[0] < regions.duplicate_px
         keep &= ~near
     if not keep.any():
-        return matches, 0
+        return matches, none
     points_cam = found.points_cam[keep]
     added = StereoMatches(found.uv_left[keep], found.uv_right[keep], found.descriptors[keep], points_cam,
                           transform_points(calibration.left2base, points_cam))
     combined = StereoMatches(*(np.concatenate((getattr(matches, name), getattr(added, name)))
                                for name in ("uv_left", "uv_right", "descriptors", "points_cam", "points_base")))
-    return combined, int(keep.sum())
+    return combined, np.concatenate((none, np.asarray(found.region, dtype=np.intp)[keep]))

@@ -222,6 +222,17 @@ class HypothesisParams(ParamGroup):
         description="A piece of a colour split is split further only where no chain of points closer than this joins it, m "
         "(its colour already sets it apart from its neighbours: a weakly textured flat object's points lie up to 7 cm apart).",
     )
+    region_join: bool = Field(
+        True,
+        description="With the uniform regions' edge points labelled by the region they outline (issue 18), hypotheses that "
+        "hold region_join_min_points points of one region are joined, and that region's points no hypothesis took join them: "
+        "a uniform cylinder's or face-on box's two silhouette edges lie a diameter apart, beyond link_m and merge_gap_m, and "
+        "were two hypotheses, one edge each (ours; no effect without region labels: textured scenes are unchanged).",
+    )
+    region_join_min_points: int = Field(
+        3, ge=1, description="Fewest points of one region a hypothesis holds for that region to join it to others (a stray "
+        "edge point or two of a neighbour's region inside a hypothesis joins nothing).",
+    )
 
 
 def _count(mask: NDArray[np.bool_], axis: int) -> NDArray[np.int32]:
@@ -1538,6 +1549,61 @@ def _joined(hs: list[Hypothesis], members: list[int]) -> Hypothesis:
     indices = np.sort(np.concatenate([p.indices for p in parts]))
     points = np.vstack([p.points for p in parts])[np.argsort(np.concatenate([p.indices for p in parts]), kind="stable")]
     return Hypothesis(parts[0].kind, parts[0].surface, indices, points, parts)
+
+
+def join_by_region(hypotheses: list[NDArray[np.intp]], labels: ArrayLike, min_points: int) -> list[NDArray[np.intp]]:
+    """Hypotheses (index arrays into the points) joined where they outline one uniform region, largest first.
+
+    Parameters
+    ----------
+    hypotheses : list of ndarray of int
+        Disjoint rows of the points, each one hypothesis.
+    labels : ndarray, shape (n,), int
+        Per point, the uniform region whose outline it lies on (-1: a point feature, no region).
+    min_points : int
+        A hypothesis' own region is the one most of its region points outline, if it holds at least this many of them;
+        hypotheses of one own region are joined (transitively), and the region's points no hypothesis holds are added.
+
+    Returns
+    -------
+    list of ndarray of int
+        The joined hypotheses (sorted rows), by decreasing size; hypotheses without such a region unchanged.
+    """
+    labels = np.asarray(labels, dtype=np.intp).reshape(-1)
+    if not hypotheses or not np.any(labels >= 0):
+        return list(hypotheses)
+    parent = list(range(len(hypotheses)))
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    holders: dict[int, list[int]] = {}  # region -> the hypotheses whose region it is
+    for k, h in enumerate(hypotheses):
+        own = labels[np.asarray(h, dtype=np.intp)]
+        regions, counts = np.unique(own[own >= 0], return_counts=True)
+        if len(counts) and counts.max() >= min_points:  # its own region: the one most of its points outline (an
+            # occluded region's outline runs along its occluder's silhouette: a minority of the occluder's points)
+            holders.setdefault(int(regions[np.argmax(counts)]), []).append(k)
+    for ks in holders.values():
+        for k in ks[1:]:
+            parent[root(k)] = root(ks[0])
+    taken = np.zeros(len(labels), bool)
+    for h in hypotheses:
+        taken[np.asarray(h, dtype=np.intp)] = True
+    groups: dict[int, list[NDArray[np.intp]]] = {}
+    for k, h in enumerate(hypotheses):
+        groups.setdefault(root(k), []).append(np.asarray(h, dtype=np.intp))
+    for region, ks in holders.items():  # the region's points no surface took (an edge piece under min_points)
+        loose = np.flatnonzero((labels == region) & ~taken)
+        if len(loose):
+            groups[root(ks[0])].append(loose)
+            taken[loose] = True
+    joined = [np.sort(np.concatenate(parts)) for parts in groups.values()]
+    joined.sort(key=len, reverse=True)
+    return joined
 
 
 def merge_faces(

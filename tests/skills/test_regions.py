@@ -17,7 +17,7 @@ from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.vision.reidentify import centroid_motion, refine_motion
 from skills.vision.regions import Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
 from skills.vision.rigid_motion import RigidMotionParams
-from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_points
+from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_labels, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
 
 K = PinholeIntrinsics.from_vertical_fov(640, 480, 50.0)
@@ -198,3 +198,16 @@ def test_a_noise_level_second_moment_does_not_keep_a_face_on_box_front_unmatched
     assert match_regions(left, right, params, 1.0, 200.0) == [(0, 0)]
     assert match_regions(left, right, params.model_copy(update={"shape_max_log": 30.0}), 1.0, 200.0) == []
     assert match_regions([_region(398, (0.75, 1.9))], [_region(330, (0.76, 2.6))], params, 1.0, 200.0) == []
+
+
+def test_region_labels_name_the_region_each_added_edge_point_outlines():
+    left, right = stereo_pair(box_pose(10.0), seed=11)
+    stereo = StereoMatchParams()
+    base = match_stereo(left, right, CALIBRATION, stereo)
+    on = SegmentationParams(regions=RegionParams(enabled=True))
+    combined, labels = with_region_labels(left, right, CALIBRATION, base, on, stereo)
+    _, count = with_region_points(left, right, CALIBRATION, base, on, stereo)
+    assert labels.shape == (len(combined),) and np.all(labels[:len(base)] == -1)
+    assert np.count_nonzero(labels >= 0) == count > 0 and np.all(labels[len(base):] >= 0)
+    off, none = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=RegionParams(enabled=False)), stereo)
+    assert off is base and np.all(none == -1) and len(none) == len(base)

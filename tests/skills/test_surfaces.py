@@ -19,6 +19,7 @@ from skills.vision.surfaces import (
     find_hypotheses,
     fit_cylinder,
     fit_plane,
+    join_by_region,
     merge_faces,
     surface_normals,
 )
@@ -681,3 +682,32 @@ def test_edge_chains_keep_a_uniform_box_s_silhouette_edges_that_xmeans_cuts_shor
     assert sum(len(h) for h in found) == len(points)
     off = HypothesisParams(edge_chains=False)
     assert find_hypotheses(points, camera, np.random.default_rng(0), params=off, edge_chains=True).hypotheses == ()
+
+
+def test_region_labels_join_a_uniform_face_s_two_silhouette_edges_into_one_hypothesis():
+    # issue 18: the two edges above lie a box's width apart (beyond link_m and merge_gap_m): two hypotheses; their points
+    # outline one uniform region (one label), so they are one object; a piece of that outline under min_points joins too
+    rng = np.random.default_rng(18)
+    z = np.arange(0.73, 0.87, 0.007)
+    lines = [np.column_stack((np.full_like(z, x), np.full_like(z, y), z)) for x, y in ((0.52, -0.03), (0.555, 0.113))]
+    stub = np.column_stack((np.full(4, 0.54), np.full(4, 0.04), np.linspace(0.86, 0.87, 4)))  # a bit of its top edge
+    points = np.vstack(lines + [stub]) + rng.normal(0, 0.0007, (2 * len(z) + 4, 3))
+    camera = np.array([0.085, 0.0, 1.243])
+    found = [np.asarray(h.indices) for h in find_hypotheses(points, camera, np.random.default_rng(0), edge_chains=True).hypotheses]
+    assert len(found) == 2 and sum(len(h) for h in found) == 2 * len(z)  # the stub is under min_points
+    one = np.zeros(len(points), np.intp)
+    joined = join_by_region(found, one, 3)
+    assert len(joined) == 1 and np.array_equal(joined[0], np.arange(len(points)))
+    # each edge a region of its own, or no labels (point features): unchanged
+    apart = np.repeat([0, 1, 2], [len(z), len(z), 4])
+    assert sorted(map(len, join_by_region(found, apart, 3))) == sorted(map(len, found))
+    assert [list(h) for h in join_by_region(found, np.full(len(points), -1), 3)] == [list(h) for h in found]
+
+
+def test_an_occluded_region_s_outline_along_its_occluder_joins_nothing():
+    # the occluder's hypothesis holds a few points of the occluded region's outline (its own silhouette): its own region
+    # is the one most of its points outline, so it stays apart; fewer than min_points of a region join nothing either
+    occluder, occluded, small = np.arange(0, 14), np.arange(14, 26), np.arange(26, 28)
+    labels = np.concatenate((np.full(10, 1), np.full(4, 0), np.full(12, 0), np.full(2, 0)))
+    joined = join_by_region([occluder, occluded, small], labels, 3)
+    assert sorted(map(len, joined)) == [2, 12, 14]
