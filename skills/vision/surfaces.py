@@ -224,14 +224,15 @@ class HypothesisParams(ParamGroup):
     )
     region_join: bool = Field(
         True,
-        description="With the uniform regions' edge points labelled by the region they outline (issue 18), hypotheses that "
-        "hold region_join_min_points points of one region are joined, and that region's points no hypothesis took join them: "
-        "a uniform cylinder's or face-on box's two silhouette edges lie a diameter apart, beyond link_m and merge_gap_m, and "
-        "were two hypotheses, one edge each (ours; no effect without region labels: textured scenes are unchanged).",
+        description="With the uniform regions' edge points labelled by the region they outline (issue 18), hypotheses of one "
+        "own region (the one most of a hypothesis' region points outline) are joined, and that region's points no hypothesis "
+        "took join them: a uniform cylinder's or face-on box's two silhouette edges lie a diameter apart, beyond link_m and "
+        "merge_gap_m, and were two hypotheses of one edge each, whose thin image hull gave a colour of the background (ours; "
+        "no effect without region labels: textured scenes are unchanged).",
     )
     region_join_min_points: int = Field(
-        3, ge=1, description="Fewest points of one region a hypothesis holds for that region to join it to others (a stray "
-        "edge point or two of a neighbour's region inside a hypothesis joins nothing).",
+        3, ge=1, description="Fewest points of its own region a hypothesis holds to be joined by it (a stray edge point or "
+        "two of a region joins nothing).",
     )
 
 
