@@ -223,12 +223,14 @@ class HypothesisParams(ParamGroup):
         "(its colour already sets it apart from its neighbours: a weakly textured flat object's points lie up to 7 cm apart).",
     )
     region_join: bool = Field(
-        True,
+        False,
         description="With the uniform regions' edge points labelled by the region they outline (issue 18), hypotheses of one "
         "own region (the one most of a hypothesis' region points outline) are joined, and that region's points no hypothesis "
         "took join them: a uniform cylinder's or face-on box's two silhouette edges lie a diameter apart, beyond link_m and "
         "merge_gap_m, and were two hypotheses of one edge each, whose thin image hull gave a colour of the background (ours; "
-        "no effect without region labels: textured scenes are unchanged).",
+        "no effect without region labels: textured scenes are unchanged). Off by default: on the untextured bench explore "
+        "(auto, 16 worlds of seeds 1313000 and 1318005) it learned the intended object more often (seed 1313000: 5 of 8 "
+        "against 3) but completed one world fewer per seed measured against main (far objects pushed out of reach).",
     )
     region_join_min_points: int = Field(
         3, ge=1, description="Fewest points of its own region a hypothesis holds to be joined by it (a stray edge point or "
