@@ -229,8 +229,9 @@ class HypothesisParams(ParamGroup):
         "took join them: a uniform cylinder's or face-on box's two silhouette edges lie a diameter apart, beyond link_m and "
         "merge_gap_m, and were two hypotheses of one edge each, whose thin image hull gave a colour of the background (ours; "
         "no effect without region labels: textured scenes are unchanged). Off by default: on the untextured bench explore "
-        "(auto, 16 worlds of seeds 1313000 and 1318005) it learned the intended object more often (seed 1313000: 5 of 8 "
-        "against 3) but completed one world fewer per seed measured against main (far objects pushed out of reach).",
+        "(auto, 8 worlds each of seeds 1313000 and 1318005) it completed 11 of 16 against 12 without it (6/8 and 5/8 "
+        "against 7/8 and 5/8; the worlds lost differ: far objects pushed out of reach), the intended object learned in 9 "
+        "of 16 against 6.",
     )
     region_join_min_points: int = Field(
         3, ge=1, description="Fewest points of its own region a hypothesis holds to be joined by it (a stray edge point or "
