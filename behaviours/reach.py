@@ -12,12 +12,14 @@ Tree (``create_reach_tree``)::
     │       ├── Prepare                   open the gripper; back home first on a retry
     │       ├── Reach with torque monitor Parallel: succeeds with Reach, fails with any child
     │       │   ├── Torque monitor        external torque and stiffness mode; FAILURE on the hard limit
-    │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal
+    │       │   ├── Track object          stereo every frame -> /reach/object_position; re-queries the goal;
+    │       │   │                         FAILURE if the estimate sank fall_drop_m (the object fell over)
     │       │   └── Reach                 ReachController in the control loop; SUCCESS at the goal
     │       ├── Close gripper
     │       ├── Lift
     │       └── Check hold                wrist load (the object's weight) and hand height
-    └── Return home
+    ├── Return home
+    └── Check hold at home                the wrist still carries the object (not dropped on the way)
 
 The long motion runs in the control loop (:class:`skills.control.reach_controller.ReachController`):
 the observer, the stiffness switch, the DMP and the computed torque at 1 kHz, and while compliant an
@@ -137,6 +139,10 @@ class ReachRecord:
     hold_rise_m: float | None = None
     requeries: int = 0
     reach_starts_s: list[float] = field(default_factory=list)
+    fell: bool = False  # the object fell over while the arm reached: the attempt is not retried
+    # the current attempt's reach as it went, (hand (3,) m, joints (n,) rad) per tick; emptied when it reaches its goal
+    reach_path: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = field(default_factory=list)
+    max_drop_m: float = 0.0  # how far the tracked estimate sank below the attempt's first one, m (the fall check's margin)
 
 
 def load_library(store_dir: str | Path, skill: str, signals: SignalParams | None = None) -> dict[str, GraspPrimitive]:
@@ -226,7 +232,9 @@ class Prepare(_ArmBehaviour):
 
     The back-off (``release_s``) is the lift's motion (``lift_fraction`` of the joint-space way home,
     up and away) with the gripper opening, so fingers resting on the object leave it upwards instead
-    of dragging it along the way home; then home over ``return_s``.
+    of dragging it along the way home; then home over ``return_s``. After a reach that stopped short
+    of its goal (timed out against the object) the back-off retraces the reach instead, to the
+    posture it passed ``retreat_m`` before (:meth:`back_off`).
     """
 
     def __init__(self, name: str, reach: ReachParams) -> None:
@@ -246,11 +254,21 @@ class Prepare(_ArmBehaviour):
             controller: ReachController = self.blackboard.get(CONTROLLER)
             q = self.arm.joint_state().position
             controller.switching_enabled = False
-            controller.follow(MinimumJerkReference(q, q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q), self.reach.release_s))
+            controller.follow(MinimumJerkReference(q, self.back_off(q, record), self.reach.release_s))
             self._home_at = self.now() + self.reach.release_s
             self._until = self._home_at + self.reach.return_s + self.reach.return_settle_s
         else:
             self._until = self.now() + self.reach.prepare_s
+
+    def back_off(self, q: NDArray[np.float64], record: ReachRecord) -> NDArray[np.float64]:
+        """Where the retry's back-off goes from joints ``q`` (n,): back along a reach that stopped short, else the lift's way, rad."""
+        if self.reach.retreat_m is None or not record.reach_path:
+            return q + self.reach.lift_fraction * (self.blackboard.get(HOME) - q)
+        hand = self.arm.hand2base()[:3, 3]
+        for passed, joints in reversed(record.reach_path):
+            if np.linalg.norm(passed - hand) >= self.reach.retreat_m:
+                return joints.copy()
+        return record.reach_path[0][1].copy()  # it stopped within retreat_m of its start: back to the start
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
@@ -360,6 +378,7 @@ class Reach(_ArmBehaviour):
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)
         self.blackboard.get(RECORD).reach_starts_s.append(self.now())
+        self.blackboard.get(RECORD).reach_path = []
         self._start_s = self.now()
         self._path = []
         self._drawn_regens = 0
@@ -383,6 +402,8 @@ class Reach(_ArmBehaviour):
         controller = self.controller
         hand = self.arm.hand2base()[:3, 3]
         self._path.append(hand.copy())
+        record: ReachRecord = self.blackboard.get(RECORD)
+        record.reach_path.append((hand.copy(), self.arm.joint_state().position.copy()))
         if len(self._path) % 3 == 1:
             self.recorder.log_points("trajectories/actual", np.array(self._path), ["actual"] * len(self._path))
         regens = len(controller.log.regen_times_s)
@@ -395,8 +416,8 @@ class Reach(_ArmBehaviour):
             self.feedback_message = "safety stop"
             return Status.RUNNING  # the torque monitor reports it
         if controller.reached():
-            record: ReachRecord = self.blackboard.get(RECORD)
             record.grasp_hand_position = hand.copy()
+            record.reach_path = []  # reached: a later retry backs off the lift's way
             self.feedback_message = f"reached with the {controller.side} primitive"
             return Status.SUCCESS
         if self.now() - self._start_s > self.reach.reach_timeout_s:
@@ -444,8 +465,9 @@ class TrackObject(_ArmBehaviour):
     which of the box's few stereo points are matched. The estimate is the median of the last
     ``track_window`` positions; when the object is not seen, or too few of its points pair with the
     reference, the last estimate stands. An estimate farther than ``goal_requery_m`` from the last
-    one queried counts up ``/reach/goal_requeries``, which the reach polls. Never fails: it runs as
-    long as the reach, past the predicted tau.
+    one queried counts up ``/reach/goal_requeries``, which the reach polls. It runs as long as the
+    reach, past the predicted tau, and fails only when the estimate sank ``fall_drop_m`` below the
+    attempt's first one: the object fell over (``ReachRecord.fell``; not retried).
     """
 
     def __init__(self, name: str, reach: ReachParams, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams,
@@ -454,11 +476,13 @@ class TrackObject(_ArmBehaviour):
         if reach.track_hand_clearance_m is not None:  # the reach's own hand filter for its tracking
             segmentation = segmentation.model_copy(update={"hand_clearance_m": reach.track_hand_clearance_m})
         self.gaze, self.table, self.segmentation, self.stereo = gaze, table, segmentation, stereo
-        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE)):
+        for key, access in ((TARGET, Access.WRITE), (POSITION, Access.READ), (OBJECT, Access.WRITE), (REQUERIES, Access.WRITE),
+                            (RECORD, Access.WRITE)):
             self.blackboard.register_key(key, access=access)
         self._ticks = 0
         self._history: list[NDArray[np.float64]] = []
         self._queried: NDArray[np.float64] | None = None
+        self._first_z: float | None = None  # the attempt's first full-window estimate's height, m (what a fall is measured from)
         self.tracker: DisplacementTracker | FeatureDisplacementTracker | None = None
 
     def initialise(self) -> None:
@@ -469,6 +493,7 @@ class TrackObject(_ArmBehaviour):
         self.tracker = (FeatureDisplacementTracker(r.track_window, r.track_search_m, r.track_min_pairs, self.stereo.ratio)
                         if r.track_features else DisplacementTracker(r.track_window, r.track_match_m, r.track_min_pairs))
         self._queried = start
+        self._first_z = None
         self.blackboard.set(OBJECT, start)
 
     def update(self) -> Status:
@@ -500,6 +525,8 @@ class TrackObject(_ArmBehaviour):
         self._history = (self._history + [position])[-self.reach.track_window:]
         estimate = np.median(np.array(self._history), axis=0)
         self.blackboard.set(OBJECT, estimate)
+        if self._fell(float(estimate[2])):
+            return Status.FAILURE
         self.recorder.log_points("object/target", target.points_base, ["object"] * len(target.points_base))
         moved = float(np.linalg.norm(estimate - self._queried))
         self.feedback_message = f"object at {np.array2string(estimate, precision=3)} ({pairs} points paired with the reference)"
@@ -509,6 +536,32 @@ class TrackObject(_ArmBehaviour):
             self.blackboard.set(REQUERIES, asked + 1)
             self.feedback_message += f", moved {1e3 * moved:.0f} mm: goal re-queried"
         return Status.RUNNING
+
+
+    @property
+    def first_height_m(self) -> float | None:
+        """The attempt's first full-window estimate's height (what a fall is measured from), m; None before it."""
+        return self._first_z
+
+    def _fell(self, z: float) -> bool:
+        """Whether the estimate's height ``z`` (m) sank ``fall_drop_m`` below the attempt's first full-window one (the object fell over).
+
+        The first height is taken once the tracker has its reference and the window is full (the
+        median of ``track_window`` estimates), so a single frame's stereo noise neither sets it nor trips it.
+        """
+        if len(self._history) < self.reach.track_window or not self.tracker.has_reference:
+            return False
+        if self._first_z is None:
+            self._first_z = z
+        record: ReachRecord = self.blackboard.get(RECORD)
+        drop = self._first_z - z
+        record.max_drop_m = max(record.max_drop_m, drop)
+        if self.reach.fall_drop_m is None or drop <= self.reach.fall_drop_m:
+            return False
+        record.fell = True
+        self.feedback_message = record.failure = (f"object fell over: its estimate sank {1e3 * drop:.0f} mm "
+                                                  f"(> {1e3 * self.reach.fall_drop_m:.0f} mm) while reaching")
+        return True
 
 
 def loose_sighting(observation: Observation, previous: Sighting, radius_m: float, min_points: int) -> Sighting | None:
@@ -584,21 +637,32 @@ class Lift(_ArmBehaviour):
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
 
 
-class CheckHold(_ArmBehaviour):
-    """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
+class _WristLoad(_ArmBehaviour):
+    """A behaviour reading the wrist's extra vertical load since the gripper closed (the object's weight when held)."""
 
     def __init__(self, name: str, reach: ReachParams) -> None:
         super().__init__(name, reach)
         self.blackboard.register_key(RECORD, access=Access.WRITE)
         self.blackboard.register_key(WRIST_TARE, access=Access.READ)
+
+    def load_n(self) -> float:
+        """Vertical wrist force (base frame) minus its tare before closing, N."""
+        force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
+        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
+        # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
+        return float(force[2] - tare[2])
+
+
+class CheckHold(_WristLoad):
+    """Held when the hand rose ``min_lift_m`` and the wrist carries ``min_load_n`` more downward force than before closing."""
+
+    def __init__(self, name: str, reach: ReachParams) -> None:
+        super().__init__(name, reach)
         self.blackboard.register_key(LIFT_START, access=Access.READ)
 
     def update(self) -> Status:
         record: ReachRecord = self.blackboard.get(RECORD)
-        force = self.arm.hand2base()[:3, :3] @ self.arm.wrist_wrench()[:3]
-        tare = self.blackboard.get(WRIST_TARE) if self.blackboard.exists(WRIST_TARE) else np.zeros(3)
-        # The wrist reads what the arm exerts on the hand: holding more weight means more upward force.
-        load = float(force[2] - tare[2])
+        load = self.load_n()
         rise = float(self.arm.hand2base()[2, 3]) - (self.blackboard.get(LIFT_START) if self.blackboard.exists(LIFT_START) else 0.0)
         record.hold_load_n, record.hold_rise_m = load, rise
         self.recorder.log_scalar("reach/hold_load_N", load)
@@ -616,7 +680,7 @@ class CheckHold(_ArmBehaviour):
 
 
 class RetryGrasp(py_trees.decorators.Decorator):
-    """Run the attempt; a failed grasp is retried ``retries`` times, a safety stop (hard torque limit) never.
+    """Run the attempt; a failed grasp is retried ``retries`` times, a safety stop (hard torque limit) or a fallen object never.
 
     FAILURE after the last attempt, its message naming the reason of the last failure.
     """
@@ -645,9 +709,10 @@ class RetryGrasp(py_trees.decorators.Decorator):
             self.feedback_message = self.decorated.feedback_message
             return status
         reason = self._reason()
+        record = self.blackboard.get(RECORD) if self.blackboard.exists(RECORD) else None
         stopped = self.blackboard.exists(CONTROLLER) and self.blackboard.get(CONTROLLER).stopped
         self.failures += 1
-        if stopped:
+        if stopped or (record is not None and record.fell):  # a safety stop, or an object the library cannot grasp
             self.feedback_message = reason
             return Status.FAILURE
         if self.failures > self.reach.retries:
@@ -674,6 +739,25 @@ class ReturnHome(_ArmBehaviour):
 
     def update(self) -> Status:
         return Status.SUCCESS if self.now() >= self._until else Status.RUNNING
+
+
+class CheckStillHeld(_WristLoad):
+    """Back home: SUCCESS while the wrist still carries the object's weight (``min_load_n``); FAILURE if it was dropped on the way.
+
+    The hold check after the lift proves a grasp at that moment only: an object that slips out
+    while the arm carries it home must not leave the task reporting success.
+    """
+
+    def update(self) -> Status:
+        record: ReachRecord = self.blackboard.get(RECORD)
+        load = self.load_n()
+        if abs(load) < self.reach.min_load_n:
+            record.grasped = False
+            self.feedback_message = record.failure = (f"object dropped on the way home: wrist load {load:.2f} N below "
+                                                      f"{self.reach.min_load_n:.2f} N")
+            return Status.FAILURE
+        self.feedback_message = f"still held at home: load {load:.2f} N"
+        return Status.SUCCESS
 
 
 def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True) -> py_trees.behaviour.Behaviour:
@@ -705,5 +789,5 @@ def create_reach_tree(params: TaskParams, table: TableRegion, look: bool = True)
     # Exactly the coaching view: the queries of the library were measured from it (stereo's bias depends on the view).
     coaching_gaze = params.gaze.model_copy(update={"tolerance_deg": gc.view_tolerance_deg, "gain": 1.0})  # the coach's full-step aim
     children += [GazeAtPoint("Look from the coaching view", view, coaching_gaze), LoadGraspLibrary("Load grasp library", r, params.signals),
-                 RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r)]
+                 RetryGrasp("Grasp (retry once)", attempt, r), ReturnHome("Return home", r), CheckStillHeld("Check hold at home", r)]
     return py_trees.composites.Sequence("Reach", memory=True, children=children)

@@ -174,7 +174,8 @@ def start_reaching(root, robot):
 
 def test_tree_builds_and_prints_without_ports():
     root = create_tree("reach", TaskContext())
-    assert [c.name for c in root.children] == ["Find object", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home"]
+    assert [c.name for c in root.children] == ["Find object", "Look from the coaching view", "Load grasp library", "Grasp (retry once)", "Return home",
+                                                "Check hold at home"]
     text = py_trees.display.unicode_tree(root)
     for name in ("Torque monitor", "Track object", "Reach", "Close gripper", "Lift", "Check hold"):
         assert name in text
@@ -261,6 +262,31 @@ def test_a_failed_grasp_is_retried_once_then_fails_with_the_reason(store):
     assert read(reach_module.RECORD).attempts == 2
 
 
+def test_a_reach_that_stops_short_backs_off_along_its_own_path_before_the_retry(store):
+    """The hand jams against the object short of its goal: the retry's back-off retraces the reach to the posture it passed
+    ``retreat_m`` before (free space), not the lift's joint-space sweep towards home (which dragged the object over)."""
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, params = build(robot, store, reach_timeout_s=1.5)
+    reach, prepare = start_reaching(root, robot), node(root, "Prepare")
+    tick_until(root, robot, lambda: np.linalg.norm(hand_of(robot.arm.q) - hand_of(np.zeros(7))) > 0.15, limit=60)
+    robot.arm.qd = np.zeros(7)
+    stepper = robot.arm.step
+    robot.arm.step = lambda dt: None  # jammed: the hand moves no further
+    stuck = robot.arm.q.copy()
+    tick_until(root, robot, lambda: reach.status == F or prepare.status == R, limit=80)
+    record = read(reach_module.RECORD)
+    assert record.attempts == 2 and record.reach_path, "the reach stopped short: its path is kept for the back-off"
+    goal = read(reach_module.CONTROLLER)._reference.goal
+    backed = np.linalg.norm(hand_of(goal) - hand_of(stuck))
+    assert params.reach.retreat_m <= backed < params.reach.retreat_m + 0.03, f"backed off {1e3 * backed:.0f} mm"
+    assert any(np.allclose(goal, q) for _, q in record.reach_path), "a posture the reach passed"
+    lift_way = stuck + params.reach.lift_fraction * (read(reach_module.HOME) - stuck)
+    assert not np.allclose(goal, lift_way)
+    robot.arm.step = stepper
+    tick_until(root, robot, lambda: reach.status == R, limit=200)
+    assert not record.reach_path or np.linalg.norm(record.reach_path[0][0] - hand_of(np.zeros(7))) < 0.01, "the retry's own path"
+
+
 def test_a_grasp_that_holds_lifts_and_returns_home(store):
     robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
     root, _, _ = build(robot, store, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
@@ -268,9 +294,59 @@ def test_a_grasp_that_holds_lifts_and_returns_home(store):
     tick_until(root, robot, lambda: close.status == R, limit=400)
     robot.arm.load_n = 3.0  # the fingers closed on the object: its weight is on the wrist
     tick_until(root, robot, lambda: root.status != R, limit=200)
-    assert root.status == S
+    assert root.status == S and node(root, "Check hold at home").status == S
     assert read(reach_module.RECORD).grasped
     assert np.allclose(robot.arm.q, 0.0, atol=0.01)
+
+
+def test_an_object_dropped_on_the_way_home_fails_the_task_not_succeeds(store):
+    """The hold check passes after the lift, then the object slips out while the arm carries it home: FAILURE, never SUCCESS."""
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, _ = build(robot, store, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    close, home, final = node(root, "Close gripper"), node(root, "Return home"), node(root, "Check hold at home")
+    tick_until(root, robot, lambda: close.status == R, limit=400)
+    robot.arm.load_n = 3.0
+    tick_until(root, robot, lambda: home.status == R, limit=200)
+    assert node(root, "Check hold").status == S and read(reach_module.RECORD).grasped
+    robot.arm.load_n = 0.0  # it slipped out of the fingers on the way
+    statuses = []
+    while root.status == R and len(statuses) < 100:
+        statuses.append(tick(root, robot))
+        assert final.status in (I, F) or statuses[-1] == R
+    assert statuses[-1] == F and final.status == F and home.status == S
+    assert statuses[:-1] == [R] * (len(statuses) - 1), "running until home, then the drop is noticed in one tick"
+    assert "dropped on the way home" in final.feedback_message
+    record = read(reach_module.RECORD)
+    assert not record.grasped and "dropped" in record.failure
+    assert read(reach_module.RECORD).attempts == 1, "the task fails: no retry outside the grasp"
+
+
+def test_an_object_that_falls_over_while_reaching_fails_the_task_without_a_retry(store):
+    """The object's estimate sinks (it fell on its side): the attempt fails in that tick, with that reason, and is not retried."""
+    patch = TexturedPatch(OBJECT.copy(), seed=1)
+    robot = ReachRobot([patch])
+    # the fake patch's lower part sinks below the table's plane and is cut off: its estimate sinks ~2 of the 5 cm
+    root, _, params = build(robot, store, fall_drop_m=0.012)
+    start_reaching(root, robot)
+    track, retry = node(root, "Track object"), node(root, "Grasp (retry once)")
+    # the tracker's reference and a full window of estimates at the standing height
+    tick_until(root, robot, lambda: track.first_height_m is not None, limit=20)
+    assert track.status == R
+    record = read(reach_module.RECORD)
+    assert not record.fell and record.max_drop_m < params.reach.fall_drop_m
+    robot.arm.qd = np.zeros(7)
+    robot.arm.step = lambda dt: None  # the hand stays on its way (the fake reach would be over before the fall is seen)
+    statuses = []
+    while root.status == R and len(statuses) < 30:
+        # it tips over onto its side: 1 cm lower each frame, down to 5 cm
+        patch.centre_base = OBJECT + np.array([0.0, 0.0, -0.01 * min(len(statuses) + 1, 5)])
+        statuses.append(tick(root, robot))
+        if statuses[-1] == R:
+            assert track.status == R and not record.fell
+    assert statuses[-1] == F and track.status in (F, I) and retry.status == F
+    assert record.fell and "fell over" in record.failure and "fell over" in retry.feedback_message
+    assert record.attempts == 1, "a fallen object is not retried"
+    assert record.max_drop_m > params.reach.fall_drop_m
 
 
 def test_the_hard_torque_limit_stops_the_arm_compliant_and_fails_with_that_reason(store):
