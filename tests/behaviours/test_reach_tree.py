@@ -478,3 +478,28 @@ def test_without_relocation_a_retry_reaches_for_the_last_estimate(store):
     tick_until(root, robot, lambda: read(reach_module.RECORD).attempts == 2 and relocate.status == S, limit=600)
     assert "first attempt" in relocate.feedback_message and node(root, "Reach").status == R, "succeeded at once: the reach began"
     assert np.allclose(read(reach_module.POSITION), looked), "nothing relocated the object"
+
+
+@pytest.mark.parametrize("centre, expected", [("both", "left"), ("current", "right")])
+def test_the_side_choice_measures_the_hand_against_both_primitives_grasp_points(store, centre, expected, monkeypatch):
+    """The running (right) primitive's grasp point lies 8 mm left of the other's (bench reach ep 33 of seed 5: 9 mm). A hand
+    margin + 2 mm past their mean switches with 'both'; against the running primitive's point alone it is 2 mm short of the
+    margin and stays right."""
+    bias_m = 0.008
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, params = build(robot, store, side_centre=centre)
+    reach = start_reaching(root, robot)
+    library = read(reach_module.LIBRARY)
+    left_y = float(read(reach_module.OBJECT)[1])
+    points = {"left": left_y, "right": left_y + bias_m}
+    for side, primitive in library.items():
+        monkeypatch.setattr(primitive, "grasp_point", lambda sources, y=points[side]: np.array([OBJECT[0], y, OBJECT[2]]))
+    reach._object_y_cache = None
+    line = float(np.mean(list(points.values()))) if centre == "both" else points["right"]
+    assert reach._object_y(library, reach.sources(), "right") == pytest.approx(line)
+    margin = params.reach.side_margin_m
+    hand = np.array([OBJECT[0], left_y + bias_m / 2 + margin + 0.002, hand_of(robot.arm.q)[2]])
+    robot.arm.q = joints_for(hand)
+    assert reach.controller.side == "right"
+    _, side = reach.plan(robot.arm.q)
+    assert side == expected
