@@ -345,7 +345,11 @@ class Reach(_ArmBehaviour):
         sources = self.sources()
         hand = self.arm.hand2base()[:3, 3]
         current = self.controller.side if self.controller is not None else "right"
-        side = choose_side(float(hand[1]), self._object_y(library, sources, current), current, self.reach.side_margin_m)
+        # The hysteresis keeps the compliant spell's regenerations from flipping at the line; the one as the arm stiffens
+        # commits (no other follows until the next push): a hand past the centre line switches.
+        committing = self.controller is not None and self.controller.committing and not self.reach.side_commit_hysteresis
+        margin = 0.0 if committing else self.reach.side_margin_m
+        side = choose_side(float(hand[1]), self._object_y(library, sources, current), current, margin)
         answer = library[side].model.query(library[side].query(sources), y0=q)
         return answer.dmp, side
 

@@ -70,6 +70,11 @@ class ReachParams(ReachControlParams):
         "errors and does not depend on the side the hand is on); 'current', the running primitive's grasp point alone, the old "
         "path (bench reach ep 33 of seed 5: the right model's point 9 mm left of the true centre, the left's 0.7 mm, so a hand "
         "pushed 12 mm past the centre stayed right) (ours).")
+    side_commit_hysteresis: bool = Field(
+        False, description="The regeneration as the arm stiffens after a push (the side the reach commits to) applies "
+        "side_margin_m too, the old path; false: the hysteresis applies to the compliant spell's regenerations only and the "
+        "committing choice takes the side of the centre line the hand is on (a hand pushed past the line switches; bench reach "
+        "ep 33 of seed 5: a hand 12 mm past the true centre, 7 mm past the estimated one, stayed right) (ours).")
     goal_requery_m: float = Field(0.004, ge=0, description="An object estimate that moved farther than this re-queries the goal, m.")
     track_window: int = Field(5, ge=1, description="The object's position is the median of its last this many stereo estimates (against stereo noise).")
     track_match_m: float = Field(

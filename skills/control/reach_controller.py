@@ -141,6 +141,8 @@ class ReachController:
         self._last_torque = np.zeros(dynamics.n_joints)
         self._last_regen_s = -np.inf
         self.switching_enabled = True
+        # True while the planner runs for the regeneration as the arm stiffens (the side it commits to until the next push)
+        self.committing = False
         self.stopped = False
         self.keep_timings = keep_timings
         self.log = ReachLog()
@@ -208,9 +210,13 @@ class ReachController:
             self.log.sides.append((self._time(), side))
         self.side = side
 
-    def _regenerate(self, q: NDArray[np.float64]) -> None:
+    def _regenerate(self, q: NDArray[np.float64], committing: bool = False) -> None:
         started = time.perf_counter()
-        dmp, side = self._planner(q)
+        self.committing = committing
+        try:
+            dmp, side = self._planner(q)
+        finally:
+            self.committing = False
         if self.keep_timings:
             self.log.plan_us.append(1e6 * (time.perf_counter() - started))
         self._pending = (dmp, side)
@@ -286,7 +292,7 @@ class ReachController:
                 # The newest primitive, from where the push left the arm, for the side the hand is on now:
                 # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
                 # came to rest, possibly still on the object's other side.
-                self._regenerate(q)
+                self._regenerate(q, committing=True)
             if self._pending is not None:
                 self._start_runner(state, fresh_phase, after_push)
             if self.runner is not None:
