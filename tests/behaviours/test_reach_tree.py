@@ -503,3 +503,22 @@ def test_the_side_choice_measures_the_hand_against_both_primitives_grasp_points(
     assert reach.controller.side == "right"
     _, side = reach.plan(robot.arm.q)
     assert side == expected
+
+
+@pytest.mark.parametrize("hysteresis, expected", [(False, "left"), (True, "right")])
+def test_the_side_committed_as_the_arm_stiffens_takes_no_hysteresis(store, hysteresis, expected):
+    """A hand 4 mm past the centre line (inside side_margin_m): the compliant spell's regenerations keep the running side; the
+    regeneration as the arm stiffens (the controller's ``committing``) takes the side the hand is on, unless the flag says not."""
+    robot = ReachRobot([TexturedPatch(OBJECT, seed=1)])
+    root, _, params = build(robot, store, side_commit_hysteresis=hysteresis)
+    reach = start_reaching(root, robot)
+    line = reach._object_y(read(reach_module.LIBRARY), reach.sources(), "right")
+    assert 0.004 < params.reach.side_margin_m
+    robot.arm.q = joints_for(np.array([OBJECT[0], line + 0.004, hand_of(robot.arm.q)[2]]))
+    assert reach.controller.side == "right"
+    assert reach.plan(robot.arm.q)[1] == "right", "a compliant regeneration inside the margin keeps its side"
+    reach.controller.committing = True
+    try:
+        assert reach.plan(robot.arm.q)[1] == expected
+    finally:
+        reach.controller.committing = False

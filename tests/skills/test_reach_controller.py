@@ -176,3 +176,24 @@ def test_after_a_push_the_newest_primitive_resumes_where_its_path_passes_nearest
         expected = reach.regen_period_s * int(np.argmin(np.linalg.norm(path - q, axis=1)))
         assert abs(controller.runner.t - expected) < 2e-3, (rest, controller.runner.t, expected)
     assert times[0.1] < times[0.95] < 0.45, "the continued phase would be at 0.5 s either way"
+
+
+def test_the_planner_is_told_which_regeneration_commits_the_side_as_the_arm_stiffens():
+    reach = ReachControlParams(hard_torque_limit_nm=1e9)  # the scripted joint states are no dynamics: no safety stop
+    calls: list[tuple[float, bool, str]] = []
+
+    def plan(q):
+        calls.append((controller.log.regen_times_s[-1] if controller.log.regen_times_s else -1.0, controller.committing,
+                      controller.mode.value))
+        return hold_dmp(q), "right"
+
+    dt = 1e-3
+    controller = ReachController(UnitDynamics(), hold_dmp(np.full(N, 0.4)), "right", plan, ControlParams(), StiffnessParams(),
+                                 ObserverParams(), reach)
+    period = int(round(reach.regen_period_s / dt))
+    controller.switch = ScriptedSwitch(5, 5 + 2 * period + period // 2)
+    for _ in range(5 + 3 * period):
+        controller.step(JointState(np.full(N, 0.4), np.zeros(N), np.zeros(N)), dt)
+    assert [c for _, c, _ in calls] == [False] * (len(calls) - 1) + [True], calls  # only the last, at the stiffening step
+    assert calls[-1][2] == "high" and all(mode == "low" for _, _, mode in calls[:-1])
+    assert not controller.committing
