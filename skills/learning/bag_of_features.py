@@ -59,17 +59,21 @@ class BagOfFeaturesParams(ParamGroup):
         1.0, ge=0, le=1, description="The region term's distance when only one of two views holds a region histogram "
         "(1: as disjoint histograms; a uniform object is not a textured one).")
     reject_distance: float = Field(
-        1.6, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object."
+        1.75, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object. "
+        "1.75 with reject_ratio 1.04 and evidence_pushes 2, chosen together on bench recognition's validation scenes "
+        "(`--validation`, seeds and unknown objects the test scenes never show; README, session 8); 1.6 before."
     )
     reject_ratio: float = Field(
-        1.08, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
-        "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off."
+        1.04, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
+        "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off. "
+        "Chosen on the validation scenes with reject_distance; 1.08 before."
     )
     evidence_pushes: int = Field(
-        1, ge=1, description="Queries after pushes combined into one decision: the query after push j is decided on the "
+        2, ge=1, description="Queries after pushes combined into one decision: the query after push j is decided on the "
         "mean distance to every stored view of the queries after the last evidence_pushes pushes of the same hypothesis "
         "(j-n+1 .. j, from push 1 on; the initial hypothesis' query stands alone). Evidence over pushes: one push's "
-        "confirmed features may show one face, the next another. 1 decides on each query alone (the paper's rule).")
+        "confirmed features may show one face, the next another. 1 decides on each query alone (the paper's rule); 2 was "
+        "chosen on the validation scenes with the two thresholds.")
 
 UNKNOWN = "unknown"
 
