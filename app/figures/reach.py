@@ -22,7 +22,7 @@ Figures (``reach_figures``, scored against ground truth after the run):
 * ``control_step_us_median``: CPU time of one control step of the reaching arm (observer, stiffness
   switch, DMP step, computed torque; the thread's CPU clock, so other processes on the machine do not
   inflate it); ``control_step_wall_us_median`` the same in wall time.
-* ``control_realtime_factor``: simulated time over the process's CPU time per physics step
+* ``control_realtime_factor``: simulated time over the stepping thread's CPU time per physics step
   (both arms' controllers, scripted events, ``stepSimulation``; perception ticks excluded by the
   median); ``control_realtime_factor_wall`` the same over wall time.
 """

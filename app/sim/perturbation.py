@@ -182,8 +182,9 @@ class ObjectMover:
 class StepTimer:
     """Time between consecutive physics steps (controllers, events and ``stepSimulation``), for the real-time factor.
 
-    ``gaps_us`` is the process's CPU time per step (what the step costs, whatever else the machine
-    runs), ``wall_gaps_us`` the wall time. The median over a run ignores the gaps in which a tick
+    ``gaps_us`` is the stepping thread's CPU time per step (what the step costs, whatever else the
+    machine runs; the thread's clock, since the pixel noise of the next images is drawn on another
+    thread of the process meanwhile), ``wall_gaps_us`` the wall time. The median over a run ignores the gaps in which a tick
     perceives (one in ``control_hz / tick_hz``).
     """
 
@@ -195,7 +196,7 @@ class StepTimer:
         self.wall_gaps_us: list[float] = []
 
     def __call__(self, t: float) -> None:
-        now = (time.process_time(), time.perf_counter())
+        now = (time.thread_time(), time.perf_counter())
         if self._last is not None:
             self.gaps_us.append(1e6 * (now[0] - self._last[0]))
             self.wall_gaps_us.append(1e6 * (now[1] - self._last[1]))
