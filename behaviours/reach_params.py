@@ -110,11 +110,14 @@ class ReachParams(ReachControlParams):
         "standing object's top). None: not checked, the old path, m (ours: a 5 x 5 x 12 cm box falling on its side drops its "
         "centre 3.5 cm and its visible top 7 cm; bench reach eps 6 and 26 of seed 5 measured 65 and 63 mm).")
     relocate_on_retry: bool = Field(
-        True, description="A retry first finds the object afresh from the coaching view (the arm home, out of the images): the "
+        False, description="A retry first finds the object afresh from the coaching view (the arm home, out of the images): the "
         "sighting nearest the last estimate within relocate_radius_m, the median over look.estimate_frames captures, becomes the "
         "estimate; one fall_drop_m lower than the first attempt's first one fails as 'object fell over'; none found within "
         "gaze.lost_ticks captures fails the retry. false: the retry reaches for the last estimate, the old path (bench reach ep 0 "
-        "of seed 5: a push carried the box 8 cm and the tracker lost it; both attempts closed on the empty place) (ours).")
+        "of seed 5: a push carried the box 8 cm and the tracker lost it; both attempts closed on the empty place) (ours). Off by "
+        "default: in tests/app/test_reach.py's small perturbed world at latency_frames 1 the retry saw no sighting within the "
+        "radius and failed where the old path grasps; on bench reach's 7 retrying episodes of seed 5 both settings give the same "
+        "successes (README, session 8).")
     relocate_radius_m: float = Field(
         0.15, gt=0, description="With relocate_on_retry: farthest (on the table plane) a sighting may lie from the last estimate to "
         "be the object, m (ours: a push carries the box up to about 10 cm).")

@@ -402,7 +402,7 @@ def test_a_retry_relocates_an_object_carried_off_and_reaches_for_where_it_lies(s
     """The object was carried 3 cm while the first attempt reached: the retry finds it again, frame by frame, before reaching."""
     patch = TexturedPatch(OBJECT.copy(), seed=1)
     robot = ReachRobot([patch])
-    root, _, params = build(robot, store, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    root, _, params = build(robot, store, relocate_on_retry=True, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
     relocate = node(root, "Relocate on a retry")
     reach = start_reaching(root, robot)
     assert relocate.status == S and "first attempt" in relocate.feedback_message  # a first attempt has the look's estimate
@@ -433,7 +433,7 @@ def test_a_retry_relocates_an_object_carried_off_and_reaches_for_where_it_lies(s
 def test_a_retry_that_finds_the_object_fallen_fails_as_fell_over_without_reaching(store):
     patch = TexturedPatch(OBJECT.copy(), seed=1)
     robot = ReachRobot([patch])
-    root, _, params = build(robot, store, fall_drop_m=0.012, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2,
+    root, _, params = build(robot, store, relocate_on_retry=True, fall_drop_m=0.012, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2,
                             return_s=0.5)
     tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
     record = read(reach_module.RECORD)
@@ -453,7 +453,7 @@ def test_a_retry_that_finds_the_object_fallen_fails_as_fell_over_without_reachin
 def test_a_retry_that_cannot_find_the_object_fails_instead_of_closing_on_its_old_place(store):
     patch = TexturedPatch(OBJECT.copy(), seed=1)
     robot = ReachRobot([patch])
-    root, _, params = build(robot, store, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
+    root, _, params = build(robot, store, relocate_on_retry=True, reach_timeout_s=6.0, lift_s=0.3, settle_s=0.1, close_s=0.2, return_s=0.5)
     tick_until(root, robot, lambda: node(root, "Lift").status == R, limit=400)
     patch.centre_base = OBJECT + np.array([0.0, 2.0 * params.reach.relocate_radius_m, 0.0])  # gone beyond the radius
     relocate = _to_the_retry(root, robot)
