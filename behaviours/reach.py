@@ -69,7 +69,7 @@ from behaviours.signals import OBJECT_POSITION_QUERY, SIGNALS, SignalParams, Sig
 from skills.control.computed_torque import ControlParams
 from skills.control.gaze import GazeParams
 from skills.control.observer import ObserverParams
-from skills.control.reach_controller import MinimumJerkReference, ReachController, choose_side
+from skills.control.reach_controller import MinimumJerkReference, ReachController, Via, choose_side
 from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.generalize import MPG, load_npz
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
@@ -353,6 +353,33 @@ class Reach(_ArmBehaviour):
         answer = library[side].model.query(library[side].query(sources), y0=q)
         return answer.dmp, side
 
+    def approach(self, q: NDArray[np.float64], dmp, side: str, start: NDArray[np.float64]) -> Via | None:
+        """The via point of ``side``'s coached approach for the arm at ``q`` (n,) as a push ends; None while still on it.
+
+        The joint-space primitive ``dmp`` and the side's hand-path primitive, both rolled out from the reach's start (the
+        joints ``start`` (n,) and the hand there), follow the same coached demonstrations in step: the via point is the
+        last sample where the hand path is ``via_clearance_m`` above its end (the grasp point), the posture at the same
+        fraction of the joint path's duration its position. No via when the hand is within ``via_path_tolerance_m`` of the
+        hand path before that sample (the push left it on the approach) or the side has no hand-path model.
+        """
+        primitive = self.blackboard.get(LIBRARY)[side]
+        if primitive.hand_model is None or self._hand_start is None:
+            return None
+        r = self.reach
+        hand_dmp = primitive.hand_model.query(primitive.hand_query(self.sources()), y0=self._hand_start).dmp
+        t_hand, hand_path, _, _ = hand_dmp.rollout(r.regen_period_s)
+        above = np.flatnonzero(hand_path[:, 2] >= hand_path[-1, 2] + r.via_clearance_m)
+        if above.size == 0:
+            return None
+        i = int(above[-1])
+        hand = self.arm.hand2base()[:3, 3]
+        if float(np.min(np.linalg.norm(hand_path[: i + 1] - hand, axis=1))) <= r.via_path_tolerance_m:
+            return None
+        time_s = float(t_hand[i] / hand_dmp.tau * dmp.tau)  # the same fraction of the joint primitive's duration
+        _, joint_path, _, _ = dmp.rollout(r.regen_period_s, duration=time_s, y0=start)
+        duration = max(r.via_min_s, float(np.linalg.norm(hand_path[i] - hand)) / r.via_speed_m_s)
+        return Via(joint_path[-1].copy(), time_s, duration)
+
     def _follow_object(self) -> None:
         """The tracker asked for a re-query since the last poll (the object moved): re-query the running primitive."""
         asked = self.blackboard.get(REQUERIES) if self.blackboard.exists(REQUERIES) else 0
@@ -383,7 +410,8 @@ class Reach(_ArmBehaviour):
         side = choose_side(float(hand[1]), object_y, "right" if hand[1] < object_y else "left", 0.0)
         q = self.arm.joint_state().position
         self.controller = ReachController(self.arm.dynamics, library[side].model.query(library[side].query(sources), y0=q).dmp, side, self.plan,
-                                          self.control, self.stiffness, self.observer, self.reach, time_s=self.robot.clock.now_s)
+                                          self.control, self.stiffness, self.observer, self.reach, time_s=self.robot.clock.now_s,
+                                          approach=self.approach)
         self.arm.set_controller(self.controller)
         self.blackboard.set(CONTROLLER, self.controller)
         self.blackboard.get(RECORD).logs.append(self.controller.log)

@@ -67,9 +67,38 @@ class ReachControlParams(ParamGroup):
         "replays the rest of the coached approach (from above) from there; overrides restart_phase_after_push; false: as "
         "restart_phase_after_push says (ours: bench reach episode 6, pushed past the box near the end of the reach, resumes late "
         "either way and still topples it; off until it is shown to help).")
+    via_after_push: bool = Field(
+        True, description="When a push ends with the hand off the coached approach, the arm first goes (minimum-jerk in joint "
+        "space) to the posture where the newest primitive's coached path from the reach's start is via_clearance_m above its "
+        "grasp height, then runs the primitive's rest from that phase: the fingers come down over the object as coached "
+        "instead of on a straight joint-space line that sweeps them through it; false: as restart_phase_after_push and "
+        "nearest_phase_after_push say, the old path (ours: bench reach episodes 6 and 26 of seed 5, a forward push leaves the "
+        "hand 4-6 cm behind the box, and the straight return lands a finger on its top and topples it).")
+    via_clearance_m: float = Field(
+        0.08, gt=0, description="Height of the via point above the grasp point, m (ours: the fingertips hang about 6 cm below "
+        "the palm, whose grasp height is reach's palm_above_top_m over the object's top: 8 cm leaves them about 3 cm clear).")
+    via_path_tolerance_m: float = Field(
+        0.03, gt=0, description="A hand this close to the coached path before the via point is still on the approach: no via, m (ours).")
+    via_speed_m_s: float = Field(0.25, gt=0, description="Mean hand speed of the move to the via point, m/s (ours).")
+    via_min_s: float = Field(0.4, gt=0, description="Shortest move to the via point, s (ours).")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
+
+
+@dataclass(frozen=True)
+class Via:
+    """Where a reach resumes after a push: the posture ``position`` (n,) rad its primitive's coached path passes at time
+    ``time_s`` (s from the reach's start), reached in ``duration_s`` s."""
+
+    position: NDArray[np.float64]
+    time_s: float
+    duration_s: float
+
+
+#: ``approach(q, dmp, side, start) -> Via | None``: for the arm at q (n,) after a push, with the newest primitive and the
+#: reach's start posture (n,), the via point of the coached approach, or None when the hand is still on the approach.
+Approach = Callable[[NDArray[np.float64], DMP, str, NDArray[np.float64]], "Via | None"]
 
 
 @dataclass
@@ -105,13 +134,19 @@ class ReachController:
         The simulated clock (for the log); default the controller's own elapsed time.
     keep_timings : bool
         Keep the wall time of every step (``log.step_us``) for the benchmark.
+    approach : Approach, optional
+        With ``reach.via_after_push``: called when a push ends; its :class:`Via` (if any) is reached first.
     """
 
     def __init__(self, dynamics: ArmDynamics, dmp: DMP, side: str, planner: Planner, control: ControlParams,
                  stiffness: StiffnessParams, observer: ObserverParams, reach: ReachControlParams,
-                 time_s: Callable[[], float] | None = None, keep_timings: bool = True) -> None:
+                 time_s: Callable[[], float] | None = None, keep_timings: bool = True,
+                 approach: Approach | None = None) -> None:
         self._dynamics = dynamics
         self._planner = planner
+        self._approach = approach if reach.via_after_push else None
+        # (reference to the via point, its start time on the controller's clock, the via) while moving there
+        self._via: tuple[MinimumJerkReference, float, Via] | None = None
         self._control = control
         self._stiffness_params = stiffness
         self._reach = reach
@@ -160,8 +195,8 @@ class ReachController:
     def set_primitive(self, dmp: DMP, side: str) -> None:
         """Re-query (e.g. the object moved): weights, goal and tau move to ``dmp``'s through the runner's filter."""
         self.log.requeries += 1
-        if side != self.side:
-            self._pending = (dmp, side)  # another primitive: restart the runner from the current state
+        if side != self.side or self._via is not None:
+            self._pending = (dmp, side)  # another primitive, or on the way to a via point: the runner starts afresh
             return
         self.dmp = dmp
         if self.runner is not None:
@@ -173,6 +208,7 @@ class ReachController:
         self._reference_t0 = self._elapsed
         self.runner = None
         self._pending = None
+        self._via = None
 
     @property
     def goal(self) -> NDArray[np.float64]:
@@ -195,13 +231,38 @@ class ReachController:
         i = int(np.argmin(np.linalg.norm(path - q, axis=1)))
         return float(np.exp(-dmp.params.alpha_x * t[i] / dmp.tau)), float(t[i])
 
+    @property
+    def via(self) -> Via | None:
+        """The via point the arm is moving to after a push, if any."""
+        return None if self._via is None else self._via[2]
+
+    def _start_via(self, state: JointState) -> bool:
+        """After a push: ask for the coached approach's via point and move there first; whether there is one."""
+        if self._approach is None or self._pending is None or self._start_position is None:
+            return False
+        dmp, side = self._pending
+        via = self._approach(state.position, dmp, side, self._start_position)
+        if via is None:
+            self._via = None
+            return False
+        self._via = (MinimumJerkReference(state.position, via.position, via.duration_s), self._elapsed, via)
+        self.runner, self.dmp = None, dmp
+        if side != self.side:
+            self.log.sides.append((self._time(), side))
+        self.side = side
+        return True
+
     def _start_runner(self, state: JointState, fresh_phase: bool = False, after_push: bool = False) -> None:
         dmp, side = self._pending  # type: ignore[misc]
         previous = self.runner
         runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
         if previous is None and self._start_position is None:
             self._start_position = state.position.copy()
-        if after_push and self._reach.nearest_phase_after_push:
+        if self._via is not None:  # at the via point: the coached path's rest from the via's phase
+            via = self._via[2]
+            runner.t, runner.x = via.time_s, float(np.exp(-dmp.params.alpha_x * via.time_s / dmp.tau))
+            self._via = None
+        elif after_push and self._reach.nearest_phase_after_push:
             runner.x, runner.t = self.nearest_phase(dmp, state.position)
         elif previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach
             runner.x, runner.t = previous.x, previous.t
@@ -276,7 +337,8 @@ class ReachController:
             command = -self._stiffness_params.low_kv * qd
             if self._soft_limits is not None:
                 command += self._limit_acceleration(q, qd)
-            if not self.stopped and self.runner is not None and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
+            reaching = self.runner is not None or self._via is not None
+            if not self.stopped and reaching and now - self._last_regen_s >= self._reach.regen_period_s - 1e-9:
                 self._last_regen_s = now
                 self._regenerate(q)
             if self.runner is not None:
@@ -287,15 +349,26 @@ class ReachController:
         else:
             kp, kv = self._control.kp, self._control.kv
             fresh_phase = after_push = False
-            if before is StiffnessMode.LOW and self.runner is not None:
+            if before is StiffnessMode.LOW and (self.runner is not None or self._via is not None):
                 fresh_phase, after_push = self._reach.restart_phase_after_push, True
                 # The newest primitive, from where the push left the arm, for the side the hand is on now:
                 # the last regeneration while compliant (up to regen_period_s ago) saw the hand before it
                 # came to rest, possibly still on the object's other side.
                 self._regenerate(q, committing=True)
-            if self._pending is not None:
+                self._via = None
+                after_push = not self._start_via(state)  # off the approach: to the via point first
+                fresh_phase = fresh_phase and after_push
+            if self._via is not None:
+                reference, t0, via = self._via
+                if self._elapsed - t0 >= via.duration_s:
+                    self._start_runner(state)  # arrived: the primitive's rest from the via's phase
+                else:
+                    sp = reference.sample(self._elapsed - t0)
+            if self._via is None and self._pending is not None:
                 self._start_runner(state, fresh_phase, after_push)
-            if self.runner is not None:
+            if self._via is not None:
+                q_ref, qd_ref, qdd_ref = sp.position, sp.velocity, sp.acceleration
+            elif self.runner is not None:
                 q_ref, qd_ref, qdd_ref = self.runner.step(dt)
             elif self._reference is not None:
                 sp = self._reference.sample(self._elapsed - self._reference_t0)
