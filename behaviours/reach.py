@@ -72,6 +72,7 @@ from skills.control.observer import ObserverParams
 from skills.control.reach_controller import MinimumJerkReference, ReachController, Via, choose_side
 from skills.control.stiffness import StiffnessMode, StiffnessParams
 from skills.motion.generalize import MPG, load_npz
+from skills.motion.point_ik import PointIKParams, solve_point
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams
 from skills.vision.feature_tracking import FeatureDisplacementTracker
@@ -315,6 +316,7 @@ class Reach(_ArmBehaviour):
         self._drawn_regens = 0
         self._drawn_side: str | None = None
         self._object_y_cache: tuple[tuple[tuple[str, ...], bytes], float] | None = None
+        self.point_ik = PointIKParams()
 
     def sources(self) -> SignalSources:
         """What the tree measured for this reach: the named signals' sources (the hand, clock and draw of the attempt's start)."""
@@ -354,31 +356,27 @@ class Reach(_ArmBehaviour):
         return answer.dmp, side
 
     def approach(self, q: NDArray[np.float64], dmp, side: str, start: NDArray[np.float64]) -> Via | None:
-        """The via point of ``side``'s coached approach for the arm at ``q`` (n,) as a push ends; None while still on it.
+        """The via point for the arm at ``q`` (n,) as a push ends, with ``side``'s newest primitive ``dmp``; None if not needed.
 
-        The joint-space primitive ``dmp`` and the side's hand-path primitive, both rolled out from the reach's start (the
-        joints ``start`` (n,) and the hand there), follow the same coached demonstrations in step: the via point is the
-        last sample where the hand path is ``via_clearance_m`` above its end (the grasp point), the posture at the same
-        fraction of the joint path's duration its position. No via when the hand is within ``via_path_tolerance_m`` of the
-        hand path before that sample (the push left it on the approach) or the side has no hand-path model.
+        The hand at the primitive's goal posture is the grasp point; the via posture puts it ``via_clearance_m`` straight
+        above (inverse kinematics from the goal posture, so the hand keeps the goal's orientation). None when the hand is
+        within ``via_skip_radius_m`` of the grasp point on the table plane (already over it), when the arm cannot answer
+        ``hand_pose_at`` or when the via point is out of reach. ``start`` (the reach's start joints) is not needed here.
         """
-        primitive = self.blackboard.get(LIBRARY)[side]
-        if primitive.hand_model is None or self._hand_start is None:
+        fk = getattr(self.arm, "hand_pose_at", None)
+        if fk is None:
             return None
         r = self.reach
-        hand_dmp = primitive.hand_model.query(primitive.hand_query(self.sources()), y0=self._hand_start).dmp
-        t_hand, hand_path, _, _ = hand_dmp.rollout(r.regen_period_s)
-        above = np.flatnonzero(hand_path[:, 2] >= hand_path[-1, 2] + r.via_clearance_m)
-        if above.size == 0:
-            return None
-        i = int(above[-1])
+        grasp = fk(dmp.goal)[:3, 3]
         hand = self.arm.hand2base()[:3, 3]
-        if float(np.min(np.linalg.norm(hand_path[: i + 1] - hand, axis=1))) <= r.via_path_tolerance_m:
+        if float(np.linalg.norm(hand[:2] - grasp[:2])) <= r.via_skip_radius_m:
             return None
-        time_s = float(t_hand[i] / hand_dmp.tau * dmp.tau)  # the same fraction of the joint primitive's duration
-        _, joint_path, _, _ = dmp.rollout(r.regen_period_s, duration=time_s, y0=start)
-        duration = max(r.via_min_s, float(np.linalg.norm(hand_path[i] - hand)) / r.via_speed_m_s)
-        return Via(joint_path[-1].copy(), time_s, duration)
+        above = grasp + np.array([0.0, 0.0, r.via_clearance_m])
+        q_via, error = solve_point(fk, above, dmp.goal, self.point_ik)
+        if error > r.via_skip_radius_m:
+            return None
+        duration = max(r.via_min_s, float(np.linalg.norm(above - hand)) / r.via_speed_m_s)
+        return Via(q_via, r.via_resume_taus * dmp.tau, duration)
 
     def _follow_object(self) -> None:
         """The tracker asked for a re-query since the last poll (the object moved): re-query the running primitive."""

@@ -296,6 +296,12 @@ class SimArm:
         """Pose of the palm's outer face (link ``<side>_palm``, z along the approach direction)."""
         return self._kinematics.link_pose(f"{self._side.value}_palm", self._state.positions_by_name())
 
+    def hand_pose_at(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Pose (4, 4) of the palm's outer face with this arm's joints at ``q`` (n,) rad, the rest of the robot as it is."""
+        positions = self._state.positions_by_name()
+        positions.update(zip(self._names, np.asarray(q, dtype=float).tolist()))
+        return self._kinematics.link_pose(f"{self._side.value}_palm", positions)
+
     def wrist2base(self) -> NDArray[np.float64]:
         """Pose of the F/T sensor frame (link ``<side>_hand`` at the flange)."""
         return self._kinematics.link_pose(f"{self._side.value}_hand", self._state.positions_by_name())

@@ -68,19 +68,28 @@ class ReachControlParams(ParamGroup):
         "restart_phase_after_push says (ours: bench reach episode 6, pushed past the box near the end of the reach, resumes late "
         "either way and still topples it; off until it is shown to help).")
     via_after_push: bool = Field(
-        True, description="When a push ends with the hand off the coached approach, the arm first goes (minimum-jerk in joint "
-        "space) to the posture where the newest primitive's coached path from the reach's start is via_clearance_m above its "
-        "grasp height, then runs the primitive's rest from that phase: the fingers come down over the object as coached "
-        "instead of on a straight joint-space line that sweeps them through it; false: as restart_phase_after_push and "
+        True, description="When a push ends with the hand not over the grasp point (farther than via_skip_radius_m from it "
+        "on the table plane), the arm first goes (minimum-jerk in joint space) to the posture with the hand via_clearance_m "
+        "straight above the grasp point, then comes down on the primitive's spring alone (its phase spent): the fingers come "
+        "down around the object instead of on the straight joint-space line from where the push left them, which sweeps them "
+        "through it; needs the arm's hand_pose_at (forward kinematics at any joints); false: as restart_phase_after_push and "
         "nearest_phase_after_push say, the old path (ours: bench reach episodes 6 and 26 of seed 5, a forward push leaves the "
-        "hand 4-6 cm behind the box, and the straight return lands a finger on its top and topples it).")
+        "hand 4-6 cm behind the box and the straight return lands a finger on its top and topples it; episode 0 the same from "
+        "in front).")
     via_clearance_m: float = Field(
-        0.08, gt=0, description="Height of the via point above the grasp point, m (ours: the fingertips hang about 6 cm below "
-        "the palm, whose grasp height is reach's palm_above_top_m over the object's top: 8 cm leaves them about 3 cm clear).")
-    via_path_tolerance_m: float = Field(
-        0.03, gt=0, description="A hand this close to the coached path before the via point is still on the approach: no via, m (ours).")
-    via_speed_m_s: float = Field(0.25, gt=0, description="Mean hand speed of the move to the via point, m/s (ours).")
-    via_min_s: float = Field(0.4, gt=0, description="Shortest move to the via point, s (ours).")
+        0.11, gt=0, description="Height of the via point above the grasp point, m (ours: the palm's grasp height is "
+        "palm_above_top_m, 1.2 cm, over the object's top; stereo takes points within segmentation.hand_clearance_m, 12 cm, of "
+        "a hand for the hand, so a via point 8 cm up hid the box's top while the arm came to it, and the tracked estimate sank "
+        "6 cm: 'fell over', bench reach ep 1 of seed 5; 11 cm keeps the top in view, and the fingertips, about 6 cm below "
+        "the palm, clear of it).")
+    via_skip_radius_m: float = Field(
+        0.03, gt=0, description="A hand this close to the grasp point on the table plane is already over the object: no via, m "
+        "(ours: the fingers clear the 5 cm box by about 1.5 cm a side).")
+    via_speed_m_s: float = Field(0.4, gt=0, description="Mean hand speed of the move to the via point, m/s (ours: about the coached reach's).")
+    via_min_s: float = Field(0.3, gt=0, description="Shortest move to the via point, s (ours).")
+    via_resume_taus: float = Field(
+        2.0, gt=0, description="From the via point the primitive resumes at this many times its tau, where its forcing term is "
+        "spent (phase exp(-2 alpha_x) = 0.02): the spring alone takes the hand straight down (ours).")
 
 #: ``plan(q) -> (dmp, side)``: a fresh primitive for the arm at joint positions q (n,).
 Planner = Callable[[NDArray[np.float64]], tuple[DMP, str]]
