@@ -351,7 +351,10 @@ class Reach(_ArmBehaviour):
         # commits (no other follows until the next push): a hand past the centre line switches.
         committing = self.controller is not None and self.controller.committing and not self.reach.side_commit_hysteresis
         margin = 0.0 if committing else self.reach.side_margin_m
-        side = choose_side(float(hand[1]), self._object_y(library, sources, current), current, margin)
+        if self.controller is not None and self.controller.via_taken and self._over_grasp(library[current], sources, hand):
+            side = current  # came down from a via point: a touch on the way down is no push to another side
+        else:
+            side = choose_side(float(hand[1]), self._object_y(library, sources, current), current, margin)
         answer = library[side].model.query(library[side].query(sources), y0=q)
         return answer.dmp, side
 
@@ -377,6 +380,11 @@ class Reach(_ArmBehaviour):
             return None
         duration = max(r.via_min_s, float(np.linalg.norm(above - hand)) / r.via_speed_m_s)
         return Via(q_via, r.via_resume_taus * dmp.tau, duration)
+
+    def _over_grasp(self, primitive: GraspPrimitive, sources: SignalSources, hand: NDArray[np.float64]) -> bool:
+        """Whether the hand (3,) is within via_skip_radius_m of ``primitive``'s grasp point on the table plane."""
+        grasp = primitive.grasp_point(sources)
+        return float(np.linalg.norm(hand[:2] - grasp[:2])) <= self.reach.via_skip_radius_m
 
     def _follow_object(self) -> None:
         """The tracker asked for a re-query since the last poll (the object moved): re-query the running primitive."""

@@ -156,6 +156,9 @@ class ReachController:
         self._approach = approach if reach.via_after_push else None
         # (reference to the via point, its start time on the controller's clock, the via) while moving there
         self._via: tuple[MinimumJerkReference, float, Via] | None = None
+        self._via_resume_s: float | None = None  # the phase time of a via point a push interrupted
+        # a via point was taken in this reach: the side it came down on stands while the hand stays over the grasp point
+        self.via_taken = False
         self._control = control
         self._stiffness_params = stiffness
         self._reach = reach
@@ -217,7 +220,7 @@ class ReachController:
         self._reference_t0 = self._elapsed
         self.runner = None
         self._pending = None
-        self._via = None
+        self._via = self._via_resume_s = None
 
     @property
     def goal(self) -> NDArray[np.float64]:
@@ -255,6 +258,8 @@ class ReachController:
             self._via = None
             return False
         self._via = (MinimumJerkReference(state.position, via.position, via.duration_s), self._elapsed, via)
+        self._via_resume_s = via.time_s  # a push on the way there resumes the primitive at the via's phase too
+        self.via_taken = True
         self.runner, self.dmp = None, dmp
         if side != self.side:
             self.log.sides.append((self._time(), side))
@@ -267,10 +272,10 @@ class ReachController:
         runner = DMPRunner(dmp, y0=state.position, yd0=state.velocity)
         if previous is None and self._start_position is None:
             self._start_position = state.position.copy()
-        if self._via is not None:  # at the via point: the coached path's rest from the via's phase
-            via = self._via[2]
-            runner.t, runner.x = via.time_s, float(np.exp(-dmp.params.alpha_x * via.time_s / dmp.tau))
-            self._via = None
+        resume = self._via[2].time_s if self._via is not None else self._via_resume_s
+        if resume is not None:  # at the via point (or pushed on the way there): the primitive from the via's phase
+            runner.t, runner.x = resume, float(np.exp(-dmp.params.alpha_x * resume / dmp.tau))
+            self._via, self._via_resume_s = None, None
         elif after_push and self._reach.nearest_phase_after_push:
             runner.x, runner.t = self.nearest_phase(dmp, state.position)
         elif previous is not None and not fresh_phase:  # phase and time go on: the newest primitive continues the reach

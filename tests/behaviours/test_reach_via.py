@@ -14,9 +14,8 @@ import pytest
 from py_trees.common import Status
 
 from behaviours import reach as reach_module
-from skills.control.reach_controller import ReachControlParams
-from skills.control.stiffness import StiffnessMode
 from behaviours.ports import ArmSide
+from skills.control.stiffness import StiffnessMode
 from tests.behaviours.test_reach_tree import (OBJECT, FakeArm, ReachRobot, build, hand_of, read, start_reaching,
                                              synthetic_library, tick, tick_until)
 from tests.fakes import TexturedPatch
@@ -127,3 +126,25 @@ def test_no_via_point_over_the_grasp_point_or_without_forward_kinematics(store):
     reach = start_reaching(root, plain)
     plain.arm.q = over + np.array([0.0, 0.1, 0, 0, 0, 0, 0])
     assert reach.approach(plain.arm.q, controller.dmp, controller.side, controller._start_position) is None
+
+
+def test_a_touch_on_the_way_down_from_the_via_point_keeps_the_side(store):
+    """Over the grasp point after a via point, the compliant spell of a touch (the fingers on the object) switches no side,
+    even with the hand just past the centre line; without a via the same hand switches (a push past the line)."""
+    robot = via_robot()
+    root, _, params = build(robot, store)
+    reach = start_reaching(root, robot)
+    controller = read(reach_module.CONTROLLER)
+    library = read(reach_module.LIBRARY)
+    line = reach._object_y(library, reach.sources(), "right")
+    grasp = library["right"].grasp_point(reach.sources())
+    past = np.array([grasp[0], line + params.reach.side_margin_m + 0.004, grasp[2] + 0.05])
+    assert abs(past[1] - grasp[1]) < params.reach.via_skip_radius_m, "over the grasp point, past the line"
+    robot.arm.q = np.array([past[1] - hand_of(np.zeros(7))[1], past[0] - hand_of(np.zeros(7))[0],
+                            past[2] - hand_of(np.zeros(7))[2], 0, 0, 0, 0])
+    assert controller.side == "right" and not controller.via_taken
+    assert reach.plan(robot.arm.q)[1] == "left", "no via taken: a hand past the line switches"
+    controller.via_taken = True
+    assert reach.plan(robot.arm.q)[1] == "right", "after a via: the side stands"
+    robot.arm.q = robot.arm.q + np.array([0.1, 0, 0, 0, 0, 0, 0])  # pushed 10 cm to the left, off the grasp point
+    assert reach.plan(robot.arm.q)[1] == "left", "pushed off the grasp point: the side choice again"
