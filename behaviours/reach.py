@@ -375,10 +375,14 @@ class Reach(_ArmBehaviour):
         if float(np.linalg.norm(hand[:2] - grasp[:2])) <= r.via_skip_radius_m:
             return None
         above = grasp + np.array([0.0, 0.0, r.via_clearance_m])
-        q_via, error = solve_point(fk, above, dmp.goal, self.point_ik)
+        limits = getattr(self.arm.dynamics, "joint_limits", None)
+        margin = self.stiffness.limit_margin_rad  # clear of the soft limits the compliant arm keeps
+        bounds = None if limits is None else (np.asarray(limits[0], float) + margin, np.asarray(limits[1], float) - margin)
+        q_via, error = solve_point(fk, above, dmp.goal, self.point_ik, bounds)
         if error > r.via_skip_radius_m:
             return None
-        duration = max(r.via_min_s, float(np.linalg.norm(above - hand)) / r.via_speed_m_s)
+        duration = max(r.via_min_s, float(np.linalg.norm(above - hand)) / r.via_speed_m_s,
+                       float(np.max(np.abs(q_via - q))) / r.via_joint_speed_rad_s)
         return Via(q_via, r.via_resume_taus * dmp.tau, duration)
 
     def _over_grasp(self, primitive: GraspPrimitive, sources: SignalSources, hand: NDArray[np.float64]) -> bool:

@@ -87,6 +87,10 @@ class ReachControlParams(ParamGroup):
         "(ours: the fingers clear the 5 cm box by about 1.5 cm a side).")
     via_speed_m_s: float = Field(0.4, gt=0, description="Mean hand speed of the move to the via point, m/s (ours: about the coached reach's).")
     via_min_s: float = Field(0.3, gt=0, description="Shortest move to the via point, s (ours).")
+    via_joint_speed_rad_s: float = Field(
+        0.5, gt=0, description="Mean speed of the farthest-moving joint on the move to the via point, rad/s (ours: the via "
+        "posture may lie far from the pushed one in joint space; at the hand speed alone bench reach ep 12 of seed 5 moved so "
+        "fast that the observer's torque estimate passed the hard limit).")
     via_resume_taus: float = Field(
         2.0, gt=0, description="From the via point the primitive resumes at this many times its tau, where its forcing term is "
         "spent (phase exp(-2 alpha_x) = 0.02): the spring alone takes the hand straight down (ours).")

@@ -30,10 +30,18 @@ class PointIKParams(ParamGroup):
 
 
 def solve_point(fk: ForwardKinematics, target: NDArray[np.float64], q_init: NDArray[np.float64],
-                params: PointIKParams | None = None) -> tuple[NDArray[np.float64], float]:
-    """Joints (n,) putting the hand at ``target`` (3,) m, starting from ``q_init`` (n,); and the remaining error, m."""
+                params: PointIKParams | None = None,
+                limits: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None) -> tuple[NDArray[np.float64], float]:
+    """Joints (n,) putting the hand at ``target`` (3,) m, starting from ``q_init`` (n,); and the remaining error, m.
+
+    ``limits`` (lower (n,), upper (n,)) rad: each iterate is clipped into them (projected steps), so a target the arm
+    reaches only past a limit leaves a remaining error instead of a posture the joints cannot take.
+    """
     params = params if params is not None else PointIKParams()
     q = np.array(q_init, dtype=float)
+    low, high = (None, None) if limits is None else (np.asarray(limits[0], dtype=float), np.asarray(limits[1], dtype=float))
+    if low is not None:
+        q = np.clip(q, low, high)
     target = np.asarray(target, dtype=float).reshape(3)
     check_finite(q, "q_init")
     check_finite(target, "target")
@@ -47,6 +55,8 @@ def solve_point(fk: ForwardKinematics, target: NDArray[np.float64], q_init: NDAr
             break
         jac = np.stack([(fk(q + params.step_rad * e)[:3, 3] - here) / params.step_rad for e in eye], axis=1)  # (3, n)
         q = q + jac.T @ np.linalg.solve(jac @ jac.T + params.damping**2 * np.eye(3), residual)
+        if low is not None:
+            q = np.clip(q, low, high)
     else:
         error = float(np.linalg.norm(target - fk(q)[:3, 3]))
     return q, error
