@@ -76,13 +76,17 @@ class Task:
 class Backend:
     """Where a campaign runs: ``kind`` "local" (``workers`` processes; 1 runs in this process) or "ray".
 
-    ``workers`` None means the number of cores here (local) or the cluster's CPUs (Ray). ``address`` is
-    the Ray cluster's (``ray.init(address=...)``); None honours ``RAY_ADDRESS``, else starts a local Ray.
+    ``workers`` None means the number of cores here divided by ``processes_per_run`` (local) or the
+    cluster's CPUs (Ray). ``processes_per_run`` is how many busy processes one run keeps (a run with
+    stereo vision: its simulation and its render process), so that the default never puts two runs'
+    processes on one core and a run's timings mean what they say. ``address`` is the Ray cluster's
+    (``ray.init(address=...)``); None honours ``RAY_ADDRESS``, else starts a local Ray.
     """
 
     kind: str = "local"
     workers: int | None = None
     address: str | None = None
+    processes_per_run: int = 1
 
     def __post_init__(self) -> None:
         if self.kind not in BACKENDS:
@@ -91,10 +95,14 @@ class Backend:
             raise ValueError(f"--workers: expected a positive number of workers, got {self.workers}")
         if self.address is not None and self.kind != "ray":
             raise ValueError("--address: only with --backend ray")
+        if self.processes_per_run < 1:
+            raise ValueError(f"processes_per_run: expected a positive count, got {self.processes_per_run}")
 
     def local_workers(self) -> int:
         """The process count of a local backend (and a local Ray's CPU count)."""
-        return self.workers if self.workers is not None else (os.cpu_count() or 1)
+        if self.workers is not None:
+            return self.workers
+        return max(1, (os.cpu_count() or 1) // self.processes_per_run)
 
     def describe(self) -> dict[str, Any]:
         return {"backend": self.kind, "workers": self.workers if self.kind == "ray" else self.local_workers(),
@@ -401,12 +409,14 @@ def _run_ray(driver: _Driver, function: TaskFunction, shared: Any, backend: Back
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=backend.local_workers(), include_dashboard=False, log_to_driver=False)
+            cpus = backend.workers * backend.processes_per_run if backend.workers is not None else (os.cpu_count() or 1)
+            ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
     cluster_start_s = time.perf_counter() - joining
     actors: list[Any] = []
     try:
-        workers = backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RayWorker)
+        # An actor asks for the CPUs its run keeps busy, so Ray places it where they are free.
+        workers = backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)) // backend.processes_per_run)
+        actor_class = ray.remote(num_cpus=backend.processes_per_run, max_restarts=0, max_task_retries=0)(_RayWorker)
         shared_ref = ray.put(shared)
         running: dict[Any, tuple[Any, Task]] = {}
 

@@ -40,6 +40,10 @@ from app.storage import InputError, write_json_atomic
 from app.world import WORLDS_DIR
 
 RECORDINGS = Path("recordings")
+#: A reach episode sees at 30 Hz: its simulation and its render process are both busy the whole
+#: episode, so two episodes on two cores would halve ``realtime_factor_with_vision``, which is a
+#: claim about one robot keeping up with real time.
+REACH_PROCESSES_PER_EPISODE = 2
 
 
 def _log() -> Callable[[str], None]:
@@ -47,12 +51,19 @@ def _log() -> Callable[[str], None]:
     return lambda message: console.log(message)
 
 
-def add_campaign_arguments(parser: argparse.ArgumentParser, record: bool = True) -> None:
-    """``--workers``, ``--backend``, ``--address``, ``--resume`` (and ``--record-dir``): where a campaign runs."""
+def add_campaign_arguments(parser: argparse.ArgumentParser, record: bool = True, processes_per_run: int = 1) -> None:
+    """``--workers``, ``--backend``, ``--address``, ``--resume`` (and ``--record-dir``): where a campaign runs.
+
+    ``processes_per_run``: the busy processes one run keeps (see :class:`Backend`); the default worker
+    count is the cores divided by it.
+    """
     group = parser.add_argument_group("campaign (where the runs go)")
+    default = Backend(processes_per_run=processes_per_run).local_workers()
+    per_run = "" if processes_per_run == 1 else f" / {processes_per_run}, the processes an episode keeps busy (its simulation and its renderer)"
     group.add_argument("--workers", type=int, metavar="N", default=None,
-                       help=f"processes on this machine (default: the number of cores, {os.cpu_count()}); 1 runs in this process; "
+                       help=f"processes on this machine (default: the number of cores{per_run}: {default} here); 1 runs in this process; "
                             "with --backend ray: actors (default: the cluster's CPUs)")
+    parser.set_defaults(processes_per_run=processes_per_run)
     group.add_argument("--backend", choices=("local", "ray"), default="local",
                        help="local processes, or a Ray cluster (pip install -e '.[cluster]')")
     group.add_argument("--address", metavar="ADDR", default=None,
@@ -67,7 +78,7 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, record: bool = True)
 def backend_of(args: argparse.Namespace) -> Backend:
     """The campaign backend the options ask for; InputError (exit 2) naming the option when one is out of range."""
     try:
-        return Backend(args.backend, args.workers, args.address)
+        return Backend(args.backend, args.workers, args.address, args.processes_per_run)
     except ValueError as error:
         raise InputError(str(error)) from None
 
@@ -140,7 +151,7 @@ def _reach_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the world the episodes vary (default worlds/reach_perturbed.toml)")
     parser.add_argument("--only", type=str, default=None, metavar="K[,K...]",
                         help="run just these episode indices (0-based; each the same world as in the whole study), e.g. --only 5,10")
-    add_campaign_arguments(parser)
+    add_campaign_arguments(parser, processes_per_run=REACH_PROCESSES_PER_EPISODE)
 
 
 def _reach_study(args: argparse.Namespace) -> dict[str, Any]:

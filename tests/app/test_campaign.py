@@ -228,6 +228,30 @@ def test_bad_backends_are_refused_with_the_option_named():
         Backend("local", address="10.0.0.1:6379")
 
 
+def test_the_default_worker_count_gives_each_run_the_cores_it_keeps_busy(monkeypatch):
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert Backend().local_workers() == 8
+    assert Backend(processes_per_run=2).local_workers() == 4
+    assert Backend(processes_per_run=3).local_workers() == 2
+    assert Backend(workers=3, processes_per_run=2).local_workers() == 3, "an explicit --workers is kept"
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    assert Backend(processes_per_run=2).local_workers() == 1
+    with pytest.raises(ValueError, match="processes_per_run"):
+        Backend(processes_per_run=0)
+
+
+def test_bench_reach_runs_one_episode_per_two_cores_by_default_and_explore_one_per_core(monkeypatch):
+    from app.bench.studies import REACH_PROCESSES_PER_EPISODE, backend_of
+    from app.cli import build_parser
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    parser = build_parser()
+    assert REACH_PROCESSES_PER_EPISODE == 2
+    assert backend_of(parser.parse_args(["bench", "reach"])).local_workers() == 2
+    assert backend_of(parser.parse_args(["bench", "reach", "--workers", "3"])).local_workers() == 3
+    assert backend_of(parser.parse_args(["bench", "explore"])).local_workers() == 4
+
+
 @pytest.mark.parametrize("argv, named", [
     (["bench", "reach", "--episodes", "0"], "--episodes"),
     (["bench", "carry", "--paths", "99"], "--paths"),
