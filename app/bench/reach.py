@@ -35,10 +35,11 @@ from behaviours.reach import load_library
 from behaviours.signals import SignalSources
 from skills.control.reach_controller import ReachController
 
-TARGETS = {"success_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step_us_median": 100.0, "realtime_factor": 2.0,
-           "max_contact_force_N": 140.0}
-#: Episodes of the study (the issue's 20).
-EPISODES = 20
+#: Issue 16's targets (success and side over >= 40 episodes; the 1 kHz loop and 30 Hz stereo against real time).
+TARGETS = {"success_rate": 0.95, "side_correct_rate": 0.95, "detection_latency_ms_max": 10.0, "control_step_us_median": 80.0,
+           "realtime_factor": 3.0, "realtime_factor_with_vision": 1.0, "max_contact_force_N": 140.0}
+#: Episodes of the study (issue 16 asks for at least 40).
+EPISODES = 40
 #: The study's seed: episode k draws from the generator of (SEED, k).
 SEED = 5
 #: The control-step comparison: physics steps per timed block, blocks per adapter path (alternating old and new).

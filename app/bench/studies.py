@@ -285,7 +285,7 @@ def _explore_study(args: argparse.Namespace) -> dict[str, Any]:
 
 
 STUDIES: dict[str, Study] = {
-    "reach": Study("reach and grasp under perturbation: 20 randomised episodes (push onset, direction, size; object position; "
+    "reach": Study("reach and grasp under perturbation: 40 randomised episodes (push onset, direction, size; object position; "
                    "moving objects)", _reach_arguments, _reach_study),
     "explore": Study("the exploratory loop on 40 generated worlds (boxes, books, cans, bottles, weakly textured objects; "
                      "0-6 neighbours; with and without a focus point): completion, failure reasons", _explore_arguments, _explore_study),
