@@ -463,6 +463,11 @@ class Reach(_ArmBehaviour):
         if controller.stopped:
             self.feedback_message = "safety stop"
             return Status.RUNNING  # the torque monitor reports it
+        if (self.reach.via_touch_fails and controller.via_taken and controller.via is None
+                and controller.mode is StiffnessMode.LOW
+                and self._over_grasp(self.blackboard.get(LIBRARY)[controller.side], self.sources(), hand)):
+            self.feedback_message = record.failure = "touched the object on the way down from the via point"
+            return Status.FAILURE
         if controller.reached():
             record.grasp_hand_position = hand.copy()
             record.reach_path = []  # reached: a later retry backs off the lift's way

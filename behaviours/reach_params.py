@@ -121,6 +121,12 @@ class ReachParams(ReachControlParams):
     relocate_radius_m: float = Field(
         0.15, gt=0, description="With relocate_on_retry: farthest (on the table plane) a sighting may lie from the last estimate to "
         "be the object, m (ours: a push carries the box up to about 10 cm).")
+    via_touch_fails: bool = Field(
+        True, description="With via_after_push: a touch on the way down from a via point (the arm compliant again with the "
+        "hand over the grasp point, no person pushing) fails the attempt, which backs off along its path and retries from "
+        "home with the coached approach; false: the reach goes on (ours: bench reach ep 9 of seed 5, the left primitive's "
+        "grasp point 2 cm off the box's centre, a finger came down on the top again and again until the run timed out; the "
+        "old path failed that attempt too and grasped on the retry).")
     track_every_ticks: int = Field(1, ge=1, description="Re-estimate the object from the stereo images every this many ticks (1: every frame).")
     reach_timeout_s: float = Field(12.0, gt=0, description="Longest a reach may take, s.")
     close_s: float = Field(0.6, gt=0, description="Time given to the gripper to close, s.")

@@ -16,7 +16,7 @@ from py_trees.common import Status
 from behaviours import reach as reach_module
 from behaviours.ports import ArmSide
 from skills.control.stiffness import StiffnessMode
-from tests.behaviours.test_reach_tree import (OBJECT, FakeArm, ReachRobot, build, hand_of, read, start_reaching,
+from tests.behaviours.test_reach_tree import (OBJECT, FakeArm, ReachRobot, build, hand_of, node, read, start_reaching,
                                              synthetic_library, tick, tick_until)
 from tests.fakes import TexturedPatch
 
@@ -148,3 +148,31 @@ def test_a_touch_on_the_way_down_from_the_via_point_keeps_the_side(store):
     assert reach.plan(robot.arm.q)[1] == "right", "after a via: the side stands"
     robot.arm.q = robot.arm.q + np.array([0.1, 0, 0, 0, 0, 0, 0])  # pushed 10 cm to the left, off the grasp point
     assert reach.plan(robot.arm.q)[1] == "left", "pushed off the grasp point: the side choice again"
+
+
+@pytest.mark.parametrize("fails", [True, False])
+def test_a_touch_coming_down_from_the_via_point_fails_the_attempt(store, fails):
+    """After the via point, the arm turned compliant over the grasp point (the fingers on the object's top): the attempt
+    fails at that tick and the retry backs off (flag on); with the flag off the reach goes on."""
+    robot = via_robot()
+    root, _, params = build(robot, store, via_touch_fails=fails)
+    reach = start_reaching(root, robot)
+    controller = read(reach_module.CONTROLLER)
+    push_behind(root, robot, controller)
+    assert controller.via is not None
+    tick_until(root, robot, lambda: controller.via is None, limit=200)
+    assert reach.status == R and controller.mode is StiffnessMode.HIGH
+    robot.arm.push = np.array([0.0, 0.0, 2.0, 0, 0, 0, 0])  # the fingers meet the top: pushed up
+    tick_until(root, robot, lambda: controller.mode is StiffnessMode.LOW, limit=10)
+    robot.arm.push = np.zeros(7)
+    assert reach.status == R, "the tick the arm turned compliant in has not been seen yet"
+    tick(root, robot)
+    prepare = node(root, "Prepare")
+    if fails:
+        assert "way down from the via point" in reach.feedback_message and reach.status != R, "failed at that tick"
+        tick_until(root, robot, lambda: prepare.status == R, limit=3)
+        assert read(reach_module.RECORD).attempts == 2, "the retry began"
+    else:
+        assert reach.status == R and read(reach_module.RECORD).attempts == 1
+        tick(root, robot)
+        assert reach.status == R
