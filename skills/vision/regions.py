@@ -127,6 +127,28 @@ class RegionParams(ParamGroup):
     histogram_min_inside: float = Field(
         0.5, gt=0, le=1, description="A region belongs to a view when this fraction of its pixels lies in the convex hull of "
         "the view's features (the region the colour histogram is taken of).")
+    right_search: bool = Field(
+        True, description="A left region that no right MSER region matches is searched for in the right image: the "
+        "disparity whose shifted region (with a search_margin_px rim) differs least in colour, then each edge row's own "
+        "disparity near it by patch matching (a uniform box whose right-image region merges with a neighbour still gives "
+        "points; measured on the uniform recognition scenes and the untextured explore study).")
+    search_margin_px: int = Field(
+        6, ge=1, description="Rim around a left region included in its colour comparison with the right image, px (its "
+        "edges, where a shifted region differs, lie in it).")
+    search_max_cost: float = Field(
+        12.0, gt=0, description="Largest mean difference (grey and gained chroma levels, per channel) of a searched region "
+        "and its right-image match: above it the region is not in the right image (hidden, or cut by the border).")
+    search_min_contrast: float = Field(
+        1.5, gt=1, description="The cost at the best disparity times this must stay below every other local minimum of "
+        "the cost farther than search_unique_px from it (another place of the region) and below the cost's maximum (a "
+        "flat cost curve: a region on a background of its own colour) (ours).")
+    search_unique_px: float = Field(4.0, gt=0, description="Disparities this close to the best one belong to its minimum, px.")
+    edge_search_px: int = Field(
+        10, ge=1, description="An edge row's disparity is searched within this of the region's disparity, px (a face turned "
+        "away from the camera spans ~7 px of disparity at 0.8 m).")
+    edge_patch_px: int = Field(
+        4, ge=1, description="Half width and half height of the patch around a left edge point matched along its row, px.")
+
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")
@@ -438,8 +460,95 @@ def _edge_samples(region: Region, gray: NDArray[np.float32], params: RegionParam
 _SIFT = None
 
 
+def search_regions(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], left: list[Region], indices: list[int],
+                   params: RegionParams, min_disparity_px: float, max_disparity_px: float) -> dict[int, float]:
+    """Disparities of left regions found in the right image by colour, not by a right MSER region.
+
+    Parameters
+    ----------
+    left_rgb, right_rgb : ndarray, shape (h, w, 3), uint8
+        A rectified pair.
+    left : list of Region
+        The left image's regions.
+    indices : list of int
+        The regions to search (those :func:`match_regions` left unmatched).
+    params : RegionParams
+        ``search_margin_px``, ``search_max_cost``, ``search_min_contrast``, ``search_unique_px``.
+    min_disparity_px, max_disparity_px : float
+        The disparity range searched, px (the stereo matcher's).
+
+    Returns
+    -------
+    dict
+        Left index -> integer disparity, px, of the regions whose shifted mask (with its rim) differs
+        least from the right image at one disparity clearly (a region whose right-image MSER region
+        merged with a neighbour of a similar grey level is still found there).
+    """
+    fl, fr = (_edge_image(rgb, to_gray(rgb), params) for rgb in (left_rgb, right_rgb))
+    if fl.ndim == 2:
+        fl, fr = fl[:, :, None], fr[:, :, None]
+    margin = params.search_margin_px
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2)
+    h, w = fl.shape[:2]
+    out: dict[int, float] = {}
+    for i in indices:
+        region = left[i]
+        u0, v0, u1, v1 = region.bbox
+        U0, V0, U1, V1 = max(u0 - margin, 0), max(v0 - margin, 0), min(u1 + margin, w - 1), min(v1 + margin, h - 1)
+        rim = cv2.dilate(region.mask[V0:V1 + 1, U0:U1 + 1].astype(np.uint8), kernel).astype(bool)
+        vs, us = np.nonzero(rim)
+        vs, us = vs + V0, us + U0
+        patch = fl[vs, us]
+        disparities = np.arange(max(int(np.ceil(min_disparity_px)), 0), min(int(np.floor(max_disparity_px)), U0) + 1)
+        if len(disparities) == 0:
+            continue
+        costs = np.array([np.abs(fr[vs, us - d] - patch).mean() for d in disparities])
+        best = int(np.argmin(costs))
+        # another basin's minimum (a local one beyond search_unique_px) nearly as low: the region's place is ambiguous
+        padded = np.concatenate(([np.inf], costs, [np.inf]))
+        local = (costs <= padded[:-2]) & (costs <= padded[2:]) & (np.abs(disparities - disparities[best]) > params.search_unique_px)
+        bound = params.search_min_contrast * costs[best]
+        if costs[best] > params.search_max_cost or costs.max() < bound or (local & (costs <= bound)).any():
+            continue
+        out[i] = float(disparities[best])
+    return out
+
+
+def _edge_disparities(fl: NDArray[np.float32], fr: NDArray[np.float32], rows: NDArray[np.intp], columns: NDArray[np.float64],
+                      disparity_px: float, params: RegionParams) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Disparity (m,) of left edge points on ``rows`` at ``columns`` (m,), by patch matching along the row near ``disparity_px``, and which are found.
+
+    A point is found when its best patch lies inside the search range (not at its end) and differs by at most
+    ``search_max_cost`` per pixel; the disparity is refined to sub-pixel by a parabola through the costs.
+    """
+    half, reach = params.edge_patch_px, params.edge_search_px
+    h, w = fl.shape[:2]
+    out = np.full(len(rows), np.nan)
+    ok = np.zeros(len(rows), bool)
+    for n, (v, u) in enumerate(zip(rows, columns)):
+        c = int(round(u))
+        if v - half < 0 or v + half >= h or c - half < 0 or c + half >= w:
+            continue
+        patch = fl[v - half:v + half + 1, c - half:c + half + 1]
+        lo = max(int(round(disparity_px)) - reach, 1)
+        hi = min(int(round(disparity_px)) + reach, c - half)
+        if hi - lo < 2:
+            continue
+        candidates = np.arange(lo, hi + 1)
+        costs = np.array([np.abs(fr[v - half:v + half + 1, c - d - half:c - d + half + 1] - patch).mean() for d in candidates])
+        k = int(np.argmin(costs))
+        if k == 0 or k == len(candidates) - 1 or costs[k] > params.search_max_cost:
+            continue
+        denom = costs[k - 1] - 2 * costs[k] + costs[k + 1]
+        shift = 0.5 * (costs[k - 1] - costs[k + 1]) / denom if denom > 0 else 0.0
+        out[n] = candidates[k] + float(np.clip(shift, -0.5, 0.5))  # the patch's shift is the edge's: u maps to u - out
+        ok[n] = True
+    return out, ok
+
+
 def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], left: list[Region], right: list[Region],
-                  pairs: list[tuple[int, int]], calibration: StereoCalibration, params: RegionParams) -> RegionPoints:
+                  pairs: list[tuple[int, int]], calibration: StereoCalibration, params: RegionParams,
+                  searched: dict[int, float] | None = None) -> RegionPoints:
     """Stereo points on the non-horizontal edges of matched regions (see the module docstring).
 
     Parameters
@@ -451,6 +560,10 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
         Matched (left, right) indices (:func:`match_regions`).
     calibration : StereoCalibration
     params : RegionParams
+    searched : dict, optional
+        Left index -> disparity, px, of regions found in the right image by :func:`search_regions`:
+        their edge points are matched along their rows near it (labels after the pairs', in the
+        dict's order).
 
     Returns
     -------
@@ -461,22 +574,34 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
     global _SIFT
     if _SIFT is None:  # creating the extractor costs more than describing a few hundred points
         _SIFT = cv2.SIFT_create()
+    searched = searched or {}
     gray_l, gray_r = to_gray(left_rgb), to_gray(right_rgb)
     fl, fr = (_edge_image(rgb, gray, params) for rgb, gray in ((left_rgb, gray_l), (right_rgb, gray_r)))
     uv_l, uv_r, owner, angles = [], [], [], []
-    fill = set(_fillable([left[i] for i, _ in pairs], params))
-    for k, (i, j) in enumerate(pairs):
-        a, b = left[i], right[j]
+    sources = [i for i, _ in pairs] + list(searched)
+    fill = set(_fillable([left[i] for i in sources], params))
+    for k, i in enumerate(sources):
+        a = left[i]
         rows_a, first_a, last_a, ok_first_a, ok_last_a = _edge_samples(a, fl, params)
-        rows_b, first_b, last_b, ok_first_b, ok_last_b = _edge_samples(b, fr, params)
-        common, ia, ib = np.intersect1d(rows_a, rows_b, return_indices=True)
+        if k < len(pairs):
+            b = right[pairs[k][1]]
+            rows_b, first_b, last_b, ok_first_b, ok_last_b = _edge_samples(b, fr, params)
+            common, ia, ib = np.intersect1d(rows_a, rows_b, return_indices=True)
+            sides = [(ua[ia], ua[ia] - ub[ib], oka[ia] & okb[ib])
+                     for ua, ub, oka, okb in ((first_a, first_b, ok_first_a, ok_first_b), (last_a, last_b, ok_last_a, ok_last_b))]
+        else:  # found by search: each edge row's own disparity, near the region's
+            common = rows_a
+            sides = []
+            for ua, oka in ((first_a, ok_first_a), (last_a, ok_last_a)):
+                disparity, found = _edge_disparities(fl, fr, rows_a, ua, searched[i], params)
+                sides.append((ua, np.nan_to_num(disparity), oka & found))
         ends = []
-        for ua, ub, oka, okb in ((first_a, first_b, ok_first_a, ok_first_b), (last_a, last_b, ok_last_a, ok_last_b)):
-            ok = oka[ia] & okb[ib] & (ua[ia] - ub[ib] > 0)
-            ends.append((ua[ia], ua[ia] - ub[ib], ok))
-            for row, u_left, u_right in zip(common[ok], ua[ia][ok], ub[ib][ok]):
+        for ua, disparity, ok in sides:
+            ok = ok & (disparity > 0)
+            ends.append((ua, disparity, ok))
+            for row, u_left, d in zip(common[ok], ua[ok], disparity[ok]):
                 uv_l.append((u_left, float(row)))
-                uv_r.append((u_right, float(row)))
+                uv_r.append((u_left - d, float(row)))
                 owner.append(k)
         if k in fill:  # inside a face: disparity is affine in u along a row of a plane, so interpolate it between the edges
             (u0, d0, ok0), (u1, d1, ok1) = ends
@@ -487,7 +612,7 @@ def region_points(left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8], lef
                     uv_l.append((float(u), float(common[n])))
                     uv_r.append((float(u - d), float(common[n])))
                     owner.append(k)
-    centroids = np.array([left[i].centroid_uv for i, _ in pairs]).reshape(-1, 2)
+    centroids = np.array([left[i].centroid_uv for i in sources]).reshape(-1, 2)
     for (u, v), k in zip(uv_l, owner):
         angles.append(float(np.degrees(np.arctan2(v - centroids[k, 1], u - centroids[k, 0]))) % 360.0)
     if not uv_l:

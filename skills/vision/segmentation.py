@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from skills.config import ParamGroup
 from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
-from skills.vision.regions import RegionParams, detect_regions, match_regions, region_points, untextured
+from skills.vision.regions import RegionParams, detect_regions, match_regions, region_points, search_regions, untextured
 from skills.vision.stereo import StereoMatches, StereoMatchParams, to_gray
 
 
@@ -314,7 +314,7 @@ def with_region_labels(
 ) -> tuple[StereoMatches, NDArray[np.intp]]:
     """``matches`` followed by the edge points of uniform regions not surrounded by texture, and each point's region label.
 
-    ``labels`` (n,): -1 for a point feature of ``matches``, else the index of the matched region pair
+    ``labels`` (n,): -1 for a point feature of ``matches``, else the index of the matched region pair (then of the regions found by the right-image search, ``right_search``)
     the edge point came from (the points of one label lie on the outline of one uniform face: the
     two silhouette edges of a uniform cylinder or face-on box share it).
 
@@ -334,7 +334,10 @@ def with_region_labels(
         return matches, none
     right = detect_regions(right_rgb, regions)
     pairs = match_regions(left, right, regions, stereo.min_disparity_px, stereo.max_disparity_px)
-    found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions)
+    matched = {i for i, _ in pairs}
+    searched = search_regions(left_rgb, right_rgb, left, [i for i in range(len(left)) if i not in matched], regions,
+                              stereo.min_disparity_px, stereo.max_disparity_px) if regions.right_search else {}
+    found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions, searched)
     depth = found.points_cam[:, 2]
     keep = np.isfinite(depth) & (depth >= stereo.min_depth_m) & (depth <= stereo.max_depth_m)
     if len(matches) and keep.any():  # a point feature already there describes the spot better
