@@ -15,7 +15,8 @@ from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectM
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.vision.reidentify import centroid_motion, refine_motion
-from skills.vision.regions import Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
+from skills.vision.regions import (Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, search_regions,
+                                   untextured)
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_labels, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
@@ -211,3 +212,54 @@ def test_region_labels_name_the_region_each_added_edge_point_outlines():
     assert np.count_nonzero(labels >= 0) == count > 0 and np.all(labels[len(base):] >= 0)
     off, none = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=RegionParams(enabled=False)), stereo)
     assert off is base and np.all(none == -1) and len(none) == len(base)
+
+
+def _true_disparity(region: Region, pose: np.ndarray) -> float:
+    """The disparity (px) of the box's centre, the region's expected one to within its depth extent."""
+    return K.fx * BASELINE_M / float(pose[2, 3])
+
+
+def test_a_left_region_without_a_right_region_is_found_by_searching_the_right_image():
+    pose = box_pose(10.0)
+    left, right = stereo_pair(pose, seed=5)
+    params = RegionParams(enabled=True)
+    regions = detect_regions(left, params)
+    found = search_regions(left, right, regions, list(range(len(regions))), params, 1.0, 200.0)
+    assert found  # the faces (and their union) are found without any right-image region
+    expected = _true_disparity(regions[0], pose)
+    assert all(abs(d - expected) < 8.0 for d in found.values())  # within the box's depth extent of ~5 px
+    points = region_points(left, right, regions, [], [], CALIBRATION, params, found)
+    assert len(points) >= 30 and set(np.unique(points.region)) <= set(range(len(found)))
+    assert np.median(distance_to_box(points.points_cam, SIZE, pose)) < 0.004
+    matched = region_points(left, right, regions, detect_regions(right, params), match_regions(regions, detect_regions(right, params), params, 1.0, 200.0),
+                            CALIBRATION, params)
+    assert np.median(distance_to_box(points.points_cam, SIZE, pose)) < 2 * max(np.median(distance_to_box(matched.points_cam, SIZE, pose)), 0.001)
+
+
+def test_the_right_image_search_gives_nothing_where_the_region_is_absent_or_ambiguous():
+    pose = box_pose(10.0)
+    left, right = stereo_pair(pose, seed=5)
+    params = RegionParams(enabled=True)
+    regions = detect_regions(left, params)
+    everything = list(range(len(regions)))
+    empty = np.clip(np.random.default_rng(2).normal(0, 1.5, right.shape) + np.array(BACKGROUND), 0, 255).astype(np.uint8)
+    assert search_regions(left, empty, regions, everything, params, 1.0, 200.0) == {}  # hidden in the right image: flat cost
+    u0, v0, u1, v1 = regions[0].bbox
+    expected = int(round(_true_disparity(regions[0], pose)))
+    twice = right.copy()  # a twin of the box 120 px further left in the right image (disparity 120 px larger, still in range)
+    crop = right[v0 - 8:v1 + 8, u0 - expected - 8:u1 - expected + 8]
+    twice[v0 - 8:v1 + 8, u0 - expected - 128:u1 - expected - 112] = crop
+    assert 0 not in search_regions(left, twice, regions, everything, params, 1.0, 200.0)
+    assert 0 in search_regions(left, twice, regions, everything, params, 1.0, expected + 60.0)  # the range excludes the twin
+
+
+def test_with_region_labels_adds_the_searched_regions_points_only_with_right_search_on():
+    left, right = stereo_pair(box_pose(10.0), seed=11)
+    stereo = StereoMatchParams()
+    base = match_stereo(left, right, CALIBRATION, stereo)
+    # colour_distance so small that no right region matches: as when the right region merges with a neighbour
+    unmatched = RegionParams(enabled=True, color_distance=1e-3)
+    _, on = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched), stereo)
+    _, off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched.model_copy(
+        update={"right_search": False})), stereo)
+    assert np.count_nonzero(on >= 0) >= 30 and np.count_nonzero(off >= 0) == 0
