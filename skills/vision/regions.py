@@ -149,6 +149,18 @@ class RegionParams(ParamGroup):
     edge_patch_px: int = Field(
         4, ge=1, description="Half width and half height of the patch around a left edge point matched along its row, px.")
 
+    depth_check: bool = Field(
+        True, description="A region left out for the texture or the point matches around it is kept when those matches lie "
+        "at another depth than the region (a uniform object in front of a textured neighbour; a uniform patch of a "
+        "textured object has its corners at its own depth) (measured on the uniform recognition scenes and the "
+        "untextured explore study).")
+    min_behind_share: float = Field(
+        0.75, gt=0, le=1, description="With depth_check, at least this share of the point matches around the region lie "
+        "behind it (farther than same_surface_disparity_px): the occluded neighbour's texture (ours).")
+    same_surface_disparity_px: float = Field(
+        6.0, gt=0, description="A point match within this of a region's disparity lies on the region's surface, px (a box "
+        "10 cm deep at 0.8 m spans ~7 px).")
+
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")
@@ -350,6 +362,48 @@ def untextured(regions: list[Region], texture: NDArray[np.bool_], params: Region
         if total and np.count_nonzero(ring & texture[window]) <= params.max_ring_texture * total and points <= allowed:
             kept.append(region)
     return kept
+
+
+def in_front_of_texture(region: Region, disparity_px: float, uv_points: NDArray[np.float64], disparities_px: NDArray[np.float64],
+                        params: RegionParams) -> bool:
+    """Whether the point matches around a region (left out by :func:`untextured`) lie on another surface than it.
+
+    Parameters
+    ----------
+    region : Region
+    disparity_px : float
+        The region's disparity (its match or its right-image search), px.
+    uv_points : ndarray, shape (n, 2)
+        Point matches in the left image, px.
+    disparities_px : ndarray, shape (n,)
+        Their disparities, px.
+    params : RegionParams
+
+    Returns
+    -------
+    bool
+        True when some point matches lie within ``ring_outer_px`` of the region, at most
+        ``max_point_features`` (or ``max_points_per_edge_px`` times its boundary, if more) of them lie within
+        ``same_surface_disparity_px`` of its disparity and ``min_behind_share`` of them behind it: the
+        texture beside it is a neighbour's that it hides.
+    """
+    uv = np.round(np.asarray(uv_points, dtype=float).reshape(-1, 2)).astype(int)
+    h, w = region.mask.shape
+    r = params.ring_outer_px
+    u0, v0, u1, v1 = region.bbox
+    U0, V0 = max(u0 - r, 0), max(v0 - r, 0)
+    mask = region.mask[V0:min(v1 + r + 1, h), U0:min(u1 + r + 1, w)].astype(np.uint8)
+    grown = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2)).astype(bool)
+    at = uv - np.array([U0, V0])
+    inside = (at[:, 0] >= 0) & (at[:, 0] < grown.shape[1]) & (at[:, 1] >= 0) & (at[:, 1] < grown.shape[0])
+    near = np.flatnonzero(inside)[grown[at[inside, 1], at[inside, 0]]]
+    if len(near) == 0:
+        return False  # texture without depth: nothing says whose it is
+    offset = np.asarray(disparities_px, dtype=float)[near] - disparity_px
+    same = int(np.count_nonzero(np.abs(offset) <= params.same_surface_disparity_px))
+    behind = int(np.count_nonzero(offset < -params.same_surface_disparity_px))
+    edge = np.count_nonzero(mask.astype(bool) & ~cv2.erode(mask, np.ones((3, 3), np.uint8)).astype(bool))
+    return same <= max(params.max_point_features, params.max_points_per_edge_px * edge) and behind >= params.min_behind_share * len(near)
 
 
 def match_regions(left: list[Region], right: list[Region], params: RegionParams, min_disparity_px: float,

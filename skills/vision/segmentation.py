@@ -25,7 +25,8 @@ from scipy.spatial import cKDTree
 from skills.config import ParamGroup
 from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
-from skills.vision.regions import RegionParams, detect_regions, match_regions, region_points, search_regions, untextured
+from skills.vision.regions import (RegionParams, detect_regions, in_front_of_texture, match_regions, region_points, search_regions,
+                                   untextured)
 from skills.vision.stereo import StereoMatches, StereoMatchParams, to_gray
 
 
@@ -329,7 +330,11 @@ def with_region_labels(
     none = np.full(len(matches), -1, dtype=np.intp)
     if not regions.enabled:
         return matches, none
-    left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions, matches.uv_left)
+    detected = detect_regions(left_rgb, regions)
+    clean = untextured(detected, texture_mask(left_rgb, params), regions, matches.uv_left)
+    # with depth_check the regions left out beside texture are candidates too, kept below if that texture lies elsewhere in depth
+    kept_ids = {id(r) for r in clean}
+    left = clean + ([r for r in detected if id(r) not in kept_ids] if regions.depth_check and len(matches) else [])
     if not left:
         return matches, none
     right = detect_regions(right_rgb, regions)
@@ -337,6 +342,13 @@ def with_region_labels(
     matched = {i for i, _ in pairs}
     searched = search_regions(left_rgb, right_rgb, left, [i for i in range(len(left)) if i not in matched], regions,
                               stereo.min_disparity_px, stereo.max_disparity_px) if regions.right_search else {}
+    if len(left) > len(clean):
+        disparities = matches.uv_left[:, 0] - matches.uv_right[:, 0]
+        region_disparity = {i: float(left[i].centroid_uv[0] - right[j].centroid_uv[0]) for i, j in pairs} | searched
+        accepted = {i for i, d in region_disparity.items()
+                    if i < len(clean) or in_front_of_texture(left[i], d, matches.uv_left, disparities, regions)}
+        pairs = [(i, j) for i, j in pairs if i in accepted]
+        searched = {i: d for i, d in searched.items() if i in accepted}
     found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions, searched)
     depth = found.points_cam[:, 2]
     keep = np.isfinite(depth) & (depth >= stereo.min_depth_m) & (depth <= stereo.max_depth_m)
