@@ -15,8 +15,8 @@ from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectM
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.vision.reidentify import centroid_motion, refine_motion
-from skills.vision.regions import (Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, search_regions,
-                                   untextured)
+from skills.vision.regions import (Region, RegionParams, detect_regions, in_front_of_texture, match_regions, region_descriptor, region_points,
+                                   search_regions, untextured)
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_labels, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
@@ -263,3 +263,19 @@ def test_with_region_labels_adds_the_searched_regions_points_only_with_right_sea
     _, off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched.model_copy(
         update={"right_search": False})), stereo)
     assert np.count_nonzero(on >= 0) >= 30 and np.count_nonzero(off >= 0) == 0
+
+
+def test_a_region_beside_texture_is_kept_only_when_that_texture_lies_behind_it():
+    params = RegionParams()
+    region = _region(300, (0.7, 2.0))  # columns 300-389, rows 160-280, disparity 60 px
+    rng = np.random.default_rng(3)
+    above = np.column_stack((rng.uniform(300, 390, 20), rng.uniform(148, 158, 20)))  # corners along its top edge
+    far_away = np.array([[100.0, 100.0], [600.0, 400.0]])
+    uv = np.vstack((above, far_away))
+    behind = np.concatenate((np.full(20, 40.0), [60.0, 60.0]))  # a neighbour 20 px of disparity behind (the far ones do not count)
+    assert in_front_of_texture(region, 60.0, uv, behind, params)
+    same = np.concatenate((rng.uniform(57.0, 63.0, 20), [40.0, 40.0]))  # the region's own corners: a patch of a textured object
+    assert not in_front_of_texture(region, 60.0, uv, same, params)
+    in_front = np.concatenate((np.full(20, 80.0), [40.0, 40.0]))  # texture in front of it hides part of it: not a neighbour behind
+    assert not in_front_of_texture(region, 60.0, uv, in_front, params)
+    assert not in_front_of_texture(region, 60.0, far_away, np.array([40.0, 40.0]), params)  # no point near it: no depth evidence
