@@ -132,6 +132,10 @@ class RegionParams(ParamGroup):
         "disparity whose shifted region (with a search_margin_px rim) differs least in colour, then each edge row's own "
         "disparity near it by patch matching (a uniform box whose right-image region merges with a neighbour still gives "
         "points; measured on the uniform recognition scenes and the untextured explore study).")
+    search_max_covered: float = Field(
+        0.5, gt=0, le=1, description="A left region lying this much (share of its area) inside matched left regions is not "
+        "searched for: their points already outline it (measured: searching such parts of a matched cylinder lost an "
+        "untextured explore world).")
     search_margin_px: int = Field(
         6, ge=1, description="Rim around a left region included in its colour comparison with the right image, px (its "
         "edges, where a shifted region differs, lie in it).")

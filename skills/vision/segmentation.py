@@ -340,8 +340,14 @@ def with_region_labels(
     right = detect_regions(right_rgb, regions)
     pairs = match_regions(left, right, regions, stereo.min_disparity_px, stereo.max_disparity_px)
     matched = {i for i, _ in pairs}
-    searched = search_regions(left_rgb, right_rgb, left, [i for i in range(len(left)) if i not in matched], regions,
-                              stereo.min_disparity_px, stereo.max_disparity_px) if regions.right_search else {}
+    covered = np.zeros(left_rgb.shape[:2], bool)
+    for i in matched:
+        covered |= left[i].mask
+    # searched: the regions no pair matched that the matched ones do not already cover (an object left without points)
+    unmatched = [i for i in range(len(left)) if i not in matched
+                 and np.count_nonzero(left[i].mask & covered) < regions.search_max_covered * left[i].area_px]
+    searched = search_regions(left_rgb, right_rgb, left, unmatched, regions, stereo.min_disparity_px,
+                              stereo.max_disparity_px) if regions.right_search else {}
     if len(left) > len(clean):
         disparities = matches.uv_left[:, 0] - matches.uv_right[:, 0]
         region_disparity = {i: float(left[i].centroid_uv[0] - right[j].centroid_uv[0]) for i, j in pairs} | searched
