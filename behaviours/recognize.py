@@ -6,8 +6,9 @@ the initial hypothesis and after every push its bag-of-features histogram (the c
 visible now) and colour histogram are classified against the object database by the chi-squared
 3-nearest-neighbour rule with rejection of unknown objects
 (:meth:`skills.learning.bag_of_features.ObjectDatabase.recognise`); after a push, together with the
-queries after the previous pushes of the same hypothesis when ``bag_of_features.evidence_pushes`` > 1
-(:func:`skills.learning.bag_of_features.evidence_window`).
+queries after the previous pushes of the same hypothesis (``bag_of_features.evidence_pushes``, 0: all of them;
+:func:`skills.learning.bag_of_features.evidence_window`), accumulated into one histogram or by mean distance
+(``bag_of_features.evidence``; :meth:`~skills.learning.bag_of_features.ObjectDatabase.recognise_all`).
 
 The database and the vocabulary come to ``setup()`` as ``object_database`` and ``vocabulary``, or
 are read there from the experience store (``PushParams.skill_store``: ``objects/database.npz`` and

@@ -19,14 +19,21 @@
   rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
   nearest view of any other object is less than ``reject_ratio`` times as far as the winner's
   nearest view (Lowe's ratio test over objects rather than descriptors: ours).
-* Evidence over pushes (ours, ``evidence_pushes``): the queries after several pushes of one object are
-  decided together, by the same rule on their mean distance to every view (:meth:`ObjectDatabase.recognise_all`).
+* Evidence over pushes (``evidence_pushes``, ``evidence``): the queries after several pushes of one object are
+  decided together (:meth:`ObjectDatabase.recognise_all`). By default their histograms are accumulated (the mean of
+  the word, colour and region histograms of every push of the hypothesis so far), as the seed accumulates an
+  object's features over pushes, and the rule decides on that one histogram; ``evidence = "distance"`` decides on
+  the queries' mean distance to every view instead (session 8's rule).
+* Word weighting (ours, ``idf_weighting``): each word's share is multiplied by its inverse document frequency over
+  the database's views, ``log((1 + n_views) / (1 + views holding the word))``, and the histogram normalised
+  again, so that words every object shows (table edges, common corners) count less than distinctive ones.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -59,21 +66,37 @@ class BagOfFeaturesParams(ParamGroup):
         1.0, ge=0, le=1, description="The region term's distance when only one of two views holds a region histogram "
         "(1: as disjoint histograms; a uniform object is not a textured one).")
     reject_distance: float = Field(
-        1.75, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object. "
-        "1.75 with reject_ratio 1.04 and evidence_pushes 2, chosen together on bench recognition's validation scenes "
-        "(`--validation`, seeds and unknown objects the test scenes never show; README, session 8); 1.6 before."
+        1.55, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object. "
+        "1.55 with accumulated histograms over all pushes and idf weighting: the middle of the gap, on bench recognition's "
+        "validation scenes after 5 pushes (`--validation`, seeds and unknown objects the test scenes never show), between "
+        "the farthest correctly recognised known object (1.509) and the nearest unknown one (1.569) (session 9); 1.75 with "
+        "session 8's rule (evidence 'distance' over 2 pushes, no idf), 1.6 before."
     )
     reject_ratio: float = Field(
         1.04, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
         "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off. "
-        "Chosen on the validation scenes with reject_distance; 1.08 before."
+        "Chosen on the validation scenes with reject_distance in session 8; with session 9's rule 1.0-1.04 give the same "
+        "validation figures, so it stays."
     )
     evidence_pushes: int = Field(
-        2, ge=1, description="Queries after pushes combined into one decision: the query after push j is decided on the "
-        "mean distance to every stored view of the queries after the last evidence_pushes pushes of the same hypothesis "
-        "(j-n+1 .. j, from push 1 on; the initial hypothesis' query stands alone). Evidence over pushes: one push's "
-        "confirmed features may show one face, the next another. 1 decides on each query alone (the paper's rule); 2 was "
-        "chosen on the validation scenes with the two thresholds.")
+        0, ge=0, description="Queries after pushes combined into one decision: the query after push j is decided with the "
+        "queries after the last evidence_pushes pushes of the same hypothesis (j-n+1 .. j, from push 1 on; the initial "
+        "hypothesis' query stands alone); 0: every push of the hypothesis so far. One push's confirmed features may show "
+        "one face, the next another. 1 decides on each query alone (the paper's rule); 0 chosen on the validation scenes "
+        "(after 5 pushes 97.6 % of known queries right against 92.9 % with session 8's 2, unknown rejected 100 %, "
+        "with evidence 'histogram' and idf).")
+    evidence: Literal["histogram", "distance"] = Field(
+        "histogram", description="How the queries of evidence_pushes combine: 'histogram' accumulates them (the mean of "
+        "their L1-normalised word, colour and region histograms, normalised again; the seed accumulates an object's "
+        "features over pushes), 'distance' averages their distances to every stored view (session 8's rule). "
+        "'histogram' chosen on the validation scenes: of 1344 variants swept (distances, weights, aggregation), those "
+        "with accumulated histograms over all pushes reached the best figure after 5 pushes most often.")
+    idf_weighting: bool = Field(
+        True, description="Weigh each visual word by its inverse document frequency over the database's views "
+        "(log((1 + n_views) / (1 + views holding it))) before the chi-squared distance; off: raw word shares "
+        "(session 8). On: the validation scenes' unknown objects lie farther from the known ones (nearest unknown at "
+        "1.569 against the farthest right known 1.509 after 5 pushes; 1.536 against 1.497 off) and more known "
+        "queries are right after 1-2 pushes.")
 
 UNKNOWN = "unknown"
 
@@ -89,7 +112,7 @@ def evidence_window(pushes: list[int], index: int, evidence_pushes: int) -> list
     index : int
         The query to decide.
     evidence_pushes : int
-        Queries after pushes to combine (>= 1).
+        Queries after pushes to combine (>= 1; 0: all of the hypothesis).
 
     Returns
     -------
@@ -101,7 +124,7 @@ def evidence_window(pushes: list[int], index: int, evidence_pushes: int) -> list
         return [index]
     window = [index]
     for j in range(index - 1, -1, -1):
-        if pushes[j] == 0 or len(window) == evidence_pushes:
+        if pushes[j] == 0 or len(window) == evidence_pushes:  # 0 never matches: every push of the hypothesis
             break
         window.insert(0, j)
     return window
@@ -165,6 +188,31 @@ def chi2_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.
     return 0.5 * terms.sum(axis=-1)
 
 
+def l1_normalised(h: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``h`` (..., bins) divided by its sum over the last axis; rows summing to 0 stay 0."""
+    h = np.asarray(h, dtype=float)
+    total = h.sum(axis=-1, keepdims=True)
+    return np.divide(h, total, out=np.zeros_like(h), where=total > 0)
+
+
+def inverse_document_frequency(bofs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Word weights (n_words,) from view histograms (n_views, n_words): ``log((1 + n_views) / (1 + views holding the word))``.
+
+    0 for a word every view holds (it tells no object from another), the most for words no view holds; smoothed
+    (the 1s) so that a word in all but one view of a small database still counts."""
+    held = (np.asarray(bofs) > 0).sum(axis=0)
+    return np.log((1.0 + len(bofs)) / (1.0 + held))
+
+
+def accumulated(queries: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+    """One query from several of one object (``evidence = "histogram"``): the normalised mean of their word (n_words,),
+    colour (bins,) and region histograms (the queries holding one; None if none does)."""
+    regions = [q[2] for q in queries if q[2] is not None]
+    return (l1_normalised(np.mean([q[0] for q in queries], axis=0)), l1_normalised(np.mean([q[1] for q in queries], axis=0)),
+            l1_normalised(np.mean(regions, axis=0)) if regions else None)
+
+
 @dataclass(frozen=True)
 class View:
     """One stored view of an object: word histogram (n_words,), colour histogram (bins,), region histogram (region bins,) or None."""
@@ -194,6 +242,8 @@ class ObjectDatabase:
 
     params: BagOfFeaturesParams
     views: list[View] = field(default_factory=list)
+    # the views' stacked (idf-weighted) histograms, made again when the views change
+    _stacked: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def add(self, view: View) -> None:
         if self.views and (view.bof.shape != self.views[0].bof.shape or view.color.shape != self.views[0].color.shape):
@@ -212,11 +262,31 @@ class ObjectDatabase:
 
     def distances(self, bof: NDArray[np.float64], color: NDArray[np.float64],
                   regions: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Combined distance (n_views,) from a query to every stored view; ``regions``: the query's region histogram or None."""
-        bofs = np.stack([v.bof for v in self.views])
-        colors = np.stack([v.color for v in self.views])
+        """Combined distance (n_views,) from a query to every stored view; ``regions``: the query's region histogram or None.
+
+        With ``idf_weighting`` the word histograms (the views' and the query's) are weighted by :meth:`word_weights`
+        and normalised again first."""
+        bofs, colors, weights = self._arrays()
+        if weights is not None:
+            bof = l1_normalised(bof * weights)
         distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
         return distance + self.params.region_weight * self.region_distances(regions)
+
+    def word_weights(self) -> NDArray[np.float64] | None:
+        """The words' idf weights (n_words,) over the stored views (:func:`inverse_document_frequency`); None with idf off
+        or when every weight is 0 (every word in nearly every view: the raw shares are compared)."""
+        return self._arrays()[2]
+
+    def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+        key = (len(self.views), id(self.views[-1]) if self.views else None, self.params.idf_weighting)
+        if self._stacked is None or self._stacked[0] != key:
+            bofs = np.stack([v.bof for v in self.views])
+            weights = inverse_document_frequency(bofs) if self.params.idf_weighting else None
+            if weights is not None and not weights.any():  # every word in (nearly) every view: idf says nothing, raw shares
+                weights = None
+            colors = np.stack([v.color for v in self.views])
+            self._stacked = (key, l1_normalised(bofs * weights) if weights is not None else bofs, colors, weights)
+        return self._stacked[1:]
 
     def region_distances(self, regions: NDArray[np.float64] | None) -> NDArray[np.float64]:
         """The region term (n_views,) before its weight: chi-squared where both hold a histogram, 0 where neither does."""
@@ -236,11 +306,16 @@ class ObjectDatabase:
 
     def recognise_all(self, queries: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]]) -> Recognition:
         """One decision on several queries of one object (``(bof, color, regions)`` each): the rule of :meth:`recognise`
-        on their mean distance (n_views,) to every stored view; one query gives :meth:`recognise`'s decision."""
+        on their accumulated histograms (:func:`accumulated`, ``evidence = "histogram"``) or on their mean distance
+        (n_views,) to every stored view (``"distance"``); one query gives :meth:`recognise`'s decision."""
         if not queries:
             raise ValueError("recognise_all: no query")
         if not self.views:
             return Recognition(UNKNOWN, 0.0, float("inf"), ())
+        if len(queries) == 1:
+            return self.decide(self.distances(*queries[0]))
+        if self.params.evidence == "histogram":
+            return self.decide(self.distances(*accumulated(queries)))
         return self.decide(np.mean([self.distances(*q) for q in queries], axis=0))
 
     def decide(self, distance: NDArray[np.float64]) -> Recognition:

@@ -31,8 +31,8 @@ class _Recorder:
         self.lines.append(text)
 
 
-def _node(evidence_pushes: int) -> tuple[Recognize, _Recorder]:
-    params = BagOfFeaturesParams(evidence_pushes=evidence_pushes)
+def _node(evidence_pushes: int, evidence: str = "distance") -> tuple[Recognize, _Recorder]:
+    params = BagOfFeaturesParams(evidence_pushes=evidence_pushes, evidence=evidence)
     recorder = _Recorder()
     session = SimpleNamespace(vocabulary=object(), recorder=recorder, regions=None)
     node = Recognize("Recognize", session, params, store="unused")
@@ -79,3 +79,22 @@ def test_the_first_push_after_a_miss_is_not_decided_with_the_missed_hypothesis_q
     reader = py_trees.blackboard.Client(name="check")
     reader.register_key(RESULTS, access=Access.READ)
     assert reader.get(RESULTS)[-1].recognition.label == UNKNOWN
+
+
+@pytest.mark.parametrize("evidence_pushes, evidence, label, distance", [
+    (2, "distance", UNKNOWN, 1 / 3),  # pushes 2 and 3 torn alike: as far from a as from b
+    (0, "distance", "a", 2 / 9),  # every push: the mean of 0 (push 1 to a) and 1/3, 1/3
+    (0, "histogram", "a", 0.2),  # every push accumulated: 2/3 of a's word, 1/3 of b's, then chi-squared to a
+])
+def test_after_push_3_every_push_of_the_hypothesis_decides_accumulated_or_by_mean_distance(evidence_pushes, evidence, label, distance):
+    node, recorder = _node(evidence_pushes, evidence)
+    torn = 0.5 * (_bof(0) + _bof(2))
+    _script([_step(0, _bof(2)), _step(1, _bof(0)), _step(2, torn)], pushes=3, visible=torn)  # the initial query (b) stays out
+    node.tick_once()
+    assert node.status == Status.SUCCESS
+    reader = py_trees.blackboard.Client(name="check")
+    reader.register_key(RESULTS, access=Access.READ)
+    results = reader.get(RESULTS)
+    assert [r.pushes for r in results] == [0, 1, 2, 3]
+    assert results[-1].recognition.label == label and results[-1].recognition.distance == pytest.approx(distance)
+    assert recorder.lines[-1].startswith("after 3 pushes: " + ("unknown object" if label == UNKNOWN else "a "))

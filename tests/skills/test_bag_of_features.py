@@ -13,7 +13,9 @@ from skills.learning.bag_of_features import (
     Vocabulary,
     chi2_distance,
     color_histogram,
+    accumulated,
     evidence_window,
+    inverse_document_frequency,
 )
 
 PARAMS = BagOfFeaturesParams(n_words=40, kmeans_iterations=50, reject_distance=0.8)
@@ -131,6 +133,8 @@ def test_the_evidence_window_takes_the_last_pushes_of_one_hypothesis_and_leaves_
     assert evidence_window(pushes, 3, 5) == [1, 2, 3]  # never the initial query
     assert evidence_window(pushes, 4, 3) == [4]
     assert evidence_window(pushes, 6, 3) == [5, 6]  # never across hypotheses
+    assert evidence_window(pushes, 3, 0) == [1, 2, 3]  # 0: every push of the hypothesis
+    assert evidence_window(pushes, 6, 0) == [5, 6] and evidence_window(pushes, 4, 0) == [4]
 
 
 def test_queries_decided_together_average_their_distances_and_one_query_is_decided_alone():
@@ -139,7 +143,7 @@ def test_queries_decided_together_average_their_distances_and_one_query_is_decid
         bof[list(words)] = 1.0 / len(words)
         return View(label, bof, np.full(4, 0.25))
 
-    params = BagOfFeaturesParams(reject_distance=0.9, reject_ratio=1.2)
+    params = BagOfFeaturesParams(reject_distance=0.9, reject_ratio=1.2, evidence="distance", idf_weighting=False)
     database = ObjectDatabase(params, [view("a", [0, 1]), view("a", [0, 1]), view("b", [2, 3]), view("b", [2, 3])])
     colour = np.full(4, 0.25)
     torn = view("q", [1, 2])  # half of a's words, half of b's: ratio 1 -> unknown alone
@@ -153,3 +157,42 @@ def test_queries_decided_together_average_their_distances_and_one_query_is_decid
     assert together.distance == pytest.approx(mean.min())
     with pytest.raises(ValueError, match="no query"):
         database.recognise_all([])
+
+
+def _onehot(n: int, *words: int) -> np.ndarray:
+    h = np.zeros(n)
+    h[list(words)] = 1.0 / len(words)
+    return h
+
+
+def test_accumulated_queries_are_decided_on_their_normalised_mean_histograms():
+    colour = np.full(4, 0.25)
+    params = BagOfFeaturesParams(reject_distance=0.9, reject_ratio=1.2, idf_weighting=False)  # evidence "histogram"
+    database = ObjectDatabase(params, [View(label, _onehot(8, *w), colour) for label, w in (("a", (0, 1)), ("a", (0, 1)), ("b", (2, 3)), ("b", (2, 3)))])
+    queries = [(_onehot(8, 1, 2), colour, None), (_onehot(8, 0, 1, 4), colour, None), (_onehot(8, 0), np.zeros(4), None)]
+    bof, col, regions = accumulated(queries)
+    assert bof.sum() == pytest.approx(1.0) and col.sum() == pytest.approx(1.0) and regions is None  # an empty colour renormalised away
+    np.testing.assert_allclose(bof, np.mean([q[0] for q in queries], axis=0))
+    together = database.recognise_all(queries)
+    assert together == database.recognise(bof, col) and together.label == "a"
+    by_distance = ObjectDatabase(params.model_copy(update={"evidence": "distance"}), database.views).recognise_all(queries)
+    assert by_distance.distance == pytest.approx(np.mean([database.distances(*q) for q in queries], axis=0).min())
+    assert by_distance.distance != pytest.approx(together.distance)
+    assert accumulated([(bof, col, _onehot(3, 0)), (bof, col, None), (bof, col, _onehot(3, 1))])[2] == pytest.approx([0.5, 0.5, 0])
+
+
+def test_idf_weighting_discounts_words_every_view_shows():
+    colour = np.full(4, 0.25)
+    views = [View("a", _onehot(6, 0, 1), colour), View("b", _onehot(6, 0, 2), colour), View("c", _onehot(6, 0, 3), colour)]
+    np.testing.assert_allclose(inverse_document_frequency(np.stack([v.bof for v in views])), [0.0] + [np.log(2)] * 3 + [np.log(4)] * 2)
+    params = BagOfFeaturesParams(reject_distance=10.0, reject_ratio=1.0)
+    query = _onehot(6, 0, 0, 0, 1)  # mostly the word all views share, a little of a's own
+    weighted, raw = ObjectDatabase(params, views), ObjectDatabase(params.model_copy(update={"idf_weighting": False}), views)
+    assert raw.word_weights() is None and weighted.word_weights()[0] == 0.0
+    assert weighted.distances(query, colour)[0] == pytest.approx(0.0)  # only a's own word counts: the view itself
+    assert raw.distances(query, colour)[0] > 0.05  # the shared word dilutes the raw shares
+    assert weighted.recognise(query, colour).ratio > raw.recognise(query, colour).ratio
+    weighted.add(View("d", _onehot(6, 0, 1, 2, 3, 4, 5), colour))  # the weights follow the views
+    assert weighted.word_weights()[4] == pytest.approx(np.log(5 / 2))
+    shared = ObjectDatabase(params, [View("a", _onehot(2, 0, 1), colour), View("b", _onehot(2, 0, 1), colour)])
+    assert shared.word_weights() is None  # every word in every view: the raw shares

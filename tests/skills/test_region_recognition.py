@@ -19,7 +19,7 @@ def onehot(n: int, *hot: int) -> np.ndarray:
 
 
 def test_views_without_region_histograms_are_compared_as_before_and_a_uniform_view_lies_apart_from_a_textured_query():
-    params = BagOfFeaturesParams()
+    params = BagOfFeaturesParams(idf_weighting=False)  # the raw chi-squared of the words, as before idf
     rng = np.random.default_rng(0)
     views = [View(f"o{k}", rng.dirichlet(np.ones(20)), rng.dirichlet(np.ones(8))) for k in range(6)]
     database = ObjectDatabase(params, list(views))
