@@ -255,9 +255,11 @@ def test_validation_scenes_are_drawn_like_the_test_scenes_from_their_own_seeds_a
     assert all(v.spec.placed != t.spec.placed for v, t in zip(valid, tests))  # other poses and clutter
 
 
-def _evidence_params(evidence_pushes: int) -> Params:
+def _evidence_params(evidence_pushes: int, evidence: str = "histogram") -> Params:
     params = Params()
-    return params.model_copy(update={"bag_of_features": params.bag_of_features.model_copy(update={"evidence_pushes": evidence_pushes})})
+    # raw word shares: with idf the torn query below is no longer as far from a's views as from b's
+    update = {"evidence_pushes": evidence_pushes, "evidence": evidence, "idf_weighting": False}
+    return params.model_copy(update={"bag_of_features": params.bag_of_features.model_copy(update=update)})
 
 
 def test_a_scenes_queries_after_pushes_are_decided_with_the_previous_pushes_of_the_same_hypothesis():
@@ -273,6 +275,8 @@ def test_a_scenes_queries_after_pushes_are_decided_with_the_previous_pushes_of_t
     assert classify_scene(alone, steps) == ["a" if k == 1 else "unknown" for k in range(5)]
     # push 2 with push 1's clear query: a; the initial queries and the next hypothesis' first push stay alone
     assert classify_scene(together, steps) == ["unknown", "a", "a", "unknown", "unknown"]
+    for evidence in ("histogram", "distance"):  # every push of the hypothesis, accumulated or by mean distance: the same windows
+        assert classify_scene(database_after([], _learned(), None, _evidence_params(0, evidence)), steps) == classify_scene(together, steps)
     scenes = [{"target": "a", "steps": steps}]
     assert score(scenes, {k: alone for k in ("0", "1", "2", "3", "5")}, alone, {"a"})["rate_by_pushes"]["2"] == 0.0
     assert score(scenes, {k: together for k in ("0", "1", "2", "3", "5")}, together, {"a"})["rate_by_pushes"]["2"] == 100.0
