@@ -16,7 +16,8 @@
   one); two views without (every textured view, and every view with the region features off) are
   compared exactly as before, so the textured objects' figures do not change.
 * A query is labelled by its ``k`` nearest stored views (majority, ties to the nearest); it is
-  rejected as unknown when even the nearest view is farther than ``reject_distance``, or when the
+  rejected as unknown when even the nearest view is farther than ``reject_distance_alone`` (a query decided
+  alone) or ``reject_distance`` (queries of several pushes decided together), or when the
   nearest view of any other object is less than ``reject_ratio`` times as far as the winner's
   nearest view (Lowe's ratio test over objects rather than descriptors: ours).
 * Evidence over pushes (``evidence_pushes``, ``evidence``): the queries after several pushes of one object are
@@ -66,12 +67,19 @@ class BagOfFeaturesParams(ParamGroup):
         1.0, ge=0, le=1, description="The region term's distance when only one of two views holds a region histogram "
         "(1: as disjoint histograms; a uniform object is not a textured one).")
     reject_distance: float = Field(
-        1.55, gt=0, description="A query farther than this (combined distance) from every stored view is an unknown object. "
+        1.55, gt=0, description="Queries decided together (evidence over pushes) farther than this (combined distance) from "
+        "every stored view are an unknown object (one query alone: reject_distance_alone). "
         "1.55 with accumulated histograms over all pushes and idf weighting: the middle of the gap, on bench recognition's "
         "validation scenes after 5 pushes (`--validation`, seeds and unknown objects the test scenes never show), between "
         "the farthest correctly recognised known object (1.509) and the nearest unknown one (1.569) (session 9); 1.75 with "
         "session 8's rule (evidence 'distance' over 2 pushes, no idf), 1.6 before."
     )
+    reject_distance_alone: float = Field(
+        1.75, gt=0, description="reject_distance for a query decided alone (an initial hypothesis, the first push; every "
+        "query with evidence_pushes 1): one query's sparse word histogram lies farther from every view than several "
+        "accumulated ones. 1.75, session 8's reject_distance chosen on the validation scenes, where the queries after "
+        "0 and 1 pushes were decided alone as now: with it their validation figures are session 8's (77.8 / 75.0 % "
+        "known right, 84.6 / 90.0 % unknown rejected) instead of 75.6 / 68.2 % and 100 / 100 % with 1.55.")
     reject_ratio: float = Field(
         1.04, ge=1, description="A query is also unknown when another object's nearest view is less than this many times "
         "as far as the winner's nearest view (an unknown object lies about as far from several known ones); 1 turns it off. "
@@ -315,11 +323,14 @@ class ObjectDatabase:
         if len(queries) == 1:
             return self.decide(self.distances(*queries[0]))
         if self.params.evidence == "histogram":
-            return self.decide(self.distances(*accumulated(queries)))
-        return self.decide(np.mean([self.distances(*q) for q in queries], axis=0))
+            return self.decide(self.distances(*accumulated(queries)), alone=False)
+        return self.decide(np.mean([self.distances(*q) for q in queries], axis=0), alone=False)
 
-    def decide(self, distance: NDArray[np.float64]) -> Recognition:
-        """The k-nearest-neighbour decision with rejection on a query's distance (n_views,) to every stored view."""
+    def decide(self, distance: NDArray[np.float64], alone: bool = True) -> Recognition:
+        """The k-nearest-neighbour decision with rejection on a query's distance (n_views,) to every stored view.
+
+        ``alone``: one query's distance (rejected beyond ``reject_distance_alone``), else several queries decided
+        together (beyond ``reject_distance``)."""
         order = np.argsort(distance, kind="stable")[: self.params.k_neighbours]
         neighbours = tuple(self.views[i].label for i in order)
         nearest = float(distance[order[0]])
@@ -329,7 +340,8 @@ class ObjectDatabase:
         mine = np.array([v.label == label for v in self.views])
         own, other = float(distance[mine].min()), float(distance[~mine].min()) if not mine.all() else float("inf")
         ratio = other / own if own > 0 else float("inf")
-        if nearest > self.params.reject_distance or ratio < self.params.reject_ratio:
+        limit = self.params.reject_distance_alone if alone else self.params.reject_distance
+        if nearest > limit or ratio < self.params.reject_ratio:
             return Recognition(UNKNOWN, 0.0, nearest, neighbours, ratio)
         return Recognition(label, best / len(neighbours), nearest, neighbours, ratio)
 

@@ -196,3 +196,16 @@ def test_idf_weighting_discounts_words_every_view_shows():
     assert weighted.word_weights()[4] == pytest.approx(np.log(5 / 2))
     shared = ObjectDatabase(params, [View("a", _onehot(2, 0, 1), colour), View("b", _onehot(2, 0, 1), colour)])
     assert shared.word_weights() is None  # every word in every view: the raw shares
+
+
+def test_a_query_decided_alone_is_rejected_beyond_its_own_distance_and_queries_decided_together_beyond_reject_distance():
+    colour = np.full(4, 0.25)
+    params = BagOfFeaturesParams(reject_distance=0.15, reject_distance_alone=0.3, reject_ratio=1.0, idf_weighting=False)
+    database = ObjectDatabase(params, [View("a", _onehot(8, 0, 1), colour), View("b", _onehot(8, 4, 5), colour)])
+    near = (_onehot(8, 0, 1, 2), colour, None)  # chi-squared 0.2 to a's view
+    assert database.recognise(*near[:2]).distance == pytest.approx(0.2)
+    assert database.recognise(*near[:2]).label == "a" and database.recognise_all([near]).label == "a"  # alone: 0.2 <= 0.3
+    assert database.recognise_all([near, near]).label == UNKNOWN  # together: 0.2 > 0.15
+    for evidence in ("histogram", "distance"):
+        same = ObjectDatabase(params.model_copy(update={"evidence": evidence, "reject_distance": 0.3}), database.views)
+        assert same.recognise_all([near, near]).label == "a"
