@@ -31,8 +31,8 @@ class _Recorder:
         self.lines.append(text)
 
 
-def _node(evidence_pushes: int, evidence: str = "distance") -> tuple[Recognize, _Recorder]:
-    params = BagOfFeaturesParams(evidence_pushes=evidence_pushes, evidence=evidence)
+def _node(evidence_pushes: int, evidence: str = "distance", **rule) -> tuple[Recognize, _Recorder]:
+    params = BagOfFeaturesParams(evidence_pushes=evidence_pushes, evidence=evidence, **rule)
     recorder = _Recorder()
     session = SimpleNamespace(vocabulary=object(), recorder=recorder, regions=None)
     node = Recognize("Recognize", session, params, store="unused")
@@ -98,3 +98,20 @@ def test_after_push_3_every_push_of_the_hypothesis_decides_accumulated_or_by_mea
     assert [r.pushes for r in results] == [0, 1, 2, 3]
     assert results[-1].recognition.label == label and results[-1].recognition.distance == pytest.approx(distance)
     assert recorder.lines[-1].startswith("after 3 pushes: " + ("unknown object" if label == UNKNOWN else "a "))
+
+
+def test_the_first_push_is_decided_alone_with_its_own_reject_distance_and_the_second_with_the_first_against_reject_distance():
+    node, recorder = _node(0, "histogram", reject_distance=0.3, reject_distance_alone=0.4, idf_weighting=False)
+    near = 0.5 * (_bof(0) + _bof(1))  # chi-squared 1/3 to a's views
+    reader = py_trees.blackboard.Client(name="check")
+    reader.register_key(RESULTS, access=Access.READ)
+    _script([_step(0, _bof(0))], pushes=1, visible=near)
+    node.tick_once()
+    first = reader.get(RESULTS)[-1]
+    assert node.status == Status.SUCCESS and first.pushes == 1 and first.recognition.label == "a"  # alone: 1/3 <= 0.4
+    assert first.recognition.distance == pytest.approx(1 / 3)
+    _script(reader.get(RESULTS), pushes=2, visible=near)
+    node.tick_once()
+    second = reader.get(RESULTS)[-1]
+    assert node.status == Status.SUCCESS and second.pushes == 2 and second.recognition.label == UNKNOWN  # together: 1/3 > 0.3
+    assert recorder.lines[-1].startswith("after 2 pushes: unknown object")
