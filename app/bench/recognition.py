@@ -745,7 +745,7 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
     No learning run: the database is the one the last full study saved (``<store>/objects/database.npz``).
     Each scene is drawn exactly as in the full study (same generator, same world seed), so its queries
     are the study's for the same code. Figures: every scene's index, target, seed, status and queries
-    (stage, truth, the full database's label); no Table II rates.
+    (stage, truth, the full database's label), and whether the tree's own labels are those; no Table II rates.
     """
     log = progress or (lambda message: None)
     params = study.params()
@@ -768,6 +768,8 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
         scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
                        "known": k < known, "error": outcome.error,
                        "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, classify_scene(database, steps))],
+                       # the tree's Recognize node decided each query as the bench does (the same rule, the same windows)
+                       "tree_labels_agree": [s["tree_label"] for s in steps] == classify_scene(database, steps),
                        "reached_pushes": max((s["pushes"] for s in steps if s["truth"] == tasks[k].spec.target), default=None)})
     return {"only": chosen, "database": str(Path(store) / "objects" / "database.npz"), "scenes": scenes,
             "recognition_wall_s": round(run.wall_s, 1)}

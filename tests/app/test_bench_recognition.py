@@ -160,7 +160,7 @@ def test_only_names_test_scenes_by_index_and_range_and_the_option_when_wrong():
 def test_one_test_scene_alone_gives_the_queries_it_gave_in_the_full_study(small_study):
     figures = run_recognition_benchmark(small_study, Backend(workers=1))
     alone = run_only_scenes(small_study, "1")
-    assert alone["only"] == [1] and alone["scenes"][0]["error"] is None
+    assert alone["only"] == [1] and alone["scenes"][0]["error"] is None and alone["scenes"][0]["tree_labels_agree"]
     assert [tuple(q) for q in alone["scenes"][0]["queries"]] == [tuple(q) for q in figures["test_scene_queries"][1]["queries"]]
 
 
