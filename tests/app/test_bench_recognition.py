@@ -206,7 +206,8 @@ def _rescore_store(tmp_path, reject_distance: float | None) -> tuple[Recognition
     _save_queries(store, learned, scenes)
     text = small_explore_world_text(store)
     if reject_distance is not None:
-        text += f"\n[params.bag_of_features]\nreject_distance = {reject_distance}\n"
+        # a query decided alone (these are) is rejected past reject_distance_alone
+        text += f"\n[params.bag_of_features]\nreject_distance = {reject_distance}\nreject_distance_alone = {reject_distance}\n"
     world = tmp_path / "world.toml"
     world.write_text(text, encoding="utf-8")
     return RecognitionStudy(world=world, store_root=store), scenes
