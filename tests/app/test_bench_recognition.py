@@ -160,7 +160,7 @@ def test_only_names_test_scenes_by_index_and_range_and_the_option_when_wrong():
 def test_one_test_scene_alone_gives_the_queries_it_gave_in_the_full_study(small_study):
     figures = run_recognition_benchmark(small_study, Backend(workers=1))
     alone = run_only_scenes(small_study, "1")
-    assert alone["only"] == [1] and alone["scenes"][0]["error"] is None
+    assert alone["only"] == [1] and alone["scenes"][0]["error"] is None and alone["scenes"][0]["tree_labels_agree"]
     assert [tuple(q) for q in alone["scenes"][0]["queries"]] == [tuple(q) for q in figures["test_scene_queries"][1]["queries"]]
 
 
@@ -206,7 +206,8 @@ def _rescore_store(tmp_path, reject_distance: float | None) -> tuple[Recognition
     _save_queries(store, learned, scenes)
     text = small_explore_world_text(store)
     if reject_distance is not None:
-        text += f"\n[params.bag_of_features]\nreject_distance = {reject_distance}\n"
+        # a query decided alone (these are) is rejected past reject_distance_alone
+        text += f"\n[params.bag_of_features]\nreject_distance = {reject_distance}\nreject_distance_alone = {reject_distance}\n"
     world = tmp_path / "world.toml"
     world.write_text(text, encoding="utf-8")
     return RecognitionStudy(world=world, store_root=store), scenes
@@ -255,9 +256,11 @@ def test_validation_scenes_are_drawn_like_the_test_scenes_from_their_own_seeds_a
     assert all(v.spec.placed != t.spec.placed for v, t in zip(valid, tests))  # other poses and clutter
 
 
-def _evidence_params(evidence_pushes: int) -> Params:
+def _evidence_params(evidence_pushes: int, evidence: str = "histogram") -> Params:
     params = Params()
-    return params.model_copy(update={"bag_of_features": params.bag_of_features.model_copy(update={"evidence_pushes": evidence_pushes})})
+    # raw word shares: with idf the torn query below is no longer as far from a's views as from b's
+    update = {"evidence_pushes": evidence_pushes, "evidence": evidence, "idf_weighting": False}
+    return params.model_copy(update={"bag_of_features": params.bag_of_features.model_copy(update=update)})
 
 
 def test_a_scenes_queries_after_pushes_are_decided_with_the_previous_pushes_of_the_same_hypothesis():
@@ -273,6 +276,8 @@ def test_a_scenes_queries_after_pushes_are_decided_with_the_previous_pushes_of_t
     assert classify_scene(alone, steps) == ["a" if k == 1 else "unknown" for k in range(5)]
     # push 2 with push 1's clear query: a; the initial queries and the next hypothesis' first push stay alone
     assert classify_scene(together, steps) == ["unknown", "a", "a", "unknown", "unknown"]
+    for evidence in ("histogram", "distance"):  # every push of the hypothesis, accumulated or by mean distance: the same windows
+        assert classify_scene(database_after([], _learned(), None, _evidence_params(0, evidence)), steps) == classify_scene(together, steps)
     scenes = [{"target": "a", "steps": steps}]
     assert score(scenes, {k: alone for k in ("0", "1", "2", "3", "5")}, alone, {"a"})["rate_by_pushes"]["2"] == 0.0
     assert score(scenes, {k: together for k in ("0", "1", "2", "3", "5")}, together, {"a"})["rate_by_pushes"]["2"] == 100.0
