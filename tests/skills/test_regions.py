@@ -263,6 +263,13 @@ def test_with_region_labels_adds_the_searched_regions_points_only_with_right_sea
     _, off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched.model_copy(
         update={"right_search": False})), stereo)
     assert np.count_nonzero(on >= 0) >= 30 and np.count_nonzero(off >= 0) == 0
+    # matched as usual, the search adds nothing: a region the matched ones cover is not searched (it would add its points twice)
+    usual = RegionParams(enabled=True)
+    with_search, labels = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=usual), stereo)
+    without, labels_off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=usual.model_copy(
+        update={"right_search": False})), stereo)
+    assert np.array_equal(labels, labels_off) and np.array_equal(with_search.points_base, without.points_base)
+    assert np.count_nonzero(labels >= 0) > 0
 
 
 def test_a_region_beside_texture_is_kept_only_when_that_texture_lies_behind_it():
