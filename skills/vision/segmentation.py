@@ -25,7 +25,8 @@ from scipy.spatial import cKDTree
 from skills.config import ParamGroup
 from skills.transforms import transform_points
 from skills.vision.camera import StereoCalibration
-from skills.vision.regions import RegionParams, detect_regions, match_regions, region_points, untextured
+from skills.vision.regions import (RegionParams, detect_regions, in_front_of_texture, match_regions, region_points, search_regions,
+                                   untextured)
 from skills.vision.stereo import StereoMatches, StereoMatchParams, to_gray
 
 
@@ -314,7 +315,7 @@ def with_region_labels(
 ) -> tuple[StereoMatches, NDArray[np.intp]]:
     """``matches`` followed by the edge points of uniform regions not surrounded by texture, and each point's region label.
 
-    ``labels`` (n,): -1 for a point feature of ``matches``, else the index of the matched region pair
+    ``labels`` (n,): -1 for a point feature of ``matches``, else the index of the matched region pair (then of the regions found by the right-image search, ``right_search``)
     the edge point came from (the points of one label lie on the outline of one uniform face: the
     two silhouette edges of a uniform cylinder or face-on box share it).
 
@@ -329,12 +330,32 @@ def with_region_labels(
     none = np.full(len(matches), -1, dtype=np.intp)
     if not regions.enabled:
         return matches, none
-    left = untextured(detect_regions(left_rgb, regions), texture_mask(left_rgb, params), regions, matches.uv_left)
+    detected = detect_regions(left_rgb, regions)
+    clean = untextured(detected, texture_mask(left_rgb, params), regions, matches.uv_left)
+    # with depth_check the regions left out beside texture are candidates too, kept below if that texture lies elsewhere in depth
+    kept_ids = {id(r) for r in clean}
+    left = clean + ([r for r in detected if id(r) not in kept_ids] if regions.depth_check and len(matches) else [])
     if not left:
         return matches, none
     right = detect_regions(right_rgb, regions)
     pairs = match_regions(left, right, regions, stereo.min_disparity_px, stereo.max_disparity_px)
-    found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions)
+    matched = {i for i, _ in pairs}
+    covered = np.zeros(left_rgb.shape[:2], bool)
+    for i in matched:
+        covered |= left[i].mask
+    # searched: the regions no pair matched that the matched ones do not already cover (an object left without points)
+    unmatched = [i for i in range(len(left)) if i not in matched
+                 and np.count_nonzero(left[i].mask & covered) < regions.search_max_covered * left[i].area_px]
+    searched = search_regions(left_rgb, right_rgb, left, unmatched, regions, stereo.min_disparity_px,
+                              stereo.max_disparity_px) if regions.right_search else {}
+    if len(left) > len(clean):
+        disparities = matches.uv_left[:, 0] - matches.uv_right[:, 0]
+        region_disparity = {i: float(left[i].centroid_uv[0] - right[j].centroid_uv[0]) for i, j in pairs} | searched
+        accepted = {i for i, d in region_disparity.items()
+                    if i < len(clean) or in_front_of_texture(left[i], d, matches.uv_left, disparities, regions)}
+        pairs = [(i, j) for i, j in pairs if i in accepted]
+        searched = {i: d for i, d in searched.items() if i in accepted}
+    found = region_points(left_rgb, right_rgb, left, right, pairs, calibration, regions, searched)
     depth = found.points_cam[:, 2]
     keep = np.isfinite(depth) & (depth >= stereo.min_depth_m) & (depth <= stereo.max_depth_m)
     if len(matches) and keep.any():  # a point feature already there describes the spot better

@@ -15,7 +15,8 @@ from skills.learning.accumulation import AccumulationParams, FeatureSet, ObjectM
 from skills.transforms import transform_from, transform_points
 from skills.vision.camera import PinholeIntrinsics, StereoCalibration
 from skills.vision.reidentify import centroid_motion, refine_motion
-from skills.vision.regions import Region, RegionParams, detect_regions, match_regions, region_descriptor, region_points, untextured
+from skills.vision.regions import (Region, RegionParams, detect_regions, in_front_of_texture, match_regions, region_descriptor, region_points,
+                                   search_regions, untextured)
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams, texture_mask, with_region_labels, with_region_points
 from skills.vision.stereo import StereoMatches, StereoMatchParams, match_stereo
@@ -211,3 +212,77 @@ def test_region_labels_name_the_region_each_added_edge_point_outlines():
     assert np.count_nonzero(labels >= 0) == count > 0 and np.all(labels[len(base):] >= 0)
     off, none = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=RegionParams(enabled=False)), stereo)
     assert off is base and np.all(none == -1) and len(none) == len(base)
+
+
+def _true_disparity(region: Region, pose: np.ndarray) -> float:
+    """The disparity (px) of the box's centre, the region's expected one to within its depth extent."""
+    return K.fx * BASELINE_M / float(pose[2, 3])
+
+
+def test_a_left_region_without_a_right_region_is_found_by_searching_the_right_image():
+    pose = box_pose(10.0)
+    left, right = stereo_pair(pose, seed=5)
+    params = RegionParams(enabled=True)
+    regions = detect_regions(left, params)
+    found = search_regions(left, right, regions, list(range(len(regions))), params, 1.0, 200.0)
+    assert found  # the faces (and their union) are found without any right-image region
+    expected = _true_disparity(regions[0], pose)
+    assert all(abs(d - expected) < 8.0 for d in found.values())  # within the box's depth extent of ~5 px
+    points = region_points(left, right, regions, [], [], CALIBRATION, params, found)
+    assert len(points) >= 30 and set(np.unique(points.region)) <= set(range(len(found)))
+    assert np.median(distance_to_box(points.points_cam, SIZE, pose)) < 0.004
+    matched = region_points(left, right, regions, detect_regions(right, params), match_regions(regions, detect_regions(right, params), params, 1.0, 200.0),
+                            CALIBRATION, params)
+    assert np.median(distance_to_box(points.points_cam, SIZE, pose)) < 2 * max(np.median(distance_to_box(matched.points_cam, SIZE, pose)), 0.001)
+
+
+def test_the_right_image_search_gives_nothing_where_the_region_is_absent_or_ambiguous():
+    pose = box_pose(10.0)
+    left, right = stereo_pair(pose, seed=5)
+    params = RegionParams(enabled=True)
+    regions = detect_regions(left, params)
+    everything = list(range(len(regions)))
+    empty = np.clip(np.random.default_rng(2).normal(0, 1.5, right.shape) + np.array(BACKGROUND), 0, 255).astype(np.uint8)
+    assert search_regions(left, empty, regions, everything, params, 1.0, 200.0) == {}  # hidden in the right image: flat cost
+    u0, v0, u1, v1 = regions[0].bbox
+    expected = int(round(_true_disparity(regions[0], pose)))
+    twice = right.copy()  # a twin of the box 120 px further left in the right image (disparity 120 px larger, still in range)
+    crop = right[v0 - 8:v1 + 8, u0 - expected - 8:u1 - expected + 8]
+    twice[v0 - 8:v1 + 8, u0 - expected - 128:u1 - expected - 112] = crop
+    assert 0 not in search_regions(left, twice, regions, everything, params, 1.0, 200.0)
+    assert 0 in search_regions(left, twice, regions, everything, params, 1.0, expected + 60.0)  # the range excludes the twin
+
+
+def test_with_region_labels_adds_the_searched_regions_points_only_with_right_search_on():
+    left, right = stereo_pair(box_pose(10.0), seed=11)
+    stereo = StereoMatchParams()
+    base = match_stereo(left, right, CALIBRATION, stereo)
+    # colour_distance so small that no right region matches: as when the right region merges with a neighbour
+    unmatched = RegionParams(enabled=True, color_distance=1e-3)
+    _, on = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched), stereo)
+    _, off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=unmatched.model_copy(
+        update={"right_search": False})), stereo)
+    assert np.count_nonzero(on >= 0) >= 30 and np.count_nonzero(off >= 0) == 0
+    # matched as usual, the search adds nothing: a region the matched ones cover is not searched (it would add its points twice)
+    usual = RegionParams(enabled=True)
+    with_search, labels = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=usual), stereo)
+    without, labels_off = with_region_labels(left, right, CALIBRATION, base, SegmentationParams(regions=usual.model_copy(
+        update={"right_search": False})), stereo)
+    assert np.array_equal(labels, labels_off) and np.array_equal(with_search.points_base, without.points_base)
+    assert np.count_nonzero(labels >= 0) > 0
+
+
+def test_a_region_beside_texture_is_kept_only_when_that_texture_lies_behind_it():
+    params = RegionParams()
+    region = _region(300, (0.7, 2.0))  # columns 300-389, rows 160-280, disparity 60 px
+    rng = np.random.default_rng(3)
+    above = np.column_stack((rng.uniform(300, 390, 20), rng.uniform(148, 158, 20)))  # corners along its top edge
+    far_away = np.array([[100.0, 100.0], [600.0, 400.0]])
+    uv = np.vstack((above, far_away))
+    behind = np.concatenate((np.full(20, 40.0), [60.0, 60.0]))  # a neighbour 20 px of disparity behind (the far ones do not count)
+    assert in_front_of_texture(region, 60.0, uv, behind, params)
+    same = np.concatenate((rng.uniform(57.0, 63.0, 20), [40.0, 40.0]))  # the region's own corners: a patch of a textured object
+    assert not in_front_of_texture(region, 60.0, uv, same, params)
+    in_front = np.concatenate((np.full(20, 80.0), [40.0, 40.0]))  # texture in front of it hides part of it: not a neighbour behind
+    assert not in_front_of_texture(region, 60.0, uv, in_front, params)
+    assert not in_front_of_texture(region, 60.0, far_away, np.array([40.0, 40.0]), params)  # no point near it: no depth evidence
