@@ -100,7 +100,7 @@ from py_trees.common import Access, Status
 
 from behaviours.explore_focus import near_side_at_focus, occluder_of_focus, search_candidates
 from behaviours.explore_params import ExploreParams
-from behaviours.explore_target import choose_target, direct_first, jammed_arm, on_push_path
+from behaviours.explore_target import choose_target, direct_first, jammed_arm, motion_on_path, on_push_path
 from behaviours.gaze import GazeAt, GazeAtPoint, LookParams
 from behaviours.keys import ARM_PREDICTED_END as PREDICTED_END
 from behaviours.keys import ARM_REASON
@@ -1370,14 +1370,37 @@ class ObjectGone(_Exploring):
 
 
 def verify_push(model: ObjectModel, before: Scene, after: Scene, rng: np.random.Generator, accumulation: AccumulationParams,
-                sift_size_px: float, prior: RigidMotion | None = None, members: NDArray[np.intp] | None = None) -> PushOutcome:
+                sift_size_px: float, prior: RigidMotion | None = None, members: NDArray[np.intp] | None = None,
+                plausible: Callable[[RigidMotion], bool] | None = None) -> PushOutcome:
     """:meth:`ObjectModel.update` across a push, the after frame also described at other keypoint angles (a push turns the object);
-    ``prior`` and ``members``: the motion and the after points of the object found by its regions."""
+    ``prior`` and ``members``: the motion and the after points of the object found by its regions; ``plausible``: whether a
+    motion can be the push's (:func:`push_plausible`)."""
     rotated = []
     if after.image is not None:
         rotated = describe_rotated(to_gray(after.image), after.features.uv, after.features.descriptors,
                                    accumulation.rotation_search_deg, sift_size_px)
-    return model.update(before.features, after.features, rng, rotated, prior, members)
+    return model.update(before.features, after.features, rng, rotated, prior, members, plausible)
+
+
+def push_plausible(model: ObjectModel, start_xy: NDArray[np.float64], end_xy: NDArray[np.float64] | None,
+                   explore: ExploreParams) -> Callable[[RigidMotion], bool] | None:
+    """Whether a motion of ``model`` (as it stands before the push) can be a push's from ``start_xy`` (2,) (the centre the skill
+    was queried with) towards about ``end_xy`` (2,): the motion moves the features' centre, and the object's centre with
+    it, forward along the push and near its path (:func:`behaviours.explore_target.motion_on_path`). None (any motion)
+    with ``forward_pushes`` off or without a predicted end."""
+    if not explore.forward_pushes or end_xy is None:
+        return None
+    members = model.confirmed or model.features
+    if not members:
+        return None
+    centre = np.array([f.position for f in members]).mean(axis=0)
+    start, end = np.asarray(start_xy, dtype=float)[:2], np.asarray(end_xy, dtype=float)[:2]
+
+    def plausible(motion: RigidMotion) -> bool:
+        moved = start + (motion.apply(centre)[0] - centre)[:2]
+        return motion_on_path(start, moved, end, explore.push_path_radius_m, explore.push_back_m)
+
+    return plausible
 
 
 def region_motion(model: ObjectModel, color: NDArray[np.float64] | None, after: Scene, hypotheses: list[NDArray[np.intp]],
@@ -1536,7 +1559,9 @@ class VerifyBringBack(_Exploring):
         end = _get(self.bb, PREDICTED_END)
         sized = [h for h in self.perception.hypotheses(after) if len(h) >= self.explore.min_features]
         moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
-                           self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m),
+                           self.bag_of_features,
+                           lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m,
+                                                   self.explore.push_back_m if self.explore.forward_pushes else None),
                            sole=True)
         if isinstance(moved, MovedFind):
             self.bb.set(MOVED_TO, moved)
@@ -1800,7 +1825,11 @@ class VerifyAndAccumulate(_Exploring):
             by_region = region_motion(model, _get(self.bb, COLOR), after, [h for h in found if len(h) >= self.explore.min_features],
                                       self.session.regions, self.bag_of_features)
         outcome = verify_push(model, before, after, self.rng, self.accumulation, self.sift_size_px,
-                              *((None, None) if by_region is None else (by_region[0], by_region[2])))
+                              *((None, None) if by_region is None else (by_region[0], by_region[2])),
+                              plausible=push_plausible(model, position[:2], _get(self.bb, PREDICTED_END), self.explore))
+        if outcome.implausible:
+            self.recorder.log_text("explore/verify", f"{outcome.implausible} motions that no push makes (behind where the object "
+                                   "stood, or off the push's path) passed over")
         if by_region is not None and outcome.motion is by_region[0]:
             seen = sum(f.visible for f in model.confirmed)
             how = f"{seen} confirmed features seen again, {outcome.candidates_added} candidates from its {len(by_region[2])} points"
@@ -1859,7 +1888,8 @@ class VerifyAndAccumulate(_Exploring):
             last_seen: Scene = _get(self.bb, PUSHED_FROM, before)
             end = _get(self.bb, PREDICTED_END)  # only where the push can have taken it (explore_target.on_push_path)
             moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
-                               self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m),
+                               self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m,
+                                                                             self._back_m()),
                                sole=True)
             if isinstance(moved, MovedFind):
                 self.bb.set(MOVED_TO, moved)
@@ -1893,6 +1923,10 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = "no motion: pushing again"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again{why}")
         return Status.SUCCESS
+
+    def _back_m(self) -> float | None:
+        """How far behind its start a followed hypothesis may lie (``forward_pushes``), None: anywhere near the path."""
+        return self.explore.push_back_m if self.explore.forward_pushes else None
 
     def _turned(self, push: int, tilt: float, model: ObjectModel, z_before: dict[int, float]) -> str:
         """How a verified push tipped the object over ("" if it did not).

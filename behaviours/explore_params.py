@@ -174,6 +174,20 @@ class ExploreParams(ParamGroup):
         "edge, the push line must still meet the object (PushParams.contact_offset_m); a push that misses moves nothing "
         "again, m (ours)."
     )
+    forward_pushes: bool = Field(
+        True, description="A push moves the object forward along its direction: a motion the push's verification estimates "
+        "that takes the object's centre more than push_back_m behind where it stood (against the push) or farther than "
+        "push_path_radius_m from its path (from where it stood to the predicted end) is passed over for the next best one "
+        "(a look-alike neighbour's features agree on it), and a hypothesis followed by colour after a push or bring-back "
+        "must not lie behind its start either (ours; bench recognition test scenes 25 and 43: a can's model followed a "
+        "neighbour 23 cm behind and beside it, a still cylinder beside the start was taken for the pushed box; both runs "
+        "ended out of reach). Off: any motion, and any hypothesis near the path, as before."
+    )
+    push_back_m: float = Field(
+        0.03, ge=0, description="How far behind where the object stood, along the push, its moved centre (or a followed "
+        "hypothesis' median) may lie and still be the push's doing (forward_pushes), m (ours: a centre guessed from the "
+        "camera-facing features is off by a few cm, and a jammed push leaves the object where it stood)."
+    )
     push_path_radius_m: float = Field(
         0.15, gt=0, description="A push that took the object out of its features' sight is followed by colour only to a "
         "hypothesis one of whose points lies this close to the push's path (from where the object stood to the skill's "

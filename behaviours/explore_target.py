@@ -12,6 +12,12 @@ Rules, all pure functions of what the tree already knows (no ports):
   the skill's predicted end; a hypothesis found by colour after a push is the object only if it lies
   within ``ExploreParams.push_path_radius_m`` of that path (world 20: a push from (0.55, -0.02) m
   predicted to end near (0.57, 0.09) m was "followed" by colour to a neighbour at (0.76, 0.31) m).
+- :func:`motion_on_path`: the same for a motion the push's verification estimated: a motion that takes the
+  object's centre behind where it stood (against the push) or off the path is not the push's (recognition
+  test scene 25: a can pushed towards the target point "moved" 23 cm back to a look-alike neighbour,
+  whose features the model then followed out of reach); :func:`on_push_path` with ``back_m`` likewise
+  leaves out a neighbour beside the start (test scene 43: a still cylinder 15 cm from the start,
+  behind it along the push, was taken for the box the push had moved, the only hypothesis "moved").
 - :func:`jammed_arm`: a push that moved nothing of an object pushed again names the arm whose direction is blocked
   (world 31: a book pushed into a neighbour three times by the arm on its side); the other arm pushes it next.
 """
@@ -62,18 +68,44 @@ def distance_to_path(point_xy: NDArray[np.float64], start_xy: NDArray[np.float64
     return float(np.linalg.norm(p - (a + t * d)))
 
 
-def on_push_path(points_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64] | None,
-                 radius_m: float) -> bool:
-    """Whether a hypothesis whose points are ``points_xy`` (k, 2) lies where a push from ``start_xy`` (2,) to about ``end_xy``
-    (2,) can have taken the object: its nearest point within ``radius_m`` of the path. No predicted end (a skill that
-    predicts none): anywhere.
+def along_path(point_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64]) -> float:
+    """How far (m) ``point_xy`` (2,) lies ahead of ``start_xy`` (2,) in the direction of ``end_xy`` (2,) on the table plane
+    (negative: behind the start, against the push); 0 when start and end coincide (no direction)."""
+    p, a, b = (np.asarray(v, dtype=float)[:2] for v in (point_xy, start_xy, end_xy))
+    d = b - a
+    norm = float(np.linalg.norm(d))
+    return 0.0 if norm == 0.0 else float((p - a) @ d / norm)
 
-    The nearest point, not the median: a large object's features lie on its camera-facing faces, up to
-    half its size from its centre, which the path follows.
+
+def on_push_path(points_xy: NDArray[np.float64], start_xy: NDArray[np.float64], end_xy: NDArray[np.float64] | None,
+                 radius_m: float, back_m: float | None = None) -> bool:
+    """Whether a hypothesis whose points are ``points_xy`` (k, 2) lies where a push from ``start_xy`` (2,) to about ``end_xy``
+    (2,) can have taken the object: its nearest point within ``radius_m`` of the path and, with ``back_m``, its median no
+    more than ``back_m`` behind the start along the push (:func:`along_path`: a push never moves the object backwards;
+    a neighbour beside the start lies within ``radius_m`` of the path). No predicted end (a skill that predicts none):
+    anywhere.
+
+    The nearest point, not the median, for the distance: a large object's features lie on its camera-facing faces, up
+    to half its size from its centre, which the path follows.
     """
     if end_xy is None or not len(points_xy):
         return end_xy is None
-    return min(distance_to_path(p, start_xy, end_xy) for p in np.asarray(points_xy, dtype=float)[:, :2]) <= radius_m
+    xy = np.asarray(points_xy, dtype=float)[:, :2]
+    if back_m is not None and along_path(np.median(xy, axis=0), start_xy, end_xy) < -back_m:
+        return False
+    return min(distance_to_path(p, start_xy, end_xy) for p in xy) <= radius_m
+
+
+def motion_on_path(start_xy: NDArray[np.float64], moved_xy: NDArray[np.float64], end_xy: NDArray[np.float64] | None,
+                   radius_m: float, back_m: float) -> bool:
+    """Whether a verified motion that takes the object's centre from ``start_xy`` (2,) to ``moved_xy`` (2,) can be a push's
+    towards about ``end_xy`` (2,): the moved centre within ``radius_m`` of the path and no more than ``back_m`` behind the
+    start along it. No predicted end: any motion (issue 13: a motion matched on a look-alike neighbour 23 cm behind
+    and beside the pushed can was taken as the push's, and the model followed the neighbour out of reach)."""
+    if end_xy is None:
+        return True
+    return (along_path(moved_xy, start_xy, end_xy) >= -back_m
+            and distance_to_path(moved_xy, start_xy, end_xy) <= radius_m)
 
 
 def jammed_arm(kinds: list[str], moved: list[bool], replaced: list[bool], arms: list[str]) -> str | None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -143,6 +143,7 @@ class PushOutcome:
     angle_deg: float = 0.0  # the keypoint angle whose matches gave the motion
     matched: int = 0  # motion-estimating features matched at that angle
     guided: int = 0  # features matched guided by the motion
+    implausible: int = 0  # motions that moved the object but no push makes (``ObjectModel.update``'s ``plausible``), passed over
 
 
 def _distances(descriptors: NDArray[np.float32], others: NDArray[np.float32]) -> NDArray[np.float64]:
@@ -249,6 +250,7 @@ class ObjectModel:
         rotated: Sequence[tuple[float, NDArray[np.float32]]] = (),
         prior: RigidMotion | None = None,
         members: NDArray[np.intp] | None = None,
+        plausible: Callable[[RigidMotion], bool] | None = None,
     ) -> PushOutcome:
         """Apply one push: ``before`` and ``after`` are the stereo features of the frames around it.
 
@@ -261,7 +263,10 @@ class ObjectModel:
         prior is taken, a feature follows when one of them lies within the inlier tolerance of where
         the prior puts it, whatever its descriptor (uniform edges' descriptors all look alike), and
         the members no feature claimed become candidates: the model keeps its confirmed features
-        instead of being seeded anew (issue 18). Returns the outcome; when the object did not move (or no motion could be
+        instead of being seeded anew (issue 18). ``plausible``: whether a motion that moved the object can be the push's
+        (the caller knows the push's direction); a descriptor motion it rejects is passed over for the next best (a
+        look-alike neighbour's features agree on a motion no push makes; ``PushOutcome.implausible`` counts them). Returns
+        the outcome; when the object did not move (or no motion could be
         estimated) the model is left unchanged so that another hypothesis can be pushed.
         """
         stacks = [np.stack(f.descriptors) for f in self.features]
@@ -270,6 +275,14 @@ class ObjectModel:
             estimators = [i for i, f in enumerate(self.features) if f.state is FeatureState.CANDIDATE]
         old = np.array([f.position for f in self.features]).reshape(-1, 3)
         best = None  # (inliers, angle, descriptors, matched, motion, pairs)
+        rejected = [0]  # moved motions ``plausible`` turned down
+
+        def kept(motion: RigidMotion | None) -> bool:
+            if motion is None or plausible is None or not motion.moved(self.motion) or plausible(motion):
+                return motion is not None
+            rejected[0] += 1
+            return False
+
         options = sorted([(0.0, after.descriptors)] + [(float(a), d) for a, d in rotated], key=lambda o: abs(o[0]))
         for angle, descriptors in options:
             matched = match_features(stacks, descriptors, self.accumulation)
@@ -277,10 +290,10 @@ class ObjectModel:
             if len(pairs) < 3:
                 continue
             motion = estimate_rigid_motion(old[pairs], after.points_base[matched[pairs]], self.motion, rng)
-            if motion is not None and (best is None or int(motion.inliers.sum()) > best[0]):
+            if kept(motion) and (best is None or int(motion.inliers.sum()) > best[0]):
                 best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
         if best is None or not best[4].moved(self.motion):  # the ratio test may have left too few pairs: loosely again
-            loose = self._loose_motion(stacks, estimators, old, after, options, rng)
+            loose = self._loose_motion(stacks, estimators, old, after, options, rng, kept)
             if loose is not None and (best is None or loose[0] > best[0]):
                 best = loose
         by_regions = None  # the after points that are the object by its regions, when the prior gives the motion
@@ -289,10 +302,10 @@ class ObjectModel:
             best = (0, 0.0, after.descriptors, np.full(len(self.features), -1, np.intp), prior, 0)
             by_regions = None if members is None else np.asarray(members, dtype=np.intp).reshape(-1)
         if best is None:
-            return PushOutcome(False, None)
+            return PushOutcome(False, None, implausible=rejected[0])
         _, angle, descriptors, matched, motion, n_pairs = best
         if not motion.moved(self.motion):
-            return PushOutcome(False, motion, angle_deg=angle, matched=n_pairs)
+            return PushOutcome(False, motion, angle_deg=angle, matched=n_pairs, implausible=rejected[0])
 
         self.pushes += 1
         tolerance = self.motion.inlier_tolerance_m
@@ -337,9 +350,11 @@ class ObjectModel:
             kept.append(feature)
         self.features = kept
         added = self._add_candidates(before, after, descriptors, motion, claimed, by_regions)
-        return PushOutcome(True, motion, candidates_added=added, angle_deg=angle, matched=n_pairs, guided=guided, **counts)
+        return PushOutcome(True, motion, candidates_added=added, angle_deg=angle, matched=n_pairs, guided=guided,
+                           implausible=rejected[0], **counts)
 
-    def _loose_motion(self, stacks, estimators, old, after: FeatureSet, options, rng: np.random.Generator):
+    def _loose_motion(self, stacks, estimators, old, after: FeatureSet, options, rng: np.random.Generator,
+                      kept: Callable[[RigidMotion | None], bool] = lambda motion: motion is not None):
         """A motion from each feature's nearest after descriptor (no ratio test, no cross-check), if it moved the object.
 
         Every estimating feature pairs with its nearest descriptor within ``match_max_distance``; a
@@ -358,6 +373,8 @@ class ObjectModel:
                 continue
             motion = estimate_rigid_motion(old[pairs], after.points_base[nearest[close]], self.motion, rng)
             if motion is None or int(motion.inliers.sum()) < self.accumulation.loose_min_inliers or not motion.moved(self.motion):
+                continue
+            if not kept(motion):  # a motion no push makes (``update``'s ``plausible``)
                 continue
             if best is None or int(motion.inliers.sum()) > best[0]:
                 matched = np.full(len(stacks), -1, np.intp)

@@ -193,3 +193,28 @@ def test_a_texture_repeated_on_the_object_is_matched_without_the_ratio_test():
     assert (match_features([np.stack(f.descriptors) for f in model.features], after.descriptors, model.accumulation)[:20] < 0).all()
     outcome = model.update(before, after, np.random.default_rng(0))
     assert outcome.moved and outcome.confirmed == 20
+
+
+def test_a_motion_the_caller_finds_implausible_is_passed_over_and_the_model_left_unchanged():
+    # the push moved the object 4 cm along +x; a caller that knows the push went along -y rejects that motion
+    scene = Scene()
+    model = model_for(scene)
+    before = scene.frame()
+    scene.push()
+    after = scene.frame()
+    seen = []
+
+    def plausible(motion) -> bool:
+        seen.append(motion.translation.copy())
+        return False
+
+    outcome = model.update(before, after, np.random.default_rng(0), plausible=plausible)
+    assert not outcome.moved and outcome.implausible >= 1 and seen
+    assert [f.state for f in model.features] == [FeatureState.CANDIDATE] * 25 and model.pushes == 0
+    # the same push with a caller that accepts it: verified as without one, nothing passed over
+    scene = Scene()
+    model = model_for(scene)
+    before = scene.frame()
+    scene.push()
+    outcome = model.update(before, scene.frame(), np.random.default_rng(0), plausible=lambda motion: True)
+    assert outcome.moved and outcome.confirmed == 20 and outcome.implausible == 0
