@@ -181,7 +181,9 @@ class ExploreParams(ParamGroup):
         "(a look-alike neighbour's features agree on it), and a hypothesis followed by colour after a push or bring-back "
         "must not lie behind its start either (ours; bench recognition test scenes 25 and 43: a can's model followed a "
         "neighbour 23 cm behind and beside it, a still cylinder beside the start was taken for the pushed box; both runs "
-        "ended out of reach). Off: any motion, and any hypothesis near the path, as before."
+        "ended out of reach after 0 and 1 verified pushes; with it both reach 5, the same store and scenes). Measured: bench "
+        "explore seed 1321000 (20 worlds) 0.85 with and without it, every world's outcome the same; default seed 0.925, "
+        "failing worlds 1, 20, 36 as before; make run unchanged. Off: any motion, and any hypothesis near the path, as before."
     )
     push_back_m: float = Field(
         0.03, ge=0, description="How far behind where the object stood, along the push, its moved centre (or a followed "
