@@ -137,7 +137,7 @@ from skills.learning.accumulation import (
     describe_rotated,
     match_features,
 )
-from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram, color_region_members
+from skills.learning.bag_of_features import BagOfFeaturesParams, Vocabulary, chi2_distance, color_histogram
 from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams, region_histogram
@@ -447,8 +447,7 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
     visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and visible_features:
-        color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features,
-                             np.array([f.position for f in visible_features]))
+        color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
     term = None
@@ -470,16 +469,9 @@ def log_model(recorder: Recorder, model: ObjectModel) -> None:
 
 
 
-def region_color(image: NDArray[np.uint8], uv: NDArray[np.float64], bag_of_features: BagOfFeaturesParams,
-                 points: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Hue-saturation histogram of the convex hull of image points ``uv`` (n, 2) in ``image`` (h, w, 3).
-
-    ``points`` (n, 3): their 3-D positions, m; given (a recognition view or query), the hull spans only the largest
-    group of them linked within ``bag_of_features.color_link_m`` (:func:`color_region_members`)."""
-    uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-    if points is not None:
-        uv = uv[color_region_members(points, bag_of_features.color_link_m)]
-    return color_histogram(image, convex_hull_mask(image.shape[:2], uv), bag_of_features)
+def region_color(image: NDArray[np.uint8], uv: NDArray[np.float64], bag_of_features: BagOfFeaturesParams) -> NDArray[np.float64]:
+    """Hue-saturation histogram of the convex hull of image points ``uv`` (n, 2) in ``image`` (h, w, 3)."""
+    return color_histogram(image, convex_hull_mask(image.shape[:2], np.asarray(uv, dtype=float).reshape(-1, 2)), bag_of_features)
 
 
 def object_centre_xy(position: NDArray[np.float64], camera_xy: NDArray[np.float64], surface_to_centre_m: float) -> NDArray[np.float64]:

@@ -31,8 +31,9 @@ from py_trees.common import Status
 from behaviours import explore
 from behaviours.keys import RECOGNIZE_RESULTS as RESULTS
 from behaviours.params import TaskParams
-from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, evidence_window
+from skills.learning.bag_of_features import UNKNOWN, BagOfFeaturesParams, ObjectDatabase, Recognition, color_histogram, evidence_window
 from skills.motion.generalize import load_npz
+from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.segmentation import TableRegion
 
@@ -58,8 +59,8 @@ def initial_histograms(model, scene: explore.Scene, vocabulary, params: TaskPara
     descriptors = np.stack([f.descriptors[0] for f in model.features]) if model.features else np.zeros((0, 128), np.float32)
     color = None
     if scene.image is not None and model.features:
-        color = explore.region_color(scene.image, np.array([f.uv for f in model.features]), bag_of_features,
-                                     np.array([f.position for f in model.features]))
+        mask = convex_hull_mask(scene.image.shape[:2], np.array([f.uv for f in model.features]))
+        color = color_histogram(scene.image, mask, bag_of_features)
     return vocabulary.histogram(descriptors), color
 
 

@@ -56,18 +56,6 @@ class BagOfFeaturesParams(ParamGroup):
     k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
     hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
     saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
-    color_hue_spread: float = Field(
-        0.0, ge=0, le=0.5, description="Share of each hue bin's mass handed to each of its two neighbouring hue bins "
-        "(cyclic) before two colour histograms are compared, the query's and every view's alike: a shading or pose change "
-        "moves an object's hue by a few degrees, and an object whose hue lies near a bin edge then fills the neighbouring "
-        "bin, which hard bins count as a different colour (ours; 0: hard bins, session 9).")
-    color_link_m: float = Field(
-        0.0, ge=0, description="Issue 13 (scenes 17 and 33): the colour region of a recognition view or query is the convex "
-        "hull of only the largest group of its features linked by 3-D steps of at most this, m; 0: of all of them (session 9). "
-        "A convex hull follows its farthest points: one or two confirmed features on the table or on a neighbour 10-30 cm "
-        "away fill half the region with table (the learned views of 10 of the 15 pushed objects held 27-46 % table colour, "
-        "median), so that a clean query matches none of its object's views. Off until chosen on the validation scenes "
-        "(needs a full study: it changes the learned views too).")
     color_weight: float = Field(
         3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
         "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
@@ -199,41 +187,6 @@ def color_histogram(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], params: Bag
     return hist / total if total > 0 else hist
 
 
-def color_region_members(points: NDArray[np.float64], link_m: float) -> NDArray[np.intp]:
-    """Indices (sorted) of the largest group of ``points`` (n, 3) linked by steps of at most ``link_m`` (single linkage; the
-    group of the lowest index on a tie): the features a colour region spans (``BagOfFeaturesParams.color_link_m``). All of
-    them when ``link_m`` is 0 or there are fewer than 3."""
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    n = len(points)
-    if link_m <= 0 or n < 3:
-        return np.arange(n)
-    linked = np.linalg.norm(points[:, None] - points[None], axis=2) <= link_m
-    group = np.full(n, -1)
-    for start in range(n):
-        if group[start] >= 0:
-            continue
-        group[start], stack = start, [start]
-        while stack:
-            i = stack.pop()
-            for j in np.flatnonzero(linked[i] & (group < 0)):
-                group[j] = start
-                stack.append(int(j))
-    labels, counts = np.unique(group, return_counts=True)
-    return np.flatnonzero(group == labels[np.argmax(counts)])
-
-
-def spread_hue(color: NDArray[np.float64], params: BagOfFeaturesParams) -> NDArray[np.float64]:
-    """Colour histograms (..., hue_bins * saturation_bins) with ``color_hue_spread`` of every hue bin's mass moved to each
-    of its two cyclic hue neighbours (same saturation bin); the sum is kept. ``color`` itself when the spread is 0."""
-    spread = params.color_hue_spread
-    if spread == 0 or params.hue_bins < 3:
-        return color
-    h = np.asarray(color, dtype=float)
-    h = h.reshape(*h.shape[:-1], params.hue_bins, params.saturation_bins)
-    out = (1.0 - 2.0 * spread) * h + spread * (np.roll(h, 1, axis=-2) + np.roll(h, -1, axis=-2))
-    return out.reshape(*out.shape[:-2], -1)
-
-
 def chi2_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Chi-squared distance between histograms, broadcasting over leading axes: ``1/2 sum (a-b)^2/(a+b)``."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -324,7 +277,7 @@ class ObjectDatabase:
         bofs, colors, weights = self._arrays()
         if weights is not None:
             bof = l1_normalised(bof * weights)
-        distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, spread_hue(color, self.params)[None])
+        distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
         return distance + self.params.region_weight * self.region_distances(regions)
 
     def word_weights(self) -> NDArray[np.float64] | None:
@@ -333,13 +286,13 @@ class ObjectDatabase:
         return self._arrays()[2]
 
     def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
-        key = (len(self.views), id(self.views[-1]) if self.views else None, self.params.idf_weighting, self.params.color_hue_spread)
+        key = (len(self.views), id(self.views[-1]) if self.views else None, self.params.idf_weighting)
         if self._stacked is None or self._stacked[0] != key:
             bofs = np.stack([v.bof for v in self.views])
             weights = inverse_document_frequency(bofs) if self.params.idf_weighting else None
             if weights is not None and not weights.any():  # every word in (nearly) every view: idf says nothing, raw shares
                 weights = None
-            colors = spread_hue(np.stack([v.color for v in self.views]), self.params)
+            colors = np.stack([v.color for v in self.views])
             self._stacked = (key, l1_normalised(bofs * weights) if weights is not None else bofs, colors, weights)
         return self._stacked[1:]
 

@@ -16,8 +16,6 @@ from skills.learning.bag_of_features import (
     accumulated,
     evidence_window,
     inverse_document_frequency,
-    spread_hue,
-    color_region_members,
 )
 
 PARAMS = BagOfFeaturesParams(n_words=40, kmeans_iterations=50, reject_distance=0.8)
@@ -211,33 +209,3 @@ def test_a_query_decided_alone_is_rejected_beyond_its_own_distance_and_queries_d
     for evidence in ("histogram", "distance"):
         same = ObjectDatabase(params.model_copy(update={"evidence": evidence, "reject_distance": 0.3}), database.views)
         assert same.recognise_all([near, near]).label == "a"
-
-
-def test_hue_spread_moves_mass_to_the_cyclic_neighbours_and_forgives_a_hue_across_a_bin_edge():
-    params = BagOfFeaturesParams(hue_bins=4, saturation_bins=2, color_hue_spread=0.25)
-    h = np.zeros(8)
-    h[0 * 2 + 1] = 1.0  # hue bin 0, saturation bin 1
-    spread = spread_hue(h, params).reshape(4, 2)
-    np.testing.assert_allclose(spread[:, 1], [0.5, 0.25, 0.0, 0.25])  # cyclic: bin 3 is bin 0's neighbour
-    assert spread[:, 0].sum() == 0 and spread.sum() == pytest.approx(1.0)
-    assert spread_hue(h, params.model_copy(update={"color_hue_spread": 0.0})) is h
-    # one object's colour on both sides of a hue-bin edge: disjoint hard bins, near with the spread
-    a, b = np.zeros(8), np.zeros(8)
-    a[0 * 2 + 1], b[1 * 2 + 1] = 1.0, 1.0
-    words = np.full(4, 0.25)
-    off = ObjectDatabase(params.model_copy(update={"color_hue_spread": 0.0, "idf_weighting": False}), [View("a", words, a)])
-    on = ObjectDatabase(params.model_copy(update={"idf_weighting": False}), [View("a", words, a)])
-    assert off.distances(words, b)[0] == pytest.approx(params.color_weight * 1.0)
-    assert on.distances(words, b)[0] == pytest.approx(params.color_weight * float(chi2_distance(spread_hue(a, params), spread_hue(b, params))))
-    assert on.distances(words, b)[0] < 0.5 * off.distances(words, b)[0]
-
-
-def test_the_colour_region_spans_the_largest_linked_group_of_features_and_all_of_them_with_the_link_off():
-    object_points = np.array([[0.6, 0.0, 0.80], [0.62, 0.0, 0.82], [0.64, 0.01, 0.84], [0.63, 0.03, 0.86], [0.61, 0.02, 0.88]])
-    far = np.array([[0.7, 0.3, 0.78], [0.75, 0.15, 0.76]])  # a neighbour's feature and a table point 15-30 cm away
-    points = np.concatenate([object_points[:2], far[:1], object_points[2:], far[1:]])
-    np.testing.assert_array_equal(color_region_members(points, 0.05), [0, 1, 3, 4, 5])
-    np.testing.assert_array_equal(color_region_members(points, 0.0), np.arange(7))  # off: every feature (session 9)
-    np.testing.assert_array_equal(color_region_members(points[:2], 0.05), [0, 1])  # too few to group
-    np.testing.assert_array_equal(color_region_members(points, 1.0), np.arange(7))  # one group
-
