@@ -446,8 +446,9 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
     visible_features = [f for f in confirmed if f.visible]
     visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
     color = None
-    if scene.image is not None and visible_features:
-        color = region_color(scene.image, np.array([f.uv for f in visible_features]), bag_of_features)
+    region = [f for f in visible_features if f.observed] if bag_of_features.color_observed_only else visible_features
+    if scene.image is not None and region:
+        color = region_color(scene.image, np.array([f.uv for f in region]), bag_of_features)
     bof_all = vocabulary.histogram(accumulated) if vocabulary is not None else None
     bof_visible = vocabulary.histogram(visible) if vocabulary is not None else None
     term = None
@@ -651,7 +652,7 @@ def relocate_model(model: ObjectModel, scene: Scene, identification: Identificat
     seen = {int(r): int(j) for r, j, ok in zip(rows, indices, motion.inliers) if ok}
     for r, feature in enumerate(model.features):
         feature.position = motion.apply(feature.position)[0]
-        feature.visible = r in seen
+        feature.visible = feature.observed = r in seen
         if r in seen:
             feature.position = scene.features.points_base[seen[r]].copy()
             feature.uv = scene.features.uv[seen[r]].copy()

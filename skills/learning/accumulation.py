@@ -102,6 +102,7 @@ class Feature:
     fails: int = 0
     fails_in_row: int = 0
     visible: bool = True
+    observed: bool = True  # seen in the last scene where the object's motion puts it: uv is where it is now
 
     @property
     def estimates_motion(self) -> bool:
@@ -311,6 +312,7 @@ class ObjectModel:
                     claimed.add(g)
                     guided += 1
             feature.visible = j >= 0
+            feature.observed = follows  # seen elsewhere (j >= 0, not following): visible, but its uv is still the old one
             if feature.state is FeatureState.CANDIDATE:
                 if follows:
                     feature.state = FeatureState.CONFIRMED

@@ -56,6 +56,14 @@ class BagOfFeaturesParams(ParamGroup):
     k_neighbours: int = Field(3, ge=1, description="Neighbours of the k-nearest-neighbour decision (the paper's 3).")
     hue_bins: int = Field(16, ge=1, description="Hue bins of the colour histogram.")
     saturation_bins: int = Field(4, ge=1, description="Saturation bins of the colour histogram.")
+    color_observed_only: bool = Field(
+        False, description="Issue 13 (test scenes 17 and 33): the colour region after a push (a learned view's and a query's) "
+        "spans only the confirmed features seen where the push's motion puts them. A confirmed feature matched somewhere "
+        "the motion does not explain counts as visible but keeps its image position from before the push, where the object "
+        "no longer is: the convex hull reaches back over the table (learning obj11: 31-56 % of the region table after "
+        "pushes 2-8; the learned views of 10 of the 15 pushed objects hold 27-46 % table colour, median), so that a query "
+        "whose region stays on the object matches none of its object's views. Off (session 9's region) until measured by "
+        "a full study and chosen on the validation scenes: it changes the learned views too.")
     color_weight: float = Field(
         3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
         "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."

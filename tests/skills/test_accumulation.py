@@ -104,8 +104,11 @@ def test_strikes_exclude_from_motion_estimation_then_discard():
         scene.push(angle=0.15 * (-1) ** k, shift=(0.03 * (-1) ** k, 0.02, 0.0))
         after = scene.frame()
         after.points_base[0] += [0.0, 0.0, 0.08]  # feature 0's match lands 8 cm off the object's motion
+        uv = liar.uv.copy()
         outcome = model.update(before, after, rng)
         assert outcome.moved
+        if liar in model.features:  # seen, but not where the motion puts it: visible, not observed, its uv the old one
+            assert liar.visible and not liar.observed and np.array_equal(liar.uv, uv)
         states.append(liar.state if liar in model.features else "discarded")
     assert states == [FeatureState.CONFIRMED, FeatureState.EXCLUDED, FeatureState.EXCLUDED, "discarded"]
 
