@@ -32,7 +32,7 @@ class IKParams(ParamGroup):
     )
 
 
-def _dls_step(jac: NDArray[np.float64], error: NDArray[np.float64], damping: float) -> NDArray[np.float64]:
+def dls_step(jac: NDArray[np.float64], error: NDArray[np.float64], damping: float) -> NDArray[np.float64]:
     """Batched ``J^T (J J^T + lambda^2 I)^-1 e``: jac (B, 3, n), error (B, 3) -> (B, n)."""
     a = jac @ jac.transpose(0, 2, 1) + damping**2 * np.eye(3)
     return np.einsum("bji,bj->bi", jac, np.linalg.solve(a, error[..., None])[..., 0])
@@ -72,7 +72,7 @@ def solve_positions(
         error = np.linalg.norm(residual, axis=1)
         if error.max() < params.tolerance_m:
             break
-        q = q + _dls_step(jac[:, :3], residual, params.damping)
+        q = q + dls_step(jac[:, :3], residual, params.damping)
     else:
         error = np.linalg.norm(p - chain.position(q), axis=1)
     return q, error

@@ -15,6 +15,7 @@ from pydantic import Field
 
 from skills.check import check_finite
 from skills.config import ParamGroup
+from skills.motion.ik import dls_step
 
 #: ``fk(q) -> pose`` (4, 4) of the hand for joint positions q (n,).
 ForwardKinematics = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -54,7 +55,7 @@ def solve_point(fk: ForwardKinematics, target: NDArray[np.float64], q_init: NDAr
         if error < params.tolerance_m:
             break
         jac = np.stack([(fk(q + params.step_rad * e)[:3, 3] - here) / params.step_rad for e in eye], axis=1)  # (3, n)
-        q = q + jac.T @ np.linalg.solve(jac @ jac.T + params.damping**2 * np.eye(3), residual)
+        q = q + dls_step(jac[None], residual[None], params.damping)[0]
         if low is not None:
             q = np.clip(q, low, high)
     else:
