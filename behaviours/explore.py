@@ -1562,7 +1562,7 @@ class VerifyBringBack(_Exploring):
         moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
                            self.bag_of_features,
                            lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m,
-                                                   self.explore.push_back_m if self.explore.forward_pushes else None),
+                                                   self.explore.follow_back_m),
                            sole=True)
         if isinstance(moved, MovedFind):
             self.bb.set(MOVED_TO, moved)
@@ -1890,7 +1890,7 @@ class VerifyAndAccumulate(_Exploring):
             end = _get(self.bb, PREDICTED_END)  # only where the push can have taken it (explore_target.on_push_path)
             moved = find_moved(_get(self.bb, COLOR), [(after, sized)], last_seen.features.points_base, own, self.explore,
                                self.bag_of_features, lambda xy: on_push_path(xy, position[:2], end, self.explore.push_path_radius_m,
-                                                                             self._back_m()),
+                                                                             self.explore.follow_back_m),
                                sole=True)
             if isinstance(moved, MovedFind):
                 self.bb.set(MOVED_TO, moved)
@@ -1924,10 +1924,6 @@ class VerifyAndAccumulate(_Exploring):
             self.feedback_message = "no motion: pushing again"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: pushing again{why}")
         return Status.SUCCESS
-
-    def _back_m(self) -> float | None:
-        """How far behind its start a followed hypothesis may lie (``forward_pushes``), None: anywhere near the path."""
-        return self.explore.push_back_m if self.explore.forward_pushes else None
 
     def _turned(self, push: int, tilt: float, model: ObjectModel, z_before: dict[int, float]) -> str:
         """How a verified push tipped the object over ("" if it did not).

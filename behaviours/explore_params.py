@@ -196,3 +196,9 @@ class ExploreParams(ParamGroup):
         "predicted end, on the table plane): a push moves the object along its direction, m (ours: the palm's half-width "
         "4.5 cm, an object's half-size up to 12 cm less its features' offset, and the prediction's error of a few cm)."
     )
+
+    @property
+    def follow_back_m(self) -> float | None:
+        """How far behind its start a hypothesis followed by colour may lie (push_back_m with forward_pushes), m; None:
+        anywhere near the push's path."""
+        return self.push_back_m if self.forward_pushes else None
