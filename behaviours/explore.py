@@ -331,6 +331,8 @@ class ExploreSession:
         self._perception_groups = (segmentation, stereo, hypotheses, plane_ransac, cylinder_ransac, xmeans, seed)
         self.hypothesis_params = hypotheses  # the search's loose chains step as the surfaces' pieces do
         self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
+        self.outline_centre = False  # ExploreParams.outline_centre: set by the tree factory
+        self.outline_share = 0.0  # of the hypothesis the model was started or re-seeded from (outline_centre)
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
         self.perception: ExplorePerception | None = None
@@ -475,16 +477,26 @@ def region_color(image: NDArray[np.uint8], uv: NDArray[np.float64], bag_of_featu
     return color_histogram(image, convex_hull_mask(image.shape[:2], np.asarray(uv, dtype=float).reshape(-1, 2)), bag_of_features)
 
 
-def object_centre_xy(position: NDArray[np.float64], camera_xy: NDArray[np.float64], surface_to_centre_m: float) -> NDArray[np.float64]:
+def object_centre_xy(position: NDArray[np.float64], camera_xy: NDArray[np.float64], surface_to_centre_m: float,
+                     outline: float = 0.0) -> NDArray[np.float64]:
     """The object's centre (2,) from the median (3,) of its features, which lie on its camera-facing surface.
 
     The centre is taken ``surface_to_centre_m`` behind that point along the horizontal line of
-    sight from the camera at ``camera_xy`` (2,): it is what the push skill is queried with.
+    sight from the camera at ``camera_xy`` (2,): it is what the push skill is queried with. ``outline`` (0-1): the share of
+    the features that are region edge points, which outline the object rather than cover its near surface
+    (``ExploreParams.outline_centre``): the shift is cut by that share.
     """
     xy = np.asarray(position, dtype=float)[:2]
     sight = xy - np.asarray(camera_xy, dtype=float)[:2]
     norm = float(np.linalg.norm(sight))
-    return xy + surface_to_centre_m * sight / norm if norm > 0 else xy.copy()
+    return xy + surface_to_centre_m * (1.0 - outline) * sight / norm if norm > 0 else xy.copy()
+
+
+def outline_share(scene: Scene, hypothesis: NDArray[np.intp]) -> float:
+    """The share (0-1) of a hypothesis' points that are region edge points (``Scene.region_labels`` >= 0; 0 unknown)."""
+    if scene.region_labels is None or not len(hypothesis):
+        return 0.0
+    return float(np.mean(np.asarray(scene.region_labels)[hypothesis] >= 0))
 
 
 def feature_height(points: NDArray[np.float64], table_z: float, percentile: float) -> float:
@@ -707,10 +719,15 @@ class _Exploring(py_trees.behaviour.Behaviour):
         """``centre`` (2,) moved ``centre_tolerance_m`` towards the target point (:func:`nudged_centre`)."""
         return nudged_centre(centre, self.session.push_params)
 
+    def hypothesis_centre(self, scene: Scene, hypothesis: NDArray[np.intp]) -> NDArray[np.float64]:
+        """A hypothesis' centre (2,) as the push skill would be queried with it (:func:`hypothesis_centre_xy`)."""
+        return hypothesis_centre_xy(scene, hypothesis, self.session.push_params, self.session.outline_centre)
+
     def centre_xy(self, model: ObjectModel) -> NDArray[np.float64]:
         """The learned object's centre (2,) as the push skill is queried with it (:func:`object_centre_xy`)."""
         camera = self.robot.stereo.calibration().cyclops2base[:2, 3]
-        return object_centre_xy(object_position(model), camera, self.session.push_params.surface_to_centre_m)
+        return object_centre_xy(object_position(model), camera, self.session.push_params.surface_to_centre_m,
+                                self.session.outline_share)
 
 
 def _scene_hypotheses(perception: ExplorePerception, scene: Scene, explore: ExploreParams) -> list[NDArray[np.intp]]:
@@ -728,20 +745,29 @@ def _xy(v) -> str:
     return f"({float(v[0]):.3f}, {float(v[1]):.3f}) m"
 
 
-def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams) -> NDArray[np.float64]:
-    """A hypothesis' centre (2,) as the push skill would be queried with it."""
+def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams,
+                         outline_centre: bool = False) -> NDArray[np.float64]:
+    """A hypothesis' centre (2,) as the push skill would be queried with it (``outline_centre``: ExploreParams')."""
     return object_centre_xy(np.median(scene.features.points_base[hypothesis], axis=0), scene.camera_position,
-                            push.surface_to_centre_m)
+                            push.surface_to_centre_m, outline_share(scene, hypothesis) if outline_centre else 0.0)
+
+
+def _note_outline(session: ExploreSession | None, scene: Scene, hypothesis: NDArray[np.intp]) -> None:
+    if session is not None:
+        session.outline_share = outline_share(scene, hypothesis) if session.outline_centre else 0.0
 
 
 def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulation: AccumulationParams,
-                rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams | None = None) -> None:
+                rigid_motion: RigidMotionParams, bag_of_features: BagOfFeaturesParams | None = None, *,
+                session: ExploreSession | None = None) -> None:
     """Make the first of ``hypotheses`` the object being learned; the rest wait for a missed push.
 
-    With ``bag_of_features`` and an image, ``/explore/color`` becomes the hypothesis' colour histogram.
+    With ``bag_of_features`` and an image, ``/explore/color`` becomes the hypothesis' colour histogram. With ``session``
+    its ``outline_share`` becomes the hypothesis' (with ``outline_centre``).
     """
     f = scene.features
     first = hypotheses[0]
+    _note_outline(session, scene, first)
     model = ObjectModel.from_hypothesis(FeatureSet(f.points_base[first], f.uv[first], f.descriptors[first]),
                                         accumulation, rigid_motion)
     bb.set(MODEL, model)
@@ -754,14 +780,18 @@ def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulati
 
 
 def reseed_model(bb, scene: Scene, hypothesis: NDArray[np.intp], accumulation: AccumulationParams,
-                 rigid_motion: RigidMotionParams, moved: bool = False) -> tuple[ObjectModel, int]:
+                 rigid_motion: RigidMotionParams, moved: bool = False, *,
+                 session: ExploreSession | None = None) -> tuple[ObjectModel, int]:
     """The object seen anew as ``hypothesis`` of ``scene``: a new model there, its count of pushes and the old descriptors kept.
+
+    With ``session`` its ``outline_share`` becomes the hypothesis' (with ``outline_centre``).
 
     The old model's confirmed features' descriptor stacks join ``/explore/retained`` (re-identification
     and the accumulated histogram use them); ``moved`` (the push emptied the old model's place and the
     object was found where it went: its features were the object's, confirmed or not) keeps every
     feature's. Returns the new model and the number of stacks kept.
     """
+    _note_outline(session, scene, hypothesis)
     old: ObjectModel = bb.get(MODEL)
     kept = [np.stack(f.descriptors) for f in (old.features if moved else old.confirmed)]
     retained = list(_get(bb, RETAINED, [])) + kept
@@ -965,7 +995,7 @@ class PushOccluderAside(_Exploring):
             return
         k, front = found
         h = hypotheses[k]
-        centre = self.nudged(hypothesis_centre_xy(scene, h, self.session.push_params))
+        centre = self.nudged(self.hypothesis_centre(scene, h))
         median = np.median(points[h, :2], axis=0)
         side, _ = choose_arm(centre, self.session.push_params, None)
         sides = [s for s in (side, ArmSide.LEFT if side is ArmSide.RIGHT else ArmSide.RIGHT) if reaches(self.push_skill, s, centre, median)]
@@ -1005,7 +1035,7 @@ class _Targeting(_Exploring):
         or brought back."""
         scene: Scene = self.bb.get(BEFORE)
         hypotheses = list(self.bb.get(CANDIDATES))
-        centres = [hypothesis_centre_xy(scene, h, self.session.push_params) for h in hypotheses]
+        centres = [self.hypothesis_centre(scene, h) for h in hypotheses]
         faces = [np.median(scene.features.points_base[h, :2], axis=0) for h in hypotheses]
         direct = [pushable(self.push_skill, c, f, self.nudged(c)) for c, f in zip(centres, faces)]
         handled = [d or can_handle(self.push_skill, c, f, self.nudged(c)) for d, c, f in zip(direct, centres, faces)]
@@ -1019,7 +1049,7 @@ class _Targeting(_Exploring):
     def take(self, scene: Scene, hypotheses: list[NDArray[np.intp]], handled: list[bool], chosen: int) -> None:
         """The ``chosen`` hypothesis becomes the object; the others that can be handled wait for a missed push, in order."""
         rest = [h for k, (h, good) in enumerate(zip(hypotheses, handled)) if good and k != chosen]
-        start_model(self.bb, scene, [hypotheses[chosen], *rest], self.accumulation, self.rigid_motion, self.bag_of_features)
+        start_model(self.bb, scene, [hypotheses[chosen], *rest], self.accumulation, self.rigid_motion, self.bag_of_features, session=self.session)
         log_model(self.recorder, self.bb.get(MODEL))
 
 
@@ -1114,7 +1144,7 @@ class Relocate(_Exploring):
         if isinstance(found, str):
             self.feedback_message = f"object lost: {matches} of its features seen after the re-gaze; by region: {found}"
             return Status.FAILURE
-        _, kept = reseed_model(self.bb, scene, hypotheses[found.index], self.accumulation, self.rigid_motion)
+        _, kept = reseed_model(self.bb, scene, hypotheses[found.index], self.accumulation, self.rigid_motion, session=self.session)
         self.note(self.bb, "explore/view", f"re-gaze: object re-identified by region ({found.describe()}): re-seeded there "
                   f"({len(hypotheses[found.index])} features, {kept} descriptor stacks kept)")
         self.feedback_message = f"relocated by region ({found.describe()})"
@@ -1167,7 +1197,7 @@ class ReidentifyObject(_Exploring):
             if isinstance(region, RegionMatch):
                 self.bb.set(SEARCHED, [])
                 h = hypotheses[region.index]
-                _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion)
+                _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion, session=self.session)
                 self.bb.set(TARGET, sighting_of(scene.features.points_base[h], scene.features.uv[h]))
                 self.note(self.bb, "explore/search", f"search: object re-identified by region from {self.where} among "
                           f"{len(hypotheses)} hypotheses ({region.describe()}): re-seeded there ({len(h)} features, {kept} "
@@ -1190,7 +1220,7 @@ class ReidentifyObject(_Exploring):
             self.bb.set(BEFORE, scene)
             self.bb.set(POSITION, object_position(model))
         else:
-            _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion)
+            _, kept = reseed_model(self.bb, scene, h, self.accumulation, self.rigid_motion, session=self.session)
             how = f"re-seeded there ({len(h)} features, {kept} descriptor stacks kept)"
         where = np.median(scene.features.points_base[h], axis=0)
         self.bb.set(TARGET, sighting_of(scene.features.points_base[h], scene.features.uv[h]))
@@ -1342,7 +1372,7 @@ class ReidentifyMoved(_Exploring):
             self.feedback_message = found
             self.recorder.log_text("explore/search", found)
             return Status.FAILURE
-        _, kept = reseed_model(self.bb, found.scene, found.hypothesis, self.accumulation, self.rigid_motion)
+        _, kept = reseed_model(self.bb, found.scene, found.hypothesis, self.accumulation, self.rigid_motion, session=self.session)
         self.note(self.bb, "explore/search", f"search: object re-identified by colour at {_xy(found.where)} where something moved "
                   f"({found.describe()}): re-seeded there ({len(found.hypothesis)} features, {kept} descriptor stacks kept)")
         self.feedback_message = f"re-identified by colour ({found.describe()})"
@@ -1835,7 +1865,7 @@ class VerifyAndAccumulate(_Exploring):
             seen = sum(f.visible for f in model.confirmed)
             how = f"{seen} confirmed features seen again, {outcome.candidates_added} candidates from its {len(by_region[2])} points"
             if seen < self.rigid_motion.min_inliers:  # too few seen where the motion puts them to bear it out: re-seeded
-                model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion)
+                model, kept = reseed_model(self.bb, after, by_region[2], self.accumulation, self.rigid_motion, session=self.session)
                 how = f"{seen} confirmed features seen again: re-seeded there ({len(by_region[2])} features, {kept} descriptor stacks kept)"
             self.recorder.log_text("explore/verify", f"push verified by region ({by_region[1].describe()}): {how}")
         history = list(_get(self.bb, HISTORY, []))
@@ -1905,17 +1935,17 @@ class VerifyAndAccumulate(_Exploring):
         points = after.features.points_base
         hypotheses = _untried(points, [h for h in hypotheses_to_push(points, found, self.explore)
                                        if not _same_object(points[h], model, radius)
-                                       and can_handle(self.push_skill, hypothesis_centre_xy(after, h, self.session.push_params),
+                                       and can_handle(self.push_skill, self.hypothesis_centre(after, h),
                                                       np.median(points[h, :2], axis=0),
-                                                      self.nudged(hypothesis_centre_xy(after, h, self.session.push_params)))],
+                                                      self.nudged(self.hypothesis_centre(after, h)))],
                               tried, radius)
         direct = [pushable(self.push_skill, c, np.median(points[h, :2], axis=0), self.nudged(c))
-                  for h, c in ((h, hypothesis_centre_xy(after, h, self.session.push_params)) for h in hypotheses)]
+                  for h, c in ((h, self.hypothesis_centre(after, h)) for h in hypotheses)]
         hypotheses = direct_first(hypotheses, direct, self.explore.focus_xy_m is not None)  # a bring-back only if none is in reach
         if model.pushes > 0 and len(model.confirmed) >= self.explore.min_features:
             hypotheses = []  # a learned object that missed once is pushed again, not replaced
         if hypotheses:
-            start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features)
+            start_model(self.bb, after, hypotheses, self.accumulation, self.rigid_motion, self.bag_of_features, session=self.session)
             record.hypothesis_changed = True
             self.feedback_message = f"no motion: pushing the next hypothesis ({len(hypotheses[0])} features)"
             self.note(self.bb, "explore/verify", f"push {len(history)} moved nothing: next hypothesis ({len(hypotheses[0])} features){why}")
@@ -2014,7 +2044,7 @@ class FoundWhereThePushTookIt(_Exploring):
             self.feedback_message = self.verify.feedback_message
             return Status.FAILURE
         self.bb.set(MOVED_TO, None)
-        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion, moved=True)
+        _, kept = reseed_model(self.bb, moved.scene, moved.hypothesis, self.accumulation, self.rigid_motion, moved=True, session=self.session)
         history = _get(self.bb, HISTORY, [])
         what = history[-1].kind if history else "push"  # a push, or a bring-back
         self.note(self.bb, "explore/verify", f"{what} {len(history)} took the object out of its features' sight: found by colour at "
@@ -2070,7 +2100,7 @@ class LearnAsItLies(_Exploring):
             self.feedback_message = f"tip_over_action is {self.explore.tip_over_action!r}"
             return Status.FAILURE
         if tipped.kind == "fell":
-            model, kept = reseed_model(self.bb, self.bb.get(AFTER), tipped.hypothesis, self.accumulation, self.rigid_motion)
+            model, kept = reseed_model(self.bb, self.bb.get(AFTER), tipped.hypothesis, self.accumulation, self.rigid_motion, session=self.session)
             log_model(self.recorder, model)
             how = f"re-seeded where it lies ({len(model.features)} features), {kept} descriptor stacks kept"
         else:
@@ -2144,6 +2174,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     p = params
     session = ExploreSession(table, p.push, p.control, p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac,
                              p.xmeans, p.explore.seed)
+    session.outline_centre = p.explore.outline_centre
     sift = p.stereo.sift_size_px
     sequence = py_trees.composites.Sequence
     selector = py_trees.composites.Selector

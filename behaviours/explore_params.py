@@ -197,6 +197,17 @@ class ExploreParams(ParamGroup):
         "4.5 cm, an object's half-size up to 12 cm less its features' offset, and the prediction's error of a few cm)."
     )
 
+    outline_centre: bool = Field(
+        True, description="The object's centre, the push skill's query, lies PushParams.surface_to_centre_m behind its "
+        "points' median along the line of sight only for the share of its points that are point features, which lie on "
+        "its camera-facing surface; the share that are region edge points (issue 18: a uniform object's silhouette, top "
+        "rim and faces, segmentation.regions) outline it, their median near its centre: shift = surface_to_centre_m (1 - "
+        "that share), taken from the hypothesis the model was started or re-seeded from (ours; bench explore --kinds "
+        "untextured, default seed, worlds 0 and 2: the whole shift put the query 3-5 cm behind a tall cylinder, the hand "
+        "met it off-centre and tipped it on the first push, then it was lost; without region features every point is a "
+        "point feature: unchanged). Off: the whole shift, as before."
+    )
+
     @property
     def follow_back_m(self) -> float | None:
         """How far behind its start a hypothesis followed by colour may lie (push_back_m with forward_pushes), m; None:
