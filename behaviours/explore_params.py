@@ -198,14 +198,17 @@ class ExploreParams(ParamGroup):
     )
 
     outline_centre: bool = Field(
-        True, description="The object's centre, the push skill's query, lies PushParams.surface_to_centre_m behind its "
+        False, description="The object's centre, the push skill's query, lies PushParams.surface_to_centre_m behind its "
         "points' median along the line of sight only for the share of its points that are point features, which lie on "
-        "its camera-facing surface; the share that are region edge points (issue 18: a uniform object's silhouette, top "
-        "rim and faces, segmentation.regions) outline it, their median near its centre: shift = surface_to_centre_m (1 - "
-        "that share), taken from the hypothesis the model was started or re-seeded from (ours; bench explore --kinds "
-        "untextured, default seed, worlds 0 and 2: the whole shift put the query 3-5 cm behind a tall cylinder, the hand "
-        "met it off-centre and tipped it on the first push, then it was lost; without region features every point is a "
-        "point feature: unchanged). Off: the whole shift, as before."
+        "its camera-facing surface; the share that are region edge points (issue 18, segmentation.regions: a uniform "
+        "object's silhouette, top rim and faces) are taken to outline it, their median near its centre: shift = "
+        "surface_to_centre_m (1 - that share), of the hypothesis the model was started or re-seeded from (ours). Without "
+        "region features every point is a point feature: no change. Off by default (the whole shift, as before): on the "
+        "untextured bench explore (8 worlds each) it completed 6/8 against 6/8 on the default seed (worlds 0 and 2 had "
+        "tipped a tall cylinder on the first push, the query 3-5 cm behind its centre; with it world 0 completes, world 3 "
+        "tips and is pushed out of reach), 5/8 against 6/8 on seed 1318005 (tip-overs 4 against 1: a uniform box's "
+        "front-face points put the median in front of its centre, the hand meets it early) and 5/8 against 6/8 on the "
+        "fresh seed 1315500: 16/24 against 18/24."
     )
 
     @property
