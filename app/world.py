@@ -183,6 +183,13 @@ class Render(_Model):
                           "the simulation goes on (numpy draws them without the interpreter lock): the same samples in "
                           "the same order, so the same pixels; the main thread only adds them (320x240: ~2.4 -> ~0.5 ms "
                           "CPU an image, README, Rendering). False draws them at the capture (the old path).")
+    noise_ahead_images: int = Field(
+        4, ge=0, le=16, description="With noise_prefetch, keep this many images' noise drawn ahead, one draw per image queued "
+                                    "on the background thread in the generator's order (the same samples, so the same "
+                                    "pixels): a capture waits only for its own images' draws (the left image's is ready "
+                                    "before the right's) and a burst of captures takes from the stock; 0 draws a whole "
+                                    "pair after the pair was taken (the old path). 640x480: ~12 ms CPU an image on this "
+                                    "machine (README, issue 16's performance section).")
 
 
 class StereoRig(_Model):

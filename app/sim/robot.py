@@ -8,6 +8,7 @@ private record.
 from __future__ import annotations
 
 import contextlib
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Iterator, Mapping
@@ -68,13 +69,16 @@ class NoiseStream:
         Draw the next block ahead after each take; False draws at the call (the old path).
     """
 
-    def __init__(self, rng: np.random.Generator, std: float, prefetch: bool) -> None:
+    def __init__(self, rng: np.random.Generator, std: float, prefetch: bool, ahead_images: int = 0) -> None:
         self._rng = rng
         self._std = np.float32(std)
         self._prefetch = prefetch
         self._buffer = np.zeros(0, np.float32)  # samples drawn and not yet taken, already scaled
         self._ahead: Future | None = None
         self._block = 0  # samples per block drawn ahead: the last stereo pair's
+        #: ``render.noise_ahead_images``: this many images' samples queued ahead, one draw per image (0: the pair block).
+        self._ahead_images = ahead_images if prefetch else 0
+        self._queue: deque[Future] = deque()  # the queued draws, oldest first (one thread runs them in order)
 
     def _draw(self, n: int) -> NDArray[np.float32]:
         noise = self._rng.standard_normal(n, dtype=np.float32)
@@ -85,6 +89,8 @@ class NoiseStream:
         """The next ``prod(shape)`` samples, scaled, as a float32 array of ``shape`` (e.g. (h, w, 3)) the caller may
         write (no later take shares its memory)."""
         n = int(np.prod(shape))
+        if self._ahead_images:
+            return self._take_queued(n, shape)
         if len(self._buffer) < n and self._ahead is not None:
             self._buffer = np.concatenate((self._buffer, self._ahead.result()))  # the block drawn ahead comes first
             self._ahead = None
@@ -96,13 +102,33 @@ class NoiseStream:
             self._ahead = _NOISE_POOL.submit(self._draw, self._block)
         return noise
 
+    def _take_queued(self, n: int, shape: tuple[int, ...]) -> NDArray[np.float32]:
+        """:meth:`take` from per-image draws queued ahead: every draw runs on the one background thread in the order it
+        was queued, so the samples come in the generator's order (the same numbers as one block or a draw at the call);
+        a capture waits only for its own image's draw, and a burst of captures takes from the stock."""
+        parts = [self._buffer] if len(self._buffer) else []
+        have = len(self._buffer)
+        while have < n:
+            if not self._queue:
+                self._queue.append(_NOISE_POOL.submit(self._draw, n - have))
+            part = self._queue.popleft().result()
+            parts.append(part)
+            have += len(part)
+        block = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        noise, self._buffer = block[:n].reshape(shape), block[n:]
+        while len(self._queue) < self._ahead_images:
+            self._queue.append(_NOISE_POOL.submit(self._draw, n))
+        return noise
+
 
 class BodyState:
     """Joint positions and velocities of every movable joint, read once per physics step."""
 
-    def __init__(self, client: int, model: RobotModel) -> None:
+    def __init__(self, client: int, model: RobotModel, lean: bool = False) -> None:
         self.client = client
         self.model = model
+        #: ``control.lean_step``: the joint states split by comprehension (the same floats, fewer temporaries).
+        self.lean = lean
         self._indices = model.movable_indices
         self._position: NDArray[np.float64] | None = None
         self._velocity: NDArray[np.float64] | None = None
@@ -118,7 +144,11 @@ class BodyState:
 
     def _read(self) -> None:
         # One batched call per physics step; zip(*) splits the per-joint tuples without a Python loop per field.
-        positions, velocities = tuple(zip(*pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)))[:2]
+        states = pb.getJointStates(self.model.body, self._indices, physicsClientId=self.client)
+        if self.lean:  # two comprehensions: no transposed tuple of the reaction wrenches (the same floats)
+            positions, velocities = [s[0] for s in states], [s[1] for s in states]
+        else:
+            positions, velocities = tuple(zip(*states))[:2]
         self._position_list, self._velocity_list = list(positions), list(velocities)
         self._position = np.array(positions)
         self._velocity = np.array(velocities)
@@ -168,6 +198,9 @@ class SimArmDynamics:
     would: the same recursive Newton-Euler operations on each chain.
     """
 
+    #: :class:`skills.control.computed_torque.ComputedTorqueController` may hand the acceleration as a plain list.
+    accepts_list_acceleration = True
+
     def __init__(self, state: BodyState, dofs: list[int],
                  joint_limits: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None) -> None:
         self._state = state
@@ -200,8 +233,9 @@ class SimArmDynamics:
         return len(self._dofs)
 
     def _full(self, base: list[float], arm: NDArray[np.float64]) -> list[float]:
-        """``base`` (every movable joint) with this arm's entries replaced by ``arm`` (n,)."""
-        return base[:self._first] + np.asarray(arm, dtype=float).tolist() + base[self._end:]
+        """``base`` (every movable joint) with this arm's entries replaced by ``arm`` (n,): an array, or a list of floats."""
+        middle = arm if type(arm) is list else np.asarray(arm, dtype=float).tolist()
+        return base[:self._first] + middle + base[self._end:]
 
     def inverse_dynamics(self, q: NDArray[np.float64], qd: NDArray[np.float64], qdd: NDArray[np.float64]) -> NDArray[np.float64]:
         if not self._peers or not self._is_state(q, qd):
@@ -341,7 +375,14 @@ class SimArm:
         """
         if self._controller is None:
             return None
-        torque = np.asarray(self._controller.step(self.joint_state(), dt), dtype=float)
+        if self._state.lean:
+            # The controller's own view of this step's state (read-only slices of arrays replaced, never written, at the
+            # next read; the last torque is replaced each step too): no copies.
+            span = self._span
+            state = JointState(self._state.position[span], self._state.velocity[span], self._torque)
+        else:
+            state = self.joint_state()
+        torque = np.asarray(self._controller.step(state, dt), dtype=float)
         self._torque = torque
         return torque.tolist()
 
@@ -554,7 +595,7 @@ class SimStereo:
         #: skips the segmentation pass. Set through ``GroundTruth.record_captures``.
         self.keep_truth = False
         self._noise_table = noise_table(rig.pixel_noise_std)
-        self._noise = NoiseStream(rng, rig.pixel_noise_std, rig.render.noise_prefetch)
+        self._noise = NoiseStream(rng, rig.pixel_noise_std, rig.render.noise_prefetch, rig.render.noise_ahead_images)
         self._snapshots = SceneSnapshots(state.client)
         self._exposures: dict[int, tuple[BodyPose, ...]] = {}  # exposure index -> poses; the last latency + 1 kept
         self._next_exposure_step = 0

@@ -76,7 +76,7 @@ class Simulation:
         self.scene: Scene = build_scene(world, self.urdf_path, client, self.seed, self.renderer)
         model = self.scene.robot
         self.kinematics = UrdfKinematics(self.urdf_path)
-        self._state = BodyState(client, model)
+        self._state = BodyState(client, model, world.params.control.lean_step)
         self._reset_posture()
         self.clock = SimClock(self.control_hz)
         arms = {

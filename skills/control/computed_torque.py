@@ -36,6 +36,12 @@ class ControlParams(ParamGroup):
         "gets the others' h(q, qd), the same numbers as their own calls) and command their torques in one call; false: one call "
         "of each per arm, the old path (ours: `bench reach` times both in one run)."
     )
+    lean_step: bool = Field(
+        True, description="The 1 kHz step with fewer small-array operations: the computed-torque law on the joints' plain "
+        "floats (the same IEEE operations in the same order as the arrays), the simulator's joint state read and handed to the "
+        "controllers without copies: the same torques bit for bit (tests/skills/test_lean_step.py); false: the array path "
+        "(the old path). Measured side by side in one run: README, issue 16's performance section."
+    )
 
 
 @dataclass(frozen=True)
@@ -87,19 +93,47 @@ class ComputedTorqueController:
         self._reference = reference
         self._params = params
         self._elapsed_s = 0.0
-        self.last_error = np.zeros(dynamics.n_joints)
+        self._lean = params.lean_step
+        # A model that takes the acceleration as a plain list (the simulator's adapter) is handed the list itself.
+        self._list_ok = bool(getattr(dynamics, "accepts_list_acceleration", False))
+        self._kp, self._kv, self._limit = float(params.kp), float(params.kv), float(params.torque_limit_nm)
+        self._last_error: NDArray[np.float64] | list[float] = np.zeros(dynamics.n_joints)
+
+    @property
+    def last_error(self) -> NDArray[np.float64]:
+        """The last step's position error (n,) rad."""
+        if isinstance(self._last_error, list):
+            self._last_error = np.array(self._last_error)
+        return self._last_error
 
     @property
     def elapsed_s(self) -> float:
         return self._elapsed_s
 
     def step(self, state: JointState, dt: float) -> NDArray[np.float64]:
+        if self._lean:
+            return self._lean_step(state, dt)
         setpoint = self._reference.sample(self._elapsed_s)
         error = setpoint.position - state.position
         error_rate = setpoint.velocity - state.velocity
         command = setpoint.acceleration + self._params.kv * error_rate + self._params.kp * error
         torque = self._dynamics.inverse_dynamics(state.position, state.velocity, command)
         self._elapsed_s += dt
-        self.last_error = error
+        self._last_error = error
         limit = self._params.torque_limit_nm
+        return np.minimum(np.maximum(torque, -limit), limit)
+
+    def _lean_step(self, state: JointState, dt: float) -> NDArray[np.float64]:
+        """:meth:`step` on plain floats: ``(qdd_d + kv (qd_d - qd)) + kp (q_d - q)`` per joint, the array path's operations
+        in its order (IEEE doubles either way), so the same command and torques bit for bit."""
+        setpoint = self._reference.sample(self._elapsed_s)
+        kp, kv = self._kp, self._kv
+        q, qd = state.position.tolist(), state.velocity.tolist()
+        error = [r - x for r, x in zip(setpoint.position.tolist(), q)]
+        command = [a + kv * (r - v) + kp * e
+                   for a, r, v, e in zip(setpoint.acceleration.tolist(), setpoint.velocity.tolist(), qd, error)]
+        torque = self._dynamics.inverse_dynamics(state.position, state.velocity, command if self._list_ok else np.array(command))
+        self._elapsed_s += dt
+        self._last_error = error
+        limit = self._limit
         return np.minimum(np.maximum(torque, -limit), limit)

@@ -99,3 +99,22 @@ def test_the_batched_adapter_gives_the_same_motion_as_one_call_per_arm():
     assert np.array_equal(positions_old, positions_new) and np.array_equal(velocities_old, velocities_new)
     assert np.any(np.abs(velocities_new) > 0.05), "the arms were moving"
     assert np.array_equal(shared, own)
+
+
+def _lean_arms(lean: bool, steps: int):
+    """Both arms tracking sinusoids with ``control.lean_step`` on or off; the final joint positions, velocities and torques."""
+    world = make_world(params={"control": {"lean_step": lean}})
+    with build_simulation(world, TABLETOP) as sim:
+        for side, home, amplitude in ((ArmSide.LEFT, HOME_LEFT, 0.15), (ArmSide.RIGHT, HOME_RIGHT, -0.1)):
+            arm = sim.robot.arms[side]
+            arm.set_controller(ComputedTorqueController(arm.dynamics, Sinusoid(home, np.full(7, amplitude), 0.7), world.params.control))
+        for _ in range(steps):
+            sim.step()
+        states = [arm.joint_state() for arm in sim.robot.arms.values()]
+        return np.concatenate([list(sim.joint_positions().values())] + [np.concatenate([s.velocity, s.effort]) for s in states])
+
+
+def test_the_lean_step_gives_the_same_motion_bit_for_bit():
+    old, lean = _lean_arms(False, 300), _lean_arms(True, 300)
+    assert np.array_equal(old, lean)
+    assert np.any(np.abs(lean) > 0.05)

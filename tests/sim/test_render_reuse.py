@@ -91,6 +91,21 @@ def test_noise_drawn_ahead_is_the_noise_drawn_at_the_call():
     assert drawn_ahead >= len(shapes) // 2  # blocks were drawn ahead (one per stereo pair)
 
 
+@pytest.mark.parametrize("ahead_images", [1, 4])
+def test_noise_queued_per_image_is_the_noise_drawn_at_the_call(ahead_images):
+    std = 2.0
+    shapes = [(72, 96, 3), (72, 96, 3), (72, 96, 3), (24, 32, 3), (144, 192, 3), (72, 96, 3), (72, 96, 3)]
+    reference = np.random.default_rng(11)
+    queued = NoiseStream(np.random.default_rng(11), std, prefetch=True, ahead_images=ahead_images)
+    for shape in shapes:
+        expected = reference.standard_normal(shape, dtype=np.float32)
+        expected *= np.float32(std)
+        got = queued.take(shape)
+        assert got.shape == shape and got.dtype == np.float32 and np.array_equal(got, expected)
+        assert len(queued._queue) == ahead_images  # the stock refilled, one draw per image
+        got += 100.0  # the caller writes its noise in place: no later take shares it
+
+
 def test_captures_with_noise_drawn_ahead_are_the_same_pixels():
     ahead, _, _ = _captures(_world("tiny", prefetch=True))
     at_call, _, _ = _captures(_world("tiny", prefetch=False))
