@@ -357,6 +357,7 @@ def run_unrecorded(world: World, world_path: Path, progress: Callable[[float, fl
     with build_simulation(world, world_path) as sim:
         try:
             hold_home_posture(sim, world)
+            sim.prepare_rendering()  # the render process builds its scene while the tree is set up
             py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
             tick_until_done(sim, None, root, world, state, progress, on_tick)
             state.figures.update(final_figures(world, sim))
@@ -389,6 +390,7 @@ def run_claimed(world: World, world_path: Path, claimed: ClaimedOutputs,
                 recorder.log_robot_model(sim.urdf_path)
                 log_scene(recorder, world, sim)
                 hold_home_posture(sim, world)
+                sim.prepare_rendering()
                 py_trees.trees.setup(root, robot=sim.robot, recorder=recorder)
                 tick_until_done(sim, recorder, root, world, state, progress, on_tick)
                 state.figures.update(final_figures(world, sim))

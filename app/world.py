@@ -170,6 +170,12 @@ class Render(_Model):
                           "still built at the first drawing, a simulation that never draws builds none): the first "
                           "captures of a process's first run draw the right camera there sooner. False starts it at "
                           "the first drawing (the old path). The same images.")
+    worker_prebuild: bool = Field(
+        True, description="With worker_reuse and worker_prestart, a tree run (xperience run, a study's episode) has the render "
+                          "process build its scene as soon as the simulation is built, while the tree is set up, instead of at "
+                          "the first drawing: the first captures' right images are drawn there too (explore drew 7 of its "
+                          "first 21 pairs wholly in the simulation's process without it). The same images; false: built at "
+                          "the first drawing (the old path). Simulations outside a tree run (benches, coaching) are unchanged.")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "

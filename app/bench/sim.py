@@ -159,6 +159,41 @@ def camera_period_ms(world_path: Path, width: int, height: int, periods: int, re
 #: The default path (auto, the worker, float noise drawn ahead) with the noise drawn at each capture: the old path of
 #: ``render.noise_prefetch``.
 NO_PREFETCH_RENDER = Render(noise_prefetch=False)
+#: The default path with the noise drawn a whole pair at a time after the pair was taken: the old path of
+#: ``render.noise_ahead_images``.
+PAIR_NOISE_RENDER = Render(noise_ahead_images=0)
+
+
+def lean_step_comparison(world_path: Path, steps: int = 250, blocks: int = 12) -> dict[str, float]:
+    """``control.lean_step`` off and on side by side: two simulations of the five-object world holding both arms, blocks of
+    ``steps`` physics steps alternated between them; each one's median thread CPU per step, us, and whether they stayed
+    bit-identical."""
+    base = _world_with_five_objects(world_path, 320, 240)
+    sims = {}
+    for name, lean in (("array", False), ("lean", True)):
+        control = base.params.control.model_copy(update={"lean_step": lean})
+        world = base.model_copy(update={"params": base.params.model_copy(update={"control": control})})
+        sims[name] = build_simulation(world, world_path)
+    try:
+        for sim in sims.values():
+            for side, arm in sim.robot.arms.items():
+                home = base.robot.home_left if side is ArmSide.LEFT else base.robot.home_right
+                arm.set_controller(ComputedTorqueController(arm.dynamics, HoldPosture(np.array(home)), sim.world.params.control))
+            sim.advance(0.1)
+        block_us: dict[str, list[float]] = {name: [] for name in sims}
+        for _ in range(blocks):
+            for name, sim in sims.items():
+                started = time.thread_time()
+                for _ in range(steps):
+                    sim.step()
+                block_us[name].append(1e6 * (time.thread_time() - started) / steps)
+        states = [np.array(list(sim.joint_positions().values())) for sim in sims.values()]
+        figures = {f"step_us_{name}": float(np.median(us)) for name, us in block_us.items()}
+        figures["identical"] = float(np.array_equal(states[0], states[1]))
+    finally:
+        for sim in sims.values():
+            sim.close()
+    return figures
 
 
 def worker_ready_s(world_path: Path, reuse: bool) -> float:
@@ -220,8 +255,8 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         ``stereo_ms_*_egl`` (:data:`EGL_RENDER`, this branch's opt-in EGL path, or its fall-back)
         and ``stereo_ms_*_main_egl`` (:data:`MAIN_EGL_RENDER`, main's opt-in EGL path),
         ``stereo_ms_*_old`` (:data:`OLD_RENDER`, the segmentation pass in every capture),
-        ``stereo_ms_640_pre16`` (with :data:`PRE16_RENDER`, the path before issue 16), all in the same
-        run; ``profile_640_*`` and ``profile_640_egl_*`` (:func:`stereo_profile` of the default and the
+        ``stereo_ms_640_pre16`` (with :data:`PRE16_RENDER`, the path before issue 16) and ``stereo_ms_640_pair_noise``
+        (:data:`PAIR_NOISE_RENDER`), all in the same run; ``lean_step_*`` (:func:`lean_step_comparison`); ``profile_640_*`` and ``profile_640_egl_*`` (:func:`stereo_profile` of the default and the
         EGL paths), ``loop_640_egl_*`` and ``loop_640_worker_*`` (:func:`camera_period_ms` on :data:`EGL_RENDER`
         and :data:`WORKER_RENDER`), ``loop_320_latency0_*`` and ``loop_320_latency0_noprefetch_*`` (the default path at
         latency 0, and with :data:`NO_PREFETCH_RENDER`), ``worker_ready_s_fresh`` and ``worker_ready_s_reused``
@@ -267,6 +302,10 @@ def run_sim_benchmark(world_path: Path, seconds: float = 2.0, captures: int = 5)
         "stereo_ms_320_old": _stereo_ms(world_path, 320, 240, captures, OLD_RENDER),
         "stereo_ms_640_old": _stereo_ms(world_path, 640, 480, captures, OLD_RENDER),
         "stereo_ms_640_pre16": _stereo_ms(world_path, 640, 480, captures, PRE16_RENDER),
+        # The default path with the pixel noise drawn a pair at a time after each pair (before noise_ahead_images).
+        "stereo_ms_640_pair_noise": _stereo_ms(world_path, 640, 480, captures, PAIR_NOISE_RENDER),
+        # The 1 kHz step with control.lean_step off (the array path) and on, blocks alternated in one run.
+        **{f"lean_step_{k}": v for k, v in lean_step_comparison(world_path).items()},
         "egl_available": egl_available(),
         **{f"profile_640_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures).items()},
         **{f"profile_640_egl_{k}": v for k, v in stereo_profile(world_path, 640, 480, captures, EGL_RENDER).items()},

@@ -72,6 +72,8 @@ class GroundTruth:
         self._stereo = stereo
         self._arms = arms
         self._shapes: dict[str, ObjectShape] = {}
+        # name -> (repr of (position, quaternion) as pybullet returned them, the matrix): a resting object's pose is not recomputed
+        self._pose_cache: dict[str, tuple[str, NDArray[np.float64]]] = {}
         for obj in world.objects:
             if isinstance(obj, BoxObject):
                 self._shapes[obj.name] = ObjectShape("box", np.array(obj.size, dtype=float), None, obj.size[2])
@@ -86,9 +88,15 @@ class GroundTruth:
     def object_pose(self, name: str) -> ObjectPose:
         body = self._scene.objects[name]
         position, quaternion = pb.getBasePositionAndOrientation(body, physicsClientId=self._scene.client)
-        matrix = np.eye(4)
-        matrix[:3, :3] = matrix_from_quaternion_xyzw(quaternion)
-        matrix[:3, 3] = position
+        key = repr((position, quaternion))  # exact, signed zeros included
+        cached = self._pose_cache.get(name)
+        if cached is not None and cached[0] == key:
+            matrix = cached[1].copy()  # the object has not moved (the same floats): the same matrix, without scipy's call
+        else:
+            matrix = np.eye(4)
+            matrix[:3, :3] = matrix_from_quaternion_xyzw(quaternion)
+            matrix[:3, 3] = position
+            self._pose_cache[name] = (key, matrix.copy())
         return ObjectPose(np.array(position, dtype=float), np.array(quaternion, dtype=float), matrix)
 
     def object_poses(self) -> dict[str, ObjectPose]:

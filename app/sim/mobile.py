@@ -429,6 +429,9 @@ class MobileSimulation(Simulation):
         self._telemetry_started = False
 
     # --- physics ------------------------------------------------------------------------------
+    def prepare_rendering(self) -> None:
+        """Nothing: a mobile run's scene (its table removed, the base moving) is left to the first drawing (the old path)."""
+
     def _apply_partner(self, t: float) -> None:
         carried, partner = self.carried, self.world.partner
         if carried is None or partner is None or self.record.dropped:

@@ -152,6 +152,14 @@ class Simulation:
         if joints:
             pb.setJointMotorControlArray(self.scene.robot.body, joints, pb.TORQUE_CONTROL, forces=forces, physicsClientId=self.client)
 
+    def prepare_rendering(self) -> None:
+        """A tree run is about to start: with ``render.worker_prebuild`` the render process starts building this scene
+        now (on the other core, while the tree is set up) rather than at the first drawing; the same images either way."""
+        render = self.world.robot.stereo.render
+        worker = self.robot.stereo.worker
+        if worker is not None and render.worker_prebuild and render.worker_reuse and render.worker_prestart:
+            worker.ready()  # starts the build and returns at once
+
     def advance(self, duration_s: float) -> int:
         """Step physics until ``duration_s`` more seconds have passed (rounded to whole steps); returns the step count."""
         self._target_s += float(duration_s)

@@ -65,3 +65,25 @@ def test_ground_truth_reports_objects_resting_on_the_table():
         capture = sim.evaluation.last_capture()
         assert capture.mask("a").sum() > 100 and capture.mask("table").sum() > 1000
         assert set(capture.names.values()) == {"floor", "table", "robot", "a", "b"}
+
+
+@pytest.mark.sim
+def test_a_resting_objects_cached_pose_is_the_computed_one_and_a_moved_one_is_recomputed():
+    import pybullet as pb
+
+    from skills.transforms import matrix_from_quaternion_xyzw
+
+    world = make_world(objects=OBJECTS)
+    with build_simulation(world, TABLETOP) as sim:
+        sim.advance(0.2)
+        first = sim.evaluation.object_pose("a")
+        first.matrix[0, 0] = 99.0  # a caller's copy: the cache keeps its own
+        again = sim.evaluation.object_pose("a")
+        body = sim.scene.objects["a"]
+        position, quaternion = pb.getBasePositionAndOrientation(body, physicsClientId=sim.client)
+        assert np.array_equal(again.matrix[:3, :3], matrix_from_quaternion_xyzw(quaternion))
+        pb.resetBasePositionAndOrientation(body, [0.6, 0.0, 0.9], [0.0, 0.0, 0.38268343, 0.92387953], physicsClientId=sim.client)
+        moved = sim.evaluation.object_pose("a")
+        position, quaternion = pb.getBasePositionAndOrientation(body, physicsClientId=sim.client)
+        assert np.array_equal(moved.matrix[:3, :3], matrix_from_quaternion_xyzw(quaternion))
+        assert np.array_equal(moved.matrix[:3, 3], position) and not np.array_equal(moved.matrix, again.matrix)

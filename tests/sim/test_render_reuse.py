@@ -129,3 +129,17 @@ def test_a_prestarted_interpreter_takes_the_scene_at_the_first_drawing():
     _SPARE.clear()
     with build_simulation(with_stereo(without, render=render), REACH):
         assert not _SPARE
+
+
+@pytest.mark.parametrize("prebuild", [False, True])
+def test_a_tree_run_has_the_render_process_build_its_scene_before_the_first_drawing(prebuild):
+    world = _world("tiny")
+    world = with_stereo(world, render=world.robot.stereo.render.model_copy(update={"worker_prebuild": prebuild}))
+    with build_simulation(world, REACH) as sim:
+        sim.prepare_rendering()
+        worker = sim.robot.stereo.worker
+        assert (worker.pid is not None) == prebuild  # without it nothing starts before a drawing (the old path)
+        if prebuild:
+            worker.ready(wait=True)  # the scene was built without any drawing asked
+            assert sim.robot.stereo.capture().right.shape == (world.robot.stereo.height_px, world.robot.stereo.width_px, 3)
+            assert -worker._next_ticket - 1 == 1  # the first capture's right image came from the render process
