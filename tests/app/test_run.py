@@ -116,3 +116,10 @@ def test_bench_sim_measures_the_recording_against_its_budget():
     figures = recording_size(TABLETOP, sim_s=1.0)
     assert 0 < figures["recording_kB_per_sim_s"] <= RECORDING_BUDGET_KB_PER_SIM_S
     assert figures["recording_within_budget"] == 1.0
+
+
+def test_bench_sim_times_the_lean_step_beside_the_array_step_and_they_agree():
+    from app.bench.sim import lean_step_comparison
+
+    figures = lean_step_comparison(TABLETOP, steps=20, blocks=2)
+    assert figures["identical"] == 1.0 and figures["step_us_lean"] > 0 and figures["step_us_array"] > 0
