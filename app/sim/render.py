@@ -217,6 +217,13 @@ def plugin_shadow_flag() -> ctypes.c_ubyte | None:
         return None
     real = os.path.realpath(path)
     try:
+        # Pinned for the process: pybullet closes the library when its last client disconnects, and the loader may then
+        # unmap it and put another library where it was (seen: matplotlib's), leaving this cached address to corrupt
+        # that library or crash the process at the next drawing.
+        ctypes.CDLL(real, mode=os.RTLD_NOLOAD | os.RTLD_NODELETE | os.RTLD_LAZY)
+    except OSError:
+        return None  # not loaded in this process: no switch to set
+    try:
         with open("/proc/self/maps", encoding="utf-8") as maps:
             starts = [int(line.split("-", 1)[0], 16) for line in maps
                       if line.rstrip().endswith(real) and int(line.split()[2], 16) == 0]
