@@ -170,6 +170,12 @@ class Render(_Model):
                           "still built at the first drawing, a simulation that never draws builds none): the first "
                           "captures of a process's first run draw the right camera there sooner. False starts it at "
                           "the first drawing (the old path). The same images.")
+    worker_prebuild: bool = Field(
+        True, description="With worker_reuse and worker_prestart, a tree run (xperience run, a study's episode) has the render "
+                          "process build its scene as soon as the simulation is built, while the tree is set up, instead of at "
+                          "the first drawing: the first captures' right images are drawn there too (explore drew 7 of its "
+                          "first 21 pairs wholly in the simulation's process without it). The same images; false: built at "
+                          "the first drawing (the old path). Simulations outside a tree run (benches, coaching) are unchanged.")
     worker_prefetch_frames: int = Field(
         2, ge=0, le=30, description="With the worker, draw each exposure ahead while the tree captured within this many "
                                     "camera periods (beyond latency_frames + 1) in simulated time; otherwise a capture "
@@ -183,6 +189,13 @@ class Render(_Model):
                           "the simulation goes on (numpy draws them without the interpreter lock): the same samples in "
                           "the same order, so the same pixels; the main thread only adds them (320x240: ~2.4 -> ~0.5 ms "
                           "CPU an image, README, Rendering). False draws them at the capture (the old path).")
+    noise_ahead_images: int = Field(
+        4, ge=0, le=16, description="With noise_prefetch, keep this many images' noise drawn ahead, one draw per image queued "
+                                    "on the background thread in the generator's order (the same samples, so the same "
+                                    "pixels): a capture waits only for its own images' draws (the left image's is ready "
+                                    "before the right's) and a burst of captures takes from the stock; 0 draws a whole "
+                                    "pair after the pair was taken (the old path). 640x480: ~12 ms CPU an image on this "
+                                    "machine (README, issue 16's performance section).")
 
 
 class StereoRig(_Model):
