@@ -91,6 +91,21 @@ def test_noise_drawn_ahead_is_the_noise_drawn_at_the_call():
     assert drawn_ahead >= len(shapes) // 2  # blocks were drawn ahead (one per stereo pair)
 
 
+@pytest.mark.parametrize("ahead_images", [1, 4])
+def test_noise_queued_per_image_is_the_noise_drawn_at_the_call(ahead_images):
+    std = 2.0
+    shapes = [(72, 96, 3), (72, 96, 3), (72, 96, 3), (24, 32, 3), (144, 192, 3), (72, 96, 3), (72, 96, 3)]
+    reference = np.random.default_rng(11)
+    queued = NoiseStream(np.random.default_rng(11), std, prefetch=True, ahead_images=ahead_images)
+    for shape in shapes:
+        expected = reference.standard_normal(shape, dtype=np.float32)
+        expected *= np.float32(std)
+        got = queued.take(shape)
+        assert got.shape == shape and got.dtype == np.float32 and np.array_equal(got, expected)
+        assert len(queued._queue) == ahead_images  # the stock refilled, one draw per image
+        got += 100.0  # the caller writes its noise in place: no later take shares it
+
+
 def test_captures_with_noise_drawn_ahead_are_the_same_pixels():
     ahead, _, _ = _captures(_world("tiny", prefetch=True))
     at_call, _, _ = _captures(_world("tiny", prefetch=False))
@@ -114,3 +129,17 @@ def test_a_prestarted_interpreter_takes_the_scene_at_the_first_drawing():
     _SPARE.clear()
     with build_simulation(with_stereo(without, render=render), REACH):
         assert not _SPARE
+
+
+@pytest.mark.parametrize("prebuild", [False, True])
+def test_a_tree_run_has_the_render_process_build_its_scene_before_the_first_drawing(prebuild):
+    world = _world("tiny")
+    world = with_stereo(world, render=world.robot.stereo.render.model_copy(update={"worker_prebuild": prebuild}))
+    with build_simulation(world, REACH) as sim:
+        sim.prepare_rendering()
+        worker = sim.robot.stereo.worker
+        assert (worker.pid is not None) == prebuild  # without it nothing starts before a drawing (the old path)
+        if prebuild:
+            worker.ready(wait=True)  # the scene was built without any drawing asked
+            assert sim.robot.stereo.capture().right.shape == (world.robot.stereo.height_px, world.robot.stereo.width_px, 3)
+            assert -worker._next_ticket - 1 == 1  # the first capture's right image came from the render process
