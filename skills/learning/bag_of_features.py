@@ -62,8 +62,10 @@ class BagOfFeaturesParams(ParamGroup):
         "the motion does not explain counts as visible but keeps its image position from before the push, where the object "
         "no longer is: the convex hull reaches back over the table (learning obj11: 31-56 % of the region table after "
         "pushes 2-8; the learned views of 10 of the 15 pushed objects hold 27-46 % table colour, median), so that a query "
-        "whose region stays on the object matches none of its object's views. Off (session 9's region) until measured by "
-        "a full study and chosen on the validation scenes: it changes the learned views too.")
+        "whose region stays on the object matches none of its object's views. Off (session 9's region): measured by a full "
+        "study (session 11) it cleans the learned views (0.00-0.07 table colour) and fixes scenes 17 and 33, but scenes 3 "
+        "and 16, right only through table colour, turn unknown (test 93.3 % after 5 pushes either way), and the "
+        "reject_distance the validation scenes choose with it on (1.59) rejects only 90 % of the test's unknown objects.")
     color_weight: float = Field(
         3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
         "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
