@@ -424,7 +424,7 @@ class RecognitionStudy:
     """The study's sizes (the paper's by default) and where it reads its tunables and keeps its store.
 
     ``world`` gives the tunables (its ``[params]``: explore, push, bag_of_features ...); ``store_root``
-    the experience store (default: the world's ``params.push.skill_store``).
+    the experience store (default: the world's ``params.push.skill_store``), for the push skills the runs read too.
     """
 
     n_pushed: int = N_PUSHED
@@ -440,7 +440,11 @@ class RecognitionStudy:
     store_root: Path | None = None
 
     def params(self) -> Params:
-        return _explore_params(self.world)
+        params = _explore_params(self.world)
+        if self.store_root is None:
+            return params
+        # One store for everything: `--store` alone used to leave the runs reading the world's push skills.
+        return params.model_copy(update={"push": params.push.model_copy(update={"skill_store": str(self.store_root)})})
 
     def store(self, params: Params) -> Path:
         return Path(self.store_root or params.push.skill_store)

@@ -302,3 +302,12 @@ def test_rescoring_refuses_queries_saved_by_another_study_than_the_saved_databas
     _save_queries(study.store_root, other, scenes)
     with pytest.raises(InputError, match="not from the same full study"):
         rescore_study(study)
+
+
+def test_the_store_option_is_the_store_the_runs_read_their_push_skills_from(tmp_path):
+    # session 11: `--store` gave the vocabulary and database a new home while every learning run still read the
+    # world's push skills, and failed at once where that store had none
+    assert RecognitionStudy().params().push.skill_store == Params().push.skill_store
+    study = RecognitionStudy(store_root=tmp_path / "mine")
+    assert study.params().push.skill_store == str(tmp_path / "mine")
+    assert study.store(study.params()) == tmp_path / "mine"
