@@ -73,15 +73,20 @@ def test_advance_rounds_to_whole_steps():
         assert sim.clock.steps == 1000
 
 
+def _track_sinusoids(sim, world, steps: int) -> None:
+    """Both arms of ``sim`` tracking sinusoids about their homes under computed torque for ``steps`` physics steps."""
+    for side, home, amplitude in ((ArmSide.LEFT, HOME_LEFT, 0.15), (ArmSide.RIGHT, HOME_RIGHT, -0.1)):
+        arm = sim.robot.arms[side]
+        arm.set_controller(ComputedTorqueController(arm.dynamics, Sinusoid(home, np.full(7, amplitude), 0.7), world.params.control))
+    for _ in range(steps):
+        sim.step()
+
+
 def _moving_arms(batched: bool, steps: int):
     """Both arms tracking sinusoids for ``steps`` physics steps on the old (per-arm) or the batched adapter path; the final states."""
     world = make_world(params={"control": {"batched_adapter": batched}})
     with build_simulation(world, TABLETOP) as sim:
-        for side, home, amplitude in ((ArmSide.LEFT, HOME_LEFT, 0.15), (ArmSide.RIGHT, HOME_RIGHT, -0.1)):
-            arm = sim.robot.arms[side]
-            arm.set_controller(ComputedTorqueController(arm.dynamics, Sinusoid(home, np.full(7, amplitude), 0.7), world.params.control))
-        for _ in range(steps):
-            sim.step()
+        _track_sinusoids(sim, world, steps)
         right = sim.robot.arms[ArmSide.RIGHT]
         state = right.joint_state()
         # h(q, qd) of the moving right arm: once left by the left arm's shared call, once from its own call
@@ -105,11 +110,7 @@ def _lean_arms(lean: bool, steps: int):
     """Both arms tracking sinusoids with ``control.lean_step`` on or off; the final joint positions, velocities and torques."""
     world = make_world(params={"control": {"lean_step": lean}})
     with build_simulation(world, TABLETOP) as sim:
-        for side, home, amplitude in ((ArmSide.LEFT, HOME_LEFT, 0.15), (ArmSide.RIGHT, HOME_RIGHT, -0.1)):
-            arm = sim.robot.arms[side]
-            arm.set_controller(ComputedTorqueController(arm.dynamics, Sinusoid(home, np.full(7, amplitude), 0.7), world.params.control))
-        for _ in range(steps):
-            sim.step()
+        _track_sinusoids(sim, world, steps)
         states = [arm.joint_state() for arm in sim.robot.arms.values()]
         return np.concatenate([list(sim.joint_positions().values())] + [np.concatenate([s.velocity, s.effort]) for s in states])
 
