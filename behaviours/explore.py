@@ -1933,11 +1933,13 @@ class VerifyAndAccumulate(_Exploring):
         self.bb.set(TRIED, tried)
         radius = self.explore.same_hypothesis_m
         points = after.features.points_base
+
+        def handled(h: NDArray[np.intp]) -> bool:
+            centre = self.hypothesis_centre(after, h)
+            return can_handle(self.push_skill, centre, np.median(points[h, :2], axis=0), self.nudged(centre))
+
         hypotheses = _untried(points, [h for h in hypotheses_to_push(points, found, self.explore)
-                                       if not _same_object(points[h], model, radius)
-                                       and can_handle(self.push_skill, self.hypothesis_centre(after, h),
-                                                      np.median(points[h, :2], axis=0),
-                                                      self.nudged(self.hypothesis_centre(after, h)))],
+                                       if not _same_object(points[h], model, radius) and handled(h)],
                               tried, radius)
         direct = [pushable(self.push_skill, c, np.median(points[h, :2], axis=0), self.nudged(c))
                   for h, c in ((h, self.hypothesis_centre(after, h)) for h in hypotheses)]

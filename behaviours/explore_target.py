@@ -102,10 +102,7 @@ def motion_on_path(start_xy: NDArray[np.float64], moved_xy: NDArray[np.float64],
     towards about ``end_xy`` (2,): the moved centre within ``radius_m`` of the path and no more than ``back_m`` behind the
     start along it. No predicted end: any motion (issue 13: a motion matched on a look-alike neighbour 23 cm behind
     and beside the pushed can was taken as the push's, and the model followed the neighbour out of reach)."""
-    if end_xy is None:
-        return True
-    return (along_path(moved_xy, start_xy, end_xy) >= -back_m
-            and distance_to_path(moved_xy, start_xy, end_xy) <= radius_m)
+    return on_push_path(np.asarray(moved_xy, dtype=float)[None, :2], start_xy, end_xy, radius_m, back_m)  # one point: its own median
 
 
 def jammed_arm(kinds: list[str], moved: list[bool], replaced: list[bool], arms: list[str]) -> str | None:

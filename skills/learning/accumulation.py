@@ -278,7 +278,7 @@ class ObjectModel:
         best = None  # (inliers, angle, descriptors, matched, motion, pairs)
         rejected = [0]  # moved motions ``plausible`` turned down
 
-        def kept(motion: RigidMotion | None) -> bool:
+        def acceptable(motion: RigidMotion | None) -> bool:
             if motion is None or plausible is None or not motion.moved(self.motion) or plausible(motion):
                 return motion is not None
             rejected[0] += 1
@@ -291,10 +291,10 @@ class ObjectModel:
             if len(pairs) < 3:
                 continue
             motion = estimate_rigid_motion(old[pairs], after.points_base[matched[pairs]], self.motion, rng)
-            if kept(motion) and (best is None or int(motion.inliers.sum()) > best[0]):
+            if acceptable(motion) and (best is None or int(motion.inliers.sum()) > best[0]):
                 best = (int(motion.inliers.sum()), angle, descriptors, matched, motion, len(pairs))
         if best is None or not best[4].moved(self.motion):  # the ratio test may have left too few pairs: loosely again
-            loose = self._loose_motion(stacks, estimators, old, after, options, rng, kept)
+            loose = self._loose_motion(stacks, estimators, old, after, options, rng, acceptable)
             if loose is not None and (best is None or loose[0] > best[0]):
                 best = loose
         by_regions = None  # the after points that are the object by its regions, when the prior gives the motion
@@ -356,7 +356,7 @@ class ObjectModel:
                            implausible=rejected[0], **counts)
 
     def _loose_motion(self, stacks, estimators, old, after: FeatureSet, options, rng: np.random.Generator,
-                      kept: Callable[[RigidMotion | None], bool] = lambda motion: motion is not None):
+                      acceptable: Callable[[RigidMotion | None], bool] = lambda motion: motion is not None):
         """A motion from each feature's nearest after descriptor (no ratio test, no cross-check), if it moved the object.
 
         Every estimating feature pairs with its nearest descriptor within ``match_max_distance``; a
@@ -376,7 +376,7 @@ class ObjectModel:
             motion = estimate_rigid_motion(old[pairs], after.points_base[nearest[close]], self.motion, rng)
             if motion is None or int(motion.inliers.sum()) < self.accumulation.loose_min_inliers or not motion.moved(self.motion):
                 continue
-            if not kept(motion):  # a motion no push makes (``update``'s ``plausible``)
+            if not acceptable(motion):  # a motion no push makes (``update``'s ``plausible``)
                 continue
             if best is None or int(motion.inliers.sum()) > best[0]:
                 matched = np.full(len(stacks), -1, np.intp)
