@@ -256,17 +256,69 @@ def database_after(presegmented: list[View], learned: dict[str, list[View]], pus
     return database
 
 
-def _truth(sim, uv: np.ndarray) -> str:
+#: Names of the segmentation that are no object: a feature on one of them is attributed to the nearest object pixel
+#: within :data:`TRUTH_EDGE_RADIUS_PX` (an edge point), else keeps it.
+NOT_OBJECTS = ("table", "floor", "background")
+#: How far (px, the left image) a feature on the table or background may lie from an object's pixels and still be that
+#: object's: a uniform object's features are region EDGE points on its silhouette boundary (issue 18), placed at the
+#: grey-level gradient peak between the object's pixel and the table's (half a pixel either side), TinyRenderer's row
+#: convention (row i at v = i + 1, FACTS) leaves another pixel of doubt along the rows, and the boundary's sub-pixel
+#: refinement searches ``regions.gradient_half_window_px`` columns: rounding put about half of a silhouette's points on
+#: the table pixel beside it. 2 px holds the first two; the textured test scenes' labels it changes are in the README.
+TRUTH_EDGE_RADIUS_PX = 2.0
+
+
+def feature_owners(segmentation: np.ndarray, names: dict[int, str], uv: np.ndarray,
+                   edge_radius_px: float = TRUTH_EDGE_RADIUS_PX) -> list[str]:
+    """The object each feature at ``uv`` (n, 2: column, row in the left image) shows, by the simulator's segmentation.
+
+    ``segmentation`` (h, w) holds a body id per pixel (-1: background), ``names`` body id -> name. A feature
+    on an object's (or the robot's) pixel is that body's; one on a :data:`NOT_OBJECTS` pixel is the nearest
+    object's pixel within ``edge_radius_px`` (an edge point of an object's silhouette), else 'table', 'floor'
+    or 'background' as it lies; 0 keeps the pixel's label (the old truth).
+    """
+    h, w = segmentation.shape
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
+    rows = np.clip(np.round(uv[:, 1]).astype(int) - 1, 0, h - 1)  # TinyRenderer's row i sits at v = i + 1 (FACTS)
+
+    def name(body: int) -> str:
+        return names.get(int(body), "background")
+
+    reach = int(np.floor(edge_radius_px))
+    dv, du = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+    inside = dv ** 2 + du ** 2 <= edge_radius_px ** 2
+    dv, du, d2 = dv[inside], du[inside], (dv ** 2 + du ** 2)[inside]
+    order = np.argsort(d2, kind="stable")  # nearest first (ties: row-major, deterministic)
+    dv, du = dv[order], du[order]
+    owners = []
+    for r, c in zip(rows, cols):
+        label = name(segmentation[r, c])
+        if label in NOT_OBJECTS and reach > 0:
+            rr, cc = r + dv, c + du
+            ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            for body in segmentation[rr[ok], cc[ok]]:
+                if name(body) not in NOT_OBJECTS and name(body) != "robot":
+                    label = name(body)
+                    break
+        owners.append(label)
+    return owners
+
+
+def majority_owner(owners: list[str]) -> str:
+    """The name most features belong to (ties: the first in name order); 'none' for a query on no feature."""
+    if not owners:
+        return "none"
+    values, counts = np.unique(owners, return_counts=True)
+    return str(values[np.argmax(counts)])
+
+
+def _truth(sim, uv: np.ndarray, edge_radius_px: float = TRUTH_EDGE_RADIUS_PX) -> str:
+    """The truth of a query whose features lie at ``uv`` in the last capture: the object owning most of them."""
     truth = sim.evaluation.last_capture()
     if truth is None or len(uv) == 0:
         return "none"
-    seg = truth.segmentation_left
-    h, w = seg.shape
-    cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
-    rows = np.clip(np.round(uv[:, 1]).astype(int) - 1, 0, h - 1)  # TinyRenderer's row i sits at v = i + 1 (FACTS)
-    labels = [truth.names.get(int(b), "background") for b in seg[rows, cols]]
-    values, counts = np.unique(labels, return_counts=True)
-    return str(values[np.argmax(counts)])
+    return majority_owner(feature_owners(truth.segmentation_left, truth.names, uv, edge_radius_px))
 
 
 #: Least distance between the centres of two objects of a clutter scene, m.
@@ -315,10 +367,13 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
         while len(steps) < len(results):
             step = results[len(steps)]
             model = _read(explore.MODEL)
+            # the features the tree's query was made of (behaviours.recognize: the initial hypothesis' features, or the
+            # snapshot's visible confirmed ones: a model re-seeded by region before its snapshot has none, its query is empty)
             members = list(model.features) if step.pushes == 0 else [f for f in model.confirmed if f.visible]
-            truth = _truth(sim, np.array([f.uv for f in members]).reshape(-1, 2))
-            steps.append({"pushes": step.pushes, "truth": truth, "bof": step.bof, "color": step.color, "regions": step.regions,
-                          "features": step.features, "tree_label": step.recognition.label})
+            uv = np.array([f.uv for f in members]).reshape(-1, 2)
+            steps.append({"pushes": step.pushes, "truth": _truth(sim, uv), "truth_pixel": _truth(sim, uv, 0.0),
+                          "bof": step.bof, "color": step.color, "regions": step.regions,
+                          "features": step.features, "truth_features": len(members), "tree_label": step.recognition.label})
 
     def factory(context):
         return create_recognize_subtree("Recognize", context.params, context.table)
@@ -354,6 +409,29 @@ def classify_scene(database: ObjectDatabase, steps: list[dict[str, Any]]) -> lis
 def _scene_labels(database: ObjectDatabase, steps: list[dict[str, Any]]) -> str:
     """The log's line of a scene's queries: stage, truth and label of each."""
     return ", ".join(f"{s['pushes']}:{s['truth']}->{label}" for s, label in zip(steps, classify_scene(database, steps)))
+
+
+def with_truth(scenes: list[dict[str, Any]], key: str) -> list[dict[str, Any]]:
+    """``scenes`` with every query's truth read from ``key`` (e.g. ``truth_pixel``, the old pixel-only truth), where it has one."""
+    return [{**scene, "steps": [{**step, "truth": step.get(key, step["truth"])} for step in scene["steps"]]} for scene in scenes]
+
+
+def truth_changes(scenes: list[dict[str, Any]], database: ObjectDatabase) -> dict[str, Any]:
+    """How the truth (:func:`feature_owners` with :data:`TRUTH_EDGE_RADIUS_PX`) differs from the pixel-only one, query by query.
+
+    ``changed``: [scene target, stage, pixel truth, truth, label] of every query whose truth changed; ``feature_mismatches``:
+    queries whose truth was read on another number of features than the tree's query held (should be 0).
+    """
+    changed, mismatches, queries = [], 0, 0
+    for scene in scenes:
+        labels = classify_scene(database, scene["steps"])
+        for step, label in zip(scene["steps"], labels):
+            queries += 1
+            if "truth_pixel" in step and step["truth_pixel"] != step["truth"]:
+                changed.append([scene["target"], step["pushes"], step["truth_pixel"], step["truth"], label])
+            mismatches += "truth_features" in step and step["truth_features"] != step["features"]
+    return {"queries": queries, "changed_count": len(changed), "changed": changed, "feature_mismatches": mismatches,
+            "edge_radius_px": TRUTH_EDGE_RADIUS_PX}
 
 
 def _rate(values: list[bool]) -> float | None:
@@ -772,10 +850,14 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
         scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
                        "known": k < known, "error": outcome.error,
                        "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, classify_scene(database, steps))],
+                       "queries_pixel_truth": [(s["pushes"], s.get("truth_pixel"), label) for s, label in
+                                               zip(steps, classify_scene(database, steps))],
                        # the tree's Recognize node decided each query as the bench does (the same rule, the same windows)
                        "tree_labels_agree": [s["tree_label"] for s in steps] == classify_scene(database, steps),
                        "reached_pushes": max((s["pushes"] for s in steps if s["truth"] == tasks[k].spec.target), default=None)})
+    done = [{"target": tasks[k].spec.target, "steps": by_key[tasks[k].key].value["steps"]} for k in chosen if by_key[tasks[k].key].ok()]
     return {"only": chosen, "database": str(Path(store) / "objects" / "database.npz"), "scenes": scenes,
+            "truth_changes": truth_changes(done, database),
             "recognition_wall_s": round(run.wall_s, 1)}
 
 
@@ -820,6 +902,7 @@ def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, kno
         "learning": learning,
         "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], q["tree_label"]) for q in s["steps"]]}
                                for s in test_scenes],
+        "truth_changes": truth_changes(test_scenes, full),
         "failed_tasks": {o.key: o.error for o in scenes_run.errors()},
         "unknown_label": UNKNOWN,
         "paper_rate_by_pushes": {"0": 68, "1": 65, "2": 79, "3": 86, "5": 92},
@@ -956,6 +1039,9 @@ def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progres
     return {
         "uniform": {**score(scenes, databases, full, set(learned)), "objects": sorted(learned),
                     "target_rate_5_pushes_min": UNIFORM_TARGET_RATE},
+        # the same queries scored with session 11's truth (the label of the pixel under each feature, no edge radius)
+        "uniform_pixel_truth": score(with_truth(scenes, "truth_pixel"), databases, full, set(learned)),
+        "truth_changes": truth_changes(scenes, full),
         "learning": learning,
         "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], label) for q, label in
                                                                    zip(s["steps"], classify_scene(full, s["steps"]))]} for s in scenes],

@@ -9,11 +9,14 @@ from app.bench.campaign import Backend
 from app.bench.recognition import (
     N_OBJECTS,
     N_UNKNOWN,
+    TRUTH_EDGE_RADIUS_PX,
     VALIDATION_QUERIES_FILE,
     RecognitionStudy,
     _save_queries,
     classify_scene,
     database_after,
+    feature_owners,
+    majority_owner,
     is_uniform,
     learning_tasks,
     scene_tasks,
@@ -26,8 +29,10 @@ from app.bench.recognition import (
     run_recognition_benchmark,
     score,
     score_unknown,
+    truth_changes,
     validation_scene_tasks,
     views_after,
+    with_truth,
 )
 from app.storage import InputError
 from app.params import Params
@@ -311,3 +316,52 @@ def test_the_store_option_is_the_store_the_runs_read_their_push_skills_from(tmp_
     study = RecognitionStudy(store_root=tmp_path / "mine")
     assert study.params().push.skill_store == str(tmp_path / "mine")
     assert study.store(study.params()) == tmp_path / "mine"
+
+
+def _segmentation() -> tuple[np.ndarray, dict[int, str]]:
+    """A 20 x 30 left image: the table (id 0) everywhere, object 'box' (id 5) in rows 5-9, columns 10-14, 'robot' (id 7) at column 29."""
+    seg = np.zeros((20, 30), np.int32)
+    seg[5:10, 10:15] = 5
+    seg[:, 29] = 7
+    return seg, {0: "table", 5: "box", 7: "robot"}
+
+
+def _at(col: float, row: int) -> list[float]:
+    return [col, row + 1]  # TinyRenderer's row i sits at v = i + 1 (FACTS)
+
+
+def test_an_edge_point_one_pixel_off_the_object_is_the_objects():
+    seg, names = _segmentation()
+    left_edge, below = _at(9, 7), _at(12, 10)  # on the table pixel beside the box's left column, under its last row
+    assert feature_owners(seg, names, np.array([left_edge, below])) == ["box", "box"]
+    assert feature_owners(seg, names, np.array([left_edge, below]), edge_radius_px=0.0) == ["table", "table"]  # the old truth
+    assert majority_owner(feature_owners(seg, names, np.array([left_edge, below, _at(12, 7)]))) == "box"
+    # two pixels off along a diagonal (2.8 px) is beyond the radius: the table's
+    assert feature_owners(seg, names, np.array([_at(8, 3)])) == ["table"]
+
+
+def test_a_point_in_the_tables_middle_is_the_tables_and_no_feature_is_none():
+    seg, names = _segmentation()
+    assert TRUTH_EDGE_RADIUS_PX < 5  # the table's middle below lies farther than that from every object
+    assert feature_owners(seg, names, np.array([_at(22, 15)])) == ["table"]
+    assert majority_owner(feature_owners(seg, names, np.array([_at(22, 15), _at(24, 16), _at(12, 7)]))) == "table"
+    assert majority_owner(feature_owners(seg, names, np.zeros((0, 2)))) == "none"
+    assert majority_owner([]) == "none"
+
+
+def test_a_feature_on_an_object_or_the_robot_keeps_its_pixels_label_and_the_robot_takes_no_edge_point():
+    seg, names = _segmentation()
+    assert feature_owners(seg, names, np.array([_at(12, 7), _at(29, 3)])) == ["box", "robot"]
+    assert feature_owners(seg, names, np.array([_at(28, 3)])) == ["table"]  # beside the gripper: not an object's edge
+    assert feature_owners(seg, {5: "box"}, np.array([_at(0, 0)])) == ["background"]  # an id without a name
+
+
+def test_truth_changes_lists_the_queries_the_edge_radius_relabels_and_checks_the_feature_count():
+    database = database_after([], _learned(), None, Params())
+    a = _learned()["a"][1]
+    steps = [{"pushes": 0, "truth": "a", "truth_pixel": "table", "bof": a.bof, "color": a.color, "features": 4, "truth_features": 4},
+             {"pushes": 1, "truth": "a", "truth_pixel": "a", "bof": a.bof, "color": a.color, "features": 3, "truth_features": 2}]
+    changes = truth_changes([{"target": "a", "steps": steps}], database)
+    assert changes["changed_count"] == 1 and changes["changed"] == [["a", 0, "table", "a", "a"]]
+    assert changes["feature_mismatches"] == 1 and changes["queries"] == 2
+    assert [s["truth"] for s in with_truth([{"target": "a", "steps": steps}], "truth_pixel")[0]["steps"]] == ["table", "a"]
