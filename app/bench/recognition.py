@@ -407,8 +407,10 @@ def classify_scene(database: ObjectDatabase, steps: list[dict[str, Any]]) -> lis
 
 
 def _scene_labels(database: ObjectDatabase, steps: list[dict[str, Any]]) -> str:
-    """The log's line of a scene's queries: stage, truth and label of each."""
-    return ", ".join(f"{s['pushes']}:{s['truth']}->{label}" for s, label in zip(steps, classify_scene(database, steps)))
+    """The log's line of a scene's queries: stage, truth (and the pixel-only truth where it differs) and label of each."""
+    def truth(s: dict[str, Any]) -> str:
+        return s["truth"] if s.get("truth_pixel", s["truth"]) == s["truth"] else f"{s['truth']}(pixel {s['truth_pixel']})"
+    return ", ".join(f"{s['pushes']}:{truth(s)}->{label}" for s, label in zip(steps, classify_scene(database, steps)))
 
 
 def with_truth(scenes: list[dict[str, Any]], key: str) -> list[dict[str, Any]]:
