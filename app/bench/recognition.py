@@ -352,10 +352,11 @@ def clutter_scene(target, others, rng: np.random.Generator) -> list[dict[str, An
 
 
 def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase, vocabulary, params: Params, pushes: int,
-                         seed: int, regions: bool = False) -> list[dict[str, Any]]:
+                         seed: int, regions: bool = False, run: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every query of the recognize tree in one cluttered scene: stage (pushes), truth, histograms, the tree's own decision.
 
-    ``regions``: the region features on (a uniform object's scene).
+    ``regions``: the region features on (a uniform object's scene). ``run``, if given, receives the run's ``status``
+    (SUCCESS, FAILURE or TIMEOUT: the sim-time budget) and the failing node's ``message``, why a scene has no later query.
     """
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes, "focus_xy_m": LEARN_XY})})
     p = with_regions(p, regions)
@@ -378,7 +379,10 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
     def factory(context):
         return create_recognize_subtree("Recognize", context.params, context.table)
 
-    run_tree(world, factory, {"vocabulary": vocabulary, "object_database": database}, RUN_BASE_S + RUN_PER_PUSH_S * pushes, on_tick)
+    status, root = run_tree(world, factory, {"vocabulary": vocabulary, "object_database": database}, RUN_BASE_S + RUN_PER_PUSH_S * pushes, on_tick)
+    if run is not None:
+        failed = root.tip() if status == Status.FAILURE.value else None
+        run.update({"status": status, "message": None if failed is None else f"{failed.name}: {failed.feedback_message}"})
     return steps
 
 
@@ -583,8 +587,10 @@ def learn_object(inputs: LearnInputs, spec: LearnSpec) -> dict[str, Any]:
 
 def recognise_scene(inputs: SceneInputs, spec: SceneSpec) -> dict[str, Any]:
     """A campaign task: every query of the recognize tree in one test scene (:func:`recognise_in_clutter`)."""
-    return {"target": spec.target, "steps": recognise_in_clutter(spec.placed, inputs.database, inputs.vocabulary, inputs.params,
-                                                                 inputs.pushes, spec.seed, is_uniform(spec.target))}
+    run: dict[str, Any] = {}
+    steps = recognise_in_clutter(spec.placed, inputs.database, inputs.vocabulary, inputs.params, inputs.pushes, spec.seed,
+                                 is_uniform(spec.target), run)
+    return {"target": spec.target, "steps": steps, **run}
 
 
 def learning_tasks(study: RecognitionStudy, pushed: list, uniform: list | None = None) -> list[Task]:
@@ -851,6 +857,8 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
         steps = outcome.value["steps"] if outcome.ok() else []
         scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
                        "known": k < known, "error": outcome.error,
+                       "status": outcome.value.get("status") if outcome.ok() else None,
+                       "message": outcome.value.get("message") if outcome.ok() else None,
                        "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, classify_scene(database, steps))],
                        "queries_pixel_truth": [(s["pushes"], s.get("truth_pixel"), label) for s, label in
                                                zip(steps, classify_scene(database, steps))],
@@ -1045,8 +1053,9 @@ def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progres
         "uniform_pixel_truth": score(with_truth(scenes, "truth_pixel"), databases, full, set(learned)),
         "truth_changes": truth_changes(scenes, full),
         "learning": learning,
-        "test_scene_queries": [{"target": s["target"], "queries": [(q["pushes"], q["truth"], label) for q, label in
-                                                                   zip(s["steps"], classify_scene(full, s["steps"]))]} for s in scenes],
+        "test_scene_queries": [{"target": s["target"], "status": s.get("status"), "message": s.get("message"),
+                                "queries": [(q["pushes"], q["truth"], label) for q, label in
+                                            zip(s["steps"], classify_scene(full, s["steps"]))]} for s in scenes],
         "failed_tasks": {o.key: o.error for o in run.errors()},
         "textured_rescored": rescore_saved_queries(store, {"saved_database": textured_only, "with_uniform_views": full}),
         "objects_in_db": len(full.labels), "views_in_db": len(full.views),
