@@ -167,6 +167,9 @@ def test_one_test_scene_alone_gives_the_queries_it_gave_in_the_full_study(small_
     alone = run_only_scenes(small_study, "1")
     assert alone["only"] == [1] and alone["scenes"][0]["error"] is None and alone["scenes"][0]["tree_labels_agree"]
     assert [tuple(q) for q in alone["scenes"][0]["queries"]] == [tuple(q) for q in figures["test_scene_queries"][1]["queries"]]
+    assert alone["scenes"][0]["status"] in ("SUCCESS", "FAILURE", "TIMEOUT")  # why a scene has no later query
+    # the truth is read on exactly the features of the tree's queries
+    assert alone["truth_changes"]["feature_mismatches"] == 0 and figures["truth_changes"]["feature_mismatches"] == 0
 
 
 def test_the_uniform_objects_have_no_texture_and_come_after_every_other_scene_and_learning_run():
