@@ -32,8 +32,12 @@ Protocol
    hypothesis is another stage-0 query.
 6. **Unknown objects**: ``unknown_scenes`` (2) test scenes for each of 5 catalogue objects the
    database never learned (``obj40``-``obj44``), built the same way from their own seeds.
-7. **Scoring**: the truth of a query is the object owning most of its features in the simulator's
-   segmentation of that capture (ground truth enters only the scoring). A query is correct when
+7. **Scoring**: the truth of a query is the object owning most of its features (exactly those the tree's
+   query was made of; none: "none") in the simulator's segmentation of that capture, a feature on a table
+   or background pixel within ``TRUTH_EDGE_RADIUS_PX`` of an object's pixels counting for that object (a
+   uniform object's edge points lie on its silhouette; :func:`feature_owners`); ground truth enters only
+   the scoring. Each query also keeps the pixel-only truth (``truth_pixel``) and ``truth_changes`` lists
+   the queries whose truth differs. A query is correct when
    the 3-NN label equals the truth (a rejection as unknown is wrong). Table II rates count the
    queries whose truth is one of the 15 pushed objects; a query on an unknown object is right
    when it is rejected.
