@@ -25,6 +25,11 @@ and safe to call from a shutdown path triggered by a signal (see :mod:`app.telem
 every logging call after it is a no-op. A SIGKILL can still not be survived, so the stream is also
 flushed every ``flush_interval_s`` of wall time (1 s), so that a killed run loses at most that much.
 
+Batching. The per-tick rows of the scalar plots, the joint and object transforms and ``/bt/stats`` are kept and
+sent as columns (one ``send_columns`` per entity) when the stream is flushed, or every
+:data:`MAX_BUFFERED_ROWS` rows: the same rows, at the same times, as one ``log`` call each, for a
+fraction of the interpreter time (a ``log`` call costs 0.1-0.7 ms; a tick logs about ten).
+
 Naming. The stream writes to ``<path>.part`` and :meth:`close` renames it to ``path``: a file at
 ``path`` is always a finished recording. A killed run leaves its ``.part`` file, which reads back
 with ``rerun rrd verify --check-footers false``.
@@ -57,8 +62,13 @@ from app.telemetry.blueprint import default_blueprint, task_blueprint
 from app.telemetry.readback import rerun_cli
 from behaviours.ports import ImageFeatures, StereoFrame
 
+#: Buffered per-tick rows (every entity together) that are sent at once even before the next flush: bounds the memory
+#: of a recorder that is never flushed; a flush (every ``flush_interval_s`` of wall time) sends them anyway.
+MAX_BUFFERED_ROWS = 4096
+
 __all__ = [
     "APPLICATION_ID",
+    "MAX_BUFFERED_ROWS",
     "POINT_CLASSES",
     "LiveViewer",
     "ObjectShape",
@@ -452,6 +462,13 @@ class RerunRecorder:
         self._pending_images: list[tuple[str, int | None, float | None, Future]] = []
         self._tick_period_s: float | None = None
         self._last_flush = time.monotonic()
+        # rows sent as columns at the next flush (see "Batching" above): per Scalars entity (tick, sim_s, values);
+        # the joint transforms (tick, sim_s, joint names, values); /bt/stats (tick, sim_s, fields)
+        self._scalar_rows: dict[str, list[tuple[int, float, NDArray[np.float64]]]] = {}
+        self._joint_rows: list[tuple[int, float, list[str], list[float]]] = []
+        self._stats_rows: list[tuple[int, float, dict[str, Any]]] = []
+        self._object_rows: dict[str, list[tuple[int, float, NDArray[np.float64]]]] = {}  # per object: (tick, sim_s, pose)
+        self._buffered = 0
 
         self._rec = rr.RecordingStream(
             application_id, recording_id=recording_id, make_default=False, make_thread_default=False
@@ -553,6 +570,7 @@ class RerunRecorder:
             if self._closed:
                 return
             self._log_encoded_images(restore_time=True)
+            self._send_buffered()
             try:
                 self._flush_stream(timeout_s if blocking else 0.0)
             except OSError:
@@ -577,6 +595,7 @@ class RerunRecorder:
                 return
             try:
                 self._log_encoded_images(restore_time=True)
+                self._send_buffered()
                 self._finish_lanes()
             finally:
                 if self._encoder is not None:
@@ -604,6 +623,68 @@ class RerunRecorder:
             self.close()
         except Exception:
             pass
+
+    # ------------------------------------------------------------------ batched rows
+
+    def _buffer_scalars(self, path: str, values: Sequence[float]) -> None:
+        """One row of the Scalars entity ``path`` (one value per series) at the current time, sent at the next flush."""
+        if self._closed:
+            return
+        if self._tick is None or self._sim_s is None:  # no time set yet: the stream's own (none) as for any log call
+            self._log(path, rr.Scalars(np.asarray(values, dtype=float)))
+            return
+        self._scalar_rows.setdefault(path, []).append((self._tick, self._sim_s, np.asarray(values, dtype=float)))
+        self._count_buffered(1)
+
+    def _count_buffered(self, rows: int) -> None:
+        self._buffered += rows
+        if self._buffered >= MAX_BUFFERED_ROWS:
+            self._send_buffered()
+
+    def _send_buffered(self) -> None:
+        """Send the buffered rows, one ``send_columns`` per entity, each row at the time it was logged at."""
+        scalar_rows, self._scalar_rows = self._scalar_rows, {}
+        joint_rows, self._joint_rows = self._joint_rows, []
+        stats_rows, self._stats_rows = self._stats_rows, []
+        object_rows, self._object_rows = self._object_rows, {}
+        self._buffered = 0
+        for path, poses in object_rows.items():
+            matrices = np.array([pose for _, _, pose in poses])
+            self._rec.send_columns(path, indexes=_time_columns([r[0] for r in poses], [r[1] for r in poses]),
+                                   columns=rr.Transform3D.columns(translation=matrices[:, :3, 3], mat3x3=matrices[:, :3, :3]))
+        for path, rows in scalar_rows.items():
+            lengths = [len(v) for _, _, v in rows]
+            self._rec.send_columns(path, indexes=_time_columns([r[0] for r in rows], [r[1] for r in rows]),
+                                   columns=rr.Scalars.columns(scalars=np.concatenate([v for _, _, v in rows])).partition(lengths))
+        if joint_rows:
+            self._send_joint_rows(joint_rows)
+        if stats_rows:
+            fields = {key: [row[2][key] for row in stats_rows] for key in stats_rows[0][2]}
+            self._rec.send_columns("/bt/stats", indexes=_time_columns([r[0] for r in stats_rows], [r[1] for r in stats_rows]),
+                                   columns=rr.AnyValues.columns(**fields))
+
+    def _send_joint_rows(self, joint_rows: list[tuple[Any, Any, list[str], list[float]]], timed: bool = True) -> None:
+        """One ``Transform3D`` row per moved joint and tick (parent/child = its URDF link frames, computed by
+        ``UrdfTree.compute_joint_transform_batches`` for every buffered tick at once) at ``/world/robot/joints``."""
+        batch = self._urdf_tree.compute_joint_transform_batches(
+            pa.array([names for _, _, names, _ in joint_rows], type=pa.list_(pa.string())),
+            pa.array([values for _, _, _, values in joint_rows], type=pa.list_(pa.float64())),
+            clamp=False,
+        )
+        rows = batch.flatten()  # StructArray, one entry per moved joint and tick, tick by tick
+        n = len(rows)
+        counts = [len(names) for _, _, names, _ in joint_rows]
+        self._rec.send_columns(
+            self._joints_path,
+            indexes=_time_columns(np.repeat([r[0] for r in joint_rows], counts), np.repeat([r[1] for r in joint_rows], counts))
+            if timed else [],
+            columns=rr.Transform3D.columns(
+                translation=rows.field("translation").flatten().to_numpy(zero_copy_only=False).reshape(n, 3),
+                quaternion=rows.field("quaternion").flatten().to_numpy(zero_copy_only=False).reshape(n, 4),
+                parent_frame=rows.field("parent_frame").to_pylist(),
+                child_frame=rows.field("child_frame").to_pylist(),
+            ),
+        )
 
     # ------------------------------------------------------------------ time
 
@@ -700,8 +781,8 @@ class RerunRecorder:
 
         The joints whose value changed (by more than 1e-9) since last logged get one
         ``Transform3D`` row each (parent/child = their URDF link frames, computed by
-        ``UrdfTree.compute_joint_transform_batches``) at ``/world/robot/joints``, in a single
-        ``send_columns`` call. All values are also plotted as one multi-series entity
+        ``UrdfTree.compute_joint_transform_batches``) at ``/world/robot/joints``, sent with the
+        other buffered rows (see "Batching" in the module docstring). All values are also plotted as one multi-series entity
         ``/metrics/joints/position`` (series named by joint; names the URDF lacks included).
         ``link_poses`` is accepted for callers that have it and ignored: the joint transforms
         already place every link.
@@ -716,30 +797,12 @@ class RerunRecorder:
             if n in self._urdf_joints and abs(v - self._last_joint_values.get(n, np.inf)) > 1e-9
         ]
         if moved:
-            batch = self._urdf_tree.compute_joint_transform_batches(
-                pa.array([moved], type=pa.list_(pa.string())),
-                pa.array([[values[n] for n in moved]], type=pa.list_(pa.float64())),
-                clamp=False,
-            )
-            rows = batch.values  # StructArray, one entry per moved joint
-            n = len(moved)
-            translation = rows.field("translation").flatten().to_numpy(zero_copy_only=False).reshape(n, 3)
-            quaternion = rows.field("quaternion").flatten().to_numpy(zero_copy_only=False).reshape(n, 4)
-            indexes = []
-            if self._tick is not None:
-                indexes.append(rr.TimeColumn("tick", sequence=np.full(n, self._tick, dtype=np.int64)))
-            if self._sim_s is not None:
-                indexes.append(rr.TimeColumn("sim_time", duration=np.full(n, self._sim_s)))
-            self._rec.send_columns(
-                self._joints_path,
-                indexes=indexes,
-                columns=rr.Transform3D.columns(
-                    translation=translation,
-                    quaternion=quaternion,
-                    parent_frame=rows.field("parent_frame").to_pylist(),
-                    child_frame=rows.field("child_frame").to_pylist(),
-                ),
-            )
+            row = (self._tick, self._sim_s, moved, [values[n] for n in moved])
+            if self._tick is None or self._sim_s is None:  # no time set yet: sent now, on no timeline, as before any tick
+                self._send_joint_rows([row], timed=False)
+            else:
+                self._joint_rows.append(row)
+                self._count_buffered(len(moved))
             for name in moved:
                 self._last_joint_values[name] = values[name]
         if metrics and values:
@@ -754,10 +817,7 @@ class RerunRecorder:
                     static=True,
                 )
                 self._metric_names_dirty = False
-            self._log(
-                "/metrics/joints/position",
-                rr.Scalars(np.array([values.get(n, np.nan) for n in self._metric_joint_order])),
-            )
+            self._buffer_scalars("/metrics/joints/position", [values.get(n, np.nan) for n in self._metric_joint_order])
 
     # ------------------------------------------------------------------ objects
 
@@ -775,9 +835,14 @@ class RerunRecorder:
         for name, pose in poses.items():
             pose = _check_pose(pose, f"pose of {name!r}")
             last = self._object_poses.get(name)
-            if last is not None and np.allclose(last, pose, rtol=0.0, atol=1e-7):
+            if last is not None and float(np.max(np.abs(last - pose))) <= 1e-7:  # np.allclose(rtol=0, atol=1e-7), 10x cheaper
                 continue
-            self._log(f"/world/objects/{sanitize_path(name)}", _transform(pose))
+            path = f"/world/objects/{sanitize_path(name)}"
+            if self._tick is None or self._sim_s is None:
+                self._log(path, _transform(pose))
+            else:
+                self._object_rows.setdefault(path, []).append((self._tick, self._sim_s, pose.copy()))
+                self._count_buffered(1)
             self._object_poses[name] = pose.copy()
 
     # ------------------------------------------------------------------ behaviour tree
@@ -870,9 +935,14 @@ class RerunRecorder:
         self._tick_count += 1
         self._tick_ms_sum += tick_ms
         self._tick_ms_max = max(self._tick_ms_max, tick_ms)
-        self._log("/metrics/timing/tick_ms", rr.Scalars(tick_ms))
-        self._log("/bt/stats", rr.AnyValues(tree=self._tree_name or "", ticks=self._tick_count, tick_ms=tick_ms,
-                                            mean_tick_ms=self._tick_ms_sum / self._tick_count, max_tick_ms=self._tick_ms_max))
+        self._buffer_scalars("/metrics/timing/tick_ms", [tick_ms])
+        stats = dict(tree=self._tree_name or "", ticks=self._tick_count, tick_ms=tick_ms,
+                     mean_tick_ms=self._tick_ms_sum / self._tick_count, max_tick_ms=self._tick_ms_max)
+        if self._tick is None or self._sim_s is None:
+            self._log("/bt/stats", rr.AnyValues(**stats))
+            return
+        self._stats_rows.append((self._tick, self._sim_s, stats))
+        self._count_buffered(1)
 
     def log_blackboard(self, storage: Mapping[str, Any]) -> None:
         """The blackboard keys whose value changed since the last call, one ``/bt/blackboard``
@@ -1046,7 +1116,7 @@ class RerunRecorder:
 
     def log_scalar(self, name: str, value: float) -> None:
         """One sample of ``/metrics/<name>``."""
-        self._log(f"/metrics/{sanitize_path(name)}", rr.Scalars(float(value)))
+        self._buffer_scalars(f"/metrics/{sanitize_path(name)}", [float(value)])
 
     def log_text(self, path: str, text: str, level: str = "INFO") -> None:
         """A line of ``/log/<path>`` (levels: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)."""
@@ -1064,6 +1134,12 @@ class RerunRecorder:
         abscissa is the word (or colour bin) index."""
         values = np.asarray(values, dtype=float).ravel()
         self._log(f"/histograms/{sanitize_path(name)}", rr.BarChart(values, abscissa=np.arange(len(values), dtype=np.int64)))
+
+
+def _time_columns(ticks: Sequence[int], sim_s: Sequence[float]) -> list[Any]:
+    """The ``tick`` and ``sim_time`` index columns of rows logged at those times."""
+    return [rr.TimeColumn("tick", sequence=np.asarray(ticks, dtype=np.int64)),
+            rr.TimeColumn("sim_time", duration=np.asarray(sim_s, dtype=float))]
 
 
 def _indented_layout(keys: Sequence[str], depth: Mapping[str, int], g: "TreeViewParams") -> NDArray[np.float64]:
