@@ -66,6 +66,18 @@ class BagOfFeaturesParams(ParamGroup):
         "study (session 11) it cleans the learned views (0.00-0.07 table colour) and fixes scenes 17 and 33, but scenes 3 "
         "and 16, right only through table colour, turn unknown (test 93.3 % after 5 pushes either way), and the "
         "reject_distance the validation scenes choose with it on (1.59) rejects only 90 % of the test's unknown objects.")
+    color_hue_spread: float = Field(
+        0.0, ge=0, le=0.5, description="Issue 13 (soft hue binning, ours): before the colour chi-squared distance every "
+        "hue-saturation histogram (a view's and a query's) gives this share of each hue bin to each of its two neighbouring "
+        "hue bins (circular, the same saturation bin), so that a hue shifted by a bin stays close; 0: the plain histograms. "
+        "Off, measured (session 12, the saved validation queries after 5 pushes, 15+10 scenes, the same 12 of 13 known "
+        "right at every spread): the farthest right known object and the nearest unknown one lie, with color_observed_only "
+        "on, at 1.390 / 1.623 (spread 0), 1.299 / 1.495 (0.1), 1.291 / 1.438 (0.15), 1.279 / 1.360 (0.25): the unknown "
+        "objects come nearer faster and the gap shrinks; off at 1.507 / 1.569, 1.394 / 1.407, 1.302 / 1.356, "
+        "1.206 / 1.285 (no better than 0 until 0.25). With it on and 0.1 the default reject_distance rejects 70 % of the "
+        "validation's unknown objects (100 % at 0). The hue mismatch it was meant for is not "
+        "shading: test scene 43's box was turned 41 degrees by a first push its verification missed, and its queries "
+        "show faces 62-102 degrees from the learning yaw (words chi-squared 0.96 from every own view).")
     color_weight: float = Field(
         3.0, ge=0, description="Weight of the colour chi-squared distance against the word one (the paper gives none; "
         "chosen with the two rejection values on validation scenes disjoint from the benchmark's)."
@@ -197,6 +209,21 @@ def color_histogram(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], params: Bag
     return hist / total if total > 0 else hist
 
 
+def spread_hue(color: NDArray[np.float64], params: BagOfFeaturesParams) -> NDArray[np.float64]:
+    """Soft hue binning (``color_hue_spread`` s): colour histograms (..., hue_bins * saturation_bins) with each hue bin's
+    mass kept at 1 - 2 s and s given to each neighbouring hue bin (circular, same saturation bin); the sum is kept.
+
+    The unchanged histograms for s = 0, or when their size is not hue_bins * saturation_bins (an empty colour)."""
+    color = np.asarray(color, dtype=float)
+    s = params.color_hue_spread
+    n = params.hue_bins * params.saturation_bins
+    if s == 0 or color.shape[-1] != n or params.hue_bins < 3:
+        return color
+    h = color.reshape(*color.shape[:-1], params.hue_bins, params.saturation_bins)
+    out = (1.0 - 2.0 * s) * h + s * (np.roll(h, 1, axis=-2) + np.roll(h, -1, axis=-2))
+    return out.reshape(color.shape)
+
+
 def chi2_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Chi-squared distance between histograms, broadcasting over leading axes: ``1/2 sum (a-b)^2/(a+b)``."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -287,7 +314,7 @@ class ObjectDatabase:
         bofs, colors, weights = self._arrays()
         if weights is not None:
             bof = l1_normalised(bof * weights)
-        distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, color[None])
+        distance = chi2_distance(bofs, bof[None]) + self.params.color_weight * chi2_distance(colors, spread_hue(color, self.params)[None])
         return distance + self.params.region_weight * self.region_distances(regions)
 
     def word_weights(self) -> NDArray[np.float64] | None:
@@ -296,13 +323,13 @@ class ObjectDatabase:
         return self._arrays()[2]
 
     def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
-        key = (len(self.views), id(self.views[-1]) if self.views else None, self.params.idf_weighting)
+        key = (len(self.views), id(self.views[-1]) if self.views else None, self.params.idf_weighting, self.params.color_hue_spread)
         if self._stacked is None or self._stacked[0] != key:
             bofs = np.stack([v.bof for v in self.views])
             weights = inverse_document_frequency(bofs) if self.params.idf_weighting else None
             if weights is not None and not weights.any():  # every word in (nearly) every view: idf says nothing, raw shares
                 weights = None
-            colors = np.stack([v.color for v in self.views])
+            colors = spread_hue(np.stack([v.color for v in self.views]), self.params)
             self._stacked = (key, l1_normalised(bofs * weights) if weights is not None else bofs, colors, weights)
         return self._stacked[1:]
 

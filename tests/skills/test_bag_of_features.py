@@ -209,3 +209,35 @@ def test_a_query_decided_alone_is_rejected_beyond_its_own_distance_and_queries_d
     for evidence in ("histogram", "distance"):
         same = ObjectDatabase(params.model_copy(update={"evidence": evidence, "reject_distance": 0.3}), database.views)
         assert same.recognise_all([near, near]).label == "a"
+
+
+def test_soft_hue_binning_spreads_each_hue_bin_to_its_circular_neighbours_and_keeps_the_sum():
+    from skills.learning.bag_of_features import spread_hue
+    params = BagOfFeaturesParams(hue_bins=4, saturation_bins=2, color_hue_spread=0.25)
+    h = np.zeros(8)
+    h[0 * 2 + 1] = 1.0  # hue bin 0, saturation bin 1
+    out = spread_hue(h, params)
+    expected = np.zeros((4, 2))
+    expected[0, 1], expected[1, 1], expected[3, 1] = 0.5, 0.25, 0.25  # circular: bin 0's neighbours are 1 and 3
+    np.testing.assert_allclose(out, expected.ravel())
+    assert out.sum() == pytest.approx(1.0)
+    stacked = spread_hue(np.stack([h, h]), params)  # leading axes broadcast
+    np.testing.assert_allclose(stacked, np.stack([out, out]))
+    # 0 (the default) and a histogram of another size (an empty colour) pass through unchanged
+    np.testing.assert_array_equal(spread_hue(h, params.model_copy(update={"color_hue_spread": 0.0})), h)
+    np.testing.assert_array_equal(spread_hue(np.zeros(3), params), np.zeros(3))
+
+
+def test_soft_hue_binning_on_brings_a_one_bin_hue_shift_nearer_and_off_leaves_the_distances_unchanged():
+    bins = 16 * 4
+    bof = np.full(8, 1 / 8)
+    view, shifted = np.zeros(bins), np.zeros(bins)
+    view[10 * 4 + 2], shifted[11 * 4 + 2] = 1.0, 1.0  # the same saturation, hue one bin apart
+    off = ObjectDatabase(BagOfFeaturesParams(idf_weighting=False))
+    on = ObjectDatabase(BagOfFeaturesParams(idf_weighting=False, color_hue_spread=0.25))
+    for database in (off, on):
+        database.add(View("a", bof, view))
+    assert off.distances(bof, shifted)[0] == pytest.approx(off.params.color_weight * chi2_distance(view, shifted))
+    assert off.distances(bof, shifted)[0] == pytest.approx(3.0)  # disjoint colours: chi2 1, times color_weight 3
+    assert on.distances(bof, shifted)[0] < 0.5 * off.distances(bof, shifted)[0]
+    assert on.distances(bof, view)[0] == pytest.approx(0.0)  # equal histograms stay at 0
