@@ -435,6 +435,18 @@ def hypotheses_to_push(points_base: NDArray[np.float64], hypotheses: list[NDArra
     return sorted(near, key=median_distance)
 
 
+def snapshot_features(model: ObjectModel, regions: RegionParams | None = None) -> list:
+    """The features a snapshot's visible histogram and colour describe: the visible confirmed ones.
+
+    With the region features on and ``regions.reseeded_query``, a model re-seeded by region after a push (none of its
+    features confirmed yet) is described by its visible features, as an initial hypothesis is.
+    """
+    visible = [f for f in model.confirmed if f.visible]
+    if not visible and regions is not None and regions.enabled and regions.reseeded_query:
+        return [f for f in model.features if f.visible]
+    return visible
+
+
 def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | None, bag_of_features: BagOfFeaturesParams,
                   retained: list[NDArray[np.float32]] | None = None, regions: RegionParams | None = None) -> Snapshot:
     """The histograms of the paper after a push: all confirmed, the visible confirmed, the colour of their region.
@@ -445,7 +457,7 @@ def take_snapshot(model: ObjectModel, scene: Scene, vocabulary: Vocabulary | Non
     confirmed = model.confirmed
     stacks = [np.stack(f.descriptors) for f in confirmed] + list(retained or [])
     accumulated = np.concatenate(stacks) if stacks else np.zeros((0, 128), np.float32)
-    visible_features = [f for f in confirmed if f.visible]
+    visible_features = snapshot_features(model, regions)
     visible = np.stack([f.descriptors[-1] for f in visible_features]) if visible_features else np.zeros((0, 128), np.float32)
     color = None
     region = [f for f in visible_features if f.observed] if bag_of_features.color_observed_only else visible_features

@@ -373,8 +373,8 @@ def recognise_in_clutter(placed: list[dict[str, Any]], database: ObjectDatabase,
             step = results[len(steps)]
             model = _read(explore.MODEL)
             # the features the tree's query was made of (behaviours.recognize: the initial hypothesis' features, or the
-            # snapshot's visible confirmed ones: a model re-seeded by region before its snapshot has none, its query is empty)
-            members = list(model.features) if step.pushes == 0 else [f for f in model.confirmed if f.visible]
+            # snapshot's, explore.snapshot_features: the visible confirmed ones, a model re-seeded by region its visible ones)
+            members = list(model.features) if step.pushes == 0 else explore.snapshot_features(model, p.segmentation.regions)
             uv = np.array([f.uv for f in members]).reshape(-1, 2)
             steps.append({"pushes": step.pushes, "truth": _truth(sim, uv), "truth_pixel": _truth(sim, uv, 0.0),
                           "bof": step.bof, "color": step.color, "regions": step.regions,

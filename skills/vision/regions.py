@@ -165,6 +165,11 @@ class RegionParams(ParamGroup):
         6.0, gt=0, description="A point match within this of a region's disparity lies on the region's surface, px (a box "
         "10 cm deep at 0.8 m spans ~7 px).")
 
+    reseeded_query: bool = Field(
+        True, description="With the region features on, a push whose verification re-seeded the model (too few confirmed "
+        "features seen again, the object found by region) is described, in its snapshot and recognition query, by the "
+        "re-seeded hypothesis' visible features, as an initial hypothesis is, rather than by no feature (session 12: 21 "
+        "of 53 uniform queries after a push were empty, their histograms all zero).")
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")

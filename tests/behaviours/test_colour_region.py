@@ -36,3 +36,31 @@ def test_the_colour_region_after_a_push_leaves_out_features_not_seen_where_the_m
     assert chi2_distance(off.color, object_only) > 0.2  # the hull back to the old position is mostly table
     assert len(on.visible_descriptors) == len(off.visible_descriptors) == 5  # only the colour region changes
 
+
+
+def test_a_model_reseeded_by_region_is_described_by_its_visible_features_only_with_the_region_features_and_the_flag_on():
+    from behaviours.explore import snapshot_features
+    from skills.vision.regions import RegionParams
+
+    _, scene, image, uv = _model_and_scene()
+    reseeded = ObjectModel.from_hypothesis(scene.features, AccumulationParams(), RigidMotionParams())  # none confirmed yet
+    reseeded.features[-1].visible = False
+    regions_on = RegionParams(enabled=True)
+    assert [f.uv.tolist() for f in snapshot_features(reseeded, regions_on)] == uv[:4].tolist()
+    assert snapshot_features(reseeded, RegionParams()) == []  # region features off (a textured run): as before
+    assert snapshot_features(reseeded, RegionParams(enabled=True, reseeded_query=False)) == []
+    snapshot = take_snapshot(reseeded, scene, None, BagOfFeaturesParams(), regions=regions_on)
+    assert len(snapshot.visible_descriptors) == 4 and len(snapshot.accumulated_descriptors) == 0  # nothing accumulated yet
+    np.testing.assert_allclose(snapshot.color, color_histogram(image, convex_hull_mask(image.shape[:2], uv[:4]), BagOfFeaturesParams()))
+    empty = take_snapshot(reseeded, scene, None, BagOfFeaturesParams(), regions=RegionParams(enabled=True, reseeded_query=False))
+    assert empty.color is None and len(empty.visible_descriptors) == 0  # session 11's empty query
+
+
+def test_a_model_with_visible_confirmed_features_is_described_by_them_whatever_the_flag():
+    from behaviours.explore import snapshot_features
+    from skills.vision.regions import RegionParams
+
+    model, _, _, _ = _model_and_scene()
+    model.features[0].state = FeatureState.CANDIDATE
+    for regions in (RegionParams(), RegionParams(enabled=True)):
+        assert snapshot_features(model, regions) == model.features[1:]
