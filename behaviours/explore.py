@@ -142,6 +142,7 @@ from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
+from skills.vision.footprint import FootprintParams, outline_footprint
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
@@ -333,6 +334,9 @@ class ExploreSession:
         self.regions: RegionParams = segmentation.regions  # issue 18: re-identification by region where descriptors fail
         self.outline_centre = False  # ExploreParams.outline_centre: set by the tree factory
         self.outline_share = 0.0  # of the hypothesis the model was started or re-seeded from (outline_centre)
+        self.footprint: FootprintParams | None = None  # ExploreParams.outline_footprint on: set by the tree factory
+        self.footprint_min_share = 1.0  # ExploreParams.outline_footprint_min_share
+        self.model_outlined = False  # the model's hypothesis was outline-dominated (outline_footprint)
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
         self.perception: ExplorePerception | None = None
@@ -721,13 +725,18 @@ class _Exploring(py_trees.behaviour.Behaviour):
 
     def hypothesis_centre(self, scene: Scene, hypothesis: NDArray[np.intp]) -> NDArray[np.float64]:
         """A hypothesis' centre (2,) as the push skill would be queried with it (:func:`hypothesis_centre_xy`)."""
-        return hypothesis_centre_xy(scene, hypothesis, self.session.push_params, self.session.outline_centre)
+        s = self.session
+        return hypothesis_centre_xy(scene, hypothesis, s.push_params, s.outline_centre, s.footprint, s.footprint_min_share)
 
     def centre_xy(self, model: ObjectModel) -> NDArray[np.float64]:
         """The learned object's centre (2,) as the push skill is queried with it (:func:`object_centre_xy`)."""
+        s = self.session
+        if s.footprint is not None and s.model_outlined:  # outline-dominated: the footprint of its features (else the shift)
+            found = outline_footprint(np.array([f.position for f in (model.confirmed or model.features)]), s.footprint)
+            if found is not None:
+                return found.centre
         camera = self.robot.stereo.calibration().cyclops2base[:2, 3]
-        return object_centre_xy(object_position(model), camera, self.session.push_params.surface_to_centre_m,
-                                self.session.outline_share)
+        return object_centre_xy(object_position(model), camera, s.push_params.surface_to_centre_m, s.outline_share)
 
 
 def _scene_hypotheses(perception: ExplorePerception, scene: Scene, explore: ExploreParams) -> list[NDArray[np.intp]]:
@@ -745,9 +754,24 @@ def _xy(v) -> str:
     return f"({float(v[0]):.3f}, {float(v[1]):.3f}) m"
 
 
-def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams,
-                         outline_centre: bool = False) -> NDArray[np.float64]:
-    """A hypothesis' centre (2,) as the push skill would be queried with it (``outline_centre``: ExploreParams')."""
+def outlined(scene: Scene, hypothesis: NDArray[np.intp], min_share: float) -> bool:
+    """Whether a hypothesis' points are mostly region edge points (issue 18: its :func:`outline_share` >= ``min_share``)."""
+    return len(hypothesis) > 0 and outline_share(scene, hypothesis) >= min_share
+
+
+def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams, outline_centre: bool = False,
+                         footprint: FootprintParams | None = None, footprint_min_share: float = 1.0) -> NDArray[np.float64]:
+    """A hypothesis' centre (2,) as the push skill would be queried with it (``outline_centre``: ExploreParams').
+
+    With ``footprint`` (``ExploreParams.outline_footprint``) a hypothesis whose points are mostly region edge points
+    (:func:`outlined` by ``footprint_min_share``) is centred on the footprint its edge points trace
+    (:func:`skills.vision.footprint.outline_footprint`); without a footprint found, as without it.
+    """
+    if footprint is not None and outlined(scene, hypothesis, footprint_min_share):
+        edge = hypothesis[np.asarray(scene.region_labels)[hypothesis] >= 0]
+        found = outline_footprint(scene.features.points_base[edge], footprint)
+        if found is not None:
+            return found.centre
     return object_centre_xy(np.median(scene.features.points_base[hypothesis], axis=0), scene.camera_position,
                             push.surface_to_centre_m, outline_share(scene, hypothesis) if outline_centre else 0.0)
 
@@ -755,6 +779,7 @@ def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushP
 def _note_outline(session: ExploreSession | None, scene: Scene, hypothesis: NDArray[np.intp]) -> None:
     if session is not None:
         session.outline_share = outline_share(scene, hypothesis) if session.outline_centre else 0.0
+        session.model_outlined = session.footprint is not None and outlined(scene, hypothesis, session.footprint_min_share)
 
 
 def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulation: AccumulationParams,
@@ -2177,6 +2202,8 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
     session = ExploreSession(table, p.push, p.control, p.segmentation, p.stereo, p.hypotheses, p.plane_ransac, p.cylinder_ransac,
                              p.xmeans, p.explore.seed)
     session.outline_centre = p.explore.outline_centre
+    session.footprint = p.footprint if p.explore.outline_footprint else None
+    session.footprint_min_share = p.explore.outline_footprint_min_share
     sift = p.stereo.sift_size_px
     sequence = py_trees.composites.Sequence
     selector = py_trees.composites.Selector

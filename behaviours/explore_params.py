@@ -211,6 +211,20 @@ class ExploreParams(ParamGroup):
         "fresh seed 1315500: 16/24 against 18/24."
     )
 
+    outline_footprint: bool = Field(
+        True, description="Issue 18: a hypothesis whose points are mostly region edge points (outline_footprint_min_share; "
+        "a uniformly coloured object's silhouette, top rim and bottom line) is centred, for the push skill's query, on the "
+        "footprint they trace on the table (params.footprint: the circle or minimum-area rectangle they lie closest to, "
+        "skills/vision/footprint.py), not PushParams.surface_to_centre_m behind their median, which put the query of a "
+        "tall uniform cylinder 3-5 cm behind its centre and tipped it; the learned object's centre likewise from its "
+        "features' footprint while its model comes from such a hypothesis. Off: as before (ours; see README issue 18)."
+    )
+    outline_footprint_min_share: float = Field(
+        0.8, ge=0, le=1, description="The share of a hypothesis' points that must be region edge points for "
+        "outline_footprint to centre it on their footprint (ours: a uniform object's hypothesis is nearly all edge "
+        "points, a textured one's few)."
+    )
+
     @property
     def follow_back_m(self) -> float | None:
         """How far behind its start a hypothesis followed by colour may lie (push_back_m with forward_pushes), m; None:

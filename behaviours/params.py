@@ -31,6 +31,7 @@ from skills.motion.ik import IKParams
 from skills.motion.lwr import LWRParams
 from skills.motion.prediction import PredictionParams
 from skills.motion.select import QuerySelectionParams
+from skills.vision.footprint import FootprintParams
 from skills.vision.rigid_motion import RigidMotionParams
 from skills.vision.segmentation import SegmentationParams
 from skills.vision.stereo import StereoMatchParams
@@ -55,6 +56,7 @@ class TaskParams(ParamGroup):
     cylinder_ransac: CylinderRansacParams = CylinderRansacParams()
     xmeans: XMeansParams = XMeansParams()
     hypotheses: HypothesisParams = HypothesisParams()
+    footprint: FootprintParams = FootprintParams()
     rigid_motion: RigidMotionParams = RigidMotionParams()
     accumulation: AccumulationParams = AccumulationParams()
     bag_of_features: BagOfFeaturesParams = BagOfFeaturesParams()

@@ -60,7 +60,7 @@ def push_once(outline_centre: bool):
     box = UniformBox(-0.06)
     perception = LabelledPerception(box)
     push = ScriptedPush(box, throw_m=0.08)
-    params = Params(explore=ExploreParams(pushes=1, outline_centre=outline_centre),
+    params = Params(explore=ExploreParams(pushes=1, outline_centre=outline_centre, outline_footprint=False),
                     segmentation=SegmentationParams(regions=RegionParams(enabled=True)))
     root, robot, _ = build([box], perception, push, params=params)
     lanes = trace(root, robot, ["Find hypotheses", "Push", "Verify and accumulate"])

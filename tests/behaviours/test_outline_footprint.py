@@ -1,0 +1,79 @@
+"""Issue 18: the push query of an object outlined by region edge points is its footprint's centre (ExploreParams.outline_footprint).
+
+Through the real ``explore`` tree with the rendered uniform box of tests/behaviours/test_untextured_tree.py (its scenes
+carrying their region labels, tests/behaviours/test_outline_centre.py): the first push is queried at the footprint
+centre of the hypothesis' edge points, the second at that of the learned model's features; with the flag off at the
+point PushParams.surface_to_centre_m behind the points' median, as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from py_trees.common import Status
+
+from app.params import Params
+from behaviours import explore
+from behaviours.explore_params import ExploreParams
+from behaviours.push import PushParams
+from skills.vision.regions import RegionParams
+from skills.vision.segmentation import SegmentationParams
+from tests.behaviours.test_explore_tree import ScriptedPush, build, first, read, trace
+from tests.behaviours.test_outline_centre import LabelledPerception
+from tests.behaviours.test_untextured_tree import UniformBox
+
+
+class RecordingPush(ScriptedPush):
+    """The scripted push, noting where the box's true centre stood at each start."""
+
+    def __init__(self, box: UniformBox, throw_m: float) -> None:
+        super().__init__(box, throw_m=throw_m)
+        self.truth: list[np.ndarray] = []
+
+    def start(self, side, object_xy, height_m=None):
+        self.truth.append(self.pushed.centre_base[:2].copy())
+        super().start(side, object_xy, height_m)
+
+
+def push_twice(outline_footprint: bool):
+    box = UniformBox(-0.06)
+    perception = LabelledPerception(box)
+    push = RecordingPush(box, throw_m=0.08)
+    params = Params(explore=ExploreParams(pushes=2, outline_footprint=outline_footprint),
+                    segmentation=SegmentationParams(regions=RegionParams(enabled=True)))
+    root, robot, _ = build([box], perception, push, params=params)
+    lanes = trace(root, robot, ["Find hypotheses", "Push", "Verify and accumulate"])
+    return root, lanes, push, perception
+
+
+@pytest.mark.parametrize("outline_footprint", [True, False])
+def test_a_uniform_box_is_pushed_at_its_footprint_centre_only_with_the_flag_on(outline_footprint):
+    root, lanes, push, perception = push_twice(outline_footprint)
+    assert root.status == Status.SUCCESS  # hypothesis, two pushes, two verifications: tick by tick as without the flag
+    assert Status.FAILURE not in lanes["Find hypotheses"]
+    assert first(lanes["Find hypotheses"], Status.SUCCESS) < first(lanes["Push"], Status.SUCCESS)
+    assert lanes["Verify and accumulate"].count(Status.SUCCESS) == 2
+    assert [r.moved for r in read(explore.HISTORY)] == [True, True]
+    assert root.session.model_outlined is outline_footprint
+    assert (root.session.footprint is not None) is outline_footprint
+    errors = [float(np.linalg.norm(np.asarray(q) - t)) for (_, q), t in zip(push.started, push.truth)]
+    assert len(errors) == 2
+    if outline_footprint:  # the hypothesis' footprint (push 1), then the model's (push 2): at the box's centre
+        assert max(errors) < 0.01
+    else:  # 3 cm behind the outline's median along the line of sight: centimetres off
+        assert min(errors) > 0.01
+
+
+def test_the_footprint_centre_of_a_hypothesis_and_its_fallbacks():
+    box = UniformBox(-0.06)
+    perception = LabelledPerception(box)
+    scene = perception.capture()
+    every = np.arange(len(scene.features))
+    push = PushParams()
+    on = explore.hypothesis_centre_xy(scene, every, push, footprint=Params().footprint, footprint_min_share=0.8)
+    off = explore.hypothesis_centre_xy(scene, every, push)
+    assert np.linalg.norm(on - box.centre_base[:2]) < 0.01 < np.linalg.norm(off - box.centre_base[:2])
+    # point features only (labels unknown): not outlined, the shift as before
+    bare = explore.Scene(scene.features, scene.image, scene.camera_position)
+    assert np.allclose(explore.hypothesis_centre_xy(bare, every, push, footprint=Params().footprint, footprint_min_share=0.8), off)
+    assert not explore.outlined(bare, every, 0.8) and explore.outlined(scene, every, 0.8)
