@@ -39,6 +39,10 @@ class FootprintParams(ParamGroup):
         "(at least trim_floor_m) are dropped and the shape fitted again (stray stereo points)."
     )
     trim_floor_m: float = Field(0.004, ge=0, description="The least trimming distance, m (the stereo noise).")
+    min_side_m: float = Field(
+        0.02, ge=0, description="A rectangle with a side shorter than this is no footprint, m (the points trace one edge "
+        "or face of the object, not its outline; the objects' sides are 5 cm or more)."
+    )
     rectangles: bool = Field(
         True, description="Fit the minimum-area rectangle (a box's top) as well as the circle; off: circles only (no "
         "circle accepted: no footprint)."
@@ -210,11 +214,13 @@ def _circle(xy: NDArray[np.float64], params: FootprintParams) -> Footprint | Non
     return Footprint("circle", centre, np.array([2 * radius, 2 * radius]), 0.0, rms, int(len(kept)))
 
 
-def _rectangle(xy: NDArray[np.float64], params: FootprintParams) -> Footprint:
+def _rectangle(xy: NDArray[np.float64], params: FootprintParams) -> Footprint | None:
     centre, size, angle = min_area_rectangle(xy)
     keep = _trimmed(rectangle_distance(xy, centre, size, angle), params)
     if keep.sum() >= params.min_points and keep.sum() < len(xy):
         centre, size, angle = min_area_rectangle(xy[keep])
+    if float(np.min(size)) < params.min_side_m:
+        return None
     kept = xy[keep]
     rms = float(np.sqrt(np.mean(rectangle_distance(kept, centre, size, angle) ** 2)))
     return Footprint("rectangle", centre, size, angle, rms, int(len(kept)))
@@ -236,7 +242,8 @@ def outline_footprint(points: ArrayLike, params: FootprintParams = FootprintPara
     Returns
     -------
     Footprint or None
-        None with fewer than ``min_points`` points, or no circle and ``rectangles`` off.
+        None with fewer than ``min_points`` points, or neither a circle nor a rectangle (off, or thinner than
+        ``min_side_m``).
     """
     xy = _xy(points)
     if len(xy) < params.min_points:

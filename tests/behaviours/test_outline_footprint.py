@@ -77,3 +77,18 @@ def test_the_footprint_centre_of_a_hypothesis_and_its_fallbacks():
     bare = explore.Scene(scene.features, scene.image, scene.camera_position)
     assert np.allclose(explore.hypothesis_centre_xy(bare, every, push, footprint=Params().footprint, footprint_min_share=0.8), off)
     assert not explore.outlined(bare, every, 0.8) and explore.outlined(scene, every, 0.8)
+
+
+@pytest.mark.parametrize("height", [0.10, 0.15, 0.18, 0.22])
+def test_a_uniform_cylinders_height_from_its_outline_picks_the_push_as_its_true_height(height):
+    """Issue 13 point 2 with outline points: the top rim's points give the top, so the tall push's choice is right."""
+    from skills.vision.footprint import outline_footprint as fit
+    from tests.skills.test_footprint import TABLE_Z, cylinder_outline
+    from behaviours.push import uses_tall_push
+
+    rng = np.random.default_rng(int(height * 100))
+    points = cylinder_outline([0.6, -0.1], 0.035, height, rng, strays=0)
+    measured = explore.feature_height(points, TABLE_Z, ExploreParams().height_percentile)
+    assert measured == pytest.approx(height, abs=0.006)
+    assert uses_tall_push(measured, PushParams()) is uses_tall_push(height, PushParams())
+    assert fit(points) is not None

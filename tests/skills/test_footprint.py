@@ -128,3 +128,9 @@ def test_too_few_points_or_no_circle_without_rectangles_give_none():
     assert outline_footprint(box, FootprintParams(rectangles=False, min_arc_deg=360.0)) is None
     with pytest.raises(ValueError):
         outline_footprint(np.zeros(5))
+
+
+def test_the_points_of_one_edge_are_no_footprint():
+    rng = np.random.default_rng(9)
+    line = np.column_stack((np.full(30, 0.6), rng.uniform(-0.05, 0.05, 30), rng.uniform(TABLE_Z, TABLE_Z + 0.1, 30)))
+    assert outline_footprint(line + rng.normal(0, 0.001, line.shape)) is None  # one face seen edge-on: the caller's shift
