@@ -142,7 +142,7 @@ from skills.motion.push_planning import MeasuredPush, corrected_end, end_offset
 from skills.vision.masks import convex_hull_mask
 from skills.vision.regions import RegionParams, region_histogram
 from skills.vision.reidentify import RegionMatch, centroid_motion, centroid_slide, refine_motion, reidentify_by_region
-from skills.vision.footprint import FootprintParams, outline_footprint
+from skills.vision.footprint import Footprint, FootprintParams, outline_footprint
 from skills.vision.rigid_motion import RigidMotion, RigidMotionParams, estimate_rigid_motion
 from skills.vision.segmentation import SegmentationParams, Sighting, TableRegion
 from skills.vision.stereo import StereoMatchParams, to_gray
@@ -337,6 +337,7 @@ class ExploreSession:
         self.footprint: FootprintParams | None = None  # ExploreParams.outline_footprint on: set by the tree factory
         self.footprint_min_share = 1.0  # ExploreParams.outline_footprint_min_share
         self.model_outlined = False  # the model's hypothesis was outline-dominated (outline_footprint)
+        self.footprint_offset: NDArray[np.float64] | None = None  # its footprint centre from its median, (along, across) the sight
         self.robot: Robot | None = None
         self.recorder: Recorder | None = None
         self.perception: ExplorePerception | None = None
@@ -731,11 +732,9 @@ class _Exploring(py_trees.behaviour.Behaviour):
     def centre_xy(self, model: ObjectModel) -> NDArray[np.float64]:
         """The learned object's centre (2,) as the push skill is queried with it (:func:`object_centre_xy`)."""
         s = self.session
-        if s.footprint is not None and s.model_outlined:  # outline-dominated: the footprint of its features (else the shift)
-            found = outline_footprint(np.array([f.position for f in (model.confirmed or model.features)]), s.footprint)
-            if found is not None:
-                return found.centre
         camera = self.robot.stereo.calibration().cyclops2base[:2, 3]
+        if s.footprint_offset is not None:  # outline-dominated: its median moved as its footprint centre lay from it
+            return offset_from_sight(object_position(model), camera, s.footprint_offset)
         return object_centre_xy(object_position(model), camera, s.push_params.surface_to_centre_m, s.outline_share)
 
 
@@ -759,6 +758,43 @@ def outlined(scene: Scene, hypothesis: NDArray[np.intp], min_share: float) -> bo
     return len(hypothesis) > 0 and outline_share(scene, hypothesis) >= min_share
 
 
+def region_outline(scene: Scene, hypothesis: NDArray[np.intp], radius_m: float) -> NDArray[np.intp]:
+    """A hypothesis' points and the scene's points (indices) on the outline of the region most of its edge points outline
+    that lie within ``radius_m`` (horizontally) of its median. A uniform cylinder's silhouette edges are often hypotheses
+    of their own (a line, or part of one, each, a diameter apart); its region's outline joins them (the table's region
+    outlines every object: hence the radius)."""
+    labels = np.asarray(scene.region_labels)
+    own = labels[hypothesis][labels[hypothesis] >= 0]
+    if not len(own):
+        return np.asarray(hypothesis, dtype=np.intp)
+    values, counts = np.unique(own, return_counts=True)
+    points = scene.features.points_base
+    near = np.linalg.norm(points[:, :2] - np.median(points[hypothesis, :2], axis=0), axis=1) <= radius_m
+    return np.union1d(hypothesis, np.flatnonzero((labels == values[np.argmax(counts)]) & near))
+
+
+def hypothesis_footprint(scene: Scene, hypothesis: NDArray[np.intp], footprint: FootprintParams,
+                         min_share: float) -> Footprint | None:
+    """The footprint (:func:`skills.vision.footprint.outline_footprint`) of an :func:`outlined` hypothesis' regions'
+    outline (:func:`region_outline`), seen from the scene's camera; None when not outlined or nothing fits."""
+    if not outlined(scene, hypothesis, min_share):
+        return None
+    points = scene.features.points_base[region_outline(scene, hypothesis, footprint.region_radius_m)]
+    return outline_footprint(points, footprint, scene.camera_position[:2])
+
+
+def sight_frame(position: NDArray[np.float64], camera_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rows (2, 2): the horizontal unit line of sight from ``camera_xy`` (2,) to ``position`` (2+,) and its left normal."""
+    sight = np.asarray(position, dtype=float)[:2] - np.asarray(camera_xy, dtype=float)[:2]
+    sight = sight / max(float(np.linalg.norm(sight)), 1e-9)
+    return np.array([sight, [-sight[1], sight[0]]])
+
+
+def offset_from_sight(position: NDArray[np.float64], camera_xy: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``position``'s (x, y) moved by ``offset`` (2,): (along, across) its line of sight from ``camera_xy``, m."""
+    return np.asarray(position, dtype=float)[:2] + np.asarray(offset, dtype=float) @ sight_frame(position, camera_xy)
+
+
 def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushParams, outline_centre: bool = False,
                          footprint: FootprintParams | None = None, footprint_min_share: float = 1.0) -> NDArray[np.float64]:
     """A hypothesis' centre (2,) as the push skill would be queried with it (``outline_centre``: ExploreParams').
@@ -767,9 +803,8 @@ def hypothesis_centre_xy(scene: Scene, hypothesis: NDArray[np.intp], push: PushP
     (:func:`outlined` by ``footprint_min_share``) is centred on the footprint its edge points trace
     (:func:`skills.vision.footprint.outline_footprint`); without a footprint found, as without it.
     """
-    if footprint is not None and outlined(scene, hypothesis, footprint_min_share):
-        edge = hypothesis[np.asarray(scene.region_labels)[hypothesis] >= 0]
-        found = outline_footprint(scene.features.points_base[edge], footprint)
+    if footprint is not None:
+        found = hypothesis_footprint(scene, hypothesis, footprint, footprint_min_share)
         if found is not None:
             return found.centre
     return object_centre_xy(np.median(scene.features.points_base[hypothesis], axis=0), scene.camera_position,
@@ -780,6 +815,12 @@ def _note_outline(session: ExploreSession | None, scene: Scene, hypothesis: NDAr
     if session is not None:
         session.outline_share = outline_share(scene, hypothesis) if session.outline_centre else 0.0
         session.model_outlined = session.footprint is not None and outlined(scene, hypothesis, session.footprint_min_share)
+        session.footprint_offset = None
+        if session.model_outlined:  # where its footprint centre lies from its median, in its line of sight's frame
+            found = hypothesis_footprint(scene, hypothesis, session.footprint, session.footprint_min_share)
+            if found is not None:
+                median = np.median(scene.features.points_base[hypothesis], axis=0)
+                session.footprint_offset = sight_frame(median, scene.camera_position) @ (found.centre - median[:2])
 
 
 def start_model(bb, scene: Scene, hypotheses: list[NDArray[np.intp]], accumulation: AccumulationParams,

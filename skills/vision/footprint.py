@@ -32,8 +32,10 @@ class FootprintParams(ParamGroup):
     max_radius_m: float = Field(0.08, gt=0, description="Largest circle radius taken as a cylinder's, m (the graspable objects').")
     min_arc_deg: float = Field(
         150.0, ge=0, le=360, description="A circle is taken only when the points cover at least this much of it about "
-        "its centre, deg (a shorter arc fits circles of any radius)."
+        "its centre (bearing bins of arc_bin_deg holding a point), deg (a shorter arc, or a few clusters, fit circles of "
+        "any radius)."
     )
+    arc_bin_deg: float = Field(15.0, gt=0, le=90, description="The bearing bins min_arc_deg counts, deg.")
     trim_mads: float = Field(
         3.0, gt=0, description="Points farther from the first fit's boundary than this many median absolute deviations "
         "(at least trim_floor_m) are dropped and the shape fitted again (stray stereo points)."
@@ -42,6 +44,17 @@ class FootprintParams(ParamGroup):
     min_side_m: float = Field(
         0.02, ge=0, description="A rectangle with a side shorter than this is no footprint, m (the points trace one edge "
         "or face of the object, not its outline; the objects' sides are 5 cm or more)."
+    )
+    chords: bool = Field(
+        True, description="Points that lie along one line (the minimum-area rectangle thinner than min_side_m but at least "
+        "min_side_m long: a uniform cylinder's two silhouette edges, whose top rim and bottom line run along the stereo "
+        "pair's epipolar lines and give no points) give the centre of that chord: for a cylinder its axis (the chord "
+        "between the tangent points lies r^2/d, under a mm, in front of it). Off: such points give no footprint."
+    )
+    region_radius_m: float = Field(
+        0.09, ge=0, description="A hypothesis' footprint is fitted to its points and to the points of its region's outline "
+        "(the region most of its edge points outline) lying this close to its median, m (ours: a cylinder's other "
+        "silhouette edge lies a diameter, up to 9 cm, away; 0: the hypothesis' points alone)."
     )
     rectangles: bool = Field(
         True, description="Fit the minimum-area rectangle (a box's top) as well as the circle; off: circles only (no "
@@ -56,7 +69,7 @@ class Footprint:
     Attributes
     ----------
     kind : str
-        ``"circle"`` or ``"rectangle"``.
+        ``"circle"``, ``"rectangle"`` or ``"chord"`` (the points lie along one line: its middle).
     centre : ndarray, shape (2,)
         Its centre (x, y), m.
     size : ndarray, shape (2,)
@@ -125,14 +138,14 @@ def fit_circle(points: ArrayLike, iterations: int = 10) -> tuple[NDArray[np.floa
     return centre, abs(radius)
 
 
-def arc_coverage_deg(points: ArrayLike, centre: ArrayLike) -> float:
-    """How much of the circle about ``centre`` (2,) the points (n, 2|3) cover, deg: 360 less the widest gap between their bearings."""
+def arc_coverage_deg(points: ArrayLike, centre: ArrayLike, bin_deg: float = 15.0) -> float:
+    """How much of the circle about ``centre`` (2,) the points (n, 2|3) cover, deg: the bearing bins of ``bin_deg`` they
+    occupy (two clusters, as a cylinder's two silhouette edges, cover a bin or two each, whatever circle passes them)."""
     d = _xy(points) - np.asarray(centre, dtype=float)[:2]
-    if len(d) < 2:
+    if not len(d):
         return 0.0
-    bearings = np.sort(np.arctan2(d[:, 1], d[:, 0]))
-    gaps = np.diff(np.concatenate((bearings, bearings[:1] + 2 * np.pi)))
-    return float(np.degrees(2 * np.pi - gaps.max()))
+    bins = np.floor(np.degrees(np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_deg).astype(int)
+    return float(len(np.unique(bins)) * bin_deg)
 
 
 def _turn(o: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -208,47 +221,75 @@ def _circle(xy: NDArray[np.float64], params: FootprintParams) -> Footprint | Non
     if keep.sum() >= params.min_points and keep.sum() < len(xy):
         centre, radius = fit_circle(xy[keep])
     kept = xy[keep]
-    if not (params.min_radius_m <= radius <= params.max_radius_m) or arc_coverage_deg(kept, centre) < params.min_arc_deg:
+    if not (params.min_radius_m <= radius <= params.max_radius_m) or arc_coverage_deg(kept, centre, params.arc_bin_deg) < params.min_arc_deg:
         return None
     rms = float(np.sqrt(np.mean((np.linalg.norm(kept - centre, axis=1) - radius) ** 2)))
     return Footprint("circle", centre, np.array([2 * radius, 2 * radius]), 0.0, rms, int(len(kept)))
 
 
-def _rectangle(xy: NDArray[np.float64], params: FootprintParams) -> Footprint | None:
+def _chord_centre(xy: NDArray[np.float64], centre: NDArray[np.float64], size: NDArray[np.float64], angle: float,
+                  camera_xy: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """The centre (2,) of a cylinder whose two silhouette edges are points along one line: halfway between the means of
+    its two halves, moved away from the camera at ``camera_xy`` (2,) by h^2 / m (h the half chord, m the camera's distance:
+    the tangent points' chord lies that far in front of the axis)."""
+    long = angle if size[0] >= size[1] else angle + np.pi / 2
+    along = (xy - centre) @ np.array([np.cos(long), np.sin(long)])
+    near, far = xy[along < 0], xy[along >= 0]
+    if not (len(near) and len(far)):
+        return centre
+    middle = 0.5 * (near.mean(axis=0) + far.mean(axis=0))
+    if camera_xy is None:
+        return middle
+    sight = middle - np.asarray(camera_xy, dtype=float)[:2]
+    m = float(np.linalg.norm(sight))
+    h = 0.5 * float(np.linalg.norm(far.mean(axis=0) - near.mean(axis=0)))
+    return middle + (h * h / m) * sight / m if m > h else middle
+
+
+def _rectangle(xy: NDArray[np.float64], params: FootprintParams, camera_xy: NDArray[np.float64] | None = None) -> Footprint | None:
+    """The minimum-area rectangle, a ``"chord"`` when thinner than min_side_m (None when also shorter, or chords off)."""
     centre, size, angle = min_area_rectangle(xy)
     keep = _trimmed(rectangle_distance(xy, centre, size, angle), params)
     if keep.sum() >= params.min_points and keep.sum() < len(xy):
         centre, size, angle = min_area_rectangle(xy[keep])
-    if float(np.min(size)) < params.min_side_m:
-        return None
     kept = xy[keep]
+    if float(np.min(size)) < params.min_side_m:
+        if not params.chords or float(np.max(size)) < params.min_side_m:
+            return None
+        return Footprint("chord", _chord_centre(kept, centre, size, angle, camera_xy), size, angle, float("inf"), int(len(kept)))
     rms = float(np.sqrt(np.mean(rectangle_distance(kept, centre, size, angle) ** 2)))
     return Footprint("rectangle", centre, size, angle, rms, int(len(kept)))
 
 
-def outline_footprint(points: ArrayLike, params: FootprintParams = FootprintParams()) -> Footprint | None:
+def outline_footprint(points: ArrayLike, params: FootprintParams = FootprintParams(),
+                      camera_xy: ArrayLike | None = None) -> Footprint | None:
     """The footprint of an object whose points (n, 3) (or (n, 2): x, y on the table) trace its outline.
 
     A circle and (with ``params.rectangles``) the minimum-area rectangle are fitted to the points' (x, y), each refitted
     once without the points far from its boundary; the one the kept points lie closer to (root mean square distance)
     is the footprint. A circle counts only with a radius in [min_radius_m, max_radius_m] and an arc of min_arc_deg.
+    Points along one line (the rectangle thinner than ``min_side_m``, longer than it) give a ``"chord"`` (with
+    ``params.chords``), its middle the centre, when no circle fits.
 
     Parameters
     ----------
     points : array_like, shape (n, 3) or (n, 2)
         The outline points, base frame (z up), m.
     params : FootprintParams
+    camera_xy : array_like, shape (2,), optional
+        The camera's (x, y), m: a chord's centre lies behind the chord as seen from it (without: the chord's middle).
 
     Returns
     -------
     Footprint or None
-        None with fewer than ``min_points`` points, or neither a circle nor a rectangle (off, or thinner than
-        ``min_side_m``).
+        None with fewer than ``min_points`` points, or neither a circle nor a rectangle nor a chord.
     """
     xy = _xy(points)
     if len(xy) < params.min_points:
         return None
     circle = _circle(xy, params)
-    rectangle = _rectangle(xy, params) if params.rectangles else None
+    rectangle = _rectangle(xy, params, None if camera_xy is None else np.asarray(camera_xy, dtype=float)[:2])
+    if rectangle is not None and rectangle.kind == "rectangle" and not params.rectangles:
+        rectangle = None
     shapes = [s for s in (circle, rectangle) if s is not None]
     return min(shapes, key=lambda s: s.rms_m) if shapes else None

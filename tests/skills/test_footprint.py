@@ -69,7 +69,9 @@ def test_fit_circle_recovers_an_exact_circle():
     t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     centre, radius = fit_circle(np.column_stack((0.6 + 0.04 * np.cos(t), -0.2 + 0.04 * np.sin(t))))
     assert np.allclose(centre, [0.6, -0.2], atol=1e-9) and radius == pytest.approx(0.04, abs=1e-9)
-    assert arc_coverage_deg(np.column_stack((np.cos(t), np.sin(t))), [0, 0]) == pytest.approx(330.0)
+    u = t + 0.1  # off the bins' bounds
+    assert arc_coverage_deg(np.column_stack((np.cos(u), np.sin(u))), [0, 0], 30.0) == pytest.approx(360.0)
+    assert arc_coverage_deg(np.column_stack((np.cos(u[:3]), np.sin(u[:3]))), [0, 0], 30.0) == pytest.approx(90.0)
 
 
 def test_min_area_rectangle_of_a_yawed_rectangle():
@@ -132,5 +134,23 @@ def test_too_few_points_or_no_circle_without_rectangles_give_none():
 
 def test_the_points_of_one_edge_are_no_footprint():
     rng = np.random.default_rng(9)
-    line = np.column_stack((np.full(30, 0.6), rng.uniform(-0.05, 0.05, 30), rng.uniform(TABLE_Z, TABLE_Z + 0.1, 30)))
-    assert outline_footprint(line + rng.normal(0, 0.001, line.shape)) is None  # one face seen edge-on: the caller's shift
+    edge = np.column_stack((np.full((30, 2), [0.6, 0.02]), rng.uniform(TABLE_Z, TABLE_Z + 0.1, 30)))
+    assert outline_footprint(edge + rng.normal(0, 0.001, edge.shape)) is None  # one silhouette edge: the caller's shift
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_cylinders_two_silhouette_edges_give_its_axis_as_a_chord(seed):
+    """The rim and the bottom line give no stereo points (they run along the epipolar lines): two vertical edges."""
+    rng = np.random.default_rng(300 + seed)
+    centre = np.array([0.55, rng.uniform(-0.3, 0.3)])
+    radius = rng.uniform(0.03, 0.05)
+    points = cylinder_outline(centre, radius, 0.18, rng, strays=0)
+    n = len(points) - 60 - 30  # the top rim (60) and bottom (30) left out: the two edges (20 each)
+    edges = points[60:60 + 2 * 20]
+    assert n >= 0 and len(edges) == 40
+    found = outline_footprint(np.vstack((edges[:12], edges[20:])), camera_xy=CAMERA[:2])  # the edges' points unequal: 12, 20
+    assert found is not None and found.kind == "chord"
+    assert np.linalg.norm(found.centre - centre) < 0.003
+    middle = outline_footprint(edges).centre  # without the camera: the chord's middle, r^2/d (a few mm) in front
+    assert 0.001 < np.linalg.norm(middle - centre) < 0.008
+    assert outline_footprint(edges, FootprintParams(chords=False)) is None
