@@ -92,3 +92,17 @@ def test_a_uniform_cylinders_height_from_its_outline_picks_the_push_as_its_true_
     assert measured == pytest.approx(height, abs=0.006)
     assert uses_tall_push(measured, PushParams()) is uses_tall_push(height, PushParams())
     assert fit(points) is not None
+
+
+def test_region_outline_joins_the_regions_points_near_the_hypothesis_and_the_offset_turns_with_the_sight():
+    from skills.learning.accumulation import FeatureSet
+
+    points = np.array([[0.60, 0.00, 0.8], [0.60, 0.01, 0.8], [0.60, 0.08, 0.8],  # the hypothesis (0, 1); its other edge (2)
+                       [0.60, 0.30, 0.8], [0.62, 0.04, 0.8], [0.58, 0.04, 0.8]])  # its region far (3); another region (4); a point feature (5)
+    labels = np.array([3, 3, 3, 3, 5, -1])
+    scene = explore.Scene(FeatureSet(points, np.zeros((6, 2)), np.zeros((6, 128), np.float32)), region_labels=labels)
+    assert list(explore.region_outline(scene, np.array([0, 1]), 0.09)) == [0, 1, 2]
+    assert list(explore.region_outline(scene, np.array([5]), 0.09)) == [5]  # no edge point: the hypothesis alone
+    camera = np.zeros(2)
+    assert np.allclose(explore.offset_from_sight([0.6, 0.0], camera, [0.03, 0.01]), [0.63, 0.01])
+    assert np.allclose(explore.offset_from_sight([0.0, 0.6], camera, [0.03, 0.01]), [-0.01, 0.63])  # turned with the sight
