@@ -217,7 +217,10 @@ class ExploreParams(ParamGroup):
         "footprint they trace on the table (params.footprint: the circle or minimum-area rectangle they lie closest to, "
         "skills/vision/footprint.py), not PushParams.surface_to_centre_m behind their median, which put the query of a "
         "tall uniform cylinder 3-5 cm behind its centre and tipped it; the learned object's centre likewise from its "
-        "features' footprint while its model comes from such a hypothesis. Off: as before (ours; see README issue 18)."
+        "features' footprint while its model comes from such a hypothesis. Off: as before (ours; see README issue 18). "
+        "On by default, chosen on the untextured bench explore's validation seeds (8 worlds each, --workers 1): 6/8 "
+        "against 6/8 on seed 1313000 and 7/8 against 6/8 on seed 1318005 (13/16 against 12/16; tip-overs 3 against 5); "
+        "test seeds: see README issue 18."
     )
     outline_footprint_min_share: float = Field(
         0.8, ge=0, le=1, description="The share of a hypothesis' points that must be region edge points for "
