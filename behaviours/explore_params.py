@@ -212,15 +212,16 @@ class ExploreParams(ParamGroup):
     )
 
     outline_footprint: bool = Field(
-        True, description="Issue 18: a hypothesis whose points are mostly region edge points (outline_footprint_min_share; "
+        False, description="Issue 18: a hypothesis whose points are mostly region edge points (outline_footprint_min_share; "
         "a uniformly coloured object's silhouette, top rim and bottom line) is centred, for the push skill's query, on the "
         "footprint they trace on the table (params.footprint: the circle or minimum-area rectangle they lie closest to, "
         "skills/vision/footprint.py), not PushParams.surface_to_centre_m behind their median, which put the query of a "
         "tall uniform cylinder 3-5 cm behind its centre and tipped it; the learned object's centre likewise from its "
         "features' footprint while its model comes from such a hypothesis. Off: as before (ours; see README issue 18). "
-        "On by default, chosen on the untextured bench explore's validation seeds (8 worlds each, --workers 1): 6/8 "
-        "against 6/8 on seed 1313000 and 7/8 against 6/8 on seed 1318005 (13/16 against 12/16; tip-overs 3 against 5); "
-        "test seeds: see README issue 18."
+        "Off by default: on the untextured bench explore (8 worlds each, --workers 1) it gained on the validation seeds "
+        "(6/8 against 6/8 on 1313000, 7/8 against 6/8 on 1318005: 13/16 against 12/16, tip-overs 3 against 5) and lost "
+        "on the test seeds (6/8 against 6/8 on 1315500, 5/8 against 7/8 on the new 1319700: 11/16 against 13/16), 24/32 "
+        "against 25/32 in all."
     )
     outline_footprint_min_share: float = Field(
         0.8, ge=0, le=1, description="The share of a hypothesis' points that must be region edge points for "
