@@ -166,10 +166,12 @@ class RegionParams(ParamGroup):
         "10 cm deep at 0.8 m spans ~7 px).")
 
     reseeded_query: bool = Field(
-        True, description="With the region features on, a push whose verification re-seeded the model (too few confirmed "
+        False, description="With the region features on, a push whose verification re-seeded the model (too few confirmed "
         "features seen again, the object found by region) is described, in its snapshot and recognition query, by the "
-        "re-seeded hypothesis' visible features, as an initial hypothesis is, rather than by no feature (session 12: 21 "
-        "of 53 uniform queries after a push were empty, their histograms all zero).")
+        "re-seeded hypothesis' visible features, as an initial hypothesis is, rather than by none (21 of 53 uniform "
+        "queries after a push had no feature, session 12). Off: measured on (bench recognition --uniform-only, 15 "
+        "scenes) it gives 9 queries after 5 pushes instead of 6, 7 right instead of 5, but 77.8 % of them right against "
+        "83.3 %: the re-seeded queries are rejected as unknown more often.")
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")

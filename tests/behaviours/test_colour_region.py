@@ -45,9 +45,10 @@ def test_a_model_reseeded_by_region_is_described_by_its_visible_features_only_wi
     _, scene, image, uv = _model_and_scene()
     reseeded = ObjectModel.from_hypothesis(scene.features, AccumulationParams(), RigidMotionParams())  # none confirmed yet
     reseeded.features[-1].visible = False
-    regions_on = RegionParams(enabled=True)
+    regions_on = RegionParams(enabled=True, reseeded_query=True)
     assert [f.uv.tolist() for f in snapshot_features(reseeded, regions_on)] == uv[:4].tolist()
-    assert snapshot_features(reseeded, RegionParams()) == []  # region features off (a textured run): as before
+    assert snapshot_features(reseeded, RegionParams(reseeded_query=True)) == []  # region features off (a textured run)
+    assert snapshot_features(reseeded, RegionParams(enabled=True)) == []  # the default: as before
     assert snapshot_features(reseeded, RegionParams(enabled=True, reseeded_query=False)) == []
     snapshot = take_snapshot(reseeded, scene, None, BagOfFeaturesParams(), regions=regions_on)
     assert len(snapshot.visible_descriptors) == 4 and len(snapshot.accumulated_descriptors) == 0  # nothing accumulated yet
@@ -62,5 +63,5 @@ def test_a_model_with_visible_confirmed_features_is_described_by_them_whatever_t
 
     model, _, _, _ = _model_and_scene()
     model.features[0].state = FeatureState.CANDIDATE
-    for regions in (RegionParams(), RegionParams(enabled=True)):
+    for regions in (RegionParams(), RegionParams(enabled=True, reseeded_query=True)):
         assert snapshot_features(model, regions) == model.features[1:]
