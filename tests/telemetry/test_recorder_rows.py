@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 import pyarrow as pa
+import pytest
 from py_trees.common import Status
 
 from app.telemetry import RerunRecorder, read_chunks_by_entity
@@ -92,6 +93,7 @@ def test_buffered_scalars_keep_every_row_at_the_time_it_was_logged_at(tmp_path: 
     assert np.allclose([v for _, _, v in joints], [[0.1 * t, -0.2 * t] for t in range(5)])  # one value per series per row
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the .part file of a run not closed yet: no footer, by design
 def test_a_flush_sends_the_buffered_rows_so_a_killed_run_keeps_them(tmp_path: Path) -> None:
     out = tmp_path / "killed.rrd"
     rec = RerunRecorder(out, world_name="killed", seed=0, compact=False)
