@@ -56,15 +56,21 @@ def test_object_centre_xy_cuts_the_shift_by_the_outline_share():
     assert explore.outline_share(explore.Scene(features), np.arange(4)) == 0.0  # labels unknown: point features
 
 
-def push_once(outline_centre: bool):
+def push_uniform_box(pushes: int, push_type: type = ScriptedPush, **explore_flags):
+    """The explore tree (region features on) run on the rendered uniform box pushed ``pushes`` times by a ``push_type``
+    stand-in; returns the root, the lanes of hypotheses, push and verification, the push and the perception."""
     box = UniformBox(-0.06)
     perception = LabelledPerception(box)
-    push = ScriptedPush(box, throw_m=0.08)
-    params = Params(explore=ExploreParams(pushes=1, outline_centre=outline_centre, outline_footprint=False),
+    push = push_type(box, throw_m=0.08)
+    params = Params(explore=ExploreParams(pushes=pushes, **explore_flags),
                     segmentation=SegmentationParams(regions=RegionParams(enabled=True)))
     root, robot, _ = build([box], perception, push, params=params)
     lanes = trace(root, robot, ["Find hypotheses", "Push", "Verify and accumulate"])
     return root, lanes, push, perception
+
+
+def push_once(outline_centre: bool):
+    return push_uniform_box(1, outline_centre=outline_centre, outline_footprint=False)
 
 
 @pytest.mark.parametrize("outline_centre", [True, False])

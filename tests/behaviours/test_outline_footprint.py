@@ -16,10 +16,8 @@ from app.params import Params
 from behaviours import explore
 from behaviours.explore_params import ExploreParams
 from behaviours.push import PushParams
-from skills.vision.regions import RegionParams
-from skills.vision.segmentation import SegmentationParams
-from tests.behaviours.test_explore_tree import ScriptedPush, build, first, read, trace
-from tests.behaviours.test_outline_centre import LabelledPerception
+from tests.behaviours.test_explore_tree import ScriptedPush, first, read
+from tests.behaviours.test_outline_centre import LabelledPerception, push_uniform_box
 from tests.behaviours.test_untextured_tree import UniformBox
 
 
@@ -36,14 +34,7 @@ class RecordingPush(ScriptedPush):
 
 
 def push_twice(outline_footprint: bool):
-    box = UniformBox(-0.06)
-    perception = LabelledPerception(box)
-    push = RecordingPush(box, throw_m=0.08)
-    params = Params(explore=ExploreParams(pushes=2, outline_footprint=outline_footprint),
-                    segmentation=SegmentationParams(regions=RegionParams(enabled=True)))
-    root, robot, _ = build([box], perception, push, params=params)
-    lanes = trace(root, robot, ["Find hypotheses", "Push", "Verify and accumulate"])
-    return root, lanes, push, perception
+    return push_uniform_box(2, RecordingPush, outline_footprint=outline_footprint)
 
 
 @pytest.mark.parametrize("outline_footprint", [True, False])
