@@ -630,11 +630,16 @@ class RerunRecorder:
         """One row of the Scalars entity ``path`` (one value per series) at the current time, sent at the next flush."""
         if self._closed:
             return
-        if self._tick is None or self._sim_s is None:  # no time set yet: the stream's own (none) as for any log call
+        if not self._timed:  # no time set yet: the stream's own (none) as for any log call
             self._log(path, rr.Scalars(np.asarray(values, dtype=float)))
             return
         self._scalar_rows.setdefault(path, []).append((self._tick, self._sim_s, np.asarray(values, dtype=float)))
         self._count_buffered(1)
+
+    @property
+    def _timed(self) -> bool:
+        """Whether both timelines are set: rows are buffered then, else logged at once (on no timeline)."""
+        return self._tick is not None and self._sim_s is not None
 
     def _count_buffered(self, rows: int) -> None:
         self._buffered += rows
@@ -650,17 +655,17 @@ class RerunRecorder:
         self._buffered = 0
         for path, poses in object_rows.items():
             matrices = np.array([pose for _, _, pose in poses])
-            self._rec.send_columns(path, indexes=_time_columns([r[0] for r in poses], [r[1] for r in poses]),
+            self._rec.send_columns(path, indexes=_row_times(poses),
                                    columns=rr.Transform3D.columns(translation=matrices[:, :3, 3], mat3x3=matrices[:, :3, :3]))
         for path, rows in scalar_rows.items():
             lengths = [len(v) for _, _, v in rows]
-            self._rec.send_columns(path, indexes=_time_columns([r[0] for r in rows], [r[1] for r in rows]),
+            self._rec.send_columns(path, indexes=_row_times(rows),
                                    columns=rr.Scalars.columns(scalars=np.concatenate([v for _, _, v in rows])).partition(lengths))
         if joint_rows:
             self._send_joint_rows(joint_rows)
         if stats_rows:
             fields = {key: [row[2][key] for row in stats_rows] for key in stats_rows[0][2]}
-            self._rec.send_columns("/bt/stats", indexes=_time_columns([r[0] for r in stats_rows], [r[1] for r in stats_rows]),
+            self._rec.send_columns("/bt/stats", indexes=_row_times(stats_rows),
                                    columns=rr.AnyValues.columns(**fields))
 
     def _send_joint_rows(self, joint_rows: list[tuple[Any, Any, list[str], list[float]]], timed: bool = True) -> None:
@@ -798,7 +803,7 @@ class RerunRecorder:
         ]
         if moved:
             row = (self._tick, self._sim_s, moved, [values[n] for n in moved])
-            if self._tick is None or self._sim_s is None:  # no time set yet: sent now, on no timeline, as before any tick
+            if not self._timed:  # no time set yet: sent now, on no timeline, as before any tick
                 self._send_joint_rows([row], timed=False)
             else:
                 self._joint_rows.append(row)
@@ -838,7 +843,7 @@ class RerunRecorder:
             if last is not None and float(np.max(np.abs(last - pose))) <= 1e-7:  # np.allclose(rtol=0, atol=1e-7), 10x cheaper
                 continue
             path = f"/world/objects/{sanitize_path(name)}"
-            if self._tick is None or self._sim_s is None:
+            if not self._timed:
                 self._log(path, _transform(pose))
             else:
                 self._object_rows.setdefault(path, []).append((self._tick, self._sim_s, pose.copy()))
@@ -938,7 +943,7 @@ class RerunRecorder:
         self._buffer_scalars("/metrics/timing/tick_ms", [tick_ms])
         stats = dict(tree=self._tree_name or "", ticks=self._tick_count, tick_ms=tick_ms,
                      mean_tick_ms=self._tick_ms_sum / self._tick_count, max_tick_ms=self._tick_ms_max)
-        if self._tick is None or self._sim_s is None:
+        if not self._timed:
             self._log("/bt/stats", rr.AnyValues(**stats))
             return
         self._stats_rows.append((self._tick, self._sim_s, stats))
@@ -1140,6 +1145,11 @@ def _time_columns(ticks: Sequence[int], sim_s: Sequence[float]) -> list[Any]:
     """The ``tick`` and ``sim_time`` index columns of rows logged at those times."""
     return [rr.TimeColumn("tick", sequence=np.asarray(ticks, dtype=np.int64)),
             rr.TimeColumn("sim_time", duration=np.asarray(sim_s, dtype=float))]
+
+
+def _row_times(rows: Sequence[tuple[Any, ...]]) -> list[Any]:
+    """The index columns of buffered rows, each (tick, sim_s, ...)."""
+    return _time_columns([r[0] for r in rows], [r[1] for r in rows])
 
 
 def _indented_layout(keys: Sequence[str], depth: Mapping[str, int], g: "TreeViewParams") -> NDArray[np.float64]:
