@@ -87,7 +87,18 @@ class BagOfFeaturesParams(ParamGroup):
         "(ours: the words of uniform edges say little, the colour alone confuses objects of one hue).")
     region_absent_distance: float = Field(
         1.0, ge=0, le=1, description="The region term's distance when only one of two views holds a region histogram "
-        "(1: as disjoint histograms; a uniform object is not a textured one).")
+        "(1: as disjoint histograms; a uniform object is not a textured one). A query holding one against a view holding "
+        "none: region_absent_view_distance.")
+    region_absent_view_distance: float = Field(
+        0.0, ge=0, le=1, description="Issue 18: the region term's distance when the QUERY holds a region histogram and "
+        "the view does not (region_absent_distance the other way round). A region histogram exists only when a detected "
+        "uniform region lies mostly inside the hull of the view's features, so a uniform object's views and queries "
+        "hold one by chance of their features' spread: of the store's 70 learned uniform views 6 do, of its 49 uniform "
+        "queries 6 (0 of the textured ones). With 1 a query holding one (a region re-seeded hypothesis' snapshot, and "
+        "every later query accumulated with it) lay 1 farther from each of its own object's views lacking one than "
+        "their words and colour say (saved queries: 1.57-1.71 from their own object, over reject_distance 1.55): "
+        "bench recognition --uniform-only's rejections at push 5. 0: such a query is compared by its words and colour "
+        "(and by region where the view holds one too); the textured queries hold none, so their figures are unchanged.")
     reject_distance: float = Field(
         1.55, gt=0, description="Queries decided together (evidence over pushes) farther than this (combined distance) from "
         "every stored view are an unknown object (one query alone: reject_distance_alone). "
@@ -334,9 +345,13 @@ class ObjectDatabase:
         return self._stacked[1:]
 
     def region_distances(self, regions: NDArray[np.float64] | None) -> NDArray[np.float64]:
-        """The region term (n_views,) before its weight: chi-squared where both hold a histogram, 0 where neither does."""
+        """The region term (n_views,) before its weight: chi-squared where both hold a histogram, 0 where neither does,
+        ``region_absent_distance`` where only the view holds one, ``region_absent_view_distance`` where only the query does."""
         held = np.array([view.regions is not None for view in self.views])
-        out = np.where(held != (regions is not None), self.params.region_absent_distance, 0.0)
+        if regions is None:
+            out = np.where(held, self.params.region_absent_distance, 0.0)
+        else:
+            out = np.where(held, 0.0, self.params.region_absent_view_distance)
         if regions is not None and held.any():  # only the views holding one need the chi-squared (most views of a textured study hold none)
             both = np.flatnonzero(held)
             out[both] = chi2_distance(np.stack([self.views[i].regions for i in both]), regions[None])

@@ -77,3 +77,21 @@ def test_the_region_histogram_of_a_rendered_uniform_box_is_its_faces_and_none_ou
     again = region_histogram(other, np.column_stack([us, vs]).astype(float), params)
     assert again is not None and float(chi2_distance(histogram, again)) < 0.6
     assert region_histogram(image, np.array([[5.0, 5.0], [40.0, 5.0], [5.0, 30.0]]), params) is None  # the background corner
+
+
+def test_a_query_holding_a_region_histogram_is_not_pushed_away_from_its_own_views_that_hold_none():
+    # issue 18: a uniform object's learned views mostly hold no region histogram (no detected region lies mostly inside
+    # their features' hull); a query that holds one (a region re-seeded snapshot) is its object's by words and colour
+    words, colour = onehot(20, 1, 2, 3), onehot(8, 5)
+    views = [View("uni", words, colour) for _ in range(3)] + [View("other", onehot(20, 7, 8), onehot(8, 1))]
+    query, seen = onehot(BINS, 3), onehot(20, 1, 9)  # uniform edges' words: 0.6 from the views' (chi-squared)
+    accumulated = [(seen, colour, query), (seen, colour, None)]  # a later push's query accumulated with it
+    old = ObjectDatabase(BagOfFeaturesParams(idf_weighting=False, region_absent_view_distance=1.0), list(views))
+    new = ObjectDatabase(BagOfFeaturesParams(idf_weighting=False), list(views))
+    assert old.distances(seen, colour, query)[0] == pytest.approx(1.6)
+    assert old.recognise_all(accumulated).label == "unknown"  # 1 farther than reject_distance 1.55 allows
+    assert new.distances(seen, colour, query)[0] == pytest.approx(0.6)
+    assert new.recognise_all(accumulated).label == "uni"
+    # the other way round (a query holding none against a uniform view holding one) keeps region_absent_distance
+    uniform_view = ObjectDatabase(BagOfFeaturesParams(), [View("uni", words, colour, regions=query)])
+    assert uniform_view.distances(words, colour)[0] == pytest.approx(BagOfFeaturesParams().region_absent_distance)
