@@ -2284,6 +2284,8 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
             targeting(NoneInReach, "No hypothesis in reach"),
         ]),
     ])
+    # issue 18: region points come and go; the gazes at an object just re-identified in a fresh capture hold its place
+    by_place = p.explore.gaze_by_place and p.segmentation.regions.enabled
     searches = [
         sequence(f"Search at {where}", memory=True, children=[
             GazeAtPoint(f"Look at {where} for it", point, p.gaze),
@@ -2297,7 +2299,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
         sequence("Re-gaze", memory=True, children=[
             GazeAtPoint("Look at table centre again", table.centre_base, p.gaze),
             Relocate("Relocate object", session, p.explore, p.accumulation, p.rigid_motion, p.bag_of_features),
-            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
+            GazeAt("Gaze at object again", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze, by_place),
         ]),
         sequence("Search the table", memory=True, children=[
             selector("Look for it", memory=True, children=[
@@ -2306,7 +2308,7 @@ def create_explore_subtree(name: str, params: TaskParams, table: TableRegion) ->
                                 p.bag_of_features),
                 ObjectGone("Object gone", session, table, p.explore),
             ]),
-            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze),
+            GazeAt("Gaze at object found", p.gaze, table, p.segmentation, p.stereo, p.explore.anchored_gaze, by_place),
         ]),
     ])
     verify_back = VerifyBringBack("Verify bring-back motion", session, p.explore, p.accumulation, sift, p.bag_of_features)

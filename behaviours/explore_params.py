@@ -161,6 +161,16 @@ class ExploreParams(ParamGroup):
         "(opt-in): bench explore default seed world 20 is no longer lost (3 pushes, then out of reach), 10 sampled worlds "
         "complete as before; seed 1318005 worlds 0-9 stay 8/10 (world 2 completes, world 9 is lost after its 4th push)."
     )
+    gaze_by_place: bool = Field(
+        True, description="Issue 18, with the region features on (an object without texture): the gazes at an object just "
+        "re-identified in a fresh capture (after the re-gaze's relocation, after the search) steer, on a frame where the target is not re-found, towards its last place (the object stands still while the "
+        "head turns) and count that frame centred when the place is, instead of counting it lost and resetting the "
+        "centring (lost_ticks such frames in a row still fail); the first gaze of a push still fails as before, so the re-gaze "
+        "and the search look for an object that moved. A uniform object is seen by its region edge points, which "
+        "come and go from frame to frame: bench recognition --uniform-only scene uni00-1 found the object by region or "
+        "descriptors three times after push 4 and lost it each time within 10 frames (0 stereo points within 5 cm of it on "
+        "most frames, a few on others), 'Gaze at object found: target lost (10/10)'. Off: as before; without the region "
+        "features it never applies (the textured runs are unchanged).")
     jam_other_arm: bool = Field(
         True, description="A push that moved nothing of an object earlier pushes moved, pushed again (no other hypothesis "
         "taken), is "

@@ -152,15 +152,20 @@ class GazeAt(_Perceiving):
     position, within ``track_radius_m``), measures the angle of the target's image centroid from the cyclopean
     optical axis and commands the head. SUCCESS after ``settle_ticks`` centred ticks in a row;
     FAILURE after ``lost_ticks`` ticks without the target or after ``timeout_s``.
+
+    ``by_place`` (``ExploreParams.gaze_by_place``): a frame without the target steers the head towards the
+    target's last centroid instead (the object stands still while the head turns) and counts as centred when that
+    place is; the target is kept, ``lost_ticks`` such frames in a row still fail.
     """
 
     def __init__(
         self, name: str, gaze: GazeParams, table: TableRegion, segmentation: SegmentationParams, stereo: StereoMatchParams,
-        anchored: bool = False,
+        anchored: bool = False, by_place: bool = False,
     ) -> None:
         super().__init__(name, table, segmentation, stereo)
         self.gaze = gaze
         self.anchored = anchored  # re-find the target as it was when the gaze began (perception.reacquire_anchored)
+        self.by_place = by_place  # a frame without the target: steer to its last place (an object of few, flickering points)
         self.blackboard = self.attach_blackboard_client(name)
         self.blackboard.register_key(TARGET, access=Access.WRITE)
         self.blackboard.register_key(GAZE_ERROR, access=Access.WRITE)
@@ -187,15 +192,21 @@ class GazeAt(_Perceiving):
         target = reacquire(observation.sightings, previous, self.gaze.track_radius_m, self._anchor)
         if target is None:
             self._lost += 1
-            self._centred = 0
             self.feedback_message = f"target lost ({self._lost}/{self.gaze.lost_ticks})"
-            return Status.FAILURE if self._lost >= self.gaze.lost_ticks else Status.RUNNING
-        self._lost = 0
-        self.blackboard.set(TARGET, target)
+            if self._lost >= self.gaze.lost_ticks:
+                return Status.FAILURE
+            if not self.by_place:
+                self._centred = 0
+                return Status.RUNNING
+            target = previous  # by its last place: the object stands still while the head turns
+            self.feedback_message += ": by its last place"
+        else:
+            self._lost = 0
+            self.blackboard.set(TARGET, target)
         total, horizontal, vertical = angle_to_axis_deg(target.centroid_base, observation.frame.calibration.cyclops2base)
         self.blackboard.set(GAZE_ERROR, total)
         self.recorder.log_scalar("gaze/error_deg", total)
-        self.feedback_message = f"error {total:.2f} deg"
+        self.feedback_message = f"error {total:.2f} deg" if not self._lost else f"{self.feedback_message}, error {total:.2f} deg"
         if total <= self.gaze.tolerance_deg:
             self._centred += 1
             if self._centred >= self.gaze.settle_ticks:
