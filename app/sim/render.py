@@ -34,12 +34,10 @@ import contextlib
 import ctypes
 import ctypes.util
 import functools
-import importlib.util
 import os
 import re
 import shutil
 import struct
-import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,49 +47,10 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
+from app.egl_probe import egl_available, egl_plugin_path  # noqa: F401 (egl_available re-exported)
+
 #: pybullet's renderer ids by the names ``robot.stereo.render.renderer`` resolves to.
 RENDERERS = {"egl": pb.ER_BULLET_HARDWARE_OPENGL, "tiny": pb.ER_TINY_RENDERER}
-#: Seconds the EGL probe may take before the plugin counts as missing (a broken driver can hang).
-EGL_PROBE_TIMEOUT_S = 60.0
-#: Side of the probe's test image, px.
-EGL_PROBE_SIZE_PX = 16
-
-# Run in a fresh interpreter: the plugin calls exit() when EGL cannot initialise, which must not
-# take the run down. A red box in front of the camera must come out red, or EGL draws nothing useful.
-_EGL_PROBE = f"""
-import sys, numpy as np, pybullet as pb
-c = pb.connect(pb.DIRECT)
-if pb.loadPlugin(sys.argv[1], "_eglRendererPlugin", physicsClientId=c) < 0:
-    sys.exit(3)
-v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.5], rgbaColor=[1, 0, 0, 1], physicsClientId=c)
-pb.createMultiBody(0, -1, v, [0, 0, 0], physicsClientId=c)
-n = {EGL_PROBE_SIZE_PX}
-view = pb.computeViewMatrix([3, 0, 0], [0, 0, 0], [0, 0, 1], physicsClientId=c)
-projection = pb.computeProjectionMatrixFOV(40, 1, 0.1, 10, physicsClientId=c)
-rgba = pb.getCameraImage(n, n, view, projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)[2]
-centre = np.asarray(rgba, dtype=np.uint8).reshape(n, n, 4)[n // 2, n // 2, :3]
-sys.exit(0 if centre[0] > 128 and centre[1] < 64 and centre[2] < 64 else 4)
-"""
-
-
-def egl_plugin_path() -> str | None:
-    """The file of pybullet's ``eglRenderer`` plugin, None when this pybullet build has none."""
-    spec = importlib.util.find_spec("eglRenderer")
-    return None if spec is None or spec.origin is None else spec.origin
-
-
-@functools.cache
-def egl_available() -> bool:
-    """Whether the EGL plugin loads and draws here: probed once per process, in a child interpreter."""
-    path = egl_plugin_path()
-    if path is None:
-        return False
-    try:
-        done = subprocess.run([sys.executable, "-c", _EGL_PROBE, path], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, timeout=EGL_PROBE_TIMEOUT_S, check=False)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
 
 
 @contextlib.contextmanager
