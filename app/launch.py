@@ -12,6 +12,8 @@ import sys
 
 #: The sub-commands that build a simulation (and so ask whether EGL draws).
 SIMULATING_COMMANDS = frozenset({"run", "bench", "sweep", "coach"})
+#: The exit status of a command interrupted by Ctrl-C (as ``app.cli``'s).
+EXIT_INTERRUPTED = 130
 
 
 def main() -> int:
@@ -19,8 +21,11 @@ def main() -> int:
         from app.egl_probe import start_probe
 
         start_probe()
-    from app.cli import main as cli_main
-
+    try:
+        from app.cli import main as cli_main
+    except KeyboardInterrupt:  # Ctrl-C during the imports: nothing was written yet
+        print("interrupted before the command started", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return cli_main()
 
 

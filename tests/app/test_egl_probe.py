@@ -81,3 +81,15 @@ def test_the_console_entry_starts_the_probe_for_simulating_commands(monkeypatch,
     monkeypatch.setattr(app.cli, "main", lambda: calls.append("cli") or 0)
     assert launch.main() == 0
     assert calls == (["probe", "cli"] if probes else ["cli"])
+
+
+def test_ctrl_c_during_the_imports_is_one_line_and_status_130(monkeypatch, capsys):
+    class Interrupting:
+        def __getattr__(self, name):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(egl_probe, "start_probe", lambda: None)
+    monkeypatch.setitem(sys.modules, "app.cli", Interrupting())
+    monkeypatch.setattr(sys, "argv", ["xperience", "run", "worlds/explore.toml"])
+    assert launch.main() == launch.EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "interrupted before the command started\n"
