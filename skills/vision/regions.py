@@ -166,12 +166,15 @@ class RegionParams(ParamGroup):
         "10 cm deep at 0.8 m spans ~7 px).")
 
     reseeded_query: bool = Field(
-        False, description="With the region features on, a push whose verification re-seeded the model (too few confirmed "
+        True, description="With the region features on, a push whose verification re-seeded the model (too few confirmed "
         "features seen again, the object found by region) is described, in its snapshot and recognition query, by the "
         "re-seeded hypothesis' visible features, as an initial hypothesis is, rather than by none (21 of 53 uniform "
-        "queries after a push had no feature, session 12). Off: measured on (bench recognition --uniform-only, 15 "
-        "scenes) it gives 9 queries after 5 pushes instead of 6, 7 right instead of 5, but 77.8 % of them right against "
-        "83.3 %: the re-seeded queries are rejected as unknown more often.")
+        "queries after a push had no feature, session 12). Session 12 measured it off (bench recognition --uniform-only, "
+        "15 scenes: 9 queries after 5 pushes, 77.8 % right, against 6 and 83.3 %): the re-seeded queries hold a region "
+        "histogram and were rejected as unknown (bag_of_features.region_absent_view_distance, session 13, fixed that). "
+        "On, session 13 (with region_absent_view_distance 0 and explore.gaze_by_place on): 12 queries after 5 pushes, "
+        "all right (100 %), unreached counted as failures 80.0 % against 46.7 % off (7 queries, all right); the textured "
+        "queries hold no region histogram and the snapshot is read by recognition only (the explore tree's path is unchanged).")
     reidentify: RegionReidentifyParams = Field(
         RegionReidentifyParams(), description="With the region features on, a lost object whose descriptors "
         "match too few is re-identified by colour, place and size (skills.vision.reidentify).")

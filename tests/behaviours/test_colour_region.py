@@ -48,7 +48,7 @@ def test_a_model_reseeded_by_region_is_described_by_its_visible_features_only_wi
     regions_on = RegionParams(enabled=True, reseeded_query=True)
     assert [f.uv.tolist() for f in snapshot_features(reseeded, regions_on)] == uv[:4].tolist()
     assert snapshot_features(reseeded, RegionParams(reseeded_query=True)) == []  # region features off (a textured run)
-    assert snapshot_features(reseeded, RegionParams(enabled=True)) == []  # the default: as before
+    assert snapshot_features(reseeded, RegionParams(enabled=True)) == snapshot_features(reseeded, regions_on)  # the default (session 13)
     assert snapshot_features(reseeded, RegionParams(enabled=True, reseeded_query=False)) == []
     snapshot = take_snapshot(reseeded, scene, None, BagOfFeaturesParams(), regions=regions_on)
     assert len(snapshot.visible_descriptors) == 4 and len(snapshot.accumulated_descriptors) == 0  # nothing accumulated yet
