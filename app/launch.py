@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import sys
 
+from app.egl_probe import start_probe
+
 #: The sub-commands that build a simulation (and so ask whether EGL draws).
 SIMULATING_COMMANDS = frozenset({"run", "bench", "sweep", "coach"})
 #: The exit status of a command interrupted by Ctrl-C (as ``app.cli``'s).
@@ -18,8 +20,6 @@ EXIT_INTERRUPTED = 130
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] in SIMULATING_COMMANDS:
-        from app.egl_probe import start_probe
-
         start_probe()
     try:
         from app.cli import main as cli_main

@@ -24,6 +24,7 @@ FORBIDDEN = {
 
 #: The rooms of ``app/`` from the top down; a room imports only rooms of its own rank or below.
 APP_RANKS = {
+    "app.launch": 7,
     "app.cli": 6,
     "app.bench": 5,
     "app.coaching": 4,
@@ -37,10 +38,13 @@ APP_RANKS = {
     "app.experience": 0,
     "app.storage": 0,
     "app.params": 0,
+    "app.egl_probe": 0,
 }
 
 #: Imports that may stay inside a function: optional peers, absent unless their extra is installed.
 OPTIONAL_PEERS = {"pyransac3d", "movement_primitives", "pytransform3d", "matplotlib", "ray"}
+#: Imports deferred on purpose, by importing module: the console entry starts the EGL probe before app.cli's ~3 s of imports.
+DEFERRED_BY_DESIGN = {"app.launch": {"app.cli"}}
 
 
 @dataclass(frozen=True)
@@ -190,7 +194,8 @@ def test_relative_imports_are_not_used(graph):
 def test_no_import_hidden_in_a_function_except_optional_peers(graph):
     _, edges = graph
     hidden = [f"{e.module}:{e.line} imports {e.target}" for e in edges
-              if e.in_function and e.target.split(".")[0] not in OPTIONAL_PEERS]
+              if e.in_function and e.target.split(".")[0] not in OPTIONAL_PEERS
+              and e.target not in DEFERRED_BY_DESIGN.get(e.module, set())]
     assert not hidden, "import at module level instead:\n" + "\n".join(hidden)
 
 

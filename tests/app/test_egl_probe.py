@@ -74,7 +74,7 @@ def test_a_file_that_is_no_plugin_fails_the_real_probe(monkeypatch, tmp_path):
 @pytest.mark.parametrize("command, probes", [("run", True), ("bench", True), ("validate", False), ("tree", False)])
 def test_the_console_entry_starts_the_probe_for_simulating_commands(monkeypatch, command, probes):
     calls = []
-    monkeypatch.setattr(egl_probe, "start_probe", lambda: calls.append("probe"))
+    monkeypatch.setattr(launch, "start_probe", lambda: calls.append("probe"))
     monkeypatch.setattr(sys, "argv", ["xperience", command, "--help"])
     import app.cli
 
@@ -88,7 +88,7 @@ def test_ctrl_c_during_the_imports_is_one_line_and_status_130(monkeypatch, capsy
         def __getattr__(self, name):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(egl_probe, "start_probe", lambda: None)
+    monkeypatch.setattr(launch, "start_probe", lambda: None)
     monkeypatch.setitem(sys.modules, "app.cli", Interrupting())
     monkeypatch.setattr(sys, "argv", ["xperience", "run", "worlds/explore.toml"])
     assert launch.main() == launch.EXIT_INTERRUPTED == 130
