@@ -194,24 +194,35 @@ def _read(key: str):
     return client.get(key) if client.exists(key) else None
 
 
-def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, timed_pushes: int = 5
-                     ) -> tuple[list[View], dict[str, Any]]:
-    """Explore ``obj`` alone in its learning scene with ``pushes`` pushes.
+def true_yaw_deg(sim, name: str) -> float:
+    """The object's true yaw about the vertical (deg, -180..180; a figure only, never seen by the tree)."""
+    m = sim.evaluation.object_pose(name).matrix
+    return float(np.degrees(np.arctan2(m[1, 0], m[0, 0])))
+
+
+def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, timed_pushes: int = 5, yaw_deg: float = 0.0,
+                     first_push: int = 1) -> tuple[list[View], dict[str, Any]]:
+    """Explore ``obj`` alone in its learning scene (standing at ``yaw_deg``) with ``pushes`` pushes.
 
     Returns its views in order — the initial hypothesis' (source "initial"), then two per verified
-    push (source "push<k>") — and the run's figures: status, verified pushes, verification flag of
+    push (source "push<k>", k from ``first_push``) — and the run's figures: status, verified pushes, verification flag of
     every push attempt, wall and CPU time of the run and ``wall_s_to_<timed_pushes>`` (to the
-    snapshot of that verified push; None if the run verified fewer).
+    snapshot of that verified push; None if the run verified fewer), and the object's true yaw at the start and after
+    every verified push (``yaws_deg``: which sides the views show; ground truth, a figure only).
     """
     p = params.model_copy(update={"explore": params.explore.model_copy(update={"pushes": pushes})})
     p = with_regions(p, is_uniform(obj.name))
-    world = scene_world([obj.placed(*LEARN_XY, 0.0)], seed=seed, params=p, task="explore")
+    world = scene_world([obj.placed(*LEARN_XY, yaw_deg)], seed=seed, params=p, task="explore")
     started, cpu = time.perf_counter(), time.process_time()
     timed: dict[str, float] = {}
     initial: list[View] = []
     seen: list[tuple[int, int]] = []
+    yaws: list[float] = []
+    records = [0]
 
     def on_tick(sim) -> None:
+        if not yaws:
+            yaws.append(true_yaw_deg(sim, obj.name))
         model, before = _read(explore.MODEL), _read(explore.BEFORE)
         if model is not None and model.pushes == 0 and (id(model), id(before)) not in seen:
             seen.append((id(model), id(before)))  # the current initial hypothesis (replaced after a miss)
@@ -219,6 +230,10 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
             if color is not None:
                 initial[:] = [View(obj.name, bof, color, "initial", initial_regions(model, before, p.segmentation.regions))]
         history = _read(explore.HISTORY) or []
+        while records[0] < len(history):  # a push attempt ended: where its snapshot saw the object
+            if history[records[0]].snapshot is not None and history[records[0]].snapshot.color is not None:
+                yaws.append(true_yaw_deg(sim, obj.name))
+            records[0] += 1
         if "wall" not in timed and sum(r.snapshot is not None for r in history) >= timed_pushes:
             timed["wall"], timed["cpu"] = time.perf_counter() - started, time.process_time() - cpu
 
@@ -230,7 +245,7 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
         s = record.snapshot
         if s is None or s.color is None:
             continue
-        k = sum(v.source.startswith("push") for v in views) // 2 + 1
+        k = sum(v.source.startswith("push") for v in views) // 2 + first_push
         views.append(View(obj.name, s.accumulated, s.color, f"push{k}", s.regions))
         views.append(View(obj.name, s.visible, s.color, f"push{k}", s.regions))
     return views, {
@@ -239,7 +254,65 @@ def learn_by_pushing(obj, vocabulary, params: Params, pushes: int, seed: int, ti
         "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
         f"wall_s_to_{timed_pushes}": round(timed["wall"], 1) if "wall" in timed else None,
         f"cpu_s_to_{timed_pushes}": round(timed["cpu"], 1) if "cpu" in timed else None,
+        "yaws_deg": [round(y, 1) for y in yaws],
     }
+
+
+#: World-seed offset of an object's learning scene at its j-th learning yaw (j >= 1: ``seed + k + j * this``), clear of
+#: the uniform objects' learning scenes (``seed + 50 + k``) and of every test and validation scene (1000-).
+LEARN_YAW_SEED = 100
+
+
+def split_pushes(pushes: int, scenes: int) -> list[int]:
+    """``pushes`` learning pushes shared out over ``scenes`` learning scenes, the first ones taking the remainder (8, 3: 3, 3, 2)."""
+    return [pushes // scenes + (j < pushes % scenes) for j in range(scenes)]
+
+
+def yaw_spread_deg(yaws: list[float]) -> float:
+    """How far around (deg, 0-360) the yaws ``yaws`` reach: 360 less the widest gap between neighbours on the circle."""
+    if len(yaws) < 2:
+        return 0.0
+    angles = np.sort(np.mod(np.asarray(yaws, float), 360.0))
+    gaps = np.diff(np.concatenate([angles, angles[:1] + 360.0]))
+    return round(float(360.0 - gaps.max()), 1)
+
+
+def learn_at_yaws(obj, vocabulary, params: Params, pushes: int, seed: int, yaws_deg: tuple[float, ...] = (0.0,),
+                  timed_pushes: int = 5) -> tuple[list[View], dict[str, Any]]:
+    """:func:`learn_by_pushing` in one learning scene per yaw of ``yaws_deg`` (the object stood there at that yaw, as one
+    puts it down for the robot again), the ``pushes`` shared out by :func:`split_pushes`; world seed ``seed`` for the
+    first, ``seed + j * LEARN_YAW_SEED`` for the j-th.
+
+    The views are the first scene's initial view and every scene's push views, numbered on across the scenes (the
+    model after k pushes holds the first k verified pushes); the figures add up (``wall_s_to_<timed_pushes>`` from the
+    first scene's start to that verified push, counting the scenes before it whole). One yaw: exactly
+    :func:`learn_by_pushing`.
+    """
+    views: list[View] = []
+    info: dict[str, Any] = {}
+    done, wall, cpu, to_timed = 0, 0.0, 0.0, {}
+    for j, (yaw, n) in enumerate(zip(yaws_deg, split_pushes(pushes, len(yaws_deg)))):
+        if n == 0:
+            continue
+        got, run = learn_by_pushing(obj, vocabulary, params, n, seed + j * LEARN_YAW_SEED, max(timed_pushes - done, 1), yaw, done + 1)
+        views += [v for v in got if v.source != "initial" or not views]
+        if not to_timed and done + run["moved"] >= timed_pushes:
+            key = f"_s_to_{max(timed_pushes - done, 1)}"
+            to_timed = {"wall": wall + run["wall" + key], "cpu": cpu + run["cpu" + key]}
+        done += run["moved"]
+        wall, cpu = wall + run["wall_s"], cpu + run["cpu_s"]
+        if not info:
+            info = {k: v for k, v in run.items() if not k.startswith(("wall_s_to_", "cpu_s_to_"))}
+        else:
+            info["status"] = run["status"] if info["status"] == "SUCCESS" else info["status"]  # the first that did not succeed
+            for key in ("moved", "attempts", "verified_by_attempt", "yaws_deg"):
+                info[key] = info[key] + run[key]
+        if len(yaws_deg) == 1:
+            return views, run
+    info.update({"wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "learn_yaws_deg": list(yaws_deg),
+                 f"wall_s_to_{timed_pushes}": round(to_timed["wall"], 1) if to_timed else None,
+                 f"cpu_s_to_{timed_pushes}": round(to_timed["cpu"], 1) if to_timed else None})
+    return views, info
 
 
 def views_after(views: list[View], pushes: int) -> list[View]:
@@ -519,6 +592,9 @@ class RecognitionStudy:
     n_presegmented: int = 25
     views: int = 18
     learn_pushes: int = 8
+    #: The yaws (deg) an object stands at in its learning scenes, one scene per yaw, the ``learn_pushes`` shared out over
+    #: them (:func:`learn_at_yaws`). (0,): one learning scene at yaw 0, the protocol of sessions 1-12.
+    learn_yaws_deg: tuple[float, ...] = (0.0,)
     scenes: int = 3
     pushes: int = 5
     unknown_scenes: int = 2
@@ -545,6 +621,7 @@ class LearnInputs:
     vocabulary: Any
     params: Params
     pushes: int
+    yaws_deg: tuple[float, ...] = (0.0,)
 
 
 @dataclass(frozen=True)
@@ -584,8 +661,8 @@ def _view_row(view: View) -> dict[str, Any]:
 
 
 def learn_object(inputs: LearnInputs, spec: LearnSpec) -> dict[str, Any]:
-    """A campaign task: :func:`learn_by_pushing` of one object; its views (as rows) and its run's figures."""
-    views, info = learn_by_pushing(spec.obj, inputs.vocabulary, inputs.params, inputs.pushes, spec.seed)
+    """A campaign task: :func:`learn_at_yaws` of one object; its views (as rows) and its run's figures."""
+    views, info = learn_at_yaws(spec.obj, inputs.vocabulary, inputs.params, inputs.pushes, spec.seed, inputs.yaws_deg)
     return {"views": [_view_row(v) for v in views], "info": {**info, "views": len([v for v in views if v.source != "initial"])}}
 
 
@@ -686,6 +763,103 @@ def run_validation(study: RecognitionStudy, backend: Backend = SERIAL, progress:
     return figures
 
 
+def learn_yaw_figures(learning: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Which sides the learned views show: per object the spread of its true yaws over the learning scenes' starts and
+    verified pushes (:func:`yaw_spread_deg`), and their median (ground truth, figures only)."""
+    spread = {name: yaw_spread_deg(info["yaws_deg"]) for name, info in learning.items() if info.get("yaws_deg")}
+    return {"learn_yaw_spread_deg": spread,
+            "learn_yaw_spread_deg_median": round(float(np.median(list(spread.values()))), 1) if spread else None}
+
+
+def _saved_learned(store: Path) -> tuple[dict[str, np.ndarray], dict[str, list[View]]]:
+    """The saved test queries' file (its arrays) and the learned views it holds, per object, in order."""
+    _, q = load_npz(Path(store) / "objects" / QUERIES_FILE, "recognition_queries")
+    learned: dict[str, list[View]] = {}
+    regions = q.get("view_regions")
+    for k, (label, source) in enumerate(zip(q["view_labels"], q["view_sources"])):
+        region = None if regions is None or np.isnan(regions[k]).any() else regions[k]
+        learned.setdefault(str(label), []).append(View(str(label), q["view_bof"][k], q["view_color"][k], str(source), region))
+    return q, learned
+
+
+def _headline(figures: dict[str, Any]) -> dict[str, Any]:
+    """Table II's reading after 5 pushes (and by stage) and the scenes wrong after 5 pushes, from :func:`rescore_study`'s figures."""
+    pushed = set(figures["pushed_objects"])
+    wrong, accepted = [], []
+    for k, scene in enumerate(figures["test_scene_queries"]):
+        fives = [(truth, label) for stage, truth, label in scene["queries"] if stage == 5]
+        if any(truth in pushed and label != truth for truth, label in fives):  # a query on a pushed object mislabelled
+            wrong.append(k)
+        if scene["target"] not in pushed and not is_uniform(scene["target"]) and any(
+                truth == scene["target"] and label != UNKNOWN for truth, label in fives):  # an unknown object taken for one
+            accepted.append(k)
+    keys = ("rate_by_pushes", "rate_by_pushes_unreached_as_failures", "trials_by_pushes", "unknown_rejected_by_pushes")
+    return {**{key: figures[key] for key in keys}, "wrong_after_5": wrong, "unknown_accepted_after_5": accepted,
+            **({"uniform_rate_by_pushes": figures["uniform"]["rate_by_pushes"]} if "uniform" in figures else {})}
+
+
+def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None
+                ) -> dict[str, Any]:
+    """Learn the pushed objects again into the store and score the saved test (and validation) queries against them.
+
+    No test scene runs: a recognize tree's pushes never depend on the database (its Recognize nodes always succeed and
+    only write the results), so the queries the last full study saved (``recognition_queries.npz``,
+    ``validation_queries.npz``) are what the same scenes would give again, and Table II against the new learned views
+    is the study's own figures, in the learning runs' time. The first ``n_pushed`` catalogue objects and the first
+    ``n_uniform`` uniform ones are learned as the full study learns them (:func:`learn_at_yaws`, ``learn_pushes``,
+    ``learn_yaws_deg``); every other object keeps its saved views, the presegmented ones too. The new database and the
+    queries file with the new learned views (the same queries) are written, each atomically. Figures: ``before`` and
+    ``test`` (and ``validation``, when the store has saved validation queries): :func:`rescore_study`'s headline on the
+    saved and on the new views; the learning runs' figures and their yaws (:func:`learn_yaw_figures`).
+    """
+    log = progress or (lambda message: None)
+    params = study.params()
+    store = study.store(params)
+    saved = load_database(store, params.bag_of_features)
+    if saved is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
+        raise InputError(f"--relearn: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    has_validation = (Path(store) / "objects" / VALIDATION_QUERIES_FILE).exists()
+
+    def headlines() -> dict[str, Any]:
+        out = {"test": _headline(rescore_study(study))}
+        if has_validation:
+            out["validation"] = _headline(rescore_study(study, validation=True))
+        return out
+
+    before = headlines()
+    log(f"before: {json.dumps(before)}")
+    vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
+    objects = catalogue()
+    learning_run = run_campaign(
+        "bench recognition: learning again", learning_tasks(study, objects[:study.n_pushed], uniform_catalogue(study.n_uniform)),
+        learn_object, LearnInputs(vocabulary, params, study.learn_pushes, study.learn_yaws_deg), backend, None, False,
+        lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
+    relearned, learning = learned_views(learning_run)
+    failed = {name: info.get("error") for name, info in learning.items() if info.get("status") == "ERROR"}
+    if failed:
+        raise InputError(f"--relearn: learning failed for {sorted(failed)} ({failed}); the store is left as it was")
+    q, learned = _saved_learned(store)
+    learned.update(relearned)
+    presegmented = [v for v in saved.views if v.source == "presegmented"]
+    full = database_after(presegmented, learned, None, params)
+    views = [v for vs in learned.values() for v in vs]
+    arrays = {k: v for k, v in q.items() if not k.startswith("view_")}
+    arrays.update(view_labels=np.array([v.label for v in views]), view_sources=np.array([v.source for v in views]),
+                  view_bof=np.stack([v.bof for v in views]), view_color=np.stack([v.color for v in views]),
+                  **_region_rows("view_regions", [v.regions for v in views]))
+    # the queries file first: a database that is not the queries file's is caught by rescore_study's check
+    save_npz_atomic(Path(store) / "objects" / QUERIES_FILE, {"format_version": 1, "kind": "recognition_queries"}, **arrays)
+    save_database(full, store, {"relearned": sorted(relearned), "learn_pushes": study.learn_pushes,
+                                "learn_yaws_deg": list(study.learn_yaws_deg), "seed": study.seed})
+    after = headlines()
+    walls = [v["wall_s_to_5"] for v in learning.values() if v.get("wall_s_to_5") is not None]
+    return {"relearned": sorted(relearned), "learn_yaws_deg": list(study.learn_yaws_deg), "before": before, **after,
+            "views_per_object": {n: len([v for v in vs if v.source != "initial"]) for n, vs in relearned.items()},
+            **learn_yaw_figures(learning), "learning": learning,
+            "learn_wall_s_median": round(float(np.median(walls)), 1) if walls else None,
+            "learning_wall_s": round(learning_run.wall_s, 1), "database": str(Path(store) / "objects" / "database.npz")}
+
+
 def learned_views(result: CampaignResult) -> tuple[dict[str, list[View]], dict[str, dict[str, Any]]]:
     """The learning campaign's views and figures per object name (a failed run learned nothing)."""
     learned: dict[str, list[View]] = {}
@@ -777,13 +951,13 @@ def run_recognition_benchmark(study: RecognitionStudy = RecognitionStudy(), back
         return partial_dir / f"{name}.jsonl" if partial_dir is not None else None
 
     learning_run = run_campaign(
-        "bench recognition: learning", learning_tasks(study, pushed, uniform), learn_object, LearnInputs(vocabulary, params, study.learn_pushes),
+        "bench recognition: learning", learning_tasks(study, pushed, uniform), learn_object, LearnInputs(vocabulary, params, study.learn_pushes, study.learn_yaws_deg),
         SERIAL, partial("learn"), resume, lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
     learned, learning = learned_views(learning_run)
     full = database_after(preseg_views, learned, None, params)
     save_database(full, store, {"pushed": [o.name for o in pushed], "presegmented": [o.name for o in presegmented],
                                 "uniform": [o.name for o in uniform], "views": study.views, "learn_pushes": study.learn_pushes,
-                                "seed": study.seed})
+                                "learn_yaws_deg": list(study.learn_yaws_deg), "seed": study.seed})
     databases = {q: database_after(preseg_views, learned, int(q), params) for q in STAGES}
     tasks, known = scene_tasks(study, objects, pushed)
     inputs = SceneInputs(full, vocabulary, params, study.pushes)
@@ -908,6 +1082,7 @@ def recognition_figures(study: RecognitionStudy, scenes_run: CampaignResult, kno
         "learn_wall_s_median": round(float(np.median(walls)), 1) if walls else None,
         "learn_cpu_s_median": round(float(np.median(cpus)), 1) if cpus else None,
         "objects_learned_with_5_pushes": len(walls),
+        **learn_yaw_figures(learning),
         "verification": {
             "attempts": sum(len(a) for a in attempts),
             "verified": sum(sum(a) for a in attempts),
@@ -1008,7 +1183,7 @@ def rescore_study(study: RecognitionStudy, validation: bool = False) -> dict[str
     uniform = {n for n in learned if is_uniform(n)}
     known = [s for s in scenes if s["target"] in pushed]
     unknown = [s for s in scenes if s["target"] not in learned]
-    figures = {"rescored": str(path), "objects_in_db": len(full.labels), "views_in_db": len(full.views),
+    figures = {"rescored": str(path), "objects_in_db": len(full.labels), "views_in_db": len(full.views), "pushed_objects": sorted(pushed),
                **score(known, databases, full, pushed), **score_unknown(unknown, full, {s["target"] for s in unknown}),
                "unknown_test_scenes": len(unknown)}
     if uniform:
@@ -1039,7 +1214,7 @@ def run_uniform_only(study: RecognitionStudy, backend: Backend = SERIAL, progres
     uniform = uniform_catalogue(study.n_uniform)
     learning_run = run_campaign(
         "bench recognition: learning the uniform objects", learning_tasks(study, [], uniform), learn_object,
-        LearnInputs(vocabulary, params, study.learn_pushes), SERIAL, None, False,
+        LearnInputs(vocabulary, params, study.learn_pushes, study.learn_yaws_deg), SERIAL, None, False,
         lambda o, d, t: log(f"learned {o.key} ({d}/{t}): {o.value['info'] if o.ok() else o.error}"))
     learned, learning = learned_views(learning_run)
     full = database_after(textured, learned, None, params)

@@ -32,7 +32,8 @@ from app.bench.explore import SEED as EXPLORE_SEED
 from app.bench.hypotheses import SCENES, run_hypotheses_benchmark
 from app.bench.mpg import MPGStudy, format_report, run_mpg_benchmark
 from app.bench.reach import EPISODES, SEED, run_reach_benchmark
-from app.bench.recognition import RecognitionStudy, parse_compare, rescore_study, run_only_scenes, run_recognition_benchmark, run_uniform_only, run_validation
+from app.bench.recognition import (RecognitionStudy, parse_compare, rescore_study, run_only_scenes, run_recognition_benchmark, run_relearn,
+                                   run_uniform_only, run_validation)
 from app.bench.select import add_arguments as _select_arguments
 from app.bench.select import run_from_args as _select_study
 from app.bench.sim import run_sim_benchmark
@@ -177,6 +178,9 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--views", type=int, default=d.views, metavar="N", help=f"presegmented views per object (default {d.views})")
     parser.add_argument("--learn-pushes", type=int, default=d.learn_pushes, metavar="N",
                         help=f"pushes of each learning run (default {d.learn_pushes})")
+    parser.add_argument("--learn-yaws", default=",".join(f"{y:g}" for y in d.learn_yaws_deg), metavar="LIST",
+                        help="yaws (deg) the object stands at in its learning scenes, one scene per yaw, the learning pushes "
+                             f"shared out over them, e.g. 0,90 (default {','.join(f'{y:g}' for y in d.learn_yaws_deg)})")
     parser.add_argument("--scenes", type=int, default=d.scenes, metavar="N", help=f"test scenes per learned object (default {d.scenes})")
     parser.add_argument("--pushes", type=int, default=d.pushes, metavar="N", help=f"pushes in a test scene (default {d.pushes})")
     parser.add_argument("--unknown-scenes", type=int, default=d.unknown_scenes, metavar="N",
@@ -203,7 +207,22 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the validation scenes instead of the test scenes (drawn alike from other seeds, other unknown "
                              "objects; --scenes and --unknown-scenes per object) against the store's saved database; with "
                              "--rescore, their saved queries (objects/validation_queries.npz). Choose tunables on these")
+    parser.add_argument("--relearn", action="store_true",
+                        help="learn the pushed objects (--objects, --uniform) again into --store and score the saved test and "
+                             "validation queries against the new views (no test scene runs: their pushes never depend on the "
+                             "database); writes the new database and learned views, keeps the presegmented views and the queries")
     add_campaign_arguments(parser, record=False)
+
+
+def parse_yaws(text: str) -> tuple[float, ...]:
+    """``--learn-yaws 0,90``: the learning scenes' yaws, deg (InputError naming the option when wrong)."""
+    try:
+        yaws = tuple(float(item) for item in text.split(",") if item.strip())
+    except ValueError:
+        raise InputError(f"--learn-yaws: expected degrees such as 0,90, got {text!r}") from None
+    if not yaws:
+        raise InputError(f"--learn-yaws: expected at least one yaw, got {text!r}")
+    return yaws
 
 
 def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
@@ -220,7 +239,11 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError("--uniform-only and --only: choose one")
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
                              scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, n_uniform=args.uniform,
-                             world=args.world, store_root=args.store)
+                             world=args.world, store_root=args.store, learn_yaws_deg=parse_yaws(args.learn_yaws))
+    if args.relearn and (args.rescore or args.validation or args.uniform_only or args.only is not None):
+        raise InputError("--relearn with --rescore, --validation, --uniform-only or --only: choose one")
+    if args.relearn:
+        return run_relearn(study, backend_of(args), progress=_log())
     if args.rescore and (args.uniform_only or args.only is not None):
         raise InputError("--rescore with --uniform-only or --only: choose one")
     if args.validation and (args.uniform_only or args.only is not None):
