@@ -798,8 +798,8 @@ def _headline(figures: dict[str, Any]) -> dict[str, Any]:
             **({"uniform_rate_by_pushes": figures["uniform"]["rate_by_pushes"]} if "uniform" in figures else {})}
 
 
-def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None
-                ) -> dict[str, Any]:
+def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None,
+                validation_only: bool = False) -> dict[str, Any]:
     """Learn the pushed objects again into the store and score the saved test (and validation) queries against them.
 
     No test scene runs: a recognize tree's pushes never depend on the database (its Recognize nodes always succeed and
@@ -811,6 +811,8 @@ def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Ca
     queries file with the new learned views (the same queries) are written, each atomically. Figures: ``before`` and
     ``test`` (and ``validation``, when the store has saved validation queries): :func:`rescore_study`'s headline on the
     saved and on the new views; the learning runs' figures and their yaws (:func:`learn_yaw_figures`).
+    ``validation_only`` (``--relearn --validation``, to choose a protocol on): only the validation figures; the test
+    queries are scored once, later, by ``--rescore`` on the store written.
     """
     log = progress or (lambda message: None)
     params = study.params()
@@ -819,9 +821,11 @@ def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Ca
     if saved is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
         raise InputError(f"--relearn: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
     has_validation = (Path(store) / "objects" / VALIDATION_QUERIES_FILE).exists()
+    if validation_only and not has_validation:
+        raise InputError(f"--relearn --validation: no saved validation queries in {store}/objects: run `xperience bench recognition --validation` once")
 
     def headlines() -> dict[str, Any]:
-        out = {"test": _headline(rescore_study(study))}
+        out = {} if validation_only else {"test": _headline(rescore_study(study))}
         if has_validation:
             out["validation"] = _headline(rescore_study(study, validation=True))
         return out

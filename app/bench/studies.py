@@ -210,7 +210,8 @@ def _recognition_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--relearn", action="store_true",
                         help="learn the pushed objects (--objects, --uniform) again into --store and score the saved test and "
                              "validation queries against the new views (no test scene runs: their pushes never depend on the "
-                             "database); writes the new database and learned views, keeps the presegmented views and the queries")
+                             "database); writes the new database and learned views, keeps the presegmented views and the queries; with "
+                             "--validation only the validation queries are scored (choose on these; --rescore scores the test once)")
     add_campaign_arguments(parser, record=False)
 
 
@@ -240,10 +241,10 @@ def _recognition_study(args: argparse.Namespace) -> dict[str, Any]:
     study = RecognitionStudy(n_pushed=args.objects, n_presegmented=args.presegmented, views=args.views, learn_pushes=args.learn_pushes,
                              scenes=args.scenes, pushes=args.pushes, unknown_scenes=args.unknown_scenes, n_uniform=args.uniform,
                              world=args.world, store_root=args.store, learn_yaws_deg=parse_yaws(args.learn_yaws))
-    if args.relearn and (args.rescore or args.validation or args.uniform_only or args.only is not None):
-        raise InputError("--relearn with --rescore, --validation, --uniform-only or --only: choose one")
+    if args.relearn and (args.rescore or args.uniform_only or args.only is not None):
+        raise InputError("--relearn with --rescore, --uniform-only or --only: choose one")
     if args.relearn:
-        return run_relearn(study, backend_of(args), progress=_log())
+        return run_relearn(study, backend_of(args), progress=_log(), validation_only=args.validation)
     if args.rescore and (args.uniform_only or args.only is not None):
         raise InputError("--rescore with --uniform-only or --only: choose one")
     if args.validation and (args.uniform_only or args.only is not None):

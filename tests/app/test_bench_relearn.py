@@ -116,6 +116,8 @@ def test_relearning_replaces_the_relearned_objects_views_in_the_store_and_scores
     assert [v.source for v in learned["a"]] == ["initial", "push1", "push1", "push2", "push2"]
     assert all(v.bof[5] == 1.0 for v in learned["a"]) and all(v.bof[2] == 1.0 for v in learned["b"])  # b kept as saved
     assert R.rescore_study(study)["rate_by_pushes"]["0"] == 0.0  # the database and the queries file are one study's
+    with pytest.raises(InputError, match="--relearn --validation"):  # choosing on validation needs its saved queries
+        R.run_relearn(study, validation_only=True)
 
 
 def test_relearn_without_a_saved_study_names_the_option(tmp_path):
