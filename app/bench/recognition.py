@@ -277,6 +277,19 @@ def yaw_spread_deg(yaws: list[float]) -> float:
     return round(float(360.0 - gaps.max()), 1)
 
 
+#: A learned view is counted as showing the object's sides within this much of the yaw it saw the object at, deg.
+YAW_COVER_HALF_DEG = 20.0
+
+
+def yaw_cover_deg(yaws: list[float], half_deg: float = YAW_COVER_HALF_DEG) -> float:
+    """How much of the circle (deg, 0-360) lies within ``half_deg`` of one of the yaws ``yaws`` (1-degree bins)."""
+    if not yaws:
+        return 0.0
+    bins = np.arange(360.0) + 0.5
+    gap = np.abs((bins[:, None] - np.asarray(yaws, float)[None, :] + 180.0) % 360.0 - 180.0)
+    return float(np.count_nonzero(gap.min(axis=1) <= half_deg))
+
+
 def learn_at_yaws(obj, vocabulary, params: Params, pushes: int, seed: int, yaws_deg: tuple[float, ...] = (0.0,),
                   timed_pushes: int = 5) -> tuple[list[View], dict[str, Any]]:
     """:func:`learn_by_pushing` in one learning scene per yaw of ``yaws_deg`` (the object stood there at that yaw, as one
@@ -765,10 +778,15 @@ def run_validation(study: RecognitionStudy, backend: Backend = SERIAL, progress:
 
 def learn_yaw_figures(learning: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """Which sides the learned views show: per object the spread of its true yaws over the learning scenes' starts and
-    verified pushes (:func:`yaw_spread_deg`), and their median (ground truth, figures only)."""
+    verified pushes (:func:`yaw_spread_deg`) and the part of the circle they cover (:func:`yaw_cover_deg`), and their
+    medians (ground truth, figures only)."""
     spread = {name: yaw_spread_deg(info["yaws_deg"]) for name, info in learning.items() if info.get("yaws_deg")}
+    cover = {name: yaw_cover_deg(info["yaws_deg"]) for name, info in learning.items() if info.get("yaws_deg")}
     return {"learn_yaw_spread_deg": spread,
-            "learn_yaw_spread_deg_median": round(float(np.median(list(spread.values()))), 1) if spread else None}
+            "learn_yaw_spread_deg_median": round(float(np.median(list(spread.values()))), 1) if spread else None,
+            # the circle within YAW_COVER_HALF_DEG of a learned yaw: two clusters 180 apart spread 190 but cover 80
+            "learn_yaw_cover_deg": cover, "learn_yaw_cover_half_deg": YAW_COVER_HALF_DEG,
+            "learn_yaw_cover_deg_median": round(float(np.median(list(cover.values()))), 1) if cover else None}
 
 
 def _saved_learned(store: Path) -> tuple[dict[str, np.ndarray], dict[str, list[View]]]:

@@ -35,6 +35,14 @@ def test_the_yaw_spread_is_the_circle_less_its_widest_gap():
     assert R.yaw_spread_deg([0.0, 90.0, 180.0, 270.0]) == 270.0
 
 
+def test_the_yaw_cover_is_the_circle_within_the_half_width_of_a_learned_yaw():
+    assert R.yaw_cover_deg([]) == 0.0
+    assert R.yaw_cover_deg([0.0], 20.0) == 40.0
+    assert R.yaw_cover_deg([0.0, 10.0], 20.0) == 50.0  # overlapping
+    assert R.yaw_cover_deg([0.0, 180.0], 20.0) == 80.0 and R.yaw_spread_deg([0.0, 180.0]) == 180.0
+    assert R.yaw_cover_deg([175.0, -175.0], 20.0) == 50.0  # across +-180
+
+
 def test_learn_yaws_option_parses_degrees_and_names_itself_when_wrong():
     assert parse_yaws("0,90") == (0.0, 90.0) and parse_yaws("0") == (0.0,)
     for bad in ("", "x,90"):
@@ -112,6 +120,7 @@ def test_relearning_replaces_the_relearned_objects_views_in_the_store_and_scores
     assert figures["before"]["test"]["rate_by_pushes"]["0"] == 100.0 and figures["before"]["test"]["wrong_after_5"] == []
     assert figures["test"]["rate_by_pushes"]["0"] == 0.0  # the same saved query against the new views
     assert figures["views_per_object"] == {"a": 4} and figures["learn_yaw_spread_deg"] == {"a": 10.0}
+    assert figures["learn_yaw_cover_deg"] == {"a": 50.0}
     _, learned = R._saved_learned(study.store_root)
     assert [v.source for v in learned["a"]] == ["initial", "push1", "push1", "push2", "push2"]
     assert all(v.bof[5] == 1.0 for v in learned["a"]) and all(v.bof[2] == 1.0 for v in learned["b"])  # b kept as saved
