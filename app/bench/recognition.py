@@ -8,10 +8,16 @@ Protocol
    ``views`` (18) yaw angles, segmented by the simulator's ground-truth mask; cached (they depend on
    nothing this study measures).
 3. **Learning by pushing** (the measured part, never cached): each of the 15 objects ``obj00``-``obj14``
-   alone on the table in its *learning scene* (at (0.58, -0.10) m, yaw 0, world seed ``seed + k``),
-   explored by the explore tree with ``learn_pushes`` (8) pushes. The initial hypothesis gives one
+   alone on the table in its *learning scenes* (at (0.58, -0.10) m, world seed ``seed + k``), explored by
+   the explore tree with ``learn_pushes`` (8) pushes in all. ``learn_yaws_deg``: the object is put down at
+   each of these yaws in turn, one learning scene per yaw (the j-th with world seed ``seed + k + 100 j``),
+   the pushes shared out over them (:func:`learn_at_yaws`; (0,): one scene at yaw 0, sessions 1-12), as the
+   seed's robot acquires "object views from different viewing directions": the pushes alone turn an object
+   by only some tens of degrees (obj05 -22..+18, obj14 -12..+6), while the test scenes show it at up to
+   45 degrees and their pushes turn it further. The initial hypothesis (of the first scene) gives one
    view; every verified push gives two (the accumulated and the visible confirmed features, with the
-   colour histogram of their region), so the full model has 16 views (the paper's 15-20).
+   colour histogram of their region), so the full model has 16 views (the paper's 15-20). The object's
+   true yaw at each scene's start and after each verified push is a figure (``learn_yaw_cover_deg``).
    ``learn_wall_s`` is the wall time from building the learning simulation to the snapshot of the
    5th verified push — learning one object with 5 pushes — measured on the run itself.
 4. **The object database**: the 25 presegmented objects and the 16 views of each pushed object
@@ -77,6 +83,9 @@ combinations. ``per_object``, ``learn_wall_s_median``, ``learn_cpu_s_median``, `
 push attempts and verified pushes of the learning runs, by attempt index. ``objects_in_db``,
 ``views_in_db``, ``views_per_object``. The learned views and the queries' histograms are also
 written to ``<store>/objects/recognition_queries.npz``.
+
+``--relearn`` (:func:`run_relearn`): the learning runs again, the test scenes not: a recognize tree's pushes
+never depend on the database, so the saved queries scored against the new learned views are the study's Table II.
 """
 
 from __future__ import annotations
