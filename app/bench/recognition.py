@@ -615,8 +615,11 @@ class RecognitionStudy:
     views: int = 18
     learn_pushes: int = 8
     #: The yaws (deg) an object stands at in its learning scenes, one scene per yaw, the ``learn_pushes`` shared out over
-    #: them (:func:`learn_at_yaws`). (0,): one learning scene at yaw 0, the protocol of sessions 1-12.
-    learn_yaws_deg: tuple[float, ...] = (0.0,)
+    #: them (:func:`learn_at_yaws`). (0,): one learning scene at yaw 0, the protocol of sessions 1-12. (0, 120, 240):
+    #: chosen on the validation scenes (session 13, ``--relearn --validation``, 15 + 10 scenes; after 5 pushes right /
+    #: unknown rejected): (0,) 92.3 / 100 %, (0, 90) 92.3 / 100, (0, 180) 84.6 / 100, (0, 120, 240) 100 / 100,
+    #: (0, 90, 180, 270) 84.6 / 100 (2 pushes a scene; unknown rejected after 0 pushes 76.9 %).
+    learn_yaws_deg: tuple[float, ...] = (0.0, 120.0, 240.0)
     scenes: int = 3
     pushes: int = 5
     unknown_scenes: int = 2
