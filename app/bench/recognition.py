@@ -705,6 +705,11 @@ def learning_tasks(study: RecognitionStudy, pushed: list, uniform: list | None =
             + [Task(f"learn-{obj.name}", LearnSpec(obj, study.seed + UNIFORM_LEARN_SEED + k)) for k, obj in enumerate(uniform or [])])
 
 
+def learning_seeds(study: RecognitionStudy, pushed: list, uniform: list | None = None) -> list[int]:
+    """Every world seed the learning runs use: each task's first scene and its scenes at the other yaws (:func:`learn_at_yaws`)."""
+    return [t.spec.seed + j * LEARN_YAW_SEED for t in learning_tasks(study, pushed, uniform) for j in range(len(study.learn_yaws_deg))]
+
+
 def scene_tasks(study: RecognitionStudy, objects: list, pushed: list) -> tuple[list[Task], int]:
     """Every test scene, drawn up front: ``scenes`` per pushed object, then ``unknown_scenes`` per unknown object.
 

@@ -108,7 +108,7 @@ def test_the_study_seeds_are_disjoint_from_every_shipped_world_and_every_tuned_s
     study = recognition.RecognitionStudy()
     objects = catalogue()
     tuned = (shipped + list(range(hypotheses.SCENES)) + [1000 + k for k in range(reach.EPISODES)]
-             + [t.spec.seed for t in recognition.learning_tasks(study, objects[:N_PUSHED])]
+             + recognition.learning_seeds(study, objects[:N_PUSHED], recognition.uniform_catalogue())
              + [t.spec.seed for t in recognition.scene_tasks(study, objects, objects[:N_PUSHED])[0]]
              + list(range(1500, 2041)) + list(range(3500, 3942)))  # the recognition's validation scenes (README)
     assert not [s for s in tuned if start <= s < stop]

@@ -43,6 +43,17 @@ def test_the_yaw_cover_is_the_circle_within_the_half_width_of_a_learned_yaw():
     assert R.yaw_cover_deg([175.0, -175.0], 20.0) == 50.0  # across +-180
 
 
+def test_the_learning_scenes_at_other_yaws_share_no_world_seed_with_any_scene():
+    from app.coaching.recognition_db import catalogue
+
+    study, objects = R.RecognitionStudy(), catalogue()
+    assert study.learn_yaws_deg == (0.0, 120.0, 240.0)
+    seeds = R.learning_seeds(study, objects[:15], R.uniform_catalogue())
+    assert len(seeds) == 60 == len(set(seeds))
+    scenes = [t.spec.seed for t in R.scene_tasks(study, objects, objects[:15])[0] + R.validation_scene_tasks(study, objects, objects[:15])]
+    assert not set(seeds) & set(scenes)
+
+
 def test_learn_yaws_option_parses_degrees_and_names_itself_when_wrong():
     assert parse_yaws("0,90") == (0.0, 90.0) and parse_yaws("0") == (0.0,)
     for bad in ("", "x,90"):
@@ -103,7 +114,7 @@ def test_relearning_replaces_the_relearned_objects_views_in_the_store_and_scores
     from tests.app.test_bench_recognition import _rescore_store
 
     study, _ = _rescore_store(tmp_path, None)  # objects a, b learned (a: words 0 then 1), c presegmented; queries on a and x
-    study = dataclasses.replace(study, n_pushed=1, n_uniform=0, learn_pushes=2)
+    study = dataclasses.replace(study, n_pushed=1, n_uniform=0, learn_pushes=2, learn_yaws_deg=(0.0,))
     monkeypatch.setattr(R, "catalogue", lambda *a, **k: [SimpleNamespace(name="a")])
     monkeypatch.setattr(R, "uniform_catalogue", lambda *a, **k: [])
     monkeypatch.setattr(R, "learn_vocabulary", lambda *a, **k: None)
