@@ -1184,18 +1184,12 @@ def rescore_study(study: RecognitionStudy, validation: bool = False) -> dict[str
     path = Path(store) / "objects" / QUERIES_FILE
     if saved is None or not path.exists():
         raise InputError(f"--rescore: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
-    _, q = load_npz(path, "recognition_queries")
-    views_q = q
+    q, learned = _saved_learned(store)
     if validation:
         path = Path(store) / "objects" / VALIDATION_QUERIES_FILE
         if not path.exists():
             raise InputError(f"--rescore --validation: no saved validation queries in {store}/objects: run `xperience bench recognition --validation` once")
         _, q = load_npz(path, "recognition_queries")
-    learned: dict[str, list[View]] = {}
-    regions = views_q.get("view_regions")
-    for k, (label, source) in enumerate(zip(views_q["view_labels"], views_q["view_sources"])):
-        region = None if regions is None or np.isnan(regions[k]).any() else regions[k]
-        learned.setdefault(str(label), []).append(View(str(label), views_q["view_bof"][k], views_q["view_color"][k], str(source), region))
     presegmented = [v for v in saved.views if v.source == "presegmented"]
     full = database_after(presegmented, learned, None, params)
     pushed_views = [v for v in saved.views if v.source != "presegmented"]
