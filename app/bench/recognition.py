@@ -768,6 +768,17 @@ def validation_scene_tasks(study: RecognitionStudy, objects: list, pushed: list)
     return tasks
 
 
+def _saved_study(study: RecognitionStudy, option: str) -> tuple[Params, Path, ObjectDatabase]:
+    """The study's tunables, its store and the database the last full study saved there (InputError naming ``option``
+    when the store holds no database and saved queries)."""
+    params = study.params()
+    store = study.store(params)
+    database = load_database(store, params.bag_of_features)
+    if database is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
+        raise InputError(f"{option}: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    return params, store, database
+
+
 def run_validation(study: RecognitionStudy, backend: Backend = SERIAL, progress: Callable[[str], None] | None = None
                    ) -> dict[str, Any]:
     """The validation scenes (:func:`validation_scene_tasks`) against the database the last full study saved; Table II on them.
@@ -776,11 +787,7 @@ def run_validation(study: RecognitionStudy, backend: Backend = SERIAL, progress:
     again with other tunables); the figures are :func:`rescore_study`'s on that file.
     """
     log = progress or (lambda message: None)
-    params = study.params()
-    store = study.store(params)
-    database = load_database(store, params.bag_of_features)
-    if database is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
-        raise InputError(f"--validation: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    params, store, database = _saved_study(study, "--validation")
     vocabulary = learn_vocabulary(store, params, study.seed, progress=log)
     objects = catalogue()
     tasks = validation_scene_tasks(study, objects, objects[:study.n_pushed])
@@ -850,11 +857,7 @@ def run_relearn(study: RecognitionStudy, backend: Backend = SERIAL, progress: Ca
     queries are scored once, later, by ``--rescore`` on the store written.
     """
     log = progress or (lambda message: None)
-    params = study.params()
-    store = study.store(params)
-    saved = load_database(store, params.bag_of_features)
-    if saved is None or not (Path(store) / "objects" / QUERIES_FILE).exists():
-        raise InputError(f"--relearn: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
+    params, store, saved = _saved_study(study, "--relearn")
     has_validation = (Path(store) / "objects" / VALIDATION_QUERIES_FILE).exists()
     if validation_only and not has_validation:
         raise InputError(f"--relearn --validation: no saved validation queries in {store}/objects: run `xperience bench recognition --validation` once")
