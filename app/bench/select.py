@@ -1,6 +1,6 @@
 """``xperience bench select``: does MPG's automatically chosen query generalise as well as the coach's hand choice?
 
-For the reach and grasp skills the study coaches, on the right iiwa arm's double-precision URDF
+For the reach, grasp and push skills the study coaches, on the right iiwa arm's double-precision URDF
 kinematics, the skill's demonstration layout (the reach coach's target grid, ``[params.coach]``;
 the grasp coach's object grid, ``[params.grasp_coach]``, right-side approach with its bulge) as
 minimum-jerk Cartesian paths turned into joint paths by the damped-least-squares IK, as
@@ -13,8 +13,17 @@ minimum-jerk Cartesian paths turned into joint paths by the damped-least-squares
   height and width come from the points; 0..``max_neighbours`` other objects stand around it; the
   grasp point is ``palm_above_top_m`` above the box's true top centre;
 - reach: the target measured with the hand marker's noise;
+- push: the right arm's push of a box of random footprint, height and yaw (seen as for the grasp) standing
+  at a point of the push coach's grid (``[params.push]`` ``grid_x_m`` x ``grid_lateral_m``, right of the
+  target point) on a table of varying height: the coach's three waypoints (above the pre-push point,
+  the pre-push point, the end; :func:`app.coaching.push.push_waypoints`) joined by minimum-jerk segments of
+  ``approach_s``, ``descend_s`` and ``push_s``; the goal is the push's end;
 - both: the hand's start (the home hand plus a settling jitter), the table height, a uniform random
   draw and the session clock (both irrelevant by construction).
+
+The push's hand height follows the table (``hand_height_m`` above it), so its relevant signals are the
+object's position and the table's height: the hand choice (the object's position, whose height is the
+table's plus half the object's) carries the table only through that sum.
 
 MPG is then fitted on the demonstrations three times: indexed by the hand choice (the object's
 position, as in the seed), by the signals :func:`skills.motion.select.select_query` chooses (ARD
@@ -45,8 +54,10 @@ from threadpoolctl import threadpool_limits
 
 from app.bench.mpg import grid
 from app.bench.queries import MATCH_TOLERANCE, TABLE_HEADER, HeldOut, compare, format_rows
+from app.coaching.push import grid_positions, push_waypoints
 from app.params import Params
 from app.sim.urdf_model import RECOMMENDED_HOME_RIGHT, ROBOT_URDF
+from behaviours.ports import ArmSide
 from behaviours.signals import OBJECT_POSITION_QUERY, SignalSources, candidate_signals
 from skills.motion.dmp import fit_dmp
 from skills.motion.generalize import TrajectoryDatabase
@@ -55,7 +66,7 @@ from skills.motion.kinematics import SerialChain, UrdfKinematics
 from skills.motion.minimum_jerk import minimum_jerk, sample_times
 from skills.motion.select import mpg_score, select_query
 
-SKILLS = ("reach", "grasp")
+SKILLS = ("reach", "grasp", "push")
 #: The candidate signals that are irrelevant by construction: the chosen query must not contain them.
 IRRELEVANT = ("random_draw", "session_clock")
 #: Fewest demonstrations that give a leave-one-out error to select by.
@@ -176,6 +187,34 @@ def _grasp_demos(coach: Coach, xy: NDArray[np.float64], rng: np.random.Generator
     return demos
 
 
+def _segments(waypoints: NDArray[np.float64], durations: tuple[float, ...], rate_hz: float) -> NDArray[np.float64]:
+    """Minimum-jerk segments through ``waypoints`` (k, 3) taking ``durations`` (k - 1) s each, sampled at ``rate_hz``: (T, 3)."""
+    parts = [waypoints[:1]]
+    for a, b, duration in zip(waypoints[:-1], waypoints[1:], durations):
+        parts.append(minimum_jerk(a, b, sample_times(duration, rate_hz))[0][1:])
+    return np.vstack(parts)
+
+
+def _push_demos(coach: Coach, xy: NDArray[np.float64], rng: np.random.Generator, clock0: float) -> Demos:
+    """The right arm's push demonstrations for object positions (n, 2): the push coach's waypoints from the hand's start."""
+    s, push = coach.study, coach.study.params.push
+    demos = Demos()
+    for i, centre in enumerate(xy):
+        table = rng.uniform(*s.table_height_range_m)
+        height, width, yaw = rng.uniform(*s.object_height_range_m), rng.uniform(*s.object_width_range_m), rng.uniform(-np.pi, np.pi)
+        points = box_points(centre, table, height, width, s.object_aspect, yaw, s.points_per_face, s.point_noise_m, rng)
+        angles = rng.uniform(-np.pi, np.pi, rng.integers(0, s.max_neighbours + 1))
+        others = [np.array([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), table + height / 2])
+                  for a, r in zip(angles, rng.uniform(*s.neighbour_ring_m, len(angles)))]
+        start = _start(coach, rng)
+        waypoints = np.vstack([start, push_waypoints(centre, ArmSide.RIGHT, table, push)])
+        demos.sources.append(SignalSources(np.median(points, axis=0), points, others, start, table, clock0 + i * s.demo_period_s,
+                                           float(rng.uniform())))
+        demos.paths.append(_segments(waypoints, (push.approach_s, push.descend_s, push.push_s), s.rate_hz))
+        demos.targets.append(waypoints[-1])
+    return demos
+
+
 def _reach_demos(coach: Coach, targets: NDArray[np.float64], rng: np.random.Generator, clock0: float) -> Demos:
     """Reach demonstrations to targets (n, 3): the object is the point the coach showed, measured by the hand marker."""
     s = coach.study
@@ -193,7 +232,10 @@ def _reach_demos(coach: Coach, targets: NDArray[np.float64], rng: np.random.Gene
 def _layouts(coach: Coach, skill: str, rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Training layout (the coach's grid, thinned by ``grid_scale``) and ``n_test`` held-out positions in its extent."""
     s, params = coach.study, coach.study.params
-    if skill == "grasp":
+    if skill == "push":
+        train = grid_positions(ArmSide.RIGHT, params.push)[:: s.grid_scale]
+        lo, hi = train.min(axis=0), train.max(axis=0)
+    elif skill == "grasp":
         gc = params.grasp_coach
         axes = [np.linspace(c - e / 2, c + e / 2, max(1, (k - 1) // s.grid_scale + 1)) for c, e, k in zip(gc.centre_m, gc.extent_m, (gc.nx, gc.ny))]
         train = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -216,7 +258,7 @@ def run_skill(study: SelectStudy, skill: str, say: Callable[[str], None]) -> dic
                          f"the selection needs at least {MIN_DEMONSTRATIONS}")
     if not study.grid_order:
         train_layout = train_layout[rng.permutation(len(train_layout))]  # as the coaches visit their grids (shuffled)
-    make = _grasp_demos if skill == "grasp" else _reach_demos
+    make = {"grasp": _grasp_demos, "push": _push_demos, "reach": _reach_demos}[skill]
     train = make(coach, train_layout, rng, 0.0)
     test = make(coach, test_layout, rng, len(train_layout) * study.demo_period_s)  # after the coaching session
     say(f"{skill}: IK of {len(train.paths)} demonstrations and {len(test.paths)} held-out ones")
@@ -260,7 +302,6 @@ def run_select_benchmark(study: SelectStudy | None = None, progress: Callable[[s
                   "table_height_range_m": list(study.table_height_range_m),
                   "object_height_range_m": list(study.object_height_range_m)},
         "wall_s": time.perf_counter() - started,
-        "push": "not measured: the push coach (app/coaching/push.py) records no candidate query yet",
     }
     figures["targets"] = {
         f"{skill}_{name}": entry for skill, r in skills.items() for name, entry in (

@@ -327,7 +327,7 @@ STUDIES: dict[str, Study] = {
         "Forte et al. Sec. 3.1 on the iiwa: 75 minimum-jerk reaches; MPG vs RTG goal/trajectory/L1OCV errors against N; "
         "query times vs RTG and scikit-learn; DMP vs movement_primitives", _mpg_arguments, _mpg_study, campaign=False),
     "select": Study(
-        "choosing MPG's query (D4.1.1 Ch. 1 future work): reach and grasp goal/trajectory errors on held-out queries with the hand-chosen, "
+        "choosing MPG's query (D4.1.1 Ch. 1 future work): reach, grasp and push goal/trajectory errors on held-out queries with the hand-chosen, "
         "the automatically chosen and the full candidate query", _select_arguments, _select_study, campaign=False),
 }
 
