@@ -162,6 +162,19 @@ def box_points(centre_xy: NDArray[np.float64], table_z: float, height: float, wi
     return np.vstack([top, side]) + rng.normal(0.0, noise, (2 * n, 3))
 
 
+def _box_scene(s: SelectStudy, centre: NDArray[np.float64], rng: np.random.Generator
+               ) -> tuple[float, float, NDArray[np.float64], list[NDArray[np.float64]]]:
+    """A box of random footprint, height and yaw at ``centre`` (2,) on a table of random height, with 0..``max_neighbours``
+    others around it: (table height m, box height m, its stereo points (2k, 3), the neighbours' centres)."""
+    table = rng.uniform(*s.table_height_range_m)
+    height, width, yaw = rng.uniform(*s.object_height_range_m), rng.uniform(*s.object_width_range_m), rng.uniform(-np.pi, np.pi)
+    points = box_points(centre, table, height, width, s.object_aspect, yaw, s.points_per_face, s.point_noise_m, rng)
+    angles = rng.uniform(-np.pi, np.pi, rng.integers(0, s.max_neighbours + 1))
+    others = [np.array([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), table + height / 2])
+              for a, r in zip(angles, rng.uniform(*s.neighbour_ring_m, len(angles)))]
+    return table, height, points, others
+
+
 def _start(coach: Coach, rng: np.random.Generator) -> NDArray[np.float64]:
     return coach.p_home + rng.uniform(-coach.study.start_jitter_m, coach.study.start_jitter_m, 3)
 
@@ -172,12 +185,7 @@ def _grasp_demos(coach: Coach, xy: NDArray[np.float64], rng: np.random.Generator
     bulge = np.array([0.0, -gc.right_lateral_m, gc.up_m])
     demos = Demos()
     for i, centre in enumerate(xy):
-        table = rng.uniform(*s.table_height_range_m)
-        height, width, yaw = rng.uniform(*s.object_height_range_m), rng.uniform(*s.object_width_range_m), rng.uniform(-np.pi, np.pi)
-        points = box_points(centre, table, height, width, s.object_aspect, yaw, s.points_per_face, s.point_noise_m, rng)
-        angles = rng.uniform(-np.pi, np.pi, rng.integers(0, s.max_neighbours + 1))
-        others = [np.array([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), table + height / 2])
-                  for a, r in zip(angles, rng.uniform(*s.neighbour_ring_m, len(angles)))]
+        table, height, points, others = _box_scene(s, centre, rng)
         start = _start(coach, rng)
         target = np.array([centre[0], centre[1], table + height + gc.palm_above_top_m])
         demos.sources.append(SignalSources(np.median(points, axis=0), points, others, start, table, clock0 + i * s.demo_period_s,
@@ -200,12 +208,7 @@ def _push_demos(coach: Coach, xy: NDArray[np.float64], rng: np.random.Generator,
     s, push = coach.study, coach.study.params.push
     demos = Demos()
     for i, centre in enumerate(xy):
-        table = rng.uniform(*s.table_height_range_m)
-        height, width, yaw = rng.uniform(*s.object_height_range_m), rng.uniform(*s.object_width_range_m), rng.uniform(-np.pi, np.pi)
-        points = box_points(centre, table, height, width, s.object_aspect, yaw, s.points_per_face, s.point_noise_m, rng)
-        angles = rng.uniform(-np.pi, np.pi, rng.integers(0, s.max_neighbours + 1))
-        others = [np.array([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), table + height / 2])
-                  for a, r in zip(angles, rng.uniform(*s.neighbour_ring_m, len(angles)))]
+        table, _, points, others = _box_scene(s, centre, rng)
         start = _start(coach, rng)
         waypoints = np.vstack([start, push_waypoints(centre, ArmSide.RIGHT, table, push)])
         demos.sources.append(SignalSources(np.median(points, axis=0), points, others, start, table, clock0 + i * s.demo_period_s,
