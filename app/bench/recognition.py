@@ -310,6 +310,8 @@ def learn_at_yaws(obj, vocabulary, params: Params, pushes: int, seed: int, yaws_
     first scene's start to that verified push, counting the scenes before it whole). One yaw: exactly
     :func:`learn_by_pushing`.
     """
+    if len(yaws_deg) == 1:
+        return learn_by_pushing(obj, vocabulary, params, pushes, seed, timed_pushes, yaws_deg[0])
     views: list[View] = []
     info: dict[str, Any] = {}
     done, wall, cpu, to_timed = 0, 0.0, 0.0, {}
@@ -329,8 +331,6 @@ def learn_at_yaws(obj, vocabulary, params: Params, pushes: int, seed: int, yaws_
             info["status"] = run["status"] if info["status"] == "SUCCESS" else info["status"]  # the first that did not succeed
             for key in ("moved", "attempts", "verified_by_attempt", "yaws_deg"):
                 info[key] = info[key] + run[key]
-        if len(yaws_deg) == 1:
-            return views, run
     info.update({"wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "learn_yaws_deg": list(yaws_deg),
                  f"wall_s_to_{timed_pushes}": round(to_timed["wall"], 1) if to_timed else None,
                  f"cpu_s_to_{timed_pushes}": round(to_timed["cpu"], 1) if to_timed else None})
@@ -1075,15 +1075,15 @@ def run_only_scenes(study: RecognitionStudy, only: str, backend: Backend = SERIA
     for k in chosen:
         outcome = by_key[tasks[k].key]
         steps = outcome.value["steps"] if outcome.ok() else []
+        labels = classify_scene(database, steps)
         scenes.append({"index": k, "key": tasks[k].key, "target": tasks[k].spec.target, "seed": tasks[k].spec.seed,
                        "known": k < known, "error": outcome.error,
                        "status": outcome.value.get("status") if outcome.ok() else None,
                        "message": outcome.value.get("message") if outcome.ok() else None,
-                       "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, classify_scene(database, steps))],
-                       "queries_pixel_truth": [(s["pushes"], s.get("truth_pixel"), label) for s, label in
-                                               zip(steps, classify_scene(database, steps))],
+                       "queries": [(s["pushes"], s["truth"], label) for s, label in zip(steps, labels)],
+                       "queries_pixel_truth": [(s["pushes"], s.get("truth_pixel"), label) for s, label in zip(steps, labels)],
                        # the tree's Recognize node decided each query as the bench does (the same rule, the same windows)
-                       "tree_labels_agree": [s["tree_label"] for s in steps] == classify_scene(database, steps),
+                       "tree_labels_agree": [s["tree_label"] for s in steps] == labels,
                        "reached_pushes": max((s["pushes"] for s in steps if s["truth"] == tasks[k].spec.target), default=None)})
     done = [{"target": tasks[k].spec.target, "steps": by_key[tasks[k].key].value["steps"]} for k in chosen if by_key[tasks[k].key].ok()]
     return {"only": chosen, "database": str(Path(store) / "objects" / "database.npz"), "scenes": scenes,
@@ -1181,12 +1181,8 @@ def rescore_study(study: RecognitionStudy, validation: bool = False) -> dict[str
     ``validation``: the validation scenes' queries (``objects/validation_queries.npz``, :func:`run_validation`)
     instead of the test scenes', against the same database and learned views.
     """
-    params = study.params()
-    store = study.store(params)
-    saved = load_database(store, params.bag_of_features)
+    params, store, saved = _saved_study(study, "--rescore")
     path = Path(store) / "objects" / QUERIES_FILE
-    if saved is None or not path.exists():
-        raise InputError(f"--rescore: no saved database and queries in {store}/objects: run the full `xperience bench recognition` once")
     q, learned = _saved_learned(store)
     if validation:
         path = Path(store) / "objects" / VALIDATION_QUERIES_FILE
